@@ -1,0 +1,134 @@
+"""Closed-form timeline of one undisturbed sample cycle.
+
+Pure functions, no SimPy. The simulation never uses these: tests and reports do, to
+check the discrete-event timeline against the sum of its parts, and to show the
+critical path of the cycle. The cycle is *sequential* (McKillip & Keller 2011,
+"Electronic System Delays"): the hub packet on the slipring, then a request and a reply
+on the databus per board, each reply relayed byte by byte. So the wire time on the
+critical path is
+
+    n_hub * B_s + sum_i (n_cmd + n_reply_i) * B_d + (one relayed byte) * B_s
+
+(74 byte times for the paper's rig: 23 + 4 + 21 + 4 + 21 + 1), not the 65 bytes the
+slipring carries, and that is why the rig needs more than the 208 kbit/s its byte
+count suggests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class CycleParams:
+    """Everything the cycle's timing depends on (all times in seconds).
+
+    Attributes
+    ----------
+    databus_byte_s, slipring_byte_s : float
+        Character times of the two links [s].
+    hub_packet_bytes, command_bytes : int
+    reply_bytes : tuple of int
+        Reply size of each board in polling order [byte].
+    hub_adc_busy_s : float
+        Hub A/D start to last conversion done [s].
+    isr_latency_s, packet_build_s, command_handling_s, turnaround_s, relay_latency_s : float
+    fifo_depth : int
+    request_after : {"tx_complete", "fifo_loaded"}
+    rx_latency_s, compute_s : float
+        Host latencies [s].
+    """
+
+    databus_byte_s: float
+    slipring_byte_s: float
+    hub_packet_bytes: int
+    command_bytes: int
+    reply_bytes: tuple[int, ...]
+    hub_adc_busy_s: float
+    isr_latency_s: float = 0.0
+    packet_build_s: float = 0.0
+    command_handling_s: float = 0.0
+    turnaround_s: float = 0.0
+    relay_latency_s: float = 0.0
+    fifo_depth: int = 4
+    request_after: str = "tx_complete"
+    rx_latency_s: float = 0.0
+    compute_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class CycleTimes:
+    """Closed-form event times of one cycle, from its trigger [s]."""
+
+    hub_packet_end_s: float
+    request_starts_s: tuple[float, ...]
+    reply_ends_s: tuple[float, ...]
+    cycle_s: float
+    hub_done_s: float
+    latency_s: float
+
+
+def cycle_times(p: CycleParams) -> CycleTimes:
+    """Event times of one cycle that starts on an idle system (all links free)."""
+    bd, bs = p.databus_byte_s, p.slipring_byte_s
+    t_adc = p.isr_latency_s
+    pkt_ready = t_adc + p.hub_adc_busy_s + p.packet_build_s
+    pkt_end = pkt_ready + p.hub_packet_bytes * bs
+    cmd_end = p.isr_latency_s + p.command_bytes * bd
+    if p.request_after == "fifo_loaded":
+        k = p.hub_packet_bytes - 1 - p.fifo_depth
+        now = pkt_ready + k * bs if k >= 0 else pkt_ready
+    else:
+        now = pkt_end
+    slip_free = pkt_end
+    bus_free_hub = cmd_end
+    last_board_end = None
+    req_starts, reply_ends = [], []
+    for n_reply in p.reply_bytes:
+        ready = now + p.isr_latency_s
+        if last_board_end is not None:
+            ready = max(ready, last_board_end + p.turnaround_s)
+        req_start = max(ready, bus_free_hub)
+        req_end = req_start + p.command_bytes * bd
+        bus_free_hub = req_end
+        reply_start = max(req_end + p.command_handling_s, req_end + p.turnaround_s)
+        reply_end = reply_start + n_reply * bd
+        ready0 = reply_start + bd + p.relay_latency_s
+        s0 = max(ready0, slip_free)
+        slip_free = max(s0 + (n_reply - 1) * bs, ready0 + (n_reply - 1) * bd) + bs
+        req_starts.append(req_start)
+        reply_ends.append(reply_end)
+        last_board_end = reply_end
+        now = reply_end
+    cycle = slip_free
+    return CycleTimes(pkt_end, tuple(req_starts), tuple(reply_ends), cycle, now,
+                      cycle + p.rx_latency_s + p.compute_s)
+
+
+def critical_path_byte_times(hub_packet_bytes: int, command_bytes: int, reply_bytes) -> int:
+    """Character times on the critical path when both links share one baud [-]."""
+    return hub_packet_bytes + sum(command_bytes + r for r in reply_bytes) + (1 if reply_bytes else 0)
+
+
+def min_baud_bps(p: CycleParams, n_bits: int, window_s: float) -> float:
+    """Smallest common baud (ideal baud generator) for which the cycle fits ``window_s``.
+
+    Solves ``cycle_s(baud) = window_s`` by bisection on the closed form; ``inf`` if the
+    latencies alone exceed the window.
+    """
+    def cycle(baud: float) -> float:
+        b = n_bits / baud
+        return cycle_times(CycleParams(**{**p.__dict__, "databus_byte_s": b, "slipring_byte_s": b})).cycle_s
+
+    lo, hi = 1.0, 1e9
+    if cycle(hi) > window_s:
+        return float("inf")
+    for _ in range(200):
+        mid = (lo * hi) ** 0.5
+        if cycle(mid) > window_s:
+            lo = mid
+        else:
+            hi = mid
+        if hi / lo < 1 + 1e-12:
+            break
+    return hi

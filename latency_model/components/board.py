@@ -1,0 +1,81 @@
+"""An accelerometer board on the half-duplex databus.
+
+The board is passive between commands, so it is a set of event callbacks rather than
+a process: its work is triggered by bytes the bus delivers. On the *sample* command it
+starts its A/D; on a *request* addressed to it, it answers with its packet after its
+command-handling time and the bus turnaround (McKillip & Keller 2011, steps 2, 4, 5).
+
+``board_trigger``:
+
+* ``simultaneous`` (the paper's claim): the A/D starts with the hub's, at the trigger
+  (as if a hardware sync line were shared), plus the interrupt latency;
+* ``on_command``: the A/D starts when the 4-byte sample command has been received, plus
+  the interrupt latency, so the board's samples are older by the command's wire time.
+"""
+
+from __future__ import annotations
+
+from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, parse_command
+
+
+class Board:
+    """One accelerometer board.
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    index : int
+        Position in the polling order (0 = first polled).
+    name : str
+    address : int
+        Databus address (1..).
+    layout : latency_model.packets.Layout
+    adc : Adc
+    bus : HalfDuplexBus
+    source : signal source
+        ``board_counts(index, start_s, offsets_s)`` gives the sampled counts.
+    board_trigger : {"simultaneous", "on_command"}
+    isr_latency_s, command_handling_s, turnaround_s : float
+        Firmware latencies [s].
+    """
+
+    def __init__(self, env, index, name, address, layout, adc, bus, source, board_trigger,
+                 isr_latency_s, command_handling_s, turnaround_s):
+        if board_trigger not in ("simultaneous", "on_command"):
+            raise ValueError(f"board_trigger = {board_trigger!r}: allowed 'simultaneous', 'on_command'")
+        self.env = env
+        self.index = index
+        self.name = name
+        self.address = address
+        self.layout = layout
+        self.adc = adc
+        self.bus = bus
+        self.source = source
+        self.on_command = board_trigger == "on_command"
+        self.isr_latency_s = isr_latency_s
+        self.command_handling_s = command_handling_s
+        self.turnaround_s = turnaround_s
+        self.alive = True
+        self._counts = [0] * layout.n_items
+        self.replies = 0
+        bus.attach(name, self._on_rx)
+
+    def _on_rx(self, tx) -> None:
+        data = tx.received_data() if tx.corrupted else tx.data
+        if not self.alive or data[0] != COMMAND_SYNC:
+            return  # another board's reply (the UART's address-detect would drop it too)
+        cmd = parse_command(data)
+        if cmd is None:
+            return  # another board's reply, or garbled bytes
+        op, addr = cmd
+        rec = tx.tag
+        if op == OP_SAMPLE:
+            t0 = self.env.now if self.on_command else rec.trigger_s
+            start = t0 + self.isr_latency_s
+            rec.adc_start_s[self.index + 1] = start
+            self._counts = self.source.board_counts(self.index, start, self.adc.offsets_s)
+        elif op == OP_REQUEST and addr == self.address:
+            now = self.env.now
+            ready = max(now + self.command_handling_s, self.bus.last_end_s + self.turnaround_s)
+            self.replies += 1
+            self.bus.transmit(self.name, self.layout.encode(self._counts), ready, tag=rec, kind="reply")

@@ -1,0 +1,178 @@
+"""The hub controller: samples, sends its packet, polls the boards, relays their bytes.
+
+One SimPy process runs the sample cycle of McKillip & Keller (2011, "Electronic System
+Delays") for every trigger of the hub clock:
+
+1. on the trigger, start the hub's A/D and send the *sample* command on the databus;
+2. when the conversions are done, send the hub packet (samples + timer) on the slipring;
+3. at the end of that packet (``request_after = "tx_complete"``; or, as a what-if, when
+   its last byte is in the TX FIFO), send a *request* for the first board; relay each
+   byte of its reply onto the slipring as it arrives; on its end-of-packet sequence
+   request the next board;
+4. when the last board has answered (or timed out), go idle until the next trigger.
+
+Overrun policy ``skip``: a trigger that finds the cycle still running is not taken. It is
+recorded as a skipped frame and counted; the running cycle finishes undisturbed. This
+is what firmware that polls a "busy" flag in its timer interrupt does, and it keeps the
+databus free of the collisions an aborted cycle would cause.
+
+The relay is computed per block: the bus delivers a board's reply at its last byte,
+with the arrival time of every byte, and the hub queues the block on the slipring with
+byte ``k`` ready at ``arrival_k + relay_latency_s``. The slipring link then places each
+byte exactly as a byte-by-byte relay would (see :mod:`.links`); no byte reaches the
+slipring before it has arrived at the hub.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
+
+
+class Hub:
+    """The hub controller and its relay.
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    layout : Layout
+        The hub packet.
+    adc : Adc
+    bus : HalfDuplexBus
+        The databus.
+    slipring : SerialLink
+    boards : list of (name, address)
+        Polling order.
+    source : signal source
+        ``hub_counts(start_s, offsets_s)`` gives the sampled counts.
+    recorder : callable
+        ``recorder(k_in_rev, rev, locked, t_s)`` makes and stores a frame record.
+    timer_hz : float
+        Free-running timer whose low bits go into the packet [Hz].
+    isr_latency_s, packet_build_s, relay_latency_s, turnaround_s : float
+        Firmware latencies [s].
+    reply_timeout_byte_times : float
+        Wait for an end-of-packet this many databus byte times after a request [-].
+    request_after : {"tx_complete", "fifo_loaded"}
+    command_bytes : int
+    horizon_s : float
+        Triggers at or after this time are not taken (end of the run) [s].
+    """
+
+    def __init__(self, env, layout, adc, bus, slipring, boards, source, recorder, timer_hz,
+                 isr_latency_s, packet_build_s, relay_latency_s, turnaround_s,
+                 reply_timeout_byte_times, request_after, command_bytes, eop, horizon_s):
+        if request_after not in ("tx_complete", "fifo_loaded"):
+            raise ValueError(f"request_after = {request_after!r}: allowed 'tx_complete', 'fifo_loaded'")
+        self.env = env
+        self.layout = layout
+        self.adc = adc
+        self.bus = bus
+        self.slipring = slipring
+        self.boards = list(boards)
+        self.source = source
+        self.recorder = recorder
+        self.timer_hz = timer_hz
+        self.isr_latency_s = isr_latency_s
+        self.packet_build_s = packet_build_s
+        self.relay_latency_s = relay_latency_s
+        self.turnaround_s = turnaround_s
+        self.reply_timeout_s = reply_timeout_byte_times * bus.timing.byte_s
+        self.fifo_loaded = request_after == "fifo_loaded"
+        self.eop = eop
+        self.horizon_s = horizon_s
+        self.sample_cmd = command(OP_SAMPLE, BROADCAST, command_bytes)
+        self.requests = [command(OP_REQUEST, addr, command_bytes) for _, addr in self.boards]
+        self.busy = False
+        self.overruns = 0
+        self.timeouts = 0
+        self._pending = None
+        self._wake = env.event()
+        self._reply = None
+        self._expect = None
+        bus.attach("hub", self._on_bus_rx)
+        self.process = env.process(self._run())
+
+    # -- interrupts ----------------------------------------------------------------
+    def on_trigger(self, k_in_rev: int, rev: int, locked: bool) -> None:
+        """Timer interrupt of the hub clock."""
+        now = self.env.now
+        if now >= self.horizon_s:
+            return
+        rec = self.recorder(k_in_rev, rev, locked, now)
+        if self.busy:
+            rec.skipped = True
+            self.overruns += 1
+            return
+        self.busy = True
+        self._pending = rec
+        self._wake.succeed()
+
+    def _on_bus_rx(self, tx) -> None:
+        """A block from a board has arrived: relay it, and see if it ended a reply."""
+        data = tx.received_data() if tx.corrupted else tx.data
+        b = self.bus.timing.byte_s
+        # Byte k arrived at the end of its stop bit; boards send back to back (spacing <= b).
+        first_arrival = tx.byte_end_s(0)
+        relay = self.slipring.transmit("hub", data, first_arrival + self.relay_latency_s, b,
+                                       tag=tx.tag, kind="relay")
+        if tx.tag is not None:
+            tx.tag.relays.append(relay)
+            tx.tag.replies.append(tx)
+        reply = self._reply
+        if reply is not None and not reply.triggered and tx.talker == self._expect \
+                and data.endswith(self.eop):
+            reply.succeed(True)
+
+    def _watchdog(self, ev) -> None:
+        if ev._value is self._reply and not self._reply.triggered:
+            self._reply.succeed(False)
+
+    # -- the sample cycle ------------------------------------------------------------
+    def _run(self):
+        env = self.env
+        bus, slip = self.bus, self.slipring
+        while True:
+            yield self._wake
+            self._wake = env.event()
+            rec = self._pending
+            t0 = env.now
+            start = t0 + self.isr_latency_s
+            rec.adc_start_s[0] = start
+            counts = self.source.hub_counts(start, self.adc.offsets_s)
+            rec.sample_cmd = bus.transmit("hub", self.sample_cmd, self._bus_ready(t0), tag=rec,
+                                          kind="sample_cmd")
+            timer = math.floor(t0 * self.timer_hz)
+            pkt = slip.transmit("hub", self.layout.encode(counts, timer),
+                                start + self.adc.busy_s + self.packet_build_s, tag=rec, kind="hub_packet")
+            rec.hub_packet = pkt
+            if self.fifo_loaded:
+                # The last byte enters the FIFO when byte n-1-depth moves to the shift register.
+                k = pkt.n_bytes - 1 - slip.timing.fifo_depth
+                t_next = pkt.byte_start_s(k) if k >= 0 else pkt.ready_s
+                yield env.timeout(max(t_next - env.now, 0.0))
+            else:
+                yield pkt.done
+            for (name, _), req_bytes in zip(self.boards, self.requests):
+                req = bus.transmit("hub", req_bytes, self._bus_ready(env.now), tag=rec, kind="request")
+                rec.requests.append(req)
+                self._expect = name
+                self._reply = reply = env.event()
+                wd = env.timeout(req.last_end_s + self.reply_timeout_s - env.now, reply)
+                wd.callbacks.append(self._watchdog)
+                ok = yield reply
+                if not ok:
+                    self.timeouts += 1
+                    rec.timeouts += 1
+            self._reply = None
+            rec.hub_done_s = env.now
+            self.busy = False
+
+    def _bus_ready(self, now: float) -> float:
+        """Earliest the hub may drive the bus: after its interrupt latency, and a turnaround
+        after another talker [s]."""
+        ready = now + self.isr_latency_s
+        if self.bus.last_talker not in (None, "hub"):
+            ready = max(ready, self.bus.last_end_s + self.turnaround_s)
+        return ready

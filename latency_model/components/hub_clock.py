@@ -1,0 +1,150 @@
+"""The hub's sample clock, locked to the 1/rev pulse as the firmware does it.
+
+On every 1/rev edge the hub captures a free-running timer (``timer_hz``), takes the
+difference from the previous capture as the rev period in whole ticks, and divides it
+by the samples per rev in integer arithmetic: ``sub_ticks = period_ticks // N``. The
+first sample of the rev is taken on the edge, and samples 1 .. N-1 at
+``edge + k * sub_ticks / timer_hz``; then the clock waits for the next edge
+(McKillip & Keller 2011, "Electronic System Delays").
+
+With no edge within ``lost_pulse_factor`` measured periods, or with a measured rotation
+slower than ``min_rpm``, the clock free-runs at ``fallback_hz`` (the paper: about 140 Hz
+when not rotating). It locks again at the second edge after the pulse returns, when it
+has a period to divide.
+
+An edge that comes before sample N-1 (the rotor sped up) restarts the rev: the pending
+samples are dropped and counted in :attr:`short_revs`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import simpy
+
+
+class HubClock:
+    """A SimPy process that calls ``on_trigger(k_in_rev, rev, locked)`` at each sample instant.
+
+    ``k_in_rev`` is the sample's index in its rev (0 on the edge), or -1 when free-running.
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    samples_per_rev : int
+    timer_hz : float
+        Rev-period capture timer rate [Hz].
+    fallback_hz : float
+        Free-running trigger rate [Hz].
+    lost_pulse_factor : float
+        An edge is lost when none arrives within this many periods of the previous [-].
+    min_rpm : float
+        Slower measured rotation is treated as none [rpm].
+    on_trigger : callable
+    warm_start : tuple (last_edge_s, period_s) or None
+        A clock already locked before t = 0: the previous edge time and the rev period
+        it measured [s].
+
+    Notes
+    -----
+    Create the clock before the :class:`RevSource` that calls :meth:`edge`, so that an
+    edge at t = 0 finds the clock's process already started.
+    """
+
+    def __init__(self, env, samples_per_rev: int, timer_hz: float, fallback_hz: float,
+                 lost_pulse_factor: float, min_rpm: float, on_trigger, warm_start=None):
+        self.env = env
+        self.n = samples_per_rev
+        self.timer_hz = timer_hz
+        self.fallback_s = 1.0 / fallback_hz
+        self.lost_factor = lost_pulse_factor
+        self.max_period_ticks = math.floor(60.0 / min_rpm * timer_hz)
+        self.on_trigger = on_trigger
+        self.rev = -1
+        self.k = -1
+        self.next_k = 0
+        self.locked = False
+        self.sub_ticks = 0
+        self.period_ticks = 0
+        self.anchor_s = 0.0
+        self.last_capture: int | None = None
+        self.short_revs = 0
+        self.lost_edges = 0
+        self.triggers = 0
+        self.free_next_s = env.now  # next free-running trigger [s]
+        if warm_start is not None:
+            edge_s, period_s = warm_start
+            self.last_capture = math.floor(edge_s * timer_hz)
+            ticks = math.floor((edge_s + period_s) * timer_hz) - self.last_capture
+            self._lock(edge_s, ticks)
+            if self.locked:
+                # The first pending sample of that warm rev at or after t = 0.
+                nk = math.ceil((env.now - edge_s) / self.sub_period_s - 1e-9)
+                self.next_k = min(max(nk, 1), self.n)
+        self.process = env.process(self._run())
+
+    def _lock(self, edge_s: float, period_ticks: int) -> None:
+        self.period_ticks = period_ticks
+        self.sub_ticks = period_ticks // self.n
+        self.anchor_s = edge_s
+        self.locked = self.sub_ticks > 0
+        self.k = 0
+        self.next_k = 1
+        self.rev += 1
+
+    @property
+    def sub_period_s(self) -> float:
+        """The divided period: time between samples when locked [s]."""
+        return self.sub_ticks / self.timer_hz
+
+    def edge(self, t_s: float) -> None:
+        """The 1/rev input capture: called at the edge."""
+        self.process.interrupt(t_s)
+
+    def _fire(self) -> None:
+        self.triggers += 1
+        self.on_trigger(self.k if self.locked else -1, self.rev, self.locked)
+
+    def _on_edge(self, t_s: float) -> None:
+        capture = math.floor(t_s * self.timer_hz)
+        prev, self.last_capture = self.last_capture, capture
+        if prev is None:
+            return  # first edge seen: nothing to divide yet, keep free-running
+        ticks = capture - prev
+        if ticks > self.max_period_ticks:
+            self.locked = False
+            return
+        if self.locked and self.next_k < self.n:
+            self.short_revs += 1
+        self._lock(t_s, ticks)
+        if self.locked:
+            self._fire()  # the first sample of a rev is taken on the edge
+
+    def _run(self):
+        env = self.env
+        while True:
+            if self.locked and self.next_k < self.n:
+                t = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz
+                if (yield from self._sleep(t - env.now)):
+                    self.k = self.next_k
+                    self.next_k += 1
+                    self._fire()
+            elif self.locked:
+                deadline = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz
+                if (yield from self._sleep(deadline - env.now)):
+                    self.lost_edges += 1
+                    self.locked = False
+                    self.free_next_s = env.now
+            elif (yield from self._sleep(self.free_next_s - env.now)):
+                # Free-running: an edge that does not lock leaves this schedule alone.
+                self.free_next_s += self.fallback_s
+                self._fire()
+
+    def _sleep(self, delay: float):
+        """Wait ``delay`` [s]. Returns True if it ran out, False if an edge came first."""
+        try:
+            yield self.env.timeout(delay if delay > 0.0 else 0.0)
+        except simpy.Interrupt as edge:
+            self._on_edge(edge.cause)
+            return False
+        return True

@@ -1,0 +1,243 @@
+"""Serial links: the cable owns its serialisation delay.
+
+A :class:`SerialLink` is a wire with a byte time. A talker hands it a block of bytes and
+the instant each byte is ready; the link works out when every byte is on the wire, and
+delivers the block to its listeners with **one** SimPy event at the end of the last
+byte. A byte-exact timeline needs no event per bit or per byte: byte ``k`` of a block
+whose bytes become ready at ``ready_s + k * spacing_s`` starts at
+
+    start_k = max(S0 + k * byte_s,  ready_s + k * spacing_s),   S0 = max(ready_s, talker free)
+
+which is the solution of the UART recurrence ``start_k = max(ready_k, start_{k-1} + byte_s)``
+(a transmitter sends the next character as soon as it is ready and the previous one
+has left). Per-byte times are computed on demand by :meth:`Transmission.byte_starts_s`.
+
+:class:`HalfDuplexBus` is a link with several talkers (each with its own UART) and no
+arbiter: who talks when is the polling protocol's business. The bus only *detects*
+two talkers at once, counts it, and corrupts the overlapping bytes so that receivers'
+checkbytes fail, as contention on an RS-485 pair would.
+
+Time is a float in seconds (SimPy ``env.now``). Simultaneous events run in SimPy's
+order: by time, then priority, then the order they were scheduled.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..wire import BaudSetting, baud_setting, bits_per_byte
+
+
+@dataclass(frozen=True)
+class LinkTiming:
+    """Resolved timing of one link.
+
+    Attributes
+    ----------
+    name : str
+        ``databus`` or ``slipring``.
+    baud : BaudSetting
+        Requested and actual baud [bit/s].
+    bits_per_byte : int
+        Bits on the wire per character [bit].
+    fifo_depth : int
+        UART TX FIFO depth [byte].
+    """
+
+    name: str
+    baud: BaudSetting
+    bits_per_byte: int
+    fifo_depth: int
+
+    @property
+    def byte_s(self) -> float:
+        """Wire time of one character [s]."""
+        return self.bits_per_byte / self.baud.actual_baud
+
+    @classmethod
+    def from_uart(cls, name: str, uart) -> "LinkTiming":
+        """From a :class:`latency_model.scenario.Uart` section."""
+        return cls(name, baud_setting(uart.baud, uart.fcy_hz, uart.brg_mode),
+                   bits_per_byte(uart.data_bits, uart.parity, uart.stop_bits), uart.fifo_depth)
+
+
+class Transmission:
+    """A block of bytes one talker put on one link.
+
+    Attributes
+    ----------
+    link : SerialLink
+    talker : str
+    data : bytes
+        What the talker sent.
+    ready_s, spacing_s : float
+        Byte ``k`` was ready to send at ``ready_s + k * spacing_s`` [s].
+    first_start_s, last_end_s : float
+        Start of the first byte's start bit, end of the last byte's stop bit [s].
+    tag : object
+        Simulation bookkeeping (the frame it belongs to); never on the wire.
+    kind : str
+        What the block is (``sample_cmd``, ``request``, ``reply``, ``hub_packet``, ``relay``).
+    corrupted : bool
+        Another talker overlapped it on a half-duplex bus.
+    done : simpy.Event
+        Fires at ``last_end_s``; its value is the transmission.
+    """
+
+    __slots__ = ("link", "talker", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
+                 "tag", "kind", "corrupted", "done", "_bad")
+
+    def __init__(self, link, talker, data, ready_s, spacing_s, first_start_s, last_end_s, tag, kind):
+        self.link = link
+        self.talker = talker
+        self.data = data
+        self.ready_s = ready_s
+        self.spacing_s = spacing_s
+        self.first_start_s = first_start_s
+        self.last_end_s = last_end_s
+        self.tag = tag
+        self.kind = kind
+        self.corrupted = False
+        self.done = None
+        self._bad: list[tuple[float, float]] | None = None
+
+    @property
+    def n_bytes(self) -> int:
+        return len(self.data)
+
+    def byte_starts_s(self) -> np.ndarray:
+        """Start time of every byte [s]."""
+        k = np.arange(len(self.data))
+        b = self.link.timing.byte_s
+        return np.maximum(self.first_start_s + k * b, self.ready_s + k * self.spacing_s)
+
+    def byte_start_s(self, k: int) -> float:
+        """Start time of byte ``k`` [s]."""
+        b = self.link.timing.byte_s
+        return max(self.first_start_s + k * b, self.ready_s + k * self.spacing_s)
+
+    def byte_end_s(self, k: int) -> float:
+        """End of byte ``k``'s stop bit, when a receiver has it [s]."""
+        return self.byte_start_s(k) + self.link.timing.byte_s
+
+    def received_data(self) -> bytes:
+        """The bytes as a listener sees them: overlapped bytes come out garbled."""
+        if not self._bad:
+            return self.data
+        starts = self.byte_starts_s()
+        ends = starts + self.link.timing.byte_s
+        out = bytearray(self.data)
+        for lo, hi in self._bad:
+            for k in np.nonzero((starts < hi) & (ends > lo))[0]:
+                out[k] ^= 0xFF
+        return bytes(out)
+
+    def __repr__(self) -> str:
+        return (f"Transmission({self.link.name}, {self.talker}, {self.kind}, {len(self.data)} B, "
+                f"{self.first_start_s * 1e6:.3f}-{self.last_end_s * 1e6:.3f} us)")
+
+
+class SerialLink:
+    """A serial line from one or more talkers to listeners, owning its byte timing.
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    timing : LinkTiming
+    """
+
+    half_duplex = False
+
+    def __init__(self, env, timing: LinkTiming):
+        self.env = env
+        self.timing = timing
+        self.name = timing.name
+        self.log: list[Transmission] = []
+        self._free_s: dict[str, float] = {}
+        self._listeners: list[tuple[str, object]] = []
+        self.busy_s = 0.0
+        self.bytes_sent = 0
+        #: End of the latest byte any talker has put on the link, and who sent it.
+        self.last_end_s = -math.inf
+        self.last_talker: str | None = None
+
+    def attach(self, name: str, on_receive) -> None:
+        """Register a listener: ``on_receive(tx)`` is called at the end of every block
+        another talker sends."""
+        self._listeners.append((name, on_receive))
+
+    def free_at_s(self, talker: str) -> float:
+        """When ``talker``'s transmitter has sent its last byte [s]."""
+        return self._free_s.get(talker, -math.inf)
+
+    def transmit(self, talker: str, data: bytes, ready_s: float, spacing_s: float = 0.0,
+                 *, tag=None, kind: str = "") -> Transmission:
+        """Send ``data``; byte ``k`` is ready at ``ready_s + k * spacing_s``.
+
+        Returns the :class:`Transmission`; its ``done`` event fires at the end of the last
+        byte, when listeners receive the block. ``ready_s`` may not lie in the past of the
+        talker's previous block (a UART sends in order).
+        """
+        b = self.timing.byte_s
+        n = len(data)
+        s0 = max(ready_s, self._free_s.get(talker, -math.inf))
+        last_start = max(s0 + (n - 1) * b, ready_s + (n - 1) * spacing_s)
+        end = last_start + b
+        tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind)
+        self._free_s[talker] = end
+        if end > self.last_end_s:
+            self.last_end_s = end
+            self.last_talker = talker
+        self.busy_s += n * b
+        self.bytes_sent += n
+        self.log.append(tx)
+        self._on_new(tx)
+        env = self.env
+        ev = env.timeout(end - env.now, tx)
+        ev.callbacks.append(self._deliver)
+        tx.done = ev
+        return tx
+
+    def _on_new(self, tx: Transmission) -> None:
+        """Hook for subclasses (collision detection)."""
+
+    def _deliver(self, ev) -> None:
+        tx = ev._value
+        for name, cb in self._listeners:
+            if name != tx.talker:
+                cb(tx)
+
+
+class HalfDuplexBus(SerialLink):
+    """A half-duplex multidrop bus: many talkers, one pair of wires, no arbiter.
+
+    A transmission that overlaps another talker's is a *collision*: both are marked
+    corrupted, the overlapping bytes are garbled for every listener, and the event is
+    counted in :attr:`collisions`.
+    """
+
+    half_duplex = True
+    _RECENT = 8
+
+    def __init__(self, env, timing: LinkTiming):
+        super().__init__(env, timing)
+        self._recent: deque[Transmission] = deque(maxlen=self._RECENT)
+        self.collisions: list[tuple[float, str, str]] = []
+
+    def _on_new(self, tx: Transmission) -> None:
+        for other in self._recent:
+            if (other.talker != tx.talker and tx.first_start_s < other.last_end_s
+                    and other.first_start_s < tx.last_end_s):
+                lo = max(tx.first_start_s, other.first_start_s)
+                hi = min(tx.last_end_s, other.last_end_s)
+                for t in (tx, other):
+                    t.corrupted = True
+                    if t._bad is None:
+                        t._bad = []
+                    t._bad.append((lo, hi))
+                self.collisions.append((lo, other.talker, tx.talker))
+        self._recent.append(tx)

@@ -1,0 +1,299 @@
+"""Packet layouts as data, and their encoding on the wire.
+
+Pure functions, no SimPy. A layout is a list of fields, each with a role and a byte
+count; the packet sizes of the paper are *derived* from the layouts, never typed in:
+
+* hub packet (slipring):   4 preamble + 8 × 2 sample bytes + 2 timer bytes + 1 checkbyte = 23
+* board reply (databus):   4 preamble + 6 × 2 sample bytes + 1 checkbyte + 4 end-of-packet = 21
+* commands (databus):      4 bytes (sample command, and one request per board)
+
+(McKillip & Keller 2011, "Electronic System Delays".)
+
+The paper gives the sizes, not the byte values. The values used here are assumptions,
+chosen so that a receiver can find and check packets in a byte stream:
+
+* preamble: sync bytes ``A5 5A C3 ...`` ending in the sender's id (0 = hub, 1.. = boards);
+* checkbyte: 8-bit two's-complement sum of the bytes between preamble and checkbyte, so
+  that those bytes plus the checkbyte sum to 0 modulo 256;
+* end-of-packet: ``E0 E1 E2 E3``;
+* commands: ``C5``-padded sync, an opcode (``S`` sample, ``R`` request), the address of
+  the board asked (0 for all), and a checkbyte.
+
+Samples are unsigned big-endian counts; processed values (the on-board processing
+what-if) are signed big-endian integers.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+
+ROLES = ("preamble", "samples", "values", "timer", "check", "eop")
+
+SYNC = bytes((0xA5, 0x5A, 0xC3, 0x3C, 0x96, 0x69, 0xF0, 0x0F))
+EOP = bytes((0xE0, 0xE1, 0xE2, 0xE3, 0xE4, 0xE5, 0xE6, 0xE7))
+COMMAND_SYNC = 0xC5
+OP_SAMPLE = 0x53  # 'S'
+OP_REQUEST = 0x52  # 'R'
+BROADCAST = 0x00
+_COMMAND_PAD = bytes((COMMAND_SYNC,))
+
+_UNSIGNED = {1: "B", 2: "H", 4: "I"}
+_SIGNED = {1: "b", 2: "h", 4: "i"}
+
+
+def checkbyte(payload: bytes) -> int:
+    """8-bit two's-complement sum: ``(payload + checkbyte)`` sums to 0 modulo 256."""
+    return (-sum(payload)) & 0xFF
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a packet.
+
+    Attributes
+    ----------
+    name : str
+        Field name, for tables and docs.
+    role : str
+        One of :data:`ROLES`.
+    width_bytes : int
+        Bytes per item [byte].
+    count : int
+        Items in the field (channels for ``samples``).
+    """
+
+    name: str
+    role: str
+    width_bytes: int
+    count: int = 1
+
+    def __post_init__(self) -> None:
+        if self.role not in ROLES:
+            raise ValueError(f"field {self.name!r}: role = {self.role!r}: allowed {list(ROLES)}")
+        if self.role in ("samples", "values", "timer") and self.width_bytes not in _UNSIGNED:
+            raise ValueError(
+                f"field {self.name!r}: width_bytes = {self.width_bytes}: allowed {sorted(_UNSIGNED)}"
+            )
+        if self.width_bytes < 1 or self.count < 0:
+            raise ValueError(f"field {self.name!r}: width and count must be positive")
+
+    @property
+    def n_bytes(self) -> int:
+        """Bytes the field occupies [byte]."""
+        return self.width_bytes * self.count
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A packet layout: an ordered list of fields, and the sender's id.
+
+    The layout compiles itself to a :class:`struct.Struct` once, so encoding and
+    decoding a packet is one C call.
+    """
+
+    name: str
+    sender_id: int
+    fields: tuple[Field, ...]
+    _c: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        fmt = ">"
+        for f in self.fields:
+            if f.role in ("preamble", "eop"):
+                fmt += f"{f.n_bytes}s"
+            elif f.role == "check":
+                if f.width_bytes != 1 or f.count != 1:
+                    raise ValueError(f"field {f.name!r}: the checkbyte is one byte")
+                fmt += "B"
+            elif f.role == "values":
+                fmt += _SIGNED[f.width_bytes] * f.count
+            else:
+                fmt += _UNSIGNED[f.width_bytes] * f.count
+        st = struct.Struct(fmt)
+        if st.size != sum(f.n_bytes for f in self.fields):  # pragma: no cover - guards the builder
+            raise AssertionError("layout size mismatch")
+        roles = [f.role for f in self.fields]
+        if roles.count("check") > 1 or roles.count("timer") > 1:
+            raise ValueError(f"layout {self.name!r}: at most one checkbyte and one timer")
+        items = [f for f in self.fields if f.role in ("samples", "values")]
+        idx = [i for i, f in enumerate(self.fields) if f.role in ("samples", "values")]
+        if idx and idx != list(range(idx[0], idx[-1] + 1)):
+            raise ValueError(f"layout {self.name!r}: sample/value fields must be contiguous")
+        if len({(f.role, f.width_bytes) for f in items}) > 1:
+            raise ValueError(f"layout {self.name!r}: all items must share one role and width")
+        # Everything encode/decode needs, computed once.
+        pre_f = self._field("preamble")
+        eop_f = self._field("eop")
+        timer_f = self._field("timer")
+        cache = {
+            "struct": st,
+            "preamble": sync_bytes(pre_f.n_bytes, self.sender_id) if pre_f else b"",
+            "eop": EOP[: eop_f.n_bytes] if eop_f else b"",
+            "n_items": sum(f.count for f in items),
+            "item_width": items[0].width_bytes if items else 2,
+            "signed": bool(items) and items[0].role == "values",
+            "timer_mod": (1 << (8 * timer_f.width_bytes)) if timer_f else 0,
+            "n_bytes": st.size,
+        }
+        start = 0
+        for f in self.fields:
+            if f.role != "preamble":
+                break
+            start += f.n_bytes
+        stop = None
+        off = 0
+        for f in self.fields:
+            if f.role == "check":
+                stop = off
+            off += f.n_bytes
+        cache["check_span"] = (start, stop)
+        # Positional layout of pack() arguments: what goes before and after the items.
+        head, tail, seen_items = [], [], False
+        for f in self.fields:
+            if f.role in ("samples", "values"):
+                seen_items = True
+                continue
+            (tail if seen_items else head).append(f.role)
+        cache["head"], cache["tail"] = tuple(head), tuple(tail)
+        object.__setattr__(self, "_c", cache)
+
+    @property
+    def n_bytes(self) -> int:
+        """Packet size [byte]."""
+        return self._c["n_bytes"]
+
+    def _field(self, role: str) -> Field | None:
+        return next((f for f in self.fields if f.role == role), None)
+
+    @property
+    def preamble(self) -> bytes:
+        return self._c["preamble"]
+
+    @property
+    def eop(self) -> bytes:
+        return self._c["eop"]
+
+    @property
+    def n_items(self) -> int:
+        """Number of sample or value items."""
+        return self._c["n_items"]
+
+    @property
+    def item_width_bytes(self) -> int:
+        return self._c["item_width"]
+
+    def _fixed(self, roles, timer: int) -> list:
+        c = self._c
+        out = []
+        for r in roles:
+            if r == "preamble":
+                out.append(c["preamble"])
+            elif r == "eop":
+                out.append(c["eop"])
+            elif r == "check":
+                out.append(0)
+            else:
+                out.append(int(timer) % c["timer_mod"])
+        return out
+
+    def clip(self, items) -> list[int]:
+        """Items clipped to the field's range (what an A/D or a saturating cast gives)."""
+        bits = 8 * self._c["item_width"]
+        lo, hi = ((-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if self._c["signed"] else (0, (1 << bits) - 1))
+        return [lo if v < lo else hi if v > hi else int(v) for v in items]
+
+    def encode(self, items, timer: int = 0) -> bytes:
+        """Encode one packet.
+
+        Parameters
+        ----------
+        items : sequence of int
+            Sample counts (or processed values), in channel order; clipped to the width.
+        timer : int
+            Timer value, taken modulo the timer field's range [tick].
+        """
+        c = self._c
+        if len(items) != c["n_items"]:
+            raise ValueError(f"layout {self.name!r}: {len(items)} items given, {c['n_items']} expected")
+        head = self._fixed(c["head"], timer)
+        tail = self._fixed(c["tail"], timer)
+        try:
+            raw = bytearray(c["struct"].pack(*head, *items, *tail))
+        except struct.error:
+            raw = bytearray(c["struct"].pack(*head, *self.clip(items), *tail))
+        start, stop = c["check_span"]
+        if stop is not None:
+            raw[stop] = (-sum(memoryview(raw)[start:stop])) & 0xFF
+        return bytes(raw)
+
+    def check_ok(self, raw: bytes) -> bool:
+        """True if ``raw`` has this layout's size, preamble, checkbyte and end-of-packet."""
+        c = self._c
+        if len(raw) != c["n_bytes"] or not raw.startswith(c["preamble"]):
+            return False
+        if c["eop"] and not raw.endswith(c["eop"]):
+            return False
+        start, stop = c["check_span"]
+        if stop is not None and sum(memoryview(raw)[start : stop + 1]) & 0xFF:
+            return False
+        return True
+
+    def decode(self, raw: bytes) -> tuple[list[int], int | None]:
+        """Items and timer value of a packet whose :meth:`check_ok` is true."""
+        c = self._c
+        vals = c["struct"].unpack(raw)
+        nh = len(c["head"])
+        items = list(vals[nh : nh + c["n_items"]])
+        timer = None
+        if c["timer_mod"]:
+            fixed = c["head"] + c["tail"]
+            rest = vals[:nh] + vals[nh + c["n_items"]:]
+            timer = rest[fixed.index("timer")]
+        return items, timer
+
+
+def sync_bytes(n: int, sender_id: int) -> bytes:
+    """Preamble of ``n`` bytes: sync bytes then the sender's id."""
+    if n < 1:
+        return b""
+    return SYNC[: n - 1] + bytes((sender_id & 0xFF,))
+
+
+def hub_layout(n_channels: int, *, preamble_bytes: int = 4, sample_bytes: int = 2,
+               timer_bytes: int = 2) -> Layout:
+    """The hub's slipring packet: preamble, samples, timer, checkbyte (paper: 23 bytes)."""
+    fields = [Field("preamble", "preamble", 1, preamble_bytes),
+              Field("samples", "samples", sample_bytes, n_channels)]
+    if timer_bytes:
+        fields.append(Field("timer", "timer", timer_bytes))
+    fields.append(Field("check", "check", 1))
+    return Layout("hub", 0, tuple(fields))
+
+
+def board_layout(name: str, sender_id: int, n_items: int, *, preamble_bytes: int = 4,
+                 item_bytes: int = 2, eop_bytes: int = 4, processed: bool = False) -> Layout:
+    """A board's reply: preamble, samples (or processed values), checkbyte, end-of-packet
+    (paper: 21 bytes)."""
+    return Layout(name, sender_id, (
+        Field("preamble", "preamble", 1, preamble_bytes),
+        Field("values" if processed else "samples", "values" if processed else "samples",
+              item_bytes, n_items),
+        Field("check", "check", 1),
+        Field("eop", "eop", 1, eop_bytes),
+    ))
+
+
+def command(opcode: int, address: int, n_bytes: int = 4) -> bytes:
+    """A databus command: sync padding, opcode, address, checkbyte (paper: 4 bytes)."""
+    if n_bytes < 3:
+        raise ValueError(f"command_bytes = {n_bytes}: allowed 3 or more")
+    body = bytes((COMMAND_SYNC,) * (n_bytes - 3) + (opcode, address))
+    return body + bytes((checkbyte(body[-2:]),))
+
+
+def parse_command(raw: bytes) -> tuple[int, int] | None:
+    """(opcode, address) of a well-formed command, or None."""
+    if len(raw) < 3 or sum(raw[-3:]) & 0xFF or raw[:-3].lstrip(_COMMAND_PAD):
+        return None
+    return raw[-3], raw[-2]

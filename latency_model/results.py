@@ -1,0 +1,236 @@
+"""The result of a run: per-frame table, summary, and the files they are written to."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .closed_form import critical_path_byte_times, cycle_times, min_baud_bps
+from .records import frames_table
+
+
+def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
+    x = x.dropna().to_numpy(dtype=float)
+    if x.size == 0:
+        return {k: None for k in keys}
+    out = {}
+    for k in keys:
+        if k == "p99":
+            out[k] = float(np.percentile(x, 99))
+        elif k == "std":
+            out[k] = float(np.std(x))
+        else:
+            out[k] = float(getattr(np, k)(x))
+    return out
+
+
+def _link_utilization(log, t_end_s: float) -> float:
+    if t_end_s <= 0:
+        return 0.0
+    busy = 0.0
+    for tx in log:
+        if tx.first_start_s >= t_end_s:
+            continue
+        b = tx.link.timing.byte_s
+        busy += len(tx.data) * b
+    return busy / t_end_s
+
+
+def summarize(model, frames: pd.DataFrame) -> dict:
+    """The run's summary (plain JSON types). See the README for every key."""
+    scn = model.scenario
+    taken = frames[~frames["skipped"]]
+    trig = frames["trigger_s"].to_numpy()
+    if trig.size >= 2:
+        frame_period = float(np.median(np.diff(trig)))
+        frame_period_min = float(np.min(np.diff(trig)))
+    else:
+        frame_period = frame_period_min = scn.nominal_frame_period_s
+    n_boards = len(model.board_layouts)
+    slip_bytes = model.hub_layout.n_bytes + sum(lay.n_bytes for lay in model.board_layouts)
+    bus_bytes = scn.packets.command_bytes * (1 + n_boards) + sum(lay.n_bytes for lay in model.board_layouts)
+    sr_bits = model.slipring_timing.bits_per_byte
+    samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
+    cycle = _stats(taken["cycle_s"], ("mean", "max"))
+    latency = _stats(taken["latency_s"])
+    slack = (frame_period - cycle["max"]) if cycle["max"] is not None else None
+    cp = model.cycle_params()
+    closed = cycle_times(cp)
+    cp_ideal = type(cp)(**ideal_params(cp))
+    ideal = cycle_times(cp_ideal)
+    adcs = [model.hub_adc] + list(model.board_adcs)
+    names = ["hub"] + [b.name for b in scn.boards]
+    board_age = {}
+    for j, name in enumerate(names):
+        col = f"adc_{name}_0_s"
+        board_age[name] = _stats(taken[col] - taken["trigger_s"], ("mean", "max"))["mean"]
+
+    def baud(lt):
+        return {"requested": lt.baud.requested_baud, "actual": lt.baud.actual_baud,
+                "error": lt.baud.error, "brg": lt.baud.brg, "brgh": lt.baud.brgh,
+                "bits_per_byte": lt.bits_per_byte, "byte_s": lt.byte_s}
+
+    same_baud = model.databus_timing.byte_s == model.slipring_timing.byte_s
+    return {
+        "scenario_name": scn.name,
+        "seed": scn.seed,
+        "duration_s": scn.duration_s,
+        "frame_period_s": frame_period,
+        "frame_period_min_s": frame_period_min,
+        "samples_per_s": samples_per_s,
+        "triggers": int(len(frames)),
+        "frames": int(len(taken)),
+        "frames_complete": int(taken["host_frame_s"].notna().sum()),
+        "overruns": int(frames["skipped"].sum()),
+        "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
+        "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
+        "cycle_s": cycle,
+        "slack_s": slack,
+        "latency_s": latency,
+        "adc_skew_s": max(a.skew_s for a in adcs),
+        "adc_start_after_trigger_s": board_age,
+        "utilization": {"databus": _link_utilization(model.databus.log, scn.duration_s),
+                        "slipring": _link_utilization(model.slipring.log, scn.duration_s)},
+        "baud_actual": {"databus": baud(model.databus_timing), "slipring": baud(model.slipring_timing)},
+        "critical_path": {
+            "byte_times": critical_path_byte_times(model.hub_layout.n_bytes, scn.packets.command_bytes,
+                                                   [lay.n_bytes for lay in model.board_layouts])
+            if same_baud else None,
+            "closed_form_cycle_s": closed.cycle_s,
+            "wire_bound_cycle_s": ideal.cycle_s,
+            "min_baud_bps": min_baud_bps(cp, sr_bits, frame_period)
+            if same_baud and math.isfinite(frame_period) else None,
+            "min_baud_ideal_bps": min_baud_bps(cp_ideal, sr_bits, frame_period)
+            if same_baud and math.isfinite(frame_period) else None,
+        },
+        "faults": {
+            "collisions": len(model.databus.collisions),
+            "reply_timeouts": int(model.hub.timeouts),
+            "frames_incomplete": int(model.host.frames_incomplete),
+            "bad_packets": int(model.host.bad_packets),
+            "short_revs": int(model.clock.short_revs),
+            "lost_pulses": int(model.clock.lost_edges),
+        },
+        "bytes": {"slipring_sent": model.slipring.bytes_sent, "databus_sent": model.databus.bytes_sent,
+                  "host": model.host.accounting},
+        "scenario": scn.model_dump(mode="json"),
+    }
+
+
+def ideal_params(cp) -> dict:
+    """CycleParams fields with every processing latency zeroed."""
+    return {**cp.__dict__, "isr_latency_s": 0.0, "packet_build_s": 0.0, "command_handling_s": 0.0,
+            "turnaround_s": 0.0, "relay_latency_s": 0.0, "rx_latency_s": 0.0, "compute_s": 0.0}
+
+
+@dataclass
+class RunResult:
+    """What a run returns.
+
+    Attributes
+    ----------
+    frames : pandas.DataFrame
+        One row per trigger (see :func:`latency_model.records.frames_table`).
+    summary : dict
+        Plain-JSON summary (``summary.json``).
+    model : Model or None
+        The components, for timing diagrams and invariant checks (not pickled to workers).
+    """
+
+    frames: pd.DataFrame
+    summary: dict
+    model: object = field(default=None, repr=False)
+
+    @classmethod
+    def from_model(cls, model) -> "RunResult":
+        scn = model.scenario
+        names = ["hub"] + [b.name for b in scn.boards]
+        offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
+        frames = frames_table(model.records, names, offsets, [b.name for b in scn.boards])
+        return cls(frames, summarize(model, frames), model)
+
+    def transmissions(self) -> pd.DataFrame:
+        """Every block on every link: link, talker, kind, frame, start, end, bytes, corrupted."""
+        rows = []
+        for link in (self.model.databus, self.model.slipring):
+            for tx in link.log:
+                rows.append((link.name, tx.talker, tx.kind, getattr(tx.tag, "frame", -1),
+                             tx.first_start_s, tx.last_end_s, len(tx.data), tx.corrupted))
+        return pd.DataFrame(rows, columns=["link", "talker", "kind", "frame", "start_s", "end_s",
+                                           "n_bytes", "corrupted"])
+
+    def write(self, out_dir, *, plots: bool = True) -> list[Path]:
+        """Write ``summary.json``, ``frames.csv`` and ``timeline.png`` into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        p = out / "summary.json"
+        p.write_text(json.dumps(clean_json(self.summary), indent=2, default=_json_default) + "\n")
+        written.append(p)
+        p = out / "frames.csv"
+        self.frames.to_csv(p, index=False, float_format="%.9g")
+        written.append(p)
+        if plots and self.model is not None:
+            from .plots import timeline_png
+            written.append(timeline_png(self, out / "timeline.png"))
+        return written
+
+
+def clean_json(o):
+    """A copy with non-finite floats as None (JSON has no inf or NaN)."""
+    if isinstance(o, dict):
+        return {k: clean_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [clean_json(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    raise TypeError(type(o).__name__)
+
+
+def format_summary(s: dict) -> str:
+    """A readable text summary for the terminal."""
+    us = 1e6
+
+    def f(x, scale=us, unit="us", nd=1):
+        return "n/a" if x is None else f"{x * scale:.{nd}f} {unit}"
+
+    b = s["baud_actual"]
+    cp = s["critical_path"]
+    lines = [
+        f"scenario        {s['scenario_name']}  (seed {s['seed']}, {s['duration_s']:g} s simulated)",
+        f"frame period    {f(s['frame_period_s'], 1e3, 'ms', 4)}   ({s['samples_per_s']:.1f} samples/s)",
+        f"frames          {s['frames']} taken, {s['overruns']} overruns (triggers skipped), "
+        f"{s['frames_complete']} complete at the host",
+        f"bytes/frame     slipring {s['bytes_per_frame']['slipring']}, databus {s['bytes_per_frame']['databus']}"
+        f"   -> slipring {s['slipring_bitrate_bps'] / 1e3:.1f} kbit/s",
+        f"baud            databus {b['databus']['actual']:.1f} ({b['databus']['error'] * 100:+.2f} %), "
+        f"slipring {b['slipring']['actual']:.1f} ({b['slipring']['error'] * 100:+.2f} %)",
+        f"cycle           mean {f(s['cycle_s']['mean'])}, max {f(s['cycle_s']['max'])}   "
+        f"slack {f(s['slack_s'])}",
+        f"latency         mean {f(s['latency_s']['mean'])}, min {f(s['latency_s']['min'])}, "
+        f"max {f(s['latency_s']['max'])}, p99 {f(s['latency_s']['p99'])}",
+        f"A/D skew        {f(s['adc_skew_s'], us, 'us', 3)} (largest first-to-last spread on a board)",
+        f"utilization     databus {s['utilization']['databus'] * 100:.1f} %, "
+        f"slipring {s['utilization']['slipring'] * 100:.1f} %",
+        f"critical path   {cp['byte_times'] if cp['byte_times'] is not None else 'n/a'} byte times; "
+        f"wire bound {f(cp['wire_bound_cycle_s'])}; "
+        f"min baud {cp['min_baud_bps'] / 1e3:.1f} kbaud (ideal firmware {cp['min_baud_ideal_bps'] / 1e3:.1f})"
+        if cp["min_baud_bps"] is not None else "critical path   n/a",
+    ]
+    fl = s["faults"]
+    if any(fl.values()):
+        lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v))
+    return "\n".join(lines)

@@ -1,0 +1,166 @@
+"""Build the components of a scenario, run them, and collect the results.
+
+Data flows one way: scenario -> components -> records -> :class:`RunResult`. The run
+owns its ``numpy.random.Generator``, seeded from the scenario, and its own SimPy
+environment: nothing is global, so runs can go side by side in one process.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import simpy
+
+from . import packets as pk
+from .closed_form import CycleParams
+from .components.adc import Adc
+from .components.board import Board
+from .components.hub import Hub
+from .components.hub_clock import HubClock
+from .components.host import HostReceiver
+from .components.links import HalfDuplexBus, LinkTiming, SerialLink
+from .components.rev_source import RevSource
+from .records import FrameRecord
+from .results import RunResult
+from .rotor_speed import RotorSpeed
+from .scenario import Scenario, ScenarioError, from_dict, load
+from .sources import RandomCounts
+
+#: How long the run goes on after the last trigger, so frames in flight can finish [s].
+DRAIN_S = 0.05
+
+
+class Model:
+    """The assembled components of one scenario (built, not yet run).
+
+    Attributes
+    ----------
+    env : simpy.Environment
+    scenario : Scenario
+    rng : numpy.random.Generator
+    databus : HalfDuplexBus
+    slipring : SerialLink
+    hub : Hub
+    boards : list of Board
+    host : HostReceiver
+    clock : HubClock
+    rev : RevSource
+    records : list of FrameRecord
+    """
+
+    def __init__(self, scn: Scenario, source=None, on_frame=None):
+        self.scenario = scn
+        self.env = env = simpy.Environment()
+        self.rng = np.random.default_rng(scn.seed)
+        self.rotor_speed = RotorSpeed(scn.rotor.breakpoints(), math.radians(scn.rotor.pulse_azimuth_deg))
+        self.databus_timing = LinkTiming.from_uart("databus", scn.link("databus"))
+        self.slipring_timing = LinkTiming.from_uart("slipring", scn.link("slipring"))
+        self.databus = HalfDuplexBus(env, self.databus_timing)
+        self.slipring = SerialLink(env, self.slipring_timing)
+
+        p = scn.packets
+        self.hub_layout = pk.hub_layout(scn.hub.channels, preamble_bytes=p.preamble_bytes,
+                                        sample_bytes=p.sample_bytes, timer_bytes=p.timer_bytes)
+        self.board_layouts = [
+            pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
+                            item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes)
+            for i, b in enumerate(scn.boards)]
+        self.hub_adc = Adc(scn.hub.channels, scn.adc.conversion_s)
+        self.board_adcs = [Adc(b.channels, scn.adc.conversion_s) for b in scn.boards]
+        if source is None:
+            source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
+        self.source = source
+
+        self.records: list[FrameRecord] = []
+        n_nodes = 1 + len(scn.boards)
+        records = self.records
+
+        def recorder(k_in_rev, rev, locked, t_s):
+            rec = FrameRecord(len(records), rev, k_in_rev, locked, t_s, n_nodes)
+            records.append(rec)
+            return rec
+
+        t = scn.timing
+        self.hub = Hub(env, self.hub_layout, self.hub_adc, self.databus, self.slipring,
+                       [(b.name, i + 1) for i, b in enumerate(scn.boards)], source, recorder,
+                       scn.clock.timer_hz, t.isr_latency_s, t.packet_build_s, t.relay_latency_s,
+                       t.bus_turnaround_s, t.reply_timeout_byte_times, t.request_after,
+                       p.command_bytes, pk.EOP[: p.eop_bytes], scn.duration_s)
+        self.boards = [
+            Board(env, i, b.name, i + 1, lay, adc, self.databus, source, scn.adc.board_trigger,
+                  t.isr_latency_s, t.command_handling_s, t.bus_turnaround_s)
+            for i, (b, lay, adc) in enumerate(zip(scn.boards, self.board_layouts, self.board_adcs))]
+        self.host = HostReceiver(env, self.slipring, self.hub_layout, self.board_layouts,
+                                 scn.host.rx_latency_s, scn.host.compute_s, on_frame)
+
+        c = scn.clock
+        warm = None
+        first_edge = self.rotor_speed.next_edge_at_or_after(0.0)
+        if c.start_locked and math.isfinite(first_edge):
+            period = self.rotor_speed.rev_period_before(first_edge)
+            if math.isfinite(period) and period <= 60.0 / c.min_rpm:
+                warm = (first_edge - period, period)
+        # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
+        self.clock = HubClock(env, c.samples_per_rev, c.timer_hz, c.fallback_hz, c.lost_pulse_factor,
+                              c.min_rpm, self.hub.on_trigger, warm)
+        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
+
+    def cycle_params(self) -> CycleParams:
+        """The closed-form parameters of this model's undisturbed cycle."""
+        s, t = self.scenario, self.scenario.timing
+        return CycleParams(
+            databus_byte_s=self.databus_timing.byte_s, slipring_byte_s=self.slipring_timing.byte_s,
+            hub_packet_bytes=self.hub_layout.n_bytes, command_bytes=s.packets.command_bytes,
+            reply_bytes=tuple(lay.n_bytes for lay in self.board_layouts),
+            hub_adc_busy_s=self.hub_adc.busy_s, isr_latency_s=t.isr_latency_s,
+            packet_build_s=t.packet_build_s, command_handling_s=t.command_handling_s,
+            turnaround_s=t.bus_turnaround_s, relay_latency_s=t.relay_latency_s,
+            fifo_depth=self.slipring_timing.fifo_depth, request_after=t.request_after,
+            rx_latency_s=s.host.rx_latency_s, compute_s=s.host.compute_s)
+
+    def run(self) -> None:
+        """Run to the end of the scenario, plus a drain for frames in flight."""
+        self.env.run(until=self.scenario.duration_s + DRAIN_S)
+
+
+def resolve(scenario, overrides=None, duration_s=None) -> Scenario:
+    """A :class:`Scenario` from a Scenario, a dict or a TOML path, with dotted overrides."""
+    ov = dict(overrides or {})
+    if duration_s is not None:
+        ov["duration_s"] = duration_s
+    if isinstance(scenario, Scenario):
+        if not ov:
+            return scenario
+        return from_dict(scenario.model_dump(), ov)
+    if isinstance(scenario, dict):
+        return from_dict(scenario, ov)
+    if isinstance(scenario, (str, Path)):
+        return load(scenario, ov)
+    raise ScenarioError([f"scenario: expected a Scenario, a dict or a path, got {type(scenario).__name__}"])
+
+
+def run(scenario, *, overrides=None, duration_s=None) -> RunResult:
+    """Run a scenario and return its :class:`RunResult`.
+
+    Parameters
+    ----------
+    scenario : Scenario, dict, str or Path
+        The scenario, or a TOML file.
+    overrides : dict, optional
+        Dotted keys to set (``{"uart.baud": 230400}``), validated like the file.
+    duration_s : float, optional
+        Override of ``duration_s`` [s].
+
+    Examples
+    --------
+    >>> import latency_model as lm
+    >>> r = lm.run("scenarios/paper_2011.toml", duration_s=0.1)   # doctest: +SKIP
+    >>> r.summary["bytes_per_frame"]["slipring"]                   # doctest: +SKIP
+    65
+    """
+    scn = resolve(scenario, overrides, duration_s)
+    model = Model(scn)
+    model.run()
+    return RunResult.from_model(model)

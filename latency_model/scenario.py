@@ -1,0 +1,394 @@
+"""Scenario schema, loading, ``--set`` overrides and plain-English validation errors.
+
+A scenario is a TOML file; every key has a unit in its name or docstring and a default
+with its source. Unknown keys, wrong types and out-of-range values are errors that
+name the key, the value and what is allowed (:class:`ScenarioError`).
+
+Defaults describe the paper's rig (McKillip & Keller 2011). Where the paper is silent
+(processing latencies, timer prescaler, rotor radius, ...) the default is an
+assumption, marked *assumed* in its description.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .wire import FCY_PAPER_HZ
+
+
+class ScenarioError(ValueError):
+    """A scenario that does not validate. ``messages`` holds one line per problem."""
+
+    def __init__(self, messages: list[str]):
+        self.messages = list(messages)
+        super().__init__("\n".join(self.messages))
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+
+
+class Rotor(_Section):
+    """The rotor and its speed."""
+
+    rpm: float = Field(300.0, ge=0, le=3000, description="rotor speed [rpm]; paper: 300 rpm nominal")
+    rpm_profile: list[tuple[float, float]] | None = Field(
+        None, description="optional speed schedule [[t_s, rpm], ...], piecewise linear; overrides rpm")
+    blades: int = Field(3, ge=1, le=8, description="number of blades; paper: 3")
+    pulse_azimuth_deg: float = Field(0.0, ge=0, lt=360, description="blade-1 azimuth of the 1/rev pulse [deg]")
+
+    @model_validator(mode="after")
+    def _profile_ok(self):
+        if self.rpm_profile is not None:
+            if not self.rpm_profile:
+                raise ValueError("rpm_profile: give at least one [t_s, rpm] point")
+            ts = [p[0] for p in self.rpm_profile]
+            if any(b <= a for a, b in zip(ts, ts[1:])):
+                raise ValueError("rpm_profile: times must increase strictly")
+            if any(p[1] < 0 or p[1] > 3000 for p in self.rpm_profile):
+                raise ValueError("rpm_profile: rpm must be within 0 to 3000")
+        return self
+
+    def breakpoints(self) -> list[tuple[float, float]]:
+        return list(self.rpm_profile) if self.rpm_profile else [(0.0, self.rpm)]
+
+
+class Clock(_Section):
+    """The hub's sample clock, locked to the 1/rev pulse."""
+
+    samples_per_rev: int = Field(64, ge=1, le=4096, description="samples per revolution; paper: 64")
+    timer_hz: float = Field(FCY_PAPER_HZ / 8, gt=0, le=1e9,
+                            description="rev-period capture timer rate [Hz]; assumed Fcy/8 = 4.6 MHz")
+    fallback_hz: float = Field(140.0, gt=0, le=1e5,
+                               description="free-running sample rate with no rotation [Hz]; paper: about 140 Hz")
+    lost_pulse_factor: float = Field(1.5, gt=1.0, le=100.0,
+                                     description="an edge is lost when none comes within this many measured "
+                                                 "rev periods of the last one [-]; assumed")
+    min_rpm: float = Field(30.0, gt=0, description="slower measured rotation is treated as none [rpm]; assumed")
+    start_locked: bool = Field(True, description="the rotor turned before t = 0, so the hub has measured a rev "
+                                                 "period already")
+
+
+class Uart(_Section):
+    """Serial framing and baud generator; the default for every link."""
+
+    baud: float = Field(256000.0, gt=0, le=20e6, description="requested baud [bit/s]; paper: 256 kbaud")
+    data_bits: int = Field(8, ge=5, le=9, description="data bits per character; paper: 8")
+    parity: Literal["none", "even", "odd"] = "none"
+    stop_bits: Literal[1, 2] = 1
+    fcy_hz: float = Field(FCY_PAPER_HZ, gt=0, description="instruction clock driving the baud generator [Hz]; "
+                                                          "paper: 36.8 MHz")
+    brg_mode: Literal["best", "brgh0", "brgh1", "exact"] = Field(
+        "best", description="baud generator: best of BRGH=0/1, a forced BRGH, or an ideal clock")
+    fifo_depth: int = Field(4, ge=1, le=1024, description="UART TX FIFO depth [byte]; dsPIC33F: 4")
+
+
+class LinkOverride(_Section):
+    """Per-link overrides of ``[uart]``; unset keys inherit."""
+
+    baud: float | None = Field(None, gt=0, le=20e6)
+    data_bits: int | None = Field(None, ge=5, le=9)
+    parity: Literal["none", "even", "odd"] | None = None
+    stop_bits: Literal[1, 2] | None = None
+    brg_mode: Literal["best", "brgh0", "brgh1", "exact"] | None = None
+    fifo_depth: int | None = Field(None, ge=1, le=1024)
+
+
+class Links(_Section):
+    databus: LinkOverride = Field(default_factory=LinkOverride)
+    slipring: LinkOverride = Field(default_factory=LinkOverride)
+
+
+_LATENCY_KEYS = ("isr_latency_s", "command_handling_s", "packet_build_s", "bus_turnaround_s",
+                 "relay_latency_s")
+
+
+class Timing(_Section):
+    """Processing latencies of the firmware. All assumed: the paper gives none."""
+
+    ideal: bool = Field(False, description="zero every processing latency (here and in [host]); wire times "
+                                           "and A/D skew stay")
+    isr_latency_s: NonNeg = Field(1.0e-6, description="interrupt entry to first action [s]; assumed ~37 cycles")
+    command_handling_s: NonNeg = Field(10.0e-6, description="board: command received to reply loaded [s]; assumed")
+    packet_build_s: NonNeg = Field(5.0e-6, description="hub: conversions done to first packet byte [s]; assumed")
+    bus_turnaround_s: NonNeg = Field(5.0e-6, description="databus driver enable/disable gap a new talker "
+                                                         "leaves [s]; assumed")
+    relay_latency_s: NonNeg = Field(1.0e-6, description="hub: byte received to byte in slipring TX [s]; assumed")
+    reply_timeout_byte_times: float = Field(32.0, gt=0, le=1e6,
+                                            description="hub waits this many databus byte times after a request "
+                                                        "for the end-of-packet [-]; assumed 1.5 x 21 bytes")
+    request_after: Literal["tx_complete", "fifo_loaded"] = Field(
+        "tx_complete", description="hub sends the first request when its packet has left the wire (paper) or "
+                                   "when the last byte is in the TX FIFO (what-if)")
+
+
+class Adc(_Section):
+    """A/D converters of all boards."""
+
+    conversion_s: Pos = Field(3.0e-6 / 7, le=1e-3,
+                              description="per-channel conversion time [s]; paper: ~3 us over 8 channels")
+    board_trigger: Literal["simultaneous", "on_command"] = Field(
+        "simultaneous", description="boards start their A/D with the hub (paper) or on receipt of the sample "
+                                    "command")
+
+
+class Packets(_Section):
+    """Field sizes of the packet layouts [byte]; paper values."""
+
+    preamble_bytes: int = Field(4, ge=1, le=8)
+    sample_bytes: Literal[1, 2, 4] = 2
+    timer_bytes: Literal[0, 1, 2, 4] = 2
+    eop_bytes: int = Field(4, ge=1, le=8)
+    command_bytes: int = Field(4, ge=3, le=16)
+
+
+class Board(_Section):
+    """An accelerometer board on the databus."""
+
+    name: str = Field(min_length=1, max_length=32)
+    mount: Literal["shaft", "blade"] = Field(description="on the shaft (no flap) or on the blade, outboard "
+                                                         "of the hinge")
+    blade: int = Field(1, ge=1, le=8, description="blade the board rotates with")
+    stations_in: list[Pos] = Field(min_length=1, max_length=8,
+                                   description="radial stations of its accelerometers [in]")
+    axes: Literal[1, 2, 3] = Field(3, description="axes per accelerometer; paper: 3")
+
+    @property
+    def channels(self) -> int:
+        return len(self.stations_in) * self.axes
+
+
+def _paper_boards() -> list[Board]:
+    # Stations from the paper's "Processing Approach": 1.1, 1.9, 6.85, 7.75 in.
+    return [Board(name="inboard", mount="shaft", stations_in=[1.1, 1.9]),
+            Board(name="outboard", mount="blade", stations_in=[6.85, 7.75])]
+
+
+class Hub(_Section):
+    channels: int | None = Field(None, ge=1, le=64,
+                                 description="hub A/D channels; default 2 x blades + 2 (flap and pitch per "
+                                             "blade, 1/rev, shaft pitch; paper: 8)")
+
+
+class Host(_Section):
+    """The fixed-frame computer."""
+
+    rx_latency_s: NonNeg = Field(0.0, description="serial receive to software [s]; assumed 0")
+    compute_s: NonNeg = Field(20.0e-6, description="observer update for one frame [s]; assumed")
+
+
+class Overrun(_Section):
+    policy: Literal["skip"] = Field("skip", description="a trigger that finds the hub cycle still running is "
+                                                        "skipped (counted, reported)")
+
+
+class Scenario(_Section):
+    """A whole scenario. See the README for the meaning of every section."""
+
+    name: str = "scenario"
+    description: str = ""
+    duration_s: float = Field(30.0, gt=0, le=3600, description="simulated time [s]; paper: ~30 s")
+    seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")
+    rotor: Rotor = Field(default_factory=Rotor)
+    clock: Clock = Field(default_factory=Clock)
+    uart: Uart = Field(default_factory=Uart)
+    links: Links = Field(default_factory=Links)
+    timing: Timing = Field(default_factory=Timing)
+    adc: Adc = Field(default_factory=Adc)
+    packets: Packets = Field(default_factory=Packets)
+    hub: Hub = Field(default_factory=Hub)
+    boards: list[Board] = Field(default_factory=_paper_boards, min_length=0, max_length=16)
+    host: Host = Field(default_factory=Host)
+    overrun: Overrun = Field(default_factory=Overrun)
+
+    @model_validator(mode="after")
+    def _resolve(self):
+        if self.hub.channels is None:
+            self.hub.channels = 2 * self.rotor.blades + 2
+        names = [b.name for b in self.boards]
+        if len(set(names)) != len(names):
+            raise ValueError(f"boards: names must be unique, got {names}")
+        for b in self.boards:
+            if b.blade > self.rotor.blades:
+                raise ValueError(f"boards: board {b.name!r} is on blade {b.blade} but the rotor has "
+                                 f"{self.rotor.blades}")
+        if self.timing.ideal:
+            for k in _LATENCY_KEYS:
+                setattr(self.timing, k, 0.0)
+            self.host.rx_latency_s = 0.0
+            self.host.compute_s = 0.0
+        return self
+
+    # -- derived ---------------------------------------------------------------
+    def link(self, name: str) -> Uart:
+        """The effective serial settings of link ``databus`` or ``slipring``."""
+        over = getattr(self.links, name).model_dump(exclude_none=True)
+        return self.uart.model_copy(update=over)
+
+    @property
+    def nominal_frame_period_s(self) -> float:
+        """1/N rev at the initial rotor speed [s] (inf when the rotor is stopped)."""
+        rpm = self.rotor.breakpoints()[0][1]
+        return math.inf if rpm == 0 else 60.0 / rpm / self.clock.samples_per_rev
+
+
+# -- loading -------------------------------------------------------------------
+def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str] | None:
+    """Field names of the section at ``loc`` (a pydantic error location)."""
+    cls: Any = model
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        if not (isinstance(cls, type) and issubclass(cls, BaseModel)):
+            return None
+        f = cls.model_fields.get(part)
+        if f is None:
+            return None
+        ann = f.annotation
+        # unwrap list[X] / X | None
+        for _ in range(3):
+            args = getattr(ann, "__args__", None)
+            if isinstance(ann, type) and issubclass(ann, BaseModel):
+                break
+            if args:
+                ann = next((a for a in args if isinstance(a, type) and issubclass(a, BaseModel)), args[0])
+        cls = ann
+    if isinstance(cls, type) and issubclass(cls, BaseModel):
+        return list(cls.model_fields)
+    return None
+
+
+def _fmt_loc(loc: tuple) -> str:
+    out = ""
+    for p in loc:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += ("." if out else "") + str(p)
+    return out or "(scenario)"
+
+
+def _messages(err: ValidationError) -> list[str]:
+    lines = []
+    for e in err.errors():
+        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        # Drop pydantic's union/tag location parts such as 'tuple[float, float]'.
+        loc = tuple(p for p in loc if isinstance(p, int) or "[" not in str(p))
+        key = _fmt_loc(loc)
+        if e["type"] == "extra_forbidden":
+            allowed = _allowed_keys(Scenario, loc[:-1]) or []
+            lines.append(f"{key}: unknown key (allowed here: {', '.join(allowed)})")
+            continue
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "missing":
+            lines.append(f"{key}: required key is missing")
+            continue
+        val = e.get("input")
+        shown = repr(val) if not isinstance(val, dict) else "{...}"
+        if len(shown) > 60:
+            shown = shown[:57] + "..."
+        lines.append(f"{key} = {shown}: {msg}")
+    # One line per problem, no repeats (unions report a member each).
+    seen, uniq = set(), []
+    for ln in lines:
+        if ln not in seen:
+            seen.add(ln)
+            uniq.append(ln)
+    return uniq
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value as TOML would read it (number, bool, string, array), else a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_override(data: dict, dotted: str, value: Any) -> None:
+    """Set ``data[a][b]...`` for the dotted key ``a.b...``; integer parts index lists."""
+    parts = dotted.split(".")
+    if not all(parts):
+        raise ScenarioError([f"{dotted}: not a dotted key (e.g. uart.baud)"])
+    node: Any = data
+    for i, p in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            if not p.isdigit() or int(p) >= len(node):
+                raise ScenarioError([f"{dotted}: {'.'.join(parts[:i])} has {len(node)} entries, "
+                                     f"index {p!r} is not one of them"])
+            node = node[int(p)]
+        else:
+            if p not in node:
+                node[p] = {}
+            node = node[p]
+            if not isinstance(node, (dict, list)):
+                raise ScenarioError([f"{dotted}: {'.'.join(parts[: i + 1])} is a value, not a section"])
+    last = parts[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise ScenarioError([f"{dotted}: index {last!r} out of range"])
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+def _defaults_with_boards(data: dict) -> dict:
+    """Make a dotted override into ``boards.N`` work when the file relies on the default boards."""
+    if "boards" not in data:
+        data["boards"] = [b.model_dump() for b in _paper_boards()]
+    return data
+
+
+def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Validate a scenario mapping, after applying dotted ``overrides``.
+
+    Raises
+    ------
+    ScenarioError
+        One message per problem, each naming the key, the value and what is allowed.
+    """
+    data = copy.deepcopy(data)
+    for k, v in (overrides or {}).items():
+        if k.startswith("boards."):
+            _defaults_with_boards(data)
+        apply_override(data, k, v)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(_messages(err)) from None
+
+
+def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load and validate a TOML scenario file (see :func:`from_dict`)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ScenarioError([f"{p}: cannot read the scenario file ({err.strerror})"]) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError([f"{p}: not valid TOML ({err})"]) from None
+    data.setdefault("name", p.stem)
+    return from_dict(data, overrides)
+
+
+def parse_sets(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to a dict of dotted keys."""
+    out: dict[str, Any] = {}
+    for it in items:
+        if "=" not in it:
+            raise ScenarioError([f"--set {it!r}: expected KEY=VALUE, e.g. uart.baud=230400"])
+        k, v = it.split("=", 1)
+        out[k.strip()] = parse_value(v.strip())
+    return out
