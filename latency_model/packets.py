@@ -157,6 +157,8 @@ class Layout:
             (tail if seen_items else head).append(f.role)
         cache["head"], cache["tail"] = tuple(head), tuple(tail)
         object.__setattr__(self, "_c", cache)
+        cache["head_vals"] = tuple(self._fixed(cache["head"], 0))
+        cache["tail_vals"] = tuple(self._fixed(cache["tail"], 0))
 
     @property
     def n_bytes(self) -> int:
@@ -216,8 +218,10 @@ class Layout:
         c = self._c
         if len(items) != c["n_items"]:
             raise ValueError(f"layout {self.name!r}: {len(items)} items given, {c['n_items']} expected")
-        head = self._fixed(c["head"], timer)
-        tail = self._fixed(c["tail"], timer)
+        head = c["head_vals"]
+        tail = c["tail_vals"] if not c["timer_mod"] else self._fixed(c["tail"], timer)
+        if c["timer_mod"] and "timer" in c["head"]:
+            head = self._fixed(c["head"], timer)
         try:
             raw = bytearray(c["struct"].pack(*head, *items, *tail))
         except struct.error:

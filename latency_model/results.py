@@ -230,6 +230,9 @@ def format_summary(s: dict) -> str:
         f"min baud {cp['min_baud_bps'] / 1e3:.1f} kbaud (ideal firmware {cp['min_baud_ideal_bps'] / 1e3:.1f})"
         if cp["min_baud_bps"] is not None else "critical path   n/a",
     ]
+    if s["overruns"]:
+        lines.append(f"OVERRUN         {s['overruns']} of {s['triggers']} triggers skipped: the cycle "
+                     f"(max {f(s['cycle_s']['max'])}) does not fit the frame ({f(s['frame_period_s'])})")
     fl = s["faults"]
     if any(fl.values()):
         lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v))

@@ -106,14 +106,20 @@ class RotorSpeed:
         return ts[i] + (2.0 * delta / denom if denom > 0 else math.inf)
 
     def next_edge_at_or_after(self, t: float) -> float:
-        """Time of the first 1/rev edge at or after ``t`` [s] (inf if the rotor stops)."""
+        """Time of the first 1/rev edge at or after ``t`` [s] (inf if the rotor stops).
+
+        An edge is the pickup being *reached*; a rotor parked on the pickup gives none.
+        """
         psi_t = float(self.psi(t))
         k = math.ceil((psi_t - self.pulse_azimuth_rad) / TWO_PI - 1e-12)
-        while True:
+        for _ in range(4):
             te = self._time_of_psi(self.pulse_azimuth_rad + k * TWO_PI)
-            if te >= t - 1e-15 or not math.isfinite(te):
-                return max(te, t) if math.isfinite(te) else te
-            k += 1
+            if te == math.inf:
+                return te
+            if te >= t - 1e-15:
+                return max(te, t)
+            k += 1  # reached before t (or parked on it): the next one
+        return math.inf  # pragma: no cover - psi is monotone, so the loop ends above
 
     def next_edge_after(self, t: float) -> float:
         """Time of the first 1/rev edge strictly after ``t`` [s] (inf if none)."""

@@ -7,6 +7,7 @@ environment: nothing is global, so runs can go side by side in one process.
 
 from __future__ import annotations
 
+import gc
 import math
 from pathlib import Path
 
@@ -121,8 +122,19 @@ class Model:
             rx_latency_s=s.host.rx_latency_s, compute_s=s.host.compute_s)
 
     def run(self) -> None:
-        """Run to the end of the scenario, plus a drain for frames in flight."""
-        self.env.run(until=self.scenario.duration_s + DRAIN_S)
+        """Run to the end of the scenario, plus a drain for frames in flight.
+
+        Python's cyclic garbage collector is paused during the run: the timeline makes
+        many small objects that live to the end (the logs keep them), and collector
+        passes over them cost a quarter of the run time while freeing nothing.
+        """
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            self.env.run(until=self.scenario.duration_s + DRAIN_S)
+        finally:
+            if was_enabled:
+                gc.enable()
 
 
 def resolve(scenario, overrides=None, duration_s=None) -> Scenario:

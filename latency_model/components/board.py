@@ -60,7 +60,8 @@ class Board:
         self.replies = 0
         bus.attach(name, self._on_rx)
 
-    def _on_rx(self, tx) -> None:
+    def _on_rx(self, ev) -> None:
+        tx = ev._value
         data = tx.received_data() if tx.corrupted else tx.data
         if not self.alive or data[0] != COMMAND_SYNC:
             return  # another board's reply (the UART's address-detect would drop it too)
@@ -76,6 +77,7 @@ class Board:
             self._counts = self.source.board_counts(self.index, start, self.adc.offsets_s)
         elif op == OP_REQUEST and addr == self.address:
             now = self.env.now
-            ready = max(now + self.command_handling_s, self.bus.last_end_s + self.turnaround_s)
+            # The request's last byte has just been heard: leave a turnaround after it.
+            ready = max(now + self.command_handling_s, now + self.turnaround_s)
             self.replies += 1
-            self.bus.transmit(self.name, self.layout.encode(self._counts), ready, tag=rec, kind="reply")
+            self.bus.transmit(self.name, self.layout.encode(self._counts), ready, tag=rec, kind="reply", peer=self.name)

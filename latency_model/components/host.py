@@ -64,7 +64,8 @@ class HostReceiver:
                 "discarded": self.bytes_discarded, "buffered": len(self._buf)}
 
     # -- parsing ---------------------------------------------------------------------
-    def _on_rx(self, tx) -> None:
+    def _on_rx(self, ev) -> None:
+        tx = ev._value
         data = tx.data
         n = len(data)
         self.bytes_received += n

@@ -91,6 +91,8 @@ class Hub:
         self._wake = env.event()
         self._reply = None
         self._expect = None
+        self._deadline_s = 0.0
+        self._watchdog_set = False
         bus.attach("hub", self._on_bus_rx)
         self.process = env.process(self._run())
 
@@ -109,21 +111,47 @@ class Hub:
         self._pending = rec
         self._wake.succeed()
 
-    def _on_bus_rx(self, tx) -> None:
+    def _on_bus_rx(self, ev) -> None:
         """A block from a board has arrived: relay it, and see if it ended a reply."""
+        tx = ev._value
         data = tx.received_data() if tx.corrupted else tx.data
-        b = self.bus.timing.byte_s
-        # Byte k arrived at the end of its stop bit; boards send back to back (spacing <= b).
-        first_arrival = tx.byte_end_s(0)
-        relay = self.slipring.transmit("hub", data, first_arrival + self.relay_latency_s, b,
-                                       tag=tx.tag, kind="relay")
-        if tx.tag is not None:
-            tx.tag.relays.append(relay)
-            tx.tag.replies.append(tx)
+        # Byte k arrived at the end of its stop bit; boards send back to back, so the
+        # arrivals are one databus byte time apart.
+        relay = self.slipring.transmit("hub", data, tx.byte_end_s(0) + self.relay_latency_s,
+                                       self.bus.byte_s, tag=tx.tag, kind="relay", peer=tx.talker)
+        rec = tx.tag
+        if rec is not None:
+            rec.relays.append(relay)
+            rec.replies.append(tx)
         reply = self._reply
-        if reply is not None and not reply.triggered and tx.talker == self._expect \
-                and data.endswith(self.eop):
+        if reply is None or reply.triggered or tx.talker != self._expect:
+            return
+        if data.endswith(self.eop):
             reply.succeed(True)
+        elif not self._watchdog_set:
+            self._arm_watchdog()
+
+    def _request_sent(self, ev) -> None:
+        """Transmit-complete of a request: start the reply timeout.
+
+        The timeout is a SimPy event only when it can matter. The boards heard the
+        request just before this callback (they attached first), so if the expected
+        board has already queued a reply that ends by the deadline, the timeout is armed
+        later only if that reply turns out unusable (see :meth:`_on_bus_rx`). The
+        timeline is the same as with an unconditional timeout event."""
+        req = ev._value
+        self._deadline_s = req.last_end_s + self.reply_timeout_s
+        self._watchdog_set = False
+        pending = self.bus.last_tx_by(self._expect)
+        if (pending is None or pending.first_start_s < req.last_end_s
+                or pending.last_end_s > self._deadline_s):
+            self._arm_watchdog()
+
+    def _arm_watchdog(self) -> None:
+        self._watchdog_set = True
+        env = self.env
+        wd = env.timeout(max(self._deadline_s - env.now, 0.0), self._reply)
+        wd.callbacks.append(self._watchdog)
 
     def _watchdog(self, ev) -> None:
         if ev._value is self._reply and not self._reply.triggered:
@@ -133,6 +161,7 @@ class Hub:
     def _run(self):
         env = self.env
         bus, slip = self.bus, self.slipring
+        layout, adc, source = self.layout, self.adc, self.source
         while True:
             yield self._wake
             self._wake = env.event()
@@ -140,12 +169,11 @@ class Hub:
             t0 = env.now
             start = t0 + self.isr_latency_s
             rec.adc_start_s[0] = start
-            counts = self.source.hub_counts(start, self.adc.offsets_s)
+            counts = source.hub_counts(start, adc.offsets_s)
             rec.sample_cmd = bus.transmit("hub", self.sample_cmd, self._bus_ready(t0), tag=rec,
                                           kind="sample_cmd")
-            timer = math.floor(t0 * self.timer_hz)
-            pkt = slip.transmit("hub", self.layout.encode(counts, timer),
-                                start + self.adc.busy_s + self.packet_build_s, tag=rec, kind="hub_packet")
+            pkt = slip.transmit("hub", layout.encode(counts, math.floor(t0 * self.timer_hz)),
+                                start + adc.busy_s + self.packet_build_s, tag=rec, kind="hub_packet")
             rec.hub_packet = pkt
             if self.fifo_loaded:
                 # The last byte enters the FIFO when byte n-1-depth moves to the shift register.
@@ -155,14 +183,11 @@ class Hub:
             else:
                 yield pkt.done
             for (name, _), req_bytes in zip(self.boards, self.requests):
-                req = bus.transmit("hub", req_bytes, self._bus_ready(env.now), tag=rec, kind="request")
-                rec.requests.append(req)
                 self._expect = name
                 self._reply = reply = env.event()
-                wd = env.timeout(req.last_end_s + self.reply_timeout_s - env.now, reply)
-                wd.callbacks.append(self._watchdog)
-                ok = yield reply
-                if not ok:
+                rec.requests.append(bus.transmit("hub", req_bytes, self._bus_ready(env.now), tag=rec,
+                                                 kind="request", peer=name, then=self._request_sent))
+                if not (yield reply):
                     self.timeouts += 1
                     rec.timeouts += 1
             self._reply = None
@@ -171,8 +196,11 @@ class Hub:
 
     def _bus_ready(self, now: float) -> float:
         """Earliest the hub may drive the bus: after its interrupt latency, and a turnaround
-        after another talker [s]."""
+        after another talker's last byte [s]. Only a byte already heard counts: the hub
+        cannot know of a reply still to come, so after a reply timeout it talks, and a
+        late reply collides."""
         ready = now + self.isr_latency_s
-        if self.bus.last_talker not in (None, "hub"):
-            ready = max(ready, self.bus.last_end_s + self.turnaround_s)
+        bus = self.bus
+        if bus.last_talker not in (None, "hub") and bus.last_end_s <= now:
+            ready = max(ready, bus.last_end_s + self.turnaround_s)
         return ready

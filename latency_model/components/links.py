@@ -28,6 +28,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from simpy.events import Timeout
 
 from ..wire import BaudSetting, baud_setting, bits_per_byte
 
@@ -82,6 +83,9 @@ class Transmission:
         Simulation bookkeeping (the frame it belongs to); never on the wire.
     kind : str
         What the block is (``sample_cmd``, ``request``, ``reply``, ``hub_packet``, ``relay``).
+    peer : str or None
+        The board a block is to or from: the board asked (request), the board whose
+        bytes are relayed (relay), the talker (reply).
     corrupted : bool
         Another talker overlapped it on a half-duplex bus.
     done : simpy.Event
@@ -89,9 +93,10 @@ class Transmission:
     """
 
     __slots__ = ("link", "talker", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
-                 "tag", "kind", "corrupted", "done", "_bad")
+                 "tag", "kind", "peer", "corrupted", "done", "_bad")
 
-    def __init__(self, link, talker, data, ready_s, spacing_s, first_start_s, last_end_s, tag, kind):
+    def __init__(self, link, talker, data, ready_s, spacing_s, first_start_s, last_end_s, tag, kind,
+                 peer=None):
         self.link = link
         self.talker = talker
         self.data = data
@@ -101,6 +106,7 @@ class Transmission:
         self.last_end_s = last_end_s
         self.tag = tag
         self.kind = kind
+        self.peer = peer
         self.corrupted = False
         self.done = None
         self._bad: list[tuple[float, float]] | None = None
@@ -159,6 +165,9 @@ class SerialLink:
         self.log: list[Transmission] = []
         self._free_s: dict[str, float] = {}
         self._listeners: list[tuple[str, object]] = []
+        self.byte_s = timing.byte_s
+        self._fanout: dict[str, list] = {}
+        self._last_tx: dict[str, Transmission] = {}
         self.busy_s = 0.0
         self.bytes_sent = 0
         #: End of the latest byte any talker has put on the link, and who sent it.
@@ -166,50 +175,69 @@ class SerialLink:
         self.last_talker: str | None = None
 
     def attach(self, name: str, on_receive) -> None:
-        """Register a listener: ``on_receive(tx)`` is called at the end of every block
-        another talker sends."""
+        """Register a listener: ``on_receive(event)`` is called at the end of every block
+        another talker sends; ``event.value`` is the :class:`Transmission`. (Listeners take
+        the SimPy event itself: one call per delivery, no adapter.)"""
         self._listeners.append((name, on_receive))
+        self._fanout.clear()
 
     def free_at_s(self, talker: str) -> float:
         """When ``talker``'s transmitter has sent its last byte [s]."""
         return self._free_s.get(talker, -math.inf)
 
+    def last_tx_by(self, talker: str) -> Transmission | None:
+        """The latest block ``talker`` has queued, or None."""
+        return self._last_tx.get(talker)
+
+    def _callbacks_for(self, talker: str) -> list:
+        """Event callbacks that deliver a block from ``talker`` to every other listener."""
+        fan = self._fanout.get(talker)
+        if fan is None:
+            fan = [cb for name, cb in self._listeners if name != talker]
+            self._fanout[talker] = fan
+        return fan
+
     def transmit(self, talker: str, data: bytes, ready_s: float, spacing_s: float = 0.0,
-                 *, tag=None, kind: str = "") -> Transmission:
+                 *, tag=None, kind: str = "", peer=None, then=None) -> Transmission:
         """Send ``data``; byte ``k`` is ready at ``ready_s + k * spacing_s``.
 
         Returns the :class:`Transmission`; its ``done`` event fires at the end of the last
-        byte, when listeners receive the block. ``ready_s`` may not lie in the past of the
-        talker's previous block (a UART sends in order).
+        byte, when listeners receive the block (in the order they attached), then
+        ``then(event)`` if given (the talker's own transmit-complete interrupt). ``ready_s``
+        may not lie in the past of the talker's previous block (a UART sends in order).
         """
-        b = self.timing.byte_s
+        b = self.byte_s
         n = len(data)
-        s0 = max(ready_s, self._free_s.get(talker, -math.inf))
-        last_start = max(s0 + (n - 1) * b, ready_s + (n - 1) * spacing_s)
+        free = self._free_s.get(talker, -math.inf)
+        s0 = ready_s if ready_s > free else free
+        last_start = s0 + (n - 1) * b
+        if spacing_s > b:
+            alt = ready_s + (n - 1) * spacing_s
+            if alt > last_start:
+                last_start = alt
         end = last_start + b
-        tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind)
+        tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer)
         self._free_s[talker] = end
+        self._last_tx[talker] = tx
         if end > self.last_end_s:
             self.last_end_s = end
             self.last_talker = talker
         self.busy_s += n * b
         self.bytes_sent += n
         self.log.append(tx)
-        self._on_new(tx)
+        if self.half_duplex:
+            self._on_new(tx)
         env = self.env
-        ev = env.timeout(end - env.now, tx)
-        ev.callbacks.append(self._deliver)
+        ev = Timeout(env, end - env.now, tx)
+        cbs = ev.callbacks
+        cbs.extend(self._fanout.get(talker) or self._callbacks_for(talker))
+        if then is not None:
+            cbs.append(then)
         tx.done = ev
         return tx
 
     def _on_new(self, tx: Transmission) -> None:
         """Hook for subclasses (collision detection)."""
-
-    def _deliver(self, ev) -> None:
-        tx = ev._value
-        for name, cb in self._listeners:
-            if name != tx.talker:
-                cb(tx)
 
 
 class HalfDuplexBus(SerialLink):
@@ -221,15 +249,20 @@ class HalfDuplexBus(SerialLink):
     """
 
     half_duplex = True
-    _RECENT = 8
 
     def __init__(self, env, timing: LinkTiming):
         super().__init__(env, timing)
-        self._recent: deque[Transmission] = deque(maxlen=self._RECENT)
+        self._recent: deque[Transmission] = deque()
         self.collisions: list[tuple[float, str, str]] = []
 
     def _on_new(self, tx: Transmission) -> None:
-        for other in self._recent:
+        recent = self._recent
+        now = self.env.now
+        # A block that ended by now cannot overlap one that is only starting (every
+        # databus talker's ready time is >= now).
+        while recent and recent[0].last_end_s <= now:
+            recent.popleft()
+        for other in recent:
             if (other.talker != tx.talker and tx.first_start_s < other.last_end_s
                     and other.first_start_s < tx.last_end_s):
                 lo = max(tx.first_start_s, other.first_start_s)

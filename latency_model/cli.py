@@ -1,0 +1,78 @@
+"""Command line: ``latency-model run SCENARIO [--set KEY=VALUE]... [--duration S] [--out DIR]``.
+
+Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
+problem naming the key, the value and what is allowed, and exits with status 2. No
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .scenario import ScenarioError, parse_sets
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="latency-model",
+        description="Discrete-event model of a rotor state feedback data system and its estimator delay.")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run one scenario and print its timing summary")
+    run.add_argument("scenario", type=Path, help="scenario TOML file (see scenarios/)")
+    run.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a dotted scenario key, e.g. --set uart.baud=230400 (repeatable)")
+    run.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                     help="simulated time [s] (overrides duration_s)")
+    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="write summary.json, frames.csv and plots into DIR")
+    run.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
+
+    chk = sub.add_parser("check", help="validate a scenario and print it with every default filled in")
+    chk.add_argument("scenario", type=Path)
+    chk.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    return ap
+
+
+def _error(lines) -> int:
+    for ln in lines:
+        print(f"latency-model: error: {ln}", file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from . import runner
+    from .results import clean_json, format_summary
+
+    try:
+        overrides = parse_sets(args.sets)
+        if args.command == "check":
+            scn = runner.resolve(args.scenario, overrides)
+            print(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
+            return 0
+        if args.duration is not None and not args.duration > 0:
+            raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
+        scn = runner.resolve(args.scenario, overrides, args.duration)
+    except ScenarioError as err:
+        return _error(err.messages)
+
+    result = runner.run(scn)
+    if args.json:
+        print(json.dumps(clean_json({k: v for k, v in result.summary.items() if k != "scenario"}), indent=2))
+    else:
+        print(format_summary(result.summary))
+    if args.out is not None:
+        try:
+            written = result.write(args.out)
+        except OSError as err:
+            return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+        print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

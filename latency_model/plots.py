@@ -1,0 +1,111 @@
+"""Plots: the timing diagram of one frame (the simulated Figure 9 scope capture).
+
+matplotlib with the Agg backend: files only, no screen needed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+_COLORS = {"hub": "#1f77b4", "host": "#7f7f7f"}
+_BOARD_COLORS = ["#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#ff7f0e"]
+
+
+def _talker_color(talker: str, boards: list[str]) -> str:
+    if talker in _COLORS:
+        return _COLORS[talker]
+    i = boards.index(talker) if talker in boards else 0
+    return _BOARD_COLORS[i % len(_BOARD_COLORS)]
+
+
+def pick_frame(result, frame: int | None = None) -> int:
+    """The frame to draw: the one asked for, else the first taken frame after the first."""
+    df = result.frames
+    if frame is not None:
+        if frame not in set(df["frame"]):
+            raise ValueError(f"frame = {frame}: allowed 0 to {len(df) - 1}")
+        return int(frame)
+    ok = df[~df["skipped"] & df["host_frame_s"].notna()]
+    if ok.empty:
+        return int(df["frame"].iloc[0]) if len(df) else 0
+    return int(ok["frame"].iloc[min(1, len(ok) - 1)])
+
+
+def timeline_figure(result, frame: int | None = None):
+    """A matplotlib Figure: databus and slipring bytes of one frame against time.
+
+    Each byte is a bar from its start bit to its stop bit, coloured by who sent it
+    (on the slipring, relayed bytes take the colour of the board they came from). The
+    hub's trigger, the A/D sample instants, the host's whole-frame time and the
+    estimate's availability are marked. Time runs from the trigger, in microseconds.
+    """
+    model = result.model
+    scn = model.scenario
+    boards = [b.name for b in scn.boards]
+    f = pick_frame(result, frame)
+    row = result.frames.set_index("frame").loc[f]
+    t0 = float(row["trigger_s"])
+    nxt = result.frames["trigger_s"]
+    nxt = nxt[nxt > t0]
+    t_next = float(nxt.iloc[0]) if len(nxt) else t0 + scn.nominal_frame_period_s
+    lo, hi = t0 - 0.02 * (t_next - t0), t_next + 0.06 * (t_next - t0)
+
+    fig, ax = plt.subplots(figsize=(13, 4.2))
+    lanes = {"slipring": 1.0, "databus": 0.0}
+    for link in (model.slipring, model.databus):
+        y = lanes[link.name]
+        for tx in link.log:
+            if tx.last_end_s < lo or tx.first_start_s > hi:
+                continue
+            color = _talker_color(tx.peer if tx.kind == "relay" else tx.talker, boards)
+            starts = tx.byte_starts_s()
+            b = link.timing.byte_s
+            xs = (starts - t0) * 1e6
+            ax.broken_barh([(x, b * 1e6 * 0.92) for x in xs], (y - 0.3, 0.6), facecolors=color,
+                           edgecolors="none", alpha=0.35 if tx.tag is None or tx.tag.frame != f else 0.9)
+            if tx.tag is not None and tx.tag.frame == f:
+                label = tx.kind.replace("_", " ")
+                if tx.peer is not None:
+                    label += f" {tx.peer}"
+                below = tx.kind == "reply"  # keep a reply's label clear of its request's
+                ax.text(xs[0], y - 0.34 if below else y + 0.34, f"{label} ({len(tx.data)} B)",
+                        fontsize=7.5, va="top" if below else "bottom")
+    for j, name in enumerate(["hub"] + boards):
+        col = [c for c in result.frames.columns if c.startswith(f"adc_{name}_") and c.endswith("_s")]
+        inst = (row[col].to_numpy(dtype=float) - t0) * 1e6
+        ax.plot(inst, np.full(inst.shape, -0.62 - 0.1 * j), "|", color=_talker_color(name, boards), ms=8)
+        ax.text(inst.max() + 15, -0.62 - 0.1 * j, f"A/D {name}", fontsize=7, va="center")
+    marks = [(0.0, "trigger"), ((t_next - t0) * 1e6, "next trigger")]
+    if np.isfinite(row["host_frame_s"]):
+        marks.append(((row["host_frame_s"] - t0) * 1e6, "host has frame"))
+    if np.isfinite(row["estimate_s"]):
+        marks.append(((row["estimate_s"] - t0) * 1e6, "estimate"))
+    for x, text in marks:
+        ax.axvline(x, color="k", lw=0.8, ls="--")
+        ax.text(x, 1.72, text, rotation=90, fontsize=7.5, va="top", ha="right")
+    ax.set_yticks([0, 1], ["databus\n(half duplex)", "slipring\n(hub -> host)"])
+    ax.set_ylim(-1.05, 1.8)
+    ax.set_xlim((lo - t0) * 1e6, (hi - t0) * 1e6)
+    ax.set_xlabel("time from trigger [us]")
+    s = result.summary
+    ax.set_title(f"{scn.name}: frame {f}; {s['baud_actual']['databus']['actual']:.0f} baud; "
+                 f"cycle {row['cycle_s'] * 1e6:.1f} us of {(t_next - t0) * 1e6:.1f} us", fontsize=10)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=_talker_color(n, boards)) for n in ["hub"] + boards]
+    ax.legend(handles, ["hub"] + boards, loc="lower right", fontsize=8, ncol=len(boards) + 1)
+    fig.tight_layout()
+    return fig
+
+
+def timeline_png(result, path, frame: int | None = None) -> Path:
+    """Write :func:`timeline_figure` to ``path``."""
+    fig = timeline_figure(result, frame)
+    p = Path(path)
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    return p

@@ -1,0 +1,91 @@
+"""The 1/rev source and the hub clock, as timelines."""
+
+import math
+
+import pytest
+import simpy
+
+from latency_model.components.hub_clock import HubClock
+from latency_model.components.rev_source import RevSource
+from latency_model.rotor_speed import RotorSpeed
+
+
+def clock_log(breakpoints, t_end, n=64, timer_hz=4.6e6, warm=True, **kw):
+    rs = RotorSpeed(breakpoints)
+    env = simpy.Environment()
+    log = []
+    warm_start = None
+    first = rs.next_edge_at_or_after(0.0)
+    if warm and math.isfinite(first):
+        p = rs.rev_period_before(first)
+        warm_start = (first - p, p)
+    clk = HubClock(env, n, timer_hz, kw.get("fallback_hz", 140.0), kw.get("lost", 1.5), kw.get("min_rpm", 30.0),
+                   lambda k, rev, locked: log.append((env.now, k, rev, locked)), warm_start)
+    RevSource(env, rs, clk.edge, t_end)
+    env.run(until=t_end)
+    return log, clk
+
+
+def test_constant_speed_edges():
+    rs = RotorSpeed([(0.0, 300.0)])
+    assert rs.next_edge_at_or_after(0.0) == 0.0
+    assert rs.next_edge_after(0.0) == pytest.approx(0.2)
+    assert rs.rev_period_before(0.0) == pytest.approx(0.2)
+
+
+def test_ramp_edges_land_on_whole_revolutions():
+    rs = RotorSpeed([(0.0, 300.0), (1.0, 360.0)])
+    t = 0.0
+    for k in range(1, 6):
+        t = rs.next_edge_after(t)
+        assert rs.psi(t) == pytest.approx(2 * math.pi * k, abs=1e-9)
+    assert rs.omega(0.5) == pytest.approx(330 * 2 * math.pi / 60)
+
+
+def test_locked_clock_timeline_at_300_rpm():
+    log, clk = clock_log([(0.0, 300.0)], 0.4)
+    times = [t for t, *_ in log]
+    # 920,000 ticks per rev at 4.6 MHz divide evenly by 64: 3.125 ms exactly.
+    assert len(times) == 128
+    assert all(abs(b - a - 3.125e-3) < 1e-12 for a, b in zip(times, times[1:]))
+    assert [k for _, k, _, _ in log[:3]] == [0, 1, 2]
+    assert log[64][1] == 0 and log[64][0] == pytest.approx(0.2)
+
+
+def test_integer_division_of_the_period_quantises_the_sample_interval():
+    rpm = 287.0
+    log, clk = clock_log([(0.0, rpm)], 2.0)
+    period_ticks = math.floor(60 / rpm * 4.6e6)
+    sub_s = (period_ticks // 64) / 4.6e6
+    rev1 = [t for t, k, rev, _ in log if rev == 2]
+    gaps = [b - a for a, b in zip(rev1, rev1[1:])]
+    assert all(g == pytest.approx(sub_s, abs=1e-12) for g in gaps)
+    # The last sample of a rev is followed by a longer gap up to the edge.
+    edge_gap = 60 / rpm - 63 * sub_s
+    assert edge_gap >= sub_s
+    assert clk.sub_ticks == period_ticks // 64
+
+
+def test_no_rotation_free_runs_at_fallback_rate():
+    log, clk = clock_log([(0.0, 0.0)], 0.503)
+    times = [t for t, *_ in log]
+    assert all(not locked for *_, locked in log)
+    assert len(times) == 71  # 0 .. 0.5 s at 140 Hz
+    assert times[1] - times[0] == pytest.approx(1 / 140)
+
+
+def test_spin_up_without_warm_start_locks_on_the_second_edge():
+    log, clk = clock_log([(0.0, 300.0)], 0.45, warm=False)
+    free = [t for t, k, rev, locked in log if not locked]
+    locked = [t for t, k, rev, lk in log if lk]
+    assert free[0] == 0.0 and max(free) < 0.2
+    assert locked[0] == pytest.approx(0.2)
+
+
+def test_lost_pulse_falls_back_then_relocks():
+    # Rotor stops dead at 0.5 s (no more edges), restarts at 1.0 s.
+    log, clk = clock_log([(0.0, 300.0), (0.5, 300.0), (0.5001, 0.0), (1.0, 0.0), (1.0001, 300.0)], 2.0)
+    assert clk.lost_edges == 1
+    free = [t for t, k, rev, locked in log if not locked]
+    assert free and free[1] - free[0] == pytest.approx(1 / 140)
+    assert log[-1][3]  # locked again by the end
