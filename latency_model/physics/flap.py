@@ -1,0 +1,307 @@
+"""Rigid flapping blades in the rotating frame, integrated with a fixed step.
+
+The flap equation (DESIGN.md §3.1, re-derived below) for blade ``i`` at azimuth
+``ψ_i = ψ(t) + 2π (i-1)/N_b`` (ψ = 0 aft, counter-clockwise from above), hinge offset
+``e``, radius ``R``, ``ε = e/R``, Lock number ``γ = ρacR⁴/I_β``, uniform blade:
+
+    β̈ + Ω D β̇ + Ω² ν² β = Ω² Cθ (θ0 + θ1c cos ψ + θ1s sin ψ)
+                           + Ω Cθ (p sin ψ + q cos ψ)
+                           + ν0² [2Ω (p cos ψ − q sin ψ) + ṗ sin ψ + q̇ cos ψ]
+                           − (3 / (2 (R − e))) (a_z + g)
+
+    ν0² = ν² = 1 + 3ε / (2(1−ε)),   D = (γ/8)(1−ε)³(1 + ε/3),   Cθ = (γ/8)(1 − 4ε/3 + ε⁴/3)
+
+Derivation, per unit span mass ``m`` and ``x`` from the hinge (``r = e + x``),
+``I_β = m (R−e)³/3``:
+
+* centrifugal stiffness and the body-rate (Coriolis) term both act on ``r``:
+  ``∫ m x (e + x) dx / I_β = 1 + 3e / (2 (R − e)) = ν0²``;
+* aerodynamic damping: ``½ ρ a c Ω ∫ r x² dx / I_β = (γ/8)(1−ε)³(1 + ε/3) Ω``;
+* pitch and body-rate aerodynamic forcing: ``½ ρ a c Ω² ∫ r² x dx / I_β = (γ/8)(1 − 4ε/3 + ε⁴/3) Ω²``
+  (expanding ``(1−ε)⁴ + (8/3)ε(1−ε)³ + 2ε²(1−ε)²``);
+* hub heave ``a_z`` (up +) and gravity ``g`` load the blade like its weight:
+  ``−∫ m x (a_z + g) dx / I_β = −3 (a_z + g) / (2 (R − e))``. This last term is not in
+  DESIGN.md; it is what gives the model rotor its droop under gravity (``rotor.gravity``).
+
+The sign check (ε = 0, hover, constant q, no gravity): ``β = β1c cos ψ + β1s sin ψ`` with
+``β1c = 16 q / (γ Ω)`` and ``β1s = q/Ω`` solves it (tested).
+
+Integration is classical RK4 with a fixed step ``h``. The state between steps is a cubic
+Hermite interpolant of (β, β̇) and of (β̇, β̈), accurate to O(h⁴) like the integrator, and
+β̈ at any instant comes from the equation of motion at the interpolated state.
+
+For a constant rotor speed the equation is linear time-invariant, and RK4 is then
+exactly a linear recurrence ``x_{k+1} = P x_k + Q1 b(t_k) + Q2 b(t_k + h/2) + Q3 b(t_k + h)``.
+A block of steps is run through that recurrence in modal coordinates with
+``scipy.signal.lfilter`` (the same RK4 numbers, computed in C). Blocks where the speed
+varies take the explicit RK4 loop.
+
+The model advances *with* the discrete-event clock: a query at time ``t`` integrates up
+to the step after ``t``, plus ``lookahead_steps`` more. Every input here is an open-loop
+function of time, so looking ahead is exact. A control law fed back from the held
+estimate would set ``lookahead_steps = 0`` so the model never runs past the present.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import lfilter
+
+#: Standard gravity [in/s²] (9.80665 m/s² / 0.0254 m/in).
+G_IN_S2 = 9.80665 / 0.0254
+
+
+class FlapCoefficients:
+    """Non-dimensional coefficients of the flap equation.
+
+    Parameters
+    ----------
+    hinge_offset_in : float
+        Flap hinge offset from the shaft, e [in] (paper: 1.3 in).
+    radius_in : float
+        Rotor radius, R [in] (not in the paper: a scenario assumption).
+    lock_number : float
+        γ [-] (paper: 3.69).
+    gravity : bool
+        Include the blade weight in the flap equation.
+    """
+
+    def __init__(self, hinge_offset_in: float, radius_in: float, lock_number: float, gravity: bool = True):
+        if not 0 <= hinge_offset_in < radius_in:
+            raise ValueError("need 0 <= hinge_offset_in < radius_in")
+        self.e_in = hinge_offset_in
+        self.R_in = radius_in
+        self.gamma = lock_number
+        eps = hinge_offset_in / radius_in
+        self.eps = eps
+        self.nu0_sq = 1.0 + 1.5 * eps / (1.0 - eps)
+        self.nu_sq = self.nu0_sq
+        self.D = lock_number / 8.0 * (1.0 - eps) ** 3 * (1.0 + eps / 3.0)
+        self.C_theta = lock_number / 8.0 * (1.0 - 4.0 * eps / 3.0 + eps ** 4 / 3.0)
+        self.heave_per_in = 1.5 / (radius_in - hinge_offset_in)
+        self.g_in_s2 = G_IN_S2 if gravity else 0.0
+
+    def natural_frequency_per_rev(self) -> float:
+        """Undamped flap frequency ν [per rev]."""
+        return math.sqrt(self.nu_sq)
+
+    def damping_ratio(self) -> float:
+        """ζ = D / (2ν) of the free flap motion [-]."""
+        return self.D / (2.0 * math.sqrt(self.nu_sq))
+
+
+def forcing(c: FlapCoefficients, inputs, omega, psi_blade, t):
+    """Right-hand side of the flap equation with β = β̇ = 0 [rad/s²].
+
+    ``omega`` [rad/s], ``psi_blade`` [rad] and ``t`` [s] broadcast together.
+    """
+    cos, sin = np.cos(psi_blade), np.sin(psi_blade)
+    th = (inputs.collective.value(t) + inputs.lateral_cyclic.value(t) * cos
+          + inputs.longitudinal_cyclic.value(t) * sin)
+    p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
+    pd, qd = inputs.roll_rate.rate(t), inputs.pitch_rate.rate(t)
+    body = 2.0 * omega * (p * cos - q * sin) + pd * sin + qd * cos
+    return (omega * omega * c.C_theta * th + omega * c.C_theta * (p * sin + q * cos)
+            + c.nu0_sq * body - c.heave_per_in * (inputs.hub_heave.value(t) + c.g_in_s2))
+
+
+def body_term(inputs, omega, psi, t):
+    """H(t) = 2Ω(p cos ψ − q sin ψ) + ṗ sin ψ + q̇ cos ψ [rad/s²] (the paper's Coriolis/length)."""
+    cos, sin = np.cos(psi), np.sin(psi)
+    p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
+    return 2.0 * omega * (p * cos - q * sin) + inputs.roll_rate.rate(t) * sin + inputs.pitch_rate.rate(t) * cos
+
+
+def _rk4_linear_maps(a: np.ndarray, h: float):
+    """P, Q1, Q2, Q3 with RK4(x, b1, b2, b3) = P x + Q1 b1 + Q2 b2 + Q3 b3 for x' = A x + b."""
+    eye = np.eye(2)
+
+    def step(x, b1, b2, b3):
+        k1 = a @ x + b1
+        k2 = a @ (x + 0.5 * h * k1) + b2
+        k3 = a @ (x + 0.5 * h * k2) + b2
+        k4 = a @ (x + h * k3) + b3
+        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    z = np.zeros((2, 2))
+    P = step(eye, z, z, z)
+    Q1 = step(z, eye, z, z)
+    Q2 = step(z, z, eye, z)
+    Q3 = step(z, z, z, eye)
+    return P, Q1, Q2, Q3
+
+
+class FlapModel:
+    """Fixed-step flap dynamics of every blade, queried at any instant.
+
+    Parameters
+    ----------
+    coeffs : FlapCoefficients
+    inputs : RotorInputs
+    rotor_speed : RotorSpeed
+    n_blades : int
+    step_s : float
+        Integration step h [s].
+    t_end_s : float
+        Last time that will be queried [s].
+    lookahead_steps : int
+        Steps integrated beyond the latest query (0 for a closed loop).
+    """
+
+    def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
+                 t_end_s: float, lookahead_steps: int = 2048, initial_state=None):
+        self.c = coeffs
+        self.inputs = inputs
+        self.rs = rotor_speed
+        self.nb = n_blades
+        self.h = float(step_s)
+        self.lookahead = int(lookahead_steps)
+        self.n_steps = int(math.ceil(t_end_s / self.h)) + 2
+        self.beta = np.zeros((self.n_steps + 1, n_blades))
+        self.beta_dot = np.zeros_like(self.beta)
+        self.beta_ddot = np.zeros_like(self.beta)
+        self.offsets = 2.0 * math.pi * np.arange(n_blades) / n_blades
+        if initial_state is None:
+            # Start in hover equilibrium for the inputs at t = 0 (coning and droop), at rest.
+            om = float(self.rs.omega(0.0))
+            f0 = forcing(coeffs, inputs, om, float(self.rs.psi(0.0)) + self.offsets, 0.0)
+            self.beta[0] = f0 / (om * om * coeffs.nu_sq) if om > 0 else 0.0
+        else:
+            self.beta[0], self.beta_dot[0] = initial_state
+        self.beta_ddot[0] = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])[0]
+        self.k_done = 0
+        self._lti_cache: dict = {}
+        self.steps_lti = 0
+        self.steps_loop = 0
+
+    # -- equation of motion ------------------------------------------------------------
+    def _accel(self, t, beta, beta_dot):
+        """β̈ for times ``t`` (n,) and states (n, N_b)."""
+        om = np.asarray(self.rs.omega(t), dtype=float)[:, None]
+        psi = np.asarray(self.rs.psi(t), dtype=float)[:, None] + self.offsets
+        f = forcing(self.c, self.inputs, om, psi, t[:, None])
+        return f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
+
+    # -- integration ----------------------------------------------------------------------
+    def ensure(self, t_s: float) -> None:
+        """Integrate so that the state is known through the step after ``t_s``."""
+        k_need = int(t_s / self.h) + 1
+        if k_need <= self.k_done:
+            return
+        if k_need > self.n_steps:
+            raise ValueError(f"t = {t_s} s is beyond the flap model's end ({self.n_steps * self.h} s)")
+        k_to = min(self.n_steps, k_need + self.lookahead)
+        self._integrate(self.k_done, k_to)
+
+    def _integrate(self, k0: int, k1: int) -> None:
+        h = self.h
+        n = k1 - k0
+        th = (k0 + 0.5 * np.arange(2 * n + 1)) * h  # step and half-step times
+        om = np.asarray(self.rs.omega(th), dtype=float)
+        psi = np.asarray(self.rs.psi(th), dtype=float)[:, None] + self.offsets
+        f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
+        if om[0] > 0 and np.all(om == om[0]):
+            self._integrate_lti(k0, k1, float(om[0]), f)
+        else:
+            self._integrate_loop(k0, k1, om, f)
+        tk = np.arange(k0 + 1, k1 + 1) * h
+        self.beta_ddot[k0 + 1:k1 + 1] = self._accel(tk, self.beta[k0 + 1:k1 + 1], self.beta_dot[k0 + 1:k1 + 1])
+        self.k_done = k1
+
+    def _a_matrix(self, omega: float) -> np.ndarray:
+        return np.array([[0.0, 1.0], [-omega * omega * self.c.nu_sq, -omega * self.c.D]])
+
+    def _integrate_lti(self, k0: int, k1: int, omega: float, f: np.ndarray) -> None:
+        maps = self._lti_cache.get(omega)
+        if maps is None:
+            P, Q1, Q2, Q3 = _rk4_linear_maps(self._a_matrix(omega), self.h)
+            lam, V = np.linalg.eig(P)
+            maps = (lam, V, np.linalg.inv(V), Q1[:, 1], Q2[:, 1], Q3[:, 1])
+            self._lti_cache[omega] = maps
+        lam, V, Vi, q1, q2, q3 = maps
+        f1, f2, f3 = f[0:-1:2], f[1::2], f[2::2]  # b(t_k), b(t_k + h/2), b(t_k + h): (n, N_b)
+        # w_k (2, n, N_b), then modal inputs u = V^-1 w.
+        w = q1[:, None, None] * f1 + q2[:, None, None] * f2 + q3[:, None, None] * f3
+        u = np.einsum("ij,jnb->inb", Vi, w)
+        x0 = np.stack([self.beta[k0], self.beta_dot[k0]])  # (2, N_b)
+        z0 = Vi @ x0
+        z = np.empty(u.shape, dtype=complex)
+        for j in range(2):
+            for b in range(self.nb):
+                z[j, :, b] = lfilter([1.0], [1.0, -lam[j]], u[j, :, b], zi=[lam[j] * z0[j, b]])[0]
+        x = np.einsum("ij,jnb->inb", V, z).real
+        self.beta[k0 + 1:k1 + 1] = x[0]
+        self.beta_dot[k0 + 1:k1 + 1] = x[1]
+        self.steps_lti += k1 - k0
+
+    def _integrate_loop(self, k0: int, k1: int, om: np.ndarray, f: np.ndarray) -> None:
+        h, nu2, D = self.h, self.c.nu_sq, self.c.D
+        b, bd = self.beta[k0].copy(), self.beta_dot[k0].copy()
+
+        def acc(i, x, v):
+            o = om[i]
+            return f[i] - o * o * nu2 * x - o * D * v
+
+        for k in range(k1 - k0):
+            i = 2 * k
+            a1 = acc(i, b, bd)
+            x2, v2 = b + 0.5 * h * bd, bd + 0.5 * h * a1
+            a2 = acc(i + 1, x2, v2)
+            x3, v3 = b + 0.5 * h * v2, bd + 0.5 * h * a2
+            a3 = acc(i + 1, x3, v3)
+            x4, v4 = b + h * v3, bd + h * a3
+            a4 = acc(i + 2, x4, v4)
+            b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
+            bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            self.beta[k0 + k + 1] = b
+            self.beta_dot[k0 + k + 1] = bd
+        self.steps_loop += k1 - k0
+
+    # -- queries --------------------------------------------------------------------------
+    def state(self, t, blade):
+        """β [rad], β̇ [rad/s] and β̈ [rad/s²] of blade index ``blade`` (0-based) at times ``t``.
+
+        ``t`` and ``blade`` broadcast; any instant between steps is allowed.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        blade = np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape)
+        self.ensure(float(t.max()))
+        h = self.h
+        k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
+        s = t / h - k
+        s2 = s * s
+        s3 = s2 * s
+        h00 = 2 * s3 - 3 * s2 + 1
+        h10 = s3 - 2 * s2 + s
+        h01 = -2 * s3 + 3 * s2
+        h11 = s3 - s2
+        b0, b1 = self.beta[k, blade], self.beta[k + 1, blade]
+        v0, v1 = self.beta_dot[k, blade], self.beta_dot[k + 1, blade]
+        a0, a1 = self.beta_ddot[k, blade], self.beta_ddot[k + 1, blade]
+        beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
+        beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
+        om = np.asarray(self.rs.omega(t), dtype=float)
+        psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
+        f = forcing(self.c, self.inputs, om, psi, t)
+        beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
+        return beta, beta_dot, beta_ddot
+
+    def all_blades(self, t):
+        """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        tt = np.repeat(t, self.nb)
+        bl = np.tile(np.arange(self.nb), t.size)
+        return tuple(x.reshape(t.size, self.nb) for x in self.state(tt, bl))
+
+    def multiblade(self, t):
+        """Multiblade coordinates β0, β1c, β1s [rad] at times ``t``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        beta = self.all_blades(t)[0]
+        psi = np.asarray(self.rs.psi(t), dtype=float)[:, None] + self.offsets
+        nb = self.nb
+        b0 = beta.mean(axis=1)
+        b1c = 2.0 / nb * (beta * np.cos(psi)).sum(axis=1)
+        b1s = 2.0 / nb * (beta * np.sin(psi)).sum(axis=1)
+        return b0, b1c, b1s

@@ -1,0 +1,102 @@
+"""The flap model against its own equation: sign check, free response, order, paths."""
+
+import math
+
+import numpy as np
+import pytest
+
+from latency_model.physics.flap import FlapCoefficients, FlapModel, forcing
+from latency_model.physics.inputs import Constant, Chirp, RotorInputs, Sine, Toggle, Zero
+from latency_model.rotor_speed import RotorSpeed
+
+OMEGA = 300 * 2 * math.pi / 60
+
+
+def inputs(**kw):
+    z = Zero()
+    return RotorInputs(kw.get("th0", z), kw.get("th1c", z), kw.get("th1s", z), kw.get("p", z), kw.get("q", z),
+                       kw.get("az", z))
+
+
+def test_coefficients_closed_forms():
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    eps = 1.3 / 12
+    assert c.nu0_sq == pytest.approx(1 + 3 * eps / (2 * (1 - eps)))
+    assert c.D == pytest.approx(3.69 / 8 * (1 - eps) ** 3 * (1 + eps / 3))
+    # C_theta from the integral it came from: (1-e)^4 + (8/3) e (1-e)^3 + 2 e^2 (1-e)^2
+    u = 1 - eps
+    assert c.C_theta == pytest.approx(3.69 / 8 * (u ** 4 + 8 / 3 * eps * u ** 3 + 2 * eps ** 2 * u ** 2))
+    c0 = FlapCoefficients(0.0, 12.0, 3.69)
+    assert (c0.nu0_sq, c0.D, c0.C_theta) == (1.0, 3.69 / 8, 3.69 / 8)
+
+
+def test_hover_sign_check_constant_pitch_rate():
+    """ε = 0, steady hover, constant q: β1c = 16 q / (γ Ω) and β1s = q / Ω."""
+    gamma, q = 3.69, math.radians(10.0)
+    c = FlapCoefficients(0.0, 12.0, gamma, gravity=False)
+    m = FlapModel(c, inputs(q=Constant(q)), RotorSpeed([(0, 300.0)]), 3, 2.5e-4, 6.0)
+    t = np.linspace(5.0, 5.2, 101)  # long after the transient (time constant ~0.1 s)
+    b0, b1c, b1s = m.multiblade(t)
+    assert np.allclose(b1c, 16 * q / (gamma * OMEGA), rtol=1e-6)
+    assert np.allclose(b1s, q / OMEGA, rtol=1e-6)
+    assert np.allclose(b0, 0.0, atol=1e-9)
+
+
+def test_free_response_has_the_frequency_and_damping_of_its_equation():
+    c = FlapCoefficients(1.3, 12.0, 3.69, gravity=False)
+    m = FlapModel(c, inputs(), RotorSpeed([(0, 300.0)]), 1, 1e-4, 1.0, initial_state=([0.05], [0.0]))
+    t = np.linspace(0, 0.9, 9001)
+    beta = m.state(t, 0)[0]
+    wn = OMEGA * math.sqrt(c.nu_sq)
+    zeta = c.D * OMEGA / (2 * wn)
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    exact = 0.05 * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t))
+    assert np.max(np.abs(beta - exact)) < 1e-9
+    assert c.damping_ratio() == pytest.approx(zeta)
+
+
+def test_halving_the_step_shrinks_the_error_by_the_fourth_order():
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    inp = inputs(th0=Constant(0.1), th1c=Chirp(math.radians(2), 0.5, 10.0, 2.0))
+    rs = RotorSpeed([(0, 300.0)])
+    t = np.linspace(0.3, 1.9, 997)  # between steps too
+    ref = FlapModel(c, inp, rs, 3, 1e-4 / 8, 2.0).all_blades(t)[0]
+    errs = [np.max(np.abs(FlapModel(c, inp, rs, 3, h, 2.0).all_blades(t)[0] - ref)) for h in (1e-3, 5e-4)]
+    assert 12 < errs[0] / errs[1] < 20  # 2^4 = 16
+
+
+def test_lti_recurrence_and_explicit_loop_are_the_same_rk4():
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    inp = inputs(th1c=Sine(0.02, 3.0), q=Toggle(math.radians(30), 0.25, 0.02))
+    rs = RotorSpeed([(0, 300.0)])
+    a = FlapModel(c, inp, rs, 3, 5e-4, 1.0)
+    a.ensure(0.99)
+    b = FlapModel(c, inp, rs, 3, 5e-4, 1.0)
+    b._integrate_loop(0, a.k_done, np.full(2 * a.k_done + 1, OMEGA),
+                      forcing(c, inp, OMEGA, OMEGA * (np.arange(2 * a.k_done + 1) * 2.5e-4)[:, None] + b.offsets,
+                              (np.arange(2 * a.k_done + 1) * 2.5e-4)[:, None]))
+    assert a.steps_lti > 0 and b.steps_loop > 0
+    assert np.max(np.abs(a.beta[: a.k_done + 1] - b.beta[: a.k_done + 1])) < 1e-12
+
+
+def test_varying_speed_uses_the_loop_and_stays_consistent():
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    rs = RotorSpeed([(0, 300.0), (1.0, 330.0)])
+    m = FlapModel(c, inputs(th0=Constant(0.1)), rs, 3, 5e-4, 1.5)
+    beta, _, _ = m.state([1.45], 0)
+    assert m.steps_loop > 0
+    # Quasi-steady coning at the final speed: F / (Ω² ν²).
+    om = 330 * 2 * math.pi / 60
+    f = forcing(c, m.inputs, om, 0.0, 0.0)
+    assert beta[0] == pytest.approx(f / (om ** 2 * c.nu_sq), rel=1e-2)
+
+
+def test_state_between_steps_matches_the_equation():
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    m = FlapModel(c, inputs(th1c=Sine(0.03, 5.0)), RotorSpeed([(0, 300.0)]), 3, 5e-4, 1.0)
+    t = np.linspace(0.2, 0.21, 101)
+    b, bd, bdd = m.state(t, 1)
+    # Numerical derivatives of the interpolant agree with the returned rate and acceleration.
+    dt = t[1] - t[0]
+    assert np.max(np.abs(np.gradient(b, dt)[2:-2] - bd[2:-2])) < 1e-4 * np.max(np.abs(bd))
+    assert np.max(np.abs(np.gradient(bd, dt)[2:-2] - bdd[2:-2])) < 2e-3 * np.max(np.abs(bdd))
