@@ -20,7 +20,7 @@ class FrameRecord:
 
     __slots__ = ("frame", "rev", "k_in_rev", "locked", "trigger_s", "skipped", "adc_start_s",
                  "sample_cmd", "hub_packet", "requests", "replies", "relays", "timeouts",
-                 "hub_done_s", "host_frame_s", "estimate_s")
+                 "hub_done_s", "host_frame_s", "estimate_s", "values")
 
     def __init__(self, frame: int, rev: int, k_in_rev: int, locked: bool, trigger_s: float, n_nodes: int):
         self.frame = frame
@@ -39,6 +39,8 @@ class FrameRecord:
         self.hub_done_s = NAN
         self.host_frame_s = NAN
         self.estimate_s = NAN
+        #: Exact sampled values per node before the A/D (physics runs only).
+        self.values: list = [None] * n_nodes
 
 
 def _times(txs, attr):

@@ -145,6 +145,7 @@ class RunResult:
     frames: pd.DataFrame
     summary: dict
     model: object = field(default=None, repr=False)
+    traces: pd.DataFrame | None = None
 
     @classmethod
     def from_model(cls, model) -> "RunResult":
@@ -152,7 +153,14 @@ class RunResult:
         names = ["hub"] + [b.name for b in scn.boards]
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
         frames = frames_table(model.records, names, offsets, [b.name for b in scn.boards])
-        return cls(frames, summarize(model, frames), model)
+        summary = summarize(model, frames)
+        traces = None
+        if model.observer is not None:
+            from .physics.report import physics_summary, traces_table
+            traces = traces_table(model, frames)
+            summary.update(physics_summary(model, traces))
+            summary["scenario"] = summary.pop("scenario")
+        return cls(frames, summary, model, traces)
 
     def transmissions(self) -> pd.DataFrame:
         """Every block on every link: link, talker, kind, frame, start, end, bytes, corrupted."""
@@ -175,9 +183,15 @@ class RunResult:
         p = out / "frames.csv"
         self.frames.to_csv(p, index=False, float_format="%.9g")
         written.append(p)
+        if self.traces is not None:
+            p = out / "traces.csv"
+            self.traces.to_csv(p, index=False, float_format="%.10g")
+            written.append(p)
         if plots and self.model is not None:
-            from .plots import timeline_png
+            from .plots import physics_pngs, timeline_png
             written.append(timeline_png(self, out / "timeline.png"))
+            if self.traces is not None and not self.traces.empty:
+                written.extend(physics_pngs(self, out))
         return written
 
 

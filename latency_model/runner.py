@@ -27,6 +27,10 @@ from .records import FrameRecord
 from .results import RunResult
 from .rotor_speed import RotorSpeed
 from .scenario import Scenario, ScenarioError, from_dict, load
+from .physics.flap import FlapCoefficients, FlapModel
+from .physics.inputs import RotorInputs
+from .physics.observer import KinematicObserver
+from .physics.sensors import SensorModel
 from .sources import RandomCounts
 
 #: How long the run goes on after the last trigger, so frames in flight can finish [s].
@@ -68,8 +72,12 @@ class Model:
             pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
                             item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes)
             for i, b in enumerate(scn.boards)]
-        self.hub_adc = Adc(scn.hub.channels, scn.adc.conversion_s)
-        self.board_adcs = [Adc(b.channels, scn.adc.conversion_s) for b in scn.boards]
+        simult = scn.adc.sampling == "simultaneous"
+        self.hub_adc = Adc(scn.hub.channels, scn.adc.conversion_s, simult)
+        self.board_adcs = [Adc(b.channels, scn.adc.conversion_s, simult) for b in scn.boards]
+        self.flap = self.sensors = self.observer = None
+        if source is None and scn.flap.enabled:
+            source, on_frame = self._build_physics(scn)
         if source is None:
             source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
         self.source = source
@@ -107,6 +115,26 @@ class Model:
         self.clock = HubClock(env, c.samples_per_rev, c.timer_hz, c.fallback_hz, c.lost_pulse_factor,
                               c.min_rpm, self.hub.on_trigger, warm)
         self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
+
+    def _build_physics(self, scn: Scenario):
+        """Flap model, sensors and observer; returns (signal source, observer callback)."""
+        inputs = RotorInputs.from_scenario(scn.inputs)
+        r = scn.rotor
+        try:
+            coeffs = FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity)
+            self.flap = FlapModel(coeffs, inputs, self.rotor_speed, r.blades, scn.flap.step_s,
+                                  scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps)
+            self.sensors = SensorModel(scn, self.flap, inputs, self.rotor_speed, self.rng)
+            ob = scn.observer.blade
+            used = [(i, self.sensors.boards[i]) for i, b in enumerate(scn.boards) if b.blade == ob]
+            timer_bits = 8 * scn.packets.timer_bytes
+            self.observer = KinematicObserver(scn, used, scn.clock.samples_per_rev, scn.clock.timer_hz,
+                                              timer_bits, r.blades, self.sensors.hall.mid,
+                                              scn.nominal_frame_period_s)
+        except ValueError as err:
+            raise ScenarioError([str(err)]) from None
+        self.inputs = inputs
+        return self.sensors, self.observer.on_frame
 
     def cycle_params(self) -> CycleParams:
         """The closed-form parameters of this model's undisturbed cycle."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -46,9 +47,18 @@ class Rotor(_Section):
         None, description="optional speed schedule [[t_s, rpm], ...], piecewise linear; overrides rpm")
     blades: int = Field(3, ge=1, le=8, description="number of blades; paper: 3")
     pulse_azimuth_deg: float = Field(0.0, ge=0, lt=360, description="blade-1 azimuth of the 1/rev pulse [deg]")
+    hinge_offset_in: float = Field(1.3, ge=0, description="flap hinge offset from the shaft [in]; paper: 1.3 in")
+    radius_in: float = Field(12.0, gt=0, le=600, description="rotor radius [in]; not in the paper: assumed "
+                                                             "12 in (sensors reach 7.75 in)")
+    lock_number: float = Field(3.69, gt=0, le=20, description="Lock number [-]; paper: 3.69")
+    gravity: bool = Field(False, description="blade weight in the flap equation and 1 g in the sensors; the "
+                                             "paper's sensor signals have no gravity term")
 
     @model_validator(mode="after")
     def _profile_ok(self):
+        if self.hinge_offset_in >= self.radius_in:
+            raise ValueError(f"hinge_offset_in = {self.hinge_offset_in} must be less than radius_in = "
+                             f"{self.radius_in}")
         if self.rpm_profile is not None:
             if not self.rpm_profile:
                 raise ValueError("rpm_profile: give at least one [t_s, rpm] point")
@@ -137,6 +147,9 @@ class Adc(_Section):
 
     conversion_s: Pos = Field(3.0e-6 / 7, le=1e-3,
                               description="per-channel conversion time [s]; paper: ~3 us over 8 channels")
+    sampling: Literal["sequential", "simultaneous"] = Field(
+        "sequential", description="channels held one after the other (dsPIC, paper) or all at once "
+                                  "(simultaneous sample-and-hold: no skew)")
     board_trigger: Literal["simultaneous", "on_command"] = Field(
         "simultaneous", description="boards start their A/D with the hub (paper) or on receipt of the sample "
                                     "command")
@@ -192,6 +205,121 @@ class Overrun(_Section):
                                                         "skipped (counted, reported)")
 
 
+# -- physics -------------------------------------------------------------------------
+class Flap(_Section):
+    """The fixed-step flap model."""
+
+    enabled: bool = Field(True, description="simulate the rotor's flap, the sensors and the observer")
+    step_s: float = Field(2.5e-4, gt=0, le=0.01, description="integration step [s] (RK4)")
+    lookahead_steps: int = Field(2048, ge=0, le=10**6,
+                                 description="steps integrated ahead of the clock (inputs are open loop)")
+
+
+class _Sig(_Section):
+    pass
+
+
+class NoSignal(_Sig):
+    kind: Literal["none"]
+
+
+class ConstantSignal(_Sig):
+    kind: Literal["constant"]
+    value: float
+
+
+class SineSignal(_Sig):
+    kind: Literal["sine"]
+    amplitude: float
+    freq_hz: float = Field(gt=0, le=1000)
+    phase_deg: float = 0.0
+    offset: float = 0.0
+
+
+class ChirpSignal(_Sig):
+    kind: Literal["chirp"]
+    amplitude: float
+    f0_hz: float = Field(gt=0, le=1000)
+    f1_hz: float = Field(gt=0, le=1000)
+    duration_s: float = Field(gt=0)
+    start_s: float = Field(0.0, ge=0)
+    sweep: Literal["linear", "log"] = "linear"
+    offset: float = 0.0
+
+
+class ToggleSignal(_Sig):
+    kind: Literal["toggle"]
+    amplitude: float
+    half_period_s: float = Field(gt=0, description="time between sign changes [s]")
+    ramp_s: float = Field(0.02, ge=0, description="duration of each sign change [s]; assumed")
+    start_s: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _ramp(self):
+        if self.ramp_s >= self.half_period_s:
+            raise ValueError(f"ramp_s = {self.ramp_s} must be less than half_period_s = {self.half_period_s}")
+        return self
+
+
+SignalSpec = Annotated[NoSignal | ConstantSignal | SineSignal | ChirpSignal | ToggleSignal,
+                       Field(discriminator="kind")]
+
+
+def _const(v: float):
+    return Field(default_factory=lambda: ConstantSignal(kind="constant", value=v))
+
+
+def _none():
+    return Field(default_factory=lambda: NoSignal(kind="none"))
+
+
+class Inputs(_Section):
+    """Rotor inputs, each a signal of time. Units: pitch [deg], rates [deg/s], heave [in/s²]."""
+
+    collective: SignalSpec = _const(10.0)
+    lateral_cyclic: SignalSpec = _none()
+    longitudinal_cyclic: SignalSpec = _none()
+    roll_rate: SignalSpec = _none()
+    pitch_rate: SignalSpec = _none()
+    hub_heave: SignalSpec = _none()
+
+
+class Sensors(_Section):
+    """Accelerometer and Hall-sensor imperfections, and the A/D."""
+
+    adc_bits: int = Field(12, ge=4, le=16, description="A/D resolution [bit]; dsPIC33F 12-bit mode")
+    range_g: float = Field(3.0, gt=0, description="full scale of the normal and chordwise axes [g]; assumed "
+                                                 "(an ADXL330-class +/-3 g part)")
+    radial_range_g: float = Field(40.0, gt=0, description="full scale of the radial axis [g]; assumed "
+                                                          "(centripetal ~20 g at 7.75 in, 300 rpm)")
+    bias_g: float = Field(0.0, description="bias on every accelerometer channel [g]")
+    noise_g: float = Field(0.0, ge=0, description="white noise on every accelerometer sample [g RMS]")
+    scale_error: float = Field(0.0, gt=-1, lt=1, description="relative scale error [-]")
+    misalignment_deg: float = Field(0.0, ge=-45, le=45, description="normal axis tilted toward radial [deg]")
+    hall_range_deg: float = Field(45.0, gt=0, description="full scale of the hub's Hall channels [deg]")
+    hall_noise_deg: float = Field(0.0, ge=0, description="noise on the Hall flap/pitch channels [deg RMS]")
+    ideal_adc: bool = Field(False, description="the observer takes the exact sampled values instead of the "
+                                               "packet's counts (a check of the reconstruction algebra)")
+
+
+class Observer(_Section):
+    """The kinematic observer on the host."""
+
+    blade: int = Field(1, ge=1, le=8, description="the blade whose boards it uses")
+    mode: Literal["full", "no_coriolis"] = Field(
+        "full", description="solve for hub, Coriolis, flap acceleration and centrifugal terms, or neglect "
+                            "the hub and Coriolis terms (paper, Figure 15)")
+    gains: Literal["paper", "critical", "custom"] = Field(
+        "paper", description="K1 = K2 = Ω (paper), K1 = 2Ω, K2 = Ω (critically damped), or k1/k2_per_rev")
+    k1_per_rev: float = Field(1.0, gt=0, le=100, description="K1 / Ω when gains = 'custom' [-]")
+    k2_per_rev: float = Field(1.0, gt=0, le=100, description="K2 / Ω when gains = 'custom' [-]")
+    discretization: Literal["tustin", "zoh"] = "tustin"
+    assumed_stations_in: list[float] | None = Field(
+        None, description="stations the reconstruction assumes, one per accelerometer it uses [in]; "
+                          "default the true ones")
+    assumed_hinge_in: float | None = Field(None, ge=0, description="hinge offset the reconstruction assumes [in]")
+
+
 class Scenario(_Section):
     """A whole scenario. See the README for the meaning of every section."""
 
@@ -210,6 +338,10 @@ class Scenario(_Section):
     boards: list[Board] = Field(default_factory=_paper_boards, min_length=0, max_length=16)
     host: Host = Field(default_factory=Host)
     overrun: Overrun = Field(default_factory=Overrun)
+    flap: Flap = Field(default_factory=Flap)
+    inputs: Inputs = Field(default_factory=Inputs)
+    sensors: Sensors = Field(default_factory=Sensors)
+    observer: Observer = Field(default_factory=Observer)
 
     @model_validator(mode="after")
     def _resolve(self):
@@ -222,6 +354,8 @@ class Scenario(_Section):
             if b.blade > self.rotor.blades:
                 raise ValueError(f"boards: board {b.name!r} is on blade {b.blade} but the rotor has "
                                  f"{self.rotor.blades}")
+        if self.observer.blade > self.rotor.blades:
+            raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
         if self.timing.ideal:
             for k in _LATENCY_KEYS:
                 setattr(self.timing, k, 0.0)
@@ -243,29 +377,44 @@ class Scenario(_Section):
 
 
 # -- loading -------------------------------------------------------------------
-def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str] | None:
-    """Field names of the section at ``loc`` (a pydantic error location)."""
-    cls: Any = model
+def _models_in(ann) -> list:
+    """The pydantic model classes inside an annotation (list[X], X | None, unions)."""
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return [ann]
+    out = []
+    for a in typing.get_args(ann):
+        out.extend(_models_in(a))
+    return out
+
+
+def _walk(loc: tuple) -> tuple[tuple, list[str] | None]:
+    """Follow a pydantic error location through the schema.
+
+    Returns the location without discriminator tags (for display), and the field names
+    allowed at its end (None if the end is not a section)."""
+    clean: list = []
+    models = [Scenario]
     for part in loc:
         if isinstance(part, int):
+            clean.append(part)
             continue
-        if not (isinstance(cls, type) and issubclass(cls, BaseModel)):
-            return None
-        f = cls.model_fields.get(part)
-        if f is None:
-            return None
-        ann = f.annotation
-        # unwrap list[X] / X | None
-        for _ in range(3):
-            args = getattr(ann, "__args__", None)
-            if isinstance(ann, type) and issubclass(ann, BaseModel):
-                break
-            if args:
-                ann = next((a for a in args if isinstance(a, type) and issubclass(a, BaseModel)), args[0])
-        cls = ann
-    if isinstance(cls, type) and issubclass(cls, BaseModel):
-        return list(cls.model_fields)
-    return None
+        tagged = [m for m in models if "kind" in m.model_fields
+                  and part in typing.get_args(m.model_fields["kind"].annotation)]
+        if tagged:
+            models = tagged  # a discriminator tag: pick the union member, do not show it
+            continue
+        clean.append(part)
+        nxt = []
+        for m in models:
+            f = m.model_fields.get(part)
+            if f is not None:
+                nxt.extend(_models_in(f.annotation))
+        models = nxt
+    allowed = sorted({k for m in models for k in m.model_fields}, key=lambda k: (k != "kind", k)) \
+        if models else None
+    if models and len(models) == 1:
+        allowed = list(models[0].model_fields)
+    return tuple(clean), allowed
 
 
 def _fmt_loc(loc: tuple) -> str:
@@ -284,10 +433,15 @@ def _messages(err: ValidationError) -> list[str]:
         loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         # Drop pydantic's union/tag location parts such as 'tuple[float, float]'.
         loc = tuple(p for p in loc if isinstance(p, int) or "[" not in str(p))
-        key = _fmt_loc(loc)
         if e["type"] == "extra_forbidden":
-            allowed = _allowed_keys(Scenario, loc[:-1]) or []
-            lines.append(f"{key}: unknown key (allowed here: {', '.join(allowed)})")
+            parent, allowed = _walk(loc[:-1])
+            key = _fmt_loc(parent + loc[-1:])
+            lines.append(f"{key}: unknown key (allowed here: {', '.join(allowed or [])})")
+            continue
+        loc, _ = _walk(loc)
+        key = _fmt_loc(loc)
+        if e["type"] == "union_tag_invalid":
+            lines.append(f"{key}.kind = {e['ctx']['tag']!r}: allowed {e['ctx']['expected_tags']}")
             continue
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "missing":

@@ -38,8 +38,10 @@ class RandomCounts:
             blk.reverse()
         return blk.pop()
 
-    def hub_counts(self, start_s: float, offsets_s) -> list[int]:
+    def hub_counts(self, rec, start_s: float, offsets_s) -> list[int]:
+        """Counts of the hub's channels for the frame ``rec`` sampled from ``start_s``."""
         return self._next(0)
 
-    def board_counts(self, index: int, start_s: float, offsets_s) -> list[int]:
+    def board_counts(self, index: int, rec, start_s: float, offsets_s) -> list[int]:
+        """Counts of board ``index``'s channels."""
         return self._next(index + 1)

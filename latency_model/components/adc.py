@@ -11,25 +11,29 @@ from __future__ import annotations
 
 
 class Adc:
-    """Sequential multi-channel A/D.
+    """Multi-channel A/D.
 
     Parameters
     ----------
     n_channels : int
     conversion_s : float
         Time per channel conversion [s].
+    simultaneous : bool
+        Every channel held at the start (a simultaneous sample-and-hold): no skew, the
+        conversions still take ``n * conversion_s``.
     """
 
-    def __init__(self, n_channels: int, conversion_s: float):
+    def __init__(self, n_channels: int, conversion_s: float, simultaneous: bool = False):
         self.n_channels = n_channels
         self.conversion_s = conversion_s
+        self.simultaneous = simultaneous
         #: Sample instant of each channel after the start [s].
-        self.offsets_s = tuple(k * conversion_s for k in range(n_channels))
+        self.offsets_s = tuple(0.0 if simultaneous else k * conversion_s for k in range(n_channels))
 
     @property
     def skew_s(self) -> float:
         """First-to-last channel spread [s]."""
-        return (self.n_channels - 1) * self.conversion_s
+        return self.offsets_s[-1] - self.offsets_s[0] if self.offsets_s else 0.0
 
     @property
     def busy_s(self) -> float:

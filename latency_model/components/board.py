@@ -33,7 +33,7 @@ class Board:
     adc : Adc
     bus : HalfDuplexBus
     source : signal source
-        ``board_counts(index, start_s, offsets_s)`` gives the sampled counts.
+        ``board_counts(index, rec, start_s, offsets_s)`` gives the sampled counts.
     board_trigger : {"simultaneous", "on_command"}
     isr_latency_s, command_handling_s, turnaround_s : float
         Firmware latencies [s].
@@ -74,7 +74,7 @@ class Board:
             t0 = self.env.now if self.on_command else rec.trigger_s
             start = t0 + self.isr_latency_s
             rec.adc_start_s[self.index + 1] = start
-            self._counts = self.source.board_counts(self.index, start, self.adc.offsets_s)
+            self._counts = self.source.board_counts(self.index, rec, start, self.adc.offsets_s)
         elif op == OP_REQUEST and addr == self.address:
             now = self.env.now
             # The request's last byte has just been heard: leave a turnaround after it.

@@ -28,8 +28,8 @@ class HostReceiver:
     rx_latency_s, compute_s : float
         Host serial-driver latency and observer compute time [s].
     on_frame : callable or None
-        ``on_frame(rec, hub_items, board_items, t_s)`` runs the observer when the
-        compute time has elapsed; ``t_s`` is when the estimate is available.
+        ``on_frame(rec, hub_items, hub_timer, board_items, t_s)`` runs the observer when
+        the compute time has elapsed; ``t_s`` is when the estimate is available.
     """
 
     def __init__(self, env, slipring, hub_layout, board_layouts, rx_latency_s, compute_s, on_frame=None):
@@ -121,12 +121,12 @@ class HostReceiver:
             self.bytes_discarded += k
 
     def _packet(self, lay, raw: bytes, tag, t_s: float) -> None:
-        items, _timer = lay.decode(raw)
+        items, timer = lay.decode(raw)
         sid = lay.sender_id
         if sid == self.hub_id:
             if self._frame is not None:
                 self.frames_incomplete += 1
-            self._frame = [tag, items, {}]
+            self._frame = [tag, items, {}, timer]
             if not self.board_ids:
                 self._complete(t_s)
             return
@@ -138,7 +138,7 @@ class HostReceiver:
             self._complete(t_s)
 
     def _complete(self, t_s: float) -> None:
-        rec, hub_items, boards = self._frame
+        rec, hub_items, boards, timer = self._frame
         self._frame = None
         self.frames_complete += 1
         have = t_s + self.rx_latency_s
@@ -146,12 +146,12 @@ class HostReceiver:
         start = have if have > self._host_free_s else self._host_free_s
         done = start + self.compute_s
         self._host_free_s = done
-        ev = self.env.timeout(done - self.env.now, (rec, hub_items, [boards[i] for i in self.board_ids]))
+        ev = self.env.timeout(done - self.env.now, (rec, hub_items, timer, [boards[i] for i in self.board_ids]))
         ev.callbacks.append(self._estimate)
 
     def _estimate(self, ev) -> None:
-        rec, hub_items, board_items = ev._value
+        rec, hub_items, timer, board_items = ev._value
         now = self.env.now
         rec.estimate_s = now
         if self.on_frame is not None:
-            self.on_frame(rec, hub_items, board_items, now)
+            self.on_frame(rec, hub_items, timer, board_items, now)

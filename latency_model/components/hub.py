@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
+from .hub_clock import timer_ticks
 
 
 class Hub:
@@ -45,7 +46,7 @@ class Hub:
     boards : list of (name, address)
         Polling order.
     source : signal source
-        ``hub_counts(start_s, offsets_s)`` gives the sampled counts.
+        ``hub_counts(rec, start_s, offsets_s)`` gives the sampled counts.
     recorder : callable
         ``recorder(k_in_rev, rev, locked, t_s)`` makes and stores a frame record.
     timer_hz : float
@@ -169,10 +170,10 @@ class Hub:
             t0 = env.now
             start = t0 + self.isr_latency_s
             rec.adc_start_s[0] = start
-            counts = source.hub_counts(start, adc.offsets_s)
+            counts = source.hub_counts(rec, start, adc.offsets_s)
             rec.sample_cmd = bus.transmit("hub", self.sample_cmd, self._bus_ready(t0), tag=rec,
                                           kind="sample_cmd")
-            pkt = slip.transmit("hub", layout.encode(counts, math.floor(t0 * self.timer_hz)),
+            pkt = slip.transmit("hub", layout.encode(counts, timer_ticks(t0, self.timer_hz)),
                                 start + adc.busy_s + self.packet_build_s, tag=rec, kind="hub_packet")
             rec.hub_packet = pkt
             if self.fifo_loaded:

@@ -23,6 +23,15 @@ import math
 import simpy
 
 
+def timer_ticks(t_s: float, timer_hz: float) -> int:
+    """Count of a free-running timer at ``t_s`` [tick].
+
+    Simulated times are floats, so an instant that is a whole number of ticks in exact
+    arithmetic can land a hair below it (14374.999999 for 14375); a millionth of a tick
+    of tolerance keeps the count what the hardware counter would show."""
+    return math.floor(t_s * timer_hz + 1e-6)
+
+
 class HubClock:
     """A SimPy process that calls ``on_trigger(k_in_rev, rev, locked)`` at each sample instant.
 
@@ -74,8 +83,8 @@ class HubClock:
         self.free_next_s = env.now  # next free-running trigger [s]
         if warm_start is not None:
             edge_s, period_s = warm_start
-            self.last_capture = math.floor(edge_s * timer_hz)
-            ticks = math.floor((edge_s + period_s) * timer_hz) - self.last_capture
+            self.last_capture = timer_ticks(edge_s, timer_hz)
+            ticks = timer_ticks(edge_s + period_s, timer_hz) - self.last_capture
             self._lock(edge_s, ticks)
             if self.locked:
                 # The first pending sample of that warm rev at or after t = 0.
@@ -106,7 +115,7 @@ class HubClock:
         self.on_trigger(self.k if self.locked else -1, self.rev, self.locked)
 
     def _on_edge(self, t_s: float) -> None:
-        capture = math.floor(t_s * self.timer_hz)
+        capture = timer_ticks(t_s, self.timer_hz)
         prev, self.last_capture = self.last_capture, capture
         if prev is None:
             return  # first edge seen: nothing to divide yet, keep free-running

@@ -162,6 +162,8 @@ class FlapModel:
         self.beta = np.zeros((self.n_steps + 1, n_blades))
         self.beta_dot = np.zeros_like(self.beta)
         self.beta_ddot = np.zeros_like(self.beta)
+        #: Shaft pitch attitude at the steps, the integral of q from t = 0 [rad].
+        self.pitch_att = np.zeros(self.n_steps + 1)
         self.offsets = 2.0 * math.pi * np.arange(n_blades) / n_blades
         if initial_state is None:
             # Start in hover equilibrium for the inputs at t = 0 (coning and droop), at rest.
@@ -202,6 +204,9 @@ class FlapModel:
         om = np.asarray(self.rs.omega(th), dtype=float)
         psi = np.asarray(self.rs.psi(th), dtype=float)[:, None] + self.offsets
         f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
+        qh = self.inputs.pitch_rate.value(th)
+        inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
+        self.pitch_att[k0 + 1:k1 + 1] = self.pitch_att[k0] + np.cumsum(inc)
         if om[0] > 0 and np.all(om == om[0]):
             self._integrate_lti(k0, k1, float(om[0]), f)
         else:
@@ -287,6 +292,13 @@ class FlapModel:
         f = forcing(self.c, self.inputs, om, psi, t)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
+
+    def pitch_attitude(self, t_s: float) -> float:
+        """Shaft pitch attitude ∫q dt at ``t_s`` [rad] (linear between steps)."""
+        self.ensure(t_s)
+        k = min(int(t_s / self.h), self.k_done - 1)
+        s = t_s / self.h - k
+        return float((1 - s) * self.pitch_att[k] + s * self.pitch_att[k + 1])
 
     def all_blades(self, t):
         """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b)."""

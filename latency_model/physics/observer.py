@@ -1,0 +1,258 @@
+"""The kinematic observer of McKillip & Keller (2011, "Rotor State Estimation").
+
+**Reconstruction.** The out-of-plane accelerometer samples ``s`` solve
+``s = M {a_hub, a_Coriolis/length, β̈, Ω²β}`` with rows ``[1, r, 0, 0]`` (shaft board)
+and ``[1, r, r − e, r]`` (blade board), built from the *assumed* sensor stations, which
+may differ from the true ones (the paper's 0.1 in error on the outermost sensor). With
+more than four sensors the solution is least squares. Mode ``no_coriolis`` neglects the
+hub and Coriolis terms and solves the blade sensors for ``{β̈, Ω²β}`` alone (the paper's
+Figure 15 case).
+
+**Complementary filter**, continuous form as printed, state ``y = {βΩ², β̇Ω}``:
+
+    ẏ = [[0, Ω], [0, 0]] y + {0, Ω} β̈_r + {K1, K2} (β_r Ω² − y1)
+
+Its error dynamics have the characteristic polynomial ``s² + K1 s + K2 Ω``. The paper
+says ``K1 = K2 = Ω`` makes it critically damped; the polynomial is then
+``s² + Ω s + Ω²``: natural frequency Ω, damping ratio **0.5**, not 1. A truly critically
+damped choice with the same natural frequency is ``K1 = 2Ω, K2 = Ω``
+(``observer.gains = "critical"``). :func:`filter_poles` reports what the gains give.
+
+**Discrete time.** The filter runs at the actual sample interval, taken from the hub
+packet's timer, with the rotor speed the host measures from the hub's 1/rev toggle
+channel (before two toggles have been seen, from the sample interval). ``tustin`` (the
+default) is the bilinear discretisation, which keeps the filter's phase to second order in
+``ω Δt``; ``zoh`` holds the inputs over the interval and so answers one sample later.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+
+def filter_poles(k1_per_rev: float, k2_per_rev: float, omega_rad_s: float) -> dict:
+    """Poles and damping of the printed filter with ``K1 = k1 Ω``, ``K2 = k2 Ω``.
+
+    Returns ``{"poles": [complex, complex] rad/s, "natural_frequency_rad_s", "damping_ratio"}``.
+
+    Examples
+    --------
+    >>> round(filter_poles(1.0, 1.0, 31.4159)["damping_ratio"], 6)   # the paper's gains
+    0.5
+    >>> round(filter_poles(2.0, 1.0, 31.4159)["damping_ratio"], 6)   # critically damped
+    1.0
+    """
+    K1, K2 = k1_per_rev * omega_rad_s, k2_per_rev * omega_rad_s
+    roots = np.roots([1.0, K1, K2 * omega_rad_s])
+    wn = math.sqrt(K2 * omega_rad_s)
+    return {"poles": [complex(r) for r in sorted(roots, key=lambda z: z.imag)],
+            "natural_frequency_rad_s": wn, "damping_ratio": K1 / (2.0 * wn)}
+
+
+GAIN_PRESETS = {"paper": (1.0, 1.0), "critical": (2.0, 1.0)}
+
+
+def _tustin(K1: float, K2: float, om: float, dt: float):
+    """Φ, G with ``y_k = Φ y_{k-1} + G (u_k + u_{k-1})`` (bilinear), as nested tuples."""
+    h = 0.5 * dt
+    # A = [[-K1, om], [-K2, 0]], B = [[K1, 0], [K2, om]]
+    # L = (I - h A)^-1 with I - hA = [[1 + h K1, -h om], [h K2, 1]]
+    a, b, c, d = 1.0 + h * K1, -h * om, h * K2, 1.0
+    det = a * d - b * c
+    li = ((d / det, -b / det), (-c / det, a / det))
+    # I + h A = [[1 - h K1, h om], [-h K2, 1]]
+    ip = ((1.0 - h * K1, h * om), (-h * K2, 1.0))
+    hb = ((h * K1, 0.0), (h * K2, h * om))
+
+    def mul(x, y):
+        return ((x[0][0] * y[0][0] + x[0][1] * y[1][0], x[0][0] * y[0][1] + x[0][1] * y[1][1]),
+                (x[1][0] * y[0][0] + x[1][1] * y[1][0], x[1][0] * y[0][1] + x[1][1] * y[1][1]))
+
+    return mul(li, ip), mul(li, hb)
+
+
+def _zoh(K1: float, K2: float, om: float, dt: float):
+    A = np.array([[-K1, om], [-K2, 0.0]])
+    B = np.array([[K1, 0.0], [K2, om]])
+    aug = np.zeros((4, 4))
+    aug[:2, :2] = A * dt
+    aug[:2, 2:] = B * dt
+    e = expm(aug)
+    return tuple(map(tuple, e[:2, :2])), tuple(map(tuple, e[:2, 2:]))
+
+
+class KinematicObserver:
+    """Reconstruction and complementary filter for one blade, on the host.
+
+    Parameters
+    ----------
+    scn : Scenario
+    sensor_boards : list of (board_index, BoardSensors)
+        The boards whose accelerometers it uses (in scenario order).
+    samples_per_rev : int
+    timer_hz : float
+        The hub packet's timer rate [Hz].
+    timer_bits : int
+        Width of the timer field [bit] (0: no timer in the packet).
+    n_blades : int
+    hall_mid : int
+        Mid-scale count of the hub's Hall channels (the 1/rev toggle threshold).
+    """
+
+    def __init__(self, scn, sensor_boards, samples_per_rev: int, timer_hz: float, timer_bits: int,
+                 n_blades: int, hall_mid: int, nominal_dt_s: float):
+        o = scn.observer
+        self.mode = o.mode
+        self.ideal_adc = scn.sensors.ideal_adc
+        self.k1, self.k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
+        self.method = o.discretization
+        self.n = samples_per_rev
+        self.timer_hz = timer_hz
+        self.timer_mod = 1 << timer_bits if timer_bits else 0
+        self.toggle_idx = 2 * n_blades
+        self.hall_mid = hall_mid
+        self.nominal_dt = nominal_dt_s
+        e = o.assumed_hinge_in if o.assumed_hinge_in is not None else scn.rotor.hinge_offset_in
+        # The normal channels used, with their assumed stations.
+        chans, rows, stations_true = [], [], []
+        for bi, bs in sensor_boards:
+            for ch in bs.normal_idx:
+                chans.append((bi, int(ch), float(bs.lsb[ch]), bs.mid))
+                stations_true.append(float(bs.stations[ch]))
+                rows.append(bs.on_blade)
+        if o.assumed_stations_in is not None:
+            if len(o.assumed_stations_in) != len(stations_true):
+                raise ValueError(f"observer.assumed_stations_in has {len(o.assumed_stations_in)} entries; "
+                                 f"the observer uses {len(stations_true)} accelerometers "
+                                 f"(true stations {stations_true})")
+            stations = [float(x) for x in o.assumed_stations_in]
+        else:
+            stations = stations_true
+        self.channels = chans
+        self.stations_in = stations
+        self.stations_true_in = stations_true
+        on_blade = np.array(rows)
+        r = np.array(stations)
+        if self.mode == "full":
+            M = np.column_stack([np.ones_like(r), r, np.where(on_blade, r - e, 0.0), np.where(on_blade, r, 0.0)])
+            need = 4
+        elif self.mode == "no_coriolis":
+            sel = np.nonzero(on_blade)[0]
+            M = np.column_stack([r[sel] - e, r[sel]])
+            self.channels = [chans[i] for i in sel]
+            need = 2
+        else:
+            raise ValueError(f"observer.mode = {self.mode!r}: allowed 'full', 'no_coriolis'")
+        if M.shape[0] < need or np.linalg.matrix_rank(M) < need:
+            raise ValueError(f"observer.mode = {self.mode!r}: the accelerometers on blade {o.blade} "
+                             f"(shaft-mounted and blade-mounted) do not determine the {need} unknowns")
+        self.M = M
+        self.Minv = np.linalg.pinv(M)
+        self._i_bdd, self._i_om2b = (2, 3) if self.mode == "full" else (0, 1)
+        self._bdd_row = tuple(float(x) for x in self.Minv[self._i_bdd])
+        self._om2b_row = tuple(float(x) for x in self.Minv[self._i_om2b])
+        # Filter state and host clocks.
+        self.y1 = self.y2 = 0.0
+        self.u_prev = None
+        self.t_host = None
+        self.timer_prev = None
+        self.toggle_prev = None
+        self.edges: list[float] = []
+        self.omega_prev = None
+        self._cache: dict = {}
+        self.rec: dict[str, list] = {k: [] for k in (
+            "frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad_s2", "beta_recon_rad",
+            "beta_hat_rad", "beta_dot_hat_rad_s", "estimate_s")}
+        self.samples: list[list[float]] = []
+
+    def _matrices(self, K1, K2, om, dt):
+        key = (round(om, 9), round(dt, 12))
+        m = self._cache.get(key)
+        if m is None:
+            m = _tustin(K1, K2, om, dt) if self.method == "tustin" else _zoh(K1, K2, om, dt)
+            if len(self._cache) < 4096:
+                self._cache[key] = m
+        return m
+
+    def on_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
+        """One observer update, run by the host when the compute time has elapsed."""
+        # Host time axis from the hub timer (unwrapped), and the sample interval.
+        if self.timer_mod and hub_timer is not None:
+            if self.timer_prev is None:
+                dt = self.nominal_dt
+                self.t_host = hub_timer / self.timer_hz
+            else:
+                dt = ((hub_timer - self.timer_prev) % self.timer_mod) / self.timer_hz
+                self.t_host += dt
+            self.timer_prev = hub_timer
+        else:
+            dt = self.nominal_dt
+            self.t_host = (self.t_host or 0.0) + dt
+        # Rotor speed from the 1/rev toggle.
+        high = hub_items[self.toggle_idx] >= self.hall_mid
+        if self.toggle_prev is not None and high != self.toggle_prev:
+            self.edges.append(self.t_host)
+        self.toggle_prev = high
+        if len(self.edges) >= 2:
+            om = 2.0 * math.pi / (self.edges[-1] - self.edges[-2])
+        elif dt > 0:
+            om = 2.0 * math.pi / (self.n * dt)
+        else:  # pragma: no cover - two frames with one timer value
+            om = self.omega_prev or 1.0
+        self.omega_prev = om
+        # Accelerometer samples in physical units, as the host decodes them.
+        if self.ideal_adc:
+            s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in self.channels]
+        else:
+            s = [(board_items[bi][ch] - mid) * lsb for bi, ch, lsb, mid in self.channels]
+        self.samples.append(s)
+        bdd = sum(a * b for a, b in zip(self._bdd_row, s))
+        om2b = sum(a * b for a, b in zip(self._om2b_row, s))
+        # Complementary filter, inputs u = (β_r Ω², β̈_r).
+        K1, K2 = self.k1 * om, self.k2 * om
+        u1, u2 = om2b, bdd
+        if self.u_prev is None or dt <= 0:
+            # First sample: start from rest, as the paper's Figure 18 start-up transient does.
+            self.u_prev = (u1, u2)
+        P, G = self._matrices(K1, K2, om, dt)
+        p1, p2 = self.u_prev
+        if self.method == "tustin":
+            w1, w2 = u1 + p1, u2 + p2
+        else:
+            w1, w2 = p1, p2
+        y1 = P[0][0] * self.y1 + P[0][1] * self.y2 + G[0][0] * w1 + G[0][1] * w2
+        y2 = P[1][0] * self.y1 + P[1][1] * self.y2 + G[1][0] * w1 + G[1][1] * w2
+        self.y1, self.y2 = y1, y2
+        self.u_prev = (u1, u2)
+        r = self.rec
+        r["frame"].append(rec.frame)
+        r["t_host_s"].append(self.t_host)
+        r["dt_s"].append(dt)
+        r["omega_meas_rad_s"].append(om)
+        r["beta_ddot_recon_rad_s2"].append(bdd)
+        r["beta_recon_rad"].append(om2b / (om * om))
+        r["beta_hat_rad"].append(y1 / (om * om))
+        r["beta_dot_hat_rad_s"].append(y2 / om)
+        r["estimate_s"].append(t_avail)
+
+    def analysis(self, omega_rad_s: float, dt_s: float) -> dict:
+        """Poles and damping of the configured gains (continuous and discrete), and the
+        critically damped alternative."""
+        cont = filter_poles(self.k1, self.k2, omega_rad_s)
+        P, _ = (_tustin if self.method == "tustin" else _zoh)(self.k1 * omega_rad_s, self.k2 * omega_rad_s,
+                                                            omega_rad_s, dt_s)
+        zd = np.linalg.eigvals(np.array(P))
+        return {
+            "k1_per_rev": self.k1, "k2_per_rev": self.k2,
+            "poles": [[p.real, p.imag] for p in cont["poles"]],
+            "natural_frequency_rad_s": cont["natural_frequency_rad_s"],
+            "damping_ratio": cont["damping_ratio"],
+            "discrete_poles": [[complex(z).real, complex(z).imag] for z in zd],
+            "discretization": self.method,
+            "critically_damped_gains": {"k1_per_rev": 2.0, "k2_per_rev": 1.0,
+                                        "damping_ratio": filter_poles(2.0, 1.0, omega_rad_s)["damping_ratio"]},
+        }
+
