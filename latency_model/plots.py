@@ -109,3 +109,103 @@ def timeline_png(result, path, frame: int | None = None) -> Path:
     fig.savefig(p, dpi=120)
     plt.close(fig)
     return p
+
+
+def _deg(x):
+    return np.degrees(np.asarray(x, dtype=float))
+
+
+def history_figure(result):
+    """Time histories like the paper's Figures 10 and 13: the pitch input (and shaft pitch
+    rate), the blade's flap response, and the outermost accelerometer's normal axis."""
+    tr = result.traces
+    m = result.model
+    t = tr["t_sample_s"].to_numpy()
+    fig, axs = plt.subplots(3, 1, figsize=(11, 7.5), sharex=True)
+    axs[0].plot(t, _deg(m.inputs.lateral_cyclic.value(t)), lw=0.6, label="lateral cyclic θ1c")
+    axs[0].set_ylabel("pitch input [deg]")
+    q = _deg(m.inputs.pitch_rate.value(t))
+    if np.any(q != 0):
+        ax2 = axs[0].twinx()
+        ax2.plot(t, q, color="C3", lw=0.8, label="shaft pitch rate")
+        ax2.set_ylabel("pitch rate [deg/s]", color="C3")
+    axs[0].legend(loc="upper left", fontsize=8)
+    axs[1].plot(t, _deg(tr["beta_true_rad"]), lw=0.6, label="flap β (flap model)")
+    axs[1].plot(t, _deg(tr["beta_hat_rad"]), lw=0.6, alpha=0.7, label="estimate β̂ (at its sample instant)")
+    axs[1].set_ylabel("flap [deg]")
+    axs[1].legend(loc="upper left", fontsize=8)
+    acc = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
+    if acc:
+        from .physics.flap import G_IN_S2
+        axs[2].plot(t, tr[acc[-1]] / G_IN_S2, lw=0.5)
+        axs[2].set_ylabel(f"{acc[-1][4:].replace('_normal_in_s2', '')}\nnormal accel [g]")
+    axs[2].set_xlabel("time [s]")
+    axs[0].set_title(f"{m.scenario.name}: time histories (cf. paper Figures 10 and 13)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def correlation_figure(result):
+    """Cross-plots like the paper's Figures 14-17: reconstruction and estimate against the
+    flap model, each at its own sample instant."""
+    tr = result.traces
+    s = result.summary
+    t = tr["t_sample_s"].to_numpy()
+    after = tr[t >= t[0] + (s["estimate"]["transient_s"] or 0.0)]
+    panels = [
+        (tr["beta_true_rad"], tr["beta_recon_rad"], "reconstructed β [deg]", True, s["reconstruction"]),
+        (after["beta_true_rad"], after["beta_hat_rad"], "estimated β̂ [deg]", True, s["estimate"]),
+        (after["beta_dot_true_rad_s"], after["beta_dot_hat_rad_s"], "estimated β̂̇ [deg/s]", True,
+         s["estimate"]["beta_dot"]),
+        (tr["beta_ddot_true_rad_s2"], tr["beta_ddot_recon_rad_s2"], "reconstructed β̈ [deg/s²]", True,
+         s["reconstruction"]["beta_ddot"]),
+    ]
+    fig, axs = plt.subplots(2, 2, figsize=(10, 9))
+    for ax, (x, y, label, deg, met) in zip(axs.ravel(), panels):
+        xs, ys = (_deg(x), _deg(y)) if deg else (x, y)
+        ax.plot(xs, ys, ".", ms=1.5, alpha=0.5)
+        lo, hi = np.nanmin(xs), np.nanmax(xs)
+        ax.plot([lo, hi], [lo, hi], "k-", lw=0.8)
+        ax.set_xlabel(label.replace("reconstructed", "actual").replace("estimated", "actual")
+                      .replace("β̂̇", "β̇").replace("β̂", "β"))
+        ax.set_ylabel(label)
+        if met and met.get("r2") is not None:
+            ax.text(0.03, 0.95, f"slope {met['slope']:.4f}\nR² {met['r2']:.5f}", transform=ax.transAxes,
+                    va="top", fontsize=8, bbox={"fc": "w", "ec": "0.8"})
+    fig.suptitle(f"{result.model.scenario.name}: correlation (cf. paper Figures 14-17)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def transient_figure(result, span_s: float = 0.6):
+    """The start-up transient of the estimate (the paper's Figure 18)."""
+    tr = result.traces
+    t = tr["t_sample_s"].to_numpy()
+    sel = t <= t[0] + span_s
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t[sel], _deg(tr["beta_true_rad"][sel]), lw=1.0, label="flap model β")
+    ax.step(tr["estimate_s"][sel], _deg(tr["beta_hat_rad"][sel]), where="post", lw=0.9,
+            label="held estimate β̂ (from its availability)")
+    tr_s = result.summary["estimate"]["transient_s"]
+    ax.axvline(t[0] + tr_s, color="k", ls="--", lw=0.8)
+    ax.text(t[0] + tr_s, ax.get_ylim()[1], f" transient {tr_s * 1e3:.0f} ms", va="top", fontsize=8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("flap [deg]")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.model.scenario.name}: start-up transient (cf. paper Figure 18)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def physics_pngs(result, out_dir) -> list[Path]:
+    """Write ``history.png``, ``correlation.png`` and ``transient.png``."""
+    out = Path(out_dir)
+    written = []
+    for name, make in (("history.png", history_figure), ("correlation.png", correlation_figure),
+                       ("transient.png", transient_figure)):
+        fig = make(result)
+        p = out / name
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+    return written

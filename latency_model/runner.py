@@ -125,6 +125,8 @@ class Model:
             self.flap = FlapModel(coeffs, inputs, self.rotor_speed, r.blades, scn.flap.step_s,
                                   scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps)
             self.sensors = SensorModel(scn, self.flap, inputs, self.rotor_speed, self.rng)
+            for node, adc in enumerate([self.hub_adc] + self.board_adcs):
+                self.sensors.set_offsets(node, adc.offsets_s)
             ob = scn.observer.blade
             used = [(i, self.sensors.boards[i]) for i, b in enumerate(scn.boards) if b.blade == ob]
             timer_bits = 8 * scn.packets.timer_bytes

@@ -76,6 +76,7 @@ def build(p):
                      "eop_bytes": p["eop"], "command_bytes": p["cmd"]},
          "timing": {"ideal": p["ideal"], "request_after": p["request_after"],
                     "reply_timeout_byte_times": 1000.0},
+         "flap": {"enabled": False},  # timing only: random boards need not suit an observer
          "boards": boards}
     if p["slip_baud"] is not None:
         d["links"] = {"slipring": {"baud": p["slip_baud"]}}
@@ -128,12 +129,15 @@ def test_fifo_loaded_what_if_shortens_the_cycle(paper_path):
 
 
 def test_determinism(paper_path):
-    a = lm.run(paper_path, duration_s=0.3)
-    b = lm.run(paper_path, duration_s=0.3)
+    noisy = {"sensors.noise_g": 0.01}
+    a = lm.run(paper_path, duration_s=0.3, overrides=noisy)
+    b = lm.run(paper_path, duration_s=0.3, overrides=noisy)
     assert a.frames.equals(b.frames)
+    assert a.traces.equals(b.traces)
     assert [t.data for t in a.model.slipring.log] == [t.data for t in b.model.slipring.log]
-    c = lm.run(paper_path, duration_s=0.3, overrides={"seed": 99})
+    c = lm.run(paper_path, duration_s=0.3, overrides={**noisy, "seed": 99})
     assert [t.data for t in c.model.slipring.log] != [t.data for t in a.model.slipring.log]
+    assert c.frames[["trigger_s", "estimate_s"]].equals(a.frames[["trigger_s", "estimate_s"]])
 
 
 def test_varying_rpm_and_spin_up_do_not_crash(paper_path):

@@ -161,7 +161,9 @@ class KinematicObserver:
         self.timer_prev = None
         self.toggle_prev = None
         self.edges: list[float] = []
-        self.omega_prev = None
+        self.t_start = None
+        #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
+        self.stale_s = 60.0 / scn.clock.min_rpm
         self._cache: dict = {}
         self.rec: dict[str, list] = {k: [] for k in (
             "frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad_s2", "beta_recon_rad",
@@ -196,13 +198,20 @@ class KinematicObserver:
         if self.toggle_prev is not None and high != self.toggle_prev:
             self.edges.append(self.t_host)
         self.toggle_prev = high
-        if len(self.edges) >= 2:
+        if self.t_start is None:
+            self.t_start = self.t_host
+        last_edge = self.edges[-1] if self.edges else self.t_start
+        if self.t_host - last_edge > self.stale_s:
+            om = 0.0  # no 1/rev toggle for too long: the rotor is not turning
+        elif len(self.edges) >= 2:
             om = 2.0 * math.pi / (self.edges[-1] - self.edges[-2])
-        elif dt > 0:
+        elif 0 < dt < math.inf:
             om = 2.0 * math.pi / (self.n * dt)
-        else:  # pragma: no cover - two frames with one timer value
-            om = self.omega_prev or 1.0
-        self.omega_prev = om
+        else:
+            om = 0.0
+        if not (om > 0 and 0 < dt < math.inf):
+            self._no_estimate(rec, dt, om, t_avail)
+            return
         # Accelerometer samples in physical units, as the host decodes them.
         if self.ideal_adc:
             s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in self.channels]
@@ -237,6 +246,17 @@ class KinematicObserver:
         r["beta_hat_rad"].append(y1 / (om * om))
         r["beta_dot_hat_rad_s"].append(y2 / om)
         r["estimate_s"].append(t_avail)
+
+    def _no_estimate(self, rec, dt, om, t_avail) -> None:
+        """No rotation measured: no estimate, and the filter restarts when it turns again."""
+        self.y1 = self.y2 = 0.0
+        self.u_prev = None
+        self.samples.append([math.nan] * len(self.channels))
+        r = self.rec
+        for k, v in (("frame", rec.frame), ("t_host_s", self.t_host), ("dt_s", dt), ("omega_meas_rad_s", om),
+                     ("beta_ddot_recon_rad_s2", math.nan), ("beta_recon_rad", math.nan),
+                     ("beta_hat_rad", math.nan), ("beta_dot_hat_rad_s", math.nan), ("estimate_s", t_avail)):
+            r[k].append(v)
 
     def analysis(self, omega_rad_s: float, dt_s: float) -> dict:
         """Poles and damping of the configured gains (continuous and discrete), and the

@@ -111,65 +111,155 @@ class SensorModel:
         if n_hub < 2 * self.nb + 2:
             raise ValueError(f"hub.channels = {n_hub}: the flap model needs 2 x blades + 2 = {2 * self.nb + 2}")
         self.n_hub = n_hub
+        end = flap.n_steps * flap.h - 2 * flap.h
+        self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts)] + [
+            AheadCache(lambda T, i=i: self.board_values(i, T), [0.0] * b.channels, end,
+                       lambda v, i=i: self.board_counts_of(i, v))
+            for i, b in enumerate(scn.boards)]
 
-    # -- physical values ------------------------------------------------------------------
-    def board_values(self, index: int, t: np.ndarray) -> np.ndarray:
-        """Measured (imperfect, not yet quantised) value of each channel of board ``index``
-        at the channel instants ``t`` [in/s²]."""
+    def set_offsets(self, node: int, offsets_s) -> None:
+        """The A/D channel offsets of ``node`` (0 = hub, 1.. = boards) [s]."""
+        self._ahead[node].offsets = np.asarray(offsets_s, dtype=float)
+
+    # -- physical values (vectorised over many sample starts) ---------------------------
+    def board_values(self, index: int, T: np.ndarray) -> np.ndarray:
+        """Value of each channel of board ``index`` at the instants ``T`` (m, n_channels),
+        with bias, scale and misalignment but before noise and the A/D [in/s²]."""
         bs = self.boards[index]
+        T = np.atleast_2d(T)
         r = bs.stations
-        om = np.asarray(self.rs.omega(t), dtype=float)
-        psi = np.asarray(self.rs.psi(t), dtype=float) + self.blade_offsets[bs.blade]
-        a = self.inputs.hub_heave.value(t) + self.g
-        H = body_term(self.inputs, om, psi, t)
+        om = np.asarray(self.rs.omega(T), dtype=float)
+        psi = np.asarray(self.rs.psi(T), dtype=float) + self.blade_offsets[bs.blade]
+        a = self.inputs.hub_heave.value(T) + self.g
+        H = body_term(self.inputs, om, psi, T)
         normal = a - r * H
         radial = -r * om * om
-        chord = r * np.asarray(self.rs.omega_dot(t), dtype=float)
+        chord = r * np.asarray(self.rs.omega_dot(T), dtype=float)
         if bs.on_blade:
-            beta, beta_dot, beta_ddot = self.flap.state(t, bs.blade)
+            beta, beta_dot, beta_ddot = (x.reshape(T.shape) for x in self.flap.state(T.ravel(), bs.blade))
             x = r - self.e
             normal = normal + x * beta_ddot + r * om * om * beta
             radial = radial - x * beta_dot * beta_dot + a * beta
             chord = chord + 2.0 * om * x * beta * beta_dot
         v = np.where(bs.axis == "normal", bs.cos_d * normal + bs.sin_d * radial,
                      np.where(bs.axis == "radial", radial, chord))
-        v = bs.scale * v + bs.bias
-        if bs.noise:
-            v = v + bs.noise * self.rng.standard_normal(v.shape)
-        return v
+        return bs.scale * v + bs.bias
 
     def board_counts_of(self, index: int, v: np.ndarray) -> np.ndarray:
         bs = self.boards[index]
         return np.clip(np.rint(v / bs.lsb) + bs.mid, 0, bs.top).astype(np.int64)
 
-    def hub_values(self, t: np.ndarray) -> np.ndarray:
-        """Hub channel values at their instants: flap and pitch of each blade [rad], 1/rev
-        toggle [rad-equivalent: 0 or full scale], shaft pitch attitude [rad]."""
+    def hub_values(self, T: np.ndarray) -> np.ndarray:
+        """Hub channel values at the instants ``T`` (m, n_hub): flap and pitch of each blade
+        [rad], the 1/rev toggle (near ± full scale), shaft pitch attitude [rad]."""
+        T = np.atleast_2d(T)
         nb = self.nb
-        out = np.zeros(self.n_hub)
-        tf = t[: 2 * nb: 2]
-        tp = t[1: 2 * nb: 2]
-        out[0: 2 * nb: 2] = self.flap.state(tf, np.arange(nb))[0]
+        out = np.zeros(T.shape)
+        tf = T[:, 0: 2 * nb: 2]
+        tp = T[:, 1: 2 * nb: 2]
+        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), np.tile(np.arange(nb), T.shape[0]))[0].reshape(tf.shape)
         psi_p = np.asarray(self.rs.psi(tp), dtype=float) + self.blade_offsets
         inp = self.inputs
-        out[1: 2 * nb: 2] = (inp.collective.value(tp) + inp.lateral_cyclic.value(tp) * np.cos(psi_p)
-                             + inp.longitudinal_cyclic.value(tp) * np.sin(psi_p))
-        rev = math.floor((float(self.rs.psi(t[2 * nb])) - self.pulse) / (2 * math.pi) + 1e-12)
-        out[2 * nb] = self.hall.full_scale * 0.999 if rev % 2 == 0 else -self.hall.full_scale
-        out[2 * nb + 1] = self.flap.pitch_attitude(t[2 * nb + 1])
-        if self.hall_noise:
-            out[: 2 * nb] += self.hall_noise * self.rng.standard_normal(2 * nb)
+        out[:, 1: 2 * nb: 2] = (inp.collective.value(tp) + inp.lateral_cyclic.value(tp) * np.cos(psi_p)
+                                + inp.longitudinal_cyclic.value(tp) * np.sin(psi_p))
+        tt = T[:, 2 * nb]
+        rev = np.floor((np.asarray(self.rs.psi(tt), dtype=float) - self.pulse) / (2 * math.pi) + 1e-12)
+        out[:, 2 * nb] = np.where(rev % 2 == 0, self.hall.full_scale * 0.999, -self.hall.full_scale)
+        out[:, 2 * nb + 1] = [self.flap.pitch_attitude(x) for x in T[:, 2 * nb + 1]]
         return out
 
     # -- the signal-source interface of the timing model ----------------------------------
     def hub_counts(self, rec, start_s: float, offsets_s) -> list[int]:
-        t = start_s + np.asarray(offsets_s)
-        v = self.hub_values(t)
+        """Counts of the hub's channels for frame ``rec``, sampled from ``start_s``."""
+        ahead = self._ahead[0]
+        v = ahead.get(start_s)
+        if not self.hall_noise:
+            rec.values[0] = v
+            return ahead.counts_row()
+        v = v.copy()
+        v[: 2 * self.nb] += self.hall_noise * self.rng.standard_normal(2 * self.nb)
         rec.values[0] = v
         return self.hall.counts(v).tolist()
 
     def board_counts(self, index: int, rec, start_s: float, offsets_s) -> list[int]:
-        t = start_s + np.asarray(offsets_s)
-        v = self.board_values(index, t)
+        """Counts of board ``index``'s channels for frame ``rec``, sampled from ``start_s``."""
+        ahead = self._ahead[index + 1]
+        v = ahead.get(start_s)
+        bs = self.boards[index]
+        if not bs.noise:
+            rec.values[index + 1] = v
+            return ahead.counts_row()
+        v = v + bs.noise * self.rng.standard_normal(v.shape)
         rec.values[index + 1] = v
         return self.board_counts_of(index, v).tolist()
+
+
+class AheadCache:
+    """Sensor values computed ahead, in one vectorised batch, for predicted sample starts.
+
+    The timeline samples a node at regularly spaced starts almost always. When asked for
+    the values at ``start``, the cache serves the next predicted row if its start agrees
+    with ``start`` to :attr:`TOL_S`; otherwise it predicts a new run of starts from the
+    recent spacing and evaluates them all at once. The inputs are open-loop functions of
+    time, so values computed ahead are the values at those instants; a prediction that
+    misses only costs a new batch. This is purely a speed-up: the values are those at
+    the sample instants to within ``TOL_S``.
+    """
+
+    #: Largest difference between a predicted and an actual sample start [s].
+    TOL_S = 1e-11
+
+    def __init__(self, evaluate, offsets_s, horizon_s: float, counts=None, max_batch: int = 256):
+        self.evaluate = evaluate
+        self.to_counts = counts
+        self._counts: list = []
+        self.horizon_s = horizon_s
+        self.offsets = np.asarray(offsets_s, dtype=float)
+        self.max_batch = max_batch
+        self.batch = 32
+        self.starts = np.zeros(0)
+        self.values = np.zeros((0, self.offsets.size))
+        self.i = 0
+        self.last = None
+        self.gap = None
+        self.batches = 0
+
+    def get(self, start: float) -> np.ndarray:
+        i = self.i
+        if i < self.starts.size and abs(self.starts[i] - start) <= self.TOL_S:
+            self.i = i + 1
+            self._note(start)
+            return self.values[i]
+        if i >= self.starts.size:
+            self.batch = min(self.max_batch, self.batch * 2)  # predictions held: look further
+        elif i < 2:
+            self.batch = max(1, self.batch // 4)  # predictions keep failing: look less far
+        gap = self.gap if self.gap is not None else None
+        if self.last is not None and self.gap is None:
+            gap = start - self.last
+        n = self.batch if gap and gap > 0 else 1
+        if n > 1:
+            # Never predict past the end of the flap model.
+            n = max(1, min(n, int((self.horizon_s - start - self.offsets.max()) / gap) + 1))
+        self.starts = start + gap * np.arange(n) if n > 1 else np.array([start])
+        self.values = self.evaluate(self.starts[:, None] + self.offsets)
+        self._counts = self.to_counts(self.values).tolist() if self.to_counts is not None else []
+        self.batches += 1
+        self.i = 1
+        self._note(start)
+        return self.values[0]
+
+    def counts_row(self) -> list[int]:
+        """A/D counts of the row :meth:`get` returned last (noise-free channels)."""
+        return self._counts[self.i - 1]
+
+    def _note(self, start: float) -> None:
+        if self.last is not None:
+            g = start - self.last
+            # Keep the regular spacing through one odd gap (the longer last sample of a rev).
+            if self.gap is None or abs(g - self.gap) <= self.TOL_S or getattr(self, "_odd", False):
+                self.gap = g
+                self._odd = False
+            else:
+                self._odd = True
+        self.last = start
