@@ -20,25 +20,31 @@ def correlation(truth, value) -> dict:
     y = np.asarray(value, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
-    if x.size < 3 or np.ptp(x) == 0:
-        return {"slope": None, "intercept": None, "r2": None, "rms_error": None,
+    sx = float(np.std(x)) if x.size else 0.0
+    if x.size < 3 or sx <= 1e-12 * (1.0 + float(np.max(np.abs(x)))):
+        # No variation to correlate against (a run too short for its inputs).
+        return {"slope": None, "intercept": None, "r2": None,
+                "rms_error": float(np.sqrt(np.mean((y - x) ** 2))) if x.size else None,
                 "relative_rms_error": None, "n": int(x.size)}
-    slope, intercept = np.polyfit(x, y, 1)
-    r = np.corrcoef(x, y)[0, 1]
+    dx, dy = x - x.mean(), y - y.mean()
+    vx, vy, cxy = float(np.mean(dx * dx)), float(np.mean(dy * dy)), float(np.mean(dx * dy))
+    slope = cxy / vx
     err = y - x
-    return {"slope": float(slope), "intercept": float(intercept), "r2": float(r * r),
-            "rms_error": float(np.sqrt(np.mean(err ** 2))),
-            "relative_rms_error": float(np.sqrt(np.mean(err ** 2)) / np.std(x)), "n": int(x.size)}
+    rms = float(np.sqrt(np.mean(err ** 2)))
+    return {"slope": slope, "intercept": float(y.mean() - slope * x.mean()),
+            "r2": cxy * cxy / (vx * vy) if vy > 0 else None,
+            "rms_error": rms, "relative_rms_error": rms / sx, "n": int(x.size)}
 
 
 def transient_end_s(t, truth, value, window: int = 64, rel_tol: float = 0.05) -> float:
     """When the start-up transient is over [s, from the first sample] (the paper's Figure 18).
 
-    The error envelope is the RMS of ``value - truth`` over a moving window of
-    ``window`` samples (one rev at 64 samples/rev). The transient is over once the
-    envelope stays below ``tol = max(rel_tol * RMS(truth variation), 2 * RMS(error over
-    the last half))``: the second term keeps a steady error (sensor, position or delay
-    effects) from being mistaken for a transient.
+    The error envelope is the RMS of ``value - truth`` over a trailing window of
+    ``window`` samples (one rev at 64 samples/rev). The transient is over at the start of
+    the first window whose envelope is below ``tol = max(rel_tol * RMS(truth variation),
+    2 * median(envelope))``; the median term keeps a steady error (sensor, position or
+    delay effects) from being taken for a transient. Later excursions (a manoeuvre, a
+    fault) are not start-up and do not move the answer.
     """
     t = np.asarray(t, dtype=float)
     e = np.asarray(value, dtype=float) - np.asarray(truth, dtype=float)
@@ -46,11 +52,11 @@ def transient_end_s(t, truth, value, window: int = 64, rel_tol: float = 0.05) ->
     if n == 0:
         return 0.0
     w = max(1, min(window, n // 4 or 1))
-    env = np.sqrt(np.convolve(e * e, np.ones(w) / w, mode="full")[w - 1: n + w - 1])  # trailing window
-    half = e[n // 2:]
-    tol = max(rel_tol * float(np.std(truth)), 2.0 * float(np.sqrt(np.mean(half ** 2))))
-    bad = np.nonzero(env > tol)[0]
-    if bad.size == 0:
-        return 0.0
-    last = bad[-1]
-    return float(t[min(last + 1, n - 1)] - t[0])
+    env = np.sqrt(np.convolve(e * e, np.ones(w) / w, mode="full")[:n])  # trailing window
+    env[: w - 1] = np.sqrt(np.cumsum(e[: w - 1] ** 2) / np.arange(1, w)) if w > 1 else env[: w - 1]
+    tol = max(rel_tol * float(np.std(truth)), 2.0 * float(np.median(env)))
+    below = np.nonzero(env <= tol)[0]
+    if below.size == 0:
+        return float(t[-1] - t[0])
+    k = below[0]
+    return float(t[max(k - w + 1, 0)] - t[0]) if k >= w - 1 else 0.0
