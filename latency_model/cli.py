@@ -31,6 +31,20 @@ def _parser() -> argparse.ArgumentParser:
                      help="write summary.json, frames.csv and plots into DIR")
     run.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
 
+    tab = sub.add_parser("table", help="run a scenario over varied keys and write delay tables")
+    tab.add_argument("scenario", type=Path)
+    tab.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                     help="a dotted key and its values, e.g. --vary uart.baud=230400,256000 (repeatable: "
+                          "every combination runs)")
+    tab.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a key for every configuration")
+    tab.add_argument("--duration", type=float, default=None, metavar="SECONDS")
+    tab.add_argument("--out", type=Path, required=True, metavar="DIR",
+                     help="write delay_table.csv, .md, .json and .mat into DIR")
+    tab.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool")
+    tab.add_argument("--workers", type=int, default=None, help="local process pool size")
+
     chk = sub.add_parser("check", help="validate a scenario and print it with every default filled in")
     chk.add_argument("scenario", type=Path)
     chk.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
@@ -54,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             scn = runner.resolve(args.scenario, overrides)
             print(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
             return 0
+        if args.command == "table":
+            return _table(args, overrides)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
         scn = runner.resolve(args.scenario, overrides, args.duration)
@@ -71,6 +87,32 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as err:
             return _error([f"--out {args.out}: cannot write ({err.strerror})"])
         print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _table(args, overrides) -> int:
+    from . import sweep
+    from .results import format_delay_table
+    from .scenario import apply_override, load, read_mapping
+
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
+    if args.duration is not None:
+        overrides["duration_s"] = args.duration
+    load(args.scenario, overrides)  # validate the base before anything runs
+    # Vary the file's own keys, not its resolved form: derived defaults (the hub's
+    # channels follow the blades) must follow the varied keys.
+    base = read_mapping(args.scenario)
+    for k, v in overrides.items():
+        apply_override(base, k, v)
+    vary = sweep.parse_vary(args.vary)
+    df = sweep.sweep(base, vary, scheduler=args.scheduler, workers=args.workers, progress=sys.stderr.isatty())
+    print(format_delay_table(df.to_dict(orient="records")))
+    try:
+        paths = sweep.write_tables(df, args.out)
+    except OSError as err:
+        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0
 
 

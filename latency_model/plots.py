@@ -209,3 +209,26 @@ def physics_pngs(result, out_dir) -> list[Path]:
         plt.close(fig)
         written.append(p)
     return written
+
+
+def delay_pngs(result, out_dir) -> list[Path]:
+    """Write ``bode.png`` (estimate/true with the fitted delay, coherence) and ``plant.png``
+    (pitch → TPP and flap → accelerometer against their analytic responses)."""
+    from .delay.analysis import bode_figure
+    from .delay.plant import plant_figure
+
+    out = Path(out_dir)
+    arrays = result.delay["_arrays"]
+    written = []
+    fig = bode_figure({**result.delay, "_arrays": arrays["delay"]}, f"{result.model.scenario.name}: estimate / true flap")
+    p = out / "bode.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+    if arrays.get("plant"):
+        fig = plant_figure({"_arrays": arrays["plant"]}, result.model.scenario.name)
+        p = out / "plant.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+    return written

@@ -122,6 +122,26 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     }
 
 
+def delay_summary(result, scn) -> dict:
+    """The equivalent-delay entries of the summary (and arrays for plots), or why there are none."""
+    from .delay.analysis import analyze
+    from .delay.plant import plant_responses
+
+    if result.traces is None or result.traces["beta_hat_rad"].notna().sum() < 64:
+        return {"equivalent_delay_s": None, "delay_fit": {"error": "fewer than 64 estimates: nothing to fit"}}
+    try:
+        out = analyze(result, scn.delay.crossover_hz)
+    except ValueError as err:
+        return {"equivalent_delay_s": None, "delay_fit": {"error": str(err)}}
+    try:
+        out["plant_responses"] = plant_responses(result)
+    except ValueError as err:  # pragma: no cover - a run with no chirp content
+        out["plant_responses"] = {"error": str(err)}
+    arrays = {"delay": out.pop("_arrays"), "plant": out["plant_responses"].pop("_arrays", None)}
+    out["_arrays"] = arrays
+    return out
+
+
 def ideal_params(cp) -> dict:
     """CycleParams fields with every processing latency zeroed."""
     return {**cp.__dict__, "isr_latency_s": 0.0, "packet_build_s": 0.0, "command_handling_s": 0.0,
@@ -146,6 +166,7 @@ class RunResult:
     summary: dict
     model: object = field(default=None, repr=False)
     traces: pd.DataFrame | None = None
+    delay: dict | None = field(default=None, repr=False)
 
     @classmethod
     def from_model(cls, model) -> "RunResult":
@@ -159,7 +180,11 @@ class RunResult:
             from .physics.report import physics_summary, traces_table
             traces = traces_table(model, frames)
             summary.update(physics_summary(model, traces))
+            result = cls(frames, summary, model, traces)
+            result.delay = delay_summary(result, model.scenario)
+            summary.update({k: v for k, v in result.delay.items() if not k.startswith("_")})
             summary["scenario"] = summary.pop("scenario")
+            return result
         return cls(frames, summary, model, traces)
 
     def transmissions(self) -> pd.DataFrame:
@@ -188,10 +213,12 @@ class RunResult:
             self.traces.to_csv(p, index=False, float_format="%.10g")
             written.append(p)
         if plots and self.model is not None:
-            from .plots import physics_pngs, timeline_png
+            from .plots import delay_pngs, physics_pngs, timeline_png
             written.append(timeline_png(self, out / "timeline.png"))
             if self.traces is not None and not self.traces.empty:
                 written.extend(physics_pngs(self, out))
+            if self.delay and "_arrays" in self.delay:
+                written.extend(delay_pngs(self, out))
         return written
 
 
@@ -250,4 +277,76 @@ def format_summary(s: dict) -> str:
     fl = s["faults"]
     if any(fl.values()):
         lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v))
+    if "estimate" in s and s["estimate"]:
+        e, rc, ob = s["estimate"], s["reconstruction"], s["observer"]
+        lines.append(f"reconstruction  R2 {rc['r2']:.5f}, slope {rc['slope']:.4f}, RMS {rc['rms_error_rad']:.2e} rad")
+        lines.append(f"estimate        R2 {e['r2']:.5f}, slope {e['slope']:.4f}, RMS {e['rms_error_rad']:.2e} rad, "
+                     f"start-up transient {e['transient_s'] * 1e3:.0f} ms")
+        lines.append(f"observer        K1 = {ob['k1_per_rev']:g} Omega, K2 = {ob['k2_per_rev']:g} Omega: damping ratio "
+                     f"{ob['damping_ratio']:.3f} (critically damped: K1 = 2 Omega, K2 = Omega)")
+    if s.get("equivalent_delay_s"):
+        lines.append("")
+        lines.append(format_delay_table([delay_row(s)]))
+    elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
+        lines.append(f"delay           not fitted: {s['delay_fit']['error']}")
     return "\n".join(lines)
+
+
+#: Delay-table columns, in order, with their units.
+ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mean_s", "latency_max_s",
+            "latency_jitter_s", "tau_time_domain_s", "tau_frequency_domain_s", "tau_xcorr_s", "tau_sigma_s",
+            "loes_K", "loes_tau_s", "loes_T_s", "cost_pure_delay", "cost_loes", "rel_rms_pure_delay",
+            "rel_rms_loes", "phase_loss_1rev_deg", "phase_loss_2rev_deg", "pade_order"]
+
+
+def delay_row(s: dict, varied: dict | None = None) -> dict:
+    """One delay-table row from a summary: the varied keys, then :data:`ROW_KEYS`."""
+    row = dict(varied or {})
+    lat = s["latency_s"]
+    ed = s.get("equivalent_delay_s") or {}
+    df = s.get("delay_fit") or {}
+    lo = s.get("loes") or {}
+    pl = s.get("phase_loss_deg") or {}
+    rel = df.get("relative_rms_error") or {}
+    row.update({
+        "frame_period_s": s["frame_period_s"], "cycle_max_s": s["cycle_s"]["max"], "slack_s": s["slack_s"],
+        "overruns": s["overruns"], "latency_mean_s": lat["mean"], "latency_max_s": lat["max"],
+        "latency_jitter_s": (lat["max"] - lat["min"]) if lat["max"] is not None else None,
+        "tau_time_domain_s": ed.get("time_domain"), "tau_frequency_domain_s": ed.get("frequency_domain"),
+        "tau_xcorr_s": ed.get("xcorr"), "tau_sigma_s": ed.get("sigma"),
+        "loes_K": lo.get("K"), "loes_tau_s": lo.get("tau_s"), "loes_T_s": lo.get("T_s"),
+        "cost_pure_delay": df.get("cost_pure_delay"), "cost_loes": df.get("cost_loes"),
+        "rel_rms_pure_delay": rel.get("pure_delay"), "rel_rms_loes": rel.get("loes"),
+        "phase_loss_1rev_deg": pl.get("1/rev"), "phase_loss_2rev_deg": pl.get("2/rev"),
+        "pade_order": (s.get("pade") or {}).get("lowest_order_within_1deg_to_2rev"),
+    })
+    if "error" in df:
+        row["error"] = df["error"]
+    return row
+
+
+def format_delay_table(rows: list[dict]) -> str:
+    """A fixed-width text table of delay rows (times in microseconds)."""
+    if not rows:
+        return "(no rows)"
+    keys = list(rows[0].keys())
+
+    def cell(k, v):
+        if v is None or (isinstance(v, float) and not math.isfinite(v)):
+            return "-"
+        if k.endswith("_s") and isinstance(v, (int, float)):
+            return f"{v * 1e6:.1f}"
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+
+    heads = [k[:-2] + "_us" if k.endswith("_s") else k for k in keys]
+    cells = [[cell(k, r.get(k)) for k in keys] for r in rows]
+    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(heads)]
+    out = ["delay table (times in us)"]
+    for i in range(0, len(keys), 8):
+        sl = slice(i, i + 8)
+        out.append("  ".join(h.rjust(w) for h, w in zip(heads[sl], widths[sl])))
+        for c in cells:
+            out.append("  ".join(v.rjust(w) for v, w in zip(c[sl], widths[sl])))
+    return "\n".join(out)

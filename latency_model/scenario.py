@@ -320,6 +320,13 @@ class Observer(_Section):
     assumed_hinge_in: float | None = Field(None, ge=0, description="hinge offset the reconstruction assumes [in]")
 
 
+class Delay(_Section):
+    """What the delay report evaluates for the control designer."""
+
+    crossover_hz: list[Annotated[float, Field(gt=0)]] = Field(
+        default_factory=list, description="crossover frequencies at which to report the delay's phase loss [Hz]")
+
+
 class Scenario(_Section):
     """A whole scenario. See the README for the meaning of every section."""
 
@@ -342,6 +349,7 @@ class Scenario(_Section):
     inputs: Inputs = Field(default_factory=Inputs)
     sensors: Sensors = Field(default_factory=Sensors)
     observer: Observer = Field(default_factory=Observer)
+    delay: Delay = Field(default_factory=Delay)
 
     @model_validator(mode="after")
     def _resolve(self):
@@ -522,8 +530,8 @@ def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
         raise ScenarioError(_messages(err)) from None
 
 
-def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
-    """Load and validate a TOML scenario file (see :func:`from_dict`)."""
+def read_mapping(path: str | Path) -> dict:
+    """The TOML file as a mapping, not yet validated (``name`` defaults to the file's stem)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -534,7 +542,12 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError([f"{p}: not valid TOML ({err})"]) from None
     data.setdefault("name", p.stem)
-    return from_dict(data, overrides)
+    return data
+
+
+def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load and validate a TOML scenario file (see :func:`from_dict`)."""
+    return from_dict(read_mapping(path), overrides)
 
 
 def parse_sets(items: list[str]) -> dict[str, Any]:

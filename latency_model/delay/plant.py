@@ -1,0 +1,149 @@
+"""Plant frequency responses from the chirp, against the analytic ones of the model's own
+equations: pitch → tip-path plane (the paper's Figure 11) and flap → blade accelerometer
+(Figure 12)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fit import FrequencyResponse
+
+#: Half-width of the frequency smoothing of the whole-record spectra [bins].
+SMOOTH_BINS = 5
+
+
+def record_response(x, y, fs_hz: float, f_range_hz, smooth_bins: int = SMOOTH_BINS) -> FrequencyResponse:
+    """Frequency response from the whole record: ``G_xy / G_xx`` of the record's DFTs,
+    each smoothed over ``2 * smooth_bins + 1`` neighbouring bins (a Daniell estimate).
+
+    A chirp spends only a few cycles at its lowest frequencies, at the very start of the
+    record, and the flap modes are lightly damped: windows shorter than the record (and
+    tapered to zero at its start) leak there. The whole record from rest, smoothed in
+    frequency instead of averaged over windows, does not; its coherence comes from the
+    smoothed spectra, so it is meaningful (2 k + 1 bins averaged)."""
+    x = np.asarray(x, dtype=float) - x[0]
+    y = np.asarray(y, dtype=float) - y[0]
+    X = np.fft.rfft(x)
+    Y = np.fft.rfft(y)
+    f = np.fft.rfftfreq(x.size, 1.0 / fs_hz)
+    ker = np.ones(2 * smooth_bins + 1)
+    gxy = np.convolve(np.conj(X) * Y, ker, "same")
+    gxx = np.convolve(np.abs(X) ** 2, ker, "same")
+    gyy = np.convolve(np.abs(Y) ** 2, ker, "same")
+    sel = (f >= f_range_hz[0]) & (f <= f_range_hz[1])
+    H = gxy[sel] / gxx[sel]
+    coh = np.abs(gxy[sel]) ** 2 / np.maximum(gxx[sel] * gyy[sel], 1e-300)
+    n = np.full(int(sel.sum()), float(2 * smooth_bins + 1))
+    return FrequencyResponse(f[sel], H, np.clip(coh, 0, 1), n, [x.size / fs_hz])
+
+
+def multiblade_matrices(c, omega: float):
+    """Hover multiblade flap dynamics, state ``[β1c, β1s, β̇1c, β̇1s]``, inputs ``[θ1c, θ1s]``.
+
+    From the rotating-frame equation with ``β = β0 + β1c cos ψ + β1s sin ψ`` (collecting the
+    cos ψ and sin ψ terms; exact for three or more blades):
+
+        β̈1c + ΩD β̇1c + 2Ω β̇1s + Ω²(ν² − 1) β1c + Ω² D β1s = Ω² Cθ θ1c
+        β̈1s + ΩD β̇1s − 2Ω β̇1c + Ω²(ν² − 1) β1s − Ω² D β1c = Ω² Cθ θ1s
+    """
+    o2, nu = omega * omega, c.nu_sq - 1.0
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1],
+                  [-o2 * nu, -o2 * c.D, -omega * c.D, -2 * omega],
+                  [o2 * c.D, -o2 * nu, 2 * omega, -omega * c.D]], dtype=float)
+    B = np.array([[0, 0], [0, 0], [o2 * c.C_theta, 0], [0, o2 * c.C_theta]], dtype=float)
+    return A, B
+
+
+def tpp_response(c, omega: float, f_hz, output: int = 1, inp: int = 0):
+    """Analytic response of β1c (output 0) or β1s (output 1) to θ1c (inp 0) or θ1s (inp 1)."""
+    A, B = multiblade_matrices(c, omega)
+    out = []
+    for f in np.atleast_1d(f_hz):
+        s = 2j * math.pi * f
+        out.append(np.linalg.solve(s * np.eye(4) - A, B[:, inp])[output])
+    return np.array(out)
+
+
+def accel_response(r_in: float, e_in: float, omega: float, f_hz):
+    """Analytic response of a blade accelerometer's normal axis to flap, in hover
+    [in/s² per rad]: ``(r − e) s² + r Ω²``; its zero is at ``Ω sqrt(r / (r − e))``."""
+    s = 2j * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
+    return (r_in - e_in) * s * s + r_in * omega * omega
+
+
+def _compare(fr, H_an, band):
+    m = fr.band(*band)
+    if m.sum() == 0:
+        return {"band_hz": None, "max_mag_error_db": None, "max_phase_error_deg": None, "n_points": 0}
+    dmag = 20 * np.log10(np.abs(fr.H[m]) / np.abs(H_an[m]))
+    dph = np.degrees(np.angle(fr.H[m] / H_an[m]))
+    return {"band_hz": [float(fr.f_hz[m].min()), float(fr.f_hz[m].max())],
+            "max_mag_error_db": float(np.max(np.abs(dmag))), "max_phase_error_deg": float(np.max(np.abs(dph))),
+            "n_points": int(m.sum())}
+
+
+def plant_responses(result, dt_s: float = 2e-3) -> dict:
+    """Identify both plant responses from a chirp run and compare them with the analytic ones."""
+    m = result.model
+    scn = m.scenario
+    omega = float(m.rotor_speed.omega(0.0))
+    lat = scn.inputs.lateral_cyclic
+    f_lo, f_hi = (lat.f0_hz, lat.f1_hz) if lat.kind == "chirp" else (0.1, 10.0)
+    t = np.arange(0.0, scn.duration_s, dt_s)
+    x = m.inputs.lateral_cyclic.value(t)
+    _, b1c, b1s = m.flap.multiblade(t)
+    fr_tpp = record_response(x, b1s, 1.0 / dt_s, (max(f_lo, 0.05), min(f_hi, 0.4 / dt_s)))
+    H_tpp = tpp_response(m.flap.c, omega, fr_tpp.f_hz)
+    # The top of the sweep is reached only at the end of the record: leave its last 5 %.
+    tpp = _compare(fr_tpp, H_tpp, (f_lo, f_lo + 0.95 * (f_hi - f_lo)))
+    out = {"pitch_to_tpp": {**tpp, "input": "lateral cyclic θ1c [rad]", "output": "β1s [rad]"},
+           "_arrays": {"tpp": (fr_tpp, H_tpp)}}
+    tr = result.traces
+    acc_cols = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
+    blade_boards = [b for b in scn.boards if b.mount == "blade" and b.blade == scn.observer.blade]
+    if acc_cols and blade_boards:
+        r_out = max(blade_boards[-1].stations_in)
+        col = next((c for c in acc_cols if f"_{r_out:g}in_" in c), acc_cols[-1])
+        ok = tr["beta_hat_rad"].notna()
+        ts = tr["t_sample_s"][ok].to_numpy()
+        fs = 1.0 / float(np.median(np.diff(ts)))
+        fr_acc = record_response(tr["beta_true_rad"][ok].to_numpy(), tr[col][ok].to_numpy(), fs, (0.5, 0.4 * fs))
+        H_acc = accel_response(r_out, scn.rotor.hinge_offset_in, omega, fr_acc.f_hz)
+        acc = _compare(fr_acc, H_acc, (0.5, min(0.4 * fs, 3 * omega / (2 * math.pi))))
+        zero = omega / (2 * math.pi) * math.sqrt(r_out / (r_out - scn.rotor.hinge_offset_in))
+        out["flap_to_accel"] = {**acc, "station_in": r_out, "analytic_zero_hz": zero,
+                                "input": "β [rad]", "output": f"{col} [in/s²]"}
+        out["_arrays"]["accel"] = (fr_acc, H_acc)
+    return out
+
+
+def plant_figure(plant: dict, title: str = ""):
+    """Bode plots of the identified plant responses with the analytic ones (Figures 11, 12)."""
+    import matplotlib.pyplot as plt
+
+    keys = [k for k in ("tpp", "accel") if k in plant["_arrays"]]
+    fig, axs = plt.subplots(3, len(keys), figsize=(6 * len(keys), 8), sharex="col", squeeze=False,
+                            gridspec_kw={"height_ratios": [2, 2, 1]})
+    names = {"tpp": "θ1c → β1s (cf. Figure 11)", "accel": "β → outboard accelerometer (cf. Figure 12)"}
+    for j, k in enumerate(keys):
+        fr, H = plant["_arrays"][k]
+        m = fr.coherence > 0
+        f = fr.f_hz[m]
+        axs[0, j].semilogx(f, fr.magnitude_db[m], label="identified from the chirp")
+        axs[0, j].semilogx(f, 20 * np.log10(np.abs(H[m])), "--", label="analytic")
+        axs[1, j].semilogx(f, np.degrees(np.angle(fr.H[m])), label="identified")
+        axs[1, j].semilogx(f, np.degrees(np.angle(H[m])), "--", label="analytic")
+        axs[2, j].semilogx(f, fr.coherence[m])
+        axs[2, j].axhline(0.6, color="k", lw=0.7, ls="--")
+        axs[0, j].set_title(names[k], fontsize=10)
+        axs[0, j].legend(fontsize=8)
+        axs[0, j].set_ylabel("magnitude [dB]")
+        axs[1, j].set_ylabel("phase [deg]")
+        axs[2, j].set_ylabel("γ²")
+        axs[2, j].set_xlabel("frequency [Hz]")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
