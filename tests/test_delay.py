@@ -1,0 +1,162 @@
+"""Delay identification: injected delays recovered, the paper rig's delay, tables, sweeps."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import latency_model as lm
+from conftest import SCENARIOS
+from latency_model.delay.analysis import delay_transfer_function, pade_table
+from latency_model.delay.fit import fit_frequency_domain, fit_time_domain, fit_xcorr, held, uniform_grid
+from latency_model.physics.inputs import Chirp
+
+DELAYS = [10e-6, 250e-6, 1e-3, 4.5e-3, 12e-3, 20e-3]
+RATES = [320.0, 1000.0, 2000.0]
+BANDS = [(0.2, 10.0), (1.0, 15.0)]
+
+
+def record(fs, band, tau, noise=0.0, seed=0, T=12.0):
+    chirp = Chirp(1.0, band[0], band[1], T)
+    t = np.arange(0.05, T, 1.0 / fs)
+    y = chirp.value(t - tau)
+    if noise:
+        y = y + noise * np.random.default_rng(seed).standard_normal(t.size)
+    return chirp.value, t, y
+
+
+@pytest.mark.parametrize("band", BANDS, ids=["0.2-10Hz", "1-15Hz"])
+@pytest.mark.parametrize("fs", RATES, ids=lambda f: f"{f:g}Hz")
+@pytest.mark.parametrize("tau", DELAYS, ids=lambda v: f"{v * 1e6:g}us")
+def test_injected_delay_is_recovered_within_half_a_microsecond(tau, fs, band):
+    x_fn, t, y = record(fs, band, tau)
+    td = fit_time_domain(x_fn, t, y, 0.03)
+    xc = fit_xcorr(x_fn, t, y, 0.03)
+    fd, _ = fit_frequency_domain(x_fn, t, y, band)
+    for fit in (td, xc, fd):
+        assert abs(fit.tau_s - tau) < 0.5e-6, (fit.method, fit.tau_s, tau)
+        assert fit.gain == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("fs,band,noise", [(320.0, (0.2, 10.0), 0.05), (1000.0, (1.0, 15.0), 0.2),
+                                           (2000.0, (0.2, 10.0), 0.1)])
+def test_injected_delay_with_noise_lands_within_three_sigma(fs, band, noise, seed):
+    tau = DELAYS[seed % len(DELAYS)]
+    x_fn, t, y = record(fs, band, tau, noise, seed)
+    fd, _ = fit_frequency_domain(x_fn, t, y, band)
+    td = fit_time_domain(x_fn, t, y, 0.03)
+    xc = fit_xcorr(x_fn, t, y, 0.03)
+    assert abs(fd.tau_s - tau) <= 3 * fd.sigma_s
+    assert abs(td.tau_s - tau) <= 3 * td.sigma_s
+    assert abs(xc.tau_s - tau) <= 3 * td.sigma_s  # the correlation peak has the LS fit's spread
+
+
+def test_sample_and_hold_adds_half_a_sample():
+    fs, tau = 320.0, 1e-3
+    chirp = Chirp(1.0, 0.2, 10.0, 12.0)
+    tk = np.arange(0.0, 12.0, 1 / fs)
+    t_g = uniform_grid(0.5, 11.9, 1 / fs / 8)
+    y = held(tk + tau, chirp.value(tk), t_g)
+    fd, _ = fit_frequency_domain(chirp.value, t_g, y, (0.2, 10.0))
+    assert fd.tau_s == pytest.approx(tau + 0.5 / fs, rel=0.01)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return lm.run(SCENARIOS / "paper_2011.toml")
+
+
+def test_paper_rig_delay(paper):
+    s = paper.summary
+    ed = s["equivalent_delay_s"]
+    taus = [ed["time_domain"], ed["frequency_domain"], ed["xcorr"]]
+    assert (max(taus) - min(taus)) / np.mean(taus) < 0.02
+    dec = s["decomposition_s"]
+    assert abs(dec["residual_s"]) < 0.05 * ed["frequency_domain"]
+    assert dec["sum_s"] == pytest.approx(sum(dec[k] for k in ("adc_sample_age_s", "transport_s", "compute_s",
+                                                               "hold_s", "observer_s")))
+    lat = s["latency_s"]["mean"]
+    T = s["frame_period_s"]
+    for tau in taus:
+        assert lat < tau < lat + T
+    for k in ("time_domain", "frequency_domain", "xcorr", "sigma"):
+        assert k in ed
+    for k in ("band_hz", "cost_pure_delay", "cost_loes", "relative_rms_error"):
+        assert k in s["delay_fit"]
+    assert s["delay_fit"]["cost_loes"] <= s["delay_fit"]["cost_pure_delay"] + 1e-9
+    assert s["delay_fit"]["relative_rms_error"]["pure_delay"] < 0.1
+
+
+def test_pitch_to_tpp_matches_the_analytic_response(paper):
+    p = paper.summary["plant_responses"]["pitch_to_tpp"]
+    assert p["n_points"] > 50
+    assert p["max_mag_error_db"] <= 1.0 and p["max_phase_error_deg"] <= 5.0
+    acc = paper.summary["plant_responses"]["flap_to_accel"]
+    assert acc["analytic_zero_hz"] == pytest.approx(5.0 * math.sqrt(7.75 / 6.45))
+
+
+def test_control_designer_outputs(paper):
+    s = paper.summary
+    tau = s["equivalent_delay_s"]["frequency_domain"]
+    assert s["phase_loss_deg"]["1/rev"] == pytest.approx(360 * 5.0 * tau)
+    pade = s["pade"]
+    n = pade["lowest_order_within_1deg_to_2rev"]
+    assert n == 1 and pade["orders"][1]["max_phase_error_deg"] <= 1.0  # 4.5 ms is short against 2/rev
+    tf = delay_transfer_function(tau, 3)
+    w = 2 * math.pi * 5.0
+    assert math.degrees(np.angle(tf(1j * w))) == pytest.approx(-math.degrees(w * tau), abs=0.01)
+
+
+def test_pade_orders_rank_by_error():
+    t = pade_table(20e-3, 10.0)
+    errs = [t["orders"][n]["max_phase_error_deg"] for n in (1, 2, 3)]
+    assert errs[0] > errs[1] > errs[2]
+    assert t["lowest_order_within_1deg_to_2rev"] == next(n for n, e in zip((1, 2, 3), errs) if e <= 1.0)
+
+
+CHIRP4 = '{kind = "chirp", amplitude = 2.0, f0_hz = 0.5, f1_hz = 10.0, duration_s = 4.0}'
+
+
+def test_table_cli_writes_every_format(tmp_path):
+    out = tmp_path / "tab"
+    p = subprocess.run([sys.executable, "-m", "latency_model", "table", str(SCENARIOS / "paper_2011.toml"),
+                        "--vary", "uart.baud=230400,256000", "--duration", "4", "--set",
+                        f"inputs.lateral_cyclic={CHIRP4}", "--workers", "2", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rows = json.loads((out / "delay_table.json").read_text())
+    assert [r["uart.baud"] for r in rows] == [230400, 256000]
+    assert rows[0]["overruns"] > 0 and rows[1]["overruns"] == 0
+    for r in rows:
+        assert r["tau_frequency_domain_s"] > r["latency_mean_s"]
+    from scipy.io import loadmat
+    m = loadmat(out / "delay_table.mat")
+    assert "tau_frequency_domain_s" in m["delay_table"].dtype.names
+    assert (out / "delay_table.md").read_text().startswith("| uart.baud |")
+    assert (out / "delay_table.csv").read_text().splitlines()[0].startswith("uart.baud,")
+    bad = subprocess.run([sys.executable, "-m", "latency_model", "table", str(SCENARIOS / "paper_2011.toml"),
+                          "--vary", "uart.baud=-1", "--out", str(out)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "uart.baud = -1" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_sweep_on_a_real_dask_cluster_matches_the_local_pool():
+    from distributed import LocalCluster
+
+    from latency_model.scenario import read_mapping
+    from latency_model.sweep import sweep
+
+    base = read_mapping(SCENARIOS / "paper_2011.toml")
+    base["duration_s"] = 3.0
+    base["inputs"]["lateral_cyclic"].update({"f0_hz": 0.5, "duration_s": 3.0})
+    vary = {"clock.samples_per_rev": [32, 64]}
+    local = sweep(base, vary, workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        remote = sweep(base, vary, scheduler=cluster.scheduler_address)
+    assert local.equals(remote)
+    assert list(local["clock.samples_per_rev"]) == [32, 64]
