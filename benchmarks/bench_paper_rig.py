@@ -6,7 +6,7 @@ of ``--repeat``), the ratio to the bare timeouts measured in the same run, simul
 seconds per wall second, events per frame, and peak memory (tracemalloc, and the
 process's peak RSS). Run it on purpose (it is not a test):
 
-    python benchmarks/bench_timing.py [--duration 30] [--repeat 3]
+    python benchmarks/bench_paper_rig.py [--duration 30] [--repeat 3]
 """
 
 from __future__ import annotations
