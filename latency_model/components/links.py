@@ -174,11 +174,15 @@ class SerialLink:
         self.last_end_s = -math.inf
         self.last_talker: str | None = None
 
-    def attach(self, name: str, on_receive) -> None:
+    def attach(self, name: str, on_receive, hears=None) -> None:
         """Register a listener: ``on_receive(event)`` is called at the end of every block
         another talker sends; ``event.value`` is the :class:`Transmission`. (Listeners take
-        the SimPy event itself: one call per delivery, no adapter.)"""
-        self._listeners.append((name, on_receive))
+        the SimPy event itself: one call per delivery, no adapter.)
+
+        ``hears``, if given, is the set of talkers whose blocks the listener acts on; the
+        others are not delivered to it at all. A board acts only on the hub's commands, so
+        it need not be called for another board's reply: it would drop it unread."""
+        self._listeners.append((name, on_receive, None if hears is None else frozenset(hears)))
         self._fanout.clear()
 
     def free_at_s(self, talker: str) -> float:
@@ -193,7 +197,8 @@ class SerialLink:
         """Event callbacks that deliver a block from ``talker`` to every other listener."""
         fan = self._fanout.get(talker)
         if fan is None:
-            fan = [cb for name, cb in self._listeners if name != talker]
+            fan = [cb for name, cb, hears in self._listeners
+                   if name != talker and (hears is None or talker in hears)]
             self._fanout[talker] = fan
         return fan
 
