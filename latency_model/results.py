@@ -295,6 +295,7 @@ def format_summary(s: dict) -> str:
 #: Delay-table columns, in order, with their units.
 ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mean_s", "latency_max_s",
             "latency_jitter_s", "tau_time_domain_s", "tau_frequency_domain_s", "tau_xcorr_s", "tau_sigma_s",
+            "tau_sigma_time_domain_s",
             "loes_K", "loes_tau_s", "loes_T_s", "cost_pure_delay", "cost_loes", "rel_rms_pure_delay",
             "rel_rms_loes", "phase_loss_1rev_deg", "phase_loss_2rev_deg", "pade_order"]
 
@@ -314,6 +315,7 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
         "latency_jitter_s": (lat["max"] - lat["min"]) if lat["max"] is not None else None,
         "tau_time_domain_s": ed.get("time_domain"), "tau_frequency_domain_s": ed.get("frequency_domain"),
         "tau_xcorr_s": ed.get("xcorr"), "tau_sigma_s": ed.get("sigma"),
+        "tau_sigma_time_domain_s": ed.get("sigma_time_domain"),
         "loes_K": lo.get("K"), "loes_tau_s": lo.get("tau_s"), "loes_T_s": lo.get("T_s"),
         "cost_pure_delay": df.get("cost_pure_delay"), "cost_loes": df.get("cost_loes"),
         "rel_rms_pure_delay": rel.get("pure_delay"), "rel_rms_loes": rel.get("loes"),
