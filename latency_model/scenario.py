@@ -216,7 +216,7 @@ class Flap(_Section):
 
 
 class _Sig(_Section):
-    pass
+    """A signal of time; ``kind`` selects its form (see :mod:`latency_model.physics.inputs`)."""
 
 
 class NoSignal(_Sig):

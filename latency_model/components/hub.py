@@ -1,6 +1,8 @@
 """The hub controller: samples, sends its packet, polls the boards, relays their bytes.
 
-One SimPy process runs the sample cycle of McKillip & Keller (2011, "Electronic System
+The hub's firmware is interrupt-driven, and so is this model: the timer interrupt, the
+UART transmit-complete and receive interrupts and a reply timeout are callbacks on SimPy
+events, and they run the sample cycle of McKillip & Keller (2011, "Electronic System
 Delays") for every trigger of the hub clock:
 
 1. on the trigger, start the hub's A/D and send the *sample* command on the databus;
@@ -25,7 +27,6 @@ slipring before it has arrived at the hub.
 
 from __future__ import annotations
 
-import math
 
 from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
 from .hub_clock import timer_ticks
@@ -88,19 +89,20 @@ class Hub:
         self.busy = False
         self.overruns = 0
         self.timeouts = 0
-        self._pending = None
-        self._wake = env.event()
-        self._reply = None
+        self._rec = None
+        self._i = 0
         self._expect = None
+        self._waiting = False
+        self._poll_id = 0
         self._deadline_s = 0.0
         self._watchdog_set = False
         bus.attach("hub", self._on_bus_rx)
-        self.process = env.process(self._run())
 
-    # -- interrupts ----------------------------------------------------------------
+    # -- interrupts: the hub firmware is interrupt-driven, and so is this model ---------
     def on_trigger(self, k_in_rev: int, rev: int, locked: bool) -> None:
-        """Timer interrupt of the hub clock."""
-        now = self.env.now
+        """Timer interrupt of the hub clock: start a sample cycle, or skip the trigger."""
+        env = self.env
+        now = env.now
         if now >= self.horizon_s:
             return
         rec = self.recorder(k_in_rev, rev, locked, now)
@@ -109,11 +111,54 @@ class Hub:
             self.overruns += 1
             return
         self.busy = True
-        self._pending = rec
-        self._wake.succeed()
+        self._rec = rec
+        start = now + self.isr_latency_s
+        rec.adc_start_s[0] = start
+        adc, slip = self.adc, self.slipring
+        counts = self.source.hub_counts(rec, start, adc.offsets_s)
+        rec.sample_cmd = self.bus.transmit("hub", self.sample_cmd, self._bus_ready(now), tag=rec,
+                                           kind="sample_cmd")
+        data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
+        ready = start + adc.busy_s + self.packet_build_s
+        if self.fifo_loaded:
+            pkt = slip.transmit("hub", data, ready, tag=rec, kind="hub_packet")
+            # The last byte enters the FIFO when byte n-1-depth moves to the shift register.
+            k = pkt.n_bytes - 1 - slip.timing.fifo_depth
+            t_next = pkt.byte_start_s(k) if k >= 0 else pkt.ready_s
+            env.timeout(max(t_next - now, 0.0)).callbacks.append(self._packet_sent)
+        else:
+            pkt = slip.transmit("hub", data, ready, tag=rec, kind="hub_packet", then=self._packet_sent)
+        rec.hub_packet = pkt
+
+    def _packet_sent(self, ev) -> None:
+        """Transmit-complete of the hub packet (or its last byte in the FIFO): start polling."""
+        self._poll(0)
+
+    def _poll(self, i: int) -> None:
+        """Request board ``i``'s packet, or end the cycle after the last board."""
+        rec = self._rec
+        if i >= len(self.boards):
+            self._expect = None
+            rec.hub_done_s = self.env.now
+            self.busy = False
+            return
+        name = self.boards[i][0]
+        self._i = i
+        self._expect = name
+        self._waiting = True
+        self._poll_id += 1
+        rec.requests.append(self.bus.transmit("hub", self.requests[i], self._bus_ready(self.env.now), tag=rec,
+                                              kind="request", peer=name, then=self._request_sent))
+
+    def _reply_done(self, ok: bool) -> None:
+        self._waiting = False
+        if not ok:
+            self.timeouts += 1
+            self._rec.timeouts += 1
+        self._poll(self._i + 1)
 
     def _on_bus_rx(self, ev) -> None:
-        """A block from a board has arrived: relay it, and see if it ended a reply."""
+        """Receive interrupt: relay a board's block, and see if it ended the awaited reply."""
         tx = ev._value
         data = tx.received_data() if tx.corrupted else tx.data
         # Byte k arrived at the end of its stop bit; boards send back to back, so the
@@ -124,11 +169,10 @@ class Hub:
         if rec is not None:
             rec.relays.append(relay)
             rec.replies.append(tx)
-        reply = self._reply
-        if reply is None or reply.triggered or tx.talker != self._expect:
+        if not self._waiting or tx.talker != self._expect:
             return
         if data.endswith(self.eop):
-            reply.succeed(True)
+            self._reply_done(True)
         elif not self._watchdog_set:
             self._arm_watchdog()
 
@@ -151,49 +195,11 @@ class Hub:
     def _arm_watchdog(self) -> None:
         self._watchdog_set = True
         env = self.env
-        wd = env.timeout(max(self._deadline_s - env.now, 0.0), self._reply)
-        wd.callbacks.append(self._watchdog)
+        env.timeout(max(self._deadline_s - env.now, 0.0), self._poll_id).callbacks.append(self._watchdog)
 
     def _watchdog(self, ev) -> None:
-        if ev._value is self._reply and not self._reply.triggered:
-            self._reply.succeed(False)
-
-    # -- the sample cycle ------------------------------------------------------------
-    def _run(self):
-        env = self.env
-        bus, slip = self.bus, self.slipring
-        layout, adc, source = self.layout, self.adc, self.source
-        while True:
-            yield self._wake
-            self._wake = env.event()
-            rec = self._pending
-            t0 = env.now
-            start = t0 + self.isr_latency_s
-            rec.adc_start_s[0] = start
-            counts = source.hub_counts(rec, start, adc.offsets_s)
-            rec.sample_cmd = bus.transmit("hub", self.sample_cmd, self._bus_ready(t0), tag=rec,
-                                          kind="sample_cmd")
-            pkt = slip.transmit("hub", layout.encode(counts, timer_ticks(t0, self.timer_hz)),
-                                start + adc.busy_s + self.packet_build_s, tag=rec, kind="hub_packet")
-            rec.hub_packet = pkt
-            if self.fifo_loaded:
-                # The last byte enters the FIFO when byte n-1-depth moves to the shift register.
-                k = pkt.n_bytes - 1 - slip.timing.fifo_depth
-                t_next = pkt.byte_start_s(k) if k >= 0 else pkt.ready_s
-                yield env.timeout(max(t_next - env.now, 0.0))
-            else:
-                yield pkt.done
-            for (name, _), req_bytes in zip(self.boards, self.requests):
-                self._expect = name
-                self._reply = reply = env.event()
-                rec.requests.append(bus.transmit("hub", req_bytes, self._bus_ready(env.now), tag=rec,
-                                                 kind="request", peer=name, then=self._request_sent))
-                if not (yield reply):
-                    self.timeouts += 1
-                    rec.timeouts += 1
-            self._reply = None
-            rec.hub_done_s = env.now
-            self.busy = False
+        if self._waiting and ev._value == self._poll_id:
+            self._reply_done(False)
 
     def _bus_ready(self, now: float) -> float:
         """Earliest the hub may drive the bus: after its interrupt latency, and a turnaround

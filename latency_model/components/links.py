@@ -28,7 +28,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from simpy.events import Timeout
+from simpy.events import NORMAL, Event
 
 from ..wire import BaudSetting, baud_setting, bits_per_byte
 
@@ -66,8 +66,11 @@ class LinkTiming:
                    bits_per_byte(uart.data_bits, uart.parity, uart.stop_bits), uart.fifo_depth)
 
 
-class Transmission:
-    """A block of bytes one talker put on one link.
+class Transmission(Event):
+    """A block of bytes one talker put on one link, and the SimPy event of its last byte.
+
+    The transmission *is* the event that fires at the end of its last byte (its value is
+    itself): one object per block, as a Timeout would be, not two.
 
     Attributes
     ----------
@@ -88,15 +91,22 @@ class Transmission:
         bytes are relayed (relay), the talker (reply).
     corrupted : bool
         Another talker overlapped it on a half-duplex bus.
-    done : simpy.Event
-        Fires at ``last_end_s``; its value is the transmission.
+    done : Transmission
+        The transmission itself, as the event that fires at ``last_end_s``.
     """
 
     __slots__ = ("link", "talker", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
-                 "tag", "kind", "peer", "corrupted", "done", "_bad")
+                 "tag", "kind", "peer", "corrupted", "_bad")
 
     def __init__(self, link, talker, data, ready_s, spacing_s, first_start_s, last_end_s, tag, kind,
-                 peer=None):
+                 peer, callbacks):
+        env = link.env
+        # Inlined Event/Timeout initialisation, as SimPy's own Timeout does.
+        self.env = env
+        self.callbacks = callbacks
+        self._value = self
+        self._ok = True
+        env.schedule(self, NORMAL, last_end_s - env.now)
         self.link = link
         self.talker = talker
         self.data = data
@@ -108,8 +118,12 @@ class Transmission:
         self.kind = kind
         self.peer = peer
         self.corrupted = False
-        self.done = None
         self._bad: list[tuple[float, float]] | None = None
+
+    @property
+    def done(self) -> "Transmission":
+        """The event of the last byte (the transmission itself)."""
+        return self
 
     @property
     def n_bytes(self) -> int:
@@ -141,6 +155,9 @@ class Transmission:
             for k in np.nonzero((starts < hi) & (ends > lo))[0]:
                 out[k] ^= 0xFF
         return bytes(out)
+
+    def _desc(self) -> str:
+        return self.__repr__()
 
     def __repr__(self) -> str:
         return (f"Transmission({self.link.name}, {self.talker}, {self.kind}, {len(self.data)} B, "
@@ -221,7 +238,10 @@ class SerialLink:
             if alt > last_start:
                 last_start = alt
         end = last_start + b
-        tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer)
+        cbs = list(self._fanout.get(talker) or self._callbacks_for(talker))
+        if then is not None:
+            cbs.append(then)
+        tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer, cbs)
         self._free_s[talker] = end
         self._last_tx[talker] = tx
         if end > self.last_end_s:
@@ -232,13 +252,6 @@ class SerialLink:
         self.log.append(tx)
         if self.half_duplex:
             self._on_new(tx)
-        env = self.env
-        ev = Timeout(env, end - env.now, tx)
-        cbs = ev.callbacks
-        cbs.extend(self._fanout.get(talker) or self._callbacks_for(talker))
-        if then is not None:
-            cbs.append(then)
-        tx.done = ev
         return tx
 
     def _on_new(self, tx: Transmission) -> None:
