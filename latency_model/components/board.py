@@ -58,7 +58,7 @@ class Board:
         self.alive = True
         self._counts = [0] * layout.n_items
         self.replies = 0
-        bus.attach(name, self._on_rx, hears={"hub"})
+        bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
 
     def _on_rx(self, ev) -> None:
         tx = ev._value

@@ -121,7 +121,8 @@ class HostReceiver:
             self.bytes_discarded += k
 
     def _packet(self, lay, raw: bytes, tag, t_s: float) -> None:
-        items, timer = lay.decode(raw)
+        # Without an observer nothing reads the values: the checks above are the receiver's work.
+        items, timer = lay.decode(raw) if self.on_frame is not None else (None, None)
         sid = lay.sender_id
         if sid == self.hub_id:
             if self._frame is not None:

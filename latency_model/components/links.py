@@ -181,7 +181,7 @@ class SerialLink:
         self.name = timing.name
         self.log: list[Transmission] = []
         self._free_s: dict[str, float] = {}
-        self._listeners: list[tuple[str, object]] = []
+        self._listeners: list[tuple] = []
         self.byte_s = timing.byte_s
         self._fanout: dict[str, list] = {}
         self._last_tx: dict[str, Transmission] = {}
@@ -191,15 +191,17 @@ class SerialLink:
         self.last_end_s = -math.inf
         self.last_talker: str | None = None
 
-    def attach(self, name: str, on_receive, hears=None) -> None:
+    def attach(self, name: str, on_receive, hears=None, addressed: bool = False) -> None:
         """Register a listener: ``on_receive(event)`` is called at the end of every block
         another talker sends; ``event.value`` is the :class:`Transmission`. (Listeners take
         the SimPy event itself: one call per delivery, no adapter.)
 
         ``hears``, if given, is the set of talkers whose blocks the listener acts on; the
         others are not delivered to it at all. A board acts only on the hub's commands, so
-        it need not be called for another board's reply: it would drop it unread."""
-        self._listeners.append((name, on_receive, None if hears is None else frozenset(hears)))
+        it need not be called for another board's reply: it would drop it unread.
+        ``addressed`` listeners are not called for blocks addressed to another listener
+        (a request whose ``peer`` is another board), which they would also drop."""
+        self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed))
         self._fanout.clear()
 
     def free_at_s(self, talker: str) -> float:
@@ -210,13 +212,17 @@ class SerialLink:
         """The latest block ``talker`` has queued, or None."""
         return self._last_tx.get(talker)
 
-    def _callbacks_for(self, talker: str) -> list:
-        """Event callbacks that deliver a block from ``talker`` to every other listener."""
-        fan = self._fanout.get(talker)
+    def _callbacks_for(self, talker: str, peer) -> list:
+        """Event callbacks that deliver a block from ``talker`` (addressed to ``peer``, or
+        to all) to every other listener that acts on it."""
+        key = (talker, peer)
+        fan = self._fanout.get(key)
         if fan is None:
-            fan = [cb for name, cb, hears in self._listeners
-                   if name != talker and (hears is None or talker in hears)]
-            self._fanout[talker] = fan
+            names = {n for n, *_ in self._listeners}
+            fan = [cb for name, cb, hears, addressed in self._listeners
+                   if name != talker and (hears is None or talker in hears)
+                   and not (addressed and peer in names and peer != name)]
+            self._fanout[key] = fan
         return fan
 
     def transmit(self, talker: str, data: bytes, ready_s: float, spacing_s: float = 0.0,
@@ -238,7 +244,7 @@ class SerialLink:
             if alt > last_start:
                 last_start = alt
         end = last_start + b
-        cbs = list(self._fanout.get(talker) or self._callbacks_for(talker))
+        cbs = list(self._fanout.get((talker, peer)) or self._callbacks_for(talker, peer))
         if then is not None:
             cbs.append(then)
         tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer, cbs)
