@@ -181,10 +181,6 @@ class Layout:
         """Number of sample or value items."""
         return self._c["n_items"]
 
-    @property
-    def item_width_bytes(self) -> int:
-        return self._c["item_width"]
-
     def _fixed(self, roles, timer: int) -> list:
         c = self._c
         out = []

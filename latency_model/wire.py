@@ -151,11 +151,6 @@ def byte_time_s(actual_baud: float, n_bits: int) -> float:
     return n_bits / actual_baud
 
 
-def packet_time_s(n_bytes: int, actual_baud: float, n_bits: int) -> float:
-    """Wire time of ``n_bytes`` characters sent back to back [s]."""
-    return n_bytes * n_bits / actual_baud
-
-
 def bitrate_bps(bytes_per_frame: int, n_bits: int, frames_per_s: float) -> float:
     """Bit rate a byte stream needs [bit/s]: bytes × bits per byte × frames per second.
 
@@ -167,10 +162,3 @@ def bitrate_bps(bytes_per_frame: int, n_bits: int, frames_per_s: float) -> float
     208000.0
     """
     return float(bytes_per_frame * n_bits * frames_per_s)
-
-
-def min_baud_for(bytes_on_critical_path: float, n_bits: int, window_s: float) -> float:
-    """Smallest ideal baud that moves ``bytes_on_critical_path`` characters in ``window_s``."""
-    if window_s <= 0:
-        return math.inf
-    return bytes_on_critical_path * n_bits / window_s

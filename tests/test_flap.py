@@ -53,6 +53,7 @@ def test_free_response_has_the_frequency_and_damping_of_its_equation():
     exact = 0.05 * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t))
     assert np.max(np.abs(beta - exact)) < 1e-9
     assert c.damping_ratio() == pytest.approx(zeta)
+    assert c.natural_frequency_per_rev() == pytest.approx(wn / OMEGA)
 
 
 def test_halving_the_step_shrinks_the_error_by_the_fourth_order():

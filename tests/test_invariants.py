@@ -41,6 +41,10 @@ def check_invariants(r):
     stream = b"".join(t.data for t in m.slipring.log)
     expect = b"".join(rec.hub_packet.data + b"".join(x.data for x in rec.replies) for rec in taken)
     assert stream == expect
+    # The transmissions table is the links' logs.
+    tt = r.transmissions()
+    assert len(tt) == len(m.databus.log) + len(m.slipring.log)
+    assert tt.loc[tt["link"] == "slipring", "n_bytes"].sum() == m.slipring.bytes_sent
     # Every byte sent is delivered or accounted for.
     acc = m.host.accounting
     assert acc["received"] == m.slipring.bytes_sent == len(stream)

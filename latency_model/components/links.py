@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from simpy.events import NORMAL, Event
 
-from ..wire import BaudSetting, baud_setting, bits_per_byte
+from ..wire import BaudSetting, baud_setting, bits_per_byte, byte_time_s
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ class LinkTiming:
     @property
     def byte_s(self) -> float:
         """Wire time of one character [s]."""
-        return self.bits_per_byte / self.baud.actual_baud
+        return byte_time_s(self.baud.actual_baud, self.bits_per_byte)
 
     @classmethod
     def from_uart(cls, name: str, uart) -> "LinkTiming":
@@ -203,10 +203,6 @@ class SerialLink:
         (a request whose ``peer`` is another board), which they would also drop."""
         self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed))
         self._fanout.clear()
-
-    def free_at_s(self, talker: str) -> float:
-        """When ``talker``'s transmitter has sent its last byte [s]."""
-        return self._free_s.get(talker, -math.inf)
 
     def last_tx_by(self, talker: str) -> Transmission | None:
         """The latest block ``talker`` has queued, or None."""

@@ -89,13 +89,6 @@ class Chirp(Signal):
         ratio = (f1 / f0) ** (tau / T)
         return 2 * math.pi * beta * f0 * (ratio - 1.0), f0 * ratio
 
-    def frequency_hz(self, t):
-        """Instantaneous frequency [Hz] (0 outside the sweep)."""
-        tau = np.asarray(t, dtype=float) - self.t0
-        inside = (tau >= 0) & (tau <= self.T)
-        _, f = self._phase_freq(np.clip(tau, 0, self.T))
-        return np.where(inside, f, 0.0)
-
     def value(self, t):
         tau = np.asarray(t, dtype=float) - self.t0
         inside = (tau >= 0) & (tau <= self.T)
