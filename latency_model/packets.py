@@ -214,10 +214,13 @@ class Layout:
         c = self._c
         if len(items) != c["n_items"]:
             raise ValueError(f"layout {self.name!r}: {len(items)} items given, {c['n_items']} expected")
-        head = c["head_vals"]
-        tail = c["tail_vals"] if not c["timer_mod"] else self._fixed(c["tail"], timer)
-        if c["timer_mod"] and "timer" in c["head"]:
-            head = self._fixed(c["head"], timer)
+        head, tail = c["head_vals"], c["tail_vals"]
+        if c["timer_mod"]:
+            if "timer" in c["head"]:
+                head = self._fixed(c["head"], timer)
+            else:
+                tail = list(tail)
+                tail[c["tail"].index("timer")] = int(timer) % c["timer_mod"]
         try:
             raw = bytearray(c["struct"].pack(*head, *items, *tail))
         except struct.error:

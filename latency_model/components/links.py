@@ -185,9 +185,8 @@ class SerialLink:
         self.byte_s = timing.byte_s
         self._fanout: dict[str, list] = {}
         self._last_tx: dict[str, Transmission] = {}
-        self.busy_s = 0.0
-        self.bytes_sent = 0
-        #: End of the latest byte any talker has put on the link, and who sent it.
+        #: End of the latest byte any talker has put on the link, and who sent it
+        #: (kept for half-duplex links, where a new talker must leave a turnaround).
         self.last_end_s = -math.inf
         self.last_talker: str | None = None
 
@@ -203,6 +202,11 @@ class SerialLink:
         (a request whose ``peer`` is another board), which they would also drop."""
         self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed))
         self._fanout.clear()
+
+    @property
+    def bytes_sent(self) -> int:
+        """Bytes put on the link so far [byte]."""
+        return sum(len(tx.data) for tx in self.log)
 
     def last_tx_by(self, talker: str) -> Transmission | None:
         """The latest block ``talker`` has queued, or None."""
@@ -240,19 +244,18 @@ class SerialLink:
             if alt > last_start:
                 last_start = alt
         end = last_start + b
-        cbs = list(self._fanout.get((talker, peer)) or self._callbacks_for(talker, peer))
+        fan = self._fanout.get((talker, peer))
+        cbs = (fan or self._callbacks_for(talker, peer)).copy()
         if then is not None:
             cbs.append(then)
         tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer, cbs)
         self._free_s[talker] = end
-        self._last_tx[talker] = tx
-        if end > self.last_end_s:
-            self.last_end_s = end
-            self.last_talker = talker
-        self.busy_s += n * b
-        self.bytes_sent += n
         self.log.append(tx)
         if self.half_duplex:
+            self._last_tx[talker] = tx
+            if end > self.last_end_s:
+                self.last_end_s = end
+                self.last_talker = talker
             self._on_new(tx)
         return tx
 
