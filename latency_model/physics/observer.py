@@ -28,6 +28,7 @@ default) is the bilinear discretisation, which keeps the filter's phase to secon
 from __future__ import annotations
 
 import math
+from operator import mul
 
 import numpy as np
 from scipy.linalg import expm
@@ -165,9 +166,7 @@ class KinematicObserver:
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
         self.stale_s = 60.0 / scn.clock.min_rpm
         self._cache: dict = {}
-        self.rec: dict[str, list] = {k: [] for k in (
-            "frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad_s2", "beta_recon_rad",
-            "beta_hat_rad", "beta_dot_hat_rad_s", "estimate_s")}
+        self._rows: list[tuple] = []
         self.samples: list[list[float]] = []
 
     def _matrices(self, K1, K2, om, dt):
@@ -218,8 +217,8 @@ class KinematicObserver:
         else:
             s = [(board_items[bi][ch] - mid) * lsb for bi, ch, lsb, mid in self.channels]
         self.samples.append(s)
-        bdd = sum(a * b for a, b in zip(self._bdd_row, s))
-        om2b = sum(a * b for a, b in zip(self._om2b_row, s))
+        bdd = sum(map(mul, self._bdd_row, s))
+        om2b = sum(map(mul, self._om2b_row, s))
         # Complementary filter, inputs u = (β_r Ω², β̈_r).
         K1, K2 = self.k1 * om, self.k2 * om
         u1, u2 = om2b, bdd
@@ -236,27 +235,26 @@ class KinematicObserver:
         y2 = P[1][0] * self.y1 + P[1][1] * self.y2 + G[1][0] * w1 + G[1][1] * w2
         self.y1, self.y2 = y1, y2
         self.u_prev = (u1, u2)
-        r = self.rec
-        r["frame"].append(rec.frame)
-        r["t_host_s"].append(self.t_host)
-        r["dt_s"].append(dt)
-        r["omega_meas_rad_s"].append(om)
-        r["beta_ddot_recon_rad_s2"].append(bdd)
-        r["beta_recon_rad"].append(om2b / (om * om))
-        r["beta_hat_rad"].append(y1 / (om * om))
-        r["beta_dot_hat_rad_s"].append(y2 / om)
-        r["estimate_s"].append(t_avail)
+        om2 = om * om
+        self._rows.append((rec.frame, self.t_host, dt, om, bdd, om2b / om2, y1 / om2, y2 / om, t_avail))
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
         """No rotation measured: no estimate, and the filter restarts when it turns again."""
         self.y1 = self.y2 = 0.0
         self.u_prev = None
         self.samples.append([math.nan] * len(self.channels))
-        r = self.rec
-        for k, v in (("frame", rec.frame), ("t_host_s", self.t_host), ("dt_s", dt), ("omega_meas_rad_s", om),
-                     ("beta_ddot_recon_rad_s2", math.nan), ("beta_recon_rad", math.nan),
-                     ("beta_hat_rad", math.nan), ("beta_dot_hat_rad_s", math.nan), ("estimate_s", t_avail)):
-            r[k].append(v)
+        nan = math.nan
+        self._rows.append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail))
+
+    #: Columns of :attr:`rec`, in the order of the rows kept per update.
+    COLUMNS = ("frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad_s2", "beta_recon_rad",
+               "beta_hat_rad", "beta_dot_hat_rad_s", "estimate_s")
+
+    @property
+    def rec(self) -> dict[str, list]:
+        """Every update so far, column by column (see :attr:`COLUMNS`)."""
+        cols = list(zip(*self._rows)) if self._rows else [() for _ in self.COLUMNS]
+        return {k: list(v) for k, v in zip(self.COLUMNS, cols)}
 
     def analysis(self, omega_rad_s: float, dt_s: float) -> dict:
         """Poles and damping of the configured gains (continuous and discrete), and the
