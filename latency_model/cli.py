@@ -69,14 +69,17 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
             return 0
         if args.command == "table":
-            return _table(args, overrides)
+            return _table(args, overrides)  # a ScenarioError in any point ends here too
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
         scn = runner.resolve(args.scenario, overrides, args.duration)
     except ScenarioError as err:
         return _error(err.messages)
 
-    result = runner.run(scn)
+    try:
+        result = runner.run(scn)
+    except ScenarioError as err:  # a combination the model cannot build (e.g. no observer fits)
+        return _error(err.messages)
     if args.json:
         print(json.dumps(clean_json({k: v for k, v in result.summary.items() if k != "scenario"}), indent=2))
     else:

@@ -277,11 +277,18 @@ def format_summary(s: dict) -> str:
     fl = s["faults"]
     if any(fl.values()):
         lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v))
-    if "estimate" in s and s["estimate"]:
-        e, rc, ob = s["estimate"], s["reconstruction"], s["observer"]
-        lines.append(f"reconstruction  R2 {rc['r2']:.5f}, slope {rc['slope']:.4f}, RMS {rc['rms_error_rad']:.2e} rad")
-        lines.append(f"estimate        R2 {e['r2']:.5f}, slope {e['slope']:.4f}, RMS {e['rms_error_rad']:.2e} rad, "
-                     f"start-up transient {e['transient_s'] * 1e3:.0f} ms")
+    def num(v, spec):
+        return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+    if s.get("estimate") and s.get("reconstruction"):
+        e, rc = s["estimate"], s["reconstruction"]
+        lines.append(f"reconstruction  R2 {num(rc['r2'], '.5f')}, slope {num(rc['slope'], '.4f')}, "
+                     f"RMS {num(rc['rms_error_rad'], '.2e')} rad")
+        lines.append(f"estimate        R2 {num(e['r2'], '.5f')}, slope {num(e['slope'], '.4f')}, "
+                     f"RMS {num(e['rms_error_rad'], '.2e')} rad, start-up transient "
+                     f"{num(e['transient_s'] * 1e3 if e['transient_s'] is not None else None, '.0f')} ms")
+    if s.get("observer"):
+        ob = s["observer"]
         lines.append(f"observer        K1 = {ob['k1_per_rev']:g} Omega, K2 = {ob['k2_per_rev']:g} Omega: damping ratio "
                      f"{ob['damping_ratio']:.3f} (critically damped: K1 = 2 Omega, K2 = Omega)")
     if s.get("equivalent_delay_s"):

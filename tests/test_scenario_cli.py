@@ -107,3 +107,18 @@ def test_run_accepts_scenario_objects_dicts_and_paths(paper_path):
     b = lm.run(lm.load(paper_path), duration_s=0.02).summary["frames"]
     c = lm.run({"duration_s": 0.02}).summary["frames"]
     assert a == b == c == 7
+
+
+def test_cli_reports_a_model_that_cannot_be_built_as_bad_input(paper_path):
+    """A scenario can validate key by key and still not make a model (here: an observer
+    given 2 assumed stations for its 4 accelerometers): exit 2, one line, no traceback."""
+    p = run_cli("run", str(paper_path), "--duration", "0.1", "--set", "observer.assumed_stations_in=[1,2]")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "observer.assumed_stations_in has 2 entries" in p.stderr
+
+
+def test_a_stopped_rotor_runs_and_says_what_it_cannot_fit(paper_path):
+    p = run_cli("run", str(paper_path), "--duration", "0.5", "--set", "rotor.rpm=0")
+    assert p.returncode == 0, p.stderr
+    assert "70 taken" in p.stdout  # free-running at 140 Hz
+    assert "not fitted" in p.stdout

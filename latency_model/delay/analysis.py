@@ -47,6 +47,9 @@ def pade_table(tau_s: float, f_max_hz: float, orders=(1, 2, 3)) -> dict:
     """Padé approximants of e^{−τs} (python-control ``pade``) and their phase error up to ``f_max_hz``."""
     import control
 
+    if not tau_s >= 0:
+        return {"orders": {}, "lowest_order_within_1deg_to_2rev": None,
+                "note": f"the fitted delay is negative ({tau_s:.3g} s): no Padé approximant of a delay"}
     f = np.linspace(f_max_hz / 200, f_max_hz, 200)
     w = 2 * math.pi * f
     out = {}
