@@ -120,5 +120,5 @@ def test_cli_reports_a_model_that_cannot_be_built_as_bad_input(paper_path):
 def test_a_stopped_rotor_runs_and_says_what_it_cannot_fit(paper_path):
     p = run_cli("run", str(paper_path), "--duration", "0.5", "--set", "rotor.rpm=0")
     assert p.returncode == 0, p.stderr
-    assert "70 taken" in p.stdout  # free-running at 140 Hz
+    assert "(140.0 samples/s)" in p.stdout  # free-running at the fallback rate
     assert "not fitted" in p.stdout
