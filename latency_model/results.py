@@ -107,6 +107,9 @@ def summarize(model, frames: pd.DataFrame) -> dict:
             if same_baud and math.isfinite(frame_period) else None,
             "min_baud_ideal_bps": min_baud_bps(cp_ideal, sr_bits, frame_period)
             if same_baud and math.isfinite(frame_period) else None,
+            # The cycle does not depend on the samples per rev, only the window does.
+            "max_samples_per_rev": (int(60.0 / scn.rotor.breakpoints()[0][1] / closed.cycle_s)
+                                    if scn.rotor.breakpoints()[0][1] > 0 else None),
         },
         "faults": {
             "collisions": len(model.databus.collisions),
@@ -268,7 +271,8 @@ def format_summary(s: dict) -> str:
         f"slipring {s['utilization']['slipring'] * 100:.1f} %",
         f"critical path   {cp['byte_times'] if cp['byte_times'] is not None else 'n/a'} byte times; "
         f"wire bound {f(cp['wire_bound_cycle_s'])}; "
-        f"min baud {cp['min_baud_bps'] / 1e3:.1f} kbaud (ideal firmware {cp['min_baud_ideal_bps'] / 1e3:.1f})"
+        f"min baud {cp['min_baud_bps'] / 1e3:.1f} kbaud (ideal firmware {cp['min_baud_ideal_bps'] / 1e3:.1f}); "
+        f"max {cp['max_samples_per_rev']} samples/rev at this baud"
         if cp["min_baud_bps"] is not None else "critical path   n/a",
     ]
     if s["overruns"]:

@@ -41,6 +41,11 @@ def test_min_baud_of_the_critical_path_separates_fit_from_overrun(paper_path):
     s = lm.run(paper_path, duration_s=0.05).summary
     mb = s["critical_path"]["min_baud_bps"]
     assert 230400 < mb < 256000
+    n_max = s["critical_path"]["max_samples_per_rev"]
+    assert n_max == 68  # 200 ms / 2.932 ms
+    fits = lm.run(paper_path, overrides={"clock.samples_per_rev": n_max, "flap.enabled": False}, duration_s=0.5)
+    over = lm.run(paper_path, overrides={"clock.samples_per_rev": n_max + 1, "flap.enabled": False}, duration_s=0.5)
+    assert fits.summary["overruns"] == 0 and over.summary["overruns"] > 0
     ok = lm.run(paper_path, overrides={"uart.baud": mb * 1.003, "uart.brg_mode": "exact"}, duration_s=0.1)
     bad = lm.run(paper_path, overrides={"uart.baud": mb * 0.997, "uart.brg_mode": "exact"}, duration_s=0.1)
     assert ok.summary["overruns"] == 0 and ok.summary["slack_s"] > 0
