@@ -27,7 +27,6 @@ slipring before it has arrived at the hub.
 
 from __future__ import annotations
 
-
 from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
 from .hub_clock import timer_ticks
 
