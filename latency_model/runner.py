@@ -53,6 +53,8 @@ class Model:
     clock : HubClock
     rev : RevSource
     records : list of FrameRecord
+    flap, sensors, observer : FlapModel, SensorModel, KinematicObserver or None
+        The physics, when ``flap.enabled`` (else None: timing only, random A/D counts).
     """
 
     def __init__(self, scn: Scenario, source=None, on_frame=None):
