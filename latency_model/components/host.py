@@ -147,6 +147,10 @@ class HostReceiver:
         start = have if have > self._host_free_s else self._host_free_s
         done = start + self.compute_s
         self._host_free_s = done
+        if self.on_frame is None:
+            # No observer to run: the compute slot is only a time, and needs no event.
+            rec.estimate_s = done
+            return
         ev = self.env.timeout(done - self.env.now, (rec, hub_items, timer, [boards[i] for i in self.board_ids]))
         ev.callbacks.append(self._estimate)
 
