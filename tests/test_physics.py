@@ -131,3 +131,27 @@ def test_traces_columns(paper_runs):
               "beta_ddot_recon_rad_s2", "beta_hat_rad", "beta_dot_hat_rad_s", "acc_outboard_7.75in_normal_in_s2"):
         assert c in tr.columns
     assert (tr["estimate_s"] > tr["t_sample_s"]).all()
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.fixed_dictionaries({
+    "rotor.rpm": st.floats(200, 420), "rotor.blades": st.integers(2, 4),
+    "clock.samples_per_rev": st.sampled_from([32, 48, 64, 96]), "uart.baud": st.sampled_from([230400, 256000, 921600]),
+    "observer.gains": st.sampled_from(["paper", "critical"]), "observer.discretization": st.sampled_from(["tustin", "zoh"]),
+    "adc.board_trigger": st.sampled_from(["simultaneous", "on_command"]),
+    "adc.sampling": st.sampled_from(["sequential", "simultaneous"]), "sensors.noise_g": st.sampled_from([0.0, 0.002]),
+    "rotor.gravity": st.booleans(),
+}))
+def test_any_physics_configuration_runs_and_reports(over):
+    """Whatever the configuration, a physics run finishes and its summary says what it found."""
+    r = lm.run(SCENARIOS / "paper_2011_pitch_rate.toml", duration_s=1.0,
+               overrides={**over, "inputs.lateral_cyclic": {**CHIRP_3S, "duration_s": 1.0}})
+    s = r.summary
+    assert s["frames"] > 0 and s["estimate"] is not None
+    assert s["equivalent_delay_s"] is not None or "error" in s["delay_fit"]
+    assert np.isfinite(r.traces["beta_true_rad"]).all()
+    lm.format_summary(s)  # prints without error
