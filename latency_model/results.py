@@ -22,8 +22,6 @@ def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
     for k in keys:
         if k == "p99":
             out[k] = float(np.percentile(x, 99))
-        elif k == "std":
-            out[k] = float(np.std(x))
         else:
             out[k] = float(getattr(np, k)(x))
     return out

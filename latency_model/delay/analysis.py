@@ -26,10 +26,10 @@ def observer_delay_s(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
 
     The estimate β̂_k against β at the sample instants, with consistent inputs
     (β_r = β, β̈_r = β̈), for the configured gains and discretisation."""
-    from .. physics.observer import _tustin, _zoh
+    from ..physics.observer import filter_matrices
 
     K1, K2 = obs.k1 * omega_rad_s, obs.k2 * omega_rad_s
-    P, G = (_tustin if obs.method == "tustin" else _zoh)(K1, K2, omega_rad_s, dt_s)
+    P, G = filter_matrices(K1, K2, omega_rad_s, dt_s, obs.method)
     P, G = np.array(P), np.array(G)
     out = []
     for f in np.atleast_1d(f_hz):

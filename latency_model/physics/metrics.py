@@ -52,8 +52,10 @@ def transient_end_s(t, truth, value, window: int = 64, rel_tol: float = 0.05) ->
     if n == 0:
         return 0.0
     w = max(1, min(window, n // 4 or 1))
-    env = np.sqrt(np.convolve(e * e, np.ones(w) / w, mode="full")[:n])  # trailing window
-    env[: w - 1] = np.sqrt(np.cumsum(e[: w - 1] ** 2) / np.arange(1, w)) if w > 1 else env[: w - 1]
+    # Trailing-window RMS; the first w - 1 points average over what there is so far.
+    csum = np.cumsum(e * e)
+    lagged = np.concatenate((np.zeros(w), csum[:-w])) if n > w else np.zeros(n)
+    env = np.sqrt((csum - lagged[:n]) / np.minimum(np.arange(1, n + 1), w))
     tol = max(rel_tol * float(np.std(truth)), 2.0 * float(np.median(env)))
     below = np.nonzero(env <= tol)[0]
     if below.size == 0:

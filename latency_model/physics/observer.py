@@ -75,6 +75,16 @@ def _tustin(K1: float, K2: float, om: float, dt: float):
     return mul(li, ip), mul(li, hb)
 
 
+def filter_matrices(K1: float, K2: float, om: float, dt: float, method: str):
+    """Discrete filter matrices (Φ, G) for ``method`` ``"tustin"`` (``y_k = Φ y_{k-1} +
+    G (u_k + u_{k-1})``) or ``"zoh"`` (``y_k = Φ y_{k-1} + G u_{k-1}``)."""
+    if method == "tustin":
+        return _tustin(K1, K2, om, dt)
+    if method == "zoh":
+        return _zoh(K1, K2, om, dt)
+    raise ValueError(f"discretization = {method!r}: allowed 'tustin', 'zoh'")
+
+
 def _zoh(K1: float, K2: float, om: float, dt: float):
     A = np.array([[-K1, om], [-K2, 0.0]])
     B = np.array([[K1, 0.0], [K2, om]])
@@ -134,7 +144,6 @@ class KinematicObserver:
             stations = stations_true
         self.channels = chans
         self.stations_in = stations
-        self.stations_true_in = stations_true
         on_blade = np.array(rows)
         r = np.array(stations)
         if self.mode == "full":
@@ -173,7 +182,7 @@ class KinematicObserver:
         key = (round(om, 9), round(dt, 12))
         m = self._cache.get(key)
         if m is None:
-            m = _tustin(K1, K2, om, dt) if self.method == "tustin" else _zoh(K1, K2, om, dt)
+            m = filter_matrices(K1, K2, om, dt, self.method)
             if len(self._cache) < 4096:
                 self._cache[key] = m
         return m
@@ -260,8 +269,7 @@ class KinematicObserver:
         """Poles and damping of the configured gains (continuous and discrete), and the
         critically damped alternative."""
         cont = filter_poles(self.k1, self.k2, omega_rad_s)
-        P, _ = (_tustin if self.method == "tustin" else _zoh)(self.k1 * omega_rad_s, self.k2 * omega_rad_s,
-                                                            omega_rad_s, dt_s)
+        P, _ = filter_matrices(self.k1 * omega_rad_s, self.k2 * omega_rad_s, omega_rad_s, dt_s, self.method)
         zd = np.linalg.eigvals(np.array(P))
         return {
             "k1_per_rev": self.k1, "k2_per_rev": self.k2,

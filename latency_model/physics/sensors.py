@@ -55,10 +55,6 @@ class Adconv:
         c = np.rint(v / self.lsb) + self.mid
         return np.clip(c, 0, self.top).astype(np.int64)
 
-    def value(self, c) -> np.ndarray:
-        """The nominal physical value of counts (what the host assumes)."""
-        return (np.asarray(c, dtype=float) - self.mid) * self.lsb
-
 
 class BoardSensors:
     """The accelerometer channels of one board."""
@@ -74,7 +70,6 @@ class BoardSensors:
         self.e = hinge_in
         g = G_IN_S2
         fs = np.where(self.axis == "radial", sens.radial_range_g, sens.range_g) * g
-        self.full_scale = fs
         self.lsb = fs / (1 << (sens.adc_bits - 1))
         self.mid = 1 << (sens.adc_bits - 1)
         self.top = (1 << sens.adc_bits) - 1
@@ -222,6 +217,7 @@ class AheadCache:
         self.i = 0
         self.last = None
         self.gap = None
+        self._odd = False  # the last gap broke the spacing once
         self.batches = 0
 
     def get(self, start: float) -> np.ndarray:
@@ -234,8 +230,8 @@ class AheadCache:
             self.batch = min(self.max_batch, self.batch * 2)  # predictions held: look further
         elif i < 2:
             self.batch = max(1, self.batch // 4)  # predictions keep failing: look less far
-        gap = self.gap if self.gap is not None else None
-        if self.last is not None and self.gap is None:
+        gap = self.gap
+        if gap is None and self.last is not None:
             gap = start - self.last
         n = self.batch if gap and gap > 0 else 1
         if n > 1:
@@ -257,7 +253,7 @@ class AheadCache:
         if self.last is not None:
             g = start - self.last
             # Keep the regular spacing through one odd gap (the longer last sample of a rev).
-            if self.gap is None or abs(g - self.gap) <= self.TOL_S or getattr(self, "_odd", False):
+            if self.gap is None or abs(g - self.gap) <= self.TOL_S or self._odd:
                 self.gap = g
                 self._odd = False
             else:
