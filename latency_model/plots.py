@@ -214,19 +214,37 @@ def physics_pngs(result, out_dir) -> list[Path]:
 def delay_pngs(result, out_dir) -> list[Path]:
     """Write ``bode.png`` (estimate/true with the fitted delay, coherence) and ``plant.png``
     (pitch → TPP and flap → accelerometer against their analytic responses)."""
-    from .delay.analysis import bode_figure
+    from .delay.fit import loes_response, pure_delay_response
     from .delay.plant import plant_figure
 
+    rep = result.delay
     out = Path(out_dir)
-    arrays = result.delay["_arrays"]
     written = []
-    fig = bode_figure({**result.delay, "_arrays": arrays["delay"]}, f"{result.model.scenario.name}: estimate / true flap")
+    fr, b = rep.fr, rep.fits["frequency_domain"].extra["band_hz"]
+    m = (fr.coherence > 0) & (fr.f_hz <= 2 * b[1])
+    f = fr.f_hz[m]
+    K, tau = rep.pure_delay.K, rep.recommended.tau_s
+    lo = rep.loes
+    fig, axs = plt.subplots(3, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]})
+    axs[0].semilogx(f, fr.magnitude_db[m], label="estimate / true (simulated)")
+    axs[0].semilogx(f, 20 * np.log10(np.abs(pure_delay_response(f, K, tau))), "--", label="pure delay")
+    axs[0].semilogx(f, 20 * np.log10(np.abs(loes_response(f, lo.K, lo.tau_s, lo.T_s))), ":", label="LOES")
+    axs[0].set_ylabel("magnitude [dB]")
+    axs[0].legend(fontsize=8)
+    axs[1].semilogx(f, np.degrees(np.angle(fr.H[m])), label="simulated")
+    axs[1].semilogx(f, np.degrees(np.angle(pure_delay_response(f, K, tau))), "--", label=f"pure delay {tau * 1e3:.3f} ms")
+    axs[1].set_ylabel("phase [deg]")
+    axs[1].legend(fontsize=8)
+    axs[2].semilogx(f, fr.coherence[m])
+    axs[2].set_ylabel("coherence [-]")
+    axs[2].set_xlabel("frequency [Hz]")
+    fig.tight_layout()
     p = out / "bode.png"
     fig.savefig(p, dpi=110)
     plt.close(fig)
     written.append(p)
-    if arrays.get("plant"):
-        fig = plant_figure({"_arrays": arrays["plant"]}, result.model.scenario.name)
+    if rep.plant and rep.plant.get("_arrays"):
+        fig = plant_figure(rep.plant, result.model.scenario.name)
         p = out / "plant.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)

@@ -123,24 +123,22 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     }
 
 
-def delay_summary(result, scn) -> dict:
-    """The equivalent-delay entries of the summary (and arrays for plots), or why there are none."""
+def delay_analysis(result, scn):
+    """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none."""
     from .delay.analysis import analyze
     from .delay.plant import plant_responses
 
     if result.traces is None or result.traces["beta_hat_rad"].notna().sum() < 64:
-        return {"equivalent_delay_s": None, "delay_fit": {"error": "fewer than 64 estimates: nothing to fit"}}
+        return None, "fewer than 64 estimates: nothing to fit"
     try:
-        out = analyze(result, scn.delay.crossover_hz)
+        report = analyze(result, scn.delay.crossover_hz)
     except ValueError as err:
-        return {"equivalent_delay_s": None, "delay_fit": {"error": str(err)}}
+        return None, str(err)
     try:
-        out["plant_responses"] = plant_responses(result)
+        plant = plant_responses(result)
     except ValueError as err:  # pragma: no cover - a run with no chirp content
-        out["plant_responses"] = {"error": str(err)}
-    arrays = {"delay": out.pop("_arrays"), "plant": out["plant_responses"].pop("_arrays", None)}
-    out["_arrays"] = arrays
-    return out
+        plant = {"error": str(err)}
+    return report.with_plant(plant), None
 
 
 def ideal_params(cp) -> dict:
@@ -167,7 +165,8 @@ class RunResult:
     summary: dict
     model: object = field(default=None, repr=False)
     traces: pd.DataFrame | None = None
-    delay: dict | None = field(default=None, repr=False)
+    #: The delay analysis (:class:`~latency_model.delay.report.DelayReport`), physics runs only.
+    delay: object | None = field(default=None, repr=False)
 
     @classmethod
     def from_model(cls, model) -> "RunResult":
@@ -182,8 +181,11 @@ class RunResult:
             traces = traces_table(model, frames)
             summary.update(physics_summary(model, traces))
             result = cls(frames, summary, model, traces)
-            result.delay = delay_summary(result, model.scenario)
-            summary.update({k: v for k, v in result.delay.items() if not k.startswith("_")})
+            result.delay, why = delay_analysis(result, model.scenario)
+            if result.delay is not None:
+                summary.update(result.delay.summary())
+            else:
+                summary.update({"equivalent_delay_s": None, "recommended": None, "delay_fit": {"error": why}})
             summary["scenario"] = summary.pop("scenario")
             return result
         return cls(frames, summary, model, traces)
@@ -218,7 +220,7 @@ class RunResult:
             written.append(timeline_png(self, out / "timeline.png"))
             if self.traces is not None and not self.traces.empty:
                 written.extend(physics_pngs(self, out))
-            if self.delay and "_arrays" in self.delay:
+            if self.delay is not None:
                 written.extend(delay_pngs(self, out))
         return written
 

@@ -10,7 +10,7 @@ import pytest
 
 import latency_model as lm
 from conftest import SCENARIOS
-from latency_model.delay.analysis import delay_transfer_function, pade_table
+from latency_model.delay.pade import delay_transfer_function, pade_table
 from latency_model.delay.fit import fit_frequency_domain, fit_time_domain, fit_xcorr, held, uniform_grid
 from latency_model.physics.inputs import Chirp
 
@@ -74,11 +74,14 @@ def test_paper_rig_delay(paper):
     s = paper.summary
     ed = s["equivalent_delay_s"]
     taus = [ed["time_domain"], ed["frequency_domain"], ed["xcorr"]]
-    assert (max(taus) - min(taus)) / np.mean(taus) < 0.02
+    # With the 12-bit, skewed sensors the methods weight the reconstruction's phase error
+    # differently (2 %); the decomposition accounts for it, method by method.
+    assert (max(taus) - min(taus)) / np.mean(taus) < 0.03
     dec = s["decomposition_s"]
-    assert abs(dec["residual_s"]) < 0.05 * ed["frequency_domain"]
-    assert dec["sum_s"] == pytest.approx(sum(dec[k] for k in ("adc_sample_age_s", "transport_s", "compute_s",
-                                                               "hold_s", "observer_s")))
+    for m, d in dec["by_method"].items():
+        assert abs(d["residual_s"]) < 0.01 * d["fitted_s"], m
+    parts = ("adc_sample_age_s", "transport_s", "compute_s", "hold_s", "observer_s", "sensor_s")
+    assert dec["sum_s"] == pytest.approx(sum(dec[k] for k in parts))
     lat = s["latency_s"]["mean"]
     T = s["frame_period_s"]
     for tau in taus:
@@ -101,7 +104,7 @@ def test_pitch_to_tpp_matches_the_analytic_response(paper):
 
 def test_control_designer_outputs(paper):
     s = paper.summary
-    tau = s["equivalent_delay_s"]["frequency_domain"]
+    tau = s["recommended"]["tau_s"]
     assert s["phase_loss_deg"]["1/rev"] == pytest.approx(360 * 5.0 * tau)
     pade = s["pade"]
     n = pade["lowest_order_within_1deg_to_2rev"]

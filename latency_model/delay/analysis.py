@@ -1,84 +1,163 @@
 """The delay a control designer needs, from a run: fits, decomposition, equivalents, Padé.
 
 The estimate is the *held* signal the control law sees (each value from its availability
-time to the next); the truth is the flap model's β of the observed blade. Everything is
-fitted after the observer's start-up transient.
+time to the next); the truth is the flap model's β of the observed blade, evaluated
+**once** on a grid whose step is incommensurate with the sample period (see
+:mod:`latency_model.delay.fit` for why). Everything is fitted after the observer's
+start-up transient. :func:`fit_held` is the pure core (a held signal and a truth
+callable in, three fits and their uncertainties out); :func:`analyze` applies it to a
+run and returns a typed :class:`~latency_model.delay.report.DelayReport`.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
 
-from .fit import (coherence_weight, fit_frequency_domain, fit_models, fit_time_domain, fit_xcorr, held,
-                  loes_response, pure_delay_response, uniform_grid)
+from . import decompose as dc
+from .fit import (FrequencyResponse, HeldSignal, ShiftHeld, fit_frequency_domain_aligned, fit_time_domain_gn,
+                  fit_xcorr_aligned, incommensurate_step, uniform_grid, XCORR_MAX_STEP_S)
+from .models import fit_loes, fit_pure_delay
+from .pade import pade_table
+from .report import DelayReport, recommend
 
-#: The dense grid is this many points per sample period [-].
-GRID_PER_SAMPLE = 8
-#: Phase error a Padé approximant may have up to 2/rev to be "good enough" [deg].
-PADE_TOL_DEG = 1.0
-
-
-def observer_delay_s(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
-    """Phase delay of the discrete observer at the blade-signal frequencies ``f_hz`` [s].
-
-    The estimate β̂_k against β at the sample instants, with consistent inputs
-    (β_r = β, β̈_r = β̈), for the configured gains and discretisation."""
-    from ..physics.observer import filter_matrices
-
-    K1, K2 = obs.k1 * omega_rad_s, obs.k2 * omega_rad_s
-    P, G = filter_matrices(K1, K2, omega_rad_s, dt_s, obs.method)
-    P, G = np.array(P), np.array(G)
-    out = []
-    for f in np.atleast_1d(f_hz):
-        w = 2 * math.pi * f
-        z = np.exp(1j * w * dt_s)
-        u = np.array([omega_rad_s ** 2, -w * w])  # (Ω² β, β̈) for β = e^{jωt}
-        drive = (1 + 1 / z) if obs.method == "tustin" else (1 / z)
-        y = np.linalg.solve(np.eye(2) - P / z, G @ u * drive)
-        h = y[0] / omega_rad_s ** 2
-        out.append(-np.angle(h) / w)
-    return np.array(out)
+#: Grid points per sample period (the step is T/(m + 0.618...)) [-].
+POINTS_PER_SAMPLE = 4
+METHODS = ("time_domain", "frequency_domain", "xcorr")
 
 
-def pade_table(tau_s: float, f_max_hz: float, orders=(1, 2, 3)) -> dict:
-    """Padé approximants of e^{−τs} (python-control ``pade``) and their phase error up to ``f_max_hz``."""
-    import control
+@dataclass(frozen=True)
+class HeldFits:
+    """The three fits of a held estimate against its truth, with their uncertainties.
 
-    if not tau_s >= 0:
-        return {"orders": {}, "lowest_order_within_1deg_to_2rev": None,
-                "note": f"the fitted delay is negative ({tau_s:.3g} s): no Padé approximant of a delay"}
-    f = np.linspace(f_max_hz / 200, f_max_hz, 200)
-    w = 2 * math.pi * f
-    out = {}
-    best = None
-    for n in orders:
-        num, den = control.pade(tau_s, n)
-        tf = control.TransferFunction(num, den)
-        resp = tf(1j * w)
-        err = np.degrees(np.angle(resp * np.exp(1j * w * tau_s)))
-        e = float(np.max(np.abs(err)))
-        out[n] = {"num": [float(v) for v in num], "den": [float(v) for v in den], "max_phase_error_deg": e}
-        if best is None and e <= PADE_TOL_DEG:
-            best = n
-    return {"orders": out, "lowest_order_within_1deg_to_2rev": best}
+    Attributes
+    ----------
+    fits : dict of str to DelayFit
+        ``time_domain``, ``frequency_domain``, ``xcorr``.
+    sigma_s : dict of str to dict
+        Per method: ``statistical`` (the method's own 1σ; the cross-correlation takes the
+        time-domain one), ``grid_phase`` (spread over two grid phases), ``record_length``
+        (half the difference between the two halves of the record) and ``total`` (their
+        root sum of squares) [s].
+    fr : FrequencyResponse
+        Estimate / truth (unshifted).
+    mask : ndarray of bool
+        The frequency-domain fit's band points.
+    alignment : ShiftHeld
+        Truth on the grid and the held estimate.
+    """
+
+    fits: dict
+    sigma_s: dict
+    fr: FrequencyResponse
+    mask: np.ndarray
+    alignment: ShiftHeld
+
+    @property
+    def band_hz(self) -> list:
+        return self.fits["frequency_domain"].extra["band_hz"]
 
 
-def delay_transfer_function(tau_s: float, order: int = 3):
-    """The delay as a python-control ``TransferFunction`` (Padé approximant of ``order``)."""
-    import control
+def _grid(window_s, sample_period_s, points_per_sample, grid_phase):
+    # Dense enough for the cross-correlation's sub-step interpolation without upsampling
+    # (upsampling the box-averaged estimate biases its peak by up to ~0.2 ms).
+    m = max(points_per_sample, math.ceil(sample_period_s / XCORR_MAX_STEP_S))
+    dt = incommensurate_step(sample_period_s, m)
+    return uniform_grid(window_s[0] + grid_phase * dt, window_s[1], dt)
 
-    num, den = control.pade(tau_s, order)
-    return control.TransferFunction(num, den)
+
+def _fits(al, truth, band_hz, tau_min, tau_max):
+    xc = fit_xcorr_aligned(al, tau_min, tau_max)
+    td = fit_time_domain_gn(al.t, al.y(al.t), truth, xc.tau_s)
+    fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4)
+    return {"time_domain": td, "frequency_domain": fd, "xcorr": xc}, fr
 
 
-def analyze(result, crossover_hz=(), grid_per_sample: int = GRID_PER_SAMPLE) -> dict:
+def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: tuple[float, float],
+             band_hz: tuple[float, float], tau_max_s: float, tau_min_s: float = 0.0,
+             points_per_sample: int = POINTS_PER_SAMPLE, grid_phase: float = 0.0) -> HeldFits:
+    """Fit the equivalent delay of a held estimate three ways, without grid bias.
+
+    Parameters
+    ----------
+    estimate : HeldSignal
+        The held estimate.
+    truth : callable
+        ``truth(t_s) -> (x, x_dot)``: the true signal and its rate at any instants [unit, unit/s].
+    sample_period_s : float
+        The estimate's (median) update interval T [s]; sets the grid step
+        ``T/(points_per_sample + 0.618…)``.
+    window_s : (float, float)
+        The record to fit [s]; the grid stops ``tau_max_s`` before its end so the shifted
+        estimate stays inside it.
+    band_hz : (float, float)
+        Frequency range for the frequency-domain fit [Hz].
+    tau_max_s, tau_min_s : float
+        Delays searched [s].
+    grid_phase : float
+        Offset of the grid's first point, in grid steps [-] (the result must not depend on it).
+
+    Returns
+    -------
+    HeldFits
+    """
+    t0, t1 = float(window_s[0]), float(window_s[1]) - tau_max_s
+    t = _grid((t0, t1), sample_period_s, points_per_sample, grid_phase)
+    if t.size < 64:
+        raise ValueError(f"the fit window {window_s} s holds {t.size} grid points: need at least 64")
+    x, xd = truth(t)
+    al = ShiftHeld(estimate, t, np.asarray(x, dtype=float), np.asarray(xd, dtype=float), sample_period_s)
+    fits, fr = _fits(al, truth, band_hz, tau_min_s, tau_max_s)
+    band = fits["frequency_domain"].extra["band_hz"]
+    mask = fr.band(band[0], band[1])
+
+    # Grid phase: the time-domain fit on a grid offset by half a step.
+    t_b = t + 0.5 * al.step_s
+    tau_td = fits["time_domain"].tau_s
+    td_b = fit_time_domain_gn(t_b, al.y(t_b), truth, tau_td, iterations=1)
+    s_phase = abs(td_b.tau_s - tau_td) / math.sqrt(2.0)
+
+    # Record length: each method on each half of the record.
+    half = t.size // 2
+    halves = {m: [] for m in METHODS}
+    for sl in (slice(0, half), slice(half, None)):
+        part = al.part(sl)
+        try:
+            f, _ = _fits(part, truth, band_hz, tau_min_s, tau_max_s)
+        except ValueError:  # a half without enough coherent band
+            continue
+        for m in METHODS:
+            halves[m].append(f[m].tau_s)
+    sig = {}
+    for m in METHODS:
+        stat = fits[m].sigma_s if fits[m].sigma_s is not None else fits["time_domain"].sigma_s
+        h = halves[m] if len(halves[m]) == 2 else halves["time_domain"]
+        s_len = abs(h[0] - h[1]) / 2.0 if len(h) == 2 else 0.0
+        sig[m] = {"statistical": float(stat), "grid_phase": float(s_phase), "record_length": float(s_len),
+                  "total": float(math.sqrt(stat ** 2 + s_phase ** 2 + s_len ** 2))}
+    return HeldFits(fits, sig, fr, mask, al)
+
+
+def _relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> float:
+    """RMS of (estimate − model response to the truth) over the estimate's std [-]."""
+    x, y = al.pair(tau_s)
+    xm = K * x
+    if T_s:
+        dt = al.step_s
+        b = [dt / (2 * T_s + dt)] * 2
+        a = [1.0, (dt - 2 * T_s) / (2 * T_s + dt)]  # bilinear 1/(Ts+1): no added delay
+        xm = signal.lfilter(b, a, xm, zi=signal.lfilter_zi(b, a) * xm[0])[0]
+    r = (y - y.mean()) - (xm - xm.mean())
+    return float(np.sqrt(np.mean(r * r)) / np.std(y))
+
+
+def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE) -> DelayReport:
     """Fit the equivalent delay of a physics run and describe it for a control designer.
 
-    Returns a dict with ``equivalent_delay_s``, ``delay_fit``, ``decomposition_s``,
-    ``phase_loss_deg``, ``pade``, ``loes``, and (not JSON) ``_arrays`` for plots.
+    Raises ValueError when the record cannot be fitted (too short, no coherent band).
     """
     model = result.model
     tr = result.traces
@@ -86,113 +165,91 @@ def analyze(result, crossover_hz=(), grid_per_sample: int = GRID_PER_SAMPLE) -> 
     scn = model.scenario
     blade = scn.observer.blade - 1
     ok = tr["beta_hat_rad"].notna().to_numpy()
-    t_samp = tr["t_sample_s"].to_numpy()
+    t_samp_all = tr["t_sample_s"].to_numpy()
     t_av = tr["estimate_s"].to_numpy()[ok]
     yv = tr["beta_hat_rad"].to_numpy()[ok]
-    T = float(np.median(np.diff(tr["t_sample_s"].to_numpy())))
-    t_start = t_samp[0] + (s["estimate"]["transient_s"] or 0.0) + T
+    T = float(np.median(np.diff(t_samp_all)))
+    t_start = t_samp_all[0] + (s["estimate"]["transient_s"] or 0.0) + T
     t_end = min(float(t_av[-1]), scn.duration_s)
-    dt = T / grid_per_sample
-    t_g = uniform_grid(max(t_start, float(t_av[0])), t_end, dt)
-    y_g = held(t_av, yv, t_g)
-
-    def x_fn(t):
-        return model.flap.state(t, blade)[0]
-
-    tau_max = 6 * T + 0.01
-    td = fit_time_domain(x_fn, t_g, y_g, tau_max)
-    xc = fit_xcorr(x_fn, t_g, y_g, tau_max)
     omega = float(model.rotor_speed.omega(0.0))
     rev_hz = omega / (2 * math.pi)
-    fd, fr = fit_frequency_domain(x_fn, t_g, y_g, (0.0, min(0.4 / T, 4 * rev_hz)))
-    band = fd.extra["band_hz"]
-    mask = fr.band(band[0], band[1])
-    models = fit_models(fr, mask, fd.tau_s)
-    taus = [td.tau_s, fd.tau_s, xc.tau_s]
-    spread = (max(taus) - min(taus)) / float(np.mean(taus))
+    tau_max = 6 * T + 0.01
+    band = (0.0, min(0.4 / T, 4 * rev_hz))
+    estimate = HeldSignal(t_av, yv)
 
-    # Equivalent-model check, in the time domain.
-    ref = y_g - np.mean(y_g)
-    pd = models["pure_delay"]
-    y_pd = fd.gain * x_fn(t_g - fd.tau_s)
-    y_pd = y_pd - np.mean(y_pd)
-    lo = models["loes"]
-    xd = lo["K"] * x_fn(t_g - lo["tau_s"])
-    Tl = max(lo["T_s"], 1e-9)
-    b = [dt / (2 * Tl + dt)] * 2
-    a = [1.0, (dt - 2 * Tl) / (2 * Tl + dt)]  # bilinear 1/(Ts+1): no added delay
-    y_lo = signal.lfilter(b, a, xd, zi=signal.lfilter_zi(b, a) * xd[0])[0]
-    y_lo = y_lo - np.mean(y_lo)
-    rel = {"pure_delay": float(np.sqrt(np.mean((ref - y_pd) ** 2)) / np.std(ref)),
-           "loes": float(np.sqrt(np.mean((ref - y_lo) ** 2)) / np.std(ref))}
+    def truth(t):
+        b, bd, _ = model.flap.state(t, blade)
+        return b, bd
 
-    # Decomposition.
+    hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0])), t_end),
+                  band_hz=band, tau_max_s=tau_max, points_per_sample=points_per_sample)
+    fits = hf.fits
+    fd, td, xc = fits["frequency_domain"], fits["time_domain"], fits["xcorr"]
+    n_ind = fd.extra["n_independent"]
+    pd_model = fit_pure_delay(hf.fr, hf.mask, fd.tau_s, n_ind)
+    loes = fit_loes(hf.fr, hf.mask, fd.tau_s, n_ind)
+    rel = {"pure_delay": _relative_rms(hf.alignment, pd_model.K, pd_model.tau_s, None),
+           "loes": _relative_rms(hf.alignment, loes.K, loes.tau_s, loes.T_s)}
+
+    # Decomposition: timeline terms over the fitted window, observer and sensors per method.
     fr_frames = result.frames.set_index("frame").loc[tr["frame"][ok]]
-    trig = fr_frames["trigger_s"].to_numpy()
-    host = fr_frames["host_frame_s"].to_numpy()
-    keep = t_samp[ok] >= t_start
-    adc = float(np.mean((trig - t_samp[ok])[keep]))
-    transport = float(np.mean((host - trig)[keep]))
-    compute = float(np.mean((t_av - host)[keep]))
-    hold = 0.5 * float(np.mean(np.diff(t_av[keep])))
-    fb = fr.f_hz[mask]
-    W = coherence_weight(fr.coherence[mask])
-    tau_obs = float(np.average(observer_delay_s(model.observer, omega, T, fb), weights=W))
-    parts = {"adc_sample_age_s": adc, "transport_s": transport, "compute_s": compute, "hold_s": hold,
-             "observer_s": tau_obs}
-    total = sum(parts.values())
+    t_samp = t_samp_all[ok]
+    keep = (t_samp >= t_start) & (t_av <= t_end)
+    timeline = dc.timeline_terms(t_samp[keep], fr_frames["trigger_s"].to_numpy()[keep],
+                                 fr_frames["host_frame_s"].to_numpy()[keep], t_av[keep])
+    obs = model.observer
+    f_l, w_l = dc.lsq_weights(hf.alignment.x, hf.alignment.step_s, 0.5 / T)
+    f_f, w_f = dc.fd_weights(hf.fr, hf.mask)
+    obs_l = dc.weighted(dc.observer_delay_s(obs, omega, T, f_l), w_l)
+    obs_f = dc.weighted(dc.observer_delay_s(obs, omega, T, f_f), w_f)
+    sync = tr[ok][keep]
+    xk = sync["beta_true_rad"].to_numpy()
+    sync_l = dc.synchronous_delay_lsq(xk, sync["beta_dot_true_rad_s"].to_numpy(), sync["beta_hat_rad"].to_numpy())
+    sync_f = dc.synchronous_delay_fd(xk, sync["beta_hat_rad"].to_numpy(), 1.0 / T, hf.band_hz)
+    if not math.isfinite(sync_f):
+        sync_f = sync_l
+    const = sum(timeline.values())
+    by_method = {}
+    for m, ob, sy in (("time_domain", obs_l, sync_l), ("frequency_domain", obs_f, sync_f), ("xcorr", obs_l, sync_l)):
+        total = const + sy
+        by_method[m] = {"observer_s": ob, "sensor_s": sy - ob, "sum_s": total, "fitted_s": fits[m].tau_s,
+                        "residual_s": fits[m].tau_s - total}
+    decomposition = {**timeline, "observer_s": obs_f, "sensor_s": sync_f - obs_f,
+                     "sum_s": by_method["frequency_domain"]["sum_s"], "fitted_s": fd.tau_s,
+                     "residual_s": by_method["frequency_domain"]["residual_s"], "by_method": by_method,
+                     "weighting": {"time_domain": "f^2 S_xx(f) of the truth", "xcorr": "f^2 S_xx(f) of the truth",
+                                   "frequency_domain": "W_gamma f^2 on the band points"}}
 
-    lat = (t_av - trig)[keep]
+    lat = (t_av - fr_frames["trigger_s"].to_numpy())[keep]
     f_checks = {"1/rev": rev_hz, "2/rev": 2 * rev_hz}
     for fc in crossover_hz:
         f_checks[f"{fc:g} Hz"] = float(fc)
-    phase_loss = {k: 360.0 * v * fd.tau_s for k, v in f_checks.items()}
-    return {
-        "equivalent_delay_s": {"time_domain": td.tau_s, "frequency_domain": fd.tau_s, "xcorr": xc.tau_s,
-                               "sigma": fd.sigma_s, "sigma_time_domain": td.sigma_s,
-                               "methods_spread": spread},
-        "delay_fit": {"band_hz": band, "cost_pure_delay": pd["cost"], "cost_loes": lo["cost"],
-                      "relative_rms_error": rel, "gain": fd.gain,
-                      "window_s": [float(t_g[0]), float(t_g[-1])], "grid_step_s": dt},
-        "loes": lo,
-        "decomposition_s": {**parts, "sum_s": total, "fitted_s": fd.tau_s, "residual_s": fd.tau_s - total},
-        "latency_after_transient_s": {"mean": float(np.mean(lat)), "max": float(np.max(lat)),
-                                      "jitter": float(np.max(lat) - np.min(lat))},
-        "sample_period_s": T,
-        "phase_loss_deg": phase_loss,
-        "pade": pade_table(fd.tau_s, 2 * rev_hz),
-        "_arrays": {"fr": fr, "mask": mask, "tau": fd.tau_s, "gain": fd.gain},
-    }
-
-
-def bode_figure(analysis: dict, title: str = ""):
-    """Bode plot of estimate/true with the fitted delay (and LOES) overlaid, coherence below."""
-    import matplotlib.pyplot as plt
-
-    fr = analysis["_arrays"]["fr"]
-    b = analysis["delay_fit"]["band_hz"]
-    m = (fr.coherence > 0) & (fr.f_hz <= 2 * b[1])
-    f = fr.f_hz[m]
-    tau, K = analysis["_arrays"]["tau"], analysis["_arrays"]["gain"]
-    lo = analysis["loes"]
-    fig, axs = plt.subplots(3, 1, figsize=(8, 8), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]})
-    axs[0].semilogx(f, fr.magnitude_db[m], label="estimate / true (simulated)")
-    axs[0].semilogx(f, 20 * np.log10(np.abs(pure_delay_response(f, K, tau))), "--", label="pure delay")
-    axs[0].semilogx(f, 20 * np.log10(np.abs(loes_response(f, lo["K"], lo["tau_s"], lo["T_s"]))), ":",
-                    label="K e^{-τs}/(Ts+1)")
-    axs[0].set_ylabel("magnitude [dB]")
-    axs[0].legend(fontsize=8)
-    axs[1].semilogx(f, np.degrees(np.angle(fr.H[m])), label="simulated")
-    axs[1].semilogx(f, np.degrees(np.angle(pure_delay_response(f, K, tau))), "--",
-                    label=f"pure delay τ = {tau * 1e3:.3f} ms")
-    axs[1].set_ylabel("phase [deg]")
-    axs[1].legend(fontsize=8)
-    axs[2].semilogx(f, fr.coherence[m])
-    axs[2].axhline(0.6, color="k", lw=0.7, ls="--")
-    for ax in axs:
-        ax.axvspan(b[0], b[1], color="0.9", zorder=-1)
-    axs[2].set_ylabel("coherence γ²")
-    axs[2].set_xlabel("frequency [Hz]")
-    axs[0].set_title(title or "estimate / true flap", fontsize=10)
-    fig.tight_layout()
-    return fig
+    sig = hf.sigma_s
+    taus = [fits[m].tau_s for m in METHODS]
+    rec = recommend(fd_tau_s=fd.tau_s, fd_sigma_s=sig["frequency_domain"]["total"], pure=pd_model, loes=loes,
+                    band_hz=hf.band_hz, hold_s=timeline["hold_s"], decomposition=decomposition,
+                    rev_hz=rev_hz)
+    return DelayReport(
+        equivalent_delay_s={"time_domain": td.tau_s, "frequency_domain": fd.tau_s, "xcorr": xc.tau_s,
+                            "sigma": sig["frequency_domain"]["total"], "sigma_time_domain": sig["time_domain"]["total"],
+                            "sigma_xcorr": sig["xcorr"]["total"],
+                            "methods_spread": (max(taus) - min(taus)) / float(np.mean(taus))},
+        sigma_components_s=sig,
+        fits=fits,
+        pure_delay=pd_model,
+        loes=loes,
+        relative_rms_error=rel,
+        decomposition_s=decomposition,
+        recommended=rec,
+        latency_after_transient_s={"mean": float(np.mean(lat)), "max": float(np.max(lat)),
+                                   "jitter": float(np.max(lat) - np.min(lat))},
+        sample_period_s=T,
+        window_s=(float(hf.alignment.t[0]), float(hf.alignment.t[-1])),
+        grid_step_s=hf.alignment.step_s,
+        phase_loss_deg={k: 360.0 * v * rec.tau_s for k, v in f_checks.items()},
+        pade=pade_table(rec.tau_s, 2 * rev_hz),
+        rev_hz=rev_hz,
+        crossover_hz=tuple(float(c) for c in crossover_hz),
+        fr=hf.fr,
+        band_mask=hf.mask,
+    )

@@ -1,22 +1,34 @@
 """Fitting an equivalent pure time delay, y(t) ≈ K x(t − τ) + c, three ways.
 
-Pure functions of arrays and a truth callable. ``x_fn(t)`` gives the true signal at any
-instant (the flap model's state is available between its steps); the estimate ``y`` is
-either a *held* signal (each value holds from its availability time to the next one, as
-the control law sees it) or a set of *samples* at given instants. Held signals are put on
-a dense uniform grid first; that is where their hold delay (about half a sample period)
-comes from, and it is part of the delay a control designer must see.
+Pure functions of arrays. ``x`` is the truth (the flap model's β, known at any instant),
+``y`` the estimate. Two cases:
 
-1. :func:`fit_time_domain`: least squares over τ (fractional: ``x_fn`` is evaluated at
-   ``t − τ``), with K and c solved in closed form for each τ.
-2. :func:`frequency_response` and :func:`fit_phase_slope`: CIFER-style (Tischler &
-   Remple, *Aircraft and Rotorcraft System Identification*): H = G_xy / G_xx from overlapped
-   Hann windows of several lengths, combined into a composite; the usable band is where the
-   coherence γ² ≥ 0.6; τ is the slope of a phase fit weighted by
-   ``W_γ = [1.58 (1 − exp(−γ²))]²``, with a 1σ uncertainty.
-3. :func:`fit_xcorr`: the peak of the cross-correlation, found on the grid and refined
-   below one grid step by parabolic interpolation of the correlation evaluated at
-   fractional lags.
+* **Held estimate** (:class:`HeldSignal`): what the control law sees, each value held from
+  its availability time to the next. It is piecewise constant and known *exactly* at any
+  instant, so the fits evaluate the truth **once** on a grid and shift the estimate
+  instead: ``y(t + τ)`` is an exact lookup (:class:`ShiftHeld`).
+* **Sampled estimate** on a uniform grid (tests with injected delays): the truth is a
+  callable and is evaluated at ``t − τ`` (:class:`ShiftTruth`).
+
+**Why the grid is incommensurate with the sample period.** A held signal on a grid whose
+step divides the sample period ``T`` and that starts at a sample instant sees the same set
+of ages at every sample: its apparent hold delay is quantised (±T/(2m) for m points per
+sample, ±195 µs on the paper's rig at T/8). :func:`incommensurate_step` makes the step
+``T / (m + φ)`` with φ the golden-ratio fraction 0.618…, so the grid's phase against
+the samples advances by an irrational fraction of ``T`` each step and its ages are
+equidistributed over ``[0, T)`` (Weyl); the held signal is then weighted as the
+continuous-time signal it is, and the zero-order hold's exact phase delay ``T/2``
+appears without bias whatever the grid's starting phase (tested on pure sample-and-hold
+records at 8 grid phases, 3 sample rates and 2 rotor speeds).
+
+1. :func:`fit_time_domain`: least squares over τ, with K and c in closed form for each τ.
+2. :func:`fit_frequency_domain`: CIFER-style (Tischler & Remple, *Aircraft and Rotorcraft
+   System Identification*): H = G_xy / G_xx from overlapped Hann windows of several
+   lengths combined into a composite; the band is where γ² ≥ 0.6; τ is the slope of a
+   W_γ-weighted phase fit through the origin, with a 1σ.
+3. :func:`fit_xcorr`: the peak of the normalised cross-correlation (FFT-based,
+   ``scipy.signal.correlate`` and ``correlation_lags``), refined below one grid step by
+   a cosine fit through the peak and its neighbours.
 """
 
 from __future__ import annotations
@@ -25,11 +37,18 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import fft as sfft
 from scipy import optimize, signal
 
 COHERENCE_MIN = 0.6  # usable band: γ² >= 0.6 (CIFER practice, Tischler & Remple)
 #: The cross-correlation works on a grid no coarser than this; coarser records are upsampled [s].
 XCORR_MAX_STEP_S = 1.0e-3
+#: A noise-free record is coherent even where its input has almost no power; there the
+#: phase is set by leakage, not by the system. Points whose input power is more than this
+#: below the peak are left out of the band [dB].
+INPUT_DYNAMIC_RANGE_DB = 40.0
+#: Golden-ratio fraction (√5 − 1)/2: the "most irrational" offset for the grid step [-].
+GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 def coherence_weight(coh):
@@ -47,7 +66,7 @@ class DelayFit:
     tau_s : float
         Equivalent pure delay [s].
     sigma_s : float or None
-        1σ uncertainty of ``tau_s`` [s], where the method gives one.
+        1σ uncertainty of ``tau_s`` from the method's own statistics [s].
     gain : float
         K [-].
     offset : float
@@ -64,21 +83,150 @@ class DelayFit:
     extra: dict = field(default_factory=dict)
 
 
-# -- putting an estimate on a grid -------------------------------------------------------
-def held(t_avail, values, t_grid):
-    """Value of a held signal at ``t_grid``: each value holds from its availability time.
+# -- the estimate and the grid -----------------------------------------------------------
+@dataclass(frozen=True)
+class HeldSignal:
+    """A piecewise-constant signal: ``values[k]`` holds from ``t_avail_s[k]`` to the next.
 
-    Before the first availability the signal is NaN."""
-    t_avail = np.asarray(t_avail, dtype=float)
-    idx = np.searchsorted(t_avail, np.asarray(t_grid, dtype=float), side="right") - 1
-    v = np.asarray(values, dtype=float)
-    out = v[np.clip(idx, 0, None)]
-    return np.where(idx >= 0, out, np.nan)
+    Parameters
+    ----------
+    t_avail_s : ndarray
+        Increasing availability instants [s].
+    values : ndarray
+        The held values.
+    """
+
+    t_avail_s: np.ndarray
+    values: np.ndarray
+
+    def at(self, t_s) -> np.ndarray:
+        """The exact value at instants ``t_s`` (NaN before the first availability).
+
+        Examples
+        --------
+        >>> h = HeldSignal(np.array([0.0, 1.0]), np.array([5.0, 7.0]))
+        >>> h.at(np.array([-0.5, 0.0, 0.99, 1.0, 3.0])).tolist()
+        [nan, 5.0, 5.0, 7.0, 7.0]
+        """
+        idx = np.searchsorted(self.t_avail_s, np.asarray(t_s, dtype=float), side="right") - 1
+        out = self.values[np.clip(idx, 0, None)]
+        return np.where(idx >= 0, out, np.nan)
+
+    def box(self, t_s, width_s: float, order: int = 1) -> np.ndarray:
+        """The held signal averaged by a centred B-spline kernel at instants ``t_s``, exactly.
+
+        ``order = 1`` is the mean over ``[t − w/2, t + w/2]`` (a box of width ``w``);
+        ``order = 2`` is that box applied twice (a triangle of half-width ``w``). The
+        running integrals of a piecewise-constant signal are piecewise polynomials known
+        exactly at any instant, so this is exact: no grid, no quadrature. The kernels are
+        zero-phase (they add no delay), and their zeros at multiples of ``1/w`` (double
+        zeros for ``order = 2``) remove the hold's spectral images at multiples of the
+        sample rate when ``w`` is the sample period; sampled on any grid, those images
+        would otherwise alias into the band.
+
+        Examples
+        --------
+        >>> h = HeldSignal(np.array([0.0, 1.0, 2.0]), np.array([0.0, 1.0, 1.0]))
+        >>> h.box(np.array([1.0, 1.25]), 1.0, order=1).tolist()
+        [0.5, 0.75]
+        >>> h.box(np.array([1.0]), 1.0, order=2).tolist()
+        [0.5]
+        """
+        if order not in (1, 2):
+            raise ValueError(f"order = {order!r}: allowed 1 (box) or 2 (triangle)")
+        ta, v = self.t_avail_s, self.values
+        mean = float(np.mean(v))
+        d = v - mean  # keeps the running integrals small: their differences are what we want
+        dt = np.diff(ta)
+        c = np.concatenate(([0.0], np.cumsum(d[:-1] * dt)))           # ∫ at the segment starts
+        e = np.concatenate(([0.0], np.cumsum(c[:-1] * dt + 0.5 * d[:-1] * dt * dt)))  # ∫∫
+        t = np.asarray(t_s, dtype=float)
+
+        def integral(u, twice):
+            k = np.searchsorted(ta, u, side="right") - 1
+            kk = np.clip(k, 0, None)
+            s = u - ta[kk]
+            val = e[kk] + c[kk] * s + 0.5 * d[kk] * s * s if twice else c[kk] + d[kk] * s
+            return np.where(k >= 0, val, np.nan)
+
+        w = width_s
+        if order == 1:
+            return mean + (integral(t + 0.5 * w, False) - integral(t - 0.5 * w, False)) / w
+        return mean + (integral(t + w, True) - 2.0 * integral(t, True) + integral(t - w, True)) / (w * w)
+
+
+def held(t_avail, values, t_grid):
+    """Value of a held signal at ``t_grid`` (see :meth:`HeldSignal.at`)."""
+    return HeldSignal(np.asarray(t_avail, dtype=float), np.asarray(values, dtype=float)).at(t_grid)
 
 
 def uniform_grid(t0: float, t1: float, dt: float) -> np.ndarray:
+    """``t0, t0 + dt, ...`` up to ``t1`` [s]."""
     n = int(math.floor((t1 - t0) / dt)) + 1
     return t0 + dt * np.arange(n)
+
+
+def incommensurate_step(sample_period_s: float, points_per_sample: int = 8) -> float:
+    """A grid step ``T / (m + φ)`` that no whole number of steps makes a whole number of
+    sample periods (φ = 0.618…, the golden-ratio fraction) [s].
+
+    Examples
+    --------
+    >>> round(incommensurate_step(3.125e-3, 4) * 1e6, 3)   # paper rig, ~4.6 points per sample
+    676.695
+    """
+    return sample_period_s / (points_per_sample + GOLDEN)
+
+
+class ShiftHeld:
+    """Truth evaluated once on the grid ``t``; the held estimate is shifted exactly.
+
+    ``pair(τ)`` returns ``(x(t), y(t + τ))``, which compares like ``(x(t − τ), y(t))``.
+    The grid must leave room: ``t[-1] + τ`` within the record for every τ tried.
+    """
+
+    def __init__(self, estimate: HeldSignal, t: np.ndarray, x: np.ndarray, x_dot: np.ndarray,
+                 box_s: float | None = None):
+        self.estimate = estimate
+        self.t = t
+        self.x = x
+        self.x_dot = x_dot
+        self.box_s = box_s
+        self.step_s = float(t[1] - t[0])
+
+    def y(self, t_s) -> np.ndarray:
+        """The estimate at ``t_s``: held, or its exact centred mean over ``box_s``."""
+        return self.estimate.at(t_s) if not self.box_s else self.estimate.box(t_s, self.box_s)
+
+    def pair(self, tau_s: float):
+        return self.x, self.y(self.t + tau_s)
+
+    def rate(self, tau_s: float) -> np.ndarray:
+        return self.x_dot
+
+    def part(self, sl: slice) -> "ShiftHeld":
+        return ShiftHeld(self.estimate, self.t[sl], self.x[sl], self.x_dot[sl], self.box_s)
+
+
+class ShiftTruth:
+    """A sampled estimate ``y`` on the uniform grid ``t``; the truth ``x_fn`` is evaluated at
+    ``t − τ`` (exact for a callable truth)."""
+
+    def __init__(self, x_fn, t: np.ndarray, y: np.ndarray):
+        self.x_fn = x_fn
+        self.t = np.asarray(t, dtype=float)
+        self.y = np.asarray(y, dtype=float)
+        self.step_s = float(np.median(np.diff(self.t)))
+
+    def pair(self, tau_s: float):
+        return self.x_fn(self.t - tau_s), self.y
+
+    def rate(self, tau_s: float) -> np.ndarray:
+        d = 1e-6 * max(self.step_s, 1e-4)
+        return (self.x_fn(self.t - tau_s + d) - self.x_fn(self.t - tau_s - d)) / (2 * d)
+
+    def part(self, sl: slice) -> "ShiftTruth":
+        return ShiftTruth(self.x_fn, self.t[sl], self.y[sl])
 
 
 def _lin_gain(xs, y):
@@ -94,34 +242,41 @@ def _lin_gain(xs, y):
 
 # -- 1. time domain ----------------------------------------------------------------------
 def fit_time_domain(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0, n_coarse: int = 41) -> DelayFit:
+    """Least-squares delay of a sampled ``y`` on the grid ``t`` against the callable truth
+    ``x_fn`` (see :func:`fit_time_domain_aligned`)."""
+    return fit_time_domain_aligned(ShiftTruth(x_fn, t, y), tau_min_s, tau_max_s, n_coarse=n_coarse)
+
+
+def fit_time_domain_aligned(al, tau_min_s: float, tau_max_s: float, *, n_coarse: int = 41,
+                            bracket_s: tuple[float, float] | None = None) -> DelayFit:
     """Least-squares delay: minimise Σ (y(t) − K x(t − τ) − c)² over τ.
 
-    ``t``, ``y``: the estimate on its grid (uniform for held signals, the sample instants
-    otherwise). A coarse scan of ``n_coarse`` delays brackets the minimum, then a bounded
-    scalar search refines it. The 1σ uncertainty is the Gauss-Newton one,
+    ``al`` is a :class:`ShiftHeld` or :class:`ShiftTruth`. Unless ``bracket_s`` narrows
+    it, a coarse scan of ``n_coarse`` delays brackets the minimum, then a bounded scalar
+    search refines it. The 1σ uncertainty is the Gauss-Newton one,
     ``σ² = s² / Σ (K x'(t − τ))²`` with ``s²`` the residual variance, inflated for the
     residual's correlation (its lag-one autocorrelation ρ, by ``(1 + ρ)/(1 − ρ)``).
     """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-
     def sse(tau):
-        return _lin_gain(x_fn(t - tau), y)[2]
+        xs, ys = al.pair(tau)
+        return _lin_gain(xs, ys)[2]
 
-    taus = np.linspace(tau_min_s, tau_max_s, n_coarse)
-    costs = np.array([sse(v) for v in taus])
-    i = int(np.argmin(costs))
-    lo, hi = taus[max(i - 1, 0)], taus[min(i + 1, n_coarse - 1)]
+    if bracket_s is None:
+        taus = np.linspace(tau_min_s, tau_max_s, n_coarse)
+        costs = np.array([sse(v) for v in taus])
+        i = int(np.argmin(costs))
+        lo, hi = taus[max(i - 1, 0)], taus[min(i + 1, n_coarse - 1)]
+    else:
+        lo, hi = max(bracket_s[0], tau_min_s), min(bracket_s[1], tau_max_s)
     res = optimize.minimize_scalar(sse, bounds=(lo, hi), method="bounded",
                                    options={"xatol": 1e-10 * max(1.0, tau_max_s)})
     tau = float(res.x)
-    xs = x_fn(t - tau)
-    K, c, rss = _lin_gain(xs, y)
-    r = y - K * xs - c
-    n = y.size
+    xs, ys = al.pair(tau)
+    K, c, rss = _lin_gain(xs, ys)
+    r = ys - K * xs - c
+    n = ys.size
     s2 = rss / max(n - 3, 1)
-    dt = 1e-6 * max(tau_max_s, 1e-3)
-    dx = (x_fn(t - tau + dt) - x_fn(t - tau - dt)) / (2 * dt)
+    dx = al.rate(tau)
     rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if n > 3 and np.std(r) > 0 else 0.0
     rho = min(max(rho, 0.0), 0.999)
     denom = float(np.dot(K * dx, K * dx))
@@ -129,43 +284,110 @@ def fit_time_domain(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0, n_coar
     return DelayFit("time_domain", tau, sigma, K, c, {"rss": rss, "n": n, "residual_rho": rho})
 
 
+def fit_time_domain_gn(t, y, truth, tau0_s: float, *, iterations: int = 2, tol_s: float = 1e-10) -> DelayFit:
+    """Least-squares delay by Gauss-Newton on ``(K, c, τ)``, for a held estimate.
+
+    ``y`` is the held estimate on the grid ``t`` (exact values: the grid is not locked to
+    the samples) and ``truth(t) -> (x, x_dot)`` the truth at any instants. Each pass
+    evaluates the truth once at ``t − τ`` and solves the linearised problem
+    ``y ≈ K x(t−τ) + c − K δ ẋ(t−τ)`` for ``(K, c, δ)``; started from a delay within a grid
+    step (the cross-correlation's), one or two passes converge to well below a
+    nanosecond. The cost is smooth in τ because the truth is what moves: shifting the
+    held estimate instead would make the sampled cost a staircase with a local minimum
+    at every edge crossing, whose noise (12-bit quantisation through the reconstruction)
+    moves the minimum by tens of µs from one grid to the next.
+
+    The 1σ is the Gauss-Newton one, ``σ² = s² (AᵀA)⁻¹_ττ``, inflated for the residual's
+    lag-one autocorrelation ρ by ``(1 + ρ)/(1 − ρ)``.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    tau = float(tau0_s)
+    for i in range(max(1, iterations)):
+        x, xd = truth(t - tau)
+        K, c, _ = _lin_gain(x, y)
+        A = np.vstack([x, np.ones_like(x), -K * xd]).T
+        (K, c, delta), *_ = np.linalg.lstsq(A, y, rcond=None)
+        r = y - A @ np.array([K, c, delta])
+        tau += float(delta)
+        if abs(delta) < tol_s:
+            break
+    n = y.size
+    rss = float(np.dot(r, r))
+    s2 = rss / max(n - 3, 1)
+    rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if n > 3 and np.std(r) > 0 else 0.0
+    rho = min(max(rho, 0.0), 0.999)
+    try:
+        cov = np.linalg.inv(A.T @ A) * s2
+        sigma = math.sqrt(max(cov[2, 2], 0.0) * (1 + rho) / (1 - rho))
+    except np.linalg.LinAlgError:
+        sigma = None
+    return DelayFit("time_domain", tau, sigma, float(K), float(c),
+                    {"rss": rss, "n": n, "residual_rho": rho, "passes": i + 1})
+
+
 # -- 3. cross-correlation ----------------------------------------------------------------
 def normalized_xcorr(x, y, max_lag: int, min_lag: int = 0):
-    """Pearson correlation of ``y[n]`` with ``x[n - k]`` over their overlap, for lags
-    ``k = min_lag .. max_lag`` (whole samples). Normalising at each lag keeps the window
-    edges from biasing the peak."""
+    """Pearson correlation of ``y[n]`` with ``x[n − k]`` over their overlap, for lags
+    ``k = min_lag .. max_lag`` (whole samples).
+
+    The products come from one FFT correlation (``scipy.signal.correlate``), the overlap's
+    sums and sums of squares from cumulative sums, so every lag is normalised over its own
+    overlap (the window edges cannot bias the peak) at O(n log n).
+
+    Examples
+    --------
+    >>> x = np.sin(np.arange(200) / 5.0)
+    >>> ks, r = normalized_xcorr(x, np.roll(x, 3), 6)
+    >>> int(ks[np.argmax(r)])
+    3
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
     n = x.size
+    mx, my = x.mean(), y.mean()
+    x = x - mx  # centring first keeps the cumulative sums well conditioned
+    y = y - my
+    full = signal.correlate(y, x, mode="full", method="fft")
+    lags = signal.correlation_lags(n, n, mode="full")
     ks = np.arange(min_lag, max_lag + 1)
-    out = np.empty(ks.size)
-    for j, k in enumerate(ks):
-        if k >= 0:
-            a, b = y[k:], x[: n - k]
-        else:
-            a, b = y[: n + k], x[-k:]
-        a = a - a.mean()
-        b = b - b.mean()
-        d = math.sqrt(float(np.dot(a, a)) * float(np.dot(b, b)))
-        out[j] = float(np.dot(a, b)) / d if d > 0 else 0.0
-    return ks, out
+    sab = full[ks - lags[0]]
+    cy = np.concatenate(([0.0], np.cumsum(y)))
+    cy2 = np.concatenate(([0.0], np.cumsum(y * y)))
+    cx = np.concatenate(([0.0], np.cumsum(x)))
+    cx2 = np.concatenate(([0.0], np.cumsum(x * x)))
+    # lag k >= 0: a = y[k:], b = x[:n-k]; k < 0: a = y[:n+k], b = x[-k:]
+    a0 = np.where(ks >= 0, ks, 0)
+    a1 = np.where(ks >= 0, n, n + ks)
+    b0 = np.where(ks >= 0, 0, -ks)
+    b1 = np.where(ks >= 0, n - ks, n)
+    m = (a1 - a0).astype(float)
+    sa, sa2 = cy[a1] - cy[a0], cy2[a1] - cy2[a0]
+    sb, sb2 = cx[b1] - cx[b0], cx2[b1] - cx2[b0]
+    num = sab - sa * sb / m
+    den = np.sqrt(np.maximum(sa2 - sa * sa / m, 0.0) * np.maximum(sb2 - sb * sb / m, 0.0))
+    return ks, np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
 
 
 def fit_xcorr(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0) -> DelayFit:
-    """Delay at the peak of the cross-correlation of ``y`` with the truth sampled on the
-    same uniform grid ``t``.
+    """Cross-correlation delay of a sampled ``y`` against the callable truth (see
+    :func:`fit_xcorr_aligned`)."""
+    return fit_xcorr_aligned(ShiftTruth(x_fn, t, y), tau_min_s, tau_max_s)
 
-    The normalised correlation is computed at whole-sample lags; the peak is then
-    interpolated below one sample by fitting ``R(τ) = A cos(ω (τ − τ*))`` through the
+
+def fit_xcorr_aligned(al, tau_min_s: float, tau_max_s: float) -> DelayFit:
+    """Delay at the peak of the cross-correlation of the estimate with the truth on the
+    same uniform grid.
+
+    The normalised correlation is computed at whole-step lags; the peak is then
+    interpolated below one step by fitting ``R(τ) = A cos(ω (τ − τ*))`` through the
     peak and its two neighbours (exact for a narrow-band correlation, and without the
-    bias a parabola has when the peak is only a few samples wide)."""
-    t = np.asarray(t, dtype=float)
-    y_in = y
-    y = np.asarray(y, dtype=float)
-    dt = float(np.median(np.diff(t)))
-    x = x_fn(t)
+    bias a parabola has when the peak is only a few steps wide). Grids coarser than
+    :data:`XCORR_MAX_STEP_S` are first upsampled (polyphase, linear phase)."""
+    x, y = al.pair(0.0)
+    dt = al.step_s
     up = int(math.ceil(dt / XCORR_MAX_STEP_S))
     if up > 1:
-        # Band-limited (polyphase, linear-phase) upsampling of both records, so the peak
-        # is interpolated on a fine grid; the ends, where the filter rings, are dropped.
         x = signal.resample_poly(x, up, 1)
         y = signal.resample_poly(y, up, 1)
         edge = 20 * up
@@ -175,7 +397,6 @@ def fit_xcorr(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0) -> DelayFit:
     ks, r = normalized_xcorr(x, y, k1, k0)
     i = int(np.clip(np.argmax(r), 1, r.size - 2))
     rm, r0, rp = r[i - 1], r[i], r[i + 1]
-    frac = 0.0
     c = (rm + rp) / (2 * r0) if r0 > 0 else 1.0
     if -1.0 < c < 1.0:
         w = math.acos(c)
@@ -184,9 +405,10 @@ def fit_xcorr(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0) -> DelayFit:
         den = rm - 2 * r0 + rp
         frac = 0.5 * (rm - rp) / den if den < 0 else 0.0
     frac = max(-1.0, min(1.0, frac))
-    tau = (ks[i] + frac) * dt
-    K, cst, _ = _lin_gain(x_fn(t - tau), np.asarray(y_in, dtype=float))
-    return DelayFit("xcorr", float(tau), None, K, cst, {"grid_step_s": dt, "peak_correlation": float(r0)})
+    tau = float((ks[i] + frac) * dt)
+    xs, ys = al.pair(tau)
+    K, cst, _ = _lin_gain(xs, ys)
+    return DelayFit("xcorr", tau, None, K, cst, {"grid_step_s": dt, "peak_correlation": float(r0)})
 
 
 # -- 2. frequency domain -----------------------------------------------------------------
@@ -197,6 +419,7 @@ class FrequencyResponse:
     Attributes
     ----------
     f_hz : ndarray
+        Frequencies [Hz].
     H : ndarray (complex)
         G_xy / G_xx.
     coherence : ndarray
@@ -212,13 +435,20 @@ class FrequencyResponse:
     coherence: np.ndarray
     n_averages: np.ndarray
     windows_s: list
+    gxx: np.ndarray | None = None
 
     def band(self, f_lo: float = 0.0, f_hi: float = np.inf, coh_min: float = COHERENCE_MIN) -> np.ndarray:
-        """Boolean mask of the usable points: coherence ≥ ``coh_min`` within [f_lo, f_hi]."""
-        return (self.coherence >= coh_min) & (self.f_hz >= f_lo) & (self.f_hz <= f_hi) & (self.f_hz > 0)
+        """Boolean mask of the usable points: coherence ≥ ``coh_min`` within [f_lo, f_hi],
+        and (when the input's spectrum is known) input power within
+        :data:`INPUT_DYNAMIC_RANGE_DB` of its peak."""
+        m = (self.coherence >= coh_min) & (self.f_hz >= f_lo) & (self.f_hz <= f_hi) & (self.f_hz > 0)
+        if self.gxx is not None:
+            m &= self.gxx >= np.nanmax(self.gxx) * 10 ** (-INPUT_DYNAMIC_RANGE_DB / 10)
+        return m
 
     @property
     def magnitude_db(self):
+        """|H| [dB]."""
         return 20 * np.log10(np.abs(self.H))
 
     @property
@@ -229,22 +459,23 @@ class FrequencyResponse:
 
 def _welch3(x, y, fs_hz: float, nper: int, nov: int):
     """Welch estimates of G_xx, G_yy and G_xy = conj(X) Y (Hann windows, one FFT per record
-    and segment), as ``scipy.signal.welch``/``csd`` give them."""
+    and segment), as ``scipy.signal.welch``/``csd`` give them; ``scipy.signal.csd`` would
+    transform each record twice for the three spectra."""
     step = nper - nov
     n_seg = 1 + (x.size - nper) // step
     win = signal.windows.hann(nper, sym=False)
     scale = 1.0 / (fs_hz * float(np.sum(win * win)))
     idx = np.arange(nper)[None, :] + step * np.arange(n_seg)[:, None]
-    X = np.fft.rfft(x[idx] * win, axis=1)
-    Y = np.fft.rfft(y[idx] * win, axis=1)
-    gxx = np.mean(np.abs(X) ** 2, axis=0) * scale
-    gyy = np.mean(np.abs(Y) ** 2, axis=0) * scale
+    X = sfft.rfft(x[idx] * win, axis=1)
+    Y = sfft.rfft(y[idx] * win, axis=1)
+    gxx = np.mean(X.real ** 2 + X.imag ** 2, axis=0) * scale
+    gyy = np.mean(Y.real ** 2 + Y.imag ** 2, axis=0) * scale
     gxy = np.mean(np.conj(X) * Y, axis=0) * scale
     one_sided = np.full(gxx.shape, 2.0)
     one_sided[0] = 1.0
     if nper % 2 == 0:
         one_sided[-1] = 1.0
-    f = np.fft.rfftfreq(nper, 1.0 / fs_hz)
+    f = sfft.rfftfreq(nper, 1.0 / fs_hz)
     return f, gxx * one_sided, gyy * one_sided, gxy * one_sided, n_seg
 
 
@@ -256,7 +487,8 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     ``overlap`` (CIFER uses 80 %) are interpolated to a common log-spaced frequency grid.
     The composite spectra are their averages weighted by each window's coherence and its
     number of averages, so that at each frequency the windows that resolve it best
-    dominate; H and γ² come from the composite spectra.
+    dominate; H and γ² come from the composite spectra. Window lengths are rounded up to
+    fast FFT sizes (``scipy.fft.next_fast_len``).
     """
     x = np.asarray(x, dtype=float) - np.mean(x)
     y = np.asarray(y, dtype=float) - np.mean(y)
@@ -272,7 +504,7 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     wsum = np.zeros(n_freq)
     navg = np.zeros(n_freq)
     for w in windows_s:
-        nper = int(w * fs_hz)
+        nper = min(sfft.next_fast_len(int(w * fs_hz), real=True), x.size)
         nov = int(overlap * nper)
         fw, gxx, gyy, gxy, n_seg = _welch3(x, y, fs_hz, nper, nov)
         # Welch with 80 % overlap: about n_seg / 2.5 independent averages (Hann).
@@ -292,7 +524,8 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     H = np.where(good, sxy / np.where(sxx > 0, sxx, 1.0), np.nan)
     coh = np.where(good, np.abs(sxy) ** 2 / np.maximum(sxx * syy, 1e-300), 0.0)
     n_avg = np.where(good, navg / np.where(wsum > 0, wsum, 1.0), 0.0)
-    return FrequencyResponse(f, H, np.clip(coh, 0.0, 1.0), n_avg, list(windows_s))
+    gxx_c = np.where(good, sxx / np.where(wsum > 0, wsum, 1.0), 0.0)
+    return FrequencyResponse(f, H, np.clip(coh, 0.0, 1.0), n_avg, list(windows_s), gxx_c)
 
 
 def fit_phase_slope(fr: FrequencyResponse, band_hz=(0.0, np.inf), coh_min: float = COHERENCE_MIN,
@@ -348,75 +581,52 @@ def fit_phase_slope(fr: FrequencyResponse, band_hz=(0.0, np.inf), coh_min: float
 
 def fit_frequency_domain(x_fn, t, y, band_hz=(0.0, np.inf), windows_s=None, iterations: int = 8,
                          coh_min: float = COHERENCE_MIN):
-    """Frequency-domain delay of ``y`` (on the uniform grid ``t``) against the truth ``x_fn``.
+    """Frequency-domain delay of a sampled ``y`` on the uniform grid ``t`` against the
+    callable truth ``x_fn`` (see :func:`fit_frequency_domain_aligned`)."""
+    return fit_frequency_domain_aligned(ShiftTruth(x_fn, t, y), band_hz, windows_s=windows_s,
+                                        iterations=iterations, coh_min=coh_min)
+
+
+def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0.0, windows_s=None,
+                                 iterations: int = 8, coh_min: float = COHERENCE_MIN,
+                                 tol_s: float = 1e-9):
+    """Frequency-domain delay from the aligned pair ``al`` (:class:`ShiftHeld` or
+    :class:`ShiftTruth`).
 
     A windowed spectral estimate of a delayed chirp is biased in proportion to the delay:
     each window sees the input and the output at times ``τ`` apart, and over a window a
-    chirp is not stationary. So the truth is first shifted by the delay found so far
-    (``x_fn`` is exact at any instant), the residual delay is fitted from the phase slope,
-    and the two are added; a few passes remove the bias. Returns the
-    :class:`DelayFit` and the final :class:`FrequencyResponse` of ``y`` against the
-    *unshifted* truth.
+    chirp is not stationary. So the pair is first aligned by the delay found so far
+    (``tau0_s`` to start with, e.g. the cross-correlation's), the residual delay is
+    fitted from the phase slope, and the two are added; a few passes remove the bias.
+    Returns the :class:`DelayFit` and the final :class:`FrequencyResponse` of the
+    estimate against the *unshifted* truth.
     """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    fs = 1.0 / float(np.median(np.diff(t)))
-    tau = 0.0
+    fs = 1.0 / al.step_s
+    tau = float(tau0_s)
     fit = None
     for i in range(max(1, iterations)):
-        fr = frequency_response(x_fn(t - tau), y, fs, windows_s)
-        # After the first pass the residual phase is small: no unwrapping needed.
-        fit = fit_phase_slope(fr, band_hz, coh_min, unwrap=(i == 0))
+        aligned_by = tau
+        x, y = al.pair(tau)
+        fr = frequency_response(x, y, fs, windows_s)
+        # Unwrap only while the residual phase may be large.
+        fit = fit_phase_slope(fr, band_hz, coh_min, unwrap=(i == 0 and tau0_s == 0.0))
         tau += fit.tau_s
-        if abs(fit.tau_s) < 1e-9:
+        if abs(fit.tau_s) < tol_s:
             break
+    fit.extra["passes"] = i + 1
     fit.tau_s = tau
-    fr = frequency_response(x_fn(t - tau), y, fs, windows_s)
-    # Put the delay back into the response for plots and model fits.
-    fr.H = fr.H * np.exp(-2j * math.pi * fr.f_hz * tau)
+    # The last response was of the pair aligned by ``aligned_by``: put that delay back, so
+    # the response is of the estimate against the unshifted truth (for plots and models).
+    fr.H = fr.H * np.exp(-2j * math.pi * fr.f_hz * aligned_by)
     return fit, fr
 
 
-# -- model fits with the CIFER cost ------------------------------------------------------
-def cifer_cost(fr: FrequencyResponse, mask, H_model) -> float:
-    """J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²] over the points in ``mask``."""
-    Hm = fr.H[mask]
-    W = coherence_weight(fr.coherence[mask])
-    dmag = 20 * np.log10(np.abs(Hm)) - 20 * np.log10(np.abs(H_model))
-    dph = np.degrees(np.angle(Hm / H_model))  # wrapped difference
-    n = int(mask.sum())
-    return float(20.0 / n * np.sum(W * (dmag ** 2 + 0.01745 * dph ** 2)))
-
-
 def pure_delay_response(f_hz, K, tau_s):
+    """K e^{−j2πfτ}."""
     return K * np.exp(-2j * math.pi * np.asarray(f_hz) * tau_s)
 
 
 def loes_response(f_hz, K, tau_s, T_s):
+    """K e^{−sτ}/(Ts + 1) at s = j2πf."""
     s = 2j * math.pi * np.asarray(f_hz)
     return K * np.exp(-s * tau_s) / (T_s * s + 1.0)
-
-
-def fit_models(fr: FrequencyResponse, mask, tau0_s: float) -> dict:
-    """Fit K e^{−τs} and the low-order equivalent K e^{−τs}/(Ts+1) by minimising the CIFER cost."""
-    f = fr.f_hz[mask]
-    K0 = float(np.exp(np.mean(np.log(np.abs(fr.H[mask])))))
-
-    def j_pd(p):
-        return cifer_cost(fr, mask, pure_delay_response(f, p[0], p[1]))
-
-    r_pd = optimize.minimize(j_pd, [K0, tau0_s], method="Nelder-Mead",
-                             options={"xatol": 1e-9, "fatol": 1e-10, "maxiter": 4000})
-
-    def j_loes(p):
-        return cifer_cost(fr, mask, loes_response(f, p[0], p[1], abs(p[2])))
-
-    best = None
-    for T0 in (1e-4, 1e-3, 0.3 * tau0_s):
-        r = optimize.minimize(j_loes, [r_pd.x[0], tau0_s - T0, T0], method="Nelder-Mead",
-                              options={"xatol": 1e-10, "fatol": 1e-10, "maxiter": 8000})
-        if best is None or r.fun < best.fun:
-            best = r
-    K, tau, T = best.x[0], best.x[1], abs(best.x[2])
-    return {"pure_delay": {"K": float(r_pd.x[0]), "tau_s": float(r_pd.x[1]), "cost": float(r_pd.fun)},
-            "loes": {"K": float(K), "tau_s": float(tau), "T_s": float(T), "cost": float(best.fun)}}

@@ -1,0 +1,127 @@
+"""Where the fitted delay comes from: timeline terms, the hold, the observer and the sensors.
+
+A held estimate of a linear, sampled observer relates to the truth, below the sampling
+Nyquist frequency, as
+
+    Ĥ(f) = H_obs(f) · H_sensor(f) · e^{−j2πf·age} · ZOH(f),   ZOH(f) = sinc(fT) e^{−jπfT}
+
+so its phase delay is ``age + T/2 + τ_obs(f) + τ_sensor(f)``. ``age`` (sample instant to
+availability) splits along the timeline into A/D sample age, transport and compute; the
+hold adds exactly ``T/2`` (for uneven intervals Δ_k, the time-weighted mean age of the
+held value, ``Σ Δ_k²/2 / Σ Δ_k``). The two frequency-dependent terms enter each fit with
+that fit's own weighting of frequencies, to first order in the phase:
+
+* time-domain least squares and the cross-correlation peak weight ``τ(f)`` by
+  ``f² S_xx(f)`` (S_xx the truth's power spectrum): minimising ``∫ |y − K x(t−τ)|²`` is
+  minimising ``Σ S_xx |Ĥ − K e^{−jωτ}|²``, whose stationarity condition is
+  ``Σ S_xx ω² (τ(ω) − τ) ≈ 0``;
+* the frequency-domain phase slope through the origin weights ``τ(f)`` by ``W_γ f²`` on
+  its log-spaced band points.
+
+The observer term comes from the discrete filter's own transfer function
+(:func:`observer_delay_s`). The sensor term (A/D skew and quantisation through the
+ill-conditioned reconstruction, position errors, neglected terms) is what the *measured*
+sample-synchronous delay of the estimate (β̂_k against β at its sample instant, no hold)
+adds to the observer's analytic one, measured with the same weighting.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import fft as sfft
+
+from .fit import coherence_weight, frequency_response
+
+
+def observer_response(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
+    """Frequency response β̂_k / β(t_k) of the discrete observer with consistent inputs
+    (β_r = β, β̈_r = β̈), for its configured gains and discretisation [-].
+
+    With ``y_k = Φ y_{k−1} + G (u_k + u_{k−1})`` (Tustin) or ``G u_{k−1}`` (ZOH) and
+    ``u = (Ω²β, β̈) = (Ω², −ω²) e^{jωt}``: ``Y = (I − Φ z⁻¹)⁻¹ G u d(z)``.
+    """
+    from ..physics.observer import filter_matrices
+
+    K1, K2 = obs.k1 * omega_rad_s, obs.k2 * omega_rad_s
+    P, G = filter_matrices(K1, K2, omega_rad_s, dt_s, obs.method)
+    P, G = np.array(P, dtype=float), np.array(G, dtype=float)
+    w = 2 * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
+    zi = np.exp(-1j * w * dt_s)  # z⁻¹
+    u0, u1 = omega_rad_s ** 2, -w * w
+    drive = (1 + zi) if obs.method == "tustin" else zi
+    g0 = (G[0, 0] * u0 + G[0, 1] * u1) * drive
+    g1 = (G[1, 0] * u0 + G[1, 1] * u1) * drive
+    # (I − Φ z⁻¹)⁻¹ row 0, by the 2×2 inverse
+    a, b = 1 - P[0, 0] * zi, -P[0, 1] * zi
+    c, d = -P[1, 0] * zi, 1 - P[1, 1] * zi
+    y0 = (d * g0 - b * g1) / (a * d - b * c)
+    return y0 / omega_rad_s ** 2
+
+
+def observer_delay_s(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
+    """Phase delay of the discrete observer at ``f_hz`` (see :func:`observer_response`) [s]."""
+    w = 2 * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
+    return -np.angle(observer_response(obs, omega_rad_s, dt_s, f_hz)) / w
+
+
+def lsq_weights(x_grid, step_s: float, f_max_hz: float):
+    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid,
+    below ``f_max_hz`` (Hann-windowed periodogram)."""
+    x = np.asarray(x_grid, dtype=float)
+    x = (x - x.mean()) * np.hanning(x.size)
+    n = sfft.next_fast_len(x.size, real=True)
+    X = sfft.rfft(x, n)
+    f = sfft.rfftfreq(n, step_s)
+    keep = (f > 0) & (f < f_max_hz)
+    return f[keep], (X.real[keep] ** 2 + X.imag[keep] ** 2) * f[keep] ** 2
+
+
+def fd_weights(fr, mask):
+    """Frequencies and the phase-slope fit's weights ``W_γ f²`` on its band points."""
+    f = fr.f_hz[mask]
+    return f, coherence_weight(fr.coherence[mask]) * f * f
+
+
+def weighted(tau_f, weights) -> float:
+    """``Σ w τ / Σ w``."""
+    return float(np.sum(weights * tau_f) / np.sum(weights))
+
+
+def synchronous_delay_lsq(x, x_dot, y) -> float:
+    """Delay of samples ``y_k`` against the truth at the same instants, by least squares
+    on ``y ≈ K (x − τ ẋ) + c`` (first order in τ, which is the observer's tens of µs) [s]."""
+    A = np.vstack([x, x_dot, np.ones_like(x)]).T
+    (a, b, _), *_ = np.linalg.lstsq(A, y, rcond=None)
+    return float(-b / a) if a != 0 else math.nan
+
+
+def synchronous_delay_fd(x, y, fs_hz: float, band_hz, windows_s=None) -> float:
+    """Delay of samples ``y_k`` against the truth at the same instants, as the frequency-
+    domain fit weights it (W_γ f² over ``band_hz``, coherence ≥ 0.6) [s]."""
+    fr = frequency_response(x, y, fs_hz, windows_s)
+    m = fr.band(*band_hz)
+    if m.sum() < 4:
+        return math.nan
+    w = 2 * math.pi * fr.f_hz[m]
+    W = coherence_weight(fr.coherence[m])
+    ph = np.angle(fr.H[m])
+    return float(-np.sum(W * w * ph) / np.sum(W * w * w))
+
+
+def timeline_terms(t_sample_s, trigger_s, host_s, t_avail_s) -> dict:
+    """The timeline's share of the delay, each weighted by how long its estimate is held.
+
+    Returns ``adc_sample_age_s`` (trigger − sample instant: negative when the samples are
+    taken after the trigger), ``transport_s`` (trigger → host has the frame),
+    ``compute_s`` (host → estimate available) and ``hold_s`` (Σ Δ²/2 / Σ Δ) [s].
+    """
+    t_av = np.asarray(t_avail_s, dtype=float)
+    d = np.diff(t_av)
+    w = d / d.sum()
+    sl = slice(0, d.size)
+    return {"adc_sample_age_s": float(np.dot(w, (trigger_s - t_sample_s)[sl])),
+            "transport_s": float(np.dot(w, (host_s - trigger_s)[sl])),
+            "compute_s": float(np.dot(w, (t_av - host_s)[sl])),
+            "hold_s": float(0.5 * np.dot(d, d) / d.sum())}

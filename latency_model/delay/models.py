@@ -1,0 +1,185 @@
+"""Equivalent models of the estimate, fitted to its frequency response with the CIFER cost.
+
+Two models of the estimate against the truth: the pure delay ``K e^{−τs}`` and the
+low-order equivalent system (LOES) ``K e^{−τs}/(Ts + 1)``. Both minimise the CIFER cost
+(Tischler & Remple, *Aircraft and Rotorcraft System Identification*, 2nd ed., ch. 11)
+
+    J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²]
+
+over the band where γ² ≥ 0.6. J is a sum of squares, so it is minimised with
+``scipy.optimize.least_squares`` on the weighted residuals, within bounds taken from the
+data, and the residuals' Jacobian gives, as CIFER reports them:
+
+* the **Cramér–Rao bound** of each parameter, ``CR_i = √(F⁻¹)_ii``, with the Fisher
+  information ``F = Jᵀ J / s²``, ``s² = J_min / (2n − p)`` the residual variance of one
+  weighted residual, and the points counted as independent only as far as the shortest
+  window resolves them (``n_independent / n``);
+* the **insensitivity** ``I_i = 1/√F_ii``, the bound with the other parameters held.
+
+CIFER's guidelines: CR ≤ 20 % and I ≤ 10 % of the parameter's value for a parameter to
+be well identified. The LOES lag T is flagged *not identifiable* when it is within its own
+CR bound of zero or fails the CR guideline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+
+from .fit import FrequencyResponse, coherence_weight, loes_response, pure_delay_response
+
+#: CIFER's phase weight in the cost: 0.01745 dB² per deg² (1 dB ≈ 7.57°) [dB²/deg²].
+PHASE_WEIGHT = 0.01745
+#: CIFER guideline: J ≤ 50 gives a model "nearly indistinguishable" from the data [-].
+COST_ADEQUATE = 50.0
+#: CIFER guidelines for a well-identified parameter: CR ≤ 20 %, insensitivity ≤ 10 % [-].
+CR_MAX_FRACTION = 0.20
+INSENSITIVITY_MAX_FRACTION = 0.10
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """A fitted equivalent model.
+
+    Attributes
+    ----------
+    kind : str
+        ``"pure_delay"`` or ``"loes"``.
+    K : float
+        Gain [-].
+    tau_s : float
+        Delay [s].
+    T_s : float or None
+        LOES lag [s] (None for the pure delay).
+    cost : float
+        CIFER cost J [-].
+    cr : dict
+        Cramér–Rao bound of each parameter (``K`` [-], ``tau_s`` [s], ``T_s`` [s]).
+    insensitivity : dict
+        Insensitivity of each parameter, same units.
+    identifiable : bool
+        Every parameter meets CIFER's CR guideline (and T is clear of zero).
+    note : str
+        Why a parameter is not identifiable, or "".
+    """
+
+    kind: str
+    K: float
+    tau_s: float
+    T_s: float | None
+    cost: float
+    cr: dict
+    insensitivity: dict
+    identifiable: bool
+    note: str = ""
+
+    def response(self, f_hz):
+        """The model's frequency response at ``f_hz``."""
+        if self.kind == "loes":
+            return loes_response(f_hz, self.K, self.tau_s, self.T_s)
+        return pure_delay_response(f_hz, self.K, self.tau_s)
+
+    def as_dict(self) -> dict:
+        return {"K": self.K, "tau_s": self.tau_s, "T_s": self.T_s, "cost": self.cost,
+                "cramer_rao": dict(self.cr), "insensitivity": dict(self.insensitivity),
+                "identifiable": self.identifiable, "note": self.note}
+
+
+def cifer_cost(fr: FrequencyResponse, mask, H_model) -> float:
+    """J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²] over the points in ``mask``."""
+    r = _residuals(fr.H[mask], coherence_weight(fr.coherence[mask]), H_model)
+    return float(np.dot(r, r))
+
+
+def _residuals(H, W, H_model) -> np.ndarray:
+    n = H.size
+    sw = np.sqrt(20.0 / n * W)
+    dmag = 20 * np.log10(np.abs(H) / np.abs(H_model))
+    dph = np.degrees(np.angle(H / H_model))  # wrapped difference
+    return np.concatenate([sw * dmag, sw * math.sqrt(PHASE_WEIGHT) * dph])
+
+
+def _bounds_report(res, names, values, n_points: int, n_independent: float):
+    """Cramér–Rao bounds and insensitivities from a least-squares result."""
+    J = res.jac
+    p = J.shape[1]
+    s2 = 2.0 * float(res.cost) / max(2 * n_points - p, 1)  # res.cost = ½ Σ r²
+    s2 = max(s2, 1e-300)
+    # Neighbouring log-spaced points are not independent: scale the information.
+    F = (J.T @ J) / s2 * min(1.0, n_independent / max(n_points, 1))
+    try:
+        cov = np.linalg.inv(F)
+        cr = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(names)}
+    except np.linalg.LinAlgError:
+        cr = {k: math.inf for k in names}
+    ins = {k: (float(1.0 / math.sqrt(F[i, i])) if F[i, i] > 0 else math.inf) for i, k in enumerate(names)}
+    return cr, ins
+
+
+def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: float) -> ModelFit:
+    """Fit ``K e^{−τs}`` to the points in ``mask`` by minimising the CIFER cost."""
+    H = fr.H[mask]
+    f = fr.f_hz[mask]
+    W = coherence_weight(fr.coherence[mask])
+    K0 = float(np.exp(np.average(np.log(np.abs(H)), weights=W)))
+    # τ cannot be negative for a causal estimate; a wrap of the phase bounds it above.
+    hi = max(2.0 * abs(tau0_s), 0.5 / float(f.max()))
+
+    def resid(p):
+        return _residuals(H, W, pure_delay_response(f, p[0], p[1]))
+
+    res = optimize.least_squares(resid, [K0, min(max(tau0_s, 0.0), hi)], bounds=([1e-6, 0.0], [np.inf, hi]),
+                                 x_scale=[max(K0, 1e-3), max(abs(tau0_s), 1e-5)], xtol=1e-13, ftol=1e-13)
+    cr, ins = _bounds_report(res, ["K", "tau_s"], res.x, int(mask.sum()), n_independent)
+    K, tau = float(res.x[0]), float(res.x[1])
+    ok = cr["tau_s"] <= CR_MAX_FRACTION * abs(tau) if tau > 0 else False
+    return ModelFit("pure_delay", K, tau, None, float(2 * res.cost), cr, ins, ok,
+                    "" if ok else "the delay's Cramér-Rao bound exceeds 20 % of it")
+
+
+def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float) -> ModelFit:
+    """Fit ``K e^{−τs}/(Ts + 1)`` to the points in ``mask`` by minimising the CIFER cost.
+
+    Starting guesses from the data: K from the mean log magnitude; T from the magnitude
+    roll-off (``ln|H| ≈ ln K − ω²T²/2`` for ωT small) and, as a second start, from half
+    the pure delay; τ = τ_pd − T. Bounds: 0 ≤ T ≤ 2 τ_pd and 0 ≤ τ ≤ 2 τ_pd (a first-order
+    lag adds at most its T to the phase delay, so together they cannot exceed the
+    pure delay by much).
+    """
+    H = fr.H[mask]
+    f = fr.f_hz[mask]
+    w = 2 * math.pi * f
+    W = coherence_weight(fr.coherence[mask])
+    lm = np.log(np.abs(H))
+    A = np.vstack([np.ones_like(w), w * w]).T
+    coef, *_ = np.linalg.lstsq(A * np.sqrt(W)[:, None], lm * np.sqrt(W), rcond=None)
+    K0 = float(np.exp(coef[0]))
+    T_mag = math.sqrt(max(-2.0 * coef[1], 0.0))
+    tpd = max(tau_pd_s, 1e-6)
+    hi = 2.0 * tpd
+
+    def resid(p):
+        return _residuals(H, W, loes_response(f, p[0], p[1], p[2]))
+
+    best = None
+    for T0 in sorted({min(T_mag, 0.9 * tpd), 0.5 * tpd, 0.05 * tpd}):
+        x0 = [K0, min(max(tpd - T0, 0.0), hi), min(T0, hi)]
+        res = optimize.least_squares(resid, x0, bounds=([1e-6, 0.0, 0.0], [np.inf, hi, hi]),
+                                     x_scale=[max(K0, 1e-3), tpd, tpd], xtol=1e-13, ftol=1e-13)
+        if best is None or res.cost < best.cost:
+            best = res
+    cr, ins = _bounds_report(best, ["K", "tau_s", "T_s"], best.x, int(mask.sum()), n_independent)
+    K, tau, T = (float(v) for v in best.x)
+    notes = []
+    if not T - cr["T_s"] > 0:
+        notes.append(f"T = {T * 1e6:.1f} us is within its Cramér-Rao bound ({cr['T_s'] * 1e6:.1f} us) of 0")
+    elif cr["T_s"] > CR_MAX_FRACTION * T:
+        notes.append(f"T's Cramér-Rao bound is {100 * cr['T_s'] / T:.0f} % of T (CIFER: <= 20 %)")
+    if ins["T_s"] > INSENSITIVITY_MAX_FRACTION * max(T, 1e-12) and not notes:
+        notes.append(f"T's insensitivity is {100 * ins['T_s'] / max(T, 1e-12):.0f} % of T (CIFER: <= 10 %)")
+    ok = not notes
+    return ModelFit("loes", K, tau, T, float(2 * best.cost), cr, ins, ok,
+                    "; ".join(notes) + ("; T not identifiable from this record" if notes else ""))

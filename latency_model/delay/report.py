@@ -1,0 +1,195 @@
+"""The typed result of the delay analysis, and the one model it recommends.
+
+A control designer asks one question: *which number goes into my simulation?* The answer
+(:class:`Recommendation`) is
+
+* the **pure delay** ``K e^{−τs}`` (τ ± σ from the frequency-domain fit, CIFER practice)
+  when its CIFER cost is at most 50 ("nearly indistinguishable", Tischler & Remple);
+* otherwise the **LOES** ``K e^{−τs}/(Ts + 1)``, if it fits better;
+
+and it comes in two forms, because they differ by the hold (T/2, a third of the delay on
+the paper's rig) and nobody should count it twice:
+
+* ``continuous``: for a continuous-time simulation that sees the *held* estimate between
+  updates; the hold is included;
+* ``discrete``: for a discrete control law that runs once per new estimate; the hold is
+  excluded, leaving the estimate's age at the update plus the observer's and sensors'
+  phase.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .fit import FrequencyResponse
+from .models import COST_ADEQUATE, ModelFit
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """The equivalent model to use.
+
+    Attributes
+    ----------
+    kind : str
+        ``"pure_delay"`` or ``"loes"``.
+    tau_s, sigma_s : float
+        Delay and its 1σ, hold included [s].
+    K : float
+        Gain [-].
+    T_s : float or None
+        LOES lag [s].
+    band_hz : list of float
+        Where the model was fitted and holds (γ² ≥ 0.6) [Hz].
+    reason : str
+        One line: why this model.
+    hold_s : float
+        The hold's share of ``tau_s`` [s].
+    breakdown_s : dict
+        Where ``tau_s`` comes from [s].
+    """
+
+    kind: str
+    tau_s: float
+    sigma_s: float
+    K: float
+    T_s: float | None
+    band_hz: list
+    reason: str
+    hold_s: float
+    breakdown_s: dict = field(default_factory=dict)
+
+    @property
+    def discrete_tau_s(self) -> float:
+        """The delay for a discrete law updated at each new estimate: hold excluded [s]."""
+        return self.tau_s - self.hold_s
+
+    def as_dict(self) -> dict:
+        """The pinned ``recommended`` summary entry (plus both simulation forms)."""
+        out = {"kind": self.kind, "tau_s": self.tau_s, "sigma_s": self.sigma_s, "band_hz": list(self.band_hz),
+               "reason": self.reason, "K": self.K}
+        if self.kind == "loes":
+            out["T_s"] = self.T_s
+        out["for_simulation"] = {
+            "continuous": {"tau_s": self.tau_s, "sigma_s": self.sigma_s, "hold": "included",
+                           "use": "a continuous-time simulation that sees the held estimate"},
+            "discrete": {"tau_s": self.discrete_tau_s, "sigma_s": self.sigma_s, "hold": "excluded",
+                         "use": "a discrete control law updated at each new estimate"}}
+        out["breakdown_s"] = dict(self.breakdown_s)
+        return out
+
+
+def recommend(*, fd_tau_s: float, fd_sigma_s: float, pure: ModelFit, loes: ModelFit, band_hz, hold_s: float,
+              decomposition: dict, rev_hz: float) -> Recommendation:
+    """Choose the equivalent model by the CIFER cost (see the module docstring)."""
+    b = decomposition
+    breakdown = {k: b[k] for k in ("adc_sample_age_s", "transport_s", "compute_s", "hold_s", "observer_s",
+                                   "sensor_s")}
+    breakdown["residual_s"] = b["residual_s"]
+    band = [float(band_hz[0]), float(band_hz[1])]
+    if pure.cost <= COST_ADEQUATE:
+        reason = (f"pure delay: its CIFER cost J = {pure.cost:.3g} <= {COST_ADEQUATE:g} (nearly indistinguishable "
+                  f"from the data over {band[0]:.2g}-{band[1]:.3g} Hz); the LOES's J = {loes.cost:.3g}")
+        return Recommendation("pure_delay", fd_tau_s, fd_sigma_s, pure.K, None, band, reason, hold_s, breakdown)
+    if loes.cost < pure.cost:
+        reason = (f"LOES: the pure delay's CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g}; the LOES's "
+                  f"J = {loes.cost:.3g}" + ("" if loes.identifiable else f" ({loes.note})"))
+        sigma = loes.cr.get("tau_s", fd_sigma_s)
+        return Recommendation("loes", loes.tau_s, float(sigma), loes.K, loes.T_s, band, reason, hold_s, breakdown)
+    reason = (f"pure delay, though poor: its CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g} and the LOES "
+              f"does no better (J = {loes.cost:.3g}); the estimate is not well described by either")
+    return Recommendation("pure_delay", fd_tau_s, fd_sigma_s, pure.K, None, band, reason, hold_s, breakdown)
+
+
+@dataclass(frozen=True)
+class DelayReport:
+    """Everything the delay analysis found, with named fields (no arrays in dicts).
+
+    Attributes
+    ----------
+    equivalent_delay_s : dict
+        ``time_domain``, ``frequency_domain``, ``xcorr`` [s], ``sigma`` (the
+        frequency-domain fit's total 1σ), ``sigma_time_domain``, ``sigma_xcorr`` [s],
+        ``methods_spread`` [-].
+    sigma_components_s : dict
+        Per method: ``statistical``, ``grid_phase``, ``record_length``, ``total`` [s].
+    fits : dict of DelayFit
+    pure_delay, loes : ModelFit
+        The CIFER-cost fits.
+    relative_rms_error : dict
+        Time-domain check of each model against the estimate [-].
+    decomposition_s : dict
+        Timeline, hold, observer and sensor terms, their sum and the residual against the
+        fitted delay, per method under ``by_method`` [s].
+    recommended : Recommendation
+    latency_after_transient_s : dict
+    sample_period_s, grid_step_s : float
+        [s].
+    window_s : tuple
+        The fitted record [s].
+    phase_loss_deg : dict
+        Phase of the recommended delay at 1/rev, 2/rev and the crossovers [deg].
+    pade : dict
+        Padé approximants of the recommended delay.
+    rev_hz : float
+        1/rev [Hz].
+    crossover_hz : tuple of float
+        [Hz].
+    fr : FrequencyResponse
+        Estimate / truth.
+    band_mask : ndarray of bool
+        The fit band's points of ``fr``.
+    plant : dict or None
+        Plant responses (see :mod:`latency_model.delay.plant`).
+    """
+
+    equivalent_delay_s: dict
+    sigma_components_s: dict
+    fits: dict
+    pure_delay: ModelFit
+    loes: ModelFit
+    relative_rms_error: dict
+    decomposition_s: dict
+    recommended: Recommendation
+    latency_after_transient_s: dict
+    sample_period_s: float
+    window_s: tuple
+    grid_step_s: float
+    phase_loss_deg: dict
+    pade: dict
+    rev_hz: float
+    crossover_hz: tuple
+    fr: FrequencyResponse = field(repr=False)
+    band_mask: np.ndarray = field(repr=False)
+    plant: dict | None = field(default=None, repr=False)
+
+    def with_plant(self, plant: dict | None) -> "DelayReport":
+        from dataclasses import replace
+
+        return replace(self, plant=plant)
+
+    def summary(self) -> dict:
+        """The summary's delay entries (plain JSON types)."""
+        fd = self.fits["frequency_domain"]
+        out = {
+            "recommended": self.recommended.as_dict(),
+            "equivalent_delay_s": dict(self.equivalent_delay_s),
+            "delay_sigma_components_s": {k: dict(v) for k, v in self.sigma_components_s.items()},
+            "delay_fit": {"band_hz": list(fd.extra["band_hz"]), "cost_pure_delay": self.pure_delay.cost,
+                          "cost_loes": self.loes.cost, "relative_rms_error": dict(self.relative_rms_error),
+                          "gain": fd.gain, "window_s": list(self.window_s), "grid_step_s": self.grid_step_s,
+                          "grid": "uniform, step T/(4 + 0.618...): incommensurate with the sample period",
+                          "frequency_domain_passes": fd.extra.get("passes")},
+            "pure_delay_model": self.pure_delay.as_dict(),
+            "loes": self.loes.as_dict(),
+            "decomposition_s": self.decomposition_s,
+            "latency_after_transient_s": dict(self.latency_after_transient_s),
+            "sample_period_s": self.sample_period_s,
+            "phase_loss_deg": dict(self.phase_loss_deg),
+            "pade": self.pade,
+        }
+        if self.plant is not None:
+            out["plant_responses"] = {k: v for k, v in self.plant.items() if k != "_arrays"}
+        return out
