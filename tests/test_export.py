@@ -136,7 +136,8 @@ def test_matlab_numbers_equal_json(exported):
         for n, p in d["pade"].items():
             expected[f"{name}_pade{n}_num"] = p["num"]
             expected[f"{name}_pade{n}_den"] = p["den"]
-            expected[f"{name}_pade{n}_max_phase_error_deg"] = p["max_phase_error_deg_to_2rev"]
+            err = p["max_phase_error_deg_to_2rev"]
+            expected[f"{name}_pade{n}_max_phase_error_deg"] = [] if err is None else err
     assert assigned == expected   # exact float equality, and no other numeric assignment
     # every model: the exact delay, and the Transport Delay value
     assert "continuous_sys = tf(continuous_K, [continuous_T_s 1], 'InputDelay', continuous_tau_s);" in text
@@ -144,6 +145,19 @@ def test_matlab_numbers_equal_json(exported):
     for name in data["models"]:
         assert f"{name}_transport_delay_s = {name}_tau_s;" in text
     assert "discrete_reason = 'hold excluded; it''s 50% of the delay';" in text
+
+
+def test_without_rev_hz_the_phase_errors_are_unknown(tmp_path):
+    m = EquivalentModel(kind="loes", tau_s=TAU_C, sigma_s=None, T_s=T_C, simulation="discrete")
+    paths = write_exports({"discrete": m}, tmp_path, recommended="discrete")
+    d = json.loads(paths[0].read_text())["models"]["discrete"]
+    assert d["rev_hz"] is None and d["lowest_pade_order_within_tol_to_2rev"] is None
+    assert all(p["max_phase_error_deg_to_2rev"] is None for p in d["pade"].values())
+    mod = load_module(paths[1])
+    assert mod.DISCRETE_PADE1_MAX_PHASE_ERROR_DEG is None and mod.DISCRETE_SIGMA_S is None
+    assert mod.model() is mod.discrete_pade3        # no "continuous" model: the recommended one
+    text = paths[2].read_text()
+    assert "discrete_pade1_max_phase_error_deg = [];" in text and "discrete_rev_hz = [];" in text
 
 
 def test_json_content(exported):

@@ -435,7 +435,7 @@ def _python_source(data: dict) -> str:
                   f"{P}_PADE{n}_MAX_PHASE_ERROR_DEG = {_py_value(p['max_phase_error_deg_to_2rev'])}"
                   "  # up to 2/rev [deg]"]
         den = f"[{P}_T_S, 1.0]" if m["T_s"] is not None else "[1.0]"
-        L += [f"#: K/(T s + 1) (or K): everything but the delay.",
+        L += ["#: K/(T s + 1) (or K): everything but the delay.",
               f"{name}_rational = ct.tf([{P}_K], {den})"]
         for n in m["pade"]:
             L.append(f"{name}_pade{n} = {name}_rational * ct.tf({P}_PADE{n}_NUM, {P}_PADE{n}_DEN)"
