@@ -93,8 +93,7 @@ def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, wo
     for p in points:  # validate every point before spending time on any
         from_dict(base, p)
     if scheduler:
-        from distributed import Client, as_completed
-
+        Client, as_completed = _distributed()
         with Client(scheduler, timeout="20s") as client:
             futs = client.map(run_point, [base] * len(points), points, pure=False)
             index = {f.key: i for i, f in enumerate(futs)}
@@ -111,6 +110,20 @@ def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, wo
     cols = list(points[0].keys()) + [c for c in ROW_KEYS if c in df.columns] + \
         [c for c in df.columns if c not in ROW_KEYS and c not in points[0]]
     return df[[c for c in cols if c in df.columns]]
+
+
+#: What to install for ``scheduler=`` (Dask is an optional extra, not a dependency).
+DASK_HINT = "pip install 'latency_model[dask]'"
+
+
+def _distributed():
+    """``distributed.Client`` and ``as_completed``, or an ImportError that says what to install."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError as err:
+        raise ImportError(f"a Dask scheduler needs Dask distributed, which is not installed: {DASK_HINT}") \
+            from err
+    return Client, as_completed
 
 
 def _progress(it, total: int, show: bool):
