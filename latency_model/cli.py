@@ -1,27 +1,45 @@
-"""Command line: ``latency-model run SCENARIO [--set KEY=VALUE]... [--duration S] [--out DIR]``.
+"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``check``).
 
 Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
 problem naming the key, the value and what is allowed, and exits with status 2. No
 traceback.
+
+``-q``/``--quiet`` keeps only errors and the result itself (the summary, the table, the
+resolved scenario): no "wrote ..." lines, no progress bar. ``-v``/``--verbose`` adds the
+wall time of each stage on stderr. Both go before or after the command.
+
+This module imports only the standard library at module level: ``--help`` and
+``--version`` answer without loading the model (pydantic, SimPy, NumPy, SciPy, pandas),
+which each command loads when it runs.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+import time
 from pathlib import Path
 
-from .scenario import ScenarioError, parse_sets
+from ._version import __version__
+
+#: The ``run`` progress bar appears only once the simulation has taken this long [s of
+#: wall time], so short runs print nothing extra (tqdm's ``delay``).
+PROGRESS_DELAY_S = 2.0
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="latency-model",
         description="Discrete-event model of a rotor state feedback data system and its estimator delay.")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    _add_output_flags(ap, "")
+    # The same flags after the command: dest names of their own, so an absent flag there
+    # does not reset one given before the command (main() merges the two).
+    common = argparse.ArgumentParser(add_help=False)
+    _add_output_flags(common, "sub_")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run one scenario and print its timing summary")
+    run = sub.add_parser("run", parents=[common], help="run one scenario and print its timing summary")
     run.add_argument("scenario", type=Path, help="scenario TOML file (see scenarios/)")
     run.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                      help="override a dotted scenario key, e.g. --set uart.baud=230400 (repeatable)")
@@ -31,7 +49,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="write summary.json, frames.csv and plots into DIR")
     run.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
 
-    tab = sub.add_parser("table", help="run a scenario over varied keys and write delay tables")
+    tab = sub.add_parser("table", parents=[common],
+                         help="run a scenario over varied keys and write delay tables")
     tab.add_argument("scenario", type=Path)
     tab.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
                      help="a dotted key and its values, e.g. --vary uart.baud=230400,256000 (repeatable: "
@@ -42,13 +61,51 @@ def _parser() -> argparse.ArgumentParser:
     tab.add_argument("--out", type=Path, required=True, metavar="DIR",
                      help="write delay_table.csv, .md, .json and .mat into DIR")
     tab.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                     help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool")
+                     help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool "
+                          "(needs pip install 'latency_model[dask]')")
     tab.add_argument("--workers", type=int, default=None, help="local process pool size")
 
-    chk = sub.add_parser("check", help="validate a scenario and print it with every default filled in")
+    chk = sub.add_parser("check", parents=[common],
+                         help="validate a scenario and print it with every default filled in")
     chk.add_argument("scenario", type=Path)
     chk.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     return ap
+
+
+def _add_output_flags(ap: argparse.ArgumentParser, prefix: str) -> None:
+    ap.add_argument("-q", "--quiet", dest=prefix + "quiet", action="store_true",
+                    help="print only errors and the result (no 'wrote ...' lines, no progress bar)")
+    ap.add_argument("-v", "--verbose", dest=prefix + "verbose", action="count", default=0,
+                    help="also print the wall time of each stage on stderr")
+
+
+class _Out:
+    """Where the CLI's lines go: results to stdout always, chatter to stdout unless quiet,
+    detail (stage wall times) to stderr when verbose."""
+
+    def __init__(self, quiet: bool, verbose: int):
+        self.quiet, self.verbose = quiet, verbose
+        self._t = time.perf_counter()
+
+    def result(self, text: str) -> None:
+        print(text)
+
+    def chatter(self, text: str) -> None:
+        if not self.quiet:
+            print(text)
+
+    def detail(self, text: str) -> None:
+        if self.verbose:
+            print(f"latency-model: {text}", file=sys.stderr)
+
+    def stage(self, name: str, wall_s: float | None = None) -> None:
+        """Report a stage's wall time: ``wall_s``, or the time since the last stage."""
+        now = time.perf_counter()
+        self.detail(f"{name:<9} {now - self._t if wall_s is None else wall_s:8.3f} s")
+        self._t = now
+
+    def restart(self) -> None:
+        self._t = time.perf_counter()
 
 
 def _error(lines) -> int:
@@ -58,46 +115,139 @@ def _error(lines) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    ap = _parser()
+    args = ap.parse_args(argv)
+    quiet = args.quiet or args.sub_quiet
+    verbose = args.verbose + args.sub_verbose
+    if quiet and verbose:
+        ap.error("-q/--quiet and -v/--verbose cannot be combined")
+    out = _Out(quiet, verbose)
+    t0 = time.perf_counter()
     from . import runner
-    from .results import clean_json, format_summary
+    from .results import clean_json
+    from .scenario import ScenarioError, parse_sets
 
+    out.stage("import", time.perf_counter() - t0)
     try:
         overrides = parse_sets(args.sets)
         if args.command == "check":
+            import json
+
             scn = runner.resolve(args.scenario, overrides)
-            print(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
+            out.stage("load")
+            out.result(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
             return 0
         if args.command == "table":
-            return _table(args, overrides)  # a ScenarioError in any point ends here too
+            return _table(args, overrides, out)  # a ScenarioError in any point ends here too
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
         scn = runner.resolve(args.scenario, overrides, args.duration)
+        out.stage("load")
     except ScenarioError as err:
         return _error(err.messages)
+    return _run(args, scn, out)
 
+
+def _run(args, scn, out: _Out) -> int:
+    from . import runner
+    from .results import clean_json, format_summary
+    from .scenario import ScenarioError
+
+    bar = not out.quiet and sys.stderr.isatty()
+    hook = _SimProgress(bar) if (bar or out.verbose) and _accepts_progress(runner.run) else None
+    t_start = time.perf_counter()
     try:
-        result = runner.run(scn)
+        result = runner.run(scn) if hook is None else runner.run(scn, progress=hook)
     except ScenarioError as err:  # a combination the model cannot build (e.g. no observer fits)
         return _error(err.messages)
-    if args.json:
-        print(json.dumps(clean_json({k: v for k, v in result.summary.items() if k != "scenario"}), indent=2))
+    finally:
+        if hook is not None:
+            hook.close()
+    t_end = time.perf_counter()
+    if hook is not None and hook.first is not None:
+        # Split by the first and last progress reports: build is before the simulation's
+        # first report, analyse after its last.
+        out.stage("build", hook.first - t_start)
+        out.stage("simulate", hook.last - hook.first)
+        out.stage("analyse", t_end - hook.last)
     else:
-        print(format_summary(result.summary))
+        out.stage("run", t_end - t_start)  # build + simulate + analyse
+    if args.json:
+        import json
+
+        out.result(json.dumps(clean_json({k: v for k, v in result.summary.items() if k != "scenario"}),
+                              indent=2))
+    else:
+        out.result(format_summary(result.summary))
     if args.out is not None:
+        out.restart()
         try:
             written = result.write(args.out)
         except OSError as err:
             return _error([f"--out {args.out}: cannot write ({err.strerror})"])
-        print(f"wrote {', '.join(str(p) for p in written)}")
+        out.stage("write")
+        out.chatter(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 
-def _table(args, overrides) -> int:
+def _accepts_progress(fn) -> bool:
+    """Whether ``runner.run`` takes ``progress=`` (``progress(t_now_s, t_end_s)``)."""
+    import inspect
+
+    try:
+        return "progress" in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+class _SimProgress:
+    """``progress(t_now_s, t_end_s)`` for :func:`latency_model.runner.run`.
+
+    Draws a tqdm bar on stderr in simulated seconds when ``bar`` (it appears only after
+    :data:`PROGRESS_DELAY_S` of wall time), and notes the wall time of the first and last
+    report for ``-v``'s stage times.
+    """
+
+    def __init__(self, bar: bool, file=None):
+        self.bar = bar
+        self.file = file
+        self.first: float | None = None
+        self.last: float | None = None
+        self._tqdm = None
+
+    def __call__(self, t_now_s: float, t_end_s: float) -> None:
+        self.last = time.perf_counter()
+        if self.first is None:
+            self.first = self.last
+        if not self.bar:
+            return
+        if self._tqdm is None:
+            from tqdm import tqdm
+
+            self._tqdm = tqdm(total=t_end_s, delay=PROGRESS_DELAY_S, file=self.file or sys.stderr,
+                              leave=False, unit="s", desc="simulated",
+                              bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
+                                         "[{elapsed}<{remaining}]")
+        step = min(t_now_s, t_end_s) - self._tqdm.n
+        if step > 0:
+            self._tqdm.update(step)
+
+    def close(self) -> None:
+        if self._tqdm is not None:
+            self._tqdm.close()
+            self._tqdm = None
+
+
+def _table(args, overrides, out: _Out) -> int:
     from . import sweep
     from .results import format_delay_table
-    from .scenario import apply_override, load, read_mapping
+    from .scenario import ScenarioError, apply_override, load, read_mapping
 
+    if args.scheduler:
+        from importlib.util import find_spec
+
+        if find_spec("distributed") is None:
+            return _error([f"--scheduler needs Dask distributed, which is not installed: {sweep.DASK_HINT}"])
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
     if args.duration is not None:
@@ -109,13 +259,17 @@ def _table(args, overrides) -> int:
     for k, v in overrides.items():
         apply_override(base, k, v)
     vary = sweep.parse_vary(args.vary)
-    df = sweep.sweep(base, vary, scheduler=args.scheduler, workers=args.workers, progress=sys.stderr.isatty())
-    print(format_delay_table(df.to_dict(orient="records")))
+    out.stage("load")
+    df = sweep.sweep(base, vary, scheduler=args.scheduler, workers=args.workers,
+                     progress=not out.quiet and sys.stderr.isatty())
+    out.stage("sweep")
+    out.result(format_delay_table(df.to_dict(orient="records")))
     try:
         paths = sweep.write_tables(df, args.out)
     except OSError as err:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
-    print(f"wrote {', '.join(str(p) for p in paths)}")
+    out.stage("write")
+    out.chatter(f"wrote {', '.join(str(p) for p in paths)}")
     return 0
 
 
