@@ -1,0 +1,154 @@
+"""Start-up and output flags of the command line: ``--version``, ``-q``, ``-v``, lazy imports.
+
+Importing the package and asking for ``--help`` must not load the model's libraries; the
+wall times themselves are measured by ``benchmarks/bench_startup.py``, not asserted here.
+"""
+
+import io
+import json
+import subprocess
+import sys
+from importlib.metadata import version
+
+import pytest
+
+import latency_model as lm
+from latency_model import cli, runner
+
+#: Top-level packages that ``import latency_model`` and ``latency-model --help`` must not load.
+HEAVY = ("matplotlib", "control", "dask", "distributed", "scipy", "pandas", "numpy", "pydantic", "simpy",
+         "tqdm", "pyarrow")
+
+TIMING_ONLY = ("--set", "flap.enabled=false", "--duration", "0.05")
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "latency_model", *args], capture_output=True, text=True)
+
+
+def loaded_after(code: str) -> set[str]:
+    """The top-level packages in ``sys.modules`` after running ``code`` in a fresh interpreter."""
+    probe = (f"import sys, json\n{code}\n"
+             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))")
+    p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    return set(json.loads(p.stdout.splitlines()[-1]))
+
+
+def test_version_is_the_installed_distributions():
+    p = run_cli("--version")
+    assert p.returncode == 0
+    assert p.stdout.strip() == f"latency-model {lm.__version__}"
+    assert lm.__version__ == version("latency_model")
+
+
+def test_import_loads_none_of_the_heavy_libraries():
+    assert not loaded_after("import latency_model") & set(HEAVY)
+    assert "scipy.signal" not in loaded_after("import latency_model")
+
+
+def test_help_loads_none_of_the_heavy_libraries():
+    code = ("from latency_model.cli import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "try:\n    main(['run', '--help'])\nexcept SystemExit:\n    pass")
+    assert not loaded_after(code) & set(HEAVY)
+
+
+def test_a_timing_run_loads_no_plotting_control_or_dask():
+    code = "import latency_model as lm\nlm.run(lm.Scenario(duration_s=0.05))"
+    assert not loaded_after(code) & {"matplotlib", "control", "dask", "distributed"}
+
+
+def test_public_names_load_on_first_use():
+    assert set(lm.__all__) <= set(dir(lm))
+    for name in lm.__all__:
+        assert getattr(lm, name) is not None
+    assert lm.Model is runner.Model and lm.run is runner.run
+    with pytest.raises(AttributeError, match="no_such_name"):
+        lm.no_such_name  # noqa: B018
+
+
+@pytest.mark.parametrize("where", ["before", "after"])
+def test_quiet_keeps_the_result_and_drops_the_chatter(paper_path, tmp_path, where):
+    args = ["run", str(paper_path), *TIMING_ONLY, "--out", str(tmp_path)]
+    loud = run_cli(*args)
+    assert loud.returncode == 0, loud.stderr
+    assert "wrote " in loud.stdout
+    quiet = run_cli("-q", *args) if where == "before" else run_cli(*args, "--quiet")
+    assert quiet.returncode == 0, quiet.stderr
+    assert "wrote" not in quiet.stdout and quiet.stderr == ""
+    assert quiet.stdout.startswith("scenario        paper_2011")
+    assert quiet.stdout == loud.stdout.replace(loud.stdout.splitlines()[-1] + "\n", "")
+    assert (tmp_path / "summary.json").exists()
+
+
+def test_quiet_table_prints_the_table_only(paper_path, tmp_path):
+    p = run_cli("table", str(paper_path), *TIMING_ONLY, "--vary", "uart.baud=230400,256000", "--workers", "1",
+                "--out", str(tmp_path), "-q")
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("delay table") and "uart.baud" in p.stdout.splitlines()[1]
+    assert "wrote" not in p.stdout and p.stderr == ""
+
+
+def test_verbose_reports_stage_wall_times_on_stderr(paper_path, tmp_path):
+    p = run_cli("run", str(paper_path), *TIMING_ONLY, "--out", str(tmp_path), "-v")
+    assert p.returncode == 0, p.stderr
+    stages = [ln.split()[1] for ln in p.stderr.splitlines() if ln.startswith("latency-model: ")]
+    assert stages[:2] == ["import", "load"] and stages[-1] == "write"
+    assert "run" in stages or stages[2:5] == ["build", "simulate", "analyse"]
+    assert "latency-model:" not in p.stdout
+    p = run_cli("-v", "check", str(paper_path))
+    assert p.returncode == 0 and json.loads(p.stdout)["name"] == "paper_2011"
+    assert "load" in p.stderr
+
+
+def test_bad_flags_still_error(paper_path):
+    p = run_cli("run", str(paper_path), "--no-such-option")
+    assert p.returncode == 2 and "unrecognized arguments: --no-such-option" in p.stderr
+    p = run_cli("-q", "run", str(paper_path), "-v")
+    assert p.returncode == 2 and "cannot be combined" in p.stderr
+
+
+def test_scheduler_without_dask_is_one_error_line(paper_path, tmp_path):
+    code = ("import sys\nsys.modules['distributed'] = None  # as if Dask were not installed\n"
+            "from latency_model.cli import main\n"
+            f"sys.exit(main(['table', {str(paper_path)!r}, '--scheduler', 'tcp://127.0.0.1:1', "
+            f"'--out', {str(tmp_path)!r}]))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 2
+    (line,) = p.stderr.splitlines()
+    assert "--scheduler" in line and "latency_model[dask]" in line
+
+
+def test_run_hands_runner_a_progress_callback_when_it_takes_one(paper_path, monkeypatch, capsys):
+    """The contract: ``runner.run(scenario, ..., progress=f)`` calls ``f(t_now_s, t_end_s)``
+    during the simulation; ``-v`` splits its stage times at the first and last call."""
+    real_run = runner.run
+    calls = []
+
+    def run_with_progress(scenario, *, overrides=None, duration_s=None, progress=None):
+        result = real_run(scenario, overrides=overrides, duration_s=duration_s)
+        for t in (0.0, 0.025, 0.05):
+            progress(t, 0.05)
+            calls.append(t)
+        return result
+
+    monkeypatch.setattr(runner, "run", run_with_progress)
+    assert cli.main(["-v", "run", str(paper_path), *TIMING_ONLY]) == 0
+    err = capsys.readouterr().err
+    assert calls == [0.0, 0.025, 0.05]
+    assert all(f"latency-model: {s}" in err for s in ("build", "simulate", "analyse"))
+
+
+def test_progress_bar_draws_simulated_seconds(monkeypatch):
+    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
+    buf = io.StringIO()
+    hook = cli._SimProgress(bar=True, file=buf)
+    for t in (0.0, 5.0, 10.0):
+        hook(t, 10.0)
+    hook.close()
+    assert "simulated" in buf.getvalue() and "/10.0 s" in buf.getvalue()  # tqdm throttles redraws
+    assert hook.first <= hook.last
+    silent = cli._SimProgress(bar=False)
+    silent(1.0, 2.0)
+    assert silent.first is not None and silent._tqdm is None
