@@ -1,0 +1,19 @@
+"""Figures of a run, each returned as a :class:`matplotlib.figure.Figure`.
+
+Nothing here selects a matplotlib backend or uses pyplot: the ``*_png(s)`` writers work
+headless, and a notebook shows a returned Figure inline.
+
+* :mod:`.timeline`: the bytes of one frame on both links (the paper's Figure 9).
+* :mod:`.physics`: time histories, correlation cross-plots, start-up transient
+  (Figures 10, 13-18).
+* :mod:`.bode`: Bode plots from plain data (estimate/true flap; the plant, Figures 11, 12).
+* :mod:`.delay`: the delay report's figures from a run.
+"""
+
+from .bode import bode_figure, plant_figure
+from .delay import delay_figures, delay_pngs
+from .physics import correlation_figure, history_figure, physics_pngs, transient_figure
+from .timeline import pick_frame, timeline_figure, timeline_png
+
+__all__ = ["bode_figure", "correlation_figure", "delay_figures", "delay_pngs", "history_figure", "physics_pngs",
+           "pick_frame", "plant_figure", "timeline_figure", "timeline_png", "transient_figure"]

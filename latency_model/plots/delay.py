@@ -1,0 +1,47 @@
+"""The delay report's figures from a run: the one place that reads ``result.delay``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ._figure import write_png
+from .bode import bode_figure, plant_figure
+
+
+def delay_figures(result) -> dict:
+    """The Figures of a run's delay report: ``"bode"`` (estimate/true flap with the fitted
+    delay, see :func:`bode_figure`) and, when the run identified the plant, ``"plant"``
+    (see :func:`plant_figure`).
+
+    Parameters
+    ----------
+    result : RunResult
+        A physics run whose ``delay`` report holds the arrays of its fits.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+    """
+    model = result.model
+    scn = model.scenario
+    rev_hz = float(model.rotor_speed.omega(0.0)) / (2 * math.pi)
+    d = result.delay
+    arrays = d["_arrays"]
+    fit = arrays["delay"]
+    figs = {"bode": bode_figure(fit["fr"], band_hz=d["delay_fit"]["band_hz"], tau_s=fit["tau"], gain=fit["gain"],
+                                loes=d.get("loes"), rev_hz=rev_hz, crossover_hz=scn.delay.crossover_hz,
+                                title=f"{scn.name}: estimate / true flap")}
+    plant = arrays.get("plant")
+    if plant:
+        zero = d.get("plant_responses", {}).get("flap_to_accel", {}).get("analytic_zero_hz")
+        figs["plant"] = plant_figure(tpp=plant.get("tpp"), accel=plant.get("accel"), rev_hz=rev_hz,
+                                     accel_zero_hz=zero, title=f"{scn.name}: plant responses from the chirp")
+    return figs
+
+
+def delay_pngs(result, out_dir) -> list[Path]:
+    """Write ``bode.png`` and (when the run identified the plant) ``plant.png`` into
+    ``out_dir`` and return their paths; see :func:`delay_figures`."""
+    out = Path(out_dir)
+    return [write_png(fig, out / f"{name}.png") for name, fig in delay_figures(result).items()]
