@@ -1,0 +1,234 @@
+"""Figures: each is a Figure with units on every axis, shows what it claims, and needs no pyplot."""
+
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+import latency_model as lm
+from latency_model import plots
+from latency_model.delay.fit import COHERENCE_MIN
+from latency_model.plots.timeline import _frame_transmissions
+
+from conftest import SCENARIOS
+
+UNIT = re.compile(r"\[[^\]]+\]")
+NUMBER = re.compile(r"[−+\-]?[\d.]+(e[−+\-]?\d+)?")
+DURATION = 6.0
+CHIRP = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.2, "f1_hz": 10.0, "duration_s": DURATION}
+OVERRUN = {"uart.baud": 230400, "flap.enabled": False}
+
+
+@pytest.fixture(scope="module")
+def timing_run(paper_path):
+    return lm.run(paper_path, duration_s=0.05)
+
+
+@pytest.fixture(scope="module")
+def overrun_run(paper_path):
+    return lm.run(paper_path, overrides=OVERRUN, duration_s=0.1)
+
+
+@pytest.fixture(scope="module")
+def physics_run(paper_path):
+    return lm.run(paper_path, duration_s=DURATION,
+                  overrides={"inputs.lateral_cyclic": CHIRP, "delay.crossover_hz": [2.0, 3.0]})
+
+
+def _label(ax, axis):
+    """An axis's label, or that of an axis sharing it (stacked panels label the bottom one)."""
+    get = "get_xlabel" if axis == "x" else "get_ylabel"
+    shared = ax.get_shared_x_axes() if axis == "x" else ax.get_shared_y_axes()
+    return " ".join(getattr(a, get)() for a in shared.get_siblings(ax))
+
+
+def _categorical(axis) -> bool:
+    """Ticks named, not numbered (the timeline's lanes): no unit to give."""
+    labels = [t.get_text() for t in axis.get_ticklabels() if t.get_text()]
+    return bool(labels) and not any(NUMBER.fullmatch(t) for t in labels)
+
+
+def assert_units(fig):
+    assert isinstance(fig, Figure)
+    assert fig.axes
+    for ax in fig.axes:
+        assert UNIT.search(_label(ax, "x")), f"no unit on x of {ax.get_title()!r}: {_label(ax, 'x')!r}"
+        assert _categorical(ax.yaxis) or UNIT.search(ax.get_ylabel()), f"no unit on y of {ax.get_title()!r}: {ax.get_ylabel()!r}"
+
+
+def _text_boxes(fig, ax):
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    return [(t.get_text(), t.get_window_extent(r)) for t in ax.texts if t.get_text().strip()], ax.get_window_extent(r)
+
+
+def test_unit_check_fails_without_a_unit():
+    fig = Figure()
+    ax = fig.add_subplot()
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("flap")
+    with pytest.raises(AssertionError):
+        assert_units(fig)
+
+
+def test_timeline_figure_units(timing_run):
+    assert_units(plots.timeline_figure(timing_run, frame=1))
+
+
+@pytest.mark.parametrize("make", [plots.history_figure, plots.correlation_figure, plots.transient_figure],
+                         ids=lambda f: f.__name__)
+def test_physics_figures_units(physics_run, make):
+    assert_units(make(physics_run))
+
+
+def test_history_with_pitch_rate_units():
+    r = lm.run(SCENARIOS / "paper_2011_pitch_rate.toml", duration_s=1.0)
+    fig = plots.history_figure(r)
+    assert len(fig.axes) == 4  # the pitch rate on a twin axis
+    assert_units(fig)
+    assert "Figure 13" in fig.axes[0].get_title()
+
+
+def test_delay_figures_units(physics_run):
+    figs = plots.delay_figures(physics_run)
+    assert set(figs) == {"bode", "plant"}
+    for fig in figs.values():
+        assert_units(fig)
+
+
+@pytest.mark.parametrize("baud", [230400, 115200])
+def test_overrun_timeline_covers_the_whole_cycle(overrun_run, paper_path, baud):
+    r = overrun_run if baud == 230400 else lm.run(paper_path, overrides={**OVERRUN, "uart.baud": baud},
+                                                   duration_s=0.1)
+    row = r.frames.set_index("frame").loc[0]
+    period = r.model.scenario.nominal_frame_period_s
+    assert row["cycle_s"] > period  # the case is an overrun
+    last = max(tx.last_end_s for link in (r.model.slipring, r.model.databus)
+               for tx in _frame_transmissions(r.model, link, 0))
+    ax = plots.timeline_figure(r, frame=0).axes[0]
+    assert ax.get_xlim()[1] >= (last - row["trigger_s"]) * 1e6
+    texts = [t.get_text() for t in ax.texts]
+    assert any("next trigger" in t for t in texts)
+    slack = [t for t in ax.texts if "slack" in t.get_text()]
+    assert len(slack) == 1 and "-" in slack[0].get_text() and slack[0].get_color() == "tab:red"
+
+
+def test_timeline_slack_positive_when_the_cycle_fits(timing_run):
+    ax = plots.timeline_figure(timing_run, frame=1).axes[0]
+    (slack,) = [t for t in ax.texts if "slack" in t.get_text()]
+    assert "+" in slack.get_text()
+
+
+@pytest.mark.parametrize("case", ["fits", "overrun"])
+def test_timeline_labels_inside_and_apart(timing_run, overrun_run, case):
+    r, frame = (timing_run, 1) if case == "fits" else (overrun_run, 0)
+    fig = plots.timeline_figure(r, frame=frame)
+    boxes, frame_box = _text_boxes(fig, fig.axes[0])
+    for text, b in boxes:
+        assert frame_box.contains(b.x0, b.y0) and frame_box.contains(b.x1, b.y1), f"{text!r} outside the axes"
+    for i, (ta, a) in enumerate(boxes):
+        for tb, b in boxes[i + 1:]:
+            assert not a.overlaps(b), f"{ta!r} overlaps {tb!r}"
+
+
+def test_timeline_rejects_an_unknown_frame(timing_run):
+    with pytest.raises(ValueError, match="frame = 10000"):
+        plots.timeline_figure(timing_run, frame=10000)
+
+
+def _delay_data(r):
+    d = r.delay
+    return d["_arrays"]["delay"], d["delay_fit"]["band_hz"], d["loes"]
+
+
+def test_bode_limits_come_from_coherent_points(physics_run):
+    a, band, loes = _delay_data(physics_run)
+    fr = a["fr"]
+    fig = plots.bode_figure(fr, band_hz=band, tau_s=a["tau"], gain=a["gain"], loes=loes, rev_hz=5.0)
+    ax_mag, ax_ph = fig.axes[0], fig.axes[1]
+    ok = fr.coherence >= COHERENCE_MIN
+    mag = fr.magnitude_db
+    lo, hi = ax_mag.get_ylim()
+    assert lo <= mag[ok].min() and hi >= mag[ok].max()
+    span = mag[ok].max() - mag[ok].min()
+    assert hi - lo < span + 2.5  # padded, not stretched
+    # The check means something: the incoherent points would have stretched the axis.
+    x_lo, x_hi = ax_mag.get_xlim()
+    shown = ~ok & (fr.f_hz > 0) & (fr.f_hz <= 2 * band[1])
+    assert np.any((mag[shown] > hi) | (mag[shown] < lo))
+    assert x_hi < 2 * band[1]
+    plo, phi = ax_ph.get_ylim()
+    assert phi - plo < 60.0  # a 4 ms delay to ~17 Hz is ~26 deg, not ±150
+
+
+def test_bode_marks_and_band(physics_run):
+    a, band, loes = _delay_data(physics_run)
+    fig = plots.bode_figure(a["fr"], band_hz=band, tau_s=a["tau"], gain=a["gain"], loes=loes, rev_hz=5.0,
+                            crossover_hz=[2.0, 3.0])
+    texts = " ".join(t.get_text() for t in fig.axes[0].texts)
+    for label in ("1/rev", "2/rev", "crossover 2 Hz", "crossover 3 Hz"):
+        assert label in texts
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any(t.startswith("fit band") for t in legend)
+    assert "residual" in fig.axes[2].get_ylabel()
+    assert [ln.get_label() for ln in fig.axes[2].get_lines() if ln.get_label().startswith("data")] == [
+        "data − pure delay", "data − LOES"]
+
+
+def test_bode_without_loes(physics_run):
+    a, band, _ = _delay_data(physics_run)
+    fig = plots.bode_figure(a["fr"], band_hz=band, tau_s=a["tau"], gain=a["gain"])
+    assert_units(fig)
+
+
+def test_plant_phase_is_unwrapped(physics_run):
+    plant = physics_run.delay["_arrays"]["plant"]
+    fig = plots.plant_figure(tpp=plant["tpp"])
+    ph = fig.axes[1].get_lines()[0].get_ydata()
+    ph = ph[np.isfinite(ph)]
+    assert ph.size > 10 and np.max(np.abs(np.diff(ph))) < 90.0
+    assert_units(fig)
+    with pytest.raises(ValueError):
+        plots.plant_figure()
+
+
+@pytest.mark.parametrize("scenario, titles", [
+    ("paper_2011_position_error", ["Figure 14"]),
+    ("paper_2011_no_coriolis", ["Figure 15"]),
+    ("paper_2011_pitch_rate", ["exact", "Figure 16", "Figure 17"]),
+])
+def test_correlation_panels_name_their_paper_figure(scenario, titles):
+    r = lm.run(SCENARIOS / f"{scenario}.toml", duration_s=1.0)
+    got = [ax.get_title() for ax in plots.correlation_figure(r).axes]
+    for want, title in zip(titles, got):
+        assert want in title
+    if scenario != "paper_2011_pitch_rate":
+        assert not any(t.startswith("Figure 16") for t in got)
+
+
+def test_transient_is_figure_18(physics_run):
+    assert "Figure 18" in plots.transient_figure(physics_run).axes[0].get_title()
+
+
+def test_no_pyplot_and_files_written(tmp_path):
+    """Importing the package and writing the timing figure load no pyplot (no backend is chosen)."""
+    code = ("import sys, latency_model as lm\n"
+            "from latency_model.plots import delay_pngs, physics_pngs, timeline_png\n"
+            "assert 'matplotlib.pyplot' not in sys.modules\n"
+            f"r = lm.run({str(SCENARIOS / 'paper_2011.toml')!r}, duration_s=0.05)\n"
+            f"p = timeline_png(r, {str(tmp_path / 't.png')!r})\n"
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
+            "print(p)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_write_makes_every_png(physics_run, tmp_path):
+    written = {p.name for p in physics_run.write(tmp_path)}
+    assert {"timeline.png", "history.png", "correlation.png", "transient.png", "bode.png", "plant.png"} <= written
