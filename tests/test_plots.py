@@ -57,7 +57,8 @@ def assert_units(fig):
     assert fig.axes
     for ax in fig.axes:
         assert UNIT.search(_label(ax, "x")), f"no unit on x of {ax.get_title()!r}: {_label(ax, 'x')!r}"
-        assert _categorical(ax.yaxis) or UNIT.search(ax.get_ylabel()), f"no unit on y of {ax.get_title()!r}: {ax.get_ylabel()!r}"
+        assert _categorical(ax.yaxis) or UNIT.search(ax.get_ylabel()), \
+            f"no unit on y of {ax.get_title()!r}: {ax.get_ylabel()!r}"
 
 
 def _text_boxes(fig, ax):
