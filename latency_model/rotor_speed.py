@@ -31,7 +31,7 @@ class RotorSpeed:
     Examples
     --------
     >>> rs = RotorSpeed([(0.0, 300.0)])
-    >>> rs.next_edge_at_or_after(0.0), round(rs.next_edge_after(0.0), 12)
+    >>> float(rs.next_edge_at_or_after(0.0)), round(float(rs.next_edge_after(0.0)), 12)
     (0.0, 0.2)
     """
 

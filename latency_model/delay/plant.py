@@ -117,33 +117,3 @@ def plant_responses(result, dt_s: float = 2e-3) -> dict:
                                 "input": "β [rad]", "output": f"{col} [in/s²]"}
         out["_arrays"]["accel"] = (fr_acc, H_acc)
     return out
-
-
-def plant_figure(plant: dict, title: str = ""):
-    """Bode plots of the identified plant responses with the analytic ones (Figures 11, 12)."""
-    import matplotlib.pyplot as plt
-
-    keys = [k for k in ("tpp", "accel") if k in plant["_arrays"]]
-    fig, axs = plt.subplots(3, len(keys), figsize=(6 * len(keys), 8), sharex="col", squeeze=False,
-                            gridspec_kw={"height_ratios": [2, 2, 1]})
-    names = {"tpp": "θ1c → β1s (cf. Figure 11)", "accel": "β → outboard accelerometer (cf. Figure 12)"}
-    for j, k in enumerate(keys):
-        fr, H = plant["_arrays"][k]
-        m = fr.coherence > 0
-        f = fr.f_hz[m]
-        axs[0, j].semilogx(f, fr.magnitude_db[m], label="identified from the chirp")
-        axs[0, j].semilogx(f, 20 * np.log10(np.abs(H[m])), "--", label="analytic")
-        axs[1, j].semilogx(f, np.degrees(np.angle(fr.H[m])), label="identified")
-        axs[1, j].semilogx(f, np.degrees(np.angle(H[m])), "--", label="analytic")
-        axs[2, j].semilogx(f, fr.coherence[m])
-        axs[2, j].axhline(0.6, color="k", lw=0.7, ls="--")
-        axs[0, j].set_title(names[k], fontsize=10)
-        axs[0, j].legend(fontsize=8)
-        axs[0, j].set_ylabel("magnitude [dB]")
-        axs[1, j].set_ylabel("phase [deg]")
-        axs[2, j].set_ylabel("γ²")
-        axs[2, j].set_xlabel("frequency [Hz]")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
