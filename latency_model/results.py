@@ -201,7 +201,8 @@ class RunResult:
                                            "n_bytes", "corrupted"])
 
     def write(self, out_dir, *, plots: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``frames.csv`` and ``timeline.png`` into ``out_dir``."""
+        """Write ``summary.json``, ``frames.csv``, ``traces.csv``, the equivalent model
+        (``equivalent_model.{json,py,m}``) and the figures into ``out_dir``."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = []
@@ -215,6 +216,11 @@ class RunResult:
             p = out / "traces.csv"
             self.traces.to_csv(p, index=False, float_format="%.10g")
             written.append(p)
+        if self.delay is not None:
+            from .delay.export import write_exports
+
+            models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
+            written.extend(write_exports(models, out, recommended="continuous"))
         if plots and self.model is not None:
             from .plots import delay_pngs, physics_pngs, timeline_png
             written.append(timeline_png(self, out / "timeline.png"))
@@ -295,7 +301,9 @@ def format_summary(s: dict) -> str:
         ob = s["observer"]
         lines.append(f"observer        K1 = {ob['k1_per_rev']:g} Omega, K2 = {ob['k2_per_rev']:g} Omega: damping ratio "
                      f"{ob['damping_ratio']:.3f} (critically damped: K1 = 2 Omega, K2 = Omega)")
-    if s.get("equivalent_delay_s"):
+    if s.get("recommended"):
+        lines.append("")
+        lines.extend(format_recommended(s))
         lines.append("")
         lines.append(format_delay_table([delay_row(s)]))
     elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
@@ -303,12 +311,53 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+def format_recommended(s: dict) -> list[str]:
+    """The lines that tell a control designer which equivalent model to use, first."""
+    us = 1e6
+    r = s["recommended"]
+    ed = s["equivalent_delay_s"]
+    b = r["breakdown_s"]
+    sim = r["for_simulation"]
+    model = (f"K e^(-tau s): K = {r['K']:.4f}, tau = {r['tau_s'] * us:.1f} +/- {r['sigma_s'] * us:.1f} us"
+             if r["kind"] == "pure_delay" else
+             f"K e^(-tau s)/(T s + 1): K = {r['K']:.4f}, tau = {r['tau_s'] * us:.1f} +/- {r['sigma_s'] * us:.1f} us, "
+             f"T = {r['T_s'] * us:.1f} us")
+    lo = s["loes"]
+    cr = lo.get("sigma") or lo["cramer_rao"]
+    names = {"adc_sample_age_s": "A/D age", "transport_s": "transport", "compute_s": "compute", "hold_s": "hold",
+             "observer_s": "observer", "sensor_s": "sensors"}
+    parts = " + ".join(f"{names[k]} {b[k] * us:.1f}" for k in names)
+    total = sum(b[k] for k in names)
+    sig = s.get("delay_sigma_components_s") or {}
+
+    def m(k):
+        return f"{ed[k] * us:.1f} +/- {sig[k]['total'] * us:.1f}" if k in sig else f"{ed[k] * us:.1f}"
+
+    return [
+        f"EQUIVALENT MODEL for your simulation: {'pure delay' if r['kind'] == 'pure_delay' else 'LOES'}, {model}",
+        f"  holds over      {r['band_hz'][0]:.2g}-{r['band_hz'][1]:.3g} Hz (coherence >= 0.6)",
+        f"  why             {r['reason']}",
+        f"  continuous sim  tau = {sim['continuous']['tau_s'] * us:.1f} us: {sim['continuous']['use']} (hold included)",
+        f"  discrete law    tau = {sim['discrete']['tau_s'] * us:.1f} us: {sim['discrete']['use']} "
+        f"(hold excluded: do not add it twice)",
+        f"  breakdown       {parts} = {total * us:.1f} us (residual {b['residual_s'] * us:+.1f} us)",
+        f"  cross-check     time domain {m('time_domain')}, frequency domain {m('frequency_domain')}, "
+        f"xcorr {m('xcorr')} us (spread {ed['methods_spread'] * 100:.1f} %)",
+        f"  LOES            K {lo['K']:.4f}, tau {lo['tau_s'] * us:.1f} +/- {cr['tau_s'] * us:.1f} us, "
+        f"T {lo['T_s'] * us:.1f} +/- {cr['T_s'] * us:.1f} us, cost {lo['cost']:.3g}"
+        + ("" if lo["identifiable"] else f" ({lo['note']})"),
+    ]
+
+
 #: Delay-table columns, in order, with their units.
 ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mean_s", "latency_max_s",
             "latency_jitter_s", "tau_time_domain_s", "tau_frequency_domain_s", "tau_xcorr_s", "tau_sigma_s",
             "tau_sigma_time_domain_s",
             "loes_K", "loes_tau_s", "loes_T_s", "cost_pure_delay", "cost_loes", "rel_rms_pure_delay",
-            "rel_rms_loes", "phase_loss_1rev_deg", "phase_loss_2rev_deg", "pade_order"]
+            "rel_rms_loes", "phase_loss_1rev_deg", "phase_loss_2rev_deg", "pade_order",
+            "recommended_model", "recommended_tau_s", "recommended_sigma_s", "recommended_K", "recommended_T_s",
+            "recommended_discrete_tau_s", "loes_T_identifiable",
+            *[f"pade_num_{i}" for i in range(4)], *[f"pade_den_{i}" for i in range(4)]]
 
 
 def delay_row(s: dict, varied: dict | None = None) -> dict:
@@ -333,6 +382,21 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
         "phase_loss_1rev_deg": pl.get("1/rev"), "phase_loss_2rev_deg": pl.get("2/rev"),
         "pade_order": (s.get("pade") or {}).get("lowest_order_within_1deg_to_2rev"),
     })
+    rec = s.get("recommended") or {}
+    sim = rec.get("for_simulation") or {}
+    row.update({"recommended_model": rec.get("kind", ""), "recommended_tau_s": rec.get("tau_s"),
+                "recommended_sigma_s": rec.get("sigma_s"), "recommended_K": rec.get("K"),
+                "recommended_T_s": rec.get("T_s"),
+                "recommended_discrete_tau_s": (sim.get("discrete") or {}).get("tau_s"),
+                "loes_T_identifiable": lo.get("identifiable")})
+    # Padé coefficients of the chosen order (descending powers of s; NaN past the order).
+    pade = s.get("pade") or {}
+    n = pade.get("lowest_order_within_1deg_to_2rev")
+    coef = (pade.get("orders") or {}).get(n) or (pade.get("orders") or {}).get(str(n)) or {}
+    for key in ("num", "den"):
+        vals = list(coef.get(key) or [])
+        for i in range(4):
+            row[f"pade_{key}_{i}"] = vals[i] if i < len(vals) else math.nan
     if "error" in df:
         row["error"] = df["error"]
     return row

@@ -282,6 +282,10 @@ class Inputs(_Section):
     roll_rate: SignalSpec = _none()
     pitch_rate: SignalSpec = _none()
     hub_heave: SignalSpec = _none()
+    fit_chirps_to_duration: bool = Field(
+        True, description="when the run (duration_s) ends before a chirp does, shorten the chirp so it "
+                          "ends with the run and the delay fit sees the whole sweep; false: refuse such "
+                          "a scenario. Never fit a record that covers only part of a sweep")
 
 
 class Sensors(_Section):
@@ -364,12 +368,30 @@ class Scenario(_Section):
                                  f"{self.rotor.blades}")
         if self.observer.blade > self.rotor.blades:
             raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
+        self._fit_chirps()
         if self.timing.ideal:
             for k in _LATENCY_KEYS:
                 setattr(self.timing, k, 0.0)
             self.host.rx_latency_s = 0.0
             self.host.compute_s = 0.0
         return self
+
+    def _fit_chirps(self) -> None:
+        """Shorten (or refuse) chirps that end after the run: see ``inputs.fit_chirps_to_duration``."""
+        for name in ("collective", "lateral_cyclic", "longitudinal_cyclic", "roll_rate", "pitch_rate", "hub_heave"):
+            sig = getattr(self.inputs, name)
+            if sig.kind != "chirp" or sig.start_s + sig.duration_s <= self.duration_s * (1 + 1e-12):
+                continue
+            if not self.inputs.fit_chirps_to_duration:
+                raise ValueError(
+                    f"inputs.{name}: the chirp ends at {sig.start_s + sig.duration_s:g} s but duration_s = "
+                    f"{self.duration_s:g} s; a delay fit of part of a sweep is biased. Lengthen duration_s, "
+                    f"shorten the chirp, or set inputs.fit_chirps_to_duration = true to shorten it to the run")
+            if sig.start_s >= self.duration_s:
+                raise ValueError(f"inputs.{name}: the chirp starts at {sig.start_s:g} s, after the run ends "
+                                 f"(duration_s = {self.duration_s:g} s)")
+            # The sweep keeps its frequencies and shape; only its rate changes.
+            sig.duration_s = self.duration_s - sig.start_s
 
     # -- derived ---------------------------------------------------------------
     def link(self, name: str) -> Uart:

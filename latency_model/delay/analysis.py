@@ -48,6 +48,8 @@ class HeldFits:
         The frequency-domain fit's band points.
     alignment : ShiftHeld
         Truth on the grid and the held estimate.
+    halves : tuple of (FrequencyResponse, mask, DelayFit)
+        The frequency-domain fit of each half of the record (for record-length spreads).
     """
 
     fits: dict
@@ -55,6 +57,7 @@ class HeldFits:
     fr: FrequencyResponse
     mask: np.ndarray
     alignment: ShiftHeld
+    halves: tuple = ()
 
     @property
     def band_hz(self) -> list:
@@ -109,7 +112,11 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     if t.size < 64:
         raise ValueError(f"the fit window {window_s} s holds {t.size} grid points: need at least 64")
     x, xd = truth(t)
+    if not np.all(np.isfinite(x)):
+        raise ValueError("the truth is not finite over the fit window")
     al = ShiftHeld(estimate, t, np.asarray(x, dtype=float), np.asarray(xd, dtype=float), sample_period_s)
+    if not np.all(np.isfinite(al.y(t + tau_max_s))) or not np.all(np.isfinite(al.y(t))):
+        raise ValueError("the held estimate does not cover the fit window")
     fits, fr = _fits(al, truth, band_hz, tau_min_s, tau_max_s)
     band = fits["frequency_domain"].extra["band_hz"]
     mask = fr.band(band[0], band[1])
@@ -123,14 +130,17 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     # Record length: each method on each half of the record.
     half = t.size // 2
     halves = {m: [] for m in METHODS}
+    half_responses = []
     for sl in (slice(0, half), slice(half, None)):
         part = al.part(sl)
         try:
-            f, _ = _fits(part, truth, band_hz, tau_min_s, tau_max_s)
+            f, fr_h = _fits(part, truth, band_hz, tau_min_s, tau_max_s)
         except ValueError:  # a half without enough coherent band
             continue
         for m in METHODS:
             halves[m].append(f[m].tau_s)
+        b_h = f["frequency_domain"].extra["band_hz"]
+        half_responses.append((fr_h, fr_h.band(b_h[0], b_h[1]), f["frequency_domain"]))
     sig = {}
     for m in METHODS:
         stat = fits[m].sigma_s if fits[m].sigma_s is not None else fits["time_domain"].sigma_s
@@ -138,7 +148,7 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         s_len = abs(h[0] - h[1]) / 2.0 if len(h) == 2 else 0.0
         sig[m] = {"statistical": float(stat), "grid_phase": float(s_phase), "record_length": float(s_len),
                   "total": float(math.sqrt(stat ** 2 + s_phase ** 2 + s_len ** 2))}
-    return HeldFits(fits, sig, fr, mask, al)
+    return HeldFits(fits, sig, fr, mask, al, tuple(half_responses))
 
 
 def _relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> float:
@@ -181,13 +191,15 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
         b, bd, _ = model.flap.state(t, blade)
         return b, bd
 
-    hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0])), t_end),
+    hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0]) + T), t_end),
                   band_hz=band, tau_max_s=tau_max, points_per_sample=points_per_sample)
     fits = hf.fits
     fd, td, xc = fits["frequency_domain"], fits["time_domain"], fits["xcorr"]
     n_ind = fd.extra["n_independent"]
     pd_model = fit_pure_delay(hf.fr, hf.mask, fd.tau_s, n_ind)
-    loes = fit_loes(hf.fr, hf.mask, fd.tau_s, n_ind)
+    halves = [fit_loes(fr_h, m_h, fd_h.tau_s, fd_h.extra["n_independent"]) for fr_h, m_h, fd_h in hf.halves
+              if m_h.sum() >= 4]
+    loes = fit_loes(hf.fr, hf.mask, fd.tau_s, n_ind, halves=halves)
     rel = {"pure_delay": _relative_rms(hf.alignment, pd_model.K, pd_model.tau_s, None),
            "loes": _relative_rms(hf.alignment, loes.K, loes.tau_s, loes.T_s)}
 

@@ -18,7 +18,10 @@ data, and the residuals' Jacobian gives, as CIFER reports them:
 
 CIFER's guidelines: CR ≤ 20 % and I ≤ 10 % of the parameter's value for a parameter to
 be well identified. The LOES lag T is flagged *not identifiable* when it is within its own
-CR bound of zero or fails the CR guideline.
+1σ of zero, fails the 20 % guideline, or when its whole effect in the band (magnitude
+roll-off and the phase curvature τ cannot absorb) is below 1 dB and 7.57°, the amounts
+the CIFER cost weighs alike: a lag that small is fitted to the noise of the magnitude,
+and moves from one record to the next.
 """
 
 from __future__ import annotations
@@ -38,6 +41,11 @@ COST_ADEQUATE = 50.0
 #: CIFER guidelines for a well-identified parameter: CR ≤ 20 %, insensitivity ≤ 10 % [-].
 CR_MAX_FRACTION = 0.20
 INSENSITIVITY_MAX_FRACTION = 0.10
+#: The CIFER cost weighs 1 dB of magnitude like 7.57° of phase (0.01745 dB²/deg²). A lag
+#: whose whole effect in the band is smaller than both is below what the cost resolves,
+#: however small its statistical bound [dB], [deg].
+SIGNATURE_DB = 1.0
+SIGNATURE_DEG = 7.57
 
 
 @dataclass(frozen=True)
@@ -60,6 +68,11 @@ class ModelFit:
         Cramér–Rao bound of each parameter (``K`` [-], ``tau_s`` [s], ``T_s`` [s]).
     insensitivity : dict
         Insensitivity of each parameter, same units.
+    sigma : dict or None
+        The reported 1σ of each parameter: the Cramér–Rao bound and the record-length
+        spread (half the difference between the two halves of the record), combined.
+    record_length : dict or None
+        That record-length spread, same units.
     identifiable : bool
         Every parameter meets CIFER's CR guideline (and T is clear of zero).
     note : str
@@ -75,6 +88,8 @@ class ModelFit:
     insensitivity: dict
     identifiable: bool
     note: str = ""
+    sigma: dict | None = None
+    record_length: dict | None = None
 
     def response(self, f_hz):
         """The model's frequency response at ``f_hz``."""
@@ -85,6 +100,7 @@ class ModelFit:
     def as_dict(self) -> dict:
         return {"K": self.K, "tau_s": self.tau_s, "T_s": self.T_s, "cost": self.cost,
                 "cramer_rao": dict(self.cr), "insensitivity": dict(self.insensitivity),
+                "record_length": dict(self.record_length or {}), "sigma": dict(self.sigma or self.cr),
                 "identifiable": self.identifiable, "note": self.note}
 
 
@@ -140,7 +156,8 @@ def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: fl
                     "" if ok else "the delay's Cramér-Rao bound exceeds 20 % of it")
 
 
-def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float) -> ModelFit:
+def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
+             halves: list[ModelFit] | None = None) -> ModelFit:
     """Fit ``K e^{−τs}/(Ts + 1)`` to the points in ``mask`` by minimising the CIFER cost.
 
     Starting guesses from the data: K from the mean log magnitude; T from the magnitude
@@ -148,6 +165,12 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float)
     the pure delay; τ = τ_pd − T. Bounds: 0 ≤ T ≤ 2 τ_pd and 0 ≤ τ ≤ 2 τ_pd (a first-order
     lag adds at most its T to the phase delay, so together they cannot exceed the
     pure delay by much).
+
+    ``halves``, the same fit on each half of the record, add a record-length term to each
+    parameter's uncertainty, ``σ = √(CR² + (Δ/2)²)`` with Δ the difference between the
+    halves: the Cramér–Rao bound counts the residual as random, but a model error that
+    depends on which part of the sweep is fitted is not, and it is what moves T from one
+    record to the next. T is identifiable only when that σ is within CIFER's 20 % of T.
     """
     H = fr.H[mask]
     f = fr.f_hz[mask]
@@ -173,13 +196,27 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float)
             best = res
     cr, ins = _bounds_report(best, ["K", "tau_s", "T_s"], best.x, int(mask.sum()), n_independent)
     K, tau, T = (float(v) for v in best.x)
+    spread = {k: 0.0 for k in cr}
+    if halves and len(halves) == 2:
+        a, b = halves
+        spread = {"K": abs(a.K - b.K) / 2, "tau_s": abs(a.tau_s - b.tau_s) / 2, "T_s": abs(a.T_s - b.T_s) / 2}
+    sigma = {k: math.sqrt(cr[k] ** 2 + spread[k] ** 2) for k in cr}
     notes = []
-    if not T - cr["T_s"] > 0:
-        notes.append(f"T = {T * 1e6:.1f} us is within its Cramér-Rao bound ({cr['T_s'] * 1e6:.1f} us) of 0")
-    elif cr["T_s"] > CR_MAX_FRACTION * T:
-        notes.append(f"T's Cramér-Rao bound is {100 * cr['T_s'] / T:.0f} % of T (CIFER: <= 20 %)")
+    if not T - sigma["T_s"] > 0:
+        notes.append(f"T = {T * 1e6:.1f} us is within its 1-sigma ({sigma['T_s'] * 1e6:.1f} us) of 0")
+    elif sigma["T_s"] > CR_MAX_FRACTION * T:
+        notes.append(f"T's 1-sigma is {100 * sigma['T_s'] / T:.0f} % of T (CIFER: <= 20 %)")
+    # What T does inside the band, beyond what τ can absorb: the magnitude roll-off at the
+    # top of the band, and the phase curvature (atan(ωT) less its best line through 0).
+    mag_db = 10 * math.log10(1 + (w.max() * T) ** 2)
+    ph = np.arctan(w * T)
+    curv_deg = math.degrees(float(np.max(np.abs(ph - w * (np.sum(W * w * ph) / np.sum(W * w * w))))))
+    if not notes and mag_db < SIGNATURE_DB and curv_deg < SIGNATURE_DEG:
+        notes.append(f"T's effect in the band ({mag_db:.2f} dB roll-off, {curv_deg:.2f} deg phase curvature) is "
+                     f"below what the CIFER cost resolves ({SIGNATURE_DB:g} dB, {SIGNATURE_DEG:g} deg)")
     if ins["T_s"] > INSENSITIVITY_MAX_FRACTION * max(T, 1e-12) and not notes:
         notes.append(f"T's insensitivity is {100 * ins['T_s'] / max(T, 1e-12):.0f} % of T (CIFER: <= 10 %)")
     ok = not notes
     return ModelFit("loes", K, tau, T, float(2 * best.cost), cr, ins, ok,
-                    "; ".join(notes) + ("; T not identifiable from this record" if notes else ""))
+                    "; ".join(notes) + ("; T not identifiable from this record" if notes else ""),
+                    sigma=sigma, record_length=spread)

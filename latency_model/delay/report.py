@@ -66,6 +66,28 @@ class Recommendation:
         """The delay for a discrete law updated at each new estimate: hold excluded [s]."""
         return self.tau_s - self.hold_s
 
+    def equivalent_models(self, rev_hz: float | None = None) -> dict:
+        """Both forms as :class:`~latency_model.delay.export.EquivalentModel`, keyed
+        ``"continuous"`` (hold included) and ``"discrete"`` (hold excluded), for export.
+
+        A LOES whose τ is shorter than the hold has no hold-free form with the same T; its
+        discrete form is then the pure delay less the hold, and its reason says so.
+        """
+        from .export import EquivalentModel
+
+        common = {"sigma_s": self.sigma_s, "K": self.K, "band_hz": tuple(self.band_hz), "rev_hz": rev_hz}
+        cont = EquivalentModel(kind=self.kind, tau_s=self.tau_s, T_s=self.T_s, reason=self.reason,
+                               simulation="continuous", **common)
+        d_tau = self.discrete_tau_s
+        if d_tau >= 0:
+            disc = EquivalentModel(kind=self.kind, tau_s=d_tau, T_s=self.T_s, simulation="discrete",
+                                   reason=f"{self.reason}; hold ({self.hold_s * 1e6:.1f} us) removed", **common)
+        else:
+            disc = EquivalentModel(kind="pure_delay", tau_s=max(self.tau_s + (self.T_s or 0.0) - self.hold_s, 0.0),
+                                   simulation="discrete", reason=f"the LOES tau is shorter than the hold: pure "
+                                   f"delay tau + T less the hold ({self.hold_s * 1e6:.1f} us)", **common)
+        return {"continuous": cont, "discrete": disc}
+
     def as_dict(self) -> dict:
         """The pinned ``recommended`` summary entry (plus both simulation forms)."""
         out = {"kind": self.kind, "tau_s": self.tau_s, "sigma_s": self.sigma_s, "band_hz": list(self.band_hz),
