@@ -1,57 +1,141 @@
-"""Per-frame records of the timeline, and their table.
+"""Per-frame records of the timeline: a columnar store, and its table.
 
-A :class:`FrameRecord` is made for every trigger the hub clock fires within the run.
-Components fill it in as the frame moves: sample instants, every transmission on each
-link, when the host had the frame, when the estimate was available.
+Every trigger the hub clock fires within the run is a row of :class:`FrameColumns`.
+Components fill in their frame's cells as it moves: sample instants, the first and last
+byte of every block on each link, when the host had the frame, when the estimate was
+available. A run of 600 s has about 200,000 frames, so a row is a few typed columns,
+not a Python object kept per frame: memory per frame is the row's bytes and nothing
+else.
+
+The columns are ``array.array`` buffers (they grow geometrically, like a list, and a
+scalar store into one costs a third of a numpy scalar store, which matters at ~30 cell
+writes per frame) and become numpy arrays without a copy at the end
+(:meth:`FrameColumns.column`).
+
+The handle the components pass around with a frame (as the ``tag`` of its
+transmissions) is a :class:`FrameRecord`: its index and trigger time, plus the
+running frame's transient state. It lives only while something in flight refers to it.
 """
 
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 import pandas as pd
 
 NAN = math.nan
 
+#: Transmission kinds whose first/last byte times are columns, per board where it applies.
+_TX_KINDS = ("request", "reply", "relay")
+
 
 class FrameRecord:
-    """What happened to one sample: written by the components, read into a table."""
+    """The handle of one frame while it is in flight (not kept after it).
 
-    __slots__ = ("frame", "rev", "k_in_rev", "locked", "trigger_s", "skipped", "adc_start_s",
-                 "sample_cmd", "hub_packet", "requests", "replies", "relays", "timeouts",
-                 "hub_done_s", "host_frame_s", "estimate_s", "values")
+    Attributes
+    ----------
+    frame : int
+        Row in :class:`FrameColumns` (0 = first trigger of the run).
+    trigger_s : float
+        Trigger instant [s].
+    values : list
+        Exact sampled values per node before the A/D (physics runs only), for the
+        observer's ``ideal_adc`` mode; released with the handle.
+    """
 
-    def __init__(self, frame: int, rev: int, k_in_rev: int, locked: bool, trigger_s: float, n_nodes: int):
+    __slots__ = ("frame", "trigger_s", "values")
+
+    def __init__(self, frame: int, trigger_s: float, n_nodes: int):
         self.frame = frame
-        self.rev = rev
-        self.k_in_rev = k_in_rev
-        self.locked = locked
         self.trigger_s = trigger_s
-        self.skipped = False
-        self.adc_start_s = [NAN] * n_nodes
-        self.sample_cmd = None
-        self.hub_packet = None
-        self.requests: list = []
-        self.replies: list = []
-        self.relays: list = []
-        self.timeouts = 0
-        self.hub_done_s = NAN
-        self.host_frame_s = NAN
-        self.estimate_s = NAN
-        #: Exact sampled values per node before the A/D (physics runs only).
         self.values: list = [None] * n_nodes
 
+    def __repr__(self) -> str:
+        return f"FrameRecord(frame={self.frame}, trigger_s={self.trigger_s!r})"
 
-def _times(txs, attr):
-    return np.array([getattr(t, attr) if t is not None else NAN for t in txs], dtype=float)
+
+class FrameColumns:
+    """The per-frame timeline, one typed column per quantity.
+
+    Parameters
+    ----------
+    node_names : list of str
+        ``hub`` then the boards, in polling order.
+
+    Attributes
+    ----------
+    n : int
+        Frames so far.
+    rev, k_in_rev, timeouts : array of int64
+    locked, skipped : array of int8 (booleans)
+    trigger_s, hub_done_s, host_frame_s, estimate_s : array of float64 [s]
+    adc_start_s : list of array of float64
+        Per node: the A/D start instant [s].
+    sample_cmd_s, hub_packet_s : (array, array)
+        First-byte start and last-byte end of that frame's block [s].
+    request_s, reply_s, relay_s : list of (array, array)
+        Per board (polling order): the same for its request, reply and relayed reply [s].
+
+    Cells not reached stay NaN (times) or 0 (counts).
+    """
+
+    def __init__(self, node_names: list[str]):
+        self.node_names = list(node_names)
+        self.board_names = self.node_names[1:]
+        self.n = 0
+        self.rev = array("q")
+        self.k_in_rev = array("q")
+        self.locked = array("b")
+        self.skipped = array("b")
+        self.timeouts = array("q")
+        self.trigger_s = array("d")
+        self.hub_done_s = array("d")
+        self.host_frame_s = array("d")
+        self.estimate_s = array("d")
+        self.adc_start_s = [array("d") for _ in self.node_names]
+        self.sample_cmd_s = (array("d"), array("d"))
+        self.hub_packet_s = (array("d"), array("d"))
+        nb = len(self.board_names)
+        self.request_s = [(array("d"), array("d")) for _ in range(nb)]
+        self.reply_s = [(array("d"), array("d")) for _ in range(nb)]
+        self.relay_s = [(array("d"), array("d")) for _ in range(nb)]
+        self._nan_cols = ([self.trigger_s, self.hub_done_s, self.host_frame_s, self.estimate_s]
+                          + self.adc_start_s + list(self.sample_cmd_s) + list(self.hub_packet_s)
+                          + [c for pair in self.request_s + self.reply_s + self.relay_s for c in pair])
+        self._nan_cols.remove(self.trigger_s)
+
+    def append(self, rev: int, k_in_rev: int, locked: bool, trigger_s: float) -> int:
+        """Add the row of a new trigger; returns its frame index."""
+        i = self.n
+        self.n = i + 1
+        self.rev.append(rev)
+        self.k_in_rev.append(k_in_rev)
+        self.locked.append(locked)
+        self.skipped.append(0)
+        self.timeouts.append(0)
+        self.trigger_s.append(trigger_s)
+        for c in self._nan_cols:
+            c.append(NAN)
+        return i
+
+    def column(self, buf) -> np.ndarray:
+        """A numpy view of one column (no copy): valid while no row is added."""
+        dtype = {"d": np.float64, "q": np.int64, "b": np.int8}[buf.typecode]
+        return np.frombuffer(buf, dtype=dtype) if len(buf) else np.zeros(0, dtype)
+
+    def nbytes(self) -> int:
+        """Memory held by the columns [byte]."""
+        cols = [self.rev, self.k_in_rev, self.locked, self.skipped, self.timeouts, self.trigger_s]
+        cols += self._nan_cols
+        return sum(c.buffer_info()[1] * c.itemsize for c in cols)
 
 
-def frames_table(records: list[FrameRecord], node_names: list[str], adc_offsets_s: list[tuple],
-                 board_names: list[str]) -> pd.DataFrame:
+def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame:
     """The per-frame DataFrame.
 
-    Columns (times in seconds of simulated time):
+    Columns (times in seconds of simulated time, full float64):
 
     * ``frame, rev, k_in_rev, locked, skipped, overrun``;
     * ``trigger_s``;
@@ -64,42 +148,93 @@ def frames_table(records: list[FrameRecord], node_names: list[str], adc_offsets_
     * ``cycle_s`` (trigger to last slipring byte of the frame), ``latency_s``
       (trigger to estimate available).
     """
-    n = len(records)
-    cols: dict[str, np.ndarray] = {
-        "frame": np.array([r.frame for r in records], dtype=np.int64),
-        "rev": np.array([r.rev for r in records], dtype=np.int64),
-        "k_in_rev": np.array([r.k_in_rev for r in records], dtype=np.int64),
-        "locked": np.array([r.locked for r in records], dtype=bool),
-        "skipped": np.array([r.skipped for r in records], dtype=bool),
-        "trigger_s": np.array([r.trigger_s for r in records], dtype=float),
+    c = cols.column
+    n = cols.n
+    out: dict[str, np.ndarray] = {
+        "frame": np.arange(n, dtype=np.int64),
+        "rev": c(cols.rev).copy(),
+        "k_in_rev": c(cols.k_in_rev).copy(),
+        "locked": c(cols.locked).astype(bool),
+        "skipped": c(cols.skipped).astype(bool),
+        "trigger_s": c(cols.trigger_s).copy(),
     }
-    starts = np.array([r.adc_start_s for r in records], dtype=float).reshape(n, len(node_names))
-    for j, (node, offs) in enumerate(zip(node_names, adc_offsets_s)):
-        for c, off in enumerate(offs):
-            cols[f"adc_{node}_{c}_s"] = starts[:, j] + off
-    for kind in ("start", "end"):
-        attr = "first_start_s" if kind == "start" else "last_end_s"
-        cols[f"databus_sample_cmd_{kind}_s"] = _times([r.sample_cmd for r in records], attr)
-        cols[f"slipring_hub_packet_{kind}_s"] = _times([r.hub_packet for r in records], attr)
-    for i, b in enumerate(board_names):
-        req, rep, rel = [], [], []
-        for r in records:
-            req.append(r.requests[i] if i < len(r.requests) else None)
-            j = next((j for j, t in enumerate(r.replies) if t.talker == b), None)
-            rep.append(r.replies[j] if j is not None else None)
-            rel.append(r.relays[j] if j is not None else None)
-        for kind, attr in (("start", "first_start_s"), ("end", "last_end_s")):
-            cols[f"databus_request_{b}_{kind}_s"] = _times(req, attr)
-            cols[f"databus_reply_{b}_{kind}_s"] = _times(rep, attr)
-            cols[f"slipring_relay_{b}_{kind}_s"] = _times(rel, attr)
-    cols["timeouts"] = np.array([r.timeouts for r in records], dtype=np.int64)
-    cols["hub_done_s"] = np.array([r.hub_done_s for r in records], dtype=float)
-    cols["host_frame_s"] = np.array([r.host_frame_s for r in records], dtype=float)
-    cols["estimate_s"] = np.array([r.estimate_s for r in records], dtype=float)
-    df = pd.DataFrame(cols)
-    last_slip = df[[c for c in df.columns if c.startswith("slipring_") and c.endswith("_end_s")]].max(axis=1)
-    df["cycle_s"] = np.where(df["host_frame_s"].notna(), last_slip - df["trigger_s"], NAN)
-    df["latency_s"] = df["estimate_s"] - df["trigger_s"]
-    df["overrun"] = df["skipped"]
-    return df
+    for node, start, offs in zip(cols.node_names, cols.adc_start_s, adc_offsets_s):
+        s = c(start)
+        for ch, off in enumerate(offs):
+            out[f"adc_{node}_{ch}_s"] = s + off
+    for kind, i in (("start", 0), ("end", 1)):
+        out[f"databus_sample_cmd_{kind}_s"] = c(cols.sample_cmd_s[i]).copy()
+        out[f"slipring_hub_packet_{kind}_s"] = c(cols.hub_packet_s[i]).copy()
+    for j, b in enumerate(cols.board_names):
+        for kind, i in (("start", 0), ("end", 1)):
+            out[f"databus_request_{b}_{kind}_s"] = c(cols.request_s[j][i]).copy()
+            out[f"databus_reply_{b}_{kind}_s"] = c(cols.reply_s[j][i]).copy()
+            out[f"slipring_relay_{b}_{kind}_s"] = c(cols.relay_s[j][i]).copy()
+    out["timeouts"] = c(cols.timeouts).copy()
+    out["hub_done_s"] = c(cols.hub_done_s).copy()
+    out["host_frame_s"] = c(cols.host_frame_s).copy()
+    out["estimate_s"] = c(cols.estimate_s).copy()
+    slip_ends = [out["slipring_hub_packet_end_s"]] + [out[f"slipring_relay_{b}_end_s"] for b in cols.board_names]
+    with np.errstate(invalid="ignore"):
+        # NaN-aware row maximum, as DataFrame.max(axis=1) gives (NaN only if all are NaN).
+        last_slip = np.fmax.reduce(slip_ends) if len(slip_ends) > 1 else slip_ends[0].copy()
+    host = out["host_frame_s"]
+    out["cycle_s"] = np.where(~np.isnan(host), last_slip - out["trigger_s"], NAN)
+    out["latency_s"] = out["estimate_s"] - out["trigger_s"]
+    out["overrun"] = out["skipped"]
+    return pd.DataFrame(out, copy=False)
 
+
+#: Frames whose per-byte detail is kept by default: the first few (the timeline plot
+#: draws frame 1 and its neighbours).
+DEFAULT_KEEP_FRAMES = frozenset(range(8))
+#: By default, also keep the first this many overruns: the skipped trigger and the frame
+#: still running when it came.
+DEFAULT_KEEP_OVERRUNS = 4
+
+
+class Retention:
+    """Which frames keep their per-byte detail (their :class:`Transmission` objects).
+
+    Called by the links as ``retention(frame) -> bool`` once a frame's blocks are a few
+    frames old, in frame order.
+
+    Parameters
+    ----------
+    frames : FrameColumns
+        The run's frame columns (for the skipped triggers).
+    keep_frames : None, "all" or iterable of int
+        ``None``: :data:`DEFAULT_KEEP_FRAMES` plus the first :data:`DEFAULT_KEEP_OVERRUNS`
+        overruns (each: the skipped frame and the one before it). ``"all"``: every frame
+        (memory then grows with the run, as every block is kept). A set of frame indices:
+        exactly those.
+    """
+
+    def __init__(self, frames: FrameColumns, keep_frames=None):
+        self.frames = frames
+        self.all = isinstance(keep_frames, str)
+        if self.all and keep_frames != "all":
+            raise ValueError(f"keep_frames = {keep_frames!r}: allowed None, 'all' or a set of frame indices")
+        self.keep = DEFAULT_KEEP_FRAMES if keep_frames is None else (
+            frozenset() if self.all else frozenset(int(f) for f in keep_frames))
+        self.overruns_left = DEFAULT_KEEP_OVERRUNS if keep_frames is None else 0
+        self.kept: set[int] = set()
+        self._last = (-1, False)
+
+    def __call__(self, frame: int) -> bool:
+        last_f, last_keep = self._last
+        if frame == last_f:
+            return last_keep
+        keep = self.all or frame in self.keep or frame in self.kept
+        if not keep and self.overruns_left > 0:
+            sk = self.frames.skipped
+            n = len(sk)
+            if (frame < n and sk[frame]) or (frame + 1 < n and sk[frame + 1]):
+                keep = True
+                if frame + 1 < n and sk[frame + 1]:
+                    self.overruns_left -= 1
+                    self.kept.add(frame + 1)
+        if keep:
+            self.kept.add(frame)
+        self._last = (frame, keep)
+        return keep

@@ -27,16 +27,10 @@ def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
     return out
 
 
-def _link_utilization(log, t_end_s: float) -> float:
-    if t_end_s <= 0:
-        return 0.0
-    busy = 0.0
-    for tx in log:
-        if tx.first_start_s >= t_end_s:
-            continue
-        b = tx.link.timing.byte_s
-        busy += len(tx.data) * b
-    return busy / t_end_s
+def _link_utilization(link, t_end_s: float) -> float:
+    """Wire time of the blocks that started within the run, over the run [-] (running
+    counts of the link: every block, retained or not)."""
+    return link.utilization(t_end_s)
 
 
 def summarize(model, frames: pd.DataFrame) -> dict:
@@ -92,8 +86,8 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "latency_s": latency,
         "adc_skew_s": max(a.skew_s for a in adcs),
         "adc_start_after_trigger_s": board_age,
-        "utilization": {"databus": _link_utilization(model.databus.log, scn.duration_s),
-                        "slipring": _link_utilization(model.slipring.log, scn.duration_s)},
+        "utilization": {"databus": _link_utilization(model.databus, scn.duration_s),
+                        "slipring": _link_utilization(model.slipring, scn.duration_s)},
         "baud_actual": {"databus": baud(model.databus_timing), "slipring": baud(model.slipring_timing)},
         "critical_path": {
             "byte_times": critical_path_byte_times(model.hub_layout.n_bytes, scn.packets.command_bytes,
@@ -110,7 +104,7 @@ def summarize(model, frames: pd.DataFrame) -> dict:
                                     if scn.rotor.breakpoints()[0][1] > 0 else None),
         },
         "faults": {
-            "collisions": len(model.databus.collisions),
+            "collisions": int(model.databus.collision_count),
             "reply_timeouts": int(model.hub.timeouts),
             "frames_incomplete": int(model.host.frames_incomplete),
             "bad_packets": int(model.host.bad_packets),
@@ -172,9 +166,8 @@ class RunResult:
     @classmethod
     def from_model(cls, model) -> "RunResult":
         scn = model.scenario
-        names = ["hub"] + [b.name for b in scn.boards]
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
-        frames = frames_table(model.records, names, offsets, [b.name for b in scn.boards])
+        frames = frames_table(model.frames, offsets)
         summary = summarize(model, frames)
         traces = None
         if model.observer is not None:
@@ -189,7 +182,13 @@ class RunResult:
         return cls(frames, summary, model, traces)
 
     def transmissions(self) -> pd.DataFrame:
-        """Every block on every link: link, talker, kind, frame, start, end, bytes, corrupted."""
+        """Every *retained* block on every link: link, talker, kind, frame, start, end,
+        bytes, corrupted.
+
+        Only the frames the model kept per-byte detail for are listed
+        (``model.retained_frames``; see :class:`latency_model.runner.Model`'s
+        ``keep_frames``); the first and last byte of every block of every frame are in
+        :attr:`frames`."""
         rows = []
         for link in (self.model.databus, self.model.slipring):
             for tx in link.log:

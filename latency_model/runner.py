@@ -23,7 +23,7 @@ from .components.hub_clock import HubClock
 from .components.host import HostReceiver
 from .components.links import HalfDuplexBus, LinkTiming, SerialLink
 from .components.rev_source import RevSource
-from .records import FrameRecord
+from .records import FrameColumns, FrameRecord, Retention
 from .results import RunResult
 from .rotor_speed import RotorSpeed
 from .scenario import Scenario, ScenarioError, from_dict, load
@@ -35,6 +35,8 @@ from .sources import RandomCounts
 
 #: How long the run goes on after the last trigger, so frames in flight can finish [s].
 DRAIN_S = 0.05
+#: Simulated time between two calls of a ``progress`` callback [s].
+PROGRESS_CHUNK_S = 0.5
 
 
 class Model:
@@ -52,20 +54,39 @@ class Model:
     host : HostReceiver
     clock : HubClock
     rev : RevSource
-    records : list of FrameRecord
+    frames : FrameColumns
+        The per-frame timeline, one typed column per quantity (the ``frames`` table is
+        built from it by :meth:`RunResult.from_model`).
+    retention : Retention
+        Which frames keep their per-byte detail in ``databus.log`` / ``slipring.log``.
     flap, sensors, observer : FlapModel, SensorModel, KinematicObserver or None
         The physics, when ``flap.enabled`` (else None: timing only, random A/D counts).
+
+    Parameters
+    ----------
+    scn : Scenario
+    source, on_frame : optional
+        A signal source and observer callback to use instead of the scenario's physics.
+    keep_frames : None, "all" or iterable of int
+        Frames whose every block (:class:`~latency_model.components.links.Transmission`,
+        with its per-byte times) is kept in the links' logs; the others keep only their
+        first and last byte times, in :attr:`frames`. Default: frames 0-7 and the first
+        few overruns (see :class:`~latency_model.records.Retention`). Not part of the
+        scenario: it changes what is recorded, never the timeline.
     """
 
-    def __init__(self, scn: Scenario, source=None, on_frame=None):
+    def __init__(self, scn: Scenario, source=None, on_frame=None, *, keep_frames=None):
         self.scenario = scn
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
         self.rotor_speed = RotorSpeed(scn.rotor.breakpoints(), math.radians(scn.rotor.pulse_azimuth_deg))
         self.databus_timing = LinkTiming.from_uart("databus", scn.link("databus"))
         self.slipring_timing = LinkTiming.from_uart("slipring", scn.link("slipring"))
-        self.databus = HalfDuplexBus(env, self.databus_timing)
-        self.slipring = SerialLink(env, self.slipring_timing)
+        n_nodes = 1 + len(scn.boards)
+        self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards])
+        self.retention = Retention(frames, keep_frames)
+        self.databus = HalfDuplexBus(env, self.databus_timing, self.retention, scn.duration_s)
+        self.slipring = SerialLink(env, self.slipring_timing, self.retention, scn.duration_s)
 
         p = scn.packets
         self.hub_layout = pk.hub_layout(scn.hub.channels, preamble_bytes=p.preamble_bytes,
@@ -84,27 +105,21 @@ class Model:
             source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
         self.source = source
 
-        self.records: list[FrameRecord] = []
-        n_nodes = 1 + len(scn.boards)
-        records = self.records
-
         def recorder(k_in_rev, rev, locked, t_s):
-            rec = FrameRecord(len(records), rev, k_in_rev, locked, t_s, n_nodes)
-            records.append(rec)
-            return rec
+            return FrameRecord(frames.append(rev, k_in_rev, locked, t_s), t_s, n_nodes)
 
         t = scn.timing
         self.hub = Hub(env, self.hub_layout, self.hub_adc, self.databus, self.slipring,
-                       [(b.name, i + 1) for i, b in enumerate(scn.boards)], source, recorder,
+                       [(b.name, i + 1) for i, b in enumerate(scn.boards)], source, recorder, frames,
                        scn.clock.timer_hz, t.isr_latency_s, t.packet_build_s, t.relay_latency_s,
                        t.bus_turnaround_s, t.reply_timeout_byte_times, t.request_after,
                        p.command_bytes, pk.EOP[: p.eop_bytes], scn.duration_s)
         self.boards = [
             Board(env, i, b.name, i + 1, lay, adc, self.databus, source, scn.adc.board_trigger,
-                  t.isr_latency_s, t.command_handling_s, t.bus_turnaround_s)
+                  t.isr_latency_s, t.command_handling_s, t.bus_turnaround_s, frames)
             for i, (b, lay, adc) in enumerate(zip(scn.boards, self.board_layouts, self.board_adcs))]
         self.host = HostReceiver(env, self.slipring, self.hub_layout, self.board_layouts,
-                                 scn.host.rx_latency_s, scn.host.compute_s, on_frame)
+                                 scn.host.rx_latency_s, scn.host.compute_s, frames, on_frame)
 
         c = scn.clock
         warm = None
@@ -153,20 +168,45 @@ class Model:
             fifo_depth=self.slipring_timing.fifo_depth, request_after=t.request_after,
             rx_latency_s=s.host.rx_latency_s, compute_s=s.host.compute_s)
 
-    def run(self) -> None:
+    @property
+    def retained_frames(self) -> list[int]:
+        """Frames whose blocks are in the links' logs, with per-byte times (sorted)."""
+        return sorted(set(self.databus.retained_frames()) | set(self.slipring.retained_frames()))
+
+    def run(self, progress=None) -> None:
         """Run to the end of the scenario, plus a drain for frames in flight.
 
+        Parameters
+        ----------
+        progress : callable, optional
+            ``progress(t_now_s, t_end_s)``, called every :data:`PROGRESS_CHUNK_S` of
+            simulated time and once at the end [s]. The environment then runs in chunks;
+            the timeline is the same (a chunk's end is an extra event of its own).
+
         Python's cyclic garbage collector is paused during the run: the timeline makes
-        many small objects that live to the end (the logs keep them), and collector
-        passes over them cost a quarter of the run time while freeing nothing.
+        many small, short-lived objects and no reference cycles (a
+        :class:`~latency_model.components.links.Transmission` does not refer to
+        itself), so refcounting frees them and collector passes would only cost time.
         """
+        t_end = self.scenario.duration_s + DRAIN_S
         was_enabled = gc.isenabled()
         gc.disable()
         try:
-            self.env.run(until=self.scenario.duration_s + DRAIN_S)
+            if progress is None:
+                self.env.run(until=t_end)
+            else:
+                env = self.env
+                t = env.now
+                while t < t_end:
+                    t = min(t + PROGRESS_CHUNK_S, t_end)
+                    if t > env.now:
+                        env.run(until=t)
+                    progress(float(env.now), t_end)
         finally:
             if was_enabled:
                 gc.enable()
+        self.databus.flush()
+        self.slipring.flush()
 
 
 def resolve(scenario, overrides=None, duration_s=None) -> Scenario:
@@ -185,7 +225,7 @@ def resolve(scenario, overrides=None, duration_s=None) -> Scenario:
     raise ScenarioError([f"scenario: expected a Scenario, a dict or a path, got {type(scenario).__name__}"])
 
 
-def run(scenario, *, overrides=None, duration_s=None) -> RunResult:
+def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames=None) -> RunResult:
     """Run a scenario and return its :class:`RunResult`.
 
     Parameters
@@ -196,6 +236,11 @@ def run(scenario, *, overrides=None, duration_s=None) -> RunResult:
         Dotted keys to set (``{"uart.baud": 230400}``), validated like the file.
     duration_s : float, optional
         Override of ``duration_s`` [s].
+    progress : callable, optional
+        ``progress(t_now_s, t_end_s)`` called about every 0.5 s of simulated time
+        (see :meth:`Model.run`) [s].
+    keep_frames : None, "all" or iterable of int, optional
+        Frames whose per-byte detail is kept (see :class:`Model`).
 
     Examples
     --------
@@ -205,6 +250,6 @@ def run(scenario, *, overrides=None, duration_s=None) -> RunResult:
     65
     """
     scn = resolve(scenario, overrides, duration_s)
-    model = Model(scn)
-    model.run()
+    model = Model(scn, keep_frames=keep_frames)
+    model.run(progress)
     return RunResult.from_model(model)

@@ -135,12 +135,12 @@ def test_fifo_loaded_what_if_shortens_the_cycle(paper_path):
 
 def test_determinism(paper_path):
     noisy = {"sensors.noise_g": 0.01}
-    a = lm.run(paper_path, duration_s=0.3, overrides=noisy)
-    b = lm.run(paper_path, duration_s=0.3, overrides=noisy)
+    a = lm.run(paper_path, duration_s=0.3, overrides=noisy, keep_frames="all")
+    b = lm.run(paper_path, duration_s=0.3, overrides=noisy, keep_frames="all")
     assert a.frames.equals(b.frames)
     assert a.traces.equals(b.traces)
     assert [t.data for t in a.model.slipring.log] == [t.data for t in b.model.slipring.log]
-    c = lm.run(paper_path, duration_s=0.3, overrides={**noisy, "seed": 99})
+    c = lm.run(paper_path, duration_s=0.3, overrides={**noisy, "seed": 99}, keep_frames="all")
     assert [t.data for t in c.model.slipring.log] != [t.data for t in a.model.slipring.log]
     assert c.frames[["trigger_s", "estimate_s"]].equals(a.frames[["trigger_s", "estimate_s"]])
 

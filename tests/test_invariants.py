@@ -16,9 +16,10 @@ def byte_intervals(log):
 
 
 def check_invariants(r):
+    """Invariants of a run made with ``keep_frames="all"`` (every block in the logs)."""
     m = r.model
     # Never two talkers on the databus: the bus saw no overlap, and its log agrees.
-    assert m.databus.collisions == []
+    assert m.databus.collisions == [] and m.databus.collision_count == 0
     blocks = sorted(m.databus.log, key=lambda t: t.first_start_s)
     for a, b in zip(blocks, blocks[1:]):
         assert b.first_start_s >= a.last_end_s - 1e-12, (a, b)
@@ -29,22 +30,36 @@ def check_invariants(r):
         assert np.all(iv[1:, 0] >= iv[:-1, 1] - 1e-12)
     # Relayed bytes arrive in order, never before they reached the hub.
     lat = m.scenario.timing.relay_latency_s
-    for rec in m.records:
-        for reply, relay in zip(rec.replies, rec.relays):
-            assert relay.data == reply.data
-            arr = reply.byte_starts_s() + m.databus.timing.byte_s
-            st = relay.byte_starts_s()
-            assert np.all(st >= arr + lat - 1e-12)
-            assert np.all(np.diff(st) >= m.slipring.timing.byte_s - 1e-12)
+    replies = [t for t in m.databus.log if t.kind == "reply"]
+    relays = [t for t in m.slipring.log if t.kind == "relay"]
+    assert len(replies) == len(relays)
+    for reply, relay in zip(replies, relays):
+        assert (relay.tag, relay.peer) == (reply.tag, reply.talker)
+        assert relay.data == reply.data
+        arr = reply.byte_starts_s() + m.databus.timing.byte_s
+        st = relay.byte_starts_s()
+        assert np.all(st >= arr + lat - 1e-12)
+        assert np.all(np.diff(st) >= m.slipring.timing.byte_s - 1e-12)
     # The slipring carries exactly the hub packet plus the relayed replies, frame by frame.
-    taken = [rec for rec in m.records if not rec.skipped]
+    taken = r.frames.loc[~r.frames["skipped"], "frame"].tolist()
     stream = b"".join(t.data for t in m.slipring.log)
-    expect = b"".join(rec.hub_packet.data + b"".join(x.data for x in rec.replies) for rec in taken)
+    by_frame = {}
+    for t in m.databus.log:
+        if t.kind == "reply":
+            by_frame.setdefault(t.tag.frame, []).append(t.data)
+    packets = {t.tag.frame: t.data for t in m.slipring.log if t.kind == "hub_packet"}
+    expect = b"".join(packets[f] + b"".join(by_frame.get(f, [])) for f in taken)
     assert stream == expect
-    # The transmissions table is the links' logs.
+    # The transmissions table is the links' logs, and the running counts agree with it.
     tt = r.transmissions()
     assert len(tt) == len(m.databus.log) + len(m.slipring.log)
+    assert len(tt) == m.databus.blocks_sent + m.slipring.blocks_sent
     assert tt.loc[tt["link"] == "slipring", "n_bytes"].sum() == m.slipring.bytes_sent
+    # The frame columns hold the first and last byte of every block.
+    hp = tt[tt["kind"] == "hub_packet"].set_index("frame")
+    fr = r.frames.set_index("frame")
+    assert (fr.loc[hp.index, "slipring_hub_packet_start_s"] == hp["start_s"]).all()
+    assert (fr.loc[hp.index, "slipring_hub_packet_end_s"] == hp["end_s"]).all()
     # Every byte sent is delivered or accounted for.
     acc = m.host.accounting
     assert acc["received"] == m.slipring.bytes_sent == len(stream)
@@ -53,12 +68,12 @@ def check_invariants(r):
 
 @given(scenario_st)
 def test_invariants_hold(p):
-    check_invariants(lm.run(build(p)))
+    check_invariants(lm.run(build(p), keep_frames="all"))
 
 
 def test_invariants_on_the_paper_rig_and_its_overrun(paper_path):
-    check_invariants(lm.run(paper_path, duration_s=0.2))
-    check_invariants(lm.run(paper_path, duration_s=0.2, overrides={"uart.baud": 230400}))
+    check_invariants(lm.run(paper_path, duration_s=0.2, keep_frames="all"))
+    check_invariants(lm.run(paper_path, duration_s=0.2, overrides={"uart.baud": 230400}, keep_frames="all"))
 
 
 def test_a_reply_timeout_shorter_than_the_reply_is_caught_as_collisions(paper_path):
@@ -67,7 +82,7 @@ def test_a_reply_timeout_shorter_than_the_reply_is_caught_as_collisions(paper_pa
     see corrupted bytes, and every byte is still accounted for."""
     r = lm.run(paper_path, duration_s=0.1, overrides={"timing.reply_timeout_byte_times": 10})
     m = r.model
-    assert len(m.databus.collisions) > 0
+    assert len(m.databus.collisions) > 0 and m.databus.collision_count >= len(m.databus.collisions)
     assert r.summary["faults"]["reply_timeouts"] > 0
     assert m.host.bad_packets + m.host.frames_incomplete > 0
     acc = m.host.accounting

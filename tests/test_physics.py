@@ -104,12 +104,14 @@ def test_critically_damped_gains_track_too():
 def test_hall_channels_measure_each_blade(perfect):
     m = perfect.model
     lsb = m.sensors.hall.lsb
-    rec = m.records[100]
-    counts = rec.hub_packet.data  # the hub packet as sent
-    items, _ = m.hub_layout.decode(counts)
-    t = np.array([rec.adc_start_s[0] + o for o in m.hub_adc.offsets_s])
+    f = 5  # a frame whose blocks the model keeps (frames 0-7 by default)
+    assert f in m.retained_frames
+    pkt = next(tx for tx in m.slipring.log if tx.kind == "hub_packet" and tx.tag.frame == f)
+    items, _ = m.hub_layout.decode(pkt.data)  # the hub packet as sent
+    row = perfect.frames.set_index("frame").loc[f]
     for b in range(3):
-        beta = m.flap.state(t[2 * b: 2 * b + 1], b)[0][0]
+        t = row[f"adc_hub_{2 * b}_s"]
+        beta = m.flap.state(t, b)[0][0]
         assert (items[2 * b] - m.sensors.hall.mid) * lsb == pytest.approx(beta, abs=lsb)
 
 
@@ -118,11 +120,13 @@ def test_each_channel_is_sampled_at_its_own_instant(perfect):
     its board's first channel, and its value is the physics at that instant."""
     r = lm.run(SCENARIOS / "paper_2011_pitch_rate.toml", duration_s=0.2, overrides={"sensors.ideal_adc": True})
     m = r.model
-    rec = m.records[20]
-    t5 = rec.adc_start_s[2] + m.board_adcs[1].offsets_s[5]
-    assert t5 - rec.adc_start_s[2] == pytest.approx(5 * m.scenario.adc.conversion_s)
+    row = r.frames.set_index("frame").loc[20]
+    t5 = row["adc_outboard_5_s"]
+    assert t5 - row["adc_outboard_0_s"] == pytest.approx(5 * m.scenario.adc.conversion_s)
     v = m.sensors.board_values(1, np.array([[t5] * 6]))[0, 5]
-    assert rec.values[2][5] == pytest.approx(v, rel=1e-9)
+    # With an ideal A/D the observer's sample is the exact value at the instant.
+    tr = r.traces.set_index("frame")
+    assert tr.loc[20, "acc_outboard_7.75in_normal_in_s2"] == pytest.approx(v, rel=1e-9)
 
 
 def test_traces_columns(paper_runs):

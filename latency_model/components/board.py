@@ -37,10 +37,12 @@ class Board:
     board_trigger : {"simultaneous", "on_command"}
     isr_latency_s, command_handling_s, turnaround_s : float
         Firmware latencies [s].
+    frames : FrameColumns
+        Where the board writes its A/D start instant.
     """
 
     def __init__(self, env, index, name, address, layout, adc, bus, source, board_trigger,
-                 isr_latency_s, command_handling_s, turnaround_s):
+                 isr_latency_s, command_handling_s, turnaround_s, frames):
         if board_trigger not in ("simultaneous", "on_command"):
             raise ValueError(f"board_trigger = {board_trigger!r}: allowed 'simultaneous', 'on_command'")
         self.env = env
@@ -55,13 +57,14 @@ class Board:
         self.isr_latency_s = isr_latency_s
         self.command_handling_s = command_handling_s
         self.turnaround_s = turnaround_s
+        self.frames = frames
         self.alive = True
         self._counts = [0] * layout.n_items
         self.replies = 0
         bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
 
     def _on_rx(self, ev) -> None:
-        tx = ev._value
+        tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
         if not self.alive or data[0] != COMMAND_SYNC:
             return  # another board's reply (the UART's address-detect would drop it too)
@@ -73,7 +76,7 @@ class Board:
         if op == OP_SAMPLE:
             t0 = self.env.now if self.on_command else rec.trigger_s
             start = t0 + self.isr_latency_s
-            rec.adc_start_s[self.index + 1] = start
+            self.frames.adc_start_s[self.index + 1][rec.frame] = start
             self._counts = self.source.board_counts(self.index, rec, start, self.adc.offsets_s)
         elif op == OP_REQUEST and addr == self.address:
             now = self.env.now

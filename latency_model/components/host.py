@@ -27,16 +27,19 @@ class HostReceiver:
         In polling order.
     rx_latency_s, compute_s : float
         Host serial-driver latency and observer compute time [s].
+    frames : FrameColumns
+        Where the host writes when it had each frame and when its estimate was available.
     on_frame : callable or None
         ``on_frame(rec, hub_items, hub_timer, board_items, t_s)`` runs the observer when
         the compute time has elapsed; ``t_s`` is when the estimate is available.
     """
 
-    def __init__(self, env, slipring, hub_layout, board_layouts, rx_latency_s, compute_s, on_frame=None):
+    def __init__(self, env, slipring, hub_layout, board_layouts, rx_latency_s, compute_s, frames, on_frame=None):
         self.env = env
         self.rx_latency_s = rx_latency_s
         self.compute_s = compute_s
         self.on_frame = on_frame
+        self.frames = frames
         self.layouts = {hub_layout.sender_id: hub_layout}
         self.layouts.update({lay.sender_id: lay for lay in board_layouts})
         self.hub_id = hub_layout.sender_id
@@ -65,7 +68,7 @@ class HostReceiver:
 
     # -- parsing ---------------------------------------------------------------------
     def _on_rx(self, ev) -> None:
-        tx = ev._value
+        tx = ev  # the event is the transmission
         data = tx.data
         n = len(data)
         self.bytes_received += n
@@ -143,20 +146,20 @@ class HostReceiver:
         self._frame = None
         self.frames_complete += 1
         have = t_s + self.rx_latency_s
-        rec.host_frame_s = have
+        self.frames.host_frame_s[rec.frame] = have
         start = have if have > self._host_free_s else self._host_free_s
         done = start + self.compute_s
         self._host_free_s = done
         if self.on_frame is None:
             # No observer to run: the compute slot is only a time, and needs no event.
-            rec.estimate_s = done
+            self.frames.estimate_s[rec.frame] = done
             return
         ev = self.env.timeout(done - self.env.now, (rec, hub_items, timer, [boards[i] for i in self.board_ids]))
         ev.callbacks.append(self._estimate)
 
     def _estimate(self, ev) -> None:
-        rec, hub_items, timer, board_items = ev._value
+        rec, hub_items, timer, board_items = ev.value
         now = self.env.now
-        rec.estimate_s = now
+        self.frames.estimate_s[rec.frame] = now
         if self.on_frame is not None:
             self.on_frame(rec, hub_items, timer, board_items, now)

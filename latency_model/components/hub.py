@@ -48,7 +48,10 @@ class Hub:
     source : signal source
         ``hub_counts(rec, start_s, offsets_s)`` gives the sampled counts.
     recorder : callable
-        ``recorder(k_in_rev, rev, locked, t_s)`` makes and stores a frame record.
+        ``recorder(k_in_rev, rev, locked, t_s)`` adds the frame's row to ``frames`` and
+        returns its :class:`~latency_model.records.FrameRecord` handle.
+    frames : FrameColumns
+        The per-frame columns the hub fills in.
     timer_hz : float
         Free-running timer whose low bits go into the packet [Hz].
     isr_latency_s, packet_build_s, relay_latency_s, turnaround_s : float
@@ -61,7 +64,7 @@ class Hub:
         Triggers at or after this time are not taken (end of the run) [s].
     """
 
-    def __init__(self, env, layout, adc, bus, slipring, boards, source, recorder, timer_hz,
+    def __init__(self, env, layout, adc, bus, slipring, boards, source, recorder, frames, timer_hz,
                  isr_latency_s, packet_build_s, relay_latency_s, turnaround_s,
                  reply_timeout_byte_times, request_after, command_bytes, eop, horizon_s):
         if request_after not in ("tx_complete", "fifo_loaded"):
@@ -74,6 +77,7 @@ class Hub:
         self.boards = list(boards)
         self.source = source
         self.recorder = recorder
+        self.frames = frames
         self.timer_hz = timer_hz
         self.isr_latency_s = isr_latency_s
         self.packet_build_s = packet_build_s
@@ -85,6 +89,7 @@ class Hub:
         self.horizon_s = horizon_s
         self.sample_cmd = command(OP_SAMPLE, BROADCAST, command_bytes)
         self.requests = [command(OP_REQUEST, addr, command_bytes) for _, addr in self.boards]
+        self._board_index = {name: j for j, (name, _) in enumerate(self.boards)}
         self.busy = False
         self.overruns = 0
         self.timeouts = 0
@@ -105,18 +110,21 @@ class Hub:
         if now >= self.horizon_s:
             return
         rec = self.recorder(k_in_rev, rev, locked, now)
+        fr = self.frames
+        i = rec.frame
         if self.busy:
-            rec.skipped = True
+            fr.skipped[i] = 1
             self.overruns += 1
             return
         self.busy = True
         self._rec = rec
         start = now + self.isr_latency_s
-        rec.adc_start_s[0] = start
+        fr.adc_start_s[0][i] = start
         adc, slip = self.adc, self.slipring
         counts = self.source.hub_counts(rec, start, adc.offsets_s)
-        rec.sample_cmd = self.bus.transmit("hub", self.sample_cmd, self._bus_ready(now), tag=rec,
-                                           kind="sample_cmd")
+        cmd = self.bus.transmit("hub", self.sample_cmd, self._bus_ready(now), tag=rec, kind="sample_cmd")
+        fr.sample_cmd_s[0][i] = cmd.first_start_s
+        fr.sample_cmd_s[1][i] = cmd.last_end_s
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
         if self.fifo_loaded:
@@ -127,7 +135,8 @@ class Hub:
             env.timeout(max(t_next - now, 0.0)).callbacks.append(self._packet_sent)
         else:
             pkt = slip.transmit("hub", data, ready, tag=rec, kind="hub_packet", then=self._packet_sent)
-        rec.hub_packet = pkt
+        fr.hub_packet_s[0][i] = pkt.first_start_s
+        fr.hub_packet_s[1][i] = pkt.last_end_s
 
     def _packet_sent(self, ev) -> None:
         """Transmit-complete of the hub packet (or its last byte in the FIFO): start polling."""
@@ -138,7 +147,7 @@ class Hub:
         rec = self._rec
         if i >= len(self.boards):
             self._expect = None
-            rec.hub_done_s = self.env.now
+            self.frames.hub_done_s[rec.frame] = self.env.now
             self.busy = False
             return
         name = self.boards[i][0]
@@ -146,19 +155,22 @@ class Hub:
         self._expect = name
         self._waiting = True
         self._poll_id += 1
-        rec.requests.append(self.bus.transmit("hub", self.requests[i], self._bus_ready(self.env.now), tag=rec,
-                                              kind="request", peer=name, then=self._request_sent))
+        req = self.bus.transmit("hub", self.requests[i], self._bus_ready(self.env.now), tag=rec,
+                                kind="request", peer=name, then=self._request_sent)
+        cols = self.frames.request_s[i]
+        cols[0][rec.frame] = req.first_start_s
+        cols[1][rec.frame] = req.last_end_s
 
     def _reply_done(self, ok: bool) -> None:
         self._waiting = False
         if not ok:
             self.timeouts += 1
-            self._rec.timeouts += 1
+            self.frames.timeouts[self._rec.frame] += 1
         self._poll(self._i + 1)
 
     def _on_bus_rx(self, ev) -> None:
         """Receive interrupt: relay a board's block, and see if it ended the awaited reply."""
-        tx = ev._value
+        tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
         # Byte k arrived at the end of its stop bit; boards send back to back, so the
         # arrivals are one databus byte time apart.
@@ -166,8 +178,15 @@ class Hub:
                                        self.bus.byte_s, tag=tx.tag, kind="relay", peer=tx.talker)
         rec = tx.tag
         if rec is not None:
-            rec.relays.append(relay)
-            rec.replies.append(tx)
+            j = self._board_index[tx.talker]
+            f = rec.frame
+            rep = self.frames.reply_s[j]
+            if rep[0][f] != rep[0][f]:  # still NaN: the board's first reply in this frame
+                rep[0][f] = tx.first_start_s
+                rep[1][f] = tx.last_end_s
+                rel = self.frames.relay_s[j]
+                rel[0][f] = relay.first_start_s
+                rel[1][f] = relay.last_end_s
         if not self._waiting or tx.talker != self._expect:
             return
         if data.endswith(self.eop):
@@ -183,7 +202,7 @@ class Hub:
         board has already queued a reply that ends by the deadline, the timeout is armed
         later only if that reply turns out unusable (see :meth:`_on_bus_rx`). The
         timeline is the same as with an unconditional timeout event."""
-        req = ev._value
+        req = ev  # the event is the transmission
         self._deadline_s = req.last_end_s + self.reply_timeout_s
         self._watchdog_set = False
         pending = self.bus.last_tx_by(self._expect)
@@ -197,7 +216,7 @@ class Hub:
         env.timeout(max(self._deadline_s - env.now, 0.0), self._poll_id).callbacks.append(self._watchdog)
 
     def _watchdog(self, ev) -> None:
-        if self._waiting and ev._value == self._poll_id:
+        if self._waiting and ev.value == self._poll_id:
             self._reply_done(False)
 
     def _bus_ready(self, now: float) -> float:

@@ -101,10 +101,13 @@ class Transmission(Event):
     def __init__(self, link, talker, data, ready_s, spacing_s, first_start_s, last_end_s, tag, kind,
                  peer, callbacks):
         env = link.env
-        # Inlined Event/Timeout initialisation, as SimPy's own Timeout does.
+        # Inlined Event/Timeout initialisation, as SimPy's own Timeout does. The stored
+        # value is None, not the transmission: a transmission whose value were itself
+        # would be a reference cycle, freed only by the cyclic collector (paused during a
+        # run), so every block would be kept to the end. :attr:`value` gives itself.
         self.env = env
         self.callbacks = callbacks
-        self._value = self
+        self._value = None
         self._ok = True
         env.schedule(self, NORMAL, last_end_s - env.now)
         self.link = link
@@ -119,6 +122,11 @@ class Transmission(Event):
         self.peer = peer
         self.corrupted = False
         self._bad: list[tuple[float, float]] | None = None
+
+    @property
+    def value(self) -> "Transmission":
+        """The event's value: the transmission itself (listeners may use the event directly)."""
+        return self
 
     @property
     def done(self) -> "Transmission":
@@ -171,11 +179,31 @@ class SerialLink:
     ----------
     env : simpy.Environment
     timing : LinkTiming
+    retention : callable or None
+        ``retention(frame) -> bool``: whether the blocks of ``frame`` are kept in
+        :attr:`log` (see :class:`latency_model.records.Retention`). None keeps every block.
+    window_end_s : float
+        Blocks whose first byte starts before this instant count in
+        :attr:`bytes_in_window`, the basis of the link's utilisation over the run [s].
+
+    Attributes
+    ----------
+    log : list of Transmission
+        The *retained* blocks, in the order they were queued: every block of the frames
+        the retention policy keeps (a block's frame is ``tx.tag.frame``). The per-byte
+        timeline of those frames is exact (:meth:`Transmission.byte_starts_s`); other
+        frames keep only their first/last byte times, in the frame columns.
+    bytes_sent, blocks_sent, bytes_in_window : int
+        Running counts over every block, retained or not [byte], [-], [byte].
     """
 
     half_duplex = False
+    #: A block is held this many frames (of the newest frame seen on the link) before the
+    #: retention policy decides on it: long enough to see whether the next trigger was
+    #: skipped (an overrun), which makes the running frame worth keeping.
+    RETENTION_LAG_FRAMES = 2
 
-    def __init__(self, env, timing: LinkTiming):
+    def __init__(self, env, timing: LinkTiming, retention=None, window_end_s: float = math.inf):
         self.env = env
         self.timing = timing
         self.name = timing.name
@@ -185,6 +213,13 @@ class SerialLink:
         self.byte_s = timing.byte_s
         self._fanout: dict[str, list] = {}
         self._last_tx: dict[str, Transmission] = {}
+        self._retention = retention
+        self._pending: deque[Transmission] = deque()
+        self._newest_frame = -1
+        self.window_end_s = window_end_s
+        self.bytes_sent = 0
+        self.blocks_sent = 0
+        self.bytes_in_window = 0
         #: End of the latest byte any talker has put on the link, and who sent it
         #: (kept for half-duplex links, where a new talker must leave a turnaround).
         self.last_end_s = -math.inf
@@ -192,8 +227,8 @@ class SerialLink:
 
     def attach(self, name: str, on_receive, hears=None, addressed: bool = False) -> None:
         """Register a listener: ``on_receive(event)`` is called at the end of every block
-        another talker sends; ``event.value`` is the :class:`Transmission`. (Listeners take
-        the SimPy event itself: one call per delivery, no adapter.)
+        another talker sends; the event is the :class:`Transmission` (its ``value`` too).
+        (Listeners take the SimPy event itself: one call per delivery, no adapter.)
 
         ``hears``, if given, is the set of talkers whose blocks the listener acts on; the
         others are not delivered to it at all. A board acts only on the hub's commands, so
@@ -203,14 +238,35 @@ class SerialLink:
         self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed))
         self._fanout.clear()
 
-    @property
-    def bytes_sent(self) -> int:
-        """Bytes put on the link so far [byte]."""
-        return sum(len(tx.data) for tx in self.log)
+    def utilization(self, t_end_s: float) -> float:
+        """Wire time of the blocks started before :attr:`window_end_s`, over ``t_end_s`` [-]."""
+        if t_end_s <= 0:
+            return 0.0
+        return self.bytes_in_window * self.timing.byte_s / t_end_s
 
     def last_tx_by(self, talker: str) -> Transmission | None:
         """The latest block ``talker`` has queued, or None."""
         return self._last_tx.get(talker)
+
+    def retained_frames(self) -> list[int]:
+        """Frames whose blocks on this link are in :attr:`log` (sorted)."""
+        return sorted({tx.tag.frame for tx in self.log if tx.tag is not None})
+
+    def flush(self) -> None:
+        """Decide on the blocks still held for the retention policy (end of the run)."""
+        self._prune(None)
+
+    def _prune(self, oldest_kept) -> None:
+        """Move held blocks of frames before ``oldest_kept`` (all, if None) to :attr:`log`
+        if the policy keeps them, else let them go."""
+        pend, keep, log = self._pending, self._retention, self.log
+        while pend:
+            tag = pend[0].tag
+            if oldest_kept is not None and tag.frame >= oldest_kept:
+                return
+            tx = pend.popleft()
+            if keep(tag.frame):
+                log.append(tx)
 
     def _callbacks_for(self, talker: str, peer) -> list:
         """Event callbacks that deliver a block from ``talker`` (addressed to ``peer``, or
@@ -233,6 +289,7 @@ class SerialLink:
         byte, when listeners receive the block (in the order they attached), then
         ``then(event)`` if given (the talker's own transmit-complete interrupt). ``ready_s``
         may not lie in the past of the talker's previous block (a UART sends in order).
+        ``tag`` is the frame's :class:`~latency_model.records.FrameRecord` (or None).
         """
         b = self.byte_s
         n = len(data)
@@ -250,7 +307,18 @@ class SerialLink:
             cbs.append(then)
         tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer, cbs)
         self._free_s[talker] = end
-        self.log.append(tx)
+        self.bytes_sent += n
+        self.blocks_sent += 1
+        if s0 < self.window_end_s:
+            self.bytes_in_window += n
+        if self._retention is None or tag is None:
+            self.log.append(tx)
+        else:
+            self._pending.append(tx)
+            f = tag.frame
+            if f > self._newest_frame:
+                self._newest_frame = f
+                self._prune(f - self.RETENTION_LAG_FRAMES)
         if self.half_duplex:
             self._last_tx[talker] = tx
             if end > self.last_end_s:
@@ -268,15 +336,22 @@ class HalfDuplexBus(SerialLink):
 
     A transmission that overlaps another talker's is a *collision*: both are marked
     corrupted, the overlapping bytes are garbled for every listener, and the event is
-    counted in :attr:`collisions`.
+    counted in :attr:`collision_count` (and listed in :attr:`collisions`).
     """
 
     half_duplex = True
 
-    def __init__(self, env, timing: LinkTiming):
-        super().__init__(env, timing)
+    #: Collisions listed individually in :attr:`collisions` (all are counted).
+    MAX_LISTED_COLLISIONS = 1000
+
+    def __init__(self, env, timing: LinkTiming, retention=None, window_end_s: float = math.inf):
+        super().__init__(env, timing, retention, window_end_s)
         self._recent: deque[Transmission] = deque()
+        #: The first :attr:`MAX_LISTED_COLLISIONS` collisions: (start of overlap [s],
+        #: earlier talker, later talker). A bus that collides every frame would otherwise
+        #: grow this list for the whole run.
         self.collisions: list[tuple[float, str, str]] = []
+        self.collision_count = 0
 
     def _on_new(self, tx: Transmission) -> None:
         recent = self._recent
@@ -295,5 +370,7 @@ class HalfDuplexBus(SerialLink):
                     if t._bad is None:
                         t._bad = []
                     t._bad.append((lo, hi))
-                self.collisions.append((lo, other.talker, tx.talker))
+                self.collision_count += 1
+                if len(self.collisions) < self.MAX_LISTED_COLLISIONS:
+                    self.collisions.append((lo, other.talker, tx.talker))
         self._recent.append(tx)

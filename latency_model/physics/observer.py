@@ -28,6 +28,7 @@ default) is the bilinear discretisation, which keeps the filter's phase to secon
 from __future__ import annotations
 
 import math
+from array import array
 from operator import mul
 
 import numpy as np
@@ -54,6 +55,11 @@ def filter_poles(k1_per_rev: float, k2_per_rev: float, omega_rad_s: float) -> di
 
 
 GAIN_PRESETS = {"paper": (1.0, 1.0), "critical": (2.0, 1.0)}
+
+
+def _view(buf: array) -> np.ndarray:
+    dtype = np.int64 if buf.typecode == "q" else np.float64
+    return np.frombuffer(buf, dtype=dtype) if len(buf) else np.zeros(0, dtype)
 
 
 def _tustin(K1: float, K2: float, om: float, dt: float):
@@ -175,8 +181,10 @@ class KinematicObserver:
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
         self.stale_s = 60.0 / scn.clock.min_rpm
         self._cache: dict = {}
-        self._rows: list[tuple] = []
-        self.samples: list[list[float]] = []
+        # One row per update, in typed buffers (array.array: cheap appends, no Python
+        # object per update; numpy views without a copy at the end).
+        self._cols = [array("q")] + [array("d") for _ in self.COLUMNS[1:]]
+        self._samples = array("d")
 
     def _matrices(self, K1, K2, om, dt):
         key = (round(om, 9), round(dt, 12))
@@ -225,7 +233,7 @@ class KinematicObserver:
             s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in self.channels]
         else:
             s = [(board_items[bi][ch] - mid) * lsb for bi, ch, lsb, mid in self.channels]
-        self.samples.append(s)
+        self._samples.extend(s)
         bdd = sum(map(mul, self._bdd_row, s))
         om2b = sum(map(mul, self._om2b_row, s))
         # Complementary filter, inputs u = (β_r Ω², β̈_r).
@@ -245,25 +253,36 @@ class KinematicObserver:
         self.y1, self.y2 = y1, y2
         self.u_prev = (u1, u2)
         om2 = om * om
-        self._rows.append((rec.frame, self.t_host, dt, om, bdd, om2b / om2, y1 / om2, y2 / om, t_avail))
+        self._append((rec.frame, self.t_host, dt, om, bdd, om2b / om2, y1 / om2, y2 / om, t_avail))
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
         """No rotation measured: no estimate, and the filter restarts when it turns again."""
         self.y1 = self.y2 = 0.0
         self.u_prev = None
-        self.samples.append([math.nan] * len(self.channels))
+        self._samples.extend([math.nan] * len(self.channels))
         nan = math.nan
-        self._rows.append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail))
+        self._append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail))
+
+    def _append(self, row) -> None:
+        for col, v in zip(self._cols, row):
+            col.append(v)
 
     #: Columns of :attr:`rec`, in the order of the rows kept per update.
     COLUMNS = ("frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad_s2", "beta_recon_rad",
                "beta_hat_rad", "beta_dot_hat_rad_s", "estimate_s")
 
     @property
-    def rec(self) -> dict[str, list]:
-        """Every update so far, column by column (see :attr:`COLUMNS`)."""
-        cols = list(zip(*self._rows)) if self._rows else [() for _ in self.COLUMNS]
-        return {k: list(v) for k, v in zip(self.COLUMNS, cols)}
+    def rec(self) -> dict[str, np.ndarray]:
+        """Every update so far, column by column (see :attr:`COLUMNS`): numpy arrays
+        (int64 ``frame``, float64 the rest) that are views of the buffers, valid until
+        the next update."""
+        return {k: _view(c) for k, c in zip(self.COLUMNS, self._cols)}
+
+    @property
+    def samples(self) -> np.ndarray:
+        """Accelerometer values of every update, (updates, channels) [in/s²] (NaN
+        without an estimate): a view, valid until the next update."""
+        return _view(self._samples).reshape(-1, len(self.channels))
 
     def analysis(self, omega_rad_s: float, dt_s: float) -> dict:
         """Poles and damping of the configured gains (continuous and discrete), and the

@@ -25,7 +25,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     """
     obs = model.observer
     scn = model.scenario
-    df = pd.DataFrame(obs.rec)
+    df = pd.DataFrame({k: v.copy() for k, v in obs.rec.items()})
     if df.empty:
         return df
     fr = frames.set_index("frame")
@@ -43,7 +43,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     df["beta_true_rad"] = b
     df["beta_dot_true_rad_s"] = bd
     df["beta_ddot_true_rad_s2"] = bdd
-    samples = np.array(obs.samples, dtype=float)
+    samples = obs.samples
     for j, (bi, ch, _, _) in enumerate(obs.channels):
         station = float(model.sensors.boards[bi].stations[ch])
         df[f"acc_{scn.boards[bi].name}_{station:g}in_normal_in_s2"] = samples[:, j]
