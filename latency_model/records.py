@@ -10,7 +10,9 @@ else.
 The columns are ``array.array`` buffers (they grow geometrically, like a list, and a
 scalar store into one costs a third of a numpy scalar store, which matters at ~30 cell
 writes per frame) and become numpy arrays without a copy at the end
-(:meth:`FrameColumns.column`).
+(:meth:`FrameColumns.column`): the ``frames`` table shares their memory, so a long run
+does not hold its timeline twice. (While a table refers to them the buffers cannot grow:
+``array`` refuses to resize an exported buffer, so a stale view cannot happen.)
 
 The handle the components pass around with a frame (as the ``tag`` of its
 transmissions) is a :class:`FrameRecord`: its index and trigger time, plus the
@@ -133,7 +135,7 @@ class FrameColumns:
 
 
 def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame:
-    """The per-frame DataFrame.
+    """The per-frame DataFrame (its time columns share memory with ``cols``).
 
     Columns (times in seconds of simulated time, full float64):
 
@@ -152,28 +154,28 @@ def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame
     n = cols.n
     out: dict[str, np.ndarray] = {
         "frame": np.arange(n, dtype=np.int64),
-        "rev": c(cols.rev).copy(),
-        "k_in_rev": c(cols.k_in_rev).copy(),
+        "rev": c(cols.rev),
+        "k_in_rev": c(cols.k_in_rev),
         "locked": c(cols.locked).astype(bool),
         "skipped": c(cols.skipped).astype(bool),
-        "trigger_s": c(cols.trigger_s).copy(),
+        "trigger_s": c(cols.trigger_s),
     }
     for node, start, offs in zip(cols.node_names, cols.adc_start_s, adc_offsets_s):
         s = c(start)
         for ch, off in enumerate(offs):
             out[f"adc_{node}_{ch}_s"] = s + off
     for kind, i in (("start", 0), ("end", 1)):
-        out[f"databus_sample_cmd_{kind}_s"] = c(cols.sample_cmd_s[i]).copy()
-        out[f"slipring_hub_packet_{kind}_s"] = c(cols.hub_packet_s[i]).copy()
+        out[f"databus_sample_cmd_{kind}_s"] = c(cols.sample_cmd_s[i])
+        out[f"slipring_hub_packet_{kind}_s"] = c(cols.hub_packet_s[i])
     for j, b in enumerate(cols.board_names):
         for kind, i in (("start", 0), ("end", 1)):
-            out[f"databus_request_{b}_{kind}_s"] = c(cols.request_s[j][i]).copy()
-            out[f"databus_reply_{b}_{kind}_s"] = c(cols.reply_s[j][i]).copy()
-            out[f"slipring_relay_{b}_{kind}_s"] = c(cols.relay_s[j][i]).copy()
-    out["timeouts"] = c(cols.timeouts).copy()
-    out["hub_done_s"] = c(cols.hub_done_s).copy()
-    out["host_frame_s"] = c(cols.host_frame_s).copy()
-    out["estimate_s"] = c(cols.estimate_s).copy()
+            out[f"databus_request_{b}_{kind}_s"] = c(cols.request_s[j][i])
+            out[f"databus_reply_{b}_{kind}_s"] = c(cols.reply_s[j][i])
+            out[f"slipring_relay_{b}_{kind}_s"] = c(cols.relay_s[j][i])
+    out["timeouts"] = c(cols.timeouts)
+    out["hub_done_s"] = c(cols.hub_done_s)
+    out["host_frame_s"] = c(cols.host_frame_s)
+    out["estimate_s"] = c(cols.estimate_s)
     slip_ends = [out["slipring_hub_packet_end_s"]] + [out[f"slipring_relay_{b}_end_s"] for b in cols.board_names]
     with np.errstate(invalid="ignore"):
         # NaN-aware row maximum, as DataFrame.max(axis=1) gives (NaN only if all are NaN).

@@ -160,8 +160,10 @@ class FlapModel:
         self.lookahead = int(lookahead_steps)
         self.n_steps = int(math.ceil(t_end_s / self.h)) + 2
         self.beta = np.zeros((self.n_steps + 1, n_blades))
-        self.beta_dot = np.zeros_like(self.beta)
-        self.beta_ddot = np.zeros_like(self.beta)
+        # np.zeros, not zeros_like: zeroed pages from the OS are touched (and count in
+        # the process's memory) only as the integration reaches them.
+        self.beta_dot = np.zeros((self.n_steps + 1, n_blades))
+        self.beta_ddot = np.zeros((self.n_steps + 1, n_blades))
         #: Shaft pitch attitude at the steps, the integral of q from t = 0 [rad].
         self.pitch_att = np.zeros(self.n_steps + 1)
         self.offsets = 2.0 * math.pi * np.arange(n_blades) / n_blades

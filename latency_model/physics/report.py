@@ -25,7 +25,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     """
     obs = model.observer
     scn = model.scenario
-    df = pd.DataFrame({k: v.copy() for k, v in obs.rec.items()})
+    df = pd.DataFrame(obs.rec, copy=False)  # shares the observer's buffers
     if df.empty:
         return df
     fr = frames.set_index("frame")
