@@ -7,8 +7,8 @@ available. A run of 600 s has about 200,000 frames, so a row is a few typed colu
 not a Python object kept per frame: memory per frame is the row's bytes and nothing
 else.
 
-The columns are ``array.array`` buffers (they grow geometrically, like a list, and a
-scalar store into one costs a third of a numpy scalar store, which matters at ~30 cell
+The columns are ``array.array`` buffers, preallocated and doubled when full (a scalar
+store into one costs a third of a numpy scalar store, which matters at ~30 cell
 writes per frame) and become numpy arrays without a copy at the end
 (:meth:`FrameColumns.column`): the ``frames`` table shares their memory, so a long run
 does not hold its timeline twice. (While a table refers to them the buffers cannot grow:
@@ -83,10 +83,14 @@ class FrameColumns:
     Cells not reached stay NaN (times) or 0 (counts).
     """
 
+    #: Rows allocated at first; the columns double when full.
+    INITIAL_ROWS = 1024
+
     def __init__(self, node_names: list[str]):
         self.node_names = list(node_names)
         self.board_names = self.node_names[1:]
         self.n = 0
+        self.capacity = 0
         self.rev = array("q")
         self.k_in_rev = array("q")
         self.locked = array("b")
@@ -106,31 +110,38 @@ class FrameColumns:
         self._nan_cols = ([self.trigger_s, self.hub_done_s, self.host_frame_s, self.estimate_s]
                           + self.adc_start_s + list(self.sample_cmd_s) + list(self.hub_packet_s)
                           + [c for pair in self.request_s + self.reply_s + self.relay_s for c in pair])
-        self._nan_cols.remove(self.trigger_s)
+        self._zero_cols = [self.rev, self.k_in_rev, self.locked, self.skipped, self.timeouts]
+
+    def _grow(self) -> None:
+        """Double the rows of every column (new cells NaN or 0)."""
+        add = self.capacity or self.INITIAL_ROWS
+        nan, zero = array("d", [NAN]) * add, array("b", [0]) * add
+        for c in self._nan_cols:
+            c.extend(nan)
+        for c in self._zero_cols:
+            c.extend(zero if c.typecode == "b" else array("q", [0]) * add)
+        self.capacity += add
 
     def append(self, rev: int, k_in_rev: int, locked: bool, trigger_s: float) -> int:
         """Add the row of a new trigger; returns its frame index."""
         i = self.n
+        if i == self.capacity:
+            self._grow()
         self.n = i + 1
-        self.rev.append(rev)
-        self.k_in_rev.append(k_in_rev)
-        self.locked.append(locked)
-        self.skipped.append(0)
-        self.timeouts.append(0)
-        self.trigger_s.append(trigger_s)
-        for c in self._nan_cols:
-            c.append(NAN)
+        self.rev[i] = rev
+        self.k_in_rev[i] = k_in_rev
+        self.locked[i] = locked
+        self.trigger_s[i] = trigger_s
         return i
 
     def column(self, buf) -> np.ndarray:
-        """A numpy view of one column (no copy): valid while no row is added."""
+        """A numpy view of the filled rows of one column (no copy)."""
         dtype = {"d": np.float64, "q": np.int64, "b": np.int8}[buf.typecode]
-        return np.frombuffer(buf, dtype=dtype) if len(buf) else np.zeros(0, dtype)
+        return np.frombuffer(buf, dtype=dtype, count=self.n) if self.n else np.zeros(0, dtype)
 
     def nbytes(self) -> int:
         """Memory held by the columns [byte]."""
-        cols = [self.rev, self.k_in_rev, self.locked, self.skipped, self.timeouts, self.trigger_s]
-        cols += self._nan_cols
+        cols = self._zero_cols + self._nan_cols
         return sum(c.buffer_info()[1] * c.itemsize for c in cols)
 
 

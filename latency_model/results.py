@@ -198,20 +198,23 @@ class RunResult:
                                            "n_bytes", "corrupted"])
 
     def write(self, out_dir, *, plots: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``frames.csv`` and ``timeline.png`` into ``out_dir``."""
+        """Write ``summary.json``, ``frames.csv``/``.parquet``, ``traces.csv``/``.parquet``
+        (physics runs) and the plots into ``out_dir``.
+
+        Times are written as full float64: the CSVs with 17 significant digits (read
+        them back exactly with ``pandas.read_csv``, which parses round-trip by default
+        from pandas 3),
+        the Parquet files as float64 columns. Both are written in row chunks, so a long
+        run's tables are not held a second time as text or Arrow buffers."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = []
         p = out / "summary.json"
         p.write_text(json.dumps(clean_json(self.summary), indent=2, default=_json_default) + "\n")
         written.append(p)
-        p = out / "frames.csv"
-        self.frames.to_csv(p, index=False, float_format="%.9g")
-        written.append(p)
-        if self.traces is not None:
-            p = out / "traces.csv"
-            self.traces.to_csv(p, index=False, float_format="%.10g")
-            written.append(p)
+        for name, df in (("frames", self.frames), ("traces", self.traces)):
+            if df is not None:
+                written.extend(_write_table(df, out, name))
         if plots and self.model is not None:
             from .plots import delay_pngs, physics_pngs, timeline_png
             written.append(timeline_png(self, out / "timeline.png"))
@@ -220,6 +223,31 @@ class RunResult:
             if self.delay and "_arrays" in self.delay:
                 written.extend(delay_pngs(self, out))
         return written
+
+
+#: Rows per CSV chunk and per Parquet row group when writing tables.
+WRITE_CHUNK_ROWS = 65536
+
+
+def _write_table(df: pd.DataFrame, out: Path, name: str) -> list[Path]:
+    """``<name>.csv`` (17 significant digits: float64 round-trips) and, with pyarrow
+    installed, ``<name>.parquet``; both written chunk by chunk."""
+    p = out / f"{name}.csv"
+    df.to_csv(p, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)
+    written = [p]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:  # pragma: no cover - pyarrow is optional
+        return written
+    p = out / f"{name}.parquet"
+    schema = pa.Schema.from_pandas(df.iloc[:0], preserve_index=False)
+    with pq.ParquetWriter(p, schema) as w:
+        for i in range(0, max(len(df), 1), WRITE_CHUNK_ROWS):
+            w.write_table(pa.Table.from_pandas(df.iloc[i:i + WRITE_CHUNK_ROWS], schema=schema,
+                                               preserve_index=False))
+    written.append(p)
+    return written
 
 
 def clean_json(o):

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, parse_command
 
+_UNPARSED = object()
+
 
 class Board:
     """One accelerometer board.
@@ -61,6 +63,7 @@ class Board:
         self.alive = True
         self._counts = [0] * layout.n_items
         self.replies = 0
+        self._parsed: dict[bytes, tuple | None] = {}
         bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
 
     def _on_rx(self, ev) -> None:
@@ -68,7 +71,12 @@ class Board:
         data = tx.received_data() if tx.corrupted else tx.data
         if not self.alive or data[0] != COMMAND_SYNC:
             return  # another board's reply (the UART's address-detect would drop it too)
-        cmd = parse_command(data)
+        # The hub sends the same few command strings every frame: parse each once.
+        cmd = self._parsed.get(data, _UNPARSED)
+        if cmd is _UNPARSED:
+            cmd = parse_command(data)
+            if len(self._parsed) < 64:
+                self._parsed[data] = cmd
         if cmd is None:
             return  # another board's reply, or garbled bytes
         op, addr = cmd

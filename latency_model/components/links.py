@@ -140,17 +140,17 @@ class Transmission(Event):
     def byte_starts_s(self) -> np.ndarray:
         """Start time of every byte [s]."""
         k = np.arange(len(self.data))
-        b = self.link.timing.byte_s
+        b = self.link.byte_s
         return np.maximum(self.first_start_s + k * b, self.ready_s + k * self.spacing_s)
 
     def byte_start_s(self, k: int) -> float:
         """Start time of byte ``k`` [s]."""
-        b = self.link.timing.byte_s
+        b = self.link.byte_s
         return max(self.first_start_s + k * b, self.ready_s + k * self.spacing_s)
 
     def byte_end_s(self, k: int) -> float:
         """End of byte ``k``'s stop bit, when a receiver has it [s]."""
-        return self.byte_start_s(k) + self.link.timing.byte_s
+        return self.byte_start_s(k) + self.link.byte_s
 
     def received_data(self) -> bytes:
         """The bytes as a listener sees them: overlapped bytes come out garbled."""
@@ -214,8 +214,10 @@ class SerialLink:
         self._fanout: dict[str, list] = {}
         self._last_tx: dict[str, Transmission] = {}
         self._retention = retention
-        self._pending: deque[Transmission] = deque()
-        self._newest_frame = -1
+        # Blocks held until the policy decides: the newest frame's, then older ones'.
+        self._held_frame = -1
+        self._held: list[Transmission] = []
+        self._older: deque[tuple[int, list]] = deque()
         self.window_end_s = window_end_s
         self.bytes_sent = 0
         self.blocks_sent = 0
@@ -254,19 +256,30 @@ class SerialLink:
 
     def flush(self) -> None:
         """Decide on the blocks still held for the retention policy (end of the run)."""
-        self._prune(None)
+        self._older.append((self._held_frame, self._held))
+        self._held_frame, self._held = -1, []
+        self._decide(None)
 
-    def _prune(self, oldest_kept) -> None:
-        """Move held blocks of frames before ``oldest_kept`` (all, if None) to :attr:`log`
-        if the policy keeps them, else let them go."""
-        pend, keep, log = self._pending, self._retention, self.log
-        while pend:
-            tag = pend[0].tag
-            if oldest_kept is not None and tag.frame >= oldest_kept:
+    def _hold(self, tx: Transmission, frame: int) -> None:
+        """Hold a block of a frame other than the newest one (the newest is held inline)."""
+        if frame > self._held_frame:
+            self._older.append((self._held_frame, self._held))
+            self._held_frame, self._held = frame, [tx]
+            self._decide(frame - self.RETENTION_LAG_FRAMES)
+        else:  # a late block of an older frame (a reply after a timeout): decide with it
+            self._older.append((frame, [tx]))
+
+    def _decide(self, before) -> None:
+        """Move the held blocks of frames before ``before`` (all, if None) to :attr:`log`
+        if the policy keeps their frame, else let them go."""
+        older, keep, log = self._older, self._retention, self.log
+        while older:
+            f, txs = older[0]
+            if before is not None and f >= before:
                 return
-            tx = pend.popleft()
-            if keep(tag.frame):
-                log.append(tx)
+            older.popleft()
+            if txs and keep(f):
+                log.extend(txs)
 
     def _callbacks_for(self, talker: str, peer) -> list:
         """Event callbacks that deliver a block from ``talker`` (addressed to ``peer``, or
@@ -313,12 +326,10 @@ class SerialLink:
             self.bytes_in_window += n
         if self._retention is None or tag is None:
             self.log.append(tx)
+        elif tag.frame == self._held_frame:
+            self._held.append(tx)
         else:
-            self._pending.append(tx)
-            f = tag.frame
-            if f > self._newest_frame:
-                self._newest_frame = f
-                self._prune(f - self.RETENTION_LAG_FRAMES)
+            self._hold(tx, tag.frame)
         if self.half_duplex:
             self._last_tx[talker] = tx
             if end > self.last_end_s:
