@@ -10,6 +10,10 @@ import pandas as pd
 from .metrics import correlation, transient_end_s
 
 
+#: Rows of truth asked of the flap model at a time when building the traces.
+TRUTH_CHUNK_ROWS = 16384
+
+
 def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     """One row per observer update.
 
@@ -28,27 +32,42 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     df = pd.DataFrame(obs.rec, copy=False)  # shares the observer's buffers
     if df.empty:
         return df
-    fr = frames.set_index("frame")
-    cols = []
-    for bi, ch, _, _ in obs.channels:
-        cols.append(f"adc_{scn.boards[bi].name}_{ch}_s")
-    df["t_sample_s"] = fr.loc[df["frame"], cols].to_numpy(dtype=float).mean(axis=1)
+    # Frame k is row k of the frames table (frames are numbered from 0 in order), so the
+    # sample instants are picked by position, without an indexed copy of the table.
+    rows = df["frame"].to_numpy()
+    cols = [f"adc_{scn.boards[bi].name}_{ch}_s" for bi, ch, _, _ in obs.channels]
+    t = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
+    df["t_sample_s"] = t
     blade = scn.observer.blade - 1
-    t = df["t_sample_s"].to_numpy()
-    b_all, bd_all, _ = model.flap.all_blades(t)
-    for i in range(model.flap.nb):
-        df[f"beta_{i + 1}_rad"] = b_all[:, i]
-        df[f"beta_dot_{i + 1}_rad_s"] = bd_all[:, i]
-    b, bd, bdd = model.flap.state(t, blade)
-    df["beta_true_rad"] = b
-    df["beta_dot_true_rad_s"] = bd
-    df["beta_ddot_true_rad_s2"] = bdd
+    nb = model.flap.nb
+    n = t.size
+    out = {f"beta_{i + 1}_rad": np.empty(n) for i in range(nb)}
+    out.update({f"beta_dot_{i + 1}_rad_s": np.empty(n) for i in range(nb)})
+    for k in ("beta_true_rad", "beta_dot_true_rad_s", "beta_ddot_true_rad_s2", "beta_true_at_estimate_rad"):
+        out[k] = np.empty(n)
+    te = df["estimate_s"].to_numpy()
+    # The flap model's queries make a dozen temporaries of their size: ask in chunks.
+    for lo in range(0, n, TRUTH_CHUNK_ROWS):
+        sl = slice(lo, lo + TRUTH_CHUNK_ROWS)
+        b_all, bd_all, _ = model.flap.all_blades(t[sl])
+        for i in range(nb):
+            out[f"beta_{i + 1}_rad"][sl] = b_all[:, i]
+            out[f"beta_dot_{i + 1}_rad_s"][sl] = bd_all[:, i]
+        b, bd, bdd = model.flap.state(t[sl], blade)
+        out["beta_true_rad"][sl] = b
+        out["beta_dot_true_rad_s"][sl] = bd
+        out["beta_ddot_true_rad_s2"][sl] = bdd
+        out["beta_true_at_estimate_rad"][sl] = model.flap.state(te[sl], blade)[0]
+    for i in range(nb):
+        df[f"beta_{i + 1}_rad"] = out[f"beta_{i + 1}_rad"]
+        df[f"beta_dot_{i + 1}_rad_s"] = out[f"beta_dot_{i + 1}_rad_s"]
+    for k in ("beta_true_rad", "beta_dot_true_rad_s", "beta_ddot_true_rad_s2"):
+        df[k] = out[k]
     samples = obs.samples
     for j, (bi, ch, _, _) in enumerate(obs.channels):
         station = float(model.sensors.boards[bi].stations[ch])
         df[f"acc_{scn.boards[bi].name}_{station:g}in_normal_in_s2"] = samples[:, j]
-    te = df["estimate_s"].to_numpy()
-    df["beta_true_at_estimate_rad"] = model.flap.state(te, blade)[0]
+    df["beta_true_at_estimate_rad"] = out["beta_true_at_estimate_rad"]
     order = ["frame", "t_sample_s", "estimate_s"]
     return df[order + [c for c in df.columns if c not in order]]
 
