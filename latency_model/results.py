@@ -27,16 +27,10 @@ def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
     return out
 
 
-def _link_utilization(log, t_end_s: float) -> float:
-    if t_end_s <= 0:
-        return 0.0
-    busy = 0.0
-    for tx in log:
-        if tx.first_start_s >= t_end_s:
-            continue
-        b = tx.link.timing.byte_s
-        busy += len(tx.data) * b
-    return busy / t_end_s
+def _link_utilization(link, t_end_s: float) -> float:
+    """Wire time of the blocks that started within the run, over the run [-] (running
+    counts of the link: every block, retained or not)."""
+    return link.utilization(t_end_s)
 
 
 def summarize(model, frames: pd.DataFrame) -> dict:
@@ -92,8 +86,8 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "latency_s": latency,
         "adc_skew_s": max(a.skew_s for a in adcs),
         "adc_start_after_trigger_s": board_age,
-        "utilization": {"databus": _link_utilization(model.databus.log, scn.duration_s),
-                        "slipring": _link_utilization(model.slipring.log, scn.duration_s)},
+        "utilization": {"databus": _link_utilization(model.databus, scn.duration_s),
+                        "slipring": _link_utilization(model.slipring, scn.duration_s)},
         "baud_actual": {"databus": baud(model.databus_timing), "slipring": baud(model.slipring_timing)},
         "critical_path": {
             "byte_times": critical_path_byte_times(model.hub_layout.n_bytes, scn.packets.command_bytes,
@@ -110,7 +104,7 @@ def summarize(model, frames: pd.DataFrame) -> dict:
                                     if scn.rotor.breakpoints()[0][1] > 0 else None),
         },
         "faults": {
-            "collisions": len(model.databus.collisions),
+            "collisions": int(model.databus.collision_count),
             "reply_timeouts": int(model.hub.timeouts),
             "frames_incomplete": int(model.host.frames_incomplete),
             "bad_packets": int(model.host.bad_packets),
@@ -171,9 +165,8 @@ class RunResult:
     @classmethod
     def from_model(cls, model) -> "RunResult":
         scn = model.scenario
-        names = ["hub"] + [b.name for b in scn.boards]
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
-        frames = frames_table(model.records, names, offsets, [b.name for b in scn.boards])
+        frames = frames_table(model.frames, offsets)
         summary = summarize(model, frames)
         traces = None
         if model.observer is not None:
@@ -191,7 +184,13 @@ class RunResult:
         return cls(frames, summary, model, traces)
 
     def transmissions(self) -> pd.DataFrame:
-        """Every block on every link: link, talker, kind, frame, start, end, bytes, corrupted."""
+        """Every *retained* block on every link: link, talker, kind, frame, start, end,
+        bytes, corrupted.
+
+        Only the frames the model kept per-byte detail for are listed
+        (``model.retained_frames``; see :class:`latency_model.runner.Model`'s
+        ``keep_frames``); the first and last byte of every block of every frame are in
+        :attr:`frames`."""
         rows = []
         for link in (self.model.databus, self.model.slipring):
             for tx in link.log:
@@ -201,21 +200,24 @@ class RunResult:
                                            "n_bytes", "corrupted"])
 
     def write(self, out_dir, *, plots: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``frames.csv``, ``traces.csv``, the equivalent model
-        (``equivalent_model.{json,py,m}``) and the figures into ``out_dir``."""
+        """Write ``summary.json``, ``frames.csv``/``.parquet``, ``traces.csv``/``.parquet``
+        (physics runs), the equivalent model (``equivalent_model.{json,py,m}``) and the
+        plots into ``out_dir``.
+
+        Times are written as full float64: the CSVs with 17 significant digits (read
+        them back exactly with ``pandas.read_csv``, which parses round-trip by default
+        from pandas 3),
+        the Parquet files as float64 columns. Both are written in row chunks, so a long
+        run's tables are not held a second time as text or Arrow buffers."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = []
         p = out / "summary.json"
         p.write_text(json.dumps(clean_json(self.summary), indent=2, default=_json_default) + "\n")
         written.append(p)
-        p = out / "frames.csv"
-        self.frames.to_csv(p, index=False, float_format="%.9g")
-        written.append(p)
-        if self.traces is not None:
-            p = out / "traces.csv"
-            self.traces.to_csv(p, index=False, float_format="%.10g")
-            written.append(p)
+        for name, df in (("frames", self.frames), ("traces", self.traces)):
+            if df is not None:
+                written.extend(_write_table(df, out, name))
         if self.delay is not None:
             from .delay.export import write_exports
 
@@ -229,6 +231,31 @@ class RunResult:
             if self.delay is not None:
                 written.extend(delay_pngs(self, out))
         return written
+
+
+#: Rows per CSV chunk and per Parquet row group when writing tables.
+WRITE_CHUNK_ROWS = 65536
+
+
+def _write_table(df: pd.DataFrame, out: Path, name: str) -> list[Path]:
+    """``<name>.csv`` (17 significant digits: float64 round-trips) and, with pyarrow
+    installed, ``<name>.parquet``; both written chunk by chunk."""
+    p = out / f"{name}.csv"
+    df.to_csv(p, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)
+    written = [p]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:  # pragma: no cover - pyarrow is optional
+        return written
+    p = out / f"{name}.parquet"
+    schema = pa.Schema.from_pandas(df.iloc[:0], preserve_index=False)
+    with pq.ParquetWriter(p, schema) as w:
+        for i in range(0, max(len(df), 1), WRITE_CHUNK_ROWS):
+            w.write_table(pa.Table.from_pandas(df.iloc[i:i + WRITE_CHUNK_ROWS], schema=schema,
+                                               preserve_index=False))
+    written.append(p)
+    return written
 
 
 def clean_json(o):
