@@ -16,6 +16,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from .results import ROW_KEYS, clean_json, delay_row
@@ -141,17 +142,18 @@ def write_tables(df: pd.DataFrame, out_dir) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"delay_table.{ext}" for ext in ("csv", "md", "json", "mat")]
-    df.to_csv(paths[0], index=False, float_format="%.9g")
+    df.to_csv(paths[0], index=False, float_format="%.17g")
     paths[1].write_text(_markdown(df) + "\n")
     paths[2].write_text(json.dumps(clean_json(df.to_dict(orient="records")), indent=2) + "\n")
     mat = {}
     for c in df.columns:
         name = "".join(ch if ch.isalnum() else "_" for ch in c)[:63]
         col = df[c]
-        if col.dtype == object:
-            mat[name] = [("" if v is None else str(v)) for v in col]
-        else:
-            mat[name] = col.to_numpy(dtype=float)
+        if pd.api.types.is_bool_dtype(col) or pd.api.types.is_numeric_dtype(col):
+            mat[name] = col.to_numpy(dtype=float, na_value=float("nan"))
+        else:  # text (pandas 3 keeps it as a string dtype, not object): a MATLAB cell of char
+            mat[name] = np.array([("" if v is None or v is pd.NA or (isinstance(v, float) and v != v)
+                                   else str(v)) for v in col], dtype=object)
     savemat(paths[3], {"delay_table": mat, "columns": list(df.columns)})
     return paths
 
