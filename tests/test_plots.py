@@ -144,7 +144,9 @@ def test_timeline_rejects_an_unknown_frame(timing_run):
 
 def _delay_data(r):
     d = r.delay
-    return d["_arrays"]["delay"], d["delay_fit"]["band_hz"], d["loes"]
+    lo = d.loes
+    return ({"fr": d.fr, "tau": d.recommended.tau_s, "gain": d.pure_delay.K},
+            d.fits["frequency_domain"].extra["band_hz"], {"K": lo.K, "tau_s": lo.tau_s, "T_s": lo.T_s})
 
 
 def test_bode_limits_come_from_coherent_points(physics_run):
@@ -188,7 +190,7 @@ def test_bode_without_loes(physics_run):
 
 
 def test_plant_phase_is_unwrapped(physics_run):
-    plant = physics_run.delay["_arrays"]["plant"]
+    plant = physics_run.delay.plant["_arrays"]
     fig = plots.plant_figure(tpp=plant["tpp"])
     ph = fig.axes[1].get_lines()[0].get_ydata()
     ph = ph[np.isfinite(ph)]
@@ -233,3 +235,11 @@ def test_no_pyplot_and_files_written(tmp_path):
 def test_run_write_makes_every_png(physics_run, tmp_path):
     written = {p.name for p in physics_run.write(tmp_path)}
     assert {"timeline.png", "history.png", "correlation.png", "transient.png", "bode.png", "plant.png"} <= written
+
+
+def test_result_plot_methods(physics_run):
+    for kind in ("timeline", "history", "correlation", "transient", "bode", "plant"):
+        assert_units(physics_run.plot(kind))
+    assert_units(physics_run.delay.plot())
+    with pytest.raises(ValueError, match="allowed 'timeline'"):
+        physics_run.plot("scope")

@@ -187,6 +187,17 @@ class DelayReport:
     band_mask: np.ndarray = field(repr=False)
     plant: dict | None = field(default=None, repr=False)
 
+    def plot(self, title: str = ""):
+        """The Bode plot of estimate/true with the recommended delay and the LOES
+        (:func:`latency_model.plots.bode_figure`)."""
+        from ..plots import bode_figure
+
+        lo = self.loes
+        return bode_figure(self.fr, band_hz=self.fits["frequency_domain"].extra["band_hz"],
+                           tau_s=self.recommended.tau_s, gain=self.pure_delay.K,
+                           loes={"K": lo.K, "tau_s": lo.tau_s, "T_s": lo.T_s}, rev_hz=self.rev_hz,
+                           crossover_hz=self.crossover_hz, title=title)
+
     def with_plant(self, plant: dict | None) -> "DelayReport":
         from dataclasses import replace
 

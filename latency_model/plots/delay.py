@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 from ._figure import write_png
-from .bode import bode_figure, plant_figure
+from .bode import plant_figure
 
 
 def delay_figures(result) -> dict:
@@ -27,11 +27,7 @@ def delay_figures(result) -> dict:
     scn = model.scenario
     rev_hz = float(model.rotor_speed.omega(0.0)) / (2 * math.pi)
     rep = result.delay
-    lo = rep.loes
-    figs = {"bode": bode_figure(rep.fr, band_hz=rep.fits["frequency_domain"].extra["band_hz"],
-                                tau_s=rep.recommended.tau_s, gain=rep.pure_delay.K,
-                                loes={"K": lo.K, "tau_s": lo.tau_s, "T_s": lo.T_s}, rev_hz=rev_hz,
-                                crossover_hz=scn.delay.crossover_hz, title=f"{scn.name}: estimate / true flap")}
+    figs = {"bode": rep.plot(title=f"{scn.name}: estimate / true flap")}
     plant = (rep.plant or {}).get("_arrays")
     if plant:
         zero = rep.plant.get("flap_to_accel", {}).get("analytic_zero_hz")

@@ -1,0 +1,79 @@
+"""Writing a run's files: JSON without NaN, tables at full float64 precision, in chunks."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+WRITE_CHUNK_ROWS = 65536
+
+
+def _write_table(df: pd.DataFrame, out: Path, name: str) -> list[Path]:
+    """``<name>.csv`` (17 significant digits: float64 round-trips) and, with pyarrow
+    installed, ``<name>.parquet``; both written chunk by chunk."""
+    p = out / f"{name}.csv"
+    df.to_csv(p, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)
+    written = [p]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:  # pragma: no cover - pyarrow is optional
+        return written
+    p = out / f"{name}.parquet"
+    schema = pa.Schema.from_pandas(df.iloc[:0], preserve_index=False)
+    with pq.ParquetWriter(p, schema) as w:
+        for i in range(0, max(len(df), 1), WRITE_CHUNK_ROWS):
+            w.write_table(pa.Table.from_pandas(df.iloc[i:i + WRITE_CHUNK_ROWS], schema=schema,
+                                               preserve_index=False))
+    written.append(p)
+    return written
+
+
+def clean_json(o):
+    """A copy with non-finite floats as None (JSON has no inf or NaN)."""
+    if isinstance(o, dict):
+        return {k: clean_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [clean_json(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    raise TypeError(type(o).__name__)
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same directory and
+    ``os.replace``: a symlink planted at ``path`` is replaced, never followed, and a
+    reader never sees half a file."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_json(obj, path: Path) -> Path:
+    """``obj`` as indented JSON (non-finite floats as null), written atomically."""
+    return write_text_atomic(path, json.dumps(clean_json(obj), indent=2, default=_json_default) + "\n")

@@ -1,0 +1,154 @@
+"""What a run returns: :class:`RunResult`, the frames, traces, summary and delay report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from ..records import frames_table
+from .files import _write_table, write_json
+from .timing import summarize
+
+
+def delay_analysis(result, scn):
+    """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none."""
+    from ..delay.analysis import analyze
+    from ..delay.plant import plant_responses
+
+    if result.traces is None or result.traces["beta_hat_rad"].notna().sum() < 64:
+        return None, "fewer than 64 estimates: nothing to fit"
+    try:
+        report = analyze(result, scn.delay.crossover_hz)
+    except ValueError as err:
+        return None, str(err)
+    try:
+        plant = plant_responses(result)
+    except ValueError as err:  # pragma: no cover - a run with no chirp content
+        plant = {"error": str(err)}
+    return report.with_plant(plant), None
+
+
+@dataclass
+class RunResult:
+    """What a run returns.
+
+    Attributes
+    ----------
+    frames : pandas.DataFrame
+        One row per trigger (see :func:`latency_model.records.frames_table`).
+    summary : dict
+        Plain-JSON summary (``summary.json``).
+    model : Model or None
+        The components, for timing diagrams and invariant checks (not pickled to workers).
+    """
+
+    frames: pd.DataFrame
+    summary: dict
+    model: object = field(default=None, repr=False)
+    traces: pd.DataFrame | None = None
+    #: The delay analysis (:class:`~latency_model.delay.report.DelayReport`), physics runs only.
+    delay: object | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_model(cls, model) -> "RunResult":
+        """Collect a finished :class:`~latency_model.runner.Model` into its result."""
+        offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
+        frames = frames_table(model.frames, offsets)
+        summary = summarize(model, frames)
+        traces = None
+        if model.observer is not None:
+            from ..physics.report import physics_summary, traces_table
+            traces = traces_table(model, frames)
+            summary.update(physics_summary(model, traces))
+            result = cls(frames, summary, model, traces)
+            result.delay, why = delay_analysis(result, model.scenario)
+            if result.delay is not None:
+                summary.update(result.delay.summary())
+            else:
+                summary.update({"equivalent_delay_s": None, "recommended": None, "delay_fit": {"error": why}})
+            summary["scenario"] = summary.pop("scenario")
+            return result
+        return cls(frames, summary, model, traces)
+
+    #: The figures :meth:`plot` draws, and the :mod:`latency_model.plots` function of each.
+    PLOTS = ("timeline", "history", "correlation", "transient", "bode", "plant")
+
+    def plot(self, kind: str = "timeline", **kwargs):
+        """A figure of this run (a ``matplotlib.figure.Figure``; computing stays here,
+        drawing in :mod:`latency_model.plots`).
+
+        Parameters
+        ----------
+        kind : str
+            One of :data:`PLOTS`: ``"timeline"`` (the simulated Figure 9; ``frame=`` picks
+            the frame), ``"history"``, ``"correlation"``, ``"transient"`` (physics runs),
+            ``"bode"``, ``"plant"`` (runs with a delay report).
+        """
+        from .. import plots
+
+        if kind == "timeline":
+            return plots.timeline_figure(self, **kwargs)
+        if kind in ("history", "correlation", "transient"):
+            if self.traces is None:
+                raise ValueError(f"kind = {kind!r}: this run has no physics (flap.enabled = false)")
+            return getattr(plots, f"{kind}_figure")(self, **kwargs)
+        if kind in ("bode", "plant"):
+            if self.delay is None:
+                raise ValueError(f"kind = {kind!r}: this run has no delay report")
+            figs = plots.delay_figures(self)
+            if kind not in figs:
+                raise ValueError(f"kind = {kind!r}: this run identified no plant response")
+            return figs[kind]
+        raise ValueError(f"kind = {kind!r}: allowed {', '.join(map(repr, self.PLOTS))}")
+
+    def transmissions(self) -> pd.DataFrame:
+        """Every *retained* block on every link: link, talker, kind, frame, start, end,
+        bytes, corrupted.
+
+        Only the frames the model kept per-byte detail for are listed
+        (``model.retained_frames``; see :class:`latency_model.runner.Model`'s
+        ``keep_frames``); the first and last byte of every block of every frame are in
+        :attr:`frames`."""
+        rows = []
+        for link in (self.model.databus, self.model.slipring):
+            for tx in link.log:
+                rows.append((link.name, tx.talker, tx.kind, getattr(tx.tag, "frame", -1),
+                             tx.first_start_s, tx.last_end_s, len(tx.data), tx.corrupted))
+        return pd.DataFrame(rows, columns=["link", "talker", "kind", "frame", "start_s", "end_s",
+                                           "n_bytes", "corrupted"])
+
+    def write(self, out_dir, *, plots: bool = True) -> list[Path]:
+        """Write ``summary.json``, ``frames.csv``/``.parquet``, ``traces.csv``/``.parquet``
+        (physics runs), the equivalent model (``equivalent_model.{json,py,m}``) and the
+        plots into ``out_dir``.
+
+        Times are written as full float64: the CSVs with 17 significant digits (read
+        them back exactly with ``pandas.read_csv``, which parses round-trip by default
+        from pandas 3),
+        the Parquet files as float64 columns. Both are written in row chunks, so a long
+        run's tables are not held a second time as text or Arrow buffers."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        written.append(write_json(self.summary, out / "summary.json"))
+        for name, df in (("frames", self.frames), ("traces", self.traces)):
+            if df is not None:
+                written.extend(_write_table(df, out, name))
+        if self.delay is not None:
+            from ..delay.export import write_exports
+
+            models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
+            written.extend(write_exports(models, out, recommended="continuous"))
+        if plots and self.model is not None:
+            from ..plots import delay_pngs, physics_pngs, timeline_png
+            written.append(timeline_png(self, out / "timeline.png"))
+            if self.traces is not None and not self.traces.empty:
+                written.extend(physics_pngs(self, out))
+            if self.delay is not None:
+                written.extend(delay_pngs(self, out))
+        return written
+
+
+#: Rows per CSV chunk and per Parquet row group when writing tables.

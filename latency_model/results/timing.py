@@ -1,0 +1,124 @@
+"""The timing summary of a run: per-frame statistics, link use, the closed form's limits.
+
+Three timing figures, three names (DESIGN.md §6.2): *hub busy* (trigger → the hub is free
+for the next trigger; negative slack there is what makes an overrun), *cycle* (trigger →
+the frame's last byte at the host) and *latency* (trigger → the estimate is available).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from ..closed_form import critical_path_byte_times, cycle_times, min_baud_bps
+
+
+def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
+    x = x.dropna().to_numpy(dtype=float)
+    if x.size == 0:
+        return {k: None for k in keys}
+    out = {}
+    for k in keys:
+        if k == "p99":
+            out[k] = float(np.percentile(x, 99))
+        else:
+            out[k] = float(getattr(np, k)(x))
+    return out
+
+
+def _link_utilization(link, t_end_s: float) -> float:
+    """Wire time of the blocks that started within the run, over the run [-] (running
+    counts of the link: every block, retained or not)."""
+    return link.utilization(t_end_s)
+
+
+def summarize(model, frames: pd.DataFrame) -> dict:
+    """The run's summary (plain JSON types). See the README for every key."""
+    scn = model.scenario
+    taken = frames[~frames["skipped"]]
+    trig = frames["trigger_s"].to_numpy()
+    if trig.size >= 2:
+        frame_period = float(np.median(np.diff(trig)))
+        frame_period_min = float(np.min(np.diff(trig)))
+    else:
+        frame_period = frame_period_min = scn.nominal_frame_period_s
+    n_boards = len(model.board_layouts)
+    slip_bytes = model.hub_layout.n_bytes + sum(lay.n_bytes for lay in model.board_layouts)
+    bus_bytes = scn.packets.command_bytes * (1 + n_boards) + sum(lay.n_bytes for lay in model.board_layouts)
+    sr_bits = model.slipring_timing.bits_per_byte
+    samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
+    cycle = _stats(taken["cycle_s"], ("mean", "max"))
+    latency = _stats(taken["latency_s"])
+    slack = (frame_period - cycle["max"]) if cycle["max"] is not None else None
+    cp = model.cycle_params()
+    closed = cycle_times(cp)
+    cp_ideal = type(cp)(**ideal_params(cp))
+    ideal = cycle_times(cp_ideal)
+    adcs = [model.hub_adc] + list(model.board_adcs)
+    names = ["hub"] + [b.name for b in scn.boards]
+    board_age = {}
+    for j, name in enumerate(names):
+        col = f"adc_{name}_0_s"
+        board_age[name] = _stats(taken[col] - taken["trigger_s"], ("mean", "max"))["mean"]
+
+    def baud(lt):
+        return {"requested": lt.baud.requested_baud, "actual": lt.baud.actual_baud,
+                "error": lt.baud.error, "brg": lt.baud.brg, "brgh": lt.baud.brgh,
+                "bits_per_byte": lt.bits_per_byte, "byte_s": lt.byte_s}
+
+    same_baud = model.databus_timing.byte_s == model.slipring_timing.byte_s
+    return {
+        "scenario_name": scn.name,
+        "seed": scn.seed,
+        "duration_s": scn.duration_s,
+        "frame_period_s": frame_period,
+        "frame_period_min_s": frame_period_min,
+        "samples_per_s": samples_per_s,
+        "triggers": int(len(frames)),
+        "frames": int(len(taken)),
+        "frames_complete": int(taken["host_frame_s"].notna().sum()),
+        "overruns": int(frames["skipped"].sum()),
+        "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
+        "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
+        "cycle_s": cycle,
+        "slack_s": slack,
+        "latency_s": latency,
+        "adc_skew_s": max(a.skew_s for a in adcs),
+        "adc_start_after_trigger_s": board_age,
+        "utilization": {"databus": _link_utilization(model.databus, scn.duration_s),
+                        "slipring": _link_utilization(model.slipring, scn.duration_s)},
+        "baud_actual": {"databus": baud(model.databus_timing), "slipring": baud(model.slipring_timing)},
+        "critical_path": {
+            "byte_times": critical_path_byte_times(model.hub_layout.n_bytes, scn.packets.command_bytes,
+                                                   [lay.n_bytes for lay in model.board_layouts])
+            if same_baud else None,
+            "closed_form_cycle_s": closed.cycle_s,
+            "wire_bound_cycle_s": ideal.cycle_s,
+            "min_baud_bps": min_baud_bps(cp, sr_bits, frame_period)
+            if same_baud and math.isfinite(frame_period) else None,
+            "min_baud_ideal_bps": min_baud_bps(cp_ideal, sr_bits, frame_period)
+            if same_baud and math.isfinite(frame_period) else None,
+            # The cycle does not depend on the samples per rev, only the window does.
+            "max_samples_per_rev": (int(60.0 / scn.rotor.breakpoints()[0][1] / closed.cycle_s)
+                                    if scn.rotor.breakpoints()[0][1] > 0 else None),
+        },
+        "faults": {
+            "collisions": int(model.databus.collision_count),
+            "reply_timeouts": int(model.hub.timeouts),
+            "frames_incomplete": int(model.host.frames_incomplete),
+            "bad_packets": int(model.host.bad_packets),
+            "short_revs": int(model.clock.short_revs),
+            "lost_pulses": int(model.clock.lost_edges),
+        },
+        "bytes": {"slipring_sent": model.slipring.bytes_sent, "databus_sent": model.databus.bytes_sent,
+                  "host": model.host.accounting},
+        "scenario": scn.model_dump(mode="json"),
+    }
+
+
+def ideal_params(cp) -> dict:
+    """CycleParams fields with every processing latency zeroed."""
+    return {**cp.__dict__, "isr_latency_s": 0.0, "packet_build_s": 0.0, "command_handling_s": 0.0,
+            "turnaround_s": 0.0, "relay_latency_s": 0.0, "rx_latency_s": 0.0, "compute_s": 0.0}
