@@ -18,8 +18,8 @@ import numpy as np
 from scipy import signal
 
 from . import decompose as dc
-from .fit import (FrequencyResponse, HeldSignal, ShiftHeld, fit_frequency_domain_aligned, fit_time_domain_gn,
-                  fit_xcorr_aligned, incommensurate_step, uniform_grid, XCORR_MAX_STEP_S)
+from .fit import (CHUNK_POINTS, FrequencyResponse, HeldSignal, ShiftHeld, fit_frequency_domain_aligned,
+                  fit_time_domain_linearized, fit_xcorr_aligned, incommensurate_step, uniform_grid, XCORR_MAX_STEP_S)
 from .models import fit_loes, fit_pure_delay
 from .pade import pade_table
 from .report import DelayReport, recommend
@@ -72,17 +72,23 @@ def _grid(window_s, sample_period_s, points_per_sample, grid_phase):
     return uniform_grid(window_s[0] + grid_phase * dt, window_s[1], dt)
 
 
-def _fits(al, truth, band_hz, tau_min, tau_max):
-    xc = fit_xcorr_aligned(al, tau_min, tau_max)
-    td = fit_time_domain_gn(al.t, al.y(al.t), truth, xc.tau_s)
-    fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4)
-    return {"time_domain": td, "frequency_domain": fd, "xcorr": xc}, fr
+def _decimation(step_s: float, band_hz) -> int:
+    """The spectra need no more than ~10 points per cycle of the band's top."""
+    f_hi = band_hz[1] if math.isfinite(band_hz[1]) else 0.45 / step_s
+    return max(1, int(1.0 / step_s / (10.0 * f_hi)))
 
 
 def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: tuple[float, float],
              band_hz: tuple[float, float], tau_max_s: float, tau_min_s: float = 0.0,
              points_per_sample: int = POINTS_PER_SAMPLE, grid_phase: float = 0.0) -> HeldFits:
     """Fit the equivalent delay of a held estimate three ways, without grid bias.
+
+    The truth is evaluated three times in all: on the grid (for the cross-correlation and
+    the frequency-domain fit, which shift the estimate exactly instead), at the grid less
+    the cross-correlation's delay (one Gauss-Newton step of the time-domain fit, whose
+    linearisation error is of order (ωδ)², δ a few µs: far below a nanosecond), and on a
+    grid offset by half a step (the grid-phase check). The halves of the record reuse
+    those arrays.
 
     Parameters
     ----------
@@ -92,7 +98,7 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         ``truth(t_s) -> (x, x_dot)``: the true signal and its rate at any instants [unit, unit/s].
     sample_period_s : float
         The estimate's (median) update interval T [s]; sets the grid step
-        ``T/(points_per_sample + 0.618…)``.
+        ``T/(points_per_sample + 0.618…)`` and the width of the exact box average.
     window_s : (float, float)
         The record to fit [s]; the grid stops ``tau_max_s`` before its end so the shifted
         estimate stays inside it.
@@ -111,21 +117,27 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     t = _grid((t0, t1), sample_period_s, points_per_sample, grid_phase)
     if t.size < 64:
         raise ValueError(f"the fit window {window_s} s holds {t.size} grid points: need at least 64")
-    x, xd = truth(t)
-    if not np.all(np.isfinite(x)):
+    x, xd = (np.asarray(v, dtype=float) for v in truth(t))
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(xd))):
         raise ValueError("the truth is not finite over the fit window")
-    al = ShiftHeld(estimate, t, np.asarray(x, dtype=float), np.asarray(xd, dtype=float), sample_period_s)
-    if not np.all(np.isfinite(al.y(t + tau_max_s))) or not np.all(np.isfinite(al.y(t))):
+    al = ShiftHeld(estimate, t, x, xd, sample_period_s)
+    y = al.y(t)
+    if not (np.all(np.isfinite(al.y(t + tau_max_s))) and np.all(np.isfinite(y))):
         raise ValueError("the held estimate does not cover the fit window")
-    fits, fr = _fits(al, truth, band_hz, tau_min_s, tau_max_s)
-    band = fits["frequency_domain"].extra["band_hz"]
+    q = _decimation(al.step_s, band_hz)
+    xc = fit_xcorr_aligned(al, tau_min_s, tau_max_s)
+    xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
+    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s)
+    fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
+    fits = {"time_domain": td, "frequency_domain": fd, "xcorr": xc}
+    band = fd.extra["band_hz"]
     mask = fr.band(band[0], band[1])
 
     # Grid phase: the time-domain fit on a grid offset by half a step.
     t_b = t + 0.5 * al.step_s
-    tau_td = fits["time_domain"].tau_s
-    td_b = fit_time_domain_gn(t_b, al.y(t_b), truth, tau_td, iterations=1)
-    s_phase = abs(td_b.tau_s - tau_td) / math.sqrt(2.0)
+    xb, xdb = (np.asarray(v, dtype=float) for v in truth(t_b - td.tau_s))
+    td_b = fit_time_domain_linearized(al.y(t_b), xb, xdb, td.tau_s)
+    s_phase = abs(td_b.tau_s - td.tau_s) / math.sqrt(2.0)
 
     # Record length: each method on each half of the record.
     half = t.size // 2
@@ -134,13 +146,14 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     for sl in (slice(0, half), slice(half, None)):
         part = al.part(sl)
         try:
-            f, fr_h = _fits(part, truth, band_hz, tau_min_s, tau_max_s)
+            halves["time_domain"].append(fit_time_domain_linearized(y[sl], xs[sl], xds[sl], xc.tau_s).tau_s)
+            halves["xcorr"].append(fit_xcorr_aligned(part, tau_min_s, tau_max_s).tau_s)
+            fd_h, fr_h = fit_frequency_domain_aligned(part, band_hz, tau0_s=fd.tau_s, iterations=1, decimate=q)
         except ValueError:  # a half without enough coherent band
             continue
-        for m in METHODS:
-            halves[m].append(f[m].tau_s)
-        b_h = f["frequency_domain"].extra["band_hz"]
-        half_responses.append((fr_h, fr_h.band(b_h[0], b_h[1]), f["frequency_domain"]))
+        halves["frequency_domain"].append(fd_h.tau_s)
+        b_h = fd_h.extra["band_hz"]
+        half_responses.append((fr_h, fr_h.band(b_h[0], b_h[1]), fd_h))
     sig = {}
     for m in METHODS:
         stat = fits[m].sigma_s if fits[m].sigma_s is not None else fits["time_domain"].sigma_s
@@ -188,7 +201,11 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     estimate = HeldSignal(t_av, yv)
 
     def truth(t):
-        b, bd, _ = model.flap.state(t, blade)
+        # In chunks: the flap model's interpolation makes a dozen temporaries per point.
+        b, bd = np.empty(t.shape), np.empty(t.shape)
+        for a in range(0, t.size, CHUNK_POINTS):
+            sl = slice(a, a + CHUNK_POINTS)
+            b[sl], bd[sl], _ = model.flap.state(t[sl], blade)
         return b, bd
 
     hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0]) + T), t_end),
@@ -197,9 +214,10 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     fd, td, xc = fits["frequency_domain"], fits["time_domain"], fits["xcorr"]
     n_ind = fd.extra["n_independent"]
     pd_model = fit_pure_delay(hf.fr, hf.mask, fd.tau_s, n_ind)
-    halves = [fit_loes(fr_h, m_h, fd_h.tau_s, fd_h.extra["n_independent"]) for fr_h, m_h, fd_h in hf.halves
-              if m_h.sum() >= 4]
-    loes = fit_loes(hf.fr, hf.mask, fd.tau_s, n_ind, halves=halves)
+    loes0 = fit_loes(hf.fr, hf.mask, fd.tau_s, n_ind)
+    halves = [fit_loes(fr_h, m_h, fd_h.tau_s, fd_h.extra["n_independent"], start=loes0)
+              for fr_h, m_h, fd_h in hf.halves if m_h.sum() >= 4]
+    loes = fit_loes(hf.fr, hf.mask, fd.tau_s, n_ind, halves=halves, start=loes0)
     rel = {"pure_delay": _relative_rms(hf.alignment, pd_model.K, pd_model.tau_s, None),
            "loes": _relative_rms(hf.alignment, loes.K, loes.tau_s, loes.T_s)}
 

@@ -47,6 +47,8 @@ XCORR_MAX_STEP_S = 1.0e-3
 #: phase is set by leakage, not by the system. Points whose input power is more than this
 #: below the peak are left out of the band [dB].
 INPUT_DYNAMIC_RANGE_DB = 40.0
+#: Long records are evaluated in chunks of this many points, to bound temporaries [-].
+CHUNK_POINTS = 1 << 16
 #: Golden-ratio fraction (√5 − 1)/2: the "most irrational" offset for the grid step [-].
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -150,9 +152,15 @@ class HeldSignal:
             return np.where(k >= 0, val, np.nan)
 
         w = width_s
-        if order == 1:
-            return mean + (integral(t + 0.5 * w, False) - integral(t - 0.5 * w, False)) / w
-        return mean + (integral(t + w, True) - 2.0 * integral(t, True) + integral(t - w, True)) / (w * w)
+        out = np.empty(t.shape)
+        for a in range(0, t.size, CHUNK_POINTS):  # bounded temporaries on long records
+            u = t.reshape(-1)[a:a + CHUNK_POINTS]
+            if order == 1:
+                v = mean + (integral(u + 0.5 * w, False) - integral(u - 0.5 * w, False)) / w
+            else:
+                v = mean + (integral(u + w, True) - 2.0 * integral(u, True) + integral(u - w, True)) / (w * w)
+            out.reshape(-1)[a:a + CHUNK_POINTS] = v
+        return out
 
 
 def held(t_avail, values, t_grid):
@@ -284,46 +292,64 @@ def fit_time_domain_aligned(al, tau_min_s: float, tau_max_s: float, *, n_coarse:
     return DelayFit("time_domain", tau, sigma, K, c, {"rss": rss, "n": n, "residual_rho": rho})
 
 
-def fit_time_domain_gn(t, y, truth, tau0_s: float, *, iterations: int = 2, tol_s: float = 1e-10) -> DelayFit:
+def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float) -> DelayFit:
+    """One Gauss-Newton step of the least-squares delay, from the truth at ``t − τ₀``.
+
+    Solves ``y ≈ K x + c − K δ ẋ`` (``x``, ``ẋ`` the truth and its rate at ``t − τ₀``,
+    ``τ₀ = tau_at_s``) for ``(K, c, δ)`` by the centred normal equations and returns
+    ``τ = τ₀ + δ``. The 1σ is the Gauss-Newton one, ``σ² = s² (AᵀA)⁻¹_δδ``, inflated for the
+    residual's lag-one autocorrelation ρ by ``(1 + ρ)/(1 − ρ)``.
+    """
+    y = np.asarray(y, dtype=float)
+    xc = x - x.mean()
+    dc = x_dot - x_dot.mean()
+    yc = y - y.mean()
+    sxx, sxd, sdd = float(np.dot(xc, xc)), float(np.dot(xc, dc)), float(np.dot(dc, dc))
+    sxy, sdy = float(np.dot(xc, yc)), float(np.dot(dc, yc))
+    det = sxx * sdd - sxd * sxd
+    if not det > 0:
+        raise ValueError("the truth has no variation over the fit window: no delay to fit")
+    a = (sdd * sxy - sxd * sdy) / det   # K
+    bb = (sxx * sdy - sxd * sxy) / det  # −K δ
+    delta = -bb / a
+    r = yc - a * xc - bb * dc
+    n = y.size
+    rss = float(np.dot(r, r))
+    s2 = rss / max(n - 3, 1)
+    rr0 = float(np.dot(r[:-1], r[:-1])) * float(np.dot(r[1:], r[1:]))
+    rho = float(np.dot(r[:-1], r[1:])) / math.sqrt(rr0) if rr0 > 0 else 0.0
+    rho = min(max(rho, 0.0), 0.999)
+    var_b = s2 * sxx / det
+    sigma = math.sqrt(var_b * (1 + rho) / (1 - rho)) / abs(a)
+    c = float(y.mean() - a * x.mean() - bb * x_dot.mean())
+    return DelayFit("time_domain", float(tau_at_s + delta), sigma, float(a), c,
+                    {"rss": rss, "n": n, "residual_rho": rho, "step_s": float(delta)})
+
+
+def fit_time_domain_gn(t, y, truth, tau0_s: float, *, iterations: int = 2, tol_s: float = 1e-9) -> DelayFit:
     """Least-squares delay by Gauss-Newton on ``(K, c, τ)``, for a held estimate.
 
     ``y`` is the held estimate on the grid ``t`` (exact values: the grid is not locked to
     the samples) and ``truth(t) -> (x, x_dot)`` the truth at any instants. Each pass
-    evaluates the truth once at ``t − τ`` and solves the linearised problem
-    ``y ≈ K x(t−τ) + c − K δ ẋ(t−τ)`` for ``(K, c, δ)``; started from a delay within a grid
-    step (the cross-correlation's), one or two passes converge to well below a
-    nanosecond. The cost is smooth in τ because the truth is what moves: shifting the
-    held estimate instead would make the sampled cost a staircase with a local minimum
-    at every edge crossing, whose noise (12-bit quantisation through the reconstruction)
-    moves the minimum by tens of µs from one grid to the next.
-
-    The 1σ is the Gauss-Newton one, ``σ² = s² (AᵀA)⁻¹_ττ``, inflated for the residual's
-    lag-one autocorrelation ρ by ``(1 + ρ)/(1 − ρ)``.
+    evaluates the truth once at ``t − τ`` and takes a step of
+    :func:`fit_time_domain_linearized`; started from a delay within a grid step (the
+    cross-correlation's), the linearisation error is of order ``(ωδ)²`` and one or two
+    passes converge to well below a nanosecond. The cost is smooth in τ because the truth
+    is what moves: shifting the held estimate instead would make the sampled cost a
+    staircase with a local minimum at every edge crossing, whose noise (12-bit
+    quantisation through the reconstruction) moves the minimum by tens of µs from one
+    grid to the next.
     """
     t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
     tau = float(tau0_s)
     for i in range(max(1, iterations)):
         x, xd = truth(t - tau)
-        K, c, _ = _lin_gain(x, y)
-        A = np.vstack([x, np.ones_like(x), -K * xd]).T
-        (K, c, delta), *_ = np.linalg.lstsq(A, y, rcond=None)
-        r = y - A @ np.array([K, c, delta])
-        tau += float(delta)
-        if abs(delta) < tol_s:
+        fit = fit_time_domain_linearized(y, np.asarray(x, dtype=float), np.asarray(xd, dtype=float), tau)
+        tau = fit.tau_s
+        if abs(fit.extra["step_s"]) < tol_s:
             break
-    n = y.size
-    rss = float(np.dot(r, r))
-    s2 = rss / max(n - 3, 1)
-    rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if n > 3 and np.std(r) > 0 else 0.0
-    rho = min(max(rho, 0.0), 0.999)
-    try:
-        cov = np.linalg.inv(A.T @ A) * s2
-        sigma = math.sqrt(max(cov[2, 2], 0.0) * (1 + rho) / (1 - rho))
-    except np.linalg.LinAlgError:
-        sigma = None
-    return DelayFit("time_domain", tau, sigma, float(K), float(c),
-                    {"rss": rss, "n": n, "residual_rho": rho, "passes": i + 1})
+    fit.extra["passes"] = i + 1
+    return fit
 
 
 # -- 3. cross-correlation ----------------------------------------------------------------
@@ -589,7 +615,7 @@ def fit_frequency_domain(x_fn, t, y, band_hz=(0.0, np.inf), windows_s=None, iter
 
 def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0.0, windows_s=None,
                                  iterations: int = 8, coh_min: float = COHERENCE_MIN,
-                                 tol_s: float = 1e-9):
+                                 tol_s: float = 1e-9, decimate: int = 1):
     """Frequency-domain delay from the aligned pair ``al`` (:class:`ShiftHeld` or
     :class:`ShiftTruth`).
 
@@ -600,13 +626,21 @@ def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0
     fitted from the phase slope, and the two are added; a few passes remove the bias.
     Returns the :class:`DelayFit` and the final :class:`FrequencyResponse` of the
     estimate against the *unshifted* truth.
+
+    ``decimate > 1`` first low-passes and decimates both records by that factor (the same
+    linear-phase FIR on both, its delay compensated: ``scipy.signal.decimate`` with
+    ``zero_phase``), which leaves H unchanged below the new Nyquist frequency and makes
+    the spectra that much cheaper; keep the band well below it.
     """
-    fs = 1.0 / al.step_s
+    fs = 1.0 / al.step_s / max(1, decimate)
     tau = float(tau0_s)
     fit = None
     for i in range(max(1, iterations)):
         aligned_by = tau
         x, y = al.pair(tau)
+        if decimate > 1:
+            x = signal.decimate(x, decimate, ftype="fir", zero_phase=True)
+            y = signal.decimate(y, decimate, ftype="fir", zero_phase=True)
         fr = frequency_response(x, y, fs, windows_s)
         # Unwrap only while the residual phase may be large.
         fit = fit_phase_slope(fr, band_hz, coh_min, unwrap=(i == 0 and tau0_s == 0.0))

@@ -157,7 +157,7 @@ def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: fl
 
 
 def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
-             halves: list[ModelFit] | None = None) -> ModelFit:
+             halves: list[ModelFit] | None = None, start: ModelFit | None = None) -> ModelFit:
     """Fit ``K e^{−τs}/(Ts + 1)`` to the points in ``mask`` by minimising the CIFER cost.
 
     Starting guesses from the data: K from the mean log magnitude; T from the magnitude
@@ -165,6 +165,9 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     the pure delay; τ = τ_pd − T. Bounds: 0 ≤ T ≤ 2 τ_pd and 0 ≤ τ ≤ 2 τ_pd (a first-order
     lag adds at most its T to the phase delay, so together they cannot exceed the
     pure delay by much).
+
+    ``start``, a fit to start from instead of the three data-driven starts (the halves of
+    a record start from the whole record's fit).
 
     ``halves``, the same fit on each half of the record, add a record-length term to each
     parameter's uncertainty, ``σ = √(CR² + (Δ/2)²)`` with Δ the difference between the
@@ -188,8 +191,10 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
         return _residuals(H, W, loes_response(f, p[0], p[1], p[2]))
 
     best = None
-    for T0 in sorted({min(T_mag, 0.9 * tpd), 0.5 * tpd, 0.05 * tpd}):
-        x0 = [K0, min(max(tpd - T0, 0.0), hi), min(T0, hi)]
+    starts = ([[start.K, min(start.tau_s, hi), min(start.T_s, hi)]] if start is not None else
+              [[K0, min(max(tpd - T0, 0.0), hi), min(T0, hi)]
+               for T0 in sorted({min(T_mag, 0.9 * tpd), 0.5 * tpd, 0.05 * tpd})])
+    for x0 in starts:
         res = optimize.least_squares(resid, x0, bounds=([1e-6, 0.0, 0.0], [np.inf, hi, hi]),
                                      x_scale=[max(K0, 1e-3), tpd, tpd], xtol=1e-13, ftol=1e-13)
         if best is None or res.cost < best.cost:

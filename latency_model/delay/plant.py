@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .fit import FrequencyResponse
+from .fit import CHUNK_POINTS, FrequencyResponse
 
 #: Half-width of the frequency smoothing of the whole-record spectra [bins].
 SMOOTH_BINS = 5
@@ -93,7 +93,9 @@ def plant_responses(result, dt_s: float = 2e-3) -> dict:
     f_lo, f_hi = (lat.f0_hz, lat.f1_hz) if lat.kind == "chirp" else (0.1, 10.0)
     t = np.arange(0.0, scn.duration_s, dt_s)
     x = m.inputs.lateral_cyclic.value(t)
-    _, b1c, b1s = m.flap.multiblade(t)
+    b1s = np.empty(t.shape)
+    for a in range(0, t.size, CHUNK_POINTS):  # bounded temporaries on long records
+        b1s[a:a + CHUNK_POINTS] = m.flap.multiblade(t[a:a + CHUNK_POINTS])[2]
     fr_tpp = record_response(x, b1s, 1.0 / dt_s, (max(f_lo, 0.05), min(f_hi, 0.4 / dt_s)))
     H_tpp = tpp_response(m.flap.c, omega, fr_tpp.f_hz)
     # The top of the sweep is reached only at the end of the record: leave its last 5 %.

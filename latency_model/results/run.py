@@ -53,7 +53,20 @@ class RunResult:
 
     @classmethod
     def from_model(cls, model) -> "RunResult":
-        """Collect a finished :class:`~latency_model.runner.Model` into its result."""
+        """Collect a finished :class:`~latency_model.runner.Model` into its result.
+
+        The analysis runs with the BLAS thread pool limited to one thread: its vectors
+        (10⁴–10⁶ points) gain nothing from threads, and on a busy machine, or with sweep
+        workers side by side, OpenBLAS's spinning threads made a dot product of 44,000
+        points take 1 ms instead of 8 µs (measured on this project's 2-core machine).
+        """
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return cls._from_model(model)
+
+    @classmethod
+    def _from_model(cls, model) -> "RunResult":
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
         frames = frames_table(model.frames, offsets)
         summary = summarize(model, frames)
