@@ -27,14 +27,15 @@ _LAZY = {
     "run": "runner",
     "RunResult": "results",
     "format_summary": "results",
+    "format_recommended": "results",
     "Scenario": "scenario",
     "ScenarioError": "scenario",
     "from_dict": "scenario",
     "load": "scenario",
 }
 
-__all__ = ["Model", "RunResult", "Scenario", "ScenarioError", "format_summary", "from_dict", "load", "run",
-           "__version__"]
+__all__ = ["Model", "RunResult", "Scenario", "ScenarioError", "format_recommended", "format_summary", "from_dict",
+           "load", "run", "__version__"]
 
 
 def __getattr__(name: str):
