@@ -7,12 +7,31 @@ name the key, the value and what is allowed (:class:`ScenarioError`).
 Defaults describe the paper's rig (McKillip & Keller 2011). Where the paper is silent
 (processing latencies, timer prescaler, rotor radius, ...) the default is an
 assumption, marked *assumed* in its description.
+
+Hostile input is refused, never crashed on (issue 7, item 5):
+
+- the file must be a regular file of at most :data:`MAX_FILE_BYTES`, in UTF-8, nested at
+  most :data:`MAX_DEPTH` deep (a FIFO, a directory or ``/dev/zero`` is refused before it
+  is read, so nothing hangs);
+- every number is finite (NaN and inf are refused) and has a stated range: the ranges
+  are sanity bounds, wide enough for any what-if, narrow enough that no value makes the
+  model divide by zero, overflow, or ask for unbounded memory;
+- booleans are not numbers and numbers are not booleans (``blades = true`` and
+  ``timing.ideal = 1`` are refused): sections validate in pydantic's strict mode, and a
+  boolean given for an integer choice (``stop_bits = true``) is refused too;
+- the rig must be physically consistent: accelerometers inside the blade, blade-mounted
+  ones outboard of the hinge, a capture timer that can resolve one sample period.
+
+The work a valid scenario asks for (frames, events, memory) is bounded separately,
+before a run starts: see :mod:`latency_model.guard`.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import os
+import stat
 import tomllib
 import typing
 from pathlib import Path
@@ -21,6 +40,20 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .wire import FCY_PAPER_HZ
+
+#: Largest scenario file read [byte]. The paper's scenario is about 2 kB; a megabyte
+#: leaves room for long rpm profiles and comments, and bounds the parse.
+MAX_FILE_BYTES = 1 << 20
+#: Deepest nesting of tables and arrays accepted. The schema's deepest key is 4 levels
+#: (``boards[1].stations_in[0]``); deeper input is refused before ``tomllib``'s or
+#: ``copy.deepcopy``'s recursion can overflow.
+MAX_DEPTH = 16
+#: Longest ``rotor.rpm_profile`` [points]: a point every 0.5 s over the longest run.
+MAX_PROFILE_POINTS = 7200
+#: Bound on a signal's amplitude, value and offset, in its own unit (pitch [deg], rates
+#: [deg/s], heave [in/s²]): a sanity bound, far beyond any rotor, so that no input
+#: overflows the flap model or the sensors.
+MAX_SIGNAL = 1.0e4
 
 
 class ScenarioError(ValueError):
@@ -31,23 +64,53 @@ class ScenarioError(ValueError):
         super().__init__("\n".join(self.messages))
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+def _admits_bool(ann) -> bool:
+    if ann is bool:
+        return True
+    return any(_admits_bool(a) for a in typing.get_args(ann))
 
+
+class _Section(BaseModel):
+    # strict: no bool -> number, no number -> bool, no "3" -> 3 (TOML has real types).
+    # allow_inf_nan=False: every float is finite.
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, strict=True,
+                              allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _bool_is_not_a_number(cls, data):
+        # Strict mode already refuses a bool for an int or a float; a Literal[1, 2]
+        # would still take True (True == 1 in Python).
+        if isinstance(data, dict):
+            for k, v in data.items():
+                f = cls.model_fields.get(k) if isinstance(k, str) else None
+                if isinstance(v, bool) and f is not None and not _admits_bool(f.annotation):
+                    raise ValueError(f"{k} = {str(v).lower()}: a boolean is not allowed here "
+                                     f"(booleans are not numbers)")
+        return data
+
+
+#: A latency of the firmware or the host [s]: at most 10 ms, longer than any interrupt
+#: or observer update on a dsPIC, short enough to stay inside the run's drain.
+MAX_LATENCY_S = 0.01
 
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
+Latency = Annotated[float, Field(ge=0, le=MAX_LATENCY_S)]
+Signal = Annotated[float, Field(ge=-MAX_SIGNAL, le=MAX_SIGNAL)]
 
 
 class Rotor(_Section):
     """The rotor and its speed."""
 
     rpm: float = Field(300.0, ge=0, le=3000, description="rotor speed [rpm]; paper: 300 rpm nominal")
-    rpm_profile: list[tuple[float, float]] | None = Field(
-        None, description="optional speed schedule [[t_s, rpm], ...], piecewise linear; overrides rpm")
+    rpm_profile: list[Annotated[list[float], Field(min_length=2, max_length=2)]] | None = Field(
+        None, max_length=MAX_PROFILE_POINTS,
+        description="optional speed schedule [[t_s, rpm], ...], piecewise linear; overrides rpm")
     blades: int = Field(3, ge=1, le=8, description="number of blades; paper: 3")
     pulse_azimuth_deg: float = Field(0.0, ge=0, lt=360, description="blade-1 azimuth of the 1/rev pulse [deg]")
-    hinge_offset_in: float = Field(1.3, ge=0, description="flap hinge offset from the shaft [in]; paper: 1.3 in")
+    hinge_offset_in: float = Field(1.3, ge=0, le=600,
+                                   description="flap hinge offset from the shaft [in]; paper: 1.3 in")
     radius_in: float = Field(12.0, gt=0, le=600, description="rotor radius [in]; not in the paper: assumed "
                                                              "12 in (sensors reach 7.75 in)")
     lock_number: float = Field(3.69, gt=0, le=20, description="Lock number [-]; paper: 3.69")
@@ -57,20 +120,28 @@ class Rotor(_Section):
     @model_validator(mode="after")
     def _profile_ok(self):
         if self.hinge_offset_in >= self.radius_in:
-            raise ValueError(f"hinge_offset_in = {self.hinge_offset_in} must be less than radius_in = "
-                             f"{self.radius_in}")
+            raise ValueError(f"hinge_offset_in = {self.hinge_offset_in}: must be less than radius_in = "
+                             f"{self.radius_in} (the hinge is inside the rotor)")
         if self.rpm_profile is not None:
             if not self.rpm_profile:
                 raise ValueError("rpm_profile: give at least one [t_s, rpm] point")
             ts = [p[0] for p in self.rpm_profile]
+            for i, (t, rpm) in enumerate(self.rpm_profile):
+                if not 0 <= t <= 1e5:
+                    raise ValueError(f"rpm_profile[{i}][0] = {t!r}: the time must be within 0 to 1e5 s")
+                if not 0 <= rpm <= 3000:
+                    raise ValueError(f"rpm_profile[{i}][1] = {rpm!r}: rpm must be within 0 to 3000")
             if any(b <= a for a, b in zip(ts, ts[1:])):
                 raise ValueError("rpm_profile: times must increase strictly")
-            if any(p[1] < 0 or p[1] > 3000 for p in self.rpm_profile):
-                raise ValueError("rpm_profile: rpm must be within 0 to 3000")
         return self
 
     def breakpoints(self) -> list[tuple[float, float]]:
-        return list(self.rpm_profile) if self.rpm_profile else [(0.0, self.rpm)]
+        return [(float(t), float(r)) for t, r in self.rpm_profile] if self.rpm_profile else [(0.0, self.rpm)]
+
+    @property
+    def max_rpm(self) -> float:
+        """The fastest speed the rotor reaches [rpm] (piecewise linear: at a breakpoint)."""
+        return max(r for _, r in self.breakpoints())
 
 
 class Clock(_Section):
@@ -79,12 +150,13 @@ class Clock(_Section):
     samples_per_rev: int = Field(64, ge=1, le=4096, description="samples per revolution; paper: 64")
     timer_hz: float = Field(FCY_PAPER_HZ / 8, gt=0, le=1e9,
                             description="rev-period capture timer rate [Hz]; assumed Fcy/8 = 4.6 MHz")
-    fallback_hz: float = Field(140.0, gt=0, le=1e5,
+    fallback_hz: float = Field(140.0, ge=1, le=1e5,
                                description="free-running sample rate with no rotation [Hz]; paper: about 140 Hz")
     lost_pulse_factor: float = Field(1.5, gt=1.0, le=100.0,
                                      description="an edge is lost when none comes within this many measured "
                                                  "rev periods of the last one [-]; assumed")
-    min_rpm: float = Field(30.0, gt=0, description="slower measured rotation is treated as none [rpm]; assumed")
+    min_rpm: float = Field(30.0, ge=1, le=3000,
+                           description="slower measured rotation is treated as none [rpm]; assumed")
     start_locked: bool = Field(True, description="the rotor turned before t = 0, so the hub has measured a rev "
                                                  "period already")
 
@@ -92,11 +164,12 @@ class Clock(_Section):
 class Uart(_Section):
     """Serial framing and baud generator; the default for every link."""
 
-    baud: float = Field(256000.0, gt=0, le=20e6, description="requested baud [bit/s]; paper: 256 kbaud")
+    baud: float = Field(256000.0, ge=50, le=20e6, description="requested baud [bit/s]; paper: 256 kbaud")
     data_bits: int = Field(8, ge=5, le=9, description="data bits per character; paper: 8")
     parity: Literal["none", "even", "odd"] = "none"
     stop_bits: Literal[1, 2] = 1
-    fcy_hz: float = Field(FCY_PAPER_HZ, gt=0, description="instruction clock driving the baud generator [Hz]; "
+    fcy_hz: float = Field(FCY_PAPER_HZ, ge=1e5, le=1e10,
+                          description="instruction clock driving the baud generator [Hz]; "
                                                           "paper: 36.8 MHz")
     brg_mode: Literal["best", "brgh0", "brgh1", "exact"] = Field(
         "best", description="baud generator: best of BRGH=0/1, a forced BRGH, or an ideal clock")
@@ -106,7 +179,7 @@ class Uart(_Section):
 class LinkOverride(_Section):
     """Per-link overrides of ``[uart]``; unset keys inherit."""
 
-    baud: float | None = Field(None, gt=0, le=20e6)
+    baud: float | None = Field(None, ge=50, le=20e6)
     data_bits: int | None = Field(None, ge=5, le=9)
     parity: Literal["none", "even", "odd"] | None = None
     stop_bits: Literal[1, 2] | None = None
@@ -128,12 +201,12 @@ class Timing(_Section):
 
     ideal: bool = Field(False, description="zero every processing latency (here and in [host]); wire times "
                                            "and A/D skew stay")
-    isr_latency_s: NonNeg = Field(1.0e-6, description="interrupt entry to first action [s]; assumed ~37 cycles")
-    command_handling_s: NonNeg = Field(10.0e-6, description="board: command received to reply loaded [s]; assumed")
-    packet_build_s: NonNeg = Field(5.0e-6, description="hub: conversions done to first packet byte [s]; assumed")
-    bus_turnaround_s: NonNeg = Field(5.0e-6, description="databus driver enable/disable gap a new talker "
+    isr_latency_s: Latency = Field(1.0e-6, description="interrupt entry to first action [s]; assumed ~37 cycles")
+    command_handling_s: Latency = Field(10.0e-6, description="board: command received to reply loaded [s]; assumed")
+    packet_build_s: Latency = Field(5.0e-6, description="hub: conversions done to first packet byte [s]; assumed")
+    bus_turnaround_s: Latency = Field(5.0e-6, description="databus driver enable/disable gap a new talker "
                                                          "leaves [s]; assumed")
-    relay_latency_s: NonNeg = Field(1.0e-6, description="hub: byte received to byte in slipring TX [s]; assumed")
+    relay_latency_s: Latency = Field(1.0e-6, description="hub: byte received to byte in slipring TX [s]; assumed")
     reply_timeout_byte_times: float = Field(32.0, gt=0, le=1e6,
                                             description="hub waits this many databus byte times after a request "
                                                         "for the end-of-packet [-]; assumed 1.5 x 21 bytes")
@@ -196,8 +269,8 @@ class Hub(_Section):
 class Host(_Section):
     """The fixed-frame computer."""
 
-    rx_latency_s: NonNeg = Field(0.0, description="serial receive to software [s]; assumed 0")
-    compute_s: NonNeg = Field(20.0e-6, description="observer update for one frame [s]; assumed")
+    rx_latency_s: Latency = Field(0.0, description="serial receive to software [s]; assumed 0")
+    compute_s: Latency = Field(20.0e-6, description="observer update for one frame [s]; assumed")
 
 
 class Overrun(_Section):
@@ -210,7 +283,9 @@ class Flap(_Section):
     """The fixed-step flap model."""
 
     enabled: bool = Field(True, description="simulate the rotor's flap, the sensors and the observer")
-    step_s: float = Field(2.5e-4, gt=0, le=0.01, description="integration step [s] (RK4)")
+    step_s: float = Field(2.5e-4, ge=1e-6, le=0.01,
+                          description="integration step [s] (RK4); at least 1 us (its memory grows as "
+                                      "duration_s / step_s: see latency_model.guard)")
     lookahead_steps: int = Field(2048, ge=0, le=10**6,
                                  description="steps integrated ahead of the clock (inputs are open loop)")
 
@@ -225,39 +300,39 @@ class NoSignal(_Sig):
 
 class ConstantSignal(_Sig):
     kind: Literal["constant"]
-    value: float
+    value: Signal
 
 
 class SineSignal(_Sig):
     kind: Literal["sine"]
-    amplitude: float
+    amplitude: Signal
     freq_hz: float = Field(gt=0, le=1000)
-    phase_deg: float = 0.0
-    offset: float = 0.0
+    phase_deg: float = Field(0.0, ge=-360, le=360)
+    offset: Signal = 0.0
 
 
 class ChirpSignal(_Sig):
     kind: Literal["chirp"]
-    amplitude: float
+    amplitude: Signal
     f0_hz: float = Field(gt=0, le=1000)
     f1_hz: float = Field(gt=0, le=1000)
-    duration_s: float = Field(gt=0)
-    start_s: float = Field(0.0, ge=0)
+    duration_s: float = Field(gt=0, le=1e5)
+    start_s: float = Field(0.0, ge=0, le=1e5)
     sweep: Literal["linear", "log"] = "linear"
-    offset: float = 0.0
+    offset: Signal = 0.0
 
 
 class ToggleSignal(_Sig):
     kind: Literal["toggle"]
-    amplitude: float
-    half_period_s: float = Field(gt=0, description="time between sign changes [s]")
-    ramp_s: float = Field(0.02, ge=0, description="duration of each sign change [s]; assumed")
-    start_s: float = Field(0.0, ge=0)
+    amplitude: Signal
+    half_period_s: float = Field(ge=1e-3, le=1e5, description="time between sign changes [s]")
+    ramp_s: float = Field(0.02, ge=0, le=1e5, description="duration of each sign change [s]; assumed")
+    start_s: float = Field(0.0, ge=0, le=1e5)
 
     @model_validator(mode="after")
     def _ramp(self):
         if self.ramp_s >= self.half_period_s:
-            raise ValueError(f"ramp_s = {self.ramp_s} must be less than half_period_s = {self.half_period_s}")
+            raise ValueError(f"ramp_s = {self.ramp_s}: must be less than half_period_s = {self.half_period_s}")
         return self
 
 
@@ -292,16 +367,16 @@ class Sensors(_Section):
     """Accelerometer and Hall-sensor imperfections, and the A/D."""
 
     adc_bits: int = Field(12, ge=4, le=16, description="A/D resolution [bit]; dsPIC33F 12-bit mode")
-    range_g: float = Field(3.0, gt=0, description="full scale of the normal and chordwise axes [g]; assumed "
+    range_g: float = Field(3.0, gt=0, le=1e4, description="full scale of the normal and chordwise axes [g]; assumed "
                                                  "(an ADXL330-class +/-3 g part)")
-    radial_range_g: float = Field(40.0, gt=0, description="full scale of the radial axis [g]; assumed "
+    radial_range_g: float = Field(40.0, gt=0, le=1e4, description="full scale of the radial axis [g]; assumed "
                                                           "(centripetal ~20 g at 7.75 in, 300 rpm)")
-    bias_g: float = Field(0.0, description="bias on every accelerometer channel [g]")
-    noise_g: float = Field(0.0, ge=0, description="white noise on every accelerometer sample [g RMS]")
+    bias_g: float = Field(0.0, ge=-1e3, le=1e3, description="bias on every accelerometer channel [g]")
+    noise_g: float = Field(0.0, ge=0, le=1e3, description="white noise on every accelerometer sample [g RMS]")
     scale_error: float = Field(0.0, gt=-1, lt=1, description="relative scale error [-]")
     misalignment_deg: float = Field(0.0, ge=-45, le=45, description="normal axis tilted toward radial [deg]")
-    hall_range_deg: float = Field(45.0, gt=0, description="full scale of the hub's Hall channels [deg]")
-    hall_noise_deg: float = Field(0.0, ge=0, description="noise on the Hall flap/pitch channels [deg RMS]")
+    hall_range_deg: float = Field(45.0, gt=0, le=360, description="full scale of the hub's Hall channels [deg]")
+    hall_noise_deg: float = Field(0.0, ge=0, le=360, description="noise on the Hall flap/pitch channels [deg RMS]")
     ideal_adc: bool = Field(False, description="the observer takes the exact sampled values instead of the "
                                                "packet's counts (a check of the reconstruction algebra)")
 
@@ -318,24 +393,26 @@ class Observer(_Section):
     k1_per_rev: float = Field(1.0, gt=0, le=100, description="K1 / Ω when gains = 'custom' [-]")
     k2_per_rev: float = Field(1.0, gt=0, le=100, description="K2 / Ω when gains = 'custom' [-]")
     discretization: Literal["tustin", "zoh"] = "tustin"
-    assumed_stations_in: list[float] | None = Field(
-        None, description="stations the reconstruction assumes, one per accelerometer it uses [in]; "
+    assumed_stations_in: list[Annotated[float, Field(ge=0, le=600)]] | None = Field(
+        None, max_length=64, description="stations the reconstruction assumes, one per accelerometer it uses [in]; "
                           "default the true ones")
-    assumed_hinge_in: float | None = Field(None, ge=0, description="hinge offset the reconstruction assumes [in]")
+    assumed_hinge_in: float | None = Field(None, ge=0, le=600,
+                                           description="hinge offset the reconstruction assumes [in]")
 
 
 class Delay(_Section):
     """What the delay report evaluates for the control designer."""
 
-    crossover_hz: list[Annotated[float, Field(gt=0)]] = Field(
-        default_factory=list, description="crossover frequencies at which to report the delay's phase loss [Hz]")
+    crossover_hz: list[Annotated[float, Field(gt=0, le=1e4)]] = Field(
+        default_factory=list, max_length=64,
+        description="crossover frequencies at which to report the delay's phase loss [Hz]")
 
 
 class Scenario(_Section):
     """A whole scenario. See the README for the meaning of every section."""
 
-    name: str = "scenario"
-    description: str = ""
+    name: str = Field("scenario", max_length=200)
+    description: str = Field("", max_length=10_000)
     duration_s: float = Field(30.0, gt=0, le=3600, description="simulated time [s]; paper: ~30 s")
     seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")
     rotor: Rotor = Field(default_factory=Rotor)
@@ -368,6 +445,7 @@ class Scenario(_Section):
                                  f"{self.rotor.blades}")
         if self.observer.blade > self.rotor.blades:
             raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
+        self._physically_consistent()
         self._fit_chirps()
         if self.timing.ideal:
             for k in _LATENCY_KEYS:
@@ -375,6 +453,51 @@ class Scenario(_Section):
             self.host.rx_latency_s = 0.0
             self.host.compute_s = 0.0
         return self
+
+    def _physically_consistent(self) -> None:
+        """Sensors inside the blade, and a capture timer that resolves a sample period.
+
+        A blade-mounted accelerometer is outboard of the hinge (it rides the flapping
+        blade) and inside the radius. A shaft-mounted one need only be inside the radius:
+        the paper's inboard board is "on the shaft, inboard of the hinge", yet its 1.9 in
+        station is outboard of the 1.3 in hinge offset, so the hinge is not its bound."""
+        r, e = self.rotor.radius_in, self.rotor.hinge_offset_in
+        for i, b in enumerate(self.boards):
+            for j, st in enumerate(b.stations_in):
+                key = f"boards[{i}].stations_in[{j}] = {st!r}"
+                if b.mount == "blade" and not e < st < r:
+                    raise ValueError(f"{key}: board {b.name!r} is on the blade, so its accelerometers must be "
+                                     f"outboard of the hinge and inside the blade: hinge_offset_in = {e:g} < "
+                                     f"station < radius_in = {r:g} [in]")
+                if b.mount == "shaft" and not st < r:
+                    raise ValueError(f"{key}: outside the rotor: a station must be less than radius_in = {r:g} "
+                                     f"[in]")
+        o = self.observer
+        for j, st in enumerate(o.assumed_stations_in or []):
+            if not st < r:
+                raise ValueError(f"observer.assumed_stations_in[{j}] = {st!r}: must be less than radius_in = "
+                                 f"{r:g} [in]")
+        if o.assumed_hinge_in is not None and not o.assumed_hinge_in < r:
+            raise ValueError(f"observer.assumed_hinge_in = {o.assumed_hinge_in!r}: must be less than radius_in "
+                             f"= {r:g} [in]")
+        if self.flap.enabled and o.assumed_stations_in is not None:
+            true = [st for b in self.boards if b.blade == o.blade for st in b.stations_in]
+            if len(o.assumed_stations_in) != len(true):
+                raise ValueError(f"observer.assumed_stations_in has {len(o.assumed_stations_in)} entries; "
+                                 f"the observer uses {len(true)} accelerometers (true stations {true})")
+        # The hub divides the captured rev period (in timer ticks) by samples_per_rev in
+        # integer arithmetic, and the host times samples by the packet's timer value: a
+        # timer too slow to tick once per sample divides to zero.
+        c = self.clock
+        fastest = max(self.rotor.max_rpm, c.min_rpm)
+        ticks = c.timer_hz * 60.0 / fastest / c.samples_per_rev
+        if ticks < 1:
+            raise ValueError(f"clock.timer_hz = {c.timer_hz:g}: ticks {ticks:.3g} times per sample at "
+                             f"{fastest:g} rpm and {c.samples_per_rev} samples/rev; it must tick at least once "
+                             f"per sample: timer_hz >= {fastest / 60.0 * c.samples_per_rev:g}")
+        if c.timer_hz < c.fallback_hz:
+            raise ValueError(f"clock.timer_hz = {c.timer_hz:g}: slower than the free-running rate "
+                             f"clock.fallback_hz = {c.fallback_hz:g}; it must tick at least once per sample")
 
     def _fit_chirps(self) -> None:
         """Shorten (or refuse) chirps that end after the run: see ``inputs.fit_chirps_to_duration``."""
@@ -474,6 +597,10 @@ def _messages(err: ValidationError) -> list[str]:
             lines.append(f"{key}.kind = {e['ctx']['tag']!r}: allowed {e['ctx']['expected_tags']}")
             continue
         msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "value_error" and isinstance(e.get("input"), dict):
+            # A section's own rule (a model validator): its message names its keys.
+            lines.append(msg if key == "(scenario)" else f"{key}.{msg}")
+            continue
         if e["type"] == "missing":
             lines.append(f"{key}: required key is missing")
             continue
@@ -491,12 +618,50 @@ def _messages(err: ValidationError) -> list[str]:
     return uniq
 
 
+def _depth(obj: Any, limit: int) -> int:
+    """Nesting depth of dicts and lists in ``obj``, counted without recursion; stops
+    counting past ``limit``."""
+    deepest, stack = 0, [(obj, 0)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, dict):
+            node = list(node.values())
+        elif not isinstance(node, (list, tuple)):
+            continue
+        deepest = max(deepest, d + 1)
+        if deepest > limit:
+            return deepest
+        stack.extend((v, d + 1) for v in node)
+    return deepest
+
+
+def _check_depth(obj: Any, where: str) -> None:
+    if _depth(obj, MAX_DEPTH) > MAX_DEPTH:
+        raise ScenarioError([f"{where}: nested more than {MAX_DEPTH} levels deep (allowed: at most {MAX_DEPTH}; "
+                             f"no scenario key is deeper than 4)"])
+
+
+def _toml_loads(text: str, where: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError([f"{where}: not valid TOML ({err})"]) from None
+    except RecursionError:
+        raise ScenarioError([f"{where}: nested too deeply to parse (allowed: at most {MAX_DEPTH} levels)"]) \
+            from None
+
+
 def parse_value(text: str) -> Any:
     """A ``--set`` value as TOML would read it (number, bool, string, array), else a string."""
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise ScenarioError([f"{text[:40]!r}...: nested too deeply (allowed: at most {MAX_DEPTH} levels)"]) \
+            from None
+    _check_depth(value, repr(text[:40]))
+    return value
 
 
 def apply_override(data: dict, dotted: str, value: Any) -> None:
@@ -515,8 +680,8 @@ def apply_override(data: dict, dotted: str, value: Any) -> None:
             if p not in node:
                 node[p] = {}
             node = node[p]
-            if not isinstance(node, (dict, list)):
-                raise ScenarioError([f"{dotted}: {'.'.join(parts[: i + 1])} is a value, not a section"])
+        if not isinstance(node, (dict, list)):
+            raise ScenarioError([f"{dotted}: {'.'.join(parts[: i + 1])} is a value, not a section"])
     last = parts[-1]
     if isinstance(node, list):
         if not last.isdigit() or int(last) >= len(node):
@@ -541,6 +706,11 @@ def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
     ScenarioError
         One message per problem, each naming the key, the value and what is allowed.
     """
+    if not isinstance(data, dict):
+        raise ScenarioError([f"(scenario): expected a table of keys, got {type(data).__name__}"])
+    _check_depth(data, "(scenario)")
+    for k, v in (overrides or {}).items():
+        _check_depth(v, k)
     data = copy.deepcopy(data)
     for k, v in (overrides or {}).items():
         if k.startswith("boards."):
@@ -552,17 +722,57 @@ def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
         raise ScenarioError(_messages(err)) from None
 
 
-def read_mapping(path: str | Path) -> dict:
-    """The TOML file as a mapping, not yet validated (``name`` defaults to the file's stem)."""
+def read_text_bounded(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``max_bytes``.
+
+    The file is opened without blocking and checked with ``fstat`` on the open
+    descriptor (no race between the check and the read): a FIFO, a device such as
+    ``/dev/zero``, a socket or a directory is refused without reading from it, so
+    nothing hangs; a longer file is refused after ``max_bytes + 1`` bytes, whatever
+    its size claims.
+    """
     p = Path(path)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
     try:
-        text = p.read_text(encoding="utf-8")
+        fd = os.open(p, flags)
     except OSError as err:
         raise ScenarioError([f"{p}: cannot read the scenario file ({err.strerror})"]) from None
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError([f"{p}: not valid TOML ({err})"]) from None
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+                    else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+            raise ScenarioError([f"{p}: is {kind}; a scenario must be a regular TOML file"])
+        if st.st_size > max_bytes:
+            raise ScenarioError([f"{p}: {st.st_size} bytes; a scenario file may have at most {max_bytes}"])
+        chunks, n = [], 0
+        while n <= max_bytes:
+            b = os.read(fd, max_bytes + 1 - n)
+            if not b:
+                break
+            chunks.append(b)
+            n += len(b)
+        if n > max_bytes:
+            raise ScenarioError([f"{p}: more than {max_bytes} bytes; a scenario file may have at most {max_bytes}"])
+    except OSError as err:
+        raise ScenarioError([f"{p}: cannot read the scenario file ({err.strerror})"]) from None
+    finally:
+        os.close(fd)
+    raw = b"".join(chunks)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[: err.start].count(b"\n") + 1
+        raise ScenarioError([f"{p}: not UTF-8 text (byte 0x{raw[err.start]:02x} at line {line}, offset "
+                             f"{err.start}); TOML files are UTF-8"]) from None
+
+
+def read_mapping(path: str | Path) -> dict:
+    """The TOML file as a mapping, not yet validated (``name`` defaults to the file's stem)."""
+    p = Path(path)
+    data = _toml_loads(read_text_bounded(p), str(p))
+    _check_depth(data, str(p))
     data.setdefault("name", p.stem)
     return data
 
@@ -573,11 +783,23 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
 
 
 def parse_sets(items: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to a dict of dotted keys."""
+    """``KEY=VALUE`` strings to a dict of dotted keys.
+
+    A key given twice with different values is an error (neither is silently dropped);
+    the same value twice is accepted."""
     out: dict[str, Any] = {}
     for it in items:
         if "=" not in it:
             raise ScenarioError([f"--set {it!r}: expected KEY=VALUE, e.g. uart.baud=230400"])
         k, v = it.split("=", 1)
-        out[k.strip()] = parse_value(v.strip())
+        k = k.strip()
+        if not k:
+            raise ScenarioError([f"--set {it!r}: the key is empty; expected KEY=VALUE, e.g. uart.baud=230400"])
+        try:
+            value = parse_value(v.strip())
+        except ScenarioError as err:
+            raise ScenarioError([f"--set {k}: {m}" for m in err.messages]) from None
+        if k in out and out[k] != value:
+            raise ScenarioError([f"--set {k} is given twice ({out[k]!r}, then {value!r}): give each key once"])
+        out[k] = value
     return out

@@ -72,7 +72,7 @@ scenario_st = st.fixed_dictionaries({
 
 def build(p):
     boards = [{"name": f"b{i}", "mount": "blade" if i else "shaft", "blade": 1,
-               "stations_in": [1.0 + j for j in range(p["stations"])], "axes": p["axes"]}
+               "stations_in": [2.0 + j for j in range(p["stations"])], "axes": p["axes"]}
               for i in range(p["n_boards"])]
     d = {"duration_s": 0.02, "seed": 7, "rotor": {"rpm": p["rpm"], "blades": p["blades"]},
          "clock": {"samples_per_rev": p["spr"]},
