@@ -45,8 +45,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="override a dotted scenario key, e.g. --set uart.baud=230400 (repeatable)")
     run.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                      help="simulated time [s] (overrides duration_s)")
-    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+    run.add_argument("--out", default=None, metavar="DIR",
                      help="write summary.json, frames.csv and plots into DIR")
+    _add_force_flag(run)
     run.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
 
     tab = sub.add_parser("table", parents=[common],
@@ -58,8 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     tab.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                      help="override a key for every configuration")
     tab.add_argument("--duration", type=float, default=None, metavar="SECONDS")
-    tab.add_argument("--out", type=Path, required=True, metavar="DIR",
+    tab.add_argument("--out", required=True, metavar="DIR",
                      help="write delay_table.csv, .md, .json and .mat into DIR")
+    _add_force_flag(tab)
     tab.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool "
                           "(needs pip install 'latency_model[dask]')")
@@ -69,7 +71,14 @@ def _parser() -> argparse.ArgumentParser:
                          help="validate a scenario and print it with every default filled in")
     chk.add_argument("scenario", type=Path)
     chk.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    _add_force_flag(chk)
     return ap
+
+
+def _add_force_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="run even when the estimated work is beyond the bound (4 GB of memory, 1e8 events; "
+                        "see latency_model.guard)")
 
 
 def _add_output_flags(ap: argparse.ArgumentParser, prefix: str) -> None:
@@ -114,6 +123,31 @@ def _error(lines) -> int:
     return 2
 
 
+def _quiet_on_broken_pipe(fn):
+    """When the reader of stdout goes away (``latency-model run --json | head``), stop
+    quietly with status 141 (128 + SIGPIPE, as a shell reports cat's), no traceback and
+    no "Exception ignored" at exit."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            rc = fn(*args, **kwargs)
+            sys.stdout.flush()
+            return rc
+        except BrokenPipeError:
+            import os
+
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            return 141
+
+    return wrapper
+
+
+@_quiet_on_broken_pipe
 def main(argv: list[str] | None = None) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
@@ -123,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("-q/--quiet and -v/--verbose cannot be combined")
     out = _Out(quiet, verbose)
     t0 = time.perf_counter()
-    from . import runner
+    from . import guard, runner
     from .results import clean_json
     from .scenario import ScenarioError, parse_sets
 
@@ -134,14 +168,17 @@ def main(argv: list[str] | None = None) -> int:
             import json
 
             scn = runner.resolve(args.scenario, overrides)
+            guard.check_work(scn, force=args.force)  # check says OK only if run would start
+            runner.Model(scn)  # and only if the model builds
             out.stage("load")
             out.result(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
             return 0
         if args.command == "table":
             return _table(args, overrides, out)  # a ScenarioError in any point ends here too
-        if args.duration is not None and not args.duration > 0:
-            raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
+        guard.check_duration(args.duration, overrides)
         scn = runner.resolve(args.scenario, overrides, args.duration)
+        guard.check_work(scn, force=args.force)
+        args.out = guard.check_out_dir(args.out)
         out.stage("load")
     except ScenarioError as err:
         return _error(err.messages)
@@ -239,17 +276,20 @@ class _SimProgress:
 
 
 def _table(args, overrides, out: _Out) -> int:
-    from . import sweep
+    from . import guard, sweep
     from .results import format_delay_table
-    from .scenario import ScenarioError, apply_override, load, read_mapping
+    from .scenario import apply_override, from_dict, load, read_mapping
 
     if args.scheduler:
         from importlib.util import find_spec
 
         if find_spec("distributed") is None:
             return _error([f"--scheduler needs Dask distributed, which is not installed: {sweep.DASK_HINT}"])
-    if args.duration is not None and not args.duration > 0:
-        raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
+    guard.check_duration(args.duration, overrides)
+    guard.check_workers(args.workers)
+    guard.check_vary_items(args.vary, overrides)
+    args.out = guard.check_out_dir(args.out)
+    guard.check_scheduler(args.scheduler)
     if args.duration is not None:
         overrides["duration_s"] = args.duration
     load(args.scenario, overrides)  # validate the base before anything runs
@@ -259,6 +299,8 @@ def _table(args, overrides, out: _Out) -> int:
     for k, v in overrides.items():
         apply_override(base, k, v)
     vary = sweep.parse_vary(args.vary)
+    for point in sweep.grid(vary) if vary else [{}]:
+        guard.check_work(from_dict(base, point), force=args.force)
     out.stage("load")
     df = sweep.sweep(base, vary, scheduler=args.scheduler, workers=args.workers,
                      progress=not out.quiet and sys.stderr.isatty())
