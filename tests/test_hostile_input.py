@@ -468,3 +468,23 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 @pytest.mark.parametrize("name", sorted(p.name for p in SCENARIOS.glob("*.toml")))
 def test_the_shipped_scenarios_still_load(name):
     guard.check_work(from_dict(read_mapping(SCENARIOS / name)))
+
+
+def test_run_outputs_never_follow_a_planted_symlink(tmp_path):
+    """Every file a run writes replaces a symlink planted at its path instead of writing
+    through it (summary, tables, exports, figures)."""
+    import latency_model as lm
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep")
+    out = tmp_path / "out"
+    out.mkdir()
+    names = ["summary.json", "frames.csv", "frames.parquet", "traces.csv", "equivalent_model.py",
+             "equivalent_model.m", "equivalent_model.json", "timeline.png", "bode.png"]
+    for n in names:
+        (out / n).symlink_to(victim)
+    r = lm.run(SCENARIOS / "paper_2011.toml", duration_s=3.0)
+    r.write(out)
+    assert victim.read_text() == "keep"
+    for n in names:
+        assert not (out / n).is_symlink(), n

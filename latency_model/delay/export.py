@@ -26,9 +26,7 @@ from __future__ import annotations
 import json
 import keyword
 import math
-import os
 import re
-import tempfile
 from dataclasses import asdict, dataclass
 from numbers import Real
 from pathlib import Path
@@ -528,23 +526,12 @@ def _matlab_source(data: dict) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in its directory and ``os.replace``.
+    """Write ``text`` to ``path`` without following a symlink planted there
+    (:func:`latency_model.guard.atomic_open`: a temporary file, then ``os.replace``)."""
+    from ..guard import atomic_open
 
-    A symlink already at ``path`` is replaced, not followed: its target is left unchanged."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with atomic_open(path, "w", newline="\n") as f:
+        f.write(text)
 
 
 def write_exports(models: dict[str, EquivalentModel], out_dir, *, recommended: str) -> list[Path]:

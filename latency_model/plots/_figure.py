@@ -29,8 +29,11 @@ def new_figure(width_in: float, height_in: float) -> Figure:
 
 def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
     """Write ``fig`` to ``path`` as PNG at ``dpi`` [dots per inch] and return the path."""
+    from ..guard import atomic_open
+
     p = Path(path)
-    fig.savefig(p, dpi=dpi, format="png")
+    with atomic_open(p, "wb") as f:  # never through a symlink planted at the path
+        fig.savefig(f, dpi=dpi, format="png")
     return p
 
 

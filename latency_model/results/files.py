@@ -1,4 +1,8 @@
-"""Writing a run's files: JSON without NaN, tables at full float64 precision, in chunks."""
+"""Writing a run's files: JSON without NaN, tables at full float64 precision, in chunks.
+
+Every file goes through :func:`latency_model.guard.atomic_open`: a temporary file in the
+directory replaces the target, so a symbolic link planted there is never followed.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..guard import atomic_open, write_text
+
 
 WRITE_CHUNK_ROWS = 65536
 
@@ -17,7 +23,8 @@ def _write_table(df: pd.DataFrame, out: Path, name: str) -> list[Path]:
     """``<name>.csv`` (17 significant digits: float64 round-trips) and, with pyarrow
     installed, ``<name>.parquet``; both written chunk by chunk."""
     p = out / f"{name}.csv"
-    df.to_csv(p, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)
+    with atomic_open(p, "w", newline="") as f:
+        df.to_csv(f, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)
     written = [p]
     try:
         import pyarrow as pa
@@ -26,7 +33,7 @@ def _write_table(df: pd.DataFrame, out: Path, name: str) -> list[Path]:
         return written
     p = out / f"{name}.parquet"
     schema = pa.Schema.from_pandas(df.iloc[:0], preserve_index=False)
-    with pq.ParquetWriter(p, schema) as w:
+    with atomic_open(p, "wb") as f, pq.ParquetWriter(f, schema) as w:
         for i in range(0, max(len(df), 1), WRITE_CHUNK_ROWS):
             w.write_table(pa.Table.from_pandas(df.iloc[i:i + WRITE_CHUNK_ROWS], schema=schema,
                                                preserve_index=False))
@@ -53,27 +60,6 @@ def _json_default(o):
     raise TypeError(type(o).__name__)
 
 
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same directory and
-    ``os.replace``: a symlink planted at ``path`` is replaced, never followed, and a
-    reader never sees half a file."""
-    import os
-    import tempfile
-
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def write_json(obj, path: Path) -> Path:
     """``obj`` as indented JSON (non-finite floats as null), written atomically."""
-    return write_text_atomic(path, json.dumps(clean_json(obj), indent=2, default=_json_default) + "\n")
+    return write_text(path, json.dumps(clean_json(obj), indent=2, default=_json_default) + "\n")
