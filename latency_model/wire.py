@@ -92,11 +92,35 @@ class BaudSetting:
         return self.actual_baud / self.requested_baud - 1.0
 
 
-def _brg_candidate(fcy_hz: float, baud: float, clocks_per_bit: int) -> tuple[int, float]:
-    """Nearest UxBRG value for one clocks-per-bit mode, and the baud it gives."""
-    brg = round(fcy_hz / (clocks_per_bit * baud) - 1.0)
-    brg = min(max(brg, 0), BRG_MAX)
-    return brg, fcy_hz / (clocks_per_bit * (brg + 1))
+#: Clocks per bit of each BRGH setting (dsPIC33F FRM Section 17, Equations 17-1 and 17-2).
+CLOCKS_PER_BIT = {0: 16, 1: 4}
+
+
+def brg_baud(fcy_hz: float, brg: int, brgh: int) -> float:
+    """The baud a UxBRG/BRGH setting produces [bit/s]: ``Fcy / (k * (UxBRG + 1))``, k = 16 or 4."""
+    return fcy_hz / (CLOCKS_PER_BIT[brgh] * (brg + 1))
+
+
+def _brg_candidate(fcy_hz: float, baud: float, brgh: int) -> tuple[int, float]:
+    """The UxBRG value of one BRGH setting whose baud is closest to ``baud``, and that baud.
+
+    The real-valued divisor ``Fcy / (k * baud) - 1`` lies between two integers; both are
+    tried and the one with the smaller baud error wins. Rounding the divisor instead is
+    not the same thing: the baud is proportional to ``1 / (UxBRG + 1)``, so at a divisor
+    of exactly n + 0.5 the larger register value is the closer baud (and Python's
+    round-half-to-even may pick either). At an exact tie of the errors the larger
+    register value (the lower baud) wins, so the choice never depends on float noise in
+    the requested baud's last bit.
+    """
+    x = fcy_hz / (CLOCKS_PER_BIT[brgh] * baud) - 1.0
+    lo = min(max(math.floor(x), 0), BRG_MAX)
+    best = None
+    for brg in (lo, min(lo + 1, BRG_MAX)):
+        actual = brg_baud(fcy_hz, brg, brgh)
+        err = abs(actual - baud)
+        if best is None or err <= best[2]:
+            best = (brg, actual, err)
+    return best[0], best[1]
 
 
 def baud_setting(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") -> BaudSetting:
@@ -109,12 +133,19 @@ def baud_setting(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") 
     fcy_hz : float
         Instruction clock feeding the generator [Hz]; default the paper's 36.8 MHz.
     mode : {"best", "brgh0", "brgh1", "exact"}
-        ``brgh0``/``brgh1`` force a BRGH setting, ``best`` takes the one with the smaller
-        error (what a firmware engineer would pick), ``exact`` is an ideal clock.
+        ``brgh0``/``brgh1`` force a BRGH setting, ``best`` takes the setting with the
+        smallest baud error over both (what a firmware engineer would pick), ``exact`` is
+        an ideal clock.
 
     Returns
     -------
     BaudSetting
+
+    Notes
+    -----
+    "Best" is the smallest ``|actual - requested|`` over every UxBRG in 0..0xFFFF and both
+    BRGH values (tested against a brute-force search). At equal error the finer divisor
+    (BRGH = 1) is preferred, and within one BRGH the lower baud (see :func:`_brg_candidate`).
 
     Examples
     --------
@@ -125,25 +156,124 @@ def baud_setting(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") 
     (255555.6, 35, 1)
     >>> round(baud_setting(230400).actual_baud)
     230000
+
+    At 160 kbaud the divisor is exactly 56.5; UxBRG = 57 (-0.86 %) is closer than 56 (+0.88 %):
+
+    >>> s = baud_setting(160000)
+    >>> s.brg, s.brgh, round(s.error * 100, 2)
+    (57, 1, -0.86)
     """
     if not baud > 0:
         raise ValueError(f"baud = {baud!r}: must be > 0")
     if mode == "exact":
         return BaudSetting(baud, float(baud), None, None)
     if mode == "brgh0":
-        brg, actual = _brg_candidate(fcy_hz, baud, 16)
+        brg, actual = _brg_candidate(fcy_hz, baud, 0)
         return BaudSetting(baud, actual, brg, 0)
     if mode == "brgh1":
-        brg, actual = _brg_candidate(fcy_hz, baud, 4)
+        brg, actual = _brg_candidate(fcy_hz, baud, 1)
         return BaudSetting(baud, actual, brg, 1)
     if mode == "best":
-        b0, a0 = _brg_candidate(fcy_hz, baud, 16)
-        b1, a1 = _brg_candidate(fcy_hz, baud, 4)
+        b0, a0 = _brg_candidate(fcy_hz, baud, 0)
+        b1, a1 = _brg_candidate(fcy_hz, baud, 1)
         # Ties go to BRGH = 1: finer divisor, same error.
         if abs(a0 - baud) < abs(a1 - baud):
             return BaudSetting(baud, a0, b0, 0)
         return BaudSetting(baud, a1, b1, 1)
     raise ValueError(f"mode = {mode!r}: allowed {list(BRG_MODES)}")
+
+
+def _modes(mode: str) -> tuple[int, ...]:
+    if mode == "best":
+        return (1, 0)
+    if mode in ("brgh0", "brgh1"):
+        return (int(mode[-1]),)
+    raise ValueError(f"mode = {mode!r}: the generator makes discrete rates only in "
+                     f"{['best', 'brgh0', 'brgh1']}")
+
+
+def achievable_at_or_above(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") -> BaudSetting:
+    """The lowest rate the generator can make that is at or above ``baud``.
+
+    For ``mode = "exact"`` that is ``baud`` itself. The returned setting's
+    ``requested_baud`` is the rate to request (its own actual rate), so that
+    ``baud_setting(s.requested_baud, fcy_hz, mode)`` gives the same setting back.
+    Raises ValueError when no setting reaches ``baud`` (above ``Fcy / 4``).
+
+    Examples
+    --------
+    >>> s = achievable_at_or_above(484_900)
+    >>> round(s.actual_baud, 1), s.brg, s.brgh
+    (511111.1, 17, 1)
+    """
+    if mode == "exact":
+        return BaudSetting(baud, float(baud), None, None)
+    best = None
+    for brgh in _modes(mode):
+        k = CLOCKS_PER_BIT[brgh]
+        brg = math.floor(fcy_hz / (k * baud) - 1.0 + 1e-12)
+        brg = min(brg, BRG_MAX)
+        if brg < 0:
+            continue
+        while brg >= 0 and brg_baud(fcy_hz, brg, brgh) < baud * (1 - 1e-15):
+            brg -= 1  # float guard: never below the requested rate
+        if brg < 0:
+            continue
+        a = brg_baud(fcy_hz, brg, brgh)
+        if best is None or a < best.actual_baud:
+            best = BaudSetting(a, a, brg, brgh)
+    if best is None:
+        raise ValueError(f"baud = {baud!r}: above the fastest rate the generator makes "
+                         f"({fcy_hz / min(CLOCKS_PER_BIT[b] for b in _modes(mode)):.6g} baud)")
+    return best
+
+
+def achievable_below(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") -> BaudSetting | None:
+    """The highest rate the generator can make strictly below ``baud`` (None if none)."""
+    if mode == "exact":
+        raise ValueError("mode = 'exact': an ideal clock has no next rate below")
+    best = None
+    for brgh in _modes(mode):
+        k = CLOCKS_PER_BIT[brgh]
+        brg = max(math.ceil(fcy_hz / (k * baud) - 1.0 - 1e-12), 0)
+        while brg <= BRG_MAX and brg_baud(fcy_hz, brg, brgh) >= baud:
+            brg += 1
+        if brg > BRG_MAX:
+            continue
+        a = brg_baud(fcy_hz, brg, brgh)
+        if best is None or a > best.actual_baud:
+            best = BaudSetting(a, a, brg, brgh)
+    return best
+
+
+def achievable_rates(lo_baud: float, hi_baud: float, fcy_hz: float = FCY_PAPER_HZ,
+                     mode: str = "best") -> list[float]:
+    """Every rate the generator can make in ``[lo_baud, hi_baud]``, ascending [bit/s].
+
+    Examples
+    --------
+    >>> [round(b) for b in achievable_rates(240e3, 270e3)]
+    [242105, 248649, 255556, 262857]
+    """
+    if mode == "exact":
+        raise ValueError("mode = 'exact': an ideal clock makes every rate")
+    out = set()
+    for brgh in _modes(mode):
+        k = CLOCKS_PER_BIT[brgh]
+        first = max(math.ceil(fcy_hz / (k * hi_baud) - 1.0 - 1e-9), 0)
+        last = min(math.floor(fcy_hz / (k * lo_baud) - 1.0 + 1e-9), BRG_MAX)
+        for brg in range(first, last + 1):
+            a = brg_baud(fcy_hz, brg, brgh)
+            if lo_baud <= a <= hi_baud:
+                out.add(a)
+    return sorted(out)
+
+
+#: Rates a PC serial port or USB-UART bridge offers by name [bit/s]: the classic
+#: multiples of 9600 and 14400, the Windows ``CBR_*`` constants (128000, 256000), and the
+#: "round" rates of FTDI-class bridges and RS-485 fieldbuses (250000 DMX512, 500000, 1e6...).
+STANDARD_BAUDS = (9600, 14400, 19200, 38400, 57600, 115200, 128000, 230400, 250000, 256000, 460800,
+                  500000, 576000, 921600, 1000000, 1152000, 1500000, 2000000, 3000000)
 
 
 def byte_time_s(actual_baud: float, n_bits: int) -> float:

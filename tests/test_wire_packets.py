@@ -76,3 +76,65 @@ def test_commands_parse_and_reject():
     assert pk.parse_command(c) == (pk.OP_SAMPLE, 0)
     assert pk.parse_command(c[:-1] + bytes([c[-1] ^ 1])) is None
     assert pk.parse_command(pk.board_layout("b", 1, 6).encode([0] * 6)) is None
+
+
+# -- the baud generator against brute force ------------------------------------------
+FCY = 36.8e6
+
+
+def brute_force_best(baud: float, fcy: float = FCY):
+    """Smallest |actual - requested| over every UxBRG in 0..0xFFFF and both BRGH values."""
+    import numpy as np
+
+    brg = np.arange(0, 0x10000, dtype=float)
+    best = None
+    for brgh, k in ((1, 4), (0, 16)):
+        actual = fcy / (k * (brg + 1))
+        err = np.abs(actual - baud)
+        i = int(np.argmin(err))
+        if best is None or err[i] < best[2]:
+            best = (i, brgh, float(err[i]), float(actual[i]))
+    return best
+
+
+@given(st.floats(300.0, 9.2e6))
+def test_best_brg_setting_is_the_brute_force_best(baud):
+    s = baud_setting(baud, FCY)
+    brg, brgh, err, actual = brute_force_best(baud)
+    assert abs(s.actual_baud - baud) <= err * (1 + 1e-12) + 1e-9
+
+
+@pytest.mark.parametrize("baud", [36.8e6 / (4 * (n + 0.5 + 1)) for n in (10, 35, 55, 56, 100, 1000)]
+                         + [160000.0])
+def test_ties_of_the_divisor_pick_the_closer_baud(baud):
+    """A divisor of exactly n + 0.5: the two candidates' errors differ, and the closer one wins."""
+    s = baud_setting(baud, FCY)
+    _, _, err, _ = brute_force_best(baud)
+    assert abs(s.actual_baud - baud) == pytest.approx(err, rel=1e-12, abs=1e-9)
+
+
+def test_160_kbaud_tie_from_the_issue():
+    s = baud_setting(160000, FCY)
+    assert (s.brg, s.brgh) == (57, 1)
+    assert s.error == pytest.approx(-0.0086, abs=5e-5)
+
+
+@given(st.floats(1000.0, 9.0e6), st.sampled_from(["best", "brgh0", "brgh1"]))
+def test_achievable_neighbours_bracket_a_rate(baud, mode):
+    from latency_model.wire import achievable_at_or_above, achievable_below, achievable_rates, baud_setting
+
+    fastest = FCY / (16 if mode == "brgh0" else 4)
+    if baud > fastest:
+        with pytest.raises(ValueError, match="fastest"):
+            achievable_at_or_above(baud, FCY, mode)
+        return
+    up = achievable_at_or_above(baud, FCY, mode)
+    assert up.actual_baud >= baud
+    # It is a real setting, and the generator gives it back when asked for it.
+    assert baud_setting(up.actual_baud, FCY, mode).actual_baud == up.actual_baud
+    down = achievable_below(baud, FCY, mode)
+    if down is not None:
+        assert down.actual_baud < baud
+        # Nothing achievable lies strictly between the two.
+        inside = achievable_rates(down.actual_baud * (1 + 1e-12), up.actual_baud * (1 - 1e-12), FCY, mode)
+        assert inside == []
