@@ -74,19 +74,79 @@ class Rotor(_Section):
 
 
 class Clock(_Section):
-    """The hub's sample clock, locked to the 1/rev pulse."""
+    """The hub's sample clock, locked to the 1/rev pulse.
+
+    The rev-period timer is a dsPIC33F general-purpose timer: ``timer_bits`` wide, counting
+    ``fcy_hz / timer_prescale`` (TCKPS = 1:1, 1:8, 1:64 or 1:256). It is cleared on each
+    1/rev edge and stops at its full count when no edge comes. Read that way, the paper's
+    two facts about the clock are one fact (the reading, its arithmetic and the
+    alternatives are in the README, "The hub clock's timer"):
+
+    * a 16-bit timer at 36.8 MHz / 256 = 143.75 kHz holds 0xFFFF ticks = 0.456 s, so it can
+      time a rev of any rotor faster than 60 / 0.456 = 131.6 rpm (the paper's 300 rpm is
+      28,750 ticks);
+    * with no pulse it saturates at 0xFFFF, and 0xFFFF // 64 = 1023 ticks = 7.117 ms is a
+      free-running sample rate of 140.5 Hz: the paper's "approximately 140 Hz".
+
+    ``timer_hz``, ``fallback_hz`` and ``min_rpm`` follow from the timer unless given: the
+    timer rate is ``fcy_hz / timer_prescale``, the free-running rate is that of the
+    saturated count divided by the samples per rev, and a rotation the timer cannot time
+    (at or below ``60 * timer_hz / (2**timer_bits - 1)`` rpm) is treated as none. Each can
+    be set explicitly (an override of the reading); ``min_rpm`` may only raise the limit.
+    """
 
     samples_per_rev: int = Field(64, ge=1, le=4096, description="samples per revolution; paper: 64")
-    timer_hz: float = Field(FCY_PAPER_HZ / 8, gt=0, le=1e9,
-                            description="rev-period capture timer rate [Hz]; assumed Fcy/8 = 4.6 MHz")
-    fallback_hz: float = Field(140.0, gt=0, le=1e5,
-                               description="free-running sample rate with no rotation [Hz]; paper: about 140 Hz")
+    fcy_hz: float = Field(FCY_PAPER_HZ, gt=0, le=1e9, description="hub instruction clock [Hz]; paper: 36.8 MHz")
+    timer_prescale: Literal[1, 8, 64, 256] = Field(
+        256, description="rev-period timer prescaler (dsPIC33F TCKPS); assumed 1:256, the reading under which "
+                         "the 16-bit timer saturates at the paper's ~140 Hz free-running rate")
+    timer_bits: Literal[16, 32] = Field(16, description="rev-period timer width [bit]; paper: a 16-bit timer "
+                                                        "(32: a Timer2/3 pair, an alternative reading)")
+    timer_hz: float | None = Field(None, gt=0, le=1e9,
+                                   description="rev-period timer rate [Hz]; default fcy_hz / timer_prescale "
+                                               "(143.75 kHz); set to override the prescaler")
+    fallback_hz: float | None = Field(None, gt=0, le=1e5,
+                                      description="free-running sample rate with no rotation [Hz]; default "
+                                                  "from the saturated timer (140.5 Hz at 64 samples/rev; "
+                                                  "paper: about 140 Hz); set to override")
     lost_pulse_factor: float = Field(1.5, gt=1.0, le=100.0,
                                      description="an edge is lost when none comes within this many measured "
                                                  "rev periods of the last one [-]; assumed")
-    min_rpm: float = Field(30.0, gt=0, description="slower measured rotation is treated as none [rpm]; assumed")
+    min_rpm: float | None = Field(None, gt=0, description="rotation at or below this is treated as none [rpm]; "
+                                                          "default the slowest the timer can time (131.6 rpm)")
     start_locked: bool = Field(True, description="the rotor turned before t = 0, so the hub has measured a rev "
                                                  "period already")
+
+    @model_validator(mode="after")
+    def _timer(self):
+        # Resolved in place (as Scenario resolves hub.channels); the fields stay plain numbers.
+        derived = self.model_fields_set
+        if "timer_hz" not in derived or self.timer_hz is None:
+            self.__dict__["timer_hz"] = self.fcy_hz / self.timer_prescale
+        sat = self.saturation_ticks
+        sub = sat // self.samples_per_rev
+        if "fallback_hz" not in derived or self.fallback_hz is None:
+            if sub == 0:
+                raise ValueError(f"samples_per_rev = {self.samples_per_rev}: more than the {sat} ticks of a "
+                                 f"saturated {self.timer_bits}-bit timer; set clock.fallback_hz")
+            self.__dict__["fallback_hz"] = self.timer_hz / sub
+        floor_rpm = self.timer_limit_rpm
+        if "min_rpm" not in derived or self.min_rpm is None:
+            self.__dict__["min_rpm"] = floor_rpm
+        elif self.min_rpm < floor_rpm * (1 - 1e-12):
+            raise ValueError(f"min_rpm = {self.min_rpm:g}: below the slowest rotation the {self.timer_bits}-bit "
+                             f"timer at {self.timer_hz:g} Hz can time ({floor_rpm:.4g} rpm); allowed >= that")
+        return self
+
+    @property
+    def saturation_ticks(self) -> int:
+        """Full count of the rev-period timer, ``2**timer_bits - 1`` [tick]."""
+        return (1 << self.timer_bits) - 1
+
+    @property
+    def timer_limit_rpm(self) -> float:
+        """Slowest rotor speed the timer can time: a rev of ``saturation_ticks`` reads as none [rpm]."""
+        return 60.0 * self.timer_hz / self.saturation_ticks
 
 
 class Uart(_Section):

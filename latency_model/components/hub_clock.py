@@ -1,16 +1,24 @@
 """The hub's sample clock, locked to the 1/rev pulse as the firmware does it.
 
-On every 1/rev edge the hub captures a free-running timer (``timer_hz``), takes the
-difference from the previous capture as the rev period in whole ticks, and divides it
-by the samples per rev in integer arithmetic: ``sub_ticks = period_ticks // N``. The
+On every 1/rev edge the hub reads its rev-period timer (``timer_hz``), which it cleared on
+the previous edge, as the rev period in whole ticks, ``floor(period * timer_hz)``, clears
+it, and divides the reading by the samples per rev in integer arithmetic:
+``sub_ticks = period_ticks // N``. The
 first sample of the rev is taken on the edge, and samples 1 .. N-1 at
 ``edge + k * sub_ticks / timer_hz``; then the clock waits for the next edge
 (McKillip & Keller 2011, "Electronic System Delays").
 
 With no edge within ``lost_pulse_factor`` measured periods, or with a measured rotation
-slower than ``min_rpm``, the clock free-runs at ``fallback_hz`` (the paper: about 140 Hz
+at or below ``min_rpm``, the clock free-runs at ``fallback_hz`` (the paper: about 140 Hz
 when not rotating). It locks again at the second edge after the pulse returns, when it
 has a period to divide.
+
+The timer's width enters through those two numbers (see :class:`latency_model.scenario.Clock`):
+a rev-period timer of ``b`` bits saturates at ``2**b - 1`` ticks, so a reading of that
+many ticks or more is no rotation (``min_rpm = 60 * timer_hz / (2**b - 1)``), and the
+saturated count divided by the samples per rev is the free-running period
+(``fallback_hz = timer_hz / ((2**b - 1) // N)``). :func:`max_period_ticks` is the one
+place the threshold is computed.
 
 An edge that comes before sample N-1 (the rotor sped up) restarts the rev: the pending
 samples are dropped and counted in :attr:`short_revs`.
@@ -32,6 +40,36 @@ def timer_ticks(t_s: float, timer_hz: float) -> int:
     return math.floor(t_s * timer_hz + 1e-6)
 
 
+def max_period_ticks(min_rpm: float, timer_hz: float) -> int:
+    """Timer reading at which a rotation counts as none: ``60 / min_rpm`` s in ticks, rounded [tick].
+
+    Rounded, not floored, so that ``min_rpm = 60 * timer_hz / (2**b - 1)`` gives exactly the
+    saturated count ``2**b - 1`` despite float error; a reading at or above it is no rotation.
+
+    >>> max_period_ticks(60 * 143750.0 / 65535, 143750.0)
+    65535
+    """
+    return round(60.0 / min_rpm * timer_hz)
+
+
+def sample_grid(rpm: float, samples_per_rev: int, timer_hz: float) -> tuple[int, int, float, float]:
+    """The locked clock's sample grid at a constant rotor speed.
+
+    Returns ``(period_ticks, sub_ticks, interval_s, last_interval_s)``: the rev period and
+    the divided period in ticks, the interval between samples 0..N-1 of a rev, and the
+    longer interval from sample N-1 to the next edge (it takes the remainder
+    ``period_ticks % N`` ticks and the fraction of a tick the timer did not count) [s].
+
+    >>> sample_grid(300.0, 64, 143750.0)[:2]
+    (28750, 449)
+    """
+    period_s = 60.0 / rpm
+    period_ticks = timer_ticks(period_s, timer_hz)
+    sub = period_ticks // samples_per_rev
+    interval = sub / timer_hz
+    return period_ticks, sub, interval, period_s - (samples_per_rev - 1) * interval
+
+
 class HubClock:
     """A SimPy process that calls ``on_trigger(k_in_rev, rev, locked)`` at each sample instant.
 
@@ -48,7 +86,8 @@ class HubClock:
     lost_pulse_factor : float
         An edge is lost when none arrives within this many periods of the previous [-].
     min_rpm : float
-        Slower measured rotation is treated as none [rpm].
+        Rotation at or below this is treated as none [rpm] (a timer reading of
+        :func:`max_period_ticks` or more).
     on_trigger : callable
     warm_start : tuple (last_edge_s, period_s) or None
         A clock already locked before t = 0: the previous edge time and the rev period
@@ -67,7 +106,7 @@ class HubClock:
         self.timer_hz = timer_hz
         self.fallback_s = 1.0 / fallback_hz
         self.lost_factor = lost_pulse_factor
-        self.max_period_ticks = math.floor(60.0 / min_rpm * timer_hz)
+        self.max_period_ticks = max_period_ticks(min_rpm, timer_hz)
         self.on_trigger = on_trigger
         self.rev = -1
         self.k = -1
@@ -76,16 +115,17 @@ class HubClock:
         self.sub_ticks = 0
         self.period_ticks = 0
         self.anchor_s = 0.0
-        self.last_capture: int | None = None
+        self.last_edge_s: float | None = None  # when the rev-period timer was last cleared [s]
         self.short_revs = 0
         self.lost_edges = 0
         self.triggers = 0
         self.free_next_s = env.now  # next free-running trigger [s]
         if warm_start is not None:
             edge_s, period_s = warm_start
-            self.last_capture = timer_ticks(edge_s, timer_hz)
-            ticks = timer_ticks(edge_s + period_s, timer_hz) - self.last_capture
-            self._lock(edge_s, ticks)
+            self.last_edge_s = edge_s
+            ticks = timer_ticks(period_s, timer_hz)
+            if ticks < self.max_period_ticks:
+                self._lock(edge_s, ticks)
             if self.locked:
                 # The first pending sample of that warm rev at or after t = 0.
                 nk = math.ceil((env.now - edge_s) / self.sub_period_s - 1e-9)
@@ -115,12 +155,11 @@ class HubClock:
         self.on_trigger(self.k if self.locked else -1, self.rev, self.locked)
 
     def _on_edge(self, t_s: float) -> None:
-        capture = timer_ticks(t_s, self.timer_hz)
-        prev, self.last_capture = self.last_capture, capture
+        prev, self.last_edge_s = self.last_edge_s, t_s
         if prev is None:
             return  # first edge seen: nothing to divide yet, keep free-running
-        ticks = capture - prev
-        if ticks > self.max_period_ticks:
+        ticks = timer_ticks(t_s - prev, self.timer_hz)  # the timer was cleared at the last edge
+        if ticks >= self.max_period_ticks:
             self.locked = False
             return
         if self.locked and self.next_k < self.n:
