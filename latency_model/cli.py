@@ -1,4 +1,4 @@
-"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``check``).
+"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``budget``, ``check``).
 
 Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
 problem naming the key, the value and what is allowed, and exits with status 2. No
@@ -64,6 +64,19 @@ def _parser() -> argparse.ArgumentParser:
                      help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool "
                           "(needs pip install 'latency_model[dask]')")
     tab.add_argument("--workers", type=int, default=None, help="local process pool size")
+
+    bud = sub.add_parser("budget", parents=[common],
+                         help="find the limits: minimum baud, samples/rev, rpm and blades, and what binds")
+    bud.add_argument("scenario", type=Path)
+    bud.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    bud.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    bud.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the budget figures into DIR")
+    for flag, name in (("--min-baud", "min_baud"), ("--max-spr", "max_samples_per_rev"),
+                       ("--max-rpm", "max_rpm"), ("--max-blades", "max_blades")):
+        bud.add_argument(flag, dest="only", action="append_const", const=name,
+                         help=f"compute {name} (repeatable; default all)")
+    bud.add_argument("--blade-boards", default="fixed", metavar="RULE",
+                     help="more blades: 'fixed' boards (hub channels grow) or 'replicate' blade 1's boards")
 
     chk = sub.add_parser("check", parents=[common],
                          help="validate a scenario and print it with every default filled in")
@@ -139,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "table":
             return _table(args, overrides, out)  # a ScenarioError in any point ends here too
+        if args.command == "budget":
+            return _budget(args, overrides, out)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError([f"--duration = {args.duration!r}: must be > 0 seconds"])
         scn = runner.resolve(args.scenario, overrides, args.duration)
@@ -270,6 +285,41 @@ def _table(args, overrides, out: _Out) -> int:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
     out.stage("write")
     out.chatter(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _budget(args, overrides, out: _Out) -> int:
+    import json
+
+    from .budget.search import LIMITS, budget, format_report
+    from .results import clean_json
+    from .scenario import ScenarioError, apply_override, from_dict, read_mapping
+
+    base = read_mapping(args.scenario)
+    for k, v in overrides.items():
+        apply_override(base, k, v)
+    from_dict(base)  # validate before any search
+    if args.blade_boards not in ("fixed", "replicate"):
+        raise ScenarioError([f"--blade-boards = {args.blade_boards!r}: allowed 'fixed', 'replicate'"])
+    which = args.only or list(LIMITS)
+    if "min_baud" in which:
+        which.append("min_achievable_baud")
+    out.stage("load")
+    rep = budget(base, which, blade_boards=args.blade_boards)
+    out.stage("search")
+    if args.json:
+        out.result(json.dumps(clean_json(rep.as_json()), indent=2))
+    else:
+        out.result(format_report(rep))
+    if args.plot is not None:
+        from .plots.budget import budget_pngs
+
+        try:
+            written = budget_pngs(base, rep, args.plot)
+        except OSError as err:
+            return _error([f"--plot {args.plot}: cannot write ({err.strerror})"])
+        out.stage("plot")
+        out.chatter(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .closed_form import critical_path_byte_times, cycle_times, min_baud_bps
+from .closed_form import critical_path_byte_times, cycle_times
 from .records import frames_table
 
 
@@ -39,6 +39,32 @@ def _link_utilization(log, t_end_s: float) -> float:
     return busy / t_end_s
 
 
+def three_slacks(frames: pd.DataFrame) -> dict:
+    """The smallest slack of each timing figure, over the frames that have a next trigger [s].
+
+    For a taken frame k and the next trigger k+1 (taken or skipped) of the run:
+
+    * ``hub``: trigger k+1 minus the instant the hub was free of frame k (``hub_done_s``).
+      Negative exactly when trigger k+1 was an overrun: the hub skips a trigger that
+      finds it busy (a hub free at the very instant of the trigger is a tie, 0).
+    * ``cycle``: trigger k+1 minus frame k's last byte at the host (``host_frame_s``). It
+      can be negative without an overrun: the next hub packet is not ready until the
+      hub's A/D and packet build are done.
+    * ``latency``: trigger k+1 minus frame k's estimate being available (``estimate_s``).
+
+    None when no frame has a next trigger.
+    """
+    trig = frames["trigger_s"].to_numpy(dtype=float)
+    nxt = np.append(trig[1:], np.nan)
+    taken = ~frames["skipped"].to_numpy(dtype=bool)
+    out = {}
+    for key, col in (("hub", "hub_done_s"), ("cycle", "host_frame_s"), ("latency", "estimate_s")):
+        v = (nxt - frames[col].to_numpy(dtype=float))[taken]
+        v = v[np.isfinite(v)]
+        out[key] = float(v.min()) if v.size else None
+    return out
+
+
 def summarize(model, frames: pd.DataFrame) -> dict:
     """The run's summary (plain JSON types). See the README for every key."""
     scn = model.scenario
@@ -56,9 +82,13 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
     cycle = _stats(taken["cycle_s"], ("mean", "max"))
     latency = _stats(taken["latency_s"])
-    slack = (frame_period - cycle["max"]) if cycle["max"] is not None else None
+    hub_busy = _stats(taken["hub_done_s"] - taken["trigger_s"], ("mean", "max"))
+    slacks = three_slacks(frames)
     cp = model.cycle_params()
     closed = cycle_times(cp)
+    from .budget.analytic import limits as steady_limits
+
+    limits = steady_limits(model)
     cp_ideal = type(cp)(**ideal_params(cp))
     ideal = cycle_times(cp_ideal)
     adcs = [model.hub_adc] + list(model.board_adcs)
@@ -87,9 +117,13 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "overruns": int(frames["skipped"].sum()),
         "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
         "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
+        "hub_busy_s": hub_busy,
+        "hub_slack_s": slacks["hub"],
         "cycle_s": cycle,
-        "slack_s": slack,
+        "cycle_slack_s": slacks["cycle"],
         "latency_s": latency,
+        "latency_slack_s": slacks["latency"],
+        "slack_s": slacks["hub"],
         "adc_skew_s": max(a.skew_s for a in adcs),
         "adc_start_after_trigger_s": board_age,
         "utilization": {"databus": _link_utilization(model.databus.log, scn.duration_s),
@@ -101,14 +135,12 @@ def summarize(model, frames: pd.DataFrame) -> dict:
             if same_baud else None,
             "closed_form_cycle_s": closed.cycle_s,
             "wire_bound_cycle_s": ideal.cycle_s,
-            "min_baud_bps": min_baud_bps(cp, sr_bits, frame_period)
-            if same_baud and math.isfinite(frame_period) else None,
-            "min_baud_ideal_bps": min_baud_bps(cp_ideal, sr_bits, frame_period)
-            if same_baud and math.isfinite(frame_period) else None,
-            # The cycle does not depend on the samples per rev, only the window does.
-            "max_samples_per_rev": (int(60.0 / scn.rotor.breakpoints()[0][1] / closed.cycle_s)
-                                    if scn.rotor.breakpoints()[0][1] > 0 else None),
+            # The same numbers as ``limits`` (and as ``latency-model budget``).
+            "min_baud_bps": limits["min_baud_bps"],
+            "min_baud_ideal_bps": limits["min_baud_ideal_bps"],
+            "max_samples_per_rev": limits["max_samples_per_rev"],
         },
+        "limits": limits,
         "faults": {
             "collisions": len(model.databus.collisions),
             "reply_timeouts": int(model.hub.timeouts),
@@ -262,18 +294,19 @@ def format_summary(s: dict) -> str:
         f"   -> slipring {s['slipring_bitrate_bps'] / 1e3:.1f} kbit/s",
         f"baud            databus {b['databus']['actual']:.1f} ({b['databus']['error'] * 100:+.2f} %), "
         f"slipring {b['slipring']['actual']:.1f} ({b['slipring']['error'] * 100:+.2f} %)",
+        f"hub busy        mean {f(s['hub_busy_s']['mean'])}, max {f(s['hub_busy_s']['max'])}   "
+        f"hub slack {f(s['hub_slack_s'])} (negative: overruns)",
         f"cycle           mean {f(s['cycle_s']['mean'])}, max {f(s['cycle_s']['max'])}   "
-        f"slack {f(s['slack_s'])}",
+        f"cycle slack {f(s['cycle_slack_s'])} (last byte at the host)",
         f"latency         mean {f(s['latency_s']['mean'])}, min {f(s['latency_s']['min'])}, "
-        f"max {f(s['latency_s']['max'])}, p99 {f(s['latency_s']['p99'])}",
+        f"max {f(s['latency_s']['max'])}, p99 {f(s['latency_s']['p99'])}   "
+        f"latency slack {f(s['latency_slack_s'])}",
         f"A/D skew        {f(s['adc_skew_s'], us, 'us', 3)} (largest first-to-last spread on a board)",
         f"utilization     databus {s['utilization']['databus'] * 100:.1f} %, "
         f"slipring {s['utilization']['slipring'] * 100:.1f} %",
         f"critical path   {cp['byte_times'] if cp['byte_times'] is not None else 'n/a'} byte times; "
-        f"wire bound {f(cp['wire_bound_cycle_s'])}; "
-        f"min baud {cp['min_baud_bps'] / 1e3:.1f} kbaud (ideal firmware {cp['min_baud_ideal_bps'] / 1e3:.1f}); "
-        f"max {cp['max_samples_per_rev']} samples/rev at this baud"
-        if cp["min_baud_bps"] is not None else "critical path   n/a",
+        f"wire bound {f(cp['wire_bound_cycle_s'])}",
+        _format_limits(s["limits"]),
     ]
     if s["overruns"]:
         lines.append(f"OVERRUN         {s['overruns']} of {s['triggers']} triggers skipped: the cycle "
@@ -301,6 +334,21 @@ def format_summary(s: dict) -> str:
     elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
         lines.append(f"delay           not fitted: {s['delay_fit']['error']}")
     return "\n".join(lines)
+
+
+def _format_limits(lim: dict) -> str:
+    """The steady-state limits line (the numbers ``latency-model budget`` finds)."""
+    def kb(x):
+        return "n/a" if x is None else f"{x / 1e3:.1f} kbaud"
+
+    ach = lim["min_achievable_baud"]
+    a = "n/a" if ach is None else (f"{ach['baud'] / 1e3:.1f} kbaud" +
+                                   (f" (BRG {ach['brg']}, BRGH {ach['brgh']})" if ach["brg"] is not None else ""))
+    mr = lim["max_rpm"]
+    return (f"limits          at {lim['rpm']:g} rpm: min baud {kb(lim['min_baud_bps'])} "
+            f"(ideal firmware {kb(lim['min_baud_ideal_bps'])}), achievable {a}; "
+            f"max {lim['max_samples_per_rev']} samples/rev at this baud; rpm {lim['min_rpm']:.1f} "
+            f"(clock lock) to {'n/a' if mr is None else f'{mr:.1f}'}")
 
 
 #: Delay-table columns, in order, with their units.

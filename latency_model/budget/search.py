@@ -467,3 +467,65 @@ def budget(base: dict, which=LIMITS, *, blade_boards: str = "fixed", standard: b
 
     cf = analytic.limits(Model(from_dict(base, {"flap.enabled": False})))
     return BudgetReport(b.scenario.name, b.rpm, lim, std, clock_report(b.scenario), fr, cf, b.probes)
+
+
+def format_report(rep: BudgetReport) -> str:
+    """The budget as text for the terminal."""
+    j = rep.as_json()
+    lines = [f"budget          {rep.scenario} at {rep.rpm:g} rpm (locked, constant speed; "
+             f"{rep.probes} discrete-event probes)"]
+
+    def lim(name, label, fmt):
+        c = rep.limits.get(name)
+        if c is None:
+            return
+        v = "none" if c.value is None else fmt(c.value)
+        conf = "confirmed" if c.confirmed else "NOT confirmed"
+        slack = "" if c.at is None else f", hub slack {c.at.hub_slack_s * 1e6:.2f} us"
+        lines.append(f"{label:<16}{v}   ({conf}: at the limit {_verdict(c.at)}, just beyond "
+                     f"{_verdict(c.past)}{slack})")
+        if c.binding.get("text"):
+            lines.append(f"{'':16}binding: {c.binding['text']}")
+
+    lim("min_baud", "min baud", lambda v: f"{v:.1f} baud (ideal clock)")
+    a = rep.limits.get("min_achievable_baud")
+    lim("min_achievable_baud", "min achievable",
+        lambda v: f"{v:.1f} baud" + (f" (UxBRG = {a.extra['brg']}, BRGH = {a.extra['brgh']})"
+                                     if a.extra.get("brg") is not None else ""))
+    if rep.standard_bauds:
+        fit = [f"{s['requested']}" for s in rep.standard_bauds if s["fits"]]
+        no = [f"{s['requested']}" for s in rep.standard_bauds if not s["fits"]]
+        lines.append(f"{'standard rates':<16}fit: {', '.join(fit) or 'none'}")
+        lines.append(f"{'':16}too slow: {', '.join(no) or 'none'}")
+    lim("max_samples_per_rev", "max samples/rev", lambda v: f"{v}")
+    lim("max_rpm", "max rpm", lambda v: f"{v:.3f} rpm")
+    lim("max_blades", "max blades", lambda v: f"{v} ({rep.limits['max_blades'].extra.get('blade_boards')} boards)")
+    c = rep.clock
+    lines.append(f"{'clock':<16}{c['timer_bits']}-bit timer at {c['timer_hz']:g} Hz (Fcy/{c['timer_prescale']}): "
+                 f"saturates after {c['saturation_s'] * 1e3:.1f} ms; free-runs at {c['free_run_hz']:.2f} Hz; "
+                 f"locks above {c['min_rpm']:.2f} rpm")
+    if rep.free_run is not None:
+        lines.append(f"{'':16}free-running cycle {'fits' if rep.free_run['fits'] else 'OVERRUNS'} "
+                     f"(hub slack {rep.free_run['hub_slack_s'] * 1e3:.3f} ms)")
+    if "max_rpm" in rep.limits:
+        mr = j["max_rpm"]
+        lines.append(f"{'rpm range':<16}{c['min_rpm']:.2f} (clock lock) to "
+                     f"{'n/a' if mr is None else f'{mr:.3f}'} (data system)")
+    q = [r for r in c["quantisation"] if r["sub_ticks"]]
+    if q:
+        lines.append(f"{'sample period':<16}" + "; ".join(
+            f"{r['rpm']:g} rpm: {r['interval_s'] * 1e6:.2f} us ({r['interval_error'] * 100:+.3f} %), last "
+            f"{r['last_interval_s'] * 1e6:.1f} us" for r in q))
+    return "\n".join(lines)
+
+
+def _verdict(p: Probe | None) -> str:
+    if p is None:
+        return "n/a"
+    if p.fits:
+        return "fits"
+    if p.overruns:
+        return f"{p.overruns} overruns"
+    if p.drift_per_rev_s > 0:
+        return f"carry-over grows {p.drift_per_rev_s * 1e6:.3f} us/rev"
+    return "does not fit"

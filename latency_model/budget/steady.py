@@ -87,12 +87,14 @@ def periodic_regime(cycle_s: float, hub_busy_s: float, ready_s: float, intervals
     Examples
     --------
     The paper's rig at 128 samples/rev and 484.2 kbaud: the cycle (1564.7 us) is longer
-    than the interval (1561.7 us), by less than the 9 us before the next hub packet is
-    ready, so nothing carries over and the hub (free at 1524.2 us) never overruns:
+    than the interval (224 ticks of 143.75 kHz, 1558.3 us), by less than the 9.4 us before
+    the next hub packet is ready, so nothing carries over, and the hub (free at 1543.0 us)
+    never overruns:
 
-    >>> s = periodic_regime(1564.7e-6, 1524.2e-6, 9.0e-6, [1561.7e-6] * 127 + [2665.9e-6])
+    >>> T = 224 / 143750
+    >>> s = periodic_regime(1564.7e-6, 1543.0e-6, 9.4e-6, [T] * 127 + [0.2 - 127 * T])
     >>> s.fits, s.binding, round(s.hub_slack_s * 1e6, 1), round(s.cycle_slack_s * 1e6, 1)
-    (True, 'hub_busy', 37.5, -3.0)
+    (True, 'hub_busy', 15.3, -6.4)
     """
     t = np.asarray(intervals_s, dtype=float)
     excess = cycle_s - ready_s - t
