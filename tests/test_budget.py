@@ -1,0 +1,143 @@
+"""Budget studies: three slacks, limits on the discrete-event model, and their agreement."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import latency_model as lm
+from latency_model.budget import analytic
+from latency_model.budget.search import Budget, budget
+from latency_model.runner import Model
+from latency_model.scenario import from_dict, read_mapping
+from latency_model.wire import achievable_below
+
+from conftest import PAPER
+
+random_rig = st.fixed_dictionaries({
+    "baud": st.floats(150_000, 1_500_000),
+    "spr": st.sampled_from([16, 32, 48, 64, 96, 128]),
+    "rpm": st.floats(150, 420),
+    "n_boards": st.integers(1, 3),
+    "stations": st.integers(1, 3),
+    "request_after": st.sampled_from(["tx_complete", "fifo_loaded"]),
+    "ideal": st.booleans(),
+    "brg_mode": st.sampled_from(["best", "exact"]),
+})
+
+
+def rig(p) -> dict:
+    boards = [{"name": f"b{i}", "mount": "blade" if i else "shaft", "stations_in": [1.0 + j for j in
+               range(p["stations"])]} for i in range(p["n_boards"])]
+    return {"name": "random", "duration_s": 0.3, "seed": 3, "rotor": {"rpm": p["rpm"]},
+            "clock": {"samples_per_rev": p["spr"]},
+            "uart": {"baud": p["baud"], "brg_mode": p["brg_mode"]},
+            "timing": {"ideal": p["ideal"], "request_after": p["request_after"]},
+            "flap": {"enabled": False}, "boards": boards}
+
+
+@given(random_rig)
+def test_negative_hub_slack_if_and_only_if_overruns(p):
+    s = lm.run(rig(p)).summary
+    assert (s["hub_slack_s"] < 0) == (s["overruns"] > 0)
+    assert s["slack_s"] == s["hub_slack_s"]
+    # The cycle reaches the host after the hub is free; the estimate after that.
+    assert s["cycle_slack_s"] <= s["hub_slack_s"]
+    assert s["latency_slack_s"] <= s["cycle_slack_s"] + 1e-12
+
+
+def test_the_issue_case_reads_consistently():
+    """128 samples/rev at the achievable 484.2 kbaud: no overrun, and the run says it fits."""
+    s = lm.run(PAPER, overrides={"clock.samples_per_rev": 128, "flap.enabled": False, "uart.baud": 484900},
+               duration_s=0.5).summary
+    assert s["overruns"] == 0 and s["hub_slack_s"] > 0
+    assert s["cycle_slack_s"] < 0  # the last byte is late, but nothing waits for it
+    lim = s["limits"]
+    assert lim["max_samples_per_rev"] >= 128
+    assert lim["min_achievable_baud"]["baud"] <= 484210.6
+
+
+def test_closed_form_critical_path_agrees_with_the_des_min_baud():
+    """Paper rig, ideal timing: 74 byte times of 10 bits in 1/64 rev is 236.8 kbaud."""
+    base = read_mapping(PAPER)
+    base["timing"] = {"ideal": True}
+    b = Budget(base).min_baud()
+    assert b.confirmed
+    closed = 74 * 10 / (0.2 / 64)
+    assert b.value == pytest.approx(closed, rel=1e-3)
+    assert b.extra["closed_form"] == pytest.approx(b.value, rel=1e-6)
+
+
+@settings(max_examples=6)
+@given(random_rig)
+def test_limits_are_self_consistent_on_the_des(p):
+    base = rig(p)
+    rep = budget(base, ["min_baud", "min_achievable_baud", "max_samples_per_rev", "max_rpm"], standard=False)
+    for name, c in rep.limits.items():
+        if c.value is not None:
+            assert c.confirmed, name
+    a = rep.limits["min_achievable_baud"]
+    if a.value is not None and p["brg_mode"] == "best":
+        at = lm.run(base, overrides={"uart.baud": a.value, "clock.start_locked": True}, duration_s=1.0).summary
+        assert at["overruns"] == 0
+        below = achievable_below(a.value)
+        bad = lm.run(base, overrides={"uart.baud": below.actual_baud}, duration_s=1.0).summary
+        assert bad["overruns"] > 0
+    n = rep.limits["max_samples_per_rev"].value
+    if n and n < 4096:
+        assert rep.limits["max_samples_per_rev"].at.overruns == 0
+        assert rep.limits["max_samples_per_rev"].past.overruns > 0
+    # What run prints is what budget finds.
+    lim = lm.run(base, duration_s=0.05).summary["limits"]
+    assert lim["max_samples_per_rev"] == n
+    mb = rep.limits["min_baud"].value
+    if mb is not None:
+        assert lim["min_baud_bps"] == pytest.approx(mb, rel=1e-6)
+    mr = rep.limits["max_rpm"].value
+    if mr is not None:
+        assert lim["max_rpm"] == pytest.approx(mr, rel=1e-6)
+
+
+def test_budget_cli_json_has_the_keys():
+    p = subprocess.run([sys.executable, "-m", "latency_model", "budget", str(PAPER), "--json"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    j = json.loads(p.stdout)
+    for k in ("min_baud", "min_achievable_baud", "max_samples_per_rev", "max_rpm", "max_blades", "binding",
+              "slack_s"):
+        assert k in j
+    assert 236_800 < j["min_baud"] < 242_106
+    assert j["min_achievable_baud"] == pytest.approx(36.8e6 / (4 * 38))
+    assert j["max_samples_per_rev"] == 68
+    assert j["min_rpm"] == pytest.approx(60 * 143750 / 65535)
+    fit = {s["requested"]: s["fits"] for s in j["standard_bauds"]}
+    assert fit[256000] and fit[250000] and not fit[230400]
+
+
+def test_budget_cli_bad_input_is_one_line_and_exit_2():
+    p = subprocess.run([sys.executable, "-m", "latency_model", "budget", str(PAPER), "--set", "clock.samples_per_rev=0"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    assert "clock.samples_per_rev" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_clock_free_run_and_lock_limit_emerge_from_the_timer():
+    c = from_dict({}).clock
+    assert c.timer_hz == 36.8e6 / 256
+    assert c.fallback_hz == pytest.approx(143750 / (65535 // 64))  # 140.5 Hz
+    assert c.min_rpm == pytest.approx(131.61, abs=0.01)
+    assert from_dict({"clock": {"fallback_hz": 140.0}}).clock.fallback_hz == 140.0
+    with pytest.raises(Exception, match="min_rpm"):
+        from_dict({"clock": {"min_rpm": 30.0}})
+    # A stopped rotor free-runs at the emergent rate.
+    r = lm.run({"rotor": {"rpm": 0.0}, "flap": {"enabled": False}, "duration_s": 0.2})
+    d = np.diff(r.frames["trigger_s"].to_numpy())
+    assert d == pytest.approx(1023 / 143750)
+    # Just above the lock limit the clock locks; just below it free-runs.
+    for rpm, locked in ((132.0, True), (131.0, False)):
+        f = lm.run({"rotor": {"rpm": rpm}, "flap": {"enabled": False}, "duration_s": 1.5}).frames
+        assert bool(f["locked"].iloc[-1]) == locked
