@@ -301,6 +301,11 @@ def _budget(args, overrides, out: _Out) -> int:
     from_dict(base)  # validate before any search
     if args.blade_boards not in ("fixed", "replicate"):
         raise ScenarioError([f"--blade-boards = {args.blade_boards!r}: allowed 'fixed', 'replicate'"])
+    if args.plot is not None:
+        from importlib.util import find_spec
+
+        if find_spec("latency_model.plots.budget") is None:
+            return _error(["--plot: the budget figures (issue 9, item 6) are not in this build yet"])
     which = args.only or list(LIMITS)
     if "min_baud" in which:
         which.append("min_achievable_baud")
