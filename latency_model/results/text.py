@@ -25,18 +25,19 @@ def format_summary(s: dict) -> str:
         f"   -> slipring {s['slipring_bitrate_bps'] / 1e3:.1f} kbit/s",
         f"baud            databus {b['databus']['actual']:.1f} ({b['databus']['error'] * 100:+.2f} %), "
         f"slipring {b['slipring']['actual']:.1f} ({b['slipring']['error'] * 100:+.2f} %)",
+        f"hub busy        mean {f(s['hub_busy_s']['mean'])}, max {f(s['hub_busy_s']['max'])}   "
+        f"hub slack {f(s['hub_slack_s'])} (negative: overruns)",
         f"cycle           mean {f(s['cycle_s']['mean'])}, max {f(s['cycle_s']['max'])}   "
-        f"slack {f(s['slack_s'])}",
+        f"cycle slack {f(s['cycle_slack_s'])} (last byte at the host)",
         f"latency         mean {f(s['latency_s']['mean'])}, min {f(s['latency_s']['min'])}, "
-        f"max {f(s['latency_s']['max'])}, p99 {f(s['latency_s']['p99'])}",
+        f"max {f(s['latency_s']['max'])}, p99 {f(s['latency_s']['p99'])}   "
+        f"latency slack {f(s['latency_slack_s'])}",
         f"A/D skew        {f(s['adc_skew_s'], us, 'us', 3)} (largest first-to-last spread on a board)",
         f"utilization     databus {s['utilization']['databus'] * 100:.1f} %, "
         f"slipring {s['utilization']['slipring'] * 100:.1f} %",
         f"critical path   {cp['byte_times'] if cp['byte_times'] is not None else 'n/a'} byte times; "
-        f"wire bound {f(cp['wire_bound_cycle_s'])}; "
-        f"min baud {cp['min_baud_bps'] / 1e3:.1f} kbaud (ideal firmware {cp['min_baud_ideal_bps'] / 1e3:.1f}); "
-        f"max {cp['max_samples_per_rev']} samples/rev at this baud"
-        if cp["min_baud_bps"] is not None else "critical path   n/a",
+        f"wire bound {f(cp['wire_bound_cycle_s'])}",
+        _format_limits(s["limits"]),
     ]
     if s["overruns"]:
         lines.append(f"OVERRUN         {s['overruns']} of {s['triggers']} triggers skipped: the cycle "
@@ -66,6 +67,21 @@ def format_summary(s: dict) -> str:
     elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
         lines.append(f"delay           not fitted: {s['delay_fit']['error']}")
     return "\n".join(lines)
+
+
+def _format_limits(lim: dict) -> str:
+    """The steady-state limits line (the numbers ``latency-model budget`` finds)."""
+    def kb(x):
+        return "n/a" if x is None else f"{x / 1e3:.1f} kbaud"
+
+    ach = lim["min_achievable_baud"]
+    a = "n/a" if ach is None else (f"{ach['baud'] / 1e3:.1f} kbaud" +
+                                   (f" (BRG {ach['brg']}, BRGH {ach['brgh']})" if ach["brg"] is not None else ""))
+    mr = lim["max_rpm"]
+    return (f"limits          at {lim['rpm']:g} rpm: min baud {kb(lim['min_baud_bps'])} "
+            f"(ideal firmware {kb(lim['min_baud_ideal_bps'])}), achievable {a}; "
+            f"max {lim['max_samples_per_rev']} samples/rev at this baud; rpm {lim['min_rpm']:.1f} "
+            f"(clock lock) to {'n/a' if mr is None else f'{mr:.1f}'}")
 
 
 def format_recommended(s: dict) -> list[str]:

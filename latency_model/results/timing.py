@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..closed_form import critical_path_byte_times, cycle_times, min_baud_bps
+from ..closed_form import critical_path_byte_times, cycle_times
 
 
 def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
@@ -34,6 +34,32 @@ def _link_utilization(link, t_end_s: float) -> float:
     return link.utilization(t_end_s)
 
 
+def three_slacks(frames: pd.DataFrame) -> dict:
+    """The smallest slack of each timing figure, over the frames that have a next trigger [s].
+
+    For a taken frame k and the next trigger k+1 (taken or skipped) of the run:
+
+    * ``hub``: trigger k+1 minus the instant the hub was free of frame k (``hub_done_s``).
+      Negative exactly when trigger k+1 was an overrun: the hub skips a trigger that
+      finds it busy (a hub free at the very instant of the trigger is a tie, 0).
+    * ``cycle``: trigger k+1 minus frame k's last byte at the host (``host_frame_s``). It
+      can be negative without an overrun: the next hub packet is not ready until the
+      hub's A/D and packet build are done.
+    * ``latency``: trigger k+1 minus frame k's estimate being available (``estimate_s``).
+
+    None when no frame has a next trigger.
+    """
+    trig = frames["trigger_s"].to_numpy(dtype=float)
+    nxt = np.append(trig[1:], np.nan)
+    taken = ~frames["skipped"].to_numpy(dtype=bool)
+    out = {}
+    for key, col in (("hub", "hub_done_s"), ("cycle", "host_frame_s"), ("latency", "estimate_s")):
+        v = (nxt - frames[col].to_numpy(dtype=float))[taken]
+        v = v[np.isfinite(v)]
+        out[key] = float(v.min()) if v.size else None
+    return out
+
+
 def summarize(model, frames: pd.DataFrame) -> dict:
     """The run's summary (plain JSON types). See the README for every key."""
     scn = model.scenario
@@ -48,12 +74,21 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     slip_bytes = model.hub_layout.n_bytes + sum(lay.n_bytes for lay in model.board_layouts)
     bus_bytes = scn.packets.command_bytes * (1 + n_boards) + sum(lay.n_bytes for lay in model.board_layouts)
     sr_bits = model.slipring_timing.bits_per_byte
-    samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
+    # The mean trigger rate: with an integer-divided rev the intervals are not all equal
+    # (the last of each rev takes the remainder), so 1/median would overstate it.
+    if trig.size >= 2 and trig[-1] > trig[0]:
+        samples_per_s = (trig.size - 1) / float(trig[-1] - trig[0])
+    else:
+        samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
     cycle = _stats(taken["cycle_s"], ("mean", "max"))
     latency = _stats(taken["latency_s"])
-    slack = (frame_period - cycle["max"]) if cycle["max"] is not None else None
+    hub_busy = _stats(taken["hub_done_s"] - taken["trigger_s"], ("mean", "max"))
+    slacks = three_slacks(frames)
     cp = model.cycle_params()
     closed = cycle_times(cp)
+    from ..budget.analytic import limits as steady_limits
+
+    limits = steady_limits(model)
     cp_ideal = type(cp)(**ideal_params(cp))
     ideal = cycle_times(cp_ideal)
     adcs = [model.hub_adc] + list(model.board_adcs)
@@ -82,9 +117,13 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "overruns": int(frames["skipped"].sum()),
         "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
         "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
+        "hub_busy_s": hub_busy,
+        "hub_slack_s": slacks["hub"],
         "cycle_s": cycle,
-        "slack_s": slack,
+        "cycle_slack_s": slacks["cycle"],
         "latency_s": latency,
+        "latency_slack_s": slacks["latency"],
+        "slack_s": slacks["hub"],
         "adc_skew_s": max(a.skew_s for a in adcs),
         "adc_start_after_trigger_s": board_age,
         "utilization": {"databus": _link_utilization(model.databus, scn.duration_s),
@@ -96,14 +135,12 @@ def summarize(model, frames: pd.DataFrame) -> dict:
             if same_baud else None,
             "closed_form_cycle_s": closed.cycle_s,
             "wire_bound_cycle_s": ideal.cycle_s,
-            "min_baud_bps": min_baud_bps(cp, sr_bits, frame_period)
-            if same_baud and math.isfinite(frame_period) else None,
-            "min_baud_ideal_bps": min_baud_bps(cp_ideal, sr_bits, frame_period)
-            if same_baud and math.isfinite(frame_period) else None,
-            # The cycle does not depend on the samples per rev, only the window does.
-            "max_samples_per_rev": (int(60.0 / scn.rotor.breakpoints()[0][1] / closed.cycle_s)
-                                    if scn.rotor.breakpoints()[0][1] > 0 else None),
+            # The same numbers as ``limits`` (and as ``latency-model budget``).
+            "min_baud_bps": limits["min_baud_bps"],
+            "min_baud_ideal_bps": limits["min_baud_ideal_bps"],
+            "max_samples_per_rev": limits["max_samples_per_rev"],
         },
+        "limits": limits,
         "faults": {
             "collisions": int(model.databus.collision_count),
             "reply_timeouts": int(model.hub.timeouts),
