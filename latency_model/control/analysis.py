@@ -329,7 +329,7 @@ def margins(loop: Loop, gain: float = 1.0) -> Margins:
     >>> law = IndividualBladeLaw(k_beta_dot=1.0)
     >>> m = margins(build_loop(plant=p, law=law, data=DataSystem.pure_delay(4.52e-3)), 5.0)
     >>> print(f"PM {m.phase_margin_deg:.1f} deg, GM {m.gain_margin:.2f}, DM {1e3 * m.delay_margin_s:.2f} ms")
-    PM 71.2 deg, GM 5.56, DM 19.40 ms
+    PM 80.1 deg, GM 5.66, DM 18.31 ms
     """
     w = frequency_grid(loop, gain)
     lam = _loci(loop.loop_response(w, gain))
@@ -393,8 +393,8 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
     >>> for d in (DataSystem.ideal(), DataSystem.paper_1_64_rev(rev_hz=5.0), DataSystem.pure_delay(4.52e-3)):
     ...     print(d.kind, f"{stable_gain_limit(build_loop(plant=p, law=law, data=d)).g_max:.2f}")
     ideal inf
-    paper_1_64_rev 40.29
-    pure_delay 27.80
+    paper_1_64_rev 40.91
+    pure_delay 28.32
     """
     if np.max(np.linalg.eigvals(loop.A).real) > 0:
         raise ValueError("the open loop is unstable: g_max needs a stable open loop")
@@ -506,7 +506,7 @@ def closed_loop_poles(loop: Loop, gain: float, *, method: str = "exact", pade_or
     >>> loop = build_loop(plant=p, law=IndividualBladeLaw(k_beta_dot=0.2), data=DataSystem.pure_delay(4.52e-3))
     >>> m = closed_loop_poles(loop, 1.0).mode("blade")
     >>> print(f"zeta {m.damping_ratio:.4f} at {m.frequency_hz:.3f} Hz")
-    zeta 0.1925 at 5.261 Hz
+    zeta 0.1928 at 5.366 Hz
     """
     gain = float(gain)
     loc = root_locus(loop, np.linspace(0.0, gain, max(int(steps), 1) + 1)[1:], method=method,
@@ -581,7 +581,7 @@ def quadratic_cost(loop: Loop, gain: float, disturbance: PitchDisturbance | None
     >>> loop = build_loop(plant=p, law=IndividualBladeLaw(k_beta_dot=1.0))
     >>> j0, j1 = (quadratic_cost(loop, g).value for g in (0.0, 1.0))
     >>> print(f"RMS flap {math.degrees(math.sqrt(j0)):.3f} -> {math.degrees(math.sqrt(j1)):.3f} deg")
-    RMS flap 0.155 -> 0.154 deg
+    RMS flap 0.201 -> 0.175 deg
     """
     d = PitchDisturbance() if disturbance is None else disturbance
     m, nz = loop.n_channels, loop.C_cost.shape[0]

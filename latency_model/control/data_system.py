@@ -160,8 +160,10 @@ def pade_realization(tau_s: float, order: int):
 
     Built for τ = 1 (poles of order 1 to n) and scaled by 1/τ, so that the realisation stays
     well conditioned for small τ. The Padé phase error is
-    :func:`latency_model.delay.pade.pade_phase_error_deg`; e.g. order 2 at 4.5 ms loses
-    under 0.01° to 10 Hz but about 14° at 100 Hz.
+    :func:`latency_model.delay.pade.pade_phase_error_deg`; at τ = 4.52 ms it is 0.11°, 1.5e-4°
+    and 3e-11° to 10 Hz (2/rev) for orders 1, 2 and 4, but 53°, 8.7° and 0.02° to 100 Hz, and
+    47° (order 4), 2.6° (6) and 0.03° (8) to 300 Hz: a loop whose crossover is near
+    π/(2τ) ≈ 55 Hz needs order 4 or more.
 
     Examples
     --------

@@ -212,8 +212,8 @@ def uniform_inflow_rate(lambda0, c_t, omega_rad_s: float):
 
     Examples
     --------
-    >>> float(uniform_inflow_rate(math.sqrt(0.005 / 2), 0.005, 30.0))
-    0.0
+    >>> abs(float(uniform_inflow_rate(math.sqrt(0.005 / 2), 0.005, 30.0))) < 1e-12
+    True
     """
     lam = np.asarray(lambda0, dtype=float)
     return omega_rad_s / M_UNIFORM * (np.asarray(c_t, dtype=float) - 2.0 * np.abs(lam) * lam)

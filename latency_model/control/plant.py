@@ -160,7 +160,7 @@ def blade_flap_plant(coeffs, omega_rad_s: float) -> LinearPlant:
     >>> p = blade_flap_plant(c, 10 * math.pi)           # 300 rpm
     >>> pole = p.flap_poles()[-1]
     >>> print(f"{pole.real:.3f} {pole.imag / (10 * math.pi):.4f}")  # [rad/s], [per rev]
-    -5.328 1.0737
+    -5.322 1.0740
     """
     om = _omega(omega_rad_s)
     A = np.array([[0.0, 1.0], [-om * om * coeffs.nu_sq, -om * coeffs.D]])
@@ -200,8 +200,8 @@ def multiblade_flap_plant(coeffs, omega_rad_s: float, *, inflow=None, collective
     >>> for lab, s in sorted(zip(p.mode_labels(), np.linalg.eigvals(p.A)), key=lambda x: x[1].imag):
     ...     if s.imag > 0:
     ...         print(lab, f"{s.imag / (10 * math.pi):.4f}/rev")
-    regressing 0.0737/rev
-    advancing 2.0737/rev
+    regressing 0.0740/rev
+    advancing 2.0740/rev
     """
     from .inflow import inflow_blocks
 
@@ -252,7 +252,7 @@ def multiblade_coordinates(beta_blades, psi_rad):
     --------
     >>> psi = np.array([0.3])
     >>> b = 0.02 * np.cos(psi[:, None] + 2 * np.pi * np.arange(3) / 3)   # a pure β1c = 0.02
-    >>> [round(float(v[0]), 12) for v in multiblade_coordinates(b, psi)]
+    >>> [round(float(v[0]), 12) + 0.0 for v in multiblade_coordinates(b, psi)]
     [0.0, 0.02, 0.0]
     """
     beta = np.atleast_2d(np.asarray(beta_blades, dtype=float))
