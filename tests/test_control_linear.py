@@ -425,3 +425,29 @@ def test_the_law_commands_are_the_matrices():
     yy = np.array([0.01, -0.02, 0.3 / OMEGA, 0.1 / OMEGA])
     np.testing.assert_allclose(u, -2.0 * tpp.matrix @ yy, rtol=1e-15)
     assert DataSystem.from_equivalent(SimpleNamespace(kind="loes", tau_s=3e-3, T_s=1e-3, K=1.0)).kind == "loes"
+
+
+def test_a_lead_crossover_counts_by_the_lag_it_can_take():
+    # ideal rate feedback: |L| > 1 between two crossovers around the flap mode, ∠L = ±31° there;
+    # the margin is the lag to −1 at either (211° or 149°), and a delay removes ω_c τ of it
+    law = IndividualBladeLaw(k_beta_dot=1.0)
+    m0 = margins(blade_loop(law), 1.0)
+    m1 = margins(blade_loop(law, DataSystem.pure_delay(TAU_RIG)), 1.0)
+    assert 90 < m0.phase_margin_deg < 180
+    assert m0.delay_margin_s == pytest.approx(math.radians(m0.phase_margin_deg) / (2 * math.pi * m0.gain_crossover_hz))
+    lost = m0.phase_margin_deg - m1.phase_margin_deg
+    assert lost == pytest.approx(360 * m1.gain_crossover_hz * TAU_RIG, rel=1e-9)
+    assert m1.delay_margin_s == pytest.approx(m0.delay_margin_s - TAU_RIG, rel=1e-9)
+
+
+def test_figures_per_data_system_are_the_analysis_functions_and_json_ready():
+    from latency_model.control import compare_data_systems
+
+    law = IndividualBladeLaw(k_beta_dot=1.0)
+    figs = compare_data_systems(plant=blade_flap_plant(COEFFS, OMEGA), law=law,
+                                data_systems={"ideal": DataSystem.ideal(), "rig": DataSystem.pure_delay(TAU_RIG)})
+    assert figs["ideal"].as_dict()["stable_gain_limit"] is None
+    rig = figs["rig"]
+    loop = blade_loop(law, DataSystem.pure_delay(TAU_RIG))
+    assert rig.stable_gain_limit == stable_gain_limit(loop).g_max
+    assert rig.damping_at_half_limit == closed_loop_poles(loop, rig.stable_gain_limit / 2).mode("blade").damping_ratio

@@ -3,7 +3,7 @@ closed loop is compared against.
 
 Layers, one way: plant (:mod:`.plant`, :mod:`.inflow`), actuator (:mod:`.actuator`),
 data-system equivalents (:mod:`.data_system`), laws (:mod:`.laws`) → :func:`build_loop`
-(:mod:`.loop`) → analysis (:mod:`.analysis`). Importing this package loads numpy only;
+(:mod:`.loop`) → analysis (:mod:`.analysis`) → the designer's figures (:mod:`.figures`). Importing this package loads numpy only;
 python-control is imported by the few functions that return its objects.
 """
 
@@ -12,6 +12,7 @@ from .analysis import (ClosedLoopPoles, GainLimit, Margins, Mode, PitchDisturban
                        closed_loop_poles, closed_loop_response, encirclements, frequency_grid, margins,
                        quadratic_cost, root_locus, stable_gain_limit)
 from .data_system import DataSystem, pade_realization
+from .figures import LoopFigures, compare_data_systems, loop_figures
 from .inflow import PittPetersSpec, hover_inflow_bemt, inflow_blocks, uniform_inflow_rate
 from .laws import IndividualBladeLaw, TppLaw
 from .loop import Loop, build_loop
@@ -19,6 +20,7 @@ from .plant import LinearPlant, blade_flap_plant, multiblade_coordinates, multib
 
 __all__ = [
     "ActuatorSpec", "ClosedLoopPoles", "DataSystem", "GainLimit", "IndividualBladeLaw", "LinearPlant", "Loop",
+    "LoopFigures", "compare_data_systems", "loop_figures",
     "Margins", "Mode", "PitchDisturbance", "PittPetersSpec", "QuadraticCost", "RootLocus", "TppLaw",
     "blade_flap_plant", "build_loop", "closed_loop_poles", "closed_loop_response", "encirclements",
     "frequency_grid", "hover_inflow_bemt", "inflow_blocks", "margins", "multiblade_coordinates",

@@ -160,9 +160,14 @@ class Margins:
         Factor on g to the stability limit [-] (inf when no locus crosses the negative axis).
     gain_margin_db : float
     phase_margin_deg : float
-        Smallest (in magnitude) phase margin over the gain crossovers [deg]; inf without one.
+        For a stable loop, the smallest extra phase *lag* at a gain crossover that puts a locus
+        on −1, ``min (180° + ∠L) mod 360°`` in [0°, 360°) (a crossover with phase lead, where
+        MATLAB and python-control would print a negative margin, counts by the lag it can
+        take); for an unstable loop, ``180° + ∠L`` wrapped to (−180°, 180°], smallest in
+        magnitude. inf without a gain crossover [deg].
     delay_margin_s : float
-        Smallest extra delay that destabilises the loop [s]; inf without a gain crossover.
+        Smallest extra delay that destabilises the loop [s]; 0 when unstable, inf without a
+        gain crossover.
     gain_crossover_hz, phase_crossover_hz : float or None
         Where the phase margin and the gain margin are read [Hz].
     """
@@ -341,9 +346,14 @@ def margins(loop: Loop, gain: float = 1.0) -> Margins:
     else:
         gm, f_pc = math.inf, None
     if gc:
-        pms = [(math.degrees(math.remainder(np.angle(v) + math.pi, 2 * math.pi)), om) for om, v in gc]
-        pm, om_c = min(pms, key=lambda x: abs(x[0]))
-        dm = min(((np.angle(v) + math.pi) % (2 * math.pi)) / om for om, v in gc if om > 0) if gm > 1 else 0.0
+        if gm > 1:  # stable: the smallest extra phase *lag* to reach −1 (what a delay takes away)
+            pms = [(math.degrees((np.angle(v) + math.pi) % (2 * math.pi)), om) for om, v in gc]
+            pm, om_c = min(pms, key=lambda x: x[0])
+            dm = min(((np.angle(v) + math.pi) % (2 * math.pi)) / om for om, v in gc if om > 0)
+        else:  # unstable: the usual 180° + ∠L in (−180°, 180°], smallest in magnitude
+            pms = [(math.degrees(math.remainder(np.angle(v) + math.pi, 2 * math.pi)), om) for om, v in gc]
+            pm, om_c = min(pms, key=lambda x: abs(x[0]))
+            dm = 0.0
         f_gc = om_c / (2 * math.pi)
     else:
         pm, dm, f_gc = math.inf, math.inf, None
