@@ -159,6 +159,34 @@ class Layout:
         object.__setattr__(self, "_c", cache)
         cache["head_vals"] = tuple(self._fixed(cache["head"], 0))
         cache["tail_vals"] = tuple(self._fixed(cache["tail"], 0))
+        # What check_ok and decode need, as one tuple each (one lookup per packet).
+        lo, hi = start, (stop + 1 if stop is not None else start)
+        cache["check"] = (st.size, cache["preamble"], cache["eop"], lo, hi)
+        nh = len(head)
+        fixed = cache["head"] + cache["tail"]
+        timer_at = None
+        if cache["timer_mod"]:
+            k = fixed.index("timer")
+            timer_at = k if k < nh else k + cache["n_items"]
+        cache["decode"] = (st, nh, nh + cache["n_items"], timer_at)
+        # The paper's layouts are preamble, items, [timer,] checkbyte[, end-of-packet]: the
+        # checkbyte covers exactly the items and the timer, so a packet is the preamble,
+        # the packed body, and the checkbyte with the rest. Other layouts take the
+        # general path.
+        standard = (roles[: len(head)] == ["preamble"] * len(head) and cache["n_items"] > 0
+                    and tail in (["check"], ["check", "eop"], ["timer", "check"], ["timer", "check", "eop"]))
+        if standard:
+            body_fmt = ">" + st.format.lstrip(">")[len("".join(
+                f"{f.n_bytes}s" for f in self.fields if f.role == "preamble")):]
+            body_fmt = body_fmt[: body_fmt.rindex("B") if "check" in tail else None]
+            body = struct.Struct(body_fmt)
+            ends = [bytes((v,)) + cache["eop"] for v in range(256)]
+            pre = b"".join(sync_bytes(f.n_bytes, self.sender_id) for f in self.fields if f.role == "preamble")
+            if pre != cache["preamble"] or body.size + len(pre) + 1 + len(cache["eop"]) != st.size:
+                standard = False  # pragma: no cover - guards the fast path
+            cache["encode"] = (body, pre, ends, cache["timer_mod"], cache["n_items"]) if standard else None
+        else:
+            cache["encode"] = None
 
     @property
     def n_bytes(self) -> int:
@@ -211,6 +239,21 @@ class Layout:
         timer : int
             Timer value, taken modulo the timer field's range [tick].
         """
+        fast = self._c["encode"]
+        if fast is None:
+            return self._encode(items, timer)
+        body_st, pre, ends, mod, n_items = fast
+        if len(items) != n_items:
+            raise ValueError(f"layout {self.name!r}: {len(items)} items given, {n_items} expected")
+        try:
+            body = body_st.pack(*items, int(timer) % mod) if mod else body_st.pack(*items)
+        except struct.error:
+            items = self.clip(items)
+            body = body_st.pack(*items, int(timer) % mod) if mod else body_st.pack(*items)
+        return pre + body + ends[-sum(body) & 0xFF]
+
+    def _encode(self, items, timer: int = 0) -> bytes:
+        """:meth:`encode` for any layout."""
         c = self._c
         if len(items) != c["n_items"]:
             raise ValueError(f"layout {self.name!r}: {len(items)} items given, {c['n_items']} expected")
@@ -232,28 +275,15 @@ class Layout:
 
     def check_ok(self, raw: bytes) -> bool:
         """True if ``raw`` has this layout's size, preamble, checkbyte and end-of-packet."""
-        c = self._c
-        if len(raw) != c["n_bytes"] or not raw.startswith(c["preamble"]):
-            return False
-        if c["eop"] and not raw.endswith(c["eop"]):
-            return False
-        start, stop = c["check_span"]
-        if stop is not None and sum(memoryview(raw)[start : stop + 1]) & 0xFF:
-            return False
-        return True
+        n, pre, eop, lo, hi = self._c["check"]
+        return (len(raw) == n and raw.startswith(pre) and (not eop or raw.endswith(eop))
+                and not sum(raw[lo:hi]) & 0xFF)
 
     def decode(self, raw: bytes) -> tuple[list[int], int | None]:
         """Items and timer value of a packet whose :meth:`check_ok` is true."""
-        c = self._c
-        vals = c["struct"].unpack(raw)
-        nh = len(c["head"])
-        items = list(vals[nh : nh + c["n_items"]])
-        timer = None
-        if c["timer_mod"]:
-            fixed = c["head"] + c["tail"]
-            rest = vals[:nh] + vals[nh + c["n_items"]:]
-            timer = rest[fixed.index("timer")]
-        return items, timer
+        st, a, b, timer_at = self._c["decode"]
+        vals = st.unpack(raw)
+        return list(vals[a:b]), (None if timer_at is None else vals[timer_at])
 
 
 def sync_bytes(n: int, sender_id: int) -> bytes:

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, parse_command
 
-_UNPARSED = object()
+#: What a command asks of a board (see :meth:`Board._action`).
+_SAMPLE, _REPLY = 1, 2
 
 
 class Board:
@@ -63,32 +64,45 @@ class Board:
         self.alive = True
         self._counts = [0] * layout.n_items
         self.replies = 0
-        self._parsed: dict[bytes, tuple | None] = {}
+        self._parsed: dict[bytes, int] = {}
+        self._adc_col = frames.adc_start_s[index + 1]
         bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
+        self._reply_route = bus.route(name, "reply", name)
+
+    def _action(self, data: bytes) -> int:
+        """What a command asks of this board: :data:`_SAMPLE`, :data:`_REPLY` or nothing (0)."""
+        if data[0] != COMMAND_SYNC:
+            return 0  # another board's reply (the UART's address-detect would drop it too)
+        cmd = parse_command(data)
+        if cmd is None:
+            return 0  # another board's reply, or garbled bytes
+        op, addr = cmd
+        if op == OP_SAMPLE:
+            return _SAMPLE
+        if op == OP_REQUEST and addr == self.address:
+            return _REPLY
+        return 0
 
     def _on_rx(self, ev) -> None:
         tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
-        if not self.alive or data[0] != COMMAND_SYNC:
-            return  # another board's reply (the UART's address-detect would drop it too)
+        if not self.alive:
+            return
         # The hub sends the same few command strings every frame: parse each once.
-        cmd = self._parsed.get(data, _UNPARSED)
-        if cmd is _UNPARSED:
-            cmd = parse_command(data)
+        act = self._parsed.get(data)
+        if act is None:
+            act = self._action(data)
             if len(self._parsed) < 64:
-                self._parsed[data] = cmd
-        if cmd is None:
-            return  # another board's reply, or garbled bytes
-        op, addr = cmd
-        rec = tx.tag
-        if op == OP_SAMPLE:
+                self._parsed[data] = act
+        if act == _SAMPLE:
+            rec = tx.tag
             t0 = self.env.now if self.on_command else rec.trigger_s
             start = t0 + self.isr_latency_s
-            self.frames.adc_start_s[self.index + 1][rec.frame] = start
+            self._adc_col[rec.frame] = start
             self._counts = self.source.board_counts(self.index, rec, start, self.adc.offsets_s)
-        elif op == OP_REQUEST and addr == self.address:
+        elif act == _REPLY:
             now = self.env.now
             # The request's last byte has just been heard: leave a turnaround after it.
             ready = max(now + self.command_handling_s, now + self.turnaround_s)
             self.replies += 1
-            self.bus.transmit(self.name, self.layout.encode(self._counts), ready, tag=rec, kind="reply", peer=self.name)
+            self.bus.send(self._reply_route, self.layout.encode(self._counts), ready, 0.0, tx.tag)

@@ -76,7 +76,7 @@ class HostReceiver:
         if not buf and n > self._id_at:
             # Fast path: the chunk is exactly one good packet (the normal case).
             lay = self.layouts.get(data[self._id_at])
-            if lay is not None and lay.n_bytes == n and lay.check_ok(data):
+            if lay is not None and lay.check_ok(data):
                 self.bytes_in_packets += n
                 self._packet(lay, data, tx.tag, tx.last_end_s)
                 return

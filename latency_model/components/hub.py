@@ -90,6 +90,7 @@ class Hub:
         self.sample_cmd = command(OP_SAMPLE, BROADCAST, command_bytes)
         self.requests = [command(OP_REQUEST, addr, command_bytes) for _, addr in self.boards]
         self._board_index = {name: j for j, (name, _) in enumerate(self.boards)}
+        self._names = [name for name, _ in self.boards]
         self.busy = False
         self.overruns = 0
         self.timeouts = 0
@@ -101,6 +102,16 @@ class Hub:
         self._deadline_s = 0.0
         self._watchdog_set = False
         bus.attach("hub", self._on_bus_rx)
+        # The routes of the hub's blocks, and the frame columns it writes (the columns
+        # grow in place, so holding them is safe).
+        self._cmd_route = bus.route("hub", "sample_cmd")
+        self._packet_route = slipring.route("hub", "hub_packet",
+                                            then=None if self.fifo_loaded else self._packet_sent)
+        self._request_routes = [bus.route("hub", "request", name, self._request_sent) for name in self._names]
+        self._relay_routes = [slipring.route("hub", "relay", name) for name in self._names]
+        self._adc_col = frames.adc_start_s[0]
+        self._cmd_cols = frames.sample_cmd_s
+        self._packet_cols = frames.hub_packet_s
 
     # -- interrupts: the hub firmware is interrupt-driven, and so is this model ---------
     def on_trigger(self, k_in_rev: int, rev: int, locked: bool) -> None:
@@ -110,33 +121,32 @@ class Hub:
         if now >= self.horizon_s:
             return
         rec = self.recorder(k_in_rev, rev, locked, now)
-        fr = self.frames
         i = rec.frame
         if self.busy:
-            fr.skipped[i] = 1
+            self.frames.skipped[i] = 1
             self.overruns += 1
             return
         self.busy = True
         self._rec = rec
         start = now + self.isr_latency_s
-        fr.adc_start_s[0][i] = start
+        self._adc_col[i] = start
         adc, slip = self.adc, self.slipring
         counts = self.source.hub_counts(rec, start, adc.offsets_s)
-        cmd = self.bus.transmit("hub", self.sample_cmd, self._bus_ready(now), tag=rec, kind="sample_cmd")
-        fr.sample_cmd_s[0][i] = cmd.first_start_s
-        fr.sample_cmd_s[1][i] = cmd.last_end_s
+        cmd = self.bus.send(self._cmd_route, self.sample_cmd, self._bus_ready(now), 0.0, rec)
+        c0, c1 = self._cmd_cols
+        c0[i] = cmd.first_start_s
+        c1[i] = cmd.last_end_s
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
+        pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
         if self.fifo_loaded:
-            pkt = slip.transmit("hub", data, ready, tag=rec, kind="hub_packet")
             # The last byte enters the FIFO when byte n-1-depth moves to the shift register.
             k = pkt.n_bytes - 1 - slip.timing.fifo_depth
             t_next = pkt.byte_start_s(k) if k >= 0 else pkt.ready_s
             env.timeout(max(t_next - now, 0.0)).callbacks.append(self._packet_sent)
-        else:
-            pkt = slip.transmit("hub", data, ready, tag=rec, kind="hub_packet", then=self._packet_sent)
-        fr.hub_packet_s[0][i] = pkt.first_start_s
-        fr.hub_packet_s[1][i] = pkt.last_end_s
+        p0, p1 = self._packet_cols
+        p0[i] = pkt.first_start_s
+        p1[i] = pkt.last_end_s
 
     def _packet_sent(self, ev) -> None:
         """Transmit-complete of the hub packet (or its last byte in the FIFO): start polling."""
@@ -145,18 +155,17 @@ class Hub:
     def _poll(self, i: int) -> None:
         """Request board ``i``'s packet, or end the cycle after the last board."""
         rec = self._rec
-        if i >= len(self.boards):
+        if i >= len(self._names):
             self._expect = None
             self.frames.hub_done_s[rec.frame] = self.env.now
             self.busy = False
             return
-        name = self.boards[i][0]
+        name = self._names[i]
         self._i = i
         self._expect = name
         self._waiting = True
         self._poll_id += 1
-        req = self.bus.transmit("hub", self.requests[i], self._bus_ready(self.env.now), tag=rec,
-                                kind="request", peer=name, then=self._request_sent)
+        req = self.bus.send(self._request_routes[i], self.requests[i], self._bus_ready(self.env.now), 0.0, rec)
         cols = self.frames.request_s[i]
         cols[0][rec.frame] = req.first_start_s
         cols[1][rec.frame] = req.last_end_s
@@ -172,13 +181,16 @@ class Hub:
         """Receive interrupt: relay a board's block, and see if it ended the awaited reply."""
         tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
-        # Byte k arrived at the end of its stop bit; boards send back to back, so the
-        # arrivals are one databus byte time apart.
-        relay = self.slipring.transmit("hub", data, tx.byte_end_s(0) + self.relay_latency_s,
-                                       self.bus.byte_s, tag=tx.tag, kind="relay", peer=tx.talker)
+        talker = tx.route.talker
+        j = self._board_index[talker]
         rec = tx.tag
+        # Byte k arrived at the end of its stop bit; boards send back to back, so the
+        # arrivals are one databus byte time apart. (The first byte starts at
+        # first_start_s: tx.byte_end_s(0), without the call.)
+        bus_byte_s = self.bus.byte_s
+        relay = self.slipring.send(self._relay_routes[j], data,
+                                   tx.first_start_s + bus_byte_s + self.relay_latency_s, bus_byte_s, rec)
         if rec is not None:
-            j = self._board_index[tx.talker]
             f = rec.frame
             rep = self.frames.reply_s[j]
             if rep[0][f] != rep[0][f]:  # still NaN: the board's first reply in this frame
@@ -187,7 +199,7 @@ class Hub:
                 rel = self.frames.relay_s[j]
                 rel[0][f] = relay.first_start_s
                 rel[1][f] = relay.last_end_s
-        if not self._waiting or tx.talker != self._expect:
+        if not self._waiting or talker != self._expect:
             return
         if data.endswith(self.eop):
             self._reply_done(True)
@@ -226,6 +238,7 @@ class Hub:
         late reply collides."""
         ready = now + self.isr_latency_s
         bus = self.bus
-        if bus.last_talker not in (None, "hub") and bus.last_end_s <= now:
+        talker = bus.last_talker
+        if talker is not None and talker != "hub" and bus.last_end_s <= now:
             ready = max(ready, bus.last_end_s + self.turnaround_s)
         return ready

@@ -14,13 +14,18 @@ has a period to divide.
 
 An edge that comes before sample N-1 (the rotor sped up) restarts the rev: the pending
 samples are dropped and counted in :attr:`short_revs`.
+
+The clock is interrupt-driven, like the firmware: a timer callback on one SimPy timeout
+at a time (the next sample, the lost-pulse deadline or the next free-running trigger),
+and the input capture :meth:`HubClock.edge`, which supersedes the pending timeout (it
+still fires, and is ignored). This is the timeline of a SimPy process that sleeps on
+that timeout and is interrupted by the edge, with the same events in the same order,
+without a generator to resume at every trigger.
 """
 
 from __future__ import annotations
 
 import math
-
-import simpy
 
 
 def timer_ticks(t_s: float, timer_hz: float) -> int:
@@ -33,7 +38,7 @@ def timer_ticks(t_s: float, timer_hz: float) -> int:
 
 
 class HubClock:
-    """A SimPy process that calls ``on_trigger(k_in_rev, rev, locked)`` at each sample instant.
+    """A clock that calls ``on_trigger(k_in_rev, rev, locked)`` at each sample instant.
 
     ``k_in_rev`` is the sample's index in its rev (0 on the edge), or -1 when free-running.
 
@@ -56,8 +61,8 @@ class HubClock:
 
     Notes
     -----
-    Create the clock before the :class:`RevSource` that calls :meth:`edge`, so that an
-    edge at t = 0 finds the clock's process already started.
+    Create the clock before the :class:`RevSource` that calls :meth:`edge`, so that its
+    first timeout is scheduled before the first edge's.
     """
 
     def __init__(self, env, samples_per_rev: int, timer_hz: float, fallback_hz: float,
@@ -90,7 +95,8 @@ class HubClock:
                 # The first pending sample of that warm rev at or after t = 0.
                 nk = math.ceil((env.now - edge_s) / self.sub_period_s - 1e-9)
                 self.next_k = min(max(nk, 1), self.n)
-        self.process = env.process(self._run())
+        self._pending = None  # the timeout the clock waits on
+        self._wait()
 
     def _lock(self, edge_s: float, period_ticks: int) -> None:
         self.period_ticks = period_ticks
@@ -107,8 +113,10 @@ class HubClock:
         return self.sub_ticks / self.timer_hz
 
     def edge(self, t_s: float) -> None:
-        """The 1/rev input capture: called at the edge."""
-        self.process.interrupt(t_s)
+        """The 1/rev input capture: called at the edge. It supersedes the pending timeout."""
+        self._pending = None
+        self._on_edge(t_s)
+        self._wait()
 
     def _fire(self) -> None:
         self.triggers += 1
@@ -129,31 +137,34 @@ class HubClock:
         if self.locked:
             self._fire()  # the first sample of a rev is taken on the edge
 
-    def _run(self):
+    def _wait(self) -> None:
+        """Start the timeout to the clock's next deadline: a sample of the rev, the
+        lost-pulse deadline, or the next free-running trigger."""
         env = self.env
-        while True:
-            if self.locked and self.next_k < self.n:
-                t = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz
-                if (yield from self._sleep(t - env.now)):
-                    self.k = self.next_k
-                    self.next_k += 1
-                    self._fire()
-            elif self.locked:
-                deadline = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz
-                if (yield from self._sleep(deadline - env.now)):
-                    self.lost_edges += 1
-                    self.locked = False
-                    self.free_next_s = env.now
-            elif (yield from self._sleep(self.free_next_s - env.now)):
-                # Free-running: an edge that does not lock leaves this schedule alone.
-                self.free_next_s += self.fallback_s
-                self._fire()
+        if self.locked and self.next_k < self.n:
+            t = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz
+        elif self.locked:
+            t = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz
+        else:
+            t = self.free_next_s
+        delay = t - env.now
+        ev = self._pending = env.timeout(delay if delay > 0.0 else 0.0)
+        ev.callbacks.append(self._timer)
 
-    def _sleep(self, delay: float):
-        """Wait ``delay`` [s]. Returns True if it ran out, False if an edge came first."""
-        try:
-            yield self.env.timeout(delay if delay > 0.0 else 0.0)
-        except simpy.Interrupt as edge:
-            self._on_edge(edge.cause)
-            return False
-        return True
+    def _timer(self, ev) -> None:
+        """The timeout ran out with no edge before it."""
+        if ev is not self._pending:
+            return  # an edge came first, and started a new wait
+        if self.locked and self.next_k < self.n:
+            self.k = self.next_k
+            self.next_k += 1
+            self._fire()
+        elif self.locked:
+            self.lost_edges += 1
+            self.locked = False
+            self.free_next_s = self.env.now
+        else:
+            # Free-running: an edge that does not lock leaves this schedule alone.
+            self.free_next_s += self.fallback_s
+            self._fire()
+        self._wait()

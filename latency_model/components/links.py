@@ -28,7 +28,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from simpy.events import NORMAL, Event
+from simpy.events import Timeout
 
 from ..wire import BaudSetting, baud_setting, bits_per_byte, byte_time_s
 
@@ -66,7 +66,51 @@ class LinkTiming:
                    bits_per_byte(uart.data_bits, uart.parity, uart.stop_bits), uart.fifo_depth)
 
 
-class Transmission(Event):
+class Route:
+    """One talker's kind of block on one link: who hears it, made once, used every frame.
+
+    A talker gets its routes from :meth:`SerialLink.route` when it is built and hands one
+    to :meth:`SerialLink.send` with every block, so the link looks up neither the
+    listeners nor the talker's UART per block.
+
+    Attributes
+    ----------
+    link : SerialLink
+    talker, kind : str
+    peer : str or None
+        See :class:`Transmission`.
+    then : callable or None
+        The talker's transmit-complete callback, called after the listeners.
+    """
+
+    __slots__ = ("link", "talker", "kind", "peer", "then", "callbacks", "uart")
+
+    def __init__(self, link, talker: str, kind: str, peer, then, uart):
+        self.link = link
+        self.talker = talker
+        self.kind = kind
+        self.peer = peer
+        self.then = then
+        self.uart = uart
+        #: Event callbacks of a block on this route (listeners, then ``then``); None
+        #: until first used, and again after a listener attaches.
+        self.callbacks: list | None = None
+
+    def __repr__(self) -> str:
+        return f"Route({self.link.name}, {self.talker}, {self.kind}, peer={self.peer!r})"
+
+
+class _Uart:
+    """A talker's transmitter on one link: when its last byte leaves, and its last block."""
+
+    __slots__ = ("free_s", "last_tx")
+
+    def __init__(self):
+        self.free_s = -math.inf
+        self.last_tx = None
+
+
+class Transmission(Timeout):
     """A block of bytes one talker put on one link, and the SimPy event of its last byte.
 
     The transmission *is* the event that fires at the end of its last byte (its value is
@@ -89,39 +133,50 @@ class Transmission(Event):
     peer : str or None
         The board a block is to or from: the board asked (request), the board whose
         bytes are relayed (relay), the talker (reply).
+    route : Route
+        Talker, kind, peer and link of the block.
     corrupted : bool
         Another talker overlapped it on a half-duplex bus.
     done : Transmission
         The transmission itself, as the event that fires at ``last_end_s``.
     """
 
-    __slots__ = ("link", "talker", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
-                 "tag", "kind", "peer", "corrupted", "_bad")
+    __slots__ = ("route", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
+                 "tag", "corrupted", "_bad")
 
-    def __init__(self, link, talker, data, ready_s, spacing_s, first_start_s, last_end_s, tag, kind,
-                 peer, callbacks):
-        env = link.env
-        # Inlined Event/Timeout initialisation, as SimPy's own Timeout does. The stored
-        # value is None, not the transmission: a transmission whose value were itself
-        # would be a reference cycle, freed only by the cyclic collector (paused during a
-        # run), so every block would be kept to the end. :attr:`value` gives itself.
-        self.env = env
+    def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag, callbacks):
+        env = route.link.env
+        # A Timeout to the last byte. Its stored value is None, not the transmission: a
+        # transmission whose value were itself would be a reference cycle, freed only by
+        # the cyclic collector (paused during a run), so every block would be kept to the
+        # end. :attr:`value` gives itself.
+        Timeout.__init__(self, env, last_end_s - env.now)
         self.callbacks = callbacks
-        self._value = None
-        self._ok = True
-        env.schedule(self, NORMAL, last_end_s - env.now)
-        self.link = link
-        self.talker = talker
+        self.route = route
         self.data = data
         self.ready_s = ready_s
         self.spacing_s = spacing_s
         self.first_start_s = first_start_s
         self.last_end_s = last_end_s
         self.tag = tag
-        self.kind = kind
-        self.peer = peer
         self.corrupted = False
         self._bad: list[tuple[float, float]] | None = None
+
+    @property
+    def link(self) -> "SerialLink":
+        return self.route.link
+
+    @property
+    def talker(self) -> str:
+        return self.route.talker
+
+    @property
+    def kind(self) -> str:
+        return self.route.kind
+
+    @property
+    def peer(self):
+        return self.route.peer
 
     @property
     def value(self) -> "Transmission":
@@ -208,11 +263,10 @@ class SerialLink:
         self.timing = timing
         self.name = timing.name
         self.log: list[Transmission] = []
-        self._free_s: dict[str, float] = {}
         self._listeners: list[tuple] = []
         self.byte_s = timing.byte_s
-        self._fanout: dict[str, list] = {}
-        self._last_tx: dict[str, Transmission] = {}
+        self._uarts: dict[str, _Uart] = {}
+        self._routes: dict[tuple, Route] = {}
         self._retention = retention
         # Blocks held until the policy decides: the newest frame's, then older ones'.
         self._held_frame = -1
@@ -238,7 +292,20 @@ class SerialLink:
         ``addressed`` listeners are not called for blocks addressed to another listener
         (a request whose ``peer`` is another board), which they would also drop."""
         self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed))
-        self._fanout.clear()
+        for r in self._routes.values():
+            r.callbacks = None
+
+    def route(self, talker: str, kind: str, peer=None, then=None) -> Route:
+        """The :class:`Route` of ``talker``'s blocks of ``kind`` (to or from ``peer``),
+        with ``then(event)`` called at each one's last byte after the listeners."""
+        key = (talker, kind, peer, then)
+        r = self._routes.get(key)
+        if r is None:
+            uart = self._uarts.get(talker)
+            if uart is None:
+                uart = self._uarts[talker] = _Uart()
+            r = self._routes[key] = Route(self, talker, kind, peer, then, uart)
+        return r
 
     def utilization(self, t_end_s: float) -> float:
         """Wire time of the blocks started before :attr:`window_end_s`, over ``t_end_s`` [-]."""
@@ -248,7 +315,8 @@ class SerialLink:
 
     def last_tx_by(self, talker: str) -> Transmission | None:
         """The latest block ``talker`` has queued, or None."""
-        return self._last_tx.get(talker)
+        uart = self._uarts.get(talker)
+        return None if uart is None else uart.last_tx
 
     def retained_frames(self) -> list[int]:
         """Frames whose blocks on this link are in :attr:`log` (sorted)."""
@@ -281,18 +349,18 @@ class SerialLink:
             if txs and keep(f):
                 log.extend(txs)
 
-    def _callbacks_for(self, talker: str, peer) -> list:
-        """Event callbacks that deliver a block from ``talker`` (addressed to ``peer``, or
-        to all) to every other listener that acts on it."""
-        key = (talker, peer)
-        fan = self._fanout.get(key)
-        if fan is None:
-            names = {n for n, *_ in self._listeners}
-            fan = [cb for name, cb, hears, addressed in self._listeners
-                   if name != talker and (hears is None or talker in hears)
-                   and not (addressed and peer in names and peer != name)]
-            self._fanout[key] = fan
-        return fan
+    def _callbacks_of(self, route: Route) -> list:
+        """Event callbacks that deliver a block on ``route`` to every other listener that
+        acts on it (in the order they attached), then the talker's ``then``."""
+        talker, peer = route.talker, route.peer
+        names = {n for n, *_ in self._listeners}
+        cbs = [cb for name, cb, hears, addressed in self._listeners
+               if name != talker and (hears is None or talker in hears)
+               and not (addressed and peer in names and peer != name)]
+        if route.then is not None:
+            cbs.append(route.then)
+        route.callbacks = cbs
+        return cbs
 
     def transmit(self, talker: str, data: bytes, ready_s: float, spacing_s: float = 0.0,
                  *, tag=None, kind: str = "", peer=None, then=None) -> Transmission:
@@ -303,10 +371,16 @@ class SerialLink:
         ``then(event)`` if given (the talker's own transmit-complete interrupt). ``ready_s``
         may not lie in the past of the talker's previous block (a UART sends in order).
         ``tag`` is the frame's :class:`~latency_model.records.FrameRecord` (or None).
+        Talkers that send every frame use :meth:`send` with a :meth:`route` instead.
         """
+        return self.send(self.route(talker, kind, peer, then), data, ready_s, spacing_s, tag)
+
+    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Transmission:
+        """:meth:`transmit` on a :class:`Route` made by :meth:`route`."""
         b = self.byte_s
         n = len(data)
-        free = self._free_s.get(talker, -math.inf)
+        uart = route.uart
+        free = uart.free_s
         s0 = ready_s if ready_s > free else free
         last_start = s0 + (n - 1) * b
         if spacing_s > b:
@@ -314,27 +388,26 @@ class SerialLink:
             if alt > last_start:
                 last_start = alt
         end = last_start + b
-        fan = self._fanout.get((talker, peer))
-        cbs = (fan or self._callbacks_for(talker, peer)).copy()
-        if then is not None:
-            cbs.append(then)
-        tx = Transmission(self, talker, data, ready_s, spacing_s, s0, end, tag, kind, peer, cbs)
-        self._free_s[talker] = end
+        cbs = route.callbacks
+        if cbs is None:
+            cbs = self._callbacks_of(route)
+        tx = Transmission(route, data, ready_s, spacing_s, s0, end, tag, cbs.copy())
+        uart.free_s = end
         self.bytes_sent += n
         self.blocks_sent += 1
         if s0 < self.window_end_s:
             self.bytes_in_window += n
-        if self._retention is None or tag is None:
+        if tag is None or self._retention is None:
             self.log.append(tx)
         elif tag.frame == self._held_frame:
             self._held.append(tx)
         else:
             self._hold(tx, tag.frame)
         if self.half_duplex:
-            self._last_tx[talker] = tx
+            uart.last_tx = tx
             if end > self.last_end_s:
                 self.last_end_s = end
-                self.last_talker = talker
+                self.last_talker = route.talker
             self._on_new(tx)
         return tx
 
@@ -372,7 +445,7 @@ class HalfDuplexBus(SerialLink):
         while recent and recent[0].last_end_s <= now:
             recent.popleft()
         for other in recent:
-            if (other.talker != tx.talker and tx.first_start_s < other.last_end_s
+            if (other.route.talker != tx.route.talker and tx.first_start_s < other.last_end_s
                     and other.first_start_s < tx.last_end_s):
                 lo = max(tx.first_start_s, other.first_start_s)
                 hi = min(tx.last_end_s, other.last_end_s)
@@ -383,5 +456,5 @@ class HalfDuplexBus(SerialLink):
                     t._bad.append((lo, hi))
                 self.collision_count += 1
                 if len(self.collisions) < self.MAX_LISTED_COLLISIONS:
-                    self.collisions.append((lo, other.talker, tx.talker))
+                    self.collisions.append((lo, other.route.talker, tx.route.talker))
         self._recent.append(tx)

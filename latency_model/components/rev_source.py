@@ -1,4 +1,4 @@
-"""The 1/rev pulse: a SimPy process that fires at each pass of the pickup.
+"""The 1/rev pulse: a SimPy timeout at each pass of the pickup.
 
 The edge times come from the rotor's azimuth (:class:`latency_model.rotor_speed.RotorSpeed`),
 so a varying rotor speed moves them. A stopped rotor gives no edges, and the hub clock
@@ -31,13 +31,17 @@ class RevSource:
         self.on_edge = on_edge
         self.horizon_s = horizon_s
         self.edges_s: list[float] = []
-        self.process = env.process(self._run())
+        t = rotor.next_edge_at_or_after(env.now)
+        if math.isfinite(t) and t <= horizon_s:
+            env.timeout(t - env.now).callbacks.append(self._edge)
 
-    def _run(self):
+    def _edge(self, ev) -> None:
+        # The next edge's timeout is started before the edge is handled, as a process
+        # that yields it after calling ``on_edge`` (which only interrupted the clock) would.
         env = self.env
-        t = self.rotor.next_edge_at_or_after(env.now)
-        while math.isfinite(t) and t <= self.horizon_s:
-            yield env.timeout(t - env.now)
-            self.edges_s.append(env.now)
-            self.on_edge(env.now)
-            t = self.rotor.next_edge_after(env.now)
+        now = env.now
+        self.edges_s.append(now)
+        t = self.rotor.next_edge_after(now)
+        if math.isfinite(t) and t <= self.horizon_s:
+            env.timeout(t - env.now).callbacks.append(self._edge)
+        self.on_edge(now)
