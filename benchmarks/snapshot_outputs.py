@@ -59,6 +59,11 @@ CASES = [
     ("pitch_rate", SCN / "paper_2011_pitch_rate.toml", {}, 4.0, None),
     ("position_error", SCN / "paper_2011_position_error.toml", {}, 2.0, None),
     ("no_coriolis", SCN / "paper_2011_no_coriolis.toml", {}, 2.0, None),
+    ("cut_at_end_9600_a", PAPER, {"uart.baud": 9600}, 0.3, "all"),
+    ("cut_at_end_9600_b", PAPER, {"uart.baud": 9600}, 0.33, "all"),
+    ("cut_at_end_9600_c", PAPER, {"uart.baud": 9600, "flap.enabled": False}, 0.37, "all"),
+    ("progress_chunks", PAPER, {"uart.baud": 9600, "_progress": True}, 1.27, "all"),
+    ("progress_chunks_b", PAPER, {"_progress": True}, 0.73, None),
     ("dict_tx_complete", _dict_scenario("tx_complete"), {}, None, "all"),
     ("dict_fifo", _dict_scenario("fifo_loaded"), {}, None, "all"),
 ]
@@ -70,9 +75,14 @@ def snapshot_case(scenario, overrides, duration_s, keep_frames) -> dict:
     from latency_model.results import RunResult
     from latency_model.runner import Model, resolve
 
+    overrides = dict(overrides)
+    progress = [] if overrides.pop("_progress", False) else None
     scn = resolve(scenario, overrides, duration_s)
     m = Model(scn, keep_frames=keep_frames)
-    m.run()
+    if progress is None:
+        m.run()
+    else:
+        m.run(lambda t, t_end: progress.append((t, t_end)))
     r = RunResult.from_model(m)
     txs = []
     for link in (m.databus, m.slipring):
@@ -94,6 +104,8 @@ def snapshot_case(scenario, overrides, duration_s, keep_frames) -> dict:
         "boards": [b.replies for b in m.boards],
         "retained": m.retained_frames,
         "edges": list(m.rev.edges_s),
+        "progress": progress,
+        "now": m.env.now,
     }
     text = lm.format_summary(r.summary)
     return {"frames": r.frames.copy(), "traces": None if r.traces is None else r.traces.copy(),

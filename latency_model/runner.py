@@ -189,6 +189,9 @@ class Model:
         itself), so refcounting frees them and collector passes would only cost time.
         """
         t_end = self.scenario.duration_s + DRAIN_S
+        # Blocks the host reads when queued are delivered only before the run stops.
+        self.slipring.horizon_s = self.databus.horizon_s = _stop_instant(
+            self.env.now, t_end, None if progress is None else PROGRESS_CHUNK_S)
         was_enabled = gc.isenabled()
         gc.disable()
         try:
@@ -207,6 +210,19 @@ class Model:
                 gc.enable()
         self.databus.flush()
         self.slipring.flush()
+
+
+def _stop_instant(now: float, t_end: float, chunk_s) -> float:
+    """The instant ``Model.run`` stops at: SimPy's ``run(until=t)`` from ``now`` stops at
+    ``now + (t - now)``, chunk after chunk when ``chunk_s`` is given [s]."""
+    if chunk_s is None:
+        return now + (t_end - now)
+    t = now
+    while t < t_end:
+        t = min(t + chunk_s, t_end)
+        if t > now:
+            now = now + (t - now)
+    return now
 
 
 def resolve(scenario, overrides=None, duration_s=None) -> Scenario:

@@ -10,6 +10,14 @@ the arrival of the last byte of its last packet; the host software has it
 ``rx_latency_s`` later. The observer's update then takes ``compute_s`` on a host that
 does one frame at a time (frames queue if it is still busy), and the estimate is
 available at the end of it.
+
+The host works from the bytes' own arrival times, never from the clock, and nothing it
+does feeds back into the timeline, so it reads each block as soon as the hub queues it
+(a ``when_queued`` listener of the slipring: the relayed replies need no SimPy event),
+and runs the observer with the instant its estimate is available, which is then
+recorded. Those instants are the ones events would have fired at, and, as events
+would, nothing at or after the end of the run is delivered (:attr:`SerialLink.horizon_s`).
+A closed loop that fed the estimate back would need an event at that instant instead.
 """
 
 from __future__ import annotations
@@ -58,7 +66,9 @@ class HostReceiver:
         self.bad_packets = 0
         self.frames_complete = 0
         self.frames_incomplete = 0
-        slipring.attach("host", self._on_rx)
+        self._link = slipring
+        self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
+        slipring.attach("host", self._on_rx, when_queued=True)
 
     @property
     def accounting(self) -> dict:
@@ -67,8 +77,8 @@ class HostReceiver:
                 "discarded": self.bytes_discarded, "buffered": len(self._buf)}
 
     # -- parsing ---------------------------------------------------------------------
-    def _on_rx(self, ev) -> None:
-        tx = ev  # the event is the transmission
+    def _on_rx(self, tx, t_rx_s: float) -> None:
+        self._t_rx_s = t_rx_s
         data = tx.data
         n = len(data)
         self.bytes_received += n
@@ -151,15 +161,13 @@ class HostReceiver:
         done = start + self.compute_s
         self._host_free_s = done
         if self.on_frame is None:
-            # No observer to run: the compute slot is only a time, and needs no event.
+            # No observer to run: the compute slot is only a time.
             self.frames.estimate_s[rec.frame] = done
             return
-        ev = self.env.timeout(done - self.env.now, (rec, hub_items, timer, [boards[i] for i in self.board_ids]))
-        ev.callbacks.append(self._estimate)
-
-    def _estimate(self, ev) -> None:
-        rec, hub_items, timer, board_items = ev.value
-        now = self.env.now
-        self.frames.estimate_s[rec.frame] = now
-        if self.on_frame is not None:
-            self.on_frame(rec, hub_items, timer, board_items, now)
+        # The instant a timeout from the block's delivery to ``done`` would fire
+        # (SimPy: now + delay), and, as for an event, nothing once the run has stopped.
+        t_rx = self._t_rx_s
+        t_est = t_rx + (done - t_rx)
+        if t_est < self._link.horizon_s:
+            self.frames.estimate_s[rec.frame] = t_est
+            self.on_frame(rec, hub_items, timer, [boards[i] for i in self.board_ids], t_est)

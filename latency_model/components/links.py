@@ -83,7 +83,7 @@ class Route:
         The talker's transmit-complete callback, called after the listeners.
     """
 
-    __slots__ = ("link", "talker", "kind", "peer", "then", "callbacks", "uart")
+    __slots__ = ("link", "talker", "kind", "peer", "then", "callbacks", "queued", "uart")
 
     def __init__(self, link, talker: str, kind: str, peer, then, uart):
         self.link = link
@@ -95,6 +95,8 @@ class Route:
         #: Event callbacks of a block on this route (listeners, then ``then``); None
         #: until first used, and again after a listener attaches.
         self.callbacks: list | None = None
+        #: Listeners told when a block on this route is queued (see :meth:`SerialLink.attach`).
+        self.queued: list = []
 
     def __repr__(self) -> str:
         return f"Route({self.link.name}, {self.talker}, {self.kind}, peer={self.peer!r})"
@@ -110,11 +112,13 @@ class _Uart:
         self.last_tx = None
 
 
-class Transmission(Timeout):
-    """A block of bytes one talker put on one link, and the SimPy event of its last byte.
+class Block:
+    """A block of bytes one talker put on one link, with its byte times.
 
-    The transmission *is* the event that fires at the end of its last byte (its value is
-    itself): one object per block, as a Timeout would be, not two.
+    A block that something waits for at its last byte (a listener, or the talker's
+    transmit-complete) is a :class:`Transmission`, the SimPy event of that last byte; a
+    block nobody waits for (a relayed reply, whose only listener is the host, which reads
+    it when it is queued) is a plain block, with no event.
 
     Attributes
     ----------
@@ -137,21 +141,15 @@ class Transmission(Timeout):
         Talker, kind, peer and link of the block.
     corrupted : bool
         Another talker overlapped it on a half-duplex bus.
-    done : Transmission
-        The transmission itself, as the event that fires at ``last_end_s``.
+    done : Transmission or None
+        The event that fires at ``last_end_s`` (the transmission itself), or None for a
+        block nobody waits for.
     """
 
     __slots__ = ("route", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
                  "tag", "corrupted", "_bad")
 
-    def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag, callbacks):
-        env = route.link.env
-        # A Timeout to the last byte. Its stored value is None, not the transmission: a
-        # transmission whose value were itself would be a reference cycle, freed only by
-        # the cyclic collector (paused during a run), so every block would be kept to the
-        # end. :attr:`value` gives itself.
-        Timeout.__init__(self, env, last_end_s - env.now)
-        self.callbacks = callbacks
+    def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag):
         self.route = route
         self.data = data
         self.ready_s = ready_s
@@ -179,14 +177,9 @@ class Transmission(Timeout):
         return self.route.peer
 
     @property
-    def value(self) -> "Transmission":
-        """The event's value: the transmission itself (listeners may use the event directly)."""
-        return self
-
-    @property
-    def done(self) -> "Transmission":
-        """The event of the last byte (the transmission itself)."""
-        return self
+    def done(self):
+        """No event: nothing waits for this block's last byte."""
+        return None
 
     @property
     def n_bytes(self) -> int:
@@ -223,8 +216,50 @@ class Transmission(Timeout):
         return self.__repr__()
 
     def __repr__(self) -> str:
-        return (f"Transmission({self.link.name}, {self.talker}, {self.kind}, {len(self.data)} B, "
+        return (f"{type(self).__name__}({self.link.name}, {self.talker}, {self.kind}, {len(self.data)} B, "
                 f"{self.first_start_s * 1e6:.3f}-{self.last_end_s * 1e6:.3f} us)")
+
+
+class Transmission(Block, Timeout):
+    """A :class:`Block` that is also the SimPy event of its last byte.
+
+    The transmission *is* the event that fires at the end of its last byte (its value is
+    itself): one object per block, as a Timeout would be, not two. Listeners and the
+    talker's transmit-complete callback are its callbacks.
+    """
+
+    __slots__ = ()
+
+    def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag, callbacks):
+        env = route.link.env
+        # A Timeout to the last byte. Its stored value is None, not the transmission: a
+        # transmission whose value were itself would be a reference cycle, freed only by
+        # the cyclic collector (paused during a run), so every block would be kept to the
+        # end. :attr:`value` gives itself.
+        Timeout.__init__(self, env, last_end_s - env.now)
+        self.callbacks = callbacks
+        self.route = route
+        self.data = data
+        self.ready_s = ready_s
+        self.spacing_s = spacing_s
+        self.first_start_s = first_start_s
+        self.last_end_s = last_end_s
+        self.tag = tag
+        self.corrupted = False
+        self._bad = None
+
+    @property
+    def value(self) -> "Transmission":
+        """The event's value: the transmission itself (listeners may use the event directly)."""
+        return self
+
+    @property
+    def done(self) -> "Transmission":
+        """The event of the last byte (the transmission itself)."""
+        return self
+
+    __repr__ = Block.__repr__
+
 
 
 class SerialLink:
@@ -280,8 +315,12 @@ class SerialLink:
         #: (kept for half-duplex links, where a new talker must leave a turnaround).
         self.last_end_s = -math.inf
         self.last_talker: str | None = None
+        #: The instant the run stops [s]: blocks delivered at or after it are not
+        #: delivered (see :meth:`attach`). Set by the runner; infinite by default.
+        self.horizon_s = math.inf
 
-    def attach(self, name: str, on_receive, hears=None, addressed: bool = False) -> None:
+    def attach(self, name: str, on_receive, hears=None, addressed: bool = False, *,
+               when_queued: bool = False) -> None:
         """Register a listener: ``on_receive(event)`` is called at the end of every block
         another talker sends; the event is the :class:`Transmission` (its ``value`` too).
         (Listeners take the SimPy event itself: one call per delivery, no adapter.)
@@ -290,8 +329,17 @@ class SerialLink:
         others are not delivered to it at all. A board acts only on the hub's commands, so
         it need not be called for another board's reply: it would drop it unread.
         ``addressed`` listeners are not called for blocks addressed to another listener
-        (a request whose ``peer`` is another board), which they would also drop."""
-        self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed))
+        (a request whose ``peer`` is another board), which they would also drop.
+
+        ``when_queued`` listeners are called as ``on_receive(block, t_s)`` as soon as a block
+        is queued, with the instant ``t_s`` its last-byte event would fire: for listeners
+        that act on nothing but the block's own byte times and data, and feed nothing back
+        into the timeline (the host, whose parser uses the bytes' arrival times). A block
+        only such listeners hear needs no SimPy event. As an event would not be processed
+        after the run stops, a block whose ``t_s`` is not before :attr:`horizon_s` is not
+        delivered."""
+        self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed,
+                                when_queued))
         for r in self._routes.values():
             r.callbacks = None
 
@@ -354,19 +402,22 @@ class SerialLink:
         acts on it (in the order they attached), then the talker's ``then``."""
         talker, peer = route.talker, route.peer
         names = {n for n, *_ in self._listeners}
-        cbs = [cb for name, cb, hears, addressed in self._listeners
-               if name != talker and (hears is None or talker in hears)
-               and not (addressed and peer in names and peer != name)]
+        hear = [(cb, queued) for name, cb, hears, addressed, queued in self._listeners
+                if name != talker and (hears is None or talker in hears)
+                and not (addressed and peer in names and peer != name)]
+        cbs = [cb for cb, queued in hear if not queued]
         if route.then is not None:
             cbs.append(route.then)
+        route.queued = [cb for cb, queued in hear if queued]
         route.callbacks = cbs
         return cbs
 
     def transmit(self, talker: str, data: bytes, ready_s: float, spacing_s: float = 0.0,
-                 *, tag=None, kind: str = "", peer=None, then=None) -> Transmission:
+                 *, tag=None, kind: str = "", peer=None, then=None) -> Block:
         """Send ``data``; byte ``k`` is ready at ``ready_s + k * spacing_s``.
 
-        Returns the :class:`Transmission`; its ``done`` event fires at the end of the last
+        Returns the :class:`Transmission` (a plain :class:`Block` if only ``when_queued``
+        listeners hear it and there is no ``then``); its ``done`` event fires at the end of the last
         byte, when listeners receive the block (in the order they attached), then
         ``then(event)`` if given (the talker's own transmit-complete interrupt). ``ready_s``
         may not lie in the past of the talker's previous block (a UART sends in order).
@@ -375,7 +426,7 @@ class SerialLink:
         """
         return self.send(self.route(talker, kind, peer, then), data, ready_s, spacing_s, tag)
 
-    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Transmission:
+    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Block:
         """:meth:`transmit` on a :class:`Route` made by :meth:`route`."""
         b = self.byte_s
         n = len(data)
@@ -391,7 +442,10 @@ class SerialLink:
         cbs = route.callbacks
         if cbs is None:
             cbs = self._callbacks_of(route)
-        tx = Transmission(route, data, ready_s, spacing_s, s0, end, tag, cbs.copy())
+        if cbs:
+            tx = Transmission(route, data, ready_s, spacing_s, s0, end, tag, cbs.copy())
+        else:
+            tx = Block(route, data, ready_s, spacing_s, s0, end, tag)
         uart.free_s = end
         self.bytes_sent += n
         self.blocks_sent += 1
@@ -409,6 +463,13 @@ class SerialLink:
                 self.last_end_s = end
                 self.last_talker = route.talker
             self._on_new(tx)
+        queued = route.queued
+        if queued:
+            now = self.env.now
+            t_s = now + (end - now)  # when a Timeout to ``end`` fires (SimPy: now + delay)
+            if t_s < self.horizon_s:
+                for cb in queued:
+                    cb(tx, t_s)
         return tx
 
     def _on_new(self, tx: Transmission) -> None:
