@@ -115,6 +115,8 @@ def snapshot_case(scenario, overrides, duration_s, keep_frames) -> dict:
 
 def same(a, b, path="") -> list[str]:
     """Differences between two snapshot values (floats bit for bit, NaN == NaN)."""
+    if isinstance(a, float) and isinstance(b, float):  # a numpy float64 scalar is a float too
+        a, b = float(a), float(b)
     if type(a) is not type(b):
         return [f"{path}: type {type(a).__name__} != {type(b).__name__}"]
     if isinstance(a, pd.DataFrame):

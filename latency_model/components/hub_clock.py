@@ -87,7 +87,7 @@ class HubClock:
         self.triggers = 0
         self.free_next_s = env.now  # next free-running trigger [s]
         if warm_start is not None:
-            edge_s, period_s = warm_start
+            edge_s, period_s = float(warm_start[0]), float(warm_start[1])  # not numpy scalars
             self.last_capture = timer_ticks(edge_s, timer_hz)
             ticks = timer_ticks(edge_s + period_s, timer_hz) - self.last_capture
             self._lock(edge_s, ticks)

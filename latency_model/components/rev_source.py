@@ -31,7 +31,9 @@ class RevSource:
         self.on_edge = on_edge
         self.horizon_s = horizon_s
         self.edges_s: list[float] = []
-        t = rotor.next_edge_at_or_after(env.now)
+        # Edge times as Python floats (the same doubles): a numpy scalar here would make
+        # every event time after it a numpy scalar, and all timeline arithmetic slower.
+        t = float(rotor.next_edge_at_or_after(env.now))
         if math.isfinite(t) and t <= horizon_s:
             env.timeout(t - env.now).callbacks.append(self._edge)
 
@@ -41,7 +43,7 @@ class RevSource:
         env = self.env
         now = env.now
         self.edges_s.append(now)
-        t = self.rotor.next_edge_after(now)
+        t = float(self.rotor.next_edge_after(now))
         if math.isfinite(t) and t <= self.horizon_s:
             env.timeout(t - env.now).callbacks.append(self._edge)
         self.on_edge(now)
