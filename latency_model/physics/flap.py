@@ -302,6 +302,18 @@ class FlapModel:
         s = t_s / self.h - k
         return float((1 - s) * self.pitch_att[k] + s * self.pitch_att[k + 1])
 
+    def pitch_attitudes(self, t_s: np.ndarray) -> np.ndarray:
+        """:meth:`pitch_attitude` at each of the instants ``t_s``, in order (the same
+        numbers, and the same integration steps, as one call per instant) [rad]."""
+        t_s = np.asarray(t_s, dtype=float)
+        h = self.h
+        if t_s.size and int(float(t_s.max()) / h) + 1 > self.k_done:
+            for x in t_s:  # integrate as one call per instant would
+                self.ensure(float(x))
+        k = np.minimum((t_s / h).astype(np.intp), self.k_done - 1)
+        s = t_s / h - k
+        return (1 - s) * self.pitch_att[k] + s * self.pitch_att[k + 1]
+
     def all_blades(self, t):
         """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))

@@ -185,6 +185,7 @@ class KinematicObserver:
         # object per update; numpy views without a copy at the end).
         self._cols = [array("q")] + [array("d") for _ in self.COLUMNS[1:]]
         self._samples = array("d")
+        self._appends = tuple(c.append for c in self._cols)  # bound once: one call per cell
 
     def _matrices(self, K1, K2, om, dt):
         key = (round(om, 9), round(dt, 12))
@@ -253,7 +254,16 @@ class KinematicObserver:
         self.y1, self.y2 = y1, y2
         self.u_prev = (u1, u2)
         om2 = om * om
-        self._append((rec.frame, self.t_host, dt, om, bdd, om2b / om2, y1 / om2, y2 / om, t_avail))
+        a_frame, a_t, a_dt, a_om, a_bdd, a_b, a_bh, a_bdh, a_est = self._appends
+        a_frame(rec.frame)
+        a_t(self.t_host)
+        a_dt(dt)
+        a_om(om)
+        a_bdd(bdd)
+        a_b(om2b / om2)
+        a_bh(y1 / om2)
+        a_bdh(y2 / om)
+        a_est(t_avail)
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
         """No rotation measured: no estimate, and the filter restarts when it turns again."""

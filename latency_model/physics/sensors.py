@@ -160,7 +160,7 @@ class SensorModel:
         tt = T[:, 2 * nb]
         rev = np.floor((np.asarray(self.rs.psi(tt), dtype=float) - self.pulse) / (2 * math.pi) + 1e-12)
         out[:, 2 * nb] = np.where(rev % 2 == 0, self.hall.full_scale * 0.999, -self.hall.full_scale)
-        out[:, 2 * nb + 1] = [self.flap.pitch_attitude(x) for x in T[:, 2 * nb + 1]]
+        out[:, 2 * nb + 1] = self.flap.pitch_attitudes(T[:, 2 * nb + 1])
         return out
 
     # -- the signal-source interface of the timing model ----------------------------------
@@ -214,6 +214,8 @@ class AheadCache:
         self.batch = 32
         self.starts = np.zeros(0)
         self.values = np.zeros((0, self.offsets.size))
+        self._starts: list[float] = []
+        self._rows: list = []
         self.i = 0
         self.last = None
         self.gap = None
@@ -222,10 +224,20 @@ class AheadCache:
 
     def get(self, start: float) -> np.ndarray:
         i = self.i
-        if i < self.starts.size and abs(self.starts[i] - start) <= self.TOL_S:
+        starts = self._starts
+        if i < len(starts) and abs(starts[i] - start) <= self.TOL_S:
             self.i = i + 1
-            self._note(start)
-            return self.values[i]
+            # _note(start), inline (the path taken for nearly every sample)
+            last = self.last
+            if last is not None:
+                g = start - last
+                if self.gap is None or abs(g - self.gap) <= self.TOL_S or self._odd:
+                    self.gap = g
+                    self._odd = False
+                else:
+                    self._odd = True
+            self.last = start
+            return self._rows[i]
         if i >= self.starts.size:
             self.batch = min(self.max_batch, self.batch * 2)  # predictions held: look further
         elif i < 2:
@@ -239,6 +251,8 @@ class AheadCache:
             n = max(1, min(n, int((self.horizon_s - start - self.offsets.max()) / gap) + 1))
         self.starts = start + gap * np.arange(n) if n > 1 else np.array([start])
         self.values = self.evaluate(self.starts[:, None] + self.offsets)
+        self._starts = self.starts.tolist()  # the same doubles, as Python floats
+        self._rows = list(self.values)
         self._counts = self.to_counts(self.values).tolist() if self.to_counts is not None else []
         self.batches += 1
         self.i = 1
