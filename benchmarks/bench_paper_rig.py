@@ -1,12 +1,23 @@
 """Benchmark: the paper's rig for 30 s of simulated time, against 1,000,000 bare SimPy timeouts.
 
-Two runs of the same scenario: the timing model alone (``flap.enabled = false``), and the
-full model (timing, flap model, sensors, observer). For each it prints the wall time (best
-of ``--repeat``), the ratio to the bare timeouts measured in the same run, simulated
-seconds per wall second, events per frame, and peak memory (tracemalloc, and the
-process's peak RSS). Run it on purpose (it is not a test):
+Prints every speed figure of issue 10's "Must show", each as a ratio to the bare
+timeouts measured in the same process (the machine's speed cancels out; on a shared
+machine, repeat and read the range):
 
-    python benchmarks/bench_paper_rig.py [--duration 30] [--repeat 3]
+* timing alone: ``Model.run`` with ``flap.enabled = false`` (target <= 0.5);
+* simulation alone: ``Model.run`` of the full model: timing, flap model, sensors,
+  observer (target <= 1.0);
+* simulation + all analysis: ``Model.run`` then ``RunResult.from_model`` (tables,
+  summary, delay fits) (target <= 1.5);
+* the whole ``latency-model run scenarios/paper_2011.toml`` process, from a subprocess,
+  against the bare timeouts measured just before it (target <= 2.5).
+
+Each figure is the best of ``--repeat`` runs, and the range over the runs is shown.
+Events per frame come from one more run whose environment counts the events it
+processes (kept out of the timed runs). Peak memory (RSS at 30, 300, 600 s) is
+``benchmarks/bench_memory.py``. Run it on purpose (it is not a test):
+
+    python benchmarks/bench_paper_rig.py [--duration 30] [--repeat 3] [--no-process]
 """
 
 from __future__ import annotations
@@ -14,8 +25,9 @@ from __future__ import annotations
 import argparse
 import gc
 import resource
+import subprocess
+import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 import simpy
@@ -40,52 +52,99 @@ def bare_timeouts(n: int = 1_000_000) -> float:
     return time.perf_counter() - t
 
 
-def measure(scn, repeat: int):
-    """Best wall times of (model run, run + results), the last model, and its result."""
-    best_model = best_total = float("inf")
-    for _ in range(repeat):
-        gc.collect()
-        t0 = time.perf_counter()
-        model = Model(scn)
-        model.run()
-        t1 = time.perf_counter()
-        result = RunResult.from_model(model)
-        t2 = time.perf_counter()
-        best_model = min(best_model, t1 - t0)
-        best_total = min(best_total, t2 - t0)
-    gc.collect()
-    tracemalloc.start()
+def count_events(scn) -> tuple[int, int]:
+    """(events processed, triggers) of one run, counted by wrapping the environment's
+    ``step`` (public API: ``Environment.run`` calls ``self.step()``)."""
     m = Model(scn)
+    env = m.env
+    n = 0
+    step = env.step
+
+    def counting_step():
+        nonlocal n
+        n += 1
+        step()
+
+    env.step = counting_step
     m.run()
-    RunResult.from_model(m)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return best_model, best_total, model, result, peak
+    return n, m.frames.n
+
+
+def timed(fn) -> float:
+    gc.collect()
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+def whole_process(scenario: str, duration_s: float) -> float:
+    """Wall time of ``latency-model run <scenario> --duration <d>`` in a fresh process, as a
+    user runs it (text summary to stdout, no files) [s]."""
+    exe = Path(sys.executable).with_name("latency-model")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "latency_model"]
+    cmd += ["run", scenario, "--duration", repr(duration_s)]
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    return time.perf_counter() - t
+
+
+def figure(label: str, ratios: list[float], seconds: list[float], target: float | None) -> None:
+    best = min(range(len(ratios)), key=ratios.__getitem__)
+    rng = f"{min(ratios):.2f}-{max(ratios):.2f}"
+    tgt = f"(target <= {target})" if target is not None else ""
+    print(f"  {label:38s} {seconds[best]:7.3f} s = {ratios[best]:.2f} x bare  [range {rng}] {tgt}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=30.0, help="simulated time [s]")
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper_2011.toml"))
-    ap.add_argument("--repeat", type=int, default=3, help="take the best of this many runs")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per figure (best and range shown)")
+    ap.add_argument("--no-process", action="store_true", help="skip the whole-process figure")
     args = ap.parse_args()
 
-    bare = min(bare_timeouts() for _ in range(args.repeat))
-    print(f"1,000,000 bare SimPy timeouts   {bare:.3f} s")
-    for label, over, target in (("timing model alone", {"flap.enabled": False}, 0.5),
-                                ("full model (timing + flap + sensors + observer)", {}, 1.0)):
-        scn = resolve(args.scenario, over, args.duration)
-        t_model, t_total, model, result, peak = measure(scn, args.repeat)
-        frames = result.summary["frames"]
-        events = next(model.env._eid)  # SimPy numbers every event it schedules
-        print(f"\n{label}: {scn.name}, {args.duration:g} s simulated, {frames} frames")
-        print(f"  model run                   {t_model:.3f} s = {t_model / bare:.2f} x bare (target <= {target})")
-        print(f"  run + results tables        {t_total:.3f} s = {t_total / bare:.2f} x bare")
-        print(f"  simulated s per wall s      {args.duration / t_model:.1f}")
-        print(f"  events per frame            {events / max(frames, 1):.2f}")
-        print(f"  peak traced memory          {peak / 2**20:.1f} MiB")
-    print(f"\npeak RSS of this process      {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
-    print(lm.format_summary(result.summary).splitlines()[5])
+    timing = resolve(args.scenario, {"flap.enabled": False}, args.duration)
+    full = resolve(args.scenario, {}, args.duration)
+    rows = {k: ([], []) for k in ("timing", "sim", "analysis", "process")}
+    bares = []
+    result = None
+    for _ in range(args.repeat):
+        # Each figure against the bare timeouts measured just before it.
+        for key, fn in (("timing", lambda: Model(timing).run()), ("sim", None), ("analysis", None)):
+            bare = bare_timeouts()
+            bares.append(bare)
+            if key == "sim":
+                t = timed(lambda: Model(full).run())
+            elif key == "analysis":
+                def run_and_analyse():
+                    nonlocal result
+                    m = Model(full)
+                    m.run()
+                    result = RunResult.from_model(m)
+                t = timed(run_and_analyse)
+            else:
+                t = timed(fn)
+            rows[key][0].append(t / bare)
+            rows[key][1].append(t)
+        if not args.no_process:
+            bare = bare_timeouts()
+            t = whole_process(args.scenario, args.duration)
+            rows["process"][0].append(t / bare)
+            rows["process"][1].append(t)
+
+    print(f"{Path(args.scenario).stem}, {args.duration:g} s simulated, {args.repeat} runs per figure")
+    print(f"  1,000,000 bare SimPy timeouts        {min(bares):7.3f} s  [range {min(bares):.3f}-{max(bares):.3f} s]")
+    figure("timing alone (Model.run)", *rows["timing"], 0.5)
+    figure("simulation alone (full model)", *rows["sim"], 1.0)
+    figure("simulation + all analysis", *rows["analysis"], 1.5)
+    if not args.no_process:
+        figure("whole `latency-model run` process", *rows["process"], 2.5)
+    for label, scn in (("timing alone", timing), ("full model", full)):
+        events, triggers = count_events(scn)
+        print(f"  events per trigger, {label:18s} {events / max(triggers, 1):.2f} ({events} events, {triggers} triggers)")
+    print(f"  peak RSS of this process             {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
+          " (per duration: benchmarks/bench_memory.py)")
+    print("  " + lm.format_summary(result.summary).splitlines()[5].strip())
 
 
 if __name__ == "__main__":
