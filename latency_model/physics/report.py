@@ -29,15 +29,14 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     """
     obs = model.observer
     scn = model.scenario
-    df = pd.DataFrame(obs.rec, copy=False)  # shares the observer's buffers
-    if df.empty:
-        return df
+    rec = obs.rec  # views of the observer's buffers (no copy)
+    if rec["frame"].size == 0:
+        return pd.DataFrame(rec, copy=False)
     # Frame k is row k of the frames table (frames are numbered from 0 in order), so the
     # sample instants are picked by position, without an indexed copy of the table.
-    rows = df["frame"].to_numpy()
+    rows = rec["frame"]
     cols = [f"adc_{scn.boards[bi].name}_{ch}_s" for bi, ch, _, _ in obs.channels]
     t = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
-    df["t_sample_s"] = t
     blade = scn.observer.blade - 1
     nb = model.flap.nb
     n = t.size
@@ -45,7 +44,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     out.update({f"beta_dot_{i + 1}_rad_s": np.empty(n) for i in range(nb)})
     for k in ("beta_true_rad", "beta_dot_true_rad_s", "beta_ddot_true_rad_s2", "beta_true_at_estimate_rad"):
         out[k] = np.empty(n)
-    te = df["estimate_s"].to_numpy()
+    te = rec["estimate_s"]
     # The flap model's queries make a dozen temporaries of their size: ask in chunks.
     for lo in range(0, n, TRUTH_CHUNK_ROWS):
         sl = slice(lo, lo + TRUTH_CHUNK_ROWS)
@@ -58,18 +57,20 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
         out["beta_dot_true_rad_s"][sl] = bd
         out["beta_ddot_true_rad_s2"][sl] = bdd
         out["beta_true_at_estimate_rad"][sl] = model.flap.state(te[sl], blade)[0]
+    # The columns in their final order, and one DataFrame over them (no reordering copy).
+    cols_out = {"frame": rec["frame"], "t_sample_s": t, "estimate_s": te}
+    cols_out.update({k: v for k, v in rec.items() if k not in cols_out})
     for i in range(nb):
-        df[f"beta_{i + 1}_rad"] = out[f"beta_{i + 1}_rad"]
-        df[f"beta_dot_{i + 1}_rad_s"] = out[f"beta_dot_{i + 1}_rad_s"]
+        cols_out[f"beta_{i + 1}_rad"] = out[f"beta_{i + 1}_rad"]
+        cols_out[f"beta_dot_{i + 1}_rad_s"] = out[f"beta_dot_{i + 1}_rad_s"]
     for k in ("beta_true_rad", "beta_dot_true_rad_s", "beta_ddot_true_rad_s2"):
-        df[k] = out[k]
+        cols_out[k] = out[k]
     samples = obs.samples
     for j, (bi, ch, _, _) in enumerate(obs.channels):
         station = float(model.sensors.boards[bi].stations[ch])
-        df[f"acc_{scn.boards[bi].name}_{station:g}in_normal_in_s2"] = samples[:, j]
-    df["beta_true_at_estimate_rad"] = out["beta_true_at_estimate_rad"]
-    order = ["frame", "t_sample_s", "estimate_s"]
-    return df[order + [c for c in df.columns if c not in order]]
+        cols_out[f"acc_{scn.boards[bi].name}_{station:g}in_normal_in_s2"] = samples[:, j]
+    cols_out["beta_true_at_estimate_rad"] = out["beta_true_at_estimate_rad"]
+    return pd.DataFrame(cols_out, copy=False)
 
 
 def physics_summary(model, traces: pd.DataFrame) -> dict:
