@@ -62,6 +62,8 @@ CASES = [
     ("cut_at_end_9600_a", PAPER, {"uart.baud": 9600}, 0.3, "all"),
     ("cut_at_end_9600_b", PAPER, {"uart.baud": 9600}, 0.33, "all"),
     ("cut_at_end_9600_c", PAPER, {"uart.baud": 9600, "flap.enabled": False}, 0.37, "all"),
+    ("cut_relay_9600", PAPER, {"uart.baud": 9600}, 0.3132, "all"),
+    ("cut_relay_9600_timing", PAPER, {"uart.baud": 9600, "flap.enabled": False}, 0.3132, "all"),
     ("progress_chunks", PAPER, {"uart.baud": 9600, "_progress": True}, 1.27, "all"),
     ("progress_chunks_b", PAPER, {"_progress": True}, 0.73, None),
     ("dict_tx_complete", _dict_scenario("tx_complete"), {}, None, "all"),
