@@ -163,7 +163,13 @@ class FlapModel:
         # np.zeros, not zeros_like: zeroed pages from the OS are touched (and count in
         # the process's memory) only as the integration reaches them.
         self.beta_dot = np.zeros((self.n_steps + 1, n_blades))
-        self.beta_ddot = np.zeros((self.n_steps + 1, n_blades))
+        # β̈ at the steps is kept only for the latest two integration blocks, where the
+        # sensors ask during the run; older steps' β̈ comes from the equation of motion
+        # at the stored (β, β̇), which gives the same numbers (see :meth:`_step_accel`).
+        # Storing it all would cost a third of the model's memory.
+        self._bdd_k0 = 0  # first step in the window
+        self._bdd = np.zeros((1, n_blades))  # β̈ at steps _bdd_k0 .. k_done
+        self._block_k0 = 0  # first step of the latest block
         #: Shaft pitch attitude at the steps, the integral of q from t = 0 [rad].
         self.pitch_att = np.zeros(self.n_steps + 1)
         self.offsets = 2.0 * math.pi * np.arange(n_blades) / n_blades
@@ -174,7 +180,7 @@ class FlapModel:
             self.beta[0] = f0 / (om * om * coeffs.nu_sq) if om > 0 else 0.0
         else:
             self.beta[0], self.beta_dot[0] = initial_state
-        self.beta_ddot[0] = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])[0]
+        self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
         self.k_done = 0
         self._lti_cache: dict = {}
         self.steps_lti = 0
@@ -214,7 +220,12 @@ class FlapModel:
         else:
             self._integrate_loop(k0, k1, om, f)
         tk = np.arange(k0 + 1, k1 + 1) * h
-        self.beta_ddot[k0 + 1:k1 + 1] = self._accel(tk, self.beta[k0 + 1:k1 + 1], self.beta_dot[k0 + 1:k1 + 1])
+        new = self._accel(tk, self.beta[k0 + 1:k1 + 1], self.beta_dot[k0 + 1:k1 + 1])
+        # Keep the previous block (from its first step) and this one.
+        keep_from = self._block_k0
+        self._bdd = np.concatenate([self._bdd[keep_from - self._bdd_k0:], new])
+        self._bdd_k0 = keep_from
+        self._block_k0 = k0
         self.k_done = k1
 
     def _a_matrix(self, omega: float) -> np.ndarray:
@@ -286,7 +297,7 @@ class FlapModel:
         h11 = s3 - s2
         b0, b1 = self.beta[k, blade], self.beta[k + 1, blade]
         v0, v1 = self.beta_dot[k, blade], self.beta_dot[k + 1, blade]
-        a0, a1 = self.beta_ddot[k, blade], self.beta_ddot[k + 1, blade]
+        a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
         beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
         beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
         om = np.asarray(self.rs.omega(t), dtype=float)
@@ -294,6 +305,39 @@ class FlapModel:
         f = forcing(self.c, self.inputs, om, psi, t)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
+
+    def _step_accel(self, k: np.ndarray, blade: np.ndarray) -> np.ndarray:
+        """β̈ at steps ``k`` of blades ``blade`` [rad/s²]: from the window kept, or from
+        the equation of motion at the stored step state, element by element the same
+        expression :meth:`_accel` evaluates when the steps are integrated (tested to give
+        the same numbers)."""
+        k0 = self._bdd_k0
+        inside = k >= k0
+        if inside.all():
+            return self._bdd[k - k0, blade]
+        # A negative step (a query before t = 0) indexes from the end, as it did when every
+        # step's β̈ was stored (rows past k_done held zeros). The delay analysis does ask
+        # for t < 0 on short runs; the answer is not meaningful, but it is unchanged.
+        k = np.where(k < 0, k + self.n_steps + 1, k)
+        inside = k >= k0
+        out = np.zeros(k.shape)
+        out[inside] = self._bdd[np.minimum(k[inside], self.k_done) - k0, blade[inside]]
+        out[k > self.k_done] = 0.0
+        rec = ~inside
+        km, bm = k[rec], blade[rec]
+        t = km * self.h
+        om = np.asarray(self.rs.omega(t), dtype=float)
+        psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[bm]
+        f = forcing(self.c, self.inputs, om, psi, t)
+        out[rec] = f - om * om * self.c.nu_sq * self.beta[km, bm] - om * self.c.D * self.beta_dot[km, bm]
+        return out
+
+    @property
+    def beta_ddot(self) -> np.ndarray:
+        """β̈ at every step integrated so far, (k_done + 1, N_b) [rad/s²] (computed)."""
+        k = np.repeat(np.arange(self.k_done + 1), self.nb)
+        b = np.tile(np.arange(self.nb), self.k_done + 1)
+        return self._step_accel(k, b).reshape(self.k_done + 1, self.nb)
 
     def pitch_attitude(self, t_s: float) -> float:
         """Shaft pitch attitude ∫q dt at ``t_s`` [rad] (linear between steps)."""
