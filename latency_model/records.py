@@ -7,7 +7,8 @@ available. A run of 600 s has about 200,000 frames, so a row is a few typed colu
 not a Python object kept per frame: memory per frame is the row's bytes and nothing
 else.
 
-The columns are ``array.array`` buffers, preallocated and doubled when full (a scalar
+The columns are ``array.array`` buffers, preallocated for the frames the run is expected
+to have and grown by a quarter when full (a scalar
 store into one costs a third of a numpy scalar store, which matters at ~30 cell
 writes per frame) and become numpy arrays without a copy at the end
 (:meth:`FrameColumns.column`): the ``frames`` table shares their memory, so a long run
@@ -65,6 +66,9 @@ class FrameColumns:
     ----------
     node_names : list of str
         ``hub`` then the boards, in polling order.
+    expected_rows : int, optional
+        Frames the run is expected to have: the rows allocated at first (at least
+        :attr:`INITIAL_ROWS`). More are added, a quarter at a time, when needed.
 
     Attributes
     ----------
@@ -83,11 +87,12 @@ class FrameColumns:
     Cells not reached stay NaN (times) or 0 (counts).
     """
 
-    #: Rows allocated at first; the columns double when full.
+    #: Rows allocated at least at first, and at least added when full.
     INITIAL_ROWS = 1024
 
-    def __init__(self, node_names: list[str]):
+    def __init__(self, node_names: list[str], expected_rows: int | None = None):
         self.node_names = list(node_names)
+        self._first_rows = max(self.INITIAL_ROWS, int(expected_rows or 0))
         self.board_names = self.node_names[1:]
         self.n = 0
         self.capacity = 0
@@ -113,8 +118,10 @@ class FrameColumns:
         self._zero_cols = [self.rev, self.k_in_rev, self.locked, self.skipped, self.timeouts]
 
     def _grow(self) -> None:
-        """Double the rows of every column (new cells NaN or 0)."""
-        add = self.capacity or self.INITIAL_ROWS
+        """Add rows to every column (new cells NaN or 0): the expected number at first,
+        then a quarter more each time. (The columns grow in place: components may hold
+        them.)"""
+        add = max(self.capacity // 4, self.INITIAL_ROWS) if self.capacity else self._first_rows
         nan, zero = array("d", [NAN]) * add, array("b", [0]) * add
         for c in self._nan_cols:
             c.extend(nan)

@@ -83,7 +83,7 @@ class Model:
         self.databus_timing = LinkTiming.from_uart("databus", scn.link("databus"))
         self.slipring_timing = LinkTiming.from_uart("slipring", scn.link("slipring"))
         n_nodes = 1 + len(scn.boards)
-        self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards])
+        self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards], _expected_triggers(scn))
         self.retention = Retention(frames, keep_frames)
         self.databus = HalfDuplexBus(env, self.databus_timing, self.retention, scn.duration_s)
         self.slipring = SerialLink(env, self.slipring_timing, self.retention, scn.duration_s)
@@ -210,6 +210,15 @@ class Model:
                 gc.enable()
         self.databus.flush()
         self.slipring.flush()
+
+
+def _expected_triggers(scn: Scenario) -> int:
+    """Triggers the run should have at its initial rotor speed (or free-running), plus a
+    little: what the frame columns allocate at first."""
+    period = scn.nominal_frame_period_s
+    if not math.isfinite(period) or period <= 0:
+        period = 1.0 / scn.clock.fallback_hz
+    return int(math.ceil(scn.duration_s / period * 1.01)) + 16
 
 
 def _stop_instant(now: float, t_end: float, chunk_s) -> float:
