@@ -103,6 +103,9 @@ class Board:
         elif act == _REPLY:
             now = self.env.now
             # The request's last byte has just been heard: leave a turnaround after it.
-            ready = max(now + self.command_handling_s, now + self.turnaround_s)
+            ready = now + self.command_handling_s
+            after_turnaround = now + self.turnaround_s
+            if after_turnaround > ready:  # max(), without the builtin's argument parsing
+                ready = after_turnaround
             self.replies += 1
             self.bus.send(self._reply_route, self.layout.encode(self._counts), ready, 0.0, tx.tag)

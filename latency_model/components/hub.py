@@ -240,5 +240,7 @@ class Hub:
         bus = self.bus
         talker = bus.last_talker
         if talker is not None and talker != "hub" and bus.last_end_s <= now:
-            ready = max(ready, bus.last_end_s + self.turnaround_s)
+            after = bus.last_end_s + self.turnaround_s
+            if after > ready:  # max(ready, after), without the builtin's argument parsing
+                ready = after
         return ready
