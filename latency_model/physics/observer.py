@@ -181,6 +181,7 @@ class KinematicObserver:
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
         self.stale_s = 60.0 / scn.clock.min_rpm
         self._cache: dict = {}
+        self._exact: dict = {}
         # One row per update, in typed buffers (array.array: cheap appends, no Python
         # object per update; numpy views without a copy at the end).
         self._cols = [array("q")] + [array("d") for _ in self.COLUMNS[1:]]
@@ -188,12 +189,19 @@ class KinematicObserver:
         self._appends = tuple(c.append for c in self._cols)  # bound once: one call per cell
 
     def _matrices(self, K1, K2, om, dt):
+        # In front of the cache by rounded (Ω, Δt), one by the exact pair: it answers
+        # what the rounded one would (its entries stay), without rounding every update.
+        m = self._exact.get((om, dt))
+        if m is not None:
+            return m
         key = (round(om, 9), round(dt, 12))
         m = self._cache.get(key)
         if m is None:
             m = filter_matrices(K1, K2, om, dt, self.method)
             if len(self._cache) < 4096:
                 self._cache[key] = m
+        if len(self._exact) < 4096:
+            self._exact[(om, dt)] = m
         return m
 
     def on_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
