@@ -284,9 +284,7 @@ class FlapModel:
         ``t`` and ``blade`` broadcast; any instant between steps is allowed.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        # One contiguous copy: a broadcast (stride-0) index would be copied by every
-        # one of the fancy indexings below.
-        blade = np.ascontiguousarray(np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape))
+        blade = np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape)
         self.ensure(float(t.max()))
         h = self.h
         k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
