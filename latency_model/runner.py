@@ -83,7 +83,7 @@ class Model:
         self.databus_timing = LinkTiming.from_uart("databus", scn.link("databus"))
         self.slipring_timing = LinkTiming.from_uart("slipring", scn.link("slipring"))
         n_nodes = 1 + len(scn.boards)
-        self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards])
+        self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards], _expected_triggers(scn))
         self.retention = Retention(frames, keep_frames)
         self.databus = HalfDuplexBus(env, self.databus_timing, self.retention, scn.duration_s)
         self.slipring = SerialLink(env, self.slipring_timing, self.retention, scn.duration_s)
@@ -189,6 +189,9 @@ class Model:
         itself), so refcounting frees them and collector passes would only cost time.
         """
         t_end = self.scenario.duration_s + DRAIN_S
+        # Blocks the host reads when queued are delivered only before the run stops.
+        self.slipring.horizon_s = self.databus.horizon_s = _stop_instant(
+            self.env.now, t_end, None if progress is None else PROGRESS_CHUNK_S)
         was_enabled = gc.isenabled()
         gc.disable()
         try:
@@ -207,6 +210,28 @@ class Model:
                 gc.enable()
         self.databus.flush()
         self.slipring.flush()
+
+
+def _expected_triggers(scn: Scenario) -> int:
+    """Triggers the run should have at its initial rotor speed (or free-running), plus a
+    little: what the frame columns allocate at first."""
+    period = scn.nominal_frame_period_s
+    if not math.isfinite(period) or period <= 0:
+        period = 1.0 / scn.clock.fallback_hz
+    return int(math.ceil(scn.duration_s / period * 1.01)) + 16
+
+
+def _stop_instant(now: float, t_end: float, chunk_s) -> float:
+    """The instant ``Model.run`` stops at: SimPy's ``run(until=t)`` from ``now`` stops at
+    ``now + (t - now)``, chunk after chunk when ``chunk_s`` is given [s]."""
+    if chunk_s is None:
+        return now + (t_end - now)
+    t = now
+    while t < t_end:
+        t = min(t + chunk_s, t_end)
+        if t > now:
+            now = now + (t - now)
+    return now
 
 
 def resolve(scenario, overrides=None, duration_s=None) -> Scenario:
