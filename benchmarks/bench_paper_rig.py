@@ -12,7 +12,9 @@ machine, repeat and read the range):
 * the whole ``latency-model run scenarios/paper_2011.toml`` process, from a subprocess,
   against the bare timeouts measured just before it (target <= 2.5).
 
-Each figure is the best of ``--repeat`` runs, and the range over the runs is shown.
+Each figure is the best of ``--repeat`` runs over the best of the bare timeouts (on a
+busy machine both minima are the least disturbed runs), with the range of each run's
+ratio to the bare timeouts measured just before it.
 Events per frame come from one more run whose environment counts the events it
 processes (kept out of the timed runs). Peak memory (RSS at 30, 300, 600 s) is
 ``benchmarks/bench_memory.py``. Run it on purpose (it is not a test):
@@ -88,11 +90,13 @@ def whole_process(scenario: str, duration_s: float) -> float:
     return time.perf_counter() - t
 
 
-def figure(label: str, ratios: list[float], seconds: list[float], target: float | None) -> None:
-    best = min(range(len(ratios)), key=ratios.__getitem__)
-    rng = f"{min(ratios):.2f}-{max(ratios):.2f}"
+def figure(label: str, ratios: list[float], seconds: list[float], bare_best_s: float, target: float | None) -> None:
+    """Best wall time over best bare time (both the least disturbed on a shared machine),
+    and the range of the ratios of each run to the bare timeouts just before it."""
+    best = min(seconds)
     tgt = f"(target <= {target})" if target is not None else ""
-    print(f"  {label:38s} {seconds[best]:7.3f} s = {ratios[best]:.2f} x bare  [range {rng}] {tgt}")
+    print(f"  {label:38s} {best:7.3f} s = {best / bare_best_s:.2f} x bare"
+          f"  [per-run ratios {min(ratios):.2f}-{max(ratios):.2f}] {tgt}")
 
 
 def main() -> None:
@@ -134,11 +138,12 @@ def main() -> None:
 
     print(f"{Path(args.scenario).stem}, {args.duration:g} s simulated, {args.repeat} runs per figure")
     print(f"  1,000,000 bare SimPy timeouts        {min(bares):7.3f} s  [range {min(bares):.3f}-{max(bares):.3f} s]")
-    figure("timing alone (Model.run)", *rows["timing"], 0.5)
-    figure("simulation alone (full model)", *rows["sim"], 1.0)
-    figure("simulation + all analysis", *rows["analysis"], 1.5)
+    bare = min(bares)
+    figure("timing alone (Model.run)", *rows["timing"], bare, 0.5)
+    figure("simulation alone (full model)", *rows["sim"], bare, 1.0)
+    figure("simulation + all analysis", *rows["analysis"], bare, 1.5)
     if not args.no_process:
-        figure("whole `latency-model run` process", *rows["process"], 2.5)
+        figure("whole `latency-model run` process", *rows["process"], bare, 2.5)
     for label, scn in (("timing alone", timing), ("full model", full)):
         events, triggers = count_events(scn)
         print(f"  events per trigger, {label:18s} {events / max(triggers, 1):.2f} ({events} events, {triggers} triggers)")
