@@ -208,7 +208,8 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
             b[sl], bd[sl], _ = model.flap.state(t[sl], blade)
         return b, bd
 
-    hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0]) + T), t_end),
+    # The truth is asked for at t − τ: keep t − τ_max at or after the start of the run.
+    hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0]) + T, tau_max), t_end),
                   band_hz=band, tau_max_s=tau_max, points_per_sample=points_per_sample)
     fits = hf.fits
     fd, td, xc = fits["frequency_domain"], fits["time_domain"], fits["xcorr"]
