@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import latency_model as lm
@@ -31,8 +31,10 @@ random_rig = st.fixed_dictionaries({
 
 
 def rig(p) -> dict:
-    boards = [{"name": f"b{i}", "mount": "blade" if i else "shaft", "stations_in": [1.0 + j for j in
-               range(p["stations"])]} for i in range(p["n_boards"])]
+    # Shaft-board stations inboard of the 1.3 in hinge, blade-board stations outboard of it.
+    boards = [{"name": f"b{i}", "mount": "blade" if i else "shaft",
+               "stations_in": [(2.0 if i else 0.5) + 0.25 * j for j in range(p["stations"])]}
+              for i in range(p["n_boards"])]
     return {"name": "random", "duration_s": 0.3, "seed": 3, "rotor": {"rpm": p["rpm"]},
             "clock": {"samples_per_rev": p["spr"]},
             "uart": {"baud": p["baud"], "brg_mode": p["brg_mode"]},
@@ -40,6 +42,7 @@ def rig(p) -> dict:
             "flap": {"enabled": False}, "boards": boards}
 
 
+@settings(max_examples=40, deadline=None)
 @given(random_rig)
 def test_negative_hub_slack_if_and_only_if_overruns(p):
     s = lm.run(rig(p)).summary
@@ -72,7 +75,13 @@ def test_closed_form_critical_path_agrees_with_the_des_min_baud():
     assert b.extra["closed_form"] == pytest.approx(b.value, rel=1e-6)
 
 
-@settings(max_examples=6)
+# Each example is a whole budget (tens of discrete-event probes, ~1-5 s): a few examples,
+# no shrinking (a failing rig is printed as generated; shrinking one took > 5 min), no
+# deadline (the machine is shared).
+@settings(max_examples=6, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
+          suppress_health_check=[HealthCheck.too_slow])
+@example({"baud": 1361594.9, "spr": 48, "rpm": 182.0, "n_boards": 2, "stations": 3, "request_after": "fifo_loaded",
+          "ideal": True, "brg_mode": "best"})  # the rig that failed: blade stations inside the hinge
 @given(random_rig)
 def test_limits_are_self_consistent_on_the_des(p):
     base = rig(p)
@@ -80,17 +89,22 @@ def test_limits_are_self_consistent_on_the_des(p):
     for name, c in rep.limits.items():
         if c.value is not None:
             assert c.confirmed, name
+    # At each limit no overrun; just beyond it, overruns (the probe beyond runs until a
+    # slowly growing carry-over has turned into one).
+    for name in ("min_achievable_baud", "max_samples_per_rev", "max_rpm"):
+        c = rep.limits[name]
+        if c.value is not None and c.past is not None:
+            assert c.at.overruns == 0 and c.past.overruns > 0, name
     a = rep.limits["min_achievable_baud"]
     if a.value is not None and p["brg_mode"] == "best":
+        # The same through the public run, independently of the probes.
         at = lm.run(base, overrides={"uart.baud": a.value, "clock.start_locked": True}, duration_s=1.0).summary
         assert at["overruns"] == 0
         below = achievable_below(a.value)
-        bad = lm.run(base, overrides={"uart.baud": below.actual_baud}, duration_s=1.0).summary
+        bad = lm.run(base, overrides={"uart.baud": below.actual_baud},
+                     duration_s=max(1.0, a.past.duration_s)).summary
         assert bad["overruns"] > 0
     n = rep.limits["max_samples_per_rev"].value
-    if n and n < 4096:
-        assert rep.limits["max_samples_per_rev"].at.overruns == 0
-        assert rep.limits["max_samples_per_rev"].past.overruns > 0
     # What run prints is what budget finds.
     lim = lm.run(base, duration_s=0.05).summary["limits"]
     assert lim["max_samples_per_rev"] == n

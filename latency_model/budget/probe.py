@@ -138,18 +138,20 @@ def run_probe(base: dict, overrides: dict, *, revs: int = PROBE_REVS) -> Probe:
 
 
 def judge(model, overrides: dict | None = None) -> Probe:
-    """Read a run model's frame records into a :class:`Probe`."""
-    recs = model.records
-    n = len(recs)
-    trig = np.fromiter((r.trigger_s for r in recs), float, n)
-    skipped = np.fromiter((r.skipped for r in recs), bool, n)
-    done = np.fromiter((r.hub_done_s for r in recs), float, n)
-    est = np.fromiter((r.estimate_s for r in recs), float, n)
-    last = np.fromiter((_last_slip_end(r) for r in recs), float, n)
-    wait = np.fromiter((r.hub_packet.first_start_s - r.hub_packet.ready_s if r.hub_packet is not None else 0.0
-                        for r in recs), float, n)
-    rev = np.fromiter((r.rev for r in recs), np.int64, n)
-    k = np.fromiter((r.k_in_rev for r in recs), np.int64, n)
+    """Read a run model's frame columns (:class:`~latency_model.records.FrameColumns`) into a :class:`Probe`."""
+    cols = model.frames
+    c = cols.column
+    n = cols.n
+    trig = c(cols.trigger_s)
+    skipped = c(cols.skipped).astype(bool)
+    done = c(cols.hub_done_s)
+    est = c(cols.estimate_s)
+    last = _last_slip_end(cols)
+    # The hub packet is ready a fixed time after the hub's A/D start (A/D busy + build).
+    ready = c(cols.adc_start_s[0]) + model.hub_adc.busy_s + model.scenario.timing.packet_build_s
+    wait = np.nan_to_num(c(cols.hub_packet_s[0]) - ready, nan=0.0)
+    rev = c(cols.rev)
+    k = c(cols.k_in_rev)
     nxt = np.append(trig[1:], np.nan)
     taken = ~skipped
     has_next = taken & np.isfinite(nxt)
@@ -160,24 +162,25 @@ def judge(model, overrides: dict | None = None) -> Probe:
     drift = _drift(rev, k, busy, taken, model.scenario.clock.samples_per_rev)
     overruns = int(skipped.sum())
     timeouts = int(model.hub.timeouts)
-    collisions = len(model.databus.collisions)
+    collisions = int(model.databus.collision_count)
     fits = overruns == 0 and timeouts == 0 and collisions == 0 and drift <= DRIFT_TOL_S
     # The tightest frame: smallest hub slack among those with a next trigger.
     cand = np.where(has_next)[0]
     i = int(cand[np.argmin((nxt - done)[cand])]) if cand.size else 0
     # A delay that grows from rev to rev, or one that the tightest frame inherited, is the
     # slipring's carry-over; otherwise the hub's own busy time is what is closest.
-    binding = "slipring_carry_over" if drift > DRIFT_TOL_S or wait[i] > 0 else "hub_busy"
-    return Probe(fits, overruns, timeouts, collisions, int(taken.sum()), float(np.nanmax(busy[taken])),
-                 hub_slack, cycle_slack, lat_slack, float(np.max(wait[taken])), drift, binding,
-                 segments(model, recs[i]) if n else [], model.scenario.duration_s, dict(overrides or {}))
+    binding = "slipring_carry_over" if drift > DRIFT_TOL_S or (n and wait[i] > 0) else "hub_busy"
+    busy_max = float(np.nanmax(busy[taken])) if taken.any() and np.isfinite(busy[taken]).any() else math.nan
+    return Probe(fits, overruns, timeouts, collisions, int(taken.sum()), busy_max,
+                 hub_slack, cycle_slack, lat_slack, float(np.max(wait[taken])) if taken.any() else 0.0, drift,
+                 binding, segments(model, i) if n else [], model.scenario.duration_s, dict(overrides or {}))
 
 
-def _last_slip_end(rec) -> float:
-    ends = [t.last_end_s for t in rec.relays]
-    if rec.hub_packet is not None:
-        ends.append(rec.hub_packet.last_end_s)
-    return max(ends) if ends else math.nan
+def _last_slip_end(cols) -> np.ndarray:
+    """Per frame, the end of its last slipring byte (hub packet or relayed reply) [s]."""
+    ends = [cols.column(cols.hub_packet_s[1])] + [cols.column(p[1]) for p in cols.relay_s]
+    with np.errstate(invalid="ignore"):
+        return np.fmax.reduce(ends) if len(ends) > 1 else ends[0].copy()
 
 
 def _nanmin(x, mask) -> float:
@@ -203,39 +206,51 @@ def _drift(rev, k, busy, taken, n: int) -> float:
     return float(np.max(bb - ba))
 
 
-def segments(model, rec) -> list[Segment]:
-    """The timeline of one frame, piece by piece, from its trigger: who holds the cycle up.
+def segments(model, i: int) -> list[Segment]:
+    """The timeline of frame ``i``, piece by piece, from its trigger: who holds the cycle up.
 
-    Consecutive pieces tile the frame from the trigger to its last slipring byte; the hub
-    is free at the end of the last databus reply.
+    Read from the frame columns (first and last byte of every block). Consecutive pieces
+    tile the frame from the trigger to its last slipring byte; the hub is free at the end
+    of the last databus reply.
     """
-    t0 = rec.trigger_s
+    cols = model.frames
+
+    def at(buf) -> float:
+        return float(buf[i])
+
+    t0 = at(cols.trigger_s)
     out: list[Segment] = []
 
     def add(what, link, a, b):
-        if b > a + 1e-15:
+        if math.isfinite(a) and math.isfinite(b) and b > a + 1e-15:
             out.append(Segment(what, link, float(a - t0), float(b - t0)))
 
-    pkt = rec.hub_packet
-    if pkt is None:
+    p0, p1 = at(cols.hub_packet_s[0]), at(cols.hub_packet_s[1])
+    if not math.isfinite(p0):
         return out
-    add("hub: interrupt, A/D conversions, packet build", "hub", t0, pkt.ready_s)
-    add("slipring busy with the previous frame (carry-over)", "slipring", pkt.ready_s, pkt.first_start_s)
-    add(f"slipring: hub packet ({pkt.n_bytes} bytes)", "slipring", pkt.first_start_s, pkt.last_end_s)
-    t = pkt.last_end_s if model.scenario.timing.request_after == "tx_complete" else None
-    for req in rec.requests:
-        rep = next((x for x in rec.replies if x.talker == req.peer and x.first_start_s >= req.last_end_s), None)
-        if t is not None:
-            add("hub: interrupt latency, bus turnaround", "hub", t, req.first_start_s)
-        add(f"databus: request to {req.peer} ({req.n_bytes} bytes)", "databus", req.first_start_s, req.last_end_s)
-        if rep is None:
-            t = req.last_end_s
+    ready = at(cols.adc_start_s[0]) + model.hub_adc.busy_s + model.scenario.timing.packet_build_s
+    n_pkt = model.hub_layout.n_bytes
+    add("hub: interrupt, A/D conversions, packet build", "hub", t0, ready)
+    add("slipring busy with the previous frame (carry-over)", "slipring", ready, p0)
+    add(f"slipring: hub packet ({n_pkt} bytes)", "slipring", p0, p1)
+    t = p1 if model.scenario.timing.request_after == "tx_complete" else None
+    n_cmd = model.scenario.packets.command_bytes
+    for j, name in enumerate(cols.board_names):
+        q0, q1 = at(cols.request_s[j][0]), at(cols.request_s[j][1])
+        r0, r1 = at(cols.reply_s[j][0]), at(cols.reply_s[j][1])
+        if not math.isfinite(q0):
             continue
-        add(f"board {req.peer}: command handling, turnaround", req.peer, req.last_end_s, rep.first_start_s)
-        add(f"databus: reply from {req.peer} ({rep.n_bytes} bytes, relayed as they arrive)", "databus",
-            rep.first_start_s, rep.last_end_s)
-        t = rep.last_end_s
-    end = _last_slip_end(rec)
+        if t is not None:
+            add("hub: interrupt latency, bus turnaround", "hub", t, q0)
+        add(f"databus: request to {name} ({n_cmd} bytes)", "databus", q0, q1)
+        if not math.isfinite(r0):
+            t = q1
+            continue
+        add(f"board {name}: command handling, turnaround", name, q1, r0)
+        add(f"databus: reply from {name} ({model.board_layouts[j].n_bytes} bytes, relayed as they arrive)",
+            "databus", r0, r1)
+        t = r1
+    end = float(_last_slip_end(cols)[i])
     if t is not None and math.isfinite(end):
         add("slipring: relay of the last reply's tail", "slipring", t, end)
     return out

@@ -180,7 +180,10 @@ class Budget:
             s = achievable_at_or_above(s.actual_baud * (1 + 1e-12), self.uart.fcy_hz, mode)
             at = self._actual(s.actual_baud)
         below = achievable_below(s.actual_baud, self.uart.fcy_hz, mode)
-        past = self._actual(below.actual_baud) if below is not None else None
+        past = None
+        if below is not None:
+            ov = {"uart.baud": float(below.actual_baud)}
+            past = self._beyond(ov, True, self._actual(below.actual_baud))
         return Confirmation("min_achievable_baud", s.actual_baud, below.actual_baud if below else None, at, past,
                             binding_of(at, past), {"brg": s.brg, "brgh": s.brgh,
                                                    "requested_for_it": s.actual_baud})
@@ -217,7 +220,10 @@ class Budget:
                 return Confirmation("max_samples_per_rev", 0, 1, None, self.probe({"clock.samples_per_rev": 1}),
                                     {"constraint": "hub_busy", "text": "not even 1 sample per rev fits"})
         at = self.probe({"clock.samples_per_rev": n})
-        past = self.probe({"clock.samples_per_rev": n + 1}) if n < analytic.MAX_SAMPLES_PER_REV else None
+        past = None
+        if n < analytic.MAX_SAMPLES_PER_REV:
+            ov = {"clock.samples_per_rev": n + 1}
+            past = self._beyond(ov, False, self.probe(ov))
         return Confirmation("max_samples_per_rev", n, n + 1 if past else None, at, past, binding_of(at, past),
                             {"closed_form": guess})
 
