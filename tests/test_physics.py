@@ -24,11 +24,26 @@ def perfect():
                   overrides={**PERFECT, "inputs.lateral_cyclic": CHIRP_3S})
 
 
+def after_first_rev(tr, n=64):
+    """The updates once the host has timed a whole rev (N sample intervals)."""
+    return tr[tr["frame"] >= n]
+
+
 def test_perfect_sensors_reconstruct_exactly(perfect):
-    """No noise, no quantisation, no skew, true positions: the paper's exact reconstruction."""
+    """No noise, no quantisation, no skew, true positions: the paper's exact reconstruction.
+
+    β̈ comes straight from the matrix and is exact from the first sample; β = (Ω²β)/Ω² needs
+    the rotor speed, which the host times from the packet's timer: exact once it has seen N
+    intervals (one rev of the hub's grid). Before that it has only N times one interval,
+    and the hub's integer division leaves a remainder: 28,750 ticks of 143.75 kHz at
+    300 rpm, 64 x 449 = 28,736, so Ω reads 28750/28736 too fast and β (28736/28750)² small."""
     tr = perfect.traces
-    assert rel_rms(tr["beta_recon_rad"], tr["beta_true_rad"]) <= 1e-9
     assert rel_rms(tr["beta_ddot_recon_rad_s2"], tr["beta_ddot_true_rad_s2"]) <= 1e-9
+    late = after_first_rev(tr)
+    assert rel_rms(late["beta_recon_rad"], late["beta_true_rad"]) <= 1e-9
+    first = tr[(tr["frame"] >= 1) & (tr["frame"] < 64)]
+    ratio = first["beta_recon_rad"] / first["beta_true_rad"]
+    assert ratio.to_numpy() == pytest.approx((64 * 449 / 28750) ** 2, rel=1e-9)
 
 
 def test_adc_skew_alone_leaves_a_small_reconstruction_error():
@@ -68,7 +83,8 @@ def test_neglecting_coriolis_is_worse_than_the_position_error(paper_runs):
     # In hover, with no body rates, the reduced model loses nothing.
     hover = lm.run(SCENARIOS / "paper_2011.toml", duration_s=3.0,
                    overrides={**PERFECT, "observer.mode": "no_coriolis", "inputs.lateral_cyclic": CHIRP_3S})
-    assert rel_rms(hover.traces["beta_recon_rad"], hover.traces["beta_true_rad"]) < 1e-9
+    late = after_first_rev(hover.traces)  # see test_perfect_sensors_reconstruct_exactly
+    assert rel_rms(late["beta_recon_rad"], late["beta_true_rad"]) < 1e-9
 
 
 def test_summary_has_the_physics_keys(paper_runs):

@@ -20,7 +20,11 @@ damped choice with the same natural frequency is ``K1 = 2Ω, K2 = Ω``
 
 **Discrete time.** The filter runs at the actual sample interval, taken from the hub
 packet's timer, with the rotor speed the host measures from the hub's 1/rev toggle
-channel (before two toggles have been seen, from the sample interval). ``tustin`` (the
+channel (before two toggles have been seen, from the last N sample intervals, which
+span one rev of the hub's grid, and before N intervals from N times the last one: in that
+first rev the speed is off by the remainder of the hub's integer division of the rev
+period, ``(period_ticks mod N) / period_ticks``, 4.9e-4 at 300 rpm and 64 samples/rev
+with the Fcy/256 timer). ``tustin`` (the
 default) is the bilinear discretisation, which keeps the filter's phase to second order in
 ``ω Δt``; ``zoh`` holds the inputs over the interval and so answers one sample later.
 """
@@ -29,6 +33,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections import deque
 from operator import mul
 
 import numpy as np
@@ -178,6 +183,9 @@ class KinematicObserver:
         self.toggle_prev = None
         self.edges: list[float] = []
         self.t_start = None
+        # Host times of the last N + 1 updates: N sample intervals are one rev of the hub's
+        # grid, whatever the remainder of its integer division went to the last interval.
+        self._t_last = deque(maxlen=samples_per_rev + 1)
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
         self.stale_s = 60.0 / scn.clock.min_rpm
         self._cache: dict = {}
@@ -209,6 +217,7 @@ class KinematicObserver:
         else:
             dt = self.nominal_dt
             self.t_host = (self.t_host or 0.0) + dt
+        self._t_last.append(self.t_host)
         # Rotor speed from the 1/rev toggle.
         high = hub_items[self.toggle_idx] >= self.hall_mid
         if self.toggle_prev is not None and high != self.toggle_prev:
@@ -221,6 +230,11 @@ class KinematicObserver:
             om = 0.0  # no 1/rev toggle for too long: the rotor is not turning
         elif len(self.edges) >= 2:
             om = 2.0 * math.pi / (self.edges[-1] - self.edges[-2])
+        elif len(self._t_last) > self.n and self._t_last[-1] > self._t_last[0]:
+            # Before two toggles: the last N intervals. (N x one interval would be off by the
+            # division's remainder: -0.05 % on 449-tick intervals at 300 rpm, +3 % on the
+            # longer last one.)
+            om = 2.0 * math.pi / (self._t_last[-1] - self._t_last[0])
         elif 0 < dt < math.inf:
             om = 2.0 * math.pi / (self.n * dt)
         else:
