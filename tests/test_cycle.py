@@ -16,7 +16,10 @@ def test_paper_rig_figures(paper_path):
     s = r.summary
     assert s["bytes_per_frame"]["slipring"] == 65
     assert s["slipring_bitrate_bps"] == pytest.approx(208000.0)
-    assert s["frame_period_s"] == pytest.approx(3.125e-3, abs=1e-12)
+    # The hub divides the rev's 28,750 ticks of 143.75 kHz by 64: 449 ticks (3.1235 ms), the
+    # remainder going to the last interval of each rev; the mean rate stays 320 samples/s.
+    assert s["frame_period_s"] == pytest.approx(449 / 143750, abs=1e-12)
+    assert s["samples_per_s"] == pytest.approx(320.0, rel=1e-12)
     assert s["frames"] == 320 and s["overruns"] == 0
     assert s["slack_s"] > 0
     assert s["critical_path"]["byte_times"] == 74  # 23 + 4 + 21 + 4 + 21 + 1

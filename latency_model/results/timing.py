@@ -75,8 +75,13 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     bus_bytes = scn.packets.command_bytes * (1 + n_boards) + sum(lay.n_bytes for lay in model.board_layouts)
     sr_bits = model.slipring_timing.bits_per_byte
     # The mean trigger rate: with an integer-divided rev the intervals are not all equal
-    # (the last of each rev takes the remainder), so 1/median would overstate it.
-    if trig.size >= 2 and trig[-1] > trig[0]:
+    # (the last of each rev takes the remainder), so 1/median would overstate it. Over
+    # whole revs (first to last locked 1/rev sample) when there are two: a run that ends
+    # inside a rev would leave out that rev's long last interval and overstate it too.
+    edges = np.flatnonzero((frames["k_in_rev"].to_numpy() == 0) & frames["locked"].to_numpy(dtype=bool))
+    if edges.size >= 2 and trig[edges[-1]] > trig[edges[0]]:
+        samples_per_s = float(edges[-1] - edges[0]) / float(trig[edges[-1]] - trig[edges[0]])
+    elif trig.size >= 2 and trig[-1] > trig[0]:
         samples_per_s = (trig.size - 1) / float(trig[-1] - trig[0])
     else:
         samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
