@@ -85,8 +85,13 @@ def test_grid_locked_to_the_samples_would_be_biased():
 def ideal_rig():
     out = {}
     for spr in (32, 64, 128):
-        out[spr] = lm.run(PAPER, overrides={"sensors.ideal_adc": True, "adc.sampling": "simultaneous",
-                                            "clock.samples_per_rev": spr}).summary
+        r = lm.run(PAPER, overrides={"sensors.ideal_adc": True, "adc.sampling": "simultaneous",
+                                     "clock.samples_per_rev": spr})
+        # The hold of the estimate's own update intervals, sum(D^2) / (2 sum(D)): the hub's
+        # integer division gives N - 1 equal intervals and a longer last one per rev (and at
+        # 128/rev every other trigger overruns), so it is a little more than half the median.
+        d = np.diff(r.frames.loc[~r.frames["skipped"], "trigger_s"].to_numpy())
+        out[spr] = {**r.summary, "hold_of_the_update_intervals_s": float(np.sum(d * d) / (2 * np.sum(d)))}
     return out
 
 
@@ -102,7 +107,8 @@ def test_ideal_sensors_methods_agree_and_the_decomposition_adds_up(ideal_rig, sp
         # Ideal sensors leave little between the samples and the observer's analytic response
         # (what is left: the host's measured rotor speed and interval in the filter).
         assert abs(d["sensor_s"]) < 0.005 * d["fitted_s"], (m, d)
-    assert dec["hold_s"] == pytest.approx(s["sample_period_s"] / 2, rel=1e-3)  # every other trigger at 128
+    assert dec["hold_s"] == pytest.approx(s["hold_of_the_update_intervals_s"], rel=1e-3)
+    assert dec["hold_s"] == pytest.approx(s["sample_period_s"] / 2, rel=4e-3)  # every other trigger at 128
     # The observer term grows with the sample period, as its discrete filter says.
     assert dec["observer_s"] > 0
 

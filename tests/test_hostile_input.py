@@ -174,8 +174,11 @@ def test_assumed_stations_inside_the_rotor_and_one_per_accelerometer():
 def test_a_timer_too_slow_to_divide_the_rev():
     msg = refused({"clock": {"timer_hz": 1}})  # was a ZeroDivisionError in the observer
     assert msg.startswith("clock.timer_hz = 1") and "timer_hz >= 320" in msg
-    msg = refused({"clock": {"timer_hz": 100}, "rotor": {"rpm": 0}})
+    # An explicit free-running rate faster than the timer ticks is refused; the emergent one
+    # (the saturated count divided by the samples per rev) always ticks 1023 times a sample.
+    msg = refused({"clock": {"timer_hz": 100, "fallback_hz": 140.0}, "rotor": {"rpm": 0}})
     assert "fallback_hz" in msg
+    assert from_dict({"clock": {"timer_hz": 100}, "rotor": {"rpm": 0}}).clock.fallback_hz == 100 / 1023
 
 
 # -- bounds that keep the work and memory finite -----------------------------------------------

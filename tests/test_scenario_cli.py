@@ -87,7 +87,7 @@ def test_cli_run_writes_outputs(paper_path, tmp_path):
                 "slack_s", "latency_s", "adc_skew_s", "utilization", "baud_actual", "scenario"):
         assert key in s
     assert s["overruns"] > 0
-    assert s["scenario"]["uart"]["baud"] == 230400 and s["scenario"]["clock"]["timer_hz"] == 4.6e6
+    assert s["scenario"]["uart"]["baud"] == 230400 and s["scenario"]["clock"]["timer_hz"] == 36.8e6 / 256
     assert (tmp_path / "timeline.png").stat().st_size > 10_000
     head = (tmp_path / "frames.csv").read_text().splitlines()[0].split(",")
     for col in ("trigger_s", "adc_hub_0_s", "adc_outboard_5_s", "databus_reply_inboard_start_s",
@@ -120,5 +120,6 @@ def test_cli_reports_a_model_that_cannot_be_built_as_bad_input(paper_path):
 def test_a_stopped_rotor_runs_and_says_what_it_cannot_fit(paper_path):
     p = run_cli("run", str(paper_path), "--duration", "0.5", "--set", "rotor.rpm=0")
     assert p.returncode == 0, p.stderr
-    assert "(140.0 samples/s)" in p.stdout  # free-running at the fallback rate
+    # free-running at the rate that emerges from the saturated timer: 143750 / (65535 // 64)
+    assert "(140.5 samples/s)" in p.stdout
     assert "not fitted" in p.stdout
