@@ -1,4 +1,4 @@
-"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``budget``, ``check``).
+"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``sweep``, ``budget``, ``check``).
 
 Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
 problem naming the key, the value and what is allowed, and exits with status 2. No
@@ -66,6 +66,25 @@ def _parser() -> argparse.ArgumentParser:
                      help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool "
                           "(needs pip install 'latency_model[dask]')")
     tab.add_argument("--workers", type=int, default=None, help="local process pool size")
+
+    swp = sub.add_parser("sweep", parents=[common],
+                         help="run a sweep file's points (grids, zipped lists, random or Latin-hypercube samples) "
+                              "into results.csv and results.parquet; resumes an interrupted sweep")
+    swp.add_argument("sweep_file", type=Path, metavar="SWEEP", help="sweep file (TOML; see README, 'Sweeps')")
+    swp.add_argument("--out", required=True, metavar="DIR",
+                     help="write manifest.json, points/, results.csv and results.parquet into DIR (run again with "
+                          "the same DIR to resume)")
+    swp.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a key for every point")
+    swp.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                     help="one more grid key (combined with the file's points)")
+    swp.add_argument("--duration", type=float, default=None, metavar="SECONDS")
+    swp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on a Dask distributed scheduler (tcp://host:port) instead of a local pool")
+    swp.add_argument("--workers", type=int, default=None, help="local process pool size (default: the CPUs)")
+    swp.add_argument("--max-points", type=int, default=None, metavar="N",
+                     help="stop after N new points (run again to go on)")
+    _add_force_flag(swp)
 
     bud = sub.add_parser("budget", parents=[common],
                          help="find the limits: minimum baud, samples/rev, rpm and blades, and what binds")
@@ -188,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "table":
             return _table(args, overrides, out)  # a ScenarioError in any point ends here too
+        if args.command == "sweep":
+            return _sweep(args, overrides, out)
         if args.command == "budget":
             return _budget(args, overrides, out)
         guard.check_duration(args.duration, overrides)
@@ -327,6 +348,46 @@ def _table(args, overrides, out: _Out) -> int:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
     out.stage("write")
     out.chatter(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _sweep(args, overrides, out: _Out) -> int:
+    from . import guard, sweep
+    from .scenario import ScenarioError
+
+    if args.scheduler:
+        from importlib.util import find_spec
+
+        if find_spec("distributed") is None:
+            return _error([f"--scheduler needs Dask distributed, which is not installed: {sweep.DASK_HINT}"])
+    guard.check_duration(args.duration, overrides)
+    guard.check_workers(args.workers)
+    guard.check_vary_items(args.vary, overrides)
+    if args.max_points is not None and args.max_points < 1:
+        raise ScenarioError([f"--max-points = {args.max_points}: must be a whole number >= 1"])
+    args.out = guard.check_out_dir(args.out)
+    guard.check_scheduler(args.scheduler)
+    spec = sweep.load_sweep(args.sweep_file)
+    base, points = sweep.prepare(spec, sets=overrides, vary=sweep.parse_vary(args.vary), duration_s=args.duration)
+    sweep.validate(base, points, force=args.force)
+    out.stage("load")
+    meta = {"sweep_file": str(args.sweep_file), "seeds": spec["seeds"], "seed": spec["seed"],
+            "limits": spec["limits"]}
+    try:
+        df, new, paths = sweep.run_sweep(base, points, args.out, limits=spec["limits"], scheduler=args.scheduler,
+                                         workers=args.workers, progress=not out.quiet and sys.stderr.isatty(),
+                                         max_points=args.max_points, meta=meta)
+    except KeyboardInterrupt:
+        print(f"latency-model: interrupted; the finished points are kept in {args.out}: run the same command "
+              f"again to resume", file=sys.stderr)
+        return 130
+    except OSError as err:
+        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    out.stage("sweep")
+    left = len(points) - len(df)
+    out.result(f"sweep           {len(points)} points: {new} run now, {len(df)} done"
+               + (f", {left} to go (run again to resume)" if left else ""))
+    out.chatter(f"wrote {', '.join(str(p) for p in paths)} (and {len(df)} point files in {args.out / 'points'})")
     return 0
 
 

@@ -1,0 +1,21 @@
+"""Sweeps: many runs of one scenario over varied keys, on one engine.
+
+* :mod:`.points`: point sets (grid, zipped lists, random and Latin-hypercube samples),
+  each point's id and seed, and the sweep file;
+* :mod:`.engine`: running points on a local process pool or a Dask cluster, and the
+  on-disk store that lets an interrupted sweep resume;
+* :mod:`.rows`: one tidy row per point (varied keys, summary figures, limit columns);
+* :mod:`.study`: ``latency-model sweep`` (a sweep file into ``results.csv`` /
+  ``results.parquet``);
+* :mod:`.table`: ``latency-model table`` (a grid into the delay table), a front end of
+  the same engine.
+"""
+
+from .engine import DASK_HINT, Point, Store, execute, make_points, run_point
+from .points import combine, derived_seed, grid, load_sweep, parse_vary, point_id, sampled, zipped
+from .study import prepare, run_sweep, tidy, validate
+from .table import sweep, write_tables
+
+__all__ = ["DASK_HINT", "Point", "Store", "combine", "derived_seed", "execute", "grid", "load_sweep", "make_points",
+           "parse_vary", "point_id", "prepare", "run_point", "run_sweep", "sampled", "sweep", "tidy", "validate",
+           "write_tables", "zipped"]

@@ -1,0 +1,325 @@
+"""Point sets of a sweep, each point's identity and seed, and the sweep file.
+
+A *point* is a set of dotted scenario overrides (``{"uart.baud": 256000,
+"clock.samples_per_rev": 64}``). Point sets:
+
+* :func:`grid`: every combination (Cartesian product; the first key varies slowest);
+* :func:`zipped`: lists of one length taken together, element by element;
+* :func:`sampled`: ``n`` random (``"random"``) or Latin-hypercube (``"lhs"``,
+  :class:`scipy.stats.qmc.LatinHypercube`) samples of ranges or lists, for tolerance
+  studies; reproducible from the sweep's seed.
+
+Blocks given together combine as a product (:func:`combine`): a grid of bauds × 100
+tolerance samples is 100 points per baud.
+
+**Identity.** :func:`point_id` is a hash (SHA-256, 16 hex digits) of the base scenario
+mapping and the point's overrides (seed included), as canonical JSON: the same point of
+the same sweep has the same id wherever and whenever it runs, which is what lets an
+interrupted sweep resume without redoing a finished point.
+
+**Seeds.** With ``seeds = "derived"`` (the sweep's default) each point gets its own
+seed, :func:`derived_seed`: the first 8 bytes of SHA-256 of
+``"latency_model.sweep.seed/1"``, the sweep's seed and the point's canonical JSON,
+as a big-endian integer shifted right by one bit (0 <= seed < 2**63). It depends on the
+point's values only, not on its position or on where it ran, so adding points to a sweep
+leaves the others' seeds alone. ``seeds = "scenario"`` gives every point the scenario's
+own seed (common random numbers: differences between points are the configuration's,
+not the noise's); the delay table does that. A point that varies ``seed`` itself keeps
+its value.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..scenario import ScenarioError, parse_value
+
+#: What ``seeds`` may be.
+SEED_POLICIES = ("derived", "scenario")
+#: Point-sampling methods.
+SAMPLE_METHODS = ("random", "lhs")
+#: Most points a sweep may have.
+MAX_POINTS = 1_000_000
+
+
+def canonical(obj) -> str:
+    """Canonical JSON (sorted keys, no spaces; floats as Python's shortest repr)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
+
+
+def point_id(base: dict, overrides: dict) -> str:
+    """The hash that names a point: the base mapping and the point's overrides [16 hex digits]."""
+    text = canonical({"format": 1, "base": base, "point": overrides})
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def derived_seed(sweep_seed: int, overrides: dict) -> int:
+    """A point's own seed from the sweep's seed and the point's values (see the module docstring).
+
+    >>> derived_seed(1, {"uart.baud": 256000}) == derived_seed(1, {"uart.baud": 256000})
+    True
+    >>> 0 <= derived_seed(1, {"uart.baud": 256000}) < 2**63
+    True
+    """
+    text = f"latency_model.sweep.seed/1\0{int(sweep_seed)}\0{canonical(overrides)}"
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") >> 1
+
+
+def grid(vary: dict[str, list]) -> list[dict]:
+    """Every combination of the varied values (the first key varies slowest).
+
+    >>> grid({"a": [1, 2], "b": [3, 4]})
+    [{'a': 1, 'b': 3}, {'a': 1, 'b': 4}, {'a': 2, 'b': 3}, {'a': 2, 'b': 4}]
+    """
+    keys = list(vary)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(vary[k] for k in keys))]
+
+
+def zipped(lists: dict[str, list], where: str = "zip") -> list[dict]:
+    """The lists taken together, element by element (all of one length).
+
+    >>> zipped({"a": [1, 2], "b": [3, 4]})
+    [{'a': 1, 'b': 3}, {'a': 2, 'b': 4}]
+    """
+    lengths = {k: len(v) for k, v in lists.items()}
+    if len(set(lengths.values())) > 1:
+        raise ScenarioError([f"{where}: the lists must have one length, got "
+                             + ", ".join(f"{k} {n}" for k, n in lengths.items())])
+    keys = list(lists)
+    return [dict(zip(keys, vals)) for vals in zip(*(lists[k] for k in keys))]
+
+
+def sampled(ranges: dict[str, dict], n: int, method: str = "lhs", seed: int = 0, where: str = "sample") -> list[dict]:
+    """``n`` samples of the ranges, random or Latin-hypercube, reproducible from ``seed``.
+
+    Each key's entry is a range ``{low, high}`` with ``dist`` ``"uniform"`` (default),
+    ``"loguniform"`` or ``"integer"`` (``low`` to ``high`` inclusive), or a list to choose
+    from, ``{values = [...]}`` (each equally likely).
+
+    >>> pts = sampled({"rotor.rpm": {"low": 280, "high": 320}}, 4, "lhs", seed=1)
+    >>> len(pts), all(280 <= p["rotor.rpm"] <= 320 for p in pts)
+    (4, True)
+    >>> sorted(int((p["rotor.rpm"] - 280) // 10) for p in pts)   # one sample in each quarter
+    [0, 1, 2, 3]
+    """
+    if method not in SAMPLE_METHODS:
+        raise ScenarioError([f"{where}.method = {method!r}: allowed {', '.join(map(repr, SAMPLE_METHODS))}"])
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_POINTS:
+        raise ScenarioError([f"{where}.n = {n!r}: a whole number of samples from 1 to {MAX_POINTS:,}"])
+    keys = list(ranges)
+    if not keys:
+        raise ScenarioError([f"{where}.keys: give at least one key to sample"])
+    rng = np.random.default_rng(seed)
+    if method == "lhs":
+        from scipy.stats import qmc
+
+        u = qmc.LatinHypercube(d=len(keys), rng=rng).random(n)
+    else:
+        u = rng.random((n, len(keys)))
+    cols = [_transform(k, ranges[k], u[:, j], f"{where}.keys.{k}") for j, k in enumerate(keys)]
+    return [{k: col[i] for k, col in zip(keys, cols)} for i in range(n)]
+
+
+def _transform(key: str, spec, u: np.ndarray, where: str) -> list:
+    """Uniform [0, 1) samples to a key's values."""
+    if not isinstance(spec, dict):
+        raise ScenarioError([f"{where} = {spec!r}: give a range {{low = ..., high = ...}} or {{values = [...]}}"])
+    unknown = set(spec) - {"low", "high", "dist", "values"}
+    if unknown:
+        raise ScenarioError([f"{where}: unknown {', '.join(sorted(unknown))} (allowed low, high, dist, values)"])
+    if "values" in spec:
+        vals = spec["values"]
+        if not isinstance(vals, list) or not vals or set(spec) != {"values"}:
+            raise ScenarioError([f"{where}.values: a non-empty list, alone (no low/high/dist)"])
+        return [vals[min(int(x * len(vals)), len(vals) - 1)] for x in u]
+    dist = spec.get("dist", "uniform")
+    lo, hi = spec.get("low"), spec.get("high")
+    for name, v in (("low", lo), ("high", hi)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ScenarioError([f"{where}.{name} = {v!r}: a finite number"])
+    if not lo < hi:
+        raise ScenarioError([f"{where}: low = {lo!r} must be below high = {hi!r}"])
+    if dist == "uniform":
+        return [float(lo + (hi - lo) * x) for x in u]
+    if dist == "loguniform":
+        if lo <= 0:
+            raise ScenarioError([f"{where}.low = {lo!r}: a log-uniform range must be above 0"])
+        return [float(math.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * x)) for x in u]
+    if dist == "integer":
+        if int(lo) != lo or int(hi) != hi:
+            raise ScenarioError([f"{where}: an integer range needs whole low and high, got {lo!r}, {hi!r}"])
+        span = int(hi) - int(lo) + 1
+        return [int(lo) + min(int(x * span), span - 1) for x in u]
+    raise ScenarioError([f"{where}.dist = {dist!r}: allowed 'uniform', 'loguniform', 'integer'"])
+
+
+def combine(*blocks: list[dict]) -> list[dict]:
+    """The product of point sets (the first block varies slowest); a key in two blocks is an error.
+
+    >>> combine([{"a": 1}, {"a": 2}], [{"b": 3}])
+    [{'a': 1, 'b': 3}, {'a': 2, 'b': 3}]
+    """
+    blocks = [b for b in blocks if b]
+    if not blocks:
+        return [{}]
+    seen: set = set()
+    for b in blocks:
+        keys = set(b[0])
+        dup = keys & seen
+        if dup:
+            raise ScenarioError([f"sweep: {', '.join(sorted(dup))} is varied in two blocks (grid, zip, sample, "
+                                 f"--vary): vary each key in one"])
+        seen |= keys
+    out = [{}]
+    for b in blocks:
+        out = [{**a, **p} for a in out for p in b]
+    if len(out) > MAX_POINTS:
+        raise ScenarioError([f"sweep: {len(out):,} points, more than {MAX_POINTS:,}"])
+    return out
+
+
+def parse_vary(items: list[str]) -> dict[str, list]:
+    """``KEY=V1,V2,...`` strings to ``{key: [values]}`` (values read as TOML)."""
+    out: dict[str, list] = {}
+    for it in items:
+        if "=" not in it:
+            raise ScenarioError([f"--vary {it!r}: expected KEY=V1,V2,... e.g. uart.baud=230400,256000"])
+        k, v = it.split("=", 1)
+        vals = [parse_value(x.strip()) for x in _split_top(v)]
+        if not vals or any(x == "" for x in vals):
+            raise ScenarioError([f"--vary {it!r}: give at least one value"])
+        out[k.strip()] = vals
+    return out
+
+
+def _split_top(text: str) -> list[str]:
+    """Split on commas that are not inside brackets (so arrays can be values)."""
+    parts, depth, cur = [], 0, ""
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    parts.append(cur)
+    return [p for p in parts if p.strip()]
+
+
+# -- the sweep file ---------------------------------------------------------------------------
+#: Top-level keys of a sweep file.
+SWEEP_KEYS = ("scenario", "seed", "seeds", "limits", "set", "grid", "zip", "sample")
+#: What ``limits`` may be: the closed-form limits every run's summary has, or also the
+#: discrete-event budget (``latency-model budget``'s searches, seconds per point).
+LIMIT_MODES = ("summary", "des")
+
+
+def load_sweep(path) -> dict:
+    """Read and check a sweep file (TOML). Returns ``{"scenario": Path, "seed", "seeds",
+    "limits", "set": {key: value}, "blocks": [list of points, ...], "varied": [keys]}``.
+
+    The format (keys in quotes are dotted scenario keys)::
+
+        scenario = "paper_2011.toml"      # relative to the sweep file
+        seed = 1                          # the sweep's seed: samples and derived seeds
+        seeds = "derived"                 # or "scenario" (every point the scenario's seed)
+        limits = "summary"                # or "des": also the discrete-event budget per point
+
+        [set]                             # every point
+        duration_s = 0.5
+        "flap.enabled" = false
+
+        [grid]                            # every combination
+        "uart.baud" = [230400, 256000]
+
+        [zip]                             # element by element
+        "rotor.rpm" = [280.0, 300.0]
+        "clock.samples_per_rev" = [64, 60]
+
+        [sample]                          # random or Latin-hypercube samples
+        method = "lhs"
+        n = 100
+        keys = { "timing.isr_latency_s" = { low = 0.5e-6, high = 2e-6 } }
+    """
+    from ..scenario import _toml_loads, read_text_bounded
+
+    path = Path(path)
+    data = _toml_loads(read_text_bounded(path), str(path))
+    unknown = [k for k in data if k not in SWEEP_KEYS]
+    if unknown:
+        raise ScenarioError([f"{path}: unknown key {k!r} (allowed {', '.join(SWEEP_KEYS)})" for k in unknown])
+    if "scenario" not in data or not isinstance(data["scenario"], str) or not data["scenario"].strip():
+        raise ScenarioError([f"{path}: scenario = the scenario file to sweep (a path, relative to the sweep file)"])
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ScenarioError([f"seed = {seed!r}: a whole number from 0 to 2**63 - 1"])
+    seeds = data.get("seeds", "derived")
+    if seeds not in SEED_POLICIES:
+        raise ScenarioError([f"seeds = {seeds!r}: allowed {', '.join(map(repr, SEED_POLICIES))}"])
+    limits = data.get("limits", "summary")
+    if limits not in LIMIT_MODES:
+        raise ScenarioError([f"limits = {limits!r}: allowed {', '.join(map(repr, LIMIT_MODES))}"])
+    # Keys may be quoted ("uart.baud" = ...) or TOML-dotted (uart.baud = ..., a nested
+    # table): both are flattened to dotted keys. A table with a ``kind`` is a value (an
+    # input signal, ``{kind = "chirp", ...}``), set whole.
+    sets = _flatten(_table_of(data, "set"), lambda v: not isinstance(v, dict) or "kind" in v)
+    blocks = []
+    g = _flatten(_table_of(data, "grid"), _is_leaf_list)
+    if g:
+        blocks.append(grid({k: _values(v, f"grid.{k}") for k, v in g.items()}))
+    z = _flatten(_table_of(data, "zip"), _is_leaf_list)
+    if z:
+        blocks.append(zipped({k: _values(v, f"zip.{k}") for k, v in z.items()}))
+    s = _table_of(data, "sample")
+    if s:
+        extra = set(s) - {"method", "n", "keys"}
+        if extra:
+            raise ScenarioError([f"sample: unknown {', '.join(sorted(extra))} (allowed method, n, keys)"])
+        keys = s.get("keys")
+        if not isinstance(keys, dict) or not keys:
+            raise ScenarioError(["sample.keys: a table of dotted keys and their ranges"])
+        keys = _flatten(keys, lambda v: not isinstance(v, dict) or bool({"low", "high", "values"} & set(v)))
+        blocks.append(sampled(keys, s.get("n", 0), s.get("method", "lhs"), seed))
+    varied = [k for b in blocks for k in b[0]]
+    scenario = (path.parent / data["scenario"]).resolve() if not Path(data["scenario"]).is_absolute() \
+        else Path(data["scenario"])
+    return {"scenario": scenario, "seed": seed, "seeds": seeds, "limits": limits, "set": sets,
+            "blocks": blocks, "varied": varied}
+
+
+def _is_leaf_list(v) -> bool:
+    return not isinstance(v, dict)
+
+
+def _flatten(t: dict, is_leaf, prefix: str = "") -> dict:
+    """Nested tables to dotted keys, down to the leaves ``is_leaf`` says are values."""
+    out: dict = {}
+    for k, v in t.items():
+        key = f"{prefix}{k}"
+        if is_leaf(v):
+            out[key] = v
+        else:
+            out.update(_flatten(v, is_leaf, key + "."))
+    return out
+
+
+def _table_of(data: dict, name: str) -> dict:
+    t = data.get(name, {})
+    if not isinstance(t, dict):
+        raise ScenarioError([f"{name}: expected a table, got {type(t).__name__}"])
+    return t
+
+
+def _values(v, where: str) -> list:
+    if not isinstance(v, list) or not v:
+        raise ScenarioError([f"{where} = {v!r}: a non-empty list of values"])
+    return v
