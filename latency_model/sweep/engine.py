@@ -139,12 +139,7 @@ def _execute_dask(base, points, on_row, kind, limits, scheduler) -> None:
         from distributed import Client, as_completed
     except ImportError as err:
         raise ScenarioError([f"--scheduler needs Dask distributed, which is not installed: {DASK_HINT}"]) from err
-    try:
-        client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as err:
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise ScenarioError([f"--scheduler = {scheduler!r}: cannot connect to a Dask scheduler there "
-                             f"({reason})"]) from None
+    client = _connect(Client, scheduler)
     with client:
         futs = [client.submit(run_point, base, p.overrides, kind, limits, pure=False) for p in points]
         index = {f.key: p for f, p in zip(futs, points)}
@@ -154,6 +149,37 @@ def _execute_dask(base, points, on_row, kind, limits, scheduler) -> None:
         except BaseException:
             client.cancel(futs)
             raise
+
+
+def _connect(Client, scheduler: str):
+    """A Client of the scheduler, or a one-line ScenarioError.
+
+    ``Client(address, timeout=...)`` raises on a refused or timed-out connection, but a
+    server that accepts and then says nothing (not a Dask scheduler) holds it for ever;
+    so it is made in a daemon thread, and given up on after :data:`CONNECT_TIMEOUT_S`
+    and a few seconds more."""
+    import threading
+
+    box: dict = {}
+
+    def target():
+        try:
+            box["client"] = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except BaseException as err:  # handed to the caller below
+            box["error"] = err
+
+    th = threading.Thread(target=target, name="latency-model-dask-connect", daemon=True)
+    th.start()
+    th.join(CONNECT_TIMEOUT_S + 5)
+    if th.is_alive():
+        raise ScenarioError([f"--scheduler = {scheduler!r}: no Dask scheduler answered there within "
+                             f"{CONNECT_TIMEOUT_S + 5:g} s"])
+    err = box.get("error")
+    if err is not None:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ScenarioError([f"--scheduler = {scheduler!r}: cannot connect to a Dask scheduler there "
+                             f"({reason})"]) from None
+    return box["client"]
 
 
 class Store:

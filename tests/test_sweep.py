@@ -1,0 +1,202 @@
+"""Sweeps: point sets, seeds, the sweep file, resume, symlink-safe files, and Dask."""
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from latency_model import sweep
+from latency_model.scenario import ScenarioError
+from conftest import PAPER
+
+TIMING = '\n[set]\nduration_s = 0.3\n"flap.enabled" = false\n'
+
+
+def sweep_file(tmp_path, body: str, name: str = "s.toml"):
+    p = tmp_path / name
+    p.write_text(f'scenario = "{PAPER}"\nseed = 5\n' + TIMING + body)
+    return p
+
+
+def cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "latency_model", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+# -- point sets and seeds ---------------------------------------------------------------------
+def test_grid_zip_and_samples():
+    assert sweep.zipped({"a": [1, 2], "b": [3, 4]}) == [{"a": 1, "b": 3}, {"a": 2, "b": 4}]
+    with pytest.raises(ScenarioError, match="one length"):
+        sweep.zipped({"a": [1, 2], "b": [3]})
+    ranges = {"x": {"low": 0.0, "high": 1.0}, "n": {"low": 1, "high": 4, "dist": "integer"},
+              "c": {"values": ["p", "q"]}, "g": {"low": 1e3, "high": 1e6, "dist": "loguniform"}}
+    lhs = sweep.sampled(ranges, 8, "lhs", seed=3)
+    assert lhs == sweep.sampled(ranges, 8, "lhs", seed=3) != sweep.sampled(ranges, 8, "lhs", seed=4)
+    # Latin hypercube: one sample in each eighth of every range.
+    assert sorted(int(p["x"] * 8) for p in lhs) == list(range(8))
+    assert {p["n"] for p in lhs} == {1, 2, 3, 4} and {p["c"] for p in lhs} == {"p", "q"}
+    assert all(1e3 <= p["g"] <= 1e6 for p in lhs)
+    rnd = sweep.sampled(ranges, 50, "random", seed=3)
+    assert len(rnd) == 50 and all(0 <= p["x"] < 1 for p in rnd)
+    assert len(sweep.combine(sweep.grid({"a": [1, 2]}), lhs)) == 16
+    with pytest.raises(ScenarioError, match="varied in two blocks"):
+        sweep.combine([{"a": 1}], [{"a": 2}])
+    with pytest.raises(ScenarioError, match="dist"):
+        sweep.sampled({"x": {"low": 0, "high": 1, "dist": "normal"}}, 2)
+
+
+def test_point_seeds_depend_on_the_point_only():
+    base = {"name": "s"}
+    pts = sweep.make_points(base, sweep.grid({"uart.baud": [230400, 256000]}), seeds="derived", sweep_seed=1)
+    rev = sweep.make_points(base, sweep.grid({"uart.baud": [256000, 230400]}), seeds="derived", sweep_seed=1)
+    assert pts[0].overrides["seed"] == rev[1].overrides["seed"] != pts[1].overrides["seed"]
+    assert pts[0].id == rev[1].id
+    assert pts[0].overrides["seed"] == sweep.derived_seed(1, {"uart.baud": 230400})
+    assert sweep.make_points(base, [{"uart.baud": 1}], sweep_seed=2)[0].overrides["seed"] != pts[0].overrides["seed"]
+    same = sweep.make_points(base, [{"uart.baud": 1}, {"uart.baud": 2}], seeds="scenario")
+    assert all("seed" not in p.overrides for p in same)
+    # A varied seed is kept.
+    assert sweep.make_points(base, [{"seed": 9}])[0].overrides == {"seed": 9}
+
+
+def test_sweep_file_errors_name_the_key(tmp_path):
+    for body, msg in (('[gird]\n"uart.baud" = [1]\n', "unknown key 'gird'"),
+                      ('seeds = "random"\n', "seeds = 'random'"),
+                      ('[grid]\n"uart.baud" = 5\n', "grid.uart.baud = 5"),
+                      ('[sample]\nn = 0\nkeys = {"rotor.rpm" = {low = 1, high = 2}}\n', "sample.n = 0")):
+        p = tmp_path / "bad.toml"
+        p.write_text(f'scenario = "{PAPER}"\n' + body)
+        with pytest.raises(ScenarioError, match=msg.replace("(", r"\(").replace(".", r"\.")):
+            sweep.load_sweep(p)
+
+
+# -- the command ------------------------------------------------------------------------------
+def test_cli_sweep_rows_columns_and_bad_input(tmp_path):
+    f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000]\n[zip]\n"rotor.rpm" = [280.0, 300.0]\n'
+                             '"clock.samples_per_rev" = [64, 60]\n')
+    out = tmp_path / "out"
+    p = cli("sweep", f, "--out", out, "--workers", "2")
+    assert p.returncode == 0, p.stderr
+    assert "4 points: 4 run now" in p.stdout
+    df = pd.read_parquet(out / "results.parquet")
+    csv = pd.read_csv(out / "results.csv")
+    assert list(df["uart.baud"]) == [230400, 230400, 256000, 256000]
+    assert list(df["rotor.rpm"]) == [280.0, 300.0, 280.0, 300.0]
+    for col in ("seed", "hub_slack_s", "cycle_slack_s", "latency_slack_s", "min_baud_bps", "min_achievable_baud",
+                "max_samples_per_rev", "max_rpm", "overruns"):
+        assert col in df.columns and col in csv.columns, col
+    # 17 significant digits: the CSV reads back to the same floats.
+    assert csv["hub_slack_s"].tolist() == df["hub_slack_s"].tolist()
+    assert ((df["hub_slack_s"] < 0) == (df["overruns"] > 0)).all()
+    # --vary twice for one key, or of a key the file varies: refused, one line, exit 2.
+    for extra, msg in ((["--vary", "seed=1", "--vary", "seed=2"], "--vary seed is given twice"),
+                       (["--vary", "uart.baud=1e6"], "varied in two blocks"),
+                       (["--set", "rotor.rpm=250"], "both set for every point and varied"),
+                       (["--max-points", "0"], "--max-points = 0"),
+                       (["--scheduler", "notaurl"], "not a scheduler address")):
+        p = cli("sweep", f, "--out", tmp_path / "o2", *extra)
+        assert p.returncode == 2 and msg in p.stderr and "Traceback" not in p.stderr, (extra, p.stderr)
+
+
+def test_sweep_files_never_follow_a_planted_symlink(tmp_path):
+    f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [256000]\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    victim = tmp_path / "victim"
+    victim.write_text("keep")
+    (out / "results.csv").symlink_to(victim)
+    p = cli("sweep", f, "--out", out)
+    assert p.returncode == 0, p.stderr
+    assert victim.read_text() == "keep" and not (out / "results.csv").is_symlink()
+
+
+def test_a_different_sweep_into_the_same_directory_is_refused(tmp_path):
+    out = tmp_path / "out"
+    assert cli("sweep", sweep_file(tmp_path, '[grid]\n"uart.baud" = [256000]\n'), "--out", out).returncode == 0
+    p = cli("sweep", sweep_file(tmp_path, '[grid]\n"uart.baud" = [512000]\n', "t.toml"), "--out", out)
+    assert p.returncode == 2 and "holds a different sweep" in p.stderr
+
+
+# -- resume -------------------------------------------------------------------------------------
+RESUME = '[grid]\n"uart.baud" = [230400, 256000, 460800]\n"clock.samples_per_rev" = [32, 64]\n'
+
+
+def test_resume_after_a_point_limit_equals_an_uninterrupted_sweep(tmp_path):
+    f = sweep_file(tmp_path, RESUME)
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert cli("sweep", f, "--out", full, "--workers", "1").returncode == 0
+    p = cli("sweep", f, "--out", part, "--max-points", "3", "--workers", "2")
+    assert p.returncode == 0 and "3 done, 3 to go" in p.stdout
+    assert len(pd.read_parquet(part / "results.parquet")) == 3  # partial results kept
+    before = {q.name: q.stat().st_mtime_ns for q in (part / "points").iterdir()}
+    p = cli("sweep", f, "--out", part, "--workers", "2")
+    assert p.returncode == 0 and "3 run now, 6 done" in p.stdout
+    # The finished points were not redone.
+    assert all((part / "points" / n).stat().st_mtime_ns == t for n, t in before.items())
+    pd.testing.assert_frame_equal(pd.read_parquet(part / "results.parquet"), pd.read_parquet(full / "results.parquet"))
+    assert (part / "results.csv").read_text() == (full / "results.csv").read_text()
+
+
+def test_resume_after_an_interrupt(tmp_path):
+    f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000, 300000, 400000, 460800, 500000, 600000, 700000]\n'
+                             '"clock.samples_per_rev" = [32, 64]\n'.replace("duration_s = 0.3", ""))
+    f.write_text(f.read_text().replace("duration_s = 0.3", "duration_s = 2.0"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "latency_model", "sweep", str(f), "--out", str(out), "--workers",
+                             "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 120 and proc.poll() is None:
+        if (out / "points").is_dir() and len(list((out / "points").glob("*.json"))) >= 2:
+            proc.send_signal(signal.SIGINT)
+            break
+        time.sleep(0.05)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode != 0:  # interrupted (it may have finished first on a fast machine)
+        assert proc.returncode == 130 and "resume" in err, err
+    n_kept = len(list((out / "points").glob("*.json")))
+    assert n_kept >= 2
+    p = cli("sweep", f, "--out", out, "--workers", "2")
+    assert p.returncode == 0 and f"{16 - n_kept} run now, 16 done" in p.stdout
+    ref = tmp_path / "ref"
+    assert cli("sweep", f, "--out", ref, "--workers", "2").returncode == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), pd.read_parquet(ref / "results.parquet"))
+
+
+# -- Dask -------------------------------------------------------------------------------------
+def test_a_20_point_sweep_on_a_real_dask_cluster_matches_the_local_pool(tmp_path):
+    from distributed import LocalCluster
+
+    f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000, 300000, 460800, 921600]\n'
+                             '[sample]\nmethod = "random"\nn = 4\nkeys = {"rotor.rpm" = {low = 250, high = 350}}\n')
+    local, remote = tmp_path / "local", tmp_path / "remote"
+    assert cli("sweep", f, "--out", local, "--workers", "2").returncode == 0
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        p = cli("sweep", f, "--out", remote, "--scheduler", cluster.scheduler_address)
+    assert p.returncode == 0, p.stderr
+    a, b = pd.read_parquet(local / "results.parquet"), pd.read_parquet(remote / "results.parquet")
+    assert len(a) == 20
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_a_port_that_is_no_dask_scheduler_is_one_error_line(monkeypatch):
+    from latency_model.sweep import engine
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen()
+    monkeypatch.setattr(engine, "CONNECT_TIMEOUT_S", 1)  # a server that accepts and says nothing
+    try:
+        pts = engine.make_points({}, [{}])
+        with pytest.raises(ScenarioError) as ei:
+            engine.execute({}, pts, lambda p, r: None, scheduler=f"tcp://127.0.0.1:{srv.getsockname()[1]}")
+    finally:
+        srv.close()
+    (msg,) = ei.value.messages
+    assert "no Dask scheduler answered there" in msg and "\n" not in msg
