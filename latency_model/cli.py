@@ -91,7 +91,9 @@ def _parser() -> argparse.ArgumentParser:
     bud.add_argument("scenario", type=Path)
     bud.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     bud.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    bud.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the budget figures into DIR")
+    bud.add_argument("--plot", default=None, metavar="DIR",
+                     help="write the budget figures into DIR: feasibility.png (baud x samples/rev, hub slack), "
+                          "slack_vs_blades.png, latency_vs_baud.png")
     for flag, name in (("--min-baud", "min_baud"), ("--max-spr", "max_samples_per_rev"),
                        ("--max-rpm", "max_rpm"), ("--max-blades", "max_blades")):
         bud.add_argument(flag, dest="only", action="append_const", const=name,
@@ -405,10 +407,9 @@ def _budget(args, overrides, out: _Out) -> int:
     if args.blade_boards not in ("fixed", "replicate"):
         raise ScenarioError([f"--blade-boards = {args.blade_boards!r}: allowed 'fixed', 'replicate'"])
     if args.plot is not None:
-        from importlib.util import find_spec
+        from . import guard
 
-        if find_spec("latency_model.plots.budget") is None:
-            return _error(["--plot: the budget figures (issue 9, item 6) are not in this build yet"])
+        args.plot = guard.check_out_dir(args.plot, "--plot")
     which = args.only or list(LIMITS)
     if "min_baud" in which:
         which.append("min_achievable_baud")

@@ -155,3 +155,29 @@ def test_clock_free_run_and_lock_limit_emerge_from_the_timer():
     for rpm, locked in ((132.0, True), (131.0, False)):
         f = lm.run({"rotor": {"rpm": rpm}, "flap": {"enabled": False}, "duration_s": 1.5}).frames
         assert bool(f["locked"].iloc[-1]) == locked
+
+
+def test_budget_figures_have_units_and_the_cli_writes_them(tmp_path):
+    from latency_model.plots.budget import blades_figure, feasibility_figure, feasibility_grid, latency_delay_figure
+
+    base = read_mapping(PAPER)
+    g = feasibility_grid(base, np.geomspace(150e3, 600e3, 12), [32, 64, 96])
+    # The steady state's overrun boundary at 64/rev is the closed-form minimum baud.
+    assert g["min_baud_bps"][1] == pytest.approx(analytic.min_baud(analytic.CycleBasis.from_model(
+        Model(from_dict(base, {"flap.enabled": False})))), rel=1e-9)
+    assert ((g["hub_slack_s"] >= 0) == (g["baud"][None, :] >= g["min_baud_bps"][:, None])).all()
+    figs = [feasibility_figure(g, marks={"paper": (255556, 64)}),
+            blades_figure({"fixed": [{"blades": 1, "hub_slack_s": 1e-4, "cycle_slack_s": 5e-5, "fits": True}]}),
+            latency_delay_figure([{"uart.baud": 256000, "latency_mean_s": 3e-3, "latency_max_s": 3.1e-3,
+                                   "tau_frequency_domain_s": 4.5e-3, "tau_sigma_s": 1e-4, "overruns": 0}])]
+    for fig in figs:
+        for ax in fig.axes:
+            if ax.get_label() == "<colorbar>":
+                continue
+            assert "[" in ax.get_xlabel() and "[" in ax.get_ylabel(), (ax.get_xlabel(), ax.get_ylabel())
+    out = tmp_path / "plots"
+    p = subprocess.run([sys.executable, "-m", "latency_model", "budget", str(PAPER), "--min-baud", "--set",
+                        "flap.enabled=false", "--plot", str(out)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    for name in ("feasibility.png", "slack_vs_blades.png", "latency_vs_baud.png"):
+        assert (out / name).stat().st_size > 10_000
