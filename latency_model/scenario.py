@@ -635,7 +635,9 @@ def _fmt_loc(loc: tuple) -> str:
         if isinstance(p, int):
             out += f"[{p}]"
         else:
-            out += ("." if out else "") + str(p)
+            # A key with control characters (a newline) is quoted, so a message stays one line.
+            name = str(p)
+            out += ("." if out else "") + (name if name.isprintable() else repr(name))
     return out or "(scenario)"
 
 
