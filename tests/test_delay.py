@@ -147,6 +147,11 @@ def test_table_cli_writes_every_format(tmp_path):
     assert "tau_frequency_domain_s" in m["delay_table"].dtype.names
     assert (out / "delay_table.md").read_text().startswith("| uart.baud |")
     assert (out / "delay_table.csv").read_text().splitlines()[0].startswith("uart.baud,")
+    # The recommended model of every row, both forms, ready to paste.
+    exported = json.loads((out / "equivalent_model.json").read_text())
+    assert set(exported["models"]) == {"row0_continuous", "row0_discrete", "row1_continuous", "row1_discrete"}
+    assert exported["models"]["row1_continuous"]["tau_s"] == rows[1]["recommended_tau_s"]
+    assert (out / "equivalent_model.m").exists() and (out / "equivalent_model.py").exists()
     bad = subprocess.run([sys.executable, "-m", "latency_model", "table", str(SCENARIOS / "paper_2011.toml"),
                           "--vary", "uart.baud=-1", "--out", str(out)], capture_output=True, text=True)
     assert bad.returncode == 2 and "uart.baud = -1" in bad.stderr and "Traceback" not in bad.stderr

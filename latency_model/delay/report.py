@@ -19,6 +19,7 @@ the paper's rig) and nobody should count it twice:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,6 +88,20 @@ class Recommendation:
                                    simulation="discrete", reason=f"the LOES tau is shorter than the hold: pure "
                                    f"delay tau + T less the hold ({self.hold_s * 1e6:.1f} us)", **common)
         return {"continuous": cont, "discrete": disc}
+
+    @classmethod
+    def from_row(cls, row: dict) -> "Recommendation | None":
+        """The recommendation of a delay-table row (:func:`latency_model.results.delay_row`),
+        or None when the row has none (no physics, or no fit)."""
+        tau = row.get("recommended_tau_s")
+        if tau is None or not math.isfinite(float(tau)):
+            return None
+        T = row.get("recommended_T_s")
+        T = float(T) if T is not None and math.isfinite(float(T)) else None
+        band = (float(row.get("recommended_band_lo_hz") or 0.0), float(row.get("recommended_band_hi_hz") or 0.0))
+        return cls(str(row.get("recommended_model")), float(tau), float(row.get("recommended_sigma_s") or 0.0),
+                   float(row.get("recommended_K") or 1.0), T, list(band), str(row.get("recommended_reason") or ""),
+                   float(tau) - float(row["recommended_discrete_tau_s"]))
 
     def as_dict(self) -> dict:
         """The pinned ``recommended`` summary entry (plus both simulation forms)."""
@@ -214,7 +229,7 @@ class DelayReport:
                           "cost_loes": self.loes.cost, "relative_rms_error": dict(self.relative_rms_error),
                           "gain": fd.gain, "window_s": list(self.window_s), "grid_step_s": self.grid_step_s,
                           "grid": "uniform, step T/(4 + 0.618...): incommensurate with the sample period",
-                          "frequency_domain_passes": fd.extra.get("passes")},
+                          "frequency_domain_passes": fd.extra.get("passes"), "rev_hz": self.rev_hz},
             "pure_delay_model": self.pure_delay.as_dict(),
             "loes": self.loes.as_dict(),
             "decomposition_s": self.decomposition_s,

@@ -11,7 +11,8 @@ ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mea
             "loes_K", "loes_tau_s", "loes_T_s", "cost_pure_delay", "cost_loes", "rel_rms_pure_delay",
             "rel_rms_loes", "phase_loss_1rev_deg", "phase_loss_2rev_deg", "pade_order",
             "recommended_model", "recommended_tau_s", "recommended_sigma_s", "recommended_K", "recommended_T_s",
-            "recommended_discrete_tau_s", "loes_T_identifiable",
+            "recommended_discrete_tau_s", "recommended_band_lo_hz", "recommended_band_hi_hz", "recommended_reason",
+            "rev_hz", "loes_T_identifiable",
             *[f"pade_num_{i}" for i in range(4)], *[f"pade_den_{i}" for i in range(4)]]
 
 
@@ -43,6 +44,9 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
                 "recommended_sigma_s": rec.get("sigma_s"), "recommended_K": rec.get("K"),
                 "recommended_T_s": rec.get("T_s"),
                 "recommended_discrete_tau_s": (sim.get("discrete") or {}).get("tau_s"),
+                "recommended_band_lo_hz": (rec.get("band_hz") or [None, None])[0],
+                "recommended_band_hi_hz": (rec.get("band_hz") or [None, None])[1],
+                "recommended_reason": rec.get("reason", ""), "rev_hz": df.get("rev_hz"),
                 "loes_T_identifiable": lo.get("identifiable")})
     # Padé coefficients of the chosen order (descending powers of s; NaN past the order).
     pade = s.get("pade") or {}

@@ -87,7 +87,29 @@ def write_tables(df: pd.DataFrame, out_dir) -> list[Path]:
                                    else str(v)) for v in col], dtype=object)
     with guard.atomic_open(paths[3], "wb") as f:
         savemat(f, {"delay_table": mat, "columns": list(df.columns)})
-    return paths
+    return paths + write_table_exports(df, out)
+
+
+def write_table_exports(df: pd.DataFrame, out_dir) -> list[Path]:
+    """The recommended equivalent model of every row, both forms, as one
+    ``equivalent_model.{json,py,m}`` (models ``row<i>_continuous`` and ``row<i>_discrete``,
+    ``i`` the row's position; the first row's continuous form is marked recommended).
+    Nothing is written when no row has a model."""
+    from ..delay.export import write_exports
+    from ..delay.report import Recommendation
+
+    models = {}
+    for i, row in enumerate(df.to_dict(orient="records")):
+        rec = Recommendation.from_row(row)
+        if rec is None:
+            continue
+        rev = row.get("rev_hz")
+        rev = float(rev) if rev is not None and math.isfinite(float(rev)) else None
+        for form, m in rec.equivalent_models(rev).items():
+            models[f"row{i}_{form}"] = m
+    if not models:
+        return []
+    return write_exports(models, Path(out_dir), recommended=next(iter(models)))
 
 
 def _markdown(df: pd.DataFrame) -> str:
