@@ -2,7 +2,10 @@
 skewed sensors and with ideal ones: each method's tau and 1-sigma, the decomposition's
 residual, the recommended model. Writes the rows as JSON to the path given.
 
-    python scripts/delay_by_samples_per_rev.py OUT.json
+    python scripts/delay_by_samples_per_rev.py OUT.json [--timer-4.6MHz]
+
+``--timer-4.6MHz`` uses the earlier reading of the hub's rev-period timer (32 bits at Fcy/8),
+which divides 300 rpm exactly, for a comparison with results from before the 16-bit default.
 """
 import json
 import sys
@@ -14,6 +17,8 @@ rows = []
 for spr in (32, 64, 128):
     for ideal in (False, True):
         ov = {"clock.samples_per_rev": spr}
+        if "--timer-4.6MHz" in sys.argv:
+            ov.update({"clock.timer_prescale": 8, "clock.timer_bits": 32})
         if ideal:
             ov.update({"sensors.ideal_adc": True, "adc.sampling": "simultaneous"})
         r = lm.run(str(Path(__file__).resolve().parents[1] / "scenarios" / "paper_2011.toml"), overrides=ov)

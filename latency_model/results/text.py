@@ -63,7 +63,9 @@ def format_summary(s: dict) -> str:
         lines.append("")
         lines.extend(format_recommended(s))
         lines.append("")
-        lines.append(format_delay_table([delay_row(s)]))
+        # The terminal row leaves out the long text (the reason is printed above it).
+        row = {k: v for k, v in delay_row(s).items() if k != "recommended_reason"}
+        lines.append(format_delay_table([row]))
     elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
         lines.append(f"delay           not fitted: {s['delay_fit']['error']}")
     return "\n".join(lines)
