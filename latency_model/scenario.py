@@ -467,6 +467,58 @@ class Delay(_Section):
         description="crossover frequencies at which to report the delay's phase loss [Hz]")
 
 
+# -- closed loop (issue 8) -----------------------------------------------------------
+class ControlActuator(_Section):
+    """The swashplate servo between the law and the blade (:class:`latency_model.control.ActuatorSpec`;
+    the paper gives none, so every default is an assumption, the same as ``ActuatorSpec``'s)."""
+
+    order: Literal[0, 1, 2] = Field(2, description="0 ideal, 1 first-order lag, 2 second-order servo [-]")
+    bandwidth_hz: float = Field(10.0, gt=0, le=1e4, description="-3 dB bandwidth [Hz]; assumed 2/rev at 300 rpm")
+    damping_ratio: float = Field(0.7071067811865476, gt=0, le=10,
+                                 description="damping of the second-order servo [-]; assumed 1/sqrt(2)")
+    rate_limit_deg_s: float = Field(300.0, gt=0, le=1e6, description="largest pitch rate [deg/s]; assumed")
+    position_limit_deg: float = Field(10.0, gt=0, le=90, description="largest pitch excursion about trim [deg]; "
+                                                                     "assumed")
+
+
+class Control(_Section):
+    """Rotor state feedback on the host (issue 8): the law acts on the held estimate.
+
+    Individual-blade law on each instrumented blade (the observer's blade):
+    ``θ = θ_test − g (K_β β̂ + K_β̇ β̂̇/Ω)`` added to that blade's pitch, through the actuator.
+    Off by default: every scenario without a ``[control]`` section runs open loop, unchanged.
+    """
+
+    enabled: bool = Field(False, description="close the loop (the flap model then never integrates past "
+                                             "the present)")
+    law: Literal["individual", "tpp"] = Field(
+        "individual", description="'individual': each instrumented blade from its own estimate; 'tpp' "
+                                  "(tip-path plane) needs multiblade estimates")
+    k_beta: float = Field(0.0, ge=-100, le=100, description="K_beta, pitch per flap angle [rad/rad]")
+    k_beta_dot: float = Field(1.0, ge=-100, le=100,
+                              description="K_beta_dot, pitch per flap rate per radian of azimuth, "
+                                          "beta_dot/Omega [rad/rad] (= K_beta_dot/Omega [s] per rad/s)")
+    gain: float = Field(1.0, ge=0, le=1e4, description="loop-gain multiplier g [-] (what the loop command "
+                                                      "bisects on)")
+    test_input: SignalSpec = Field(default_factory=lambda: NoSignal(kind="none"),
+                                   description="pilot/test pitch added to the command [deg] (signal kinds of "
+                                               "[inputs])")
+    update: Literal["estimate", "frame"] = Field(
+        "estimate", description="'estimate': the law runs at each new estimate; 'frame': on its own clock "
+                                "at frame_rate_hz, holding the latest estimate")
+    frame_rate_hz: float = Field(100.0, gt=0, le=1e5, description="control frame rate for update = 'frame' "
+                                                                  "[Hz] (flight simulations: 50-200 Hz)")
+    compute_s: float = Field(10.0e-6, ge=0, le=MAX_LATENCY_S,
+                             description="law compute time: estimate (or frame tick) to command [s]; assumed")
+    engage_s: float = Field(0.5, ge=0, le=1e5, description="the law's output is zero before this time, so the "
+                                                           "observer's start-up transient is not fed back [s]")
+    actuator: ControlActuator = Field(default_factory=ControlActuator)
+    bypass: bool = Field(False, description="feed the law the flap model's true state continuously (no data "
+                                            "system): the check of the linear model")
+    identify_s: float = Field(3.0, gt=0, le=600, description="loop command: simulated time of each "
+                                                             "closed-loop run [s]")
+
+
 class Scenario(_Section):
     """A whole scenario. See the README for the meaning of every section."""
 
@@ -490,6 +542,7 @@ class Scenario(_Section):
     sensors: Sensors = Field(default_factory=Sensors)
     observer: Observer = Field(default_factory=Observer)
     delay: Delay = Field(default_factory=Delay)
+    control: Control = Field(default_factory=Control)
 
     @model_validator(mode="after")
     def _resolve(self):
@@ -506,6 +559,7 @@ class Scenario(_Section):
             raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
         self._physically_consistent()
         self._fit_chirps()
+        self._control_consistent()
         if self.timing.ideal:
             for k in _LATENCY_KEYS:
                 setattr(self.timing, k, 0.0)
@@ -557,6 +611,23 @@ class Scenario(_Section):
         if c.timer_hz < c.fallback_hz:
             raise ValueError(f"clock.timer_hz = {c.timer_hz:g}: slower than the free-running rate "
                              f"clock.fallback_hz = {c.fallback_hz:g}; it must tick at least once per sample")
+
+    def _control_consistent(self) -> None:
+        """A closed loop needs the flap model, and a law it can compute."""
+        c = self.control
+        if not c.enabled:
+            return
+        if not self.flap.enabled:
+            raise ValueError("control.enabled = true: the closed loop needs the flap model (flap.enabled = true)")
+        if c.law == "tpp":
+            raise ValueError("control.law = 'tpp': tip-path-plane feedback needs multiblade estimates "
+                             "(beta_1c, beta_1s from every blade), which this build does not produce yet; "
+                             "use law = 'individual'")
+        if c.test_input.kind in ("constant", "sine", "chirp") and (
+                abs(getattr(c.test_input, "value", 0.0)) > c.actuator.position_limit_deg
+                or abs(getattr(c.test_input, "amplitude", 0.0)) > c.actuator.position_limit_deg):
+            raise ValueError(f"control.test_input: larger than the actuator's position limit "
+                             f"({c.actuator.position_limit_deg:g} deg)")
 
     def _fit_chirps(self) -> None:
         """Shorten (or refuse) chirps that end after the run: see ``inputs.fit_chirps_to_duration``."""

@@ -38,8 +38,27 @@ varies take the explicit RK4 loop.
 
 The model advances *with* the discrete-event clock: a query at time ``t`` integrates up
 to the step after ``t``, plus ``lookahead_steps`` more. Every input here is an open-loop
-function of time, so looking ahead is exact. A control law fed back from the held
-estimate would set ``lookahead_steps = 0`` so the model never runs past the present.
+function of time, so looking ahead is exact.
+
+**Closed loop** (issue 8). Two optional inputs make the pitch of some blades depend on the
+flap itself:
+
+* ``pitch_input``, the discrete-event loop: an extra pitch ``θ_c(t)`` [rad] of the
+  instrumented blades (the actuator's output, :mod:`latency_model.loop`), added to
+  ``θ0 + θ1c cos ψ + θ1s sin ψ``. It is known only up to an instant the loop states
+  (``known_until()``: the present plus the shortest time from a new estimate to its
+  command). The model then commits integration steps only up to the present
+  (``committed_until()``, the discrete-event clock; ``lookahead_steps`` is ignored), and a
+  query between the last committed step and the present takes one *partial* RK4 step from
+  that step to the query instant, which is not stored. A query beyond ``known_until()``
+  raises: nothing evaluates the flap beyond what the loop has decided.
+* ``coupled``, the bypass check (and the place for inflow states): extra states ``x_c``
+  integrated *with* the flap in the same RK4 stages, ``ẋ_c = f(t, x_c, β_b, β̇_b)``,
+  giving a pitch ``θ_c(x_c)`` of one blade ``b``. The law then sees the true state at every
+  stage: the continuous loop the linear model describes. These blocks take the explicit
+  RK4 loop.
+
+With neither, everything is as before (the same numbers).
 """
 
 from __future__ import annotations
@@ -147,11 +166,23 @@ class FlapModel:
     t_end_s : float
         Last time that will be queried [s].
     lookahead_steps : int
-        Steps integrated beyond the latest query (0 for a closed loop).
+        Steps integrated beyond the latest query (ignored with ``pitch_input``).
+    pitch_input : object, optional
+        The closed-loop pitch of some blades (module docstring): ``blades`` (0-based
+        indices), ``theta(t, j)`` [rad] of ``blades[j]`` at the array ``t`` [s],
+        ``committed_until()`` and ``known_until()`` [s].
+    coupled : object, optional
+        States integrated with the flap (module docstring): ``blade`` (0-based), ``x0``
+        (n,), ``deriv(t, x, beta, beta_dot) -> (x_dot, theta)`` and ``theta(x)`` [rad].
     """
 
     def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
-                 t_end_s: float, lookahead_steps: int = 2048, initial_state=None):
+                 t_end_s: float, lookahead_steps: int = 2048, initial_state=None, *, pitch_input=None,
+                 coupled=None):
+        if pitch_input is not None and coupled is not None:
+            raise ValueError("pitch_input and coupled exclude each other (the loop closes one way)")
+        self.pitch = pitch_input
+        self.coupled = coupled
         self.c = coeffs
         self.inputs = inputs
         self.rs = rotor_speed
@@ -180,6 +211,12 @@ class FlapModel:
             self.beta[0] = f0 / (om * om * coeffs.nu_sq) if om > 0 else 0.0
         else:
             self.beta[0], self.beta_dot[0] = initial_state
+        self.k_done = 0
+        if coupled is not None:
+            self.coupled_x = np.zeros((self.n_steps + 1, np.size(coupled.x0)))
+            self.coupled_x[0] = coupled.x0
+            self.coupled_theta = np.zeros(self.n_steps + 1)
+            self.coupled_theta[0] = coupled.theta(self.coupled_x[0])
         self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
         self.k_done = 0
         self._lti_cache: dict = {}
@@ -187,22 +224,62 @@ class FlapModel:
         self.steps_loop = 0
 
     # -- equation of motion ------------------------------------------------------------
+    def extra_pitch(self, t, blade) -> np.ndarray:
+        """The closed-loop pitch ``θ_c`` [rad] of blades ``blade`` (0-based) at times ``t``
+        [s] (broadcast; 0 for blades without feedback, and without a loop)."""
+        t = np.asarray(t, dtype=float)
+        blade = np.asarray(blade)
+        shape = np.broadcast_shapes(t.shape, blade.shape)
+        out = np.zeros(shape)
+        if self.pitch is None and self.coupled is None:
+            return out
+        t, blade = np.broadcast_to(t, shape), np.broadcast_to(blade, shape)
+        if self.pitch is not None:
+            for j, b in enumerate(self.pitch.blades):
+                m = blade == b
+                if m.any():
+                    out[m] = self.pitch.theta(t[m], j)
+        else:
+            m = blade == self.coupled.blade
+            if m.any():
+                # between steps, linear in the stored pitch (the steps themselves are exact)
+                tk = t[m] / self.h
+                k = np.clip(tk.astype(np.intp), 0, self.n_steps - 1)
+                s = np.clip(tk - k, 0.0, 1.0)
+                th = self.coupled_theta
+                out[m] = (1 - s) * th[k] + s * th[k + 1]
+        return out
+
+    def _force(self, om, psi, t, blade):
+        """:func:`forcing` plus the closed-loop pitch ``Ω² Cθ θ_c`` of ``blade`` (broadcast)."""
+        f = forcing(self.c, self.inputs, om, psi, t)
+        if self.pitch is None and self.coupled is None:
+            return f
+        return f + om * om * self.c.C_theta * self.extra_pitch(t, blade)
+
     def _accel(self, t, beta, beta_dot):
         """β̈ for times ``t`` (n,) and states (n, N_b)."""
         om = np.asarray(self.rs.omega(t), dtype=float)[:, None]
         psi = np.asarray(self.rs.psi(t), dtype=float)[:, None] + self.offsets
-        f = forcing(self.c, self.inputs, om, psi, t[:, None])
+        f = self._force(om, psi, t[:, None], np.arange(self.nb)[None, :])
         return f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
 
     # -- integration ----------------------------------------------------------------------
     def ensure(self, t_s: float) -> None:
         """Integrate so that the state is known through the step after ``t_s``."""
         k_need = int(t_s / self.h) + 1
+        if self.pitch is not None:
+            known = self.pitch.known_until()
+            if t_s > known:
+                raise RuntimeError(f"closed loop: the flap state at t = {t_s!r} s was asked for, but the pitch "
+                                   f"command is known only up to {known!r} s (causality)")
+            # Commit only steps that end at or before the present; lookahead is never used.
+            k_need = min(k_need, int(self.pitch.committed_until() / self.h))
         if k_need <= self.k_done:
             return
         if k_need > self.n_steps:
             raise ValueError(f"t = {t_s} s is beyond the flap model's end ({self.n_steps * self.h} s)")
-        k_to = min(self.n_steps, k_need + self.lookahead)
+        k_to = k_need if self.pitch is not None else min(self.n_steps, k_need + self.lookahead)
         self._integrate(self.k_done, k_to)
 
     def _integrate(self, k0: int, k1: int) -> None:
@@ -212,10 +289,14 @@ class FlapModel:
         om = np.asarray(self.rs.omega(th), dtype=float)
         psi = np.asarray(self.rs.psi(th), dtype=float)[:, None] + self.offsets
         f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
+        if self.pitch is not None:
+            f = f + (om * om * self.c.C_theta)[:, None] * self.extra_pitch(th[:, None], np.arange(self.nb)[None, :])
         qh = self.inputs.pitch_rate.value(th)
         inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
         self.pitch_att[k0 + 1:k1 + 1] = self.pitch_att[k0] + np.cumsum(inc)
-        if om[0] > 0 and np.all(om == om[0]):
+        if self.coupled is not None:
+            self._integrate_coupled(k0, k1, th, om, f)
+        elif om[0] > 0 and np.all(om == om[0]):
             self._integrate_lti(k0, k1, float(om[0]), f)
         else:
             self._integrate_loop(k0, k1, om, f)
@@ -277,6 +358,62 @@ class FlapModel:
             self.beta_dot[k0 + k + 1] = bd
         self.steps_loop += k1 - k0
 
+    def _integrate_coupled(self, k0: int, k1: int, th: np.ndarray, om: np.ndarray, f: np.ndarray) -> None:
+        """Explicit RK4 of the flap with the coupled states, the law at every stage."""
+        h, nu2, D, Ct = self.h, self.c.nu_sq, self.c.D, self.c.C_theta
+        cp, b_i = self.coupled, self.coupled.blade
+        b, bd = self.beta[k0].copy(), self.beta_dot[k0].copy()
+        x = self.coupled_x[k0].copy()
+
+        def rhs(i, xb, vb, xc):
+            o = om[i]
+            dxc, theta = cp.deriv(th[i], xc, xb[b_i], vb[b_i])
+            a = f[i] - o * o * nu2 * xb - o * D * vb
+            a[b_i] += o * o * Ct * theta
+            return a, np.asarray(dxc, dtype=float)
+
+        for k in range(k1 - k0):
+            i = 2 * k
+            a1, c1 = rhs(i, b, bd, x)
+            x2, v2, z2 = b + 0.5 * h * bd, bd + 0.5 * h * a1, x + 0.5 * h * c1
+            a2, c2 = rhs(i + 1, x2, v2, z2)
+            x3, v3, z3 = b + 0.5 * h * v2, bd + 0.5 * h * a2, x + 0.5 * h * c2
+            a3, c3 = rhs(i + 1, x3, v3, z3)
+            x4, v4, z4 = b + h * v3, bd + h * a3, x + h * c3
+            a4, c4 = rhs(i + 2, x4, v4, z4)
+            b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
+            bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            x = x + h / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
+            j = k0 + k + 1
+            self.beta[j] = b
+            self.beta_dot[j] = bd
+            self.coupled_x[j] = x
+            self.coupled_theta[j] = cp.theta(x)
+        self.steps_loop += k1 - k0
+
+    def _partial_step(self, t: np.ndarray, blade: np.ndarray):
+        """β, β̇ at instants ``t`` after the last committed step, by one RK4 step from it
+        (closed loop: not stored, so the next committed step starts from the same state)."""
+        h, nu2, D = self.h, self.c.nu_sq, self.c.D
+        tk = self.k_done * h
+        d = t - tk
+        x, v = self.beta[self.k_done, blade], self.beta_dot[self.k_done, blade]
+
+        def acc(ti, xi, vi):
+            om = np.asarray(self.rs.omega(ti), dtype=float)
+            psi = np.asarray(self.rs.psi(ti), dtype=float) + self.offsets[blade]
+            return self._force(om, psi, ti, blade) - om * om * nu2 * xi - om * D * vi
+
+        t0, tm = np.full_like(t, tk), tk + 0.5 * d
+        a1 = acc(t0, x, v)
+        x2, v2 = x + 0.5 * d * v, v + 0.5 * d * a1
+        a2 = acc(tm, x2, v2)
+        x3, v3 = x + 0.5 * d * v2, v + 0.5 * d * a2
+        a3 = acc(tm, x3, v3)
+        x4, v4 = x + d * v3, v + d * a3
+        a4 = acc(t, x4, v4)
+        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+
     # -- queries --------------------------------------------------------------------------
     def state(self, t, blade):
         """β [rad], β̇ [rad/s] and β̈ [rad/s²] of blade index ``blade`` (0-based) at times ``t``.
@@ -300,9 +437,13 @@ class FlapModel:
         a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
         beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
         beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
+        if self.pitch is not None:
+            late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
+            if late.any():
+                beta[late], beta_dot[late] = self._partial_step(t[late], blade[late])
         om = np.asarray(self.rs.omega(t), dtype=float)
         psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
-        f = forcing(self.c, self.inputs, om, psi, t)
+        f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
 
@@ -328,7 +469,7 @@ class FlapModel:
         t = km * self.h
         om = np.asarray(self.rs.omega(t), dtype=float)
         psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[bm]
-        f = forcing(self.c, self.inputs, om, psi, t)
+        f = self._force(om, psi, t, bm)
         out[rec] = f - om * om * self.c.nu_sq * self.beta[km, bm] - om * self.c.D * self.beta_dot[km, bm]
         return out
 
