@@ -132,6 +132,11 @@ class Model:
         self.clock = HubClock(env, c.samples_per_rev, c.timer_hz, c.fallback_hz, c.lost_pulse_factor,
                               c.min_rpm, self.hub.on_trigger, warm)
         self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
+        # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
+        self.controller = None
+        if scn.control.enabled:
+            from .loop import attach_controller
+            attach_controller(self)
 
     def _build_physics(self, scn: Scenario):
         """Flap model, sensors and observer; returns (signal source, observer callback)."""

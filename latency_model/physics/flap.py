@@ -179,10 +179,7 @@ class FlapModel:
     def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
                  t_end_s: float, lookahead_steps: int = 2048, initial_state=None, *, pitch_input=None,
                  coupled=None):
-        if pitch_input is not None and coupled is not None:
-            raise ValueError("pitch_input and coupled exclude each other (the loop closes one way)")
-        self.pitch = pitch_input
-        self.coupled = coupled
+        self.pitch = self.coupled = None
         self.c = coeffs
         self.inputs = inputs
         self.rs = rotor_speed
@@ -212,16 +209,27 @@ class FlapModel:
         else:
             self.beta[0], self.beta_dot[0] = initial_state
         self.k_done = 0
+        self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
+        self._lti_cache: dict = {}
+        self.steps_lti = 0
+        self.steps_loop = 0
+        if pitch_input is not None or coupled is not None:
+            self.close_loop(pitch_input=pitch_input, coupled=coupled)
+
+    def close_loop(self, *, pitch_input=None, coupled=None) -> None:
+        """Give the model its closed-loop pitch (``pitch_input`` or ``coupled``: the class
+        docstring), before anything has been integrated."""
+        if (pitch_input is None) == (coupled is None):
+            raise ValueError("close_loop: give exactly one of pitch_input and coupled (the loop closes one way)")
+        if self.k_done or self.pitch is not None or self.coupled is not None:
+            raise ValueError("close_loop: the flap model has already integrated or is already closed")
+        self.pitch, self.coupled = pitch_input, coupled
         if coupled is not None:
             self.coupled_x = np.zeros((self.n_steps + 1, np.size(coupled.x0)))
             self.coupled_x[0] = coupled.x0
             self.coupled_theta = np.zeros(self.n_steps + 1)
             self.coupled_theta[0] = coupled.theta(self.coupled_x[0])
         self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
-        self.k_done = 0
-        self._lti_cache: dict = {}
-        self.steps_lti = 0
-        self.steps_loop = 0
 
     # -- equation of motion ------------------------------------------------------------
     def extra_pitch(self, t, blade) -> np.ndarray:

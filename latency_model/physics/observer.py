@@ -122,6 +122,10 @@ class KinematicObserver:
     def __init__(self, scn, sensor_boards, samples_per_rev: int, timer_hz: float, timer_bits: int,
                  n_blades: int, hall_mid: int, nominal_dt_s: float):
         o = scn.observer
+        # Closed-loop hook (issue 8): each listener is called as
+        # listener(t_avail_s, blade, beta_hat_rad, beta_dot_hat_rad_s) per estimate (blade 1..).
+        self.blade = o.blade
+        self.listeners: list = []
         self.mode = o.mode
         self.ideal_adc = scn.sensors.ideal_adc
         self.k1, self.k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
@@ -272,6 +276,10 @@ class KinematicObserver:
         a_bh(y1 / om2)
         a_bdh(y2 / om)
         a_est(t_avail)
+        if self.listeners:
+            b_hat, bd_hat = y1 / om2, y2 / om
+            for listener in self.listeners:
+                listener(t_avail, self.blade, b_hat, bd_hat)
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
         """No rotation measured: no estimate, and the filter restarts when it turns again."""

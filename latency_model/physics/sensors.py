@@ -112,6 +112,12 @@ class SensorModel:
                        lambda v, i=i: self.board_counts_of(i, v))
             for i, b in enumerate(scn.boards)]
 
+    def no_lookahead(self) -> None:
+        """Evaluate each sample when it is taken, never a predicted batch of later ones (a
+        closed loop: the flap state ahead of the present is not decided yet)."""
+        for ahead in self._ahead:
+            ahead.max_batch = ahead.batch = 1
+
     def set_offsets(self, node: int, offsets_s) -> None:
         """The A/D channel offsets of ``node`` (0 = hub, 1.. = boards) [s]."""
         self._ahead[node].offsets = np.asarray(offsets_s, dtype=float)
@@ -156,7 +162,8 @@ class SensorModel:
         psi_p = np.asarray(self.rs.psi(tp), dtype=float) + self.blade_offsets
         inp = self.inputs
         out[:, 1: 2 * nb: 2] = (inp.collective.value(tp) + inp.lateral_cyclic.value(tp) * np.cos(psi_p)
-                                + inp.longitudinal_cyclic.value(tp) * np.sin(psi_p))
+                                + inp.longitudinal_cyclic.value(tp) * np.sin(psi_p)
+                                + self.flap.extra_pitch(tp, np.arange(nb)))  # closed-loop pitch, or 0
         tt = T[:, 2 * nb]
         rev = np.floor((np.asarray(self.rs.psi(tt), dtype=float) - self.pulse) / (2 * math.pi) + 1e-12)
         out[:, 2 * nb] = np.where(rev % 2 == 0, self.hall.full_scale * 0.999, -self.hall.full_scale)

@@ -1,0 +1,13 @@
+"""The closed loop in the discrete-event model (issue 8): the law on the held estimate, the
+servo, and the flap model driven by them, exactly causal.
+
+:func:`attach_controller` is what :class:`latency_model.runner.Model` calls when
+``control.enabled``; :mod:`.identify` reads closed-loop poles from the flap model's time
+response; :mod:`.report` runs the ``latency-model loop`` study.
+"""
+
+from .actuator import ServoTrack
+from .controller import Controller, ControllerSpec
+from .attach import BypassLaw, actuator_spec, attach_controller
+
+__all__ = ["BypassLaw", "Controller", "ControllerSpec", "ServoTrack", "actuator_spec", "attach_controller"]
