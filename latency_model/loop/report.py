@@ -1,0 +1,269 @@
+"""The ``latency-model loop`` study: the discrete-event stability boundary against each
+equivalent model's (issue 8, item 5; the keys of ``loop.json`` are pinned there).
+
+1. **Delay fit, open loop.** The scenario runs with ``control.enabled = false`` (its own
+   ``[inputs]``, e.g. the paper's chirp) and the delay work recommends an equivalent model
+   (``result.delay.recommended``; its ``continuous`` form, hold included, because the law's
+   held command drives a continuous plant).
+2. **Linear predictions** (:mod:`latency_model.control`, exact delay): the same blade plant,
+   law and servo with each data-system model: ``ideal``, ``pure_delay`` and ``loes`` (the
+   fits of the delay report), ``paper_1_64_rev`` and ``recommended``.
+3. **Discrete-event boundary.** Closed-loop runs of ``control.identify_s`` with the test input
+   a one-cycle burst (unless the scenario gives one); the blade mode's pole comes from the
+   free decay that follows (:func:`latency_model.loop.identify.free_decay`); its real part σ(g)
+   crosses zero at the stability limit, found by bracketing around the recommended model's
+   prediction and regula falsi (Illinois) on σ, to ``rtol``.
+4. **Damping at half the limit**: the discrete-event loop's and every model's, at the *same*
+   gain, half the discrete-event limit (so that the two numbers compare the same loop).
+5. **Phase margins** at the design gain ``control.gain``, ideal and with the recommended model.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: Amplitude of the default test burst [deg] (small against the 10° servo limit; well above
+#: the 12-bit sensors' quantisation).
+BURST_DEG = 1.0
+#: The burst starts this long after the law engages [s].
+BURST_AFTER_ENGAGE_S = 0.2
+#: Free decay is fitted from this long after the burst ends [s].
+SETTLE_S = 0.05
+#: Shortest fit window [s]; longer ones are cut to ``DECAY_WINDOWS / |σ|``.
+MIN_WINDOW_S = 0.3
+DECAY_WINDOWS = 2.5
+#: Exponentials in the matrix-pencil fit [-]: the blade pair, the servo pair, the trim offset, one spare.
+FIT_ORDER = 6
+
+
+@dataclass(frozen=True, kw_only=True)
+class DesPoint:
+    """One discrete-event closed-loop run: gain g [-], identified blade pole [rad/s], damping [-]."""
+
+    gain: float
+    pole_rad_s: complex
+    damping_ratio: float
+    frequency_hz: float
+    fit_residual: float
+    limit_hits: dict
+
+    def as_dict(self) -> dict:
+        return {"gain": self.gain, "pole_rad_s": [self.pole_rad_s.real, self.pole_rad_s.imag],
+                "damping_ratio": self.damping_ratio, "frequency_hz": self.frequency_hz,
+                "fit_residual": self.fit_residual, "limit_hits": dict(self.limit_hits)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopStudy:
+    """What ``loop.json`` holds: the pinned figures and how they were found."""
+
+    stable_gain_limit: dict
+    phase_margin_deg: dict
+    damping_at_half_limit: dict
+    recommended_model_error: float
+    recommended: dict
+    models: dict
+    damping_models_at_half_des_limit: dict
+    des_runs: list = field(default_factory=list)
+    design_gain: float = 1.0
+
+    def as_json(self) -> dict:
+        from ..results import clean_json
+
+        return clean_json({
+            "stable_gain_limit": self.stable_gain_limit,
+            "phase_margin_deg": self.phase_margin_deg,
+            "damping_at_half_limit": self.damping_at_half_limit,
+            "recommended_model_error": self.recommended_model_error,
+            "details": {
+                "recommended_model": {**self.recommended, "g_max": self.models["recommended"]["g_max"]},
+                "design_gain": self.design_gain,
+                "models": self.models,
+                "model_error": {k: (v / self.stable_gain_limit["des"] - 1.0
+                                    if v is not None and math.isfinite(v) else None)
+                                for k, v in {**self.stable_gain_limit,
+                                             "recommended": self.models["recommended"]["g_max"]}.items()
+                                if k != "des"},
+                "damping_at_half_des_limit": self.damping_models_at_half_des_limit,
+                "des_runs": [p.as_dict() for p in self.des_runs],
+            }})
+
+    def write(self, out_dir) -> Path:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        p = out / "loop.json"
+        p.write_text(json.dumps(self.as_json(), indent=2) + "\n")
+        return p
+
+    def text(self) -> str:
+        g = {**self.stable_gain_limit, "recommended": self.models["recommended"]["g_max"]}
+        lines = ["largest stable loop gain g_max [-]:"]
+        for k in ("des", "recommended", "ideal", "pure_delay", "loes", "paper_1_64_rev"):
+            v = g.get(k)
+            if k != "des" and v is not None and g["des"]:
+                lines.append(f"  {k:<15} {v:9.4g}   ({100 * (v / g['des'] - 1):+.1f} % vs discrete-event)")
+            else:
+                lines.append(f"  {k:<15} {v if v is None else format(v, '9.4g')}")
+        pm = self.phase_margin_deg
+        lines.append(f"phase margin at g = {self.design_gain:g}: ideal {pm['ideal']}, with data system "
+                     f"{pm['with_data_system']} [deg]")
+        d = self.damping_at_half_limit
+        lines.append(f"blade-mode damping at g_max(des)/2: des {d['des']:.4f}, recommended {d['recommended']:.4f}")
+        return "\n".join(lines)
+
+
+def _plant(scn):
+    from ..control import blade_flap_plant
+    from ..physics.flap import FlapCoefficients
+
+    r = scn.rotor
+    omega = 2 * math.pi * r.breakpoints()[0][1] / 60.0
+    return blade_flap_plant(FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity), omega)
+
+
+def data_systems(report, rev_hz: float) -> dict:
+    """The equivalent models of a delay report, as :class:`~latency_model.control.DataSystem`."""
+    from ..control import DataSystem
+
+    out = {"ideal": DataSystem.ideal(), "pure_delay": DataSystem.pure_delay(report.pure_delay.tau_s,
+                                                                           K=report.pure_delay.K)}
+    lo = report.loes
+    if lo.T_s is not None and lo.T_s > 0:
+        out["loes"] = DataSystem.loes(tau_s=lo.tau_s, T_s=lo.T_s, K=lo.K)
+    out["paper_1_64_rev"] = DataSystem.paper_1_64_rev(rev_hz=rev_hz)
+    out["recommended"] = DataSystem.from_equivalent(report.recommended.equivalent_models(rev_hz)["continuous"])
+    return out
+
+
+def des_point(scn, gain: float, *, burst_hz: float) -> DesPoint:
+    """Run the discrete-event closed loop at loop gain ``gain`` and identify the blade mode."""
+    from ..runner import Model, resolve
+    from .identify import free_decay
+
+    c = scn.control
+    ov = {"control.enabled": True, "control.gain": float(gain), "duration_s": c.identify_s}
+    for name in ("lateral_cyclic", "longitudinal_cyclic"):
+        if getattr(scn.inputs, name).kind != "none":
+            ov[f"inputs.{name}"] = {"kind": "none"}
+    if c.test_input.kind == "none":
+        t0 = c.engage_s + BURST_AFTER_ENGAGE_S
+        ov["control.test_input"] = {"kind": "chirp", "amplitude": BURST_DEG, "f0_hz": burst_hz, "f1_hz": burst_hz,
+                                    "duration_s": 1.0 / burst_hz, "start_s": t0}
+        w0 = t0 + 1.0 / burst_hz + SETTLE_S
+    else:
+        ti = c.test_input
+        w0 = (ti.start_s + ti.duration_s if ti.kind == "chirp" else c.engage_s) + SETTLE_S
+    s = resolve(scn, ov)
+    model = Model(s)
+    model.run()
+    blade = s.observer.blade - 1
+    end = s.duration_s
+    if end - w0 < MIN_WINDOW_S:
+        raise ValueError(f"control.identify_s = {c.identify_s:g} s leaves {end - w0:.3g} s of free decay; "
+                         f"it needs at least {MIN_WINDOW_S:g} s")
+    band = (0.2 * burst_hz, 5.0 * burst_hz)
+    fit = free_decay(model.flap, blade, w0, end, order=FIT_ORDER)
+    p = fit.dominant(band)
+    if p.real < 0:
+        win = max(MIN_WINDOW_S, DECAY_WINDOWS / -p.real)
+        if w0 + win < end:
+            fit = free_decay(model.flap, blade, w0, w0 + win, order=FIT_ORDER)
+            p = fit.dominant(band)
+    hits = model.controller.servos[0].limit_hits if model.controller is not None else {}
+    return DesPoint(gain=float(gain), pole_rad_s=p, damping_ratio=-p.real / abs(p), frequency_hz=p.imag / (2 * math.pi),
+                    fit_residual=fit.residual, limit_hits=dict(hits))
+
+
+def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14):
+    """The discrete-event stability limit: where σ(g) of the blade mode crosses 0 (module docstring).
+
+    Returns ``(g_max, runs)``."""
+    runs = []
+
+    def sigma(g):
+        p = des_point(scn, g, burst_hz=burst_hz)
+        runs.append(p)
+        return p.pole_rad_s.real
+
+    lo, hi = 0.95 * g_guess, 1.05 * g_guess
+    s_lo, s_hi = sigma(lo), sigma(hi)
+    while s_lo >= 0 and len(runs) < max_runs:
+        hi, s_hi = lo, s_lo
+        lo *= 0.8
+        s_lo = sigma(lo)
+    while s_hi < 0 and len(runs) < max_runs:
+        lo, s_lo = hi, s_hi
+        hi *= 1.25
+        s_hi = sigma(hi)
+    if not (s_lo < 0 <= s_hi):
+        return math.nan, runs
+    side = 0
+    while (hi - lo) > rtol * hi and len(runs) < max_runs:
+        g = hi - s_hi * (hi - lo) / (s_hi - s_lo)
+        s = sigma(g)
+        if s < 0:
+            lo, s_lo = g, s
+            if side == -1:
+                s_hi *= 0.5
+            side = -1
+        else:
+            hi, s_hi = g, s
+            if side == 1:
+                s_lo *= 0.5
+            side = 1
+    # the zero of the chord through the bracket (σ is smooth in g)
+    return float(lo - s_lo * (hi - lo) / (s_hi - s_lo)), runs
+
+
+def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
+    """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`)."""
+    from .. import runner
+    from ..control import build_loop, closed_loop_poles, margins, stable_gain_limit
+    from ..control import IndividualBladeLaw
+    from .attach import actuator_spec
+
+    if delay_result is None:
+        delay_result = runner.run(runner.resolve(scn, {"control.enabled": False}))
+    rep = delay_result.delay
+    if rep is None:
+        raise ValueError("the open-loop run has no delay report (needs the flap model and a chirp input)")
+    plant = _plant(scn)
+    rev_hz = plant.omega_rad_s / (2 * math.pi)
+    c = scn.control
+    law = IndividualBladeLaw(k_beta=c.k_beta, k_beta_dot=c.k_beta_dot)
+    act = actuator_spec(scn)
+    loops = {k: build_loop(plant=plant, law=law, data=d, actuator=act) for k, d in data_systems(rep, rev_hz).items()}
+    limits = {k: stable_gain_limit(lp) for k, lp in loops.items()}
+    g_rec = limits["recommended"].g_max
+    if not math.isfinite(g_rec):
+        raise ValueError("the recommended model predicts no stability limit for this law: nothing to bisect")
+    f_guess = limits["recommended"].frequency_hz
+    g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
+    half = 0.5 * g_des
+    p_half = des_point(scn, half, burst_hz=f_guess)
+    runs.append(p_half)
+    zeta_models = {k: closed_loop_poles(lp, half).mode("blade").damping_ratio for k, lp in loops.items()}
+
+    def pm(lp):
+        v = margins(lp, c.gain).phase_margin_deg
+        return v if math.isfinite(v) else None
+
+    models = {k: {"g_max": limits[k].g_max, "limit_frequency_hz": limits[k].frequency_hz,
+                  "data_system": {"kind": loops[k].data.kind, "tau_s": loops[k].data.tau_s, "K": loops[k].data.K,
+                                  "T_s": loops[k].data.T_s}} for k in loops}
+    sgl = {"des": g_des, **{k: limits[k].g_max for k in ("ideal", "pure_delay", "loes", "paper_1_64_rev")
+                            if k in limits}}
+    sgl.setdefault("loes", None)
+    return LoopStudy(
+        stable_gain_limit=sgl,
+        phase_margin_deg={"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])},
+        damping_at_half_limit={"des": p_half.damping_ratio, "recommended": zeta_models["recommended"]},
+        recommended_model_error=g_rec / g_des - 1.0,
+        recommended={"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
+                     "T_s": rep.recommended.T_s, "reason": rep.recommended.reason, "form": "continuous (hold included)"},
+        models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain)
