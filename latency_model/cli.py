@@ -1,4 +1,4 @@
-"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``budget``, ``check``).
+"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``budget``, ``loop``, ``check``).
 
 Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
 problem naming the key, the value and what is allowed, and exits with status 2. No
@@ -79,6 +79,20 @@ def _parser() -> argparse.ArgumentParser:
                          help=f"compute {name} (repeatable; default all)")
     bud.add_argument("--blade-boards", default="fixed", metavar="RULE",
                      help="more blades: 'fixed' boards (hub channels grow) or 'replicate' blade 1's boards")
+
+    # -- loop (issue 8): the closed loop, discrete-event against the equivalent models --
+    lop = sub.add_parser("loop", parents=[common],
+                         help="close the rotor-state-feedback loop: discrete-event stability limit, damping and "
+                              "margins against each equivalent model; writes loop.json")
+    lop.add_argument("scenario", type=Path, help="scenario TOML file with a [control] section")
+    lop.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    lop.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                     help="simulated time of the open-loop delay-fit run [s] (overrides duration_s)")
+    lop.add_argument("--out", required=True, metavar="DIR", help="write loop.json into DIR")
+    lop.add_argument("--rtol", type=float, default=0.005,
+                     help="relative width of the bisection bracket on the loop gain [-] (default 0.005)")
+    lop.add_argument("--json", action="store_true", help="print loop.json instead of text")
+    _add_force_flag(lop)
 
     chk = sub.add_parser("check", parents=[common],
                          help="validate a scenario and print it with every default filled in")
@@ -190,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
             return _table(args, overrides, out)  # a ScenarioError in any point ends here too
         if args.command == "budget":
             return _budget(args, overrides, out)
+        if args.command == "loop":
+            return _loop(args, overrides, out)
         guard.check_duration(args.duration, overrides)
         scn = runner.resolve(args.scenario, overrides, args.duration)
         guard.check_work(scn, force=args.force)
@@ -327,6 +343,45 @@ def _table(args, overrides, out: _Out) -> int:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
     out.stage("write")
     out.chatter(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _loop(args, overrides, out: _Out) -> int:
+    """``loop``: the closed-loop study (:mod:`latency_model.loop.report`)."""
+    import json
+    import math
+
+    from . import guard, runner
+    from .loop.report import loop_study
+    from .scenario import ScenarioError
+
+    guard.check_duration(args.duration, overrides)
+    if not (math.isfinite(args.rtol) and 1e-6 <= args.rtol <= 0.2):
+        raise ScenarioError([f"--rtol = {args.rtol!r}: must be a number from 1e-6 to 0.2"])
+    args.out = guard.check_out_dir(args.out)
+    scn = runner.resolve(args.scenario, overrides, args.duration)
+    if scn.control.law != "individual":
+        raise ScenarioError([f"control.law = {scn.control.law!r}: the loop study handles 'individual' only"])
+    if not scn.flap.enabled:
+        raise ScenarioError(["flap.enabled = false: the loop study needs the flap model"])
+    guard.check_work(scn, force=args.force)
+    guard.check_work(runner.resolve(scn, {"control.enabled": True, "duration_s": scn.control.identify_s}),
+                     force=args.force)
+    out.stage("load")
+    try:
+        study = loop_study(scn, rtol=args.rtol)
+    except ValueError as err:  # e.g. no stability limit, too short a free decay
+        return _error([str(err)])
+    out.stage("study")
+    if args.json:
+        out.result(json.dumps(study.as_json(), indent=2))
+    else:
+        out.result(study.text())
+    try:
+        path = study.write(args.out)
+    except OSError as err:
+        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    out.chatter(f"wrote {path}")
     return 0
 
 
