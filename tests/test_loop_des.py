@@ -1,0 +1,205 @@
+"""The closed loop in the discrete-event model (issue 8): scenario, causality, bypass, boundary.
+
+Runs are kept short (2-3 s of simulated time each).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from latency_model.control import (ActuatorSpec, DataSystem, IndividualBladeLaw, blade_flap_plant, build_loop,
+                                   closed_loop_poles, stable_gain_limit)
+from latency_model.loop import ServoTrack, actuator_spec
+from latency_model.loop.identify import free_decay, matrix_pencil
+from latency_model.physics.flap import FlapCoefficients
+from latency_model.runner import Model, resolve
+from latency_model.scenario import ScenarioError, load
+
+PAPER = "scenarios/paper_2011.toml"
+RSF = "scenarios/paper_2011_rsf.toml"
+
+
+def _burst(f_hz=8.0, start_s=0.6, amplitude=0.5):
+    return {"kind": "chirp", "amplitude": amplitude, "f0_hz": f_hz, "f1_hz": f_hz, "duration_s": 1.0 / f_hz,
+            "start_s": start_s}
+
+
+def _loop_scn(duration_s=2.0, **control):
+    ov = {"control.enabled": True, "inputs.lateral_cyclic": {"kind": "none"}, "control.test_input": _burst()}
+    ov.update({f"control.{k}": v for k, v in control.items()})
+    return resolve(PAPER, ov, duration_s=duration_s)
+
+
+def _linear_loop(scn, data):
+    r = scn.rotor
+    p = blade_flap_plant(FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity), 10 * math.pi)
+    law = IndividualBladeLaw(k_beta=scn.control.k_beta, k_beta_dot=scn.control.k_beta_dot)
+    return build_loop(plant=p, law=law, data=data, actuator=actuator_spec(scn))
+
+
+# -- scenario --------------------------------------------------------------------------------
+
+def test_control_is_off_by_default_everywhere():
+    for f in ("paper_2011", "paper_2011_no_coriolis", "paper_2011_pitch_rate", "paper_2011_position_error",
+              "paper_2011_rsf"):
+        assert load(f"scenarios/{f}.toml").control.enabled is False
+    assert Model(load(PAPER, {"duration_s": 0.1})).controller is None
+
+
+def test_tpp_refused_until_multiblade_estimates():
+    with pytest.raises(ScenarioError, match="multiblade estimates"):
+        load(PAPER, {"control.enabled": True, "control.law": "tpp"})
+
+
+def test_control_needs_the_flap_model():
+    with pytest.raises(ScenarioError, match="flap.enabled"):
+        load(PAPER, {"control.enabled": True, "flap.enabled": False})
+
+
+def test_unknown_control_key_is_named():
+    with pytest.raises(ScenarioError, match="control.k_bta: unknown key"):
+        load(PAPER, {"control.k_bta": 1.0})
+
+
+def test_non_causal_timing_is_refused():
+    scn = resolve(PAPER, {"control.enabled": True, "timing.ideal": True, "control.compute_s": 0.0},
+                  duration_s=0.2)
+    with pytest.raises(ScenarioError, match="not be causal"):
+        Model(scn)
+
+
+# -- the servo --------------------------------------------------------------------------------
+
+def test_servo_step_matches_the_second_order_response():
+    from scipy.signal import lti, step
+
+    spec = ActuatorSpec()
+    sv = ServoTrack(spec)
+    sv.command(0.0, 0.01)
+    t = np.linspace(0.0, 0.2, 201)
+    w, z = spec.omega_rad_s, spec.damping_ratio
+    _, y = step(lti([w * w], [1.0, 2 * z * w, w * w]), T=t)
+    np.testing.assert_allclose(sv.theta(t), 0.01 * y, atol=1e-9)
+
+
+def test_servo_is_continuous_across_updates_and_limits_position():
+    sv = ServoTrack(ActuatorSpec(position_limit_deg=0.5))
+    sv.command(0.0, 0.005)
+    sv.command(0.05, -0.003)
+    eps = 1e-12
+    a, b = sv.theta(np.array([0.05 - eps, 0.05 + eps]))
+    assert abs(a - b) < 1e-9
+    sv2 = ServoTrack(ActuatorSpec(position_limit_deg=0.1))
+    sv2.command(0.0, 0.01)  # 0.57 deg against a 0.1 deg limit
+    assert np.max(np.abs(sv2.theta(np.linspace(0, 0.3, 50)))) <= math.radians(0.1) + 1e-15
+    assert sv2.limit_hits["position"] > 0
+
+
+# -- causality -------------------------------------------------------------------------------
+
+def test_flap_never_integrates_past_the_present():
+    scn = _loop_scn(duration_s=1.0, gain=3.0)
+    m = Model(scn)
+    seen = []
+
+    def watch(env):
+        while True:
+            seen.append((env.now, m.flap.k_done * m.flap.h))
+            yield env.timeout(1.37e-4)
+
+    m.env.process(watch(m.env))
+    m.run()
+    assert len(seen) > 5000
+    assert all(t_int <= now + 1e-15 for now, t_int in seen)
+    # the sensors evaluated each sample when it was taken, never a predicted batch
+    assert all(a.max_batch == 1 for a in m.sensors._ahead)
+    assert len(m.controller.updates[0]) > 250
+
+
+def test_query_beyond_the_decided_pitch_raises():
+    m = Model(_loop_scn(duration_s=0.5))
+    m.env.run(until=0.1)
+    with pytest.raises(RuntimeError, match="causality"):
+        m.flap.state(0.2, 0)
+
+
+def test_zero_gain_closed_loop_flap_is_the_open_loop_one():
+    scn_c = _loop_scn(duration_s=1.0, gain=0.0, test_input={"kind": "none"})
+    scn_o = resolve(scn_c, {"control.enabled": False})
+    mc, mo = Model(scn_c), Model(scn_o)
+    mc.run()
+    mo.run()
+    k = min(mc.flap.k_done, 3900)
+    np.testing.assert_allclose(mc.flap.beta[:k], mo.flap.beta[:k], rtol=0, atol=1e-12)
+
+
+def test_frame_mode_holds_the_latest_estimate_on_its_own_clock():
+    m = Model(_loop_scn(duration_s=1.0, gain=1.0, update="frame", frame_rate_hz=100.0, compute_s=2e-4))
+    m.run()
+    ctl = m.controller
+    u = ctl.update_table()
+    np.testing.assert_allclose(np.diff(u["t_update_s"]), 0.01, atol=1e-12)
+    np.testing.assert_allclose(u["t_command_s"] - u["t_update_s"], 2e-4, atol=1e-15)
+    est = np.array(ctl.estimates[0])
+    for t_u, fb in zip(u["t_update_s"], u["feedback_rad"]):
+        if t_u < 0.5 or t_u > est[-1, 0]:
+            continue
+        i = np.searchsorted(est[:, 0], t_u, side="right") - 1
+        expect = -(0.0 * est[i, 1] + 1.0 * est[i, 2] / (10 * math.pi))
+        assert fb == pytest.approx(expect, rel=1e-12)
+
+
+# -- Must show: the linear model is right (the bypass) ------------------------------------------
+
+@pytest.mark.parametrize("gain,k_beta", [(1.0, 0.0), (4.0, 0.0), (2.0, 0.3)])
+def test_bypass_poles_match_the_analytic_closed_loop(gain, k_beta):
+    scn = _loop_scn(duration_s=2.0, gain=gain, k_beta=k_beta, bypass=True)
+    m = Model(scn)
+    m.run()
+    fit = free_decay(m.flap, 0, 0.8, 1.9, order=5, decimate=2)
+    analytic = closed_loop_poles(_linear_loop(scn, DataSystem.ideal()), gain).poles_rad_s
+    assert analytic.size == 4
+    for s in analytic:
+        got = fit.poles_rad_s[np.argmin(np.abs(fit.poles_rad_s - s))]
+        assert abs(got - s) <= 1e-3 * abs(s), (got, s)
+
+
+def test_matrix_pencil_recovers_known_poles():
+    t = np.arange(600) * 1e-3
+    y = 0.2 + 0.5 * np.exp(-3.0 * t) * np.cos(55.0 * t + 0.3) + 0.1 * np.exp(-40 * t)
+    m = matrix_pencil(t, y, 4)
+    s = m.dominant((2.0, 40.0))
+    assert s == pytest.approx(complex(-3.0, 55.0), rel=1e-9)
+
+
+# -- the discrete-event boundary brackets the equivalent model's ----------------------------------
+
+def test_des_loop_is_stable_below_and_unstable_above_the_delay_model_limit():
+    from latency_model import runner
+    from latency_model.loop.report import data_systems, des_point
+
+    scn = resolve(RSF, {}, duration_s=3.0)
+    rep = runner.run(scn).delay
+    ds = data_systems(rep, 5.0)
+    lim = stable_gain_limit(_linear_loop(scn, ds["recommended"]))
+    scn_l = resolve(scn, {"control.identify_s": 2.0})
+    below = des_point(scn_l, 0.9 * lim.g_max, burst_hz=lim.frequency_hz)
+    above = des_point(scn_l, 1.1 * lim.g_max, burst_hz=lim.frequency_hz)
+    assert below.damping_ratio > 0 > above.damping_ratio
+    assert below.frequency_hz == pytest.approx(lim.frequency_hz, rel=0.05)
+    assert below.limit_hits == {"rate": 0, "position": 0}
+
+
+# -- CLI ----------------------------------------------------------------------------------------
+
+def test_cli_loop_guards(tmp_path, capsys):
+    from latency_model.cli import main
+
+    assert main(["loop", RSF, "--out", str(tmp_path), "--rtol", "nan"]) == 2
+    assert "--rtol" in capsys.readouterr().err
+    assert main(["loop", RSF, "--out", ""]) == 2
+    assert main(["loop", RSF, "--out", str(tmp_path), "--set", "control.k_bta=1"]) == 2
+    assert "unknown key" in capsys.readouterr().err
