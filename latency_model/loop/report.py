@@ -27,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-#: Amplitude of the default test burst [deg] (small against the 10° servo limit; well above
-#: the 12-bit sensors' quantisation).
-BURST_DEG = 1.0
+#: Amplitude of the default test burst [deg]: large against the feedback of the 12-bit sensors' quantisation
+#: (1° left the half-limit damping scattered by ±10 %), small enough that the servo's 300°/s rate limit
+#: does not bind at 8-10 Hz (4° did, near the limit).
+BURST_DEG = 3.0
 #: The burst starts this long after the law engages [s].
 BURST_AFTER_ENGAGE_S = 0.2
 #: Free decay is fitted from this long after the burst ends [s].
