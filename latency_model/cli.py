@@ -378,10 +378,10 @@ def _loop(args, overrides, out: _Out) -> int:
     else:
         out.result(study.text())
     try:
-        path = study.write(args.out)
+        written = [study.write(args.out)] + study.write_figures(args.out)
     except OSError as err:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
-    out.chatter(f"wrote {path}")
+    out.chatter(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 

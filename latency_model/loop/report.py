@@ -27,10 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-#: Amplitude of the default test burst [deg]: large against the feedback of the 12-bit sensors' quantisation
-#: (1° left the half-limit damping scattered by ±10 %), small enough that the servo's 300°/s rate limit
-#: does not bind at 8-10 Hz (4° did, near the limit).
-BURST_DEG = 3.0
+#: Amplitudes of the default test burst [deg]. Bisection: small, so that the growing oscillation
+#: of a run above the limit stays clear of the servo's 300°/s rate limit for the whole run (with
+#: 3° it bound, the loop settled into a limit cycle and σ read ≈ 0 far above the limit). Damping
+#: at half the limit: larger, against the feedback of the 12-bit sensors' quantisation (1° left
+#: it scattered by ±10 %); the mode is well damped there and no limit binds. Every run reports
+#: its limit hits.
+BISECT_BURST_DEG = 1.0
+DAMPING_BURST_DEG = 3.0
 #: The burst starts this long after the law engages [s].
 BURST_AFTER_ENGAGE_S = 0.2
 #: Free decay is fitted from this long after the burst ends [s].
@@ -72,6 +76,8 @@ class LoopStudy:
     damping_models_at_half_des_limit: dict
     des_runs: list = field(default_factory=list)
     design_gain: float = 1.0
+    #: The linear loops, {name: :class:`~latency_model.control.Loop`} (for the figures; not in the JSON).
+    loops: dict = field(default_factory=dict, repr=False)
 
     def as_json(self) -> dict:
         from ..results import clean_json
@@ -100,6 +106,16 @@ class LoopStudy:
         p = out / "loop.json"
         p.write_text(json.dumps(self.as_json(), indent=2) + "\n")
         return p
+
+    def write_figures(self, out_dir) -> list[Path]:
+        """``loop_root_locus.png`` and ``loop_damping.png`` into ``out_dir``."""
+        from ..plots._figure import write_png
+        from ..plots.loop import damping_figure, root_locus_figure
+
+        out = Path(out_dir)
+        g = self.stable_gain_limit["des"]
+        return [write_png(root_locus_figure(self.loops, g, self.des_runs), out / "loop_root_locus.png"),
+                write_png(damping_figure(self.loops, self), out / "loop_damping.png")]
 
     def text(self) -> str:
         g = {**self.stable_gain_limit, "recommended": self.models["recommended"]["g_max"]}
@@ -141,7 +157,7 @@ def data_systems(report, rev_hz: float) -> dict:
     return out
 
 
-def des_point(scn, gain: float, *, burst_hz: float) -> DesPoint:
+def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BURST_DEG) -> DesPoint:
     """Run the discrete-event closed loop at loop gain ``gain`` and identify the blade mode."""
     from ..runner import Model, resolve
     from .identify import free_decay
@@ -153,7 +169,7 @@ def des_point(scn, gain: float, *, burst_hz: float) -> DesPoint:
             ov[f"inputs.{name}"] = {"kind": "none"}
     if c.test_input.kind == "none":
         t0 = c.engage_s + BURST_AFTER_ENGAGE_S
-        ov["control.test_input"] = {"kind": "chirp", "amplitude": BURST_DEG, "f0_hz": burst_hz, "f1_hz": burst_hz,
+        ov["control.test_input"] = {"kind": "chirp", "amplitude": burst_deg, "f0_hz": burst_hz, "f1_hz": burst_hz,
                                     "duration_s": 1.0 / burst_hz, "start_s": t0}
         w0 = t0 + 1.0 / burst_hz + SETTLE_S
     else:
@@ -246,7 +262,8 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
     f_guess = limits["recommended"].frequency_hz
     g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
     half = 0.5 * g_des
-    p_half = des_point(scn, half, burst_hz=f_guess)
+    p_half = des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
+                       burst_deg=DAMPING_BURST_DEG)
     runs.append(p_half)
     zeta_models = {k: closed_loop_poles(lp, half).mode("blade").damping_ratio for k, lp in loops.items()}
 
@@ -267,4 +284,5 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
         recommended_model_error=g_rec / g_des - 1.0,
         recommended={"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
                      "T_s": rep.recommended.T_s, "reason": rep.recommended.reason, "form": "continuous (hold included)"},
-        models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain)
+        models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain,
+        loops=loops)

@@ -1,0 +1,105 @@
+"""Figures of the closed loop (issue 8): the blade mode against loop gain, discrete-event
+points against each equivalent model.
+
+Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._figure import new_figure
+
+#: Colours of the models, the same in every figure.
+COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
+          "recommended": "tab:purple", "des": "black"}
+
+
+def _blade_track(loop, gains):
+    from ..control import root_locus
+
+    loc = root_locus(loop, gains)
+    j = [i for i, n in enumerate(loc.labels) if n == "blade"]
+    p = loc.poles_rad_s[:, j]
+    return p[np.arange(p.shape[0]), np.argmax(p.imag, axis=1)]  # the pole with Im >= 0
+
+
+def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: int = 60):
+    """Blade-mode root locus against loop gain g, 0 to 1.2 × the discrete-event limit, for each
+    linear model in ``loops`` ({name: Loop}), with the discrete-event points (``des_runs``:
+    :class:`~latency_model.loop.report.DesPoint`)."""
+    fig = new_figure(7.0, 5.0)
+    ax = fig.add_subplot()
+    gains = np.linspace(0.0, 1.2 * g_max_des, n_gains)[1:]
+    for name, lp in loops.items():
+        if name == "recommended":
+            continue
+        p = _blade_track(lp, gains)
+        ax.plot(p.real, p.imag / (2 * math.pi), color=COLORS.get(name, "gray"), label=name)
+    if des_runs:
+        pr = np.array([d.pole_rad_s for d in des_runs])
+        ax.plot(pr.real, pr.imag / (2 * math.pi), "o", color=COLORS["des"], mfc="none",
+                label="discrete-event loop (identified)")
+    ax.axvline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("real part σ [rad/s]")
+    ax.set_ylabel("damped frequency [Hz]")
+    ax.set_title("Blade-mode root locus against loop gain g")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def damping_figure(loops: dict, study, *, n_gains: int = 40):
+    """Blade-mode damping ratio against loop gain: each model's curve, the discrete-event points,
+    and each stability limit (``study``: :class:`~latency_model.loop.report.LoopStudy`)."""
+    from ..control import Mode
+
+    fig = new_figure(7.0, 4.5)
+    ax = fig.add_subplot()
+    g_des = study.stable_gain_limit["des"]
+    gains = np.linspace(0.0, 1.2 * g_des, n_gains)[1:]
+    for name, lp in loops.items():
+        if name == "recommended":
+            continue
+        p = _blade_track(lp, gains)
+        z = [Mode.of("blade", s).damping_ratio for s in p]
+        ax.plot(gains, z, color=COLORS.get(name, "gray"), label=name)
+    if study.des_runs:
+        ax.plot([d.gain for d in study.des_runs], [d.damping_ratio for d in study.des_runs], "o",
+                color=COLORS["des"], mfc="none", label="discrete-event loop (identified)")
+    ax.axvline(g_des, color=COLORS["des"], ls="--", lw=0.8, label=f"discrete-event limit g = {g_des:.3g}")
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("loop gain g [-]")
+    ax.set_ylabel("blade-mode damping ratio ζ [-]")
+    ax.set_title("Closed-loop damping against loop gain")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def response_figure(model):
+    """A discrete-event closed-loop run: the instrumented blade's true flap angle and its
+    estimate, and the commanded and servo pitch [deg] against time [s]."""
+    fig = new_figure(7.5, 5.0)
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    ctl, flap = model.controller, model.flap
+    j = 0
+    b = ctl.blades[j]
+    k = np.arange(flap.k_done + 1)
+    t = k * flap.h
+    a1.plot(t, np.degrees(flap.beta[k, b]), label="β true (flap model)")
+    est = np.array(ctl.estimates[j]).reshape(-1, 3)
+    a1.step(est[:, 0], np.degrees(est[:, 1]), where="post", lw=0.8, label="β̂ held estimate")
+    a1.set_ylabel("flap angle [deg]")
+    a1.legend(fontsize=8)
+    u = ctl.update_table(j)
+    a2.step(u["t_command_s"], np.degrees(u["u_rad"]), where="post", lw=0.8, label="command u")
+    a2.plot(t, np.degrees(ctl.servos[j].theta(t)), label="servo pitch θ")
+    a2.set_xlabel("time [s]")
+    a2.set_ylabel("pitch [deg]")
+    a2.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3)
+    return fig
