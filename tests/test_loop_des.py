@@ -203,3 +203,11 @@ def test_cli_loop_guards(tmp_path, capsys):
     assert main(["loop", RSF, "--out", ""]) == 2
     assert main(["loop", RSF, "--out", str(tmp_path), "--set", "control.k_bta=1"]) == 2
     assert "unknown key" in capsys.readouterr().err
+
+
+def test_a_closed_loop_run_gives_its_delay_report_after_the_run():
+    import latency_model as lm
+
+    r = lm.run(RSF, duration_s=3.0, overrides={"control.enabled": True, "control.gain": 2.0})
+    assert r.delay is not None
+    assert 4.0e-3 < r.delay.recommended.tau_s < 5.0e-3

@@ -282,7 +282,9 @@ class FlapModel:
                 raise RuntimeError(f"closed loop: the flap state at t = {t_s!r} s was asked for, but the pitch "
                                    f"command is known only up to {known!r} s (causality)")
             # Commit only steps that end at or before the present; lookahead is never used.
-            k_need = min(k_need, int(self.pitch.committed_until() / self.h))
+            until = self.pitch.committed_until()
+            if until < math.inf:
+                k_need = min(k_need, int(until / self.h))
         if k_need <= self.k_done:
             return
         if k_need > self.n_steps:
