@@ -35,6 +35,9 @@ import numpy as np
 #: its limit hits.
 BISECT_BURST_DEG = 1.0
 DAMPING_BURST_DEG = 3.0
+#: A fitted LOES lag shorter than this is taken as part of its delay (τ + T, no lag) [s]: the
+#: fits return T ≈ 0 (not identifiable) when the pure delay fits as well.
+LOES_MIN_T_S = 1.0e-6
 #: The burst starts this long after the law engages [s].
 BURST_AFTER_ENGAGE_S = 0.2
 #: Free decay is fitted from this long after the burst ends [s].
@@ -150,8 +153,12 @@ def data_systems(report, rev_hz: float) -> dict:
     out = {"ideal": DataSystem.ideal(), "pure_delay": DataSystem.pure_delay(report.pure_delay.tau_s,
                                                                            K=report.pure_delay.K)}
     lo = report.loes
-    if lo.T_s is not None and lo.T_s > 0:
+    if lo.T_s is not None and lo.T_s >= LOES_MIN_T_S:
         out["loes"] = DataSystem.loes(tau_s=lo.tau_s, T_s=lo.T_s, K=lo.K)
+    elif lo.T_s is not None and lo.T_s >= 0:
+        # A lag this short is the pure delay τ + T; as a lag it would put a pole at −1/T (−2e10 rad/s
+        # for T = 5e-11 s), where the exact-delay pole search of latency_model.control loses the modes.
+        out["loes"] = DataSystem.pure_delay(lo.tau_s + lo.T_s, K=lo.K)
     out["paper_1_64_rev"] = DataSystem.paper_1_64_rev(rev_hz=rev_hz)
     out["recommended"] = DataSystem.from_equivalent(report.recommended.equivalent_models(rev_hz)["continuous"])
     return out
