@@ -14,14 +14,13 @@ from pathlib import Path
 import numpy as np
 import simpy
 
-from . import packets as pk
 from .closed_form import CycleParams
-from .components.adc import Adc
+from .hardware import hardware_from_scenario, observer_spec, sensor_spec
 from .components.board import Board
 from .components.hub import Hub
 from .components.hub_clock import HubClock
 from .components.host import HostReceiver
-from .components.links import HalfDuplexBus, LinkTiming, SerialLink
+from .components.links import HalfDuplexBus, SerialLink
 from .components.rev_source import RevSource
 from .records import FrameColumns, FrameRecord, Retention
 from .results import RunResult
@@ -80,24 +79,19 @@ class Model:
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
         self.rotor_speed = RotorSpeed(scn.rotor.breakpoints(), math.radians(scn.rotor.pulse_azimuth_deg))
-        self.databus_timing = LinkTiming.from_uart("databus", scn.link("databus"))
-        self.slipring_timing = LinkTiming.from_uart("slipring", scn.link("slipring"))
+        self.hardware = hw = hardware_from_scenario(scn, self.rotor_speed)
+        self.databus_timing = hw.databus
+        self.slipring_timing = hw.slipring
         n_nodes = 1 + len(scn.boards)
         self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards], _expected_triggers(scn))
         self.retention = Retention(frames, keep_frames)
         self.databus = HalfDuplexBus(env, self.databus_timing, self.retention, scn.duration_s)
         self.slipring = SerialLink(env, self.slipring_timing, self.retention, scn.duration_s)
 
-        p = scn.packets
-        self.hub_layout = pk.hub_layout(scn.hub.channels, preamble_bytes=p.preamble_bytes,
-                                        sample_bytes=p.sample_bytes, timer_bytes=p.timer_bytes)
-        self.board_layouts = [
-            pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
-                            item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes)
-            for i, b in enumerate(scn.boards)]
-        simult = scn.adc.sampling == "simultaneous"
-        self.hub_adc = Adc(scn.hub.channels, scn.adc.conversion_s, simult)
-        self.board_adcs = [Adc(b.channels, scn.adc.conversion_s, simult) for b in scn.boards]
+        self.hub_layout = hw.hub_layout
+        self.board_layouts = hw.board_layouts
+        self.hub_adc = hw.hub.adc
+        self.board_adcs = [b.adc for b in hw.boards]
         self.flap = self.sensors = self.observer = None
         if source is None and scn.flap.enabled:
             source, on_frame = self._build_physics(scn)
@@ -108,29 +102,12 @@ class Model:
         def recorder(k_in_rev, rev, locked, t_s):
             return FrameRecord(frames.append(rev, k_in_rev, locked, t_s), t_s, n_nodes)
 
-        t = scn.timing
-        self.hub = Hub(env, self.hub_layout, self.hub_adc, self.databus, self.slipring,
-                       [(b.name, i + 1) for i, b in enumerate(scn.boards)], source, recorder, frames,
-                       scn.clock.timer_hz, t.isr_latency_s, t.packet_build_s, t.relay_latency_s,
-                       t.bus_turnaround_s, t.reply_timeout_byte_times, t.request_after,
-                       p.command_bytes, pk.EOP[: p.eop_bytes], scn.duration_s)
-        self.boards = [
-            Board(env, i, b.name, i + 1, lay, adc, self.databus, source, scn.adc.board_trigger,
-                  t.isr_latency_s, t.command_handling_s, t.bus_turnaround_s, frames)
-            for i, (b, lay, adc) in enumerate(zip(scn.boards, self.board_layouts, self.board_adcs))]
-        self.host = HostReceiver(env, self.slipring, self.hub_layout, self.board_layouts,
-                                 scn.host.rx_latency_s, scn.host.compute_s, frames, on_frame)
-
-        c = scn.clock
-        warm = None
-        first_edge = self.rotor_speed.next_edge_at_or_after(0.0)
-        if c.start_locked and math.isfinite(first_edge):
-            period = self.rotor_speed.rev_period_before(first_edge)
-            if math.isfinite(period) and period <= 60.0 / c.min_rpm:
-                warm = (first_edge - period, period)
+        self.hub = Hub(env, hw.hub, bus=self.databus, slipring=self.slipring, source=source,
+                       recorder=recorder, frames=frames)
+        self.boards = [Board(env, spec, bus=self.databus, source=source, frames=frames) for spec in hw.boards]
+        self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
-        self.clock = HubClock(env, c.samples_per_rev, c.timer_hz, c.fallback_hz, c.lost_pulse_factor,
-                              c.min_rpm, self.hub.on_trigger, warm)
+        self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
         self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
 
     def _build_physics(self, scn: Scenario):
@@ -141,15 +118,13 @@ class Model:
             coeffs = FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity)
             self.flap = FlapModel(coeffs, inputs, self.rotor_speed, r.blades, scn.flap.step_s,
                                   scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps)
-            self.sensors = SensorModel(scn, self.flap, inputs, self.rotor_speed, self.rng)
+            self.sensors = SensorModel(sensor_spec(scn), flap=self.flap, inputs=inputs,
+                                       rotor_speed=self.rotor_speed, rng=self.rng)
             for node, adc in enumerate([self.hub_adc] + self.board_adcs):
                 self.sensors.set_offsets(node, adc.offsets_s)
             ob = scn.observer.blade
             used = [(i, self.sensors.boards[i]) for i, b in enumerate(scn.boards) if b.blade == ob]
-            timer_bits = 8 * scn.packets.timer_bytes
-            self.observer = KinematicObserver(scn, used, scn.clock.samples_per_rev, scn.clock.timer_hz,
-                                              timer_bits, r.blades, self.sensors.hall.mid,
-                                              scn.nominal_frame_period_s)
+            self.observer = KinematicObserver(observer_spec(scn, ob, self.sensors.hall.mid), used)
         except ValueError as err:
             raise ScenarioError([str(err)]) from None
         self.inputs = inputs

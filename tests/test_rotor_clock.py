@@ -5,6 +5,7 @@ import math
 import pytest
 import simpy
 
+from latency_model.components.specs import ClockSpec
 from latency_model.components.hub_clock import HubClock
 from latency_model.components.rev_source import RevSource
 from latency_model.rotor_speed import RotorSpeed
@@ -19,8 +20,9 @@ def clock_log(breakpoints, t_end, n=64, timer_hz=4.6e6, warm=True, **kw):
     if warm and math.isfinite(first):
         p = rs.rev_period_before(first)
         warm_start = (first - p, p)
-    clk = HubClock(env, n, timer_hz, kw.get("fallback_hz", 140.0), kw.get("lost", 1.5), kw.get("min_rpm", 30.0),
-                   lambda k, rev, locked: log.append((env.now, k, rev, locked)), warm_start)
+    spec = ClockSpec(samples_per_rev=n, timer_hz=timer_hz, fallback_hz=kw.get("fallback_hz", 140.0),
+                     lost_pulse_factor=kw.get("lost", 1.5), min_rpm=kw.get("min_rpm", 30.0), warm_start=warm_start)
+    clk = HubClock(env, spec, lambda k, rev, locked: log.append((env.now, k, rev, locked)))
     RevSource(env, rs, clk.edge, t_end)
     env.run(until=t_end)
     return log, clk

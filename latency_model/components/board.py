@@ -16,6 +16,7 @@ command-handling time and the bus turnaround (McKillip & Keller 2011, steps 2, 4
 from __future__ import annotations
 
 from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, parse_command
+from .specs import BoardSpec
 
 #: What a command asks of a board (see :meth:`Board._action`).
 _SAMPLE, _REPLY = 1, 2
@@ -27,39 +28,29 @@ class Board:
     Parameters
     ----------
     env : simpy.Environment
-    index : int
-        Position in the polling order (0 = first polled).
-    name : str
-    address : int
-        Databus address (1..).
-    layout : latency_model.packets.Layout
-    adc : Adc
+    spec : BoardSpec
+        Index, name, address, reply layout, A/D, trigger and firmware latencies.
     bus : HalfDuplexBus
     source : signal source
         ``board_counts(index, rec, start_s, offsets_s)`` gives the sampled counts.
-    board_trigger : {"simultaneous", "on_command"}
-    isr_latency_s, command_handling_s, turnaround_s : float
-        Firmware latencies [s].
     frames : FrameColumns
         Where the board writes its A/D start instant.
     """
 
-    def __init__(self, env, index, name, address, layout, adc, bus, source, board_trigger,
-                 isr_latency_s, command_handling_s, turnaround_s, frames):
-        if board_trigger not in ("simultaneous", "on_command"):
-            raise ValueError(f"board_trigger = {board_trigger!r}: allowed 'simultaneous', 'on_command'")
+    def __init__(self, env, spec: BoardSpec, *, bus, source, frames):
         self.env = env
-        self.index = index
-        self.name = name
-        self.address = address
-        self.layout = layout
-        self.adc = adc
+        self.spec = spec
+        self.index = index = spec.index
+        self.name = name = spec.name
+        self.address = spec.address
+        self.layout = layout = spec.layout
+        self.adc = spec.adc
         self.bus = bus
         self.source = source
-        self.on_command = board_trigger == "on_command"
-        self.isr_latency_s = isr_latency_s
-        self.command_handling_s = command_handling_s
-        self.turnaround_s = turnaround_s
+        self.on_command = spec.board_trigger == "on_command"
+        self.isr_latency_s = spec.isr_latency_s
+        self.command_handling_s = spec.command_handling_s
+        self.turnaround_s = spec.turnaround_s
         self.frames = frames
         self.alive = True
         self._counts = [0] * layout.n_items

@@ -22,6 +22,8 @@ A closed loop that fed the estimate back would need an event at that instant ins
 
 from __future__ import annotations
 
+from .specs import HostSpec
+
 
 class HostReceiver:
     """Parser and frame assembler on the host end of the slipring.
@@ -29,12 +31,10 @@ class HostReceiver:
     Parameters
     ----------
     env : simpy.Environment
+    spec : HostSpec
+        Hub and board packet layouts (boards in polling order), serial-driver latency
+        and observer compute time.
     slipring : SerialLink
-    hub_layout : Layout
-    board_layouts : list of Layout
-        In polling order.
-    rx_latency_s, compute_s : float
-        Host serial-driver latency and observer compute time [s].
     frames : FrameColumns
         Where the host writes when it had each frame and when its estimate was available.
     on_frame : callable or None
@@ -42,10 +42,12 @@ class HostReceiver:
         the compute time has elapsed; ``t_s`` is when the estimate is available.
     """
 
-    def __init__(self, env, slipring, hub_layout, board_layouts, rx_latency_s, compute_s, frames, on_frame=None):
+    def __init__(self, env, spec: HostSpec, *, slipring, frames, on_frame=None):
         self.env = env
-        self.rx_latency_s = rx_latency_s
-        self.compute_s = compute_s
+        self.spec = spec
+        hub_layout, board_layouts = spec.hub_layout, spec.board_layouts
+        self.rx_latency_s = spec.rx_latency_s
+        self.compute_s = spec.compute_s
         self.on_frame = on_frame
         self.frames = frames
         self.layouts = {hub_layout.sender_id: hub_layout}

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
 from .hub_clock import timer_ticks
+from .specs import HubSpec
 
 
 class Hub:
@@ -37,14 +38,11 @@ class Hub:
     Parameters
     ----------
     env : simpy.Environment
-    layout : Layout
-        The hub packet.
-    adc : Adc
+    spec : HubSpec
+        Packet layout, A/D, boards polled (with addresses), firmware latencies.
     bus : HalfDuplexBus
         The databus.
     slipring : SerialLink
-    boards : list of (name, address)
-        Polling order.
     source : signal source
         ``hub_counts(rec, start_s, offsets_s)`` gives the sampled counts.
     recorder : callable
@@ -52,43 +50,30 @@ class Hub:
         returns its :class:`~latency_model.records.FrameRecord` handle.
     frames : FrameColumns
         The per-frame columns the hub fills in.
-    timer_hz : float
-        Free-running timer whose low bits go into the packet [Hz].
-    isr_latency_s, packet_build_s, relay_latency_s, turnaround_s : float
-        Firmware latencies [s].
-    reply_timeout_byte_times : float
-        Wait for an end-of-packet this many databus byte times after a request [-].
-    request_after : {"tx_complete", "fifo_loaded"}
-    command_bytes : int
-    horizon_s : float
-        Triggers at or after this time are not taken (end of the run) [s].
     """
 
-    def __init__(self, env, layout, adc, bus, slipring, boards, source, recorder, frames, timer_hz,
-                 isr_latency_s, packet_build_s, relay_latency_s, turnaround_s,
-                 reply_timeout_byte_times, request_after, command_bytes, eop, horizon_s):
-        if request_after not in ("tx_complete", "fifo_loaded"):
-            raise ValueError(f"request_after = {request_after!r}: allowed 'tx_complete', 'fifo_loaded'")
+    def __init__(self, env, spec: HubSpec, *, bus, slipring, source, recorder, frames):
         self.env = env
-        self.layout = layout
-        self.adc = adc
+        self.spec = spec
+        self.layout = spec.layout
+        self.adc = spec.adc
         self.bus = bus
         self.slipring = slipring
-        self.boards = list(boards)
+        self.boards = list(spec.boards)
         self.source = source
         self.recorder = recorder
         self.frames = frames
-        self.timer_hz = timer_hz
-        self.isr_latency_s = isr_latency_s
-        self.packet_build_s = packet_build_s
-        self.relay_latency_s = relay_latency_s
-        self.turnaround_s = turnaround_s
-        self.reply_timeout_s = reply_timeout_byte_times * bus.timing.byte_s
-        self.fifo_loaded = request_after == "fifo_loaded"
-        self.eop = eop
-        self.horizon_s = horizon_s
-        self.sample_cmd = command(OP_SAMPLE, BROADCAST, command_bytes)
-        self.requests = [command(OP_REQUEST, addr, command_bytes) for _, addr in self.boards]
+        self.timer_hz = spec.timer_hz
+        self.isr_latency_s = spec.isr_latency_s
+        self.packet_build_s = spec.packet_build_s
+        self.relay_latency_s = spec.relay_latency_s
+        self.turnaround_s = spec.turnaround_s
+        self.reply_timeout_s = spec.reply_timeout_byte_times * bus.timing.byte_s
+        self.fifo_loaded = spec.request_after == "fifo_loaded"
+        self.eop = spec.eop
+        self.horizon_s = spec.horizon_s
+        self.sample_cmd = command(OP_SAMPLE, BROADCAST, spec.command_bytes)
+        self.requests = [command(OP_REQUEST, addr, spec.command_bytes) for _, addr in self.boards]
         self._board_index = {name: j for j, (name, _) in enumerate(self.boards)}
         self._names = [name for name, _ in self.boards]
         self.busy = False

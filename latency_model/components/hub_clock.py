@@ -83,20 +83,12 @@ class HubClock:
     Parameters
     ----------
     env : simpy.Environment
-    samples_per_rev : int
-    timer_hz : float
-        Rev-period capture timer rate [Hz].
-    fallback_hz : float
-        Free-running trigger rate [Hz].
-    lost_pulse_factor : float
-        An edge is lost when none arrives within this many periods of the previous [-].
-    min_rpm : float
-        Rotation at or below this is treated as none [rpm] (a timer reading of
-        :func:`max_period_ticks` or more).
+    spec : ClockSpec
+        Samples per rev, timer rate, free-running rate, lost-pulse factor, ``min_rpm``
+        (rotation at or below it is none: a timer reading of :func:`max_period_ticks` or
+        more) and the optional warm start ``(last_edge_s, period_s)`` of a clock already
+        locked before t = 0 [s].
     on_trigger : callable
-    warm_start : tuple (last_edge_s, period_s) or None
-        A clock already locked before t = 0: the previous edge time and the rev period
-        it measured [s].
 
     Notes
     -----
@@ -104,9 +96,11 @@ class HubClock:
     first timeout is scheduled before the first edge's.
     """
 
-    def __init__(self, env, samples_per_rev: int, timer_hz: float, fallback_hz: float,
-                 lost_pulse_factor: float, min_rpm: float, on_trigger, warm_start=None):
+    def __init__(self, env, spec, on_trigger):
         self.env = env
+        self.spec = spec
+        samples_per_rev, timer_hz, min_rpm = spec.samples_per_rev, spec.timer_hz, spec.min_rpm
+        fallback_hz, lost_pulse_factor, warm_start = spec.fallback_hz, spec.lost_pulse_factor, spec.warm_start
         self.n = samples_per_rev
         self.timer_hz = timer_hz
         self.fallback_s = 1.0 / fallback_hz

@@ -103,13 +103,12 @@ class Route:
 
 
 class _Uart:
-    """A talker's transmitter on one link: when its last byte leaves, and its last block."""
+    """A talker's transmitter on one link: when its last byte leaves."""
 
-    __slots__ = ("free_s", "last_tx")
+    __slots__ = ("free_s",)
 
     def __init__(self):
         self.free_s = -math.inf
-        self.last_tx = None
 
 
 class Block:
@@ -287,7 +286,6 @@ class SerialLink:
         Running counts over every block, retained or not [byte], [-], [byte].
     """
 
-    half_duplex = False
     #: A block is held this many frames (of the newest frame seen on the link) before the
     #: retention policy decides on it: long enough to see whether the next trigger was
     #: skipped (an overrun), which makes the running frame worth keeping.
@@ -311,10 +309,6 @@ class SerialLink:
         self.bytes_sent = 0
         self.blocks_sent = 0
         self.bytes_in_window = 0
-        #: End of the latest byte any talker has put on the link, and who sent it
-        #: (kept for half-duplex links, where a new talker must leave a turnaround).
-        self.last_end_s = -math.inf
-        self.last_talker: str | None = None
         #: The instant the run stops [s]: blocks delivered at or after it are not
         #: delivered (see :meth:`attach`). Set by the runner; infinite by default.
         self.horizon_s = math.inf
@@ -360,11 +354,6 @@ class SerialLink:
         if t_end_s <= 0:
             return 0.0
         return self.bytes_in_window * self.timing.byte_s / t_end_s
-
-    def last_tx_by(self, talker: str) -> Transmission | None:
-        """The latest block ``talker`` has queued, or None."""
-        uart = self._uarts.get(talker)
-        return None if uart is None else uart.last_tx
 
     def retained_frames(self) -> list[int]:
         """Frames whose blocks on this link are in :attr:`log` (sorted)."""
@@ -457,12 +446,6 @@ class SerialLink:
             self._held.append(tx)
         else:
             self._hold(tx, tag.frame)
-        if self.half_duplex:
-            uart.last_tx = tx
-            if end > self.last_end_s:
-                self.last_end_s = end
-                self.last_talker = route.talker
-            self._on_new(tx)
         queued = route.queued
         if queued:
             now = self.env.now
@@ -472,9 +455,6 @@ class SerialLink:
                     cb(tx, t_s)
         return tx
 
-    def _on_new(self, tx: Transmission) -> None:
-        """Hook for subclasses (collision detection)."""
-
 
 class HalfDuplexBus(SerialLink):
     """A half-duplex multidrop bus: many talkers, one pair of wires, no arbiter.
@@ -483,8 +463,6 @@ class HalfDuplexBus(SerialLink):
     corrupted, the overlapping bytes are garbled for every listener, and the event is
     counted in :attr:`collision_count` (and listed in :attr:`collisions`).
     """
-
-    half_duplex = True
 
     #: Collisions listed individually in :attr:`collisions` (all are counted).
     MAX_LISTED_COLLISIONS = 1000
@@ -497,8 +475,32 @@ class HalfDuplexBus(SerialLink):
         #: grow this list for the whole run.
         self.collisions: list[tuple[float, str, str]] = []
         self.collision_count = 0
+        #: End of the latest byte any talker has put on the bus, and who sent it: a new
+        #: talker must leave a turnaround after it.
+        self.last_end_s = -math.inf
+        self.last_talker: str | None = None
+        self._last_tx: dict[str, Transmission] = {}
 
-    def _on_new(self, tx: Transmission) -> None:
+    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Block:
+        """:meth:`SerialLink.send`, then the half-duplex bookkeeping: who talked last and
+        until when, and collision detection against the blocks still on the wire.
+
+        (The bus's ``when_queued`` listeners, if any, are told before this bookkeeping;
+        they feed nothing back into the timeline, see :meth:`SerialLink.attach`.)"""
+        tx = SerialLink.send(self, route, data, ready_s, spacing_s, tag)
+        self._last_tx[route.talker] = tx
+        if tx.last_end_s > self.last_end_s:
+            self.last_end_s = tx.last_end_s
+            self.last_talker = route.talker
+        self._detect(tx)
+        return tx
+
+    def last_tx_by(self, talker: str) -> Transmission | None:
+        """The latest block ``talker`` has queued, or None."""
+        return self._last_tx.get(talker)
+
+    def _detect(self, tx: Transmission) -> None:
+        """Mark and count the overlaps of ``tx`` with other talkers' blocks."""
         recent = self._recent
         now = self.env.now
         # A block that ended by now cannot overlap one that is only starting (every

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
@@ -101,14 +102,24 @@ def _zoh(K1: float, K2: float, om: float, dt: float):
     return tuple(map(tuple, e[:2, :2])), tuple(map(tuple, e[:2, 2:]))
 
 
-class KinematicObserver:
-    """Reconstruction and complementary filter for one blade, on the host.
+@dataclass(frozen=True, kw_only=True)
+class ObserverSpec:
+    """What the observer is, as data (made by :func:`latency_model.hardware.observer_spec`).
 
-    Parameters
+    Attributes
     ----------
-    scn : Scenario
-    sensor_boards : list of (board_index, BoardSensors)
-        The boards whose accelerometers it uses (in scenario order).
+    blade : int
+        The blade it estimates (1..).
+    mode : {"full", "no_coriolis"}
+    k1_per_rev, k2_per_rev : float
+        Filter gains ``K1 = k1 Ω``, ``K2 = k2 Ω`` [-].
+    discretization : {"tustin", "zoh"}
+    assumed_hinge_in : float
+        Hinge offset the reconstruction assumes [in].
+    assumed_stations_in : tuple of float or None
+        Stations it assumes, one per normal channel used (None: the true ones) [in].
+    ideal_adc : bool
+        Take the exact sampled values instead of the decoded counts.
     samples_per_rev : int
     timer_hz : float
         The hub packet's timer rate [Hz].
@@ -117,22 +128,62 @@ class KinematicObserver:
     n_blades : int
     hall_mid : int
         Mid-scale count of the hub's Hall channels (the 1/rev toggle threshold).
+    nominal_dt_s : float
+        Frame interval assumed before the timer gives one [s].
+    min_rpm : float
+        With no 1/rev toggle for ``60 / min_rpm`` s the rotor is taken as stopped [rpm].
     """
 
-    def __init__(self, scn, sensor_boards, samples_per_rev: int, timer_hz: float, timer_bits: int,
-                 n_blades: int, hall_mid: int, nominal_dt_s: float):
-        o = scn.observer
+    blade: int
+    mode: str
+    k1_per_rev: float
+    k2_per_rev: float
+    discretization: str
+    assumed_hinge_in: float
+    assumed_stations_in: tuple | None
+    ideal_adc: bool
+    samples_per_rev: int
+    timer_hz: float
+    timer_bits: int
+    n_blades: int
+    hall_mid: int
+    nominal_dt_s: float
+    min_rpm: float
+
+
+class KinematicObserver:
+    """Reconstruction and complementary filter for one blade, on the host.
+
+    Parameters
+    ----------
+    spec : ObserverSpec
+    sensor_boards : list of (board_index, BoardSensors)
+        The boards whose accelerometers it uses (in scenario order).
+
+    Attributes
+    ----------
+    listeners : list of callable
+        Each is called as ``listener(t_avail_s, blade, beta_hat_rad, beta_dot_hat_rad_s)``
+        when an estimate is produced (``blade`` 1..), at the instant it is available
+        to the control law (a closed loop attaches here).
+    """
+
+    def __init__(self, spec: ObserverSpec, sensor_boards):
+        o = spec
+        self.spec = spec
+        self.blade = spec.blade
+        self.listeners: list = []
         self.mode = o.mode
-        self.ideal_adc = scn.sensors.ideal_adc
-        self.k1, self.k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
+        self.ideal_adc = o.ideal_adc
+        self.k1, self.k2 = o.k1_per_rev, o.k2_per_rev
         self.method = o.discretization
-        self.n = samples_per_rev
-        self.timer_hz = timer_hz
-        self.timer_mod = 1 << timer_bits if timer_bits else 0
-        self.toggle_idx = 2 * n_blades
-        self.hall_mid = hall_mid
-        self.nominal_dt = nominal_dt_s
-        e = o.assumed_hinge_in if o.assumed_hinge_in is not None else scn.rotor.hinge_offset_in
+        self.n = o.samples_per_rev
+        self.timer_hz = o.timer_hz
+        self.timer_mod = 1 << o.timer_bits if o.timer_bits else 0
+        self.toggle_idx = 2 * o.n_blades
+        self.hall_mid = o.hall_mid
+        self.nominal_dt = o.nominal_dt_s
+        e = o.assumed_hinge_in
         # The normal channels used, with their assumed stations.
         chans, rows, stations_true = [], [], []
         for bi, bs in sensor_boards:
@@ -179,7 +230,7 @@ class KinematicObserver:
         self.edges: list[float] = []
         self.t_start = None
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
-        self.stale_s = 60.0 / scn.clock.min_rpm
+        self.stale_s = 60.0 / o.min_rpm
         self._cache: dict = {}
         self._exact: dict = {}
         # One row per update, in typed buffers (array.array: cheap appends, no Python
@@ -272,6 +323,10 @@ class KinematicObserver:
         a_bh(y1 / om2)
         a_bdh(y2 / om)
         a_est(t_avail)
+        if self.listeners:
+            b_hat, bd_hat = y1 / om2, y2 / om
+            for listener in self.listeners:
+                listener(t_avail, self.blade, b_hat, bd_hat)
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
         """No rotation measured: no estimate, and the filter restarts when it turns again."""

@@ -33,6 +33,7 @@ toggle (high on even revs), shaft pitch attitude.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -80,6 +81,35 @@ class BoardSensors:
         self.cos_d, self.sin_d = math.cos(d), math.sin(d)
 
 
+@dataclass(frozen=True, kw_only=True)
+class SensorSpec:
+    """What the sensors are, as data (made by :func:`latency_model.hardware.sensor_spec`).
+
+    Attributes
+    ----------
+    sensors : latency_model.scenario.Sensors
+        A/D, ranges and imperfections.
+    boards : tuple of latency_model.scenario.Board
+        The accelerometer boards, in polling order (mount, blade, stations, axes).
+    hinge_offset_in : float
+        True flap hinge offset [in].
+    n_blades : int
+    gravity : bool
+        1 g in the accelerometers.
+    pulse_azimuth_rad : float
+        Blade-1 azimuth of the 1/rev pulse [rad].
+    hub_channels : int
+    """
+
+    sensors: object
+    boards: tuple
+    hinge_offset_in: float
+    n_blades: int
+    gravity: bool
+    pulse_azimuth_rad: float
+    hub_channels: int
+
+
 class SensorModel:
     """Physical values and counts of every channel, at the instants the A/D gives.
 
@@ -88,21 +118,22 @@ class SensorModel:
     sampled values (before the A/D) in the frame record.
     """
 
-    def __init__(self, scn, flap, inputs, rotor_speed, rng: np.random.Generator):
+    def __init__(self, spec: SensorSpec, *, flap, inputs, rotor_speed, rng: np.random.Generator):
+        self.spec = spec
         self.flap = flap
         self.inputs = inputs
         self.rs = rotor_speed
         self.rng = rng
-        s = scn.sensors
-        self.e = scn.rotor.hinge_offset_in
-        self.nb = scn.rotor.blades
-        self.g = G_IN_S2 if scn.rotor.gravity else 0.0
-        self.boards = [BoardSensors(b, b.blade - 1, s, self.e) for b in scn.boards]
+        s = spec.sensors
+        self.e = spec.hinge_offset_in
+        self.nb = spec.n_blades
+        self.g = G_IN_S2 if spec.gravity else 0.0
+        self.boards = [BoardSensors(b, b.blade - 1, s, self.e) for b in spec.boards]
         self.blade_offsets = 2.0 * math.pi * np.arange(self.nb) / self.nb
-        self.pulse = math.radians(scn.rotor.pulse_azimuth_deg)
+        self.pulse = spec.pulse_azimuth_rad
         self.hall = Adconv(s.adc_bits, math.radians(s.hall_range_deg))
         self.hall_noise = math.radians(s.hall_noise_deg)
-        n_hub = scn.hub.channels
+        n_hub = spec.hub_channels
         if n_hub < 2 * self.nb + 2:
             raise ValueError(f"hub.channels = {n_hub}: the flap model needs 2 x blades + 2 = {2 * self.nb + 2}")
         self.n_hub = n_hub
@@ -110,7 +141,7 @@ class SensorModel:
         self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts)] + [
             AheadCache(lambda T, i=i: self.board_values(i, T), [0.0] * b.channels, end,
                        lambda v, i=i: self.board_counts_of(i, v))
-            for i, b in enumerate(scn.boards)]
+            for i, b in enumerate(spec.boards)]
 
     def set_offsets(self, node: int, offsets_s) -> None:
         """The A/D channel offsets of ``node`` (0 = hub, 1.. = boards) [s]."""

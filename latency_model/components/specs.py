@@ -1,0 +1,153 @@
+"""Frozen, keyword-only specs of the timing components: what each one is, as data.
+
+A component is built from its spec plus the SimPy objects it talks to (the environment,
+its links, the signal source, the frame columns): ``Hub(env, spec, bus=..., ...)``. A spec
+holds timing, layout and addresses only, never the scenario: :mod:`latency_model.hardware`
+makes every spec of a run, in one place, from the scenario. A test makes one by hand.
+
+Keyword-only, so that two latencies of the same type cannot be swapped by position
+(``HubSpec(isr_latency_s=1e-6, relay_latency_s=...)``); frozen, so that a spec shared
+by two components cannot be changed under one of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..packets import Layout
+from .adc import Adc
+
+#: Allowed values of the polling trigger and the board trigger (checked in the specs).
+REQUEST_AFTER = ("tx_complete", "fifo_loaded")
+BOARD_TRIGGERS = ("simultaneous", "on_command")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class HubSpec:
+    """The hub controller.
+
+    Attributes
+    ----------
+    layout : Layout
+        The hub packet.
+    adc : Adc
+        The hub's A/D (channels, conversion time, skew).
+    boards : tuple of (name, address)
+        The boards in polling order, with their databus addresses.
+    timer_hz : float
+        Free-running timer whose low bits go into the packet [Hz].
+    isr_latency_s, packet_build_s, relay_latency_s, turnaround_s : float
+        Interrupt entry, conversions-done to first packet byte, byte received to byte in
+        the slipring TX, the gap a new databus talker leaves [s].
+    reply_timeout_byte_times : float
+        Wait for an end-of-packet this many databus byte times after a request [-].
+    request_after : {"tx_complete", "fifo_loaded"}
+        Polling starts at the hub packet's transmit-complete, or when its last byte is
+        in the TX FIFO.
+    command_bytes : int
+        Size of a sample command and of a request [byte].
+    eop : bytes
+        The end-of-packet sequence that ends a board's reply.
+    horizon_s : float
+        Triggers at or after this instant are not taken (end of the run) [s].
+    """
+
+    layout: Layout
+    adc: Adc
+    boards: tuple[tuple[str, int], ...]
+    timer_hz: float
+    isr_latency_s: float
+    packet_build_s: float
+    relay_latency_s: float
+    turnaround_s: float
+    reply_timeout_byte_times: float
+    request_after: str
+    command_bytes: int
+    eop: bytes
+    horizon_s: float
+
+    def __post_init__(self):
+        if self.request_after not in REQUEST_AFTER:
+            raise ValueError(f"request_after = {self.request_after!r}: allowed 'tx_complete', 'fifo_loaded'")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class BoardSpec:
+    """One accelerometer board on a databus.
+
+    Attributes
+    ----------
+    index : int
+        Position among the boards (0 = first polled); the signal source's board index.
+    name : str
+    address : int
+        Databus address (1..).
+    layout : Layout
+        Its reply packet.
+    adc : Adc
+    board_trigger : {"simultaneous", "on_command"}
+        A/D start with the hub's (a shared sync line, the paper's claim) or on receipt
+        of the sample command.
+    isr_latency_s, command_handling_s, turnaround_s : float
+        Interrupt entry, request received to reply loaded, bus turnaround [s].
+    """
+
+    index: int
+    name: str
+    address: int
+    layout: Layout
+    adc: Adc
+    board_trigger: str
+    isr_latency_s: float
+    command_handling_s: float
+    turnaround_s: float
+
+    def __post_init__(self):
+        if self.board_trigger not in BOARD_TRIGGERS:
+            raise ValueError(f"board_trigger = {self.board_trigger!r}: allowed 'simultaneous', 'on_command'")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class HostSpec:
+    """The fixed-frame host.
+
+    Attributes
+    ----------
+    hub_layout : Layout
+    board_layouts : tuple of Layout
+        In polling order: a frame is complete when one packet of each has arrived.
+    rx_latency_s, compute_s : float
+        Serial-driver latency and observer compute time per frame [s].
+    """
+
+    hub_layout: Layout
+    board_layouts: tuple[Layout, ...]
+    rx_latency_s: float
+    compute_s: float
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ClockSpec:
+    """The hub's sample clock (see :class:`~latency_model.components.hub_clock.HubClock`).
+
+    Attributes
+    ----------
+    samples_per_rev : int
+    timer_hz : float
+        Rev-period capture timer rate [Hz].
+    fallback_hz : float
+        Free-running trigger rate [Hz].
+    lost_pulse_factor : float
+        An edge is lost when none arrives within this many periods of the previous [-].
+    min_rpm : float
+        Rotation at or below this is treated as none [rpm].
+    warm_start : tuple (last_edge_s, period_s) or None
+        A clock already locked before t = 0: the previous edge and the period it measured [s].
+    """
+
+    samples_per_rev: int
+    timer_hz: float
+    fallback_hz: float
+    lost_pulse_factor: float
+    min_rpm: float
+    warm_start: tuple[float, float] | None = None

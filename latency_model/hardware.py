@@ -1,0 +1,109 @@
+"""The one place a scenario becomes the specs its components are built from.
+
+:func:`hardware_from_scenario` reads the scenario's hardware sections (links, hub,
+boards, packets, A/D, timing, clock, host) and returns a :class:`Hardware`: the link
+timings, the packet layouts, the A/D converters and one frozen spec per component
+(:mod:`latency_model.components.specs`). The runner builds the SimPy components from
+these; no component sees the scenario itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from . import packets as pk
+from .components.adc import Adc
+from .components.links import LinkTiming
+from .components.specs import BoardSpec, ClockSpec, HostSpec, HubSpec
+from .physics.observer import GAIN_PRESETS, ObserverSpec
+from .physics.sensors import SensorSpec
+
+
+@dataclass(frozen=True, kw_only=True)
+class Hardware:
+    """Everything the timing components of one scenario are made of.
+
+    Attributes
+    ----------
+    databus, slipring : LinkTiming
+    hub : HubSpec
+    boards : tuple of BoardSpec
+        In polling order.
+    host : HostSpec
+    clock : ClockSpec
+    """
+
+    databus: LinkTiming
+    slipring: LinkTiming
+    hub: HubSpec
+    boards: tuple[BoardSpec, ...]
+    host: HostSpec
+    clock: ClockSpec
+
+    @property
+    def hub_layout(self) -> pk.Layout:
+        return self.hub.layout
+
+    @property
+    def board_layouts(self) -> list[pk.Layout]:
+        return [b.layout for b in self.boards]
+
+
+def hardware_from_scenario(scn, rotor_speed) -> Hardware:
+    """The :class:`Hardware` of scenario ``scn``; ``rotor_speed`` (a
+    :class:`~latency_model.rotor_speed.RotorSpeed`) gives the warm start of a clock that
+    was locked before t = 0."""
+    p, t, c = scn.packets, scn.timing, scn.clock
+    simult = scn.adc.sampling == "simultaneous"
+    hub_layout = pk.hub_layout(scn.hub.channels, preamble_bytes=p.preamble_bytes,
+                               sample_bytes=p.sample_bytes, timer_bytes=p.timer_bytes)
+    boards = tuple(
+        BoardSpec(index=i, name=b.name, address=i + 1,
+                  layout=pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
+                                         item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes),
+                  adc=Adc(b.channels, scn.adc.conversion_s, simult), board_trigger=scn.adc.board_trigger,
+                  isr_latency_s=t.isr_latency_s, command_handling_s=t.command_handling_s,
+                  turnaround_s=t.bus_turnaround_s)
+        for i, b in enumerate(scn.boards))
+    hub = HubSpec(layout=hub_layout, adc=Adc(scn.hub.channels, scn.adc.conversion_s, simult),
+                  boards=tuple((b.name, b.address) for b in boards), timer_hz=c.timer_hz,
+                  isr_latency_s=t.isr_latency_s, packet_build_s=t.packet_build_s,
+                  relay_latency_s=t.relay_latency_s, turnaround_s=t.bus_turnaround_s,
+                  reply_timeout_byte_times=t.reply_timeout_byte_times, request_after=t.request_after,
+                  command_bytes=p.command_bytes, eop=pk.EOP[: p.eop_bytes], horizon_s=scn.duration_s)
+    host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in boards),
+                    rx_latency_s=scn.host.rx_latency_s, compute_s=scn.host.compute_s)
+    warm = None
+    first_edge = rotor_speed.next_edge_at_or_after(0.0)
+    if c.start_locked and math.isfinite(first_edge):
+        period = rotor_speed.rev_period_before(first_edge)
+        if math.isfinite(period) and period <= 60.0 / c.min_rpm:
+            warm = (first_edge - period, period)
+    clock = ClockSpec(samples_per_rev=c.samples_per_rev, timer_hz=c.timer_hz, fallback_hz=c.fallback_hz,
+                      lost_pulse_factor=c.lost_pulse_factor, min_rpm=c.min_rpm, warm_start=warm)
+    return Hardware(databus=LinkTiming.from_uart("databus", scn.link("databus")),
+                    slipring=LinkTiming.from_uart("slipring", scn.link("slipring")),
+                    hub=hub, boards=boards, host=host, clock=clock)
+
+
+def sensor_spec(scn) -> SensorSpec:
+    """The :class:`~latency_model.physics.sensors.SensorSpec` of scenario ``scn``."""
+    r = scn.rotor
+    return SensorSpec(sensors=scn.sensors, boards=tuple(scn.boards), hinge_offset_in=r.hinge_offset_in,
+                      n_blades=r.blades, gravity=r.gravity, pulse_azimuth_rad=math.radians(r.pulse_azimuth_deg),
+                      hub_channels=scn.hub.channels)
+
+
+def observer_spec(scn, blade: int, hall_mid: int) -> ObserverSpec:
+    """The :class:`~latency_model.physics.observer.ObserverSpec` of the observer of
+    ``blade`` (1..) in scenario ``scn``; ``hall_mid`` is the Hall channels' mid-scale count."""
+    o, c = scn.observer, scn.clock
+    k1, k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
+    return ObserverSpec(
+        blade=blade, mode=o.mode, k1_per_rev=k1, k2_per_rev=k2, discretization=o.discretization,
+        assumed_hinge_in=o.assumed_hinge_in if o.assumed_hinge_in is not None else scn.rotor.hinge_offset_in,
+        assumed_stations_in=None if o.assumed_stations_in is None else tuple(o.assumed_stations_in),
+        ideal_adc=scn.sensors.ideal_adc, samples_per_rev=c.samples_per_rev, timer_hz=c.timer_hz,
+        timer_bits=8 * scn.packets.timer_bytes, n_blades=scn.rotor.blades, hall_mid=hall_mid,
+        nominal_dt_s=scn.nominal_frame_period_s, min_rpm=c.min_rpm)
