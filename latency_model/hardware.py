@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from . import packets as pk
 from .components.adc import Adc
 from .components.links import LinkTiming
-from .components.specs import BoardSpec, ClockSpec, HostSpec, HubSpec
+from .components.specs import BoardSpec, ClockSpec, HostSpec, HubSpec, PortSpec
 from .physics.observer import GAIN_PRESETS, ObserverSpec
 from .physics.sensors import SensorSpec
 
@@ -27,6 +27,9 @@ class Hardware:
     Attributes
     ----------
     databus, slipring : LinkTiming
+        The first port's databus, and the slipring.
+    ports : tuple of LinkTiming
+        Every port's databus (named by the port), in port order.
     hub : HubSpec
     boards : tuple of BoardSpec
         In polling order.
@@ -36,6 +39,7 @@ class Hardware:
 
     databus: LinkTiming
     slipring: LinkTiming
+    ports: tuple[LinkTiming, ...]
     hub: HubSpec
     boards: tuple[BoardSpec, ...]
     host: HostSpec
@@ -66,8 +70,12 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
                   isr_latency_s=t.isr_latency_s, command_handling_s=t.command_handling_s,
                   turnaround_s=t.bus_turnaround_s)
         for i, b in enumerate(scn.boards))
+    ports = tuple(PortSpec(name=port.name, boards=tuple(
+        (spec.name, spec.address, spec.index, b.request_offset_s)
+        for spec, b in zip(boards, scn.boards) if b.port == port.name)) for port in scn.hub.ports)
     hub = HubSpec(layout=hub_layout, adc=Adc(scn.hub.channels, scn.adc.conversion_s, simult),
-                  boards=tuple((b.name, b.address) for b in boards), timer_hz=c.timer_hz,
+                  boards=tuple((b.name, b.address) for b in boards), ports=ports, polling=scn.hub.polling,
+                  relay=scn.hub.relay, relay_buffer_bytes=scn.hub.relay_buffer_bytes, timer_hz=c.timer_hz,
                   isr_latency_s=t.isr_latency_s, packet_build_s=t.packet_build_s,
                   relay_latency_s=t.relay_latency_s, turnaround_s=t.bus_turnaround_s,
                   reply_timeout_byte_times=t.reply_timeout_byte_times, request_after=t.request_after,
@@ -82,7 +90,8 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
             warm = (first_edge - period, period)
     clock = ClockSpec(samples_per_rev=c.samples_per_rev, timer_hz=c.timer_hz, fallback_hz=c.fallback_hz,
                       lost_pulse_factor=c.lost_pulse_factor, min_rpm=c.min_rpm, warm_start=warm)
-    return Hardware(databus=LinkTiming.from_uart("databus", scn.link("databus")),
+    port_timings = tuple(LinkTiming.from_uart(p.name, scn.port_uart(p.name)) for p in scn.hub.ports)
+    return Hardware(databus=port_timings[0], ports=port_timings,
                     slipring=LinkTiming.from_uart("slipring", scn.link("slipring")),
                     hub=hub, boards=boards, host=host, clock=clock)
 

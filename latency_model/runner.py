@@ -85,7 +85,9 @@ class Model:
         n_nodes = 1 + len(scn.boards)
         self.frames = frames = FrameColumns(["hub"] + [b.name for b in scn.boards], _expected_triggers(scn))
         self.retention = Retention(frames, keep_frames)
-        self.databus = HalfDuplexBus(env, self.databus_timing, self.retention, scn.duration_s)
+        #: One half-duplex bus per hub port (``databus`` is the first, the paper's one).
+        self.buses = {lt.name: HalfDuplexBus(env, lt, self.retention, scn.duration_s) for lt in hw.ports}
+        self.databus = next(iter(self.buses.values()))
         self.slipring = SerialLink(env, self.slipring_timing, self.retention, scn.duration_s)
 
         self.hub_layout = hw.hub_layout
@@ -102,9 +104,11 @@ class Model:
         def recorder(k_in_rev, rev, locked, t_s):
             return FrameRecord(frames.append(rev, k_in_rev, locked, t_s), t_s, n_nodes)
 
-        self.hub = Hub(env, hw.hub, bus=self.databus, slipring=self.slipring, source=source,
+        self.hub = Hub(env, hw.hub, buses=list(self.buses.values()), slipring=self.slipring, source=source,
                        recorder=recorder, frames=frames)
-        self.boards = [Board(env, spec, bus=self.databus, source=source, frames=frames) for spec in hw.boards]
+        port_of = {name: port.name for port in hw.hub.ports for name, *_ in port.boards}
+        self.boards = [Board(env, spec, bus=self.buses[port_of[spec.name]], source=source, frames=frames)
+                       for spec in hw.boards]
         self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
@@ -146,7 +150,10 @@ class Model:
     @property
     def retained_frames(self) -> list[int]:
         """Frames whose blocks are in the links' logs, with per-byte times (sorted)."""
-        return sorted(set(self.databus.retained_frames()) | set(self.slipring.retained_frames()))
+        frames = set(self.slipring.retained_frames())
+        for bus in self.buses.values():
+            frames |= set(bus.retained_frames())
+        return sorted(frames)
 
     def run(self, progress=None) -> None:
         """Run to the end of the scenario, plus a drain for frames in flight.
@@ -165,8 +172,9 @@ class Model:
         """
         t_end = self.scenario.duration_s + DRAIN_S
         # Blocks the host reads when queued are delivered only before the run stops.
-        self.slipring.horizon_s = self.databus.horizon_s = _stop_instant(
-            self.env.now, t_end, None if progress is None else PROGRESS_CHUNK_S)
+        self.slipring.horizon_s = _stop_instant(self.env.now, t_end, None if progress is None else PROGRESS_CHUNK_S)
+        for bus in self.buses.values():
+            bus.horizon_s = self.slipring.horizon_s
         was_enabled = gc.isenabled()
         gc.disable()
         try:
@@ -183,7 +191,8 @@ class Model:
         finally:
             if was_enabled:
                 gc.enable()
-        self.databus.flush()
+        for bus in self.buses.values():
+            bus.flush()
         self.slipring.flush()
 
 

@@ -297,10 +297,20 @@ class Packets(_Section):
     command_bytes: int = Field(4, ge=3, le=16)
 
 
+class Port(LinkOverride):
+    """One of the hub's databus ports: a half-duplex bus with its own UART settings
+    (unset keys inherit ``[links.databus]``, then ``[uart]``)."""
+
+    name: str = Field(min_length=1, max_length=32, description="port name, also the link's name in the summary")
+
+
 class Board(_Section):
-    """An accelerometer board on the databus."""
+    """An accelerometer board on one of the hub's databus ports."""
 
     name: str = Field(min_length=1, max_length=32)
+    port: str | None = Field(None, description="the hub port (databus) it sits on; default the first port")
+    request_offset_s: float | None = Field(
+        None, ge=0, le=1.0, description="hub-timed polling: its request leaves this long after the trigger [s]")
     mount: Literal["shaft", "blade"] = Field(description="on the shaft (no flap) or on the blade, outboard "
                                                          "of the hinge")
     blade: int = Field(1, ge=1, le=8, description="blade the board rotates with")
@@ -320,9 +330,25 @@ def _paper_boards() -> list[Board]:
 
 
 class Hub(_Section):
+    """The hub controller: its A/D, its databus ports, how it polls them and relays replies."""
+
     channels: int | None = Field(None, ge=1, le=64,
                                  description="hub A/D channels; default 2 x blades + 2 (flap and pitch per "
                                              "blade, 1/rev, shaft pitch; paper: 8)")
+    ports: list[Port] | None = Field(
+        None, min_length=1, max_length=8,
+        description="the databus ports, polled independently and at the same time; default one port "
+                    "'databus' ([links.databus]); the paper's hub has two serial ports: one databus, the slipring")
+    polling: Literal["chained", "timed"] = Field(
+        "chained", description="each port's next request at the previous reply's end-of-packet (paper), or "
+                               "every request at its board's request_offset_s after the trigger")
+    relay: Literal["auto", "byte", "packet"] = Field(
+        "auto", description="byte: each reply byte re-sent as it arrives (paper, one port only); packet: "
+                            "store-and-forward of whole replies in arrival order (byte interleaving of "
+                            "several ports would break framing); auto: byte with one port, packet with more")
+    relay_buffer_bytes: int = Field(
+        256, ge=0, le=65536, description="hub RAM for relayed bytes waiting for the slipring TX FIFO [byte]; "
+                                         "assumed (the paper gives none); overflow drops bytes, counted")
 
 
 class Host(_Section):
@@ -498,6 +524,7 @@ class Scenario(_Section):
         names = [b.name for b in self.boards]
         if len(set(names)) != len(names):
             raise ValueError(f"boards: names must be unique, got {names}")
+        self._resolve_ports()
         for b in self.boards:
             if b.blade > self.rotor.blades:
                 raise ValueError(f"boards: board {b.name!r} is on blade {b.blade} but the rotor has "
@@ -512,6 +539,39 @@ class Scenario(_Section):
             self.host.rx_latency_s = 0.0
             self.host.compute_s = 0.0
         return self
+
+    def _resolve_ports(self) -> None:
+        """Default port, every board on a known port, a relay that keeps framing, offsets
+        for hub-timed polling."""
+        h = self.hub
+        if h.ports is None:
+            h.ports = [Port(name="databus")]
+        ports = [p.name for p in h.ports]
+        if len(set(ports)) != len(ports):
+            raise ValueError(f"hub.ports: names must be unique, got {ports}")
+        if "slipring" in ports:
+            raise ValueError("hub.ports: 'slipring' is the name of the link to the host; name the port otherwise")
+        for i, b in enumerate(self.boards):
+            if b.port is None:
+                b.port = ports[0]
+            elif b.port not in ports:
+                raise ValueError(f"boards[{i}].port = {b.port!r}: not a hub port; allowed {ports}")
+            if h.polling == "timed" and b.request_offset_s is None:
+                raise ValueError(f"boards[{i}].request_offset_s: required with hub.polling = 'timed' "
+                                 f"(board {b.name!r})")
+        if h.relay == "auto":
+            h.relay = "byte" if len(ports) == 1 else "packet"
+        elif h.relay == "byte" and len(ports) > 1:
+            raise ValueError(f"hub.relay = 'byte' with {len(ports)} ports: byte-by-byte relay of several "
+                             f"ports would interleave their bytes and break framing; use 'packet'")
+
+    def port_uart(self, name: str) -> Uart:
+        """The effective serial settings of hub port ``name``: the port's keys, then
+        ``[links.databus]``, then ``[uart]``."""
+        port = next(p for p in self.hub.ports if p.name == name)
+        over = port.model_dump(exclude_none=True)
+        over.pop("name")
+        return self.link("databus").model_copy(update=over)
 
     def _physically_consistent(self) -> None:
         """Sensors inside the blade, and a capture timer that resolves a sample period.

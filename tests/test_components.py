@@ -161,7 +161,7 @@ def run_hub(answer=True, **kw):
     def recorder(k, rev, locked, t_s):
         return FrameRecord(frames.append(rev, k, locked, t_s), t_s, 2)
 
-    hub = Hub(env, hub_spec(**kw), bus=bus, slipring=slip, source=Zeros(), recorder=recorder, frames=frames)
+    hub = Hub(env, hub_spec(**kw), buses=[bus], slipring=slip, source=Zeros(), recorder=recorder, frames=frames)
     log = []
     probe(bus, log, "bus_probe")
     probe(slip, log, "slip_probe")

@@ -1,35 +1,189 @@
-"""The hub controller: samples, sends its packet, polls the boards, relays their bytes.
+"""The hub controller: samples, sends its packet, polls its ports' boards, relays their bytes.
 
 The hub's firmware is interrupt-driven, and so is this model: the timer interrupt, the
 UART transmit-complete and receive interrupts and a reply timeout are callbacks on SimPy
 events, and they run the sample cycle of McKillip & Keller (2011, "Electronic System
 Delays") for every trigger of the hub clock:
 
-1. on the trigger, start the hub's A/D and send the *sample* command on the databus;
+1. on the trigger, start the hub's A/D and send the *sample* command on every databus
+   port;
 2. when the conversions are done, send the hub packet (samples + timer) on the slipring;
 3. at the end of that packet (``request_after = "tx_complete"``; or, as a what-if, when
-   its last byte is in the TX FIFO), send a *request* for the first board; relay each
-   byte of its reply onto the slipring as it arrives; on its end-of-packet sequence
-   request the next board;
-4. when the last board has answered (or timed out), go idle until the next trigger.
+   its last byte is in the TX FIFO), every port starts polling its boards, independently
+   and at the same time. Polling ``chained`` (the paper): request the port's first board;
+   on the end-of-packet of its reply request the next. Polling ``timed``: every request
+   leaves at its board's fixed offset from the trigger, whatever the replies do;
+4. when every port's last board has answered (or timed out), go idle until the next
+   trigger.
 
 Overrun policy ``skip``: a trigger that finds the cycle still running is not taken. It is
 recorded as a skipped frame and counted; the running cycle finishes undisturbed. This
 is what firmware that polls a "busy" flag in its timer interrupt does, and it keeps the
 databus free of the collisions an aborted cycle would cause.
 
-The relay is computed per block: the bus delivers a board's reply at its last byte,
-with the arrival time of every byte, and the hub queues the block on the slipring with
-byte ``k`` ready at ``arrival_k + relay_latency_s``. The slipring link then places each
-byte exactly as a byte-by-byte relay would (see :mod:`.links`); no byte reaches the
-slipring before it has arrived at the hub.
+**Relay policy.** ``byte`` (the paper, one port): each byte of a reply is re-sent on the
+slipring as it arrives. The bus delivers a board's reply at its last byte, with the
+arrival time of every byte, and the hub queues the block on the slipring with byte ``k``
+ready at ``arrival_k + relay_latency_s``; the slipring link then places each byte
+exactly as a byte-by-byte relay would (see :mod:`.links`). ``packet`` (several ports):
+store-and-forward: a reply is queued whole on the slipring when its last byte has
+arrived, ``relay_latency_s`` later, in the order the replies complete. Interleaving
+bytes of two ports would break the host's framing.
+
+**Finite buffers.** Bytes waiting for the slipring sit in the hub's relay buffer
+(``relay_buffer_bytes`` of RAM) and the UART's TX FIFO (``fifo_depth``); a byte leaves
+them when its start bit goes out. A relayed byte that arrives to a full buffer is
+dropped (byte relay) and a reply that does not fit is dropped whole (packet relay:
+the buffer holds the replies waiting for the slipring plus the one just completed).
+Drops are counted in :attr:`Hub.dropped_bytes`; the host sees broken packets and
+discards them. The check costs nothing while the slipring keeps up (a relayed block
+that starts when its first byte is ready, on a slipring no slower than the bus, never
+waits in the buffer).
 """
 
 from __future__ import annotations
 
+from collections import deque
+
 from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
 from .hub_clock import timer_ticks
 from .specs import HubSpec
+
+
+class _Port:
+    """One databus port of the hub: its bus, its boards, its polling state."""
+
+    def __init__(self, hub, port_spec, bus):
+        self.hub = hub
+        self.name = port_spec.name
+        self.bus = bus
+        self.boards = list(port_spec.boards)  # (name, address, global board index, request offset)
+        self.index = {name: j for name, _, j, _ in self.boards}
+        self.names = [name for name, *_ in self.boards]
+        cb = hub.spec.command_bytes
+        self.requests = [command(OP_REQUEST, addr, cb) for _, addr, _, _ in self.boards]
+        self.reply_timeout_s = hub.spec.reply_timeout_byte_times * bus.timing.byte_s
+        self.i = 0
+        self.expect = None
+        self.waiting = False
+        self.poll_id = 0
+        self.deadline_s = 0.0
+        self.watchdog_set = False
+        self.outstanding: set[str] = set()  # timed polling: boards asked and not yet answered
+        self.to_send = 0                    # timed polling: requests not yet sent this cycle
+        bus.attach("hub", self._on_bus_rx)
+        self.cmd_route = bus.route("hub", "sample_cmd")
+        self.request_routes = [bus.route("hub", "request", name, self._request_sent) for name in self.names]
+
+    # -- chained polling (the paper) --------------------------------------------------
+    def poll(self, i: int) -> None:
+        """Request board ``i``'s packet, or end the port's cycle after its last board."""
+        hub = self.hub
+        rec = hub._rec
+        if i >= len(self.names):
+            self.expect = None
+            hub._port_done()
+            return
+        name = self.names[i]
+        self.i = i
+        self.expect = name
+        self.waiting = True
+        self.poll_id += 1
+        self._send_request(i, rec)
+
+    def _send_request(self, i: int, rec) -> None:
+        hub = self.hub
+        req = self.bus.send(self.request_routes[i], self.requests[i], hub._bus_ready(self.bus, hub.env.now), 0.0,
+                            rec)
+        cols = hub.frames.request_s[self.boards[i][2]]
+        cols[0][rec.frame] = req.first_start_s
+        cols[1][rec.frame] = req.last_end_s
+
+    def _reply_done(self, ok: bool) -> None:
+        self.waiting = False
+        if not ok:
+            self.hub._timeout()
+        self.poll(self.i + 1)
+
+    def _request_sent(self, ev) -> None:
+        """Transmit-complete of a request: start the reply timeout.
+
+        Chained polling: the timeout is a SimPy event only when it can matter. The boards
+        heard the request just before this callback (they attached first), so if the
+        expected board has already queued a reply that ends by the deadline, the timeout
+        is armed later only if that reply turns out unusable (see :meth:`_on_bus_rx`). The
+        timeline is the same as with an unconditional timeout event. Timed polling: one
+        timeout per request, for the board it asked."""
+        req = ev  # the event is the transmission
+        if self.hub.timed:
+            env = self.hub.env
+            env.timeout(self.reply_timeout_s, (req.route.peer, req.tag)).callbacks.append(self._timed_watchdog)
+            return
+        self.deadline_s = req.last_end_s + self.reply_timeout_s
+        self.watchdog_set = False
+        pending = self.bus.last_tx_by(self.expect)
+        if (pending is None or pending.first_start_s < req.last_end_s
+                or pending.last_end_s > self.deadline_s):
+            self._arm_watchdog()
+
+    def _arm_watchdog(self) -> None:
+        self.watchdog_set = True
+        env = self.hub.env
+        env.timeout(max(self.deadline_s - env.now, 0.0), self.poll_id).callbacks.append(self._watchdog)
+
+    def _watchdog(self, ev) -> None:
+        if self.waiting and ev.value == self.poll_id:
+            self._reply_done(False)
+
+    # -- hub-timed polling -----------------------------------------------------------
+    def start_timed(self, rec) -> None:
+        """At the trigger: schedule every request at its offset from the trigger."""
+        env = self.hub.env
+        self.outstanding = set()
+        self.to_send = len(self.boards)
+        if not self.boards:
+            self.hub._port_done()
+            return
+        for i, (_, _, _, offset_s) in enumerate(self.boards):
+            t = rec.trigger_s + offset_s
+            env.timeout(max(t - env.now, 0.0), (i, rec)).callbacks.append(self._timed_request)
+
+    def _timed_request(self, ev) -> None:
+        i, rec = ev.value
+        self.to_send -= 1
+        self.outstanding.add(self.names[i])
+        self._send_request(i, rec)
+
+    def _timed_watchdog(self, ev) -> None:
+        name, rec = ev.value
+        if rec is self.hub._rec and name in self.outstanding:
+            self.hub._timeout()
+            self._timed_answered(name)
+
+    def _timed_answered(self, name: str) -> None:
+        self.outstanding.discard(name)
+        if not self.outstanding and self.to_send == 0:
+            self.hub._port_done()
+
+    # -- receive interrupt -----------------------------------------------------------
+    def _on_bus_rx(self, ev) -> None:
+        """Receive interrupt: relay a board's block, and see if it ended an awaited reply."""
+        tx = ev  # the event is the transmission
+        data = tx.received_data() if tx.corrupted else tx.data
+        talker = tx.route.talker
+        j = self.index[talker]
+        hub = self.hub
+        hub._relay(j, tx, data, self.bus.byte_s)
+        if hub.timed:
+            if talker in self.outstanding and tx.tag is hub._rec and data.endswith(hub.eop):
+                self._timed_answered(talker)
+            return
+        if not self.waiting or talker != self.expect:
+            return
+        if data.endswith(hub.eop):
+            self._reply_done(True)
+        elif not self.watchdog_set:
+            self._arm_watchdog()
 
 
 class Hub:
@@ -39,9 +193,10 @@ class Hub:
     ----------
     env : simpy.Environment
     spec : HubSpec
-        Packet layout, A/D, boards polled (with addresses), firmware latencies.
-    bus : HalfDuplexBus
-        The databus.
+        Packet layout, A/D, ports with their boards (and addresses), polling and relay
+        policies, buffer size, firmware latencies.
+    buses : sequence of HalfDuplexBus
+        One databus per port, in the order of ``spec.ports``.
     slipring : SerialLink
     source : signal source
         ``hub_counts(rec, start_s, offsets_s)`` gives the sampled counts.
@@ -49,15 +204,25 @@ class Hub:
         ``recorder(k_in_rev, rev, locked, t_s)`` adds the frame's row to ``frames`` and
         returns its :class:`~latency_model.records.FrameRecord` handle.
     frames : FrameColumns
-        The per-frame columns the hub fills in.
+        The per-frame columns the hub fills in (the sample command's are the first port's).
+
+    Attributes
+    ----------
+    overruns, timeouts, dropped_bytes : int
+        Skipped triggers, reply timeouts, relayed bytes dropped on a full buffer.
+    max_backlog_bytes : int
+        Most bytes seen waiting in the relay buffer and TX FIFO (0 until a block had to wait).
     """
 
-    def __init__(self, env, spec: HubSpec, *, bus, slipring, source, recorder, frames):
+    def __init__(self, env, spec: HubSpec, *, buses, slipring, source, recorder, frames):
         self.env = env
         self.spec = spec
         self.layout = spec.layout
         self.adc = spec.adc
-        self.bus = bus
+        self.buses = list(buses)
+        if len(self.buses) != len(spec.ports):
+            raise ValueError(f"{len(self.buses)} buses for {len(spec.ports)} ports")
+        self.bus = self.buses[0]
         self.slipring = slipring
         self.boards = list(spec.boards)
         self.source = source
@@ -68,32 +233,28 @@ class Hub:
         self.packet_build_s = spec.packet_build_s
         self.relay_latency_s = spec.relay_latency_s
         self.turnaround_s = spec.turnaround_s
-        self.reply_timeout_s = spec.reply_timeout_byte_times * bus.timing.byte_s
         self.fifo_loaded = spec.request_after == "fifo_loaded"
+        self.timed = spec.polling == "timed"
+        self.byte_relay = spec.relay == "byte"
+        self.capacity_bytes = spec.relay_buffer_bytes + slipring.timing.fifo_depth
         self.eop = spec.eop
         self.horizon_s = spec.horizon_s
         self.sample_cmd = command(OP_SAMPLE, BROADCAST, spec.command_bytes)
-        self.requests = [command(OP_REQUEST, addr, spec.command_bytes) for _, addr in self.boards]
-        self._board_index = {name: j for j, (name, _) in enumerate(self.boards)}
-        self._names = [name for name, _ in self.boards]
         self.busy = False
         self.overruns = 0
         self.timeouts = 0
+        self.dropped_bytes = 0
+        self.max_backlog_bytes = 0
         self._rec = None
-        self._i = 0
-        self._expect = None
-        self._waiting = False
-        self._poll_id = 0
-        self._deadline_s = 0.0
-        self._watchdog_set = False
-        bus.attach("hub", self._on_bus_rx)
+        self._active = 0
+        self._recent: deque = deque()  # the hub's slipring blocks that may still hold unsent bytes
+        self.ports = [_Port(self, ps, bus) for ps, bus in zip(spec.ports, self.buses)]
         # The routes of the hub's blocks, and the frame columns it writes (the columns
         # grow in place, so holding them is safe).
-        self._cmd_route = bus.route("hub", "sample_cmd")
         self._packet_route = slipring.route("hub", "hub_packet",
                                             then=None if self.fifo_loaded else self._packet_sent)
-        self._request_routes = [bus.route("hub", "request", name, self._request_sent) for name in self._names]
-        self._relay_routes = [slipring.route("hub", "relay", name) for name in self._names]
+        self._relay_routes = [slipring.route("hub", "relay", name) for name, _ in self.boards]
+        self._slip_uart = self._packet_route.uart
         self._adc_col = frames.adc_start_s[0]
         self._cmd_cols = frames.sample_cmd_s
         self._packet_cols = frames.hub_packet_s
@@ -113,18 +274,25 @@ class Hub:
             return
         self.busy = True
         self._rec = rec
+        self._active = len(self.ports)
         start = now + self.isr_latency_s
         self._adc_col[i] = start
         adc, slip = self.adc, self.slipring
         counts = self.source.hub_counts(rec, start, adc.offsets_s)
-        cmd = self.bus.send(self._cmd_route, self.sample_cmd, self._bus_ready(now), 0.0, rec)
-        c0, c1 = self._cmd_cols
-        c0[i] = cmd.first_start_s
-        c1[i] = cmd.last_end_s
+        for n, port in enumerate(self.ports):
+            cmd = port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
+            if n == 0:
+                c0, c1 = self._cmd_cols
+                c0[i] = cmd.first_start_s
+                c1[i] = cmd.last_end_s
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
         pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
-        if self.fifo_loaded:
+        self._note_slip(pkt)
+        if self.timed:
+            for port in self.ports:
+                port.start_timed(rec)
+        elif self.fifo_loaded:
             # The last byte enters the FIFO when byte n-1-depth moves to the shift register.
             k = pkt.n_bytes - 1 - slip.timing.fifo_depth
             t_next = pkt.byte_start_s(k) if k >= 0 else pkt.ready_s
@@ -134,95 +302,120 @@ class Hub:
         p1[i] = pkt.last_end_s
 
     def _packet_sent(self, ev) -> None:
-        """Transmit-complete of the hub packet (or its last byte in the FIFO): start polling."""
-        self._poll(0)
-
-    def _poll(self, i: int) -> None:
-        """Request board ``i``'s packet, or end the cycle after the last board."""
-        rec = self._rec
-        if i >= len(self._names):
-            self._expect = None
-            self.frames.hub_done_s[rec.frame] = self.env.now
-            self.busy = False
+        """Transmit-complete of the hub packet (or its last byte in the FIFO): start polling
+        every port (chained polling; timed polling ignores it)."""
+        if self.timed:
             return
-        name = self._names[i]
-        self._i = i
-        self._expect = name
-        self._waiting = True
-        self._poll_id += 1
-        req = self.bus.send(self._request_routes[i], self.requests[i], self._bus_ready(self.env.now), 0.0, rec)
-        cols = self.frames.request_s[i]
-        cols[0][rec.frame] = req.first_start_s
-        cols[1][rec.frame] = req.last_end_s
+        for port in self.ports:
+            port.poll(0)
 
-    def _reply_done(self, ok: bool) -> None:
-        self._waiting = False
-        if not ok:
-            self.timeouts += 1
-            self.frames.timeouts[self._rec.frame] += 1
-        self._poll(self._i + 1)
+    def _port_done(self) -> None:
+        self._active -= 1
+        if self._active <= 0:
+            self.frames.hub_done_s[self._rec.frame] = self.env.now
+            self.busy = False
 
-    def _on_bus_rx(self, ev) -> None:
-        """Receive interrupt: relay a board's block, and see if it ended the awaited reply."""
-        tx = ev  # the event is the transmission
-        data = tx.received_data() if tx.corrupted else tx.data
-        talker = tx.route.talker
-        j = self._board_index[talker]
+    def _timeout(self) -> None:
+        self.timeouts += 1
+        self.frames.timeouts[self._rec.frame] += 1
+
+    # -- the relay ---------------------------------------------------------------------
+    def _relay(self, j: int, tx, data: bytes, bus_byte_s: float) -> None:
+        """Relay board ``j``'s block ``tx`` (its bytes as received, ``data``) onto the slipring."""
         rec = tx.tag
-        # Byte k arrived at the end of its stop bit; boards send back to back, so the
-        # arrivals are one databus byte time apart. (The first byte starts at
-        # first_start_s: tx.byte_end_s(0), without the call.)
-        bus_byte_s = self.bus.byte_s
-        relay = self.slipring.send(self._relay_routes[j], data,
-                                   tx.first_start_s + bus_byte_s + self.relay_latency_s, bus_byte_s, rec)
-        if rec is not None:
+        if self.byte_relay:
+            # Byte k arrived at the end of its stop bit; boards send back to back, so the
+            # arrivals are one databus byte time apart.
+            ready, spacing = tx.first_start_s + bus_byte_s + self.relay_latency_s, bus_byte_s
+        else:
+            ready, spacing = self.env.now + self.relay_latency_s, 0.0
+        route = self._relay_routes[j]
+        if self._slip_uart.free_s <= ready and (self.slipring.byte_s <= spacing if spacing
+                                                else len(data) <= self.capacity_bytes):
+            # The slipring is free and keeps up: no byte waits in the buffer.
+            first = last = self.slipring.send(route, data, ready, spacing, rec)
+            self._note_slip(first)
+        else:
+            first, last = self._relay_buffered(route, data, ready, spacing, rec)
+        if rec is not None and first is not None:
             f = rec.frame
             rep = self.frames.reply_s[j]
             if rep[0][f] != rep[0][f]:  # still NaN: the board's first reply in this frame
                 rep[0][f] = tx.first_start_s
                 rep[1][f] = tx.last_end_s
                 rel = self.frames.relay_s[j]
-                rel[0][f] = relay.first_start_s
-                rel[1][f] = relay.last_end_s
-        if not self._waiting or talker != self._expect:
-            return
-        if data.endswith(self.eop):
-            self._reply_done(True)
-        elif not self._watchdog_set:
-            self._arm_watchdog()
+                rel[0][f] = first.first_start_s
+                rel[1][f] = last.last_end_s
 
-    def _request_sent(self, ev) -> None:
-        """Transmit-complete of a request: start the reply timeout.
+    def _note_slip(self, block) -> None:
+        recent = self._recent
+        now = self.env.now
+        while recent and recent[0].last_end_s <= now:
+            recent.popleft()
+        recent.append(block)
 
-        The timeout is a SimPy event only when it can matter. The boards heard the
-        request just before this callback (they attached first), so if the expected
-        board has already queued a reply that ends by the deadline, the timeout is armed
-        later only if that reply turns out unusable (see :meth:`_on_bus_rx`). The
-        timeline is the same as with an unconditional timeout event."""
-        req = ev  # the event is the transmission
-        self._deadline_s = req.last_end_s + self.reply_timeout_s
-        self._watchdog_set = False
-        pending = self.bus.last_tx_by(self._expect)
-        if (pending is None or pending.first_start_s < req.last_end_s
-                or pending.last_end_s > self._deadline_s):
-            self._arm_watchdog()
+    def _waiting_starts(self, t_s: float) -> list[float]:
+        """Start instants of the hub's slipring bytes still waiting at ``t_s`` (sorted)."""
+        out = []
+        for blk in self._recent:
+            if blk.last_end_s - self.slipring.byte_s > t_s:
+                out.extend(float(s) for s in blk.byte_starts_s() if s > t_s)
+        return sorted(out)
 
-    def _arm_watchdog(self) -> None:
-        self._watchdog_set = True
-        env = self.env
-        env.timeout(max(self._deadline_s - env.now, 0.0), self._poll_id).callbacks.append(self._watchdog)
+    def _relay_buffered(self, route, data: bytes, ready: float, spacing: float, rec):
+        """A relay that may wait in the buffer: drop what does not fit, send the rest as
+        runs of consecutive bytes. Returns the first and last block sent (or None, None)."""
+        slip, cap = self.slipring, self.capacity_bytes
+        b = slip.byte_s
+        waiting = deque(self._waiting_starts(ready))
+        free = self._slip_uart.free_s
+        n = len(data)
+        if spacing == 0.0:
+            # Store-and-forward: the whole reply fits, or it is dropped.
+            if len(waiting) + n > cap:
+                self.dropped_bytes += n
+                return None, None
+            self.max_backlog_bytes = max(self.max_backlog_bytes, len(waiting) + n)
+            blk = slip.send(route, data, ready, 0.0, rec)
+            self._note_slip(blk)
+            return blk, blk
+        keep = []
+        for k in range(n):
+            t = ready + k * spacing
+            while waiting and waiting[0] <= t:
+                waiting.popleft()
+            if len(waiting) >= cap:
+                keep.append(False)
+                continue
+            start = t if t > free else free
+            free = start + b
+            waiting.append(start)
+            keep.append(True)
+            if len(waiting) > self.max_backlog_bytes:
+                self.max_backlog_bytes = len(waiting)
+        self.dropped_bytes += keep.count(False)
+        first = last = None
+        k = 0
+        while k < n:
+            if not keep[k]:
+                k += 1
+                continue
+            m = k
+            while m < n and keep[m]:
+                m += 1
+            blk = slip.send(route, data[k:m], ready + k * spacing, spacing, rec)
+            self._note_slip(blk)
+            first = first or blk
+            last = blk
+            k = m
+        return first, last
 
-    def _watchdog(self, ev) -> None:
-        if self._waiting and ev.value == self._poll_id:
-            self._reply_done(False)
-
-    def _bus_ready(self, now: float) -> float:
-        """Earliest the hub may drive the bus: after its interrupt latency, and a turnaround
+    def _bus_ready(self, bus, now: float) -> float:
+        """Earliest the hub may drive ``bus``: after its interrupt latency, and a turnaround
         after another talker's last byte [s]. Only a byte already heard counts: the hub
         cannot know of a reply still to come, so after a reply timeout it talks, and a
         late reply collides."""
         ready = now + self.isr_latency_s
-        bus = self.bus
         talker = bus.last_talker
         if talker is not None and talker != "hub" and bus.last_end_s <= now:
             after = bus.last_end_s + self.turnaround_s

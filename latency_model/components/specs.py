@@ -22,6 +22,28 @@ REQUEST_AFTER = ("tx_complete", "fifo_loaded")
 BOARD_TRIGGERS = ("simultaneous", "on_command")
 
 
+POLLING = ("chained", "timed")
+RELAYS = ("byte", "packet")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class PortSpec:
+    """One databus port of the hub and the boards on it.
+
+    Attributes
+    ----------
+    name : str
+        The port's (and its link's) name.
+    boards : tuple of (name, address, board_index, request_offset_s)
+        Its boards in polling order: databus address, index among all boards (the frame
+        columns' and the signal source's), and the hub-timed request offset from the
+        trigger (None with chained polling) [s].
+    """
+
+    name: str
+    boards: tuple[tuple[str, int, int, float | None], ...]
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class HubSpec:
     """The hub controller.
@@ -33,7 +55,16 @@ class HubSpec:
     adc : Adc
         The hub's A/D (channels, conversion time, skew).
     boards : tuple of (name, address)
-        The boards in polling order, with their databus addresses.
+        Every board, in board-index order, with its databus address.
+    ports : tuple of PortSpec
+        The databus ports, each with its boards in polling order.
+    polling : {"chained", "timed"}
+        Next request at the previous reply's end-of-packet (paper), or every request at
+        its fixed offset from the trigger.
+    relay : {"byte", "packet"}
+        Byte-by-byte relay (paper, one port) or per-packet store-and-forward in arrival order.
+    relay_buffer_bytes : int
+        Hub RAM for relayed bytes waiting for the slipring TX FIFO [byte].
     timer_hz : float
         Free-running timer whose low bits go into the packet [Hz].
     isr_latency_s, packet_build_s, relay_latency_s, turnaround_s : float
@@ -65,10 +96,24 @@ class HubSpec:
     command_bytes: int
     eop: bytes
     horizon_s: float
+    ports: tuple[PortSpec, ...] = ()
+    polling: str = "chained"
+    relay: str = "byte"
+    relay_buffer_bytes: int = 256
 
     def __post_init__(self):
         if self.request_after not in REQUEST_AFTER:
             raise ValueError(f"request_after = {self.request_after!r}: allowed 'tx_complete', 'fifo_loaded'")
+        if self.polling not in POLLING:
+            raise ValueError(f"polling = {self.polling!r}: allowed 'chained', 'timed'")
+        if self.relay not in RELAYS:
+            raise ValueError(f"relay = {self.relay!r}: allowed 'byte', 'packet'")
+        if not self.ports:
+            # One port, 'databus', with every board in order (the paper's hub).
+            object.__setattr__(self, "ports", (PortSpec(name="databus", boards=tuple(
+                (name, addr, j, None) for j, (name, addr) in enumerate(self.boards))),))
+        if self.relay == "byte" and len(self.ports) > 1:
+            raise ValueError("relay = 'byte' with several ports would interleave their bytes: use 'packet'")
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

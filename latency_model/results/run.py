@@ -125,7 +125,7 @@ class RunResult:
         ``keep_frames``); the first and last byte of every block of every frame are in
         :attr:`frames`."""
         rows = []
-        for link in (self.model.databus, self.model.slipring):
+        for link in (*self.model.buses.values(), self.model.slipring):
             for tx in link.log:
                 rows.append((link.name, tx.talker, tx.kind, getattr(tx.tag, "frame", -1),
                              tx.first_start_s, tx.last_end_s, len(tx.data), tx.corrupted))

@@ -72,7 +72,8 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         frame_period = frame_period_min = scn.nominal_frame_period_s
     n_boards = len(model.board_layouts)
     slip_bytes = model.hub_layout.n_bytes + sum(lay.n_bytes for lay in model.board_layouts)
-    bus_bytes = scn.packets.command_bytes * (1 + n_boards) + sum(lay.n_bytes for lay in model.board_layouts)
+    links = link_entries(model, scn.duration_s)
+    bus_bytes = sum(v["bytes_per_frame"] for k, v in links.items() if k != "slipring")
     sr_bits = model.slipring_timing.bits_per_byte
     # The mean trigger rate: with an integer-divided rev the intervals are not all equal
     # (the last of each rev takes the remainder), so 1/median would overstate it.
@@ -141,8 +142,9 @@ def summarize(model, frames: pd.DataFrame) -> dict:
             "max_samples_per_rev": limits["max_samples_per_rev"],
         },
         "limits": limits,
+        "links": links,
         "faults": {
-            "collisions": int(model.databus.collision_count),
+            "collisions": int(sum(bus.collision_count for bus in model.buses.values())),
             "reply_timeouts": int(model.hub.timeouts),
             "frames_incomplete": int(model.host.frames_incomplete),
             "bad_packets": int(model.host.bad_packets),
@@ -153,6 +155,28 @@ def summarize(model, frames: pd.DataFrame) -> dict:
                   "host": model.host.accounting},
         "scenario": scn.model_dump(mode="json"),
     }
+
+
+def link_entries(model, t_end_s: float) -> dict:
+    """One entry per link, each hub port's databus by its port name and ``slipring``:
+    ``utilization`` [-] (wire time over the run), ``bytes_per_frame`` (of one undisturbed
+    frame: on a port, the sample command, a request per board and the replies; on the
+    slipring, the hub packet and every reply) [byte], and ``dropped_bytes`` (relayed bytes
+    the hub dropped on a full buffer; a databus has no buffer to overflow) [byte]."""
+    hw = model.hardware
+    cmd = hw.hub.command_bytes
+    layouts = {b.name: b.layout for b in hw.boards}
+    out = {}
+    for port in hw.hub.ports:
+        out[port.name] = {
+            "utilization": _link_utilization(model.buses[port.name], t_end_s),
+            "bytes_per_frame": int(cmd * (1 + len(port.boards)) + sum(layouts[n].n_bytes for n, *_ in port.boards)),
+            "dropped_bytes": 0}
+    out["slipring"] = {
+        "utilization": _link_utilization(model.slipring, t_end_s),
+        "bytes_per_frame": int(hw.hub.layout.n_bytes + sum(lay.n_bytes for lay in layouts.values())),
+        "dropped_bytes": int(model.hub.dropped_bytes)}
+    return out
 
 
 def ideal_params(cp) -> dict:

@@ -1,0 +1,188 @@
+"""The full rotor: 1-4 instrumented blades, on one shared databus or on one hub port per
+blade, against a closed form written here, independently of the model (and of
+``latency_model.closed_form``), to 1 ns; and random layouts (hypothesis) with the bus and
+byte-accounting invariants.
+
+Every blade carries two boards, a shaft board and a blade board, each with two 3-axis
+accelerometers (the paper's pair). Hub packet: 4 preamble + 2 x (2 N + 2) samples + 2
+timer + 1 check bytes; each reply: 4 preamble + 12 samples + 1 check + 4 end-of-packet
+= 21 bytes; commands 4 bytes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import latency_model as lm
+from latency_model.runner import Model
+from latency_model.scenario import from_dict
+
+BAUD = 1_000_000.0
+B = 10.0 / BAUD  # byte time, 8N1, ideal baud clock [s]
+ISR, BUILD, HANDLE, TURN, RELAY = 1e-6, 5e-6, 10e-6, 5e-6, 1e-6
+CONV = 3.0e-6 / 7
+CMD, REPLY = 4, 21
+
+
+def rotor(n_blades: int, layout: str, duration_s: float = 0.05, **hub) -> dict:
+    boards = []
+    for k in range(1, n_blades + 1):
+        port = "databus" if layout == "one_bus" else f"port{k}"
+        boards += [{"name": f"shaft{k}", "mount": "shaft", "blade": k, "stations_in": [1.1, 1.9], "port": port},
+                   {"name": f"blade{k}", "mount": "blade", "blade": k, "stations_in": [6.85, 7.75], "port": port}]
+    ports = [{"name": "databus"}] if layout == "one_bus" else [{"name": f"port{k}"} for k in range(1, n_blades + 1)]
+    return {"duration_s": duration_s, "rotor": {"blades": n_blades}, "flap": {"enabled": False},
+            "uart": {"baud": BAUD, "brg_mode": "exact"}, "hub": {"ports": ports, **hub}, "boards": boards,
+            "timing": {"isr_latency_s": ISR, "packet_build_s": BUILD, "command_handling_s": HANDLE,
+                       "bus_turnaround_s": TURN, "relay_latency_s": RELAY}}
+
+
+def closed_form(n_blades: int, layout: str) -> dict:
+    """Trigger-relative instants of one undisturbed cycle, from the protocol's description."""
+    hub_bytes = 4 + 2 * (2 * n_blades + 2) + 2 + 1
+    hub_busy = (2 * n_blades + 2) * CONV
+    packet_end = ISR + hub_busy + BUILD + hub_bytes * B
+    if layout == "one_bus":
+        chains = [[n for k in range(1, n_blades + 1) for n in (f"shaft{k}", f"blade{k}")]]
+    else:
+        chains = [[f"shaft{k}", f"blade{k}"] for k in range(1, n_blades + 1)]
+    reply_start, reply_end = {}, {}
+    for chain in chains:
+        t = packet_end            # every port starts polling at the hub packet's end
+        last_reply = None
+        for name in chain:
+            ready = t + ISR
+            if last_reply is not None:
+                ready = max(ready, last_reply + TURN)
+            req_end = ready + CMD * B
+            reply_start[name] = req_end + max(HANDLE, TURN)
+            reply_end[name] = reply_start[name] + REPLY * B
+            last_reply = t = reply_end[name]
+    slip_free = packet_end
+    relay_end = {}
+    if len(chains) == 1:          # one port: byte by byte, byte k ready one bus byte after it began
+        for name in chains[0]:
+            ready0 = reply_start[name] + B + RELAY
+            start = max(ready0, slip_free)
+            slip_free = relay_end[name] = max(start + (REPLY - 1) * B, ready0 + (REPLY - 1) * B) + B
+    else:                         # store and forward, in the order the replies complete
+        for name in sorted(reply_end, key=lambda n: reply_end[n]):
+            start = max(reply_end[name] + RELAY, slip_free)
+            slip_free = relay_end[name] = start + REPLY * B
+    done = max(reply_end.values())
+    return {"packet_end": packet_end, "reply_end": reply_end, "relay_end": relay_end, "cycle": slip_free,
+            "hub_done": done, "slip_bytes": hub_bytes + 2 * n_blades * REPLY,
+            "bus_bytes": {c[0]: CMD * (1 + len(c)) + REPLY * len(c) for c in chains}}
+
+
+@pytest.mark.parametrize("layout", ["one_bus", "port_per_blade"])
+@pytest.mark.parametrize("n_blades", [1, 2, 3, 4])
+def test_cycle_equals_the_closed_form(n_blades, layout):
+    res = lm.run(rotor(n_blades, layout))
+    f = res.frames
+    taken = f[~f["skipped"]]
+    assert len(taken) > 5 and taken["host_frame_s"].notna().all()
+    cf = closed_form(n_blades, layout)
+    trig = taken["trigger_s"].to_numpy()
+    ns = 1e-9
+    np.testing.assert_allclose(taken["slipring_hub_packet_end_s"] - trig, cf["packet_end"], atol=ns, rtol=0)
+    for name, t in cf["reply_end"].items():
+        bus = "databus" if layout == "one_bus" else f"port{name[-1]}"
+        # The frame columns of a board are named after the first port (the paper's databus).
+        np.testing.assert_allclose(taken[f"databus_reply_{name}_end_s"] - trig, t, atol=ns, rtol=0, err_msg=bus)
+        np.testing.assert_allclose(taken[f"slipring_relay_{name}_end_s"] - trig, cf["relay_end"][name],
+                                   atol=ns, rtol=0)
+    np.testing.assert_allclose(taken["cycle_s"], cf["cycle"], atol=ns, rtol=0)
+    np.testing.assert_allclose(taken["hub_done_s"] - trig, cf["hub_done"], atol=ns, rtol=0)
+    links = res.summary["links"]
+    assert links["slipring"]["bytes_per_frame"] == cf["slip_bytes"]
+    assert links["slipring"]["dropped_bytes"] == 0
+    assert res.summary["faults"]["collisions"] == 0
+
+
+def test_one_port_per_blade_moves_the_limit_to_the_slipring():
+    one, many = closed_form(4, "one_bus"), closed_form(4, "port_per_blade")
+    assert many["cycle"] < one["cycle"]
+    # With a port per blade the slipring is busy without a gap from the first relayed reply to
+    # the end of the frame: it is the binding link.
+    first = min(many["reply_end"].values()) + RELAY
+    assert many["cycle"] - first == pytest.approx(8 * REPLY * B, abs=1e-9)
+    # On one bus the slipring idles between relays: the databus's sequential chain binds.
+    assert one["cycle"] - (min(one["reply_end"].values()) - REPLY * B) > 8 * REPLY * B
+
+
+def test_byte_relay_of_several_ports_is_refused():
+    with pytest.raises(lm.ScenarioError, match="break framing"):
+        lm.run(rotor(2, "port_per_blade", relay="byte"))
+
+
+def test_a_slow_slipring_overflows_the_relay_buffer_and_counts_the_drops():
+    d = rotor(2, "one_bus", duration_s=0.1, relay_buffer_bytes=8)
+    d["links"] = {"slipring": {"baud": BAUD / 4}}
+    res = lm.run(d)
+    s = res.summary
+    dropped = s["links"]["slipring"]["dropped_bytes"]
+    assert dropped > 0
+    acc = s["bytes"]["host"]
+    model_sent = s["bytes"]["slipring_sent"]
+    assert acc["received"] + 0 <= model_sent
+    assert acc["received"] == acc["in_packets"] + acc["discarded"] + acc["buffered"]
+    assert s["faults"]["bad_packets"] + acc["discarded"] > 0
+
+
+# -- random layouts ---------------------------------------------------------------------
+@st.composite
+def layouts(draw):
+    n_blades = draw(st.integers(1, 4))
+    n_ports = draw(st.integers(1, n_blades))
+    ports = [{"name": f"p{i}"} for i in range(n_ports)]
+    boards = []
+    for k in range(1, n_blades + 1):
+        for mount in draw(st.sampled_from([("shaft", "blade"), ("blade",), ("shaft",)])):
+            st_in = [1.1, 1.9] if mount == "shaft" else [6.85, 7.75]
+            boards.append({"name": f"{mount}{k}", "mount": mount, "blade": k, "stations_in": st_in,
+                           "axes": draw(st.integers(1, 3)), "port": f"p{draw(st.integers(0, n_ports - 1))}"})
+    d = {"duration_s": 0.04, "rotor": {"blades": n_blades, "rpm": draw(st.sampled_from([200.0, 300.0]))},
+         "flap": {"enabled": False}, "uart": {"baud": draw(st.sampled_from([460800.0, 1e6, 2e6]))},
+         "hub": {"ports": ports}, "boards": boards,
+         "timing": {"request_after": draw(st.sampled_from(["tx_complete", "fifo_loaded"]))}}
+    return d
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(layouts())
+def test_random_layouts_keep_the_bus_and_byte_invariants(d):
+    m = Model(from_dict(d), keep_frames="all")
+    m.run()
+    # Half duplex: on every bus, blocks never overlap (chained polling keeps the bus free).
+    for bus in m.buses.values():
+        assert bus.collision_count == 0
+        blocks = sorted(bus.log, key=lambda t: t.first_start_s)
+        for a, b in zip(blocks, blocks[1:]):
+            assert b.first_start_s >= a.last_end_s - 1e-15
+    # Slipring: one talker, byte after byte; nothing relayed before it arrived.
+    slip = sorted(m.slipring.log, key=lambda t: t.first_start_s)
+    for a, b in zip(slip, slip[1:]):
+        assert b.first_start_s >= a.last_end_s - 1e-15
+    # Byte accounting: every byte the host received is in a packet, discarded or buffered,
+    # and every byte sent is received or dropped or still on the wire at the end.
+    acc = m.host.accounting
+    assert acc["received"] == acc["in_packets"] + acc["discarded"] + acc["buffered"]
+    assert acc["received"] <= m.slipring.bytes_sent
+    assert m.hub.dropped_bytes == 0
+    # Every taken frame that completed holds one packet of each board.
+    n_taken = int(np.sum(np.asarray(m.frames.skipped[: m.frames.n]) == 0))
+    assert m.host.frames_complete <= n_taken
+    per_frame = m.hub_layout.n_bytes + sum(lay.n_bytes for lay in m.board_layouts)
+    assert acc["in_packets"] == m.host.frames_complete * per_frame + _partial(m, per_frame)
+
+
+def _partial(m, per_frame):
+    """Bytes of good packets of a frame still being assembled at the end of the run."""
+    fr = m.host._frame
+    if fr is None:
+        return 0
+    return m.hub_layout.n_bytes + sum(lay.n_bytes for lay in m.board_layouts if lay.sender_id in fr[2])
