@@ -186,3 +186,33 @@ def _partial(m, per_frame):
     if fr is None:
         return 0
     return m.hub_layout.n_bytes + sum(lay.n_bytes for lay in m.board_layouts if lay.sender_id in fr[2])
+
+
+def test_hub_timed_polling_sends_each_request_at_its_offset():
+    d = rotor(2, "one_bus", polling="timed")
+    offsets = [0.3e-3 + j * 0.35e-3 for j in range(4)]
+    for b, o in zip(d["boards"], offsets):
+        b["request_offset_s"] = o
+    res = lm.run(d)
+    taken = res.frames[~res.frames["skipped"]]
+    trig = taken["trigger_s"].to_numpy()
+    for b, o in zip(d["boards"], offsets):
+        np.testing.assert_allclose(taken[f"databus_request_{b['name']}_start_s"] - trig, o + ISR, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(taken[f"databus_reply_{b['name']}_end_s"] - trig,
+                                   o + ISR + CMD * B + HANDLE + REPLY * B, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(taken["hub_done_s"] - trig, offsets[-1] + ISR + CMD * B + HANDLE + REPLY * B,
+                               atol=1e-9, rtol=0)
+    assert res.summary["faults"]["collisions"] == 0 and taken["host_frame_s"].notna().all()
+
+
+def test_hub_timed_polling_with_offsets_too_close_collides():
+    d = rotor(2, "one_bus", polling="timed")
+    for j, b in enumerate(d["boards"]):
+        b["request_offset_s"] = 0.3e-3 + j * 0.1e-3
+    res = lm.run(d)
+    assert res.summary["faults"]["collisions"] > 0
+
+
+def test_timed_polling_needs_every_offset():
+    with pytest.raises(lm.ScenarioError, match="request_offset_s: required"):
+        lm.run(rotor(1, "one_bus", polling="timed"))
