@@ -106,13 +106,17 @@ def sensor_spec(scn) -> SensorSpec:
 
 def observer_spec(scn, blade: int, hall_mid: int) -> ObserverSpec:
     """The :class:`~latency_model.physics.observer.ObserverSpec` of the observer of
-    ``blade`` (1..) in scenario ``scn``; ``hall_mid`` is the Hall channels' mid-scale count."""
+    ``blade`` (1..) in scenario ``scn``; ``hall_mid`` is the Hall channels' mid-scale count.
+
+    ``observer.assumed_stations_in`` (a position-error what-if) is the observed blade's
+    (``observer.blade``); the other blades' observers assume the true stations."""
     o, c = scn.observer, scn.clock
     k1, k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
     return ObserverSpec(
         blade=blade, mode=o.mode, k1_per_rev=k1, k2_per_rev=k2, discretization=o.discretization,
         assumed_hinge_in=o.assumed_hinge_in if o.assumed_hinge_in is not None else scn.rotor.hinge_offset_in,
-        assumed_stations_in=None if o.assumed_stations_in is None else tuple(o.assumed_stations_in),
+        assumed_stations_in=(None if o.assumed_stations_in is None or blade != o.blade
+                             else tuple(o.assumed_stations_in)),
         ideal_adc=scn.sensors.ideal_adc, samples_per_rev=c.samples_per_rev, timer_hz=c.timer_hz,
         timer_bits=8 * scn.packets.timer_bytes, n_blades=scn.rotor.blades, hall_mid=hall_mid,
         nominal_dt_s=scn.nominal_frame_period_s, min_rpm=c.min_rpm)

@@ -60,6 +60,9 @@ class Model:
         Which frames keep their per-byte detail in ``databus.log`` / ``slipring.log``.
     flap, sensors, observer : FlapModel, SensorModel, KinematicObserver or None
         The physics, when ``flap.enabled`` (else None: timing only, random A/D counts).
+    observers : dict of int to KinematicObserver
+        One observer per instrumented blade (1..), each at its own blade's azimuth;
+        ``observer`` is ``observers[scenario.observer.blade]``. Each has ``listeners``.
 
     Parameters
     ----------
@@ -95,6 +98,7 @@ class Model:
         self.hub_adc = hw.hub.adc
         self.board_adcs = [b.adc for b in hw.boards]
         self.flap = self.sensors = self.observer = None
+        self.observers: dict = {}
         if source is None and scn.flap.enabled:
             source, on_frame = self._build_physics(scn)
         if source is None:
@@ -126,13 +130,36 @@ class Model:
                                        rotor_speed=self.rotor_speed, rng=self.rng)
             for node, adc in enumerate([self.hub_adc] + self.board_adcs):
                 self.sensors.set_offsets(node, adc.offsets_s)
+            # An observer for every instrumented blade (one whose boards determine the
+            # reconstruction), each on its own blade's boards; ``observer`` is the one of
+            # ``observer.blade``, which must be instrumented.
             ob = scn.observer.blade
-            used = [(i, self.sensors.boards[i]) for i, b in enumerate(scn.boards) if b.blade == ob]
-            self.observer = KinematicObserver(observer_spec(scn, ob, self.sensors.hall.mid), used)
+            self.observers = {}
+            for blade in range(1, r.blades + 1):
+                used = [(i, self.sensors.boards[i]) for i, b in enumerate(scn.boards) if b.blade == blade]
+                if blade != ob and not used:
+                    continue
+                try:
+                    self.observers[blade] = KinematicObserver(observer_spec(scn, blade, self.sensors.hall.mid), used)
+                except ValueError:
+                    if blade == ob:
+                        raise
+            self.observer = self.observers[ob]
         except ValueError as err:
             raise ScenarioError([str(err)]) from None
         self.inputs = inputs
-        return self.sensors, self.observer.on_frame
+        return self.sensors, self._on_frame_callback()
+
+    def _on_frame_callback(self):
+        """The host's observer callback: the one observer's update, or every blade's in turn."""
+        if len(self.observers) == 1:
+            return self.observer.on_frame
+        updates = [o.on_frame for o in self.observers.values()]
+
+        def on_frame(rec, hub_items, hub_timer, board_items, t_s):
+            for update in updates:
+                update(rec, hub_items, hub_timer, board_items, t_s)
+        return on_frame
 
     def cycle_params(self) -> CycleParams:
         """The closed-form parameters of this model's undisturbed cycle."""

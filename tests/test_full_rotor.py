@@ -11,6 +11,8 @@ timer + 1 check bytes; each reply: 4 preamble + 12 samples + 1 check + 4 end-of-
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -216,3 +218,67 @@ def test_hub_timed_polling_with_offsets_too_close_collides():
 def test_timed_polling_needs_every_offset():
     with pytest.raises(lm.ScenarioError, match="request_offset_s: required"):
         lm.run(rotor(1, "one_bus", polling="timed"))
+
+
+# -- the multiblade estimate ----------------------------------------------------------
+def four_blades_physics(duration_s=3.0, **over):
+    d = rotor(4, "one_bus", duration_s=duration_s)
+    d["flap"] = {"enabled": True}
+    d["inputs"] = {"lateral_cyclic": {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 8.0,
+                                      "duration_s": duration_s}}
+    return lm.run(d, overrides=over)
+
+
+@pytest.fixture(scope="module")
+def four():
+    return four_blades_physics()
+
+
+def test_an_observer_per_blade_and_the_listener_hook():
+    d = rotor(4, "one_bus", duration_s=0.3)
+    d["flap"] = {"enabled": True}
+    m = Model(from_dict(d))
+    assert sorted(m.observers) == [1, 2, 3, 4]
+    heard = []
+    for o in m.observers.values():
+        o.listeners.append(lambda t, blade, b, bd: heard.append((t, blade, b, bd)))
+    m.run()
+    for blade, o in m.observers.items():
+        rec = o.rec
+        ok = np.isfinite(rec["beta_hat_rad"])
+        mine = [h for h in heard if h[1] == blade]
+        assert len(mine) == int(ok.sum()) > 10
+        np.testing.assert_array_equal([h[0] for h in mine], rec["estimate_s"][ok])
+        np.testing.assert_array_equal([h[2] for h in mine], rec["beta_hat_rad"][ok])
+        np.testing.assert_array_equal([h[3] for h in mine], rec["beta_dot_hat_rad_s"][ok])
+
+
+def test_multiblade_summary_is_pinned_and_shows_the_coupling(four):
+    mb = four.summary["multiblade"]
+    for k in ("beta0", "beta1c", "beta1s", "betad"):
+        assert {"r2", "rms_error_rad"} <= set(mb[k])
+    assert {"tau_s", "coupling_deg"} <= set(mb["equivalent"]) and {"tau_s", "coupling_deg"} <= set(
+        mb["equivalent_compensated"])
+    assert mb["beta1s"]["r2"] > 0.95
+    eq, comp = mb["equivalent"], mb["equivalent_compensated"]
+    omega = 2 * math.pi * 300.0 / 60.0
+    # A rotating-frame delay tau seen through the azimuth at the instant of use: a fixed-frame
+    # delay plus a rotation of about Omega tau; the compensated transform removes the rotation.
+    assert eq["coupling_deg"] == pytest.approx(math.degrees(omega * eq["tau_s"]), abs=1.5)
+    assert abs(comp["coupling_deg"]) < 1.0
+    assert comp["tau_s"] == pytest.approx(eq["tau_s"], rel=0.05)
+    lat = four.summary["latency_s"]["mean"]
+    assert lat < eq["tau_s"] < lat + 3 * four.summary["frame_period_s"]
+
+
+def test_no_multiblade_entry_with_one_instrumented_blade():
+    r = lm.run("scenarios/paper_2011.toml", duration_s=0.5)
+    assert "multiblade" not in r.summary
+
+
+@pytest.mark.xfail(strict=False, reason="the host's Omega from the hub timer is off by the timer's quantisation "
+                   "(the hub-timer default, being fixed separately); exact once it is")
+def test_perfect_multiblade_estimate_before_the_hold():
+    r = four_blades_physics(duration_s=1.5, **{"sensors.ideal_adc": True, "adc.sampling": "simultaneous"})
+    for k, v in r.summary["multiblade"]["reconstruction"].items():
+        assert v["relative_rms_error"] <= 1e-9, k

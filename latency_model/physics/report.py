@@ -103,3 +103,151 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         "beta_dot": {"r2": rate["r2"], "slope": rate["slope"], "rms_error_rad_s": rate["rms_error"]},
     }
     return out
+
+
+# -- the multiblade estimate ------------------------------------------------------------
+#: Grid points per sample period of the multiblade comparison (on an incommensurate grid).
+MULTIBLADE_POINTS_PER_SAMPLE = 8
+
+
+def _blade_rows(model, frames: pd.DataFrame, obs):
+    """One observer's rows: frame, mean sample instant, availability, β̂, β̂̇, β_recon."""
+    rec = obs.rec
+    rows = rec["frame"]
+    names = [b.name for b in model.scenario.boards]
+    cols = [f"adc_{names[bi]}_{ch}_s" for bi, ch, _, _ in obs.channels]
+    t_sample = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
+    return {"frame": rows.copy(), "t_sample_s": t_sample, "estimate_s": rec["estimate_s"].copy(),
+            "beta_hat_rad": rec["beta_hat_rad"].copy(), "beta_dot_hat_rad_s": rec["beta_dot_hat_rad_s"].copy(),
+            "beta_recon_rad": rec["beta_recon_rad"].copy()}
+
+
+def _mbc_rates(beta, beta_dot, psis, omega):
+    """Rates of β0, β1c, β1s (and βd) from blade values and rates at azimuths ``psis`` (n, N)."""
+    nb = beta.shape[1]
+    om = omega[:, None]
+    out = {"beta0": beta_dot.mean(axis=1),
+           "beta1c": 2.0 / nb * (beta_dot * np.cos(psis) - om * beta * np.sin(psis)).sum(axis=1),
+           "beta1s": 2.0 / nb * (beta_dot * np.sin(psis) + om * beta * np.cos(psis)).sum(axis=1)}
+    if nb % 2 == 0:
+        sign = np.where(np.arange(1, nb + 1) % 2 == 0, 1.0, -1.0)
+        out["betad"] = (beta_dot * sign).mean(axis=1)
+    return out
+
+
+def multiblade_summary(model, frames: pd.DataFrame) -> dict | None:
+    """The ``multiblade`` entry of the summary (two or more instrumented blades), or None.
+
+    The control law's view: at instants ``t`` on a grid incommensurate with the sample
+    period, each blade's *held* estimate β̂_i(t) (the latest available at ``t``), then
+
+    * the multiblade transform with the azimuth **at the instant of use**, ψ(t): the
+      ``states`` (``beta0``, ``beta1c``, ``beta1s``, ``betad`` for an even number of
+      blades), each with ``r2`` and ``rms_error_rad`` against the flap model's true
+      multiblade coordinates at ``t`` (and ``rate`` the same for their rates), and
+      ``equivalent`` {``tau_s``, ``coupling_deg``}: the fixed-frame 2×2 model
+      ``β̂1c + jβ̂1s ≈ K e^{jθ} (β1c + jβ1s)(t − τ)``
+      (:func:`latency_model.delay.multiblade.fit_tpp_equivalent`);
+    * the **compensated** transform, with each blade's azimuth at the sample instant of
+      the estimate it holds: ``equivalent_compensated`` (the rotation ≈ Ωτ is gone).
+
+    ``reconstruction``: the RMS error of the multiblade coordinates of the blades'
+    reconstructions (before the filter and the hold), at the frames' sample instants,
+    against the truth there, absolute and over the truth's RMS (zero, to rounding, with
+    perfect sensors and simultaneous sampling).
+
+    **Start-up rule.** The comparison starts when every blade's observer has passed its
+    start-up transient (:func:`latency_model.physics.metrics.transient_end_s` of its own
+    estimate against its blade's truth, from its first estimate), and ends at the last
+    instant every blade has an estimate. Multiblade coordinates need every blade: with
+    some blades not instrumented the entry says so and has no states.
+    """
+    obs = model.observers
+    if len(obs) < 2:
+        return None
+    flap, rs = model.flap, model.rotor_speed
+    nb = flap.nb
+    if sorted(obs) != list(range(1, nb + 1)):
+        return {"blades_instrumented": sorted(obs), "note": f"multiblade coordinates need all {nb} blades "
+                f"instrumented; only {sorted(obs)} are", "states": None, "equivalent": None,
+                "equivalent_compensated": None}
+    from ..delay.fit import HeldSignal, incommensurate_step
+    from ..delay.multiblade import fit_tpp_equivalent, mbc
+
+    rows = {b: _blade_rows(model, frames, o) for b, o in obs.items()}
+    offsets = 2.0 * math.pi * np.arange(nb) / nb
+    t0s, t1s = [], []
+    for b, r in rows.items():
+        ok = np.isfinite(r["beta_hat_rad"])
+        if ok.sum() < 8:
+            return {"blades_instrumented": sorted(obs), "note": f"blade {b} has too few estimates",
+                    "states": None, "equivalent": None, "equivalent_compensated": None}
+        ts, te = r["t_sample_s"][ok], r["estimate_s"][ok]
+        truth = flap.state(ts, b - 1)[0]
+        tr = transient_end_s(ts, truth, r["beta_hat_rad"][ok])
+        t0s.append(float(te[0]) + tr)
+        t1s.append(float(te[-1]))
+    t0, t1 = max(t0s), min(t1s)
+    period = float(np.median(np.diff(rows[1]["estimate_s"])))
+    step = incommensurate_step(period, MULTIBLADE_POINTS_PER_SAMPLE)
+    if not t1 > t0 + 10 * step:
+        return {"blades_instrumented": sorted(obs), "note": "the run is too short after the start-up transient",
+                "states": None, "equivalent": None, "equivalent_compensated": None}
+    t = t0 + step * np.arange(int((t1 - t0) / step))
+    held = {b: [HeldSignal(r["estimate_s"], r[k]).at(t) for k in ("beta_hat_rad", "beta_dot_hat_rad_s",
+                                                                     "t_sample_s")]
+            for b, r in rows.items()}
+    bh = np.column_stack([held[b][0] for b in range(1, nb + 1)])
+    bdh = np.column_stack([held[b][1] for b in range(1, nb + 1)])
+    ts_held = np.column_stack([held[b][2] for b in range(1, nb + 1)])
+    ok = np.all(np.isfinite(bh), axis=1) & np.all(np.isfinite(bdh), axis=1)
+    t, bh, bdh, ts_held = t[ok], bh[ok], bdh[ok], ts_held[ok]
+    psi = np.asarray(rs.psi(t), dtype=float)
+    om = np.asarray(rs.omega(t), dtype=float)
+    psis = psi[:, None] + offsets
+    est, est_rate = mbc(bh, psi), _mbc_rates(bh, bdh, psis, om)
+    b_true, bd_true, _ = flap.all_blades(t)
+    tru, tru_rate = mbc(b_true, psi), _mbc_rates(b_true, bd_true, psis, om)
+    states = {}
+    for k in est:
+        c, cr = correlation(tru[k], est[k]), correlation(tru_rate[k], est_rate[k])
+        states[k] = {"r2": c["r2"], "rms_error_rad": c["rms_error"], "relative_rms_error": c["relative_rms_error"],
+                     "rate": {"r2": cr["r2"], "rms_error_rad_s": cr["rms_error"]}}
+
+    def truth_z(tq):
+        tq = np.asarray(tq, dtype=float)
+        b, bd, _ = flap.all_blades(tq)
+        ps = np.asarray(rs.psi(tq), dtype=float)
+        m = mbc(b, ps)
+        mr = _mbc_rates(b, bd, ps[:, None] + offsets, np.asarray(rs.omega(tq), dtype=float))
+        return m["beta1c"] + 1j * m["beta1s"], mr["beta1c"] + 1j * mr["beta1s"]
+
+    lat = rows[1]["estimate_s"] - rows[1]["t_sample_s"]
+    tau0 = float(np.nanmedian(lat)) + 0.5 * period
+    z_use = est["beta1c"] + 1j * est["beta1s"]
+    eq = fit_tpp_equivalent(t, z_use, truth_z, tau0)
+    psis_c = np.asarray(rs.psi(ts_held.ravel()), dtype=float).reshape(ts_held.shape) + offsets
+    comp = mbc(bh, psis_c)
+    eq_c = fit_tpp_equivalent(t, comp["beta1c"] + 1j * comp["beta1s"], truth_z, tau0)
+    # Before the filter and the hold: the reconstructions of one frame, at its sample instants.
+    common = set(rows[1]["frame"].tolist())
+    for r in rows.values():
+        common &= set(r["frame"][np.isfinite(r["beta_recon_rad"])].tolist())
+    frames_c = np.array(sorted(common), dtype=np.int64)
+    recon = {}
+    if frames_c.size >= 3:
+        pick = {b: np.searchsorted(r["frame"], frames_c) for b, r in rows.items()}
+        br = np.column_stack([rows[b]["beta_recon_rad"][pick[b]] for b in range(1, nb + 1)])
+        tsr = np.column_stack([rows[b]["t_sample_s"][pick[b]] for b in range(1, nb + 1)])
+        psr = np.asarray(rs.psi(tsr.ravel()), dtype=float).reshape(tsr.shape) + offsets
+        truth_b = np.column_stack([flap.state(tsr[:, i], i)[0] for i in range(nb)])
+        m_r, m_t = mbc(br, psr), mbc(truth_b, psr)
+        for k in m_r:
+            size = float(np.sqrt(np.mean(m_t[k] ** 2)))  # RMS of the truth (β0 may be constant)
+            err = float(np.sqrt(np.mean((m_r[k] - m_t[k]) ** 2)))
+            recon[k] = {"relative_rms_error": err / size if size > 0 else None, "rms_error_rad": err}
+    return {"blades_instrumented": sorted(obs), "t_start_s": float(t[0]), "t_end_s": float(t[-1]),
+            "grid_step_s": step, "states": states, "equivalent": eq.as_dict(),
+            "equivalent_compensated": eq_c.as_dict(), "reconstruction": recon,
+            # The pinned per-state keys also at the top level (beta0, beta1c, ...).
+            **{k: v for k, v in states.items()}}

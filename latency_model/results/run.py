@@ -75,6 +75,11 @@ class RunResult:
             from ..physics.report import physics_summary, traces_table
             traces = traces_table(model, frames)
             summary.update(physics_summary(model, traces))
+            # The multiblade estimate, when two or more blades are instrumented (issue 11).
+            from ..physics.report import multiblade_summary
+            mb = multiblade_summary(model, frames)
+            if mb is not None:
+                summary["multiblade"] = mb
             result = cls(frames, summary, model, traces)
             result.delay, why = delay_analysis(result, model.scenario)
             if result.delay is not None:
