@@ -282,3 +282,22 @@ def test_perfect_multiblade_estimate_before_the_hold():
     r = four_blades_physics(duration_s=1.5, **{"sensors.ideal_adc": True, "adc.sampling": "simultaneous"})
     for k, v in r.summary["multiblade"]["reconstruction"].items():
         assert v["relative_rms_error"] <= 1e-9, k
+
+
+# -- what-ifs and scenarios ---------------------------------------------------------------
+def test_min_baud_rises_about_linearly_with_blades_on_one_bus():
+    from latency_model.whatif import min_baud, rotor_layout
+
+    bauds = [min_baud(rotor_layout(n, "one_bus"), rel_tol=1e-3) for n in (1, 2, 3)]
+    steps = np.diff(bauds)
+    assert np.all(steps > 0)
+    assert steps[1] == pytest.approx(steps[0], rel=0.1)
+
+
+@pytest.mark.parametrize("name", ["four_blades_one_bus", "four_blades_two_ports"])
+def test_full_rotor_scenarios_fit_their_cycle(name):
+    r = lm.run(f"scenarios/{name}.toml", duration_s=0.5, overrides={"flap.enabled": False})
+    s = r.summary
+    assert s["overruns"] == 0 and s["faults"]["collisions"] == 0
+    assert s["links"]["slipring"]["bytes_per_frame"] == 27 + 8 * REPLY
+    assert all(v["dropped_bytes"] == 0 for v in s["links"].values())
