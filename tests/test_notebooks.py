@@ -8,7 +8,8 @@ from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 #: Figures each notebook displays inline (image/png outputs); notebooks not listed need none.
-FIGURES = {"01_sample_cycle.ipynb": 2, "02_paper_reproduction.ipynb": 6, "03_delay_table.ipynb": 2}
+FIGURES = {"01_sample_cycle.ipynb": 2, "02_paper_reproduction.ipynb": 6, "03_delay_table.ipynb": 2,
+           "04_full_rotor.ipynb": 3}
 
 
 def _outputs(nb):
