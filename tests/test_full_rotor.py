@@ -301,3 +301,29 @@ def test_full_rotor_scenarios_fit_their_cycle(name):
     assert s["overruns"] == 0 and s["faults"]["collisions"] == 0
     assert s["links"]["slipring"]["bytes_per_frame"] == 27 + 8 * REPLY
     assert all(v["dropped_bytes"] == 0 for v in s["links"].values())
+
+
+# -- start-up and overruns --------------------------------------------------------------
+def test_overruns_at_startup_are_flagged_not_reported_as_a_good_estimate():
+    """Issue 11's case: 4 blades on one bus at 256 kbaud overrun; the host's Omega before two
+    1/rev toggles assumed 1/64-rev frames and was a third of the truth. Those updates are
+    flagged and left out of the metrics, and the summary and the printout say the overruns
+    corrupt the estimate."""
+    from latency_model.whatif import rotor_layout
+
+    chirp = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 8.0, "duration_s": 2.0}
+    r = lm.run(rotor_layout(4, "one_bus", baud=256000.0, duration_s=2.0, base={"inputs": {"lateral_cyclic": chirp}}))
+    s = r.summary
+    assert s["overruns"] > 0
+    st_ = s["startup"]
+    assert st_["assumed_updates"] > 0 and st_["omega_known_from_s"] is not None
+    assert st_["metrics_from_s"] >= st_["omega_known_from_s"] - s["frame_period_s"] * 4
+    assert any("overruns" in w for w in s["warnings"])
+    text = lm.format_summary(s)
+    assert "WARNING" in text and "overruns" in text
+
+
+def test_a_clean_run_has_no_warnings():
+    r = lm.run("scenarios/paper_2011.toml", duration_s=1.0)
+    assert r.summary["warnings"] == []
+    assert r.summary["startup"]["omega_known_from_s"] is not None

@@ -229,6 +229,10 @@ class KinematicObserver:
         self.toggle_prev = None
         self.edges: list[float] = []
         self.t_start = None
+        #: When the first estimate with Ω measured from two 1/rev toggles was available
+        #: (None until then) [s]; updates before it had an assumed Ω (``assumed_updates``).
+        self.omega_known_from_s = None
+        self.assumed_updates = 0
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
         self.stale_s = 60.0 / o.min_rpm
         self._cache: dict = {}
@@ -281,8 +285,14 @@ class KinematicObserver:
             om = 0.0  # no 1/rev toggle for too long: the rotor is not turning
         elif len(self.edges) >= 2:
             om = 2.0 * math.pi / (self.edges[-1] - self.edges[-2])
+            if self.omega_known_from_s is None:
+                self.omega_known_from_s = t_avail
         elif 0 < dt < math.inf:
+            # Before two 1/rev toggles the data do not give Ω: assume the frames are 1/N rev
+            # apart (wrong if triggers were skipped). Such updates are flagged (counted, and
+            # before :attr:`omega_known_from_s`).
             om = 2.0 * math.pi / (self.n * dt)
+            self.assumed_updates += 1
         else:
             om = 0.0
         if not (om > 0 and 0 < dt < math.inf):

@@ -83,11 +83,22 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     if traces.empty:
         out["reconstruction"] = out["estimate"] = None
         return out
-    rec = correlation(traces["beta_true_rad"], traces["beta_recon_rad"])
-    acc = correlation(traces["beta_ddot_true_rad_s2"], traces["beta_ddot_recon_rad_s2"])
+    # The reconstruction divides by the host's Ω²: the updates with an assumed Ω (before
+    # two 1/rev toggles, flagged) are left out of its metrics too.
+    known = obs.omega_known_from_s
+    measured = traces if known is None else traces[traces["estimate_s"].to_numpy() >= known]
+    rec = correlation(measured["beta_true_rad"], measured["beta_recon_rad"])
+    acc = correlation(measured["beta_ddot_true_rad_s2"], measured["beta_ddot_recon_rad_s2"])
     t = traces["t_sample_s"].to_numpy()
     tr = transient_end_s(t, traces["beta_true_rad"], traces["beta_hat_rad"])
-    after = traces[t >= t[0] + tr]
+    # Start-up rule: the metrics use the updates after the start-up transient AND from
+    # the first one whose Ω the host measured from two 1/rev toggles (before it, Ω was
+    # assumed from a 1/N-rev frame interval: flagged). A run too short to see two
+    # toggles keeps the transient rule alone, and says so (``startup.omega_assumed``).
+    keep = t >= t[0] + tr
+    if known is not None:
+        keep &= traces["estimate_s"].to_numpy() >= known
+    after = traces[keep]
     est = correlation(after["beta_true_rad"], after["beta_hat_rad"])
     rate = correlation(after["beta_dot_true_rad_s"], after["beta_dot_hat_rad_s"])
     out["reconstruction"] = {
@@ -102,6 +113,22 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         "transient_s": tr,
         "beta_dot": {"r2": rate["r2"], "slope": rate["slope"], "rms_error_rad_s": rate["rms_error"]},
     }
+    overruns = int(model.hub.overruns)
+    out["startup"] = {"omega_known_from_s": known, "omega_assumed": known is None,
+                      "assumed_updates": int(sum(o.assumed_updates for o in model.observers.values())
+                                             if model.observers else obs.assumed_updates),
+                      "metrics_from_s": float(after["t_sample_s"].iloc[0]) if len(after) else None}
+    warnings = []
+    if known is None:
+        warnings.append("the host never saw two 1/rev toggles: its rotor speed is assumed from a 1/N-rev "
+                        "frame interval for the whole run (estimate flagged)")
+    if overruns and obs.assumed_updates:
+        warnings.append(f"{overruns} overruns: until the host had seen two 1/rev toggles "
+                        f"({obs.assumed_updates} updates) its rotor speed assumed frames 1/N rev apart, which "
+                        f"skipped triggers make wrong; those updates are flagged and left out of the metrics")
+    if overruns and est["r2"] is not None and est["r2"] < 0.9:
+        warnings.append(f"{overruns} overruns corrupt the estimate: r2 = {est['r2']:.3f} after start-up")
+    out["warnings"] = warnings
     return out
 
 
