@@ -37,6 +37,13 @@ class CycleParams:
     request_after : {"tx_complete", "fifo_loaded"}
     rx_latency_s, compute_s : float
         Host latencies [s].
+    reply_ports : tuple of int or None
+        The hub port of each reply (same order as ``reply_bytes``); None: one port. Every
+        port runs at ``databus_byte_s``. With more than one port the ports are polled at
+        the same time and the replies stored and forwarded whole onto the slipring, in
+        the order they complete (the hub's ``packet`` relay).
+    relay : {"byte", "packet"}
+        The hub's relay policy (``packet`` is the one for several ports).
     """
 
     databus_byte_s: float
@@ -54,6 +61,8 @@ class CycleParams:
     request_after: str = "tx_complete"
     rx_latency_s: float = 0.0
     compute_s: float = 0.0
+    reply_ports: tuple[int, ...] | None = None
+    relay: str = "byte"
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,10 @@ class CycleTimes:
 
 def cycle_times(p: CycleParams) -> CycleTimes:
     """Event times of one cycle that starts on an idle system (all links free)."""
+    if p.relay == "packet":
+        return _cycle_times_ports(p)
+    if p.relay != "byte":
+        raise ValueError(f"relay = {p.relay!r}: allowed 'byte', 'packet'")
     bd, bs = p.databus_byte_s, p.slipring_byte_s
     t_adc = p.isr_latency_s
     pkt_ready = t_adc + p.hub_adc_busy_s + p.packet_build_s
@@ -103,6 +116,42 @@ def cycle_times(p: CycleParams) -> CycleTimes:
     cycle = slip_free
     return CycleTimes(pkt_end, tuple(req_starts), tuple(reply_ends), cycle, now,
                       cycle + p.rx_latency_s + p.compute_s)
+
+
+def _cycle_times_ports(p: CycleParams) -> CycleTimes:
+    """Several ports polled at once (chained on each), replies stored and forwarded whole."""
+    bd, bs = p.databus_byte_s, p.slipring_byte_s
+    pkt_ready = p.isr_latency_s + p.hub_adc_busy_s + p.packet_build_s
+    pkt_end = pkt_ready + p.hub_packet_bytes * bs
+    if p.request_after == "fifo_loaded":
+        k = p.hub_packet_bytes - 1 - p.fifo_depth
+        start = pkt_ready + k * bs if k >= 0 else pkt_ready
+    else:
+        start = pkt_end
+    cmd_end = p.isr_latency_s + p.command_bytes * bd
+    n = len(p.reply_bytes)
+    req_starts, reply_ends = [0.0] * n, [0.0] * n
+    done = start
+    ports = p.reply_ports if p.reply_ports is not None else (0,) * n
+    for port in dict.fromkeys(ports):
+        now, last_board_end, bus_free_hub = start, None, cmd_end
+        for j in (j for j in range(n) if ports[j] == port):
+            ready = now + p.isr_latency_s
+            if last_board_end is not None:
+                ready = max(ready, last_board_end + p.turnaround_s)
+            req_start = max(ready, bus_free_hub)
+            req_end = req_start + p.command_bytes * bd
+            bus_free_hub = req_end
+            reply_end = max(req_end + p.command_handling_s, req_end + p.turnaround_s) + p.reply_bytes[j] * bd
+            req_starts[j], reply_ends[j] = req_start, reply_end
+            last_board_end = now = reply_end
+        done = max(done, now)
+    slip_free = pkt_end
+    for j in sorted(range(n), key=lambda j: reply_ends[j]):
+        s0 = max(reply_ends[j] + p.relay_latency_s, slip_free)
+        slip_free = s0 + p.reply_bytes[j] * bs
+    return CycleTimes(pkt_end, tuple(req_starts), tuple(reply_ends), slip_free, done,
+                      slip_free + p.rx_latency_s + p.compute_s)
 
 
 def critical_path_byte_times(hub_packet_bytes: int, command_bytes: int, reply_bytes) -> int:

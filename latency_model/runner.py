@@ -172,7 +172,10 @@ class Model:
             packet_build_s=t.packet_build_s, command_handling_s=t.command_handling_s,
             turnaround_s=t.bus_turnaround_s, relay_latency_s=t.relay_latency_s,
             fifo_depth=self.slipring_timing.fifo_depth, request_after=t.request_after,
-            rx_latency_s=s.host.rx_latency_s, compute_s=s.host.compute_s)
+            rx_latency_s=s.host.rx_latency_s, compute_s=s.host.compute_s,
+            reply_ports=tuple(next(i for i, port in enumerate(self.hardware.hub.ports)
+                                   if b.name in {n for n, *_ in port.boards}) for b in self.hardware.boards),
+            relay=self.hardware.hub.relay)
 
     @property
     def retained_frames(self) -> list[int]:

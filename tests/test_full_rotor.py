@@ -180,6 +180,17 @@ def test_random_layouts_keep_the_bus_and_byte_invariants(d):
     assert m.host.frames_complete <= n_taken
     per_frame = m.hub_layout.n_bytes + sum(lay.n_bytes for lay in m.board_layouts)
     assert acc["in_packets"] == m.host.frames_complete * per_frame + _partial(m, per_frame)
+    # Every undisturbed cycle (one that starts on idle links: no overrun, and the slipring
+    # drained before the next trigger) is the closed form's (latency_model.closed_form).
+    from latency_model.closed_form import cycle_times
+
+    n = m.frames.n
+    trig = np.asarray(m.frames.trigger_s[:n])
+    host = np.asarray(m.frames.host_frame_s[:n])
+    expected = cycle_times(m.cycle_params()).cycle_s
+    if m.hub.overruns == 0 and n > 2 and expected < np.min(np.diff(trig)):
+        ok = np.isfinite(host)
+        np.testing.assert_allclose(host[ok] - trig[ok], expected + m.scenario.host.rx_latency_s, atol=1e-9, rtol=0)
 
 
 def _partial(m, per_frame):

@@ -247,7 +247,7 @@ class Hub:
         self.max_backlog_bytes = 0
         self._rec = None
         self._active = 0
-        self._recent: deque = deque()  # the hub's slipring blocks that may still hold unsent bytes
+        self._recent: list = []  # the hub's latest slipring blocks (some may hold unsent bytes)
         self.ports = [_Port(self, ps, bus) for ps, bus in zip(spec.ports, self.buses)]
         # The routes of the hub's blocks, and the frame columns it writes (the columns
         # grow in place, so holding them is safe).
@@ -288,7 +288,7 @@ class Hub:
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
         pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
-        self._note_slip(pkt)
+        self._note_slip(pkt)  # once per frame: also where the list is trimmed
         if self.timed:
             for port in self.ports:
                 port.start_timed(rec)
@@ -334,7 +334,7 @@ class Hub:
                                                 else len(data) <= self.capacity_bytes):
             # The slipring is free and keeps up: no byte waits in the buffer.
             first = last = self.slipring.send(route, data, ready, spacing, rec)
-            self._note_slip(first)
+            self._recent.append(first)  # trimmed by the next frame's _note_slip
         else:
             first, last = self._relay_buffered(route, data, ready, spacing, rec)
         if rec is not None and first is not None:
@@ -347,17 +347,22 @@ class Hub:
                 rel[0][f] = first.first_start_s
                 rel[1][f] = last.last_end_s
 
+    #: The hub's latest slipring blocks kept for the buffer check: enough to cover any
+    #: backlog the buffer can hold (blocks are at least a few bytes), trimmed in bulk.
+    RECENT_BLOCKS = 512
+
     def _note_slip(self, block) -> None:
         recent = self._recent
-        now = self.env.now
-        while recent and recent[0].last_end_s <= now:
-            recent.popleft()
         recent.append(block)
+        if len(recent) > 2 * self.RECENT_BLOCKS:
+            del recent[: -self.RECENT_BLOCKS]
 
     def _waiting_starts(self, t_s: float) -> list[float]:
         """Start instants of the hub's slipring bytes still waiting at ``t_s`` (sorted)."""
         out = []
-        for blk in self._recent:
+        for blk in reversed(self._recent):
+            if blk.last_end_s <= t_s:
+                break  # blocks leave one UART in order: the older ones are gone too
             if blk.last_end_s - self.slipring.byte_s > t_s:
                 out.extend(float(s) for s in blk.byte_starts_s() if s > t_s)
         return sorted(out)
