@@ -74,6 +74,8 @@ class _Port:
         bus.attach("hub", self._on_bus_rx)
         self.cmd_route = bus.route("hub", "sample_cmd")
         self.request_routes = [bus.route("hub", "request", name, self._request_sent) for name in self.names]
+        self.request_cols = [hub.frames.request_s[j] for _, _, j, _ in self.boards]
+        self.bus_byte_s = bus.byte_s
 
     # -- chained polling (the paper) --------------------------------------------------
     def poll(self, i: int) -> None:
@@ -89,13 +91,17 @@ class _Port:
         self.expect = name
         self.waiting = True
         self.poll_id += 1
-        self._send_request(i, rec)
+        bus = self.bus
+        req = bus.send(self.request_routes[i], self.requests[i], hub._bus_ready(bus, hub.env.now), 0.0, rec)
+        cols = self.request_cols[i]
+        cols[0][rec.frame] = req.first_start_s
+        cols[1][rec.frame] = req.last_end_s
 
     def _send_request(self, i: int, rec) -> None:
         hub = self.hub
         req = self.bus.send(self.request_routes[i], self.requests[i], hub._bus_ready(self.bus, hub.env.now), 0.0,
                             rec)
-        cols = hub.frames.request_s[self.boards[i][2]]
+        cols = self.request_cols[i]
         cols[0][rec.frame] = req.first_start_s
         cols[1][rec.frame] = req.last_end_s
 
@@ -173,7 +179,7 @@ class _Port:
         talker = tx.route.talker
         j = self.index[talker]
         hub = self.hub
-        hub._relay(j, tx, data, self.bus.byte_s)
+        hub._relay(j, tx, data, self.bus_byte_s)
         if hub.timed:
             if talker in self.outstanding and tx.tag is hub._rec and data.endswith(hub.eop):
                 self._timed_answered(talker)
@@ -255,6 +261,8 @@ class Hub:
                                             then=None if self.fifo_loaded else self._packet_sent)
         self._relay_routes = [slipring.route("hub", "relay", name) for name, _ in self.boards]
         self._slip_uart = self._packet_route.uart
+        self._slip_byte_s = slipring.byte_s
+        self._one_port = self.ports[0] if len(self.ports) == 1 else None
         self._adc_col = frames.adc_start_s[0]
         self._cmd_cols = frames.sample_cmd_s
         self._packet_cols = frames.hub_packet_s
@@ -279,12 +287,14 @@ class Hub:
         self._adc_col[i] = start
         adc, slip = self.adc, self.slipring
         counts = self.source.hub_counts(rec, start, adc.offsets_s)
-        for n, port in enumerate(self.ports):
-            cmd = port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
-            if n == 0:
-                c0, c1 = self._cmd_cols
-                c0[i] = cmd.first_start_s
-                c1[i] = cmd.last_end_s
+        port = self._one_port or self.ports[0]
+        cmd = port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
+        c0, c1 = self._cmd_cols
+        c0[i] = cmd.first_start_s
+        c1[i] = cmd.last_end_s
+        if self._one_port is None:
+            for port in self.ports[1:]:
+                port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
         pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
@@ -305,6 +315,9 @@ class Hub:
         """Transmit-complete of the hub packet (or its last byte in the FIFO): start polling
         every port (chained polling; timed polling ignores it)."""
         if self.timed:
+            return
+        if self._one_port is not None:
+            self._one_port.poll(0)
             return
         for port in self.ports:
             port.poll(0)
@@ -330,7 +343,7 @@ class Hub:
         else:
             ready, spacing = self.env.now + self.relay_latency_s, 0.0
         route = self._relay_routes[j]
-        if self._slip_uart.free_s <= ready and (self.slipring.byte_s <= spacing if spacing
+        if self._slip_uart.free_s <= ready and (self._slip_byte_s <= spacing if spacing
                                                 else len(data) <= self.capacity_bytes):
             # The slipring is free and keeps up: no byte waits in the buffer.
             first = last = self.slipring.send(route, data, ready, spacing, rec)
