@@ -297,8 +297,12 @@ class Hub:
                 port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
+        idle = self._slip_uart.free_s <= ready
         pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
-        self._note_slip(pkt)  # once per frame: also where the list is trimmed
+        if idle:
+            self._recent = [pkt]  # the UART was idle: every earlier block has left
+        else:
+            self._note_slip(pkt)
         if self.timed:
             for port in self.ports:
                 port.start_timed(rec)
@@ -347,7 +351,7 @@ class Hub:
                                                 else len(data) <= self.capacity_bytes):
             # The slipring is free and keeps up: no byte waits in the buffer.
             first = last = self.slipring.send(route, data, ready, spacing, rec)
-            self._recent.append(first)  # trimmed by the next frame's _note_slip
+            self._recent = [first]  # the UART was idle: every earlier block has left
         else:
             first, last = self._relay_buffered(route, data, ready, spacing, rec)
         if rec is not None and first is not None:

@@ -488,25 +488,30 @@ class HalfDuplexBus(SerialLink):
         (The bus's ``when_queued`` listeners, if any, are told before this bookkeeping;
         they feed nothing back into the timeline, see :meth:`SerialLink.attach`.)"""
         tx = SerialLink.send(self, route, data, ready_s, spacing_s, tag)
-        self._last_tx[route.talker] = tx
-        if tx.last_end_s > self.last_end_s:
-            self.last_end_s = tx.last_end_s
-            self.last_talker = route.talker
-        self._detect(tx)
-        return tx
-
-    def last_tx_by(self, talker: str) -> Transmission | None:
-        """The latest block ``talker`` has queued, or None."""
-        return self._last_tx.get(talker)
-
-    def _detect(self, tx: Transmission) -> None:
-        """Mark and count the overlaps of ``tx`` with other talkers' blocks."""
+        talker = route.talker
+        self._last_tx[talker] = tx
+        end = tx.last_end_s
+        if end > self.last_end_s:
+            self.last_end_s = end
+            self.last_talker = talker
+        # Collision detection, inline (one call per block, as the bus had before).
         recent = self._recent
         now = self.env.now
         # A block that ended by now cannot overlap one that is only starting (every
         # databus talker's ready time is >= now).
         while recent and recent[0].last_end_s <= now:
             recent.popleft()
+        if recent:
+            self._overlaps(tx, recent)
+        recent.append(tx)
+        return tx
+
+    def last_tx_by(self, talker: str) -> Transmission | None:
+        """The latest block ``talker`` has queued, or None."""
+        return self._last_tx.get(talker)
+
+    def _overlaps(self, tx: Transmission, recent) -> None:
+        """Mark and count the overlaps of ``tx`` with other talkers' blocks still on the wire."""
         for other in recent:
             if (other.route.talker != tx.route.talker and tx.first_start_s < other.last_end_s
                     and other.first_start_s < tx.last_end_s):
@@ -520,4 +525,3 @@ class HalfDuplexBus(SerialLink):
                 self.collision_count += 1
                 if len(self.collisions) < self.MAX_LISTED_COLLISIONS:
                     self.collisions.append((lo, other.route.talker, tx.route.talker))
-        self._recent.append(tx)
