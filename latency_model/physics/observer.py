@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from array import array
 from collections import deque
+from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
@@ -106,14 +107,24 @@ def _zoh(K1: float, K2: float, om: float, dt: float):
     return tuple(map(tuple, e[:2, :2])), tuple(map(tuple, e[:2, 2:]))
 
 
-class KinematicObserver:
-    """Reconstruction and complementary filter for one blade, on the host.
+@dataclass(frozen=True, kw_only=True)
+class ObserverSpec:
+    """What the observer is, as data (made by :func:`latency_model.hardware.observer_spec`).
 
-    Parameters
+    Attributes
     ----------
-    scn : Scenario
-    sensor_boards : list of (board_index, BoardSensors)
-        The boards whose accelerometers it uses (in scenario order).
+    blade : int
+        The blade it estimates (1..).
+    mode : {"full", "no_coriolis"}
+    k1_per_rev, k2_per_rev : float
+        Filter gains ``K1 = k1 Ω``, ``K2 = k2 Ω`` [-].
+    discretization : {"tustin", "zoh"}
+    assumed_hinge_in : float
+        Hinge offset the reconstruction assumes [in].
+    assumed_stations_in : tuple of float or None
+        Stations it assumes, one per normal channel used (None: the true ones) [in].
+    ideal_adc : bool
+        Take the exact sampled values instead of the decoded counts.
     samples_per_rev : int
     timer_hz : float
         The hub packet's timer rate [Hz].
@@ -122,26 +133,62 @@ class KinematicObserver:
     n_blades : int
     hall_mid : int
         Mid-scale count of the hub's Hall channels (the 1/rev toggle threshold).
+    nominal_dt_s : float
+        Frame interval assumed before the timer gives one [s].
+    min_rpm : float
+        With no 1/rev toggle for ``60 / min_rpm`` s the rotor is taken as stopped [rpm].
     """
 
-    def __init__(self, scn, sensor_boards, samples_per_rev: int, timer_hz: float, timer_bits: int,
-                 n_blades: int, hall_mid: int, nominal_dt_s: float):
-        o = scn.observer
-        # Closed-loop hook (issue 8): each listener is called as
-        # listener(t_avail_s, blade, beta_hat_rad, beta_dot_hat_rad_s) per estimate (blade 1..).
-        self.blade = o.blade
+    blade: int
+    mode: str
+    k1_per_rev: float
+    k2_per_rev: float
+    discretization: str
+    assumed_hinge_in: float
+    assumed_stations_in: tuple | None
+    ideal_adc: bool
+    samples_per_rev: int
+    timer_hz: float
+    timer_bits: int
+    n_blades: int
+    hall_mid: int
+    nominal_dt_s: float
+    min_rpm: float
+
+
+class KinematicObserver:
+    """Reconstruction and complementary filter for one blade, on the host.
+
+    Parameters
+    ----------
+    spec : ObserverSpec
+    sensor_boards : list of (board_index, BoardSensors)
+        The boards whose accelerometers it uses (in scenario order).
+
+    Attributes
+    ----------
+    listeners : list of callable
+        Each is called as ``listener(t_avail_s, blade, beta_hat_rad, beta_dot_hat_rad_s)``
+        when an estimate is produced (``blade`` 1..), at the instant it is available
+        to the control law (a closed loop attaches here).
+    """
+
+    def __init__(self, spec: ObserverSpec, sensor_boards):
+        o = spec
+        self.spec = spec
+        self.blade = spec.blade
         self.listeners: list = []
         self.mode = o.mode
-        self.ideal_adc = scn.sensors.ideal_adc
-        self.k1, self.k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
+        self.ideal_adc = o.ideal_adc
+        self.k1, self.k2 = o.k1_per_rev, o.k2_per_rev
         self.method = o.discretization
-        self.n = samples_per_rev
-        self.timer_hz = timer_hz
-        self.timer_mod = 1 << timer_bits if timer_bits else 0
-        self.toggle_idx = 2 * n_blades
-        self.hall_mid = hall_mid
-        self.nominal_dt = nominal_dt_s
-        e = o.assumed_hinge_in if o.assumed_hinge_in is not None else scn.rotor.hinge_offset_in
+        self.n = o.samples_per_rev
+        self.timer_hz = o.timer_hz
+        self.timer_mod = 1 << o.timer_bits if o.timer_bits else 0
+        self.toggle_idx = 2 * o.n_blades
+        self.hall_mid = o.hall_mid
+        self.nominal_dt = o.nominal_dt_s
+        e = o.assumed_hinge_in
         # The normal channels used, with their assumed stations.
         chans, rows, stations_true = [], [], []
         for bi, bs in sensor_boards:
@@ -189,9 +236,13 @@ class KinematicObserver:
         self.t_start = None
         # Host times of the last N + 1 updates: N sample intervals are one rev of the hub's
         # grid, whatever the remainder of its integer division went to the last interval.
-        self._t_last = deque(maxlen=samples_per_rev + 1)
+        self._t_last = deque(maxlen=o.samples_per_rev + 1)
+        #: When the first estimate with Ω measured from two 1/rev toggles was available
+        #: (None until then) [s]; updates before it had an assumed Ω (``assumed_updates``).
+        self.omega_known_from_s = None
+        self.assumed_updates = 0
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
-        self.stale_s = 60.0 / scn.clock.min_rpm
+        self.stale_s = 60.0 / o.min_rpm
         self._cache: dict = {}
         self._exact: dict = {}
         # One row per update, in typed buffers (array.array: cheap appends, no Python
@@ -243,13 +294,20 @@ class KinematicObserver:
             om = 0.0  # no 1/rev toggle for too long: the rotor is not turning
         elif len(self.edges) >= 2:
             om = 2.0 * math.pi / (self.edges[-1] - self.edges[-2])
+            if self.omega_known_from_s is None:
+                self.omega_known_from_s = t_avail
         elif len(self._t_last) > self.n and self._t_last[-1] > self._t_last[0]:
             # Before two toggles: the last N intervals. (N x one interval would be off by the
             # division's remainder: -0.05 % on 449-tick intervals at 300 rpm, +3 % on the
             # longer last one.)
             om = 2.0 * math.pi / (self._t_last[-1] - self._t_last[0])
+            self.assumed_updates += 1  # still not measured from the 1/rev: flagged as assumed
         elif 0 < dt < math.inf:
+            # Before two 1/rev toggles the data do not give Ω: assume the frames are 1/N rev
+            # apart (wrong if triggers were skipped). Such updates are flagged (counted, and
+            # before :attr:`omega_known_from_s`).
             om = 2.0 * math.pi / (self.n * dt)
+            self.assumed_updates += 1
         else:
             om = 0.0
         if not (om > 0 and 0 < dt < math.inf):

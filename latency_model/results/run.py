@@ -75,6 +75,11 @@ class RunResult:
             from ..physics.report import physics_summary, traces_table
             traces = traces_table(model, frames)
             summary.update(physics_summary(model, traces))
+            # The multiblade estimate, when two or more blades are instrumented (issue 11).
+            from ..physics.report import multiblade_summary
+            mb = multiblade_summary(model, frames)
+            if mb is not None:
+                summary["multiblade"] = mb
             result = cls(frames, summary, model, traces)
             result.delay, why = delay_analysis(result, model.scenario)
             if result.delay is not None:
@@ -125,7 +130,7 @@ class RunResult:
         ``keep_frames``); the first and last byte of every block of every frame are in
         :attr:`frames`."""
         rows = []
-        for link in (self.model.databus, self.model.slipring):
+        for link in (*self.model.buses.values(), self.model.slipring):
             for tx in link.log:
                 rows.append((link.name, tx.talker, tx.kind, getattr(tx.tag, "frame", -1),
                              tx.first_start_s, tx.last_end_s, len(tx.data), tx.corrupted))
