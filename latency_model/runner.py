@@ -289,9 +289,12 @@ def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames
     Examples
     --------
     >>> import latency_model as lm
-    >>> r = lm.run("scenarios/paper_2011.toml", duration_s=0.1)   # doctest: +SKIP
-    >>> r.summary["bytes_per_frame"]["slipring"]                   # doctest: +SKIP
-    65
+    >>> r = lm.run(lm.Scenario(), duration_s=0.05)     # the paper's rig, timing only
+    >>> r.summary["bytes_per_frame"]["slipring"], r.summary["overruns"]
+    (65, 0)
+    >>> r = lm.run(lm.Scenario(), overrides={"uart.baud": 230400}, duration_s=0.05)
+    >>> r.summary["overruns"] > 0                      # 230.4 kbaud does not fit 1/64 rev
+    True
     """
     scn = resolve(scenario, overrides, duration_s)
     model = Model(scn, keep_frames=keep_frames)
