@@ -62,13 +62,23 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
     simult = scn.adc.sampling == "simultaneous"
     hub_layout = pk.hub_layout(scn.hub.channels, preamble_bytes=p.preamble_bytes,
                                sample_bytes=p.sample_bytes, timer_bytes=p.timer_bytes)
+    raw = [pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
+                           item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes) for i, b in enumerate(scn.boards)]
+    # On-board processing: a computing board replies with the estimate, and overhears the
+    # raw replies of its blade's shaft boards, which the hub then does not relay.
+    onboard = any(b.onboard_observer for b in scn.boards)
+    peers = {i: tuple((j, raw[j]) for j, q in enumerate(scn.boards) if q.blade == b.blade and q.mount == "shaft")
+             for i, b in enumerate(scn.boards) if b.onboard_observer}
+    unrelayed = frozenset(j for ps in peers.values() for j, _ in ps)
     boards = tuple(
         BoardSpec(index=i, name=b.name, address=i + 1,
-                  layout=pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
-                                         item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes),
+                  layout=(pk.estimate_layout(b.name, i + 1, preamble_bytes=p.preamble_bytes,
+                                             eop_bytes=p.eop_bytes) if b.onboard_observer else raw[i]),
                   adc=Adc(b.channels, scn.adc.conversion_s, simult), board_trigger=scn.adc.board_trigger,
                   isr_latency_s=t.isr_latency_s, command_handling_s=t.command_handling_s,
-                  turnaround_s=t.bus_turnaround_s)
+                  turnaround_s=t.bus_turnaround_s,
+                  observer_compute_s=(b.observer_cycles / b.fcy_hz if b.onboard_observer else 0.0),
+                  peers=peers.get(i, ()))
         for i, b in enumerate(scn.boards))
     ports = tuple(PortSpec(name=port.name, boards=tuple(
         (spec.name, spec.address, spec.index, b.request_offset_s)
@@ -79,8 +89,10 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
                   isr_latency_s=t.isr_latency_s, packet_build_s=t.packet_build_s,
                   relay_latency_s=t.relay_latency_s, turnaround_s=t.bus_turnaround_s,
                   reply_timeout_byte_times=t.reply_timeout_byte_times, request_after=t.request_after,
-                  command_bytes=p.command_bytes, eop=pk.EOP[: p.eop_bytes], horizon_s=scn.duration_s)
-    host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in boards),
+                  command_bytes=p.command_bytes, eop=pk.EOP[: p.eop_bytes], horizon_s=scn.duration_s,
+                  unrelayed=unrelayed, rev_flag=onboard)
+    host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in boards
+                                                               if b.index not in unrelayed),
                     rx_latency_s=scn.host.rx_latency_s, compute_s=scn.host.compute_s)
     warm = None
     first_edge = rotor_speed.next_edge_at_or_after(0.0)

@@ -25,6 +25,7 @@ what-if) are signed big-endian integers.
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass, field
 
@@ -35,6 +36,9 @@ EOP = bytes((0xE0, 0xE1, 0xE2, 0xE3, 0xE4, 0xE5, 0xE6, 0xE7))
 COMMAND_SYNC = 0xC5
 OP_SAMPLE = 0x53  # 'S'
 OP_REQUEST = 0x52  # 'R'
+#: Sample command of the first trigger of a rev (on-board processing: the rev-start flag
+#: from which a computing board measures the rotor speed).
+OP_SAMPLE_REV = 0x54  # 'T'
 BROADCAST = 0x00
 _COMMAND_PAD = bytes((COMMAND_SYNC,))
 
@@ -330,3 +334,40 @@ def parse_command(raw: bytes) -> tuple[int, int] | None:
     if len(raw) < 3 or sum(raw[-3:]) & 0xFF or raw[:-3].lstrip(_COMMAND_PAD):
         return None
     return raw[-3], raw[-2]
+
+
+#: Fixed-point scaling of the on-board estimates (signed 16-bit, two's complement):
+#: β in units of 2^-14 rad (range ±2 rad = ±114.6°, resolution 6.1e-5 rad = 0.0035°),
+#: β̇ in units of 2^-10 rad/s (range ±32 rad/s, about 10 × the flap rate of a 0.1 rad
+#: flap at 5 Hz; resolution 9.8e-4 rad/s). The most negative code means "no estimate".
+BETA_LSB_RAD = 2.0 ** -14
+BETA_DOT_LSB_RAD_S = 2.0 ** -10
+NO_ESTIMATE = -(1 << 15)
+
+
+def estimate_layout(name: str, sender_id: int, *, preamble_bytes: int = 4, eop_bytes: int = 4) -> Layout:
+    """A computing board's reply (on-board processing): preamble, β and β̇ as signed
+    16-bit fixed point (:data:`BETA_LSB_RAD`, :data:`BETA_DOT_LSB_RAD_S`), checkbyte,
+    end-of-packet (4 + 2 × 2 + 1 + 4 = 13 bytes with the paper's field sizes)."""
+    return board_layout(name, sender_id, 2, preamble_bytes=preamble_bytes, item_bytes=2,
+                        eop_bytes=eop_bytes, processed=True)
+
+
+def encode_estimate(beta_rad: float, beta_dot_rad_s: float) -> list[int]:
+    """The two fixed-point items of an estimate, rounded and saturated to int16 (NaN: no estimate)."""
+    if not (beta_rad == beta_rad and beta_dot_rad_s == beta_dot_rad_s):
+        return [NO_ESTIMATE, NO_ESTIMATE]
+    lo, hi = NO_ESTIMATE + 1, (1 << 15) - 1
+    out = []
+    for v, lsb in ((beta_rad, BETA_LSB_RAD), (beta_dot_rad_s, BETA_DOT_LSB_RAD_S)):
+        q = round(v / lsb)
+        out.append(lo if q < lo else hi if q > hi else int(q))
+    return out
+
+
+def decode_estimate(items) -> tuple[float, float]:
+    """(β [rad], β̇ [rad/s]) of two fixed-point items; NaN for "no estimate"."""
+    b, bd = items
+    if b == NO_ESTIMATE or bd == NO_ESTIMATE:
+        return math.nan, math.nan
+    return b * BETA_LSB_RAD, bd * BETA_DOT_LSB_RAD_S

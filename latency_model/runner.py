@@ -111,8 +111,13 @@ class Model:
         self.hub = Hub(env, hw.hub, buses=list(self.buses.values()), slipring=self.slipring, source=source,
                        recorder=recorder, frames=frames)
         port_of = {name: port.name for port in hw.hub.ports for name, *_ in port.boards}
-        self.boards = [Board(env, spec, bus=self.buses[port_of[spec.name]], source=source, frames=frames)
+        # On-board processing: a computing board runs its blade's observer.
+        blade_of = {i: b.blade for i, b in enumerate(scn.boards)}
+        self.boards = [Board(env, spec, bus=self.buses[port_of[spec.name]], source=source, frames=frames,
+                             observer=self.observers.get(blade_of[spec.index]) if spec.peers else None)
                        for spec in hw.boards]
+        if on_frame is not None and any(spec.peers for spec in hw.boards):
+            on_frame = self._onboard_callback(hw)
         self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
@@ -164,6 +169,20 @@ class Model:
         def on_frame(rec, hub_items, hub_timer, board_items, t_s):
             for update in updates:
                 update(rec, hub_items, hub_timer, board_items, t_s)
+        return on_frame
+
+    def _onboard_callback(self, hw):
+        """The host's callback with on-board processing: decode each computing board's
+        fixed-point estimate and forward it (its observer's record and listeners)."""
+        from .packets import decode_estimate
+        relayed = [b for b in hw.boards if b.index not in hw.hub.unrelayed]
+        blade_of = {i: b.blade for i, b in enumerate(self.scenario.boards)}
+        sinks = [(k, self.observers[blade_of[b.index]]) for k, b in enumerate(relayed)
+                 if b.peers and blade_of[b.index] in self.observers]
+
+        def on_frame(rec, hub_items, hub_timer, board_items, t_s):
+            for k, obs in sinks:
+                obs.deliver(rec.frame, *decode_estimate(board_items[k]), t_s)
         return on_frame
 
     def cycle_params(self) -> CycleParams:

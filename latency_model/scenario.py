@@ -317,6 +317,13 @@ class Board(_Section):
     stations_in: list[Pos] = Field(min_length=1, max_length=8,
                                    description="radial stations of its accelerometers [in]")
     axes: Literal[1, 2, 3] = Field(3, description="axes per accelerometer; paper: 3")
+    onboard_observer: bool = Field(False, description="on-board processing: this (blade-mounted) board "
+                                   "runs its blade's observer on its own samples and the shaft board's, "
+                                   "overheard on the databus, and replies with beta, beta-dot")
+    fcy_hz: float = Field(36.8e6, gt=0, description="instruction clock of the board's dsPIC [Hz]; "
+                          "paper: 36.8 MHz, as uart.fcy_hz")
+    observer_cycles: int = Field(2000, ge=0, le=10_000_000, description="instruction cycles of one "
+                                 "on-board observer update (assumed; see README 'On-board processing')")
 
     @property
     def channels(self) -> int:
@@ -613,11 +620,42 @@ class Scenario(_Section):
             if h.polling == "timed" and b.request_offset_s is None:
                 raise ValueError(f"boards[{i}].request_offset_s: required with hub.polling = 'timed' "
                                  f"(board {b.name!r})")
+        self._check_onboard()
         if h.relay == "auto":
             h.relay = "byte" if len(ports) == 1 else "packet"
         elif h.relay == "byte" and len(ports) > 1:
             raise ValueError(f"hub.relay = 'byte' with {len(ports)} ports: byte-by-byte relay of several "
                              f"ports would interleave their bytes and break framing; use 'packet'")
+
+    def _check_onboard(self) -> None:
+        """On-board processing: each computing board is blade-mounted, hears its blade's
+        shaft boards (same port, polled before it, chained polling), and, so that the host
+        needs no raw accelerometer samples, every instrumented blade has exactly one."""
+        onb = [(i, b) for i, b in enumerate(self.boards) if b.onboard_observer]
+        if not onb:
+            return
+        if self.hub.polling != "chained":
+            raise ValueError("boards.onboard_observer: needs hub.polling = 'chained' (the computing board "
+                             "must have heard the shaft board's reply before its own request)")
+        for i, b in onb:
+            if b.mount != "blade":
+                raise ValueError(f"boards[{i}].onboard_observer: board {b.name!r} is shaft-mounted; the "
+                                 f"observer runs on a blade-mounted board")
+            peers = [j for j, p in enumerate(self.boards) if p.blade == b.blade and p.mount == "shaft"]
+            if not peers:
+                raise ValueError(f"boards[{i}].onboard_observer: blade {b.blade} has no shaft-mounted board "
+                                 f"for the observer to hear")
+            for j in peers:
+                p = self.boards[j]
+                if p.port != b.port or j > i:
+                    raise ValueError(f"boards[{i}].onboard_observer: shaft board {p.name!r} must sit on "
+                                     f"port {b.port!r} and be polled before {b.name!r}")
+        blades = {b.blade for b in self.boards}
+        for blade in blades:
+            n = sum(1 for _, b in onb if b.blade == blade)
+            if n != 1:
+                raise ValueError(f"boards.onboard_observer: blade {blade} has {n} computing boards; with "
+                                 f"on-board processing every instrumented blade needs exactly one")
 
     def port_uart(self, name: str) -> Uart:
         """The effective serial settings of hub port ``name``: the port's keys, then

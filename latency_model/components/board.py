@@ -11,15 +11,28 @@ command-handling time and the bus turnaround (McKillip & Keller 2011, steps 2, 4
   (as if a hardware sync line were shared), plus the interrupt latency;
 * ``on_command``: the A/D starts when the 4-byte sample command has been received, plus
   the interrupt latency, so the board's samples are older by the command's wire time.
+
+**On-board processing** (a board whose spec has ``peers``; README "On-board
+processing"). The board runs its blade's observer. It has its own samples; it takes the
+shaft board's from that board's reply, which it hears on the shared half-duplex databus
+(every node hears every talker); it measures Ω from the rev-start flag of the hub's
+sample command (opcode ``T`` on a rev's first trigger: the toggle the host-side observer
+reads from the hub's 1/rev channel) and the sample interval from its own timer, latched
+when its A/D starts (same rate as the hub's). The update takes ``observer_compute_s``
+(dsPIC cycles at its clock) from the last shaft byte heard; its reply, β and β̇ in fixed
+point, leaves at the later of that and the usual request handling and turnaround.
 """
 
 from __future__ import annotations
 
-from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, parse_command
+import math
+
+from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, encode_estimate, parse_command
+from .hub_clock import timer_ticks
 from .specs import BoardSpec
 
 #: What a command asks of a board (see :meth:`Board._action`).
-_SAMPLE, _REPLY = 1, 2
+_SAMPLE, _REPLY, _SAMPLE_REV = 1, 2, 3
 
 
 class Board:
@@ -37,7 +50,7 @@ class Board:
         Where the board writes its A/D start instant.
     """
 
-    def __init__(self, env, spec: BoardSpec, *, bus, source, frames):
+    def __init__(self, env, spec: BoardSpec, *, bus, source, frames, observer=None):
         self.env = env
         self.spec = spec
         self.index = index = spec.index
@@ -57,8 +70,21 @@ class Board:
         self.replies = 0
         self._parsed: dict[bytes, int] = {}
         self._adc_col = frames.adc_start_s[index + 1]
-        bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
         self._reply_route = bus.route(name, "reply", name)
+        # On-board processing: the observer, the shaft boards it hears, its rev toggle.
+        self.observer = observer if spec.peers else None
+        self.computing = computing = bool(spec.peers)
+        if computing:
+            self._peer_layouts = {lay.sender_id: (j, lay) for j, lay in spec.peers}
+            self._peer_id_at = len(spec.peers[0][1].preamble) - 1
+            self._items = {j: [0] * lay.n_items for j, lay in spec.peers}
+            self._peer_heard_s = float("-inf")
+            self._toggle = False
+            self._timer = 0
+            self.compute_s = spec.observer_compute_s
+            bus.attach(name, self._on_rx, hears={"hub"} | {lay.name for _, lay in spec.peers})
+        else:
+            bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
 
     def _action(self, data: bytes) -> int:
         """What a command asks of this board: :data:`_SAMPLE`, :data:`_REPLY` or nothing (0)."""
@@ -70,6 +96,8 @@ class Board:
         op, addr = cmd
         if op == OP_SAMPLE:
             return _SAMPLE
+        if op == OP_SAMPLE_REV:
+            return _SAMPLE_REV
         if op == OP_REQUEST and addr == self.address:
             return _REPLY
         return 0
@@ -79,18 +107,25 @@ class Board:
         data = tx.received_data() if tx.corrupted else tx.data
         if not self.alive:
             return
+        if self.computing and data[0] != COMMAND_SYNC:
+            self._peer_reply(data)
+            return
         # The hub sends the same few command strings every frame: parse each once.
         act = self._parsed.get(data)
         if act is None:
             act = self._action(data)
             if len(self._parsed) < 64:
                 self._parsed[data] = act
-        if act == _SAMPLE:
+        if act == _SAMPLE or act == _SAMPLE_REV:
             rec = tx.tag
             t0 = self.env.now if self.on_command else rec.trigger_s
             start = t0 + self.isr_latency_s
             self._adc_col[rec.frame] = start
             self._counts = self.source.board_counts(self.index, rec, start, self.adc.offsets_s)
+            if self.observer is not None:
+                if act == _SAMPLE_REV:
+                    self._toggle = not self._toggle
+                self._timer = timer_ticks(t0, self.observer.timer_hz)
         elif act == _REPLY:
             now = self.env.now
             # The request's last byte has just been heard: leave a turnaround after it.
@@ -99,4 +134,27 @@ class Board:
             if after_turnaround > ready:  # max(), without the builtin's argument parsing
                 ready = after_turnaround
             self.replies += 1
-            self.bus.send(self._reply_route, self.layout.encode(self._counts), ready, 0.0, tx.tag)
+            if not self.computing:
+                self.bus.send(self._reply_route, self.layout.encode(self._counts), ready, 0.0, tx.tag)
+                return
+            # On-board processing: the update starts when the shaft samples are in.
+            done = self._peer_heard_s + self.isr_latency_s + self.compute_s
+            if done > ready:
+                ready = done
+            items = self._items
+            items[self.index] = self._counts
+            est = ((math.nan, math.nan) if self.observer is None  # timing only: no physics to estimate
+                   else self.observer.board_update(tx.tag, self._toggle, self._timer, items))
+            self.bus.send(self._reply_route, self.layout.encode(encode_estimate(*est)), ready, 0.0, tx.tag)
+
+    def _peer_reply(self, data: bytes) -> None:
+        """A shaft board's reply, heard on the databus: keep its samples if it checks."""
+        if len(data) <= self._peer_id_at:
+            return
+        peer = self._peer_layouts.get(data[self._peer_id_at])
+        if peer is None:
+            return
+        j, lay = peer
+        if lay.check_ok(data):
+            self._items[j] = lay.decode(data)[0]
+            self._peer_heard_s = self.env.now

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from collections import deque
 
-from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, command
+from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command
 from .hub_clock import timer_ticks
 from .specs import HubSpec
 
@@ -179,7 +179,10 @@ class _Port:
         talker = tx.route.talker
         j = self.index[talker]
         hub = self.hub
-        hub._relay(j, tx, data, self.bus_byte_s)
+        if j in hub.unrelayed:
+            hub._reply_heard(j, tx)  # on-board processing: a blade board uses it, the host does not
+        else:
+            hub._relay(j, tx, data, self.bus_byte_s)
         if hub.timed:
             if talker in self.outstanding and tx.tag is hub._rec and data.endswith(hub.eop):
                 self._timed_answered(talker)
@@ -246,6 +249,9 @@ class Hub:
         self.eop = spec.eop
         self.horizon_s = spec.horizon_s
         self.sample_cmd = command(OP_SAMPLE, BROADCAST, spec.command_bytes)
+        # On-board processing: the first trigger of a rev sends the rev-start flag.
+        self.rev_cmd = command(OP_SAMPLE_REV, BROADCAST, spec.command_bytes) if spec.rev_flag else None
+        self.unrelayed = spec.unrelayed
         self.busy = False
         self.overruns = 0
         self.timeouts = 0
@@ -288,13 +294,14 @@ class Hub:
         adc, slip = self.adc, self.slipring
         counts = self.source.hub_counts(rec, start, adc.offsets_s)
         port = self._one_port or self.ports[0]
-        cmd = port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
+        sample_cmd = self.sample_cmd if self.rev_cmd is None or k_in_rev else self.rev_cmd
+        cmd = port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
         c0, c1 = self._cmd_cols
         c0[i] = cmd.first_start_s
         c1[i] = cmd.last_end_s
         if self._one_port is None:
             for port in self.ports[1:]:
-                port.bus.send(port.cmd_route, self.sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
+                port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
         data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
         ready = start + adc.busy_s + self.packet_build_s
         idle = self._slip_uart.free_s <= ready
@@ -337,6 +344,16 @@ class Hub:
         self.frames.timeouts[self._rec.frame] += 1
 
     # -- the relay ---------------------------------------------------------------------
+    def _reply_heard(self, j: int, tx) -> None:
+        """Board ``j``'s reply, heard and not relayed (on-board processing): its databus times only."""
+        rec = tx.tag
+        if rec is not None:
+            f = rec.frame
+            rep = self.frames.reply_s[j]
+            if rep[0][f] != rep[0][f]:
+                rep[0][f] = tx.first_start_s
+                rep[1][f] = tx.last_end_s
+
     def _relay(self, j: int, tx, data: bytes, bus_byte_s: float) -> None:
         """Relay board ``j``'s block ``tx`` (its bytes as received, ``data``) onto the slipring."""
         rec = tx.tag

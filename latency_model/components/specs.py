@@ -100,6 +100,11 @@ class HubSpec:
     polling: str = "chained"
     relay: str = "byte"
     relay_buffer_bytes: int = 256
+    #: On-board processing: the boards (indices) whose replies the hub does not relay
+    #: (their samples are used on a blade board), and whether the sample command of a
+    #: rev's first trigger carries the rev-start flag (opcode ``T``).
+    unrelayed: frozenset = frozenset()
+    rev_flag: bool = False
 
     def __post_init__(self):
         if self.request_after not in REQUEST_AFTER:
@@ -146,6 +151,11 @@ class BoardSpec:
     isr_latency_s: float
     command_handling_s: float
     turnaround_s: float
+    #: On-board processing: the observer update's time on the board's dsPIC
+    #: (``observer_cycles / fcy_hz``) [s], and the layouts of the shaft boards whose
+    #: replies it overhears, with their board indices (empty: not a computing board).
+    observer_compute_s: float = 0.0
+    peers: tuple = ()
 
     def __post_init__(self):
         if self.board_trigger not in BOARD_TRIGGERS:

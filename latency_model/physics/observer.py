@@ -250,6 +250,7 @@ class KinematicObserver:
         self._cols = [array("q")] + [array("d") for _ in self.COLUMNS[1:]]
         self._samples = array("d")
         self._appends = tuple(c.append for c in self._cols)  # bound once: one call per cell
+        self._toggle_items: dict = {}  # on-board processing: hub items carrying the rev toggle
 
     def _matrices(self, K1, K2, om, dt):
         # In front of the cache by rounded (Ω, Δt), one by the exact pair: it answers
@@ -352,6 +353,41 @@ class KinematicObserver:
             b_hat, bd_hat = y1 / om2, y2 / om
             for listener in self.listeners:
                 listener(t_avail, self.blade, b_hat, bd_hat)
+
+    # -- on-board processing: the same update on a blade board, delivered by the host --
+    def board_update(self, rec, toggle_high: bool, timer: int, board_items) -> tuple[float, float]:
+        """One update run on a computing board (on-board processing): the rev toggle from
+        the hub's rev-start flags, the board's timer, and the samples by board index.
+        Returns (β, β̇) (NaN without an estimate); the row is recorded with no availability
+        time and no listener is called until :meth:`deliver`."""
+        items = self._toggle_items.get(toggle_high)
+        if items is None:
+            items = [0] * (self.toggle_idx + 1)
+            items[self.toggle_idx] = self.hall_mid if toggle_high else 0
+            self._toggle_items[toggle_high] = items
+        listeners, self.listeners = self.listeners, []
+        n = len(self._cols[0])
+        try:
+            self.on_frame(rec, items, timer, board_items, math.nan)
+        finally:
+            self.listeners = listeners
+        if len(self._cols[0]) == n:
+            return math.nan, math.nan
+        return self._cols[6][-1], self._cols[7][-1]
+
+    def deliver(self, frame: int, beta_rad: float, beta_dot_rad_s: float, t_avail: float) -> None:
+        """The host decoded the board's estimate of ``frame``: record it (the fixed-point
+        values, as the control law gets them) with its availability, and tell the listeners."""
+        cols = self._cols
+        if not cols[0] or cols[0][-1] != frame:
+            return
+        cols[6][-1], cols[7][-1], cols[8][-1] = beta_rad, beta_dot_rad_s, t_avail
+        ok = self.omega_known_from_s
+        if ok is not None and ok != ok:  # set by the board's update, which had no availability time
+            self.omega_known_from_s = t_avail
+        if self.listeners and beta_rad == beta_rad:
+            for listener in self.listeners:
+                listener(t_avail, self.blade, beta_rad, beta_dot_rad_s)
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
         """No rotation measured: no estimate, and the filter restarts when it turns again."""

@@ -71,7 +71,9 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     else:
         frame_period = frame_period_min = scn.nominal_frame_period_s
     n_boards = len(model.board_layouts)
-    slip_bytes = model.hub_layout.n_bytes + sum(lay.n_bytes for lay in model.board_layouts)
+    unrelayed = model.hardware.hub.unrelayed  # on-board processing: replies the hub does not relay
+    slip_bytes = model.hub_layout.n_bytes + sum(b.layout.n_bytes for b in model.hardware.boards
+                                                if b.index not in unrelayed)
     links = link_entries(model, scn.duration_s)
     bus_bytes = sum(v["bytes_per_frame"] for k, v in links.items() if k != "slipring")
     sr_bits = model.slipring_timing.bits_per_byte
@@ -166,7 +168,7 @@ def link_entries(model, t_end_s: float) -> dict:
     """One entry per link, each hub port's databus by its port name and ``slipring``:
     ``utilization`` [-] (wire time over the run), ``bytes_per_frame`` (of one undisturbed
     frame: on a port, the sample command, a request per board and the replies; on the
-    slipring, the hub packet and every reply) [byte], and ``dropped_bytes`` (relayed bytes
+    slipring, the hub packet and every relayed reply) [byte], and ``dropped_bytes`` (relayed bytes
     the hub dropped on a full buffer; a databus has no buffer to overflow) [byte]."""
     hw = model.hardware
     cmd = hw.hub.command_bytes
@@ -179,7 +181,8 @@ def link_entries(model, t_end_s: float) -> dict:
             "dropped_bytes": 0}
     out["slipring"] = {
         "utilization": _link_utilization(model.slipring, t_end_s),
-        "bytes_per_frame": int(hw.hub.layout.n_bytes + sum(lay.n_bytes for lay in layouts.values())),
+        "bytes_per_frame": int(hw.hub.layout.n_bytes + sum(b.layout.n_bytes for b in hw.boards
+                                                           if b.index not in hw.hub.unrelayed)),
         "dropped_bytes": int(model.hub.dropped_bytes)}
     return out
 
