@@ -37,7 +37,7 @@ import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
 
 from .wire import FCY_PAPER_HZ
 
@@ -328,6 +328,16 @@ class Board(_Section):
     @property
     def channels(self) -> int:
         return len(self.stations_in) * self.axes
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # Without on-board processing its two settings are not echoed, so that a host-side
+        # scenario's dump (summary.scenario) is what it was before they existed.
+        d = handler(self)
+        if isinstance(d, dict) and not self.onboard_observer:
+            for k in ("onboard_observer", "fcy_hz", "observer_cycles"):
+                d.pop(k, None)
+        return d
 
 
 def _paper_boards() -> list[Board]:
