@@ -90,7 +90,9 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
                   relay_latency_s=t.relay_latency_s, turnaround_s=t.bus_turnaround_s,
                   reply_timeout_byte_times=t.reply_timeout_byte_times, request_after=t.request_after,
                   command_bytes=p.command_bytes, eop=pk.EOP[: p.eop_bytes], horizon_s=scn.duration_s,
-                  unrelayed=unrelayed, rev_flag=onboard)
+                  unrelayed=unrelayed, rev_flag=onboard,
+                  compute_allowance_s=max((b.observer_cycles / b.fcy_hz for b in scn.boards
+                                           if b.onboard_observer), default=0.0))
     host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in boards
                                                                if b.index not in unrelayed),
                     rx_latency_s=scn.host.rx_latency_s, compute_s=scn.host.compute_s)

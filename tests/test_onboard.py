@@ -153,3 +153,23 @@ def test_scenario_runs_and_is_checked():
     d["boards"][0]["onboard_observer"] = True  # shaft-mounted
     with pytest.raises((ScenarioError, ValueError)):
         from_dict(copy.deepcopy(d))
+
+
+@pytest.mark.parametrize("layout", ["one_bus", "port_per_blade"])
+def test_several_blades_on_board(layout):
+    from latency_model.whatif import rotor_layout
+    d = rotor_layout(2, layout, baud=10e6, duration_s=0.05)
+    d["uart"]["brg_mode"] = "exact"
+    d["flap"] = {"enabled": False}
+    for b in d["boards"]:
+        b["onboard_observer"] = b["mount"] == "blade"
+    s = lm.run(d).summary
+    # The hub's reply watchdog allows the compute time (54 us > 32 byte times at 10 Mbaud).
+    assert s["overruns"] == 0 and s["faults"]["collisions"] == 0
+    # hub packet 4 + 2 x 6 + 2 + 1 = 19, plus 13 per blade; each port: commands and replies.
+    assert s["links"]["slipring"]["bytes_per_frame"] == 19 + 2 * 13
+    per_port = 4 + 2 * 4 + 21 + 13
+    if layout == "one_bus":
+        assert s["links"]["databus"]["bytes_per_frame"] == 4 + 4 * 4 + 2 * (21 + 13)
+    else:
+        assert s["links"]["port1"]["bytes_per_frame"] == per_port

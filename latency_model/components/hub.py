@@ -62,7 +62,8 @@ class _Port:
         self.names = [name for name, *_ in self.boards]
         cb = hub.spec.command_bytes
         self.requests = [command(OP_REQUEST, addr, cb) for _, addr, _, _ in self.boards]
-        self.reply_timeout_s = hub.spec.reply_timeout_byte_times * bus.timing.byte_s
+        # With on-board processing the watchdog also allows the boards' compute time.
+        self.reply_timeout_s = hub.spec.reply_timeout_byte_times * bus.timing.byte_s + hub.spec.compute_allowance_s
         self.i = 0
         self.expect = None
         self.waiting = False

@@ -105,6 +105,8 @@ class HubSpec:
     #: rev's first trigger carries the rev-start flag (opcode ``T``).
     unrelayed: frozenset = frozenset()
     rev_flag: bool = False
+    #: ... and the longest on-board compute time, added to the reply watchdog [s].
+    compute_allowance_s: float = 0.0
 
     def __post_init__(self):
         if self.request_after not in REQUEST_AFTER:
