@@ -287,12 +287,18 @@ def test_no_multiblade_entry_with_one_instrumented_blade():
     assert "multiblade" not in r.summary
 
 
-@pytest.mark.xfail(strict=False, reason="the host's Omega from the hub timer is off by the timer's quantisation "
-                   "(the hub-timer default, being fixed separately); exact once it is")
 def test_perfect_multiblade_estimate_before_the_hold():
+    """With perfect sensors the multiblade reconstruction (before the filter and the hold) is
+    the flap model's multiblade coordinates, from the first update with a measured rotor
+    speed on (before it, the host has to assume Ω, and those updates are flagged)."""
     r = four_blades_physics(duration_s=1.5, **{"sensors.ideal_adc": True, "adc.sampling": "simultaneous"})
-    for k, v in r.summary["multiblade"]["reconstruction"].items():
-        assert v["relative_rms_error"] <= 1e-9, k
+    rec = r.summary["multiblade"]["reconstruction"]
+    assert set(rec) == {"beta0", "beta1c", "beta1s", "betad"}
+    for k, v in rec.items():
+        if v["relative_rms_error"] is None:  # βd: zero in this hover, to rounding
+            assert v["rms_error_rad"] < 1e-12, k
+        else:
+            assert v["relative_rms_error"] <= 1e-9, k
 
 
 # -- what-ifs and scenarios ---------------------------------------------------------------

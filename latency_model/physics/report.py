@@ -257,9 +257,11 @@ def multiblade_summary(model, frames: pd.DataFrame) -> dict | None:
     comp = mbc(bh, psis_c)
     eq_c = fit_tpp_equivalent(t, comp["beta1c"] + 1j * comp["beta1s"], truth_z, tau0)
     # Before the filter and the hold: the reconstructions of one frame, at its sample instants.
+    # The same start rule as the metrics: from the fitted window on (after the transient and
+    # the first update with a measured rotor speed, which β = (Ω²β)/Ω² needs).
     common = set(rows[1]["frame"].tolist())
     for r in rows.values():
-        common &= set(r["frame"][np.isfinite(r["beta_recon_rad"])].tolist())
+        common &= set(r["frame"][np.isfinite(r["beta_recon_rad"]) & (r["t_sample_s"] >= t[0])].tolist())
     frames_c = np.array(sorted(common), dtype=np.int64)
     recon = {}
     if frames_c.size >= 3:
@@ -272,7 +274,9 @@ def multiblade_summary(model, frames: pd.DataFrame) -> dict | None:
         for k in m_r:
             size = float(np.sqrt(np.mean(m_t[k] ** 2)))  # RMS of the truth (β0 may be constant)
             err = float(np.sqrt(np.mean((m_r[k] - m_t[k]) ** 2)))
-            recon[k] = {"relative_rms_error": err / size if size > 0 else None, "rms_error_rad": err}
+            # A state whose truth is zero to rounding (βd in a symmetric hover) has no
+            # meaningful relative error: None, and its absolute error says it all.
+            recon[k] = {"relative_rms_error": err / size if size > 1e-12 else None, "rms_error_rad": err}
     return {"blades_instrumented": sorted(obs), "t_start_s": float(t[0]), "t_end_s": float(t[-1]),
             "grid_step_s": step, "states": states, "equivalent": eq.as_dict(),
             "equivalent_compensated": eq_c.as_dict(), "reconstruction": recon,
