@@ -344,3 +344,14 @@ def test_a_clean_run_has_no_warnings():
     r = lm.run("scenarios/paper_2011.toml", duration_s=1.0)
     assert r.summary["warnings"] == []
     assert r.summary["startup"]["omega_known_from_s"] is not None
+
+
+def test_the_delay_table_carries_the_multiblade_equivalent():
+    from latency_model.results import delay_row
+
+    r = four_blades_physics(duration_s=1.5)
+    row = delay_row(r.summary)
+    mb = r.summary["multiblade"]
+    assert row["tpp_tau_s"] == mb["equivalent"]["tau_s"]
+    assert row["tpp_coupling_compensated_deg"] == mb["equivalent_compensated"]["coupling_deg"]
+    assert abs(row["tpp_coupling_deg"]) > abs(row["tpp_coupling_compensated_deg"])

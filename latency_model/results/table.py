@@ -13,6 +13,7 @@ ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mea
             "recommended_model", "recommended_tau_s", "recommended_sigma_s", "recommended_K", "recommended_T_s",
             "recommended_discrete_tau_s", "recommended_band_lo_hz", "recommended_band_hi_hz", "recommended_reason",
             "rev_hz", "loes_T_identifiable",
+            "tpp_tau_s", "tpp_coupling_deg", "tpp_tau_compensated_s", "tpp_coupling_compensated_deg",
             *[f"pade_num_{i}" for i in range(4)], *[f"pade_den_{i}" for i in range(4)]]
 
 
@@ -48,6 +49,12 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
                 "recommended_band_hi_hz": (rec.get("band_hz") or [None, None])[1],
                 "recommended_reason": rec.get("reason", ""), "rev_hz": df.get("rev_hz"),
                 "loes_T_identifiable": lo.get("identifiable")})
+    # The multiblade (tip-path-plane) equivalent, with two or more instrumented blades: the
+    # 2×2 fixed-frame model's delay and coupling, at the instant of use and compensated.
+    mb = s.get("multiblade") or {}
+    eq, eqc = mb.get("equivalent") or {}, mb.get("equivalent_compensated") or {}
+    row.update({"tpp_tau_s": eq.get("tau_s"), "tpp_coupling_deg": eq.get("coupling_deg"),
+                "tpp_tau_compensated_s": eqc.get("tau_s"), "tpp_coupling_compensated_deg": eqc.get("coupling_deg")})
     # Padé coefficients of the chosen order (descending powers of s; NaN past the order).
     pade = s.get("pade") or {}
     n = pade.get("lowest_order_within_1deg_to_2rev")
