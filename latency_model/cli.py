@@ -329,10 +329,11 @@ class _SimProgress:
             self._tqdm = None
 
 
-def _table(args, overrides, out: _Out) -> int:
+def _check_pool_args(args, overrides) -> int | None:
+    """The checks ``table`` and ``sweep`` share: the scheduler (and Dask installed), the
+    duration, the workers, ``--vary`` against ``--set``, the output directory. Returns an
+    exit code when Dask is missing (else None); other bad input raises ScenarioError."""
     from . import guard, sweep
-    from .results import format_delay_table
-    from .scenario import apply_override, from_dict, load, read_mapping
 
     if args.scheduler:
         from importlib.util import find_spec
@@ -344,6 +345,17 @@ def _table(args, overrides, out: _Out) -> int:
     guard.check_vary_items(args.vary, overrides)
     args.out = guard.check_out_dir(args.out)
     guard.check_scheduler(args.scheduler)
+    return None
+
+
+def _table(args, overrides, out: _Out) -> int:
+    from . import guard, sweep
+    from .results import format_delay_table
+    from .scenario import apply_override, from_dict, load, read_mapping
+
+    code = _check_pool_args(args, overrides)
+    if code is not None:
+        return code
     if args.duration is not None:
         overrides["duration_s"] = args.duration
     load(args.scenario, overrides)  # validate the base before anything runs
@@ -370,21 +382,14 @@ def _table(args, overrides, out: _Out) -> int:
 
 
 def _sweep(args, overrides, out: _Out) -> int:
-    from . import guard, sweep
+    from . import sweep
     from .scenario import ScenarioError
 
-    if args.scheduler:
-        from importlib.util import find_spec
-
-        if find_spec("distributed") is None:
-            return _error([f"--scheduler needs Dask distributed, which is not installed: {sweep.DASK_HINT}"])
-    guard.check_duration(args.duration, overrides)
-    guard.check_workers(args.workers)
-    guard.check_vary_items(args.vary, overrides)
     if args.max_points is not None and args.max_points < 1:
         raise ScenarioError([f"--max-points = {args.max_points}: must be a whole number >= 1"])
-    args.out = guard.check_out_dir(args.out)
-    guard.check_scheduler(args.scheduler)
+    code = _check_pool_args(args, overrides)
+    if code is not None:
+        return code
     spec = sweep.load_sweep(args.sweep_file)
     base, points = sweep.prepare(spec, sets=overrides, vary=sweep.parse_vary(args.vary), duration_s=args.duration)
     sweep.validate(base, points, force=args.force)
