@@ -1,4 +1,5 @@
-"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``sweep``, ``budget``, ``loop``, ``check``).
+"""Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``sweep``, ``budget``, ``loop``,
+``faults``, ``check``).
 
 Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
 problem naming the key, the value and what is allowed, and exits with status 2. No
@@ -115,6 +116,22 @@ def _parser() -> argparse.ArgumentParser:
     lop.add_argument("--json", action="store_true", help="print loop.json instead of text")
     _add_force_flag(lop)
 
+    # -- faults (issue 7): the scenario's [[faults]], against the same run without them --
+    flt = sub.add_parser("faults", parents=[common],
+                         help="run a scenario's [[faults]] and the same scenario without them; write the fault "
+                              "table (detection, frames lost, estimate error flagged and not, recovery)")
+    flt.add_argument("scenario", type=Path, help="scenario TOML file with a [[faults]] list")
+    flt.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    flt.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                     help="simulated time [s] (overrides duration_s)")
+    flt.add_argument("--out", required=True, metavar="DIR",
+                     help="write fault_table.{csv,md}, delay_table.{csv,md,json,mat} (baseline and faulted) and "
+                          "summary.json (the faulted run) into DIR")
+    flt.add_argument("--no-baseline", action="store_true",
+                     help="skip the run without faults (the delay table then has the faulted row only)")
+    flt.add_argument("--json", action="store_true", help="print the fault table as JSON instead of text")
+    _add_force_flag(flt)
+
     chk = sub.add_parser("check", parents=[common],
                          help="validate a scenario and print it with every default filled in")
     chk.add_argument("scenario", type=Path)
@@ -229,6 +246,8 @@ def main(argv: list[str] | None = None) -> int:
             return _budget(args, overrides, out)
         if args.command == "loop":
             return _loop(args, overrides, out)
+        if args.command == "faults":
+            return _faults(args, overrides, out)
         guard.check_duration(args.duration, overrides)
         scn = runner.resolve(args.scenario, overrides, args.duration)
         guard.check_work(scn, force=args.force)
@@ -449,6 +468,70 @@ def _loop(args, overrides, out: _Out) -> int:
         written = [study.write(args.out)] + study.write_figures(args.out)
     except OSError as err:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    out.chatter(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _faults(args, overrides, out: _Out) -> int:
+    """``faults``: the fault table of a scenario's ``[[faults]]`` (:mod:`latency_model.faults.report`),
+    and the delay table of the run with them against the run without them."""
+    import json
+    from dataclasses import asdict
+
+    import pandas as pd
+
+    from . import guard, runner
+    from .faults.report import fault_table, format_fault_table, write_fault_table
+    from .results import clean_json, delay_row
+    from .results.files import write_json
+    from .scenario import ScenarioError
+
+    guard.check_duration(args.duration, overrides)
+    args.out = guard.check_out_dir(args.out)
+    scn = runner.resolve(args.scenario, overrides, args.duration)
+    if not scn.faults:
+        raise ScenarioError(["faults: the scenario has no [[faults]] entries: nothing to inject (see the README, "
+                             "'Failure modes')"])
+    if not scn.flap.enabled:
+        raise ScenarioError(["flap.enabled = false: the fault table compares the estimate with the flap "
+                             "model's truth"])
+    guard.check_work(scn, force=args.force)
+    out.stage("load")
+    result = runner.run(scn)
+    out.stage("faulted run")
+    rows = fault_table(result)
+    table_rows = []
+    if not args.no_baseline:
+        base = runner.run(runner.resolve(scn, {"faults": []}))
+        out.stage("baseline run")
+        table_rows.append(delay_row(base.summary, {"run": "baseline"}))
+    table_rows.append(delay_row(result.summary, {"run": "faulted"}))
+    if args.json:
+        out.result(json.dumps(clean_json([asdict(r) for r in rows]), indent=2))
+    else:
+        b = result.summary.get("bytes") or {}
+        lines = [f"fault table: {scn.name} ({len(rows)} faults, {scn.duration_s:g} s)", format_fault_table(rows)]
+        if b:
+            lines.append(f"bytes: sent {b.get('sent')}, inserted {b.get('inserted', 0)}, delivered "
+                         f"{b.get('delivered')}, rejected {b.get('rejected')}, dropped {b.get('dropped')}, in flight "
+                         f"{b.get('in_flight')}: {'balanced' if b.get('balanced') else 'NOT BALANCED'}")
+        for r in table_rows:
+            tau = r.get("recommended_tau_s")
+            lines.append(f"delay ({r['run']}): " + (f"{r.get('recommended_model')} tau = {tau * 1e6:.1f} us"
+                                                    if tau is not None else f"no fit ({r.get('error', '')})"))
+        out.result("\n".join(lines))
+    try:
+        written = write_fault_table(rows, args.out)
+        written.append(write_json(result.summary, args.out / "summary.json"))
+        from .sweep import write_tables
+
+        written.extend(write_tables(pd.DataFrame(table_rows), args.out))
+        from .plots.faults import fault_pngs
+
+        written.extend(fault_pngs(result, args.out))
+    except OSError as err:
+        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    out.stage("write")
     out.chatter(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

@@ -1,0 +1,248 @@
+"""The fault table: what each injected fault did to the estimate, and how the system coped.
+
+One row per entry of the scenario's ``[[faults]]`` list, computed from a finished run's
+frames and traces (computing here; text and files in :func:`format_fault_table` and
+:func:`write_fault_table`):
+
+``time_to_detect_s``
+    From the fault's start to the first estimate at or after it whose status is not
+    ``valid`` (``held``, ``coasting``, ``reduced_sensor`` or ``invalid``): when a consumer of
+    the estimate is told. None if no estimate was flagged before the fault's *effect
+    window* closed (see below): the fault went undetected, and ``peak_error_unflagged_rad``
+    says what that cost.
+``frames_lost``
+    Triggers in the effect window whose frame did not reach the host complete: skipped
+    triggers (overruns), frames the host never saw (``host_status`` 0), partial frames (2)
+    and frames it dropped behind (3).
+``peak_error_flagged_rad`` / ``peak_error_unflagged_rad``
+    Largest ``|β̂ − β|`` over the estimates in the effect window whose status is flagged /
+    ``valid``, with β the flap model's truth at the estimate's sample instant (the
+    observer's own error, without the transport delay, as the paper's Figure 17 compares
+    them). An ``invalid`` estimate carries no value (NaN) and does not count.
+``time_to_recover_s``
+    From the fault's end to the first estimate after which one whole rev of estimates is
+    ``valid`` and within ``tolerance_rad`` of the truth. None if the fault lasts to the
+    end of the run, or the estimate never recovers.
+
+The *effect window* of a fault runs from its start to its recovery (or, without one, to
+the start of the next fault or the end of the run), so that a fault's consequences after
+its end (a filter re-converging, a board re-syncing) are its own.
+
+``tolerance_rad`` is ``max(3 × the RMS error of the valid estimates outside every effect
+window, 0.05 × the RMS of the truth)``, so recovery means "as good as the healthy run",
+not a fixed number of radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+#: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
+VALID = 0
+INVALID = 4
+
+#: ``host_status`` of a frame that reached the host complete.
+HOST_COMPLETE = 1
+
+
+@dataclass(frozen=True)
+class FaultRow:
+    """One row of the fault table (see the module docstring for each figure's rule).
+
+    Attributes
+    ----------
+    index : int
+        Position in the scenario's ``[[faults]]`` list.
+    kind, target : str
+    start_s, end_s : float
+        The fault's window [s] (``end_s`` is the end of the run if it has no duration).
+    detected : bool
+    time_to_detect_s : float or None
+    first_status : str
+        The status of the first flagged estimate ("" if none).
+    frames_in_window, frames_lost : int
+    peak_error_flagged_rad, peak_error_unflagged_rad : float or None
+    time_to_recover_s : float or None
+    tolerance_rad : float or None
+    """
+
+    index: int
+    kind: str
+    target: str
+    start_s: float
+    end_s: float
+    detected: bool
+    time_to_detect_s: float | None
+    first_status: str
+    frames_in_window: int
+    frames_lost: int
+    peak_error_flagged_rad: float | None
+    peak_error_unflagged_rad: float | None
+    time_to_recover_s: float | None
+    tolerance_rad: float | None
+
+
+#: Columns of the fault table, in order (the fields of :class:`FaultRow`).
+COLUMNS = tuple(f.name for f in fields(FaultRow))
+
+
+def _status_names():
+    try:
+        from ..physics.observer import STATUS
+    except ImportError:  # pragma: no cover - an observer without statuses
+        return ("valid", "held", "coasting", "reduced_sensor", "invalid")
+    return tuple(STATUS)
+
+
+def _peak(err: np.ndarray, sel: np.ndarray) -> float | None:
+    v = err[sel]
+    v = v[np.isfinite(v)]
+    return float(v.max()) if v.size else None
+
+
+def fault_table(result) -> list[FaultRow]:
+    """The fault table of a finished run with physics (see the module docstring).
+
+    Parameters
+    ----------
+    result : RunResult
+        A run of a scenario with a ``[[faults]]`` list and the flap model enabled.
+
+    Returns
+    -------
+    list of FaultRow
+        One per fault, in the scenario's order (empty without faults).
+    """
+    scn = result.model.scenario if result.model is not None else None
+    faults = list(getattr(scn, "faults", None) or [])
+    if not faults:
+        return []
+    tr = result.traces
+    if tr is None or tr.empty:
+        raise ValueError("the fault table needs the flap model and the observer (flap.enabled = true)")
+    names = _status_names()
+    t_est = tr["estimate_s"].to_numpy(dtype=float)
+    status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
+    err = np.abs(tr["beta_hat_rad"].to_numpy(dtype=float) - tr["beta_true_rad"].to_numpy(dtype=float))
+    truth = tr["beta_true_rad"].to_numpy(dtype=float)
+    fr = result.frames
+    trig = fr["trigger_s"].to_numpy(dtype=float)
+    host = fr["host_status"].to_numpy() if "host_status" in fr.columns else np.full(len(fr), HOST_COMPLETE)
+    skipped = fr["skipped"].to_numpy().astype(bool) if "skipped" in fr.columns else np.zeros(len(fr), bool)
+    lost = skipped | (host != HOST_COMPLETE)
+    rev_s = 60.0 / scn.rotor.rpm if scn.rotor.rpm > 0 else 0.2
+    t_run = float(scn.duration_s)
+    windows = []
+    for f in faults:
+        start = float(f.start_s)
+        dur = getattr(f, "duration_s", None)
+        end = t_run if dur is None else min(start + float(dur), t_run)
+        windows.append((start, end))
+    starts = sorted(s for s, _ in windows)
+
+    # The healthy error: valid estimates before the first fault (after a start-up of
+    # 1 rev) and well after the last one ends; used for the recovery tolerance.
+    t0 = t_est[np.isfinite(t_est)][0] if np.isfinite(t_est).any() else 0.0
+    healthy = (status == VALID) & np.isfinite(err) & (t_est >= t0 + 2 * rev_s)
+    for s, e in windows:
+        healthy &= ~((t_est >= s) & (t_est < e + 10 * rev_s))
+    base_rms = float(np.sqrt(np.mean(err[healthy] ** 2))) if healthy.any() else math.nan
+    truth_rms = float(np.sqrt(np.nanmean(truth ** 2))) if truth.size else math.nan
+    cands = [x for x in (3.0 * base_rms, 0.05 * truth_rms) if math.isfinite(x)]
+    tol = max(cands) if cands else None
+
+    rows = []
+    for i, (f, (start, end)) in enumerate(zip(faults, windows)):
+        later = [s for s in starts if s > start]
+        horizon = min(later) if later else t_run
+        recover_at = None
+        if end < t_run and tol is not None:
+            ok = (status == VALID) & np.isfinite(err) & (err <= tol)
+            after = np.nonzero((t_est >= end) & (t_est < horizon))[0]
+            # Indices whose next rev of estimates is all ok: a running count over the
+            # "not ok" flags, compared over a window of one rev.
+            if after.size:
+                bad = np.cumsum(~ok[after[0]:])
+                te = t_est[after[0]:]
+                j_end = np.searchsorted(te, te + rev_s, side="left")
+                for k in range(after.size):
+                    j = j_end[k]
+                    if j >= te.size:
+                        break  # not a whole rev of record left
+                    n_bad = bad[j - 1] - (bad[k - 1] if k else 0)
+                    if n_bad == 0:
+                        recover_at = float(te[k])
+                        break
+        w_end = recover_at if recover_at is not None else horizon
+        in_w = (t_est >= start) & (t_est < max(w_end, end))
+        flagged = in_w & (status != VALID)
+        idx = np.nonzero(flagged)[0]
+        detected = idx.size > 0
+        first = int(idx[0]) if detected else None
+        in_f = (trig >= start) & (trig < max(w_end, end))
+        rows.append(FaultRow(
+            index=i, kind=str(f.kind), target=str(f.target), start_s=start, end_s=end,
+            detected=bool(detected),
+            time_to_detect_s=(float(t_est[first] - start) if detected else None),
+            first_status=(names[int(status[first])] if detected else ""),
+            frames_in_window=int(in_f.sum()), frames_lost=int((lost & in_f).sum()),
+            peak_error_flagged_rad=_peak(err, flagged),
+            peak_error_unflagged_rad=_peak(err, in_w & (status == VALID)),
+            time_to_recover_s=(None if recover_at is None else float(recover_at - end)),
+            tolerance_rad=tol))
+    return rows
+
+
+def _fmt(v, unit: str = "") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if unit == "ms":
+            return f"{v * 1e3:.2f}"
+        if unit == "mrad":
+            return f"{v * 1e3:.2f}"
+        return f"{v:g}"
+    return str(v)
+
+
+def format_fault_table(rows: list[FaultRow]) -> str:
+    """The fault table as Markdown (times in ms, errors in mrad)."""
+    head = ("| # | kind | target | start [s] | end [s] | detect [ms] | first flag | frames lost / in window "
+            "| peak err flagged [mrad] | peak err unflagged [mrad] | recover [ms] |")
+    lines = [head, "|" + "---|" * 11]
+    for r in rows:
+        lines.append(f"| {r.index} | {r.kind} | {r.target} | {r.start_s:g} | {r.end_s:g} | "
+                     f"{_fmt(r.time_to_detect_s, 'ms')} | {r.first_status or '—'} | "
+                     f"{r.frames_lost} / {r.frames_in_window} | {_fmt(r.peak_error_flagged_rad, 'mrad')} | "
+                     f"{_fmt(r.peak_error_unflagged_rad, 'mrad')} | {_fmt(r.time_to_recover_s, 'ms')} |")
+    if rows and rows[0].tolerance_rad is not None:
+        lines.append("")
+        lines.append(f"Recovery: one rev of valid estimates within {rows[0].tolerance_rad * 1e3:.2f} mrad of the "
+                     f"truth (3 x the healthy RMS error, or 5 % of the truth's RMS).")
+    return "\n".join(lines)
+
+
+def write_fault_table(rows: list[FaultRow], out_dir) -> list:
+    """``fault_table.csv`` (SI units, full precision) and ``fault_table.md`` in ``out_dir``."""
+    import csv
+    from pathlib import Path
+
+    from ..guard import atomic_open, write_text
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    p = out / "fault_table.csv"
+    with atomic_open(p, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        for r in rows:
+            d = asdict(r)
+            w.writerow(["" if d[c] is None else (repr(d[c]) if isinstance(d[c], float) else d[c])
+                        for c in COLUMNS])
+    md = write_text(out / "fault_table.md", format_fault_table(rows) + "\n")
+    return [p, md]

@@ -1,0 +1,119 @@
+"""The failure-mode figure: the estimate against the truth around each injected fault,
+with the estimate's status and the host's frames (computing stays in
+:mod:`latency_model.faults.report`; this module only draws)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._figure import new_figure, padded_limits, write_png
+
+#: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
+STATUS_COLOURS = ("none", "#f4d35e", "#ee964b", "#8ecae6", "#d62828")
+
+
+def _status_names():
+    from ..faults.report import _status_names as names
+
+    return names()
+
+
+def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
+    """The estimate, its error and its status around one fault (or the whole run).
+
+    Parameters
+    ----------
+    result : RunResult
+        A physics run of a scenario with ``[[faults]]``.
+    fault : int, optional
+        Index of the fault to centre on; default the whole record.
+    margin_s : float
+        Time shown before the fault's start and after its end [s].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Panels against time [s]: flap β and estimate β̂ [deg] with the flagged stretches
+        shaded by status; the estimate error |β̂ − β| [deg] (log scale); the host's frame
+        status per trigger (complete, partial, none, dropped).
+    """
+    tr = result.traces
+    if tr is None or tr.empty:
+        raise ValueError("the fault figure needs a physics run (flap.enabled = true)")
+    scn = result.model.scenario
+    faults = list(getattr(scn, "faults", None) or [])
+    t = tr["estimate_s"].to_numpy(dtype=float)
+    status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
+    lo, hi = float(np.nanmin(t)), float(np.nanmax(t))
+    if fault is not None:
+        if not 0 <= fault < len(faults):
+            raise ValueError(f"fault = {fault!r}: the scenario has {len(faults)} faults (0..{len(faults) - 1})")
+        f = faults[fault]
+        start = float(f.start_s)
+        end = float(scn.duration_s) if f.duration_s is None else start + float(f.duration_s)
+        lo, hi = max(lo, start - margin_s), min(hi, end + margin_s)
+    sel = (t >= lo) & (t <= hi)
+    ts = t[sel]
+    beta = np.degrees(tr["beta_true_rad"].to_numpy(dtype=float)[sel])
+    bhat = np.degrees(tr["beta_hat_rad"].to_numpy(dtype=float)[sel])
+    st = status[sel]
+    names = _status_names()
+    fig = new_figure(11, 7.5)
+    axs = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]})
+    axs[0].plot(ts, beta, lw=0.7, color="k", label="flap β (flap model)")
+    axs[0].plot(ts, bhat, lw=0.7, color="C0", alpha=0.8, label="estimate β̂ (held from its availability)",
+                drawstyle="steps-post")
+    # Shade each run of one flagged status.
+    shaded = set()
+    if ts.size:
+        change = np.nonzero(np.diff(st.astype(int)))[0] + 1
+        bounds = np.concatenate([[0], change, [ts.size]])
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            code = int(st[a])
+            if code == 0:
+                continue
+            t_end = ts[b] if b < ts.size else ts[-1]
+            lab = names[code] if code not in shaded else None
+            shaded.add(code)
+            for ax in axs[:2]:
+                ax.axvspan(ts[a], t_end, color=STATUS_COLOURS[code], alpha=0.45, lw=0,
+                           label=lab if ax is axs[0] else None)
+    for i, f in enumerate(faults):
+        start = float(f.start_s)
+        if lo <= start <= hi:
+            axs[0].axvline(start, color="C3", ls="--", lw=0.9)
+            axs[0].annotate(f"fault {i}: {f.kind} ({f.target})", (start, 1.0), xycoords=("data", "axes fraction"),
+                            xytext=(3, -12), textcoords="offset points", fontsize=8, color="C3")
+    lim = padded_limits(beta, bhat[np.isfinite(bhat)] if np.isfinite(bhat).any() else beta, min_pad=0.1)
+    if lim is not None:
+        axs[0].set_ylim(*lim)
+    axs[0].set_ylabel("flap [deg]")
+    axs[0].legend(loc="lower left", fontsize=8, ncol=3)
+    err = np.abs(bhat - beta)
+    axs[1].semilogy(ts, np.where(err > 0, err, np.nan), lw=0.6, color="C0")
+    axs[1].set_ylabel("|β̂ − β| [deg]")
+    fr = result.frames
+    trig = fr["trigger_s"].to_numpy(dtype=float)
+    fsel = (trig >= lo) & (trig <= hi)
+    if "host_status" in fr.columns:
+        hs = fr["host_status"].to_numpy()[fsel]
+        skipped = fr["skipped"].to_numpy()[fsel].astype(bool)
+        code = np.where(skipped, 4, hs)
+        labels = ("none", "complete", "partial", "dropped (stale)", "skipped")
+        axs[2].plot(trig[fsel], code, ".", ms=2, color="C2")
+        axs[2].set_yticks(range(5), labels, fontsize=7)
+    axs[2].set_ylabel("host frame")
+    axs[2].set_xlabel("time [s]")
+    axs[0].set_title(f"{scn.name}: estimate status around the faults")
+    return fig
+
+
+def fault_pngs(result, out) -> list:
+    """``faults.png`` (the whole run) and ``fault_<i>.png`` (each fault) in ``out``."""
+    from pathlib import Path
+
+    out = Path(out)
+    paths = [write_png(fault_figure(result), out / "faults.png")]
+    for i, _ in enumerate(getattr(result.model.scenario, "faults", None) or []):
+        paths.append(write_png(fault_figure(result, fault=i), out / f"fault_{i}.png"))
+    return paths
