@@ -60,10 +60,11 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
     was locked before t = 0."""
     p, t, c = scn.packets, scn.timing, scn.clock
     simult = scn.adc.sampling == "simultaneous"
+    chk = {"check": p.check, "sequence": p.sequence}
     hub_layout = pk.hub_layout(scn.hub.channels, preamble_bytes=p.preamble_bytes,
-                               sample_bytes=p.sample_bytes, timer_bytes=p.timer_bytes)
+                               sample_bytes=p.sample_bytes, timer_bytes=p.timer_bytes, **chk)
     raw = [pk.board_layout(b.name, i + 1, b.channels, preamble_bytes=p.preamble_bytes,
-                           item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes) for i, b in enumerate(scn.boards)]
+                           item_bytes=p.sample_bytes, eop_bytes=p.eop_bytes, **chk) for i, b in enumerate(scn.boards)]
     # On-board processing: a computing board replies with the estimate, and overhears the
     # raw replies of its blade's shaft boards, which the hub then does not relay.
     onboard = any(b.onboard_observer for b in scn.boards)
@@ -73,12 +74,12 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
     boards = tuple(
         BoardSpec(index=i, name=b.name, address=i + 1,
                   layout=(pk.estimate_layout(b.name, i + 1, preamble_bytes=p.preamble_bytes,
-                                             eop_bytes=p.eop_bytes) if b.onboard_observer else raw[i]),
+                                             eop_bytes=p.eop_bytes, **chk) if b.onboard_observer else raw[i]),
                   adc=Adc(b.channels, scn.adc.conversion_s, simult), board_trigger=scn.adc.board_trigger,
                   isr_latency_s=t.isr_latency_s, command_handling_s=t.command_handling_s,
                   turnaround_s=t.bus_turnaround_s,
                   observer_compute_s=(b.observer_cycles / b.fcy_hz if b.onboard_observer else 0.0),
-                  peers=peers.get(i, ()))
+                  peers=peers.get(i, ()), command_bytes=p.command_bytes, **chk)
         for i, b in enumerate(scn.boards))
     ports = tuple(PortSpec(name=port.name, boards=tuple(
         (spec.name, spec.address, spec.index, b.request_offset_s)
@@ -92,10 +93,12 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
                   command_bytes=p.command_bytes, eop=pk.EOP[: p.eop_bytes], horizon_s=scn.duration_s,
                   unrelayed=unrelayed, rev_flag=onboard,
                   compute_allowance_s=max((b.observer_cycles / b.fcy_hz for b in scn.boards
-                                           if b.onboard_observer), default=0.0))
-    host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in boards
-                                                               if b.index not in unrelayed),
-                    rx_latency_s=scn.host.rx_latency_s, compute_s=scn.host.compute_s)
+                                           if b.onboard_observer), default=0.0), **chk)
+    relayed = [b for b in boards if b.index not in unrelayed]
+    host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in relayed),
+                    rx_latency_s=scn.host.rx_latency_s, compute_s=scn.host.compute_s,
+                    board_order=_arrival_order(ports, relayed, scn.hub.polling),
+                    max_queue_frames=scn.host.max_queue_frames, partial_frames=_observer_takes_partial_frames())
     warm = None
     first_edge = rotor_speed.next_edge_at_or_after(0.0)
     if c.start_locked and math.isfinite(first_edge):
@@ -108,6 +111,27 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
     return Hardware(databus=port_timings[0], ports=port_timings,
                     slipring=LinkTiming.from_uart("slipring", scn.link("slipring")),
                     hub=hub, boards=boards, host=host, clock=clock)
+
+
+def _arrival_order(ports, relayed, polling: str) -> tuple[tuple[int, int], ...]:
+    """Per relayed board: its port and its rank in the order its port's replies arrive
+    (chained polling: the polling order; timed: the order of the request offsets)."""
+    where = {}
+    for p, port in enumerate(ports):
+        names = [(name, off) for name, _, _, off in port.boards if any(b.name == name for b in relayed)]
+        if polling == "timed":
+            names = sorted(names, key=lambda t: (t[1] if t[1] is not None else 0.0))
+        for r, (name, _) in enumerate(names):
+            where[name] = (p, r)
+    return tuple(where[b.name] for b in relayed)
+
+
+def _observer_takes_partial_frames() -> bool:
+    """Whether the observer takes partial frames (board items None): the one with
+    estimate statuses does (``physics.observer.STATUS``, issue 7)."""
+    from .physics import observer
+
+    return hasattr(observer, "STATUS")
 
 
 def sensor_spec(scn) -> SensorSpec:

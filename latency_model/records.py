@@ -76,6 +76,9 @@ class FrameColumns:
         Frames so far.
     rev, k_in_rev, timeouts : array of int64
     locked, skipped : array of int8 (booleans)
+    host_status : array of int8
+        What the host made of the frame: 0 nothing (no hub packet), 1 complete, 2
+        partial, 3 dropped stale (see :data:`~latency_model.components.host.HOST_STATUS`).
     trigger_s, hub_done_s, host_frame_s, estimate_s : array of float64 [s]
     adc_start_s : list of array of float64
         Per node: the A/D start instant [s].
@@ -101,6 +104,7 @@ class FrameColumns:
         self.locked = array("b")
         self.skipped = array("b")
         self.timeouts = array("q")
+        self.host_status = array("b")
         self.trigger_s = array("d")
         self.hub_done_s = array("d")
         self.host_frame_s = array("d")
@@ -115,7 +119,7 @@ class FrameColumns:
         self._nan_cols = ([self.trigger_s, self.hub_done_s, self.host_frame_s, self.estimate_s]
                           + self.adc_start_s + list(self.sample_cmd_s) + list(self.hub_packet_s)
                           + [c for pair in self.request_s + self.reply_s + self.relay_s for c in pair])
-        self._zero_cols = [self.rev, self.k_in_rev, self.locked, self.skipped, self.timeouts]
+        self._zero_cols = [self.rev, self.k_in_rev, self.locked, self.skipped, self.timeouts, self.host_status]
 
     def _grow(self) -> None:
         """Add rows to every column (new cells NaN or 0): the expected number at first,
@@ -166,7 +170,10 @@ def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame
     * ``timeouts``, ``hub_done_s``, ``host_frame_s`` (host had the whole frame),
       ``estimate_s`` (estimate available);
     * ``cycle_s`` (trigger to last slipring byte of the frame), ``latency_s``
-      (trigger to estimate available).
+      (trigger to estimate available);
+    * ``host_status`` (int8: 0 nothing received, 1 complete, 2 partial, 3 dropped stale;
+      ``host_frame_s``, ``estimate_s`` and so ``cycle_s``, ``latency_s`` are those of
+      complete frames only: a partial frame's estimate time is in the observer's rows).
     """
     c = cols.column
     n = cols.n
@@ -202,6 +209,7 @@ def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame
     out["cycle_s"] = np.where(~np.isnan(host), last_slip - out["trigger_s"], NAN)
     out["latency_s"] = out["estimate_s"] - out["trigger_s"]
     out["overrun"] = out["skipped"]
+    out["host_status"] = c(cols.host_status)
     return pd.DataFrame(out, copy=False)
 
 

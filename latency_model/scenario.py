@@ -288,13 +288,42 @@ class Adc(_Section):
 
 
 class Packets(_Section):
-    """Field sizes of the packet layouts [byte]; paper values."""
+    """Field sizes of the packet layouts [byte]; paper values. The packet check and the
+    sequence number are options (README "A receiver that cannot be fooled"); the packet
+    sizes follow from them."""
 
     preamble_bytes: int = Field(4, ge=1, le=8)
     sample_bytes: Literal[1, 2, 4] = 2
     timer_bytes: Literal[0, 1, 2, 4] = 2
     eop_bytes: int = Field(4, ge=1, le=8)
     command_bytes: int = Field(4, ge=3, le=16)
+    check: Literal["additive", "crc8", "crc16"] = Field(
+        "additive", description="packet check: the paper's 8-bit two's-complement sum (1 byte, blind to "
+                                "reordered and compensating errors, sender id not covered), CRC-8 (poly 0x07, "
+                                "1 byte) or CRC-16-CCITT (2 bytes); a CRC covers the whole preamble; commands "
+                                "use CRC-8 with either CRC")
+    sequence: bool = Field(False, description="a 1-byte sequence number (trigger count mod 256) in every "
+                                              "command, the hub packet and every board reply (1 byte more "
+                                              "per packet; in a command it takes a sync byte's place)")
+
+    @model_validator(mode="after")
+    def _command_fits(self):
+        if self.sequence and self.command_bytes < 4:
+            raise ValueError(f"packets.command_bytes = {self.command_bytes}: with packets.sequence = true a "
+                             "command needs at least 4 bytes (opcode, address, sequence, check)")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # At their defaults the options are not echoed, so that a scenario without them
+        # dumps (summary.scenario) as it did before they existed.
+        d = handler(self)
+        if isinstance(d, dict):
+            if self.check == "additive":
+                d.pop("check", None)
+            if not self.sequence:
+                d.pop("sequence", None)
+        return d
 
 
 class Port(LinkOverride):
@@ -373,6 +402,17 @@ class Host(_Section):
 
     rx_latency_s: Latency = Field(0.0, description="serial receive to software [s]; assumed 0")
     compute_s: Latency = Field(20.0e-6, description="observer update for one frame [s]; assumed")
+    max_queue_frames: int = Field(2, ge=0, le=1000, description="a host that has fallen behind drops a "
+                                  "frame that would wait behind more than this many (counted; frame status "
+                                  "dropped_stale); assumed")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # At its default the bound is not echoed (summary.scenario as before it existed).
+        d = handler(self)
+        if isinstance(d, dict) and self.max_queue_frames == 2:
+            d.pop("max_queue_frames", None)
+        return d
 
 
 class Overrun(_Section):

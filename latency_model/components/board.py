@@ -21,13 +21,22 @@ reads from the hub's 1/rev channel) and the sample interval from its own timer, 
 when its A/D starts (same rate as the hub's). The update takes ``observer_compute_s``
 (dsPIC cycles at its clock) from the last shaft byte heard; its reply, β and β̇ in fixed
 point, leaves at the later of that and the usual request handling and turnaround.
+
+**Sequence numbers** (``packets.sequence``): the board keeps the sequence number of the
+sample command with its samples and sends it in its reply (a computing board also
+takes a shaft board's samples only if they carry its own sequence number).
+
+**Faults** act on the public attributes: ``alive`` (a dead board hears nothing and
+sends nothing), ``command_handling_s`` (a late board), and :meth:`Board.reset` (a
+reboot: the board forgets its samples and its sequence number, and does not reply
+until its next sample command has given it new ones).
 """
 
 from __future__ import annotations
 
 import math
 
-from ..packets import COMMAND_SYNC, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, encode_estimate, parse_command
+from ..packets import OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format, encode_estimate
 from .hub_clock import timer_ticks
 from .specs import BoardSpec
 
@@ -67,8 +76,12 @@ class Board:
         self.frames = frames
         self.alive = True
         self._counts = [0] * layout.n_items
+        self._seq = 0
+        self._muted = False  # reset: no samples to send until the next sample command
+        self.sequence = spec.sequence
+        self._commands = command_format(spec.command_bytes, spec.check, spec.sequence)
         self.replies = 0
-        self._parsed: dict[bytes, int] = {}
+        self._parsed: dict[bytes, tuple[int, int]] = {}
         self._adc_col = frames.adc_start_s[index + 1]
         self._reply_route = bus.route(name, "reply", name)
         # On-board processing: the observer, the shaft boards it hears, its rev toggle.
@@ -86,37 +99,47 @@ class Board:
         else:
             bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
 
-    def _action(self, data: bytes) -> int:
-        """What a command asks of this board: :data:`_SAMPLE`, :data:`_REPLY` or nothing (0)."""
-        if data[0] != COMMAND_SYNC:
-            return 0  # another board's reply (the UART's address-detect would drop it too)
-        cmd = parse_command(data)
+    def reset(self) -> None:
+        """A reboot: forget the sampled counts and the sequence number; no reply until
+        the next sample command."""
+        self._counts = [0] * self.layout.n_items
+        self._seq = 0
+        self._muted = True
+
+    def _action(self, data: bytes) -> tuple[int, int]:
+        """What a command asks of this board (:data:`_SAMPLE`, :data:`_SAMPLE_REV`,
+        :data:`_REPLY` or nothing, 0), and its sequence number."""
+        cmd = self._commands.parse(data)
         if cmd is None:
-            return 0  # another board's reply, or garbled bytes
-        op, addr = cmd
+            return 0, 0  # garbled bytes
+        op, addr, seq = cmd
         if op == OP_SAMPLE:
-            return _SAMPLE
+            return _SAMPLE, seq
         if op == OP_SAMPLE_REV:
-            return _SAMPLE_REV
+            return _SAMPLE_REV, seq
         if op == OP_REQUEST and addr == self.address:
-            return _REPLY
-        return 0
+            return _REPLY, seq
+        return 0, seq
 
     def _on_rx(self, ev) -> None:
         tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
-        if not self.alive:
+        if not self.alive or not data:
             return
-        if self.computing and data[0] != COMMAND_SYNC:
+        if self.computing and tx.route.talker != "hub":
             self._peer_reply(data)
             return
-        # The hub sends the same few command strings every frame: parse each once.
-        act = self._parsed.get(data)
-        if act is None:
-            act = self._action(data)
-            if len(self._parsed) < 64:
-                self._parsed[data] = act
+        # The hub sends the same few command strings every frame (with sequence numbers,
+        # a few hundred): parse each once.
+        got = self._parsed.get(data)
+        if got is None:
+            got = self._action(data)
+            if len(self._parsed) < 2048:
+                self._parsed[data] = got
+        act = got[0]
         if act == _SAMPLE or act == _SAMPLE_REV:
+            self._seq = got[1]
+            self._muted = False
             rec = tx.tag
             t0 = self.env.now if self.on_command else rec.trigger_s
             start = t0 + self.isr_latency_s
@@ -126,7 +149,7 @@ class Board:
                 if act == _SAMPLE_REV:
                     self._toggle = not self._toggle
                 self._timer = timer_ticks(t0, self.observer.timer_hz)
-        elif act == _REPLY:
+        elif act == _REPLY and not self._muted:
             now = self.env.now
             # The request's last byte has just been heard: leave a turnaround after it.
             ready = now + self.command_handling_s
@@ -135,7 +158,9 @@ class Board:
                 ready = after_turnaround
             self.replies += 1
             if not self.computing:
-                self.bus.send(self._reply_route, self.layout.encode(self._counts), ready, 0.0, tx.tag)
+                data = (self.layout.encode(self._counts, 0, self._seq) if self.sequence
+                        else self.layout.encode(self._counts))
+                self.bus.send(self._reply_route, data, ready, 0.0, tx.tag)
                 return
             # On-board processing: the update starts when the shaft samples are in.
             done = self._peer_heard_s + self.isr_latency_s + self.compute_s
@@ -145,7 +170,8 @@ class Board:
             items[self.index] = self._counts
             est = ((math.nan, math.nan) if self.observer is None  # timing only: no physics to estimate
                    else self.observer.board_update(tx.tag, self._toggle, self._timer, items))
-            self.bus.send(self._reply_route, self.layout.encode(encode_estimate(*est)), ready, 0.0, tx.tag)
+            self.bus.send(self._reply_route, self.layout.encode(encode_estimate(*est), 0, self._seq), ready, 0.0,
+                          tx.tag)
 
     def _peer_reply(self, data: bytes) -> None:
         """A shaft board's reply, heard on the databus: keep its samples if it checks."""
@@ -155,6 +181,6 @@ class Board:
         if peer is None:
             return
         j, lay = peer
-        if lay.check_ok(data):
+        if lay.check_ok(data) and (not self.sequence or lay.sequence_of(data) == self._seq):
             self._items[j] = lay.decode(data)[0]
             self._peer_heard_s = self.env.now

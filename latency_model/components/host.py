@@ -1,15 +1,51 @@
 """The fixed-frame host: parses the slipring byte stream into frames, runs the observer.
 
 The receiver is a stream parser, not a peek at the simulation: it finds preambles,
-checks sizes, checkbytes and end-of-packet sequences, and drops what does not check.
-Every byte received is accounted for: in a good packet, discarded, or still buffered
-(:attr:`HostReceiver.accounting`).
+checks sizes, packet checks and end-of-packet sequences, and drops what does not check.
+:class:`Receiver` is that parser and frame assembler on its own (bytes in, frames out,
+no SimPy); :class:`HostReceiver` is the host on the slipring: the same receiver, plus the
+host's timing and the observer.
 
-A frame is the hub packet followed by one packet from every board. It is complete at
-the arrival of the last byte of its last packet; the host software has it
-``rx_latency_s`` later. The observer's update then takes ``compute_s`` on a host that
-does one frame at a time (frames queue if it is still busy), and the estimate is
-available at the end of it.
+**Resynchronisation.** A candidate packet starts at every sync sequence (the preamble
+less its sender-id byte). One that fails is given up one byte at a time: the search
+for the next preamble starts at its second byte, so a real packet that a broken one
+overlaps is still found.
+
+**Every byte received is accounted for** (:attr:`Receiver.accounting`): in a packet
+taken into a frame (``in_packets``), rejected with a reason (:data:`REASONS`), or still
+buffered. A rejected byte takes the reason of the candidate packet it belonged to:
+
+* ``bad_check``: a candidate of its sender's size whose check fails;
+* ``bad_size``: a candidate that is not its sender's size: its end-of-packet sequence is
+  not where the layout puts it, or another preamble starts inside it (bytes lost or
+  inserted);
+* ``unknown_sender``: a sync sequence followed by no known sender id;
+* ``stale_sequence``: a good board packet of an older cycle than the open frame (with
+  sequence numbers), or a second one of the same board and cycle;
+* ``other_cycle``: a good board packet that cannot belong to the open frame: a later
+  sequence number, or (without) a board out of polling order or a second packet from
+  one board; it closes the open frame;
+* ``no_frame``: a good board packet with no open frame (its hub packet was lost);
+* ``framing``: bytes the UART flagged with a framing error (the driver discards them);
+* ``noise``: bytes outside any candidate packet.
+
+**Frames.** A frame opens at a hub packet and is *closed* (delivered) when (a) every
+board's packet of that cycle has arrived (complete), or (b) the next cycle's hub packet
+or evidence that the cycle is over (a board's packet of a later cycle, or out of polling
+order) has arrived (partial: the missing boards' items are None). The receiver never
+puts a packet of another cycle into a frame: with sequence numbers it compares them;
+without, it takes only boards in polling order (per databus port) after the hub
+packet, each once. (Without sequence numbers, losing the later boards of cycle N, the
+hub packet of N+1 *and* the earlier boards of N+1 cannot be told from a frame N whose
+later boards arrived: only ``packets.sequence`` rules that out.) A frame with no hub
+packet is never delivered. The host writes a status code per frame in
+``FrameColumns.host_status``: :data:`HOST_STATUS`.
+
+A frame is complete at the arrival of the last byte of its last packet; the host
+software has it ``rx_latency_s`` later. The observer's update then takes ``compute_s``
+on a host that does one frame at a time (frames queue if it is still busy, and a frame
+that would wait behind more than ``max_queue_frames`` others is dropped: status
+``dropped_stale``), and the estimate is available at the end of it.
 
 The host works from the bytes' own arrival times, never from the clock, and nothing it
 does feeds back into the timeline, so it reads each block as soon as the hub queues it
@@ -22,96 +58,179 @@ A closed loop that fed the estimate back would need an event at that instant ins
 
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import dataclass
+
 from .specs import HostSpec
 
+#: Why the receiver rejected bytes (the keys of ``accounting["rejected"]``).
+REASONS = ("bad_check", "bad_size", "unknown_sender", "stale_sequence", "other_cycle", "no_frame",
+           "framing", "noise")
+#: ``FrameColumns.host_status`` codes, by name in code order: nothing delivered (no hub
+#: packet, or the frame still open at the end of the run), complete, partial, dropped
+#: because the host had fallen behind.
+HOST_STATUS = ("none", "complete", "partial", "dropped_stale")
+NONE, COMPLETE, PARTIAL, DROPPED_STALE = range(4)
 
-class HostReceiver:
-    """Parser and frame assembler on the host end of the slipring.
+
+@dataclass(frozen=True, slots=True)
+class ReceivedFrame:
+    """A frame as :class:`Receiver` delivered it.
+
+    Attributes
+    ----------
+    tag : object
+        The ``tag`` given with the bytes of its hub packet.
+    complete : bool
+        Every board's packet is in it.
+    hub : bytes
+        The hub packet.
+    boards : tuple of (bytes or None)
+        Each board's packet, in the order of the board layouts; None if missing.
+    sequence : int or None
+        The hub packet's sequence number (None without).
+    t_s : float
+        Arrival of the last byte of the packet that closed it [s] (standalone: its
+        position in the stream, counted from 1, unless times were given).
+    """
+
+    tag: object
+    complete: bool
+    hub: bytes
+    boards: tuple
+    sequence: int | None
+    t_s: float
+
+
+class Receiver:
+    """Packet parser and frame assembler of a byte stream (no SimPy).
 
     Parameters
     ----------
-    env : simpy.Environment
-    spec : HostSpec
-        Hub and board packet layouts (boards in polling order), serial-driver latency
-        and observer compute time.
-    slipring : SerialLink
-    frames : FrameColumns
-        Where the host writes when it had each frame and when its estimate was available.
-    on_frame : callable or None
-        ``on_frame(rec, hub_items, hub_timer, board_items, t_s)`` runs the observer when
-        the compute time has elapsed; ``t_s`` is when the estimate is available.
+    hub_layout : Layout
+    board_layouts : sequence of Layout
+        In the order :attr:`ReceivedFrame.boards` (and the host's ``board_items``) uses.
+    board_order : sequence of (port, rank), optional
+        Per board layout: its databus port (0..) and its place in that port's polling
+        order; default every board on one port, in the given order. Used only without
+        sequence numbers.
+
+    Examples
+    --------
+    >>> from latency_model import packets as pk
+    >>> hub, b1 = pk.hub_layout(2, check="crc16"), pk.board_layout("b1", 1, 1, check="crc16")
+    >>> rx = Receiver(hub, [b1])
+    >>> rx.feed(b"\\x00junk" + hub.encode([1, 2], 7) + b1.encode([5]))
+    >>> [(f.complete, b1.decode(f.boards[0])[0]) for f in rx.delivered]
+    [(True, [5])]
+    >>> rx.accounting["rejected"]["noise"]
+    5
     """
 
-    def __init__(self, env, spec: HostSpec, *, slipring, frames, on_frame=None):
-        self.env = env
-        self.spec = spec
-        hub_layout, board_layouts = spec.hub_layout, spec.board_layouts
-        self.rx_latency_s = spec.rx_latency_s
-        self.compute_s = spec.compute_s
-        self.on_frame = on_frame
-        self.frames = frames
+    def __init__(self, hub_layout, board_layouts, *, board_order=()):
+        board_layouts = tuple(board_layouts)
+        self.hub_layout = hub_layout
         self.layouts = {hub_layout.sender_id: hub_layout}
         self.layouts.update({lay.sender_id: lay for lay in board_layouts})
+        if len(self.layouts) != 1 + len(board_layouts):
+            raise ValueError("every packet layout needs its own sender id")
         self.hub_id = hub_layout.sender_id
         self.board_ids = [lay.sender_id for lay in board_layouts]
+        self._n_boards = len(board_layouts)
         pre = hub_layout.preamble
         self._sync = pre[:-1]
         self._id_at = len(pre) - 1  # offset of the sender id in a packet
-        if any(lay.preamble[:-1] != self._sync for lay in board_layouts):
-            raise ValueError("all packet layouts must share one preamble length")
+        if any(len(lay.preamble) != len(pre) or lay.preamble[:-1] != self._sync for lay in board_layouts):
+            raise ValueError("all packet layouts must share one preamble")
+        seqs = {lay.sequence_at for lay in self.layouts.values()}
+        if len(seqs) != 1:
+            raise ValueError("either every packet layout has a sequence number or none has")
+        self._seq_at = seqs.pop()
+        self.sequence = self._seq_at is not None
+        order = tuple(board_order) or tuple((0, k) for k in range(len(board_layouts)))
+        if len(order) != len(board_layouts):
+            raise ValueError(f"board_order has {len(order)} entries for {len(board_layouts)} boards")
+        self._order = {sid: (int(p), int(r)) for sid, (p, r) in zip(self.board_ids, order)}
+        self._n_ports = 1 + max((p for p, _ in order), default=0)
         self._buf = bytearray()
-        self._frame = None  # [rec, hub_items, {board_id: items}]
-        self._host_free_s = float("-inf")
+        # The open frame: [tag, hub packet, {board id: packet}, sequence, last rank per port].
+        self._frame = None
+        self._fail_reason = "noise"  # the candidate the next bytes of the buffer belonged to
+        self._fail_left = 0          # ... for this many bytes
+        self.rejected = dict.fromkeys(REASONS, 0)
         self.bytes_received = 0
         self.bytes_in_packets = 0
-        self.bytes_discarded = 0
         self.bad_packets = 0
         self.frames_complete = 0
         self.frames_incomplete = 0
-        self._link = slipring
-        self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
-        slipring.attach("host", self._on_rx, when_queued=True)
+        #: Standalone use: the frames delivered, in order (:class:`HostReceiver` keeps none).
+        self.delivered: list[ReceivedFrame] = []
+
+    @property
+    def bytes_discarded(self) -> int:
+        """Bytes rejected, for every reason [byte]."""
+        return sum(self.rejected.values())
 
     @property
     def accounting(self) -> dict:
-        """Bytes received, and where they went [byte]."""
+        """Bytes received, and where they went [byte]: ``received == in_packets +
+        discarded + buffered``, ``discarded`` the sum of ``rejected`` by reason."""
         return {"received": self.bytes_received, "in_packets": self.bytes_in_packets,
-                "discarded": self.bytes_discarded, "buffered": len(self._buf)}
+                "discarded": self.bytes_discarded, "rejected": dict(self.rejected),
+                "buffered": len(self._buf)}
 
-    # -- parsing ---------------------------------------------------------------------
-    def _on_rx(self, tx, t_rx_s: float) -> None:
-        self._t_rx_s = t_rx_s
-        data = tx.data
-        n = len(data)
-        self.bytes_received += n
+    # -- standalone entry point --------------------------------------------------------
+    def feed(self, data: bytes, end_s=None, tag=None) -> None:
+        """Parse a chunk of received bytes.
+
+        Parameters
+        ----------
+        data : bytes
+        end_s : callable or sequence of float, optional
+            Arrival of byte ``k`` of the chunk (``end_s(k)`` or ``end_s[k]``) [s]; default
+            its position in the whole stream, counted from 1.
+        tag : object
+            Given back as :attr:`ReceivedFrame.tag` of a frame whose hub packet ends in
+            this chunk.
+        """
+        data = bytes(data)
+        if end_s is None:
+            base = self.bytes_received
+            end_of = lambda k: float(base + k + 1)  # noqa: E731
+        elif callable(end_s):
+            end_of = end_s
+        else:
+            end_of = end_s.__getitem__
+        self.bytes_received += len(data)
+        if data:
+            self._parse(data, tag, end_of, end_of(len(data) - 1))
+
+    # -- parsing -----------------------------------------------------------------------
+    def _parse(self, data: bytes, tag, end_of, last_end_s: float) -> None:
         buf = self._buf
-        if not buf and n > self._id_at:
-            # Fast path: the chunk is exactly one good packet (the normal case).
-            lay = self.layouts.get(data[self._id_at])
-            if lay is not None and lay.check_ok(data):
-                self.bytes_in_packets += n
-                self._packet(lay, data, tx.tag, tx.last_end_s)
-                return
+        n = len(data)
         buf += data
         base = len(buf) - n  # buffer offset of the chunk's first byte
         sync = self._sync
         ls = len(sync)
+        layouts = self.layouts
         while True:
             pos = buf.find(sync) if ls else 0
             if pos < 0:
                 keep = ls - 1 if ls > 1 else 0  # a preamble may straddle chunks
                 drop = len(buf) - keep if len(buf) > keep else 0
-                self._discard(drop)
+                self._reject(drop)
                 base -= drop
                 return
             if pos:
-                self._discard(pos)
+                self._reject(pos)
                 base -= pos
             if len(buf) <= ls:
                 return
-            lay = self.layouts.get(buf[ls])
+            lay = layouts.get(buf[ls])
             if lay is None:
-                self._discard(1)
+                self._fail("unknown_sender", ls + 1)
+                self._reject(1)
                 base -= 1
                 continue
             size = lay.n_bytes
@@ -120,56 +239,223 @@ class HostReceiver:
             raw = bytes(buf[:size])
             if not lay.check_ok(raw):
                 self.bad_packets += 1
-                self._discard(1)
+                wrong_size = not lay.eop_ok(raw) or (ls > 1 and self._preamble_inside(buf, size))
+                self._fail("bad_size" if wrong_size else "bad_check", size)
+                self._reject(1)
                 base -= 1
                 continue
             del buf[:size]
-            self.bytes_in_packets += size
+            self._fail_left = 0
             last = size - 1 - base  # index in this chunk of the packet's last byte
             base -= size
-            t_s = tx.byte_end_s(last) if 0 <= last < n else tx.last_end_s
-            self._packet(lay, raw, tx.tag, t_s)
+            self._packet(lay, raw, tag, end_of(last) if 0 <= last < n else last_end_s)
 
-    def _discard(self, k: int) -> None:
-        if k > 0:
-            del self._buf[:k]
-            self.bytes_discarded += k
+    def _preamble_inside(self, buf, size: int) -> bool:
+        """Another preamble (sync and a known sender id) starts inside the candidate."""
+        sync, ls, layouts = self._sync, len(self._sync), self.layouts
+        p = buf.find(sync, 1, size)
+        while p >= 0:
+            if p + ls < len(buf) and buf[p + ls] in layouts:
+                return True
+            p = buf.find(sync, p + 1, size)
+        return False
 
+    def _fail(self, reason: str, span: int) -> None:
+        self._fail_reason = reason
+        self._fail_left = span
+
+    def _reject(self, k: int) -> None:
+        """Drop the first ``k`` buffered bytes, each counted under its reason."""
+        if k <= 0:
+            return
+        del self._buf[:k]
+        take = k if k < self._fail_left else self._fail_left
+        if take:
+            self.rejected[self._fail_reason] += take
+            self._fail_left -= take
+        if k > take:
+            self.rejected["noise"] += k - take
+
+    # -- frames ------------------------------------------------------------------------
     def _packet(self, lay, raw: bytes, tag, t_s: float) -> None:
-        # Without an observer nothing reads the values: the checks above are the receiver's work.
-        items, timer = lay.decode(raw) if self.on_frame is not None else (None, None)
+        """A packet that passed its check: into a frame, or rejected at frame level."""
         sid = lay.sender_id
-        if sid == self.hub_id:
-            if self._frame is not None:
-                self.frames_incomplete += 1
-            self._frame = [tag, items, {}, timer]
-            if not self.board_ids:
-                self._complete(t_s)
-            return
         fr = self._frame
-        if fr is None:
+        if sid == self.hub_id:
+            if fr is not None:
+                self._close(fr, t_s, False)
+            self.bytes_in_packets += len(raw)
+            fr = self._frame = [tag, raw, {}, raw[self._seq_at] if self.sequence else None,
+                                [-1] * self._n_ports]
+            if not self._n_boards:
+                self._close(fr, t_s, True)
             return
-        fr[2][sid] = items
-        if len(fr[2]) == len(self.board_ids):
-            self._complete(t_s)
+        if fr is None:
+            self.rejected["no_frame"] += len(raw)
+            return
+        boards = fr[2]
+        if self.sequence:
+            s, fs = raw[self._seq_at], fr[3]
+            if s != fs or sid in boards:
+                if s == fs or (fs - s) & 0xFF < 128:  # a repeat, or an older cycle
+                    self.rejected["stale_sequence"] += len(raw)
+                    return
+                self._close(fr, t_s, False)  # a later cycle's board: this one is over
+                self.rejected["other_cycle"] += len(raw)
+                return
+        else:
+            port, rank = self._order[sid]
+            ranks = fr[4]
+            if rank <= ranks[port]:  # out of polling order, or a second packet: another cycle
+                self._close(fr, t_s, False)
+                self.rejected["other_cycle"] += len(raw)
+                return
+            ranks[port] = rank
+        boards[sid] = raw
+        self.bytes_in_packets += len(raw)
+        if len(boards) == self._n_boards:
+            self._close(fr, t_s, True)
 
-    def _complete(self, t_s: float) -> None:
-        rec, hub_items, boards, timer = self._frame
+    def _close(self, fr, t_s: float, complete: bool) -> None:
         self._frame = None
-        self.frames_complete += 1
+        if complete:
+            self.frames_complete += 1
+        else:
+            self.frames_incomplete += 1
+        self._deliver(fr, t_s, complete)
+
+    def _deliver(self, fr, t_s: float, complete: bool) -> None:
+        """Hand a closed frame on (standalone: append it to :attr:`delivered`)."""
+        boards = fr[2]
+        self.delivered.append(ReceivedFrame(fr[0], complete, fr[1], tuple(boards.get(i) for i in self.board_ids),
+                                         fr[3], t_s))
+
+
+class HostReceiver(Receiver):
+    """The :class:`Receiver` on the host end of the slipring, with the host's timing.
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    spec : HostSpec
+        Hub and board packet layouts (boards in polling order), serial-driver latency,
+        observer compute time, queue bound.
+    slipring : SerialLink
+    frames : FrameColumns
+        Where the host writes when it had each frame, its status and when its estimate
+        was available.
+    on_frame : callable or None
+        ``on_frame(rec, hub_items, hub_timer, board_items, t_s)`` runs the observer when
+        the compute time has elapsed; ``t_s`` is when the estimate is available;
+        ``board_items[i]`` is None for a board missing from a partial frame.
+
+    Attributes
+    ----------
+    compute_s : float
+        Observer compute time per frame [s]; public and mutable (a host-overload fault
+        changes it during a run).
+    max_queue_frames : int
+        A frame that would wait behind more than this many is dropped.
+    frames_dropped_stale : int
+    """
+
+    def __init__(self, env, spec: HostSpec, *, slipring, frames, on_frame=None):
+        super().__init__(spec.hub_layout, spec.board_layouts, board_order=spec.board_order)
+        self.env = env
+        self.spec = spec
+        self.rx_latency_s = spec.rx_latency_s
+        self.compute_s = spec.compute_s
+        self.max_queue_frames = spec.max_queue_frames
+        self.partial_frames = spec.partial_frames
+        self.on_frame = on_frame
+        self.frames = frames
+        self.frames_dropped_stale = 0
+        self._host_free_s = float("-inf")
+        self._queue: deque = deque()  # finish times of the frames taken and not yet done [s]
+        self._layout_list = [self.layouts[i] for i in self.board_ids]
+        self._link = slipring
+        self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
+        slipring.attach("host", self._on_rx, when_queued=True)
+
+    def _on_rx(self, tx, t_rx_s: float) -> None:
+        self._t_rx_s = t_rx_s
+        data = tx.received_data()
+        sent = tx.data
+        n = len(data)
+        self.bytes_received += n
+        if data is sent:
+            if not self._buf and n > self._id_at:
+                # Fast path: the chunk is exactly one good packet (the normal case).
+                lay = self.layouts.get(data[self._id_at])
+                if lay is not None and lay.check_ok(data):
+                    self._packet(lay, data, tx.tag, tx.last_end_s)
+                    return
+            self._parse(data, tx.tag, tx.byte_end_s, tx.last_end_s)
+            return
+        # A block a line fault changed: bytes lost, inserted or flagged on the way.
+        framing = getattr(tx, "framing_errors", 0)
+        if framing:
+            self.bytes_received += framing
+            self.rejected["framing"] += framing
+        if not n:
+            return
+        times = getattr(tx, "received_times_s", None)
+        last = tx.last_end_s
+        if times is not None:
+            arr = times()
+            end_of = lambda k: float(arr[k])  # noqa: E731
+        else:
+            k_max, byte_end = len(sent) - 1, tx.byte_end_s
+            end_of = lambda k: min(byte_end(k if k < k_max else k_max), last)  # noqa: E731
+        self._parse(data, tx.tag, end_of, end_of(n - 1))
+
+    def _deliver(self, fr, t_s: float, complete: bool) -> None:
+        rec = fr[0]
+        i = rec.frame
+        cols = self.frames
         have = t_s + self.rx_latency_s
-        self.frames.host_frame_s[rec.frame] = have
-        start = have if have > self._host_free_s else self._host_free_s
+        q = self._queue
+        if have >= self._host_free_s:
+            start = have
+            if q:
+                q.clear()
+        else:
+            while q and q[0] <= have:
+                q.popleft()
+            if len(q) > self.max_queue_frames:
+                # The host has fallen behind: a frame this late is not worth computing.
+                self.frames_dropped_stale += 1
+                cols.host_status[i] = DROPPED_STALE
+                if complete:
+                    cols.host_frame_s[i] = have
+                return
+            start = self._host_free_s
         done = start + self.compute_s
         self._host_free_s = done
+        q.append(done)
+        if complete:
+            cols.host_status[i] = COMPLETE
+            cols.host_frame_s[i] = have
+        else:
+            cols.host_status[i] = PARTIAL
         if self.on_frame is None:
             # No observer to run: the compute slot is only a time.
-            self.frames.estimate_s[rec.frame] = done
+            if complete:
+                cols.estimate_s[i] = done
+            return
+        if not complete and not self.partial_frames:
             return
         # The instant a timeout from the block's delivery to ``done`` would fire
         # (SimPy: now + delay), and, as for an event, nothing once the run has stopped.
         t_rx = self._t_rx_s
         t_est = t_rx + (done - t_rx)
         if t_est < self._link.horizon_s:
-            self.frames.estimate_s[rec.frame] = t_est
-            self.on_frame(rec, hub_items, timer, [boards[i] for i in self.board_ids], t_est)
+            hub_items, timer = self.hub_layout.decode(fr[1])
+            boards = fr[2]
+            if complete:
+                cols.estimate_s[i] = t_est
+                items = [lay.decode(boards[sid])[0] for sid, lay in zip(self.board_ids, self._layout_list)]
+            else:
+                items = [lay.decode(boards[sid])[0] if sid in boards else None
+                         for sid, lay in zip(self.board_ids, self._layout_list)]
+            self.on_frame(rec, hub_items, timer, items, t_est)

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from collections import deque
 
-from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command
+from ..packets import BROADCAST, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format
 from .hub_clock import timer_ticks
 from .specs import HubSpec
 
@@ -60,8 +60,10 @@ class _Port:
         self.boards = list(port_spec.boards)  # (name, address, global board index, request offset)
         self.index = {name: j for name, _, j, _ in self.boards}
         self.names = [name for name, *_ in self.boards]
-        cb = hub.spec.command_bytes
-        self.requests = [command(OP_REQUEST, addr, cb) for _, addr, _, _ in self.boards]
+        fmt = hub.command_format
+        self.addresses = [addr for _, addr, _, _ in self.boards]
+        # Without sequence numbers a board's request is the same bytes every cycle.
+        self.requests = [fmt.encode(OP_REQUEST, addr) for addr in self.addresses]
         # With on-board processing the watchdog also allows the boards' compute time.
         self.reply_timeout_s = hub.spec.reply_timeout_byte_times * bus.timing.byte_s + hub.spec.compute_allowance_s
         self.i = 0
@@ -93,15 +95,16 @@ class _Port:
         self.waiting = True
         self.poll_id += 1
         bus = self.bus
-        req = bus.send(self.request_routes[i], self.requests[i], hub._bus_ready(bus, hub.env.now), 0.0, rec)
+        data = self.requests[i] if not hub.sequence else hub._command(OP_REQUEST, self.addresses[i], rec.frame)
+        req = bus.send(self.request_routes[i], data, hub._bus_ready(bus, hub.env.now), 0.0, rec)
         cols = self.request_cols[i]
         cols[0][rec.frame] = req.first_start_s
         cols[1][rec.frame] = req.last_end_s
 
     def _send_request(self, i: int, rec) -> None:
         hub = self.hub
-        req = self.bus.send(self.request_routes[i], self.requests[i], hub._bus_ready(self.bus, hub.env.now), 0.0,
-                            rec)
+        data = self.requests[i] if not hub.sequence else hub._command(OP_REQUEST, self.addresses[i], rec.frame)
+        req = self.bus.send(self.request_routes[i], data, hub._bus_ready(self.bus, hub.env.now), 0.0, rec)
         cols = self.request_cols[i]
         cols[0][rec.frame] = req.first_start_s
         cols[1][rec.frame] = req.last_end_s
@@ -249,9 +252,14 @@ class Hub:
         self.capacity_bytes = spec.relay_buffer_bytes + slipring.timing.fifo_depth
         self.eop = spec.eop
         self.horizon_s = spec.horizon_s
-        self.sample_cmd = command(OP_SAMPLE, BROADCAST, spec.command_bytes)
+        #: Sequence numbers (``packets.sequence``): the trigger count modulo 256 in the hub
+        #: packet and every command of the cycle.
+        self.sequence = spec.sequence
+        self.command_format = fmt = command_format(spec.command_bytes, spec.check, spec.sequence)
+        self._commands: dict = {}
+        self.sample_cmd = fmt.encode(OP_SAMPLE, BROADCAST)
         # On-board processing: the first trigger of a rev sends the rev-start flag.
-        self.rev_cmd = command(OP_SAMPLE_REV, BROADCAST, spec.command_bytes) if spec.rev_flag else None
+        self.rev_cmd = fmt.encode(OP_SAMPLE_REV, BROADCAST) if spec.rev_flag else None
         self.unrelayed = spec.unrelayed
         self.busy = False
         self.overruns = 0
@@ -296,6 +304,9 @@ class Hub:
         counts = self.source.hub_counts(rec, start, adc.offsets_s)
         port = self._one_port or self.ports[0]
         sample_cmd = self.sample_cmd if self.rev_cmd is None or k_in_rev else self.rev_cmd
+        if self.sequence:
+            sample_cmd = self._command(OP_SAMPLE if self.rev_cmd is None or k_in_rev else OP_SAMPLE_REV,
+                                       BROADCAST, i)
         cmd = port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
         c0, c1 = self._cmd_cols
         c0[i] = cmd.first_start_s
@@ -303,7 +314,8 @@ class Hub:
         if self._one_port is None:
             for port in self.ports[1:]:
                 port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
-        data = self.layout.encode(counts, timer_ticks(now, self.timer_hz))
+        data = (self.layout.encode(counts, timer_ticks(now, self.timer_hz), i & 0xFF) if self.sequence
+                else self.layout.encode(counts, timer_ticks(now, self.timer_hz)))
         ready = start + adc.busy_s + self.packet_build_s
         idle = self._slip_uart.free_s <= ready
         pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
@@ -449,6 +461,14 @@ class Hub:
             last = blk
             k = m
         return first, last
+
+    def _command(self, opcode: int, address: int, frame: int) -> bytes:
+        """A command of the cycle of trigger ``frame`` (with sequence numbers), made once."""
+        key = (opcode, address, frame & 0xFF)
+        data = self._commands.get(key)
+        if data is None:
+            data = self._commands[key] = self.command_format.encode(opcode, address, frame & 0xFF)
+        return data
 
     def _bus_ready(self, bus, now: float) -> float:
         """Earliest the hub may drive ``bus``: after its interrupt latency, and a turnaround

@@ -107,6 +107,11 @@ class HubSpec:
     rev_flag: bool = False
     #: ... and the longest on-board compute time, added to the reply watchdog [s].
     compute_allowance_s: float = 0.0
+    #: The packet check (``packets.check``; the commands' follows, see
+    #: :func:`~latency_model.packets.command_format`) and whether packets and commands
+    #: carry the sequence number (``packets.sequence``).
+    check: str = "additive"
+    sequence: bool = False
 
     def __post_init__(self):
         if self.request_after not in REQUEST_AFTER:
@@ -158,6 +163,11 @@ class BoardSpec:
     #: replies it overhears, with their board indices (empty: not a computing board).
     observer_compute_s: float = 0.0
     peers: tuple = ()
+    #: The commands' format follows the packet check; with ``sequence`` the board echoes
+    #: the sample command's sequence number in its reply.
+    check: str = "additive"
+    sequence: bool = False
+    command_bytes: int = 4
 
     def __post_init__(self):
         if self.board_trigger not in BOARD_TRIGGERS:
@@ -175,12 +185,21 @@ class HostSpec:
         In polling order: a frame is complete when one packet of each has arrived.
     rx_latency_s, compute_s : float
         Serial-driver latency and observer compute time per frame [s].
+    board_order, max_queue_frames, partial_frames
+        See the fields.
     """
 
     hub_layout: Layout
     board_layouts: tuple[Layout, ...]
     rx_latency_s: float
     compute_s: float
+    #: Per board layout: (databus port index, rank in that port's polling order); empty:
+    #: one port, in layout order (see :class:`~latency_model.components.host.Receiver`).
+    board_order: tuple[tuple[int, int], ...] = ()
+    #: A frame that would wait behind more than this many for the host is dropped.
+    max_queue_frames: int = 2
+    #: Partial frames (board items None) go to ``on_frame`` too (an observer that takes them).
+    partial_frames: bool = True
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
