@@ -150,10 +150,14 @@ class Receiver:
         order = tuple(board_order) or tuple((0, k) for k in range(len(board_layouts)))
         if len(order) != len(board_layouts):
             raise ValueError(f"board_order has {len(order)} entries for {len(board_layouts)} boards")
-        self._order = {sid: (int(p), int(r)) for sid, (p, r) in zip(self.board_ids, order)}
-        self._n_ports = 1 + max((p for p, _ in order), default=0)
+        # Without sequence numbers, board ``sid`` may join the open frame only if no board
+        # of its port at or after its rank has: a bit per board, and per board the mask of
+        # those that must not be in yet.
+        bit = {sid: 1 << k for k, sid in enumerate(self.board_ids)}
+        self._bits = {sid: (sum(bit[t] for t, (q, r) in zip(self.board_ids, order) if q == p and r >= rank),
+                            bit[sid]) for sid, (p, rank) in zip(self.board_ids, order)}
         self._buf = bytearray()
-        # The open frame: [tag, hub packet, {board id: packet}, sequence, last rank per port].
+        # The open frame: [tag, hub packet, {board id: packet}, sequence, bits of its boards].
         self._frame = None
         self._fail_reason = "noise"  # the candidate the next bytes of the buffer belonged to
         self._fail_left = 0          # ... for this many bytes
@@ -285,8 +289,8 @@ class Receiver:
             if fr is not None:
                 self._close(fr, t_s, False)
             self.bytes_in_packets += len(raw)
-            fr = self._frame = [tag, raw, {}, raw[self._seq_at] if self.sequence else None,
-                                [-1] * self._n_ports]
+            at = self._seq_at
+            fr = self._frame = [tag, raw, {}, None if at is None else raw[at], 0]
             if not self._n_boards:
                 self._close(fr, t_s, True)
             return
@@ -294,7 +298,14 @@ class Receiver:
             self.rejected["no_frame"] += len(raw)
             return
         boards = fr[2]
-        if self.sequence:
+        if fr[3] is None:
+            blocked, bit = self._bits[sid]
+            if fr[4] & blocked:  # out of polling order, or a second packet: another cycle
+                self._close(fr, t_s, False)
+                self.rejected["other_cycle"] += len(raw)
+                return
+            fr[4] |= bit
+        else:
             s, fs = raw[self._seq_at], fr[3]
             if s != fs or sid in boards:
                 if s == fs or (fs - s) & 0xFF < 128:  # a repeat, or an older cycle
@@ -303,29 +314,18 @@ class Receiver:
                 self._close(fr, t_s, False)  # a later cycle's board: this one is over
                 self.rejected["other_cycle"] += len(raw)
                 return
-        else:
-            port, rank = self._order[sid]
-            ranks = fr[4]
-            if rank <= ranks[port]:  # out of polling order, or a second packet: another cycle
-                self._close(fr, t_s, False)
-                self.rejected["other_cycle"] += len(raw)
-                return
-            ranks[port] = rank
         boards[sid] = raw
         self.bytes_in_packets += len(raw)
         if len(boards) == self._n_boards:
             self._close(fr, t_s, True)
 
     def _close(self, fr, t_s: float, complete: bool) -> None:
+        """Close the open frame and hand it on (standalone: append it to :attr:`delivered`)."""
         self._frame = None
         if complete:
             self.frames_complete += 1
         else:
             self.frames_incomplete += 1
-        self._deliver(fr, t_s, complete)
-
-    def _deliver(self, fr, t_s: float, complete: bool) -> None:
-        """Hand a closed frame on (standalone: append it to :attr:`delivered`)."""
         boards = fr[2]
         self.delivered.append(ReceivedFrame(fr[0], complete, fr[1], tuple(boards.get(i) for i in self.board_ids),
                                          fr[3], t_s))
@@ -409,7 +409,13 @@ class HostReceiver(Receiver):
             end_of = lambda k: min(byte_end(k if k < k_max else k_max), last)  # noqa: E731
         self._parse(data, tx.tag, end_of, end_of(n - 1))
 
-    def _deliver(self, fr, t_s: float, complete: bool) -> None:
+    def _close(self, fr, t_s: float, complete: bool) -> None:
+        """Close the open frame: the host's queue, the frame's columns, the observer."""
+        self._frame = None
+        if complete:
+            self.frames_complete += 1
+        else:
+            self.frames_incomplete += 1
         rec = fr[0]
         i = rec.frame
         cols = self.frames
@@ -434,7 +440,7 @@ class HostReceiver(Receiver):
         self._host_free_s = done
         q.append(done)
         if complete:
-            cols.host_status[i] = COMPLETE
+            cols.host_status[i] = 1  # COMPLETE
             cols.host_frame_s[i] = have
         else:
             cols.host_status[i] = PARTIAL
