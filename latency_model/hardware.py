@@ -98,7 +98,9 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
     host = HostSpec(hub_layout=hub_layout, board_layouts=tuple(b.layout for b in relayed),
                     rx_latency_s=scn.host.rx_latency_s, compute_s=scn.host.compute_s,
                     board_order=_arrival_order(ports, relayed, scn.hub.polling),
-                    max_queue_frames=scn.host.max_queue_frames, partial_frames=_observer_takes_partial_frames())
+                    max_queue_frames=scn.host.max_queue_frames,
+                    # (on-board processing forwards the boards' estimates, and has no use for a partial frame)
+                    partial_frames=not onboard and _observer_takes_partial_frames())
     warm = None
     first_edge = rotor_speed.next_edge_at_or_after(0.0)
     if c.start_locked and math.isfinite(first_edge):

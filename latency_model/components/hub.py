@@ -30,6 +30,11 @@ store-and-forward: a reply is queued whole on the slipring when its last byte ha
 arrived, ``relay_latency_s`` later, in the order the replies complete. Interleaving
 bytes of two ports would break the host's framing.
 
+**Sequence numbers** (``packets.sequence``): the hub packet and every command of a cycle
+carry the trigger count modulo 256 (the frame index's low byte), and every board's reply
+the one of the sample command whose samples it sends, so that the host never mixes
+cycles. The commands' check follows the packet check (:func:`~latency_model.packets.command_format`).
+
 **Finite buffers.** Bytes waiting for the slipring sit in the hub's relay buffer
 (``relay_buffer_bytes`` of RAM) and the UART's TX FIFO (``fifo_depth``); a byte leaves
 them when its start bit goes out. A relayed byte that arrives to a full buffer is
