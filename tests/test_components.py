@@ -238,5 +238,8 @@ def test_host_assembles_a_frame_and_runs_the_observer_after_its_compute_time():
     end = 2e-3 + 2 * B + 11 * B
     assert log == approx_log([("noise", 2e-3), ("estimate", 0, end + 2e-6 + 20e-6)])
     assert frames.host_frame_s[0] == pytest.approx(end + 2e-6)
-    assert host.accounting == {"received": 24, "in_packets": 22, "discarded": 2, "buffered": 0}
+    from latency_model.components.host import REASONS
+
+    assert host.accounting == {"received": 24, "in_packets": 22, "discarded": 2,
+                               "rejected": {**dict.fromkeys(REASONS, 0), "noise": 2}, "buffered": 0}
     assert host.frames_complete == 1
