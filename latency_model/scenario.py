@@ -500,6 +500,25 @@ class Observer(_Section):
                           "default the true ones")
     assumed_hinge_in: float | None = Field(None, ge=0, le=600,
                                            description="hinge offset the reconstruction assumes [in]")
+    # Accommodation (issue 7; latency_model.physics.accommodation).
+    hold_frames: int = Field(2, ge=0, le=100000, description="frames with no usable data during which the last "
+                                                            "estimate is repeated (status 'held') [frame]")
+    coast_frames: int = Field(16, ge=0, le=100000, description="then this many more frames propagated from the "
+                                                              "filter state (status 'coasting'), then 'invalid' "
+                                                              "[frame]")
+    reduced_sensors: bool = Field(True, description="switch to a reduced sensor set (remaining accelerometers, "
+                                                    "blade rows only, then the hub's Hall flap angle) when a "
+                                                    "board or channel is declared failed")
+    fail_after_frames: int = Field(3, ge=1, le=100000, description="consecutive frames without a board's packet "
+                                                                  "(or a channel at an A/D rail) before it is "
+                                                                  "declared failed; as many good frames recover "
+                                                                  "it [frame]")
+    stuck_frames: int = Field(32, ge=2, le=100000, description="identical counts for this many frames while a "
+                                                              "reference channel moves: channel declared stuck "
+                                                              "[frame]")
+    lost_pulse_revs: float = Field(1.5, gt=1.0, le=100.0, description="no 1/rev toggle within this many measured "
+                                                                      "rev periods: estimate 'invalid' (stopped "
+                                                                      "rotor / lost pulses) [rev]")
 
 
 class Delay(_Section):

@@ -27,6 +27,34 @@ period, ``(period_ticks mod N) / period_ticks``, 4.9e-4 at 300 rpm and 64 sample
 with the Fcy/256 timer). ``tustin`` (the
 default) is the bilinear discretisation, which keeps the filter's phase to second order in
 ``ω Δt``; ``zoh`` holds the inputs over the interval and so answers one sample later.
+
+**Statuses and accommodation** (issue 7; the rules are in
+:mod:`latency_model.physics.accommodation`). Every update records a ``status``
+(:data:`STATUS`): VALID, HELD, COASTING, REDUCED or INVALID. Channels declared failed
+(missing board, A/D rail, stuck count) are left out and the reconstruction re-solved from
+what remains (:func:`~latency_model.physics.accommodation.choose_solution`); a frame in
+which a channel of the set in use has no good sample (a board's packet missing before it
+is declared failed) has no usable data: the last estimate is HELD for ``hold_frames``,
+the filter COASTS on its last inputs for ``coast_frames`` more, then the estimate is
+INVALID (NaN) and the filter restarts from rest when usable data return. Listeners hear
+every estimate but the INVALID ones.
+
+**The last resort: the Hall flap angle.** With no accelerometer set that determines the
+reconstruction, the hub's Hall flap channel of the blade (hub channel ``2 (blade − 1)``)
+is the position input ``β_r`` of the filter, and its acceleration input is **zero**.
+The filter is then ``β̂/β = (K1 s + K2 Ω) / (s² + K1 s + K2 Ω)``: unity at DC (the
+coning, most of β, is exact) and no lag there; at 1/rev it gives |β̂/β| = √2 at −45°
+with the paper's gains (a 25 ms lag at 300 rpm), 1.12 at −27° with the critical ones.
+The alternative, the flap equation's dominant term ``β̈ ≈ −ν² Ω² β`` as the acceleration
+input, is exact near ω = νΩ but gives ``β̂/β = 1 − ν² Ω / K2`` at DC (−0.18 at 300 rpm
+with the paper's gains: the coning with the wrong sign), so it is not used.
+
+**Lost 1/rev pulses / stopped rotor.** Once Ω has been measured from two toggles, no
+toggle for ``lost_pulse_revs`` measured rev periods (or for ``60 / min_rpm`` s, whichever
+is shorter) makes the estimate INVALID from that update on: the bound is
+``lost_pulse_revs × period`` plus at most one frame interval. The filter restarts from
+rest once Ω is measured again, from two fresh toggles; a rev period longer than
+``60 / min_rpm`` is no rotation. Before the first two toggles Ω is assumed as above.
 """
 
 from __future__ import annotations
@@ -39,6 +67,12 @@ from operator import mul
 
 import numpy as np
 from scipy.linalg import expm
+
+from .accommodation import (COASTING, HALL, HELD, INVALID, NOMINAL, REDUCED, STATUS, VALID, AccommodationSpec,
+                            ChannelHealth, Solution, accommodation_spec, choose_solution)
+
+__all__ = ["STATUS", "VALID", "HELD", "COASTING", "REDUCED", "INVALID", "AccommodationSpec", "accommodation_spec",
+           "ObserverSpec", "KinematicObserver", "filter_poles", "filter_matrices", "GAIN_PRESETS"]
 
 
 def filter_poles(k1_per_rev: float, k2_per_rev: float, omega_rad_s: float) -> dict:
@@ -64,7 +98,7 @@ GAIN_PRESETS = {"paper": (1.0, 1.0), "critical": (2.0, 1.0)}
 
 
 def _view(buf: array) -> np.ndarray:
-    dtype = np.int64 if buf.typecode == "q" else np.float64
+    dtype = {"q": np.int64, "b": np.int8}.get(buf.typecode, np.float64)
     return np.frombuffer(buf, dtype=dtype) if len(buf) else np.zeros(0, dtype)
 
 
@@ -137,6 +171,10 @@ class ObserverSpec:
         Frame interval assumed before the timer gives one [s].
     min_rpm : float
         With no 1/rev toggle for ``60 / min_rpm`` s the rotor is taken as stopped [rpm].
+    accommodation : AccommodationSpec or None
+        Statuses, failed-channel rules and the lost-pulse bound (None: the defaults of
+        :class:`~latency_model.physics.accommodation.AccommodationSpec`; built from a
+        scenario by :func:`~latency_model.physics.accommodation.accommodation_spec`).
     """
 
     blade: int
@@ -154,6 +192,7 @@ class ObserverSpec:
     hall_mid: int
     nominal_dt_s: float
     min_rpm: float
+    accommodation: AccommodationSpec | None = None
 
 
 class KinematicObserver:
@@ -215,6 +254,8 @@ class KinematicObserver:
             sel = np.nonzero(on_blade)[0]
             M = np.column_stack([r[sel] - e, r[sel]])
             self.channels = [chans[i] for i in sel]
+            self.stations_in = [stations[i] for i in sel]
+            on_blade = on_blade[sel]
             need = 2
         else:
             raise ValueError(f"observer.mode = {self.mode!r}: allowed 'full', 'no_coriolis'")
@@ -247,10 +288,39 @@ class KinematicObserver:
         self._exact: dict = {}
         # One row per update, in typed buffers (array.array: cheap appends, no Python
         # object per update; numpy views without a copy at the end).
-        self._cols = [array("q")] + [array("d") for _ in self.COLUMNS[1:]]
+        self._cols = [array("q")] + [array("d") for _ in self.COLUMNS[1:-1]] + [array("b")]
         self._samples = array("d")
         self._appends = tuple(c.append for c in self._cols)  # bound once: one call per cell
         self._toggle_items: dict = {}  # on-board processing: hub items carrying the rev toggle
+        # Accommodation (issue 7): channel health, the reconstruction in use, statuses.
+        acc = o.accommodation if o.accommodation is not None else AccommodationSpec()
+        self.accommodation = acc
+        self.hinge_in = e
+        self.on_blade = [bool(x) for x in on_blade]
+        tops = {bi: bs.top for bi, bs in sensor_boards}
+        self._tops = [tops[bi] for bi, _, _, _ in self.channels]
+        nc = len(self.channels)
+        self.hall_idx = 2 * (o.blade - 1)
+        self._hall_top = 2 * o.hall_mid - 1
+        # References of the stuck test (accommodation module docstring); the Hall channel
+        # (index nc) is checked for rails only.
+        shaft = [j for j in range(nc) if not self.on_blade[j]]
+        refs = [[i for i in range(nc + 1) if i != j] if self.on_blade[j] else [i for i in shaft if i != j]
+                for j in range(nc)] + [[]]
+        self.health = ChannelHealth(self._tops + [self._hall_top], refs,
+                                    fail_after_frames=acc.fail_after_frames, stuck_frames=acc.stuck_frames)
+        self._nominal = Solution(NOMINAL, tuple(range(nc)), self._bdd_row, self._om2b_row, (1 << nc) - 1)
+        self.solution = self._nominal
+        self._solutions: dict = {}
+        self._k = 0  # frames seen with a rotor speed (the health monitor's clock)
+        self._gap = 0  # consecutive frames without usable data
+        self._last_out = None  # (β̂, β̂̇) of the last estimate, for HELD
+        self._edges_fresh = True  # False after lost pulses: Ω needs two new toggles
+        #: Declarations, in order: ``(t_s, frame, channel, "failed" | "recovered", reason)``,
+        #: ``channel`` a label ``"<board index>:<channel>"``, ``"hall"`` or ``"rev"``
+        #: (``"lost"`` / ``"measured"``: the 1/rev pulses), ``t_s`` the update's availability.
+        self.events: list = []
+        self._labels = [f"{bi}:{ch}" for bi, ch, _, _ in self.channels] + ["hall"]
 
     def _matrices(self, K1, K2, om, dt):
         # In front of the cache by rounded (Ω, Δt), one by the exact pair: it answers
@@ -269,7 +339,10 @@ class KinematicObserver:
         return m
 
     def on_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
-        """One observer update, run by the host when the compute time has elapsed."""
+        """One observer update, run by the host when the compute time has elapsed.
+
+        ``board_items[i]`` is None for a board whose packet the frame lacks (a partial
+        frame)."""
         # Host time axis from the hub timer (unwrapped), and the sample interval.
         if self.timer_mod and hub_timer is not None:
             if self.timer_prev is None:
@@ -283,45 +356,49 @@ class KinematicObserver:
             dt = self.nominal_dt
             self.t_host = (self.t_host or 0.0) + dt
         self._t_last.append(self.t_host)
-        # Rotor speed from the 1/rev toggle.
-        high = hub_items[self.toggle_idx] >= self.hall_mid
-        if self.toggle_prev is not None and high != self.toggle_prev:
-            self.edges.append(self.t_host)
-        self.toggle_prev = high
-        if self.t_start is None:
-            self.t_start = self.t_host
-        last_edge = self.edges[-1] if self.edges else self.t_start
-        if self.t_host - last_edge > self.stale_s:
-            om = 0.0  # no 1/rev toggle for too long: the rotor is not turning
-        elif len(self.edges) >= 2:
-            om = 2.0 * math.pi / (self.edges[-1] - self.edges[-2])
-            if self.omega_known_from_s is None:
-                self.omega_known_from_s = t_avail
-        elif len(self._t_last) > self.n and self._t_last[-1] > self._t_last[0]:
-            # Before two toggles: the last N intervals. (N x one interval would be off by the
-            # division's remainder: -0.05 % on 449-tick intervals at 300 rpm, +3 % on the
-            # longer last one.)
-            om = 2.0 * math.pi / (self._t_last[-1] - self._t_last[0])
-            self.assumed_updates += 1  # still not measured from the 1/rev: flagged as assumed
-        elif 0 < dt < math.inf:
-            # Before two 1/rev toggles the data do not give Ω: assume the frames are 1/N rev
-            # apart (wrong if triggers were skipped). Such updates are flagged (counted, and
-            # before :attr:`omega_known_from_s`).
-            om = 2.0 * math.pi / (self.n * dt)
-            self.assumed_updates += 1
-        else:
-            om = 0.0
+        om = self._omega(hub_items, dt, rec, t_avail)
         if not (om > 0 and 0 < dt < math.inf):
             self._no_estimate(rec, dt, om, t_avail)
             return
+        # Channel health: the counts of the channels in use, and the blade's Hall flap angle.
+        chans = self.channels
+        counts = [None if board_items[bi] is None else board_items[bi][ch] for bi, ch, _, _ in chans]
+        counts.append(hub_items[self.hall_idx])
+        bad, events = self.health.update(self._k, counts)
+        self._k += 1
+        if events:
+            self._declare(events, rec, t_avail)
+        sol = self.solution
+        if sol.kind is None or bad & sol.need_mask or (sol.kind == HALL and bad >> len(chans) & 1):
+            self._no_data(rec, dt, om, t_avail, counts, board_items)
+            return
         # Accelerometer samples in physical units, as the host decodes them.
-        if self.ideal_adc:
-            s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in self.channels]
+        if bad:
+            s = [math.nan if board_items[bi] is None else
+                 (float(rec.values[bi + 1][ch]) if self.ideal_adc else (board_items[bi][ch] - mid) * lsb)
+                 for bi, ch, lsb, mid in chans]
+        elif self.ideal_adc:
+            s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in chans]
         else:
-            s = [(board_items[bi][ch] - mid) * lsb for bi, ch, lsb, mid in self.channels]
+            s = [(board_items[bi][ch] - mid) * lsb for bi, ch, lsb, mid in chans]
         self._samples.extend(s)
-        bdd = sum(map(mul, self._bdd_row, s))
-        om2b = sum(map(mul, self._om2b_row, s))
+        if sol is self._nominal:
+            status = VALID
+            bdd = sum(map(mul, self._bdd_row, s))
+            om2b = sum(map(mul, self._om2b_row, s))
+        else:
+            status = REDUCED
+            if sol.kind == HALL:
+                bdd = 0.0  # the acceleration input of the last resort (module docstring)
+                om2b = om * om * ((counts[-1] - self.hall_mid) * self.accommodation.hall_lsb_rad)
+            else:
+                sub = [s[j] for j in sol.channels]
+                bdd = sum(map(mul, sol.bdd_row, sub))
+                om2b = sum(map(mul, sol.om2b_row, sub))
+        if self._gap > self.accommodation.hold_frames + self.accommodation.coast_frames:
+            self.y1 = self.y2 = 0.0  # back from INVALID: restart from rest
+            self.u_prev = None
+        self._gap = 0
         # Complementary filter, inputs u = (β_r Ω², β̈_r).
         K1, K2 = self.k1 * om, self.k2 * om
         u1, u2 = om2b, bdd
@@ -339,20 +416,117 @@ class KinematicObserver:
         self.y1, self.y2 = y1, y2
         self.u_prev = (u1, u2)
         om2 = om * om
-        a_frame, a_t, a_dt, a_om, a_bdd, a_b, a_bh, a_bdh, a_est = self._appends
+        a_frame, a_t, a_dt, a_om, a_bdd, a_b, a_bh, a_bdh, a_est, a_status = self._appends
         a_frame(rec.frame)
         a_t(self.t_host)
         a_dt(dt)
         a_om(om)
         a_bdd(bdd)
         a_b(om2b / om2)
-        a_bh(y1 / om2)
-        a_bdh(y2 / om)
+        b_hat, bd_hat = y1 / om2, y2 / om
+        a_bh(b_hat)
+        a_bdh(bd_hat)
         a_est(t_avail)
+        a_status(status)
+        self._last_out = (b_hat, bd_hat)
         if self.listeners:
-            b_hat, bd_hat = y1 / om2, y2 / om
             for listener in self.listeners:
                 listener(t_avail, self.blade, b_hat, bd_hat)
+
+    def _omega(self, hub_items, dt: float, rec, t_avail: float) -> float:
+        """The rotor speed the host measures from the 1/rev toggle channel [rad/s] (0: none)."""
+        high = hub_items[self.toggle_idx] >= self.hall_mid
+        if self.toggle_prev is not None and high != self.toggle_prev:
+            self.edges.append(self.t_host)
+        self.toggle_prev = high
+        if self.t_start is None:
+            self.t_start = self.t_host
+        edges = self.edges
+        if len(edges) >= 2:
+            period = edges[-1] - edges[-2]
+            if period > self.stale_s:
+                return 0.0  # slower than the slowest rotation the hub can time: none
+            bound = self.accommodation.lost_pulse_revs * period
+            if self.t_host - edges[-1] > (bound if bound < self.stale_s else self.stale_s):
+                # Lost pulses or a stopped rotor: INVALID from here until two fresh toggles.
+                del edges[:]
+                self._edges_fresh = False
+                self.events.append((t_avail, rec.frame, "rev", "lost", "no 1/rev toggle"))
+                return 0.0
+            if not self._edges_fresh:
+                self._edges_fresh = True
+                self.events.append((t_avail, rec.frame, "rev", "measured", "two fresh toggles"))
+            if self.omega_known_from_s is None:
+                self.omega_known_from_s = t_avail
+            return 2.0 * math.pi / period
+        if not self._edges_fresh:
+            return 0.0  # after lost pulses Ω is measured again, never assumed
+        last_edge = edges[-1] if edges else self.t_start
+        if self.t_host - last_edge > self.stale_s:
+            return 0.0  # no 1/rev toggle for too long: the rotor is not turning
+        if len(self._t_last) > self.n and self._t_last[-1] > self._t_last[0]:
+            # Before two toggles: the last N intervals. (N x one interval would be off by the
+            # division's remainder: -0.05 % on 449-tick intervals at 300 rpm, +3 % on the
+            # longer last one.)
+            self.assumed_updates += 1  # still not measured from the 1/rev: flagged as assumed
+            return 2.0 * math.pi / (self._t_last[-1] - self._t_last[0])
+        if 0 < dt < math.inf:
+            # Before two 1/rev toggles the data do not give Ω: assume the frames are 1/N rev
+            # apart (wrong if triggers were skipped). Such updates are flagged (counted, and
+            # before :attr:`omega_known_from_s`).
+            self.assumed_updates += 1
+            return 2.0 * math.pi / (self.n * dt)
+        return 0.0
+
+    def _declare(self, events, rec, t_avail: float) -> None:
+        """Channels declared failed or recovered: record them and re-choose the solution."""
+        nc = len(self.channels)
+        for j, what, reason in events:
+            self.events.append((t_avail, rec.frame, self._labels[j], what, reason))
+        failed = frozenset(j for j in range(nc) if self.health.failed[j] is not None)
+        hall_ok = self.health.failed[nc] is None
+        if not failed:
+            self.solution = self._nominal
+            return
+        key = (failed, hall_ok)
+        sol = self._solutions.get(key)
+        if sol is None:
+            sol = choose_solution(self.stations_in, self.on_blade, self.hinge_in, "full" if self.mode == "full"
+                                  else "no_coriolis", failed, self.accommodation.reduced_sensors, hall_ok)
+            self._solutions[key] = sol
+        self.solution = sol
+
+    def _no_data(self, rec, dt, om, t_avail, counts, board_items) -> None:
+        """A frame with no usable data: HELD, then COASTING, then INVALID."""
+        acc = self.accommodation
+        self._gap += 1
+        gap = self._gap
+        chans = self.channels
+        self._samples.extend([math.nan if board_items[bi] is None else
+                              (float(rec.values[bi + 1][ch]) if self.ideal_adc else (board_items[bi][ch] - mid) * lsb)
+                              for bi, ch, lsb, mid in chans])
+        nan = math.nan
+        if self._last_out is None or gap > acc.hold_frames + acc.coast_frames:
+            self._last_out = None
+            self._append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail, INVALID))
+            return
+        if gap <= acc.hold_frames:
+            status = HELD
+            b_hat, bd_hat = self._last_out
+        else:
+            status = COASTING
+            K1, K2 = self.k1 * om, self.k2 * om
+            P, G = self._matrices(K1, K2, om, dt)
+            p1, p2 = self.u_prev
+            w1, w2 = (2.0 * p1, 2.0 * p2) if self.method == "tustin" else (p1, p2)
+            y1 = P[0][0] * self.y1 + P[0][1] * self.y2 + G[0][0] * w1 + G[0][1] * w2
+            y2 = P[1][0] * self.y1 + P[1][1] * self.y2 + G[1][0] * w1 + G[1][1] * w2
+            self.y1, self.y2 = y1, y2
+            b_hat, bd_hat = y1 / (om * om), y2 / om
+            self._last_out = (b_hat, bd_hat)
+        self._append((rec.frame, self.t_host, dt, om, nan, nan, b_hat, bd_hat, t_avail, status))
+        for listener in self.listeners:
+            listener(t_avail, self.blade, b_hat, bd_hat)
 
     # -- on-board processing: the same update on a blade board, delivered by the host --
     def board_update(self, rec, toggle_high: bool, timer: int, board_items) -> tuple[float, float]:
@@ -364,6 +538,7 @@ class KinematicObserver:
         if items is None:
             items = [0] * (self.toggle_idx + 1)
             items[self.toggle_idx] = self.hall_mid if toggle_high else 0
+            items[self.hall_idx] = None  # a board has no Hall flap angle (declared missing)
             self._toggle_items[toggle_high] = items
         listeners, self.listeners = self.listeners, []
         n = len(self._cols[0])
@@ -390,12 +565,15 @@ class KinematicObserver:
                 listener(t_avail, self.blade, beta_rad, beta_dot_rad_s)
 
     def _no_estimate(self, rec, dt, om, t_avail) -> None:
-        """No rotation measured: no estimate, and the filter restarts when it turns again."""
+        """No rotation measured: no estimate (INVALID), and the filter restarts when it
+        turns again."""
         self.y1 = self.y2 = 0.0
         self.u_prev = None
+        self._last_out = None
+        self._gap = 0
         self._samples.extend([math.nan] * len(self.channels))
         nan = math.nan
-        self._append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail))
+        self._append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail, INVALID))
 
     def _append(self, row) -> None:
         for col, v in zip(self._cols, row):
@@ -403,13 +581,13 @@ class KinematicObserver:
 
     #: Columns of :attr:`rec`, in the order of the rows kept per update.
     COLUMNS = ("frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad_s2", "beta_recon_rad",
-               "beta_hat_rad", "beta_dot_hat_rad_s", "estimate_s")
+               "beta_hat_rad", "beta_dot_hat_rad_s", "estimate_s", "status")
 
     @property
     def rec(self) -> dict[str, np.ndarray]:
         """Every update so far, column by column (see :attr:`COLUMNS`): numpy arrays
-        (int64 ``frame``, float64 the rest) that are views of the buffers, valid until
-        the next update."""
+        (int64 ``frame``, int8 ``status`` (codes of :data:`STATUS`), float64 the rest)
+        that are views of the buffers, valid until the next update."""
         return {k: _view(c) for k, c in zip(self.COLUMNS, self._cols)}
 
     @property

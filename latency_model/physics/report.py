@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from .metrics import correlation, transient_end_s
+from .observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
 
 
 #: Rows of truth asked of the flap model at a time when building the traces.
@@ -37,6 +38,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     rows = rec["frame"]
     cols = [f"adc_{scn.boards[bi].name}_{ch}_s" for bi, ch, _, _ in obs.channels]
     t = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
+    t = _fill_sample_instants(t, frames, cols, rows)
     blade = scn.observer.blade - 1
     nb = model.flap.nb
     n = t.size
@@ -73,6 +75,60 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(cols_out, copy=False)
 
 
+def _fill_sample_instants(t, frames, cols, rows):
+    """Sample instants of partial frames: the mean over the channels that were sampled,
+    or the frame's trigger when none was (the complete frames are left as they are)."""
+    bad = ~np.isfinite(t)
+    if not bad.any():
+        return t
+    t = t.copy()
+    sub = np.array([frames[c].to_numpy(dtype=float)[rows[bad]] for c in cols])
+    with np.errstate(invalid="ignore"):
+        alt = np.nanmean(np.where(np.isfinite(sub), sub, np.nan), axis=0) if sub.size else np.full(bad.sum(), np.nan)
+    trig = frames["trigger_s"].to_numpy(dtype=float)[rows[bad]]
+    t[bad] = np.where(np.isfinite(alt), alt, trig)
+    return t
+
+
+def status_summary(status, estimate_s, end_s: float) -> dict:
+    """The ``estimate_status`` entry: ``counts`` (updates) and ``seconds`` (time each
+    status was the one the control law held: from an update's availability to the next,
+    the last to ``end_s``) per status name of :data:`~latency_model.physics.observer.STATUS`,
+    and ``codes`` (name of each code)."""
+    status = np.asarray(status, dtype=np.int64)
+    te = np.asarray(estimate_s, dtype=float)
+    held = np.diff(np.append(te, max(float(end_s), float(te[-1]) if te.size else 0.0))) if te.size else te
+    held = np.where(np.isfinite(held) & (held > 0), held, 0.0)
+    counts, seconds = {}, {}
+    for code, name in enumerate(STATUS):
+        m = status == code
+        counts[name] = int(m.sum())
+        seconds[name] = float(held[m].sum())
+    return {"counts": counts, "seconds": seconds, "codes": list(STATUS)}
+
+
+def error_peaks(traces: pd.DataFrame, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict:
+    """Peak |β̂ − β_true| of the flagged and of the unflagged estimates in a window [rad].
+
+    The estimates whose availability ``estimate_s`` lies in ``[t0_s, t1_s]``: ``unflagged``
+    are the VALID ones, ``flagged`` the HELD, COASTING and REDUCED ones (an INVALID
+    estimate has no value). ``beta_true_rad`` is the truth at the estimate's sample
+    instant, so the peaks are estimation errors, not the transport delay. Returns
+    ``{"flagged": {"peak_error_rad", "n"}, "unflagged": {...}, "invalid": n}``; a peak
+    with no estimates is None. For the fault table (``latency_model.faults.report``)."""
+    te = traces["estimate_s"].to_numpy(dtype=float)
+    st = traces["status"].to_numpy() if "status" in traces else np.zeros(te.size, dtype=np.int8)
+    err = np.abs(traces["beta_hat_rad"].to_numpy(dtype=float) - traces["beta_true_rad"].to_numpy(dtype=float))
+    win = (te >= t0_s) & (te <= t1_s)
+
+    def peak(m):
+        m = m & win & np.isfinite(err)
+        return {"peak_error_rad": float(err[m].max()) if m.any() else None, "n": int(m.sum())}
+
+    return {"flagged": peak((st == HELD) | (st == COASTING) | (st == REDUCED)), "unflagged": peak(st == VALID),
+            "invalid": int((win & (st == INVALID)).sum())}
+
+
 def physics_summary(model, traces: pd.DataFrame) -> dict:
     """``reconstruction``, ``estimate`` and ``observer`` entries of the summary."""
     obs = model.observer
@@ -86,9 +142,21 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     # The reconstruction divides by the host's Ω²: the updates with an assumed Ω (before
     # two 1/rev toggles, flagged) are left out of its metrics too.
     known = obs.omega_known_from_s
-    measured = traces if known is None else traces[traces["estimate_s"].to_numpy() >= known]
+    # Status rule (issue 7): every metric is over the VALID updates only; the others
+    # (held, coasting, reduced-sensor, invalid) are counted in ``excluded_updates``.
+    status = traces["status"].to_numpy()
+    valid = status == VALID
+    all_valid = bool(valid.all())
+    out["estimate_status"] = status_summary(status, traces["estimate_s"].to_numpy(), scn.duration_s)
+    vt = traces if all_valid else traces[valid]
+    measured = vt if known is None else vt[vt["estimate_s"].to_numpy() >= known]
     rec = correlation(measured["beta_true_rad"], measured["beta_recon_rad"])
     acc = correlation(measured["beta_ddot_true_rad_s2"], measured["beta_ddot_recon_rad_s2"])
+    if not len(vt):
+        out["reconstruction"] = out["estimate"] = None
+        out["warnings"] = ["no VALID estimate: no metrics (see estimate_status)"]
+        return out
+    traces = vt
     t = traces["t_sample_s"].to_numpy()
     tr = transient_end_s(t, traces["beta_true_rad"], traces["beta_hat_rad"])
     # Start-up rule: the metrics use the updates after the start-up transient AND from
@@ -112,6 +180,7 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         "rms_error_rad": est["rms_error"], "relative_rms_error": est["relative_rms_error"],
         "transient_s": tr,
         "beta_dot": {"r2": rate["r2"], "slope": rate["slope"], "rms_error_rad_s": rate["rms_error"]},
+        "excluded_updates": {name: n for name, n in out["estimate_status"]["counts"].items() if name != "valid"},
     }
     overruns = int(model.hub.overruns)
     out["startup"] = {"omega_known_from_s": known, "omega_assumed": known is None,
@@ -128,6 +197,11 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
                         f"skipped triggers make wrong; those updates are flagged and left out of the metrics")
     if overruns and est["r2"] is not None and est["r2"] < 0.9:
         warnings.append(f"{overruns} overruns corrupt the estimate: r2 = {est['r2']:.3f} after start-up")
+    if not all_valid:
+        c = out["estimate_status"]["counts"]
+        warnings.append("estimates flagged: " + ", ".join(f"{n} {name}" for name, n in c.items()
+                                                          if name != "valid" and n)
+                        + "; the estimate metrics are over the VALID updates only")
     out["warnings"] = warnings
     return out
 
