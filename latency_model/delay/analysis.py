@@ -23,10 +23,66 @@ from .fit import (CHUNK_POINTS, FrequencyResponse, HeldSignal, ShiftHeld, fit_fr
 from .models import fit_loes, fit_pure_delay
 from .pade import pade_table
 from .report import DelayReport, recommend
+from ..physics.metrics import transient_end_s
 
 #: Grid points per sample period (the step is T/(m + 0.618...)) [-].
 POINTS_PER_SAMPLE = 4
 METHODS = ("time_domain", "frequency_domain", "xcorr")
+#: Shortest stretch of VALID estimates a delay is fitted over, in revs of the rotor [rev]
+#: (2 s at 300 rpm: ten periods of the 1/rev, the band's main content).
+MIN_VALID_STRETCH_REVS = 10.0
+
+
+def valid_stretch(status, estimate_s, *, min_s: float) -> tuple[np.ndarray, str | None]:
+    """The rows a delay is fitted over, by the status rule (issue 7).
+
+    Every row VALID: all of them. Otherwise the longest contiguous run of VALID rows (by
+    the span of its availability instants), if it spans at least ``min_s``; else no rows
+    and the reason, which names the stretches that were not valid.
+
+    Returns ``(mask, reason)``: a boolean mask over the rows, and None or the reason.
+
+    Examples
+    --------
+    >>> m, why = valid_stretch([0, 0, 1, 0, 0, 0], [0.0, 1.0, 2.0, 3.0, 4.0, 5.0], min_s=1.5)
+    >>> m.tolist(), why
+    ([False, False, False, True, True, True], None)
+    >>> valid_stretch([0, 4, 0], [0.0, 1.0, 2.0], min_s=1.5)[1]
+    'the longest stretch of valid estimates spans 0 s (0 to 0 s), shorter than the 1.5 s a delay fit needs; not valid: invalid 1 to 1 s'
+    """
+    st = np.asarray(status)
+    te = np.asarray(estimate_s, dtype=float)
+    ok = st == 0
+    if ok.all():
+        return ok, None
+    # Runs of VALID rows: starts and ends (exclusive) from the edges of the mask.
+    edges = np.diff(np.concatenate(([0], ok.astype(np.int8), [0])))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    span = te[ends - 1] - te[starts] if starts.size else np.zeros(0)
+    span = np.where(np.isfinite(span), span, -1.0)
+    mask = np.zeros(st.size, dtype=bool)
+    if starts.size and span.max() >= min_s:
+        k = int(np.argmax(span))
+        mask[starts[k]:ends[k]] = True
+        return mask, None
+    # Not valid: runs of one status, named (at most 6, then how many more).
+    from ..physics.observer import STATUS
+    bad = np.nonzero(~ok)[0]
+    runs, i = [], 0
+    while i < bad.size:
+        j = i
+        while j + 1 < bad.size and bad[j + 1] == bad[j] + 1 and st[bad[j + 1]] == st[bad[i]]:
+            j += 1
+        runs.append(f"{STATUS[int(st[bad[i]])]} {te[bad[i]]:.4g} to {te[bad[j]]:.4g} s")
+        i = j + 1
+    more = f" and {len(runs) - 6} more" if len(runs) > 6 else ""
+    if starts.size:
+        k = int(np.argmax(span))
+        longest = f"spans {max(span[k], 0.0):.4g} s ({te[starts[k]]:.4g} to {te[ends[k] - 1]:.4g} s)"
+    else:
+        longest = "is empty (no valid estimate)"
+    return mask, (f"the longest stretch of valid estimates {longest}, shorter than the {min_s:.4g} s a delay "
+                  f"fit needs; not valid: " + ", ".join(runs[:6]) + more)
 
 
 @dataclass(frozen=True)
@@ -180,22 +236,48 @@ def _relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> f
 def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE) -> DelayReport:
     """Fit the equivalent delay of a physics run and describe it for a control designer.
 
-    Raises ValueError when the record cannot be fitted (too short, no coherent band).
+    **Status rule** (issue 7). A record whose estimates are all VALID is fitted whole,
+    after the start-up transient. Otherwise the fit uses only the longest contiguous
+    stretch of VALID estimates (:func:`valid_stretch`), after a transient measured on
+    that stretch when it does not start the record (the filter restarts from rest after
+    an invalid stretch), and refuses when that stretch spans less than
+    :data:`MIN_VALID_STRETCH_REVS` revs, with a reason naming the stretches that were
+    not valid (HELD, COASTING and REDUCED estimates are not a model of the nominal
+    system's delay).
+
+    Raises ValueError when the record cannot be fitted (too short, no coherent band, no
+    long enough valid stretch).
     """
     model = result.model
     tr = result.traces
     s = result.summary
     scn = model.scenario
     blade = scn.observer.blade - 1
+    omega = float(model.rotor_speed.omega(0.0))
+    rev_hz = omega / (2 * math.pi)
     ok = tr["beta_hat_rad"].notna().to_numpy()
     t_samp_all = tr["t_sample_s"].to_numpy()
+    status = tr["status"].to_numpy() if "status" in tr else np.zeros(len(tr), dtype=np.int8)
+    stretch_start = None
+    if not (status == 0).all():
+        rev_s = 1.0 / rev_hz if rev_hz > 0 else math.inf
+        mask, why = valid_stretch(status, tr["estimate_s"].to_numpy(), min_s=MIN_VALID_STRETCH_REVS * rev_s)
+        if why is not None:
+            raise ValueError(why)
+        ok = ok & mask
+        first = int(np.argmax(mask))
+        if first > 0:
+            stretch_start = first
     t_av = tr["estimate_s"].to_numpy()[ok]
     yv = tr["beta_hat_rad"].to_numpy()[ok]
     T = float(np.median(np.diff(t_samp_all)))
     t_start = t_samp_all[0] + (s["estimate"]["transient_s"] or 0.0) + T
+    if stretch_start is not None:
+        # The filter restarted at the stretch: its own transient, from its first update.
+        ts = t_samp_all[ok]
+        b_true = tr["beta_true_rad"].to_numpy()[ok]
+        t_start = max(t_start, float(ts[0]) + transient_end_s(ts, b_true, yv) + T)
     t_end = min(float(t_av[-1]), scn.duration_s)
-    omega = float(model.rotor_speed.omega(0.0))
-    rev_hz = omega / (2 * math.pi)
     tau_max = 6 * T + 0.01
     band = (0.0, min(0.4 / T, 4 * rev_hz))
     estimate = HeldSignal(t_av, yv)
