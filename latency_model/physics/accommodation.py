@@ -245,40 +245,43 @@ class ChannelHealth:
         this frame (missing, at a rail, or the channel is declared failed), and the
         declarations made, as ``(channel, "failed" | "recovered", reason)``."""
         bad = 0
-        events = []
-        tops, failed = self.tops, self.failed
+        events = ()
+        tops, failed, prev, last_change = self.tops, self.failed, self.prev, self.last_change
+        bad_run = self.bad_run
         for j in range(self.n):
             c = counts[j]
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
                 self.good_run[j] = 0
-                self.bad_run[j] += 1
-                self.last_change[j] = k  # no evidence of a frozen count across a gap
-                self.prev[j] = None
-                if failed[j] is None and self.bad_run[j] >= self.fail_after:
+                bad_run[j] += 1
+                last_change[j] = k  # no evidence of a frozen count across a gap
+                prev[j] = None
+                if failed[j] is None and bad_run[j] >= self.fail_after:
                     failed[j] = "missing" if c is None else "rail"
                     self.failed_mask |= 1 << j
-                    events.append((j, "failed", failed[j]))
+                    events = [*events, (j, "failed", failed[j])]
                 continue
-            self.bad_run[j] = 0
-            if c != self.prev[j]:
-                if self.prev[j] is not None:
+            bad_run[j] = 0
+            p = prev[j]
+            if c != p:
+                if p is not None:
                     self.recent[j].append(k)
-                    self.moved[j] = True
-                self.prev[j] = c
-                self.last_change[j] = k
-            elif (failed[j] is None and self.refs[j] and k - self.last_change[j] + 1 >= self.stuck
+                    if failed[j] is not None:
+                        self.moved[j] = True
+                prev[j] = c
+                last_change[j] = k
+            elif (failed[j] is None and k - last_change[j] + 1 >= self.stuck and self.refs[j]
                   and self._moving(j)):
                 failed[j] = "stuck"
                 self.failed_mask |= 1 << j
                 self.moved[j] = False
                 self.good_run[j] = 0
-                events.append((j, "failed", "stuck"))
+                events = [*events, (j, "failed", "stuck")]
             if failed[j] is not None:
                 if self.moved[j]:
                     self.good_run[j] += 1
                     if self.good_run[j] >= self.fail_after:
-                        events.append((j, "recovered", failed[j]))
+                        events = [*events, (j, "recovered", failed[j])]
                         failed[j] = None
                         self.failed_mask &= ~(1 << j)
                         self.good_run[j] = 0
