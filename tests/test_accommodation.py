@@ -426,3 +426,22 @@ def test_a_delay_fit_is_refused_when_no_valid_stretch_is_long_enough(paper_run):
     with pytest.raises(ValueError, match=r"the longest stretch of valid estimates spans .* shorter than the 2 s "
                                          r"a delay fit needs; not valid: invalid 1\.[0-9]+ to 7 s"):
         analyze(_with_invalid(paper_run, 1.0, 7.0))
+
+
+def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
+    """300 rpm to rest in 20 ms at 2 s (the last 1/rev edge at 2.0 s): INVALID from
+    ``lost_pulse_revs`` revs after it (plus a frame and the transport), nothing VALID
+    after, and the VALID estimates stay near the truth (the old rule published 1.45 rad
+    errors unflagged)."""
+    r = lm.run(PAPER, duration_s=3.0,
+               overrides={"rotor.rpm_profile": [[0.0, 300.0], [2.0, 300.0], [2.02, 0.0], [3.0, 0.0]]})
+    tr = r.traces
+    s, te = tr["status"].to_numpy(), tr["estimate_s"].to_numpy()
+    first = int(np.argmax(s == INVALID))
+    assert 0.3 < te[first] - 2.0 <= 0.3 + 2 / 320 + 0.005
+    assert (s[first:] == INVALID).all() and not (s[:first] == INVALID).any()
+    err = np.abs(tr["beta_hat_rad"] - tr["beta_true_rad"]).to_numpy()
+    assert np.nanmax(err[s == VALID]) < 0.12
+    assert ("rev", "lost") in [e[2:4] for e in r.model.observer.events]
+    c = r.summary["estimate_status"]["counts"]
+    assert sum(c.values()) == len(tr) and c["invalid"] == len(tr) - first

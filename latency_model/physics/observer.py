@@ -538,8 +538,12 @@ class KinematicObserver:
         if items is None:
             items = [0] * (self.toggle_idx + 1)
             items[self.toggle_idx] = self.hall_mid if toggle_high else 0
-            items[self.hall_idx] = None  # a board has no Hall flap angle (declared missing)
+            items[self.hall_idx] = None
             self._toggle_items[toggle_high] = items
+            # A board has no Hall flap angle: absent from the start, not a failure to report.
+            h, nc = self.health, len(self.channels)
+            h.failed[nc] = "absent"
+            h.failed_mask |= 1 << nc
         listeners, self.listeners = self.listeners, []
         n = len(self._cols[0])
         try:

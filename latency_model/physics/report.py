@@ -130,7 +130,14 @@ def error_peaks(traces: pd.DataFrame, t0_s: float = -math.inf, t1_s: float = mat
 
 
 def physics_summary(model, traces: pd.DataFrame) -> dict:
-    """``reconstruction``, ``estimate`` and ``observer`` entries of the summary."""
+    """``reconstruction``, ``estimate``, ``observer`` and ``estimate_status`` entries of
+    the summary.
+
+    **Status rule** (issue 7): the reconstruction and estimate metrics are over the VALID
+    updates only (HELD, COASTING, REDUCED and INVALID ones are counted in
+    ``estimate.excluded_updates`` and named in a warning); ``estimate_status`` gives the
+    count and time of every status (:func:`status_summary`). A record that is all VALID
+    gives the metrics it gave before statuses existed, bit for bit."""
     obs = model.observer
     scn = model.scenario
     om = float(model.rotor_speed.omega(0.0))
