@@ -445,3 +445,19 @@ def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
     assert ("rev", "lost") in [e[2:4] for e in r.model.observer.events]
     c = r.summary["estimate_status"]["counts"]
     assert sum(c.values()) == len(tr) and c["invalid"] == len(tr) - first
+
+
+def _scenario_reaches_the_observer():
+    from latency_model.hardware import observer_spec
+    return observer_spec(from_dict({}), 1, 2048).accommodation is not None
+
+
+@pytest.mark.skipif(not _scenario_reaches_the_observer(),
+                    reason="needs hardware.observer_spec to pass accommodation=accommodation_spec(scn) "
+                           "(helper A's file; the two-line change is in helper C's report)")
+def test_the_scenario_keys_reach_the_observer():
+    r = lm.run(PAPER, duration_s=0.05, overrides={"observer.hold_frames": 7, "observer.lost_pulse_revs": 3.0,
+                                                  "sensors.hall_range_deg": 90.0})
+    a = r.model.observer.accommodation
+    assert (a.hold_frames, a.lost_pulse_revs) == (7, 3.0)
+    assert a.hall_lsb_rad == pytest.approx(math.radians(90.0) / 2048)

@@ -225,9 +225,17 @@ def _blade_rows(model, frames: pd.DataFrame, obs):
     names = [b.name for b in model.scenario.boards]
     cols = [f"adc_{names[bi]}_{ch}_s" for bi, ch, _, _ in obs.channels]
     t_sample = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
-    return {"frame": rows.copy(), "t_sample_s": t_sample, "estimate_s": rec["estimate_s"].copy(),
-            "beta_hat_rad": rec["beta_hat_rad"].copy(), "beta_dot_hat_rad_s": rec["beta_dot_hat_rad_s"].copy(),
-            "beta_recon_rad": rec["beta_recon_rad"].copy()}
+    t_sample = _fill_sample_instants(t_sample, frames, cols, rows)
+    out = {"frame": rows.copy(), "t_sample_s": t_sample, "estimate_s": rec["estimate_s"].copy(),
+           "beta_hat_rad": rec["beta_hat_rad"].copy(), "beta_dot_hat_rad_s": rec["beta_dot_hat_rad_s"].copy(),
+           "beta_recon_rad": rec["beta_recon_rad"].copy()}
+    # The status rule: only VALID updates enter the comparison (the others read as no
+    # estimate: NaN, so the held signal has no value while they are held).
+    flagged = rec["status"] != VALID
+    if flagged.any():
+        for k in ("beta_hat_rad", "beta_dot_hat_rad_s", "beta_recon_rad"):
+            out[k][flagged] = np.nan
+    return out
 
 
 def _mbc_rates(beta, beta_dot, psis, omega):
@@ -263,6 +271,9 @@ def multiblade_summary(model, frames: pd.DataFrame) -> dict | None:
     reconstructions (before the filter and the hold), at the frames' sample instants,
     against the truth there, absolute and over the truth's RMS (zero, to rounding, with
     perfect sensors and simultaneous sampling).
+
+    **Status rule.** Only VALID estimates enter the comparison: while a blade holds a
+    HELD, COASTING, REDUCED or INVALID estimate, the grid points are left out.
 
     **Start-up rule.** The comparison starts when every blade's observer has passed its
     start-up transient (:func:`latency_model.physics.metrics.transient_end_s` of its own
