@@ -461,3 +461,50 @@ def test_the_scenario_keys_reach_the_observer():
     a = r.model.observer.accommodation
     assert (a.hold_frames, a.lost_pulse_revs) == (7, 3.0)
     assert a.hall_lsb_rad == pytest.approx(math.radians(90.0) / 2048)
+
+
+@pytest.fixture(scope="module")
+def silent_outboard(request):
+    """The paper's rig whose outboard packets stop reaching the observer at 4 s, delivered
+    as the host delivers a partial frame (``None`` for the missing board)."""
+    from latency_model import runner
+
+    orig = runner.Model._on_frame_callback
+
+    def partial(self):
+        f = orig(self)
+
+        def on_frame(rec, hub_items, hub_timer, board_items, t_s):
+            if t_s >= 4.0:
+                board_items = [board_items[0], None]
+            f(rec, hub_items, hub_timer, board_items, t_s)
+        return on_frame
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(runner.Model, "_on_frame_callback", partial)
+    try:
+        yield lm.run(PAPER, duration_s=7.0)
+    finally:
+        mp.undo()
+
+
+def test_a_silent_outboard_board_is_held_then_reduced_through_the_whole_run(silent_outboard):
+    r = silent_outboard
+    tr, s = r.traces, r.summary
+    st, te = tr["status"].to_numpy(), tr["estimate_s"].to_numpy()
+    k = int(np.argmax(te >= 4.0))
+    assert (st[:k] == VALID).all()
+    assert st[k:].tolist() == [HELD, HELD] + [REDUCED] * (len(st) - k - 2)
+    c = s["estimate_status"]["counts"]
+    assert (c["valid"], c["held"], c["reduced"]) == (k, 2, len(st) - k - 2)
+    assert s["estimate"]["excluded_updates"]["reduced"] == len(st) - k - 2
+    assert any("flagged" in w for w in s["warnings"])
+    # The delay is fitted over the VALID stretch (0 to 4 s) only.
+    assert r.delay is not None and r.delay.window_s[1] < 4.0
+    # Errors while flagged and not flagged, for the fault table.
+    p = error_peaks(tr)
+    assert p["flagged"]["n"] == len(st) - k and p["unflagged"]["n"] == k
+    late = error_peaks(tr, 1.0)  # after the start-up transient
+    # The Hall fallback (chirp up to 10 Hz, its 1/rev gain and lag) stays within 0.03 rad;
+    # the nominal estimate after its transient within 0.01 rad.
+    assert 0 < late["unflagged"]["peak_error_rad"] < 0.01 < late["flagged"]["peak_error_rad"] < 0.03
