@@ -508,3 +508,45 @@ def test_a_silent_outboard_board_is_held_then_reduced_through_the_whole_run(sile
     # The Hall fallback (chirp up to 10 Hz, its 1/rev gain and lag) stays within 0.03 rad;
     # the nominal estimate after its transient within 0.01 rad.
     assert 0 < late["unflagged"]["peak_error_rad"] < 0.01 < late["flagged"]["peak_error_rad"] < 0.03
+
+
+def reference_statuses(missing, hold, coast, fail_after):
+    """The hold/coast/invalid rule, written out as a specification (reduced_sensors off,
+    the missing board in the set in use)."""
+    out, failed, bad_run, good_run, gap, have_last = [], False, 0, 0, 0, False
+    for m in missing:
+        if m:
+            bad_run, good_run = bad_run + 1, 0
+            failed = failed or bad_run >= fail_after
+        else:
+            bad_run = 0
+            if failed:
+                good_run += 1
+                if good_run >= fail_after:
+                    failed, good_run = False, 0
+        if not m and not failed:
+            out.append(VALID)
+            gap, have_last = 0, True
+            continue
+        gap += 1
+        if not have_last or gap > hold + coast:
+            out.append(INVALID)
+            have_last = False
+        else:
+            out.append(HELD if gap <= hold else COASTING)
+    return out
+
+
+@given(runs=st.lists(st.tuples(st.booleans(), st.integers(1, 12)), min_size=1, max_size=14),
+       hold=st.integers(0, 4), coast=st.integers(0, 6), fail_after=st.integers(1, 5))
+def test_statuses_follow_the_hold_coast_invalid_rule(runs, hold, coast, fail_after):
+    missing = [m for m, n in runs for _ in range(n)]
+    obs = observer(reduced_sensors=False, hold_frames=hold, coast_frames=coast, fail_after_frames=fail_after)
+    rig = Rig(obs)
+    for m in missing:
+        rig.frame(missing={1} if m else ())
+    s = status(obs)
+    assert s.tolist() == reference_statuses(missing, hold, coast, fail_after)
+    assert len(rig.heard) == int((s != INVALID).sum())
+    assert np.isnan(obs.rec["beta_hat_rad"][s == INVALID]).all()
+    assert np.isfinite(obs.rec["beta_hat_rad"][s != INVALID]).all()
