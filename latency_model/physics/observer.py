@@ -209,7 +209,17 @@ class KinematicObserver:
     listeners : list of callable
         Each is called as ``listener(t_avail_s, blade, beta_hat_rad, beta_dot_hat_rad_s)``
         when an estimate is produced (``blade`` 1..), at the instant it is available
-        to the control law (a closed loop attaches here).
+        to the control law (a closed loop attaches here): for VALID, REDUCED, HELD and
+        COASTING estimates, never for INVALID ones (the law holds its last command).
+    events : list of tuple
+        Declarations ``(t_s, frame, channel, what, reason)``: channels failed/recovered,
+        the 1/rev pulses lost/measured (see :mod:`latency_model.physics.accommodation`).
+    health : ChannelHealth
+        The channels' failure declarations (``health.failed``; the last entry is the
+        blade's Hall flap channel).
+    solution : Solution
+        The reconstruction in use (``solution.kind``: ``"nominal"``, ``"subset"``,
+        ``"blade_only"``, ``"hall"`` or None).
     """
 
     def __init__(self, spec: ObserverSpec, sensor_boards):
