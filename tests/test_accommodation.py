@@ -397,7 +397,8 @@ def test_a_default_run_is_all_valid(paper_run):
     tr, s = paper_run.traces, paper_run.summary
     assert tr["status"].dtype == np.int8 and (tr["status"] == VALID).all()
     assert s["estimate_status"]["counts"]["valid"] == len(tr)
-    assert s["estimate"]["excluded_updates"] == {"held": 0, "coasting": 0, "reduced": 0, "invalid": 0}
+    assert s["estimate"]["excluded_updates"] == {"held": 0, "coasting": 0, "reduced": 0, "invalid": 0,
+                                                 "stale_omega": 0}
     assert s["estimate_status"]["seconds"]["valid"] == pytest.approx(8.0 - tr["estimate_s"].iloc[0])
 
 
@@ -445,6 +446,13 @@ def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
     assert ("rev", "lost") in [e[2:4] for e in r.model.observer.events]
     c = r.summary["estimate_status"]["counts"]
     assert sum(c.values()) == len(tr) and c["invalid"] == len(tr) - first
+    # The metrics leave out the updates made with the Ω the host later found stale
+    # (after the last toggle, before the declaration): what remains tracks the truth.
+    (t0, t1), = r.model.observer.stale_omega_s
+    th = tr["t_host_s"].to_numpy()
+    n_stale = int(((th > t0) & (th < t1) & (s == VALID)).sum())
+    assert r.summary["estimate"]["excluded_updates"]["stale_omega"] == n_stale > 0
+    assert r.summary["estimate"]["r2"] > 0.99
 
 
 def _scenario_reaches_the_observer():

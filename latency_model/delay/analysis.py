@@ -238,7 +238,9 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
 
     **Status rule** (issue 7). A record whose estimates are all VALID is fitted whole,
     after the start-up transient. Otherwise the fit uses only the longest contiguous
-    stretch of VALID estimates (:func:`valid_stretch`), after a transient measured on
+    stretch of VALID estimates (:func:`valid_stretch`; the updates made with an Ω the
+    host later found stale, between the last 1/rev toggle and a lost-pulse declaration,
+    count as not valid), after a transient measured on
     that stretch when it does not start the record (the filter restarts from rest after
     an invalid stretch), and refuses when that stretch spans less than
     :data:`MIN_VALID_STRETCH_REVS` revs, with a reason naming the stretches that were
@@ -258,6 +260,12 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     ok = tr["beta_hat_rad"].notna().to_numpy()
     t_samp_all = tr["t_sample_s"].to_numpy()
     status = tr["status"].to_numpy() if "status" in tr else np.zeros(len(tr), dtype=np.int8)
+    windows = getattr(model.observer, "stale_omega_s", ())
+    if windows:
+        from ..physics.observer import INVALID
+        from ..physics.report import stale_omega_rows
+        # Updates with an Ω later found stale (before a lost-pulse declaration): not valid.
+        status = np.where(stale_omega_rows(tr, windows) & (status == 0), INVALID, status)
     stretch_start = None
     if not (status == 0).all():
         rev_s = 1.0 / rev_hz if rev_hz > 0 else math.inf

@@ -331,6 +331,10 @@ class KinematicObserver:
         #: (``"lost"`` / ``"measured"``: the 1/rev pulses), ``t_s`` the update's availability.
         self.events: list = []
         self._labels = [f"{bi}:{ch}" for bi, ch, _, _ in self.channels] + ["hall"]
+        #: Host-time windows ``(last toggle, declaration)`` [s] of each lost-pulse
+        #: declaration: the updates in them used an Ω that was stale, which the host could
+        #: only know afterwards (the metrics and delay fits leave them out).
+        self.stale_omega_s: list = []
 
     def _matrices(self, K1, K2, om, dt):
         # In front of the cache by rounded (Ω, Δt), one by the exact pair: it answers
@@ -459,6 +463,7 @@ class KinematicObserver:
             bound = self.accommodation.lost_pulse_revs * period
             if self.t_host - edges[-1] > (bound if bound < self.stale_s else self.stale_s):
                 # Lost pulses or a stopped rotor: INVALID from here until two fresh toggles.
+                self.stale_omega_s.append((edges[-1], self.t_host))
                 del edges[:]
                 self._edges_fresh = False
                 self.events.append((t_avail, rec.frame, "rev", "lost", "no 1/rev toggle"))

@@ -90,6 +90,27 @@ def _fill_sample_instants(t, frames, cols, rows):
     return t
 
 
+def stale_omega_rows(traces: pd.DataFrame, windows) -> np.ndarray:
+    """Rows whose update used an Ω the host later found stale: host time ``t_host_s``
+    after the last 1/rev toggle and before the lost-pulse declaration of a window of
+    :attr:`~latency_model.physics.observer.KinematicObserver.stale_omega_s`."""
+    th = traces["t_host_s"].to_numpy(dtype=float)
+    m = np.zeros(th.size, dtype=bool)
+    for t0, t1 in windows:
+        m |= (th > t0) & (th < t1)
+    return m
+
+
+def metric_rows(model, traces: pd.DataFrame) -> np.ndarray:
+    """The rows the estimate metrics and the delay fit may use (the status rule): VALID
+    updates, less those made with a stale Ω before a lost-pulse declaration."""
+    valid = traces["status"].to_numpy() == VALID
+    windows = getattr(model.observer, "stale_omega_s", ())
+    if windows:
+        valid &= ~stale_omega_rows(traces, windows)
+    return valid
+
+
 def status_summary(status, estimate_s, end_s: float) -> dict:
     """The ``estimate_status`` entry: ``counts`` (updates) and ``seconds`` (time each
     status was the one the control law held: from an update's availability to the next,
@@ -152,7 +173,7 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     # Status rule (issue 7): every metric is over the VALID updates only; the others
     # (held, coasting, reduced-sensor, invalid) are counted in ``excluded_updates``.
     status = traces["status"].to_numpy()
-    valid = status == VALID
+    valid = metric_rows(model, traces)
     all_valid = bool(valid.all())
     out["estimate_status"] = status_summary(status, traces["estimate_s"].to_numpy(), scn.duration_s)
     vt = traces if all_valid else traces[valid]
@@ -187,7 +208,8 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         "rms_error_rad": est["rms_error"], "relative_rms_error": est["relative_rms_error"],
         "transient_s": tr,
         "beta_dot": {"r2": rate["r2"], "slope": rate["slope"], "rms_error_rad_s": rate["rms_error"]},
-        "excluded_updates": {name: n for name, n in out["estimate_status"]["counts"].items() if name != "valid"},
+        "excluded_updates": {**{name: n for name, n in out["estimate_status"]["counts"].items() if name != "valid"},
+                             "stale_omega": int(out["estimate_status"]["counts"]["valid"] - valid.sum())},
     }
     overruns = int(model.hub.overruns)
     out["startup"] = {"omega_known_from_s": known, "omega_assumed": known is None,
@@ -206,8 +228,11 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         warnings.append(f"{overruns} overruns corrupt the estimate: r2 = {est['r2']:.3f} after start-up")
     if not all_valid:
         c = out["estimate_status"]["counts"]
-        warnings.append("estimates flagged: " + ", ".join(f"{n} {name}" for name, n in c.items()
-                                                          if name != "valid" and n)
+        stale = int(c["valid"] - valid.sum())
+        warnings.append("estimates flagged: " + ", ".join([f"{n} {name}" for name, n in c.items()
+                                                           if name != "valid" and n]
+                                                          + ([f"{stale} valid with a stale rotor speed before a "
+                                                              f"lost-pulse declaration"] if stale else []))
                         + "; the estimate metrics are over the VALID updates only")
     out["warnings"] = warnings
     return out
