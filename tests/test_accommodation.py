@@ -397,6 +397,7 @@ def test_a_default_run_is_all_valid(paper_run):
     tr, s = paper_run.traces, paper_run.summary
     assert tr["status"].dtype == np.int8 and (tr["status"] == VALID).all()
     assert s["estimate_status"]["counts"]["valid"] == len(tr)
+    assert s["estimate_status"]["events"] == [] and s["estimate_status"]["events_left_off"] == 0
     assert s["estimate"]["excluded_updates"] == {"held": 0, "coasting": 0, "reduced": 0, "invalid": 0,
                                                  "stale_omega": 0}
     assert s["estimate_status"]["seconds"]["valid"] == pytest.approx(8.0 - tr["estimate_s"].iloc[0])
@@ -444,6 +445,8 @@ def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
     err = np.abs(tr["beta_hat_rad"] - tr["beta_true_rad"]).to_numpy()
     assert np.nanmax(err[s == VALID]) < 0.12
     assert ("rev", "lost") in [e[2:4] for e in r.model.observer.events]
+    lost = [e for e in r.summary["estimate_status"]["events"] if e["event"] == "lost"]
+    assert len(lost) == 1 and lost[0]["channel"] == "rev" and lost[0]["t_s"] == pytest.approx(te[first])
     c = r.summary["estimate_status"]["counts"]
     assert sum(c.values()) == len(tr) and c["invalid"] == len(tr) - first
     # The metrics leave out the updates made with the Ω the host later found stale
@@ -507,6 +510,11 @@ def test_a_silent_outboard_board_is_held_then_reduced_through_the_whole_run(sile
     assert (c["valid"], c["held"], c["reduced"]) == (k, 2, len(st) - k - 2)
     assert s["estimate"]["excluded_updates"]["reduced"] == len(st) - k - 2
     assert any("flagged" in w for w in s["warnings"])
+    # Detected at the third missing frame: both outboard normal axes, named and timed.
+    ev = s["estimate_status"]["events"]
+    assert [(e["channel"], e["event"], e["reason"]) for e in ev] == [("1:2", "failed", "missing"),
+                                                                     ("1:5", "failed", "missing")]
+    assert ev[0]["t_s"] == te[k + 2] and ev[0]["frame"] == tr["frame"].iloc[k + 2]
     # The delay is fitted over the VALID stretch (0 to 4 s) only.
     assert r.delay is not None and r.delay.window_s[1] < 4.0
     # Errors while flagged and not flagged, for the fault table.

@@ -111,6 +111,23 @@ def metric_rows(model, traces: pd.DataFrame) -> np.ndarray:
     return valid
 
 
+#: Most accommodation events listed in the summary (the rest are counted).
+MAX_SUMMARY_EVENTS = 1000
+
+
+def events_summary(model) -> dict:
+    """``events``: every observer's declarations in time order, as
+    ``{"t_s", "frame", "blade", "channel", "event", "reason"}`` (channels failed or
+    recovered, 1/rev pulses lost or measured; at most :data:`MAX_SUMMARY_EVENTS`), and
+    ``events_left_off`` (how many more)."""
+    observers = getattr(model, "observers", None) or {model.observer.blade: model.observer}
+    rows = sorted(((t, f, b, ch, what, why) for b, o in observers.items() for t, f, ch, what, why in o.events),
+                  key=lambda e: (e[1], e[2]))
+    ev = [{"t_s": float(t), "frame": int(f), "blade": int(b), "channel": ch, "event": what, "reason": why}
+          for t, f, b, ch, what, why in rows[:MAX_SUMMARY_EVENTS]]
+    return {"events": ev, "events_left_off": max(0, len(rows) - MAX_SUMMARY_EVENTS)}
+
+
 def status_summary(status, estimate_s, end_s: float) -> dict:
     """The ``estimate_status`` entry: ``counts`` (updates) and ``seconds`` (time each
     status was the one the control law held: from an update's availability to the next,
@@ -176,6 +193,7 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     valid = metric_rows(model, traces)
     all_valid = bool(valid.all())
     out["estimate_status"] = status_summary(status, traces["estimate_s"].to_numpy(), scn.duration_s)
+    out["estimate_status"].update(events_summary(model))
     vt = traces if all_valid else traces[valid]
     measured = vt if known is None else vt[vt["estimate_s"].to_numpy() >= known]
     rec = correlation(measured["beta_true_rad"], measured["beta_recon_rad"])
