@@ -58,7 +58,7 @@ STATUS = ("valid", "held", "coasting", "reduced", "invalid")
 REFERENCE_CHANGES = 3
 
 #: Failure reasons of a channel.
-REASONS = ("missing", "rail", "stuck")
+REASONS = ("missing", "rail", "stuck", "absent")  # absent: a computing board has no Hall angle
 
 
 @dataclass(frozen=True, kw_only=True)
