@@ -238,8 +238,14 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     if known is None:
         warnings.append("the host never saw two 1/rev toggles: its rotor speed is assumed from a 1/N-rev "
                         "frame interval for the whole run (estimate flagged)")
-    if overruns and obs.assumed_updates:
-        warnings.append(f"{overruns} overruns: until the host had seen two 1/rev toggles "
+    early = overruns
+    if overruns and known is not None:
+        # Only the overruns before Ω was measured can have made the assumed Ω wrong.
+        fc = model.frames
+        skipped = np.array(fc.skipped[:fc.n], dtype=bool)
+        early = int((skipped & (np.array(fc.trigger_s[:fc.n]) < known)).sum())
+    if early and obs.assumed_updates:
+        warnings.append(f"{early} overruns: until the host had seen two 1/rev toggles "
                         f"({obs.assumed_updates} updates) its rotor speed assumed frames 1/N rev apart, which "
                         f"skipped triggers make wrong; those updates are flagged and left out of the metrics")
     if overruns and est["r2"] is not None and est["r2"] < 0.9:
