@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from .metrics import correlation, transient_end_s
+from .observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
 
 
 #: Rows of truth asked of the flap model at a time when building the traces.
@@ -37,6 +38,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     rows = rec["frame"]
     cols = [f"adc_{scn.boards[bi].name}_{ch}_s" for bi, ch, _, _ in obs.channels]
     t = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
+    t = _fill_sample_instants(t, frames, cols, rows)
     blade = scn.observer.blade - 1
     nb = model.flap.nb
     n = t.size
@@ -73,8 +75,107 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(cols_out, copy=False)
 
 
+def _fill_sample_instants(t, frames, cols, rows):
+    """Sample instants of partial frames: the mean over the channels that were sampled,
+    or the frame's trigger when none was (the complete frames are left as they are)."""
+    bad = ~np.isfinite(t)
+    if not bad.any():
+        return t
+    t = t.copy()
+    sub = np.array([frames[c].to_numpy(dtype=float)[rows[bad]] for c in cols])
+    with np.errstate(invalid="ignore"):
+        alt = np.nanmean(np.where(np.isfinite(sub), sub, np.nan), axis=0) if sub.size else np.full(bad.sum(), np.nan)
+    trig = frames["trigger_s"].to_numpy(dtype=float)[rows[bad]]
+    t[bad] = np.where(np.isfinite(alt), alt, trig)
+    return t
+
+
+def stale_omega_rows(traces: pd.DataFrame, windows) -> np.ndarray:
+    """Rows whose update used an Ω the host later found stale: host time ``t_host_s``
+    after the last 1/rev toggle and before the lost-pulse declaration of a window of
+    :attr:`~latency_model.physics.observer.KinematicObserver.stale_omega_s`."""
+    th = traces["t_host_s"].to_numpy(dtype=float)
+    m = np.zeros(th.size, dtype=bool)
+    for t0, t1 in windows:
+        m |= (th > t0) & (th < t1)
+    return m
+
+
+def metric_rows(model, traces: pd.DataFrame) -> np.ndarray:
+    """The rows the estimate metrics and the delay fit may use (the status rule): VALID
+    updates, less those made with a stale Ω before a lost-pulse declaration."""
+    valid = traces["status"].to_numpy() == VALID
+    windows = getattr(model.observer, "stale_omega_s", ())
+    if windows:
+        valid &= ~stale_omega_rows(traces, windows)
+    return valid
+
+
+#: Most accommodation events listed in the summary (the rest are counted).
+MAX_SUMMARY_EVENTS = 1000
+
+
+def events_summary(model) -> dict:
+    """``events``: every observer's declarations in time order, as
+    ``{"t_s", "frame", "blade", "channel", "event", "reason"}`` (channels failed or
+    recovered, 1/rev pulses lost or measured; at most :data:`MAX_SUMMARY_EVENTS`), and
+    ``events_left_off`` (how many more)."""
+    observers = getattr(model, "observers", None) or {model.observer.blade: model.observer}
+    rows = sorted(((t, f, b, ch, what, why) for b, o in observers.items() for t, f, ch, what, why in o.events),
+                  key=lambda e: (e[1], e[2]))
+    ev = [{"t_s": float(t), "frame": int(f), "blade": int(b), "channel": ch, "event": what, "reason": why}
+          for t, f, b, ch, what, why in rows[:MAX_SUMMARY_EVENTS]]
+    return {"events": ev, "events_left_off": max(0, len(rows) - MAX_SUMMARY_EVENTS)}
+
+
+def status_summary(status, estimate_s, end_s: float) -> dict:
+    """The ``estimate_status`` entry: ``counts`` (updates) and ``seconds`` (time each
+    status was the one the control law held: from an update's availability to the next,
+    the last to ``end_s``) per status name of :data:`~latency_model.physics.observer.STATUS`,
+    and ``codes`` (name of each code)."""
+    status = np.asarray(status, dtype=np.int64)
+    te = np.asarray(estimate_s, dtype=float)
+    held = np.diff(np.append(te, max(float(end_s), float(te[-1]) if te.size else 0.0))) if te.size else te
+    held = np.where(np.isfinite(held) & (held > 0), held, 0.0)
+    counts, seconds = {}, {}
+    for code, name in enumerate(STATUS):
+        m = status == code
+        counts[name] = int(m.sum())
+        seconds[name] = float(held[m].sum())
+    return {"counts": counts, "seconds": seconds, "codes": list(STATUS)}
+
+
+def error_peaks(traces: pd.DataFrame, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict:
+    """Peak |β̂ − β_true| of the flagged and of the unflagged estimates in a window [rad].
+
+    The estimates whose availability ``estimate_s`` lies in ``[t0_s, t1_s]``: ``unflagged``
+    are the VALID ones, ``flagged`` the HELD, COASTING and REDUCED ones (an INVALID
+    estimate has no value). ``beta_true_rad`` is the truth at the estimate's sample
+    instant, so the peaks are estimation errors, not the transport delay. Returns
+    ``{"flagged": {"peak_error_rad", "n"}, "unflagged": {...}, "invalid": n}``; a peak
+    with no estimates is None. For the fault table (``latency_model.faults.report``)."""
+    te = traces["estimate_s"].to_numpy(dtype=float)
+    st = traces["status"].to_numpy() if "status" in traces else np.zeros(te.size, dtype=np.int8)
+    err = np.abs(traces["beta_hat_rad"].to_numpy(dtype=float) - traces["beta_true_rad"].to_numpy(dtype=float))
+    win = (te >= t0_s) & (te <= t1_s)
+
+    def peak(m):
+        m = m & win & np.isfinite(err)
+        return {"peak_error_rad": float(err[m].max()) if m.any() else None, "n": int(m.sum())}
+
+    return {"flagged": peak((st == HELD) | (st == COASTING) | (st == REDUCED)), "unflagged": peak(st == VALID),
+            "invalid": int((win & (st == INVALID)).sum())}
+
+
 def physics_summary(model, traces: pd.DataFrame) -> dict:
-    """``reconstruction``, ``estimate`` and ``observer`` entries of the summary."""
+    """``reconstruction``, ``estimate``, ``observer`` and ``estimate_status`` entries of
+    the summary.
+
+    **Status rule** (issue 7): the reconstruction and estimate metrics are over the VALID
+    updates only (HELD, COASTING, REDUCED and INVALID ones are counted in
+    ``estimate.excluded_updates`` and named in a warning); ``estimate_status`` gives the
+    count and time of every status (:func:`status_summary`). A record that is all VALID
+    gives the metrics it gave before statuses existed, bit for bit."""
     obs = model.observer
     scn = model.scenario
     om = float(model.rotor_speed.omega(0.0))
@@ -86,9 +187,22 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     # The reconstruction divides by the host's Ω²: the updates with an assumed Ω (before
     # two 1/rev toggles, flagged) are left out of its metrics too.
     known = obs.omega_known_from_s
-    measured = traces if known is None else traces[traces["estimate_s"].to_numpy() >= known]
+    # Status rule (issue 7): every metric is over the VALID updates only; the others
+    # (held, coasting, reduced-sensor, invalid) are counted in ``excluded_updates``.
+    status = traces["status"].to_numpy()
+    valid = metric_rows(model, traces)
+    all_valid = bool(valid.all())
+    out["estimate_status"] = status_summary(status, traces["estimate_s"].to_numpy(), scn.duration_s)
+    out["estimate_status"].update(events_summary(model))
+    vt = traces if all_valid else traces[valid]
+    measured = vt if known is None else vt[vt["estimate_s"].to_numpy() >= known]
     rec = correlation(measured["beta_true_rad"], measured["beta_recon_rad"])
     acc = correlation(measured["beta_ddot_true_rad_s2"], measured["beta_ddot_recon_rad_s2"])
+    if not len(vt):
+        out["reconstruction"] = out["estimate"] = None
+        out["warnings"] = ["no VALID estimate: no metrics (see estimate_status)"]
+        return out
+    traces = vt
     t = traces["t_sample_s"].to_numpy()
     tr = transient_end_s(t, traces["beta_true_rad"], traces["beta_hat_rad"])
     # Start-up rule: the metrics use the updates after the start-up transient AND from
@@ -112,6 +226,8 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         "rms_error_rad": est["rms_error"], "relative_rms_error": est["relative_rms_error"],
         "transient_s": tr,
         "beta_dot": {"r2": rate["r2"], "slope": rate["slope"], "rms_error_rad_s": rate["rms_error"]},
+        "excluded_updates": {**{name: n for name, n in out["estimate_status"]["counts"].items() if name != "valid"},
+                             "stale_omega": int(out["estimate_status"]["counts"]["valid"] - valid.sum())},
     }
     overruns = int(model.hub.overruns)
     out["startup"] = {"omega_known_from_s": known, "omega_assumed": known is None,
@@ -122,12 +238,26 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     if known is None:
         warnings.append("the host never saw two 1/rev toggles: its rotor speed is assumed from a 1/N-rev "
                         "frame interval for the whole run (estimate flagged)")
-    if overruns and obs.assumed_updates:
-        warnings.append(f"{overruns} overruns: until the host had seen two 1/rev toggles "
+    early = overruns
+    if overruns and known is not None:
+        # Only the overruns before Ω was measured can have made the assumed Ω wrong.
+        fc = model.frames
+        skipped = np.array(fc.skipped[:fc.n], dtype=bool)
+        early = int((skipped & (np.array(fc.trigger_s[:fc.n]) < known)).sum())
+    if early and obs.assumed_updates:
+        warnings.append(f"{early} overruns: until the host had seen two 1/rev toggles "
                         f"({obs.assumed_updates} updates) its rotor speed assumed frames 1/N rev apart, which "
                         f"skipped triggers make wrong; those updates are flagged and left out of the metrics")
     if overruns and est["r2"] is not None and est["r2"] < 0.9:
         warnings.append(f"{overruns} overruns corrupt the estimate: r2 = {est['r2']:.3f} after start-up")
+    if not all_valid:
+        c = out["estimate_status"]["counts"]
+        stale = int(c["valid"] - valid.sum())
+        warnings.append("estimates flagged: " + ", ".join([f"{n} {name}" for name, n in c.items()
+                                                           if name != "valid" and n]
+                                                          + ([f"{stale} valid with a stale rotor speed before a "
+                                                              f"lost-pulse declaration"] if stale else []))
+                        + "; the estimate metrics are over the VALID updates only")
     out["warnings"] = warnings
     return out
 
@@ -144,9 +274,17 @@ def _blade_rows(model, frames: pd.DataFrame, obs):
     names = [b.name for b in model.scenario.boards]
     cols = [f"adc_{names[bi]}_{ch}_s" for bi, ch, _, _ in obs.channels]
     t_sample = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
-    return {"frame": rows.copy(), "t_sample_s": t_sample, "estimate_s": rec["estimate_s"].copy(),
-            "beta_hat_rad": rec["beta_hat_rad"].copy(), "beta_dot_hat_rad_s": rec["beta_dot_hat_rad_s"].copy(),
-            "beta_recon_rad": rec["beta_recon_rad"].copy()}
+    t_sample = _fill_sample_instants(t_sample, frames, cols, rows)
+    out = {"frame": rows.copy(), "t_sample_s": t_sample, "estimate_s": rec["estimate_s"].copy(),
+           "beta_hat_rad": rec["beta_hat_rad"].copy(), "beta_dot_hat_rad_s": rec["beta_dot_hat_rad_s"].copy(),
+           "beta_recon_rad": rec["beta_recon_rad"].copy()}
+    # The status rule: only VALID updates enter the comparison (the others read as no
+    # estimate: NaN, so the held signal has no value while they are held).
+    flagged = rec["status"] != VALID
+    if flagged.any():
+        for k in ("beta_hat_rad", "beta_dot_hat_rad_s", "beta_recon_rad"):
+            out[k][flagged] = np.nan
+    return out
 
 
 def _mbc_rates(beta, beta_dot, psis, omega):
@@ -182,6 +320,9 @@ def multiblade_summary(model, frames: pd.DataFrame) -> dict | None:
     reconstructions (before the filter and the hold), at the frames' sample instants,
     against the truth there, absolute and over the truth's RMS (zero, to rounding, with
     perfect sensors and simultaneous sampling).
+
+    **Status rule.** Only VALID estimates enter the comparison: while a blade holds a
+    HELD, COASTING, REDUCED or INVALID estimate, the grid points are left out.
 
     **Start-up rule.** The comparison starts when every blade's observer has passed its
     start-up transient (:func:`latency_model.physics.metrics.transient_end_s` of its own
