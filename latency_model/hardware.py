@@ -16,7 +16,7 @@ from . import packets as pk
 from .components.adc import Adc
 from .components.links import LinkTiming
 from .components.specs import BoardSpec, ClockSpec, HostSpec, HubSpec, PortSpec
-from .physics.observer import GAIN_PRESETS, ObserverSpec
+from .physics.observer import GAIN_PRESETS, ObserverSpec, accommodation_spec
 from .physics.sensors import SensorSpec
 
 
@@ -100,7 +100,7 @@ def hardware_from_scenario(scn, rotor_speed) -> Hardware:
                     board_order=_arrival_order(ports, relayed, scn.hub.polling),
                     max_queue_frames=scn.host.max_queue_frames,
                     # (on-board processing forwards the boards' estimates, and has no use for a partial frame)
-                    partial_frames=not onboard and _observer_takes_partial_frames())
+                    partial_frames=not onboard)
     warm = None
     first_edge = rotor_speed.next_edge_at_or_after(0.0)
     if c.start_locked and math.isfinite(first_edge):
@@ -128,14 +128,6 @@ def _arrival_order(ports, relayed, polling: str) -> tuple[tuple[int, int], ...]:
     return tuple(where[b.name] for b in relayed)
 
 
-def _observer_takes_partial_frames() -> bool:
-    """Whether the observer takes partial frames (board items None): the one with
-    estimate statuses does (``physics.observer.STATUS``, issue 7)."""
-    from .physics import observer
-
-    return hasattr(observer, "STATUS")
-
-
 def sensor_spec(scn) -> SensorSpec:
     """The :class:`~latency_model.physics.sensors.SensorSpec` of scenario ``scn``."""
     r = scn.rotor
@@ -159,4 +151,4 @@ def observer_spec(scn, blade: int, hall_mid: int) -> ObserverSpec:
                              else tuple(o.assumed_stations_in)),
         ideal_adc=scn.sensors.ideal_adc, samples_per_rev=c.samples_per_rev, timer_hz=c.timer_hz,
         timer_bits=8 * scn.packets.timer_bytes, n_blades=scn.rotor.blades, hall_mid=hall_mid,
-        nominal_dt_s=scn.nominal_frame_period_s, min_rpm=c.min_rpm)
+        nominal_dt_s=scn.nominal_frame_period_s, min_rpm=c.min_rpm, accommodation=accommodation_spec(scn))
