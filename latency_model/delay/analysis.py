@@ -85,6 +85,33 @@ def valid_stretch(status, estimate_s, *, min_s: float) -> tuple[np.ndarray, str 
                   f"fit needs; not valid: " + ", ".join(runs[:6]) + more)
 
 
+def bridge_held(status, hold_frames: int) -> np.ndarray:
+    """Statuses with every short HELD run between VALID estimates counted as VALID.
+
+    A HELD run of at most ``hold_frames`` updates with VALID estimates on both sides is a
+    frame or two whose data did not arrive (a packet rejected on a noisy slipring, a reply
+    that timed out): the consumer holds the previous estimate that much longer, and the
+    next update takes the data system back to normal. Those updates are part of the held
+    signal the consumer uses, so a delay fitted across them is the data system's delay
+    under those losses (slightly longer than without them), not a different model.
+    Longer runs, and runs next to any other status, stay HELD.
+
+    Examples
+    --------
+    >>> bridge_held([0, 1, 0, 1, 1, 1, 0, 1, 2, 0], 2).tolist()
+    [0, 0, 0, 1, 1, 1, 0, 1, 2, 0]
+    """
+    st = np.array(status, copy=True)
+    held = st == 1
+    if not held.any():
+        return st
+    edges = np.diff(np.concatenate(([0], held.astype(np.int8), [0])))
+    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+        if b - a <= hold_frames and a > 0 and b < st.size and st[a - 1] == 0 and st[b] == 0:
+            st[a:b] = 0
+    return st
+
+
 @dataclass(frozen=True)
 class HeldFits:
     """The three fits of a held estimate against its truth, with their uncertainties.
@@ -245,7 +272,8 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     an invalid stretch), and refuses when that stretch spans less than
     :data:`MIN_VALID_STRETCH_REVS` revs, with a reason naming the stretches that were
     not valid (HELD, COASTING and REDUCED estimates are not a model of the nominal
-    system's delay).
+    system's delay). Short HELD runs between VALID estimates (at most
+    ``observer.hold_frames``: a lost packet) are part of the record (:func:`bridge_held`).
 
     Raises ValueError when the record cannot be fitted (too short, no coherent band, no
     long enough valid stretch).
@@ -266,6 +294,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
         from ..physics.report import stale_omega_rows
         # Updates with an Ω later found stale (before a lost-pulse declaration): not valid.
         status = np.where(stale_omega_rows(tr, windows) & (status == 0), INVALID, status)
+    status = bridge_held(status, scn.observer.hold_frames)
     stretch_start = None
     if not (status == 0).all():
         rev_s = 1.0 / rev_hz if rev_hz > 0 else math.inf
