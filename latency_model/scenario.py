@@ -39,6 +39,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
 
+from .faults.spec import FaultSpec, check_faults
 from .wire import FCY_PAPER_HZ
 
 #: Largest scenario file read [byte]. The paper's scenario is about 2 kB; a megabyte
@@ -586,6 +587,16 @@ class Scenario(_Section):
     observer: Observer = Field(default_factory=Observer)
     delay: Delay = Field(default_factory=Delay)
     control: Control = Field(default_factory=Control)
+    faults: list[FaultSpec] = Field(default_factory=list, description="faults to inject (issue 7): "
+                                    "see latency_model.faults.spec")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # No faults: the dump (summary.scenario) is what it was before faults existed.
+        d = handler(self)
+        if isinstance(d, dict) and not self.faults:
+            d.pop("faults", None)
+        return d
 
     @model_validator(mode="after")
     def _resolve(self):
@@ -604,6 +615,7 @@ class Scenario(_Section):
         self._physically_consistent()
         self._fit_chirps()
         self._control_consistent()
+        check_faults(self)
         if self.timing.ideal:
             for k in _LATENCY_KEYS:
                 setattr(self.timing, k, 0.0)
