@@ -31,6 +31,7 @@ from .physics.inputs import RotorInputs
 from .physics.observer import KinematicObserver
 from .physics.sensors import SensorModel
 from .sources import RandomCounts
+from .faults.schedule import rpm_breakpoints, schedule
 
 #: How long the run goes on after the last trigger, so frames in flight can finish [s].
 DRAIN_S = 0.05
@@ -81,7 +82,11 @@ class Model:
         self.scenario = scn
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
-        self.rotor_speed = RotorSpeed(scn.rotor.breakpoints(), math.radians(scn.rotor.pulse_azimuth_deg))
+        #: The scenario's faults (issue 7), each with its window and its own generator.
+        self.fault_plan = plan = schedule(scn)
+        rotor_faults = plan.of("rpm_")
+        bps = rpm_breakpoints(scn.rotor.breakpoints(), rotor_faults) if rotor_faults else scn.rotor.breakpoints()
+        self.rotor_speed = RotorSpeed(bps, math.radians(scn.rotor.pulse_azimuth_deg))
         self.hardware = hw = hardware_from_scenario(scn, self.rotor_speed)
         self.databus_timing = hw.databus
         self.slipring_timing = hw.slipring
@@ -103,6 +108,10 @@ class Model:
             source, on_frame = self._build_physics(scn)
         if source is None:
             source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
+        if plan.of("sensor_"):
+            from .faults.inject import SensorFaults, node_scales
+            source = SensorFaults(source, plan.of("sensor_"), ["hub"] + [b.name for b in scn.boards],
+                                  node_scales(scn, source))
         self.source = source
 
         def recorder(k_in_rev, rev, locked, t_s):
@@ -121,7 +130,10 @@ class Model:
         self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
-        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
+        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s, faults=plan.of("rev_"))
+        if plan:
+            from .faults.inject import install
+            install(self, plan)
         # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
         self.controller = None
         if scn.control.enabled:

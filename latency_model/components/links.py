@@ -47,12 +47,18 @@ class LinkTiming:
         Bits on the wire per character [bit].
     fifo_depth : int
         UART TX FIFO depth [byte].
+    data_bits : int
+        Data bits per character (8: the paper) [bit]; line faults need the frame's layout.
+    parity_bits : int
+        0 or 1 [bit]; the rest of ``bits_per_byte`` after the start bit is stop bits.
     """
 
     name: str
     baud: BaudSetting
     bits_per_byte: int
     fifo_depth: int
+    data_bits: int = 8
+    parity_bits: int = 0
 
     @property
     def byte_s(self) -> float:
@@ -63,7 +69,8 @@ class LinkTiming:
     def from_uart(cls, name: str, uart) -> "LinkTiming":
         """From a :class:`latency_model.scenario.Uart` section."""
         return cls(name, baud_setting(uart.baud, uart.fcy_hz, uart.brg_mode),
-                   bits_per_byte(uart.data_bits, uart.parity, uart.stop_bits), uart.fifo_depth)
+                   bits_per_byte(uart.data_bits, uart.parity, uart.stop_bits), uart.fifo_depth,
+                   uart.data_bits, 0 if uart.parity == "none" else 1)
 
 
 class Route:
@@ -145,8 +152,10 @@ class Block:
         block nobody waits for.
     """
 
+    # ``_rx`` (line faults only: left unset on a clean block, so the fast path pays
+    # nothing) holds what the receiver got: see :meth:`SerialLink._apply_faults`.
     __slots__ = ("route", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
-                 "tag", "corrupted", "_bad")
+                 "tag", "corrupted", "_bad", "_rx")
 
     def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag):
         self.route = route
@@ -200,16 +209,42 @@ class Block:
         return self.byte_start_s(k) + self.link.byte_s
 
     def received_data(self) -> bytes:
-        """The bytes as a listener sees them: overlapped bytes come out garbled."""
+        """The bytes as a listener sees them: overlapped bytes come out garbled, and the
+        line faults of the link (:meth:`SerialLink.add_fault`) applied: flipped bits,
+        bytes lost or flagged by the UART (absent), random bytes inserted. On a block
+        without either, ``data`` itself (the same object)."""
+        rx = getattr(self, "_rx", None)
         if not self._bad:
-            return self.data
-        starts = self.byte_starts_s()
-        ends = starts + self.link.timing.byte_s
-        out = bytearray(self.data)
-        for lo, hi in self._bad:
-            for k in np.nonzero((starts < hi) & (ends > lo))[0]:
-                out[k] ^= 0xFF
-        return bytes(out)
+            if rx is None:
+                return self.data
+            base = self.data
+        else:
+            starts = self.byte_starts_s()
+            ends = starts + self.link.timing.byte_s
+            out = bytearray(self.data)
+            for lo, hi in self._bad:
+                for k in np.nonzero((starts < hi) & (ends > lo))[0]:
+                    out[k] ^= 0xFF
+            base = bytes(out)
+            if rx is None:
+                return base
+        src, add, _ = rx
+        sent = np.frombuffer(base, dtype=np.uint8)
+        return np.where(src >= 0, sent[np.maximum(src, 0)] ^ add, add).astype(np.uint8).tobytes()
+
+    def received_times_s(self) -> np.ndarray:
+        """End of each *received* byte's stop bit, when the receiver has it [s] (float64,
+        the length of :meth:`received_data`). Valid as soon as the block is queued."""
+        rx = getattr(self, "_rx", None)
+        if rx is None:
+            return self.byte_starts_s() + self.link.byte_s
+        return rx[2]
+
+    @property
+    def n_received(self) -> int:
+        """Bytes the receiver gets (``len(received_data())``, without building it)."""
+        rx = getattr(self, "_rx", None)
+        return len(self.data) if rx is None else len(rx[0])
 
     def _desc(self) -> str:
         return self.__repr__()
@@ -259,6 +294,94 @@ class Transmission(Block, Timeout):
 
     __repr__ = Block.__repr__
 
+
+#: Line-fault kinds a link knows (:meth:`SerialLink.add_fault`).
+LINE_FAULTS = ("ber", "drop", "insert", "framing", "baud", "corrupt")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LineFault:
+    """A fault on a link's line, as its receivers see it, for the characters that start
+    in ``[start_s, end_s)``.
+
+    Attributes
+    ----------
+    kind : {"ber", "drop", "insert", "framing", "baud", "corrupt"}
+        ``ber``: each bit of a character's frame flips with probability ``p``; a flipped
+        data bit changes the byte, a flipped start, parity or stop bit is an error the
+        receiving UART flags (the driver discards the byte). ``drop``: the byte is lost
+        with probability ``p``. ``insert``: a random byte follows it with probability ``p``.
+        ``framing``: the byte is flagged with probability ``p``. ``baud``: the receiver's
+        clock runs at ``(1 + p)`` times the sender's baud (:func:`resample_characters`).
+        ``corrupt``: the byte is XORed with a nonzero random mask with probability ``p``
+        (a talker's faulty transmitter: see ``talker``).
+    start_s, end_s : float
+        The window [s].
+    p : float
+        Probability per bit or per byte [-], or the relative baud error [-].
+    rng : numpy.random.Generator
+        The fault's own generator (never the run's).
+    talker : str or None
+        Only this talker's blocks (a faulty board's transmitter); None: every block.
+    """
+
+    kind: str
+    start_s: float
+    end_s: float
+    p: float
+    rng: np.random.Generator
+    talker: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in LINE_FAULTS:
+            raise ValueError(f"kind = {self.kind!r}: allowed {', '.join(LINE_FAULTS)}")
+
+
+def frame_bits(values: np.ndarray, data_bits: int, parity_bits: int, n_bits: int,
+               odd: bool = False) -> np.ndarray:
+    """The asynchronous frames of ``values`` (uint8), one row of ``n_bits`` line levels
+    each, in wire order: start bit 0, data bits LSB first, the parity bit (even unless
+    ``odd``), stop bits 1."""
+    v = values.astype(np.int64)
+    data = (v[:, None] >> np.arange(data_bits)) & 1
+    out = np.ones((v.size, n_bits), dtype=np.int8)
+    out[:, 0] = 0
+    out[:, 1: 1 + data_bits] = data
+    if parity_bits:
+        out[:, 1 + data_bits] = (data.sum(axis=1) + (1 if odd else 0)) & 1
+    return out
+
+
+def resample_characters(starts_s: np.ndarray, frames: np.ndarray, bit_s: float, rel_baud: float,
+                        chars: np.ndarray) -> np.ndarray:
+    """The line levels a receiver whose clock runs ``1 + rel_baud`` times the sender's
+    baud samples for the characters ``chars`` (indices into ``starts_s``).
+
+    The receiver starts on each character's start edge and samples bit ``k`` at
+    ``start + (k + 0.5) * T_rx``, ``T_rx = bit_s / (1 + rel_baud)``. The line at an
+    instant is the bit then on the wire: a bit of that character, or of the next one
+    when it follows back to back, or idle (1) between characters and after the block.
+    Returns the samples (len(chars), n_bits).
+
+    Tolerance: with N bits per character sent back to back, every sample falls in its
+    own bit, and the stop-bit sample reads 1, exactly when
+
+        (N - 0.5) / N  <  1 + rel_baud  <=  (N - 0.5) / (N - 1)
+
+    (the last sample, at (N - 0.5) T_rx, must lie in [(N - 1) T_tx, N T_tx)): for the
+    paper's N = 10, -5 % < rel_baud <= +5.56 %. Past the lower bound (a slow receiver)
+    the stop-bit sample reads the next character's start bit, a framing error; past
+    the upper bound (a fast one) it reads the last data (or parity) bit, a framing
+    error when that bit is 0. (A real UART's majority vote of three samples a sixteenth
+    of a bit apart narrows this a little; not modelled.)
+    """
+    n_bits = frames.shape[1]
+    rx_bit_s = bit_s / (1.0 + rel_baud)
+    t = starts_s[chars][:, None] + (np.arange(n_bits) + 0.5) * rx_bit_s
+    j = np.searchsorted(starts_s, t.ravel(), side="right").reshape(t.shape) - 1
+    q = np.floor((t - starts_s[j]) / bit_s).astype(np.int64)
+    inside = q < n_bits
+    return np.where(inside, frames[j, np.minimum(q, n_bits - 1)], 1).astype(np.int8)
 
 
 class SerialLink:
@@ -312,6 +435,16 @@ class SerialLink:
         #: The instant the run stops [s]: blocks delivered at or after it are not
         #: delivered (see :meth:`attach`). Set by the runner; infinite by default.
         self.horizon_s = math.inf
+        #: Line faults (:meth:`add_fault`); None on a clean link (the fast path).
+        self._faults: list[LineFault] | None = None
+        #: What the line faults did, over the run [byte] (``bit_errors`` [bit],
+        #: ``chars_hit``: characters with at least one flipped bit [-]).
+        self.fault_counts = {"dropped": 0, "framing": 0, "inserted": 0, "bit_errors": 0, "chars_hit": 0}
+        #: Bytes (as received) of blocks not delivered because the run stopped first, and
+        #: those blocks; bytes of corrupted blocks delivered (collision or line fault) [byte].
+        self.late_bytes = 0
+        self.late_blocks: list = []
+        self.corrupted_bytes = 0
 
     def attach(self, name: str, on_receive, hears=None, addressed: bool = False, *,
                when_queued: bool = False) -> None:
@@ -337,6 +470,16 @@ class SerialLink:
         for r in self._routes.values():
             r.callbacks = None
 
+    def wrap_listener(self, name: str, wrap) -> None:
+        """Replace listener ``name``'s callback ``cb`` by ``wrap(cb)`` (a fault injector
+        between the line and a receiver, e.g. a board that misses requests). Blocks
+        already queued keep the callback they had."""
+        for i, (n, cb, hears, addressed, queued) in enumerate(self._listeners):
+            if n == name:
+                self._listeners[i] = (n, wrap(cb), hears, addressed, queued)
+        for r in self._routes.values():
+            r.callbacks = None
+
     def route(self, talker: str, kind: str, peer=None, then=None) -> Route:
         """The :class:`Route` of ``talker``'s blocks of ``kind`` (to or from ``peer``),
         with ``then(event)`` called at each one's last byte after the listeners."""
@@ -348,6 +491,115 @@ class SerialLink:
                 uart = self._uarts[talker] = _Uart()
             r = self._routes[key] = Route(self, talker, kind, peer, then, uart)
         return r
+
+    def add_fault(self, fault: LineFault) -> None:
+        """Add a line fault: every block queued from now on whose characters start in the
+        fault's window is received as the fault makes it (:meth:`Block.received_data`,
+        :meth:`Block.received_times_s`). A link with no fault is untouched."""
+        if self._faults is None:
+            self._faults = []
+        self._faults.append(fault)
+
+    def _apply_faults(self, tx, queued, late: bool):
+        """Apply the line faults to block ``tx`` (vectorised over its bytes; nothing is
+        done per byte in Python). Returns the ``when_queued`` listeners to tell (none if
+        the receiver got no byte at all: a UART that received nothing interrupts nobody).
+
+        A block the faults change is marked ``corrupted`` (so its listeners read
+        :meth:`~Block.received_data`) and carries ``_rx = (src, add, times)``: for each
+        received byte, the index of the sent byte it is (-1: inserted), the XOR mask on
+        it (an inserted byte's value), and the end of its stop bit [s]. An inserted
+        byte ends one byte time after the byte it follows, but not after the block's
+        last byte (the block is delivered then). Every receiver of the line sees the
+        same bytes."""
+        data = tx.data
+        n = len(data)
+        if n == 0:
+            return queued
+        first, last, talker = tx.first_start_s, tx.last_end_s, tx.route.talker
+        hit = [f for f in self._faults if f.start_s < last and first < f.end_s
+               and (f.talker is None or f.talker == talker)]
+        if not hit:
+            return queued
+        timing = self.timing
+        b = self.byte_s
+        nbits = timing.bits_per_byte
+        starts = tx.byte_starts_s()
+        sent = np.frombuffer(data, dtype=np.uint8)
+        xor = np.zeros(n, dtype=np.uint8)
+        flagged = np.zeros(n, dtype=bool)
+        lost = np.zeros(n, dtype=bool)
+        ins = np.zeros(n, dtype=bool)
+        ins_val = np.zeros(n, dtype=np.uint8)
+        counts = self.fault_counts
+        dbits, pbits = timing.data_bits, timing.parity_bits
+        for f in hit:
+            k = np.flatnonzero((starts >= f.start_s) & (starts < f.end_s))
+            if not k.size:
+                continue
+            rng = f.rng
+            if f.kind == "ber":
+                flips = rng.random((k.size, nbits)) < f.p
+                counts["bit_errors"] += int(flips.sum())
+                counts["chars_hit"] += int(flips.any(axis=1).sum())
+                data_flips = flips[:, 1: 1 + min(dbits, 8)]
+                xor[k] ^= (data_flips.astype(np.uint16) << np.arange(data_flips.shape[1])).sum(axis=1).astype(np.uint8)
+                other = flips[:, 0] | flips[:, 1 + dbits:].any(axis=1)  # start, parity, stop
+                flagged[k] |= other
+            elif f.kind == "baud":
+                frames = frame_bits(sent ^ xor, dbits, pbits, nbits)
+                got = resample_characters(starts, frames, b / nbits, f.p, k)
+                dat = got[:, 1: 1 + min(dbits, 8)].astype(np.uint16)
+                val = (dat << np.arange(dat.shape[1])).sum(axis=1).astype(np.uint8)
+                xor[k] ^= val ^ (sent[k] ^ xor[k])
+                bad = got[:, 1 + dbits + pbits] == 0  # the (first) stop bit
+                if pbits:
+                    bad |= (got[:, 1: 2 + dbits].sum(axis=1) & 1) != 0  # even parity fails
+                flagged[k] |= bad
+            elif f.kind == "drop":
+                lost[k] |= rng.random(k.size) < f.p
+            elif f.kind == "insert":
+                new = rng.random(k.size) < f.p
+                ins[k] |= new
+                ins_val[k[new]] = rng.integers(0, 256, size=int(new.sum()), dtype=np.uint8)
+            elif f.kind == "framing":
+                flagged[k] |= rng.random(k.size) < f.p
+            else:  # corrupt
+                bad = rng.random(k.size) < f.p
+                xor[k[bad]] ^= rng.integers(1, 256, size=int(bad.sum()), dtype=np.uint8)
+        flagged &= ~lost  # a byte the receiver never saw cannot be flagged too
+        if not (ins.any() or lost.any() or flagged.any() or xor.any()):
+            return queued
+        counts["dropped"] += int(lost.sum())
+        counts["framing"] += int(flagged.sum())
+        counts["inserted"] += int(ins.sum())
+        keep = ~(lost | flagged)
+        sel = np.empty(2 * n, dtype=bool)
+        sel[0::2] = keep
+        sel[1::2] = ins
+        idx = np.repeat(np.arange(n), 2)[sel]
+        is_ins = np.tile(np.array([False, True]), n)[sel]
+        src = np.where(is_ins, -1, idx)
+        add = np.where(is_ins, ins_val[idx], xor[idx]).astype(np.uint8)
+        ends = starts[idx] + b
+        times = np.where(is_ins, np.minimum(ends + b, last), ends)
+        tx._rx = (src, add, times)
+        tx.corrupted = True
+        if not late:
+            self.corrupted_bytes += len(src)
+        if not len(src):
+            # Nothing received: no receive interrupt; the talker's transmit-complete stays.
+            cbs = getattr(tx, "callbacks", None)
+            if cbs is not None:
+                tx.callbacks = cbs[-1:] if tx.route.then is not None else []
+            return []
+        return queued
+
+    def _late(self, tx, end: float) -> bool:
+        """Whether block ``tx`` (last byte ending at ``end``) is delivered only once the run
+        has stopped (its event, or a ``when_queued`` delivery, at or after :attr:`horizon_s`)."""
+        now = self.env.now
+        return now + (end - now) >= self.horizon_s
 
     def utilization(self, t_end_s: float) -> float:
         """Wire time of the blocks started before :attr:`window_end_s`, over ``t_end_s`` [-]."""
@@ -447,12 +699,18 @@ class SerialLink:
         else:
             self._hold(tx, tag.frame)
         queued = route.queued
-        if queued:
+        # A block whose last byte is (near) the end of the run: is it delivered at all?
+        late = end + 1e-6 >= self.horizon_s and self._late(tx, end)
+        if self._faults is not None:
+            queued = self._apply_faults(tx, queued, late)
+        if late:
+            self.late_bytes += tx.n_received
+            self.late_blocks.append(tx)
+        elif queued:
             now = self.env.now
             t_s = now + (end - now)  # when a Timeout to ``end`` fires (SimPy: now + delay)
-            if t_s < self.horizon_s:
-                for cb in queued:
-                    cb(tx, t_s)
+            for cb in queued:
+                cb(tx, t_s)
         return tx
 
 
@@ -518,6 +776,8 @@ class HalfDuplexBus(SerialLink):
                 lo = max(tx.first_start_s, other.first_start_s)
                 hi = min(tx.last_end_s, other.last_end_s)
                 for t in (tx, other):
+                    if not t.corrupted and not any(t is x for x in self.late_blocks):
+                        self.corrupted_bytes += t.n_received
                     t.corrupted = True
                     if t._bad is None:
                         t._bad = []
