@@ -152,10 +152,12 @@ class Block:
         block nobody waits for.
     """
 
-    # ``_rx`` (line faults only: left unset on a clean block, so the fast path pays
-    # nothing) holds what the receiver got: see :meth:`SerialLink._apply_faults`.
+    # ``_rx`` and ``framing_errors`` (line faults only: left unset on a clean block, so
+    # the fast path pays nothing) hold what the receiver got and how many characters its
+    # UART flagged (and its driver discarded): see :meth:`SerialLink._apply_faults`.
+    # Read them with ``getattr(block, name, default)``.
     __slots__ = ("route", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
-                 "tag", "corrupted", "_bad", "_rx")
+                 "tag", "corrupted", "_bad", "_rx", "framing_errors")
 
     def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag):
         self.route = route
@@ -440,9 +442,11 @@ class SerialLink:
         #: What the line faults did, over the run [byte] (``bit_errors`` [bit],
         #: ``chars_hit``: characters with at least one flipped bit [-]).
         self.fault_counts = {"dropped": 0, "framing": 0, "inserted": 0, "bit_errors": 0, "chars_hit": 0}
-        #: Bytes (as received) of blocks not delivered because the run stopped first, and
-        #: those blocks; bytes of corrupted blocks delivered (collision or line fault) [byte].
+        #: Bytes (as received; and those flagged by the UART) of blocks not delivered because
+        #: the run stopped first, and those blocks; bytes of corrupted blocks delivered
+        #: (collision or line fault) [byte].
         self.late_bytes = 0
+        self.late_flagged = 0
         self.late_blocks: list = []
         self.corrupted_bytes = 0
 
@@ -584,6 +588,7 @@ class SerialLink:
         ends = starts[idx] + b
         times = np.where(is_ins, np.minimum(ends + b, last), ends)
         tx._rx = (src, add, times)
+        tx.framing_errors = int(flagged.sum())
         tx.corrupted = True
         if not late:
             self.corrupted_bytes += len(src)
@@ -705,6 +710,7 @@ class SerialLink:
             queued = self._apply_faults(tx, queued, late)
         if late:
             self.late_bytes += tx.n_received
+            self.late_flagged += getattr(tx, "framing_errors", 0)
             self.late_blocks.append(tx)
         elif queued:
             now = self.env.now

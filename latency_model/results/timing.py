@@ -151,6 +151,9 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "limits": limits,
         "links": links,
         "faults": {
+            **({"line": {name: dict(link.fault_counts) for name, link in
+                         [*model.buses.items(), ("slipring", model.slipring)] if link._faults is not None}}
+               if model.fault_plan else {}),
             "collisions": int(sum(bus.collision_count for bus in model.buses.values())),
             "reply_timeouts": int(model.hub.timeouts),
             "frames_incomplete": int(model.host.frames_incomplete),
@@ -158,10 +161,104 @@ def summarize(model, frames: pd.DataFrame) -> dict:
             "short_revs": int(model.clock.short_revs),
             "lost_pulses": int(model.clock.lost_edges),
         },
-        "bytes": {"slipring_sent": model.slipring.bytes_sent, "databus_sent": model.databus.bytes_sent,
+        "bytes": {**byte_accounting(model),
+                  # The counts the summary had before the accounting (kept for their readers).
+                  "slipring_sent": model.slipring.bytes_sent, "databus_sent": model.databus.bytes_sent,
                   "host": model.host.accounting},
         "scenario": scn.model_dump(mode="json"),
+        **({"injected_faults": injected_faults(model)} if model.fault_plan else {}),
     }
+
+
+#: The byte counts of :func:`byte_accounting`, in the order of the balance.
+BYTE_KEYS = ("sent", "inserted", "delivered", "rejected", "dropped", "in_flight")
+
+
+def _entry(sent: int, inserted: int, delivered: int, rejected: dict, dropped: dict, in_flight: int) -> dict:
+    rej = {k: int(v) for k, v in sorted(rejected.items())}
+    drp = {k: int(v) for k, v in sorted(dropped.items())}
+    e = {"sent": int(sent), "inserted": int(inserted), "delivered": int(delivered), "rejected": sum(rej.values()),
+         "dropped": sum(drp.values()), "in_flight": int(in_flight)}
+    e["balanced"] = e["sent"] + e["inserted"] == e["delivered"] + e["rejected"] + e["dropped"] + e["in_flight"]
+    e["rejected_by_reason"] = rej
+    e["dropped_by_reason"] = drp
+    return e
+
+
+def _host_rejected(acc: dict) -> dict:
+    """The host's rejected bytes by reason: its ``rejected`` mapping, or (a host that only
+    counts them) its ``discarded`` bytes under that name."""
+    rej = acc.get("rejected")
+    if isinstance(rej, dict):
+        return dict(rej)
+    return {"discarded": int(acc.get("discarded", 0))}
+
+
+def byte_accounting(model) -> dict:
+    """Where every byte went, per link and in total (issue 7, item 4) [byte].
+
+    For each link, ``sent + inserted == delivered + rejected + dropped + in_flight``
+    (``balanced``), with the reasons in ``rejected_by_reason`` and ``dropped_by_reason``:
+
+    * **sent**: bytes the talkers handed to the link; on the slipring that includes the
+      relayed bytes the hub dropped on a full relay buffer (``dropped: relay_buffer``);
+    * **inserted**: bytes a line fault added (``link_insert``);
+    * **dropped**: bytes no receiver got: ``line`` (``link_drop``), ``relay_buffer``;
+    * **rejected**: bytes a receiver got and threw away: ``framing`` (the receiving UART
+      flagged them: BER on a start, parity or stop bit, ``link_framing``, baud mismatch;
+      the driver discards them), and on the slipring the host parser's reasons
+      (:attr:`HostReceiver.accounting`); on a databus, ``corrupted``: every received byte
+      of a block a collision or a line fault changed (the board's command parser or,
+      relayed, the host's packet check rejects it);
+    * **delivered**: on the slipring, bytes in packets that passed the host's check; on
+      a databus, the bytes of blocks received intact (there the count follows from the
+      others: the bus's receivers keep no byte counts of their own);
+    * **in_flight**: bytes the host holds in its buffer at the end, and blocks whose
+      last byte would arrive only after the run stopped (their flagged characters too).
+
+    The totals sum the links. A databus's line faults and collisions happen before the
+    hub relays the bytes, so a corrupted reply is counted on its databus (rejected:
+    ``corrupted``) and again, as relayed bytes, on the slipring.
+    """
+    links = {}
+    for name, bus in model.buses.items():
+        fc = bus.fault_counts
+        dropped = {"line": fc["dropped"]}
+        framing = fc["framing"] - bus.late_flagged
+        late = bus.late_bytes + bus.late_flagged
+        rejected = {"corrupted": bus.corrupted_bytes, "framing": framing}
+        delivered = bus.bytes_sent + fc["inserted"] - fc["dropped"] - framing - bus.corrupted_bytes - late
+        links[name] = _entry(bus.bytes_sent, fc["inserted"], delivered, rejected, dropped, late)
+    slip, hub, acc = model.slipring, model.hub, model.host.accounting
+    fc = slip.fault_counts
+    rejected = _host_rejected(acc)
+    if "framing" not in rejected:
+        # A host that does not count the characters its UART flagged: the link's count.
+        rejected["framing"] = fc["framing"] - slip.late_flagged
+    links["slipring"] = _entry(slip.bytes_sent + hub.dropped_bytes, fc["inserted"], acc["in_packets"], rejected,
+                               {"line": fc["dropped"], "relay_buffer": hub.dropped_bytes},
+                               acc["buffered"] + slip.late_bytes + slip.late_flagged)
+    rej: dict = {}
+    drp: dict = {}
+    for e in links.values():
+        for k, v in e["rejected_by_reason"].items():
+            rej[k] = rej.get(k, 0) + v
+        for k, v in e["dropped_by_reason"].items():
+            drp[k] = drp.get(k, 0) + v
+    total = _entry(*(sum(e[k] for e in links.values()) for k in ("sent", "inserted", "delivered")), rej, drp,
+                   sum(e["in_flight"] for e in links.values()))
+    total["balanced"] = total["balanced"] and all(e["balanced"] for e in links.values())
+    return {**total, "links": links}
+
+
+def injected_faults(model) -> list[dict]:
+    """The scenario's faults as injected: index, kind, target (resolved), window [s], and
+    what the line faults of each link did (per link, :attr:`SerialLink.fault_counts`)."""
+    out = []
+    for f in model.fault_plan.faults:
+        out.append({"index": f.index, "kind": f.kind, "target": f.target, "start_s": f.start_s,
+                    "end_s": f.end_s if math.isfinite(f.end_s) else None})
+    return out
 
 
 def link_entries(model, t_end_s: float) -> dict:
