@@ -374,7 +374,8 @@ def resample_characters(starts_s: np.ndarray, frames: np.ndarray, bit_s: float, 
     paper's N = 10, -5 % < rel_baud <= +5.56 %. Past the lower bound (a slow receiver)
     the stop-bit sample reads the next character's start bit, a framing error; past
     the upper bound (a fast one) it reads the last data (or parity) bit, a framing
-    error when that bit is 0. (A real UART's majority vote of three samples a sixteenth
+    error when that bit is 0. With two stop bits the receiver checks the first, so N
+    counts the bits up to it. (A real UART's majority vote of three samples a sixteenth
     of a bit apart narrows this a little; not modelled.)
     """
     n_bits = frames.shape[1]
@@ -513,9 +514,9 @@ class SerialLink:
         :meth:`~Block.received_data`) and carries ``_rx = (src, add, times)``: for each
         received byte, the index of the sent byte it is (-1: inserted), the XOR mask on
         it (an inserted byte's value), and the end of its stop bit [s]. An inserted
-        byte ends one byte time after the byte it follows, but not after the block's
-        last byte (the block is delivered then). Every receiver of the line sees the
-        same bytes."""
+        byte ends one byte time after the byte it follows, but not after the next sent
+        byte nor the block's last byte (the block is delivered then). Every receiver of
+        the line sees the same bytes."""
         data = tx.data
         n = len(data)
         if n == 0:
@@ -585,8 +586,11 @@ class SerialLink:
         is_ins = np.tile(np.array([False, True]), n)[sel]
         src = np.where(is_ins, -1, idx)
         add = np.where(is_ins, ins_val[idx], xor[idx]).astype(np.uint8)
-        ends = starts[idx] + b
-        times = np.where(is_ins, np.minimum(ends + b, last), ends)
+        ends_all = starts + b
+        ends = ends_all[idx]
+        # An inserted byte: one byte time after the byte it follows, but not after the
+        # next one (the line is busy with it) nor after the block's last byte.
+        times = np.where(is_ins, np.minimum(ends + b, ends_all[np.minimum(idx + 1, n - 1)]), ends)
         tx._rx = (src, add, times)
         tx.framing_errors = int(flagged.sum())
         tx.corrupted = True
