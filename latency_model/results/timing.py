@@ -123,6 +123,7 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "frames": int(len(taken)),
         "frames_complete": int(taken["host_frame_s"].notna().sum()),
         "overruns": int(frames["skipped"].sum()),
+        "timeouts": int(model.hub.timeouts),
         "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
         "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
         "hub_busy_s": hub_busy,
