@@ -489,3 +489,19 @@ fault_lists = st.lists(st.sampled_from(sorted(set(KINDS) - SLIPRING_LINE)).flatm
 @given(fault_lists)
 def test_bytes_balance_for_random_fault_lists(faults):
     check_balance(built(faults, 0.4))
+
+
+@pytest.mark.parametrize("ideal_adc", [False, True])
+def test_a_sensor_fault_reaches_the_observer_in_both_adc_modes(ideal_adc):
+    def recon(faults):
+        m = Model(from_dict({"duration_s": 0.6, "sensors": {"ideal_adc": ideal_adc}, "faults": faults}))
+        m.run()
+        rec = m.observer.rec
+        return np.asarray(rec["frame"]), np.asarray(rec["beta_ddot_recon_rad_s2"])
+
+    f0, clean = recon([])
+    f1, biased = recon([{"kind": "sensor_bias", "target": "outboard", "start_s": 0.3, "value": 0.5}])
+    assert np.array_equal(f0, f1)
+    t = f0 * (0.2 / 64)  # the frame's trigger, at 64 samples per 0.2 s rev
+    np.testing.assert_array_equal(clean[t < 0.29], biased[t < 0.29])
+    assert np.all(np.abs(biased[t > 0.31] - clean[t > 0.31]) > 1.0)
