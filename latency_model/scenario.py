@@ -39,7 +39,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
 
-from .faults.spec import FaultSpec, check_faults
+from .faults.spec import MAX_FAULTS, FaultSpec, check_faults
 from .wire import FCY_PAPER_HZ
 
 #: Largest scenario file read [byte]. The paper's scenario is about 2 kB; a megabyte
@@ -587,7 +587,8 @@ class Scenario(_Section):
     observer: Observer = Field(default_factory=Observer)
     delay: Delay = Field(default_factory=Delay)
     control: Control = Field(default_factory=Control)
-    faults: list[FaultSpec] = Field(default_factory=list, description="faults to inject (issue 7): "
+    faults: list[FaultSpec] = Field(default_factory=list, max_length=MAX_FAULTS,
+                                    description="faults to inject (issue 7): "
                                     "see latency_model.faults.spec")
 
     @model_serializer(mode="wrap")

@@ -505,3 +505,15 @@ def test_a_sensor_fault_reaches_the_observer_in_both_adc_modes(ideal_adc):
     t = f0 * (0.2 / 64)  # the frame's trigger, at 64 samples per 0.2 s rev
     np.testing.assert_array_equal(clean[t < 0.29], biased[t < 0.29])
     assert np.all(np.abs(biased[t > 0.31] - clean[t > 0.31]) > 1.0)
+
+
+def test_a_reply_lost_whole_is_timed_out_not_waited_for():
+    clean = frames_of(built([], 0.3))
+    k = 40
+    t_req = float(clean.loc[k, "databus_request_outboard_end_s"])
+    # From just after frame k's last request: its reply and everything after is lost.
+    m = built([{"kind": "link_drop", "target": "databus", "start_s": t_req + 1e-6, "rate": 1.0}], 0.3)
+    f = frames_of(m)
+    assert f.loc[k, "timeouts"] == 1 and not math.isnan(f.loc[k, "hub_done_s"])
+    later = f[(f.index > k) & ~f["skipped"]]
+    assert len(later) > 20 and (later["timeouts"] == 2).all()

@@ -757,7 +757,10 @@ class HalfDuplexBus(SerialLink):
         they feed nothing back into the timeline, see :meth:`SerialLink.attach`.)"""
         tx = SerialLink.send(self, route, data, ready_s, spacing_s, tag)
         talker = route.talker
-        self._last_tx[talker] = tx
+        if not tx.corrupted or tx.n_received:
+            # A block of which line faults left the receivers nothing is not one they
+            # will hear (no receive interrupt): the hub must not wait for it.
+            self._last_tx[talker] = tx
         end = tx.last_end_s
         if end > self.last_end_s:
             self.last_end_s = end
@@ -775,7 +778,8 @@ class HalfDuplexBus(SerialLink):
         return tx
 
     def last_tx_by(self, talker: str) -> Transmission | None:
-        """The latest block ``talker`` has queued, or None."""
+        """The latest block ``talker`` has queued that its receivers will hear (at least
+        one byte of it reaches them), or None."""
         return self._last_tx.get(talker)
 
     def _overlaps(self, tx: Transmission, recent) -> None:

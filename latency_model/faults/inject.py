@@ -127,6 +127,8 @@ class SensorFaults:
             self._by_node.setdefault(node_names.index(f.target), []).append(_Active(f))
 
     def __getattr__(self, name):
+        if name == "source":  # not set yet (a copy being built): no recursion
+            raise AttributeError(name)
         return getattr(self.source, name)
 
     def hub_counts(self, rec, start_s: float, offsets_s):
