@@ -108,10 +108,13 @@ class Model:
             source, on_frame = self._build_physics(scn)
         if source is None:
             source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
-        if plan.of("sensor_"):
+        # Sensor faults, and the hub's 1/rev channel under 1/rev faults (physics only: a
+        # timing run's counts are random).
+        toggle = 2 * scn.rotor.blades if plan.of("rev_") and self.sensors is not None else None
+        if plan.of("sensor_") or toggle is not None:
             from .faults.inject import SensorFaults, node_scales
             source = SensorFaults(source, plan.of("sensor_"), ["hub"] + [b.name for b in scn.boards],
-                                  node_scales(scn, source))
+                                  node_scales(scn, source), toggle_channel=toggle)
         self.source = source
 
         def recorder(k_in_rev, rev, locked, t_s):
@@ -131,6 +134,8 @@ class Model:
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
         self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s, faults=plan.of("rev_"))
+        if getattr(source, "toggle_channel", None) is not None:
+            source.rev = self.rev
         if plan:
             from .faults.inject import install
             install(self, plan)

@@ -517,3 +517,24 @@ def test_a_reply_lost_whole_is_timed_out_not_waited_for():
     assert f.loc[k, "timeouts"] == 1 and not math.isnan(f.loc[k, "hub_done_s"])
     later = f[(f.index > k) & ~f["skipped"]]
     assert len(later) > 20 and (later["timeouts"] == 2).all()
+
+
+def test_the_hubs_1rev_channel_follows_the_edges_the_pickup_gave():
+    def toggles(faults):
+        m = Model(from_dict({"duration_s": 1.2, "faults": faults}), keep_frames="all")
+        m.run()
+        lay, ch = m.hub_layout, 2 * m.scenario.rotor.blades
+        pk = [(tx.tag.trigger_s, lay.decode(tx.data)[0][ch]) for tx in m.slipring.log if tx.kind == "hub_packet"]
+        t = np.array([p[0] for p in pk])
+        high = np.array([p[1] for p in pk]) > 2048
+        return t, high, m
+
+    t0, h0, _ = toggles([])
+    t1, h1, m = toggles([{"kind": "rev_lost", "target": "rev", "start_s": 0.3, "duration_s": 0.4}])
+    # Healthy: a level change at every pass (0.2 s apart); lost: none from the last edge
+    # before the window (0.2 s) to the first after it (0.8 s).
+    changes0 = t0[1:][np.diff(h0.astype(int)) != 0]
+    changes1 = t1[1:][np.diff(h1.astype(int)) != 0]
+    assert changes0 == pytest.approx([0.2, 0.4, 0.6, 0.8, 1.0], abs=4e-3)
+    assert not np.any((changes1 > 0.21) & (changes1 < 0.79))
+    assert np.any(np.abs(changes1 - 0.8) < 8e-3)

@@ -29,6 +29,10 @@ import numpy as np
 
 from ..components.links import LineFault
 
+#: The 1/rev toggle's high level, as a fraction of the Hall channels' full scale (the value
+#: :meth:`latency_model.physics.sensors.SensorModel.hub_values` gives it).
+TOGGLE_HIGH = 0.999
+
 #: The kind of :class:`LineFault` each link fault (and ``board_corrupt``) is.
 LINE_KIND = {"link_ber": "ber", "link_drop": "drop", "link_insert": "insert", "link_framing": "framing",
              "baud_mismatch": "baud", "board_corrupt": "corrupt"}
@@ -119,12 +123,16 @@ class SensorFaults:
         From :func:`node_scales`.
     """
 
-    def __init__(self, source, faults, node_names, scales):
+    def __init__(self, source, faults, node_names, scales, toggle_channel=None):
         self.source = source
         self.scales = scales
         self._by_node: dict[int, list[_Active]] = {}
         for f in faults:
             self._by_node.setdefault(node_names.index(f.target), []).append(_Active(f))
+        #: The hub channel that reads the 1/rev pickup (the toggle), and the pulse source
+        #: whose edges drive it (set once it exists): see :meth:`_toggle`.
+        self.toggle_channel = toggle_channel
+        self.rev = None
 
     def __getattr__(self, name):
         if name == "source":  # not set yet (a copy being built): no recursion
@@ -134,7 +142,36 @@ class SensorFaults:
     def hub_counts(self, rec, start_s: float, offsets_s):
         c = self.source.hub_counts(rec, start_s, offsets_s)
         active = self._by_node.get(0)
-        return c if active is None else self._apply(0, active, c, rec, start_s)
+        if active is not None:
+            c = self._apply(0, active, c, rec, start_s)
+        if self.rev is not None:
+            c = self._toggle(c, rec)
+        return c
+
+    def _toggle(self, counts, rec):
+        """The hub's 1/rev channel follows the edges the pickup *gave* (1/rev faults).
+
+        The sensor model's toggle changes level at every pass of the pickup (it is
+        computed from the azimuth). The channel is wired to the pickup, so a lost edge
+        leaves it where it was, a spurious or bounced one toggles it, a late one toggles
+        it late: its level is flipped when the edges fired so far and the passes so far
+        differ by an odd number."""
+        rev = self.rev
+        if not (len(rev.fired_s) - len(rev.edges_s)) % 2:
+            return counts
+        ch, sc = self.toggle_channel, self.scales[0]
+        c = list(counts)
+        full_scale = sc.mid * float(sc.value_per_unit[ch])  # the Hall channels' full scale [rad]
+        to_high = c[ch] < sc.mid
+        # The two levels of SensorModel.hub_values: 0.999 of full scale, or -full scale.
+        value = TOGGLE_HIGH * full_scale if to_high else -full_scale
+        c[ch] = min(int(round(TOGGLE_HIGH * sc.mid)) + sc.mid, sc.top) if to_high else 0
+        vals = rec.values[0] if rec is not None else None
+        if vals is not None:
+            v = np.array(vals, dtype=float)
+            v[ch] = value
+            rec.values[0] = v
+        return c
 
     def board_counts(self, index: int, rec, start_s: float, offsets_s):
         c = self.source.board_counts(index, rec, start_s, offsets_s)
