@@ -479,7 +479,11 @@ def test_bytes_balance_without_faults_and_with_a_full_relay_buffer():
     assert b["dropped_by_reason"]["relay_buffer"] > 0
 
 
-fault_lists = st.lists(st.sampled_from(sorted(set(KINDS) - SLIPRING_LINE)).flatmap(
+#: With issue 7's receiver the host parses what it received, and every kind can balance.
+_HOST_PARSES_RECEIVED = host_reads_received(Model(scenario([], 0.01)))
+_PROPERTY_KINDS = sorted(set(KINDS) if _HOST_PARSES_RECEIVED else set(KINDS) - SLIPRING_LINE)
+
+fault_lists = st.lists(st.sampled_from(_PROPERTY_KINDS).flatmap(
     lambda k: st.builds(lambda t0, dur: {"kind": k, "start_s": t0, **ONE_OF_EACH[k],
                                          **({"duration_s": dur} if "duration_s" not in ONE_OF_EACH[k] else {})},
                         st.floats(0.0, 0.35), st.floats(0.01, 0.3))), min_size=1, max_size=4)
