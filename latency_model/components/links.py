@@ -215,6 +215,8 @@ class Block:
         line faults of the link (:meth:`SerialLink.add_fault`) applied: flipped bits,
         bytes lost or flagged by the UART (absent), random bytes inserted. On a block
         without either, ``data`` itself (the same object)."""
+        if not self.corrupted:
+            return self.data  # the fast path: one attribute read
         rx = getattr(self, "_rx", None)
         if not self._bad:
             if rx is None:
@@ -237,7 +239,7 @@ class Block:
     def received_times_s(self) -> np.ndarray:
         """End of each *received* byte's stop bit, when the receiver has it [s] (float64,
         the length of :meth:`received_data`). Valid as soon as the block is queued."""
-        rx = getattr(self, "_rx", None)
+        rx = getattr(self, "_rx", None) if self.corrupted else None
         if rx is None:
             return self.byte_starts_s() + self.link.byte_s
         return rx[2]
@@ -245,7 +247,7 @@ class Block:
     @property
     def n_received(self) -> int:
         """Bytes the receiver gets (``len(received_data())``, without building it)."""
-        rx = getattr(self, "_rx", None)
+        rx = getattr(self, "_rx", None) if self.corrupted else None
         return len(self.data) if rx is None else len(rx[0])
 
     def _desc(self) -> str:
