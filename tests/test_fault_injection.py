@@ -70,6 +70,8 @@ def binomial_ok(k: int, n: int, p: float, z: float = 5.0) -> bool:
     ({"kind": "rpm_ramp", "target": "rotor", "start_s": 0.1, "value": 200.0},
      "faults[0].duration_s: required key is missing"),
     ({"kind": "board_melted", "target": "inboard", "start_s": 0.1}, "faults[0].kind = 'board_melted': allowed"),
+    ({"target": "inboard", "start_s": 0.1}, "faults[0].kind: required key is missing; allowed 'sensor_stuck'"),
+    (3, "faults[0] = 3: expected a table with a kind"),
 ])
 def test_a_bad_fault_is_refused_in_one_line_naming_key_value_and_what_is_allowed(fault, message):
     with pytest.raises(ScenarioError) as err:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import typing
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 #: Longest window start or duration [s]: the longest run (``duration_s`` <= 3600) and more.
 MAX_TIME_S = 1.0e5
@@ -238,7 +238,25 @@ FAULT_MODELS = (SensorStuck, SensorDropout, SensorBias, SensorDrift, SensorNoise
 #: Every fault kind, in the order of the README table.
 KINDS = tuple(typing.get_args(m.model_fields["kind"].annotation)[0] for m in FAULT_MODELS)
 
-FaultSpec = Annotated[typing.Union[FAULT_MODELS], Field(discriminator="kind")]
+
+
+def _has_a_kind(v):
+    """Refuse, in one line, a fault that is not a table or has no known ``kind`` (before
+    the union tries its members)."""
+    allowed = ", ".join(repr(k) for k in KINDS)
+    if not isinstance(v, dict):
+        if isinstance(v, BaseModel):
+            return v
+        raise ValueError(f"expected a table with a kind (one of {allowed})")
+    if "kind" not in v:
+        raise ValueError(f"kind: required key is missing; allowed {allowed}")
+    if v["kind"] not in KINDS:
+        shown = repr(v["kind"])
+        raise ValueError(f"kind = {shown if len(shown) <= 40 else shown[:37] + '...'}: allowed {allowed}")
+    return v
+
+
+FaultSpec = Annotated[typing.Union[FAULT_MODELS], Field(discriminator="kind"), BeforeValidator(_has_a_kind)]
 
 
 def link_names(scn) -> list[str]:
