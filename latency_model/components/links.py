@@ -341,6 +341,13 @@ class LineFault:
             raise ValueError(f"kind = {self.kind!r}: allowed {', '.join(LINE_FAULTS)}")
 
 
+def _marks(n: int):
+    """Per-byte marks of a block's line faults: XOR mask, flagged, lost, followed by an
+    inserted byte, the inserted byte's value."""
+    return (np.zeros(n, dtype=np.uint8), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool),
+            np.zeros(n, dtype=bool), np.zeros(n, dtype=np.uint8))
+
+
 def frame_bits(values: np.ndarray, data_bits: int, parity_bits: int, n_bits: int,
                odd: bool = False) -> np.ndarray:
     """The asynchronous frames of ``values`` (uint8), one row of ``n_bits`` line levels
@@ -531,49 +538,77 @@ class SerialLink:
         timing = self.timing
         b = self.byte_s
         nbits = timing.bits_per_byte
-        starts = tx.byte_starts_s()
-        sent = np.frombuffer(data, dtype=np.uint8)
-        xor = np.zeros(n, dtype=np.uint8)
-        flagged = np.zeros(n, dtype=bool)
-        lost = np.zeros(n, dtype=bool)
-        ins = np.zeros(n, dtype=bool)
-        ins_val = np.zeros(n, dtype=np.uint8)
-        counts = self.fault_counts
         dbits, pbits = timing.data_bits, timing.parity_bits
+        counts = self.fault_counts
+        starts = None
+        marks = None  # (xor, flagged, lost, ins, ins_val), made when a fault first acts
         for f in hit:
-            k = np.flatnonzero((starts >= f.start_s) & (starts < f.end_s))
-            if not k.size:
-                continue
-            rng = f.rng
-            if f.kind == "ber":
-                flips = rng.random((k.size, nbits)) < f.p
-                counts["bit_errors"] += int(flips.sum())
-                counts["chars_hit"] += int(flips.any(axis=1).sum())
-                data_flips = flips[:, 1: 1 + min(dbits, 8)]
-                xor[k] ^= (data_flips.astype(np.uint16) << np.arange(data_flips.shape[1])).sum(axis=1).astype(np.uint8)
-                other = flips[:, 0] | flips[:, 1 + dbits:].any(axis=1)  # start, parity, stop
-                flagged[k] |= other
-            elif f.kind == "baud":
+            # The bytes that start in the window: all of them (the usual case, no arrays
+            # needed), or those the byte times say.
+            if f.start_s <= first and last - b < f.end_s:
+                k = None
+                m = n
+            else:
+                if starts is None:
+                    starts = tx.byte_starts_s()
+                k = np.flatnonzero((starts >= f.start_s) & (starts < f.end_s))
+                m = k.size
+                if not m:
+                    continue
+            rng, kind = f.rng, f.kind
+            if kind == "baud":
+                if starts is None:
+                    starts = tx.byte_starts_s()
+                if marks is None:
+                    marks = _marks(n)
+                xor, flagged = marks[0], marks[1]
+                kk = np.arange(n) if k is None else k
+                sent = np.frombuffer(data, dtype=np.uint8)
                 frames = frame_bits(sent ^ xor, dbits, pbits, nbits)
-                got = resample_characters(starts, frames, b / nbits, f.p, k)
+                got = resample_characters(starts, frames, b / nbits, f.p, kk)
                 dat = got[:, 1: 1 + min(dbits, 8)].astype(np.uint16)
                 val = (dat << np.arange(dat.shape[1])).sum(axis=1).astype(np.uint8)
-                xor[k] ^= val ^ (sent[k] ^ xor[k])
+                xor[kk] = val ^ sent[kk]
                 bad = got[:, 1 + dbits + pbits] == 0  # the (first) stop bit
                 if pbits:
                     bad |= (got[:, 1: 2 + dbits].sum(axis=1) & 1) != 0  # even parity fails
-                flagged[k] |= bad
-            elif f.kind == "drop":
-                lost[k] |= rng.random(k.size) < f.p
-            elif f.kind == "insert":
-                new = rng.random(k.size) < f.p
-                ins[k] |= new
-                ins_val[k[new]] = rng.integers(0, 256, size=int(new.sum()), dtype=np.uint8)
-            elif f.kind == "framing":
-                flagged[k] |= rng.random(k.size) < f.p
+                flagged[kk] |= bad
+                continue
+            # Independent events at probability p per bit (ber) or per byte (the others):
+            # their number is binomial, their places a uniform choice (the same law as a
+            # draw per bit or byte, at the cost of one draw when nothing happens).
+            trials = m * nbits if kind == "ber" else m
+            hits = int(rng.binomial(trials, f.p))
+            if not hits:
+                continue
+            where = np.sort(rng.choice(trials, size=hits, replace=False))
+            if marks is None:
+                marks = _marks(n)
+            xor, flagged, lost, ins, ins_val = marks
+            if kind == "ber":
+                char, bit = where // nbits, where % nbits
+                counts["bit_errors"] += hits
+                counts["chars_hit"] += int(np.unique(char).size)
+                idx = char if k is None else k[char]
+                data_bit = (bit >= 1) & (bit <= min(dbits, 8))
+                np.bitwise_xor.at(xor, idx[data_bit], (1 << (bit[data_bit] - 1)).astype(np.uint8))
+                flagged[idx[~data_bit]] = True  # start, parity or stop bit
+                continue
+            idx = where if k is None else k[where]
+            if kind == "drop":
+                lost[idx] = True
+            elif kind == "insert":
+                ins[idx] = True
+                ins_val[idx] = rng.integers(0, 256, size=hits, dtype=np.uint8)
+            elif kind == "framing":
+                flagged[idx] = True
             else:  # corrupt
-                bad = rng.random(k.size) < f.p
-                xor[k[bad]] ^= rng.integers(1, 256, size=int(bad.sum()), dtype=np.uint8)
+                xor[idx] ^= rng.integers(1, 256, size=hits, dtype=np.uint8)
+        if marks is None:
+            return queued
+        xor, flagged, lost, ins, ins_val = marks
+        if starts is None:
+            starts = tx.byte_starts_s()
         flagged &= ~lost  # a byte the receiver never saw cannot be flagged too
         if not (ins.any() or lost.any() or flagged.any() or xor.any()):
             return queued
