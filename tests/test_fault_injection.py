@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model.components.hub_clock import sample_grid
-from latency_model.components.links import LineFault, frame_bits, resample_characters
+from latency_model.components.links import frame_bits, resample_characters
 from latency_model.faults.inject import SensorFaults, node_scales
 from latency_model.faults.schedule import RPM_STEP_S, rpm_breakpoints, schedule
 from latency_model.faults.spec import KINDS
