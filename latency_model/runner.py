@@ -61,6 +61,11 @@ class Model:
         Which frames keep their per-byte detail in ``databus.log`` / ``slipring.log``.
     flap, sensors, observer : FlapModel, SensorModel, KinematicObserver or None
         The physics, when ``flap.enabled`` (else None: timing only, random A/D counts).
+    fault_plan : latency_model.faults.schedule.FaultPlan
+        The scenario's ``[[faults]]``, scheduled (empty: nothing is injected). Sensor
+        faults wrap ``source``; 1/rev faults go to ``rev``; rpm faults into
+        ``rotor_speed``; board, link and host faults are installed on the built
+        components (:func:`latency_model.faults.inject.install`).
     observers : dict of int to KinematicObserver
         One observer per instrumented blade (1..), each at its own blade's azimuth;
         ``observer`` is ``observers[scenario.observer.blade]``. Each has ``listeners``.
