@@ -31,6 +31,7 @@ from .physics.inputs import RotorInputs
 from .physics.observer import KinematicObserver
 from .physics.sensors import SensorModel
 from .sources import RandomCounts
+from .faults.schedule import rpm_breakpoints, schedule
 
 #: How long the run goes on after the last trigger, so frames in flight can finish [s].
 DRAIN_S = 0.05
@@ -60,6 +61,11 @@ class Model:
         Which frames keep their per-byte detail in ``databus.log`` / ``slipring.log``.
     flap, sensors, observer : FlapModel, SensorModel, KinematicObserver or None
         The physics, when ``flap.enabled`` (else None: timing only, random A/D counts).
+    fault_plan : latency_model.faults.schedule.FaultPlan
+        The scenario's ``[[faults]]``, scheduled (empty: nothing is injected). Sensor
+        faults wrap ``source``; 1/rev faults go to ``rev``; rpm faults into
+        ``rotor_speed``; board, link and host faults are installed on the built
+        components (:func:`latency_model.faults.inject.install`).
     observers : dict of int to KinematicObserver
         One observer per instrumented blade (1..), each at its own blade's azimuth;
         ``observer`` is ``observers[scenario.observer.blade]``. Each has ``listeners``.
@@ -81,7 +87,11 @@ class Model:
         self.scenario = scn
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
-        self.rotor_speed = RotorSpeed(scn.rotor.breakpoints(), math.radians(scn.rotor.pulse_azimuth_deg))
+        #: The scenario's faults (issue 7), each with its window and its own generator.
+        self.fault_plan = plan = schedule(scn)
+        rotor_faults = plan.of("rpm_")
+        bps = rpm_breakpoints(scn.rotor.breakpoints(), rotor_faults) if rotor_faults else scn.rotor.breakpoints()
+        self.rotor_speed = RotorSpeed(bps, math.radians(scn.rotor.pulse_azimuth_deg))
         self.hardware = hw = hardware_from_scenario(scn, self.rotor_speed)
         self.databus_timing = hw.databus
         self.slipring_timing = hw.slipring
@@ -103,6 +113,13 @@ class Model:
             source, on_frame = self._build_physics(scn)
         if source is None:
             source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
+        # Sensor faults, and the hub's 1/rev channel under 1/rev faults (physics only: a
+        # timing run's counts are random).
+        toggle = 2 * scn.rotor.blades if plan.of("rev_") and self.sensors is not None else None
+        if plan.of("sensor_") or toggle is not None:
+            from .faults.inject import SensorFaults, node_scales
+            source = SensorFaults(source, plan.of("sensor_"), ["hub"] + [b.name for b in scn.boards],
+                                  node_scales(scn, source), toggle_channel=toggle)
         self.source = source
 
         def recorder(k_in_rev, rev, locked, t_s):
@@ -121,7 +138,12 @@ class Model:
         self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
-        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
+        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s, faults=plan.of("rev_"))
+        if getattr(source, "toggle_channel", None) is not None:
+            source.rev = self.rev
+        if plan:
+            from .faults.inject import install
+            install(self, plan)
         # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
         self.controller = None
         if scn.control.enabled:
