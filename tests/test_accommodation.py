@@ -20,7 +20,7 @@ from latency_model.delay.analysis import MIN_VALID_STRETCH_REVS, analyze, valid_
 from latency_model.physics.accommodation import (AccommodationSpec, ChannelHealth, choose_solution,
                                                  accommodation_spec)
 from latency_model.physics.observer import (COASTING, HELD, INVALID, REDUCED, STATUS, VALID, KinematicObserver,
-                                            ObserverSpec)
+                                            ObserverSpec, settling_time_s)
 from latency_model.physics.report import error_peaks, status_summary
 from latency_model.scenario import ScenarioError, from_dict
 from conftest import PAPER
@@ -34,6 +34,9 @@ TIMER_HZ = 32000.0  # 100 ticks per frame at 320 frames/s
 N = 64
 OMEGA = 2 * math.pi * 5.0
 DT = 1.0 / 320.0
+#: Updates a filter restarted from rest stays INVALID: its 2 % settling time in frames
+#: (8 / Omega = 0.255 s with the paper's gains, 81.5 frames).
+SETTLE = math.ceil(settling_time_s(1.0, 1.0, OMEGA) / DT)
 
 
 def board(stations, on_blade):
@@ -132,13 +135,15 @@ def test_a_missing_board_is_held_then_coasts_then_is_invalid_then_recovers():
     rig.run(200)
     last = obs.rec["beta_hat_rad"][-1], obs.rec["beta_dot_hat_rad_s"][-1]
     rig.run(100, missing={1})
-    rig.run(50)
+    rig.run(150)
     s = status(obs)
     assert (s[:200] == VALID).all()
     assert (s[200:202] == HELD).all()
     assert (s[202:218] == COASTING).all()
     assert (s[218:302] == INVALID).all()  # failed from frame 202; recovered after 3 good frames
-    assert (s[302:] == VALID).all()
+    # Restarted from rest at frame 302: INVALID (with values) for the filter's settling time.
+    assert (s[302:302 + SETTLE] == INVALID).all() and (s[302 + SETTLE:] == VALID).all()
+    assert np.isfinite(obs.rec["beta_hat_rad"][302:302 + SETTLE]).all()
     # HELD repeats the last estimate exactly; COASTING moves; INVALID has no value.
     np.testing.assert_array_equal(obs.rec["beta_hat_rad"][200:202], last[0])
     np.testing.assert_array_equal(obs.rec["beta_dot_hat_rad_s"][200:202], last[1])
@@ -289,7 +294,9 @@ def test_lost_pulses_make_the_estimate_invalid_within_the_stated_bound_and_it_re
         rig.frame(toggle=((rig.k - start) // N) % 2 == 1)
     s = status(obs)
     back = int(np.argmax(s[start:] == VALID)) + start
-    assert back == start + N  # toggles at start (high to low) and start + N: the second fresh one
+    # Toggles at start (high to low) and start + N: Ω from the second fresh one, then the
+    # filter restarted from rest settles for SETTLE frames.
+    assert back == start + N + SETTLE
     assert (s[start:back] == INVALID).all() and (s[back:] == VALID).all()
     assert obs.rec["omega_meas_rad_s"][back] == pytest.approx(OMEGA, rel=1e-12)
     what = [(e[2], e[3]) for e in obs.events]
@@ -530,7 +537,8 @@ def reference_statuses(missing, hold, coast, fail_after):
     """The hold/coast/invalid rule, written out as a specification (reduced_sensors off,
     the missing board in the set in use)."""
     out, failed, bad_run, good_run, gap, have_last = [], False, 0, 0, 0, False
-    for m in missing:
+    ran, settle_until, settling = False, -1, []
+    for k, m in enumerate(missing):
         if m:
             bad_run, good_run = bad_run + 1, 0
             failed = failed or bad_run >= fail_after
@@ -541,8 +549,16 @@ def reference_statuses(missing, hold, coast, fail_after):
                 if good_run >= fail_after:
                     failed, good_run = False, 0
         if not m and not failed:
-            out.append(VALID)
-            gap, have_last = 0, True
+            if gap > hold + coast and ran:
+                settle_until = k + SETTLE  # restarted from rest: settles, INVALID with values
+            gap, ran = 0, True
+            if k < settle_until:
+                out.append(INVALID)
+                settling.append(k)
+                have_last = False
+            else:
+                out.append(VALID)
+                have_last = True
             continue
         gap += 1
         if not have_last or gap > hold + coast:
@@ -550,7 +566,7 @@ def reference_statuses(missing, hold, coast, fail_after):
             have_last = False
         else:
             out.append(HELD if gap <= hold else COASTING)
-    return out
+    return out, settling
 
 
 @given(runs=st.lists(st.tuples(st.booleans(), st.integers(1, 12)), min_size=1, max_size=14),
@@ -562,7 +578,11 @@ def test_statuses_follow_the_hold_coast_invalid_rule(runs, hold, coast, fail_aft
     for m in missing:
         rig.frame(missing={1} if m else ())
     s = status(obs)
-    assert s.tolist() == reference_statuses(missing, hold, coast, fail_after)
+    ref, settling = reference_statuses(missing, hold, coast, fail_after)
+    assert s.tolist() == ref
     assert len(rig.heard) == int((s != INVALID).sum())
-    assert np.isnan(obs.rec["beta_hat_rad"][s == INVALID]).all()
+    no_value = (s == INVALID)
+    no_value[settling] = False
+    assert np.isnan(obs.rec["beta_hat_rad"][no_value]).all()
     assert np.isfinite(obs.rec["beta_hat_rad"][s != INVALID]).all()
+    assert np.isfinite(obs.rec["beta_hat_rad"][settling]).all()

@@ -79,9 +79,12 @@ def test_silent_outboard_board_is_timed_out_flagged_and_held(tmp_path):
 def test_lost_rev_is_detected_within_the_stated_bound(tmp_path):
     _, rows, summary = _faults(tmp_path, ROOT / "scenarios" / "faults_lost_rev.toml", "--no-baseline")
     r = rows[0]
+    # The stated bound: lost_pulse_revs measured revs after the last toggle the host saw,
+    # plus one frame interval; the hub clock free-runs by then (at about 140.5 Hz, the
+    # paper's "about 140 Hz"), so one free-running interval, plus the host's latency.
     bound_s = summary["scenario"]["observer"]["lost_pulse_revs"] * 0.2
     assert r["detected"] == "True"
-    assert _num(r["time_to_detect_s"]) <= bound_s + 2 * FRAME_S
+    assert _num(r["time_to_detect_s"]) <= bound_s + 1 / 140.0 + FRAME_S
     assert _num(r["time_to_recover_s"]) is not None
 
 

@@ -6,7 +6,7 @@ frames and traces (computing here; text and files in :func:`format_fault_table` 
 
 ``time_to_detect_s``
     From the fault's start to the first estimate at or after it whose status is not
-    ``valid`` (``held``, ``coasting``, ``reduced_sensor`` or ``invalid``): when a consumer of
+    ``valid`` (``held``, ``coasting``, ``reduced`` or ``invalid``): when a consumer of
     the estimate is told. None if no estimate was flagged before the fault's *effect
     window* closed (see below): the fault went undetected, and ``peak_error_unflagged_rad``
     says what that cost.
@@ -26,7 +26,9 @@ frames and traces (computing here; text and files in :func:`format_fault_table` 
 
 The *effect window* of a fault runs from its start to its recovery (or, without one, to
 the start of the next fault or the end of the run), so that a fault's consequences after
-its end (a filter re-converging, a board re-syncing) are its own.
+its end (a filter re-converging, a board re-syncing) are its own. Estimates of the run's
+own start-up (before ``summary.startup.metrics_from_s``: the filter's start-up transient
+and the updates with an assumed Ω) belong to no fault's window.
 
 ``tolerance_rad`` is ``max(3 × the RMS error of the valid estimates outside every effect
 window, 0.05 × the RMS of the truth)``, so recovery means "as good as the healthy run",
@@ -127,6 +129,11 @@ def fault_table(result) -> list[FaultRow]:
     t_est = tr["estimate_s"].to_numpy(dtype=float)
     status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
     err = np.abs(tr["beta_hat_rad"].to_numpy(dtype=float) - tr["beta_true_rad"].to_numpy(dtype=float))
+    start_up = (result.summary.get("startup") or {}).get("metrics_from_s")
+    if start_up is not None:
+        # The run's own start-up transient is no fault's doing (and is not flagged).
+        early = tr["t_sample_s"].to_numpy(dtype=float) < float(start_up)
+        t_est = np.where(early, -np.inf, t_est)
     truth = tr["beta_true_rad"].to_numpy(dtype=float)
     fr = result.frames
     trig = fr["trigger_s"].to_numpy(dtype=float)

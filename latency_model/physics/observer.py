@@ -39,6 +39,14 @@ the filter COASTS on its last inputs for ``coast_frames`` more, then the estimat
 INVALID (NaN) and the filter restarts from rest when usable data return. Listeners hear
 every estimate but the INVALID ones.
 
+**Settling after a restart.** A filter restarted from rest within the run (after an
+INVALID stretch, or when Ω is measured again) has a start-up transient like the paper's
+Figure 18, which is not yet an estimate: its updates are recorded, with their values, as
+INVALID for the filter's 2 % settling time (:func:`settling_time_s`, 0.255 s = 1.27 revs
+with the paper's gains at 300 rpm), and the listeners do not hear them. The run's own
+start-up is covered by the start-up rule of the metrics and the delay fit instead (so a
+run without faults is unchanged).
+
 **The last resort: the Hall flap angle.** With no accelerometer set that determines the
 reconstruction, the hub's Hall flap channel of the blade (hub channel ``2 (blade − 1)``)
 is the position input ``β_r`` of the filter, and its acceleration input is **zero**.
@@ -92,6 +100,20 @@ def filter_poles(k1_per_rev: float, k2_per_rev: float, omega_rad_s: float) -> di
     wn = math.sqrt(K2 * omega_rad_s)
     return {"poles": [complex(r) for r in sorted(roots, key=lambda z: z.imag)],
             "natural_frequency_rad_s": wn, "damping_ratio": K1 / (2.0 * wn)}
+
+
+def settling_time_s(k1_per_rev: float, k2_per_rev: float, omega_rad_s: float) -> float:
+    """2 % settling time of the filter from rest: ``4 / min |Re p|`` over its poles [s].
+
+    Examples
+    --------
+    >>> round(settling_time_s(1.0, 1.0, 10 * 3.141592653589793), 4)   # the paper's gains at 300 rpm: 8 / Ω
+    0.2546
+    """
+    if not omega_rad_s > 0:
+        return 0.0
+    slow = min(-complex(p).real for p in filter_poles(k1_per_rev, k2_per_rev, omega_rad_s)["poles"])
+    return 4.0 / slow if slow > 0 else math.inf
 
 
 GAIN_PRESETS = {"paper": (1.0, 1.0), "critical": (2.0, 1.0)}
@@ -324,6 +346,11 @@ class KinematicObserver:
         self._solutions: dict = {}
         self._k = 0  # frames seen with a rotor speed (the health monitor's clock)
         self._gap = 0  # consecutive frames without usable data
+        # A restart within the run (after an INVALID stretch): the filter settles from rest
+        # and its estimates stay INVALID until host time ``_settle_until`` [s].
+        self._restarted = False
+        self._settle_until = -math.inf
+        self._ran = False  # the filter has run (a restart is then not the run's start-up)
         self._last_out = None  # (β̂, β̂̇) of the last estimate, for HELD
         self._edges_fresh = True  # False after lost pulses: Ω needs two new toggles
         #: Declarations, in order: ``(t_s, frame, channel, "failed" | "recovered", reason)``,
@@ -412,7 +439,17 @@ class KinematicObserver:
         if self._gap > self.accommodation.hold_frames + self.accommodation.coast_frames:
             self.y1 = self.y2 = 0.0  # back from INVALID: restart from rest
             self.u_prev = None
+            self._restarted = self._ran
         self._gap = 0
+        self._ran = True
+        if self._restarted:
+            # Back from INVALID: the filter starts from rest, and its start-up transient is
+            # not an estimate yet: INVALID for the filter's 2 % settling time, 4 / min|Re p|
+            # of its poles at the measured Ω (8 / Ω with the paper's gains: 1.27 revs).
+            self._restarted = False
+            self._settle_until = self.t_host + settling_time_s(self.k1, self.k2, om)
+        if self.t_host < self._settle_until:
+            status = INVALID
         # Complementary filter, inputs u = (β_r Ω², β̈_r).
         K1, K2 = self.k1 * om, self.k2 * om
         u1, u2 = om2b, bdd
@@ -442,6 +479,9 @@ class KinematicObserver:
         a_bdh(bd_hat)
         a_est(t_avail)
         a_status(status)
+        if status == INVALID:
+            self._last_out = None  # nothing to hold: the filter is still settling
+            return
         self._last_out = (b_hat, bd_hat)
         if self.listeners:
             for listener in self.listeners:
@@ -590,6 +630,7 @@ class KinematicObserver:
         self.u_prev = None
         self._last_out = None
         self._gap = 0
+        self._restarted = self._ran
         self._samples.extend([math.nan] * len(self.channels))
         nan = math.nan
         self._append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail, INVALID))
