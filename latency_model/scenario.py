@@ -529,6 +529,10 @@ class Control(_Section):
 
     Individual-blade law on each instrumented blade (the observer's blade):
     ``θ = θ_test − g (K_β β̂ + K_β̇ β̂̇/Ω)`` added to that blade's pitch, through the actuator.
+    Tip-path-plane law (``law = "tpp"``): ``[θ1c, θ1s] = θ_test − g K [β̂1c, β̂1s, β̂̇1c/Ω, β̂̇1s/Ω]``,
+    ``K = [tpp_k_tilt | tpp_k_rate]``, from the multiblade transform of every blade's held
+    estimate; each cyclic channel through its own servo, the blade pitch
+    ``θ1c cos ψ_i + θ1s sin ψ_i`` (a swashplate).
     Off by default: every scenario without a ``[control]`` section runs open loop, unchanged.
     """
 
@@ -536,7 +540,9 @@ class Control(_Section):
                                              "the present)")
     law: Literal["individual", "tpp"] = Field(
         "individual", description="'individual': each instrumented blade from its own estimate; 'tpp' "
-                                  "(tip-path plane) needs multiblade estimates")
+                                  "(tip-path plane): theta_1c, theta_1s from the multiblade estimate of every "
+                                  "blade (3 or more blades, all instrumented), through one servo per cyclic "
+                                  "channel (the swashplate)")
     k_beta: float = Field(0.0, ge=-100, le=100, description="K_beta, pitch per flap angle [rad/rad]")
     k_beta_dot: float = Field(1.0, ge=-100, le=100,
                               description="K_beta_dot, pitch per flap rate per radian of azimuth, "
@@ -560,6 +566,27 @@ class Control(_Section):
                                             "system): the check of the linear model")
     identify_s: float = Field(3.0, gt=0, le=600, description="loop command: simulated time of each "
                                                              "closed-loop run [s]")
+    tpp_k_tilt: list[Annotated[list[Annotated[float, Field(ge=-100, le=100)]], Field(min_length=2, max_length=2)]] \
+        | None = Field(None, min_length=2, max_length=2,
+                       description="law = 'tpp': 2 x 2 gains [rad/rad], rows theta_1c, theta_1s, columns "
+                                   "beta_1c, beta_1s; default k_beta on the diagonal")
+    tpp_k_rate: list[Annotated[list[Annotated[float, Field(ge=-100, le=100)]], Field(min_length=2, max_length=2)]] \
+        | None = Field(None, min_length=2, max_length=2,
+                       description="law = 'tpp': 2 x 2 gains on the rates per radian of azimuth [rad/rad], rows "
+                                   "theta_1c, theta_1s, columns beta_1c_dot/Omega, beta_1s_dot/Omega; default "
+                                   "k_beta_dot on the diagonal")
+    tpp_test_axis: Literal["1c", "1s"] = Field("1c", description="law = 'tpp': the cyclic channel the test input "
+                                                                 "is added to (theta_1c or theta_1s)")
+    tpp_azimuth: Literal["use", "sample"] = Field(
+        "use", description="law = 'tpp': azimuth of the host's multiblade transform: 'use', the rotor's at the "
+                           "instant the law runs; 'sample', each blade's at the sample instant of the estimate "
+                           "it holds (the compensated transform)")
+
+    def tpp_matrix(self) -> list[list[float]]:
+        """The TPP law's 2 x 4 gain matrix K [rad/rad] (rows θ1c, θ1s; columns β1c, β1s, β̇1c/Ω, β̇1s/Ω)."""
+        kt = self.tpp_k_tilt or [[self.k_beta, 0.0], [0.0, self.k_beta]]
+        kr = self.tpp_k_rate or [[self.k_beta_dot, 0.0], [0.0, self.k_beta_dot]]
+        return [list(kt[0]) + list(kr[0]), list(kt[1]) + list(kr[1])]
 
 
 class Scenario(_Section):
@@ -728,9 +755,12 @@ class Scenario(_Section):
         if not self.flap.enabled:
             raise ValueError("control.enabled = true: the closed loop needs the flap model (flap.enabled = true)")
         if c.law == "tpp":
-            raise ValueError("control.law = 'tpp': tip-path-plane feedback needs multiblade estimates "
-                             "(beta_1c, beta_1s from every blade), which this build does not produce yet; "
-                             "use law = 'individual'")
+            nb = self.rotor.blades
+            inst = sorted({b.blade for b in self.boards})
+            if nb < 3 or inst != list(range(1, nb + 1)):
+                raise ValueError(f"control.law = 'tpp': tip-path-plane feedback needs multiblade estimates "
+                                 f"(beta_1c, beta_1s from every blade): a rotor of 3 or more blades, every blade "
+                                 f"instrumented; rotor.blades = {nb}, boards on blades {inst}")
         if c.test_input.kind in ("constant", "sine", "chirp") and (
                 abs(getattr(c.test_input, "value", 0.0)) > c.actuator.position_limit_deg
                 or abs(getattr(c.test_input, "amplitude", 0.0)) > c.actuator.position_limit_deg):

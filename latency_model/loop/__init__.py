@@ -7,7 +7,8 @@ response; :mod:`.report` runs the ``latency-model loop`` study.
 """
 
 from .actuator import ServoTrack
-from .controller import Controller, ControllerSpec
-from .attach import BypassLaw, actuator_spec, attach_controller
+from .controller import Controller, ControllerSpec, TppController, multiblade_state
+from .attach import BypassLaw, BypassTpp, actuator_spec, attach_controller
 
-__all__ = ["BypassLaw", "Controller", "ControllerSpec", "ServoTrack", "actuator_spec", "attach_controller"]
+__all__ = ["BypassLaw", "BypassTpp", "Controller", "ControllerSpec", "ServoTrack", "TppController",
+           "actuator_spec", "attach_controller", "multiblade_state"]

@@ -53,6 +53,11 @@ class ServoTrack:
         self.t: list[float] = []
         self.u: list[float] = []
         self.z: list[np.ndarray] = []  # modal coefficients V^-1 (x_i - x_ss) per segment
+        # the same as arrays, grown by doubling (theta is called at every sample and RK4 stage)
+        self._n = 0
+        self._ta = np.empty(64)
+        self._ua = np.empty(64)
+        self._za = np.empty((64, max(self.order, 1)), dtype=complex)
         self.x = np.zeros(self.order)
         self.limit_hits = {"rate": 0, "position": 0}
 
@@ -76,6 +81,15 @@ class ServoTrack:
             self.z.append(self.Vi @ (x - xss))
         self.t.append(float(t_s))
         self.u.append(float(u_rad))
+        n = self._n
+        if n == self._ta.size:
+            self._ta = np.concatenate([self._ta, np.empty(n)])
+            self._ua = np.concatenate([self._ua, np.empty(n)])
+            self._za = np.concatenate([self._za, np.empty_like(self._za)])
+        self._ta[n], self._ua[n] = self.t[-1], self.u[-1]
+        if self.order:
+            self._za[n] = self.z[-1]
+        self._n = n + 1
 
     def theta(self, t_s) -> np.ndarray:
         """Pitch [rad] at the instants ``t_s`` [s] (array), position-limited."""
@@ -83,15 +97,15 @@ class ServoTrack:
         out = np.zeros(t.shape)
         if not self.t:
             return out
-        ts = np.asarray(self.t)
+        ts = self._ta[:self._n]
         idx = np.searchsorted(ts, t, side="right") - 1
         on = idx >= 0
         if self.order == 0:
-            out[on] = np.asarray(self.u)[idx[on]]
+            out[on] = self._ua[idx[on]]
         else:
             i = idx[on]
-            u = np.asarray(self.u)[i]
-            Z = np.asarray(self.z)[i]  # (n, order)
+            u = self._ua[i]
+            Z = self._za[i]  # (n, order)
             e = np.exp(self.lam[None, :] * (t[on] - ts[i])[:, None])
             out[on] = u + (e * Z * self.CV[None, :]).sum(axis=1).real
         over = np.abs(out) > self.pos_lim

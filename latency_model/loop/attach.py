@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ..scenario import ScenarioError
-from .controller import Controller, ControllerSpec
+from .controller import Controller, ControllerSpec, TppController
 
 
 def actuator_spec(scn):
@@ -63,6 +63,59 @@ class BypassLaw:
         return float(self.C @ x)
 
 
+class BypassTpp:
+    """The tip-path-plane law on the true state of every blade, with one servo per cyclic channel,
+    as states integrated with the flap (the bypass of ``law = "tpp"``).
+
+    At each RK4 stage: ``y = [β1c, β1s, β̇1c/Ω, β̇1s/Ω]`` of the true blade states at the
+    true azimuths (:func:`~latency_model.loop.controller.multiblade_state`),
+    ``u = θ_test e_axis − g K y`` (feedback 0 before ``engage_s``) drives the servos of θ1c and
+    θ1s (``ẋ_a = A_a x_a + B_a u`` per channel), and blade i's pitch is
+    ``θ1c cos ψ_i + θ1s sin ψ_i``. This is the loop :func:`latency_model.control.multiblade_flap_plant`
+    with an ideal data system describes (exactly, for N >= 3 blades).
+    """
+
+    def __init__(self, *, n_blades: int, law, omega_rad_s: float, actuator, test_input, engage_s: float,
+                 rotor_speed, test_axis: int = 0):
+        if actuator.order == 0:
+            raise ScenarioError(["control.bypass = true: needs control.actuator.order = 1 or 2 (the bypass "
+                                 "integrates the servo's states with the flap)"])
+        self.blades = tuple(range(n_blades))
+        self.offsets = 2.0 * math.pi * np.arange(n_blades) / n_blades
+        A, B, C = actuator.matrices()
+        self.n = actuator.order
+        self.A, self.B, self.C = A, B.ravel(), C.ravel()
+        self.x0 = np.zeros(2 * self.n)
+        self.K = law.gain * law.matrix
+        self.om = float(omega_rad_s)
+        self.rs = rotor_speed
+        self.test = test_input
+        self.engage_s = engage_s
+        self.axis = int(test_axis)
+
+    def _psi(self, t):
+        return float(self.rs.psi(t)) + self.offsets
+
+    def deriv(self, t, x, beta, beta_dot):
+        from .controller import multiblade_state
+
+        psi = self._psi(t)
+        u = np.zeros(2)
+        u[self.axis] = float(self.test.value(t))
+        if t >= self.engage_s:
+            u -= self.K @ multiblade_state(beta, beta_dot, psi, self.om)
+        n = self.n
+        dx = np.concatenate([self.A @ x[:n] + self.B * u[0], self.A @ x[n:] + self.B * u[1]])
+        return dx, self._blade_pitch(x, psi)
+
+    def _blade_pitch(self, x, psi):
+        n = self.n
+        return float(self.C @ x[:n]) * np.cos(psi) + float(self.C @ x[n:]) * np.sin(psi)
+
+    def theta(self, x, t) -> np.ndarray:
+        return self._blade_pitch(x, self._psi(t))
+
+
 def _sensor_lookahead_s(model) -> float:
     """How far past the present the A/D asks for the flap state [s]: the hub samples at
     ``trigger + isr_latency`` plus each channel's offset; a board triggered on command the same."""
@@ -88,9 +141,16 @@ def attach_controller(model) -> None:
                              "normalisation is the initial rotor speed)"])
     test = make_signal(c.test_input, math.pi / 180.0)
     act = actuator_spec(scn)
+    tpp = c.law == "tpp"
+    axis = 0 if c.tpp_test_axis == "1c" else 1
     if c.bypass:
-        model.flap.close_loop(coupled=BypassLaw(blade=scn.observer.blade - 1, law=spec.law, omega_rad_s=omega,
-                                                actuator=act, test_input=test, engage_s=c.engage_s))
+        if tpp:
+            cp = BypassTpp(n_blades=scn.rotor.blades, law=spec.law, omega_rad_s=omega, actuator=act,
+                           test_input=test, engage_s=c.engage_s, rotor_speed=model.rotor_speed, test_axis=axis)
+        else:
+            cp = BypassLaw(blade=scn.observer.blade - 1, law=spec.law, omega_rad_s=omega, actuator=act,
+                           test_input=test, engage_s=c.engage_s)
+        model.flap.close_loop(coupled=cp)
         return
     look = _sensor_lookahead_s(model)
     lead = spec.lead_s + spec.compute_s
@@ -100,13 +160,42 @@ def attach_controller(model) -> None:
             f"pitch {lead * 1e6:.3g} us after it reaches the law (host.rx_latency_s + host.compute_s + "
             f"control.compute_s): the loop would not be causal; make control.compute_s > "
             f"{(look - spec.lead_s) * 1e6:.3g} us"])
-    ctl = Controller(model.env, spec, act, test)
+    if tpp:
+        missing = [b for b in range(1, scn.rotor.blades + 1) if b not in model.observers]
+        if missing:
+            raise ScenarioError([f"control.law = 'tpp': blades {missing} have no observer (the multiblade "
+                                 f"estimate needs every blade's)"])
+        ctl = TppController(model.env, spec, act, test, rotor_speed=model.rotor_speed, n_blades=scn.rotor.blades,
+                            test_axis=axis, azimuth=c.tpp_azimuth,
+                            sample_psi=_sample_psi(model) if c.tpp_azimuth == "sample" else None)
+        observers = [model.observers[b] for b in range(1, scn.rotor.blades + 1)]
+    else:
+        ctl = Controller(model.env, spec, act, test)
+        observers = [model.observer]
     t_stop = scn.duration_s + _drain_s()
     ctl.finished_at_s = t_stop
     model.flap.close_loop(pitch_input=ctl)
     model.sensors.no_lookahead()
-    model.observer.listeners.append(ctl.on_estimate)
+    for obs in observers:
+        obs.listeners.append(ctl.on_estimate)
     model.controller = ctl
+
+
+def _sample_psi(model):
+    """``sample_psi(blade)``: blade 1's reference azimuth [rad] at the mean sample instant of the
+    accelerometer channels behind that blade's newest estimate (the frame's A/D start of each
+    board plus the channel's offset), as the host knows it from the hub timer."""
+    frames, rs = model.frames, model.rotor_speed
+    chans = {}
+    for b, obs in model.observers.items():
+        chans[b] = [(bi + 1, float(model.board_adcs[bi].offsets_s[ch])) for bi, ch, _, _ in obs.channels]
+
+    def sample_psi(blade: int) -> float:
+        f = int(model.observers[blade].rec["frame"][-1])
+        t = np.mean([frames.adc_start_s[node][f] + off for node, off in chans[blade]])
+        return float(rs.psi(t))
+
+    return sample_psi
 
 
 def _drain_s() -> float:

@@ -54,9 +54,10 @@ flap itself:
   raises: nothing evaluates the flap beyond what the loop has decided.
 * ``coupled``, the bypass check (and the place for inflow states): extra states ``x_c``
   integrated *with* the flap in the same RK4 stages, ``ẋ_c = f(t, x_c, β_b, β̇_b)``,
-  giving a pitch ``θ_c(x_c)`` of one blade ``b``. The law then sees the true state at every
-  stage: the continuous loop the linear model describes. These blocks take the explicit
-  RK4 loop.
+  giving a pitch ``θ_c(x_c)`` of one blade ``b`` (``coupled.blade``), or of several
+  (``coupled.blades``: then β, β̇ and θ_c are arrays over them, e.g. the tip-path-plane law
+  on every blade). The law then sees the true state at every stage: the continuous loop
+  the linear model describes. These blocks take the explicit RK4 loop.
 
 With neither, everything is as before (the same numbers).
 """
@@ -173,7 +174,9 @@ class FlapModel:
         ``committed_until()`` and ``known_until()`` [s].
     coupled : object, optional
         States integrated with the flap (module docstring): ``blade`` (0-based), ``x0``
-        (n,), ``deriv(t, x, beta, beta_dot) -> (x_dot, theta)`` and ``theta(x)`` [rad].
+        (n,), ``deriv(t, x, beta, beta_dot) -> (x_dot, theta)`` and ``theta(x)`` [rad]; or
+        ``blades`` (tuple, 0-based) instead of ``blade``, with β, β̇ and θ arrays over them
+        (``theta(x, t)`` then also takes the instant [s]).
     """
 
     def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
@@ -225,10 +228,13 @@ class FlapModel:
             raise ValueError("close_loop: the flap model has already integrated or is already closed")
         self.pitch, self.coupled = pitch_input, coupled
         if coupled is not None:
+            self._cmulti = hasattr(coupled, "blades")
+            self._cblades = (np.asarray(coupled.blades, dtype=np.intp) if self._cmulti
+                             else np.array([coupled.blade], dtype=np.intp))
             self.coupled_x = np.zeros((self.n_steps + 1, np.size(coupled.x0)))
             self.coupled_x[0] = coupled.x0
-            self.coupled_theta = np.zeros(self.n_steps + 1)
-            self.coupled_theta[0] = coupled.theta(self.coupled_x[0])
+            self.coupled_theta = np.zeros((self.n_steps + 1, self._cblades.size))
+            self.coupled_theta[0] = self._coupled_theta(self.coupled_x[0], 0.0)
         self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
 
     # -- equation of motion ------------------------------------------------------------
@@ -248,15 +254,22 @@ class FlapModel:
                 if m.any():
                     out[m] = self.pitch.theta(t[m], j)
         else:
-            m = blade == self.coupled.blade
-            if m.any():
-                # between steps, linear in the stored pitch (the steps themselves are exact)
-                tk = t[m] / self.h
-                k = np.clip(tk.astype(np.intp), 0, self.n_steps - 1)
-                s = np.clip(tk - k, 0.0, 1.0)
-                th = self.coupled_theta
-                out[m] = (1 - s) * th[k] + s * th[k + 1]
+            for j, b in enumerate(self._cblades):
+                m = blade == b
+                if m.any():
+                    # between steps, linear in the stored pitch (the steps themselves are exact)
+                    tk = t[m] / self.h
+                    k = np.clip(tk.astype(np.intp), 0, self.n_steps - 1)
+                    s = np.clip(tk - k, 0.0, 1.0)
+                    th = self.coupled_theta[:, j]
+                    out[m] = (1 - s) * th[k] + s * th[k + 1]
         return out
+
+    def _coupled_theta(self, x, t):
+        """θ_c of the coupled blades at state ``x`` (and instant ``t`` [s], several blades) [rad]."""
+        if self._cmulti:
+            return np.asarray(self.coupled.theta(x, t), dtype=float)
+        return np.array([self.coupled.theta(x)])
 
     def _force(self, om, psi, t, blade):
         """:func:`forcing` plus the closed-loop pitch ``Ω² Cθ θ_c`` of ``blade`` (broadcast)."""
@@ -371,7 +384,8 @@ class FlapModel:
     def _integrate_coupled(self, k0: int, k1: int, th: np.ndarray, om: np.ndarray, f: np.ndarray) -> None:
         """Explicit RK4 of the flap with the coupled states, the law at every stage."""
         h, nu2, D, Ct = self.h, self.c.nu_sq, self.c.D, self.c.C_theta
-        cp, b_i = self.coupled, self.coupled.blade
+        cp = self.coupled
+        b_i = self._cblades if self._cmulti else int(self._cblades[0])
         b, bd = self.beta[k0].copy(), self.beta_dot[k0].copy()
         x = self.coupled_x[k0].copy()
 
@@ -398,7 +412,7 @@ class FlapModel:
             self.beta[j] = b
             self.beta_dot[j] = bd
             self.coupled_x[j] = x
-            self.coupled_theta[j] = cp.theta(x)
+            self.coupled_theta[j] = self._coupled_theta(x, j * h)
         self.steps_loop += k1 - k0
 
     def _partial_step(self, t: np.ndarray, blade: np.ndarray):
