@@ -1,5 +1,9 @@
 """The feedback law on the host, in the discrete-event model (issue 8).
 
+Two laws: :class:`Controller` (individual-blade feedback, below) and :class:`TppController`
+(tip-path-plane feedback on the multiblade estimate of every blade, ``control.law = "tpp"``:
+its docstring). Both are the flap model's ``pitch_input`` and obey the causality rule below.
+
 Individual-blade rotor state feedback on each instrumented blade (the observer's blade):
 
     u = θ_test(t_u) − g (K_β β̂ + K_β̇ β̂̇ / Ω)          (:class:`latency_model.control.IndividualBladeLaw`)

@@ -104,3 +104,18 @@ def free_decay(flap, blade: int, t0_s: float, t1_s: float, *, order: int, decima
     k0, k1 = int(math.ceil(t0_s / h)), min(int(t1_s / h), flap.k_done)
     k = np.arange(k0, k1 + 1, decimate)
     return matrix_pencil(k * h, flap.beta[k, blade], order)
+
+
+def multiblade_decay(flap, rotor_speed, t0_s: float, t1_s: float, *, order: int, decimate: int = 4,
+                     component: str = "1c") -> IdentifiedModes:
+    """:func:`matrix_pencil` of the true tip-path-plane tilt β1c (``component="1c"``) or β1s
+    (``"1s"``) [rad], the multiblade transform of every blade's flap at the flap model's steps
+    between ``t0_s`` and ``t1_s`` [s] (every ``decimate``-th step). Its poles are the
+    fixed-frame modes: regressing and advancing flap, the servos' (N >= 3 blades)."""
+    h = flap.h
+    k0, k1 = int(math.ceil(t0_s / h)), min(int(t1_s / h), flap.k_done)
+    k = np.arange(k0, k1 + 1, decimate)
+    psi = np.asarray(rotor_speed.psi(k * h), dtype=float)[:, None] + flap.offsets
+    trig = np.cos(psi) if component == "1c" else np.sin(psi)
+    y = 2.0 / flap.nb * (flap.beta[k] * trig).sum(axis=1)
+    return matrix_pencil(k * h, y, order)

@@ -47,6 +47,8 @@ MIN_WINDOW_S = 0.3
 DECAY_WINDOWS = 2.5
 #: Exponentials in the matrix-pencil fit [-]: the blade pair, the servo pair, the trim offset, one spare.
 FIT_ORDER = 6
+#: The same for the tip-path-plane loop's β1c: regressing and advancing pairs, two servo pairs, offset, spare.
+FIT_ORDER_TPP = 10
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -79,6 +81,11 @@ class LoopStudy:
     damping_models_at_half_des_limit: dict
     des_runs: list = field(default_factory=list)
     design_gain: float = 1.0
+    #: ``control.law`` and the flap mode whose damping crosses zero at the limit.
+    law: str = "individual"
+    limit_mode: str = "blade"
+    #: Tip-path-plane law: regressing and advancing modes at half the discrete-event limit (see loop_study).
+    modes: dict | None = None
     #: The linear loops, {name: :class:`~latency_model.control.Loop`} (for the figures; not in the JSON).
     loops: dict = field(default_factory=dict, repr=False)
 
@@ -101,6 +108,9 @@ class LoopStudy:
                                 if k != "des"},
                 "damping_at_half_des_limit": self.damping_models_at_half_des_limit,
                 "des_runs": [p.as_dict() for p in self.des_runs],
+                "law": self.law,
+                "limit_mode": self.limit_mode,
+                "modes": self.modes,
             }})
 
     def write(self, out_dir) -> Path:
@@ -117,13 +127,20 @@ class LoopStudy:
 
         out = Path(out_dir)
         g = self.stable_gain_limit["des"]
-        return [write_png(root_locus_figure(self.loops, g, self.des_runs), out / "loop_root_locus.png"),
+        return [write_png(root_locus_figure(self.loops, g, self.des_runs, mode=self.limit_mode),
+                          out / "loop_root_locus.png"),
                 write_png(damping_figure(self.loops, self), out / "loop_damping.png")]
 
     def text(self) -> str:
         g = {**self.stable_gain_limit, "recommended": self.models["recommended"]["g_max"]}
-        lines = ["largest stable loop gain g_max [-]:"]
-        for k in ("des", "recommended", "ideal", "pure_delay", "loes", "paper_1_64_rev"):
+        lines = [f"law {self.law}; the {self.limit_mode} mode goes unstable at the limit",
+                 "largest stable loop gain g_max [-]:"]
+        for k in ("des", "recommended", "ideal", "pure_delay", "loes", "paper_1_64_rev", "rotated_delay",
+                  "multiblade_fit"):
+            if k in ("rotated_delay", "multiblade_fit"):
+                if k not in self.models:
+                    continue
+                g[k] = self.models[k]["g_max"]
             v = g.get(k)
             if k != "des" and v is not None and g["des"]:
                 lines.append(f"  {k:<15} {v:9.4g}   ({100 * (v / g['des'] - 1):+.1f} % vs discrete-event)")
@@ -133,17 +150,79 @@ class LoopStudy:
         lines.append(f"phase margin at g = {self.design_gain:g}: ideal {pm['ideal']}, with data system "
                      f"{pm['with_data_system']} [deg]")
         d = self.damping_at_half_limit
-        lines.append(f"blade-mode damping at g_max(des)/2: des {d['des']:.4f}, recommended {d['recommended']:.4f}")
+        lines.append(f"{self.limit_mode}-mode damping at g_max(des)/2: des {d['des']:.4f}, recommended "
+                     f"{d['recommended']:.4f}")
+        if self.modes:
+            for n in ("regressing", "advancing"):
+                des = self.modes["des"].get(n, {})
+                z = des.get("damping_ratio")
+                rec = self.modes["recommended"][n]
+                lines.append(f"  {n:<11} des {'n/a' if z is None else format(z, '.4f')} "
+                             f"({'-' if z is None else format(des['frequency_hz'], '.2f')} Hz), recommended "
+                             f"{rec['damping_ratio']:.4f} ({rec['frequency_hz']:.2f} Hz)")
         return "\n".join(lines)
 
 
-def _plant(scn):
-    from ..control import blade_flap_plant
+def _plant(scn, inflow=None):
+    """The linear flap model of the scenario's law: one blade (``individual``) or the rotor in
+    multiblade coordinates (``tpp``, with Pitt–Peters inflow when ``inflow`` is given)."""
+    from ..control import blade_flap_plant, multiblade_flap_plant
     from ..physics.flap import FlapCoefficients
 
     r = scn.rotor
     omega = 2 * math.pi * r.breakpoints()[0][1] / 60.0
-    return blade_flap_plant(FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity), omega)
+    coeffs = FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity)
+    if scn.control.law == "tpp":
+        return multiblade_flap_plant(coeffs, omega, inflow=inflow)
+    return blade_flap_plant(coeffs, omega)
+
+
+def _law(scn):
+    from ..control import IndividualBladeLaw, TppLaw
+
+    c = scn.control
+    if c.law == "tpp":
+        return TppLaw(K=c.tpp_matrix())
+    return IndividualBladeLaw(k_beta=c.k_beta, k_beta_dot=c.k_beta_dot)
+
+
+def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimuth: str = "use") -> dict:
+    """The tip-path-plane loop's models: :func:`data_systems` (per-blade fits, *no* rotation), plus
+    the 2×2 multiblade models ``K e^{−τs} R(φ)``.
+
+    **The rotation a held law sees.** The law transforms the blades' held estimates with the
+    azimuth ψ(t_u) of its update instant and *holds the fixed-frame command* until the next
+    update (the swashplate turns it into blade pitch continuously). Its fixed-frame estimate
+    therefore lags by the latency plus the hold, as a blade's does (τ, continuous form), but is
+    rotated only by Ω × (τ − hold): the azimuth stops advancing during the hold. The open-loop
+    run's ``summary.multiblade.equivalent`` re-transforms at every instant (the azimuth keeps
+    turning during the hold), so its coupling is Ω × hold larger (2.8° at 64 samples/rev and
+    300 rpm). With ``azimuth = "sample"`` (the compensated transform) there is no rotation
+    either way.
+
+    * ``rotated_delay``: the per-blade recommended τ (continuous) with φ = Ω(τ − hold)
+      (``"use"``) or 0 (``"sample"``);
+    * ``multiblade_fit``: the fitted equivalent as ``summary.multiblade`` gives it
+      (``equivalent``, or ``equivalent_compensated`` for ``"sample"``);
+    * ``recommended``: that fit with its coupling less Ω × hold (``"use"``), as is (``"sample"``).
+    """
+    from ..control import DataSystem
+
+    rev_hz = omega_rad_s / (2 * math.pi)
+    out = data_systems(report, rev_hz)
+    out.pop("recommended")
+    tau = report.recommended.equivalent_models(rev_hz)["continuous"].tau_s
+    hold = report.recommended.hold_s
+    back = math.degrees(omega_rad_s * hold) if azimuth == "use" else 0.0
+    out["rotated_delay"] = DataSystem.pure_delay(
+        tau, coupling_deg=(math.degrees(omega_rad_s * tau) - back) if azimuth == "use" else 0.0)
+    eq = (multiblade or {}).get("equivalent_compensated" if azimuth == "sample" else "equivalent")
+    if not eq:
+        raise ValueError("the open-loop run has no multiblade equivalent (summary.multiblade): the tip-path-plane "
+                         "loop needs every blade instrumented and a run long enough to fit it")
+    out["multiblade_fit"] = DataSystem.pure_delay(eq["tau_s"], K=eq["gain"], coupling_deg=eq["coupling_deg"])
+    out["recommended"] = DataSystem.pure_delay(eq["tau_s"], K=eq["gain"], coupling_deg=eq["coupling_deg"] - back)
+    return out
 
 
 def data_systems(report, rev_hz: float) -> dict:
@@ -164,10 +243,14 @@ def data_systems(report, rev_hz: float) -> dict:
     return out
 
 
-def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BURST_DEG) -> DesPoint:
-    """Run the discrete-event closed loop at loop gain ``gain`` and identify the blade mode."""
+def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BURST_DEG,
+              band_hz=None) -> DesPoint:
+    """Run the discrete-event closed loop at loop gain ``gain`` and identify the flap mode: the
+    blade mode (individual law, from the blade's flap) or, for the tip-path-plane law, the
+    fixed-frame mode in ``band_hz`` [Hz] (default 0.2-5 times ``burst_hz``) of the true β1c (or
+    β1s, the test axis)."""
     from ..runner import Model, resolve
-    from .identify import free_decay
+    from .identify import free_decay, multiblade_decay
 
     c = scn.control
     ov = {"control.enabled": True, "control.gain": float(gain), "duration_s": c.identify_s}
@@ -190,27 +273,34 @@ def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BU
     if end - w0 < MIN_WINDOW_S:
         raise ValueError(f"control.identify_s = {c.identify_s:g} s leaves {end - w0:.3g} s of free decay; "
                          f"it needs at least {MIN_WINDOW_S:g} s")
-    band = (0.2 * burst_hz, 5.0 * burst_hz)
-    fit = free_decay(model.flap, blade, w0, end, order=FIT_ORDER)
+    band = band_hz or (0.2 * burst_hz, 5.0 * burst_hz)
+    if s.control.law == "tpp":
+        def decay(a, b):
+            return multiblade_decay(model.flap, model.rotor_speed, a, b, order=FIT_ORDER_TPP,
+                                    component=s.control.tpp_test_axis)
+    else:
+        def decay(a, b):
+            return free_decay(model.flap, blade, a, b, order=FIT_ORDER)
+    fit = decay(w0, end)
     p = fit.dominant(band)
     if p.real < 0:
         win = max(MIN_WINDOW_S, DECAY_WINDOWS / -p.real)
         if w0 + win < end:
-            fit = free_decay(model.flap, blade, w0, w0 + win, order=FIT_ORDER)
+            fit = decay(w0, w0 + win)
             p = fit.dominant(band)
-    hits = model.controller.servos[0].limit_hits if model.controller is not None else {}
+    hits = model.controller.limit_hits if model.controller is not None else {}
     return DesPoint(gain=float(gain), pole_rad_s=p, damping_ratio=-p.real / abs(p), frequency_hz=p.imag / (2 * math.pi),
                     fit_residual=fit.residual, limit_hits=dict(hits))
 
 
-def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14):
-    """The discrete-event stability limit: where σ(g) of the blade mode crosses 0 (module docstring).
+def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14, band_hz=None):
+    """The discrete-event stability limit: where σ(g) of the flap mode crosses 0 (module docstring).
 
     Returns ``(g_max, runs)``."""
     runs = []
 
     def sigma(g):
-        p = des_point(scn, g, burst_hz=burst_hz)
+        p = des_point(scn, g, burst_hz=burst_hz, band_hz=band_hz)
         runs.append(p)
         return p.pole_rad_s.real
 
@@ -244,13 +334,33 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
     return float(lo - s_lo * (hi - lo) / (s_hi - s_lo)), runs
 
 
+def _limit_mode(lp, g_max: float) -> str:
+    """The flap mode that goes unstable at ``g_max``: ``"blade"``, or the least-damped of
+    ``"regressing"`` and ``"advancing"`` just below the limit."""
+    from ..control import closed_loop_poles
+
+    if lp.plant.frame == "rotating":
+        return "blade"
+    cl = closed_loop_poles(lp, 0.999 * g_max)
+    return min(("regressing", "advancing"), key=lambda n: cl.mode(n).damping_ratio)
+
+
 def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
-    """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`)."""
+    """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`).
+
+    ``control.law = "individual"``: the blade mode against the models of :func:`data_systems`.
+    ``"tpp"``: the multiblade plant and the 2 × 4 law; the models of
+    :func:`multiblade_data_systems` (the recommended one is the fitted 2×2 multiblade
+    equivalent, a delay and a coupling angle); the mode bisected on is the one that goes unstable
+    (``details.limit_mode``), and ``details.modes`` holds the regressing and advancing modes at half the
+    discrete-event limit, each model's and the discrete-event identification's.
+    """
     from .. import runner
     from ..control import build_loop, closed_loop_poles, margins, stable_gain_limit
-    from ..control import IndividualBladeLaw
     from .attach import actuator_spec
 
+    c = scn.control
+    tpp = c.law == "tpp"
     if delay_result is None:
         delay_result = runner.run(runner.resolve(scn, {"control.enabled": False}))
     rep = delay_result.delay
@@ -258,21 +368,42 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
         raise ValueError("the open-loop run has no delay report (needs the flap model and a chirp input)")
     plant = _plant(scn)
     rev_hz = plant.omega_rad_s / (2 * math.pi)
-    c = scn.control
-    law = IndividualBladeLaw(k_beta=c.k_beta, k_beta_dot=c.k_beta_dot)
+    law = _law(scn)
     act = actuator_spec(scn)
-    loops = {k: build_loop(plant=plant, law=law, data=d, actuator=act) for k, d in data_systems(rep, rev_hz).items()}
+    if tpp:
+        ds = multiblade_data_systems(rep, delay_result.summary.get("multiblade"), plant.omega_rad_s,
+                                     c.tpp_azimuth)
+    else:
+        ds = data_systems(rep, rev_hz)
+    loops = {k: build_loop(plant=plant, law=law, data=d, actuator=act) for k, d in ds.items()}
     limits = {k: stable_gain_limit(lp) for k, lp in loops.items()}
     g_rec = limits["recommended"].g_max
     if not math.isfinite(g_rec):
         raise ValueError("the recommended model predicts no stability limit for this law: nothing to bisect")
     f_guess = limits["recommended"].frequency_hz
+    mode = _limit_mode(loops["recommended"], g_rec)
     g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
     half = 0.5 * g_des
     p_half = des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
                        burst_deg=DAMPING_BURST_DEG)
     runs.append(p_half)
-    zeta_models = {k: closed_loop_poles(lp, half).mode("blade").damping_ratio for k, lp in loops.items()}
+    poles_half = {k: closed_loop_poles(lp, half) for k, lp in loops.items()}
+    zeta_models = {k: cl.mode(mode).damping_ratio for k, cl in poles_half.items()}
+    modes = None
+    if tpp:
+        modes = {"gain": half, "des": {mode: {"damping_ratio": p_half.damping_ratio,
+                                              "frequency_hz": p_half.frequency_hz}}}
+        for k, cl in poles_half.items():
+            modes[k] = {n: {"damping_ratio": cl.mode(n).damping_ratio, "frequency_hz": cl.mode(n).frequency_hz}
+                        for n in ("regressing", "advancing")}
+        other = "regressing" if mode == "advancing" else "advancing"
+        fo = poles_half["recommended"].mode(other).frequency_hz
+        try:
+            po = des_point(scn, half, burst_hz=max(fo, 0.5), burst_deg=DAMPING_BURST_DEG,
+                           band_hz=(0.25 * fo, 4.0 * fo) if fo > 0.05 else (0.0, 0.2 * rev_hz))
+            modes["des"][other] = {"damping_ratio": po.damping_ratio, "frequency_hz": po.frequency_hz}
+        except ValueError as err:  # a mode too well damped to oscillate in the window
+            modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
 
     def pm(lp):
         v = margins(lp, c.gain).phase_margin_deg
@@ -280,16 +411,30 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
 
     models = {k: {"g_max": limits[k].g_max, "limit_frequency_hz": limits[k].frequency_hz,
                   "data_system": {"kind": loops[k].data.kind, "tau_s": loops[k].data.tau_s, "K": loops[k].data.K,
-                                  "T_s": loops[k].data.T_s}} for k in loops}
+                                  "T_s": loops[k].data.T_s, "coupling_deg": loops[k].data.coupling_deg}}
+              for k in loops}
     sgl = {"des": g_des, **{k: limits[k].g_max for k in ("ideal", "pure_delay", "loes", "paper_1_64_rev")
                             if k in limits}}
     sgl.setdefault("loes", None)
+    if tpp:
+        d = ds["recommended"]
+        which = "equivalent_compensated" if c.tpp_azimuth == "sample" else "equivalent"
+        recommended = {"kind": "multiblade_2x2", "tau_s": d.tau_s, "K": d.K, "T_s": None,
+                       "coupling_deg": d.coupling_deg,
+                       "reason": f"the open-loop run's fixed-frame 2x2 equivalent of the tip-path-plane estimate "
+                                 f"(summary.multiblade.{which}: a delay and a rotation of (beta_1c, beta_1s))"
+                                 + (", its coupling less Omega x hold, since the law holds its fixed-frame "
+                                    "command" if c.tpp_azimuth == "use" else ""),
+                       "form": "continuous (hold included)"}
+    else:
+        recommended = {"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
+                       "T_s": rep.recommended.T_s, "reason": rep.recommended.reason,
+                       "form": "continuous (hold included)"}
     return LoopStudy(
         stable_gain_limit=sgl,
         phase_margin_deg={"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])},
         damping_at_half_limit={"des": p_half.damping_ratio, "recommended": zeta_models["recommended"]},
         recommended_model_error=g_rec / g_des - 1.0,
-        recommended={"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
-                     "T_s": rep.recommended.T_s, "reason": rep.recommended.reason, "form": "continuous (hold included)"},
+        recommended=recommended,
         models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain,
-        loops=loops)
+        loops=loops, law=c.law, limit_mode=mode, modes=modes)

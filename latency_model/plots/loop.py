@@ -14,20 +14,21 @@ from ._figure import new_figure
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
-          "recommended": "tab:purple", "des": "black"}
+          "recommended": "tab:purple", "rotated_delay": "tab:red", "des": "black"}
 
 
-def _blade_track(loop, gains):
+def _blade_track(loop, gains, mode: str = "blade"):
     from ..control import root_locus
 
     loc = root_locus(loop, gains)
-    j = [i for i, n in enumerate(loc.labels) if n == "blade"]
+    j = [i for i, n in enumerate(loc.labels) if n == mode]
     p = loc.poles_rad_s[:, j]
     return p[np.arange(p.shape[0]), np.argmax(p.imag, axis=1)]  # the pole with Im >= 0
 
 
-def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: int = 60):
-    """Blade-mode root locus against loop gain g, 0 to 1.2 × the discrete-event limit, for each
+def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: int = 60, mode: str = "blade"):
+    """Root locus of the flap mode ``mode`` (``"blade"``, or ``"regressing"``/``"advancing"`` for a
+    tip-path-plane loop) against loop gain g, 0 to 1.2 × the discrete-event limit, for each
     linear model in ``loops`` ({name: Loop}), with the discrete-event points (``des_runs``:
     :class:`~latency_model.loop.report.DesPoint`)."""
     fig = new_figure(7.0, 5.0)
@@ -36,7 +37,7 @@ def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: in
     for name, lp in loops.items():
         if name == "recommended":
             continue
-        p = _blade_track(lp, gains)
+        p = _blade_track(lp, gains, mode)
         ax.plot(p.real, p.imag / (2 * math.pi), color=COLORS.get(name, "gray"), label=name)
     if des_runs:
         pr = np.array([d.pole_rad_s for d in des_runs])
@@ -45,7 +46,7 @@ def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: in
     ax.axvline(0.0, color="0.5", lw=0.8)
     ax.set_xlabel("real part σ [rad/s]")
     ax.set_ylabel("damped frequency [Hz]")
-    ax.set_title("Blade-mode root locus against loop gain g")
+    ax.set_title(f"{mode.capitalize()}-mode root locus against loop gain g")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     return fig
@@ -59,12 +60,13 @@ def damping_figure(loops: dict, study, *, n_gains: int = 40):
     fig = new_figure(7.0, 4.5)
     ax = fig.add_subplot()
     g_des = study.stable_gain_limit["des"]
+    mode = getattr(study, "limit_mode", "blade")
     gains = np.linspace(0.0, 1.2 * g_des, n_gains)[1:]
     for name, lp in loops.items():
         if name == "recommended":
             continue
-        p = _blade_track(lp, gains)
-        z = [Mode.of("blade", s).damping_ratio for s in p]
+        p = _blade_track(lp, gains, mode)
+        z = [Mode.of(mode, s).damping_ratio for s in p]
         ax.plot(gains, z, color=COLORS.get(name, "gray"), label=name)
     if study.des_runs:
         ax.plot([d.gain for d in study.des_runs], [d.damping_ratio for d in study.des_runs], "o",
@@ -72,7 +74,7 @@ def damping_figure(loops: dict, study, *, n_gains: int = 40):
     ax.axvline(g_des, color=COLORS["des"], ls="--", lw=0.8, label=f"discrete-event limit g = {g_des:.3g}")
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_xlabel("loop gain g [-]")
-    ax.set_ylabel("blade-mode damping ratio ζ [-]")
+    ax.set_ylabel(f"{mode}-mode damping ratio ζ [-]")
     ax.set_title("Closed-loop damping against loop gain")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
