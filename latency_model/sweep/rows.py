@@ -1,4 +1,6 @@
-"""One tidy row per sweep point: the varied keys, the summary figures and the limit columns.
+"""One tidy row per sweep point: the varied keys, the summary figures and the limit columns
+(and, when the scenario closes the loop, the closed-loop columns of
+:mod:`latency_model.loop.columns`).
 
 Every value is a plain number, string or boolean (None where a run has none), so a row
 is a JSON object on disk and a line of ``results.csv``. Units are in the names.
@@ -72,6 +74,8 @@ def sweep_row(s: dict) -> dict:
     if s.get("equivalent_delay_s") is not None or s.get("delay_fit"):
         d = delay_row(s)
         row.update({k: d.get(k) for k in DELAY_COLUMNS})
+        # closed-loop columns (only with control.enabled: latency_model.loop.columns)
+        row.update({k: v for k, v in d.items() if k.startswith("loop_")})
         if "error" in d:
             row["delay_error"] = d["error"]
     return row
