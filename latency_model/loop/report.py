@@ -86,13 +86,17 @@ class LoopStudy:
     limit_mode: str = "blade"
     #: Tip-path-plane law: regressing and advancing modes at half the discrete-event limit (see loop_study).
     modes: dict | None = None
+    #: With ``inflow=True``: :func:`inflow_figures` (the top-level ``inflow`` key of ``loop.json``).
+    inflow: dict | None = None
     #: The linear loops, {name: :class:`~latency_model.control.Loop`} (for the figures; not in the JSON).
     loops: dict = field(default_factory=dict, repr=False)
 
     def as_json(self) -> dict:
         from ..results import clean_json
 
+        extra = {} if self.inflow is None else {"inflow": self.inflow}
         return clean_json({
+            **extra,
             "stable_gain_limit": self.stable_gain_limit,
             "phase_margin_deg": self.phase_margin_deg,
             "damping_at_half_limit": self.damping_at_half_limit,
@@ -345,7 +349,40 @@ def _limit_mode(lp, g_max: float) -> str:
     return min(("regressing", "advancing"), key=lambda n: cl.mode(n).damping_ratio)
 
 
-def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
+def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict:
+    """The linear closed-loop figures of the tip-path-plane loop with Pitt–Peters dynamic inflow
+    (:func:`latency_model.control.multiblade_flap_plant` with ``inflow``), for each data-system
+    model in ``ds``, next to the same without inflow: g_max, the phase margin at ``control.gain``,
+    and the regressing and advancing modes at ``g_des / 2`` [-, deg, Hz].
+
+    Linear only: the discrete-event flap model has no inflow states (yet), so there is no
+    discrete-event figure with inflow on.
+    """
+    from ..control import PittPetersSpec, build_loop, closed_loop_poles, margins, stable_gain_limit
+    from .attach import actuator_spec
+
+    spec = spec or PittPetersSpec()
+    law, act = _law(scn), actuator_spec(scn)
+    out = {"model": "Pitt-Peters dynamic inflow, hover, linearised about trim (latency_model.control.inflow)",
+           "spec": {"solidity": spec.solidity, "lift_slope_per_rad": spec.lift_slope_per_rad,
+                    "c_t_trim": spec.c_t_trim, "lambda_trim": spec.lambda_trim},
+           "gain_for_modes": 0.5 * g_des, "source": "linear models only (no discrete-event inflow)"}
+    for key, plant in (("off", _plant(scn)), ("on", _plant(scn, inflow=spec))):
+        fig = {}
+        for k, d in ds.items():
+            lp = build_loop(plant=plant, law=law, data=d, actuator=act)
+            lim = stable_gain_limit(lp)
+            pm = margins(lp, scn.control.gain).phase_margin_deg
+            cl = closed_loop_poles(lp, 0.5 * g_des)
+            fig[k] = {"g_max": lim.g_max, "limit_frequency_hz": lim.frequency_hz,
+                      "phase_margin_deg": pm if math.isfinite(pm) else None,
+                      "modes": {n: {"damping_ratio": cl.mode(n).damping_ratio,
+                                    "frequency_hz": cl.mode(n).frequency_hz} for n in ("regressing", "advancing")}}
+        out[key] = fig
+    return out
+
+
+def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
     """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`).
 
     ``control.law = "individual"``: the blade mode against the models of :func:`data_systems`.
@@ -405,6 +442,14 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
         except ValueError as err:  # a mode too well damped to oscillate in the window
             modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
 
+    inflow_fig = None
+    if inflow:
+        if not tpp:
+            inflow_fig = {"note": "the inflow model is a rotor (multiblade) model; individual-blade feedback on "
+                                  "some blades has no multiblade loop to add it to: use control.law = 'tpp'"}
+        else:
+            inflow_fig = inflow_figures(scn, ds, g_des=g_des, mode=mode)
+
     def pm(lp):
         v = margins(lp, c.gain).phase_margin_deg
         return v if math.isfinite(v) else None
@@ -437,4 +482,4 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None) -> LoopStudy:
         recommended_model_error=g_rec / g_des - 1.0,
         recommended=recommended,
         models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain,
-        loops=loops, law=c.law, limit_mode=mode, modes=modes)
+        loops=loops, law=c.law, limit_mode=mode, modes=modes, inflow=inflow_fig)
