@@ -211,3 +211,18 @@ def test_a_closed_loop_run_gives_its_delay_report_after_the_run():
     r = lm.run(RSF, duration_s=3.0, overrides={"control.enabled": True, "control.gain": 2.0})
     assert r.delay is not None
     assert 4.0e-3 < r.delay.recommended.tau_s < 5.0e-3
+
+
+# -- the closed-loop frequency response (a chirp on the test input) -------------------------------
+
+def test_bypass_sweep_response_is_the_linear_closed_loop_response():
+    from latency_model.control import closed_loop_response
+    from latency_model.loop.report import des_frequency_response
+
+    scn = resolve(RSF, {"control.bypass": True})
+    fr, _ = des_frequency_response(scn, 2.0, band_hz=(1.0, 15.0), n_points=30)
+    ref = closed_loop_response(_linear_loop(scn, DataSystem.ideal()), 2.0, fr.f_hz)[:, 0, 0]
+    inband = fr.f_hz <= 8.0  # above, the ends of the 3 s sweep leak (a few %)
+    ratio = fr.response[inband] / ref[inband]
+    assert np.max(np.abs(np.abs(ratio) - 1)) < 0.02
+    assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 4.0

@@ -119,3 +119,57 @@ def multiblade_decay(flap, rotor_speed, t0_s: float, t1_s: float, *, order: int,
     trig = np.cos(psi) if component == "1c" else np.sin(psi)
     y = 2.0 / flap.nb * (flap.beta[k] * trig).sum(axis=1)
     return matrix_pencil(k * h, y, order)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrequencyResponse:
+    """A closed-loop frequency response identified from a sweep.
+
+    Attributes
+    ----------
+    f_hz : numpy.ndarray
+        Frequencies [Hz] (the sweep's band).
+    response : numpy.ndarray
+        ``Y(f)/U(f)`` [rad/rad], complex.
+    """
+
+    f_hz: np.ndarray
+    response: np.ndarray
+
+
+def sweep_response(t_s, u, y, band_hz, *, n_points: int = 200) -> FrequencyResponse:
+    """Frequency response from a sweep ``u`` (e.g. a chirp on the test input) to ``y``, both
+    uniformly sampled at ``t_s`` [s]: the ratio of their Fourier transforms over the whole
+    record (mean removed, no window: a sweep is not stationary, and the record includes its
+    decay), at ``n_points`` log-spaced frequencies in ``band_hz`` [Hz] (each the average of the
+    bins within ±half a log step, weighted by |U|²: the H1 estimate ``Σ Y U* / Σ |U|²``).
+    The record must start at rest and end after the response has decayed (an LTI loop is then
+    identified exactly, up to the leakage of the sweep's own ends).
+
+    Examples
+    --------
+    >>> t = np.arange(20000) * 5e-4
+    >>> u = np.sin(2 * np.pi * (0.5 + 0.45 * t) * t)           # 0.5 -> 9.5 Hz over 10 s
+    >>> a = 30.0                                                # y = a/(s + a) u, exactly sampled
+    >>> from scipy.signal import lsim
+    >>> y = lsim(([a], [1.0, a]), u, t)[1]
+    >>> fr = sweep_response(t, u, y, (1.0, 8.0), n_points=5)
+    >>> err = np.abs(fr.response / (a / (2j * np.pi * fr.f_hz + a)) - 1)   # leakage: the record ends mid-sweep
+    >>> bool(err.max() < 0.05)
+    True
+    """
+    t = np.asarray(t_s, dtype=float)
+    u = np.asarray(u, dtype=float) - np.mean(u)
+    y = np.asarray(y, dtype=float) - np.mean(y)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    U, Y = np.fft.rfft(u), np.fft.rfft(y)
+    fb = np.fft.rfftfreq(t.size, dt)
+    f = np.geomspace(band_hz[0], band_hz[1], n_points)
+    r = (band_hz[1] / band_hz[0]) ** (0.5 / max(n_points - 1, 1))
+    H = np.empty(f.size, dtype=complex)
+    for i, fi in enumerate(f):
+        sel = (fb >= fi / r) & (fb <= fi * r)
+        if not sel.any():
+            sel = np.array([np.argmin(np.abs(fb - fi))])
+        H[i] = np.sum(Y[sel] * np.conj(U[sel])) / np.sum(np.abs(U[sel]) ** 2)
+    return FrequencyResponse(f_hz=f, response=H)

@@ -483,3 +483,50 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
         recommended=recommended,
         models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain,
         loops=loops, law=c.law, limit_mode=mode, modes=modes, inflow=inflow_fig)
+
+
+#: Default sweep of :func:`des_frequency_response`: band [Hz], amplitude [deg], length [s].
+SWEEP_BAND_HZ = (1.0, 15.0)
+SWEEP_DEG = 1.0
+SWEEP_S = 3.0
+#: Record kept after the sweep, for the response to decay [s].
+SWEEP_TAIL_S = 1.5
+
+
+def des_frequency_response(scn, gain: float, *, band_hz=SWEEP_BAND_HZ, amplitude_deg: float = SWEEP_DEG,
+                           sweep_s: float = SWEEP_S, n_points: int = 40):
+    """The discrete-event closed loop's frequency response at loop gain ``gain`` [-]: a linear
+    chirp over ``band_hz`` [Hz] of ``amplitude_deg`` [deg] and ``sweep_s`` [s] on the test input
+    (after the law engages), and :func:`~latency_model.loop.identify.sweep_response` from it to the
+    blade's true flap β (individual law) or the true β1c/β1s of the test axis (tip-path plane),
+    [rad/rad]. Compare with :func:`latency_model.control.closed_loop_response` of each model.
+
+    Returns ``(FrequencyResponse, model)``.
+    """
+    from ..physics.inputs import make_signal
+    from ..runner import Model, resolve
+    from .identify import sweep_response
+
+    c = scn.control
+    t0 = c.engage_s + BURST_AFTER_ENGAGE_S
+    ov = {"control.enabled": True, "control.gain": float(gain), "duration_s": t0 + sweep_s + SWEEP_TAIL_S,
+          "control.test_input": {"kind": "chirp", "amplitude": amplitude_deg, "f0_hz": band_hz[0],
+                                 "f1_hz": band_hz[1], "duration_s": sweep_s, "start_s": t0}}
+    for name in ("lateral_cyclic", "longitudinal_cyclic"):
+        if getattr(scn.inputs, name).kind != "none":
+            ov[f"inputs.{name}"] = {"kind": "none"}
+    s = resolve(scn, ov)
+    model = Model(s)
+    model.run()
+    flap = model.flap
+    h = flap.h
+    k = np.arange(int(math.ceil((t0 - 0.1) / h)), min(int(s.duration_s / h), flap.k_done) + 1)
+    t = k * h
+    u = make_signal(s.control.test_input, math.pi / 180.0).value(t)
+    if s.control.law == "tpp":
+        psi = np.asarray(model.rotor_speed.psi(t), dtype=float)[:, None] + flap.offsets
+        trig = np.cos(psi) if s.control.tpp_test_axis == "1c" else np.sin(psi)
+        y = 2.0 / flap.nb * (flap.beta[k] * trig).sum(axis=1)
+    else:
+        y = flap.beta[k, s.observer.blade - 1]
+    return sweep_response(t, u, y, band_hz, n_points=n_points), model

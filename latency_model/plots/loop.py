@@ -105,3 +105,58 @@ def response_figure(model):
     for a in (a1, a2):
         a.grid(True, alpha=0.3)
     return fig
+
+
+def frequency_response_figure(fr, models: dict, *, gain: float, axis: int = 0):
+    """The discrete-event closed loop's identified frequency response (``fr``:
+    :class:`~latency_model.loop.identify.FrequencyResponse`) against each linear model's
+    (``models``: {name: Loop}), test input to flap (β or the test axis's tip-path-plane tilt):
+    magnitude [dB] and phase [deg] against frequency [Hz], at loop gain ``gain`` [-]."""
+    from ..control import closed_loop_response
+
+    fig = new_figure(7.5, 6.0)
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    f = fr.f_hz
+    h = fr.response
+    a1.semilogx(f, 20 * np.log10(np.abs(h)), "o", ms=3, mfc="none", color=COLORS["des"],
+                label="discrete-event loop (chirp, identified)")
+    a2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), "o", ms=3, mfc="none", color=COLORS["des"])
+    for name, lp in models.items():
+        r = closed_loop_response(lp, gain, f)[:, axis, axis if lp.n_channels > 1 else 0]
+        a1.semilogx(f, 20 * np.log10(np.abs(r)), color=COLORS.get(name, "gray"), label=name)
+        a2.semilogx(f, np.degrees(np.unwrap(np.angle(r))), color=COLORS.get(name, "gray"))
+    a1.set_ylabel("|flap / test input| [dB] (rad/rad)")
+    a2.set_ylabel("phase [deg]")
+    a2.set_xlabel("frequency [Hz]")
+    a1.set_title(f"Closed-loop response at g = {gain:.3g}")
+    a1.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(True, which="both", alpha=0.3)
+    return fig
+
+
+def phase_margin_loss_figure(rows, *, baud_key: str = "uart.baud", spr_key: str = "clock.samples_per_rev",
+                             value_key: str = "loop_phase_margin_lost_deg"):
+    """Phase margin lost to the data system [deg] against baud [kbaud] (one line per samples/rev)
+    and against samples per rev [-] (one line per baud), from rows (dicts: a sweep's, or
+    ``{"uart.baud": ..., "clock.samples_per_rev": ..., "loop_phase_margin_lost_deg": ...}``)."""
+    fig = new_figure(9.0, 4.0)
+    a1, a2 = fig.subplots(1, 2, sharey=True)
+    rows = [r for r in rows if r.get(value_key) is not None]
+    bauds = sorted({r[baud_key] for r in rows})
+    sprs = sorted({r[spr_key] for r in rows})
+    for n in sprs:
+        pts = sorted((r[baud_key], r[value_key]) for r in rows if r[spr_key] == n)
+        a1.plot([b / 1e3 for b, _ in pts], [v for _, v in pts], "o-", label=f"{n} samples/rev")
+    for b in bauds:
+        pts = sorted((r[spr_key], r[value_key]) for r in rows if r[baud_key] == b)
+        a2.plot([n for n, _ in pts], [v for _, v in pts], "s-", label=f"{b / 1e3:g} kbaud")
+    a1.set_xlabel("baud [kbaud]")
+    a1.set_ylabel("phase margin lost [deg]")
+    a2.set_xlabel("samples per rev [-]")
+    a2.set_xscale("log", base=2)
+    for a in (a1, a2):
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle("Phase margin the data system costs the law (at the design gain)")
+    return fig
