@@ -390,6 +390,24 @@ class Flap(_Section):
                                       "duration_s / step_s: see latency_model.guard)")
     lookahead_steps: int = Field(2048, ge=0, le=10**6,
                                  description="steps integrated ahead of the clock (inputs are open loop)")
+    inflow: Literal["none", "pitt_peters"] = Field(
+        "none", description="'pitt_peters': uniform and first-harmonic dynamic inflow coupled to the flap "
+                            "(hover, linearised about trim; latency_model.physics.flap); 'none': the paper's model")
+    inflow_solidity: float = Field(0.08, gt=0, le=1, description="rotor solidity N c/(pi R) [-]; assumed (the "
+                                                                  "paper gives no chord)")
+    inflow_lift_slope_per_rad: float = Field(5.73, gt=0, le=10, description="blade lift slope a [1/rad]; assumed")
+    inflow_c_t_trim: float = Field(0.0067, gt=0, le=0.1,
+                                   description="trim thrust coefficient C_T [-] (trim inflow sqrt(C_T/2)); assumed: "
+                                               "the hover blade-element/momentum value at 10 deg collective")
+
+    def inflow_spec(self):
+        """The :class:`latency_model.control.PittPetersSpec` of these keys, or None with ``inflow = "none"``."""
+        if self.inflow == "none":
+            return None
+        from .control import PittPetersSpec
+
+        return PittPetersSpec(solidity=self.inflow_solidity, lift_slope_per_rad=self.inflow_lift_slope_per_rad,
+                              c_t_trim=self.inflow_c_t_trim)
 
 
 class _Sig(_Section):
@@ -748,8 +766,23 @@ class Scenario(_Section):
                              f"clock.fallback_hz = {c.fallback_hz:g}; it must tick at least once per sample")
 
     def _control_consistent(self) -> None:
-        """A closed loop needs the flap model, and a law it can compute."""
+        """A closed loop needs the flap model, and a law it can compute. (Also: flap inflow.)"""
         c = self.control
+        if self.flap.inflow != "none":
+            if self.rotor.blades < 3:
+                raise ValueError(f"flap.inflow = {self.flap.inflow!r}: the inflow's rotor loads need 3 or more "
+                                 f"blades; rotor.blades = {self.rotor.blades}")
+            if self.rotor.rpm_profile is not None:
+                raise ValueError(f"flap.inflow = {self.flap.inflow!r}: needs a constant rotor speed (no "
+                                 f"rotor.rpm_profile)")
+            if not c.enabled:
+                # latency_model.loop.attach.apply_inflow is called when the loop closes; an open-loop run
+                # needs the runner to call it too (not yet in this build).
+                raise ValueError(f"flap.inflow = {self.flap.inflow!r}: only with control.enabled = true in this "
+                                 f"build (the open-loop runner does not couple the inflow yet)")
+            if c.bypass:
+                raise ValueError(f"flap.inflow = {self.flap.inflow!r}: not with control.bypass = true (the "
+                                 f"bypass integrates the law's states, not the inflow's)")
         if not c.enabled:
             return
         if not self.flap.enabled:

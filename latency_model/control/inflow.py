@@ -217,3 +217,56 @@ def uniform_inflow_rate(lambda0, c_t, omega_rad_s: float):
     """
     lam = np.asarray(lambda0, dtype=float)
     return omega_rad_s / M_UNIFORM * (np.asarray(c_t, dtype=float) - 2.0 * np.abs(lam) * lam)
+
+
+@dataclass(frozen=True)
+class InflowCoefficients:
+    """The coefficients of the Pitt–Peters perturbation equations (module docstring) for the
+    time-domain flap model, in SI, per second: ``dλ/dt = A_λ λ + (pitch and flap-rate terms)``.
+
+    Built by :func:`inflow_coefficients`; the same numbers as :func:`inflow_blocks` (tested).
+    """
+
+    h_harmonic: float   # Ω / M1 [1/s]
+    h_uniform: float    # Ω / M0 [1/s]
+    decay_harmonic: float  # λ̄ + (σa/4) I3 [-]
+    decay_uniform: float   # 4λ̄ + (σa/2) I1 [-]
+    pitch_harmonic: float  # (σa/4) I3 [-]
+    pitch_uniform: float   # (σa/2) I2 [-]
+    rate_harmonic: float   # (σa/4) J1 [-]
+    rate_uniform: float    # (σa/2) J0 [-]
+    flap_uniform: float    # C_λ0 = (γ/2) J0 [-]: λ0 on each blade's flap, per Ω²
+    flap_harmonic: float   # Cθ [-]: λ1 on each blade's flap, per Ω²
+
+
+def inflow_coefficients(spec: PittPetersSpec, coeffs, omega_rad_s: float) -> InflowCoefficients:
+    """:class:`InflowCoefficients` for flap coefficients ``coeffs`` (ε, γ, Cθ) at Ω [rad/s]."""
+    om = float(omega_rad_s)
+    k = _integrals(coeffs.eps)
+    sa = spec.solidity * spec.lift_slope_per_rad
+    lam = spec.lambda_trim
+    return InflowCoefficients(
+        h_harmonic=om / M_HARMONIC, h_uniform=om / M_UNIFORM,
+        decay_harmonic=lam + sa / 4.0 * k["I3"], decay_uniform=4.0 * lam + sa / 2.0 * k["I1"],
+        pitch_harmonic=sa / 4.0 * k["I3"], pitch_uniform=sa / 2.0 * k["I2"],
+        rate_harmonic=sa / 4.0 * k["J1"], rate_uniform=sa / 2.0 * k["J0"],
+        flap_uniform=coeffs.gamma / 2.0 * k["J0"], flap_harmonic=coeffs.C_theta)
+
+
+def blade_inflow_rates(ic: InflowCoefficients, lam, theta, beta_dot, psi, omega_rad_s: float, theta0_trim: float):
+    """``d[λ1c, λ1s, λ0]/dt`` [1/s] from the blades' pitch θ_i [rad], flap rates β̇_i [rad/s] and
+    azimuths ψ_i [rad] (arrays over the N >= 3 blades), the perturbation equations of the module
+    docstring with the blade sums written out: ``(2/N) Σ θ_i cos ψ_i = θ1c``,
+    ``(2/N) Σ β̇_i cos ψ_i = β̇1c + Ωβ1s`` (and sin: ``β̇1s − Ωβ1c``), ``(1/N) Σ β̇_i = β̇0``;
+    the collective is the perturbation ``θ0 − theta0_trim`` [rad] about trim."""
+    n = theta.shape[-1]
+    c, s = np.cos(psi), np.sin(psi)
+    om = float(omega_rad_s)
+    th1c, th1s = 2.0 / n * (theta * c).sum(-1), 2.0 / n * (theta * s).sum(-1)
+    w1c, w1s = 2.0 / n * (beta_dot * c).sum(-1) / om, 2.0 / n * (beta_dot * s).sum(-1) / om
+    th0, w0 = theta.mean(-1) - theta0_trim, beta_dot.mean(-1) / om
+    l1c, l1s, l0 = lam[..., 0], lam[..., 1], lam[..., 2]
+    return np.stack([ic.h_harmonic * (-ic.decay_harmonic * l1c + ic.pitch_harmonic * th1c - ic.rate_harmonic * w1c),
+                     ic.h_harmonic * (-ic.decay_harmonic * l1s + ic.pitch_harmonic * th1s - ic.rate_harmonic * w1s),
+                     ic.h_uniform * (-ic.decay_uniform * l0 + ic.pitch_uniform * th0 - ic.rate_uniform * w0)],
+                    axis=-1)

@@ -8,7 +8,7 @@ response; :mod:`.report` runs the ``latency-model loop`` study.
 
 from .actuator import ServoTrack
 from .controller import Controller, ControllerSpec, TppController, multiblade_state
-from .attach import BypassLaw, BypassTpp, actuator_spec, attach_controller
+from .attach import BypassLaw, BypassTpp, actuator_spec, apply_inflow, attach_controller
 
 __all__ = ["BypassLaw", "BypassTpp", "Controller", "ControllerSpec", "ServoTrack", "TppController",
-           "actuator_spec", "attach_controller", "multiblade_state"]
+           "actuator_spec", "apply_inflow", "attach_controller", "multiblade_state"]

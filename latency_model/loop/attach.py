@@ -125,12 +125,21 @@ def _sensor_lookahead_s(model) -> float:
     return t.isr_latency_s + max(offs)
 
 
+def apply_inflow(model) -> None:
+    """Couple the scenario's Pitt–Peters inflow (``flap.inflow``) to ``model``'s flap model (built,
+    not run); nothing with ``flap.inflow = "none"``. The runner's hook for open-loop runs."""
+    spec = model.scenario.flap.inflow_spec()
+    if spec is not None and model.flap is not None:
+        model.flap.set_inflow(spec)
+
+
 def attach_controller(model) -> None:
     """Close the loop of ``model`` (built, not run) as its scenario's ``[control]`` says."""
     from ..physics.inputs import make_signal
 
     scn = model.scenario
     c = scn.control
+    apply_inflow(model)
     if model.flap is None or model.observer is None:
         raise ScenarioError(["control.enabled = true: the closed loop needs the flap model and the observer "
                              "(flap.enabled = true, no external signal source)"])

@@ -60,6 +60,28 @@ flap itself:
   the linear model describes. These blocks take the explicit RK4 loop.
 
 With neither, everything is as before (the same numbers).
+
+**Pitt–Peters dynamic inflow** (optional, ``inflow``; off by default, and then nothing here
+changes). Three states, the perturbations about trim of the uniform and first-harmonic inflow
+``λ(r̄, ψ) = λ0 + r̄ (λ1c cos ψ + λ1s sin ψ)`` (positive down, over ΩR), integrated with every
+blade in the same RK4 stages (D. M. Pitt and D. A. Peters, Vertica 5(1), 1981; hover
+L-matrix and mass-flow parameter V = 2λ̄ from D. A. Peters and N. HaQuang, JAHS 33(4), 1988;
+the derivation and coefficients are :mod:`latency_model.control.inflow`'s, one source):
+
+    (16/(45π)) λ1c′ + λ̄ λ1c = (σa/4)[I3 θ1c − J1 (β̇1c/Ω + β1s)]       (′ = d/dψ = Ω⁻¹ d/dt)
+    (16/(45π)) λ1s′ + λ̄ λ1s = (σa/4)[I3 θ1s − J1 (β̇1s/Ω − β1c)]      (− (σa/4) I3 λ1 on the left too)
+    (8/(3π))  λ0′  + 4λ̄ λ0 = (σa/2)[I2 (θ0 − θ0_trim) − I1 λ0 − J0 β̇0/Ω]
+
+with the multiblade sums taken over the blades' own pitch and flap rate at each stage
+(:func:`latency_model.control.inflow.blade_inflow_rates`), and on each blade's flap
+
+    β̈_i += − Ω² [ C_λ0 λ0 + Cθ (λ1c cos ψ_i + λ1s sin ψ_i) ],   C_λ0 = (γ/2) J0
+
+(the linear inflow loads a blade as a pitch −λ1 does). Linear about the trim inflow
+λ̄ = √(C_T/2) of the spec (momentum theory); exact for N ≥ 3 blades; the coefficients use the
+initial rotor speed. With inflow every block takes the explicit RK4 loop; between steps the
+inflow is linear in the stored steps, and a closed-loop partial step holds it at the last
+committed step. Not combined with ``coupled`` (the bypass).
 """
 
 from __future__ import annotations
@@ -181,8 +203,8 @@ class FlapModel:
 
     def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
                  t_end_s: float, lookahead_steps: int = 2048, initial_state=None, *, pitch_input=None,
-                 coupled=None):
-        self.pitch = self.coupled = None
+                 coupled=None, inflow=None):
+        self.pitch = self.coupled = self.inflow = None
         self.c = coeffs
         self.inputs = inputs
         self.rs = rotor_speed
@@ -218,6 +240,48 @@ class FlapModel:
         self.steps_loop = 0
         if pitch_input is not None or coupled is not None:
             self.close_loop(pitch_input=pitch_input, coupled=coupled)
+        if inflow is not None:
+            self.set_inflow(inflow)
+
+    def set_inflow(self, spec) -> None:
+        """Couple Pitt–Peters dynamic inflow (``spec``: a
+        :class:`latency_model.control.PittPetersSpec`) to the flap (module docstring), before
+        anything has been integrated."""
+        from ..control.inflow import inflow_coefficients
+
+        if self.k_done or self.inflow is not None:
+            raise ValueError("set_inflow: the flap model has already integrated or already has inflow")
+        if self.coupled is not None:
+            raise ValueError("set_inflow: the bypass (coupled states) does not take inflow states")
+        if self.nb < 3:
+            raise ValueError(f"set_inflow: the inflow's multiblade loads need 3 or more blades, not {self.nb}")
+        om = float(self.rs.omega(0.0))
+        if not om > 0:
+            raise ValueError("set_inflow: the rotor must turn at t = 0 (the coefficients use its speed)")
+        self.inflow = spec
+        self._ic = inflow_coefficients(spec, self.c, om)
+        self._theta0_trim = float(self.inputs.collective.value(0.0))
+        #: Inflow perturbations [λ1c, λ1s, λ0] at the steps [-].
+        self.inflow_x = np.zeros((self.n_steps + 1, 3))
+        self._lam_done = 0  # last step whose inflow is integrated
+        self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
+
+    def inflow_at(self, t) -> np.ndarray:
+        """[λ1c, λ1s, λ0] at instants ``t`` [s] (linear between steps; held after the last one), shape ``t.shape + (3,)``."""
+        t = np.asarray(t, dtype=float)
+        x = t / self.h
+        done = self._lam_done
+        k = np.clip(np.floor(x).astype(np.intp), 0, done)
+        s = np.where(k < done, np.clip(x - k, 0.0, 1.0), 0.0)[..., None]
+        k1 = np.minimum(k + 1, done)
+        return (1 - s) * self.inflow_x[k] + s * self.inflow_x[k1]
+
+    def _inflow_load(self, t, psi):
+        """``C_λ0 λ0 + Cθ (λ1c cos ψ + λ1s sin ψ)`` at ``t``, ``psi`` (broadcast) [-]."""
+        t, psi = np.broadcast_arrays(np.asarray(t, dtype=float), np.asarray(psi, dtype=float))
+        lam = self.inflow_at(t)
+        ic = self._ic
+        return ic.flap_uniform * lam[..., 2] + ic.flap_harmonic * (lam[..., 0] * np.cos(psi) + lam[..., 1] * np.sin(psi))
 
     def close_loop(self, *, pitch_input=None, coupled=None) -> None:
         """Give the model its closed-loop pitch (``pitch_input`` or ``coupled``: the class
@@ -275,8 +339,13 @@ class FlapModel:
         """:func:`forcing` plus the closed-loop pitch ``Ω² Cθ θ_c`` of ``blade`` (broadcast)."""
         f = forcing(self.c, self.inputs, om, psi, t)
         if self.pitch is None and self.coupled is None:
-            return f
-        return f + om * om * self.c.C_theta * self.extra_pitch(t, blade)
+            if self.inflow is None:
+                return f
+        else:
+            f = f + om * om * self.c.C_theta * self.extra_pitch(t, blade)
+        if self.inflow is not None:
+            f = f - om * om * self._inflow_load(t, psi)
+        return f
 
     def _accel(self, t, beta, beta_dot):
         """β̈ for times ``t`` (n,) and states (n, N_b)."""
@@ -317,7 +386,9 @@ class FlapModel:
         qh = self.inputs.pitch_rate.value(th)
         inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
         self.pitch_att[k0 + 1:k1 + 1] = self.pitch_att[k0] + np.cumsum(inc)
-        if self.coupled is not None:
+        if self.inflow is not None:
+            self._integrate_inflow(k0, k1, th, om, psi, f)
+        elif self.coupled is not None:
             self._integrate_coupled(k0, k1, th, om, f)
         elif om[0] > 0 and np.all(om == om[0]):
             self._integrate_lti(k0, k1, float(om[0]), f)
@@ -413,6 +484,57 @@ class FlapModel:
             self.beta_dot[j] = bd
             self.coupled_x[j] = x
             self.coupled_theta[j] = self._coupled_theta(x, j * h)
+        self.steps_loop += k1 - k0
+
+    def _integrate_inflow(self, k0: int, k1: int, th, om, psi, f) -> None:
+        """Explicit RK4 of every blade's flap with the Pitt–Peters inflow states (module docstring)."""
+        from ..control.inflow import blade_inflow_rates
+
+        h, nu2, D = self.h, self.c.nu_sq, self.c.D
+        ic, th0 = self._ic, self._theta0_trim
+        cos, sin = np.cos(psi), np.sin(psi)
+        # the blades' pitch on the grid (the inflow's loads need the pitch, the flap its forcing)
+        inp = self.inputs
+        pitch = (inp.collective.value(th)[:, None] + inp.lateral_cyclic.value(th)[:, None] * cos
+                 + inp.longitudinal_cyclic.value(th)[:, None] * sin)
+        if self.pitch is not None:
+            pitch = pitch + self.extra_pitch(th[:, None], np.arange(self.nb)[None, :])
+        b, bd = self.beta[k0].copy(), self.beta_dot[k0].copy()
+        lam = self.inflow_x[k0].copy()
+        # The same rates as blade_inflow_rates (tested), split into the part known on the grid
+        # (the pitch's) and the flap-rate projections, per stage: M_i β̇ = [β̇1c/Ω + β1s, β̇1s/Ω − β1c, β̇0/Ω].
+        nb = self.nb
+        zero = np.zeros_like(pitch)
+        drive = blade_inflow_rates(ic, np.zeros((pitch.shape[0], 3)), pitch, zero, psi, om[0], th0)
+        M = np.stack([2.0 / nb * cos, 2.0 / nb * sin, np.full_like(cos, 1.0 / nb)], axis=1) / om[:, None, None]
+        hw = np.array([ic.h_harmonic * ic.rate_harmonic, ic.h_harmonic * ic.rate_harmonic,
+                       ic.h_uniform * ic.rate_uniform])
+        hd = np.array([ic.h_harmonic * ic.decay_harmonic, ic.h_harmonic * ic.decay_harmonic,
+                       ic.h_uniform * ic.decay_uniform])
+        lc, ls, l0 = ic.flap_harmonic * cos, ic.flap_harmonic * sin, ic.flap_uniform
+
+        def rhs(i, x, v, l):
+            o = om[i]
+            a = f[i] - o * o * (nu2 * x + l0 * l[2] + l[0] * lc[i] + l[1] * ls[i]) - o * D * v
+            return a, drive[i] - hd * l - hw * (M[i] @ v)
+
+        for k in range(k1 - k0):
+            i = 2 * k
+            a1, c1 = rhs(i, b, bd, lam)
+            x2, v2, l2 = b + 0.5 * h * bd, bd + 0.5 * h * a1, lam + 0.5 * h * c1
+            a2, c2 = rhs(i + 1, x2, v2, l2)
+            x3, v3, l3 = b + 0.5 * h * v2, bd + 0.5 * h * a2, lam + 0.5 * h * c2
+            a3, c3 = rhs(i + 1, x3, v3, l3)
+            x4, v4, l4 = b + h * v3, bd + h * a3, lam + h * c3
+            a4, c4 = rhs(i + 2, x4, v4, l4)
+            b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
+            bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+            lam = lam + h / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
+            j = k0 + k + 1
+            self.beta[j] = b
+            self.beta_dot[j] = bd
+            self.inflow_x[j] = lam
+        self._lam_done = k1
         self.steps_loop += k1 - k0
 
     def _partial_step(self, t: np.ndarray, blade: np.ndarray):
