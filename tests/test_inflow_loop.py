@@ -27,4 +27,4 @@ def test_inflow_lag_changes_the_low_frequency_tpp_response_the_law_acts_on():
     # the inflow unloads the regressing (low-frequency) tilt: less damped, and the loop takes more gain
     assert on["modes"]["regressing"]["damping_ratio"] < off["modes"]["regressing"]["damping_ratio"] - 0.05
     assert on["g_max"] > 1.05 * off["g_max"]
-    assert f["source"].startswith("linear")
+    assert f["source"].startswith("linear")  # inflow_figures alone: the linear models

@@ -355,8 +355,8 @@ def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict
     model in ``ds``, next to the same without inflow: g_max, the phase margin at ``control.gain``,
     and the regressing and advancing modes at ``g_des / 2`` [-, deg, Hz].
 
-    Linear only: the discrete-event flap model has no inflow states (yet), so there is no
-    discrete-event figure with inflow on.
+    (:func:`loop_study` with ``inflow=True`` adds the discrete-event loop's limit with the flap
+    model's inflow on, under ``des``.)
     """
     from ..control import PittPetersSpec, build_loop, closed_loop_poles, margins, stable_gain_limit
     from .attach import actuator_spec
@@ -449,6 +449,20 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
                                   "some blades has no multiblade loop to add it to: use control.law = 'tpp'"}
         else:
             inflow_fig = inflow_figures(scn, ds, g_des=g_des, mode=mode)
+            # the discrete-event loop with the flap model's inflow on (the same data-system fit: the
+            # delay does not depend on the aerodynamics), bisected like the one without
+            scn_in = runner.resolve(scn, {"flap.inflow": "pitt_peters", "control.enabled": True})
+            spec = scn_in.flap.inflow_spec()
+            lp_in = build_loop(plant=_plant(scn, inflow=spec), law=law, data=ds["recommended"], actuator=act)
+            lim_in = stable_gain_limit(lp_in)
+            g_in, runs_in = des_limit(scn_in, lim_in.g_max, rtol=rtol, burst_hz=lim_in.frequency_hz)
+            p_in = des_point(scn_in, 0.5 * g_in, burst_hz=lim_in.frequency_hz * 0.85, burst_deg=DAMPING_BURST_DEG)
+            z_in = closed_loop_poles(lp_in, 0.5 * g_in).mode(mode).damping_ratio
+            inflow_fig["des"] = {"stable_gain_limit": g_in, "recommended_g_max": lim_in.g_max,
+                                 "recommended_model_error": lim_in.g_max / g_in - 1.0,
+                                 "damping_at_half_limit": {"des": p_in.damping_ratio, "recommended": z_in},
+                                 "des_runs": [p.as_dict() for p in runs_in + [p_in]]}
+            inflow_fig["source"] = "linear models, and the discrete-event loop with flap.inflow = 'pitt_peters'"
 
     def pm(lp):
         v = margins(lp, c.gain).phase_margin_deg
