@@ -129,7 +129,7 @@ def apply_inflow(model) -> None:
     """Couple the scenario's Pitt–Peters inflow (``flap.inflow``) to ``model``'s flap model (built,
     not run); nothing with ``flap.inflow = "none"``. The runner's hook for open-loop runs."""
     spec = model.scenario.flap.inflow_spec()
-    if spec is not None and model.flap is not None:
+    if spec is not None and model.flap is not None and model.flap.inflow is None:
         model.flap.set_inflow(spec)
 
 
