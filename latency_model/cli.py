@@ -114,6 +114,9 @@ def _parser() -> argparse.ArgumentParser:
     lop.add_argument("--rtol", type=float, default=0.005,
                      help="relative width of the bisection bracket on the loop gain [-] (default 0.005)")
     lop.add_argument("--json", action="store_true", help="print loop.json instead of text")
+    lop.add_argument("--inflow", action="store_true",
+                     help="also report the tip-path-plane loop's figures with Pitt-Peters dynamic inflow on and "
+                          "off (linear models; loop.json key 'inflow')")
     _add_force_flag(lop)
 
     # -- faults (issue 7): the scenario's [[faults]], against the same run without them --
@@ -447,8 +450,6 @@ def _loop(args, overrides, out: _Out) -> int:
         raise ScenarioError([f"--rtol = {args.rtol!r}: must be a number from 1e-6 to 0.2"])
     args.out = guard.check_out_dir(args.out)
     scn = runner.resolve(args.scenario, overrides, args.duration)
-    if scn.control.law != "individual":
-        raise ScenarioError([f"control.law = {scn.control.law!r}: the loop study handles 'individual' only"])
     if not scn.flap.enabled:
         raise ScenarioError(["flap.enabled = false: the loop study needs the flap model"])
     guard.check_work(scn, force=args.force)
@@ -456,7 +457,7 @@ def _loop(args, overrides, out: _Out) -> int:
                      force=args.force)
     out.stage("load")
     try:
-        study = loop_study(scn, rtol=args.rtol)
+        study = loop_study(scn, rtol=args.rtol, inflow=args.inflow)
     except ValueError as err:  # e.g. no stability limit, too short a free decay
         return _error([str(err)])
     out.stage("study")

@@ -157,7 +157,8 @@ class Model:
         try:
             coeffs = FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity)
             self.flap = FlapModel(coeffs, inputs, self.rotor_speed, r.blades, scn.flap.step_s,
-                                  scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps)
+                                  scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps,
+                                  inflow=scn.flap.inflow_spec())
             self.sensors = SensorModel(sensor_spec(scn), flap=self.flap, inputs=inputs,
                                        rotor_speed=self.rotor_speed, rng=self.rng)
             for node, adc in enumerate([self.hub_adc] + self.board_adcs):

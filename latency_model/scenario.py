@@ -844,14 +844,9 @@ class Scenario(_Section):
             if self.rotor.blades < 3:
                 raise ValueError(f"flap.inflow = {self.flap.inflow!r}: the inflow's rotor loads need 3 or more "
                                  f"blades; rotor.blades = {self.rotor.blades}")
-            if self.rotor.rpm_profile is not None:
+            if self.rotor.rpm_profile is not None or any(f.kind in ("rpm_step", "rpm_ramp") for f in self.faults):
                 raise ValueError(f"flap.inflow = {self.flap.inflow!r}: needs a constant rotor speed (no "
-                                 f"rotor.rpm_profile)")
-            if not c.enabled:
-                # latency_model.loop.attach.apply_inflow is called when the loop closes; an open-loop run
-                # needs the runner to call it too (not yet in this build).
-                raise ValueError(f"flap.inflow = {self.flap.inflow!r}: only with control.enabled = true in this "
-                                 f"build (the open-loop runner does not couple the inflow yet)")
+                                 f"rotor.rpm_profile, no rpm_step or rpm_ramp fault)")
             if c.bypass:
                 raise ValueError(f"flap.inflow = {self.flap.inflow!r}: not with control.bypass = true (the "
                                  f"bypass integrates the law's states, not the inflow's)")

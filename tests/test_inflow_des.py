@@ -49,8 +49,11 @@ def _flap(inputs, spec, t_end=3.0, coeffs=COEFFS, nb=4):
 def test_inflow_is_off_by_default_and_named_when_refused():
     for f in ("paper_2011", "paper_2011_rsf", "four_blades_one_bus", "four_blades_tpp"):
         assert load(f"scenarios/{f}.toml").flap.inflow == "none"
-    with pytest.raises(ScenarioError, match="flap.inflow = 'pitt_peters': only with control.enabled"):
-        load(TPP, {"flap.inflow": "pitt_peters"})
+    # Open loop too: the runner couples the inflow to the flap model.
+    assert load(TPP, {"flap.inflow": "pitt_peters"}).flap.inflow == "pitt_peters"
+    with pytest.raises(ScenarioError, match="flap.inflow = 'pitt_peters': needs a constant rotor speed"):
+        load(TPP, {"flap.inflow": "pitt_peters",
+                   "faults": [{"kind": "rpm_step", "target": "rotor", "start_s": 0.5, "value": 280.0}]})
     with pytest.raises(ScenarioError, match="3 or more blades"):
         load("scenarios/paper_2011.toml", {"flap.inflow": "pitt_peters", "rotor.blades": 2,
                                            "control.enabled": True})
