@@ -11,6 +11,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 FIGURES = {"01_sample_cycle.ipynb": 2, "02_paper_reproduction.ipynb": 6, "03_delay_table.ipynb": 2,
            "04_full_rotor.ipynb": 3,
            "05_budget_studies.ipynb": 2,
+           "06_faults.ipynb": 4,
            "07_closed_loop.ipynb": 5}
 
 
