@@ -351,6 +351,7 @@ class KinematicObserver:
         self._restarted = False
         self._settle_until = -math.inf
         self._ran = False  # the filter has run (a restart is then not the run's start-up)
+        self._reinit = False  # a channel in use was found stuck or railed: re-initialise
         self._last_out = None  # (β̂, β̂̇) of the last estimate, for HELD
         self._edges_fresh = True  # False after lost pulses: Ω needs two new toggles
         #: Declarations, in order: ``(t_s, frame, channel, "failed" | "recovered", reason)``,
@@ -450,6 +451,13 @@ class KinematicObserver:
             self._settle_until = self.t_host + settling_time_s(self.k1, self.k2, om)
         if self.t_host < self._settle_until:
             status = INVALID
+        if self._reinit:
+            # Re-initialised on the new sensor set's position input, at rest in rate: the
+            # estimate continues from β̂ = β_r, β̂̇ = 0 instead of the state the bad channel
+            # drove (which a switch alone would carry on, for the filter's settling time).
+            self._reinit = False
+            self.y1, self.y2 = om2b, 0.0
+            self.u_prev = None
         # Complementary filter, inputs u = (β_r Ω², β̈_r).
         K1, K2 = self.k1 * om, self.k2 * om
         u1, u2 = om2b, bdd
@@ -538,6 +546,10 @@ class KinematicObserver:
         nc = len(self.channels)
         for j, what, reason in events:
             self.events.append((t_avail, rec.frame, self._labels[j], what, reason))
+            if what == "failed" and reason in ("stuck", "rail") and j < nc:
+                # The channel's bad samples went into the filter until now (a frozen or
+                # railed count looks like data): its state is not to be trusted.
+                self._reinit = True
         failed = frozenset(j for j in range(nc) if self.health.failed[j] is not None)
         hall_ok = self.health.failed[nc] is None
         if not failed:
