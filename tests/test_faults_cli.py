@@ -86,6 +86,10 @@ def test_lost_rev_is_detected_within_the_stated_bound(tmp_path):
     assert r["detected"] == "True"
     assert _num(r["time_to_detect_s"]) <= bound_s + 1 / 140.0 + FRAME_S
     assert _num(r["time_to_recover_s"]) is not None
+    # No estimate published as valid is worse than the healthy run allows: not the step
+    # across the clock's 0.1 s wait for the lost edge, not the filter's restart transient.
+    unflagged = _num(r["peak_error_unflagged_rad"])
+    assert unflagged is None or unflagged <= 3 * _num(r["tolerance_rad"])
 
 
 def test_stuck_accelerometer_is_detected(tmp_path):

@@ -39,8 +39,10 @@ the filter COASTS on its last inputs for ``coast_frames`` more, then the estimat
 INVALID (NaN) and the filter restarts from rest when usable data return. Listeners hear
 every estimate but the INVALID ones.
 
-**Settling after a restart.** A filter restarted from rest within the run (after an
-INVALID stretch, or when Ω is measured again) has a start-up transient like the paper's
+**Settling after a restart.** A frame interval longer than ``hold_frames + coast_frames
++ 1`` nominal intervals (the hub clock waiting 1.5 revs for a lost 1/rev edge) counts as
+that many frames without data: the filter restarts. A filter restarted from rest within
+the run (after an INVALID stretch or such a gap, or when Ω is measured again) has a start-up transient like the paper's
 Figure 18, which is not yet an estimate: its updates are recorded, with their values, as
 INVALID for the filter's 2 % settling time (:func:`settling_time_s`, 0.255 s = 1.27 revs
 with the paper's gains at 300 rpm), and the listeners do not hear them. The run's own
@@ -402,6 +404,12 @@ class KinematicObserver:
         if not (om > 0 and 0 < dt < math.inf):
             self._no_estimate(rec, dt, om, t_avail)
             return
+        acc = self.accommodation
+        if dt > (acc.hold_frames + acc.coast_frames + 1) * self.nominal_dt and self._ran:
+            # No frame for longer than hold + coast frames (the hub clock waiting for a lost
+            # 1/rev edge, a silent hub): as if that many frames had had no data. One step of
+            # the filter across the gap is no estimate; it restarts from rest and settles.
+            self._gap = acc.hold_frames + acc.coast_frames + 1
         # Channel health: the counts of the channels in use, and the blade's Hall flap angle.
         chans = self.channels
         counts = [None if board_items[bi] is None else board_items[bi][ch] for bi, ch, _, _ in chans]
