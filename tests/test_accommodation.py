@@ -586,3 +586,25 @@ def test_statuses_follow_the_hold_coast_invalid_rule(runs, hold, coast, fail_aft
     assert np.isnan(obs.rec["beta_hat_rad"][no_value]).all()
     assert np.isfinite(obs.rec["beta_hat_rad"][s != INVALID]).all()
     assert np.isfinite(obs.rec["beta_hat_rad"][settling]).all()
+
+
+def test_a_held_frame_does_not_lose_the_filter_an_interval():
+    """After a frame held for a missing packet, the next update steps the filter over both
+    intervals (the held one and its own): the estimate stays with the uninterrupted one.
+    Stepping over one interval only would leave the filter a frame behind the host."""
+    ref = observer(reduced_sensors=False, hold_frames=2)
+    Rig(ref).run(400)
+    obs = observer(reduced_sensors=False, hold_frames=2)
+    rig = Rig(obs)
+    rig.run(200)
+    rig.run(1, missing={1})
+    rig.run(199)
+    s = status(obs)
+    assert s[200] == HELD and (s[201:] == VALID).all()
+    b_ref, b = ref.rec["beta_hat_rad"][205:], obs.rec["beta_hat_rad"][205:]
+    amp = np.abs(b_ref).max()
+    # Within 1e-4 of the flap amplitude five frames on (measured 1.9e-5: the held frame's
+    # input is missing, its interval is not), and converging; stepping over one interval
+    # only leaves 1.1e-2 here.
+    assert np.abs(b - b_ref).max() <= 1e-4 * amp
+    assert np.abs(b - b_ref)[-50:].max() <= 1e-6 * amp

@@ -354,6 +354,9 @@ class KinematicObserver:
         self._settle_until = -math.inf
         self._ran = False  # the filter has run (a restart is then not the run's start-up)
         self._reinit = False  # a channel in use was found stuck or railed: re-initialise
+        #: Sample intervals the filter has not been stepped over, because their frames
+        #: were HELD [s]: the next step spans them, so the filter's time stays the host's.
+        self._held_dt = 0.0
         self._last_out = None  # (β̂, β̂̇) of the last estimate, for HELD
         self._edges_fresh = True  # False after lost pulses: Ω needs two new toggles
         #: Declarations, in order: ``(t_s, frame, channel, "failed" | "recovered", reason)``,
@@ -449,6 +452,7 @@ class KinematicObserver:
             self.y1 = self.y2 = 0.0  # back from INVALID: restart from rest
             self.u_prev = None
             self._restarted = self._ran
+            self._held_dt = 0.0
         self._gap = 0
         self._ran = True
         if self._restarted:
@@ -472,7 +476,13 @@ class KinematicObserver:
         if self.u_prev is None or dt <= 0:
             # First sample: start from rest, as the paper's Figure 18 start-up transient does.
             self.u_prev = (u1, u2)
-        P, G = self._matrices(K1, K2, om, dt)
+        step = dt
+        if self._held_dt:
+            # The frames held since the last step: one step spans them (Tustin: the
+            # trapezoid from the last input used to this one), so no interval is lost.
+            step += self._held_dt
+            self._held_dt = 0.0
+        P, G = self._matrices(K1, K2, om, step)
         p1, p2 = self.u_prev
         if self.method == "tustin":
             w1, w2 = u1 + p1, u2 + p2
@@ -583,15 +593,18 @@ class KinematicObserver:
         nan = math.nan
         if self._last_out is None or gap > acc.hold_frames + acc.coast_frames:
             self._last_out = None
+            self._held_dt = 0.0
             self._append((rec.frame, self.t_host, dt, om, nan, nan, nan, nan, t_avail, INVALID))
             return
         if gap <= acc.hold_frames:
             status = HELD
             b_hat, bd_hat = self._last_out
+            self._held_dt += dt  # the filter is stepped over this interval later
         else:
             status = COASTING
             K1, K2 = self.k1 * om, self.k2 * om
-            P, G = self._matrices(K1, K2, om, dt)
+            step, self._held_dt = dt + self._held_dt, 0.0
+            P, G = self._matrices(K1, K2, om, step)
             p1, p2 = self.u_prev
             w1, w2 = (2.0 * p1, 2.0 * p2) if self.method == "tustin" else (p1, p2)
             y1 = P[0][0] * self.y1 + P[0][1] * self.y2 + G[0][0] * w1 + G[0][1] * w2
@@ -650,6 +663,7 @@ class KinematicObserver:
         self.u_prev = None
         self._last_out = None
         self._gap = 0
+        self._held_dt = 0.0
         self._restarted = self._ran
         self._samples.extend([math.nan] * len(self.channels))
         nan = math.nan
