@@ -226,3 +226,23 @@ def test_bypass_sweep_response_is_the_linear_closed_loop_response():
     ratio = fr.response[inband] / ref[inband]
     assert np.max(np.abs(np.abs(ratio) - 1)) < 0.02
     assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 4.0
+
+
+def test_quadratic_costs_rank_the_loops_and_mark_the_unstable_one():
+    """loop.json's quadratic cost: feedback lowers the flap's RMS, the data system gives some
+    of that back, and a loop past its limit has no cost (None), not a number."""
+    from latency_model.control import quadratic_cost
+    from latency_model.loop.report import quadratic_costs
+
+    scn = load(RSF)
+    loops = {"ideal": _linear_loop(scn, DataSystem(kind="ideal")),
+             "pure_delay": _linear_loop(scn, DataSystem(kind="pure_delay", tau_s=4.475e-3))}
+    q = quadratic_costs(loops, 2.0)
+    ideal, delayed, open_loop = (q["models"]["ideal"]["rms_flap_deg"], q["models"]["pure_delay"]["rms_flap_deg"],
+                                 q["open_loop"]["rms_flap_deg"])
+    assert ideal < delayed < open_loop
+    assert q["models"]["ideal"]["J_rad2"] == quadratic_cost(loops["ideal"], 2.0).value
+    assert q["models"]["ideal"]["rms_flap_deg"] == pytest.approx(math.degrees(math.sqrt(
+        q["models"]["ideal"]["J_rad2"])), rel=1e-15)
+    g_max = stable_gain_limit(loops["pure_delay"]).g_max
+    assert quadratic_costs(loops, 1.05 * g_max)["models"]["pure_delay"] is None

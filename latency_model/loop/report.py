@@ -88,6 +88,8 @@ class LoopStudy:
     modes: dict | None = None
     #: With ``inflow=True``: :func:`inflow_figures` (the top-level ``inflow`` key of ``loop.json``).
     inflow: dict | None = None
+    #: Jitterbug-style quadratic cost at the design gain, per linear model (:func:`quadratic_costs`).
+    quadratic_cost: dict | None = None
     #: The linear loops, {name: :class:`~latency_model.control.Loop`} (for the figures; not in the JSON).
     loops: dict = field(default_factory=dict, repr=False)
 
@@ -95,6 +97,8 @@ class LoopStudy:
         from ..results import clean_json
 
         extra = {} if self.inflow is None else {"inflow": self.inflow}
+        if self.quadratic_cost is not None:
+            extra["quadratic_cost"] = self.quadratic_cost
         return clean_json({
             **extra,
             "stable_gain_limit": self.stable_gain_limit,
@@ -156,6 +160,13 @@ class LoopStudy:
         d = self.damping_at_half_limit
         lines.append(f"{self.limit_mode}-mode damping at g_max(des)/2: des {d['des']:.4f}, recommended "
                      f"{d['recommended']:.4f}")
+        qc = self.quadratic_cost or {}
+        if qc.get("models"):
+            rms = {k: v["rms_flap_deg"] for k, v in qc["models"].items()}
+            lines.append(f"RMS flap to a {qc['disturbance']['rms_deg']:g} deg RMS pitch disturbance "
+                         f"({qc['disturbance']['corner_hz']:g} Hz corner) at g = {self.design_gain:g} [deg]: "
+                         + ", ".join(f"{k} {'unstable' if v is None else format(v, '.4f')}" for k, v in rms.items())
+                         + (f"; no feedback {qc['open_loop']['rms_flap_deg']:.4f}" if qc.get("open_loop") else ""))
         if self.modes:
             for n in ("regressing", "advancing"):
                 des = self.modes["des"].get(n, {})
@@ -468,6 +479,8 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
         v = margins(lp, c.gain).phase_margin_deg
         return v if math.isfinite(v) else None
 
+    qcost = quadratic_costs(loops, c.gain)
+
     models = {k: {"g_max": limits[k].g_max, "limit_frequency_hz": limits[k].frequency_hz,
                   "data_system": {"kind": loops[k].data.kind, "tau_s": loops[k].data.tau_s, "K": loops[k].data.K,
                                   "T_s": loops[k].data.T_s, "coupling_deg": loops[k].data.coupling_deg}}
@@ -496,7 +509,34 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
         recommended_model_error=g_rec / g_des - 1.0,
         recommended=recommended,
         models=models, damping_models_at_half_des_limit=zeta_models, des_runs=runs, design_gain=c.gain,
-        loops=loops, law=c.law, limit_mode=mode, modes=modes, inflow=inflow_fig)
+        loops=loops, law=c.law, limit_mode=mode, modes=modes, inflow=inflow_fig, quadratic_cost=qcost)
+
+
+def quadratic_costs(loops: dict, gain: float, disturbance=None) -> dict:
+    """The Jitterbug-style quadratic cost (Lincoln & Cervin 2002) of each linear loop at ``gain``:
+    the stationary variance of the flap output(s) (β, or β1c and β1s) when every pitch channel
+    carries an independent disturbance, white noise through ``ω_d/(s + ω_d)`` (default
+    0.5° RMS, 1 Hz corner: :class:`~latency_model.control.PitchDisturbance`, assumed).
+
+    Returns ``{"gain", "disturbance": {rms_deg, corner_hz}, "models": {name: {J_rad2,
+    rms_flap_deg, output_variance_rad2}}, "open_loop": {...}}``; an unstable loop has None.
+    ``open_loop`` is the same plant at g = 0 (no feedback), the cost feedback is judged against.
+    """
+    from ..control import PitchDisturbance, quadratic_cost
+
+    d = PitchDisturbance() if disturbance is None else disturbance
+
+    def one(lp, g):
+        q = quadratic_cost(lp, g, d)
+        if not math.isfinite(q.value):
+            return None
+        return {"J_rad2": q.value, "rms_flap_deg": math.degrees(math.sqrt(q.value)),
+                "output_variance_rad2": list(q.output_variance_rad2)}
+
+    models = {k: one(lp, gain) for k, lp in loops.items()}
+    return {"gain": gain, "disturbance": {"rms_deg": d.rms_deg, "corner_hz": d.corner_hz},
+            "method": "frequency (exact delay)", "models": models,
+            "open_loop": one(loops["ideal"], 0.0)}
 
 
 #: Default sweep of :func:`des_frequency_response`: band [Hz], amplitude [deg], length [s].
