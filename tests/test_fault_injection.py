@@ -544,3 +544,16 @@ def test_the_hubs_1rev_channel_follows_the_edges_the_pickup_gave():
     assert changes0 == pytest.approx([0.2, 0.4, 0.6, 0.8, 1.0], abs=4e-3)
     assert not np.any((changes1 > 0.21) & (changes1 < 0.79))
     assert np.any(np.abs(changes1 - 0.8) < 8e-3)
+
+
+def test_with_parity_a_single_bit_error_is_always_flagged():
+    """8E1: one flipped bit in a character (data, parity, start or first stop) is always seen
+    by the receiving UART (parity or framing error), so almost every character hit is flagged;
+    only two flips among data and parity bits of one character pass the parity check."""
+    r = lm.run({"flap": {"enabled": False}, "uart": {"parity": "even", "baud": 460800},
+                "faults": [{"kind": "link_ber", "target": "slipring", "start_s": 0.0, "rate": 2e-3}]},
+               duration_s=1.0)
+    line = r.summary["faults"]["line"]["slipring"]
+    assert line["chars_hit"] > 300
+    assert line["framing"] >= 0.98 * line["chars_hit"]
+    assert line["framing"] <= line["chars_hit"]

@@ -592,7 +592,15 @@ class SerialLink:
                 idx = char if k is None else k[char]
                 data_bit = (bit >= 1) & (bit <= min(dbits, 8))
                 np.bitwise_xor.at(xor, idx[data_bit], (1 << (bit[data_bit] - 1)).astype(np.uint8))
-                flagged[idx[~data_bit]] = True  # start, parity or stop bit
+                # A flipped start bit or first stop bit is a framing error; a second stop bit
+                # is not checked by the receiver. With parity, an odd number of flipped data
+                # and parity bits in a character is a parity error (flagged like a framing
+                # error); an even number passes the parity check with the data changed.
+                flagged[idx[(bit == 0) | (bit == 1 + dbits + pbits)]] = True
+                if pbits:
+                    odd = np.zeros(n, dtype=np.int64)
+                    np.add.at(odd, idx[(bit >= 1) & (bit <= dbits + pbits)], 1)
+                    flagged[(odd & 1) == 1] = True
                 continue
             idx = where if k is None else k[where]
             if kind == "drop":
