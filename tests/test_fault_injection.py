@@ -86,7 +86,9 @@ def test_every_kind_validates_and_schedules_with_its_own_stream():
     from latency_model.faults import spec
     faults = []
     for model in spec.FAULT_MODELS:
-        f = {"kind": model.model_fields["kind"].annotation.__args__[0], "target": targets[model.TARGET],
+        kind = model.model_fields["kind"].annotation.__args__[0]
+        # (a dead board and a reset one both set ``alive``: not on one board at once)
+        f = {"kind": kind, "target": "inboard" if kind == "board_dead" else targets[model.TARGET],
              "start_s": 0.5}
         for k in ("value", "rate", "delay_s"):
             if k in model.model_fields:
@@ -557,3 +559,17 @@ def test_with_parity_a_single_bit_error_is_always_flagged():
     assert line["chars_hit"] > 300
     assert line["framing"] >= 0.98 * line["chars_hit"]
     assert line["framing"] <= line["chars_hit"]
+
+
+def test_overlapping_faults_on_one_board_attribute_are_refused():
+    """A reset ending inside a dead window would bring the board back while it is dead."""
+    base = {"flap": {"enabled": False}, "duration_s": 2.0}
+    with pytest.raises(ScenarioError, match=r"faults\[1\]: 'board_dead' on 'outboard' from 1.02 s overlaps faults\[0\]"):
+        from_dict({**base, "faults": [
+            {"kind": "board_reset", "target": "outboard", "start_s": 1.0, "duration_s": 0.05},
+            {"kind": "board_dead", "target": "outboard", "start_s": 1.02, "duration_s": 0.5}]})
+    # Back to back, or on different boards, is fine.
+    from_dict({**base, "faults": [
+        {"kind": "board_reset", "target": "outboard", "start_s": 1.0, "duration_s": 0.05},
+        {"kind": "board_dead", "target": "outboard", "start_s": 1.05, "duration_s": 0.5},
+        {"kind": "board_dead", "target": "inboard", "start_s": 1.0}]})

@@ -14,6 +14,7 @@ one-line errors that name the key (``faults[2].target``), the value and what is 
 
 from __future__ import annotations
 
+import math
 import typing
 from typing import Annotated, Literal
 
@@ -309,3 +310,28 @@ def check_faults(scn) -> None:
                                                                   if b.name == f.target)
             if ch >= n:
                 raise ValueError(f"{key}.channel = {ch}: {f.target!r} has {n} channels; allowed 0 to {n - 1}")
+    _check_overlaps(scn)
+
+
+#: Board faults that act on one and the same attribute of the board at their window's edges
+#: (``alive``; ``command_handling_s``): two of them on one board must not overlap, or the end
+#: of one would undo the other while it still runs.
+_EXCLUSIVE = {"board_dead": "alive", "board_reset": "alive", "board_late": "command_handling_s",
+              "host_overload": "compute_s"}
+
+
+def _check_overlaps(scn) -> None:
+    """Refuse two faults that set the same attribute of one target in overlapping windows."""
+    seen: dict = {}
+    for i, f in enumerate(scn.faults):
+        attr = _EXCLUSIVE.get(f.kind)
+        if attr is None:
+            continue
+        start = float(f.start_s)
+        end = math.inf if f.duration_s is None else start + float(f.duration_s)
+        for j, (s0, e0) in seen.get((f.target, attr), []):
+            if start < e0 and s0 < end:
+                raise ValueError(f"faults[{i}]: {f.kind!r} on {f.target!r} from {start:g} s overlaps faults[{j}] "
+                                 f"({scn.faults[j].kind!r}, {s0:g} to {e0:g} s): both set its {attr}; allowed: "
+                                 f"windows that do not overlap")
+        seen.setdefault((f.target, attr), []).append((i, (start, end)))
