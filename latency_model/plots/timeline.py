@@ -113,7 +113,7 @@ def timeline_figure(result, frame: int | None = None):
     fig = new_figure(13, 4.8)
     ax = fig.add_subplot()
     for name, (link, lst) in txs.items():
-        y = _LANES[name]
+        y = _LANES["slipring" if link is model.slipring else "databus"]  # the first port's lane
         b_us = link.timing.byte_s * 1e6
         for tx in lst:
             color = _talker_color(tx.peer if tx.kind == "relay" else tx.talker, boards)
@@ -162,11 +162,12 @@ def timeline_figure(result, frame: int | None = None):
         ax.text(x, _MARK_LEVELS[lev], f" {text} " if not right else f"{text} ", fontsize=7.5, va="center",
                 ha="right" if right else "left", bbox={"fc": "w", "ec": "none", "pad": 0.5})
 
-    ax.set_yticks([0, 1], ["databus\n(half duplex)", "slipring\n(hub -> host)"])
+    ax.set_yticks([0, 1], [f"{model.databus.name}\n(half duplex)", "slipring\n(hub -> host)"])
     ax.set_ylim(-1.05, 2.08)
     ax.set_xlim(lo_us, hi_us)
     ax.set_xlabel("time from trigger [us]")
-    baud = result.summary["baud_actual"]["databus"]["actual"]
+    bauds = result.summary["baud_actual"]
+    baud = (bauds.get(model.databus.name) or bauds["databus"])["actual"]
     state = "skipped" if bool(row["skipped"]) else (f"cycle {cycle_s * 1e6:.1f} us" if math.isfinite(cycle_s)
                                                      else "incomplete")
     ax.set_title(f"{scn.name}: frame {f}; {baud:.0f} baud; {state}, frame period {period_s * 1e6:.1f} us "
