@@ -534,6 +534,18 @@ class KinematicObserver:
                 self._edges_fresh = False
                 self.events.append((t_avail, rec.frame, "rev", "lost", "no 1/rev toggle"))
                 return 0.0
+            acc = self.accommodation
+            if self._ran and dt > (acc.hold_frames + acc.coast_frames + 1) * self.nominal_dt:
+                # A gap in the frames (no frame for longer than hold + coast frames, but not past the
+                # lost-pulse bound, which is checked first): the host
+                # saw no toggle in it because it saw nothing, not because pulses were lost. The
+                # toggles it missed leave the period unknown: Ω is measured again, from two
+                # fresh toggles (and the filter restarts, see on_frame).
+                if edges or self._edges_fresh:
+                    self.events.append((t_avail, rec.frame, "rev", "unknown", "frame gap"))
+                del edges[:]
+                self._edges_fresh = False
+                return 0.0
             if not self._edges_fresh:
                 self._edges_fresh = True
                 self.events.append((t_avail, rec.frame, "rev", "measured", "two fresh toggles"))
