@@ -793,6 +793,14 @@ class HalfDuplexBus(SerialLink):
         self.last_end_s = -math.inf
         self.last_talker: str | None = None
         self._last_tx: dict[str, Transmission] = {}
+        #: Bytes of blocks delivered intact, counted as they are delivered (the byte
+        #: accounting's ``delivered`` on a databus, checked against the other counts).
+        self.delivered_bytes = 0
+        self.attach("(line)", self._count_delivered)
+
+    def _count_delivered(self, ev) -> None:
+        if not ev.corrupted:
+            self.delivered_bytes += len(ev.data)
 
     def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Block:
         """:meth:`SerialLink.send`, then the half-duplex bookkeeping: who talked last and

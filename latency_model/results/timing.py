@@ -212,8 +212,9 @@ def byte_accounting(model) -> dict:
       of a block a collision or a line fault changed (the board's command parser or,
       relayed, the host's packet check rejects it);
     * **delivered**: on the slipring, bytes in packets that passed the host's check; on
-      a databus, the bytes of blocks received intact (there the count follows from the
-      others: the bus's receivers keep no byte counts of their own);
+      a databus, the bytes of blocks received intact, counted by the bus as it delivers
+      each block (:attr:`HalfDuplexBus.delivered_bytes`), so the balance checks the
+      other counts;
     * **in_flight**: bytes the host holds in its buffer at the end, and blocks whose
       last byte would arrive only after the run stopped (their flagged characters too).
 
@@ -228,7 +229,7 @@ def byte_accounting(model) -> dict:
         framing = fc["framing"] - bus.late_flagged
         late = bus.late_bytes + bus.late_flagged
         rejected = {"corrupted": bus.corrupted_bytes, "framing": framing}
-        delivered = bus.bytes_sent + fc["inserted"] - fc["dropped"] - framing - bus.corrupted_bytes - late
+        delivered = bus.delivered_bytes  # counted at each delivery: the balance is a real check
         links[name] = _entry(bus.bytes_sent, fc["inserted"], delivered, rejected, dropped, late)
     slip, hub, acc = model.slipring, model.hub, model.host.accounting
     fc = slip.fault_counts
