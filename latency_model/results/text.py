@@ -40,8 +40,10 @@ def format_summary(s: dict) -> str:
         _format_limits(s["limits"]),
     ]
     if s["overruns"]:
-        lines.append(f"OVERRUN         {s['overruns']} of {s['triggers']} triggers skipped: the cycle "
-                     f"(max {f(s['cycle_s']['max'])}) does not fit the frame ({f(s['frame_period_s'])})")
+        busy = (s.get("hub_busy_s") or {}).get("max")
+        lines.append(f"OVERRUN         {s['overruns']} of {s['triggers']} triggers skipped: the hub's cycle "
+                     f"(busy up to {f(busy)}) does not fit the frame ({f(s['frame_period_s'])})"
+                     + (f"; {s['timeouts']} reply timeouts" if s.get("timeouts") else ""))
     fl = s["faults"]
     if any(fl.values()):
         lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v))
