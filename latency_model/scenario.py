@@ -40,6 +40,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
 
 from .faults.spec import MAX_FAULTS, FaultSpec, check_faults
+from .strict import StrictModel
 from .wire import FCY_PAPER_HZ
 
 #: Largest scenario file read [byte]. The paper's scenario is about 2 kB; a megabyte
@@ -65,30 +66,8 @@ class ScenarioError(ValueError):
         super().__init__("\n".join(self.messages))
 
 
-def _admits_bool(ann) -> bool:
-    if ann is bool:
-        return True
-    return any(_admits_bool(a) for a in typing.get_args(ann))
-
-
-class _Section(BaseModel):
-    # strict: no bool -> number, no number -> bool, no "3" -> 3 (TOML has real types).
-    # allow_inf_nan=False: every float is finite.
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, strict=True,
-                              allow_inf_nan=False)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _bool_is_not_a_number(cls, data):
-        # Strict mode already refuses a bool for an int or a float; a Literal[1, 2]
-        # would still take True (True == 1 in Python).
-        if isinstance(data, dict):
-            for k, v in data.items():
-                f = cls.model_fields.get(k) if isinstance(k, str) else None
-                if isinstance(v, bool) and f is not None and not _admits_bool(f.annotation):
-                    raise ValueError(f"{k} = {str(v).lower()}: a boolean is not allowed here "
-                                     f"(booleans are not numbers)")
-        return data
+class _Section(StrictModel):
+    """A section of a scenario: strict, finite and closed (:class:`~latency_model.strict.StrictModel`)."""
 
 
 #: A latency of the firmware or the host [s]: at most 10 ms, longer than any interrupt

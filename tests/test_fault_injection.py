@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import latency_model as lm
@@ -496,7 +496,12 @@ fault_lists = st.lists(st.sampled_from(_PROPERTY_KINDS).flatmap(
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(fault_lists)
 def test_bytes_balance_for_random_fault_lists(faults):
-    check_balance(built(faults, 0.4))
+    try:
+        model = built(faults, 0.4)
+    except ScenarioError as err:  # two faults on one board attribute at once are refused
+        assume("overlaps" not in str(err))
+        raise
+    check_balance(model)
 
 
 @pytest.mark.parametrize("ideal_adc", [False, True])

@@ -4,8 +4,7 @@ Each entry has a ``kind`` (the discriminator), a ``target``, a ``start_s`` and a
 optional ``duration_s`` (default: to the end of the run), and the fields of its kind
 and only those (extra keys are refused, with the allowed ones named). Numbers are
 finite and booleans are not numbers, as everywhere in a scenario
-(:class:`latency_model.scenario._Section`, whose configuration is repeated here: this
-module is imported by :mod:`latency_model.scenario`, so it cannot import from it).
+(:class:`latency_model.strict.StrictModel`, the base of the scenario's sections too).
 
 Whether a target exists is a property of the whole scenario (its boards, ports and
 channels): :func:`check_faults` checks it, called by ``Scenario``'s validator, with
@@ -18,7 +17,9 @@ import math
 import typing
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, Field
+
+from ..strict import StrictModel
 
 #: Longest window start or duration [s]: the longest run (``duration_s`` <= 3600) and more.
 MAX_TIME_S = 1.0e5
@@ -29,34 +30,14 @@ MAX_SENSOR_VALUE = 1.0e4
 MAX_FAULTS = 256
 
 
-def _admits_bool(ann) -> bool:
-    if ann is bool:
-        return True
-    return any(_admits_bool(a) for a in typing.get_args(ann))
-
-
-class _Fault(BaseModel):
-    """Fields every fault has. Strict, finite, closed: as ``scenario._Section``."""
-
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, strict=True,
-                              allow_inf_nan=False)
+class _Fault(StrictModel):
+    """Fields every fault has. Strict, finite, closed (:class:`~latency_model.strict.StrictModel`)."""
 
     target: str = Field(min_length=1, max_length=64, description="what fails: a board name, 'hub', a link "
                         "name ('slipring', 'databus' or a port name), 'rev', 'rotor' or 'host'")
     start_s: float = Field(ge=0, le=MAX_TIME_S, description="start of the fault's window [s]")
     duration_s: float | None = Field(None, gt=0, le=MAX_TIME_S,
                                      description="length of the window [s]; default to the end of the run")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _bool_is_not_a_number(cls, data):
-        if isinstance(data, dict):
-            for k, v in data.items():
-                f = cls.model_fields.get(k) if isinstance(k, str) else None
-                if isinstance(v, bool) and f is not None and not _admits_bool(f.annotation):
-                    raise ValueError(f"{k} = {str(v).lower()}: a boolean is not allowed here "
-                                     f"(booleans are not numbers)")
-        return data
 
     #: Which targets the kind takes: "sensor" (a board or 'hub'), "board", "link", "rev",
     #: "rotor", "host".
