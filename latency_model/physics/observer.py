@@ -650,8 +650,8 @@ class KinematicObserver:
             self.on_frame(rec, items, timer, board_items, math.nan)
         finally:
             self.listeners = listeners
-        if len(self._cols[0]) == n:
-            return math.nan, math.nan
+        if len(self._cols[0]) == n or self._cols[9][-1] == INVALID:
+            return math.nan, math.nan  # no estimate to send (none, or the filter still settling)
         return self._cols[6][-1], self._cols[7][-1]
 
     def deliver(self, frame: int, beta_rad: float, beta_dot_rad_s: float, t_avail: float) -> None:

@@ -45,8 +45,22 @@ def format_summary(s: dict) -> str:
                      f"(busy up to {f(busy)}) does not fit the frame ({f(s['frame_period_s'])})"
                      + (f"; {s['timeouts']} reply timeouts" if s.get("timeouts") else ""))
     fl = s["faults"]
-    if any(fl.values()):
-        lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v))
+    if any(v for k, v in fl.items() if k != "line"):
+        lines.append("faults          " + ", ".join(f"{k} {v}" for k, v in fl.items() if v and k != "line"))
+    inj = s.get("injected_faults")
+    if inj:
+        lines.append(f"injected        {len(inj)} fault(s): "
+                     + ", ".join(f"{f['kind']} on {f['target']} from {f['start_s']:g} s" for f in inj[:4])
+                     + (f" and {len(inj) - 4} more" if len(inj) > 4 else ""))
+    b = s.get("bytes") or {}
+    if inj or b.get("rejected") or b.get("dropped"):
+        lines.append(f"bytes           sent {b.get('sent')}, inserted {b.get('inserted', 0)}, delivered "
+                     f"{b.get('delivered')}, rejected {b.get('rejected')}, dropped {b.get('dropped')}, in flight "
+                     f"{b.get('in_flight')}: {'balanced' if b.get('balanced') else 'NOT BALANCED'}")
+    es = (s.get("estimate_status") or {}).get("counts") or {}
+    if any(v for k, v in es.items() if k != "valid"):
+        lines.append("estimate status " + ", ".join(f"{k} {v}" for k, v in es.items() if v)
+                     + " (updates; see summary.estimate_status)")
     def num(v, spec):
         return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
 
