@@ -100,7 +100,30 @@ class ControllerSpec:
                    lead_s=scn.host.rx_latency_s + scn.host.compute_s, blades=blades)
 
 
-class Controller:
+class _HeldLaw:
+    """What both laws share as the flap model's ``pitch_input``: how far the flap model may
+    commit and query, and their servos' limit hits (``env``, ``spec``, ``servos`` and
+    ``finished_at_s`` are the subclass's)."""
+
+    def committed_until(self) -> float:
+        """The flap model commits steps up to the present [s]."""
+        now = float(self.env.now)
+        return math.inf if now >= self.finished_at_s else now
+
+    def known_until(self) -> float:
+        """The pitch is decided up to here [s] (module docstring)."""
+        now = float(self.env.now)
+        if now >= self.finished_at_s:
+            return math.inf
+        return now + self.spec.lead_s + self.spec.compute_s
+
+    @property
+    def limit_hits(self) -> dict:
+        """Servo limit hits, every servo together."""
+        return {k: sum(sv.limit_hits[k] for sv in self.servos) for k in ("rate", "position")}
+
+
+class Controller(_HeldLaw):
     """The law and the servo of each instrumented blade, driven by the observer's estimates.
 
     Parameters
@@ -173,23 +196,6 @@ class Controller:
             self._ticks_to(min(float(t.max()), self.known_until()))
         return self.servos[j].theta(t)
 
-    def committed_until(self) -> float:
-        """The flap model commits steps up to the present [s]."""
-        now = float(self.env.now)
-        return math.inf if now >= self.finished_at_s else now
-
-    def known_until(self) -> float:
-        """The pitch is decided up to here [s] (module docstring)."""
-        now = float(self.env.now)
-        if now >= self.finished_at_s:
-            return math.inf
-        return now + self.spec.lead_s + self.spec.compute_s
-
-    @property
-    def limit_hits(self) -> dict:
-        """Servo limit hits, every blade's servo together."""
-        return {k: sum(sv.limit_hits[k] for sv in self.servos) for k in ("rate", "position")}
-
     # -- records --------------------------------------------------------------------------
     def update_table(self, j: int = 0) -> dict:
         """Updates of ``blades[j]`` as arrays: ``t_update_s``, ``t_command_s``, ``u_rad``, ``feedback_rad``."""
@@ -219,7 +225,7 @@ def multiblade_state(beta, beta_dot, psi_rad, omega_rad_s: float) -> np.ndarray:
                      k * float(bd @ s + om * (b @ c)) / om])
 
 
-class TppController:
+class TppController(_HeldLaw):
     """Tip-path-plane feedback on the host: the multiblade estimate, the 2 × 4 law, a servo per
     cyclic channel (the swashplate), and every blade's pitch from it.
 
@@ -334,21 +340,6 @@ class TppController:
             self._ticks_to(min(float(t.max()), self.known_until()))
         psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[j]
         return self.servos[0].theta(t) * np.cos(psi) + self.servos[1].theta(t) * np.sin(psi)
-
-    def committed_until(self) -> float:
-        now = float(self.env.now)
-        return math.inf if now >= self.finished_at_s else now
-
-    def known_until(self) -> float:
-        now = float(self.env.now)
-        if now >= self.finished_at_s:
-            return math.inf
-        return now + self.spec.lead_s + self.spec.compute_s
-
-    @property
-    def limit_hits(self) -> dict:
-        """Servo limit hits, both channels together."""
-        return {k: sum(sv.limit_hits[k] for sv in self.servos) for k in ("rate", "position")}
 
     def update_table(self) -> dict:
         """Updates as arrays: ``t_update_s``, ``t_command_s``, ``u_1c_rad``, ``u_1s_rad``,
