@@ -320,12 +320,16 @@ class Receiver:
             self._close(fr, t_s, True)
 
     def _close(self, fr, t_s: float, complete: bool) -> None:
-        """Close the open frame and hand it on (standalone: append it to :attr:`delivered`)."""
+        """Close the open frame, count it, and hand it on (:meth:`_deliver`)."""
         self._frame = None
         if complete:
             self.frames_complete += 1
         else:
             self.frames_incomplete += 1
+        self._deliver(fr, t_s, complete)
+
+    def _deliver(self, fr, t_s: float, complete: bool) -> None:
+        """Standalone: append the closed frame to :attr:`delivered`."""
         boards = fr[2]
         self.delivered.append(ReceivedFrame(fr[0], complete, fr[1], tuple(boards.get(i) for i in self.board_ids),
                                          fr[3], t_s))
@@ -409,13 +413,8 @@ class HostReceiver(Receiver):
             end_of = lambda k: min(byte_end(k if k < k_max else k_max), last)  # noqa: E731
         self._parse(data, tx.tag, end_of, end_of(n - 1))
 
-    def _close(self, fr, t_s: float, complete: bool) -> None:
-        """Close the open frame: the host's queue, the frame's columns, the observer."""
-        self._frame = None
-        if complete:
-            self.frames_complete += 1
-        else:
-            self.frames_incomplete += 1
+    def _deliver(self, fr, t_s: float, complete: bool) -> None:
+        """A closed frame on the host: its queue, the frame's columns, the observer."""
         rec = fr[0]
         i = rec.frame
         cols = self.frames
@@ -440,7 +439,7 @@ class HostReceiver(Receiver):
         self._host_free_s = done
         q.append(done)
         if complete:
-            cols.host_status[i] = 1  # COMPLETE
+            cols.host_status[i] = COMPLETE
             cols.host_frame_s[i] = have
         else:
             cols.host_status[i] = PARTIAL
