@@ -175,6 +175,27 @@ def _rk4_linear_maps(a: np.ndarray, h: float):
     return P, Q1, Q2, Q3
 
 
+def rk4_coupled(rhs, b, bd, z, h: float, n: int):
+    """``n`` explicit RK4 steps of ``β̈ = a``, ``ż = c`` with ``(a, c) = rhs(i, β, β̇, z)``.
+
+    ``i`` indexes the half-step grid of the inputs (``2k`` at step ``k``'s start, ``2k + 1``
+    at its middle, ``2k + 2`` at its end). Yields ``(k, β, β̇, z)`` after each step.
+    """
+    for k in range(n):
+        i = 2 * k
+        a1, c1 = rhs(i, b, bd, z)
+        x2, v2, z2 = b + 0.5 * h * bd, bd + 0.5 * h * a1, z + 0.5 * h * c1
+        a2, c2 = rhs(i + 1, x2, v2, z2)
+        x3, v3, z3 = b + 0.5 * h * v2, bd + 0.5 * h * a2, z + 0.5 * h * c2
+        a3, c3 = rhs(i + 1, x3, v3, z3)
+        x4, v4, z4 = b + h * v3, bd + h * a3, z + h * c3
+        a4, c4 = rhs(i + 2, x4, v4, z4)
+        b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
+        bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        z = z + h / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
+        yield k, b, bd, z
+
+
 class FlapModel:
     """Fixed-step flap dynamics of every blade, queried at any instant.
 
@@ -467,18 +488,7 @@ class FlapModel:
             a[b_i] += o * o * Ct * theta
             return a, np.asarray(dxc, dtype=float)
 
-        for k in range(k1 - k0):
-            i = 2 * k
-            a1, c1 = rhs(i, b, bd, x)
-            x2, v2, z2 = b + 0.5 * h * bd, bd + 0.5 * h * a1, x + 0.5 * h * c1
-            a2, c2 = rhs(i + 1, x2, v2, z2)
-            x3, v3, z3 = b + 0.5 * h * v2, bd + 0.5 * h * a2, x + 0.5 * h * c2
-            a3, c3 = rhs(i + 1, x3, v3, z3)
-            x4, v4, z4 = b + h * v3, bd + h * a3, x + h * c3
-            a4, c4 = rhs(i + 2, x4, v4, z4)
-            b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
-            bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            x = x + h / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
+        for k, b, bd, x in rk4_coupled(rhs, b, bd, x, h, k1 - k0):
             j = k0 + k + 1
             self.beta[j] = b
             self.beta_dot[j] = bd
@@ -518,18 +528,7 @@ class FlapModel:
             a = f[i] - o * o * (nu2 * x + l0 * l[2] + l[0] * lc[i] + l[1] * ls[i]) - o * D * v
             return a, drive[i] - hd * l - hw * (M[i] @ v)
 
-        for k in range(k1 - k0):
-            i = 2 * k
-            a1, c1 = rhs(i, b, bd, lam)
-            x2, v2, l2 = b + 0.5 * h * bd, bd + 0.5 * h * a1, lam + 0.5 * h * c1
-            a2, c2 = rhs(i + 1, x2, v2, l2)
-            x3, v3, l3 = b + 0.5 * h * v2, bd + 0.5 * h * a2, lam + 0.5 * h * c2
-            a3, c3 = rhs(i + 1, x3, v3, l3)
-            x4, v4, l4 = b + h * v3, bd + h * a3, lam + h * c3
-            a4, c4 = rhs(i + 2, x4, v4, l4)
-            b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
-            bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            lam = lam + h / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
+        for k, b, bd, lam in rk4_coupled(rhs, b, bd, lam, h, k1 - k0):
             j = k0 + k + 1
             self.beta[j] = b
             self.beta_dot[j] = bd
