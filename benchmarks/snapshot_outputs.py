@@ -30,7 +30,7 @@ SPIN_UP = {"rotor.rpm_profile": [[0.0, 0.0], [0.3, 0.0], [1.0, 320.0]], "clock.s
 
 def _dict_scenario(request_after: str) -> dict:
     boards = [{"name": f"b{i}", "mount": "blade" if i else "shaft", "blade": 1,
-               "stations_in": [1.0 + j for j in range(2)], "axes": 3} for i in range(3)]
+               "stations_in": [2.0 + j for j in range(2)], "axes": 3} for i in range(3)]
     return {"duration_s": 0.3, "seed": 7, "rotor": {"rpm": 420.0, "blades": 2},
             "clock": {"samples_per_rev": 40}, "uart": {"baud": 460800, "brg_mode": "exact"},
             "packets": {"preamble_bytes": 3, "sample_bytes": 1, "eop_bytes": 2, "command_bytes": 5},
