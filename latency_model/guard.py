@@ -54,9 +54,12 @@ BYTES_PER_FRAME_TIMING = 600
 #: 1.052 MiB per simulated second, less the timing share (0.180 MiB/s) and the flap
 #: arrays (4000 steps/s x 80 B = 0.305 MiB/s), is 1,860 B/frame; rounded up.
 BYTES_PER_FRAME_PHYSICS = 1900
-#: Memory per flap-model step [byte]: ``FlapModel`` holds beta, beta_dot and beta_ddot
-#: per blade and the pitch attitude, float64, for every step of the run
-#: (``physics/flap.py``): 8 + 3 x 8 per blade.
+#: Memory per flap-model step [byte], with the full history (a closed loop): ``FlapModel``
+#: holds beta, beta_dot per blade and the pitch attitude, float64, for every step of the
+#: run (``physics/flap.py``), and beta_ddot per blade for the latest blocks: 8 + 3 x 8 per
+#: blade, rounded up. An open-loop run keeps a window and archives every
+#: ``ARCHIVE_STEPS``-th step (beta, beta_dot, beta_ddot, pitch attitude): the same bytes
+#: over ``ARCHIVE_STEPS``.
 BYTES_PER_FLAP_STEP = 8
 BYTES_PER_FLAP_STEP_BLADE = 24
 #: Memory of the imports and a short run [byte]: the same benchmarks' intercept at 0 s
@@ -167,7 +170,11 @@ def estimate(scn) -> WorkEstimate:
     steps = math.ceil((t_end + 0.01) / scn.flap.step_s) + scn.flap.lookahead_steps if physics else 0
     nodes = 1 + len(scn.boards)
     per_frame = BYTES_PER_FRAME_TIMING * nodes / 3 + (BYTES_PER_FRAME_PHYSICS if physics else 0)
-    memory = BASE_BYTES + frames * per_frame + steps * (BYTES_PER_FLAP_STEP + BYTES_PER_FLAP_STEP_BLADE * r.blades)
+    per_step = BYTES_PER_FLAP_STEP + BYTES_PER_FLAP_STEP_BLADE * r.blades
+    if not scn.control.enabled:  # the windowed history (physics/flap.py)
+        from .physics.flap import ARCHIVE_STEPS
+        per_step = per_step / ARCHIVE_STEPS
+    memory = BASE_BYTES + frames * per_frame + steps * per_step
     # The run's words: its length, and its trigger rate where it is highest.
     rates = [(_trigger_rate(rp, c.samples_per_rev, c.min_rpm, c.fallback_hz), rp) for _, rp in bps]
     top, rp = max(rates)

@@ -158,7 +158,10 @@ class Model:
             coeffs = FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity)
             self.flap = FlapModel(coeffs, inputs, self.rotor_speed, r.blades, scn.flap.step_s,
                                   scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps,
-                                  inflow=scn.flap.inflow_spec())
+                                  inflow=scn.flap.inflow_spec(),
+                                  # open loop: bounded memory (the closed loop's studies read
+                                  # the flap at every step, and keep the full history)
+                                  history="full" if scn.control.enabled else "window")
             self.sensors = SensorModel(sensor_spec(scn), flap=self.flap, inputs=inputs,
                                        rotor_speed=self.rotor_speed, rng=self.rng)
             for node, adc in enumerate([self.hub_adc] + self.board_adcs):

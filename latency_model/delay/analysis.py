@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from . import decompose as dc
 from .fit import (CHUNK_POINTS, FrequencyResponse, HeldSignal, ShiftHeld, fit_frequency_domain_aligned,
@@ -23,6 +22,7 @@ from .fit import (CHUNK_POINTS, FrequencyResponse, HeldSignal, ShiftHeld, fit_fr
 from .models import fit_loes, fit_pure_delay
 from .pade import pade_table
 from .report import DelayReport, recommend
+from ..dsp import first_order_recursion
 from ..physics.metrics import transient_end_s
 
 #: Grid points per sample period (the step is T/(m + 0.618...)) [-].
@@ -255,7 +255,9 @@ def _relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> f
         dt = al.step_s
         b = [dt / (2 * T_s + dt)] * 2
         a = [1.0, (dt - 2 * T_s) / (2 * T_s + dt)]  # bilinear 1/(Ts+1): no added delay
-        xm = signal.lfilter(b, a, xm, zi=signal.lfilter_zi(b, a) * xm[0])[0]
+        # lfilter(b, a, xm, zi=lfilter_zi(b, a) * xm[0]): starts in steady state at xm[0]
+        u = b[0] * (xm + np.concatenate(([xm[0]], xm[:-1])))
+        xm = first_order_recursion(-a[1], u, xm[0])
     r = (y - y.mean()) - (xm - xm.mean())
     return float(np.sqrt(np.mean(r * r)) / np.std(y))
 

@@ -27,7 +27,7 @@ records at 8 grid phases, 3 sample rates and 2 rotor speeds).
    lengths combined into a composite; the band is where γ² ≥ 0.6; τ is the slope of a
    W_γ-weighted phase fit through the origin, with a 1σ.
 3. :func:`fit_xcorr`: the peak of the normalised cross-correlation (FFT-based,
-   ``scipy.signal.correlate`` and ``correlation_lags``), refined below one grid step by
+   :func:`latency_model.dsp.correlate_full`, as ``scipy.signal.correlate``), refined below one grid step by
    a cosine fit through the peak and its neighbours.
 """
 
@@ -38,7 +38,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import fft as sfft
-from scipy import optimize, signal
+from scipy import optimize
+
+from ..dsp import correlate_full, decimate_fir, hann_periodic
 
 COHERENCE_MIN = 0.6  # usable band: γ² >= 0.6 (CIFER practice, Tischler & Remple)
 #: The cross-correlation works on a grid no coarser than this; coarser records are upsampled [s].
@@ -357,7 +359,8 @@ def normalized_xcorr(x, y, max_lag: int, min_lag: int = 0):
     """Pearson correlation of ``y[n]`` with ``x[n − k]`` over their overlap, for lags
     ``k = min_lag .. max_lag`` (whole samples).
 
-    The products come from one FFT correlation (``scipy.signal.correlate``), the overlap's
+    The products come from one FFT correlation (:func:`latency_model.dsp.correlate_full`,
+``scipy.signal.correlate``'s), the overlap's
     sums and sums of squares from cumulative sums, so every lag is normalised over its own
     overlap (the window edges cannot bias the peak) at O(n log n).
 
@@ -374,10 +377,9 @@ def normalized_xcorr(x, y, max_lag: int, min_lag: int = 0):
     mx, my = x.mean(), y.mean()
     x = x - mx  # centring first keeps the cumulative sums well conditioned
     y = y - my
-    full = signal.correlate(y, x, mode="full", method="fft")
-    lags = signal.correlation_lags(n, n, mode="full")
+    full = correlate_full(y, x)  # lags -(n-1) .. n-1
     ks = np.arange(min_lag, max_lag + 1)
-    sab = full[ks - lags[0]]
+    sab = full[ks + (n - 1)]
     cy = np.concatenate(([0.0], np.cumsum(y)))
     cy2 = np.concatenate(([0.0], np.cumsum(y * y)))
     cx = np.concatenate(([0.0], np.cumsum(x)))
@@ -414,6 +416,8 @@ def fit_xcorr_aligned(al, tau_min_s: float, tau_max_s: float) -> DelayFit:
     dt = al.step_s
     up = int(math.ceil(dt / XCORR_MAX_STEP_S))
     if up > 1:
+        from scipy import signal  # only for grids this coarse (0.7 s to import)
+
         x = signal.resample_poly(x, up, 1)
         y = signal.resample_poly(y, up, 1)
         edge = 20 * up
@@ -489,7 +493,7 @@ def _welch3(x, y, fs_hz: float, nper: int, nov: int):
     transform each record twice for the three spectra."""
     step = nper - nov
     n_seg = 1 + (x.size - nper) // step
-    win = signal.windows.hann(nper, sym=False)
+    win = hann_periodic(nper)  # scipy.signal.windows.hann(nper, sym=False)
     scale = 1.0 / (fs_hz * float(np.sum(win * win)))
     idx = np.arange(nper)[None, :] + step * np.arange(n_seg)[:, None]
     X = sfft.rfft(x[idx] * win, axis=1)
@@ -639,8 +643,8 @@ def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0
         aligned_by = tau
         x, y = al.pair(tau)
         if decimate > 1:
-            x = signal.decimate(x, decimate, ftype="fir", zero_phase=True)
-            y = signal.decimate(y, decimate, ftype="fir", zero_phase=True)
+            x = decimate_fir(x, decimate)  # scipy.signal.decimate(..., ftype="fir", zero_phase=True)
+            y = decimate_fir(y, decimate)
         fr = frequency_response(x, y, fs, windows_s)
         # Unwrap only while the residual phase may be large.
         fit = fit_phase_slope(fr, band_hz, coh_min, unwrap=(i == 0 and tau0_s == 0.0))

@@ -33,8 +33,9 @@ Hermite interpolant of (β, β̇) and of (β̇, β̈), accurate to O(h⁴) like 
 For a constant rotor speed the equation is linear time-invariant, and RK4 is then
 exactly a linear recurrence ``x_{k+1} = P x_k + Q1 b(t_k) + Q2 b(t_k + h/2) + Q3 b(t_k + h)``.
 A block of steps is run through that recurrence in modal coordinates with
-``scipy.signal.lfilter`` (the same RK4 numbers, computed in C). Blocks where the speed
-varies take the explicit RK4 loop.
+:func:`latency_model.dsp.first_order_recursion` (``scipy.signal.lfilter``'s recursion in
+blocked NumPy products: the same RK4 numbers to rounding, without importing
+``scipy.signal`` on the run path). Blocks where the speed varies take the explicit RK4 loop.
 
 The model advances *with* the discrete-event clock: a query at time ``t`` integrates up
 to the step after ``t``, plus ``lookahead_steps`` more. Every input here is an open-loop
@@ -89,7 +90,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
+
+from ..dsp import first_order_recursion
+
+#: Steps a windowed model keeps (``history="window"``): about 11 s at the paper rig's
+#: 167 µs step, 1 MiB per blade for β and β̇ [-].
+WINDOW_STEPS = 1 << 16
+#: Every this many steps is archived when the window moves on (``history="window"``) [-].
+ARCHIVE_STEPS = 8
 
 #: Standard gravity [in/s²] (9.80665 m/s² / 0.0254 m/in).
 G_IN_S2 = 9.80665 / 0.0254
@@ -220,11 +228,24 @@ class FlapModel:
         (n,), ``deriv(t, x, beta, beta_dot) -> (x_dot, theta)`` and ``theta(x)`` [rad]; or
         ``blades`` (tuple, 0-based) instead of ``blade``, with β, β̇ and θ arrays over them
         (``theta(x, t)`` then also takes the instant [s]).
+    history : {"full", "window"}
+        ``"full"`` keeps (β, β̇) and the pitch attitude at every step: :attr:`beta` row
+        ``k`` is step ``k``. ``"window"`` (the open-loop runs) bounds the memory: it keeps
+        the latest :data:`WINDOW_STEPS` steps (row ``k - _base``), where the sensors read
+        during the run, and archives every :data:`ARCHIVE_STEPS`-th step's (β, β̇, β̈) as
+        the window moves on. An instant before the window is then the quintic Hermite
+        interpolant of the two archived steps around it (error O((m h)⁶), below 1e-9 of
+        the flap amplitude for content under 30 Hz at the paper rig's step; tested), so
+        the delay analysis reads the truth anywhere in the run at 1/8 of the memory.
+        Within the window the numbers are those of ``"full"``. A closed loop or inflow
+        switches the model to ``"full"`` (their studies read every step).
     """
 
     def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
                  t_end_s: float, lookahead_steps: int = 2048, initial_state=None, *, pitch_input=None,
-                 coupled=None, inflow=None):
+                 coupled=None, inflow=None, history: str = "full"):
+        if history not in ("full", "window"):
+            raise ValueError(f"history = {history!r}: must be 'full' or 'window'")
         self.pitch = self.coupled = self.inflow = None
         self.c = coeffs
         self.inputs = inputs
@@ -233,10 +254,7 @@ class FlapModel:
         self.h = float(step_s)
         self.lookahead = int(lookahead_steps)
         self.n_steps = int(math.ceil(t_end_s / self.h)) + 2
-        self.beta = np.zeros((self.n_steps + 1, n_blades))
-        # np.zeros, not zeros_like: zeroed pages from the OS are touched (and count in
-        # the process's memory) only as the integration reaches them.
-        self.beta_dot = np.zeros((self.n_steps + 1, n_blades))
+        self._allocate(history)
         # β̈ at the steps is kept only for the latest two integration blocks, where the
         # sensors ask during the run; older steps' β̈ comes from the equation of motion
         # at the stored (β, β̇), which gives the same numbers (see :meth:`_step_accel`).
@@ -244,8 +262,6 @@ class FlapModel:
         self._bdd_k0 = 0  # first step in the window
         self._bdd = np.zeros((1, n_blades))  # β̈ at steps _bdd_k0 .. k_done
         self._block_k0 = 0  # first step of the latest block
-        #: Shaft pitch attitude at the steps, the integral of q from t = 0 [rad].
-        self.pitch_att = np.zeros(self.n_steps + 1)
         self.offsets = 2.0 * math.pi * np.arange(n_blades) / n_blades
         if initial_state is None:
             # Start in hover equilibrium for the inputs at t = 0 (coning and droop), at rest.
@@ -264,6 +280,115 @@ class FlapModel:
         if inflow is not None:
             self.set_inflow(inflow)
 
+    # -- storage -------------------------------------------------------------------------
+    def _allocate(self, history: str) -> None:
+        """The step arrays: every step (``"full"``), or the latest :data:`WINDOW_STEPS`
+        steps and an archive of every :data:`ARCHIVE_STEPS`-th (``"window"``; the class
+        docstring). Nothing may have been integrated yet."""
+        self.history = history
+        rows = self.n_steps + 1 if history == "full" else min(self.n_steps + 1, WINDOW_STEPS)
+        #: Step of row 0 of :attr:`beta`, :attr:`beta_dot` and :attr:`pitch_att` (0 with
+        #: the full history; it moves on as the window does).
+        self._base = 0
+        # np.zeros, not zeros_like: zeroed pages from the OS are touched (and count in
+        # the process's memory) only as the integration reaches them.
+        self.beta = np.zeros((rows, self.nb))
+        self.beta_dot = np.zeros((rows, self.nb))
+        #: Shaft pitch attitude at the steps, the integral of q from t = 0 [rad].
+        self.pitch_att = np.zeros(rows)
+        self._windowed = rows < self.n_steps + 1
+        if self._windowed:
+            n_arc = self.n_steps // ARCHIVE_STEPS + 2
+            #: The archive: β [rad], β̇ [rad/s], β̈ [rad/s²] (n, N_b) and the pitch
+            #: attitude [rad] (n,) at steps 0, m, 2m, ... (m = ARCHIVE_STEPS).
+            self._arc = (np.zeros((n_arc, self.nb)), np.zeros((n_arc, self.nb)), np.zeros((n_arc, self.nb)),
+                         np.zeros(n_arc))
+            self._arc_n = 0  # nodes archived so far
+
+    def _full_history(self, what: str) -> None:
+        """Switch a windowed model to the full history (closed loop, inflow: their states
+        are indexed by step everywhere), before anything has been integrated."""
+        if self.history != "full":
+            if self.k_done:
+                raise ValueError(f"{what}: the flap model has already integrated")
+            b0, v0 = self.beta[0].copy(), self.beta_dot[0].copy()
+            self._allocate("full")
+            self.beta[0], self.beta_dot[0] = b0, v0
+
+    def _slide(self, k0: int, k1: int) -> None:
+        """Windowed history: before steps ``k0 + 1 .. k1`` are written, archive and drop the
+        oldest rows so that they fit (the window keeps at least a quarter of its length
+        behind ``k0``)."""
+        rows = self.beta.shape[0]
+        if k1 - self._base < rows:
+            return
+        m = ARCHIVE_STEPS
+        new = m * ((k0 - rows // 4) // m)
+        if new <= self._base:
+            raise RuntimeError("flap model: an integration block longer than its history window")
+        self._archive_through(new)
+        keep = self.k_done + 1 - new
+        shift = new - self._base
+        for a in (self.beta, self.beta_dot, self.pitch_att):
+            a[:keep] = a[shift:shift + keep]  # NumPy copies overlapping slices correctly
+        self._base = new
+
+    def _archive_through(self, k_last: int) -> None:
+        """Archive the steps ``j m <= k_last`` not archived yet (all in the window)."""
+        m = ARCHIVE_STEPS
+        j = np.arange(self._arc_n, k_last // m + 1)
+        if not j.size:
+            return
+        k = j * m
+        r = k - self._base
+        b, v = self.beta[r], self.beta_dot[r]
+        ab, av, aa, ap = self._arc
+        ab[j], av[j] = b, v
+        aa[j] = self._accel(k * self.h, b, v)
+        ap[j] = self.pitch_att[r]
+        self._arc_n = int(j[-1]) + 1
+
+    def _archived_state(self, t: np.ndarray, blade: np.ndarray):
+        """β [rad] and β̇ [rad/s] at instants before the window, from the archive: the
+        quintic Hermite interpolant of (β, β̇, β̈) at the two archived steps around each
+        instant, O(H⁶) with H = m h (β̇ is its derivative, O(H⁵))."""
+        H = ARCHIVE_STEPS * self.h
+        x = t / H
+        j = np.clip(np.floor(x).astype(np.intp), 0, self._arc_n - 2)
+        s = x - j
+        ab, av, aa, _ = self._arc
+        p0, p1 = ab[j, blade], ab[j + 1, blade]
+        v0, v1 = av[j, blade] * H, av[j + 1, blade] * H
+        a0, a1 = aa[j, blade] * H * H, aa[j + 1, blade] * H * H
+        s2 = s * s
+        s3 = s2 * s
+        s4 = s3 * s
+        s5 = s4 * s
+        beta = ((1 - 10 * s3 + 15 * s4 - 6 * s5) * p0 + (s - 6 * s3 + 8 * s4 - 3 * s5) * v0
+                + 0.5 * (s2 - 3 * s3 + 3 * s4 - s5) * a0 + 0.5 * (s3 - 2 * s4 + s5) * a1
+                + (-4 * s3 + 7 * s4 - 3 * s5) * v1 + (10 * s3 - 15 * s4 + 6 * s5) * p1)
+        d = ((-30 * s2 + 60 * s3 - 30 * s4) * p0 + (1 - 18 * s2 + 32 * s3 - 15 * s4) * v0
+             + 0.5 * (2 * s - 9 * s2 + 12 * s3 - 5 * s4) * a0 + 0.5 * (3 * s2 - 8 * s3 + 5 * s4) * a1
+             + (-12 * s2 + 28 * s3 - 15 * s4) * v1 + (30 * s2 - 60 * s3 + 30 * s4) * p1)
+        return beta, d / H
+
+    def _archived_pitch_att(self, t: np.ndarray) -> np.ndarray:
+        """Pitch attitude [rad] before the window: the archived step's attitude plus the
+        same Simpson increments of q (the input) the integration adds step by step, then
+        linear within the step, as with the full history (equal to rounding)."""
+        h, m = self.h, ARCHIVE_STEPS
+        k = np.maximum((t / h).astype(np.intp), 0)
+        j = np.minimum(k // m, self._arc_n - 1)
+        i = np.arange(m + 1)
+        tk = (j * m)[:, None] * h + i[None, :] * h  # steps j m .. j m + m
+        q = self.inputs.pitch_rate.value
+        inc = h / 6.0 * (np.asarray(q(tk[:, :-1]), dtype=float) + 4.0 * np.asarray(q(tk[:, :-1] + 0.5 * h), dtype=float)
+                         + np.asarray(q(tk[:, 1:]), dtype=float))  # (n, m): steps j m + i -> + i + 1
+        n_in = k - j * m  # whole steps from the archived one
+        pa_k = self._arc[3][j] + np.where(i[None, :m] < n_in[:, None], inc, 0.0).sum(axis=1)
+        s = t / h - k
+        return pa_k + s * inc[np.arange(k.size), np.minimum(n_in, m - 1)]
+
     def set_inflow(self, spec) -> None:
         """Couple Pitt–Peters dynamic inflow (``spec``: a
         :class:`latency_model.control.PittPetersSpec`) to the flap (module docstring), before
@@ -272,6 +397,7 @@ class FlapModel:
 
         if self.k_done or self.inflow is not None:
             raise ValueError("set_inflow: the flap model has already integrated or already has inflow")
+        self._full_history("set_inflow")
         if self.coupled is not None:
             raise ValueError("set_inflow: the bypass (coupled states) does not take inflow states")
         if self.nb < 3:
@@ -311,6 +437,7 @@ class FlapModel:
             raise ValueError("close_loop: give exactly one of pitch_input and coupled (the loop closes one way)")
         if self.k_done or self.pitch is not None or self.coupled is not None:
             raise ValueError("close_loop: the flap model has already integrated or is already closed")
+        self._full_history("close_loop")
         self.pitch, self.coupled = pitch_input, coupled
         if coupled is not None:
             self._cmulti = hasattr(coupled, "blades")
@@ -393,6 +520,13 @@ class FlapModel:
         if k_need > self.n_steps:
             raise ValueError(f"t = {t_s} s is beyond the flap model's end ({self.n_steps * self.h} s)")
         k_to = k_need if self.pitch is not None else min(self.n_steps, k_need + self.lookahead)
+        if self._windowed:  # blocks of at most a quarter window, so that the window can slide
+            chunk = self.beta.shape[0] // 4
+            while self.k_done < k_to:
+                k1 = min(k_to, self.k_done + chunk)
+                self._slide(self.k_done, k1)
+                self._integrate(self.k_done, k1)
+            return
         self._integrate(self.k_done, k_to)
 
     def _integrate(self, k0: int, k1: int) -> None:
@@ -406,7 +540,8 @@ class FlapModel:
             f = f + (om * om * self.c.C_theta)[:, None] * self.extra_pitch(th[:, None], np.arange(self.nb)[None, :])
         qh = self.inputs.pitch_rate.value(th)
         inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
-        self.pitch_att[k0 + 1:k1 + 1] = self.pitch_att[k0] + np.cumsum(inc)
+        r0 = k0 - self._base  # row of step k0 (0-based steps with the full history)
+        self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + np.cumsum(inc)
         if self.inflow is not None:
             self._integrate_inflow(k0, k1, th, om, psi, f)
         elif self.coupled is not None:
@@ -416,7 +551,7 @@ class FlapModel:
         else:
             self._integrate_loop(k0, k1, om, f)
         tk = np.arange(k0 + 1, k1 + 1) * h
-        new = self._accel(tk, self.beta[k0 + 1:k1 + 1], self.beta_dot[k0 + 1:k1 + 1])
+        new = self._accel(tk, self.beta[r0 + 1:r0 + n + 1], self.beta_dot[r0 + 1:r0 + n + 1])
         # Keep the previous block (from its first step) and this one.
         keep_from = self._block_k0
         self._bdd = np.concatenate([self._bdd[keep_from - self._bdd_k0:], new])
@@ -439,20 +574,21 @@ class FlapModel:
         # w_k (2, n, N_b), then modal inputs u = V^-1 w.
         w = q1[:, None, None] * f1 + q2[:, None, None] * f2 + q3[:, None, None] * f3
         u = np.einsum("ij,jnb->inb", Vi, w)
-        x0 = np.stack([self.beta[k0], self.beta_dot[k0]])  # (2, N_b)
+        r0 = k0 - self._base
+        x0 = np.stack([self.beta[r0], self.beta_dot[r0]])  # (2, N_b)
         z0 = Vi @ x0
         z = np.empty(u.shape, dtype=complex)
         for j in range(2):
-            for b in range(self.nb):
-                z[j, :, b] = lfilter([1.0], [1.0, -lam[j]], u[j, :, b], zi=[lam[j] * z0[j, b]])[0]
+            z[j] = first_order_recursion(lam[j], u[j], z0[j])
         x = np.einsum("ij,jnb->inb", V, z).real
-        self.beta[k0 + 1:k1 + 1] = x[0]
-        self.beta_dot[k0 + 1:k1 + 1] = x[1]
+        self.beta[r0 + 1:r0 + k1 - k0 + 1] = x[0]
+        self.beta_dot[r0 + 1:r0 + k1 - k0 + 1] = x[1]
         self.steps_lti += k1 - k0
 
     def _integrate_loop(self, k0: int, k1: int, om: np.ndarray, f: np.ndarray) -> None:
         h, nu2, D = self.h, self.c.nu_sq, self.c.D
-        b, bd = self.beta[k0].copy(), self.beta_dot[k0].copy()
+        r0 = k0 - self._base
+        b, bd = self.beta[r0].copy(), self.beta_dot[r0].copy()
 
         def acc(i, x, v):
             o = om[i]
@@ -469,8 +605,8 @@ class FlapModel:
             a4 = acc(i + 2, x4, v4)
             b = b + h / 6.0 * (bd + 2 * v2 + 2 * v3 + v4)
             bd = bd + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-            self.beta[k0 + k + 1] = b
-            self.beta_dot[k0 + k + 1] = bd
+            self.beta[r0 + k + 1] = b
+            self.beta_dot[r0 + k + 1] = bd
         self.steps_loop += k1 - k0
 
     def _integrate_coupled(self, k0: int, k1: int, th: np.ndarray, om: np.ndarray, f: np.ndarray) -> None:
@@ -570,18 +706,15 @@ class FlapModel:
         self.ensure(float(t.max()))
         h = self.h
         k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
-        s = t / h - k
-        s2 = s * s
-        s3 = s2 * s
-        h00 = 2 * s3 - 3 * s2 + 1
-        h10 = s3 - 2 * s2 + s
-        h01 = -2 * s3 + 3 * s2
-        h11 = s3 - s2
-        b0, b1 = self.beta[k, blade], self.beta[k + 1, blade]
-        v0, v1 = self.beta_dot[k, blade], self.beta_dot[k + 1, blade]
-        a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
-        beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
-        beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
+        base = self._base
+        if base and (k < base).any():  # instants before the window: from the archive
+            old = k < base
+            beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
+            beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
+            new = ~old
+            beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
+        else:
+            beta, beta_dot = self._window_state(t, blade, k)
         if self.pitch is not None:
             late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
             if late.any():
@@ -591,6 +724,25 @@ class FlapModel:
         f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
+
+    def _window_state(self, t, blade, k):
+        """β, β̇ at instants ``t`` in steps ``k`` (in the window): the cubic Hermite
+        interpolants of (β, β̇) and (β̇, β̈) at steps ``k``, ``k + 1``."""
+        h = self.h
+        r = k - self._base
+        s = t / h - k
+        s2 = s * s
+        s3 = s2 * s
+        h00 = 2 * s3 - 3 * s2 + 1
+        h10 = s3 - 2 * s2 + s
+        h01 = -2 * s3 + 3 * s2
+        h11 = s3 - s2
+        b0, b1 = self.beta[r, blade], self.beta[r + 1, blade]
+        v0, v1 = self.beta_dot[r, blade], self.beta_dot[r + 1, blade]
+        a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
+        beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
+        beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
+        return beta, beta_dot
 
     def _step_accel(self, k: np.ndarray, blade: np.ndarray) -> np.ndarray:
         """β̈ at steps ``k`` of blades ``blade`` [rad/s²]: from the window kept, or from
@@ -615,12 +767,16 @@ class FlapModel:
         om = np.asarray(self.rs.omega(t), dtype=float)
         psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[bm]
         f = self._force(om, psi, t, bm)
-        out[rec] = f - om * om * self.c.nu_sq * self.beta[km, bm] - om * self.c.D * self.beta_dot[km, bm]
+        rm = km - self._base
+        out[rec] = f - om * om * self.c.nu_sq * self.beta[rm, bm] - om * self.c.D * self.beta_dot[rm, bm]
         return out
 
     @property
     def beta_ddot(self) -> np.ndarray:
-        """β̈ at every step integrated so far, (k_done + 1, N_b) [rad/s²] (computed)."""
+        """β̈ at every step integrated so far, (k_done + 1, N_b) [rad/s²] (computed; the
+        full history only)."""
+        if self._base:
+            raise ValueError("beta_ddot: a windowed flap model keeps only its latest steps (history='full')")
         k = np.repeat(np.arange(self.k_done + 1), self.nb)
         b = np.tile(np.arange(self.nb), self.k_done + 1)
         return self._step_accel(k, b).reshape(self.k_done + 1, self.nb)
@@ -629,8 +785,11 @@ class FlapModel:
         """Shaft pitch attitude ∫q dt at ``t_s`` [rad] (linear between steps)."""
         self.ensure(t_s)
         k = min(int(t_s / self.h), self.k_done - 1)
+        if k < self._base:
+            return float(self._archived_pitch_att(np.array([t_s]))[0])
         s = t_s / self.h - k
-        return float((1 - s) * self.pitch_att[k] + s * self.pitch_att[k + 1])
+        r = k - self._base
+        return float((1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1])
 
     def pitch_attitudes(self, t_s: np.ndarray) -> np.ndarray:
         """:meth:`pitch_attitude` at each of the instants ``t_s``, in order (the same
@@ -641,8 +800,18 @@ class FlapModel:
             for x in t_s:  # integrate as one call per instant would
                 self.ensure(float(x))
         k = np.minimum((t_s / h).astype(np.intp), self.k_done - 1)
+        old = k < self._base
+        if old.any():
+            out = np.empty(t_s.shape)
+            out[old] = self._archived_pitch_att(t_s[old])
+            new = ~old
+            s = t_s[new] / h - k[new]
+            r = k[new] - self._base
+            out[new] = (1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1]
+            return out
         s = t_s / h - k
-        return (1 - s) * self.pitch_att[k] + s * self.pitch_att[k + 1]
+        r = k - self._base
+        return (1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1]
 
     def all_blades(self, t):
         """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b)."""

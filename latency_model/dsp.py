@@ -1,0 +1,140 @@
+"""The few filters the run path needs, in NumPy, checked against ``scipy.signal``.
+
+``scipy.signal`` is the library for these, and the tests compare every function here
+with it (``tests/test_dsp.py``). The run path does not import it: importing
+``scipy.signal`` alone takes about 0.7 s and 25 MiB on the 2-core reference machine
+(it pulls in ``scipy.stats`` and ``scipy.interpolate``), more than the whole delay
+analysis of the paper's 30 s run (issue 10). Each function below is what the named
+``scipy.signal`` call computes, written with NumPy's own building blocks (``np.sinc``,
+``np.hamming``, ``np.hanning``, ``np.convolve``), and agrees with it to rounding.
+
+* :func:`first_order_recursion`: ``z[i] = λ z[i−1] + u[i]``, as ``lfilter([1], [1, −λ], u,
+  zi=[λ z₋₁])``, in blocks (a small lower-triangular Toeplitz product per block and a
+  carry between blocks), stable for ``|λ| ≤ 1``.
+* :func:`hann_periodic`: ``scipy.signal.windows.hann(n, sym=False)``.
+* :func:`decimate_fir`: ``scipy.signal.decimate(x, q, ftype="fir", zero_phase=True)``.
+* :func:`correlate_full`: ``scipy.signal.correlate(a, b, mode="full", method="fft")``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Steps per block of :func:`first_order_recursion` (a BLOCK × BLOCK product per block).
+BLOCK = 64
+
+
+def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
+    """``z[i] = lam · z[i−1] + u[i]`` along the first axis of ``u``, from ``z[−1] = z_init``.
+
+    What ``scipy.signal.lfilter([1.0], [1.0, -lam], u, axis=0, zi=[lam * z_init])[0]``
+    computes. Within each block of ``block`` steps the response to the block's inputs is
+    one product with the lower-triangular Toeplitz matrix of ``lam**k`` (only non-negative
+    powers, so it is stable for ``|lam| <= 1``); the state carried into a block adds
+    ``lam**(k+1)`` times it. Only the loop over blocks is in Python.
+
+    Parameters
+    ----------
+    lam : complex or float
+        The pole of the recursion [-].
+    u : array_like, shape (n, ...)
+        Inputs, recursed along axis 0.
+    z_init : array_like, shape (...)
+        The state before the first input, ``z[−1]``.
+    block : int
+        Steps per block.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``z``, shape of ``u`` (complex if ``lam``, ``u`` or ``z_init`` is).
+
+    Examples
+    --------
+    >>> z = first_order_recursion(0.5, np.ones(4), 0.0)
+    >>> z.tolist()
+    [1.0, 1.5, 1.75, 1.875]
+    """
+    u = np.asarray(u)
+    n = u.shape[0]
+    dtype = np.result_type(u, np.asarray(lam), np.asarray(z_init), float)
+    tail = u.shape[1:]
+    out = np.empty(u.shape, dtype=dtype)
+    if n == 0:
+        return out
+    L = min(int(block), n)
+    p = lam ** np.arange(L + 1, dtype=float)  # lam^0 .. lam^L
+    i = np.arange(L)
+    T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
+    n_full = (n // L) * L
+    flat = u.reshape(n, -1)
+    resp = np.empty((n, flat.shape[1]), dtype=dtype)
+    if n_full:
+        blocks = flat[:n_full].reshape(n // L, L, -1)
+        resp[:n_full] = np.matmul(T, blocks).reshape(n_full, -1)
+    if n_full < n:
+        r = n - n_full
+        resp[n_full:] = T[:r, :r] @ flat[n_full:]
+    carry = np.broadcast_to(np.asarray(z_init, dtype=dtype), tail).reshape(-1).copy()
+    grow = p[1:, None]
+    flat_out = out.reshape(n, -1)
+    for k0 in range(0, n, L):
+        k1 = min(k0 + L, n)
+        seg = resp[k0:k1] + grow[:k1 - k0] * carry
+        flat_out[k0:k1] = seg
+        carry = seg[-1]
+    return out
+
+
+def hann_periodic(n: int) -> np.ndarray:
+    """The periodic Hann window of ``n`` points, ``scipy.signal.windows.hann(n, sym=False)``:
+    ``0.5 − 0.5 cos(2π k / n)``, the symmetric window of ``n + 1`` points without its last
+    (``np.hanning``)."""
+    return np.hanning(n + 1)[:-1]
+
+
+def decimate_fir(x, q: int) -> np.ndarray:
+    """Low-pass and keep every ``q``-th sample, with no delay:
+    ``scipy.signal.decimate(x, q, ftype="fir", zero_phase=True)``.
+
+    The filter is ``scipy.signal.firwin(20 q + 1, 1/q, window="hamming")``, a windowed sinc
+    normalised to unit DC gain (``np.sinc``, ``np.hamming``); ``decimate`` then applies it
+    with ``resample_poly(x, 1, q, window=h)``: the full convolution with zero padding, its
+    group delay of ``10 q`` samples removed, every ``q``-th sample from the first.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+    q : int
+        Decimation factor (≥ 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (ceil(n / q),)
+    """
+    x = np.asarray(x, dtype=float)
+    q = int(q)
+    if q <= 1:
+        return x.copy()
+    half = 10 * q
+    m = np.arange(2 * half + 1) - half
+    h = np.sinc(m / q) / q * np.hamming(2 * half + 1)
+    h /= h.sum()
+    full = np.convolve(x, h)  # length n + 2 half
+    n_out = -(-x.size // q)
+    return full[half:half + x.size:q][:n_out].copy()
+
+
+def correlate_full(a, b) -> np.ndarray:
+    """``scipy.signal.correlate(a, b, mode="full", method="fft")`` for real 1-D arrays of
+    equal length ``n``: ``c[k + n − 1] = Σ_m a[m + k] b[m]`` for ``k = −(n−1) … n−1``
+    (``scipy.fft``)."""
+    from scipy import fft as sfft
+
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n = a.size
+    m = sfft.next_fast_len(2 * n - 1, real=True)
+    c = sfft.irfft(sfft.rfft(a, m) * np.conj(sfft.rfft(b, m)), m)
+    # c[k] for k >= 0 at the start, negative lags wrapped to the end
+    return np.concatenate([c[m - (n - 1):], c[:n]])
