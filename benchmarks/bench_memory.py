@@ -26,7 +26,7 @@ def peak():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB -> MiB (Linux)
 import latency_model as lm
 from latency_model.results import RunResult, summarize
-from latency_model.records import frames_table
+from latency_model.records import frame_columns
 from latency_model.runner import Model, resolve
 out = {"import": peak()}
 scn = resolve(sys.argv[1], json.loads(sys.argv[3]), float(sys.argv[2]))
@@ -36,10 +36,10 @@ m.run()
 out["run_wall_s"] = time.perf_counter() - t
 out["run"] = peak()
 offsets = [m.hub_adc.offsets_s] + [a.offsets_s for a in m.board_adcs]
-frames = frames_table(m.frames, offsets)
+frames = frame_columns(m.frames, offsets)
 if m.observer is not None:
-    from latency_model.physics.report import traces_table
-    traces = traces_table(m, frames)
+    from latency_model.physics.report import trace_columns
+    traces = trace_columns(m, frames)
 out["tables"] = peak()
 del frames
 traces = None

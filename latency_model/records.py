@@ -26,7 +26,6 @@ import math
 from array import array
 
 import numpy as np
-import pandas as pd
 
 NAN = math.nan
 
@@ -156,8 +155,82 @@ class FrameColumns:
         return sum(c.buffer_info()[1] * c.itemsize for c in cols)
 
 
-def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame:
-    """The per-frame DataFrame (its time columns share memory with ``cols``).
+class ColumnTable:
+    """Named columns of equal length, as NumPy arrays: the run's tables as the analysis
+    computes with them. A ``pandas.DataFrame`` over the same memory only when one is
+    asked for (:meth:`to_pandas`; the run path does not import pandas: 0.3 s and 40 MiB).
+
+    Indexing follows the DataFrame's: ``table["name"]`` is the column (an ndarray),
+    ``table[mask]`` (a boolean array) the table of the rows where ``mask`` is true, and
+    ``len(table)`` the number of rows.
+
+    Parameters
+    ----------
+    columns : dict of str to numpy.ndarray
+        The columns in their order, 1-D and of one length (not copied).
+
+    Examples
+    --------
+    >>> t = ColumnTable({"frame": np.arange(3), "x_s": np.array([0.5, np.nan, 1.5])})
+    >>> len(t), t.columns
+    (3, ['frame', 'x_s'])
+    >>> t[np.isfinite(t["x_s"])]["frame"].tolist()
+    [0, 2]
+    """
+
+    __slots__ = ("_cols", "_n")
+
+    def __init__(self, columns: dict):
+        self._cols = dict(columns)
+        lengths = {np.shape(v)[0] for v in self._cols.values()}
+        if len(lengths) > 1:
+            raise ValueError(f"ColumnTable: columns of different lengths {sorted(lengths)}")
+        self._n = lengths.pop() if lengths else 0
+
+    def __getitem__(self, key):
+        if isinstance(key, str):
+            return self._cols[key]
+        mask = np.asarray(key)
+        return ColumnTable({k: v[mask] for k, v in self._cols.items()})
+
+    def __contains__(self, name) -> bool:
+        return name in self._cols
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def columns(self) -> list[str]:
+        """Column names, in order."""
+        return list(self._cols)
+
+    @property
+    def empty(self) -> bool:
+        """No rows (as ``DataFrame.empty``)."""
+        return self._n == 0
+
+    def items(self):
+        """(name, column) pairs, in order."""
+        return self._cols.items()
+
+    def to_pandas(self):
+        """The ``pandas.DataFrame`` of these columns (sharing their memory)."""
+        import pandas as pd
+
+        return pd.DataFrame(self._cols, copy=False)
+
+    def __repr__(self) -> str:
+        return f"ColumnTable({self._n} rows: {', '.join(self._cols)})"
+
+
+def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]):
+    """The per-frame ``pandas.DataFrame`` (:func:`frame_columns`, as a DataFrame)."""
+    return frame_columns(cols, adc_offsets_s).to_pandas()
+
+
+def frame_columns(cols: FrameColumns, adc_offsets_s: list[tuple]) -> ColumnTable:
+    """The per-frame table (its time columns share memory with ``cols``): one row per
+    trigger, row ``k`` frame ``k``.
 
     Columns (times in seconds of simulated time, full float64):
 
@@ -210,7 +283,7 @@ def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]) -> pd.DataFrame
     out["latency_s"] = out["estimate_s"] - out["trigger_s"]
     out["overrun"] = out["skipped"]
     out["host_status"] = c(cols.host_status)
-    return pd.DataFrame(out, copy=False)
+    return ColumnTable(out)
 
 
 #: Frames whose per-byte detail is kept by default: the first few (the timeline plot

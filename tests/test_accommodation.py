@@ -416,7 +416,11 @@ def _with_invalid(result, t0, t1):
     m = (tr["estimate_s"] >= t0) & (tr["estimate_s"] < t1)
     tr.loc[m, "status"] = np.int8(INVALID)
     tr.loc[m, ["beta_hat_rad", "beta_dot_hat_rad_s"]] = np.nan
-    return SimpleNamespace(model=result.model, traces=tr, summary=result.summary, frames=result.frames)
+    from latency_model.records import ColumnTable
+
+    table = ColumnTable({c: tr[c].to_numpy() for c in tr.columns})
+    return SimpleNamespace(model=result.model, trace_table=table, summary=result.summary,
+                           frame_table=result.frame_table)
 
 
 def test_a_delay_fit_uses_the_longest_valid_stretch(paper_run):

@@ -281,15 +281,15 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     long enough valid stretch).
     """
     model = result.model
-    tr = result.traces
+    tr = result.trace_table  # ColumnTable: columns are arrays
     s = result.summary
     scn = model.scenario
     blade = scn.observer.blade - 1
     omega = float(model.rotor_speed.omega(0.0))
     rev_hz = omega / (2 * math.pi)
-    ok = tr["beta_hat_rad"].notna().to_numpy()
-    t_samp_all = tr["t_sample_s"].to_numpy()
-    status = tr["status"].to_numpy() if "status" in tr else np.zeros(len(tr), dtype=np.int8)
+    ok = ~np.isnan(tr["beta_hat_rad"])
+    t_samp_all = tr["t_sample_s"]
+    status = tr["status"] if "status" in tr else np.zeros(len(tr), dtype=np.int8)
     windows = getattr(model.observer, "stale_omega_s", ())
     if windows:
         from ..physics.observer import INVALID
@@ -300,21 +300,21 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     stretch_start = None
     if not (status == 0).all():
         rev_s = 1.0 / rev_hz if rev_hz > 0 else math.inf
-        mask, why = valid_stretch(status, tr["estimate_s"].to_numpy(), min_s=MIN_VALID_STRETCH_REVS * rev_s)
+        mask, why = valid_stretch(status, tr["estimate_s"], min_s=MIN_VALID_STRETCH_REVS * rev_s)
         if why is not None:
             raise ValueError(why)
         ok = ok & mask
         first = int(np.argmax(mask))
         if first > 0:
             stretch_start = first
-    t_av = tr["estimate_s"].to_numpy()[ok]
-    yv = tr["beta_hat_rad"].to_numpy()[ok]
+    t_av = tr["estimate_s"][ok]
+    yv = tr["beta_hat_rad"][ok]
     T = float(np.median(np.diff(t_samp_all)))
     t_start = t_samp_all[0] + (s["estimate"]["transient_s"] or 0.0) + T
     if stretch_start is not None:
         # The filter restarted at the stretch: its own transient, from its first update.
         ts = t_samp_all[ok]
-        b_true = tr["beta_true_rad"].to_numpy()[ok]
+        b_true = tr["beta_true_rad"][ok]
         t_start = max(t_start, float(ts[0]) + transient_end_s(ts, b_true, yv) + T)
     t_end = min(float(t_av[-1]), scn.duration_s)
     tau_max = 6 * T + 0.01
@@ -344,20 +344,21 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
            "loes": _relative_rms(hf.alignment, loes.K, loes.tau_s, loes.T_s)}
 
     # Decomposition: timeline terms over the fitted window, observer and sensors per method.
-    fr_frames = result.frames.set_index("frame").loc[tr["frame"][ok]]
+    fr = result.frame_table
+    rows = tr["frame"][ok]  # frame k is row k of the frames table
+    trig_rows = fr["trigger_s"][rows]
     t_samp = t_samp_all[ok]
     keep = (t_samp >= t_start) & (t_av <= t_end)
-    timeline = dc.timeline_terms(t_samp[keep], fr_frames["trigger_s"].to_numpy()[keep],
-                                 fr_frames["host_frame_s"].to_numpy()[keep], t_av[keep])
+    timeline = dc.timeline_terms(t_samp[keep], trig_rows[keep], fr["host_frame_s"][rows][keep], t_av[keep])
     obs = model.observer
     f_l, w_l = dc.lsq_weights(hf.alignment.x, hf.alignment.step_s, 0.5 / T)
     f_f, w_f = dc.fd_weights(hf.fr, hf.mask)
     obs_l = dc.weighted(dc.observer_delay_s(obs, omega, T, f_l), w_l)
     obs_f = dc.weighted(dc.observer_delay_s(obs, omega, T, f_f), w_f)
     sync = tr[ok][keep]
-    xk = sync["beta_true_rad"].to_numpy()
-    sync_l = dc.synchronous_delay_lsq(xk, sync["beta_dot_true_rad_s"].to_numpy(), sync["beta_hat_rad"].to_numpy())
-    sync_f = dc.synchronous_delay_fd(xk, sync["beta_hat_rad"].to_numpy(), 1.0 / T, hf.band_hz)
+    xk = sync["beta_true_rad"]
+    sync_l = dc.synchronous_delay_lsq(xk, sync["beta_dot_true_rad_s"], sync["beta_hat_rad"])
+    sync_f = dc.synchronous_delay_fd(xk, sync["beta_hat_rad"], 1.0 / T, hf.band_hz)
     if not math.isfinite(sync_f):
         sync_f = sync_l
     const = sum(timeline.values())
@@ -372,7 +373,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
                      "weighting": {"time_domain": "f^2 S_xx(f) of the truth", "xcorr": "f^2 S_xx(f) of the truth",
                                    "frequency_domain": "W_gamma f^2 on the band points"}}
 
-    lat = (t_av - fr_frames["trigger_s"].to_numpy())[keep]
+    lat = (t_av - trig_rows)[keep]
     f_checks = {"1/rev": rev_hz, "2/rev": 2 * rev_hz}
     for fc in crossover_hz:
         f_checks[f"{fc:g} Hz"] = float(fc)

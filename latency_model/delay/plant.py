@@ -102,16 +102,16 @@ def plant_responses(result, dt_s: float = 2e-3) -> dict:
     tpp = _compare(fr_tpp, H_tpp, (f_lo, f_lo + 0.95 * (f_hi - f_lo)))
     out = {"pitch_to_tpp": {**tpp, "input": "lateral cyclic θ1c [rad]", "output": "β1s [rad]"},
            "_arrays": {"tpp": (fr_tpp, H_tpp)}}
-    tr = result.traces
+    tr = result.trace_table
     acc_cols = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
     blade_boards = [b for b in scn.boards if b.mount == "blade" and b.blade == scn.observer.blade]
     if acc_cols and blade_boards:
         r_out = max(blade_boards[-1].stations_in)
         col = next((c for c in acc_cols if f"_{r_out:g}in_" in c), acc_cols[-1])
-        ok = tr["beta_hat_rad"].notna()
-        ts = tr["t_sample_s"][ok].to_numpy()
+        ok = ~np.isnan(tr["beta_hat_rad"])
+        ts = tr["t_sample_s"][ok]
         fs = 1.0 / float(np.median(np.diff(ts)))
-        fr_acc = record_response(tr["beta_true_rad"][ok].to_numpy(), tr[col][ok].to_numpy(), fs, (0.5, 0.4 * fs))
+        fr_acc = record_response(tr["beta_true_rad"][ok], tr[col][ok], fs, (0.5, 0.4 * fs))
         H_acc = accel_response(r_out, scn.rotor.hinge_offset_in, omega, fr_acc.f_hz)
         acc = _compare(fr_acc, H_acc, (0.5, min(0.4 * fs, 3 * omega / (2 * math.pi))))
         zero = omega / (2 * math.pi) * math.sqrt(r_out / (r_out - scn.rotor.hinge_offset_in))

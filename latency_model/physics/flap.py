@@ -785,7 +785,7 @@ class FlapModel:
         """Shaft pitch attitude ∫q dt at ``t_s`` [rad] (linear between steps)."""
         self.ensure(t_s)
         k = min(int(t_s / self.h), self.k_done - 1)
-        if k < self._base:
+        if self._base and k < self._base:  # before the window (a windowed history)
             return float(self._archived_pitch_att(np.array([t_s]))[0])
         s = t_s / self.h - k
         r = k - self._base
@@ -800,8 +800,8 @@ class FlapModel:
             for x in t_s:  # integrate as one call per instant would
                 self.ensure(float(x))
         k = np.minimum((t_s / h).astype(np.intp), self.k_done - 1)
-        old = k < self._base
-        if old.any():
+        old = k < self._base  # before the window (a windowed history; never with the full one)
+        if self._base and old.any():
             out = np.empty(t_s.shape)
             out[old] = self._archived_pitch_att(t_s[old])
             new = ~old

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pandas as pd
 
+from ..records import ColumnTable
 from .metrics import correlation, transient_end_s
 from .observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
 
@@ -15,8 +15,18 @@ from .observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
 TRUTH_CHUNK_ROWS = 16384
 
 
-def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
-    """One row per observer update.
+def traces_table(model, frames):
+    """The traces as a ``pandas.DataFrame`` (:func:`trace_columns`)."""
+    return trace_columns(model, frames).to_pandas()
+
+
+def _col(table, name: str) -> np.ndarray:
+    """A column of a :class:`~latency_model.records.ColumnTable` (or a DataFrame) as an array."""
+    return np.asarray(table[name])
+
+
+def trace_columns(model, frames) -> ColumnTable:
+    """One row per observer update (``frames``: the frames table, :func:`latency_model.records.frame_columns`).
 
     Columns: ``frame``; ``t_sample_s`` (mean sample instant of the accelerometers the
     observer uses: the instant its values describe); ``estimate_s`` (when the estimate
@@ -32,12 +42,12 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
     scn = model.scenario
     rec = obs.rec  # views of the observer's buffers (no copy)
     if rec["frame"].size == 0:
-        return pd.DataFrame(rec, copy=False)
+        return ColumnTable(rec)
     # Frame k is row k of the frames table (frames are numbered from 0 in order), so the
     # sample instants are picked by position, without an indexed copy of the table.
     rows = rec["frame"]
     cols = [f"adc_{scn.boards[bi].name}_{ch}_s" for bi, ch, _, _ in obs.channels]
-    t = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
+    t = np.mean([_col(frames, c).astype(float, copy=False)[rows] for c in cols], axis=0)
     t = _fill_sample_instants(t, frames, cols, rows)
     blade = scn.observer.blade - 1
     nb = model.flap.nb
@@ -72,7 +82,7 @@ def traces_table(model, frames: pd.DataFrame) -> pd.DataFrame:
         station = float(model.sensors.boards[bi].stations[ch])
         cols_out[f"acc_{scn.boards[bi].name}_{station:g}in_normal_in_s2"] = samples[:, j]
     cols_out["beta_true_at_estimate_rad"] = out["beta_true_at_estimate_rad"]
-    return pd.DataFrame(cols_out, copy=False)
+    return ColumnTable(cols_out)
 
 
 def _fill_sample_instants(t, frames, cols, rows):
@@ -82,29 +92,29 @@ def _fill_sample_instants(t, frames, cols, rows):
     if not bad.any():
         return t
     t = t.copy()
-    sub = np.array([frames[c].to_numpy(dtype=float)[rows[bad]] for c in cols])
+    sub = np.array([_col(frames, c).astype(float, copy=False)[rows[bad]] for c in cols])
     with np.errstate(invalid="ignore"):
         alt = np.nanmean(np.where(np.isfinite(sub), sub, np.nan), axis=0) if sub.size else np.full(bad.sum(), np.nan)
-    trig = frames["trigger_s"].to_numpy(dtype=float)[rows[bad]]
+    trig = _col(frames, "trigger_s").astype(float, copy=False)[rows[bad]]
     t[bad] = np.where(np.isfinite(alt), alt, trig)
     return t
 
 
-def stale_omega_rows(traces: pd.DataFrame, windows) -> np.ndarray:
+def stale_omega_rows(traces, windows) -> np.ndarray:
     """Rows whose update used an Ω the host later found stale: host time ``t_host_s``
     after the last 1/rev toggle and before the lost-pulse declaration of a window of
     :attr:`~latency_model.physics.observer.KinematicObserver.stale_omega_s`."""
-    th = traces["t_host_s"].to_numpy(dtype=float)
+    th = _col(traces, "t_host_s").astype(float, copy=False)
     m = np.zeros(th.size, dtype=bool)
     for t0, t1 in windows:
         m |= (th > t0) & (th < t1)
     return m
 
 
-def metric_rows(model, traces: pd.DataFrame) -> np.ndarray:
+def metric_rows(model, traces) -> np.ndarray:
     """The rows the estimate metrics and the delay fit may use (the status rule): VALID
     updates, less those made with a stale Ω before a lost-pulse declaration."""
-    valid = traces["status"].to_numpy() == VALID
+    valid = _col(traces, "status") == VALID
     windows = getattr(model.observer, "stale_omega_s", ())
     if windows:
         valid &= ~stale_omega_rows(traces, windows)
@@ -145,7 +155,7 @@ def status_summary(status, estimate_s, end_s: float) -> dict:
     return {"counts": counts, "seconds": seconds, "codes": list(STATUS)}
 
 
-def error_peaks(traces: pd.DataFrame, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict:
+def error_peaks(traces, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict:
     """Peak |β̂ − β_true| of the flagged and of the unflagged estimates in a window [rad].
 
     The estimates whose availability ``estimate_s`` lies in ``[t0_s, t1_s]``: ``unflagged``
@@ -154,9 +164,10 @@ def error_peaks(traces: pd.DataFrame, t0_s: float = -math.inf, t1_s: float = mat
     instant, so the peaks are estimation errors, not the transport delay. Returns
     ``{"flagged": {"peak_error_rad", "n"}, "unflagged": {...}, "invalid": n}``; a peak
     with no estimates is None. For the fault table (``latency_model.faults.report``)."""
-    te = traces["estimate_s"].to_numpy(dtype=float)
-    st = traces["status"].to_numpy() if "status" in traces else np.zeros(te.size, dtype=np.int8)
-    err = np.abs(traces["beta_hat_rad"].to_numpy(dtype=float) - traces["beta_true_rad"].to_numpy(dtype=float))
+    te = _col(traces, "estimate_s").astype(float, copy=False)
+    st = _col(traces, "status") if "status" in traces else np.zeros(te.size, dtype=np.int8)
+    err = np.abs(_col(traces, "beta_hat_rad").astype(float, copy=False)
+                 - _col(traces, "beta_true_rad").astype(float, copy=False))
     win = (te >= t0_s) & (te <= t1_s)
 
     def peak(m):
@@ -167,7 +178,7 @@ def error_peaks(traces: pd.DataFrame, t0_s: float = -math.inf, t1_s: float = mat
             "invalid": int((win & (st == INVALID)).sum())}
 
 
-def physics_summary(model, traces: pd.DataFrame) -> dict:
+def physics_summary(model, traces) -> dict:
     """``reconstruction``, ``estimate``, ``observer`` and ``estimate_status`` entries of
     the summary.
 
@@ -189,13 +200,13 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     known = obs.omega_known_from_s
     # Status rule (issue 7): every metric is over the VALID updates only; the others
     # (held, coasting, reduced-sensor, invalid) are counted in ``excluded_updates``.
-    status = traces["status"].to_numpy()
+    status = _col(traces, "status")
     valid = metric_rows(model, traces)
     all_valid = bool(valid.all())
-    out["estimate_status"] = status_summary(status, traces["estimate_s"].to_numpy(), scn.duration_s)
+    out["estimate_status"] = status_summary(status, _col(traces, "estimate_s"), scn.duration_s)
     out["estimate_status"].update(events_summary(model))
     vt = traces if all_valid else traces[valid]
-    measured = vt if known is None else vt[vt["estimate_s"].to_numpy() >= known]
+    measured = vt if known is None else vt[_col(vt, "estimate_s") >= known]
     rec = correlation(measured["beta_true_rad"], measured["beta_recon_rad"])
     acc = correlation(measured["beta_ddot_true_rad_s2"], measured["beta_ddot_recon_rad_s2"])
     if not len(vt):
@@ -203,7 +214,7 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
         out["warnings"] = ["no VALID estimate: no metrics (see estimate_status)"]
         return out
     traces = vt
-    t = traces["t_sample_s"].to_numpy()
+    t = _col(traces, "t_sample_s")
     tr = transient_end_s(t, traces["beta_true_rad"], traces["beta_hat_rad"])
     # Start-up rule: the metrics use the updates after the start-up transient AND from
     # the first one whose Ω the host measured from two 1/rev toggles (before it, Ω was
@@ -211,7 +222,7 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     # toggles keeps the transient rule alone, and says so (``startup.omega_assumed``).
     keep = t >= t[0] + tr
     if known is not None:
-        keep &= traces["estimate_s"].to_numpy() >= known
+        keep &= _col(traces, "estimate_s") >= known
     after = traces[keep]
     est = correlation(after["beta_true_rad"], after["beta_hat_rad"])
     rate = correlation(after["beta_dot_true_rad_s"], after["beta_dot_hat_rad_s"])
@@ -233,7 +244,7 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
     out["startup"] = {"omega_known_from_s": known, "omega_assumed": known is None,
                       "assumed_updates": int(sum(o.assumed_updates for o in model.observers.values())
                                              if model.observers else obs.assumed_updates),
-                      "metrics_from_s": float(after["t_sample_s"].iloc[0]) if len(after) else None}
+                      "metrics_from_s": float(_col(after, "t_sample_s")[0]) if len(after) else None}
     warnings = []
     if known is None:
         warnings.append("the host never saw two 1/rev toggles: its rotor speed is assumed from a 1/N-rev "
@@ -267,13 +278,13 @@ def physics_summary(model, traces: pd.DataFrame) -> dict:
 MULTIBLADE_POINTS_PER_SAMPLE = 8
 
 
-def _blade_rows(model, frames: pd.DataFrame, obs):
+def _blade_rows(model, frames, obs):
     """One observer's rows: frame, mean sample instant, availability, β̂, β̂̇, β_recon."""
     rec = obs.rec
     rows = rec["frame"]
     names = [b.name for b in model.scenario.boards]
     cols = [f"adc_{names[bi]}_{ch}_s" for bi, ch, _, _ in obs.channels]
-    t_sample = np.mean([frames[c].to_numpy(dtype=float)[rows] for c in cols], axis=0)
+    t_sample = np.mean([_col(frames, c).astype(float, copy=False)[rows] for c in cols], axis=0)
     t_sample = _fill_sample_instants(t_sample, frames, cols, rows)
     out = {"frame": rows.copy(), "t_sample_s": t_sample, "estimate_s": rec["estimate_s"].copy(),
            "beta_hat_rad": rec["beta_hat_rad"].copy(), "beta_dot_hat_rad_s": rec["beta_dot_hat_rad_s"].copy(),
@@ -300,7 +311,7 @@ def _mbc_rates(beta, beta_dot, psis, omega):
     return out
 
 
-def multiblade_summary(model, frames: pd.DataFrame) -> dict | None:
+def multiblade_summary(model, frames) -> dict | None:
     """The ``multiblade`` entry of the summary (two or more instrumented blades), or None.
 
     The control law's view: at instants ``t`` on a grid incommensurate with the sample

@@ -11,7 +11,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from ..guard import atomic_open, write_text
 
@@ -19,9 +18,10 @@ from ..guard import atomic_open, write_text
 WRITE_CHUNK_ROWS = 65536
 
 
-def _write_table(df: pd.DataFrame, out: Path, name: str) -> list[Path]:
+def _write_table(df, out: Path, name: str) -> list[Path]:
     """``<name>.csv`` (17 significant digits: float64 round-trips) and, with pyarrow
-    installed, ``<name>.parquet``; both written chunk by chunk."""
+    installed, ``<name>.parquet``; both written chunk by chunk (``df``: a
+    ``pandas.DataFrame``)."""
     p = out / f"{name}.csv"
     with atomic_open(p, "w", newline="") as f:
         df.to_csv(f, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import pandas as pd
+import numpy as np
 
-from ..records import frames_table
+from ..records import ColumnTable, frame_columns
 from .files import _write_table, write_json
 from .timing import summarize
 
@@ -17,7 +17,8 @@ def delay_analysis(result, scn):
     from ..delay.analysis import analyze
     from ..delay.plant import plant_responses
 
-    if result.traces is None or result.traces["beta_hat_rad"].notna().sum() < 64:
+    tr = result.trace_table
+    if tr is None or int((~np.isnan(tr["beta_hat_rad"])).sum()) < 64:
         return None, "fewer than 64 estimates: nothing to fit"
     try:
         report = analyze(result, scn.delay.crossover_hz)
@@ -36,20 +37,48 @@ class RunResult:
 
     Attributes
     ----------
-    frames : pandas.DataFrame
-        One row per trigger (see :func:`latency_model.records.frames_table`).
+    frame_table : ColumnTable
+        One row per trigger, row ``k`` frame ``k`` (see
+        :func:`latency_model.records.frame_columns`); :attr:`frames` is its DataFrame.
     summary : dict
         Plain-JSON summary (``summary.json``).
     model : Model or None
         The components, for timing diagrams and invariant checks (not pickled to workers).
+    trace_table : ColumnTable or None
+        One row per observer update (physics runs; see
+        :func:`latency_model.physics.report.trace_columns`); :attr:`traces` is its DataFrame.
+    delay : DelayReport or None
+        The delay analysis (:class:`~latency_model.delay.report.DelayReport`), physics runs only.
+
+    The tables are NumPy columns; :attr:`frames` and :attr:`traces` build the
+    ``pandas.DataFrame`` over the same memory on first use (the run and its analysis do
+    not import pandas).
     """
 
-    frames: pd.DataFrame
+    frame_table: ColumnTable
     summary: dict
     model: object = field(default=None, repr=False)
-    traces: pd.DataFrame | None = None
-    #: The delay analysis (:class:`~latency_model.delay.report.DelayReport`), physics runs only.
+    trace_table: ColumnTable | None = None
     delay: object | None = field(default=None, repr=False)
+    _frames_df: object = field(default=None, init=False, repr=False, compare=False)
+    _traces_df: object = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def frames(self):
+        """The frames table as a ``pandas.DataFrame`` (built once, sharing memory)."""
+        if self._frames_df is None:
+            self._frames_df = self.frame_table.to_pandas()
+        return self._frames_df
+
+    @property
+    def traces(self):
+        """The traces as a ``pandas.DataFrame`` (built once, sharing memory), or None
+        without physics."""
+        if self.trace_table is None:
+            return None
+        if self._traces_df is None:
+            self._traces_df = self.trace_table.to_pandas()
+        return self._traces_df
 
     @classmethod
     def from_model(cls, model) -> "RunResult":
@@ -68,12 +97,12 @@ class RunResult:
     @classmethod
     def _from_model(cls, model) -> "RunResult":
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
-        frames = frames_table(model.frames, offsets)
+        frames = frame_columns(model.frames, offsets)
         summary = summarize(model, frames)
         traces = None
         if model.observer is not None:
-            from ..physics.report import physics_summary, traces_table
-            traces = traces_table(model, frames)
+            from ..physics.report import physics_summary, trace_columns
+            traces = trace_columns(model, frames)
             summary.update(physics_summary(model, traces))
             # The multiblade estimate, when two or more blades are instrumented (issue 11).
             from ..physics.report import multiblade_summary
@@ -121,7 +150,7 @@ class RunResult:
             return figs[kind]
         raise ValueError(f"kind = {kind!r}: allowed {', '.join(map(repr, self.PLOTS))}")
 
-    def transmissions(self) -> pd.DataFrame:
+    def transmissions(self):
         """Every *retained* block on every link: link, talker, kind, frame, start, end,
         bytes, corrupted.
 
@@ -134,6 +163,8 @@ class RunResult:
             for tx in link.log:
                 rows.append((link.name, tx.talker, tx.kind, getattr(tx.tag, "frame", -1),
                              tx.first_start_s, tx.last_end_s, len(tx.data), tx.corrupted))
+        import pandas as pd
+
         return pd.DataFrame(rows, columns=["link", "talker", "kind", "frame", "start_s", "end_s",
                                            "n_bytes", "corrupted"])
 
@@ -162,7 +193,7 @@ class RunResult:
         if plots and self.model is not None:
             from ..plots import delay_pngs, physics_pngs, timeline_png
             written.append(timeline_png(self, out / "timeline.png"))
-            if self.traces is not None and not self.traces.empty:
+            if self.trace_table is not None and not self.trace_table.empty:
                 written.extend(physics_pngs(self, out))
             if self.delay is not None:
                 written.extend(delay_pngs(self, out))

@@ -10,13 +10,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pandas as pd
 
 from ..closed_form import critical_path_byte_times, cycle_times
 
 
-def _stats(x: pd.Series, keys=("mean", "min", "max", "p99")) -> dict:
-    x = x.dropna().to_numpy(dtype=float)
+def _col(table, name: str) -> np.ndarray:
+    """A column of a :class:`~latency_model.records.ColumnTable` (or a DataFrame) as an array."""
+    return np.asarray(table[name])
+
+
+def _stats(x, keys=("mean", "min", "max", "p99")) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[~np.isnan(x)]
     if x.size == 0:
         return {k: None for k in keys}
     out = {}
@@ -34,7 +39,7 @@ def _link_utilization(link, t_end_s: float) -> float:
     return link.utilization(t_end_s)
 
 
-def three_slacks(frames: pd.DataFrame) -> dict:
+def three_slacks(frames) -> dict:
     """The smallest slack of each timing figure, over the frames that have a next trigger [s].
 
     For a taken frame k and the next trigger k+1 (taken or skipped) of the run:
@@ -49,22 +54,25 @@ def three_slacks(frames: pd.DataFrame) -> dict:
 
     None when no frame has a next trigger.
     """
-    trig = frames["trigger_s"].to_numpy(dtype=float)
+    trig = _col(frames, "trigger_s").astype(float, copy=False)
     nxt = np.append(trig[1:], np.nan)
-    taken = ~frames["skipped"].to_numpy(dtype=bool)
+    taken = ~_col(frames, "skipped").astype(bool, copy=False)
     out = {}
     for key, col in (("hub", "hub_done_s"), ("cycle", "host_frame_s"), ("latency", "estimate_s")):
-        v = (nxt - frames[col].to_numpy(dtype=float))[taken]
+        v = (nxt - _col(frames, col).astype(float, copy=False))[taken]
         v = v[np.isfinite(v)]
         out[key] = float(v.min()) if v.size else None
     return out
 
 
-def summarize(model, frames: pd.DataFrame) -> dict:
-    """The run's summary (plain JSON types). See the README for every key."""
+def summarize(model, frames) -> dict:
+    """The run's summary (plain JSON types). See the README for every key.
+
+    ``frames``: the frames table (:func:`latency_model.records.frame_columns`, or its
+    DataFrame)."""
     scn = model.scenario
-    taken = frames[~frames["skipped"]]
-    trig = frames["trigger_s"].to_numpy()
+    taken = ~_col(frames, "skipped").astype(bool, copy=False)
+    trig = _col(frames, "trigger_s")
     if trig.size >= 2:
         frame_period = float(np.median(np.diff(trig)))
         frame_period_min = float(np.min(np.diff(trig)))
@@ -81,16 +89,17 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     # (the last of each rev takes the remainder), so 1/median would overstate it. Over
     # whole revs (first to last locked 1/rev sample) when there are two: a run that ends
     # inside a rev would leave out that rev's long last interval and overstate it too.
-    edges = np.flatnonzero((frames["k_in_rev"].to_numpy() == 0) & frames["locked"].to_numpy(dtype=bool))
+    edges = np.flatnonzero((_col(frames, "k_in_rev") == 0) & _col(frames, "locked").astype(bool, copy=False))
     if edges.size >= 2 and trig[edges[-1]] > trig[edges[0]]:
         samples_per_s = float(edges[-1] - edges[0]) / float(trig[edges[-1]] - trig[edges[0]])
     elif trig.size >= 2 and trig[-1] > trig[0]:
         samples_per_s = (trig.size - 1) / float(trig[-1] - trig[0])
     else:
         samples_per_s = 1.0 / frame_period if frame_period > 0 and math.isfinite(frame_period) else 0.0
-    cycle = _stats(taken["cycle_s"], ("mean", "max"))
-    latency = _stats(taken["latency_s"])
-    hub_busy = _stats(taken["hub_done_s"] - taken["trigger_s"], ("mean", "max"))
+    trig_taken = trig[taken]
+    cycle = _stats(_col(frames, "cycle_s")[taken], ("mean", "max"))
+    latency = _stats(_col(frames, "latency_s")[taken])
+    hub_busy = _stats(_col(frames, "hub_done_s")[taken] - trig_taken, ("mean", "max"))
     slacks = three_slacks(frames)
     cp = model.cycle_params()
     closed = cycle_times(cp)
@@ -104,7 +113,7 @@ def summarize(model, frames: pd.DataFrame) -> dict:
     board_age = {}
     for j, name in enumerate(names):
         col = f"adc_{name}_0_s"
-        board_age[name] = _stats(taken[col] - taken["trigger_s"], ("mean", "max"))["mean"]
+        board_age[name] = _stats(_col(frames, col)[taken] - trig_taken, ("mean", "max"))["mean"]
 
     def baud(lt):
         return {"requested": lt.baud.requested_baud, "actual": lt.baud.actual_baud,
@@ -120,9 +129,9 @@ def summarize(model, frames: pd.DataFrame) -> dict:
         "frame_period_min_s": frame_period_min,
         "samples_per_s": samples_per_s,
         "triggers": int(len(frames)),
-        "frames": int(len(taken)),
-        "frames_complete": int(taken["host_frame_s"].notna().sum()),
-        "overruns": int(frames["skipped"].sum()),
+        "frames": int(taken.sum()),
+        "frames_complete": int((~np.isnan(_col(frames, "host_frame_s")[taken])).sum()),
+        "overruns": int(_col(frames, "skipped").sum()),
         "timeouts": int(model.hub.timeouts),
         "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
         "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
