@@ -11,6 +11,9 @@ machine, repeat and read the range):
   summary, delay fits) (target <= 1.5);
 * the whole ``latency-model run scenarios/paper_2011.toml`` process, from a subprocess,
   against the bare timeouts measured just before it (target <= 2.5).
+* the delay analysis (fits, decomposition, LOES, Padé, plant identification) over the
+  same run's simulation time (target <= 0.25), and ``RunResult.from_model`` (tables,
+  summaries and the delay analysis) over it.
 
 Each figure is the best of ``--repeat`` runs over the best of the bare timeouts (on a
 busy machine both minima are the least disturbed runs), with the range of each run's
@@ -36,6 +39,7 @@ import simpy
 
 import latency_model as lm
 from latency_model.results import RunResult
+from latency_model.results.run import delay_analysis
 from latency_model.runner import Model, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,6 +114,7 @@ def main() -> None:
     timing = resolve(args.scenario, {"flap.enabled": False}, args.duration)
     full = resolve(args.scenario, {}, args.duration)
     rows = {k: ([], []) for k in ("timing", "sim", "analysis", "process")}
+    shares = {"result": [], "delay": []}  # analysis time over the same run's simulation time
     bares = []
     result = None
     for _ in range(args.repeat):
@@ -122,10 +127,21 @@ def main() -> None:
             elif key == "analysis":
                 def run_and_analyse():
                     nonlocal result
+                    t0 = time.perf_counter()
                     m = Model(full)
                     m.run()
+                    t1 = time.perf_counter()
                     result = RunResult.from_model(m)
+                    shares["result"].append((time.perf_counter() - t1) / (t1 - t0))
+                    shares["sim_s"] = t1 - t0
                 t = timed(run_and_analyse)
+                # The delay analysis alone (fits, decomposition, LOES, Padé, plant
+                # identification), once more on the finished run, with the BLAS
+                # thread limit RunResult uses.
+                from threadpoolctl import threadpool_limits
+                with threadpool_limits(limits=1, user_api="blas"):
+                    ta = timed(lambda: delay_analysis(result, full))
+                shares["delay"].append(ta / shares["sim_s"])
             else:
                 t = timed(fn)
             rows[key][0].append(t / bare)
@@ -144,6 +160,10 @@ def main() -> None:
     figure("simulation + all analysis", *rows["analysis"], bare, 1.5)
     if not args.no_process:
         figure("whole `latency-model run` process", *rows["process"], bare, 2.5)
+    print(f"  delay analysis / simulation            {min(shares['delay']):.2f}  [range {min(shares['delay']):.2f}-"
+          f"{max(shares['delay']):.2f}] (target <= 0.25; fits, decomposition, LOES, Pade, plant identification)")
+    print(f"  RunResult.from_model / simulation      {min(shares['result']):.2f}  [range {min(shares['result']):.2f}-"
+          f"{max(shares['result']):.2f}] (tables, summaries and the delay analysis)")
     for label, scn in (("timing alone", timing), ("full model", full)):
         events, triggers = count_events(scn)
         print(f"  events per trigger, {label:18s} {events / max(triggers, 1):.2f} ({events} events, {triggers} triggers)")

@@ -58,3 +58,43 @@ def test_correlate_full_is_scipy(n):
     ref = signal.correlate(a, b, mode="full", method="direct")
     np.testing.assert_allclose(correlate_full(a, b), ref, rtol=0, atol=1e-11 * n)
     assert np.array_equal(signal.correlation_lags(n, n, mode="full"), np.arange(-(n - 1), n))
+
+
+@settings(max_examples=80, deadline=None)
+@given(m=st.integers(0, 300), n=st.integers(0, 400), seed=st.integers(0, 2**31 - 1), ties=st.booleans())
+def test_right_index_is_searchsorted(m, n, seed, ties):
+    """The merge lookup of the delay fits gives searchsorted's integers, ties included."""
+    from latency_model.delay.fit import right_index
+
+    rng = np.random.default_rng(seed)
+    knots = np.sort(rng.uniform(0.0, 1.0, m))
+    u = np.sort(rng.uniform(-0.1, 1.1, n))
+    if ties and m and n:
+        u[rng.integers(0, n, max(1, n // 5))] = knots[rng.integers(0, m, max(1, n // 5))]
+        knots = np.sort(np.concatenate([knots, knots[: m // 3]]))  # repeated knots
+        u = np.sort(u)
+    assert np.array_equal(right_index(knots, u), np.searchsorted(knots, u, side="right"))
+
+
+@pytest.mark.parametrize("T_s", [None, 0.0, 1.6e-3, 0.02])
+def test_model_fit_jacobian_is_the_residuals_derivative(T_s):
+    """The analytic Jacobian of the CIFER residuals against central differences."""
+    from latency_model.delay.fit import loes_response, pure_delay_response
+    from latency_model.delay.models import _jacobian, _residuals
+
+    rng = np.random.default_rng(1)
+    f = np.geomspace(0.2, 15.0, 60)
+    W = rng.uniform(0.2, 1.0, f.size)
+    H = 0.98 * np.exp(-2j * np.pi * f * 4.4e-3) * (1 + 0.02 * rng.standard_normal(f.size))
+    p = np.array([1.01, 4.1e-3] + ([] if T_s is None else [T_s]))
+
+    def r(q):
+        model = pure_delay_response(f, q[0], q[1]) if T_s is None else loes_response(f, *q)
+        return _residuals(H, W, model)
+
+    J = _jacobian(f, W, p[0], None if T_s is None else p[2])
+    for i in range(p.size):
+        e = np.zeros(p.size)
+        e[i] = 1e-6 * max(abs(p[i]), 1e-3)
+        num = (r(p + e) - r(p - e)) / (2 * e[i])
+        np.testing.assert_allclose(J[:, i], num, rtol=1e-5, atol=1e-6 * np.max(np.abs(num)) + 1e-12)

@@ -326,7 +326,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
         b, bd = np.empty(t.shape), np.empty(t.shape)
         for a in range(0, t.size, CHUNK_POINTS):
             sl = slice(a, a + CHUNK_POINTS)
-            b[sl], bd[sl], _ = model.flap.state(t[sl], blade)
+            b[sl], bd[sl], _ = model.flap.state(t[sl], blade, accel=False)
         return b, bd
 
     # The truth is asked for at t − τ: keep t − τ_max at or after the start of the run.

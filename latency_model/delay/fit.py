@@ -33,6 +33,7 @@ records at 8 grid phases, 3 sample rates and 2 rotor speeds).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -88,6 +89,27 @@ class DelayFit:
 
 
 # -- the estimate and the grid -----------------------------------------------------------
+def right_index(knots: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``np.searchsorted(knots, u, side="right")`` (``knots`` increasing), by merging when
+    ``u`` is increasing too (a grid): the ``m`` knots are looked up in the ``n`` instants,
+    ``O(m log n + n)``, not each instant in the knots, ``O(n log m)`` with a cache miss
+    per step. The same integers either way (tested).
+
+    Examples
+    --------
+    >>> right_index(np.array([0.0, 1.0, 1.0, 2.0]), np.array([-1.0, 0.0, 1.0, 1.5, 3.0])).tolist()
+    [0, 1, 3, 3, 4]
+    """
+    u = np.asarray(u, dtype=float)
+    n = u.size
+    if n < 64 or u.ndim != 1 or not (np.all(u[1:] >= u[:-1])):
+        return np.searchsorted(knots, u, side="right")
+    lo, hi = np.searchsorted(knots, (u[0], u[-1]), side="right")
+    # knot j in (u[0], u[-1]] counts from the first instant at or after it
+    pos = np.searchsorted(u, knots[lo:hi], side="left")
+    return lo + np.cumsum(np.bincount(pos, minlength=n)[:n])
+
+
 @dataclass(frozen=True)
 class HeldSignal:
     """A piecewise-constant signal: ``values[k]`` holds from ``t_avail_s[k]`` to the next.
@@ -112,7 +134,8 @@ class HeldSignal:
         >>> h.at(np.array([-0.5, 0.0, 0.99, 1.0, 3.0])).tolist()
         [nan, 5.0, 5.0, 7.0, 7.0]
         """
-        idx = np.searchsorted(self.t_avail_s, np.asarray(t_s, dtype=float), side="right") - 1
+        t_s = np.asarray(t_s, dtype=float)
+        idx = right_index(self.t_avail_s, t_s.reshape(-1)).reshape(t_s.shape) - 1
         out = self.values[np.clip(idx, 0, None)]
         return np.where(idx >= 0, out, np.nan)
 
@@ -138,16 +161,12 @@ class HeldSignal:
         """
         if order not in (1, 2):
             raise ValueError(f"order = {order!r}: allowed 1 (box) or 2 (triangle)")
-        ta, v = self.t_avail_s, self.values
-        mean = float(np.mean(v))
-        d = v - mean  # keeps the running integrals small: their differences are what we want
-        dt = np.diff(ta)
-        c = np.concatenate(([0.0], np.cumsum(d[:-1] * dt)))           # ∫ at the segment starts
-        e = np.concatenate(([0.0], np.cumsum(c[:-1] * dt + 0.5 * d[:-1] * dt * dt)))  # ∫∫
+        ta = self.t_avail_s
+        mean, d, c, e = self._integrals
         t = np.asarray(t_s, dtype=float)
 
         def integral(u, twice):
-            k = np.searchsorted(ta, u, side="right") - 1
+            k = right_index(ta, u) - 1
             kk = np.clip(k, 0, None)
             s = u - ta[kk]
             val = e[kk] + c[kk] * s + 0.5 * d[kk] * s * s if twice else c[kk] + d[kk] * s
@@ -163,6 +182,18 @@ class HeldSignal:
                 v = mean + (integral(u + w, True) - 2.0 * integral(u, True) + integral(u - w, True)) / (w * w)
             out.reshape(-1)[a:a + CHUNK_POINTS] = v
         return out
+
+    @functools.cached_property
+    def _integrals(self):
+        """The mean, the deviations from it, and the running integrals ∫ and ∫∫ of the
+        deviations at the segment starts (computed once: every :meth:`box` uses them)."""
+        ta, v = self.t_avail_s, self.values
+        mean = float(np.mean(v))
+        d = v - mean  # keeps the running integrals small: their differences are what we want
+        dt = np.diff(ta)
+        c = np.concatenate(([0.0], np.cumsum(d[:-1] * dt)))           # ∫ at the segment starts
+        e = np.concatenate(([0.0], np.cumsum(c[:-1] * dt + 0.5 * d[:-1] * dt * dt)))  # ∫∫
+        return mean, d, c, e
 
 
 def held(t_avail, values, t_grid):

@@ -7,7 +7,7 @@ low-order equivalent system (LOES) ``K e^{−τs}/(Ts + 1)``. Both minimise the 
     J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²]
 
 over the band where γ² ≥ 0.6. J is a sum of squares, so it is minimised with
-``scipy.optimize.least_squares`` on the weighted residuals, within bounds taken from the
+``scipy.optimize.least_squares`` (with the analytic Jacobian) on the weighted residuals, within bounds taken from the
 data, and the residuals' Jacobian gives, as CIFER reports them:
 
 * the **Cramér–Rao bound** of each parameter, ``CR_i = √(F⁻¹)_ii``, with the Fisher
@@ -118,6 +118,22 @@ def _residuals(H, W, H_model) -> np.ndarray:
     return np.concatenate([sw * dmag, sw * math.sqrt(PHASE_WEIGHT) * dph])
 
 
+def _jacobian(f_hz, W, K: float, T_s: float | None) -> np.ndarray:
+    """The Jacobian of :func:`_residuals` for ``K e^{−sτ}`` (``T_s`` None: columns K, τ)
+    or ``K e^{−sτ}/(Ts + 1)`` (columns K, τ, T), analytic: with ω = 2πf,
+    ``∂Δ|H|dB = −(20/ln 10) ∂ln|H_m|`` and ``∂Δ∠H = −(180/π) ∂∠H_m``, where
+    ``ln|H_m| = ln K − ½ ln(1 + ω²T²)`` and ``∠H_m = −ωτ − atan(ωT)``."""
+    n = f_hz.size
+    sw = np.sqrt(20.0 / n * W)
+    w = 2 * math.pi * f_hz
+    mag, ph = -20.0 / math.log(10.0) * sw, 180.0 / math.pi * math.sqrt(PHASE_WEIGHT) * sw
+    cols = [np.concatenate([mag / K, np.zeros(n)]), np.concatenate([np.zeros(n), ph * w])]
+    if T_s is not None:
+        q = 1.0 / (1.0 + (w * T_s) ** 2)
+        cols.append(np.concatenate([-mag * w * w * T_s * q, ph * w * q]))
+    return np.column_stack(cols)
+
+
 def _bounds_report(res, names, values, n_points: int, n_independent: float):
     """Cramér–Rao bounds and insensitivities from a least-squares result."""
     J = res.jac
@@ -147,7 +163,10 @@ def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: fl
     def resid(p):
         return _residuals(H, W, pure_delay_response(f, p[0], p[1]))
 
-    res = optimize.least_squares(resid, [K0, min(max(tau0_s, 0.0), hi)], bounds=([1e-6, 0.0], [np.inf, hi]),
+    def jac(p):
+        return _jacobian(f, W, p[0], None)
+
+    res = optimize.least_squares(resid, [K0, min(max(tau0_s, 0.0), hi)], jac=jac, bounds=([1e-6, 0.0], [np.inf, hi]),
                                  x_scale=[max(K0, 1e-3), max(abs(tau0_s), 1e-5)], xtol=1e-13, ftol=1e-13)
     cr, ins = _bounds_report(res, ["K", "tau_s"], res.x, int(mask.sum()), n_independent)
     K, tau = float(res.x[0]), float(res.x[1])
@@ -190,12 +209,15 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     def resid(p):
         return _residuals(H, W, loes_response(f, p[0], p[1], p[2]))
 
+    def jac(p):
+        return _jacobian(f, W, p[0], p[2])
+
     best = None
     starts = ([[start.K, min(start.tau_s, hi), min(start.T_s, hi)]] if start is not None else
               [[K0, min(max(tpd - T0, 0.0), hi), min(T0, hi)]
                for T0 in sorted({min(T_mag, 0.9 * tpd), 0.5 * tpd, 0.05 * tpd})])
     for x0 in starts:
-        res = optimize.least_squares(resid, x0, bounds=([1e-6, 0.0, 0.0], [np.inf, hi, hi]),
+        res = optimize.least_squares(resid, x0, jac=jac, bounds=([1e-6, 0.0, 0.0], [np.inf, hi, hi]),
                                      x_scale=[max(K0, 1e-3), tpd, tpd], xtol=1e-13, ftol=1e-13)
         if best is None or res.cost < best.cost:
             best = res

@@ -357,19 +357,15 @@ class FlapModel:
         j = np.clip(np.floor(x).astype(np.intp), 0, self._arc_n - 2)
         s = x - j
         ab, av, aa, _ = self._arc
-        p0, p1 = ab[j, blade], ab[j + 1, blade]
+        p0, dp = ab[j, blade], ab[j + 1, blade] - ab[j, blade]
         v0, v1 = av[j, blade] * H, av[j + 1, blade] * H
-        a0, a1 = aa[j, blade] * H * H, aa[j + 1, blade] * H * H
-        s2 = s * s
-        s3 = s2 * s
-        s4 = s3 * s
-        s5 = s4 * s
-        beta = ((1 - 10 * s3 + 15 * s4 - 6 * s5) * p0 + (s - 6 * s3 + 8 * s4 - 3 * s5) * v0
-                + 0.5 * (s2 - 3 * s3 + 3 * s4 - s5) * a0 + 0.5 * (s3 - 2 * s4 + s5) * a1
-                + (-4 * s3 + 7 * s4 - 3 * s5) * v1 + (10 * s3 - 15 * s4 + 6 * s5) * p1)
-        d = ((-30 * s2 + 60 * s3 - 30 * s4) * p0 + (1 - 18 * s2 + 32 * s3 - 15 * s4) * v0
-             + 0.5 * (2 * s - 9 * s2 + 12 * s3 - 5 * s4) * a0 + 0.5 * (3 * s2 - 8 * s3 + 5 * s4) * a1
-             + (-12 * s2 + 28 * s3 - 15 * s4) * v1 + (30 * s2 - 60 * s3 + 30 * s4) * p1)
+        a0, a1 = aa[j, blade] * (H * H), aa[j + 1, blade] * (H * H)
+        # The quintic in powers of s (Horner): p0 + v0 s + a0/2 s² + c3 s³ + c4 s⁴ + c5 s⁵.
+        c3 = 10.0 * dp - 6.0 * v0 - 4.0 * v1 - 1.5 * a0 + 0.5 * a1
+        c4 = -15.0 * dp + 8.0 * v0 + 7.0 * v1 + 1.5 * a0 - a1
+        c5 = 6.0 * dp - 3.0 * (v0 + v1) - 0.5 * (a0 - a1)
+        beta = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * (c4 + s * c5))))
+        d = v0 + s * (a0 + s * (3.0 * c3 + s * (4.0 * c4 + s * (5.0 * c5))))
         return beta, d / H
 
     def _archived_pitch_att(self, t: np.ndarray) -> np.ndarray:
@@ -696,10 +692,12 @@ class FlapModel:
         return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
 
     # -- queries --------------------------------------------------------------------------
-    def state(self, t, blade):
+    def state(self, t, blade, *, accel: bool = True):
         """β [rad], β̇ [rad/s] and β̈ [rad/s²] of blade index ``blade`` (0-based) at times ``t``.
 
-        ``t`` and ``blade`` broadcast; any instant between steps is allowed.
+        ``t`` and ``blade`` broadcast; any instant between steps is allowed. With
+        ``accel=False`` β̈ is not computed (None): the equation of motion at the instants
+        is most of a query's cost, and the delay fits need β and β̇ only.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         blade = np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape)
@@ -719,6 +717,8 @@ class FlapModel:
             late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
             if late.any():
                 beta[late], beta_dot[late] = self._partial_step(t[late], blade[late])
+        if not accel:
+            return beta, beta_dot, None
         om = np.asarray(self.rs.omega(t), dtype=float)
         psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
         f = self._force(om, psi, t, blade)
@@ -813,17 +813,17 @@ class FlapModel:
         r = k - self._base
         return (1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1]
 
-    def all_blades(self, t):
-        """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b)."""
+    def all_blades(self, t, *, accel: bool = True):
+        """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b) (β̈ None with ``accel=False``)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         tt = np.repeat(t, self.nb)
         bl = np.tile(np.arange(self.nb), t.size)
-        return tuple(x.reshape(t.size, self.nb) for x in self.state(tt, bl))
+        return tuple(None if x is None else x.reshape(t.size, self.nb) for x in self.state(tt, bl, accel=accel))
 
     def multiblade(self, t):
         """Multiblade coordinates β0, β1c, β1s [rad] at times ``t``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        beta = self.all_blades(t)[0]
+        beta = self.all_blades(t, accel=False)[0]
         psi = np.asarray(self.rs.psi(t), dtype=float)[:, None] + self.offsets
         nb = self.nb
         b0 = beta.mean(axis=1)

@@ -60,7 +60,7 @@ def trace_columns(model, frames) -> ColumnTable:
     # The flap model's queries make a dozen temporaries of their size: ask in chunks.
     for lo in range(0, n, TRUTH_CHUNK_ROWS):
         sl = slice(lo, lo + TRUTH_CHUNK_ROWS)
-        b_all, bd_all, _ = model.flap.all_blades(t[sl])
+        b_all, bd_all, _ = model.flap.all_blades(t[sl], accel=False)
         for i in range(nb):
             out[f"beta_{i + 1}_rad"][sl] = b_all[:, i]
             out[f"beta_dot_{i + 1}_rad_s"][sl] = bd_all[:, i]
@@ -68,7 +68,7 @@ def trace_columns(model, frames) -> ColumnTable:
         out["beta_true_rad"][sl] = b
         out["beta_dot_true_rad_s"][sl] = bd
         out["beta_ddot_true_rad_s2"][sl] = bdd
-        out["beta_true_at_estimate_rad"][sl] = model.flap.state(te[sl], blade)[0]
+        out["beta_true_at_estimate_rad"][sl] = model.flap.state(te[sl], blade, accel=False)[0]
     # The columns in their final order, and one DataFrame over them (no reordering copy).
     cols_out = {"frame": rec["frame"], "t_sample_s": t, "estimate_s": te}
     cols_out.update({k: v for k, v in rec.items() if k not in cols_out})
@@ -362,7 +362,7 @@ def multiblade_summary(model, frames) -> dict | None:
             return {"blades_instrumented": sorted(obs), "note": f"blade {b} has too few estimates",
                     "states": None, "equivalent": None, "equivalent_compensated": None}
         ts, te = r["t_sample_s"][ok], r["estimate_s"][ok]
-        truth = flap.state(ts, b - 1)[0]
+        truth = flap.state(ts, b - 1, accel=False)[0]
         tr = transient_end_s(ts, truth, r["beta_hat_rad"][ok])
         t0s.append(float(te[0]) + tr)
         t1s.append(float(te[-1]))
@@ -385,7 +385,7 @@ def multiblade_summary(model, frames) -> dict | None:
     om = np.asarray(rs.omega(t), dtype=float)
     psis = psi[:, None] + offsets
     est, est_rate = mbc(bh, psi), _mbc_rates(bh, bdh, psis, om)
-    b_true, bd_true, _ = flap.all_blades(t)
+    b_true, bd_true, _ = flap.all_blades(t, accel=False)
     tru, tru_rate = mbc(b_true, psi), _mbc_rates(b_true, bd_true, psis, om)
     states = {}
     for k in est:
@@ -395,7 +395,7 @@ def multiblade_summary(model, frames) -> dict | None:
 
     def truth_z(tq):
         tq = np.asarray(tq, dtype=float)
-        b, bd, _ = flap.all_blades(tq)
+        b, bd, _ = flap.all_blades(tq, accel=False)
         ps = np.asarray(rs.psi(tq), dtype=float)
         m = mbc(b, ps)
         mr = _mbc_rates(b, bd, ps[:, None] + offsets, np.asarray(rs.omega(tq), dtype=float))
@@ -421,7 +421,7 @@ def multiblade_summary(model, frames) -> dict | None:
         br = np.column_stack([rows[b]["beta_recon_rad"][pick[b]] for b in range(1, nb + 1)])
         tsr = np.column_stack([rows[b]["t_sample_s"][pick[b]] for b in range(1, nb + 1)])
         psr = np.asarray(rs.psi(tsr.ravel()), dtype=float).reshape(tsr.shape) + offsets
-        truth_b = np.column_stack([flap.state(tsr[:, i], i)[0] for i in range(nb)])
+        truth_b = np.column_stack([flap.state(tsr[:, i], i, accel=False)[0] for i in range(nb)])
         m_r, m_t = mbc(br, psr), mbc(truth_b, psr)
         for k in m_r:
             size = float(np.sqrt(np.mean(m_t[k] ** 2)))  # RMS of the truth (β0 may be constant)
