@@ -164,9 +164,14 @@ class ColumnTable:
     ``table[mask]`` (a boolean array) the table of the rows where ``mask`` is true, and
     ``len(table)`` the number of rows.
 
+    A column may be *derived*: a :class:`Derived` computes it from other arrays each
+    time it is read, so that it costs no memory while the run is analysed (the A/D
+    instant of every channel is its node's sample start plus a constant offset: 20
+    columns of the paper rig's frames table). :meth:`to_pandas` materialises them.
+
     Parameters
     ----------
-    columns : dict of str to numpy.ndarray
+    columns : dict of str to numpy.ndarray or Derived
         The columns in their order, 1-D and of one length (not copied).
 
     Examples
@@ -182,16 +187,17 @@ class ColumnTable:
 
     def __init__(self, columns: dict):
         self._cols = dict(columns)
-        lengths = {np.shape(v)[0] for v in self._cols.values()}
+        lengths = {len(v) if isinstance(v, Derived) else np.shape(v)[0] for v in self._cols.values()}
         if len(lengths) > 1:
             raise ValueError(f"ColumnTable: columns of different lengths {sorted(lengths)}")
         self._n = lengths.pop() if lengths else 0
 
     def __getitem__(self, key):
         if isinstance(key, str):
-            return self._cols[key]
+            v = self._cols[key]
+            return v() if isinstance(v, Derived) else v
         mask = np.asarray(key)
-        return ColumnTable({k: v[mask] for k, v in self._cols.items()})
+        return ColumnTable({k: self[k][mask] for k in self._cols})
 
     def __contains__(self, name) -> bool:
         return name in self._cols
@@ -210,17 +216,35 @@ class ColumnTable:
         return self._n == 0
 
     def items(self):
-        """(name, column) pairs, in order."""
-        return self._cols.items()
+        """(name, column) pairs, in order (derived columns computed)."""
+        return ((k, self[k]) for k in self._cols)
 
     def to_pandas(self):
-        """The ``pandas.DataFrame`` of these columns (sharing their memory)."""
+        """The ``pandas.DataFrame`` of these columns (sharing their memory; derived
+        columns materialised)."""
         import pandas as pd
 
-        return pd.DataFrame(self._cols, copy=False)
+        return pd.DataFrame(dict(self.items()), copy=False)
 
     def __repr__(self) -> str:
         return f"ColumnTable({self._n} rows: {', '.join(self._cols)})"
+
+
+class Derived:
+    """A column computed when read: ``base + offset`` (``base`` an array, ``offset`` a
+    float), for :class:`ColumnTable`."""
+
+    __slots__ = ("base", "offset")
+
+    def __init__(self, base: np.ndarray, offset: float):
+        self.base = base
+        self.offset = offset
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __call__(self) -> np.ndarray:
+        return self.base + self.offset
 
 
 def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]):
@@ -261,7 +285,7 @@ def frame_columns(cols: FrameColumns, adc_offsets_s: list[tuple]) -> ColumnTable
     for node, start, offs in zip(cols.node_names, cols.adc_start_s, adc_offsets_s):
         s = c(start)
         for ch, off in enumerate(offs):
-            out[f"adc_{node}_{ch}_s"] = s + off
+            out[f"adc_{node}_{ch}_s"] = Derived(s, off)  # s + off, computed when read
     for kind, i in (("start", 0), ("end", 1)):
         out[f"databus_sample_cmd_{kind}_s"] = c(cols.sample_cmd_s[i])
         out[f"slipring_hub_packet_{kind}_s"] = c(cols.hub_packet_s[i])
