@@ -5,8 +5,9 @@ model (``hub_counts`` / ``board_counts``) and the host makes into the observer
 (``on_frame``). The calls are then replayed, in the same order, into a fresh model's
 sensors and observer, timed on their own (no SimPy, no links), and the replayed counts
 and observer rows are checked against the recorded ones. The flap model's integration,
-which the sensors trigger, is included in the sensors' time. Run it on purpose (it is
-not a test):
+which the sensors trigger, is included in the sensors' time. Times are the process's
+CPU time (``time.process_time``), which a busy machine disturbs less than wall time.
+Run it on purpose (it is not a test):
 
     python benchmarks/bench_physics.py [--duration 30] [--repeat 5]
 """
@@ -72,7 +73,7 @@ def replay(duration_s: float, calls, frames):
     recs, out = {}, []
     keep = out.append
     gc.collect()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for node, frame, start_s, offsets_s, _ in calls:
         rec = recs.get(frame)
         if rec is None:
@@ -81,7 +82,7 @@ def replay(duration_s: float, calls, frames):
             keep(sens.hub_counts(rec, start_s, offsets_s))
         else:
             keep(sens.board_counts(node - 1, rec, start_s, offsets_s))
-    t1 = time.perf_counter()
+    t1 = time.process_time()
     assert all(list(c[4]) == list(o) for c, o in zip(calls, out)), "counts differ on replay"
     args = []
     for frame, values, hub_items, hub_timer, board_items, t_avail in frames:
@@ -90,10 +91,10 @@ def replay(duration_s: float, calls, frames):
         args.append((rec, hub_items, hub_timer, board_items, t_avail))
     on_frame = obs.on_frame
     gc.collect()
-    t2 = time.perf_counter()
+    t2 = time.process_time()
     for a in args:
         on_frame(*a)
-    t3 = time.perf_counter()
+    t3 = time.process_time()
     return t1 - t0, t3 - t2, recs, obs.rec
 
 

@@ -120,6 +120,9 @@ def settling_time_s(k1_per_rev: float, k2_per_rev: float, omega_rad_s: float) ->
 
 GAIN_PRESETS = {"paper": (1.0, 1.0), "critical": (2.0, 1.0)}
 
+#: 2π [rad/rev] (the same double as ``2.0 * math.pi``).
+TWO_PI = 2.0 * math.pi
+
 
 def _view(buf: array) -> np.ndarray:
     dtype = {"q": np.int64, "b": np.int8}.get(buf.typecode, np.float64)
@@ -318,6 +321,7 @@ class KinematicObserver:
         self.assumed_updates = 0
         #: With no 1/rev toggle for this long the host takes the rotor as stopped [s].
         self.stale_s = 60.0 / o.min_rpm
+        self._tustin = self.method == "tustin"
         self._cache: dict = {}
         self._exact: dict = {}
         # One row per update, in typed buffers (array.array: cheap appends, no Python
@@ -329,6 +333,12 @@ class KinematicObserver:
         # Accommodation (issue 7): channel health, the reconstruction in use, statuses.
         acc = o.accommodation if o.accommodation is not None else AccommodationSpec()
         self.accommodation = acc
+        #: A frame interval longer than this counts as a gap of hold + coast + 1 frames [s].
+        self._gap_dt_s = (acc.hold_frames + acc.coast_frames + 1) * self.nominal_dt
+        self._no_data_frames = acc.hold_frames + acc.coast_frames  # then INVALID [frame]
+        self._lost_pulse_revs = acc.lost_pulse_revs
+        # Per channel used: (board index, channel, A/D mid count, LSB [in/s²]).
+        self._decode = [(bi, ch, mid, lsb) for bi, ch, lsb, mid in self.channels]
         self.hinge_in = e
         self.on_blade = [bool(x) for x in on_blade]
         tops = {bi: bs.top for bi, bs in sensor_boards}
@@ -407,33 +417,32 @@ class KinematicObserver:
         if not (om > 0 and 0 < dt < math.inf):
             self._no_estimate(rec, dt, om, t_avail)
             return
-        acc = self.accommodation
-        if dt > (acc.hold_frames + acc.coast_frames + 1) * self.nominal_dt and self._ran:
+        if dt > self._gap_dt_s and self._ran:
             # No frame for longer than hold + coast frames (the hub clock waiting for a lost
             # 1/rev edge, a silent hub): as if that many frames had had no data. One step of
             # the filter across the gap is no estimate; it restarts from rest and settles.
-            self._gap = acc.hold_frames + acc.coast_frames + 1
+            self._gap = self._no_data_frames + 1
         # Channel health: the counts of the channels in use, and the blade's Hall flap angle.
-        chans = self.channels
-        counts = [None if board_items[bi] is None else board_items[bi][ch] for bi, ch, _, _ in chans]
+        counts = [None if (b := board_items[bi]) is None else b[ch] for bi, ch, _, _ in self._decode]
         counts.append(hub_items[self.hall_idx])
         bad, events = self.health.update(self._k, counts)
         self._k += 1
         if events:
             self._declare(events, rec, t_avail)
         sol = self.solution
-        if sol.kind is None or bad & sol.need_mask or (sol.kind == HALL and bad >> len(chans) & 1):
+        if sol.kind is None or bad & sol.need_mask or (sol.kind == HALL and bad >> len(self.channels) & 1):
             self._no_data(rec, dt, om, t_avail, counts, board_items)
             return
         # Accelerometer samples in physical units, as the host decodes them.
         if bad:
             s = [math.nan if board_items[bi] is None else
                  (float(rec.values[bi + 1][ch]) if self.ideal_adc else (board_items[bi][ch] - mid) * lsb)
-                 for bi, ch, lsb, mid in chans]
+                 for bi, ch, mid, lsb in self._decode]
         elif self.ideal_adc:
-            s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in chans]
+            s = [float(rec.values[bi + 1][ch]) for bi, ch, _, _ in self._decode]
         else:
-            s = [(board_items[bi][ch] - mid) * lsb for bi, ch, lsb, mid in chans]
+            # The counts of the channels (the Hall count, last, is left out by zip).
+            s = [(c - mid) * lsb for c, (_, _, mid, lsb) in zip(counts, self._decode)]
         self._samples.extend(s)
         if sol is self._nominal:
             status = VALID
@@ -448,7 +457,7 @@ class KinematicObserver:
                 sub = [s[j] for j in sol.channels]
                 bdd = sum(map(mul, sol.bdd_row, sub))
                 om2b = sum(map(mul, sol.om2b_row, sub))
-        if self._gap > self.accommodation.hold_frames + self.accommodation.coast_frames:
+        if self._gap > self._no_data_frames:
             self.y1 = self.y2 = 0.0  # back from INVALID: restart from rest
             self.u_prev = None
             self._restarted = self._ran
@@ -471,7 +480,6 @@ class KinematicObserver:
             self.y1, self.y2 = om2b, 0.0
             self.u_prev = None
         # Complementary filter, inputs u = (β_r Ω², β̈_r).
-        K1, K2 = self.k1 * om, self.k2 * om
         u1, u2 = om2b, bdd
         if self.u_prev is None or dt <= 0:
             # First sample: start from rest, as the paper's Figure 18 start-up transient does.
@@ -482,14 +490,18 @@ class KinematicObserver:
             # trapezoid from the last input used to this one), so no interval is lost.
             step += self._held_dt
             self._held_dt = 0.0
-        P, G = self._matrices(K1, K2, om, step)
+        m = self._exact.get((om, step))  # the front of _matrices, inline (nearly every update)
+        if m is None:
+            m = self._matrices(self.k1 * om, self.k2 * om, om, step)
+        ((p00, p01), (p10, p11)), ((g00, g01), (g10, g11)) = m
         p1, p2 = self.u_prev
-        if self.method == "tustin":
+        if self._tustin:
             w1, w2 = u1 + p1, u2 + p2
         else:
             w1, w2 = p1, p2
-        y1 = P[0][0] * self.y1 + P[0][1] * self.y2 + G[0][0] * w1 + G[0][1] * w2
-        y2 = P[1][0] * self.y1 + P[1][1] * self.y2 + G[1][0] * w1 + G[1][1] * w2
+        x1, x2 = self.y1, self.y2
+        y1 = p00 * x1 + p01 * x2 + g00 * w1 + g01 * w2
+        y2 = p10 * x1 + p11 * x2 + g10 * w1 + g11 * w2
         self.y1, self.y2 = y1, y2
         self.u_prev = (u1, u2)
         om2 = om * om
@@ -516,26 +528,29 @@ class KinematicObserver:
     def _omega(self, hub_items, dt: float, rec, t_avail: float) -> float:
         """The rotor speed the host measures from the 1/rev toggle channel [rad/s] (0: none)."""
         high = hub_items[self.toggle_idx] >= self.hall_mid
-        if self.toggle_prev is not None and high != self.toggle_prev:
-            self.edges.append(self.t_host)
+        t_host = self.t_host
+        prev = self.toggle_prev
+        edges = self.edges
+        if prev is not None and high != prev:
+            edges.append(t_host)
         self.toggle_prev = high
         if self.t_start is None:
-            self.t_start = self.t_host
-        edges = self.edges
+            self.t_start = t_host
         if len(edges) >= 2:
-            period = edges[-1] - edges[-2]
-            if period > self.stale_s:
+            last = edges[-1]
+            period = last - edges[-2]
+            stale = self.stale_s
+            if period > stale:
                 return 0.0  # slower than the slowest rotation the hub can time: none
-            bound = self.accommodation.lost_pulse_revs * period
-            if self.t_host - edges[-1] > (bound if bound < self.stale_s else self.stale_s):
+            bound = self._lost_pulse_revs * period
+            if t_host - last > (bound if bound < stale else stale):
                 # Lost pulses or a stopped rotor: INVALID from here until two fresh toggles.
-                self.stale_omega_s.append((edges[-1], self.t_host))
+                self.stale_omega_s.append((last, t_host))
                 del edges[:]
                 self._edges_fresh = False
                 self.events.append((t_avail, rec.frame, "rev", "lost", "no 1/rev toggle"))
                 return 0.0
-            acc = self.accommodation
-            if self._ran and dt > (acc.hold_frames + acc.coast_frames + 1) * self.nominal_dt:
+            if self._ran and dt > self._gap_dt_s:
                 # A gap in the frames (no frame for longer than hold + coast frames, but not past the
                 # lost-pulse bound, which is checked first): the host
                 # saw no toggle in it because it saw nothing, not because pulses were lost. The
@@ -551,7 +566,7 @@ class KinematicObserver:
                 self.events.append((t_avail, rec.frame, "rev", "measured", "two fresh toggles"))
             if self.omega_known_from_s is None:
                 self.omega_known_from_s = t_avail
-            return 2.0 * math.pi / period
+            return TWO_PI / period
         if not self._edges_fresh:
             return 0.0  # after lost pulses Ω is measured again, never assumed
         last_edge = edges[-1] if edges else self.t_start
