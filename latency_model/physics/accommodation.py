@@ -247,12 +247,13 @@ class ChannelHealth:
         bad = 0
         events = ()
         tops, failed, prev, last_change = self.tops, self.failed, self.prev, self.last_change
-        bad_run = self.bad_run
+        bad_run, good_run, recent, moved = self.bad_run, self.good_run, self.recent, self.moved
+        stuck = self.stuck
         for j in range(self.n):
             c = counts[j]
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
-                self.good_run[j] = 0
+                good_run[j] = 0
                 bad_run[j] += 1
                 last_change[j] = k  # no evidence of a frozen count across a gap
                 prev[j] = None
@@ -263,28 +264,28 @@ class ChannelHealth:
                 continue
             bad_run[j] = 0
             p = prev[j]
+            reason = failed[j]
             if c != p:
                 if p is not None:
-                    self.recent[j].append(k)
-                    if failed[j] is not None:
-                        self.moved[j] = True
+                    recent[j].append(k)
+                    if reason is not None:
+                        moved[j] = True
                 prev[j] = c
                 last_change[j] = k
-            elif (failed[j] is None and k - last_change[j] + 1 >= self.stuck and self.refs[j]
-                  and self._moving(j)):
-                failed[j] = "stuck"
+            elif reason is None and k - last_change[j] + 1 >= stuck and self.refs[j] and self._moving(j):
+                failed[j] = reason = "stuck"
                 self.failed_mask |= 1 << j
-                self.moved[j] = False
-                self.good_run[j] = 0
+                moved[j] = False
+                good_run[j] = 0
                 events = [*events, (j, "failed", "stuck")]
-            if failed[j] is not None:
-                if self.moved[j]:
-                    self.good_run[j] += 1
-                    if self.good_run[j] >= self.fail_after:
-                        events = [*events, (j, "recovered", failed[j])]
+            if reason is not None:
+                if moved[j]:
+                    good_run[j] += 1
+                    if good_run[j] >= self.fail_after:
+                        events = [*events, (j, "recovered", reason)]
                         failed[j] = None
                         self.failed_mask &= ~(1 << j)
-                        self.good_run[j] = 0
+                        good_run[j] = 0
                         continue
                 bad |= 1 << j
         return bad, events
