@@ -41,6 +41,9 @@ from .flap import G_IN_S2, body_term
 
 AXES = {1: ("normal",), 2: ("chordwise", "normal"), 3: ("radial", "chordwise", "normal")}
 
+#: Largest difference between a predicted and an actual sample start [s] (:class:`AheadCache`).
+TOL_S = 1e-11
+
 
 class Adconv:
     """Counts from a physical value: ``bits`` over ``±full_scale``, offset binary, saturating."""
@@ -129,6 +132,7 @@ class SensorModel:
         self.nb = spec.n_blades
         self.g = G_IN_S2 if spec.gravity else 0.0
         self.boards = [BoardSensors(b, b.blade - 1, s, self.e) for b in spec.boards]
+        self._board_noise = [bs.noise for bs in self.boards]  # white noise of each board [in/s² RMS]
         self.blade_offsets = 2.0 * math.pi * np.arange(self.nb) / self.nb
         self.pulse = spec.pulse_azimuth_rad
         self.hall = Adconv(s.adc_bits, math.radians(s.hall_range_deg))
@@ -204,25 +208,24 @@ class SensorModel:
     # -- the signal-source interface of the timing model ----------------------------------
     def hub_counts(self, rec, start_s: float, offsets_s) -> list[int]:
         """Counts of the hub's channels for frame ``rec``, sampled from ``start_s``."""
-        ahead = self._ahead[0]
-        v = ahead.get(start_s)
         if not self.hall_noise:
+            v, counts = self._ahead[0].sample(start_s)
             rec.values[0] = v
-            return ahead.counts_row()
-        v = v.copy()
+            return counts
+        v = self._ahead[0].get(start_s).copy()
         v[: 2 * self.nb] += self.hall_noise * self.rng.standard_normal(2 * self.nb)
         rec.values[0] = v
         return self.hall.counts(v).tolist()
 
     def board_counts(self, index: int, rec, start_s: float, offsets_s) -> list[int]:
         """Counts of board ``index``'s channels for frame ``rec``, sampled from ``start_s``."""
-        ahead = self._ahead[index + 1]
-        v = ahead.get(start_s)
-        bs = self.boards[index]
-        if not bs.noise:
+        noise = self._board_noise[index]
+        if not noise:
+            v, counts = self._ahead[index + 1].sample(start_s)
             rec.values[index + 1] = v
-            return ahead.counts_row()
-        v = v + bs.noise * self.rng.standard_normal(v.shape)
+            return counts
+        v = self._ahead[index + 1].get(start_s)
+        v = v + noise * self.rng.standard_normal(v.shape)
         rec.values[index + 1] = v
         return self.board_counts_of(index, v).tolist()
 
@@ -240,12 +243,13 @@ class AheadCache:
     """
 
     #: Largest difference between a predicted and an actual sample start [s].
-    TOL_S = 1e-11
+    TOL_S = TOL_S
 
     def __init__(self, evaluate, offsets_s, horizon_s: float, counts=None, max_batch: int = 256):
         self.evaluate = evaluate
         self.to_counts = counts
         self._counts: list = []
+        self._samples: list = []  # (values row, counts row) of each predicted start
         self.horizon_s = horizon_s
         self.offsets = np.asarray(offsets_s, dtype=float)
         self.max_batch = max_batch
@@ -261,21 +265,34 @@ class AheadCache:
         self.batches = 0
 
     def get(self, start: float) -> np.ndarray:
+        """The values of the row at ``start`` (n_channels,)."""
+        return self.sample(start)[0]
+
+    def sample(self, start: float) -> tuple:
+        """The values (n_channels,) and the A/D counts (list, empty without ``counts``)
+        of the row at ``start``."""
         i = self.i
         starts = self._starts
-        if i < len(starts) and abs(starts[i] - start) <= self.TOL_S:
+        if i < len(starts) and abs(starts[i] - start) <= TOL_S:
             self.i = i + 1
             # _note(start), inline (the path taken for nearly every sample)
             last = self.last
             if last is not None:
                 g = start - last
-                if self.gap is None or abs(g - self.gap) <= self.TOL_S or self._odd:
+                gap = self.gap
+                if gap is None or abs(g - gap) <= TOL_S or self._odd:
                     self.gap = g
                     self._odd = False
                 else:
                     self._odd = True
             self.last = start
-            return self._rows[i]
+            return self._samples[i]
+        self._predict(start)
+        return self._samples[0]
+
+    def _predict(self, start: float) -> None:
+        """A new batch of predicted starts from ``start``, evaluated at once."""
+        i = self.i
         if i >= self.starts.size:
             self.batch = min(self.max_batch, self.batch * 2)  # predictions held: look further
         elif i < 2:
@@ -292,10 +309,10 @@ class AheadCache:
         self._starts = self.starts.tolist()  # the same doubles, as Python floats
         self._rows = list(self.values)
         self._counts = self.to_counts(self.values).tolist() if self.to_counts is not None else []
+        self._samples = list(zip(self._rows, self._counts)) if self._counts else [(v, []) for v in self._rows]
         self.batches += 1
         self.i = 1
         self._note(start)
-        return self.values[0]
 
     def counts_row(self) -> list[int]:
         """A/D counts of the row :meth:`get` returned last (noise-free channels)."""
@@ -305,7 +322,7 @@ class AheadCache:
         if self.last is not None:
             g = start - self.last
             # Keep the regular spacing through one odd gap (the longer last sample of a rev).
-            if self.gap is None or abs(g - self.gap) <= self.TOL_S or self._odd:
+            if self.gap is None or abs(g - self.gap) <= TOL_S or self._odd:
                 self.gap = g
                 self._odd = False
             else:
