@@ -38,12 +38,16 @@ class Signal(abc.ABC):
         """Time derivative at the times ``t`` [s]."""
 
 
+# ``np.zeros(np.shape(t))`` rather than ``np.zeros_like``: the same values for any ``t``
+# (a float gives a 0-d array), without ``zeros_like``'s Python-level layout handling,
+# which costs more than the array itself at the sizes the sensors ask for.
+
 class Zero(Signal):
     def value(self, t):
-        return np.zeros_like(np.asarray(t, dtype=float))
+        return np.zeros(np.shape(t))
 
     def rate(self, t):
-        return np.zeros_like(np.asarray(t, dtype=float))
+        return np.zeros(np.shape(t))
 
 
 class Constant(Signal):
@@ -51,10 +55,10 @@ class Constant(Signal):
         self.v = float(value)
 
     def value(self, t):
-        return np.full_like(np.asarray(t, dtype=float), self.v)
+        return np.full(np.shape(t), self.v)
 
     def rate(self, t):
-        return np.zeros_like(np.asarray(t, dtype=float))
+        return np.zeros(np.shape(t))
 
 
 class Sine(Signal):
@@ -82,17 +86,30 @@ class Chirp(Signal):
         f0, f1, T = self.f0, self.f1, self.T
         if self.sweep == "linear":
             k = (f1 - f0) / T
-            return 2 * math.pi * (f0 * tau + 0.5 * k * tau * tau), f0 + k * tau
+            return self._phase(tau), f0 + k * tau
         if f0 == f1:
-            return 2 * math.pi * f0 * tau, np.full_like(tau, f0)
-        beta = T / math.log(f1 / f0)
+            return self._phase(tau), np.full_like(tau, f0)
         ratio = (f1 / f0) ** (tau / T)
-        return 2 * math.pi * beta * f0 * (ratio - 1.0), f0 * ratio
+        return self._phase(tau, ratio), f0 * ratio
+
+    def _phase(self, tau, ratio=None):
+        """Phase φ(τ) [rad] at the times ``tau`` since the start [s] (``ratio``: the
+        logarithmic sweep's ``(f1/f0)^(τ/T)``, if already computed)."""
+        f0, f1, T = self.f0, self.f1, self.T
+        if self.sweep == "linear":
+            k = (f1 - f0) / T
+            return 2 * math.pi * (f0 * tau + 0.5 * k * tau * tau)
+        if f0 == f1:
+            return 2 * math.pi * f0 * tau
+        beta = T / math.log(f1 / f0)
+        if ratio is None:
+            ratio = (f1 / f0) ** (tau / T)
+        return 2 * math.pi * beta * f0 * (ratio - 1.0)
 
     def value(self, t):
         tau = np.asarray(t, dtype=float) - self.t0
         inside = (tau >= 0) & (tau <= self.T)
-        ph, _ = self._phase_freq(np.clip(tau, 0, self.T))
+        ph = self._phase(np.clip(tau, 0, self.T))  # the frequency is not needed here
         return self.off + np.where(inside, self.a * np.sin(ph), 0.0)
 
     def rate(self, t):
