@@ -142,10 +142,12 @@ class SensorModel:
             raise ValueError(f"hub.channels = {n_hub}: the flap model needs 2 x blades + 2 = {2 * self.nb + 2}")
         self.n_hub = n_hub
         end = flap.n_steps * flap.h - 2 * flap.h
-        self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts)] + [
+        self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts,
+                                  prepare=self._hub_prepare)] + [
             AheadCache(lambda T, i=i: self.board_values(i, T), [0.0] * b.channels, end,
-                       lambda v, i=i: self.board_counts_of(i, v))
-            for i, b in enumerate(spec.boards)]
+                       lambda v, i=i: self.board_counts_of(i, v),
+                       prepare=self._board_prepare if bs.on_blade else None)
+            for i, (b, bs) in enumerate(zip(spec.boards, self.boards))]
 
     def no_lookahead(self) -> None:
         """Evaluate each sample when it is taken, never a predicted batch of later ones (a
@@ -156,6 +158,20 @@ class SensorModel:
     def set_offsets(self, node: int, offsets_s) -> None:
         """The A/D channel offsets of ``node`` (0 = hub, 1.. = boards) [s]."""
         self._ahead[node].offsets = np.asarray(offsets_s, dtype=float)
+
+    # -- the flap model's integration ahead of a batch (AheadCache.prepare) ---------------
+    def _hub_prepare(self, T: np.ndarray) -> None:
+        """Let the flap model integrate as far as :meth:`hub_values` of all the instants
+        ``T`` (m, n_hub) [s] would, in the same order: the flap channels' state, then the
+        shaft pitch attitude channel."""
+        nb = self.nb
+        self.flap.ensure(float(T[:, 0: 2 * nb: 2].max()))
+        self.flap.pitch_attitudes(T[:, 2 * nb + 1])
+
+    def _board_prepare(self, T: np.ndarray) -> None:
+        """Let the flap model integrate as far as :meth:`board_values` of a blade board at
+        all the instants ``T`` (m, n_channels) [s] would."""
+        self.flap.ensure(float(T.max()))
 
     # -- physical values (vectorised over many sample starts) ---------------------------
     def board_values(self, index: int, T: np.ndarray) -> np.ndarray:
@@ -231,33 +247,45 @@ class SensorModel:
 
 
 class AheadCache:
-    """Sensor values computed ahead, in one vectorised batch, for predicted sample starts.
+    """Sensor values computed ahead, in vectorised batches, for predicted sample starts.
 
     The timeline samples a node at regularly spaced starts almost always. When asked for
     the values at ``start``, the cache serves the next predicted row if its start agrees
     with ``start`` to :attr:`TOL_S`; otherwise it predicts a new run of starts from the
-    recent spacing and evaluates them all at once. The inputs are open-loop functions of
-    time, so values computed ahead are the values at those instants; a prediction that
-    misses only costs a new batch. This is purely a speed-up: the values are those at
-    the sample instants to within ``TOL_S``.
+    recent spacing. The inputs are open-loop functions of time, so values computed ahead
+    are the values at those instants; a prediction that misses only costs a new batch.
+    This is purely a speed-up: the values are those at the sample instants to within
+    ``TOL_S``.
+
+    The rows of a predicted run are evaluated in blocks, as they are reached: first as
+    many as the last run served (a run usually ends at the same place in the rev, the
+    longer last sample of a rev), then the rest if the run holds. The evaluation is
+    row by row the same, so a row's values do not depend on the block it is in; only
+    the work on rows never served is saved. ``prepare``, if given, is called with all
+    the run's instants (n, n_channels) before its first block: the sensors let the flap
+    model integrate as far as evaluating the whole run at once would (its integration
+    blocks, and so its numbers, depend on how far it is first asked to look).
     """
 
     #: Largest difference between a predicted and an actual sample start [s].
     TOL_S = TOL_S
 
-    def __init__(self, evaluate, offsets_s, horizon_s: float, counts=None, max_batch: int = 256):
+    def __init__(self, evaluate, offsets_s, horizon_s: float, counts=None, max_batch: int = 256,
+                 prepare=None):
         self.evaluate = evaluate
         self.to_counts = counts
+        self.prepare = prepare
         self._counts: list = []
-        self._samples: list = []  # (values row, counts row) of each predicted start
+        self._samples: list = []  # (values row, counts row) of each evaluated predicted start
         self.horizon_s = horizon_s
         self.offsets = np.asarray(offsets_s, dtype=float)
         self.max_batch = max_batch
         self.batch = 32
         self.starts = np.zeros(0)
-        self.values = np.zeros((0, self.offsets.size))
+        self.values = np.zeros((0, self.offsets.size))  # the last block evaluated
+        self._T = self.values  # the instants of the current run (n, n_channels) [s]
         self._starts: list[float] = []
-        self._rows: list = []
+        self._served = None  # rows the last run served before it missed
         self.i = 0
         self.last = None
         self.gap = None
@@ -274,6 +302,8 @@ class AheadCache:
         i = self.i
         starts = self._starts
         if i < len(starts) and abs(starts[i] - start) <= TOL_S:
+            if i == len(self._samples):
+                self._evaluate(len(starts))  # the run holds beyond the first block
             self.i = i + 1
             # _note(start), inline (the path taken for nearly every sample)
             last = self.last
@@ -291,12 +321,14 @@ class AheadCache:
         return self._samples[0]
 
     def _predict(self, start: float) -> None:
-        """A new batch of predicted starts from ``start``, evaluated at once."""
+        """A new run of predicted starts from ``start``, and its first block of rows."""
         i = self.i
         if i >= self.starts.size:
             self.batch = min(self.max_batch, self.batch * 2)  # predictions held: look further
         elif i < 2:
             self.batch = max(1, self.batch // 4)  # predictions keep failing: look less far
+        if self.starts.size:
+            self._served = i
         gap = self.gap
         if gap is None and self.last is not None:
             gap = start - self.last
@@ -305,18 +337,35 @@ class AheadCache:
             # Never predict past the end of the flap model.
             n = max(1, min(n, int((self.horizon_s - start - self.offsets.max()) / gap) + 1))
         self.starts = start + gap * np.arange(n) if n > 1 else np.array([start])
-        self.values = self.evaluate(self.starts[:, None] + self.offsets)
+        self._T = self.starts[:, None] + self.offsets
         self._starts = self.starts.tolist()  # the same doubles, as Python floats
-        self._rows = list(self.values)
-        self._counts = self.to_counts(self.values).tolist() if self.to_counts is not None else []
-        self._samples = list(zip(self._rows, self._counts)) if self._counts else [(v, []) for v in self._rows]
+        self._samples = []
         self.batches += 1
+        if n > 1:
+            if self.prepare is not None:
+                self.prepare(self._T)
+            first = min(n, self._served) if self._served else n
+        else:
+            first = 1
+        self._evaluate(first)
         self.i = 1
         self._note(start)
 
+    def _evaluate(self, stop: int) -> None:
+        """Evaluate the current run's rows up to ``stop`` (exclusive)."""
+        done = len(self._samples)
+        self.values = values = self.evaluate(self._T[done:stop])
+        rows = list(values)
+        if self.to_counts is not None:
+            self._counts = self.to_counts(values).tolist()
+            self._samples.extend(zip(rows, self._counts))
+        else:
+            self._counts = []
+            self._samples.extend((v, []) for v in rows)
+
     def counts_row(self) -> list[int]:
         """A/D counts of the row :meth:`get` returned last (noise-free channels)."""
-        return self._counts[self.i - 1]
+        return self._samples[self.i - 1][1]
 
     def _note(self, start: float) -> None:
         if self.last is not None:
