@@ -71,7 +71,10 @@ class BoardSensors:
         self.stations = np.repeat(np.asarray(board.stations_in, dtype=float), len(axes))
         self.axis = np.tile(np.array(axes), len(board.stations_in))
         self.normal_idx = np.nonzero(self.axis == "normal")[0]
+        self.is_normal = self.axis == "normal"
+        self.is_radial = self.axis == "radial"
         self.e = hinge_in
+        self.arm = self.stations - hinge_in  # distance from the hinge, r - e [in]
         g = G_IN_S2
         fs = np.where(self.axis == "radial", sens.radial_range_g, sens.range_g) * g
         self.lsb = fs / (1 << (sens.adc_bits - 1))
@@ -185,16 +188,16 @@ class SensorModel:
         a = self.inputs.hub_heave.value(T) + self.g
         H = body_term(self.inputs, om, psi, T)
         normal = a - r * H
-        radial = -r * om * om
+        r_om2 = r * om * om  # r Ω² [in/s²]
+        radial = -r_om2  # the same numbers as -r * om * om (IEEE products are sign-symmetric)
         chord = r * np.asarray(self.rs.omega_dot(T), dtype=float)
         if bs.on_blade:
             beta, beta_dot, beta_ddot = (x.reshape(T.shape) for x in self.flap.state(T.ravel(), bs.blade))
-            x = r - self.e
-            normal = normal + x * beta_ddot + r * om * om * beta
+            x = bs.arm
+            normal = normal + x * beta_ddot + r_om2 * beta
             radial = radial - x * beta_dot * beta_dot + a * beta
             chord = chord + 2.0 * om * x * beta * beta_dot
-        v = np.where(bs.axis == "normal", bs.cos_d * normal + bs.sin_d * radial,
-                     np.where(bs.axis == "radial", radial, chord))
+        v = np.where(bs.is_normal, bs.cos_d * normal + bs.sin_d * radial, np.where(bs.is_radial, radial, chord))
         return bs.scale * v + bs.bias
 
     def board_counts_of(self, index: int, v: np.ndarray) -> np.ndarray:
@@ -209,7 +212,8 @@ class SensorModel:
         out = np.zeros(T.shape)
         tf = T[:, 0: 2 * nb: 2]
         tp = T[:, 1: 2 * nb: 2]
-        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), np.tile(np.arange(nb), T.shape[0]))[0].reshape(tf.shape)
+        blades = np.arange(tf.size) % nb  # the blade of each element of tf.ravel()
+        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), blades)[0].reshape(tf.shape)
         psi_p = np.asarray(self.rs.psi(tp), dtype=float) + self.blade_offsets
         inp = self.inputs
         out[:, 1: 2 * nb: 2] = (inp.collective.value(tp) + inp.lateral_cyclic.value(tp) * np.cos(psi_p)
