@@ -1,0 +1,63 @@
+"""The sensors' look-ahead cache: rows evaluated in blocks are the rows of a whole batch."""
+
+import numpy as np
+
+from latency_model.physics.sensors import AheadCache
+from latency_model.runner import Model, resolve
+from conftest import SCENARIOS
+
+
+def _rev_starts(n_revs: int, per_rev: int = 64, dt_s: float = 1 / 3200, last_s: float = 1.5 / 3200,
+                t0_s: float = 0.01):
+    """Sample starts on a hub grid: ``per_rev - 1`` regular intervals and one longer last
+    one per rev [s]."""
+    out, t = [], t0_s
+    for _ in range(n_revs):
+        for k in range(per_rev):
+            out.append(t)
+            t += last_s if k == per_rev - 1 else dt_s
+    return out
+
+
+def test_blocks_serve_the_rows_of_the_whole_run():
+    """The first block holds as many rows as the last run served; the values served are
+    those of evaluating each run's instants at once, and ``prepare`` sees every run whole."""
+    def evaluate(T):
+        return np.sin(40.0 * T) + T * T
+
+    runs, prepared, where = [], [], []
+
+    class Recording(AheadCache):
+        def _predict(self, start):
+            super()._predict(start)
+            runs.append(self._T.copy())
+
+        def sample(self, start):
+            out = super().sample(start)
+            where.append((len(runs) - 1, self.i - 1))  # the run and row served
+            return out
+
+    cache = Recording(evaluate, [0.0, 1e-6, 3e-6], 10.0, prepare=lambda T: prepared.append(T.copy()))
+    starts = _rev_starts(6)
+    served = [cache.get(s).copy() for s in starts]
+    for v, (run, row) in zip(served, where):
+        assert np.array_equal(v, evaluate(runs[run])[row])
+    # Runs of more than one row were prepared whole, before evaluation.
+    assert [len(T) for T in prepared] == [len(T) for T in runs if len(T) > 1]
+    # Steady state: each run is evaluated only as far as the rev it serves.
+    assert cache.batch > 64
+    assert len(cache._samples) == 64 < len(cache._starts)
+
+
+def test_sensor_rows_do_not_depend_on_the_block():
+    """The sensors' hub and board values at a run's instants, evaluated in two blocks, are
+    bit for bit those of one evaluation of the whole run."""
+    m = Model(resolve(str(SCENARIOS / "paper_2011.toml"), {}, 2.0))
+    sens = m.sensors
+    sens.flap.ensure(1.5)
+    for ahead in sens._ahead:
+        T = 0.5 + (1 / 3200) * np.arange(128)[:, None] + ahead.offsets
+        whole = ahead.evaluate(T)
+        blocks = np.concatenate([ahead.evaluate(T[:64]), ahead.evaluate(T[64:100]), ahead.evaluate(T[100:])])
+        assert np.array_equal(whole, blocks)
+        assert ahead.to_counts(whole).tolist() == ahead.to_counts(blocks).tolist()
