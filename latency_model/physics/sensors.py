@@ -41,6 +41,9 @@ from .flap import G_IN_S2, body_term
 
 AXES = {1: ("normal",), 2: ("chordwise", "normal"), 3: ("radial", "chordwise", "normal")}
 
+#: Largest difference between a predicted and an actual sample start [s] (:class:`AheadCache`).
+TOL_S = 1e-11
+
 
 class Adconv:
     """Counts from a physical value: ``bits`` over ``±full_scale``, offset binary, saturating."""
@@ -68,7 +71,10 @@ class BoardSensors:
         self.stations = np.repeat(np.asarray(board.stations_in, dtype=float), len(axes))
         self.axis = np.tile(np.array(axes), len(board.stations_in))
         self.normal_idx = np.nonzero(self.axis == "normal")[0]
+        self.is_normal = self.axis == "normal"
+        self.is_radial = self.axis == "radial"
         self.e = hinge_in
+        self.arm = self.stations - hinge_in  # distance from the hinge, r - e [in]
         g = G_IN_S2
         fs = np.where(self.axis == "radial", sens.radial_range_g, sens.range_g) * g
         self.lsb = fs / (1 << (sens.adc_bits - 1))
@@ -129,6 +135,7 @@ class SensorModel:
         self.nb = spec.n_blades
         self.g = G_IN_S2 if spec.gravity else 0.0
         self.boards = [BoardSensors(b, b.blade - 1, s, self.e) for b in spec.boards]
+        self._board_noise = [bs.noise for bs in self.boards]  # white noise of each board [in/s² RMS]
         self.blade_offsets = 2.0 * math.pi * np.arange(self.nb) / self.nb
         self.pulse = spec.pulse_azimuth_rad
         self.hall = Adconv(s.adc_bits, math.radians(s.hall_range_deg))
@@ -138,10 +145,12 @@ class SensorModel:
             raise ValueError(f"hub.channels = {n_hub}: the flap model needs 2 x blades + 2 = {2 * self.nb + 2}")
         self.n_hub = n_hub
         end = flap.n_steps * flap.h - 2 * flap.h
-        self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts)] + [
+        self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts,
+                                  prepare=self._hub_prepare)] + [
             AheadCache(lambda T, i=i: self.board_values(i, T), [0.0] * b.channels, end,
-                       lambda v, i=i: self.board_counts_of(i, v))
-            for i, b in enumerate(spec.boards)]
+                       lambda v, i=i: self.board_counts_of(i, v),
+                       prepare=self._board_prepare if bs.on_blade else None)
+            for i, (b, bs) in enumerate(zip(spec.boards, self.boards))]
 
     def no_lookahead(self) -> None:
         """Evaluate each sample when it is taken, never a predicted batch of later ones (a
@@ -152,6 +161,20 @@ class SensorModel:
     def set_offsets(self, node: int, offsets_s) -> None:
         """The A/D channel offsets of ``node`` (0 = hub, 1.. = boards) [s]."""
         self._ahead[node].offsets = np.asarray(offsets_s, dtype=float)
+
+    # -- the flap model's integration ahead of a batch (AheadCache.prepare) ---------------
+    def _hub_prepare(self, T: np.ndarray) -> None:
+        """Let the flap model integrate as far as :meth:`hub_values` of all the instants
+        ``T`` (m, n_hub) [s] would, in the same order: the flap channels' state, then the
+        shaft pitch attitude channel."""
+        nb = self.nb
+        self.flap.ensure(float(T[:, 0: 2 * nb: 2].max()))
+        self.flap.pitch_attitudes(T[:, 2 * nb + 1])
+
+    def _board_prepare(self, T: np.ndarray) -> None:
+        """Let the flap model integrate as far as :meth:`board_values` of a blade board at
+        all the instants ``T`` (m, n_channels) [s] would."""
+        self.flap.ensure(float(T.max()))
 
     # -- physical values (vectorised over many sample starts) ---------------------------
     def board_values(self, index: int, T: np.ndarray) -> np.ndarray:
@@ -165,16 +188,16 @@ class SensorModel:
         a = self.inputs.hub_heave.value(T) + self.g
         H = body_term(self.inputs, om, psi, T)
         normal = a - r * H
-        radial = -r * om * om
+        r_om2 = r * om * om  # r Ω² [in/s²]
+        radial = -r_om2  # the same numbers as -r * om * om (IEEE products are sign-symmetric)
         chord = r * np.asarray(self.rs.omega_dot(T), dtype=float)
         if bs.on_blade:
             beta, beta_dot, beta_ddot = (x.reshape(T.shape) for x in self.flap.state(T.ravel(), bs.blade))
-            x = r - self.e
-            normal = normal + x * beta_ddot + r * om * om * beta
+            x = bs.arm
+            normal = normal + x * beta_ddot + r_om2 * beta
             radial = radial - x * beta_dot * beta_dot + a * beta
             chord = chord + 2.0 * om * x * beta * beta_dot
-        v = np.where(bs.axis == "normal", bs.cos_d * normal + bs.sin_d * radial,
-                     np.where(bs.axis == "radial", radial, chord))
+        v = np.where(bs.is_normal, bs.cos_d * normal + bs.sin_d * radial, np.where(bs.is_radial, radial, chord))
         return bs.scale * v + bs.bias
 
     def board_counts_of(self, index: int, v: np.ndarray) -> np.ndarray:
@@ -189,7 +212,8 @@ class SensorModel:
         out = np.zeros(T.shape)
         tf = T[:, 0: 2 * nb: 2]
         tp = T[:, 1: 2 * nb: 2]
-        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), np.tile(np.arange(nb), T.shape[0]))[0].reshape(tf.shape)
+        blades = np.arange(tf.size) % nb  # the blade of each element of tf.ravel()
+        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), blades)[0].reshape(tf.shape)
         psi_p = np.asarray(self.rs.psi(tp), dtype=float) + self.blade_offsets
         inp = self.inputs
         out[:, 1: 2 * nb: 2] = (inp.collective.value(tp) + inp.lateral_cyclic.value(tp) * np.cos(psi_p)
@@ -204,56 +228,68 @@ class SensorModel:
     # -- the signal-source interface of the timing model ----------------------------------
     def hub_counts(self, rec, start_s: float, offsets_s) -> list[int]:
         """Counts of the hub's channels for frame ``rec``, sampled from ``start_s``."""
-        ahead = self._ahead[0]
-        v = ahead.get(start_s)
         if not self.hall_noise:
+            v, counts = self._ahead[0].sample(start_s)
             rec.values[0] = v
-            return ahead.counts_row()
-        v = v.copy()
+            return counts
+        v = self._ahead[0].get(start_s).copy()
         v[: 2 * self.nb] += self.hall_noise * self.rng.standard_normal(2 * self.nb)
         rec.values[0] = v
         return self.hall.counts(v).tolist()
 
     def board_counts(self, index: int, rec, start_s: float, offsets_s) -> list[int]:
         """Counts of board ``index``'s channels for frame ``rec``, sampled from ``start_s``."""
-        ahead = self._ahead[index + 1]
-        v = ahead.get(start_s)
-        bs = self.boards[index]
-        if not bs.noise:
+        noise = self._board_noise[index]
+        if not noise:
+            v, counts = self._ahead[index + 1].sample(start_s)
             rec.values[index + 1] = v
-            return ahead.counts_row()
-        v = v + bs.noise * self.rng.standard_normal(v.shape)
+            return counts
+        v = self._ahead[index + 1].get(start_s)
+        v = v + noise * self.rng.standard_normal(v.shape)
         rec.values[index + 1] = v
         return self.board_counts_of(index, v).tolist()
 
 
 class AheadCache:
-    """Sensor values computed ahead, in one vectorised batch, for predicted sample starts.
+    """Sensor values computed ahead, in vectorised batches, for predicted sample starts.
 
     The timeline samples a node at regularly spaced starts almost always. When asked for
     the values at ``start``, the cache serves the next predicted row if its start agrees
     with ``start`` to :attr:`TOL_S`; otherwise it predicts a new run of starts from the
-    recent spacing and evaluates them all at once. The inputs are open-loop functions of
-    time, so values computed ahead are the values at those instants; a prediction that
-    misses only costs a new batch. This is purely a speed-up: the values are those at
-    the sample instants to within ``TOL_S``.
+    recent spacing. The inputs are open-loop functions of time, so values computed ahead
+    are the values at those instants; a prediction that misses only costs a new batch.
+    This is purely a speed-up: the values are those at the sample instants to within
+    ``TOL_S``.
+
+    The rows of a predicted run are evaluated in blocks, as they are reached: first as
+    many as the last run served (a run usually ends at the same place in the rev, the
+    longer last sample of a rev), then the rest if the run holds. The evaluation is
+    row by row the same, so a row's values do not depend on the block it is in; only
+    the work on rows never served is saved. ``prepare``, if given, is called with all
+    the run's instants (n, n_channels) before its first block: the sensors let the flap
+    model integrate as far as evaluating the whole run at once would (its integration
+    blocks, and so its numbers, depend on how far it is first asked to look).
     """
 
     #: Largest difference between a predicted and an actual sample start [s].
-    TOL_S = 1e-11
+    TOL_S = TOL_S
 
-    def __init__(self, evaluate, offsets_s, horizon_s: float, counts=None, max_batch: int = 256):
+    def __init__(self, evaluate, offsets_s, horizon_s: float, counts=None, max_batch: int = 256,
+                 prepare=None):
         self.evaluate = evaluate
         self.to_counts = counts
+        self.prepare = prepare
         self._counts: list = []
+        self._samples: list = []  # (values row, counts row) of each evaluated predicted start
         self.horizon_s = horizon_s
         self.offsets = np.asarray(offsets_s, dtype=float)
         self.max_batch = max_batch
         self.batch = 32
         self.starts = np.zeros(0)
-        self.values = np.zeros((0, self.offsets.size))
+        self.values = np.zeros((0, self.offsets.size))  # the last block evaluated
+        self._T = self.values  # the instants of the current run (n, n_channels) [s]
         self._starts: list[float] = []
-        self._rows: list = []
+        self._served = None  # rows the last run served before it missed
         self.i = 0
         self.last = None
         self.gap = None
@@ -261,25 +297,42 @@ class AheadCache:
         self.batches = 0
 
     def get(self, start: float) -> np.ndarray:
+        """The values of the row at ``start`` (n_channels,)."""
+        return self.sample(start)[0]
+
+    def sample(self, start: float) -> tuple:
+        """The values (n_channels,) and the A/D counts (list, empty without ``counts``)
+        of the row at ``start``."""
         i = self.i
         starts = self._starts
-        if i < len(starts) and abs(starts[i] - start) <= self.TOL_S:
+        if i < len(starts) and abs(starts[i] - start) <= TOL_S:
+            if i == len(self._samples):
+                self._evaluate(len(starts))  # the run holds beyond the first block
             self.i = i + 1
             # _note(start), inline (the path taken for nearly every sample)
             last = self.last
             if last is not None:
                 g = start - last
-                if self.gap is None or abs(g - self.gap) <= self.TOL_S or self._odd:
+                gap = self.gap
+                if gap is None or abs(g - gap) <= TOL_S or self._odd:
                     self.gap = g
                     self._odd = False
                 else:
                     self._odd = True
             self.last = start
-            return self._rows[i]
+            return self._samples[i]
+        self._predict(start)
+        return self._samples[0]
+
+    def _predict(self, start: float) -> None:
+        """A new run of predicted starts from ``start``, and its first block of rows."""
+        i = self.i
         if i >= self.starts.size:
             self.batch = min(self.max_batch, self.batch * 2)  # predictions held: look further
         elif i < 2:
             self.batch = max(1, self.batch // 4)  # predictions keep failing: look less far
+        if self.starts.size:
+            self._served = i
         gap = self.gap
         if gap is None and self.last is not None:
             gap = start - self.last
@@ -288,24 +341,41 @@ class AheadCache:
             # Never predict past the end of the flap model.
             n = max(1, min(n, int((self.horizon_s - start - self.offsets.max()) / gap) + 1))
         self.starts = start + gap * np.arange(n) if n > 1 else np.array([start])
-        self.values = self.evaluate(self.starts[:, None] + self.offsets)
+        self._T = self.starts[:, None] + self.offsets
         self._starts = self.starts.tolist()  # the same doubles, as Python floats
-        self._rows = list(self.values)
-        self._counts = self.to_counts(self.values).tolist() if self.to_counts is not None else []
+        self._samples = []
         self.batches += 1
+        if n > 1:
+            if self.prepare is not None:
+                self.prepare(self._T)
+            first = min(n, self._served) if self._served else n
+        else:
+            first = 1
+        self._evaluate(first)
         self.i = 1
         self._note(start)
-        return self.values[0]
+
+    def _evaluate(self, stop: int) -> None:
+        """Evaluate the current run's rows up to ``stop`` (exclusive)."""
+        done = len(self._samples)
+        self.values = values = self.evaluate(self._T[done:stop])
+        rows = list(values)
+        if self.to_counts is not None:
+            self._counts = self.to_counts(values).tolist()
+            self._samples.extend(zip(rows, self._counts))
+        else:
+            self._counts = []
+            self._samples.extend((v, []) for v in rows)
 
     def counts_row(self) -> list[int]:
         """A/D counts of the row :meth:`get` returned last (noise-free channels)."""
-        return self._counts[self.i - 1]
+        return self._samples[self.i - 1][1]
 
     def _note(self, start: float) -> None:
         if self.last is not None:
             g = start - self.last
             # Keep the regular spacing through one odd gap (the longer last sample of a rev).
-            if self.gap is None or abs(g - self.gap) <= self.TOL_S or self._odd:
+            if self.gap is None or abs(g - self.gap) <= TOL_S or self._odd:
                 self.gap = g
                 self._odd = False
             else:
