@@ -547,7 +547,15 @@ class FlapModel:
         else:
             self._integrate_loop(k0, k1, om, f)
         tk = np.arange(k0 + 1, k1 + 1) * h
-        new = self._accel(tk, self.beta[r0 + 1:r0 + n + 1], self.beta_dot[r0 + 1:r0 + n + 1])
+        b_new, v_new = self.beta[r0 + 1:r0 + n + 1], self.beta_dot[r0 + 1:r0 + n + 1]
+        if self.pitch is None and self.coupled is None and self.inflow is None:
+            # β̈ at the steps from the forcing already evaluated there: th[2::2] are the
+            # doubles tk, and with no loop or inflow _force is forcing, so this is
+            # _accel(tk, ...) term for term, without evaluating the inputs again.
+            o = om[2::2][:, None]
+            new = f[2::2] - o * o * self.c.nu_sq * b_new - o * self.c.D * v_new
+        else:
+            new = self._accel(tk, b_new, v_new)
         # Keep the previous block (from its first step) and this one.
         keep_from = self._block_k0
         self._bdd = np.concatenate([self._bdd[keep_from - self._bdd_k0:], new])
@@ -569,14 +577,19 @@ class FlapModel:
         f1, f2, f3 = f[0:-1:2], f[1::2], f[2::2]  # b(t_k), b(t_k + h/2), b(t_k + h): (n, N_b)
         # w_k (2, n, N_b), then modal inputs u = V^-1 w.
         w = q1[:, None, None] * f1 + q2[:, None, None] * f2 + q3[:, None, None] * f3
-        u = np.einsum("ij,jnb->inb", Vi, w)
+        # u = Vi w with Vi complex and w real, as its real and imaginary parts (the same
+        # products and sums as the complex einsum, without casting w to complex)
+        u = np.empty(w.shape, dtype=complex)
+        u.real = np.einsum("ij,jnb->inb", Vi.real, w)
+        u.imag = np.einsum("ij,jnb->inb", Vi.imag, w)
         r0 = k0 - self._base
         x0 = np.stack([self.beta[r0], self.beta_dot[r0]])  # (2, N_b)
         z0 = Vi @ x0
         z = np.empty(u.shape, dtype=complex)
         for j in range(2):
             z[j] = first_order_recursion(lam[j], u[j], z0[j])
-        x = np.einsum("ij,jnb->inb", V, z).real
+        # the real part of V z only: Re V Re z − Im V Im z
+        x = np.einsum("ij,jnb->inb", V.real, z.real) - np.einsum("ij,jnb->inb", V.imag, z.imag)
         self.beta[r0 + 1:r0 + k1 - k0 + 1] = x[0]
         self.beta_dot[r0 + 1:r0 + k1 - k0 + 1] = x[1]
         self.steps_lti += k1 - k0

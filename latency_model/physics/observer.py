@@ -76,7 +76,6 @@ from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
-from scipy.linalg import expm
 
 from .accommodation import (COASTING, HALL, HELD, INVALID, NOMINAL, REDUCED, STATUS, VALID, AccommodationSpec,
                             ChannelHealth, Solution, accommodation_spec, choose_solution)
@@ -164,6 +163,8 @@ def _zoh(K1: float, K2: float, om: float, dt: float):
     aug = np.zeros((4, 4))
     aug[:2, :2] = A * dt
     aug[:2, 2:] = B * dt
+    from scipy.linalg import expm  # only for "zoh" (the default is Tustin's): 0.2 s to import
+
     e = expm(aug)
     return tuple(map(tuple, e[:2, :2])), tuple(map(tuple, e[:2, 2:]))
 

@@ -213,7 +213,7 @@ class SensorModel:
         tf = T[:, 0: 2 * nb: 2]
         tp = T[:, 1: 2 * nb: 2]
         blades = np.arange(tf.size) % nb  # the blade of each element of tf.ravel()
-        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), blades)[0].reshape(tf.shape)
+        out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), blades, accel=False)[0].reshape(tf.shape)
         psi_p = np.asarray(self.rs.psi(tp), dtype=float) + self.blade_offsets
         inp = self.inputs
         out[:, 1: 2 * nb: 2] = (inp.collective.value(tp) + inp.lateral_cyclic.value(tp) * np.cos(psi_p)
