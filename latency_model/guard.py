@@ -44,16 +44,17 @@ MAX_EVENTS = 10**8
 #: SimPy events per frame: 10 (README, "Time and ordering"; 9 without an observer).
 EVENTS_PER_FRAME = 10
 #: Peak memory per frame of a timing-only run, whole RunResult included [byte].
-#: Measured on this project's 2-core machine (Python 3.11.7, numpy 2, pandas 3, paper rig)
-#: with ``python benchmarks/bench_memory.py --durations 10 60 --timing-only``: the peak RSS
-#: grew 0.180 MiB per simulated second at 320 frames/s, 590 B/frame; rounded up. Scaled
-#: by the number of nodes (hub + boards) / 3.
-BYTES_PER_FRAME_TIMING = 600
+#: Measured on this project's 2-core machine (Python 3.11, numpy 2, paper rig) with
+#: ``python benchmarks/bench_memory.py --durations 30 300 --timing-only`` (2026-12-20):
+#: the peak RSS grew 0.088 MiB per simulated second at 320 frames/s, 288 B/frame;
+#: rounded up. Scaled by the number of nodes (hub + boards) / 3.
+BYTES_PER_FRAME_TIMING = 300
 #: Extra peak memory per frame when the physics runs (sensor values, observer estimate,
-#: traces table, delay analysis) [byte]. Same benchmark without ``--timing-only``:
-#: 1.052 MiB per simulated second, less the timing share (0.180 MiB/s) and the flap
-#: arrays (4000 steps/s x 80 B = 0.305 MiB/s), is 1,860 B/frame; rounded up.
-BYTES_PER_FRAME_PHYSICS = 1900
+#: traces table, delay analysis) [byte]. Same benchmark without ``--timing-only``
+#: (30, 300, 600 s): 0.231 MiB per simulated second, less the timing share (0.088 MiB/s)
+#: and the flap model's archive (4000 steps/s x 10 B = 0.038 MiB/s), is 344 B/frame;
+#: rounded up.
+BYTES_PER_FRAME_PHYSICS = 400
 #: Memory per flap-model step [byte], with the full history (a closed loop): ``FlapModel``
 #: holds beta, beta_dot per blade and the pitch attitude, float64, for every step of the
 #: run (``physics/flap.py``), and beta_ddot per blade for the latest blocks: 8 + 3 x 8 per
@@ -63,8 +64,9 @@ BYTES_PER_FRAME_PHYSICS = 1900
 BYTES_PER_FLAP_STEP = 8
 BYTES_PER_FLAP_STEP_BLADE = 24
 #: Memory of the imports and a short run [byte]: the same benchmarks' intercept at 0 s
-#: (174 MiB after the imports, 187 MiB for a run with physics), rounded up.
-BASE_BYTES = 200 * 2**20
+#: (65 MiB after the imports, 105 MiB for a run with physics and its analysis), rounded
+#: up; a windowed flap model's window (2 x 65536 steps x 8 B per blade) is in it.
+BASE_BYTES = 128 * 2**20
 #: Most flap-model steps a run may ask for without ``--force``: the steps are computed
 #: like events (RK4 in Python, about 1e5 a second), so the same bound.
 MAX_FLAP_STEPS = 10**8
