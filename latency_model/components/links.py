@@ -32,6 +32,11 @@ from simpy.events import Timeout
 
 from ..wire import BaudSetting, baud_setting, bits_per_byte, byte_time_s
 
+# How :meth:`SerialLink.send` builds a block: an instance without an ``__init__`` call,
+# and a Transmission's SimPy part by the public ``Timeout`` constructor.
+_new = object.__new__
+_timeout_init = Timeout.__init__
+
 
 @dataclass(frozen=True)
 class LinkTiming:
@@ -156,19 +161,14 @@ class Block:
     # the fast path pays nothing) hold what the receiver got and how many characters its
     # UART flagged (and its driver discarded): see :meth:`SerialLink._apply_faults`.
     # Read them with ``getattr(block, name, default)``.
+    # ``_bad`` (collisions only: the overlapped intervals, a list of (start, end) [s]) is
+    # left unset on a block nothing overlapped, like ``_rx``.
+    #
+    # Blocks are made by :meth:`SerialLink.send` only, which sets these attributes itself
+    # (no ``__init__`` call per block: a class call with a Python ``__init__`` costs more
+    # than the attribute stores).
     __slots__ = ("route", "data", "ready_s", "spacing_s", "first_start_s", "last_end_s",
                  "tag", "corrupted", "_bad", "_rx", "framing_errors")
-
-    def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag):
-        self.route = route
-        self.data = data
-        self.ready_s = ready_s
-        self.spacing_s = spacing_s
-        self.first_start_s = first_start_s
-        self.last_end_s = last_end_s
-        self.tag = tag
-        self.corrupted = False
-        self._bad: list[tuple[float, float]] | None = None
 
     @property
     def link(self) -> "SerialLink":
@@ -218,7 +218,8 @@ class Block:
         if not self.corrupted:
             return self.data  # the fast path: one attribute read
         rx = getattr(self, "_rx", None)
-        if not self._bad:
+        bad = getattr(self, "_bad", None)
+        if not bad:
             if rx is None:
                 return self.data
             base = self.data
@@ -226,7 +227,7 @@ class Block:
             starts = self.byte_starts_s()
             ends = starts + self.link.timing.byte_s
             out = bytearray(self.data)
-            for lo, hi in self._bad:
+            for lo, hi in bad:
                 for k in np.nonzero((starts < hi) & (ends > lo))[0]:
                     out[k] ^= 0xFF
             base = bytes(out)
@@ -266,25 +267,12 @@ class Transmission(Block, Timeout):
     talker's transmit-complete callback are its callbacks.
     """
 
+    # Made by :meth:`SerialLink.send`: ``Timeout.__init__`` to the last byte, then the
+    # block's attributes. Its stored value is None, not the transmission: a transmission
+    # whose value were itself would be a reference cycle, freed only by the cyclic
+    # collector (paused during a run), so every block would be kept to the end.
+    # :attr:`value` gives itself.
     __slots__ = ()
-
-    def __init__(self, route, data, ready_s, spacing_s, first_start_s, last_end_s, tag, callbacks):
-        env = route.link.env
-        # A Timeout to the last byte. Its stored value is None, not the transmission: a
-        # transmission whose value were itself would be a reference cycle, freed only by
-        # the cyclic collector (paused during a run), so every block would be kept to the
-        # end. :attr:`value` gives itself.
-        Timeout.__init__(self, env, last_end_s - env.now)
-        self.callbacks = callbacks
-        self.route = route
-        self.data = data
-        self.ready_s = ready_s
-        self.spacing_s = spacing_s
-        self.first_start_s = first_start_s
-        self.last_end_s = last_end_s
-        self.tag = tag
-        self.corrupted = False
-        self._bad = None
 
     @property
     def value(self) -> "Transmission":
@@ -649,10 +637,10 @@ class SerialLink:
             return []
         return queued
 
-    def _late(self, tx, end: float) -> bool:
-        """Whether block ``tx`` (last byte ending at ``end``) is delivered only once the run
-        has stopped (its event, or a ``when_queued`` delivery, at or after :attr:`horizon_s`)."""
-        now = self.env.now
+    def _late(self, end: float, now: float) -> bool:
+        """Whether a block whose last byte ends at ``end``, queued at ``now`` [s], is
+        delivered only once the run has stopped (its event, or a ``when_queued``
+        delivery, at or after :attr:`horizon_s`)."""
         return now + (end - now) >= self.horizon_s
 
     def utilization(self, t_end_s: float) -> float:
@@ -721,8 +709,16 @@ class SerialLink:
         """
         return self.send(self.route(talker, kind, peer, then), data, ready_s, spacing_s, tag)
 
-    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Block:
-        """:meth:`transmit` on a :class:`Route` made by :meth:`route`."""
+    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None,
+             now: float | None = None) -> Block:
+        """:meth:`transmit` on a :class:`Route` made by :meth:`route`.
+
+        ``now`` is the current simulated time, ``env.now`` [s], for a caller that has
+        already read it (the talkers do: it saves reading the clock again per block);
+        None reads it here. Nothing else depends on who reads it.
+        """
+        if now is None:
+            now = self.env.now
         b = self.byte_s
         n = len(data)
         uart = route.uart
@@ -737,10 +733,22 @@ class SerialLink:
         cbs = route.callbacks
         if cbs is None:
             cbs = self._callbacks_of(route)
+        # The block, built here (see :class:`Block`): a Transmission, the event of its
+        # last byte, if anything waits for that; else a plain Block.
         if cbs:
-            tx = Transmission(route, data, ready_s, spacing_s, s0, end, tag, cbs.copy())
+            tx = _new(Transmission)
+            _timeout_init(tx, self.env, end - now)
+            tx.callbacks = cbs.copy()
         else:
-            tx = Block(route, data, ready_s, spacing_s, s0, end, tag)
+            tx = _new(Block)
+        tx.route = route
+        tx.data = data
+        tx.ready_s = ready_s
+        tx.spacing_s = spacing_s
+        tx.first_start_s = s0
+        tx.last_end_s = end
+        tx.tag = tag
+        tx.corrupted = False
         uart.free_s = end
         self.bytes_sent += n
         self.blocks_sent += 1
@@ -754,7 +762,7 @@ class SerialLink:
             self._hold(tx, tag.frame)
         queued = route.queued
         # A block whose last byte is (near) the end of the run: is it delivered at all?
-        late = end + 1e-6 >= self.horizon_s and self._late(tx, end)
+        late = end + 1e-6 >= self.horizon_s and self._late(end, now)
         if self._faults is not None:
             queued = self._apply_faults(tx, queued, late)
         if late:
@@ -762,7 +770,6 @@ class SerialLink:
             self.late_flagged += getattr(tx, "framing_errors", 0)
             self.late_blocks.append(tx)
         elif queued:
-            now = self.env.now
             t_s = now + (end - now)  # when a Timeout to ``end`` fires (SimPy: now + delay)
             for cb in queued:
                 cb(tx, t_s)
@@ -802,13 +809,16 @@ class HalfDuplexBus(SerialLink):
         if not ev.corrupted:
             self.delivered_bytes += len(ev.data)
 
-    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None) -> Block:
+    def send(self, route: Route, data: bytes, ready_s: float, spacing_s: float = 0.0, tag=None,
+             now: float | None = None) -> Block:
         """:meth:`SerialLink.send`, then the half-duplex bookkeeping: who talked last and
         until when, and collision detection against the blocks still on the wire.
 
         (The bus's ``when_queued`` listeners, if any, are told before this bookkeeping;
         they feed nothing back into the timeline, see :meth:`SerialLink.attach`.)"""
-        tx = SerialLink.send(self, route, data, ready_s, spacing_s, tag)
+        if now is None:
+            now = self.env.now
+        tx = SerialLink.send(self, route, data, ready_s, spacing_s, tag, now)
         talker = route.talker
         if not tx.corrupted or tx.n_received:
             # A block of which line faults left the receivers nothing is not one they
@@ -820,7 +830,6 @@ class HalfDuplexBus(SerialLink):
             self.last_talker = talker
         # Collision detection, inline (one call per block, as the bus had before).
         recent = self._recent
-        now = self.env.now
         # A block that ended by now cannot overlap one that is only starting (every
         # databus talker's ready time is >= now).
         while recent and recent[0].last_end_s <= now:
@@ -846,9 +855,10 @@ class HalfDuplexBus(SerialLink):
                     if not t.corrupted and not any(t is x for x in self.late_blocks):
                         self.corrupted_bytes += t.n_received
                     t.corrupted = True
-                    if t._bad is None:
-                        t._bad = []
-                    t._bad.append((lo, hi))
+                    bad = getattr(t, "_bad", None)
+                    if bad is None:
+                        bad = t._bad = []
+                    bad.append((lo, hi))
                 self.collision_count += 1
                 if len(self.collisions) < self.MAX_LISTED_COLLISIONS:
                     self.collisions.append((lo, other.route.talker, tx.route.talker))
