@@ -160,7 +160,7 @@ class Board:
             if not self.computing:
                 data = (self.layout.encode(self._counts, 0, self._seq) if self.sequence
                         else self.layout.encode(self._counts))
-                self.bus.send(self._reply_route, data, ready, 0.0, tx.tag)
+                self.bus.send(self._reply_route, data, ready, 0.0, tx.tag, now)
                 return
             # On-board processing: the update starts when the shaft samples are in.
             done = self._peer_heard_s + self.isr_latency_s + self.compute_s
@@ -171,7 +171,7 @@ class Board:
             est = ((math.nan, math.nan) if self.observer is None  # timing only: no physics to estimate
                    else self.observer.board_update(tx.tag, self._toggle, self._timer, items))
             self.bus.send(self._reply_route, self.layout.encode(encode_estimate(*est), 0, self._seq), ready, 0.0,
-                          tx.tag)
+                          tx.tag, now)
 
     def _peer_reply(self, data: bytes) -> None:
         """A shaft board's reply, heard on the databus: keep its samples if it checks."""

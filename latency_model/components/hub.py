@@ -86,13 +86,16 @@ class _Port:
         self.bus_byte_s = bus.byte_s
 
     # -- chained polling (the paper) --------------------------------------------------
-    def poll(self, i: int) -> None:
-        """Request board ``i``'s packet, or end the port's cycle after its last board."""
+    def poll(self, i: int, now: float | None = None) -> None:
+        """Request board ``i``'s packet, or end the port's cycle after its last board
+        (``now``: ``env.now`` if the caller has read it [s])."""
         hub = self.hub
         rec = hub._rec
+        if now is None:
+            now = hub.env.now
         if i >= len(self.names):
             self.expect = None
-            hub._port_done()
+            hub._port_done(now)
             return
         name = self.names[i]
         self.i = i
@@ -101,7 +104,7 @@ class _Port:
         self.poll_id += 1
         bus = self.bus
         data = self.requests[i] if not hub.sequence else hub._command(OP_REQUEST, self.addresses[i], rec.frame)
-        req = bus.send(self.request_routes[i], data, hub._bus_ready(bus, hub.env.now), 0.0, rec)
+        req = bus.send(self.request_routes[i], data, hub._bus_ready(bus, now), 0.0, rec, now)
         cols = self.request_cols[i]
         cols[0][rec.frame] = req.first_start_s
         cols[1][rec.frame] = req.last_end_s
@@ -114,11 +117,11 @@ class _Port:
         cols[0][rec.frame] = req.first_start_s
         cols[1][rec.frame] = req.last_end_s
 
-    def _reply_done(self, ok: bool) -> None:
+    def _reply_done(self, ok: bool, now: float | None = None) -> None:
         self.waiting = False
         if not ok:
             self.hub._timeout()
-        self.poll(self.i + 1)
+        self.poll(self.i + 1, now)
 
     def _request_sent(self, ev) -> None:
         """Transmit-complete of a request: start the reply timeout.
@@ -188,10 +191,11 @@ class _Port:
         talker = tx.route.talker
         j = self.index[talker]
         hub = self.hub
+        now = hub.env.now
         if j in hub.unrelayed:
             hub._reply_heard(j, tx)  # on-board processing: a blade board uses it, the host does not
         else:
-            hub._relay(j, tx, data, self.bus_byte_s)
+            hub._relay(j, tx, data, self.bus_byte_s, now)
         if hub.timed:
             if talker in self.outstanding and tx.tag is hub._rec and data.endswith(hub.eop):
                 self._timed_answered(talker)
@@ -199,7 +203,7 @@ class _Port:
         if not self.waiting or talker != self.expect:
             return
         if data.endswith(hub.eop):
-            self._reply_done(True)
+            self._reply_done(True, now)
         elif not self.watchdog_set:
             self._arm_watchdog()
 
@@ -286,6 +290,10 @@ class Hub:
         self._adc_col = frames.adc_start_s[0]
         self._cmd_cols = frames.sample_cmd_s
         self._packet_cols = frames.hub_packet_s
+        self._reply_cols = frames.reply_s
+        self._relay_cols = frames.relay_s
+        #: The A/D's conversion time, start to last result [s] (``adc.busy_s``, a property).
+        self._adc_busy_s = self.adc.busy_s
 
     # -- interrupts: the hub firmware is interrupt-driven, and so is this model ---------
     def on_trigger(self, k_in_rev: int, rev: int, locked: bool) -> None:
@@ -312,18 +320,18 @@ class Hub:
         if self.sequence:
             sample_cmd = self._command(OP_SAMPLE if self.rev_cmd is None or k_in_rev else OP_SAMPLE_REV,
                                        BROADCAST, i)
-        cmd = port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
+        cmd = port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec, now)
         c0, c1 = self._cmd_cols
         c0[i] = cmd.first_start_s
         c1[i] = cmd.last_end_s
         if self._one_port is None:
             for port in self.ports[1:]:
-                port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec)
+                port.bus.send(port.cmd_route, sample_cmd, self._bus_ready(port.bus, now), 0.0, rec, now)
         data = (self.layout.encode(counts, timer_ticks(now, self.timer_hz), i & 0xFF) if self.sequence
                 else self.layout.encode(counts, timer_ticks(now, self.timer_hz)))
-        ready = start + adc.busy_s + self.packet_build_s
+        ready = start + self._adc_busy_s + self.packet_build_s
         idle = self._slip_uart.free_s <= ready
-        pkt = slip.send(self._packet_route, data, ready, 0.0, rec)
+        pkt = slip.send(self._packet_route, data, ready, 0.0, rec, now)
         if idle:
             self._recent = [pkt]  # the UART was idle: every earlier block has left
         else:
@@ -351,10 +359,11 @@ class Hub:
         for port in self.ports:
             port.poll(0)
 
-    def _port_done(self) -> None:
+    def _port_done(self, now: float | None = None) -> None:
+        """A port's cycle is over (``now``: ``env.now`` if the caller has read it [s])."""
         self._active -= 1
         if self._active <= 0:
-            self.frames.hub_done_s[self._rec.frame] = self.env.now
+            self.frames.hub_done_s[self._rec.frame] = self.env.now if now is None else now
             self.busy = False
 
     def _timeout(self) -> None:
@@ -372,30 +381,31 @@ class Hub:
                 rep[0][f] = tx.first_start_s
                 rep[1][f] = tx.last_end_s
 
-    def _relay(self, j: int, tx, data: bytes, bus_byte_s: float) -> None:
-        """Relay board ``j``'s block ``tx`` (its bytes as received, ``data``) onto the slipring."""
+    def _relay(self, j: int, tx, data: bytes, bus_byte_s: float, now: float) -> None:
+        """Relay board ``j``'s block ``tx`` (its bytes as received, ``data``) onto the
+        slipring, at ``now`` (``env.now``) [s]."""
         rec = tx.tag
         if self.byte_relay:
             # Byte k arrived at the end of its stop bit; boards send back to back, so the
             # arrivals are one databus byte time apart.
             ready, spacing = tx.first_start_s + bus_byte_s + self.relay_latency_s, bus_byte_s
         else:
-            ready, spacing = self.env.now + self.relay_latency_s, 0.0
+            ready, spacing = now + self.relay_latency_s, 0.0
         route = self._relay_routes[j]
         if self._slip_uart.free_s <= ready and (self._slip_byte_s <= spacing if spacing
                                                 else len(data) <= self.capacity_bytes):
             # The slipring is free and keeps up: no byte waits in the buffer.
-            first = last = self.slipring.send(route, data, ready, spacing, rec)
+            first = last = self.slipring.send(route, data, ready, spacing, rec, now)
             self._recent = [first]  # the UART was idle: every earlier block has left
         else:
             first, last = self._relay_buffered(route, data, ready, spacing, rec)
         if rec is not None and first is not None:
             f = rec.frame
-            rep = self.frames.reply_s[j]
+            rep = self._reply_cols[j]
             if rep[0][f] != rep[0][f]:  # still NaN: the board's first reply in this frame
                 rep[0][f] = tx.first_start_s
                 rep[1][f] = tx.last_end_s
-                rel = self.frames.relay_s[j]
+                rel = self._relay_cols[j]
                 rel[0][f] = first.first_start_s
                 rel[1][f] = last.last_end_s
 
