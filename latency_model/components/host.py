@@ -383,8 +383,8 @@ class HostReceiver(Receiver):
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s
-        data = tx.received_data()
         sent = tx.data
+        data = tx.received_data() if tx.corrupted else sent
         n = len(data)
         self.bytes_received += n
         if data is sent:

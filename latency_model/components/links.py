@@ -738,7 +738,7 @@ class SerialLink:
         if cbs:
             tx = _new(Transmission)
             _timeout_init(tx, self.env, end - now)
-            tx.callbacks = cbs.copy()
+            tx.callbacks.extend(cbs)  # (Timeout.__init__ gave it an empty list)
         else:
             tx = _new(Block)
         tx.route = route
