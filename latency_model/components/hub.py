@@ -203,7 +203,8 @@ class _Port:
         if not self.waiting or talker != self.expect:
             return
         if data.endswith(hub.eop):
-            self._reply_done(True, now)
+            self.waiting = False  # :meth:`_reply_done` of a good reply, inline
+            self.poll(self.i + 1, now)
         elif not self.watchdog_set:
             self._arm_watchdog()
 

@@ -189,9 +189,10 @@ class HubClock:
         if ev is not self._pending:
             return  # an edge came first, and started a new wait
         if self.locked and self.next_k < self.n:
-            self.k = self.next_k
-            self.next_k += 1
-            self._fire()
+            k = self.k = self.next_k
+            self.next_k = k + 1
+            self.triggers += 1  # :meth:`_fire`, inline (locked)
+            self.on_trigger(k, self.rev, True)
         elif self.locked:
             self.lost_edges += 1
             self.locked = False

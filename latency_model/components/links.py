@@ -428,6 +428,7 @@ class SerialLink:
         self._held_frame = -1
         self._held: list[Transmission] = []
         self._older: deque[tuple[int, list]] = deque()
+        self._lag = self.RETENTION_LAG_FRAMES
         self.window_end_s = window_end_s
         self.bytes_sent = 0
         self.blocks_sent = 0
@@ -662,9 +663,16 @@ class SerialLink:
     def _hold(self, tx: Transmission, frame: int) -> None:
         """Hold a block of a frame other than the newest one (the newest is held inline)."""
         if frame > self._held_frame:
-            self._older.append((self._held_frame, self._held))
+            older = self._older
+            older.append((self._held_frame, self._held))
             self._held_frame, self._held = frame, [tx]
-            self._decide(frame - self.RETENTION_LAG_FRAMES)
+            # :meth:`_decide` on the frames before ``frame - RETENTION_LAG_FRAMES``, inline
+            # (once per frame and link): the oldest held frame is the only one, normally.
+            before = frame - self._lag
+            while older and older[0][0] < before:
+                f, txs = older.popleft()
+                if txs and self._retention(f):
+                    self.log.extend(txs)
         else:  # a late block of an older frame (a reply after a timeout): decide with it
             self._older.append((frame, [tx]))
 
