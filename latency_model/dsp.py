@@ -14,6 +14,9 @@ analysis of the paper's 30 s run (issue 10). Each function below is what the nam
 * :func:`hann_periodic`: ``scipy.signal.windows.hann(n, sym=False)``.
 * :func:`decimate_fir`: ``scipy.signal.decimate(x, q, ftype="fir", zero_phase=True)``.
 * :func:`correlate_full`: ``scipy.signal.correlate(a, b, mode="full", method="fft")``.
+* :func:`next_fast_len`: ``scipy.fft.next_fast_len(n, real=True)``, the FFT sizes the
+  analysis uses with ``numpy.fft`` (the same pocketfft as ``scipy.fft``; importing
+  ``scipy.fft`` costs 0.25 s).
 """
 
 from __future__ import annotations
@@ -125,16 +128,36 @@ def decimate_fir(x, q: int) -> np.ndarray:
     return full[half:half + x.size:q][:n_out].copy()
 
 
+def next_fast_len(n: int) -> int:
+    """The smallest ``m >= n`` whose prime factors are 2, 3 and 5 (a fast real FFT size),
+    as ``scipy.fft.next_fast_len(n, real=True)`` gives it.
+
+    Examples
+    --------
+    >>> [next_fast_len(n) for n in (1, 7, 11, 97, 1001)]
+    [1, 8, 12, 100, 1024]
+    """
+    n = max(int(n), 1)
+    best = 1 << (n - 1).bit_length()  # a power of two is a candidate
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            q = -(-n // p35)  # ceil(n / p35): the power of two must reach it
+            best = min(best, p35 * (1 << (q - 1).bit_length()))
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def correlate_full(a, b) -> np.ndarray:
     """``scipy.signal.correlate(a, b, mode="full", method="fft")`` for real 1-D arrays of
     equal length ``n``: ``c[k + n − 1] = Σ_m a[m + k] b[m]`` for ``k = −(n−1) … n−1``
-    (``scipy.fft``)."""
-    from scipy import fft as sfft
-
+    (``numpy.fft``)."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     n = a.size
-    m = sfft.next_fast_len(2 * n - 1, real=True)
-    c = sfft.irfft(sfft.rfft(a, m) * np.conj(sfft.rfft(b, m)), m)
+    m = next_fast_len(2 * n - 1)
+    c = np.fft.irfft(np.fft.rfft(a, m) * np.conj(np.fft.rfft(b, m)), m)
     # c[k] for k >= 0 at the start, negative lags wrapped to the end
     return np.concatenate([c[m - (n - 1):], c[:n]])

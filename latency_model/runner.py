@@ -268,12 +268,12 @@ class Model:
                     if t > env.now:
                         env.run(until=t)
                     progress(float(env.now), t_end)
+            for bus in self.buses.values():
+                bus.flush()
+            self.slipring.flush()
         finally:
             if was_enabled:
                 gc.enable()
-        for bus in self.buses.values():
-            bus.flush()
-        self.slipring.flush()
 
 
 def _expected_triggers(scn: Scenario) -> int:

@@ -98,3 +98,12 @@ def test_model_fit_jacobian_is_the_residuals_derivative(T_s):
         e[i] = 1e-6 * max(abs(p[i]), 1e-3)
         num = (r(p + e) - r(p - e)) / (2 * e[i])
         np.testing.assert_allclose(J[:, i], num, rtol=1e-5, atol=1e-6 * np.max(np.abs(num)) + 1e-12)
+
+
+def test_next_fast_len_is_scipys():
+    from scipy import fft as sfft
+
+    from latency_model.dsp import next_fast_len
+
+    for n in list(range(1, 3000)) + [10007, 65537, 999983, 2**20 + 1]:
+        assert next_fast_len(n) == sfft.next_fast_len(n, real=True), n

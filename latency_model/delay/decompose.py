@@ -30,7 +30,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import fft as sfft
+
+from ..dsp import next_fast_len
 
 from .fit import coherence_weight, frequency_response
 
@@ -71,9 +72,9 @@ def lsq_weights(x_grid, step_s: float, f_max_hz: float):
     below ``f_max_hz`` (Hann-windowed periodogram)."""
     x = np.asarray(x_grid, dtype=float)
     x = (x - x.mean()) * np.hanning(x.size)
-    n = sfft.next_fast_len(x.size, real=True)
-    X = sfft.rfft(x, n)
-    f = sfft.rfftfreq(n, step_s)
+    n = next_fast_len(x.size)
+    X = np.fft.rfft(x, n)
+    f = np.fft.rfftfreq(n, step_s)
     keep = (f > 0) & (f < f_max_hz)
     return f[keep], (X.real[keep] ** 2 + X.imag[keep] ** 2) * f[keep] ** 2
 

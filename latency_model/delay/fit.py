@@ -38,10 +38,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import fft as sfft
-from scipy import optimize
-
-from ..dsp import correlate_full, decimate_fir, hann_periodic
+from ..dsp import correlate_full, decimate_fir, hann_periodic, next_fast_len
 
 COHERENCE_MIN = 0.6  # usable band: γ² >= 0.6 (CIFER practice, Tischler & Remple)
 #: The cross-correlation works on a grid no coarser than this; coarser records are upsampled [s].
@@ -309,6 +306,8 @@ def fit_time_domain_aligned(al, tau_min_s: float, tau_max_s: float, *, n_coarse:
         lo, hi = taus[max(i - 1, 0)], taus[min(i + 1, n_coarse - 1)]
     else:
         lo, hi = max(bracket_s[0], tau_min_s), min(bracket_s[1], tau_max_s)
+    from scipy import optimize  # this search only (the run's fits are Gauss-Newton)
+
     res = optimize.minimize_scalar(sse, bounds=(lo, hi), method="bounded",
                                    options={"xatol": 1e-10 * max(1.0, tau_max_s)})
     tau = float(res.x)
@@ -527,8 +526,8 @@ def _welch3(x, y, fs_hz: float, nper: int, nov: int):
     win = hann_periodic(nper)  # scipy.signal.windows.hann(nper, sym=False)
     scale = 1.0 / (fs_hz * float(np.sum(win * win)))
     idx = np.arange(nper)[None, :] + step * np.arange(n_seg)[:, None]
-    X = sfft.rfft(x[idx] * win, axis=1)
-    Y = sfft.rfft(y[idx] * win, axis=1)
+    X = np.fft.rfft(x[idx] * win, axis=1)
+    Y = np.fft.rfft(y[idx] * win, axis=1)
     gxx = np.mean(X.real ** 2 + X.imag ** 2, axis=0) * scale
     gyy = np.mean(Y.real ** 2 + Y.imag ** 2, axis=0) * scale
     gxy = np.mean(np.conj(X) * Y, axis=0) * scale
@@ -536,7 +535,7 @@ def _welch3(x, y, fs_hz: float, nper: int, nov: int):
     one_sided[0] = 1.0
     if nper % 2 == 0:
         one_sided[-1] = 1.0
-    f = sfft.rfftfreq(nper, 1.0 / fs_hz)
+    f = np.fft.rfftfreq(nper, 1.0 / fs_hz)
     return f, gxx * one_sided, gyy * one_sided, gxy * one_sided, n_seg
 
 
@@ -549,7 +548,7 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     The composite spectra are their averages weighted by each window's coherence and its
     number of averages, so that at each frequency the windows that resolve it best
     dominate; H and γ² come from the composite spectra. Window lengths are rounded up to
-    fast FFT sizes (``scipy.fft.next_fast_len``).
+    fast FFT sizes (:func:`latency_model.dsp.next_fast_len`, ``scipy.fft.next_fast_len``'s).
     """
     x = np.asarray(x, dtype=float) - np.mean(x)
     y = np.asarray(y, dtype=float) - np.mean(y)
@@ -565,7 +564,7 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     wsum = np.zeros(n_freq)
     navg = np.zeros(n_freq)
     for w in windows_s:
-        nper = min(sfft.next_fast_len(int(w * fs_hz), real=True), x.size)
+        nper = min(next_fast_len(int(w * fs_hz)), x.size)
         nov = int(overlap * nper)
         fw, gxx, gyy, gxy, n_seg = _welch3(x, y, fs_hz, nper, nov)
         # Welch with 80 % overlap: about n_seg / 2.5 independent averages (Hann).

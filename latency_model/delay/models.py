@@ -6,9 +6,15 @@ low-order equivalent system (LOES) ``K e^{−τs}/(Ts + 1)``. Both minimise the 
 
     J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²]
 
-over the band where γ² ≥ 0.6. J is a sum of squares, so it is minimised with
-``scipy.optimize.least_squares`` (with the analytic Jacobian) on the weighted residuals, within bounds taken from the
-data, and the residuals' Jacobian gives, as CIFER reports them:
+over the band where γ² ≥ 0.6, within bounds taken from the data. The cost separates: the
+magnitude residual depends on K (and T), the phase residual on τ (and T), and each is
+linear in ``ln K`` and in ``τ`` for a given T. So the pure delay is two weighted linear
+regressions (the phase one iterated while the wrapped phase difference changes branch),
+and the LOES is the same for each T, minimised over ``0 ≤ T ≤ 2 τ_pd`` (variable
+projection: a scan of the profile cost, then golden-section refinement). This is exact
+least squares, the solution ``scipy.optimize.least_squares`` reaches (tested against it),
+without importing ``scipy.optimize`` on the run path (0.3–0.6 s on the reference
+machine). The residuals' Jacobian (analytic) gives, as CIFER reports them:
 
 * the **Cramér–Rao bound** of each parameter, ``CR_i = √(F⁻¹)_ii``, with the Fisher
   information ``F = Jᵀ J / s²``, ``s² = J_min / (2n − p)`` the residual variance of one
@@ -29,8 +35,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from types import SimpleNamespace
+
 import numpy as np
-from scipy import optimize
 
 from .fit import FrequencyResponse, coherence_weight, loes_response, pure_delay_response
 
@@ -142,13 +149,50 @@ def _bounds_report(res, names, values, n_points: int, n_independent: float):
     s2 = max(s2, 1e-300)
     # Neighbouring log-spaced points are not independent: scale the information.
     F = (J.T @ J) / s2 * min(1.0, n_independent / max(n_points, 1))
-    try:
-        cov = np.linalg.inv(F)
-        cr = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(names)}
-    except np.linalg.LinAlgError:
-        cr = {k: math.inf for k in names}
+    # Parameters the data cannot tell apart (e.g. τ and T at T = 0, where their columns
+    # coincide) have an infinite bound; the others come from the pseudo-inverse.
+    evals, evecs = np.linalg.eigh(F)
+    null = evals <= 1e-12 * max(float(evals.max()), 1e-300)
+    cov = (evecs[:, ~null] / evals[~null]) @ evecs[:, ~null].T
+    blind = np.any(np.abs(evecs[:, null]) > 1e-6, axis=1) if null.any() else np.zeros(p, dtype=bool)
+    cr = {k: (math.inf if blind[i] else float(math.sqrt(max(cov[i, i], 0.0)))) for i, k in enumerate(names)}
     ins = {k: (float(1.0 / math.sqrt(F[i, i])) if F[i, i] > 0 else math.inf) for i, k in enumerate(names)}
     return cr, ins
+
+
+#: Points of the profile scan over T of the LOES fit, and golden-section iterations after it.
+LOES_T_SCAN = 96
+LOES_T_GOLDEN = 60
+
+
+def _gain_lsq(mag_db, sw2) -> float:
+    """K minimising Σ sw² (mag_db − 20 log10 K)² (the weighted mean in dB), K ≥ 1e-6."""
+    return max(10.0 ** (float(np.dot(sw2, mag_db) / np.sum(sw2)) / 20.0), 1e-6)
+
+
+def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float) -> float:
+    """τ in [lo, hi] minimising Σ sw² wrap(φ + ωτ)², from ``tau0_s``: the weighted regression
+    of the wrapped difference on ω, repeated until the wrapping stops changing (a local
+    minimum, as a local least-squares method started at ``tau0_s`` finds)."""
+    tau = min(max(tau0_s, lo), hi)
+    sww = float(np.dot(sw2, w * w))
+    for _ in range(50):
+        d = np.angle(np.exp(1j * (phase_rad + w * tau)))  # wrapped to (−π, π]
+        new = min(max(tau - float(np.dot(sw2, w * d)) / sww, lo), hi)
+        if abs(new - tau) <= 1e-15 + 1e-13 * abs(tau):
+            tau = new
+            break
+        tau = new
+    return tau
+
+
+def _lsq_result(H, W, f, K, tau, T):
+    """The result of the fit at (K, τ[, T]), as ``_bounds_report`` reads it: ``x``,
+    ``cost`` (½ Σ r², scipy's convention) and ``jac`` (analytic)."""
+    model = pure_delay_response(f, K, tau) if T is None else loes_response(f, K, tau, T)
+    r = _residuals(H, W, model)
+    x = np.array([K, tau] if T is None else [K, tau, T])
+    return SimpleNamespace(x=x, cost=0.5 * float(np.dot(r, r)), jac=_jacobian(f, W, K, T))
 
 
 def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: float) -> ModelFit:
@@ -156,18 +200,13 @@ def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: fl
     H = fr.H[mask]
     f = fr.f_hz[mask]
     W = coherence_weight(fr.coherence[mask])
-    K0 = float(np.exp(np.average(np.log(np.abs(H)), weights=W)))
     # τ cannot be negative for a causal estimate; a wrap of the phase bounds it above.
     hi = max(2.0 * abs(tau0_s), 0.5 / float(f.max()))
 
-    def resid(p):
-        return _residuals(H, W, pure_delay_response(f, p[0], p[1]))
-
-    def jac(p):
-        return _jacobian(f, W, p[0], None)
-
-    res = optimize.least_squares(resid, [K0, min(max(tau0_s, 0.0), hi)], jac=jac, bounds=([1e-6, 0.0], [np.inf, hi]),
-                                 x_scale=[max(K0, 1e-3), max(abs(tau0_s), 1e-5)], xtol=1e-13, ftol=1e-13)
+    sw2 = 20.0 / H.size * W
+    K = _gain_lsq(20 * np.log10(np.abs(H)), sw2)
+    tau = _delay_lsq(np.angle(H), 2 * math.pi * f, sw2, tau0_s, 0.0, hi)
+    res = _lsq_result(H, W, f, K, tau, None)
     cr, ins = _bounds_report(res, ["K", "tau_s"], res.x, int(mask.sum()), n_independent)
     K, tau = float(res.x[0]), float(res.x[1])
     ok = cr["tau_s"] <= CR_MAX_FRACTION * abs(tau) if tau > 0 else False
@@ -179,14 +218,16 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
              halves: list[ModelFit] | None = None, start: ModelFit | None = None) -> ModelFit:
     """Fit ``K e^{−τs}/(Ts + 1)`` to the points in ``mask`` by minimising the CIFER cost.
 
-    Starting guesses from the data: K from the mean log magnitude; T from the magnitude
-    roll-off (``ln|H| ≈ ln K − ω²T²/2`` for ωT small) and, as a second start, from half
-    the pure delay; τ = τ_pd − T. Bounds: 0 ≤ T ≤ 2 τ_pd and 0 ≤ τ ≤ 2 τ_pd (a first-order
-    lag adds at most its T to the phase delay, so together they cannot exceed the
-    pure delay by much).
+    For each T, K is the weighted mean of the magnitude (less the lag's roll-off) and τ
+    the weighted regression of the phase (less ``atan(ωT)``) from ``τ_pd − T``; the
+    profile cost of T is scanned over ``0 ≤ T ≤ 2 τ_pd`` at :data:`LOES_T_SCAN` points and
+    refined by golden section in the best point's cell. Bounds: 0 ≤ T ≤ 2 τ_pd and
+    0 ≤ τ ≤ 2 τ_pd (a first-order lag adds at most its T to the phase delay, so together
+    they cannot exceed the pure delay by much).
 
-    ``start``, a fit to start from instead of the three data-driven starts (the halves of
-    a record start from the whole record's fit).
+    ``start``, a fit whose τ the phase regression starts from instead of ``τ_pd − T``
+    (the halves of a record start from the whole record's fit, so that they stay on the
+    same branch of the wrapped phase).
 
     ``halves``, the same fit on each half of the record, add a record-length term to each
     parameter's uncertainty, ``σ = √(CR² + (Δ/2)²)`` with Δ the difference between the
@@ -198,29 +239,44 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     f = fr.f_hz[mask]
     w = 2 * math.pi * f
     W = coherence_weight(fr.coherence[mask])
-    lm = np.log(np.abs(H))
-    A = np.vstack([np.ones_like(w), w * w]).T
-    coef, *_ = np.linalg.lstsq(A * np.sqrt(W)[:, None], lm * np.sqrt(W), rcond=None)
-    K0 = float(np.exp(coef[0]))
-    T_mag = math.sqrt(max(-2.0 * coef[1], 0.0))
     tpd = max(tau_pd_s, 1e-6)
     hi = 2.0 * tpd
 
-    def resid(p):
-        return _residuals(H, W, loes_response(f, p[0], p[1], p[2]))
+    sw2 = 20.0 / H.size * W
+    mag = 20 * np.log10(np.abs(H))
+    ph = np.angle(H)
+    pw = PHASE_WEIGHT * (180.0 / math.pi) ** 2
 
-    def jac(p):
-        return _jacobian(f, W, p[0], p[2])
+    def profile(T):
+        """K and τ best for this T (closed form), and the cost J there."""
+        K = _gain_lsq(mag + 10 * np.log10(1 + (w * T) ** 2), sw2)
+        tau0 = start.tau_s if start is not None else tpd - T
+        tau = _delay_lsq(ph + np.arctan(w * T), w, sw2, tau0, 0.0, hi)
+        dm = mag - 20 * math.log10(K) + 10 * np.log10(1 + (w * T) ** 2)
+        dp = np.angle(np.exp(1j * (ph + w * tau + np.arctan(w * T))))
+        return float(np.dot(sw2, dm * dm) + pw * np.dot(sw2, dp * dp)), K, tau
 
-    best = None
-    starts = ([[start.K, min(start.tau_s, hi), min(start.T_s, hi)]] if start is not None else
-              [[K0, min(max(tpd - T0, 0.0), hi), min(T0, hi)]
-               for T0 in sorted({min(T_mag, 0.9 * tpd), 0.5 * tpd, 0.05 * tpd})])
-    for x0 in starts:
-        res = optimize.least_squares(resid, x0, jac=jac, bounds=([1e-6, 0.0, 0.0], [np.inf, hi, hi]),
-                                     x_scale=[max(K0, 1e-3), tpd, tpd], xtol=1e-13, ftol=1e-13)
-        if best is None or res.cost < best.cost:
-            best = res
+    # The profile over 0 <= T <= hi: a scan, then golden section in the best point's cell.
+    Ts = np.linspace(0.0, hi, LOES_T_SCAN)
+    costs = [profile(T)[0] for T in Ts]
+    i = int(np.argmin(costs))
+    a, b = Ts[max(i - 1, 0)], Ts[min(i + 1, Ts.size - 1)]
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - g * (b - a), a + g * (b - a)
+    jc, jd = profile(c)[0], profile(d)[0]
+    for _ in range(LOES_T_GOLDEN):
+        if jc <= jd:
+            b, d, jd = d, c, jc
+            c = b - g * (b - a)
+            jc = profile(c)[0]
+        else:
+            a, c, jc = c, d, jd
+            d = a + g * (b - a)
+            jd = profile(d)[0]
+    cands = [(costs[i], Ts[i]), (jc, c), (jd, d)]
+    T_best = min(cands)[1]
+    _, K_best, tau_best = profile(T_best)
+    best = _lsq_result(H, W, f, K_best, tau_best, T_best)
     cr, ins = _bounds_report(best, ["K", "tau_s", "T_s"], best.x, int(mask.sum()), n_independent)
     K, tau, T = (float(v) for v in best.x)
     spread = {k: 0.0 for k in cr}
