@@ -78,14 +78,24 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
     if n_full < n:
         r = n - n_full
         resp[n_full:] = T[:r, :r] @ flat[n_full:]
-    carry = np.broadcast_to(np.asarray(z_init, dtype=dtype), tail).reshape(-1).copy()
-    grow = p[1:, None]
+    z0 = np.broadcast_to(np.asarray(z_init, dtype=dtype), tail).reshape(-1)
+    # The state carried into block b (the end of block b − 1), C_b = λ^L C_{b−1} + e_{b−1}
+    # with e_j the zero-state response at the end of block j and C_0 = z0: the same
+    # recursion one level up, as one product with the Toeplitz matrix of λ^{L k}.
+    nblk = -(-n // L)
+    ends = resp[L - 1:n_full:L][:nblk - 1]  # e_j of the blocks another block follows
+    PL = p[L] ** np.arange(nblk, dtype=float)  # λ^{L k}
+    b = np.arange(nblk)
+    Mk = b[:, None] - 1 - b[None, :nblk - 1]  # b − 1 − j
+    M = np.where(Mk >= 0, PL[np.clip(Mk, 0, None)], 0.0).astype(dtype)
+    carry = PL[:, None].astype(dtype) * z0[None, :] + M @ ends
     flat_out = out.reshape(n, -1)
-    for k0 in range(0, n, L):
-        k1 = min(k0 + L, n)
-        seg = resp[k0:k1] + grow[:k1 - k0] * carry
-        flat_out[k0:k1] = seg
-        carry = seg[-1]
+    grow = p[1:, None]
+    for_full = resp[:n_full].reshape(n // L, L, -1) + grow[None, :, :] * carry[:n // L, None, :]
+    flat_out[:n_full] = for_full.reshape(n_full, -1)
+    if n_full < n:
+        r = n - n_full
+        flat_out[n_full:] = resp[n_full:] + grow[:r] * carry[-1]
     return out
 
 

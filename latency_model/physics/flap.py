@@ -92,6 +92,7 @@ import math
 import numpy as np
 
 from ..dsp import first_order_recursion
+from .inputs import Zero
 
 #: Steps a windowed model keeps (``history="window"``): about 11 s at the paper rig's
 #: 167 µs step, 1 MiB per blade for β and β̇ [-].
@@ -148,13 +149,21 @@ def forcing(c: FlapCoefficients, inputs, omega, psi_blade, t):
     ``omega`` [rad/s], ``psi_blade`` [rad] and ``t`` [s] broadcast together.
     """
     cos, sin = np.cos(psi_blade), np.sin(psi_blade)
-    th = (inputs.collective.value(t) + inputs.lateral_cyclic.value(t) * cos
-          + inputs.longitudinal_cyclic.value(t) * sin)
-    p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
-    pd, qd = inputs.roll_rate.rate(t), inputs.pitch_rate.rate(t)
-    body = 2.0 * omega * (p * cos - q * sin) + pd * sin + qd * cos
-    return (omega * omega * c.C_theta * th + omega * c.C_theta * (p * sin + q * cos)
-            + c.nu0_sq * body - c.heave_per_in * (inputs.hub_heave.value(t) + c.g_in_s2))
+    # Inputs that are identically zero (``Zero``) are left out: each would add exact zeros.
+    th = inputs.collective.value(t)
+    if not isinstance(inputs.lateral_cyclic, Zero):
+        th = th + inputs.lateral_cyclic.value(t) * cos
+    if not isinstance(inputs.longitudinal_cyclic, Zero):
+        th = th + inputs.longitudinal_cyclic.value(t) * sin
+    out = omega * omega * c.C_theta * th
+    if not (isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero)):
+        p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
+        pd, qd = inputs.roll_rate.rate(t), inputs.pitch_rate.rate(t)
+        body = 2.0 * omega * (p * cos - q * sin) + pd * sin + qd * cos
+        out = out + omega * c.C_theta * (p * sin + q * cos) + c.nu0_sq * body
+    out = out - c.heave_per_in * (inputs.hub_heave.value(t) + c.g_in_s2)
+    shape = np.broadcast_shapes(np.shape(omega), np.shape(psi_blade), np.shape(t))
+    return out if out.shape == shape else np.broadcast_to(out, shape).copy()
 
 
 def body_term(inputs, omega, psi, t):
