@@ -163,3 +163,21 @@ def test_history_must_be_known():
     c = FlapCoefficients(1.3, 12.0, 3.69)
     with pytest.raises(ValueError, match="history = 'ring'"):
         FlapModel(c, inputs(), RotorSpeed([(0, 300.0)]), 1, 1e-4, 1.0, history="ring")
+
+
+def test_identification_at_the_steps_refuses_a_moved_window():
+    """loop.identify reads beta by step index: refused once the window has moved on."""
+    from latency_model.loop.identify import free_decay
+
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    rs = RotorSpeed([(0, 300.0)])
+    short = FlapModel(c, inputs(th0=Constant(0.1)), rs, 1, 2.5e-4, 2.0, 64, history="window")
+    short.ensure(1.9)
+    assert short.keeps_every_step  # 8000 steps: the window holds them all
+    free_decay(short, 0, 0.5, 1.9, order=2)
+    import latency_model.physics.flap as fm
+
+    long_run = FlapModel(c, inputs(th0=Constant(0.1)), rs, 1, 2.5e-4, 40.0, 64, history="window")
+    assert not long_run.keeps_every_step and fm.WINDOW_STEPS < long_run.n_steps
+    with pytest.raises(ValueError, match="history='full'"):
+        free_decay(long_run, 0, 0.5, 1.9, order=2)

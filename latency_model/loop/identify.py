@@ -100,10 +100,18 @@ def matrix_pencil(t_s, y, order: int, *, pencil: int | None = None) -> Identifie
 def free_decay(flap, blade: int, t0_s: float, t1_s: float, *, order: int, decimate: int = 4) -> IdentifiedModes:
     """:func:`matrix_pencil` of blade ``blade``'s (0-based) flap angle at the flap model's steps
     between ``t0_s`` and ``t1_s`` [s], every ``decimate``-th step."""
+    _need_full_history(flap)
     h = flap.h
     k0, k1 = int(math.ceil(t0_s / h)), min(int(t1_s / h), flap.k_done)
     k = np.arange(k0, k1 + 1, decimate)
     return matrix_pencil(k * h, flap.beta[k, blade], order)
+
+
+def _need_full_history(flap) -> None:
+    """The step arrays are indexed by step only with the full history (closed-loop runs)."""
+    if not getattr(flap, "keeps_every_step", True):
+        raise ValueError("the flap model keeps a window of its steps (an open-loop run): "
+                         "identification at the steps needs history='full' (control.enabled)")
 
 
 def multiblade_decay(flap, rotor_speed, t0_s: float, t1_s: float, *, order: int, decimate: int = 4,
@@ -112,6 +120,7 @@ def multiblade_decay(flap, rotor_speed, t0_s: float, t1_s: float, *, order: int,
     (``"1s"``) [rad], the multiblade transform of every blade's flap at the flap model's steps
     between ``t0_s`` and ``t1_s`` [s] (every ``decimate``-th step). Its poles are the
     fixed-frame modes: regressing and advancing flap, the servos' (N >= 3 blades)."""
+    _need_full_history(flap)
     h = flap.h
     k0, k1 = int(math.ceil(t0_s / h)), min(int(t1_s / h), flap.k_done)
     k = np.arange(k0, k1 + 1, decimate)

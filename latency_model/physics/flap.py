@@ -314,6 +314,12 @@ class FlapModel:
                          np.zeros(n_arc))
             self._arc_n = 0  # nodes archived so far
 
+    @property
+    def keeps_every_step(self) -> bool:
+        """Whether :attr:`beta` row ``k`` is step ``k`` for every step of the run (the full
+        history, or a window the run fits in)."""
+        return not self._windowed
+
     def _full_history(self, what: str) -> None:
         """Switch a windowed model to the full history (closed loop, inflow: their states
         are indexed by step everywhere), before anything has been integrated."""
