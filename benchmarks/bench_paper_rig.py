@@ -16,8 +16,12 @@ machine, repeat and read the range):
   summaries and the delay analysis) over it.
 
 Each figure is the best of ``--repeat`` runs over the best of the bare timeouts (on a
-busy machine both minima are the least disturbed runs), with the range of each run's
-ratio to the bare timeouts measured just before it.
+busy machine both minima are the least disturbed runs), with the range and median of each
+run's ratio to the bare timeouts measured just before it. On a shared virtual machine
+whose speed drifts over seconds (the bare timeouts alone ranged over 2x on 2026-12-20)
+the best-over-best pairs runs from different periods; the per-run ratios compare runs
+seconds apart, and their median is the steadier figure. The CPU-time ratios of the same
+runs are printed too.
 Events per frame come from one more run whose environment counts the events it
 processes (kept out of the timed runs). Peak memory (RSS at 30, 300, 600 s) is
 ``benchmarks/bench_memory.py``. Run it on purpose (it is not a test):
@@ -45,16 +49,25 @@ from latency_model.runner import Model, resolve
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: CPU seconds of the figures, beside their wall seconds (the same runs): on a shared
+#: virtual machine the wall time includes time the machine gave to others (steal, a
+#: host's other guests), the CPU time of this process does not.
+CPU: dict[str, list] = {}
+
+
 def bare_timeouts(n: int = 1_000_000) -> float:
-    """Wall time of ``n`` bare SimPy timeouts in one process [s]."""
+    """Wall time of ``n`` bare SimPy timeouts in one process [s] (CPU time in :data:`CPU`)."""
     def proc(env):
         for _ in range(n):
             yield env.timeout(1e-6)
 
     env = simpy.Environment()
     env.process(proc(env))
+    gc.collect()
+    c = time.process_time()
     t = time.perf_counter()
     env.run()
+    CPU.setdefault("bare", []).append(time.process_time() - c)
     return time.perf_counter() - t
 
 
@@ -76,10 +89,13 @@ def count_events(scn) -> tuple[int, int]:
     return n, m.frames.n
 
 
-def timed(fn) -> float:
+def timed(fn, key: str | None = None) -> float:
     gc.collect()
+    c = time.process_time()
     t = time.perf_counter()
     fn()
+    if key is not None:
+        CPU.setdefault(key, []).append(time.process_time() - c)
     return time.perf_counter() - t
 
 
@@ -89,9 +105,13 @@ def whole_process(scenario: str, duration_s: float) -> float:
     exe = Path(sys.executable).with_name("latency-model")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "latency_model"]
     cmd += ["run", scenario, "--duration", repr(duration_s)]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU.setdefault("process", []).append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+    return wall
 
 
 def figure(label: str, ratios: list[float], seconds: list[float], bare_best_s: float, target: float | None) -> None:
@@ -99,8 +119,9 @@ def figure(label: str, ratios: list[float], seconds: list[float], bare_best_s: f
     and the range of the ratios of each run to the bare timeouts just before it."""
     best = min(seconds)
     tgt = f"(target <= {target})" if target is not None else ""
+    med = sorted(ratios)[len(ratios) // 2]
     print(f"  {label:38s} {best:7.3f} s = {best / bare_best_s:.2f} x bare"
-          f"  [per-run ratios {min(ratios):.2f}-{max(ratios):.2f}] {tgt}")
+          f"  [per-run ratios {min(ratios):.2f}-{max(ratios):.2f}, median {med:.2f}] {tgt}")
 
 
 def main() -> None:
@@ -123,7 +144,7 @@ def main() -> None:
             bare = bare_timeouts()
             bares.append(bare)
             if key == "sim":
-                t = timed(lambda: Model(full).run())
+                t = timed(lambda: Model(full).run(), "sim")
             elif key == "analysis":
                 def run_and_analyse():
                     nonlocal result
@@ -134,7 +155,7 @@ def main() -> None:
                     result = RunResult.from_model(m)
                     shares["result"].append((time.perf_counter() - t1) / (t1 - t0))
                     shares["sim_s"] = t1 - t0
-                t = timed(run_and_analyse)
+                t = timed(run_and_analyse, "analysis")
                 # The delay analysis alone (fits, decomposition, LOES, Padé, plant
                 # identification), once more on the finished run, with the BLAS
                 # thread limit RunResult uses.
@@ -143,7 +164,7 @@ def main() -> None:
                     ta = timed(lambda: delay_analysis(result, full))
                 shares["delay"].append(ta / shares["sim_s"])
             else:
-                t = timed(fn)
+                t = timed(fn, "timing")
             rows[key][0].append(t / bare)
             rows[key][1].append(t)
         if not args.no_process:
@@ -160,6 +181,9 @@ def main() -> None:
     figure("simulation + all analysis", *rows["analysis"], bare, 1.5)
     if not args.no_process:
         figure("whole `latency-model run` process", *rows["process"], bare, 2.5)
+    cb = min(CPU["bare"])
+    cpu = ", ".join(f"{k} {min(CPU[k]) / cb:.2f}" for k in ("timing", "sim", "analysis", "process") if k in CPU)
+    print(f"  the same, CPU time over CPU time       {cpu} x bare (bare {cb:.3f} s CPU)")
     print(f"  delay analysis / simulation            {min(shares['delay']):.2f}  [range {min(shares['delay']):.2f}-"
           f"{max(shares['delay']):.2f}] (target <= 0.25; fits, decomposition, LOES, Pade, plant identification)")
     print(f"  RunResult.from_model / simulation      {min(shares['result']):.2f}  [range {min(shares['result']):.2f}-"
