@@ -34,7 +34,8 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
     computes. Within each block of ``block`` steps the response to the block's inputs is
     one product with the lower-triangular Toeplitz matrix of ``lam**k`` (only non-negative
     powers, so it is stable for ``|lam| <= 1``); the state carried into a block adds
-    ``lam**(k+1)`` times it. Only the loop over blocks is in Python.
+    ``lam**(k+1)`` times it, and the carries are the same recursion over the blocks' ends
+    with the pole ``lam**block`` (recursively), so time and memory are linear in ``n``.
 
     Parameters
     ----------
@@ -66,6 +67,12 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
     if n == 0:
         return out
     L = min(int(block), n)
+    if L == 1:  # blocks of one step: the recursion itself
+        z = np.broadcast_to(np.asarray(z_init, dtype=dtype), tail).copy()
+        for k in range(n):
+            z = lam * z + u[k]
+            out[k] = z
+        return out
     p = lam ** np.arange(L + 1, dtype=float)  # lam^0 .. lam^L
     i = np.arange(L)
     T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
@@ -81,14 +88,12 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
     z0 = np.broadcast_to(np.asarray(z_init, dtype=dtype), tail).reshape(-1)
     # The state carried into block b (the end of block b − 1), C_b = λ^L C_{b−1} + e_{b−1}
     # with e_j the zero-state response at the end of block j and C_0 = z0: the same
-    # recursion one level up, as one product with the Toeplitz matrix of λ^{L k}.
+    # recursion one level up, with the pole λ^L (so the cost stays linear in n).
     nblk = -(-n // L)
-    ends = resp[L - 1:n_full:L][:nblk - 1]  # e_j of the blocks another block follows
-    PL = p[L] ** np.arange(nblk, dtype=float)  # λ^{L k}
-    b = np.arange(nblk)
-    Mk = b[:, None] - 1 - b[None, :nblk - 1]  # b − 1 − j
-    M = np.where(Mk >= 0, PL[np.clip(Mk, 0, None)], 0.0).astype(dtype)
-    carry = PL[:, None].astype(dtype) * z0[None, :] + M @ ends
+    carry = np.empty((nblk, z0.size), dtype=dtype)
+    carry[0] = z0
+    if nblk > 1:
+        carry[1:] = first_order_recursion(p[L], resp[L - 1:n_full:L][:nblk - 1], z0, block)
     flat_out = out.reshape(n, -1)
     grow = p[1:, None]
     for_full = resp[:n_full].reshape(n // L, L, -1) + grow[None, :, :] * carry[:n // L, None, :]

@@ -58,9 +58,9 @@ BYTES_PER_FRAME_PHYSICS = 400
 #: Memory per flap-model step [byte], with the full history (a closed loop): ``FlapModel``
 #: holds beta, beta_dot per blade and the pitch attitude, float64, for every step of the
 #: run (``physics/flap.py``), and beta_ddot per blade for the latest blocks: 8 + 3 x 8 per
-#: blade, rounded up. An open-loop run keeps a window and archives every
-#: ``ARCHIVE_STEPS``-th step (beta, beta_dot, beta_ddot, pitch attitude): the same bytes
-#: over ``ARCHIVE_STEPS``.
+#: blade, rounded up. An open-loop run without inflow keeps a window and archives every
+#: m-th step (beta, beta_dot, beta_ddot, pitch attitude; ``physics.flap.archive_stride``):
+#: the same bytes over m.
 BYTES_PER_FLAP_STEP = 8
 BYTES_PER_FLAP_STEP_BLADE = 24
 #: Memory of the imports and a short run [byte]: the same benchmarks' intercept at 0 s
@@ -173,9 +173,13 @@ def estimate(scn) -> WorkEstimate:
     nodes = 1 + len(scn.boards)
     per_frame = BYTES_PER_FRAME_TIMING * nodes / 3 + (BYTES_PER_FRAME_PHYSICS if physics else 0)
     per_step = BYTES_PER_FLAP_STEP + BYTES_PER_FLAP_STEP_BLADE * r.blades
-    if not scn.control.enabled:  # the windowed history (physics/flap.py)
-        from .physics.flap import ARCHIVE_STEPS
-        per_step = per_step / ARCHIVE_STEPS
+    if physics:
+        from .physics.flap import WINDOW_STEPS, archive_stride
+        m = archive_stride(scn.flap.step_s)
+        # The windowed history (physics/flap.py): open loop, no inflow, a step fine enough
+        # for an archive, and more steps than the window holds.
+        if not scn.control.enabled and scn.flap.inflow == "none" and m and steps > WINDOW_STEPS:
+            per_step = per_step / m
     memory = BASE_BYTES + frames * per_frame + steps * per_step
     # The run's words: its length, and its trigger rate where it is highest.
     rates = [(_trigger_rate(rp, c.samples_per_rev, c.min_rpm, c.fallback_hz), rp) for _, rp in bps]

@@ -197,7 +197,14 @@ class ColumnTable:
             v = self._cols[key]
             return v() if isinstance(v, Derived) else v
         mask = np.asarray(key)
+        if mask.dtype != bool or mask.shape != (self._n,):
+            raise TypeError(f"ColumnTable[{type(key).__name__}]: a column name, or a boolean mask of "
+                            f"{self._n} rows")
         return ColumnTable({k: self[k][mask] for k in self._cols})
+
+    def __iter__(self):
+        """The column names, in order (as a DataFrame iterates)."""
+        return iter(self._cols)
 
     def __contains__(self, name) -> bool:
         return name in self._cols

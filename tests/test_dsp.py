@@ -107,3 +107,21 @@ def test_next_fast_len_is_scipys():
 
     for n in list(range(1, 3000)) + [10007, 65537, 999983, 2**20 + 1]:
         assert next_fast_len(n) == sfft.next_fast_len(n, real=True), n
+
+
+def test_first_order_recursion_is_linear_in_time_and_memory():
+    """A million complex steps (a long fit record, a long first flap block): the carries
+    between blocks recurse, so memory stays a few times the input's."""
+    import tracemalloc
+
+    rng = np.random.default_rng(3)
+    n = 1_000_000
+    lam = 0.9995 * np.exp(0.01j)
+    u = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+    ref = signal.lfilter([1.0], [1.0, -lam], u, zi=[lam * 0.3])[0]
+    tracemalloc.start()
+    got = first_order_recursion(lam, u, 0.3)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 6 * u.nbytes
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.max(np.abs(ref)))

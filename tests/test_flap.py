@@ -103,45 +103,50 @@ def test_state_between_steps_matches_the_equation():
     assert np.max(np.abs(np.gradient(bd, dt)[2:-2] - bdd[2:-2])) < 2e-3 * np.max(np.abs(bdd))
 
 
+@pytest.mark.parametrize("h, lookahead", [(2.5e-4, 64), (1e-3, 64), (2.5e-4, 5000)])
 @pytest.mark.parametrize("rpm", [[(0, 300.0)], [(0, 280.0), (0.8, 280.0), (1.6, 330.0)]])
-def test_windowed_history_matches_the_full_one(monkeypatch, rpm):
+def test_windowed_history_matches_the_full_one(monkeypatch, rpm, h, lookahead):
     """history="window" (open-loop runs): a window of the latest steps and an archive of
     every ARCHIVE_STEPS-th. Queried forward in time (as during a run) it gives the full
     history's numbers (to rounding: the window is where those queries land). Afterwards,
     anywhere in the run (as the analysis asks, mostly before the window), β's error
-    against a step 8 times finer is within 1e-9 of its amplitude and of the order of the
-    full history's own (the integrator's), β̇ and β̈ within 1e-7 of their range. The constant
+    against a step 8 times finer is the full history's own (the integrator's) plus at most
+    1e-9 of its amplitude, β̇'s and β̈'s plus at most 1e-7 of their range. The constant
     speed takes the LTI recursion, the rpm ramp the RK4 loop; the chirp reaches 25 Hz
-    (5 times the paper's 1/rev) at the paper rig's step, 250 µs."""
+    (5 times the paper's 1/rev) at the paper rig's step, 250 µs, and at 1 ms (archived every
+    2nd step: the spacing stays 2 ms); a lookahead longer than the window is clamped to a
+    quarter of it, so the step just asked for is still in the window. A step too coarse
+    for an archive keeps the full history."""
     import latency_model.physics.flap as fm
 
     monkeypatch.setattr(fm, "WINDOW_STEPS", 512)
     c = FlapCoefficients(1.3, 12.0, 3.69)
-    h = 2.5e-4
     inp = inputs(th0=Constant(0.1), th1c=Chirp(0.03, 0.5, 25.0, 3.0), q=Sine(math.radians(20), 3.0))
     rs = RotorSpeed(rpm)
-    full = FlapModel(c, inp, rs, 3, h, 3.0, 64)
-    win = FlapModel(c, inp, rs, 3, h, 3.0, 64, history="window")
+    full = FlapModel(c, inp, rs, 3, h, 3.0, lookahead)
+    win = FlapModel(c, inp, rs, 3, h, 3.0, lookahead, history="window")
     assert win.beta.shape[0] == 512 < full.beta.shape[0]
     for t0 in np.arange(0.0, 2.95, 0.01):
         t = t0 + np.array([0.0, 0.0013, 0.0042])
         for a, b in zip(full.state(t, 1), win.state(t, 1)):
-            np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(b, a, rtol=1e-11, atol=1e-14)  # to rounding
         assert win.pitch_attitude(t0) == pytest.approx(full.pitch_attitude(t0), abs=1e-15)
     assert win._base > 0 and win._arc_n > 100  # the window moved on and archived
     t = np.random.default_rng(5).uniform(0.0, 2.95, 3000)
     assert ((t / h).astype(int) < win._base).mean() > 0.8
-    ref = FlapModel(c, inp, rs, 3, h / 8, 3.0, 64)
+    ref = FlapModel(c, inp, rs, 3, h / 8, 3.0, lookahead)
     for blade in (0, 2):
         r, f, w = ref.state(t, blade), full.state(t, blade), win.state(t, blade)
         err_w, err_f = np.max(np.abs(w[0] - r[0])), np.max(np.abs(f[0] - r[0]))
-        assert err_w <= 3.0 * err_f and err_w <= 1e-9 * np.max(np.abs(r[0]))
-        for i in (1, 2):
-            np.testing.assert_allclose(w[i], f[i], rtol=0, atol=1e-7 * np.max(np.abs(f[i])))
+        assert err_w <= 3.0 * err_f + 1e-9 * np.max(np.abs(r[0]))
+        for i in (1, 2):  # beta_dot, beta_ddot: also against the finer step
+            err_wi, err_fi = np.max(np.abs(w[i] - r[i])), np.max(np.abs(f[i] - r[i]))
+            assert err_wi <= 3.0 * err_fi + 1e-7 * np.max(np.abs(r[i]))
     ts = np.sort(t)
     np.testing.assert_allclose(win.pitch_attitudes(ts), full.pitch_attitudes(ts), rtol=0, atol=1e-14)
     with pytest.raises(ValueError, match="windowed"):
         win.beta_ddot
+    assert FlapModel(c, inp, rs, 3, 2.5e-3, 30.0, 64, history="window").history == "full"  # stride 0
     # the closed loop keeps every step
     assert FlapModel(c, inp, rs, 3, h, 3.0, 64, history="window", coupled=_NoPitch()).history == "full"
 

@@ -70,3 +70,31 @@ def test_loes_recovers_a_known_lag():
     assert math.isclose(fit.tau_s, 2.9e-3, rel_tol=1e-7)
     assert math.isclose(fit.T_s, 1.6e-3, rel_tol=1e-7)
     assert fit.cost < 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(T=st.floats(0.0, 4e-3), noise=st.floats(0.0, 0.05), seed=st.integers(0, 10**6))
+def test_loes_from_a_start_is_the_local_least_squares_from_it(T, noise, seed):
+    """start= (the record's halves from the whole record's fit) follows the profile
+    downhill from the start's T: never above the half's cost at the start's T, the same
+    data from their own fit give that fit back, and on clean data (one minimum) it is
+    where least_squares started at the start goes. (On noisy data two local methods can
+    stop in different local minima; the README's paper run gives the same halves.)"""
+    fr, mask = _response(1.0, 2.5e-3, T, noise, seed)
+    tpd = 2.5e-3 + T
+    whole = fit_loes(fr, mask, tpd, 40.0)
+    again = fit_loes(fr, mask, tpd, 40.0, start=whole)
+    assert math.isclose(again.T_s, whole.T_s, rel_tol=1e-6, abs_tol=1e-9)
+    assert again.cost <= whole.cost * (1 + 1e-9) + 1e-15
+    half = np.zeros_like(mask)
+    half[: mask.size // 2] = True
+    h = fit_loes(fr, half, tpd, 20.0, start=whole)
+    hi = 2 * tpd
+    ref = _lsq(fr, half, "loes", [whole.K, min(whole.tau_s, hi), min(whole.T_s, hi)], [1e-6, 0.0, 0.0],
+               [np.inf, hi, hi])
+    H, f, W = fr.H[half], fr.f_hz[half], coherence_weight(fr.coherence[half])
+    r0 = _residuals(H, W, loes_response(f, h.K, h.tau_s, whole.T_s))  # best K, tau at another T cost more
+    assert h.cost <= float(r0 @ r0) * (1 + 1e-12) + 1e-15
+    if noise < 0.01 and T > 2e-4:
+        assert h.cost <= 2 * ref.cost * (1 + 1e-7) + 1e-12
+        assert math.isclose(h.T_s, ref.x[2], rel_tol=1e-4, abs_tol=1e-8)

@@ -225,9 +225,10 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     0 ≤ τ ≤ 2 τ_pd (a first-order lag adds at most its T to the phase delay, so together
     they cannot exceed the pure delay by much).
 
-    ``start``, a fit whose τ the phase regression starts from instead of ``τ_pd − T``
-    (the halves of a record start from the whole record's fit, so that they stay on the
-    same branch of the wrapped phase).
+    ``start``, a fit to refine instead of scanning: T followed downhill from its T, a scan
+    cell at a time, to the minimum it lies in, τ's regression from its τ (the halves of a
+    record start from the whole record's fit, so that they stay in the same minimum and on
+    the same branch of the wrapped phase, as a local least-squares method started there).
 
     ``halves``, the same fit on each half of the record, add a record-length term to each
     parameter's uncertainty, ``σ = √(CR² + (Δ/2)²)`` with Δ the difference between the
@@ -256,11 +257,30 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
         dp = np.angle(np.exp(1j * (ph + w * tau + np.arctan(w * T))))
         return float(np.dot(sw2, dm * dm) + pw * np.dot(sw2, dp * dp)), K, tau
 
-    # The profile over 0 <= T <= hi: a scan, then golden section in the best point's cell.
-    Ts = np.linspace(0.0, hi, LOES_T_SCAN)
-    costs = [profile(T)[0] for T in Ts]
-    i = int(np.argmin(costs))
-    a, b = Ts[max(i - 1, 0)], Ts[min(i + 1, Ts.size - 1)]
+    cell = hi / (LOES_T_SCAN - 1)
+    if start is None:
+        # The profile over 0 <= T <= hi: a scan, then golden section in the best point's cell.
+        Ts = np.linspace(0.0, hi, LOES_T_SCAN)
+        costs = [profile(T)[0] for T in Ts]
+        i = int(np.argmin(costs))
+        a, b = Ts[max(i - 1, 0)], Ts[min(i + 1, Ts.size - 1)]
+    else:
+        # From a given fit (a half of the record from the whole record's): downhill from its
+        # T in steps of a scan cell until the profile rises again, so that it stays in the
+        # same minimum, then golden section in the last bracket.
+        T0 = min(max(start.T_s, 0.0), hi)
+        j0 = profile(T0)[0]
+        lo_T, hi_T = max(T0 - cell, 0.0), min(T0 + cell, hi)
+        step = cell if profile(hi_T)[0] < min(j0, profile(lo_T)[0]) else -cell
+        prev, cur, jcur = T0 - step, T0, j0
+        while 0.0 < cur < hi:
+            nxt = min(max(cur + step, 0.0), hi)
+            jn = profile(nxt)[0]
+            if jn >= jcur:
+                break
+            prev, cur, jcur = cur, nxt, jn
+        Ts, costs, i = [cur], [jcur], 0
+        a, b = sorted((min(max(prev, 0.0), hi), min(max(cur + step, 0.0), hi)))
     g = (math.sqrt(5.0) - 1.0) / 2.0
     c, d = b - g * (b - a), a + g * (b - a)
     jc, jd = profile(c)[0], profile(d)[0]
@@ -273,7 +293,7 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
             a, c, jc = c, d, jd
             d = a + g * (b - a)
             jd = profile(d)[0]
-    cands = [(costs[i], Ts[i]), (jc, c), (jd, d)]
+    cands = [(costs[i], Ts[i]), (jc, c), (jd, d), (profile(a)[0], a), (profile(b)[0], b)]
     T_best = min(cands)[1]
     _, K_best, tau_best = profile(T_best)
     best = _lsq_result(H, W, f, K_best, tau_best, T_best)

@@ -97,8 +97,26 @@ from .inputs import Zero
 #: Steps a windowed model keeps (``history="window"``): about 11 s at the paper rig's
 #: 167 µs step, 1 MiB per blade for β and β̇ [-].
 WINDOW_STEPS = 1 << 16
-#: Every this many steps is archived when the window moves on (``history="window"``) [-].
+#: At most every this many steps is archived when the window moves on (``history="window"``) [-].
 ARCHIVE_STEPS = 8
+#: The archive's spacing is at most this: with it the archive's quintic Hermite is within
+#: 1e-9 of the flap amplitude for content to 25 Hz (5/rev at 300 rpm), of the order of the
+#: integrator's own error at the paper rig's step (tested) [s].
+ARCHIVE_SPACING_MAX_S = 2.0e-3
+
+
+def archive_stride(step_s: float) -> int:
+    """Steps between archived steps for a flap step ``step_s`` [s]: ``ARCHIVE_STEPS``, fewer
+    for a coarse step (the spacing at most :data:`ARCHIVE_SPACING_MAX_S`); below 2 a window
+    would save nothing, and the model keeps the full history (0).
+
+    Examples
+    --------
+    >>> archive_stride(2.5e-4), archive_stride(1e-3), archive_stride(2.5e-3)
+    (8, 2, 0)
+    """
+    m = min(ARCHIVE_STEPS, int(math.floor(ARCHIVE_SPACING_MAX_S / step_s * (1 + 1e-12))))
+    return m if m >= 2 else 0
 
 #: Standard gravity [in/s²] (9.80665 m/s² / 0.0254 m/in).
 G_IN_S2 = 9.80665 / 0.0254
@@ -241,11 +259,12 @@ class FlapModel:
         ``"full"`` keeps (β, β̇) and the pitch attitude at every step: :attr:`beta` row
         ``k`` is step ``k``. ``"window"`` (the open-loop runs) bounds the memory: it keeps
         the latest :data:`WINDOW_STEPS` steps (row ``k - _base``), where the sensors read
-        during the run, and archives every :data:`ARCHIVE_STEPS`-th step's (β, β̇, β̈) as
+        during the run, and archives every m-th step's (β, β̇, β̈; :func:`archive_stride`) as
         the window moves on. An instant before the window is then the quintic Hermite
         interpolant of the two archived steps around it (error O((m h)⁶), below 1e-9 of
-        the flap amplitude for content under 30 Hz at the paper rig's step; tested), so
-        the delay analysis reads the truth anywhere in the run at 1/8 of the memory.
+        the flap amplitude for content to 25 Hz at the paper rig's step; tested), so
+        the delay analysis reads the truth anywhere in the run at 1/m of the memory. A
+        step too coarse for an archive (``archive_stride`` 0) keeps the full history.
         Within the window the numbers are those of ``"full"``. A closed loop or inflow
         switches the model to ``"full"`` (their studies read every step).
     """
@@ -292,8 +311,11 @@ class FlapModel:
     # -- storage -------------------------------------------------------------------------
     def _allocate(self, history: str) -> None:
         """The step arrays: every step (``"full"``), or the latest :data:`WINDOW_STEPS`
-        steps and an archive of every :data:`ARCHIVE_STEPS`-th (``"window"``; the class
-        docstring). Nothing may have been integrated yet."""
+        steps and an archive of every m-th (``"window"``; the class docstring). Nothing may
+        have been integrated yet."""
+        self._m = archive_stride(self.h)
+        if not self._m:
+            history = "full"
         self.history = history
         rows = self.n_steps + 1 if history == "full" else min(self.n_steps + 1, WINDOW_STEPS)
         #: Step of row 0 of :attr:`beta`, :attr:`beta_dot` and :attr:`pitch_att` (0 with
@@ -307,9 +329,9 @@ class FlapModel:
         self.pitch_att = np.zeros(rows)
         self._windowed = rows < self.n_steps + 1
         if self._windowed:
-            n_arc = self.n_steps // ARCHIVE_STEPS + 2
+            n_arc = self.n_steps // self._m + 2
             #: The archive: β [rad], β̇ [rad/s], β̈ [rad/s²] (n, N_b) and the pitch
-            #: attitude [rad] (n,) at steps 0, m, 2m, ... (m = ARCHIVE_STEPS).
+            #: attitude [rad] (n,) at steps 0, m, 2m, ... (m = archive_stride(h)).
             self._arc = (np.zeros((n_arc, self.nb)), np.zeros((n_arc, self.nb)), np.zeros((n_arc, self.nb)),
                          np.zeros(n_arc))
             self._arc_n = 0  # nodes archived so far
@@ -337,7 +359,7 @@ class FlapModel:
         rows = self.beta.shape[0]
         if k1 - self._base < rows:
             return
-        m = ARCHIVE_STEPS
+        m = self._m
         new = m * ((k0 - rows // 4) // m)
         if new <= self._base:
             raise RuntimeError("flap model: an integration block longer than its history window")
@@ -350,7 +372,7 @@ class FlapModel:
 
     def _archive_through(self, k_last: int) -> None:
         """Archive the steps ``j m <= k_last`` not archived yet (all in the window)."""
-        m = ARCHIVE_STEPS
+        m = self._m
         j = np.arange(self._arc_n, k_last // m + 1)
         if not j.size:
             return
@@ -367,7 +389,7 @@ class FlapModel:
         """β [rad] and β̇ [rad/s] at instants before the window, from the archive: the
         quintic Hermite interpolant of (β, β̇, β̈) at the two archived steps around each
         instant, O(H⁶) with H = m h (β̇ is its derivative, O(H⁵))."""
-        H = ARCHIVE_STEPS * self.h
+        H = self._m * self.h
         x = t / H
         j = np.clip(np.floor(x).astype(np.intp), 0, self._arc_n - 2)
         s = x - j
@@ -387,7 +409,7 @@ class FlapModel:
         """Pitch attitude [rad] before the window: the archived step's attitude plus the
         same Simpson increments of q (the input) the integration adds step by step, then
         linear within the step, as with the full history (equal to rounding)."""
-        h, m = self.h, ARCHIVE_STEPS
+        h, m = self.h, self._m
         k = np.maximum((t / h).astype(np.intp), 0)
         j = np.minimum(k // m, self._arc_n - 1)
         i = np.arange(m + 1)
@@ -533,6 +555,9 @@ class FlapModel:
         k_to = k_need if self.pitch is not None else min(self.n_steps, k_need + self.lookahead)
         if self._windowed:  # blocks of at most a quarter window, so that the window can slide
             chunk = self.beta.shape[0] // 4
+            # no further ahead than a quarter window either, so that what was just asked
+            # for stays in the window (its numbers those of the full history)
+            k_to = min(k_to, max(k_need, self.k_done) + chunk)
             while self.k_done < k_to:
                 k1 = min(k_to, self.k_done + chunk)
                 self._slide(self.k_done, k1)
