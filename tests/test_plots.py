@@ -190,8 +190,8 @@ def test_bode_without_loes(physics_run):
 
 
 def test_plant_phase_is_unwrapped(physics_run):
-    plant = physics_run.delay.plant["_arrays"]
-    fig = plots.plant_figure(tpp=plant["tpp"])
+    tpp = physics_run.delay.plant.tpp  # a typed PlantCurve
+    fig = plots.plant_figure(tpp=(tpp.identified, tpp.analytic_H))
     ph = fig.axes[1].get_lines()[0].get_ydata()
     ph = ph[np.isfinite(ph)]
     assert ph.size > 10 and np.max(np.abs(np.diff(ph))) < 90.0

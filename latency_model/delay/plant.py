@@ -5,6 +5,7 @@ equations: pitch → tip-path plane (the paper's Figure 11) and flap → blade a
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,7 +85,54 @@ def _compare(fr, H_an, band):
             "n_points": int(m.sum())}
 
 
-def plant_responses(result, dt_s: float = 2e-3) -> dict:
+@dataclass(frozen=True)
+class PlantCurve:
+    """One identified plant response and the model's analytic one at its frequencies.
+
+    Attributes
+    ----------
+    identified : FrequencyResponse
+        From the chirp run.
+    analytic_H : numpy.ndarray
+        The analytic response at ``identified.f_hz`` (complex, the identified one's unit).
+    """
+
+    identified: FrequencyResponse
+    analytic_H: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlantResponses:
+    """The plant identification of a chirp run (:func:`plant_responses`).
+
+    Attributes
+    ----------
+    pitch_to_tpp : dict
+        Lateral cyclic → β1s against the analytic response: ``band_hz``,
+        ``max_mag_error_db``, ``max_phase_error_deg``, ``n_points``, ``input``, ``output``.
+    tpp : PlantCurve
+        Its curves.
+    flap_to_accel : dict or None
+        β → the outboard blade accelerometer, the same keys plus ``station_in`` and
+        ``analytic_zero_hz`` (None without a blade board on the observed blade).
+    accel : PlantCurve or None
+        Its curves.
+    """
+
+    pitch_to_tpp: dict
+    tpp: PlantCurve
+    flap_to_accel: dict | None = None
+    accel: PlantCurve | None = None
+
+    def summary(self) -> dict:
+        """The summary's ``plant_responses`` entry (plain JSON types)."""
+        out = {"pitch_to_tpp": dict(self.pitch_to_tpp)}
+        if self.flap_to_accel is not None:
+            out["flap_to_accel"] = dict(self.flap_to_accel)
+        return out
+
+
+def plant_responses(result, dt_s: float = 2e-3) -> PlantResponses:
     """Identify both plant responses from a chirp run and compare them with the analytic ones."""
     m = result.model
     scn = m.scenario
@@ -100,8 +148,8 @@ def plant_responses(result, dt_s: float = 2e-3) -> dict:
     H_tpp = tpp_response(m.flap.c, omega, fr_tpp.f_hz)
     # The top of the sweep is reached only at the end of the record: leave its last 5 %.
     tpp = _compare(fr_tpp, H_tpp, (f_lo, f_lo + 0.95 * (f_hi - f_lo)))
-    out = {"pitch_to_tpp": {**tpp, "input": "lateral cyclic θ1c [rad]", "output": "β1s [rad]"},
-           "_arrays": {"tpp": (fr_tpp, H_tpp)}}
+    pitch_to_tpp = {**tpp, "input": "lateral cyclic θ1c [rad]", "output": "β1s [rad]"}
+    flap_to_accel = accel = None
     tr = result.trace_table
     acc_cols = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
     blade_boards = [b for b in scn.boards if b.mount == "blade" and b.blade == scn.observer.blade]
@@ -115,7 +163,7 @@ def plant_responses(result, dt_s: float = 2e-3) -> dict:
         H_acc = accel_response(r_out, scn.rotor.hinge_offset_in, omega, fr_acc.f_hz)
         acc = _compare(fr_acc, H_acc, (0.5, min(0.4 * fs, 3 * omega / (2 * math.pi))))
         zero = omega / (2 * math.pi) * math.sqrt(r_out / (r_out - scn.rotor.hinge_offset_in))
-        out["flap_to_accel"] = {**acc, "station_in": r_out, "analytic_zero_hz": zero,
-                                "input": "β [rad]", "output": f"{col} [in/s²]"}
-        out["_arrays"]["accel"] = (fr_acc, H_acc)
-    return out
+        flap_to_accel = {**acc, "station_in": r_out, "analytic_zero_hz": zero,
+                         "input": "β [rad]", "output": f"{col} [in/s²]"}
+        accel = PlantCurve(fr_acc, H_acc)
+    return PlantResponses(pitch_to_tpp, PlantCurve(fr_tpp, H_tpp), flap_to_accel, accel)

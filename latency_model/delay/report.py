@@ -178,8 +178,9 @@ class DelayReport:
         Estimate / truth.
     band_mask : ndarray of bool
         The fit band's points of ``fr``.
-    plant : dict or None
-        Plant responses (see :mod:`latency_model.delay.plant`).
+    plant : PlantResponses, dict or None
+        Plant responses (:class:`latency_model.delay.plant.PlantResponses`), or
+        ``{"error": ...}`` when the run could not identify them.
     """
 
     equivalent_delay_s: dict
@@ -200,7 +201,7 @@ class DelayReport:
     crossover_hz: tuple
     fr: FrequencyResponse = field(repr=False)
     band_mask: np.ndarray = field(repr=False)
-    plant: dict | None = field(default=None, repr=False)
+    plant: object | None = field(default=None, repr=False)
 
     def plot(self, title: str = ""):
         """The Bode plot of estimate/true with the recommended delay and the LOES
@@ -213,7 +214,7 @@ class DelayReport:
                            loes={"K": lo.K, "tau_s": lo.tau_s, "T_s": lo.T_s}, rev_hz=self.rev_hz,
                            crossover_hz=self.crossover_hz, title=title)
 
-    def with_plant(self, plant: dict | None) -> "DelayReport":
+    def with_plant(self, plant) -> "DelayReport":
         from dataclasses import replace
 
         return replace(self, plant=plant)
@@ -239,5 +240,5 @@ class DelayReport:
             "pade": self.pade,
         }
         if self.plant is not None:
-            out["plant_responses"] = {k: v for k, v in self.plant.items() if k != "_arrays"}
+            out["plant_responses"] = dict(self.plant) if isinstance(self.plant, dict) else self.plant.summary()
         return out

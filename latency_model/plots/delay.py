@@ -28,10 +28,12 @@ def delay_figures(result) -> dict:
     rev_hz = float(model.rotor_speed.omega(0.0)) / (2 * math.pi)
     rep = result.delay
     figs = {"bode": rep.plot(title=f"{scn.name}: estimate / true flap")}
-    plant = (rep.plant or {}).get("_arrays")
-    if plant:
-        zero = rep.plant.get("flap_to_accel", {}).get("analytic_zero_hz")
-        figs["plant"] = plant_figure(tpp=plant.get("tpp"), accel=plant.get("accel"), rev_hz=rev_hz,
+    plant = rep.plant
+    if plant is not None and not isinstance(plant, dict):  # a dict: {"error": ...}
+        zero = (plant.flap_to_accel or {}).get("analytic_zero_hz")
+        curves = {k: None if c is None else (c.identified, c.analytic_H)
+                  for k, c in (("tpp", plant.tpp), ("accel", plant.accel))}
+        figs["plant"] = plant_figure(tpp=curves["tpp"], accel=curves["accel"], rev_hz=rev_hz,
                                      accel_zero_hz=zero, title=f"{scn.name}: plant responses from the chirp")
     return figs
 
