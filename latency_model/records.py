@@ -237,6 +237,12 @@ class ColumnTable:
         return f"ColumnTable({self._n} rows: {', '.join(self._cols)})"
 
 
+def column(table, name: str) -> np.ndarray:
+    """Column ``name`` of a :class:`ColumnTable` or a ``pandas.DataFrame``, as an array
+    (what the summaries accept either way)."""
+    return np.asarray(table[name])
+
+
 class Derived:
     """A column computed when read: ``base + offset`` (``base`` an array, ``offset`` a
     float), for :class:`ColumnTable`."""

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
 from types import SimpleNamespace
 
 import numpy as np
@@ -250,11 +249,13 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
 
     def profile(T):
         """K and τ best for this T (closed form), and the cost J there."""
-        K = _gain_lsq(mag + 10 * np.log10(1 + (w * T) ** 2), sw2)
+        mag_t = mag + 10 * np.log10(1 + (w * T) ** 2)  # the magnitude less the lag's roll-off
+        ph_t = ph + np.arctan(w * T)  # the phase less the lag's
+        K = _gain_lsq(mag_t, sw2)
         tau0 = start.tau_s if start is not None else tpd - T
-        tau = _delay_lsq(ph + np.arctan(w * T), w, sw2, tau0, 0.0, hi)
-        dm = mag - 20 * math.log10(K) + 10 * np.log10(1 + (w * T) ** 2)
-        dp = np.angle(np.exp(1j * (ph + w * tau + np.arctan(w * T))))
+        tau = _delay_lsq(ph_t, w, sw2, tau0, 0.0, hi)
+        dm = mag_t - 20 * math.log10(K)
+        dp = np.angle(np.exp(1j * (ph_t + w * tau)))
         return float(np.dot(sw2, dm * dm) + pw * np.dot(sw2, dp * dp)), K, tau
 
     cell = hi / (LOES_T_SCAN - 1)

@@ -94,8 +94,8 @@ import numpy as np
 from ..dsp import first_order_recursion
 from .inputs import Zero
 
-#: Steps a windowed model keeps (``history="window"``): about 11 s at the paper rig's
-#: 167 µs step, 1 MiB per blade for β and β̇ [-].
+#: Steps a windowed model keeps (``history="window"``): about 16 s at the paper rig's
+#: 250 µs step, 1 MiB per blade for β and β̇ [-].
 WINDOW_STEPS = 1 << 16
 #: At most every this many steps is archived when the window moves on (``history="window"``) [-].
 ARCHIVE_STEPS = 8

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..records import ColumnTable
+from ..records import ColumnTable, column as _col
 from .metrics import correlation, transient_end_s
 from .observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
 
@@ -18,11 +18,6 @@ TRUTH_CHUNK_ROWS = 16384
 def traces_table(model, frames):
     """The traces as a ``pandas.DataFrame`` (:func:`trace_columns`)."""
     return trace_columns(model, frames).to_pandas()
-
-
-def _col(table, name: str) -> np.ndarray:
-    """A column of a :class:`~latency_model.records.ColumnTable` (or a DataFrame) as an array."""
-    return np.asarray(table[name])
 
 
 def trace_columns(model, frames) -> ColumnTable:

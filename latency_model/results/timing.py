@@ -12,11 +12,7 @@ import math
 import numpy as np
 
 from ..closed_form import critical_path_byte_times, cycle_times
-
-
-def _col(table, name: str) -> np.ndarray:
-    """A column of a :class:`~latency_model.records.ColumnTable` (or a DataFrame) as an array."""
-    return np.asarray(table[name])
+from ..records import column as _col
 
 
 def _stats(x, keys=("mean", "min", "max", "p99")) -> dict:
