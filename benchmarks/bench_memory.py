@@ -38,7 +38,7 @@ out["run"] = peak()
 offsets = [m.hub_adc.offsets_s] + [a.offsets_s for a in m.board_adcs]
 frames = frame_columns(m.frames, offsets)
 if m.observer is not None:
-    from latency_model.physics.report import trace_columns
+    from latency_model.results.physics import trace_columns
     traces = trace_columns(m, frames)
 out["tables"] = peak()
 del frames

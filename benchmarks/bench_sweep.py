@@ -25,7 +25,7 @@ PAPER = ROOT / "scenarios" / "paper_2011.toml"
 
 
 def sweep_once(n_points: int, duration_s: float, workers: int) -> float:
-    from latency_model import sweep
+    from latency_model.studies import sweep
     from latency_model.scenario import read_mapping
 
     base = read_mapping(PAPER)
@@ -59,7 +59,7 @@ def main() -> None:
                        capture_output=True, text=True)
     cli = time.perf_counter() - t
     assert p.returncode == 0, p.stderr
-    from latency_model.budget.search import budget
+    from latency_model.studies.budget.search import budget
     from latency_model.scenario import read_mapping
 
     t = time.perf_counter()

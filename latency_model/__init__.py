@@ -19,7 +19,7 @@ for them. matplotlib, python-control and Dask load only for a plot, a transfer-f
 export or a scheduler.
 """
 
-from ._version import __version__
+from latency_model._version import __version__
 
 # public name -> submodule that defines it
 _LAZY = {

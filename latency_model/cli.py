@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._version import __version__
+from latency_model._version import __version__
 
 #: The ``run`` progress bar appears only once the simulation has taken this long [s of
 #: wall time], so short runs print nothing extra (tqdm's ``delay``).
@@ -225,9 +225,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("-q/--quiet and -v/--verbose cannot be combined")
     out = _Out(quiet, verbose)
     t0 = time.perf_counter()
-    from . import guard, runner
-    from .results import clean_json
-    from .scenario import ScenarioError, parse_sets
+    from latency_model import guard, runner
+    from latency_model.results import clean_json
+    from latency_model.scenario import ScenarioError, parse_sets
 
     out.stage("import", time.perf_counter() - t0)
     try:
@@ -262,9 +262,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args, scn, out: _Out) -> int:
-    from . import runner
-    from .results import clean_json, format_summary
-    from .scenario import ScenarioError
+    from latency_model import runner
+    from latency_model.results import clean_json, format_summary
+    from latency_model.scenario import ScenarioError
 
     bar = not out.quiet and sys.stderr.isatty()
     hook = _SimProgress(bar) if (bar or out.verbose) and _accepts_progress(runner.run) else None
@@ -355,7 +355,8 @@ def _check_pool_args(args, overrides) -> int | None:
     """The checks ``table`` and ``sweep`` share: the scheduler (and Dask installed), the
     duration, the workers, ``--vary`` against ``--set``, the output directory. Returns an
     exit code when Dask is missing (else None); other bad input raises ScenarioError."""
-    from . import guard, sweep
+    from latency_model import guard
+    from latency_model.studies import sweep
 
     if args.scheduler:
         from importlib.util import find_spec
@@ -371,9 +372,10 @@ def _check_pool_args(args, overrides) -> int | None:
 
 
 def _table(args, overrides, out: _Out) -> int:
-    from . import guard, sweep
-    from .results import format_delay_table
-    from .scenario import apply_override, from_dict, load, read_mapping
+    from latency_model import guard
+    from latency_model.studies import sweep
+    from latency_model.results import format_delay_table
+    from latency_model.scenario import apply_override, from_dict, load, read_mapping
 
     code = _check_pool_args(args, overrides)
     if code is not None:
@@ -404,8 +406,8 @@ def _table(args, overrides, out: _Out) -> int:
 
 
 def _sweep(args, overrides, out: _Out) -> int:
-    from . import sweep
-    from .scenario import ScenarioError
+    from latency_model.studies import sweep
+    from latency_model.scenario import ScenarioError
 
     if args.max_points is not None and args.max_points < 1:
         raise ScenarioError([f"--max-points = {args.max_points}: must be a whole number >= 1"])
@@ -437,13 +439,13 @@ def _sweep(args, overrides, out: _Out) -> int:
 
 
 def _loop(args, overrides, out: _Out) -> int:
-    """``loop``: the closed-loop study (:mod:`latency_model.loop.report`)."""
+    """``loop``: the closed-loop study (:mod:`latency_model.studies.loop`)."""
     import json
     import math
 
-    from . import guard, runner
-    from .loop.report import loop_study
-    from .scenario import ScenarioError
+    from latency_model import guard, runner
+    from latency_model.studies.loop import loop_study
+    from latency_model.scenario import ScenarioError
 
     guard.check_duration(args.duration, overrides)
     if not (math.isfinite(args.rtol) and 1e-6 <= args.rtol <= 0.2):
@@ -474,18 +476,18 @@ def _loop(args, overrides, out: _Out) -> int:
 
 
 def _faults(args, overrides, out: _Out) -> int:
-    """``faults``: the fault table of a scenario's ``[[faults]]`` (:mod:`latency_model.faults.report`),
+    """``faults``: the fault table of a scenario's ``[[faults]]`` (:mod:`latency_model.studies.faults`),
     and the delay table of the run with them against the run without them."""
     import json
     from dataclasses import asdict
 
     import pandas as pd
 
-    from . import guard, runner
-    from .faults.report import fault_table, format_fault_table, write_fault_table
-    from .results import clean_json, delay_row
-    from .results.files import write_json
-    from .scenario import ScenarioError
+    from latency_model import guard, runner
+    from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
+    from latency_model.results import clean_json, delay_row
+    from latency_model.results.files import write_json
+    from latency_model.scenario import ScenarioError
 
     guard.check_duration(args.duration, overrides)
     args.out = guard.check_out_dir(args.out)
@@ -524,10 +526,10 @@ def _faults(args, overrides, out: _Out) -> int:
     try:
         written = write_fault_table(rows, args.out)
         written.append(write_json(result.summary, args.out / "summary.json"))
-        from .sweep import write_tables
+        from latency_model.studies.sweep import write_tables
 
         written.extend(write_tables(pd.DataFrame(table_rows), args.out))
-        from .plots.faults import fault_pngs
+        from latency_model.plots.faults import fault_pngs
 
         written.extend(fault_pngs(result, args.out))
     except OSError as err:
@@ -540,9 +542,9 @@ def _faults(args, overrides, out: _Out) -> int:
 def _budget(args, overrides, out: _Out) -> int:
     import json
 
-    from .budget.search import LIMITS, budget, format_report
-    from .results import clean_json
-    from .scenario import ScenarioError, apply_override, from_dict, read_mapping
+    from latency_model.studies.budget.search import LIMITS, budget, format_report
+    from latency_model.results import clean_json
+    from latency_model.scenario import ScenarioError, apply_override, from_dict, read_mapping
 
     base = read_mapping(args.scenario)
     for k, v in overrides.items():
@@ -551,7 +553,7 @@ def _budget(args, overrides, out: _Out) -> int:
     if args.blade_boards not in ("fixed", "replicate"):
         raise ScenarioError([f"--blade-boards = {args.blade_boards!r}: allowed 'fixed', 'replicate'"])
     if args.plot is not None:
-        from . import guard
+        from latency_model import guard
 
         args.plot = guard.check_out_dir(args.plot, "--plot")
     which = args.only or list(LIMITS)
@@ -565,7 +567,7 @@ def _budget(args, overrides, out: _Out) -> int:
     else:
         out.result(format_report(rep))
     if args.plot is not None:
-        from .plots.budget import budget_pngs
+        from latency_model.plots.budget import budget_pngs
 
         try:
             written = budget_pngs(base, rep, args.plot)

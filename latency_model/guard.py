@@ -174,7 +174,7 @@ def estimate(scn) -> WorkEstimate:
     per_frame = BYTES_PER_FRAME_TIMING * nodes / 3 + (BYTES_PER_FRAME_PHYSICS if physics else 0)
     per_step = BYTES_PER_FLAP_STEP + BYTES_PER_FLAP_STEP_BLADE * r.blades
     if physics:
-        from .physics.flap import WINDOW_STEPS, archive_stride
+        from latency_model.physics.flap import WINDOW_STEPS, archive_stride
         m = archive_stride(scn.flap.step_s)
         # The windowed history (physics/flap.py): open loop, no inflow, a step fine enough
         # for an archive, and more steps than the window holds.
@@ -196,7 +196,7 @@ def check_work(scn, *, force: bool = False) -> WorkEstimate:
     and ``force`` is false. The message gives the estimate and the way out."""
     est = estimate(scn)
     if est.over and not force:
-        from .scenario import ScenarioError
+        from latency_model.scenario import ScenarioError
 
         raise ScenarioError([f"{est.describe()}: beyond the bound ({', '.join(est.over)}). Shorten duration_s, "
                              f"lower the sample rate or coarsen flap.step_s, or give --force to run it anyway"])
@@ -205,7 +205,7 @@ def check_work(scn, *, force: bool = False) -> WorkEstimate:
 
 # -- command-line arguments --------------------------------------------------------------------
 def _error(msg: str):
-    from .scenario import ScenarioError
+    from latency_model.scenario import ScenarioError
 
     return ScenarioError([msg])
 

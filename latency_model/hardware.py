@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import packets as pk
-from .components.adc import Adc
-from .components.links import LinkTiming
-from .components.specs import BoardSpec, ClockSpec, HostSpec, HubSpec, PortSpec
-from .physics.observer import GAIN_PRESETS, ObserverSpec, accommodation_spec
-from .physics.sensors import SensorSpec
+from latency_model import packets as pk
+from latency_model.components.adc import Adc
+from latency_model.components.links import LinkTiming
+from latency_model.components.specs import BoardSpec, ClockSpec, HostSpec, HubSpec, PortSpec
+from latency_model.physics.observer import GAIN_PRESETS, ObserverSpec, accommodation_spec
+from latency_model.physics.sensors import SensorSpec
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -14,24 +14,24 @@ from pathlib import Path
 import numpy as np
 import simpy
 
-from .closed_form import CycleParams
-from .hardware import hardware_from_scenario, observer_spec, sensor_spec
-from .components.board import Board
-from .components.hub import Hub
-from .components.hub_clock import HubClock
-from .components.host import HostReceiver
-from .components.links import HalfDuplexBus, SerialLink
-from .components.rev_source import RevSource
-from .records import FrameColumns, FrameRecord, Retention
-from .results import RunResult
-from .rotor_speed import RotorSpeed
-from .scenario import Scenario, ScenarioError, from_dict, load
-from .physics.flap import FlapCoefficients, FlapModel
-from .physics.inputs import RotorInputs
-from .physics.observer import KinematicObserver
-from .physics.sensors import SensorModel
-from .sources import RandomCounts
-from .faults.schedule import rpm_breakpoints, schedule
+from latency_model.closed_form import CycleParams
+from latency_model.hardware import hardware_from_scenario, observer_spec, sensor_spec
+from latency_model.components.board import Board
+from latency_model.components.hub import Hub
+from latency_model.components.hub_clock import HubClock
+from latency_model.components.host import HostReceiver
+from latency_model.components.links import HalfDuplexBus, SerialLink
+from latency_model.components.rev_source import RevSource
+from latency_model.records import FrameColumns, FrameRecord, Retention
+from latency_model.results import RunResult
+from latency_model.rotor_speed import RotorSpeed
+from latency_model.scenario import Scenario, ScenarioError, from_dict, load
+from latency_model.physics.flap import FlapCoefficients, FlapModel
+from latency_model.physics.inputs import RotorInputs
+from latency_model.physics.observer import KinematicObserver
+from latency_model.physics.sensors import SensorModel
+from latency_model.sources import RandomCounts
+from latency_model.faults.schedule import rpm_breakpoints, schedule
 
 #: How long the run goes on after the last trigger, so frames in flight can finish [s].
 DRAIN_S = 0.05
@@ -117,7 +117,7 @@ class Model:
         # timing run's counts are random).
         toggle = 2 * scn.rotor.blades if plan.of("rev_") and self.sensors is not None else None
         if plan.of("sensor_") or toggle is not None:
-            from .faults.inject import SensorFaults, node_scales
+            from latency_model.faults.inject import SensorFaults, node_scales
             source = SensorFaults(source, plan.of("sensor_"), ["hub"] + [b.name for b in scn.boards],
                                   node_scales(scn, source), toggle_channel=toggle)
         self.source = source
@@ -142,12 +142,12 @@ class Model:
         if getattr(source, "toggle_channel", None) is not None:
             source.rev = self.rev
         if plan:
-            from .faults.inject import install
+            from latency_model.faults.inject import install
             install(self, plan)
         # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
         self.controller = None
         if scn.control.enabled:
-            from .loop import attach_controller
+            from latency_model.control.des import attach_controller
             attach_controller(self)
 
     def _build_physics(self, scn: Scenario):
@@ -200,7 +200,7 @@ class Model:
     def _onboard_callback(self, hw):
         """The host's callback with on-board processing: decode each computing board's
         fixed-point estimate and forward it (its observer's record and listeners)."""
-        from .packets import decode_estimate
+        from latency_model.packets import decode_estimate
         relayed = [b for b in hw.boards if b.index not in hw.hub.unrelayed]
         blade_of = {i: b.blade for i, b in enumerate(self.scenario.boards)}
         sinks = [(k, self.observers[blade_of[b.index]]) for k, b in enumerate(relayed)

@@ -39,9 +39,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
 
-from .faults.spec import MAX_FAULTS, FaultSpec, check_faults
-from .strict import StrictModel
-from .wire import FCY_PAPER_HZ
+from latency_model.faults.spec import MAX_FAULTS, FaultSpec, check_faults
+from latency_model.strict import StrictModel
+from latency_model.wire import FCY_PAPER_HZ
 
 #: Largest scenario file read [byte]. The paper's scenario is about 2 kB; a megabyte
 #: leaves room for long rpm profiles and comments, and bounds the parse.
@@ -421,10 +421,10 @@ class Flap(_Section):
                                                "the hover blade-element/momentum value at 10 deg collective")
 
     def inflow_spec(self):
-        """The :class:`latency_model.control.PittPetersSpec` of these keys, or None with ``inflow = "none"``."""
+        """The :class:`latency_model.control.linear.PittPetersSpec` of these keys, or None with ``inflow = "none"``."""
         if self.inflow == "none":
             return None
-        from .control import PittPetersSpec
+        from latency_model.control.linear import PittPetersSpec
 
         return PittPetersSpec(solidity=self.inflow_solidity, lift_slope_per_rad=self.inflow_lift_slope_per_rad,
                               c_t_trim=self.inflow_c_t_trim)
@@ -569,7 +569,7 @@ class Delay(_Section):
 
 # -- closed loop (issue 8) -----------------------------------------------------------
 class ControlActuator(_Section):
-    """The swashplate servo between the law and the blade (:class:`latency_model.control.ActuatorSpec`;
+    """The swashplate servo between the law and the blade (:class:`latency_model.control.linear.ActuatorSpec`;
     the paper gives none, so every default is an assumption, the same as ``ActuatorSpec``'s)."""
 
     order: Literal[0, 1, 2] = Field(2, description="0 ideal, 1 first-order lag, 2 second-order servo [-]")

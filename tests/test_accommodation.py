@@ -21,7 +21,7 @@ from latency_model.physics.accommodation import (AccommodationSpec, ChannelHealt
                                                  accommodation_spec)
 from latency_model.physics.observer import (COASTING, HELD, INVALID, REDUCED, STATUS, VALID, KinematicObserver,
                                             ObserverSpec, settling_time_s)
-from latency_model.physics.report import error_peaks, status_summary
+from latency_model.results.physics import error_peaks, status_summary
 from latency_model.scenario import ScenarioError, from_dict
 from conftest import PAPER
 

@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import latency_model as lm
-from latency_model.budget import analytic
-from latency_model.budget.search import Budget, budget
+from latency_model import limits as analytic
+from latency_model.studies.budget.search import Budget, budget
 from latency_model.runner import Model
 from latency_model.scenario import from_dict, read_mapping
 from latency_model.wire import achievable_below

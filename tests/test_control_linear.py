@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from latency_model.control import (ActuatorSpec, DataSystem, IndividualBladeLaw, PitchDisturbance,
+from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, PitchDisturbance,
                                    PittPetersSpec, TppLaw, blade_flap_plant, build_loop, closed_loop_poles,
                                    closed_loop_response, encirclements, hover_inflow_bemt, margins,
                                    multiblade_coordinates, multiblade_flap_plant, quadratic_cost,
                                    stable_gain_limit, uniform_inflow_rate)
-from latency_model.control.plant import LinearPlant
+from latency_model.control.linear.plant import LinearPlant
 from latency_model.delay.plant import multiblade_matrices
 from latency_model.physics.flap import FlapCoefficients
 
@@ -48,7 +48,7 @@ def integrator_loop(tau_s):
 # --------------------------------------------------------------------------- import
 
 def test_importing_the_package_does_not_load_python_control():
-    code = ("import sys, latency_model.control as c\n"
+    code = ("import sys, latency_model.control.linear as c\n"
             "c.blade_flap_plant(__import__('latency_model.physics.flap', fromlist=['x']).FlapCoefficients(1.3, 12, 3.69), 31.4)\n"
             "print('control' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -441,7 +441,7 @@ def test_a_lead_crossover_counts_by_the_lag_it_can_take():
 
 
 def test_figures_per_data_system_are_the_analysis_functions_and_json_ready():
-    from latency_model.control import compare_data_systems
+    from latency_model.control.linear import compare_data_systems
 
     law = IndividualBladeLaw(k_beta_dot=1.0)
     figs = compare_data_systems(plant=blade_flap_plant(COEFFS, OMEGA), law=law,

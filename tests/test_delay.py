@@ -161,7 +161,7 @@ def test_sweep_on_a_real_dask_cluster_matches_the_local_pool():
     from distributed import LocalCluster
 
     from latency_model.scenario import read_mapping
-    from latency_model.sweep import sweep
+    from latency_model.studies.sweep import sweep
 
     base = read_mapping(SCENARIOS / "paper_2011.toml")
     base["duration_s"] = 3.0

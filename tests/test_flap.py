@@ -172,7 +172,7 @@ def test_history_must_be_known():
 
 def test_identification_at_the_steps_refuses_a_moved_window():
     """loop.identify reads beta by step index: refused once the window has moved on."""
-    from latency_model.loop.identify import free_decay
+    from latency_model.control.des.identify import free_decay
 
     c = FlapCoefficients(1.3, 12.0, 3.69)
     rs = RotorSpeed([(0, 300.0)])

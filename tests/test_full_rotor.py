@@ -303,7 +303,7 @@ def test_perfect_multiblade_estimate_before_the_hold():
 
 # -- what-ifs and scenarios ---------------------------------------------------------------
 def test_min_baud_rises_about_linearly_with_blades_on_one_bus():
-    from latency_model.whatif import min_baud, rotor_layout
+    from latency_model.studies.whatif import min_baud, rotor_layout
 
     bauds = [min_baud(rotor_layout(n, "one_bus"), rel_tol=1e-3) for n in (1, 2, 3)]
     steps = np.diff(bauds)
@@ -326,7 +326,7 @@ def test_overruns_at_startup_are_flagged_not_reported_as_a_good_estimate():
     1/rev toggles assumed 1/64-rev frames and was a third of the truth. Those updates are
     flagged and left out of the metrics, and the summary and the printout say the overruns
     corrupt the estimate."""
-    from latency_model.whatif import rotor_layout
+    from latency_model.studies.whatif import rotor_layout
 
     chirp = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 8.0, "duration_s": 2.0}
     r = lm.run(rotor_layout(4, "one_bus", baud=256000.0, duration_s=2.0, base={"inputs": {"lateral_cyclic": chirp}}))

@@ -471,7 +471,7 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 @pytest.mark.parametrize("name", sorted(p.name for p in SCENARIOS.glob("*.toml")))
 def test_the_shipped_scenarios_still_load(name):
     if name.startswith("sweep_"):  # a sweep file: its scenario and every point
-        from latency_model import sweep
+        from latency_model.studies import sweep
 
         base, points = sweep.prepare(sweep.load_sweep(SCENARIOS / name))
         sweep.validate(base, points)

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from latency_model.control import PittPetersSpec, inflow_blocks, multiblade_flap_plant
-from latency_model.control.inflow import hover_inflow_bemt, inflow_coefficients, thrust_coefficient_bemt
-from latency_model.loop.identify import matrix_pencil
+from latency_model.control.linear import PittPetersSpec, inflow_blocks, multiblade_flap_plant
+from latency_model.physics.inflow import hover_inflow_bemt, inflow_coefficients, thrust_coefficient_bemt
+from latency_model.control.des.identify import matrix_pencil
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import RotorInputs, Signal, make_signal
 from latency_model.rotor_speed import RotorSpeed

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from latency_model.control import DataSystem, PittPetersSpec
-from latency_model.loop.report import inflow_figures
+from latency_model.control.linear import DataSystem, PittPetersSpec
+from latency_model.studies.loop import inflow_figures
 from latency_model.runner import resolve
 
 TPP = "scenarios/four_blades_tpp.toml"

@@ -8,13 +8,13 @@ import math
 import pytest
 
 import latency_model as lm
-from latency_model.control import (DataSystem, IndividualBladeLaw, TppLaw, blade_flap_plant, build_loop,
+from latency_model.control.linear import (DataSystem, IndividualBladeLaw, TppLaw, blade_flap_plant, build_loop,
                                    margins, multiblade_flap_plant, stable_gain_limit)
-from latency_model.loop import actuator_spec
-from latency_model.loop.columns import LOOP_COLUMNS
+from latency_model.control.des import actuator_spec
+from latency_model.results.loop import LOOP_COLUMNS
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.results import ROW_KEYS, delay_row
-from latency_model.sweep.rows import sweep_row
+from latency_model.studies.sweep.rows import sweep_row
 
 RSF = "scenarios/paper_2011_rsf.toml"
 COEFFS = FlapCoefficients(1.3, 12.0, 3.69)
@@ -50,7 +50,7 @@ def test_individual_law_columns_are_the_linear_loop_with_the_recommended_model()
 
 
 def test_tpp_columns_use_the_recommended_multiblade_model():
-    from latency_model.loop.report import multiblade_data_systems
+    from latency_model.studies.loop import multiblade_data_systems
 
     r = lm.run("scenarios/four_blades_tpp.toml", duration_s=4.0, overrides={"control.enabled": True})
     row = delay_row(r.summary)

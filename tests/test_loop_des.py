@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from latency_model.control import (ActuatorSpec, DataSystem, IndividualBladeLaw, blade_flap_plant, build_loop,
+from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, blade_flap_plant, build_loop,
                                    closed_loop_poles, stable_gain_limit)
-from latency_model.loop import ServoTrack, actuator_spec
-from latency_model.loop.identify import free_decay, matrix_pencil
+from latency_model.control.des import ServoTrack, actuator_spec
+from latency_model.control.des.identify import free_decay, matrix_pencil
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.runner import Model, resolve
 from latency_model.scenario import ScenarioError, load
@@ -179,7 +179,7 @@ def test_matrix_pencil_recovers_known_poles():
 
 def test_des_loop_is_stable_below_and_unstable_above_the_delay_model_limit():
     from latency_model import runner
-    from latency_model.loop.report import data_systems, des_point
+    from latency_model.studies.loop import data_systems, des_point
 
     scn = resolve(RSF, {}, duration_s=3.0)
     rep = runner.run(scn).delay
@@ -216,8 +216,8 @@ def test_a_closed_loop_run_gives_its_delay_report_after_the_run():
 # -- the closed-loop frequency response (a chirp on the test input) -------------------------------
 
 def test_bypass_sweep_response_is_the_linear_closed_loop_response():
-    from latency_model.control import closed_loop_response
-    from latency_model.loop.report import des_frequency_response
+    from latency_model.control.linear import closed_loop_response
+    from latency_model.studies.loop import des_frequency_response
 
     scn = resolve(RSF, {"control.bypass": True})
     fr, _ = des_frequency_response(scn, 2.0, band_hz=(1.0, 15.0), n_points=30)
@@ -231,8 +231,8 @@ def test_bypass_sweep_response_is_the_linear_closed_loop_response():
 def test_quadratic_costs_rank_the_loops_and_mark_the_unstable_one():
     """loop.json's quadratic cost: feedback lowers the flap's RMS, the data system gives some
     of that back, and a loop past its limit has no cost (None), not a number."""
-    from latency_model.control import quadratic_cost
-    from latency_model.loop.report import quadratic_costs
+    from latency_model.control.linear import quadratic_cost
+    from latency_model.studies.loop import quadratic_costs
 
     scn = load(RSF)
     loops = {"ideal": _linear_loop(scn, DataSystem(kind="ideal")),

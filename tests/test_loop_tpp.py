@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from latency_model.control import (DataSystem, TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit)
-from latency_model.loop import actuator_spec, multiblade_state
-from latency_model.loop.identify import multiblade_decay
+from latency_model.control.linear import (DataSystem, TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit)
+from latency_model.control.des import actuator_spec, multiblade_state
+from latency_model.control.des.identify import multiblade_decay
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.runner import Model, resolve
 from latency_model.scenario import ScenarioError, load
@@ -132,7 +132,7 @@ def test_zero_gain_tpp_loop_flap_is_the_open_loop_one():
 
 
 def test_the_sample_azimuth_removes_the_rotation():
-    from latency_model.loop.report import multiblade_data_systems
+    from latency_model.studies.loop import multiblade_data_systems
     from latency_model import runner
 
     r = runner.run(resolve(TPP, {}, duration_s=4.0))
@@ -151,7 +151,7 @@ def test_the_sample_azimuth_removes_the_rotation():
 
 def test_des_tpp_loop_is_stable_below_and_unstable_above_the_recommended_limit():
     from latency_model import runner
-    from latency_model.loop.report import des_point, multiblade_data_systems
+    from latency_model.studies.loop import des_point, multiblade_data_systems
 
     scn = resolve(TPP, {}, duration_s=4.0)
     r = runner.run(scn)

@@ -20,7 +20,7 @@ import latency_model as lm
 from latency_model import packets as pk
 from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, from_dict
-from latency_model.whatif import min_baud
+from latency_model.studies.whatif import min_baud
 
 ROOT = Path(__file__).resolve().parents[1]
 ONBOARD = ROOT / "scenarios" / "onboard_processing.toml"
@@ -157,7 +157,7 @@ def test_scenario_runs_and_is_checked():
 
 @pytest.mark.parametrize("layout", ["one_bus", "port_per_blade"])
 def test_several_blades_on_board(layout):
-    from latency_model.whatif import rotor_layout
+    from latency_model.studies.whatif import rotor_layout
     d = rotor_layout(2, layout, baud=10e6, duration_s=0.05)
     d["uart"]["brg_mode"] = "exact"
     d["flap"] = {"enabled": False}

@@ -10,7 +10,7 @@ import time
 import pandas as pd
 import pytest
 
-from latency_model import sweep
+from latency_model.studies import sweep
 from latency_model.scenario import ScenarioError
 from conftest import PAPER
 
@@ -186,7 +186,7 @@ def test_a_20_point_sweep_on_a_real_dask_cluster_matches_the_local_pool(tmp_path
 
 
 def test_a_port_that_is_no_dask_scheduler_is_one_error_line(monkeypatch):
-    from latency_model.sweep import engine
+    from latency_model.studies.sweep import engine
 
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))

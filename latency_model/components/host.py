@@ -61,7 +61,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-from .specs import HostSpec
+from latency_model.components.specs import HostSpec
 
 #: Why the receiver rejected bytes (the keys of ``accounting["rejected"]``).
 REASONS = ("bad_check", "bad_size", "unknown_sender", "stale_sequence", "other_cycle", "no_frame",

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from simpy.events import Timeout
 
-from ..wire import BaudSetting, baud_setting, bits_per_byte, byte_time_s
+from latency_model.wire import BaudSetting, baud_setting, bits_per_byte, byte_time_s
 
 # How :meth:`SerialLink.send` builds a block: an instance without an ``__init__`` call,
 # and a Transmission's SimPy part by the public ``Timeout`` constructor.

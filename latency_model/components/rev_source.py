@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-from ..rotor_speed import RotorSpeed
+from latency_model.rotor_speed import RotorSpeed
 
 
 class RevSource:

@@ -16,14 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import decompose as dc
-from .fit import (CHUNK_POINTS, FrequencyResponse, HeldSignal, ShiftHeld, fit_frequency_domain_aligned,
+from latency_model.delay import decompose as dc
+from latency_model.delay.fit import (CHUNK_POINTS, FrequencyResponse, HeldSignal, ShiftHeld, fit_frequency_domain_aligned,
                   fit_time_domain_linearized, fit_xcorr_aligned, incommensurate_step, uniform_grid, XCORR_MAX_STEP_S)
-from .models import fit_loes, fit_pure_delay
-from .pade import pade_table
-from .report import DelayReport, recommend
-from ..dsp import first_order_recursion
-from ..physics.metrics import transient_end_s
+from latency_model.delay.models import fit_loes, fit_pure_delay
+from latency_model.delay.pade import pade_table
+from latency_model.delay.report import DelayReport, recommend
+from latency_model.dsp import first_order_recursion
+from latency_model.physics.metrics import transient_end_s
 
 #: Grid points per sample period (the step is T/(m + 0.618...)) [-].
 POINTS_PER_SAMPLE = 4
@@ -66,7 +66,7 @@ def valid_stretch(status, estimate_s, *, min_s: float) -> tuple[np.ndarray, str 
         mask[starts[k]:ends[k]] = True
         return mask, None
     # Not valid: runs of one status, named (at most 6, then how many more).
-    from ..physics.observer import STATUS
+    from latency_model.physics.observer import STATUS
     bad = np.nonzero(~ok)[0]
     runs, i = [], 0
     while i < bad.size:
@@ -292,8 +292,8 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     status = tr["status"] if "status" in tr else np.zeros(len(tr), dtype=np.int8)
     windows = getattr(model.observer, "stale_omega_s", ())
     if windows:
-        from ..physics.observer import INVALID
-        from ..physics.report import stale_omega_rows
+        from latency_model.physics.observer import INVALID
+        from latency_model.results.physics import stale_omega_rows
         # Updates with an Ω later found stale (before a lost-pulse declaration): not valid.
         status = np.where(stale_omega_rows(tr, windows) & (status == 0), INVALID, status)
     status = bridge_held(status, scn.observer.hold_frames)

@@ -528,7 +528,7 @@ def _matlab_source(data: dict) -> str:
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` without following a symlink planted there
     (:func:`latency_model.guard.atomic_open`: a temporary file, then ``os.replace``)."""
-    from ..guard import atomic_open
+    from latency_model.guard import atomic_open
 
     with atomic_open(path, "w", newline="\n") as f:
         f.write(text)

@@ -38,7 +38,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .fit import FrequencyResponse, coherence_weight, loes_response, pure_delay_response
+from latency_model.delay.fit import FrequencyResponse, coherence_weight, loes_response, pure_delay_response
 
 #: CIFER's phase weight in the cost: 0.01745 dB² per deg² (1 dB ≈ 7.57°) [dB²/deg²].
 PHASE_WEIGHT = 0.01745

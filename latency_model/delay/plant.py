@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fit import CHUNK_POINTS, FrequencyResponse
+from latency_model.delay.fit import CHUNK_POINTS, FrequencyResponse
 
 #: Half-width of the frequency smoothing of the whole-record spectra [bins].
 SMOOTH_BINS = 5

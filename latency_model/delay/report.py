@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fit import FrequencyResponse
-from .models import COST_ADEQUATE, ModelFit
+from latency_model.delay.fit import FrequencyResponse
+from latency_model.delay.models import COST_ADEQUATE, ModelFit
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class Recommendation:
         A LOES whose τ is shorter than the hold has no hold-free form with the same T; its
         discrete form is then the pure delay less the hold, and its reason says so.
         """
-        from .export import EquivalentModel
+        from latency_model.delay.export import EquivalentModel
 
         common = {"sigma_s": self.sigma_s, "K": self.K, "band_hz": tuple(self.band_hz), "rev_hz": rev_hz}
         cont = EquivalentModel(kind=self.kind, tau_s=self.tau_s, T_s=self.T_s, reason=self.reason,
@@ -206,7 +206,7 @@ class DelayReport:
     def plot(self, title: str = ""):
         """The Bode plot of estimate/true with the recommended delay and the LOES
         (:func:`latency_model.plots.bode_figure`)."""
-        from ..plots import bode_figure
+        from latency_model.plots import bode_figure
 
         lo = self.loes
         return bode_figure(self.fr, band_hz=self.fits["frequency_domain"].extra["band_hz"],

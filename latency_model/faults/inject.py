@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from ..components.links import LineFault
+from latency_model.components.links import LineFault
 
 #: The 1/rev toggle's high level, as a fraction of the Hall channels' full scale (the value
 #: :meth:`latency_model.physics.sensors.SensorModel.hub_values` gives it).
@@ -66,10 +66,10 @@ def node_scales(scn, source) -> list[_NodeScale]:
     the exact value moves by ``value * g`` [in/s²]. The hub's is in counts; its exact
     value (a Hall channel [rad]) moves by ``value * hall LSB``. A timing-only run's
     random counts have ``source.top`` levels."""
-    from ..physics.flap import G_IN_S2
-    from ..physics.sensors import AXES
+    from latency_model.physics.flap import G_IN_S2
+    from latency_model.physics.sensors import AXES
 
-    from ..sources import RandomCounts
+    from latency_model.sources import RandomCounts
 
     s = scn.sensors
     top = source.top - 1 if isinstance(source, RandomCounts) else (1 << s.adc_bits) - 1

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .spec import resolve_link
+from latency_model.faults.spec import resolve_link
 
 #: The stream tag of fault generators: ``default_rng([seed, FAULT_STREAM, index])``.
 FAULT_STREAM = 7

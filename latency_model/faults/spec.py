@@ -19,7 +19,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, Field
 
-from ..strict import StrictModel
+from latency_model.strict import StrictModel
 
 #: Longest window start or duration [s]: the longest run (``duration_s`` <= 3600) and more.
 MAX_TIME_S = 1.0e5

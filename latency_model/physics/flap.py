@@ -45,7 +45,7 @@ function of time, so looking ahead is exact.
 flap itself:
 
 * ``pitch_input``, the discrete-event loop: an extra pitch ``θ_c(t)`` [rad] of the
-  instrumented blades (the actuator's output, :mod:`latency_model.loop`), added to
+  instrumented blades (the actuator's output, :mod:`latency_model.control.des`), added to
   ``θ0 + θ1c cos ψ + θ1s sin ψ``. It is known only up to an instant the loop states
   (``known_until()``: the present plus the shortest time from a new estimate to its
   command). The model then commits integration steps only up to the present
@@ -67,14 +67,14 @@ changes). Three states, the perturbations about trim of the uniform and first-ha
 ``λ(r̄, ψ) = λ0 + r̄ (λ1c cos ψ + λ1s sin ψ)`` (positive down, over ΩR), integrated with every
 blade in the same RK4 stages (D. M. Pitt and D. A. Peters, Vertica 5(1), 1981; hover
 L-matrix and mass-flow parameter V = 2λ̄ from D. A. Peters and N. HaQuang, JAHS 33(4), 1988;
-the derivation and coefficients are :mod:`latency_model.control.inflow`'s, one source):
+the derivation and coefficients are :mod:`latency_model.physics.inflow`'s, one source):
 
     (16/(45π)) λ1c′ + λ̄ λ1c = (σa/4)[I3 θ1c − J1 (β̇1c/Ω + β1s)]       (′ = d/dψ = Ω⁻¹ d/dt)
     (16/(45π)) λ1s′ + λ̄ λ1s = (σa/4)[I3 θ1s − J1 (β̇1s/Ω − β1c)]      (− (σa/4) I3 λ1 on the left too)
     (8/(3π))  λ0′  + 4λ̄ λ0 = (σa/2)[I2 (θ0 − θ0_trim) − I1 λ0 − J0 β̇0/Ω]
 
 with the multiblade sums taken over the blades' own pitch and flap rate at each stage
-(:func:`latency_model.control.inflow.blade_inflow_rates`), and on each blade's flap
+(:func:`latency_model.physics.inflow.blade_inflow_rates`), and on each blade's flap
 
     β̈_i += − Ω² [ C_λ0 λ0 + Cθ (λ1c cos ψ_i + λ1s sin ψ_i) ],   C_λ0 = (γ/2) J0
 
@@ -91,8 +91,8 @@ import math
 
 import numpy as np
 
-from ..dsp import first_order_recursion
-from .inputs import Zero
+from latency_model.dsp import first_order_recursion
+from latency_model.physics.inputs import Zero
 
 #: Steps a windowed model keeps (``history="window"``): about 16 s at the paper rig's
 #: 250 µs step, 1 MiB per blade for β and β̇ [-].
@@ -424,9 +424,9 @@ class FlapModel:
 
     def set_inflow(self, spec) -> None:
         """Couple Pitt–Peters dynamic inflow (``spec``: a
-        :class:`latency_model.control.PittPetersSpec`) to the flap (module docstring), before
+        :class:`latency_model.control.linear.PittPetersSpec`) to the flap (module docstring), before
         anything has been integrated."""
-        from ..control.inflow import inflow_coefficients
+        from latency_model.physics.inflow import inflow_coefficients
 
         if self.k_done or self.inflow is not None:
             raise ValueError("set_inflow: the flap model has already integrated or already has inflow")
@@ -683,7 +683,7 @@ class FlapModel:
 
     def _integrate_inflow(self, k0: int, k1: int, th, om, psi, f) -> None:
         """Explicit RK4 of every blade's flap with the Pitt–Peters inflow states (module docstring)."""
-        from ..control.inflow import blade_inflow_rates
+        from latency_model.physics.inflow import blade_inflow_rates
 
         h, nu2, D = self.h, self.c.nu_sq, self.c.D
         ic, th0 = self._ic, self._theta0_trim

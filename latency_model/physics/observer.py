@@ -77,7 +77,7 @@ from operator import mul
 
 import numpy as np
 
-from .accommodation import (COASTING, HALL, HELD, INVALID, NOMINAL, REDUCED, STATUS, VALID, AccommodationSpec,
+from latency_model.physics.accommodation import (COASTING, HALL, HELD, INVALID, NOMINAL, REDUCED, STATUS, VALID, AccommodationSpec,
                             ChannelHealth, Solution, accommodation_spec, choose_solution)
 
 __all__ = ["STATUS", "VALID", "HELD", "COASTING", "REDUCED", "INVALID", "AccommodationSpec", "accommodation_spec",

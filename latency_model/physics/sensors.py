@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .flap import G_IN_S2, body_term
+from latency_model.physics.flap import G_IN_S2, body_term
 
 AXES = {1: ("normal",), 2: ("chordwise", "normal"), 3: ("radial", "chordwise", "normal")}
 

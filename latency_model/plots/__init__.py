@@ -10,10 +10,10 @@ headless, and a notebook shows a returned Figure inline.
 * :mod:`.delay`: the delay report's figures from a run.
 """
 
-from .bode import bode_figure, plant_figure
-from .delay import delay_figures, delay_pngs
-from .physics import correlation_figure, history_figure, physics_pngs, transient_figure
-from .timeline import pick_frame, timeline_figure, timeline_png
+from latency_model.plots.bode import bode_figure, plant_figure
+from latency_model.plots.delay import delay_figures, delay_pngs
+from latency_model.plots.physics import correlation_figure, history_figure, physics_pngs, transient_figure
+from latency_model.plots.timeline import pick_frame, timeline_figure, timeline_png
 
 __all__ = ["bode_figure", "correlation_figure", "delay_figures", "delay_pngs", "history_figure", "physics_pngs",
            "pick_frame", "plant_figure", "timeline_figure", "timeline_png", "transient_figure"]

@@ -29,7 +29,7 @@ def new_figure(width_in: float, height_in: float) -> Figure:
 
 def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
     """Write ``fig`` to ``path`` as PNG at ``dpi`` [dots per inch] and return the path."""
-    from ..guard import atomic_open
+    from latency_model.guard import atomic_open
 
     p = Path(path)
     with atomic_open(p, "wb") as f:  # never through a symlink planted at the path

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from ..delay.fit import COHERENCE_MIN
-from ._figure import mark_frequencies, new_figure, padded_limits
+from latency_model.delay.fit import COHERENCE_MIN
+from latency_model.plots._figure import mark_frequencies, new_figure, padded_limits
 
 #: Magnitude and phase limits are padded by at least this much [dB], [deg].
 MIN_PAD_DB, MIN_PAD_DEG = 0.5, 2.0

@@ -1,7 +1,7 @@
 """Budget figures (``latency-model budget --plot DIR``), each a :class:`~matplotlib.figure.Figure`.
 
 * :func:`feasibility_figure`: baud × samples per rev, coloured by the hub slack of the
-  locked cycle's steady state (the closed form of :mod:`latency_model.budget.steady`,
+  locked cycle's steady state (the closed form of :mod:`latency_model.steady_state`,
   which the discrete-event probes confirm at every limit), with the overrun boundary
   (hub slack 0) and the rates the dsPIC baud generator can make;
 * :func:`blades_figure`: hub and cycle slack against the number of blades, for each bus
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import TwoSlopeNorm
 
-from ._figure import new_figure, write_png
+from latency_model.plots._figure import new_figure, write_png
 
 US = 1e6
 
@@ -32,9 +32,9 @@ def feasibility_grid(base: dict, bauds, samples_per_rev) -> dict:
     Returns ``{"baud": array, "samples_per_rev": array, "hub_slack_s": (n_spr, n_baud) array,
     "min_baud_bps": per samples/rev (continuous, NaN if none), "rpm": float}``.
     """
-    from ..budget import analytic
-    from ..runner import Model
-    from ..scenario import from_dict
+    from latency_model import limits as analytic
+    from latency_model.runner import Model
+    from latency_model.scenario import from_dict
 
     basis = analytic.CycleBasis.from_model(Model(from_dict(base, {"flap.enabled": False})))
     bauds = np.asarray(bauds, dtype=float)
@@ -68,7 +68,7 @@ def feasibility_figure(grid: dict, *, marks: dict | None = None):
     ``marks``: optional points to label, ``{label: (baud, samples_per_rev)}`` (e.g. the
     scenario's own setting and the discrete-event minimum achievable baud).
     """
-    from ..wire import STANDARD_BAUDS, achievable_rates
+    from latency_model.wire import STANDARD_BAUDS, achievable_rates
 
     b, n, s = grid["baud"], grid["samples_per_rev"], grid["hub_slack_s"] * US
     fig = new_figure(8.0, 5.0)
@@ -127,7 +127,7 @@ def blades_figure(by_blades: dict):
 
 def blades_rows(base: dict, max_blades: int = 8) -> dict:
     """Discrete-event probes for 1 .. ``max_blades`` blades under both layout rules."""
-    from ..budget.search import BLADE_RULES, Budget
+    from latency_model.studies.budget.search import BLADE_RULES, Budget
 
     b = Budget(base)
     return {rule: [{"blades": k, "fits": p.fits, "hub_slack_s": p.hub_slack_s, "cycle_slack_s": p.cycle_slack_s,
@@ -170,7 +170,7 @@ PLOT_BAUDS = (242105.3, 255555.6, 306666.7, 460000.0, 920000.0)
 def latency_rows(base: dict, bauds=PLOT_BAUDS, duration_s: float = 4.0) -> list[dict]:
     """Runs at each baud for :func:`latency_delay_figure` (with the scenario's physics, if
     any, over ``duration_s`` of simulated time; the chirps are fitted to it)."""
-    from ..sweep.engine import make_points, run_point
+    from latency_model.studies.sweep.engine import make_points, run_point
 
     rows = []
     for p in make_points(base, [{"uart.baud": float(b), "duration_s": duration_s} for b in bauds], seeds="scenario"):
@@ -180,7 +180,7 @@ def latency_rows(base: dict, bauds=PLOT_BAUDS, duration_s: float = 4.0) -> list[
 
 def budget_pngs(base: dict, report, out_dir) -> list[Path]:
     """Write ``feasibility.png``, ``slack_vs_blades.png`` and ``latency_vs_baud.png``."""
-    from ..scenario import from_dict
+    from latency_model.scenario import from_dict
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

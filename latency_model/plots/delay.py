@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ._figure import write_png
-from .bode import plant_figure
+from latency_model.plots._figure import write_png
+from latency_model.plots.bode import plant_figure
 
 
 def delay_figures(result) -> dict:

@@ -1,19 +1,19 @@
 """The failure-mode figure: the estimate against the truth around each injected fault,
 with the estimate's status and the host's frames (computing stays in
-:mod:`latency_model.faults.report`; this module only draws)."""
+:mod:`latency_model.studies.faults`; this module only draws)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._figure import new_figure, padded_limits, write_png
+from latency_model.plots._figure import new_figure, padded_limits, write_png
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
 STATUS_COLOURS = ("none", "#f4d35e", "#ee964b", "#8ecae6", "#d62828")
 
 
 def _status_names():
-    from ..faults.report import _status_names as names
+    from latency_model.studies.faults import _status_names as names
 
     return names()
 

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ._figure import new_figure
+from latency_model.plots._figure import new_figure
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
@@ -18,7 +18,7 @@ COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "p
 
 
 def _blade_track(loop, gains, mode: str = "blade"):
-    from ..control import root_locus
+    from latency_model.control.linear import root_locus
 
     loc = root_locus(loop, gains)
     j = [i for i, n in enumerate(loc.labels) if n == mode]
@@ -30,7 +30,7 @@ def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: in
     """Root locus of the flap mode ``mode`` (``"blade"``, or ``"regressing"``/``"advancing"`` for a
     tip-path-plane loop) against loop gain g, 0 to 1.2 × the discrete-event limit, for each
     linear model in ``loops`` ({name: Loop}), with the discrete-event points (``des_runs``:
-    :class:`~latency_model.loop.report.DesPoint`)."""
+    :class:`~latency_model.studies.loop.DesPoint`)."""
     fig = new_figure(7.0, 5.0)
     ax = fig.add_subplot()
     gains = np.linspace(0.0, 1.2 * g_max_des, n_gains)[1:]
@@ -54,8 +54,8 @@ def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: in
 
 def damping_figure(loops: dict, study, *, n_gains: int = 40):
     """Blade-mode damping ratio against loop gain: each model's curve, the discrete-event points,
-    and each stability limit (``study``: :class:`~latency_model.loop.report.LoopStudy`)."""
-    from ..control import Mode
+    and each stability limit (``study``: :class:`~latency_model.studies.loop.LoopStudy`)."""
+    from latency_model.control.linear import Mode
 
     fig = new_figure(7.0, 4.5)
     ax = fig.add_subplot()
@@ -109,10 +109,10 @@ def response_figure(model):
 
 def frequency_response_figure(fr, models: dict, *, gain: float, axis: int = 0):
     """The discrete-event closed loop's identified frequency response (``fr``:
-    :class:`~latency_model.loop.identify.FrequencyResponse`) against each linear model's
+    :class:`~latency_model.control.des.identify.FrequencyResponse`) against each linear model's
     (``models``: {name: Loop}), test input to flap (β or the test axis's tip-path-plane tilt):
     magnitude [dB] and phase [deg] against frequency [Hz], at loop gain ``gain`` [-]."""
-    from ..control import closed_loop_response
+    from latency_model.control.linear import closed_loop_response
 
     fig = new_figure(7.5, 6.0)
     a1, a2 = fig.subplots(2, 1, sharex=True)

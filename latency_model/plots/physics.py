@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..physics.flap import G_IN_S2
-from ._figure import new_figure, write_png
+from latency_model.physics.flap import G_IN_S2
+from latency_model.plots._figure import new_figure, write_png
 
 
 def _deg(x):

@@ -2,14 +2,14 @@
 one slipring, the multiblade estimate against truth, and the what-if curves.
 
 Drawing only: the numbers come from a run (:class:`latency_model.RunResult`) or from
-:mod:`latency_model.whatif`.
+:mod:`latency_model.studies.whatif`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._figure import new_figure
+from latency_model.plots._figure import new_figure
 
 _KIND_COLOURS = {"sample_cmd": "0.6", "request": "tab:orange", "reply": "tab:blue", "hub_packet": "tab:green",
                  "relay": "tab:purple"}

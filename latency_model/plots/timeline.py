@@ -7,7 +7,7 @@ import math
 import numpy as np
 from matplotlib.patches import Rectangle
 
-from ._figure import new_figure, write_png
+from latency_model.plots._figure import new_figure, write_png
 
 _COLORS = {"hub": "#1f77b4", "host": "#7f7f7f"}
 _BOARD_COLORS = ["#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#ff7f0e"]

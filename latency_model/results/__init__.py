@@ -11,11 +11,11 @@ The delay analysis itself is :mod:`latency_model.delay` (a typed
 :class:`~latency_model.delay.report.DelayReport`); figures are :mod:`latency_model.plots`.
 """
 
-from .files import clean_json
-from .run import RunResult
-from .table import ROW_KEYS, delay_row
-from .text import format_delay_table, format_recommended, format_summary
-from .timing import ideal_params, summarize
+from latency_model.results.files import clean_json
+from latency_model.results.run import RunResult
+from latency_model.results.table import ROW_KEYS, delay_row
+from latency_model.results.text import format_delay_table, format_recommended, format_summary
+from latency_model.results.timing import ideal_params, summarize
 
 __all__ = ["ROW_KEYS", "RunResult", "clean_json", "delay_row", "format_delay_table", "format_recommended",
            "format_summary", "ideal_params", "summarize"]

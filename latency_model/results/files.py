@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..guard import atomic_open, write_text
+from latency_model.guard import atomic_open, write_text
 
 
 WRITE_CHUNK_ROWS = 65536

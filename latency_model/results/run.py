@@ -7,15 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..records import ColumnTable, frame_columns
-from .files import _write_table, write_json
-from .timing import summarize
+from latency_model.records import ColumnTable, frame_columns
+from latency_model.results.files import _write_table, write_json
+from latency_model.results.timing import summarize
 
 
 def delay_analysis(result, scn):
     """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none."""
-    from ..delay.analysis import analyze
-    from ..delay.plant import plant_responses
+    from latency_model.delay.analysis import analyze
+    from latency_model.delay.plant import plant_responses
 
     tr = result.trace_table
     if tr is None or int((~np.isnan(tr["beta_hat_rad"])).sum()) < 64:
@@ -46,7 +46,7 @@ class RunResult:
         The components, for timing diagrams and invariant checks (not pickled to workers).
     trace_table : ColumnTable or None
         One row per observer update (physics runs; see
-        :func:`latency_model.physics.report.trace_columns`); :attr:`traces` is its DataFrame.
+        :func:`latency_model.results.physics.trace_columns`); :attr:`traces` is its DataFrame.
     delay : DelayReport or None
         The delay analysis (:class:`~latency_model.delay.report.DelayReport`), physics runs only.
 
@@ -101,11 +101,11 @@ class RunResult:
         summary = summarize(model, frames)
         traces = None
         if model.observer is not None:
-            from ..physics.report import physics_summary, trace_columns
+            from latency_model.results.physics import physics_summary, trace_columns
             traces = trace_columns(model, frames)
             summary.update(physics_summary(model, traces))
             # The multiblade estimate, when two or more blades are instrumented (issue 11).
-            from ..physics.report import multiblade_summary
+            from latency_model.results.physics import multiblade_summary
             mb = multiblade_summary(model, frames)
             if mb is not None:
                 summary["multiblade"] = mb
@@ -133,7 +133,7 @@ class RunResult:
             the frame), ``"history"``, ``"correlation"``, ``"transient"`` (physics runs),
             ``"bode"``, ``"plant"`` (runs with a delay report).
         """
-        from .. import plots
+        from latency_model import plots
 
         if kind == "timeline":
             return plots.timeline_figure(self, **kwargs)
@@ -186,12 +186,12 @@ class RunResult:
             if df is not None:
                 written.extend(_write_table(df, out, name))
         if self.delay is not None:
-            from ..delay.export import write_exports
+            from latency_model.delay.export import write_exports
 
             models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
             written.extend(write_exports(models, out, recommended="continuous"))
         if plots and self.model is not None:
-            from ..plots import delay_pngs, physics_pngs, timeline_png
+            from latency_model.plots import delay_pngs, physics_pngs, timeline_png
             written.append(timeline_png(self, out / "timeline.png"))
             if self.trace_table is not None and not self.trace_table.empty:
                 written.extend(physics_pngs(self, out))

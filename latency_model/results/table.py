@@ -64,8 +64,8 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
         for i in range(4):
             row[f"pade_{key}_{i}"] = vals[i] if i < len(vals) else math.nan
     # Closed-loop columns (issue 8), only when the scenario closes the loop: the linear
-    # prediction with the recommended model (latency_model.loop.columns).
-    from ..loop.columns import loop_columns
+    # prediction with the recommended model (latency_model.results.loop).
+    from latency_model.results.loop import loop_columns
 
     row.update(loop_columns(s))
     if "error" in df:

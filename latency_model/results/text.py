@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .table import delay_row
+from latency_model.results.table import delay_row
 
 
 def format_summary(s: dict) -> str:

@@ -1,6 +1,6 @@
 """Loop analysis with the delay kept exact: poles, margins, the largest stable gain, a cost.
 
-All functions take a :class:`~latency_model.control.loop.Loop` and a loop-gain multiplier g
+All functions take a :class:`~latency_model.control.linear.loop.Loop` and a loop-gain multiplier g
 (``L(s) = g e^{−τs} G(s)``, the loop broken at the actuator).
 
 **Closed-loop poles** with a delay are the roots of the quasi-polynomial
@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .loop import Loop
+from latency_model.control.linear.loop import Loop
 
 #: Padé order of the seeds of the exact closed-loop poles [-].
 PADE_SEED_ORDER = 8
@@ -328,7 +328,7 @@ def margins(loop: Loop, gain: float = 1.0) -> Margins:
     --------
     >>> import math
     >>> from latency_model.physics.flap import FlapCoefficients
-    >>> from latency_model.control import (blade_flap_plant, build_loop, IndividualBladeLaw,
+    >>> from latency_model.control.linear import (blade_flap_plant, build_loop, IndividualBladeLaw,
     ...                                    DataSystem, ActuatorSpec)
     >>> p = blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), 10 * math.pi)
     >>> law = IndividualBladeLaw(k_beta_dot=1.0)
@@ -397,7 +397,7 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
     --------
     >>> import math
     >>> from latency_model.physics.flap import FlapCoefficients
-    >>> from latency_model.control import blade_flap_plant, build_loop, IndividualBladeLaw, DataSystem
+    >>> from latency_model.control.linear import blade_flap_plant, build_loop, IndividualBladeLaw, DataSystem
     >>> p = blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), 10 * math.pi)
     >>> law = IndividualBladeLaw(k_beta_dot=1.0)
     >>> for d in (DataSystem.ideal(), DataSystem.paper_1_64_rev(rev_hz=5.0), DataSystem.pure_delay(4.52e-3)):
@@ -511,7 +511,7 @@ def closed_loop_poles(loop: Loop, gain: float, *, method: str = "exact", pade_or
     --------
     >>> import math
     >>> from latency_model.physics.flap import FlapCoefficients
-    >>> from latency_model.control import blade_flap_plant, build_loop, IndividualBladeLaw, DataSystem
+    >>> from latency_model.control.linear import blade_flap_plant, build_loop, IndividualBladeLaw, DataSystem
     >>> p = blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), 10 * math.pi)
     >>> loop = build_loop(plant=p, law=IndividualBladeLaw(k_beta_dot=0.2), data=DataSystem.pure_delay(4.52e-3))
     >>> m = closed_loop_poles(loop, 1.0).mode("blade")
@@ -586,7 +586,7 @@ def quadratic_cost(loop: Loop, gain: float, disturbance: PitchDisturbance | None
     --------
     >>> import math
     >>> from latency_model.physics.flap import FlapCoefficients
-    >>> from latency_model.control import blade_flap_plant, build_loop, IndividualBladeLaw
+    >>> from latency_model.control.linear import blade_flap_plant, build_loop, IndividualBladeLaw
     >>> p = blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), 10 * math.pi)
     >>> loop = build_loop(plant=p, law=IndividualBladeLaw(k_beta_dot=1.0))
     >>> j0, j1 = (quadratic_cost(loop, g).value for g in (0.0, 1.0))
@@ -641,7 +641,7 @@ def _command_map(loop: Loop, gain: float, order: int, ncl: int, m: int) -> np.nd
     """Row map from the augmented Padé state to the command u = −g (C_d ξ + D_d C x)."""
     from scipy.linalg import block_diag
 
-    from .data_system import pade_realization
+    from latency_model.control.linear.data_system import pade_realization
 
     n = loop.A.shape[0]
     out = np.zeros((m, ncl + m))

@@ -1,6 +1,6 @@
 """The swashplate servo in the discrete-event loop: exact between command updates.
 
-The linear part is :class:`latency_model.control.ActuatorSpec` (order 0, 1 or 2,
+The linear part is :class:`latency_model.control.linear.ActuatorSpec` (order 0, 1 or 2,
 ``H_a(s)`` in its docstring). The command ``u`` is held between updates, so on each
 interval the servo is an LTI system with a constant input and its state has the closed
 form ``x(t) = x_ss + V e^{Λ(t − t_i)} V⁻¹ (x_i − x_ss)`` (``A = V Λ V⁻¹``,
@@ -30,7 +30,7 @@ class ServoTrack:
 
     Parameters
     ----------
-    spec : latency_model.control.ActuatorSpec
+    spec : latency_model.control.linear.ActuatorSpec
         Order, bandwidth [Hz], damping [-], rate [deg/s] and position [deg] limits.
 
     Commands must be added in time order (:meth:`command`); :meth:`theta` answers at any

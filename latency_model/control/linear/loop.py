@@ -14,7 +14,7 @@ delay, so that the loop broken at the actuator is
 and the closed-loop characteristic function is the quasi-polynomial
 ``χ(s) = det(sI − A + g e^{−τs} B C)`` (the delay is one scalar, common to every channel,
 so it commutes with the matrices). The analysis functions
-(:mod:`latency_model.control.analysis`) use ``G`` and τ, never a Padé approximant unless
+(:mod:`latency_model.control.linear.analysis`) use ``G`` and τ, never a Padé approximant unless
 they say so.
 
 Order of the states of ``A``: actuator (channel by channel), plant, data-system lag.
@@ -27,10 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import block_diag
 
-from .actuator import ActuatorSpec
-from .data_system import DataSystem, pade_realization
-from .laws import IndividualBladeLaw, TppLaw
-from .plant import LinearPlant
+from latency_model.control.linear.actuator import ActuatorSpec
+from latency_model.control.linear.data_system import DataSystem, pade_realization
+from latency_model.control.linear.laws import IndividualBladeLaw, TppLaw
+from latency_model.control.linear.plant import LinearPlant
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -141,10 +141,10 @@ def build_loop(*, plant: LinearPlant, law, data: DataSystem | None = None,
     Parameters
     ----------
     plant : LinearPlant
-        :func:`~latency_model.control.plant.blade_flap_plant` (with an
-        :class:`~latency_model.control.laws.IndividualBladeLaw`) or
-        :func:`~latency_model.control.plant.multiblade_flap_plant` (with a
-        :class:`~latency_model.control.laws.TppLaw`, or any object with a ``matrix`` of
+        :func:`~latency_model.control.linear.plant.blade_flap_plant` (with an
+        :class:`~latency_model.control.linear.laws.IndividualBladeLaw`) or
+        :func:`~latency_model.control.linear.plant.multiblade_flap_plant` (with a
+        :class:`~latency_model.control.linear.laws.TppLaw`, or any object with a ``matrix`` of
         shape (inputs, outputs)).
     law : IndividualBladeLaw or TppLaw
         Its ``matrix`` is K; its ``gain`` is *not* used here (analysis functions take g).
@@ -157,7 +157,7 @@ def build_loop(*, plant: LinearPlant, law, data: DataSystem | None = None,
     --------
     >>> import math
     >>> from latency_model.physics.flap import FlapCoefficients
-    >>> from latency_model.control import blade_flap_plant
+    >>> from latency_model.control.linear import blade_flap_plant
     >>> p = blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), 10 * math.pi)
     >>> loop = build_loop(plant=p, law=IndividualBladeLaw(k_beta_dot=1.0),
     ...                   data=DataSystem.pure_delay(4.52e-3), actuator=ActuatorSpec())

@@ -1,7 +1,7 @@
 """The steady state of the locked sample cycle at constant rotor speed: pure arithmetic.
 
 No SimPy. This is the closed form that brackets the discrete-event searches of
-:mod:`latency_model.budget.search`, and the source of the limits a plain ``run`` prints
+:mod:`latency_model.studies.budget.search`, and the source of the limits a plain ``run`` prints
 (tests hold the two to the same answers).
 
 One undisturbed cycle (:func:`latency_model.closed_form.cycle_times`, from an idle start)

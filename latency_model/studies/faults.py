@@ -93,7 +93,7 @@ COLUMNS = tuple(f.name for f in fields(FaultRow))
 
 def _status_names():
     try:
-        from ..physics.observer import STATUS
+        from latency_model.physics.observer import STATUS
     except ImportError:  # pragma: no cover - an observer without statuses
         return ("valid", "held", "coasting", "reduced_sensor", "invalid")
     return tuple(STATUS)
@@ -239,7 +239,7 @@ def write_fault_table(rows: list[FaultRow], out_dir) -> list:
     import csv
     from pathlib import Path
 
-    from ..guard import atomic_open, write_text
+    from latency_model.guard import atomic_open, write_text
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -6,9 +6,9 @@ servo, and the flap model driven by them, exactly causal.
 response; :mod:`.report` runs the ``latency-model loop`` study.
 """
 
-from .actuator import ServoTrack
-from .controller import Controller, ControllerSpec, TppController, multiblade_state
-from .attach import BypassLaw, BypassTpp, actuator_spec, apply_inflow, attach_controller
+from latency_model.control.des.actuator import ServoTrack
+from latency_model.control.des.controller import Controller, ControllerSpec, TppController, multiblade_state
+from latency_model.control.des.attach import BypassLaw, BypassTpp, actuator_spec, apply_inflow, attach_controller
 
 __all__ = ["BypassLaw", "BypassTpp", "Controller", "ControllerSpec", "ServoTrack", "TppController",
            "actuator_spec", "apply_inflow", "attach_controller", "multiblade_state"]

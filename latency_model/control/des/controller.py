@@ -6,10 +6,10 @@ its docstring). Both are the flap model's ``pitch_input`` and obey the causality
 
 Individual-blade rotor state feedback on each instrumented blade (the observer's blade):
 
-    u = θ_test(t_u) − g (K_β β̂ + K_β̇ β̂̇ / Ω)          (:class:`latency_model.control.IndividualBladeLaw`)
+    u = θ_test(t_u) − g (K_β β̂ + K_β̇ β̂̇ / Ω)          (:class:`latency_model.control.linear.IndividualBladeLaw`)
 
 held from the update instant ``t_u + compute_s`` until the next update, and passed through
-the servo (:mod:`latency_model.loop.actuator`) to the blade's pitch. The update is
+the servo (:mod:`latency_model.control.des.actuator`) to the blade's pitch. The update is
 
 * ``"estimate"``: one per new estimate, ``t_u`` = the instant the observer's estimate is
   available to the law (``t_avail``, the host's timeline);
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .actuator import ServoTrack
+from latency_model.control.des.actuator import ServoTrack
 
 #: The allowed values of :attr:`ControllerSpec.update`.
 UPDATES = ("estimate", "frame")
@@ -51,7 +51,7 @@ class ControllerSpec:
 
     Parameters
     ----------
-    law : latency_model.control.IndividualBladeLaw
+    law : latency_model.control.linear.IndividualBladeLaw
         K_β, K_β̇ [rad/rad] and the loop gain g [-].
     omega_rad_s : float
         Ω of the law's rate normalisation [rad/s].
@@ -86,7 +86,7 @@ class ControllerSpec:
 
     @classmethod
     def from_scenario(cls, scn, omega_rad_s: float) -> "ControllerSpec":
-        from ..control import IndividualBladeLaw, TppLaw
+        from latency_model.control.linear import IndividualBladeLaw, TppLaw
 
         c = scn.control
         if c.law == "tpp":
@@ -131,7 +131,7 @@ class Controller(_HeldLaw):
     env : simpy.Environment
         The discrete-event clock (read, never advanced here).
     spec : ControllerSpec
-    actuator : latency_model.control.ActuatorSpec
+    actuator : latency_model.control.linear.ActuatorSpec
     test_input : latency_model.physics.inputs.Signal
         Pilot/test pitch [rad].
 
@@ -246,7 +246,7 @@ class TppController(_HeldLaw):
     Parameters
     ----------
     env, spec, actuator, test_input
-        As :class:`Controller` (``spec.law`` a :class:`latency_model.control.TppLaw`).
+        As :class:`Controller` (``spec.law`` a :class:`latency_model.control.linear.TppLaw`).
     rotor_speed : latency_model.rotor_speed.RotorSpeed
         The rotor's azimuth ψ(t) [rad].
     n_blades : int

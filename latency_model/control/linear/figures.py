@@ -1,7 +1,7 @@
 """The figures a control designer reads, for one loop and several data-system models.
 
 :func:`compare_data_systems` builds the same plant, law and actuator with each
-:class:`~latency_model.control.data_system.DataSystem` and returns, per model, the largest
+:class:`~latency_model.control.linear.data_system.DataSystem` and returns, per model, the largest
 stable gain, the margins at the design gain, and the flap mode at half the stability limit
 (the issue's ``loop.json`` figures for the linear models). Values are plain floats; an
 infinite limit is ``math.inf`` in the result and ``None`` in :meth:`LoopFigures.as_dict`.
@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from .analysis import closed_loop_poles, margins, stable_gain_limit
-from .loop import build_loop
+from latency_model.control.linear.analysis import closed_loop_poles, margins, stable_gain_limit
+from latency_model.control.linear.loop import build_loop
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -29,7 +29,7 @@ class LoopFigures:
     gain : float
         The design gain the margins are for [-].
     phase_margin_deg, gain_margin, delay_margin_s : float
-        At ``gain`` (:class:`~latency_model.control.analysis.Margins`).
+        At ``gain`` (:class:`~latency_model.control.linear.analysis.Margins`).
     mode : str
         The flap mode reported (``"blade"``, ``"regressing"``, ``"advancing"``).
     damping_at_half_limit : float or None
@@ -80,7 +80,7 @@ def compare_data_systems(*, plant, law, data_systems: dict, actuator=None, gain:
     --------
     >>> import math
     >>> from latency_model.physics.flap import FlapCoefficients
-    >>> from latency_model.control import blade_flap_plant, IndividualBladeLaw, DataSystem, ActuatorSpec
+    >>> from latency_model.control.linear import blade_flap_plant, IndividualBladeLaw, DataSystem, ActuatorSpec
     >>> figs = compare_data_systems(
     ...     plant=blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), 10 * math.pi),
     ...     law=IndividualBladeLaw(k_beta_dot=1.0), actuator=ActuatorSpec(),

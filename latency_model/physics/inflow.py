@@ -47,7 +47,7 @@ which is what the hover Pitt–Peters matrix says (local momentum theory gives t
 **Back on the flap**: ``−½ρacΩ ∫ r (ΩRλ)(r − e) dr / I_β`` gives, per blade,
 ``−Ω² C_λ0 λ0 − Ω² Cθ r̄-weighted (λ1c cos ψ + λ1s sin ψ)`` with ``C_λ0 = (γ/2) J0`` and the
 flap equation's own Cθ for the linear part, i.e. ``θ1c → θ1c − λ1c`` in the cyclic equations
-(:mod:`latency_model.control.plant`).
+(:mod:`latency_model.control.linear.plant`).
 """
 
 from __future__ import annotations

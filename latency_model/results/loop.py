@@ -50,8 +50,8 @@ def loop_columns(s: dict) -> dict:
     except (ValueError, KeyError, TypeError) as err:
         out["loop_error"] = str(err)
         return out
-    from ..control import closed_loop_poles, margins, stable_gain_limit
-    from .report import _limit_mode
+    from latency_model.control.linear import closed_loop_poles, margins, stable_gain_limit
+    from latency_model.studies.loop import _limit_mode
 
     ideal, rec, kind = loops
     gi, gr = stable_gain_limit(ideal).g_max, stable_gain_limit(rec).g_max
@@ -71,10 +71,10 @@ def loop_columns(s: dict) -> dict:
 
 def _loops(s, scn, c):
     """(ideal loop, recommended loop, model kind) from the summary's scenario and fits."""
-    from ..control import (ActuatorSpec, DataSystem, IndividualBladeLaw, TppLaw, blade_flap_plant, build_loop,
+    from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, TppLaw, blade_flap_plant, build_loop,
                            multiblade_flap_plant)
-    from ..physics.flap import FlapCoefficients
-    from .report import LOES_MIN_T_S
+    from latency_model.physics.flap import FlapCoefficients
+    from latency_model.studies.loop import LOES_MIN_T_S
 
     r = scn["rotor"]
     rpm = r["rpm_profile"][0][1] if r.get("rpm_profile") else r["rpm"]

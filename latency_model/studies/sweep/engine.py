@@ -30,15 +30,15 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..scenario import ScenarioError, from_dict
-from .points import canonical, derived_seed, point_id
+from latency_model.scenario import ScenarioError, from_dict
+from latency_model.studies.sweep.points import canonical, derived_seed, point_id
 
 #: What to install for ``scheduler=`` (Dask is an optional extra, not a dependency).
 DASK_HINT = "pip install 'latency_model[dask]'"
 #: How long to wait for a Dask scheduler to answer [s].
 CONNECT_TIMEOUT_S = 20
 #: The store's format, in its manifest.
-STORE_FORMAT = "latency_model.sweep/1"
+STORE_FORMAT = "latency_model.studies.sweep/1"
 #: Row kinds: the sweep's tidy row, or the delay table's row.
 ROW_KINDS = ("sweep", "delay")
 
@@ -73,9 +73,9 @@ def run_point(base: dict, overrides: dict, kind: str = "delay", limits: str = "s
     """Run one configuration and return its row (a top-level function, so a process pool
     or a Dask worker can run it). A configuration the model cannot build is a row with
     an ``error``, not an exception."""
-    from ..results import delay_row
-    from ..runner import run
-    from .rows import des_row, sweep_row
+    from latency_model.results import delay_row
+    from latency_model.runner import run
+    from latency_model.studies.sweep.rows import des_row, sweep_row
 
     try:
         result = run(from_dict(base, overrides))
@@ -211,7 +211,7 @@ class Store:
     def open(self) -> dict[str, dict]:
         """Create the directory (or check it holds this sweep); returns the rows already
         there, by point id."""
-        from .. import guard
+        from latency_model import guard
 
         self.dir.mkdir(parents=True, exist_ok=True)
         man = self.dir / "manifest.json"
@@ -244,8 +244,8 @@ class Store:
 
     def put(self, point: Point, row: dict) -> None:
         """Keep one finished point's row (atomically)."""
-        from .. import guard
-        from ..results import clean_json
+        from latency_model import guard
+        from latency_model.results import clean_json
 
         rec = {"id": point.id, "index": point.index, "overrides": point.overrides, "row": clean_json(row)}
         with guard.atomic_open(self.points_dir / f"{point.id}.json") as f:
@@ -253,7 +253,7 @@ class Store:
 
     def write_results(self, df) -> list[Path]:
         """``results.csv`` (17 significant digits) and ``results.parquet``."""
-        from .. import guard
+        from latency_model import guard
 
         paths = [self.dir / "results.csv", self.dir / "results.parquet"]
         with guard.atomic_open(paths[0], newline="") as f:

@@ -10,7 +10,7 @@ Two loops, chosen by ``control.bypass``:
   is fed the flap model's true state at every RK4 stage (:class:`BypassLaw`, the flap
   model's ``coupled`` states). The timeline, sensors and observer still run, open loop.
   This is the continuous loop the linear model describes, the check of
-  :func:`latency_model.control.blade_flap_plant`.
+  :func:`latency_model.control.linear.blade_flap_plant`.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ import math
 
 import numpy as np
 
-from ..scenario import ScenarioError
-from .controller import Controller, ControllerSpec, TppController
+from latency_model.scenario import ScenarioError
+from latency_model.control.des.controller import Controller, ControllerSpec, TppController
 
 
 def actuator_spec(scn):
-    """:class:`latency_model.control.ActuatorSpec` of ``control.actuator``."""
-    from ..control import ActuatorSpec
+    """:class:`latency_model.control.linear.ActuatorSpec` of ``control.actuator``."""
+    from latency_model.control.linear import ActuatorSpec
 
     a = scn.control.actuator
     return ActuatorSpec(order=a.order, bandwidth_hz=a.bandwidth_hz, damping_ratio=a.damping_ratio,
@@ -68,10 +68,10 @@ class BypassTpp:
     as states integrated with the flap (the bypass of ``law = "tpp"``).
 
     At each RK4 stage: ``y = [β1c, β1s, β̇1c/Ω, β̇1s/Ω]`` of the true blade states at the
-    true azimuths (:func:`~latency_model.loop.controller.multiblade_state`),
+    true azimuths (:func:`~latency_model.control.des.controller.multiblade_state`),
     ``u = θ_test e_axis − g K y`` (feedback 0 before ``engage_s``) drives the servos of θ1c and
     θ1s (``ẋ_a = A_a x_a + B_a u`` per channel), and blade i's pitch is
-    ``θ1c cos ψ_i + θ1s sin ψ_i``. This is the loop :func:`latency_model.control.multiblade_flap_plant`
+    ``θ1c cos ψ_i + θ1s sin ψ_i``. This is the loop :func:`latency_model.control.linear.multiblade_flap_plant`
     with an ideal data system describes (exactly, for N >= 3 blades).
     """
 
@@ -97,7 +97,7 @@ class BypassTpp:
         return float(self.rs.psi(t)) + self.offsets
 
     def deriv(self, t, x, beta, beta_dot):
-        from .controller import multiblade_state
+        from latency_model.control.des.controller import multiblade_state
 
         psi = self._psi(t)
         u = np.zeros(2)
@@ -135,7 +135,7 @@ def apply_inflow(model) -> None:
 
 def attach_controller(model) -> None:
     """Close the loop of ``model`` (built, not run) as its scenario's ``[control]`` says."""
-    from ..physics.inputs import make_signal
+    from latency_model.physics.inputs import make_signal
 
     scn = model.scenario
     c = scn.control
@@ -208,6 +208,6 @@ def _sample_psi(model):
 
 
 def _drain_s() -> float:
-    from ..runner import DRAIN_S
+    from latency_model.runner import DRAIN_S
 
     return DRAIN_S

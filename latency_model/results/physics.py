@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from ..records import ColumnTable, column as _col
-from .metrics import correlation, transient_end_s
-from .observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
+from latency_model.records import ColumnTable, column as _col
+from latency_model.physics.metrics import correlation, transient_end_s
+from latency_model.physics.observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
 
 
 #: Rows of truth asked of the flap model at a time when building the traces.
@@ -158,7 +158,7 @@ def error_peaks(traces, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict
     estimate has no value). ``beta_true_rad`` is the truth at the estimate's sample
     instant, so the peaks are estimation errors, not the transport delay. Returns
     ``{"flagged": {"peak_error_rad", "n"}, "unflagged": {...}, "invalid": n}``; a peak
-    with no estimates is None. For the fault table (``latency_model.faults.report``)."""
+    with no estimates is None. For the fault table (``latency_model.studies.faults``)."""
     te = _col(traces, "estimate_s").astype(float, copy=False)
     st = _col(traces, "status") if "status" in traces else np.zeros(te.size, dtype=np.int8)
     err = np.abs(_col(traces, "beta_hat_rad").astype(float, copy=False)
@@ -345,8 +345,8 @@ def multiblade_summary(model, frames) -> dict | None:
         return {"blades_instrumented": sorted(obs), "note": f"multiblade coordinates need all {nb} blades "
                 f"instrumented; only {sorted(obs)} are", "states": None, "equivalent": None,
                 "equivalent_compensated": None}
-    from ..delay.fit import HeldSignal, incommensurate_step
-    from ..delay.multiblade import fit_tpp_equivalent, mbc
+    from latency_model.delay.fit import HeldSignal, incommensurate_step
+    from latency_model.delay.multiblade import fit_tpp_equivalent, mbc
 
     rows = {b: _blade_rows(model, frames, o) for b, o in obs.items()}
     offsets = 2.0 * math.pi * np.arange(nb) / nb

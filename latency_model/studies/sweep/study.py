@@ -6,10 +6,10 @@ import json
 
 import pandas as pd
 
-from ..scenario import ScenarioError, apply_override, from_dict
-from .engine import Point, Store, execute, make_points, progress_bar
-from .points import combine
-from .rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
+from latency_model.scenario import ScenarioError, apply_override, from_dict
+from latency_model.studies.sweep.engine import Point, Store, execute, make_points, progress_bar
+from latency_model.studies.sweep.points import combine
+from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
 
 
 def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | None = None,
@@ -17,8 +17,8 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
     """The base mapping and the points of a loaded sweep file (:func:`.points.load_sweep`),
     with the command line's ``--set`` (every point), ``--vary`` (one more grid block) and
     ``--duration``. Validates the base; the points are validated by :func:`validate`."""
-    from ..scenario import read_mapping
-    from .points import grid
+    from latency_model.scenario import read_mapping
+    from latency_model.studies.sweep.points import grid
 
     base = read_mapping(spec["scenario"])
     for k, v in spec["set"].items():
@@ -41,7 +41,7 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
 
 def validate(base: dict, points: list[Point], *, force: bool = False) -> None:
     """Every point validates and is within the work bounds (before any runs)."""
-    from .. import guard
+    from latency_model import guard
 
     errors = []
     for p in points:

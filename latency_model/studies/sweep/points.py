@@ -19,7 +19,7 @@ interrupted sweep resume without redoing a finished point.
 
 **Seeds.** With ``seeds = "derived"`` (the sweep's default) each point gets its own
 seed, :func:`derived_seed`: the first 8 bytes of SHA-256 of
-``"latency_model.sweep.seed/1"``, the sweep's seed and the point's canonical JSON,
+``"latency_model.studies.sweep.seed/1"``, the sweep's seed and the point's canonical JSON,
 as a big-endian integer shifted right by one bit (0 <= seed < 2**63). It depends on the
 point's values only, not on its position or on where it ran, so adding points to a sweep
 leaves the others' seeds alone. ``seeds = "scenario"`` gives every point the scenario's
@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scenario import ScenarioError, parse_value
+from latency_model.scenario import ScenarioError, parse_value
 
 #: What ``seeds`` may be.
 SEED_POLICIES = ("derived", "scenario")
@@ -67,7 +67,7 @@ def derived_seed(sweep_seed: int, overrides: dict) -> int:
     >>> 0 <= derived_seed(1, {"uart.baud": 256000}) < 2**63
     True
     """
-    text = f"latency_model.sweep.seed/1\0{int(sweep_seed)}\0{canonical(overrides)}"
+    text = f"latency_model.studies.sweep.seed/1\0{int(sweep_seed)}\0{canonical(overrides)}"
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") >> 1
 
 
@@ -250,7 +250,7 @@ def load_sweep(path) -> dict:
         n = 100
         keys = { "timing.isr_latency_s" = { low = 0.5e-6, high = 2e-6 } }
     """
-    from ..scenario import _toml_loads, read_text_bounded
+    from latency_model.scenario import _toml_loads, read_text_bounded
 
     path = Path(path)
     data = _toml_loads(read_text_bounded(path), str(path))

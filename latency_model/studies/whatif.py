@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import copy
 
-from .runner import Model
-from .scenario import from_dict
+from latency_model.runner import Model
+from latency_model.scenario import from_dict
 
 LAYOUTS = ("one_bus", "port_per_blade")
 

@@ -1,6 +1,6 @@
 """One tidy row per sweep point: the varied keys, the summary figures and the limit columns
 (and, when the scenario closes the loop, the closed-loop columns of
-:mod:`latency_model.loop.columns`).
+:mod:`latency_model.results.loop`).
 
 Every value is a plain number, string or boolean (None where a run has none), so a row
 is a JSON object on disk and a line of ``results.csv``. Units are in the names.
@@ -8,7 +8,7 @@ is a JSON object on disk and a line of ``results.csv``. Units are in the names.
 
 from __future__ import annotations
 
-from ..results import ROW_KEYS, delay_row
+from latency_model.results import ROW_KEYS, delay_row
 
 #: Timing columns, from the run's summary (see the README, "Outputs").
 TIMING_COLUMNS = (
@@ -74,7 +74,7 @@ def sweep_row(s: dict) -> dict:
     if s.get("equivalent_delay_s") is not None or s.get("delay_fit"):
         d = delay_row(s)
         row.update({k: d.get(k) for k in DELAY_COLUMNS})
-        # closed-loop columns (only with control.enabled: latency_model.loop.columns)
+        # closed-loop columns (only with control.enabled: latency_model.results.loop)
         row.update({k: v for k, v in d.items() if k.startswith("loop_")})
         if "error" in d:
             row["delay_error"] = d["error"]
@@ -83,8 +83,8 @@ def sweep_row(s: dict) -> dict:
 
 def des_row(base: dict, overrides: dict) -> dict:
     """The discrete-event budget of one point (min baud, min achievable baud, max samples/rev, max rpm)."""
-    from ..budget.search import budget
-    from ..scenario import apply_override
+    from latency_model.studies.budget.search import budget
+    from latency_model.scenario import apply_override
     import copy
 
     b = copy.deepcopy(base)

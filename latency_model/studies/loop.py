@@ -5,12 +5,12 @@ equivalent model's (issue 8, item 5; the keys of ``loop.json`` are pinned there)
    ``[inputs]``, e.g. the paper's chirp) and the delay work recommends an equivalent model
    (``result.delay.recommended``; its ``continuous`` form, hold included, because the law's
    held command drives a continuous plant).
-2. **Linear predictions** (:mod:`latency_model.control`, exact delay): the same blade plant,
+2. **Linear predictions** (:mod:`latency_model.control.linear`, exact delay): the same blade plant,
    law and servo with each data-system model: ``ideal``, ``pure_delay`` and ``loes`` (the
    fits of the delay report), ``paper_1_64_rev`` and ``recommended``.
 3. **Discrete-event boundary.** Closed-loop runs of ``control.identify_s`` with the test input
    a one-cycle burst (unless the scenario gives one); the blade mode's pole comes from the
-   free decay that follows (:func:`latency_model.loop.identify.free_decay`); its real part σ(g)
+   free decay that follows (:func:`latency_model.control.des.identify.free_decay`); its real part σ(g)
    crosses zero at the stability limit, found by bracketing around the recommended model's
    prediction and regula falsi (Illinois) on σ, to ``rtol``.
 4. **Damping at half the limit**: the discrete-event loop's and every model's, at the *same*
@@ -90,11 +90,11 @@ class LoopStudy:
     inflow: dict | None = None
     #: Jitterbug-style quadratic cost at the design gain, per linear model (:func:`quadratic_costs`).
     quadratic_cost: dict | None = None
-    #: The linear loops, {name: :class:`~latency_model.control.Loop`} (for the figures; not in the JSON).
+    #: The linear loops, {name: :class:`~latency_model.control.linear.Loop`} (for the figures; not in the JSON).
     loops: dict = field(default_factory=dict, repr=False)
 
     def as_json(self) -> dict:
-        from ..results import clean_json
+        from latency_model.results import clean_json
 
         extra = {} if self.inflow is None else {"inflow": self.inflow}
         if self.quadratic_cost is not None:
@@ -130,8 +130,8 @@ class LoopStudy:
 
     def write_figures(self, out_dir) -> list[Path]:
         """``loop_root_locus.png`` and ``loop_damping.png`` into ``out_dir``."""
-        from ..plots._figure import write_png
-        from ..plots.loop import damping_figure, root_locus_figure
+        from latency_model.plots._figure import write_png
+        from latency_model.plots.loop import damping_figure, root_locus_figure
 
         out = Path(out_dir)
         g = self.stable_gain_limit["des"]
@@ -181,8 +181,8 @@ class LoopStudy:
 def _plant(scn, inflow=None):
     """The linear flap model of the scenario's law: one blade (``individual``) or the rotor in
     multiblade coordinates (``tpp``, with Pitt–Peters inflow when ``inflow`` is given)."""
-    from ..control import blade_flap_plant, multiblade_flap_plant
-    from ..physics.flap import FlapCoefficients
+    from latency_model.control.linear import blade_flap_plant, multiblade_flap_plant
+    from latency_model.physics.flap import FlapCoefficients
 
     r = scn.rotor
     omega = 2 * math.pi * r.breakpoints()[0][1] / 60.0
@@ -193,7 +193,7 @@ def _plant(scn, inflow=None):
 
 
 def _law(scn):
-    from ..control import IndividualBladeLaw, TppLaw
+    from latency_model.control.linear import IndividualBladeLaw, TppLaw
 
     c = scn.control
     if c.law == "tpp":
@@ -221,7 +221,7 @@ def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimut
       (``equivalent``, or ``equivalent_compensated`` for ``"sample"``);
     * ``recommended``: that fit with its coupling less Ω × hold (``"use"``), as is (``"sample"``).
     """
-    from ..control import DataSystem
+    from latency_model.control.linear import DataSystem
 
     rev_hz = omega_rad_s / (2 * math.pi)
     out = data_systems(report, rev_hz)
@@ -241,8 +241,8 @@ def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimut
 
 
 def data_systems(report, rev_hz: float) -> dict:
-    """The equivalent models of a delay report, as :class:`~latency_model.control.DataSystem`."""
-    from ..control import DataSystem
+    """The equivalent models of a delay report, as :class:`~latency_model.control.linear.DataSystem`."""
+    from latency_model.control.linear import DataSystem
 
     out = {"ideal": DataSystem.ideal(), "pure_delay": DataSystem.pure_delay(report.pure_delay.tau_s,
                                                                            K=report.pure_delay.K)}
@@ -251,7 +251,7 @@ def data_systems(report, rev_hz: float) -> dict:
         out["loes"] = DataSystem.loes(tau_s=lo.tau_s, T_s=lo.T_s, K=lo.K)
     elif lo.T_s is not None and lo.T_s >= 0:
         # A lag this short is the pure delay τ + T; as a lag it would put a pole at −1/T (−2e10 rad/s
-        # for T = 5e-11 s), where the exact-delay pole search of latency_model.control loses the modes.
+        # for T = 5e-11 s), where the exact-delay pole search of latency_model.control.linear loses the modes.
         out["loes"] = DataSystem.pure_delay(lo.tau_s + lo.T_s, K=lo.K)
     out["paper_1_64_rev"] = DataSystem.paper_1_64_rev(rev_hz=rev_hz)
     out["recommended"] = DataSystem.from_equivalent(report.recommended.equivalent_models(rev_hz)["continuous"])
@@ -264,8 +264,8 @@ def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BU
     blade mode (individual law, from the blade's flap) or, for the tip-path-plane law, the
     fixed-frame mode in ``band_hz`` [Hz] (default 0.2-5 times ``burst_hz``) of the true β1c (or
     β1s, the test axis)."""
-    from ..runner import Model, resolve
-    from .identify import free_decay, multiblade_decay
+    from latency_model.runner import Model, resolve
+    from latency_model.control.des.identify import free_decay, multiblade_decay
 
     c = scn.control
     ov = {"control.enabled": True, "control.gain": float(gain), "duration_s": c.identify_s}
@@ -352,7 +352,7 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
 def _limit_mode(lp, g_max: float) -> str:
     """The flap mode that goes unstable at ``g_max``: ``"blade"``, or the least-damped of
     ``"regressing"`` and ``"advancing"`` just below the limit."""
-    from ..control import closed_loop_poles
+    from latency_model.control.linear import closed_loop_poles
 
     if lp.plant.frame == "rotating":
         return "blade"
@@ -362,19 +362,19 @@ def _limit_mode(lp, g_max: float) -> str:
 
 def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict:
     """The linear closed-loop figures of the tip-path-plane loop with Pitt–Peters dynamic inflow
-    (:func:`latency_model.control.multiblade_flap_plant` with ``inflow``), for each data-system
+    (:func:`latency_model.control.linear.multiblade_flap_plant` with ``inflow``), for each data-system
     model in ``ds``, next to the same without inflow: g_max, the phase margin at ``control.gain``,
     and the regressing and advancing modes at ``g_des / 2`` [-, deg, Hz].
 
     (:func:`loop_study` with ``inflow=True`` adds the discrete-event loop's limit with the flap
     model's inflow on, under ``des``.)
     """
-    from ..control import PittPetersSpec, build_loop, closed_loop_poles, margins, stable_gain_limit
-    from .attach import actuator_spec
+    from latency_model.control.linear import PittPetersSpec, build_loop, closed_loop_poles, margins, stable_gain_limit
+    from latency_model.control.des.attach import actuator_spec
 
     spec = spec or PittPetersSpec()
     law, act = _law(scn), actuator_spec(scn)
-    out = {"model": "Pitt-Peters dynamic inflow, hover, linearised about trim (latency_model.control.inflow)",
+    out = {"model": "Pitt-Peters dynamic inflow, hover, linearised about trim (latency_model.physics.inflow)",
            "spec": {"solidity": spec.solidity, "lift_slope_per_rad": spec.lift_slope_per_rad,
                     "c_t_trim": spec.c_t_trim, "lambda_trim": spec.lambda_trim},
            "gain_for_modes": 0.5 * g_des, "source": "linear models only (no discrete-event inflow)"}
@@ -403,9 +403,9 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     (``details.limit_mode``), and ``details.modes`` holds the regressing and advancing modes at half the
     discrete-event limit, each model's and the discrete-event identification's.
     """
-    from .. import runner
-    from ..control import build_loop, closed_loop_poles, margins, stable_gain_limit
-    from .attach import actuator_spec
+    from latency_model import runner
+    from latency_model.control.linear import build_loop, closed_loop_poles, margins, stable_gain_limit
+    from latency_model.control.des.attach import actuator_spec
 
     c = scn.control
     tpp = c.law == "tpp"
@@ -516,13 +516,13 @@ def quadratic_costs(loops: dict, gain: float, disturbance=None) -> dict:
     """The Jitterbug-style quadratic cost (Lincoln & Cervin 2002) of each linear loop at ``gain``:
     the stationary variance of the flap output(s) (β, or β1c and β1s) when every pitch channel
     carries an independent disturbance, white noise through ``ω_d/(s + ω_d)`` (default
-    0.5° RMS, 1 Hz corner: :class:`~latency_model.control.PitchDisturbance`, assumed).
+    0.5° RMS, 1 Hz corner: :class:`~latency_model.control.linear.PitchDisturbance`, assumed).
 
     Returns ``{"gain", "disturbance": {rms_deg, corner_hz}, "models": {name: {J_rad2,
     rms_flap_deg, output_variance_rad2}}, "open_loop": {...}}``; an unstable loop has None.
     ``open_loop`` is the same plant at g = 0 (no feedback), the cost feedback is judged against.
     """
-    from ..control import PitchDisturbance, quadratic_cost
+    from latency_model.control.linear import PitchDisturbance, quadratic_cost
 
     d = PitchDisturbance() if disturbance is None else disturbance
 
@@ -551,15 +551,15 @@ def des_frequency_response(scn, gain: float, *, band_hz=SWEEP_BAND_HZ, amplitude
                            sweep_s: float = SWEEP_S, n_points: int = 40):
     """The discrete-event closed loop's frequency response at loop gain ``gain`` [-]: a linear
     chirp over ``band_hz`` [Hz] of ``amplitude_deg`` [deg] and ``sweep_s`` [s] on the test input
-    (after the law engages), and :func:`~latency_model.loop.identify.sweep_response` from it to the
+    (after the law engages), and :func:`~latency_model.control.des.identify.sweep_response` from it to the
     blade's true flap β (individual law) or the true β1c/β1s of the test axis (tip-path plane),
-    [rad/rad]. Compare with :func:`latency_model.control.closed_loop_response` of each model.
+    [rad/rad]. Compare with :func:`latency_model.control.linear.closed_loop_response` of each model.
 
     Returns ``(FrequencyResponse, model)``.
     """
-    from ..physics.inputs import make_signal
-    from ..runner import Model, resolve
-    from .identify import sweep_response
+    from latency_model.physics.inputs import make_signal
+    from latency_model.runner import Model, resolve
+    from latency_model.control.des.identify import sweep_response
 
     c = scn.control
     t0 = c.engage_s + BURST_AFTER_ENGAGE_S

@@ -17,7 +17,7 @@ and projecting on cos ψ_i and sin ψ_i (exact for N ≥ 3):
     β̈0  + ΩD β̇0  + Ω² ν² β0                        = Ω² Cθ θ0 − Ω² C_λ0 λ0
 
 states ``[β1c, β1s, β̇1c, β̇1s]`` (then ``[β0, β̇0]`` with ``collective=True``, then the
-inflow states of :mod:`latency_model.control.inflow` when inflow is on). The cyclic block is
+inflow states of :mod:`latency_model.physics.inflow` when inflow is on). The cyclic block is
 the same matrix as :func:`latency_model.delay.plant.multiblade_matrices` (tested). The
 inflow terms are zero without inflow; the linear inflow ``λ1c r̄ cos ψ`` loads the blade
 exactly like a pitch ``−λ1c`` (both give a lift ``∝ Ω² r² x``), hence the ``θ1c − λ1c``.
@@ -180,7 +180,7 @@ def multiblade_flap_plant(coeffs, omega_rad_s: float, *, inflow=None, collective
         ν², D, Cθ and ε of the flap equation.
     omega_rad_s : float
         Rotor speed Ω [rad/s], > 0.
-    inflow : latency_model.control.inflow.PittPetersSpec or None
+    inflow : latency_model.physics.inflow.PittPetersSpec or None
         Pitt–Peters dynamic inflow coupled to the flap (None: no inflow dynamics, the
         paper's model).
     collective : bool
@@ -203,7 +203,7 @@ def multiblade_flap_plant(coeffs, omega_rad_s: float, *, inflow=None, collective
     regressing 0.0740/rev
     advancing 2.0740/rev
     """
-    from .inflow import inflow_blocks
+    from latency_model.physics.inflow import inflow_blocks
 
     om = _omega(omega_rad_s)
     o2, D, Ct, nu2 = om * om, coeffs.D, coeffs.C_theta, coeffs.nu_sq

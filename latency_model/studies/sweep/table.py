@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..results import ROW_KEYS, clean_json
-from ..scenario import from_dict
-from .engine import execute, make_points, progress_bar
-from .points import grid
+from latency_model.results import ROW_KEYS, clean_json
+from latency_model.scenario import from_dict
+from latency_model.studies.sweep.engine import execute, make_points, progress_bar
+from latency_model.studies.sweep.points import grid
 
 
 def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, workers: int | None = None,
@@ -67,7 +67,7 @@ def write_tables(df: pd.DataFrame, out_dir) -> list[Path]:
     each through :func:`latency_model.guard.atomic_open`."""
     from scipy.io import savemat
 
-    from .. import guard
+    from latency_model import guard
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -95,8 +95,8 @@ def write_table_exports(df: pd.DataFrame, out_dir) -> list[Path]:
     ``equivalent_model.{json,py,m}`` (models ``row<i>_continuous`` and ``row<i>_discrete``,
     ``i`` the row's position; the first row's continuous form is marked recommended).
     Nothing is written when no row has a model."""
-    from ..delay.export import write_exports
-    from ..delay.report import Recommendation
+    from latency_model.delay.export import write_exports
+    from latency_model.delay.report import Recommendation
 
     models = {}
     for i, row in enumerate(df.to_dict(orient="records")):

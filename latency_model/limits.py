@@ -22,10 +22,10 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..closed_form import CycleParams, cycle_times
-from ..components.hub_clock import sample_grid
-from ..wire import achievable_at_or_above
-from .steady import SteadyState, bisect_continuous, bisect_integer, periodic_regime
+from latency_model.closed_form import CycleParams, cycle_times
+from latency_model.components.hub_clock import sample_grid
+from latency_model.wire import achievable_at_or_above
+from latency_model.steady_state import SteadyState, bisect_continuous, bisect_integer, periodic_regime
 
 #: Search range of the common baud [bit/s] (the schema allows up to 20 Mbaud).
 BAUD_RANGE = (100.0, 20e6)
