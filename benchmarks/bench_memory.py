@@ -27,7 +27,8 @@ def peak():
 import latency_model as lm
 from latency_model.results import RunResult, summarize
 from latency_model.records import frame_columns
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 out = {"import": peak()}
 scn = resolve(sys.argv[1], json.loads(sys.argv[3]), float(sys.argv[2]))
 t = time.perf_counter()

@@ -44,7 +44,8 @@ import simpy
 import latency_model as lm
 from latency_model.results import RunResult
 from latency_model.results.run import delay_analysis
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_2011.toml"

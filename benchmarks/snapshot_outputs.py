@@ -75,7 +75,8 @@ QUICK = {"paper_30s", "paper_timing_30s"}
 def snapshot_case(scenario, overrides, duration_s, keep_frames) -> dict:
     import latency_model as lm
     from latency_model.results import RunResult
-    from latency_model.runner import Model, resolve
+    from latency_model.runner import Model
+    from latency_model.scenario import resolve
 
     overrides = dict(overrides)
     progress = [] if overrides.pop("_progress", False) else None

@@ -13,42 +13,18 @@ in ``scenarios/`` add the flap physics and the paper's inputs). A 0.05 s run:
 >>> print(lm.format_summary(result.summary))  # doctest: +ELLIPSIS
 scenario ...
 
-Importing the package is cheap: the names below load their modules (pydantic, SimPy,
-NumPy, SciPy, pandas) on first use (PEP 562), so ``latency-model --help`` does not pay
-for them. matplotlib, python-control and Dask load only for a plot, a transfer-function
-export or a scheduler.
+The package imports its layers at the top (``python tests/test_layers.py`` shows them), the plots included, so
+that every result finds its figures; matplotlib, SciPy, pandas, python-control and Dask load only for a
+figure, a fit that needs them, a table or a scheduler.
 """
 
+from latency_model import plots  # noqa: F401  (registers every figure kind with latency_model.drawing)
 from latency_model._version import __version__
-
-# public name -> submodule that defines it
-_LAZY = {
-    "Model": "runner",
-    "run": "runner",
-    "RunResult": "results",
-    "format_summary": "results",
-    "format_recommended": "results",
-    "Scenario": "scenario",
-    "ScenarioError": "scenario",
-    "from_dict": "scenario",
-    "load": "scenario",
-}
+from latency_model.errors import ScenarioError
+from latency_model.results import RunResult, format_recommended, format_summary
+from latency_model.results.run import run
+from latency_model.runner import Model
+from latency_model.scenario import Scenario, from_dict, load
 
 __all__ = ["Model", "RunResult", "Scenario", "ScenarioError", "format_recommended", "format_summary", "from_dict",
            "load", "run", "__version__"]
-
-
-def __getattr__(name: str):
-    try:
-        module = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    from importlib import import_module
-
-    value = getattr(import_module(f".{module}", __name__), name)
-    globals()[name] = value  # later lookups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))

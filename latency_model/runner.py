@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gc
 import math
-from pathlib import Path
 
 import numpy as np
 import simpy
@@ -17,24 +16,23 @@ import simpy
 from latency_model.closed_form import CycleParams
 from latency_model.hardware import hardware_from_scenario, observer_spec, sensor_spec
 from latency_model.components.board import Board
+from latency_model.control.des import attach_controller
 from latency_model.components.hub import Hub
 from latency_model.components.hub_clock import HubClock
 from latency_model.components.host import HostReceiver
 from latency_model.components.links import HalfDuplexBus, SerialLink
 from latency_model.components.rev_source import RevSource
 from latency_model.records import FrameColumns, FrameRecord, Retention
-from latency_model.results import RunResult
 from latency_model.rotor_speed import RotorSpeed
-from latency_model.scenario import Scenario, ScenarioError, from_dict, load
+from latency_model.scenario import DRAIN_S, Scenario, ScenarioError, resolve
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import RotorInputs
 from latency_model.physics.observer import KinematicObserver
 from latency_model.physics.sensors import SensorModel
 from latency_model.sources import RandomCounts
 from latency_model.faults.schedule import rpm_breakpoints, schedule
+from latency_model.packets import decode_estimate
 
-#: How long the run goes on after the last trigger, so frames in flight can finish [s].
-DRAIN_S = 0.05
 #: Simulated time between two calls of a ``progress`` callback [s].
 PROGRESS_CHUNK_S = 0.5
 
@@ -147,7 +145,6 @@ class Model:
         # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
         self.controller = None
         if scn.control.enabled:
-            from latency_model.control.des import attach_controller
             attach_controller(self)
 
     def _build_physics(self, scn: Scenario):
@@ -200,7 +197,6 @@ class Model:
     def _onboard_callback(self, hw):
         """The host's callback with on-board processing: decode each computing board's
         fixed-point estimate and forward it (its observer's record and listeners)."""
-        from latency_model.packets import decode_estimate
         relayed = [b for b in hw.boards if b.index not in hw.hub.unrelayed]
         blade_of = {i: b.blade for i, b in enumerate(self.scenario.boards)}
         sinks = [(k, self.observers[blade_of[b.index]]) for k, b in enumerate(relayed)
@@ -298,50 +294,4 @@ def _stop_instant(now: float, t_end: float, chunk_s) -> float:
     return now
 
 
-def resolve(scenario, overrides=None, duration_s=None) -> Scenario:
-    """A :class:`Scenario` from a Scenario, a dict or a TOML path, with dotted overrides."""
-    ov = dict(overrides or {})
-    if duration_s is not None:
-        ov["duration_s"] = duration_s
-    if isinstance(scenario, Scenario):
-        if not ov:
-            return scenario
-        return from_dict(scenario.model_dump(), ov)
-    if isinstance(scenario, dict):
-        return from_dict(scenario, ov)
-    if isinstance(scenario, (str, Path)):
-        return load(scenario, ov)
-    raise ScenarioError([f"scenario: expected a Scenario, a dict or a path, got {type(scenario).__name__}"])
 
-
-def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames=None) -> RunResult:
-    """Run a scenario and return its :class:`RunResult`.
-
-    Parameters
-    ----------
-    scenario : Scenario, dict, str or Path
-        The scenario, or a TOML file.
-    overrides : dict, optional
-        Dotted keys to set (``{"uart.baud": 230400}``), validated like the file.
-    duration_s : float, optional
-        Override of ``duration_s`` [s].
-    progress : callable, optional
-        ``progress(t_now_s, t_end_s)`` called about every 0.5 s of simulated time
-        (see :meth:`Model.run`) [s].
-    keep_frames : None, "all" or iterable of int, optional
-        Frames whose per-byte detail is kept (see :class:`Model`).
-
-    Examples
-    --------
-    >>> import latency_model as lm
-    >>> r = lm.run(lm.Scenario(), duration_s=0.05)     # the paper's rig, timing only
-    >>> r.summary["bytes_per_frame"]["slipring"], r.summary["overruns"]
-    (65, 0)
-    >>> r = lm.run(lm.Scenario(), overrides={"uart.baud": 230400}, duration_s=0.05)
-    >>> r.summary["overruns"] > 0                      # 230.4 kbaud does not fit 1/64 rev
-    True
-    """
-    scn = resolve(scenario, overrides, duration_s)
-    model = Model(scn, keep_frames=keep_frames)
-    model.run(progress)
-    return RunResult.from_model(model)

@@ -39,17 +39,19 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
 
+from latency_model.errors import ScenarioError
 from latency_model.faults.spec import MAX_FAULTS, FaultSpec, check_faults
+from latency_model.fileio import MAX_FILE_BYTES, read_text_bounded
+from latency_model.physics.inflow import PittPetersSpec
 from latency_model.strict import StrictModel
 from latency_model.wire import FCY_PAPER_HZ
 
-#: Largest scenario file read [byte]. The paper's scenario is about 2 kB; a megabyte
-#: leaves room for long rpm profiles and comments, and bounds the parse.
-MAX_FILE_BYTES = 1 << 20
 #: Deepest nesting of tables and arrays accepted. The schema's deepest key is 4 levels
 #: (``boards[1].stations_in[0]``); deeper input is refused before ``tomllib``'s or
 #: ``copy.deepcopy``'s recursion can overflow.
 MAX_DEPTH = 16
+#: How long a run goes on after ``duration_s``, so that the frames in flight can finish [s].
+DRAIN_S = 0.05
 #: Longest ``rotor.rpm_profile`` [points]: a point every 0.5 s over the longest run.
 MAX_PROFILE_POINTS = 7200
 #: Bound on a signal's amplitude, value and offset, in its own unit (pitch [deg], rates
@@ -57,13 +59,6 @@ MAX_PROFILE_POINTS = 7200
 #: overflows the flap model or the sensors.
 MAX_SIGNAL = 1.0e4
 
-
-class ScenarioError(ValueError):
-    """A scenario that does not validate. ``messages`` holds one line per problem."""
-
-    def __init__(self, messages: list[str]):
-        self.messages = list(messages)
-        super().__init__("\n".join(self.messages))
 
 
 class _Section(StrictModel):
@@ -424,8 +419,6 @@ class Flap(_Section):
         """The :class:`latency_model.control.linear.PittPetersSpec` of these keys, or None with ``inflow = "none"``."""
         if self.inflow == "none":
             return None
-        from latency_model.control.linear import PittPetersSpec
-
         return PittPetersSpec(solidity=self.inflow_solidity, lift_slope_per_rad=self.inflow_lift_slope_per_rad,
                               c_t_trim=self.inflow_c_t_trim)
 
@@ -984,7 +977,7 @@ def _depth(obj: Any, limit: int) -> int:
     return deepest
 
 
-def _check_depth(obj: Any, where: str) -> None:
+def check_depth(obj: Any, where: str) -> None:
     if _depth(obj, MAX_DEPTH) > MAX_DEPTH:
         raise ScenarioError([f"{where}: nested more than {MAX_DEPTH} levels deep (allowed: at most {MAX_DEPTH}; "
                              f"no scenario key is deeper than 4)"])
@@ -999,18 +992,6 @@ def _toml_loads(text: str, where: str) -> dict:
         raise ScenarioError([f"{where}: nested too deeply to parse (allowed: at most {MAX_DEPTH} levels)"]) \
             from None
 
-
-def parse_value(text: str) -> Any:
-    """A ``--set`` value as TOML would read it (number, bool, string, array), else a string."""
-    try:
-        value = tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-    except RecursionError:
-        raise ScenarioError([f"{text[:40]!r}...: nested too deeply (allowed: at most {MAX_DEPTH} levels)"]) \
-            from None
-    _check_depth(value, repr(text[:40]))
-    return value
 
 
 def apply_override(data: dict, dotted: str, value: Any) -> None:
@@ -1057,9 +1038,9 @@ def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
     """
     if not isinstance(data, dict):
         raise ScenarioError([f"(scenario): expected a table of keys, got {type(data).__name__}"])
-    _check_depth(data, "(scenario)")
+    check_depth(data, "(scenario)")
     for k, v in (overrides or {}).items():
-        _check_depth(v, k)
+        check_depth(v, k)
     data = copy.deepcopy(data)
     for k, v in (overrides or {}).items():
         if k.startswith("boards."):
@@ -1071,57 +1052,12 @@ def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
         raise ScenarioError(_messages(err)) from None
 
 
-def read_text_bounded(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
-    """The UTF-8 text of a regular file of at most ``max_bytes``.
-
-    The file is opened without blocking and checked with ``fstat`` on the open
-    descriptor (no race between the check and the read): a FIFO, a device such as
-    ``/dev/zero``, a socket or a directory is refused without reading from it, so
-    nothing hangs; a longer file is refused after ``max_bytes + 1`` bytes, whatever
-    its size claims.
-    """
-    p = Path(path)
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
-    try:
-        fd = os.open(p, flags)
-    except OSError as err:
-        raise ScenarioError([f"{p}: cannot read the scenario file ({err.strerror})"]) from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
-                    else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
-            raise ScenarioError([f"{p}: is {kind}; a scenario must be a regular TOML file"])
-        if st.st_size > max_bytes:
-            raise ScenarioError([f"{p}: {st.st_size} bytes; a scenario file may have at most {max_bytes}"])
-        chunks, n = [], 0
-        while n <= max_bytes:
-            b = os.read(fd, max_bytes + 1 - n)
-            if not b:
-                break
-            chunks.append(b)
-            n += len(b)
-        if n > max_bytes:
-            raise ScenarioError([f"{p}: more than {max_bytes} bytes; a scenario file may have at most {max_bytes}"])
-    except OSError as err:
-        raise ScenarioError([f"{p}: cannot read the scenario file ({err.strerror})"]) from None
-    finally:
-        os.close(fd)
-    raw = b"".join(chunks)
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as err:
-        line = raw[: err.start].count(b"\n") + 1
-        raise ScenarioError([f"{p}: not UTF-8 text (byte 0x{raw[err.start]:02x} at line {line}, offset "
-                             f"{err.start}); TOML files are UTF-8"]) from None
-
 
 def read_mapping(path: str | Path) -> dict:
     """The TOML file as a mapping, not yet validated (``name`` defaults to the file's stem)."""
     p = Path(path)
     data = _toml_loads(read_text_bounded(p), str(p))
-    _check_depth(data, str(p))
+    check_depth(data, str(p))
     data.setdefault("name", p.stem)
     return data
 
@@ -1131,24 +1067,18 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     return from_dict(read_mapping(path), overrides)
 
 
-def parse_sets(items: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to a dict of dotted keys.
+def resolve(scenario, overrides=None, duration_s=None) -> Scenario:
+    """A :class:`Scenario` from a Scenario, a dict or a TOML path, with dotted overrides."""
+    ov = dict(overrides or {})
+    if duration_s is not None:
+        ov["duration_s"] = duration_s
+    if isinstance(scenario, Scenario):
+        if not ov:
+            return scenario
+        return from_dict(scenario.model_dump(), ov)
+    if isinstance(scenario, dict):
+        return from_dict(scenario, ov)
+    if isinstance(scenario, (str, Path)):
+        return load(scenario, ov)
+    raise ScenarioError([f"scenario: expected a Scenario, a dict or a path, got {type(scenario).__name__}"])
 
-    A key given twice with different values is an error (neither is silently dropped);
-    the same value twice is accepted."""
-    out: dict[str, Any] = {}
-    for it in items:
-        if "=" not in it:
-            raise ScenarioError([f"--set {it!r}: expected KEY=VALUE, e.g. uart.baud=230400"])
-        k, v = it.split("=", 1)
-        k = k.strip()
-        if not k:
-            raise ScenarioError([f"--set {it!r}: the key is empty; expected KEY=VALUE, e.g. uart.baud=230400"])
-        try:
-            value = parse_value(v.strip())
-        except ScenarioError as err:
-            raise ScenarioError([f"--set {k}: {m}" for m in err.messages]) from None
-        if k in out and out[k] != value:
-            raise ScenarioError([f"--set {k} is given twice ({out[k]!r}, then {value!r}): give each key once"])
-        out[k] = value
-    return out

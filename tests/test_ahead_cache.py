@@ -3,7 +3,8 @@
 import numpy as np
 
 from latency_model.physics.sensors import AheadCache
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 from conftest import SCENARIOS
 
 

@@ -158,7 +158,8 @@ def test_clock_free_run_and_lock_limit_emerge_from_the_timer():
 
 
 def test_budget_figures_have_units_and_the_cli_writes_them(tmp_path):
-    from latency_model.plots.budget import blades_figure, feasibility_figure, feasibility_grid, latency_delay_figure
+    from latency_model.plots.budget import blades_figure, feasibility_figure, latency_delay_figure
+    from latency_model.studies.budget.maps import feasibility_grid
 
     base = read_mapping(PAPER)
     g = feasibility_grid(base, np.geomspace(150e3, 600e3, 12), [32, 64, 96])

@@ -13,6 +13,8 @@ from importlib.metadata import version
 import pytest
 
 import latency_model as lm
+from latency_model.scenario import resolve
+from latency_model.results.run import run
 from latency_model import cli, runner
 
 #: Top-level packages that ``import latency_model`` and ``latency-model --help`` must not load.
@@ -121,7 +123,7 @@ def test_scheduler_without_dask_is_one_error_line(paper_path, tmp_path):
 
 
 def test_run_hands_runner_a_progress_callback_when_it_takes_one(paper_path, monkeypatch, capsys):
-    """The contract: ``runner.run(scenario, ..., progress=f)`` calls ``f(t_now_s, t_end_s)``
+    """The contract: ``run(scenario, ..., progress=f)`` calls ``f(t_now_s, t_end_s)``
     during the simulation; ``-v`` splits its stage times at the first and last call."""
     real_run = runner.run
     calls = []

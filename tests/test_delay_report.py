@@ -21,7 +21,8 @@ from latency_model.delay import decompose as dc
 from latency_model.delay.analysis import fit_held
 from latency_model.delay.fit import HeldSignal, normalized_xcorr
 from latency_model.delay.pade import pade_coefficients
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 
 CHIRP12 = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.3, "f1_hz": 10.0, "duration_s": 12.0}
 AGE_S = 1.3e-3

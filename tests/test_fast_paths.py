@@ -13,7 +13,8 @@ from latency_model.components.links import Block, Transmission
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import Chirp, Constant, RotorInputs, Toggle, Zero
 from latency_model.rotor_speed import RotorSpeed
-from latency_model.runner import PROGRESS_CHUNK_S, Model, _stop_instant, resolve
+from latency_model.runner import PROGRESS_CHUNK_S, Model, _stop_instant
+from latency_model.scenario import resolve
 
 
 def test_packet_fast_encode_is_the_general_encode():

@@ -222,7 +222,7 @@ def test_set_through_a_value_and_the_same_value_twice():
 
 # -- the work a run asks for --------------------------------------------------------------------
 def test_the_paper_rig_is_within_the_bounds_and_its_frames_are_right():
-    est = guard.check_work(Scenario())
+    est = costs.check_work(Scenario())
     assert 9_600 <= est.frames <= 9_700  # 30.05 s at 320 samples/s
     assert est.events < 200_000 and est.memory_bytes < 1e9 and not est.over
 
@@ -231,48 +231,48 @@ def test_a_100_khz_free_run_for_an_hour_is_refused_with_its_estimate():
     scn = from_dict({"duration_s": 3600, "flap": {"enabled": False}, "rotor": {"rpm": 0},
                      "clock": {"fallback_hz": 1e5}})
     with pytest.raises(ScenarioError) as ei:
-        guard.check_work(scn)
+        costs.check_work(scn)
     (msg,) = ei.value.messages
     assert msg.startswith("a timing run of 3600 s, free-running at 100 kHz, would need about")
     assert " GB of memory" in msg and "3.6e9 events" in msg and "--force" in msg
-    assert guard.check_work(scn, force=True).frames > 3.5e8  # forced: the estimate, no refusal
+    assert costs.check_work(scn, force=True).frames > 3.5e8  # forced: the estimate, no refusal
 
 
 def test_a_fine_flap_step_over_a_long_run_is_refused():
     scn = from_dict({"duration_s": 3600, "flap": {"step_s": 1e-6}})
     with pytest.raises(ScenarioError, match=r"flap step 1e-06 s.*flap steps > 1e8"):
-        guard.check_work(scn)
+        costs.check_work(scn)
 
 
 def test_the_estimate_follows_the_rpm_profile():
     # Stopped for 1 s (free-running at 140 Hz), then 300 rpm (320 samples/s) for 1 s.
     scn = from_dict({"duration_s": 2.0, "rotor": {"rpm_profile": [[0.0, 0.0], [0.999, 0.0], [1.0, 300.0]]}})
-    assert 140 + 320 < guard.estimate(scn).frames < 140 + 320 + 40
+    assert 140 + 320 < costs.estimate(scn).frames < 140 + 320 + 40
 
 
 # -- command-line arguments --------------------------------------------------------------------
 @pytest.mark.parametrize("value", [NAN, INF, -1.0, 0.0])
 def test_check_duration(value):
     with pytest.raises(ScenarioError, match=r"--duration = .*finite number of seconds > 0"):
-        guard.check_duration(value)
+        arguments.check_duration(value)
 
 
 def test_duration_and_set_duration_disagree():
     with pytest.raises(ScenarioError, match="disagree"):
-        guard.check_duration(5.0, {"duration_s": 10.0})
-    guard.check_duration(5.0, {"duration_s": 5.0})
+        arguments.check_duration(5.0, {"duration_s": 10.0})
+    arguments.check_duration(5.0, {"duration_s": 5.0})
 
 
 @pytest.mark.parametrize("n", [-1, 0, 100_000])
 def test_check_workers(n):
     with pytest.raises(ScenarioError, match=rf"--workers = {n}: must be a whole number from 1"):
-        guard.check_workers(n)
+        arguments.check_workers(n)
 
 
 @pytest.mark.parametrize("address", ["notaurl", "ftp://host:21", "tcp://host", "tcp://host:99999", ""])
 def test_scheduler_address_form(address):
     with pytest.raises(ScenarioError, match="not a scheduler address"):
-        guard.check_scheduler(address)
+        arguments.check_scheduler(address)
 
 
 def closed_port() -> int:
@@ -283,14 +283,14 @@ def closed_port() -> int:
 
 def test_a_closed_scheduler_port():
     with pytest.raises(ScenarioError, match="cannot connect to a scheduler there"):
-        guard.check_scheduler(f"tcp://127.0.0.1:{closed_port()}")
+        arguments.check_scheduler(f"tcp://127.0.0.1:{closed_port()}")
 
 
 def test_vary_twice_and_vary_with_set():
     with pytest.raises(ScenarioError, match=r"--vary seed is given twice .* e\.g\. --vary seed=1,2,3,4"):
-        guard.check_vary_items(["seed=1,2", "seed=3,4"])
+        arguments.check_vary_items(["seed=1,2", "seed=3,4"])
     with pytest.raises(ScenarioError, match="--vary seed and --set seed"):
-        guard.check_vary_items(["seed=1,2"], {"seed": 3})
+        arguments.check_vary_items(["seed=1,2"], {"seed": 3})
 
 
 # -- --out and writing files --------------------------------------------------------------------
@@ -304,9 +304,9 @@ def test_out_dir_checks(tmp_path):
     cases[str(link)] = "symbolic link to nothing"
     for text, why in cases.items():
         with pytest.raises(ScenarioError) as ei:
-            guard.check_out_dir(text)
+            fileio.check_out_dir(text)
         assert ei.value.messages[0].startswith(f"--out = {text!r}") and why in ei.value.messages[0]
-    assert guard.check_out_dir(str(tmp_path / "new" / "deeper")) == tmp_path / "new" / "deeper"
+    assert fileio.check_out_dir(str(tmp_path / "new" / "deeper")) == tmp_path / "new" / "deeper"
     assert not (tmp_path / "new").exists()  # checked, not created
 
 
@@ -317,7 +317,7 @@ def test_out_dir_not_writable(tmp_path):
     ro.chmod(0o500)
     try:
         with pytest.raises(ScenarioError, match="not writable"):
-            guard.check_out_dir(str(ro / "x"))
+            fileio.check_out_dir(str(ro / "x"))
     finally:
         ro.chmod(0o700)
 
@@ -328,7 +328,7 @@ def test_a_planted_symlink_is_replaced_not_followed(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "summary.json").symlink_to(victim)
-    guard.write_text(out / "summary.json", "{}\n")
+    fileio.write_text(out / "summary.json", "{}\n")
     assert victim.read_text() == "precious"
     assert not (out / "summary.json").is_symlink() and (out / "summary.json").read_text() == "{}\n"
     mode = stat.S_IMODE((out / "summary.json").stat().st_mode)
@@ -345,11 +345,11 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
     p = tmp_path / "frames.csv"
     p.write_text("old")
     with pytest.raises(RuntimeError):
-        with guard.atomic_open(p) as f:
+        with fileio.atomic_open(p) as f:
             f.write("half")
             raise RuntimeError("disk full")
     assert p.read_text() == "old" and sorted(x.name for x in tmp_path.iterdir()) == ["frames.csv"]
-    guard.write_bytes(p, b"\x00\x01")
+    fileio.write_bytes(p, b"\x00\x01")
     assert p.read_bytes() == b"\x00\x01"
 
 
@@ -461,7 +461,7 @@ def test_junk_values_at_random_keys_give_scenario_errors_only(overrides):
         assert err.messages and all(isinstance(m, str) and m and "\n" not in m for m in err.messages)
         return
     # Whatever validates is finite and within the bounds the estimate can price.
-    est = guard.estimate(scn)
+    est = costs.estimate(scn)
     assert est.frames >= 1 and math.isfinite(est.memory_bytes)
 
 
@@ -476,7 +476,7 @@ def test_the_shipped_scenarios_still_load(name):
         base, points = sweep.prepare(sweep.load_sweep(SCENARIOS / name))
         sweep.validate(base, points)
         return
-    guard.check_work(from_dict(read_mapping(SCENARIOS / name)))
+    costs.check_work(from_dict(read_mapping(SCENARIOS / name)))
 
 
 def test_run_outputs_never_follow_a_planted_symlink(tmp_path):

@@ -14,7 +14,8 @@ from latency_model.control.des.identify import matrix_pencil
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import RotorInputs, Signal, make_signal
 from latency_model.rotor_speed import RotorSpeed
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 from latency_model.scenario import ScenarioError, load
 
 TPP = "scenarios/four_blades_tpp.toml"

@@ -6,7 +6,7 @@ import pytest
 
 from latency_model.control.linear import DataSystem, PittPetersSpec
 from latency_model.studies.loop import inflow_figures
-from latency_model.runner import resolve
+from latency_model.scenario import resolve
 
 TPP = "scenarios/four_blades_tpp.toml"
 DS = {"ideal": DataSystem.ideal(), "recommended": DataSystem.pure_delay(4.22e-3, coupling_deg=4.9)}

@@ -10,12 +10,14 @@ import math
 import numpy as np
 import pytest
 
+from latency_model.results.run import run
 from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, blade_flap_plant, build_loop,
                                    closed_loop_poles, stable_gain_limit)
 from latency_model.control.des import ServoTrack, actuator_spec
 from latency_model.control.des.identify import free_decay, matrix_pencil
 from latency_model.physics.flap import FlapCoefficients
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 from latency_model.scenario import ScenarioError, load
 
 PAPER = "scenarios/paper_2011.toml"
@@ -182,7 +184,7 @@ def test_des_loop_is_stable_below_and_unstable_above_the_delay_model_limit():
     from latency_model.studies.loop import data_systems, des_point
 
     scn = resolve(RSF, {}, duration_s=3.0)
-    rep = runner.run(scn).delay
+    rep = run(scn).delay
     ds = data_systems(rep, 5.0)
     lim = stable_gain_limit(_linear_loop(scn, ds["recommended"]))
     scn_l = resolve(scn, {"control.identify_s": 2.0})

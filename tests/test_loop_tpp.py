@@ -12,11 +12,13 @@ import math
 import numpy as np
 import pytest
 
+from latency_model.results.run import run
 from latency_model.control.linear import (DataSystem, TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit)
 from latency_model.control.des import actuator_spec, multiblade_state
 from latency_model.control.des.identify import multiblade_decay
 from latency_model.physics.flap import FlapCoefficients
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 from latency_model.scenario import ScenarioError, load
 
 TPP = "scenarios/four_blades_tpp.toml"
@@ -135,7 +137,7 @@ def test_the_sample_azimuth_removes_the_rotation():
     from latency_model.studies.loop import multiblade_data_systems
     from latency_model import runner
 
-    r = runner.run(resolve(TPP, {}, duration_s=4.0))
+    r = run(resolve(TPP, {}, duration_s=4.0))
     use = multiblade_data_systems(r.delay, r.summary["multiblade"], OMEGA, "use")
     smp = multiblade_data_systems(r.delay, r.summary["multiblade"], OMEGA, "sample")
     hold = r.delay.recommended.hold_s
@@ -154,7 +156,7 @@ def test_des_tpp_loop_is_stable_below_and_unstable_above_the_recommended_limit()
     from latency_model.studies.loop import des_point, multiblade_data_systems
 
     scn = resolve(TPP, {}, duration_s=4.0)
-    r = runner.run(scn)
+    r = run(scn)
     ds = multiblade_data_systems(r.delay, r.summary["multiblade"], OMEGA, "use")
     lim = stable_gain_limit(_linear_loop(scn, ds["recommended"]))
     assert 11.0 < lim.frequency_hz < 13.0  # the advancing mode goes unstable

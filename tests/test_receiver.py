@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 import latency_model as lm
 from latency_model import packets as pk
 from latency_model.components.host import HOST_STATUS, REASONS, Receiver
-from latency_model.runner import Model, resolve
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 
 CHECKS = ("additive", "crc8", "crc16")
 

@@ -34,6 +34,7 @@ import numpy as np
 from latency_model.dsp import next_fast_len
 
 from latency_model.delay.fit import coherence_weight, frequency_response
+from latency_model.physics.observer import filter_matrices
 
 
 def observer_response(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
@@ -43,7 +44,6 @@ def observer_response(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
     With ``y_k = Φ y_{k−1} + G (u_k + u_{k−1})`` (Tustin) or ``G u_{k−1}`` (ZOH) and
     ``u = (Ω²β, β̈) = (Ω², −ω²) e^{jωt}``: ``Y = (I − Φ z⁻¹)⁻¹ G u d(z)``.
     """
-    from latency_model.physics.observer import filter_matrices
 
     K1, K2 = obs.k1 * omega_rad_s, obs.k2 * omega_rad_s
     P, G = filter_matrices(K1, K2, omega_rad_s, dt_s, obs.method)

@@ -32,6 +32,7 @@ from numbers import Real
 from pathlib import Path
 
 import numpy as np
+from latency_model.fileio import atomic_open
 
 #: The allowed values of :attr:`EquivalentModel.kind`.
 KINDS = ("pure_delay", "loes")
@@ -527,8 +528,7 @@ def _matlab_source(data: dict) -> str:
 
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` without following a symlink planted there
-    (:func:`latency_model.guard.atomic_open`: a temporary file, then ``os.replace``)."""
-    from latency_model.guard import atomic_open
+    (:func:`latency_model.fileio.atomic_open`: a temporary file, then ``os.replace``)."""
 
     with atomic_open(path, "w", newline="\n") as f:
         f.write(text)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from latency_model.delay.fit import CHUNK_POINTS, FrequencyResponse
+from latency_model.delay.fit import FrequencyResponse
 
 #: Half-width of the frequency smoothing of the whole-record spectra [bins].
 SMOOTH_BINS = 5
@@ -74,7 +74,7 @@ def accel_response(r_in: float, e_in: float, omega: float, f_hz):
     return (r_in - e_in) * s * s + r_in * omega * omega
 
 
-def _compare(fr, H_an, band):
+def compare_response(fr, H_an, band):
     m = fr.band(*band)
     if m.sum() == 0:
         return {"band_hz": None, "max_mag_error_db": None, "max_phase_error_deg": None, "n_points": 0}
@@ -103,7 +103,7 @@ class PlantCurve:
 
 @dataclass(frozen=True)
 class PlantResponses:
-    """The plant identification of a chirp run (:func:`plant_responses`).
+    """The plant identification of a chirp run (:func:`latency_model.results.delay.plant_responses`).
 
     Attributes
     ----------
@@ -132,38 +132,3 @@ class PlantResponses:
         return out
 
 
-def plant_responses(result, dt_s: float = 2e-3) -> PlantResponses:
-    """Identify both plant responses from a chirp run and compare them with the analytic ones."""
-    m = result.model
-    scn = m.scenario
-    omega = float(m.rotor_speed.omega(0.0))
-    lat = scn.inputs.lateral_cyclic
-    f_lo, f_hi = (lat.f0_hz, lat.f1_hz) if lat.kind == "chirp" else (0.1, 10.0)
-    t = np.arange(0.0, scn.duration_s, dt_s)
-    x = m.inputs.lateral_cyclic.value(t)
-    b1s = np.empty(t.shape)
-    for a in range(0, t.size, CHUNK_POINTS):  # bounded temporaries on long records
-        b1s[a:a + CHUNK_POINTS] = m.flap.multiblade(t[a:a + CHUNK_POINTS])[2]
-    fr_tpp = record_response(x, b1s, 1.0 / dt_s, (max(f_lo, 0.05), min(f_hi, 0.4 / dt_s)))
-    H_tpp = tpp_response(m.flap.c, omega, fr_tpp.f_hz)
-    # The top of the sweep is reached only at the end of the record: leave its last 5 %.
-    tpp = _compare(fr_tpp, H_tpp, (f_lo, f_lo + 0.95 * (f_hi - f_lo)))
-    pitch_to_tpp = {**tpp, "input": "lateral cyclic θ1c [rad]", "output": "β1s [rad]"}
-    flap_to_accel = accel = None
-    tr = result.trace_table
-    acc_cols = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
-    blade_boards = [b for b in scn.boards if b.mount == "blade" and b.blade == scn.observer.blade]
-    if acc_cols and blade_boards:
-        r_out = max(blade_boards[-1].stations_in)
-        col = next((c for c in acc_cols if f"_{r_out:g}in_" in c), acc_cols[-1])
-        ok = ~np.isnan(tr["beta_hat_rad"])
-        ts = tr["t_sample_s"][ok]
-        fs = 1.0 / float(np.median(np.diff(ts)))
-        fr_acc = record_response(tr["beta_true_rad"][ok], tr[col][ok], fs, (0.5, 0.4 * fs))
-        H_acc = accel_response(r_out, scn.rotor.hinge_offset_in, omega, fr_acc.f_hz)
-        acc = _compare(fr_acc, H_acc, (0.5, min(0.4 * fs, 3 * omega / (2 * math.pi))))
-        zero = omega / (2 * math.pi) * math.sqrt(r_out / (r_out - scn.rotor.hinge_offset_in))
-        flap_to_accel = {**acc, "station_in": r_out, "analytic_zero_hz": zero,
-                         "input": "β [rad]", "output": f"{col} [in/s²]"}
-        accel = PlantCurve(fr_acc, H_acc)
-    return PlantResponses(pitch_to_tpp, PlantCurve(fr_tpp, H_tpp), flap_to_accel, accel)

@@ -24,8 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from latency_model import drawing
 from latency_model.delay.fit import FrequencyResponse
 from latency_model.delay.models import COST_ADEQUATE, ModelFit
+from latency_model.delay.export import EquivalentModel
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,6 @@ class Recommendation:
         A LOES whose τ is shorter than the hold has no hold-free form with the same T; its
         discrete form is then the pure delay less the hold, and its reason says so.
         """
-        from latency_model.delay.export import EquivalentModel
 
         common = {"sigma_s": self.sigma_s, "K": self.K, "band_hz": tuple(self.band_hz), "rev_hz": rev_hz}
         cont = EquivalentModel(kind=self.kind, tau_s=self.tau_s, T_s=self.T_s, reason=self.reason,
@@ -204,15 +205,15 @@ class DelayReport:
     plant: object | None = field(default=None, repr=False)
 
     def plot(self, title: str = ""):
-        """The Bode plot of estimate/true with the recommended delay and the LOES
-        (:func:`latency_model.plots.bode_figure`)."""
-        from latency_model.plots import bode_figure
+        """The Bode plot of estimate/true with the recommended delay and the LOES (a matplotlib Figure,
+        drawn by :func:`latency_model.plots.bode.report_figure`).
 
-        lo = self.loes
-        return bode_figure(self.fr, band_hz=self.fits["frequency_domain"].extra["band_hz"],
-                           tau_s=self.recommended.tau_s, gain=self.pure_delay.K,
-                           loes={"K": lo.K, "tau_s": lo.tau_s, "T_s": lo.T_s}, rev_hz=self.rev_hz,
-                           crossover_hz=self.crossover_hz, title=title)
+        Parameters
+        ----------
+        title : str
+            The figure's title.
+        """
+        return drawing.draw("delay_report", self, title=title)
 
     def with_plant(self, plant) -> "DelayReport":
         from dataclasses import replace

@@ -12,8 +12,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.figure import Figure
-from matplotlib.transforms import blended_transform_factory
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: the import is paid where it is used
+    from matplotlib.figure import Figure
+
+from latency_model.fileio import atomic_open
 
 #: Frequency marks closer than this fraction of the x-range get staggered labels [-].
 _MARK_MIN_SEP = 0.025
@@ -24,12 +28,13 @@ PNG_DPI = 110
 def new_figure(width_in: float, height_in: float) -> Figure:
     """An empty Figure of ``width_in`` × ``height_in`` [in], with constrained layout
     (so axis labels, titles and legends are never cut at the figure's edge)."""
+    from matplotlib.figure import Figure
+
     return Figure(figsize=(width_in, height_in), layout="constrained")
 
 
 def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
     """Write ``fig`` to ``path`` as PNG at ``dpi`` [dots per inch] and return the path."""
-    from latency_model.guard import atomic_open
 
     p = Path(path)
     with atomic_open(p, "wb") as f:  # never through a symlink planted at the path
@@ -61,6 +66,8 @@ def mark_frequencies(axs, marks, x_lim, label_ax=None) -> None:
               "crossover": {"color": "tab:purple", "ls": ":", "lw": 1.1}}
     axs = list(axs)
     label_ax = label_ax if label_ax is not None else axs[0]
+    from matplotlib.transforms import blended_transform_factory
+
     tr = blended_transform_factory(label_ax.transData, label_ax.transAxes)
     lo, hi = np.log10(x_lim[0]), np.log10(x_lim[1])
     placed: list[tuple[float, int]] = []

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from latency_model.drawing import drawer
 from latency_model.delay.fit import COHERENCE_MIN
 from latency_model.plots._figure import mark_frequencies, new_figure, padded_limits
 
@@ -231,3 +232,25 @@ def plant_figure(*, tpp=None, accel=None, rev_hz: float | None = None, accel_zer
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+@drawer("delay_report")
+def report_figure(report, title: str = ""):
+    """The Bode plot of a delay report: estimate/true with the recommended delay and the LOES.
+
+    Parameters
+    ----------
+    report : DelayReport
+        The delay analysis of a run (:class:`~latency_model.delay.report.DelayReport`).
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    lo = report.loes
+    return bode_figure(report.fr, band_hz=report.fits["frequency_domain"].extra["band_hz"],
+                       tau_s=report.recommended.tau_s, gain=report.pure_delay.K,
+                       loes={"K": lo.K, "tau_s": lo.tau_s, "T_s": lo.T_s}, rev_hz=report.rev_hz,
+                       crossover_hz=report.crossover_hz, title=title)

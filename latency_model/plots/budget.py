@@ -10,7 +10,8 @@
 * :func:`latency_delay_figure`: latency (trigger to estimate) and the fitted equivalent
   delay against baud, from sweep rows.
 
-No pyplot, no backend chosen: :func:`budget_pngs` writes the files headless.
+The data are computed in :mod:`latency_model.studies.budget.maps`; nothing here runs a model. No pyplot, no
+backend chosen: :func:`budget_pngs` writes the files headless.
 """
 
 from __future__ import annotations
@@ -19,47 +20,12 @@ import math
 from pathlib import Path
 
 import numpy as np
-from matplotlib.colors import TwoSlopeNorm
 
 from latency_model.plots._figure import new_figure, write_png
+from latency_model.wire import STANDARD_BAUDS, achievable_rates
 
 US = 1e6
 
-
-def feasibility_grid(base: dict, bauds, samples_per_rev) -> dict:
-    """Hub slack [s] of the steady state on a baud × samples/rev grid (both links at each baud).
-
-    Returns ``{"baud": array, "samples_per_rev": array, "hub_slack_s": (n_spr, n_baud) array,
-    "min_baud_bps": per samples/rev (continuous, NaN if none), "rpm": float}``.
-    """
-    from latency_model import limits as analytic
-    from latency_model.runner import Model
-    from latency_model.scenario import from_dict
-
-    basis = analytic.CycleBasis.from_model(Model(from_dict(base, {"flap.enabled": False})))
-    bauds = np.asarray(bauds, dtype=float)
-    spr = np.asarray(samples_per_rev, dtype=int)
-    slack = np.full((spr.size, bauds.size), np.nan)
-    for i, n in enumerate(spr):
-        for j, b in enumerate(bauds):
-            st = basis.state(baud=float(b), samples_per_rev=int(n))
-            if st is not None:
-                # A carry-over that grows from rev to rev overruns sooner or later, whatever
-                # the slack of the first revs: shown as an overrun.
-                slack[i, j] = st.hub_slack_s if st.fits or st.hub_slack_s < 0 else -abs(st.hub_slack_s)
-    mins = []
-    for n in spr:
-        one = _with_spr(basis, int(n))
-        mb = analytic.min_baud(one)
-        mins.append(mb if math.isfinite(mb) else math.nan)
-    return {"baud": bauds, "samples_per_rev": spr, "hub_slack_s": slack, "min_baud_bps": np.array(mins),
-            "rpm": basis.rpm, "fcy_hz": from_dict(base).uart.fcy_hz, "brg_mode": from_dict(base).uart.brg_mode}
-
-
-def _with_spr(basis, n: int):
-    import dataclasses
-
-    return dataclasses.replace(basis, samples_per_rev=n)
 
 
 def feasibility_figure(grid: dict, *, marks: dict | None = None):
@@ -68,7 +34,6 @@ def feasibility_figure(grid: dict, *, marks: dict | None = None):
     ``marks``: optional points to label, ``{label: (baud, samples_per_rev)}`` (e.g. the
     scenario's own setting and the discrete-event minimum achievable baud).
     """
-    from latency_model.wire import STANDARD_BAUDS, achievable_rates
 
     b, n, s = grid["baud"], grid["samples_per_rev"], grid["hub_slack_s"] * US
     fig = new_figure(8.0, 5.0)
@@ -76,6 +41,8 @@ def feasibility_figure(grid: dict, *, marks: dict | None = None):
     # Colours span +-1 sample interval at the middle of the samples/rev range; beyond it
     # (a carry-over that grows for ever reaches seconds) they are clipped.
     lim = 60.0 / grid["rpm"] / float(np.median(n)) * US
+    from matplotlib.colors import TwoSlopeNorm
+
     norm = TwoSlopeNorm(vcenter=0.0, vmin=-lim, vmax=lim)
     mesh = ax.pcolormesh(b / 1e3, n, np.clip(s, -lim, lim), cmap="RdBu", norm=norm, shading="nearest")
     fig.colorbar(mesh, ax=ax, extend="both", label="hub slack of the steady state [µs] (< 0: overruns)")
@@ -125,14 +92,6 @@ def blades_figure(by_blades: dict):
     return fig
 
 
-def blades_rows(base: dict, max_blades: int = 8) -> dict:
-    """Discrete-event probes for 1 .. ``max_blades`` blades under both layout rules."""
-    from latency_model.studies.budget.search import BLADE_RULES, Budget
-
-    b = Budget(base)
-    return {rule: [{"blades": k, "fits": p.fits, "hub_slack_s": p.hub_slack_s, "cycle_slack_s": p.cycle_slack_s,
-                    "overruns": p.overruns} for k, p in b.blades_table(max_blades, rule)] for rule in BLADE_RULES}
-
 
 def latency_delay_figure(rows):
     """Latency and equivalent delay against baud from sweep (or delay-table) rows: a
@@ -163,39 +122,23 @@ def latency_delay_figure(rows):
     return fig
 
 
-#: Bauds of the latency/delay figure written by ``budget --plot`` [bit/s].
-PLOT_BAUDS = (242105.3, 255555.6, 306666.7, 460000.0, 920000.0)
+def budget_pngs(data, out_dir) -> list[Path]:
+    """Write ``feasibility.png``, ``slack_vs_blades.png`` and ``latency_vs_baud.png`` into ``out_dir``.
 
+    Parameters
+    ----------
+    data : BudgetFigureData
+        What to draw (:func:`latency_model.studies.budget.maps.budget_figure_data`).
+    out_dir : str or Path
+        The directory (created if missing).
 
-def latency_rows(base: dict, bauds=PLOT_BAUDS, duration_s: float = 4.0) -> list[dict]:
-    """Runs at each baud for :func:`latency_delay_figure` (with the scenario's physics, if
-    any, over ``duration_s`` of simulated time; the chirps are fitted to it)."""
-    from latency_model.studies.sweep.engine import make_points, run_point
-
-    rows = []
-    for p in make_points(base, [{"uart.baud": float(b), "duration_s": duration_s} for b in bauds], seeds="scenario"):
-        rows.append({"uart.baud": p.varied["uart.baud"], **run_point(base, p.overrides, "sweep")})
-    return rows
-
-
-def budget_pngs(base: dict, report, out_dir) -> list[Path]:
-    """Write ``feasibility.png``, ``slack_vs_blades.png`` and ``latency_vs_baud.png``."""
-    from latency_model.scenario import from_dict
-
+    Returns
+    -------
+    list of Path
+        The three files written.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    scn = from_dict(base)
-    n0 = scn.clock.samples_per_rev
-    spr = sorted({*range(8, 4 * n0 + 1, max(1, n0 // 16)), n0})
-    b0 = scn.uart.baud
-    grid = feasibility_grid(base, np.geomspace(b0 / 8, b0 * 4, 160), spr)
-    marks = {f"scenario ({b0 / 1e3:g} k, {n0}/rev)": (b0, n0)}
-    a = report.limits.get("min_achievable_baud") if report is not None else None
-    if a is not None and a.value is not None:
-        marks[f"min achievable {a.value / 1e3:.1f} k (DES)"] = (a.value, n0)
-    mb = report.limits.get("max_blades") if report is not None else None
-    by = mb.extra.get("by_blades") if mb is not None else None
-    paths = [write_png(feasibility_figure(grid, marks=marks), out / "feasibility.png"),
-             write_png(blades_figure(by or blades_rows(base)), out / "slack_vs_blades.png"),
-             write_png(latency_delay_figure(latency_rows(base)), out / "latency_vs_baud.png")]
-    return paths
+    return [write_png(feasibility_figure(data.grid, marks=data.marks), out / "feasibility.png"),
+            write_png(blades_figure(data.by_blades), out / "slack_vs_blades.png"),
+            write_png(latency_delay_figure(data.latency), out / "latency_vs_baud.png")]

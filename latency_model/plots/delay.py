@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from latency_model.drawing import drawer
 from latency_model.plots._figure import write_png
-from latency_model.plots.bode import plant_figure
+from latency_model.plots.bode import plant_figure, report_figure
 
 
 def delay_figures(result) -> dict:
@@ -27,7 +28,7 @@ def delay_figures(result) -> dict:
     scn = model.scenario
     rev_hz = float(model.rotor_speed.omega(0.0)) / (2 * math.pi)
     rep = result.delay
-    figs = {"bode": rep.plot(title=f"{scn.name}: estimate / true flap")}
+    figs = {"bode": report_figure(rep, title=f"{scn.name}: estimate / true flap")}
     plant = rep.plant
     if plant is not None and not isinstance(plant, dict):  # a dict: {"error": ...}
         zero = (plant.flap_to_accel or {}).get("analytic_zero_hz")
@@ -38,8 +39,30 @@ def delay_figures(result) -> dict:
     return figs
 
 
+@drawer("delay_pngs")
 def delay_pngs(result, out_dir) -> list[Path]:
     """Write ``bode.png`` and (when the run identified the plant) ``plant.png`` into
     ``out_dir`` and return their paths; see :func:`delay_figures`."""
     out = Path(out_dir)
     return [write_png(fig, out / f"{name}.png") for name, fig in delay_figures(result).items()]
+
+
+@drawer("bode")
+def bode_of_run(result):
+    """The Bode plot of a run's estimate against the true flap with the fitted delay (see :func:`delay_figures`)."""
+    return delay_figures(result)["bode"]
+
+
+@drawer("plant")
+def plant_of_run(result):
+    """The plant responses a run identified from its chirp (see :func:`delay_figures`).
+
+    Raises
+    ------
+    ValueError
+        When the run identified no plant response.
+    """
+    figs = delay_figures(result)
+    if "plant" not in figs:
+        raise ValueError("kind = 'plant': this run identified no plant response")
+    return figs["plant"]

@@ -7,15 +7,10 @@ from __future__ import annotations
 import numpy as np
 
 from latency_model.plots._figure import new_figure, padded_limits, write_png
+from latency_model.physics.observer import STATUS
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
 STATUS_COLOURS = ("none", "#f4d35e", "#ee964b", "#8ecae6", "#d62828")
-
-
-def _status_names():
-    from latency_model.studies.faults import _status_names as names
-
-    return names()
 
 
 def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
@@ -57,7 +52,7 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
     beta = np.degrees(tr["beta_true_rad"].to_numpy(dtype=float)[sel])
     bhat = np.degrees(tr["beta_hat_rad"].to_numpy(dtype=float)[sel])
     st = status[sel]
-    names = _status_names()
+    names = tuple(STATUS)
     fig = new_figure(11, 7.5)
     axs = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2]})
     axs[0].plot(ts, beta, lw=0.7, color="k", label="flap β (flap model)")

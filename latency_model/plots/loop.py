@@ -6,11 +6,16 @@ Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every a
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 
 import numpy as np
 
-from latency_model.plots._figure import new_figure
+from latency_model.plots._figure import new_figure, write_png
+from latency_model.control.linear import root_locus
+from latency_model.control.linear import Mode
+from latency_model.control.linear import closed_loop_response
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
@@ -18,7 +23,6 @@ COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "p
 
 
 def _blade_track(loop, gains, mode: str = "blade"):
-    from latency_model.control.linear import root_locus
 
     loc = root_locus(loop, gains)
     j = [i for i, n in enumerate(loc.labels) if n == mode]
@@ -55,7 +59,6 @@ def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: in
 def damping_figure(loops: dict, study, *, n_gains: int = 40):
     """Blade-mode damping ratio against loop gain: each model's curve, the discrete-event points,
     and each stability limit (``study``: :class:`~latency_model.studies.loop.LoopStudy`)."""
-    from latency_model.control.linear import Mode
 
     fig = new_figure(7.0, 4.5)
     ax = fig.add_subplot()
@@ -112,7 +115,6 @@ def frequency_response_figure(fr, models: dict, *, gain: float, axis: int = 0):
     :class:`~latency_model.control.des.identify.FrequencyResponse`) against each linear model's
     (``models``: {name: Loop}), test input to flap (β or the test axis's tip-path-plane tilt):
     magnitude [dB] and phase [deg] against frequency [Hz], at loop gain ``gain`` [-]."""
-    from latency_model.control.linear import closed_loop_response
 
     fig = new_figure(7.5, 6.0)
     a1, a2 = fig.subplots(2, 1, sharex=True)
@@ -160,3 +162,25 @@ def phase_margin_loss_figure(rows, *, baud_key: str = "uart.baud", spr_key: str 
         a.legend(fontsize=8)
     fig.suptitle("Phase margin the data system costs the law (at the design gain)")
     return fig
+
+
+def loop_pngs(study, out_dir) -> list[Path]:
+    """Write a loop study's ``loop_root_locus.png`` and ``loop_damping.png`` into ``out_dir``.
+
+    Parameters
+    ----------
+    study : LoopStudy
+        The result of :func:`latency_model.studies.loop.loop_study`.
+    out_dir : str or Path
+        An existing directory.
+
+    Returns
+    -------
+    list of Path
+        The two files written.
+    """
+    out = Path(out_dir)
+    g = study.stable_gain_limit["des"]
+    return [write_png(root_locus_figure(study.loops, g, study.des_runs, mode=study.limit_mode),
+                      out / "loop_root_locus.png"),
+            write_png(damping_figure(study.loops, study), out / "loop_damping.png")]

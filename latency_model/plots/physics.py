@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from latency_model.drawing import drawer
 from latency_model.physics.flap import G_IN_S2
 from latency_model.plots._figure import new_figure, write_png
 
@@ -19,6 +20,7 @@ def _has_pitch_rate(model, t) -> bool:
     return bool(np.any(model.inputs.pitch_rate.value(t) != 0))
 
 
+@drawer("history")
 def history_figure(result):
     """Time histories: the pitch input (and the shaft pitch rate when there is one), the
     observed blade's flap and its estimate, and the outermost accelerometer's normal axis.
@@ -82,6 +84,7 @@ def _estimate_title(scn, figure: str, what: str) -> str:
     return f"{figure}: {what}" if exact else f"{what} (paper {figure} uses the correct model)"
 
 
+@drawer("correlation")
 def correlation_figure(result):
     """Cross-plots of the reconstruction and the estimate against the flap model, each at
     its own sample instant, with the identity line, slope and R².
@@ -137,6 +140,7 @@ def correlation_figure(result):
     return fig
 
 
+@drawer("transient")
 def transient_figure(result, span_s: float = 0.6):
     """The start-up transient of the estimate: the paper's Figure 18.
 
@@ -170,6 +174,7 @@ def transient_figure(result, span_s: float = 0.6):
     return fig
 
 
+@drawer("physics_pngs")
 def physics_pngs(result, out_dir) -> list[Path]:
     """Write ``history.png``, ``correlation.png`` and ``transient.png`` into ``out_dir``
     and return their paths."""

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from matplotlib.patches import Rectangle
 
+from latency_model.drawing import drawer
 from latency_model.plots._figure import new_figure, write_png
 
 _COLORS = {"hub": "#1f77b4", "host": "#7f7f7f"}
@@ -68,6 +68,7 @@ def _stagger(xs_frac) -> list[int]:
     return levels
 
 
+@drawer("timeline")
 def timeline_figure(result, frame: int | None = None):
     """The databus and slipring bytes of one frame against time, from its trigger [us].
 
@@ -173,11 +174,14 @@ def timeline_figure(result, frame: int | None = None):
     ax.set_title(f"{scn.name}: frame {f}; {baud:.0f} baud; {state}, frame period {period_s * 1e6:.1f} us "
                  f"(cf. paper Figure 9)", fontsize=10)
     names = ["hub"] + boards
+    from matplotlib.patches import Rectangle
+
     handles = [Rectangle((0, 0), 1, 1, color=_talker_color(n, boards)) for n in names]
     ax.legend(handles, names, loc="lower right", fontsize=8, ncol=len(names))
     return fig
 
 
+@drawer("timeline_png")
 def timeline_png(result, path, frame: int | None = None):
     """Write :func:`timeline_figure` of ``frame`` to ``path`` (PNG) and return the path."""
     return write_png(timeline_figure(result, frame), path)

@@ -1,6 +1,6 @@
 """Writing a run's files: JSON without NaN, tables at full float64 precision, in chunks.
 
-Every file goes through :func:`latency_model.guard.atomic_open`: a temporary file in the
+Every file goes through :func:`latency_model.fileio.atomic_open`: a temporary file in the
 directory replaces the target, so a symbolic link planted there is never followed.
 """
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from latency_model.guard import atomic_open, write_text
+from latency_model.fileio import atomic_open, write_text
 
 
 WRITE_CHUNK_ROWS = 65536

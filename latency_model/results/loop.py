@@ -24,6 +24,19 @@ Columns (:data:`LOOP_COLUMNS`):
 from __future__ import annotations
 
 import math
+from latency_model.control.linear import closed_loop_poles
+from latency_model.control.linear import margins
+from latency_model.control.linear import stable_gain_limit
+from latency_model.control.linear.analysis import limit_mode
+from latency_model.control.linear import ActuatorSpec
+from latency_model.control.linear import DataSystem
+from latency_model.control.linear import IndividualBladeLaw
+from latency_model.control.linear import TppLaw
+from latency_model.control.linear import blade_flap_plant
+from latency_model.control.linear import build_loop
+from latency_model.control.linear import multiblade_flap_plant
+from latency_model.physics.flap import FlapCoefficients
+from latency_model.control.linear.data_system import LOES_MIN_T_S
 
 #: The closed-loop columns, in order (appended to a row only with ``control.enabled``).
 LOOP_COLUMNS = ("loop_g_max_ideal", "loop_g_max", "loop_g_max_fraction", "loop_phase_margin_ideal_deg",
@@ -50,8 +63,6 @@ def loop_columns(s: dict) -> dict:
     except (ValueError, KeyError, TypeError) as err:
         out["loop_error"] = str(err)
         return out
-    from latency_model.control.linear import closed_loop_poles, margins, stable_gain_limit
-    from latency_model.studies.loop import _limit_mode
 
     ideal, rec, kind = loops
     gi, gr = stable_gain_limit(ideal).g_max, stable_gain_limit(rec).g_max
@@ -63,7 +74,7 @@ def loop_columns(s: dict) -> dict:
                 "loop_phase_margin_lost_deg": (pmi - pmr) if pmi is not None and pmr is not None else None,
                 "loop_model": kind})
     if math.isfinite(gr):
-        mode = _limit_mode(rec, gr)
+        mode = limit_mode(rec, gr)
         out["loop_limit_mode"] = mode
         out["loop_damping_at_half_limit"] = closed_loop_poles(rec, 0.5 * gr).mode(mode).damping_ratio
     return out
@@ -71,10 +82,6 @@ def loop_columns(s: dict) -> dict:
 
 def _loops(s, scn, c):
     """(ideal loop, recommended loop, model kind) from the summary's scenario and fits."""
-    from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, TppLaw, blade_flap_plant, build_loop,
-                           multiblade_flap_plant)
-    from latency_model.physics.flap import FlapCoefficients
-    from latency_model.studies.loop import LOES_MIN_T_S
 
     r = scn["rotor"]
     rpm = r["rpm_profile"][0][1] if r.get("rpm_profile") else r["rpm"]

@@ -9,6 +9,10 @@ import numpy as np
 from latency_model.records import ColumnTable, column as _col
 from latency_model.physics.metrics import correlation, transient_end_s
 from latency_model.physics.observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
+from latency_model.delay.fit import HeldSignal
+from latency_model.delay.fit import incommensurate_step
+from latency_model.delay.multiblade import fit_tpp_equivalent
+from latency_model.delay.multiblade import mbc
 
 
 #: Rows of truth asked of the flap model at a time when building the traces.
@@ -345,8 +349,6 @@ def multiblade_summary(model, frames) -> dict | None:
         return {"blades_instrumented": sorted(obs), "note": f"multiblade coordinates need all {nb} blades "
                 f"instrumented; only {sorted(obs)} are", "states": None, "equivalent": None,
                 "equivalent_compensated": None}
-    from latency_model.delay.fit import HeldSignal, incommensurate_step
-    from latency_model.delay.multiblade import fit_tpp_equivalent, mbc
 
     rows = {b: _blade_rows(model, frames, o) for b, o in obs.items()}
     offsets = 2.0 * math.pi * np.arange(nb) / nb

@@ -10,12 +10,16 @@ import numpy as np
 from latency_model.records import ColumnTable, frame_columns
 from latency_model.results.files import _write_table, write_json
 from latency_model.results.timing import summarize
+from latency_model.results.delay import analyze, plant_responses
+from latency_model import drawing
+from latency_model.delay.export import write_exports
+from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 
 
 def delay_analysis(result, scn):
     """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none."""
-    from latency_model.delay.analysis import analyze
-    from latency_model.delay.plant import plant_responses
 
     tr = result.trace_table
     if tr is None or int((~np.isnan(tr["beta_hat_rad"])).sum()) < 64:
@@ -101,11 +105,9 @@ class RunResult:
         summary = summarize(model, frames)
         traces = None
         if model.observer is not None:
-            from latency_model.results.physics import physics_summary, trace_columns
             traces = trace_columns(model, frames)
             summary.update(physics_summary(model, traces))
             # The multiblade estimate, when two or more blades are instrumented (issue 11).
-            from latency_model.results.physics import multiblade_summary
             mb = multiblade_summary(model, frames)
             if mb is not None:
                 summary["multiblade"] = mb
@@ -133,22 +135,14 @@ class RunResult:
             the frame), ``"history"``, ``"correlation"``, ``"transient"`` (physics runs),
             ``"bode"``, ``"plant"`` (runs with a delay report).
         """
-        from latency_model import plots
 
-        if kind == "timeline":
-            return plots.timeline_figure(self, **kwargs)
-        if kind in ("history", "correlation", "transient"):
-            if self.traces is None:
-                raise ValueError(f"kind = {kind!r}: this run has no physics (flap.enabled = false)")
-            return getattr(plots, f"{kind}_figure")(self, **kwargs)
-        if kind in ("bode", "plant"):
-            if self.delay is None:
-                raise ValueError(f"kind = {kind!r}: this run has no delay report")
-            figs = plots.delay_figures(self)
-            if kind not in figs:
-                raise ValueError(f"kind = {kind!r}: this run identified no plant response")
-            return figs[kind]
-        raise ValueError(f"kind = {kind!r}: allowed {', '.join(map(repr, self.PLOTS))}")
+        if kind not in self.PLOTS:
+            raise ValueError(f"kind = {kind!r}: allowed {', '.join(map(repr, self.PLOTS))}")
+        if kind in ("history", "correlation", "transient") and self.traces is None:
+            raise ValueError(f"kind = {kind!r}: this run has no physics (flap.enabled = false)")
+        if kind in ("bode", "plant") and self.delay is None:
+            raise ValueError(f"kind = {kind!r}: this run has no delay report")
+        return drawing.draw(kind, self, **kwargs)
 
     def transmissions(self):
         """Every *retained* block on every link: link, talker, kind, frame, start, end,
@@ -186,18 +180,51 @@ class RunResult:
             if df is not None:
                 written.extend(_write_table(df, out, name))
         if self.delay is not None:
-            from latency_model.delay.export import write_exports
 
             models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
             written.extend(write_exports(models, out, recommended="continuous"))
         if plots and self.model is not None:
-            from latency_model.plots import delay_pngs, physics_pngs, timeline_png
-            written.append(timeline_png(self, out / "timeline.png"))
+            written.append(drawing.draw("timeline_png", self, path=out / "timeline.png"))
             if self.trace_table is not None and not self.trace_table.empty:
-                written.extend(physics_pngs(self, out))
+                written.extend(drawing.draw("physics_pngs", self, out_dir=out))
             if self.delay is not None:
-                written.extend(delay_pngs(self, out))
+                written.extend(drawing.draw("delay_pngs", self, out_dir=out))
         return written
+
+
+
+def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames=None) -> RunResult:
+    """Run a scenario and return its :class:`RunResult`.
+
+    Parameters
+    ----------
+    scenario : Scenario, dict, str or Path
+        The scenario, or a TOML file.
+    overrides : dict, optional
+        Dotted keys to set (``{"uart.baud": 230400}``), validated like the file.
+    duration_s : float, optional
+        Override of ``duration_s`` [s].
+    progress : callable, optional
+        ``progress(t_now_s, t_end_s)`` called about every 0.5 s of simulated time
+        (see :meth:`Model.run`) [s].
+    keep_frames : None, "all" or iterable of int, optional
+        Frames whose per-byte detail is kept (see :class:`Model`).
+
+    Examples
+    --------
+    >>> import latency_model as lm
+    >>> r = lm.run(lm.Scenario(), duration_s=0.05)     # the paper's rig, timing only
+    >>> r.summary["bytes_per_frame"]["slipring"], r.summary["overruns"]
+    (65, 0)
+    >>> r = lm.run(lm.Scenario(), overrides={"uart.baud": 230400}, duration_s=0.05)
+    >>> r.summary["overruns"] > 0                      # 230.4 kbaud does not fit 1/64 rev
+    True
+    """
+    scn = resolve(scenario, overrides, duration_s)
+    model = Model(scn, keep_frames=keep_frames)
+    model.run(progress)
+    return RunResult.from_model(model)
+
 
 
 #: Rows per CSV chunk and per Parquet row group when writing tables.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from latency_model.results.loop import loop_columns
 
 #: Delay-table columns, in order, with their units.
 ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mean_s", "latency_max_s",
@@ -65,7 +66,6 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
             row[f"pade_{key}_{i}"] = vals[i] if i < len(vals) else math.nan
     # Closed-loop columns (issue 8), only when the scenario closes the loop: the linear
     # prediction with the recommended model (latency_model.results.loop).
-    from latency_model.results.loop import loop_columns
 
     row.update(loop_columns(s))
     if "error" in df:

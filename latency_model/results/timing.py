@@ -13,6 +13,7 @@ import numpy as np
 
 from latency_model.closed_form import critical_path_byte_times, cycle_times
 from latency_model.records import column as _col
+from latency_model.limits import limits as steady_limits
 
 
 def _stats(x, keys=("mean", "min", "max", "p99")) -> dict:
@@ -99,7 +100,6 @@ def summarize(model, frames) -> dict:
     slacks = three_slacks(frames)
     cp = model.cycle_params()
     closed = cycle_times(cp)
-    from latency_model.limits import limits as steady_limits
 
     limits = steady_limits(model)
     cp_ideal = type(cp)(**ideal_params(cp))

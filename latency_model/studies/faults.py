@@ -41,6 +41,9 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
+from latency_model.fileio import atomic_open
+from latency_model.fileio import write_text
+from latency_model.physics.observer import STATUS
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
 VALID = 0
@@ -91,14 +94,6 @@ class FaultRow:
 COLUMNS = tuple(f.name for f in fields(FaultRow))
 
 
-def _status_names():
-    try:
-        from latency_model.physics.observer import STATUS
-    except ImportError:  # pragma: no cover - an observer without statuses
-        return ("valid", "held", "coasting", "reduced_sensor", "invalid")
-    return tuple(STATUS)
-
-
 def _peak(err: np.ndarray, sel: np.ndarray) -> float | None:
     v = err[sel]
     v = v[np.isfinite(v)]
@@ -125,7 +120,7 @@ def fault_table(result) -> list[FaultRow]:
     tr = result.traces
     if tr is None or tr.empty:
         raise ValueError("the fault table needs the flap model and the observer (flap.enabled = true)")
-    names = _status_names()
+    names = tuple(STATUS)
     t_est = tr["estimate_s"].to_numpy(dtype=float)
     status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
     err = np.abs(tr["beta_hat_rad"].to_numpy(dtype=float) - tr["beta_true_rad"].to_numpy(dtype=float))
@@ -239,7 +234,6 @@ def write_fault_table(rows: list[FaultRow], out_dir) -> list:
     import csv
     from pathlib import Path
 
-    from latency_model.guard import atomic_open, write_text
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,32 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from latency_model.results.run import run
+from latency_model.control.linear import blade_flap_plant
+from latency_model.control.linear import multiblade_flap_plant
+from latency_model.physics.flap import FlapCoefficients
+from latency_model.control.linear import IndividualBladeLaw
+from latency_model.control.linear import TppLaw
+from latency_model.control.linear import DataSystem
+from latency_model.runner import Model
+from latency_model.scenario import resolve
+from latency_model.control.des.identify import free_decay
+from latency_model.control.des.identify import multiblade_decay
+from latency_model.control.linear import closed_loop_poles
+from latency_model.control.linear.analysis import limit_mode
+from latency_model.control.linear.data_system import LOES_MIN_T_S
+from latency_model.control.linear import PittPetersSpec
+from latency_model.control.linear import build_loop
+from latency_model.control.linear import margins
+from latency_model.control.linear import stable_gain_limit
+from latency_model.control.des.attach import actuator_spec
+from latency_model import runner
+from latency_model.control.linear import PitchDisturbance
+from latency_model.control.linear import quadratic_cost
+from latency_model.physics.inputs import make_signal
+from latency_model.control.des.identify import sweep_response
+from latency_model.results import clean_json
+from latency_model.fileio import write_text
 
 #: Amplitudes of the default test burst [deg]. Bisection: small, so that the growing oscillation
 #: of a run above the limit stays clear of the servo's 300°/s rate limit for the whole run (with
@@ -35,9 +61,6 @@ import numpy as np
 #: its limit hits.
 BISECT_BURST_DEG = 1.0
 DAMPING_BURST_DEG = 3.0
-#: A fitted LOES lag shorter than this is taken as part of its delay (τ + T, no lag) [s]: the
-#: fits return T ≈ 0 (not identifiable) when the pure delay fits as well.
-LOES_MIN_T_S = 1.0e-6
 #: The burst starts this long after the law engages [s].
 BURST_AFTER_ENGAGE_S = 0.2
 #: Free decay is fitted from this long after the burst ends [s].
@@ -94,7 +117,6 @@ class LoopStudy:
     loops: dict = field(default_factory=dict, repr=False)
 
     def as_json(self) -> dict:
-        from latency_model.results import clean_json
 
         extra = {} if self.inflow is None else {"inflow": self.inflow}
         if self.quadratic_cost is not None:
@@ -124,20 +146,7 @@ class LoopStudy:
     def write(self, out_dir) -> Path:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        p = out / "loop.json"
-        p.write_text(json.dumps(self.as_json(), indent=2) + "\n")
-        return p
-
-    def write_figures(self, out_dir) -> list[Path]:
-        """``loop_root_locus.png`` and ``loop_damping.png`` into ``out_dir``."""
-        from latency_model.plots._figure import write_png
-        from latency_model.plots.loop import damping_figure, root_locus_figure
-
-        out = Path(out_dir)
-        g = self.stable_gain_limit["des"]
-        return [write_png(root_locus_figure(self.loops, g, self.des_runs, mode=self.limit_mode),
-                          out / "loop_root_locus.png"),
-                write_png(damping_figure(self.loops, self), out / "loop_damping.png")]
+        return write_text(out / "loop.json", json.dumps(self.as_json(), indent=2) + "\n")
 
     def text(self) -> str:
         g = {**self.stable_gain_limit, "recommended": self.models["recommended"]["g_max"]}
@@ -181,8 +190,6 @@ class LoopStudy:
 def _plant(scn, inflow=None):
     """The linear flap model of the scenario's law: one blade (``individual``) or the rotor in
     multiblade coordinates (``tpp``, with Pitt–Peters inflow when ``inflow`` is given)."""
-    from latency_model.control.linear import blade_flap_plant, multiblade_flap_plant
-    from latency_model.physics.flap import FlapCoefficients
 
     r = scn.rotor
     omega = 2 * math.pi * r.breakpoints()[0][1] / 60.0
@@ -193,7 +200,6 @@ def _plant(scn, inflow=None):
 
 
 def _law(scn):
-    from latency_model.control.linear import IndividualBladeLaw, TppLaw
 
     c = scn.control
     if c.law == "tpp":
@@ -221,7 +227,6 @@ def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimut
       (``equivalent``, or ``equivalent_compensated`` for ``"sample"``);
     * ``recommended``: that fit with its coupling less Ω × hold (``"use"``), as is (``"sample"``).
     """
-    from latency_model.control.linear import DataSystem
 
     rev_hz = omega_rad_s / (2 * math.pi)
     out = data_systems(report, rev_hz)
@@ -242,7 +247,6 @@ def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimut
 
 def data_systems(report, rev_hz: float) -> dict:
     """The equivalent models of a delay report, as :class:`~latency_model.control.linear.DataSystem`."""
-    from latency_model.control.linear import DataSystem
 
     out = {"ideal": DataSystem.ideal(), "pure_delay": DataSystem.pure_delay(report.pure_delay.tau_s,
                                                                            K=report.pure_delay.K)}
@@ -264,8 +268,6 @@ def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BU
     blade mode (individual law, from the blade's flap) or, for the tip-path-plane law, the
     fixed-frame mode in ``band_hz`` [Hz] (default 0.2-5 times ``burst_hz``) of the true β1c (or
     β1s, the test axis)."""
-    from latency_model.runner import Model, resolve
-    from latency_model.control.des.identify import free_decay, multiblade_decay
 
     c = scn.control
     ov = {"control.enabled": True, "control.gain": float(gain), "duration_s": c.identify_s}
@@ -349,16 +351,6 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
     return float(lo - s_lo * (hi - lo) / (s_hi - s_lo)), runs
 
 
-def _limit_mode(lp, g_max: float) -> str:
-    """The flap mode that goes unstable at ``g_max``: ``"blade"``, or the least-damped of
-    ``"regressing"`` and ``"advancing"`` just below the limit."""
-    from latency_model.control.linear import closed_loop_poles
-
-    if lp.plant.frame == "rotating":
-        return "blade"
-    cl = closed_loop_poles(lp, 0.999 * g_max)
-    return min(("regressing", "advancing"), key=lambda n: cl.mode(n).damping_ratio)
-
 
 def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict:
     """The linear closed-loop figures of the tip-path-plane loop with Pitt–Peters dynamic inflow
@@ -369,8 +361,6 @@ def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict
     (:func:`loop_study` with ``inflow=True`` adds the discrete-event loop's limit with the flap
     model's inflow on, under ``des``.)
     """
-    from latency_model.control.linear import PittPetersSpec, build_loop, closed_loop_poles, margins, stable_gain_limit
-    from latency_model.control.des.attach import actuator_spec
 
     spec = spec or PittPetersSpec()
     law, act = _law(scn), actuator_spec(scn)
@@ -403,14 +393,11 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     (``details.limit_mode``), and ``details.modes`` holds the regressing and advancing modes at half the
     discrete-event limit, each model's and the discrete-event identification's.
     """
-    from latency_model import runner
-    from latency_model.control.linear import build_loop, closed_loop_poles, margins, stable_gain_limit
-    from latency_model.control.des.attach import actuator_spec
 
     c = scn.control
     tpp = c.law == "tpp"
     if delay_result is None:
-        delay_result = runner.run(runner.resolve(scn, {"control.enabled": False}))
+        delay_result = run(resolve(scn, {"control.enabled": False}))
     rep = delay_result.delay
     if rep is None:
         raise ValueError("the open-loop run has no delay report (needs the flap model and a chirp input)")
@@ -429,7 +416,7 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     if not math.isfinite(g_rec):
         raise ValueError("the recommended model predicts no stability limit for this law: nothing to bisect")
     f_guess = limits["recommended"].frequency_hz
-    mode = _limit_mode(loops["recommended"], g_rec)
+    mode = limit_mode(loops["recommended"], g_rec)
     g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
     half = 0.5 * g_des
     p_half = des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
@@ -462,7 +449,7 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
             inflow_fig = inflow_figures(scn, ds, g_des=g_des, mode=mode)
             # the discrete-event loop with the flap model's inflow on (the same data-system fit: the
             # delay does not depend on the aerodynamics), bisected like the one without
-            scn_in = runner.resolve(scn, {"flap.inflow": "pitt_peters", "control.enabled": True})
+            scn_in = resolve(scn, {"flap.inflow": "pitt_peters", "control.enabled": True})
             spec = scn_in.flap.inflow_spec()
             lp_in = build_loop(plant=_plant(scn, inflow=spec), law=law, data=ds["recommended"], actuator=act)
             lim_in = stable_gain_limit(lp_in)
@@ -522,7 +509,6 @@ def quadratic_costs(loops: dict, gain: float, disturbance=None) -> dict:
     rms_flap_deg, output_variance_rad2}}, "open_loop": {...}}``; an unstable loop has None.
     ``open_loop`` is the same plant at g = 0 (no feedback), the cost feedback is judged against.
     """
-    from latency_model.control.linear import PitchDisturbance, quadratic_cost
 
     d = PitchDisturbance() if disturbance is None else disturbance
 
@@ -557,9 +543,6 @@ def des_frequency_response(scn, gain: float, *, band_hz=SWEEP_BAND_HZ, amplitude
 
     Returns ``(FrequencyResponse, model)``.
     """
-    from latency_model.physics.inputs import make_signal
-    from latency_model.runner import Model, resolve
-    from latency_model.control.des.identify import sweep_response
 
     c = scn.control
     t0 = c.engage_s + BURST_AFTER_ENGAGE_S

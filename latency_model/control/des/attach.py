@@ -21,11 +21,14 @@ import numpy as np
 
 from latency_model.scenario import ScenarioError
 from latency_model.control.des.controller import Controller, ControllerSpec, TppController
+from latency_model.control.linear.actuator import ActuatorSpec
+from latency_model.physics.inputs import make_signal
+from latency_model.scenario import DRAIN_S
+from latency_model.control.des.controller import multiblade_state
 
 
 def actuator_spec(scn):
     """:class:`latency_model.control.linear.ActuatorSpec` of ``control.actuator``."""
-    from latency_model.control.linear import ActuatorSpec
 
     a = scn.control.actuator
     return ActuatorSpec(order=a.order, bandwidth_hz=a.bandwidth_hz, damping_ratio=a.damping_ratio,
@@ -97,7 +100,6 @@ class BypassTpp:
         return float(self.rs.psi(t)) + self.offsets
 
     def deriv(self, t, x, beta, beta_dot):
-        from latency_model.control.des.controller import multiblade_state
 
         psi = self._psi(t)
         u = np.zeros(2)
@@ -135,7 +137,6 @@ def apply_inflow(model) -> None:
 
 def attach_controller(model) -> None:
     """Close the loop of ``model`` (built, not run) as its scenario's ``[control]`` says."""
-    from latency_model.physics.inputs import make_signal
 
     scn = model.scenario
     c = scn.control
@@ -208,6 +209,5 @@ def _sample_psi(model):
 
 
 def _drain_s() -> float:
-    from latency_model.runner import DRAIN_S
 
     return DRAIN_S

@@ -40,6 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from latency_model.control.des.actuator import ServoTrack
+from latency_model.control.linear import IndividualBladeLaw
+from latency_model.control.linear import TppLaw
 
 #: The allowed values of :attr:`ControllerSpec.update`.
 UPDATES = ("estimate", "frame")
@@ -86,7 +88,6 @@ class ControllerSpec:
 
     @classmethod
     def from_scenario(cls, scn, omega_rad_s: float) -> "ControllerSpec":
-        from latency_model.control.linear import IndividualBladeLaw, TppLaw
 
         c = scn.control
         if c.law == "tpp":

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from latency_model.control.linear.loop import Loop
+from latency_model.control.linear.data_system import pade_realization
 
 #: Padé order of the seeds of the exact closed-loop poles [-].
 PADE_SEED_ORDER = 8
@@ -641,7 +642,6 @@ def _command_map(loop: Loop, gain: float, order: int, ncl: int, m: int) -> np.nd
     """Row map from the augmented Padé state to the command u = −g (C_d ξ + D_d C x)."""
     from scipy.linalg import block_diag
 
-    from latency_model.control.linear.data_system import pade_realization
 
     n = loop.A.shape[0]
     out = np.zeros((m, ncl + m))
@@ -653,3 +653,26 @@ def _command_map(loop: Loop, gain: float, order: int, ncl: int, m: int) -> np.nd
     out[:, :n] = -gain * Dd @ loop.C
     out[:, n:ncl] = -gain * Cd
     return out
+
+
+def limit_mode(lp, g_max: float) -> str:
+    """The flap mode that goes unstable at ``g_max``: ``"blade"``, or the least-damped of
+    ``"regressing"`` and ``"advancing"`` just below the limit.
+
+    Parameters
+    ----------
+    lp : Loop
+        The closed loop (:func:`~latency_model.control.linear.loop.build_loop`).
+    g_max : float
+        Its largest stable loop gain [-].
+
+    Returns
+    -------
+    str
+        ``"blade"`` for a rotating-frame plant, else ``"regressing"`` or ``"advancing"``.
+    """
+    if lp.plant.frame == "rotating":
+        return "blade"
+    cl = closed_loop_poles(lp, 0.999 * g_max)
+    return min(("regressing", "advancing"), key=lambda n: cl.mode(n).damping_ratio)
+

@@ -31,10 +31,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from latency_model.delay.pade import pade_coefficients
 
 #: The allowed values of :attr:`DataSystem.kind`.
 KINDS = ("ideal", "pure_delay", "loes", "paper_1_64_rev")
 
+
+#: A fitted LOES lag shorter than this is taken as part of its delay (τ + T, no lag) [s]: the
+#: fits return T ≈ 0 (not identifiable) when the pure delay fits as well.
+LOES_MIN_T_S = 1.0e-6
 
 @dataclass(frozen=True, kw_only=True)
 class DataSystem:
@@ -173,7 +178,6 @@ def pade_realization(tau_s: float, order: int):
     """
     from scipy.signal import tf2ss
 
-    from latency_model.delay.pade import pade_coefficients
 
     if tau_s == 0:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))

@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from latency_model.control.linear.actuator import ActuatorSpec
 from latency_model.control.linear.data_system import DataSystem, pade_realization
@@ -126,6 +125,8 @@ class Loop:
         """
         Ad, Bd, Cd, Dd = pade_realization(self.tau_s, order)
         m = self.n_channels
+        from scipy.linalg import block_diag
+
         Ad, Bd, Cd, Dd = (block_diag(*[X] * m) if X.size else np.zeros((X.shape[0] * m, X.shape[1] * m))
                           for X in (Ad, Bd, Cd, Dd))
         A, B, C = self.A, self.B, self.C
@@ -182,6 +183,8 @@ def build_loop(*, plant: LinearPlant, law, data: DataSystem | None = None,
     Aa1, Ba1, Ca1 = actuator.matrices()
     na1 = Aa1.shape[0]
     if na1:
+        from scipy.linalg import block_diag
+
         Aa, Ba, Ca = (block_diag(*[X] * m) for X in (Aa1, Ba1, Ca1))
     else:
         Aa, Ba, Ca = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0))

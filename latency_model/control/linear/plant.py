@@ -40,6 +40,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from latency_model.physics.inflow import inflow_blocks
 
 #: The allowed values of :attr:`LinearPlant.frame`.
 FRAMES = ("rotating", "multiblade")
@@ -203,7 +204,6 @@ def multiblade_flap_plant(coeffs, omega_rad_s: float, *, inflow=None, collective
     regressing 0.0740/rev
     advancing 2.0740/rev
     """
-    from latency_model.physics.inflow import inflow_blocks
 
     om = _omega(omega_rad_s)
     o2, D, Ct, nu2 = om * om, coeffs.D, coeffs.C_theta, coeffs.nu_sq

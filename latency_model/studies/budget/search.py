@@ -32,6 +32,10 @@ from latency_model.scenario import from_dict
 from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
 from latency_model import limits as analytic
 from latency_model.studies.budget.probe import PROBE_REVS, Probe, run_probe
+from latency_model.components.hub_clock import sample_grid
+from latency_model.runner import Model
+from latency_model.studies.budget.probe import judge
+from latency_model.scenario import ScenarioError
 
 #: Relative precision of the continuous limits (baud, rpm).
 REL_TOL = 1e-7
@@ -84,7 +88,6 @@ class Budget:
 
     def __init__(self, base: dict, blade_boards: str = "fixed"):
         if blade_boards not in BLADE_RULES:
-            from latency_model.scenario import ScenarioError
 
             raise ScenarioError([f"--blade-boards = {blade_boards!r}: allowed {list(BLADE_RULES)}"])
         self.base = copy.deepcopy(base)
@@ -105,7 +108,6 @@ class Budget:
     # -- probes ----------------------------------------------------------------------
     def basis(self) -> analytic.CycleBasis:
         if self._basis is None:
-            from latency_model.runner import Model
 
             self._basis = analytic.CycleBasis.from_model(Model(from_dict(self.base, {"flap.enabled": False})))
         return self._basis
@@ -302,14 +304,12 @@ class Budget:
 
     def free_run(self) -> dict:
         """The clock free-running (rotor stopped): does the cycle fit its rate?"""
-        from latency_model.runner import Model
 
         c = self.scenario.clock
         dur = 24.0 / c.fallback_hz
         model = Model(from_dict(self.base, {"flap.enabled": False, "rotor.rpm": 0.0, "rotor.rpm_profile": None,
                                             "duration_s": dur}))
         model.run()
-        from latency_model.studies.budget.probe import judge
 
         p = judge(model, {"rotor.rpm": 0.0})
         return {"fallback_hz": c.fallback_hz, "fits": p.fits, "overruns": p.overruns,
@@ -415,7 +415,6 @@ def clock_report(scn, rpms=None) -> dict:
     """The clock's own limits: timer, saturation, free-running rate, lock limit, and the
     sample-period quantisation at each rpm of ``rpms`` (default a spread around the
     scenario's speed)."""
-    from latency_model.components.hub_clock import sample_grid
 
     c = scn.clock
     rpm0 = analytic.budget_rpm(scn)
@@ -469,7 +468,6 @@ def budget(base: dict, which=LIMITS, *, blade_boards: str = "fixed", standard: b
         lim["max_blades"] = b.max_blades()
     std = b.standard_bauds() if standard and "min_baud" in lim else None
     fr = b.free_run() if "max_rpm" in which else None
-    from latency_model.runner import Model
 
     cf = analytic.limits(Model(from_dict(base, {"flap.enabled": False})))
     return BudgetReport(b.scenario.name, b.rpm, lim, std, clock_report(b.scenario), fr, cf, b.probes)

@@ -18,7 +18,7 @@ order its point ran: the local pool and a Dask cluster give identical rows.
 
 Run again with the same ``--out`` and the same sweep, and the points whose files are
 there are read back, not run. A different sweep into the same directory is refused.
-Every file goes through :func:`latency_model.guard.atomic_open`: a symbolic link planted
+Every file goes through :func:`latency_model.fileio.atomic_open`: a symbolic link planted
 where a file goes is replaced, never followed.
 """
 
@@ -32,6 +32,12 @@ from pathlib import Path
 
 from latency_model.scenario import ScenarioError, from_dict
 from latency_model.studies.sweep.points import canonical, derived_seed, point_id
+from latency_model.results import delay_row
+from latency_model.results.run import run
+from latency_model.studies.sweep.rows import des_row
+from latency_model.studies.sweep.rows import sweep_row
+from latency_model import fileio
+from latency_model.results import clean_json
 
 #: What to install for ``scheduler=`` (Dask is an optional extra, not a dependency).
 DASK_HINT = "pip install 'latency_model[dask]'"
@@ -73,9 +79,6 @@ def run_point(base: dict, overrides: dict, kind: str = "delay", limits: str = "s
     """Run one configuration and return its row (a top-level function, so a process pool
     or a Dask worker can run it). A configuration the model cannot build is a row with
     an ``error``, not an exception."""
-    from latency_model.results import delay_row
-    from latency_model.runner import run
-    from latency_model.studies.sweep.rows import des_row, sweep_row
 
     try:
         result = run(from_dict(base, overrides))
@@ -188,7 +191,7 @@ class Store:
     Parameters
     ----------
     out_dir : path
-        Created if missing (its parent checked by :func:`latency_model.guard.check_out_dir`).
+        Created if missing (its parent checked by :func:`latency_model.fileio.check_out_dir`).
     base : dict
         The scenario mapping every point starts from.
     points : list of Point
@@ -211,7 +214,6 @@ class Store:
     def open(self) -> dict[str, dict]:
         """Create the directory (or check it holds this sweep); returns the rows already
         there, by point id."""
-        from latency_model import guard
 
         self.dir.mkdir(parents=True, exist_ok=True)
         man = self.dir / "manifest.json"
@@ -227,7 +229,7 @@ class Store:
                 raise ScenarioError([f"--out {self.dir}: holds a different sweep (its manifest.json does not match "
                                      f"this one's base scenario and points): give a new --out, or empty it"])
         self.points_dir.mkdir(exist_ok=True)
-        with guard.atomic_open(man) as f:
+        with fileio.atomic_open(man) as f:
             json.dump(self.manifest, f, indent=1)
         done = {}
         ids = {p.id for p in self.points}
@@ -244,21 +246,18 @@ class Store:
 
     def put(self, point: Point, row: dict) -> None:
         """Keep one finished point's row (atomically)."""
-        from latency_model import guard
-        from latency_model.results import clean_json
 
         rec = {"id": point.id, "index": point.index, "overrides": point.overrides, "row": clean_json(row)}
-        with guard.atomic_open(self.points_dir / f"{point.id}.json") as f:
+        with fileio.atomic_open(self.points_dir / f"{point.id}.json") as f:
             json.dump(rec, f, allow_nan=False)
 
     def write_results(self, df) -> list[Path]:
         """``results.csv`` (17 significant digits) and ``results.parquet``."""
-        from latency_model import guard
 
         paths = [self.dir / "results.csv", self.dir / "results.parquet"]
-        with guard.atomic_open(paths[0], newline="") as f:
+        with fileio.atomic_open(paths[0], newline="") as f:
             df.to_csv(f, index=False, float_format="%.17g")
-        with guard.atomic_open(paths[1], "wb") as f:
+        with fileio.atomic_open(paths[1], "wb") as f:
             df.to_parquet(f, index=False)
         return paths
 

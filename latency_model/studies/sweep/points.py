@@ -38,7 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from latency_model.scenario import ScenarioError, parse_value
+from latency_model.arguments import parse_value
+from latency_model.errors import ScenarioError
+from latency_model.scenario import _toml_loads
+from latency_model.scenario import read_text_bounded
 
 #: What ``seeds`` may be.
 SEED_POLICIES = ("derived", "scenario")
@@ -184,36 +187,6 @@ def combine(*blocks: list[dict]) -> list[dict]:
     return out
 
 
-def parse_vary(items: list[str]) -> dict[str, list]:
-    """``KEY=V1,V2,...`` strings to ``{key: [values]}`` (values read as TOML)."""
-    out: dict[str, list] = {}
-    for it in items:
-        if "=" not in it:
-            raise ScenarioError([f"--vary {it!r}: expected KEY=V1,V2,... e.g. uart.baud=230400,256000"])
-        k, v = it.split("=", 1)
-        vals = [parse_value(x.strip()) for x in _split_top(v)]
-        if not vals or any(x == "" for x in vals):
-            raise ScenarioError([f"--vary {it!r}: give at least one value"])
-        out[k.strip()] = vals
-    return out
-
-
-def _split_top(text: str) -> list[str]:
-    """Split on commas that are not inside brackets (so arrays can be values)."""
-    parts, depth, cur = [], 0, ""
-    for ch in text:
-        if ch in "[{":
-            depth += 1
-        elif ch in "]}":
-            depth -= 1
-        if ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    parts.append(cur)
-    return [p for p in parts if p.strip()]
-
 
 # -- the sweep file ---------------------------------------------------------------------------
 #: Top-level keys of a sweep file.
@@ -250,7 +223,6 @@ def load_sweep(path) -> dict:
         n = 100
         keys = { "timing.isr_latency_s" = { low = 0.5e-6, high = 2e-6 } }
     """
-    from latency_model.scenario import _toml_loads, read_text_bounded
 
     path = Path(path)
     data = _toml_loads(read_text_bounded(path), str(path))

@@ -9,6 +9,8 @@ is a JSON object on disk and a line of ``results.csv``. Units are in the names.
 from __future__ import annotations
 
 from latency_model.results import ROW_KEYS, delay_row
+from latency_model.studies.budget.search import budget
+from latency_model.scenario import apply_override
 
 #: Timing columns, from the run's summary (see the README, "Outputs").
 TIMING_COLUMNS = (
@@ -83,8 +85,6 @@ def sweep_row(s: dict) -> dict:
 
 def des_row(base: dict, overrides: dict) -> dict:
     """The discrete-event budget of one point (min baud, min achievable baud, max samples/rev, max rpm)."""
-    from latency_model.studies.budget.search import budget
-    from latency_model.scenario import apply_override
     import copy
 
     b = copy.deepcopy(base)

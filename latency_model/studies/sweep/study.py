@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import json
 
-import pandas as pd
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: the import is paid where it is used
+    import pandas as pd
 
 from latency_model.scenario import ScenarioError, apply_override, from_dict
 from latency_model.studies.sweep.engine import Point, Store, execute, make_points, progress_bar
 from latency_model.studies.sweep.points import combine
 from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
+from latency_model.scenario import read_mapping
+from latency_model.studies.sweep.points import grid
+from latency_model import costs
 
 
 def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | None = None,
@@ -17,8 +24,6 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
     """The base mapping and the points of a loaded sweep file (:func:`.points.load_sweep`),
     with the command line's ``--set`` (every point), ``--vary`` (one more grid block) and
     ``--duration``. Validates the base; the points are validated by :func:`validate`."""
-    from latency_model.scenario import read_mapping
-    from latency_model.studies.sweep.points import grid
 
     base = read_mapping(spec["scenario"])
     for k, v in spec["set"].items():
@@ -41,12 +46,11 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
 
 def validate(base: dict, points: list[Point], *, force: bool = False) -> None:
     """Every point validates and is within the work bounds (before any runs)."""
-    from latency_model import guard
 
     errors = []
     for p in points:
         try:
-            guard.check_work(from_dict(base, p.overrides), force=force)
+            costs.check_work(from_dict(base, p.overrides), force=force)
         except ScenarioError as err:
             errors.extend(f"point {p.index} ({_describe(p.varied)}): {m}" for m in err.messages)
         if len(errors) >= 10:
@@ -97,6 +101,8 @@ def run_sweep(base: dict, points: list[Point], out_dir, *, limits: str = "summar
 def tidy(points: list[Point], rows: dict[str, dict]) -> pd.DataFrame:
     """One row per finished point, in point order: ``point``, ``point_id``, the varied keys,
     ``seed``, then the timing, limit, discrete-event and delay columns present."""
+    import pandas as pd
+
     recs = []
     for p in points:
         if p.id not in rows:
@@ -116,6 +122,8 @@ def tidy(points: list[Point], rows: dict[str, dict]) -> pd.DataFrame:
 def _typed(df: pd.DataFrame) -> pd.DataFrame:
     """Columns with one type each (a column of numbers and Nones is float, NaN for None),
     so the CSV and Parquet files agree and read back as written."""
+    import pandas as pd
+
     out = df.copy()
     for c in out.columns:
         col = out[c]

@@ -13,12 +13,19 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: the import is paid where it is used
+    import pandas as pd
 
 from latency_model.results import ROW_KEYS, clean_json
 from latency_model.scenario import from_dict
 from latency_model.studies.sweep.engine import execute, make_points, progress_bar
 from latency_model.studies.sweep.points import grid
+from latency_model import fileio
+from latency_model.delay.export import write_exports
+from latency_model.delay.report import Recommendation
 
 
 def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, workers: int | None = None,
@@ -39,6 +46,8 @@ def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, wo
     progress : bool
         Show a progress bar (tqdm) on stderr.
     """
+    import pandas as pd
+
     varied = grid(vary) if vary else [{}]
     points = make_points(base, varied, seeds="scenario")
     for p in points:  # validate every point before spending time on any
@@ -64,18 +73,19 @@ def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, wo
 
 def write_tables(df: pd.DataFrame, out_dir) -> list[Path]:
     """Write ``delay_table.csv``, ``.md``, ``.json`` and ``.mat`` (MATLAB, via scipy.io),
-    each through :func:`latency_model.guard.atomic_open`."""
+    each through :func:`latency_model.fileio.atomic_open`."""
+    import pandas as pd
+
     from scipy.io import savemat
 
-    from latency_model import guard
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"delay_table.{ext}" for ext in ("csv", "md", "json", "mat")]
-    with guard.atomic_open(paths[0], newline="") as f:
+    with fileio.atomic_open(paths[0], newline="") as f:
         df.to_csv(f, index=False, float_format="%.17g")
-    guard.write_text(paths[1], _markdown(df) + "\n")
-    guard.write_text(paths[2], json.dumps(clean_json(df.to_dict(orient="records")), indent=2) + "\n")
+    fileio.write_text(paths[1], _markdown(df) + "\n")
+    fileio.write_text(paths[2], json.dumps(clean_json(df.to_dict(orient="records")), indent=2) + "\n")
     mat = {}
     for c in df.columns:
         name = "".join(ch if ch.isalnum() else "_" for ch in c)[:63]
@@ -85,7 +95,7 @@ def write_tables(df: pd.DataFrame, out_dir) -> list[Path]:
         else:  # text (pandas 3 keeps it as a string dtype, not object): a MATLAB cell of char
             mat[name] = np.array([("" if v is None or v is pd.NA or (isinstance(v, float) and v != v)
                                    else str(v)) for v in col], dtype=object)
-    with guard.atomic_open(paths[3], "wb") as f:
+    with fileio.atomic_open(paths[3], "wb") as f:
         savemat(f, {"delay_table": mat, "columns": list(df.columns)})
     return paths + write_table_exports(df, out)
 
@@ -95,8 +105,6 @@ def write_table_exports(df: pd.DataFrame, out_dir) -> list[Path]:
     ``equivalent_model.{json,py,m}`` (models ``row<i>_continuous`` and ``row<i>_discrete``,
     ``i`` the row's position; the first row's continuous form is marked recommended).
     Nothing is written when no row has a model."""
-    from latency_model.delay.export import write_exports
-    from latency_model.delay.report import Recommendation
 
     models = {}
     for i, row in enumerate(df.to_dict(orient="records")):

@@ -1,0 +1,189 @@
+"""What a run will cost, estimated before it starts, and the bound beyond which it is refused.
+
+A scenario can be valid key by key and still ask for more than a machine has: a timing
+run of 3600 s free-running at 100 kHz is 3.6e8 frames, 3.6e9 events and hundreds of GB.
+:func:`estimate` computes what a run will cost *before* it starts (frames, events, flap
+steps, memory) and :func:`check_work` refuses a run beyond :data:`MAX_MEMORY_BYTES`,
+:data:`MAX_EVENTS` or :data:`MAX_FLAP_STEPS` unless forced, with the estimate in the
+message (:class:`~latency_model.errors.ScenarioError`, exit status 2 from the CLI).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from latency_model.errors import ScenarioError
+from latency_model.physics.flap import WINDOW_STEPS, archive_stride
+from latency_model.scenario import DRAIN_S
+
+
+# -- bounds ----------------------------------------------------------------------------
+#: Largest memory a run may ask for without ``--force`` [byte]: 4 GB, a laptop's share.
+MAX_MEMORY_BYTES = 4 * 10**9
+#: Most SimPy events a run may ask for without ``--force``: about 15 min of wall time at
+#: the ~1e5 events/s measured for the paper's rig (30 s = 9,600 frames in about 1 s).
+MAX_EVENTS = 10**8
+
+# -- the model's costs -------------------------------------------------------------------
+#: SimPy events per frame: 10 (README, "Time and ordering"; 9 without an observer).
+EVENTS_PER_FRAME = 10
+#: Peak memory per frame of a timing-only run, whole RunResult included [byte].
+#: Measured on a 2-core machine (Python 3.11, numpy 2, paper rig) with
+#: ``python benchmarks/bench_memory.py --durations 30 300 --timing-only``:
+#: the peak RSS grew 0.088 MiB per simulated second at 320 frames/s, 288 B/frame;
+#: rounded up. Scaled by the number of nodes (hub + boards) / 3.
+BYTES_PER_FRAME_TIMING = 300
+#: Extra peak memory per frame when the physics runs (sensor values, observer estimate,
+#: traces table, delay analysis) [byte]. Same benchmark without ``--timing-only``
+#: (30, 300, 600 s): 0.231 MiB per simulated second, less the timing share (0.088 MiB/s)
+#: and the flap model's archive (4000 steps/s x 10 B = 0.038 MiB/s), is 344 B/frame;
+#: rounded up.
+BYTES_PER_FRAME_PHYSICS = 400
+#: Memory per flap-model step [byte], with the full history (a closed loop): ``FlapModel``
+#: holds beta, beta_dot per blade and the pitch attitude, float64, for every step of the
+#: run (``physics/flap.py``), and beta_ddot per blade for the latest blocks: 8 + 3 x 8 per
+#: blade, rounded up. An open-loop run without inflow keeps a window and archives every
+#: m-th step (beta, beta_dot, beta_ddot, pitch attitude; ``physics.flap.archive_stride``):
+#: the same bytes over m.
+BYTES_PER_FLAP_STEP = 8
+BYTES_PER_FLAP_STEP_BLADE = 24
+#: Memory of the imports and a short run [byte]: the same benchmarks' intercept at 0 s
+#: (65 MiB after the imports, 105 MiB for a run with physics and its analysis), rounded
+#: up; a windowed flap model's window (2 x 65536 steps x 8 B per blade) is in it.
+BASE_BYTES = 128 * 2**20
+#: Most flap-model steps a run may ask for without ``--force``: the steps are computed
+#: like events (RK4 in Python, about 1e5 a second), so the same bound.
+MAX_FLAP_STEPS = 10**8
+
+
+@dataclass(frozen=True)
+class WorkEstimate:
+    """What a run asks for, estimated before it starts.
+
+    Attributes
+    ----------
+    frames : int
+        Sample triggers (each a frame, an overrun or not).
+    events : int
+        SimPy events (:data:`EVENTS_PER_FRAME` per frame, plus one per 1/rev edge).
+    flap_steps : int
+        Fixed steps of the flap model (0 for a timing-only run).
+    memory_bytes : int
+        Peak memory of the whole run, results included [byte].
+    what : str
+        The run in words (``"a timing run of 3600 s, free-running at 100 kHz"``).
+    """
+
+    frames: int
+    events: int
+    flap_steps: int
+    memory_bytes: int
+    what: str
+
+    def describe(self) -> str:
+        steps = f", {_num(self.flap_steps)} flap steps" if self.flap_steps else ""
+        return (f"{self.what} would need about {_bytes(self.memory_bytes)} of memory and "
+                f"{_num(self.events)} events ({_num(self.frames)} frames{steps})")
+
+    @property
+    def over(self) -> list[str]:
+        """The bounds this run is beyond (empty if none)."""
+        out = []
+        if self.memory_bytes > MAX_MEMORY_BYTES:
+            out.append(f"memory > {_bytes(MAX_MEMORY_BYTES)}")
+        if self.events > MAX_EVENTS:
+            out.append(f"events > {_num(MAX_EVENTS)}")
+        if self.flap_steps > MAX_FLAP_STEPS:
+            out.append(f"flap steps > {_num(MAX_FLAP_STEPS)}")
+        return out
+
+
+def _num(n: float) -> str:
+    return f"{n:,.0f}" if n < 1e6 else f"{n:.2g}".replace("e+0", "e").replace("e+", "e")
+
+
+def _bytes(n: float) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e3:.3g} kB"
+
+
+def _hz(f: float) -> str:
+    return f"{f / 1e3:.3g} kHz" if f >= 1e3 else f"{f:.3g} Hz"
+
+
+def _trigger_rate(rpm: float, spr: int, min_rpm: float, fallback_hz: float) -> float:
+    """Samples per second at a rotor speed: locked to the 1/rev, or free-running."""
+    return spr * rpm / 60.0 if rpm >= min_rpm else fallback_hz
+
+
+def estimate(scn) -> WorkEstimate:
+    """Frames, events, flap steps and peak memory of a run of ``scn`` (a validated
+    :class:`~latency_model.scenario.Scenario`), without building anything.
+
+    The trigger rate is integrated over the rotor's speed schedule (piecewise linear,
+    trapezoids on every breakpoint plus 4096 points): locked, ``samples_per_rev`` per
+    rev; below ``clock.min_rpm``, free-running at ``clock.fallback_hz``. Memory is
+    :data:`BASE_BYTES` plus the measured costs per frame and per flap step.
+    """
+    c, r = scn.clock, scn.rotor
+    t_end = scn.duration_s + DRAIN_S
+    bps = r.breakpoints()
+
+    def rpm_at(t: float) -> float:
+        if t <= bps[0][0]:
+            return bps[0][1]
+        for (t0, r0), (t1, r1) in zip(bps, bps[1:]):
+            if t <= t1:
+                return r0 + (r1 - r0) * (t - t0) / (t1 - t0)
+        return bps[-1][1]
+
+    n = 4096
+    ts = sorted({t_end * i / n for i in range(n + 1)} | {t for t, _ in bps if 0 < t < t_end})
+    frames = revs = 0.0
+    for a, b in zip(ts, ts[1:]):
+        ra, rb = rpm_at(a), rpm_at(b)
+        fa = _trigger_rate(ra, c.samples_per_rev, c.min_rpm, c.fallback_hz)
+        fb = _trigger_rate(rb, c.samples_per_rev, c.min_rpm, c.fallback_hz)
+        frames += 0.5 * (fa + fb) * (b - a)
+        revs += 0.5 * (ra + rb) / 60.0 * (b - a)
+    frames = math.ceil(frames) + 1
+    events = EVENTS_PER_FRAME * frames + math.ceil(revs) + 1
+    physics = scn.flap.enabled
+    steps = math.ceil((t_end + 0.01) / scn.flap.step_s) + scn.flap.lookahead_steps if physics else 0
+    nodes = 1 + len(scn.boards)
+    per_frame = BYTES_PER_FRAME_TIMING * nodes / 3 + (BYTES_PER_FRAME_PHYSICS if physics else 0)
+    per_step = BYTES_PER_FLAP_STEP + BYTES_PER_FLAP_STEP_BLADE * r.blades
+    if physics:
+        m = archive_stride(scn.flap.step_s)
+        # The windowed history (physics/flap.py): open loop, no inflow, a step fine enough
+        # for an archive, and more steps than the window holds.
+        if not scn.control.enabled and scn.flap.inflow == "none" and m and steps > WINDOW_STEPS:
+            per_step = per_step / m
+    memory = BASE_BYTES + frames * per_frame + steps * per_step
+    # The run's words: its length, and its trigger rate where it is highest.
+    rates = [(_trigger_rate(rp, c.samples_per_rev, c.min_rpm, c.fallback_hz), rp) for _, rp in bps]
+    top, rp = max(rates)
+    how = f"free-running at {_hz(top)}" if rp < c.min_rpm else f"{_hz(top)} of samples at {rp:g} rpm"
+    kind = "a run with physics" if physics else "a timing run"
+    step = f", flap step {scn.flap.step_s:g} s" if physics else ""
+    what = f"{kind} of {scn.duration_s:g} s, {how}{step},"
+    return WorkEstimate(int(frames), int(events), int(steps), int(memory), what)
+
+
+def check_work(scn, *, force: bool = False) -> WorkEstimate:
+    """The :func:`estimate` of ``scn``; raises ``ScenarioError`` if it is beyond a bound
+    and ``force`` is false. The message gives the estimate and the way out."""
+    est = estimate(scn)
+    if est.over and not force:
+        raise ScenarioError([f"{est.describe()}: beyond the bound ({', '.join(est.over)}). Shorten duration_s, "
+                             f"lower the sample rate or coarsen flap.step_s, or give --force to run it anyway"])
+    return est
+
+
+# -- command-line arguments --------------------------------------------------------------------
+
+# -- output directory and files ------------------------------------------------------------
+
