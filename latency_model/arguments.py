@@ -228,7 +228,6 @@ def _split_top(text: str) -> list[str]:
 
 # -- the other values ---------------------------------------------------------------------------------
 def _error(msg: str) -> ScenarioError:
-
     return ScenarioError([msg])
 
 

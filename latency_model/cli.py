@@ -39,6 +39,7 @@ from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
 from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
 from latency_model.studies.loop import loop_study
+from tqdm import tqdm
 
 #: The ``run`` progress bar appears only once the simulation has taken this long [s of
 #: wall time], so short runs print nothing extra (tqdm's ``delay``).
@@ -140,7 +141,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args, scn, out: _Out) -> int:
-
     bar = not out.quiet and sys.stderr.isatty()
     hook = _SimProgress(bar) if (bar or out.verbose) else None
     t_start = time.perf_counter()
@@ -199,8 +199,6 @@ class _SimProgress:
         if not self.bar:
             return
         if self._tqdm is None:
-            from tqdm import tqdm
-
             self._tqdm = tqdm(total=t_end_s, delay=PROGRESS_DELAY_S, file=self.file or sys.stderr,
                               leave=False, unit="s", desc="simulated",
                               bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s "
@@ -232,7 +230,6 @@ def _check_pool_args(args, overrides) -> int | None:
 
 
 def _table(args, overrides, out: _Out) -> int:
-
     code = _check_pool_args(args, overrides)
     if code is not None:
         return code
@@ -262,7 +259,6 @@ def _table(args, overrides, out: _Out) -> int:
 
 
 def _sweep(args, overrides, out: _Out) -> int:
-
     if args.max_points is not None and args.max_points < 1:
         raise ScenarioError([f"--max-points = {args.max_points}: must be a whole number >= 1"])
     code = _check_pool_args(args, overrides)
@@ -378,7 +374,6 @@ def _faults(args, overrides, out: _Out) -> int:
 
 
 def _budget(args, overrides, out: _Out) -> int:
-
     base = read_mapping(args.scenario)
     for k, v in overrides.items():
         apply_override(base, k, v)
@@ -386,7 +381,6 @@ def _budget(args, overrides, out: _Out) -> int:
     if args.blade_boards not in ("fixed", "replicate"):
         raise ScenarioError([f"--blade-boards = {args.blade_boards!r}: allowed 'fixed', 'replicate'"])
     if args.plot is not None:
-
         args.plot = fileio.check_out_dir(args.plot, "--plot")
     which = args.only or list(LIMITS)
     if "min_baud" in which:
@@ -399,7 +393,6 @@ def _budget(args, overrides, out: _Out) -> int:
     else:
         out.result(format_report(rep))
     if args.plot is not None:
-
         try:
             written = budget_pngs(budget_figure_data(base, rep), args.plot)
         except OSError as err:

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 from latency_model.closed_form import CycleParams, cycle_times
 from latency_model.components.hub_clock import sample_grid
 from latency_model.wire import achievable_at_or_above
-from latency_model.steady_state import SteadyState, bisect_continuous, bisect_integer, periodic_regime
+from latency_model.bisection import bisect_geometric, bisect_integer
+from latency_model.steady_state import SteadyState, periodic_regime
 
 #: Search range of the common baud [bit/s] (the schema allows up to 20 Mbaud).
 BAUD_RANGE = (100.0, 20e6)
@@ -112,7 +113,7 @@ def min_baud(basis: CycleBasis) -> float:
         return math.inf
     if basis.fits(baud=lo):
         return lo
-    return bisect_continuous(lambda b: basis.fits(baud=b), lo, hi, increasing=True, rel_tol=REL_TOL)[0]
+    return bisect_geometric(lambda b: basis.fits(baud=b), hi, lo, rel_tol=REL_TOL)[0]
 
 
 def max_samples_per_rev(basis: CycleBasis, baud: float | None = None) -> int:
@@ -127,7 +128,7 @@ def max_rpm(basis: CycleBasis, min_rpm: float) -> float | None:
         return None
     if basis.fits(rpm=MAX_RPM):
         return MAX_RPM
-    return bisect_continuous(lambda r: basis.fits(rpm=r), lo, MAX_RPM, increasing=False, rel_tol=REL_TOL)[0]
+    return bisect_geometric(lambda r: basis.fits(rpm=r), lo, MAX_RPM, rel_tol=REL_TOL)[0]
 
 
 def limits(model) -> dict:

@@ -24,7 +24,7 @@ from latency_model.components.links import HalfDuplexBus, SerialLink
 from latency_model.components.rev_source import RevSource
 from latency_model.records import FrameColumns, FrameRecord, Retention
 from latency_model.rotor_speed import RotorSpeed
-from latency_model.scenario import DRAIN_S, Scenario, ScenarioError, resolve
+from latency_model.scenario import DRAIN_S, Scenario, ScenarioError
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import RotorInputs
 from latency_model.physics.observer import KinematicObserver

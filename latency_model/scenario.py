@@ -10,7 +10,7 @@ assumption, marked *assumed* in its description.
 
 Hostile input is refused, never crashed on (issue 7, item 5):
 
-- the file must be a regular file of at most :data:`MAX_FILE_BYTES`, in UTF-8, nested at
+- the file must be a regular file of at most :data:`latency_model.fileio.MAX_FILE_BYTES`, in UTF-8, nested at
   most :data:`MAX_DEPTH` deep (a FIFO, a directory or ``/dev/zero`` is refused before it
   is read, so nothing hangs);
 - every number is finite (NaN and inf are refused) and has a stated range: the ranges
@@ -30,8 +30,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
-import stat
 import tomllib
 import typing
 from pathlib import Path
@@ -41,7 +39,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serial
 
 from latency_model.errors import ScenarioError
 from latency_model.faults.spec import MAX_FAULTS, FaultSpec, check_faults
-from latency_model.fileio import MAX_FILE_BYTES, read_text_bounded
+from latency_model.fileio import read_text_bounded
 from latency_model.physics.inflow import PittPetersSpec
 from latency_model.strict import StrictModel
 from latency_model.wire import FCY_PAPER_HZ

@@ -121,39 +121,4 @@ def periodic_regime(cycle_s: float, hub_busy_s: float, ready_s: float, intervals
     return SteadyState(fits, binding, hub_slack, cycle_slack, carry, growth)
 
 
-def bisect_continuous(fits, lo: float, hi: float, *, increasing: bool, rel_tol: float = 1e-7,
-                      max_iter: int = 200) -> tuple[float, float]:
-    """Bisect a monotone feasibility predicate on ``[lo, hi]`` (geometric midpoints).
 
-    ``increasing``: feasible above the limit (a minimum baud), else below it (a maximum
-    rpm). ``fits(lo)``/``fits(hi)`` must bracket the change. Returns ``(feasible_end,
-    infeasible_end)``, within ``rel_tol`` of each other.
-    """
-    for _ in range(max_iter):
-        if hi / lo <= 1.0 + rel_tol:
-            break
-        mid = math.sqrt(lo * hi)
-        ok = fits(mid)
-        if ok == increasing:
-            hi = mid
-        else:
-            lo = mid
-    return (hi, lo) if increasing else (lo, hi)
-
-
-def bisect_integer(fits, lo: int, hi: int) -> int:
-    """Largest integer in ``[lo, hi]`` that fits, for a predicate true up to it, false above.
-
-    ``fits(lo)`` must be true; returns ``lo - 1`` when it is not.
-    """
-    if not fits(lo):
-        return lo - 1
-    if fits(hi):
-        return hi
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if fits(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo

@@ -1,7 +1,9 @@
 """Start-up and output flags of the command line: ``--version``, ``-q``, ``-v``, lazy imports.
 
-Importing the package and asking for ``--help`` must not load the model's libraries; the
-wall times themselves are measured by ``benchmarks/bench_startup.py``, not asserted here.
+The package imports its own modules at the top; only SciPy, pandas, matplotlib, python-control, pyarrow and
+Dask load when something needs them, and importing the package, asking for ``--help`` or running a timing
+run must not load them. The wall times themselves are measured by ``benchmarks/bench_startup.py``, not
+asserted here.
 """
 
 import io
@@ -18,8 +20,7 @@ from latency_model.results.run import run
 from latency_model import cli, runner
 
 #: Top-level packages that ``import latency_model`` and ``latency-model --help`` must not load.
-HEAVY = ("matplotlib", "control", "dask", "distributed", "scipy", "pandas", "numpy", "pydantic", "simpy",
-         "tqdm", "pyarrow")
+HEAVY = ("matplotlib", "control", "dask", "distributed", "scipy", "pandas", "pyarrow")
 
 TIMING_ONLY = ("--set", "flap.enabled=false", "--duration", "0.05")
 
@@ -56,16 +57,20 @@ def test_help_loads_none_of_the_heavy_libraries():
     assert not loaded_after(code) & set(HEAVY)
 
 
-def test_a_timing_run_loads_no_plotting_control_or_dask():
+def test_a_timing_run_loads_none_of_the_heavy_libraries():
     code = "import latency_model as lm\nlm.run(lm.Scenario(duration_s=0.05))"
-    assert not loaded_after(code) & {"matplotlib", "control", "dask", "distributed"}
+    assert not loaded_after(code) & set(HEAVY)
 
 
-def test_public_names_load_on_first_use():
+def test_a_physics_run_loads_no_plotting_control_dask_or_pandas():
+    code = ("import latency_model as lm\n"
+            "r = lm.run('scenarios/paper_2011.toml', duration_s=3.0)\nassert r.delay is not None")
+    assert not loaded_after(code) & {"matplotlib", "control", "dask", "distributed", "pandas", "scipy", "pyarrow"}
+
+
+def test_public_names_are_the_layers_own():
     assert set(lm.__all__) <= set(dir(lm))
-    for name in lm.__all__:
-        assert getattr(lm, name) is not None
-    assert lm.Model is runner.Model and lm.run is runner.run
+    assert lm.Model is runner.Model and lm.run is run
     with pytest.raises(AttributeError, match="no_such_name"):
         lm.no_such_name  # noqa: B018
 
@@ -96,8 +101,8 @@ def test_verbose_reports_stage_wall_times_on_stderr(paper_path, tmp_path):
     p = run_cli("run", str(paper_path), *TIMING_ONLY, "--out", str(tmp_path), "-v")
     assert p.returncode == 0, p.stderr
     stages = [ln.split()[1] for ln in p.stderr.splitlines() if ln.startswith("latency-model: ")]
-    assert stages[:2] == ["import", "load"] and stages[-1] == "write"
-    assert "run" in stages or stages[2:5] == ["build", "simulate", "analyse"]
+    assert stages[0] == "load" and stages[-1] == "write"
+    assert "run" in stages or stages[1:4] == ["build", "simulate", "analyse"]
     assert "latency-model:" not in p.stdout
     p = run_cli("-v", "check", str(paper_path))
     assert p.returncode == 0 and json.loads(p.stdout)["name"] == "paper_2011"
@@ -122,23 +127,14 @@ def test_scheduler_without_dask_is_one_error_line(paper_path, tmp_path):
     assert "--scheduler" in line and "latency_model[dask]" in line
 
 
-def test_run_hands_runner_a_progress_callback_when_it_takes_one(paper_path, monkeypatch, capsys):
-    """The contract: ``run(scenario, ..., progress=f)`` calls ``f(t_now_s, t_end_s)``
-    during the simulation; ``-v`` splits its stage times at the first and last call."""
-    real_run = runner.run
+def test_verbose_splits_the_run_at_its_progress_reports(paper_path, capsys):
+    """``run(scenario, progress=f)`` calls ``f(t_now_s, t_end_s)`` every 0.5 s of simulated time;
+    ``-v`` splits its stage times at the first and last call."""
     calls = []
-
-    def run_with_progress(scenario, *, overrides=None, duration_s=None, progress=None):
-        result = real_run(scenario, overrides=overrides, duration_s=duration_s)
-        for t in (0.0, 0.025, 0.05):
-            progress(t, 0.05)
-            calls.append(t)
-        return result
-
-    monkeypatch.setattr(runner, "run", run_with_progress)
-    assert cli.main(["-v", "run", str(paper_path), *TIMING_ONLY]) == 0
+    run(resolve(paper_path, {"flap.enabled": False}, 1.2), progress=lambda t, t_end: calls.append((t, t_end)))
+    assert [t for t, _ in calls] == pytest.approx([0.5, 1.0, 1.25]) and {e for _, e in calls} == {1.25}
+    assert cli.main(["-v", "run", str(paper_path), "--set", "flap.enabled=false", "--duration", "1.2"]) == 0
     err = capsys.readouterr().err
-    assert calls == [0.0, 0.025, 0.05]
     assert all(f"latency-model: {s}" in err for s in ("build", "simulate", "analyse"))
 
 

@@ -18,9 +18,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from latency_model import guard
-from latency_model.scenario import (MAX_DEPTH, MAX_FILE_BYTES, Scenario, ScenarioError, from_dict, load,
-                                    parse_sets, read_mapping)
+from latency_model import arguments, costs, fileio
+from latency_model.arguments import parse_sets
+from latency_model.fileio import MAX_FILE_BYTES
+from latency_model.scenario import MAX_DEPTH, Scenario, ScenarioError, from_dict, load, read_mapping
 
 
 def refused(data, overrides=None) -> str:

@@ -8,6 +8,7 @@ cycles and upward imports, and every lazy (function-level) import that is left, 
 from __future__ import annotations
 
 import ast
+import functools
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -29,9 +30,9 @@ LAYERS = (
     ("command line and package facade", ("cli", "__main__", "")),
 )
 
-#: Third-party libraries that may be imported inside a function: heavy imports that most runs never need.
-LAZY_ALLOWED = ("scipy", "pandas", "matplotlib", "control", "pyarrow", "dask", "distributed", "tqdm",
-                "threadpoolctl", "nbformat", "nbclient")
+#: The libraries that may be imported inside a function (or under ``TYPE_CHECKING``): heavy imports that most
+#: runs never need. Everything else, the standard library included, is imported at the top of its module.
+LAZY_ALLOWED = ("scipy", "pandas", "matplotlib", "control", "pyarrow", "dask", "distributed")
 
 
 def modules() -> dict[str, Path]:
@@ -133,6 +134,7 @@ def folder(mod: str) -> str:
     return mod.split(".")[0] if mod else "(package)"
 
 
+@functools.lru_cache(maxsize=1)
 def analyse():
     mods = modules()
     edges, lazy_other = imports(mods)
@@ -144,7 +146,7 @@ def analyse():
             folder_graph[folder(a)].add(folder(b))
     upward = [(a, b, ln) for a, b, ln in internal if (layer_of(b) or 0) > (layer_of(a) or 0)]
     lazy_own = [(a, b, ln) for a, b, ln, lazy in edges if lazy]
-    disallowed = [(a, lib, ln) for a, lib, ln in lazy_other if lib not in LAZY_ALLOWED and lib not in sys.stdlib_module_names]
+    disallowed = [(a, lib, ln) for a, lib, ln in lazy_other if lib not in LAZY_ALLOWED]
     return {"modules": mods, "file_cycles": cycles(file_graph), "folder_cycles": cycles(folder_graph),
             "upward": upward, "lazy_own": lazy_own, "lazy_other": lazy_other, "lazy_disallowed": disallowed}
 
@@ -197,9 +199,8 @@ def main() -> None:
         print(f"  lazy own: {x}:{ln} -> {y}")
     third = defaultdict(list)
     for x, lib, ln in a["lazy_other"]:
-        if lib not in sys.stdlib_module_names:
-            third[lib].append(f"{x}:{ln}")
-    print(f"lazy third-party imports: {sum(map(len, third.values()))}")
+        third[lib].append(f"{x}:{ln}")
+    print(f"lazy imports of other libraries: {sum(map(len, third.values()))}")
     for lib in sorted(third):
         print(f"  {lib} ({len(third[lib])}): {', '.join(third[lib])}")
 

@@ -7,7 +7,8 @@ import sys
 import pytest
 
 import latency_model as lm
-from latency_model.scenario import Scenario, ScenarioError, from_dict, parse_sets
+from latency_model.arguments import parse_sets
+from latency_model.scenario import Scenario, ScenarioError, from_dict
 
 
 def errors_of(data, overrides=None):

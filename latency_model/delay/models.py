@@ -54,7 +54,7 @@ SIGNATURE_DB = 1.0
 SIGNATURE_DEG = 7.57
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ModelFit:
     """A fitted equivalent model.
 
@@ -209,8 +209,8 @@ def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: fl
     cr, ins = _bounds_report(res, ["K", "tau_s"], res.x, int(mask.sum()), n_independent)
     K, tau = float(res.x[0]), float(res.x[1])
     ok = cr["tau_s"] <= CR_MAX_FRACTION * abs(tau) if tau > 0 else False
-    return ModelFit("pure_delay", K, tau, None, float(2 * res.cost), cr, ins, ok,
-                    "" if ok else "the delay's Cramér-Rao bound exceeds 20 % of it")
+    return ModelFit(kind="pure_delay", K=K, tau_s=tau, T_s=None, cost=float(2 * res.cost), cr=cr, insensitivity=ins,
+                    identifiable=ok, note="" if ok else "the delay's Cramér-Rao bound exceeds 20 % of it")
 
 
 def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
@@ -321,6 +321,6 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     if ins["T_s"] > INSENSITIVITY_MAX_FRACTION * max(T, 1e-12) and not notes:
         notes.append(f"T's insensitivity is {100 * ins['T_s'] / max(T, 1e-12):.0f} % of T (CIFER: <= 10 %)")
     ok = not notes
-    return ModelFit("loes", K, tau, T, float(2 * best.cost), cr, ins, ok,
-                    "; ".join(notes) + ("; T not identifiable from this record" if notes else ""),
+    return ModelFit(kind="loes", K=K, tau_s=tau, T_s=T, cost=float(2 * best.cost), cr=cr, insensitivity=ins,
+                    identifiable=ok, note="; ".join(notes) + ("; T not identifiable from this record" if notes else ""),
                     sigma=sigma, record_length=spread)

@@ -28,9 +28,10 @@ from latency_model import drawing
 from latency_model.delay.fit import FrequencyResponse
 from latency_model.delay.models import COST_ADEQUATE, ModelFit
 from latency_model.delay.export import EquivalentModel
+from dataclasses import replace
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Recommendation:
     """The equivalent model to use.
 
@@ -130,18 +131,21 @@ def recommend(*, fd_tau_s: float, fd_sigma_s: float, pure: ModelFit, loes: Model
     if pure.cost <= COST_ADEQUATE:
         reason = (f"pure delay: its CIFER cost J = {pure.cost:.3g} <= {COST_ADEQUATE:g} (nearly indistinguishable "
                   f"from the data over {band[0]:.2g}-{band[1]:.3g} Hz); the LOES's J = {loes.cost:.3g}")
-        return Recommendation("pure_delay", fd_tau_s, fd_sigma_s, pure.K, None, band, reason, hold_s, breakdown)
+        return Recommendation(kind="pure_delay", tau_s=fd_tau_s, sigma_s=fd_sigma_s, K=pure.K, T_s=None, band_hz=band,
+                              reason=reason, hold_s=hold_s, breakdown_s=breakdown)
     if loes.cost < pure.cost:
         reason = (f"LOES: the pure delay's CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g}; the LOES's "
                   f"J = {loes.cost:.3g}" + ("" if loes.identifiable else f" ({loes.note})"))
         sigma = loes.cr.get("tau_s", fd_sigma_s)
-        return Recommendation("loes", loes.tau_s, float(sigma), loes.K, loes.T_s, band, reason, hold_s, breakdown)
+        return Recommendation(kind="loes", tau_s=loes.tau_s, sigma_s=float(sigma), K=loes.K, T_s=loes.T_s, band_hz=band,
+                              reason=reason, hold_s=hold_s, breakdown_s=breakdown)
     reason = (f"pure delay, though poor: its CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g} and the LOES "
               f"does no better (J = {loes.cost:.3g}); the estimate is not well described by either")
-    return Recommendation("pure_delay", fd_tau_s, fd_sigma_s, pure.K, None, band, reason, hold_s, breakdown)
+    return Recommendation(kind="pure_delay", tau_s=fd_tau_s, sigma_s=fd_sigma_s, K=pure.K, T_s=None, band_hz=band,
+                          reason=reason, hold_s=hold_s, breakdown_s=breakdown)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DelayReport:
     """Everything the delay analysis found, with named fields (no arrays in dicts).
 
@@ -216,8 +220,6 @@ class DelayReport:
         return drawing.draw("delay_report", self, title=title)
 
     def with_plant(self, plant) -> "DelayReport":
-        from dataclasses import replace
-
         return replace(self, plant=plant)
 
     def summary(self) -> dict:

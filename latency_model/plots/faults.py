@@ -8,6 +8,7 @@ import numpy as np
 
 from latency_model.plots._figure import new_figure, padded_limits, write_png
 from latency_model.physics.observer import STATUS
+from pathlib import Path
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
 STATUS_COLOURS = ("none", "#f4d35e", "#ee964b", "#8ecae6", "#d62828")
@@ -105,7 +106,6 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
 
 def fault_pngs(result, out) -> list:
     """``faults.png`` (the whole run) and ``fault_<i>.png`` (each fault) in ``out``."""
-    from pathlib import Path
 
     out = Path(out)
     paths = [write_png(fault_figure(result), out / "faults.png")]

@@ -23,7 +23,6 @@ COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "p
 
 
 def _blade_track(loop, gains, mode: str = "blade"):
-
     loc = root_locus(loop, gains)
     j = [i for i, n in enumerate(loc.labels) if n == mode]
     p = loc.poles_rad_s[:, j]

@@ -16,6 +16,7 @@ from latency_model.delay.export import write_exports
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
 from latency_model.runner import Model
 from latency_model.scenario import resolve
+from threadpoolctl import threadpool_limits
 
 
 def delay_analysis(result, scn):
@@ -93,7 +94,6 @@ class RunResult:
         workers side by side, OpenBLAS's spinning threads made a dot product of 44,000
         points take 1 ms instead of 8 µs (measured on this project's 2-core machine).
         """
-        from threadpoolctl import threadpool_limits
 
         with threadpool_limits(limits=1, user_api="blas"):
             return cls._from_model(model)
@@ -180,7 +180,6 @@ class RunResult:
             if df is not None:
                 written.extend(_write_table(df, out, name))
         if self.delay is not None:
-
             models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
             written.extend(write_exports(models, out, recommended="continuous"))
         if plots and self.model is not None:

@@ -44,6 +44,8 @@ import numpy as np
 from latency_model.fileio import atomic_open
 from latency_model.fileio import write_text
 from latency_model.physics.observer import STATUS
+import csv
+from pathlib import Path
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
 VALID = 0
@@ -53,7 +55,7 @@ INVALID = 4
 HOST_COMPLETE = 1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FaultRow:
     """One row of the fault table (see the module docstring for each figure's rule).
 
@@ -231,8 +233,6 @@ def format_fault_table(rows: list[FaultRow]) -> str:
 
 def write_fault_table(rows: list[FaultRow], out_dir) -> list:
     """``fault_table.csv`` (SI units, full precision) and ``fault_table.md`` in ``out_dir``."""
-    import csv
-    from pathlib import Path
 
 
     out = Path(out_dir)

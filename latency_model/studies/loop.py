@@ -45,7 +45,6 @@ from latency_model.control.linear import build_loop
 from latency_model.control.linear import margins
 from latency_model.control.linear import stable_gain_limit
 from latency_model.control.des.attach import actuator_spec
-from latency_model import runner
 from latency_model.control.linear import PitchDisturbance
 from latency_model.control.linear import quadratic_cost
 from latency_model.physics.inputs import make_signal
@@ -117,7 +116,6 @@ class LoopStudy:
     loops: dict = field(default_factory=dict, repr=False)
 
     def as_json(self) -> dict:
-
         extra = {} if self.inflow is None else {"inflow": self.inflow}
         if self.quadratic_cost is not None:
             extra["quadratic_cost"] = self.quadratic_cost
@@ -200,7 +198,6 @@ def _plant(scn, inflow=None):
 
 
 def _law(scn):
-
     c = scn.control
     if c.law == "tpp":
         return TppLaw(K=c.tpp_matrix())

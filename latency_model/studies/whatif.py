@@ -1,23 +1,19 @@
-"""Full-rotor what-ifs (issue 11): instrument 1-8 blades on one shared databus or on one
-hub port per blade, and find the minimum baud and the binding link from the model itself.
+"""Full-rotor what-ifs: instrument 1-8 blades on one shared databus or on one hub port per blade, and find
+the minimum baud and the binding link from the model itself.
 
-:func:`rotor_layout` writes the scenario (as a dict, ready for :func:`latency_model.run`);
-:func:`min_baud` bisects the common baud of every link on short timing-only runs until
-the cycle just fits (no overrun, every frame at the host within its sample period).
-Nothing here is a closed form: the answers come out of the simulated timeline.
+:func:`rotor_layout` writes the scenario (as a dict, ready for :func:`latency_model.run`); :func:`min_baud` is
+the budget's own minimum-baud search (:mod:`latency_model.studies.budget.search`) on that layout. Nothing here
+is a closed form: the answers come out of the simulated timeline.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 
-from latency_model.runner import Model
-from latency_model.scenario import from_dict
+from latency_model.studies.budget.search import Budget
 
 LAYOUTS = ("one_bus", "port_per_blade")
-
-#: Short timing-only runs are enough: the undisturbed cycle repeats every frame [s].
-PROBE_DURATION_S = 0.03
 
 
 def rotor_layout(n_blades: int, layout: str, *, baud: float = 256000.0, duration_s: float = 30.0,
@@ -53,39 +49,26 @@ def rotor_layout(n_blades: int, layout: str, *, baud: float = 256000.0, duration
     return d
 
 
-def fits(d: dict, baud: float) -> bool:
-    """Whether the cycle of scenario dict ``d`` fits its sample period at ``baud`` on every
-    link (ideal baud clock): no overrun, and every frame complete at the host before the
-    next trigger."""
-    probe = copy.deepcopy(d)
-    probe["duration_s"] = PROBE_DURATION_S
-    probe.setdefault("flap", {})["enabled"] = False
-    probe.setdefault("uart", {}).update({"baud": baud, "brg_mode": "exact"})
-    probe.pop("links", None)
-    m = Model(from_dict(probe))
-    m.run()
-    f = m.frames
-    n = f.n
-    if n < 2 or m.hub.overruns:
-        return False
-    trig = f.trigger_s[:n]
-    host = f.host_frame_s[:n]
-    period = min(b - a for a, b in zip(trig, trig[1:]))
-    return all(h == h and h - t <= period for t, h in zip(trig[:-1], host[:-1]))
 
+def min_baud(d: dict, rel_tol: float = 1e-4) -> float:
+    """Smallest common baud of every link at which the layout's cycle fits for ever [bit/s] (ideal baud
+    clock): :meth:`latency_model.studies.budget.search.Budget.min_baud` on the scenario dict ``d``, the same
+    discrete-event probes and the same judge as ``latency-model budget``; ``inf`` if none fits.
 
-def min_baud(d: dict, lo: float = 9600.0, hi: float = 10e6, rel_tol: float = 1e-4) -> float:
-    """Smallest common baud at which :func:`fits` holds [bit/s] (bisection; ``inf`` if
-    not even ``hi`` fits)."""
-    if not fits(d, hi):
-        return float("inf")
-    while hi / lo > 1 + rel_tol:
-        mid = (lo * hi) ** 0.5
-        if fits(d, mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    Parameters
+    ----------
+    d : dict
+        A scenario mapping (e.g. from :func:`rotor_layout`).
+    rel_tol : float
+        Relative width of the final bracket [-].
+
+    Returns
+    -------
+    float
+        The minimum baud [bit/s], or ``inf``.
+    """
+    value = Budget(d).min_baud(rel_tol=rel_tol).value
+    return math.inf if value is None else value
 
 
 def binding_link(summary: dict) -> str:

@@ -100,7 +100,6 @@ class BypassTpp:
         return float(self.rs.psi(t)) + self.offsets
 
     def deriv(self, t, x, beta, beta_dot):
-
         psi = self._psi(t)
         u = np.zeros(2)
         u[self.axis] = float(self.test.value(t))
@@ -209,5 +208,4 @@ def _sample_psi(model):
 
 
 def _drain_s() -> float:
-
     return DRAIN_S

@@ -88,7 +88,6 @@ class ControllerSpec:
 
     @classmethod
     def from_scenario(cls, scn, omega_rad_s: float) -> "ControllerSpec":
-
         c = scn.control
         if c.law == "tpp":
             law = TppLaw(K=c.tpp_matrix(), gain=c.gain)

@@ -52,7 +52,7 @@ class Segment:
         return self.end_s - self.start_s
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Probe:
     """The verdict of one discrete-event run.
 
@@ -130,8 +130,9 @@ def run_probe(base: dict, overrides: dict, *, revs: int = PROBE_REVS) -> Probe:
     _, sub, interval, _ = sample_grid(rpm, scn.clock.samples_per_rev, scn.clock.timer_hz)
     ov = {**overrides, **probe_overrides(rpm, interval if sub else 60.0 / rpm, revs)}
     if sub == 0:
-        return Probe(False, 0, 0, 0, 0, math.nan, -math.inf, -math.inf, -math.inf, 0.0, 0.0, "clock",
-                     [], ov["duration_s"], ov)
+        return Probe(fits=False, overruns=0, timeouts=0, collisions=0, frames=0, hub_busy_max_s=math.nan,
+                     hub_slack_s=-math.inf, cycle_slack_s=-math.inf, latency_slack_s=-math.inf, carry_over_max_s=0.0,
+                     drift_per_rev_s=0.0, binding="clock", segments=[], duration_s=ov["duration_s"], overrides=ov)
     model = Model(from_dict(base, ov))
     model.run()
     return judge(model, ov)
@@ -171,9 +172,11 @@ def judge(model, overrides: dict | None = None) -> Probe:
     # slipring's carry-over; otherwise the hub's own busy time is what is closest.
     binding = "slipring_carry_over" if drift > DRIFT_TOL_S or (n and wait[i] > 0) else "hub_busy"
     busy_max = float(np.nanmax(busy[taken])) if taken.any() and np.isfinite(busy[taken]).any() else math.nan
-    return Probe(fits, overruns, timeouts, collisions, int(taken.sum()), busy_max,
-                 hub_slack, cycle_slack, lat_slack, float(np.max(wait[taken])) if taken.any() else 0.0, drift,
-                 binding, segments(model, i) if n else [], model.scenario.duration_s, dict(overrides or {}))
+    return Probe(fits=fits, overruns=overruns, timeouts=timeouts, collisions=collisions, frames=int(taken.sum()),
+                 hub_busy_max_s=busy_max, hub_slack_s=hub_slack, cycle_slack_s=cycle_slack, latency_slack_s=lat_slack,
+                 carry_over_max_s=float(np.max(wait[taken])) if taken.any() else 0.0, drift_per_rev_s=drift,
+                 binding=binding, segments=segments(model, i) if n else [], duration_s=model.scenario.duration_s,
+                 overrides=dict(overrides or {}))
 
 
 def _last_slip_end(cols) -> np.ndarray:

@@ -28,6 +28,7 @@ import copy
 import math
 from dataclasses import dataclass, field
 
+from latency_model.bisection import bisect_geometric
 from latency_model.scenario import from_dict
 from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
 from latency_model import limits as analytic
@@ -88,7 +89,6 @@ class Budget:
 
     def __init__(self, base: dict, blade_boards: str = "fixed"):
         if blade_boards not in BLADE_RULES:
-
             raise ScenarioError([f"--blade-boards = {blade_boards!r}: allowed {list(BLADE_RULES)}"])
         self.base = copy.deepcopy(base)
         self.scenario = from_dict(self.base)
@@ -108,7 +108,6 @@ class Budget:
     # -- probes ----------------------------------------------------------------------
     def basis(self) -> analytic.CycleBasis:
         if self._basis is None:
-
             self._basis = analytic.CycleBasis.from_model(Model(from_dict(self.base, {"flap.enabled": False})))
         return self._basis
 
@@ -136,8 +135,8 @@ class Budget:
         return self.probe(overrides, common=common, revs=min(revs, MAX_CONFIRM_REVS))
 
     # -- limits ----------------------------------------------------------------------
-    def min_baud(self) -> Confirmation:
-        """Lowest common baud, ideal clock."""
+    def min_baud(self, rel_tol: float = REL_TOL) -> Confirmation:
+        """Lowest common baud, ideal clock, to ``rel_tol`` [-] (a confirmed limit with what binds)."""
         guess = analytic.min_baud(self.basis())
         lo, hi = analytic.BAUD_RANGE
         if not math.isfinite(guess):
@@ -151,7 +150,7 @@ class Budget:
             return Confirmation("min_baud", None, None, self._exact(a), None,
                                 {"constraint": "none_found", "text": f"no baud near the closed form's "
                                  f"{guess:.6g} fits on the discrete-event model"})
-        ok, bad = _bisect(lambda x: self._exact(x).fits, a, b, increasing=True)
+        ok, bad = bisect_geometric(lambda x: self._exact(x).fits, a, b, rel_tol=rel_tol)
         past_b = ok * (1 - BEYOND_REL)
         past = self._beyond({"uart.baud": past_b, "uart.brg_mode": "exact", "rotor.rpm": self.rpm}, True,
                             self._exact(past_b))
@@ -248,7 +247,7 @@ class Budget:
                                 {"constraint": "schema", "text": f"fits up to the schema's {hi:g} rpm"},
                                 {"min_rpm": lock})
         a, b = _bracket(fits, guess if guess else hi, lo, hi, increasing=False)
-        ok, _ = _bisect(fits, a, b, increasing=False)
+        ok, _ = bisect_geometric(fits, a, b, rel_tol=REL_TOL)
         past_r = ok * (1 + BEYOND_REL)
         at = self.probe({"rotor.rpm": ok})
         past = self._beyond({"rotor.rpm": past_r}, False, self.probe({"rotor.rpm": past_r}))
@@ -360,16 +359,6 @@ def _bracket(fits, guess: float, lo: float, hi: float, *, increasing: bool) -> t
             return (hi, lo) if increasing else (lo, hi)
         step *= 4
 
-
-def _bisect(fits, ok: float, bad: float, *, increasing: bool) -> tuple[float, float]:
-    """Bisect between a feasible and an infeasible value to :data:`REL_TOL`."""
-    while abs(ok / bad - 1) > REL_TOL:
-        mid = math.sqrt(ok * bad)
-        if fits(mid):
-            ok = mid
-        else:
-            bad = mid
-    return ok, bad
 
 
 @dataclass

@@ -38,6 +38,10 @@ from latency_model.studies.sweep.rows import des_row
 from latency_model.studies.sweep.rows import sweep_row
 from latency_model import fileio
 from latency_model.results import clean_json
+import threading
+import hashlib
+import sys
+from tqdm import tqdm
 
 #: What to install for ``scheduler=`` (Dask is an optional extra, not a dependency).
 DASK_HINT = "pip install 'latency_model[dask]'"
@@ -161,7 +165,6 @@ def _connect(Client, scheduler: str):
     server that accepts and then says nothing (not a Dask scheduler) holds it for ever;
     so it is made in a daemon thread, and given up on after :data:`CONNECT_TIMEOUT_S`
     and a few seconds more."""
-    import threading
 
     box: dict = {}
 
@@ -263,8 +266,6 @@ class Store:
 
 
 def _fingerprint(base: dict, points: list[Point]) -> str:
-    import hashlib
-
     text = canonical({"format": STORE_FORMAT, "base": base, "points": [p.id for p in points]})
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -273,8 +274,6 @@ def progress_bar(total: int, initial: int, show: bool, unit: str = "point"):
     """A tqdm bar on stderr (None when not shown)."""
     if not show:
         return None
-    import sys
 
-    from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, unit=unit, file=sys.stderr, dynamic_ncols=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from latency_model.results import ROW_KEYS, delay_row
 from latency_model.studies.budget.search import budget
 from latency_model.scenario import apply_override
+import copy
 
 #: Timing columns, from the run's summary (see the README, "Outputs").
 TIMING_COLUMNS = (
@@ -85,7 +86,6 @@ def sweep_row(s: dict) -> dict:
 
 def des_row(base: dict, overrides: dict) -> dict:
     """The discrete-event budget of one point (min baud, min achievable baud, max samples/rev, max rpm)."""
-    import copy
 
     b = copy.deepcopy(base)
     for k, v in overrides.items():
