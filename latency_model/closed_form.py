@@ -67,7 +67,22 @@ class CycleParams:
 
 @dataclass(frozen=True)
 class CycleTimes:
-    """Closed-form event times of one cycle, from its trigger [s]."""
+    """Closed-form event times of one cycle, from its trigger [s].
+
+    Attributes
+    ----------
+    hub_packet_end_s : float
+        Last byte of the hub packet has left the slipring [s].
+    request_starts_s, reply_ends_s : tuple of float
+        Start of each board's request and end of its reply on the databus, in polling
+        order [s].
+    cycle_s : float
+        Last relayed byte has left the slipring: the cycle ``C`` [s].
+    hub_done_s : float
+        The hub is free again (last reply received): hub busy ``H`` [s].
+    latency_s : float
+        ``cycle_s`` plus the host's receive latency and compute time [s].
+    """
 
     hub_packet_end_s: float
     request_starts_s: tuple[float, ...]
@@ -78,7 +93,24 @@ class CycleTimes:
 
 
 def cycle_times(p: CycleParams) -> CycleTimes:
-    """Event times of one cycle that starts on an idle system (all links free)."""
+    """Event times of one cycle that starts on an idle system (all links free).
+
+    Parameters
+    ----------
+    p : CycleParams
+        The cycle's sizes, byte times and latencies; ``p.relay`` picks the byte relay
+        (one port, replies relayed byte by byte) or the store-and-forward of several ports.
+
+    Returns
+    -------
+    CycleTimes
+        Times from the trigger [s].
+
+    Raises
+    ------
+    ValueError
+        For a ``relay`` other than ``"byte"`` or ``"packet"``.
+    """
     if p.relay == "packet":
         return _cycle_times_ports(p)
     if p.relay != "byte":
@@ -155,15 +187,64 @@ def _cycle_times_ports(p: CycleParams) -> CycleTimes:
 
 
 def critical_path_byte_times(hub_packet_bytes: int, command_bytes: int, reply_bytes) -> int:
-    """Character times on the critical path when both links share one baud [-]."""
+    """Character times on the critical path of a byte-relay cycle when both links share one baud.
+
+    Parameters
+    ----------
+    hub_packet_bytes : int
+        Hub packet size [bytes] (23 in the paper).
+    command_bytes : int
+        Size of each request on the databus [bytes] (4 in the paper).
+    reply_bytes : sequence of int
+        Reply size of each board in polling order [bytes] (21 per board in the paper).
+
+    Returns
+    -------
+    int
+        The hub packet, each request and reply, and the one relayed byte that follows
+        the last reply onto the slipring [-]; multiply by the byte time for the wire time.
+
+    Examples
+    --------
+    The paper's rig (see the module docstring):
+
+    >>> critical_path_byte_times(23, 4, (21, 21))
+    74
+    """
     return hub_packet_bytes + sum(command_bytes + r for r in reply_bytes) + (1 if reply_bytes else 0)
 
 
 def min_baud_bps(p: CycleParams, n_bits: int, window_s: float) -> float:
     """Smallest common baud (ideal baud generator) for which the cycle fits ``window_s``.
 
-    Solves ``cycle_s(baud) = window_s`` by bisection on the closed form; ``inf`` if the
-    latencies alone exceed the window.
+    Solves ``cycle_s(baud) = window_s`` by bisection (geometric midpoints, relative
+    precision 1e-12) on the closed form, over 1 baud to 1 Gbaud; both links get the baud.
+
+    Parameters
+    ----------
+    p : CycleParams
+        The cycle; its two byte times are replaced, everything else kept.
+    n_bits : int
+        Bits per character on both links [bit] (:func:`latency_model.wire.bits_per_byte`).
+    window_s : float
+        Time the cycle must fit, trigger to the last relayed byte [s] (typically the
+        sample interval).
+
+    Returns
+    -------
+    float
+        The baud [baud], upper end of the final bracket; ``inf`` when the latencies
+        alone (no wire time) exceed the window.
+
+    Examples
+    --------
+    The paper's 74 byte times of 10 bits in one 64/rev sample at 300 rpm (1/320 s),
+    with no processing latencies:
+
+    >>> p = CycleParams(databus_byte_s=0.0, slipring_byte_s=0.0, hub_packet_bytes=23,
+    ...                 command_bytes=4, reply_bytes=(21, 21), hub_adc_busy_s=0.0)
+    >>> round(min_baud_bps(p, 10, 1 / 320))
+    236800
     """
     def cycle(baud: float) -> float:
         b = n_bits / baud

@@ -4,7 +4,7 @@
 with it (``tests/test_dsp.py``). The run path does not import it: importing
 ``scipy.signal`` alone takes about 0.7 s and 25 MiB on the 2-core reference machine
 (it pulls in ``scipy.stats`` and ``scipy.interpolate``), more than the whole delay
-analysis of the paper's 30 s run (issue 10). Each function below is what the named
+analysis of the paper's 30 s run. Each function below is what the named
 ``scipy.signal`` call computes, written with NumPy's own building blocks (``np.sinc``,
 ``np.hamming``, ``np.hanning``, ``np.convolve``), and agrees with it to rounding.
 
@@ -46,7 +46,8 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
     z_init : array_like, shape (...)
         The state before the first input, ``z[−1]``.
     block : int
-        Steps per block.
+        Steps per block [-], ≥ 1; default :data:`BLOCK`. The result does not depend on
+        it beyond rounding; it trades the ``block²`` product against Python-level steps.
 
     Returns
     -------
@@ -123,12 +124,14 @@ def decimate_fir(x, q: int) -> np.ndarray:
     Parameters
     ----------
     x : array_like, shape (n,)
+        Uniformly sampled signal, in any unit (the output has the same).
     q : int
-        Decimation factor (≥ 1).
+        Decimation factor [-], ≥ 1 (1 or less returns a copy of ``x``).
 
     Returns
     -------
     numpy.ndarray, shape (ceil(n / q),)
+        The filtered signal at every ``q``-th sample, aligned with ``x[::q]`` (no delay).
     """
     x = np.asarray(x, dtype=float)
     q = int(q)
@@ -166,9 +169,25 @@ def next_fast_len(n: int) -> int:
 
 
 def correlate_full(a, b) -> np.ndarray:
-    """``scipy.signal.correlate(a, b, mode="full", method="fft")`` for real 1-D arrays of
-    equal length ``n``: ``c[k + n − 1] = Σ_m a[m + k] b[m]`` for ``k = −(n−1) … n−1``
-    (``numpy.fft``)."""
+    """Full cross-correlation by FFT, ``scipy.signal.correlate(a, b, mode="full", method="fft")``.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (n,)
+        Real signals of equal length ``n`` (same sample step).
+
+    Returns
+    -------
+    numpy.ndarray, shape (2 n - 1,)
+        ``c[k + n − 1] = Σ_m a[m + k] b[m]`` for lags ``k = −(n−1) … n−1`` [samples]; the
+        peak is at ``k = +d`` when ``a`` lags ``b`` by ``d`` samples.
+
+    Examples
+    --------
+    >>> c = correlate_full([0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0])
+    >>> int(np.argmax(c)) - 3
+    1
+    """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     n = a.size

@@ -1,4 +1,4 @@
-"""Budget limits from the closed form: the steady state of :mod:`.steady` over baud, N and rpm.
+"""Budget limits from the closed form: the steady state of :mod:`latency_model.steady_state` over baud, N and rpm.
 
 Pure arithmetic on a built (not run) :class:`~latency_model.runner.Model`'s cycle
 parameters. ``latency-model run`` prints these limits; ``latency-model budget`` finds the
@@ -38,7 +38,18 @@ REL_TOL = 1e-9
 
 
 def budget_rpm(scn) -> float:
-    """The constant rotor speed the budget is for [rpm]: the highest of the schedule."""
+    """The constant rotor speed the budget is for: the highest of the schedule (the worst case).
+
+    Parameters
+    ----------
+    scn : Scenario
+        The scenario; its ``rotor.breakpoints()`` give the speed schedule.
+
+    Returns
+    -------
+    float
+        Rotor speed [rpm].
+    """
     return max(r for _, r in scn.rotor.breakpoints())
 
 
@@ -55,7 +66,9 @@ class CycleBasis:
     timer_hz : float
         Rev-period timer rate [Hz].
     rpm : float
+        Constant rotor speed the limits are for [rpm] (:func:`budget_rpm`).
     samples_per_rev : int
+        Samples per rev of the scenario's clock [-].
     """
 
     params: CycleParams
@@ -87,7 +100,23 @@ class CycleBasis:
 
     def state(self, *, baud: float | None = None, samples_per_rev: int | None = None,
               rpm: float | None = None) -> SteadyState | None:
-        """The periodic regime; None when the clock cannot lock (fewer ticks per rev than samples)."""
+        """The periodic regime of the locked cycle, with any of baud, samples per rev and rpm changed.
+
+        Parameters
+        ----------
+        baud : float or None
+            Actual rate of both links [baud]; None keeps the scenario's byte times.
+        samples_per_rev : int or None
+            Samples per rev [-]; None keeps :attr:`samples_per_rev`.
+        rpm : float or None
+            Constant rotor speed [rpm]; None keeps :attr:`rpm`.
+
+        Returns
+        -------
+        SteadyState or None
+            None when the rpm is not positive or the clock cannot lock (fewer timer
+            ticks per rev than samples).
+        """
         n = self.samples_per_rev if samples_per_rev is None else samples_per_rev
         rpm = self.rpm if rpm is None else rpm
         if not rpm > 0:
@@ -106,7 +135,20 @@ class CycleBasis:
 
 
 def min_baud(basis: CycleBasis) -> float:
-    """Lowest common baud (ideal clock) at which the cycle fits for ever [bit/s]; inf if none."""
+    """Lowest common baud (ideal clock) at which the cycle fits for ever.
+
+    Parameters
+    ----------
+    basis : CycleBasis
+        The scenario's cycle, clock and speed.
+
+    Returns
+    -------
+    float
+        Minimum baud [baud], to relative precision :data:`REL_TOL`, within
+        :data:`BAUD_RANGE` (its lower end when that already fits); ``inf`` when even the
+        upper end does not fit.
+    """
     lo, hi = BAUD_RANGE
     if not basis.fits(baud=hi):
         return math.inf
@@ -116,12 +158,40 @@ def min_baud(basis: CycleBasis) -> float:
 
 
 def max_samples_per_rev(basis: CycleBasis, baud: float | None = None) -> int:
-    """Most samples per rev that fit at the scenario's (or the given actual) baud; 0 if none."""
+    """Most samples per rev that fit for ever.
+
+    Parameters
+    ----------
+    basis : CycleBasis
+        The scenario's cycle, clock and speed.
+    baud : float or None
+        Actual rate of both links [baud]; None: the scenario's own byte times.
+
+    Returns
+    -------
+    int
+        Samples per rev [-], 1 to :data:`MAX_SAMPLES_PER_REV`; 0 when not even one fits.
+    """
     return bisect_integer(lambda n: basis.fits(baud=baud, samples_per_rev=n), 1, MAX_SAMPLES_PER_REV)
 
 
 def max_rpm(basis: CycleBasis, min_rpm: float) -> float | None:
-    """Fastest constant rotor speed that fits [rpm]; None if none above the lock limit ``min_rpm``."""
+    """Fastest constant rotor speed at which the cycle fits for ever.
+
+    Parameters
+    ----------
+    basis : CycleBasis
+        The scenario's cycle, clock and samples per rev.
+    min_rpm : float
+        Slowest speed the clock locks to [rpm] (``clock.min_rpm``); the search starts
+        just above it.
+
+    Returns
+    -------
+    float or None
+        Rotor speed [rpm], to relative precision :data:`REL_TOL`; :data:`MAX_RPM` when
+        that fits; None when nothing above ``min_rpm`` fits.
+    """
     lo = min_rpm * (1 + 1e-9)
     if not basis.fits(rpm=lo):
         return None

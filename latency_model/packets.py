@@ -93,7 +93,24 @@ _CRC8 = _crc8_table(CRC8_POLY)
 
 
 def crc8(data, crc: int = 0) -> int:
-    """CRC-8, polynomial 0x07, MSB first, no final XOR, from register ``crc`` (0: CRC-8/SMBUS).
+    """CRC-8, polynomial 0x07, MSB first, no reflection, no final XOR.
+
+    Parameters
+    ----------
+    data : bytes-like or iterable of int
+        Bytes to cover, each 0 to 255.
+    crc : int
+        Register to start from, 0 to 255 [-]; the default 0 is CRC-8/SMBUS. Passing the
+        CRC of a prefix continues over ``data`` as if the two had been one message.
+
+    Returns
+    -------
+    int
+        The register after ``data``, 0 to 255. Over a message with its CRC appended it is 0.
+
+    Examples
+    --------
+    The catalogue's check value:
 
     >>> hex(crc8(b"123456789"))
     '0xf4'
@@ -105,8 +122,24 @@ def crc8(data, crc: int = 0) -> int:
 
 
 def crc16(data, crc: int = 0xFFFF) -> int:
-    """CRC-16-CCITT, polynomial 0x1021, MSB first, no final XOR, from register ``crc``
-    (0xFFFF: CRC-16/CCITT-FALSE), by :func:`binascii.crc_hqx`.
+    """CRC-16-CCITT, polynomial 0x1021, MSB first, no reflection, no final XOR (:func:`binascii.crc_hqx`).
+
+    Parameters
+    ----------
+    data : bytes-like
+        Bytes to cover.
+    crc : int
+        Register to start from, 0 to 0xFFFF [-]; the default 0xFFFF is CRC-16/CCITT-FALSE.
+
+    Returns
+    -------
+    int
+        The register after ``data``, 0 to 0xFFFF. Over a message with its CRC appended
+        big-endian it is 0.
+
+    Examples
+    --------
+    The catalogue's check value:
 
     >>> hex(crc16(b"123456789"))
     '0x29b1'
@@ -353,6 +386,16 @@ class Layout:
             Timer value, taken modulo the timer field's range [tick].
         sequence : int
             Sequence number, taken modulo 256 (ignored by a layout without one).
+
+        Returns
+        -------
+        bytes
+            The packet, :attr:`n_bytes` long, check field filled in.
+
+        Raises
+        ------
+        ValueError
+            When ``len(items)`` is not :attr:`n_items`.
         """
         fast = self._c["encode"]
         if fast is None:
@@ -427,7 +470,24 @@ class Layout:
 
 
 def sync_bytes(n: int, sender_id: int) -> bytes:
-    """Preamble of ``n`` bytes: sync bytes then the sender's id."""
+    """Preamble of ``n`` bytes: the first ``n - 1`` bytes of :data:`SYNC`, then the sender's id.
+
+    Parameters
+    ----------
+    n : int
+        Preamble length [bytes], 1 to 9 (the sync sequence is 8 bytes); below 1 gives ``b""``.
+    sender_id : int
+        Sender's id, taken modulo 256 (0 = hub, 1.. = boards).
+
+    Returns
+    -------
+    bytes
+
+    Examples
+    --------
+    >>> sync_bytes(4, 2).hex(" ")
+    'a5 5a c3 02'
+    """
     if n < 1:
         return b""
     return SYNC[: n - 1] + bytes((sender_id & 0xFF,))
@@ -435,7 +495,35 @@ def sync_bytes(n: int, sender_id: int) -> bytes:
 
 def hub_layout(n_channels: int, *, preamble_bytes: int = 4, sample_bytes: int = 2,
                timer_bytes: int = 2, check: str = "additive", sequence: bool = False) -> Layout:
-    """The hub's slipring packet: preamble, [sequence,] samples, timer, check (paper: 23 bytes)."""
+    """The hub's slipring packet: preamble, [sequence,] samples, timer, check.
+
+    Parameters
+    ----------
+    n_channels : int
+        Sample channels in the packet [-] (8 on the paper's hub).
+    preamble_bytes : int
+        Preamble length, sync bytes and sender id [bytes]; default 4 (the paper).
+    sample_bytes : {1, 2, 4}
+        Bytes per sample count [bytes]; default 2 (the paper).
+    timer_bytes : {0, 1, 2, 4}
+        Bytes of the hub's timer value [bytes], 0 for no timer field; default 2 (the paper).
+    check : {"additive", "crc8", "crc16"}
+        Packet check (see the module docstring); default the paper's additive checkbyte.
+    sequence : bool
+        Carry a one-byte sequence number after the preamble.
+
+    Returns
+    -------
+    Layout
+        Sender id 0.
+
+    Examples
+    --------
+    The paper's 4 + 8 × 2 + 2 + 1 = 23 bytes, and with a sequence number and CRC-16:
+
+    >>> hub_layout(8).n_bytes, hub_layout(8, check="crc16", sequence=True).n_bytes
+    (23, 25)
+    """
     fields = [Field("preamble", "preamble", 1, preamble_bytes)]
     if sequence:
         fields.append(Field("sequence", "sequence", 1))
@@ -455,8 +543,40 @@ def _check_width(check: str) -> int:
 def board_layout(name: str, sender_id: int, n_items: int, *, preamble_bytes: int = 4,
                  item_bytes: int = 2, eop_bytes: int = 4, processed: bool = False,
                  check: str = "additive", sequence: bool = False) -> Layout:
-    """A board's reply: preamble, [sequence,] samples (or processed values), check,
-    end-of-packet (paper: 21 bytes)."""
+    """A board's reply: preamble, [sequence,] samples (or processed values), check, end-of-packet.
+
+    Parameters
+    ----------
+    name : str
+        Layout name, for tables and messages.
+    sender_id : int
+        Board id, the last preamble byte (1.. for boards).
+    n_items : int
+        Samples (or processed values) in the reply [-] (6 on the paper's boards).
+    preamble_bytes : int
+        Preamble length [bytes]; default 4 (the paper).
+    item_bytes : {1, 2, 4}
+        Bytes per item [bytes]; default 2 (the paper).
+    eop_bytes : int
+        End-of-packet length [bytes], 0 to 8; default 4 (the paper).
+    processed : bool
+        Items are signed processed values (on-board processing) instead of unsigned counts.
+    check : {"additive", "crc8", "crc16"}
+        Packet check; default the paper's additive checkbyte.
+    sequence : bool
+        Carry a one-byte sequence number after the preamble.
+
+    Returns
+    -------
+    Layout
+
+    Examples
+    --------
+    The paper's 4 + 6 × 2 + 1 + 4 = 21 bytes:
+
+    >>> board_layout("board 1", 1, 6).n_bytes
+    21
+    """
     role = "values" if processed else "samples"
     fields = [Field("preamble", "preamble", 1, preamble_bytes)]
     if sequence:
@@ -467,7 +587,28 @@ def board_layout(name: str, sender_id: int, n_items: int, *, preamble_bytes: int
 
 
 def command(opcode: int, address: int, n_bytes: int = 4) -> bytes:
-    """A databus command: sync padding, opcode, address, checkbyte (paper: 4 bytes)."""
+    """A databus command with the additive check and no sequence number: sync padding, opcode, address, checkbyte.
+
+    Parameters
+    ----------
+    opcode : int
+        :data:`OP_SAMPLE`, :data:`OP_SAMPLE_REV` or :data:`OP_REQUEST`, 0 to 255.
+    address : int
+        Board asked, 1..; :data:`BROADCAST` (0) for all.
+    n_bytes : int
+        Command size [bytes], 3 or more; default 4 (the paper). Bytes beyond three are
+        :data:`COMMAND_SYNC` padding.
+
+    Returns
+    -------
+    bytes
+        ``n_bytes`` long; the checkbyte covers opcode and address only.
+
+    Examples
+    --------
+    >>> command(OP_SAMPLE, BROADCAST).hex(" ")
+    'c5 53 00 ad'
+    """
     if n_bytes < 3:
         raise ValueError(f"command_bytes = {n_bytes}: allowed 3 or more")
     body = bytes((COMMAND_SYNC,) * (n_bytes - 3) + (opcode, address))
@@ -510,7 +651,28 @@ class CommandFormat:
                              + (" with a sequence number" if self.sequence else ""))
 
     def encode(self, opcode: int, address: int, sequence: int | None = None) -> bytes:
-        """A command; ``sequence`` (the sample command's, with :attr:`sequence`) or None."""
+        """Encode one command in this format.
+
+        Parameters
+        ----------
+        opcode : int
+            :data:`OP_SAMPLE`, :data:`OP_SAMPLE_REV` or :data:`OP_REQUEST`, 0 to 255.
+        address : int
+            Board asked, 1..; :data:`BROADCAST` (0) for all.
+        sequence : int or None
+            Sequence number, taken modulo 256, when the format carries one (None counts
+            as 0); ignored otherwise.
+
+        Returns
+        -------
+        bytes
+            :attr:`n_bytes` long.
+
+        Examples
+        --------
+        >>> CommandFormat(check="crc8", sequence=True).encode(OP_SAMPLE, BROADCAST, 300).hex(" ")
+        '53 00 2c 5d'
+        """
         if self.check == "additive" and not self.sequence:
             return command(opcode, address, self.n_bytes)
         tail = (opcode, address) + (((sequence or 0) & 0xFF,) if self.sequence else ())
@@ -537,8 +699,23 @@ class CommandFormat:
 
 
 def command_format(n_bytes: int, check: str = "additive", sequence: bool = False) -> CommandFormat:
-    """The :class:`CommandFormat` that goes with packets checked by ``check``: the additive
-    check with the additive check, CRC-8 with either CRC (see the module docstring)."""
+    """The :class:`CommandFormat` that goes with packets checked by ``check``.
+
+    Parameters
+    ----------
+    n_bytes : int
+        Command size [bytes] (``packets.command_bytes``; the paper's 4).
+    check : {"additive", "crc8", "crc16"}
+        The packets' check: commands get the additive check with the additive check and
+        CRC-8 with either CRC (a 2-byte CRC would change the command's size; see the
+        module docstring).
+    sequence : bool
+        The sample command carries the sequence number.
+
+    Returns
+    -------
+    CommandFormat
+    """
     if check not in CHECKS:
         raise ValueError(f"check = {check!r}: allowed {list(CHECKS)}")
     return CommandFormat(n_bytes, "additive" if check == "additive" else "crc8", sequence)
@@ -555,15 +732,62 @@ NO_ESTIMATE = -(1 << 15)
 
 def estimate_layout(name: str, sender_id: int, *, preamble_bytes: int = 4, eop_bytes: int = 4,
                     check: str = "additive", sequence: bool = False) -> Layout:
-    """A computing board's reply (on-board processing): preamble, β and β̇ as signed
-    16-bit fixed point (:data:`BETA_LSB_RAD`, :data:`BETA_DOT_LSB_RAD_S`), checkbyte,
-    end-of-packet (4 + 2 × 2 + 1 + 4 = 13 bytes with the paper's field sizes)."""
+    """A computing board's reply (on-board processing): preamble, [sequence,] β and β̇, check, end-of-packet.
+
+    β and β̇ are signed 16-bit fixed point (:data:`BETA_LSB_RAD`, :data:`BETA_DOT_LSB_RAD_S`;
+    :func:`encode_estimate`).
+
+    Parameters
+    ----------
+    name : str
+        Layout name.
+    sender_id : int
+        Board id, 1..
+    preamble_bytes : int
+        Preamble length [bytes]; default 4, as the paper's board replies.
+    eop_bytes : int
+        End-of-packet length [bytes]; default 4, as the paper's board replies.
+    check : {"additive", "crc8", "crc16"}
+        Packet check.
+    sequence : bool
+        Carry a one-byte sequence number after the preamble.
+
+    Returns
+    -------
+    Layout
+
+    Examples
+    --------
+    4 + 2 × 2 + 1 + 4 bytes with the paper's field sizes:
+
+    >>> estimate_layout("board 1", 1).n_bytes
+    13
+    """
     return board_layout(name, sender_id, 2, preamble_bytes=preamble_bytes, item_bytes=2,
                         eop_bytes=eop_bytes, processed=True, check=check, sequence=sequence)
 
 
 def encode_estimate(beta_rad: float, beta_dot_rad_s: float) -> list[int]:
-    """The two fixed-point items of an estimate, rounded and saturated to int16 (NaN: no estimate)."""
+    """The two fixed-point items of an estimate, rounded to the nearest code and saturated.
+
+    Parameters
+    ----------
+    beta_rad : float
+        Flap angle β [rad]; codes span ±2 rad.
+    beta_dot_rad_s : float
+        Flap rate β̇ [rad/s]; codes span ±32 rad/s.
+
+    Returns
+    -------
+    list of int
+        ``[β code, β̇ code]``, each in -32767..32767; ``[NO_ESTIMATE, NO_ESTIMATE]`` when
+        either input is NaN.
+
+    Examples
+    --------
+    >>> encode_estimate(0.1, 1.0), encode_estimate(5.0, 0.0)
+    ([1638, 1024], [32767, 0])
+    """
     if not (beta_rad == beta_rad and beta_dot_rad_s == beta_dot_rad_s):
         return [NO_ESTIMATE, NO_ESTIMATE]
     lo, hi = NO_ESTIMATE + 1, (1 << 15) - 1

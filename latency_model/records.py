@@ -133,7 +133,24 @@ class FrameColumns:
         self.capacity += add
 
     def append(self, rev: int, k_in_rev: int, locked: bool, trigger_s: float) -> int:
-        """Add the row of a new trigger; returns its frame index."""
+        """Add the row of a new trigger (growing the columns when full).
+
+        Parameters
+        ----------
+        rev : int
+            Rev count of the trigger [-] (from the 1/rev edges).
+        k_in_rev : int
+            Sample index within its rev [-], 0 at the 1/rev edge.
+        locked : bool
+            The hub clock was locked to the rotor when it fired.
+        trigger_s : float
+            Trigger instant [s].
+
+        Returns
+        -------
+        int
+            The new row's frame index (0 for the first trigger of the run).
+        """
         i = self.n
         if i == self.capacity:
             self._grow()
@@ -238,8 +255,26 @@ class ColumnTable:
 
 
 def column(table, name: str) -> np.ndarray:
-    """Column ``name`` of a :class:`ColumnTable` or a ``pandas.DataFrame``, as an array
-    (what the summaries accept either way)."""
+    """Column ``name`` of a :class:`ColumnTable` or a ``pandas.DataFrame``, as an array.
+
+    Parameters
+    ----------
+    table : ColumnTable or pandas.DataFrame
+        Either form of a run's table (the summaries accept both).
+    name : str
+        Column name.
+
+    Returns
+    -------
+    numpy.ndarray
+        The column, in the table's unit (``_s`` columns [s]); no copy where the table
+        allows.
+
+    Examples
+    --------
+    >>> column(ColumnTable({"x_s": np.array([0.5, 1.5])}), "x_s").tolist()
+    [0.5, 1.5]
+    """
     return np.asarray(table[name])
 
 
@@ -261,13 +296,41 @@ class Derived:
 
 
 def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]):
-    """The per-frame ``pandas.DataFrame`` (:func:`frame_columns`, as a DataFrame)."""
+    """The per-frame ``pandas.DataFrame``: :func:`frame_columns`, materialised.
+
+    Parameters
+    ----------
+    cols : FrameColumns
+        The run's frame columns.
+    adc_offsets_s : list of tuple of float
+        Per node in ``cols.node_names`` order, the instant of each channel's A/D
+        conversion after the node's A/D start [s].
+
+    Returns
+    -------
+    pandas.DataFrame
+        The columns of :func:`frame_columns` (time columns sharing memory with ``cols``).
+    """
     return frame_columns(cols, adc_offsets_s).to_pandas()
 
 
 def frame_columns(cols: FrameColumns, adc_offsets_s: list[tuple]) -> ColumnTable:
     """The per-frame table (its time columns share memory with ``cols``): one row per
     trigger, row ``k`` frame ``k``.
+
+    Parameters
+    ----------
+    cols : FrameColumns
+        The run's frame columns. While the table refers to them they cannot grow.
+    adc_offsets_s : list of tuple of float
+        Per node in ``cols.node_names`` order, the instant of each channel's A/D
+        conversion after the node's A/D start [s] (the ``adc_<node>_<ch>_s`` columns are
+        derived from them, costing no memory).
+
+    Returns
+    -------
+    ColumnTable
+        The columns below.
 
     Columns (times in seconds of simulated time, full float64):
 

@@ -15,12 +15,14 @@ class RandomCounts:
     Parameters
     ----------
     rng : numpy.random.Generator
+        The run's generator (built from the scenario's seed); draws are in blocks of
+        4096 frames per node, so the counts depend on the seed only.
     n_hub : int
-        Hub channels.
+        Hub channels [-].
     n_boards : list of int
-        Items per board.
+        Items per board, in polling order [-].
     bits : int
-        A/D resolution [bit]; counts lie in 0 .. 2**bits - 1.
+        A/D resolution [bit]; counts lie in 0 .. 2**bits - 1. Default 12.
     """
 
     _BLOCK = 4096
@@ -39,9 +41,42 @@ class RandomCounts:
         return blk.pop()
 
     def hub_counts(self, rec, start_s: float, offsets_s) -> list[int]:
-        """Counts of the hub's channels for the frame ``rec`` sampled from ``start_s``."""
+        """Counts of the hub's channels for one frame.
+
+        Parameters
+        ----------
+        rec : FrameRecord
+            The frame (unused: random counts do not depend on it; the physics source
+            with the same interface reads it).
+        start_s : float
+            A/D start instant [s] (unused here).
+        offsets_s : sequence of float
+            Each channel's conversion instant after ``start_s`` [s] (unused here).
+
+        Returns
+        -------
+        list of int
+            One count per hub channel, 0 to ``2**bits - 1``.
+        """
         return self._next(0)
 
     def board_counts(self, index: int, rec, start_s: float, offsets_s) -> list[int]:
-        """Counts of board ``index``'s channels."""
+        """Counts of one board's channels for one frame.
+
+        Parameters
+        ----------
+        index : int
+            Board index in polling order, 0-based.
+        rec : FrameRecord
+            The frame (unused here, as in :meth:`hub_counts`).
+        start_s : float
+            A/D start instant [s] (unused here).
+        offsets_s : sequence of float
+            Each channel's conversion instant after ``start_s`` [s] (unused here).
+
+        Returns
+        -------
+        list of int
+            One count per item of the board, 0 to ``2**bits - 1``.
+        """
         return self._next(index + 1)

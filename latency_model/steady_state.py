@@ -84,6 +84,13 @@ def periodic_regime(cycle_s: float, hub_busy_s: float, ready_s: float, intervals
     intervals_s : sequence of float
         Trigger-to-trigger intervals of one rev, from the 1/rev edge [s].
 
+    Returns
+    -------
+    SteadyState
+        Slacks and carry-over of the third rev, which is periodic when the recursion
+        settles (the carry-over at the start of rev 3 no larger than at rev 2, within
+        :data:`PERIODIC_TOL_S`).
+
     Examples
     --------
     The paper's rig at 128 samples/rev and 484.2 kbaud: the cycle (1564.7 us) is longer
@@ -125,9 +132,33 @@ def bisect_continuous(fits, lo: float, hi: float, *, increasing: bool, rel_tol: 
                       max_iter: int = 200) -> tuple[float, float]:
     """Bisect a monotone feasibility predicate on ``[lo, hi]`` (geometric midpoints).
 
-    ``increasing``: feasible above the limit (a minimum baud), else below it (a maximum
-    rpm). ``fits(lo)``/``fits(hi)`` must bracket the change. Returns ``(feasible_end,
-    infeasible_end)``, within ``rel_tol`` of each other.
+    Parameters
+    ----------
+    fits : callable
+        ``fits(x) -> bool``, monotone in ``x``; ``fits(lo)`` and ``fits(hi)`` must differ
+        (the caller checks the ends).
+    lo, hi : float
+        Bracket, ``0 < lo < hi``, in the unit of ``x`` (e.g. [baud] or [rpm]).
+    increasing : bool
+        True when feasible above the limit (a minimum baud), False when feasible below
+        it (a maximum rpm).
+    rel_tol : float
+        Stop when ``hi / lo <= 1 + rel_tol`` [-].
+    max_iter : int
+        Most predicate calls [-]; 200 halvings of the log-bracket are far more than any
+        float range needs.
+
+    Returns
+    -------
+    tuple of float
+        ``(feasible_end, infeasible_end)`` of the final bracket, within ``rel_tol`` of
+        each other.
+
+    Examples
+    --------
+    >>> ok, bad = bisect_continuous(lambda b: b >= 1234.5, 100.0, 1e6, increasing=True)
+    >>> ok >= 1234.5 > bad, round(ok, 1)
+    (True, 1234.5)
     """
     for _ in range(max_iter):
         if hi / lo <= 1.0 + rel_tol:
@@ -144,7 +175,23 @@ def bisect_continuous(fits, lo: float, hi: float, *, increasing: bool, rel_tol: 
 def bisect_integer(fits, lo: int, hi: int) -> int:
     """Largest integer in ``[lo, hi]`` that fits, for a predicate true up to it, false above.
 
-    ``fits(lo)`` must be true; returns ``lo - 1`` when it is not.
+    Parameters
+    ----------
+    fits : callable
+        ``fits(n) -> bool``, true up to the answer and false above it.
+    lo, hi : int
+        Search range, ``lo <= hi`` [-] (e.g. samples per rev).
+
+    Returns
+    -------
+    int
+        The largest ``n`` in ``[lo, hi]`` with ``fits(n)``; ``lo - 1`` when ``fits(lo)`` is
+        false, ``hi`` when ``fits(hi)`` is true.
+
+    Examples
+    --------
+    >>> bisect_integer(lambda n: n * n <= 200, 1, 4096), bisect_integer(lambda n: False, 1, 10)
+    (14, 0)
     """
     if not fits(lo):
         return lo - 1

@@ -97,7 +97,27 @@ CLOCKS_PER_BIT = {0: 16, 1: 4}
 
 
 def brg_baud(fcy_hz: float, brg: int, brgh: int) -> float:
-    """The baud a UxBRG/BRGH setting produces [bit/s]: ``Fcy / (k * (UxBRG + 1))``, k = 16 or 4."""
+    """The baud a UxBRG/BRGH setting produces: ``Fcy / (k * (UxBRG + 1))``, k = 16 or 4.
+
+    Parameters
+    ----------
+    fcy_hz : float
+        Instruction clock feeding the generator [Hz], > 0 (the paper's rig: :data:`FCY_PAPER_HZ`).
+    brg : int
+        UxBRG register value, 0 to :data:`BRG_MAX` [-].
+    brgh : {0, 1}
+        BRGH bit: 0 for 16 clocks per bit, 1 for 4 (dsPIC33F FRM Section 17, Equations 17-1 and 17-2).
+
+    Returns
+    -------
+    float
+        Baud on the wire [baud].
+
+    Examples
+    --------
+    >>> round(brg_baud(36.8e6, 35, 1), 1)
+    255555.6
+    """
     return fcy_hz / (CLOCKS_PER_BIT[brgh] * (brg + 1))
 
 
@@ -195,10 +215,28 @@ def _modes(mode: str) -> tuple[int, ...]:
 def achievable_at_or_above(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") -> BaudSetting:
     """The lowest rate the generator can make that is at or above ``baud``.
 
-    For ``mode = "exact"`` that is ``baud`` itself. The returned setting's
-    ``requested_baud`` is the rate to request (its own actual rate), so that
-    ``baud_setting(s.requested_baud, fcy_hz, mode)`` gives the same setting back.
-    Raises ValueError when no setting reaches ``baud`` (above ``Fcy / 4``).
+    Parameters
+    ----------
+    baud : float
+        Rate the link must reach [baud], > 0 (typically a minimum baud from a timing budget).
+    fcy_hz : float
+        Instruction clock feeding the generator [Hz]; default the paper's 36.8 MHz.
+    mode : {"best", "brgh0", "brgh1", "exact"}
+        Which BRGH settings may be used (``best``: either); ``exact`` is an ideal clock.
+
+    Returns
+    -------
+    BaudSetting
+        The setting with the lowest ``actual_baud >= baud``. Its ``requested_baud`` is
+        that same actual rate (the rate to request), so that
+        ``baud_setting(s.requested_baud, fcy_hz, mode)`` gives the same setting back.
+        For ``mode = "exact"`` it is ``baud`` itself.
+
+    Raises
+    ------
+    ValueError
+        When no setting reaches ``baud`` (above ``Fcy / 4`` with BRGH = 1, ``Fcy / 16``
+        with BRGH = 0), or for an unknown ``mode``.
 
     Examples
     --------
@@ -229,7 +267,32 @@ def achievable_at_or_above(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str 
 
 
 def achievable_below(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "best") -> BaudSetting | None:
-    """The highest rate the generator can make strictly below ``baud`` (None if none)."""
+    """The highest rate the generator can make strictly below ``baud``.
+
+    Parameters
+    ----------
+    baud : float
+        Rate to stay under [baud], > 0.
+    fcy_hz : float
+        Instruction clock feeding the generator [Hz]; default the paper's 36.8 MHz.
+    mode : {"best", "brgh0", "brgh1"}
+        Which BRGH settings may be used (``best``: either). ``exact`` raises ValueError:
+        an ideal clock has no next rate below.
+
+    Returns
+    -------
+    BaudSetting or None
+        The setting with the highest ``actual_baud < baud`` (``requested_baud`` equal to
+        it), or None when even UxBRG = 0xFFFF is at or above ``baud``.
+
+    Examples
+    --------
+    >>> s = achievable_below(256000)
+    >>> round(s.actual_baud, 1), s.brg, s.brgh
+    (255555.6, 35, 1)
+    >>> round(achievable_below(s.actual_baud).actual_baud)
+    248649
+    """
     if mode == "exact":
         raise ValueError("mode = 'exact': an ideal clock has no next rate below")
     best = None
@@ -248,7 +311,22 @@ def achievable_below(baud: float, fcy_hz: float = FCY_PAPER_HZ, mode: str = "bes
 
 def achievable_rates(lo_baud: float, hi_baud: float, fcy_hz: float = FCY_PAPER_HZ,
                      mode: str = "best") -> list[float]:
-    """Every rate the generator can make in ``[lo_baud, hi_baud]``, ascending [bit/s].
+    """Every rate the generator can make in ``[lo_baud, hi_baud]``.
+
+    Parameters
+    ----------
+    lo_baud, hi_baud : float
+        Closed interval of rates [baud], ``0 < lo_baud <= hi_baud``.
+    fcy_hz : float
+        Instruction clock feeding the generator [Hz]; default the paper's 36.8 MHz.
+    mode : {"best", "brgh0", "brgh1"}
+        Which BRGH settings may be used (``best``: the union of both). ``exact`` raises
+        ValueError: an ideal clock makes every rate.
+
+    Returns
+    -------
+    list of float
+        The distinct rates, ascending [baud].
 
     Examples
     --------
@@ -277,12 +355,45 @@ STANDARD_BAUDS = (9600, 14400, 19200, 38400, 57600, 115200, 128000, 230400, 2500
 
 
 def byte_time_s(actual_baud: float, n_bits: int) -> float:
-    """Time one character occupies the wire [s]: ``n_bits / baud``."""
+    """Time one character occupies the wire: ``n_bits / baud``.
+
+    Parameters
+    ----------
+    actual_baud : float
+        Baud on the wire [baud], > 0: the generator's actual rate (:class:`BaudSetting`),
+        not the requested one.
+    n_bits : int
+        Bits per character including start, parity and stop bits [bit] (:func:`bits_per_byte`).
+
+    Returns
+    -------
+    float
+        Byte time [s].
+
+    Examples
+    --------
+    >>> round(byte_time_s(255_555.6, 10) * 1e6, 3)
+    39.13
+    """
     return n_bits / actual_baud
 
 
 def bitrate_bps(bytes_per_frame: int, n_bits: int, frames_per_s: float) -> float:
-    """Bit rate a byte stream needs [bit/s]: bytes × bits per byte × frames per second.
+    """Bit rate a byte stream needs: bytes × bits per byte × frames per second.
+
+    Parameters
+    ----------
+    bytes_per_frame : int
+        Bytes sent per frame [bytes].
+    n_bits : int
+        Bits on the wire per byte [bit] (:func:`bits_per_byte`; 10 for the paper's 8N1).
+    frames_per_s : float
+        Frame rate [Hz].
+
+    Returns
+    -------
+    float
+        Required rate [baud]; the link is saturated when the actual baud equals it.
 
     Examples
     --------
