@@ -11,7 +11,7 @@ The recommended equivalent of the estimator is either a pure delay ``K e^{−τs
 
 Use one or the other, never both: that would count the hold twice.
 
-python-control has no pure time delay (its open issue #628), so :func:`transfer_function`
+python-control has no pure time delay (python-control issue #628 on GitHub), so :func:`transfer_function`
 replaces ``e^{−τs}`` by a Padé approximant (:func:`pade`) whose phase error up to 2/rev is
 given by :func:`pade_phase_error_deg`. :func:`write_exports` writes every model as JSON, as
 an importable Python module (python-control and numpy only) and as a MATLAB script (with
@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
+from latency_model.delay.pade import PADE_TOL_DEG
+
 #: The allowed values of :attr:`EquivalentModel.kind`.
 KINDS = ("pure_delay", "loes")
 #: The allowed values of :attr:`EquivalentModel.simulation`.
 SIMULATIONS = ("continuous", "discrete")
-#: Phase error a Padé approximant may have up to 2/rev to be chosen by default [deg].
-PADE_TOL_DEG = 1.0
 #: The Padé orders that are exported [-].
 PADE_ORDERS = (1, 2, 3)
 #: Points of the frequency grid on which the phase error is maximised [-].
@@ -263,7 +263,32 @@ def pade_phase_error_deg(tau_s: float, order: int, f_max_hz: float) -> float:
 
 def lowest_pade_order(tau_s: float, f_max_hz: float, tol_deg: float = PADE_TOL_DEG,
                       orders=PADE_ORDERS) -> int | None:
-    """Lowest of ``orders`` whose phase error up to ``f_max_hz`` [Hz] is <= ``tol_deg`` [deg]; None if none."""
+    """Lowest Padé order whose phase error up to ``f_max_hz`` is within ``tol_deg``.
+
+    Parameters
+    ----------
+    tau_s : float
+        Delay τ [s], finite, >= 0.
+    f_max_hz : float
+        Upper end of the band [Hz], finite, >= 0 (2/rev for the exports).
+    tol_deg : float
+        Largest phase error accepted [deg]; default :data:`PADE_TOL_DEG` (1°).
+    orders : iterable of int
+        Orders tried, in this order, each >= 1 [-]; default :data:`PADE_ORDERS`.
+
+    Returns
+    -------
+    int or None
+        The first of ``orders`` with :func:`pade_phase_error_deg` <= ``tol_deg``; None
+        when none is.
+
+    Examples
+    --------
+    A 4.5 ms delay up to 10 Hz (2/rev at 300 rpm) needs order 1; 50 ms needs more than 3:
+
+    >>> lowest_pade_order(4.5e-3, 10.0), lowest_pade_order(0.05, 10.0)
+    (1, None)
+    """
     for n in orders:
         if pade_phase_error_deg(tau_s, n, f_max_hz) <= tol_deg:
             return n
@@ -280,6 +305,8 @@ def transfer_function(model: EquivalentModel, pade_order: int | None = None):
     Parameters
     ----------
     model : EquivalentModel
+        The model; ``K``, ``T_s`` and ``tau_s`` are used, and ``rev_hz`` when the order
+        is chosen.
     pade_order : int or None
         Order of the Padé approximant of ``e^{−τs}`` [-]. None: the lowest order in
         ``PADE_ORDERS`` whose phase error up to 2/rev is <= ``PADE_TOL_DEG`` (1°), or 3 if
@@ -336,7 +363,30 @@ def _pade_entries(m: EquivalentModel) -> dict:
 
 
 def export_data(models: dict[str, EquivalentModel], recommended: str) -> dict:
-    """The content of ``equivalent_model.json``, as a dict (see :func:`write_exports`)."""
+    """The content of ``equivalent_model.json``, as a dict (see :func:`write_exports`).
+
+    Parameters
+    ----------
+    models : dict of str to EquivalentModel
+        Name -> model; the names rules of :func:`write_exports` apply.
+    recommended : str
+        The name of the recommended model, one of ``models``.
+
+    Returns
+    -------
+    dict
+        ``format``, ``version``, ``recommended``, ``pade_tolerance_deg`` [deg], a
+        ``note``, and ``models``: per name the model's fields plus ``recommended``,
+        ``hold``, ``use``, ``exact``, ``check_frequency_hz`` [Hz], ``pade`` (orders of
+        :data:`PADE_ORDERS`: ``num``/``den`` in descending powers of s,
+        ``max_phase_error_deg_to_2rev`` [deg] or None) and
+        ``lowest_pade_order_within_tol_to_2rev``. JSON types only.
+
+    Raises
+    ------
+    ValueError
+        As :func:`write_exports`.
+    """
     _check_models(models, recommended)
     out = {}
     for name, m in models.items():

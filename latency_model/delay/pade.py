@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-#: Phase error a Padé approximant may have up to 2/rev to be "good enough" [deg].
+#: Phase error a Padé approximant may have up to 2/rev to be "good enough", and so chosen
+#: by default [deg] (the one home of this tolerance: :mod:`latency_model.delay.export` uses it too).
 PADE_TOL_DEG = 1.0
 
 
@@ -55,7 +56,34 @@ def pade_coefficients(tau_s: float, order: int) -> tuple[list[float], list[float
 
 
 def pade_phase_error_deg(tau_s: float, order: int, f_max_hz: float, n_points: int = 200) -> float:
-    """Largest phase error of the approximant against ``e^{−j2πfτ}`` on (0, f_max] [deg]."""
+    """Largest phase error of the approximant against ``e^{−j2πfτ}`` on (0, f_max].
+
+    Parameters
+    ----------
+    tau_s : float
+        Delay τ [s], ≥ 0.
+    order : int
+        Padé order n, 1 to 10 [-].
+    f_max_hz : float
+        Upper end of the band [Hz], > 0 (2/rev for the run's summary).
+    n_points : int
+        Frequencies on the uniform grid ``f_max/n_points … f_max`` [-]; default 200.
+
+    Returns
+    -------
+    float
+        ``max |∠(P(j2πf) e^{j2πfτ})|`` [deg], ≥ 0. The phase is wrapped to ±180°, so the
+        value is meaningful while the error stays below 180° (orders 1 to 3 up to 2/rev
+        at the delays of interest); :func:`latency_model.delay.export.pade_phase_error_deg`
+        unwraps it.
+
+    Examples
+    --------
+    A 4.5 ms delay up to 2/rev of a 300 rpm rotor (10 Hz):
+
+    >>> round(pade_phase_error_deg(4.5e-3, 1, 10.0), 3)
+    0.107
+    """
     num, den = pade_coefficients(tau_s, order)
     s = 2j * math.pi * np.linspace(f_max_hz / n_points, f_max_hz, n_points)
     resp = np.polyval(num, s) / np.polyval(den, s)
@@ -64,10 +92,31 @@ def pade_phase_error_deg(tau_s: float, order: int, f_max_hz: float, n_points: in
 
 
 def pade_table(tau_s: float, f_max_hz: float, orders=(1, 2, 3)) -> dict:
-    """Padé approximants of ``e^{−τs}`` and their phase error up to ``f_max_hz``.
+    """Padé approximants of ``e^{−τs}`` and their phase error up to ``f_max_hz``: the run summary's ``pade`` entry.
 
-    Returns ``{"orders": {n: {"num", "den", "max_phase_error_deg"}},
-    "lowest_order_within_1deg_to_2rev": n or None}``.
+    Parameters
+    ----------
+    tau_s : float
+        Fitted delay τ [s]; a negative one gets no approximant.
+    f_max_hz : float
+        Band for the phase error [Hz], > 0; the summary passes 2/rev.
+    orders : iterable of int
+        Padé orders to tabulate, each 1 to 10 [-]; default 1, 2 and 3.
+
+    Returns
+    -------
+    dict
+        ``{"orders": {n: {"num", "den", "max_phase_error_deg"}},
+        "lowest_order_within_1deg_to_2rev": n or None}``: coefficients in descending
+        powers of s (s in rad/s), the error [deg] from :func:`pade_phase_error_deg`, and
+        the first order within :data:`PADE_TOL_DEG`. For ``tau_s < 0`` the orders are
+        empty and a ``"note"`` says why.
+
+    Examples
+    --------
+    >>> t = pade_table(4.5e-3, 10.0)
+    >>> t["lowest_order_within_1deg_to_2rev"], sorted(t["orders"])
+    (1, [1, 2, 3])
     """
     if not tau_s >= 0:
         return {"orders": {}, "lowest_order_within_1deg_to_2rev": None,
@@ -84,7 +133,21 @@ def pade_table(tau_s: float, f_max_hz: float, orders=(1, 2, 3)) -> dict:
 
 
 def delay_transfer_function(tau_s: float, order: int = 3):
-    """The delay as a python-control ``TransferFunction`` (Padé approximant of ``order``)."""
+    """The delay as a python-control ``TransferFunction``, ``e^{−τs}`` replaced by its Padé approximant.
+
+    Parameters
+    ----------
+    tau_s : float
+        Delay τ [s], ≥ 0.
+    order : int
+        Padé order, 1 to 10 [-]; default 3 (well within 1° up to 2/rev at the delays of
+        the paper's rig, see :func:`pade_table`).
+
+    Returns
+    -------
+    control.TransferFunction
+        Continuous time, s in rad/s, all-pass of unit gain.
+    """
     import control
 
     num, den = pade_coefficients(tau_s, order)
