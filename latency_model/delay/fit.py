@@ -65,6 +65,7 @@ class DelayFit:
     Attributes
     ----------
     method : str
+        ``"time_domain"``, ``"frequency_domain"`` or ``"xcorr"``.
     tau_s : float
         Equivalent pure delay [s].
     sigma_s : float or None
@@ -87,10 +88,24 @@ class DelayFit:
 
 # -- the estimate and the grid -----------------------------------------------------------
 def right_index(knots: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``np.searchsorted(knots, u, side="right")`` (``knots`` increasing), by merging when
-    ``u`` is increasing too (a grid): the ``m`` knots are looked up in the ``n`` instants,
+    """``np.searchsorted(knots, u, side="right")``, by merging when ``u`` is increasing too.
+
+    For a grid ``u`` the ``m`` knots are looked up in the ``n`` instants,
     ``O(m log n + n)``, not each instant in the knots, ``O(n log m)`` with a cache miss
     per step. The same integers either way (tested).
+
+    Parameters
+    ----------
+    knots : numpy.ndarray, shape (m,)
+        Non-decreasing instants [s] (e.g. availability times of a held signal).
+    u : array_like, shape (n,)
+        Instants to look up [s]; the merge is used when it is 1-D, increasing and at
+        least 64 long, plain ``searchsorted`` otherwise.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (n,)
+        For each ``u[i]`` the number of knots ``<= u[i]``, 0 to ``m``.
 
     Examples
     --------
@@ -116,7 +131,7 @@ class HeldSignal:
     t_avail_s : ndarray
         Increasing availability instants [s].
     values : ndarray
-        The held values.
+        The held values, same length, in the signal's unit (β [rad] for the estimator).
     """
 
     t_avail_s: np.ndarray
@@ -147,6 +162,21 @@ class HeldSignal:
         zeros for ``order = 2``) remove the hold's spectral images at multiples of the
         sample rate when ``w`` is the sample period; sampled on any grid, those images
         would otherwise alias into the band.
+
+        Parameters
+        ----------
+        t_s : array_like
+            Instants [s]; any shape.
+        width_s : float
+            Kernel width ``w`` [s], > 0; the sample period removes the hold's images.
+        order : {1, 2}
+            1: box of width ``w``; 2: triangle of half-width ``w``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The averaged signal at ``t_s``, shape of ``t_s``, in the signal's unit; NaN
+            where the kernel reaches before the first availability.
 
         Examples
         --------
@@ -194,19 +224,71 @@ class HeldSignal:
 
 
 def held(t_avail, values, t_grid):
-    """Value of a held signal at ``t_grid`` (see :meth:`HeldSignal.at`)."""
+    """Value of a held signal at ``t_grid`` (see :meth:`HeldSignal.at`).
+
+    Parameters
+    ----------
+    t_avail : array_like, shape (n,)
+        Increasing availability instants [s].
+    values : array_like, shape (n,)
+        Value held from each instant to the next, in the signal's unit.
+    t_grid : array_like
+        Instants to evaluate at [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape of ``t_grid``; NaN before the first availability.
+
+    Examples
+    --------
+    >>> held([0.0, 1.0], [5.0, 7.0], [0.5, 1.5]).tolist()
+    [5.0, 7.0]
+    """
     return HeldSignal(np.asarray(t_avail, dtype=float), np.asarray(values, dtype=float)).at(t_grid)
 
 
 def uniform_grid(t0: float, t1: float, dt: float) -> np.ndarray:
-    """``t0, t0 + dt, ...`` up to ``t1`` [s]."""
+    """The grid ``t0, t0 + dt, ...`` up to ``t1``.
+
+    Parameters
+    ----------
+    t0, t1 : float
+        First instant and upper end [s], ``t1 >= t0``.
+    dt : float
+        Step [s], > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``floor((t1 − t0)/dt) + 1`` instants [s]; ``t1`` itself is included when it falls
+        on the grid.
+
+    Examples
+    --------
+    >>> uniform_grid(1.0, 2.0, 0.25).tolist()
+    [1.0, 1.25, 1.5, 1.75, 2.0]
+    """
     n = int(math.floor((t1 - t0) / dt)) + 1
     return t0 + dt * np.arange(n)
 
 
 def incommensurate_step(sample_period_s: float, points_per_sample: int = 8) -> float:
     """A grid step ``T / (m + φ)`` that no whole number of steps makes a whole number of
-    sample periods (φ = 0.618…, the golden-ratio fraction) [s].
+    sample periods (φ = 0.618…, the golden-ratio fraction; see the module docstring).
+
+    Parameters
+    ----------
+    sample_period_s : float
+        Sample period ``T`` of the held signal [s], > 0.
+    points_per_sample : int
+        ``m``, whole grid points per sample period [-]; default 8, so ``m + φ`` ≈ 8.6
+        points per sample.
+
+    Returns
+    -------
+    float
+        Grid step [s].
 
     Examples
     --------
@@ -221,6 +303,18 @@ class ShiftHeld:
 
     ``pair(τ)`` returns ``(x(t), y(t + τ))``, which compares like ``(x(t − τ), y(t))``.
     The grid must leave room: ``t[-1] + τ`` within the record for every τ tried.
+
+    Parameters
+    ----------
+    estimate : HeldSignal
+        The held estimate.
+    t : numpy.ndarray
+        Uniform grid [s], at least two points.
+    x, x_dot : numpy.ndarray
+        Truth and its rate on ``t`` (signal unit, and signal unit per second).
+    box_s : float or None
+        Average the estimate over a centred box of this width [s] (:meth:`HeldSignal.box`,
+        the sample period removes the hold's images); None: the held value itself.
     """
 
     def __init__(self, estimate: HeldSignal, t: np.ndarray, x: np.ndarray, x_dot: np.ndarray,
@@ -248,7 +342,17 @@ class ShiftHeld:
 
 class ShiftTruth:
     """A sampled estimate ``y`` on the uniform grid ``t``; the truth ``x_fn`` is evaluated at
-    ``t − τ`` (exact for a callable truth)."""
+    ``t − τ`` (exact for a callable truth).
+
+    Parameters
+    ----------
+    x_fn : callable
+        ``x_fn(t) -> x`` at any instants [s], vectorised.
+    t : array_like
+        Uniform grid [s]; its median step is the grid step.
+    y : array_like
+        The estimate on ``t``, in the unit of ``x``.
+    """
 
     def __init__(self, x_fn, t: np.ndarray, y: np.ndarray):
         self.x_fn = x_fn
@@ -280,8 +384,36 @@ def _lin_gain(xs, y):
 
 # -- 1. time domain ----------------------------------------------------------------------
 def fit_time_domain(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0, n_coarse: int = 41) -> DelayFit:
-    """Least-squares delay of a sampled ``y`` on the grid ``t`` against the callable truth
-    ``x_fn`` (see :func:`fit_time_domain_aligned`)."""
+    """Least-squares delay of a sampled ``y`` on the grid ``t`` against the callable truth ``x_fn``.
+
+    Parameters
+    ----------
+    x_fn : callable
+        The truth, ``x_fn(t) -> x`` at any instants [s], vectorised.
+    t : array_like
+        Uniform grid [s].
+    y : array_like
+        The estimate on ``t``, in the unit of ``x``.
+    tau_max_s, tau_min_s : float
+        Delays searched [s], ``tau_min_s < tau_max_s``; ``tau_min_s`` default 0.
+    n_coarse : int
+        Delays of the coarse scan that brackets the minimum [-]; default 41.
+
+    Returns
+    -------
+    DelayFit
+        As :func:`fit_time_domain_aligned`.
+
+    Examples
+    --------
+    A 12 ms delay injected into a 2 Hz sine, recovered:
+
+    >>> t = np.arange(0.0, 4.0, 1e-3)
+    >>> x_fn = lambda u: np.sin(2 * np.pi * 2.0 * u)
+    >>> fit = fit_time_domain(x_fn, t, x_fn(t - 0.012), tau_max_s=0.05)
+    >>> round(fit.tau_s * 1e3, 6), round(fit.gain, 6)
+    (12.0, 1.0)
+    """
     return fit_time_domain_aligned(ShiftTruth(x_fn, t, y), tau_min_s, tau_max_s, n_coarse=n_coarse)
 
 
@@ -294,6 +426,25 @@ def fit_time_domain_aligned(al, tau_min_s: float, tau_max_s: float, *, n_coarse:
     search refines it. The 1σ uncertainty is the Gauss-Newton one,
     ``σ² = s² / Σ (K x'(t − τ))²`` with ``s²`` the residual variance, inflated for the
     residual's correlation (its lag-one autocorrelation ρ, by ``(1 + ρ)/(1 − ρ)``).
+
+    Parameters
+    ----------
+    al : ShiftHeld or ShiftTruth
+        The aligned pair: ``al.pair(τ)`` gives truth and estimate compared at delay τ.
+    tau_min_s, tau_max_s : float
+        Delays searched [s], ``tau_min_s < tau_max_s``.
+    n_coarse : int
+        Delays of the coarse scan [-]; default 41.
+    bracket_s : (float, float) or None
+        A bracket of the minimum already known [s] (clipped to the search range); it
+        replaces the coarse scan.
+
+    Returns
+    -------
+    DelayFit
+        ``method = "time_domain"``; ``extra``: ``rss`` (residual sum of squares, signal
+        unit²), ``n`` (points) and ``residual_rho`` (ρ clipped to [0, 0.999]). ``sigma_s``
+        is None when the truth has no rate over the window.
     """
     def sse(tau):
         xs, ys = al.pair(tau)
@@ -331,6 +482,27 @@ def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float) -> DelayFit:
     ``τ₀ = tau_at_s``) for ``(K, c, δ)`` by the centred normal equations and returns
     ``τ = τ₀ + δ``. The 1σ is the Gauss-Newton one, ``σ² = s² (AᵀA)⁻¹_δδ``, inflated for the
     residual's lag-one autocorrelation ρ by ``(1 + ρ)/(1 − ρ)``.
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        The estimate on the fit grid, in the signal's unit.
+    x, x_dot : numpy.ndarray, shape (n,)
+        Truth and its rate at ``t − τ₀`` (signal unit, and signal unit per second).
+    tau_at_s : float
+        ``τ₀``, the delay the truth was evaluated at [s].
+
+    Returns
+    -------
+    DelayFit
+        ``method = "time_domain"``; ``extra``: ``rss``, ``n``, ``residual_rho`` and
+        ``step_s`` (δ [s]). Valid while ``ω δ`` is small against 1 at the signal's
+        frequencies.
+
+    Raises
+    ------
+    ValueError
+        When ``x`` and ``x_dot`` are collinear (no variation of the truth to fit).
     """
     y = np.asarray(y, dtype=float)
     xc = x - x.mean()
@@ -371,6 +543,26 @@ def fit_time_domain_gn(t, y, truth, tau0_s: float, *, iterations: int = 2, tol_s
     staircase with a local minimum at every edge crossing, whose noise (12-bit
     quantisation through the reconstruction) moves the minimum by tens of µs from one
     grid to the next.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Fit grid [s].
+    y : array_like, shape (n,)
+        Held estimate on ``t``, in the signal's unit.
+    truth : callable
+        ``truth(t) -> (x, x_dot)`` at any instants [s].
+    tau0_s : float
+        Starting delay [s], within about a grid step of the answer.
+    iterations : int
+        Most Gauss-Newton passes [-], ≥ 1; default 2.
+    tol_s : float
+        Stop when a step is smaller than this [s]; default 1 ns.
+
+    Returns
+    -------
+    DelayFit
+        Of the last pass (:func:`fit_time_domain_linearized`), ``extra["passes"]`` added.
     """
     t = np.asarray(t, dtype=float)
     tau = float(tau0_s)
@@ -390,9 +582,24 @@ def normalized_xcorr(x, y, max_lag: int, min_lag: int = 0):
     ``k = min_lag .. max_lag`` (whole samples).
 
     The products come from one FFT correlation (:func:`latency_model.dsp.correlate_full`,
-``scipy.signal.correlate``'s), the overlap's
-    sums and sums of squares from cumulative sums, so every lag is normalised over its own
-    overlap (the window edges cannot bias the peak) at O(n log n).
+    ``scipy.signal.correlate``'s), the overlap's sums and sums of squares from cumulative
+    sums, so every lag is normalised over its own overlap (the window edges cannot bias
+    the peak) at O(n log n).
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        Truth and estimate on one uniform grid.
+    max_lag, min_lag : int
+        Lag range [samples], ``-(n-1) <= min_lag <= max_lag <= n-1``; ``min_lag`` default 0.
+
+    Returns
+    -------
+    ks : numpy.ndarray of int
+        The lags [samples]; positive when ``y`` lags ``x``.
+    r : numpy.ndarray
+        Correlation coefficient at each lag [-], in [-1, 1]; 0 where an overlap has no
+        variance.
 
     Examples
     --------
@@ -428,8 +635,24 @@ def normalized_xcorr(x, y, max_lag: int, min_lag: int = 0):
 
 
 def fit_xcorr(x_fn, t, y, tau_max_s: float, tau_min_s: float = 0.0) -> DelayFit:
-    """Cross-correlation delay of a sampled ``y`` against the callable truth (see
-    :func:`fit_xcorr_aligned`)."""
+    """Cross-correlation delay of a sampled ``y`` against the callable truth.
+
+    Parameters
+    ----------
+    x_fn : callable
+        The truth, ``x_fn(t) -> x`` at any instants [s], vectorised.
+    t : array_like
+        Uniform grid [s].
+    y : array_like
+        The estimate on ``t``, in the unit of ``x``.
+    tau_max_s, tau_min_s : float
+        Delays searched [s]; ``tau_min_s`` default 0.
+
+    Returns
+    -------
+    DelayFit
+        As :func:`fit_xcorr_aligned`.
+    """
     return fit_xcorr_aligned(ShiftTruth(x_fn, t, y), tau_min_s, tau_max_s)
 
 
@@ -441,7 +664,29 @@ def fit_xcorr_aligned(al, tau_min_s: float, tau_max_s: float) -> DelayFit:
     interpolated below one step by fitting ``R(τ) = A cos(ω (τ − τ*))`` through the
     peak and its two neighbours (exact for a narrow-band correlation, and without the
     bias a parabola has when the peak is only a few steps wide). Grids coarser than
-    :data:`XCORR_MAX_STEP_S` are first upsampled (polyphase, linear phase)."""
+    :data:`XCORR_MAX_STEP_S` are first upsampled (polyphase, linear phase).
+
+    Parameters
+    ----------
+    al : ShiftHeld or ShiftTruth
+        The aligned pair; ``al.pair(0)`` is correlated.
+    tau_min_s, tau_max_s : float
+        Delays searched [s], widened by one grid step each side.
+
+    Returns
+    -------
+    DelayFit
+        ``method = "xcorr"``, ``sigma_s`` None (the peak has no statistic of its own);
+        ``extra``: ``grid_step_s`` [s] and ``peak_correlation`` [-]. K and c are the least
+        squares ones at the delay found.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 4.0, 1e-3)
+    >>> x_fn = lambda u: np.sin(2 * np.pi * 2.0 * u)
+    >>> round(fit_xcorr(x_fn, t, x_fn(t - 0.0123), tau_max_s=0.05).tau_s * 1e3, 3)
+    12.3
+    """
     x, y = al.pair(0.0)
     dt = al.step_s
     up = int(math.ceil(dt / XCORR_MAX_STEP_S))
@@ -485,9 +730,12 @@ class FrequencyResponse:
     coherence : ndarray
         γ² [-].
     n_averages : ndarray
-        Effective number of averages behind each point.
+        Effective number of averages behind each point [-].
     windows_s : list of float
         Window lengths combined [s].
+    gxx : ndarray or None
+        Composite input auto-spectrum (signal unit² per Hz), for the input's dynamic
+        range in :meth:`band`; None when unknown.
     """
 
     f_hz: np.ndarray
@@ -498,9 +746,22 @@ class FrequencyResponse:
     gxx: np.ndarray | None = None
 
     def band(self, f_lo: float = 0.0, f_hi: float = np.inf, coh_min: float = COHERENCE_MIN) -> np.ndarray:
-        """Boolean mask of the usable points: coherence ≥ ``coh_min`` within [f_lo, f_hi],
-        and (when the input's spectrum is known) input power within
-        :data:`INPUT_DYNAMIC_RANGE_DB` of its peak."""
+        """Boolean mask of the usable points.
+
+        Parameters
+        ----------
+        f_lo, f_hi : float
+            Frequency range kept [Hz], inclusive; f = 0 is never usable.
+        coh_min : float
+            Smallest coherence γ² kept [-]; default :data:`COHERENCE_MIN` (0.6, CIFER
+            practice).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            True where γ² ≥ ``coh_min`` within the range and, when :attr:`gxx` is known,
+            the input power is within :data:`INPUT_DYNAMIC_RANGE_DB` of its peak.
+        """
         m = (self.coherence >= coh_min) & (self.f_hz >= f_lo) & (self.f_hz <= f_hi) & (self.f_hz > 0)
         if self.gxx is not None:
             m &= self.gxx >= np.nanmax(self.gxx) * 10 ** (-INPUT_DYNAMIC_RANGE_DB / 10)
@@ -549,6 +810,28 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     number of averages, so that at each frequency the windows that resolve it best
     dominate; H and γ² come from the composite spectra. Window lengths are rounded up to
     fast FFT sizes (:func:`latency_model.dsp.next_fast_len`, ``scipy.fft.next_fast_len``'s).
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        Input and output on one uniform grid (means removed here).
+    fs_hz : float
+        Sample rate of the grid [Hz].
+    windows_s : sequence of float or None
+        Window lengths [s]; None: the record length over 2, 3, 5, 8 and 12. Windows
+        shorter than 16 samples or longer than the record are dropped.
+    overlap : float
+        Window overlap, 0 to < 1 [-]; default 0.8 (CIFER's 80 %).
+    n_freq : int
+        Points of the log-spaced frequency grid [-]; default 400.
+    f_range_hz : (float, float) or None
+        Grid range [Hz]; None: two bins of the longest window to 0.45 ``fs_hz``.
+
+    Returns
+    -------
+    FrequencyResponse
+        H (unit of ``y`` over unit of ``x``), γ², effective averages and the composite
+        input spectrum; H is NaN and γ² 0 where no window resolves the frequency.
     """
     x = np.asarray(x, dtype=float) - np.mean(x)
     y = np.asarray(y, dtype=float) - np.mean(y)
@@ -596,6 +879,31 @@ def fit_phase_slope(fr: FrequencyResponse, band_hz=(0.0, np.inf), coh_min: float
     number of averages (Bendat & Piersol: ``σ_φ² = (1 − γ²) / (2 n γ²)``), with the
     scatter of the fit residuals, and counts the log-spaced points as independent only as
     far as the shortest window resolves them.
+
+    Parameters
+    ----------
+    fr : FrequencyResponse
+        The response to fit.
+    band_hz : (float, float)
+        Frequency range of the fit [Hz]; default everything.
+    coh_min : float
+        Smallest coherence γ² used [-]; default :data:`COHERENCE_MIN`.
+    unwrap : bool
+        Unwrap the phase around a robust first guess of the delay (needed when the
+        phase turns by more than π over the band); False when the pair is already
+        aligned and the residual phase is small.
+
+    Returns
+    -------
+    DelayFit
+        ``method = "frequency_domain"``, K the W_γ-weighted geometric mean of |H|;
+        ``extra``: ``band_hz`` (used points' range [Hz]), ``n_points``,
+        ``n_independent`` and ``phase_rms_residual_deg`` [deg].
+
+    Raises
+    ------
+    ValueError
+        With fewer than 4 usable points in the band.
     """
     m = fr.band(*band_hz, coh_min=coh_min)
     if m.sum() < 4:
@@ -641,8 +949,25 @@ def fit_phase_slope(fr: FrequencyResponse, band_hz=(0.0, np.inf), coh_min: float
 
 def fit_frequency_domain(x_fn, t, y, band_hz=(0.0, np.inf), windows_s=None, iterations: int = 8,
                          coh_min: float = COHERENCE_MIN):
-    """Frequency-domain delay of a sampled ``y`` on the uniform grid ``t`` against the
-    callable truth ``x_fn`` (see :func:`fit_frequency_domain_aligned`)."""
+    """Frequency-domain delay of a sampled ``y`` on the uniform grid ``t`` against the callable truth ``x_fn``.
+
+    Parameters
+    ----------
+    x_fn : callable
+        The truth, ``x_fn(t) -> x`` at any instants [s], vectorised.
+    t : array_like
+        Uniform grid [s].
+    y : array_like
+        The estimate on ``t``, in the unit of ``x``.
+    band_hz, windows_s, iterations, coh_min
+        As :func:`fit_frequency_domain_aligned`.
+
+    Returns
+    -------
+    fit : DelayFit
+    response : FrequencyResponse
+        As :func:`fit_frequency_domain_aligned`.
+    """
     return fit_frequency_domain_aligned(ShiftTruth(x_fn, t, y), band_hz, windows_s=windows_s,
                                         iterations=iterations, coh_min=coh_min)
 
@@ -665,6 +990,32 @@ def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0
     linear-phase FIR on both, its delay compensated: ``scipy.signal.decimate`` with
     ``zero_phase``), which leaves H unchanged below the new Nyquist frequency and makes
     the spectra that much cheaper; keep the band well below it.
+
+    Parameters
+    ----------
+    al : ShiftHeld or ShiftTruth
+        The aligned pair.
+    band_hz : (float, float)
+        Frequency range of the phase fit [Hz]; default everything.
+    tau0_s : float
+        Starting delay [s]; 0 (the default) also unwraps the first pass's phase.
+    windows_s : sequence of float or None
+        Window lengths [s] (:func:`frequency_response`).
+    iterations : int
+        Most align-and-fit passes [-], ≥ 1; default 8.
+    coh_min : float
+        Smallest coherence γ² used [-]; default :data:`COHERENCE_MIN`.
+    tol_s : float
+        Stop when a pass's residual delay is below this [s]; default 1 ns.
+    decimate : int
+        Decimation factor before the spectra [-], ≥ 1.
+
+    Returns
+    -------
+    fit : DelayFit
+        The total delay, ``extra["passes"]`` added; the 1σ and band are the last pass's.
+    response : FrequencyResponse
+        Of the estimate against the unshifted truth.
     """
     fs = 1.0 / al.step_s / max(1, decimate)
     tau = float(tau0_s)
@@ -690,11 +1041,51 @@ def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0
 
 
 def pure_delay_response(f_hz, K, tau_s):
-    """K e^{−j2πfτ}."""
+    """Frequency response of a pure delay, ``K e^{−j2πfτ}``.
+
+    Parameters
+    ----------
+    f_hz : array_like
+        Frequencies [Hz].
+    K : float
+        Gain [-].
+    tau_s : float
+        Delay τ [s].
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        Shape of ``f_hz`` [-].
+    """
     return K * np.exp(-2j * math.pi * np.asarray(f_hz) * tau_s)
 
 
 def loes_response(f_hz, K, tau_s, T_s):
-    """K e^{−sτ}/(Ts + 1) at s = j2πf."""
+    """Frequency response of a low-order equivalent system, ``K e^{−sτ}/(Ts + 1)`` at s = j2πf.
+
+    Parameters
+    ----------
+    f_hz : array_like
+        Frequencies [Hz].
+    K : float
+        Gain [-].
+    tau_s : float
+        Delay τ [s].
+    T_s : float
+        First-order lag T [s], ≥ 0.
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        Shape of ``f_hz`` [-].
+
+    Examples
+    --------
+    At f = 1/(2πT) the lag adds −45°:
+
+    >>> T = 0.01
+    >>> round(float(np.degrees(np.angle(loes_response(1 / (2 * np.pi * T), 1.0, 0.0, T)))), 6)
+    -45.0
+    """
     s = 2j * math.pi * np.asarray(f_hz)
     return K * np.exp(-s * tau_s) / (T_s * s + 1.0)
