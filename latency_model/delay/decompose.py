@@ -38,10 +38,27 @@ from latency_model.delay.fit import coherence_weight, frequency_response
 
 def observer_response(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
     """Frequency response β̂_k / β(t_k) of the discrete observer with consistent inputs
-    (β_r = β, β̈_r = β̈), for its configured gains and discretisation [-].
+    (β_r = β, β̈_r = β̈), for its configured gains and discretisation.
 
     With ``y_k = Φ y_{k−1} + G (u_k + u_{k−1})`` (Tustin) or ``G u_{k−1}`` (ZOH) and
     ``u = (Ω²β, β̈) = (Ω², −ω²) e^{jωt}``: ``Y = (I − Φ z⁻¹)⁻¹ G u d(z)``.
+
+    Parameters
+    ----------
+    obs : KinematicObserver or ObserverSpec-like
+        Anything with ``k1``, ``k2`` (gains per rev [-]) and ``method``
+        (``"tustin"`` or ``"zoh"``), as the run's observer has.
+    omega_rad_s : float
+        Rotor speed Ω [rad/s], > 0.
+    dt_s : float
+        Observer step, the sample period [s].
+    f_hz : array_like
+        Frequencies [Hz], below the sampling Nyquist frequency ``1/(2 dt_s)``.
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        The response at each frequency [-], at least 1-D.
     """
     from latency_model.physics.observer import filter_matrices
 
@@ -62,14 +79,48 @@ def observer_response(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
 
 
 def observer_delay_s(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
-    """Phase delay of the discrete observer at ``f_hz`` (see :func:`observer_response`) [s]."""
+    """Phase delay of the discrete observer, ``−∠H_obs(f) / (2πf)``.
+
+    Parameters
+    ----------
+    obs : KinematicObserver or ObserverSpec-like
+        As :func:`observer_response`.
+    omega_rad_s : float
+        Rotor speed Ω [rad/s].
+    dt_s : float
+        Observer step [s].
+    f_hz : array_like
+        Frequencies [Hz], > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        Phase delay at each frequency [s] (the phase wrapped to ±π, so valid while it
+        is under half a period).
+    """
     w = 2 * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
     return -np.angle(observer_response(obs, omega_rad_s, dt_s, f_hz)) / w
 
 
 def lsq_weights(x_grid, step_s: float, f_max_hz: float):
-    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid,
-    below ``f_max_hz`` (Hann-windowed periodogram)."""
+    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid.
+
+    Parameters
+    ----------
+    x_grid : array_like, shape (n,)
+        The truth on the fit's uniform grid, in its unit (β [rad]).
+    step_s : float
+        Grid step [s].
+    f_max_hz : float
+        Frequencies kept are ``0 < f < f_max_hz`` [Hz] (the sampling Nyquist frequency).
+
+    Returns
+    -------
+    f : numpy.ndarray
+        Frequencies of the Hann-windowed periodogram [Hz].
+    weights : numpy.ndarray
+        ``f² |X(f)|²`` at each, unnormalised (only ratios matter, :func:`weighted`).
+    """
     x = np.asarray(x_grid, dtype=float)
     x = (x - x.mean()) * np.hanning(x.size)
     n = next_fast_len(x.size)
@@ -80,27 +131,101 @@ def lsq_weights(x_grid, step_s: float, f_max_hz: float):
 
 
 def fd_weights(fr, mask):
-    """Frequencies and the phase-slope fit's weights ``W_γ f²`` on its band points."""
+    """Frequencies and the phase-slope fit's weights ``W_γ f²`` on its band points.
+
+    Parameters
+    ----------
+    fr : FrequencyResponse
+        The response the phase slope was fitted to.
+    mask : numpy.ndarray of bool
+        Its band points.
+
+    Returns
+    -------
+    f : numpy.ndarray
+        Band frequencies [Hz].
+    weights : numpy.ndarray
+        ``W_γ f²`` at each [Hz²], unnormalised.
+    """
     f = fr.f_hz[mask]
     return f, coherence_weight(fr.coherence[mask]) * f * f
 
 
 def weighted(tau_f, weights) -> float:
-    """``Σ w τ / Σ w``."""
+    """Weighted mean of a frequency-dependent delay, ``Σ w τ / Σ w``.
+
+    Parameters
+    ----------
+    tau_f : array_like
+        Delay at each frequency [s].
+    weights : array_like
+        A fit's weight at each frequency (:func:`lsq_weights`, :func:`fd_weights`), ≥ 0.
+
+    Returns
+    -------
+    float
+        The delay that fit sees [s].
+
+    Examples
+    --------
+    >>> weighted(np.array([1e-3, 3e-3]), np.array([3.0, 1.0]))
+    0.0015
+    """
     return float(np.sum(weights * tau_f) / np.sum(weights))
 
 
 def synchronous_delay_lsq(x, x_dot, y) -> float:
-    """Delay of samples ``y_k`` against the truth at the same instants, by least squares
-    on ``y ≈ K (x − τ ẋ) + c`` (first order in τ, which is the observer's tens of µs) [s]."""
+    """Delay of samples ``y_k`` against the truth at the same instants, by least squares on ``y ≈ K (x − τ ẋ) + c``.
+
+    First order in τ, which is enough for the observer's tens of µs.
+
+    Parameters
+    ----------
+    x, x_dot : array_like, shape (n,)
+        Truth and its rate at the sample instants ([rad], [rad/s]).
+    y : array_like, shape (n,)
+        Estimate of each sample [rad].
+
+    Returns
+    -------
+    float
+        τ [s]; NaN when the fitted gain is 0.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 1000)
+    >>> w = 2 * np.pi * 2.0
+    >>> round(synchronous_delay_lsq(np.sin(w * t), w * np.cos(w * t), np.sin(w * (t - 20e-6))) * 1e6, 3)
+    20.0
+    """
     A = np.vstack([x, x_dot, np.ones_like(x)]).T
     (a, b, _), *_ = np.linalg.lstsq(A, y, rcond=None)
     return float(-b / a) if a != 0 else math.nan
 
 
 def synchronous_delay_fd(x, y, fs_hz: float, band_hz, windows_s=None) -> float:
-    """Delay of samples ``y_k`` against the truth at the same instants, as the frequency-
-    domain fit weights it (W_γ f² over ``band_hz``, coherence ≥ 0.6) [s]."""
+    """Delay of samples ``y_k`` against the truth at the same instants, as the frequency-domain fit weights it.
+
+    The phase of ``y`` against ``x`` is fitted through the origin with weights ``W_γ f²``
+    over ``band_hz`` where γ² ≥ 0.6 (no unwrapping: the delay is a small fraction of a
+    period).
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        Truth and estimate at the sample instants [rad].
+    fs_hz : float
+        Sample rate [Hz] (the samples taken as uniform).
+    band_hz : (float, float)
+        Band of the phase fit [Hz].
+    windows_s : sequence of float or None
+        Window lengths [s] (:func:`latency_model.delay.fit.frequency_response`).
+
+    Returns
+    -------
+    float
+        τ [s]; NaN with fewer than 4 usable points in the band.
+    """
     fr = frequency_response(x, y, fs_hz, windows_s)
     m = fr.band(*band_hz)
     if m.sum() < 4:
@@ -114,9 +239,20 @@ def synchronous_delay_fd(x, y, fs_hz: float, band_hz, windows_s=None) -> float:
 def timeline_terms(t_sample_s, trigger_s, host_s, t_avail_s) -> dict:
     """The timeline's share of the delay, each weighted by how long its estimate is held.
 
-    Returns ``adc_sample_age_s`` (trigger − sample instant: negative when the samples are
-    taken after the trigger), ``transport_s`` (trigger → host has the frame),
-    ``compute_s`` (host → estimate available) and ``hold_s`` (Σ Δ²/2 / Σ Δ) [s].
+    Parameters
+    ----------
+    t_sample_s, trigger_s, host_s, t_avail_s : array_like, shape (n,)
+        Per estimate, in availability order: its sample instant, its frame's trigger, when
+        the host had the frame, and when the estimate became available [s]. Estimate k is
+        held for ``Δ_k = t_avail[k+1] − t_avail[k]``, so the last one carries no weight.
+
+    Returns
+    -------
+    dict of str to float
+        ``adc_sample_age_s`` (trigger − sample instant: negative when the samples are
+        taken after the trigger), ``transport_s`` (trigger → host has the frame),
+        ``compute_s`` (host → estimate available) and ``hold_s`` (Σ Δ²/2 / Σ Δ), each
+        time-weighted [s].
     """
     t_av = np.asarray(t_avail_s, dtype=float)
     d = np.diff(t_av)

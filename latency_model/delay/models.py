@@ -98,7 +98,7 @@ class ModelFit:
     record_length: dict | None = None
 
     def response(self, f_hz):
-        """The model's frequency response at ``f_hz``."""
+        """The model's frequency response at ``f_hz`` [Hz] (complex, [-])."""
         if self.kind == "loes":
             return loes_response(f_hz, self.K, self.tau_s, self.T_s)
         return pure_delay_response(f_hz, self.K, self.tau_s)
@@ -111,7 +111,24 @@ class ModelFit:
 
 
 def cifer_cost(fr: FrequencyResponse, mask, H_model) -> float:
-    """J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²] over the points in ``mask``."""
+    """The CIFER cost of a model, J = (20/n) Σ W_γ [(Δ|H| dB)² + 0.01745 (Δ∠H deg)²].
+
+    Parameters
+    ----------
+    fr : FrequencyResponse
+        The measured response and its coherence.
+    mask : numpy.ndarray of bool
+        The points of ``fr`` in the cost (the usable band, :meth:`FrequencyResponse.band`);
+        ``n`` is their number.
+    H_model : array_like of complex
+        The model's response at those points, ``fr.f_hz[mask]`` [-].
+
+    Returns
+    -------
+    float
+        J [-], ≥ 0; at most :data:`COST_ADEQUATE` (50) for an adequate model (CIFER
+        guideline, Tischler & Remple ch. 11). The phase difference is wrapped to ±180°.
+    """
     r = _residuals(fr.H[mask], coherence_weight(fr.coherence[mask]), H_model)
     return float(np.dot(r, r))
 
@@ -195,7 +212,30 @@ def _lsq_result(H, W, f, K, tau, T):
 
 
 def fit_pure_delay(fr: FrequencyResponse, mask, tau0_s: float, n_independent: float) -> ModelFit:
-    """Fit ``K e^{−τs}`` to the points in ``mask`` by minimising the CIFER cost."""
+    """Fit ``K e^{−τs}`` to the points in ``mask`` by minimising the CIFER cost.
+
+    K is the W_γ-weighted mean of the magnitude in dB, τ the weighted regression of the
+    wrapped phase on ω (module docstring); both are exact least squares of the cost.
+
+    Parameters
+    ----------
+    fr : FrequencyResponse
+        The measured response.
+    mask : numpy.ndarray of bool
+        The usable points of ``fr``.
+    tau0_s : float
+        Starting delay [s] (the phase-slope fit's); τ is searched in
+        ``[0, max(2 |tau0_s|, 0.5 / f_max)]``, so that a wrap of the phase cannot run away.
+    n_independent : float
+        How many of the points count as independent for the bounds [-] (the phase-slope
+        fit's ``extra["n_independent"]``).
+
+    Returns
+    -------
+    ModelFit
+        ``kind = "pure_delay"``; identifiable when τ > 0 and its Cramér–Rao bound is
+        within :data:`CR_MAX_FRACTION` (20 %) of it.
+    """
     H = fr.H[mask]
     f = fr.f_hz[mask]
     W = coherence_weight(fr.coherence[mask])
@@ -234,6 +274,29 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     halves: the Cramér–Rao bound counts the residual as random, but a model error that
     depends on which part of the sweep is fitted is not, and it is what moves T from one
     record to the next. T is identifiable only when that σ is within CIFER's 20 % of T.
+
+    Parameters
+    ----------
+    fr : FrequencyResponse
+        The measured response.
+    mask : numpy.ndarray of bool
+        The usable points of ``fr``.
+    tau_pd_s : float
+        The pure delay fitted to the same points [s] (floored at 1 µs); it sets the
+        bounds ``0 ≤ T, τ ≤ 2 τ_pd``.
+    n_independent : float
+        How many of the points count as independent for the bounds [-].
+    halves : list of two ModelFit, or None
+        LOES fits of each half of the record, for the record-length term; None: none.
+    start : ModelFit or None
+        A LOES fit to refine from instead of scanning T.
+
+    Returns
+    -------
+    ModelFit
+        ``kind = "loes"``, with ``sigma`` and ``record_length``; ``identifiable`` False
+        and ``note`` saying why when T fails a guideline or is below the cost's
+        resolution (:data:`SIGNATURE_DB`, :data:`SIGNATURE_DEG`).
     """
     H = fr.H[mask]
     f = fr.f_hz[mask]

@@ -34,11 +34,28 @@ import numpy as np
 
 
 def mbc(beta, psi_rad, n_blades: int | None = None) -> dict:
-    """Multiblade coordinates of blade values ``beta`` (shape ``(n, N)``) at the
-    reference azimuths ``psi_rad`` (blade 1's, shape ``(n,)`` or ``(n, N)`` per blade).
+    """Multiblade coordinates of blade values (module docstring's transform).
 
-    Returns ``{"beta0", "beta1c", "beta1s"}`` and ``"betad"`` for an even number of
-    blades, each of shape ``(n,)`` [rad].
+    Parameters
+    ----------
+    beta : array_like, shape (n, N)
+        Flap angle of each of the ``N`` blades at ``n`` instants [rad].
+    psi_rad : array_like, shape (n,) or (n, N)
+        Azimuth of blade 1 [rad] (the others at ``+2π(i−1)/N``), or of each blade
+        (e.g. at its own sample instant, the compensated transform).
+    n_blades : int or None
+        Expected ``N`` [-], checked against ``beta``; None: not checked.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``"beta0"``, ``"beta1c"``, ``"beta1s"`` and, for an even number of blades,
+        ``"betad"``, each of shape ``(n,)`` [rad].
+
+    Raises
+    ------
+    ValueError
+        When ``beta`` does not have ``n_blades`` columns.
 
     Examples
     --------
@@ -118,6 +135,14 @@ def fit_tpp_equivalent(t_s, z_hat, truth, tau0_s: float, *, iterations: int = 3)
         ``truth(t) -> (z, z_dot)``: the true ``β1c + jβ1s`` and its rate at any instants.
     tau0_s : float
         Starting delay (e.g. the per-blade fitted delay) [s].
+    iterations : int
+        Most Gauss-Newton passes [-], ≥ 1; default 3 (stops earlier on a step below 0.1 ns).
+
+    Returns
+    -------
+    TppEquivalent
+        Delay, coupling angle, gain, 1σ of the delay (NaN when the normal equations are
+        singular) and relative RMS error.
     """
     t = np.asarray(t_s, dtype=float)
     zh = np.asarray(z_hat, dtype=complex)
