@@ -34,13 +34,30 @@ MIN_VALID_STRETCH_REVS = 10.0
 
 
 def valid_stretch(status, estimate_s, *, min_s: float) -> tuple[np.ndarray, str | None]:
-    """The rows a delay is fitted over, by the status rule (issue 7).
+    """The rows a delay is fitted over, by the status rule.
 
     Every row VALID: all of them. Otherwise the longest contiguous run of VALID rows (by
     the span of its availability instants), if it spans at least ``min_s``; else no rows
     and the reason, which names the stretches that were not valid.
 
-    Returns ``(mask, reason)``: a boolean mask over the rows, and None or the reason.
+    Parameters
+    ----------
+    status : array_like of int, shape (n,)
+        Observer status per estimate, codes of
+        :data:`latency_model.physics.observer.STATUS` (0 VALID).
+    estimate_s : array_like of float, shape (n,)
+        Availability instant of each estimate [s].
+    min_s : float
+        Shortest stretch a fit may use [s] (:data:`MIN_VALID_STRETCH_REVS` revs in the
+        run's analysis).
+
+    Returns
+    -------
+    mask : numpy.ndarray of bool, shape (n,)
+        The rows to fit; all False when no stretch is long enough.
+    reason : str or None
+        None when rows were found, else why not (the longest stretch, and the invalid
+        stretches, at most six named).
 
     Examples
     --------
@@ -95,6 +112,18 @@ def bridge_held(status, hold_frames: int) -> np.ndarray:
     signal the consumer uses, so a delay fitted across them is the data system's delay
     under those losses (slightly longer than without them), not a different model.
     Longer runs, and runs next to any other status, stay HELD.
+
+    Parameters
+    ----------
+    status : array_like of int, shape (n,)
+        Observer status per estimate (0 VALID, 1 HELD, :data:`latency_model.physics.observer.STATUS`).
+    hold_frames : int
+        Longest HELD run bridged [frames] (``observer.hold_frames``).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        A copy of ``status`` with the bridged runs set to 0.
 
     Examples
     --------
@@ -189,12 +218,21 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         Frequency range for the frequency-domain fit [Hz].
     tau_max_s, tau_min_s : float
         Delays searched [s].
+    points_per_sample : int
+        Whole grid points per sample period [-], raised if needed so the step is at most
+        :data:`~latency_model.delay.fit.XCORR_MAX_STEP_S`; default :data:`POINTS_PER_SAMPLE`.
     grid_phase : float
         Offset of the grid's first point, in grid steps [-] (the result must not depend on it).
 
     Returns
     -------
     HeldFits
+
+    Raises
+    ------
+    ValueError
+        When the window holds fewer than 64 grid points, or the truth or the held
+        estimate is not finite over it.
     """
     t0, t1 = float(window_s[0]), float(window_s[1]) - tau_max_s
     t = _grid((t0, t1), sample_period_s, points_per_sample, grid_phase)

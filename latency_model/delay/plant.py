@@ -23,7 +23,25 @@ def record_response(x, y, fs_hz: float, f_range_hz, smooth_bins: int = SMOOTH_BI
     record, and the flap modes are lightly damped: windows shorter than the record (and
     tapered to zero at its start) leak there. The whole record from rest, smoothed in
     frequency instead of averaged over windows, does not; its coherence comes from the
-    smoothed spectra, so it is meaningful (2 k + 1 bins averaged)."""
+    smoothed spectra, so it is meaningful (2 k + 1 bins averaged).
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        Input and output from rest on one uniform grid; their first values are removed.
+    fs_hz : float
+        Sample rate [Hz].
+    f_range_hz : (float, float)
+        Frequencies kept [Hz], inclusive.
+    smooth_bins : int
+        Half-width ``k`` of the frequency smoothing [bins]; default :data:`SMOOTH_BINS`.
+
+    Returns
+    -------
+    FrequencyResponse
+        H (unit of ``y`` over unit of ``x``) and γ² on the DFT bins in ``f_range_hz``;
+        ``n_averages`` is ``2 k + 1``, ``windows_s`` the record length.
+    """
     x = np.asarray(x, dtype=float) - x[0]
     y = np.asarray(y, dtype=float) - y[0]
     X = np.fft.rfft(x)
@@ -48,6 +66,20 @@ def multiblade_matrices(c, omega: float):
 
         β̈1c + ΩD β̇1c + 2Ω β̇1s + Ω²(ν² − 1) β1c + Ω² D β1s = Ω² Cθ θ1c
         β̈1s + ΩD β̇1s − 2Ω β̇1c + Ω²(ν² − 1) β1s − Ω² D β1c = Ω² Cθ θ1s
+
+    Parameters
+    ----------
+    c : FlapCoefficients
+        ``nu_sq`` (ν² [-]), ``D`` (flap damping [-]) and ``C_theta`` (pitch forcing [-]).
+    omega : float
+        Rotor speed Ω [rad/s].
+
+    Returns
+    -------
+    A : numpy.ndarray, shape (4, 4)
+        State matrix [1/s, 1/s²].
+    B : numpy.ndarray, shape (4, 2)
+        Input matrix [1/s²].
     """
     o2, nu = omega * omega, c.nu_sq - 1.0
     A = np.array([[0, 0, 1, 0], [0, 0, 0, 1],
@@ -58,7 +90,26 @@ def multiblade_matrices(c, omega: float):
 
 
 def tpp_response(c, omega: float, f_hz, output: int = 1, inp: int = 0):
-    """Analytic response of β1c (output 0) or β1s (output 1) to θ1c (inp 0) or θ1s (inp 1)."""
+    """Analytic response of a tip-path-plane coordinate to a cyclic pitch input, in hover.
+
+    Parameters
+    ----------
+    c : FlapCoefficients
+        Flap coefficients (:func:`multiblade_matrices`).
+    omega : float
+        Rotor speed Ω [rad/s].
+    f_hz : array_like
+        Frequencies [Hz].
+    output : {0, 1}
+        0 for β1c, 1 for β1s; default β1s.
+    inp : {0, 1}
+        0 for θ1c, 1 for θ1s; default θ1c (the paper's Figure 11 pairs lateral cyclic with β1s).
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        Response at each frequency [rad/rad].
+    """
     A, B = multiblade_matrices(c, omega)
     out = []
     for f in np.atleast_1d(f_hz):
@@ -68,8 +119,35 @@ def tpp_response(c, omega: float, f_hz, output: int = 1, inp: int = 0):
 
 
 def accel_response(r_in: float, e_in: float, omega: float, f_hz):
-    """Analytic response of a blade accelerometer's normal axis to flap, in hover
-    [in/s² per rad]: ``(r − e) s² + r Ω²``; its zero is at ``Ω sqrt(r / (r − e))``."""
+    """Analytic response of a blade accelerometer's normal axis to flap, in hover: ``(r − e) s² + r Ω²``.
+
+    Its zero is at ``Ω sqrt(r / (r − e))``.
+
+    Parameters
+    ----------
+    r_in : float
+        Accelerometer station from the shaft [in].
+    e_in : float
+        Flap hinge offset [in] (paper: 1.3 in).
+    omega : float
+        Rotor speed Ω [rad/s].
+    f_hz : array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        Response at each frequency [in/s² per rad].
+
+    Examples
+    --------
+    Zero at the analytic zero:
+
+    >>> r, e, om = 20.0, 1.3, 10 * np.pi
+    >>> f0 = om / (2 * np.pi) * np.sqrt(r / (r - e))
+    >>> round(float(abs(accel_response(r, e, om, f0)[0])), 6)
+    0.0
+    """
     s = 2j * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
     return (r_in - e_in) * s * s + r_in * omega * omega
 
@@ -133,7 +211,28 @@ class PlantResponses:
 
 
 def plant_responses(result, dt_s: float = 2e-3) -> PlantResponses:
-    """Identify both plant responses from a chirp run and compare them with the analytic ones."""
+    """Identify both plant responses from a chirp run and compare them with the analytic ones.
+
+    Pitch → tip-path plane: the lateral-cyclic input and β1s of the flap model, resampled
+    on a uniform grid of ``dt_s``, over the chirp's band (the top 5 % left out of the
+    comparison: reached only at the end of the record). Flap → accelerometer: the true β
+    and the outboard accelerometer of a blade board on the observed blade, at the sample
+    instants, from 0.5 Hz to 3/rev.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished physics run with a chirp on ``inputs.lateral_cyclic`` (another input
+        kind is analysed over 0.1 to 10 Hz).
+    dt_s : float
+        Grid step of the pitch → tip-path-plane record [s]; default 2 ms (250 Hz, ample
+        for a sweep to 10 Hz; the band is capped at 0.4/``dt_s``).
+
+    Returns
+    -------
+    PlantResponses
+        Errors against the analytic responses in dB and deg, and the curves.
+    """
     m = result.model
     scn = m.scenario
     omega = float(m.rotor_speed.omega(0.0))

@@ -68,11 +68,20 @@ class Recommendation:
         return self.tau_s - self.hold_s
 
     def equivalent_models(self, rev_hz: float | None = None) -> dict:
-        """Both forms as :class:`~latency_model.delay.export.EquivalentModel`, keyed
-        ``"continuous"`` (hold included) and ``"discrete"`` (hold excluded), for export.
+        """Both forms as :class:`~latency_model.delay.export.EquivalentModel`, for export.
 
         A LOES whose τ is shorter than the hold has no hold-free form with the same T; its
-        discrete form is then the pure delay less the hold, and its reason says so.
+        discrete form is then the pure delay ``τ + T`` less the hold, and its reason says so.
+
+        Parameters
+        ----------
+        rev_hz : float or None
+            Rotor 1/rev [Hz], for the models' 2/rev Padé checks; None when unknown.
+
+        Returns
+        -------
+        dict of str to EquivalentModel
+            ``"continuous"`` (hold included) and ``"discrete"`` (hold excluded).
         """
         from latency_model.delay.export import EquivalentModel
 
@@ -120,7 +129,32 @@ class Recommendation:
 
 def recommend(*, fd_tau_s: float, fd_sigma_s: float, pure: ModelFit, loes: ModelFit, band_hz, hold_s: float,
               decomposition: dict, rev_hz: float) -> Recommendation:
-    """Choose the equivalent model by the CIFER cost (see the module docstring)."""
+    """Choose the equivalent model by the CIFER cost (see the module docstring).
+
+    Parameters
+    ----------
+    fd_tau_s, fd_sigma_s : float
+        The frequency-domain fit's delay and total 1σ [s], hold included: the pure
+        delay's τ ± σ.
+    pure, loes : ModelFit
+        The CIFER-cost fits of the pure delay and of the LOES.
+    band_hz : (float, float)
+        The fit band [Hz].
+    hold_s : float
+        The hold's share of the delay [s] (``discrete`` form = ``tau_s − hold_s``).
+    decomposition : dict
+        Must hold ``adc_sample_age_s``, ``transport_s``, ``compute_s``, ``hold_s``,
+        ``observer_s``, ``sensor_s`` and ``residual_s`` [s]; copied to ``breakdown_s``.
+    rev_hz : float
+        Rotor 1/rev [Hz] (not used by the choice itself).
+
+    Returns
+    -------
+    Recommendation
+        The pure delay when its J ≤ :data:`~latency_model.delay.models.COST_ADEQUATE`
+        (50), else the LOES when its J is lower, else the pure delay with a reason that
+        says neither fits well.
+    """
     b = decomposition
     breakdown = {k: b[k] for k in ("adc_sample_age_s", "transport_s", "compute_s", "hold_s", "observer_s",
                                    "sensor_s")}
