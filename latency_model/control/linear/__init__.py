@@ -1,7 +1,7 @@
-"""Linear models of the rotor-state-feedback loop (issue 8), the reference the discrete-event
+"""Linear models of the rotor-state-feedback loop, the reference the discrete-event
 closed loop is compared against.
 
-Layers, one way: plant (:mod:`.plant`, :mod:`.inflow`), actuator (:mod:`.actuator`),
+Layers, one way: plant (:mod:`.plant`, :mod:`latency_model.physics.inflow`), actuator (:mod:`.actuator`),
 data-system equivalents (:mod:`.data_system`), laws (:mod:`.laws`) → :func:`build_loop`
 (:mod:`.loop`) → analysis (:mod:`.analysis`) → the designer's figures (:mod:`.figures`). Importing this package loads numpy only;
 python-control is imported by the few functions that return its objects.

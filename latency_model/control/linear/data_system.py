@@ -19,7 +19,7 @@ gives exactly ``(β̂1c, β̂1s)(t) = R(Ωτ) (β1c, β1s)(t − τ)`` for N ≥
 (tested). Using each sample's own azimuth removes the rotation (φ = 0). For one blade in
 the rotating frame φ must be 0.
 
-python-control has no pure delay (its issue #628), so the delay is kept exact here: loop
+python-control has no pure delay (python-control issue #628 on GitHub), so the delay is kept exact here: loop
 functions evaluate ``e^{−jωτ}`` on frequency grids and solve the exact characteristic
 equation; Padé approximants (:func:`pade_realization`) are used only where a rational model
 is needed, and say so.
@@ -98,24 +98,80 @@ class DataSystem:
 
     @classmethod
     def pure_delay(cls, tau_s: float, *, K: float = 1.0, coupling_deg: float = 0.0) -> "DataSystem":
-        """``K e^{−τs}`` [τ in s], optionally with a TPP rotation [deg]."""
+        """A pure delay ``K e^{−τs}``, optionally with a tip-path-plane rotation.
+
+        Parameters
+        ----------
+        tau_s : float
+            Delay τ [s], >= 0.
+        K : float
+            Gain [-], non-zero; default 1.
+        coupling_deg : float
+            Rotation φ of the (β1c, β1s) pair [deg]; default 0 (multiblade loops only).
+
+        Returns
+        -------
+        DataSystem
+            Kind ``"pure_delay"``.
+        """
         return cls(kind="pure_delay", tau_s=tau_s, K=K, coupling_deg=coupling_deg)
 
     @classmethod
     def loes(cls, *, tau_s: float, T_s: float, K: float = 1.0, coupling_deg: float = 0.0) -> "DataSystem":
-        """``K e^{−τs}/(Ts + 1)`` [τ, T in s]."""
+        """A low-order equivalent system ``K e^{−τs}/(Ts + 1)``.
+
+        Parameters
+        ----------
+        tau_s : float
+            Delay τ [s], >= 0.
+        T_s : float
+            Lag T [s], > 0.
+        K : float
+            Gain [-], non-zero; default 1.
+        coupling_deg : float
+            Rotation φ of the (β1c, β1s) pair [deg]; default 0.
+
+        Returns
+        -------
+        DataSystem
+            Kind ``"loes"``.
+        """
         return cls(kind="loes", tau_s=tau_s, K=K, T_s=T_s, coupling_deg=coupling_deg)
 
     @classmethod
     def paper_1_64_rev(cls, *, rev_hz: float, coupling_deg: float = 0.0) -> "DataSystem":
-        """The paper's delay of 1/64 rev [s] at ``rev_hz`` [Hz] (3.125 ms at 5 Hz)."""
+        """The paper's "worst-case estimate delay of about 1/64 rev" as a pure delay.
+
+        Parameters
+        ----------
+        rev_hz : float
+            Rotor 1/rev [Hz], > 0 (5 Hz at the paper's 300 rpm: τ = 3.125 ms).
+        coupling_deg : float
+            Rotation φ of the (β1c, β1s) pair [deg]; default 0.
+
+        Returns
+        -------
+        DataSystem
+            Kind ``"paper_1_64_rev"``, ``tau_s = 1 / (64 rev_hz)``.
+        """
         return cls(kind="paper_1_64_rev", tau_s=1.0 / (64.0 * float(rev_hz)), coupling_deg=coupling_deg)
 
     @classmethod
     def from_equivalent(cls, model, *, coupling_deg: float = 0.0) -> "DataSystem":
-        """From a :class:`latency_model.delay.export.EquivalentModel` (the delay work's fit).
+        """From a :class:`latency_model.delay.export.EquivalentModel` (the delay analysis's fit).
 
-        Use a ``simulation="continuous"`` model (hold included) for these continuous-time loops.
+        Parameters
+        ----------
+        model : EquivalentModel
+            Use a ``simulation="continuous"`` model (hold included) for these
+            continuous-time loops; its ``kind``, ``tau_s``, ``T_s`` and ``K`` are taken.
+        coupling_deg : float
+            Rotation φ of the (β1c, β1s) pair [deg]; default 0.
+
+        Returns
+        -------
+        DataSystem
+            Kind ``"loes"`` or ``"pure_delay"``, as the model's.
         """
         if model.kind == "loes":
             return cls.loes(tau_s=model.tau_s, T_s=model.T_s, K=model.K, coupling_deg=coupling_deg)
@@ -123,7 +179,29 @@ class DataSystem:
 
     @classmethod
     def rotated_delay(cls, tau_s: float, *, omega_rad_s: float, K: float = 1.0) -> "DataSystem":
-        """A per-blade delay τ seen in the fixed frame with the present azimuth: φ = Ωτ (DESIGN §6.1)."""
+        """A per-blade delay τ seen in the fixed frame with the present azimuth: φ = Ωτ (DESIGN §6.1).
+
+        Parameters
+        ----------
+        tau_s : float
+            Per-blade delay τ [s], >= 0.
+        omega_rad_s : float
+            Rotor speed Ω [rad/s].
+        K : float
+            Gain [-]; default 1.
+
+        Returns
+        -------
+        DataSystem
+            A pure delay with ``coupling_deg = degrees(Ωτ)``.
+
+        Examples
+        --------
+        4.5 ms at 300 rpm turns the tip-path plane by about 8°:
+
+        >>> round(DataSystem.rotated_delay(4.5e-3, omega_rad_s=10 * np.pi).coupling_deg, 2)
+        8.1
+        """
         return cls.pure_delay(tau_s, K=K, coupling_deg=math.degrees(omega_rad_s * tau_s))
 
     # -- the model -----------------------------------------------------------------------
@@ -164,6 +242,18 @@ def pade_realization(tau_s: float, order: int):
     and 3e-11° to 10 Hz (2/rev) for orders 1, 2 and 4, but 53°, 8.7° and 0.02° to 100 Hz, and
     47° (order 4), 2.6° (6) and 0.03° (8) to 300 Hz: a loop whose crossover is near
     π/(2τ) ≈ 55 Hz needs order 4 or more.
+
+    Parameters
+    ----------
+    tau_s : float
+        Delay τ [s], >= 0; 0 gives an empty state and D = 1.
+    order : int
+        Padé order n, 1 to 10 [-].
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        Shapes (n, n), (n, 1), (1, n), (1, 1); ``A`` and ``B`` in 1/s.
 
     Examples
     --------

@@ -3,7 +3,7 @@
 :func:`compare_data_systems` builds the same plant, law and actuator with each
 :class:`~latency_model.control.linear.data_system.DataSystem` and returns, per model, the largest
 stable gain, the margins at the design gain, and the flap mode at half the stability limit
-(the issue's ``loop.json`` figures for the linear models). Values are plain floats; an
+(the ``loop.json`` figures, for the linear models). Values are plain floats; an
 infinite limit is ``math.inf`` in the result and ``None`` in :meth:`LoopFigures.as_dict`.
 """
 
@@ -54,9 +54,22 @@ class LoopFigures:
 
 
 def loop_figures(loop, *, gain: float = 1.0, mode: str | None = None) -> LoopFigures:
-    """:class:`LoopFigures` of one loop at design gain ``gain`` [-].
+    """:class:`LoopFigures` of one loop at a design gain.
 
-    ``mode`` defaults to ``"blade"`` (rotating frame) or ``"regressing"`` (multiblade).
+    Parameters
+    ----------
+    loop : Loop
+        The loop (:func:`~latency_model.control.linear.loop.build_loop`).
+    gain : float
+        Loop-gain multiplier g at which the margins are taken [-]; default 1.
+    mode : {"blade", "regressing", "advancing"} or None
+        The flap mode whose damping is reported at half the stability limit; None:
+        ``"blade"`` for a rotating-frame loop, ``"regressing"`` for a multiblade one.
+
+    Returns
+    -------
+    LoopFigures
+        The damping and frequency entries are None when the loop is stable at every gain.
     """
     mode = mode or ("blade" if loop.plant.frame == "rotating" else "regressing")
     lim = stable_gain_limit(loop)
@@ -75,6 +88,26 @@ def loop_figures(loop, *, gain: float = 1.0, mode: str | None = None) -> LoopFig
 def compare_data_systems(*, plant, law, data_systems: dict, actuator=None, gain: float = 1.0,
                          mode: str | None = None) -> dict:
     """``{name: LoopFigures}`` for the same plant, law and actuator with each data-system model.
+
+    Parameters
+    ----------
+    plant : LinearPlant
+        The flap plant (rotating frame or multiblade).
+    law : IndividualBladeLaw or TppLaw
+        The feedback law, matching the plant's frame.
+    data_systems : dict of str to DataSystem
+        Name -> data-system model; each gives one entry of the result.
+    actuator : ActuatorSpec or None
+        The actuator; None: none (ideal pitch).
+    gain : float
+        Design gain for the margins [-]; default 1.
+    mode : str or None
+        As :func:`loop_figures`.
+
+    Returns
+    -------
+    dict of str to LoopFigures
+        Keyed as ``data_systems``, in its order.
 
     Examples
     --------

@@ -64,7 +64,26 @@ class IndividualBladeLaw:
 
     def command(self, *, beta: float, beta_dot: float, omega_rad_s: float, pilot: float = 0.0,
                 gain: float | None = None) -> float:
-        """Pitch command θ [rad] from β [rad], β̇ [rad/s], Ω [rad/s] and the pilot input [rad]."""
+        """The blade's pitch command, ``θ_pilot − g (K_β β + K_β̇ β̇/Ω)``.
+
+        Parameters
+        ----------
+        beta : float
+            Flap angle β [rad].
+        beta_dot : float
+            Flap rate β̇ [rad/s].
+        omega_rad_s : float
+            Rotor speed Ω [rad/s], non-zero.
+        pilot : float
+            Pilot pitch input θ_pilot [rad]; default 0.
+        gain : float or None
+            Loop-gain multiplier g [-]; None: the law's own :attr:`gain`.
+
+        Returns
+        -------
+        float
+            Pitch command θ [rad].
+        """
         g = self.gain if gain is None else gain
         return pilot - g * (self.k_beta * beta + self.k_beta_dot * beta_dot / omega_rad_s)
 
@@ -100,7 +119,22 @@ class TppLaw:
 
     @classmethod
     def diagonal(cls, *, k_tilt: float, k_rate: float, gain: float = 1.0) -> "TppLaw":
-        """θ1c from (β1c, β̇1c), θ1s from (β1s, β̇1s), the same gains on both axes."""
+        """θ1c from (β1c, β̇1c), θ1s from (β1s, β̇1s), the same gains on both axes.
+
+        Parameters
+        ----------
+        k_tilt : float
+            Pitch per tip-path-plane tilt [rad/rad].
+        k_rate : float
+            Pitch per tilt rate per radian of azimuth, β̇/Ω [rad/rad].
+        gain : float
+            Loop-gain multiplier g [-]; default 1.
+
+        Returns
+        -------
+        TppLaw
+            With no cross-axis terms.
+        """
         return cls(K=((k_tilt, 0, k_rate, 0), (0, k_tilt, 0, k_rate)), gain=gain)
 
     @classmethod
@@ -121,7 +155,26 @@ class TppLaw:
 
     def command(self, *, beta_1c: float, beta_1s: float, beta_1c_dot: float, beta_1s_dot: float,
                 omega_rad_s: float, pilot=(0.0, 0.0), gain: float | None = None) -> tuple[float, float]:
-        """(θ1c, θ1s) [rad] from the TPP tilt [rad], its rates [rad/s], Ω [rad/s] and the pilot input."""
+        """Cyclic pitch commands, ``pilot − g K [β1c, β1s, β̇1c/Ω, β̇1s/Ω]``.
+
+        Parameters
+        ----------
+        beta_1c, beta_1s : float
+            Tip-path-plane tilt [rad].
+        beta_1c_dot, beta_1s_dot : float
+            Its rates [rad/s].
+        omega_rad_s : float
+            Rotor speed Ω [rad/s], non-zero.
+        pilot : (float, float)
+            Pilot cyclic input (θ1c, θ1s) [rad]; default none.
+        gain : float or None
+            Loop-gain multiplier g [-]; None: the law's own :attr:`gain`.
+
+        Returns
+        -------
+        (float, float)
+            (θ1c, θ1s) [rad].
+        """
         g = self.gain if gain is None else gain
         y = np.array([beta_1c, beta_1s, beta_1c_dot / omega_rad_s, beta_1s_dot / omega_rad_s])
         u = np.asarray(pilot, dtype=float) - g * (self.matrix @ y)

@@ -52,9 +52,9 @@ class Loop:
     C_pitch : numpy.ndarray
         The blade pitch θ at the plant input (actuator output) [rad]; zero rows for an ideal
         actuator, whose θ is u itself.
-    labels : tuple of str
-        Name of each eigenvalue of ``A`` (``np.linalg.eigvals`` order is *not* kept: see
-        :meth:`open_loop_modes`).
+    n_actuator_states : int
+        States of the actuator, the first of ``A`` (all channels) [-]; the names of the
+        eigenvalues come from :meth:`open_loop_modes`.
     """
 
     plant: LinearPlant
@@ -102,12 +102,41 @@ class Loop:
         return self.C @ X
 
     def loop_response(self, w_rad_s, gain: float = 1.0) -> np.ndarray:
-        """``L(jω) = g e^{−jωτ} G(jω)`` [-], shape (n_w, m, m), exact delay."""
+        """The loop broken at the actuator, ``L(jω) = g e^{−jωτ} G(jω)``, with the delay exact.
+
+        Parameters
+        ----------
+        w_rad_s : array_like
+            Frequencies ω [rad/s].
+        gain : float
+            Loop-gain multiplier g [-]; default 1.
+
+        Returns
+        -------
+        numpy.ndarray of complex, shape (n_w, m, m)
+            L at each frequency [-].
+        """
         w = np.atleast_1d(np.asarray(w_rad_s, dtype=float))
         return gain * np.exp(-1j * w * self.tau_s)[:, None, None] * self.rational_response(w)
 
     def characteristic(self, s, gain: float) -> tuple[complex, complex]:
-        """``χ(s) = det(sI − A + g e^{−τs} B C)`` and the Newton ratio ``χ/χ'`` at complex s."""
+        """The closed loop's characteristic quasi-polynomial and its Newton ratio at one point.
+
+        Parameters
+        ----------
+        s : complex
+            Laplace variable [rad/s].
+        gain : float
+            Loop-gain multiplier g [-].
+
+        Returns
+        -------
+        chi : complex
+            ``χ(s) = det(sI − A + g e^{−τs} B C)``.
+        ratio : complex
+            ``χ/χ'`` (by ``χ'/χ = tr(M⁻¹ M')``), the Newton step; 0 where ``M`` is singular
+            (``s`` is a root to working precision), inf where ``χ'/χ`` is 0.
+        """
         n = self.A.shape[0]
         E = gain * np.exp(-s * self.tau_s) * (self.B @ self.C)
         M = s * np.eye(n) - self.A + E
@@ -123,6 +152,19 @@ class Loop:
         """State matrix of the closed loop with ``e^{−τs}`` replaced by an [n/n] Padé approximant.
 
         The delay acts on each of the m law outputs; states ``[loop states, delay states]``.
+
+        Parameters
+        ----------
+        gain : float
+            Loop-gain multiplier g [-].
+        order : int
+            Padé order n, 1 to 10 [-] (:func:`~latency_model.control.linear.data_system.pade_realization`).
+
+        Returns
+        -------
+        numpy.ndarray
+            Square, ``A.shape[0] + m n`` states [1/s]; its eigenvalues approximate the
+            closed-loop poles [rad/s].
         """
         Ad, Bd, Cd, Dd = pade_realization(self.tau_s, order)
         m = self.n_channels

@@ -244,9 +244,22 @@ def multiblade_flap_plant(coeffs, omega_rad_s: float, *, inflow=None, collective
 
 
 def multiblade_coordinates(beta_blades, psi_rad):
-    """β0, β1c, β1s [rad] of blade angles ``(n, N)`` at reference azimuth ``psi_rad`` (n,) [rad].
+    """Collective and cyclic multiblade coordinates of blade flap angles.
 
     Blade i (0-based) is at ``ψ + 2π i / N`` (DESIGN.md §6.1).
+
+    Parameters
+    ----------
+    beta_blades : array_like, shape (n, N) or (N,)
+        Flap angle of each blade at ``n`` instants [rad].
+    psi_rad : array_like, shape (n,)
+        Azimuth of blade 1 at each instant [rad].
+
+    Returns
+    -------
+    beta_0, beta_1c, beta_1s : numpy.ndarray, shape (n,)
+        ``(1/N) Σ β_i``, ``(2/N) Σ β_i cos ψ_i``, ``(2/N) Σ β_i sin ψ_i`` [rad]
+        (:func:`latency_model.delay.multiblade.mbc` also gives the differential mode).
 
     Examples
     --------
