@@ -78,6 +78,8 @@ class Mode:
     Attributes
     ----------
     name : str
+        ``"blade"``, ``"regressing"``, ``"advancing"``, ``"coning"``, ``"actuator"``,
+        ``"inflow"`` or ``"data_lag"``.
     pole_rad_s : complex
         s [rad/s]; for a mode that has split into two real poles, the slower one.
     damping_ratio : float
@@ -96,6 +98,25 @@ class Mode:
 
     @classmethod
     def of(cls, name: str, s: complex) -> "Mode":
+        """The mode of a pole, taken in the upper half-plane.
+
+        Parameters
+        ----------
+        name : str
+            The mode's name.
+        s : complex
+            A pole [rad/s], either of a conjugate pair.
+
+        Returns
+        -------
+        Mode
+
+        Examples
+        --------
+        >>> m = Mode.of("blade", complex(-3.0, -4.0))
+        >>> m.pole_rad_s, m.damping_ratio, round(m.natural_frequency_hz * 2 * math.pi, 12)
+        ((-3+4j), 0.6, 5.0)
+        """
         s = complex(s.real, abs(s.imag))
         r = abs(s)
         return cls(name=name, pole_rad_s=s, damping_ratio=(-s.real / r if r > 0 else 1.0),
@@ -109,6 +130,7 @@ class ClosedLoopPoles:
     Attributes
     ----------
     gain : float
+        Loop-gain multiplier g [-].
     poles_rad_s : numpy.ndarray
         Every pole found [rad/s] (the delay's own far-left poles included), sorted by real part,
         rightmost last.
@@ -155,10 +177,11 @@ class Margins:
     Attributes
     ----------
     gain : float
-        The loop gain g they are for.
+        The loop gain g they are for [-].
     gain_margin : float
         Factor on g to the stability limit [-] (inf when no locus crosses the negative axis).
     gain_margin_db : float
+        The same in dB [dB].
     phase_margin_deg : float
         For a stable loop, the smallest extra phase *lag* at a gain crossover that puts a locus
         on −1, ``min (180° + ∠L) mod 360°`` in [0°, 360°) (a crossover with phase lead, where
@@ -230,11 +253,26 @@ def _reference_frequencies(loop: Loop) -> np.ndarray:
 
 
 def frequency_grid(loop: Loop, gain: float = 1.0, log_points: int = LOG_POINTS) -> np.ndarray:
-    """The frequency grid [rad/s] the margin, limit and cost functions search.
+    """The frequency grid the margin, limit and cost functions search.
 
     From 1e-4 to 1e4 times the largest open-loop |pole| (logarithmic), extended until
     ``|g G(jω)| < 0.1``; dense around each open-loop mode; with a delay, a linear grid of steps
     0.02/τ up to 400/τ. Sorted, unique, starting at 0 (or above it, with a pole at s = 0).
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop; its open-loop poles, Ω and τ place the points.
+    gain : float
+        Loop-gain multiplier g [-] the upper end is extended for; default 1.
+    log_points : int
+        Points of the logarithmic part [-]; default :data:`LOG_POINTS` (the cost uses
+        :data:`COST_LOG_POINTS`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Frequencies ω [rad/s], increasing.
     """
     p = _reference_frequencies(loop)
     w_ref = max(float(np.max(np.abs(p))) if p.size else 1.0, loop.plant.omega_rad_s)
@@ -317,6 +355,7 @@ def margins(loop: Loop, gain: float = 1.0) -> Margins:
     Parameters
     ----------
     loop : Loop
+        The loop (:func:`~latency_model.control.linear.loop.build_loop`).
     gain : float
         Loop-gain multiplier g [-].
 
@@ -367,6 +406,23 @@ def encirclements(loop: Loop, gain: float) -> int:
     """Clockwise encirclements of the origin by ``det(I + L(jω))``, ω from −∞ to ∞ (exact delay).
 
     The open loop is stable, so this is the number of closed-loop poles in the right half-plane.
+
+    Parameters
+    ----------
+    loop : Loop
+        A loop whose open loop is strictly stable.
+    gain : float
+        Loop-gain multiplier g [-].
+
+    Returns
+    -------
+    int
+        Encirclements [-], ≥ 0 for a strictly stable open loop; 0 means a stable closed loop.
+
+    Raises
+    ------
+    ValueError
+        When the open loop has a pole on the imaginary axis or to its right.
     """
     w = frequency_grid(loop, gain)
     if w[0] != 0.0 or np.max(np.linalg.eigvals(loop.A).real) >= 0:
@@ -387,6 +443,8 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
     method : str
         ``"crossing"`` (``min 1/|λ_i|`` where a characteristic locus crosses the negative real
         axis, refined by brentq) or ``"nyquist"`` (bisection on :func:`encirclements`, to ``rtol``).
+    rtol : float
+        Relative width of the final bracket of ``"nyquist"`` [-]; default 1e-6.
 
     Returns
     -------
@@ -470,6 +528,24 @@ def root_locus(loop: Loop, gains, *, method: str = "exact", pade_order: int = PA
     At each gain every root is found (:func:`closed_loop_poles`'s method) and each named mode
     moves to the nearest one (an assignment that keeps modes apart); the open-loop modes at
     g = 0 give the names.
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop.
+    gains : array_like
+        Loop-gain multipliers g [-], increasing from near 0 in steps small enough for the
+        continuation (:data:`CONTINUATION_STEPS` to a gain is what :func:`closed_loop_poles` takes).
+    method : {"exact", "pade"}
+        As :func:`closed_loop_poles`.
+    pade_order : int
+        Padé order of the seeds or model [-]; default :data:`PADE_SEED_ORDER`.
+
+    Returns
+    -------
+    RootLocus
+        One row of poles [rad/s] per gain, one column per open-loop mode. A mode keeps its
+        last pole at a gain where fewer roots than modes were found.
     """
     from scipy.optimize import linear_sum_assignment
 
@@ -496,6 +572,7 @@ def closed_loop_poles(loop: Loop, gain: float, *, method: str = "exact", pade_or
     Parameters
     ----------
     loop : Loop
+        The loop.
     gain : float
         g [-], >= 0.
     method : str
@@ -506,6 +583,11 @@ def closed_loop_poles(loop: Loop, gain: float, *, method: str = "exact", pade_or
         Order of the Padé seeds or model [-].
     steps : int
         Continuation steps from g = 0 that name the modes [-].
+
+    Returns
+    -------
+    ClosedLoopPoles
+        Every distinct pole found [rad/s] and the named modes.
 
     Examples
     --------
@@ -550,10 +632,24 @@ def _closed_loop_maps(loop: Loop, w: np.ndarray, gain: float):
 
 
 def closed_loop_response(loop: Loop, gain: float, f_hz) -> np.ndarray:
-    """Closed-loop response from the pilot/test input (added to the command) to the cost
-    outputs (β, or β1c and β1s) [rad/rad], shape (n_f, n_z, m), exact delay.
+    """Closed-loop response from the pilot/test input (added to the command) to the cost outputs, exact delay.
 
     This is what a chirp on the test input of the discrete-event loop identifies.
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop.
+    gain : float
+        Loop-gain multiplier g [-].
+    f_hz : array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    numpy.ndarray of complex, shape (n_f, n_z, m)
+        From each of the m command channels to each cost output (β, or β1c and β1s)
+        [rad/rad].
     """
     w = 2 * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
     PhiB, _, S = _closed_loop_maps(loop, w, gain)
@@ -568,6 +664,7 @@ def quadratic_cost(loop: Loop, gain: float, disturbance: PitchDisturbance | None
     Parameters
     ----------
     loop : Loop
+        The loop.
     gain : float
         g [-].
     disturbance : PitchDisturbance or None
@@ -575,7 +672,9 @@ def quadratic_cost(loop: Loop, gain: float, disturbance: PitchDisturbance | None
     control_weight : float
         Weight on the variance of the actuator command [-].
     method : str
-        ``"frequency"`` (exact delay) or ``"lyapunov"`` (Padé of ``pade_order``, default 6).
+        ``"frequency"`` (exact delay) or ``"lyapunov"`` (Padé of ``pade_order``).
+    pade_order : int
+        Padé order of the ``"lyapunov"`` model [-]; default :data:`LYAPUNOV_PADE_ORDER` (6).
 
     Returns
     -------
