@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-#: Delay-table columns, in order, with their units.
+#: Delay-table columns, in order; the unit is in the name (``_s`` [s], ``_hz`` [Hz], ``_deg`` [deg],
+#: none [-]).
 ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mean_s", "latency_max_s",
             "latency_jitter_s", "tau_time_domain_s", "tau_frequency_domain_s", "tau_xcorr_s", "tau_sigma_s",
             "tau_sigma_time_domain_s",
@@ -18,7 +19,24 @@ ROW_KEYS = ["frame_period_s", "cycle_max_s", "slack_s", "overruns", "latency_mea
 
 
 def delay_row(s: dict, varied: dict | None = None) -> dict:
-    """One delay-table row from a summary: the varied keys, then :data:`ROW_KEYS`."""
+    """One delay-table row from a summary: the varied keys, then :data:`ROW_KEYS`.
+
+    Parameters
+    ----------
+    s : dict
+        A run's summary (:func:`latency_model.results.timing.summarize`, with the delay
+        entries of a physics run when there are any; without them those cells are None).
+    varied : dict or None
+        The settings a sweep varied for this run, put first (e.g. ``{"uart.baud": ...}``);
+        None: none.
+
+    Returns
+    -------
+    dict
+        ``varied``, then :data:`ROW_KEYS` (times [s], Padé coefficients NaN past the
+        chosen order), then the closed-loop columns when the scenario closes the loop,
+        and ``error`` when the delay fit failed.
+    """
     row = dict(varied or {})
     lat = s["latency_s"]
     ed = s.get("equivalent_delay_s") or {}
@@ -63,7 +81,7 @@ def delay_row(s: dict, varied: dict | None = None) -> dict:
         vals = list(coef.get(key) or [])
         for i in range(4):
             row[f"pade_{key}_{i}"] = vals[i] if i < len(vals) else math.nan
-    # Closed-loop columns (issue 8), only when the scenario closes the loop: the linear
+    # Closed-loop columns, only when the scenario closes the loop: the linear
     # prediction with the recommended model (latency_model.results.loop).
     from latency_model.results.loop import loop_columns
 

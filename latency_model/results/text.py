@@ -84,7 +84,7 @@ def format_summary(s: dict) -> str:
         lines.append(format_delay_table([row]))
     elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
         lines.append(f"delay           not fitted: {s['delay_fit']['error']}")
-    for w in s.get("warnings") or []:  # start-up and overrun flags (issue 11)
+    for w in s.get("warnings") or []:  # start-up and overrun flags
         lines.append(f"WARNING         {w}")
     return "\n".join(lines)
 

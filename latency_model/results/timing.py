@@ -64,8 +64,20 @@ def three_slacks(frames) -> dict:
 def summarize(model, frames) -> dict:
     """The run's summary (plain JSON types). See the README for every key.
 
-    ``frames``: the frames table (:func:`latency_model.records.frame_columns`, or its
-    DataFrame)."""
+    Parameters
+    ----------
+    model : Model
+        The finished run (links, hub, host, clock and the scenario it was built from).
+    frames : ColumnTable or pandas.DataFrame
+        Its frames table (:func:`latency_model.records.frame_columns`, or its DataFrame).
+
+    Returns
+    -------
+    dict
+        Counts [-], times [s], rates [Hz] and [baud], byte counts [bytes] and the
+        closed-form ``limits`` (:func:`latency_model.limits.limits`); the scenario itself
+        under ``scenario``. Statistics over no frame are None.
+    """
     scn = model.scenario
     taken = ~_col(frames, "skipped").astype(bool, copy=False)
     trig = _col(frames, "trigger_s")
@@ -168,7 +180,7 @@ def summarize(model, frames) -> dict:
             "lost_pulses": int(model.clock.lost_edges),
         },
         "bytes": {**byte_accounting(model),
-                  # The counts the summary had before the accounting (kept for their readers).
+                  # The links' raw send counts and the host's own accounting, beside the balance.
                   "slipring_sent": model.slipring.bytes_sent, "databus_sent": model.databus.bytes_sent,
                   "host": model.host.accounting},
         "scenario": scn.model_dump(mode="json"),
@@ -201,7 +213,7 @@ def _host_rejected(acc: dict) -> dict:
 
 
 def byte_accounting(model) -> dict:
-    """Where every byte went, per link and in total (issue 7, item 4) [byte].
+    """Where every byte went, per link and in total [bytes].
 
     For each link, ``sent + inserted == delivered + rejected + dropped + in_flight``
     (``balanced``), with the reasons in ``rejected_by_reason`` and ``dropped_by_reason``:
@@ -269,11 +281,24 @@ def injected_faults(model) -> list[dict]:
 
 
 def link_entries(model, t_end_s: float) -> dict:
-    """One entry per link, each hub port's databus by its port name and ``slipring``:
-    ``utilization`` [-] (wire time over the run), ``bytes_per_frame`` (of one undisturbed
-    frame: on a port, the sample command, a request per board and the replies; on the
-    slipring, the hub packet and every relayed reply) [byte], and ``dropped_bytes`` (relayed bytes
-    the hub dropped on a full buffer; a databus has no buffer to overflow) [byte]."""
+    """One entry per link: each hub port's databus by its port name, and ``slipring``.
+
+    Parameters
+    ----------
+    model : Model
+        The finished run.
+    t_end_s : float
+        End of the run [s]: utilisation counts the blocks that started before it.
+
+    Returns
+    -------
+    dict of str to dict
+        Per link: ``utilization`` [-] (wire time over the run), ``bytes_per_frame`` (of
+        one undisturbed frame: on a port, the sample command, a request per board and the
+        replies; on the slipring, the hub packet and every relayed reply) [bytes], and
+        ``dropped_bytes`` (relayed bytes the hub dropped on a full buffer; a databus has
+        no buffer to overflow) [bytes].
+    """
     hw = model.hardware
     cmd = hw.hub.command_bytes
     layouts = {b.name: b.layout for b in hw.boards}
@@ -292,6 +317,6 @@ def link_entries(model, t_end_s: float) -> dict:
 
 
 def ideal_params(cp) -> dict:
-    """CycleParams fields with every processing latency zeroed."""
+    """CycleParams fields with every processing latency zeroed (the wire-bound cycle) [s]."""
     return {**cp.__dict__, "isr_latency_s": 0.0, "packet_build_s": 0.0, "command_handling_s": 0.0,
             "turnaround_s": 0.0, "relay_latency_s": 0.0, "rx_latency_s": 0.0, "compute_s": 0.0}
