@@ -28,13 +28,20 @@ class CycleParams:
     databus_byte_s, slipring_byte_s : float
         Character times of the two links [s].
     hub_packet_bytes, command_bytes : int
+        Hub packet size, and size of each databus command [bytes] (23 and 4 in the paper).
     reply_bytes : tuple of int
         Reply size of each board in polling order [byte].
     hub_adc_busy_s : float
         Hub A/D start to last conversion done [s].
     isr_latency_s, packet_build_s, command_handling_s, turnaround_s, relay_latency_s : float
+        Firmware times [s]: trigger to interrupt service, hub packet build, a board's
+        command handling, the bus turnaround between talkers, and the hub's relay of a
+        received byte.
     fifo_depth : int
+        Transmit FIFO of the hub's slipring UART [bytes] (dsPIC33F: 4).
     request_after : {"tx_complete", "fifo_loaded"}
+        When the hub starts polling: after its packet's last byte has left the slipring,
+        or as soon as the rest of the packet fits in the FIFO.
     rx_latency_s, compute_s : float
         Host latencies [s].
     reply_ports : tuple of int or None

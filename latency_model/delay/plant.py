@@ -211,28 +211,7 @@ class PlantResponses:
 
 
 def plant_responses(result, dt_s: float = 2e-3) -> PlantResponses:
-    """Identify both plant responses from a chirp run and compare them with the analytic ones.
-
-    Pitch → tip-path plane: the lateral-cyclic input and β1s of the flap model, resampled
-    on a uniform grid of ``dt_s``, over the chirp's band (the top 5 % left out of the
-    comparison: reached only at the end of the record). Flap → accelerometer: the true β
-    and the outboard accelerometer of a blade board on the observed blade, at the sample
-    instants, from 0.5 Hz to 3/rev.
-
-    Parameters
-    ----------
-    result : RunResult
-        A finished physics run with a chirp on ``inputs.lateral_cyclic`` (another input
-        kind is analysed over 0.1 to 10 Hz).
-    dt_s : float
-        Grid step of the pitch → tip-path-plane record [s]; default 2 ms (250 Hz, ample
-        for a sweep to 10 Hz; the band is capped at 0.4/``dt_s``).
-
-    Returns
-    -------
-    PlantResponses
-        Errors against the analytic responses in dB and deg, and the curves.
-    """
+    """Identify both plant responses from a chirp run and compare them with the analytic ones."""
     m = result.model
     scn = m.scenario
     omega = float(m.rotor_speed.omega(0.0))
