@@ -84,6 +84,13 @@ def periodic_regime(cycle_s: float, hub_busy_s: float, ready_s: float, intervals
     intervals_s : sequence of float
         Trigger-to-trigger intervals of one rev, from the 1/rev edge [s].
 
+    Returns
+    -------
+    SteadyState
+        Slacks and carry-over of the third rev, which is periodic when the recursion
+        settles (the carry-over at the start of rev 3 no larger than at rev 2, within
+        :data:`PERIODIC_TOL_S`).
+
     Examples
     --------
     The paper's rig at 128 samples/rev and 484.2 kbaud: the cycle (1564.7 us) is longer
@@ -119,6 +126,3 @@ def periodic_regime(cycle_s: float, hub_busy_s: float, ready_s: float, intervals
         own = float(np.min(t - hub_busy_s))
         binding = "slipring_carry_over" if carry > 0.0 and hub_slack < own else "hub_busy"
     return SteadyState(fits, binding, hub_slack, cycle_slack, carry, growth)
-
-
-
