@@ -112,7 +112,7 @@ def snapshot_case(scenario, overrides, duration_s, keep_frames) -> dict:
     }
     text = lm.format_summary(r.summary)
     return {"frames": r.frames.copy(), "traces": None if r.traces is None else r.traces.copy(),
-            "summary": r.summary, "text": text, "transmissions": r.transmissions(), "txs": txs,
+            "summary": r.summary.as_dict() if hasattr(r.summary, "as_dict") else r.summary, "text": text, "transmissions": r.transmissions(), "txs": txs,
             "observer": obs, "counters": counters}
 
 

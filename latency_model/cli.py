@@ -348,7 +348,7 @@ def _faults(args, overrides, out: _Out) -> int:
     if args.json:
         out.result(json.dumps(clean_json([asdict(r) for r in rows]), indent=2))
     else:
-        b = result.summary.get("bytes") or {}
+        b = result.summary.timing.bytes
         lines = [f"fault table: {scn.name} ({len(rows)} faults, {scn.duration_s:g} s)", format_fault_table(rows)]
         if b:
             lines.append(f"bytes: sent {b.get('sent')}, inserted {b.get('inserted', 0)}, delivered "
@@ -361,7 +361,7 @@ def _faults(args, overrides, out: _Out) -> int:
         out.result("\n".join(lines))
     try:
         written = write_fault_table(rows, args.out)
-        written.append(write_json(result.summary, args.out / "summary.json"))
+        written.append(write_json(result.summary.as_dict(), args.out / "summary.json"))
 
         written.extend(sweep.write_tables(pd.DataFrame(table_rows), args.out))
 

@@ -105,18 +105,18 @@ def correlation_figure(result):
         Four panels, angles in [deg], rates in [deg/s], accelerations in [deg/s²].
     """
     tr = result.traces
-    s = result.summary
+    est = result.summary.physics.estimate
     scn = result.model.scenario
     t = tr["t_sample_s"].to_numpy()
-    after = tr[t >= t[0] + (s["estimate"]["transient_s"] or 0.0)]
+    after = tr[t >= t[0] + (est["transient_s"] or 0.0)]
     # Mathtext, not combining characters: a hat over a dot renders as one glyph in no font.
     panels = [
         (tr["beta_true_rad"], tr["beta_recon_rad"], r"flap $\beta$", r"reconstructed $\beta$", "deg",
          s["reconstruction"], _reconstruction_title(scn)),
         (after["beta_true_rad"], after["beta_hat_rad"], r"flap $\beta$", r"estimate $\hat{\beta}$", "deg",
-         s["estimate"], _estimate_title(scn, "Figure 16", "flap estimate")),
+         est, _estimate_title(scn, "Figure 16", "flap estimate")),
         (after["beta_dot_true_rad_s"], after["beta_dot_hat_rad_s"], r"flap rate $\dot{\beta}$",
-         r"estimate $\dot{\hat{\beta}}$", "deg/s", s["estimate"]["beta_dot"],
+         r"estimate $\dot{\hat{\beta}}$", "deg/s", est["beta_dot"],
          _estimate_title(scn, "Figure 17", "flap-rate estimate")),
         (tr["beta_ddot_true_rad_s2"], tr["beta_ddot_recon_rad_s2"], r"flap acceleration $\ddot{\beta}$",
          r"reconstructed $\ddot{\beta}$", "deg/s²", s["reconstruction"]["beta_ddot"],
@@ -164,7 +164,7 @@ def transient_figure(result, span_s: float = 0.6):
     ax.plot(t[sel], _deg(tr["beta_true_rad"][sel]), lw=1.0, label="flap model β")
     ax.step(tr["estimate_s"][sel], _deg(tr["beta_hat_rad"][sel]), where="post", lw=0.9,
             label="held estimate β̂ (from its availability)")
-    tr_s = result.summary["estimate"]["transient_s"]
+    tr_s = result.summary.physics.estimate["transient_s"]
     if tr_s is not None:
         ax.axvline(t[0] + tr_s, color="k", ls="--", lw=0.8, label=f"end of transient ({tr_s * 1e3:.0f} ms)")
     ax.set_xlabel("time [s]")

@@ -38,7 +38,7 @@ def port_timeline(result, frame: int = 2):
                         va="center", fontsize=6)
     ax.set_yticks(range(len(links)), links)
     ax.set_xlabel("time after the trigger [ms]")
-    period = float(result.summary["frame_period_s"]) * 1e3
+    period = float(result.summary.timing.frame_period_s) * 1e3
     ax.axvline(period, color="r", linestyle="--", linewidth=0.8)
     ax.text(period, len(links) - 0.5, " next trigger", color="r", fontsize=7, va="bottom")
     handles = [ax.bar(0, 0, color=c, label=k) for k, c in _KIND_COLOURS.items()]

@@ -167,7 +167,7 @@ def timeline_figure(result, frame: int | None = None):
     ax.set_ylim(-1.05, 2.08)
     ax.set_xlim(lo_us, hi_us)
     ax.set_xlabel("time from trigger [us]")
-    bauds = result.summary["baud_actual"]
+    bauds = result.summary.timing.baud_actual
     baud = (bauds.get(model.databus.name) or bauds["databus"])["actual"]
     state = "skipped" if bool(row["skipped"]) else (f"cycle {cycle_s * 1e6:.1f} us" if math.isfinite(cycle_s)
                                                      else "incomplete")

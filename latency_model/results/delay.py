@@ -41,12 +41,29 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     system's delay). Short HELD runs between VALID estimates (at most
     ``observer.hold_frames``: a lost packet) are part of the record (:func:`bridge_held`).
 
-    Raises ValueError when the record cannot be fitted (too short, no coherent band, no
-    long enough valid stretch).
+    Parameters
+    ----------
+    result : RunResult
+        A finished physics run (its model, traces and frames tables, and summary).
+    crossover_hz : sequence of float
+        Extra frequencies at which the phase loss of the recommended delay is reported [Hz]
+        (the 1/rev and 2/rev always are).
+    points_per_sample : int
+        Grid points per sample period of the fits' common grid [-] (the step is
+        T/(m + 0.618...), incommensurate with the sample period).
+
+    Returns
+    -------
+    DelayReport
+        The three fits with their 1σ, the equivalent models, the decomposition and the recommendation.
+
+    Raises
+    ------
+    ValueError
+        When the record cannot be fitted (too short, no coherent band, no long enough valid stretch).
     """
     model = result.model
     tr = result.trace_table  # ColumnTable: columns are arrays
-    s = result.summary
     scn = model.scenario
     blade = scn.observer.blade - 1
     omega = float(model.rotor_speed.omega(0.0))
@@ -72,7 +89,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     t_av = tr["estimate_s"][ok]
     yv = tr["beta_hat_rad"][ok]
     T = float(np.median(np.diff(t_samp_all)))
-    t_start = t_samp_all[0] + (s["estimate"]["transient_s"] or 0.0) + T
+    t_start = t_samp_all[0] + (result.summary.physics.estimate["transient_s"] or 0.0) + T
     if stretch_start is not None:
         # The filter restarted at the stretch: its own transient, from its first update.
         ts = t_samp_all[ok]
@@ -171,7 +188,28 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
 
 
 def plant_responses(result, dt_s: float = 2e-3) -> PlantResponses:
-    """Identify both plant responses from a chirp run and compare them with the analytic ones."""
+    """Identify both plant responses from a chirp run and compare them with the analytic ones.
+
+    Pitch → tip-path plane: the lateral-cyclic input and β1s of the flap model, resampled
+    on a uniform grid of ``dt_s``, over the chirp's band (the top 5 % left out of the
+    comparison: reached only at the end of the record). Flap → accelerometer: the true β
+    and the outboard accelerometer of a blade board on the observed blade, at the sample
+    instants, from 0.5 Hz to 3/rev.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished physics run with a chirp on ``inputs.lateral_cyclic`` (another input
+        kind is analysed over 0.1 to 10 Hz).
+    dt_s : float
+        Grid step of the pitch → tip-path-plane record [s]; default 2 ms (250 Hz, ample
+        for a sweep to 10 Hz; the band is capped at 0.4/``dt_s``).
+
+    Returns
+    -------
+    PlantResponses
+        Errors against the analytic responses in dB and deg, and the curves.
+    """
     m = result.model
     scn = m.scenario
     omega = float(m.rotor_speed.omega(0.0))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,7 @@ def _write_table(df, out: Path, name: str) -> list[Path]:
 
 def clean_json(o):
     """A copy with non-finite floats as None (JSON has no inf or NaN)."""
-    if isinstance(o, dict):
+    if isinstance(o, Mapping):
         return {k: clean_json(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
         return [clean_json(v) for v in o]

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from latency_model.results.summary import PhysicsSummary
 from latency_model.records import ColumnTable, column as _col
 from latency_model.physics.metrics import correlation, transient_end_s
 from latency_model.physics.observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
@@ -177,15 +178,8 @@ def error_peaks(traces, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict
             "invalid": int((win & (st == INVALID)).sum())}
 
 
-def physics_summary(model, traces) -> dict:
-    """``reconstruction``, ``estimate``, ``observer`` and ``estimate_status`` entries of
-    the summary.
-
-    **Status rule** (issue 7): the reconstruction and estimate metrics are over the VALID
-    updates only (HELD, COASTING, REDUCED and INVALID ones are counted in
-    ``estimate.excluded_updates`` and named in a warning); ``estimate_status`` gives the
-    count and time of every status (:func:`status_summary`). A record that is all VALID
-    gives the metrics it gave before statuses existed, bit for bit."""
+def _physics_entries(model, traces) -> dict:
+    """The entries of :func:`physics_summary`, by name."""
     obs = model.observer
     scn = model.scenario
     om = float(model.rotor_speed.omega(0.0))
@@ -197,7 +191,7 @@ def physics_summary(model, traces) -> dict:
     # The reconstruction divides by the host's Ω²: the updates with an assumed Ω (before
     # two 1/rev toggles, flagged) are left out of its metrics too.
     known = obs.omega_known_from_s
-    # Status rule (issue 7): every metric is over the VALID updates only; the others
+    # Status rule: every metric is over the VALID updates only; the others
     # (held, coasting, reduced-sensor, invalid) are counted in ``excluded_updates``.
     status = _col(traces, "status")
     valid = metric_rows(model, traces)
@@ -271,6 +265,27 @@ def physics_summary(model, traces) -> dict:
     out["warnings"] = warnings
     return out
 
+
+
+def physics_summary(model, traces) -> PhysicsSummary:
+    """The physics part of the run summary (:class:`~latency_model.results.summary.PhysicsSummary`).
+
+    **Status rule**: the reconstruction and estimate metrics are over the VALID updates only (HELD,
+    COASTING, REDUCED and INVALID ones are counted in ``estimate.excluded_updates`` and named in a warning);
+    ``estimate_status`` gives the count and time of every status (:func:`status_summary`).
+
+    Parameters
+    ----------
+    model : Model
+        A finished model with the flap physics.
+    traces : ColumnTable
+        Its traces table (:func:`trace_columns`).
+
+    Returns
+    -------
+    PhysicsSummary
+    """
+    return PhysicsSummary(**_physics_entries(model, traces))
 
 # -- the multiblade estimate ------------------------------------------------------------
 #: Grid points per sample period of the multiblade comparison (on an incommensurate grid).

@@ -14,6 +14,7 @@ from latency_model.results.delay import analyze, plant_responses
 from latency_model import drawing
 from latency_model.delay.export import write_exports
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
+from latency_model.results.summary import DelaySummary, RunSummary
 from latency_model.runner import Model
 from latency_model.scenario import resolve
 from threadpoolctl import threadpool_limits
@@ -45,8 +46,9 @@ class RunResult:
     frame_table : ColumnTable
         One row per trigger, row ``k`` frame ``k`` (see
         :func:`latency_model.records.frame_columns`); :attr:`frames` is its DataFrame.
-    summary : dict
-        Plain-JSON summary (``summary.json``).
+    summary : RunSummary
+        The typed summary (:class:`~latency_model.results.summary.RunSummary`); ``summary.as_dict()`` is
+        ``summary.json``, and it reads as that mapping too (``summary["overruns"]``).
     model : Model or None
         The components, for timing diagrams and invariant checks (not pickled to workers).
     trace_table : ColumnTable or None
@@ -61,7 +63,7 @@ class RunResult:
     """
 
     frame_table: ColumnTable
-    summary: dict
+    summary: RunSummary
     model: object = field(default=None, repr=False)
     trace_table: ColumnTable | None = None
     delay: object | None = field(default=None, repr=False)
@@ -102,24 +104,19 @@ class RunResult:
     def _from_model(cls, model) -> "RunResult":
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
         frames = frame_columns(model.frames, offsets)
-        summary = summarize(model, frames)
-        traces = None
-        if model.observer is not None:
-            traces = trace_columns(model, frames)
-            summary.update(physics_summary(model, traces))
-            # The multiblade estimate, when two or more blades are instrumented (issue 11).
-            mb = multiblade_summary(model, frames)
-            if mb is not None:
-                summary["multiblade"] = mb
-            result = cls(frames, summary, model, traces)
-            result.delay, why = delay_analysis(result, model.scenario)
-            if result.delay is not None:
-                summary.update(result.delay.summary())
-            else:
-                summary.update({"equivalent_delay_s": None, "recommended": None, "delay_fit": {"error": why}})
-            summary["scenario"] = summary.pop("scenario")
-            return result
-        return cls(frames, summary, model, traces)
+        timing = summarize(model, frames)
+        if model.observer is None:
+            return cls(frames, RunSummary(timing=timing), model, None)
+        traces = trace_columns(model, frames)
+        physics = physics_summary(model, traces)
+        # The multiblade estimate, when two or more blades are instrumented.
+        multiblade = multiblade_summary(model, frames)
+        partial = RunSummary(timing=timing, physics=physics, multiblade=multiblade)
+        result = cls(frames, partial, model, traces)
+        result.delay, why = delay_analysis(result, model.scenario)
+        delay = DelaySummary.not_fitted(why) if result.delay is None else DelaySummary.of_report(result.delay.summary())
+        result.summary = RunSummary(timing=timing, physics=physics, multiblade=multiblade, delay=delay)
+        return result
 
     #: The figures :meth:`plot` draws, and the :mod:`latency_model.plots` function of each.
     PLOTS = ("timeline", "history", "correlation", "transient", "bode", "plant")
@@ -175,7 +172,7 @@ class RunResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = []
-        written.append(write_json(self.summary, out / "summary.json"))
+        written.append(write_json(self.summary.as_dict(), out / "summary.json"))
         for name, df in (("frames", self.frames), ("traces", self.traces)):
             if df is not None:
                 written.extend(_write_table(df, out, name))

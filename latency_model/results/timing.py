@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from latency_model.results.summary import TimingSummary
 from latency_model.closed_form import critical_path_byte_times, cycle_times
 from latency_model.records import column as _col
 from latency_model.limits import limits as steady_limits
@@ -62,7 +63,7 @@ def three_slacks(frames) -> dict:
     return out
 
 
-def summarize(model, frames) -> dict:
+def summarize(model, frames) -> TimingSummary:
     """The run's summary (plain JSON types). See the README for every key.
 
     Parameters
@@ -129,33 +130,33 @@ def summarize(model, frames) -> dict:
                 "bits_per_byte": lt.bits_per_byte, "byte_s": lt.byte_s}
 
     same_baud = model.databus_timing.byte_s == model.slipring_timing.byte_s
-    return {
-        "scenario_name": scn.name,
-        "seed": scn.seed,
-        "duration_s": scn.duration_s,
-        "frame_period_s": frame_period,
-        "frame_period_min_s": frame_period_min,
-        "samples_per_s": samples_per_s,
-        "triggers": int(len(frames)),
-        "frames": int(taken.sum()),
-        "frames_complete": int((~np.isnan(_col(frames, "host_frame_s")[taken])).sum()),
-        "overruns": int(_col(frames, "skipped").sum()),
-        "timeouts": int(model.hub.timeouts),
-        "bytes_per_frame": {"slipring": slip_bytes, "databus": bus_bytes},
-        "slipring_bitrate_bps": slip_bytes * sr_bits * samples_per_s,
-        "hub_busy_s": hub_busy,
-        "hub_slack_s": slacks["hub"],
-        "cycle_s": cycle,
-        "cycle_slack_s": slacks["cycle"],
-        "latency_s": latency,
-        "latency_slack_s": slacks["latency"],
-        "slack_s": slacks["hub"],
-        "adc_skew_s": max(a.skew_s for a in adcs),
-        "adc_start_after_trigger_s": board_age,
-        "utilization": {"databus": _link_utilization(model.databus, scn.duration_s),
-                        "slipring": _link_utilization(model.slipring, scn.duration_s)},
-        "baud_actual": {"databus": baud(model.databus_timing), "slipring": baud(model.slipring_timing)},
-        "critical_path": {
+    return TimingSummary(
+        scenario_name=scn.name,
+        seed=scn.seed,
+        duration_s=scn.duration_s,
+        frame_period_s=frame_period,
+        frame_period_min_s=frame_period_min,
+        samples_per_s=samples_per_s,
+        triggers=int(len(frames)),
+        frames=int(taken.sum()),
+        frames_complete=int((~np.isnan(_col(frames, "host_frame_s")[taken])).sum()),
+        overruns=int(_col(frames, "skipped").sum()),
+        timeouts=int(model.hub.timeouts),
+        bytes_per_frame={"slipring": slip_bytes, "databus": bus_bytes},
+        slipring_bitrate_bps=slip_bytes * sr_bits * samples_per_s,
+        hub_busy_s=hub_busy,
+        hub_slack_s=slacks["hub"],
+        cycle_s=cycle,
+        cycle_slack_s=slacks["cycle"],
+        latency_s=latency,
+        latency_slack_s=slacks["latency"],
+        slack_s=slacks["hub"],
+        adc_skew_s=max(a.skew_s for a in adcs),
+        adc_start_after_trigger_s=board_age,
+        utilization={"databus": _link_utilization(model.databus, scn.duration_s),
+                     "slipring": _link_utilization(model.slipring, scn.duration_s)},
+        baud_actual={"databus": baud(model.databus_timing), "slipring": baud(model.slipring_timing)},
+        critical_path={
             "byte_times": critical_path_byte_times(model.hub_layout.n_bytes, scn.packets.command_bytes,
                                                    [lay.n_bytes for lay in model.board_layouts])
             if same_baud else None,
@@ -166,9 +167,9 @@ def summarize(model, frames) -> dict:
             "min_baud_ideal_bps": limits["min_baud_ideal_bps"],
             "max_samples_per_rev": limits["max_samples_per_rev"],
         },
-        "limits": limits,
-        "links": links,
-        "faults": {
+        limits=limits,
+        links=links,
+        faults={
             **({"line": {name: dict(link.fault_counts) for name, link in
                          [*model.buses.items(), ("slipring", model.slipring)] if link._faults is not None}}
                if model.fault_plan else {}),
@@ -179,13 +180,13 @@ def summarize(model, frames) -> dict:
             "short_revs": int(model.clock.short_revs),
             "lost_pulses": int(model.clock.lost_edges),
         },
-        "bytes": {**byte_accounting(model),
+        bytes={**byte_accounting(model),
                   # The links' raw send counts and the host's own accounting, beside the balance.
                   "slipring_sent": model.slipring.bytes_sent, "databus_sent": model.databus.bytes_sent,
                   "host": model.host.accounting},
-        "scenario": scn.model_dump(mode="json"),
-        **({"injected_faults": injected_faults(model)} if model.fault_plan else {}),
-    }
+        scenario=scn.model_dump(mode="json"),
+        injected_faults=injected_faults(model) if model.fault_plan else None,
+    )
 
 
 #: The byte counts of :func:`byte_accounting`, in the order of the balance.

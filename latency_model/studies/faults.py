@@ -126,7 +126,7 @@ def fault_table(result) -> list[FaultRow]:
     t_est = tr["estimate_s"].to_numpy(dtype=float)
     status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
     err = np.abs(tr["beta_hat_rad"].to_numpy(dtype=float) - tr["beta_true_rad"].to_numpy(dtype=float))
-    start_up = (result.summary.get("startup") or {}).get("metrics_from_s")
+    start_up = (result.summary.physics.startup or {}).get("metrics_from_s")
     if start_up is not None:
         # The run's own start-up transient is no fault's doing (and is not flagged).
         early = tr["t_sample_s"].to_numpy(dtype=float) < float(start_up)

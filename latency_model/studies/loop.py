@@ -403,7 +403,7 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     law = _law(scn)
     act = actuator_spec(scn)
     if tpp:
-        ds = multiblade_data_systems(rep, delay_result.summary.get("multiblade"), plant.omega_rad_s,
+        ds = multiblade_data_systems(rep, delay_result.summary.multiblade, plant.omega_rad_s,
                                      c.tpp_azimuth)
     else:
         ds = data_systems(rep, rev_hz)
