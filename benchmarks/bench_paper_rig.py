@@ -1,6 +1,6 @@
 """Benchmark: the paper's rig for 30 s of simulated time, against 1,000,000 bare SimPy timeouts.
 
-Prints every speed figure of issue 10's "Must show", each as a ratio to the bare
+Prints each speed figure of the paper's rig as a ratio to the bare
 timeouts measured in the same process (the machine's speed cancels out; on a shared
 machine, repeat and read the range):
 
@@ -18,7 +18,7 @@ machine, repeat and read the range):
 Each figure is the best of ``--repeat`` runs over the best of the bare timeouts (on a
 busy machine both minima are the least disturbed runs), with the range and median of each
 run's ratio to the bare timeouts measured just before it. On a shared virtual machine
-whose speed drifts over seconds (the bare timeouts alone ranged over 2x on 2026-12-20)
+whose speed drifts over seconds (the bare timeouts alone can range over 2x in a day)
 the best-over-best pairs runs from different periods; the per-run ratios compare runs
 seconds apart, and their median is the steadier figure. The CPU-time ratios of the same
 runs are printed too.

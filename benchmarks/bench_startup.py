@@ -3,7 +3,7 @@
 Each is a fresh interpreter (a subprocess), timed from outside; the best of ``--repeat``
 runs is printed beside the median, with a bare ``python -c pass`` for the interpreter's own
 start-up, and the slowest imports ``-X importtime`` reports for ``import latency_model``.
-Targets (GitHub issue 10): under 0.5 s each. Run it on purpose (it is not a test):
+Target: under 0.5 s each. Run it on purpose (it is not a test):
 
     python benchmarks/bench_startup.py [--repeat 7]
 """

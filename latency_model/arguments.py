@@ -101,7 +101,7 @@ def parser() -> argparse.ArgumentParser:
     bud.add_argument("--blade-boards", default="fixed", metavar="RULE",
                      help="more blades: 'fixed' boards (hub channels grow) or 'replicate' blade 1's boards")
 
-    # -- loop (issue 8): the closed loop, discrete-event against the equivalent models --
+    # -- loop: the closed loop, discrete-event against the equivalent models --
     lop = sub.add_parser("loop", parents=[common],
                          help="close the rotor-state-feedback loop: discrete-event stability limit, damping and "
                               "margins against each equivalent model; writes loop.json")
@@ -118,7 +118,7 @@ def parser() -> argparse.ArgumentParser:
                           "off (linear models; loop.json key 'inflow')")
     _add_force_flag(lop)
 
-    # -- faults (issue 7): the scenario's [[faults]], against the same run without them --
+    # -- faults: the scenario's [[faults]], against the same run without them --
     flt = sub.add_parser("faults", parents=[common],
                          help="run a scenario's [[faults]] and the same scenario without them; write the fault "
                               "table (detection, frames lost, estimate error flagged and not, recovery)")

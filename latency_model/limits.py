@@ -80,11 +80,23 @@ class CycleBasis:
     samples_per_rev: int
 
     @classmethod
-    def from_model(cls, model) -> "CycleBasis":
-        scn = model.scenario
-        return cls(model.cycle_params(), model.databus_timing.bits_per_byte,
-                   model.slipring_timing.bits_per_byte, scn.clock.timer_hz, budget_rpm(scn),
-                   scn.clock.samples_per_rev)
+    def for_scenario(cls, scn, params: CycleParams, *, bits_databus: int, bits_slipring: int) -> "CycleBasis":
+        """The basis of a scenario's cycle at its budget speed (:func:`budget_rpm`).
+
+        Parameters
+        ----------
+        scn : Scenario
+            The validated scenario (its clock and rotor speed).
+        params : CycleParams
+            The cycle's closed-form parameters (``Model.cycle_params()``).
+        bits_databus, bits_slipring : int
+            Bits per byte on each link [bit].
+
+        Returns
+        -------
+        CycleBasis
+        """
+        return cls(params, bits_databus, bits_slipring, scn.clock.timer_hz, budget_rpm(scn), scn.clock.samples_per_rev)
 
     def ideal(self) -> "CycleBasis":
         """The same with every processing latency zeroed (``timing.ideal``)."""
@@ -201,7 +213,7 @@ def max_rpm(basis: CycleBasis, min_rpm: float) -> float | None:
     return bisect_geometric(lambda r: basis.fits(rpm=r), lo, MAX_RPM, rel_tol=REL_TOL)[0]
 
 
-def limits(model) -> dict:
+def limits(basis: CycleBasis, scn) -> dict:
     """The ``limits`` block of a run's summary (plain JSON types).
 
     Keys: ``rpm`` (the speed they are for), ``min_baud_bps`` (continuous),
@@ -210,9 +222,19 @@ def limits(model) -> dict:
     (the slowest the clock locks to), ``steady`` (the periodic regime at the scenario's
     own settings: ``fits``, ``binding``, ``hub_slack_s``, ``cycle_slack_s``,
     ``carry_over_s``, ``growth_per_rev_s``).
+
+    Parameters
+    ----------
+    basis : CycleBasis
+        The scenario's cycle (:meth:`CycleBasis.for_scenario`).
+    scn : Scenario
+        The scenario (its baud generator and the clock's slowest locked speed).
+
+    Returns
+    -------
+    dict
+        The limits, plain JSON types ([bit/s], [rpm], [-]; None where there is none).
     """
-    scn = model.scenario
-    basis = CycleBasis.from_model(model)
     mb = min_baud(basis)
     ach = None
     if math.isfinite(mb):

@@ -85,7 +85,7 @@ class Model:
         self.scenario = scn
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
-        #: The scenario's faults (issue 7), each with its window and its own generator.
+        #: The scenario's faults, each with its window and its own generator.
         self.fault_plan = plan = schedule(scn)
         rotor_faults = plan.of("rpm_")
         bps = rpm_breakpoints(scn.rotor.breakpoints(), rotor_faults) if rotor_faults else scn.rotor.breakpoints()
@@ -142,7 +142,7 @@ class Model:
         if plan:
             from latency_model.faults.inject import install
             install(self, plan)
-        # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
+        # Closed-loop rotor state feedback: the law on the observer's estimates.
         self.controller = None
         if scn.control.enabled:
             attach_controller(self)

@@ -8,7 +8,7 @@ Defaults describe the paper's rig (McKillip & Keller 2011). Where the paper is s
 (processing latencies, timer prescaler, rotor radius, ...) the default is an
 assumption, marked *assumed* in its description.
 
-Hostile input is refused, never crashed on (issue 7, item 5):
+Hostile input is refused, never crashed on:
 
 - the file must be a regular file of at most :data:`latency_model.fileio.MAX_FILE_BYTES`, in UTF-8, nested at
   most :data:`MAX_DEPTH` deep (a FIFO, a directory or ``/dev/zero`` is refused before it
@@ -529,7 +529,7 @@ class Observer(_Section):
                           "default the true ones")
     assumed_hinge_in: float | None = Field(None, ge=0, le=600,
                                            description="hinge offset the reconstruction assumes [in]")
-    # Accommodation (issue 7; latency_model.physics.accommodation).
+    # Accommodation (latency_model.physics.accommodation).
     hold_frames: int = Field(2, ge=0, le=100000, description="frames with no usable data during which the last "
                                                             "estimate is repeated (status 'held') [frame]")
     coast_frames: int = Field(16, ge=0, le=100000, description="then this many more frames propagated from the "
@@ -558,7 +558,7 @@ class Delay(_Section):
         description="crossover frequencies at which to report the delay's phase loss [Hz]")
 
 
-# -- closed loop (issue 8) -----------------------------------------------------------
+# -- closed loop -----------------------------------------------------------
 class ControlActuator(_Section):
     """The swashplate servo between the law and the blade (:class:`latency_model.control.linear.ActuatorSpec`;
     the paper gives none, so every default is an assumption, the same as ``ActuatorSpec``'s)."""
@@ -573,7 +573,7 @@ class ControlActuator(_Section):
 
 
 class Control(_Section):
-    """Rotor state feedback on the host (issue 8): the law acts on the held estimate.
+    """Rotor state feedback on the host: the law acts on the held estimate.
 
     Individual-blade law on each instrumented blade (the observer's blade):
     ``θ = θ_test − g (K_β β̂ + K_β̇ β̂̇/Ω)`` added to that blade's pitch, through the actuator.
@@ -662,7 +662,7 @@ class Scenario(_Section):
     delay: Delay = Field(default_factory=Delay)
     control: Control = Field(default_factory=Control)
     faults: list[FaultSpec] = Field(default_factory=list, max_length=MAX_FAULTS,
-                                    description="faults to inject (issue 7): "
+                                    description="faults to inject: "
                                     "see latency_model.faults.spec")
 
     @model_serializer(mode="wrap")

@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import latency_model as lm
+from latency_model.results.timing import cycle_basis
 from latency_model import limits as analytic
 from latency_model.studies.budget.search import Budget, budget
 from latency_model.runner import Model
@@ -164,7 +165,7 @@ def test_budget_figures_have_units_and_the_cli_writes_them(tmp_path):
     base = read_mapping(PAPER)
     g = feasibility_grid(base, np.geomspace(150e3, 600e3, 12), [32, 64, 96])
     # The steady state's overrun boundary at 64/rev is the closed-form minimum baud.
-    assert g["min_baud_bps"][1] == pytest.approx(analytic.min_baud(analytic.CycleBasis.from_model(
+    assert g["min_baud_bps"][1] == pytest.approx(analytic.min_baud(cycle_basis(
         Model(from_dict(base, {"flap.enabled": False})))), rel=1e-9)
     assert ((g["hub_slack_s"] >= 0) == (g["baud"][None, :] >= g["min_baud_bps"][:, None])).all()
     figs = [feasibility_figure(g, marks={"paper": (255556, 64)}),

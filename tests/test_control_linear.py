@@ -1,4 +1,4 @@
-"""The linear, analytic layer of the closed loop (issue 8): plants, data-system models, loop analysis.
+"""The linear, analytic layer of the closed loop: plants, data-system models, loop analysis.
 
 Each test checks a number against an answer known independently of the code under test: a
 closed-form root, a hand-computed margin, a time-domain simulation, a published inflow

@@ -322,7 +322,7 @@ def test_full_rotor_scenarios_fit_their_cycle(name):
 
 # -- start-up and overruns --------------------------------------------------------------
 def test_overruns_at_startup_are_flagged_not_reported_as_a_good_estimate():
-    """Issue 11's case: 4 blades on one bus at 256 kbaud overrun; the host's Omega before two
+    """4 blades on one bus at 256 kbaud overrun; the host's Omega before two
     1/rev toggles assumed 1/64-rev frames and was a third of the truth. Those updates are
     flagged and left out of the metrics, and the summary and the printout say the overruns
     corrupt the estimate."""

@@ -1,4 +1,4 @@
-"""Hostile input never crashes (issue 7, item 5).
+"""Hostile input never crashes.
 
 Every case is refused with one line naming the key, the value and what is allowed (exit
 status 2 from the CLI, no traceback), or, where the input is valid but infeasible, gets

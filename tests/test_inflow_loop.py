@@ -1,4 +1,4 @@
-"""Closed-loop figures with Pitt-Peters dynamic inflow on and off (issue 8, item 7; linear models)."""
+"""Closed-loop figures with Pitt-Peters dynamic inflow on and off (linear models)."""
 
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ import pytest
 
 import latency_model as lm
 from latency_model import cli, drawing
-from latency_model.limits import CycleBasis
+from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import Scenario
 
@@ -68,7 +68,7 @@ def check_draw(physics_run):
 
 
 def check_cycle_basis_fits(physics_run):
-    basis = CycleBasis.from_model(Model(Scenario(duration_s=0.05)))
+    basis = cycle_basis(Model(Scenario(duration_s=0.05)))
     assert basis.fits(baud=256000.0) and not basis.fits(baud=230400.0)
     with pytest.raises(TypeError, match="no_such_option"):
         basis.fits(no_such_option=1)

@@ -1,4 +1,4 @@
-"""Closed-loop columns of the delay table and sweeps (issue 8, item 6): present only when the
+"""Closed-loop columns of the delay table and sweeps: present only when the
 scenario closes the loop, and the linear analysis of the recommended model."""
 
 from __future__ import annotations

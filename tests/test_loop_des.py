@@ -1,4 +1,4 @@
-"""The closed loop in the discrete-event model (issue 8): scenario, causality, bypass, boundary.
+"""The closed loop in the discrete-event model: scenario, causality, bypass, boundary.
 
 Runs are kept short (2-3 s of simulated time each).
 """

@@ -1,4 +1,4 @@
-"""Tip-path-plane feedback in the discrete-event loop (issue 8): the multiblade estimate on the
+"""Tip-path-plane feedback in the discrete-event loop: the multiblade estimate on the
 host, the 2 x 4 law, a servo per cyclic channel; the bypass against the linear multiblade model;
 the stability boundary against the recommended 2x2 multiblade equivalent.
 

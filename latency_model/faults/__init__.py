@@ -1,4 +1,4 @@
-"""Fault injection (issue 7): the ``[[faults]]`` list of a scenario, and its injectors.
+"""Fault injection: the ``[[faults]]`` list of a scenario, and its injectors.
 
 :mod:`.spec` holds the scenario models (one per fault kind, validated with the rest of
 the scenario), :mod:`.schedule` turns them into frozen, windowed specs, and

@@ -1,4 +1,4 @@
-"""Figures of the closed loop (issue 8): the blade mode against loop gain, discrete-event
+"""Figures of the closed loop: the blade mode against loop gain, discrete-event
 points against each equivalent model.
 
 Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every axis.

@@ -1,4 +1,4 @@
-"""Figures of the full rotor (issue 11): the byte timeline of several ports relaying onto
+"""Figures of the full rotor: the byte timeline of several ports relaying onto
 one slipring, the multiblade estimate against truth, and the what-if curves.
 
 Drawing only: the numbers come from a run (:class:`latency_model.RunResult`) or from

@@ -1,4 +1,4 @@
-"""Closed-loop columns of a delay-table or sweep row (issue 8, item 6): what the data system
+"""Closed-loop columns of a delay-table or sweep row: what the data system
 costs the scenario's feedback law, predicted by the linear loop with the run's recommended
 equivalent model.
 

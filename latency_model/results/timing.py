@@ -14,7 +14,7 @@ import numpy as np
 from latency_model.results.summary import TimingSummary
 from latency_model.closed_form import critical_path_byte_times, cycle_times
 from latency_model.records import column as _col
-from latency_model.limits import limits as steady_limits
+from latency_model.limits import CycleBasis, limits as steady_limits
 
 
 def _stats(x, keys=("mean", "min", "max", "p99")) -> dict:
@@ -61,6 +61,23 @@ def three_slacks(frames) -> dict:
         v = v[np.isfinite(v)]
         out[key] = float(v.min()) if v.size else None
     return out
+
+
+def cycle_basis(model) -> CycleBasis:
+    """The closed-form basis of a built model's cycle (:class:`~latency_model.limits.CycleBasis`).
+
+    Parameters
+    ----------
+    model : Model
+        A built (not necessarily run) model.
+
+    Returns
+    -------
+    CycleBasis
+        Its cycle parameters and bits per byte, at the scenario's budget speed.
+    """
+    return CycleBasis.for_scenario(model.scenario, model.cycle_params(), bits_databus=model.databus_timing.bits_per_byte,
+                                   bits_slipring=model.slipring_timing.bits_per_byte)
 
 
 def summarize(model, frames) -> TimingSummary:
@@ -114,7 +131,7 @@ def summarize(model, frames) -> TimingSummary:
     cp = model.cycle_params()
     closed = cycle_times(cp)
 
-    limits = steady_limits(model)
+    limits = steady_limits(cycle_basis(model), scn)
     cp_ideal = type(cp)(**ideal_params(cp))
     ideal = cycle_times(cp_ideal)
     adcs = [model.hub_adc] + list(model.board_adcs)

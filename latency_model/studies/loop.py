@@ -1,5 +1,5 @@
 """The ``latency-model loop`` study: the discrete-event stability boundary against each
-equivalent model's (issue 8, item 5; the keys of ``loop.json`` are pinned there).
+equivalent model's (the keys of ``loop.json`` are pinned there).
 
 1. **Delay fit, open loop.** The scenario runs with ``control.enabled = false`` (its own
    ``[inputs]``, e.g. the paper's chirp) and the delay work recommends an equivalent model

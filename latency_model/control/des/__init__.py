@@ -1,4 +1,4 @@
-"""The closed loop in the discrete-event model (issue 8): the law on the held estimate, the
+"""The closed loop in the discrete-event model: the law on the held estimate, the
 servo, and the flap model driven by them, exactly causal.
 
 :func:`attach_controller` is what :class:`latency_model.runner.Model` calls when

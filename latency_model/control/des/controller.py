@@ -1,4 +1,4 @@
-"""The feedback law on the host, in the discrete-event model (issue 8).
+"""The feedback law on the host, in the discrete-event model.
 
 Two laws: :class:`Controller` (individual-blade feedback, below) and :class:`TppController`
 (tip-path-plane feedback on the multiblade estimate of every blade, ``control.law = "tpp"``:

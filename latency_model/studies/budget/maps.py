@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from latency_model import limits as analytic
+from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import from_dict
 from latency_model.studies.budget.search import BLADE_RULES, Budget
@@ -30,7 +31,7 @@ def feasibility_grid(base: dict, bauds, samples_per_rev) -> dict:
     "min_baud_bps": per samples/rev (continuous, NaN if none), "rpm": float}``.
     """
 
-    basis = analytic.CycleBasis.from_model(Model(from_dict(base, {"flap.enabled": False})))
+    basis = cycle_basis(Model(from_dict(base, {"flap.enabled": False})))
     bauds = np.asarray(bauds, dtype=float)
     spr = np.asarray(samples_per_rev, dtype=int)
     slack = np.full((spr.size, bauds.size), np.nan)

@@ -28,6 +28,7 @@ import copy
 import math
 from dataclasses import dataclass, field
 
+from latency_model.results.timing import cycle_basis
 from latency_model.bisection import bisect_geometric
 from latency_model.scenario import from_dict
 from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
@@ -108,7 +109,7 @@ class Budget:
     # -- probes ----------------------------------------------------------------------
     def basis(self) -> analytic.CycleBasis:
         if self._basis is None:
-            self._basis = analytic.CycleBasis.from_model(Model(from_dict(self.base, {"flap.enabled": False})))
+            self._basis = cycle_basis(Model(from_dict(self.base, {"flap.enabled": False})))
         return self._basis
 
     def probe(self, overrides: dict, *, common: bool = False, revs: int = PROBE_REVS) -> Probe:
@@ -458,7 +459,8 @@ def budget(base: dict, which=LIMITS, *, blade_boards: str = "fixed", standard: b
     std = b.standard_bauds() if standard and "min_baud" in lim else None
     fr = b.free_run() if "max_rpm" in which else None
 
-    cf = analytic.limits(Model(from_dict(base, {"flap.enabled": False})))
+    cf_model = Model(from_dict(base, {"flap.enabled": False}))
+    cf = analytic.limits(cycle_basis(cf_model), cf_model.scenario)
     return BudgetReport(b.scenario.name, b.rpm, lim, std, clock_report(b.scenario), fr, cf, b.probes)
 
 
