@@ -282,7 +282,24 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
 
 
 def relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> float:
-    """RMS of (estimate − model response to the truth) over the estimate's std [-]."""
+    """RMS of (estimate − model response to the truth) over the estimate's std [-].
+
+    Parameters
+    ----------
+    al : ShiftHeld
+        The held estimate aligned with the truth on the fit's grid.
+    K : float
+        The model's gain [-].
+    tau_s : float
+        The model's delay [s].
+    T_s : float or None
+        The LOES lag [s]; None or 0 for a pure delay.
+
+    Returns
+    -------
+    float
+        RMS of the residual over the standard deviation of the estimate [-] (0: the model explains it all).
+    """
     x, y = al.pair(tau_s)
     xm = K * x
     if T_s:

@@ -153,6 +153,23 @@ def accel_response(r_in: float, e_in: float, omega: float, f_hz):
 
 
 def compare_response(fr, H_an, band):
+    """The largest magnitude and phase errors of an identified response against the analytic one in a band.
+
+    Parameters
+    ----------
+    fr : FrequencyResponse
+        The identified response.
+    H_an : ndarray of complex
+        The analytic response at ``fr.f_hz`` [same unit as ``fr.H``].
+    band : tuple of float
+        ``(f_lo, f_hi)``, where to compare [Hz].
+
+    Returns
+    -------
+    dict
+        ``band_hz`` (the coherent points' range [Hz]), ``max_mag_error_db`` [dB], ``max_phase_error_deg`` [deg] and
+        ``n_points`` [-]; None values when no point of ``fr`` is in the band.
+    """
     m = fr.band(*band)
     if m.sum() == 0:
         return {"band_hz": None, "max_mag_error_db": None, "max_phase_error_deg": None, "n_points": 0}

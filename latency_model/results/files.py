@@ -62,5 +62,19 @@ def _json_default(o):
 
 
 def write_json(obj, path: Path) -> Path:
-    """``obj`` as indented JSON (non-finite floats as null), written atomically."""
+    """``obj`` as indented JSON (non-finite floats as null), written atomically.
+
+    Parameters
+    ----------
+    obj : mapping, list or scalar
+        Plain JSON types, NumPy scalars allowed (a :class:`~latency_model.results.summary.RunSummary` as its
+        ``as_dict()``).
+    path : Path
+        The file to write (through :func:`latency_model.fileio.write_text`).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return write_text(path, json.dumps(clean_json(obj), indent=2, default=_json_default) + "\n")

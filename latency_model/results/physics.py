@@ -21,7 +21,19 @@ TRUTH_CHUNK_ROWS = 16384
 
 
 def traces_table(model, frames):
-    """The traces as a ``pandas.DataFrame`` (:func:`trace_columns`)."""
+    """The traces as a ``pandas.DataFrame`` (:func:`trace_columns`).
+
+    Parameters
+    ----------
+    model : Model
+        A finished model with the flap physics.
+    frames : ColumnTable
+        Its frames table (:func:`latency_model.records.frame_columns`).
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
     return trace_columns(model, frames).to_pandas()
 
 
@@ -37,6 +49,18 @@ def trace_columns(model, frames) -> ColumnTable:
     ``beta_recon_rad``, ``beta_ddot_recon_rad_s2``; ``beta_hat_rad``, ``beta_dot_hat_rad_s``;
     ``omega_meas_rad_s`` and ``dt_s`` as the host measured them; ``beta_true_at_estimate_rad``
     (the truth when the estimate became available).
+
+    Parameters
+    ----------
+    model : Model
+        A finished model with the flap physics.
+    frames : ColumnTable
+        Its frames table (:func:`latency_model.records.frame_columns`).
+
+    Returns
+    -------
+    ColumnTable
+        One row per observer update, the columns above (SI units in their names).
     """
     obs = model.observer
     scn = model.scenario
@@ -103,7 +127,20 @@ def _fill_sample_instants(t, frames, cols, rows):
 def stale_omega_rows(traces, windows) -> np.ndarray:
     """Rows whose update used an Ω the host later found stale: host time ``t_host_s``
     after the last 1/rev toggle and before the lost-pulse declaration of a window of
-    :attr:`~latency_model.physics.observer.KinematicObserver.stale_omega_s`."""
+    :attr:`~latency_model.physics.observer.KinematicObserver.stale_omega_s`.
+
+    Parameters
+    ----------
+    traces : ColumnTable
+        The traces table (its ``t_host_s`` column [s]).
+    windows : sequence of (float, float)
+        ``(last toggle, declaration)`` host times of each stale-Ω window [s].
+
+    Returns
+    -------
+    ndarray of bool
+        True for the rows inside a window.
+    """
     th = _col(traces, "t_host_s").astype(float, copy=False)
     m = np.zeros(th.size, dtype=bool)
     for t0, t1 in windows:
@@ -113,7 +150,20 @@ def stale_omega_rows(traces, windows) -> np.ndarray:
 
 def metric_rows(model, traces) -> np.ndarray:
     """The rows the estimate metrics and the delay fit may use (the status rule): VALID
-    updates, less those made with a stale Ω before a lost-pulse declaration."""
+    updates, less those made with a stale Ω before a lost-pulse declaration.
+
+    Parameters
+    ----------
+    model : Model
+        The finished model (its observer's stale-Ω windows).
+    traces : ColumnTable
+        Its traces table (the ``status`` column).
+
+    Returns
+    -------
+    ndarray of bool
+        True for the rows the metrics use.
+    """
     valid = _col(traces, "status") == VALID
     windows = getattr(model.observer, "stale_omega_s", ())
     if windows:
@@ -142,7 +192,22 @@ def status_summary(status, estimate_s, end_s: float) -> dict:
     """The ``estimate_status`` entry: ``counts`` (updates) and ``seconds`` (time each
     status was the one the control law held: from an update's availability to the next,
     the last to ``end_s``) per status name of :data:`~latency_model.physics.observer.STATUS`,
-    and ``codes`` (name of each code)."""
+    and ``codes`` (name of each code).
+
+    Parameters
+    ----------
+    status : array of int
+        Each update's status code (:data:`~latency_model.physics.observer.STATUS`).
+    estimate_s : array of float
+        When each estimate became available [s].
+    end_s : float
+        The end of the run; the last estimate is held to it [s].
+
+    Returns
+    -------
+    dict
+        ``counts`` [-], ``seconds`` [s] per status name, and ``codes``.
+    """
     status = np.asarray(status, dtype=np.int64)
     te = np.asarray(estimate_s, dtype=float)
     held = np.diff(np.append(te, max(float(end_s), float(te[-1]) if te.size else 0.0))) if te.size else te
@@ -163,7 +228,20 @@ def error_peaks(traces, t0_s: float = -math.inf, t1_s: float = math.inf) -> dict
     estimate has no value). ``beta_true_rad`` is the truth at the estimate's sample
     instant, so the peaks are estimation errors, not the transport delay. Returns
     ``{"flagged": {"peak_error_rad", "n"}, "unflagged": {...}, "invalid": n}``; a peak
-    with no estimates is None. For the fault table (``latency_model.studies.faults``)."""
+    with no estimates is None. For the fault table (``latency_model.studies.faults``).
+
+    Parameters
+    ----------
+    traces : ColumnTable
+        The traces table (``estimate_s``, ``status``, ``beta_hat_rad``, ``beta_true_rad``).
+    t0_s, t1_s : float
+        The window of availability times [s]; the whole run by default.
+
+    Returns
+    -------
+    dict
+        The peaks [rad] and counts [-] above.
+    """
     te = _col(traces, "estimate_s").astype(float, copy=False)
     st = _col(traces, "status") if "status" in traces else np.zeros(te.size, dtype=np.int8)
     err = np.abs(_col(traces, "beta_hat_rad").astype(float, copy=False)
@@ -354,6 +432,18 @@ def multiblade_summary(model, frames) -> dict | None:
     estimate against its blade's truth, from its first estimate), and ends at the last
     instant every blade has an estimate. Multiblade coordinates need every blade: with
     some blades not instrumented the entry says so and has no states.
+
+    Parameters
+    ----------
+    model : Model
+        A finished model with two or more instrumented blades (one observer each).
+    frames : ColumnTable
+        Its frames table.
+
+    Returns
+    -------
+    dict or None
+        The entry above (delays [s], angles [deg], errors [rad]); None with fewer than two observers.
     """
     obs = model.observers
     if len(obs) < 2:

@@ -21,7 +21,22 @@ from threadpoolctl import threadpool_limits
 
 
 def delay_analysis(result, scn):
-    """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none."""
+    """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished physics run (its traces, and the summary's estimate transient).
+    scn : Scenario
+        Its scenario (the crossover frequencies of ``[delay]``).
+
+    Returns
+    -------
+    report : DelayReport or None
+        The analysis with the plant identification, or None.
+    why : str or None
+        Why there is no report (too few estimates, a record that cannot be fitted), else None.
+    """
 
     tr = result.trace_table
     if tr is None or int((~np.isnan(tr["beta_hat_rad"])).sum()) < 64:
@@ -168,7 +183,20 @@ class RunResult:
         them back exactly with ``pandas.read_csv``, which parses round-trip by default
         from pandas 3),
         the Parquet files as float64 columns. Both are written in row chunks, so a long
-        run's tables are not held a second time as text or Arrow buffers."""
+        run's tables are not held a second time as text or Arrow buffers.
+
+        Parameters
+        ----------
+        out_dir : str or Path
+            The directory (created if missing).
+        plots : bool
+            Also write the figures (PNG).
+
+        Returns
+        -------
+        list of Path
+            Every file written, in order.
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = []
