@@ -248,7 +248,3 @@ def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames
     model = Model(scn, keep_frames=keep_frames)
     model.run(progress)
     return RunResult.from_model(model)
-
-
-
-#: Rows per CSV chunk and per Parquet row group when writing tables.
