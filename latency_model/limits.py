@@ -13,7 +13,7 @@ Conventions (the same in ``budget``):
   the minimum baud is continuous (an ideal clock), the minimum *achievable* baud is the
   lowest rate the ``[uart]`` generator makes at or above it;
 * the clock is locked, with the scenario's timer: the sample intervals are those of
-  :func:`~latency_model.components.hub_clock.sample_grid`.
+  :func:`~latency_model.clock.sample_grid`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 from latency_model.closed_form import CycleParams, cycle_times
-from latency_model.components.hub_clock import sample_grid
+from latency_model.clock import sample_grid
 from latency_model.wire import achievable_at_or_above
 from latency_model.steady_state import SteadyState, bisect_continuous, bisect_integer, periodic_regime
 

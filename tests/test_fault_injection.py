@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import latency_model as lm
-from latency_model.components.hub_clock import sample_grid
+from latency_model.clock import sample_grid
 from latency_model.components.links import frame_bits, resample_characters
 from latency_model.faults.inject import SensorFaults, node_scales
 from latency_model.faults.schedule import RPM_STEP_S, rpm_breakpoints, schedule

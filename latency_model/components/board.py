@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 
 from latency_model.packets import OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format, encode_estimate
-from latency_model.components.hub_clock import timer_ticks
+from latency_model.clock import timer_ticks
 from latency_model.components.specs import BoardSpec
 
 #: What a command asks of a board (see :meth:`Board._action`).

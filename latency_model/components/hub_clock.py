@@ -17,8 +17,9 @@ The timer's width enters through those two numbers (see :class:`latency_model.sc
 a rev-period timer of ``b`` bits saturates at ``2**b - 1`` ticks, so a reading of that
 many ticks or more is no rotation (``min_rpm = 60 * timer_hz / (2**b - 1)``), and the
 saturated count divided by the samples per rev is the free-running period
-(``fallback_hz = timer_hz / ((2**b - 1) // N)``). :func:`max_period_ticks` is the one
-place the threshold is computed.
+(``fallback_hz = timer_hz / ((2**b - 1) // N)``). :func:`latency_model.clock.max_period_ticks`
+is the one place the threshold is computed; the clock's integer arithmetic is
+:mod:`latency_model.clock`.
 
 An edge that comes before sample N-1 (the rotor sped up) restarts the rev: the pending
 samples are dropped and counted in :attr:`short_revs`.
@@ -35,44 +36,7 @@ from __future__ import annotations
 
 import math
 
-
-def timer_ticks(t_s: float, timer_hz: float) -> int:
-    """Count of a free-running timer at ``t_s`` [tick].
-
-    Simulated times are floats, so an instant that is a whole number of ticks in exact
-    arithmetic can land a hair below it (14374.999999 for 14375); a millionth of a tick
-    of tolerance keeps the count what the hardware counter would show."""
-    return math.floor(t_s * timer_hz + 1e-6)
-
-
-def max_period_ticks(min_rpm: float, timer_hz: float) -> int:
-    """Timer reading at which a rotation counts as none: ``60 / min_rpm`` s in ticks, rounded [tick].
-
-    Rounded, not floored, so that ``min_rpm = 60 * timer_hz / (2**b - 1)`` gives exactly the
-    saturated count ``2**b - 1`` despite float error; a reading at or above it is no rotation.
-
-    >>> max_period_ticks(60 * 143750.0 / 65535, 143750.0)
-    65535
-    """
-    return round(60.0 / min_rpm * timer_hz)
-
-
-def sample_grid(rpm: float, samples_per_rev: int, timer_hz: float) -> tuple[int, int, float, float]:
-    """The locked clock's sample grid at a constant rotor speed.
-
-    Returns ``(period_ticks, sub_ticks, interval_s, last_interval_s)``: the rev period and
-    the divided period in ticks, the interval between samples 0..N-1 of a rev, and the
-    longer interval from sample N-1 to the next edge (it takes the remainder
-    ``period_ticks % N`` ticks and the fraction of a tick the timer did not count) [s].
-
-    >>> sample_grid(300.0, 64, 143750.0)[:2]
-    (28750, 449)
-    """
-    period_s = 60.0 / rpm
-    period_ticks = timer_ticks(period_s, timer_hz)
-    sub = period_ticks // samples_per_rev
-    interval = sub / timer_hz
-    return period_ticks, sub, interval, period_s - (samples_per_rev - 1) * interval
+from latency_model.clock import max_period_ticks, timer_ticks
 
 
 class HubClock:
@@ -85,7 +49,7 @@ class HubClock:
     env : simpy.Environment
     spec : ClockSpec
         Samples per rev, timer rate, free-running rate, lost-pulse factor, ``min_rpm``
-        (rotation at or below it is none: a timer reading of :func:`max_period_ticks` or
+        (rotation at or below it is none: a timer reading of :func:`~latency_model.clock.max_period_ticks` or
         more) and the optional warm start ``(last_edge_s, period_s)`` of a clock already
         locked before t = 0 [s].
     on_trigger : callable

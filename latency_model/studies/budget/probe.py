@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from latency_model.clock import sample_grid
 from latency_model.scenario import from_dict
 
 #: Revs a probe runs: rev 0 starts idle, revs 1.. are periodic when the cycle settles;
@@ -120,7 +121,6 @@ def run_probe(base: dict, overrides: dict, *, revs: int = PROBE_REVS) -> Probe:
     here from the overrides or the base, constant). Raises ScenarioError on a scenario
     that does not validate.
     """
-    from latency_model.components.hub_clock import sample_grid
     from latency_model.runner import Model
 
     scn = from_dict(base, overrides)

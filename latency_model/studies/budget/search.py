@@ -28,6 +28,7 @@ import copy
 import math
 from dataclasses import dataclass, field
 
+from latency_model.clock import sample_grid
 from latency_model.scenario import from_dict
 from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
 from latency_model import limits as analytic
@@ -415,8 +416,6 @@ def clock_report(scn, rpms=None) -> dict:
     """The clock's own limits: timer, saturation, free-running rate, lock limit, and the
     sample-period quantisation at each rpm of ``rpms`` (default a spread around the
     scenario's speed)."""
-    from latency_model.components.hub_clock import sample_grid
-
     c = scn.clock
     rpm0 = analytic.budget_rpm(scn)
     if rpms is None:
