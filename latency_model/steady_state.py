@@ -23,8 +23,9 @@ arrived. Two things go wrong when the sample interval ``T`` is short:
   busy ``H + d[k]``.
 
 The locked clock's intervals are not all equal (:func:`latency_model.clock.sample_grid`):
-``N - 1`` divided periods and a longer last one up to the next 1/rev edge, which can absorb
-a carry-over that builds up within the rev. From an idle start the recursion is periodic from the first rev on when the carry-over's growth over a rev
+``N - 1`` divided periods and a longer last one up to the next 1/rev edge,
+which can absorb a carry-over that builds up within the rev. From an idle start the
+recursion is periodic from the first rev on when the carry-over's growth over a rev
 ``S = sum(C - r - T[k])`` is at most 0; when ``S > 0`` it grows without end, and some later
 trigger overruns. So the cycle fits, for ever, when ``S <= 0`` and ``H + d[k] <= T[k]`` for
 every sample of the periodic rev. A negative ``C - r - T`` everywhere (no carry-over at all)
