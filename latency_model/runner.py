@@ -17,6 +17,7 @@ import simpy
 from latency_model.closed_form import CycleParams
 from latency_model.hardware import hardware_from_scenario, observer_spec, sensor_spec
 from latency_model.components.board import Board
+from latency_model.components.computing_board import ComputingBoard
 from latency_model.components.hub import Hub
 from latency_model.components.hub_clock import HubClock
 from latency_model.components.host import HostReceiver
@@ -31,7 +32,8 @@ from latency_model.physics.inputs import RotorInputs
 from latency_model.physics.observer import KinematicObserver
 from latency_model.physics.sensors import SensorModel
 from latency_model.sources import RandomCounts
-from latency_model.faults.schedule import rpm_breakpoints, schedule
+from latency_model.faults.inject import Parts, install, node_scales, speed_profile, wrap_source
+from latency_model.faults.schedule import schedule
 
 #: How long the run goes on after the last trigger, so frames in flight can finish [s].
 DRAIN_S = 0.05
@@ -62,10 +64,10 @@ class Model:
     flap, sensors, observer : FlapModel, SensorModel, KinematicObserver or None
         The physics, when ``flap.enabled`` (else None: timing only, random A/D counts).
     fault_plan : latency_model.faults.schedule.FaultPlan
-        The scenario's ``[[faults]]``, scheduled (empty: nothing is injected). Sensor
-        faults wrap ``source``; 1/rev faults go to ``rev``; rpm faults into
-        ``rotor_speed``; board, link and host faults are installed on the built
-        components (:func:`latency_model.faults.inject.install`).
+        The scenario's ``[[faults]]``, scheduled (empty: nothing is injected). Each
+        fault's injector acts in its stages (:mod:`latency_model.faults.inject`): on the
+        speed breakpoints of ``rotor_speed``, on the signal ``source``, and on the built
+        components through their hooks.
     observers : dict of int to KinematicObserver
         One observer per instrumented blade (1..), each at its own blade's azimuth;
         ``observer`` is ``observers[scenario.observer.blade]``. Each has ``listeners``.
@@ -87,11 +89,10 @@ class Model:
         self.scenario = scn
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
-        #: The scenario's faults (issue 7), each with its window and its own generator.
+        #: The scenario's faults, each with its window and its own generator.
         self.fault_plan = plan = schedule(scn)
-        rotor_faults = plan.of("rpm_")
-        bps = rpm_breakpoints(scn.rotor.breakpoints(), rotor_faults) if rotor_faults else scn.rotor.breakpoints()
-        self.rotor_speed = RotorSpeed(bps, math.radians(scn.rotor.pulse_azimuth_deg))
+        self.rotor_speed = RotorSpeed(speed_profile(scn.rotor.breakpoints(), plan.faults),
+                                      math.radians(scn.rotor.pulse_azimuth_deg))
         self.hardware = hw = hardware_from_scenario(scn, self.rotor_speed)
         self.databus_timing = hw.databus
         self.slipring_timing = hw.slipring
@@ -113,13 +114,11 @@ class Model:
             source, on_frame = self._build_physics(scn)
         if source is None:
             source = RandomCounts(self.rng, scn.hub.channels, [b.channels for b in scn.boards])
-        # Sensor faults, and the hub's 1/rev channel under 1/rev faults (physics only: a
-        # timing run's counts are random).
-        toggle = 2 * scn.rotor.blades if plan.of("rev_") and self.sensors is not None else None
-        if plan.of("sensor_") or toggle is not None:
-            from latency_model.faults.inject import SensorFaults, node_scales
-            source = SensorFaults(source, plan.of("sensor_"), ["hub"] + [b.name for b in scn.boards],
-                                  node_scales(scn, source), toggle_channel=toggle)
+        # The faults' signal stage: sensor faults, and the hub's 1/rev channel following
+        # the pickup's edges (physics only: a timing run's counts are random).
+        raw = source
+        source = wrap_source(raw, plan.faults, ["hub"] + [b.name for b in scn.boards], lambda: node_scales(scn, raw),
+                             rev_channel=2 * scn.rotor.blades if self.sensors is not None else None)
         self.source = source
 
         def recorder(k_in_rev, rev, locked, t_s):
@@ -128,22 +127,22 @@ class Model:
         self.hub = Hub(env, hw.hub, buses=list(self.buses.values()), slipring=self.slipring, source=source,
                        recorder=recorder, frames=frames)
         port_of = {name: port.name for port in hw.hub.ports for name, *_ in port.boards}
-        # On-board processing: a computing board runs its blade's observer.
+        # On-board processing: a board with peers is a computing board, running its blade's observer.
         blade_of = {i: b.blade for i, b in enumerate(scn.boards)}
-        self.boards = [Board(env, spec, bus=self.buses[port_of[spec.name]], source=source, frames=frames,
-                             observer=self.observers.get(blade_of[spec.index]) if spec.peers else None)
+        self.boards = [ComputingBoard(env, spec, bus=self.buses[port_of[spec.name]], source=source, frames=frames,
+                                      observer=self.observers.get(blade_of[spec.index])) if spec.peers
+                       else Board(env, spec, bus=self.buses[port_of[spec.name]], source=source, frames=frames)
                        for spec in hw.boards]
         if on_frame is not None and any(spec.peers for spec in hw.boards):
             on_frame = self._onboard_callback(hw)
         self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
-        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s, faults=plan.of("rev_"))
-        if getattr(source, "toggle_channel", None) is not None:
-            source.rev = self.rev
+        self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
         if plan:
-            from latency_model.faults.inject import install
-            install(self, plan)
+            install(plan.faults, Parts(env=env, boards={b.name: b for b in self.boards},
+                                       links={**self.buses, "slipring": self.slipring}, host=self.host,
+                                       rev=self.rev, source=source))
         # Closed-loop rotor state feedback (issue 8): the law on the observer's estimates.
         self.controller = None
         if scn.control.enabled:

@@ -1,6 +1,6 @@
-"""Fault injection (issue 7, item 1): every fault kind has the effect the hardware's
-failure would have, checked against a closed form, a known answer or an invariant; the
-bytes balance; faults are deterministic; no faults means no change."""
+"""Fault injection: every fault kind has the effect the hardware's failure would have,
+checked against a closed form, a known answer or an invariant; the bytes balance; faults
+are deterministic; no faults means no change."""
 
 from __future__ import annotations
 
@@ -14,9 +14,10 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model.clock import sample_grid
+from latency_model.components.host import REASONS
 from latency_model.components.links import frame_bits, resample_characters
-from latency_model.faults.inject import SensorFaults, node_scales
-from latency_model.faults.schedule import RPM_STEP_S, rpm_breakpoints, schedule
+from latency_model.faults.inject import RPM_STEP_S, SensorFaults, node_scales, speed_profile
+from latency_model.faults.schedule import schedule
 from latency_model.faults.spec import KINDS
 from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, from_dict
@@ -36,12 +37,6 @@ def built(faults, duration_s=1.0, keep_frames=None, **extra):
 
 def frames_of(m) -> pd.DataFrame:
     return lm.results.RunResult.from_model(m).frames
-
-
-def host_reads_received(m) -> bool:
-    """Whether the host parses what the slipring's receiver got (issue 7's receiver, which
-    reports its rejections by reason), not what the hub sent."""
-    return isinstance(m.host.accounting.get("rejected"), dict)
 
 
 def binomial_ok(k: int, n: int, p: float, z: float = 5.0) -> bool:
@@ -332,10 +327,10 @@ def test_an_rpm_step_changes_the_frame_period_to_the_new_rpm():
 
 
 def test_an_rpm_ramp_reaches_its_value_and_holds_it():
-    bps = rpm_breakpoints([(0.0, 300.0)], schedule(scenario(
+    bps = speed_profile([(0.0, 300.0)], schedule(scenario(
         [{"kind": "rpm_ramp", "target": "rotor", "start_s": 0.5, "duration_s": 1.0, "value": 200.0}], 3.0)).faults)
     assert bps == [(0.0, 300.0), (0.5, 300.0), (1.5, 200.0)]
-    steps = rpm_breakpoints([(0.0, 300.0)], schedule(scenario(
+    steps = speed_profile([(0.0, 300.0)], schedule(scenario(
         [{"kind": "rpm_step", "target": "rotor", "start_s": 0.5, "duration_s": 1.0, "value": 200.0}], 3.0)).faults)
     assert steps == [(0.0, 300.0), (0.5, 300.0), (0.5 + RPM_STEP_S, 200.0), (1.5, 200.0),
                      (1.5 + RPM_STEP_S, 300.0)]
@@ -347,9 +342,9 @@ def test_an_overloaded_host_queues_frames_then_catches_up():
     t, lat = f["trigger_s"], f["latency_s"]
     assert lat[t < 0.29].max() < 3.2e-3
     # Each frame in the window waits for the one before: the latency grows by 5 ms less
-    # the frame period per frame (or the host drops stale frames, issue 7's host).
+    # the frame period per frame (or the host drops stale frames).
     inside = lat[(t > 0.31) & (t < 0.4)].dropna()
-    assert inside.max() > 5e-3 or getattr(m.host, "frames_dropped_stale", 0) > 0
+    assert inside.max() > 5e-3 or m.host.frames_dropped_stale > 0
     assert lat[t > 0.8].max() < 3.2e-3
     assert m.host.compute_s == m.scenario.host.compute_s
 
@@ -384,7 +379,7 @@ def test_sensor_faults_change_the_counts_by_the_boards_lsb(kind, value, expect):
     if value is not None:
         f["value"] = value
     scn = scenario([f], 2.0)
-    src = SensorFaults(_Fixed(), schedule(scn).of("sensor_"), ["hub", "inboard", "outboard"],
+    src = SensorFaults(_Fixed(), schedule(scn).faults, ["hub", "inboard", "outboard"],
                        node_scales(scn, lm.sources.RandomCounts(None, 8, [6, 6])))
     rec = _Rec()
     assert src.board_counts(0, rec, 0.2, None) == [2058] * 6          # before the window
@@ -404,7 +399,7 @@ def test_a_stuck_channel_holds_its_first_value_and_the_exact_values_follow():
             rec.values[index + 1] = np.full(6, float(c))
             return [c] * 6
 
-    src = SensorFaults(Ramp(), schedule(scn).of("sensor_"), ["hub", "inboard", "outboard"],
+    src = SensorFaults(Ramp(), schedule(scn).faults, ["hub", "inboard", "outboard"],
                        node_scales(scn, lm.sources.RandomCounts(None, 8, [6, 6])))
     rec = _Rec()
     assert src.board_counts(1, rec, 0.1, None) == [100] * 6
@@ -443,15 +438,13 @@ ONE_OF_EACH = {
     "rpm_ramp": {"target": "rotor", "value": 150.0, "duration_s": 0.3},
     "host_overload": {"target": "host", "value": 4e-3, "duration_s": 0.1},
 }
-SLIPRING_LINE = {"link_ber", "link_drop", "link_insert", "link_framing", "baud_mismatch"}
 
 
 def check_balance(m):
     b = lm.results.RunResult.from_model(m).summary["bytes"]
-    sliplen = any(f.target == "slipring" and f.kind in SLIPRING_LINE for f in m.fault_plan.faults)
-    if sliplen and not host_reads_received(m):
-        pytest.skip("this host parses the bytes sent, not those received: the slipring's line faults "
-                    "cannot balance until issue 7's receiver is merged")
+    # The host parses what the slipring's receiver got (its rejections counted by reason),
+    # so the slipring's line faults balance too.
+    assert set(b["links"]["slipring"]["rejected_by_reason"]) == set(REASONS)
     for name, e in [("total", b), *b["links"].items()]:
         assert e["balanced"], (name, e)
         assert e["sent"] + e["inserted"] == e["delivered"] + e["rejected"] + e["dropped"] + e["in_flight"]
@@ -483,11 +476,7 @@ def test_bytes_balance_without_faults_and_with_a_full_relay_buffer():
     assert b["dropped_by_reason"]["relay_buffer"] > 0
 
 
-#: With issue 7's receiver the host parses what it received, and every kind can balance.
-_HOST_PARSES_RECEIVED = host_reads_received(Model(scenario([], 0.01)))
-_PROPERTY_KINDS = sorted(set(KINDS) if _HOST_PARSES_RECEIVED else set(KINDS) - SLIPRING_LINE)
-
-fault_lists = st.lists(st.sampled_from(_PROPERTY_KINDS).flatmap(
+fault_lists = st.lists(st.sampled_from(sorted(KINDS)).flatmap(
     lambda k: st.builds(lambda t0, dur: {"kind": k, "start_s": t0, **ONE_OF_EACH[k],
                                          **({"duration_s": dur} if "duration_s" not in ONE_OF_EACH[k] else {})},
                         st.floats(0.0, 0.35), st.floats(0.01, 0.3))), min_size=1, max_size=4)

@@ -12,32 +12,22 @@ command-handling time and the bus turnaround (McKillip & Keller 2011, steps 2, 4
 * ``on_command``: the A/D starts when the 4-byte sample command has been received, plus
   the interrupt latency, so the board's samples are older by the command's wire time.
 
-**On-board processing** (a board whose spec has ``peers``; README "On-board
-processing"). The board runs its blade's observer. It has its own samples; it takes the
-shaft board's from that board's reply, which it hears on the shared half-duplex databus
-(every node hears every talker); it measures Ω from the rev-start flag of the hub's
-sample command (opcode ``T`` on a rev's first trigger: the toggle the host-side observer
-reads from the hub's 1/rev channel) and the sample interval from its own timer, latched
-when its A/D starts (same rate as the hub's). The update takes ``observer_compute_s``
-(dsPIC cycles at its clock) from the last shaft byte heard; its reply, β and β̇ in fixed
-point, leaves at the later of that and the usual request handling and turnaround.
-
 **Sequence numbers** (``packets.sequence``): the board keeps the sequence number of the
-sample command with its samples and sends it in its reply (a computing board also
-takes a shaft board's samples only if they carry its own sequence number).
+sample command with its samples and sends it in its reply.
 
-**Faults** act on the public attributes: ``alive`` (a dead board hears nothing and
-sends nothing), ``command_handling_s`` (a late board), and :meth:`Board.reset` (a
-reboot: the board forgets its samples and its sequence number, and does not reply
-until its next sample command has given it new ones).
+A board that runs its blade's observer is a
+:class:`~latency_model.components.computing_board.ComputingBoard`.
+
+**Hooks** (how the board fails, for a fault injector or a test): :meth:`Board.power`
+(a board without power hears nothing and sends nothing), :meth:`Board.reset` (a reboot:
+the board forgets its samples and its sequence number, and does not reply until its
+next sample command has given it new ones), :meth:`Board.delay_commands` (a late
+board) and :meth:`Board.add_rx_filter` (a receiver that misses blocks).
 """
 
 from __future__ import annotations
 
-import math
-
-from latency_model.packets import OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format, encode_estimate
-from latency_model.clock import timer_ticks
+from latency_model.packets import OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format
 from latency_model.components.specs import BoardSpec
 
 #: What a command asks of a board (see :meth:`Board._action`).
@@ -51,18 +41,33 @@ class Board:
     ----------
     env : simpy.Environment
     spec : BoardSpec
-        Index, name, address, reply layout, A/D, trigger and firmware latencies.
+        Index, name, address, reply layout, A/D, trigger and firmware latencies; no
+        ``peers`` (a spec with peers is a computing board's).
     bus : HalfDuplexBus
     source : signal source
         ``board_counts(index, rec, start_s, offsets_s)`` gives the sampled counts.
     frames : FrameColumns
         Where the board writes its A/D start instant.
+
+    Attributes
+    ----------
+    alive : bool
+        Whether the board has power (:meth:`power`).
+    command_handling_s : float
+        Request received to reply loaded [s] (:meth:`delay_commands` changes it).
+    replies : int
+        Replies sent.
     """
 
-    def __init__(self, env, spec: BoardSpec, *, bus, source, frames, observer=None):
+    #: Whether this class runs an observer (a spec with ``peers`` needs one that does).
+    COMPUTES = False
+
+    def __init__(self, env, spec: BoardSpec, *, bus, source, frames):
+        if bool(spec.peers) != self.COMPUTES:
+            raise ValueError(f"board {spec.name!r}: a spec with peers is a ComputingBoard's, one without a Board's")
         self.env = env
         self.spec = spec
-        self.index = index = spec.index
+        self.index = spec.index
         self.name = name = spec.name
         self.address = spec.address
         self.layout = layout = spec.layout
@@ -82,22 +87,26 @@ class Board:
         self._commands = command_format(spec.command_bytes, spec.check, spec.sequence)
         self.replies = 0
         self._parsed: dict[bytes, tuple[int, int]] = {}
-        self._adc_col = frames.adc_start_s[index + 1]
+        self._adc_col = frames.adc_start_s[spec.index + 1]
         self._reply_route = bus.route(name, "reply", name)
-        # On-board processing: the observer, the shaft boards it hears, its rev toggle.
-        self.observer = observer if spec.peers else None
-        self.computing = computing = bool(spec.peers)
-        if computing:
-            self._peer_layouts = {lay.sender_id: (j, lay) for j, lay in spec.peers}
-            self._peer_id_at = len(spec.peers[0][1].preamble) - 1
-            self._items = {j: [0] * lay.n_items for j, lay in spec.peers}
-            self._peer_heard_s = float("-inf")
-            self._toggle = False
-            self._timer = 0
-            self.compute_s = spec.observer_compute_s
-            bus.attach(name, self._on_rx, hears={"hub"} | {lay.name for _, lay in spec.peers})
-        else:
-            bus.attach(name, self._on_rx, hears={"hub"}, addressed=True)
+        self._listen()
+
+    def _listen(self) -> None:
+        """Attach to the bus: a board acts on the hub's commands, and only on requests to it."""
+        self.bus.attach(self.name, self._on_rx, hears={"hub"}, addressed=True)
+
+    # -- hooks --------------------------------------------------------------------------
+    def power(self, on: bool) -> None:
+        """Switch the board's power.
+
+        Parameters
+        ----------
+        on : bool
+            False: the board hears nothing and sends nothing (its samples are kept, as
+            the counts latched in its RAM; replies already on the wire finish). True: it
+            acts on commands again.
+        """
+        self.alive = on
 
     def reset(self) -> None:
         """A reboot: forget the sampled counts and the sequence number; no reply until
@@ -106,6 +115,37 @@ class Board:
         self._seq = 0
         self._muted = True
 
+    def delay_commands(self, dt_s: float) -> None:
+        """Add ``dt_s`` to the time the board takes from a request to its reply.
+
+        Parameters
+        ----------
+        dt_s : float
+            Extra command-handling time [s]; negative takes it away again (a late board's
+            window ends). Replies already scheduled keep their time.
+        """
+        self.command_handling_s += dt_s
+
+    def add_rx_filter(self, miss) -> None:
+        """Put a filter between the bus and the board's receiver.
+
+        Parameters
+        ----------
+        miss : callable
+            ``miss(block) -> bool``, asked for every block the board would act on (a
+            :class:`~latency_model.components.links.Transmission`, at its last byte),
+            before the board sees it: True and the board misses the block (a bad
+            connector, a receiver that drops out). Filters added later are asked first.
+            Blocks already on the wire keep the receiver they had.
+        """
+        def wrap(on_rx):
+            def filtered(ev):
+                if not miss(ev):
+                    on_rx(ev)
+            return filtered
+        self.bus.wrap_listener(self.name, wrap)
+
+    # -- the firmware -------------------------------------------------------------------
     def _action(self, data: bytes) -> tuple[int, int]:
         """What a command asks of this board (:data:`_SAMPLE`, :data:`_SAMPLE_REV`,
         :data:`_REPLY` or nothing, 0), and its sequence number."""
@@ -122,12 +162,10 @@ class Board:
         return 0, seq
 
     def _on_rx(self, ev) -> None:
+        """Receive interrupt: a command of the hub."""
         tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
         if not self.alive or not data:
-            return
-        if self.computing and tx.route.talker != "hub":
-            self._peer_reply(data)
             return
         # The hub sends the same few command strings every frame (with sequence numbers,
         # a few hundred): parse each once.
@@ -145,10 +183,7 @@ class Board:
             start = t0 + self.isr_latency_s
             self._adc_col[rec.frame] = start
             self._counts = self.source.board_counts(self.index, rec, start, self.adc.offsets_s)
-            if self.observer is not None:
-                if act == _SAMPLE_REV:
-                    self._toggle = not self._toggle
-                self._timer = timer_ticks(t0, self.observer.timer_hz)
+            self._sampled(act == _SAMPLE_REV, t0)
         elif act == _REPLY and not self._muted:
             now = self.env.now
             # The request's last byte has just been heard: leave a turnaround after it.
@@ -157,30 +192,14 @@ class Board:
             if after_turnaround > ready:  # max(), without the builtin's argument parsing
                 ready = after_turnaround
             self.replies += 1
-            if not self.computing:
-                data = (self.layout.encode(self._counts, 0, self._seq) if self.sequence
-                        else self.layout.encode(self._counts))
-                self.bus.send(self._reply_route, data, ready, 0.0, tx.tag, now)
-                return
-            # On-board processing: the update starts when the shaft samples are in.
-            done = self._peer_heard_s + self.isr_latency_s + self.compute_s
-            if done > ready:
-                ready = done
-            items = self._items
-            items[self.index] = self._counts
-            est = ((math.nan, math.nan) if self.observer is None  # timing only: no physics to estimate
-                   else self.observer.board_update(tx.tag, self._toggle, self._timer, items))
-            self.bus.send(self._reply_route, self.layout.encode(encode_estimate(*est), 0, self._seq), ready, 0.0,
-                          tx.tag, now)
+            self._reply(tx.tag, now, ready)
 
-    def _peer_reply(self, data: bytes) -> None:
-        """A shaft board's reply, heard on the databus: keep its samples if it checks."""
-        if len(data) <= self._peer_id_at:
-            return
-        peer = self._peer_layouts.get(data[self._peer_id_at])
-        if peer is None:
-            return
-        j, lay = peer
-        if lay.check_ok(data) and (not self.sequence or lay.sequence_of(data) == self._seq):
-            self._items[j] = lay.decode(data)[0]
-            self._peer_heard_s = self.env.now
+    def _sampled(self, rev_start: bool, t0_s: float) -> None:
+        """After the A/D started at the trigger ``t0_s`` [s] (``rev_start``: the command
+        carried the rev-start flag). A plain board has nothing more to do."""
+
+    def _reply(self, rec, now: float, ready_s: float) -> None:
+        """Send the reply of frame ``rec``, ready at ``ready_s`` [s] (``now``: ``env.now``)."""
+        data = (self.layout.encode(self._counts, 0, self._seq) if self.sequence
+                else self.layout.encode(self._counts))
+        self.bus.send(self._reply_route, data, ready_s, 0.0, rec, now)

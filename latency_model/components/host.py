@@ -356,8 +356,7 @@ class HostReceiver(Receiver):
     Attributes
     ----------
     compute_s : float
-        Observer compute time per frame [s]; public and mutable (a host-overload fault
-        changes it during a run).
+        Observer compute time per frame [s] (:meth:`set_compute_s` changes it).
     max_queue_frames : int
         A frame that would wait behind more than this many is dropped.
     frames_dropped_stale : int
@@ -380,6 +379,17 @@ class HostReceiver(Receiver):
         self._link = slipring
         self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
         slipring.attach("host", self._on_rx, when_queued=True)
+
+    def set_compute_s(self, compute_s: float) -> None:
+        """Change the observer's compute time per frame (an overloaded host, or its end).
+
+        Parameters
+        ----------
+        compute_s : float
+            Compute time per frame [s], >= 0: for the frames the host takes from now on
+            (a frame is taken when its last packet is queued on the slipring).
+        """
+        self.compute_s = compute_s
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s

@@ -4,17 +4,20 @@ The edge times come from the rotor's azimuth (:class:`latency_model.rotor_speed.
 so a varying rotor speed moves them. A stopped rotor gives no edges, and the hub clock
 falls back to free-running.
 
-**Faults** (issue 7; :mod:`latency_model.faults`), for pickup passes in their window:
+**Hooks** (how the pickup and its wiring fail, for a fault injector or a test). Each pass
+of the pickup at ``t`` goes through them in this order:
 
-* ``rev_lost``: the pass gives no edge (the pickup or its wiring is open);
-* ``rev_jitter``: the edge comes ``abs(N(0, value))`` late (a noisy threshold);
-* ``rev_doubled``: a second edge follows ``delay_s`` after the (possibly late) edge
-  (contact bounce);
-* ``rev_spurious``: extra edges at the instants of a Poisson process of ``rate`` [1/s]
-  in the window (noise pickup), whatever the rotor does.
+1. :meth:`RevSource.add_edge_filter`: ``keep(t)`` false for any filter, and the pass gives
+   no edge (an open pickup or wiring);
+2. :meth:`RevSource.add_edge_delay`: the edge comes the sum of the ``delay(t)`` late (a
+   noisy threshold);
+3. :meth:`RevSource.add_extra_edges`: further edges ``after(t)`` seconds after the (late)
+   edge (contact bounce).
 
-Each draws from its own generator. The edges the hub sees are in :attr:`RevSource.fired_s`;
-:attr:`RevSource.edges_s` stays the pickup's true passes.
+:meth:`RevSource.add_edge_times` adds edges at instants of their own, whatever the rotor
+does (noise pickup). The edges the hub sees are in :attr:`RevSource.fired_s`;
+:attr:`RevSource.edges_s` stays the pickup's true passes. Without hooks the passes are
+the edges, at no cost.
 """
 
 from __future__ import annotations
@@ -35,18 +38,17 @@ class RevSource:
         Called with the edge time [s] (the hub's input-capture interrupt).
     horizon_s : float
         No edges are generated after this time [s].
-    faults : sequence of ScheduledFault, optional
-        The 1/rev faults (``rev_lost``, ``rev_jitter``, ``rev_doubled``, ``rev_spurious``).
 
     Attributes
     ----------
     edges_s : list of float
         The pickup's passes [s].
     fired_s : list of float
-        The edges the hub saw, faults included (only with faults; else ``edges_s``) [s].
+        The edges the hub saw [s]: ``edges_s`` itself until a hook is added, then a list
+        of its own.
     """
 
-    def __init__(self, env, rotor: RotorSpeed, on_edge, horizon_s: float, faults=()):
+    def __init__(self, env, rotor: RotorSpeed, on_edge, horizon_s: float):
         self.env = env
         self.rotor = rotor
         self.on_edge = on_edge
@@ -54,13 +56,9 @@ class RevSource:
         self.edges_s: list[float] = []
         self.fired_s = self.edges_s
         self._deliver = on_edge
-        if faults:
-            self._faults = [(f, f.rng()) for f in faults]
-            self.fired_s = []
-            self._deliver = self._faulty
-            for f, rng in self._faults:
-                if f.kind == "rev_spurious":
-                    self._next_spurious(f, rng, f.start_s)
+        self._keep: list = []
+        self._delays: list = []
+        self._extras: list = []
         # Edge times as Python floats (the same doubles): a numpy scalar here would make
         # every event time after it a numpy scalar, and all timeline arithmetic slower.
         t = float(rotor.next_edge_at_or_after(env.now))
@@ -78,7 +76,65 @@ class RevSource:
             env.timeout(t - env.now).callbacks.append(self._edge)
         self._deliver(now)
 
-    # -- faults ----------------------------------------------------------------------
+    # -- hooks --------------------------------------------------------------------------
+    def add_edge_filter(self, keep) -> None:
+        """Let a pass of the pickup give an edge only if ``keep`` says so.
+
+        Parameters
+        ----------
+        keep : callable
+            ``keep(t_s) -> bool`` for the pass at ``t_s`` [s]; False for any filter: no
+            edge, and the other hooks are not asked.
+        """
+        self._shaped()
+        self._keep.append(keep)
+
+    def add_edge_delay(self, delay) -> None:
+        """Delay the edges.
+
+        Parameters
+        ----------
+        delay : callable
+            ``delay(t_s) -> float``: how late the edge of the pass at ``t_s`` comes [s],
+            >= 0 (the delays of every hook add up, in the order they were added).
+        """
+        self._shaped()
+        self._delays.append(delay)
+
+    def add_extra_edges(self, after) -> None:
+        """Follow an edge by more edges.
+
+        Parameters
+        ----------
+        after : callable
+            ``after(t_s)`` -> iterable of float: for the pass at ``t_s``, further edges
+            this long after its (delayed) edge [s], > 0.
+        """
+        self._shaped()
+        self._extras.append(after)
+
+    def add_edge_times(self, next_s, after_s: float) -> None:
+        """Edges at instants of their own: ``t1 = next_s(after_s)``, ``t2 = next_s(t1)``, ...
+
+        Parameters
+        ----------
+        next_s : callable
+            ``next_s(t_s) -> float``: the next such edge after ``t_s`` [s]; inf: no more.
+            It is asked for the next one when an edge fires (so it may draw at random).
+        after_s : float
+            Where the sequence starts [s]. Edges after ``horizon_s`` are not fired.
+        """
+        self._shaped()
+        self._next_edge(next_s, after_s)
+
+    # -- the shaped path -----------------------------------------------------------------
+    def _shaped(self) -> None:
+        """From the first hook on, passes go through :meth:`_pass`, and the edges the hub
+        sees get a list of their own."""
+        if self._deliver is self.on_edge:
+            self.fired_s = list(self.edges_s)
+            self._deliver = self._pass
+
     def _fire(self, t_s: float) -> None:
         self.fired_s.append(t_s)
         self.on_edge(t_s)
@@ -86,28 +142,27 @@ class RevSource:
     def _later(self, delay_s: float) -> None:
         self.env.timeout(delay_s).callbacks.append(lambda ev: self._fire(self.env.now))
 
-    def _faulty(self, t_s: float) -> None:
-        """A pickup pass at ``t_s`` under the faults active then."""
-        on = [(f, rng) for f, rng in self._faults if f.start_s <= t_s < f.end_s]
-        if any(f.kind == "rev_lost" for f, _ in on):
-            return
+    def _pass(self, t_s: float) -> None:
+        """A pickup pass at ``t_s`` [s], through the hooks."""
+        for keep in self._keep:
+            if not keep(t_s):
+                return
         delay = 0.0
-        for f, rng in on:
-            if f.kind == "rev_jitter":
-                delay += abs(float(rng.normal(0.0, f.value)))
+        for d in self._delays:
+            delay += d(t_s)
         if delay > 0.0:
             self._later(delay)
         else:
             self._fire(t_s)
-        for f, _ in on:
-            if f.kind == "rev_doubled":
-                self._later(delay + f.delay_s)
+        for after in self._extras:
+            for dt in after(t_s):
+                self._later(delay + dt)
 
-    def _next_spurious(self, f, rng, after_s: float) -> None:
-        """Start the timeout to the next spurious edge of fault ``f`` after ``after_s``."""
-        t = after_s + float(rng.exponential(1.0 / f.rate))
-        if t < f.end_s and t <= self.horizon_s:
-            def fire(ev, f=f, rng=rng, t=t):
+    def _next_edge(self, next_s, after_s: float) -> None:
+        """Start the timeout to the next edge of ``next_s`` after ``after_s`` [s]."""
+        t = next_s(after_s)
+        if math.isfinite(t) and t <= self.horizon_s:
+            def fire(ev):
                 self._fire(self.env.now)
-                self._next_spurious(f, rng, t)
+                self._next_edge(next_s, t)
             self.env.timeout(max(t - self.env.now, 0.0)).callbacks.append(fire)

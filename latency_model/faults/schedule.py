@@ -1,16 +1,15 @@
-"""The scenario's faults as frozen, windowed specs, grouped by what they act on.
+"""The scenario's faults as frozen, windowed specs, ready for their injectors.
 
 :func:`schedule` turns ``Scenario.faults`` into a :class:`FaultPlan`: one
 :class:`ScheduledFault` per entry, with its window ``[start_s, end_s)`` resolved (no
 ``duration_s``: to the end of the run, ``end_s = inf``), its target resolved (``databus``
 is the first hub port) and its own random generator,
-``numpy.random.default_rng([seed, 7, index])`` (7: the issue's number, so that no other
-stream of the run can coincide with it). A fault draws only from its own generator,
-never from the run's: a scenario without faults is bit-identical to one from before
-faults existed, and the same seed and faults give the same outputs.
+``numpy.random.default_rng([seed, FAULT_STREAM, index])``. A fault draws only from its
+own generator, never from the run's: a scenario without faults is bit-identical to one
+without the key, and the same seed and faults give the same outputs.
 
-:func:`rpm_breakpoints` is the rotor-speed schedule with the ``rpm_step`` and
-``rpm_ramp`` faults applied (pure function of the breakpoints).
+What each kind does is its injector's (:data:`latency_model.faults.inject.INJECTORS`);
+the runner hands the plan's faults to the three stages of :mod:`latency_model.faults.inject`.
 """
 
 from __future__ import annotations
@@ -22,12 +21,9 @@ import numpy as np
 
 from latency_model.faults.spec import resolve_link
 
-#: The stream tag of fault generators: ``default_rng([seed, FAULT_STREAM, index])``.
+#: The stream tag of fault generators: ``default_rng([seed, FAULT_STREAM, index])``. The
+#: run's own generator is ``default_rng(seed)``, so no fault's stream is the run's.
 FAULT_STREAM = 7
-#: An rpm step is a linear ramp this long [s]: a rotor cannot change speed in no time, and
-#: the rotor-speed schedule needs strictly increasing breakpoints. 1 ms is a third of a
-#: sample period at 300 rpm and 64 samples/rev, so the step is complete by the next sample.
-RPM_STEP_S = 1.0e-3
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -75,24 +71,32 @@ class ScheduledFault:
 
 @dataclass(frozen=True)
 class FaultPlan:
-    """Every fault of a run, by what it acts on (each tuple in scenario order)."""
+    """Every fault of a run, in scenario order (empty: nothing is injected).
+
+    Attributes
+    ----------
+    faults : tuple of ScheduledFault
+    """
 
     faults: tuple[ScheduledFault, ...] = ()
-
-    def of(self, prefix: str) -> tuple[ScheduledFault, ...]:
-        """The faults whose kind starts with ``prefix`` (``"sensor_"``, ``"board_"``, ``"rev_"``, ...)."""
-        return tuple(f for f in self.faults if f.kind.startswith(prefix))
-
-    @property
-    def link(self) -> tuple[ScheduledFault, ...]:
-        return tuple(f for f in self.faults if f.kind.startswith("link_") or f.kind == "baud_mismatch")
 
     def __bool__(self) -> bool:
         return bool(self.faults)
 
 
 def schedule(scn) -> FaultPlan:
-    """The :class:`FaultPlan` of scenario ``scn`` (empty without ``[[faults]]``)."""
+    """The :class:`FaultPlan` of a scenario.
+
+    Parameters
+    ----------
+    scn : Scenario
+        Its ``faults``, ``seed`` and hub ports (to resolve ``databus``).
+
+    Returns
+    -------
+    FaultPlan
+        Empty without ``[[faults]]``.
+    """
     out = []
     for i, f in enumerate(scn.faults):
         end = math.inf if f.duration_s is None else f.start_s + f.duration_s
@@ -102,43 +106,3 @@ def schedule(scn) -> FaultPlan:
                                   rate=getattr(f, "rate", None), delay_s=getattr(f, "delay_s", None),
                                   seed=(int(scn.seed), FAULT_STREAM, i)))
     return FaultPlan(tuple(out))
-
-
-def _rpm_at(pts, t: float) -> float:
-    """The piecewise-linear speed of breakpoints ``pts`` at ``t`` (held outside them) [rpm]."""
-    ts = [p[0] for p in pts]
-    return float(np.interp(t, ts, [p[1] for p in pts]))
-
-
-def rpm_breakpoints(base, faults) -> list[tuple[float, float]]:
-    """The rotor-speed breakpoints ``base`` [(t_s, rpm)] with the rotor faults applied in order.
-
-    * ``rpm_step``: the speed goes from its value at ``start_s`` to ``value`` over
-      :data:`RPM_STEP_S`, stays there to ``end_s``, and (a finite window) returns over
-      another :data:`RPM_STEP_S` to what the schedule then is;
-    * ``rpm_ramp``: a linear ramp from the speed at ``start_s`` to ``value`` at
-      ``end_s = start_s + duration_s``, then held at ``value``.
-
-    A speed that follows a profile of its own afterwards (``rotor.rpm_profile``) is
-    overridden for the window and, for a step with a finite window, resumes after it.
-    """
-    pts = [(float(t), float(r)) for t, r in base]
-    for f in faults:
-        a = f.start_s
-        if f.kind == "rpm_step":
-            b, back = f.end_s, math.isfinite(f.end_s)
-            new = [(a, _rpm_at(pts, a)), (a + RPM_STEP_S, f.value)]
-            if back:
-                b = max(b, a + 2 * RPM_STEP_S)
-                new += [(b, f.value), (b + RPM_STEP_S, _rpm_at(pts, b + RPM_STEP_S))]
-                tail = [p for p in pts if p[0] > b + RPM_STEP_S]
-            else:
-                tail = []
-        elif f.kind == "rpm_ramp":
-            new = [(a, _rpm_at(pts, a)), (f.end_s, f.value)]
-            tail = []
-        else:
-            raise ValueError(f"faults[{f.index}].kind = {f.kind!r}: not a rotor fault; allowed 'rpm_step', 'rpm_ramp'")
-        head = [p for p in pts if p[0] < a]
-        pts = head + new + tail
-    return pts

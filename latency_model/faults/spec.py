@@ -42,6 +42,10 @@ class _Fault(StrictModel):
     #: Which targets the kind takes: "sensor" (a board or 'hub'), "board", "link", "rev",
     #: "rotor", "host".
     TARGET: typing.ClassVar[str] = ""
+    #: The state of its target the kind sets at its window's edges (None: none): two faults
+    #: that set one state of one target must not overlap, or the end of one would undo the
+    #: other while it still runs (:func:`check_faults`).
+    STATE: typing.ClassVar[str | None] = None
 
 
 Channel = Field(None, ge=0, le=63, description="channel index on the target (its A/D items in packet "
@@ -96,8 +100,9 @@ class SensorSaturation(_Fault):
 
 
 class BoardDead(_Fault):
-    """The board is silent for the window (``board.alive = False``)."""
+    """The board is silent for the window (without power: ``Board.power(False)``)."""
     TARGET = "board"
+    STATE = "alive"
     kind: Literal["board_dead"]
 
 
@@ -109,15 +114,17 @@ class BoardIntermittent(_Fault):
 
 
 class BoardLate(_Fault):
-    """Replies leave ``delay_s`` later (``board.command_handling_s`` raised for the window)."""
+    """Replies leave ``delay_s`` later (the board's command handling ``delay_s`` longer for the window)."""
     TARGET = "board"
+    STATE = "command_handling_s"
     kind: Literal["board_late"]
     delay_s: float = Field(ge=0, le=1.0, description="extra reply delay [s]")
 
 
 class BoardReset(_Fault):
-    """The board reboots: dead for ``duration_s`` (required: the reboot time), then ``board.reset()``."""
+    """The board reboots: dead for ``duration_s`` (required: the reboot time), then ``Board.reset()``."""
     TARGET = "board"
+    STATE = "alive"
     kind: Literal["board_reset"]
     duration_s: float = Field(gt=0, le=MAX_TIME_S, description="reboot time [s]")
 
@@ -209,6 +216,7 @@ class RpmRamp(_Fault):
 class HostOverload(_Fault):
     """The host's compute time per frame is ``value`` [s] during the window."""
     TARGET = "host"
+    STATE = "compute_s"
     kind: Literal["host_overload"]
     value: float = Field(ge=0, le=1.0, description="compute time per frame [s]")
 
@@ -219,7 +227,6 @@ FAULT_MODELS = (SensorStuck, SensorDropout, SensorBias, SensorDrift, SensorNoise
                 RevLost, RevSpurious, RevDoubled, RevJitter, RpmStep, RpmRamp, HostOverload)
 #: Every fault kind, in the order of the README table.
 KINDS = tuple(typing.get_args(m.model_fields["kind"].annotation)[0] for m in FAULT_MODELS)
-
 
 
 def _has_a_kind(v):
@@ -294,18 +301,11 @@ def check_faults(scn) -> None:
     _check_overlaps(scn)
 
 
-#: Board faults that act on one and the same attribute of the board at their window's edges
-#: (``alive``; ``command_handling_s``): two of them on one board must not overlap, or the end
-#: of one would undo the other while it still runs.
-_EXCLUSIVE = {"board_dead": "alive", "board_reset": "alive", "board_late": "command_handling_s",
-              "host_overload": "compute_s"}
-
-
 def _check_overlaps(scn) -> None:
-    """Refuse two faults that set the same attribute of one target in overlapping windows."""
+    """Refuse two faults that set the same state of one target (``STATE``) in overlapping windows."""
     seen: dict = {}
     for i, f in enumerate(scn.faults):
-        attr = _EXCLUSIVE.get(f.kind)
+        attr = f.STATE
         if attr is None:
             continue
         start = float(f.start_s)
