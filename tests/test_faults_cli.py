@@ -1,4 +1,4 @@
-"""`latency-model faults`: the fault scenarios end to end (issue 7's "Must show").
+"""`latency-model faults`: the fault scenarios end to end.
 
 Each scenario is run shortened (its fault moved to 2.5 s of a 6 s run), so the suite stays
 short; the fault table, the byte accounting and determinism are checked on the outputs.
@@ -53,8 +53,8 @@ def test_fault_scenario_runs_and_bytes_balance(tmp_path, scenario):
 
 
 def test_silent_outboard_board_is_timed_out_flagged_and_held(tmp_path):
-    """The issue's "Must show": the hub times out, frames keep coming, the estimate is
-    flagged and held; the fault table and the delay table show the effect."""
+    """The hub times out, frames keep coming, the estimate is flagged and held; the fault
+    table and the delay table show the effect."""
     out, rows, summary = _faults(tmp_path, ROOT / "scenarios" / "faults_dead_outboard.toml")
     r = rows[0]
     window_s = float(r["end_s"]) - float(r["start_s"])

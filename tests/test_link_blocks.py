@@ -1,4 +1,4 @@
-"""How a link builds its blocks: what the speed-ups of ``SerialLink.send`` must keep.
+"""How a link builds its blocks: what the fast paths of ``SerialLink.send`` must keep.
 
 ``send`` builds each block itself (no ``__init__`` call), takes the clock reading from a
 caller that has it, and leaves a collision's bookkeeping unset on a clean block. These
@@ -29,7 +29,10 @@ def test_a_transmission_is_a_timeout_a_process_can_wait_for_with_its_own_callbac
     env = simpy.Environment()
     link = SerialLink(env, timing("slipring"))
     heard = []
-    link.attach("rx", lambda ev: heard.append(("rx", ev.route.kind, env.now)))
+
+    def rx(ev):
+        heard.append(("rx", ev.route.kind, env.now))
+    link.attach("rx", rx)
     route = link.route("hub", "pkt")
     got = []
 
@@ -44,7 +47,7 @@ def test_a_transmission_is_a_timeout_a_process_can_wait_for_with_its_own_callbac
     env.run()
     assert got == [(True, True)] * 3
     assert [r[2] for r in heard] == pytest.approx([2 * B, 5 * B, 9 * B])
-    assert route.callbacks == [link._listeners[0][1]]  # the route's list is not the events'
+    assert route.callbacks == [rx]  # the route's list is not the events'
 
 
 def test_a_block_nobody_waits_for_is_a_plain_block_without_marks():
@@ -56,8 +59,8 @@ def test_a_block_nobody_waits_for_is_a_plain_block_without_marks():
     assert type(blk) is Block and blk.done is None
     assert queued == [(blk, blk.last_end_s)]
     assert (blk.first_start_s, blk.last_end_s) == pytest.approx((0.0, 7 * B))  # paced 2B apart
-    assert not blk.corrupted and blk.received_data() is blk.data
-    assert getattr(blk, "_bad", None) is None and getattr(blk, "_rx", None) is None
+    assert not blk.corrupted and blk.received_data() is blk.data and blk.collisions_s == []
+    assert blk.received_times_s() == pytest.approx(blk.byte_starts_s() + B)
     assert blk.byte_starts_s() == pytest.approx([0.0, 2 * B, 4 * B, 6 * B])
 
 
@@ -69,8 +72,8 @@ def test_only_the_blocks_a_collision_hits_carry_its_intervals():
     b = bus.send(bus.route("b1", "reply"), b"\x00" * 2, 2 * B)    # 2B .. 4B: overlaps
     c = bus.send(bus.route("b1", "reply"), b"\x00", 4 * B)        # clean
     env.run()
-    assert a._bad == b._bad == [(pytest.approx(2 * B), pytest.approx(4 * B))]
-    assert getattr(c, "_bad", None) is None and not c.corrupted
+    assert a.collisions_s == b.collisions_s == [(pytest.approx(2 * B), pytest.approx(4 * B))]
+    assert c.collisions_s == [] and not c.corrupted
     assert bus.delivered_bytes == 1 and bus.corrupted_bytes == 6
 
 

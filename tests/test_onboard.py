@@ -1,4 +1,4 @@
-"""On-board processing (issue 11, item 3): the observer on the blade board.
+"""On-board processing: the observer on the blade board.
 
 The blade board hears the shaft board's reply on the shared databus, takes the shaft
 accelerometers from it, measures Ω from the hub's rev-start flag, runs the observer

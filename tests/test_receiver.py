@@ -92,10 +92,10 @@ def test_a_flipped_sender_id_is_caught_by_a_crc(check):
     rx = Receiver(hub, boards)
     rx.feed(hub.encode([0] * 8, 1) + bytes(raw))
     if check == "additive":
-        assert rx.delivered == [] and rx._frame[2] == {2: bytes(raw)}  # taken as outboard's
+        assert rx.delivered == [] and rx.open_frame.boards == (None, bytes(raw))  # taken as outboard's
     else:
         acc = rx.accounting  # (the last 2 bytes wait: they could start a preamble)
-        assert acc["rejected"]["bad_check"] + acc["buffered"] == len(raw) and rx._frame[2] == {}
+        assert acc["rejected"]["bad_check"] + acc["buffered"] == len(raw) and rx.open_frame.boards == (None, None)
 
 
 @pytest.mark.parametrize("check", CHECKS)
@@ -131,7 +131,7 @@ def test_the_receiver_resynchronises_and_names_the_reason_of_every_rejected_byte
 
 @pytest.mark.parametrize("sequence", [False, True])
 def test_losing_outboard_n_and_hub_n_plus_1_never_gives_a_mixed_frame(sequence):
-    """The issue's case: today hub N plus the boards of N+1 made one "complete" frame."""
+    """Without a cycle check, hub N plus the boards of N+1 would make one "complete" frame."""
     hub, boards = paper_layouts("crc8", sequence)
     f = [frame_packets(hub, boards, c) for c in range(4)]
     stream = f[0] + [f[1][0], f[1][1]] + [f[2][1], f[2][2]] + f[3]  # lost: outboard 1, hub 2
@@ -226,7 +226,7 @@ def test_fuzzed_streams_never_crash_never_mix_cycles_and_resynchronise(check, op
     done = {f.sequence: f for f in rx.delivered}
     for c in range(N_DIRTY + 1, N_FRAMES):
         assert c in done and done[c].complete and (done[c].hub, *done[c].boards) == tuple(frames[c])
-    assert rx._frame is None and rx.accounting["buffered"] == 0
+    assert rx.open_frame is None and rx.accounting["buffered"] == 0
 
 
 @settings(max_examples=60, deadline=None)

@@ -58,6 +58,7 @@ A closed loop that fed the estimate back would need an event at that instant ins
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -174,6 +175,21 @@ class Receiver:
     def bytes_discarded(self) -> int:
         """Bytes rejected, for every reason [byte]."""
         return sum(self.rejected.values())
+
+    @property
+    def open_frame(self) -> ReceivedFrame | None:
+        """The frame being assembled, not yet delivered, or None.
+
+        Returns
+        -------
+        ReceivedFrame or None
+            Its hub packet, the boards' packets so far (None: not in yet) and sequence
+            number; ``complete`` is False and ``t_s`` NaN (it has not closed).
+        """
+        fr = self._frame
+        if fr is None:
+            return None
+        return ReceivedFrame(fr[0], False, fr[1], tuple(fr[2].get(i) for i in self.board_ids), fr[3], math.nan)
 
     @property
     def accounting(self) -> dict:

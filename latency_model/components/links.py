@@ -195,6 +195,12 @@ class Block:
     def n_bytes(self) -> int:
         return len(self.data)
 
+    @property
+    def collisions_s(self) -> list[tuple[float, float]]:
+        """The intervals another talker overlapped this block on a half-duplex bus, as
+        (start, end) [s]; empty for a block nothing overlapped."""
+        return list(getattr(self, "_bad", None) or ())
+
     def byte_starts_s(self) -> np.ndarray:
         """Start time of every byte [s]."""
         k = np.arange(len(self.data))
@@ -494,6 +500,11 @@ class SerialLink:
                 uart = self._uarts[talker] = _Uart()
             r = self._routes[key] = Route(self, talker, kind, peer, then, uart)
         return r
+
+    @property
+    def line_faults(self) -> tuple[LineFault, ...]:
+        """The line faults added to this link (:meth:`add_fault`), in order; empty on a clean link."""
+        return tuple(self._faults or ())
 
     def add_fault(self, fault: LineFault) -> None:
         """Add a line fault: every block queued from now on whose characters start in the
@@ -836,7 +847,7 @@ class HalfDuplexBus(SerialLink):
         if end > self.last_end_s:
             self.last_end_s = end
             self.last_talker = talker
-        # Collision detection, inline (one call per block, as the bus had before).
+        # Collision detection, inline (one call per block).
         recent = self._recent
         # A block that ended by now cannot overlap one that is only starting (every
         # databus talker's ready time is >= now).
