@@ -16,6 +16,7 @@ import simpy
 from latency_model import packets as pk
 from latency_model.components.adc import Adc
 from latency_model.components.board import Board
+from latency_model.components.computing_board import ComputingBoard
 from latency_model.components.host import HostReceiver
 from latency_model.components.hub import Hub
 from latency_model.components.links import HalfDuplexBus, LinkTiming, SerialLink
@@ -132,6 +133,90 @@ def test_board_samples_on_the_command_and_answers_its_request(trigger, adc_start
 def test_board_spec_refuses_an_unknown_trigger():
     with pytest.raises(ValueError, match="board_trigger = 'late'"):
         dataclasses.replace(board_spec(), board_trigger="late")
+
+
+# -- on-board processing ----------------------------------------------------------------
+SHAFT_LAYOUT = pk.board_layout("shaft", 1, 1)    # 11 bytes
+BLADE_LAYOUT = pk.estimate_layout("blade", 2)     # 4 + 2 x 2 + 1 + 4 = 13 bytes
+COMPUTE = 2e-3  # the blade board's observer update [s]
+
+
+class FrameCounts:
+    """A signal source: board ``i`` samples ``10 (i + 1) + frame``."""
+
+    def board_counts(self, index, rec, start_s, offsets_s):
+        return [10 * (index + 1) + rec.frame]
+
+
+class StubObserver:
+    """The blade's observer, reduced to its inputs: it logs them and returns a fixed estimate."""
+
+    timer_hz = 1e6
+
+    def __init__(self, env, log):
+        self.env, self.log = env, log
+
+    def board_update(self, rec, toggle, timer, items):
+        self.log.append(("blade", ("update", rec.frame, toggle, timer, items[0], items[1]), self.env.now))
+        return 0.01, -0.5
+
+
+def test_a_computing_board_hears_the_shaft_reply_and_replies_with_its_estimate():
+    """Frame 0 (the rev's first, opcode T) at 0, frame 1 at 10 ms; the shaft board is asked
+    1 ms after the trigger, the blade board 3 ms after. The blade's update starts when the
+    shaft reply is in (plus its interrupt latency) and takes COMPUTE: its reply is ready
+    then, after the request's handling time."""
+    env = simpy.Environment()
+    bus = HalfDuplexBus(env, timing("databus"))
+    frames = FrameColumns(["hub", "shaft", "blade"])
+    log = []
+    common = dict(adc=Adc(1, CONV), board_trigger="simultaneous", isr_latency_s=ISR, command_handling_s=HANDLE,
+                  turnaround_s=TURN)
+    Board(env, BoardSpec(index=0, name="shaft", address=1, layout=SHAFT_LAYOUT, **common), bus=bus,
+          source=FrameCounts(), frames=frames)
+    blade_spec = BoardSpec(index=1, name="blade", address=2, layout=BLADE_LAYOUT, peers=((0, SHAFT_LAYOUT),),
+                           observer_compute_s=COMPUTE, **common)
+    blade = ComputingBoard(env, blade_spec, bus=bus, source=FrameCounts(), frames=frames,
+                           observer=StubObserver(env, log))
+    probe(bus, log)
+
+    def hub():
+        for f, (t, op) in enumerate([(0.0, pk.OP_SAMPLE_REV), (0.01, pk.OP_SAMPLE)]):
+            yield env.timeout(t - env.now)
+            rec = FrameRecord(frames.append(0, f, True, env.now), env.now, 3)
+            bus.send(bus.route("hub", "sample_cmd"), pk.command(op, pk.BROADCAST), env.now, 0.0, rec)
+            yield env.timeout(1e-3)
+            bus.send(bus.route("hub", "request", "shaft"), pk.command(pk.OP_REQUEST, 1), env.now, 0.0, rec)
+            yield env.timeout(2e-3)
+            bus.send(bus.route("hub", "request", "blade"), pk.command(pk.OP_REQUEST, 2), env.now, 0.0, rec)
+
+    env.process(hub())
+    env.run()
+    shaft_end = 1e-3 + 4 * B + HANDLE + 11 * B
+    blade_ready = max(3e-3 + 4 * B + HANDLE, shaft_end + ISR + COMPUTE)
+    assert blade_ready == shaft_end + ISR + COMPUTE
+    expected = []
+    for f, t in enumerate((0.0, 0.01)):
+        expected += [("hub", "sample_cmd", t + 4 * B), ("hub", "request", t + 1e-3 + 4 * B),
+                     ("shaft", "reply", t + shaft_end),
+                     # At the request's last byte (the board hears it before the probe): the
+                     # toggle flipped on the rev's first command, the timer latched at the trigger.
+                     ("blade", ("update", f, True, round(t * 1e6), [10 + f], [20 + f]), t + 3e-3 + 4 * B),
+                     ("hub", "request", t + 3e-3 + 4 * B), ("blade", "reply", t + blade_ready + 13 * B)]
+    assert log == approx_log(expected)
+    replies = [tx for tx in bus.log if tx.route.talker == "blade"]
+    assert [BLADE_LAYOUT.decode(tx.data)[0] for tx in replies] == [pk.encode_estimate(0.01, -0.5)] * 2
+    assert blade.replies == 2
+
+
+def test_a_board_spec_with_peers_is_a_computing_boards_and_one_without_a_boards():
+    env = simpy.Environment()
+    bus, frames = HalfDuplexBus(env, timing("databus")), FrameColumns(["hub", "b1"])
+    with pytest.raises(ValueError, match="board 'b1': a spec with peers is a ComputingBoard's"):
+        Board(env, dataclasses.replace(board_spec(), peers=((0, BOARD_LAYOUT),)), bus=bus, source=Zeros(),
+              frames=frames)
+    with pytest.raises(ValueError, match="board 'b1': a spec with peers is a ComputingBoard's"):
+        ComputingBoard(env, board_spec(), bus=bus, source=Zeros(), frames=frames)
 
 
 # -- hub --------------------------------------------------------------------------------
