@@ -446,3 +446,14 @@ def test_the_hubs_1rev_channel_follows_the_edges_the_pickup_gave():
     install([], parts(None, source=src, rev=Pickup()))
     got = src.hub_counts(rec, 0.0, None)
     assert got == [2058] * 4 + [0] + [2058] * 3  # was high (2058 >= mid): flipped low
+
+
+def test_a_scheduled_fault_carries_its_scenario_entry_for_its_injector():
+    from latency_model.faults.schedule import schedule
+    scn = from_dict({"flap": {"enabled": False}, "duration_s": 1.0, "faults": [
+        {"kind": "board_late", "target": "outboard", "start_s": 0.2, "delay_s": 1e-3},
+        {"kind": "link_drop", "target": "databus", "start_s": 0.1, "duration_s": 0.2, "rate": 0.5}]})
+    plan = schedule(scn)
+    assert [f.spec for f in plan.faults] == list(scn.faults)
+    assert [(f.target, f.start_s, f.end_s, f.delay_s, f.rate) for f in plan.faults] == [
+        ("outboard", 0.2, INF, 1e-3, None), ("databus", 0.1, pytest.approx(0.3), None, 0.5)]

@@ -111,7 +111,13 @@ class HubClock:
         return self.sub_ticks / self.timer_hz
 
     def edge(self, t_s: float) -> None:
-        """The 1/rev input capture: called at the edge. It supersedes the pending timeout."""
+        """The 1/rev input capture: called at the edge. It supersedes the pending timeout.
+
+        Parameters
+        ----------
+        t_s : float
+            The edge's instant, ``env.now`` [s].
+        """
         self._pending = None
         self._on_edge(t_s)
         self._wait()

@@ -480,9 +480,16 @@ class SerialLink:
             r.callbacks = None
 
     def wrap_listener(self, name: str, wrap) -> None:
-        """Replace listener ``name``'s callback ``cb`` by ``wrap(cb)`` (a fault injector
-        between the line and a receiver, e.g. a board that misses requests). Blocks
-        already queued keep the callback they had."""
+        """Put something between the line and a receiver (a receiver that misses blocks).
+
+        Parameters
+        ----------
+        name : str
+            The listener, as it attached.
+        wrap : callable
+            ``wrap(cb)`` -> the callback to call instead of ``cb``. Blocks already queued
+            keep the callback they had.
+        """
         for i, (n, cb, hears, addressed, queued) in enumerate(self._listeners):
             if n == name:
                 self._listeners[i] = (n, wrap(cb), hears, addressed, queued)
@@ -507,9 +514,17 @@ class SerialLink:
         return tuple(self._faults or ())
 
     def add_fault(self, fault: LineFault) -> None:
-        """Add a line fault: every block queued from now on whose characters start in the
-        fault's window is received as the fault makes it (:meth:`Block.received_data`,
-        :meth:`Block.received_times_s`). A link with no fault is untouched."""
+        """Add a line fault.
+
+        Parameters
+        ----------
+        fault : LineFault
+            Every block queued from now on whose characters start in the fault's window
+            (its ``start_s``, ``end_s`` [s]) is received as the fault makes it
+            (:meth:`Block.received_data`, :meth:`Block.received_times_s`). The faults of a
+            link act on a block in the order they were added. A link with no fault is
+            untouched.
+        """
         if self._faults is None:
             self._faults = []
         self._faults.append(fault)

@@ -47,6 +47,9 @@ class ScheduledFault:
         The kind's parameters, in the units of :mod:`latency_model.faults.spec`.
     seed : tuple of int
         ``(scenario seed, FAULT_STREAM, index)``: :meth:`rng` makes the generator from it.
+    spec : object
+        The validated scenario entry (its :mod:`latency_model.faults.spec` model), for a
+        kind's fields other than the ones above.
     """
 
     index: int
@@ -59,6 +62,7 @@ class ScheduledFault:
     rate: float | None = None
     delay_s: float | None = None
     seed: tuple = field(default=())
+    spec: object = field(default=None, compare=False)
 
     def rng(self) -> np.random.Generator:
         """A new generator of this fault's own stream (call once per injector)."""
@@ -104,5 +108,5 @@ def schedule(scn) -> FaultPlan:
         out.append(ScheduledFault(index=i, kind=f.kind, target=target, start_s=float(f.start_s), end_s=end,
                                   channel=getattr(f, "channel", None), value=getattr(f, "value", None),
                                   rate=getattr(f, "rate", None), delay_s=getattr(f, "delay_s", None),
-                                  seed=(int(scn.seed), FAULT_STREAM, i)))
+                                  seed=(int(scn.seed), FAULT_STREAM, i), spec=f))
     return FaultPlan(tuple(out))
