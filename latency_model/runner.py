@@ -53,6 +53,8 @@ class Model:
     slipring : SerialLink
     hub : Hub
     boards : list of Board
+        In polling order; a board with on-board processing is a
+        :class:`~latency_model.components.computing_board.ComputingBoard`.
     host : HostReceiver
     clock : HubClock
     rev : RevSource

@@ -264,6 +264,12 @@ def node_scales(scn, source) -> list[_NodeScale]:
         Its ``sensors``, ``hub`` and ``boards`` sections.
     source : signal source
         A :class:`~latency_model.sources.RandomCounts` sets the top count.
+
+    Returns
+    -------
+    list of _NodeScale
+        Per node: counts [count] and exact-value units ([in/s²]; hub: [rad]) per unit of
+        a fault's value, mid-scale and top count.
     """
     s = scn.sensors
     top = source.top - 1 if isinstance(source, RandomCounts) else (1 << s.adc_bits) - 1
