@@ -195,6 +195,12 @@ class Block:
     def n_bytes(self) -> int:
         return len(self.data)
 
+    @property
+    def collisions_s(self) -> list[tuple[float, float]]:
+        """The intervals another talker overlapped this block on a half-duplex bus, as
+        (start, end) [s]; empty for a block nothing overlapped."""
+        return list(getattr(self, "_bad", None) or ())
+
     def byte_starts_s(self) -> np.ndarray:
         """Start time of every byte [s]."""
         k = np.arange(len(self.data))
@@ -474,9 +480,16 @@ class SerialLink:
             r.callbacks = None
 
     def wrap_listener(self, name: str, wrap) -> None:
-        """Replace listener ``name``'s callback ``cb`` by ``wrap(cb)`` (a fault injector
-        between the line and a receiver, e.g. a board that misses requests). Blocks
-        already queued keep the callback they had."""
+        """Put something between the line and a receiver (a receiver that misses blocks).
+
+        Parameters
+        ----------
+        name : str
+            The listener, as it attached.
+        wrap : callable
+            ``wrap(cb)`` -> the callback to call instead of ``cb``. Blocks already queued
+            keep the callback they had.
+        """
         for i, (n, cb, hears, addressed, queued) in enumerate(self._listeners):
             if n == name:
                 self._listeners[i] = (n, wrap(cb), hears, addressed, queued)
@@ -495,10 +508,23 @@ class SerialLink:
             r = self._routes[key] = Route(self, talker, kind, peer, then, uart)
         return r
 
+    @property
+    def line_faults(self) -> tuple[LineFault, ...]:
+        """The line faults added to this link (:meth:`add_fault`), in order; empty on a clean link."""
+        return tuple(self._faults or ())
+
     def add_fault(self, fault: LineFault) -> None:
-        """Add a line fault: every block queued from now on whose characters start in the
-        fault's window is received as the fault makes it (:meth:`Block.received_data`,
-        :meth:`Block.received_times_s`). A link with no fault is untouched."""
+        """Add a line fault.
+
+        Parameters
+        ----------
+        fault : LineFault
+            Every block queued from now on whose characters start in the fault's window
+            (its ``start_s``, ``end_s`` [s]) is received as the fault makes it
+            (:meth:`Block.received_data`, :meth:`Block.received_times_s`). The faults of a
+            link act on a block in the order they were added. A link with no fault is
+            untouched.
+        """
         if self._faults is None:
             self._faults = []
         self._faults.append(fault)
@@ -836,7 +862,7 @@ class HalfDuplexBus(SerialLink):
         if end > self.last_end_s:
             self.last_end_s = end
             self.last_talker = talker
-        # Collision detection, inline (one call per block, as the bus had before).
+        # Collision detection, inline (one call per block).
         recent = self._recent
         # A block that ended by now cannot overlap one that is only starting (every
         # databus talker's ready time is >= now).

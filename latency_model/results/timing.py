@@ -188,7 +188,7 @@ def summarize(model, frames) -> TimingSummary:
         links=links,
         faults={
             **({"line": {name: dict(link.fault_counts) for name, link in
-                         [*model.buses.items(), ("slipring", model.slipring)] if link._faults is not None}}
+                         [*model.buses.items(), ("slipring", model.slipring)] if link.line_faults}}
                if model.fault_plan else {}),
             "collisions": int(sum(bus.collision_count for bus in model.buses.values())),
             "reply_timeouts": int(model.hub.timeouts),

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from latency_model.clock import sample_grid
 from latency_model.scenario import from_dict
-from latency_model.components.hub_clock import sample_grid
 from latency_model.runner import Model
 
 #: Revs a probe runs: rev 0 starts idle, revs 1.. are periodic when the cycle settles;

@@ -30,11 +30,11 @@ from dataclasses import dataclass, field
 
 from latency_model.results.timing import cycle_basis
 from latency_model.bisection import bisect_geometric
+from latency_model.clock import sample_grid
 from latency_model.scenario import from_dict
 from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
 from latency_model import limits as analytic
 from latency_model.studies.budget.probe import PROBE_REVS, Probe, run_probe
-from latency_model.components.hub_clock import sample_grid
 from latency_model.runner import Model
 from latency_model.studies.budget.probe import judge
 from latency_model.scenario import ScenarioError
@@ -405,7 +405,6 @@ def clock_report(scn, rpms=None) -> dict:
     """The clock's own limits: timer, saturation, free-running rate, lock limit, and the
     sample-period quantisation at each rpm of ``rpms`` (default a spread around the
     scenario's speed)."""
-
     c = scn.clock
     rpm0 = analytic.budget_rpm(scn)
     if rpms is None:
