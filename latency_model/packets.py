@@ -399,7 +399,7 @@ class Layout:
         """
         fast = self._c["encode"]
         if fast is None:
-            return self._encode(items, timer, sequence)
+            return self.encode_reference(items, timer, sequence)
         body_st, pre, ends, mod, n_items, nseq, kind, init = fast
         if len(items) != n_items:
             raise ValueError(f"layout {self.name!r}: {len(items)} items given, {n_items} expected")
@@ -416,8 +416,9 @@ class Layout:
             return pre + body + ends[crc8(body, init)]
         return pre + body + _crc_hqx(body, init).to_bytes(2, "big") + ends
 
-    def _encode(self, items, timer: int = 0, sequence: int = 0) -> bytes:
-        """:meth:`encode` for any layout."""
+    def encode_reference(self, items, timer: int = 0, sequence: int = 0) -> bytes:
+        """:meth:`encode` for any layout, from the field table (the reference the compiled fast path is tested
+        against; same parameters and result)."""
         c = self._c
         if len(items) != c["n_items"]:
             raise ValueError(f"layout {self.name!r}: {len(items)} items given, {c['n_items']} expected")

@@ -147,6 +147,8 @@ def test_progress_bar_draws_simulated_seconds(monkeypatch):
     hook.close()
     assert "simulated" in buf.getvalue() and "/10.0 s" in buf.getvalue()  # tqdm throttles redraws
     assert hook.first <= hook.last
-    silent = cli._SimProgress(bar=False)
+    quiet_buf = io.StringIO()
+    silent = cli._SimProgress(bar=False, file=quiet_buf)
     silent(1.0, 2.0)
-    assert silent.first is not None and silent._tqdm is None
+    silent.close()
+    assert silent.first is not None and quiet_buf.getvalue() == ""

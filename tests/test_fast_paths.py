@@ -30,7 +30,7 @@ def test_packet_fast_encode_is_the_general_encode():
         items = [rng.randint(-top, 2 * top) for _ in range(n)]  # some out of range: clipped
         timer = rng.randint(0, 10 ** 9)
         raw = lay.encode(items, timer)
-        assert raw == lay._encode(items, timer)
+        assert raw == lay.encode_reference(items, timer)
         assert lay.check_ok(raw)
         got, t = lay.decode(raw)
         assert got == lay.clip(items)

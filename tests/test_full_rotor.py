@@ -195,10 +195,10 @@ def test_random_layouts_keep_the_bus_and_byte_invariants(d):
 
 def _partial(m, per_frame):
     """Bytes of good packets of a frame still being assembled at the end of the run."""
-    fr = m.host._frame
+    fr = m.host.open_frame
     if fr is None:
         return 0
-    return m.hub_layout.n_bytes + sum(lay.n_bytes for lay in m.board_layouts if lay.sender_id in fr[2])
+    return len(fr.hub) + sum(len(pkt) for pkt in fr.boards if pkt is not None)
 
 
 def test_hub_timed_polling_sends_each_request_at_its_offset():

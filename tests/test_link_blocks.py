@@ -127,6 +127,6 @@ def test_packet_fast_encode_is_the_general_encode_for_every_check_and_sequence()
         items = [rng.randint(-top, 2 * top) for _ in range(n)]  # some out of range: clipped
         timer, s = rng.randint(0, 10 ** 9), rng.randint(0, 1000)
         raw = lay.encode(items, timer, s)
-        assert raw == lay._encode(items, timer, s)
+        assert raw == lay.encode_reference(items, timer, s)
         assert lay.check_ok(raw)
         assert lay.sequence_of(raw) == (s & 0xFF if seq else None)
