@@ -469,20 +469,18 @@ def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
     assert r.summary["estimate"]["r2"] > 0.99
 
 
-def _scenario_reaches_the_observer():
-    from latency_model.hardware import observer_spec
-    return observer_spec(from_dict({}), 1, 2048).accommodation is not None
-
-
-@pytest.mark.skipif(not _scenario_reaches_the_observer(),
-                    reason="needs hardware.observer_spec to pass accommodation=accommodation_spec(scn) "
-                           "(helper A's file; the two-line change is in helper C's report)")
 def test_the_scenario_keys_reach_the_observer():
+    """The scenario's ``[observer]`` accommodation keys and the Hall scale of ``[sensors]``
+    reach the built observer's spec and its parts."""
     r = lm.run(PAPER, duration_s=0.05, overrides={"observer.hold_frames": 7, "observer.lost_pulse_revs": 3.0,
                                                   "sensors.hall_range_deg": 90.0})
-    a = r.model.observer.accommodation
+    obs = r.model.observer
+    a = obs.accommodation.spec
+    assert obs.spec.accommodation is a
     assert (a.hold_frames, a.lost_pulse_revs) == (7, 3.0)
     assert a.hall_lsb_rad == pytest.approx(math.radians(90.0) / 2048)
+    assert obs.speed.lost_pulse_revs == 3.0 and obs.accommodation.no_data_frames == 7 + a.coast_frames
+    assert obs.reconstruction.hall_lsb_rad == a.hall_lsb_rad
 
 
 @pytest.fixture(scope="module")

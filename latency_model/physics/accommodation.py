@@ -1,9 +1,9 @@
-"""Accommodation of failed sensors and boards by the host's observer (issue 7).
+"""Accommodation of failed sensors and boards by the host's observer.
 
-Pure pieces the observer (:mod:`latency_model.physics.observer`) is built from: the
+The pieces the observer (:mod:`latency_model.physics.observer`) is built from: the
 status codes every estimate carries, the per-channel health monitor that declares
-channels failed and recovered, and the choice of the reconstruction from the
-channels that remain.
+channels failed and recovered, the choice of the reconstruction from the channels that
+remain, and :class:`Accommodation`, which applies them frame by frame.
 
 **Statuses** (``STATUS`` names in code order):
 
@@ -39,6 +39,16 @@ its count every frame. A failed channel recovers after ``fail_after_frames`` con
 good samples (present, off the rails, and for a stuck one counted from its first change).
 The Hall channel is checked for rails only (its references would be the reconstructed
 flap angle, which hub heave does not move).
+
+**Frames without usable data** (:class:`Accommodation`). A frame in which a channel of the
+reconstruction in use has no good sample (a board's packet missing before it is declared
+failed) has no usable data: the last estimate is HELD for ``hold_frames``, the filter
+COASTS on its last inputs for ``coast_frames`` more, then the estimate is INVALID and the
+filter restarts from rest when usable data return. A frame interval longer than
+``hold_frames + coast_frames + 1`` nominal intervals (the hub clock waiting 1.5 revs for a
+lost 1/rev edge) counts as that many frames without data. A channel in use declared
+``stuck`` or ``rail`` has fed the filter bad samples that looked like data: the filter is
+re-initialised on the new set's position input.
 """
 
 from __future__ import annotations
@@ -95,8 +105,18 @@ class AccommodationSpec:
 
 
 def accommodation_spec(scn) -> AccommodationSpec:
-    """The :class:`AccommodationSpec` of scenario ``scn`` (its ``[observer]`` keys and the
-    Hall channels' scale from ``[sensors]``)."""
+    """The :class:`AccommodationSpec` of scenario ``scn``.
+
+    Parameters
+    ----------
+    scn : latency_model.scenario.Scenario
+        Its ``[observer]`` keys, and the Hall channels' scale from ``[sensors]``
+        (``hall_range_deg`` [deg] over ``2^(adc_bits - 1)`` counts).
+
+    Returns
+    -------
+    AccommodationSpec
+    """
     o, s = scn.observer, scn.sensors
     return AccommodationSpec(hold_frames=o.hold_frames, coast_frames=o.coast_frames,
                              reduced_sensors=o.reduced_sensors, fail_after_frames=o.fail_after_frames,
@@ -148,8 +168,28 @@ def choose_solution(stations_in, on_blade, hinge_in: float, mode: str, failed: f
     4. The hub's Hall flap angle of the blade (``hall_ok``: its channel off the rails).
     5. None.
 
-    Steps 2-4 only with ``reduced_sensors``. ``stations_in`` are the stations the
-    observer assumes [in]; ``hinge_in`` the hinge offset it assumes [in].
+    Steps 2-4 only with ``reduced_sensors``.
+
+    Parameters
+    ----------
+    stations_in : sequence of float
+        The stations the observer assumes, one per channel [in].
+    on_blade : sequence of bool
+        Whether each channel is blade-mounted.
+    hinge_in : float
+        The hinge offset the observer assumes [in].
+    mode : {"full", "no_coriolis"}
+    failed : frozenset of int
+        Channels (indices into ``stations_in``) declared failed.
+    reduced_sensors : bool
+        Allow steps 2-4.
+    hall_ok : bool
+        The Hall flap channel is usable (step 4).
+
+    Returns
+    -------
+    Solution
+        ``kind`` None when nothing determines the unknowns.
     """
     r = np.asarray(stations_in, dtype=float)
     ob = np.asarray(on_blade, dtype=bool)
@@ -230,27 +270,30 @@ class ChannelHealth:
         self.failed: list = [None] * n
         self.failed_mask = 0
 
-    def _moving(self, j: int) -> bool:
-        since = self.last_change[j]
-        for i in self.refs[j]:
-            rc = self.recent[i]
-            if len(rc) == REFERENCE_CHANGES and rc[0] > since:
-                return True
-        return False
-
     def update(self, k: int, counts) -> tuple[int, list]:
-        """Frame ``k`` (consecutive integers) with ``counts[j]`` (None: missing).
+        """One frame's samples.
 
-        Returns ``(bad_mask, transitions)``: bit j set when channel j's sample is bad in
-        this frame (missing, at a rail, or the channel is declared failed), and the
-        declarations made, as ``(channel, "failed" | "recovered", reason)``."""
+        Parameters
+        ----------
+        k : int
+            The frame's number (consecutive integers).
+        counts : sequence of int or None
+            Each channel's count [count] (None: missing).
+
+        Returns
+        -------
+        bad_mask : int
+            Bit j set when channel j's sample is bad in this frame (missing, at a rail,
+            or the channel is declared failed).
+        transitions : sequence of tuple
+            The declarations made, as ``(channel, "failed" | "recovered", reason)``.
+        """
         bad = 0
         events = ()
         tops, failed, prev, last_change = self.tops, self.failed, self.prev, self.last_change
         bad_run, good_run, recent, moved = self.bad_run, self.good_run, self.recent, self.moved
-        stuck = self.stuck
-        for j in range(self.n):
-            c = counts[j]
+        stuck, refs = self.stuck, self.refs
+        for j, c in enumerate(counts):
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
                 good_run[j] = 0
@@ -272,12 +315,19 @@ class ChannelHealth:
                         moved[j] = True
                 prev[j] = c
                 last_change[j] = k
-            elif reason is None and k - last_change[j] + 1 >= stuck and self.refs[j] and self._moving(j):
-                failed[j] = reason = "stuck"
-                self.failed_mask |= 1 << j
-                moved[j] = False
-                good_run[j] = 0
-                events = [*events, (j, "failed", "stuck")]
+            elif reason is None and k - last_change[j] + 1 >= stuck and refs[j]:
+                # Identical for stuck_frames: stuck if a reference moved since the last
+                # change (here, not in a method: a quiet channel asks every frame).
+                since = last_change[j]
+                for i in refs[j]:
+                    rc = recent[i]
+                    if len(rc) == REFERENCE_CHANGES and rc[0] > since:
+                        failed[j] = reason = "stuck"
+                        self.failed_mask |= 1 << j
+                        moved[j] = False
+                        good_run[j] = 0
+                        events = [*events, (j, "failed", "stuck")]
+                        break
             if reason is not None:
                 if moved[j]:
                     good_run[j] += 1
@@ -289,3 +339,158 @@ class ChannelHealth:
                         continue
                 bad |= 1 << j
         return bad, events
+
+
+# -- the rules applied, frame by frame --------------------------------------------------------
+class Accommodation:
+    """Channel health, the reconstruction in use and the no-data statuses of one observer.
+
+    Parameters
+    ----------
+    spec : AccommodationSpec
+    reconstruction : latency_model.physics.reconstruction.Reconstruction
+        The channels (``channels``, ``tops``, ``on_blade``, ``labels``), the nominal
+        solution and :meth:`~latency_model.physics.reconstruction.Reconstruction.solution_without`.
+    hall_top : int
+        Full count of the blade's Hall flap channel [count].
+    nominal_dt_s : float
+        The nominal frame interval [s] (the gap rule of the module docstring).
+    events : list, optional
+        Where the declarations ``(t_s, frame, channel label, what, reason)`` go (the
+        observer's log); a new list if not given.
+
+    Attributes
+    ----------
+    health : ChannelHealth
+        The channels' failure declarations; the last channel is the Hall flap angle.
+    solution : Solution
+        The reconstruction in use.
+    gap : int
+        Consecutive frames without usable data [frame].
+    no_data_frames : int
+        ``hold_frames + coast_frames``: after that many frames without usable data the
+        estimate is INVALID [frame].
+    gap_dt_s : float
+        A frame interval longer than this counts as ``no_data_frames + 1`` frames without
+        data [s].
+    reinit : bool
+        A channel in use was declared stuck or railed: the filter is to be re-initialised.
+    """
+
+    def __init__(self, spec: AccommodationSpec, reconstruction, *, hall_top: int, nominal_dt_s: float,
+                 events: list | None = None):
+        self.spec = spec
+        self.hold_frames = spec.hold_frames
+        self.no_data_frames = spec.hold_frames + spec.coast_frames
+        self.gap_dt_s = (spec.hold_frames + spec.coast_frames + 1) * nominal_dt_s
+        self._recon = reconstruction
+        nc = len(reconstruction.channels)
+        self._nc = nc
+        on_blade = reconstruction.on_blade
+        # References of the stuck test (module docstring); the Hall channel (index nc) is
+        # checked for rails only.
+        shaft = [j for j in range(nc) if not on_blade[j]]
+        refs = [[i for i in range(nc + 1) if i != j] if on_blade[j] else [i for i in shaft if i != j]
+                for j in range(nc)] + [[]]
+        self.health = ChannelHealth(list(reconstruction.tops) + [hall_top], refs,
+                                    fail_after_frames=spec.fail_after_frames, stuck_frames=spec.stuck_frames)
+        self._health_update = self.health.update
+        self._nominal = reconstruction.nominal
+        self.solution = self._nominal
+        self._solutions: dict = {}
+        self._labels = list(reconstruction.labels) + ["hall"]
+        self.events = [] if events is None else events
+        self._k = 0  # frames checked (the health monitor's clock)
+        self.gap = 0
+        self.reinit = False
+
+    def check(self, counts, frame: int, t_avail: float) -> tuple:
+        """One frame's counts: declarations, the solution, whether the data are usable.
+
+        Parameters
+        ----------
+        counts : list of int or None
+            Each channel's count, then the Hall flap count [count] (None: missing).
+        frame : int
+            The frame's index (for the declarations).
+        t_avail : float
+            When the update's estimate is available [s] (for the declarations).
+
+        Returns
+        -------
+        bad : int
+            Bit j set when channel j's sample is bad in this frame.
+        solution : Solution or None
+            The reconstruction to apply, None when the frame has no usable data (then
+            :meth:`no_data` gives its status).
+        resumed : bool
+            Usable data again after more than :attr:`no_data_frames` frames without: the
+            filter restarts from rest.
+        """
+        bad, events = self._health_update(self._k, counts)
+        self._k += 1
+        if events:
+            self._declare(events, frame, t_avail)
+        sol = self.solution
+        if sol.kind is None or bad & sol.need_mask or (sol.kind == HALL and bad >> self._nc & 1):
+            return bad, None, False
+        resumed = self.gap > self.no_data_frames
+        self.gap = 0
+        return bad, sol, resumed
+
+    def no_data(self, has_estimate: bool) -> int:
+        """The status of a frame without usable data: HELD, then COASTING, then INVALID.
+
+        Parameters
+        ----------
+        has_estimate : bool
+            Whether there is a last estimate to hold (none before the first, or after an
+            INVALID one).
+
+        Returns
+        -------
+        int
+            HELD, COASTING or INVALID (:data:`STATUS`).
+        """
+        self.gap += 1
+        gap = self.gap
+        if not has_estimate or gap > self.no_data_frames:
+            return INVALID
+        return HELD if gap <= self.hold_frames else COASTING
+
+    def frame_gap(self) -> None:
+        """A frame interval longer than :attr:`gap_dt_s`: as many frames without data as
+        make the estimate INVALID (the filter restarts when data return)."""
+        self.gap = self.no_data_frames + 1
+
+    def no_rotation(self) -> None:
+        """An update without a rotor speed: no estimate, and no frames without data counted."""
+        self.gap = 0
+
+    def hall_absent(self) -> None:
+        """The blade has no Hall flap angle (a computing board): absent from the start,
+        not a failure to report."""
+        h = self.health
+        h.failed[self._nc] = "absent"
+        h.failed_mask |= 1 << self._nc
+
+    def _declare(self, events, frame: int, t_avail: float) -> None:
+        """Channels declared failed or recovered: record them and re-choose the solution."""
+        nc = self._nc
+        for j, what, reason in events:
+            self.events.append((t_avail, frame, self._labels[j], what, reason))
+            if what == "failed" and reason in ("stuck", "rail") and j < nc:
+                # The channel's bad samples went into the filter until now (a frozen or
+                # railed count looks like data): its state is not to be trusted.
+                self.reinit = True
+        failed = frozenset(j for j in range(nc) if self.health.failed[j] is not None)
+        hall_ok = self.health.failed[nc] is None
+        if not failed:
+            self.solution = self._nominal
+            return
+        key = (failed, hall_ok)
+        sol = self._solutions.get(key)
+        if sol is None:
+            sol = self._recon.solution_without(failed, hall_ok, self.spec.reduced_sensors)
+            self._solutions[key] = sol
+        self.solution = sol
