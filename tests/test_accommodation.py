@@ -1,4 +1,4 @@
-"""Observer accommodation (issue 7): statuses, failed channels, reduced sets, lost pulses,
+"""Observer accommodation: statuses, failed channels, reduced sets, lost pulses,
 and the metrics and delay-fit rules over records with non-valid stretches.
 
 The observer is driven directly with hand-made frames (the paper's geometry, or a board
@@ -279,7 +279,7 @@ def test_lost_pulses_make_the_estimate_invalid_within_the_stated_bound_and_it_re
     obs = observer(lost_pulse_revs=revs)
     rig = Rig(obs)
     rig.run(10 * N)
-    rig.run(400, toggle=True)  # the last edge at frame 10 N (rev 10 is high); no more  # no more toggles: lost pulses (or a stopped rotor)
+    rig.run(400, toggle=True)  # the last edge at frame 10 N (rev 10 is high), then none: lost pulses
     s = status(obs)
     t = obs.rec["t_host_s"].copy()
     last_edge = t[10 * N]
@@ -303,7 +303,7 @@ def test_lost_pulses_make_the_estimate_invalid_within_the_stated_bound_and_it_re
     assert what == [("rev", "lost"), ("rev", "measured")]
 
 
-def test_the_old_omega_logic_still_assumes_before_two_toggles():
+def test_before_two_toggles_omega_is_assumed_and_flagged():
     obs = observer()
     rig = Rig(obs)
     rig.run(N + 5)
@@ -444,8 +444,8 @@ def test_a_delay_fit_is_refused_when_no_valid_stretch_is_long_enough(paper_run):
 def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
     """300 rpm to rest in 20 ms at 2 s (the last 1/rev edge at 2.0 s): INVALID from
     ``lost_pulse_revs`` revs after it (plus a frame and the transport), nothing VALID
-    after, and the VALID estimates stay near the truth (the old rule published 1.45 rad
-    errors unflagged)."""
+    after, and the VALID estimates stay near the truth (a rule without the lost-pulse
+    bound would publish errors of 1.45 rad as VALID)."""
     r = lm.run(PAPER, duration_s=3.0,
                overrides={"rotor.rpm_profile": [[0.0, 300.0], [2.0, 300.0], [2.02, 0.0], [3.0, 0.0]]})
     tr = r.traces

@@ -1,4 +1,4 @@
-"""Pitt-Peters dynamic inflow in the time-domain flap model (issue 8, item 7): off by default,
+"""Pitt-Peters dynamic inflow in the time-domain flap model: off by default,
 the linear model's poles, and the quasi-steady hover limit of momentum theory."""
 
 from __future__ import annotations
