@@ -156,8 +156,9 @@ class Model:
         r = scn.rotor
         try:
             coeffs = FlapCoefficients(r.hinge_offset_in, r.radius_in, r.lock_number, r.gravity)
-            self.flap = FlapModel(coeffs, inputs, self.rotor_speed, r.blades, scn.flap.step_s,
-                                  scn.duration_s + DRAIN_S + 0.01, scn.flap.lookahead_steps,
+            self.flap = FlapModel(coeffs, inputs=inputs, rotor_speed=self.rotor_speed, n_blades=r.blades,
+                                  step_s=scn.flap.step_s, t_end_s=scn.duration_s + DRAIN_S + 0.01,
+                                  lookahead_steps=scn.flap.lookahead_steps,
                                   inflow=scn.flap.inflow_spec(),
                                   # open loop: bounded memory (the closed loop's studies read
                                   # the flap at every step, and keep the full history)

@@ -85,8 +85,8 @@ def test_pitch_attitudes_are_the_scalar_ones():
     rs = RotorSpeed([(0, 300.0)])
     t = np.sort(np.random.default_rng(3).uniform(0.0, 1.9, 500))
     for lookahead in (0, 64, 2048):
-        a = FlapModel(c, inp, rs, 3, 5e-4, 2.0, lookahead)
-        b = FlapModel(c, inp, rs, 3, 5e-4, 2.0, lookahead)
+        a = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=5e-4, t_end_s=2.0, lookahead_steps=lookahead)
+        b = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=5e-4, t_end_s=2.0, lookahead_steps=lookahead)
         for chunk in np.array_split(t, 7):
             scalar = np.array([a.pitch_attitude(x) for x in chunk])
             assert np.array_equal(scalar, b.pitch_attitudes(chunk))

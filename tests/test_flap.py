@@ -34,7 +34,8 @@ def test_hover_sign_check_constant_pitch_rate():
     """ε = 0, steady hover, constant q: β1c = 16 q / (γ Ω) and β1s = q / Ω."""
     gamma, q = 3.69, math.radians(10.0)
     c = FlapCoefficients(0.0, 12.0, gamma, gravity=False)
-    m = FlapModel(c, inputs(q=Constant(q)), RotorSpeed([(0, 300.0)]), 3, 2.5e-4, 6.0)
+    m = FlapModel(c, inputs=inputs(q=Constant(q)), rotor_speed=RotorSpeed([(0, 300.0)]), n_blades=3, step_s=2.5e-4,
+                  t_end_s=6.0)
     t = np.linspace(5.0, 5.2, 101)  # long after the transient (time constant ~0.1 s)
     b0, b1c, b1s = m.multiblade(t)
     assert np.allclose(b1c, 16 * q / (gamma * OMEGA), rtol=1e-6)
@@ -44,7 +45,8 @@ def test_hover_sign_check_constant_pitch_rate():
 
 def test_free_response_has_the_frequency_and_damping_of_its_equation():
     c = FlapCoefficients(1.3, 12.0, 3.69, gravity=False)
-    m = FlapModel(c, inputs(), RotorSpeed([(0, 300.0)]), 1, 1e-4, 1.0, initial_state=([0.05], [0.0]))
+    m = FlapModel(c, inputs=inputs(), rotor_speed=RotorSpeed([(0, 300.0)]), n_blades=1, step_s=1e-4, t_end_s=1.0,
+                  initial_state=([0.05], [0.0]))
     t = np.linspace(0, 0.9, 9001)
     beta = m.state(t, 0)[0]
     wn = OMEGA * math.sqrt(c.nu_sq)
@@ -61,8 +63,9 @@ def test_halving_the_step_shrinks_the_error_by_the_fourth_order():
     inp = inputs(th0=Constant(0.1), th1c=Chirp(math.radians(2), 0.5, 10.0, 2.0))
     rs = RotorSpeed([(0, 300.0)])
     t = np.linspace(0.3, 1.9, 997)  # between steps too
-    ref = FlapModel(c, inp, rs, 3, 1e-4 / 8, 2.0).all_blades(t)[0]
-    errs = [np.max(np.abs(FlapModel(c, inp, rs, 3, h, 2.0).all_blades(t)[0] - ref)) for h in (1e-3, 5e-4)]
+    ref = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=1e-4 / 8, t_end_s=2.0).all_blades(t)[0]
+    errs = [np.max(np.abs(FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=h, t_end_s=2.0).all_blades(t)[0]
+                          - ref)) for h in (1e-3, 5e-4)]
     assert 12 < errs[0] / errs[1] < 20  # 2^4 = 16
 
 
@@ -70,9 +73,9 @@ def test_lti_recurrence_and_explicit_loop_are_the_same_rk4():
     c = FlapCoefficients(1.3, 12.0, 3.69)
     inp = inputs(th1c=Sine(0.02, 3.0), q=Toggle(math.radians(30), 0.25, 0.02))
     rs = RotorSpeed([(0, 300.0)])
-    a = FlapModel(c, inp, rs, 3, 5e-4, 1.0)
+    a = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=5e-4, t_end_s=1.0)
     a.ensure(0.99)
-    b = FlapModel(c, inp, rs, 3, 5e-4, 1.0)
+    b = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=5e-4, t_end_s=1.0)
     b._integrate_loop(0, a.k_done, np.full(2 * a.k_done + 1, OMEGA),
                       forcing(c, inp, OMEGA, OMEGA * (np.arange(2 * a.k_done + 1) * 2.5e-4)[:, None] + b.offsets,
                               (np.arange(2 * a.k_done + 1) * 2.5e-4)[:, None]))
@@ -83,7 +86,7 @@ def test_lti_recurrence_and_explicit_loop_are_the_same_rk4():
 def test_varying_speed_uses_the_loop_and_stays_consistent():
     c = FlapCoefficients(1.3, 12.0, 3.69)
     rs = RotorSpeed([(0, 300.0), (1.0, 330.0)])
-    m = FlapModel(c, inputs(th0=Constant(0.1)), rs, 3, 5e-4, 1.5)
+    m = FlapModel(c, inputs=inputs(th0=Constant(0.1)), rotor_speed=rs, n_blades=3, step_s=5e-4, t_end_s=1.5)
     beta, _, _ = m.state([1.45], 0)
     assert m.steps_loop > 0
     # Quasi-steady coning at the final speed: F / (Ω² ν²).
@@ -94,7 +97,8 @@ def test_varying_speed_uses_the_loop_and_stays_consistent():
 
 def test_state_between_steps_matches_the_equation():
     c = FlapCoefficients(1.3, 12.0, 3.69)
-    m = FlapModel(c, inputs(th1c=Sine(0.03, 5.0)), RotorSpeed([(0, 300.0)]), 3, 5e-4, 1.0)
+    m = FlapModel(c, inputs=inputs(th1c=Sine(0.03, 5.0)), rotor_speed=RotorSpeed([(0, 300.0)]), n_blades=3,
+                  step_s=5e-4, t_end_s=1.0)
     t = np.linspace(0.2, 0.21, 101)
     b, bd, bdd = m.state(t, 1)
     # Numerical derivatives of the interpolant agree with the returned rate and acceleration.
@@ -123,8 +127,9 @@ def test_windowed_history_matches_the_full_one(monkeypatch, rpm, h, lookahead):
     c = FlapCoefficients(1.3, 12.0, 3.69)
     inp = inputs(th0=Constant(0.1), th1c=Chirp(0.03, 0.5, 25.0, 3.0), q=Sine(math.radians(20), 3.0))
     rs = RotorSpeed(rpm)
-    full = FlapModel(c, inp, rs, 3, h, 3.0, lookahead)
-    win = FlapModel(c, inp, rs, 3, h, 3.0, lookahead, history="window")
+    full = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=h, t_end_s=3.0, lookahead_steps=lookahead)
+    win = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=h, t_end_s=3.0, lookahead_steps=lookahead,
+                    history="window")
     assert win.beta.shape[0] == 512 < full.beta.shape[0]
     for t0 in np.arange(0.0, 2.95, 0.01):
         t = t0 + np.array([0.0, 0.0013, 0.0042])
@@ -134,7 +139,7 @@ def test_windowed_history_matches_the_full_one(monkeypatch, rpm, h, lookahead):
     assert win._base > 0 and win._arc_n > 100  # the window moved on and archived
     t = np.random.default_rng(5).uniform(0.0, 2.95, 3000)
     assert ((t / h).astype(int) < win._base).mean() > 0.8
-    ref = FlapModel(c, inp, rs, 3, h / 8, 3.0, lookahead)
+    ref = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=h / 8, t_end_s=3.0, lookahead_steps=lookahead)
     for blade in (0, 2):
         r, f, w = ref.state(t, blade), full.state(t, blade), win.state(t, blade)
         err_w, err_f = np.max(np.abs(w[0] - r[0])), np.max(np.abs(f[0] - r[0]))
@@ -146,9 +151,13 @@ def test_windowed_history_matches_the_full_one(monkeypatch, rpm, h, lookahead):
     np.testing.assert_allclose(win.pitch_attitudes(ts), full.pitch_attitudes(ts), rtol=0, atol=1e-14)
     with pytest.raises(ValueError, match="windowed"):
         win.beta_ddot
-    assert FlapModel(c, inp, rs, 3, 2.5e-3, 30.0, 64, history="window").history == "full"  # stride 0
+    coarse = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=2.5e-3, t_end_s=30.0, lookahead_steps=64,
+                       history="window")
+    assert coarse.history == "full"  # stride 0
     # the closed loop keeps every step
-    assert FlapModel(c, inp, rs, 3, h, 3.0, 64, history="window", coupled=_NoPitch()).history == "full"
+    closed = FlapModel(c, inputs=inp, rotor_speed=rs, n_blades=3, step_s=h, t_end_s=3.0, lookahead_steps=64,
+                       history="window", coupled=_NoPitch())
+    assert closed.history == "full"
 
 
 class _NoPitch:
@@ -167,7 +176,8 @@ class _NoPitch:
 def test_history_must_be_known():
     c = FlapCoefficients(1.3, 12.0, 3.69)
     with pytest.raises(ValueError, match="history = 'ring'"):
-        FlapModel(c, inputs(), RotorSpeed([(0, 300.0)]), 1, 1e-4, 1.0, history="ring")
+        FlapModel(c, inputs=inputs(), rotor_speed=RotorSpeed([(0, 300.0)]), n_blades=1, step_s=1e-4, t_end_s=1.0,
+                  history="ring")
 
 
 def test_identification_at_the_steps_refuses_a_moved_window():
@@ -176,13 +186,15 @@ def test_identification_at_the_steps_refuses_a_moved_window():
 
     c = FlapCoefficients(1.3, 12.0, 3.69)
     rs = RotorSpeed([(0, 300.0)])
-    short = FlapModel(c, inputs(th0=Constant(0.1)), rs, 1, 2.5e-4, 2.0, 64, history="window")
+    short = FlapModel(c, inputs=inputs(th0=Constant(0.1)), rotor_speed=rs, n_blades=1, step_s=2.5e-4, t_end_s=2.0,
+                      lookahead_steps=64, history="window")
     short.ensure(1.9)
     assert short.keeps_every_step  # 8000 steps: the window holds them all
     free_decay(short, 0, 0.5, 1.9, order=2)
     import latency_model.physics.flap as fm
 
-    long_run = FlapModel(c, inputs(th0=Constant(0.1)), rs, 1, 2.5e-4, 40.0, 64, history="window")
+    long_run = FlapModel(c, inputs=inputs(th0=Constant(0.1)), rotor_speed=rs, n_blades=1, step_s=2.5e-4, t_end_s=40.0,
+                         lookahead_steps=64, history="window")
     assert not long_run.keeps_every_step and fm.WINDOW_STEPS < long_run.n_steps
     with pytest.raises(ValueError, match="history='full'"):
         free_decay(long_run, 0, 0.5, 1.9, order=2)

@@ -43,7 +43,8 @@ def _inputs(collective, lateral):
 
 def _flap(inputs, spec, t_end=3.0, coeffs=COEFFS, nb=4):
     rs = RotorSpeed([(0.0, 300.0)], 0.0)
-    return FlapModel(coeffs, inputs, rs, nb, 2.5e-4, t_end, 0, inflow=spec), rs
+    return FlapModel(coeffs, inputs=inputs, rotor_speed=rs, n_blades=nb, step_s=2.5e-4, t_end_s=t_end,
+                     lookahead_steps=0, inflow=spec), rs
 
 
 def test_inflow_is_off_by_default_and_named_when_refused():

@@ -92,6 +92,7 @@ import math
 import numpy as np
 
 from latency_model.dsp import first_order_recursion
+from latency_model.physics.inflow import blade_inflow_rates, inflow_coefficients
 from latency_model.physics.inputs import Zero
 
 #: Steps a windowed model keeps (``history="window"``): about 16 s at the paper rig's
@@ -269,8 +270,8 @@ class FlapModel:
         switches the model to ``"full"`` (their studies read every step).
     """
 
-    def __init__(self, coeffs: FlapCoefficients, inputs, rotor_speed, n_blades: int, step_s: float,
-                 t_end_s: float, lookahead_steps: int = 2048, initial_state=None, *, pitch_input=None,
+    def __init__(self, coeffs: FlapCoefficients, *, inputs, rotor_speed, n_blades: int, step_s: float,
+                 t_end_s: float, lookahead_steps: int = 2048, initial_state=None, pitch_input=None,
                  coupled=None, inflow=None, history: str = "full"):
         if history not in ("full", "window"):
             raise ValueError(f"history = {history!r}: must be 'full' or 'window'")
@@ -426,8 +427,6 @@ class FlapModel:
         """Couple Pitt–Peters dynamic inflow (``spec``: a
         :class:`latency_model.control.linear.PittPetersSpec`) to the flap (module docstring), before
         anything has been integrated."""
-        from latency_model.physics.inflow import inflow_coefficients
-
         if self.k_done or self.inflow is not None:
             raise ValueError("set_inflow: the flap model has already integrated or already has inflow")
         self._full_history("set_inflow")
@@ -683,8 +682,6 @@ class FlapModel:
 
     def _integrate_inflow(self, k0: int, k1: int, th, om, psi, f) -> None:
         """Explicit RK4 of every blade's flap with the Pitt–Peters inflow states (module docstring)."""
-        from latency_model.physics.inflow import blade_inflow_rates
-
         h, nu2, D = self.h, self.c.nu_sq, self.c.D
         ic, th0 = self._ic, self._theta0_trim
         cos, sin = np.cos(psi), np.sin(psi)
