@@ -242,10 +242,14 @@ class ChannelHealth:
     Parameters
     ----------
     tops : sequence of int
-        Full count of each channel (its upper rail; the lower one is 0).
+        Full count of each channel (its upper rail; the lower one is 0) [count].
     refs : sequence of sequence of int
         Reference channels of each (see the module docstring); empty: no stuck test.
-    fail_after_frames, stuck_frames : int
+    fail_after_frames : int
+        Consecutive bad samples before a channel is declared failed, and good ones before
+        it recovers [frame].
+    stuck_frames : int
+        Identical counts over this many frames (a reference moving): stuck [frame].
 
     Attributes
     ----------

@@ -41,7 +41,7 @@ The model advances *with* the discrete-event clock: a query at time ``t`` integr
 to the step after ``t``, plus ``lookahead_steps`` more. Every input here is an open-loop
 function of time, so looking ahead is exact.
 
-**Closed loop** (issue 8). Two optional inputs make the pitch of some blades depend on the
+**Closed loop.** Two optional inputs make the pitch of some blades depend on the
 flap itself:
 
 * ``pitch_input``, the discrete-event loop: an extra pitch ``θ_c(t)`` [rad] of the
@@ -60,10 +60,10 @@ flap itself:
   on every blade). The law then sees the true state at every stage: the continuous loop
   the linear model describes. These blocks take the explicit RK4 loop.
 
-With neither, everything is as before (the same numbers).
+With neither, the model is the open-loop one described above.
 
-**Pitt–Peters dynamic inflow** (optional, ``inflow``; off by default, and then nothing here
-changes). Three states, the perturbations about trim of the uniform and first-harmonic inflow
+**Pitt–Peters dynamic inflow** (optional, ``inflow``; off by default, and then none of
+this applies). Three states, the perturbations about trim of the uniform and first-harmonic inflow
 ``λ(r̄, ψ) = λ0 + r̄ (λ1c cos ψ + λ1s sin ψ)`` (positive down, over ΩR), integrated with every
 blade in the same RK4 stages (D. M. Pitt and D. A. Peters, Vertica 5(1), 1981; hover
 L-matrix and mass-flow parameter V = 2λ̄ from D. A. Peters and N. HaQuang, JAHS 33(4), 1988;
@@ -163,9 +163,24 @@ class FlapCoefficients:
 
 
 def forcing(c: FlapCoefficients, inputs, omega, psi_blade, t):
-    """Right-hand side of the flap equation with β = β̇ = 0 [rad/s²].
+    """Right-hand side of the flap equation with β = β̇ = 0 (module docstring).
 
-    ``omega`` [rad/s], ``psi_blade`` [rad] and ``t`` [s] broadcast together.
+    Parameters
+    ----------
+    c : FlapCoefficients
+    inputs : latency_model.physics.inputs.RotorInputs
+        Pitch, shaft rates and hub heave as functions of time.
+    omega : float or numpy.ndarray
+        Rotor speed Ω [rad/s].
+    psi_blade : float or numpy.ndarray
+        The blade's azimuth ψ_i [rad] (ψ = 0 aft).
+    t : float or numpy.ndarray
+        Time [s]. ``omega``, ``psi_blade`` and ``t`` broadcast together.
+
+    Returns
+    -------
+    numpy.ndarray
+        The forcing [rad/s²], of the broadcast shape.
     """
     cos, sin = np.cos(psi_blade), np.sin(psi_blade)
     # Inputs that are identically zero (``Zero``) are left out: each would add exact zeros.
@@ -186,7 +201,24 @@ def forcing(c: FlapCoefficients, inputs, omega, psi_blade, t):
 
 
 def body_term(inputs, omega, psi, t):
-    """H(t) = 2Ω(p cos ψ − q sin ψ) + ṗ sin ψ + q̇ cos ψ [rad/s²] (the paper's Coriolis/length)."""
+    """The paper's Coriolis acceleration per length, ``H = 2Ω(p cos ψ − q sin ψ) + ṗ sin ψ + q̇ cos ψ``.
+
+    Parameters
+    ----------
+    inputs : latency_model.physics.inputs.RotorInputs
+        For the roll rate p and pitch rate q [rad/s] and their rates [rad/s²].
+    omega : float or numpy.ndarray
+        Rotor speed Ω [rad/s].
+    psi : float or numpy.ndarray
+        Azimuth ψ [rad].
+    t : float or numpy.ndarray
+        Time [s] (broadcast with ``omega`` and ``psi``).
+
+    Returns
+    -------
+    numpy.ndarray
+        H [rad/s²].
+    """
     cos, sin = np.cos(psi), np.sin(psi)
     p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
     return 2.0 * omega * (p * cos - q * sin) + inputs.roll_rate.rate(t) * sin + inputs.pitch_rate.rate(t) * cos
@@ -214,8 +246,25 @@ def _rk4_linear_maps(a: np.ndarray, h: float):
 def rk4_coupled(rhs, b, bd, z, h: float, n: int):
     """``n`` explicit RK4 steps of ``β̈ = a``, ``ż = c`` with ``(a, c) = rhs(i, β, β̇, z)``.
 
-    ``i`` indexes the half-step grid of the inputs (``2k`` at step ``k``'s start, ``2k + 1``
-    at its middle, ``2k + 2`` at its end). Yields ``(k, β, β̇, z)`` after each step.
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(i, beta, beta_dot, z) -> (beta_ddot [rad/s²], z_dot)``; ``i`` indexes the
+        half-step grid of the inputs (``2k`` at step ``k``'s start, ``2k + 1`` at its
+        middle, ``2k + 2`` at its end).
+    b, bd : numpy.ndarray
+        β [rad] and β̇ [rad/s] at the first step.
+    z : numpy.ndarray
+        The extra states at the first step (their own units).
+    h : float
+        Step [s].
+    n : int
+        Steps [-].
+
+    Yields
+    ------
+    (k, beta, beta_dot, z) : tuple
+        After each step ``k`` (0-based): β [rad], β̇ [rad/s] and the extra states.
     """
     for k in range(n):
         i = 2 * k
@@ -239,14 +288,20 @@ class FlapModel:
     ----------
     coeffs : FlapCoefficients
     inputs : RotorInputs
+        Pitch [rad], shaft rates [rad/s] and hub heave [in/s²] as functions of time [s].
     rotor_speed : RotorSpeed
+        Ω(t) [rad/s] and ψ(t) [rad] (:mod:`latency_model.rotor_speed`).
     n_blades : int
+        Blades, equally spaced in azimuth [-].
     step_s : float
         Integration step h [s].
     t_end_s : float
         Last time that will be queried [s].
     lookahead_steps : int
-        Steps integrated beyond the latest query (ignored with ``pitch_input``).
+        Steps integrated beyond the latest query [-] (ignored with ``pitch_input``).
+    initial_state : (sequence, sequence), optional
+        β [rad] and β̇ [rad/s] of every blade at t = 0 (None: the hover equilibrium of
+        the inputs at t = 0, at rest).
     pitch_input : object, optional
         The closed-loop pitch of some blades (module docstring): ``blades`` (0-based
         indices), ``theta(t, j)`` [rad] of ``blades[j]`` at the array ``t`` [s],
@@ -256,6 +311,8 @@ class FlapModel:
         (n,), ``deriv(t, x, beta, beta_dot) -> (x_dot, theta)`` and ``theta(x)`` [rad]; or
         ``blades`` (tuple, 0-based) instead of ``blade``, with β, β̇ and θ arrays over them
         (``theta(x, t)`` then also takes the instant [s]).
+    inflow : latency_model.physics.inflow.PittPetersSpec, optional
+        Pitt–Peters dynamic inflow coupled to the flap (module docstring; :meth:`set_inflow`).
     history : {"full", "window"}
         ``"full"`` keeps (β, β̇) and the pitch attitude at every step: :attr:`beta` row
         ``k`` is step ``k``. ``"window"`` (the open-loop runs) bounds the memory: it keeps
@@ -425,7 +482,7 @@ class FlapModel:
 
     def set_inflow(self, spec) -> None:
         """Couple Pitt–Peters dynamic inflow (``spec``: a
-        :class:`latency_model.control.linear.PittPetersSpec`) to the flap (module docstring), before
+        :class:`latency_model.physics.inflow.PittPetersSpec`) to the flap (module docstring), before
         anything has been integrated."""
         if self.k_done or self.inflow is not None:
             raise ValueError("set_inflow: the flap model has already integrated or already has inflow")
@@ -463,8 +520,15 @@ class FlapModel:
         return ic.flap_uniform * lam[..., 2] + ic.flap_harmonic * (lam[..., 0] * np.cos(psi) + lam[..., 1] * np.sin(psi))
 
     def close_loop(self, *, pitch_input=None, coupled=None) -> None:
-        """Give the model its closed-loop pitch (``pitch_input`` or ``coupled``: the class
-        docstring), before anything has been integrated."""
+        """Give the model its closed-loop pitch, before anything has been integrated.
+
+        Parameters
+        ----------
+        pitch_input : object, optional
+            The discrete-event loop's pitch (class docstring).
+        coupled : object, optional
+            States integrated with the flap (class docstring). Exactly one of the two.
+        """
         if (pitch_input is None) == (coupled is None):
             raise ValueError("close_loop: give exactly one of pitch_input and coupled (the loop closes one way)")
         if self.k_done or self.pitch is not None or self.coupled is not None:
@@ -483,8 +547,20 @@ class FlapModel:
 
     # -- equation of motion ------------------------------------------------------------
     def extra_pitch(self, t, blade) -> np.ndarray:
-        """The closed-loop pitch ``θ_c`` [rad] of blades ``blade`` (0-based) at times ``t``
-        [s] (broadcast; 0 for blades without feedback, and without a loop)."""
+        """The closed-loop pitch ``θ_c`` of blades ``blade`` at times ``t``.
+
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Time [s].
+        blade : int or numpy.ndarray of int
+            Blade index, 0-based (broadcast with ``t``).
+
+        Returns
+        -------
+        numpy.ndarray
+            θ_c [rad] (0 for blades without feedback, and without a loop).
+        """
         t = np.asarray(t, dtype=float)
         blade = np.asarray(blade)
         shape = np.broadcast_shapes(t.shape, blade.shape)
@@ -743,11 +819,22 @@ class FlapModel:
 
     # -- queries --------------------------------------------------------------------------
     def state(self, t, blade, *, accel: bool = True):
-        """β [rad], β̇ [rad/s] and β̈ [rad/s²] of blade index ``blade`` (0-based) at times ``t``.
+        """The flap state of blades at any instants (between steps too).
 
-        ``t`` and ``blade`` broadcast; any instant between steps is allowed. With
-        ``accel=False`` β̈ is not computed (None): the equation of motion at the instants
-        is most of a query's cost, and the delay fits need β and β̇ only.
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Time [s].
+        blade : int or numpy.ndarray of int
+            Blade index, 0-based (broadcast with ``t``).
+        accel : bool
+            Compute β̈ too. Without it (None): the equation of motion at the instants is
+            most of a query's cost, and the delay fits need β and β̇ only.
+
+        Returns
+        -------
+        (beta, beta_dot, beta_ddot) : tuple of numpy.ndarray
+            β [rad], β̇ [rad/s] and β̈ [rad/s²] (None without ``accel``), 1-d.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         blade = np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape)
@@ -803,9 +890,9 @@ class FlapModel:
         inside = k >= k0
         if inside.all():
             return self._bdd[k - k0, blade]
-        # A negative step (a query before t = 0) indexes from the end, as it did when every
-        # step's β̈ was stored (rows past k_done held zeros). The delay analysis does ask
-        # for t < 0 on short runs; the answer is not meaningful, but it is unchanged.
+        # A negative step (a query before t = 0) indexes from the end of the step arrays,
+        # as a NumPy index does (rows past k_done are zeros). The delay analysis does ask
+        # for t < 0 on short runs; the value there is not meaningful.
         k = np.where(k < 0, k + self.n_steps + 1, k)
         inside = k >= k0
         out = np.zeros(k.shape)
@@ -864,7 +951,20 @@ class FlapModel:
         return (1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1]
 
     def all_blades(self, t, *, accel: bool = True):
-        """β, β̇, β̈ of every blade at times ``t``: arrays (n, N_b) (β̈ None with ``accel=False``)."""
+        """:meth:`state` of every blade at the instants ``t``.
+
+        Parameters
+        ----------
+        t : float or numpy.ndarray
+            Time [s], n instants.
+        accel : bool
+            Compute β̈ too.
+
+        Returns
+        -------
+        (beta, beta_dot, beta_ddot) : tuple of numpy.ndarray
+            (n, N_b) arrays: β [rad], β̇ [rad/s], β̈ [rad/s²] (None without ``accel``).
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         tt = np.repeat(t, self.nb)
         bl = np.tile(np.arange(self.nb), t.size)

@@ -4,8 +4,8 @@ Sources: D. M. Pitt and D. A. Peters, "Theoretical prediction of dynamic-inflow
 derivatives", Vertica 5(1), 1981; D. A. Peters and N. HaQuang, "Dynamic inflow for practical
 applications", JAHS 33(4), 1988 (the mass-flow parameter V of the perturbation equations).
 Blade-element loads: the flap equation of DESIGN.md §3.1 (Lock number γ, ε = e/R), extended
-below; the derivation was done for this module, with the same integrals as
-:mod:`latency_model.physics.flap`.
+below, with the same integrals as :mod:`latency_model.physics.flap` (derived here, not taken
+from a source).
 
 **Inflow field.** ``λ(r̄, ψ) = λ0 + r̄ (λ1c cos ψ + λ1s sin ψ)`` (positive down through the
 disc, normalised by ΩR; r̄ = r/R; ψ = 0 aft, counter-clockwise).
@@ -142,6 +142,12 @@ def inflow_blocks(spec: PittPetersSpec, coeffs, omega_rad_s: float, *, collectiv
     collective : bool
         Include β0, θ0 and the uniform inflow λ0.
 
+    Returns
+    -------
+    InflowBlocks
+        In SI: the inflow rows per second [1/s] against the inflow [-], the flap states
+        [rad, rad/s] and the pitch [rad]; the flap rows [rad/s²] against the inflow.
+
     Examples
     --------
     >>> from latency_model.physics.flap import FlapCoefficients
@@ -181,7 +187,24 @@ def inflow_blocks(spec: PittPetersSpec, coeffs, omega_rad_s: float, *, collectiv
 
 
 def thrust_coefficient_bemt(spec: PittPetersSpec, theta0_rad: float, lambda0: float, eps: float = 0.0) -> float:
-    """Blade-element hover thrust ``C_T = (σa/2)(I2 θ0 − I1 λ0)`` [-], untwisted blade from the hinge."""
+    """Blade-element hover thrust ``C_T = (σa/2)(I2 θ0 − I1 λ0)``, untwisted blade from the hinge.
+
+    Parameters
+    ----------
+    spec : PittPetersSpec
+        Solidity σ and lift slope a.
+    theta0_rad : float
+        Collective θ0 [rad].
+    lambda0 : float
+        Uniform inflow λ0, over ΩR [-].
+    eps : float
+        Hinge offset over radius, ε = e/R [-].
+
+    Returns
+    -------
+    float
+        C_T [-].
+    """
     k = _integrals(eps)
     return spec.solidity * spec.lift_slope_per_rad / 2.0 * (k["I2"] * theta0_rad - k["I1"] * lambda0)
 
@@ -192,6 +215,20 @@ def hover_inflow_bemt(spec: PittPetersSpec, theta0_rad: float, eps: float = 0.0)
     Solves ``2λ² = (σa/2)(I2 θ0 − I1 λ)``; at ε = 0 this is the textbook
     ``λ = (σa/16)(√(1 + 64θ0/(3σa)) − 1)`` (e.g. W. Johnson, *Helicopter Theory*, 1980, ch. 2;
     J. G. Leishman, *Principles of Helicopter Aerodynamics*, 2006, ch. 3).
+
+    Parameters
+    ----------
+    spec : PittPetersSpec
+        Solidity σ and lift slope a.
+    theta0_rad : float
+        Collective θ0 [rad].
+    eps : float
+        Hinge offset over radius, ε = e/R [-].
+
+    Returns
+    -------
+    float
+        λ, over ΩR [-].
 
     Examples
     --------
@@ -209,6 +246,20 @@ def uniform_inflow_rate(lambda0, c_t, omega_rad_s: float):
 
     ``(8/(3π)) λ0′ + 2 V_T λ0 = C_T`` with ``V_T = |λ0|`` (no climb, no forward speed); its
     steady state is ``λ0 = √(C_T/2)``.
+
+    Parameters
+    ----------
+    lambda0 : float or numpy.ndarray
+        Uniform inflow λ0, over ΩR [-].
+    c_t : float or numpy.ndarray
+        Thrust coefficient C_T [-].
+    omega_rad_s : float
+        Rotor speed Ω [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        dλ0/dt [1/s].
 
     Examples
     --------
@@ -240,7 +291,20 @@ class InflowCoefficients:
 
 
 def inflow_coefficients(spec: PittPetersSpec, coeffs, omega_rad_s: float) -> InflowCoefficients:
-    """:class:`InflowCoefficients` for flap coefficients ``coeffs`` (ε, γ, Cθ) at Ω [rad/s]."""
+    """The coefficients of the perturbation equations for the time-domain flap model.
+
+    Parameters
+    ----------
+    spec : PittPetersSpec
+    coeffs : latency_model.physics.flap.FlapCoefficients
+        For ε, γ and Cθ.
+    omega_rad_s : float
+        Rotor speed Ω [rad/s].
+
+    Returns
+    -------
+    InflowCoefficients
+    """
     om = float(omega_rad_s)
     k = _integrals(coeffs.eps)
     sa = spec.solidity * spec.lift_slope_per_rad
@@ -254,11 +318,33 @@ def inflow_coefficients(spec: PittPetersSpec, coeffs, omega_rad_s: float) -> Inf
 
 
 def blade_inflow_rates(ic: InflowCoefficients, lam, theta, beta_dot, psi, omega_rad_s: float, theta0_trim: float):
-    """``d[λ1c, λ1s, λ0]/dt`` [1/s] from the blades' pitch θ_i [rad], flap rates β̇_i [rad/s] and
-    azimuths ψ_i [rad] (arrays over the N >= 3 blades), the perturbation equations of the module
-    docstring with the blade sums written out: ``(2/N) Σ θ_i cos ψ_i = θ1c``,
-    ``(2/N) Σ β̇_i cos ψ_i = β̇1c + Ωβ1s`` (and sin: ``β̇1s − Ωβ1c``), ``(1/N) Σ β̇_i = β̇0``;
-    the collective is the perturbation ``θ0 − theta0_trim`` [rad] about trim."""
+    """``d[λ1c, λ1s, λ0]/dt`` from the blades' own pitch and flap rate.
+
+    The perturbation equations of the module docstring with the blade sums written out:
+    ``(2/N) Σ θ_i cos ψ_i = θ1c``, ``(2/N) Σ β̇_i cos ψ_i = β̇1c + Ωβ1s`` (and sin:
+    ``β̇1s − Ωβ1c``), ``(1/N) Σ β̇_i = β̇0``.
+
+    Parameters
+    ----------
+    ic : InflowCoefficients
+    lam : numpy.ndarray
+        ``[λ1c, λ1s, λ0]`` on the last axis [-].
+    theta : numpy.ndarray
+        The blades' pitch θ_i [rad], the N >= 3 blades on the last axis.
+    beta_dot : numpy.ndarray
+        Their flap rates β̇_i [rad/s].
+    psi : numpy.ndarray
+        Their azimuths ψ_i [rad].
+    omega_rad_s : float
+        Rotor speed Ω [rad/s].
+    theta0_trim : float
+        The trim collective [rad]: the collective enters as ``θ0 − theta0_trim``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``d[λ1c, λ1s, λ0]/dt`` [1/s] on the last axis.
+    """
     n = theta.shape[-1]
     c, s = np.cos(psi), np.sin(psi)
     om = float(omega_rad_s)

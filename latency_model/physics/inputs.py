@@ -62,6 +62,20 @@ class Constant(Signal):
 
 
 class Sine(Signal):
+    """``offset + amplitude sin(2π f t + phase)``.
+
+    Parameters
+    ----------
+    amplitude : float
+        In the signal's unit (rad, rad/s or in/s²).
+    freq_hz : float
+        f [Hz].
+    phase_rad : float
+        Phase at t = 0 [rad].
+    offset : float
+        In the signal's unit.
+    """
+
     def __init__(self, amplitude: float, freq_hz: float, phase_rad: float = 0.0, offset: float = 0.0):
         self.a, self.w, self.ph, self.off = float(amplitude), 2 * math.pi * freq_hz, phase_rad, offset
 
@@ -73,7 +87,22 @@ class Sine(Signal):
 
 
 class Chirp(Signal):
-    """Frequency sweep; phase as ``scipy.signal.chirp`` (method 'linear' or 'logarithmic')."""
+    """Frequency sweep; phase as ``scipy.signal.chirp`` (method 'linear' or 'logarithmic').
+
+    Parameters
+    ----------
+    amplitude : float
+        In the signal's unit (rad, rad/s or in/s²).
+    f0_hz, f1_hz : float
+        Frequencies at the start and the end of the sweep [Hz].
+    duration_s : float
+        Length of the sweep [s]; 0 outside it (but the offset).
+    start_s : float
+        Start of the sweep [s].
+    sweep : {"linear", "log"}
+    offset : float
+        In the signal's unit.
+    """
 
     def __init__(self, amplitude: float, f0_hz: float, f1_hz: float, duration_s: float, start_s: float = 0.0,
                  sweep: str = "linear", offset: float = 0.0):
@@ -124,6 +153,17 @@ class Toggle(Signal):
 
     Starts at ``+amplitude`` at ``start_s`` (0 before it); the ramps are centred on the
     switching instants ``start_s + n * half_period_s`` (n >= 1).
+
+    Parameters
+    ----------
+    amplitude : float
+        In the signal's unit (the paper's pitch rate: 30 deg/s, in rad/s).
+    half_period_s : float
+        Time between sign changes [s].
+    ramp_s : float
+        Length of each ramp [s], ``0 <= ramp_s < half_period_s``.
+    start_s : float
+        Start [s].
     """
 
     def __init__(self, amplitude: float, half_period_s: float, ramp_s: float, start_s: float = 0.0):
@@ -156,8 +196,20 @@ class Toggle(Signal):
 
 
 def make_signal(spec, scale: float = 1.0) -> Signal:
-    """A :class:`Signal` from a scenario signal section; values are multiplied by ``scale``
-    (e.g. degrees to radians)."""
+    """A :class:`Signal` from a scenario signal section.
+
+    Parameters
+    ----------
+    spec : object or None
+        The section (``kind`` and its keys, module docstring); None: no signal.
+    scale : float
+        Multiplies the values (amplitude, offset, value), e.g. π/180 from the scenario's
+        degrees to radians [signal unit per scenario unit].
+
+    Returns
+    -------
+    Signal
+    """
     if spec is None:
         return Zero()
     k = spec.kind
@@ -178,7 +230,7 @@ def make_signal(spec, scale: float = 1.0) -> Signal:
 class RotorInputs:
     """All inputs of the flap equation.
 
-    Attributes
+    Parameters
     ----------
     collective, lateral_cyclic, longitudinal_cyclic : Signal
         θ0, θ1c, θ1s [rad] (θ1c multiplies cos ψ: with ψ = 0 aft it tilts the disc

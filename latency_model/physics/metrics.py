@@ -12,9 +12,21 @@ import numpy as np
 def correlation(truth, value) -> dict:
     """Least-squares line ``value = slope * truth + intercept`` and how well it fits.
 
-    Returns ``slope``, ``intercept``, ``r2`` (coefficient of determination of that line,
-    the squared correlation), ``rms_error`` (RMS of ``value - truth``, in the values'
-    unit), ``relative_rms_error`` (over the RMS of the truth's variation), ``n``.
+    Parameters
+    ----------
+    truth, value : array_like
+        The true and the compared values, sample by sample (the same unit); pairs with a
+        non-finite member are left out.
+
+    Returns
+    -------
+    dict
+        ``slope`` [-], ``intercept`` (the values' unit), ``r2`` (coefficient of
+        determination of that line, the squared correlation) [-], ``rms_error`` (RMS of
+        ``value - truth``, the values' unit), ``relative_rms_error`` (over the RMS of the
+        truth's variation) [-], ``n`` (pairs used). Without variation in the truth (fewer
+        than 3 pairs, or a constant truth) all but ``rms_error`` and ``n`` are None;
+        ``r2`` is None too for constant values.
     """
     x = np.asarray(truth, dtype=float)
     y = np.asarray(value, dtype=float)
@@ -45,6 +57,23 @@ def transient_end_s(t, truth, value, window: int = 64, rel_tol: float = 0.05) ->
     2 * median(envelope))``; the median term keeps a steady error (sensor, position or
     delay effects) from being taken for a transient. Later excursions (a manoeuvre, a
     fault) are not start-up and do not move the answer.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample instants [s].
+    truth, value : array_like
+        The true and the estimated values at them (the same unit).
+    window : int
+        Samples in the trailing RMS window [-] (at most a quarter of the samples).
+    rel_tol : float
+        The envelope's tolerance relative to the RMS of the truth's variation [-].
+
+    Returns
+    -------
+    float
+        Time from the first sample to the end of the transient [s] (0: none; the whole
+        span when the envelope never drops below the tolerance).
     """
     t = np.asarray(t, dtype=float)
     e = np.asarray(value, dtype=float) - np.asarray(truth, dtype=float)

@@ -78,13 +78,15 @@ class ObserverSpec:
     ideal_adc : bool
         Take the exact sampled values instead of the decoded counts.
     samples_per_rev : int
+        N, the hub's samples per rev [-].
     timer_hz : float
         The hub packet's timer rate [Hz].
     timer_bits : int
         Width of the timer field [bit] (0: no timer in the packet).
     n_blades : int
+        Blades of the rotor [-] (the 1/rev toggle is hub channel ``2 n_blades``).
     hall_mid : int
-        Mid-scale count of the hub's Hall channels (the 1/rev toggle threshold).
+        Mid-scale count of the hub's Hall channels (the 1/rev toggle threshold) [count].
     nominal_dt_s : float
         Frame interval assumed before the timer gives one [s].
     min_rpm : float

@@ -46,7 +46,15 @@ TOL_S = 1e-11
 
 
 class Adconv:
-    """Counts from a physical value: ``bits`` over ``±full_scale``, offset binary, saturating."""
+    """Counts from a physical value: ``bits`` over ``±full_scale``, offset binary, saturating.
+
+    Parameters
+    ----------
+    bits : int
+        Resolution [bit].
+    full_scale : float
+        The value at the top of the range (the physical unit, e.g. rad for the Hall channels).
+    """
 
     def __init__(self, bits: int, full_scale: float):
         self.bits = bits
@@ -61,7 +69,20 @@ class Adconv:
 
 
 class BoardSensors:
-    """The accelerometer channels of one board."""
+    """The accelerometer channels of one board.
+
+    Parameters
+    ----------
+    board : latency_model.scenario.Board
+        Mount, stations [in] and axes of the board.
+    blade_index : int
+        The board's blade, 0-based.
+    sens : latency_model.scenario.Sensors
+        A/D bits, ranges [g] and imperfections (bias and noise [g], scale error [-],
+        misalignment [deg]).
+    hinge_in : float
+        True flap hinge offset e [in].
+    """
 
     def __init__(self, board, blade_index: int, sens, hinge_in: float):
         self.board = board
@@ -100,11 +121,13 @@ class SensorSpec:
     hinge_offset_in : float
         True flap hinge offset [in].
     n_blades : int
+        Blades of the rotor [-].
     gravity : bool
         1 g in the accelerometers.
     pulse_azimuth_rad : float
         Blade-1 azimuth of the 1/rev pulse [rad].
     hub_channels : int
+        Channels of the hub's A/D [-] (at least ``2 n_blades + 2``).
     """
 
     sensors: object
@@ -122,6 +145,18 @@ class SensorModel:
     Implements the signal-source interface of the timing model: ``hub_counts`` and
     ``board_counts`` return the counts that go into the packets, and store the exact
     sampled values (before the A/D) in the frame record.
+
+    Parameters
+    ----------
+    spec : SensorSpec
+    flap : latency_model.physics.flap.FlapModel
+        The flap state at the sample instants.
+    inputs : latency_model.physics.inputs.RotorInputs
+        Hub heave [in/s²], shaft rates [rad/s] and pitch [rad].
+    rotor_speed : latency_model.rotor_speed.RotorSpeed
+        Ω [rad/s], Ω̇ [rad/s²] and ψ [rad] at any instant.
+    rng : numpy.random.Generator
+        The run's generator (sensor noise).
     """
 
     def __init__(self, spec: SensorSpec, *, flap, inputs, rotor_speed, rng: np.random.Generator):
@@ -159,7 +194,15 @@ class SensorModel:
             ahead.max_batch = ahead.batch = 1
 
     def set_offsets(self, node: int, offsets_s) -> None:
-        """The A/D channel offsets of ``node`` (0 = hub, 1.. = boards) [s]."""
+        """The A/D channel offsets of a node.
+
+        Parameters
+        ----------
+        node : int
+            0 the hub, 1.. the boards.
+        offsets_s : sequence of float
+            Each channel's sample instant after the node's sample start [s].
+        """
         self._ahead[node].offsets = np.asarray(offsets_s, dtype=float)
 
     # -- the flap model's integration ahead of a batch (AheadCache.prepare) ---------------
@@ -178,8 +221,21 @@ class SensorModel:
 
     # -- physical values (vectorised over many sample starts) ---------------------------
     def board_values(self, index: int, T: np.ndarray) -> np.ndarray:
-        """Value of each channel of board ``index`` at the instants ``T`` (m, n_channels),
-        with bias, scale and misalignment but before noise and the A/D [in/s²]."""
+        """Value of each channel of a board at its sample instants.
+
+        Parameters
+        ----------
+        index : int
+            The board, 0-based.
+        T : numpy.ndarray
+            Sample instants (m, n_channels) [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            (m, n_channels) accelerations [in/s²], with bias, scale and misalignment but
+            before noise and the A/D.
+        """
         bs = self.boards[index]
         T = np.atleast_2d(T)
         r = bs.stations
@@ -201,6 +257,20 @@ class SensorModel:
         return bs.scale * v + bs.bias
 
     def board_counts_of(self, index: int, v: np.ndarray) -> np.ndarray:
+        """A/D counts of board values.
+
+        Parameters
+        ----------
+        index : int
+            The board, 0-based.
+        v : numpy.ndarray
+            Values of its channels [in/s²].
+
+        Returns
+        -------
+        numpy.ndarray of int64
+            Counts, offset binary, saturating at 0 and the full count.
+        """
         bs = self.boards[index]
         return np.clip(np.rint(v / bs.lsb) + bs.mid, 0, bs.top).astype(np.int64)
 
@@ -227,7 +297,22 @@ class SensorModel:
 
     # -- the signal-source interface of the timing model ----------------------------------
     def hub_counts(self, rec, start_s: float, offsets_s) -> list[int]:
-        """Counts of the hub's channels for frame ``rec``, sampled from ``start_s``."""
+        """Counts of the hub's channels for one frame (the signal-source interface).
+
+        Parameters
+        ----------
+        rec : object
+            The frame record; its ``values[0]`` gets the exact sampled values.
+        start_s : float
+            The hub's sample start [s].
+        offsets_s : sequence of float
+            Channel offsets [s]; not read (those given to :meth:`set_offsets` apply).
+
+        Returns
+        -------
+        list of int
+            One count per hub channel.
+        """
         if not self.hall_noise:
             v, counts = self._ahead[0].sample(start_s)
             rec.values[0] = v
@@ -238,7 +323,24 @@ class SensorModel:
         return self.hall.counts(v).tolist()
 
     def board_counts(self, index: int, rec, start_s: float, offsets_s) -> list[int]:
-        """Counts of board ``index``'s channels for frame ``rec``, sampled from ``start_s``."""
+        """Counts of a board's channels for one frame (the signal-source interface).
+
+        Parameters
+        ----------
+        index : int
+            The board, 0-based.
+        rec : object
+            The frame record; its ``values[index + 1]`` gets the exact sampled values [in/s²].
+        start_s : float
+            The board's sample start [s].
+        offsets_s : sequence of float
+            Channel offsets [s]; not read (those given to :meth:`set_offsets` apply).
+
+        Returns
+        -------
+        list of int
+            One count per channel.
+        """
         noise = self._board_noise[index]
         if not noise:
             v, counts = self._ahead[index + 1].sample(start_s)
@@ -269,6 +371,21 @@ class AheadCache:
     the run's instants (n, n_channels) before its first block: the sensors let the flap
     model integrate as far as evaluating the whole run at once would (its integration
     blocks, and so its numbers, depend on how far it is first asked to look).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(T) -> values`` at instants ``T`` (m, n_channels) [s].
+    offsets_s : sequence of float
+        Each channel's instant after a sample start [s].
+    horizon_s : float
+        No start is predicted past this [s] (the end of the flap model).
+    counts : callable, optional
+        ``counts(values) -> counts`` (the A/D), evaluated with the values.
+    max_batch : int
+        Most starts predicted at once [-].
+    prepare : callable, optional
+        Called with all of a run's instants (n, n_channels) [s] before its first block (above).
     """
 
     #: Largest difference between a predicted and an actual sample start [s].
