@@ -23,8 +23,8 @@ COLUMNS = ("frame", "t_host_s", "dt_s", "omega_meas_rad_s", "beta_ddot_recon_rad
 TYPECODES = ("q",) + ("d",) * (len(COLUMNS) - 2) + ("b",)
 _DTYPES = {"q": np.int64, "b": np.int8, "d": np.float64}
 
-#: The buffers grow by an eighth of their rows, and by at least this many rows [-]
-#: (1024 rows: 3.2 s at the paper rig's 320 frames/s, 66 kB).
+#: The buffers grow by a sixteenth of their rows (as ``array.append`` over-allocates), and
+#: by at least this many rows [-] (1024 rows: 3.2 s at the paper rig's 320 frames/s, 75 kB).
 GROW_ROWS = 1024
 
 _FRAME, _BETA_HAT, _BETA_DOT_HAT, _ESTIMATE, _STATUS = 0, 6, 7, 8, 9
@@ -71,7 +71,7 @@ class ObserverLog:
     def grow(self) -> None:
         """Room for more rows. Raises BufferError while a view of :attr:`rec` is alive
         (the views are valid until the next update)."""
-        extra = max(GROW_ROWS, self.capacity // 8)
+        extra = max(GROW_ROWS, self.capacity // 16)
         for col in self.columns:
             col.frombytes(bytes(extra * col.itemsize))
         self.capacity += extra
