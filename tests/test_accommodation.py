@@ -16,7 +16,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 import latency_model as lm
-from latency_model.delay.analysis import MIN_VALID_STRETCH_REVS, analyze, valid_stretch
+from latency_model.delay.analysis import MIN_VALID_STRETCH_REVS, valid_stretch
+from latency_model.results.delay import analyze
 from latency_model.physics.accommodation import (AccommodationSpec, ChannelHealth, choose_solution,
                                                  accommodation_spec)
 from latency_model.physics.observer import (COASTING, HELD, INVALID, REDUCED, STATUS, VALID, KinematicObserver,

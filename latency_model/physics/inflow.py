@@ -270,7 +270,7 @@ def uniform_inflow_rate(lambda0, c_t, omega_rad_s: float):
     return omega_rad_s / M_UNIFORM * (np.asarray(c_t, dtype=float) - 2.0 * np.abs(lam) * lam)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class InflowCoefficients:
     """The coefficients of the Pitt–Peters perturbation equations (module docstring) for the
     time-domain flap model, in SI, per second: ``dλ/dt = A_λ λ + (pitch and flap-rate terms)``.
