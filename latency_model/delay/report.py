@@ -110,9 +110,10 @@ class Recommendation:
         T = row.get("recommended_T_s")
         T = float(T) if T is not None and math.isfinite(float(T)) else None
         band = (float(row.get("recommended_band_lo_hz") or 0.0), float(row.get("recommended_band_hi_hz") or 0.0))
-        return cls(str(row.get("recommended_model")), float(tau), float(row.get("recommended_sigma_s") or 0.0),
-                   float(row.get("recommended_K") or 1.0), T, list(band), str(row.get("recommended_reason") or ""),
-                   float(tau) - float(row["recommended_discrete_tau_s"]))
+        return cls(kind=str(row.get("recommended_model")), tau_s=float(tau),
+                   sigma_s=float(row.get("recommended_sigma_s") or 0.0), K=float(row.get("recommended_K") or 1.0),
+                   T_s=T, band_hz=list(band), reason=str(row.get("recommended_reason") or ""),
+                   hold_s=float(tau) - float(row["recommended_discrete_tau_s"]))
 
     def as_dict(self) -> dict:
         """The pinned ``recommended`` summary entry (plus both simulation forms)."""

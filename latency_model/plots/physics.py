@@ -105,7 +105,8 @@ def correlation_figure(result):
         Four panels, angles in [deg], rates in [deg/s], accelerations in [deg/s²].
     """
     tr = result.traces
-    est = result.summary.physics.estimate
+    s = result.summary
+    est = s.physics.estimate
     scn = result.model.scenario
     t = tr["t_sample_s"].to_numpy()
     after = tr[t >= t[0] + (est["transient_s"] or 0.0)]
