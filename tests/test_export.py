@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from latency_model.delay import export
-from latency_model.delay.export import EquivalentModel, pade, pade_phase_error_deg, transfer_function, write_exports
+from latency_model.delay.export import EquivalentModel, pade_phase_error_deg, transfer_function, write_exports
+from latency_model.delay.pade import pade_coefficients
 
 REV_HZ = 5.0
 F_2REV = 2 * REV_HZ
@@ -174,18 +175,24 @@ def test_json_content(exported):
     assert sorted(c["pade"]) == ["1", "2", "3"]
 
 
-def test_pade_equals_python_control():
-    import control
-
+def test_pade_closed_forms():
     for tau in (TAU_C, TAU_D, 0.0123):
-        for n in (1, 2, 3):
-            num, den = pade(tau, n)
-            cnum, cden = control.pade(tau, n)
-            assert num == [float(v) for v in cnum] and den == [float(v) for v in cden]
-        # closed forms: (−s + 2/τ)/(s + 2/τ); (s² − 6s/τ + 12/τ²)/(s² + 6s/τ + 12/τ²)
-        assert np.allclose(pade(tau, 1)[0], [-1, 2 / tau]) and np.allclose(pade(tau, 1)[1], [1, 2 / tau])
-        assert np.allclose(pade(tau, 2)[0], [1, -6 / tau, 12 / tau**2])
-        assert np.allclose(pade(tau, 2)[1], [1, 6 / tau, 12 / tau**2])
+        # (−s + 2/τ)/(s + 2/τ); (s² − 6s/τ + 12/τ²)/(s² + 6s/τ + 12/τ²)
+        num, den = pade_coefficients(tau, 1)
+        assert np.allclose(num, [-1, 2 / tau], rtol=1e-15) and np.allclose(den, [1, 2 / tau], rtol=1e-15)
+        num, den = pade_coefficients(tau, 2)
+        assert np.allclose(num, [1, -6 / tau, 12 / tau**2], rtol=1e-15)
+        assert np.allclose(den, [1, 6 / tau, 12 / tau**2], rtol=1e-15)
+
+
+def test_exported_pade_is_the_one_implementation(exported):
+    """The export writes pade_coefficients' numbers, bit for bit, and its phase errors."""
+    models, paths = exported
+    data = json.loads(paths[0].read_text())
+    for name, m in models.items():
+        for n, p in data["models"][name]["pade"].items():
+            assert (p["num"], p["den"]) == pade_coefficients(m.tau_s, int(n))
+            assert p["max_phase_error_deg_to_2rev"] == pade_phase_error_deg(m.tau_s, int(n), F_2REV)
 
 
 def test_pade_phase_error_grows_with_frequency_and_falls_with_order():
@@ -219,6 +226,8 @@ def test_transfer_function_default_order():
         transfer_function(EquivalentModel(kind="pure_delay", tau_s=0.01, sigma_s=None))
     with pytest.raises(ValueError, match="order"):
         transfer_function(c, pade_order=0)
+    with pytest.raises(ValueError, match="order"):
+        transfer_function(c, pade_order=11)
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -285,3 +294,19 @@ def test_importing_export_does_not_import_control():
 def test_docstring_examples():
     res = doctest.testmod(export, raise_on_error=False)
     assert res.attempted >= 2 and res.failed == 0
+
+
+def test_matlab_exact_delay_is_guarded_and_numbers_come_first(exported):
+    """Octave's tf has no 'InputDelay': every exact-delay line sits in a MATLAB-only block, and
+    every number is assigned before the first tf call, so it is defined whatever the toolbox."""
+    _, paths = exported
+    lines = paths[2].read_text().splitlines()
+    first_tf = next(i for i, line in enumerate(lines) if "tf(" in line and not line.startswith("%"))
+    numbers = [i for i, line in enumerate(lines) if _M_ASSIGN.match(line + "\n")]
+    assert numbers and max(numbers) < first_tf
+    guard = lines.index("if exist('OCTAVE_VERSION', 'builtin') == 0")
+    end = lines.index("end", guard)
+    delayed = [i for i, line in enumerate(lines) if "'InputDelay'" in line and not line.startswith("%")]
+    assert len(delayed) == 2 and all(guard < i < end for i in delayed)
+    assert all(f"{name}_pade{n}_sys = " in "\n".join(lines[:guard]) for name in ("continuous", "discrete")
+               for n in (1, 2, 3))
