@@ -35,6 +35,7 @@ from latency_model.results.run import run as run_scenario
 from latency_model.runner import Model
 from latency_model.scenario import apply_override, from_dict, load, read_mapping, resolve
 from latency_model.studies import sweep
+from latency_model.studies.sweep.table import own_configuration
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
 from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
@@ -250,7 +251,7 @@ def _table(args, overrides, out: _Out) -> int:
     out.stage("sweep")
     out.result(format_delay_table(df.to_dict(orient="records")))
     try:
-        paths = sweep.write_tables(df, args.out)
+        paths = sweep.write_tables(df, args.out, own=own_configuration(base, list(vary)))
     except OSError as err:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
     out.stage("write")
@@ -363,7 +364,9 @@ def _faults(args, overrides, out: _Out) -> int:
         written = write_fault_table(rows, args.out)
         written.append(write_json(result.summary.as_dict(), args.out / "summary.json"))
 
-        written.extend(sweep.write_tables(pd.DataFrame(table_rows), args.out))
+        # The model a control law is designed with is the healthy system's: the baseline run.
+        written.extend(sweep.write_tables(pd.DataFrame(table_rows), args.out, own={"run": "baseline"},
+                                          own_label="the baseline run (the scenario without its [[faults]])"))
 
         written.extend(fault_pngs(result, args.out))
     except OSError as err:

@@ -262,8 +262,16 @@ def _value_token(v) -> str:
 
 
 def _hashed(name: str, values: dict, salt: str = "") -> str:
+    """``name`` cut to its leading whole settings that fit, then ``__`` and a hash of ``values``."""
     digest = hashlib.sha256((json.dumps(values, sort_keys=True, default=str) + salt).encode()).hexdigest()
-    return name[:MAX_CONFIGURATION_CHARS - _HASH_CHARS - 1].rstrip("_") + "_" + digest[:_HASH_CHARS]
+    room = MAX_CONFIGURATION_CHARS - _HASH_CHARS - len("__")
+    kept = ""
+    for part in name.split("__"):
+        longer = part if not kept else f"{kept}__{part}"
+        if len(longer) > room:
+            break
+        kept = longer
+    return f"{kept or name[:room].rstrip('_')}__{digest[:_HASH_CHARS]}"
 
 
 def configuration_names(configurations: list[dict]) -> list[str]:
@@ -275,8 +283,9 @@ def configuration_names(configurations: list[dict]) -> list[str]:
     or a digit as ``_``); a number keeps its digits, with ``m`` for a minus sign and ``p``
     for the decimal point (``-2.5`` -> ``m2p5``; ``300.0`` -> ``300``); text is spelt out
     like a key; ``True`` is ``true``. A name longer than :data:`MAX_CONFIGURATION_CHARS`
-    (26), or one two configurations would share, is cut and ends in ``_`` and 6 hex
-    digits of SHA-256 of its settings (the settings themselves are in every export).
+    (26), or one two configurations would share, keeps the leading settings that fit and
+    ends in ``__`` and 6 hex digits of SHA-256 of its settings (the settings themselves are
+    in every export).
     With no varied keys the name is :data:`NO_VARIED_KEYS` (``"scenario"``).
 
     Parameters
@@ -299,7 +308,7 @@ def configuration_names(configurations: list[dict]) -> list[str]:
     Too long for a MATLAB name with its suffixes, a name is cut and hashed:
 
     >>> configuration_names([{"rotor.rpm": 297.5, "observer.gains": "critical"}])
-    ['rpm_297p5__observer_9fde2f']
+    ['rpm_297p5__9fde2f']
     >>> configuration_names([{}])
     ['scenario']
     """
