@@ -6,7 +6,6 @@ import csv
 import importlib.util
 import json
 import re
-from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -235,3 +234,33 @@ def test_fault_exports_name_the_runs_and_recommend_the_baseline(tmp_path):
     for c, t in zip(data["configurations"].values(), table):
         if c["offered"]:
             assert data["models"][c["models"]["continuous"]]["tau_s"] == float(t["recommended_tau_s"])
+
+
+def test_bad_configurations_are_refused(tmp_path):
+    from latency_model.delay.export import Configuration, EquivalentModel, write_exports
+
+    m = EquivalentModel(kind="pure_delay", tau_s=4.8e-3, sigma_s=None, simulation="continuous")
+    ok = Configuration(values={"uart.baud": 256000}, row=0, models={"continuous": "a_continuous"})
+    models = {"a_continuous": m}
+    cases = [
+        (dict(configurations={"a": ok}, rule=""), "rule"),
+        (dict(configurations={"a": ok, "b": ok}, rule="r"), "no other configuration"),
+        (dict(configurations={"A": ok}, rule="r"), "configurations key"),
+        (dict(configurations={"a": Configuration(values={}, row=0, excluded="overruns: 3")}, rule="r"),
+         "belong to no configuration"),
+        (dict(configurations={"a": Configuration(values={}, row=0, models={"discrete": "a_continuous"})},
+              rule="r"), "simulation 'discrete'"),
+    ]
+    for kwargs, message in cases:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            write_exports(models, tmp_path, recommended="a_continuous", **kwargs)
+    for kwargs, field in [(dict(values={}, row=0, models={}, excluded=""), "models"),
+                          (dict(values={}, row=0, models={"continuous": "x"}, excluded="overruns"), "models"),
+                          (dict(values={}, row=-1, models={}, excluded="x"), "row"),
+                          (dict(values={"k": float("nan")}, row=0, models={}, excluded="x"), "values['k']"),
+                          (dict(values={}, row=0, models={"hybrid": "x"}), "models"),
+                          (dict(values={}, row=0, models={}, excluded="two\nlines"), "excluded")]:
+        with pytest.raises(ValueError) as e:
+            Configuration(**kwargs)
+        assert str(e.value).startswith(field)
+    assert list(tmp_path.iterdir()) == []

@@ -35,7 +35,7 @@ import json
 import keyword
 import math
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from numbers import Real
 from pathlib import Path
 
@@ -332,7 +332,7 @@ def configuration_names(configurations: list[dict]) -> list[str]:
     return names
 
 
-def _json_value(field: str, x):
+def _json_value(where: str, x):
     """A setting as JSON types (numpy scalars as Python ones); raises for anything else."""
     if isinstance(x, np.generic):
         x = x.item()
@@ -340,13 +340,13 @@ def _json_value(field: str, x):
         return x
     if isinstance(x, float):
         if not math.isfinite(x):
-            raise ValueError(f"{field}={x!r}: must be finite")
+            raise ValueError(f"{where}={x!r}: must be finite")
         return x
     if isinstance(x, (list, tuple)):
-        return [_json_value(f"{field}[{i}]", v) for i, v in enumerate(x)]
+        return [_json_value(f"{where}[{i}]", v) for i, v in enumerate(x)]
     if isinstance(x, dict) and all(isinstance(k, str) for k in x):
-        return {k: _json_value(f"{field}[{k!r}]", v) for k, v in x.items()}
-    raise ValueError(f"{field}={x!r}: must be a JSON value (bool, number, text, list, table)")
+        return {k: _json_value(f"{where}[{k!r}]", v) for k, v in x.items()}
+    raise ValueError(f"{where}={x!r}: must be a JSON value (bool, number, text, list, table)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -359,7 +359,7 @@ class Configuration:
         The settings the table varied, dotted key -> value, in the table's order of keys.
     row : int
         Its position in the delay table (``delay_table.*``), from 0.
-    models : dict of str to str
+    models : dict of str to str, default {}
         Simulation (``"continuous"``, ``"discrete"``) -> the name of its model among the
         exported models; empty when it is excluded.
     excluded : str, default ""
@@ -374,7 +374,7 @@ class Configuration:
 
     values: dict
     row: int
-    models: dict
+    models: dict = field(default_factory=dict)
     excluded: str = ""
 
     def __post_init__(self):
@@ -418,7 +418,7 @@ def _check_models(models: dict, recommended: str) -> None:
                          f"{', '.join(map(repr, models))}")
 
 
-def _check_configurations(configurations: dict, models: dict, recommended: str, rule: str) -> None:
+def _check_configurations(configurations: dict, models: dict, rule: str) -> None:
     if not isinstance(configurations, dict) or not configurations:
         raise ValueError(f"configurations={configurations!r}: must be a non-empty dict of name -> Configuration")
     owner: dict[str, str] = {}
@@ -486,7 +486,7 @@ def export_data(models: dict[str, EquivalentModel], recommended: str, *,
     _check_models(models, recommended)
     owner = {}
     if configurations is not None:
-        _check_configurations(configurations, models, recommended, rule)
+        _check_configurations(configurations, models, rule)
         owner = {m: name for name, c in configurations.items() for m in c.models.values()}
     out = {}
     for name, m in models.items():
