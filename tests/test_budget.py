@@ -78,6 +78,7 @@ def test_closed_form_critical_path_agrees_with_the_des_min_baud():
 # Each example is a whole budget (tens of discrete-event probes, ~1-5 s): a few examples,
 # no shrinking (a failing rig is printed as generated; shrinking one took > 5 min), no
 # deadline (the machine is shared).
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow])
 @example({"baud": 1361594.9, "spr": 48, "rpm": 182.0, "n_boards": 2, "stations": 3, "request_after": "fifo_loaded",
@@ -157,6 +158,7 @@ def test_clock_free_run_and_lock_limit_emerge_from_the_timer():
         assert bool(f["locked"].iloc[-1]) == locked
 
 
+@pytest.mark.slow
 def test_budget_figures_have_units_and_the_cli_writes_them(tmp_path):
     from latency_model.plots.budget import blades_figure, feasibility_figure, feasibility_grid, latency_delay_figure
 

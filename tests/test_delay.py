@@ -157,6 +157,7 @@ def test_table_cli_writes_every_format(tmp_path):
     assert bad.returncode == 2 and "uart.baud = -1" in bad.stderr and "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_sweep_on_a_real_dask_cluster_matches_the_local_pool():
     from distributed import LocalCluster
 

@@ -406,6 +406,7 @@ def test_cli_duration_nan_and_bool_set(paper_path):
     assert_refused(cli("run", str(paper_path), "--set", "rotor.blades=true"), "rotor.blades = true")
 
 
+@pytest.mark.slow
 def test_cli_table_arguments(tmp_path, paper_path):
     out = str(tmp_path / "t")
     assert_refused(cli("table", str(paper_path), "--out", out, "--workers", "-1"), "--workers = -1")
@@ -452,6 +453,7 @@ junk = st.recursive(scalars, lambda inner: st.lists(inner, max_size=4) | st.dict
                                                                                          max_size=3), max_leaves=8)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.dictionaries(st.sampled_from(KEYS), junk, min_size=1, max_size=4))
 def test_junk_values_at_random_keys_give_scenario_errors_only(overrides):
@@ -479,6 +481,7 @@ def test_the_shipped_scenarios_still_load(name):
     guard.check_work(from_dict(read_mapping(SCENARIOS / name)))
 
 
+@pytest.mark.slow
 def test_run_outputs_never_follow_a_planted_symlink(tmp_path):
     """Every file a run writes replaces a symlink planted at its path instead of writing
     through it (summary, tables, exports, figures)."""

@@ -9,6 +9,9 @@ from latency_model.studies.loop import inflow_figures
 from latency_model.runner import resolve
 
 TPP = "scenarios/four_blades_tpp.toml"
+# Each test finds the stable gain limits of four linear loops (two data systems, inflow on and off).
+pytestmark = pytest.mark.slow
+
 DS = {"ideal": DataSystem.ideal(), "recommended": DataSystem.pure_delay(4.22e-3, coupling_deg=4.9)}
 
 

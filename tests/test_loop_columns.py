@@ -28,6 +28,7 @@ def test_no_loop_columns_without_control():
     assert not any(k.startswith("loop_") for k in ROW_KEYS)
 
 
+@pytest.mark.slow
 def test_individual_law_columns_are_the_linear_loop_with_the_recommended_model():
     r = lm.run(RSF, duration_s=3.0, overrides={"control.enabled": True})
     row = delay_row(r.summary)
@@ -49,6 +50,7 @@ def test_individual_law_columns_are_the_linear_loop_with_the_recommended_model()
     assert row["loop_source"] == "linear, recommended model"
 
 
+@pytest.mark.slow
 def test_tpp_columns_use_the_recommended_multiblade_model():
     from latency_model.studies.loop import multiblade_data_systems
 

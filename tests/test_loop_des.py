@@ -154,7 +154,8 @@ def test_frame_mode_holds_the_latest_estimate_on_its_own_clock():
 
 # -- Must show: the linear model is right (the bypass) ------------------------------------------
 
-@pytest.mark.parametrize("gain,k_beta", [(1.0, 0.0), (4.0, 0.0), (2.0, 0.3)])
+@pytest.mark.parametrize("gain,k_beta", [(1.0, 0.0), pytest.param(4.0, 0.0, marks=pytest.mark.slow),
+                                         pytest.param(2.0, 0.3, marks=pytest.mark.slow)])
 def test_bypass_poles_match_the_analytic_closed_loop(gain, k_beta):
     scn = _loop_scn(duration_s=2.0, gain=gain, k_beta=k_beta, bypass=True)
     m = Model(scn)
@@ -177,6 +178,7 @@ def test_matrix_pencil_recovers_known_poles():
 
 # -- the discrete-event boundary brackets the equivalent model's ----------------------------------
 
+@pytest.mark.slow
 def test_des_loop_is_stable_below_and_unstable_above_the_delay_model_limit():
     from latency_model import runner
     from latency_model.studies.loop import data_systems, des_point
@@ -215,6 +217,7 @@ def test_a_closed_loop_run_gives_its_delay_report_after_the_run():
 
 # -- the closed-loop frequency response (a chirp on the test input) -------------------------------
 
+@pytest.mark.slow
 def test_bypass_sweep_response_is_the_linear_closed_loop_response():
     from latency_model.control.linear import closed_loop_response
     from latency_model.studies.loop import des_frequency_response

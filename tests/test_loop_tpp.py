@@ -74,6 +74,7 @@ def test_multiblade_state_is_the_transform_of_a_known_tilt_and_its_rate():
 
 # -- Must show: the linear model is right (the bypass) ------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gain,k_tilt", [(1.0, [[0.0, 0.0], [0.0, 0.0]]), (1.5, [[0.0, 0.3], [-0.3, 0.0]]),
                                          (2.5, [[0.2, 0.0], [0.0, 0.2]])])
 def test_bypassed_tpp_loop_poles_match_the_analytic_multiblade_closed_loop(gain, k_tilt):
@@ -121,6 +122,7 @@ def test_the_law_runs_once_per_frame_on_the_multiblade_estimate_at_the_azimuth_o
                                    + ctl.servos[1].theta(t) * np.sin(psi), rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_zero_gain_tpp_loop_flap_is_the_open_loop_one():
     scn_c = _loop_scn(duration_s=0.8, gain=0.0, test_input={"kind": "none"})
     scn_o = resolve(scn_c, {"control.enabled": False})
@@ -149,6 +151,7 @@ def test_the_sample_azimuth_removes_the_rotation():
 
 # -- the discrete-event boundary brackets the recommended 2x2 model's ------------------------------
 
+@pytest.mark.slow
 def test_des_tpp_loop_is_stable_below_and_unstable_above_the_recommended_limit():
     from latency_model import runner
     from latency_model.studies.loop import des_point, multiblade_data_systems

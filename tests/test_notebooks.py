@@ -35,6 +35,7 @@ def test_figure_count_sees_no_figure_in_a_text_only_notebook():
     assert n_figures(nb) == 0  # without %matplotlib inline a Figure shows as text, not as an image
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
 def test_notebook_runs(path):
     nb = nbformat.read(path, as_version=4)

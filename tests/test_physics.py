@@ -60,6 +60,7 @@ def paper_runs():
     return {n: lm.run(SCENARIOS / f"{n}.toml") for n in names}
 
 
+@pytest.mark.slow
 def test_estimate_tracks_after_the_transient(paper_runs):
     for name in ("paper_2011", "paper_2011_pitch_rate"):
         est = paper_runs[name].summary["estimate"]
@@ -68,6 +69,7 @@ def test_estimate_tracks_after_the_transient(paper_runs):
         assert abs(est["slope"] - 1) < 0.01
 
 
+@pytest.mark.slow
 def test_position_error_skews_the_slope(paper_runs):
     base = paper_runs["paper_2011_pitch_rate"].summary["reconstruction"]
     pos = paper_runs["paper_2011_position_error"].summary["reconstruction"]
@@ -75,6 +77,7 @@ def test_position_error_skews_the_slope(paper_runs):
     assert abs(pos["slope"] - 1) > 0.02  # 0.1 in on the outermost sensor
 
 
+@pytest.mark.slow
 def test_neglecting_coriolis_is_worse_than_the_position_error(paper_runs):
     pos = paper_runs["paper_2011_position_error"].summary["reconstruction"]
     nocor = paper_runs["paper_2011_no_coriolis"].summary["reconstruction"]
@@ -87,6 +90,7 @@ def test_neglecting_coriolis_is_worse_than_the_position_error(paper_runs):
     assert rel_rms(late["beta_recon_rad"], late["beta_true_rad"]) < 1e-9
 
 
+@pytest.mark.slow
 def test_summary_has_the_physics_keys(paper_runs):
     s = paper_runs["paper_2011"].summary
     for k in ("r2", "slope", "rms_error_rad"):
@@ -145,6 +149,7 @@ def test_each_channel_is_sampled_at_its_own_instant(perfect):
     assert tr.loc[20, "acc_outboard_7.75in_normal_in_s2"] == pytest.approx(v, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_traces_columns(paper_runs):
     tr = paper_runs["paper_2011"].traces
     for c in ("t_sample_s", "estimate_s", "beta_1_rad", "beta_dot_3_rad_s", "beta_true_rad", "beta_recon_rad",

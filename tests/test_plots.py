@@ -232,6 +232,7 @@ def test_no_pyplot_and_files_written(tmp_path):
     assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_run_write_makes_every_png(physics_run, tmp_path):
     written = {p.name for p in physics_run.write(tmp_path)}
     assert {"timeline.png", "history.png", "correlation.png", "transient.png", "bode.png", "plant.png"} <= written

@@ -78,6 +78,7 @@ def test_cli_bad_input_exits_2_with_one_line_per_problem_and_no_traceback(paper_
     assert p.returncode == 2 and "--duration" in p.stderr
 
 
+@pytest.mark.slow
 def test_cli_run_writes_outputs(paper_path, tmp_path):
     p = run_cli("run", str(paper_path), "--duration", "0.1", "--set", "uart.baud=230400", "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr

@@ -76,6 +76,7 @@ def test_sweep_file_errors_name_the_key(tmp_path):
 
 
 # -- the command ------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_sweep_rows_columns_and_bad_input(tmp_path):
     f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000]\n[zip]\n"rotor.rpm" = [280.0, 300.0]\n'
                              '"clock.samples_per_rev" = [64, 60]\n')
@@ -115,6 +116,7 @@ def test_sweep_files_never_follow_a_planted_symlink(tmp_path):
     assert victim.read_text() == "keep" and not (out / "results.csv").is_symlink()
 
 
+@pytest.mark.slow
 def test_a_different_sweep_into_the_same_directory_is_refused(tmp_path):
     out = tmp_path / "out"
     assert cli("sweep", sweep_file(tmp_path, '[grid]\n"uart.baud" = [256000]\n'), "--out", out).returncode == 0
@@ -126,6 +128,7 @@ def test_a_different_sweep_into_the_same_directory_is_refused(tmp_path):
 RESUME = '[grid]\n"uart.baud" = [230400, 256000, 460800]\n"clock.samples_per_rev" = [32, 64]\n'
 
 
+@pytest.mark.slow
 def test_resume_after_a_point_limit_equals_an_uninterrupted_sweep(tmp_path):
     f = sweep_file(tmp_path, RESUME)
     full, part = tmp_path / "full", tmp_path / "part"
@@ -142,6 +145,7 @@ def test_resume_after_a_point_limit_equals_an_uninterrupted_sweep(tmp_path):
     assert (part / "results.csv").read_text() == (full / "results.csv").read_text()
 
 
+@pytest.mark.slow
 def test_resume_after_an_interrupt(tmp_path):
     f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000, 300000, 400000, 460800, 500000, 600000, 700000]\n'
                              '"clock.samples_per_rev" = [32, 64]\n'.replace("duration_s = 0.3", ""))
@@ -168,6 +172,7 @@ def test_resume_after_an_interrupt(tmp_path):
 
 
 # -- Dask -------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_20_point_sweep_on_a_real_dask_cluster_matches_the_local_pool(tmp_path):
     from distributed import LocalCluster
 
@@ -185,6 +190,7 @@ def test_a_20_point_sweep_on_a_real_dask_cluster_matches_the_local_pool(tmp_path
     pd.testing.assert_frame_equal(a, b)
 
 
+@pytest.mark.slow
 def test_a_port_that_is_no_dask_scheduler_is_one_error_line(monkeypatch):
     from latency_model.studies.sweep import engine
 
