@@ -26,7 +26,7 @@ settings.load_profile("ci" if os.environ.get("CI") else "default")
 #: on the function would take the quick cases out of the quick loop too.
 SLOW_CASES = {
     # the varying-speed history: 1.6 s of flap at the 250 us step, window of 64 and 5000 steps
-    "tests/test_flap.py::test_windowed_history_matches_the_full_one": {"rpm1-0.00025-64", "rpm1-0.00025-5000"},
+    "tests/physics/test_flap.py::test_windowed_history_matches_the_full_one": {"rpm1-0.00025-64", "rpm1-0.00025-5000"},
 }
 
 

@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given
 
 import latency_model as lm
-from test_cycle import build, scenario_st
+from test_closed_form import build, scenario_st
 
 
 def byte_intervals(log):

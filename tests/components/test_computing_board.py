@@ -22,7 +22,7 @@ from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, from_dict
 from latency_model.studies.whatif import min_baud
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ONBOARD = ROOT / "scenarios" / "onboard_processing.toml"
 
 BAUD = 1_000_000.0

@@ -61,7 +61,7 @@ def parts(env, **kw) -> Parts:
 # -- the registry ------------------------------------------------------------------------
 def test_every_kind_has_an_injector_and_no_component_names_a_kind():
     assert set(INJECTORS) == set(KINDS)
-    components = Path(__file__).resolve().parents[1] / "latency_model" / "components"
+    components = Path(__file__).resolve().parents[2] / "latency_model" / "components"
     named = {p.name: [k for k in KINDS if k in p.read_text()] for p in components.glob("*.py")}
     assert named and all(not kinds for kinds in named.values()), named
 

@@ -12,7 +12,7 @@ import pytest
 
 from latency_model import cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / "scenarios").glob("faults_*.toml"))
 #: The shortened runs: 6 s with the fault at 2.5 s (the chirp follows the duration).
 SHORT = ["--duration", "6", "--set", "faults.0.start_s=2.5"]

@@ -18,7 +18,7 @@ import pytest
 
 import latency_model as lm
 from conftest import PAPER
-from test_table_export import PAPER_OWN, row
+from table_rows import PAPER_OWN, row
 from latency_model.studies.sweep.table import write_table_exports
 
 F_HZ = 2.0

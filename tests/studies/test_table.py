@@ -13,27 +13,10 @@ import pytest
 from conftest import PAPER, SCENARIOS
 from latency_model import cli
 from latency_model.delay.export import MAX_CONFIGURATION_CHARS, MAX_NAME_CHARS, configuration_names
-from latency_model.results import ROW_KEYS
 from latency_model.scenario import read_mapping
 from latency_model.studies.sweep.table import (RECOMMENDATION_RULE_NO_OWN, own_configuration,
                                                write_table_exports)
-
-PAPER_OWN = {"uart.baud": 256000, "clock.samples_per_rev": 64}
-HOLD_S = 1.5625e-3
-
-
-def row(baud, spr, tau_s, *, overruns=0, fitted=True, error=None):
-    """A delay-table row (the layout of results.delay_row) with a pure-delay recommendation."""
-    r = {"uart.baud": baud, "clock.samples_per_rev": spr, **{k: None for k in ROW_KEYS}}
-    r.update(overruns=overruns, slack_s=-85.9e-6 if overruns else 231.5e-6, rev_hz=5.0)
-    if fitted:
-        r.update(recommended_model="pure_delay", recommended_tau_s=tau_s, recommended_sigma_s=2e-4,
-                 recommended_K=0.996, recommended_T_s=None, recommended_discrete_tau_s=tau_s - HOLD_S,
-                 recommended_band_lo_hz=0.52, recommended_band_hi_hz=16.1, recommended_reason="pure delay: J = 0.1")
-    if error is not None:
-        r["error"] = error
-    return r
-
+from table_rows import HOLD_S, PAPER_OWN, row
 
 def load(path):
     spec = importlib.util.spec_from_file_location(f"em_{abs(hash(str(path)))}", path)
