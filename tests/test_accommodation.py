@@ -258,6 +258,45 @@ def test_a_quiet_channel_is_not_stuck():
     assert obs.events == [] and (status(obs) == VALID).all()
 
 
+def test_a_reference_on_a_count_boundary_or_noisy_is_not_motion():
+    """What the stuck test takes for a reference's motion (physics/accommodation.py): a span of
+    REFERENCE_SPAN_COUNTS counts that turns back at most REFERENCE_REVERSAL_FRACTION of its
+    changes. A quiet signal toggling across one boundary and white noise are not motion; a
+    smooth 1/rev flap of a few counts is."""
+    from latency_model.physics.accommodation import REFERENCE_SPAN_COUNTS, _moved
+
+    assert REFERENCE_SPAN_COUNTS == 4
+    assert not _moved([2744, 2745, 2745, 2744, 2745, 2744] * 6)            # a boundary, span 1
+    k = np.arange(32)
+    smooth = np.rint(2048 + 2.0 * np.sin(2 * np.pi * k / 64 - np.pi / 2)).astype(int).tolist()  # half a rev, span 4
+    assert _moved(smooth) and _moved(smooth[:10] + [None] + smooth[11:])
+    assert not _moved([2048, 2049, 2050, 2050])                           # span 2
+    noise = np.rint(2048 + 5.0 * np.random.default_rng(1).standard_normal(32)).astype(int).tolist()
+    assert max(noise) - min(noise) >= 16 and not _moved(noise)             # wide, but noise
+    assert _moved(np.arange(2048, 2080).tolist(), 16) and not _moved(np.arange(2048, 2060).tolist(), 16)
+    assert not _moved([None] * 32)
+
+
+def test_a_quiet_channel_next_to_a_reference_dithering_on_a_boundary_is_not_stuck():
+    """A settled blade after an excitation (the false alarm 1.1 s after a chirp ended): the
+    7.75 in channel constant, the 6.85 in one toggling between two counts for ever, the Hall
+    flap channel drifting by under 16 counts: never stuck; the same channel with the 6.85 in
+    one moving four counts smoothly is declared stuck after stuck_frames."""
+    tops = [4095] * 5
+    refs = [[1], [0], [0, 1, 3, 4], [0, 1, 2, 4], []]
+    h = ChannelHealth(tops, refs, fail_after_frames=3, stuck_frames=32,
+                      ref_spans=[4, 4, 4, 4, 16])
+    for k in range(400):
+        bad, ev = h.update(k, [2048, 2048, 2744 + (k // 7) % 2, 2836, 2200 + (k // 40) % 10])
+        assert bad == 0 and ev == ()
+    h = ChannelHealth(tops, refs, fail_after_frames=3, stuck_frames=32, ref_spans=[4, 4, 4, 4, 16])
+    got = []
+    for k in range(100):
+        moving = 2744 + int(round(4 * math.sin(2 * math.pi * k / 64)))
+        got += [(k, e) for e in h.update(k, [2048, 2048, moving, 2836, 2200])[1]]
+    assert got == [(31, (3, "failed", "stuck"))]
+
+
 def test_reduced_sensors_false_holds_and_invalidates_instead():
     obs = observer(reduced_sensors=False, hold_frames=1, coast_frames=1)
     rig = Rig(obs)

@@ -31,11 +31,34 @@ moving is declared ``stuck``. The references are the channels that must move whe
 does (the paper's matrix, DESIGN.md §3.2): a shaft-mounted accelerometer sees
 ``a − rH``, so its references are the other shaft-mounted ones; a blade-mounted one sees
 ``a − rH + (r − e)β̈ + rΩ²β``, so its references are every other accelerometer and the
-blade's Hall flap channel. A reference "moved" when its count changed in at least
-:data:`REFERENCE_CHANGES` frames since the channel's last change. The reference keeps a
-quiet, noise-free simulated channel (a shaft board in a steady hover reads exactly
-mid-scale for ever) from being taken for a stuck one; a real accelerometer's noise moves
-its count every frame. A failed channel recovers after ``fail_after_frames`` consecutive
+blade's Hall flap channel. A reference "moved" when its counts over those same
+``stuck_frames`` frames span at least :data:`REFERENCE_SPAN_COUNTS` counts (largest minus
+smallest) *smoothly*: at most :data:`REFERENCE_REVERSAL_FRACTION` of its count changes
+turn back (the Hall flap channel must span :data:`HALL_REFERENCE_SPAN_COUNTS`). The reference keeps a quiet, noise-free
+simulated channel (a shaft board in a steady hover reads exactly mid-scale for ever) from
+being taken for a stuck one; a real accelerometer's noise moves its count every frame.
+
+What tells a frozen A/D from a quiet healthy one without noise is the size of the
+references' motion, not its count of changes. When an excitation stops, the flap settles
+and every channel drifts by a fraction of an LSB: a reference whose signal sits near a
+count boundary changes back and forth between two adjacent counts, which three changes
+(the former rule) took for motion, while the tested channel, as quiet, stays on one
+count: a false ``stuck`` about 1.1 s after a chirp ends. A span of
+:data:`REFERENCE_SPAN_COUNTS` is motion the tested channel would have had to follow by
+more than an LSB: the blade channels at 6.85 and 7.75 in read nearly proportional signals
+(ratio 0.88 to 1.13 on the paper's rig), and at 1/rev, where the flap's acceleration
+cancels most of its centrifugal term (``(r − e)β̈ + rΩ²β ≈ eΩ²β``), one Hall count
+(0.022°) is 0.87 accelerometer LSB. Noise on a reference is not motion either: a noisy Hall
+channel (``sensors.hall_noise_deg``) spans several counts over any window while a noise-free
+accelerometer on a settled blade stays on one count; but white noise turns back at two of
+its changes in three, while the rotor's motion, a few per rev sampled 32 to 128 times a rev,
+turns twice a cycle. The paper describes no fault detection; with its
+sensors' noise (a real part's few LSB) no healthy channel is ever identical for
+``stuck_frames`` frames. The window is the last ``stuck_frames`` frames, not everything
+since the channel's last change, so a quiet channel is not declared stuck by a reference
+that drifts a few counts over minutes.
+
+A failed channel recovers after ``fail_after_frames`` consecutive
 good samples (present, off the rails, and for a stuck one counted from its first change).
 The Hall channel is checked for rails only (its references would be the reconstructed
 flap angle, which hub heave does not move).
@@ -63,9 +86,11 @@ VALID, HELD, COASTING, REDUCED, INVALID = range(5)
 #: Status names in code order (``STATUS[code]``).
 STATUS = ("valid", "held", "coasting", "reduced", "invalid")
 
-#: A reference channel "moved" when its count changed in this many frames [-]: one
-#: change can be a count boundary crossed by a signal far below one LSB; three are motion.
-REFERENCE_CHANGES = 3
+#: A reference channel "moved" when its counts over the tested channel's last
+#: ``stuck_frames`` frames span at least this many counts [count]: a signal far below one
+#: LSB that sits on a count boundary toggles between two adjacent counts (span 1) for as
+#: long as it is quiet; four counts are motion (module docstring).
+REFERENCE_SPAN_COUNTS = 4
 
 #: Failure reasons of a channel.
 REASONS = ("missing", "rail", "stuck", "absent")  # absent: a computing board has no Hall angle
@@ -235,6 +260,61 @@ def choose_solution(stations_in, on_blade, hinge_in: float, mode: str, failed: f
     return Solution(None)
 
 
+#: ... and at most this fraction of its count changes reverse the direction of the one before
+#: [-]: the rotor's motion is smooth at the sample rate (the flap's content is a few per rev,
+#: sampled 32-128 times a rev, so it turns twice a cycle: under 1 change in 8), white noise is not
+#: (two changes in three reverse).
+REFERENCE_REVERSAL_FRACTION = 1.0 / 3.0
+#: The span the Hall flap channel must cover to count as a reference's motion [count]. A blade
+#: accelerometer responds to flap at frequency ω by ``(rΩ² − (r − e)ω²)β``, which nearly
+#: vanishes at ω = Ω√(r/(r − e)) (1.10/rev at 7.75 in, 1.11/rev at 6.85 in), next to the flap
+#: mode's own 1.07/rev, where a settling blade rings: there one Hall count (0.022°) is only
+#: 0.21 LSB of the 7.75 in accelerometer. Sixteen counts are 3.3 of its LSB, motion it must follow.
+HALL_REFERENCE_SPAN_COUNTS = 16
+
+
+def _moved(window, min_span: int = REFERENCE_SPAN_COUNTS) -> bool:
+    """Whether a reference's counts over the window are motion (module docstring).
+
+    Parameters
+    ----------
+    window : iterable of int or None
+        The reference's counts, oldest first [count] (None: a bad sample, skipped).
+    min_span : int
+        The span that is motion [count] (:data:`REFERENCE_SPAN_COUNTS`, or
+        :data:`HALL_REFERENCE_SPAN_COUNTS` for the Hall flap channel).
+
+    Returns
+    -------
+    bool
+        They span at least ``min_span``, and at most :data:`REFERENCE_REVERSAL_FRACTION` of
+        their changes (between consecutive good samples) reverse the direction of the one before.
+    """
+    lo = hi = prev = None
+    changes = reversals = 0
+    last_sign = 0
+    for x in window:
+        if x is None:
+            prev = None
+            continue
+        if lo is None:
+            lo = hi = x
+        elif x < lo:
+            lo = x
+        elif x > hi:
+            hi = x
+        if prev is not None and x != prev:
+            sign = 1 if x > prev else -1
+            changes += 1
+            if last_sign and sign != last_sign:
+                reversals += 1
+            last_sign = sign
+        prev = x
+    if lo is None or hi - lo < min_span:
+        return False
+    return reversals <= REFERENCE_REVERSAL_FRACTION * changes
+
+
 # -- channel health ------------------------------------------------------------------------
 class ChannelHealth:
     """Failed/recovered declarations for a set of channels, one frame at a time.
@@ -250,6 +330,9 @@ class ChannelHealth:
         it recovers [frame].
     stuck_frames : int
         Identical counts over this many frames (a reference moving): stuck [frame].
+    ref_spans : sequence of int, optional
+        The span each channel must cover, as a reference, to count as motion [count]; default
+        :data:`REFERENCE_SPAN_COUNTS` for every channel.
 
     Attributes
     ----------
@@ -258,8 +341,9 @@ class ChannelHealth:
         ``"stuck"``), or None.
     """
 
-    def __init__(self, tops, refs, *, fail_after_frames: int, stuck_frames: int):
+    def __init__(self, tops, refs, *, fail_after_frames: int, stuck_frames: int, ref_spans=None):
         n = len(tops)
+        self.ref_spans = [REFERENCE_SPAN_COUNTS] * n if ref_spans is None else [int(x) for x in ref_spans]
         self.n = n
         self.tops = list(tops)
         self.refs = [tuple(r) for r in refs]
@@ -267,7 +351,9 @@ class ChannelHealth:
         self.stuck = int(stuck_frames)
         self.prev = [None] * n
         self.last_change = [0] * n
-        self.recent = [deque(maxlen=REFERENCE_CHANGES) for _ in range(n)]
+        # Each channel's counts over the last stuck_frames frames (None: a bad sample), the
+        # window of the reference test.
+        self.window = [deque(maxlen=self.stuck) for _ in range(n)]
         self.bad_run = [0] * n
         self.good_run = [0] * n
         self.moved = [True] * n  # a stuck channel has changed since it was declared
@@ -295,8 +381,12 @@ class ChannelHealth:
         bad = 0
         events = ()
         tops, failed, prev, last_change = self.tops, self.failed, self.prev, self.last_change
-        bad_run, good_run, recent, moved = self.bad_run, self.good_run, self.recent, self.moved
-        stuck, refs = self.stuck, self.refs
+        bad_run, good_run, window, moved = self.bad_run, self.good_run, self.window, self.moved
+        stuck, refs, spans = self.stuck, self.refs, self.ref_spans
+        for j, c in enumerate(counts):
+            # The reference windows first, so a channel's test sees every reference's count
+            # of this frame, whatever its index.
+            window[j].append(None if c is None or c <= 0 or c >= tops[j] else c)
         for j, c in enumerate(counts):
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
@@ -313,19 +403,15 @@ class ChannelHealth:
             p = prev[j]
             reason = failed[j]
             if c != p:
-                if p is not None:
-                    recent[j].append(k)
-                    if reason is not None:
-                        moved[j] = True
+                if p is not None and reason is not None:
+                    moved[j] = True
                 prev[j] = c
                 last_change[j] = k
             elif reason is None and k - last_change[j] + 1 >= stuck and refs[j]:
-                # Identical for stuck_frames: stuck if a reference moved since the last
-                # change (here, not in a method: a quiet channel asks every frame).
-                since = last_change[j]
+                # Identical for stuck_frames: stuck if a reference spanned REFERENCE_SPAN_COUNTS
+                # over the same frames (here, not in a method: a quiet channel asks every frame).
                 for i in refs[j]:
-                    rc = recent[i]
-                    if len(rc) == REFERENCE_CHANGES and rc[0] > since:
+                    if _moved(window[i], spans[i]):
                         failed[j] = reason = "stuck"
                         self.failed_mask |= 1 << j
                         moved[j] = False
@@ -397,7 +483,8 @@ class Accommodation:
         refs = [[i for i in range(nc + 1) if i != j] if on_blade[j] else [i for i in shaft if i != j]
                 for j in range(nc)] + [[]]
         self.health = ChannelHealth(list(reconstruction.tops) + [hall_top], refs,
-                                    fail_after_frames=spec.fail_after_frames, stuck_frames=spec.stuck_frames)
+                                    fail_after_frames=spec.fail_after_frames, stuck_frames=spec.stuck_frames,
+                                    ref_spans=[REFERENCE_SPAN_COUNTS] * nc + [HALL_REFERENCE_SPAN_COUNTS])
         self._health_update = self.health.update
         self._nominal = reconstruction.nominal
         self.solution = self._nominal
