@@ -37,7 +37,9 @@ def test_individual_law_columns_are_the_linear_loop_with_the_recommended_model()
     assert rec.kind == "pure_delay"
     law = IndividualBladeLaw(k_beta=0.0, k_beta_dot=1.0)
     act = actuator_spec(r.model.scenario)
-    lp = build_loop(plant=blade_flap_plant(COEFFS, OMEGA), law=law, data=DataSystem.pure_delay(rec.tau_s, K=rec.K),
+    # The recommended model and the law's compute time after the estimate (control.compute_s).
+    tau = rec.tau_s + r.model.scenario.control.compute_s
+    lp = build_loop(plant=blade_flap_plant(COEFFS, OMEGA), law=law, data=DataSystem.pure_delay(tau, K=rec.K),
                     actuator=act)
     li = build_loop(plant=blade_flap_plant(COEFFS, OMEGA), law=law, actuator=act)
     assert row["loop_g_max"] == pytest.approx(stable_gain_limit(lp).g_max, rel=1e-12)
@@ -54,7 +56,8 @@ def test_tpp_columns_use_the_recommended_multiblade_model():
 
     r = lm.run("scenarios/four_blades_tpp.toml", duration_s=4.0, overrides={"control.enabled": True})
     row = delay_row(r.summary)
-    ds = multiblade_data_systems(r.delay, r.summary["multiblade"], OMEGA, "use")
+    ds = multiblade_data_systems(r.delay, r.summary["multiblade"], OMEGA, "use",
+                                 after_s=r.model.scenario.control.compute_s)
     lp = build_loop(plant=multiblade_flap_plant(COEFFS, OMEGA), law=TppLaw.diagonal(k_tilt=0.0, k_rate=1.0),
                     data=ds["recommended"], actuator=actuator_spec(r.model.scenario))
     assert row["loop_model"] == "multiblade_2x2" and row["loop_limit_mode"] == "advancing"

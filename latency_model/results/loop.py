@@ -19,6 +19,10 @@ Columns (:data:`LOOP_COLUMNS`):
   (``loop_limit_mode``), with the recommended model, at half its g_max;
 * ``loop_model``: the data-system model used (``pure_delay``, ``loes``, ``multiblade_2x2``);
   ``loop_source``: ``"linear, recommended model"``.
+
+The recommended model carries the known delay after the estimate as well (the law's compute
+time, and half a control frame with ``control.update = "frame"``:
+:func:`~latency_model.control.linear.data_system.delay_after_estimate_s`), as the loop study's do.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from latency_model.control.linear import build_loop
 from latency_model.control.linear import multiblade_flap_plant
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.control.linear.data_system import LOES_MIN_T_S
+from latency_model.control.linear.data_system import delay_after_estimate_s
 
 #: The closed-loop columns, in order (appended to a row only with ``control.enabled``).
 LOOP_COLUMNS = ("loop_g_max_ideal", "loop_g_max", "loop_g_max_fraction", "loop_phase_margin_ideal_deg",
@@ -115,5 +120,7 @@ def _loops(s, scn, c):
         else:
             data = DataSystem.pure_delay(rec["tau_s"] + (T or 0.0), K=rec["K"])
         kind = rec["kind"]
+    data = data.delayed(delay_after_estimate_s(compute_s=c["compute_s"], update=c["update"],
+                                               frame_rate_hz=c["frame_rate_hz"]))
     return (build_loop(plant=plant, law=law, actuator=act), build_loop(plant=plant, law=law, data=data, actuator=act),
             kind)

@@ -7,7 +7,16 @@ equivalent model's (the keys of ``loop.json`` are pinned there).
    held command drives a continuous plant).
 2. **Linear predictions** (:mod:`latency_model.control.linear`, exact delay): the same blade plant,
    law and servo with each data-system model: ``ideal``, ``pure_delay`` and ``loes`` (the
-   fits of the delay report), ``paper_1_64_rev`` and ``recommended``.
+   fits of the delay report), ``paper_1_64_rev`` and ``recommended``. Every model but ``ideal``
+   carries the known delay after the estimate as well
+   (:func:`~latency_model.control.linear.data_system.delay_after_estimate_s`: the law's compute time,
+   and half a control frame with ``control.update = "frame"``): the fits end where the estimate
+   reaches the law, the plant sees the command that much later.
+   **The exact sampled-data limit** (individual law, ``update = "estimate"``):
+   :func:`~latency_model.control.linear.sampled.sampled_data_gain_limit` on one rev of the open-loop
+   run's own timeline (its sample instants, latencies, the observer's measured intervals and
+   speed) with the observer's discrete filter and the command's hold, ``details.sampled_data``:
+   the reference the models' "safe side" is checked against.
 3. **Discrete-event boundary.** Closed-loop runs of ``control.identify_s`` with the test input
    a one-cycle burst (unless the scenario gives one); the blade mode's pole comes from the
    free decay that follows (:func:`latency_model.control.des.identify.free_decay`); its real part σ(g)
@@ -40,6 +49,13 @@ from latency_model.control.des.identify import multiblade_decay
 from latency_model.control.linear import closed_loop_poles
 from latency_model.control.linear.analysis import limit_mode
 from latency_model.control.linear.data_system import LOES_MIN_T_S
+from latency_model.control.linear.data_system import delay_after_estimate_s
+from latency_model.control.linear.sampled import SampledLoop
+from latency_model.control.linear.sampled import sampled_data_gain_limit
+from latency_model.control.linear.sampled import schedule_from_timeline
+from latency_model.physics.complementary import GAIN_PRESETS
+from latency_model.physics.accommodation import VALID
+from latency_model.physics.complementary import settling_time_s
 from latency_model.control.linear import PittPetersSpec
 from latency_model.control.linear import build_loop
 from latency_model.control.linear import margins
@@ -112,6 +128,10 @@ class LoopStudy:
     inflow: dict | None = None
     #: Jitterbug-style quadratic cost at the design gain, per linear model (:func:`quadratic_costs`).
     quadratic_cost: dict | None = None
+    #: The known delay after the estimate added to every model but ``ideal`` [s] (module docstring).
+    delay_after_estimate_s: float = 0.0
+    #: :func:`sampled_data_limit`'s figures (None: not computed for this law or update).
+    sampled_data: dict | None = None
     #: The linear loops, {name: :class:`~latency_model.control.linear.Loop`} (for the figures; not in the JSON).
     loops: dict = field(default_factory=dict, repr=False)
 
@@ -139,6 +159,8 @@ class LoopStudy:
                 "law": self.law,
                 "limit_mode": self.limit_mode,
                 "modes": self.modes,
+                "delay_after_estimate_s": self.delay_after_estimate_s,
+                "sampled_data": self.sampled_data,
             }})
 
     def write(self, out_dir) -> Path:
@@ -167,6 +189,13 @@ class LoopStudy:
         d = self.damping_at_half_limit
         lines.append(f"{self.limit_mode}-mode damping at g_max(des)/2: des {d['des']:.4f}, recommended "
                      f"{d['recommended']:.4f}")
+        lines.append(f"every model but ideal includes {self.delay_after_estimate_s * 1e6:.4g} us after the estimate "
+                     "(law compute, and half a control frame when it runs on its own clock)")
+        sd = self.sampled_data or {}
+        if sd.get("g_max") is not None:
+            lines.append(f"exact sampled-data limit {sd['g_max']:.5g}: recommended {sd['recommended_g_max']:.5g} "
+                         f"({100 * sd['recommended_error']:+.2f} %, "
+                         f"{'safe side' if sd['recommended_error'] <= 0 else 'NOT on the safe side'})")
         qc = self.quadratic_cost or {}
         if qc.get("models"):
             rms = {k: v["rms_flap_deg"] for k, v in qc["models"].items()}
@@ -204,7 +233,8 @@ def _law(scn):
     return IndividualBladeLaw(k_beta=c.k_beta, k_beta_dot=c.k_beta_dot)
 
 
-def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimuth: str = "use") -> dict:
+def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimuth: str = "use", *,
+                            after_s: float = 0.0) -> dict:
     """The tip-path-plane loop's models: :func:`data_systems` (per-blade fits, *no* rotation), plus
     the 2×2 multiblade models ``K e^{−τs} R(φ)``.
 
@@ -223,27 +253,120 @@ def multiblade_data_systems(report, multiblade: dict, omega_rad_s: float, azimut
     * ``multiblade_fit``: the fitted equivalent as ``summary.multiblade`` gives it
       (``equivalent``, or ``equivalent_compensated`` for ``"sample"``);
     * ``recommended``: that fit with its coupling less Ω × hold (``"use"``), as is (``"sample"``).
+
+    ``after_s`` [s] is added to every delay, as in :func:`data_systems`; it adds no rotation (the
+    law has transformed with its update's azimuth before it computes, and the swashplate turns the
+    held fixed-frame command into blade pitch continuously).
     """
 
     rev_hz = omega_rad_s / (2 * math.pi)
-    out = data_systems(report, rev_hz)
+    out = data_systems(report, rev_hz, after_s=after_s)
     out.pop("recommended")
     tau = report.recommended.equivalent_models(rev_hz)["continuous"].tau_s
     hold = report.recommended.hold_s
     back = math.degrees(omega_rad_s * hold) if azimuth == "use" else 0.0
     out["rotated_delay"] = DataSystem.pure_delay(
-        tau, coupling_deg=(math.degrees(omega_rad_s * tau) - back) if azimuth == "use" else 0.0)
+        tau, coupling_deg=(math.degrees(omega_rad_s * tau) - back) if azimuth == "use" else 0.0).delayed(after_s)
     eq = (multiblade or {}).get("equivalent_compensated" if azimuth == "sample" else "equivalent")
     if not eq:
         raise ValueError("the open-loop run has no multiblade equivalent (summary.multiblade): the tip-path-plane "
                          "loop needs every blade instrumented and a run long enough to fit it")
-    out["multiblade_fit"] = DataSystem.pure_delay(eq["tau_s"], K=eq["gain"], coupling_deg=eq["coupling_deg"])
-    out["recommended"] = DataSystem.pure_delay(eq["tau_s"], K=eq["gain"], coupling_deg=eq["coupling_deg"] - back)
+    out["multiblade_fit"] = DataSystem.pure_delay(eq["tau_s"], K=eq["gain"],
+                                                  coupling_deg=eq["coupling_deg"]).delayed(after_s)
+    out["recommended"] = DataSystem.pure_delay(eq["tau_s"], K=eq["gain"],
+                                               coupling_deg=eq["coupling_deg"] - back).delayed(after_s)
     return out
 
 
-def data_systems(report, rev_hz: float) -> dict:
-    """The equivalent models of a delay report, as :class:`~latency_model.control.linear.DataSystem`."""
+#: The exact sampled-data limit uses the first complete rev of the open-loop run starting after
+#: this many observer settling times (its filter's start-up transient over) [-].
+SAMPLED_AFTER_SETTLING = 2.0
+
+
+def sampled_data_limit(scn, delay_result, g_model: float) -> dict:
+    """The exact sampled-data stability limit of the scenario's individual-blade loop.
+
+    Parameters
+    ----------
+    scn : latency_model.scenario.Scenario
+        ``control.law = "individual"``, ``control.update = "estimate"``.
+    delay_result : latency_model.results.run.RunResult
+        The open-loop run: one complete rev of its timeline (``traces``: ``t_sample_s``,
+        ``estimate_s``, ``dt_s``, ``omega_meas_rad_s``, every estimate VALID) after
+        :data:`SAMPLED_AFTER_SETTLING` observer settling times gives the sample instants (those
+        of the triggers the hub took: fewer than ``samples_per_rev`` when it overruns), each
+        sample's latency, and the filter's intervals and speed.
+    g_model : float
+        The recommended model's g_max [-] (where the search starts, and what it is compared with).
+
+    Returns
+    -------
+    dict
+        ``g_max`` [-], ``recommended_g_max`` [-], ``recommended_error`` = their ratio − 1 [-]
+        (≤ 0: the model is on the safe side), ``intervals_s`` (the rev's distinct sample
+        intervals [s]), ``latency_s`` (mean trigger-to-estimate latency [s]), ``compute_s`` [s],
+        ``samples`` (estimates in the rev [-]), ``rev_start_s`` [s] and ``method``.
+    """
+    c, o = scn.control, scn.observer
+    tr = delay_result.traces
+    plant = _plant(scn)
+    k1, k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
+    t0 = SAMPLED_AFTER_SETTLING * settling_time_s(k1, k2, plant.omega_rad_s)
+    # One rev of estimates: every estimate of rev R (an overrunning hub skips triggers, so there
+    # may be fewer than samples_per_rev), the first one on the 1/rev edge, and rev R + 1's first.
+    ft = delay_result.frame_table
+    rev_of = dict(zip(np.asarray(ft["frame"]).tolist(), np.asarray(ft["rev"]).tolist()))
+    k_of = dict(zip(np.asarray(ft["frame"]).tolist(), np.asarray(ft["k_in_rev"]).tolist()))
+    tr = tr[tr["t_sample_s"].to_numpy() > t0]
+    revs = np.array([rev_of[f] for f in tr["frame"].tolist()])
+    ok = tr["status"].to_numpy() == VALID
+    sel = None
+    for R in np.unique(revs)[:-1]:
+        idx = np.flatnonzero(revs == R)
+        nxt = np.flatnonzero(revs == R + 1)
+        if not len(nxt) or k_of[int(tr["frame"].iloc[idx[0]])] != 0 or k_of[int(tr["frame"].iloc[nxt[0]])] != 0:
+            continue
+        rows = np.append(idx, nxt[0])
+        if ok[rows].all() and (np.diff(rows) == 1).all():
+            sel = tr.iloc[rows]
+            break
+    if sel is None:
+        raise ValueError("the open-loop run has no complete rev of valid estimates after the observer settled")
+    n = len(sel) - 1
+    sch = schedule_from_timeline(sel["t_sample_s"], sel["estimate_s"], sel["dt_s"], sel["omega_meas_rad_s"],
+                                 samples_per_rev=n, compute_s=c.compute_s)
+    loop = SampledLoop(plant=plant, law=_law(scn), actuator=actuator_spec(scn), schedule=sch,
+                       k1_per_rev=k1, k2_per_rev=k2, discretization=o.discretization)
+    lim = sampled_data_gain_limit(loop, g_guess=g_model)
+    lat = np.asarray(sch.command_delay_s) - c.compute_s
+    return {"g_max": lim.g_max, "recommended_g_max": g_model, "recommended_error": g_model / lim.g_max - 1.0,
+            "intervals_s": sorted({round(float(x), 12) for x in sch.intervals_s}), "latency_s": float(lat.mean()),
+            "compute_s": c.compute_s, "samples": n, "rev_start_s": float(sel["t_sample_s"].iloc[0]),
+            "method": "monodromy of one rev: servo and flap exact between events, the rev's real sample "
+                      "instants, the observer's discrete filter at its measured intervals, the command "
+                      "held from estimate + law compute (ideal sensors, no A/D skew)"}
+
+
+def data_systems(report, rev_hz: float, *, after_s: float = 0.0) -> dict:
+    """The equivalent models of a delay report, as :class:`~latency_model.control.linear.DataSystem`.
+
+    Parameters
+    ----------
+    report : latency_model.delay.analysis.DelayReport
+        The open-loop run's delay report.
+    rev_hz : float
+        Rotor 1/rev [Hz] (the paper's 1/64 rev model).
+    after_s : float
+        Known delay after the estimate [s], added to every model but ``ideal``
+        (:func:`~latency_model.control.linear.data_system.delay_after_estimate_s`: the law's
+        compute time, and half a control frame with ``control.update = "frame"``). The fits end
+        where the estimate reaches the law; the plant sees the command this much later.
+
+    Returns
+    -------
+    dict of str to DataSystem
+        ``ideal``, ``pure_delay``, ``loes`` (when fitted), ``paper_1_64_rev``, ``recommended``.
+    """
 
     out = {"ideal": DataSystem.ideal(), "pure_delay": DataSystem.pure_delay(report.pure_delay.tau_s,
                                                                            K=report.pure_delay.K)}
@@ -256,7 +379,7 @@ def data_systems(report, rev_hz: float) -> dict:
         out["loes"] = DataSystem.pure_delay(lo.tau_s + lo.T_s, K=lo.K)
     out["paper_1_64_rev"] = DataSystem.paper_1_64_rev(rev_hz=rev_hz)
     out["recommended"] = DataSystem.from_equivalent(report.recommended.equivalent_models(rev_hz)["continuous"])
-    return out
+    return {k: d.delayed(after_s) for k, d in out.items()}
 
 
 def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BURST_DEG,
@@ -402,11 +525,12 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     rev_hz = plant.omega_rad_s / (2 * math.pi)
     law = _law(scn)
     act = actuator_spec(scn)
+    after = delay_after_estimate_s(compute_s=c.compute_s, update=c.update, frame_rate_hz=c.frame_rate_hz)
     if tpp:
         ds = multiblade_data_systems(rep, delay_result.summary.multiblade, plant.omega_rad_s,
-                                     c.tpp_azimuth)
+                                     c.tpp_azimuth, after_s=after)
     else:
-        ds = data_systems(rep, rev_hz)
+        ds = data_systems(rep, rev_hz, after_s=after)
     loops = {k: build_loop(plant=plant, law=law, data=d, actuator=act) for k, d in ds.items()}
     limits = {k: stable_gain_limit(lp) for k, lp in loops.items()}
     g_rec = limits["recommended"].g_max
@@ -485,8 +609,12 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     else:
         recommended = {"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
                        "T_s": rep.recommended.T_s, "reason": rep.recommended.reason,
-                       "form": "continuous (hold included)"}
+                       "form": "continuous (hold included)", "delay_after_estimate_s": after}
+    sampled = None
+    if not tpp and c.update == "estimate":
+        sampled = sampled_data_limit(scn, delay_result, g_rec)
     return LoopStudy(
+        delay_after_estimate_s=after, sampled_data=sampled,
         stable_gain_limit=sgl,
         phase_margin_deg={"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])},
         damping_at_half_limit={"des": p_half.damping_ratio, "recommended": zeta_models["recommended"]},

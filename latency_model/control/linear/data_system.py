@@ -182,6 +182,28 @@ class DataSystem:
             return cls.loes(tau_s=model.tau_s, T_s=model.T_s, K=model.K, coupling_deg=coupling_deg)
         return cls.pure_delay(model.tau_s, K=model.K, coupling_deg=coupling_deg)
 
+    def delayed(self, extra_s: float) -> "DataSystem":
+        """The same model with ``extra_s`` more delay (a known delay after the estimate).
+
+        Parameters
+        ----------
+        extra_s : float
+            Delay added to τ [s], >= 0 (:func:`delay_after_estimate_s`).
+
+        Returns
+        -------
+        DataSystem
+            ``self`` for the ideal model (no data system, no delay) or ``extra_s = 0``; otherwise
+            the same kind, K, lag and rotation, with τ + ``extra_s``.
+        """
+        extra = float(extra_s)
+        if not (math.isfinite(extra) and extra >= 0):
+            raise ValueError(f"extra_s={extra_s!r}: must be a finite delay >= 0 s")
+        if self.kind == "ideal" or extra == 0.0:
+            return self
+        return DataSystem(kind=self.kind, tau_s=self.tau_s + extra, K=self.K, T_s=self.T_s,
+                          coupling_deg=self.coupling_deg)
+
     @classmethod
     def rotated_delay(cls, tau_s: float, *, omega_rad_s: float, K: float = 1.0) -> "DataSystem":
         """A per-blade delay τ seen in the fixed frame with the present azimuth: φ = Ωτ (DESIGN §6.1).
@@ -274,3 +296,44 @@ def pade_realization(tau_s: float, order: int):
     num, den = pade_coefficients(1.0, order)
     A, B, C, D = tf2ss(num, den)
     return A / tau_s, B / tau_s, C, D
+
+
+def delay_after_estimate_s(*, compute_s: float, update: str = "estimate", frame_rate_hz: float | None = None) -> float:
+    """The known delay between an estimate becoming available and the law's command [s].
+
+    An equivalent model fitted to the held estimate (:mod:`latency_model.delay`) ends where the
+    estimate reaches the law; the command that drives the plant comes later by
+
+    - the law's compute time ``compute_s`` (``control.compute_s``; 10 µs on the paper's rig, assumed);
+    - with ``update = "frame"``, half a control frame: the law samples the held estimate on its own
+      clock, unrelated to the samples', and holds its command for a frame, whose mean delay is
+      ``1 / (2 f_frame)`` (the hold of DESIGN.md §4).
+
+    Parameters
+    ----------
+    compute_s : float
+        The law's compute time [s], >= 0.
+    update : {"estimate", "frame"}
+        When the law runs (``control.update``).
+    frame_rate_hz : float or None
+        The control frame rate [Hz] (``control.frame_rate_hz``), for ``update = "frame"``.
+
+    Returns
+    -------
+    float
+        The delay to add to an estimate's equivalent model for the loop [s].
+
+    Examples
+    --------
+    >>> delay_after_estimate_s(compute_s=10e-6)
+    1e-05
+    >>> round(delay_after_estimate_s(compute_s=10e-6, update="frame", frame_rate_hz=200.0), 9)
+    0.00251
+    """
+    if update == "estimate":
+        return float(compute_s)
+    if update == "frame":
+        if not (frame_rate_hz and frame_rate_hz > 0):
+            raise ValueError("update = 'frame' needs frame_rate_hz > 0")
+        return float(compute_s) + 0.5 / float(frame_rate_hz)
+    raise ValueError(f"update = {update!r}: allowed 'estimate', 'frame'")
