@@ -1,10 +1,11 @@
 """Healthy runs raise no fault flag: no channel declared failed, every estimate VALID.
 
-A run longer than its chirp used to raise a false ``stuck`` on the outboard 7.75 in
-accelerometer about 1.1 s after the chirp ended (the flap settles, every channel goes quiet,
-and a reference drifting across one count boundary was taken for motion): every later
-estimate was REDUCED. The stuck detector now asks a reference to span
-``REFERENCE_SPAN_COUNTS`` counts over the same frames (physics/accommodation.py).
+The case that matters: a run longer than its chirp. When the chirp ends the flap settles and
+every channel goes quiet; a reference sitting on a count boundary toggles between two counts,
+which is not motion. Taken for motion, it would declare the outboard 7.75 in accelerometer
+``stuck`` about 1.1 s after the chirp ended and flag every later estimate REDUCED. The stuck
+test asks a reference to span ``REFERENCE_SPAN_COUNTS`` counts smoothly over the same frames
+(physics/accommodation.py).
 """
 
 import numpy as np

@@ -41,9 +41,9 @@ being taken for a stuck one; a real accelerometer's noise moves its count every 
 What tells a frozen A/D from a quiet healthy one without noise is the size of the
 references' motion, not its count of changes. When an excitation stops, the flap settles
 and every channel drifts by a fraction of an LSB: a reference whose signal sits near a
-count boundary changes back and forth between two adjacent counts, which three changes
-(the former rule) took for motion, while the tested channel, as quiet, stays on one
-count: a false ``stuck`` about 1.1 s after a chirp ends. A span of
+count boundary changes back and forth between two adjacent counts, which a rule counting
+changes would take for motion, while the tested channel, as quiet, stays on one count: a
+false ``stuck`` about 1.1 s after a chirp ends. A span of
 :data:`REFERENCE_SPAN_COUNTS` is motion the tested channel would have had to follow by
 more than an LSB: the blade channels at 6.85 and 7.75 in read nearly proportional signals
 (ratio 0.88 to 1.13 on the paper's rig), and at 1/rev, where the flap's acceleration
