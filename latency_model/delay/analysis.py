@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from latency_model.delay.fit import (XCORR_MAX_STEP_S, FrequencyResponse, HeldSignal, ShiftHeld,
+from latency_model.delay.fit import (INPUT_DYNAMIC_RANGE_DB, XCORR_MAX_STEP_S, FrequencyResponse, HeldSignal, ShiftHeld,
                                      fit_frequency_domain_aligned, fit_time_domain_linearized, fit_xcorr_aligned,
                                      incommensurate_step, uniform_grid)
 from latency_model.dsp import first_order_recursion
@@ -25,9 +25,93 @@ from latency_model.physics.observer import STATUS
 #: Grid points per sample period (the step is T/(m + 0.618...)) [-].
 POINTS_PER_SAMPLE = 4
 METHODS = ("time_domain", "frequency_domain", "xcorr")
+#: Consecutive blocks of the record over which the time-domain fit's 1σ is estimated by
+#: batch means (:func:`~latency_model.delay.fit.fit_time_domain_linearized`): half a second
+#: each on an 8 s record, several times the residual's correlation (the observer's
+#: bandwidth is about the 1/rev) [-].
+SIGMA_BLOCKS = 16
 #: Shortest stretch of VALID estimates a delay is fitted over, in revs of the rotor [rev]
 #: (2 s at 300 rpm: ten periods of the 1/rev, the band's main content).
 MIN_VALID_STRETCH_REVS = 10.0
+
+
+#: The least RMS of the truth inside the band a delay fit needs [rad]: ten times (20 dB above)
+#: the flap angle the default 12-bit, 3 g accelerometers resolve (one LSB, 1.5e-3 g, over
+#: Ω²r at the paper's outboard station and 300 rpm: about 1e-4 rad).
+EXCITATION_MIN_RAD = 1e-3
+#: The least share of the band (in log frequency) over which the truth's power must be
+#: within :data:`~latency_model.delay.fit.INPUT_DYNAMIC_RANGE_DB` of its peak there [-]:
+#: a tone (a constant cyclic pitch is a 1/rev flap on the blade) fixes the phase at one
+#: frequency, not a delay over a band.
+EXCITATION_MIN_COVERAGE = 0.5
+
+
+def excitation_note(t_s, truth, band_hz) -> str | None:
+    """Why the truth does not excite ``band_hz`` over the fit window, or None when it does.
+
+    The truth's periodogram (mean and linear trend removed, so that a slow settling of the
+    coning is not counted) is summed over the band; its RMS there must reach
+    :data:`EXCITATION_MIN_RAD`. Without that the estimate's response is the sensors' and the
+    observer's error, not a delayed copy of anything, and a fit returns numbers without
+    meaning (a gain of 25, a negative delay). And the power must be spread over the band:
+    within :data:`~latency_model.delay.fit.INPUT_DYNAMIC_RANGE_DB` of its in-band peak (Hann
+    periodogram, whose leakage falls fast) over at least :data:`EXCITATION_MIN_COVERAGE` of
+    the band in log frequency.
+
+    Parameters
+    ----------
+    t_s : numpy.ndarray, shape (n,)
+        Uniform instants over the fit window [s], n ≥ 16.
+    truth : numpy.ndarray, shape (n,)
+        The true flap angle at them [rad].
+    band_hz : (float, float)
+        The band a delay fit needs [Hz].
+
+    Returns
+    -------
+    str or None
+        ``"not identifiable: no excitation in <band>..."`` with the input it would need, or None.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 8.0, 1 / 320)
+    >>> excitation_note(t, 0.05 + 1e-6 * t, (1.0, 10.0))[:44]
+    'not identifiable: no excitation in 1-10 Hz ('
+    >>> excitation_note(t, 0.03 * np.sin(2 * np.pi * 3.0 * t), (1.0, 10.0))[44:100]
+    'the true flap is within 40 dB of its peak over only 5 % '
+    >>> sweep = 0.03 * np.sin(2 * np.pi * (0.5 * t + 0.7 * t * t))
+    >>> excitation_note(t, sweep, (1.0, 10.0)) is None
+    True
+    """
+    t = np.asarray(t_s, dtype=float)
+    x = np.asarray(truth, dtype=float)
+    lo, hi = float(band_hz[0]), float(band_hz[1])
+    if t.size >= 16:
+        A = np.column_stack([np.ones(t.size), t - t.mean()])
+        r = x - A @ np.linalg.lstsq(A, x, rcond=None)[0]
+        X = np.fft.rfft(r)
+        f = np.fft.rfftfreq(t.size, float(t[1] - t[0]))
+        p = np.abs(X) ** 2 * 2.0 / (t.size * t.size)  # the mean square per bin (one-sided)
+        inband = (f >= lo) & (f <= hi) & (f > 0)
+        rms = float(np.sqrt(np.sum(p[inband])))
+        ph = np.abs(np.fft.rfft(r * np.hanning(t.size)))[inband] ** 2
+        fb = f[inband]
+        excited = ph >= ph.max() * 10 ** (-INPUT_DYNAMIC_RANGE_DB / 10) if ph.size else np.zeros(0, dtype=bool)
+        coverage = float(np.sum(excited / fb) / np.sum(1.0 / fb)) if fb.size else 0.0
+    else:
+        rms, coverage = 0.0, 0.0
+    if rms >= EXCITATION_MIN_RAD and coverage >= EXCITATION_MIN_COVERAGE:
+        return None
+    if rms >= EXCITATION_MIN_RAD:
+        return (f"not identifiable: no excitation in {lo:.3g}-{hi:.3g} Hz (the true flap is within "
+                f"{INPUT_DYNAMIC_RANGE_DB:g} dB of its peak over only {100 * coverage:.0f} % of the band in log "
+                f"frequency, a tone rather than a sweep; a delay fit needs {100 * EXCITATION_MIN_COVERAGE:.0f} %); it "
+                f"needs an input that sweeps that band, e.g. inputs.lateral_cyclic = {{kind = \"chirp\", amplitude = "
+                f"2.0, f0_hz = {min(0.2, lo):.2g}, f1_hz = {hi:.3g}}} (deg)")
+    return (f"not identifiable: no excitation in {lo:.3g}-{hi:.3g} Hz (the true flap's RMS there is {rms:.2g} rad "
+            f"over the fit window, below the {EXCITATION_MIN_RAD:g} rad a delay fit needs); it needs an input that "
+            f"sweeps that band, e.g. inputs.lateral_cyclic = {{kind = \"chirp\", amplitude = 2.0, f0_hz = "
+            f"{min(0.2, lo):.2g}, f1_hz = {hi:.3g}}} (deg)")
 
 
 def valid_stretch(status, estimate_s, *, min_s: float) -> tuple[np.ndarray, str | None]:
@@ -244,7 +328,7 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     q = _decimation(al.step_s, band_hz)
     xc = fit_xcorr_aligned(al, tau_min_s, tau_max_s)
     xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
-    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s)
+    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1))
     fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
     fits = {"time_domain": td, "frequency_domain": fd, "xcorr": xc}
     band = fd.extra["band_hz"]

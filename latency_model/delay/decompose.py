@@ -103,7 +103,7 @@ def observer_delay_s(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
 
 
 def lsq_weights(x_grid, step_s: float, f_max_hz: float):
-    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid.
+    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid (periodogram, no taper).
 
     Parameters
     ----------
@@ -117,12 +117,14 @@ def lsq_weights(x_grid, step_s: float, f_max_hz: float):
     Returns
     -------
     f : numpy.ndarray
-        Frequencies of the Hann-windowed periodogram [Hz].
+        Frequencies of the periodogram [Hz].
     weights : numpy.ndarray
         ``f² |X(f)|²`` at each, unnormalised (only ratios matter, :func:`weighted`).
     """
     x = np.asarray(x_grid, dtype=float)
-    x = (x - x.mean()) * np.hanning(x.size)
+    # No taper: the least-squares fit weighs every instant of the window alike, and for a
+    # sweep the instant sets the frequency (a Hann taper would take weight from both ends of it).
+    x = x - x.mean()
     n = next_fast_len(x.size)
     X = np.fft.rfft(x, n)
     f = np.fft.rfftfreq(n, step_s)
@@ -262,3 +264,51 @@ def timeline_terms(t_sample_s, trigger_s, host_s, t_avail_s) -> dict:
             "transport_s": float(np.dot(w, (host_s - trigger_s)[sl])),
             "compute_s": float(np.dot(w, (t_av - host_s)[sl])),
             "hold_s": float(0.5 * np.dot(d, d) / d.sum())}
+
+
+#: The observer has settled when its slowest mode has decayed by this factor from the
+#: filter's start from rest (80 dB: the start-up error, at most the coning angle, then sits
+#: below the 12-bit sensors' resolution of the cyclic flap) [-].
+SETTLE_DECAY = 1e-4
+
+
+def settle_time_s(obs, omega_rad_s: float, dt_s: float, decay: float = SETTLE_DECAY) -> float:
+    """Time for the discrete observer's slowest mode to decay by ``decay`` [s].
+
+    The complementary filter starts from rest; its start-up error decays as the largest
+    eigenvalue magnitude ``|λ|`` of its transition matrix per step, so it is down by
+    ``decay`` after ``ln(decay) / ln|λ|`` steps. Every delay fit starts that long after
+    the filter's first update (the same rule for every method).
+
+    Parameters
+    ----------
+    obs : KinematicObserver or ObserverSpec-like
+        Anything with ``k1``, ``k2`` (gains per rev [-]) and ``method`` (``"tustin"`` or ``"zoh"``).
+    omega_rad_s : float
+        Rotor speed Ω [rad/s], > 0.
+    dt_s : float
+        Observer step, the sample period [s], > 0.
+    decay : float
+        Remaining fraction of the start-up error [-], 0 < decay < 1; default :data:`SETTLE_DECAY`.
+
+    Returns
+    -------
+    float
+        The settling time [s]; infinite when the filter does not decay (``|λ| ≥ 1``).
+
+    Examples
+    --------
+    The paper's gains K1 = K2 = Ω at 300 rpm and 320 samples/s: poles at ζ = 0.5, ω_n = Ω,
+    so the envelope decays as e^{−Ωt/2}: ln(10⁴)/(5π) = 0.586 s in continuous time, 0.587 s
+    for the Tustin filter at that step.
+
+    >>> class Obs:
+    ...     k1, k2, method = 1.0, 1.0, "tustin"
+    >>> round(settle_time_s(Obs, 10 * math.pi, 1 / 320), 3)
+    0.587
+    """
+    P, _ = filter_matrices(obs.k1 * omega_rad_s, obs.k2 * omega_rad_s, omega_rad_s, dt_s, obs.method)
+    lam = float(np.max(np.abs(np.linalg.eigvals(np.array(P, dtype=float)))))
+    if not lam < 1.0:
+        return math.inf
+    return math.log(decay) / math.log(lam) * dt_s

@@ -475,7 +475,7 @@ def fit_time_domain_aligned(al, tau_min_s: float, tau_max_s: float, *, n_coarse:
     return DelayFit("time_domain", tau, sigma, K, c, {"rss": rss, "n": n, "residual_rho": rho})
 
 
-def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float) -> DelayFit:
+def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float, *, block_points: int | None = None) -> DelayFit:
     """One Gauss-Newton step of the least-squares delay, from the truth at ``t − τ₀``.
 
     Solves ``y ≈ K x + c − K δ ẋ`` (``x``, ``ẋ`` the truth and its rate at ``t − τ₀``,
@@ -491,13 +491,22 @@ def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float) -> DelayFit:
         Truth and its rate at ``t − τ₀`` (signal unit, and signal unit per second).
     tau_at_s : float
         ``τ₀``, the delay the truth was evaluated at [s].
+    block_points : int or None
+        None: the 1σ as above. Otherwise the 1σ by batch means: δ's error is a weighted sum
+        ``gᵀr`` of the residual (``g`` the rate regressor with the truth and the offset
+        partialled out), whose variance is estimated as the sum of the squared partial sums
+        over consecutive blocks of this many points (blocks longer than the residual's
+        correlation count as independent). An AR(1) inflation of the white-noise variance
+        badly overstates the error when the residual is a slow, smooth signal (the
+        reconstruction's sensor error, filtered by the observer: ρ → 1); batch means do
+        not assume its spectrum [-].
 
     Returns
     -------
     DelayFit
-        ``method = "time_domain"``; ``extra``: ``rss``, ``n``, ``residual_rho`` and
-        ``step_s`` (δ [s]). Valid while ``ω δ`` is small against 1 at the signal's
-        frequencies.
+        ``method = "time_domain"``; ``extra``: ``rss``, ``n``, ``residual_rho``,
+        ``step_s`` (δ [s]) and, with ``block_points``, ``sigma_ar1_s`` (the AR(1) 1σ [s])
+        and ``blocks``. Valid while ``ω δ`` is small against 1 at the signal's frequencies.
 
     Raises
     ------
@@ -526,8 +535,15 @@ def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float) -> DelayFit:
     var_b = s2 * sxx / det
     sigma = math.sqrt(var_b * (1 + rho) / (1 - rho)) / abs(a)
     c = float(y.mean() - a * x.mean() - bb * x_dot.mean())
-    return DelayFit("time_domain", float(tau_at_s + delta), sigma, float(a), c,
-                    {"rss": rss, "n": n, "residual_rho": rho, "step_s": float(delta)})
+    extra = {"rss": rss, "n": n, "residual_rho": rho, "step_s": float(delta)}
+    if block_points is not None:
+        # bb = gᵀ yc with g = (sxx dc − sxd xc) / det; its error is gᵀ r.
+        g = (sxx * dc - sxd * xc) / det
+        nb = max(1, n // max(int(block_points), 1))
+        scores = np.add.reduceat(g * r, np.linspace(0, n, nb + 1).astype(int)[:-1])
+        extra.update({"sigma_ar1_s": sigma, "blocks": int(nb)})
+        sigma = math.sqrt(float(np.dot(scores, scores)) * nb / max(nb - 1, 1)) / abs(a)
+    return DelayFit("time_domain", float(tau_at_s + delta), sigma, float(a), c, extra)
 
 
 def fit_time_domain_gn(t, y, truth, tau0_s: float, *, iterations: int = 2, tol_s: float = 1e-9) -> DelayFit:

@@ -3,9 +3,23 @@
 A control designer asks one question: *which number goes into my simulation?* The answer
 (:class:`Recommendation`) is
 
-* the **pure delay** ``K e^{−τs}`` (τ ± σ from the frequency-domain fit, CIFER practice)
-  when its CIFER cost is at most 50 ("nearly indistinguishable", Tischler & Remple);
+* the **pure delay** ``K e^{−τs}`` when its CIFER cost is at most 50 ("nearly
+  indistinguishable", Tischler & Remple), with τ ± σ and K from the **time-domain least-squares
+  fit** of the held estimate (:data:`RECOMMENDED_METHOD`, :data:`METHOD_REASON`);
 * otherwise the **LOES** ``K e^{−τs}/(Ts + 1)``, if it fits better;
+* **no model** when the fitted pure delay is outside physical sense (:func:`physical_sense`).
+
+Why the time-domain fit: it minimises the error of the held signal at every instant, as a
+consumer of the estimate sees it, so each frequency counts with the truth's own power
+(``f² S_xx``). The frequency-domain phase slope (CIFER practice) weighs its log-spaced points
+by the coherence weight ``W_γ``, which saturates as γ² → 1: a point at γ² = 0.97 counts as
+much as one at 0.9999, though its phase variance is thirty times larger. With 12-bit,
+skewed sensors the points above the input's top frequency (the truth 20 to 35 dB down, the
+sensors' error through the reconstruction comparatively large, phase delays off by ±500 µs)
+then weigh as much as the chirp's band, and they lever the slope through the origin by ω²:
+over twelve configurations it differed from an independent least-squares fit of the same
+held estimate by −13 % to +1.3 %, the time-domain fit by less than 0.1 %
+(``scripts/delay_real_sensors.py``).
 
 and it comes in two forms, because they differ by the hold (T/2, a third of the delay on
 the paper's rig) and nobody should count it twice:
@@ -30,6 +44,52 @@ from latency_model.delay.models import COST_ADEQUATE, ModelFit
 from latency_model.delay.export import EquivalentModel
 from dataclasses import replace
 
+#: The fit whose τ ± σ the pure-delay recommendation carries (module docstring).
+RECOMMENDED_METHOD = "time_domain"
+METHOD_REASON = ("tau from the time-domain least-squares fit of the held estimate (each frequency weighted by "
+                 "the truth's own power, as the held signal's error is); the frequency-domain phase slope weighs "
+                 "every coherent point alike and scatters with real sensors")
+#: A pure delay is of physical sense when its gain is within a factor of two of 1 (6 dB)
+#: [-]: the estimate measures the flap itself; K = 0.5 or 2 is a broken estimate, not a delay.
+K_PHYSICAL = (0.5, 2.0)
+
+
+def physical_sense(*, K: float, tau_s: float, latency_min_s: float, hold_s: float) -> str | None:
+    """Why a fitted pure delay is outside physical sense, or None when it is not.
+
+    Parameters
+    ----------
+    K : float
+        The fitted gain [-]; must lie in :data:`K_PHYSICAL`.
+    tau_s : float
+        The fitted delay, hold included [s]; an estimate cannot be older than its newest
+        data, so τ is at least the shortest measured latency (trigger to availability).
+    latency_min_s : float
+        The shortest measured latency over the fit window [s].
+    hold_s : float
+        The hold's share of τ [s]; the discrete form ``τ − hold`` must not be negative.
+
+    Returns
+    -------
+    str or None
+        The reason, one line, or None.
+
+    Examples
+    --------
+    >>> physical_sense(K=24.85, tau_s=1e-3, latency_min_s=3e-3, hold_s=1.5e-3)
+    'K = 24.85 is not within 0.5-2 of 1, tau = 1000.0 us is below the shortest measured latency (3000.0 us)'
+    >>> physical_sense(K=1.0, tau_s=4.6e-3, latency_min_s=3e-3, hold_s=1.5e-3) is None
+    True
+    """
+    why = []
+    if not K_PHYSICAL[0] <= K <= K_PHYSICAL[1]:
+        why.append(f"K = {K:.4g} is not within {K_PHYSICAL[0]:g}-{K_PHYSICAL[1]:g} of 1")
+    if not tau_s >= latency_min_s:
+        why.append(f"tau = {tau_s * 1e6:.1f} us is below the shortest measured latency ({latency_min_s * 1e6:.1f} us)")
+    elif not tau_s - hold_s >= 0.0:
+        why.append(f"tau less the hold is negative ({(tau_s - hold_s) * 1e6:.1f} us)")
+    return ", ".join(why) or None
+
 
 @dataclass(frozen=True, kw_only=True)
 class Recommendation:
@@ -49,6 +109,9 @@ class Recommendation:
         Where the model was fitted and holds (γ² ≥ 0.6) [Hz].
     reason : str
         One line: why this model.
+    method : str
+        The fit the pure delay's τ ± σ come from (:data:`RECOMMENDED_METHOD`; the LOES is
+        fitted to the frequency response, ``"frequency_domain"``).
     hold_s : float
         The hold's share of ``tau_s`` [s].
     breakdown_s : dict
@@ -64,6 +127,7 @@ class Recommendation:
     reason: str
     hold_s: float
     breakdown_s: dict = field(default_factory=dict)
+    method: str = RECOMMENDED_METHOD
 
     @property
     def discrete_tau_s(self) -> float:
@@ -118,7 +182,7 @@ class Recommendation:
     def as_dict(self) -> dict:
         """The pinned ``recommended`` summary entry (plus both simulation forms)."""
         out = {"kind": self.kind, "tau_s": self.tau_s, "sigma_s": self.sigma_s, "band_hz": list(self.band_hz),
-               "reason": self.reason, "K": self.K}
+               "reason": self.reason, "K": self.K, "method": self.method}
         if self.kind == "loes":
             out["T_s"] = self.T_s
         out["for_simulation"] = {
@@ -130,15 +194,17 @@ class Recommendation:
         return out
 
 
-def recommend(*, fd_tau_s: float, fd_sigma_s: float, pure: ModelFit, loes: ModelFit, band_hz, hold_s: float,
+def recommend(*, tau_s: float, sigma_s: float, K: float, pure: ModelFit, loes: ModelFit, band_hz, hold_s: float,
               decomposition: dict, rev_hz: float) -> Recommendation:
     """Choose the equivalent model by the CIFER cost (see the module docstring).
 
     Parameters
     ----------
-    fd_tau_s, fd_sigma_s : float
-        The frequency-domain fit's delay and total 1σ [s], hold included: the pure
-        delay's τ ± σ.
+    tau_s, sigma_s : float
+        The :data:`RECOMMENDED_METHOD` fit's delay and total 1σ [s], hold included: the
+        pure delay's τ ± σ.
+    K : float
+        That fit's gain [-].
     pure, loes : ModelFit
         The CIFER-cost fits of the pure delay and of the LOES.
     band_hz : (float, float)
@@ -165,18 +231,19 @@ def recommend(*, fd_tau_s: float, fd_sigma_s: float, pure: ModelFit, loes: Model
     band = [float(band_hz[0]), float(band_hz[1])]
     if pure.cost <= COST_ADEQUATE:
         reason = (f"pure delay: its CIFER cost J = {pure.cost:.3g} <= {COST_ADEQUATE:g} (nearly indistinguishable "
-                  f"from the data over {band[0]:.2g}-{band[1]:.3g} Hz); the LOES's J = {loes.cost:.3g}")
-        return Recommendation(kind="pure_delay", tau_s=fd_tau_s, sigma_s=fd_sigma_s, K=pure.K, T_s=None, band_hz=band,
+                  f"from the data over {band[0]:.2g}-{band[1]:.3g} Hz); the LOES's J = {loes.cost:.3g}; "
+                  f"{METHOD_REASON}")
+        return Recommendation(kind="pure_delay", tau_s=tau_s, sigma_s=sigma_s, K=K, T_s=None, band_hz=band,
                               reason=reason, hold_s=hold_s, breakdown_s=breakdown)
     if loes.cost < pure.cost:
         reason = (f"LOES: the pure delay's CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g}; the LOES's "
                   f"J = {loes.cost:.3g}" + ("" if loes.identifiable else f" ({loes.note})"))
-        sigma = loes.cr.get("tau_s", fd_sigma_s)
+        sigma = loes.cr.get("tau_s", sigma_s)
         return Recommendation(kind="loes", tau_s=loes.tau_s, sigma_s=float(sigma), K=loes.K, T_s=loes.T_s, band_hz=band,
-                              reason=reason, hold_s=hold_s, breakdown_s=breakdown)
+                              reason=reason, hold_s=hold_s, breakdown_s=breakdown, method="frequency_domain")
     reason = (f"pure delay, though poor: its CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g} and the LOES "
-              f"does no better (J = {loes.cost:.3g}); the estimate is not well described by either")
-    return Recommendation(kind="pure_delay", tau_s=fd_tau_s, sigma_s=fd_sigma_s, K=pure.K, T_s=None, band_hz=band,
+              f"does no better (J = {loes.cost:.3g}); the estimate is not well described by either; {METHOD_REASON}")
+    return Recommendation(kind="pure_delay", tau_s=tau_s, sigma_s=sigma_s, K=K, T_s=None, band_hz=band,
                           reason=reason, hold_s=hold_s, breakdown_s=breakdown)
 
 

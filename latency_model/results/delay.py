@@ -13,14 +13,14 @@ import math
 import numpy as np
 
 from latency_model.delay import decompose as dc
-from latency_model.delay.analysis import (MIN_VALID_STRETCH_REVS, METHODS, POINTS_PER_SAMPLE, bridge_held, fit_held,
-                                          relative_rms, valid_stretch)
+from latency_model.delay.analysis import (MIN_VALID_STRETCH_REVS, METHODS, POINTS_PER_SAMPLE, bridge_held,
+                                          excitation_note, fit_held, relative_rms, valid_stretch)
 from latency_model.delay.fit import CHUNK_POINTS, HeldSignal
 from latency_model.delay.models import fit_loes, fit_pure_delay
 from latency_model.delay.pade import pade_table
 from latency_model.delay.plant import (PlantCurve, PlantResponses, accel_response, compare_response, record_response,
                                        tpp_response)
-from latency_model.delay.report import DelayReport, recommend
+from latency_model.delay.report import RECOMMENDED_METHOD, DelayReport, physical_sense, recommend
 from latency_model.physics.metrics import transient_end_s
 from latency_model.physics.observer import INVALID
 from latency_model.results.physics import stale_omega_rows
@@ -89,16 +89,31 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     t_av = tr["estimate_s"][ok]
     yv = tr["beta_hat_rad"][ok]
     T = float(np.median(np.diff(t_samp_all)))
-    t_start = t_samp_all[0] + (result.summary.physics.estimate["transient_s"] or 0.0) + T
+    # One start for every fit: the observer's slowest mode down by SETTLE_DECAY from its start
+    # from rest, a sample period later (the grid must not see the first update's hold).
+    settle = dc.settle_time_s(model.observer, omega, T)
+    t_start = t_samp_all[0] + settle + T
     if stretch_start is not None:
-        # The filter restarted at the stretch: its own transient, from its first update.
+        # The filter restarted at the stretch: settled from its first update, or later if the
+        # measured transient there is longer.
         ts = t_samp_all[ok]
         b_true = tr["beta_true_rad"][ok]
-        t_start = max(t_start, float(ts[0]) + transient_end_s(ts, b_true, yv) + T)
+        t_start = max(t_start, float(ts[0]) + max(settle, transient_end_s(ts, b_true, yv)) + T)
     t_end = min(float(t_av[-1]), scn.duration_s)
     tau_max = 6 * T + 0.01
     band = (0.0, min(0.4 / T, 4 * rev_hz))
     estimate = HeldSignal(t_av, yv)
+    window = (max(t_start, float(t_av[0]) + T, tau_max), t_end)
+    if rev_hz > 0 and not window[1] - window[0] >= MIN_VALID_STRETCH_REVS / rev_hz:
+        raise ValueError(f"the record after the observer has settled ({window[0]:.4g} to {window[1]:.4g} s) is "
+                         f"shorter than the {MIN_VALID_STRETCH_REVS / rev_hz:.3g} s a delay fit needs")
+    # No excitation, no model: the truth must carry power inside the band a control designer
+    # needs (0.2/rev to 2/rev: the paper's sweep ends at 2/rev), above the sensors' resolution.
+    need = (0.2 * rev_hz, min(2 * rev_hz, 0.4 / T))
+    t_chk = np.arange(window[0], window[1], T)
+    why = excitation_note(t_chk, model.flap.state(t_chk, blade, accel=False)[0], need)
+    if why is not None:
+        raise ValueError(why)
 
     def truth(t):
         # In chunks: the flap model's interpolation makes a dozen temporaries per point.
@@ -109,8 +124,13 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
         return b, bd
 
     # The truth is asked for at t − τ: keep t − τ_max at or after the start of the run.
-    hf = fit_held(estimate, truth, sample_period_s=T, window_s=(max(t_start, float(t_av[0]) + T, tau_max), t_end),
-                  band_hz=band, tau_max_s=tau_max, points_per_sample=points_per_sample)
+    try:
+        hf = fit_held(estimate, truth, sample_period_s=T, window_s=window, band_hz=band, tau_max_s=tau_max,
+                      points_per_sample=points_per_sample)
+    except ValueError as err:
+        if "frequency points with coherence" in str(err):
+            raise ValueError(f"not identifiable: no coherent excitation in {need[0]:.3g}-{need[1]:.3g} Hz ({err})")
+        raise
     fits = hf.fits
     fd, td, xc = fits["frequency_domain"], fits["time_domain"], fits["xcorr"]
     n_ind = fd.extra["n_independent"]
@@ -146,9 +166,11 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
         total = const + sy
         by_method[m] = {"observer_s": ob, "sensor_s": sy - ob, "sum_s": total, "fitted_s": fits[m].tau_s,
                         "residual_s": fits[m].tau_s - total}
-    decomposition = {**timeline, "observer_s": obs_f, "sensor_s": sync_f - obs_f,
-                     "sum_s": by_method["frequency_domain"]["sum_s"], "fitted_s": fd.tau_s,
-                     "residual_s": by_method["frequency_domain"]["residual_s"], "by_method": by_method,
+    # The headline decomposition is that of the recommended fit, with its weighting.
+    head = by_method[RECOMMENDED_METHOD]
+    decomposition = {**timeline, "observer_s": head["observer_s"], "sensor_s": head["sensor_s"],
+                     "sum_s": head["sum_s"], "fitted_s": head["fitted_s"], "method": RECOMMENDED_METHOD,
+                     "residual_s": head["residual_s"], "by_method": by_method,
                      "weighting": {"time_domain": "f^2 S_xx(f) of the truth", "xcorr": "f^2 S_xx(f) of the truth",
                                    "frequency_domain": "W_gamma f^2 on the band points"}}
 
@@ -158,8 +180,13 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
         f_checks[f"{fc:g} Hz"] = float(fc)
     sig = hf.sigma_s
     taus = [fits[m].tau_s for m in METHODS]
-    rec = recommend(fd_tau_s=fd.tau_s, fd_sigma_s=sig["frequency_domain"]["total"], pure=pd_model, loes=loes,
-                    band_hz=hf.band_hz, hold_s=timeline["hold_s"], decomposition=decomposition,
+    best = fits[RECOMMENDED_METHOD]
+    nonsense = physical_sense(K=best.gain, tau_s=best.tau_s, latency_min_s=float(np.min(lat)),
+                              hold_s=timeline["hold_s"])
+    if nonsense is not None:
+        raise ValueError(f"not identifiable: the fitted pure delay is outside physical sense ({nonsense})")
+    rec = recommend(tau_s=best.tau_s, sigma_s=sig[RECOMMENDED_METHOD]["total"], K=best.gain, pure=pd_model,
+                    loes=loes, band_hz=hf.band_hz, hold_s=timeline["hold_s"], decomposition=decomposition,
                     rev_hz=rev_hz)
     return DelayReport(
         equivalent_delay_s={"time_domain": td.tau_s, "frequency_domain": fd.tau_s, "xcorr": xc.tau_s,

@@ -83,7 +83,9 @@ def format_summary(s: dict) -> str:
         row = {k: v for k, v in delay_row(s).items() if k != "recommended_reason"}
         lines.append(format_delay_table([row]))
     elif "delay_fit" in s and s["delay_fit"] and "error" in s["delay_fit"]:
-        lines.append(f"delay           not fitted: {s['delay_fit']['error']}")
+        err = s["delay_fit"]["error"]
+        lines.append(f"delay           {err}" if err.startswith("not identifiable") else f"delay           not fitted: {err}")
+        lines.append("                (no equivalent model: nothing to use in a simulation)")
     for w in s.get("warnings") or []:  # start-up and overrun flags
         lines.append(f"WARNING         {w}")
     return "\n".join(lines)
@@ -128,7 +130,8 @@ def format_recommended(s: dict) -> list[str]:
 
     return [
         f"EQUIVALENT MODEL for your simulation: {'pure delay' if r['kind'] == 'pure_delay' else 'LOES'}, {model}",
-        f"  holds over      {r['band_hz'][0]:.2g}-{r['band_hz'][1]:.3g} Hz (coherence >= 0.6)",
+        f"  holds over      {r['band_hz'][0]:.2g}-{r['band_hz'][1]:.3g} Hz (coherence >= 0.6); tau from the "
+        f"{r.get('method', 'frequency_domain').replace('_', '-')} fit",
         f"  why             {r['reason']}",
         f"  continuous sim  tau = {sim['continuous']['tau_s'] * us:.1f} us: {sim['continuous']['use']} (hold included)",
         f"  discrete law    tau = {sim['discrete']['tau_s'] * us:.1f} us: {sim['discrete']['use']} "
