@@ -5,8 +5,9 @@ paper rig's, on which nothing was tuned) the paper scenario is run with the defa
 skewed sensors and with ideal ones, and the recommended τ ± σ is set against the
 independent reference fit of the same held estimate over the same window
 (``tests/independent_delay.py``: continuous-time least squares of the held signal
-against the truth, with an offset term, written without reference to ``delay/``). Then
-the paper rig on 8, 16 and 30 s records.
+against the truth, with an offset term, written without reference to ``delay/``); then how
+far the 12-bit τ lies from the ideal-sensor τ, against the 12-bit 1σ. Then the paper rig on
+8, 16 and 30 s records.
 
     python scripts/delay_real_sensors.py [--quick]
 
@@ -95,9 +96,14 @@ def table(configs, extra: dict) -> list[dict]:
 def main() -> None:
     configs = CONFIGS[:4] if "--quick" in sys.argv else CONFIGS
     print("default sensors (12-bit, skewed)")
-    table(configs, {})
+    real = table(configs, {})
     print("\nideal sensors")
-    table(configs, IDEAL)
+    ideal = table(configs, IDEAL)
+    shift = np.array([a["tau_s"] - b["tau_s"] for a, b in zip(real, ideal)])
+    z = shift / np.array([a["sigma_s"] for a in real])
+    print(f"12-bit tau less ideal-sensor tau: mean {shift.mean() * 1e6:+.1f} us, RMS "
+          f"{math.sqrt(float(np.mean(shift ** 2))) * 1e6:.1f} us; RMS of that over the 12-bit sigma "
+          f"{math.sqrt(float(np.mean(z * z))):.2f}")
     print("\nthe paper rig, default sensors")
     for dur in (8.0, 16.0, 30.0):
         x = row({}, dur)

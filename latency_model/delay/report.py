@@ -9,18 +9,6 @@ A control designer asks one question: *which number goes into my simulation?* Th
 * otherwise the **LOES** ``K e^{−τs}/(Ts + 1)``, if it fits better;
 * **no model** when the fitted pure delay is outside physical sense (:func:`physical_sense`).
 
-Why the time-domain fit: it minimises the error of the held signal at every instant, as a
-consumer of the estimate sees it, so each frequency counts with the truth's own power
-(``f² S_xx``). The frequency-domain phase slope (CIFER practice) weighs its log-spaced points
-by the coherence weight ``W_γ``, which saturates as γ² → 1: a point at γ² = 0.97 counts as
-much as one at 0.9999, though its phase variance is thirty times larger. With 12-bit,
-skewed sensors the points above the input's top frequency (the truth 20 to 35 dB down, the
-sensors' error through the reconstruction comparatively large, phase delays off by ±500 µs)
-then weigh as much as the chirp's band, and they lever the slope through the origin by ω²:
-over twelve configurations it differed from an independent least-squares fit of the same
-held estimate by −13 % to +1.3 %, the time-domain fit by less than 0.1 %
-(``scripts/delay_real_sensors.py``).
-
 and it comes in two forms, because they differ by the hold (T/2, a third of the delay on
 the paper's rig) and nobody should count it twice:
 
@@ -29,6 +17,30 @@ the paper's rig) and nobody should count it twice:
 * ``discrete``: for a discrete control law that runs once per new estimate; the hold is
   excluded, leaving the estimate's age at the update plus the observer's and sensors'
   phase.
+
+Why the time-domain fit: it minimises the error of the held signal at every instant, as a
+consumer of the estimate sees it, so each frequency counts with the truth's own power
+(``f² S_xx``). The frequency-domain phase slope (CIFER practice) weighs its log-spaced points
+by the coherence weight ``W_γ``, which saturates as γ² → 1: a point at γ² = 0.97 counts as
+much as one at 0.9999, though its phase variance is three hundred times larger. With 12-bit,
+skewed sensors the points above the input's top frequency (the truth 20 to 35 dB down, the
+sensors' error through the reconstruction comparatively large, phase delays off by ±500 µs)
+then weigh as much as the chirp's band, and they lever the slope through the origin by ω²:
+over twelve configurations it differed from an independent least-squares fit of the same
+held estimate by −13 % to +1.3 %, the time-domain fit by less than 0.1 %
+(``scripts/delay_real_sensors.py``). Against the same configurations with ideal sensors the
+time-domain τ moves by 83 µs RMS (mean +8 µs), the frequency-domain τ by 135 µs RMS (mean
+−90 µs).
+
+Its 1σ is the time-domain fit's batch-means 1σ and the grid-phase spread, without the
+spread between the record's halves: the halves of a sweep are different frequencies, so that
+spread says how the delay varies along the band (up to 10 % of τ with 12-bit sensors), not how
+far this record's τ is from the next. Over the same twelve configurations the shift of the
+12-bit τ from the ideal-sensor τ is 0.80 of this 1σ, RMS: it is what the 12-bit steps
+through the ill-conditioned reconstruction (the blade stations' columns of the sensor
+matrix nearly parallel) do to the estimate, about 2.5 % of τ on an 8 s record. It is the
+12-bit steps, not the skew: with exact values at the skewed instants the paper rig's τ moves by
+0.6 µs between 8 s and 16 s records, with 12-bit values taken simultaneously by 65 µs.
 """
 
 from __future__ import annotations
@@ -177,7 +189,8 @@ class Recommendation:
         return cls(kind=str(row.get("recommended_model")), tau_s=float(tau),
                    sigma_s=float(row.get("recommended_sigma_s") or 0.0), K=float(row.get("recommended_K") or 1.0),
                    T_s=T, band_hz=list(band), reason=str(row.get("recommended_reason") or ""),
-                   hold_s=float(tau) - float(row["recommended_discrete_tau_s"]))
+                   hold_s=float(tau) - float(row["recommended_discrete_tau_s"]),
+                   method=RECOMMENDED_METHOD if row.get("recommended_model") != "loes" else "frequency_domain")
 
     def as_dict(self) -> dict:
         """The pinned ``recommended`` summary entry (plus both simulation forms)."""
@@ -201,8 +214,8 @@ def recommend(*, tau_s: float, sigma_s: float, K: float, pure: ModelFit, loes: M
     Parameters
     ----------
     tau_s, sigma_s : float
-        The :data:`RECOMMENDED_METHOD` fit's delay and total 1σ [s], hold included: the
-        pure delay's τ ± σ.
+        The :data:`RECOMMENDED_METHOD` fit's delay and its 1σ (statistical and grid phase,
+        module docstring) [s], hold included: the pure delay's τ ± σ.
     K : float
         That fit's gain [-].
     pure, loes : ModelFit

@@ -185,7 +185,11 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
                               hold_s=timeline["hold_s"])
     if nonsense is not None:
         raise ValueError(f"not identifiable: the fitted pure delay is outside physical sense ({nonsense})")
-    rec = recommend(tau_s=best.tau_s, sigma_s=sig[RECOMMENDED_METHOD]["total"], K=best.gain, pure=pd_model,
+    # Its 1σ: the statistical (batch-means) and grid-phase terms. The halves' spread is left out:
+    # for a sweep the halves are different frequencies, so it measures how τ varies along the
+    # band, not how far this record's τ is from another's (module docstring of delay.report).
+    s_rec = math.hypot(sig[RECOMMENDED_METHOD]["statistical"], sig[RECOMMENDED_METHOD]["grid_phase"])
+    rec = recommend(tau_s=best.tau_s, sigma_s=s_rec, K=best.gain, pure=pd_model,
                     loes=loes, band_hz=hf.band_hz, hold_s=timeline["hold_s"], decomposition=decomposition,
                     rev_hz=rev_hz)
     return DelayReport(
