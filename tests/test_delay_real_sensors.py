@@ -80,7 +80,9 @@ def d_obs():
 
 
 @pytest.mark.parametrize("over", [{}, {"clock.samples_per_rev": 96, "rotor.rpm": 330.0, "uart.baud": 921600},
-                                  {"clock.samples_per_rev": 48, "rotor.rpm": 320.0, "uart.baud": 460800}])
+                                  {"clock.samples_per_rev": 48, "rotor.rpm": 320.0, "uart.baud": 460800},
+                                  {"clock.samples_per_rev": 40, "rotor.rpm": 270.0},
+                                  {"clock.samples_per_rev": 32}])
 def test_ideal_sensors_leave_no_sensor_term(over):
     s = lm.run(PAPER, overrides={**IDEAL, **over}, duration_s=8.0).summary
     dec = s["decomposition_s"]

@@ -18,8 +18,11 @@ that fit's own weighting of frequencies, to first order in the phase:
 * the frequency-domain phase slope through the origin weights ``τ(f)`` by ``W_γ f²`` on
   its log-spaced band points.
 
-The observer term comes from the discrete filter's own transfer function
-(:func:`observer_delay_s`). The sensor term (A/D skew and quantisation through the
+The observer term comes from the discrete filter itself: for the least-squares methods, the
+filter run on the exact truth at the update instants and fitted by the same synchronous least
+squares as the estimate (:func:`observer_on_truth`; exact in the phase, where the f² S_xx
+mean of the analytic delay is first order); for the phase slope, its transfer function
+(:func:`observer_delay_s`) weighted by ``W_γ f²``. The sensor term (A/D skew and quantisation through the
 ill-conditioned reconstruction, position errors, neglected terms) is what the *measured*
 sample-synchronous delay of the estimate (β̂_k against β at its sample instant, no hold)
 adds to the observer's analytic one, measured with the same weighting.
@@ -34,6 +37,7 @@ import numpy as np
 from latency_model.dsp import next_fast_len
 
 from latency_model.delay.fit import coherence_weight, frequency_response
+from latency_model.physics.complementary import ComplementaryFilter
 from latency_model.physics.observer import filter_matrices
 
 
@@ -312,3 +316,57 @@ def settle_time_s(obs, omega_rad_s: float, dt_s: float, decay: float = SETTLE_DE
     if not lam < 1.0:
         return math.inf
     return math.log(decay) / math.log(lam) * dt_s
+
+
+def observer_on_truth(obs, omega_rad_s: float, t_s, beta_rad, beta_ddot_rad_s2) -> np.ndarray:
+    """The observer's estimate with exact inputs: its discrete filter run on the truth.
+
+    The filter (:class:`~latency_model.physics.complementary.ComplementaryFilter`, the
+    run's gains and discretisation) is started from rest and stepped at the given
+    instants, with ``β_r Ω² = Ω² β`` and ``β̈_r = β̈`` exact, as a reconstruction from ideal
+    sensors gives them. Fitted against the truth by the same synchronous least squares as the
+    run's estimate (:func:`synchronous_delay_lsq`), it is the observer's share of the delay
+    exactly as that fit weighs frequencies, without the first-order expansion of
+    :func:`weighted` (second order matters where the filter's phase delay changes fast
+    with frequency: 5 to 20 µs at 32 to 40 samples/rev).
+
+    Parameters
+    ----------
+    obs : KinematicObserver or ObserverSpec-like
+        Anything with ``k1``, ``k2`` (gains per rev [-]) and ``method`` (``"tustin"`` or ``"zoh"``).
+    omega_rad_s : float
+        Rotor speed Ω [rad/s], > 0.
+    t_s : array_like, shape (n,)
+        The update instants (the sample instants) [s], increasing.
+    beta_rad, beta_ddot_rad_s2 : array_like, shape (n,)
+        The true β [rad] and β̈ [rad/s²] at them.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The estimate β̂ at each instant [rad].
+
+    Examples
+    --------
+    On a single sine it is the filter's analytic phase delay (:func:`observer_delay_s`):
+    63.0 µs at 10 Hz and 320 samples/s.
+
+    >>> class Obs:
+    ...     k1, k2, method = 1.0, 1.0, "tustin"
+    >>> om, w = 10 * math.pi, 2 * math.pi * 10.0
+    >>> t = np.arange(0.0, 4.0, 1 / 320)
+    >>> b = observer_on_truth(Obs, om, t, np.sin(w * t), -w * w * np.sin(w * t))
+    >>> round(synchronous_delay_lsq(np.sin(w * t[640:]), w * np.cos(w * t[640:]), b[640:]) * 1e6, 1)
+    63.0
+    >>> round(float(observer_delay_s(Obs, om, 1 / 320, 10.0)[0]) * 1e6, 1)
+    63.0
+    """
+    f = ComplementaryFilter(k1_per_rev=obs.k1, k2_per_rev=obs.k2, discretization=obs.method)
+    t = np.asarray(t_s, dtype=float)
+    u1 = omega_rad_s ** 2 * np.asarray(beta_rad, dtype=float)
+    u2 = np.asarray(beta_ddot_rad_s2, dtype=float)
+    dt = np.diff(t, prepend=t[0])
+    out = np.empty(t.size)
+    for k in range(t.size):
+        out[k] = f.step(float(u1[k]), float(u2[k]), omega_rad_s, float(dt[k]))[0]
+    return out

@@ -150,13 +150,24 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     keep = (t_samp >= t_start) & (t_av <= t_end)
     timeline = dc.timeline_terms(t_samp[keep], trig_rows[keep], fr["host_frame_s"][rows][keep], t_av[keep])
     obs = model.observer
-    f_l, w_l = dc.lsq_weights(hf.alignment.x, hf.alignment.step_s, 0.5 / T)
     f_f, w_f = dc.fd_weights(hf.fr, hf.mask)
-    obs_l = dc.weighted(dc.observer_delay_s(obs, omega, T, f_l), w_l)
+    # The least-squares methods' observer term: the filter run on the exact truth at the
+    # update instants, fitted like the estimate (second order in the phase, which the
+    # f² S_xx-weighted mean of the analytic delay misses at low sample rates).
+    upd = ~np.isnan(tr["beta_hat_rad"])
+    t_upd = t_samp_all[upd]
+    bdd = np.empty(t_upd.shape)
+    for a in range(0, t_upd.size, CHUNK_POINTS):
+        bdd[a:a + CHUNK_POINTS] = model.flap.state(t_upd[a:a + CHUNK_POINTS], blade, accel=True)[2]
+    b_obs = dc.observer_on_truth(obs, omega, t_upd, tr["beta_true_rad"][upd], bdd)
+    # The rows fitted (ok & keep) among the updates.
+    in_upd = np.flatnonzero(ok)[keep]
+    pos = np.searchsorted(np.flatnonzero(upd), in_upd)
     obs_f = dc.weighted(dc.observer_delay_s(obs, omega, T, f_f), w_f)
     sync = tr[ok][keep]
     xk = sync["beta_true_rad"]
     sync_l = dc.synchronous_delay_lsq(xk, sync["beta_dot_true_rad_s"], sync["beta_hat_rad"])
+    obs_l = dc.synchronous_delay_lsq(xk, sync["beta_dot_true_rad_s"], b_obs[pos])
     sync_f = dc.synchronous_delay_fd(xk, sync["beta_hat_rad"], 1.0 / T, hf.band_hz)
     if not math.isfinite(sync_f):
         sync_f = sync_l
@@ -171,7 +182,8 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     decomposition = {**timeline, "observer_s": head["observer_s"], "sensor_s": head["sensor_s"],
                      "sum_s": head["sum_s"], "fitted_s": head["fitted_s"], "method": RECOMMENDED_METHOD,
                      "residual_s": head["residual_s"], "by_method": by_method,
-                     "weighting": {"time_domain": "f^2 S_xx(f) of the truth", "xcorr": "f^2 S_xx(f) of the truth",
+                     "weighting": {"time_domain": "f^2 S_xx(f) of the truth (observer: its filter run on the truth)",
+                                   "xcorr": "f^2 S_xx(f) of the truth (observer: its filter run on the truth)",
                                    "frequency_domain": "W_gamma f^2 on the band points"}}
 
     lat = (t_av - trig_rows)[keep]
