@@ -18,8 +18,11 @@ that fit's own weighting of frequencies, to first order in the phase:
 * the frequency-domain phase slope through the origin weights ``τ(f)`` by ``W_γ f²`` on
   its log-spaced band points.
 
-The observer term comes from the discrete filter's own transfer function
-(:func:`observer_delay_s`). The sensor term (A/D skew and quantisation through the
+The observer term comes from the discrete filter itself: for the least-squares methods, the
+filter run on the exact truth at the update instants and fitted by the same synchronous least
+squares as the estimate (:func:`observer_on_truth`; exact in the phase, where the f² S_xx
+mean of the analytic delay is first order); for the phase slope, its transfer function
+(:func:`observer_delay_s`) weighted by ``W_γ f²``. The sensor term (A/D skew and quantisation through the
 ill-conditioned reconstruction, position errors, neglected terms) is what the *measured*
 sample-synchronous delay of the estimate (β̂_k against β at its sample instant, no hold)
 adds to the observer's analytic one, measured with the same weighting.
@@ -34,6 +37,7 @@ import numpy as np
 from latency_model.dsp import next_fast_len
 
 from latency_model.delay.fit import coherence_weight, frequency_response
+from latency_model.physics.complementary import ComplementaryFilter
 from latency_model.physics.observer import filter_matrices
 
 
@@ -103,7 +107,7 @@ def observer_delay_s(obs, omega_rad_s: float, dt_s: float, f_hz) -> np.ndarray:
 
 
 def lsq_weights(x_grid, step_s: float, f_max_hz: float):
-    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid.
+    """Frequencies and the time-domain fit's weights ``f² S_xx(f)`` of the truth on its grid (periodogram, no taper).
 
     Parameters
     ----------
@@ -117,12 +121,14 @@ def lsq_weights(x_grid, step_s: float, f_max_hz: float):
     Returns
     -------
     f : numpy.ndarray
-        Frequencies of the Hann-windowed periodogram [Hz].
+        Frequencies of the periodogram [Hz].
     weights : numpy.ndarray
         ``f² |X(f)|²`` at each, unnormalised (only ratios matter, :func:`weighted`).
     """
     x = np.asarray(x_grid, dtype=float)
-    x = (x - x.mean()) * np.hanning(x.size)
+    # No taper: the least-squares fit weighs every instant of the window alike, and for a
+    # sweep the instant sets the frequency (a Hann taper would take weight from both ends of it).
+    x = x - x.mean()
     n = next_fast_len(x.size)
     X = np.fft.rfft(x, n)
     f = np.fft.rfftfreq(n, step_s)
@@ -262,3 +268,105 @@ def timeline_terms(t_sample_s, trigger_s, host_s, t_avail_s) -> dict:
             "transport_s": float(np.dot(w, (host_s - trigger_s)[sl])),
             "compute_s": float(np.dot(w, (t_av - host_s)[sl])),
             "hold_s": float(0.5 * np.dot(d, d) / d.sum())}
+
+
+#: The observer has settled when its slowest mode has decayed by this factor from the
+#: filter's start from rest (80 dB: the start-up error, at most the coning angle, then sits
+#: below the 12-bit sensors' resolution of the cyclic flap) [-].
+SETTLE_DECAY = 1e-4
+
+
+def settle_time_s(obs, omega_rad_s: float, dt_s: float, decay: float = SETTLE_DECAY) -> float:
+    """Time for the discrete observer's slowest mode to decay by ``decay`` [s].
+
+    The complementary filter starts from rest; its start-up error decays as the largest
+    eigenvalue magnitude ``|λ|`` of its transition matrix per step, so it is down by
+    ``decay`` after ``ln(decay) / ln|λ|`` steps. Every delay fit starts that long after
+    the filter's first update (the same rule for every method).
+
+    Parameters
+    ----------
+    obs : KinematicObserver or ObserverSpec-like
+        Anything with ``k1``, ``k2`` (gains per rev [-]) and ``method`` (``"tustin"`` or ``"zoh"``).
+    omega_rad_s : float
+        Rotor speed Ω [rad/s], > 0.
+    dt_s : float
+        Observer step, the sample period [s], > 0.
+    decay : float
+        Remaining fraction of the start-up error [-], 0 < decay < 1; default :data:`SETTLE_DECAY`.
+
+    Returns
+    -------
+    float
+        The settling time [s]; infinite when the filter does not decay (``|λ| ≥ 1``).
+
+    Examples
+    --------
+    The paper's gains K1 = K2 = Ω at 300 rpm and 320 samples/s: poles at ζ = 0.5, ω_n = Ω,
+    so the envelope decays as e^{−Ωt/2}: ln(10⁴)/(5π) = 0.586 s in continuous time, 0.587 s
+    for the Tustin filter at that step.
+
+    >>> class Obs:
+    ...     k1, k2, method = 1.0, 1.0, "tustin"
+    >>> round(settle_time_s(Obs, 10 * math.pi, 1 / 320), 3)
+    0.587
+    """
+    P, _ = filter_matrices(obs.k1 * omega_rad_s, obs.k2 * omega_rad_s, omega_rad_s, dt_s, obs.method)
+    lam = float(np.max(np.abs(np.linalg.eigvals(np.array(P, dtype=float)))))
+    if not lam < 1.0:
+        return math.inf
+    return math.log(decay) / math.log(lam) * dt_s
+
+
+def observer_on_truth(obs, omega_rad_s: float, t_s, beta_rad, beta_ddot_rad_s2) -> np.ndarray:
+    """The observer's estimate with exact inputs: its discrete filter run on the truth.
+
+    The filter (:class:`~latency_model.physics.complementary.ComplementaryFilter`, the
+    run's gains and discretisation) is started from rest and stepped at the given
+    instants, with ``β_r Ω² = Ω² β`` and ``β̈_r = β̈`` exact, as a reconstruction from ideal
+    sensors gives them. Fitted against the truth by the same synchronous least squares as the
+    run's estimate (:func:`synchronous_delay_lsq`), it is the observer's share of the delay
+    exactly as that fit weighs frequencies, without the first-order expansion of
+    :func:`weighted` (second order matters where the filter's phase delay changes fast
+    with frequency: 5 to 20 µs at 32 to 40 samples/rev).
+
+    Parameters
+    ----------
+    obs : KinematicObserver or ObserverSpec-like
+        Anything with ``k1``, ``k2`` (gains per rev [-]) and ``method`` (``"tustin"`` or ``"zoh"``).
+    omega_rad_s : float
+        Rotor speed Ω [rad/s], > 0.
+    t_s : array_like, shape (n,)
+        The update instants (the sample instants) [s], increasing.
+    beta_rad, beta_ddot_rad_s2 : array_like, shape (n,)
+        The true β [rad] and β̈ [rad/s²] at them.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The estimate β̂ at each instant [rad].
+
+    Examples
+    --------
+    On a single sine it is the filter's analytic phase delay (:func:`observer_delay_s`):
+    63.0 µs at 10 Hz and 320 samples/s.
+
+    >>> class Obs:
+    ...     k1, k2, method = 1.0, 1.0, "tustin"
+    >>> om, w = 10 * math.pi, 2 * math.pi * 10.0
+    >>> t = np.arange(0.0, 4.0, 1 / 320)
+    >>> b = observer_on_truth(Obs, om, t, np.sin(w * t), -w * w * np.sin(w * t))
+    >>> round(synchronous_delay_lsq(np.sin(w * t[640:]), w * np.cos(w * t[640:]), b[640:]) * 1e6, 1)
+    63.0
+    >>> round(float(observer_delay_s(Obs, om, 1 / 320, 10.0)[0]) * 1e6, 1)
+    63.0
+    """
+    f = ComplementaryFilter(k1_per_rev=obs.k1, k2_per_rev=obs.k2, discretization=obs.method)
+    t = np.asarray(t_s, dtype=float)
+    u1 = omega_rad_s ** 2 * np.asarray(beta_rad, dtype=float)
+    u2 = np.asarray(beta_ddot_rad_s2, dtype=float)
+    dt = np.diff(t, prepend=t[0])
+    out = np.empty(t.size)
+    for k in range(t.size):
+        out[k] = f.step(float(u1[k]), float(u2[k]), omega_rad_s, float(dt[k]))[0]
+    return out
