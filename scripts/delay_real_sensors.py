@@ -4,7 +4,7 @@ For each configuration (samples/rev, rpm, blades, baud, record length: none of t
 paper rig's, on which nothing was tuned) the paper scenario is run with the default 12-bit,
 skewed sensors and with ideal ones, and the recommended τ ± σ is set against the
 independent reference fit of the same held estimate over the same window
-(``tests/independent_delay.py``: continuous-time least squares of the held signal
+(``tests/delay/independent_delay.py``: continuous-time least squares of the held signal
 against the truth, with an offset term, written without reference to ``delay/``); then how
 far the 12-bit τ lies from the ideal-sensor τ, against the 12-bit 1σ. Then the paper rig on
 8, 16 and 30 s records.
@@ -25,7 +25,7 @@ import numpy as np
 import latency_model as lm
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "tests" / "delay"))
 from independent_delay import fit_pure_delay_reference  # noqa: E402  (a test helper, kept apart from the package)
 
 PAPER = ROOT / "scenarios" / "paper_2011.toml"

@@ -149,7 +149,7 @@ def test_table_cli_writes_every_format(tmp_path):
     assert (out / "delay_table.csv").read_text().splitlines()[0].startswith("uart.baud,")
     # The recommended model of every row, both forms, ready to paste.
     exported = json.loads((out / "equivalent_model.json").read_text())
-    # 230.4 kbaud overruns: offered no model (tests/test_table_export.py checks the rules)
+    # 230.4 kbaud overruns: offered no model (tests/studies/test_table.py checks the rules)
     assert set(exported["models"]) == {"uart_baud_256000_continuous", "uart_baud_256000_discrete"}
     assert exported["models"]["uart_baud_256000_continuous"]["tau_s"] == rows[1]["recommended_tau_s"]
     assert (out / "equivalent_model.m").exists() and (out / "equivalent_model.py").exists()

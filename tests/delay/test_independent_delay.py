@@ -1,4 +1,4 @@
-"""Known-answer tests of the independent reference delay estimator (``tests/independent_delay.py``).
+"""Known-answer tests of the independent reference delay estimator (``tests/delay/independent_delay.py``).
 
 The synthetic record: a chirp ``x(t) = A sin(2 pi (f0 t + (f1 - f0) t^2 / (2 T)))``, 0.5 -> 8 Hz over T = 5 s,
 A = 0.05 rad; samples at ``s_k`` with 63 intervals of 3.1235 ms and one of 3.2209 ms per rev;

@@ -1,6 +1,6 @@
 """The recommended delay with the default 12-bit, skewed sensors, against an independent fit.
 
-The referee is ``tests/independent_delay.py`` (continuous-time least squares of the held estimate against
+The referee is ``tests/delay/independent_delay.py`` (continuous-time least squares of the held estimate against
 the truth, with an offset term, written without reference to ``delay/``), fitted to the same held estimate
 over the report's own window. The configurations here are not the paper rig's and not those of
 ``scripts/delay_real_sensors.py``: nothing in the analysis was tuned on them.

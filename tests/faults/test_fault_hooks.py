@@ -1,6 +1,6 @@
 """Each fault family through its injector and the components' public hooks, as whole timelines.
 
-As in ``tests/test_components.py``, each test logs ``(who, what, env.now)`` and asserts the
+As in ``tests/components/test_component_timelines.py``, each test logs ``(who, what, env.now)`` and asserts the
 whole log; expected instants are short sums of round latencies (a 100 kbaud line, 8N1:
 one byte time ``B`` = 100 us) or closed forms of the rotor's azimuth. Random faults are
 checked against the draws of the fault's own generator, made here from the same seed.
