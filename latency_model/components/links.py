@@ -532,7 +532,9 @@ class SerialLink:
     def _apply_faults(self, tx, queued, late: bool):
         """Apply the line faults to block ``tx`` (vectorised over its bytes; nothing is
         done per byte in Python). Returns the ``when_queued`` listeners to tell (none if
-        the receiver got no byte at all: a UART that received nothing interrupts nobody).
+        the receiver got no byte at all: a UART that received nothing interrupts nobody;
+        only if some of its characters were flagged are the ``when_queued`` listeners told,
+        to count them).
 
         A block the faults change is marked ``corrupted`` (so its listeners read
         :meth:`~Block.received_data`) and carries ``_rx = (src, add, times)``: for each
@@ -661,7 +663,10 @@ class SerialLink:
             cbs = getattr(tx, "callbacks", None)
             if cbs is not None:
                 tx.callbacks = cbs[-1:] if tx.route.then is not None else []
-            return []
+            # A stream reader (``when_queued``: the host) is still told of the characters its
+            # UART flagged, so that they are counted where its driver discards them; it acts
+            # on nothing else and feeds nothing back into the timeline.
+            return queued if tx.framing_errors else []
         return queued
 
     def _late(self, end: float, now: float) -> bool:

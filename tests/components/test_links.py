@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import random
 
+import numpy as np
 import pytest
 import simpy
 
 from latency_model import packets as pk
-from latency_model.components.links import Block, HalfDuplexBus, LinkTiming, SerialLink, Transmission
+from latency_model.components.links import Block, HalfDuplexBus, LineFault, LinkTiming, SerialLink, Transmission
 from latency_model.wire import baud_setting
 
 B = 1e-4  # byte time [s] (100 kbaud, 10 bits per character, exact clock)
@@ -130,3 +131,21 @@ def test_packet_fast_encode_is_the_general_encode_for_every_check_and_sequence()
         assert raw == lay.encode_reference(items, timer, s)
         assert lay.check_ok(raw)
         assert lay.sequence_of(raw) == (s & 0xFF if seq else None)
+
+
+def test_a_block_every_byte_of_which_is_flagged_tells_only_the_stream_reader():
+    # The event listener (a UART's receive interrupt) hears nothing; the ``when_queued``
+    # reader is told, with no byte and every character flagged, so it can count them;
+    # the talker's transmit-complete still fires at the last byte.
+    env = simpy.Environment()
+    link = SerialLink(env, timing("slipring"))
+    log = []
+    link.attach("irq", lambda ev: log.append(("irq", env.now)))
+    link.attach("reader", lambda tx, t_s: log.append(("reader", tx.received_data(), tx.framing_errors, t_s)),
+                when_queued=True)
+    link.add_fault(LineFault(kind="framing", start_s=0.0, end_s=1.0, p=1.0, rng=np.random.default_rng(0)))
+    route = link.route("hub", "pkt", then=lambda ev: log.append(("done", env.now)))
+    link.send(route, b"\x01\x02\x03", 0.0)
+    env.run()
+    assert log == [("reader", b"", 3, 3 * B), ("done", 3 * B)]
+    assert link.fault_counts["framing"] == 3
