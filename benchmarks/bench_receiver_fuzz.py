@@ -10,9 +10,17 @@ inserted, 1-3 deleted, two adjacent bytes swapped, a chunk of up to 30 bytes mov
 elsewhere. The stream is fed in random chunks of 1-40 bytes. Counted: crashes (must be
 0), frames with a packet that fails its check (must be 0), frames mixing packets of
 different cycles (must be 0 with sequence numbers), frames holding a corrupted packet
-the check accepted (undetected errors), and streams that are not resynchronised within
+the check accepted (undetected errors), streams that are not resynchronised within
 one frame of clean data (a clean frame after the first not delivered complete and
-exact).
+exact), frames delivered for a cycle not after the previous delivered frame's (replays
+delivered: the receiver went back in time; must be 0 with sequence numbers) and board
+packets delivered in a second frame (duplicates delivered; must be 0 with sequence
+numbers), frames whose sequence number is not newer than the previous delivered frame's
+(a forward distance outside 1..127 modulo 256; sequence numbers only, a corrupted hub
+packet the check accepted included), and the receiver's own count of the hub packets it rejected
+as not newer is reported too (duplicates and replays rejected).
+
+``--part fuzz`` runs part 1 only, ``--part acceptance`` part 2 only.
 
 Part 2, acceptance per corruption class: ``--streams`` trials per class and check, each
 one corruption of one packet of the middle of 3 frames (anywhere in it; then again only
@@ -78,7 +86,9 @@ def fuzz(check: str, sequence: bool, n_streams: int, rng) -> dict:
     hub, boards = layouts(check, sequence)
     ids = {lay.sender_id: lay for lay in [hub] + boards}
     id_at = len(hub.preamble) - 1
-    out = dict.fromkeys(("streams", "crashes", "failing_check", "mixed_cycles", "undetected", "not_resynced"), 0)
+    out = dict.fromkeys(("streams", "crashes", "failing_check", "mixed_cycles", "undetected", "not_resynced",
+                         "replays_delivered", "duplicates_delivered", "sequence_back", "hub_rejected_duplicate",
+                         "hub_rejected_replay"), 0)
     for _ in range(n_streams):
         frames = [frame(hub, boards, c, rng) for c in range(N_FRAMES)]
         sent = {p: c for c, fr in enumerate(frames) for p in fr}
@@ -97,13 +107,30 @@ def fuzz(check: str, sequence: bool, n_streams: int, rng) -> dict:
             out["crashes"] += 1
             continue
         done = {}
+        last_cycle, last_seq = -1, None
+        in_a_frame = set()
         for f in rx.delivered:
+            if f.sequence is not None:
+                # By the numbers the receiver saw (a corrupted hub packet the check
+                # accepted included): not newer is a forward distance outside 1..127.
+                out["sequence_back"] += last_seq is not None and not 1 <= (f.sequence - last_seq) & 0xFF <= 127
+                last_seq = f.sequence
             pkts = [f.hub] + [b for b in f.boards if b is not None]
             out["failing_check"] += not all(ids[p[id_at]].check_ok(p) for p in pkts)
             out["mixed_cycles"] += len({sent[p] for p in pkts if p in sent}) > 1
             out["undetected"] += any(p not in sent for p in pkts)
             if f.hub in sent:
                 done[sent[f.hub]] = f
+                # Cycles are numbered in sending order: a frame for a cycle not after the
+                # last delivered one goes back in time.
+                out["replays_delivered"] += sent[f.hub] <= last_cycle
+                last_cycle = max(last_cycle, sent[f.hub])
+            for p in f.boards:
+                if p is not None and p in sent:
+                    out["duplicates_delivered"] += p in in_a_frame
+                    in_a_frame.add(p)
+        out["hub_rejected_duplicate"] += rx.stale_hub["duplicate"]
+        out["hub_rejected_replay"] += rx.stale_hub["replay"]
         ok = all(c in done and done[c].complete and (done[c].hub, *done[c].boards) == tuple(frames[c])
                  for c in range(N_DIRTY + 1, N_FRAMES))
         out["not_resynced"] += not ok
@@ -165,19 +192,26 @@ def main() -> None:
     ap.add_argument("--streams", type=int, default=100_000, help="fuzzed streams per configuration, and "
                     "trials per corruption class and check (default 100000)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--part", choices=("both", "fuzz", "acceptance"), default="both",
+                    help="part 1 (fuzz), part 2 (acceptance per corruption class), or both (default)")
     args = ap.parse_args()
     if args.streams < 1:
         ap.error(f"--streams = {args.streams}: allowed 1 or more")
     rng = np.random.default_rng(args.seed)
-    print(f"fuzz: {args.streams} streams per configuration (seed {args.seed})")
-    print(f"{'check':9} {'seq':4} {'streams':>8} {'crashes':>8} {'fail chk':>8} {'mixed':>8} "
-          f"{'undetect':>8} {'no resync':>9} {'s':>6}")
-    for check, seq in CONFIGS:
-        t0 = time.perf_counter()
-        r = fuzz(check, seq, args.streams, rng)
-        print(f"{check:9} {'yes' if seq else 'no':4} {r['streams']:8d} {r['crashes']:8d} {r['failing_check']:8d} "
-              f"{r['mixed_cycles']:8d} {r['undetected']:8d} {r['not_resynced']:9d} {time.perf_counter() - t0:6.1f}",
-              flush=True)
+    if args.part != "acceptance":
+        print(f"fuzz: {args.streams} streams per configuration (seed {args.seed})")
+        print(f"{'check':9} {'seq':4} {'streams':>8} {'crashes':>8} {'fail chk':>8} {'mixed':>8} "
+              f"{'undetect':>8} {'no resync':>9} {'replays':>8} {'dups':>8} {'seq back':>8} {'rej dup':>8} {'rej repl':>8} "
+              f"{'s':>6}")
+        for check, seq in CONFIGS:
+            t0 = time.perf_counter()
+            r = fuzz(check, seq, args.streams, rng)
+            print(f"{check:9} {'yes' if seq else 'no':4} {r['streams']:8d} {r['crashes']:8d} "
+                  f"{r['failing_check']:8d} {r['mixed_cycles']:8d} {r['undetected']:8d} {r['not_resynced']:9d} "
+                  f"{r['replays_delivered']:8d} {r['duplicates_delivered']:8d} {r['sequence_back']:8d} {r['hub_rejected_duplicate']:8d} "
+                  f"{r['hub_rejected_replay']:8d} {time.perf_counter() - t0:6.1f}", flush=True)
+    if args.part == "fuzz":
+        return
     for body_only in (False, True):
         where = "after the preamble, before the end-of-packet" if body_only else "anywhere in the packet"
         print(f"\ncorrupted packets accepted, {where}: {args.streams} trials per class and check")

@@ -20,8 +20,10 @@ buffered. A rejected byte takes the reason of the candidate packet it belonged t
   not where the layout puts it, or another preamble starts inside it (bytes lost or
   inserted);
 * ``unknown_sender``: a sync sequence followed by no known sender id;
-* ``stale_sequence``: a good board packet of an older cycle than the open frame (with
-  sequence numbers), or a second one of the same board and cycle;
+* ``stale_sequence``: with sequence numbers, a good hub packet that is not newer than the
+  last cycle the receiver opened a frame for (a duplicate or a replay: see *Time*), a good
+  board packet of an older cycle than the open frame, or a second one of the same board
+  and cycle;
 * ``other_cycle``: a good board packet that cannot belong to the open frame: a later
   sequence number, or (without) a board out of polling order or a second packet from
   one board; it closes the open frame;
@@ -40,6 +42,18 @@ hub packet of N+1 *and* the earlier boards of N+1 cannot be told from a frame N 
 later boards arrived: only ``packets.sequence`` rules that out.) A frame with no hub
 packet is never delivered. The host writes a status code per frame in
 ``FrameColumns.host_status``: :data:`HOST_STATUS`.
+
+**Time** (with sequence numbers). The receiver never goes back in time. A sequence
+number ``s`` is *newer* than the last cycle's ``L`` when its forward distance
+``(s - L) mod 256`` is in 1..127. A hub packet that is not newer is rejected
+(``stale_sequence``) and counted: a *duplicate* at distance 0, a *replay* at 128..255
+(:attr:`Receiver.stale_hub`). A board packet joins only the open frame of its own cycle,
+once. So no frame is delivered for a cycle older than, or the same as, one already
+delivered, and no board packet is in two frames. One exception bounds the cost of a
+long outage: after 128 or more lost cycles the hub's count has wrapped, and genuinely
+new packets look old; :data:`REANCHOR_HUB_PACKETS` rejected hub packets in a row whose
+numbers each follow the one before re-anchor the receiver on the last of them (a
+replay would have to repeat that many whole consecutive cycles in order).
 
 A frame is complete at the arrival of the last byte of its last packet; the host
 software has it ``rx_latency_s`` later. The observer's update then takes ``compute_s``
@@ -72,6 +86,13 @@ REASONS = ("bad_check", "bad_size", "unknown_sender", "stale_sequence", "other_c
 #: because the host had fallen behind.
 HOST_STATUS = ("none", "complete", "partial", "dropped_stale")
 NONE, COMPLETE, PARTIAL, DROPPED_STALE = range(4)
+#: With sequence numbers: this many hub packets in a row rejected as not newer, each
+#: numbered one after the one before, re-anchor the receiver on the last of them (the
+#: hub's 8-bit count wrapped during an outage of 128 cycles or more).
+REANCHOR_HUB_PACKETS = 2
+#: Half the 8-bit sequence space: ``s`` is newer than ``L`` when ``(s - L) mod 256`` is
+#: in ``1 .. NEWER_MAX``.
+NEWER_MAX = 127
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +189,11 @@ class Receiver:
         self.bad_packets = 0
         self.frames_complete = 0
         self.frames_incomplete = 0
+        #: Good hub packets rejected as not newer than the last cycle (sequence numbers
+        #: only): ``duplicate`` (the same number), ``replay`` (an older one) [packet].
+        self.stale_hub = {"duplicate": 0, "replay": 0}
+        self._last_seq = None   # sequence number of the last cycle a frame was opened for
+        self._stale_run = (None, 0)  # (number, count) of the hub packets rejected in a row
         #: Standalone use: the frames delivered, in order (:class:`HostReceiver` keeps none).
         self.delivered: list[ReceivedFrame] = []
 
@@ -302,11 +328,17 @@ class Receiver:
         sid = lay.sender_id
         fr = self._frame
         if sid == self.hub_id:
+            at = self._seq_at
+            seq = None
+            if at is not None:
+                seq = raw[at]
+                if self._last_seq is not None and not self._newer(seq, len(raw)):
+                    return
+                self._last_seq = seq
             if fr is not None:
                 self._close(fr, t_s, False)
             self.bytes_in_packets += len(raw)
-            at = self._seq_at
-            fr = self._frame = [tag, raw, {}, None if at is None else raw[at], 0]
+            fr = self._frame = [tag, raw, {}, seq, 0]
             if not self._n_boards:
                 self._close(fr, t_s, True)
             return
@@ -324,7 +356,7 @@ class Receiver:
         else:
             s, fs = raw[self._seq_at], fr[3]
             if s != fs or sid in boards:
-                if s == fs or (fs - s) & 0xFF < 128:  # a repeat, or an older cycle
+                if not 1 <= (s - fs) & 0xFF <= NEWER_MAX:  # a repeat, or not a later cycle
                     self.rejected["stale_sequence"] += len(raw)
                     return
                 self._close(fr, t_s, False)  # a later cycle's board: this one is over
@@ -334,6 +366,25 @@ class Receiver:
         self.bytes_in_packets += len(raw)
         if len(boards) == self._n_boards:
             self._close(fr, t_s, True)
+
+    def _newer(self, seq: int, n_bytes: int) -> bool:
+        """Whether a good hub packet numbered ``seq`` (``n_bytes`` long) opens a frame:
+        its forward distance from the last cycle's number is in 1..:data:`NEWER_MAX`, or
+        it re-anchors the receiver (:data:`REANCHOR_HUB_PACKETS`). If not, it is counted
+        (:attr:`stale_hub`) and its bytes rejected as ``stale_sequence``."""
+        d = (seq - self._last_seq) & 0xFF
+        if 1 <= d <= NEWER_MAX:
+            self._stale_run = (None, 0)
+            return True
+        prev, run = self._stale_run
+        run = run + 1 if prev is not None and seq == (prev + 1) & 0xFF else 1
+        if run >= REANCHOR_HUB_PACKETS:
+            self._stale_run = (None, 0)
+            return True
+        self._stale_run = (seq, run)
+        self.stale_hub["duplicate" if d == 0 else "replay"] += 1
+        self.rejected["stale_sequence"] += n_bytes
+        return False
 
     def _close(self, fr, t_s: float, complete: bool) -> None:
         """Close the open frame, count it, and hand it on (:meth:`_deliver`)."""

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model import packets as pk
-from latency_model.components.host import HOST_STATUS, REASONS, Receiver
+from latency_model.components.host import HOST_STATUS, NEWER_MAX, REANCHOR_HUB_PACKETS, REASONS, Receiver
 from latency_model.runner import Model
 from latency_model.scenario import resolve
 
@@ -159,6 +159,79 @@ def test_with_sequence_numbers_an_old_reply_is_stale_and_a_later_one_closes_the_
     assert rx.accounting["rejected"]["other_cycle"] == len(f[2][2])
 
 
+def feed_all(rx, packets):
+    for p in packets:
+        rx.feed(p)
+    return rx
+
+
+def test_with_sequence_numbers_a_duplicated_or_replayed_hub_packet_is_rejected_and_counted():
+    hub, boards = paper_layouts("crc16", True)
+    f = [frame_packets(hub, boards, c) for c in range(4)]
+    # Cycle 1 whole; its hub packet and outboard again (a duplicate); cycle 2; cycle 0's
+    # hub packet and inboard (a replay); cycle 3.
+    rx = feed_all(Receiver(hub, boards), [*f[1], f[1][0], f[1][2], *f[2], f[0][0], f[0][1], *f[3]])
+    assert [(x.sequence, x.complete) for x in rx.delivered] == [(1, True), (2, True), (3, True)]
+    assert [x.boards for x in rx.delivered] == [tuple(f[c][1:]) for c in (1, 2, 3)]
+    assert rx.stale_hub == {"duplicate": 1, "replay": 1}
+    a = rx.accounting
+    # The repeated hub packets, and the boards that came with them (no frame open: frame 1
+    # and frame 2 had closed complete).
+    assert a["rejected"]["stale_sequence"] == 2 * len(f[0][0])
+    assert a["rejected"]["no_frame"] == len(f[1][2]) + len(f[0][1])
+    assert a["in_packets"] == sum(len(p) for c in (1, 2, 3) for p in f[c])
+    assert balanced(rx)
+
+
+def test_a_duplicated_hub_packet_inside_an_open_frame_does_not_deliver_a_board_twice():
+    hub, boards = paper_layouts("crc8", True)
+    f = frame_packets(hub, boards, 5)
+    rx = feed_all(Receiver(hub, boards), [f[0], f[1], f[0], f[1], f[2]])
+    assert [(x.sequence, x.complete, x.boards) for x in rx.delivered] == [(5, True, (f[1], f[2]))]
+    assert rx.stale_hub == {"duplicate": 1, "replay": 0}
+    assert rx.accounting["rejected"]["stale_sequence"] == len(f[0]) + len(f[1])
+
+
+@pytest.mark.parametrize("last, seq, newer", [
+    (10, 11, True), (10, 10 + NEWER_MAX, True), (10, 10 + NEWER_MAX + 1, False),  # distance 127 / 128
+    (10, 10, False), (10, 9, False), (255, 0, True), (250, 120, True), (0, 255, False), (200, 72, False),
+])
+def test_newer_is_a_forward_distance_of_1_to_127_modulo_256(last, seq, newer):
+    hub, boards = paper_layouts("crc16", True)
+    rx = feed_all(Receiver(hub, boards), [*frame_packets(hub, boards, last), frame_packets(hub, boards, seq)[0]])
+    assert [x.sequence for x in rx.delivered] == [last]
+    if newer:
+        assert rx.open_frame.sequence == seq and rx.stale_hub == {"duplicate": 0, "replay": 0}
+    else:
+        assert rx.open_frame is None
+        assert rx.stale_hub == {"duplicate": int(seq == last), "replay": int(seq != last)}
+
+
+def test_consecutive_old_looking_hub_packets_re_anchor_after_a_wrapped_outage():
+    # 200 cycles lost: 10 then 210, 211, ... (forward distance 200 and up: not newer). The
+    # second in a row numbered after the first re-anchors; from then on frames flow again.
+    hub, boards = paper_layouts("crc16", True)
+    assert REANCHOR_HUB_PACKETS == 2
+    rx = feed_all(Receiver(hub, boards), [*frame_packets(hub, boards, 10)] +
+                  [p for c in (210, 211, 212) for p in frame_packets(hub, boards, c)])
+    assert [(x.sequence, x.complete) for x in rx.delivered] == [(10, True), (211, True), (212, True)]
+    assert rx.stale_hub == {"duplicate": 0, "replay": 1}
+    # Two old packets that do not follow each other do not re-anchor.
+    rx = feed_all(Receiver(hub, boards), [*frame_packets(hub, boards, 10), frame_packets(hub, boards, 3)[0],
+                                          frame_packets(hub, boards, 5)[0], frame_packets(hub, boards, 7)[0]])
+    assert [x.sequence for x in rx.delivered] == [10] and rx.open_frame is None
+    assert rx.stale_hub == {"duplicate": 0, "replay": 3}
+
+
+def test_without_sequence_numbers_a_repeated_hub_packet_still_opens_a_frame():
+    # Nothing to compare: the rule needs sequence numbers.
+    hub, boards = paper_layouts("crc16", False)
+    f = frame_packets(hub, boards, 1)
+    rx = feed_all(Receiver(hub, boards), [*f, *f])
+    assert [x.complete for x in rx.delivered] == [True, True]
+    assert rx.stale_hub == {"duplicate": 0, "replay": 0}
+
+
 # -- fuzz: random corruptions, insertions, deletions and reorders -------------------------
 N_FRAMES, N_DIRTY = 6, 3  # frames in a stream; the first N_DIRTY may be corrupted
 
@@ -224,6 +297,12 @@ def test_fuzzed_streams_never_crash_never_mix_cycles_and_resynchronise(check, op
     assert balanced(rx)
     # Resynchronised within one frame of clean data: every clean frame after the first
     # is delivered complete and exact, the last one too.
+    # Never back in time, and no board packet in two frames.
+    sent = {p: c for c, fr in enumerate(frames) for p in fr}
+    cycles = [sent[f.hub] for f in rx.delivered if f.hub in sent]
+    assert cycles == sorted(set(cycles))
+    boards_in = [b for f in rx.delivered for b in f.boards if b is not None]
+    assert len(boards_in) == len(set(boards_in))
     done = {f.sequence: f for f in rx.delivered}
     for c in range(N_DIRTY + 1, N_FRAMES):
         assert c in done and done[c].complete and (done[c].hub, *done[c].boards) == tuple(frames[c])
