@@ -69,9 +69,10 @@ class TimingSummary(_Part):
         Median and smallest interval between triggers [s].
     samples_per_s : float
         Mean trigger rate over whole revs [1/s].
-    triggers, frames, frames_complete, overruns, timeouts : int
-        Triggers, frames taken, frames complete at the host, triggers skipped (the hub still busy), reply
-        timeouts [-].
+    triggers, frames, frames_complete, frames_dropped, overruns, timeouts : int
+        Triggers, frames taken, frames complete at the host (those it then dropped included), frames the
+        host dropped uncomputed because it had fallen behind (``host_status`` ``dropped_stale``, complete
+        or partial), triggers skipped (the hub still busy), reply timeouts [-].
     bytes_per_frame : dict
         Bytes a frame puts on the slipring and on the databuses [byte].
     slipring_bitrate_bps : float
@@ -103,6 +104,7 @@ class TimingSummary(_Part):
     triggers: int
     frames: int
     frames_complete: int
+    frames_dropped: int
     overruns: int
     timeouts: int
     bytes_per_frame: dict

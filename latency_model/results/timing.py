@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from latency_model.components.host import DROPPED_STALE
 from latency_model.results.summary import TimingSummary
 from latency_model.closed_form import critical_path_byte_times, cycle_times
 from latency_model.records import column as _col
@@ -157,6 +158,7 @@ def summarize(model, frames) -> TimingSummary:
         triggers=int(len(frames)),
         frames=int(taken.sum()),
         frames_complete=int((~np.isnan(_col(frames, "host_frame_s")[taken])).sum()),
+        frames_dropped=int((_col(frames, "host_status")[taken] == DROPPED_STALE).sum()),
         overruns=int(_col(frames, "skipped").sum()),
         timeouts=int(model.hub.timeouts),
         bytes_per_frame={"slipring": slip_bytes, "databus": bus_bytes},

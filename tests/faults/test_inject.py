@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model.clock import sample_grid
-from latency_model.components.host import REASONS
+from latency_model.components.host import HOST_STATUS, REASONS
 from latency_model.components.links import frame_bits, resample_characters
 from latency_model.faults.inject import RPM_STEP_S, SensorFaults, node_scales, speed_profile
 from latency_model.faults.schedule import schedule
@@ -474,6 +474,89 @@ def test_bytes_balance_without_faults_and_with_a_full_relay_buffer():
     slow = built([], 0.2, hub={"relay_buffer_bytes": 8}, links={"slipring": {"baud": 64000.0}})
     b = check_balance(slow)
     assert b["dropped_by_reason"]["relay_buffer"] > 0
+
+
+#: The rates of the balance grid [-] (``rev_spurious``: [1/s]), and the relative baud
+#: errors of ``baud_mismatch`` (inside, at and far past the UART's tolerance).
+RATES = (0.0, 1e-5, 0.5, 1.0)
+BAUD_ERRORS = (0.0, 1e-5, -0.06, 0.06, -0.49, 0.49)
+
+
+def balance_grid():
+    """(kind, fault) over every kind: a kind with a ``rate`` at every rate of RATES, a link
+    kind on the slipring and on the databus, ``baud_mismatch`` at BAUD_ERRORS; the others as
+    in ONE_OF_EACH."""
+    out = []
+    for kind in sorted(KINDS):
+        base = {k: v for k, v in ONE_OF_EACH[kind].items() if k != "duration_s" or kind in ("rpm_ramp", "board_reset")}
+        targets = ("slipring", "databus") if kind.startswith("link_") or kind == "baud_mismatch" else (base["target"],)
+        key, values = ("value", BAUD_ERRORS) if kind == "baud_mismatch" else \
+            ("rate", RATES) if "rate" in base else (None, (None,))
+        for target in targets:
+            for v in values:
+                out.append((kind, {**base, "kind": kind, "target": target, "start_s": 0.05,
+                                   **({key: v} if key else {})}))
+    return out
+
+
+def test_the_balance_grid_covers_every_kind_and_rate():
+    grid = balance_grid()
+    assert {k for k, _ in grid} == set(KINDS)
+    rated = {k for k in KINDS if "rate" in ONE_OF_EACH[k]}
+    for k in rated:
+        for target in {f["target"] for kk, f in grid if kk == k}:
+            assert sorted(f["rate"] for kk, f in grid if kk == k and f["target"] == target) == sorted(RATES)
+
+
+@pytest.mark.parametrize("sequence", [False, True])
+@pytest.mark.parametrize("kind, fault", balance_grid(), ids=lambda x: x if isinstance(x, str) else
+                         f"{x['target']}-{x.get('rate', x.get('value', ''))}")
+def test_every_byte_is_in_one_bucket_for_every_kind_at_every_rate(kind, fault, sequence):
+    extra = {"packets": {"check": "crc8", "sequence": True}} if sequence else {}
+    try:
+        scn = scenario([fault], 0.25, **extra)
+    except ScenarioError as err:
+        # The two rates outside a kind's range are refused, in one line naming them.
+        assert (kind, fault["rate"]) in {("link_ber", 1.0), ("rev_spurious", 0.0)}, err.messages
+        assert err.messages[0].startswith(f"faults[0].rate = {fault['rate']}")
+        return
+    m = Model(scn, keep_frames="all")
+    m.run()
+    b = check_balance(m)
+    slip = b["links"]["slipring"]
+    fc = m.slipring.fault_counts
+    # Every character the slipring's UART flagged is rejected as framing (those of blocks
+    # the run ended before included, which are in flight instead).
+    assert slip["rejected_by_reason"]["framing"] == fc["framing"] - m.slipring.late_flagged
+    if kind in ("link_drop", "link_framing") and fault["rate"] == 1.0:
+        # Nothing gets through after 0.05 s: every byte the line took is in the fault's own
+        # bucket (a block of which the receiver got nothing included).
+        e, link = b["links"][fault["target"]], m.buses.get(fault["target"], m.slipring)
+        if kind == "link_drop":
+            assert e["dropped_by_reason"]["line"] == link.fault_counts["dropped"] > 0
+        else:
+            assert e["rejected_by_reason"]["framing"] == link.fault_counts["framing"] - link.late_flagged > 0
+        # No block that started after the fault's start was delivered.
+        assert all(tx.corrupted for tx in link.log if tx.first_start_s >= 0.05)
+
+
+def test_a_slipring_block_whose_every_byte_fails_framing_is_rejected_as_framing():
+    m = built([{"kind": "link_framing", "target": "slipring", "start_s": 0.1, "rate": 1.0}], 0.3)
+    b = check_balance(m)
+    slip = b["links"]["slipring"]
+    # From 0.1 s on not one byte reaches the host's parser: all are flagged by its UART.
+    assert slip["rejected_by_reason"]["framing"] == m.slipring.fault_counts["framing"] - m.slipring.late_flagged
+    assert m.host.accounting["rejected"]["framing"] == slip["rejected_by_reason"]["framing"]
+    assert slip["sent"] == slip["delivered"] + slip["rejected_by_reason"]["framing"] + slip["in_flight"]
+    assert lm.results.RunResult.from_model(m).summary["frames_complete"] < 0.4 * m.clock.triggers
+
+
+def test_frames_the_host_drops_are_counted_in_the_summary():
+    m = built([{"kind": "host_overload", "target": "host", "start_s": 0.1, "duration_s": 0.2, "value": 20e-3}], 0.5)
+    r = lm.results.RunResult.from_model(m)
+    dropped = int((r.frames["host_status"] == HOST_STATUS.index("dropped_stale")).sum())
+    assert r.summary["frames_dropped"] == dropped == m.host.frames_dropped_stale > 0
+    assert built([], 0.2).host.frames_dropped_stale == 0
 
 
 fault_lists = st.lists(st.sampled_from(sorted(KINDS)).flatmap(
