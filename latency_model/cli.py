@@ -174,7 +174,7 @@ def _run(args, scn, out: _Out) -> int:
             return _error([f"--out {args.out}: cannot write ({err.strerror})"])
         out.stage("write")
         out.chatter(f"wrote {', '.join(str(p) for p in written)}")
-    return 0
+    return 0 if result.summary.timing.bytes.get("balanced", True) else 1  # bytes in no bucket: a failed run
 
 
 
@@ -373,7 +373,7 @@ def _faults(args, overrides, out: _Out) -> int:
         return _error([f"--out {args.out}: cannot write ({err.strerror})"])
     out.stage("write")
     out.chatter(f"wrote {', '.join(str(p) for p in written)}")
-    return 0
+    return 0 if result.summary.timing.bytes.get("balanced", True) else 1  # bytes in no bucket: a failed run
 
 
 def _budget(args, overrides, out: _Out) -> int:
