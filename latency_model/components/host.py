@@ -51,9 +51,11 @@ number ``s`` is *newer* than the last cycle's ``L`` when its forward distance
 once. So no frame is delivered for a cycle older than, or the same as, one already
 delivered, and no board packet is in two frames. One exception bounds the cost of a
 long outage: after 128 or more lost cycles the hub's count has wrapped, and genuinely
-new packets look old; :data:`REANCHOR_HUB_PACKETS` rejected hub packets in a row whose
-numbers each follow the one before re-anchor the receiver on the last of them (a
-replay would have to repeat that many whole consecutive cycles in order).
+new packets look old. The receiver measures the shortest time per cycle between the hub
+packets it accepts (arrival interval over a forward distance of 1 or 2); a hub packet that arrives
+more than :data:`NEWER_MAX` such cycle times after the last accepted one is accepted
+whatever its number (re-anchoring). Nothing is accepted that way while hub packets keep
+arriving: a replay would have to come after 127 cycle times without one.
 
 A frame is complete at the arrival of the last byte of its last packet; the host
 software has it ``rx_latency_s`` later. The observer's update then takes ``compute_s``
@@ -86,12 +88,9 @@ REASONS = ("bad_check", "bad_size", "unknown_sender", "stale_sequence", "other_c
 #: because the host had fallen behind.
 HOST_STATUS = ("none", "complete", "partial", "dropped_stale")
 NONE, COMPLETE, PARTIAL, DROPPED_STALE = range(4)
-#: With sequence numbers: this many hub packets in a row rejected as not newer, each
-#: numbered one after the one before, re-anchor the receiver on the last of them (the
-#: hub's 8-bit count wrapped during an outage of 128 cycles or more).
-REANCHOR_HUB_PACKETS = 2
 #: Half the 8-bit sequence space: ``s`` is newer than ``L`` when ``(s - L) mod 256`` is
-#: in ``1 .. NEWER_MAX``.
+#: in ``1 .. NEWER_MAX``; a hub packet more than this many measured cycle times after the
+#: last accepted one re-anchors the receiver (the count may have wrapped meanwhile).
 NEWER_MAX = 127
 
 
@@ -192,8 +191,9 @@ class Receiver:
         #: Good hub packets rejected as not newer than the last cycle (sequence numbers
         #: only): ``duplicate`` (the same number), ``replay`` (an older one) [packet].
         self.stale_hub = {"duplicate": 0, "replay": 0}
-        self._last_seq = None   # sequence number of the last cycle a frame was opened for
-        self._stale_run = (None, 0)  # (number, count) of the hub packets rejected in a row
+        self._last_seq = None     # sequence number of the last cycle a frame was opened for
+        self._last_hub_s = 0.0    # arrival of that hub packet [s]
+        self._cycle_s = math.inf  # shortest arrival interval per cycle between accepted hub packets [s]
         #: Standalone use: the frames delivered, in order (:class:`HostReceiver` keeps none).
         self.delivered: list[ReceivedFrame] = []
 
@@ -332,9 +332,10 @@ class Receiver:
             seq = None
             if at is not None:
                 seq = raw[at]
-                if self._last_seq is not None and not self._newer(seq, len(raw)):
+                if self._last_seq is not None and not self._newer(seq, len(raw), t_s):
                     return
                 self._last_seq = seq
+                self._last_hub_s = t_s
             if fr is not None:
                 self._close(fr, t_s, False)
             self.bytes_in_packets += len(raw)
@@ -367,21 +368,23 @@ class Receiver:
         if len(boards) == self._n_boards:
             self._close(fr, t_s, True)
 
-    def _newer(self, seq: int, n_bytes: int) -> bool:
-        """Whether a good hub packet numbered ``seq`` (``n_bytes`` long) opens a frame:
-        its forward distance from the last cycle's number is in 1..:data:`NEWER_MAX`, or
-        it re-anchors the receiver (:data:`REANCHOR_HUB_PACKETS`). If not, it is counted
-        (:attr:`stale_hub`) and its bytes rejected as ``stale_sequence``."""
+    def _newer(self, seq: int, n_bytes: int, t_s: float) -> bool:
+        """Whether a good hub packet numbered ``seq`` (``n_bytes`` long, arrived at ``t_s``
+        [s]) opens a frame: its forward distance from the last cycle's number is in
+        1..:data:`NEWER_MAX` (the cycle time is measured from it), or it comes more than
+        :data:`NEWER_MAX` measured cycle times after the last accepted hub packet. If not, it
+        is counted (:attr:`stale_hub`) and its bytes rejected as ``stale_sequence``."""
         d = (seq - self._last_seq) & 0xFF
+        dt = t_s - self._last_hub_s
         if 1 <= d <= NEWER_MAX:
-            self._stale_run = (None, 0)
+            # The cycle time from the next cycle or the one after (an overrun skips one),
+            # not from a long gap: a hub packet the check wrongly accepted, numbered far
+            # ahead, must not shrink it.
+            if d <= 2 and dt > 0 and dt / d < self._cycle_s:
+                self._cycle_s = dt / d
             return True
-        prev, run = self._stale_run
-        run = run + 1 if prev is not None and seq == (prev + 1) & 0xFF else 1
-        if run >= REANCHOR_HUB_PACKETS:
-            self._stale_run = (None, 0)
-            return True
-        self._stale_run = (seq, run)
+        if dt > NEWER_MAX * self._cycle_s:
+            return True  # re-anchored: the 8-bit count may have wrapped since
         self.stale_hub["duplicate" if d == 0 else "replay"] += 1
         self.rejected["stale_sequence"] += n_bytes
         return False

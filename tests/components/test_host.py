@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model import packets as pk
-from latency_model.components.host import HOST_STATUS, NEWER_MAX, REANCHOR_HUB_PACKETS, REASONS, Receiver
+from latency_model.components.host import HOST_STATUS, NEWER_MAX, REASONS, Receiver
 from latency_model.runner import Model
 from latency_model.scenario import resolve
 
@@ -207,20 +207,47 @@ def test_newer_is_a_forward_distance_of_1_to_127_modulo_256(last, seq, newer):
         assert rx.stale_hub == {"duplicate": int(seq == last), "replay": int(seq != last)}
 
 
-def test_consecutive_old_looking_hub_packets_re_anchor_after_a_wrapped_outage():
-    # 200 cycles lost: 10 then 210, 211, ... (forward distance 200 and up: not newer). The
-    # second in a row numbered after the first re-anchors; from then on frames flow again.
+def feed_timed(rx, timed):
+    """Feed (arrival of the last byte [s], packet) pairs, the bytes of each 1 us apart."""
+    for t_s, p in timed:
+        rx.feed(p, [t_s - 1e-6 * (len(p) - 1 - k) for k in range(len(p))])
+    return rx
+
+
+def test_a_hub_packet_after_127_cycle_times_of_silence_re_anchors_the_receiver():
+    # Cycles 10 and 11 at 1 ms: the cycle time is 1 ms. Then 200 cycles are lost: 211
+    # (forward distance 200: it looks old) arrives 200 ms later, past 127 cycle times, and
+    # is taken; 212 and 213 follow.
     hub, boards = paper_layouts("crc16", True)
-    assert REANCHOR_HUB_PACKETS == 2
-    rx = feed_all(Receiver(hub, boards), [*frame_packets(hub, boards, 10)] +
-                  [p for c in (210, 211, 212) for p in frame_packets(hub, boards, c)])
-    assert [(x.sequence, x.complete) for x in rx.delivered] == [(10, True), (211, True), (212, True)]
+    period = 1e-3
+
+    def cycle(c, t_s):
+        return [(t_s + 0.1e-3 * j, p) for j, p in enumerate(frame_packets(hub, boards, c))]
+
+    rx = feed_timed(Receiver(hub, boards), cycle(10, 0.0) + cycle(11, period) +
+                    [x for c in (211, 212, 213) for x in cycle(c, (c - 10) * period)])
+    assert [(x.sequence, x.complete) for x in rx.delivered] == [(10, True), (11, True), (211, True), (212, True),
+                                                               (213, True)]
+    assert rx.stale_hub == {"duplicate": 0, "replay": 0}
+    # A replay of cycle 10 only just within 127 cycle times of the last hub packet is not.
+    rx = feed_timed(Receiver(hub, boards), cycle(10, 0.0) + cycle(11, period) +
+                    cycle(10, period + NEWER_MAX * period - 1e-6) + cycle(12, 2 * period + NEWER_MAX * period))
+    assert [x.sequence for x in rx.delivered] == [10, 11, 12]
     assert rx.stale_hub == {"duplicate": 0, "replay": 1}
-    # Two old packets that do not follow each other do not re-anchor.
-    rx = feed_all(Receiver(hub, boards), [*frame_packets(hub, boards, 10), frame_packets(hub, boards, 3)[0],
-                                          frame_packets(hub, boards, 5)[0], frame_packets(hub, boards, 7)[0]])
-    assert [x.sequence for x in rx.delivered] == [10] and rx.open_frame is None
-    assert rx.stale_hub == {"duplicate": 0, "replay": 3}
+    # ... and just past it, it is taken (re-anchored): the cost of bounding an outage.
+    rx = feed_timed(Receiver(hub, boards), cycle(10, 0.0) + cycle(11, period) +
+                    cycle(10, period + NEWER_MAX * period + 1e-5))
+    assert [x.sequence for x in rx.delivered] == [10, 11, 10]
+
+
+def test_a_hub_packet_wrongly_accepted_far_ahead_does_not_shorten_the_cycle_time():
+    # A packet numbered 100 ahead, 0.5 ms after the last: the cycle time stays 1 ms (it is
+    # measured only over forward distances 1 and 2), so a replay 100 ms later is refused.
+    hub, boards = paper_layouts("crc16", True)
+    rx = Receiver(hub, boards)
+    feed_timed(rx, [(0.0, frame_packets(hub, boards, 10)[0]), (1e-3, frame_packets(hub, boards, 11)[0]),
+                    (1.5e-3, frame_packets(hub, boards, 111)[0]), (0.1, frame_packets(hub, boards, 11)[0])])
+    assert rx.stale_hub == {"duplicate": 0, "replay": 1}
 
 
 def test_without_sequence_numbers_a_repeated_hub_packet_still_opens_a_frame():
