@@ -650,3 +650,19 @@ def test_overlapping_faults_on_one_board_attribute_are_refused():
         {"kind": "board_reset", "target": "outboard", "start_s": 1.0, "duration_s": 0.05},
         {"kind": "board_dead", "target": "outboard", "start_s": 1.05, "duration_s": 0.5},
         {"kind": "board_dead", "target": "inboard", "start_s": 1.0}]})
+
+
+def test_after_a_slipring_outage_longer_than_127_cycles_frames_resume_with_sequence_numbers():
+    # 0.45 s without a byte at ~320 Hz: 144 cycles, so the hub's 8-bit count is 144 ahead
+    # of the last cycle the host saw (a forward distance outside 1..127: it looks old).
+    # The host re-anchors on the first hub packet after 127 cycle times and every frame
+    # after the outage is complete again; nothing was rejected as stale.
+    m = built([{"kind": "link_drop", "target": "slipring", "start_s": 0.2, "duration_s": 0.45, "rate": 1.0}], 0.9,
+              packets={"check": "crc8", "sequence": True})
+    f = frames_of(m)
+    t, st_ = f["trigger_s"].to_numpy(), f["host_status"].to_numpy()
+    gap = (t > 0.2) & (t < 0.64)
+    assert (gap & (t < 0.199 + 0.45 - 3.2e-3) & (st_ != 0)).sum() == 0
+    assert (st_[t > 0.66] == HOST_STATUS.index("complete")).all()
+    assert (t[gap].size > 128) and m.host.stale_hub == {"duplicate": 0, "replay": 0}
+    check_balance(m)
