@@ -201,15 +201,16 @@ def main() -> None:
     if args.part != "acceptance":
         print(f"fuzz: {args.streams} streams per configuration (seed {args.seed})")
         print(f"{'check':9} {'seq':4} {'streams':>8} {'crashes':>8} {'fail chk':>8} {'mixed':>8} "
-              f"{'undetect':>8} {'no resync':>9} {'replays':>8} {'dups':>8} {'seq back':>8} {'rej dup':>8} {'rej repl':>8} "
-              f"{'s':>6}")
+              f"{'undetect':>8} {'no resync':>9} {'replays':>8} {'dups':>8} {'seq back':>8} {'rej dup':>8} "
+              f"{'rej repl':>8} {'s':>6}")
         for check, seq in CONFIGS:
             t0 = time.perf_counter()
             r = fuzz(check, seq, args.streams, rng)
             print(f"{check:9} {'yes' if seq else 'no':4} {r['streams']:8d} {r['crashes']:8d} "
                   f"{r['failing_check']:8d} {r['mixed_cycles']:8d} {r['undetected']:8d} {r['not_resynced']:9d} "
-                  f"{r['replays_delivered']:8d} {r['duplicates_delivered']:8d} {r['sequence_back']:8d} {r['hub_rejected_duplicate']:8d} "
-                  f"{r['hub_rejected_replay']:8d} {time.perf_counter() - t0:6.1f}", flush=True)
+                  f"{r['replays_delivered']:8d} {r['duplicates_delivered']:8d} {r['sequence_back']:8d} "
+                  f"{r['hub_rejected_duplicate']:8d} {r['hub_rejected_replay']:8d} {time.perf_counter() - t0:6.1f}",
+                  flush=True)
     if args.part == "fuzz":
         return
     for body_only in (False, True):

@@ -52,9 +52,9 @@ once. So no frame is delivered for a cycle older than, or the same as, one alrea
 delivered, and no board packet is in two frames. One exception bounds the cost of a
 long outage: after 128 or more lost cycles the hub's count has wrapped, and genuinely
 new packets look old. The receiver measures the shortest time per cycle between the hub
-packets it accepts (arrival interval over a forward distance of 1 or 2); a hub packet that arrives
-more than :data:`NEWER_MAX` such cycle times after the last accepted one is accepted
-whatever its number (re-anchoring). Nothing is accepted that way while hub packets keep
+packets it accepts (arrival interval over a forward distance of 1 or 2); a hub packet
+that arrives more than :data:`NEWER_MAX` such cycle times after the last accepted one is
+accepted whatever its number (re-anchoring). Nothing is accepted that way while hub packets keep
 arriving: a replay would have to come after 127 cycle times without one.
 
 A frame is complete at the arrival of the last byte of its last packet; the host
