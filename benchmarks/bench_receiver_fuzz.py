@@ -7,7 +7,7 @@ Part 1, fuzz: ``--streams`` streams per configuration, each the paper's slipring
 of 6 frames (hub packet, inboard and outboard replies; random counts), whose first 3
 frames get 1 to 8 random operations: a byte XORed with a random nonzero mask, 1-3 bytes
 inserted, 1-3 deleted, two adjacent bytes swapped, a chunk of up to 30 bytes moved
-elsewhere. The stream is fed in random chunks of 1-40 bytes. Counted: crashes (must be
+elsewhere, a chunk of up to 30 bytes copied elsewhere (a duplicated or replayed packet). The stream is fed in random chunks of 1-40 bytes. Counted: crashes (must be
 0), frames with a packet that fails its check (must be 0), frames mixing packets of
 different cycles (must be 0 with sequence numbers), frames holding a corrupted packet
 the check accepted (undetected errors), streams that are not resynchronised within
@@ -64,7 +64,7 @@ def corrupt(head: bytearray, rng) -> None:
     for _ in range(int(rng.integers(1, 9))):
         if not head:
             return
-        kind = int(rng.integers(0, 5))
+        kind = int(rng.integers(0, 6))
         i = int(rng.integers(0, len(head)))
         if kind == 0:
             head[i] ^= int(rng.integers(1, 256))
@@ -78,6 +78,10 @@ def corrupt(head: bytearray, rng) -> None:
             n = int(rng.integers(1, 31))
             chunk = head[i:i + n]
             del head[i:i + n]
+            j = int(rng.integers(0, len(head) + 1))
+            head[j:j] = chunk
+        elif kind == 5:
+            chunk = head[i:i + int(rng.integers(1, 31))]
             j = int(rng.integers(0, len(head) + 1))
             head[j:j] = chunk
 

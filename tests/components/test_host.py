@@ -262,7 +262,7 @@ def test_without_sequence_numbers_a_repeated_hub_packet_still_opens_a_frame():
 # -- fuzz: random corruptions, insertions, deletions and reorders -------------------------
 N_FRAMES, N_DIRTY = 6, 3  # frames in a stream; the first N_DIRTY may be corrupted
 
-ops_st = st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "swap", "move"]),
+ops_st = st.lists(st.tuples(st.sampled_from(["flip", "insert", "delete", "swap", "move", "copy"]),
                             st.integers(0, 10**6), st.integers(1, 255), st.integers(1, 30)),
                   min_size=1, max_size=8)
 
@@ -287,6 +287,9 @@ def corrupt(data: bytes, ops, limit: int) -> bytes:
             del head[i:i + length]
             j = (pos // 7) % (len(head) + 1)
             head[j:j] = chunk
+        elif kind == "copy":  # a chunk copied elsewhere (duplicated or replayed bytes)
+            j = (pos // 7) % (len(head) + 1)
+            head[j:j] = head[i:i + length]
     return bytes(head) + tail
 
 
