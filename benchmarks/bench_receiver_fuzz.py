@@ -217,6 +217,8 @@ def main() -> None:
                   flush=True)
     if args.part == "fuzz":
         return
+    # Part 2 draws from its own stream, so that it gives the same figures run alone.
+    rng = np.random.default_rng([args.seed, 2])
     for body_only in (False, True):
         where = "after the preamble, before the end-of-packet" if body_only else "anywhere in the packet"
         print(f"\ncorrupted packets accepted, {where}: {args.streams} trials per class and check")
