@@ -35,7 +35,7 @@ import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_serializer, model_validator
 
 from latency_model.errors import ScenarioError
 from latency_model.faults.spec import MAX_FAULTS, FaultSpec, check_faults
@@ -59,9 +59,69 @@ MAX_SIGNAL = 1.0e4
 
 
 
-class _Section(StrictModel):
-    """A section of a scenario: strict, finite and closed (:class:`~latency_model.strict.StrictModel`)."""
+#: Slowest turning rotor speed accepted [rpm]: 0 is a stopped rotor; a turning rotor goes at
+#: least 1 rpm (a rev a minute). Slower speeds are far below what the hub's timer can time
+#: (131.6 rpm with the paper's clock, then treated as stopped) and, at 1e-300 rpm, underflow
+#: the observer's poles (a division by zero).
+MIN_TURNING_RPM = 1.0
+#: Fastest rotor speed accepted [rpm]: a 10-rev/s model rotor and more.
+MAX_RPM = 3000.0
+#: Slowest instruction clock of a board or baud generator [Hz]: 100 kHz. The dsPIC33F runs
+#: from 32 kHz on its secondary oscillator, but no UART at the paper's baud rates or
+#: observer update can run below 100 kHz; slower clocks underflow the on-board observer's
+#: cycle time.
+MIN_FCY_HZ = 1.0e5
+#: Fastest instruction clock [Hz]: 10 GHz, beyond any microcontroller.
+MAX_FCY_HZ = 1.0e10
 
+
+def _no_control_characters(text: str) -> str:
+    """Refuse a name with a control character (a NUL, a newline, a terminal escape): a
+    name is printed, written into file contents and compared, and must read as it is."""
+    bad = [c for c in text if not c.isprintable()]
+    if bad:
+        raise ValueError(f"contains the control character {bad[0]!r}; allowed: printable characters only")
+    return text
+
+
+def _rpm_ok(key: str, rpm: float) -> None:
+    if 0 < rpm < MIN_TURNING_RPM:
+        raise ValueError(f"{key} = {rpm!r}: allowed 0 (stopped) or {MIN_TURNING_RPM:g} to {MAX_RPM:g} rpm")
+
+
+def _int_choices(ann) -> bool:
+    """Whether a field annotation is a choice of whole numbers only (``Literal[1, 2]``, maybe ``| None``)."""
+    args = [a for a in typing.get_args(ann) if a is not type(None)]
+    if typing.get_origin(ann) is Literal:
+        return bool(args) and all(isinstance(a, int) and not isinstance(a, bool) for a in args)
+    return bool(args) and any(_int_choices(a) for a in args) and all(
+        _int_choices(a) or a is type(None) for a in args)
+
+
+class _Section(StrictModel):
+    """A section of a scenario: strict, finite and closed (:class:`~latency_model.strict.StrictModel`).
+
+    A whole-number choice (``stop_bits``, ``timer_prescale``, ``axes``, ...) refuses a float,
+    as an ``int`` key does (``Literal[1, 2]`` would take ``2.0``, since ``2.0 == 2``)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _float_is_not_a_choice(cls, data):
+        if isinstance(data, dict):
+            for k, v in data.items():
+                f = cls.model_fields.get(k) if isinstance(k, str) else None
+                if isinstance(v, float) and f is not None and _int_choices(f.annotation):
+                    allowed = [a for a in typing.get_args(f.annotation) if a is not None]
+                    choices = sorted({c for a in allowed for c in (typing.get_args(a) or (a,))
+                                      if isinstance(c, int)})
+                    raise ValueError(f"{k} = {v!r}: a float is not allowed here; allowed the whole numbers "
+                                     f"{', '.join(map(str, choices))}")
+        return data
+
+
+#: Shortest interval of time a scenario may name apart from 0 [s]: a microsecond, shorter
+#: than a bit at the fastest UART; shorter ones underflow the model's arithmetic.
+MIN_STEP_S = 1.0e-6
 
 #: A latency of the firmware or the host [s]: at most 10 ms, longer than any interrupt
 #: or observer update on a dsPIC, short enough to stay inside the run's drain.
@@ -76,7 +136,8 @@ Signal = Annotated[float, Field(ge=-MAX_SIGNAL, le=MAX_SIGNAL)]
 class Rotor(_Section):
     """The rotor and its speed."""
 
-    rpm: float = Field(300.0, ge=0, le=3000, description="rotor speed [rpm]; paper: 300 rpm nominal")
+    rpm: float = Field(300.0, ge=0, le=MAX_RPM, description="rotor speed [rpm]: 0 (stopped) or 1 to 3000; "
+                                                          "paper: 300 rpm nominal")
     rpm_profile: list[Annotated[list[float], Field(min_length=2, max_length=2)]] | None = Field(
         None, max_length=MAX_PROFILE_POINTS,
         description="optional speed schedule [[t_s, rpm], ...], piecewise linear; overrides rpm")
@@ -102,10 +163,17 @@ class Rotor(_Section):
             for i, (t, rpm) in enumerate(self.rpm_profile):
                 if not 0 <= t <= 1e5:
                     raise ValueError(f"rpm_profile[{i}][0] = {t!r}: the time must be within 0 to 1e5 s")
-                if not 0 <= rpm <= 3000:
-                    raise ValueError(f"rpm_profile[{i}][1] = {rpm!r}: rpm must be within 0 to 3000")
-            if any(b <= a for a, b in zip(ts, ts[1:])):
-                raise ValueError("rpm_profile: times must increase strictly")
+                if not 0 <= rpm <= MAX_RPM:
+                    raise ValueError(f"rpm_profile[{i}][1] = {rpm!r}: rpm must be within 0 to {MAX_RPM:g}")
+                _rpm_ok(f"rpm_profile[{i}][1]", rpm)
+            # Breakpoints closer than a microsecond would make the piecewise-linear speed's
+            # slope overflow (and are no schedule a rig could follow).
+            for i, (a, b) in enumerate(zip(ts, ts[1:])):
+                if not b - a >= MIN_STEP_S:
+                    raise ValueError(f"rpm_profile[{i + 1}][0] = {b!r}: times must increase strictly, by at "
+                                     f"least {MIN_STEP_S:g} s (previous {a!r})")
+        else:
+            _rpm_ok("rpm", self.rpm)
         return self
 
     def breakpoints(self) -> list[tuple[float, float]]:
@@ -140,7 +208,8 @@ class Clock(_Section):
     """
 
     samples_per_rev: int = Field(64, ge=1, le=4096, description="samples per revolution; paper: 64")
-    fcy_hz: float = Field(FCY_PAPER_HZ, gt=0, le=1e9, description="hub instruction clock [Hz]; paper: 36.8 MHz")
+    fcy_hz: float = Field(FCY_PAPER_HZ, ge=MIN_FCY_HZ, le=1e9,
+                          description="hub instruction clock [Hz], 100 kHz to 1 GHz; paper: 36.8 MHz")
     timer_prescale: Literal[1, 8, 64, 256] = Field(
         256, description="rev-period timer prescaler (dsPIC33F TCKPS); assumed 1:256, the reading under which "
                          "the 16-bit timer saturates at the paper's ~140 Hz free-running rate")
@@ -305,12 +374,23 @@ class Port(LinkOverride):
 
     name: str = Field(min_length=1, max_length=32, description="port name, also the link's name in the summary")
 
+    @field_validator("name")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control_characters(v)
+
 
 class Board(_Section):
     """An accelerometer board on one of the hub's databus ports."""
 
     name: str = Field(min_length=1, max_length=32)
-    port: str | None = Field(None, description="the hub port (databus) it sits on; default the first port")
+    port: str | None = Field(None, max_length=32, description="the hub port (databus) it sits on; default the "
+                                                            "first port")
+
+    @field_validator("name", "port")
+    @classmethod
+    def _printable(cls, v):
+        return v if v is None else _no_control_characters(v)
     request_offset_s: float | None = Field(
         None, ge=0, le=1.0, description="hub-timed polling: its request leaves this long after the trigger [s]")
     mount: Literal["shaft", "blade"] = Field(description="on the shaft (no flap) or on the blade, outboard "
@@ -322,8 +402,8 @@ class Board(_Section):
     onboard_observer: bool = Field(False, description="on-board processing: this (blade-mounted) board "
                                    "runs its blade's observer on its own samples and the shaft board's, "
                                    "overheard on the databus, and replies with beta, beta-dot")
-    fcy_hz: float = Field(36.8e6, gt=0, description="instruction clock of the board's dsPIC [Hz]; "
-                          "paper: 36.8 MHz, as uart.fcy_hz")
+    fcy_hz: float = Field(36.8e6, ge=MIN_FCY_HZ, le=MAX_FCY_HZ, description="instruction clock of the board's "
+                          "dsPIC [Hz], 100 kHz to 10 GHz; paper: 36.8 MHz, as uart.fcy_hz")
     observer_cycles: int = Field(2000, ge=0, le=10_000_000, description="instruction cycles of one "
                                  "on-board observer update (assumed; see README 'On-board processing')")
 
@@ -640,7 +720,7 @@ class Control(_Section):
 class Scenario(_Section):
     """A whole scenario. See the README for the meaning of every section."""
 
-    name: str = Field("scenario", max_length=200)
+    name: str = Field("scenario", max_length=200, description="the scenario's name (printable characters)")
     description: str = Field("", max_length=10_000)
     duration_s: float = Field(30.0, gt=0, le=3600, description="simulated time [s]; paper: ~30 s")
     seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")
@@ -673,6 +753,11 @@ class Scenario(_Section):
             d.pop("faults", None)
         return d
 
+    @field_validator("name")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        return _no_control_characters(v)
+
     @model_validator(mode="after")
     def _resolve(self):
         if self.hub.channels is None:
@@ -688,6 +773,7 @@ class Scenario(_Section):
         if self.observer.blade > self.rotor.blades:
             raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
         self._physically_consistent()
+        self._at_least_one_frame()
         self._fit_chirps()
         self._control_consistent()
         check_faults(self)
@@ -806,6 +892,17 @@ class Scenario(_Section):
         if c.timer_hz < c.fallback_hz:
             raise ValueError(f"clock.timer_hz = {c.timer_hz:g}: slower than the free-running rate "
                              f"clock.fallback_hz = {c.fallback_hz:g}; it must tick at least once per sample")
+
+    def _at_least_one_frame(self) -> None:
+        """A run shorter than one sample period has no whole frame to summarise (its slacks
+        are undefined and its A/D counts NaN): refuse it."""
+        c = self.clock
+        rpm = self.rotor.breakpoints()[0][1]
+        period_s = 60.0 / rpm / c.samples_per_rev if rpm > c.min_rpm else 1.0 / c.fallback_hz
+        if self.duration_s < period_s:
+            raise ValueError(f"duration_s = {self.duration_s!r}: shorter than one frame ({period_s:.6g} s at "
+                             f"{rpm:g} rpm and {c.samples_per_rev} samples/rev); allowed {period_s:.6g} to "
+                             f"3600 s")
 
     def _control_consistent(self) -> None:
         """A closed loop needs the flap model, and a law it can compute. (Also: flap inflow.)"""

@@ -17,12 +17,20 @@ import math
 import typing
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, Field
+from pydantic import BaseModel, BeforeValidator, Field, field_validator
 
 from latency_model.strict import StrictModel
 
 #: Longest window start or duration [s]: the longest run (``duration_s`` <= 3600) and more.
 MAX_TIME_S = 1.0e5
+#: Shortest fault window or ramp [s]: a nanosecond, shorter than a bit at the fastest UART
+#: (50 ns at 20 Mbaud) and long enough that ``start_s + duration_s`` is later than
+#: ``start_s`` at every allowed start (1e-300 s would add nothing, and a ramp of no length
+#: has no slope).
+MIN_WINDOW_S = 1.0e-9
+#: Slowest turning rotor speed a speed fault may set [rpm] (0 stops the rotor), as
+#: ``rotor.rpm`` (:data:`latency_model.scenario.MIN_TURNING_RPM`).
+MIN_TURNING_RPM = 1.0
 #: Bound on a sensor fault's value, in its own unit ([g], [g/s], [g RMS], hub: [count]):
 #: far beyond any accelerometer's full scale, so nothing overflows.
 MAX_SENSOR_VALUE = 1.0e4
@@ -36,8 +44,9 @@ class _Fault(StrictModel):
     target: str = Field(min_length=1, max_length=64, description="what fails: a board name, 'hub', a link "
                         "name ('slipring', 'databus' or a port name), 'rev', 'rotor' or 'host'")
     start_s: float = Field(ge=0, le=MAX_TIME_S, description="start of the fault's window [s]")
-    duration_s: float | None = Field(None, gt=0, le=MAX_TIME_S,
-                                     description="length of the window [s]; default to the end of the run")
+    duration_s: float | None = Field(None, ge=MIN_WINDOW_S, le=MAX_TIME_S,
+                                     description="length of the window [s], 1 ns to 1e5 s; default to the end "
+                                                 "of the run")
 
     #: Which targets the kind takes: "sensor" (a board or 'hub'), "board", "link", "rev",
     #: "rotor", "host".
@@ -126,7 +135,7 @@ class BoardReset(_Fault):
     TARGET = "board"
     STATE = "alive"
     kind: Literal["board_reset"]
-    duration_s: float = Field(gt=0, le=MAX_TIME_S, description="reboot time [s]")
+    duration_s: float = Field(ge=MIN_WINDOW_S, le=MAX_TIME_S, description="reboot time [s], 1 ns to 1e5 s")
 
 
 class BoardCorrupt(_Fault):
@@ -188,7 +197,7 @@ class RevDoubled(_Fault):
     """Each edge is followed by a second one ``delay_s`` later (contact bounce)."""
     TARGET = "rev"
     kind: Literal["rev_doubled"]
-    delay_s: float = Field(gt=0, le=1.0, description="delay of the second edge [s]")
+    delay_s: float = Field(ge=MIN_WINDOW_S, le=1.0, description="delay of the second edge [s], 1 ns to 1 s")
 
 
 class RevJitter(_Fault):
@@ -198,19 +207,35 @@ class RevJitter(_Fault):
     value: float = Field(ge=0, le=1.0, description="RMS of the delay's normal variate [s]")
 
 
+def _turning_rpm(v: float) -> float:
+    if 0 < v < MIN_TURNING_RPM:
+        raise ValueError(f"allowed 0 (stopped) or {MIN_TURNING_RPM:g} to 3000 rpm")
+    return v
+
+
 class RpmStep(_Fault):
     """The rotor speed steps to ``value`` [rpm] at ``start_s`` (back at the end of the window if ``duration_s``)."""
     TARGET = "rotor"
     kind: Literal["rpm_step"]
-    value: float = Field(ge=0, le=3000, description="rotor speed after the step [rpm]")
+    value: float = Field(ge=0, le=3000, description="rotor speed after the step [rpm]: 0 or 1 to 3000")
+
+    @field_validator("value")
+    @classmethod
+    def _turning(cls, v: float) -> float:
+        return _turning_rpm(v)
 
 
 class RpmRamp(_Fault):
     """A linear ramp of the rotor speed to ``value`` [rpm] over ``duration_s`` (required), then held."""
     TARGET = "rotor"
     kind: Literal["rpm_ramp"]
-    value: float = Field(ge=0, le=3000, description="rotor speed at the end of the ramp [rpm]")
-    duration_s: float = Field(gt=0, le=MAX_TIME_S, description="ramp time [s]")
+    value: float = Field(ge=0, le=3000, description="rotor speed at the end of the ramp [rpm]: 0 or 1 to 3000")
+
+    @field_validator("value")
+    @classmethod
+    def _turning(cls, v: float) -> float:
+        return _turning_rpm(v)
+    duration_s: float = Field(ge=MIN_WINDOW_S, le=MAX_TIME_S, description="ramp time [s], 1 ns to 1e5 s")
 
 
 class HostOverload(_Fault):
