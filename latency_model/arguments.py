@@ -23,7 +23,7 @@ from urllib.parse import urlsplit
 
 from latency_model._version import __version__
 from latency_model.errors import ScenarioError
-from latency_model.scenario import MAX_DEPTH, check_depth
+from latency_model.scenario import MAX_DEPTH, check_depth, first_non_finite
 
 
 # -- the parser ------------------------------------------------------------------------------------
@@ -204,6 +204,10 @@ def parse_vary(items: list[str]) -> dict[str, list]:
         vals = [parse_value(x.strip()) for x in _split_top(v)]
         if not vals or any(x == "" for x in vals):
             raise ScenarioError([f"--vary {it!r}: give at least one value"])
+        bad = first_non_finite(vals)
+        if bad is not None:
+            raise ScenarioError([f"--vary {k.strip()}={v}: the value {bad!r} is not a finite number (NaN and "
+                                 f"inf are refused)"])
         out[k.strip()] = vals
     return out
 
@@ -264,11 +268,11 @@ def check_scheduler(address: str | None, *, connect_timeout_s: float = 5.0) -> N
     text = address.strip()
     allowed = (f"allowed: SCHEME://HOST:PORT with SCHEME one of {', '.join(SCHEDULER_SCHEMES)}, "
                f"e.g. tcp://10.0.0.5:8786")
-    parts = urlsplit(text if "://" in text else f"tcp://{text}")
     try:
+        parts = urlsplit(text if "://" in text else f"tcp://{text}")
         port = parts.port
-    except ValueError:
-        port = None
+    except ValueError as err:  # an unclosed IPv6 bracket, a port out of range
+        raise _error(f"--scheduler = {address!r}: not a scheduler address ({err}; {allowed})") from None
     if parts.scheme not in SCHEDULER_SCHEMES or not parts.hostname or (parts.scheme != "inproc" and port is None):
         raise _error(f"--scheduler = {address!r}: not a scheduler address ({allowed})")
     if parts.scheme in ("tcp", "tls", "ws", "wss"):

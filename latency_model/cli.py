@@ -236,15 +236,20 @@ def _table(args, overrides, out: _Out) -> int:
         return code
     if args.duration is not None:
         overrides["duration_s"] = args.duration
-    load(args.scenario, overrides)  # validate the base before anything runs
+    scn = load(args.scenario, overrides)  # validate the base before anything runs
     # Vary the file's own keys, not its resolved form: derived defaults (the hub's
     # channels follow the blades) must follow the varied keys.
     base = read_mapping(args.scenario)
     for k, v in overrides.items():
         apply_override(base, k, v)
     vary = arguments.parse_vary(args.vary)
-    for point in sweep.grid(vary) if vary else [{}]:
-        costs.check_work(from_dict(base, point), force=args.force)
+    n = sweep.grid_size(vary) if vary else 1
+    if n > sweep.MAX_POINTS:
+        raise ScenarioError([f"--vary: {n:,} configurations, more than {sweep.MAX_POINTS:,}"])
+    costs.check_total(n, costs.estimate(scn), force=args.force, what="the table")
+    # Streamed: the grid's points are validated one at a time, never held whole here.
+    sweep.validate(base, sweep.iter_grid(vary) if vary else iter([{}]), force=args.force, n_points=n,
+                   progress=not out.quiet and sys.stderr.isatty(), what="the table")
     out.stage("load")
     df = sweep.sweep(base, vary, scheduler=args.scheduler, workers=args.workers,
                      progress=not out.quiet and sys.stderr.isatty())
@@ -266,8 +271,9 @@ def _sweep(args, overrides, out: _Out) -> int:
     if code is not None:
         return code
     spec = sweep.load_sweep(args.sweep_file)
-    base, points = sweep.prepare(spec, sets=overrides, vary=arguments.parse_vary(args.vary), duration_s=args.duration)
-    sweep.validate(base, points, force=args.force)
+    base, points = sweep.prepare(spec, sets=overrides, vary=arguments.parse_vary(args.vary), duration_s=args.duration,
+                                 force=args.force)
+    sweep.validate(base, points, force=args.force, progress=not out.quiet and sys.stderr.isatty())
     out.stage("load")
     meta = {"sweep_file": str(args.sweep_file), "seeds": spec["seeds"], "seed": spec["seed"],
             "limits": spec["limits"]}

@@ -183,7 +183,61 @@ def check_work(scn, *, force: bool = False) -> WorkEstimate:
     return est
 
 
-# -- command-line arguments --------------------------------------------------------------------
+# -- many runs: a sweep or a table ---------------------------------------------------------------
+#: Most SimPy events a sweep or a table may ask for in total without ``--force``: ten
+#: times a single run's bound, about 3 h of one core at the ~1e5 events/s measured (a
+#: sweep shares it among its workers).
+MAX_TOTAL_EVENTS = 10 * MAX_EVENTS
+#: Most flap-model steps a sweep or a table may ask for in total without ``--force`` (the
+#: same reasoning as :data:`MAX_TOTAL_EVENTS`).
+MAX_TOTAL_FLAP_STEPS = 10 * MAX_FLAP_STEPS
+#: Memory the sweep itself holds per point [byte]: its overrides, id and manifest entry,
+#: and its row in the results table (a few hundred bytes each); rounded up.
+BYTES_PER_POINT = 4096
 
-# -- output directory and files ------------------------------------------------------------
+
+def total_over(n_points: int, events: int, flap_steps: int) -> list[str]:
+    """The bounds a sweep of ``n_points`` with ``events`` and ``flap_steps`` in all is beyond
+    (empty if none): :data:`MAX_TOTAL_EVENTS`, :data:`MAX_TOTAL_FLAP_STEPS`, and the memory
+    of its points (``n_points`` x :data:`BYTES_PER_POINT` beyond :data:`MAX_MEMORY_BYTES`)."""
+    out = []
+    if events > MAX_TOTAL_EVENTS:
+        out.append(f"events > {_num(MAX_TOTAL_EVENTS)}")
+    if flap_steps > MAX_TOTAL_FLAP_STEPS:
+        out.append(f"flap steps > {_num(MAX_TOTAL_FLAP_STEPS)}")
+    if n_points * BYTES_PER_POINT + BASE_BYTES > MAX_MEMORY_BYTES:
+        out.append(f"memory of the points > {_bytes(MAX_MEMORY_BYTES)}")
+    return out
+
+
+def check_total(n_points: int, per_point: WorkEstimate, *, force: bool = False, what: str = "the sweep") -> None:
+    """Refuse ``n_points`` runs of ``per_point``'s work in all beyond the bounds of
+    :func:`total_over`, unless ``force``; checked before any point is built or run.
+
+    Parameters
+    ----------
+    n_points : int
+        Points of the sweep or configurations of the table.
+    per_point : WorkEstimate
+        The work of one point (the base scenario's, or the largest point's).
+    force : bool
+        Accept it anyway (``--force``).
+    what : str
+        The study in words, for the message.
+
+    Raises
+    ------
+    ScenarioError
+        With the total estimate and the way out.
+    """
+    events, steps = n_points * per_point.events, n_points * per_point.flap_steps
+    over = total_over(n_points, events, steps)
+    if over and not force:
+        raise ScenarioError([f"{what}: {n_points:,} points of about {_num(per_point.events)} events"
+                             + (f" and {_num(per_point.flap_steps)} flap steps" if per_point.flap_steps else "")
+                             + f" each would need {_num(events)} events" + (f", {_num(steps)} flap steps" if steps
+                                                                              else "")
+                             + f" and {_bytes(n_points * BYTES_PER_POINT + BASE_BYTES)} for its points in all: "
+                               f"beyond the bound ({', '.join(over)}). Give fewer points or shorter runs, or "
+                               f"--force to run it anyway"])
 

@@ -1072,6 +1072,20 @@ def _depth(obj: Any, limit: int) -> int:
     return deepest
 
 
+def first_non_finite(value) -> float | None:
+    """The first NaN or infinite float inside ``value`` (lists and tables walked), else None."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, float) and not math.isfinite(v):
+            return v
+        if isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, (list, tuple)):
+            stack.extend(v)
+    return None
+
+
 def check_depth(obj: Any, where: str) -> None:
     if _depth(obj, MAX_DEPTH) > MAX_DEPTH:
         raise ScenarioError([f"{where}: nested more than {MAX_DEPTH} levels deep (allowed: at most {MAX_DEPTH}; "

@@ -12,10 +12,12 @@
 """
 
 from latency_model.studies.sweep.engine import DASK_HINT, Point, Store, execute, make_points, run_point
-from latency_model.studies.sweep.points import combine, derived_seed, grid, load_sweep, point_id, sampled, zipped
+from latency_model.studies.sweep.points import (MAX_POINTS, combine, derived_seed, grid, grid_size, iter_grid,
+                                                load_sweep, point_id, sampled, zipped)
 from latency_model.studies.sweep.study import prepare, run_sweep, tidy, validate
 from latency_model.studies.sweep.table import sweep, write_tables
 
-__all__ = ["DASK_HINT", "Point", "Store", "combine", "derived_seed", "execute", "grid", "load_sweep", "make_points",
+__all__ = ["DASK_HINT", "MAX_POINTS", "Point", "Store", "combine", "derived_seed", "execute", "grid", "grid_size",
+           "iter_grid", "load_sweep", "make_points",
            "point_id", "prepare", "run_point", "run_sweep", "sampled", "sweep", "tidy", "validate",
            "write_tables", "zipped"]

@@ -30,7 +30,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
-from latency_model.scenario import ScenarioError, from_dict
+from latency_model.scenario import ScenarioError, first_non_finite, from_dict
 from latency_model.studies.sweep.points import canonical, derived_seed, point_id
 from latency_model.results import delay_row
 from latency_model.results.run import run
@@ -67,6 +67,11 @@ def make_points(base: dict, varied_points: list[dict], *, seeds: str = "derived"
     """Points from varied overrides: the seed policy applied (see :mod:`.points`), ids computed."""
     out = []
     for i, v in enumerate(varied_points):
+        for k, x in v.items():
+            bad = first_non_finite(x)
+            if bad is not None:
+                raise ScenarioError([f"point {i} ({k} = {x!r}): {bad!r} is not a finite number (NaN and inf are "
+                                     f"refused)"])
         ov = dict(v)
         if seeds == "derived" and "seed" not in ov:
             ov["seed"] = derived_seed(sweep_seed, v)
@@ -270,10 +275,8 @@ def _fingerprint(base: dict, points: list[Point]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def progress_bar(total: int, initial: int, show: bool, unit: str = "point"):
+def progress_bar(total: int, initial: int, show: bool, unit: str = "point", desc: str | None = None):
     """A tqdm bar on stderr (None when not shown)."""
     if not show:
         return None
-
-
-    return tqdm(total=total, initial=initial, unit=unit, file=sys.stderr, dynamic_ncols=True)
+    return tqdm(total=total, initial=initial, unit=unit, file=sys.stderr, dynamic_ncols=True, desc=desc)

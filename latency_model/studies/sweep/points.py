@@ -73,14 +73,37 @@ def derived_seed(sweep_seed: int, overrides: dict) -> int:
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") >> 1
 
 
-def grid(vary: dict[str, list]) -> list[dict]:
-    """Every combination of the varied values (the first key varies slowest).
+def grid_size(vary: dict[str, list]) -> int:
+    """How many points :func:`grid` has, without building them.
+
+    >>> grid_size({"a": [1, 2], "b": [3, 4, 5]})
+    6
+    """
+    return math.prod(len(v) for v in vary.values())
+
+
+def iter_grid(vary: dict[str, list]):
+    """The points of :func:`grid` one at a time (the grid is never held whole).
+
+    >>> next(iter_grid({"a": [1, 2], "b": [3, 4]}))
+    {'a': 1, 'b': 3}
+    """
+    keys = list(vary)
+    return (dict(zip(keys, combo)) for combo in itertools.product(*(vary[k] for k in keys)))
+
+
+def grid(vary: dict[str, list], where: str = "grid") -> list[dict]:
+    """Every combination of the varied values (the first key varies slowest); more than
+    :data:`MAX_POINTS` is refused before any point is built.
 
     >>> grid({"a": [1, 2], "b": [3, 4]})
     [{'a': 1, 'b': 3}, {'a': 1, 'b': 4}, {'a': 2, 'b': 3}, {'a': 2, 'b': 4}]
     """
-    keys = list(vary)
-    return [dict(zip(keys, combo)) for combo in itertools.product(*(vary[k] for k in keys))]
+    n = grid_size(vary)
+    if n > MAX_POINTS:
+        raise ScenarioError([f"{where}: {n:,} points ({' x '.join(str(len(v)) for v in vary.values())}), more "
+                             f"than {MAX_POINTS:,}"])
+    return list(iter_grid(vary))
 
 
 def zipped(lists: dict[str, list], where: str = "zip") -> list[dict]:
@@ -178,11 +201,13 @@ def combine(*blocks: list[dict]) -> list[dict]:
             raise ScenarioError([f"sweep: {', '.join(sorted(dup))} is varied in two blocks (grid, zip, sample, "
                                  f"--vary): vary each key in one"])
         seen |= keys
+    n = math.prod(len(b) for b in blocks)
+    if n > MAX_POINTS:
+        raise ScenarioError([f"sweep: {n:,} points ({' x '.join(str(len(b)) for b in blocks)}), more than "
+                             f"{MAX_POINTS:,}"])
     out = [{}]
     for b in blocks:
         out = [{**a, **p} for a in out for p in b]
-    if len(out) > MAX_POINTS:
-        raise ScenarioError([f"sweep: {len(out):,} points, more than {MAX_POINTS:,}"])
     return out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 
 from typing import TYPE_CHECKING
@@ -15,15 +16,18 @@ from latency_model.studies.sweep.engine import Point, Store, execute, make_point
 from latency_model.studies.sweep.points import combine
 from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
 from latency_model.scenario import read_mapping
-from latency_model.studies.sweep.points import grid
+from latency_model.studies.sweep.points import grid, grid_size
 from latency_model import costs
 
 
 def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | None = None,
-            duration_s: float | None = None) -> tuple[dict, list[Point]]:
+            duration_s: float | None = None, force: bool = False) -> tuple[dict, list[Point]]:
     """The base mapping and the points of a loaded sweep file (:func:`.points.load_sweep`),
     with the command line's ``--set`` (every point), ``--vary`` (one more grid block) and
-    ``--duration``. Validates the base; the points are validated by :func:`validate`."""
+    ``--duration``. Validates the base, and refuses a sweep whose total work (its points
+    times the base scenario's work, :func:`latency_model.costs.check_total`) is beyond the
+    bound unless ``force``, before the points are built; the points are validated by
+    :func:`validate`."""
 
     base = read_mapping(spec["scenario"])
     for k, v in spec["set"].items():
@@ -32,10 +36,12 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
         apply_override(base, k, v)
     if duration_s is not None:
         base["duration_s"] = duration_s
-    from_dict(base)
+    scn = from_dict(base)
     blocks = list(spec["blocks"])
+    n = math.prod(len(b) for b in blocks if b) * (grid_size(vary) if vary else 1)
+    costs.check_total(n, costs.estimate(scn), force=force)
     if vary:
-        blocks.append(grid(vary))
+        blocks.append(grid(vary, "--vary"))
     varied = combine(*blocks)
     set_keys = set(spec["set"]) | set(sets or {})
     clash = sorted(set_keys & set(varied[0]))
@@ -44,17 +50,56 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
     return base, make_points(base, varied, seeds=spec["seeds"], sweep_seed=spec["seed"])
 
 
-def validate(base: dict, points: list[Point], *, force: bool = False) -> None:
-    """Every point validates and is within the work bounds (before any runs)."""
+def validate(base: dict, points, *, force: bool = False, progress: bool = False, n_points: int | None = None,
+             what: str = "the sweep") -> None:
+    """Every point validates and is within the work bounds, and so is their total (before
+    any runs).
 
+    Parameters
+    ----------
+    base : dict
+        The scenario mapping every point starts from.
+    points : iterable of Point or of dict
+        The points (their overrides, for a dict); read once, one at a time.
+    force : bool
+        Accept work beyond the bounds (``--force``).
+    progress : bool
+        A tqdm bar on stderr while validating.
+    n_points : int, optional
+        How many points there are (the bar's total; default ``len(points)``).
+    what : str
+        The study in words, for the total's message.
+
+    Raises
+    ------
+    ScenarioError
+        The first ten problems, each naming its point; or the total beyond the bound,
+        as soon as the points validated so far add up to more.
+    """
+    total = n_points if n_points is not None else len(points)
+    bar = progress_bar(total, 0, progress, unit="point", desc="validating")
     errors = []
-    for p in points:
-        try:
-            costs.check_work(from_dict(base, p.overrides), force=force)
-        except ScenarioError as err:
-            errors.extend(f"point {p.index} ({_describe(p.varied)}): {m}" for m in err.messages)
-        if len(errors) >= 10:
-            break
+    events = steps = n = 0
+    try:
+        for i, p in enumerate(points):
+            overrides, label = (p, f"point {i} ({_describe(p)})") if isinstance(p, dict) else \
+                (p.overrides, f"point {p.index} ({_describe(p.varied)})")
+            try:
+                est = costs.check_work(from_dict(base, overrides), force=force)
+                events, steps, n = events + est.events, steps + est.flap_steps, n + 1
+            except ScenarioError as err:
+                errors.extend(f"{label}: {m}" for m in err.messages)
+            if len(errors) >= 10:
+                break
+            if not force and n and costs.total_over(total, events, steps):
+                # The points so far already add up to more than the whole sweep may ask for.
+                costs.check_total(total, costs.WorkEstimate(0, events // n, steps // n, 0, ""),
+                                  what=what)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
     if errors:
         raise ScenarioError(errors)
 
