@@ -78,9 +78,28 @@ class _Out:
 
 
 def _error(lines) -> int:
+    # Escaped: a value from the user (a path, a key) with a newline or a terminal escape
+    # prints as one inert line and cannot forge another "error:" line.
     for ln in lines:
-        print(f"latency-model: error: {ln}", file=sys.stderr)
+        print(f"latency-model: error: {fileio.shown(ln)}", file=sys.stderr)
     return 2
+
+
+def _write_outputs(out_dir, command: str, write, flag: str = "--out"):
+    """Clear the files the previous command wrote into ``out_dir`` (its manifest's), call
+    ``write()`` (which returns the paths it wrote), and record them in a new manifest.
+    Returns the paths, or an exit code after a one-line error."""
+    try:
+        fileio.clear_outputs(out_dir, keep_if="sweep" if command == "sweep" else None)
+        written = write()
+        fileio.record_outputs(out_dir, written, command)
+    except OSError as err:
+        return _error([fileio.os_error_message(err, flag, out_dir)])
+    return written
+
+
+def _wrote(paths) -> str:
+    return ", ".join(fileio.shown(p) for p in paths)
 
 
 def _quiet_on_broken_pipe(fn):
@@ -168,12 +187,11 @@ def _run(args, scn, out: _Out) -> int:
         out.result(format_summary(result.summary))
     if args.out is not None:
         out.restart()
-        try:
-            written = result.write(args.out)
-        except OSError as err:
-            return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+        written = _write_outputs(args.out, "run", lambda: result.write(args.out))
+        if isinstance(written, int):
+            return written
         out.stage("write")
-        out.chatter(f"wrote {', '.join(str(p) for p in written)}")
+        out.chatter(f"wrote {_wrote(written)}")
     return 0
 
 
@@ -255,12 +273,14 @@ def _table(args, overrides, out: _Out) -> int:
                      progress=not out.quiet and sys.stderr.isatty())
     out.stage("sweep")
     out.result(format_delay_table(df.to_dict(orient="records")))
-    try:
-        paths = sweep.write_tables(df, args.out, own=own_configuration(base, list(vary)))
-    except OSError as err:
-        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    def write():
+        return sweep.write_tables(df, args.out, own=own_configuration(base, list(vary)))
+
+    paths = _write_outputs(args.out, "table", write)
+    if isinstance(paths, int):
+        return paths
     out.stage("write")
-    out.chatter(f"wrote {', '.join(str(p) for p in paths)}")
+    out.chatter(f"wrote {_wrote(paths)}")
     return 0
 
 
@@ -277,21 +297,35 @@ def _sweep(args, overrides, out: _Out) -> int:
     out.stage("load")
     meta = {"sweep_file": str(args.sweep_file), "seeds": spec["seeds"], "seed": spec["seed"],
             "limits": spec["limits"]}
-    try:
+    box: dict = {}
+
+    def write():
         df, new, paths = sweep.run_sweep(base, points, args.out, limits=spec["limits"], scheduler=args.scheduler,
                                          workers=args.workers, progress=not out.quiet and sys.stderr.isatty(),
                                          max_points=args.max_points, meta=meta)
+        box.update(df=df, new=new)
+        return [*paths, args.out / "manifest.json", "points/"]
+
+    try:
+        paths = _write_outputs(args.out, "sweep", write)
     except KeyboardInterrupt:
-        print(f"latency-model: interrupted; the finished points are kept in {args.out}: run the same command "
-              f"again to resume", file=sys.stderr)
+        try:
+            fileio.record_outputs(args.out, [args.out / n for n in ("manifest.json", "results.csv",
+                                                                    "results.parquet")] + ["points/"], "sweep")
+        except OSError:
+            pass
+        print(f"latency-model: interrupted; the finished points are kept in {fileio.shown(args.out)}: run the same "
+              f"command again to resume", file=sys.stderr)
         return 130
-    except OSError as err:
-        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+    if isinstance(paths, int):
+        return paths
+    paths = paths[:-2]
+    df, new = box["df"], box["new"]
     out.stage("sweep")
     left = len(points) - len(df)
     out.result(f"sweep           {len(points)} points: {new} run now, {len(df)} done"
                + (f", {left} to go (run again to resume)" if left else ""))
-    out.chatter(f"wrote {', '.join(str(p) for p in paths)} (and {len(df)} point files in {args.out / 'points'})")
+    out.chatter(f"wrote {_wrote(paths)} (and {len(df)} point files in {fileio.shown(args.out / 'points')})")
     return 0
 
 
@@ -318,11 +352,10 @@ def _loop(args, overrides, out: _Out) -> int:
         out.result(json.dumps(study.as_json(), indent=2))
     else:
         out.result(study.text())
-    try:
-        written = [study.write(args.out)] + loop_pngs(study, args.out)
-    except OSError as err:
-        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
-    out.chatter(f"wrote {', '.join(str(p) for p in written)}")
+    written = _write_outputs(args.out, "loop", lambda: [study.write(args.out)] + loop_pngs(study, args.out))
+    if isinstance(written, int):
+        return written
+    out.chatter(f"wrote {_wrote(written)}")
     return 0
 
 
@@ -366,7 +399,7 @@ def _faults(args, overrides, out: _Out) -> int:
             lines.append(f"delay ({r['run']}): " + (f"{r.get('recommended_model')} tau = {tau * 1e6:.1f} us"
                                                     if tau is not None else f"no fit ({r.get('error', '')})"))
         out.result("\n".join(lines))
-    try:
+    def write():
         written = write_fault_table(rows, args.out)
         written.append(write_json(result.summary.as_dict(), args.out / "summary.json"))
 
@@ -375,10 +408,13 @@ def _faults(args, overrides, out: _Out) -> int:
                                           own_label="the baseline run (the scenario without its [[faults]])"))
 
         written.extend(fault_pngs(result, args.out))
-    except OSError as err:
-        return _error([f"--out {args.out}: cannot write ({err.strerror})"])
+        return written
+
+    written = _write_outputs(args.out, "faults", write)
+    if isinstance(written, int):
+        return written
     out.stage("write")
-    out.chatter(f"wrote {', '.join(str(p) for p in written)}")
+    out.chatter(f"wrote {_wrote(written)}")
     return 0
 
 
@@ -402,12 +438,12 @@ def _budget(args, overrides, out: _Out) -> int:
     else:
         out.result(format_report(rep))
     if args.plot is not None:
-        try:
-            written = budget_pngs(budget_figure_data(base, rep), args.plot)
-        except OSError as err:
-            return _error([f"--plot {args.plot}: cannot write ({err.strerror})"])
+        written = _write_outputs(args.plot, "budget", lambda: budget_pngs(budget_figure_data(base, rep), args.plot),
+                                 flag="--plot")
+        if isinstance(written, int):
+            return written
         out.stage("plot")
-        out.chatter(f"wrote {', '.join(str(p) for p in written)}")
+        out.chatter(f"wrote {_wrote(written)}")
     return 0
 
 

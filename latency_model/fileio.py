@@ -5,13 +5,21 @@
 * :func:`atomic_open`, :func:`write_text`, :func:`write_bytes` write through a temporary file in the same
   directory and ``os.replace``, so a symbolic link planted at the destination is replaced, never followed,
   and a failed write leaves the old file as it was; every output of the package goes through them;
-* :func:`check_out_dir` checks an output directory before a run starts.
+* :func:`check_out_dir` checks an output directory before a run starts (its name's length
+  included: a component of more than :data:`NAME_MAX` bytes or a path of more than
+  :data:`PATH_MAX` is refused with that reason, not an ``OSError``);
+* :func:`clear_outputs` and :func:`record_outputs` keep a manifest of the files a command
+  wrote into an output directory (:data:`OUTPUT_MANIFEST`), so that a rerun into the same
+  directory first removes the files of the run before it (never a mix of two runs) and
+  never touches a file the tool did not write;
+* :func:`os_error_message` turns an ``OSError`` into one line naming the path.
 
 Each problem raises :class:`~latency_model.errors.ScenarioError` naming the path and what is allowed.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import tempfile
@@ -77,6 +85,48 @@ def read_text_bounded(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
 
 
 
+#: Longest file-name component [byte] (Linux ``NAME_MAX``; most file systems).
+NAME_MAX = 255
+#: Longest path [byte] (Linux ``PATH_MAX``, the terminating NUL excluded).
+PATH_MAX = 4095
+#: The manifest of the files a command wrote into its output directory (JSON:
+#: ``{"format", "command", "files": [relative names]}``; a name ending in ``/`` is a
+#: directory of the command's own files).
+OUTPUT_MANIFEST = ".latency_model_manifest.json"
+#: The manifest's format.
+OUTPUT_MANIFEST_FORMAT = "latency_model.outputs/1"
+
+
+def shown(text) -> str:
+    """``text`` with every non-printable character escaped (``\\n``, ``\\x1b``), so
+    that a path or a value from the user prints as one inert line."""
+    s = str(text)
+    return s if s.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
+
+
+def os_error_message(err: OSError, flag: str, out) -> str:
+    """One line for an ``OSError`` met writing into ``out`` (the flag, the path, the reason)."""
+    # os.replace(temporary, target) names the target second: the file the user asked for.
+    path = err.filename2 if getattr(err, "filename2", None) is not None else err.filename
+    where = f" {shown(path)}" if path is not None else ""
+    reason = err.strerror or type(err).__name__
+    if path is not None and Path(os.fsdecode(path)).is_dir() and not Path(os.fsdecode(path)).is_symlink():
+        reason = f"{reason}: a directory is where this file belongs"
+    return f"{flag} {shown(out)}: cannot write{where} ({reason})"
+
+
+def _check_length(s: str, flag: str) -> None:
+    raw = os.fsencode(s)
+    if len(raw) > PATH_MAX:
+        raise _error(f"{flag} = {shown(s[:40])}... ({len(raw)} bytes): the path is too long (allowed at most "
+                     f"{PATH_MAX} bytes)")
+    for part in raw.split(b"/"):
+        if len(part) > NAME_MAX:
+            raise _error(f"{flag} = {shown(s[:40])}...: a component of {len(part)} bytes "
+                         f"({shown(os.fsdecode(part[:20]))}...) is too long (allowed at most {NAME_MAX} bytes "
+                         f"per name)")
+
+
 def check_out_dir(text: str | os.PathLike | None, flag: str = "--out") -> Path | None:
     """Check an output directory before the run; returns it as a Path.
 
@@ -93,6 +143,14 @@ def check_out_dir(text: str | os.PathLike | None, flag: str = "--out") -> Path |
                      f"directory; use {flag} . for that)")
     if "\0" in s:
         raise _error(f"{flag} = {s!r}: a path cannot contain a NUL character")
+    _check_length(s, flag)
+    try:
+        return _check_out_path(s, flag)
+    except OSError as err:  # a loop of links, a permission denied on a parent, ...
+        raise _error(f"{flag} = {s!r}: cannot use it ({err.strerror or type(err).__name__})") from None
+
+
+def _check_out_path(s: str, flag: str) -> Path:
     p = Path(s)
     if p.is_symlink() and not p.exists():
         raise _error(f"{flag} = {s!r}: a symbolic link to nothing ({os.readlink(p)!r})")
@@ -175,3 +233,105 @@ def write_bytes(path, data: bytes) -> Path:
         f.write(data)
     return Path(path)
 
+
+
+def _read_manifest(out: Path) -> dict | None:
+    """The output manifest in ``out`` if it is one (a table with a list of relative names),
+    else None: a missing, unreadable or tampered manifest lists nothing to remove."""
+    m = out / OUTPUT_MANIFEST
+    if m.is_symlink() or not m.is_file():
+        return None
+    try:
+        data = json.loads(read_text_bounded(m))
+    except (ScenarioError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("format") != OUTPUT_MANIFEST_FORMAT:
+        return None
+    files = data.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return data
+
+
+def _ours(name: str) -> bool:
+    """A manifest entry names a file inside the directory (no absolute path, no ``..``)."""
+    parts = name.rstrip("/").split("/")
+    return bool(name) and not name.startswith("/") and all(p not in ("", ".", "..") for p in parts)
+
+
+def clear_outputs(out_dir, *, keep_if: str | None = None) -> list[str]:
+    """Remove from ``out_dir`` the files the previous command wrote there (its manifest's),
+    and the manifest.
+
+    Only names the manifest lists are removed, and only regular files and symbolic links
+    (a link is removed, never followed); a directory entry (``points/``) loses its
+    ``*.json`` files and is removed when empty. Files the tool did not write stay.
+
+    Parameters
+    ----------
+    out_dir : path
+        The output directory (need not exist).
+    keep_if : str, optional
+        A command whose outputs are kept (``"sweep"``: a sweep resumes from its own files).
+
+    Returns
+    -------
+    list of str
+        The names removed.
+    """
+    out = Path(out_dir)
+    data = _read_manifest(out) if out.is_dir() else None
+    if data is None or (keep_if is not None and data.get("command") == keep_if):
+        return []
+    removed = []
+    for name in data["files"]:
+        if not _ours(name):
+            continue
+        p = out / name.rstrip("/")
+        if name.endswith("/"):
+            if p.is_dir() and not p.is_symlink():
+                for f in p.glob("*.json"):
+                    if f.is_file() or f.is_symlink():
+                        f.unlink()
+                try:
+                    p.rmdir()
+                except OSError:
+                    pass  # not empty: files the tool did not write stay
+                removed.append(name)
+        elif p.is_symlink() or p.is_file():
+            p.unlink()
+            removed.append(name)
+    (out / OUTPUT_MANIFEST).unlink()
+    return removed
+
+
+def record_outputs(out_dir, paths, command: str) -> Path:
+    """Write the manifest of the files ``command`` wrote into ``out_dir`` (atomically).
+
+    Parameters
+    ----------
+    out_dir : path
+        The output directory.
+    paths : iterable of path or str
+        The files written (inside ``out_dir``); a str ending in ``/`` is a directory of
+        the command's own files.
+    command : str
+        The command that wrote them (``run``, ``table``, ``sweep``, ...).
+
+    Returns
+    -------
+    Path
+        The manifest.
+    """
+    out = Path(out_dir)
+    names = []
+    for p in paths:
+        tail = "/" if isinstance(p, str) and p.endswith("/") else ""
+        try:
+            rel = Path(p).absolute().relative_to(out.absolute()).as_posix()
+        except ValueError:
+            continue  # not inside out_dir
+        if rel + tail not in names:
+            names.append(rel + tail)
+    body = {"format": OUTPUT_MANIFEST_FORMAT, "command": command, "files": names}
+    return write_text(out / OUTPUT_MANIFEST, json.dumps(body, indent=1) + "\n")
