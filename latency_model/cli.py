@@ -302,7 +302,9 @@ def _sweep(args, overrides, out: _Out) -> int:
     def write():
         df, new, paths = sweep.run_sweep(base, points, args.out, limits=spec["limits"], scheduler=args.scheduler,
                                          workers=args.workers, progress=not out.quiet and sys.stderr.isatty(),
-                                         max_points=args.max_points, meta=meta)
+                                         max_points=args.max_points, meta=meta,
+                                         warn=lambda text: print(f"latency-model: warning: {fileio.shown(text)}",
+                                                                 file=sys.stderr))
         box.update(df=df, new=new)
         return [*paths, args.out / "manifest.json", "points/"]
 

@@ -35,7 +35,7 @@ from latency_model.studies.sweep.points import canonical, derived_seed, point_id
 from latency_model.results import delay_row
 from latency_model.results.run import run
 from latency_model.studies.sweep.rows import des_row
-from latency_model.studies.sweep.rows import sweep_row
+from latency_model.studies.sweep.rows import row_problem, sweep_row
 from latency_model import fileio
 from latency_model.results import clean_json
 import threading
@@ -207,9 +207,12 @@ class Store:
         Anything else the manifest should say (the sweep file, the seed policy).
     """
 
-    def __init__(self, out_dir, base: dict, points: list[Point], meta: dict | None = None):
+    def __init__(self, out_dir, base: dict, points: list[Point], meta: dict | None = None, warn=None):
         self.dir = Path(out_dir)
         self.points = points
+        #: ``warn(text)`` is told of each file of the store that is read and refused (a
+        #: tampered manifest, a point file that is not a valid row: the point runs again).
+        self.warn = warn or (lambda text: None)
         self.manifest = {"format": STORE_FORMAT, "fingerprint": _fingerprint(base, points),
                          **(meta or {}), "base": base,
                          "points": [{"index": p.index, "id": p.id, "varied": p.varied, "overrides": p.overrides}
@@ -230,9 +233,16 @@ class Store:
                                  f"link; a sweep writes only its own files there"])
         if man.exists():
             try:
-                old = json.loads(man.read_text())
-            except (OSError, ValueError):
-                old = {}
+                old = json.loads(fileio.read_text_bounded(man, MAX_STORE_FILE_BYTES))
+            except (ScenarioError, ValueError):
+                old = None
+            if not isinstance(old, dict) or not isinstance(old.get("fingerprint"), str):
+                # Unreadable or tampered: it says nothing about which sweep is here. The
+                # point files are still checked one by one (a file's name is its point's
+                # hash, and its contents are validated), so it is rewritten.
+                self.warn(f"{man}: not a sweep manifest (a {type(old).__name__ if old is not None else 'null'}); "
+                          f"written again")
+                old = {"fingerprint": self.manifest["fingerprint"]}
             if old.get("fingerprint") != self.manifest["fingerprint"]:
                 raise ScenarioError([f"--out {self.dir}: holds a different sweep (its manifest.json does not match "
                                      f"this one's base scenario and points): give a new --out, or empty it"])
@@ -241,15 +251,22 @@ class Store:
             json.dump(self.manifest, f, indent=1)
         done = {}
         ids = {p.id for p in self.points}
-        for path in self.points_dir.glob("*.json"):
+        for path in sorted(self.points_dir.glob("*.json")):
             if path.is_symlink() or path.stem not in ids:
                 continue
+            problem = None
             try:
-                rec = json.loads(path.read_text())
-            except (OSError, ValueError):
-                continue  # cannot happen with atomic writes; redo the point if it does
-            if rec.get("id") == path.stem:
+                rec = json.loads(fileio.read_text_bounded(path, MAX_STORE_FILE_BYTES))
+            except ScenarioError as err:
+                problem = err.messages[0]
+            except ValueError as err:
+                problem = f"not JSON ({err})"
+            else:
+                problem = _record_problem(rec, path.stem)
+            if problem is None:
                 done[path.stem] = rec["row"]
+            else:
+                self.warn(f"{path}: {problem}; the point runs again")
         return done
 
     def put(self, point: Point, row: dict) -> None:
@@ -268,6 +285,27 @@ class Store:
         with fileio.atomic_open(paths[1], "wb") as f:
             df.to_parquet(f, index=False)
         return paths
+
+
+#: Largest file of a sweep's store read back [byte]: a point file is a few kB; a manifest
+#: holds every point (about 200 B each, at most a million points).
+MAX_STORE_FILE_BYTES = 1 << 28
+
+
+def _record_problem(rec, point_id_: str) -> str | None:
+    """Why a point file's contents are not a finished point's record (None if they are)."""
+    if not isinstance(rec, dict):
+        return f"a {type(rec).__name__ if rec is not None else 'null'}, not a point record"
+    if rec.get("id") != point_id_:
+        return f"its id {shown_id(rec.get('id'))} is not its name's"
+    if "row" not in rec:
+        return "it has no row"
+    return row_problem(rec["row"])
+
+
+def shown_id(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _fingerprint(base: dict, points: list[Point]) -> str:

@@ -12,6 +12,7 @@ from latency_model.results import ROW_KEYS, delay_row
 from latency_model.studies.budget.search import budget
 from latency_model.scenario import apply_override
 import copy
+import math
 
 #: Timing columns, from the run's summary (see the README, "Outputs").
 TIMING_COLUMNS = (
@@ -98,3 +99,66 @@ def des_row(base: dict, overrides: dict) -> dict:
         "des_binding_min_baud": lim["min_baud"].binding.get("constraint"),
         "des_confirmed": all(c.confirmed for c in lim.values() if c.value is not None),
     }
+
+
+#: Columns that count things: whole numbers >= 0 in every valid row.
+COUNT_COLUMNS = ("triggers", "frames", "overruns", "collisions", "reply_timeouts", "frames_incomplete",
+                 "lost_pulses")
+
+
+def _value_problem(key: str, v) -> str | None:
+    """Why ``v`` cannot be a value of a row (None if it can): plain JSON values only,
+    numbers finite (a row on disk is written with ``allow_nan=False``)."""
+    stack = [v]
+    while stack:
+        x = stack.pop()
+        if x is None or isinstance(x, (bool, str)):
+            continue
+        if isinstance(x, (int, float)):
+            if isinstance(x, float) and not math.isfinite(x):
+                return f"{key} = {x!r} is not a finite number"
+            continue
+        if isinstance(x, list):
+            stack.extend(x)
+        elif isinstance(x, dict):
+            stack.extend(x.values())
+        else:
+            return f"{key} is a {type(x).__name__}, not a JSON value"
+    return None
+
+
+def row_problem(row) -> str | None:
+    """Why ``row`` (read back from a sweep's point file) is not a row :func:`sweep_row` or
+    :func:`delay_row` could have made, or None if it could be.
+
+    A row is a table of named plain values with finite numbers; a run's row has every
+    timing column, and its counts (:data:`COUNT_COLUMNS`) are whole numbers >= 0; a
+    point the model could not build is a row with an ``error`` text.
+
+    Parameters
+    ----------
+    row : object
+        The ``row`` entry of a point file, as JSON read it.
+
+    Returns
+    -------
+    str or None
+        The first problem, in words.
+    """
+    if not isinstance(row, dict):
+        return f"the row is {type(row).__name__ if row is not None else 'null'}, not a table"
+    for k, v in row.items():
+        problem = _value_problem(str(k), v)
+        if problem is not None:
+            return problem
+    if "error" in row:
+        return None if isinstance(row["error"], str) else "error is not a text"
+    missing = [c for c in TIMING_COLUMNS if c not in row]
+    if missing:
+        return f"the row has no {missing[0]!r} (and {len(missing) - 1} more columns missing)" if len(missing) > 1 \
+            else f"the row has no {missing[0]!r}"
+    for c in COUNT_COLUMNS:
+        v = row[c]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            return f"{c} = {v!r}: a count must be a whole number >= 0"
+    return None

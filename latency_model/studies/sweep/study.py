@@ -110,14 +110,15 @@ def _describe(varied: dict) -> str:
 
 def run_sweep(base: dict, points: list[Point], out_dir, *, limits: str = "summary", scheduler: str | None = None,
               workers: int | None = None, progress: bool = False, max_points: int | None = None,
-              meta: dict | None = None) -> tuple[pd.DataFrame, int, list]:
+              meta: dict | None = None, warn=None) -> tuple[pd.DataFrame, int, list]:
     """Run the points not yet in ``out_dir`` and write the results tables.
 
     Returns ``(results, n_new, paths)``: the tidy table of every finished point (in point
     order), how many ran now, and the files written. ``max_points`` stops after that many
-    new points (the rest resume on the next run).
+    new points (the rest resume on the next run). ``warn(text)`` is told of each file of
+    the store refused on resume (its point runs again).
     """
-    store = Store(out_dir, base, points, meta)
+    store = Store(out_dir, base, points, meta, warn=warn)
     done = store.open()
     todo = [p for p in points if p.id not in done]
     if max_points is not None:
