@@ -21,6 +21,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from dataclasses import asdict
 from importlib.util import find_spec
 
@@ -122,8 +123,34 @@ def _quiet_on_broken_pipe(fn):
     return wrapper
 
 
-@_quiet_on_broken_pipe
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Show a warning as one line of the tool's own (no source line, no file path):
+    ``latency-model: warning: <message> (<category>)``."""
+    text = str(message).splitlines()[0] if str(message) else category.__name__
+    print(f"latency-model: warning: {fileio.shown(text)} ({category.__name__})", file=file or sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The ``latency-model`` command (see the module docstring); returns the exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program's name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input (one line per problem on stderr), 130 on an
+        interrupted sweep, 141 when stdout's reader went away.
+    """
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        return _main(argv)
+
+
+@_quiet_on_broken_pipe
+def _main(argv: list[str] | None = None) -> int:
     ap = arguments.parser()
     args = ap.parse_args(argv)
     quiet = args.quiet or args.sub_quiet
