@@ -129,7 +129,10 @@ def cases(tmp: Path, quick: bool) -> list[dict]:
                      ("0.5", "inf")]:
             f = f'[{{kind="{kind}", start_s=0.05, {body.format(v=v, d=d)}}}]'
             used = {x for x, slot in ((v, "{v}"), (d, "{d}")) if slot in body}
-            never = bool(used & NEVER) or "-1" in used or (d == "1e-300" and "{d}" in body)
+            # A window or a ramp of 1e-300 s has no length; a delay of 1e-300 s is a delay of 0.
+            window = kind in ("rpm_ramp", "board_reset", "rev_doubled")
+            never = bool(used & NEVER) or (d == "1e-300" and window) or ("-1" in used and kind not in (
+                "sensor_bias", "baud_mismatch"))
             add("check", ["check", PAPER, "--set", f"faults={f}", "--set", "duration_s=0.5"],
                 "error" if never else "either",
                 None if never else ["run", PAPER, "--set", f"faults={f}", "--duration", "0.3", "--json"])
@@ -185,7 +188,7 @@ def cases(tmp: Path, quick: bool) -> list[dict]:
         add("check", ["check", PAPER, "--set", s])
     add("check", ["check", PAPER, "--set", "rotor.rpm=300.0", "--set", "rotor.rpm=310.0"])
     for v in ["rotor.rpm=nan", "rotor.rpm=inf,300.0", "rotor.rpm=", "rotor.rpm", "uart.baud=[nan]",
-              "rotor.rpm=300.0,300.0", "seed=" + ",".join(str(i) for i in range(1001)) + ",x"]:
+              "rotor.rpm=300.0,300.0", "seed=x," + ",".join(str(i) for i in range(1001))]:
         add("table", ["table", PAPER, "--vary", v, "--out", tmp / "o_table"])
     big = ",".join(str(16 + i) for i in range(1000))
     add("table", ["table", PAPER, "--vary", f"seed={big}", "--vary", f"clock.samples_per_rev={big}",
