@@ -60,10 +60,11 @@ MAX_SIGNAL = 1.0e4
 
 
 #: Slowest turning rotor speed accepted [rpm]: 0 is a stopped rotor; a turning rotor goes at
-#: least 1 rpm (a rev a minute). Slower speeds are far below what the hub's timer can time
-#: (131.6 rpm with the paper's clock, then treated as stopped) and, at 1e-300 rpm, underflow
-#: the observer's poles (a division by zero).
-MIN_TURNING_RPM = 1.0
+#: least 0.01 rpm (a rev in 100 min, a rotor turned by hand or on a turning gear for a
+#: calibration). Slower speeds are far below what the hub's timer can time (131.6 rpm with
+#: the paper's clock, then treated as stopped) and, at 1e-300 rpm, underflow the observer's
+#: poles (a division by zero).
+MIN_TURNING_RPM = 0.01
 #: Fastest rotor speed accepted [rpm]: a 10-rev/s model rotor and more.
 MAX_RPM = 3000.0
 #: Slowest instruction clock of a board or baud generator [Hz]: 100 kHz. The dsPIC33F runs
@@ -136,7 +137,7 @@ Signal = Annotated[float, Field(ge=-MAX_SIGNAL, le=MAX_SIGNAL)]
 class Rotor(_Section):
     """The rotor and its speed."""
 
-    rpm: float = Field(300.0, ge=0, le=MAX_RPM, description="rotor speed [rpm]: 0 (stopped) or 1 to 3000; "
+    rpm: float = Field(300.0, ge=0, le=MAX_RPM, description="rotor speed [rpm]: 0 (stopped) or 0.01 to 3000; "
                                                           "paper: 300 rpm nominal")
     rpm_profile: list[Annotated[list[float], Field(min_length=2, max_length=2)]] | None = Field(
         None, max_length=MAX_PROFILE_POINTS,

@@ -37,8 +37,8 @@ def refused(overrides, data=None) -> str:
 
 # -- 1. physically meaningful bounds ---------------------------------------------------------------
 @pytest.mark.parametrize("key, value, text", [
-    ("rotor.rpm", 1e-300, "allowed 0 (stopped) or 1 to 3000 rpm"),
-    ("rotor.rpm", 0.5, "allowed 0 (stopped)"),
+    ("rotor.rpm", 1e-300, "allowed 0 (stopped) or 0.01 to 3000 rpm"),
+    ("rotor.rpm", 0.005, "allowed 0 (stopped)"),
     ("rotor.rpm_profile", [[0.0, 300.0], [1e-300, 200.0]], "by at least 1e-06 s"),
     ("rotor.rpm_profile", [[0.0, 300.0], [1.0, 1e-300]], "rpm_profile[1][1] = 1e-300"),
     ("boards.1.fcy_hz", 1e-300, "greater than or equal to 100000"),
@@ -56,7 +56,7 @@ def test_values_that_underflow_the_model_are_refused_with_key_value_and_range(ke
 
 
 def test_the_slowest_turning_rotor_and_a_stopped_one_are_accepted():
-    assert from_dict(TIMING, {"rotor.rpm": MIN_TURNING_RPM, "duration_s": 1.0}).rotor.rpm == 1.0
+    assert from_dict(TIMING, {"rotor.rpm": MIN_TURNING_RPM, "duration_s": 1.0}).rotor.rpm == 0.01
     assert from_dict(TIMING, {"rotor.rpm": 0.0, "duration_s": 1.0}).rotor.rpm == 0.0
 
 
@@ -293,5 +293,6 @@ def test_a_warning_is_one_line_of_the_tools_own(capsys):
 
 def test_check_refuses_what_run_would_crash_on_through_the_cli(capsys):
     assert cli.main(["check", str(PAPER), "--set", "rotor.rpm=1e-300"]) == 2
-    assert capsys.readouterr().err == "latency-model: error: rotor.rpm = 1e-300: allowed 0 (stopped) or 1 to 3000 rpm\n"
+    assert capsys.readouterr().err == ("latency-model: error: rotor.rpm = 1e-300: allowed 0 (stopped) or 0.01 to "
+                                       "3000 rpm\n")
     assert resolve(PAPER, {"rotor.rpm": 1.0}).rotor.rpm == 1.0

@@ -30,7 +30,7 @@ MAX_TIME_S = 1.0e5
 MIN_WINDOW_S = 1.0e-9
 #: Slowest turning rotor speed a speed fault may set [rpm] (0 stops the rotor), as
 #: ``rotor.rpm`` (:data:`latency_model.scenario.MIN_TURNING_RPM`).
-MIN_TURNING_RPM = 1.0
+MIN_TURNING_RPM = 0.01
 #: Bound on a sensor fault's value, in its own unit ([g], [g/s], [g RMS], hub: [count]):
 #: far beyond any accelerometer's full scale, so nothing overflows.
 MAX_SENSOR_VALUE = 1.0e4
@@ -217,7 +217,7 @@ class RpmStep(_Fault):
     """The rotor speed steps to ``value`` [rpm] at ``start_s`` (back at the end of the window if ``duration_s``)."""
     TARGET = "rotor"
     kind: Literal["rpm_step"]
-    value: float = Field(ge=0, le=3000, description="rotor speed after the step [rpm]: 0 or 1 to 3000")
+    value: float = Field(ge=0, le=3000, description="rotor speed after the step [rpm]: 0 or 0.01 to 3000")
 
     @field_validator("value")
     @classmethod
@@ -229,7 +229,7 @@ class RpmRamp(_Fault):
     """A linear ramp of the rotor speed to ``value`` [rpm] over ``duration_s`` (required), then held."""
     TARGET = "rotor"
     kind: Literal["rpm_ramp"]
-    value: float = Field(ge=0, le=3000, description="rotor speed at the end of the ramp [rpm]: 0 or 1 to 3000")
+    value: float = Field(ge=0, le=3000, description="rotor speed at the end of the ramp [rpm]: 0 or 0.01 to 3000")
 
     @field_validator("value")
     @classmethod
