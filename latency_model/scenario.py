@@ -124,6 +124,10 @@ class _Section(StrictModel):
 #: than a bit at the fastest UART; shorter ones underflow the model's arithmetic.
 MIN_STEP_S = 1.0e-6
 
+#: Shortest run [s]: a millisecond. Every run has the frame of the trigger at t = 0; a
+#: duration of 1e-320 s underflows the sample times (NaN in the A/D counts).
+MIN_DURATION_S = 1.0e-3
+
 #: A latency of the firmware or the host [s]: at most 10 ms, longer than any interrupt
 #: or observer update on a dsPIC, short enough to stay inside the run's drain.
 MAX_LATENCY_S = 0.01
@@ -723,7 +727,8 @@ class Scenario(_Section):
 
     name: str = Field("scenario", max_length=200, description="the scenario's name (printable characters)")
     description: str = Field("", max_length=10_000)
-    duration_s: float = Field(30.0, gt=0, le=3600, description="simulated time [s]; paper: ~30 s")
+    duration_s: float = Field(30.0, ge=MIN_DURATION_S, le=3600,
+                              description="simulated time [s], 1 ms to 1 h; paper: ~30 s")
     seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")
     rotor: Rotor = Field(default_factory=Rotor)
     clock: Clock = Field(default_factory=Clock)
@@ -774,7 +779,6 @@ class Scenario(_Section):
         if self.observer.blade > self.rotor.blades:
             raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
         self._physically_consistent()
-        self._at_least_one_frame()
         self._fit_chirps()
         self._control_consistent()
         check_faults(self)
@@ -893,17 +897,6 @@ class Scenario(_Section):
         if c.timer_hz < c.fallback_hz:
             raise ValueError(f"clock.timer_hz = {c.timer_hz:g}: slower than the free-running rate "
                              f"clock.fallback_hz = {c.fallback_hz:g}; it must tick at least once per sample")
-
-    def _at_least_one_frame(self) -> None:
-        """A run shorter than one sample period has no whole frame to summarise (its slacks
-        are undefined and its A/D counts NaN): refuse it."""
-        c = self.clock
-        rpm = self.rotor.breakpoints()[0][1]
-        period_s = 60.0 / rpm / c.samples_per_rev if rpm > c.min_rpm else 1.0 / c.fallback_hz
-        if self.duration_s < period_s:
-            raise ValueError(f"duration_s = {self.duration_s!r}: shorter than one frame ({period_s:.6g} s at "
-                             f"{rpm:g} rpm and {c.samples_per_rev} samples/rev); allowed {period_s:.6g} to "
-                             f"3600 s")
 
     def _control_consistent(self) -> None:
         """A closed loop needs the flap model, and a law it can compute. (Also: flap inflow.)"""

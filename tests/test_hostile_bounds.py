@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from latency_model import cli, costs, fileio
 from latency_model.errors import ScenarioError
-from latency_model.scenario import MIN_TURNING_RPM, from_dict, resolve
+from latency_model.scenario import MIN_DURATION_S, MIN_TURNING_RPM, from_dict, resolve
 from latency_model.studies import sweep
 from latency_model.studies.sweep.rows import row_problem
 
@@ -83,15 +83,14 @@ def test_a_port_name_refuses_control_characters():
     assert "control character" in refused({"hub.ports": [{"name": "a\nb"}]})
 
 
-@pytest.mark.parametrize("duration", [1e-320, 1e-3, 3.0e-3])
-def test_a_run_shorter_than_one_frame_is_refused(duration):
-    # 300 rpm, 64 samples/rev: one frame is 60 / 300 / 64 = 3.125 ms.
+@pytest.mark.parametrize("duration", [1e-320, 1e-12, 9.99e-4])
+def test_a_run_shorter_than_a_millisecond_is_refused(duration):
     msg = refused({"duration_s": duration})
-    assert "shorter than one frame (0.003125 s" in msg
+    assert msg == f"duration_s = {duration!r}: Input should be greater than or equal to 0.001"
 
 
-def test_one_frame_is_enough():
-    assert from_dict(TIMING, {"duration_s": 60.0 / 300.0 / 64}).duration_s == 0.003125
+def test_a_millisecond_is_enough():
+    assert from_dict(TIMING, {"duration_s": MIN_DURATION_S}).duration_s == 1e-3
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -103,7 +102,7 @@ def test_property_what_validates_has_a_frame_and_a_finite_estimate(rpm, duration
         assert all("\n" not in m for m in err.messages)
         return
     assert rpm == 0 or rpm >= MIN_TURNING_RPM
-    assert scn.duration_s >= min(scn.nominal_frame_period_s, 1.0 / scn.clock.fallback_hz)
+    assert scn.duration_s >= MIN_DURATION_S
     est = costs.estimate(scn)
     assert est.frames >= 1 and math.isfinite(est.memory_bytes)
 
