@@ -263,7 +263,7 @@ def test_a_tampered_store_is_reported_by_name_and_rerun(tmp_path, tamper):
         assert warned[0].startswith(f"{tmp_path / 'manifest.json'}: not a sweep manifest") and new2 == 0
     else:
         assert warned[0].startswith(f"{victim}: ") and warned[0].endswith("the point runs again") and new2 == 1
-    assert df2.drop(columns=[]).equals(df)  # the rerun point's row is the original's
+    assert df2.equals(df)  # the rerun point's row is the original's
     assert (df2["overruns"] >= 0).all()
 
 
