@@ -1,8 +1,8 @@
 """The exported equivalent model where users run it: equivalent_model.m in GNU Octave with its
 control package, equivalent_model.py with python-control, each in its own process.
 
-The check is the paper rig's: its 8 s record recommends τ = 4806.7 µs, whose exact phase at
-2 Hz is −3.4608°; the Padé models must give it, within the phase error the export reports.
+The check is the paper rig's: its 8 s record recommends τ = 4546.6 µs, whose exact phase at
+2 Hz is −3.2735°; the Padé models must give it, within the phase error the export reports.
 The Octave tests skip only when Octave itself is not installed (``.ci/run`` installs Debian's
 ``octave`` and ``octave-control``); a missing control package fails them.
 """
@@ -22,8 +22,8 @@ from table_rows import PAPER_OWN, row
 from latency_model.studies.sweep.table import write_table_exports
 
 F_HZ = 2.0
-#: The paper rig's exact phase at 2 Hz on an 8 s record [deg]: -360 f tau, tau = 4806.7 us.
-PAPER_PHASE_DEG = -3.4608
+#: The paper rig's exact phase at 2 Hz on an 8 s record [deg]: -360 f tau, tau = 4546.6 us.
+PAPER_PHASE_DEG = -3.2735
 
 OCTAVE = shutil.which("octave")
 needs_octave = pytest.mark.skipif(OCTAVE is None, reason="GNU Octave is not installed (apt-get install octave "
@@ -77,7 +77,8 @@ def test_m_file_runs_in_octave_and_its_pade_models_give_the_exact_phase(run_expo
 
 @needs_octave
 def test_table_m_file_runs_in_octave(tmp_path):
-    rows = [row(230400, 64, 6.9902e-3, overruns=1280), row(256000, 48, 5.2869e-3), row(256000, 64, 4.8067e-3)]
+    tau_own_s = 4.8067e-3
+    rows = [row(230400, 64, 6.9902e-3, overruns=1280), row(256000, 48, 5.2869e-3), row(256000, 64, tau_own_s)]
     write_table_exports(pd.DataFrame(rows), tmp_path, own=PAPER_OWN)
     got = octave(tmp_path, "equivalent_model; v = uart_baud_256000__spr_64_continuous_values; "
                            "[m, p] = bode(uart_baud_256000__spr_64_continuous_pade3_sys, 2*pi*2); "
@@ -85,7 +86,7 @@ def test_table_m_file_runs_in_octave(tmp_path):
                            "v{1, 2}, v{2, 1}, v{2, 2}, equivalent_model_excluded{1, 1}, p);")
     assert got[:6] == ["uart_baud_256000__spr_64_continuous", "uart.baud", "256000", "clock.samples_per_rev", "64",
                        "uart_baud_230400__spr_64"]
-    assert round(float(got[6]), 4) == PAPER_PHASE_DEG
+    assert round(float(got[6]), 4) == round(-360.0 * F_HZ * tau_own_s, 4) == -3.4608
 
 
 def test_py_file_runs_with_python_control(run_export, tmp_path):
