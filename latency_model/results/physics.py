@@ -92,7 +92,15 @@ def trace_columns(model, frames) -> ColumnTable:
         out["beta_true_rad"][sl] = b
         out["beta_dot_true_rad_s"][sl] = bd
         out["beta_ddot_true_rad_s2"][sl] = bdd
-        out["beta_true_at_estimate_rad"][sl] = model.flap.state(te[sl], blade, accel=False)[0]
+        te_sl = te[sl]
+        avail = np.isfinite(te_sl)
+        if avail.all():
+            out["beta_true_at_estimate_rad"][sl] = model.flap.state(te_sl, blade, accel=False)[0]
+        else:  # an estimate that never became available (its frame dropped by the host) has no truth then
+            at_estimate = np.full(te_sl.shape, np.nan)
+            if avail.any():
+                at_estimate[avail] = model.flap.state(te_sl[avail], blade, accel=False)[0]
+            out["beta_true_at_estimate_rad"][sl] = at_estimate
     # The columns in their final order, and one DataFrame over them (no reordering copy).
     cols_out = {"frame": rec["frame"], "t_sample_s": t, "estimate_s": te}
     cols_out.update({k: v for k, v in rec.items() if k not in cols_out})

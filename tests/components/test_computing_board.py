@@ -173,3 +173,19 @@ def test_several_blades_on_board(layout):
         assert s["links"]["databus"]["bytes_per_frame"] == 4 + 4 * 4 + 2 * (21 + 13)
     else:
         assert s["links"]["port1"]["bytes_per_frame"] == per_port
+
+
+@pytest.mark.parametrize("fault", [
+    {"kind": "host_overload", "target": "host", "value": 0.004, "start_s": 0.5, "duration_s": 1.0},
+    {"kind": "board_corrupt", "target": "outboard", "rate": 0.01, "start_s": 0.5, "duration_s": 1.0},
+])
+def test_faults_that_cost_estimates_leave_them_without_a_truth_at_availability(fault):
+    """An on-board estimate the host never published has no availability instant: its truth at
+    availability is NaN, the run's results are still made, and the bytes still balance."""
+    r = lm.run(ONBOARD, overrides={"faults": [fault]}, duration_s=2.5)
+    tr = r.trace_table
+    lost = ~np.isfinite(tr["estimate_s"])
+    assert lost.any()
+    assert np.isnan(tr["beta_true_at_estimate_rad"][lost]).all()
+    assert np.isfinite(tr["beta_true_at_estimate_rad"][~lost]).all()
+    assert r.summary["bytes"]["balanced"]
