@@ -4,7 +4,6 @@ import math
 import random
 
 import numpy as np
-import pytest
 import simpy
 
 import latency_model as lm

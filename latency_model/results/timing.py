@@ -106,7 +106,6 @@ def summarize(model, frames) -> TimingSummary:
         frame_period_min = float(np.min(np.diff(trig)))
     else:
         frame_period = frame_period_min = scn.nominal_frame_period_s
-    n_boards = len(model.board_layouts)
     unrelayed = model.hardware.hub.unrelayed  # on-board processing: replies the hub does not relay
     slip_bytes = model.hub_layout.n_bytes + sum(b.layout.n_bytes for b in model.hardware.boards
                                                 if b.index not in unrelayed)

@@ -182,7 +182,6 @@ def test_matrix_pencil_recovers_known_poles():
 
 @pytest.mark.slow
 def test_des_loop_is_stable_below_and_unstable_above_the_delay_model_limit():
-    from latency_model import runner
     from latency_model.studies.loop import data_systems, des_point
 
     scn = resolve(RSF, {}, duration_s=3.0)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from latency_model.results.run import run
-from latency_model.control.linear import (DataSystem, TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit)
+from latency_model.control.linear import TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit
 from latency_model.control.des import actuator_spec, multiblade_state
 from latency_model.control.des.identify import multiblade_decay
 from latency_model.physics.flap import FlapCoefficients
@@ -137,7 +137,6 @@ def test_zero_gain_tpp_loop_flap_is_the_open_loop_one():
 
 def test_the_sample_azimuth_removes_the_rotation():
     from latency_model.studies.loop import multiblade_data_systems
-    from latency_model import runner
 
     r = run(resolve(TPP, {}, duration_s=4.0))
     use = multiblade_data_systems(r.delay, r.summary["multiblade"], OMEGA, "use")
@@ -155,7 +154,6 @@ def test_the_sample_azimuth_removes_the_rotation():
 
 @pytest.mark.slow
 def test_des_tpp_loop_is_stable_below_and_unstable_above_the_recommended_limit():
-    from latency_model import runner
     from latency_model.studies.loop import des_point, multiblade_data_systems
 
     scn = resolve(TPP, {}, duration_s=4.0)

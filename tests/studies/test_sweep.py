@@ -1,6 +1,5 @@
 """Sweeps: point sets, seeds, the sweep file, resume, symlink-safe files, and Dask."""
 
-import json
 import signal
 import socket
 import subprocess
