@@ -25,8 +25,8 @@ PAPER = ROOT / "scenarios" / "paper_2011.toml"
 
 
 def sweep_once(n_points: int, duration_s: float, workers: int) -> float:
-    from latency_model.studies import sweep
     from latency_model.scenario import read_mapping
+    from latency_model.studies import sweep
 
     base = read_mapping(PAPER)
     base["flap"] = {"enabled": False}
@@ -59,8 +59,8 @@ def main() -> None:
                        capture_output=True, text=True)
     cli = time.perf_counter() - t
     assert p.returncode == 0, p.stderr
-    from latency_model.studies.budget.search import budget
     from latency_model.scenario import read_mapping
+    from latency_model.studies.budget.search import budget
 
     t = time.perf_counter()
     rep = budget(read_mapping(PAPER), ["min_baud", "min_achievable_baud"])

@@ -25,6 +25,8 @@ import warnings
 from dataclasses import asdict
 from importlib.util import find_spec
 
+from tqdm import tqdm
+
 from latency_model import arguments, costs, fileio
 from latency_model.errors import ScenarioError
 from latency_model.plots.budget import budget_pngs
@@ -36,12 +38,11 @@ from latency_model.results.run import run as run_scenario
 from latency_model.runner import Model
 from latency_model.scenario import apply_override, from_dict, load, read_mapping, resolve
 from latency_model.studies import sweep
-from latency_model.studies.sweep.table import own_configuration
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
 from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
 from latency_model.studies.loop import loop_study
-from tqdm import tqdm
+from latency_model.studies.sweep.table import own_configuration
 
 #: The ``run`` progress bar appears only once the simulation has taken this long [s of
 #: wall time], so short runs print nothing extra (tqdm's ``delay``).

@@ -17,7 +17,6 @@ from latency_model.errors import ScenarioError
 from latency_model.physics.flap import WINDOW_STEPS, archive_stride
 from latency_model.scenario import DRAIN_S
 
-
 # -- bounds ----------------------------------------------------------------------------
 #: Largest memory a run may ask for without ``--force`` [byte]: 4 GB, a laptop's share.
 MAX_MEMORY_BYTES = 4 * 10**9

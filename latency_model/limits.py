@@ -22,11 +22,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from latency_model.closed_form import CycleParams, cycle_times
-from latency_model.clock import sample_grid
-from latency_model.wire import achievable_at_or_above
 from latency_model.bisection import bisect_geometric, bisect_integer
+from latency_model.clock import sample_grid
+from latency_model.closed_form import CycleParams, cycle_times
 from latency_model.steady_state import SteadyState, periodic_regime
+from latency_model.wire import achievable_at_or_above
 
 #: Search range of the common baud [bit/s] (the schema allows up to 20 Mbaud).
 BAUD_RANGE = (100.0, 20e6)

@@ -14,26 +14,26 @@ import numpy as np
 import simpy
 
 from latency_model.closed_form import CycleParams
-from latency_model.hardware import hardware_from_scenario, observer_spec, sensor_spec
 from latency_model.components.board import Board
-from latency_model.control.des import attach_controller
 from latency_model.components.computing_board import ComputingBoard
+from latency_model.components.host import HostReceiver
 from latency_model.components.hub import Hub
 from latency_model.components.hub_clock import HubClock
-from latency_model.components.host import HostReceiver
 from latency_model.components.links import HalfDuplexBus, SerialLink
 from latency_model.components.rev_source import RevSource
-from latency_model.records import FrameColumns, FrameRecord, Retention
-from latency_model.rotor_speed import RotorSpeed
-from latency_model.scenario import DRAIN_S, Scenario, ScenarioError
+from latency_model.control.des import attach_controller
+from latency_model.faults.inject import Parts, install, node_scales, speed_profile, wrap_source
+from latency_model.faults.schedule import schedule
+from latency_model.hardware import hardware_from_scenario, observer_spec, sensor_spec
+from latency_model.packets import decode_estimate
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import RotorInputs
 from latency_model.physics.observer import KinematicObserver
 from latency_model.physics.sensors import SensorModel
+from latency_model.records import FrameColumns, FrameRecord, Retention
+from latency_model.rotor_speed import RotorSpeed
+from latency_model.scenario import DRAIN_S, Scenario, ScenarioError
 from latency_model.sources import RandomCounts
-from latency_model.faults.inject import Parts, install, node_scales, speed_profile, wrap_source
-from latency_model.faults.schedule import schedule
-from latency_model.packets import decode_estimate
 
 #: Simulated time between two calls of a ``progress`` callback [s].
 PROGRESS_CHUNK_S = 0.5

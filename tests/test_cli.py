@@ -15,9 +15,9 @@ from importlib.metadata import version
 import pytest
 
 import latency_model as lm
-from latency_model.scenario import resolve
-from latency_model.results.run import run
 from latency_model import cli, runner
+from latency_model.results.run import run
+from latency_model.scenario import resolve
 
 #: Top-level packages that ``import latency_model`` and ``latency-model --help`` must not load.
 HEAVY = ("matplotlib", "control", "dask", "distributed", "scipy", "pandas", "pyarrow")

@@ -3,7 +3,8 @@ not import scipy.signal; these tests do)."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import signal
 
 from latency_model.dsp import correlate_full, decimate_fir, first_order_recursion, hann_periodic

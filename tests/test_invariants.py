@@ -2,9 +2,9 @@
 
 import numpy as np
 from hypothesis import given
+from test_closed_form import build, scenario_st
 
 import latency_model as lm
-from test_closed_form import build, scenario_st
 
 
 def byte_intervals(log):

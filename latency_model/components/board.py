@@ -27,8 +27,8 @@ board) and :meth:`Board.add_rx_filter` (a receiver that misses blocks).
 
 from __future__ import annotations
 
-from latency_model.packets import OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format
 from latency_model.components.specs import BoardSpec
+from latency_model.packets import OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format
 
 #: What a command asks of a board (see :meth:`Board._action`).
 _SAMPLE, _REPLY, _SAMPLE_REV = 1, 2, 3

@@ -50,9 +50,9 @@ from __future__ import annotations
 
 from collections import deque
 
-from latency_model.packets import BROADCAST, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format
 from latency_model.clock import timer_ticks
 from latency_model.components.specs import HubSpec
+from latency_model.packets import BROADCAST, OP_REQUEST, OP_SAMPLE, OP_SAMPLE_REV, command_format
 
 
 class _Port:

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from latency_model.packets import Layout
 from latency_model.components.adc import Adc
+from latency_model.packets import Layout
 
 #: Allowed values of the polling trigger and the board trigger (checked in the specs).
 REQUEST_AFTER = ("tx_complete", "fifo_loaded")

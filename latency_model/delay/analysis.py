@@ -16,9 +16,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from latency_model.delay.fit import (INPUT_DYNAMIC_RANGE_DB, XCORR_MAX_STEP_S, FrequencyResponse, HeldSignal, ShiftHeld,
-                                     fit_frequency_domain_aligned, fit_time_domain_linearized, fit_xcorr_aligned,
-                                     incommensurate_step, uniform_grid)
+from latency_model.delay.fit import (
+    INPUT_DYNAMIC_RANGE_DB,
+    XCORR_MAX_STEP_S,
+    FrequencyResponse,
+    HeldSignal,
+    ShiftHeld,
+    fit_frequency_domain_aligned,
+    fit_time_domain_linearized,
+    fit_xcorr_aligned,
+    incommensurate_step,
+    uniform_grid,
+)
 from latency_model.dsp import first_order_recursion
 from latency_model.physics.observer import STATUS
 

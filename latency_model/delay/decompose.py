@@ -34,9 +34,8 @@ import math
 
 import numpy as np
 
-from latency_model.dsp import next_fast_len
-
 from latency_model.delay.fit import coherence_weight, frequency_response
+from latency_model.dsp import next_fast_len
 from latency_model.physics.complementary import ComplementaryFilter
 from latency_model.physics.observer import filter_matrices
 

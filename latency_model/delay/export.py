@@ -40,9 +40,9 @@ from numbers import Real
 from pathlib import Path
 
 import numpy as np
-from latency_model.fileio import atomic_open
 
 from latency_model.delay.pade import PADE_TOL_DEG, lowest_pade_order, pade_coefficients, pade_phase_error_deg
+from latency_model.fileio import atomic_open
 
 #: The allowed values of :attr:`EquivalentModel.kind`.
 KINDS = ("pure_delay", "loes")

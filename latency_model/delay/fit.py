@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from latency_model.dsp import correlate_full, decimate_fir, hann_periodic, next_fast_len
 
 COHERENCE_MIN = 0.6  # usable band: γ² >= 0.6 (CIFER practice, Tischler & Remple)

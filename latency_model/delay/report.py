@@ -46,15 +46,14 @@ matrix nearly parallel) do to the estimate, about 2.5 % of τ on an 8 s record. 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from latency_model import drawing
+from latency_model.delay.export import EquivalentModel
 from latency_model.delay.fit import FrequencyResponse
 from latency_model.delay.models import COST_ADEQUATE, ModelFit
-from latency_model.delay.export import EquivalentModel
-from dataclasses import replace
 
 #: The fit whose τ ± σ the pure-delay recommendation carries (module docstring).
 RECOMMENDED_METHOD = "time_domain"

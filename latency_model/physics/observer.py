@@ -46,10 +46,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from latency_model.physics.accommodation import (COASTING, HELD, INVALID, REDUCED, STATUS, VALID, Accommodation,
-                                                 AccommodationSpec, accommodation_spec)
-from latency_model.physics.complementary import (GAIN_PRESETS, ComplementaryFilter, filter_matrices, filter_poles,
-                                                 settling_time_s)
+from latency_model.physics.accommodation import (
+    COASTING,
+    HELD,
+    INVALID,
+    REDUCED,
+    STATUS,
+    VALID,
+    Accommodation,
+    AccommodationSpec,
+    accommodation_spec,
+)
+from latency_model.physics.complementary import (
+    GAIN_PRESETS,
+    ComplementaryFilter,
+    filter_matrices,
+    filter_poles,
+    settling_time_s,
+)
 from latency_model.physics.observer_log import COLUMNS, ObserverLog
 from latency_model.physics.reconstruction import Reconstruction
 from latency_model.physics.speed_estimate import RotorSpeedEstimate

@@ -10,9 +10,9 @@ notebook displays the returned Figure inline like any other value.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only: the import is paid where it is used
     from matplotlib.figure import Figure

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from latency_model.drawing import drawer
 from latency_model.delay.fit import COHERENCE_MIN
+from latency_model.drawing import drawer
 from latency_model.plots._figure import mark_frequencies, new_figure, padded_limits
 
 #: Magnitude and phase limits are padded by at least this much [dB], [deg].

@@ -4,11 +4,12 @@ with the estimate's status and the host's frames (computing stays in
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from latency_model.plots._figure import new_figure, padded_limits, write_png
 from latency_model.physics.observer import STATUS
-from pathlib import Path
+from latency_model.plots._figure import new_figure, padded_limits, write_png
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
 STATUS_COLOURS = ("none", "#f4d35e", "#ee964b", "#8ecae6", "#d62828")

@@ -6,16 +6,13 @@ Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every a
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import math
+from pathlib import Path
 
 import numpy as np
 
+from latency_model.control.linear import Mode, closed_loop_response, root_locus
 from latency_model.plots._figure import new_figure, write_png
-from latency_model.control.linear import root_locus
-from latency_model.control.linear import Mode
-from latency_model.control.linear import closed_loop_response
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",

@@ -13,13 +13,27 @@ import math
 import numpy as np
 
 from latency_model.delay import decompose as dc
-from latency_model.delay.analysis import (MIN_VALID_STRETCH_REVS, METHODS, POINTS_PER_SAMPLE, bridge_held,
-                                          excitation_note, fit_held, relative_rms, valid_stretch)
+from latency_model.delay.analysis import (
+    METHODS,
+    MIN_VALID_STRETCH_REVS,
+    POINTS_PER_SAMPLE,
+    bridge_held,
+    excitation_note,
+    fit_held,
+    relative_rms,
+    valid_stretch,
+)
 from latency_model.delay.fit import CHUNK_POINTS, HeldSignal
 from latency_model.delay.models import fit_loes, fit_pure_delay
 from latency_model.delay.pade import pade_table
-from latency_model.delay.plant import (PlantCurve, PlantResponses, accel_response, compare_response, record_response,
-                                       tpp_response)
+from latency_model.delay.plant import (
+    PlantCurve,
+    PlantResponses,
+    accel_response,
+    compare_response,
+    record_response,
+    tpp_response,
+)
 from latency_model.delay.report import RECOMMENDED_METHOD, DelayReport, physical_sense, recommend
 from latency_model.physics.metrics import transient_end_s
 from latency_model.physics.observer import INVALID

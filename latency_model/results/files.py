@@ -15,7 +15,6 @@ import numpy as np
 
 from latency_model.fileio import atomic_open, write_text
 
-
 #: Rows per CSV chunk and per Parquet row group when writing tables [-].
 WRITE_CHUNK_ROWS = 65536
 

@@ -28,20 +28,22 @@ time, and half a control frame with ``control.update = "frame"``:
 from __future__ import annotations
 
 import math
-from latency_model.control.linear import closed_loop_poles
-from latency_model.control.linear import margins
-from latency_model.control.linear import stable_gain_limit
+
+from latency_model.control.linear import (
+    ActuatorSpec,
+    DataSystem,
+    IndividualBladeLaw,
+    TppLaw,
+    blade_flap_plant,
+    build_loop,
+    closed_loop_poles,
+    margins,
+    multiblade_flap_plant,
+    stable_gain_limit,
+)
 from latency_model.control.linear.analysis import limit_mode
-from latency_model.control.linear import ActuatorSpec
-from latency_model.control.linear import DataSystem
-from latency_model.control.linear import IndividualBladeLaw
-from latency_model.control.linear import TppLaw
-from latency_model.control.linear import blade_flap_plant
-from latency_model.control.linear import build_loop
-from latency_model.control.linear import multiblade_flap_plant
+from latency_model.control.linear.data_system import LOES_MIN_T_S, delay_after_estimate_s
 from latency_model.physics.flap import FlapCoefficients
-from latency_model.control.linear.data_system import LOES_MIN_T_S
-from latency_model.control.linear.data_system import delay_after_estimate_s
 
 #: The closed-loop columns, in order (appended to a row only with ``control.enabled``).
 LOOP_COLUMNS = ("loop_g_max_ideal", "loop_g_max", "loop_g_max_fraction", "loop_phase_margin_ideal_deg",

@@ -6,15 +6,13 @@ import math
 
 import numpy as np
 
-from latency_model.results.summary import PhysicsSummary
-from latency_model.records import ColumnTable, column as _col
+from latency_model.delay.fit import HeldSignal, incommensurate_step
+from latency_model.delay.multiblade import fit_tpp_equivalent, mbc
 from latency_model.physics.metrics import correlation, transient_end_s
 from latency_model.physics.observer import COASTING, HELD, INVALID, REDUCED, STATUS, VALID
-from latency_model.delay.fit import HeldSignal
-from latency_model.delay.fit import incommensurate_step
-from latency_model.delay.multiblade import fit_tpp_equivalent
-from latency_model.delay.multiblade import mbc
-
+from latency_model.records import ColumnTable
+from latency_model.records import column as _col
+from latency_model.results.summary import PhysicsSummary
 
 #: Rows of truth asked of the flap model at a time when building the traces.
 TRUTH_CHUNK_ROWS = 16384

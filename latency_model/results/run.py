@@ -6,18 +6,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from latency_model.records import ColumnTable, frame_columns
-from latency_model.results.files import _write_table, write_json
-from latency_model.results.timing import summarize
-from latency_model.results.delay import analyze, plant_responses
 from latency_model import drawing
 from latency_model.delay.export import write_exports
+from latency_model.records import ColumnTable, frame_columns
+from latency_model.results.delay import analyze, plant_responses
+from latency_model.results.files import _write_table, write_json
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
 from latency_model.results.summary import DelaySummary, RunSummary
+from latency_model.results.timing import summarize
 from latency_model.runner import Model
 from latency_model.scenario import resolve
-from threadpoolctl import threadpool_limits
 
 
 def delay_analysis(result, scn):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+
 from latency_model.results.loop import loop_columns
 
 #: Delay-table columns, in order; the unit is in the name (``_s`` [s], ``_hz`` [Hz], ``_deg`` [deg],

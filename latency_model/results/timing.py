@@ -11,11 +11,12 @@ import math
 
 import numpy as np
 
-from latency_model.components.host import DROPPED_STALE
-from latency_model.results.summary import TimingSummary
 from latency_model.closed_form import critical_path_byte_times, cycle_times
+from latency_model.components.host import DROPPED_STALE
+from latency_model.limits import CycleBasis
+from latency_model.limits import limits as steady_limits
 from latency_model.records import column as _col
-from latency_model.limits import CycleBasis, limits as steady_limits
+from latency_model.results.summary import TimingSummary
 
 
 def _stats(x, keys=("mean", "min", "max", "p99")) -> dict:

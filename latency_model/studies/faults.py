@@ -37,15 +37,15 @@ not a fixed number of radians.
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 
 import numpy as np
-from latency_model.fileio import atomic_open
-from latency_model.fileio import write_text
+
+from latency_model.fileio import atomic_open, write_text
 from latency_model.physics.observer import STATUS
-import csv
-from pathlib import Path
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
 VALID = 0

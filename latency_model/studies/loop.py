@@ -35,38 +35,35 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from latency_model.results.run import run
-from latency_model.control.linear import blade_flap_plant
-from latency_model.control.linear import multiblade_flap_plant
+
+from latency_model.control.des.attach import actuator_spec
+from latency_model.control.des.identify import free_decay, multiblade_decay, sweep_response
+from latency_model.control.linear import (
+    DataSystem,
+    IndividualBladeLaw,
+    PitchDisturbance,
+    PittPetersSpec,
+    TppLaw,
+    blade_flap_plant,
+    build_loop,
+    closed_loop_poles,
+    margins,
+    multiblade_flap_plant,
+    quadratic_cost,
+    stable_gain_limit,
+)
+from latency_model.control.linear.analysis import limit_mode
+from latency_model.control.linear.data_system import LOES_MIN_T_S, delay_after_estimate_s
+from latency_model.control.linear.sampled import SampledLoop, sampled_data_gain_limit, schedule_from_timeline
+from latency_model.fileio import write_text
+from latency_model.physics.accommodation import VALID
+from latency_model.physics.complementary import GAIN_PRESETS, settling_time_s
 from latency_model.physics.flap import FlapCoefficients
-from latency_model.control.linear import IndividualBladeLaw
-from latency_model.control.linear import TppLaw
-from latency_model.control.linear import DataSystem
+from latency_model.physics.inputs import make_signal
+from latency_model.results import clean_json
+from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import resolve
-from latency_model.control.des.identify import free_decay
-from latency_model.control.des.identify import multiblade_decay
-from latency_model.control.linear import closed_loop_poles
-from latency_model.control.linear.analysis import limit_mode
-from latency_model.control.linear.data_system import LOES_MIN_T_S
-from latency_model.control.linear.data_system import delay_after_estimate_s
-from latency_model.control.linear.sampled import SampledLoop
-from latency_model.control.linear.sampled import sampled_data_gain_limit
-from latency_model.control.linear.sampled import schedule_from_timeline
-from latency_model.physics.complementary import GAIN_PRESETS
-from latency_model.physics.accommodation import VALID
-from latency_model.physics.complementary import settling_time_s
-from latency_model.control.linear import PittPetersSpec
-from latency_model.control.linear import build_loop
-from latency_model.control.linear import margins
-from latency_model.control.linear import stable_gain_limit
-from latency_model.control.des.attach import actuator_spec
-from latency_model.control.linear import PitchDisturbance
-from latency_model.control.linear import quadratic_cost
-from latency_model.physics.inputs import make_signal
-from latency_model.control.des.identify import sweep_response
-from latency_model.results import clean_json
-from latency_model.fileio import write_text
 
 #: Amplitudes of the default test burst [deg]. Bisection: small, so that the growing oscillation
 #: of a run above the limit stays clear of the servo's 300°/s rate limit for the whole run (with

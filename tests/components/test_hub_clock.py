@@ -5,9 +5,9 @@ import math
 import pytest
 import simpy
 
-from latency_model.components.specs import ClockSpec
 from latency_model.components.hub_clock import HubClock
 from latency_model.components.rev_source import RevSource
+from latency_model.components.specs import ClockSpec
 from latency_model.rotor_speed import RotorSpeed
 
 

@@ -10,15 +10,21 @@ import math
 import numpy as np
 import pytest
 
-from latency_model.results.run import run
-from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, blade_flap_plant, build_loop,
-                                   closed_loop_poles, stable_gain_limit)
 from latency_model.control.des import ServoTrack, actuator_spec
 from latency_model.control.des.identify import free_decay, matrix_pencil
+from latency_model.control.linear import (
+    ActuatorSpec,
+    DataSystem,
+    IndividualBladeLaw,
+    blade_flap_plant,
+    build_loop,
+    closed_loop_poles,
+    stable_gain_limit,
+)
 from latency_model.physics.flap import FlapCoefficients
+from latency_model.results.run import run
 from latency_model.runner import Model
-from latency_model.scenario import resolve
-from latency_model.scenario import ScenarioError, load
+from latency_model.scenario import ScenarioError, load, resolve
 
 PAPER = "scenarios/paper_2011.toml"
 RSF = "scenarios/paper_2011_rsf.toml"

@@ -14,11 +14,26 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, PitchDisturbance,
-                                   PittPetersSpec, TppLaw, blade_flap_plant, build_loop, closed_loop_poles,
-                                   closed_loop_response, encirclements, hover_inflow_bemt, margins,
-                                   multiblade_coordinates, multiblade_flap_plant, quadratic_cost,
-                                   stable_gain_limit, uniform_inflow_rate)
+from latency_model.control.linear import (
+    ActuatorSpec,
+    DataSystem,
+    IndividualBladeLaw,
+    PitchDisturbance,
+    PittPetersSpec,
+    TppLaw,
+    blade_flap_plant,
+    build_loop,
+    closed_loop_poles,
+    closed_loop_response,
+    encirclements,
+    hover_inflow_bemt,
+    margins,
+    multiblade_coordinates,
+    multiblade_flap_plant,
+    quadratic_cost,
+    stable_gain_limit,
+    uniform_inflow_rate,
+)
 from latency_model.control.linear.plant import LinearPlant
 from latency_model.delay.plant import multiblade_matrices
 from latency_model.physics.flap import FlapCoefficients

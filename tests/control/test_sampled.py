@@ -10,18 +10,28 @@ import math
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 
 import latency_model as lm
 from latency_model.control.des import actuator_spec
-from latency_model.control.linear import (ActuatorSpec, DataSystem, IndividualBladeLaw, blade_flap_plant,
-                                          build_loop, stable_gain_limit)
+from latency_model.control.linear import (
+    ActuatorSpec,
+    DataSystem,
+    IndividualBladeLaw,
+    blade_flap_plant,
+    build_loop,
+    stable_gain_limit,
+)
 from latency_model.control.linear.data_system import delay_after_estimate_s
-from latency_model.control.linear.sampled import (SampledLoop, SampleSchedule, sampled_data_gain_limit,
-                                                  schedule_from_timeline)
+from latency_model.control.linear.sampled import (
+    SampledLoop,
+    SampleSchedule,
+    sampled_data_gain_limit,
+    schedule_from_timeline,
+)
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.scenario import load, resolve
 from latency_model.studies.loop import data_systems, sampled_data_limit
-from conftest import SCENARIOS
 
 OMEGA = 10 * math.pi
 PLANT = blade_flap_plant(FlapCoefficients(1.3, 12.0, 3.69), OMEGA)

@@ -7,11 +7,11 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 
 import latency_model as lm
-from conftest import SCENARIOS
-from latency_model.delay.pade import delay_transfer_function, pade_table
 from latency_model.delay.fit import fit_frequency_domain, fit_time_domain, fit_xcorr, held, uniform_grid
+from latency_model.delay.pade import delay_transfer_function, pade_table
 from latency_model.physics.inputs import Chirp
 
 DELAYS = [10e-6, 250e-6, 1e-3, 4.5e-3, 12e-3, 20e-3]

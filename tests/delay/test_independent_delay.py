@@ -32,9 +32,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq, minimize_scalar
-
 from independent_delay import fit_pure_delay_reference, held_fit_at
+from scipy.optimize import brentq, minimize_scalar
 
 A = 0.05  # [rad]
 F0, F1, T_SWEEP = 0.5, 8.0, 5.0  # [Hz], [Hz], [s]

@@ -4,7 +4,8 @@ least-squares solution scipy.optimize.least_squares finds for the same CIFER cos
 import math
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import optimize
 
 from latency_model.delay.fit import FrequencyResponse, coherence_weight, loes_response, pure_delay_response

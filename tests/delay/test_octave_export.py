@@ -15,10 +15,10 @@ import sys
 
 import pandas as pd
 import pytest
-
-import latency_model as lm
 from conftest import PAPER
 from table_rows import PAPER_OWN, row
+
+import latency_model as lm
 from latency_model.studies.sweep.table import write_table_exports
 
 F_HZ = 2.0

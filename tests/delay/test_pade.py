@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import PAPER
+
 from latency_model.delay.pade import MAX_ORDER, pade_coefficients, pade_phase_error_deg, pade_table
 
 TAUS = np.geomspace(1e-7, 1e2, 61)

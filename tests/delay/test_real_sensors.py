@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 import pytest
-
-import latency_model as lm
 from conftest import PAPER
 from independent_delay import fit_pure_delay_reference
+
+import latency_model as lm
 from latency_model.delay import decompose as dc
 from latency_model.delay.report import physical_sense
 from latency_model.results.text import format_summary

@@ -14,9 +14,9 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import PAPER
 
 import latency_model as lm
-from conftest import PAPER
 from latency_model.delay import decompose as dc
 from latency_model.delay.analysis import fit_held
 from latency_model.delay.fit import HeldSignal, normalized_xcorr

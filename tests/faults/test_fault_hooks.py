@@ -24,8 +24,19 @@ from latency_model.components.host import HostReceiver
 from latency_model.components.links import HalfDuplexBus, LinkTiming, SerialLink
 from latency_model.components.rev_source import RevSource
 from latency_model.components.specs import BoardSpec, HostSpec
-from latency_model.faults.inject import (INJECTORS, RPM_STEP_S, Injector, Parts, SensorFaults, install, injector,
-                                         node_scales, register, speed_profile, wrap_source)
+from latency_model.faults.inject import (
+    INJECTORS,
+    RPM_STEP_S,
+    Injector,
+    Parts,
+    SensorFaults,
+    injector,
+    install,
+    node_scales,
+    register,
+    speed_profile,
+    wrap_source,
+)
 from latency_model.faults.schedule import FAULT_STREAM, ScheduledFault
 from latency_model.faults.spec import KINDS
 from latency_model.physics.flap import G_IN_S2

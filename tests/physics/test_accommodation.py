@@ -13,18 +13,27 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, strategies as st
+from conftest import PAPER
+from hypothesis import given
+from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model.delay.analysis import MIN_VALID_STRETCH_REVS, valid_stretch
+from latency_model.physics.accommodation import AccommodationSpec, ChannelHealth, accommodation_spec, choose_solution
+from latency_model.physics.observer import (
+    COASTING,
+    HELD,
+    INVALID,
+    REDUCED,
+    STATUS,
+    VALID,
+    KinematicObserver,
+    ObserverSpec,
+    settling_time_s,
+)
 from latency_model.results.delay import analyze
-from latency_model.physics.accommodation import (AccommodationSpec, ChannelHealth, choose_solution,
-                                                 accommodation_spec)
-from latency_model.physics.observer import (COASTING, HELD, INVALID, REDUCED, STATUS, VALID, KinematicObserver,
-                                            ObserverSpec, settling_time_s)
 from latency_model.results.physics import error_peaks, status_summary
 from latency_model.scenario import ScenarioError, from_dict
-from conftest import PAPER
 
 E_IN = 1.3
 G = 386.0886

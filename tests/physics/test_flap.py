@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from latency_model.physics.flap import FlapCoefficients, FlapModel, forcing
-from latency_model.physics.inputs import Constant, Chirp, RotorInputs, Sine, Toggle, Zero
+from latency_model.physics.inputs import Chirp, Constant, RotorInputs, Sine, Toggle, Zero
 from latency_model.rotor_speed import RotorSpeed
 
 OMEGA = 300 * 2 * math.pi / 60

@@ -10,11 +10,12 @@ test asks a reference to span ``REFERENCE_SPAN_COUNTS`` counts smoothly over the
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from conftest import PAPER
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model.physics.accommodation import VALID
-from conftest import PAPER
 
 STUCK = PAPER.parent / "faults_stuck_outboard_accel.toml"
 

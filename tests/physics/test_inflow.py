@@ -8,15 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from latency_model.control.linear import PittPetersSpec, inflow_blocks, multiblade_flap_plant
-from latency_model.physics.inflow import hover_inflow_bemt, inflow_coefficients, thrust_coefficient_bemt
 from latency_model.control.des.identify import matrix_pencil
+from latency_model.control.linear import PittPetersSpec, inflow_blocks, multiblade_flap_plant
 from latency_model.physics.flap import FlapCoefficients, FlapModel
+from latency_model.physics.inflow import hover_inflow_bemt, inflow_coefficients, thrust_coefficient_bemt
 from latency_model.physics.inputs import RotorInputs, Signal, make_signal
 from latency_model.rotor_speed import RotorSpeed
 from latency_model.runner import Model
-from latency_model.scenario import resolve
-from latency_model.scenario import ScenarioError, load
+from latency_model.scenario import ScenarioError, load, resolve
 
 TPP = "scenarios/four_blades_tpp.toml"
 OMEGA = 10 * math.pi

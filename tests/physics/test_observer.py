@@ -11,10 +11,24 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from latency_model.physics.accommodation import (COASTING, HALL, HELD, INVALID, REDUCED, VALID, Accommodation,
-                                                 AccommodationSpec, Solution)
-from latency_model.physics.complementary import (GAIN_PRESETS, ComplementaryFilter, filter_matrices, filter_poles,
-                                                 settling_time_s)
+from latency_model.physics.accommodation import (
+    COASTING,
+    HALL,
+    HELD,
+    INVALID,
+    REDUCED,
+    VALID,
+    Accommodation,
+    AccommodationSpec,
+    Solution,
+)
+from latency_model.physics.complementary import (
+    GAIN_PRESETS,
+    ComplementaryFilter,
+    filter_matrices,
+    filter_poles,
+    settling_time_s,
+)
 from latency_model.physics.observer import KinematicObserver, ObserverSpec
 from latency_model.physics.observer_log import COLUMNS, GROW_ROWS, ObserverLog
 from latency_model.physics.reconstruction import Reconstruction, reconstruction_matrix

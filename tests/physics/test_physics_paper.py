@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 
 import latency_model as lm
 from latency_model.physics.observer import filter_poles
-from conftest import SCENARIOS
 
 CHIRP_3S = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 10.0, "duration_s": 3.0}
 PERFECT = {"sensors.ideal_adc": True, "adc.sampling": "simultaneous"}

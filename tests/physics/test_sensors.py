@@ -1,11 +1,11 @@
 """The sensors' look-ahead cache: rows evaluated in blocks are the rows of a whole batch."""
 
 import numpy as np
+from conftest import SCENARIOS
 
 from latency_model.physics.sensors import AheadCache
 from latency_model.runner import Model
 from latency_model.scenario import resolve
-from conftest import SCENARIOS
 
 
 def _rev_starts(n_revs: int, per_rev: int = 64, dt_s: float = 1 / 3200, last_s: float = 1.5 / 3200,

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -13,8 +14,6 @@ import latency_model as lm
 from latency_model import plots
 from latency_model.delay.fit import COHERENCE_MIN
 from latency_model.plots.timeline import _frame_transmissions
-
-from conftest import SCENARIOS
 
 UNIT = re.compile(r"\[[^\]]+\]")
 NUMBER = re.compile(r"[−+\-]?[\d.]+(e[−+\-]?\d+)?")

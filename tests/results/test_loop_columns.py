@@ -8,12 +8,20 @@ import math
 import pytest
 
 import latency_model as lm
-from latency_model.control.linear import (DataSystem, IndividualBladeLaw, TppLaw, blade_flap_plant, build_loop,
-                                   margins, multiblade_flap_plant, stable_gain_limit)
 from latency_model.control.des import actuator_spec
-from latency_model.results.loop import LOOP_COLUMNS
+from latency_model.control.linear import (
+    DataSystem,
+    IndividualBladeLaw,
+    TppLaw,
+    blade_flap_plant,
+    build_loop,
+    margins,
+    multiblade_flap_plant,
+    stable_gain_limit,
+)
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.results import ROW_KEYS, delay_row
+from latency_model.results.loop import LOOP_COLUMNS
 from latency_model.studies.sweep.rows import sweep_row
 
 RSF = "scenarios/paper_2011_rsf.toml"

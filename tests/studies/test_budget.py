@@ -6,18 +6,17 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import PAPER
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 import latency_model as lm
-from latency_model.results.timing import cycle_basis
 from latency_model import limits as analytic
-from latency_model.studies.budget.search import Budget, budget
+from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import from_dict, read_mapping
+from latency_model.studies.budget.search import Budget, budget
 from latency_model.wire import achievable_below
-
-from conftest import PAPER
 
 random_rig = st.fixed_dictionaries({
     "baud": st.floats(150_000, 1_500_000),

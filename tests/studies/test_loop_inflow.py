@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from latency_model.control.linear import DataSystem, PittPetersSpec
-from latency_model.studies.loop import inflow_figures
 from latency_model.scenario import resolve
+from latency_model.studies.loop import inflow_figures
 
 TPP = "scenarios/four_blades_tpp.toml"
 # Each test finds the stable gain limits of four linear loops (two data systems, inflow on and off).

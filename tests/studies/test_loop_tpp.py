@@ -12,14 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from latency_model.results.run import run
-from latency_model.control.linear import TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit
 from latency_model.control.des import actuator_spec, multiblade_state
 from latency_model.control.des.identify import multiblade_decay
+from latency_model.control.linear import TppLaw, build_loop, multiblade_flap_plant, stable_gain_limit
 from latency_model.physics.flap import FlapCoefficients
+from latency_model.results.run import run
 from latency_model.runner import Model
-from latency_model.scenario import resolve
-from latency_model.scenario import ScenarioError, load
+from latency_model.scenario import ScenarioError, load, resolve
 
 TPP = "scenarios/four_blades_tpp.toml"
 OMEGA = 10 * math.pi

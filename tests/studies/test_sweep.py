@@ -8,10 +8,10 @@ import time
 
 import pandas as pd
 import pytest
-
-from latency_model.studies import sweep
-from latency_model.scenario import ScenarioError
 from conftest import PAPER
+
+from latency_model.scenario import ScenarioError
+from latency_model.studies import sweep
 
 TIMING = '\n[set]\nduration_s = 0.3\n"flap.enabled" = false\n'
 

@@ -9,14 +9,14 @@ import re
 
 import pandas as pd
 import pytest
-
 from conftest import PAPER, SCENARIOS
+from table_rows import HOLD_S, PAPER_OWN, row
+
 from latency_model import cli
 from latency_model.delay.export import MAX_CONFIGURATION_CHARS, MAX_NAME_CHARS, configuration_names
 from latency_model.scenario import read_mapping
-from latency_model.studies.sweep.table import (RECOMMENDATION_RULE_NO_OWN, own_configuration,
-                                               write_table_exports)
-from table_rows import HOLD_S, PAPER_OWN, row
+from latency_model.studies.sweep.table import RECOMMENDATION_RULE_NO_OWN, own_configuration, write_table_exports
+
 
 def load(path):
     spec = importlib.util.spec_from_file_location(f"em_{abs(hash(str(path)))}", path)

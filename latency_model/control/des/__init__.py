@@ -7,8 +7,8 @@ response; :mod:`.report` runs the ``latency-model loop`` study.
 """
 
 from latency_model.control.des.actuator import ServoTrack
-from latency_model.control.des.controller import Controller, ControllerSpec, TppController, multiblade_state
 from latency_model.control.des.attach import BypassLaw, BypassTpp, actuator_spec, apply_inflow, attach_controller
+from latency_model.control.des.controller import Controller, ControllerSpec, TppController, multiblade_state
 
 __all__ = ["BypassLaw", "BypassTpp", "Controller", "ControllerSpec", "ServoTrack", "TppController",
            "actuator_spec", "apply_inflow", "attach_controller", "multiblade_state"]

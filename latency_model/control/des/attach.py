@@ -19,12 +19,10 @@ import math
 
 import numpy as np
 
-from latency_model.scenario import ScenarioError
-from latency_model.control.des.controller import Controller, ControllerSpec, TppController
+from latency_model.control.des.controller import Controller, ControllerSpec, TppController, multiblade_state
 from latency_model.control.linear.actuator import ActuatorSpec
 from latency_model.physics.inputs import make_signal
-from latency_model.scenario import DRAIN_S
-from latency_model.control.des.controller import multiblade_state
+from latency_model.scenario import DRAIN_S, ScenarioError
 
 
 def actuator_spec(scn):

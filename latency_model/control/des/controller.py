@@ -40,8 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from latency_model.control.des.actuator import ServoTrack
-from latency_model.control.linear import IndividualBladeLaw
-from latency_model.control.linear import TppLaw
+from latency_model.control.linear import IndividualBladeLaw, TppLaw
 
 #: The allowed values of :attr:`ControllerSpec.update`.
 UPDATES = ("estimate", "frame")

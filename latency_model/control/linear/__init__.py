@@ -8,15 +8,34 @@ python-control is imported by the few functions that return its objects.
 """
 
 from latency_model.control.linear.actuator import ActuatorSpec
-from latency_model.control.linear.analysis import (ClosedLoopPoles, GainLimit, Margins, Mode, PitchDisturbance, QuadraticCost, RootLocus,
-                       closed_loop_poles, closed_loop_response, encirclements, frequency_grid, margins,
-                       quadratic_cost, root_locus, stable_gain_limit)
+from latency_model.control.linear.analysis import (
+    ClosedLoopPoles,
+    GainLimit,
+    Margins,
+    Mode,
+    PitchDisturbance,
+    QuadraticCost,
+    RootLocus,
+    closed_loop_poles,
+    closed_loop_response,
+    encirclements,
+    frequency_grid,
+    margins,
+    quadratic_cost,
+    root_locus,
+    stable_gain_limit,
+)
 from latency_model.control.linear.data_system import DataSystem, pade_realization
 from latency_model.control.linear.figures import LoopFigures, compare_data_systems, loop_figures
-from latency_model.physics.inflow import PittPetersSpec, hover_inflow_bemt, inflow_blocks, uniform_inflow_rate
 from latency_model.control.linear.laws import IndividualBladeLaw, TppLaw
 from latency_model.control.linear.loop import Loop, build_loop
-from latency_model.control.linear.plant import LinearPlant, blade_flap_plant, multiblade_coordinates, multiblade_flap_plant
+from latency_model.control.linear.plant import (
+    LinearPlant,
+    blade_flap_plant,
+    multiblade_coordinates,
+    multiblade_flap_plant,
+)
+from latency_model.physics.inflow import PittPetersSpec, hover_inflow_bemt, inflow_blocks, uniform_inflow_rate
 
 __all__ = [
     "ActuatorSpec", "ClosedLoopPoles", "DataSystem", "GainLimit", "IndividualBladeLaw", "LinearPlant", "Loop",

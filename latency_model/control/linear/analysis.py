@@ -48,8 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from latency_model.control.linear.loop import Loop
 from latency_model.control.linear.data_system import pade_realization
+from latency_model.control.linear.loop import Loop
 
 #: Padé order of the seeds of the exact closed-loop poles [-].
 PADE_SEED_ORDER = 8

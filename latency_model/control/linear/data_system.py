@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from latency_model.delay.pade import pade_coefficients
 
 #: The allowed values of :attr:`DataSystem.kind`.

@@ -40,6 +40,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from latency_model.physics.inflow import inflow_blocks
 
 #: The allowed values of :attr:`LinearPlant.frame`.

@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from latency_model.control.linear.actuator import ActuatorSpec
 from latency_model.control.linear.data_system import DataSystem
 from latency_model.control.linear.laws import IndividualBladeLaw

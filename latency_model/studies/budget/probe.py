@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from latency_model.clock import sample_grid
-from latency_model.scenario import from_dict
 from latency_model.runner import Model
+from latency_model.scenario import from_dict
 
 #: Revs a probe runs: rev 0 starts idle, revs 1.. are periodic when the cycle settles;
 #: the last two are compared for drift.

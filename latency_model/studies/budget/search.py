@@ -28,16 +28,14 @@ import copy
 import math
 from dataclasses import dataclass, field
 
-from latency_model.results.timing import cycle_basis
+from latency_model import limits as analytic
 from latency_model.bisection import bisect_geometric
 from latency_model.clock import sample_grid
-from latency_model.scenario import from_dict
-from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
-from latency_model import limits as analytic
-from latency_model.studies.budget.probe import PROBE_REVS, Probe, run_probe
+from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
-from latency_model.studies.budget.probe import judge
-from latency_model.scenario import ScenarioError
+from latency_model.scenario import ScenarioError, from_dict
+from latency_model.studies.budget.probe import PROBE_REVS, Probe, judge, run_probe
+from latency_model.wire import STANDARD_BAUDS, achievable_at_or_above, achievable_below, baud_setting
 
 #: Relative precision of the continuous limits (baud, rpm).
 REL_TOL = 1e-7

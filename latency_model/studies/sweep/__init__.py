@@ -12,8 +12,18 @@
 """
 
 from latency_model.studies.sweep.engine import DASK_HINT, Point, Store, execute, make_points, run_point
-from latency_model.studies.sweep.points import (MAX_POINTS, combine, derived_seed, grid, grid_size, iter_grid,
-                                                load_sweep, point_id, sampled, zipped)
+from latency_model.studies.sweep.points import (
+    MAX_POINTS,
+    combine,
+    derived_seed,
+    grid,
+    grid_size,
+    iter_grid,
+    load_sweep,
+    point_id,
+    sampled,
+    zipped,
+)
 from latency_model.studies.sweep.study import prepare, run_sweep, tidy, validate
 from latency_model.studies.sweep.table import sweep, write_tables
 

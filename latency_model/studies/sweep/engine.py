@@ -24,24 +24,23 @@ where a file goes is replaced, never followed.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import sys
+import threading
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
+from latency_model import fileio
+from latency_model.results import clean_json, delay_row
+from latency_model.results.run import run
 from latency_model.scenario import ScenarioError, first_non_finite, from_dict
 from latency_model.studies.sweep.points import canonical, derived_seed, point_id
-from latency_model.results import delay_row
-from latency_model.results.run import run
-from latency_model.studies.sweep.rows import des_row
-from latency_model.studies.sweep.rows import row_problem, sweep_row
-from latency_model import fileio
-from latency_model.results import clean_json
-import threading
-import hashlib
-import sys
-from tqdm import tqdm
+from latency_model.studies.sweep.rows import des_row, row_problem, sweep_row
 
 #: What to install for ``scheduler=`` (Dask is an optional extra, not a dependency).
 DASK_HINT = "pip install 'latency_model[dask]'"

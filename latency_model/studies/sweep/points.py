@@ -39,8 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from latency_model.errors import ScenarioError
-from latency_model.scenario import _toml_loads
 from latency_model.fileio import read_text_bounded
+from latency_model.scenario import _toml_loads
 
 #: What ``seeds`` may be.
 SEED_POLICIES = ("derived", "scenario")

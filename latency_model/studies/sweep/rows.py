@@ -8,11 +8,12 @@ is a JSON object on disk and a line of ``results.csv``. Units are in the names.
 
 from __future__ import annotations
 
-from latency_model.results import ROW_KEYS, delay_row
-from latency_model.studies.budget.search import budget
-from latency_model.scenario import apply_override
 import copy
 import math
+
+from latency_model.results import ROW_KEYS, delay_row
+from latency_model.scenario import apply_override
+from latency_model.studies.budget.search import budget
 
 #: Timing columns, from the run's summary (see the README, "Outputs").
 TIMING_COLUMNS = (

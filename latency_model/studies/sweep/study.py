@@ -4,20 +4,16 @@ from __future__ import annotations
 
 import json
 import math
-
-
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only: the import is paid where it is used
     import pandas as pd
 
-from latency_model.scenario import ScenarioError, apply_override, from_dict
-from latency_model.studies.sweep.engine import Point, Store, execute, make_points, progress_bar
-from latency_model.studies.sweep.points import combine
-from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
-from latency_model.scenario import read_mapping
-from latency_model.studies.sweep.points import grid, grid_size
 from latency_model import costs
+from latency_model.scenario import ScenarioError, apply_override, from_dict, read_mapping
+from latency_model.studies.sweep.engine import Point, Store, execute, make_points, progress_bar
+from latency_model.studies.sweep.points import combine, grid, grid_size
+from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
 
 
 def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | None = None,

@@ -11,21 +11,20 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only: the import is paid where it is used
     import pandas as pd
 
+from latency_model import fileio
+from latency_model.delay.export import Configuration, configuration_names, write_exports
+from latency_model.delay.report import Recommendation
 from latency_model.results import ROW_KEYS, clean_json
 from latency_model.scenario import from_dict
 from latency_model.studies.sweep.engine import execute, make_points, progress_bar
 from latency_model.studies.sweep.points import grid
-from latency_model import fileio
-from latency_model.delay.export import Configuration, configuration_names, write_exports
-from latency_model.delay.report import Recommendation
 
 
 def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, workers: int | None = None,
@@ -82,7 +81,6 @@ def write_tables(df: pd.DataFrame, out_dir, *, own: dict | None = None, own_labe
         Every file written, in order.
     """
     import pandas as pd
-
     from scipy.io import savemat
 
 
