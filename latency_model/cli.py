@@ -369,6 +369,13 @@ def _loop(args, overrides, out: _Out) -> int:
     scn = resolve(args.scenario, overrides, args.duration)
     if not scn.flap.enabled:
         raise ScenarioError(["flap.enabled = false: the loop study needs the flap model"])
+    c = scn.control
+    if not any(v for row in c.tpp_matrix() for v in row):
+        # no feedback: no gain destabilises the loop, so there is no limit to bisect (refused before the
+        # open-loop run rather than after it)
+        keys = ("control.tpp_k_tilt and control.tpp_k_rate" if c.law == "tpp"
+                else "control.k_beta = 0 and control.k_beta_dot = 0")
+        raise ScenarioError([f"{keys}: the law feeds nothing back, so there is no stability limit to find"])
     costs.check_work(scn, force=args.force)
     costs.check_work(resolve(scn, {"control.enabled": True, "duration_s": scn.control.identify_s}),
                      force=args.force)

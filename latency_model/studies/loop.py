@@ -129,6 +129,9 @@ class LoopStudy:
     delay_after_estimate_s: float = 0.0
     #: :func:`sampled_data_limit`'s figures (None: not computed for this law or update).
     sampled_data: dict | None = None
+    #: :func:`design_stability`'s figures when the design gain is at or past a stability limit (the
+    #: top-level ``design`` key of ``loop.json``); None for a design every limit keeps stable.
+    design: dict | None = None
     #: The linear loops, {name: :class:`~latency_model.control.linear.Loop`} (for the figures; not in the JSON).
     loops: dict = field(default_factory=dict, repr=False)
 
@@ -136,6 +139,8 @@ class LoopStudy:
         extra = {} if self.inflow is None else {"inflow": self.inflow}
         if self.quadratic_cost is not None:
             extra["quadratic_cost"] = self.quadratic_cost
+        if self.design is not None:
+            extra["design"] = self.design
         return clean_json({
             **extra,
             "stable_gain_limit": self.stable_gain_limit,
@@ -181,8 +186,12 @@ class LoopStudy:
             else:
                 lines.append(f"  {k:<15} {v if v is None else format(v, '9.4g')}")
         pm = self.phase_margin_deg
+        if self.design is not None:
+            lines.extend(self._design_lines())
         lines.append(f"phase margin at g = {self.design_gain:g}: ideal {pm['ideal']}, with data system "
-                     f"{pm['with_data_system']} [deg]")
+                     f"{pm['with_data_system']} [deg]"
+                     + (" (a loop unstable at that gain: 180 deg + its phase at crossover)"
+                        if self.design is not None else ""))
         d = self.damping_at_half_limit
         lines.append(f"{self.limit_mode}-mode damping at g_max(des)/2: des {d['des']:.4f}, recommended "
                      f"{d['recommended']:.4f}")
@@ -195,7 +204,7 @@ class LoopStudy:
                          f"{'safe side' if sd['recommended_error'] <= 0 else 'NOT on the safe side'})")
         qc = self.quadratic_cost or {}
         if qc.get("models"):
-            rms = {k: v["rms_flap_deg"] for k, v in qc["models"].items()}
+            rms = {k: None if v is None else v["rms_flap_deg"] for k, v in qc["models"].items()}
             lines.append(f"RMS flap to a {qc['disturbance']['rms_deg']:g} deg RMS pitch disturbance "
                          f"({qc['disturbance']['corner_hz']:g} Hz corner) at g = {self.design_gain:g} [deg]: "
                          + ", ".join(f"{k} {'unstable' if v is None else format(v, '.4f')}" for k, v in rms.items())
@@ -209,6 +218,19 @@ class LoopStudy:
                              f"({'-' if z is None else format(des['frequency_hz'], '.2f')} Hz), recommended "
                              f"{rec['damping_ratio']:.4f} ({rec['frequency_hz']:.2f} Hz)")
         return "\n".join(lines)
+
+    def _design_lines(self) -> list[str]:
+        d = self.design
+        head = "UNSTABLE at the design gain" if d["unstable"] else "stable at the design gain (discrete-event)"
+        lines = [f"{head} g = {d['gain']:g}: g / g_max(des) = {d['gain_over_g_max']:.4g}"]
+        for k, m in d["models"].items():
+            lines.append(f"  {k:<15} g / g_max {m['gain_over_g_max']:9.4g}   "
+                         + ("stable" if m["stable"] else
+                            f"unstable: gain margin {m['gain_margin_db']:+.1f} dB, "
+                            f"{len(m['rhp_poles_rad_s'])} closed-loop poles in the right half plane"
+                            + (f" (rightmost {m['rhp_poles_rad_s'][-1][0]:.4g} "
+                               f"{m['rhp_poles_rad_s'][-1][1]:+.4g}j rad/s)" if m["rhp_poles_rad_s"] else "")))
+        return lines
 
 
 def _plant(scn, inflow=None):
@@ -469,6 +491,65 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
 
 
 
+def design_stability(loops: dict, limits: dict, *, gain: float, g_des: float) -> dict | None:
+    """The design gain against every stability limit, when it is at or past one of them.
+
+    Parameters
+    ----------
+    loops : dict of str to Loop
+        The linear loops of the study, {name: :class:`~latency_model.control.linear.Loop`}.
+    limits : dict of str to GainLimit
+        Their :func:`~latency_model.control.linear.stable_gain_limit` [-].
+    gain : float
+        The design loop gain ``control.gain`` [-].
+    g_des : float
+        The discrete-event loop's stability limit [-] (the reference).
+
+    Returns
+    -------
+    dict or None
+        None when ``gain`` is below every limit (the design is stable by every account). Otherwise
+        ``unstable`` (``gain >= g_des``), ``gain`` [-], ``g_max_des`` [-], ``gain_over_g_max`` =
+        ``gain / g_des`` [-] (how far past the limit), and ``models``: per linear model ``g_max``
+        [-], ``gain_over_g_max`` [-], ``stable``, ``gain_margin`` (factor on g to the limit, < 1
+        past it) [-], ``gain_margin_db`` [dB] (negative past it), ``phase_margin_deg`` [deg] and
+        ``rhp_poles_rad_s``: the closed-loop poles at ``gain`` with a positive real part,
+        ``[re, im]`` [rad/s], rightmost last.
+    """
+
+    if gain < g_des and all(gain < lim.g_max for lim in limits.values()):
+        return None
+    models = {}
+    for k, lp in loops.items():
+        g_max = limits[k].g_max
+        m = margins(lp, gain)
+        stable = gain < g_max
+        rhp = []
+        if not stable:
+            p = closed_loop_poles(lp, gain).poles_rad_s
+            rhp = [[float(z.real), float(z.imag)] for z in p[p.real > 0]]
+        models[k] = {"g_max": g_max, "gain_over_g_max": gain / g_max, "stable": stable,
+                     "gain_margin": m.gain_margin, "gain_margin_db": m.gain_margin_db,
+                     "phase_margin_deg": m.phase_margin_deg if math.isfinite(m.phase_margin_deg) else None,
+                     "rhp_poles_rad_s": rhp}
+    return {"unstable": gain >= g_des, "gain": gain, "g_max_des": g_des, "gain_over_g_max": gain / g_des,
+            "models": models,
+            "note": "the design gain is at or past a stability limit: a result, not an error; the margins of "
+                    "an unstable loop are past the limit (gain margin below 1, negative in dB)"}
+
+
+def _unbracketed(scn, g_guess: float, runs: list) -> ValueError:
+    """The error of a discrete-event limit that :func:`des_limit` could not bracket."""
+
+    c = scn.control
+    keys = ("control.tpp_k_tilt, control.tpp_k_rate" if c.law == "tpp"
+            else f"control.k_beta = {c.k_beta:g}, control.k_beta_dot = {c.k_beta_dot:g}")
+    tried = ", ".join(f"g = {p.gain:.4g}: sigma {p.pole_rad_s.real:+.3g} rad/s" for p in runs)
+    return ValueError(f"the discrete-event loop's stability limit was not bracketed in {len(runs)} closed-loop runs "
+                      f"around the recommended model's g_max = {g_guess:.4g} ({tried}); the law is {keys}, "
+                      f"each run control.identify_s = {c.identify_s:g} s")
+
+
 def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict:
     """The linear closed-loop figures of the tip-path-plane loop with Pitt–Peters dynamic inflow
     (:func:`latency_model.control.linear.multiblade_flap_plant` with ``inflow``), for each data-system
@@ -536,6 +617,8 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     f_guess = limits["recommended"].frequency_hz
     mode = limit_mode(loops["recommended"], g_rec)
     g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
+    if not math.isfinite(g_des):
+        raise _unbracketed(scn, g_rec, runs)
     half = 0.5 * g_des
     p_half = des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
                        burst_deg=DAMPING_BURST_DEG)
@@ -572,6 +655,8 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
             lp_in = build_loop(plant=_plant(scn, inflow=spec), law=law, data=ds["recommended"], actuator=act)
             lim_in = stable_gain_limit(lp_in)
             g_in, runs_in = des_limit(scn_in, lim_in.g_max, rtol=rtol, burst_hz=lim_in.frequency_hz)
+            if not math.isfinite(g_in):
+                raise _unbracketed(scn_in, lim_in.g_max, runs_in)
             p_in = des_point(scn_in, 0.5 * g_in, burst_hz=lim_in.frequency_hz * 0.85, burst_deg=DAMPING_BURST_DEG)
             z_in = closed_loop_poles(lp_in, 0.5 * g_in).mode(mode).damping_ratio
             inflow_fig["des"] = {"stable_gain_limit": g_in, "recommended_g_max": lim_in.g_max,
@@ -611,6 +696,7 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     if not tpp and c.update == "estimate":
         sampled = sampled_data_limit(scn, delay_result, g_rec)
     return LoopStudy(
+        design=design_stability(loops, limits, gain=c.gain, g_des=g_des),
         delay_after_estimate_s=after, sampled_data=sampled,
         stable_gain_limit=sgl,
         phase_margin_deg={"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])},
