@@ -28,10 +28,14 @@ from __future__ import annotations
 import math
 from collections import deque
 
-__all__ = ["TWO_PI", "RotorSpeedEstimate"]
+__all__ = ["TWO_PI", "REV_TOLERANCE", "RotorSpeedEstimate"]
 
 #: 2π [rad/rev] (the same double as ``2.0 * math.pi``).
 TWO_PI = 2.0 * math.pi
+
+#: A 1/rev interval off the measured rev period by more than this fraction of it is not
+#: a rev [-] (see the module docstring for why 25 %).
+REV_TOLERANCE = 0.25
 
 
 class RotorSpeedEstimate:
@@ -58,6 +62,9 @@ class RotorSpeedEstimate:
     gap_dt_s : float
         A frame interval longer than this, once the filter has run, leaves the rev period
         unknown [s].
+    rev_tolerance : float
+        A 1/rev interval off the measured rev period by more than this fraction of it
+        is inconsistent [-] (:data:`REV_TOLERANCE`).
     events : list, optional
         Where the declarations ``(t_s, frame, "rev", what, reason)`` go (the observer's
         log); a new list if not given.
@@ -79,7 +86,7 @@ class RotorSpeedEstimate:
 
     def __init__(self, *, samples_per_rev: int, timer_hz: float, timer_bits: int, toggle_index: int,
                  toggle_threshold: int, nominal_dt_s: float, min_rpm: float, lost_pulse_revs: float,
-                 gap_dt_s: float, events: list | None = None):
+                 gap_dt_s: float, rev_tolerance: float = REV_TOLERANCE, events: list | None = None):
         self.n = samples_per_rev
         self.timer_hz = timer_hz
         self.timer_mod = 1 << timer_bits if timer_bits else 0
@@ -90,6 +97,7 @@ class RotorSpeedEstimate:
         self.stale_s = 60.0 / min_rpm
         self.lost_pulse_revs = lost_pulse_revs
         self.gap_dt_s = gap_dt_s
+        self.rev_tolerance = rev_tolerance
         self.events = [] if events is None else events
         self.t_host = None
         self.timer_prev = None
@@ -103,6 +111,13 @@ class RotorSpeedEstimate:
         self.assumed_updates = 0
         self._edges_fresh = True  # False after lost pulses: Ω needs two new toggles
         self.stale_omega_s: list = []
+        # The last rev period Ω was measured from (None while Ω is unknown), the reference
+        # a new edge's interval is checked against [s]; and whether Ω waits for three
+        # consistent fresh edges after an inconsistent one.
+        self._period_s = None
+        self._confirm = False
+        #: Inconsistent 1/rev edges declared [-].
+        self.inconsistent_edges = 0
 
     def update(self, hub_items, hub_timer, frame: int, t_avail: float, ran: bool) -> tuple[float, float]:
         """The sample interval and rotor speed of one update.
@@ -143,10 +158,12 @@ class RotorSpeedEstimate:
         prev = self.toggle_prev
         edges = self.edges
         if prev is not None and high != prev:
-            edges.append(t_host)
+            self._edge(t_host, frame, t_avail)
         self.toggle_prev = high
         if self.t_start is None:
             self.t_start = t_host
+        if self._confirm:
+            return dt, 0.0  # after an inconsistent edge Ω waits for three consistent ones
         if len(edges) >= 2:
             last = edges[-1]
             period = last - edges[-2]
@@ -158,6 +175,7 @@ class RotorSpeedEstimate:
                 # Lost pulses or a stopped rotor: none from here until two fresh toggles.
                 self.stale_omega_s.append((last, t_host))
                 del edges[:]
+                self._period_s = None
                 self._edges_fresh = False
                 self.events.append((t_avail, frame, "rev", "lost", "no 1/rev toggle"))
                 return dt, 0.0
@@ -169,6 +187,7 @@ class RotorSpeedEstimate:
                 if edges or self._edges_fresh:
                     self.events.append((t_avail, frame, "rev", "unknown", "frame gap"))
                 del edges[:]
+                self._period_s = None
                 self._edges_fresh = False
                 return dt, 0.0
             if not self._edges_fresh:
@@ -176,6 +195,7 @@ class RotorSpeedEstimate:
                 self.events.append((t_avail, frame, "rev", "measured", "two fresh toggles"))
             if self.omega_known_from_s is None:
                 self.omega_known_from_s = t_avail
+            self._period_s = period
             return dt, TWO_PI / period
         if not self._edges_fresh:
             return dt, 0.0  # after lost pulses Ω is measured again, never assumed
@@ -195,3 +215,37 @@ class RotorSpeedEstimate:
             self.assumed_updates += 1
             return dt, 2.0 * math.pi / (self.n * dt)
         return dt, 0.0
+
+    def _edge(self, t_host: float, frame: int, t_avail: float) -> None:
+        """A toggle edge at host time ``t_host`` [s]: accepted, or declared inconsistent.
+
+        Parameters
+        ----------
+        t_host : float
+            Host time of the update that saw the edge [s].
+        frame : int
+            The frame's index (for the declarations).
+        t_avail : float
+            When the update's estimate is available [s] (for the declarations).
+        """
+        edges = self.edges
+        tol = self.rev_tolerance
+        ref = self._period_s
+        if ref is not None and edges and abs((t_host - edges[-1]) - ref) > tol * ref:
+            # Not a rev of the measured period: no estimate from here until three fresh
+            # edges agree (this one may be the spurious one, so it cannot start a rev).
+            self.inconsistent_edges += 1
+            self.events.append((t_avail, frame, "rev", "inconsistent",
+                                f"1/rev interval off the rev period by more than {tol:.0%}"))
+            self._period_s = None
+            self._confirm = True
+            self._edges_fresh = False
+            edges[:] = [t_host]
+            return
+        edges.append(t_host)
+        if self._confirm and len(edges) >= 3:
+            older = edges[-2] - edges[-3]
+            if abs((edges[-1] - edges[-2]) - older) <= tol * older:
+                self._confirm = False  # two consistent fresh revs: Ω is measured again
+            else:
+                del edges[:-2]
