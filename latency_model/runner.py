@@ -26,6 +26,7 @@ from latency_model.faults.inject import Parts, install, node_scales, speed_profi
 from latency_model.faults.schedule import schedule
 from latency_model.hardware import hardware_from_scenario, observer_spec, sensor_spec
 from latency_model.packets import decode_estimate
+from latency_model.physics.accommodation import SILENCE_FRAMES
 from latency_model.physics.flap import FlapCoefficients, FlapModel
 from latency_model.physics.inputs import RotorInputs
 from latency_model.physics.observer import KinematicObserver
@@ -136,6 +137,11 @@ class Model:
         if on_frame is not None and any(spec.peers for spec in hw.boards):
             on_frame = self._onboard_callback(hw)
         self.host = HostReceiver(env, hw.host, slipring=self.slipring, frames=frames, on_frame=on_frame)
+        period = scn.nominal_frame_period_s
+        if self.observers and not any(spec.peers for spec in hw.boards) and 0 < period < math.inf:
+            # The host's watchdog: an outage that stops every frame is flagged while it lasts.
+            self.host.watch(self._on_silence_callback(), period_s=period, after_frames=SILENCE_FRAMES,
+                            end_s=scn.duration_s)
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
         self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
@@ -195,6 +201,17 @@ class Model:
             for update in updates:
                 update(rec, hub_items, hub_timer, board_items, t_s)
         return on_frame
+
+    def _on_silence_callback(self):
+        """The host watchdog's callback: every blade's observer runs its no-data update."""
+        if len(self.observers) == 1:
+            return self.observer.on_silence
+        updates = [o.on_silence for o in self.observers.values()]
+
+        def on_silence(t_s, period_s):
+            for update in updates:
+                update(t_s, period_s)
+        return on_silence
 
     def _onboard_callback(self, hw):
         """The host's callback with on-board processing: decode each computing board's

@@ -70,6 +70,16 @@ and runs the observer with the instant its estimate is available, which is then
 recorded. Those instants are the ones events would have fired at, and, as events
 would, nothing at or after the end of the run is delivered (:attr:`SerialLink.horizon_s`).
 A closed loop that fed the estimate back would need an event at that instant instead.
+
+**Watchdog** (:meth:`HostReceiver.watch`). With no frames at all (a slipring outage, a
+baud mismatch that stops every frame, a silent hub) nothing is parsed, so nothing above
+runs: the host's timer does. It is one SimPy timeout at a time, due ``after_frames`` frame
+intervals after the host had its last frame (the interval: the nominal frame period, or the
+last one the host saw if longer); when it falls due and a frame has come since, it is
+re-armed from that frame (so in a healthy run it wakes about once per ``after_frames``
+intervals, and never finds the host silent); when none has, the watchdog's callback runs,
+then once per interval until a frame arrives. Nothing is flagged from ``end_s`` on (the run's duration: the hub
+triggers no frame after it, so none is due).
 """
 
 from __future__ import annotations
@@ -448,6 +458,10 @@ class HostReceiver(Receiver):
         self._layout_list = [self.layouts[i] for i in self.board_ids]
         self._link = slipring
         self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
+        # The watchdog (watch): its callback, and when the host had its last two frames [s]
+        # (None until the first).
+        self._on_silence = None
+        self._last_have_s = self._prev_have_s = None
         slipring.attach("host", self._on_rx, when_queued=True)
 
     def set_compute_s(self, compute_s: float) -> None:
@@ -460,6 +474,55 @@ class HostReceiver(Receiver):
             (a frame is taken when its last packet is queued on the slipring).
         """
         self.compute_s = compute_s
+
+    def watch(self, on_silence, *, period_s: float, after_frames: int, end_s: float = math.inf) -> None:
+        """Run ``on_silence(t_s, interval_s)`` while no frame arrives.
+
+        The frame interval is the nominal period, or the host's last frame interval if
+        longer (a hub whose cycle skips triggers sends a frame every few periods). Armed
+        at the second frame the host runs the observer on (one interval seen). Once no frame has been had for
+        ``after_frames`` intervals, ``on_silence`` runs at that instant and once per
+        interval after it, until a frame is had again.
+
+        Parameters
+        ----------
+        on_silence : callable
+            ``on_silence(t_s, interval_s)``: the watchdog's instant [s] and the frame
+            interval one call stands for [s].
+        period_s : float
+            The nominal frame period [s], > 0.
+        after_frames : int
+            No frame for this many frame intervals is an outage [frame], >= 1.
+        end_s : float
+            No frame is due from this instant on (the run's last trigger is before it): the
+            watchdog stops [s].
+        """
+        self._on_silence = on_silence
+        self._silence_period_s = period_s
+        self._silence_frames = after_frames
+        self._silence_end_s = end_s
+
+    def _watchdog(self):
+        """The host's timer: one timeout at a time (see *Watchdog*)."""
+        env = self.env
+        period, frames, on_silence = self._silence_period_s, self._silence_frames, self._on_silence
+        end = self._silence_end_s
+        while True:
+            last = self._last_have_s
+            interval = last - self._prev_have_s
+            if interval < period:
+                interval = period
+            due = last + frames * interval
+            if due >= end:
+                return
+            if due > env.now:
+                yield env.timeout(due - env.now)
+                continue
+            while self._last_have_s == last:
+                if env.now >= end:
+                    return
+                on_silence(env.now, interval)
+                yield env.timeout(interval)
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s
@@ -544,3 +607,7 @@ class HostReceiver(Receiver):
                 items = [lay.decode(boards[sid])[0] if sid in boards else None
                          for sid, lay in zip(self.board_ids, self._layout_list)]
             self.on_frame(rec, hub_items, timer, items, t_est)
+            if self._on_silence is not None:
+                if self._prev_have_s is None and self._last_have_s is not None:
+                    self.env.process(self._watchdog())  # from the second frame: one interval seen
+                self._prev_have_s, self._last_have_s = self._last_have_s, have

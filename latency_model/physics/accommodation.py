@@ -72,6 +72,15 @@ filter restarts from rest when usable data return. A frame interval longer than
 lost 1/rev edge) counts as that many frames without data. A channel in use declared
 ``stuck`` or ``rail`` has fed the filter bad samples that looked like data: the filter is
 re-initialised on the new set's position input.
+
+**No frames at all** (a slipring outage, a baud mismatch that stops every frame, a silent
+hub). The host's watchdog runs the same no-data path while no frame arrives: once no frame
+has been had for :data:`SILENCE_FRAMES` frame intervals (the nominal period, or the last
+interval the host saw if longer: a hub that skips triggers), and at each interval after
+that, the update is a frame without usable data (HELD, COASTING, then INVALID), and the
+first one declares the outage (``"slipring", "silent"``). So an outage that starts at
+``t0`` is flagged by ``t0 + SILENCE_FRAMES`` frame intervals, instead of when frames
+return. Its rows carry the last frame's index and host time.
 """
 
 from __future__ import annotations
@@ -85,6 +94,11 @@ import numpy as np
 VALID, HELD, COASTING, REDUCED, INVALID = range(5)
 #: Status names in code order (``STATUS[code]``).
 STATUS = ("valid", "held", "coasting", "reduced", "invalid")
+
+#: No frame had for this many frame intervals: the host's watchdog runs the no-data
+#: path [frame]. Three: one lost hub packet (a 2-period gap) or a skipped trigger is not
+#: an outage, and a healthy interval is within 3 % of the nominal one.
+SILENCE_FRAMES = 3
 
 #: A reference channel "moved" when its counts over the tested channel's last
 #: ``stuck_frames`` frames span at least this many counts [count]: a signal far below one

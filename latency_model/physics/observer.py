@@ -51,6 +51,7 @@ from latency_model.physics.accommodation import (
     HELD,
     INVALID,
     REDUCED,
+    SILENCE_FRAMES,
     STATUS,
     VALID,
     Accommodation,
@@ -195,6 +196,11 @@ class KinematicObserver:
         self._restarted = False
         self._settle_until = -math.inf
         self._last_out = None
+        # While no frame arrives (the host's watchdog, :meth:`on_silence`): whether the
+        # outage is declared, and the time the filter has coasted over in it [s] (the next
+        # frame's interval, from the hub timer, spans it already).
+        self._silent = False
+        self._coasted_s = 0.0
 
     # -- the update -----------------------------------------------------------------------
     def on_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
@@ -216,6 +222,10 @@ class KinematicObserver:
             When the estimate is available to the control law [s].
         """
         frame = rec.frame
+        coasted = 0.0
+        if self._silent:
+            self._silent = False
+            coasted, self._coasted_s = self._coasted_s, 0.0
         dt, om = self._speed_update(hub_items, hub_timer, frame, t_avail, self._ran)
         if not (om > 0 and 0 < dt < math.inf):
             self._no_estimate(frame, dt, om, t_avail)
@@ -230,13 +240,14 @@ class KinematicObserver:
         counts.append(hub_items[self._hall_idx])
         bad, sol, resumed = self._check(counts, frame, t_avail)
         if sol is None:
-            self._no_data(frame, dt, om, t_avail, rec.values, board_items)
+            self._no_data(frame, dt, om, t_avail, self.reconstruction.samples_of(rec.values, board_items))
             return
         s, bdd, om2b = self._reconstruct(counts, rec.values, board_items, bad, sol, om)
         self._extend_samples(s)
         status = VALID if sol is self._nominal else REDUCED
         if resumed:
             self.filter.reset()  # back from INVALID: restart from rest
+            coasted = 0.0
             self._restarted = self._ran
         self._ran = True
         t_host = self.speed.t_host
@@ -254,7 +265,7 @@ class KinematicObserver:
             # drove (which a switch alone would carry on, for the filter's settling time).
             self.accommodation.reinit = False
             self.filter.restart_at(om2b)
-        b_hat, bd_hat = self._step(om2b, bdd, om, dt)
+        b_hat, bd_hat = self._step(om2b, bdd, om, dt - coasted if coasted else dt)
         # The row, written by index into the log's buffers (ObserverLog.columns).
         log = self.log
         i = log.n
@@ -280,9 +291,47 @@ class KinematicObserver:
             for listener in self.listeners:
                 listener(t_avail, self.blade, b_hat, bd_hat)
 
-    def _no_data(self, frame: int, dt: float, om: float, t_avail: float, values, board_items) -> None:
-        """A frame with no usable data: HELD, then COASTING, then INVALID."""
-        self._extend_samples(self.reconstruction.samples_of(values, board_items))
+    def on_silence(self, t_s: float, period_s: float) -> None:
+        """No frame for :data:`SILENCE_FRAMES` frame intervals, or one more interval: an
+        update without data, run by the host's watchdog.
+
+        HELD, then COASTING, then INVALID by the same frame counts as a frame without
+        usable data; the first one of an outage declares it (``"slipring", "silent"``).
+        The row carries the last frame's index and host time (no frame names it) and the
+        watchdog's instant as its availability.
+
+        Parameters
+        ----------
+        t_s : float
+            When the watchdog ran: the update's availability [s].
+        period_s : float
+            The frame interval it stands for [s] (the nominal period, or the host's last
+            frame interval if longer).
+        """
+        log = self.log
+        n = log.n
+        if not n:
+            return  # no frame yet: nothing to hold, and the run's start-up is no outage
+        c_frame, _, _, c_om = log.columns[:4]
+        frame = int(c_frame[n - 1])
+        om = float(c_om[n - 1])
+        if not self._silent:
+            self._silent = True
+            log.events.append((t_s, frame, "slipring", "silent", f"no frame for {SILENCE_FRAMES} frame periods"))
+        if not om > 0:
+            self._no_estimate(frame, period_s, om, t_s)
+            return
+        coasting = self._last_out is not None and self.accommodation.gap >= self.accommodation.hold_frames
+        self._no_data(frame, period_s, om, t_s, [math.nan] * log.n_channels, hold_filter=False)
+        if self._last_out is None:
+            self._coasted_s = 0.0  # INVALID: the filter restarts from rest when data return
+        elif coasting:
+            self._coasted_s += period_s
+
+    def _no_data(self, frame: int, dt: float, om: float, t_avail: float, samples, hold_filter: bool = True) -> None:
+        """A frame with no usable data: HELD, then COASTING, then INVALID (``hold_filter``
+        False: a HELD update of the watchdog, whose interval the next frame spans anyway)."""
+        self._extend_samples(samples)
         status = self.accommodation.no_data(self._last_out is not None)
         t_host = self.speed.t_host
         nan = math.nan
@@ -293,7 +342,8 @@ class KinematicObserver:
             return
         if status == HELD:
             b_hat, bd_hat = self._last_out
-            self.filter.hold(dt)  # the filter is stepped over this interval later
+            if hold_filter:
+                self.filter.hold(dt)  # the filter is stepped over this interval later
         else:
             b_hat, bd_hat = self._last_out = self.filter.coast(om, dt)
         self.log.append((frame, t_host, dt, om, nan, nan, b_hat, bd_hat, t_avail, status))

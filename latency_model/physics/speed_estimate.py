@@ -158,7 +158,7 @@ class RotorSpeedEstimate:
         prev = self.toggle_prev
         edges = self.edges
         if prev is not None and high != prev:
-            self._edge(t_host, frame, t_avail)
+            self._edge(t_host, frame, t_avail, ran and dt > self.gap_dt_s)
         self.toggle_prev = high
         if self.t_start is None:
             self.t_start = t_host
@@ -216,7 +216,7 @@ class RotorSpeedEstimate:
             return dt, 2.0 * math.pi / (self.n * dt)
         return dt, 0.0
 
-    def _edge(self, t_host: float, frame: int, t_avail: float) -> None:
+    def _edge(self, t_host: float, frame: int, t_avail: float, gap: bool) -> None:
         """A toggle edge at host time ``t_host`` [s]: accepted, or declared inconsistent.
 
         Parameters
@@ -227,11 +227,14 @@ class RotorSpeedEstimate:
             The frame's index (for the declarations).
         t_avail : float
             When the update's estimate is available [s] (for the declarations).
+        gap : bool
+            The update ends a frame gap: the edges it missed leave the period unknown
+            (declared by :meth:`update`), so this one is not checked against it.
         """
         edges = self.edges
         tol = self.rev_tolerance
         ref = self._period_s
-        if ref is not None and edges and abs((t_host - edges[-1]) - ref) > tol * ref:
+        if ref is not None and edges and not gap and abs((t_host - edges[-1]) - ref) > tol * ref:
             # Not a rev of the measured period: no estimate from here until three fresh
             # edges agree (this one may be the spurious one, so it cannot start a rev).
             self.inconsistent_edges += 1

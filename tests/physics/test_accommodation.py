@@ -19,7 +19,13 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model.delay.analysis import MIN_VALID_STRETCH_REVS, valid_stretch
-from latency_model.physics.accommodation import AccommodationSpec, ChannelHealth, accommodation_spec, choose_solution
+from latency_model.physics.accommodation import (
+    SILENCE_FRAMES,
+    AccommodationSpec,
+    ChannelHealth,
+    accommodation_spec,
+    choose_solution,
+)
 from latency_model.physics.observer import (
     COASTING,
     HELD,
@@ -491,22 +497,29 @@ def test_a_delay_fit_is_refused_when_no_valid_stretch_is_long_enough(paper_run):
 
 
 def test_a_stopped_rotor_is_flagged_within_the_bound_in_the_model():
-    """300 rpm to rest in 20 ms at 2 s (the last 1/rev edge at 2.0 s): INVALID from
-    ``lost_pulse_revs`` revs after it (plus a frame and the transport), nothing VALID
-    after, and the VALID estimates stay near the truth (a rule without the lost-pulse
-    bound would publish errors of 1.45 rad as VALID)."""
+    """300 rpm to rest in 20 ms at 2 s (the last 1/rev edge at 2.0 s): the hub's clock
+    sends one more rev of frames and waits; the host's watchdog flags the silence within
+    SILENCE_FRAMES frame periods (HELD, COASTING, then INVALID by the frame counts), the
+    lost pulse is declared ``lost_pulse_revs`` revs after the edge (plus a frame and the
+    transport), nothing VALID after, and the VALID estimates stay near the truth (a rule
+    without the lost-pulse bound would publish errors of 1.45 rad as VALID)."""
     r = lm.run(PAPER, duration_s=3.0,
                overrides={"rotor.rpm_profile": [[0.0, 300.0], [2.0, 300.0], [2.02, 0.0], [3.0, 0.0]]})
     tr = r.traces
     s, te = tr["status"].to_numpy(), tr["estimate_s"].to_numpy()
+    flagged = int(np.argmax(s != VALID))
+    assert 0 < te[flagged] - te[flagged - 1] <= SILENCE_FRAMES * r.model.scenario.nominal_frame_period_s
     first = int(np.argmax(s == INVALID))
-    assert 0.3 < te[first] - 2.0 <= 0.3 + 2 / 320 + 0.005
+    acc = AccommodationSpec()
+    assert s[flagged:first].tolist() == [HELD] * acc.hold_frames + [COASTING] * acc.coast_frames
     assert (s[first:] == INVALID).all() and not (s[:first] == INVALID).any()
     err = np.abs(tr["beta_hat_rad"] - tr["beta_true_rad"]).to_numpy()
     assert np.nanmax(err[s == VALID]) < 0.12
-    assert ("rev", "lost") in [e[2:4] for e in r.model.observer.events]
-    lost = [e for e in r.summary["estimate_status"]["events"] if e["event"] == "lost"]
-    assert len(lost) == 1 and lost[0]["channel"] == "rev" and lost[0]["t_s"] == pytest.approx(te[first])
+    ev = r.summary["estimate_status"]["events"]
+    silent = [e for e in ev if e["event"] == "silent"]
+    assert len(silent) == 1 and silent[0]["channel"] == "slipring" and silent[0]["t_s"] == pytest.approx(te[flagged])
+    lost = [e for e in ev if e["event"] == "lost"]
+    assert len(lost) == 1 and lost[0]["channel"] == "rev" and 0.3 < lost[0]["t_s"] - 2.0 <= 0.3 + 2 / 320 + 0.005
     c = r.summary["estimate_status"]["counts"]
     assert sum(c.values()) == len(tr) and c["invalid"] == len(tr) - first
     # The metrics leave out the updates made with the Ω the host later found stale
