@@ -38,9 +38,13 @@ def events(m, what):
 
 
 # -- a total slipring outage: the host's watchdog -------------------------------------------
-@pytest.fixture(scope="module")
-def outage():
-    return paper_run({"kind": "link_drop", "target": "slipring", "rate": 1.0})
+@pytest.fixture(scope="module", params=[{"kind": "link_drop", "target": "slipring", "rate": 1.0},
+                                        {"kind": "baud_mismatch", "target": "slipring", "value": -0.06}],
+                ids=["link_drop", "baud_mismatch"])
+def outage(request):
+    # A receiver 6 % slow reads every back-to-back character's stop bit in the next start
+    # bit (past the -5 % bound): no packet checks, no frame.
+    return paper_run(request.param)
 
 
 def test_a_total_outage_is_flagged_within_silence_frames_periods(outage):
