@@ -343,7 +343,7 @@ def _sweep(args, overrides, out: _Out) -> int:
             fileio.record_outputs(args.out, [args.out / n for n in ("manifest.json", "results.csv",
                                                                     "results.parquet")] + ["points/"], "sweep")
         except OSError:
-            pass
+            pass  # interrupted: the points on disk are what matters; a manifest not written only keeps old files
         print(f"latency-model: interrupted; the finished points are kept in {fileio.shown(args.out)}: run the same "
               f"command again to resume", file=sys.stderr)
         return 130
