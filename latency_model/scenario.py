@@ -779,6 +779,7 @@ class Scenario(_Section):
         if self.observer.blade > self.rotor.blades:
             raise ValueError(f"observer: blade {self.observer.blade} but the rotor has {self.rotor.blades}")
         self._physically_consistent()
+        self._at_least_one_frame()
         self._fit_chirps()
         self._control_consistent()
         check_faults(self)
@@ -897,6 +898,21 @@ class Scenario(_Section):
         if c.timer_hz < c.fallback_hz:
             raise ValueError(f"clock.timer_hz = {c.timer_hz:g}: slower than the free-running rate "
                              f"clock.fallback_hz = {c.fallback_hz:g}; it must tick at least once per sample")
+
+    def _at_least_one_frame(self) -> None:
+        """A run covers at least its first frame period: shorter, no sample cycle completes in it.
+
+        The first frame is 1/N rev at the starting speed when the hub starts locked to a speed
+        its timer can time, and the free-running period ``1 / clock.fallback_hz`` otherwise."""
+        c = self.clock
+        rpm = self.rotor.breakpoints()[0][1]
+        if c.start_locked and rpm > c.min_rpm:
+            frame_s, how = 60.0 / rpm / c.samples_per_rev, (f"1/{c.samples_per_rev} rev at {rpm:g} rpm")
+        else:
+            frame_s, how = 1.0 / c.fallback_hz, f"the free-running 1/clock.fallback_hz = 1/{c.fallback_hz:g} Hz"
+        if self.duration_s < frame_s * (1 - 1e-12):
+            raise ValueError(f"duration_s = {self.duration_s:g}: shorter than the first frame period, "
+                             f"{frame_s:.6g} s ({how}); allowed >= {frame_s:.6g} s")
 
     def _control_consistent(self) -> None:
         """A closed loop needs the flap model, and a law it can compute. (Also: flap inflow.)"""

@@ -154,7 +154,7 @@ def cases(tmp: Path, quick: bool) -> list[dict]:
             add("check", ["check", PAPER, "--set", f"{key}={value}"])
             add("run", ["run", PAPER, "--set", f"{key}={value}", "--duration", "0.1"])
     # Durations.
-    for d in ["1e-320", "0.0009", "nan", "-1", "0", "inf", "1e300", "1e5"]:
+    for d in ["1e-320", "0.0009", "0.003", "nan", "-1", "0", "inf", "1e300", "1e5"]:
         for cmd in ("run", "faults", "loop"):
             extra = ["--out", tmp / f"o_{cmd}"] if cmd != "run" else []
             add(cmd, [cmd, FAULTS if cmd == "faults" else RSF if cmd == "loop" else PAPER, "--duration", d, *extra])

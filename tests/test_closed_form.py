@@ -77,7 +77,8 @@ def build(p):
     boards = [{"name": f"b{i}", "mount": "blade" if i else "shaft", "blade": 1,
                "stations_in": [2.0 + j for j in range(p["stations"])], "axes": p["axes"]}
               for i in range(p["n_boards"])]
-    d = {"duration_s": 0.02, "seed": 7, "rotor": {"rpm": p["rpm"], "blades": p["blades"]},
+    # 20 ms, or two frames when a frame is longer (8 samples/rev at 120 rpm: 62.5 ms)
+    d = {"duration_s": max(0.02, 2 * 60.0 / p["rpm"] / p["spr"]), "seed": 7, "rotor": {"rpm": p["rpm"], "blades": p["blades"]},
          "clock": {"samples_per_rev": p["spr"]},
          "uart": {"baud": p["baud"], "brg_mode": "exact"},
          "packets": {"preamble_bytes": p["preamble"], "sample_bytes": p["sample_bytes"],

@@ -89,8 +89,28 @@ def test_a_run_shorter_than_a_millisecond_is_refused(duration):
     assert msg == f"duration_s = {duration!r}: Input should be greater than or equal to 0.001"
 
 
-def test_a_millisecond_is_enough():
-    assert from_dict(TIMING, {"duration_s": MIN_DURATION_S}).duration_s == 1e-3
+def test_a_millisecond_is_enough_where_a_frame_is_shorter():
+    # 1/64 rev at 3000 rpm is 0.3125 ms
+    assert from_dict(TIMING, {"rotor.rpm": 3000.0, "duration_s": MIN_DURATION_S}).duration_s == 1e-3
+
+
+@settings(max_examples=60, deadline=None)
+@given(rpm=st.floats(min_value=140.0, max_value=3000.0), spr=st.sampled_from([1, 4, 8, 16, 64, 128]))
+def test_a_run_shorter_than_its_first_frame_is_refused(rpm, spr):
+    frame_s = 60.0 / rpm / spr
+    if frame_s < MIN_DURATION_S:
+        return
+    ok = from_dict(TIMING, {"rotor.rpm": rpm, "clock.samples_per_rev": spr, "duration_s": frame_s})
+    assert ok.duration_s == frame_s
+    msg = refused({"rotor.rpm": rpm, "clock.samples_per_rev": spr, "duration_s": frame_s * 0.999})
+    assert msg.startswith(f"duration_s = {frame_s * 0.999:g}: shorter than the first frame period")
+    assert f"1/{spr} rev at {rpm:g} rpm" in msg
+
+
+def test_a_stopped_rotor_needs_one_free_running_frame():
+    msg = refused({"rotor.rpm": 0.0, "duration_s": 0.005})
+    assert "the free-running 1/clock.fallback_hz = 1/140.518 Hz" in msg and "allowed >= 0.00711652 s" in msg
+    assert from_dict(TIMING, {"rotor.rpm": 0.0, "duration_s": 0.0072}).duration_s == 0.0072
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -103,6 +123,8 @@ def test_property_what_validates_has_a_frame_and_a_finite_estimate(rpm, duration
         return
     assert rpm == 0 or rpm >= MIN_TURNING_RPM
     assert scn.duration_s >= MIN_DURATION_S
+    assert scn.duration_s >= (1 / scn.clock.fallback_hz if rpm <= scn.clock.min_rpm
+                              else 60.0 / rpm / scn.clock.samples_per_rev) * (1 - 1e-12)
     est = costs.estimate(scn)
     assert est.frames >= 1 and math.isfinite(est.memory_bytes)
 
