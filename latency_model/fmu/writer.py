@@ -1,0 +1,333 @@
+"""An :class:`~latency_model.fmu.spec.FmuSpec` written out: ``modelDescription.xml``, the C sources, the shared
+library built with the system C compiler, and the ``.fmu`` archive.
+
+The archive (a zip) holds::
+
+    modelDescription.xml
+    sources/latency_fmu.c            the runtime (one source for both kinds)
+    sources/config.h                 this FMU's value references, start values and per-sample pattern
+    sources/fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h   (Modelica Association, 2-clause BSD)
+    sources/build.sh                 the command that built the binary
+    binaries/linux64/<id>.so         when a C compiler was found
+    resources/parameters.json        every parameter's value and where it came from
+    resources/pattern.csv            sampled kind: each blade's sample offset and latency per sample of a rev
+
+Deterministic: the same spec gives the same bytes (fixed zip timestamps, a GUID derived from the content; the
+binary is the compiler's, which is deterministic for one compiler).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from latency_model._version import __version__
+from latency_model.fileio import atomic_open
+from latency_model.fmu.spec import FmuSpec
+
+#: The FMI headers shipped in ``sources/`` (from the Modelica Association's FMI 2.0.x standard headers).
+HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: Compiler flags: no contraction to fused multiply-adds, so the filter's arithmetic is the reference's.
+CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-std=c99")
+_HERE = Path(__file__).resolve().parent
+_FIXED_DATE = (2020, 1, 1, 0, 0, 0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FmuFile:
+    """An exported FMU.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The ``.fmu`` archive.
+    model_identifier : str
+    guid : str
+    built : bool
+        Whether ``binaries/linux64/<id>.so`` is in it.
+    build_message : str
+        The compiler used, or why there is no binary.
+    listing : tuple of str
+        The archive's file names.
+    """
+
+    path: Path
+    model_identifier: str
+    guid: str
+    built: bool
+    build_message: str
+    listing: tuple
+
+
+def _c_double(x: float) -> str:
+    return repr(float(x)) if x == x and abs(x) != float("inf") else "0.0"
+
+
+def config_header(spec: FmuSpec, guid: str) -> str:
+    """The C configuration of ``spec`` (``sources/config.h``).
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    guid : str
+        Its GUID.
+
+    Returns
+    -------
+    str
+        Value references, channel layout, start values and (sampled kind) the per-sample pattern.
+    """
+    sampled = spec.kind == "sampled"
+    nb = len(spec.blades)
+    nin = 3 if sampled else 2
+    reals = [v for v in spec.variables if v.type == "Real"]
+    ints = [v for v in spec.variables if v.type == "Integer"]
+    L = [f"/* config.h of {spec.model_identifier}: written by latency_model {__version__}; do not edit. */",
+         f'#define MODEL_IDENTIFIER "{spec.model_identifier}"', f'#define MODEL_GUID "{guid}"',
+         f"#define KIND_SAMPLED {int(sampled)}", f"#define NB {nb}", f"#define NB_ROTOR {spec.n_rotor_blades}",
+         f"#define HAS_MBC {int(spec.has_mbc)}", f"#define SPR {max(spec.samples_per_rev, 1)}",
+         f"#define NIN_BLADE {nin}", f"#define NREAL {len(reals)}", f"#define NINT {len(ints)}",
+         "#define CH_BETA(j) (NIN_BLADE * (j))", "#define CH_BDOT(j) (NIN_BLADE * (j) + 1)",
+         "#define CH_BDDOT(j) (NIN_BLADE * (j) + 2)", "#define CH_PSI (NIN_BLADE * NB)",
+         "#define CH_OMEGA (CH_PSI + 1)"]
+    if not sampled and spec.has_mbc:
+        L += ["#define CH_B0 (CH_PSI + 2)", "#define CH_B1C (CH_PSI + 3)", "#define CH_B1S (CH_PSI + 4)",
+              "#define CH_BD (CH_PSI + 5)", "#define NCH (CH_PSI + 6)"]
+    else:
+        L.append("#define NCH (CH_PSI + 2)")
+    for v in spec.variables:
+        if v.define:
+            L.append(f"#define {v.define} {v.vr}  /* {v.name} */")
+    if not any(v.define == "VI_HERMITE" for v in ints):
+        raise ValueError("an FMU spec needs the Integer parameter 'interpolation'")
+    L.append("static const double REAL_START[NREAL] = {"
+             + ", ".join(_c_double(v.start if v.start is not None else 0.0) for v in reals) + "};")
+    L.append("static const int INT_START[NINT] = {"
+             + ", ".join(str(int(v.start or 0)) for v in ints) + "};")
+    if sampled:
+        for name, arr in (("SAMPLE_OFFSET_S", spec.sample_offset_s), ("LATENCY_S", spec.latency_s)):
+            rows = ["{" + ", ".join(_c_double(x) for x in row) + "}" for row in arr]
+            L.append(f"static const double {name}[NB][SPR] = {{\n    " + ",\n    ".join(rows) + "};")
+        L.append("static const double FRAME_OFFSET_S[SPR] = {"
+                 + ", ".join(_c_double(x) for x in spec.sample_offset_s.max(axis=0)) + "};")
+    else:
+        ch, vr, herm = [], [], []
+        out = {v.name: v.vr for v in spec.outputs if v.type == "Real"}
+        for j, b in enumerate(spec.blades):
+            ch += [f"CH_BETA({j})", f"CH_BDOT({j})"]
+            vr += [out[f"beta_hat_{b}"], out[f"beta_dot_hat_{b}"]]
+            herm += [1, 0]
+        if spec.has_mbc:
+            ch.append("CH_B0")
+            vr.append(out["beta0_hat"])
+            herm.append(0)
+            if "betad_hat" in out:
+                ch.append("CH_BD")
+                vr.append(out["betad_hat"])
+                herm.append(0)
+        L += [f"#define NOUT_LAG {len(ch)}",
+              f"static const int LAG_CH[NOUT_LAG] = {{{', '.join(ch)}}};",
+              f"static const int LAG_VR[NOUT_LAG] = {{{', '.join(map(str, vr))}}};",
+              f"static const int LAG_HERM[NOUT_LAG] = {{{', '.join(map(str, herm))}}};"]
+    return "\n".join(L) + "\n"
+
+
+def _xml_number(x) -> str:
+    return repr(float(x)) if isinstance(x, float) else str(x)
+
+
+def model_description(spec: FmuSpec, guid: str) -> str:
+    """``modelDescription.xml`` of ``spec`` (FMI 2.0, co-simulation).
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    guid : str
+        Its GUID.
+
+    Returns
+    -------
+    str
+        The XML text (UTF-8).
+    """
+    units = sorted({v.unit for v in spec.variables if v.unit})
+    base = {"rad": 'rad="1"', "rad/s": 'rad="1" s="-1"', "rad/s2": 'rad="1" s="-2"', "s": 's="1"',
+            "Hz": 's="-1"', "1/min": 's="-1" factor="0.016666666666666666"', "1": ""}
+    L = ['<?xml version="1.0" encoding="UTF-8"?>',
+         f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(spec.model_name)} guid="{guid}"',
+         f'  description={quoteattr(spec.description)}',
+         f'  generationTool="latency_model {__version__}" variableNamingConvention="flat" '
+         'numberOfEventIndicators="0">',
+         f'  <CoSimulation modelIdentifier="{spec.model_identifier}" canHandleVariableCommunicationStepSize="true"'
+         ' canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="false"'
+         ' canSerializeFMUstate="false" providesDirectionalDerivative="false">',
+         '    <SourceFiles>', '      <File name="latency_fmu.c"/>', '    </SourceFiles>',
+         '  </CoSimulation>', '  <UnitDefinitions>']
+    for u in units:
+        L.append(f'    <Unit name={quoteattr(u)}><BaseUnit {base[u]}/></Unit>'.replace("<BaseUnit />",
+                                                                                        "<BaseUnit/>"))
+    L += ['  </UnitDefinitions>', '  <DefaultExperiment startTime="0.0" stepSize="0.001"/>', '  <ModelVariables>']
+    index = {}
+    for i, v in enumerate(spec.variables, start=1):
+        index[v.name] = i
+        attrs = (f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" '
+                 f'variability="{v.variability}"')
+        if v.causality == "parameter":
+            attrs += ' initial="exact"'
+        elif v.causality == "output":
+            attrs += ' initial="calculated"'
+        attrs += f" description={quoteattr(v.description)}"
+        inner = v.type
+        if v.unit:
+            inner += f' unit={quoteattr(v.unit)}'
+        if v.start is not None:
+            inner += f' start="{_xml_number(v.start)}"'
+        L.append(f"    <!-- {i} --><ScalarVariable {attrs}><{inner}/></ScalarVariable>")
+    L += ['  </ModelVariables>', '  <ModelStructure>', '    <Outputs>']
+    outs = [index[v.name] for v in spec.outputs]
+    L += [f'      <Unknown index="{i}"/>' for i in outs]
+    L += ['    </Outputs>', '    <InitialUnknowns>']
+    L += [f'      <Unknown index="{i}"/>' for i in outs]
+    L += ['    </InitialUnknowns>', '  </ModelStructure>', '</fmiModelDescription>']
+    return "\n".join(L) + "\n"
+
+
+def find_compiler() -> str | None:
+    """The C compiler: ``$CC`` if set and found, else ``cc`` or ``gcc`` on the path; None without one."""
+    cc = os.environ.get("CC")
+    for name in ([cc] if cc else []) + ["cc", "gcc"]:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def build_library(src_dir: Path, out_path: Path, compiler: str) -> tuple[bool, str]:
+    """Compile ``src_dir/latency_fmu.c`` into the shared library ``out_path``.
+
+    Parameters
+    ----------
+    src_dir : Path
+        The ``sources/`` directory (with ``config.h`` and the FMI headers).
+    out_path : Path
+        The ``.so`` to write.
+    compiler : str
+        The C compiler's path.
+
+    Returns
+    -------
+    (ok, message) : tuple of bool and str
+        Whether it built; the command, or the compiler's first error lines.
+    """
+    cmd = [compiler, *CFLAGS, "-I", str(src_dir), str(src_dir / "latency_fmu.c"), "-o", str(out_path), "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return False, f"{compiler}: {err}"
+    if proc.returncode != 0:
+        return False, f"{compiler} failed: " + " | ".join(proc.stderr.strip().splitlines()[:6])
+    return True, f"built with {compiler} {' '.join(CFLAGS)}"
+
+
+def _guid(spec: FmuSpec) -> str:
+    h = hashlib.sha256()
+    h.update(json.dumps(spec.provenance, sort_keys=True, default=str).encode())
+    h.update(repr([(v.name, v.vr, v.type, v.causality, v.start) for v in spec.variables]).encode())
+    h.update((_HERE / "runtime.c").read_bytes())
+    return "{" + str(uuid.UUID(h.hexdigest()[:32])) + "}"
+
+
+def _parameters_json(spec: FmuSpec) -> str:
+    data = {"model_identifier": spec.model_identifier, "kind": spec.kind, "blades": list(spec.blades),
+            "parameters": {v.name: {"value": v.start, "unit": v.unit, "description": v.description}
+                           for v in spec.parameters},
+            "inputs": [v.name for v in spec.inputs], "outputs": [v.name for v in spec.outputs],
+            "provenance": spec.provenance}
+    return json.dumps(data, indent=2, sort_keys=False, default=float) + "\n"
+
+
+def _pattern_csv(spec: FmuSpec) -> str:
+    head = ["k_in_rev"] + [f"{w}_{b}_s" for b in spec.blades for w in ("sample_offset", "latency")]
+    rows = [",".join(head)]
+    for k in range(spec.samples_per_rev):
+        vals = [str(k)]
+        for i in range(len(spec.blades)):
+            vals += [repr(float(spec.sample_offset_s[i, k])), repr(float(spec.latency_s[i, k]))]
+        rows.append(",".join(vals))
+    return "\n".join(rows) + "\n"
+
+
+def write_fmu(spec: FmuSpec, out_dir, *, build: bool = True, compiler: str | None = None) -> FmuFile:
+    """Write ``<out_dir>/<model_identifier>.fmu``.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    out_dir : str or path-like
+        Directory, created if missing.
+    build : bool
+        Build the binary (``binaries/linux64/<id>.so``) with the system C compiler; False: sources only.
+    compiler : str, optional
+        The compiler (default :func:`find_compiler`).
+
+    Returns
+    -------
+    FmuFile
+        The archive, whether it holds a binary and why not.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    guid = _guid(spec)
+    mid = spec.model_identifier
+    files = {"modelDescription.xml": model_description(spec, guid).encode(),
+             "sources/latency_fmu.c": (_HERE / "runtime.c").read_bytes(),
+             "sources/config.h": config_header(spec, guid).encode()}
+    for h in HEADERS:
+        files[f"sources/{h}"] = (_HERE / "include" / h).read_bytes()
+    files["sources/build.sh"] = ("#!/bin/sh\n# Build the binary of this FMU for another platform (any C99 compiler)."
+                                 f"\ncc {' '.join(CFLAGS)} -I. latency_fmu.c -o {mid}.so -lm\n").encode()
+    files["resources/parameters.json"] = _parameters_json(spec).encode()
+    if spec.kind == "sampled":
+        files["resources/pattern.csv"] = _pattern_csv(spec).encode()
+    built, message = False, "not built (--no-build): sources only"
+    if build:
+        cc = compiler or find_compiler()
+        if cc is None:
+            message = ("no C compiler found (set CC, or install gcc): the FMU holds sources only; build it with "
+                       "sources/build.sh")
+        else:
+            with tempfile.TemporaryDirectory() as tmp:
+                src = Path(tmp) / "sources"
+                src.mkdir()
+                for name, data in files.items():
+                    if name.startswith("sources/"):
+                        (src / name.split("/", 1)[1]).write_bytes(data)
+                so = Path(tmp) / f"{mid}.so"
+                built, message = build_library(src, so, cc)
+                if built:
+                    files[f"binaries/linux64/{mid}.so"] = so.read_bytes()
+                else:
+                    message += "; the FMU holds sources only"
+    path = out / f"{mid}.fmu"
+    with atomic_open(path, "wb") as f:
+        with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            for name in sorted(files, key=lambda n: (n != "modelDescription.xml", n)):
+                info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = (0o755 if name.endswith((".so", ".sh")) else 0o644) << 16
+                z.writestr(info, files[name])
+    listing = tuple(sorted(files, key=lambda n: (n != "modelDescription.xml", n)))
+    return FmuFile(path=path, model_identifier=mid, guid=guid, built=built, build_message=message,
+                   listing=listing)
