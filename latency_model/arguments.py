@@ -134,6 +134,22 @@ def parser() -> argparse.ArgumentParser:
     flt.add_argument("--json", action="store_true", help="print the fault table as JSON instead of text")
     _add_force_flag(flt)
 
+    # -- export-fmu: the estimator as an FMI 2.0 co-simulation FMU --
+    fmu = sub.add_parser("export-fmu", parents=[common],
+                         help="write the estimator as an FMI 2.0 co-simulation FMU (equivalent model or the "
+                              "sampled data system), built with the system C compiler")
+    fmu.add_argument("scenario", type=Path, help="scenario TOML file (with the flap model)")
+    fmu.add_argument("--out", required=True, metavar="DIR", help="write <scenario>_<kind>.fmu into DIR")
+    fmu.add_argument("--kind", default="equivalent", metavar="KIND",
+                     help="'equivalent' (the recommended delay model, default) or 'sampled' (the data system: "
+                          "hub clock, per-sample latency, observer filter, hold)")
+    fmu.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    fmu.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                     help="simulated time of the run the FMU is read from [s] (default: the scenario's for "
+                          "'equivalent', 2 s at most for 'sampled')")
+    fmu.add_argument("--no-build", action="store_true", help="write a sources-only FMU (no binary)")
+    _add_force_flag(fmu)
+
     chk = sub.add_parser("check", parents=[common],
                          help="validate a scenario and print it with every default filled in")
     chk.add_argument("scenario", type=Path)

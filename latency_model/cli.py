@@ -29,6 +29,9 @@ from tqdm import tqdm
 
 from latency_model import arguments, costs, fileio
 from latency_model.errors import ScenarioError
+from latency_model.fmu.export import fmu_spec
+from latency_model.fmu.spec import KINDS
+from latency_model.fmu.writer import write_fmu
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
 from latency_model.plots.loop import loop_pngs
@@ -178,6 +181,8 @@ def _main(argv: list[str] | None = None) -> int:
             return _loop(args, overrides, out)
         if args.command == "faults":
             return _faults(args, overrides, out)
+        if args.command == "export-fmu":
+            return _export_fmu(args, overrides, out)
         arguments.check_duration(args.duration, overrides)
         scn = resolve(args.scenario, overrides, args.duration)
         costs.check_work(scn, force=args.force)
@@ -453,6 +458,37 @@ def _faults(args, overrides, out: _Out) -> int:
     out.stage("write")
     out.chatter(f"wrote {_wrote(written)}")
     return 0 if result.summary.timing.bytes.get("balanced", True) else 1  # bytes in no bucket: a failed run
+
+
+def _export_fmu(args, overrides, out: _Out) -> int:
+    """``export-fmu``: the estimator as an FMI 2.0 co-simulation FMU (:mod:`latency_model.fmu`)."""
+
+    arguments.check_duration(args.duration, overrides)
+    args.out = fileio.check_out_dir(args.out)
+    if args.kind not in KINDS:
+        raise ScenarioError([f"--kind = {args.kind!r}: allowed {', '.join(map(repr, KINDS))}"])
+    scn = resolve(args.scenario, overrides, args.duration)
+    costs.check_work(scn, force=args.force)
+    out.stage("load")
+    spec = fmu_spec(scn, kind=args.kind, duration_s=args.duration)
+    out.stage("run")
+    box: dict = {}
+
+    def write():
+        box["fmu"] = write_fmu(spec, args.out, build=not args.no_build)
+        return [box["fmu"].path]
+
+    written = _write_outputs(args.out, "export-fmu", write)
+    if isinstance(written, int):
+        return written
+    f = box["fmu"]
+    out.stage("write")
+    out.result(f"fmu             {fileio.shown(f.path)} ({spec.kind}, {len(spec.blades)} blade(s), "
+               f"{len(spec.inputs)} inputs, {len(spec.outputs)} outputs, {len(spec.parameters)} parameters)")
+    out.result(f"binary          {f.build_message}")
+    for name in f.listing:
+        out.chatter(f"  {name}")
+    return 0
 
 
 def _budget(args, overrides, out: _Out) -> int:

@@ -25,7 +25,7 @@ LAYERS = (
     ("components (SimPy)", ("components", "faults.inject", "control.des.controller", "control.des.actuator")),
     ("the model", ("runner", "hardware", "faults.schedule", "faults", "control.des", "control")),
     ("results", ("results",)),
-    ("studies", ("studies",)),
+    ("studies", ("studies", "fmu")),
     ("plots", ("plots",)),
     ("command line and package facade", ("cli", "__main__", "")),
 )
