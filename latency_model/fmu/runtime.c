@@ -87,7 +87,8 @@ typedef struct {
     double u_now[NCH], d_now[NCH];
 #if KIND_SAMPLED
     Samp s;
-    double t_committed;
+    Samp quiet; /* only .held is used: the outputs' state on the quick path of samp_eval */
+    double t_committed, quiet_s;
 #else
     double lag[NOUT_LAG], t_lag; /* LOES lag states at t_lag */
 #endif
@@ -620,7 +621,37 @@ static void samp_commit(Inst *m) {
 
 /* The outputs at m->t: the committed state carried on a copy through the newest point (if not committed yet)
  * and then, past it, on the newest point's extrapolation. */
+static double samp_quiet_s(void) {
+    /* no trigger after a point gives an estimate within this long of it: latency less the sample offset */
+    double q = INFINITY;
+    for (int j = 0; j < NB; j++)
+        for (int k = 0; k < SPR; k++) {
+            double v = LATENCY_S[j][k] - FRAME_OFFSET_S[k];
+            if (v < q) q = v;
+        }
+    return q;
+}
+
 static void samp_eval(Inst *m) {
+    int newest = (m->head + m->n - 1) % m->cap;
+    if (m->ht[newest] <= m->t_committed && m->t - m->t_committed < m->quiet_s) {
+        /* nothing after the committed state can be available by m->t: its queue is the answer */
+        Est held[NB];
+        for (int j = 0; j < NB; j++) {
+            const Samp *s = &m->s;
+            held[j] = s->held[j];
+            for (int i = 0; i < s->nq[j]; i++) {
+                const Est *e = &s->q[j][(s->q0[j] + i) % QCAP];
+                if (e->t_avail <= m->t) held[j] = *e; else break;
+            }
+        }
+        double dt = m->t - m->ht[newest];
+        double psi_now = m->hu[(size_t)newest * NCH + CH_PSI] + m->hu[(size_t)newest * NCH + CH_OMEGA] * dt
+                         + 0.5 * m->hd[(size_t)newest * NCH + CH_OMEGA] * dt * dt;
+        memcpy(m->quiet.held, held, sizeof(held));
+        samp_outputs(m, &m->quiet, psi_now);
+        return;
+    }
     Samp c = m->s;
     Seg g;
     double ub[NCH], db[NCH], t_from = m->t_committed;
@@ -768,6 +799,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (!hist_put(m, m->t)) return fmi2Error;
     m->initialized = 1;
 #if KIND_SAMPLED
+    m->quiet_s = samp_quiet_s();
     samp_start(m);
     samp_eval(m);
 #else
