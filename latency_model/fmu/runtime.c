@@ -219,6 +219,13 @@ static void make_channels(Inst *m) {
 #if KIND_SAMPLED
         if (herm) m->d_now[CH_BDOT(j)] = r[base + 2];
         if (m->have_der) m->d_now[CH_BDDOT(j)] = m->der[base + 2];
+        else if (herm && m->n > 0) {
+            /* no derivative of the acceleration from the master: the backward difference to the newest point */
+            int last = (m->head + m->n - 1) % m->cap;
+            if (m->ht[last] == m->t && m->n > 1) last = (m->head + m->n - 2) % m->cap;
+            double dt = m->t - m->ht[last];
+            if (dt > 0) m->d_now[CH_BDDOT(j)] = (r[base + 2] - m->hu[(size_t)last * NCH + CH_BDDOT(j)]) / dt;
+        }
 #endif
         if (m->have_der && !herm) {
             m->d_now[CH_BETA(j)] = m->der[base];
@@ -485,7 +492,7 @@ static void on_sample(const Inst *m, Samp *s, const Seg *g, Pend p) {
             e.valid = 0;
             e.b = e.bd = 0.0;
         } else {
-            double beta = seg_at(g, CH_BETA(j), ts, herm), bdd = seg_at(g, CH_BDDOT(j), ts, 0);
+            double beta = seg_at(g, CH_BETA(j), ts, herm), bdd = seg_at(g, CH_BDDOT(j), ts, herm);
             double om_true = seg_at(g, CH_OMEGA, ts, 0);
             if (r[VR_P_NOISE_B] > 0) beta += r[VR_P_NOISE_B] * rng_normal(s);
             if (r[VR_P_NOISE_BDD] > 0) bdd += r[VR_P_NOISE_BDD] * rng_normal(s);

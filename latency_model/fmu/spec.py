@@ -64,7 +64,8 @@ SAMPLED_PARAMETERS = (
 #: Integer parameters: (C define, FMI name, kinds, description).
 INTEGER_PARAMETERS = (
     ("VI_HERMITE", "interpolation", KINDS, "inputs between communication points: 0 linear, 1 cubic Hermite "
-                                           "with the rate inputs as the angles' derivatives"),
+                                           "(the rate inputs as the angles' derivatives; the acceleration's from "
+                                           "the input derivatives, else the backward difference)"),
     ("VI_SEED", "seed", ("sampled",), "seed of the sensor noise"),
     ("VI_TIMER_BITS", "timer_bits", ("sampled",), "width of the sample timer in the hub packet [bit]"),
     ("VI_MBC_AZ", "mbc_azimuth", ("sampled",), "multiblade transform: 0 with the azimuth at the instant of use "
@@ -457,7 +458,7 @@ def sampled_spec(result, *, identifier: str | None = None) -> FmuSpec:
                  "noise_beta_rad": 0.0, "noise_beta_ddot_rad_s2": 0.0, "quant_beta_rad": 0.0,
                  "quant_beta_ddot_rad_s2": 0.0}
     params = [(d, n, u, real_vals[n], desc) for d, n, u, desc in SAMPLED_PARAMETERS]
-    ints = {"interpolation": 0, "seed": int(scn.seed) & 0x7FFFFFFF, "timer_bits": int(spec0.timer_bits),
+    ints = {"interpolation": 1, "seed": int(scn.seed) & 0x7FFFFFFF, "timer_bits": int(spec0.timer_bits),
             "mbc_azimuth": 0, "start_locked": int(bool(scn.clock.start_locked))}
     variables = _variables(params=params, int_params=_int_params("sampled", ints), blades=blades, n_rotor=n_rotor,
                            sampled=True, mbc=mbc)

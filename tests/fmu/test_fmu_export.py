@@ -252,15 +252,19 @@ def test_sampled_equals_the_discrete_event_estimate(harness, paper_ideal, paper_
 
 def test_sampled_at_1_khz_costs_only_the_input_interpolation(harness, paper_ideal, paper_sampled, work):
     """A plain 1 kHz step (no communication point at the sample instants): the inputs at each sample are
-    interpolated; the estimate stays within 1e-4 of the amplitude of the discrete-event one (3e-5 measured)."""
+    interpolated. Linear: within 1e-4 of the amplitude of the discrete-event estimate (3e-5 measured); cubic
+    Hermite (the default): five times closer at least (2e-6 measured)."""
     spec, f = paper_sampled
+    assert spec.by_name("interpolation").start == 1
     t = np.round(np.arange(0.0, 1.2, 1e-3), 12)
     ins = truth_inputs(paper_ideal.model, t, accel=True)
+    err = {}
     for interp in (0, 1):
         out, _ = run_harness(harness, f.path, work, t=t, inputs=ins, outputs=["beta_hat_1"],
                              int_params={"interpolation": interp})
-        err = _held_error(paper_ideal, spec, t, out)
-        assert 1e-9 < err < 1e-4
+        err[interp] = _held_error(paper_ideal, spec, t, out)
+    assert 1e-9 < err[0] < 1e-4
+    assert 1e-9 < err[1] < err[0] / 5
 
 
 def test_sensor_noise_is_seeded(harness, paper_ideal, paper_sampled, work):
