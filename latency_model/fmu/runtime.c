@@ -45,7 +45,7 @@ typedef struct {
     /* hub clock (latency_model.components.hub_clock) */
     int locked, next_k, k;
     long long period_ticks, sub_ticks;
-    double anchor, last_edge, free_next, next_edge_psi;
+    double anchor, last_edge, free_next, next_edge_psi, busy_until;
     int have_edge;
     int npend;
     Pend pend[MAXPEND];
@@ -374,7 +374,9 @@ static double seg_cross(const Seg *g, double t_from, double target) {
 }
 
 static void fire(const Inst *m, Samp *s, double t, int k) {
+    if (t < s->busy_until) return; /* the hub is still busy with the last cycle: the trigger is skipped */
     if (s->npend == MAXPEND) return; /* more triggers in flight than a healthy grid has */
+    s->busy_until = t + HUB_BUSY_S[k < 0 ? 0 : k];
     Pend *p = &s->pend[s->npend++];
     p->t_trig = t;
     p->k = k;
@@ -695,6 +697,7 @@ static void samp_start(Inst *m) {
     double n0 = ceil((psi0 - pulse) / TWO_PI - 1e-12);
     s->next_edge_psi = pulse + n0 * TWO_PI;
     s->free_next = m->t0;
+    s->busy_until = -INFINITY;
     if (m->ints[VI_START_LOCKED] && om0 > 0) {
         double period = TWO_PI / om0, t_first = m->t0 + (s->next_edge_psi - psi0) / om0;
         if (period <= 60.0 / m->r[VR_P_MIN_RPM]) {

@@ -140,6 +140,9 @@ class FmuSpec:
         (blades, N): sample instant after the trigger of each sample of a rev [s] (sampled kind).
     latency_s : numpy.ndarray or None
         (blades, N): trigger to estimate available at the host [s] (sampled kind).
+    hub_busy_s : numpy.ndarray or None
+        (N,): trigger to the hub free for the next trigger [s] (sampled kind): a trigger while the hub is busy is
+        skipped, as the hub does.
     provenance : dict
         Where the numbers came from (scenario, fit, run), written to ``resources/parameters.json``.
     """
@@ -155,6 +158,7 @@ class FmuSpec:
     variables: tuple
     sample_offset_s: np.ndarray | None = None
     latency_s: np.ndarray | None = None
+    hub_busy_s: np.ndarray | None = None
     provenance: dict = field(default_factory=dict)
 
     def by_name(self, name: str) -> Variable:
@@ -364,7 +368,7 @@ def _frame_col(frames, name):
     return np.asarray(frames[name], dtype=float)
 
 
-def sample_pattern(model, frames) -> tuple[np.ndarray, np.ndarray]:
+def sample_pattern(model, frames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each instrumented blade's sample instant and latency for each sample of a rev, from the timeline.
 
     Parameters
@@ -376,9 +380,10 @@ def sample_pattern(model, frames) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    (offset_s, latency_s) : two numpy.ndarray of shape (blades, N)
-        Sample instant (the mean A/D instant of the blade's channels) after the trigger, and trigger to estimate
-        available, per sample index in the rev [s]: the median over the run's locked frames with an estimate.
+    (offset_s, latency_s, hub_busy_s) : numpy.ndarray of shape (blades, N), (blades, N) and (N,)
+        Sample instant (the mean A/D instant of the blade's channels) after the trigger, trigger to estimate
+        available, and trigger to the hub free again, per sample index in the rev [s]: the median over the run's
+        locked frames with an estimate (the hub's over its locked frames).
 
     Raises
     ------
@@ -410,7 +415,13 @@ def sample_pattern(model, frames) -> tuple[np.ndarray, np.ndarray]:
             sel = k_ok == k
             off[i, k] = float(np.median(o_all[sel])) if sel.any() else float(np.median(o_all))
             lat[i, k] = float(np.median(l_all[sel])) if sel.any() else float(np.median(l_all))
-    return off, lat
+    busy_all = _frame_col(frames, "hub_done_s") - trig
+    good = locked & np.isfinite(busy_all)
+    busy = np.empty(n)
+    for k in range(n):
+        sel = good & (k_in == k)
+        busy[k] = float(np.median(busy_all[sel])) if sel.any() else float(np.median(busy_all[good]))
+    return off, lat, busy
 
 
 def sampled_spec(result, *, identifier: str | None = None) -> FmuSpec:
@@ -448,7 +459,7 @@ def sampled_spec(result, *, identifier: str | None = None) -> FmuSpec:
     clock = model.hardware.clock
     acc = spec0.accommodation
     lost_revs = acc.lost_pulse_revs if acc is not None else scn.observer.lost_pulse_revs
-    off, lat = sample_pattern(model, result.frame_table)
+    off, lat, busy = sample_pattern(model, result.frame_table)
     n_rotor = scn.rotor.blades
     mbc = _has_mbc(blades, n_rotor)
     real_vals = {"timer_hz": spec0.timer_hz, "k1_per_rev": spec0.k1_per_rev, "k2_per_rev": spec0.k2_per_rev,
@@ -466,7 +477,8 @@ def sampled_spec(result, *, identifier: str | None = None) -> FmuSpec:
             "run_duration_s": scn.duration_s, "observer_mode": scn.observer.mode,
             "pattern": "median over the run's locked frames with a valid estimate, per sample index in the rev",
             "latency_s": {str(b): lat[i].tolist() for i, b in enumerate(blades)},
-            "sample_offset_s": {str(b): off[i].tolist() for i, b in enumerate(blades)}}
+            "sample_offset_s": {str(b): off[i].tolist() for i, b in enumerate(blades)},
+            "hub_busy_s": busy.tolist()}
     return FmuSpec(kind="sampled", model_identifier=identifier or model_identifier(scn.name, "sampled"),
                    model_name=f"{scn.name} estimator, sampled data system",
                    description=f"Rotor-state estimator of {scn.name} as its data system: the hub clock locked to "
@@ -474,4 +486,4 @@ def sampled_spec(result, *, identifier: str | None = None) -> FmuSpec:
                                "of each sample, the complementary filter at the measured interval and speed, the "
                                "hold",
                    blades=blades, n_rotor_blades=n_rotor, has_mbc=mbc, samples_per_rev=scn.clock.samples_per_rev,
-                   variables=variables, sample_offset_s=off, latency_s=lat, provenance=prov)
+                   variables=variables, sample_offset_s=off, latency_s=lat, hub_busy_s=busy, provenance=prov)

@@ -10,7 +10,8 @@ The archive (a zip) holds::
     sources/build.sh                 the command that built the binary
     binaries/linux64/<id>.so         when a C compiler was found
     resources/parameters.json        every parameter's value and where it came from
-    resources/pattern.csv            sampled kind: each blade's sample offset and latency per sample of a rev
+    resources/pattern.csv            sampled kind: the hub's busy time, each blade's sample offset and latency,
+                                     per sample of a rev
 
 Deterministic: the same spec gives the same bytes (fixed zip timestamps, a GUID derived from the content; the
 binary is the compiler's, which is deterministic for one compiler).
@@ -118,6 +119,7 @@ def config_header(spec: FmuSpec, guid: str) -> str:
         for name, arr in (("SAMPLE_OFFSET_S", spec.sample_offset_s), ("LATENCY_S", spec.latency_s)):
             rows = ["{" + ", ".join(_c_double(x) for x in row) + "}" for row in arr]
             L.append(f"static const double {name}[NB][SPR] = {{\n    " + ",\n    ".join(rows) + "};")
+        L.append("static const double HUB_BUSY_S[SPR] = {" + ", ".join(_c_double(x) for x in spec.hub_busy_s) + "};")
         L.append("static const double FRAME_OFFSET_S[SPR] = {"
                  + ", ".join(_c_double(x) for x in spec.sample_offset_s.max(axis=0)) + "};")
     else:
@@ -258,10 +260,10 @@ def _parameters_json(spec: FmuSpec) -> str:
 
 
 def _pattern_csv(spec: FmuSpec) -> str:
-    head = ["k_in_rev"] + [f"{w}_{b}_s" for b in spec.blades for w in ("sample_offset", "latency")]
+    head = ["k_in_rev", "hub_busy_s"] + [f"{w}_{b}_s" for b in spec.blades for w in ("sample_offset", "latency")]
     rows = [",".join(head)]
     for k in range(spec.samples_per_rev):
-        vals = [str(k)]
+        vals = [str(k), repr(float(spec.hub_busy_s[k]))]
         for i in range(len(spec.blades)):
             vals += [repr(float(spec.sample_offset_s[i, k])), repr(float(spec.latency_s[i, k]))]
         rows.append(",".join(vals))

@@ -250,6 +250,23 @@ def test_sampled_equals_the_discrete_event_estimate(harness, paper_ideal, paper_
     assert np.max(np.abs(fp["beta_dot_hat_1"] - out["beta_dot_hat_1"])) == 0.0
 
 
+def test_sampled_follows_a_changing_rotor_speed(harness, work):
+    """300 -> 270 -> 285 rpm, the pulse at 40 deg: the hub clock re-divides each measured rev period, an edge
+    before the last sample of a rev restarts it, and a trigger while the hub is still busy is skipped (four here,
+    as the rotor speeds up); the host measures the new speed from the 1/rev toggle. Still the discrete-event
+    estimate to 1e-9."""
+    profile = [[0.0, 300.0], [1.0, 300.0], [2.0, 270.0], [3.0, 285.0]]
+    res = run(PAPER, overrides={**IDEAL, "rotor.rpm_profile": profile, "rotor.pulse_azimuth_deg": 40.0},
+              duration_s=3.0)
+    assert np.asarray(res.frame_table["skipped"]).sum() >= 2
+    spec = sampled_spec(res)
+    f = write_fmu(spec, work)
+    t = _sample_points(res, spec, 3.0)
+    out, _ = run_harness(harness, f.path, work, t=t, inputs=truth_inputs(res.model, t, accel=True),
+                         outputs=["beta_hat_1"])
+    assert _held_error(res, spec, t, out) < 1e-9
+
+
 def test_sampled_at_1_khz_costs_only_the_input_interpolation(harness, paper_ideal, paper_sampled, work):
     """A plain 1 kHz step (no communication point at the sample instants): the inputs at each sample are
     interpolated. Linear: within 1e-4 of the amplitude of the discrete-event estimate (3e-5 measured); cubic
