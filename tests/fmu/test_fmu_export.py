@@ -250,7 +250,7 @@ def test_sampled_equals_the_discrete_event_estimate(harness, paper_ideal, paper_
     assert np.max(np.abs(fp["beta_dot_hat_1"] - out["beta_dot_hat_1"])) == 0.0
 
 
-def test_sampled_follows_a_changing_rotor_speed(harness, work):
+def test_sampled_follows_a_changing_rotor_speed(harness, tmp_path):
     """300 -> 270 -> 285 rpm, the pulse at 40 deg: the hub clock re-divides each measured rev period, an edge
     before the last sample of a rev restarts it, and a trigger while the hub is still busy is skipped (four here,
     as the rotor speeds up); the host measures the new speed from the 1/rev toggle. Still the discrete-event
@@ -260,9 +260,9 @@ def test_sampled_follows_a_changing_rotor_speed(harness, work):
               duration_s=3.0)
     assert np.asarray(res.frame_table["skipped"]).sum() >= 2
     spec = sampled_spec(res)
-    f = write_fmu(spec, work)
+    f = write_fmu(spec, tmp_path)  # its own directory: the same model identifier as the module's FMU
     t = _sample_points(res, spec, 3.0)
-    out, _ = run_harness(harness, f.path, work, t=t, inputs=truth_inputs(res.model, t, accel=True),
+    out, _ = run_harness(harness, f.path, tmp_path, t=t, inputs=truth_inputs(res.model, t, accel=True),
                          outputs=["beta_hat_1"])
     assert _held_error(res, spec, t, out) < 1e-9
 
