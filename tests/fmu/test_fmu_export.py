@@ -284,6 +284,20 @@ def test_sampled_at_1_khz_costs_only_the_input_interpolation(harness, paper_idea
     assert 1e-9 < err[1] < err[0] / 5
 
 
+def test_simulate_fmu_runs_the_sampled_kind(paper_ideal, paper_sampled):
+    """fmpy's own simulation loop (inputs from a table at 1 kHz, interpolated by fmpy) on the sampled FMU: the
+    discrete-event estimate to the 1 kHz interpolation figure."""
+    spec, f = paper_sampled
+    t = np.round(np.arange(0.0, 1.2, 1e-3), 12)
+    ins = truth_inputs(paper_ideal.model, t, accel=True)
+    sig = np.array(list(zip(t, *(ins[k] for k in ins))), dtype=[("time", float)] + [(k, float) for k in ins])
+    res = fmpy.simulate_fmu(str(f.path), start_time=0.0, stop_time=float(t[-1]), output_interval=1e-3, input=sig,
+                            output=["beta_hat_1", "status"], validate=True)
+    n = min(len(res), len(t))
+    err = _held_error(paper_ideal, spec, t[:n], {"beta_hat_1": res["beta_hat_1"][:n]})
+    assert err < 1e-5 and res["status"][-1] == 1
+
+
 def test_sensor_noise_is_seeded(harness, paper_ideal, paper_sampled, work):
     spec, f = paper_sampled
     t = np.round(np.arange(0.0, 0.6, 1e-3), 12)
@@ -326,6 +340,12 @@ def test_cli_exports_the_recommended_model(tmp_path):
     res = run(PAPER, duration_s=12.0)
     v = {x.name: x for x in read_model_description(str(path)).modelVariables}
     assert float(v["tau_s"].start) == res.delay.recommended.tau_s
+
+
+def test_cli_refuses_a_run_without_a_delay_fit(tmp_path, capsys):
+    assert cli_main(["export-fmu", PAPER, "--out", str(tmp_path), "--duration", "0.3"]) == 2
+    err = capsys.readouterr().err
+    assert "no delay fit" in err and "--kind sampled" in err and not (tmp_path / "paper_2011_equivalent.fmu").exists()
 
 
 def test_cli_refuses_a_bad_kind_and_no_flap_model(tmp_path, capsys):
