@@ -297,7 +297,8 @@ def equivalent_spec(result, *, identifier: str | None = None) -> FmuSpec:
     scn = model.scenario
     blades = _blades(model)
     if result.delay is None:
-        why = (result.summary.delay or {}).get("error") if isinstance(result.summary.delay, dict) else None
+        fit = getattr(result.summary.delay, "delay_fit", None)
+        why = fit.get("error") if isinstance(fit, dict) else None
         raise ScenarioError([f"{scn.name}: the run has no delay fit, so there is no equivalent model to export"
                              + (f" ({why})" if why else "") + "; try --kind sampled"])
     eq = result.delay.recommended.equivalent_models(result.delay.rev_hz)["continuous"]

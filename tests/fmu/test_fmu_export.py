@@ -329,6 +329,24 @@ def test_four_blade_sampled_equals_the_discrete_event_estimate(harness, work):
         ref = mbc(held[ok], ins["psi"][ok])
         for k, v in ref.items():
             assert np.max(np.abs(out[f"{k}_hat"][ok] - v)) < 1e-9 * 0.1
+    # the compensated transform: each blade's held estimate with the azimuth of its own sample instant
+    out = run_harness(harness, f.path, work, t=t, inputs=ins, outputs=names, int_params={"mbc_azimuth": 1})[0]
+    fr = res.frame_table
+    cols = []
+    for i, b in enumerate(spec.blades):
+        rec = res.model.observers[b].rec
+        rows = np.asarray(rec["frame"])
+        k = np.asarray(fr["k_in_rev"])[rows]
+        t_s = np.asarray(fr["trigger_s"])[rows] + spec.sample_offset_s[i][np.maximum(k, 0)]
+        psi_s = np.asarray(res.model.rotor_speed.psi(t_s), float) + 2 * np.pi * i / 4
+        cols.append((HeldSignal(np.asarray(rec["estimate_s"]), np.asarray(rec["beta_hat_rad"])).at(t),
+                     HeldSignal(np.asarray(rec["estimate_s"]), psi_s).at(t)))
+    held = np.column_stack([c[0] for c in cols])
+    psis = np.column_stack([c[1] for c in cols])
+    ok = np.all(np.isfinite(held), axis=1)
+    ref = mbc(held[ok], psis[ok])
+    for k, v in ref.items():
+        assert np.max(np.abs(out[f"{k}_hat"][ok] - v)) < 1e-10
 
 
 @pytest.mark.slow
