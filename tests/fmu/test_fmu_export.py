@@ -251,17 +251,17 @@ def test_sampled_equals_the_discrete_event_estimate(harness, paper_ideal, paper_
 
 
 def test_sampled_follows_a_changing_rotor_speed(harness, tmp_path):
-    """300 -> 270 -> 285 rpm, the pulse at 40 deg: the hub clock re-divides each measured rev period, an edge
-    before the last sample of a rev restarts it, and a trigger while the hub is still busy is skipped (four here,
+    """300 -> 270 -> 290 rpm, the pulse at 40 deg: the hub clock re-divides each measured rev period, an edge
+    before the last sample of a rev restarts it, and a trigger while the hub is still busy is skipped (some here,
     as the rotor speeds up); the host measures the new speed from the 1/rev toggle. Still the discrete-event
     estimate to 1e-9."""
-    profile = [[0.0, 300.0], [1.0, 300.0], [2.0, 270.0], [3.0, 285.0]]
+    profile = [[0.0, 300.0], [0.4, 300.0], [0.9, 270.0], [1.6, 290.0]]
     res = run(PAPER, overrides={**IDEAL, "rotor.rpm_profile": profile, "rotor.pulse_azimuth_deg": 40.0},
-              duration_s=3.0)
+              duration_s=1.6)
     assert np.asarray(res.frame_table["skipped"]).sum() >= 2
     spec = sampled_spec(res)
     f = write_fmu(spec, tmp_path)  # its own directory: the same model identifier as the module's FMU
-    t = _sample_points(res, spec, 3.0)
+    t = _sample_points(res, spec, 1.6)
     out, _ = run_harness(harness, f.path, tmp_path, t=t, inputs=truth_inputs(res.model, t, accel=True),
                          outputs=["beta_hat_1"])
     assert _held_error(res, spec, t, out) < 1e-9
