@@ -284,6 +284,20 @@ def test_sampled_at_1_khz_costs_only_the_input_interpolation(harness, paper_idea
     assert 1e-9 < err[1] < err[0] / 5
 
 
+def test_sampled_steps_longer_than_the_latency(harness, paper_ideal, paper_sampled, work):
+    """10 ms steps, longer than the 2.95 ms latency: an estimate due within a step comes from the inputs
+    extrapolated past its start (read after the step) or interpolated to its end (read after setting the inputs):
+    within 1e-3 of the amplitude either way (4e-4 measured); variable steps from 0.1 to 8 ms the same."""
+    spec, f = paper_sampled
+    rng = np.random.default_rng(7)
+    for t in (np.round(np.arange(0.0, 1.2, 1e-2), 12), np.cumsum(np.r_[0.0, rng.uniform(1e-4, 8e-3, 280)])):
+        t = t[t < 1.2]
+        ins = truth_inputs(paper_ideal.model, t, accel=True)
+        for mode in (0, 1):
+            out, _ = run_harness(harness, f.path, work, t=t, inputs=ins, outputs=["beta_hat_1"], mode=mode)
+            assert 1e-9 < _held_error(paper_ideal, spec, t, out) < 1e-3
+
+
 def test_simulate_fmu_runs_the_sampled_kind(paper_ideal, paper_sampled):
     """fmpy's own simulation loop (inputs from a table at 1 kHz, interpolated by fmpy) on the sampled FMU: the
     discrete-event estimate to the 1 kHz interpolation figure."""
