@@ -409,7 +409,9 @@ def sample_pattern(model, frames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ts = np.mean([_frame_col(frames, c)[rows] for c in cols], axis=0)
         ok = locked[rows] & np.isfinite(est) & np.isfinite(ts) & (np.asarray(rec["status"]) == 0)
         if not ok.any():
-            raise ScenarioError([f"{scn.name}: blade {b} has no locked frame with an estimate: no sample pattern"])
+            raise ScenarioError([f"{scn.name}: blade {b} has no locked frame with an estimate, so there is no "
+                                 "sample pattern (the hub clock locks to the 1/rev pulse: the rotor must turn; "
+                                 f"rotor.rpm = {scn.rotor.rpm:g})"])
         o_all, l_all = ts[ok] - trig[rows][ok], est[ok] - trig[rows][ok]
         k_ok = k_in[rows][ok]
         for k in range(n):
