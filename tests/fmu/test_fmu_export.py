@@ -312,7 +312,7 @@ def test_simulate_fmu_runs_the_sampled_kind(paper_ideal, paper_sampled):
     assert err < 1e-5 and res["status"][-1] == 1
 
 
-def test_sensor_noise_is_seeded(harness, paper_ideal, paper_sampled, work):
+def test_sensor_noise_is_seeded_and_quantisation_bounded(harness, paper_ideal, paper_sampled, work):
     spec, f = paper_sampled
     t = np.round(np.arange(0.0, 0.6, 1e-3), 12)
     ins = truth_inputs(paper_ideal.model, t, accel=True)
@@ -322,6 +322,11 @@ def test_sensor_noise_is_seeded(harness, paper_ideal, paper_sampled, work):
              for s in (1, 1, 2)]
     assert np.array_equal(noisy[0], noisy[1]) and not np.array_equal(noisy[0], noisy[2])
     assert 1e-6 < np.max(np.abs(noisy[0] - clean["beta_hat_1"])) < 0.05
+    # a quantised flap angle moves the estimate by about the step at most (the filter passes the position at DC)
+    q = 1e-3
+    quant = run_harness(harness, f.path, work, t=t, inputs=ins, outputs=["beta_hat_1"],
+                        params={"quant_beta_rad": q})[0]["beta_hat_1"]
+    assert 1e-6 < np.max(np.abs(quant - clean["beta_hat_1"])) < 2 * q
 
 
 @pytest.mark.slow
