@@ -147,6 +147,8 @@ def parser() -> argparse.ArgumentParser:
     fmu.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                      help="simulated time of the run the FMU is read from [s] (default: the scenario's for "
                           "'equivalent', 2 s at most for 'sampled')")
+    fmu.add_argument("--fmi", type=int, default=2, metavar="VERSION",
+                     help="FMI version: 2 (2.0, default) or 3 (3.0, written as <scenario>_<kind>_fmi3.fmu)")
     fmu.add_argument("--no-build", action="store_true", help="write a sources-only FMU (no binary)")
     _add_force_flag(fmu)
 

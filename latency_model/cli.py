@@ -467,6 +467,8 @@ def _export_fmu(args, overrides, out: _Out) -> int:
     args.out = fileio.check_out_dir(args.out)
     if args.kind not in KINDS:
         raise ScenarioError([f"--kind = {args.kind!r}: allowed {', '.join(map(repr, KINDS))}"])
+    if args.fmi not in (2, 3):
+        raise ScenarioError([f"--fmi = {args.fmi!r}: allowed 2 (FMI 2.0), 3 (FMI 3.0)"])
     scn = resolve(args.scenario, overrides, args.duration)
     costs.check_work(scn, force=args.force)
     out.stage("load")
@@ -475,7 +477,7 @@ def _export_fmu(args, overrides, out: _Out) -> int:
     box: dict = {}
 
     def write():
-        box["fmu"] = write_fmu(spec, args.out, build=not args.no_build)
+        box["fmu"] = write_fmu(spec, args.out, build=not args.no_build, fmi_version=args.fmi)
         return [box["fmu"].path]
 
     written = _write_outputs(args.out, "export-fmu", write)
@@ -483,7 +485,7 @@ def _export_fmu(args, overrides, out: _Out) -> int:
         return written
     f = box["fmu"]
     out.stage("write")
-    out.result(f"fmu             {fileio.shown(f.path)} ({spec.kind}, {len(spec.blades)} blade(s), "
+    out.result(f"fmu             {fileio.shown(f.path)} (FMI {args.fmi}.0, {spec.kind}, {len(spec.blades)} blade(s), "
                f"{len(spec.inputs)} inputs, {len(spec.outputs)} outputs, {len(spec.parameters)} parameters)")
     out.result(f"binary          {f.build_message}")
     for name in f.listing:

@@ -21,7 +21,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifdef FMI3
+#include "fmi3Functions.h"
+#else
 #include "fmi2Functions.h"
+#endif
 #include "config.h"
 
 #define TWO_PI (2.0 * 3.14159265358979323846)
@@ -73,8 +77,13 @@ typedef struct {
 #endif
 
 typedef struct {
-    fmi2String name;
+    const char *name;
+#ifdef FMI3
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+#else
     const fmi2CallbackFunctions *cb;
+#endif
     double r[NREAL];
     int ints[NINT];
     double der[NREAL]; /* input derivatives (fmi2SetRealInputDerivatives) */
@@ -95,9 +104,17 @@ typedef struct {
 } Inst;
 
 /* ------------------------------------------------------------------------------------------------ helpers */
+#ifdef FMI3
+#define ST_ERROR fmi3Error
+static void logmsg(Inst *m, fmi3Status st, const char *msg) {
+    if (m && m->log) m->log(m->env, st, "logError", msg);
+}
+#else
+#define ST_ERROR fmi2Error
 static void logmsg(Inst *m, fmi2Status st, const char *msg) {
     if (m && m->cb && m->cb->logger) m->cb->logger(m->cb->componentEnvironment, m->name, st, "log", msg);
 }
+#endif
 
 static long long timer_ticks(double t_s, double hz) { return (long long)floor(t_s * hz + TICK_TOL); }
 
@@ -727,20 +744,122 @@ static void samp_start(Inst *m) {
 }
 #endif
 
-/* ================================================================================================== FMI */
+/* ============================================================================ shared by the FMI 2 and 3 APIs */
+static void set_defaults(Inst *m) {
+    memcpy(m->r, REAL_START, sizeof(m->r));
+    memcpy(m->ints, INT_START, sizeof(m->ints));
+    memset(m->der, 0, sizeof(m->der));
+    m->have_der = 0;
+}
+
+static void free_hist(Inst *m) {
+    free(m->ht); free(m->hu); free(m->hd);
+    m->ht = m->hu = m->hd = NULL;
+    m->cap = m->n = m->head = 0;
+}
+
+/* 0: ok; 1: bad parameters; 2: out of memory */
+static int exit_init(Inst *m) {
+#if !KIND_SAMPLED
+    if (!(m->r[VR_P_TAU] >= 0) || !(m->r[VR_P_T] >= 0)) {
+        logmsg(m, ST_ERROR, "tau_s and T_s must be >= 0");
+        return 1;
+    }
+#if HAS_MBC
+    if (!(m->r[VR_P_TPP_TAU] >= 0)) {
+        logmsg(m, ST_ERROR, "tpp_tau_s must be >= 0");
+        return 1;
+    }
+#endif
+#else
+    if (!(m->r[VR_P_TIMER_HZ] > 0) || !(m->r[VR_P_MIN_RPM] > 0) || !(m->r[VR_P_FALLBACK_HZ] > 0)) {
+        logmsg(m, ST_ERROR, "timer_hz, min_rpm and fallback_hz must be > 0");
+        return 1;
+    }
+#endif
+    free_hist(m);
+    make_channels(m);
+    if (!hist_put(m, m->t)) return 2;
+    m->initialized = 1;
+#if KIND_SAMPLED
+    m->quiet_s = samp_quiet_s();
+    samp_start(m);
+    samp_eval(m);
+#else
+    for (int c2 = 0; c2 < NOUT_LAG; c2++) m->lag[c2] = m->r[VR_P_K] * m->u_now[LAG_CH[c2]]; /* at rest */
+    m->t_lag = m->t;
+    eq_outputs(m);
+#endif
+    m->dirty = 0;
+    return 0;
+}
+
+static void eval_if_dirty(Inst *m) {
+    if (m->dirty && m->initialized) {
+#if KIND_SAMPLED
+        samp_eval(m);
+#else
+        eq_outputs(m);
+#endif
+        m->dirty = 0;
+    }
+}
+
+/* 0: ok; 1: not settable */
+static int set_reals(Inst *m, const unsigned int vr[], size_t n, const double value[]) {
+    int inputs = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= VR_OUT0) return 1;
+        if (vr[i] >= VR_IN0) inputs = 1;
+        else if (m->initialized) return 1; /* parameters are fixed after initialisation */
+        m->r[vr[i]] = value[i];
+    }
+    if (inputs && m->initialized) {
+        make_channels(m);
+        if (!hist_put(m, m->t)) return 1;
+        m->dirty = 1;
+    }
+    return 0;
+}
+
+static int do_step(Inst *m, double t, double h) {
+    if (!m->initialized || !(h >= 0)) return 1;
+    m->t = t;
+#if KIND_SAMPLED
+    {
+        /* the inputs at t are final now: no point there (the master set none) is its extrapolation */
+        int a = (m->head + m->n - 1) % m->cap;
+        if (m->ht[a] < t) {
+            double ub[NCH], db[NCH];
+            extrapolate(m, t, ub, db);
+            memcpy(m->u_now, ub, sizeof(ub));
+            memcpy(m->d_now, db, sizeof(db));
+            if (!hist_put(m, t)) return 1;
+        }
+        samp_commit(m);
+        m->t = t + h;
+        samp_eval(m);
+    }
+#else
+    {
+        double t_known = m->ht[(m->head + m->n - 1) % m->cap];
+        m->t = t + h;
+        eq_commit(m, t_known);
+        eq_outputs(m);
+    }
+#endif
+    m->dirty = 0;
+    return 0;
+}
+
+#ifndef FMI3
+/* ============================================================================================ FMI 2.0 API */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
     (void)c; (void)on; (void)n; (void)cat;
     return fmi2OK;
-}
-
-static void set_defaults(Inst *m) {
-    memcpy(m->r, REAL_START, sizeof(m->r));
-    memcpy(m->ints, INT_START, sizeof(m->ints));
-    memset(m->der, 0, sizeof(m->der));
-    m->have_der = 0;
 }
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
@@ -762,12 +881,6 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     return m;
 }
 
-static void free_hist(Inst *m) {
-    free(m->ht); free(m->hu); free(m->hd);
-    m->ht = m->hu = m->hd = NULL;
-    m->cap = m->n = m->head = 0;
-}
-
 void fmi2FreeInstance(fmi2Component c) {
     Inst *m = (Inst *)c;
     if (!m) return;
@@ -785,41 +898,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Inst *m = (Inst *)c;
-#if !KIND_SAMPLED
-    if (!(m->r[VR_P_TAU] >= 0) || !(m->r[VR_P_T] >= 0)) {
-        logmsg(m, fmi2Error, "tau_s and T_s must be >= 0");
-        return fmi2Error;
-    }
-#if HAS_MBC
-    if (!(m->r[VR_P_TPP_TAU] >= 0)) {
-        logmsg(m, fmi2Error, "tpp_tau_s must be >= 0");
-        return fmi2Error;
-    }
-#endif
-#else
-    if (!(m->r[VR_P_TIMER_HZ] > 0) || !(m->r[VR_P_MIN_RPM] > 0) || !(m->r[VR_P_FALLBACK_HZ] > 0)) {
-        logmsg(m, fmi2Error, "timer_hz, min_rpm and fallback_hz must be > 0");
-        return fmi2Error;
-    }
-#endif
-    free_hist(m);
-    make_channels(m);
-    if (!hist_put(m, m->t)) return fmi2Error;
-    m->initialized = 1;
-#if KIND_SAMPLED
-    m->quiet_s = samp_quiet_s();
-    samp_start(m);
-    samp_eval(m);
-#else
-    for (int c2 = 0; c2 < NOUT_LAG; c2++) m->lag[c2] = m->r[VR_P_K] * m->u_now[LAG_CH[c2]]; /* at rest */
-    m->t_lag = m->t;
-    eq_outputs(m);
-#endif
-    m->dirty = 0;
-    return fmi2OK;
-}
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { return exit_init((Inst *)c) ? fmi2Error : fmi2OK; }
 
 fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 
@@ -832,37 +911,18 @@ fmi2Status fmi2Reset(fmi2Component c) {
     return fmi2OK;
 }
 
-static int is_output_real(fmi2ValueReference vr) { return vr >= VR_OUT0 && vr < NREAL; }
-
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
     Inst *m = (Inst *)c;
-    int need = 0;
-    for (size_t i = 0; i < n; i++) {
+    for (size_t i = 0; i < n; i++)
         if (vr[i] >= NREAL) return fmi2Error;
-        if (is_output_real(vr[i])) need = 1;
-    }
-    if (need && m->dirty && m->initialized) {
-#if KIND_SAMPLED
-        samp_eval(m);
-#else
-        eq_outputs(m);
-#endif
-        m->dirty = 0;
-    }
+    eval_if_dirty(m);
     for (size_t i = 0; i < n; i++) value[i] = m->r[vr[i]];
     return fmi2OK;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
     Inst *m = (Inst *)c;
-    if (m->dirty && m->initialized) {
-#if KIND_SAMPLED
-        samp_eval(m);
-#else
-        eq_outputs(m);
-#endif
-        m->dirty = 0;
-    }
+    eval_if_dirty(m);
     for (size_t i = 0; i < n; i++) {
         if (vr[i] >= NINT) return fmi2Error;
         value[i] = m->ints[vr[i]];
@@ -881,20 +941,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
-    Inst *m = (Inst *)c;
-    int inputs = 0;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] >= VR_OUT0) return fmi2Error;
-        if (vr[i] >= VR_IN0) inputs = 1;
-        else if (m->initialized) return fmi2Error; /* parameters are fixed after initialisation */
-        m->r[vr[i]] = value[i];
-    }
-    if (inputs && m->initialized) {
-        make_channels(m);
-        if (!hist_put(m, m->t)) return fmi2Error;
-        m->dirty = 1;
-    }
-    return fmi2OK;
+    return set_reals((Inst *)c, vr, n, value) ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[]) {
@@ -960,35 +1007,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    Inst *m = (Inst *)c;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!m->initialized || !(h >= 0)) return fmi2Error;
-    m->t = t;
-#if KIND_SAMPLED
-    {
-        /* the inputs at t are final now: no point there (the master set none) is its extrapolation */
-        int a = (m->head + m->n - 1) % m->cap;
-        if (m->ht[a] < t) {
-            double ub[NCH], db[NCH];
-            extrapolate(m, t, ub, db);
-            memcpy(m->u_now, ub, sizeof(ub));
-            memcpy(m->d_now, db, sizeof(db));
-            if (!hist_put(m, t)) return fmi2Error;
-        }
-        samp_commit(m);
-        m->t = t + h;
-        samp_eval(m);
-    }
-#else
-    {
-        double t_known = m->ht[(m->head + m->n - 1) % m->cap];
-        m->t = t + h;
-        eq_commit(m, t_known);
-        eq_outputs(m);
-    }
-#endif
-    m->dirty = 0;
-    return fmi2OK;
+    return do_step((Inst *)c, t, h) ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
@@ -1018,3 +1038,115 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2Stri
     (void)c; (void)k; (void)v;
     return fmi2Discard;
 }
+
+#else
+/* ============================================================================================ FMI 3.0 API
+ * Value references are unique over all types in FMI 3: the Float64 ones are 0 .. NREAL-1, the Int32 ones
+ * NREAL + (their FMI 2 reference). The functions co-simulation without event mode needs are below; every other
+ * function of the standard is in fmi3_stubs.h (written from the headers) and returns fmi3Error. */
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cat[]) {
+    (void)c; (void)on; (void)n; (void)cat;
+    return fmi3OK;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible,
+                                         fmi3Boolean logging, fmi3Boolean eventMode, fmi3Boolean earlyReturn,
+                                         const fmi3ValueReference required[], size_t nRequired,
+                                         fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
+                                         fmi3IntermediateUpdateCallback update) {
+    (void)resources; (void)visible; (void)logging; (void)earlyReturn; (void)required; (void)nRequired; (void)update;
+    if (!token || strcmp(token, MODEL_GUID) != 0 || eventMode) {
+        if (log) log(env, fmi3Error, "logError", eventMode ? "no event mode" : "wrong instantiation token");
+        return NULL;
+    }
+    Inst *m = (Inst *)calloc(1, sizeof(Inst));
+    if (!m) return NULL;
+    m->name = name;
+    m->env = env;
+    m->log = log;
+    set_defaults(m);
+    return m;
+}
+
+void fmi3FreeInstance(fmi3Instance c) {
+    Inst *m = (Inst *)c;
+    if (!m) return;
+    free_hist(m);
+    free(m);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDefined, fmi3Float64 tol, fmi3Float64 start,
+                                       fmi3Boolean stopDefined, fmi3Float64 stop) {
+    Inst *m = (Inst *)c;
+    (void)tolDefined; (void)tol; (void)stopDefined; (void)stop;
+    m->t0 = m->t = start;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance c) { return exit_init((Inst *)c) ? fmi3Error : fmi3OK; }
+
+fmi3Status fmi3Terminate(fmi3Instance c) { (void)c; return fmi3OK; }
+
+fmi3Status fmi3Reset(fmi3Instance c) {
+    Inst *m = (Inst *)c;
+    free_hist(m);
+    set_defaults(m);
+    m->initialized = 0;
+    m->t = m->t0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) {
+    Inst *m = (Inst *)c;
+    if (nv < n) return fmi3Error;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= NREAL && vr[i] != NREAL + NINT) return fmi3Error; /* NREAL + NINT: the time */
+    eval_if_dirty(m);
+    for (size_t i = 0; i < n; i++) v[i] = vr[i] == NREAL + NINT ? m->t : m->r[vr[i]];
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[],
+                          size_t nv) {
+    if (nv < n) return fmi3Error;
+    return set_reals((Inst *)c, vr, n, v) ? fmi3Error : fmi3OK;
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[], size_t nv) {
+    Inst *m = (Inst *)c;
+    if (nv < n) return fmi3Error;
+    eval_if_dirty(m);
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] < NREAL || vr[i] >= NREAL + NINT) return fmi3Error;
+        v[i] = m->ints[vr[i] - NREAL];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Int32 v[], size_t nv) {
+    Inst *m = (Inst *)c;
+    if (nv < n) return fmi3Error;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] < NREAL || vr[i] >= NREAL + NINT || vr[i] - NREAL == VI_STATUS || m->initialized) return fmi3Error;
+        m->ints[vr[i] - NREAL] = v[i];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
+                      fmi3Float64 *lastSuccessfulTime) {
+    Inst *m = (Inst *)c;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    int bad = do_step(m, t, h);
+    if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (earlyReturn) *earlyReturn = fmi3False;
+    if (lastSuccessfulTime) *lastSuccessfulTime = m->t;
+    return bad ? fmi3Error : fmi3OK;
+}
+
+#include "fmi3_stubs.h"
+#endif

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -35,8 +36,15 @@ from latency_model._version import __version__
 from latency_model.fileio import atomic_open
 from latency_model.fmu.spec import FmuSpec
 
-#: The FMI headers shipped in ``sources/`` (from the Modelica Association's FMI 2.0.x standard headers).
-HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: The FMI headers shipped in ``sources/``, by FMI version (the Modelica Association's standard headers).
+HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+           3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+#: The binary's folder in the archive, by FMI version.
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+#: The FMI 3.0 functions the runtime implements; every other one is a stub (:func:`fmi3_stubs`).
+FMI3_IMPLEMENTED = ("GetVersion", "SetDebugLogging", "InstantiateCoSimulation", "FreeInstance",
+                    "EnterInitializationMode", "ExitInitializationMode", "Terminate", "Reset", "GetFloat64",
+                    "SetFloat64", "GetInt32", "SetInt32", "DoStep")
 #: Compiler flags: no contraction to fused multiply-adds, so the filter's arithmetic is the reference's.
 CFLAGS = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-std=c99")
 _HERE = Path(__file__).resolve().parent
@@ -144,6 +152,15 @@ def config_header(spec: FmuSpec, guid: str) -> str:
     return "\n".join(L) + "\n"
 
 
+_BASE_UNITS = {"rad": 'rad="1"', "rad/s": 'rad="1" s="-1"', "rad/s2": 'rad="1" s="-2"', "s": 's="1"',
+               "Hz": 's="-1"', "1/min": 's="-1" factor="0.016666666666666666"', "1": ""}
+
+
+def _base_unit(unit: str) -> str:
+    attrs = _BASE_UNITS[unit]
+    return f"<BaseUnit {attrs}/>" if attrs else "<BaseUnit/>"
+
+
 def _xml_number(x) -> str:
     return repr(float(x)) if isinstance(x, float) else str(x)
 
@@ -164,8 +181,6 @@ def model_description(spec: FmuSpec, guid: str) -> str:
         The XML text (UTF-8).
     """
     units = sorted({v.unit for v in spec.variables if v.unit})
-    base = {"rad": 'rad="1"', "rad/s": 'rad="1" s="-1"', "rad/s2": 'rad="1" s="-2"', "s": 's="1"',
-            "Hz": 's="-1"', "1/min": 's="-1" factor="0.016666666666666666"', "1": ""}
     L = ['<?xml version="1.0" encoding="UTF-8"?>',
          f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(spec.model_name)} guid="{guid}"',
          f'  description={quoteattr(spec.description)}',
@@ -177,8 +192,7 @@ def model_description(spec: FmuSpec, guid: str) -> str:
          '    <SourceFiles>', '      <File name="latency_fmu.c"/>', '    </SourceFiles>',
          '  </CoSimulation>', '  <UnitDefinitions>']
     for u in units:
-        L.append(f'    <Unit name={quoteattr(u)}><BaseUnit {base[u]}/></Unit>'.replace("<BaseUnit />",
-                                                                                        "<BaseUnit/>"))
+        L.append(f'    <Unit name={quoteattr(u)}>{_base_unit(u)}</Unit>')
     L += ['  </UnitDefinitions>', '  <DefaultExperiment startTime="0.0" stepSize="0.001"/>', '  <ModelVariables>']
     index = {}
     for i, v in enumerate(spec.variables, start=1):
@@ -205,6 +219,86 @@ def model_description(spec: FmuSpec, guid: str) -> str:
     return "\n".join(L) + "\n"
 
 
+def fmi3_stubs() -> str:
+    """``sources/fmi3_stubs.h``: every FMI 3.0 function the runtime does not implement, returning ``fmi3Error``
+    (or NULL), with the prototypes of the standard's ``fmi3FunctionTypes.h``.
+
+    Returns
+    -------
+    str
+        C definitions.
+    """
+    text = (_HERE / "include" / "fmi3FunctionTypes.h").read_text()
+    out = ["/* fmi3_stubs.h: the FMI 3.0 functions this FMU does not provide (written by latency_model from the "
+           "standard's fmi3FunctionTypes.h). */"]
+    for ret, name, args in re.findall(r"typedef\s+(fmi3Status|fmi3Instance|void|const char\*)\s+fmi3(\w+)TYPE\s*"
+                                      r"\(([^;]*?)\);", text, flags=re.S):
+        if name in FMI3_IMPLEMENTED:
+            continue
+        args = " ".join(args.split())
+        names = [a.split()[-1].strip("*[]").split("[")[0] for a in args.split(",") if a.strip() not in ("", "void")]
+        body = " ".join(f"(void){n};" for n in names)
+        value = {"fmi3Status": " return fmi3Error;", "fmi3Instance": " return NULL;", "void": "",
+                 "const char*": ' return "";'}[ret]
+        out.append(f"{ret} fmi3{name}({args}) {{ {body}{value} }}")
+    return "\n".join(out) + "\n"
+
+
+def model_description_3(spec: FmuSpec, guid: str) -> str:
+    """``modelDescription.xml`` of ``spec`` for FMI 3.0 (co-simulation; value references unique over all types:
+    the Int32 ones after the Float64 ones).
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        The FMU.
+    guid : str
+        Its instantiation token.
+
+    Returns
+    -------
+    str
+        The XML text (UTF-8).
+    """
+    n_real = sum(v.type == "Real" for v in spec.variables)
+    units = sorted({v.unit for v in spec.variables if v.unit})
+    L = ['<?xml version="1.0" encoding="UTF-8"?>',
+         f'<fmiModelDescription fmiVersion="3.0" modelName={quoteattr(spec.model_name)} instantiationToken="{guid}"',
+         f'  description={quoteattr(spec.description)}',
+         f'  generationTool="latency_model {__version__}" variableNamingConvention="flat">',
+         f'  <CoSimulation modelIdentifier="{spec.model_identifier}" canHandleVariableCommunicationStepSize="true"'
+         ' canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false"'
+         ' hasEventMode="false" maxOutputDerivativeOrder="0"/>', '  <UnitDefinitions>']
+    for u in units:
+        L.append(f'    <Unit name={quoteattr(u)}>{_base_unit(u)}</Unit>')
+    n_int = sum(v.type == "Integer" for v in spec.variables)
+    L += ['  </UnitDefinitions>', '  <DefaultExperiment startTime="0.0" stepSize="0.001"/>', '  <ModelVariables>',
+          f'    <Float64 name="time" valueReference="{n_real + n_int}" causality="independent" '
+          'variability="continuous" description="simulation time" unit="s"/>']
+    outs = []
+    for v in spec.variables:
+        vr = v.vr if v.type == "Real" else n_real + v.vr
+        tag = "Float64" if v.type == "Real" else "Int32"
+        attrs = (f'name={quoteattr(v.name)} valueReference="{vr}" causality="{v.causality}" '
+                 f'variability="{v.variability}"')
+        if v.causality == "parameter":
+            attrs += ' initial="exact"'
+        elif v.causality == "output":
+            attrs += ' initial="calculated"'
+            outs.append(vr)
+        attrs += f" description={quoteattr(v.description)}"
+        if v.unit:
+            attrs += f' unit={quoteattr(v.unit)}'
+        if v.start is not None:
+            attrs += f' start="{_xml_number(v.start)}"'
+        L.append(f"    <{tag} {attrs}/>")
+    L += ['  </ModelVariables>', '  <ModelStructure>']
+    L += [f'    <Output valueReference="{vr}"/>' for vr in outs]
+    L += [f'    <InitialUnknown valueReference="{vr}"/>' for vr in outs]
+    L += ['  </ModelStructure>', '</fmiModelDescription>']
+    return "\n".join(L) + "\n"
+
+
 def find_compiler() -> str | None:
     """The C compiler: ``$CC`` if set and found, else ``cc`` or ``gcc`` on the path; None without one."""
     cc = os.environ.get("CC")
@@ -215,7 +309,7 @@ def find_compiler() -> str | None:
     return None
 
 
-def build_library(src_dir: Path, out_path: Path, compiler: str) -> tuple[bool, str]:
+def build_library(src_dir: Path, out_path: Path, compiler: str, *, fmi_version: int = 2) -> tuple[bool, str]:
     """Compile ``src_dir/latency_fmu.c`` into the shared library ``out_path``.
 
     Parameters
@@ -226,20 +320,23 @@ def build_library(src_dir: Path, out_path: Path, compiler: str) -> tuple[bool, s
         The ``.so`` to write.
     compiler : str
         The C compiler's path.
+    fmi_version : {2, 3}
+        The FMI API to compile (3: ``-DFMI3``).
 
     Returns
     -------
     (ok, message) : tuple of bool and str
         Whether it built; the command, or the compiler's first error lines.
     """
-    cmd = [compiler, *CFLAGS, "-I", str(src_dir), str(src_dir / "latency_fmu.c"), "-o", str(out_path), "-lm"]
+    flags = [*CFLAGS] + (["-DFMI3"] if fmi_version == 3 else [])
+    cmd = [compiler, *flags, "-I", str(src_dir), str(src_dir / "latency_fmu.c"), "-o", str(out_path), "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as err:
         return False, f"{compiler}: {err}"
     if proc.returncode != 0:
         return False, f"{compiler} failed: " + " | ".join(proc.stderr.strip().splitlines()[:6])
-    return True, f"built with {compiler} {' '.join(CFLAGS)}"
+    return True, f"built with {compiler} {' '.join(flags)}"
 
 
 def _guid(spec: FmuSpec) -> str:
@@ -270,8 +367,9 @@ def _pattern_csv(spec: FmuSpec) -> str:
     return "\n".join(rows) + "\n"
 
 
-def write_fmu(spec: FmuSpec, out_dir, *, build: bool = True, compiler: str | None = None) -> FmuFile:
-    """Write ``<out_dir>/<model_identifier>.fmu``.
+def write_fmu(spec: FmuSpec, out_dir, *, build: bool = True, compiler: str | None = None,
+              fmi_version: int = 2) -> FmuFile:
+    """Write ``<out_dir>/<model_identifier>.fmu`` (FMI 3.0: ``<model_identifier>_fmi3.fmu``).
 
     Parameters
     ----------
@@ -283,23 +381,31 @@ def write_fmu(spec: FmuSpec, out_dir, *, build: bool = True, compiler: str | Non
         Build the binary (``binaries/linux64/<id>.so``) with the system C compiler; False: sources only.
     compiler : str, optional
         The compiler (default :func:`find_compiler`).
+    fmi_version : {2, 3}
+        FMI 2.0 (default) or 3.0 co-simulation.
 
     Returns
     -------
     FmuFile
         The archive, whether it holds a binary and why not.
     """
+    if fmi_version not in (2, 3):
+        raise ValueError(f"fmi_version = {fmi_version!r}: allowed 2, 3")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     guid = _guid(spec)
     mid = spec.model_identifier
-    files = {"modelDescription.xml": model_description(spec, guid).encode(),
+    xml = model_description(spec, guid) if fmi_version == 2 else model_description_3(spec, guid)
+    files = {"modelDescription.xml": xml.encode(),
              "sources/latency_fmu.c": (_HERE / "runtime.c").read_bytes(),
              "sources/config.h": config_header(spec, guid).encode()}
-    for h in HEADERS:
+    for h in HEADERS[fmi_version]:
         files[f"sources/{h}"] = (_HERE / "include" / h).read_bytes()
+    if fmi_version == 3:
+        files["sources/fmi3_stubs.h"] = fmi3_stubs().encode()
+    flags = " ".join(CFLAGS) + (" -DFMI3" if fmi_version == 3 else "")
     files["sources/build.sh"] = ("#!/bin/sh\n# Build the binary of this FMU for another platform (any C99 compiler)."
-                                 f"\ncc {' '.join(CFLAGS)} -I. latency_fmu.c -o {mid}.so -lm\n").encode()
+                                 f"\ncc {flags} -I. latency_fmu.c -o {mid}.so -lm\n").encode()
     files["resources/parameters.json"] = _parameters_json(spec).encode()
     if spec.kind == "sampled":
         files["resources/pattern.csv"] = _pattern_csv(spec).encode()
@@ -317,12 +423,12 @@ def write_fmu(spec: FmuSpec, out_dir, *, build: bool = True, compiler: str | Non
                     if name.startswith("sources/"):
                         (src / name.split("/", 1)[1]).write_bytes(data)
                 so = Path(tmp) / f"{mid}.so"
-                built, message = build_library(src, so, cc)
+                built, message = build_library(src, so, cc, fmi_version=fmi_version)
                 if built:
-                    files[f"binaries/linux64/{mid}.so"] = so.read_bytes()
+                    files[f"binaries/{PLATFORM[fmi_version]}/{mid}.so"] = so.read_bytes()
                 else:
                     message += "; the FMU holds sources only"
-    path = out / f"{mid}.fmu"
+    path = out / (f"{mid}.fmu" if fmi_version == 2 else f"{mid}_fmi3.fmu")
     with atomic_open(path, "wb") as f:
         with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED) as z:
             for name in sorted(files, key=lambda n: (n != "modelDescription.xml", n)):

@@ -26,32 +26,33 @@ def compiler() -> str | None:
     return shutil.which("gcc") or shutil.which("cc")
 
 
-def compile_harness(out_dir) -> Path:
-    """Build the C importer into ``out_dir`` and return its path."""
-    exe = Path(out_dir) / "fmu_harness"
-    subprocess.run([compiler(), "-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L", "-I", str(INCLUDE),
+def compile_harness(out_dir, *, fmi_version: int = 2) -> Path:
+    """Build the C importer (FMI 2.0, or 3.0) into ``out_dir`` and return its path."""
+    exe = Path(out_dir) / f"fmu_harness{fmi_version}"
+    flags = ["-DFMI3"] if fmi_version == 3 else []
+    subprocess.run([compiler(), "-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L", *flags, "-I", str(INCLUDE),
                     str(HERE / "harness.c"), "-o", str(exe), "-ldl"], check=True, capture_output=True, text=True)
     return exe
 
 
 def read_description(fmu_path) -> tuple[str, str, dict]:
-    """``(modelIdentifier, guid, {name: (type, value reference)})`` read from the archive with the standard
-    library's XML parser (not fmpy's)."""
+    """``(modelIdentifier, guid or instantiation token, {name: (type, value reference)})`` read from the archive
+    with the standard library's XML parser (not fmpy's); FMI 2.0 or 3.0."""
     with zipfile.ZipFile(fmu_path) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     mid = root.find("CoSimulation").get("modelIdentifier")
     variables = {}
     for sv in root.find("ModelVariables"):
-        typ = next(iter(sv)).tag
+        typ = sv.tag if root.get("fmiVersion", "").startswith("3") else next(iter(sv)).tag
         variables[sv.get("name")] = (typ, int(sv.get("valueReference")))
-    return mid, root.get("guid"), variables
+    return mid, root.get("guid") or root.get("instantiationToken"), variables
 
 
 def extract_library(fmu_path, out_dir) -> Path:
-    """The archive's ``binaries/linux64/<id>.so``, extracted into ``out_dir``."""
+    """The archive's ``binaries/<platform>/<id>.so``, extracted into ``out_dir``."""
     mid, _, _ = read_description(fmu_path)
-    name = f"binaries/linux64/{mid}.so"
     with zipfile.ZipFile(fmu_path) as z:
+        name = next(n for n in z.namelist() if n.startswith("binaries/") and n.endswith(f"/{mid}.so"))
         z.extract(name, out_dir)
     return Path(out_dir) / name
 
@@ -84,15 +85,21 @@ def run_harness(exe, fmu_path, work_dir, *, t, inputs: dict, outputs, int_output
 
 def run_fmpy(fmu_path, *, t, inputs: dict, outputs, int_outputs=("status",), params=None, int_params=None,
              mode: int = 0) -> dict:
-    """Step the FMU with fmpy's ``FMU2Slave``; returns ``{output: values at t}`` (as :func:`run_harness`)."""
+    """Step the FMU with fmpy's ``FMU2Slave`` (``FMU3Slave`` for FMI 3.0); returns ``{output: values at t}`` (as
+    :func:`run_harness`)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
 
     md = read_model_description(str(fmu_path))
+    v3 = md.fmiVersion.startswith("3")
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipped = extract(str(fmu_path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="fmpy")
+    cls = FMU3Slave if v3 else FMU2Slave
+    fmu = cls(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="fmpy")
+    get_r, set_r = (fmu.getFloat64, fmu.setFloat64) if v3 else (fmu.getReal, fmu.setReal)
+    get_i, set_i = (fmu.getInt32, fmu.setInt32) if v3 else (fmu.getInteger, fmu.setInteger)
     t = np.asarray(t, float)
     names_in = list(inputs)
     u = np.column_stack([np.asarray(inputs[n], float) for n in names_in])
@@ -101,25 +108,28 @@ def run_fmpy(fmu_path, *, t, inputs: dict, outputs, int_outputs=("status",), par
     res = {n: np.zeros(len(t)) for n in list(outputs) + list(int_outputs)}
 
     def read(i):
-        for n, v in zip(outputs, fmu.getReal(outs)):
+        for n, v in zip(outputs, get_r(outs)):
             res[n][i] = v
-        for n, v in zip(int_outputs, fmu.getInteger(outs_i)):
+        for n, v in zip(int_outputs, get_i(outs_i)):
             res[n][i] = v
 
     try:
         fmu.instantiate()
-        fmu.setupExperiment(startTime=float(t[0]))
-        fmu.enterInitializationMode()
+        if v3:
+            fmu.enterInitializationMode(startTime=float(t[0]))
+        else:
+            fmu.setupExperiment(startTime=float(t[0]))
+            fmu.enterInitializationMode()
         if params:
-            fmu.setReal([vr[n] for n in params], list(params.values()))
+            set_r([vr[n] for n in params], list(params.values()))
         if int_params:
-            fmu.setInteger([vr[n] for n in int_params], [int(x) for x in int_params.values()])
-        fmu.setReal(ins, list(u[0]))
+            set_i([vr[n] for n in int_params], [int(x) for x in int_params.values()])
+        set_r(ins, list(u[0]))
         fmu.exitInitializationMode()
         if mode == 0:
             read(0)
         for i in range(len(t)):
-            fmu.setReal(ins, list(u[i]))
+            set_r(ins, list(u[i]))
             if mode == 1:
                 read(i)
             if i + 1 == len(t):

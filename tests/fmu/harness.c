@@ -1,5 +1,5 @@
-/* A second FMI 2.0 importer, independent of fmpy: loads an FMU's shared library with dlopen, resolves the fmi2
- * functions by name, and steps it over the communication points of an input file.
+/* A second FMI importer, independent of fmpy: loads an FMU's shared library with dlopen, resolves the fmi2 (or,
+ * compiled with -DFMI3, the fmi3) functions by name, and steps it over the communication points of an input file.
  *
  *   harness LIB.so GUID INPUT.bin OUTPUT.bin MODE [REPEAT]
  *
@@ -20,13 +20,24 @@
 #include <string.h>
 #include <time.h>
 
+#ifdef FMI3
+#include "fmi3Functions.h"
+#else
 #include "fmi2Functions.h"
+#endif
 
+#ifdef FMI3
+static void logger(fmi3InstanceEnvironment env, fmi3Status st, fmi3String cat, fmi3String msg) {
+    (void)env;
+    fprintf(stderr, "[%d %s] %s\n", (int)st, cat ? cat : "", msg ? msg : "");
+}
+#else
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st, fmi2String cat, fmi2String msg,
                    ...) {
     (void)env;
     fprintf(stderr, "[%s %d %s] %s\n", name ? name : "", (int)st, cat ? cat : "", msg ? msg : "");
 }
+#endif
 
 #define SYM(T, name)                                                       \
     T name = (T)dlsym(lib, #name);                                         \
@@ -50,6 +61,27 @@ int main(int argc, char **argv) {
     int mode = atoi(argv[5]), repeat = argc > 6 ? atoi(argv[6]) : 1;
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 3; }
+#ifdef FMI3
+    SYM(fmi3InstantiateCoSimulationTYPE *, fmi3InstantiateCoSimulation)
+    SYM(fmi3FreeInstanceTYPE *, fmi3FreeInstance)
+    SYM(fmi3EnterInitializationModeTYPE *, fmi3EnterInitializationMode)
+    SYM(fmi3ExitInitializationModeTYPE *, fmi3ExitInitializationMode)
+    SYM(fmi3SetFloat64TYPE *, fmi3SetFloat64)
+    SYM(fmi3SetInt32TYPE *, fmi3SetInt32)
+    SYM(fmi3GetFloat64TYPE *, fmi3GetFloat64)
+    SYM(fmi3GetInt32TYPE *, fmi3GetInt32)
+    SYM(fmi3DoStepTYPE *, fmi3DoStep)
+    SYM(fmi3TerminateTYPE *, fmi3Terminate)
+    SYM(fmi3GetVersionTYPE *, fmi3GetVersion)
+    if (strncmp(fmi3GetVersion(), "3.", 2) != 0) { fprintf(stderr, "not FMI 3\n"); return 3; }
+#define OK fmi3OK
+#define SETR(c, vr, n, v) fmi3SetFloat64(c, vr, n, v, n)
+#define SETI(c, vr, n, v) fmi3SetInt32(c, vr, n, v, n)
+#define GETR(c, vr, n, v) fmi3GetFloat64(c, vr, n, v, n)
+#define GETI(c, vr, n, v) fmi3GetInt32(c, vr, n, v, n)
+    typedef fmi3Int32 Int;
+    typedef fmi3Instance Comp;
+#else
     SYM(fmi2InstantiateTYPE *, fmi2Instantiate)
     SYM(fmi2FreeInstanceTYPE *, fmi2FreeInstance)
     SYM(fmi2SetupExperimentTYPE *, fmi2SetupExperiment)
@@ -63,6 +95,14 @@ int main(int argc, char **argv) {
     SYM(fmi2TerminateTYPE *, fmi2Terminate)
     SYM(fmi2GetVersionTYPE *, fmi2GetVersion)
     if (strcmp(fmi2GetVersion(), "2.0") != 0) { fprintf(stderr, "not FMI 2.0\n"); return 3; }
+#define OK fmi2OK
+#define SETR(c, vr, n, v) fmi2SetReal(c, vr, n, v)
+#define SETI(c, vr, n, v) fmi2SetInteger(c, vr, n, v)
+#define GETR(c, vr, n, v) fmi2GetReal(c, vr, n, v)
+#define GETI(c, vr, n, v) fmi2GetInteger(c, vr, n, v)
+    typedef fmi2Integer Int;
+    typedef fmi2Component Comp;
+#endif
     size_t nbytes;
     char *buf = (char *)read_all(argv[3], &nbytes);
     if (!buf) { fprintf(stderr, "cannot read %s\n", argv[3]); return 2; }
@@ -80,51 +120,77 @@ int main(int argc, char **argv) {
     int ncol = 1 + nin, nres = nout + nouti;
     double *res = (double *)calloc((size_t)np * nres, sizeof(double));
     double *yo = (double *)malloc(sizeof(double) * (nout ? nout : 1));
-    fmi2Integer *yi = (fmi2Integer *)malloc(sizeof(fmi2Integer) * (nouti ? nouti : 1));
-    fmi2Integer *pi = (fmi2Integer *)malloc(sizeof(fmi2Integer) * (npari ? npari : 1));
+    Int *yi = (Int *)malloc(sizeof(Int) * (nouti ? nouti : 1));
+    Int *pi = (Int *)malloc(sizeof(Int) * (npari ? npari : 1));
     for (int i = 0; i < npari; i++) pi[i] = pari[i];
+#ifndef FMI3
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+#endif
     double wall = 0.0;
     for (int rep = 0; rep < repeat; rep++) {
-        fmi2Component c = fmi2Instantiate("harness", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2False);
+#ifdef FMI3
+        Comp c = fmi3InstantiateCoSimulation("harness", argv[2], "", fmi3False, fmi3False, fmi3False, fmi3False,
+                                             NULL, 0, NULL, logger, NULL);
         if (!c) { fprintf(stderr, "instantiate failed\n"); return 4; }
-        if (fmi2SetupExperiment(c, fmi2False, 0.0, rows[0], fmi2False, 0.0) != fmi2OK) return 4;
-        if (fmi2EnterInitializationMode(c) != fmi2OK) return 4;
-        if (npar && fmi2SetReal(c, vr_par, (size_t)npar, par) != fmi2OK) return 4;
-        if (npari && fmi2SetInteger(c, vr_pari, (size_t)npari, pi) != fmi2OK) return 4;
-        if (fmi2SetReal(c, vr_in, (size_t)nin, rows + 1) != fmi2OK) return 4;
-        if (fmi2ExitInitializationMode(c) != fmi2OK) return 4;
+        if (fmi3EnterInitializationMode(c, fmi3False, 0.0, rows[0], fmi3False, 0.0) != OK) return 4;
+#else
+        Comp c = fmi2Instantiate("harness", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2False);
+        if (!c) { fprintf(stderr, "instantiate failed\n"); return 4; }
+        if (fmi2SetupExperiment(c, fmi2False, 0.0, rows[0], fmi2False, 0.0) != OK) return 4;
+        if (fmi2EnterInitializationMode(c) != OK) return 4;
+#endif
+        if (npar && SETR(c, vr_par, (size_t)npar, par) != OK) return 4;
+        if (npari && SETI(c, vr_pari, (size_t)npari, pi) != OK) return 4;
+        if (SETR(c, vr_in, (size_t)nin, rows + 1) != OK) return 4;
+#ifdef FMI3
+        if (fmi3ExitInitializationMode(c) != OK) return 4;
+#else
+        if (fmi2ExitInitializationMode(c) != OK) return 4;
+#endif
         struct timespec a, b;
         clock_gettime(CLOCK_MONOTONIC, &a);
         if (mode == 0) {
-            fmi2GetReal(c, vr_out, (size_t)nout, yo);
-            fmi2GetInteger(c, vr_outi, (size_t)nouti, yi);
+            GETR(c, vr_out, (size_t)nout, yo);
+            GETI(c, vr_outi, (size_t)nouti, yi);
             for (int j = 0; j < nout; j++) res[j] = yo[j];
             for (int j = 0; j < nouti; j++) res[nout + j] = yi[j];
         }
         for (int i = 0; i < np; i++) {
             double *row = rows + (size_t)i * ncol;
-            if (fmi2SetReal(c, vr_in, (size_t)nin, row + 1) != fmi2OK) return 5;
+            if (SETR(c, vr_in, (size_t)nin, row + 1) != OK) return 5;
             if (mode == 1) {
-                fmi2GetReal(c, vr_out, (size_t)nout, yo);
-                fmi2GetInteger(c, vr_outi, (size_t)nouti, yi);
+                GETR(c, vr_out, (size_t)nout, yo);
+                GETI(c, vr_outi, (size_t)nouti, yi);
                 for (int j = 0; j < nout; j++) res[(size_t)i * nres + j] = yo[j];
                 for (int j = 0; j < nouti; j++) res[(size_t)i * nres + nout + j] = yi[j];
             }
             if (i + 1 == np) break;
             double h = row[ncol] - row[0];
-            if (fmi2DoStep(c, row[0], h, fmi2True) != fmi2OK) return 5;
+#ifdef FMI3
+            {
+                fmi3Boolean ev, term, early;
+                fmi3Float64 last;
+                if (fmi3DoStep(c, row[0], h, fmi3True, &ev, &term, &early, &last) != OK) return 5;
+            }
+#else
+            if (fmi2DoStep(c, row[0], h, fmi2True) != OK) return 5;
+#endif
             if (mode == 0) {
-                fmi2GetReal(c, vr_out, (size_t)nout, yo);
-                fmi2GetInteger(c, vr_outi, (size_t)nouti, yi);
+                GETR(c, vr_out, (size_t)nout, yo);
+                GETI(c, vr_outi, (size_t)nouti, yi);
                 for (int j = 0; j < nout; j++) res[(size_t)(i + 1) * nres + j] = yo[j];
                 for (int j = 0; j < nouti; j++) res[(size_t)(i + 1) * nres + nout + j] = yi[j];
             }
         }
         clock_gettime(CLOCK_MONOTONIC, &b);
         wall += (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+#ifdef FMI3
+        fmi3Terminate(c);
+        fmi3FreeInstance(c);
+#else
         fmi2Terminate(c);
         fmi2FreeInstance(c);
+#endif
     }
     FILE *f = fopen(argv[4], "wb");
     if (!f || fwrite(res, sizeof(double), (size_t)np * nres, f) != (size_t)np * nres) return 6;

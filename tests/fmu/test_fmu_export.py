@@ -86,7 +86,8 @@ def _signal(kind: str, t):
 
 
 def _eq_inputs(t, u):
-    return {"beta_1": u, "beta_dot_1": np.gradient(u, t), "psi": 10 * math.pi * t, "omega": np.full_like(t, 10 * math.pi)}
+    return {"beta_1": u, "beta_dot_1": np.gradient(u, t), "psi": 10 * math.pi * t,
+            "omega": np.full_like(t, 10 * math.pi)}
 
 
 # ------------------------------------------------------------------------------------------- model description
@@ -366,6 +367,28 @@ def test_four_blade_sampled_equals_the_discrete_event_estimate(harness, work):
     ref = mbc(held[ok], psis[ok])
     for k, v in ref.items():
         assert np.max(np.abs(out[f"{k}_hat"][ok] - v)) < 1e-10
+
+
+def test_fmi3_gives_the_fmi2_answers(harness, equivalent_fmus, paper_ideal, paper_sampled, work, tmp_path):
+    """The same FMUs as FMI 3.0 co-simulation: fmpy validates them, and fmpy (FMU3Slave) and the C harness built
+    for FMI 3 step them to the FMI 2.0 outputs, bit for bit."""
+    from fmpy.validation import validate_fmu
+
+    exe3 = compile_harness(tmp_path, fmi_version=3)
+    t = np.round(np.arange(0.0, 1.2, 1e-3), 12)
+    cases = ((equivalent_from_model(LOES, name="test_loes"), equivalent_fmus["loes"],
+              _eq_inputs(t, _signal("chirp", t)), ["beta_hat_1", "beta_dot_hat_1"]),
+             (paper_sampled[0], paper_sampled[1], truth_inputs(paper_ideal.model, t, accel=True),
+              ["beta_hat_1", "beta_dot_hat_1"]))
+    for spec, f2, ins, outs in cases:
+        f3 = write_fmu(spec, tmp_path, fmi_version=3)
+        assert f3.built and f3.path.name.endswith("_fmi3.fmu") and validate_fmu(str(f3.path)) == []
+        assert any(n.startswith("binaries/x86_64-linux/") for n in f3.listing)
+        ref, _ = run_harness(harness, f2.path, work, t=t, inputs=ins, outputs=outs)
+        h3, _ = run_harness(exe3, f3.path, tmp_path, t=t, inputs=ins, outputs=outs)
+        p3 = run_fmpy(f3.path, t=t, inputs=ins, outputs=outs)
+        for n in [*outs, "status"]:
+            assert np.array_equal(h3[n], ref[n]) and np.array_equal(p3[n], ref[n])
 
 
 @pytest.mark.slow
