@@ -134,9 +134,9 @@ def parser() -> argparse.ArgumentParser:
     flt.add_argument("--json", action="store_true", help="print the fault table as JSON instead of text")
     _add_force_flag(flt)
 
-    # -- export-fmu: the estimator as an FMI 2.0 co-simulation FMU --
+    # -- export-fmu: the estimator as an FMI 2.0 (or 3.0) co-simulation FMU --
     fmu = sub.add_parser("export-fmu", parents=[common],
-                         help="write the estimator as an FMI 2.0 co-simulation FMU (equivalent model or the "
+                         help="write the estimator as an FMI 2.0 (or 3.0) co-simulation FMU (equivalent model or the "
                               "sampled data system), built with the system C compiler")
     fmu.add_argument("scenario", type=Path, help="scenario TOML file (with the flap model)")
     fmu.add_argument("--out", required=True, metavar="DIR", help="write <scenario>_<kind>.fmu into DIR")

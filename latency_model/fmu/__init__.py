@@ -1,4 +1,5 @@
-"""The estimator as an FMI 2.0 co-simulation FMU, for a flight or rotor simulation (``latency-model export-fmu``).
+"""The estimator as an FMI 2.0 (or 3.0) co-simulation FMU, for a flight or rotor simulation
+(``latency-model export-fmu``).
 
 * :mod:`latency_model.fmu.spec`: what an FMU is, as data, read from a finished run;
 * :mod:`latency_model.fmu.writer`: ``modelDescription.xml``, the C sources, the binary, the archive;

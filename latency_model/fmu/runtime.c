@@ -1,6 +1,7 @@
-/* The rotor-state estimator as an FMI 2.0 co-simulation slave (exported by latency_model).
+/* The rotor-state estimator as an FMI 2.0 co-simulation slave, or FMI 3.0 compiled with -DFMI3 (exported by
+ * latency_model).
  *
- * One source for both kinds; config.h (written per export) says which, how many blades, the value references
+ * One source for both kinds and both FMI versions; config.h (written per export) says which, how many blades, the value references
  * and, for the sampled kind, the per-sample pattern of a rev from the discrete-event timeline.
  *
  * KIND_SAMPLED 0, "equivalent": each channel delayed by tau (gain K, optional lag T: K e^{-tau s}/(T s + 1)),
@@ -14,7 +15,8 @@
  *   sample timer and its rotor speed from the 1/rev toggle, the complementary filter (Tustin) at the measured
  *   interval and speed, and the hold of each estimate until the next.
  *
- * Build: cc -shared -fPIC -O2 -ffp-contract=off -I. runtime.c -o <modelIdentifier>.so -lm
+ * Build: cc -shared -fPIC -O2 -ffp-contract=off -std=c99 -I. latency_fmu.c -o <modelIdentifier>.so -lm
+ * (add -DFMI3 for FMI 3.0, with fmi3_stubs.h next to it).
  */
 #include <math.h>
 #include <stdio.h>

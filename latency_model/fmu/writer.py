@@ -1,7 +1,8 @@
 """An :class:`~latency_model.fmu.spec.FmuSpec` written out: ``modelDescription.xml``, the C sources, the shared
 library built with the system C compiler, and the ``.fmu`` archive.
 
-The archive (a zip) holds::
+The archive (a zip) holds (FMI 3.0: the fmi3 headers and ``sources/fmi3_stubs.h``, the binary under
+``binaries/x86_64-linux/``)::
 
     modelDescription.xml
     sources/latency_fmu.c            the runtime (one source for both kinds)
