@@ -56,14 +56,21 @@ def feasibility_figure(grid: dict, *, marks: dict | None = None):
     std = [x for x in STANDARD_BAUDS if b.min() <= x <= b.max()]
     ax.plot(np.array(std) / 1e3, np.full(len(std), n.max()), "v", color="k", ms=5, clip_on=False,
             label="standard UART rates")
-    for label, (bx, nx) in (marks or {}).items():
+    # Marks are often a few per cent apart in baud (the scenario and the minimum achievable
+    # baud): each label gets its own row in the infeasible (upper-left) region, in a box, with
+    # a leader line to its point, so no two labels overlap whatever the points are.
+    for i, (label, (bx, nx)) in enumerate(sorted((marks or {}).items(), key=lambda m: m[1])):
         ax.plot(bx / 1e3, nx, "o", mfc="none", mec="k", ms=9)
-        ax.annotate(label, (bx / 1e3, nx), xytext=(6, 6), textcoords="offset points", fontsize=8)
+        ax.annotate(label, (bx / 1e3, nx), xytext=(-14, 34 + 22 * i), textcoords="offset points", fontsize=8,
+                    ha="right", va="bottom", bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": "0.4"},
+                    arrowprops={"arrowstyle": "-", "color": "k", "lw": 0.8, "shrinkB": 5})
     ax.set_xscale("log")
+    ax.set_xlim(b.min() / 1e3, b.max() / 1e3)
     ax.set_xlabel("baud (both links) [kbit/s]")
     ax.set_ylabel("samples per rev [-]")
     ax.set_title(f"Feasibility at {grid['rpm']:g} rpm: hub slack, locked clock, steady state")
-    ax.legend(loc="lower right", fontsize=8)
+    # Below the axes: inside, the legend would cover part of the map.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
     return fig
 
 
