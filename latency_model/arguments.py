@@ -70,7 +70,7 @@ def parser() -> argparse.ArgumentParser:
     swp = sub.add_parser("sweep", parents=[common],
                          help="run a sweep file's points (grids, zipped lists, random or Latin-hypercube samples) "
                               "into results.csv and results.parquet; resumes an interrupted sweep")
-    swp.add_argument("sweep_file", type=Path, metavar="SWEEP", help="sweep file (TOML; see README, 'Sweeps')")
+    swp.add_argument("sweep_file", type=Path, metavar="SWEEP", help="sweep file (TOML; see the documentation's sweeps guide)")
     swp.add_argument("--out", required=True, metavar="DIR",
                      help="write manifest.json, points/, results.csv and results.parquet into DIR (run again with "
                           "the same DIR to resume)")

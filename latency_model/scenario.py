@@ -197,7 +197,7 @@ class Clock(_Section):
     ``fcy_hz / timer_prescale`` (TCKPS = 1:1, 1:8, 1:64 or 1:256). It is cleared on each
     1/rev edge and stops at its full count when no edge comes. Read that way, the paper's
     two facts about the clock are one fact (the reading, its arithmetic and the
-    alternatives are in the README, "The hub clock's timer"):
+    alternatives are in the budget guide of the documentation, "The hub clock"):
 
     * a 16-bit timer at 36.8 MHz / 256 = 143.75 kHz holds 0xFFFF ticks = 0.456 s, so it can
       time a rev of any rotor faster than 60 / 0.456 = 131.6 rpm (the paper's 300 rpm is
@@ -272,8 +272,8 @@ class Uart(_Section):
 
     baud: float = Field(256000.0, ge=50, le=20e6, description="requested baud [bit/s]; paper: 256 kbaud")
     data_bits: int = Field(8, ge=5, le=9, description="data bits per character; paper: 8")
-    parity: Literal["none", "even", "odd"] = "none"
-    stop_bits: Literal[1, 2] = 1
+    parity: Literal["none", "even", "odd"] = Field("none", description="parity bit per character; paper: none")
+    stop_bits: Literal[1, 2] = Field(1, description="stop bits per character [bit]; paper: 1 (8N1, 10 bits a byte)")
     fcy_hz: float = Field(FCY_PAPER_HZ, ge=1e5, le=1e10,
                           description="instruction clock driving the baud generator [Hz]; "
                                                           "paper: 36.8 MHz")
@@ -285,17 +285,23 @@ class Uart(_Section):
 class LinkOverride(_Section):
     """Per-link overrides of ``[uart]``; unset keys inherit."""
 
-    baud: float | None = Field(None, ge=50, le=20e6)
-    data_bits: int | None = Field(None, ge=5, le=9)
-    parity: Literal["none", "even", "odd"] | None = None
-    stop_bits: Literal[1, 2] | None = None
-    brg_mode: Literal["best", "brgh0", "brgh1", "exact"] | None = None
-    fifo_depth: int | None = Field(None, ge=1, le=1024)
+    baud: float | None = Field(None, ge=50, le=20e6, description="requested baud [bit/s]; default [uart] baud")
+    data_bits: int | None = Field(None, ge=5, le=9, description="data bits per character; default [uart] data_bits")
+    parity: Literal["none", "even", "odd"] | None = Field(None, description="parity; default [uart] parity")
+    stop_bits: Literal[1, 2] | None = Field(None, description="stop bits [bit]; default [uart] stop_bits")
+    brg_mode: Literal["best", "brgh0", "brgh1", "exact"] | None = Field(
+        None, description="baud generator mode; default [uart] brg_mode")
+    fifo_depth: int | None = Field(None, ge=1, le=1024, description="TX FIFO depth [byte]; default [uart] "
+                                                                    "fifo_depth")
 
 
 class Links(_Section):
-    databus: LinkOverride = Field(default_factory=LinkOverride)
-    slipring: LinkOverride = Field(default_factory=LinkOverride)
+    """Per-link overrides of ``[uart]``: the databus (the hub's first port) and the slipring."""
+
+    databus: LinkOverride = Field(default_factory=LinkOverride,
+                                  description="the half-duplex databus between the hub and the boards")
+    slipring: LinkOverride = Field(default_factory=LinkOverride,
+                                   description="the full-duplex slipring link from the hub to the host")
 
 
 _LATENCY_KEYS = ("isr_latency_s", "command_handling_s", "packet_build_s", "bus_turnaround_s",
@@ -336,14 +342,16 @@ class Adc(_Section):
 
 class Packets(_Section):
     """Field sizes of the packet layouts [byte]; paper values. The packet check and the
-    sequence number are options (README "A receiver that cannot be fooled"); the packet
+    sequence number are options (the failure-study guide, "Packet check and sequence numbers"); the packet
     sizes follow from them."""
 
-    preamble_bytes: int = Field(4, ge=1, le=8)
-    sample_bytes: Literal[1, 2, 4] = 2
-    timer_bytes: Literal[0, 1, 2, 4] = 2
-    eop_bytes: int = Field(4, ge=1, le=8)
-    command_bytes: int = Field(4, ge=3, le=16)
+    preamble_bytes: int = Field(4, ge=1, le=8, description="preamble of every packet [byte]; paper: 4")
+    sample_bytes: Literal[1, 2, 4] = Field(2, description="bytes per A/D sample [byte]; paper: 2")
+    timer_bytes: Literal[0, 1, 2, 4] = Field(2, description="the hub packet's timer value [byte]; paper: 2 "
+                                                            "(16-bit timer)")
+    eop_bytes: int = Field(4, ge=1, le=8, description="end-of-packet sequence of a board reply [byte]; paper: 4")
+    command_bytes: int = Field(4, ge=3, le=16, description="a sample or request command on the databus [byte]; "
+                                                           "paper: 4")
     check: Literal["additive", "crc8", "crc16"] = Field(
         "additive", description="packet check: the paper's 8-bit two's-complement sum (1 byte, blind to "
                                 "reordered and compensating errors, sender id not covered), CRC-8 (poly 0x07, "
@@ -388,7 +396,8 @@ class Port(LinkOverride):
 class Board(_Section):
     """An accelerometer board on one of the hub's databus ports."""
 
-    name: str = Field(min_length=1, max_length=32)
+    name: str = Field(min_length=1, max_length=32, description="board name (printable), used by faults' "
+                                                                "targets and in the summary")
     port: str | None = Field(None, max_length=32, description="the hub port (databus) it sits on; default the "
                                                             "first port")
 
@@ -410,7 +419,7 @@ class Board(_Section):
     fcy_hz: float = Field(36.8e6, ge=MIN_FCY_HZ, le=MAX_FCY_HZ, description="instruction clock of the board's "
                           "dsPIC [Hz], 100 kHz to 10 GHz; paper: 36.8 MHz, as uart.fcy_hz")
     observer_cycles: int = Field(2000, ge=0, le=10_000_000, description="instruction cycles of one "
-                                 "on-board observer update (assumed; see README 'On-board processing')")
+                                 "on-board observer update (assumed; see the what-if guide, 'On-board processing')")
 
     @property
     def channels(self) -> int:
@@ -474,6 +483,8 @@ class Host(_Section):
 
 
 class Overrun(_Section):
+    """What the hub does with a trigger that comes while its cycle is still running."""
+
     policy: Literal["skip"] = Field("skip", description="a trigger that finds the hub cycle still running is "
                                                         "skipped (counted, reported)")
 
@@ -510,40 +521,50 @@ class _Sig(_Section):
     """A signal of time; ``kind`` selects its form (see :mod:`latency_model.physics.inputs`)."""
 
 
+#: Units of a signal's value, amplitude and offset: the unit of the input it drives.
+_SIG_UNIT = "in the input's unit (pitch [deg], rates [deg/s], heave [in/s^2])"
+
+
 class NoSignal(_Sig):
-    kind: Literal["none"]
+    """No input: zero at every instant."""
+    kind: Literal["none"] = Field(description="no input")
 
 
 class ConstantSignal(_Sig):
-    kind: Literal["constant"]
-    value: Signal
+    """A constant value."""
+    kind: Literal["constant"] = Field(description="a constant value")
+    value: Signal = Field(description=f"the value, {_SIG_UNIT}")
 
 
 class SineSignal(_Sig):
-    kind: Literal["sine"]
-    amplitude: Signal
-    freq_hz: float = Field(gt=0, le=1000)
-    phase_deg: float = Field(0.0, ge=-360, le=360)
-    offset: Signal = 0.0
+    """``offset + amplitude sin(2π freq_hz t + phase_deg)``."""
+    kind: Literal["sine"] = Field(description="a sine wave")
+    amplitude: Signal = Field(description=f"amplitude, {_SIG_UNIT}")
+    freq_hz: float = Field(gt=0, le=1000, description="frequency [Hz]")
+    phase_deg: float = Field(0.0, ge=-360, le=360, description="phase at t = 0 [deg]")
+    offset: Signal = Field(0.0, description=f"constant added, {_SIG_UNIT}")
 
 
 class ChirpSignal(_Sig):
-    kind: Literal["chirp"]
-    amplitude: Signal
-    f0_hz: float = Field(gt=0, le=1000)
-    f1_hz: float = Field(gt=0, le=1000)
-    duration_s: float = Field(gt=0, le=1e5)
-    start_s: float = Field(0.0, ge=0, le=1e5)
-    sweep: Literal["linear", "log"] = "linear"
-    offset: Signal = 0.0
+    """A frequency sweep from ``f0_hz`` to ``f1_hz`` over ``duration_s``, from ``start_s``; zero outside it."""
+    kind: Literal["chirp"] = Field(description="a frequency sweep")
+    amplitude: Signal = Field(description=f"amplitude, {_SIG_UNIT}")
+    f0_hz: float = Field(gt=0, le=1000, description="start frequency [Hz]")
+    f1_hz: float = Field(gt=0, le=1000, description="end frequency [Hz]; paper: about 10 Hz (2/rev)")
+    duration_s: float = Field(gt=0, le=1e5, description="length of the sweep [s]; paper: about 30 s")
+    start_s: float = Field(0.0, ge=0, le=1e5, description="start of the sweep [s]")
+    sweep: Literal["linear", "log"] = Field("linear", description="frequency against time: linear or logarithmic")
+    offset: Signal = Field(0.0, description=f"constant added, {_SIG_UNIT}")
 
 
 class ToggleSignal(_Sig):
-    kind: Literal["toggle"]
-    amplitude: Signal
+    """A square wave of ``±amplitude`` whose sign changes every ``half_period_s``, each change a ramp of
+    ``ramp_s`` (the paper's 30 deg/s pitch rate toggling each second)."""
+    kind: Literal["toggle"] = Field(description="a square wave with ramped edges")
+    amplitude: Signal = Field(description=f"amplitude, {_SIG_UNIT}")
     half_period_s: float = Field(ge=1e-3, le=1e5, description="time between sign changes [s]")
     ramp_s: float = Field(0.02, ge=0, le=1e5, description="duration of each sign change [s]; assumed")
-    start_s: float = Field(0.0, ge=0, le=1e5)
+    start_s: float = Field(0.0, ge=0, le=1e5, description="first sign change [s]")
 
     @model_validator(mode="after")
     def _ramp(self):
@@ -556,23 +577,23 @@ SignalSpec = Annotated[NoSignal | ConstantSignal | SineSignal | ChirpSignal | To
                        Field(discriminator="kind")]
 
 
-def _const(v: float):
-    return Field(default_factory=lambda: ConstantSignal(kind="constant", value=v))
+def _const(v: float, description: str):
+    return Field(default_factory=lambda: ConstantSignal(kind="constant", value=v), description=description)
 
 
-def _none():
-    return Field(default_factory=lambda: NoSignal(kind="none"))
+def _none(description: str):
+    return Field(default_factory=lambda: NoSignal(kind="none"), description=description)
 
 
 class Inputs(_Section):
     """Rotor inputs, each a signal of time. Units: pitch [deg], rates [deg/s], heave [in/s²]."""
 
-    collective: SignalSpec = _const(10.0)
-    lateral_cyclic: SignalSpec = _none()
-    longitudinal_cyclic: SignalSpec = _none()
-    roll_rate: SignalSpec = _none()
-    pitch_rate: SignalSpec = _none()
-    hub_heave: SignalSpec = _none()
+    collective: SignalSpec = _const(10.0, "collective pitch θ0 [deg]; not in the paper: 10 deg assumed")
+    lateral_cyclic: SignalSpec = _none("lateral cyclic pitch θ1c [deg]; the paper's chirp input")
+    longitudinal_cyclic: SignalSpec = _none("longitudinal cyclic pitch θ1s [deg]")
+    roll_rate: SignalSpec = _none("shaft roll rate p, right side down positive [deg/s]")
+    pitch_rate: SignalSpec = _none("shaft pitch rate q, nose up positive [deg/s]; the paper's 30 deg/s toggle")
+    hub_heave: SignalSpec = _none("hub vertical acceleration [in/s^2]")
     fit_chirps_to_duration: bool = Field(
         True, description="when the run (duration_s) ends before a chirp does, shorten the chirp so it "
                           "ends with the run and the delay fit sees the whole sweep; false: refuse such "
@@ -608,7 +629,9 @@ class Observer(_Section):
         "paper", description="K1 = K2 = Ω (paper), K1 = 2Ω, K2 = Ω (critically damped), or k1/k2_per_rev")
     k1_per_rev: float = Field(1.0, gt=0, le=100, description="K1 / Ω when gains = 'custom' [-]")
     k2_per_rev: float = Field(1.0, gt=0, le=100, description="K2 / Ω when gains = 'custom' [-]")
-    discretization: Literal["tustin", "zoh"] = "tustin"
+    discretization: Literal["tustin", "zoh"] = Field(
+        "tustin", description="discretisation of the complementary filter at the measured sample interval: "
+                              "bilinear (Tustin) or zero-order hold (answers one sample later)")
     assumed_stations_in: list[Annotated[float, Field(ge=0, le=600)]] | None = Field(
         None, max_length=64, description="stations the reconstruction assumes, one per accelerometer it uses [in]; "
                           "default the true ones")
@@ -723,10 +746,10 @@ class Control(_Section):
 
 
 class Scenario(_Section):
-    """A whole scenario. See the README for the meaning of every section."""
+    """A whole scenario: its name, length and seed, and one table per section (each documented below)."""
 
     name: str = Field("scenario", max_length=200, description="the scenario's name (printable characters)")
-    description: str = Field("", max_length=10_000)
+    description: str = Field("", max_length=10_000, description="free text about the scenario")
     duration_s: float = Field(30.0, ge=MIN_DURATION_S, le=3600,
                               description="simulated time [s], 1 ms to 1 h; paper: ~30 s")
     seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")

@@ -250,7 +250,7 @@ FAULT_MODELS = (SensorStuck, SensorDropout, SensorBias, SensorDrift, SensorNoise
                 BoardDead, BoardIntermittent, BoardLate, BoardReset, BoardCorrupt,
                 LinkBer, LinkDrop, LinkInsert, LinkFraming, BaudMismatch,
                 RevLost, RevSpurious, RevDoubled, RevJitter, RpmStep, RpmRamp, HostOverload)
-#: Every fault kind, in the order of the README table.
+#: Every fault kind, in the order of the documentation's table (the failure-study guide).
 KINDS = tuple(typing.get_args(m.model_fields["kind"].annotation)[0] for m in FAULT_MODELS)
 
 

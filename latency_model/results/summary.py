@@ -11,7 +11,7 @@ one mapping. A summary is also a read-only mapping of that dict, so ``summary["o
 ``summary.json`` says (code and notebooks written against the file keep working).
 
 Nested entries whose keys depend on the rig (one per link, per board, per status) stay plain JSON mappings;
-their units are in their keys (``_s``, ``_bps``, ``_rad``) and in the README's outputs reference.
+their units are in their keys (``_s``, ``_bps``, ``_rad``) and in the documentation's outputs reference.
 """
 
 from __future__ import annotations
