@@ -260,6 +260,8 @@ class Model:
             simulated time and once at the end [s]. The environment then runs in chunks;
             the timeline is the same (a chunk's end is an extra event of its own).
 
+        Notes
+        -----
         Python's cyclic garbage collector is paused during the run: the timeline makes
         many small, short-lived objects and no reference cycles (a
         :class:`~latency_model.components.links.Transmission` does not refer to

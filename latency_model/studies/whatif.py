@@ -24,6 +24,8 @@ def rotor_layout(n_blades: int, layout: str, *, baud: float = 256000.0, duration
 
     ``base`` (a scenario dict) gives every other section.
 
+    Examples
+    --------
     >>> d = rotor_layout(2, "port_per_blade")
     >>> [b["port"] for b in d["boards"]], [p["name"] for p in d["hub"]["ports"]]
     (['port1', 'port1', 'port2', 'port2'], ['port1', 'port2'])
