@@ -42,9 +42,9 @@ def port_timeline(result, frame: int = 2):
     ax.axvline(period, color="r", linestyle="--", linewidth=0.8)
     ax.text(period, len(links) - 0.5, " next trigger", color="r", fontsize=7, va="bottom")
     handles = [ax.bar(0, 0, color=c, label=k) for k, c in _KIND_COLOURS.items()]
-    ax.legend(handles=handles, loc="upper left", fontsize=7, ncols=5, bbox_to_anchor=(0.0, 1.25))
-    ax.set_title(f"frame {frame}: every port polled at once, replies relayed onto one slipring", fontsize=9,
-                 pad=22)
+    # Below the axes (constrained layout makes room): above them it covered the title.
+    fig.legend(handles=handles, loc="outside lower center", fontsize=7, ncols=5, frameon=False)
+    ax.set_title(f"frame {frame}: every port polled at once, replies relayed onto one slipring", fontsize=9)
     return fig
 
 
@@ -79,10 +79,10 @@ def whatif_curves(table):
     for layout, sub in table.groupby("layout"):
         ax1.plot(sub["blades"], sub["min_baud_bps"] / 1e3, "o-", label=layout)
         ax2.plot(sub["blades"], sub["tau_ms"], "o-", label=f"{layout}: delay")
-    ax1.set_xlabel("instrumented blades")
+    ax1.set_xlabel("instrumented blades [-]")
     ax1.set_ylabel("minimum baud [kbit/s]")
     ax1.legend(fontsize=7)
-    ax2.set_xlabel("instrumented blades")
+    ax2.set_xlabel("instrumented blades [-]")
     ax2.set_ylabel("β1c/β1s equivalent delay [ms]")
     ax2.legend(fontsize=7)
     return fig
