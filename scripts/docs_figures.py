@@ -1,0 +1,55 @@
+"""Make the documentation's figures and example outputs with the tool itself.
+
+    python scripts/docs_figures.py [OUT]    # default docs/images
+
+Runs the commands the guides show (``latency-model run``, ``budget``, ``faults``, ``loop``) into a temporary
+directory, copies the figures they write into OUT (the guides' images, committed) and saves each command's
+printed output next to them as ``<job>.txt`` (pasted into the guides). Every figure is drawn by the package's
+own plot code; nothing here draws. About 3 minutes on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: job: (command after ``latency-model``, the figures to keep, renamed ``<job>_<name>``)
+JOBS = {
+    "run": (["run", "scenarios/paper_2011.toml", "--out", "{out}"],
+            ["timeline.png", "bode.png", "history.png", "correlation.png", "transient.png", "plant.png"]),
+    "budget": (["budget", "scenarios/paper_2011.toml", "--plot", "{out}"],
+               ["feasibility.png", "slack_vs_blades.png", "latency_vs_baud.png"]),
+    "faults": (["faults", "scenarios/faults_dead_outboard.toml", "--out", "{out}"], ["faults.png"]),
+    "loop": (["loop", "scenarios/paper_2011_rsf.toml", "--out", "{out}"],
+             ["loop_root_locus.png", "loop_damping.png"]),
+}
+
+
+def main(argv: list[str]) -> int:
+    dest = Path(argv[0]) if argv else ROOT / "docs" / "images"
+    dest.mkdir(parents=True, exist_ok=True)
+    jobs = argv[1:] or list(JOBS)
+    with tempfile.TemporaryDirectory() as tmp:
+        for job in jobs:
+            cmd, figures = JOBS[job]
+            out = Path(tmp) / job
+            args = [a.replace("{out}", str(out)) for a in cmd]
+            p = subprocess.run([sys.executable, "-m", "latency_model", "-q", *args], cwd=ROOT, capture_output=True,
+                               text=True)
+            if p.returncode not in (0,):
+                print(p.stderr, file=sys.stderr)
+                return p.returncode
+            (dest / f"{job}.txt").write_text(f"$ latency-model {' '.join(cmd).replace('{out}', 'OUT')}\n{p.stdout}")
+            for name in figures:
+                shutil.copyfile(out / name, dest / (name if job in ("run", "budget", "loop") else f"{job}_{name}"))
+            print(f"{job}: {', '.join(figures)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
