@@ -135,9 +135,13 @@ def parser() -> argparse.ArgumentParser:
     _add_force_flag(flt)
 
     chk = sub.add_parser("check", parents=[common],
-                         help="validate a scenario and print it with every default filled in")
+                         help="validate a scenario and build its model: one line 'OK: <scenario> (<n> keys, "
+                              "<duration> s)', or the problem")
     chk.add_argument("scenario", type=Path)
     chk.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    chk.add_argument("--show", action="store_true",
+                     help="also print the resolved scenario, every default filled in (TOML; JSON with --json)")
+    chk.add_argument("--json", action="store_true", help="with --show: print the scenario as JSON instead of TOML")
     _add_force_flag(chk)
     return ap
 

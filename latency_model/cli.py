@@ -166,8 +166,7 @@ def _main(argv: list[str] | None = None) -> int:
             costs.check_work(scn, force=args.force)  # check says OK only if run would start
             Model(scn)  # and only if the model builds
             out.stage("load")
-            out.result(json.dumps(clean_json(scn.model_dump(mode="json")), indent=2))
-            return 0
+            return _check(args, scn, out)
         if args.command == "table":
             return _table(args, overrides, out)  # a ScenarioError in any point ends here too
         if args.command == "sweep":
@@ -186,6 +185,38 @@ def _main(argv: list[str] | None = None) -> int:
     except ScenarioError as err:
         return _error(err.messages)
     return _run(args, scn, out)
+
+
+def _check(args, scn, out: _Out) -> int:
+    """``check``: the OK line, and with ``--show`` the resolved scenario (TOML, or JSON with ``--json``)."""
+    resolved = clean_json(scn.model_dump(mode="json"))
+    if args.json and not args.show:
+        return _error(["check --json: give --show too (--json chooses how --show prints the scenario)"])
+    ok = f"OK: {fileio.shown(scn.name)} ({count_keys(resolved)} keys, {scn.duration_s:g} s)"
+    if not args.show:
+        out.result(ok)
+        return 0
+    # The scenario alone on stdout (so that `check --show > resolved.toml` is a scenario file), the OK on stderr.
+    out.result(json.dumps(resolved, indent=2) if args.json else fileio.to_toml(resolved).rstrip("\n"))
+    print(ok, file=sys.stderr)
+    return 0
+
+
+def count_keys(table) -> int:
+    """The keys of a resolved scenario: its leaf values (a number, a string, an array of them), in every table
+    and every table of an array of tables; unset (None) keys are not counted.
+
+    >>> count_keys({"name": "x", "rotor": {"rpm": 300.0, "rpm_profile": None}, "boards": [{"a": 1}, {"a": 2}]})
+    4
+    """
+    if isinstance(table, dict):
+        return sum(count_keys(v) if isinstance(v, (dict, list)) and _has_tables(v) else v is not None
+                   for v in table.values())
+    return sum(count_keys(v) for v in table)
+
+
+def _has_tables(v) -> bool:
+    return isinstance(v, dict) or (isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v))
 
 
 def _run(args, scn, out: _Out) -> int:

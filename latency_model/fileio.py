@@ -335,3 +335,71 @@ def record_outputs(out_dir, paths, command: str) -> Path:
             names.append(rel + tail)
     body = {"format": OUTPUT_MANIFEST_FORMAT, "command": command, "files": names}
     return write_text(out / OUTPUT_MANIFEST, json.dumps(body, indent=1) + "\n")
+
+
+# -- TOML out -------------------------------------------------------------------------------------------
+_BARE_KEY = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
+
+
+def _toml_key(key: str) -> str:
+    return key if key and set(key) <= _BARE_KEY else json.dumps(key, ensure_ascii=False)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)  # finite: a scenario refuses NaN and inf; repr is exact and valid TOML
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # JSON's escapes are TOML's basic-string escapes
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items() if x is not None) + "}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"{type(v).__name__} has no TOML form")
+
+
+def _is_table_array(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def _toml_lines(table: dict, path: tuple) -> list[str]:
+    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items()
+             if v is not None and not isinstance(v, dict) and not _is_table_array(v)]
+    for k, v in table.items():
+        name = ".".join(_toml_key(p) for p in (*path, k))
+        if isinstance(v, dict):
+            lines += ["", f"[{name}]", *_toml_lines(v, (*path, k))]
+        elif _is_table_array(v):
+            for item in v:
+                lines += ["", f"[[{name}]]", *_toml_lines(item, (*path, k))]
+    return lines
+
+
+def to_toml(table: dict) -> str:
+    """A mapping of plain JSON types as a TOML document: scalars and arrays as ``key = value``, mappings as
+    ``[tables]``, lists of mappings as ``[[arrays of tables]]``; None values are left out (TOML has no null).
+
+    Parameters
+    ----------
+    table : dict
+        Keys are strings; values are None, booleans, finite numbers, strings, lists and mappings of them.
+
+    Returns
+    -------
+    str
+        A document that ``tomllib.loads`` reads back as ``table`` without its None values.
+
+    Examples
+    --------
+    >>> print(to_toml({"name": "x", "rotor": {"rpm": 300.0, "rpm_profile": None}, "boards": [{"name": "a"}]}))
+    name = "x"
+    <BLANKLINE>
+    [rotor]
+    rpm = 300.0
+    <BLANKLINE>
+    [[boards]]
+    name = "a"
+    <BLANKLINE>
+    """
+    return "\n".join(_toml_lines(table, ())).lstrip("\n") + "\n"

@@ -105,7 +105,7 @@ def test_verbose_reports_stage_wall_times_on_stderr(paper_path, tmp_path):
     assert "run" in stages or stages[1:4] == ["build", "simulate", "analyse"]
     assert "latency-model:" not in p.stdout
     p = run_cli("-v", "check", str(paper_path))
-    assert p.returncode == 0 and json.loads(p.stdout)["name"] == "paper_2011"
+    assert p.returncode == 0 and p.stdout.startswith("OK: paper_2011 (")
     assert "load" in p.stderr
 
 
@@ -152,3 +152,44 @@ def test_progress_bar_draws_simulated_seconds(monkeypatch):
     silent(1.0, 2.0)
     silent.close()
     assert silent.first is not None and quiet_buf.getvalue() == ""
+
+
+# -- check --------------------------------------------------------------------------------------------
+def test_check_prints_one_ok_line_with_the_keys_and_the_duration(paper_path):
+    p = run_cli("check", str(paper_path), "--set", "duration_s=2.5")
+    assert p.returncode == 0 and p.stderr == ""
+    resolved = resolve(paper_path, {"duration_s": 2.5}).model_dump(mode="json")
+    assert p.stdout == f"OK: paper_2011 ({cli.count_keys(resolved)} keys, 2.5 s)\n"
+
+
+def test_count_keys_counts_every_set_leaf_of_every_table_and_array_of_tables():
+    scn = {"name": "x", "seed": 1, "rotor": {"rpm": 300.0, "rpm_profile": None, "blades": 3},
+           "boards": [{"name": "a", "stations_in": [1.1, 1.9]}, {"name": "b", "stations_in": [6.85]}],
+           "faults": [], "delay": {"crossover_hz": []}}
+    assert cli.count_keys(scn) == 2 + 2 + 4 + 1 + 1  # an empty array is a value; None is not
+
+
+def test_check_show_prints_toml_that_loads_back_to_the_same_scenario(paper_path, tmp_path):
+    p = run_cli("check", str(paper_path), "--show", "--set", "uart.baud=230400")
+    assert p.returncode == 0 and p.stderr.startswith("OK: paper_2011 (")
+    assert "OK:" not in p.stdout  # stdout is a scenario file
+    (tmp_path / "resolved.toml").write_text(p.stdout)
+    expected = resolve(paper_path, {"uart.baud": 230400}).model_dump(mode="json")
+    assert resolve(tmp_path / "resolved.toml").model_dump(mode="json") == expected
+
+
+def test_check_show_json_is_the_resolved_scenario(paper_path):
+    p = run_cli("check", str(paper_path), "--show", "--json")
+    assert p.returncode == 0
+    assert json.loads(p.stdout) == json.loads(json.dumps(resolve(paper_path).model_dump(mode="json")))
+
+
+def test_check_json_without_show_is_one_error_line(paper_path):
+    p = run_cli("check", str(paper_path), "--json")
+    assert p.returncode == 2 and p.stdout == ""
+    assert p.stderr.count("\n") == 1 and "give --show too" in p.stderr
+
+
+def test_check_of_a_bad_scenario_is_not_ok(paper_path):
+    p = run_cli("check", str(paper_path), "--set", "rotor.blades=0")
+    assert p.returncode == 2 and "OK" not in p.stdout and "rotor.blades" in p.stderr
