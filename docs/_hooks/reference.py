@@ -210,13 +210,16 @@ def _rows(model, prefix: str) -> tuple[list[str], list[tuple[str, object, str]]]
             if el and _is_model(_strip_annotated(el[0])):
                 target = (f"[[{prefix}{key}]]", _strip_annotated(el[0]), key)
         desc = f.description or (_first_line(target[1].__doc__) if target else "")
+        if not desc and key == "kind":
+            desc = _first_line(model.__doc__)  # a fault kind's discriminator: the kind's own docstring
         if key == "faults":
             t, desc = "array of tables: [[[faults]]](#faults)", f.description or ""
         elif t == "signal (table)":
             t = "[signal](#signals)"
         elif target is not None:
             t = f"{'array of tables' if target[0].startswith('[[') else 'table'}: [{target[0]}](#{anchor(target[0])})"
-        default = "see below" if target is not None or key == "faults" else f"`{_cell(_default(f))}`"
+        default = "see below" if target is not None or key == "faults" else _default(f)
+        default = default if default in ("see below", "required") else f"`{_cell(default)}`"
         rows.append(f"| `{key}` | {_cell(t)} | {_cell(unit_of(key, f.description or ''))} | "
                     f"{default} | {_cell('; '.join(allowed)) or '—'} | {_cell(rst_to_md(desc)) or '—'} |")
         if target is not None and key != "faults":
