@@ -1,6 +1,7 @@
 """Scenario validation and the command line, as a user meets them."""
 
 import json
+import tomllib
 import subprocess
 import sys
 
@@ -97,11 +98,13 @@ def test_cli_run_writes_outputs(paper_path, tmp_path):
         assert col in head
 
 
-def test_check_prints_the_resolved_scenario(paper_path):
-    p = run_cli("check", str(paper_path), "--set", "rotor.blades=4")
+def test_check_shows_the_resolved_scenario(paper_path):
+    p = run_cli("check", str(paper_path), "--set", "rotor.blades=4", "--show", "--json")
     assert p.returncode == 0
     s = json.loads(p.stdout)
     assert s["hub"]["channels"] == 10  # 2 x 4 blades + 1/rev + shaft pitch
+    p = run_cli("check", str(paper_path), "--set", "rotor.blades=4", "--show")
+    assert p.returncode == 0 and tomllib.loads(p.stdout)["hub"]["channels"] == 10
 
 
 def test_run_accepts_scenario_objects_dicts_and_paths(paper_path):
