@@ -5,7 +5,7 @@
 Runs the commands the guides show (``latency-model run``, ``budget``, ``faults``, ``loop``) into a temporary
 directory, copies the figures they write into OUT (the guides' images, committed) and saves each command's
 printed output next to them as ``<job>.txt`` (pasted into the guides). Every figure is drawn by the package's
-own plot code; nothing here draws. About 3 minutes on a 2-core machine.
+own plot code. About 3 minutes on a 2-core machine; name jobs (run, budget, faults, loop, rotor) to make only those.
 """
 
 from __future__ import annotations
@@ -30,10 +30,25 @@ JOBS = {
 }
 
 
+def port_timeline_png(dest: Path) -> None:
+    """The what-if guide's figure: one frame of four blades on two hub ports relaying onto one slipring."""
+    import latency_model as lm
+    from latency_model.plots._figure import write_png
+    from latency_model.plots.rotor import port_timeline
+
+    two = lm.run(ROOT / "scenarios/four_blades_two_ports.toml", duration_s=0.2,
+                 overrides={"flap.enabled": False}, keep_frames=[2])
+    write_png(port_timeline(two, frame=2), dest / "port_timeline.png")
+    print("rotor: port_timeline.png")
+
+
 def main(argv: list[str]) -> int:
     dest = Path(argv[0]) if argv else ROOT / "docs" / "images"
     dest.mkdir(parents=True, exist_ok=True)
-    jobs = argv[1:] or list(JOBS)
+    jobs = argv[1:] or [*JOBS, "rotor"]
+    if "rotor" in jobs:
+        port_timeline_png(dest)
+        jobs = [j for j in jobs if j != "rotor"]
     with tempfile.TemporaryDirectory() as tmp:
         for job in jobs:
             cmd, figures = JOBS[job]
