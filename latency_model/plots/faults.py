@@ -85,7 +85,8 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
     if lim is not None:
         axs[0].set_ylim(*lim)
     axs[0].set_ylabel("flap [deg]")
-    axs[0].legend(loc="lower left", fontsize=8, ncol=3)
+    # Above the axes (constrained layout makes room): inside, it covered the estimate's excursions.
+    fig.legend(*axs[0].get_legend_handles_labels(), loc="outside upper center", fontsize=8, ncols=5, frameon=False)
     err = np.abs(bhat - beta)
     axs[1].semilogy(ts, np.where(err > 0, err, np.nan), lw=0.6, color="C0")
     axs[1].set_ylabel("|β̂ − β| [deg]")

@@ -64,8 +64,9 @@ def multiblade_vs_truth(t_s, estimate: dict, truth: dict, compensated: dict | No
             ax.plot(t[sel], np.degrees(compensated[k][sel]), color="tab:blue", lw=0.9, ls="--",
                     label="estimate, compensated")
         ax.set_ylabel(f"{k} [deg]")
-        if i == 0:
-            ax.legend(fontsize=7, loc="upper right")
+        if i == 0:  # above the axes: inside, it covered the curves
+            fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", fontsize=7, ncols=3,
+                       frameon=False)
     ax.set_xlabel("time [s]")
     return fig
 
