@@ -9,6 +9,7 @@ import pytest
 from conftest import SCENARIOS
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 import latency_model as lm
 from latency_model import plots
@@ -243,3 +244,43 @@ def test_result_plot_methods(physics_run):
     assert_units(physics_run.delay.plot())
     with pytest.raises(ValueError, match="allowed 'timeline'"):
         physics_run.plot("scope")
+
+
+# -- legends and labels that a reader can read --------------------------------------------------------------
+def _drawn(fig):
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def test_feasibility_labels_of_close_marks_do_not_overlap_and_the_legend_is_off_the_map():
+    from latency_model.plots.budget import feasibility_figure
+
+    baud = np.geomspace(150e3, 600e3, 20)
+    spr = np.array([32, 48, 64, 96])
+    min_baud = 3.7 * spr * 1e3  # any boundary: the figure only draws it
+    grid = {"baud": baud, "samples_per_rev": spr, "rpm": 300.0, "brg_mode": "exact", "fcy_hz": 36.8e6,
+            "min_baud_bps": min_baud, "hub_slack_s": (baud[None, :] - min_baud[:, None]) * 1e-9}
+    # The scenario and the minimum achievable baud: 6 % apart at the same samples/rev, as on the paper's rig.
+    fig = feasibility_figure(grid, marks={"scenario (256 k, 64/rev)": (256e3, 64),
+                                          "min achievable 242.1 k (DES)": (242.1e3, 64)})
+    r = _drawn(fig)
+    ax = fig.axes[0]
+    labels = [Text.get_window_extent(t, r) for t in ax.texts]  # the text alone, not its leader line
+    assert len(labels) == 2 and not labels[0].overlaps(labels[1])
+    legend = ax.get_legend().get_window_extent(r)
+    assert not legend.overlaps(ax.get_window_extent(r))
+    assert not legend.overlaps(ax.title.get_window_extent(r))
+
+
+def test_multiblade_legend_is_outside_every_axes():
+    from latency_model.plots.rotor import multiblade_vs_truth
+
+    t = np.linspace(0.0, 1.0, 200)
+    truth = {k: np.sin(2 * np.pi * 5 * t + p) for k, p in (("beta1c", 0.0), ("beta1s", 1.0))}
+    est = {k: np.roll(v, 3) for k, v in truth.items()}
+    fig = multiblade_vs_truth(t, est, truth, compensated=truth)
+    r = _drawn(fig)
+    (legend,) = fig.legends
+    box = legend.get_window_extent(r)
+    assert all(not box.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
