@@ -188,8 +188,9 @@ class LoopStudy:
         pm = self.phase_margin_deg
         if self.design is not None:
             lines.extend(self._design_lines())
-        lines.append(f"phase margin at g = {self.design_gain:g}: ideal {pm['ideal']}, with data system "
-                     f"{pm['with_data_system']} [deg]"
+        pm_text = {k: "n/a" if v is None else f"{v:.2f}" for k, v in pm.items()}
+        lines.append(f"phase margin at g = {self.design_gain:g}: ideal {pm_text['ideal']}, with data system "
+                     f"{pm_text['with_data_system']} [deg]"
                      + (" (a loop unstable at that gain: 180 deg + its phase at crossover)"
                         if self.design is not None else ""))
         d = self.damping_at_half_limit
