@@ -18,6 +18,9 @@ theme:
   palette:
     - scheme: default
 
+extra_css:
+  - stylesheets/extra.css
+
 exclude_docs: |
   _hooks/
 
