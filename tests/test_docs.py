@@ -174,12 +174,14 @@ def test_the_cli_reference_has_every_command_and_flag_of_the_help():
 # -- the summary.json reference against a real run's keys ---------------------------------------------------
 def test_the_summary_reference_has_every_key_of_a_runs_summary_json():
     doc = REF.summary_reference()
-    documented = set(re.findall(r"^\| `([^`]+)` \|", doc, flags=re.M))
+    first_cells = re.findall(r"^\| (`[^|]+`) \|", doc, flags=re.M)
+    documented = {k for cell in first_cells for k in re.findall(r"`([^`]+)`", cell)}
     timing = lm.run("scenarios/paper_2011.toml", duration_s=0.05, overrides={"flap.enabled": False})
     physics = lm.run("scenarios/paper_2011.toml", duration_s=2.5)
     keys = set(timing.summary.as_dict()) | set(physics.summary.as_dict())
     assert "recommended" in keys and "estimate" in keys and "overruns" in keys
     assert not keys - documented, sorted(keys - documented)
+    assert "| `scenario_name` | str | - | — |" not in doc  # every entry says what it is
 
 
 def test_the_layers_table_is_the_layer_tests_own():

@@ -336,31 +336,36 @@ def cli_reference() -> str:
 
 
 # -- summary.json --------------------------------------------------------------------------------------
-def _attributes(doc: str) -> dict[str, tuple[str, str]]:
-    """``{name: (type, description)}`` from a numpydoc ``Attributes`` section (``a, b : type`` lines)."""
-    out: dict[str, tuple[str, str]] = {}
+def _attributes(doc: str) -> dict[str, tuple[tuple[str, ...], str, str]]:
+    """``{name: (names, type, description)}`` from a numpydoc ``Attributes`` section, where ``names`` are all
+    the names of its ``a, b : type`` line (they share one description)."""
+    out: dict[str, tuple[tuple[str, ...], str, str]] = {}
     m = re.search(r"Attributes\n\s*-+\n(.*)", doc or "", re.S)
     if not m:
         return out
-    names, typ, lines = [], "", []
-    for line in m.group(1).splitlines():
+    names, typ, lines = (), "", []
+    text = re.sub(r"(^\s{4}\S[^\n]*,)\n\s{4}(?=\S)", r"\1 ", m.group(1), flags=re.M)  # a names line that wraps
+
+    def flush():
+        for n in names:
+            out[n] = (names, typ, rst_to_md(" ".join(lines)))
+
+    for line in text.splitlines():
         if not line.strip():
             continue
         if re.match(r"^\s{4}\S", line) and not re.match(r"^\s{8}", line):
-            for n in names:
-                out[n] = (typ, " ".join(lines))
-            head = line.strip()
-            names_part, _, typ = head.partition(" : ")
-            names, lines = [n.strip() for n in names_part.split(",")], []
+            flush()
+            names_part, _, typ = line.strip().partition(" : ")
+            names, lines = tuple(n.strip() for n in names_part.split(",")), []
         else:
             lines.append(line.strip())
-    for n in names:
-        out[n] = (typ, " ".join(lines))
+    flush()
     return out
 
 
 def summary_reference() -> str:
-    """Every top-level ``summary.json`` key, with its type, unit and meaning, from the typed summary."""
+    """Every top-level ``summary.json`` key, with its type, unit and meaning, from the typed summary: one row
+    per numpydoc ``Attributes`` entry (keys that share an entry share a row), in the file's order."""
     from latency_model.results.summary import DelaySummary, PhysicsSummary, RunSummary, TimingSummary
 
     out = []
@@ -369,14 +374,21 @@ def summary_reference() -> str:
              (DelaySummary, "runs with the flap model: the delay analysis"))
     for cls, when in parts:
         attrs = _attributes(cls.__doc__)
-        rows = []
+        rows, done = [], set()
         for f in dataclasses.fields(cls):
-            if cls is RunSummary and f.name != "multiblade":
+            if (cls is RunSummary and f.name != "multiblade") or f.name in done:
                 continue
-            typ, desc = attrs.get(f.name, ("", ""))
-            omitted = " Absent when unset." if f.name in getattr(cls, "_OMIT_IF_NONE", ()) else ""
-            rows.append(f"| `{f.name}` | {_cell(typ) or '—'} | {_cell(unit_of(f.name, desc))} | "
-                        f"{_cell(desc + omitted) or '—'} |")
+            names, typ, desc = attrs.get(f.name, ((f.name,), "", ""))
+            names = [n for n in names if n in {g.name for g in dataclasses.fields(cls)}] or [f.name]
+            done.update(names)
+            omitted = [n for n in names if n in getattr(cls, "_OMIT_IF_NONE", ())]
+            if omitted:
+                desc += (" Absent from the file when there is none." if len(omitted) == len(names) else
+                         f" Absent from the file when there is none: {', '.join(f'`{n}`' for n in omitted)}.")
+            keys = ", ".join(f"`{n}`" for n in names)
+            # A mapping's entries carry their own units in their names (`tau_s`, `band_hz`, ...).
+            unit = "in its keys" if typ.startswith(("dict", "list")) else unit_of(names[0], desc)
+            rows.append(f"| {keys} | {_cell(typ) or '—'} | {_cell(unit)} | {_cell(desc) or '—'} |")
         out += [f"### {cls.__name__}: {when}", "", _first_line(cls.__doc__), "",
                 "| key | type | unit | meaning |", "|---|---|---|---|", *rows, ""]
     return "\n".join(out)

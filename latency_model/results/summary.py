@@ -61,6 +61,7 @@ class TimingSummary(_Part):
     Attributes
     ----------
     scenario_name : str
+        The scenario's ``name``.
     seed : int
         The run's generator seed [-].
     duration_s : float
