@@ -61,7 +61,8 @@ def mark_frequencies(axs, marks, x_lim, label_ax=None) -> None:
     ``label_ax`` (default the first axis), inside it.
 
     ``x_lim`` [Hz] is the (logarithmic) frequency range shown: labels of marks closer than
-    ``_MARK_MIN_SEP`` of it are staggered downwards so that they do not overlap."""
+    ``_MARK_MIN_SEP`` of it are staggered (the other side of the line, then lower) so that they do not
+    overlap."""
     styles = {"rev": {"color": "0.35", "ls": "--", "lw": 0.8},
               "crossover": {"color": "tab:purple", "ls": ":", "lw": 1.1}}
     axs = list(axs)
@@ -80,6 +81,9 @@ def mark_frequencies(axs, marks, x_lim, label_ax=None) -> None:
         used = {lev for x, lev in placed if abs(frac - x) < _MARK_MIN_SEP}
         lev = next(k for k in range(len(placed) + 1) if k not in used)
         placed.append((frac, lev))
-        label_ax.text(f, 0.97 - 0.3 * (lev % 3), f" {label}", transform=tr, rotation=90, ha="right", va="top",
+        # Close marks: the second label on the other side of its line at the top, then lower rows, so that a
+        # label stays clear of the curves' middle.
+        label_ax.text(f, 0.97 - 0.3 * ((lev // 2) % 3), f" {label}", transform=tr, rotation=90,
+                      ha="right" if lev % 2 == 0 else "left", va="top",
                       fontsize=7.5, color=styles[style]["color"],
                       bbox={"fc": "w", "ec": "none", "pad": 0.3, "alpha": 0.8})
