@@ -70,7 +70,7 @@ def parser() -> argparse.ArgumentParser:
     swp = sub.add_parser("sweep", parents=[common],
                          help="run a sweep file's points (grids, zipped lists, random or Latin-hypercube samples) "
                               "into results.csv and results.parquet; resumes an interrupted sweep")
-    swp.add_argument("sweep_file", type=Path, metavar="SWEEP", help="sweep file (TOML; see README, 'Sweeps')")
+    swp.add_argument("sweep_file", type=Path, metavar="SWEEP", help="sweep file (TOML; see the documentation's sweeps guide)")
     swp.add_argument("--out", required=True, metavar="DIR",
                      help="write manifest.json, points/, results.csv and results.parquet into DIR (run again with "
                           "the same DIR to resume)")
@@ -153,9 +153,13 @@ def parser() -> argparse.ArgumentParser:
     _add_force_flag(fmu)
 
     chk = sub.add_parser("check", parents=[common],
-                         help="validate a scenario and print it with every default filled in")
+                         help="validate a scenario and build its model: one line 'OK: <scenario> (<n> keys, "
+                              "<duration> s)', or the problem")
     chk.add_argument("scenario", type=Path)
     chk.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    chk.add_argument("--show", action="store_true",
+                     help="also print the resolved scenario, every default filled in (TOML; JSON with --json)")
+    chk.add_argument("--json", action="store_true", help="with --show: print the scenario as JSON instead of TOML")
     _add_force_flag(chk)
     return ap
 
