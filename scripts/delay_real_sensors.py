@@ -7,9 +7,18 @@ independent reference fit of the same held estimate over the same window
 (``tests/delay/independent_delay.py``: continuous-time least squares of the held signal
 against the truth, with an offset term, written without reference to ``delay/``); then how
 far the 12-bit τ lies from the ideal-sensor τ, against the 12-bit 1σ. Then the paper rig on
-8, 16 and 30 s records.
+8, 16 and 30 s records, with the independent fit's own values and the ideal-sensor τ.
 
-    python scripts/delay_real_sensors.py [--quick]
+Each row shows the recommended 1σ (``sigma``: the time-domain fit's residual-autocovariance
+1σ and the grid-phase term) and, for comparison, the batch-means 1σ it replaced (``batch``,
+the same τ): the τ itself is unchanged.
+
+``--offsets N`` adds a Monte Carlo of the 12-bit steps: each run repeated with N sub-LSB
+offsets on every accelerometer channel (``sensors.bias_g = k/N LSB``: the same signals,
+another set of quantisation steps; the fit's offset term absorbs the offset itself), giving
+the scatter of τ over the quantisation that the 1σ must describe.
+
+    python scripts/delay_real_sensors.py [--quick] [--offsets N]
 
 ``--quick`` runs the first four configurations only.
 """
@@ -58,26 +67,43 @@ def referee_tau_s(result, window_s) -> float:
     return tau
 
 
+LSB_G = 6.0 / 4096  #: one count of the default 12-bit, +/-3 g normal axis [g]
+
+
 def row(over: dict, duration_s: float) -> dict:
-    """One run's recommended τ ± σ, the referee's τ and the error [s]."""
+    """One run's recommended τ ± σ, the batch-means 1σ it replaced, the referee's τ and the error [s]."""
     r = lm.run(PAPER, overrides=over, duration_s=duration_s)
     d = r.delay
     rec = d.recommended
     ref = referee_tau_s(r, d.window_s)
-    return {"method": rec.method, "tau_s": rec.tau_s, "sigma_s": rec.sigma_s, "ref_s": ref,
+    sig = d.sigma_components_s[rec.method]
+    batch = math.hypot(d.fits[rec.method].extra.get("sigma_batch_s", float("nan")), sig["grid_phase"])
+    return {"method": rec.method, "tau_s": rec.tau_s, "sigma_s": rec.sigma_s, "batch_s": batch, "ref_s": ref,
             "err_s": rec.tau_s - ref, "overruns": r.summary["overruns"]}
+
+
+def offsets_scatter(over: dict, duration_s: float, n: int) -> tuple[float, float, float]:
+    """Mean and standard deviation of τ over ``n`` sub-LSB channel offsets, and the RMS 1σ [s]."""
+    taus, sigs = [], []
+    for k in range(n):
+        rec = lm.run(PAPER, overrides={**over, "sensors.bias_g": k / n * LSB_G}, duration_s=duration_s).delay.recommended
+        taus.append(rec.tau_s)
+        sigs.append(rec.sigma_s)
+    return float(np.mean(taus)), float(np.std(taus, ddof=1)), math.sqrt(float(np.mean(np.square(sigs))))
 
 
 def table(configs, extra: dict) -> list[dict]:
     """Print and return the rows of ``configs`` with ``extra`` overrides."""
-    print(f"{'spr':>4} {'rpm':>5} {'bl':>2} {'kbaud':>6} {'rec s':>5}  {'method':<16} {'tau +/- sigma [us]':>20} "
-          f"{'referee [us]':>12} {'error [us]':>10} {'error/tau':>9} {'error/sigma':>11}")
+    print(f"{'spr':>4} {'rpm':>5} {'bl':>2} {'kbaud':>6} {'rec s':>5}  {'method':<12} {'tau +/- sigma [us]':>20} "
+          f"{'sigma/tau':>9} {'batch [us]':>10} {'referee [us]':>12} {'error [us]':>10} {'error/tau':>9} "
+          f"{'error/sigma':>11}")
     rows = []
     for spr, rpm, bl, baud, dur in configs:
         x = row({**overrides(spr, rpm, bl, baud), **extra}, dur)
         rows.append(x)
-        print(f"{spr:>4} {rpm:>5.0f} {bl:>2} {baud / 1e3:>6.1f} {dur:>5.0f}  {x['method']:<16} "
-              f"{x['tau_s'] * 1e6:>9.1f} +/- {x['sigma_s'] * 1e6:>6.1f} {x['ref_s'] * 1e6:>12.1f} "
+        print(f"{spr:>4} {rpm:>5.0f} {bl:>2} {baud / 1e3:>6.1f} {dur:>5.0f}  {x['method']:<12} "
+              f"{x['tau_s'] * 1e6:>9.1f} +/- {x['sigma_s'] * 1e6:>6.1f} {100 * x['sigma_s'] / x['tau_s']:>8.2f}% "
+              f"{x['batch_s'] * 1e6:>10.1f} {x['ref_s'] * 1e6:>12.1f} "
               f"{x['err_s'] * 1e6:>+10.1f} {100 * x['err_s'] / x['ref_s']:>+8.2f}% "
               f"{x['err_s'] / x['sigma_s']:>+11.2f}" + (f"  ({x['overruns']} overruns)" if x["overruns"] else ""),
               flush=True)
@@ -95,20 +121,40 @@ def table(configs, extra: dict) -> list[dict]:
 
 def main() -> None:
     configs = CONFIGS[:4] if "--quick" in sys.argv else CONFIGS
+    n_off = int(sys.argv[sys.argv.index("--offsets") + 1]) if "--offsets" in sys.argv else 0
     print("default sensors (12-bit, skewed)")
     real = table(configs, {})
     print("\nideal sensors")
     ideal = table(configs, IDEAL)
     shift = np.array([a["tau_s"] - b["tau_s"] for a, b in zip(real, ideal)])
     z = shift / np.array([a["sigma_s"] for a in real])
+    zb = shift / np.array([a["batch_s"] for a in real])
     print(f"12-bit tau less ideal-sensor tau: mean {shift.mean() * 1e6:+.1f} us, RMS "
           f"{math.sqrt(float(np.mean(shift ** 2))) * 1e6:.1f} us; RMS of that over the 12-bit sigma "
-          f"{math.sqrt(float(np.mean(z * z))):.2f}")
-    print("\nthe paper rig, default sensors")
+          f"{math.sqrt(float(np.mean(z * z))):.2f} (over the batch-means sigma {math.sqrt(float(np.mean(zb * zb))):.2f})")
+    print("\nthe paper rig, default sensors (ideal: the same record with ideal sensors)")
+    paper = {}
     for dur in (8.0, 16.0, 30.0):
         x = row({}, dur)
-        print(f"  {dur:>4.0f} s  {x['method']:<16} tau = {x['tau_s'] * 1e6:.1f} +/- {x['sigma_s'] * 1e6:.1f} us, "
-              f"referee {x['ref_s'] * 1e6:.1f} us, error {x['err_s'] * 1e6:+.1f} us", flush=True)
+        ideal = lm.run(PAPER, overrides=IDEAL, duration_s=dur).delay.recommended.tau_s
+        paper[dur] = x
+        print(f"  {dur:>4.0f} s  {x['method']:<12} tau = {x['tau_s'] * 1e6:.1f} +/- {x['sigma_s'] * 1e6:.1f} us "
+              f"(batch {x['batch_s'] * 1e6:.1f}), referee {x['ref_s'] * 1e6:.1f} us, error {x['err_s'] * 1e6:+.1f} us; "
+              f"ideal sensors {ideal * 1e6:.1f} us", flush=True)
+    taus = [x["tau_s"] for x in paper.values()]
+    refs = [x["ref_s"] for x in paper.values()]
+    print(f"  spread of tau {100 * (max(taus) - min(taus)) / np.mean(taus):.2f} %, of the referee "
+          f"{100 * (max(refs) - min(refs)) / np.mean(refs):.2f} %; largest difference over its combined sigma "
+          + f"{max(abs(a['tau_s'] - b['tau_s']) / math.hypot(a['sigma_s'], b['sigma_s']) for a in paper.values() for b in paper.values()):.2f}")
+    if n_off:
+        print(f"\nscatter of tau over {n_off} sub-LSB channel offsets (default sensors)")
+        cases = [({}, d, f"paper rig {d:.0f} s") for d in (8.0, 16.0, 30.0)]
+        cases += [(overrides(*c[:4]), c[4], f"{c[0]}/rev {c[1]:.0f} rpm {c[2]} bl {c[3] / 1e3:.1f} kbaud {c[4]:.0f} s")
+                  for c in (configs[0], configs[-1])]
+        for over, dur, name in cases:
+            m, sd, rs = offsets_scatter(over, dur, n_off)
+            print(f"  {name:<40} mean {m * 1e6:.1f} us, std {sd * 1e6:.1f} us ({100 * sd / m:.2f} %), "
+                  f"RMS sigma {rs * 1e6:.1f} us, std/sigma {sd / rs:.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -34,11 +34,17 @@ from latency_model.physics.observer import STATUS
 #: Grid points per sample period (the step is T/(m + 0.618...)) [-].
 POINTS_PER_SAMPLE = 4
 METHODS = ("time_domain", "frequency_domain", "xcorr")
-#: Consecutive blocks of the record over which the time-domain fit's 1σ is estimated by
-#: batch means (:func:`~latency_model.delay.fit.fit_time_domain_linearized`): half a second
-#: each on an 8 s record, several times the residual's correlation (the observer's
-#: bandwidth is about the 1/rev) [-].
+#: Consecutive blocks of the record for the time-domain fit's batch-means 1σ
+#: (:func:`~latency_model.delay.fit.fit_time_domain_linearized`), kept for comparison in the
+#: fit's ``extra["sigma_batch_s"]``; the 1σ used is the residual-autocovariance one
+#: (:data:`SIGMA_LAG_REVS`) [-].
 SIGMA_BLOCKS = 16
+#: Largest lag of the residual's autocovariance in the time-domain fit's 1σ
+#: (:func:`~latency_model.delay.fit.score_variance`), in revs of the rotor [rev]: the 12-bit
+#: steps reach the estimate through the observer, whose correlation dies out within about a
+#: rev (its bandwidth is the 1/rev); the 1σ changes by under 2 % from 2.5 to 20 revs on the
+#: paper's rig.
+SIGMA_LAG_REVS = 10.0
 #: Shortest stretch of VALID estimates a delay is fitted over, in revs of the rotor [rev]
 #: (2 s at 300 rpm: ten periods of the 1/rev, the band's main content).
 MIN_VALID_STRETCH_REVS = 10.0
@@ -281,7 +287,8 @@ def _decimation(step_s: float, band_hz) -> int:
 
 def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: tuple[float, float],
              band_hz: tuple[float, float], tau_max_s: float, tau_min_s: float = 0.0,
-             points_per_sample: int = POINTS_PER_SAMPLE, grid_phase: float = 0.0) -> HeldFits:
+             points_per_sample: int = POINTS_PER_SAMPLE, grid_phase: float = 0.0,
+             sigma_lag_s: float | None = None) -> HeldFits:
     """Fit the equivalent delay of a held estimate three ways, without grid bias.
 
     The truth is evaluated three times in all: on the grid (for the cross-correlation and
@@ -312,6 +319,9 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         :data:`~latency_model.delay.fit.XCORR_MAX_STEP_S`; default :data:`POINTS_PER_SAMPLE`.
     grid_phase : float
         Offset of the grid's first point, in grid steps [-] (the result must not depend on it).
+    sigma_lag_s : float or None
+        Largest lag of the residual's autocovariance in the time-domain fit's statistical 1σ
+        [s] (:data:`SIGMA_LAG_REVS` revs in the run's analysis); None: a tenth of the window.
 
     Returns
     -------
@@ -337,7 +347,9 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     q = _decimation(al.step_s, band_hz)
     xc = fit_xcorr_aligned(al, tau_min_s, tau_max_s)
     xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
-    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1))
+    lag_s = sigma_lag_s if sigma_lag_s is not None else 0.1 * (t[-1] - t[0])
+    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1),
+                                    max_lag_points=max(1, int(round(lag_s / al.step_s))))
     fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
     fits = {"time_domain": td, "frequency_domain": fd, "xcorr": xc}
     band = fd.extra["band_hz"]

@@ -476,7 +476,59 @@ def fit_time_domain_aligned(al, tau_min_s: float, tau_max_s: float, *, n_coarse:
     return DelayFit("time_domain", tau, sigma, K, c, {"rss": rss, "n": n, "residual_rho": rho})
 
 
-def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float, *, block_points: int | None = None) -> DelayFit:
+def score_variance(g, r, max_lag: int) -> float:
+    """Variance of ``gᵀr`` for a fixed weight ``g`` and a stationary, correlated error ``r``.
+
+    ``var(gᵀr) = Σ_k R_g(k) c_r(k) w(k)`` over the lags ``|k| <= max_lag``, with ``R_g(k) = Σ_t
+    g_t g_{t+k}`` (the weight's own correlation sum), ``c_r(k)`` the biased autocovariance of
+    ``r`` pooled over the whole record, and ``w`` the Tukey-Hanning lag window
+    ``(1 + cos(πk/L))/2`` (a positive spectral window, so the result is never negative for a
+    white ``r``). For white ``r`` it is the textbook ``s² Σ g²``. The autocovariance is
+    estimated from every point of the record, so the variance is precise even when ``g`` is
+    concentrated on a few stretches of it (e.g. a sweep's ends, where the truth's rate is
+    largest), where batch means of the scores have only a few blocks that count.
+
+    Parameters
+    ----------
+    g : array_like, shape (n,)
+        The weight (e.g. a regressor with the others partialled out), any unit.
+    r : array_like, shape (n,)
+        The error (e.g. the fit residual), any unit; its mean is removed.
+    max_lag : int
+        ``L``, the largest lag [points], ``1 <= L < n``; several correlation times of ``r``.
+
+    Returns
+    -------
+    float
+        The variance, in (unit of g × unit of r)².
+
+    Examples
+    --------
+    A white error gives ``σ² Σ g²``; one held for 10 points at a time, about 10 times that
+    (the sum of 4000 points is a sum of 400 independent values, each counted 10 times):
+
+    >>> rng = np.random.default_rng(0)
+    >>> g = np.ones(4000)
+    >>> round(score_variance(g, rng.normal(size=4000), 40) / 4000, 1)
+    1.0
+    >>> r = np.repeat(rng.normal(size=400), 10)
+    >>> round(score_variance(g, r, 40) / (4000 * np.var(r)))
+    10
+    """
+    g = np.asarray(g, dtype=float)
+    r = np.asarray(r, dtype=float)
+    r = r - r.mean()
+    n = r.size
+    L = int(min(max(1, max_lag), n - 1))
+    nf = next_fast_len(n + L + 1)
+    c_r = np.fft.irfft(np.abs(np.fft.rfft(r, nf)) ** 2, nf)[:L + 1] / n  # biased autocovariance
+    R_g = np.fft.irfft(np.abs(np.fft.rfft(g, nf)) ** 2, nf)[:L + 1]
+    w = 0.5 * (1.0 + np.cos(math.pi * np.arange(L + 1) / (L + 1)))
+    return float(c_r[0] * R_g[0] + 2.0 * np.sum(w[1:] * c_r[1:] * R_g[1:]))
+
+
+def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float, *, block_points: int | None = None,
+                               max_lag_points: int | None = None) -> DelayFit:
     """One Gauss-Newton step of the least-squares delay, from the truth at ``t − τ₀``.
 
     Solves ``y ≈ K x + c − K δ ẋ`` (``x``, ``ẋ`` the truth and its rate at ``t − τ₀``,
@@ -501,13 +553,22 @@ def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float, *, block_points: in
         badly overstates the error when the residual is a slow, smooth signal (the
         reconstruction's sensor error, filtered by the observer: ρ → 1); batch means do
         not assume its spectrum [-].
+    max_lag_points : int or None
+        Not None: the 1σ from the residual's autocovariance up to this lag
+        (:func:`score_variance`: the error of δ is ``gᵀr``, its variance
+        ``Σ_k R_g(k) c_r(k) w(k)``), which supersedes the two above (both are kept in
+        ``extra``). It assumes the residual is stationary (12-bit steps through the
+        reconstruction and the observer are: the same RMS and autocorrelation along a sweep)
+        and pools its autocovariance over the whole record, so it is precise where the
+        batch means are dominated by the few blocks at the ends of a sweep [points].
 
     Returns
     -------
     DelayFit
         ``method = "time_domain"``; ``extra``: ``rss``, ``n``, ``residual_rho``,
-        ``step_s`` (δ [s]) and, with ``block_points``, ``sigma_ar1_s`` (the AR(1) 1σ [s])
-        and ``blocks``. Valid while ``ω δ`` is small against 1 at the signal's frequencies.
+        ``step_s`` (δ [s]); with ``block_points`` ``sigma_ar1_s`` (the AR(1) 1σ [s]),
+        ``sigma_batch_s`` and ``blocks``; with ``max_lag_points`` ``sigma_hac_s`` and
+        ``max_lag_points``. Valid while ``ω δ`` is small against 1 at the signal's frequencies.
 
     Raises
     ------
@@ -537,13 +598,17 @@ def fit_time_domain_linearized(y, x, x_dot, tau_at_s: float, *, block_points: in
     sigma = math.sqrt(var_b * (1 + rho) / (1 - rho)) / abs(a)
     c = float(y.mean() - a * x.mean() - bb * x_dot.mean())
     extra = {"rss": rss, "n": n, "residual_rho": rho, "step_s": float(delta)}
+    # bb = gᵀ yc with g = (sxx dc − sxd xc) / det; its error is gᵀ r.
+    g = (sxx * dc - sxd * xc) / det
     if block_points is not None:
-        # bb = gᵀ yc with g = (sxx dc − sxd xc) / det; its error is gᵀ r.
-        g = (sxx * dc - sxd * xc) / det
         nb = max(1, n // max(int(block_points), 1))
         scores = np.add.reduceat(g * r, np.linspace(0, n, nb + 1).astype(int)[:-1])
         extra.update({"sigma_ar1_s": sigma, "blocks": int(nb)})
         sigma = math.sqrt(float(np.dot(scores, scores)) * nb / max(nb - 1, 1)) / abs(a)
+        extra["sigma_batch_s"] = sigma
+    if max_lag_points is not None:
+        sigma = math.sqrt(max(score_variance(g, r, max_lag_points), 0.0) * n / max(n - 3, 1)) / abs(a)
+        extra.update({"sigma_hac_s": sigma, "max_lag_points": int(max_lag_points)})
     return DelayFit("time_domain", float(tau_at_s + delta), sigma, float(a), c, extra)
 
 

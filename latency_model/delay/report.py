@@ -32,15 +32,38 @@ held estimate by −13 % to +1.3 %, the time-domain fit by less than 0.1 %
 time-domain τ moves by 83 µs RMS (mean +8 µs), the frequency-domain τ by 135 µs RMS (mean
 −90 µs).
 
-Its 1σ is the time-domain fit's batch-means 1σ and the grid-phase spread, without the
+Its 1σ is the time-domain fit's statistical 1σ and the grid-phase spread, without the
 spread between the record's halves: the halves of a sweep are different frequencies, so that
 spread says how the delay varies along the band (up to 10 % of τ with 12-bit sensors), not how
-far this record's τ is from the next. Over the same twelve configurations the shift of the
-12-bit τ from the ideal-sensor τ is 0.80 of this 1σ, RMS: it is what the 12-bit steps
-through the ill-conditioned reconstruction (the blade stations' columns of the sensor
-matrix nearly parallel) do to the estimate, about 2.5 % of τ on an 8 s record. It is the
-12-bit steps, not the skew: with exact values at the skewed instants the paper rig's τ moves by
-0.6 µs between 8 s and 16 s records, with 12-bit values taken simultaneously by 65 µs.
+far this record's τ is from the next.
+
+**What the 1σ describes: the 12-bit steps.** With ideal sensors the paper rig's τ is
+4568.1, 4566.2 and 4565.9 µs on 8, 16 and 30 s records (a chirp is fitted to its record, so
+each covers the same 0.2-10 Hz). With the default 12-bit sensors the A/D steps, through the
+ill-conditioned reconstruction (the blade stations' columns of the sensor matrix nearly
+parallel) and the observer, are a band-limited error in the estimate: about 2.6e-4 rad RMS
+against a flap of 7e-3 rad, the same RMS and autocorrelation all along the sweep, and inside
+the signal's own band (its autocorrelation changes sign within a third of a rev: the
+observer's passband, where the blade's flap is). Repeating a run with sub-LSB offsets on the
+channels (the same signals, other steps) moves τ by 1.2-1.8 % (1σ) on the paper rig, 3.5 %
+at 32/rev and 250 rpm, 11 % (184 µs) on a 1-blade rig at 128/rev where τ is 1.7 ms; the mean
+over the offsets is the ideal-sensor τ within its standard error. That
+error is *in the held estimate*: an independent least-squares fit of the same estimate finds
+the same τ to a few µs, so it is not the fit's. And no weighting removes it: a least-squares
+fit weighted by the residual's spectrum scatters 5-34 % less on five configurations and 28 %
+more on one, and moves τ off the held estimate's least-squares delay by 0.7-3 % (1σ). So τ is
+this record's delay, and the 1σ says how far the next record's may be.
+
+The statistical 1σ is therefore computed from the residual's autocovariance
+(:func:`~latency_model.delay.fit.score_variance`): δτ's error is a fixed weight (the truth's
+rate, largest at the sweep's ends) times the residual, whose autocovariance is pooled over the
+whole record. The batch means it replaced (16 blocks) were dominated by the few blocks at the
+sweep's ends: on one configuration they ranged 43-112 µs over sub-LSB offsets, and on 30 s
+records they gave 36 µs against a measured scatter of 55-68 µs. Over five configurations with
+8 offsets each the measured scatter is 0.78-1.21 times this 1σ (RMS 1.04); it is still low on
+long records of the paper rig (1.2) and one 1-blade rig at 128/rev (1.4, 10 offsets), where the
+steps' error is coherent across the record in a way a single residual does not show
+(``scripts/delay_real_sensors.py --offsets N``; docs/delay-accuracy.md).
 """
 
 from __future__ import annotations
@@ -59,7 +82,9 @@ from latency_model.delay.models import COST_ADEQUATE, ModelFit
 RECOMMENDED_METHOD = "time_domain"
 METHOD_REASON = ("tau from the time-domain least-squares fit of the held estimate (each frequency weighted by "
                  "the truth's own power, as the held signal's error is); the frequency-domain phase slope weighs "
-                 "every coherent point alike and scatters with real sensors")
+                 "every coherent point alike and scatters with real sensors; the 1 sigma is the sensors' A/D steps "
+                 "through the reconstruction, which lie in the signal's own band: no weighting removes them, and "
+                 "another record's tau may differ by that much")
 #: A pure delay is of physical sense when its gain is within a factor of two of 1 (6 dB)
 #: [-]: the estimate measures the flap itself; K = 0.5 or 2 is a broken estimate, not a delay.
 K_PHYSICAL = (0.5, 2.0)
@@ -241,10 +266,15 @@ def recommend(*, tau_s: float, sigma_s: float, K: float, pure: ModelFit, loes: M
                                    "sensor_s")}
     breakdown["residual_s"] = b["residual_s"]
     band = [float(band_hz[0]), float(band_hz[1])]
+    # What this record's sensors did to τ: the decomposition's sensor term (the measured delay of the
+    # estimate at its sample instants less the observer's, run on the truth): with 12-bit steps it
+    # differs from record to record by about the 1σ; the other terms do not.
+    sensors = (f"; this record's sensor term is {b['sensor_s'] * 1e6:+.1f} us of it (tau less it: "
+               f"{(tau_s - b['sensor_s']) * 1e6:.1f} us, the timeline, hold and observer)")
     if pure.cost <= COST_ADEQUATE:
         reason = (f"pure delay: its CIFER cost J = {pure.cost:.3g} <= {COST_ADEQUATE:g} (nearly indistinguishable "
                   f"from the data over {band[0]:.2g}-{band[1]:.3g} Hz); the LOES's J = {loes.cost:.3g}; "
-                  f"{METHOD_REASON}")
+                  f"{METHOD_REASON}{sensors}")
         return Recommendation(kind="pure_delay", tau_s=tau_s, sigma_s=sigma_s, K=K, T_s=None, band_hz=band,
                               reason=reason, hold_s=hold_s, breakdown_s=breakdown)
     if loes.cost < pure.cost:
@@ -254,7 +284,8 @@ def recommend(*, tau_s: float, sigma_s: float, K: float, pure: ModelFit, loes: M
         return Recommendation(kind="loes", tau_s=loes.tau_s, sigma_s=float(sigma), K=loes.K, T_s=loes.T_s, band_hz=band,
                               reason=reason, hold_s=hold_s, breakdown_s=breakdown, method="frequency_domain")
     reason = (f"pure delay, though poor: its CIFER cost J = {pure.cost:.3g} > {COST_ADEQUATE:g} and the LOES "
-              f"does no better (J = {loes.cost:.3g}); the estimate is not well described by either; {METHOD_REASON}")
+              f"does no better (J = {loes.cost:.3g}); the estimate is not well described by either; {METHOD_REASON}"
+              f"{sensors}")
     return Recommendation(kind="pure_delay", tau_s=tau_s, sigma_s=sigma_s, K=K, T_s=None, band_hz=band,
                           reason=reason, hold_s=hold_s, breakdown_s=breakdown)
 

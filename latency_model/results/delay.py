@@ -17,6 +17,7 @@ from latency_model.delay.analysis import (
     METHODS,
     MIN_VALID_STRETCH_REVS,
     POINTS_PER_SAMPLE,
+    SIGMA_LAG_REVS,
     bridge_held,
     excitation_note,
     fit_held,
@@ -140,7 +141,8 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     # The truth is asked for at t − τ: keep t − τ_max at or after the start of the run.
     try:
         hf = fit_held(estimate, truth, sample_period_s=T, window_s=window, band_hz=band, tau_max_s=tau_max,
-                      points_per_sample=points_per_sample)
+                      points_per_sample=points_per_sample,
+                      sigma_lag_s=SIGMA_LAG_REVS / rev_hz if rev_hz > 0 else None)
     except ValueError as err:
         if "frequency points with coherence" in str(err):
             raise ValueError(f"not identifiable: no coherent excitation in {need[0]:.3g}-{need[1]:.3g} Hz ({err})")
@@ -211,7 +213,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
                               hold_s=timeline["hold_s"])
     if nonsense is not None:
         raise ValueError(f"not identifiable: the fitted pure delay is outside physical sense ({nonsense})")
-    # Its 1σ: the statistical (batch-means) and grid-phase terms. The halves' spread is left out:
+    # Its 1σ: the statistical (the residual's autocovariance) and grid-phase terms. The halves' spread is left out:
     # for a sweep the halves are different frequencies, so it measures how τ varies along the
     # band, not how far this record's τ is from another's (module docstring of delay.report).
     s_rec = math.hypot(sig[RECOMMENDED_METHOD]["statistical"], sig[RECOMMENDED_METHOD]["grid_phase"])

@@ -176,3 +176,58 @@ def test_sweep_on_a_real_dask_cluster_matches_the_local_pool():
         remote = sweep(base, vary, scheduler=cluster.scheduler_address)
     assert local.equals(remote)
     assert list(local["clock.samples_per_rev"]) == [32, 64]
+
+
+def _ar1(rng, n, rho):
+    """Unit-variance AR(1) noise with lag-one correlation ``rho``."""
+    e = rng.standard_normal(n) * math.sqrt(1 - rho * rho)
+    out = np.empty(n)
+    out[0] = rng.standard_normal()
+    for k in range(1, n):
+        out[k] = rho * out[k - 1] + e[k]
+    return out
+
+
+def test_score_variance_of_white_and_of_ar1_noise_is_the_closed_form():
+    """White: σ² Σ g². AR(1) with ρ and a slowly varying g: σ² Σ g² (1 + ρ)/(1 − ρ) to within the
+    weight's own change over a correlation time, less the lag window's taper (a few %); both
+    from one record each."""
+    from latency_model.delay.fit import score_variance
+
+    rng = np.random.default_rng(3)
+    n = 100000
+    g = np.sin(np.linspace(0.0, 6.0, n)) ** 2  # slow against the noise's correlation
+    white = rng.standard_normal(n)
+    assert score_variance(g, white, 50) / (np.var(white) * np.sum(g * g)) == pytest.approx(1.0, abs=0.05)
+    rho = 0.9
+    r = _ar1(rng, n, rho)
+    expect = np.sum(g * g) * (1 + rho) / (1 - rho)  # unit variance
+    assert score_variance(g, r, 200) / (np.var(r) * expect) == pytest.approx(1.0, abs=0.1)
+
+
+def test_time_domain_sigma_from_the_residual_autocovariance_matches_the_scatter():
+    """An injected delay in correlated noise whose weight sits at the record's ends (a chirp
+    whose rate is largest there): over 60 records the scatter of τ is the RMS 1σ within 20 %,
+    and the 1σ varies from record to record less than half as much as the batch means'."""
+    from latency_model.delay.fit import fit_time_domain_linearized
+
+    fs, T, tau = 320.0, 8.0, 4.5e-3
+    t = np.arange(0.0, T, 1.0 / fs)
+    def x_fn(u):  # large at the ends, as the flap's rate is
+        e = 1.0 + 4.0 * ((u - T / 2) / (T / 2)) ** 4
+        return e * np.sin(2 * math.pi * (3.0 * u + 0.1 * u * u))
+
+    taus, sigmas, batch = [], [], []
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        y = x_fn(t - tau) + 0.05 * _ar1(rng, t.size, 0.9)
+        d = 1e-7
+        xs, xd = x_fn(t - tau), (x_fn(t - tau + d) - x_fn(t - tau - d)) / (2 * d)
+        fit = fit_time_domain_linearized(y, xs, xd, tau, block_points=t.size // 16, max_lag_points=200)
+        taus.append(fit.tau_s)
+        sigmas.append(fit.sigma_s)
+        batch.append(fit.extra["sigma_batch_s"])
+        assert fit.extra["sigma_hac_s"] == fit.sigma_s and "sigma_batch_s" in fit.extra
+    sig = float(np.sqrt(np.mean(np.square(sigmas))))
+    assert np.std(taus, ddof=1) / sig == pytest.approx(1.0, abs=0.2)
+    assert np.std(sigmas) / np.mean(sigmas) < 0.5 * np.std(batch) / np.mean(batch)

@@ -134,3 +134,56 @@ def test_a_model_outside_physical_sense_is_refused():
     why = physical_sense(K=1.0, tau_s=1.0e-3, latency_min_s=2.95e-3, hold_s=1.56e-3)
     assert "below the shortest measured latency" in why
     assert physical_sense(K=0.4, tau_s=1.0e-3, latency_min_s=2.95e-3, hold_s=1.56e-3).count(",") == 1
+
+
+#: One count of the default 12-bit, ±3 g normal axis [g]: a sub-LSB offset on every channel keeps
+#: the signals and changes which 12-bit steps they meet.
+LSB_G = 6.0 / 4096
+
+
+@pytest.mark.slow
+def test_the_sigma_is_the_scatter_over_the_12_bit_steps():
+    """A held-out configuration run with 6 sub-LSB channel offsets: τ scatters by about the 1σ
+    (ratio 0.5-2: what 6 draws can tell), around the ideal-sensor τ (within 3 standard errors:
+    the steps are zero-mean), each τ within tolerance of the referee; τ less the record's sensor
+    term does not scatter (within 1 %)."""
+    spr, rpm, bl, baud = HELD_OUT[2]
+    over = _overrides(spr, rpm, bl, baud)
+    ideal = lm.run(PAPER, overrides={**over, **IDEAL}, duration_s=8.0).delay.recommended.tau_s
+    taus, sigmas, bare = [], [], []
+    for k in range(6):
+        r = lm.run(PAPER, overrides={**over, "sensors.bias_g": k / 6 * LSB_G}, duration_s=8.0)
+        rec = r.delay.recommended
+        ref = _referee(r, r.delay.window_s)
+        assert abs(rec.tau_s - ref) <= max(0.01 * ref, 50e-6), (k, rec.tau_s, ref)
+        taus.append(rec.tau_s)
+        sigmas.append(rec.sigma_s)
+        bare.append(rec.tau_s - rec.breakdown_s["sensor_s"])
+    sd, rms_sigma = np.std(taus, ddof=1), math.sqrt(np.mean(np.square(sigmas)))
+    assert 0.5 <= sd / rms_sigma <= 2.0, (sd, rms_sigma)
+    assert abs(np.mean(taus) - ideal) <= 3 * sd / math.sqrt(len(taus)), (np.mean(taus), ideal, sd)
+    assert (max(bare) - min(bare)) / np.mean(bare) < 0.01, bare
+
+
+@pytest.mark.slow
+def test_the_paper_rig_on_8_16_and_30_s_records():
+    """With ideal sensors the three records agree within 0.1 %: the truth does not depend on the
+    record's length (a chirp is fitted to its record). With the default sensors each recommended τ
+    is within max(1 %, 50 µs) of the referee and the records differ by no more than 3 combined 1σ
+    (each record meets other 12-bit steps), and τ less the sensor term agrees within 0.5 %."""
+    ideal, rows = [], []
+    for dur in (8.0, 16.0, 30.0):
+        ideal.append(lm.run(PAPER, overrides=IDEAL, duration_s=dur).delay.recommended.tau_s)
+        r = lm.run(PAPER, duration_s=dur)
+        rec = r.delay.recommended
+        ref = _referee(r, r.delay.window_s)
+        assert abs(rec.tau_s - ref) <= max(0.01 * ref, 50e-6), (dur, rec.tau_s, ref)
+        assert rec.method == "time_domain" and "A/D steps" in rec.reason
+        rows.append((rec.tau_s, rec.sigma_s, rec.tau_s - rec.breakdown_s["sensor_s"]))
+    assert (max(ideal) - min(ideal)) / np.mean(ideal) < 1e-3, ideal
+    for i in range(3):
+        for j in range(i):
+            (a, sa, _), (b, sb, _) = rows[i], rows[j]
+            assert abs(a - b) <= 3 * math.hypot(sa, sb), rows
+    bare = [x[2] for x in rows]
+    assert (max(bare) - min(bare)) / np.mean(bare) < 5e-3, bare
