@@ -79,17 +79,20 @@ def row(over: dict, duration_s: float) -> dict:
     sig = d.sigma_components_s[rec.method]
     batch = math.hypot(d.fits[rec.method].extra.get("sigma_batch_s", float("nan")), sig["grid_phase"])
     return {"method": rec.method, "tau_s": rec.tau_s, "sigma_s": rec.sigma_s, "batch_s": batch, "ref_s": ref,
-            "err_s": rec.tau_s - ref, "overruns": r.summary["overruns"]}
+            "err_s": rec.tau_s - ref, "overruns": r.summary["overruns"], "sensor_s": rec.breakdown_s["sensor_s"]}
 
 
-def offsets_scatter(over: dict, duration_s: float, n: int) -> tuple[float, float, float]:
-    """Mean and standard deviation of τ over ``n`` sub-LSB channel offsets, and the RMS 1σ [s]."""
-    taus, sigs = [], []
+def offsets_scatter(over: dict, duration_s: float, n: int) -> tuple[float, float, float, float]:
+    """Mean and standard deviation of τ over ``n`` sub-LSB channel offsets, the RMS 1σ, and the
+    standard deviation of τ less its sensor term [s]."""
+    taus, sigs, bare = [], [], []
     for k in range(n):
         rec = lm.run(PAPER, overrides={**over, "sensors.bias_g": k / n * LSB_G}, duration_s=duration_s).delay.recommended
         taus.append(rec.tau_s)
         sigs.append(rec.sigma_s)
-    return float(np.mean(taus)), float(np.std(taus, ddof=1)), math.sqrt(float(np.mean(np.square(sigs))))
+        bare.append(rec.tau_s - rec.breakdown_s["sensor_s"])
+    return (float(np.mean(taus)), float(np.std(taus, ddof=1)), math.sqrt(float(np.mean(np.square(sigs)))),
+            float(np.std(bare, ddof=1)))
 
 
 def table(configs, extra: dict) -> list[dict]:
@@ -140,7 +143,8 @@ def main() -> None:
         paper[dur] = x
         print(f"  {dur:>4.0f} s  {x['method']:<12} tau = {x['tau_s'] * 1e6:.1f} +/- {x['sigma_s'] * 1e6:.1f} us "
               f"(batch {x['batch_s'] * 1e6:.1f}), referee {x['ref_s'] * 1e6:.1f} us, error {x['err_s'] * 1e6:+.1f} us; "
-              f"ideal sensors {ideal * 1e6:.1f} us", flush=True)
+              f"ideal sensors {ideal * 1e6:.1f} us; sensor term {x['sensor_s'] * 1e6:+.1f} us, tau less it "
+              f"{(x['tau_s'] - x['sensor_s']) * 1e6:.1f} us", flush=True)
     taus = [x["tau_s"] for x in paper.values()]
     refs = [x["ref_s"] for x in paper.values()]
     print(f"  spread of tau {100 * (max(taus) - min(taus)) / np.mean(taus):.2f} %, of the referee "
@@ -152,9 +156,10 @@ def main() -> None:
         cases += [(overrides(*c[:4]), c[4], f"{c[0]}/rev {c[1]:.0f} rpm {c[2]} bl {c[3] / 1e3:.1f} kbaud {c[4]:.0f} s")
                   for c in (configs[0], configs[-1])]
         for over, dur, name in cases:
-            m, sd, rs = offsets_scatter(over, dur, n_off)
+            m, sd, rs, sb = offsets_scatter(over, dur, n_off)
             print(f"  {name:<40} mean {m * 1e6:.1f} us, std {sd * 1e6:.1f} us ({100 * sd / m:.2f} %), "
-                  f"RMS sigma {rs * 1e6:.1f} us, std/sigma {sd / rs:.2f}", flush=True)
+                  f"RMS sigma {rs * 1e6:.1f} us, std/sigma {sd / rs:.2f}; tau less the sensor term: std "
+                  f"{sb * 1e6:.1f} us", flush=True)
 
 
 if __name__ == "__main__":
