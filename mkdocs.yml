@@ -26,6 +26,8 @@ exclude_docs: |
 
 hooks:
   - docs/_hooks/reference.py
+  # the notebooks, executed once into build/notebooks/ (docs/notebooks links there) and shared with the tests
+  - docs/_hooks/notebooks.py
 
 validation:
   omitted_files: warn
@@ -64,9 +66,8 @@ plugins:
             filters: ["!^_"]
   - mkdocs-jupyter:
       include: ["*.ipynb"]
-      execute: true
+      execute: false  # executed by docs/_hooks/notebooks.py before the build
       allow_errors: false
-      cache: false
       include_source: true
       kernel_name: python3
 
@@ -100,6 +101,7 @@ nav:
       - Budget studies: notebooks/05_budget_studies.ipynb
       - Faults: notebooks/06_faults.ipynb
       - The closed loop: notebooks/07_closed_loop.ipynb
+      - Simulation export: notebooks/08_simulation_export.ipynb
   - About the model:
       - Where the model departs from the paper: departures.md
       - Delay accuracy: delay-accuracy.md
