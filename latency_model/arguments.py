@@ -118,6 +118,30 @@ def parser() -> argparse.ArgumentParser:
                           "off (linear models; loop.json key 'inflow')")
     _add_force_flag(lop)
 
+    # -- frame-rate: the host frame rate a simulation needs, and its interface's data rate --
+    frm = sub.add_parser("frame-rate", parents=[common],
+                         help="close the scenario's law with the estimator model run at each host frame rate: "
+                              "stable-gain limit, phase margin, estimate error and interface data rate against the "
+                              "law on each estimate; writes frame_rate.json, frame_rate.csv and frame_rate.png")
+    frm.add_argument("scenario", type=Path, help="scenario TOML file with a [control] section")
+    frm.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    frm.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                     help="simulated time of the open-loop run [s] (overrides duration_s)")
+    frm.add_argument("--rates", default="50,100,200,400,1000,2000", metavar="HZ,HZ,...",
+                     help="host frame rates [Hz] (default 50,100,200,400,1000,2000)")
+    frm.add_argument("--out", required=True, metavar="DIR", help="write frame_rate.json, .csv and .png into DIR")
+    frm.add_argument("--gain-tol", type=float, default=0.05, metavar="FRACTION",
+                     help="adequate: stable-gain limit within this fraction of the law on each estimate's [-] "
+                          "(default 0.05)")
+    frm.add_argument("--pm-tol", type=float, default=2.0, metavar="DEG",
+                     help="adequate: phase margin at the design gain within this many degrees [deg] (default 2)")
+    frm.add_argument("--check-rate", type=float, default=None, metavar="HZ",
+                     help="the rate of the time-domain check (the discrete-event loop bisected at that frame rate; "
+                          "individual law; default the lowest adequate rate, or the highest rate)")
+    frm.add_argument("--no-check", action="store_true", help="skip the time-domain check (it takes minutes)")
+    frm.add_argument("--json", action="store_true", help="print frame_rate.json instead of the table")
+    _add_force_flag(frm)
+
     # -- faults: the scenario's [[faults]], against the same run without them --
     flt = sub.add_parser("faults", parents=[common],
                          help="run a scenario's [[faults]] and the same scenario without them; write the fault "

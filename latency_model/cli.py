@@ -1,5 +1,5 @@
 """Command line: ``latency-model [-q|-v] COMMAND ...`` (``run``, ``table``, ``sweep``, ``budget``, ``loop``,
-``faults``, ``check``).
+``frame-rate``, ``faults``, ``check``).
 
 Bad input (a scenario that does not validate, a malformed ``--set``) prints one line per
 problem naming the key, the value and what is allowed, and exits with status 2. No
@@ -31,6 +31,7 @@ from latency_model import arguments, costs, fileio
 from latency_model.errors import ScenarioError
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
+from latency_model.plots.frame_rate import frame_rate_png
 from latency_model.plots.loop import loop_pngs
 from latency_model.results import clean_json, delay_row, format_delay_table, format_summary
 from latency_model.results.files import write_json
@@ -41,6 +42,7 @@ from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
 from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
+from latency_model.studies.frame_rate import des_check, frame_rate_study, parse_rates
 from latency_model.studies.loop import loop_study
 from latency_model.studies.sweep.table import own_configuration
 
@@ -176,6 +178,8 @@ def _main(argv: list[str] | None = None) -> int:
             return _budget(args, overrides, out)
         if args.command == "loop":
             return _loop(args, overrides, out)
+        if args.command == "frame-rate":
+            return _frame_rate(args, overrides, out)
         if args.command == "faults":
             return _faults(args, overrides, out)
         arguments.check_duration(args.duration, overrides)
@@ -390,6 +394,48 @@ def _loop(args, overrides, out: _Out) -> int:
     else:
         out.result(study.text())
     written = _write_outputs(args.out, "loop", lambda: [study.write(args.out)] + loop_pngs(study, args.out))
+    if isinstance(written, int):
+        return written
+    out.chatter(f"wrote {_wrote(written)}")
+    return 0
+
+
+def _frame_rate(args, overrides, out: _Out) -> int:
+    """``frame-rate``: the host frame-rate study (:mod:`latency_model.studies.frame_rate`)."""
+
+    arguments.check_duration(args.duration, overrides)
+    rates = parse_rates(args.rates)
+    if not (math.isfinite(args.gain_tol) and 0 < args.gain_tol < 1):
+        raise ScenarioError([f"--gain-tol = {args.gain_tol!r}: must be a fraction above 0 and below 1, e.g. 0.05"])
+    if not (math.isfinite(args.pm_tol) and 0 < args.pm_tol < 90):
+        raise ScenarioError([f"--pm-tol = {args.pm_tol!r}: must be a number of degrees above 0 and below 90, e.g. 2"])
+    if args.check_rate is not None and args.check_rate not in rates:
+        raise ScenarioError([f"--check-rate = {args.check_rate!r}: must be one of --rates "
+                             f"({', '.join(format(r, 'g') for r in rates)})"])
+    args.out = fileio.check_out_dir(args.out)
+    scn = resolve(args.scenario, overrides, args.duration)
+    if not scn.flap.enabled:
+        raise ScenarioError(["flap.enabled = false: the frame-rate study needs the flap model"])
+    c = scn.control
+    if not any(v for row in c.tpp_matrix() for v in row):
+        keys = ("control.tpp_k_tilt and control.tpp_k_rate" if c.law == "tpp"
+                else "control.k_beta = 0 and control.k_beta_dot = 0")
+        raise ScenarioError([f"{keys}: the law feeds nothing back, so there is no stability limit to compare"])
+    if c.actuator.order == 0:
+        raise ScenarioError(["control.actuator.order = 0: the frame-rate study needs a servo of order 1 or 2"])
+    costs.check_work(scn, force=args.force)
+    out.stage("load")
+    try:
+        study = frame_rate_study(scn, rates_hz=rates, gain_tolerance=args.gain_tol, phase_tolerance_deg=args.pm_tol)
+        out.stage("study")
+        if not args.no_check and c.law == "individual":
+            rate = args.check_rate or study.lowest_adequate_hz or rates[-1]
+            study = study.with_check(des_check(scn, study, rate))
+            out.stage("time-domain check")
+    except ValueError as err:  # e.g. no stability limit, a latency over one sample interval
+        return _error([str(err)])
+    out.result(json.dumps(study.as_json(), indent=2) if args.json else study.text())
+    written = _write_outputs(args.out, "frame-rate", lambda: study.write(args.out) + [frame_rate_png(study, args.out)])
     if isinstance(written, int):
         return written
     out.chatter(f"wrote {_wrote(written)}")
