@@ -137,8 +137,12 @@ def parser() -> argparse.ArgumentParser:
                      help="adequate: phase margin at the design gain within this many degrees [deg] (default 2)")
     frm.add_argument("--check-rate", type=float, default=None, metavar="HZ",
                      help="the rate of the time-domain check (the discrete-event loop bisected at that frame rate; "
-                          "individual law; default the lowest adequate rate, or the highest rate)")
+                          "default the lowest adequate rate, or the highest rate)")
     frm.add_argument("--no-check", action="store_true", help="skip the time-domain check (it takes minutes)")
+    frm.add_argument("--tpp-transform", choices=("estimator", "host"), default="estimator",
+                     help="tip-path-plane law: the host reads the estimator's multiblade output ('estimator', "
+                          "default) or transforms each blade's held estimate at its own frames ('host', what the "
+                          "discrete-event frame mode does; the time-domain check needs it)")
     frm.add_argument("--json", action="store_true", help="print frame_rate.json instead of the table")
     _add_force_flag(frm)
 

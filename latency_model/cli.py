@@ -42,7 +42,7 @@ from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
 from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
-from latency_model.studies.frame_rate import des_check, frame_rate_study, parse_rates
+from latency_model.studies.frame_rate import check_applies, des_check, frame_rate_study, parse_rates
 from latency_model.studies.loop import loop_study
 from latency_model.studies.sweep.table import own_configuration
 
@@ -426,9 +426,10 @@ def _frame_rate(args, overrides, out: _Out) -> int:
     costs.check_work(scn, force=args.force)
     out.stage("load")
     try:
-        study = frame_rate_study(scn, rates_hz=rates, gain_tolerance=args.gain_tol, phase_tolerance_deg=args.pm_tol)
+        study = frame_rate_study(scn, rates_hz=rates, gain_tolerance=args.gain_tol, phase_tolerance_deg=args.pm_tol,
+                                 tpp_transform=args.tpp_transform)
         out.stage("study")
-        if not args.no_check and c.law == "individual":
+        if not args.no_check and check_applies(scn, study):
             rate = args.check_rate or study.lowest_adequate_hz or rates[-1]
             study = study.with_check(des_check(scn, study, rate))
             out.stage("time-domain check")

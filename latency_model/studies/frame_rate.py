@@ -96,6 +96,8 @@ DEFAULT_RATES_HZ = (50.0, 100.0, 200.0, 400.0, 1000.0, 2000.0)
 GAIN_TOLERANCE = 0.05
 #: ... and the phase margin at the design gain within this many degrees of it [deg].
 PHASE_TOLERANCE_DEG = 2.0
+#: Who forms the tip-path-plane law's multiblade estimate (:class:`HostFrameLoop`).
+TRANSFORMS = ("estimator", "host")
 #: Lowest and highest host rate accepted [Hz].
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 1.0e5
 #: Bytes of one signal: an IEEE 754 double (FMI 2.0 fmi2Real) [B].
@@ -321,14 +323,22 @@ class HostFrameLoop:
     n_blades : int
         Blades of the multiblade plant (every one instrumented) [-]; 1 for the individual law.
     azimuth : {"use", "sample"}
-        The estimator's multiblade transform: the azimuth when the estimate is available, or at
-        its sample (``control.tpp_azimuth``).
+        The multiblade transform's azimuth: when the transform is made, or at the estimate's
+        sample (``control.tpp_azimuth``).
+    transform : {"estimator", "host"}
+        Tip-path-plane law: who forms the multiblade estimate. ``"estimator"``: the estimator
+        model, at each estimate (its multiblade output, which the host samples); ``"host"``: the
+        host, at each of its frames, from each blade's held estimate (the discrete-event model's
+        ``control.update = "frame"``). They differ only with ``azimuth = "use"`` and a frame clock.
     """
 
     def __init__(self, *, plant, law, actuator, timeline: EstimatorTimeline, k1_per_rev: float,
                  k2_per_rev: float, discretization: str, compute_s: float, frame_rate_hz: float | None = None,
-                 n_blades: int = 1, azimuth: str = "use"):
+                 n_blades: int = 1, azimuth: str = "use", transform: str = "estimator"):
         from scipy.linalg import expm
+
+        if transform not in TRANSFORMS:
+            raise ValueError(f"transform={transform!r}: must be one of {', '.join(map(repr, TRANSFORMS))}")
 
         lp = build_loop(plant=plant, law=law, actuator=actuator)
         A, B = lp.A, lp.B
@@ -341,10 +351,12 @@ class HostFrameLoop:
             raise ValueError("the flap acceleration depends on the command directly (ideal servo): give the loop a servo")
         K = np.asarray(law.matrix, dtype=float)
         ne = K.shape[1]  # the law's vector: [β, β̇/Ω] or [β1c, β1s, β̇1c/Ω, β̇1s/Ω]
-        # state: x (n) | per blade y (2), last filter input (2) | held output E (ne) | pending p (m) | command u (m)
+        host_mb = tpp and transform == "host" and azimuth == "use" and frame_rate_hz is not None
+        # state: x (n) | per blade y (2), last filter input (2) | held output E (ne; each blade's y with the
+        # host's transform) | pending p (m) | command u (m)
         iy = [slice(n + 4 * b, n + 4 * b + 2) for b in range(nb)]
         iu = [slice(n + 4 * b + 2, n + 4 * b + 4) for b in range(nb)]
-        iE = slice(n + 4 * nb, n + 4 * nb + ne)
+        iE = slice(n + 4 * nb, n + 4 * nb + (2 * nb if host_mb else ne))
         ip = slice(iE.stop, iE.stop + m)
         ic = slice(ip.stop, ip.stop + m)
         N = ic.stop
@@ -368,17 +380,17 @@ class HostFrameLoop:
             C[1, na + 1] += -om * om * s
             return C
 
-        def output(psi):
-            """E from the blades' filter states: ne × N."""
+        def output(psi, cols):
+            """The law's vector from the blades' filter values at columns ``cols[b]``, ``cols[b] + 1``: ne × N."""
             T = np.zeros((ne, N))
             if not tpp:
-                T[0, iy[0].start] = T[1, iy[0].start + 1] = 1.0 / (omf * omf)
+                T[0, cols[0]] = T[1, cols[0] + 1] = 1.0 / (omf * omf)
                 return T
             k = 2.0 / nb
             for b in range(nb):
                 p = psi + 2 * math.pi * b / nb
                 c, s = math.cos(p), math.sin(p)
-                j1, j2 = iy[b].start, iy[b].start + 1
+                j1, j2 = cols[b], cols[b] + 1
                 # β̂_b = y1/Ωf², β̂̇_b = y2/Ωf; multiblade_state with the law's Ω = om
                 T[0, j1] += k * c / omf ** 2
                 T[1, j1] += k * s / omf ** 2
@@ -433,16 +445,21 @@ class HostFrameLoop:
             phase = (-timeline.start_s) % Th  # the host's frames j / f_h of the run, from the rev's first sample
             for j in range(frames):
                 tj = phase + j * Th
-                ev.append((tj, 2, "frame", None))
+                ev.append((tj, 2, "frame", timeline.psi0_rad + om * tj))
                 ev.append(((tj + compute_s) % (revs * P), 3, "command", None))
         ev.sort(key=lambda e: (e[0], e[1]))
         # gain-independent products between frame events: M = S_last · F(g) · ... · F(g) · S_0
-        segs, cur, t_now = [], np.eye(N), 0.0
+        cols_y = [sl.start for sl in iy]
+        cols_e = [iE.start + 2 * b for b in range(nb)]
+        W = np.zeros((ne, N))
+        W[:, iE] = np.eye(ne) if not host_mb else 0.0
+        segs, reads, cur, t_now = [], [], np.eye(N), 0.0
         for te, _, kind, data in ev:
             cur = flow(te - t_now) @ cur
             t_now = te
             if kind == "frame":
                 segs.append(cur)
+                reads.append(K @ (output(data, cols_e) if host_mb else W))
                 cur = np.eye(N)
                 continue
             S = np.eye(N)
@@ -460,13 +477,19 @@ class HostFrameLoop:
                     S[iu[b], iu[b]] = 0.0
                     S[iu[b], :n] = Cu
             elif kind == "estimate":
-                S[iE, :] = output(data)
+                if host_mb:
+                    S[iE, :] = 0.0
+                    for b in range(nb):
+                        S[cols_e[b]:cols_e[b] + 2, iy[b]] = np.eye(2)
+                else:
+                    S[iE, :] = output(data, cols_y)
             else:  # command
                 S[ic, :] = 0.0
                 S[ic, ip] = np.eye(m)
             cur = S @ cur
         cur = flow(revs * P - t_now) @ cur
         self._segments = segs
+        self._reads = reads
         self._tail = cur
 
     def monodromy(self, gain: float) -> np.ndarray:
@@ -475,7 +498,7 @@ class HostFrameLoop:
         Parameters
         ----------
         gain : float
-            Loop gain g [-]: at each host frame the pending command is ``−g K E``.
+            Loop gain g [-]: at each host frame the pending command is ``−g K`` times the law's vector.
 
         Returns
         -------
@@ -484,9 +507,9 @@ class HostFrameLoop:
         """
         F = np.eye(self.N)
         F[self._ip, :] = 0.0
-        F[self._ip, self._iE] = -float(gain) * self._K
         M = np.eye(self.N)
-        for S in self._segments:
+        for S, R in zip(self._segments, self._reads):
+            F[self._ip, :] = -float(gain) * R
             M = F @ (S @ M)
         return self._tail @ M
 
@@ -986,7 +1009,8 @@ def lowest_adequate(points) -> float | None:
 
 
 def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = GAIN_TOLERANCE,
-                     phase_tolerance_deg: float = PHASE_TOLERANCE_DEG, delay_result=None) -> FrameRateStudy:
+                     phase_tolerance_deg: float = PHASE_TOLERANCE_DEG, tpp_transform: str = "estimator",
+                     delay_result=None) -> FrameRateStudy:
     """Run the study for scenario ``scn`` (its ``[control]`` law, the flap model on).
 
     Parameters
@@ -998,6 +1022,10 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
         Adequate: ``|g_max / g_max(ref) − 1|`` at most this [-].
     phase_tolerance_deg : float
         Adequate: ``|PM − PM(ref)|`` at most this [deg].
+    tpp_transform : {"estimator", "host"}
+        Tip-path-plane law: the multiblade estimate the host's law reads, the estimator's output
+        (formed at each estimate) or the host's own transform of the blades' held estimates at each
+        frame (:class:`HostFrameLoop`; the phase margin's equivalent model is the same for both).
     delay_result : RunResult or None
         The open-loop run (None: run it, ``control.enabled = false``).
 
@@ -1027,7 +1055,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
     def exact(rate):
         return HostFrameLoop(plant=plant, law=law, actuator=act, timeline=tl, k1_per_rev=k1, k2_per_rev=k2,
                              discretization=o.discretization, compute_s=c.compute_s, frame_rate_hz=rate,
-                             n_blades=nb, azimuth=c.tpp_azimuth if tpp else "use")
+                             n_blades=nb, azimuth=c.tpp_azimuth if tpp else "use", transform=tpp_transform)
 
     lim_cont = stable_gain_limit(lp)
     g_cont = lim_cont.g_max
@@ -1089,6 +1117,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
                             "latency_min_s": float(lat.min()), "latency_max_s": float(lat.max()),
                             "rev_start_s": tl.start_s},
                "estimate_error_window_s": [t0, t1], "estimate_blade": o.blade,
+               "tpp_transform": tpp_transform if tpp else None,
                "method": {"g_max": "monodromy of the periodic loop: servo and flap exact between events, the rev's "
                                    "sample instants and latencies, the observer's discrete filter, the estimator's "
                                    "held output, the host's frames and held command (ideal sensors, no A/D skew, "
@@ -1102,6 +1131,22 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
                           lowest_adequate_hz=lowest, interface=interface, details=details)
 
 
+def check_applies(scn, study: FrameRateStudy) -> bool:
+    """Whether the discrete-event frame mode is the loop ``study`` computed (:func:`des_check`).
+
+    Parameters
+    ----------
+    scn : latency_model.scenario.Scenario
+    study : FrameRateStudy
+
+    Returns
+    -------
+    bool
+    """
+    c = scn.control
+    return c.law != "tpp" or c.tpp_azimuth == "sample" or study.details.get("tpp_transform") == "host"
+
+
 def des_check(scn, study: FrameRateStudy, rate_hz: float, *, rtol: float = 0.01) -> dict:
     """The time-domain check at ``rate_hz``: the discrete-event closed loop with
     ``control.update = "frame"`` at that rate, its stability limit bisected
@@ -1110,7 +1155,8 @@ def des_check(scn, study: FrameRateStudy, rate_hz: float, *, rtol: float = 0.01)
     Parameters
     ----------
     scn : latency_model.scenario.Scenario
-        Individual-blade law.
+        Individual-blade law, or tip-path-plane with ``study`` made with ``tpp_transform = "host"``
+        (what the discrete-event model's frame mode does) or ``control.tpp_azimuth = "sample"``.
     study : FrameRateStudy
         Holds the prediction at ``rate_hz``.
     rate_hz : float
@@ -1123,8 +1169,9 @@ def des_check(scn, study: FrameRateStudy, rate_hz: float, *, rtol: float = 0.01)
     dict
         ``rate_hz``, ``g_max_des``, ``g_max_exact``, ``error`` (exact / des − 1) [-], ``runs``.
     """
-    if scn.control.law != "individual":
-        raise ValueError("the time-domain check is made for the individual-blade law (module docstring)")
+    if not check_applies(scn, study):
+        raise ValueError("the discrete-event tip-path-plane law in frame mode forms the multiblade estimate itself: "
+                         "the time-domain check needs the study's tpp_transform = 'host' (or tpp_azimuth = 'sample')")
     p = study.point(rate_hz)
     s = resolve(scn, {"control.update": "frame", "control.frame_rate_hz": float(rate_hz)})
     g, runs = des_limit(s, p.g_max, rtol=rtol, burst_hz=study.reference["limit_frequency_hz"])
