@@ -256,6 +256,9 @@ def timeline_from_run(scn, delay_result) -> EstimatorTimeline:
     te = sel["estimate_s"].to_numpy(dtype=float)
     n = len(t) - 1
     model = getattr(delay_result, "model", None)
+    if model is None and scn.control.law == "tpp":
+        raise ValueError("the open-loop run has no model (run it in this process): the tip-path-plane loop needs "
+                         "the rotor's azimuth at the rev's first sample")
     psi0 = float(model.rotor_speed.psi(np.array([t[0]]))[0]) if model is not None else 0.0
     return EstimatorTimeline(sample_s=tuple(t[:n] - t[0]), period_s=float(t[n] - t[0]),
                              latency_s=tuple(te[:n] - t[:n]),

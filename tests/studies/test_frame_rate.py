@@ -244,6 +244,14 @@ def test_cli_bad_rates_is_a_clean_error(tmp_path, capsys):
     assert "--rates = '50,-3'" in err and "'-3'" in err and "Traceback" not in err
     assert main(["frame-rate", "scenarios/paper_2011_rsf.toml", "--gain-tol", "5", "--out", str(tmp_path)]) == 2
     assert "--gain-tol = 5.0" in capsys.readouterr().err
+    assert main(["frame-rate", "scenarios/paper_2011_rsf.toml", "--pm-tol", "nan", "--out", str(tmp_path)]) == 2
+    assert "--pm-tol = nan" in capsys.readouterr().err
+    assert main(["frame-rate", "scenarios/paper_2011_rsf.toml", "--rates", "50,100", "--check-rate", "75",
+                 "--out", str(tmp_path)]) == 2
+    assert "--check-rate = 75.0: must be one of --rates (50, 100)" in capsys.readouterr().err
+    assert main(["frame-rate", "scenarios/paper_2011_rsf.toml", "--set", "control.k_beta_dot=0",
+                 "--out", str(tmp_path)]) == 2
+    assert "feeds nothing back" in capsys.readouterr().err
 
 
 @pytest.mark.slow
