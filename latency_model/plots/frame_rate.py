@@ -3,9 +3,10 @@ the loop, and what its interface carries.
 
 Three panels against the host frame rate [Hz] (logarithmic): the stable-gain limit relative to
 the law run on each estimate [%], with the tolerance band; the phase margin's change at the
-design gain [deg], with its band; the interface data rate for one rotor and over a network
-[kbit/s], with the estimate's RMS error [deg] on a second axis. The lowest adequate rate is
-marked on each. Computed in :mod:`latency_model.studies.frame_rate`; nothing here runs a model.
+design gain [deg], with its band (a point whose loop is unstable at that gain marked); the
+interface data rate for one rotor and over a network [kbit/s], with the estimate's RMS error
+[deg] on a second axis. The lowest adequate rate is marked on each. Computed in
+:mod:`latency_model.studies.frame_rate`; nothing here runs a model.
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ def frame_rate_figure(study):
     a1.legend(fontsize=8)
     dpm = np.array([np.nan if p.phase_margin_change_deg is None else p.phase_margin_change_deg for p in pts])
     a2.semilogx(f, dpm, "o-", color="tab:orange")
+    bad = np.array([not p.stable_at_design_gain for p in pts])
+    if bad.any():
+        a2.semilogx(f[bad], dpm[bad], "x", color="tab:red", ms=9, mew=2, label="unstable at the design gain")
     a2.axhspan(-study.phase_tolerance_deg, study.phase_tolerance_deg, color="tab:green", alpha=0.12,
                label=f"±{study.phase_tolerance_deg:g} deg")
     a2.axhline(0.0, color="0.4", lw=0.8)
