@@ -1028,7 +1028,9 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
     tpp_transform : {"estimator", "host"}
         Tip-path-plane law: the multiblade estimate the host's law reads, the estimator's output
         (formed at each estimate) or the host's own transform of the blades' held estimates at each
-        frame (:class:`HostFrameLoop`; the phase margin's equivalent model is the same for both).
+        frame (:class:`HostFrameLoop`). The phase margin's equivalent model is the recommended one
+        for the first, the 2×2 fit with the open-loop summary's full coupling for the second (its
+        transform's azimuth keeps turning while an estimate is held).
     delay_result : RunResult or None
         The open-loop run (None: run it, ``control.enabled = false``).
 
@@ -1054,6 +1056,10 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
     else:
         ds = data_systems(rep, om / (2 * math.pi), after_s=c.compute_s)
     lp = build_loop(plant=plant, law=law, data=ds["recommended"], actuator=act)
+    # the host's own transform at its frames, unsynchronised to the estimates, turns the held blade
+    # estimates with the azimuth of the frame: the open-loop fit's full coupling (multiblade_data_systems)
+    host_mb = tpp and tpp_transform == "host" and c.tpp_azimuth == "use"
+    lp_host = build_loop(plant=plant, law=law, data=ds["multiblade_fit"], actuator=act) if host_mb else lp
 
     def exact(rate):
         return HostFrameLoop(plant=plant, law=law, actuator=act, timeline=tl, k1_per_rev=k1, k2_per_rev=k2,
@@ -1079,7 +1085,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
     for rate in rates_hz:
         hl = exact(rate)
         g = sampled_data_gain_limit(hl, g_guess=g_ref, rtol=LIMIT_RTOL).g_max
-        dl = host_discrete_loop(lp, rate)
+        dl = host_discrete_loop(lp_host, rate)
         g_eq = sampled_data_gain_limit(dl, g_guess=g_cont, rtol=LIMIT_RTOL).g_max
         pm, fc = discrete_phase_margin(dl, c.gain)
         pm = pm if math.isfinite(pm) else None
@@ -1121,6 +1127,8 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
                             "rev_start_s": tl.start_s},
                "estimate_error_window_s": [t0, t1], "estimate_blade": o.blade,
                "tpp_transform": tpp_transform if tpp else None,
+               "host_data_system": {"kind": lp_host.data.kind, "tau_s": lp_host.data.tau_s, "K": lp_host.data.K,
+                                    "T_s": lp_host.data.T_s, "coupling_deg": lp_host.data.coupling_deg},
                "method": {"g_max": "monodromy of the periodic loop: servo and flap exact between events, the rev's "
                                    "sample instants and latencies, the observer's discrete filter, the estimator's "
                                    "held output, the host's frames and held command (ideal sensors, no A/D skew, "
