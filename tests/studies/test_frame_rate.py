@@ -28,7 +28,6 @@ from latency_model.control.linear import (
     build_loop,
     margins,
     multiblade_flap_plant,
-    stable_gain_limit,
 )
 from latency_model.control.linear.sampled import SampledLoop, SampleSchedule, sampled_data_gain_limit
 from latency_model.errors import ScenarioError
@@ -130,11 +129,36 @@ def test_tip_path_plane_loop_converges_and_falls_with_the_rate():
     tau = LATENCY_S + 0.5 * _timeline().period_s / N_SPR + COMPUTE_S
     eq = build_loop(plant=plant, law=law, actuator=ACT,
                     data=DataSystem.pure_delay(tau, coupling_deg=math.degrees(OMEGA * LATENCY_S)))
-    assert stable_gain_limit(eq).g_max / g_ref - 1 == pytest.approx(0.0, abs=0.06)
+    def g_cont(lp):  # the continuous loop, as a discrete one at 20 kHz (0.3 % low; the exact-delay search is slow)
+        return sampled_data_gain_limit(host_discrete_loop(lp, 20000.0), g_guess=g_ref, rtol=1e-6).g_max
+
+    assert g_cont(eq) / g_ref - 1 == pytest.approx(0.0, abs=0.06)
     # with the wrong sign of the rotation it is not
     bad = build_loop(plant=plant, law=law, actuator=ACT,
                      data=DataSystem.pure_delay(tau, coupling_deg=-math.degrees(OMEGA * LATENCY_S)))
-    assert abs(stable_gain_limit(bad).g_max / g_ref - 1) > 0.1
+    assert abs(g_cont(bad) / g_ref - 1) > 0.1
+
+
+def test_the_hosts_own_transform_sees_the_full_rotation():
+    # the host transforms the blades' held estimates with its frame's azimuth: the rotation grows by Ω × the
+    # hold's mean age (half a sample interval), which the equivalent model with that coupling reproduces
+    plant = multiblade_flap_plant(COEFFS, OMEGA)
+    law = TppLaw.diagonal(k_tilt=0.0, k_rate=1.0)
+    g = {tr: sampled_data_gain_limit(_host(1000.0, plant=plant, law=law, n_blades=4, azimuth="use")
+                                     if tr == "estimator" else
+                                     HostFrameLoop(plant=plant, law=law, actuator=ACT, timeline=_timeline(),
+                                                   k1_per_rev=1.0, k2_per_rev=1.0, discretization="tustin",
+                                                   compute_s=COMPUTE_S, frame_rate_hz=1000.0, n_blades=4,
+                                                   transform=tr), g_guess=1.8, rtol=1e-6).g_max
+         for tr in ("estimator", "host")}
+    assert g["host"] > 1.03 * g["estimator"]  # on this law the extra rotation adds margin
+    hold = 0.5 * _timeline().period_s / N_SPR
+    tau = LATENCY_S + hold + COMPUTE_S
+    for tr, phi in (("estimator", LATENCY_S), ("host", LATENCY_S + hold)):
+        eq = build_loop(plant=plant, law=law, actuator=ACT,
+                        data=DataSystem.pure_delay(tau, coupling_deg=math.degrees(OMEGA * phi)))
+        g_eq = sampled_data_gain_limit(host_discrete_loop(eq, 1000.0), g_guess=1.8, rtol=1e-6).g_max
+        assert g_eq / g[tr] - 1 == pytest.approx(0.0, abs=0.04), tr
 
 
 @pytest.mark.slow
