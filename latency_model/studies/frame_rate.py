@@ -672,30 +672,37 @@ def discrete_phase_margin(dl: DiscreteHostLoop, gain: float, *, n_grid: int = 20
 # --------------------------------------------------------------------------- estimate error, data rate
 
 def held(t_avail_s, values, t_s) -> np.ndarray:
-    """A held signal: at each ``t_s`` the last value whose ``t_avail_s <= t`` (NaN before the first)."""
+    """A held signal: at each ``t_s`` the last value (row of ``values``) whose ``t_avail_s <= t``
+    (NaN before the first) [the values' unit]."""
     ta = np.asarray(t_avail_s, dtype=float)
     v = np.asarray(values, dtype=float)
     i = np.searchsorted(ta, np.asarray(t_s, dtype=float), side="right") - 1
-    out = np.where(i >= 0, v[np.clip(i, 0, None)], np.nan)
-    return out
+    before = (i < 0).reshape(i.shape + (1,) * (v.ndim - 1))
+    return np.where(before, np.nan, v[np.clip(i, 0, None)])
 
 
-def estimate_error(t_avail_s, values, *, frame_rate_hz: float, t0_s: float, t1_s: float) -> tuple[float, float]:
+def estimate_error(t_avail_s, values, *, frame_rate_hz: float, t0_s: float, t1_s: float,
+                   host_reading=None) -> tuple[float, float]:
     """RMS of the host's sampled-and-held estimate minus the estimator's held estimate.
 
     Parameters
     ----------
     t_avail_s, values : array_like
-        The estimator's estimates: availability [s] and value [rad], in time order.
+        The estimator's estimates: availability [s] and value [rad] (a row per estimate for a
+        vector, e.g. the tip-path-plane tilt), in time order.
     frame_rate_hz : float
         Host frame rate; its frames at ``j / f_h`` [Hz].
     t0_s, t1_s : float
         The window [s].
+    host_reading : callable or None
+        ``host_reading(t_frame_s)``: what the host reads at its frame instants [rad]; None: the
+        estimator's held value there.
 
     Returns
     -------
     (float, float)
-        RMS error [rad] and the estimate's own RMS over the window [rad].
+        RMS error (of the vector difference's length) [rad] and the estimate's own RMS over the
+        window [rad].
 
     Examples
     --------
@@ -711,10 +718,28 @@ def estimate_error(t_avail_s, values, *, frame_rate_hz: float, t0_s: float, t1_s
     e = held(t_avail_s, values, t)
     Th = 1.0 / frame_rate_hz
     th = np.floor(t / Th) * Th
-    h = held(t_avail_s, values, th)
-    ok = np.isfinite(e) & np.isfinite(h)
+    h = held(t_avail_s, values, th) if host_reading is None else np.asarray(host_reading(th), dtype=float)
+    e, h = e.reshape(t.size, -1), h.reshape(t.size, -1)
+    ok = np.isfinite(e).all(axis=1) & np.isfinite(h).all(axis=1)
     d = h[ok] - e[ok]
-    return float(np.sqrt(np.mean(d * d))), float(np.sqrt(np.mean(e[ok] ** 2)))
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))), float(np.sqrt(np.mean(np.sum(e[ok] ** 2, axis=1))))
+
+
+def tilt(beta_rad, psi_rad) -> np.ndarray:
+    """The tip-path-plane tilt ``(β1c, β1s)`` of N blade values per row [rad] at blade 1's azimuth
+    ``psi_rad`` per row [rad] (blade i at ``ψ + 2π(i−1)/N``): shape (rows, 2).
+
+    Examples
+    --------
+    >>> psi = np.array([0.3])
+    >>> b = 0.02 * np.cos(psi[:, None] + 2 * np.pi * np.arange(4) / 4 - 0.5)   # a tilt of 0.02 rad at 0.5 rad
+    >>> np.round(tilt(b, psi), 6)
+    array([[0.017552, 0.009589]])
+    """
+    b = np.atleast_2d(np.asarray(beta_rad, dtype=float))
+    nb = b.shape[1]
+    p = np.asarray(psi_rad, dtype=float).reshape(-1, 1) + 2 * np.pi * np.arange(nb) / nb
+    return 2.0 / nb * np.column_stack([np.sum(b * np.cos(p), axis=1), np.sum(b * np.sin(p), axis=1)])
 
 
 def interface_signals(*, n_blades: int, instrumented: tuple) -> tuple[tuple, tuple]:
@@ -811,7 +836,8 @@ class FrameRatePoint:
     gain_crossover_hz : float or None
         Where it is read [Hz].
     estimate_rms_error_rad : float
-        The host's held estimate against the estimator's [rad].
+        The host's held estimate against the estimator's [rad]: the instrumented blade's flap
+        estimate (individual law), the tip-path-plane tilt's (tip-path-plane law).
     estimate_rms_error_fraction : float
         The same over the estimate's RMS [-].
     bytes_per_frame, network_bytes_per_frame : int
@@ -984,6 +1010,34 @@ def _f(v, fmt: str) -> str:
 
 # --------------------------------------------------------------------------- the study
 
+def _tilt_estimates(scn, delay_result, host_mb: bool):
+    """The tip-path-plane tilt the estimator forms at each estimate (``control.tpp_azimuth``'s
+    azimuth), and what the host reads at its frames (None: the same held; ``host_mb``: its own
+    transform of the blades' held estimates with the frame's azimuth): ``(t_avail_s, tilt, reading)``."""
+
+    model = delay_result.model
+    if model is None or len(getattr(model, "observers", {})) != scn.rotor.blades:
+        raise ValueError("the tip-path-plane estimate error needs the open-loop run's model with every blade's observer")
+    recs = [model.observers[b].rec for b in sorted(model.observers)]
+    n = min(r["frame"].size for r in recs)
+    if any(not np.array_equal(r["frame"][:n], recs[0]["frame"][:n]) for r in recs):
+        raise ValueError("the blades' observers did not update on the same frames")
+    ok = np.all([r["status"][:n] == VALID for r in recs], axis=0)
+    ta = recs[0]["estimate_s"][:n][ok]
+    B = np.column_stack([r["beta_hat_rad"][:n][ok] for r in recs])
+    if scn.control.tpp_azimuth == "sample":
+        ts = dict(zip(delay_result.traces["frame"].tolist(), delay_result.traces["t_sample_s"].tolist()))
+        t_psi = np.array([ts[int(f)] for f in recs[0]["frame"][:n][ok]])
+    else:
+        t_psi = ta
+    psi = model.rotor_speed.psi
+
+    def reading(th):
+        return tilt(held(ta, B, th), psi(th))
+
+    return ta, tilt(B, psi(t_psi)), (reading if host_mb else None)
+
+
 def lowest_adequate(points) -> float | None:
     """The lowest rate whose point, and every point of a higher rate, is adequate [Hz] (None: the
     highest rate's is not).
@@ -1072,11 +1126,16 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
     g_ref = sampled_data_gain_limit(ref_loop, g_guess=g_cont, rtol=LIMIT_RTOL).g_max
     pm_ref = margins(lp, c.gain).phase_margin_deg
     pm_ref = pm_ref if math.isfinite(pm_ref) else None
-    # the estimate error: the instrumented blade's held estimate, after the observer settled
+    # the estimate error: the instrumented blade's held estimate (the tip-path-plane tilt for the tpp
+    # law), after the observer settled
     tr = delay_result.traces
     okv = tr["status"].to_numpy() == VALID
     ta = tr["estimate_s"].to_numpy(dtype=float)[okv]
     bh = tr["beta_hat_rad"].to_numpy(dtype=float)[okv]
+    reading, which = None, f"blade {o.blade}'s flap estimate"
+    if tpp:
+        ta, bh, reading = _tilt_estimates(scn, delay_result, host_mb)
+        which = "the tip-path-plane tilt (beta_1c, beta_1s) the law reads, length of the difference"
     t0 = SAMPLED_AFTER_SETTLING * settling_time_s(k1, k2, om)
     t1 = float(ta[-1]) if ta.size else t0
     instrumented = tuple(sorted(getattr(delay_result.model, "observers", {}) or (o.blade,)))
@@ -1090,7 +1149,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
         pm, fc = discrete_phase_margin(dl, c.gain)
         pm = pm if math.isfinite(pm) else None
         dpm = None if pm is None or pm_ref is None else pm - pm_ref
-        err, rms = estimate_error(ta, bh, frame_rate_hz=rate, t0_s=t0, t1_s=t1)
+        err, rms = estimate_error(ta, bh, frame_rate_hz=rate, t0_s=t0, t1_s=t1, host_reading=reading)
         dr = data_rate(n_inputs=len(ins), n_outputs=len(outs), rate_hz=rate)
         stable = c.gain < g
         ok = stable and abs(g / g_ref - 1.0) <= gain_tolerance and dpm is not None and abs(dpm) <= phase_tolerance_deg
@@ -1125,7 +1184,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
                             "intervals_s": sorted({round(float(x), 12) for x in tl.intervals_s}),
                             "latency_min_s": float(lat.min()), "latency_max_s": float(lat.max()),
                             "rev_start_s": tl.start_s},
-               "estimate_error_window_s": [t0, t1], "estimate_blade": o.blade,
+               "estimate_error_window_s": [t0, t1], "estimate_error_of": which,
                "tpp_transform": tpp_transform if tpp else None,
                "host_data_system": {"kind": lp_host.data.kind, "tau_s": lp_host.data.tau_s, "K": lp_host.data.K,
                                     "T_s": lp_host.data.T_s, "coupling_deg": lp_host.data.coupling_deg},

@@ -39,11 +39,13 @@ from latency_model.studies.frame_rate import (
     data_rate,
     discrete_phase_margin,
     estimate_error,
+    held,
     host_discrete_loop,
     host_period,
     interface_signals,
     lowest_adequate,
     parse_rates,
+    tilt,
 )
 
 OMEGA = 10 * math.pi  # 300 rpm
@@ -242,6 +244,28 @@ def test_estimate_error_falls_with_the_rate_and_vanishes_on_the_estimates_own_cl
     assert estimate_error(ta, v, frame_rate_hz=320.0, t0_s=0.5, t1_s=2.5)[0] < 1e-9  # frames on the estimates
     e, rms = estimate_error(ta, v, frame_rate_hz=50.0, t0_s=0.5, t1_s=2.5)
     assert rms == pytest.approx(1 / math.sqrt(2), rel=0.01)
+
+
+def test_the_hosts_own_transform_turns_a_steady_tilt_by_the_estimates_age():
+    # a steady tilt A (β1c = A) on 4 blades, each blade's estimate exact at its sample and held: the estimator's
+    # transform at each estimate gives A exactly; the host's, with its frame's azimuth, turns it by Ω × the age
+    # (uniform over a sample interval T_s for an unsynchronised host): RMS error A Ω T_s / √3
+    A, Ts = 0.02, 1 / 320
+    ta = np.arange(0.0, 3.0, Ts)
+    offsets = 2 * math.pi * np.arange(4) / 4
+    B = A * np.cos(OMEGA * ta[:, None] + offsets)
+
+    def psi(t):
+        return OMEGA * np.asarray(t)
+
+    est = tilt(B, psi(ta))
+    assert np.allclose(est, [A, 0.0], atol=1e-15)
+    same, _ = estimate_error(ta, est, frame_rate_hz=1000.0, t0_s=0.5, t1_s=2.5)
+    assert same < 1e-15
+    err, rms = estimate_error(ta, est, frame_rate_hz=1000.0, t0_s=0.5, t1_s=2.5,
+                              host_reading=lambda th: tilt(held(ta, B, th), psi(th)))
+    assert rms == pytest.approx(A, rel=1e-12)
+    assert err == pytest.approx(A * OMEGA * Ts / math.sqrt(3), rel=0.05)
 
 
 def test_lowest_adequate_needs_every_higher_rate():
