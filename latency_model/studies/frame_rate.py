@@ -5,9 +5,11 @@ estimator model faithfully, and what the interface costs in data rate.
 the observer's discrete filter, the estimate held until the next one) runs inside a host
 simulation. The host runs its own frame clock at ``f_h``: at each frame instant ``t_j = j/f_h``
 it reads the estimator's held output, computes the scenario's law (``control.law``: individual
-blade, or tip-path plane on the multiblade estimate the estimator forms at each estimate, as its
-host does), and holds the command from ``t_j + control.compute_s`` until the next frame. That is
-the discrete-event model's ``control.update = "frame"`` for the individual law. The reference
+blade, or tip-path plane on the multiblade estimate: by default the one the estimator forms at
+each estimate, as its host does; ``tpp_transform = "host"``, the host's own transform of the
+blades' held estimates at its frame), and holds the command from ``t_j + control.compute_s``
+until the next frame. That is the discrete-event model's ``control.update = "frame"`` (for the
+tip-path-plane law, with the host's own transform). The reference
 (**"the discrete-event loop"**) is the law run on each new estimate (``update = "estimate"``,
 the loop of ``latency-model loop``): the host's frame clock is what this study adds.
 
@@ -35,12 +37,15 @@ split into whole frames and a fraction, Franklin & Powell's modified z-transform
 on ``0 < ω < π/T``. The reference is the same model in continuous time
 (:func:`~latency_model.control.linear.margins`, as ``loop.json``'s ``with_data_system``). The
 same discrete loop gives a second, equivalent-model gain limit (``g_max_equivalent``), which
-checks the exact one.
+checks the exact one. (With the host's own tip-path-plane transform the equivalent model is the
+2×2 fit with the open-loop summary's full coupling: the transform's azimuth keeps turning while
+an estimate is held.)
 
-**Estimate error.** The instrumented blade's held estimate of the open-loop run (its chirp),
-sampled and held at each host frame, against the estimate itself, on instants incommensurate
-with both clocks (DESIGN.md §6.3), after the observer has settled: RMS [rad] and relative to
-the estimate's RMS.
+**Estimate error.** The estimate the law reads, from the open-loop run (its chirp), sampled and
+held at each host frame, against the estimator's held estimate, on instants incommensurate with
+both clocks (DESIGN.md §6.3), after the observer has settled: RMS [rad] and relative to the
+estimate's RMS. The instrumented blade's flap estimate (individual law), or the tip-path-plane
+tilt ``(β̂1c, β̂1s)``, the length of the difference (tip-path-plane law).
 
 **Interface data rate.** The signals that cross the estimator model's interface (the FMU's:
 :func:`interface_signals`), each an 8-byte IEEE 754 double, once per host frame: for one rotor
@@ -52,8 +57,9 @@ network, one UDP/IPv4 datagram each way per frame, plus its Ethernet framing on 
 ``control.update = "frame"`` at that rate is bisected for its stability limit
 (:func:`latency_model.studies.loop.des_limit`) and set against the exact prediction. The
 discrete-event tip-path-plane law in frame mode transforms each blade's held estimate with the
-azimuth of the host's frame (not the multiblade output the estimator formed), a different
-loop: the check is made for the individual law only.
+azimuth of the host's frame: the check applies to a tip-path-plane study only with
+``tpp_transform = "host"`` (or ``tpp_azimuth = "sample"``, where the two are the same loop;
+:func:`check_applies`).
 
 Left out (as in :mod:`latency_model.control.linear.sampled`): A/D skew, sensor quantisation and
 noise, the servo's rate and position limits (the discrete-event check has them).
