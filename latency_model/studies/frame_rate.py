@@ -1146,7 +1146,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
     t1 = float(ta[-1]) if ta.size else t0
     instrumented = tuple(sorted(getattr(delay_result.model, "observers", {}) or (o.blade,)))
     ins, outs = interface_signals(n_blades=nb, instrumented=instrumented)
-    points = []
+    points, stretch = [], {}
     for rate in rates_hz:
         hl = exact(rate)
         g = sampled_data_gain_limit(hl, g_guess=g_ref, rtol=LIMIT_RTOL).g_max
@@ -1159,6 +1159,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
         dr = data_rate(n_inputs=len(ins), n_outputs=len(outs), rate_hz=rate)
         stable = c.gain < g
         ok = stable and abs(g / g_ref - 1.0) <= gain_tolerance and dpm is not None and abs(dpm) <= phase_tolerance_deg
+        stretch[f"{rate:g}"] = hl.frame_period_s * rate - 1.0
         points.append(FrameRatePoint(rate_hz=float(rate), g_max=g, g_max_error=g / g_ref - 1.0, g_max_equivalent=g_eq,
                                      phase_margin_deg=pm, phase_margin_change_deg=dpm, gain_crossover_hz=fc,
                                      estimate_rms_error_rad=err, estimate_rms_error_fraction=err / rms if rms else
@@ -1191,6 +1192,7 @@ def frame_rate_study(scn, *, rates_hz=DEFAULT_RATES_HZ, gain_tolerance: float = 
                             "latency_min_s": float(lat.min()), "latency_max_s": float(lat.max()),
                             "rev_start_s": tl.start_s},
                "estimate_error_window_s": [t0, t1], "estimate_error_of": which,
+               "frame_period_stretch": stretch,
                "tpp_transform": tpp_transform if tpp else None,
                "host_data_system": {"kind": lp_host.data.kind, "tau_s": lp_host.data.tau_s, "K": lp_host.data.K,
                                     "T_s": lp_host.data.T_s, "coupling_deg": lp_host.data.coupling_deg},
