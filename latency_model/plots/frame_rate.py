@@ -71,7 +71,13 @@ def frame_rate_figure(study):
     b.set_ylabel("estimate RMS error vs estimator's [deg]")
     h1, l1 = a3.get_legend_handles_labels()
     h2, l2 = b.get_legend_handles_labels()
-    a3.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left")
+    # headroom above the curves for the legend (it never covers a point)
+    rates = [p.network_bit_s / 1e3 for p in pts] + [p.one_rotor_bit_s / 1e3 for p in pts]
+    a3.set_ylim(min(rates) / 1.5, max(rates) * 30.0)
+    err = [math.degrees(p.estimate_rms_error_rad) for p in pts]
+    if all(math.isfinite(e) for e in err):
+        b.set_ylim(0.0, 1.9 * max(err))
+    a3.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left", ncol=2)
     if study.lowest_adequate_hz is not None:
         for a in (a1, a2, a3):
             a.axvline(study.lowest_adequate_hz, color="tab:green", ls="--", lw=1.0)
