@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from latency_model.errors import ScenarioError
 from latency_model.physics.flap import WINDOW_STEPS, archive_stride
 from latency_model.scenario import DRAIN_S
@@ -118,18 +120,33 @@ def _trigger_rate(rpm: float, spr: int, min_rpm: float, fallback_hz: float) -> f
     return spr * rpm / 60.0 if rpm >= min_rpm else fallback_hz
 
 
-def estimate(scn) -> WorkEstimate:
-    """Frames, events, flap steps and peak memory of a run of ``scn`` (a validated
-    :class:`~latency_model.scenario.Scenario`), without building anything.
+#: Points of the trapezoid rule over the run, besides the schedule's breakpoints.
+SCHEDULE_POINTS = 4096
+#: Relative error the trapezoid sum of :func:`_integrate_schedule` can have against the
+#: exact integral at a constant speed: each of its ~4,100 terms is rounded once and added
+#: once (about 2 x 4,100 x 1.1e-16 = 9e-13 in all); bounded here with a factor 1,000 to spare.
+SCHEDULE_REL_ERROR = 1e-9
 
-    The trigger rate is integrated over the rotor's speed schedule (piecewise linear,
-    trapezoids on every breakpoint plus 4096 points): locked, ``samples_per_rev`` per
-    rev; below ``clock.min_rpm``, free-running at ``clock.fallback_hz``. Memory is
-    :data:`BASE_BYTES` plus the measured costs per frame and per flap step.
+
+def _integrate_schedule(bps, t_end: float, spr: int, min_rpm: float, fallback_hz: float) -> tuple[int, int]:
+    """Triggers and revs of ``[0, t_end]`` by the trapezoid rule on the speed schedule.
+
+    Parameters
+    ----------
+    bps : list of (float, float)
+        The schedule's breakpoints, (time [s], speed [rpm]), piecewise linear between them.
+    t_end : float
+        End of the run, drain included [s].
+    spr : int
+        Samples per rev [-].
+    min_rpm, fallback_hz : float
+        Slowest locked speed [rpm] and the free-running trigger rate below it [Hz].
+
+    Returns
+    -------
+    frames, revs : int
+        ``ceil`` of the triggers' integral + 1, and ``ceil`` of the revs' [-].
     """
-    c, r = scn.clock, scn.rotor
-    t_end = scn.duration_s + DRAIN_S
-    bps = r.breakpoints()
 
     def rpm_at(t: float) -> float:
         if t <= bps[0][0]:
@@ -139,17 +156,94 @@ def estimate(scn) -> WorkEstimate:
                 return r0 + (r1 - r0) * (t - t0) / (t1 - t0)
         return bps[-1][1]
 
-    n = 4096
+    n = SCHEDULE_POINTS
     ts = sorted({t_end * i / n for i in range(n + 1)} | {t for t, _ in bps if 0 < t < t_end})
     frames = revs = 0.0
     for a, b in zip(ts, ts[1:]):
         ra, rb = rpm_at(a), rpm_at(b)
-        fa = _trigger_rate(ra, c.samples_per_rev, c.min_rpm, c.fallback_hz)
-        fb = _trigger_rate(rb, c.samples_per_rev, c.min_rpm, c.fallback_hz)
+        fa = _trigger_rate(ra, spr, min_rpm, fallback_hz)
+        fb = _trigger_rate(rb, spr, min_rpm, fallback_hz)
         frames += 0.5 * (fa + fb) * (b - a)
         revs += 0.5 * (ra + rb) / 60.0 * (b - a)
-    frames = math.ceil(frames) + 1
-    events = EVENTS_PER_FRAME * frames + math.ceil(revs) + 1
+    return math.ceil(frames) + 1, math.ceil(revs)
+
+
+def _ceil_of(x: float) -> int | None:
+    """``ceil`` of any number within :data:`SCHEDULE_REL_ERROR` of ``x``, or None when those
+    ceilings differ (``x`` is that close to a whole number)."""
+    lo, hi = x * (1 - SCHEDULE_REL_ERROR), x * (1 + SCHEDULE_REL_ERROR)
+    a, b = math.ceil(lo), math.ceil(hi)
+    return a if a == b else None
+
+
+def _integrate_constant(bps, t_end: float, spr: int, min_rpm: float, fallback_hz: float) -> tuple[int, int] | None:
+    """:func:`_integrate_schedule` in closed form when the speed is constant (every breakpoint
+    at one speed), the same numbers; None when the speed is not constant.
+
+    At a constant speed every trapezoid is a rectangle and the sum is ``rate x t_end`` up
+    to the rounding of its terms (:data:`SCHEDULE_REL_ERROR`), so its ``ceil`` is that of
+    the product wherever the product is not that close to a whole number. Where it is (a
+    whole number of samples in the run, as for the paper's rig), the trapezoids' sum is
+    replayed exactly (:func:`_rectangle_sum`: the same terms, added in the same order).
+
+    Parameters
+    ----------
+    bps, t_end, spr, min_rpm, fallback_hz
+        As :func:`_integrate_schedule` ([s], [rpm], [-], [rpm], [Hz]).
+
+    Returns
+    -------
+    (frames, revs) or None
+        As :func:`_integrate_schedule` [-].
+    """
+    rpm = bps[0][1]
+    if any(rp != rpm for _, rp in bps):
+        return None
+    # The sum's own terms: 0.5 * (f + f) is f, and 0.5 * (r + r) / 60 is r / 60, exactly.
+    rate, rev_hz = _trigger_rate(rpm, spr, min_rpm, fallback_hz), rpm / 60.0
+    frames, revs = _ceil_of(rate * t_end), _ceil_of(rev_hz * t_end)
+    if frames is None or revs is None:
+        dt = _schedule_steps(bps, t_end)
+        if frames is None:
+            frames = math.ceil(_rectangle_sum(rate, dt))
+        if revs is None:
+            revs = math.ceil(_rectangle_sum(rev_hz, dt))
+    return frames + 1, revs
+
+
+def _schedule_steps(bps, t_end: float) -> np.ndarray:
+    """The widths of :func:`_integrate_schedule`'s trapezoids, computed as it does [s]."""
+    grid = t_end * np.arange(SCHEDULE_POINTS + 1, dtype=float) / SCHEDULE_POINTS
+    inside = [t for t, _ in bps if 0 < t < t_end]
+    ts = np.unique(np.concatenate([grid, np.asarray(inside, dtype=float)])) if inside else np.unique(grid)
+    return np.diff(ts)
+
+
+def _rectangle_sum(rate: float, dt: np.ndarray) -> float:
+    """``sum(rate * dt)`` added left to right, as :func:`_integrate_schedule`'s loop adds
+    (a cumulative sum is sequential; ``np.sum`` is pairwise and is not the same number)."""
+    return float(np.cumsum(rate * dt)[-1]) if dt.size else 0.0
+
+
+def estimate(scn) -> WorkEstimate:
+    """Frames, events, flap steps and peak memory of a run of ``scn`` (a validated
+    :class:`~latency_model.scenario.Scenario`), without building anything.
+
+    The trigger rate is integrated over the rotor's speed schedule (piecewise linear,
+    trapezoids on every breakpoint plus 4096 points, :func:`_integrate_schedule`): locked,
+    ``samples_per_rev`` per rev; below ``clock.min_rpm``, free-running at
+    ``clock.fallback_hz``. At a constant speed the integral is in closed form
+    (:func:`_integrate_constant`), the same numbers. Memory is :data:`BASE_BYTES` plus the
+    measured costs per frame and per flap step.
+    """
+    c, r = scn.clock, scn.rotor
+    t_end = scn.duration_s + DRAIN_S
+    bps = r.breakpoints()
+    counts = _integrate_constant(bps, t_end, c.samples_per_rev, c.min_rpm, c.fallback_hz)
+    if counts is None:
+        counts = _integrate_schedule(bps, t_end, c.samples_per_rev, c.min_rpm, c.fallback_hz)
+    frames, revs = counts
+    events = EVENTS_PER_FRAME * frames + revs + 1
     physics = scn.flap.enabled
     steps = math.ceil((t_end + 0.01) / scn.flap.step_s) + scn.flap.lookahead_steps if physics else 0
     nodes = 1 + len(scn.boards)

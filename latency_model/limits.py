@@ -19,13 +19,14 @@ Conventions (the same in ``budget``):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
 from latency_model.bisection import bisect_geometric, bisect_integer
 from latency_model.clock import sample_grid
 from latency_model.closed_form import CycleParams, cycle_times
-from latency_model.steady_state import SteadyState, periodic_regime
+from latency_model.steady_state import SteadyState, locked_regime
 from latency_model.wire import achievable_at_or_above
 
 #: Search range of the common baud [bit/s] (the schema allows up to 20 Mbaud).
@@ -140,15 +141,24 @@ class CycleBasis:
         p = self.at(baud)
         ct = cycle_times(p)
         ready = p.isr_latency_s + p.hub_adc_busy_s + p.packet_build_s
-        return periodic_regime(ct.cycle_s, ct.hub_done_s, ready, [interval] * (n - 1) + [last])
+        return locked_regime(ct.cycle_s, ct.hub_done_s, ready, interval_s=interval, last_interval_s=last,
+                             samples_per_rev=n)
 
     def fits(self, **kw) -> bool:
         s = self.state(**kw)
         return s is not None and s.fits
 
 
+#: Limits kept per process, by what they depend on (a sweep's points share them: every
+#: point of one samples-per-rev and speed has the same minimum baud, whatever its baud).
+CACHE_SIZE = 4096
+
+
 def min_baud(basis: CycleBasis) -> float:
     """Lowest common baud (ideal clock) at which the cycle fits for ever.
+
+    It does not depend on the scenario's own baud (every probe sets both links'), so it is
+    computed once per rest of the basis and kept (:data:`CACHE_SIZE`).
 
     Parameters
     ----------
@@ -162,6 +172,12 @@ def min_baud(basis: CycleBasis) -> float:
         :data:`BAUD_RANGE` (its lower end when that already fits); ``inf`` when even the
         upper end does not fit.
     """
+    return _min_baud(dataclasses.replace(basis, params=dataclasses.replace(basis.params, databus_byte_s=0.0,
+                                                                           slipring_byte_s=0.0)))
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _min_baud(basis: CycleBasis) -> float:
     lo, hi = BAUD_RANGE
     if not basis.fits(baud=hi):
         return math.inf
@@ -184,7 +200,17 @@ def max_samples_per_rev(basis: CycleBasis, baud: float | None = None) -> int:
     -------
     int
         Samples per rev [-], 1 to :data:`MAX_SAMPLES_PER_REV`; 0 when not even one fits.
+
+    Notes
+    -----
+    It does not depend on the basis's own samples per rev: computed once per rest of the
+    basis and ``baud``, and kept (:data:`CACHE_SIZE`).
     """
+    return _max_samples_per_rev(dataclasses.replace(basis, samples_per_rev=1), baud)
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _max_samples_per_rev(basis: CycleBasis, baud: float | None) -> int:
     return bisect_integer(lambda n: basis.fits(baud=baud, samples_per_rev=n), 1, MAX_SAMPLES_PER_REV)
 
 
@@ -204,7 +230,17 @@ def max_rpm(basis: CycleBasis, min_rpm: float) -> float | None:
     float or None
         Rotor speed [rpm], to relative precision :data:`REL_TOL`; :data:`MAX_RPM` when
         that fits; None when nothing above ``min_rpm`` fits.
+
+    Notes
+    -----
+    It does not depend on the basis's own speed: computed once per rest of the basis and
+    ``min_rpm``, and kept (:data:`CACHE_SIZE`).
     """
+    return _max_rpm(dataclasses.replace(basis, rpm=1.0), min_rpm)
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
+def _max_rpm(basis: CycleBasis, min_rpm: float) -> float | None:
     lo = min_rpm * (1 + 1e-9)
     if not basis.fits(rpm=lo):
         return None

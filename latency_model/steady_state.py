@@ -126,3 +126,38 @@ def periodic_regime(cycle_s: float, hub_busy_s: float, ready_s: float, intervals
         own = float(np.min(t - hub_busy_s))
         binding = "slipring_carry_over" if carry > 0.0 and hub_slack < own else "hub_busy"
     return SteadyState(fits, binding, hub_slack, cycle_slack, carry, growth)
+
+
+def locked_regime(cycle_s: float, hub_busy_s: float, ready_s: float, *, interval_s: float, last_interval_s: float,
+                  samples_per_rev: int) -> SteadyState:
+    """:func:`periodic_regime` of the locked clock's rev: ``samples_per_rev - 1`` intervals of
+    ``interval_s`` and a last one of ``last_interval_s`` (:func:`latency_model.clock.sample_grid`).
+
+    The same numbers as ``periodic_regime(..., [interval_s] * (N - 1) + [last_interval_s])``,
+    bit for bit. When no interval is shorter than the cycle after ``r`` (every excess
+    ``C - r - T[k] <= 0``), the running sum of the excesses never rises, so the carry-over
+    ``d`` is 0.0 exactly at every sample and the slacks are those of the two intervals:
+    that case is computed without the recursion (a bisection of the limits spends most of
+    its calls there); any other case runs it.
+
+    Parameters
+    ----------
+    cycle_s, hub_busy_s, ready_s : float
+        ``C``, ``H`` and ``r`` of one undisturbed cycle [s].
+    interval_s, last_interval_s : float
+        The divided interval and the last interval up to the next 1/rev edge [s].
+    samples_per_rev : int
+        ``N`` [-], at least 1.
+
+    Returns
+    -------
+    SteadyState
+    """
+    n = samples_per_rev
+    e, e_last = cycle_s - ready_s - interval_s, cycle_s - ready_s - last_interval_s
+    if not (n >= 1 and e_last <= 0.0 and (n == 1 or e <= 0.0)):
+        return periodic_regime(cycle_s, hub_busy_s, ready_s, [interval_s] * (n - 1) + [last_interval_s])
+    ts = (interval_s, last_interval_s) if n > 1 else (last_interval_s,)
+    growth = math.fsum([e] * (n - 1) + [e_last])
+    hub_slack = min(t - hub_busy_s for t in ts)
+    return SteadyState(hub_slack >= 0.0, "hub_busy", hub_slack, min(t - cycle_s for t in ts), 0.0, growth)

@@ -25,6 +25,7 @@ where a file goes is replaced, never followed.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import sys
@@ -33,6 +34,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from latency_model import fileio
@@ -64,23 +66,76 @@ class Point:
 
 def make_points(base: dict, varied_points: list[dict], *, seeds: str = "derived", sweep_seed: int = 0) -> list[Point]:
     """Points from varied overrides: the seed policy applied (see :mod:`.points`), ids computed."""
-    out = []
-    for i, v in enumerate(varied_points):
+    return list(PointSet(base, varied_points, seeds=seeds, sweep_seed=sweep_seed))
+
+
+class PointSet:
+    """A sweep's points, made one at a time from a sequence of varied overrides.
+
+    The same points as :func:`make_points`, in the same order, without holding them: a
+    point's overrides, seed and id are made again whenever it is read. On creation every
+    point is made once, to check its values (finite numbers) and that no two are the same
+    configuration; only their ids are kept (16 bytes each).
+
+    Parameters
+    ----------
+    base : dict
+        The scenario mapping every point starts from.
+    varied : sequence of dict
+        ``len(varied)`` and ``varied[i]`` (a :class:`~.points.Block`, or a list).
+    seeds : {"derived", "scenario"}
+        The seed policy (:mod:`.points`).
+    sweep_seed : int
+        The sweep's seed [-].
+    """
+
+    def __init__(self, base: dict, varied, *, seeds: str = "derived", sweep_seed: int = 0):
+        if seeds not in ("derived", "scenario"):
+            raise ScenarioError([f"seeds = {seeds!r}: allowed 'derived', 'scenario'"])
+        self.base, self.varied, self.seeds, self.sweep_seed = base, varied, seeds, sweep_seed
+        self._base_json = canonical(base)
+        n = len(varied)
+        ids = np.empty(n, dtype="S16")
+        seen: set = set()
+        for i, v in enumerate(varied):
+            ov = self._overrides(i, v)
+            pid = self._id(ov)
+            if pid in seen:
+                raise ScenarioError(["sweep: two points are the same configuration (a value repeated in a list?)"])
+            seen.add(pid)
+            ids[i] = pid.encode()
+        self._ids = ids
+
+    def _overrides(self, i: int, v: dict) -> dict:
         for k, x in v.items():
             bad = first_non_finite(x)
             if bad is not None:
                 raise ScenarioError([f"point {i} ({k} = {x!r}): {bad!r} is not a finite number (NaN and inf are "
                                      f"refused)"])
         ov = dict(v)
-        if seeds == "derived" and "seed" not in ov:
-            ov["seed"] = derived_seed(sweep_seed, v)
-        elif seeds not in ("derived", "scenario"):
-            raise ScenarioError([f"seeds = {seeds!r}: allowed 'derived', 'scenario'"])
-        out.append(Point(i, ov, dict(v), point_id(base, ov)))
-    ids = [p.id for p in out]
-    if len(set(ids)) != len(ids):
-        raise ScenarioError(["sweep: two points are the same configuration (a value repeated in a list?)"])
-    return out
+        if self.seeds == "derived" and "seed" not in ov:
+            ov["seed"] = derived_seed(self.sweep_seed, v)
+        return ov
+
+    def _id(self, overrides: dict) -> str:
+        # point_id(base, overrides), with the base's canonical JSON made once: the same text.
+        text = '{"base":' + self._base_json + ',"format":1,"point":' + canonical(overrides) + "}"
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def __len__(self) -> int:
+        return len(self._ids)
+
+    def __getitem__(self, i: int) -> Point:
+        v = self.varied[i]
+        return Point(i, self._overrides(i, v), dict(v), self._ids[i].decode())
+
+    def __iter__(self):
+        for i, v in enumerate(self.varied):
+            yield Point(i, self._overrides(i, v), dict(v), self._ids[i].decode())
+
+    def ids(self):
+        """The points' ids, in order (str)."""
+        return (x.decode() for x in self._ids)
 
 
 def run_point(base: dict, overrides: dict, kind: str = "delay", limits: str = "summary") -> dict:
@@ -103,62 +158,148 @@ def run_point(base: dict, overrides: dict, kind: str = "delay", limits: str = "s
     return row
 
 
-def execute(base: dict, points: list[Point], on_row, *, kind: str = "sweep", limits: str = "summary",
-            scheduler: str | None = None, workers: int | None = None) -> None:
+#: Most points in one task sent to a worker. Tasks are a share of what is left per worker
+#: (:func:`chunks`): large while much is left (less sending and pickling per point), one
+#: point at the end (the workers finish together).
+MAX_CHUNK = 32
+#: Tasks per worker the driver keeps in flight: an interrupt then loses little, and a long
+#: sweep does not queue every point's arguments at once.
+IN_FLIGHT = 2
+
+
+def chunks(points, total: int, workers: int):
+    """``points`` in consecutive lists, each about a quarter of what is left per worker (1
+    to :data:`MAX_CHUNK` points).
+
+    Parameters
+    ----------
+    points : iterable of Point
+        Read once, in order.
+    total : int
+        How many there are [-].
+    workers : int
+        Workers sharing them [-].
+
+    Yields
+    ------
+    list of Point
+
+    Examples
+    --------
+    >>> [len(c) for c in chunks(range(40), 40, 2)]
+    [5, 4, 3, 3, 3, 2, 2, 2, 2, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    """
+    it = iter(points)
+    left = total
+    while True:
+        size = max(1, min(MAX_CHUNK, left // (4 * max(1, workers))))
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        left -= len(chunk)
+        yield chunk
+
+
+#: What a pool worker runs with: the base mapping, the row kind and the limits mode, given
+#: once when the worker starts (:func:`_init_worker`), not with every task.
+_WORKER: dict = {}
+
+
+def _init_worker(base: dict, kind: str, limits: str) -> None:
+    """A pool worker's start: keep the sweep's base and settings for its tasks (the run
+    path is imported once, with this module)."""
+    _WORKER.update(base=base, kind=kind, limits=limits)
+
+
+def _run_chunk(overrides: list[dict]) -> list[dict]:
+    """The rows of consecutive points in a pool worker (:func:`_init_worker` gave the rest)."""
+    return run_points(_WORKER["base"], overrides, _WORKER["kind"], _WORKER["limits"])
+
+
+def run_points(base: dict, overrides: list[dict], kind: str = "delay", limits: str = "summary") -> list[dict]:
+    """:func:`run_point` of each of ``overrides``, in order (one task of a pool or a cluster)."""
+    return [run_point(base, ov, kind, limits) for ov in overrides]
+
+
+def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "summary",
+            scheduler: str | None = None, workers: int | None = None, n_points: int | None = None) -> None:
     """Run ``points`` and call ``on_row(point, row)`` as each finishes (in completion order).
 
     Local: in this process for one point or ``workers=1``, else a process pool of
-    ``workers`` (default the CPUs). ``scheduler``: a Dask distributed scheduler's address.
-    An interrupt (Ctrl-C) cancels what has not started; rows already handed to ``on_row``
-    stay handed.
+    ``workers`` (default the CPUs), sent the base once per worker and the points in
+    chunks (:func:`chunks`). ``scheduler``: a Dask distributed scheduler's address.
+    ``points`` is read once, as the work goes (``n_points``: how many, default
+    ``len(points)``). An interrupt (Ctrl-C) cancels what has not started; rows already
+    handed to ``on_row`` stay handed.
     """
-    if not points:
+    total = len(points) if n_points is None else n_points
+    if not total:
         return
     if scheduler:
-        _execute_dask(base, points, on_row, kind, limits, scheduler)
-    elif len(points) == 1 or workers == 1:
+        _execute_dask(base, points, total, on_row, kind, limits, scheduler)
+    elif total == 1 or workers == 1:
         for p in points:
             on_row(p, run_point(base, p.overrides, kind, limits))
     else:
-        n = workers or min(len(points), os.cpu_count() or 1)
-        pool = ProcessPoolExecutor(max_workers=n)
+        n = workers or min(total, os.cpu_count() or 1)
+        pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker, initargs=(base, kind, limits))
         try:
-            # At most a few points in flight per worker: an interrupt then loses little,
-            # and a long sweep does not queue every point's arguments at once.
-            todo = iter(points)
+            todo = chunks(points, total, n)
             running: dict = {}
-            for p in todo:
-                running[pool.submit(run_point, base, p.overrides, kind, limits)] = p
-                if len(running) >= 4 * n:
-                    break
+
+            def submit() -> bool:
+                chunk = next(todo, None)
+                if chunk is None:
+                    return False
+                running[pool.submit(_run_chunk, [p.overrides for p in chunk])] = chunk
+                return True
+
+            while len(running) < IN_FLIGHT * n and submit():
+                pass
             while running:
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    p = running.pop(fut)
-                    on_row(p, fut.result())
-                    nxt = next(todo, None)
-                    if nxt is not None:
-                        running[pool.submit(run_point, base, nxt.overrides, kind, limits)] = nxt
+                    chunk = running.pop(fut)
+                    submit()  # the next task first: the workers are not kept waiting for the store
+                    for p, row in zip(chunk, fut.result()):
+                        on_row(p, row)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown()
 
 
-def _execute_dask(base, points, on_row, kind, limits, scheduler) -> None:
+def _execute_dask(base, points, total, on_row, kind, limits, scheduler) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError as err:
         raise ScenarioError([f"--scheduler needs Dask distributed, which is not installed: {DASK_HINT}"]) from err
     client = _connect(Client, scheduler)
     with client:
-        futs = [client.submit(run_point, base, p.overrides, kind, limits, pure=False) for p in points]
-        index = {f.key: p for f, p in zip(futs, points)}
+        # The base once to every worker; the points in chunks, a few per worker in flight.
+        (base_f,) = client.scatter([base], broadcast=True)
+        n = max(1, len(client.scheduler_info().get("workers", {})))
+        todo = chunks(points, total, n)
+        index: dict = {}
+
+        def submit(queue) -> None:
+            chunk = next(todo, None)
+            if chunk is not None:
+                fut = client.submit(run_points, base_f, [p.overrides for p in chunk], kind, limits, pure=False)
+                index[fut.key] = (fut, chunk)
+                queue.add(fut)
+
+        queue = as_completed()
+        for _ in range(IN_FLIGHT * n):
+            submit(queue)
         try:
-            for fut in as_completed(futs):
-                on_row(index[fut.key], fut.result())
+            for fut in queue:
+                _, chunk = index.pop(fut.key)
+                submit(queue)
+                for p, row in zip(chunk, fut.result()):
+                    on_row(p, row)
         except BaseException:
-            client.cancel(futs)
+            client.cancel([f for f, _ in index.values()])
             raise
 
 
@@ -206,16 +347,17 @@ class Store:
         Anything else the manifest should say (the sweep file, the seed policy).
     """
 
-    def __init__(self, out_dir, base: dict, points: list[Point], meta: dict | None = None, warn=None):
+    def __init__(self, out_dir, base: dict, points, meta: dict | None = None, warn=None):
         self.dir = Path(out_dir)
+        #: The points (a :class:`PointSet` or a list of :class:`Point`), read one at a time.
         self.points = points
         #: ``warn(text)`` is told of each file of the store that is read and refused (a
         #: tampered manifest, a point file that is not a valid row: the point runs again).
         self.warn = warn or (lambda text: None)
-        self.manifest = {"format": STORE_FORMAT, "fingerprint": _fingerprint(base, points),
-                         **(meta or {}), "base": base,
-                         "points": [{"index": p.index, "id": p.id, "varied": p.varied, "overrides": p.overrides}
-                                    for p in points]}
+        self.base = base
+        #: The manifest less its points (they are written one at a time, :meth:`open`).
+        self.manifest = {"format": STORE_FORMAT, "fingerprint": _fingerprint(base, _ids(points)),
+                         **(meta or {}), "base": base}
 
     @property
     def points_dir(self) -> Path:
@@ -246,27 +388,46 @@ class Store:
                 raise ScenarioError([f"--out {self.dir}: holds a different sweep (its manifest.json does not match "
                                      f"this one's base scenario and points): give a new --out, or empty it"])
         self.points_dir.mkdir(exist_ok=True)
-        with fileio.atomic_open(man) as f:
-            json.dump(self.manifest, f, indent=1)
-        done = {}
-        ids = {p.id for p in self.points}
+        self._write_manifest(man)
+        done = set()
+        ids = set(_ids(self.points))
         for path in sorted(self.points_dir.glob("*.json")):
             if path.is_symlink() or path.stem not in ids:
                 continue
-            problem = None
-            try:
-                rec = json.loads(fileio.read_text_bounded(path, MAX_STORE_FILE_BYTES))
-            except ScenarioError as err:
-                problem = err.messages[0]
-            except ValueError as err:
-                problem = f"not JSON ({err})"
-            else:
-                problem = _record_problem(rec, path.stem)
+            row, problem = self._read(path)
             if problem is None:
-                done[path.stem] = rec["row"]
+                done.add(path.stem)
             else:
                 self.warn(f"{path}: {problem}; the point runs again")
         return done
+
+    def _write_manifest(self, path: Path) -> None:
+        """The manifest, its points one line each (the whole list is never held)."""
+        head = json.dumps(self.manifest, indent=1)
+        with fileio.atomic_open(path) as f:
+            f.write(head[:-2] + ',\n "points": [')
+            for i, p in enumerate(self.points):
+                f.write(("\n  " if i == 0 else ",\n  ") + json.dumps(
+                    {"index": p.index, "id": p.id, "varied": p.varied, "overrides": p.overrides}))
+            f.write("\n ]\n}")
+
+    def _read(self, path: Path) -> tuple[dict | None, str | None]:
+        """A point file's row, or why it is not a finished point's record."""
+        try:
+            rec = json.loads(fileio.read_text_bounded(path, MAX_STORE_FILE_BYTES))
+        except ScenarioError as err:
+            return None, err.messages[0]
+        except ValueError as err:
+            return None, f"not JSON ({err})"
+        problem = _record_problem(rec, path.stem)
+        return (rec["row"], None) if problem is None else (None, problem)
+
+    def row(self, point_id_: str) -> dict | None:
+        """A finished point's row, read back from its file (None if it is not there, or not valid)."""
+        path = self.points_dir / f"{point_id_}.json"
+        if path.is_symlink() or not path.is_file():
+            return None
+        return self._read(path)[0]
 
     def put(self, point: Point, row: dict) -> None:
         """Keep one finished point's row (atomically)."""
@@ -307,9 +468,20 @@ def shown_id(v) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _fingerprint(base: dict, points: list[Point]) -> str:
-    text = canonical({"format": STORE_FORMAT, "base": base, "points": [p.id for p in points]})
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+def _ids(points):
+    """The ids of points, in order (a :class:`PointSet`'s without making its points)."""
+    return points.ids() if isinstance(points, PointSet) else (p.id for p in points)
+
+
+def _fingerprint(base: dict, ids) -> str:
+    """The hash of ``canonical({"format", "base", "points": [ids]})``, its text made and hashed a
+    piece at a time (the keys in canonical order: base, format, points)."""
+    h = hashlib.sha256()
+    h.update(('{"base":' + canonical(base) + ',"format":' + canonical(STORE_FORMAT) + ',"points":[').encode())
+    for i, pid in enumerate(ids):
+        h.update(((',"' if i else '"') + pid + '"').encode())
+    h.update(b"]}")
+    return h.hexdigest()[:16]
 
 
 def progress_bar(total: int, initial: int, show: bool, unit: str = "point", desc: str | None = None):

@@ -133,6 +133,12 @@ def sampled(ranges: dict[str, dict], n: int, method: str = "lhs", seed: int = 0,
     >>> sorted(int((p["rotor.rpm"] - 280) // 10) for p in pts)   # one sample in each quarter
     [0, 1, 2, 3]
     """
+    keys, cols = _sample_columns(ranges, n, method, seed, where)
+    return [{k: col[i] for k, col in zip(keys, cols)} for i in range(n)]
+
+
+def _sample_columns(ranges: dict[str, dict], n: int, method: str, seed: int, where: str) -> tuple[tuple, list]:
+    """The keys and one list of values per key of :func:`sampled`."""
     if method not in SAMPLE_METHODS:
         raise ScenarioError([f"{where}.method = {method!r}: allowed {', '.join(map(repr, SAMPLE_METHODS))}"])
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_POINTS:
@@ -148,7 +154,7 @@ def sampled(ranges: dict[str, dict], n: int, method: str = "lhs", seed: int = 0,
     else:
         u = rng.random((n, len(keys)))
     cols = [_transform(k, ranges[k], u[:, j], f"{where}.keys.{k}") for j, k in enumerate(keys)]
-    return [{k: col[i] for k, col in zip(keys, cols)} for i in range(n)]
+    return tuple(keys), cols
 
 
 def _transform(key: str, spec, u: np.ndarray, where: str) -> list:
@@ -193,6 +199,134 @@ def combine(*blocks: list[dict]) -> list[dict]:
     blocks = [b for b in blocks if b]
     if not blocks:
         return [{}]
+    _check_blocks(blocks)
+    out = [{}]
+    for b in blocks:
+        out = [{**a, **p} for a in out for p in b]
+    return out
+
+
+
+class Block:
+    """A point set made one point at a time: ``len``, ``block[i]`` (a new dict each time) and
+    iteration, in the order of the list function it stands for. Subclasses: :class:`GridBlock`,
+    :class:`ListBlock`, :class:`SampleBlock`, :class:`Product`."""
+
+    keys: tuple
+
+    def __len__(self) -> int:
+        raise NotImplementedError
+
+    def __getitem__(self, i: int) -> dict:
+        raise NotImplementedError
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
+    def __bool__(self) -> bool:
+        return len(self) > 0
+
+
+class GridBlock(Block):
+    """:func:`grid` without building it: point ``i`` from its digits in the mixed radix of the
+    lists (the last key varies fastest). More than :data:`MAX_POINTS` is refused.
+
+    >>> g = GridBlock({"a": [1, 2], "b": [3, 4, 5]})
+    >>> len(g), g[4], list(g) == grid({"a": [1, 2], "b": [3, 4, 5]})
+    (6, {'a': 2, 'b': 4}, True)
+    """
+
+    def __init__(self, vary: dict[str, list], where: str = "grid"):
+        n = grid_size(vary)
+        if n > MAX_POINTS:
+            raise ScenarioError([f"{where}: {n:,} points ({' x '.join(str(len(v)) for v in vary.values())}), more "
+                                 f"than {MAX_POINTS:,}"])
+        self.keys = tuple(vary)
+        self._lists = [list(vary[k]) for k in self.keys]
+        self._n = n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: int) -> dict:
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        vals = []
+        for lst in reversed(self._lists):
+            i, j = divmod(i, len(lst))
+            vals.append(lst[j])
+        return dict(zip(self.keys, reversed(vals)))
+
+    def __iter__(self):
+        return iter_grid(dict(zip(self.keys, self._lists)))
+
+
+class ListBlock(Block):
+    """Points given whole (:func:`zipped`'s): kept as they are."""
+
+    def __init__(self, points: list[dict]):
+        self._points = points
+        self.keys = tuple(points[0]) if points else ()
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def __getitem__(self, i: int) -> dict:
+        return dict(self._points[i])
+
+
+class SampleBlock(Block):
+    """:func:`sampled` held as one list per key, not a dict per point.
+
+    >>> r = {"rotor.rpm": {"low": 280, "high": 320}}
+    >>> list(SampleBlock(r, 4, "lhs", seed=1)) == sampled(r, 4, "lhs", seed=1)
+    True
+    """
+
+    def __init__(self, ranges: dict[str, dict], n: int, method: str = "lhs", seed: int = 0, where: str = "sample"):
+        self.keys, self._cols = _sample_columns(ranges, n, method, seed, where)
+
+    def __len__(self) -> int:
+        return len(self._cols[0])
+
+    def __getitem__(self, i: int) -> dict:
+        return {k: col[i] for k, col in zip(self.keys, self._cols)}
+
+
+class Product(Block):
+    """:func:`combine` without building it: the product of blocks, the first varying slowest;
+    a key in two blocks is an error, and so is more than :data:`MAX_POINTS` points.
+
+    >>> p = Product(GridBlock({"a": [1, 2]}), ListBlock([{"b": 3}, {"b": 4}]))
+    >>> len(p), p[1], list(p) == combine(grid({"a": [1, 2]}), [{"b": 3}, {"b": 4}])
+    (4, {'a': 1, 'b': 4}, True)
+    """
+
+    def __init__(self, *blocks):
+        self._blocks = [b if isinstance(b, Block) else ListBlock(list(b)) for b in blocks if len(b)]
+        _check_blocks(self._blocks)
+        self.keys = tuple(k for b in self._blocks for k in b.keys)
+        self._n = math.prod(len(b) for b in self._blocks)  # 1 without blocks: the base scenario alone
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: int) -> dict:
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        parts = []
+        for b in reversed(self._blocks):
+            i, j = divmod(i, len(b))
+            parts.append(b[j])
+        out: dict = {}
+        for part in reversed(parts):
+            out.update(part)
+        return out
+
+
+
+def _check_blocks(blocks) -> None:
+    """The checks of :func:`combine`: no key in two blocks, at most :data:`MAX_POINTS` in all."""
     seen: set = set()
     for b in blocks:
         keys = set(b[0])
@@ -204,12 +338,7 @@ def combine(*blocks: list[dict]) -> list[dict]:
     n = math.prod(len(b) for b in blocks)
     if n > MAX_POINTS:
         raise ScenarioError([f"sweep: {n:,} points ({' x '.join(str(len(b)) for b in blocks)}), more than "
-                             f"{MAX_POINTS:,}"])
-    out = [{}]
-    for b in blocks:
-        out = [{**a, **p} for a in out for p in b]
-    return out
-
+                            f"{MAX_POINTS:,}"])
 
 
 # -- the sweep file ---------------------------------------------------------------------------
@@ -222,7 +351,8 @@ LIMIT_MODES = ("summary", "des")
 
 def load_sweep(path) -> dict:
     """Read and check a sweep file (TOML). Returns ``{"scenario": Path, "seed", "seeds",
-    "limits", "set": {key: value}, "blocks": [list of points, ...], "varied": [keys]}``.
+    "limits", "set": {key: value}, "blocks": [Block, ...], "varied": [keys]}``; the blocks
+    make their points one at a time (:class:`Block`), none is built here.
 
     The format (keys in quotes are dotted scenario keys)::
 
@@ -271,10 +401,10 @@ def load_sweep(path) -> dict:
     blocks = []
     g = _flatten(_table_of(data, "grid"), _is_leaf_list)
     if g:
-        blocks.append(grid({k: _values(v, f"grid.{k}") for k, v in g.items()}))
+        blocks.append(GridBlock({k: _values(v, f"grid.{k}") for k, v in g.items()}))
     z = _flatten(_table_of(data, "zip"), _is_leaf_list)
     if z:
-        blocks.append(zipped({k: _values(v, f"zip.{k}") for k, v in z.items()}))
+        blocks.append(ListBlock(zipped({k: _values(v, f"zip.{k}") for k, v in z.items()})))
     s = _table_of(data, "sample")
     if s:
         extra = set(s) - {"method", "n", "keys"}
@@ -284,7 +414,7 @@ def load_sweep(path) -> dict:
         if not isinstance(keys, dict) or not keys:
             raise ScenarioError(["sample.keys: a table of dotted keys and their ranges"])
         keys = _flatten(keys, lambda v: not isinstance(v, dict) or bool({"low", "high", "values"} & set(v)))
-        blocks.append(sampled(keys, s.get("n", 0), s.get("method", "lhs"), seed))
+        blocks.append(SampleBlock(keys, s.get("n", 0), s.get("method", "lhs"), seed))
     varied = [k for b in blocks for k in b[0]]
     scenario = (path.parent / data["scenario"]).resolve() if not Path(data["scenario"]).is_absolute() \
         else Path(data["scenario"])

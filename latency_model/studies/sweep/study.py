@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from typing import TYPE_CHECKING
@@ -11,19 +12,20 @@ if TYPE_CHECKING:  # annotations only: the import is paid where it is used
 
 from latency_model import costs
 from latency_model.scenario import ScenarioError, apply_override, from_dict, read_mapping
-from latency_model.studies.sweep.engine import Point, Store, execute, make_points, progress_bar
-from latency_model.studies.sweep.points import combine, grid, grid_size
+from latency_model.studies.sweep.engine import Point, PointSet, Store, execute, progress_bar
+from latency_model.studies.sweep.points import GridBlock, Product, grid_size
 from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
 
 
 def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | None = None,
-            duration_s: float | None = None, force: bool = False) -> tuple[dict, list[Point]]:
+            duration_s: float | None = None, force: bool = False) -> tuple[dict, PointSet]:
     """The base mapping and the points of a loaded sweep file (:func:`.points.load_sweep`),
     with the command line's ``--set`` (every point), ``--vary`` (one more grid block) and
     ``--duration``. Validates the base, and refuses a sweep whose total work (its points
     times the base scenario's work, :func:`latency_model.costs.check_total`) is beyond the
     bound unless ``force``, before the points are built; the points are validated by
-    :func:`validate`."""
+    :func:`validate`. The points are a :class:`~.engine.PointSet`: made one at a time
+    whenever they are read, never held (only their ids are)."""
 
     base = read_mapping(spec["scenario"])
     for k, v in spec["set"].items():
@@ -37,13 +39,13 @@ def prepare(spec: dict, *, sets: dict | None = None, vary: dict[str, list] | Non
     n = math.prod(len(b) for b in blocks if b) * (grid_size(vary) if vary else 1)
     costs.check_total(n, costs.estimate(scn), force=force)
     if vary:
-        blocks.append(grid(vary, "--vary"))
-    varied = combine(*blocks)
+        blocks.append(GridBlock(vary, "--vary"))
+    varied = Product(*blocks)
     set_keys = set(spec["set"]) | set(sets or {})
     clash = sorted(set_keys & set(varied[0]))
     if clash:
         raise ScenarioError([f"sweep: {', '.join(clash)} is both set for every point and varied: give it once"])
-    return base, make_points(base, varied, seeds=spec["seeds"], sweep_seed=spec["seed"])
+    return base, PointSet(base, varied, seeds=spec["seeds"], sweep_seed=spec["seed"])
 
 
 def validate(base: dict, points, *, force: bool = False, progress: bool = False, n_points: int | None = None,
@@ -104,10 +106,14 @@ def _describe(varied: dict) -> str:
     return ", ".join(f"{k}={v!r}" for k, v in varied.items()) or "the base scenario"
 
 
-def run_sweep(base: dict, points: list[Point], out_dir, *, limits: str = "summary", scheduler: str | None = None,
+def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler: str | None = None,
               workers: int | None = None, progress: bool = False, max_points: int | None = None,
               meta: dict | None = None, warn=None) -> tuple[pd.DataFrame, int, list]:
     """Run the points not yet in ``out_dir`` and write the results tables.
+
+    ``points`` (a :class:`~.engine.PointSet` or a list of :class:`~.engine.Point`) is read
+    as the work goes; a finished point's row goes to its file when it arrives and is not
+    kept here: the tables are made at the end from the files (:func:`tidy`).
 
     Returns ``(results, n_new, paths)``: the tidy table of every finished point (in point
     order), how many ran now, and the files written. ``max_points`` stops after that many
@@ -116,49 +122,88 @@ def run_sweep(base: dict, points: list[Point], out_dir, *, limits: str = "summar
     """
     store = Store(out_dir, base, points, meta, warn=warn)
     done = store.open()
-    todo = [p for p in points if p.id not in done]
+    n_todo = len(points) - len(done)
+    todo = (p for p in points if p.id not in done)
     if max_points is not None:
-        todo = todo[:max_points]
-    bar = progress_bar(len(points), len(points) - len([p for p in points if p.id not in done]), progress)
+        todo = itertools.islice(todo, max_points)
+        n_todo = min(n_todo, max_points)
+    bar = progress_bar(len(points), len(done), progress)
     new = 0
 
     def on_row(p: Point, row: dict) -> None:
         nonlocal new
         store.put(p, row)
-        done[p.id] = row
+        done.add(p.id)
         new += 1
         if bar is not None:
             bar.update(1)
 
     try:
-        execute(base, todo, on_row, kind="sweep", limits=limits, scheduler=scheduler, workers=workers)
+        execute(base, todo, on_row, kind="sweep", limits=limits, scheduler=scheduler, workers=workers,
+                n_points=n_todo)
     finally:
         if bar is not None:
             bar.close()
-        df = tidy(points, done)
+        df = tidy(points, _StoredRows(store, done))
         paths = store.write_results(df)
     return df, new, paths
 
 
-def tidy(points: list[Point], rows: dict[str, dict]) -> pd.DataFrame:
+class _StoredRows:
+    """The finished points' rows, read from the store's files when asked for (``in``, ``[id]``)."""
+
+    def __init__(self, store: Store, done: set):
+        self.store, self.done = store, done
+
+    def __contains__(self, point_id_: str) -> bool:
+        return point_id_ in self.done
+
+    def get(self, point_id_: str):
+        return self.store.row(point_id_) if point_id_ in self.done else None
+
+
+#: A key a point's row does not have: NaN in its column, as a table made from rows gives it.
+_MISSING = float("nan")
+
+
+def tidy(points, rows) -> pd.DataFrame:
     """One row per finished point, in point order: ``point``, ``point_id``, the varied keys,
-    ``seed``, then the timing, limit, discrete-event and delay columns present."""
+    ``seed``, then the timing, limit, discrete-event and delay columns present.
+
+    ``rows``: the finished points' rows by id (a dict, or anything with ``get``). The table
+    is gathered a column at a time (one list per column, not a dict per row): the same
+    table as ``pandas.DataFrame`` of the rows, in a fraction of the memory.
+    """
     import pandas as pd
 
-    recs = []
+    cols: dict[str, list] = {}
+    n = 0
+    first = None
     for p in points:
-        if p.id not in rows:
+        if first is None:
+            first = p
+        r = rows.get(p.id)
+        if r is None:
             continue
-        r = rows[p.id]
-        recs.append({"point": p.index, "point_id": p.id, **p.varied, "seed": p.overrides.get("seed"), **r})
-    varied = list(points[0].varied) if points else []
+        rec = {"point": p.index, "point_id": p.id, **p.varied, "seed": p.overrides.get("seed"), **r}
+        for k, v in rec.items():
+            col = cols.get(k)
+            if col is None:
+                col = cols[k] = [_MISSING] * n
+            col.append(v)
+        n += 1
+        for col in cols.values():
+            if len(col) < n:
+                col.append(_MISSING)
+    varied = list(first.varied) if first is not None else []
     lead = ["point", "point_id", *varied, "seed"]
     order = lead + [c for c in (*TIMING_COLUMNS, *LIMIT_COLUMNS, *DES_COLUMNS, *DELAY_COLUMNS)]
-    df = pd.DataFrame(recs)
-    if df.empty:
+    if not n:
         return pd.DataFrame(columns=lead)
-    cols = [c for c in order if c in df.columns] + [c for c in df.columns if c not in order]
-    return _typed(df[cols])
+    df = pd.DataFrame(cols)
+    cols.clear()
+    names = [c for c in order if c in df.columns] + [c for c in df.columns if c not in order]
+    return _typed(df[names])
 
 
 def _typed(df: pd.DataFrame) -> pd.DataFrame:
