@@ -1,19 +1,45 @@
-"""Sweep throughput and budget speed (run on purpose; tests never time anything).
+"""Sweep throughput, its speed-up with workers, the driver's memory at scale, and budget speed.
 
-    python benchmarks/bench_sweep.py [--points 1000] [--duration 0.5]
+Run on purpose (tests never time anything)::
 
-* a timing-only sweep of the paper's rig, ``--points`` Latin-hypercube samples of baud
-  (240-1000 kbaud) and rotor speed (250-350 rpm), ``--duration`` s simulated per point,
-  through the sweep engine into a fresh directory, with 1 and with 2 local workers:
-  points per second, the speed-up, and the whole sweep's wall time (targets: >= 1.8 x with
-  2 workers, the sweep under 2 min);
-* ``latency-model budget scenarios/paper_2011.toml --min-baud`` end to end (a fresh
-  process, imports included; target < 3 s), and the search alone in this process.
+    python benchmarks/bench_sweep.py [--repeat 3] [--points 1000] [--duration 0.5] [--tree DIR]
+    python benchmarks/bench_sweep.py --memory 100000 --run 2000     # the driver's memory at 1e5 points
+
+Every sweep is the command a user runs, ``latency-model -q sweep FILE --out TMP --workers W``,
+in a fresh process:
+
+* ``shipped``: ``scenarios/sweep_baud_spr.toml`` (84 points of 1 s, timing only), 1 and 2
+  workers (target >= 1.8 x with 2);
+* ``lhs``: a timing-only sweep of the paper's rig, ``--points`` Latin-hypercube samples of
+  baud (240-1000 kbaud) and rotor speed (250-350 rpm), ``--duration`` s per point, 1 and 2
+  workers (target >= 1.85 x with 2 at 1,000 points);
+* ``--memory N``: the same sweep with ``N`` points (a 10^5-point sweep runs for hours), run
+  for ``--run`` of them, then the rows of the others put in its store as copies of the run
+  ones (each under its own point's id), and the sweep run again: it validates all ``N``
+  points, reads all ``N`` rows back and writes the ``N``-row ``results.parquet`` and
+  ``results.csv``. The figure is the driver's peak RSS over both runs (``ru_maxrss``
+  of the sweep's own process; its pool workers are apart), target < 500 MB;
+* ``budget``: ``latency-model budget scenarios/paper_2011.toml --min-baud`` end to end
+  (target < 3 s).
+
+Runs with 1 and 2 workers alternate, ``--repeat`` pairs; the speed-up is the median of the
+pairs' ratios. On a shared machine every wall time moves with the others' load; the CPU
+seconds (the sweep's process and its workers) are printed beside them. The scheduler may
+give one session's processes one share of the machine together (Linux autogroups), and
+then a second worker gets no more CPU than the first had alone when the machine is full:
+the load average at each run is printed; read speed-ups from an idle machine.
+
+``--tree DIR`` runs another checkout's ``latency_model`` (the before-numbers of a change).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -22,52 +48,120 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_2011.toml"
+SHIPPED = ROOT / "scenarios" / "sweep_baud_spr.toml"
+
+#: Runs the CLI in this process (``sys.argv[1:]``) and prints its own peak RSS [KiB] on stderr.
+DRIVER = """
+import resource, sys
+from latency_model.cli import main
+code = main(sys.argv[1:])
+print(f"MAXRSS_KIB {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}", file=sys.stderr)
+sys.exit(code)
+"""
 
 
-def sweep_once(n_points: int, duration_s: float, workers: int) -> float:
-    from latency_model.scenario import read_mapping
-    from latency_model.studies import sweep
+def _env(tree: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's Python keeps its compiled modules
+    return env
 
-    base = read_mapping(PAPER)
-    base["flap"] = {"enabled": False}
-    base["duration_s"] = duration_s
-    varied = sweep.sampled({"uart.baud": {"low": 240e3, "high": 1e6}, "rotor.rpm": {"low": 250.0, "high": 350.0}},
-                           n_points, "lhs", seed=1)
-    points = sweep.make_points(base, varied, seeds="derived", sweep_seed=1)
+
+def lhs_file(d: Path, n: int, duration_s: float) -> Path:
+    """A sweep file: ``n`` Latin-hypercube samples of baud and rotor speed, timing only."""
+    p = d / f"lhs_{n}.toml"
+    p.write_text(f'scenario = "{PAPER}"\nseed = 1\n[set]\nduration_s = {duration_s!r}\n"flap.enabled" = false\n'
+                 f'[sample]\nmethod = "lhs"\nn = {n}\nkeys = {{ "uart.baud" = {{ low = 240e3, high = 1e6 }}, '
+                 f'"rotor.rpm" = {{ low = 250.0, high = 350.0 }} }}\n')
+    return p
+
+
+def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str) -> tuple[float, float, int]:
+    """(wall [s], CPU of the process and its workers [s], the driver's peak RSS [KiB]) of one sweep."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", DRIVER, "-q", "sweep", str(sweep), "--out", str(out), "--workers",
+                        str(workers), *extra], capture_output=True, text=True, env=_env(tree), cwd=tree)
+    wall = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode != 0:
+        raise SystemExit(f"sweep failed ({p.returncode}):\n{p.stderr[-3000:]}")
+    rss = int(p.stderr.rsplit("MAXRSS_KIB", 1)[1].split()[0])
+    return wall, r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime, rss
+
+
+def speedup(label: str, tree: Path, sweep: Path, repeat: int) -> None:
+    ratios = []
+    for _ in range(repeat):
+        walls = {}
+        for w in (1, 2):
+            with tempfile.TemporaryDirectory() as d:
+                load = os.getloadavg()[0]
+                wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w)
+            walls[w] = wall
+            print(f"  {label:8s} {w} worker(s): {wall:7.2f} s wall, {cpu:7.2f} s CPU (load average {load:.1f})",
+                  flush=True)
+        ratios.append(walls[1] / walls[2])
+    print(f"{label:8s} speed-up with 2 workers: median {statistics.median(ratios):.2f} x "
+          f"[pairs {', '.join(f'{r:.2f}' for r in ratios)}]", flush=True)
+
+
+def memory(tree: Path, n: int, n_run: int, duration_s: float) -> None:
     with tempfile.TemporaryDirectory() as d:
-        t = time.perf_counter()
-        df, new, _ = sweep.run_sweep(base, points, Path(d) / "out", workers=workers)
-        wall = time.perf_counter() - t
-    assert new == n_points == len(df)
-    return wall
+        d = Path(d)
+        f, out = lhs_file(d, n, duration_s), d / "out"
+        wall1, _, rss1 = sweep_cli(tree, f, out, 2, "--max-points", str(n_run))
+        man = json.loads((out / "manifest.json").read_text())
+        done = sorted((out / "points").glob("*.json"))
+        recs = [json.loads(p.read_text()) for p in done]
+        have = {p.stem for p in done}
+        k = 0
+        for entry in man["points"]:
+            if entry["id"] in have:
+                continue
+            rec = dict(recs[k % len(recs)], id=entry["id"], index=entry["index"], overrides=entry["overrides"])
+            (out / "points" / f"{entry['id']}.json").write_text(json.dumps(rec))
+            k += 1
+        del man, recs
+        wall2, _, rss2 = sweep_cli(tree, f, out, 2)
+        rows = sum(1 for _ in open(out / "results.csv")) - 1
+        size = (out / "results.parquet").stat().st_size
+        shutil.rmtree(out)
+    print(f"memory   {n:,} points x {duration_s:g} s: ran {n_run:,} ({wall1:.0f} s), then {rows:,} rows into "
+          f"results ({wall2:.0f} s, Parquet {size / 1e6:.1f} MB); driver peak RSS {rss1 / 1024:.0f} MiB running, "
+          f"{rss2 / 1024:.0f} MiB validating all and writing the tables (target < 500 MB)", flush=True)
+
+
+def budget(tree: Path) -> None:
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "latency_model", "budget", str(PAPER), "--min-baud", "--json"],
+                       capture_output=True, text=True, env=_env(tree), cwd=tree)
+    cli = time.perf_counter() - t
+    assert p.returncode == 0, p.stderr
+    print(f"budget --min-baud (paper rig): {cli:.2f} s end to end (target < 3 s)")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--points", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=0.5)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", nargs="*", choices=["shipped", "lhs", "budget"], default=["shipped", "lhs", "budget"])
+    ap.add_argument("--memory", type=int, default=0, help="points of the memory figure (0: skip it)")
+    ap.add_argument("--run", type=int, default=2000, help="points the memory figure runs")
+    ap.add_argument("--tree", type=Path, default=ROOT)
     a = ap.parse_args()
-    walls = {}
-    for w in (1, 2):
-        walls[w] = sweep_once(a.points, a.duration, w)
-        print(f"sweep  {a.points} points x {a.duration:g} s simulated, {w} worker(s): {walls[w]:6.1f} s wall, "
-              f"{a.points / walls[w]:6.1f} points/s", flush=True)
-    print(f"speed-up with 2 workers: {walls[1] / walls[2]:.2f} x (target >= 1.8 x); "
-          f"sweep on 2 workers {walls[2]:.1f} s (target < 120 s)")
-    t = time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "latency_model", "budget", str(PAPER), "--min-baud", "--json"],
-                       capture_output=True, text=True)
-    cli = time.perf_counter() - t
-    assert p.returncode == 0, p.stderr
-    from latency_model.scenario import read_mapping
-    from latency_model.studies.budget.search import budget
-
-    t = time.perf_counter()
-    rep = budget(read_mapping(PAPER), ["min_baud", "min_achievable_baud"])
-    search = time.perf_counter() - t
-    print(f"budget --min-baud (paper rig): {cli:.2f} s end to end (target < 3 s), search {search:.2f} s in-process "
-          f"({rep.probes} probes); min baud {rep.limits['min_baud'].value:.1f}, min achievable "
-          f"{rep.limits['min_achievable_baud'].value:.1f}")
+    tree = a.tree.resolve()
+    print(f"tree {tree}; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.1f} at the start", flush=True)
+    if a.memory:
+        memory(tree, a.memory, a.run, a.duration)
+        return
+    with tempfile.TemporaryDirectory() as d:
+        if "shipped" in a.only:
+            speedup("shipped", tree, SHIPPED, a.repeat)
+        if "lhs" in a.only:
+            speedup(f"lhs{a.points}", tree, lhs_file(Path(d), a.points, a.duration), a.repeat)
+    if "budget" in a.only:
+        budget(tree)
 
 
 if __name__ == "__main__":

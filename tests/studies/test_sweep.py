@@ -205,3 +205,64 @@ def test_a_port_that_is_no_dask_scheduler_is_one_error_line(monkeypatch):
         srv.close()
     (msg,) = ei.value.messages
     assert "no Dask scheduler answered there" in msg and "\n" not in msg
+
+
+# -- at scale: lazy points, chunked workers, the same table ---------------------------------------
+def test_lazy_points_are_the_listed_points():
+    from latency_model.studies.sweep import points as P
+    from latency_model.studies.sweep.engine import PointSet, _fingerprint
+
+    base = {"name": "s", "duration_s": 0.3}
+    ranges = {"rotor.rpm": {"low": 250, "high": 350}, "c": {"values": [[1], {"a": 2}]}}
+    vary = {"uart.baud": [230400, 256000, 1e6], "clock.samples_per_rev": [16, 64]}
+    listed = sweep.combine(sweep.grid(vary), sweep.zipped({"x": [1, 2]}), sweep.sampled(ranges, 5, "lhs", seed=3))
+    lazy = P.Product(P.GridBlock(vary), P.ListBlock(sweep.zipped({"x": [1, 2]})), P.SampleBlock(ranges, 5, "lhs", 3))
+    assert len(lazy) == len(listed) == 60 and list(lazy) == listed and lazy[37] == listed[37]
+    for seeds in ("derived", "scenario"):
+        ps = PointSet(base, lazy, seeds=seeds, sweep_seed=7)
+        old = sweep.make_points(base, listed, seeds=seeds, sweep_seed=7)
+        assert list(ps) == old and ps[59] == old[59]
+        assert all(p.id == sweep.point_id(base, p.overrides) for p in ps)
+        # the store's fingerprint, hashed a piece at a time, is the canonical JSON's hash
+        text = sweep.points.canonical({"format": sweep.engine.STORE_FORMAT, "base": base, "points": [p.id for p in old]})
+        assert _fingerprint(base, ps.ids()) == __import__("hashlib").sha256(text.encode()).hexdigest()[:16]
+    with pytest.raises(ScenarioError, match="same configuration"):
+        PointSet(base, P.ListBlock([{"a": 1}, {"a": 1}]))
+
+
+def test_tidy_by_columns_is_the_table_of_the_rows():
+    base = {"n": 1}
+    pts = sweep.make_points(base, [{"a": i} for i in range(6)])
+    rows = {pts[0].id: {"triggers": 3, "hub_slack_s": 1e-5, "steady_fits": True, "x": [1, 2]},
+            pts[1].id: {"error": "no model"},
+            pts[3].id: {"triggers": 4, "hub_slack_s": None, "steady_fits": None, "x": "s"},
+            pts[5].id: {"triggers": 5, "hub_slack_s": -2e-6, "steady_fits": False}}
+    recs = [{"point": p.index, "point_id": p.id, **p.varied, "seed": p.overrides["seed"], **rows[p.id]}
+            for p in pts if p.id in rows]
+    ref = sweep.study._typed(pd.DataFrame(recs)[["point", "point_id", "a", "seed", "triggers", "hub_slack_s",
+                                                 "steady_fits", "x", "error"]])
+    got = sweep.tidy(pts, rows)
+    assert got.equals(ref) and list(got.dtypes) == list(ref.dtypes)
+    assert list(got["triggers"].isna()) == [False, True, False, False]
+
+
+def test_chunks_cover_the_points_in_order_and_end_small():
+    from latency_model.studies.sweep.engine import MAX_CHUNK, chunks
+
+    for n, w in ((1, 2), (84, 2), (1000, 2), (1000, 7)):
+        cs = list(chunks(iter(range(n)), n, w))
+        assert [x for c in cs for x in c] == list(range(n))
+        assert max(map(len, cs)) <= MAX_CHUNK and len(cs[-1]) == 1
+
+
+@pytest.mark.slow
+def test_one_and_two_workers_give_identical_tables(tmp_path):
+    spec = sweep.load_sweep(sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000, 460800]\n'
+                                                 '[sample]\nmethod = "lhs"\nn = 4\n'
+                                                 'keys = {"rotor.rpm" = {low = 250, high = 350}}\n'))
+    base, points = sweep.prepare(spec, duration_s=0.1)
+    one, n1, _ = sweep.run_sweep(base, points, tmp_path / "one", workers=1)
+    two, n2, _ = sweep.run_sweep(base, points, tmp_path / "two", workers=2)
+    assert n1 == n2 == 12 and list(one["point"]) == list(range(12))
+    pd.testing.assert_frame_equal(one, two)
+    assert (tmp_path / "one" / "results.csv").read_text() == (tmp_path / "two" / "results.csv").read_text()
