@@ -44,6 +44,12 @@ BEYOND_REL = 1e-4
 #: The longest a confirmation run just beyond a limit goes on to see a slow carry-over
 #: turn into an overrun [rev].
 MAX_CONFIRM_REVS = 400
+#: Half-width of the first bracket around the closed form's limit, relative. The closed
+#: form and the discrete-event model agree to well within it on the locked cycle (the
+#: tests hold them to 1e-6), so the first pair of probes brackets the limit and the
+#: bisection starts 2e-6 wide, not 2e-3 (about 9 probes fewer per continuous limit); a
+#: bracket that does not hold is widened 4x at a time, as far as the search range.
+FIRST_BRACKET_REL = 1e-6
 #: What ``blade_boards`` may be.
 BLADE_RULES = ("fixed", "replicate")
 
@@ -344,8 +350,9 @@ def binding_of(at: Probe | None, past: Probe | None) -> dict:
 
 
 def _bracket(fits, guess: float, lo: float, hi: float, *, increasing: bool) -> tuple[float, float]:
-    """A (feasible, infeasible) pair around ``guess``, widened until probes confirm it."""
-    step = 1e-3
+    """A (feasible, infeasible) pair around ``guess``, from :data:`FIRST_BRACKET_REL`
+    either side, widened until probes confirm it."""
+    step = FIRST_BRACKET_REL
     while True:
         up = min(guess * (1 + step), hi)
         down = max(guess * (1 - step), lo)
