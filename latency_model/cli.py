@@ -25,6 +25,7 @@ import warnings
 from dataclasses import asdict
 from importlib.util import find_spec
 
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from latency_model import arguments, costs, fileio
@@ -145,7 +146,9 @@ def main(argv: list[str] | None = None) -> int:
         0 on success, 2 on bad input (one line per problem on stderr), 130 on an
         interrupted sweep, 141 when stdout's reader went away.
     """
-    with warnings.catch_warnings():
+    # One BLAS thread: the tool's matrices are small, and on a shared or busy machine
+    # OpenBLAS's spinning threads made the loop study's SVDs ten times slower.
+    with warnings.catch_warnings(), threadpool_limits(limits=1, user_api="blas"):
         warnings.showwarning = _one_line_warning
         return _main(argv)
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from latency_model.control.des.attach import actuator_spec
 from latency_model.control.des.identify import free_decay, multiblade_decay, sweep_response
@@ -582,6 +583,30 @@ def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict
 
 
 def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
+    """Run the whole study for scenario ``scn``: :func:`_loop_study` with one BLAS thread
+    (the identification's SVDs are ten times slower with OpenBLAS's threads spinning on a
+    busy machine, and the study's results then do not depend on the thread count).
+
+    Parameters
+    ----------
+    scn : Scenario
+        The scenario, with a ``[control]`` section.
+    rtol : float
+        Relative width of the bisection bracket on the loop gain [-].
+    delay_result : RunResult, optional
+        The open-loop run whose delay fit the models use (default: run here).
+    inflow : bool
+        Also the dynamic-inflow comparison.
+
+    Returns
+    -------
+    LoopStudy
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _loop_study(scn, rtol=rtol, delay_result=delay_result, inflow=inflow)
+
+
+def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
     """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`).
 
     ``control.law = "individual"``: the blade mode against the models of :func:`data_systems`.
