@@ -41,7 +41,7 @@ from latency_model.scenario import apply_override, from_dict, load, read_mapping
 from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
-from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
+from latency_model.studies.faults import fault_table, format_fault_table, start_baseline, write_fault_table
 from latency_model.studies.loop import loop_study
 from latency_model.studies.sweep.table import own_configuration
 
@@ -416,14 +416,14 @@ def _faults(args, overrides, out: _Out) -> int:
                              "model's truth"])
     costs.check_work(scn, force=args.force)
     out.stage("load")
+    baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
     result = run_scenario(scn)
     out.stage("faulted run")
     rows = fault_table(result)
     table_rows = []
-    if not args.no_baseline:
-        base = run_scenario(resolve(scn, {"faults": []}))
+    if baseline is not None:
+        table_rows.append(baseline.result())
         out.stage("baseline run")
-        table_rows.append(delay_row(base.summary, {"run": "baseline"}))
     table_rows.append(delay_row(result.summary, {"run": "faulted"}))
     if args.json:
         out.result(json.dumps(clean_json([asdict(r) for r in rows]), indent=2))

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import csv
 import math
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -46,6 +47,9 @@ import numpy as np
 
 from latency_model.fileio import atomic_open, write_text
 from latency_model.physics.observer import STATUS
+from latency_model.results import delay_row
+from latency_model.results.run import run
+from latency_model.scenario import resolve
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
 VALID = 0
@@ -247,3 +251,41 @@ def write_fault_table(rows: list[FaultRow], out_dir) -> list:
                         for c in COLUMNS])
     md = write_text(out / "fault_table.md", format_fault_table(rows) + "\n")
     return [p, md]
+
+
+def baseline_row(scn) -> dict:
+    """The delay table's row of ``scn`` without its ``[[faults]]`` (the healthy run).
+
+    Parameters
+    ----------
+    scn : Scenario
+        The scenario with faults.
+
+    Returns
+    -------
+    dict
+        :func:`latency_model.results.delay_row` of the run without faults, ``run = "baseline"``.
+    """
+    return delay_row(run(resolve(scn, {"faults": []})).summary, {"run": "baseline"})
+
+
+def start_baseline(scn) -> Future:
+    """:func:`baseline_row` in a process of its own, started now: the healthy run goes on beside
+    the faulted one (the two are independent; on two cores the study takes the longer of the
+    two, not their sum). The row is the same as in this process (a run owns its generator).
+
+    Parameters
+    ----------
+    scn : Scenario
+        The scenario with faults.
+
+    Returns
+    -------
+    concurrent.futures.Future
+        Its ``result()`` is the row.
+    """
+    pool = ProcessPoolExecutor(max_workers=1)
+    try:
+        return pool.submit(baseline_row, scn)
+    finally:
+        pool.shutdown(wait=False)
