@@ -1,6 +1,6 @@
 """The studies' wall time as ratios to bare SimPy timeouts measured beside them (run on purpose; tests never time).
 
-    python benchmarks/bench_studies.py [--repeat 3] [--only loop faults budget tpp] [--tree DIR]
+    python benchmarks/bench_studies.py [--repeat 3] [--only loop faults budget tpp] [--tree DIR] [--against DIR]
 
 Each study is the whole command a user runs, in a fresh process (imports included):
 
@@ -19,7 +19,8 @@ The children may write ``__pycache__`` (a user's Python keeps compiled modules; 
 that stops it would add the compiling of every module to every start).
 
 ``--tree DIR`` runs the commands of another checkout of the project (its ``latency_model``
-on ``PYTHONPATH``): the before-numbers of a change, from the same script.
+on ``PYTHONPATH``); ``--against DIR`` runs another checkout's alternately with it, each run
+beside its own bare timeouts: the before- and after-numbers of a change, paired.
 """
 
 from __future__ import annotations
@@ -74,30 +75,42 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only", nargs="*", choices=sorted(STUDIES), default=["loop", "faults", "budget"])
     ap.add_argument("--tree", type=Path, default=ROOT, help="checkout whose latency_model runs (default: this one)")
+    ap.add_argument("--against", type=Path, default=None,
+                    help="another checkout, run alternately with --tree (each run beside its own bare timeouts)")
     a = ap.parse_args()
-    tree = a.tree.resolve()
-    env = {**os.environ, "PYTHONPATH": str(tree), "BENCH_CWD": str(tree)}
-    # A user's Python keeps compiled modules: compiling every module on every start is not the study's cost.
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    print(f"tree {tree}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs at the start")
+    trees = [t.resolve() for t in ([a.against] if a.against else []) + [a.tree]]
+    envs = {}
+    for tree in trees:
+        env = {**os.environ, "PYTHONPATH": str(tree), "BENCH_CWD": str(tree)}
+        # A user's Python keeps compiled modules: compiling every module on every start is not the study's cost.
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        envs[tree] = env
+    print(f"trees {', '.join(map(str, trees))}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
+          f"at the start")
     for name in a.only:
         args, out, target, kind = STUDIES[name]
-        ratios, cpu_ratios, walls = [], [], []
+        got = {t: ([], [], []) for t in trees}
         for _ in range(a.repeat):
-            bare_wall, bare_cpu, text = _timed([sys.executable, "-c", BARE], env)
-            bare = float(text.strip())
-            with tempfile.TemporaryDirectory() as d:
-                cmd = [sys.executable, "-m", "latency_model", "-q", *args] + (["--out", d] if out else [])
-                wall, cpu, _ = _timed(cmd, env)
-            ratios.append(wall / bare)
-            cpu_ratios.append(cpu / bare_cpu)
-            walls.append(wall)
-            print(f"  {name:7s} {wall:7.2f} s wall, {cpu:7.2f} s CPU; bare timeouts {bare:.3f} s "
-                  f"({bare_cpu:.2f} s CPU of their process): {wall / bare:.2f} x", flush=True)
+            for tree in trees:
+                env = envs[tree]
+                ratios, cpu_ratios, walls = got[tree]
+                bare_wall, bare_cpu, text = _timed([sys.executable, "-c", BARE], env)
+                bare = float(text.strip())
+                with tempfile.TemporaryDirectory() as d:
+                    cmd = [sys.executable, "-m", "latency_model", "-q", *args] + (["--out", d] if out else [])
+                    wall, cpu, _ = _timed(cmd, env)
+                ratios.append(wall / bare)
+                cpu_ratios.append(cpu / bare_cpu)
+                walls.append(wall)
+                print(f"  {name:7s} {tree.name:14s} {wall:7.2f} s wall, {cpu:7.2f} s CPU; bare timeouts {bare:.3f} s "
+                      f"({bare_cpu:.2f} s CPU of their process): {wall / bare:.2f} x "
+                      f"(load average {os.getloadavg()[0]:.1f})", flush=True)
         tgt = f"target <= {target:g} x" if kind == "ratio" else f"target < {target:g} s"
-        print(f"{name:7s} median {statistics.median(ratios):.2f} x bare [range {min(ratios):.2f}-{max(ratios):.2f}]"
-              f", CPU {statistics.median(cpu_ratios):.2f} x bare CPU; wall median {statistics.median(walls):.1f} s"
-              f" ({tgt})", flush=True)
+        for tree in trees:
+            ratios, cpu_ratios, walls = got[tree]
+            print(f"{name:7s} {tree.name:14s} median {statistics.median(ratios):.2f} x bare "
+                  f"[range {min(ratios):.2f}-{max(ratios):.2f}], CPU {statistics.median(cpu_ratios):.2f} x bare CPU; "
+                  f"wall median {statistics.median(walls):.1f} s ({tgt})", flush=True)
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 

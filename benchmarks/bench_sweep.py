@@ -55,7 +55,9 @@ DRIVER = """
 import resource, sys
 from latency_model.cli import main
 code = main(sys.argv[1:])
-print(f"MAXRSS_KIB {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}", file=sys.stderr)
+me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+print(f"MAXRSS_KIB {me.ru_maxrss} CPU_SELF {me.ru_utime + me.ru_stime} CPU_WORKERS {kids.ru_utime + kids.ru_stime}",
+      file=sys.stderr)
 sys.exit(code)
 """
 
@@ -76,7 +78,8 @@ def lhs_file(d: Path, n: int, duration_s: float) -> Path:
 
 
 def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str) -> tuple[float, float, int]:
-    """(wall [s], CPU of the process and its workers [s], the driver's peak RSS [KiB]) of one sweep."""
+    """(wall [s], CPU of the process and its workers [s], the driver's peak RSS [KiB]) of one sweep;
+    the driver's own CPU and its workers' [s] in :data:`LAST_CPU`."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     p = subprocess.run([sys.executable, "-c", DRIVER, "-q", "sweep", str(sweep), "--out", str(out), "--workers",
@@ -85,24 +88,34 @@ def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str) -> 
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if p.returncode != 0:
         raise SystemExit(f"sweep failed ({p.returncode}):\n{p.stderr[-3000:]}")
-    rss = int(p.stderr.rsplit("MAXRSS_KIB", 1)[1].split()[0])
+    tail = p.stderr.rsplit("MAXRSS_KIB", 1)[1].split()
+    rss = int(tail[0])
+    LAST_CPU[:] = [float(tail[2]), float(tail[4])]
     return wall, r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime, rss
 
 
+#: The driver's own CPU and its workers' of the last :func:`sweep_cli` [s].
+LAST_CPU: list = [0.0, 0.0]
+
+
 def speedup(label: str, tree: Path, sweep: Path, repeat: int) -> None:
-    ratios = []
+    """Paired runs with 1 and 2 workers: the wall speed-up, and the one the CPU seconds give
+    for two idle cores (1 worker's CPU over the driver's CPU plus half its 2 workers')."""
+    ratios, cpu_ratios = [], []
     for _ in range(repeat):
-        walls = {}
+        walls, cpus = {}, {}
         for w in (1, 2):
             with tempfile.TemporaryDirectory() as d:
                 load = os.getloadavg()[0]
                 wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w)
-            walls[w] = wall
-            print(f"  {label:8s} {w} worker(s): {wall:7.2f} s wall, {cpu:7.2f} s CPU (load average {load:.1f})",
-                  flush=True)
+            walls[w], cpus[w] = wall, list(LAST_CPU)
+            print(f"  {label:8s} {w} worker(s): {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s, "
+                  f"workers {LAST_CPU[1]:.2f} s; load average {load:.1f})", flush=True)
         ratios.append(walls[1] / walls[2])
-    print(f"{label:8s} speed-up with 2 workers: median {statistics.median(ratios):.2f} x "
-          f"[pairs {', '.join(f'{r:.2f}' for r in ratios)}]", flush=True)
+        cpu_ratios.append(sum(cpus[1]) / (cpus[2][0] + cpus[2][1] / 2))
+    print(f"{label:8s} speed-up with 2 workers: wall median {statistics.median(ratios):.2f} x "
+          f"[pairs {', '.join(f'{r:.2f}' for r in ratios)}]; on two idle cores from the CPU seconds "
+          f"{statistics.median(cpu_ratios):.2f} x [pairs {', '.join(f'{r:.2f}' for r in cpu_ratios)}]", flush=True)
 
 
 def memory(tree: Path, n: int, n_run: int, duration_s: float) -> None:
