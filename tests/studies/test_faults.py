@@ -124,3 +124,14 @@ def test_faults_without_faults_is_a_one_line_error(tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert "no [[faults]]" in err and "Traceback" not in err
+
+
+def test_the_baseline_in_its_own_process_is_the_baseline_here():
+    from latency_model.scenario import resolve
+    from latency_model.studies.faults import baseline_row, start_baseline
+
+    scn = resolve(ROOT / "scenarios" / "faults_dead_outboard.toml", {"faults.0.start_s": 0.3}, 0.6)
+    fut = start_baseline(scn)
+    here = baseline_row(scn)
+    there = fut.result(timeout=300)
+    assert there["run"] == "baseline" and json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)
