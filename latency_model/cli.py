@@ -25,6 +25,7 @@ import warnings
 from dataclasses import asdict
 from importlib.util import find_spec
 
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from latency_model import arguments, costs, fileio
@@ -44,7 +45,7 @@ from latency_model.scenario import apply_override, from_dict, load, read_mapping
 from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
-from latency_model.studies.faults import fault_table, format_fault_table, write_fault_table
+from latency_model.studies.faults import fault_table, format_fault_table, start_baseline, write_fault_table
 from latency_model.studies.frame_rate import check_applies, des_check, frame_rate_study, parse_rates
 from latency_model.studies.loop import loop_study
 from latency_model.studies.sweep.table import own_configuration
@@ -150,7 +151,9 @@ def main(argv: list[str] | None = None) -> int:
         0 on success, 2 on bad input (one line per problem on stderr), 130 on an
         interrupted sweep, 141 when stdout's reader went away.
     """
-    with warnings.catch_warnings():
+    # One BLAS thread: the tool's matrices are small, and on a shared or busy machine
+    # OpenBLAS's spinning threads made the loop study's SVDs ten times slower.
+    with warnings.catch_warnings(), threadpool_limits(limits=1, user_api="blas"):
         warnings.showwarning = _one_line_warning
         return _main(argv)
 
@@ -496,14 +499,14 @@ def _faults(args, overrides, out: _Out) -> int:
                              "model's truth"])
     costs.check_work(scn, force=args.force)
     out.stage("load")
+    baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
     result = run_scenario(scn)
     out.stage("faulted run")
     rows = fault_table(result)
     table_rows = []
-    if not args.no_baseline:
-        base = run_scenario(resolve(scn, {"faults": []}))
+    if baseline is not None:
+        table_rows.append(baseline.result())
         out.stage("baseline run")
-        table_rows.append(delay_row(base.summary, {"run": "baseline"}))
     table_rows.append(delay_row(result.summary, {"run": "faulted"}))
     if args.json:
         out.result(json.dumps(clean_json([asdict(r) for r in rows]), indent=2))
