@@ -751,7 +751,8 @@ class Scenario(_Section):
     name: str = Field("scenario", max_length=200, description="the scenario's name (printable characters)")
     description: str = Field("", max_length=10_000, description="free text about the scenario")
     duration_s: float = Field(30.0, ge=MIN_DURATION_S, le=3600,
-                              description="simulated time [s], 1 ms to 1 h; paper: ~30 s")
+                              description="simulated time [s], 1 ms to 1 h and at least the first frame "
+                                          "period; paper: ~30 s")
     seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")
     rotor: Rotor = Field(default_factory=Rotor)
     clock: Clock = Field(default_factory=Clock)
