@@ -1,4 +1,4 @@
-"""Writing a run's files: JSON without NaN, tables at full float64 precision, in chunks.
+"""Writing a run's files: JSON without NaN, tables at full float64 precision (Arrow: CSV and Parquet).
 
 Every file goes through :func:`latency_model.fileio.atomic_open`: a temporary file in the
 directory replaces the target, so a symbolic link planted there is never followed.
@@ -15,29 +15,39 @@ import numpy as np
 
 from latency_model.fileio import atomic_open, write_text
 
-#: Rows per CSV chunk and per Parquet row group when writing tables [-].
+#: Rows per Parquet row group and per CSV batch when writing tables [-].
 WRITE_CHUNK_ROWS = 65536
 
 
-def _write_table(df, out: Path, name: str) -> list[Path]:
-    """``<name>.csv`` (17 significant digits: float64 round-trips) and, with pyarrow
-    installed, ``<name>.parquet``; both written chunk by chunk (``df``: a
-    ``pandas.DataFrame``)."""
+def _arrow_table(table):
+    """The Arrow table of ``table`` (a :class:`~latency_model.records.ColumnTable` or a
+    ``pandas.DataFrame``), built once from its NumPy columns (no copy where Arrow can share
+    them), NaN as null (as ``pandas`` writes an empty CSV cell and a Parquet null)."""
+    import pyarrow as pa
+
+    return pa.table({str(k): pa.array(np.asarray(v), from_pandas=True) for k, v in table.items()})
+
+
+def _write_table(table, out: Path, name: str) -> list[Path]:
+    """``<name>.csv`` and ``<name>.parquet`` from one Arrow table (``table``: a
+    :class:`~latency_model.records.ColumnTable` or a ``pandas.DataFrame``; pandas is not needed).
+
+    The CSV holds every float64 in its shortest round-trip form (``pandas.read_csv`` reads
+    it back bit for bit), NaN as an empty cell, booleans as ``true``/``false``; the Parquet
+    file holds the columns as they are (float64, int, bool), NaN as null. Both are written
+    by Arrow in batches of :data:`WRITE_CHUNK_ROWS` rows, from the same Arrow table."""
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    at = _arrow_table(table)
+    written = []
     p = out / f"{name}.csv"
-    with atomic_open(p, "w", newline="") as f:
-        df.to_csv(f, index=False, float_format="%.17g", chunksize=WRITE_CHUNK_ROWS)
-    written = [p]
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:  # pragma: no cover - pyarrow is optional
-        return written
+    with atomic_open(p, "wb") as f:
+        pcsv.write_csv(at, f, pcsv.WriteOptions(batch_size=WRITE_CHUNK_ROWS, quoting_style="needed"))
+    written.append(p)
     p = out / f"{name}.parquet"
-    schema = pa.Schema.from_pandas(df.iloc[:0], preserve_index=False)
-    with atomic_open(p, "wb") as f, pq.ParquetWriter(f, schema) as w:
-        for i in range(0, max(len(df), 1), WRITE_CHUNK_ROWS):
-            w.write_table(pa.Table.from_pandas(df.iloc[i:i + WRITE_CHUNK_ROWS], schema=schema,
-                                               preserve_index=False))
+    with atomic_open(p, "wb") as f:
+        pq.write_table(at, f, row_group_size=WRITE_CHUNK_ROWS)
     written.append(p)
     return written
 

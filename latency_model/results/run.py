@@ -179,11 +179,11 @@ class RunResult:
         (physics runs), the equivalent model (``equivalent_model.{json,py,m}``) and the
         plots into ``out_dir``.
 
-        Times are written as full float64: the CSVs with 17 significant digits (read
-        them back exactly with ``pandas.read_csv``, which parses round-trip by default
-        from pandas 3),
-        the Parquet files as float64 columns. Both are written in row chunks, so a long
-        run's tables are not held a second time as text or Arrow buffers.
+        Times are written as full float64: the CSVs in each value's shortest round-trip
+        form (read them back exactly with ``pandas.read_csv``, which parses round-trip by
+        default from pandas 3), the Parquet files as float64 columns. Both are written by
+        Arrow from one Arrow table over the NumPy columns (pandas is not needed), in
+        batches of rows.
 
         Parameters
         ----------
@@ -201,9 +201,9 @@ class RunResult:
         out.mkdir(parents=True, exist_ok=True)
         written = []
         written.append(write_json(self.summary.as_dict(), out / "summary.json"))
-        for name, df in (("frames", self.frames), ("traces", self.traces)):
-            if df is not None:
-                written.extend(_write_table(df, out, name))
+        for name, table in (("frames", self.frame_table), ("traces", self.trace_table)):
+            if table is not None:
+                written.extend(_write_table(table, out, name))
         if self.delay is not None:
             models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
             written.extend(write_exports(models, out, recommended="continuous"))
