@@ -33,9 +33,90 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return Figure(figsize=(width_in, height_in), layout="constrained")
 
 
-def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
-    """Write ``fig`` to ``path`` as PNG at ``dpi`` [dots per inch] and return the path."""
+#: Fixed margins of a written figure [in]: room for tick labels and an axis label on the
+#: left and at the bottom, a title on top, a twin axis's labels on the right.
+_MARGIN_IN = {"left": 0.78, "bottom": 0.52, "top": 0.12, "title": 0.26, "suptitle": 0.3, "right": 0.15,
+              "twin": 0.62}
+#: Gap between panels [in]: bare, plus tick labels, an axis label and a title where an inner panel has them.
+_GAP_IN = {"bare": 0.12, "ticks": 0.24, "label": 0.2, "title": 0.26, "ylabels": 0.7}
 
+
+def _y_label_room(axes) -> float:
+    """Width the y tick labels and the y label of ``axes`` need beside their panels [in]:
+    about 0.6 em a character of the longest tick label line, 0.3 in for a label."""
+    chars, em_in = 0, 0.0
+    for ax in axes:
+        for t in ax.get_yticklabels():
+            for ln in t.get_text().splitlines():
+                if len(ln) > chars:
+                    chars, em_in = len(ln), t.get_fontsize() / 72.0
+    return 0.2 + 0.6 * em_in * chars + (0.3 if any(ax.get_ylabel() for ax in axes) else 0.0)
+
+
+def fixed_layout(fig: Figure) -> None:
+    """Replace the figure's constrained layout by fixed margins (``subplots_adjust``) from
+    what its panels show: tick labels, axis labels, titles, a suptitle, twin axes.
+
+    Constrained layout measures every text of the figure twice before the figure is drawn
+    (two thirds of a simple figure's drawing time); the fixed margins are computed from the
+    grid without drawing anything. Figures without a grid of subplots are left as they are."""
+    grid = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
+    if not grid:
+        return
+    gs = grid[0].get_subplotspec().get_gridspec()
+    nrows, ncols = gs.get_geometry()
+    main = [ax for ax in grid if ax.get_subplotspec().get_gridspec() is gs]
+    twins = [ax for ax in main if ax.yaxis.get_label_position() == "right" or ax.get_ylabel() == "" and
+             any(ax is not o and ax.get_subplotspec().get_geometry() == o.get_subplotspec().get_geometry()
+                 for o in main)]
+    panels = [ax for ax in main if ax not in twins]
+    w_in, h_in = fig.get_size_inches()
+    m = dict(_MARGIN_IN)
+    # Room for the y tick labels (named lanes can be long: ~0.6 em a character) and the y label.
+    left_col = [ax for ax in panels if ax.get_subplotspec().colspan.start == 0]
+    m["left"] = max(m["left"], _y_label_room(left_col))
+    top = m["top"] + (m["title"] if any(ax.get_title() for ax in panels
+                                         if ax.get_subplotspec().rowspan.start == 0) else 0.0)
+    if fig._suptitle is not None and fig._suptitle.get_text():
+        top += m["suptitle"]
+    right = max(m["twin"], _y_label_room(twins)) if twins else m["right"]
+    inner_rows = [ax for ax in panels if ax.get_subplotspec().rowspan.stop < nrows]
+    lower_rows = [ax for ax in panels if ax.get_subplotspec().rowspan.start > 0]
+    g = _GAP_IN
+    gap_v = g["bare"]
+    # Tick labels are hidden on shared inner panels only once drawn: sharex is what tells.
+    if any(ax.xaxis.get_label_text() or not ax.get_shared_x_axes().get_siblings(ax)[1:] for ax in inner_rows):
+        gap_v += g["ticks"] + (g["label"] if any(ax.get_xlabel() for ax in inner_rows) else 0.0)
+    if any(ax.get_title() for ax in lower_rows):
+        gap_v += g["title"]
+    right_cols = [ax for ax in panels if ax.get_subplotspec().colspan.start > 0]
+    shown = [ax for ax in right_cols if ax.get_ylabel() or not ax.get_shared_y_axes().get_siblings(ax)[1:]]
+    gap_h = max(g["ylabels"], _y_label_room(shown)) if shown else g["bare"] + g["ticks"]
+    ax_h = (h_in - top - m["bottom"] - (nrows - 1) * gap_v) / nrows
+    ax_w = (w_in - m["left"] - right - (ncols - 1) * gap_h) / ncols
+    if ax_h <= 0 or ax_w <= 0:  # too small a figure for fixed margins: keep its layout
+        return
+    # ``height_ratios`` scale the panels; the mean panel height sets the gap's fraction.
+    fig.set_layout_engine("none")  # a placeholder that keeps the engine off
+    gs.update(left=m["left"] / w_in, right=1 - right / w_in, bottom=m["bottom"] / h_in, top=1 - top / h_in,
+              hspace=gap_v / ax_h, wspace=gap_h / ax_w)
+    for ax in main:  # GridSpec.update moves only pyplot's figures' axes
+        ax.set_position(ax.get_subplotspec().get_position(fig))
+    if fig._suptitle is not None:
+        fig._suptitle.set_y(1 - 0.08 / h_in)
+        fig._suptitle.set_va("top")
+
+
+def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
+    """Write ``fig`` to ``path`` as PNG at ``dpi`` [dots per inch] and return the path.
+
+    A figure with constrained layout is written with fixed margins instead
+    (:func:`fixed_layout`): the same panels and texts, without measuring them first."""
+
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    if isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
+        fixed_layout(fig)
     p = Path(path)
     with atomic_open(p, "wb") as f:  # never through a symlink planted at the path
         fig.savefig(f, dpi=dpi, format="png")

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+import os
+import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -88,3 +90,63 @@ def write_json(obj, path: Path) -> Path:
         ``path``.
     """
     return write_text(path, json.dumps(clean_json(obj), indent=2, default=_json_default) + "\n")
+
+
+def _can_fork() -> bool:
+    """A second CPU and ``os.fork`` (POSIX), and not switched off by ``LATENCY_MODEL_SERIAL_WRITE``."""
+    return (hasattr(os, "fork") and (os.cpu_count() or 1) > 1
+            and not os.environ.get("LATENCY_MODEL_SERIAL_WRITE"))
+
+
+def write_in_parallel(background: list[Callable[[], list]], foreground: Callable[[], list]) -> list[Path]:
+    """Run each of ``background`` in a forked child process while ``foreground()`` runs here.
+
+    Each callable writes files and returns their paths. A child inherits the finished run
+    (nothing is pickled), writes its files, sends their paths back through a pipe and exits.
+    A child that fails (or a machine without ``fork`` or a second CPU) is replaced by running
+    its callable here, after ``foreground``, so that an error is raised as it would be
+    without the children. The files are the same either way.
+
+    Parameters
+    ----------
+    background : list of callable
+        Zero-argument callables, each returning the list of paths it wrote (the figures).
+    foreground : callable
+        Run in this process meanwhile (the tables); returns its paths.
+
+    Returns
+    -------
+    list of Path
+        ``foreground``'s paths, then each background callable's, in order.
+    """
+    children = []
+    if background and _can_fork():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        for job in background:
+            r, w = os.pipe()
+            pid = os.fork()
+            if pid == 0:  # the child: write, report the paths, leave without the parent's exit handlers
+                code = 1
+                try:
+                    os.close(r)
+                    paths = [str(p) for p in job()]
+                    os.write(w, json.dumps(paths).encode())
+                    code = 0
+                finally:
+                    os._exit(code)
+            os.close(w)
+            children.append((job, pid, r))
+    else:
+        children = [(job, None, None) for job in background]
+    written = list(foreground())
+    for job, pid, r in children:
+        paths = None
+        if pid is not None:
+            with os.fdopen(r, "rb") as f:
+                data = f.read()
+            _, status = os.waitpid(pid, 0)
+            if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+                paths = [Path(p) for p in json.loads(data)]
+        written.extend(job() if paths is None else paths)
+    return written

@@ -12,7 +12,7 @@ from latency_model import drawing
 from latency_model.delay.export import write_exports
 from latency_model.records import ColumnTable, frame_columns
 from latency_model.results.delay import analyze, plant_responses
-from latency_model.results.files import _write_table, write_json
+from latency_model.results.files import _write_table, write_in_parallel, write_json
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
 from latency_model.results.summary import DelaySummary, RunSummary
 from latency_model.results.timing import summarize
@@ -199,21 +199,28 @@ class RunResult:
         """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        written = []
-        written.append(write_json(self.summary.as_dict(), out / "summary.json"))
-        for name, table in (("frames", self.frame_table), ("traces", self.trace_table)):
-            if table is not None:
-                written.extend(_write_table(table, out, name))
-        if self.delay is not None:
-            models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
-            written.extend(write_exports(models, out, recommended="continuous"))
-        if plots and self.model is not None:
-            written.append(drawing.draw("timeline_png", self, path=out / "timeline.png"))
-            if self.trace_table is not None and not self.trace_table.empty:
-                written.extend(drawing.draw("physics_pngs", self, out_dir=out))
+
+        def files():
+            written = [write_json(self.summary.as_dict(), out / "summary.json")]
+            for name, table in (("frames", self.frame_table), ("traces", self.trace_table)):
+                if table is not None:
+                    written.extend(_write_table(table, out, name))
             if self.delay is not None:
-                written.extend(drawing.draw("delay_pngs", self, out_dir=out))
-        return written
+                models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
+                written.extend(write_exports(models, out, recommended="continuous"))
+            return written
+
+        figures = []
+        if plots and self.model is not None:
+            physics = self.trace_table is not None and not self.trace_table.empty
+            figures.append(lambda: [drawing.draw("timeline_png", self, path=out / "timeline.png")]
+                           + (drawing.draw("physics_pngs", self, out_dir=out) if physics else []))
+            if self.delay is not None:
+                figures.append(lambda: drawing.draw("delay_pngs", self, out_dir=out))
+        if len(figures) < 2:
+            return files() + [p for fig in figures for p in fig()]
+        # The delay figures (the costliest) in a child process, the tables and the other figures here.
+        return write_in_parallel(figures[1:], lambda: files() + figures[0]())
 
 
 

@@ -243,3 +243,33 @@ def test_result_plot_methods(physics_run):
     assert_units(physics_run.delay.plot())
     with pytest.raises(ValueError, match="allowed 'timeline'"):
         physics_run.plot("scope")
+
+
+def _inside_and_apart(fig):
+    """Every panel's drawn texts (tick labels, axis labels, title, legend) inside the figure, and none of
+    them over another panel's frame (twin axes share theirs)."""
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    page = fig.bbox
+    axes = fig.axes
+    for ax in axes:
+        b = ax.get_tightbbox(r)
+        assert page.x0 - 1 <= b.x0 and b.x1 <= page.x1 + 1 and page.y0 - 1 <= b.y0 and b.y1 <= page.y1 + 1, \
+            f"a text of {ax.get_title() or ax.get_ylabel()!r} outside the figure: {b} in {page}"
+        for other in axes:
+            if other is ax or other.get_position().bounds == ax.get_position().bounds:
+                continue
+            f = other.get_window_extent(r)
+            assert not (b.x0 < f.x1 - 1 and f.x0 < b.x1 - 1 and b.y0 < f.y1 - 1 and f.y0 < b.y1 - 1), \
+                f"a text of {ax.get_title() or ax.get_ylabel()!r} over the panel {other.get_title() or other.get_ylabel()!r}"
+
+
+@pytest.mark.parametrize("kind", ["timeline", "history", "correlation", "transient", "bode", "plant"])
+def test_written_figures_keep_their_texts_inside(physics_run, kind):
+    """The fixed margins a written figure gets in place of constrained layout hold every text."""
+    from latency_model.plots._figure import fixed_layout
+
+    fig = physics_run.plot(kind)
+    fixed_layout(fig)
+    _inside_and_apart(fig)

@@ -1,0 +1,41 @@
+"""Writing a run's files: the figures in forked children beside the tables, the same files as in order."""
+
+import os
+
+import pytest
+
+from latency_model.results import files
+from latency_model.results.files import write_in_parallel
+
+
+def _writer(path, text):
+    def job():
+        path.write_text(text + f" by {os.getpid()}")
+        return [path]
+    return job
+
+
+def _fails():
+    raise RuntimeError("this figure cannot be drawn")
+
+
+@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+def test_background_jobs_run_in_children_and_return_their_paths_in_order(tmp_path):
+    a, b, c = (tmp_path / n for n in ("a", "b", "c"))
+    written = write_in_parallel([_writer(b, "b"), _writer(c, "c")], _writer(a, "a"))
+    assert written == [a, b, c]
+    pids = {p.read_text().split(" by ")[1] for p in written}
+    assert str(os.getpid()) in pids and len(pids) == 3  # each background job in its own process
+
+
+def test_a_failing_child_job_raises_here(tmp_path):
+    """The child's failure is not lost: the job runs again here and raises its own error."""
+    with pytest.raises(RuntimeError, match="cannot be drawn"):
+        write_in_parallel([_fails], _writer(tmp_path / "a", "a"))
+    assert (tmp_path / "a").exists()  # the foreground finished first
+
+
+def test_serial_when_switched_off(tmp_path, monkeypatch):
+    monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
+    written = write_in_parallel([_writer(tmp_path / "b", "b")], _writer(tmp_path / "a", "a"))
+    assert {p.read_text().split(" by ")[1] for p in written} == {str(os.getpid())}
