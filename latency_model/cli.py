@@ -22,12 +22,13 @@ import os
 import sys
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import asdict
 from importlib.util import find_spec
 
 from tqdm import tqdm
 
-from latency_model import arguments, costs, fileio
+from latency_model import arguments, costs, fileio, progress
 from latency_model.errors import ScenarioError
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
@@ -77,6 +78,44 @@ class _Out:
 
     def restart(self) -> None:
         self._t = time.perf_counter()
+
+
+class _StepBar:
+    """The reporter of :mod:`latency_model.progress` on a terminal: one line on stderr saying what the
+    command is doing now, which step it is and the time so far (tqdm; gone when the command ends)."""
+
+    def __init__(self, command: str):
+        self.command = command
+        self._tqdm = None
+
+    def __call__(self, text: str, n: int = 1) -> None:
+        if self._tqdm is None:
+            # Every step shown (mininterval 0): a command has tens to hundreds of them, seconds apart.
+            self._tqdm = tqdm(total=None, initial=n, file=sys.stderr, leave=False, dynamic_ncols=True, mininterval=0,
+                              desc=f"{self.command}: {text}", bar_format="{desc} [step {n}, {elapsed}]")
+        else:
+            self._tqdm.set_description_str(f"{self.command}: {text}", refresh=False)
+            self._tqdm.update(n)
+
+    def close(self) -> None:
+        if self._tqdm is not None:
+            self._tqdm.close()
+            self._tqdm = None
+
+
+@contextmanager
+def _steps(out, command: str):
+    """Show the steps a command's studies and writers report (:mod:`latency_model.progress`) on stderr,
+    when it is a terminal and the command is not quiet."""
+    if out.quiet or not sys.stderr.isatty():
+        yield
+        return
+    bar = _StepBar(command)
+    try:
+        with progress.reporting(bar):
+            yield
+    finally:
+        bar.close()
 
 
 def _error(lines) -> int:
@@ -215,7 +254,8 @@ def _run(args, scn, out: _Out) -> int:
         out.result(format_summary(result.summary))
     if args.out is not None:
         out.restart()
-        written = _write_outputs(args.out, "run", lambda: result.write(args.out))
+        with _steps(out, "run --out"):
+            written = _write_outputs(args.out, "run", lambda: result.write(args.out))
         if isinstance(written, int):
             return written
         out.stage("write")
@@ -381,7 +421,8 @@ def _loop(args, overrides, out: _Out) -> int:
                      force=args.force)
     out.stage("load")
     try:
-        study = loop_study(scn, rtol=args.rtol, inflow=args.inflow)
+        with _steps(out, "loop"):
+            study = loop_study(scn, rtol=args.rtol, inflow=args.inflow)
     except ValueError as err:  # e.g. no stability limit, too short a free decay
         return _error([str(err)])
     out.stage("study")
@@ -389,7 +430,9 @@ def _loop(args, overrides, out: _Out) -> int:
         out.result(json.dumps(study.as_json(), indent=2))
     else:
         out.result(study.text())
-    written = _write_outputs(args.out, "loop", lambda: [study.write(args.out)] + loop_pngs(study, args.out))
+    with _steps(out, "loop"):
+        progress.step("writing loop.json and the figures")
+        written = _write_outputs(args.out, "loop", lambda: [study.write(args.out)] + loop_pngs(study, args.out))
     if isinstance(written, int):
         return written
     out.chatter(f"wrote {_wrote(written)}")
@@ -413,12 +456,16 @@ def _faults(args, overrides, out: _Out) -> int:
                              "model's truth"])
     costs.check_work(scn, force=args.force)
     out.stage("load")
-    result = run_scenario(scn)
+    with _steps(out, "faults"):
+        progress.step(f"the run with {len(scn.faults)} fault(s)")
+        result = run_scenario(scn)
     out.stage("faulted run")
     rows = fault_table(result)
     table_rows = []
     if not args.no_baseline:
-        base = run_scenario(resolve(scn, {"faults": []}))
+        with _steps(out, "faults"):
+            progress.step("the baseline run (no faults)")
+            base = run_scenario(resolve(scn, {"faults": []}))
         out.stage("baseline run")
         table_rows.append(delay_row(base.summary, {"run": "baseline"}))
     table_rows.append(delay_row(result.summary, {"run": "faulted"}))
@@ -447,7 +494,9 @@ def _faults(args, overrides, out: _Out) -> int:
         written.extend(fault_pngs(result, args.out))
         return written
 
-    written = _write_outputs(args.out, "faults", write)
+    with _steps(out, "faults"):
+        progress.step("writing the fault table, summary and figures")
+        written = _write_outputs(args.out, "faults", write)
     if isinstance(written, int):
         return written
     out.stage("write")
@@ -468,15 +517,18 @@ def _budget(args, overrides, out: _Out) -> int:
     if "min_baud" in which:
         which.append("min_achievable_baud")
     out.stage("load")
-    rep = budget(base, which, blade_boards=args.blade_boards)
+    with _steps(out, "budget"):
+        rep = budget(base, which, blade_boards=args.blade_boards)
     out.stage("search")
     if args.json:
         out.result(json.dumps(clean_json(rep.as_json()), indent=2))
     else:
         out.result(format_report(rep))
     if args.plot is not None:
-        written = _write_outputs(args.plot, "budget", lambda: budget_pngs(budget_figure_data(base, rep), args.plot),
-                                 flag="--plot")
+        with _steps(out, "budget"):
+            progress.step("the figures' maps and drawing")
+            written = _write_outputs(args.plot, "budget",
+                                     lambda: budget_pngs(budget_figure_data(base, rep), args.plot), flag="--plot")
         if isinstance(written, int):
             return written
         out.stage("plot")

@@ -152,3 +152,46 @@ def test_progress_bar_draws_simulated_seconds(monkeypatch):
     silent(1.0, 2.0)
     silent.close()
     assert silent.first is not None and quiet_buf.getvalue() == ""
+
+
+def test_run_out_loads_no_python_control(paper_path, tmp_path):
+    """Writing a run's files (tables, equivalent model, figures) needs no python-control."""
+    code = (f"from latency_model.cli import main\n"
+            f"assert main(['-q', 'run', {str(paper_path)!r}, '--duration', '3', '--out', {str(tmp_path)!r}]) == 0")
+    assert "control" not in loaded_after(code)
+    assert (tmp_path / "bode.png").exists() and (tmp_path / "equivalent_model.py").exists()
+
+
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_budget_shows_its_probes_on_a_terminal_unless_quiet(paper_path, monkeypatch, capsys, quiet):
+    err = _Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert cli.main([*(["-q"] if quiet else []), "budget", str(paper_path), "--max-rpm"]) == 0
+    shown = err.getvalue()
+    if quiet:
+        assert shown == ""
+    else:
+        assert "budget: probe rotor.rpm = " in shown and "[step " in shown
+
+
+def test_no_progress_when_stderr_is_not_a_terminal(paper_path, monkeypatch):
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert cli.main(["budget", str(paper_path), "--max-rpm"]) == 0
+    assert err.getvalue() == ""
+
+
+def test_run_out_says_what_it_writes(paper_path, tmp_path, monkeypatch):
+    err = _Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert cli.main(["run", str(paper_path), "--duration", "3", "--out", str(tmp_path)]) == 0
+    shown = err.getvalue()
+    for what in ("writing frames.csv and frames.parquet", "drawing timeline.png"):
+        assert f"run --out: {what}" in shown

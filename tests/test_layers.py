@@ -20,7 +20,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "latency_model"
 LAYERS = (
     ("pure data and arithmetic", (
         "_version", "errors", "strict", "fileio", "wire", "packets", "clock", "closed_form", "steady_state",
-        "limits", "bisection", "drawing", "dsp", "records", "rotor_speed", "sources", "scenario", "arguments", "costs",
+        "limits", "bisection", "drawing", "progress", "dsp", "records", "rotor_speed", "sources", "scenario",
+        "arguments", "costs",
         "faults.spec", "physics", "delay", "control.linear", "control.des.identify")),
     ("components (SimPy)", ("components", "faults.inject", "control.des.controller", "control.des.actuator")),
     ("the model", ("runner", "hardware", "faults.schedule", "faults", "control.des", "control")),

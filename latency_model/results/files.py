@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from latency_model.fileio import atomic_open, write_text
+from latency_model.progress import silence, step
 
 #: Rows per Parquet row group and per CSV batch when writing tables [-].
 WRITE_CHUNK_ROWS = 65536
@@ -41,6 +42,7 @@ def _write_table(table, out: Path, name: str) -> list[Path]:
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
 
+    step(f"writing {name}.csv and {name}.parquet")
     at = _arrow_table(table)
     written = []
     p = out / f"{name}.csv"
@@ -129,6 +131,7 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
             if pid == 0:  # the child: write, report the paths, leave without the parent's exit handlers
                 code = 1
                 try:
+                    silence()  # the parent shows the progress
                     os.close(r)
                     paths = [str(p) for p in job()]
                     os.write(w, json.dumps(paths).encode())
@@ -140,6 +143,8 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
     else:
         children = [(job, None, None) for job in background]
     written = list(foreground())
+    if any(pid is not None for _, pid, _ in children):
+        step("finishing the figures drawn beside")
     for job, pid, r in children:
         paths = None
         if pid is not None:

@@ -9,6 +9,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from latency_model import drawing
+from latency_model.progress import step
 from latency_model.delay.export import write_exports
 from latency_model.records import ColumnTable, frame_columns
 from latency_model.results.delay import analyze, plant_responses
@@ -201,22 +202,34 @@ class RunResult:
         out.mkdir(parents=True, exist_ok=True)
 
         def files():
+            step("writing summary.json")
             written = [write_json(self.summary.as_dict(), out / "summary.json")]
             for name, table in (("frames", self.frame_table), ("traces", self.trace_table)):
                 if table is not None:
                     written.extend(_write_table(table, out, name))
             if self.delay is not None:
+                step("writing the equivalent model")
                 models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
                 written.extend(write_exports(models, out, recommended="continuous"))
             return written
 
+        def timing_and_physics_figures():
+            step("drawing timeline.png")
+            written = [drawing.draw("timeline_png", self, path=out / "timeline.png")]
+            if self.trace_table is not None and not self.trace_table.empty:
+                step("drawing history.png, correlation.png, transient.png")
+                written.extend(drawing.draw("physics_pngs", self, out_dir=out))
+            return written
+
+        def delay_figures():
+            step("drawing bode.png, plant.png")
+            return drawing.draw("delay_pngs", self, out_dir=out)
+
         figures = []
         if plots and self.model is not None:
-            physics = self.trace_table is not None and not self.trace_table.empty
-            figures.append(lambda: [drawing.draw("timeline_png", self, path=out / "timeline.png")]
-                           + (drawing.draw("physics_pngs", self, out_dir=out) if physics else []))
+            figures.append(timing_and_physics_figures)
             if self.delay is not None:
-                figures.append(lambda: drawing.draw("delay_pngs", self, out_dir=out))
+                figures.append(delay_figures)
         if len(figures) < 2:
             return files() + [p for fig in figures for p in fig()]
         # The delay figures (the costliest) in a child process, the tables and the other figures here.

@@ -60,6 +60,7 @@ from latency_model.physics.accommodation import VALID
 from latency_model.physics.complementary import GAIN_PRESETS, settling_time_s
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.physics.inputs import make_signal
+from latency_model.progress import step
 from latency_model.results import clean_json
 from latency_model.results.run import run
 from latency_model.runner import Model
@@ -422,6 +423,7 @@ def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BU
         ti = c.test_input
         w0 = (ti.start_s + ti.duration_s if ti.kind == "chirp" else c.engage_s) + SETTLE_S
     s = resolve(scn, ov)
+    step(f"closed-loop run at gain {gain:.4g}")
     model = Model(s)
     model.run()
     blade = s.observer.blade - 1
@@ -595,6 +597,7 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
     c = scn.control
     tpp = c.law == "tpp"
     if delay_result is None:
+        step("open-loop run (the data system's delay)")
         delay_result = run(resolve(scn, {"control.enabled": False}))
     rep = delay_result.delay
     if rep is None:
@@ -761,6 +764,7 @@ def des_frequency_response(scn, gain: float, *, band_hz=SWEEP_BAND_HZ, amplitude
         if getattr(scn.inputs, name).kind != "none":
             ov[f"inputs.{name}"] = {"kind": "none"}
     s = resolve(scn, ov)
+    step(f"closed-loop frequency sweep at gain {gain:.4g}")
     model = Model(s)
     model.run()
     flap = model.flap

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from latency_model import limits as analytic
 from latency_model.bisection import bisect_geometric
 from latency_model.clock import sample_grid
+from latency_model.progress import step
 from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, from_dict
@@ -115,6 +116,8 @@ class Budget:
         key = (common, revs, tuple(sorted((k, repr(v)) for k, v in ov.items())))
         if key not in self._cache:
             self.probes += 1
+            step("probe " + ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                                      for k, v in overrides.items() if k != "boards") or "probe")
             self._cache[key] = run_probe(self.base_common if common else self.base, ov, revs=revs)
         return self._cache[key]
 
