@@ -27,7 +27,7 @@ def admits_bool(ann) -> bool:
 class StrictModel(BaseModel):
     """A pydantic model that is strict, finite and closed (module docstring)."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, strict=True,
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, strict=True, defer_build=True,
                               allow_inf_nan=False)
 
     @model_validator(mode="before")
