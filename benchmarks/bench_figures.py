@@ -25,6 +25,7 @@ path, its scenarios), so that before and after come from the same benchmark::
     python benchmarks/bench_figures.py --repeat 3 --json after.json
     python benchmarks/bench_figures.py --root /path/to/old/checkout --json before.json
     python benchmarks/bench_figures.py --table before.json after.json   # the Markdown table only
+    python benchmarks/bench_figures.py --compare /path/to/old/checkout  # both, runs alternating
 
 The Markdown table (printed at the end) is the one in ``docs/performance.md``. Run it on
 purpose (it is not a test).
@@ -117,20 +118,23 @@ def run_row(name: str, root: Path) -> tuple[float, float]:
         shutil.rmtree(out, ignore_errors=True)
 
 
-def measure(rows: list[str], root: Path, repeat: int) -> dict:
-    """Per row: the per-run wall and CPU ratios to the bare timeouts run just before each run."""
-    res = {k: {"wall": [], "cpu": [], "seconds": [], "bare_s": []} for k in rows}
+def measure(rows: list[str], roots: list[Path], repeat: int) -> list[dict]:
+    """Per root, per row: the per-run wall and CPU ratios to the bare timeouts run just before each run.
+    With several roots, their runs of a row alternate (each paired with its own bare timeouts), so that
+    a drift of the machine's speed over minutes falls on all of them alike."""
+    res = [{k: {"wall": [], "cpu": [], "seconds": [], "bare_s": []} for k in rows} for _ in roots]
     for i in range(repeat):
         for k in rows:
-            bw, bc = bare_timeouts()
-            w, c = run_row(k, root)
-            r = res[k]
-            r["wall"].append(w / bw)
-            r["cpu"].append(c / bc)
-            r["seconds"].append(w)
-            r["bare_s"].append(bw)
-            print(f"  [{i + 1}/{repeat}] {k:9s} {w:8.2f} s  bare {bw:.2f} s  ratio {w / bw:6.2f}"
-                  f"  (CPU {c / bc:6.2f})", file=sys.stderr, flush=True)
+            for j, root in enumerate(roots):
+                bw, bc = bare_timeouts()
+                w, c = run_row(k, root)
+                r = res[j][k]
+                r["wall"].append(w / bw)
+                r["cpu"].append(c / bc)
+                r["seconds"].append(w)
+                r["bare_s"].append(bw)
+                print(f"  [{i + 1}/{repeat}] {k:9s} {root.name:12s} {w:8.2f} s  bare {bw:.2f} s  ratio {w / bw:6.2f}"
+                      f"  (CPU {c / bc:6.2f})", file=sys.stderr, flush=True)
     return res
 
 
@@ -158,6 +162,8 @@ def table(results: list[tuple[str, dict]]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", type=Path, default=ROOT, help="the checkout to benchmark (default: this one)")
+    ap.add_argument("--compare", type=Path, default=None, metavar="DIR",
+                    help="another checkout measured in the same run, its runs alternating with --root's")
     ap.add_argument("--repeat", type=int, default=3, help="paired runs per row (the median is the figure)")
     ap.add_argument("--rows", nargs="+", choices=list(ROWS), default=None, help="the rows to run")
     ap.add_argument("--all", action="store_true", help="every row, the four-blade TPP loop too")
@@ -170,15 +176,16 @@ def main() -> None:
         print(table([(p.stem, json.loads(p.read_text())["rows"]) for p in args.table]))
         return
     rows = list(ROWS) if args.all else (args.rows or DEFAULT_ROWS)
-    root = args.root.resolve()
-    print(f"benchmarking {root} ({os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}), "
-          f"{args.repeat} paired runs per row", file=sys.stderr)
-    res = measure(rows, root, args.repeat)
+    roots = [p.resolve() for p in ([args.compare] if args.compare else []) + [args.root]]
+    print(f"benchmarking {', '.join(map(str, roots))} ({os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.2f}), {args.repeat} paired runs per row", file=sys.stderr)
+    res = measure(rows, roots, args.repeat)
     label = args.label or (args.json.stem if args.json else "ratio")
+    labels = [f"{args.compare.name} (before)", f"{label} (after)"] if args.compare else [label]
     if args.json:
-        args.json.write_text(json.dumps({"root": str(root), "repeat": args.repeat, "load": os.getloadavg(),
-                                         "rows": res}, indent=1))
-    print(table([(label, res)]))
+        args.json.write_text(json.dumps({"roots": [str(r) for r in roots], "labels": labels, "repeat": args.repeat,
+                                         "load": os.getloadavg(), "rows": res[-1], "all": res}, indent=1))
+    print(table(list(zip(labels, res))))
 
 
 if __name__ == "__main__":
