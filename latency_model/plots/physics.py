@@ -39,9 +39,9 @@ def history_figure(result):
         Panels: pitch input [deg] (and pitch rate [deg/s]), flap [deg], acceleration [g]
         (when the traces have an accelerometer), against time [s].
     """
-    tr = result.traces
+    tr = result.trace_table  # the NumPy columns: no pandas needed to draw
     m = result.model
-    t = tr["t_sample_s"].to_numpy()
+    t = np.asarray(tr["t_sample_s"])
     acc = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
     fig = new_figure(11, 7.5 if acc else 5.5)
     axs = fig.subplots(3 if acc else 2, 1, sharex=True)
@@ -104,11 +104,11 @@ def correlation_figure(result):
     matplotlib.figure.Figure
         Four panels, angles in [deg], rates in [deg/s], accelerations in [deg/s²].
     """
-    tr = result.traces
+    tr = result.trace_table
     s = result.summary
     est = s.physics.estimate
     scn = result.model.scenario
-    t = tr["t_sample_s"].to_numpy()
+    t = np.asarray(tr["t_sample_s"])
     after = tr[t >= t[0] + (est["transient_s"] or 0.0)]
     # Mathtext, not combining characters: a hat over a dot renders as one glyph in no font.
     panels = [
@@ -157,8 +157,8 @@ def transient_figure(result, span_s: float = 0.6):
     matplotlib.figure.Figure
         Flap [deg] and the held estimate against time [s], the transient's end marked.
     """
-    tr = result.traces
-    t = tr["t_sample_s"].to_numpy()
+    tr = result.trace_table
+    t = np.asarray(tr["t_sample_s"])
     sel = t <= t[0] + span_s
     fig = new_figure(9, 4)
     ax = fig.add_subplot()

@@ -47,15 +47,16 @@ def pick_frame(result, frame: int | None = None) -> int:
     -------
     int
     """
-    df = result.frames
+    fr = result.frame_table  # the NumPy columns: no pandas needed to draw
+    frames = np.asarray(fr["frame"])
     if frame is not None:
-        if frame not in set(df["frame"]):
-            raise ValueError(f"frame = {frame}: allowed 0 to {len(df) - 1}")
+        if frame not in set(frames.tolist()):
+            raise ValueError(f"frame = {frame}: allowed 0 to {len(frames) - 1}")
         return int(frame)
-    ok = df[~df["skipped"] & df["host_frame_s"].notna()]
-    if ok.empty:
-        return int(df["frame"].iloc[0]) if len(df) else 0
-    return int(ok["frame"].iloc[min(1, len(ok) - 1)])
+    ok = np.flatnonzero(~np.asarray(fr["skipped"]) & ~np.isnan(fr["host_frame_s"]))
+    if ok.size == 0:
+        return int(frames[0]) if len(frames) else 0
+    return int(frames[ok[min(1, ok.size - 1)]])
 
 
 def _stagger(xs_frac) -> list[int]:
@@ -95,12 +96,13 @@ def timeline_figure(result, frame: int | None = None):
     scn = model.scenario
     boards = [b.name for b in scn.boards]
     f = pick_frame(result, frame)
-    frames = result.frames.set_index("frame")
-    row = frames.loc[f]
+    fr = result.frame_table
+    k = int(np.flatnonzero(np.asarray(fr["frame"]) == f)[0])
+    row = {c: v[k] for c, v in fr.items()}  # frame f's row, column by column
     t0 = float(row["trigger_s"])
-    later = frames[frames["trigger_s"] > t0]
-    t_next = float(later["trigger_s"].iloc[0]) if len(later) else t0 + scn.nominal_frame_period_s
-    next_skipped = bool(later["skipped"].iloc[0]) if len(later) else False
+    later = np.flatnonzero(np.asarray(fr["trigger_s"]) > t0)
+    t_next = float(fr["trigger_s"][later[0]]) if len(later) else t0 + scn.nominal_frame_period_s
+    next_skipped = bool(fr["skipped"][later[0]]) if len(later) else False
     period_s = t_next - t0
     txs = {link.name: (link, _frame_transmissions(model, link, f)) for link in (model.slipring, model.databus)}
 
@@ -126,8 +128,8 @@ def timeline_figure(result, frame: int | None = None):
             ax.text(xs[0], y - 0.34 if below else y + 0.34, f"{label} ({len(tx.data)} B)",
                     fontsize=7.5, va="top" if below else "bottom")
     for j, name in enumerate(["hub"] + boards):
-        cols = [c for c in result.frames.columns if c.startswith(f"adc_{name}_") and c.endswith("_s")]
-        inst = (row[cols].to_numpy(dtype=float) - t0) * 1e6
+        cols = [c for c in fr.columns if c.startswith(f"adc_{name}_") and c.endswith("_s")]
+        inst = (np.array([row[c] for c in cols], dtype=float) - t0) * 1e6
         inst = inst[np.isfinite(inst)]
         if inst.size:
             y = -0.62 - 0.1 * j

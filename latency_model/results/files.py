@@ -22,13 +22,32 @@ from latency_model.progress import silence, step
 WRITE_CHUNK_ROWS = 65536
 
 
-def _arrow_table(table):
-    """The Arrow table of ``table`` (a :class:`~latency_model.records.ColumnTable` or a
-    ``pandas.DataFrame``), built once from its NumPy columns (no copy where Arrow can share
-    them), NaN as null (as ``pandas`` writes an empty CSV cell and a Parquet null)."""
+def _arrow_column(values):
+    """One NumPy column as an Arrow array over the same memory (NaN as null), built from its
+    buffers: ``pyarrow.array`` would import pandas to check the type of its argument (0.3 s)."""
     import pyarrow as pa
 
-    return pa.table({str(k): pa.array(np.asarray(v), from_pandas=True) for k, v in table.items()})
+    v = np.ascontiguousarray(values)
+    if v.dtype.kind not in "biuf":  # text, objects: Arrow's own conversion
+        return pa.array(v, from_pandas=True)
+    if v.dtype == bool:  # Arrow's booleans are bits
+        return pa.Array.from_buffers(pa.bool_(), len(v), [None, pa.py_buffer(np.packbits(v, bitorder="little"))])
+    validity, nulls = None, 0
+    if v.dtype.kind == "f":
+        missing = np.isnan(v)
+        nulls = int(missing.sum())
+        if nulls:
+            validity = pa.py_buffer(np.packbits(~missing, bitorder="little"))
+    return pa.Array.from_buffers(pa.from_numpy_dtype(v.dtype), len(v), [validity, pa.py_buffer(v)], null_count=nulls)
+
+
+def _arrow_table(table):
+    """The Arrow table of ``table`` (a :class:`~latency_model.records.ColumnTable` or a
+    ``pandas.DataFrame``), built once from its NumPy columns (no copy of a numeric column),
+    NaN as null (as ``pandas`` writes an empty CSV cell and a Parquet null)."""
+    import pyarrow as pa
+
+    return pa.table({str(k): _arrow_column(v) for k, v in table.items()})
 
 
 def _write_table(table, out: Path, name: str) -> list[Path]:
