@@ -173,15 +173,19 @@ def main() -> None:
                     help="print the Markdown table of saved results side by side and stop")
     args = ap.parse_args()
     if args.table:
-        print(table([(p.stem, json.loads(p.read_text())["rows"]) for p in args.table]))
+        cols = []
+        for p in args.table:
+            saved = json.loads(p.read_text())
+            cols += list(zip(saved["labels"], saved["all"])) if "all" in saved else [(p.stem, saved["rows"])]
+        print(table(cols))
         return
     rows = list(ROWS) if args.all else (args.rows or DEFAULT_ROWS)
     roots = [p.resolve() for p in ([args.compare] if args.compare else []) + [args.root]]
     print(f"benchmarking {', '.join(map(str, roots))} ({os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f}), {args.repeat} paired runs per row", file=sys.stderr)
     res = measure(rows, roots, args.repeat)
-    label = args.label or (args.json.stem if args.json else "ratio")
-    labels = [f"{args.compare.name} (before)", f"{label} (after)"] if args.compare else [label]
+    label = args.label or ("after" if args.compare else args.json.stem if args.json else "ratio")
+    labels = ["before", label] if args.compare else [label]
     if args.json:
         args.json.write_text(json.dumps({"roots": [str(r) for r in roots], "labels": labels, "repeat": args.repeat,
                                          "load": os.getloadavg(), "rows": res[-1], "all": res}, indent=1))
