@@ -59,13 +59,16 @@ def fixed_layout(fig: Figure) -> None:
 
     Constrained layout measures every text of the figure twice before the figure is drawn
     (two thirds of a simple figure's drawing time); the fixed margins are computed from the
-    grid without drawing anything. Figures without a grid of subplots are left as they are."""
+    grid without drawing anything. A figure with axes outside its one grid of subplots (a
+    colorbar, an inset, a nested grid) keeps its constrained layout."""
     grid = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
-    if not grid:
+    if not grid or len(grid) < len(fig.axes):  # a colorbar, an inset: the layout engine places them
         return
     gs = grid[0].get_subplotspec().get_gridspec()
     nrows, ncols = gs.get_geometry()
     main = [ax for ax in grid if ax.get_subplotspec().get_gridspec() is gs]
+    if len(main) < len(grid):  # nested grids: likewise
+        return
     twins = [ax for ax in main if ax.yaxis.get_label_position() == "right" or ax.get_ylabel() == "" and
              any(ax is not o and ax.get_subplotspec().get_geometry() == o.get_subplotspec().get_geometry()
                  for o in main)]

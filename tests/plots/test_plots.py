@@ -273,3 +273,20 @@ def test_written_figures_keep_their_texts_inside(physics_run, kind):
     fig = physics_run.plot(kind)
     fixed_layout(fig)
     _inside_and_apart(fig)
+
+
+def test_a_figure_with_a_colorbar_keeps_its_layout(tmp_path):
+    """A colorbar is placed by the layout engine: such a figure is written with constrained layout, the
+    colorbar beside its panel, not over it."""
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    from latency_model.plots._figure import new_figure, write_png
+
+    fig = new_figure(8.0, 5.0)
+    ax = fig.add_subplot()
+    ax.set_xlabel("baud [kbit/s]")
+    ax.set_ylabel("samples per rev [-]")
+    fig.colorbar(ax.pcolormesh(np.arange(16.0).reshape(4, 4)), ax=ax, label="slack [us]")
+    write_png(fig, tmp_path / "f.png")
+    assert isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
+    _inside_and_apart(fig)
