@@ -9,8 +9,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from latency_model import drawing
-from latency_model.progress import step
 from latency_model.delay.export import write_exports
+from latency_model.progress import step
 from latency_model.records import ColumnTable, frame_columns
 from latency_model.results.delay import analyze, plant_responses
 from latency_model.results.files import _write_table, write_in_parallel, write_json

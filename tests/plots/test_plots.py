@@ -261,8 +261,9 @@ def _inside_and_apart(fig):
             if other is ax or other.get_position().bounds == ax.get_position().bounds:
                 continue
             f = other.get_window_extent(r)
+            name, over = ax.get_title() or ax.get_ylabel(), other.get_title() or other.get_ylabel()
             assert not (b.x0 < f.x1 - 1 and f.x0 < b.x1 - 1 and b.y0 < f.y1 - 1 and f.y0 < b.y1 - 1), \
-                f"a text of {ax.get_title() or ax.get_ylabel()!r} over the panel {other.get_title() or other.get_ylabel()!r}"
+                f"a text of {name!r} over the panel {over!r}"
 
 
 @pytest.mark.parametrize("kind", ["timeline", "history", "correlation", "transient", "bode", "plant"])
