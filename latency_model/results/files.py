@@ -161,7 +161,14 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
             children.append((job, pid, r))
     else:
         children = [(job, None, None) for job in background]
-    written = list(foreground())
+    try:
+        written = list(foreground())
+    except BaseException:  # no child left behind: let each finish its files (atomic), then raise
+        for _, pid, r in children:
+            if pid is not None:
+                os.close(r)
+                os.waitpid(pid, 0)
+        raise
     if any(pid is not None for _, pid, _ in children):
         step("finishing the figures drawn beside")
     for job, pid, r in children:

@@ -39,3 +39,13 @@ def test_serial_when_switched_off(tmp_path, monkeypatch):
     monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
     written = write_in_parallel([_writer(tmp_path / "b", "b")], _writer(tmp_path / "a", "a"))
     assert {p.read_text().split(" by ")[1] for p in written} == {str(os.getpid())}
+
+
+@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+def test_a_failing_foreground_waits_for_its_children(tmp_path):
+    """When the tables fail, the figures' children still finish (no half-written file, no zombie)."""
+    with pytest.raises(RuntimeError, match="cannot be drawn"):
+        write_in_parallel([_writer(tmp_path / "b", "b")], _fails)
+    assert (tmp_path / "b").read_text().startswith("b by ")
+    with pytest.raises(ChildProcessError):
+        os.waitpid(-1, os.WNOHANG)  # every child reaped
