@@ -10,9 +10,10 @@ from threadpoolctl import threadpool_limits
 
 from latency_model import drawing
 from latency_model.delay.export import write_exports
+from latency_model.progress import step
 from latency_model.records import ColumnTable, frame_columns
 from latency_model.results.delay import analyze, plant_responses
-from latency_model.results.files import _write_table, write_json
+from latency_model.results.files import _write_table, write_in_parallel, write_json
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
 from latency_model.results.summary import DelaySummary, RunSummary
 from latency_model.results.timing import summarize
@@ -179,11 +180,11 @@ class RunResult:
         (physics runs), the equivalent model (``equivalent_model.{json,py,m}``) and the
         plots into ``out_dir``.
 
-        Times are written as full float64: the CSVs with 17 significant digits (read
-        them back exactly with ``pandas.read_csv``, which parses round-trip by default
-        from pandas 3),
-        the Parquet files as float64 columns. Both are written in row chunks, so a long
-        run's tables are not held a second time as text or Arrow buffers.
+        Times are written as full float64: the CSVs in each value's shortest round-trip
+        form (read them back exactly with ``pandas.read_csv``, which parses round-trip by
+        default from pandas 3), the Parquet files as float64 columns. Both are written by
+        Arrow from one Arrow table over the NumPy columns (pandas is not needed), in
+        batches of rows.
 
         Parameters
         ----------
@@ -199,21 +200,40 @@ class RunResult:
         """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        written = []
-        written.append(write_json(self.summary.as_dict(), out / "summary.json"))
-        for name, df in (("frames", self.frames), ("traces", self.traces)):
-            if df is not None:
-                written.extend(_write_table(df, out, name))
-        if self.delay is not None:
-            models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
-            written.extend(write_exports(models, out, recommended="continuous"))
-        if plots and self.model is not None:
-            written.append(drawing.draw("timeline_png", self, path=out / "timeline.png"))
-            if self.trace_table is not None and not self.trace_table.empty:
-                written.extend(drawing.draw("physics_pngs", self, out_dir=out))
+
+        def files():
+            step("writing summary.json")
+            written = [write_json(self.summary.as_dict(), out / "summary.json")]
+            for name, table in (("frames", self.frame_table), ("traces", self.trace_table)):
+                if table is not None:
+                    written.extend(_write_table(table, out, name))
             if self.delay is not None:
-                written.extend(drawing.draw("delay_pngs", self, out_dir=out))
-        return written
+                step("writing the equivalent model")
+                models = self.delay.recommended.equivalent_models(self.delay.rev_hz)
+                written.extend(write_exports(models, out, recommended="continuous"))
+            return written
+
+        def timing_and_physics_figures():
+            step("drawing timeline.png")
+            written = [drawing.draw("timeline_png", self, path=out / "timeline.png")]
+            if self.trace_table is not None and not self.trace_table.empty:
+                step("drawing history.png, correlation.png, transient.png")
+                written.extend(drawing.draw("physics_pngs", self, out_dir=out))
+            return written
+
+        def delay_figures():
+            step("drawing bode.png, plant.png")
+            return drawing.draw("delay_pngs", self, out_dir=out)
+
+        figures = []
+        if plots and self.model is not None:
+            figures.append(timing_and_physics_figures)
+            if self.delay is not None:
+                figures.append(delay_figures)
+        if len(figures) < 2:
+            return files() + [p for fig in figures for p in fig()]
+        # The delay figures (the costliest) in a child process, the tables and the other figures here.
+        return write_in_parallel(figures[1:], lambda: files() + figures[0]())
 
 
 

@@ -284,3 +284,51 @@ def test_multiblade_legend_is_outside_every_axes():
     (legend,) = fig.legends
     box = legend.get_window_extent(r)
     assert all(not box.overlaps(ax.get_window_extent(r)) for ax in fig.axes)
+
+
+def _inside_and_apart(fig):
+    """Every panel's drawn texts (tick labels, axis labels, title, legend) inside the figure, and none of
+    them over another panel's frame (twin axes share theirs)."""
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    page = fig.bbox
+    axes = fig.axes
+    for ax in axes:
+        b = ax.get_tightbbox(r)
+        assert page.x0 - 1 <= b.x0 and b.x1 <= page.x1 + 1 and page.y0 - 1 <= b.y0 and b.y1 <= page.y1 + 1, \
+            f"a text of {ax.get_title() or ax.get_ylabel()!r} outside the figure: {b} in {page}"
+        for other in axes:
+            if other is ax or other.get_position().bounds == ax.get_position().bounds:
+                continue
+            f = other.get_window_extent(r)
+            name, over = ax.get_title() or ax.get_ylabel(), other.get_title() or other.get_ylabel()
+            assert not (b.x0 < f.x1 - 1 and f.x0 < b.x1 - 1 and b.y0 < f.y1 - 1 and f.y0 < b.y1 - 1), \
+                f"a text of {name!r} over the panel {over!r}"
+
+
+@pytest.mark.parametrize("kind", ["timeline", "history", "correlation", "transient", "bode", "plant"])
+def test_written_figures_keep_their_texts_inside(physics_run, kind):
+    """The fixed margins a written figure gets in place of constrained layout hold every text."""
+    from latency_model.plots._figure import fixed_layout
+
+    fig = physics_run.plot(kind)
+    fixed_layout(fig)
+    _inside_and_apart(fig)
+
+
+def test_a_figure_with_a_colorbar_keeps_its_layout(tmp_path):
+    """A colorbar is placed by the layout engine: such a figure is written with constrained layout, the
+    colorbar beside its panel, not over it."""
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    from latency_model.plots._figure import new_figure, write_png
+
+    fig = new_figure(8.0, 5.0)
+    ax = fig.add_subplot()
+    ax.set_xlabel("baud [kbit/s]")
+    ax.set_ylabel("samples per rev [-]")
+    fig.colorbar(ax.pcolormesh(np.arange(16.0).reshape(4, 4)), ax=ax, label="slack [us]")
+    write_png(fig, tmp_path / "f.png")
+    assert isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
+    _inside_and_apart(fig)
