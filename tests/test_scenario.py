@@ -1,9 +1,9 @@
 """Scenario validation and the command line, as a user meets them."""
 
 import json
-import tomllib
 import subprocess
 import sys
+import tomllib
 
 import pytest
 

@@ -1,6 +1,7 @@
 """Writing a run's files: the figures in forked children beside the tables, the same files as in order."""
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -41,11 +42,20 @@ def test_serial_when_switched_off(tmp_path, monkeypatch):
     assert {p.read_text().split(" by ")[1] for p in written} == {str(os.getpid())}
 
 
-@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+def _children() -> set[int]:
+    """This process's child processes, zombies included (Linux: /proc/self/task/*/children)."""
+    out = set()
+    for f in Path("/proc/self/task").glob("*/children"):
+        out |= {int(p) for p in f.read_text().split()}
+    return out
+
+
+@pytest.mark.skipif(not files._can_fork() or not Path("/proc/self/task").exists(),
+                    reason="needs fork, a second CPU and /proc")
 def test_a_failing_foreground_waits_for_its_children(tmp_path):
     """When the tables fail, the figures' children still finish (no half-written file, no zombie)."""
+    before = _children()  # other tests' processes (a pool, a kernel) may live on in this worker
     with pytest.raises(RuntimeError, match="cannot be drawn"):
         write_in_parallel([_writer(tmp_path / "b", "b")], _fails)
     assert (tmp_path / "b").read_text().startswith("b by ")
-    with pytest.raises(ChildProcessError):
-        os.waitpid(-1, os.WNOHANG)  # every child reaped
+    assert _children() <= before  # every child of the write reaped
