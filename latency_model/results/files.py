@@ -66,7 +66,8 @@ def _write_table(table, out: Path, name: str) -> list[Path]:
     written = []
     p = out / f"{name}.csv"
     with atomic_open(p, "wb") as f:
-        pcsv.write_csv(at, f, pcsv.WriteOptions(batch_size=WRITE_CHUNK_ROWS, quoting_style="needed"))
+        pcsv.write_csv(at, f, pcsv.WriteOptions(batch_size=WRITE_CHUNK_ROWS, quoting_style="needed",
+                                                  quoting_header="none"))  # names are identifiers
     written.append(p)
     p = out / f"{name}.parquet"
     with atomic_open(p, "wb") as f:
