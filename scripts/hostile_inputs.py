@@ -265,6 +265,30 @@ def cases(tmp: Path, quick: bool) -> list[dict]:
     add("faults", ["faults", FAULTS, "--set", "flap.enabled=false", "--out", tmp / "o_faults"])
     for flag in ("-q", "-v"):
         add("run", [flag, "run", PAPER, "-q" if flag == "-v" else "-v", "--duration", "0.1"])
+    # export-fmu and frame-rate flags, durations, scenarios they cannot take, and their --out paths.
+    fo = tmp / "o_fmu"
+    for kind in ["", "Equivalent", "both", "sampled\n", "0"]:
+        add("export-fmu", ["export-fmu", PAPER, "--out", fo, "--kind", kind])
+    for v in ["1", "4", "2.0", "three", ""]:
+        add("export-fmu", ["export-fmu", PAPER, "--out", fo, "--fmi", v])
+    for d in ["1e-320", "0.0009", "0.003", "nan", "-1", "0", "inf", "1e300"]:
+        add("export-fmu", ["export-fmu", PAPER, "--out", fo, "--kind", "sampled", "--duration", d])
+        add("frame-rate", ["frame-rate", RSF, "--out", tmp / "o_fr", "--duration", d])
+    for bad in [["--set", "flap.enabled=false"], ["--set", "observer.discretization=zoh", "--kind", "sampled"],
+                ["--set", "rotor.rpm=0", "--kind", "sampled"], ["--set", "uart.baud=nan"]]:
+        add("export-fmu", ["export-fmu", PAPER, "--out", fo, *bad])
+    for r in ["", "0", "-50", "nan", "inf", "a,b", "100,,200", "1e12", "100;200", "50,50", ",", "1e-300"]:
+        add("frame-rate", ["frame-rate", RSF, "--out", tmp / "o_fr", "--rates", r])
+    for flag, v in [("--gain-tol", "0"), ("--gain-tol", "1"), ("--gain-tol", "nan"), ("--gain-tol", "-0.05"),
+                    ("--pm-tol", "0"), ("--pm-tol", "90"), ("--pm-tol", "inf"), ("--check-rate", "123"),
+                    ("--check-rate", "nan"), ("--tpp-transform", "both")]:
+        add("frame-rate", ["frame-rate", RSF, "--out", tmp / "o_fr", flag, v])
+    for bad in [["--set", "flap.enabled=false"], ["--set", "control.k_beta=0", "--set", "control.k_beta_dot=0"],
+                ["--set", "control.actuator.order=0"]]:
+        add("frame-rate", ["frame-rate", RSF, "--out", tmp / "o_fr", *bad])
+    for o in outs:
+        add("export-fmu", ["export-fmu", PAPER, "--out", o, "--kind", "sampled", "--duration", "0.2"])
+        add("frame-rate", ["frame-rate", RSF, "--out", o, "--duration", "0.2"])
     return out
 
 
