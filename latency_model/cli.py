@@ -442,6 +442,20 @@ def _sweep(args, overrides, out: _Out) -> int:
     return 0
 
 
+def _closed_loop_scenario(args, overrides, study: str):
+    """The resolved scenario of a closed-loop study (``loop``, ``frame-rate``), refused before any run when it
+    has no flap model or its law feeds nothing back (no gain destabilises such a loop: no limit to find)."""
+    scn = resolve(args.scenario, overrides, args.duration)
+    if not scn.flap.enabled:
+        raise ScenarioError([f"flap.enabled = false: {study} needs the flap model"])
+    c = scn.control
+    if not any(v for row in c.tpp_matrix() for v in row):
+        keys = ("control.tpp_k_tilt and control.tpp_k_rate" if c.law == "tpp"
+                else "control.k_beta = 0 and control.k_beta_dot = 0")
+        raise ScenarioError([f"{keys}: the law feeds nothing back, so there is no stability limit to find"])
+    return scn
+
+
 def _loop(args, overrides, out: _Out) -> int:
     """``loop``: the closed-loop study (:mod:`latency_model.studies.loop`)."""
 
@@ -449,16 +463,7 @@ def _loop(args, overrides, out: _Out) -> int:
     if not (math.isfinite(args.rtol) and 1e-6 <= args.rtol <= 0.2):
         raise ScenarioError([f"--rtol = {args.rtol!r}: must be a number from 1e-6 to 0.2"])
     args.out = fileio.check_out_dir(args.out)
-    scn = resolve(args.scenario, overrides, args.duration)
-    if not scn.flap.enabled:
-        raise ScenarioError(["flap.enabled = false: the loop study needs the flap model"])
-    c = scn.control
-    if not any(v for row in c.tpp_matrix() for v in row):
-        # no feedback: no gain destabilises the loop, so there is no limit to bisect (refused before the
-        # open-loop run rather than after it)
-        keys = ("control.tpp_k_tilt and control.tpp_k_rate" if c.law == "tpp"
-                else "control.k_beta = 0 and control.k_beta_dot = 0")
-        raise ScenarioError([f"{keys}: the law feeds nothing back, so there is no stability limit to find"])
+    scn = _closed_loop_scenario(args, overrides, "the loop study")
     costs.check_work(scn, force=args.force)
     costs.check_work(resolve(scn, {"control.enabled": True, "duration_s": scn.control.identify_s}),
                      force=args.force)
@@ -495,15 +500,8 @@ def _frame_rate(args, overrides, out: _Out) -> int:
         raise ScenarioError([f"--check-rate = {args.check_rate!r}: must be one of --rates "
                              f"({', '.join(format(r, 'g') for r in rates)})"])
     args.out = fileio.check_out_dir(args.out)
-    scn = resolve(args.scenario, overrides, args.duration)
-    if not scn.flap.enabled:
-        raise ScenarioError(["flap.enabled = false: the frame-rate study needs the flap model"])
-    c = scn.control
-    if not any(v for row in c.tpp_matrix() for v in row):
-        keys = ("control.tpp_k_tilt and control.tpp_k_rate" if c.law == "tpp"
-                else "control.k_beta = 0 and control.k_beta_dot = 0")
-        raise ScenarioError([f"{keys}: the law feeds nothing back, so there is no stability limit to compare"])
-    if c.actuator.order == 0:
+    scn = _closed_loop_scenario(args, overrides, "the frame-rate study")
+    if scn.control.actuator.order == 0:
         raise ScenarioError(["control.actuator.order = 0: the frame-rate study needs a servo of order 1 or 2"])
     costs.check_work(scn, force=args.force)
     out.stage("load")

@@ -30,6 +30,7 @@ its value.
 
 from __future__ import annotations
 
+import abc
 import hashlib
 import itertools
 import json
@@ -207,18 +208,20 @@ def combine(*blocks: list[dict]) -> list[dict]:
 
 
 
-class Block:
+class Block(abc.ABC):
     """A point set made one point at a time: ``len``, ``block[i]`` (a new dict each time) and
     iteration, in the order of the list function it stands for. Subclasses: :class:`GridBlock`,
     :class:`ListBlock`, :class:`SampleBlock`, :class:`Product`."""
 
     keys: tuple
 
+    @abc.abstractmethod
     def __len__(self) -> int:
-        raise NotImplementedError
+        """How many points."""
 
+    @abc.abstractmethod
     def __getitem__(self, i: int) -> dict:
-        raise NotImplementedError
+        """Point ``i`` (a new dict)."""
 
     def __iter__(self):
         return (self[i] for i in range(len(self)))
