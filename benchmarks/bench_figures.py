@@ -17,6 +17,9 @@ loop       ``latency-model loop scenarios/paper_2011_rsf.toml --out DIR``
 tpp_loop   ``latency-model loop scenarios/four_blades_tpp.toml --out DIR``
 faults     ``latency-model faults scenarios/faults_dead_outboard.toml --out DIR``
 budget     ``latency-model budget scenarios/paper_2011.toml``
+sweep_1w   ``latency-model -q sweep scenarios/sweep_baud_spr.toml --workers 1 --out DIR`` (84 points)
+sweep_2w   the same with ``--workers 2``; the table's last line is the speed-up, the median of the
+           per-repeat ratios of the two wall times (target >= 1.8 x)
 ========== =====================================================================================
 
 ``--root DIR`` benchmarks another checkout of the code (its ``latency_model`` first on the
@@ -27,8 +30,10 @@ path, its scenarios), so that before and after come from the same benchmark::
     python benchmarks/bench_figures.py --table before.json after.json   # the Markdown table only
     python benchmarks/bench_figures.py --compare /path/to/old/checkout  # both, runs alternating
 
-The Markdown table (printed at the end) is the one in ``docs/performance.md``. Run it on
-purpose (it is not a test).
+The Markdown table (printed at the end) is the one in ``docs/performance.md`` and the
+README: ``--update README.md docs/performance.md`` also writes it into each file, between
+the lines ``<!-- bench_figures table -->`` and ``<!-- /bench_figures table -->``, with the
+command, the date and the machine's load under it. Run it on purpose (it is not a test).
 """
 
 from __future__ import annotations
@@ -62,8 +67,15 @@ ROWS = {
     "faults": ("`faults` faults_dead_outboard", 2.5, ["faults", "scenarios/faults_dead_outboard.toml",
                                                        "--out", "{out}"]),
     "budget": ("`budget` paper_2011", 1.5, ["budget", "scenarios/paper_2011.toml"]),
+    "sweep_1w": ("`sweep` sweep_baud_spr, 1 worker", None, ["-q", "sweep", "scenarios/sweep_baud_spr.toml",
+                                                          "--workers", "1", "--out", "{out}"]),
+    "sweep_2w": ("`sweep` sweep_baud_spr, 2 workers", None, ["-q", "sweep", "scenarios/sweep_baud_spr.toml",
+                                                           "--workers", "2", "--out", "{out}"]),
 }
+#: Speed-ups shown under the table: (label, target, the row timed alone, the row timed with more workers).
+SPEEDUPS = (("shipped sweep, 2 workers against 1", 1.8, "sweep_1w", "sweep_2w"),)
 DEFAULT_ROWS = [k for k in ROWS if k != "tpp_loop"]
+MARK_BEGIN, MARK_END = "<!-- bench_figures table -->", "<!-- /bench_figures table -->"
 
 #: The in-process figures: one child process builds the model, then times ``Model.run``.
 SNIPPET = """
@@ -156,7 +168,29 @@ def table(results: list[tuple[str, dict]]) -> str:
                          f"{statistics.median(r[k]['seconds']):.1f} s)")
         lines.append(f"| {label} | {'≤ ' + format(target, 'g') if target is not None else '–'} | "
                      + " | ".join(cells) + " |")
+    for label, target, one, more in SPEEDUPS:
+        if not any(one in r and more in r for _, r in results):
+            continue
+        cells = []
+        for _, r in results:
+            if one not in r or more not in r:
+                cells.append("–")
+                continue
+            # Per repeat, the ratio of the two wall times (each run's own seconds, not the ratios to bare).
+            sp = [a / b for a, b in zip(r[one]["seconds"], r[more]["seconds"])]
+            cells.append(f"**{statistics.median(sp):.2f}×** speed-up ({min(sp):.2f}–{max(sp):.2f})")
+        lines.append(f"| {label} | ≥ {target:g} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def update(path: Path, text: str) -> None:
+    """Replace what lies between the table's two marker lines in ``path`` with ``text``."""
+    src = path.read_text()
+    if src.count(MARK_BEGIN) != 1 or src.count(MARK_END) != 1:
+        raise SystemExit(f"{path}: needs exactly one {MARK_BEGIN!r} line and one {MARK_END!r} line")
+    head, rest = src.split(MARK_BEGIN)
+    _, tail = rest.split(MARK_END)
+    path.write_text(f"{head}{MARK_BEGIN}\n{text}\n{MARK_END}{tail}")
 
 
 def main() -> None:
@@ -171,13 +205,19 @@ def main() -> None:
     ap.add_argument("--label", default=None, help="the column's name in the table (default: the JSON's stem)")
     ap.add_argument("--table", type=Path, nargs="+", default=None, metavar="JSON",
                     help="print the Markdown table of saved results side by side and stop")
+    ap.add_argument("--update", type=Path, nargs="+", default=(), metavar="FILE",
+                    help="also write the table into each FILE between its marker lines")
     args = ap.parse_args()
     if args.table:
         cols = []
         for p in args.table:
             saved = json.loads(p.read_text())
             cols += list(zip(saved["labels"], saved["all"])) if "all" in saved else [(p.stem, saved["rows"])]
-        print(table(cols))
+        out = table(cols)
+        print(out)
+        for p in args.update:
+            update(p, out + "\n\n<sub>From saved results: `python benchmarks/bench_figures.py --table "
+                   + " ".join(q.name for q in args.table) + "`.</sub>")
         return
     rows = list(ROWS) if args.all else (args.rows or DEFAULT_ROWS)
     roots = [p.resolve() for p in ([args.compare] if args.compare else []) + [args.root]]
@@ -189,7 +229,14 @@ def main() -> None:
     if args.json:
         args.json.write_text(json.dumps({"roots": [str(r) for r in roots], "labels": labels, "repeat": args.repeat,
                                          "load": os.getloadavg(), "rows": res[-1], "all": res}, indent=1))
-    print(table(list(zip(labels, res))))
+    out = table(list(zip(labels, res)))
+    print(out)
+    if args.update:
+        cmd = " ".join(["python benchmarks/bench_figures.py", *sys.argv[1:]])
+        note = (f"<sub>`{cmd}` on {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, load average "
+                f"{os.getloadavg()[0]:.2f} at the end; median of {args.repeat} paired runs per row.</sub>")
+        for p in args.update:
+            update(p, f"{out}\n\n{note}")
 
 
 if __name__ == "__main__":
