@@ -61,6 +61,8 @@ def fixed_layout(fig: Figure) -> None:
     (two thirds of a simple figure's drawing time); the fixed margins are computed from the
     grid without drawing anything. A figure with axes outside its one grid of subplots (a
     colorbar, an inset, a nested grid) keeps its constrained layout."""
+    from matplotlib import rc_context
+
     grid = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
     if not grid or len(grid) < len(fig.axes):  # a colorbar, an inset: the layout engine places them
         return
@@ -100,7 +102,10 @@ def fixed_layout(fig: Figure) -> None:
     if ax_h <= 0 or ax_w <= 0:  # too small a figure for fixed margins: keep its layout
         return
     # ``height_ratios`` scale the panels; the mean panel height sets the gap's fraction.
-    fig.set_layout_engine("none")  # a placeholder that keeps the engine off
+    # No engine at all (not the "none" placeholder): with any engine, savefig draws the whole figure once
+    # before it draws it into the file (half of a figure's writing time), for the engine to measure.
+    with rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)
     gs.update(left=m["left"] / w_in, right=1 - right / w_in, bottom=m["bottom"] / h_in, top=1 - top / h_in,
               hspace=gap_v / ax_h, wspace=gap_h / ax_w)
     for ax in main:  # GridSpec.update moves only pyplot's figures' axes
