@@ -17,12 +17,16 @@ import numpy as np
 if TYPE_CHECKING:  # annotations only: the import is paid where it is used
     from matplotlib.figure import Figure
 
+from latency_model.drawing import drawer
 from latency_model.fileio import atomic_open
 
 #: Frequency marks closer than this fraction of the x-range get staggered labels [-].
 _MARK_MIN_SEP = 0.025
 #: Resolution of the PNG files [dots per inch].
 PNG_DPI = 110
+#: zlib level of the PNG files [-]: 3 compresses the figures' flat colours within a few per cent of the
+#: default 6, in half its time (measured on this project's figures: 0.35 s against 0.54 s for a run's six).
+PNG_COMPRESS_LEVEL = 3
 
 
 def new_figure(width_in: float, height_in: float) -> Figure:
@@ -127,8 +131,26 @@ def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
         fixed_layout(fig)
     p = Path(path)
     with atomic_open(p, "wb") as f:  # never through a symlink planted at the path
-        fig.savefig(f, dpi=dpi, format="png")
+        fig.savefig(f, dpi=dpi, format="png", pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return p
+
+
+@drawer("png_setup")
+def png_setup(result=None) -> None:
+    """Load what writing any PNG figure loads once per process: matplotlib's Figure and Agg canvas, the
+    PNG encoder, the default font and the mathtext parser (log-axis tick labels are mathtext).
+
+    Called before the figures are drawn in child processes (see
+    :func:`latency_model.results.files.write_in_parallel`), so that each child inherits them instead of
+    loading them again. ``result`` is not used (a drawing function takes one).
+    """
+    import matplotlib.figure  # noqa: F401  (with matplotlib.image, the PNG encoder)
+    from matplotlib.backends.backend_agg import RendererAgg
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.mathtext import MathTextParser
+
+    MathTextParser("agg").parse(r"$\mathdefault{10^{0}}$", PNG_DPI, FontProperties())
+    RendererAgg(8, 8, PNG_DPI).get_text_width_height_descent("0", FontProperties(), ismath=False)
 
 
 def padded_limits(*arrays, frac: float = 0.08, min_pad: float = 0.0) -> tuple[float, float] | None:

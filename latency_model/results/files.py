@@ -120,7 +120,8 @@ def _can_fork() -> bool:
             and not os.environ.get("LATENCY_MODEL_SERIAL_WRITE"))
 
 
-def write_in_parallel(background: list[Callable[[], list]], foreground: Callable[[], list]) -> list[Path]:
+def write_in_parallel(background: list[Callable[[], list]], foreground: Callable[[], list], *,
+                      prepare: Callable[[], object] | None = None) -> list[Path]:
     """Run each of ``background`` in a forked child process while ``foreground()`` runs here.
 
     Each callable writes files and returns their paths. A child inherits the finished run
@@ -135,12 +136,17 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
         Zero-argument callables, each returning the list of paths it wrote (the figures).
     foreground : callable
         Run in this process meanwhile (the tables); returns its paths.
+    prepare : callable, optional
+        Run here first, before any child is forked: what it loads (matplotlib, its fonts and parsers) is
+        then loaded once, for this process and every child.
 
     Returns
     -------
     list of Path
         ``foreground``'s paths, then each background callable's, in order.
     """
+    if prepare is not None:
+        prepare()
     children = []
     if background and _can_fork():
         sys.stdout.flush()

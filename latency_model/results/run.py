@@ -232,8 +232,10 @@ class RunResult:
                 figures.append(delay_figures)
         if len(figures) < 2:
             return files() + [p for fig in figures for p in fig()]
-        # The delay figures (the costliest) in a child process, the tables and the other figures here.
-        return write_in_parallel(figures[1:], lambda: files() + figures[0]())
+        # The delay figures (the costliest) in a child process, the tables and the other figures here;
+        # matplotlib loaded once, before the child is forked.
+        return write_in_parallel(figures[1:], lambda: files() + figures[0](),
+                                 prepare=lambda: drawing.draw("png_setup", self))
 
 
 
