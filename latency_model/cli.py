@@ -16,6 +16,7 @@ the commands. SciPy, pandas, matplotlib, python-control and Dask load only when 
 from __future__ import annotations
 
 import functools
+import gc
 import json
 import math
 import os
@@ -61,8 +62,9 @@ class _Out:
     """Where the CLI's lines go: results to stdout always, chatter to stdout unless quiet,
     detail (stage wall times) to stderr when verbose."""
 
-    def __init__(self, quiet: bool, verbose: int):
+    def __init__(self, quiet: bool, verbose: int, program: bool = False):
         self.quiet, self.verbose = quiet, verbose
+        self.program = program  # the process is this command (not a caller of main()): it ends with it
         self._t = time.perf_counter()
 
     def result(self, text: str) -> None:
@@ -182,7 +184,10 @@ def main(argv: list[str] | None = None) -> int:
     Parameters
     ----------
     argv : list of str, optional
-        The arguments after the program's name; default ``sys.argv[1:]``.
+        The arguments after the program's name; default ``sys.argv[1:]``. None is the program itself (the
+        console script, ``python -m latency_model``): the process ends with the command, so the objects it
+        leaves are frozen out of the garbage collector (:func:`gc.freeze`) rather than walked again by the
+        collector's passes at exit (a quarter of a second after a run, measured).
 
     Returns
     -------
@@ -194,7 +199,10 @@ def main(argv: list[str] | None = None) -> int:
     # OpenBLAS's spinning threads made the loop study's SVDs ten times slower.
     with warnings.catch_warnings(), threadpool_limits(limits=1, user_api="blas"):
         warnings.showwarning = _one_line_warning
-        return _main(argv)
+        rc = _main(argv)
+    if argv is None:
+        gc.freeze()
+    return rc
 
 
 @_quiet_on_broken_pipe
@@ -205,7 +213,7 @@ def _main(argv: list[str] | None = None) -> int:
     verbose = args.verbose + args.sub_verbose
     if quiet and verbose:
         ap.error("-q/--quiet and -v/--verbose cannot be combined")
-    out = _Out(quiet, verbose)
+    out = _Out(quiet, verbose, program=argv is None)
     try:
         overrides = arguments.parse_sets(args.sets)
         if args.command == "check":
@@ -282,6 +290,8 @@ def _run(args, scn, out: _Out) -> int:
         if hook is not None:
             hook.close()
     t_end = time.perf_counter()
+    if out.program:  # the run's objects live as long as the process: no collector pass walks them again
+        gc.freeze()  # (while the files are written, 0.3 s of collections, measured)
     if hook is not None and hook.first is not None:
         # Split by the first and last progress reports: build is before the simulation's
         # first report, analyse after its last.
