@@ -195,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
         0 on success, 2 on bad input (one line per problem on stderr), 130 on an
         interrupted sweep, 141 when stdout's reader went away.
     """
+    if argv is None:  # the modules and what they built at import stay to the end: out of the collector's passes
+        gc.freeze()
     # One BLAS thread: the tool's matrices are small, and on a shared or busy machine
     # OpenBLAS's spinning threads made the loop study's SVDs ten times slower.
     with warnings.catch_warnings(), threadpool_limits(limits=1, user_api="blas"):
