@@ -317,6 +317,18 @@ def test_written_figures_keep_their_texts_inside(physics_run, kind):
     _inside_and_apart(fig)
 
 
+def test_a_written_figure_has_no_layout_engine_left(tmp_path):
+    """Fixed margins replace constrained layout with no engine at all: with any engine (even the "none"
+    placeholder) savefig would draw the whole figure once more before drawing it into the file."""
+    from latency_model.plots._figure import new_figure, write_png
+
+    fig = new_figure(6.0, 4.0)
+    fig.subplots(2, 1, sharex=True)[1].set_xlabel("time [s]")
+    path = write_png(fig, tmp_path / "f.png")
+    assert fig.get_layout_engine() is None
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_a_figure_with_a_colorbar_keeps_its_layout(tmp_path):
     """A colorbar is placed by the layout engine: such a figure is written with constrained layout, the
     colorbar beside its panel, not over it."""

@@ -59,3 +59,23 @@ def test_a_failing_foreground_waits_for_its_children(tmp_path):
         write_in_parallel([_writer(tmp_path / "b", "b")], _fails)
     assert (tmp_path / "b").read_text().startswith("b by ")
     assert _children() <= before  # every child of the write reaped
+
+
+_PREPARED = []
+
+
+@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+def test_prepare_runs_once_here_before_the_children_are_forked(tmp_path):
+    """What ``prepare`` loads is there in every child: it ran once, in this process, before any fork."""
+    def prepare():
+        _PREPARED.append(os.getpid())
+
+    def child_sees_it():
+        p = tmp_path / "b"
+        p.write_text(f"{_PREPARED} in {os.getpid()}")
+        return [p]
+
+    write_in_parallel([child_sees_it], _writer(tmp_path / "a", "a"), prepare=prepare)
+    text = (tmp_path / "b").read_text()
+    assert _PREPARED == [os.getpid()]
+    assert text.startswith(f"[{os.getpid()}] in ") and not text.endswith(f" {os.getpid()}")
