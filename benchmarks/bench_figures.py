@@ -30,6 +30,9 @@ path, its scenarios), so that before and after come from the same benchmark::
     python benchmarks/bench_figures.py --table before.json after.json   # the Markdown table only
     python benchmarks/bench_figures.py --compare /path/to/old/checkout  # both, runs alternating
 
+Every command runs with a bytecode cache of the checkout compiled before anything is timed,
+as an installed package has (``PYTHONPYCACHEPREFIX``, a temporary directory).
+
 The Markdown table (printed at the end) is the one in ``docs/performance.md`` and the
 README: ``--update README.md docs/performance.md`` also writes it into each file, between
 the lines ``<!-- bench_figures table -->`` and ``<!-- /bench_figures table -->``, with the
@@ -39,6 +42,8 @@ command, the date and the machine's load under it. Run it on purpose (it is not 
 from __future__ import annotations
 
 import argparse
+import atexit
+import functools
 import gc
 import json
 import os
@@ -105,9 +110,25 @@ def bare_timeouts(n: int = 1_000_000) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
+@functools.cache
+def pycache(root: Path) -> Path:
+    """A bytecode cache of ``root``'s package, compiled once before anything is timed.
+
+    An installed package has its bytecode compiled at install time; an editable checkout run
+    under ``PYTHONDONTWRITEBYTECODE=1`` would compile every module at every start (about 0.5 s),
+    which is not what a user's run costs."""
+    where = Path(tempfile.mkdtemp(prefix="bench_figures_pycache_"))
+    atexit.register(shutil.rmtree, where, ignore_errors=True)
+    env = dict(os.environ, PYTHONPYCACHEPREFIX=str(where))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(root / "latency_model")], check=True, env=env)
+    return where
+
+
 def run_row(name: str, root: Path) -> tuple[float, float]:
     """(wall, CPU) seconds of one run of row ``name`` against the code in ``root``."""
-    env = dict(os.environ, PYTHONPATH=str(root), PYTHONHASHSEED="0")
+    env = dict(os.environ, PYTHONPATH=str(root), PYTHONHASHSEED="0", PYTHONPYCACHEPREFIX=str(pycache(root)))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     spec = ROWS[name][2]
     if isinstance(spec, str):
         overrides = {"flap.enabled": False} if spec == "timing" else {}
