@@ -31,11 +31,25 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 from latency_model._version import __version__
 from latency_model.fileio import atomic_open
 from latency_model.fmu.spec import FmuSpec
+
+
+def _quoteattr(text: str) -> str:
+    """``text`` as a quoted XML attribute value, as ``xml.sax.saxutils.quoteattr`` gives it.
+
+    Written out here because importing ``xml.sax`` loads ``urllib`` and ``http.client``
+    (about 30 ms on every start of the command line, which imports this module)."""
+    text = text.replace("&", "&amp;").replace(">", "&gt;").replace("<", "&lt;")
+    text = text.replace("\n", "&#10;").replace("\r", "&#13;").replace("\t", "&#9;")
+    if '"' in text:
+        if "'" in text:
+            return '"' + text.replace('"', "&quot;") + '"'
+        return "'" + text + "'"
+    return '"' + text + '"'
+
 
 #: The FMI headers shipped in ``sources/``, by FMI version (the Modelica Association's standard headers).
 HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
@@ -183,8 +197,8 @@ def model_description(spec: FmuSpec, guid: str) -> str:
     """
     units = sorted({v.unit for v in spec.variables if v.unit})
     L = ['<?xml version="1.0" encoding="UTF-8"?>',
-         f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(spec.model_name)} guid="{guid}"',
-         f'  description={quoteattr(spec.description)}',
+         f'<fmiModelDescription fmiVersion="2.0" modelName={_quoteattr(spec.model_name)} guid="{guid}"',
+         f'  description={_quoteattr(spec.description)}',
          f'  generationTool="latency_model {__version__}" variableNamingConvention="flat" '
          'numberOfEventIndicators="0">',
          f'  <CoSimulation modelIdentifier="{spec.model_identifier}" canHandleVariableCommunicationStepSize="true"'
@@ -193,21 +207,21 @@ def model_description(spec: FmuSpec, guid: str) -> str:
          '    <SourceFiles>', '      <File name="latency_fmu.c"/>', '    </SourceFiles>',
          '  </CoSimulation>', '  <UnitDefinitions>']
     for u in units:
-        L.append(f'    <Unit name={quoteattr(u)}>{_base_unit(u)}</Unit>')
+        L.append(f'    <Unit name={_quoteattr(u)}>{_base_unit(u)}</Unit>')
     L += ['  </UnitDefinitions>', '  <DefaultExperiment startTime="0.0" stepSize="0.001"/>', '  <ModelVariables>']
     index = {}
     for i, v in enumerate(spec.variables, start=1):
         index[v.name] = i
-        attrs = (f'name={quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" '
+        attrs = (f'name={_quoteattr(v.name)} valueReference="{v.vr}" causality="{v.causality}" '
                  f'variability="{v.variability}"')
         if v.causality == "parameter":
             attrs += ' initial="exact"'
         elif v.causality == "output":
             attrs += ' initial="calculated"'
-        attrs += f" description={quoteattr(v.description)}"
+        attrs += f" description={_quoteattr(v.description)}"
         inner = v.type
         if v.unit:
-            inner += f' unit={quoteattr(v.unit)}'
+            inner += f' unit={_quoteattr(v.unit)}'
         if v.start is not None:
             inner += f' start="{_xml_number(v.start)}"'
         L.append(f"    <!-- {i} --><ScalarVariable {attrs}><{inner}/></ScalarVariable>")
@@ -264,14 +278,14 @@ def model_description_3(spec: FmuSpec, guid: str) -> str:
     n_real = sum(v.type == "Real" for v in spec.variables)
     units = sorted({v.unit for v in spec.variables if v.unit})
     L = ['<?xml version="1.0" encoding="UTF-8"?>',
-         f'<fmiModelDescription fmiVersion="3.0" modelName={quoteattr(spec.model_name)} instantiationToken="{guid}"',
-         f'  description={quoteattr(spec.description)}',
+         f'<fmiModelDescription fmiVersion="3.0" modelName={_quoteattr(spec.model_name)} instantiationToken="{guid}"',
+         f'  description={_quoteattr(spec.description)}',
          f'  generationTool="latency_model {__version__}" variableNamingConvention="flat">',
          f'  <CoSimulation modelIdentifier="{spec.model_identifier}" canHandleVariableCommunicationStepSize="true"'
          ' canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false"'
          ' hasEventMode="false" maxOutputDerivativeOrder="0"/>', '  <UnitDefinitions>']
     for u in units:
-        L.append(f'    <Unit name={quoteattr(u)}>{_base_unit(u)}</Unit>')
+        L.append(f'    <Unit name={_quoteattr(u)}>{_base_unit(u)}</Unit>')
     n_int = sum(v.type == "Integer" for v in spec.variables)
     L += ['  </UnitDefinitions>', '  <DefaultExperiment startTime="0.0" stepSize="0.001"/>', '  <ModelVariables>',
           f'    <Float64 name="time" valueReference="{n_real + n_int}" causality="independent" '
@@ -280,16 +294,16 @@ def model_description_3(spec: FmuSpec, guid: str) -> str:
     for v in spec.variables:
         vr = v.vr if v.type == "Real" else n_real + v.vr
         tag = "Float64" if v.type == "Real" else "Int32"
-        attrs = (f'name={quoteattr(v.name)} valueReference="{vr}" causality="{v.causality}" '
+        attrs = (f'name={_quoteattr(v.name)} valueReference="{vr}" causality="{v.causality}" '
                  f'variability="{v.variability}"')
         if v.causality == "parameter":
             attrs += ' initial="exact"'
         elif v.causality == "output":
             attrs += ' initial="calculated"'
             outs.append(vr)
-        attrs += f" description={quoteattr(v.description)}"
+        attrs += f" description={_quoteattr(v.description)}"
         if v.unit:
-            attrs += f' unit={quoteattr(v.unit)}'
+            attrs += f' unit={_quoteattr(v.unit)}'
         if v.start is not None:
             attrs += f' start="{_xml_number(v.start)}"'
         L.append(f"    <{tag} {attrs}/>")
