@@ -422,6 +422,21 @@ class Retention:
         self.kept: set[int] = set()
         self._last = (-1, False)
 
+    def pinned(self, frame: int) -> bool:
+        """Whether ``frame`` is kept whatever the run does (every frame, or one of the
+        chosen ones); a frame that is not may still be kept for an overrun.
+
+        Parameters
+        ----------
+        frame : int
+            Frame index [-].
+
+        Returns
+        -------
+        bool
+        """
+        return self.all or frame in self.keep
+
     def __call__(self, frame: int) -> bool:
         last_f, last_keep = self._last
         if frame == last_f:

@@ -20,6 +20,7 @@ from latency_model.components.host import HostReceiver
 from latency_model.components.hub import Hub
 from latency_model.components.hub_clock import HubClock
 from latency_model.components.links import HalfDuplexBus, SerialLink
+from latency_model.components.replay import CycleReplay
 from latency_model.components.rev_source import RevSource
 from latency_model.control.des import attach_controller
 from latency_model.faults.inject import Parts, install, node_scales, speed_profile, wrap_source
@@ -57,6 +58,9 @@ class Model:
     host : HostReceiver
     clock : HubClock
     rev : RevSource
+    replay : CycleReplay or None
+        The one-event replay of clean cycles the hub uses (its ``replayed`` counts the
+        cycles it ran), or None (``replay=False``, faults, or a rig it does not cover).
     frames : FrameColumns
         The per-frame timeline, one typed column per quantity (the ``frames`` table is
         built from it by :meth:`RunResult.from_model`).
@@ -84,9 +88,14 @@ class Model:
         first and last byte times, in :attr:`frames`. Default: frames 0-7 and the first
         few overruns (see :class:`~latency_model.records.Retention`). Not part of the
         scenario: it changes what is recorded, never the timeline.
+    replay : bool
+        Run the hub's clean sample cycles in one event each
+        (:class:`~latency_model.components.replay.CycleReplay`; only with no
+        ``[[faults]]``), default True. False forces the full path for every cycle; the
+        outputs are the same either way.
     """
 
-    def __init__(self, scn: Scenario, source=None, on_frame=None, *, keep_frames=None):
+    def __init__(self, scn: Scenario, source=None, on_frame=None, *, keep_frames=None, replay: bool = True):
         self.scenario = scn
         self.env = env = simpy.Environment()
         self.rng = np.random.default_rng(scn.seed)
@@ -153,6 +162,12 @@ class Model:
         self.controller = None
         if scn.control.enabled:
             attach_controller(self)
+        self.replay = None
+        if replay and not plan:
+            cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
+                                 next_trigger_s=self.clock.next_fire_s, pinned=self.retention.pinned)
+            if cycles.ok:
+                self.replay = self.hub.replay = cycles
 
     def _build_physics(self, scn: Scenario):
         """Flap model, sensors and observer; returns (signal source, observer callback)."""

@@ -272,6 +272,10 @@ class Hub:
         self.rev_cmd = fmt.encode(OP_SAMPLE_REV, BROADCAST) if spec.rev_flag else None
         self.unrelayed = spec.unrelayed
         self.busy = False
+        #: ``replay(rec, now) -> bool``: runs a clean cycle in one event and says so
+        #: (:class:`~latency_model.components.replay.CycleReplay`), or None: every cycle
+        #: takes the full path.
+        self.replay = None
         self.overruns = 0
         self.timeouts = 0
         self.dropped_bytes = 0
@@ -308,6 +312,8 @@ class Hub:
         if self.busy:
             self.frames.skipped[i] = 1
             self.overruns += 1
+            return
+        if self.replay is not None and self.replay(rec, now):
             return
         self.busy = True
         self._rec = rec

@@ -140,17 +140,27 @@ class HubClock:
         if self.locked:
             self._fire()  # the first sample of a rev is taken on the edge
 
-    def _wait(self) -> None:
-        """Start the timeout to the clock's next deadline: a sample of the rev, the
-        lost-pulse deadline, or the next free-running trigger."""
-        env = self.env
+    def _deadline_s(self) -> float:
+        """The clock's next deadline: a sample of the rev, the lost-pulse deadline, or the
+        next free-running trigger [s]."""
         if self.locked and self.next_k < self.n:
-            t = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz
-        elif self.locked:
-            t = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz
-        else:
-            t = self.free_next_s
-        delay = t - env.now
+            return self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz
+        if self.locked:
+            return self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz
+        return self.free_next_s
+
+    def next_fire_s(self) -> float:
+        """The instant the timeout the clock starts next fires, as SimPy schedules it
+        (``now + delay``) [s]. Asked from within ``on_trigger``, it is the next trigger's
+        instant unless a 1/rev edge comes first (an edge is a SimPy event of its own)."""
+        now = self.env.now
+        delay = self._deadline_s() - now
+        return now + (delay if delay > 0.0 else 0.0)
+
+    def _wait(self) -> None:
+        """Start the timeout to the clock's next deadline (:meth:`_deadline_s`)."""
+        env = self.env
+        delay = self._deadline_s() - env.now
         ev = self._pending = env.timeout(delay if delay > 0.0 else 0.0)
         ev.callbacks.append(self._timer)
 

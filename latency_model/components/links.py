@@ -454,6 +454,9 @@ class SerialLink:
         self.late_flagged = 0
         self.late_blocks: list = []
         self.corrupted_bytes = 0
+        #: Changes whenever a listener is attached or wrapped or a line fault added: what
+        #: delivers a block, and how, may have changed (see :mod:`.replay`).
+        self.generation = 0
 
     def attach(self, name: str, on_receive, hears=None, addressed: bool = False, *,
                when_queued: bool = False) -> None:
@@ -476,6 +479,7 @@ class SerialLink:
         delivered."""
         self._listeners.append((name, on_receive, None if hears is None else frozenset(hears), addressed,
                                 when_queued))
+        self.generation += 1
         for r in self._routes.values():
             r.callbacks = None
 
@@ -493,6 +497,7 @@ class SerialLink:
         for i, (n, cb, hears, addressed, queued) in enumerate(self._listeners):
             if n == name:
                 self._listeners[i] = (n, wrap(cb), hears, addressed, queued)
+        self.generation += 1
         for r in self._routes.values():
             r.callbacks = None
 
@@ -528,6 +533,7 @@ class SerialLink:
         if self._faults is None:
             self._faults = []
         self._faults.append(fault)
+        self.generation += 1
 
     def _apply_faults(self, tx, queued, late: bool):
         """Apply the line faults to block ``tx`` (vectorised over its bytes; nothing is
@@ -880,7 +886,8 @@ class HalfDuplexBus(SerialLink):
 
     def last_tx_by(self, talker: str) -> Transmission | None:
         """The latest block ``talker`` has queued that its receivers will hear (at least
-        one byte of it reaches them), or None."""
+        one byte of it reaches them), or None (also after a sample cycle the hub replayed
+        in one event, whose blocks are not objects: see :mod:`.replay`)."""
         return self._last_tx.get(talker)
 
     def _overlaps(self, tx: Transmission, recent) -> None:

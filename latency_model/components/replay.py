@@ -1,0 +1,360 @@
+"""The clean sample cycle in one event: the full path's arithmetic, without its events.
+
+A sample cycle of the hub (:mod:`.hub`) on an undisturbed rig is a fixed chain: the
+sample command and the hub packet at the trigger, then, board after board, a request, the
+board's reply and its relay onto the slipring, each block's times computed by
+:meth:`SerialLink.send <latency_model.components.links.SerialLink.send>` at the event of
+the one before. When nothing outside the cycle can act on it while it runs, that chain
+depends only on the state at the trigger, so :class:`CycleReplay` computes it there, with
+the very same floating-point operations in the same order (every event instant as SimPy
+forms it, ``now + (end - now)``), writes the same frame columns and link, board and hub
+state, and leaves **one** SimPy event, at the instant the full path's last reply would
+fire: there the host takes the frame (and runs the observer) and the hub goes idle. The
+outputs are bit-identical to the full path's; only the per-block objects of frames that
+are not retained and the intermediate events are not made.
+
+A cycle is replayed only if it is *clean*; anything else runs the full path:
+
+* the rig: one databus port, chained polling, requests after the hub packet's
+  transmit-complete, no sequence numbers, every board a plain
+  :class:`~latency_model.components.board.Board` relayed to the host, the host hearing
+  exactly the hub and the boards (no listener added or wrapped since: checked at every
+  trigger through :attr:`SerialLink.generation`), no line fault on either link;
+* the frame: not one the retention policy keeps whatever happens (its blocks would be
+  logged), the databus silent at the trigger, the hub's slipring transmitter idle, the
+  host with no frame open and nothing buffered, every board powered;
+* the cycle itself: no collision, every reply heard by its deadline (no reply timeout is
+  armed), every relay without a wait in the hub's buffer, nothing delivered at or after
+  the end of the run;
+* the outside: no SimPy event is due before or at the cycle's last instant (``env.peek()``,
+  which covers the 1/rev edges, fault windows, the host's watchdog, a controller, the end
+  of a ``run(until=...)`` chunk) and neither is the hub clock's next trigger. Events that
+  fall in a cycle would otherwise interleave with its steps; with none, the order of all
+  remaining events is the full path's too.
+
+The replay keeps no state of its own between cycles: every cycle is checked and computed
+from the components' state at its trigger.
+"""
+
+from __future__ import annotations
+
+from latency_model.clock import timer_ticks
+from latency_model.components.board import _REPLY, _SAMPLE, Board
+from latency_model.components.links import Block
+
+_new = object.__new__
+
+
+class CycleReplay:
+    """One-event replay of the hub's clean sample cycles.
+
+    Parameters
+    ----------
+    env : simpy.Environment
+    hub : Hub
+    boards : sequence of Board
+        Every board of the rig.
+    host : HostReceiver
+    next_trigger_s : callable
+        ``next_trigger_s()``: the instant the hub clock's next timeout fires, asked from
+        within the trigger (:meth:`HubClock.next_fire_s
+        <latency_model.components.hub_clock.HubClock.next_fire_s>`) [s].
+    pinned : callable
+        ``pinned(frame) -> bool``: whether the retention policy keeps ``frame``'s blocks
+        whatever happens (:meth:`Retention.pinned <latency_model.records.Retention.pinned>`);
+        such a frame runs the full path.
+
+    Attributes
+    ----------
+    ok : bool
+        Whether the rig allows the replay at all (see the module docstring); when False,
+        :meth:`__call__` always declines.
+    replayed : int
+        Cycles replayed [-].
+    """
+
+    def __init__(self, *, env, hub, boards, host, next_trigger_s, pinned):
+        self.env = env
+        self.hub = hub
+        self.host = host
+        self.next_trigger_s = next_trigger_s
+        self.pinned = pinned
+        self.replayed = 0
+        self._gen = None
+        self._listeners_seen = False
+        self.ok = self._rig_ok(boards)
+
+    def _rig_ok(self, boards) -> bool:
+        """The static conditions (the rig's policies), and the per-board constants."""
+        hub, host = self.hub, self.host
+        if (len(hub.ports) != 1 or hub.timed or hub.fifo_loaded or hub.sequence or hub.unrelayed
+                or hub.rev_cmd is not None or host.sequence):
+            return False
+        port = hub.ports[0]
+        self.port, self.bus, self.slip = port, port.bus, hub.slipring
+        by_name = {b.name: b for b in boards}
+        try:
+            order = [by_name[name] for name in port.names]
+        except KeyError:
+            return False
+        if not order or any(type(b) is not Board or b.bus is not self.bus for b in order):
+            return False
+        if len(order) != len(boards) or host._n_boards != len(order):
+            return False
+        if host.layouts.get(host.hub_id) is not hub.layout:
+            return False
+        # The host takes the boards in polling order, each once (its order check passes).
+        bits = 0
+        for b in order:
+            lay = b.layout
+            # every reply ends with the end-of-packet sequence the hub waits for
+            ends_eop = lay.fields[-1].role == "eop" and lay.eop.endswith(hub.eop)
+            if host.layouts.get(lay.sender_id) is not lay or (hub.eop and not ends_eop):
+                return False
+            blocked, bit = host._bits[lay.sender_id]
+            if bits & blocked:
+                return False
+            bits |= bit
+        # What each board makes of the hub's commands: the sample command samples, its
+        # own request asks for its reply.
+        for j, b in enumerate(order):
+            if b._action(hub.sample_cmd)[0] != _SAMPLE or b._action(port.requests[j])[0] != _REPLY:
+                return False
+        self.order = order
+        self._seq = [b._action(hub.sample_cmd)[1] for b in order]
+        self._sids = [b.layout.sender_id for b in order]
+        self._bits_all = bits
+        self._slots = [port.index[b.name] for b in order]  # global board index
+        return True
+
+    def _listeners_ok(self) -> bool:
+        """The listeners are the rig's own (none added or wrapped): each route delivers to
+        exactly the components the cycle's arithmetic assumes."""
+        bus, slip, hub, host, port = self.bus, self.slip, self.hub, self.host, self.port
+        gen = (bus.generation, slip.generation)
+        if gen == self._gen:
+            return self._listeners_seen
+        count = bus._count_delivered
+        rx = [b._on_rx for b in self.order]
+        ok = (bus._callbacks_of(port.cmd_route) == [count, *rx] and not port.cmd_route.queued
+              and all(bus._callbacks_of(r) == [count, rx[j], port._request_sent] and not r.queued
+                      for j, r in enumerate(port.request_routes))
+              and all(bus._callbacks_of(b._reply_route) == [count, port._on_bus_rx] and not b._reply_route.queued
+                      for b in self.order)
+              and slip._callbacks_of(hub._packet_route) == [hub._packet_sent]
+              and hub._packet_route.queued == [host._on_rx]
+              and all(slip._callbacks_of(hub._relay_routes[j]) == [] and hub._relay_routes[j].queued == [host._on_rx]
+                      for j in self._slots))
+        self._gen, self._listeners_seen = gen, ok
+        return ok
+
+    def __call__(self, rec, now: float) -> bool:
+        """Run frame ``rec``'s cycle, triggered at ``now`` (``env.now``) [s], if it is
+        clean; return whether it did (False: nothing was changed, run the full path)."""
+        hub, bus, slip, host, port = self.hub, self.bus, self.slip, self.host, self.port
+        i = rec.frame
+        if (bus._faults is not None or slip._faults is not None or host._frame is not None or host._buf
+                or bus.last_end_s > now or self.pinned(i) or not self._listeners_ok()):
+            return False
+        order = self.order
+        for b in order:
+            if not b.alive:
+                return False
+        isr = hub.isr_latency_s
+        start = now + isr
+        # -- the trigger: the sample command on the databus (Hub._bus_ready, SerialLink.send)
+        b = bus.byte_s
+        last_end, last_talker = bus.last_end_s, bus.last_talker
+        ready = now + isr
+        if last_talker is not None and last_talker != "hub" and last_end <= now:
+            after = last_end + hub.turnaround_s
+            if after > ready:
+                ready = after
+        hub_uart = port.cmd_route.uart
+        free = hub_uart.free_s
+        cmd_data = hub.sample_cmd
+        s0 = ready if ready > free else free
+        end = s0 + (len(cmd_data) - 1) * b + b
+        cmd_s0, cmd_end = s0, end
+        t_cmd = now + (end - now)
+        bus_ends = [end]
+        bus_starts = [s0]
+        if end > last_end:
+            last_end, last_talker = end, "hub"
+        free = end
+        # -- the hub packet on the slipring, its transmit-complete starts the polling
+        bs = slip.byte_s
+        slip_uart = hub._slip_uart
+        p_ready = start + hub._adc_busy_s + hub.packet_build_s
+        if slip_uart.free_s > p_ready:
+            return False  # the packet waits: the hub's slipring blocks are then tracked one by one
+        n_pkt = hub.layout.n_bytes
+        pkt_end = p_ready + (n_pkt - 1) * bs + bs
+        t = now + (pkt_end - now)  # the instant of the event being handled
+        slip_free = pkt_end
+        slip_starts = [p_ready]
+        slip_ends = [pkt_end]
+        # -- board after board: request, reply, relay
+        reply_timeout_s = port.reply_timeout_s
+        relay_latency_s = hub.relay_latency_s
+        byte_relay = hub.byte_relay
+        capacity = hub.capacity_bytes
+        steps = []
+        for j, brd in enumerate(order):
+            req_data = port.requests[j]
+            ready = t + isr
+            if last_talker is not None and last_talker != "hub" and last_end <= t:
+                after = last_end + hub.turnaround_s
+                if after > ready:
+                    ready = after
+            s0 = ready if ready > free else free
+            if s0 < last_end and last_talker != "hub":
+                return False  # the request would overlap the last reply: a collision
+            r_end = s0 + (len(req_data) - 1) * b + b
+            free = r_end
+            if r_end > last_end:
+                last_end, last_talker = r_end, "hub"
+            t_req = t + (r_end - t)
+            r_s0 = s0
+            # the board hears its request: reply after its command handling and a turnaround
+            ready = t_req + brd.command_handling_s
+            after = t_req + brd.turnaround_s
+            if after > ready:
+                ready = after
+            route = brd._reply_route
+            bfree = route.uart.free_s
+            s0 = ready if ready > bfree else bfree
+            n_rep = brd.layout.n_bytes
+            y_end = s0 + (n_rep - 1) * b + b
+            # the hub's transmit-complete of the request: no watchdog if the reply is
+            # already queued, starts after the request and ends by the deadline
+            if s0 < r_end or y_end > r_end + reply_timeout_s:
+                return False
+            if y_end > last_end:
+                last_end, last_talker = y_end, brd.name
+            t_rep = t_req + (y_end - t_req)
+            y_s0 = s0
+            # the hub hears the reply and relays it
+            if byte_relay:
+                rl_ready, spacing = y_s0 + b + relay_latency_s, b
+                if slip_free > rl_ready or bs > spacing:
+                    return False
+            else:
+                rl_ready, spacing = t_rep + relay_latency_s, 0.0
+                if slip_free > rl_ready or n_rep > capacity:
+                    return False
+            last_start = rl_ready + (n_rep - 1) * bs
+            if spacing > bs:
+                alt = rl_ready + (n_rep - 1) * spacing
+                if alt > last_start:
+                    last_start = alt
+            rl_end = last_start + bs
+            slip_free = rl_end
+            bus_starts += (r_s0, y_s0)
+            bus_ends += (r_end, y_end)
+            slip_starts.append(rl_ready)
+            slip_ends.append(rl_end)
+            steps.append((brd, t_req, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end))
+            t = t_rep
+        t_done = t
+        # -- the outside: nothing due in the cycle, nothing delivered past the run's end
+        if t_done < max(bus_ends) or not (self.env.peek() > t_done and self.next_trigger_s() > t_done):
+            return False
+        horizon = slip.horizon_s
+        if max(slip_ends) + 1e-6 >= horizon or max(bus_ends) + 1e-6 >= bus.horizon_s:
+            return False
+        wait_s = t_done - now
+        if now + wait_s != t_done:
+            return False  # the one event could not fire at the full path's instant
+        # -- clean: commit, in the full path's order of calls into the signal source
+        self.replayed += 1
+        frames = hub.frames
+        hub.busy = True
+        hub._rec = rec
+        hub._active = 1
+        hub._adc_col[i] = start
+        counts = hub.source.hub_counts(rec, start, hub.adc.offsets_s)
+        c0, c1 = hub._cmd_cols
+        c0[i] = cmd_s0
+        c1[i] = cmd_end
+        p0, p1 = hub._packet_cols
+        p0[i] = p_ready
+        p1[i] = pkt_end
+        hub_raw = hub.layout.encode(counts, timer_ticks(now, hub.timer_hz))
+        for brd, seq in zip(order, self._seq):
+            t0 = t_cmd if brd.on_command else rec.trigger_s
+            b_start = t0 + brd.isr_latency_s
+            brd._adc_col[i] = b_start
+            brd._seq = seq
+            brd._muted = False
+            brd._counts = brd.source.board_counts(brd.index, rec, b_start, brd.adc.offsets_s)
+        raws = []
+        relay_routes = hub._relay_routes
+        for j, (brd, t_req, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end) in zip(self._slots, steps):
+            brd.replies += 1
+            brd._reply_route.uart.free_s = y_end
+            raws.append(brd.layout.encode(brd._counts))
+            rq = port.request_cols[len(raws) - 1]
+            rq[0][i] = r_s0
+            rq[1][i] = r_end
+            rep = hub._reply_cols[j]
+            rep[0][i] = y_s0
+            rep[1][i] = y_end
+            rel = hub._relay_cols[j]
+            rel[0][i] = rl_ready
+            rel[1][i] = rl_end
+        hub_uart.free_s = free
+        n_bus = len(cmd_data) + sum(len(r) for r in port.requests) + sum(len(r) for r in raws)
+        bus.bytes_sent += n_bus
+        bus.delivered_bytes += n_bus
+        bus.blocks_sent += len(bus_ends)
+        w = bus.window_end_s
+        lens = [len(cmd_data)]
+        for req_data, raw in zip(port.requests, raws):
+            lens += (len(req_data), len(raw))
+        bus.bytes_in_window += sum(n for n, s in zip(lens, bus_starts) if s < w)
+        bus.last_end_s, bus.last_talker = last_end, last_talker
+        bus._recent.clear()  # every block of the cycle ended by its last instant
+        last_tx = bus._last_tx
+        last_tx.pop("hub", None)
+        for brd in order:
+            last_tx.pop(brd.name, None)
+        # the slipring: the hub packet and the relays, the last one kept for the buffer check
+        slip_uart.free_s = slip_free
+        slip_lens = [n_pkt] + [len(r) for r in raws]
+        slip.bytes_sent += sum(slip_lens)
+        slip.blocks_sent += len(slip_lens)
+        w = slip.window_end_s
+        slip.bytes_in_window += sum(n for n, s in zip(slip_lens, slip_starts) if s < w)
+        brd, t_req, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end = steps[-1]
+        blk = _new(Block)
+        blk.route = relay_routes[self._slots[-1]]
+        blk.data = raws[-1]
+        blk.ready_s = rl_ready
+        blk.spacing_s = spacing
+        blk.first_start_s = rl_ready
+        blk.last_end_s = rl_end
+        blk.tag = rec
+        blk.corrupted = False
+        hub._recent = [blk]
+        # the polling state the last reply leaves
+        port.i = len(order)
+        port.expect = None
+        port.waiting = False
+        port.watchdog_set = False
+        port.poll_id += len(order)
+        port.deadline_s = r_end + reply_timeout_s
+        t_rx = t_rep + (rl_end - t_rep)  # the host's instant of the last relay (when queued)
+        frame = (rec, hub_raw, raws, rl_end, t_rx, t_done)
+        self.env.timeout(wait_s, frame).callbacks.append(self._done)
+        return True
+
+    def _done(self, ev) -> None:
+        """The cycle's last instant: the host takes the frame, the hub goes idle."""
+        rec, hub_raw, raws, t_s, t_rx, t_done = ev._value
+        hub = self.hub
+        self.host.take_cycle(rec, hub_raw, dict(zip(self._sids, raws)), self._bits_all, t_s, t_rx)
+        hub._active = 0
+        hub.frames.hub_done_s[rec.frame] = t_done
+        hub.busy = False
+
