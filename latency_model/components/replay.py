@@ -125,6 +125,22 @@ class CycleReplay:
         self._sids = [b.layout.sender_id for b in order]
         self._bits_all = bits
         self._slots = [port.index[b.name] for b in order]  # global board index
+        self._names = ("hub", *(b.name for b in order))
+        self._on_command = any(b.on_command for b in order)
+        # Per-block constants of the arithmetic: ``(n - 1) * byte_s`` is the same double
+        # whether computed here or in :meth:`SerialLink.send`.
+        bb, bs = self.bus.byte_s, self.slip.byte_s
+        self._byte_s = (bb, bs)
+        self._cmd_k = (len(hub.sample_cmd) - 1) * bb
+        self._pkt_k = (hub.layout.n_bytes - 1) * bs
+        self._plan = [(brd, j, (len(port.requests[k]) - 1) * bb, (brd.layout.n_bytes - 1) * bb,
+                       (brd.layout.n_bytes - 1) * bs, brd.layout.n_bytes, brd._reply_route.uart)
+                      for k, (brd, j) in enumerate(zip(order, self._slots))]
+        self._bus_lens = [len(hub.sample_cmd)]
+        for k, brd in enumerate(order):
+            self._bus_lens += (len(port.requests[k]), brd.layout.n_bytes)
+        self._slip_lens = [hub.layout.n_bytes] + [brd.layout.n_bytes for brd in order]
+        self._bus_bytes, self._slip_bytes = sum(self._bus_lens), sum(self._slip_lens)
         return True
 
     def _listeners_ok(self) -> bool:
@@ -151,124 +167,102 @@ class CycleReplay:
     def __call__(self, rec, now: float) -> bool:
         """Run frame ``rec``'s cycle, triggered at ``now`` (``env.now``) [s], if it is
         clean; return whether it did (False: nothing was changed, run the full path)."""
-        hub, bus, slip, host, port = self.hub, self.bus, self.slip, self.host, self.port
+        hub, bus, slip, host = self.hub, self.bus, self.slip, self.host
         i = rec.frame
         if (bus._faults is not None or slip._faults is not None or host._frame is not None or host._buf
-                or bus.last_end_s > now or self.pinned(i) or not self._listeners_ok()):
+                or bus.last_end_s > now or self.pinned(i)
+                or (bus.generation, slip.generation) != self._gen and not self._listeners_ok()
+                or not self._listeners_seen or (bus.byte_s, slip.byte_s) != self._byte_s):
             return False
-        order = self.order
-        for b in order:
-            if not b.alive:
+        plan = self._plan
+        for p in plan:
+            if not p[0].alive:
                 return False
+        port = self.port
         isr = hub.isr_latency_s
+        turnaround = hub.turnaround_s
+        b, bs = self._byte_s
         start = now + isr
         # -- the trigger: the sample command on the databus (Hub._bus_ready, SerialLink.send)
-        b = bus.byte_s
         last_end, last_talker = bus.last_end_s, bus.last_talker
         ready = now + isr
         if last_talker is not None and last_talker != "hub" and last_end <= now:
-            after = last_end + hub.turnaround_s
+            after = last_end + turnaround
             if after > ready:
                 ready = after
         hub_uart = port.cmd_route.uart
         free = hub_uart.free_s
-        cmd_data = hub.sample_cmd
-        s0 = ready if ready > free else free
-        end = s0 + (len(cmd_data) - 1) * b + b
-        cmd_s0, cmd_end = s0, end
-        t_cmd = now + (end - now)
-        bus_ends = [end]
-        bus_starts = [s0]
-        if end > last_end:
-            last_end, last_talker = end, "hub"
-        free = end
-        # -- the hub packet on the slipring, its transmit-complete starts the polling
-        bs = slip.byte_s
+        cmd_s0 = ready if ready > free else free
+        free = cmd_end = cmd_s0 + self._cmd_k + b
+        if cmd_end > last_end:
+            last_end, last_talker = cmd_end, "hub"
+        # -- the hub packet on the slipring; its transmit-complete starts the polling
         slip_uart = hub._slip_uart
         p_ready = start + hub._adc_busy_s + hub.packet_build_s
         if slip_uart.free_s > p_ready:
             return False  # the packet waits: the hub's slipring blocks are then tracked one by one
-        n_pkt = hub.layout.n_bytes
-        pkt_end = p_ready + (n_pkt - 1) * bs + bs
+        slip_free = pkt_end = p_ready + self._pkt_k + bs
         t = now + (pkt_end - now)  # the instant of the event being handled
-        slip_free = pkt_end
-        slip_starts = [p_ready]
-        slip_ends = [pkt_end]
         # -- board after board: request, reply, relay
         reply_timeout_s = port.reply_timeout_s
         relay_latency_s = hub.relay_latency_s
         byte_relay = hub.byte_relay
-        capacity = hub.capacity_bytes
         steps = []
-        for j, brd in enumerate(order):
-            req_data = port.requests[j]
+        for brd, j, req_k, rep_k, rep_ks, n_rep, uart in plan:
             ready = t + isr
-            if last_talker is not None and last_talker != "hub" and last_end <= t:
-                after = last_end + hub.turnaround_s
+            talker_board = last_talker != "hub" and last_talker is not None
+            if talker_board and last_end <= t:
+                after = last_end + turnaround
                 if after > ready:
                     ready = after
-            s0 = ready if ready > free else free
-            if s0 < last_end and last_talker != "hub":
+            r_s0 = ready if ready > free else free
+            if talker_board and r_s0 < last_end:
                 return False  # the request would overlap the last reply: a collision
-            r_end = s0 + (len(req_data) - 1) * b + b
-            free = r_end
-            if r_end > last_end:
-                last_end, last_talker = r_end, "hub"
+            free = r_end = r_s0 + req_k + b
+            last_end, last_talker = r_end, "hub"  # (it starts after every earlier block ended)
             t_req = t + (r_end - t)
-            r_s0 = s0
-            # the board hears its request: reply after its command handling and a turnaround
+            # the board hears its request: it replies after its command handling and a turnaround
             ready = t_req + brd.command_handling_s
             after = t_req + brd.turnaround_s
             if after > ready:
                 ready = after
-            route = brd._reply_route
-            bfree = route.uart.free_s
-            s0 = ready if ready > bfree else bfree
-            n_rep = brd.layout.n_bytes
-            y_end = s0 + (n_rep - 1) * b + b
-            # the hub's transmit-complete of the request: no watchdog if the reply is
-            # already queued, starts after the request and ends by the deadline
-            if s0 < r_end or y_end > r_end + reply_timeout_s:
+            bfree = uart.free_s
+            y_s0 = ready if ready > bfree else bfree
+            y_end = y_s0 + rep_k + b
+            # the request's transmit-complete arms no watchdog: the reply is queued, starts
+            # after the request and ends by the deadline
+            if y_s0 < r_end or y_end > r_end + reply_timeout_s:
                 return False
-            if y_end > last_end:
-                last_end, last_talker = y_end, brd.name
+            last_end, last_talker = y_end, brd  # (the board: its name at the commit)
             t_rep = t_req + (y_end - t_req)
-            y_s0 = s0
             # the hub hears the reply and relays it
             if byte_relay:
                 rl_ready, spacing = y_s0 + b + relay_latency_s, b
                 if slip_free > rl_ready or bs > spacing:
                     return False
+                last_start = rl_ready + rep_ks
+                if spacing > bs:
+                    alt = rl_ready + rep_k
+                    if alt > last_start:
+                        last_start = alt
             else:
                 rl_ready, spacing = t_rep + relay_latency_s, 0.0
-                if slip_free > rl_ready or n_rep > capacity:
+                if slip_free > rl_ready or n_rep > hub.capacity_bytes:
                     return False
-            last_start = rl_ready + (n_rep - 1) * bs
-            if spacing > bs:
-                alt = rl_ready + (n_rep - 1) * spacing
-                if alt > last_start:
-                    last_start = alt
-            rl_end = last_start + bs
-            slip_free = rl_end
-            bus_starts += (r_s0, y_s0)
-            bus_ends += (r_end, y_end)
-            slip_starts.append(rl_ready)
-            slip_ends.append(rl_end)
-            steps.append((brd, t_req, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end))
+                last_start = rl_ready + rep_ks
+            slip_free = rl_end = last_start + bs
+            steps.append((brd, j, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end))
             t = t_rep
         t_done = t
         # -- the outside: nothing due in the cycle, nothing delivered past the run's end
-        if t_done < max(bus_ends) or not (self.env.peek() > t_done and self.next_trigger_s() > t_done):
-            return False
-        horizon = slip.horizon_s
-        if max(slip_ends) + 1e-6 >= horizon or max(bus_ends) + 1e-6 >= bus.horizon_s:
+        if (t_done < last_end or not self.env.peek() > t_done or not self.next_trigger_s() > t_done
+                or slip_free + 1e-6 >= slip.horizon_s or last_end + 1e-6 >= bus.horizon_s):
             return False
         wait_s = t_done - now
         if now + wait_s != t_done:
             return False  # the one event could not fire at the full path's instant
         # -- clean: commit, in the full path's order of calls into the signal source
         self.replayed += 1
-        frames = hub.frames
         hub.busy = True
         hub._rec = rec
         hub._active = 1
@@ -281,72 +275,78 @@ class CycleReplay:
         p0[i] = p_ready
         p1[i] = pkt_end
         hub_raw = hub.layout.encode(counts, timer_ticks(now, hub.timer_hz))
-        for brd, seq in zip(order, self._seq):
-            t0 = t_cmd if brd.on_command else rec.trigger_s
-            b_start = t0 + brd.isr_latency_s
+        t_cmd = now + (cmd_end - now) if self._on_command else None
+        trigger_s = rec.trigger_s
+        for brd, seq in zip(self.order, self._seq):
+            b_start = (t_cmd if brd.on_command else trigger_s) + brd.isr_latency_s
             brd._adc_col[i] = b_start
             brd._seq = seq
             brd._muted = False
             brd._counts = brd.source.board_counts(brd.index, rec, b_start, brd.adc.offsets_s)
         raws = []
-        relay_routes = hub._relay_routes
-        for j, (brd, t_req, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end) in zip(self._slots, steps):
+        request_cols, reply_cols, relay_cols = port.request_cols, hub._reply_cols, hub._relay_cols
+        for k, (brd, j, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end) in enumerate(steps):
             brd.replies += 1
             brd._reply_route.uart.free_s = y_end
             raws.append(brd.layout.encode(brd._counts))
-            rq = port.request_cols[len(raws) - 1]
-            rq[0][i] = r_s0
-            rq[1][i] = r_end
-            rep = hub._reply_cols[j]
-            rep[0][i] = y_s0
-            rep[1][i] = y_end
-            rel = hub._relay_cols[j]
-            rel[0][i] = rl_ready
-            rel[1][i] = rl_end
+            col = request_cols[k]
+            col[0][i] = r_s0
+            col[1][i] = r_end
+            col = reply_cols[j]
+            col[0][i] = y_s0
+            col[1][i] = y_end
+            col = relay_cols[j]
+            col[0][i] = rl_ready
+            col[1][i] = rl_end
+        # the databus: its counts, and who talked last until when
         hub_uart.free_s = free
-        n_bus = len(cmd_data) + sum(len(r) for r in port.requests) + sum(len(r) for r in raws)
-        bus.bytes_sent += n_bus
-        bus.delivered_bytes += n_bus
-        bus.blocks_sent += len(bus_ends)
+        n = self._bus_bytes
+        bus.bytes_sent += n
+        bus.delivered_bytes += n
+        bus.blocks_sent += len(self._bus_lens)
         w = bus.window_end_s
-        lens = [len(cmd_data)]
-        for req_data, raw in zip(port.requests, raws):
-            lens += (len(req_data), len(raw))
-        bus.bytes_in_window += sum(n for n, s in zip(lens, bus_starts) if s < w)
-        bus.last_end_s, bus.last_talker = last_end, last_talker
-        bus._recent.clear()  # every block of the cycle ended by its last instant
+        if y_s0 < w:  # the blocks start in order: all of them in the window
+            bus.bytes_in_window += n
+        else:
+            starts = [cmd_s0]
+            for st in steps:
+                starts += (st[2], st[4])
+            bus.bytes_in_window += sum(m for m, s in zip(self._bus_lens, starts) if s < w)
+        bus.last_end_s, bus.last_talker = last_end, last_talker.name
+        bus._recent.clear()  # every block of the cycle has ended by its last instant
         last_tx = bus._last_tx
-        last_tx.pop("hub", None)
-        for brd in order:
-            last_tx.pop(brd.name, None)
+        if last_tx:
+            for name in self._names:
+                last_tx.pop(name, None)
         # the slipring: the hub packet and the relays, the last one kept for the buffer check
         slip_uart.free_s = slip_free
-        slip_lens = [n_pkt] + [len(r) for r in raws]
-        slip.bytes_sent += sum(slip_lens)
-        slip.blocks_sent += len(slip_lens)
+        n = self._slip_bytes
+        slip.bytes_sent += n
+        slip.blocks_sent += len(self._slip_lens)
         w = slip.window_end_s
-        slip.bytes_in_window += sum(n for n, s in zip(slip_lens, slip_starts) if s < w)
-        brd, t_req, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end = steps[-1]
+        if rl_ready < w:
+            slip.bytes_in_window += n
+        else:
+            starts = [p_ready] + [st[7] for st in steps]
+            slip.bytes_in_window += sum(m for m, s in zip(self._slip_lens, starts) if s < w)
         blk = _new(Block)
-        blk.route = relay_routes[self._slots[-1]]
+        blk.route = hub._relay_routes[j]
         blk.data = raws[-1]
-        blk.ready_s = rl_ready
+        blk.ready_s = blk.first_start_s = rl_ready
         blk.spacing_s = spacing
-        blk.first_start_s = rl_ready
         blk.last_end_s = rl_end
         blk.tag = rec
         blk.corrupted = False
         hub._recent = [blk]
         # the polling state the last reply leaves
-        port.i = len(order)
+        port.i = len(plan)
         port.expect = None
         port.waiting = False
         port.watchdog_set = False
-        port.poll_id += len(order)
+        port.poll_id += len(plan)
         port.deadline_s = r_end + reply_timeout_s
         t_rx = t_rep + (rl_end - t_rep)  # the host's instant of the last relay (when queued)
-        frame = (rec, hub_raw, raws, rl_end, t_rx, t_done)
-        self.env.timeout(wait_s, frame).callbacks.append(self._done)
+        self.env.timeout(wait_s, (rec, hub_raw, raws, rl_end, t_rx, t_done)).callbacks.append(self._done)
         return True
 
     def _done(self, ev) -> None:
