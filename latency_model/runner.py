@@ -60,7 +60,7 @@ class Model:
     rev : RevSource
     replay : CycleReplay or None
         The one-event replay of clean cycles the hub uses (its ``replayed`` counts the
-        cycles it ran), or None (``replay=False``, faults, or a rig it does not cover).
+        cycles it ran), or None (``replay=False``, or a rig it does not cover).
     frames : FrameColumns
         The per-frame timeline, one typed column per quantity (the ``frames`` table is
         built from it by :meth:`RunResult.from_model`).
@@ -90,9 +90,10 @@ class Model:
         scenario: it changes what is recorded, never the timeline.
     replay : bool
         Run the hub's clean sample cycles in one event each
-        (:class:`~latency_model.components.replay.CycleReplay`; only with no
-        ``[[faults]]``), default True. False forces the full path for every cycle; the
-        outputs are the same either way.
+        (:class:`~latency_model.components.replay.CycleReplay`), default True: a cycle
+        that anything could disturb (a fault's window, a collision, a busy link...) still
+        takes the full path. False forces the full path for every cycle; the outputs are
+        the same either way.
     """
 
     def __init__(self, scn: Scenario, source=None, on_frame=None, *, keep_frames=None, replay: bool = True):
@@ -163,7 +164,7 @@ class Model:
         if scn.control.enabled:
             attach_controller(self)
         self.replay = None
-        if replay and not plan:
+        if replay:
             cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
                                  next_trigger_s=self.clock.next_fire_s, pinned=self.retention.pinned)
             if cycles.ok:

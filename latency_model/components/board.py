@@ -161,19 +161,21 @@ class Board:
             return _REPLY, seq
         return 0, seq
 
+    def _parse(self, data: bytes) -> tuple[int, int]:
+        """:meth:`_action` of a command, kept for the next time: the hub sends the same
+        few command strings every frame (with sequence numbers, a few hundred)."""
+        got = self._action(data)
+        if len(self._parsed) < 2048:
+            self._parsed[data] = got
+        return got
+
     def _on_rx(self, ev) -> None:
         """Receive interrupt: a command of the hub."""
         tx = ev  # the event is the transmission
         data = tx.received_data() if tx.corrupted else tx.data
         if not self.alive or not data:
             return
-        # The hub sends the same few command strings every frame (with sequence numbers,
-        # a few hundred): parse each once.
-        got = self._parsed.get(data)
-        if got is None:
-            got = self._action(data)
-            if len(self._parsed) < 2048:
-                self._parsed[data] = got
+        got = self._parsed.get(data) or self._parse(data)
         act = got[0]
         if act == _SAMPLE or act == _SAMPLE_REV:
             self._seq = got[1]

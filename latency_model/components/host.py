@@ -333,34 +333,23 @@ class Receiver:
             self.rejected["noise"] += k - take
 
     # -- frames ------------------------------------------------------------------------
-    def take_cycle(self, tag, hub_raw: bytes, boards: dict, bits: int, t_s: float) -> None:
-        """Take one cycle's packets, known good and in order, as one complete frame: what
-        feeding the hub packet and then every board's packet does, without parsing them.
+    def take_packets(self, tag, packets) -> None:
+        """Take packets known to be whole and good, each a chunk of its own: what
+        :meth:`feed` does with them, without parsing (no resynchronisation is needed).
 
-        Only for a receiver without sequence numbers, with no frame open and nothing
-        buffered, and packets that :meth:`Layout.check_ok
-        <latency_model.packets.Layout.check_ok>` accepts, the boards' in an order the
-        receiver takes (the caller checks this).
+        Only with nothing buffered (the caller checks), for packets that
+        :meth:`Layout.check_ok <latency_model.packets.Layout.check_ok>` accepts.
 
         Parameters
         ----------
         tag : object
-            The hub packet's tag (:attr:`ReceivedFrame.tag`).
-        hub_raw : bytes
-            The hub packet.
-        boards : dict of int to bytes
-            Every board's packet, by sender id.
-        bits : int
-            The boards' order bits, all of them (see ``_bits``).
-        t_s : float
-            Arrival of the last byte of the last packet [s].
+            Given back as :attr:`ReceivedFrame.tag` of a frame a hub packet opens.
+        packets : sequence of (Layout, bytes, float)
+            Each packet's layout, bytes and the arrival of its last byte [s], in arrival order.
         """
-        n = len(hub_raw)
-        for raw in boards.values():
-            n += len(raw)
-        self.bytes_received += n
-        self.bytes_in_packets += n
-        self._close([tag, hub_raw, boards, None, bits], t_s, True)
+        for lay, raw, t_s in packets:
+            self.bytes_received += len(raw)
+            self._packet(lay, raw, tag, t_s)
 
     def _packet(self, lay, raw: bytes, tag, t_s: float) -> None:
         """A packet that passed its check: into a frame, or rejected at frame level."""
@@ -553,11 +542,13 @@ class HostReceiver(Receiver):
                 on_silence(env.now, interval)
                 yield env.timeout(interval)
 
-    def take_cycle(self, tag, hub_raw: bytes, boards: dict, bits: int, t_s: float, t_rx_s: float) -> None:
-        """:meth:`Receiver.take_cycle` on the host: the frame's last packet queued at
-        ``t_rx_s`` (its delivery instant, as :meth:`_on_rx` is given it) [s]."""
-        self._t_rx_s = t_rx_s
-        Receiver.take_cycle(self, tag, hub_raw, boards, bits, t_s)
+    def take_packets(self, tag, packets, t_rx_s=()) -> None:
+        """:meth:`Receiver.take_packets` on the host, packet ``k`` delivered at
+        ``t_rx_s[k]`` (the instant :meth:`_on_rx` is given with its block) [s]."""
+        for (lay, raw, t_s), t_rx in zip(packets, t_rx_s):
+            self._t_rx_s = t_rx
+            self.bytes_received += len(raw)
+            self._packet(lay, raw, tag, t_s)
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s

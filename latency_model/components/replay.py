@@ -16,16 +16,17 @@ are not retained and the intermediate events are not made.
 A cycle is replayed only if it is *clean*; anything else runs the full path:
 
 * the rig: one databus port, chained polling, requests after the hub packet's
-  transmit-complete, no sequence numbers, every board a plain
+  transmit-complete, no rev-start flag, every board a plain
   :class:`~latency_model.components.board.Board` relayed to the host, the host hearing
   exactly the hub and the boards (no listener added or wrapped since: checked at every
-  trigger through :attr:`SerialLink.generation`), no line fault on either link;
+  trigger through :attr:`SerialLink.generation`);
 * the frame: not one the retention policy keeps whatever happens (its blocks would be
   logged), the databus silent at the trigger, the hub's slipring transmitter idle, the
   host with no frame open and nothing buffered, every board powered;
-* the cycle itself: no collision, every reply heard by its deadline (no reply timeout is
+* the cycle itself: no line fault's window overlapping it, no collision, every reply heard by its deadline (no reply timeout is
   armed), every relay without a wait in the hub's buffer, nothing delivered at or after
-  the end of the run;
+  the end of the run; with sequence numbers, every board takes the cycle's commands
+  (as it does unless a fault garbles them);
 * the outside: no SimPy event is due before or at the cycle's last instant (``env.peek()``,
   which covers the 1/rev edges, fault windows, the host's watchdog, a controller, the end
   of a ``run(until=...)`` chunk) and neither is the hub clock's next trigger. Events that
@@ -41,6 +42,7 @@ from __future__ import annotations
 from latency_model.clock import timer_ticks
 from latency_model.components.board import _REPLY, _SAMPLE, Board
 from latency_model.components.links import Block
+from latency_model.packets import BROADCAST, OP_REQUEST, OP_SAMPLE
 
 _new = object.__new__
 
@@ -87,8 +89,8 @@ class CycleReplay:
     def _rig_ok(self, boards) -> bool:
         """The static conditions (the rig's policies), and the per-board constants."""
         hub, host = self.hub, self.host
-        if (len(hub.ports) != 1 or hub.timed or hub.fifo_loaded or hub.sequence or hub.unrelayed
-                or hub.rev_cmd is not None or host.sequence):
+        if (len(hub.ports) != 1 or hub.timed or hub.fifo_loaded or hub.unrelayed or hub.rev_cmd is not None
+                or hub.sequence != host.sequence):
             return False
         port = hub.ports[0]
         self.port, self.bus, self.slip = port, port.bus, hub.slipring
@@ -103,7 +105,8 @@ class CycleReplay:
             return False
         if host.layouts.get(host.hub_id) is not hub.layout:
             return False
-        # The host takes the boards in polling order, each once (its order check passes).
+        # The host takes the boards in polling order, each once (without sequence numbers,
+        # its order check passes; with, a board's packet of the open frame's cycle always does).
         bits = 0
         for b in order:
             lay = b.layout
@@ -112,18 +115,18 @@ class CycleReplay:
             if host.layouts.get(lay.sender_id) is not lay or (hub.eop and not ends_eop):
                 return False
             blocked, bit = host._bits[lay.sender_id]
-            if bits & blocked:
+            if bits & blocked and not hub.sequence:
                 return False
             bits |= bit
         # What each board makes of the hub's commands: the sample command samples, its
-        # own request asks for its reply.
+        # own request asks for its reply (with sequence numbers: checked every cycle).
         for j, b in enumerate(order):
-            if b._action(hub.sample_cmd)[0] != _SAMPLE or b._action(port.requests[j])[0] != _REPLY:
+            if not hub.sequence and (b._action(hub.sample_cmd)[0] != _SAMPLE
+                                     or b._action(port.requests[j])[0] != _REPLY):
                 return False
         self.order = order
         self._seq = [b._action(hub.sample_cmd)[1] for b in order]
-        self._sids = [b.layout.sender_id for b in order]
-        self._bits_all = bits
+        self._layouts = [b.layout for b in order]
         self._slots = [port.index[b.name] for b in order]  # global board index
         self._names = ("hub", *(b.name for b in order))
         self._on_command = any(b.on_command for b in order)
@@ -169,8 +172,7 @@ class CycleReplay:
         clean; return whether it did (False: nothing was changed, run the full path)."""
         hub, bus, slip, host = self.hub, self.bus, self.slip, self.host
         i = rec.frame
-        if (bus._faults is not None or slip._faults is not None or host._frame is not None or host._buf
-                or bus.last_end_s > now or self.pinned(i)
+        if (host._frame is not None or host._buf or bus.last_end_s > now or self.pinned(i)
                 or (bus.generation, slip.generation) != self._gen and not self._listeners_ok()
                 or not self._listeners_seen or (bus.byte_s, slip.byte_s) != self._byte_s):
             return False
@@ -179,6 +181,20 @@ class CycleReplay:
             if not p[0].alive:
                 return False
         port = self.port
+        sequence = hub.sequence
+        if sequence:
+            # The cycle's commands carry its number; each board must take them as the
+            # plain cycle does (its parse is cached: the same few hundred strings recur).
+            cmd_data = hub._command(OP_SAMPLE, BROADCAST, i)
+            requests = [hub._command(OP_REQUEST, a, i) for a in port.addresses]
+            seqs = []
+            for brd, req in zip(self.order, requests):
+                act, seq = brd._parsed.get(cmd_data) or brd._parse(cmd_data)
+                if act != _SAMPLE or (brd._parsed.get(req) or brd._parse(req))[0] != _REPLY:
+                    return False
+                seqs.append(seq)
+        else:
+            cmd_data, requests, seqs = hub.sample_cmd, port.requests, self._seq
         isr = hub.isr_latency_s
         turnaround = hub.turnaround_s
         b, bs = self._byte_s
@@ -258,6 +274,11 @@ class CycleReplay:
         if (t_done < last_end or not self.env.peek() > t_done or not self.next_trigger_s() > t_done
                 or slip_free + 1e-6 >= slip.horizon_s or last_end + 1e-6 >= bus.horizon_s):
             return False
+        # A line fault whose window overlaps none of a link's blocks leaves them alone.
+        if bus._faults is not None and _hit(bus._faults, cmd_s0, last_end):
+            return False
+        if slip._faults is not None and _hit(slip._faults, p_ready, slip_free):
+            return False
         wait_s = t_done - now
         if now + wait_s != t_done:
             return False  # the one event could not fire at the full path's instant
@@ -274,10 +295,11 @@ class CycleReplay:
         p0, p1 = hub._packet_cols
         p0[i] = p_ready
         p1[i] = pkt_end
-        hub_raw = hub.layout.encode(counts, timer_ticks(now, hub.timer_hz))
+        ticks = timer_ticks(now, hub.timer_hz)
+        hub_raw = hub.layout.encode(counts, ticks, i & 0xFF) if sequence else hub.layout.encode(counts, ticks)
         t_cmd = now + (cmd_end - now) if self._on_command else None
         trigger_s = rec.trigger_s
-        for brd, seq in zip(self.order, self._seq):
+        for brd, seq in zip(self.order, seqs):
             b_start = (t_cmd if brd.on_command else trigger_s) + brd.isr_latency_s
             brd._adc_col[i] = b_start
             brd._seq = seq
@@ -288,7 +310,7 @@ class CycleReplay:
         for k, (brd, j, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end) in enumerate(steps):
             brd.replies += 1
             brd._reply_route.uart.free_s = y_end
-            raws.append(brd.layout.encode(brd._counts))
+            raws.append(brd.layout.encode(brd._counts, 0, brd._seq) if brd.sequence else brd.layout.encode(brd._counts))
             col = request_cols[k]
             col[0][i] = r_s0
             col[1][i] = r_end
@@ -345,16 +367,30 @@ class CycleReplay:
         port.watchdog_set = False
         port.poll_id += len(plan)
         port.deadline_s = r_end + reply_timeout_s
-        t_rx = t_rep + (rl_end - t_rep)  # the host's instant of the last relay (when queued)
-        self.env.timeout(wait_s, (rec, hub_raw, raws, rl_end, t_rx, t_done)).callbacks.append(self._done)
+        # What the host is given, and when (each block's instant when queued: ``now + (end - now)``).
+        packets = [(hub.layout, hub_raw, pkt_end)]
+        t_rx = [now + (pkt_end - now)]
+        for lay, raw, st in zip(self._layouts, raws, steps):
+            packets.append((lay, raw, st[9]))
+            t_rx.append(st[6] + (st[9] - st[6]))
+        self.env.timeout(wait_s, (rec, packets, t_rx, t_done)).callbacks.append(self._done)
         return True
 
     def _done(self, ev) -> None:
         """The cycle's last instant: the host takes the frame, the hub goes idle."""
-        rec, hub_raw, raws, t_s, t_rx, t_done = ev._value
+        rec, packets, t_rx, t_done = ev._value
         hub = self.hub
-        self.host.take_cycle(rec, hub_raw, dict(zip(self._sids, raws)), self._bits_all, t_s, t_rx)
+        self.host.take_packets(rec, packets, t_rx)
         hub._active = 0
         hub.frames.hub_done_s[rec.frame] = t_done
         hub.busy = False
 
+
+def _hit(faults, first_s: float, last_s: float) -> bool:
+    """Whether a line fault's window overlaps ``[first_s, last_s]``, the span of a
+    cycle's blocks on one link [s] (:meth:`SerialLink._apply_faults` leaves a block it
+    does not overlap untouched, and draws nothing for it)."""
+    for f in faults:
+        if f.start_s < last_s and first_s < f.end_s:
+            return True
+    return False

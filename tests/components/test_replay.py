@@ -1,0 +1,156 @@
+"""The one-event replay of clean sample cycles gives the full path's timeline exactly.
+
+Property: over random rigs and fault lists, a run with the replay and one with every
+cycle on the full path (``Model(..., replay=False)``) have bit-identical frames, link,
+host, hub, board and clock counters, retained blocks and observer rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+from latency_model.results import RunResult
+from latency_model.runner import Model
+from latency_model.scenario import ScenarioError, from_dict, resolve
+
+
+def _state(m: Model) -> dict:
+    """Everything a run leaves that the replay could change."""
+    frames = RunResult.from_model(m).frames
+    txs = [(lk.name, tx.talker, tx.kind, tx.peer, tx.tag.frame if tx.tag is not None else -1, tx.data,
+            tx.received_data(), tx.ready_s, tx.spacing_s, tx.first_start_s, tx.last_end_s, tx.corrupted)
+           for lk in (*m.buses.values(), m.slipring) for tx in lk.log]
+    links = [(lk.bytes_sent, lk.blocks_sent, lk.bytes_in_window, lk.corrupted_bytes, lk.late_bytes,
+              lk.late_flagged, len(lk.late_blocks), dict(lk.fault_counts))
+             for lk in (*m.buses.values(), m.slipring)]
+    buses = [(b.delivered_bytes, b.collision_count, list(b.collisions), b.last_end_s, b.last_talker)
+             for b in m.buses.values()]
+    obs = None
+    if m.observer is not None:
+        obs = {k: np.array(v, copy=True) for k, v in m.observer.rec.items()}
+    return {"frames": {c: np.asarray(frames[c]) for c in frames.columns}, "txs": txs, "links": links,
+            "buses": buses, "host": (m.host.accounting, m.host.bad_packets, m.host.frames_complete,
+                                     m.host.frames_incomplete, m.host.frames_dropped_stale),
+            "hub": (m.hub.overruns, m.hub.timeouts, m.hub.dropped_bytes, m.hub.max_backlog_bytes),
+            "boards": [b.replies for b in m.boards],
+            "clock": (m.clock.triggers, m.clock.short_revs, m.clock.lost_edges),
+            "retained": m.retained_frames, "edges": list(m.rev.fired_s), "now": m.env.now, "obs": obs}
+
+
+def _same(a, b, path="") -> list[str]:
+    """Differences between two states (floats bit for bit, NaN equal to NaN)."""
+    if isinstance(a, dict):
+        if set(a) != set(b):
+            return [f"{path}: keys {sorted(set(a) ^ set(b))}"]
+        return [d for k in a for d in _same(a[k], b[k], f"{path}.{k}")]
+    if isinstance(a, (list, tuple)):
+        if len(a) != len(b):
+            return [f"{path}: length {len(a)} != {len(b)}"]
+        return [d for k, (x, y) in enumerate(zip(a, b)) for d in _same(x, y, f"{path}[{k}]")]
+    if isinstance(a, np.ndarray):
+        ok = a.shape == b.shape and a.dtype == b.dtype and (
+            np.array_equal(a.view(np.uint8), b.view(np.uint8)) if a.dtype.kind == "f" else np.array_equal(a, b))
+        return [] if ok else [f"{path}: arrays differ"]
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return []
+    return [] if (type(a) is type(b) and a == b) else [f"{path}: {a!r} != {b!r}"]
+
+
+def _both(scn, keep_frames=None) -> tuple[Model, dict, dict]:
+    fast, full = Model(scn, keep_frames=keep_frames), Model(scn, keep_frames=keep_frames, replay=False)
+    fast.run()
+    full.run()
+    assert full.replay is None
+    return fast, _state(fast), _state(full)
+
+
+def test_paper_rig_replays_nearly_every_cycle_and_matches_the_full_path():
+    scn = resolve("scenarios/paper_2011.toml", {"flap.enabled": False}, 1.0)
+    fast, a, b = _both(scn)
+    n = fast.frames.n
+    # Frames 0-7 are retained (full path); a cycle the host's watchdog or a rev edge
+    # falls in takes it too; the rest are replayed.
+    assert fast.replay is not None and 0.9 * n < fast.replay.replayed < n
+    assert _same(a, b) == []
+
+
+def test_physics_run_with_faults_matches_the_full_path():
+    faults = [{"kind": "board_dead", "target": "outboard", "start_s": 0.2, "duration_s": 0.05},
+              {"kind": "sensor_noise", "target": "inboard", "start_s": 0.1, "value": 0.05},
+              {"kind": "rev_jitter", "target": "rev", "start_s": 0.3, "duration_s": 0.1, "value": 1e-4},
+              {"kind": "host_overload", "target": "host", "start_s": 0.45, "duration_s": 0.05, "value": 0.01}]
+    scn = resolve("scenarios/paper_2011.toml", {"faults": faults}, 0.7)
+    fast, a, b = _both(scn)
+    assert fast.replay.replayed > 50
+    assert _same(a, b) == []
+
+
+def test_retained_frames_keep_their_blocks():
+    scn = resolve("scenarios/paper_2011.toml", {"flap.enabled": False}, 0.3)
+    fast, a, b = _both(scn, keep_frames={3, 40, 41})
+    assert 40 in fast.retained_frames and fast.replay.replayed > 0
+    assert _same(a, b) == []
+
+
+_FAULTS = {
+    "board_dead": lambda d, b: {"target": b},
+    "board_late": lambda d, b: {"target": b, "delay_s": d(st.sampled_from([1e-5, 2e-4, 5e-3]))},
+    "board_reset": lambda d, b: {"target": b, "duration_s": d(st.sampled_from([1e-4, 0.01]))},
+    "board_intermittent": lambda d, b: {"target": b, "rate": 0.3},
+    "board_corrupt": lambda d, b: {"target": b, "rate": 0.01},
+    "link_ber": lambda d, b: {"target": d(st.sampled_from(["databus", "slipring"])), "rate": 1e-3},
+    "link_drop": lambda d, b: {"target": d(st.sampled_from(["databus", "slipring"])), "rate": 0.02},
+    "link_insert": lambda d, b: {"target": "slipring", "rate": 0.02},
+    "baud_mismatch": lambda d, b: {"target": "slipring", "value": 0.06},
+    "rev_lost": lambda d, b: {"target": "rev"},
+    "rev_spurious": lambda d, b: {"target": "rev", "rate": 30.0},
+    "rev_doubled": lambda d, b: {"target": "rev", "delay_s": 1e-3},
+    "rev_jitter": lambda d, b: {"target": "rev", "value": 2e-4},
+    "rpm_step": lambda d, b: {"target": "rotor", "value": 360.0},
+    "host_overload": lambda d, b: {"target": "host", "value": d(st.sampled_from([1e-3, 0.02]))},
+    "sensor_stuck": lambda d, b: {"target": b},
+}
+
+
+@st.composite
+def rigs(draw):
+    """A timing rig (random boards, bauds, rotor, clock, policies) with a few faults."""
+    n_boards = draw(st.integers(1, 3))
+    boards = [{"name": f"b{k}", "mount": "shaft" if k == 0 else "blade", "stations_in": [2.0, 3.0 + k]}
+              for k in range(n_boards)]
+    d = {"duration_s": draw(st.sampled_from([0.2, 0.31, 0.4])), "seed": draw(st.integers(0, 99)),
+         "flap": {"enabled": False}, "boards": boards,
+         "rotor": {"rpm": draw(st.sampled_from([180.0, 300.0, 420.0]))},
+         "clock": {"samples_per_rev": draw(st.sampled_from([16, 32, 64]))},
+         "uart": {"baud": draw(st.sampled_from([115200, 256000, 460800, 921600]))},
+         "links": {"slipring": {"baud": draw(st.sampled_from([115200, 921600, 921600]))}},
+         "hub": {"relay": draw(st.sampled_from(["byte", "packet"]))},
+         "adc": {"board_trigger": draw(st.sampled_from(["simultaneous", "on_command"]))},
+         "packets": {"eop_bytes": draw(st.sampled_from([1, 4])), "sequence": draw(st.booleans())},
+         "timing": {"reply_timeout_byte_times": draw(st.sampled_from([10.0, 1000.0, 1000.0])),
+                    "ideal": draw(st.booleans())}}
+    faults = []
+    for kind in draw(st.lists(st.sampled_from(sorted(_FAULTS)), max_size=2, unique=True)):
+        f = {"kind": kind, "start_s": draw(st.sampled_from([0.0, 0.03, 0.07]))}
+        f.update(_FAULTS[kind](draw, f"b{draw(st.integers(0, n_boards - 1))}"))
+        if "duration_s" not in f and draw(st.integers(0, 3)):
+            f["duration_s"] = draw(st.sampled_from([0.005, 0.01, 0.04]))
+        faults.append(f)
+    d["faults"] = faults
+    return d
+
+
+@pytest.mark.slow
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rigs())
+def test_replay_and_full_path_give_identical_timelines(d):
+    try:
+        scn = from_dict(d)
+    except ScenarioError:
+        return  # a combination the scenario refuses (none is drawn on purpose)
+    fast, a, b = _both(scn)
+    event("replayed" if fast.replay is not None and fast.replay.replayed else "full path only")
+    assert _same(a, b) == []
