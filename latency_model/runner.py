@@ -165,8 +165,13 @@ class Model:
             attach_controller(self)
         self.replay = None
         if replay:
+            clock, rev = self.clock, self.rev
+
+            def unscheduled_s() -> float:
+                # The clock's next timeout, and (-inf) an edge's follow-ups still to schedule.
+                return clock.next_fire_s() if rev.settled else -math.inf
             cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
-                                 next_trigger_s=self.clock.next_fire_s, pinned=self.retention.pinned)
+                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned)
             if cycles.ok:
                 self.replay = self.hub.replay = cycles
 

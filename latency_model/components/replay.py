@@ -23,18 +23,19 @@ A cycle is replayed only if it is *clean*; anything else runs the full path:
 * the frame: not one the retention policy keeps whatever happens (its blocks would be
   logged), the databus silent at the trigger, the hub's slipring transmitter idle, the
   host with no frame open and nothing buffered, every board powered;
-* the cycle itself: no line fault's window overlapping it, no collision, every reply heard by its deadline (no reply timeout is
-  armed), every relay without a wait in the hub's buffer, nothing delivered at or after
-  the end of the run; with sequence numbers, every board takes the cycle's commands
-  (as it does unless a fault garbles them);
+* the cycle itself: no line fault's window overlapping it, no collision, every reply
+  heard by its deadline (no reply timeout is armed), every relay without a wait in the
+  hub's buffer, nothing delivered at or after the end of the run; with sequence numbers,
+  every board takes the cycle's commands (as it does unless a fault garbles them);
 * the outside: no SimPy event is due before or at the cycle's last instant (``env.peek()``,
   which covers the 1/rev edges, fault windows, the host's watchdog, a controller, the end
-  of a ``run(until=...)`` chunk) and neither is the hub clock's next trigger. Events that
-  fall in a cycle would otherwise interleave with its steps; with none, the order of all
-  remaining events is the full path's too.
+  of a ``run(until=...)`` chunk), nor any event still to be scheduled from within the
+  trigger's own callbacks (the hub clock's next timeout; a faulty pickup's extra edges).
+  Events that fall in a cycle would otherwise interleave with its steps; with none, the
+  order of all remaining events is the full path's too.
 
-The replay keeps no state of its own between cycles: every cycle is checked and computed
-from the components' state at its trigger.
+Every cycle is checked and computed from the components' state at its trigger; the
+replay keeps nothing between cycles but constants of the rig.
 """
 
 from __future__ import annotations
@@ -57,10 +58,12 @@ class CycleReplay:
     boards : sequence of Board
         Every board of the rig.
     host : HostReceiver
-    next_trigger_s : callable
-        ``next_trigger_s()``: the instant the hub clock's next timeout fires, asked from
-        within the trigger (:meth:`HubClock.next_fire_s
-        <latency_model.components.hub_clock.HubClock.next_fire_s>`) [s].
+    unscheduled_s : callable
+        ``unscheduled_s()``, asked from within the trigger: the earliest instant an event
+        may fire that is not scheduled yet but will be before the trigger's callbacks
+        return [s]: the hub clock's next timeout (:meth:`HubClock.next_fire_s
+        <latency_model.components.hub_clock.HubClock.next_fire_s>`), or -inf while the
+        1/rev source has edges to schedule after this one (``RevSource.settled``).
     pinned : callable
         ``pinned(frame) -> bool``: whether the retention policy keeps ``frame``'s blocks
         whatever happens (:meth:`Retention.pinned <latency_model.records.Retention.pinned>`);
@@ -75,11 +78,11 @@ class CycleReplay:
         Cycles replayed [-].
     """
 
-    def __init__(self, *, env, hub, boards, host, next_trigger_s, pinned):
+    def __init__(self, *, env, hub, boards, host, unscheduled_s, pinned):
         self.env = env
         self.hub = hub
         self.host = host
-        self.next_trigger_s = next_trigger_s
+        self.unscheduled_s = unscheduled_s
         self.pinned = pinned
         self.replayed = 0
         self._gen = None
@@ -136,14 +139,21 @@ class CycleReplay:
         self._byte_s = (bb, bs)
         self._cmd_k = (len(hub.sample_cmd) - 1) * bb
         self._pkt_k = (hub.layout.n_bytes - 1) * bs
-        self._plan = [(brd, j, (len(port.requests[k]) - 1) * bb, (brd.layout.n_bytes - 1) * bb,
-                       (brd.layout.n_bytes - 1) * bs, brd.layout.n_bytes, brd._reply_route.uart)
+        # Per board: the arithmetic's constants, and where its times go.
+        self._plan = [(brd, (len(port.requests[k]) - 1) * bb, (brd.layout.n_bytes - 1) * bb,
+                       (brd.layout.n_bytes - 1) * bs, brd.layout.n_bytes, brd._reply_route.uart, brd.turnaround_s,
+                       port.request_cols[k], hub._reply_cols[j], hub._relay_cols[j])
                       for k, (brd, j) in enumerate(zip(order, self._slots))]
+        # The hub's firmware latencies and policies (fixed for the run: no hook changes them).
+        self._hub_k = (hub.isr_latency_s, hub.turnaround_s, hub._adc_busy_s, hub.packet_build_s,
+                       port.reply_timeout_s, hub.relay_latency_s, hub.byte_relay, hub.capacity_bytes)
         self._bus_lens = [len(hub.sample_cmd)]
         for k, brd in enumerate(order):
             self._bus_lens += (len(port.requests[k]), brd.layout.n_bytes)
         self._slip_lens = [hub.layout.n_bytes] + [brd.layout.n_bytes for brd in order]
         self._bus_bytes, self._slip_bytes = sum(self._bus_lens), sum(self._slip_lens)
+        # Stand-ins for the packets of a host that reads only their lengths (see __call__).
+        self._blank = [bytes(lay.n_bytes) for lay in (hub.layout, *self._layouts)]
         return True
 
     def _listeners_ok(self) -> bool:
@@ -169,7 +179,14 @@ class CycleReplay:
 
     def __call__(self, rec, now: float) -> bool:
         """Run frame ``rec``'s cycle, triggered at ``now`` (``env.now``) [s], if it is
-        clean; return whether it did (False: nothing was changed, run the full path)."""
+        clean; return whether it did (False: nothing was changed, run the full path).
+
+        Notes
+        -----
+        A host without an observer (``on_frame`` None) and without sequence numbers reads
+        of a packet nothing but its length: the packets are then not encoded (the signal
+        source is still asked for every count, in order).
+        """
         hub, bus, slip, host = self.hub, self.bus, self.slip, self.host
         i = rec.frame
         if (host._frame is not None or host._buf or bus.last_end_s > now or self.pinned(i)
@@ -186,17 +203,16 @@ class CycleReplay:
             # The cycle's commands carry its number; each board must take them as the
             # plain cycle does (its parse is cached: the same few hundred strings recur).
             cmd_data = hub._command(OP_SAMPLE, BROADCAST, i)
-            requests = [hub._command(OP_REQUEST, a, i) for a in port.addresses]
             seqs = []
-            for brd, req in zip(self.order, requests):
+            for brd, addr in zip(self.order, port.addresses):
                 act, seq = brd._parsed.get(cmd_data) or brd._parse(cmd_data)
+                req = hub._command(OP_REQUEST, addr, i)
                 if act != _SAMPLE or (brd._parsed.get(req) or brd._parse(req))[0] != _REPLY:
                     return False
                 seqs.append(seq)
         else:
-            cmd_data, requests, seqs = hub.sample_cmd, port.requests, self._seq
-        isr = hub.isr_latency_s
-        turnaround = hub.turnaround_s
+            seqs = self._seq
+        isr, turnaround, adc_busy_s, build_s, reply_timeout_s, relay_latency_s, byte_relay, capacity = self._hub_k
         b, bs = self._byte_s
         start = now + isr
         # -- the trigger: the sample command on the databus (Hub._bus_ready, SerialLink.send)
@@ -214,32 +230,28 @@ class CycleReplay:
             last_end, last_talker = cmd_end, "hub"
         # -- the hub packet on the slipring; its transmit-complete starts the polling
         slip_uart = hub._slip_uart
-        p_ready = start + hub._adc_busy_s + hub.packet_build_s
+        p_ready = start + adc_busy_s + build_s
         if slip_uart.free_s > p_ready:
             return False  # the packet waits: the hub's slipring blocks are then tracked one by one
         slip_free = pkt_end = p_ready + self._pkt_k + bs
         t = now + (pkt_end - now)  # the instant of the event being handled
-        # -- board after board: request, reply, relay
-        reply_timeout_s = port.reply_timeout_s
-        relay_latency_s = hub.relay_latency_s
-        byte_relay = hub.byte_relay
-        steps = []
-        for brd, j, req_k, rep_k, rep_ks, n_rep, uart in plan:
+        # -- board after board: request, reply, relay (8 times per board in ``vals``)
+        vals = []
+        board = False  # whether the last talker is a board (not the hub)
+        for brd, req_k, rep_k, rep_ks, n_rep, uart, b_turn, _, _, _ in plan:
             ready = t + isr
-            talker_board = last_talker != "hub" and last_talker is not None
-            if talker_board and last_end <= t:
+            if board and last_end <= t:
                 after = last_end + turnaround
                 if after > ready:
                     ready = after
             r_s0 = ready if ready > free else free
-            if talker_board and r_s0 < last_end:
+            if board and r_s0 < last_end:
                 return False  # the request would overlap the last reply: a collision
             free = r_end = r_s0 + req_k + b
-            last_end, last_talker = r_end, "hub"  # (it starts after every earlier block ended)
             t_req = t + (r_end - t)
             # the board hears its request: it replies after its command handling and a turnaround
             ready = t_req + brd.command_handling_s
-            after = t_req + brd.turnaround_s
+            after = t_req + b_turn
             if after > ready:
                 ready = after
             bfree = uart.free_s
@@ -249,29 +261,30 @@ class CycleReplay:
             # after the request and ends by the deadline
             if y_s0 < r_end or y_end > r_end + reply_timeout_s:
                 return False
-            last_end, last_talker = y_end, brd  # (the board: its name at the commit)
+            last_end = y_end  # (later than every earlier block's end)
+            board = True
             t_rep = t_req + (y_end - t_req)
             # the hub hears the reply and relays it
             if byte_relay:
-                rl_ready, spacing = y_s0 + b + relay_latency_s, b
-                if slip_free > rl_ready or bs > spacing:
+                rl_ready = y_s0 + b + relay_latency_s
+                if slip_free > rl_ready or bs > b:
                     return False
                 last_start = rl_ready + rep_ks
-                if spacing > bs:
+                if b > bs:
                     alt = rl_ready + rep_k
                     if alt > last_start:
                         last_start = alt
             else:
-                rl_ready, spacing = t_rep + relay_latency_s, 0.0
-                if slip_free > rl_ready or n_rep > hub.capacity_bytes:
+                rl_ready = t_rep + relay_latency_s
+                if slip_free > rl_ready or n_rep > capacity:
                     return False
                 last_start = rl_ready + rep_ks
             slip_free = rl_end = last_start + bs
-            steps.append((brd, j, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end))
+            vals += (r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rep + (rl_end - t_rep), y_end)
             t = t_rep
         t_done = t
         # -- the outside: nothing due in the cycle, nothing delivered past the run's end
-        if (t_done < last_end or not self.env.peek() > t_done or not self.next_trigger_s() > t_done
+        if (t_done < last_end or not self.env.peek() > t_done or not self.unscheduled_s() > t_done
                 or slip_free + 1e-6 >= slip.horizon_s or last_end + 1e-6 >= bus.horizon_s):
             return False
         # A line fault whose window overlaps none of a link's blocks leaves them alone.
@@ -292,11 +305,9 @@ class CycleReplay:
         c0, c1 = hub._cmd_cols
         c0[i] = cmd_s0
         c1[i] = cmd_end
-        p0, p1 = hub._packet_cols
-        p0[i] = p_ready
-        p1[i] = pkt_end
-        ticks = timer_ticks(now, hub.timer_hz)
-        hub_raw = hub.layout.encode(counts, ticks, i & 0xFF) if sequence else hub.layout.encode(counts, ticks)
+        c0, c1 = hub._packet_cols
+        c0[i] = p_ready
+        c1[i] = pkt_end
         t_cmd = now + (cmd_end - now) if self._on_command else None
         trigger_s = rec.trigger_s
         for brd, seq in zip(self.order, seqs):
@@ -305,21 +316,33 @@ class CycleReplay:
             brd._seq = seq
             brd._muted = False
             brd._counts = brd.source.board_counts(brd.index, rec, b_start, brd.adc.offsets_s)
-        raws = []
-        request_cols, reply_cols, relay_cols = port.request_cols, hub._reply_cols, hub._relay_cols
-        for k, (brd, j, r_s0, r_end, y_s0, y_end, t_rep, rl_ready, spacing, rl_end) in enumerate(steps):
+        encode = sequence or host.on_frame is not None
+        if encode:
+            ticks = timer_ticks(now, hub.timer_hz)
+            raws = [hub.layout.encode(counts, ticks, i & 0xFF) if sequence else hub.layout.encode(counts, ticks)]
+        else:
+            raws = self._blank
+        packets = [(hub.layout, raws[0], pkt_end)]
+        t_rx = [now + (pkt_end - now)]
+        k = 0
+        for brd, _, _, _, _, uart, _, rq, rep, rel in plan:
+            r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rx_k, _ = vals[k: k + 8]
+            k += 8
             brd.replies += 1
-            brd._reply_route.uart.free_s = y_end
-            raws.append(brd.layout.encode(brd._counts, 0, brd._seq) if brd.sequence else brd.layout.encode(brd._counts))
-            col = request_cols[k]
-            col[0][i] = r_s0
-            col[1][i] = r_end
-            col = reply_cols[j]
-            col[0][i] = y_s0
-            col[1][i] = y_end
-            col = relay_cols[j]
-            col[0][i] = rl_ready
-            col[1][i] = rl_end
+            uart.free_s = y_end
+            if encode:
+                raw = brd.layout.encode(brd._counts, 0, brd._seq) if sequence else brd.layout.encode(brd._counts)
+                raws.append(raw)
+            else:
+                raw = raws[k >> 3]
+            packets.append((brd.layout, raw, rl_end))
+            t_rx.append(t_rx_k)
+            rq[0][i] = r_s0
+            rq[1][i] = r_end
+            rep[0][i] = y_s0
+            rep[1][i] = y_end
+            rel[0][i] = rl_ready
+            rel[1][i] = rl_end
         # the databus: its counts, and who talked last until when
         hub_uart.free_s = free
         n = self._bus_bytes
@@ -331,10 +354,10 @@ class CycleReplay:
             bus.bytes_in_window += n
         else:
             starts = [cmd_s0]
-            for st in steps:
-                starts += (st[2], st[4])
+            for k in range(0, len(vals), 8):
+                starts += (vals[k], vals[k + 2])
             bus.bytes_in_window += sum(m for m, s in zip(self._bus_lens, starts) if s < w)
-        bus.last_end_s, bus.last_talker = last_end, last_talker.name
+        bus.last_end_s, bus.last_talker = last_end, brd.name
         bus._recent.clear()  # every block of the cycle has ended by its last instant
         last_tx = bus._last_tx
         if last_tx:
@@ -349,13 +372,13 @@ class CycleReplay:
         if rl_ready < w:
             slip.bytes_in_window += n
         else:
-            starts = [p_ready] + [st[7] for st in steps]
+            starts = [p_ready] + vals[4::8]
             slip.bytes_in_window += sum(m for m, s in zip(self._slip_lens, starts) if s < w)
         blk = _new(Block)
-        blk.route = hub._relay_routes[j]
-        blk.data = raws[-1]
+        blk.route = hub._relay_routes[self._slots[-1]]
+        blk.data = raw
         blk.ready_s = blk.first_start_s = rl_ready
-        blk.spacing_s = spacing
+        blk.spacing_s = b if byte_relay else 0.0
         blk.last_end_s = rl_end
         blk.tag = rec
         blk.corrupted = False
@@ -367,12 +390,6 @@ class CycleReplay:
         port.watchdog_set = False
         port.poll_id += len(plan)
         port.deadline_s = r_end + reply_timeout_s
-        # What the host is given, and when (each block's instant when queued: ``now + (end - now)``).
-        packets = [(hub.layout, hub_raw, pkt_end)]
-        t_rx = [now + (pkt_end - now)]
-        for lay, raw, st in zip(self._layouts, raws, steps):
-            packets.append((lay, raw, st[9]))
-            t_rx.append(st[6] + (st[9] - st[6]))
         self.env.timeout(wait_s, (rec, packets, t_rx, t_done)).callbacks.append(self._done)
         return True
 

@@ -46,6 +46,10 @@ class RevSource:
     fired_s : list of float
         The edges the hub saw [s]: ``edges_s`` itself until a hook is added, then a list
         of its own.
+    settled : bool
+        False while an edge is being handed to the hub before the edges that follow from
+        it are scheduled (a hook's extra edges, or the next of :meth:`add_edge_times`):
+        every edge still to come is then not yet a SimPy event.
     """
 
     def __init__(self, env, rotor: RotorSpeed, on_edge, horizon_s: float):
@@ -59,6 +63,7 @@ class RevSource:
         self._keep: list = []
         self._delays: list = []
         self._extras: list = []
+        self.settled = True
         # Edge times as Python floats (the same doubles): a numpy scalar here would make
         # every event time after it a numpy scalar, and all timeline arithmetic slower.
         t = float(rotor.next_edge_at_or_after(env.now))
@@ -153,16 +158,20 @@ class RevSource:
         if delay > 0.0:
             self._later(delay)
         else:
+            self.settled = not self._extras
             self._fire(t_s)
         for after in self._extras:
             for dt in after(t_s):
                 self._later(delay + dt)
+        self.settled = True
 
     def _next_edge(self, next_s, after_s: float) -> None:
         """Start the timeout to the next edge of ``next_s`` after ``after_s`` [s]."""
         t = next_s(after_s)
         if math.isfinite(t) and t <= self.horizon_s:
             def fire(ev):
+                self.settled = False
                 self._fire(self.env.now)
                 self._next_edge(next_s, t)
+                self.settled = True
             self.env.timeout(max(t - self.env.now, 0.0)).callbacks.append(fire)
