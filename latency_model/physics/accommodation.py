@@ -304,6 +304,8 @@ def _moved(window, min_span: int = REFERENCE_SPAN_COUNTS) -> bool:
         They span at least ``min_span``, and at most :data:`REFERENCE_REVERSAL_FRACTION` of
         their changes (between consecutive good samples) reverse the direction of the one before.
     """
+    if window and None not in window and max(window) - min(window) < min_span:
+        return False  # the span alone decides (the usual case of a quiet reference)
     lo = hi = prev = None
     changes = reversals = 0
     last_sign = 0
