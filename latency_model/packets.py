@@ -369,10 +369,22 @@ class Layout:
                 out.append(int(timer) % c["timer_mod"])
         return out
 
+    @property
+    def item_range(self) -> tuple[int, int]:
+        """The lowest and highest item an item field holds [count]: an ``int`` in this
+        range comes out of :meth:`decode` as :meth:`encode` was given it."""
+        bits = 8 * self._c["item_width"]
+        return (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if self._c["signed"] else (0, (1 << bits) - 1)
+
+    @property
+    def timer_modulus(self) -> int:
+        """The timer field's range: :meth:`decode` gives the timer modulo this [tick]; 0
+        without a timer field (:meth:`decode` gives None)."""
+        return self._c["timer_mod"]
+
     def clip(self, items) -> list[int]:
         """Items clipped to the field's range (what an A/D or a saturating cast gives)."""
-        bits = 8 * self._c["item_width"]
-        lo, hi = ((-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if self._c["signed"] else (0, (1 << bits) - 1))
+        lo, hi = self.item_range
         return [lo if v < lo else hi if v > hi else int(v) for v in items]
 
     def encode(self, items, timer: int = 0, sequence: int = 0) -> bytes:

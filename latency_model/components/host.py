@@ -476,6 +476,7 @@ class HostReceiver(Receiver):
         self._layout_list = [self.layouts[i] for i in self.board_ids]
         self._link = slipring
         self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
+        self._known = None  # (tag, decoded items) of the frame take_packets completes
         # The watchdog (watch): its callback, and when the host had its last two frames [s]
         # (None until the first).
         self._on_silence = None
@@ -542,13 +543,22 @@ class HostReceiver(Receiver):
                 on_silence(env.now, interval)
                 yield env.timeout(interval)
 
-    def take_packets(self, tag, packets, t_rx_s=()) -> None:
+    def take_packets(self, tag, packets, t_rx_s=(), decoded=None) -> None:
         """:meth:`Receiver.take_packets` on the host, packet ``k`` delivered at
-        ``t_rx_s[k]`` (the instant :meth:`_on_rx` is given with its block) [s]."""
+        ``t_rx_s[k]`` (the instant :meth:`_on_rx` is given with its block) [s].
+
+        ``decoded``, if given, is what :meth:`Layout.decode
+        <latency_model.packets.Layout.decode>` gives for the packets of the frame they
+        complete: ``(hub_items, hub_timer, board_items)``, the boards' in the order of the
+        board layouts; the observer is then given them and nothing is decoded (the
+        packets' bytes are then read for nothing but their length and sequence number).
+        """
+        self._known = None if decoded is None else (tag, decoded)
         for (lay, raw, t_s), t_rx in zip(packets, t_rx_s):
             self._t_rx_s = t_rx
             self.bytes_received += len(raw)
             self._packet(lay, raw, tag, t_s)
+        self._known = None
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s
@@ -624,12 +634,18 @@ class HostReceiver(Receiver):
         t_rx = self._t_rx_s
         t_est = t_rx + (done - t_rx)
         if t_est < self._link.horizon_s:
-            hub_items, timer = self.hub_layout.decode(fr[1])
-            boards = fr[2]
-            if complete:
+            known = self._known
+            if complete and known is not None and known[0] is rec:
+                cols.estimate_s[i] = t_est
+                hub_items, timer, items = known[1]
+            elif complete:
+                hub_items, timer = self.hub_layout.decode(fr[1])
+                boards = fr[2]
                 cols.estimate_s[i] = t_est
                 items = [lay.decode(boards[sid])[0] for sid, lay in zip(self.board_ids, self._layout_list)]
             else:
+                hub_items, timer = self.hub_layout.decode(fr[1])
+                boards = fr[2]
                 items = [lay.decode(boards[sid])[0] if sid in boards else None
                          for sid, lay in zip(self.board_ids, self._layout_list)]
             self.on_frame(rec, hub_items, timer, items, t_est)

@@ -154,6 +154,11 @@ class CycleReplay:
         self._bus_bytes, self._slip_bytes = sum(self._bus_lens), sum(self._slip_lens)
         # Stand-ins for the packets of a host that reads only their lengths (see __call__).
         self._blank = [bytes(lay.n_bytes) for lay in (hub.layout, *self._layouts)]
+        # What the packets' decoding would give back of their counts (see __call__).
+        self._ranges = [lay.item_range for lay in (hub.layout, *self._layouts)]
+        self._timer_mod = hub.layout.timer_modulus
+        k_of = {b.layout.sender_id: k for k, b in enumerate(order)}
+        self._host_order = [k_of[sid] for sid in host.board_ids]
         return True
 
     def _listeners_ok(self) -> bool:
@@ -183,9 +188,13 @@ class CycleReplay:
 
         Notes
         -----
-        A host without an observer (``on_frame`` None) and without sequence numbers reads
-        of a packet nothing but its length: the packets are then not encoded (the signal
-        source is still asked for every count, in order).
+        Without sequence numbers the host reads of a packet nothing but its length, and
+        the items its observer is given (if it has one, ``on_frame``): counts that are
+        ``int`` within their field's range come out of :meth:`Layout.decode
+        <latency_model.packets.Layout.decode>` as they went into :meth:`Layout.encode
+        <latency_model.packets.Layout.encode>`, so they are given as they are, and the
+        packets are not encoded (the signal source is still asked for every count, in
+        order). Other counts, or sequence numbers, take the bytes.
         """
         hub, bus, slip, host = self.hub, self.bus, self.slip, self.host
         i = rec.frame
@@ -316,7 +325,20 @@ class CycleReplay:
             brd._seq = seq
             brd._muted = False
             brd._counts = brd.source.board_counts(brd.index, rec, b_start, brd.adc.offsets_s)
-        encode = sequence or host.on_frame is not None
+        decoded = None
+        observer = host.on_frame is not None
+        if observer and not sequence:
+            lo, hi = self._ranges[0]
+            exact = _exact(counts, lo, hi)
+            board_counts = []
+            for brd, (lo, hi) in zip(self.order, self._ranges[1:]):
+                exact = exact and _exact(brd._counts, lo, hi)
+                board_counts.append(list(brd._counts))
+            if exact:
+                mod = self._timer_mod
+                decoded = (list(counts), timer_ticks(now, hub.timer_hz) % mod if mod else None,
+                           [board_counts[k] for k in self._host_order])
+        encode = sequence or (observer and decoded is None)
         if encode:
             ticks = timer_ticks(now, hub.timer_hz)
             raws = [hub.layout.encode(counts, ticks, i & 0xFF) if sequence else hub.layout.encode(counts, ticks)]
@@ -390,14 +412,14 @@ class CycleReplay:
         port.watchdog_set = False
         port.poll_id += len(plan)
         port.deadline_s = r_end + reply_timeout_s
-        self.env.timeout(wait_s, (rec, packets, t_rx, t_done)).callbacks.append(self._done)
+        self.env.timeout(wait_s, (rec, packets, t_rx, decoded, t_done)).callbacks.append(self._done)
         return True
 
     def _done(self, ev) -> None:
         """The cycle's last instant: the host takes the frame, the hub goes idle."""
-        rec, packets, t_rx, t_done = ev._value
+        rec, packets, t_rx, decoded, t_done = ev._value
         hub = self.hub
-        self.host.take_packets(rec, packets, t_rx)
+        self.host.take_packets(rec, packets, t_rx, decoded)
         hub._active = 0
         hub.frames.hub_done_s[rec.frame] = t_done
         hub.busy = False
@@ -411,3 +433,14 @@ def _hit(faults, first_s: float, last_s: float) -> bool:
         if f.start_s < last_s and first_s < f.end_s:
             return True
     return False
+
+
+def _exact(counts, lo: int, hi: int) -> bool:
+    """Whether every count is an ``int`` in ``[lo, hi]`` [count]: what a packet field holds
+    and gives back unchanged."""
+    if not counts or min(counts) < lo or max(counts) > hi:
+        return False
+    for c in counts:
+        if type(c) is not int:
+            return False
+    return True
