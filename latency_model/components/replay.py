@@ -438,9 +438,7 @@ def _hit(faults, first_s: float, last_s: float) -> bool:
 def _exact(counts, lo: int, hi: int) -> bool:
     """Whether every count is an ``int`` in ``[lo, hi]`` [count]: what a packet field holds
     and gives back unchanged."""
-    if not counts or min(counts) < lo or max(counts) > hi:
-        return False
-    for c in counts:
-        if type(c) is not int:
-            return False
-    return True
+    return bool(counts) and set(map(type, counts)) == _INT and min(counts) >= lo and max(counts) <= hi
+
+
+_INT = {int}
