@@ -439,3 +439,29 @@ def test_a_board_reset_mid_cycle_loses_that_reply_only(paper_path):
     others = taken.copy()
     others[10] = others[-1] = False
     assert (st_[others] == 1).all() and (st_[~taken] == 0).all()
+
+
+@pytest.mark.parametrize("sequence", [False, True])
+def test_take_packets_is_feeding_them_one_chunk_each(sequence):
+    hub = pk.hub_layout(2, check="crc16", sequence=sequence)
+    b1 = pk.board_layout("b1", 1, 2, check="crc16", sequence=sequence)
+    b2 = pk.board_layout("b2", 2, 1, check="crc16", sequence=sequence)
+    cycles = [(hub.encode([1, 2], 7, s), b1.encode([3, 4], 0, s), b2.encode([5], 0, s)) for s in (1, 2, 2, 3)]
+    fed, taken = Receiver(hub, [b1, b2]), Receiver(hub, [b1, b2])
+    for k, (h, x, y) in enumerate(cycles):
+        for j, raw in enumerate((h, x, y)):
+            fed.feed(raw, [10.0 * k + j] * len(raw), tag=k)
+        taken.take_packets(k, [(hub, h, 10.0 * k), (b1, x, 10.0 * k + 1), (b2, y, 10.0 * k + 2)])
+    assert fed.delivered == taken.delivered and len(fed.delivered) == (3 if sequence else 4)
+    assert fed.accounting == taken.accounting
+
+
+@given(st.lists(st.integers(-70000, 70000), min_size=3, max_size=3), st.sampled_from([1, 2]))
+def test_ints_in_the_item_range_come_back_unchanged_and_others_clipped(items, width):
+    lay = pk.board_layout("b", 1, 3, item_bytes=width)
+    lo, hi = lay.item_range
+    assert (lo, hi) == (0, (1 << 8 * width) - 1)
+    back = lay.decode(lay.encode(items))[0]
+    assert back == [min(max(v, lo), hi) for v in items]
+    assert (back == items) == all(lo <= v <= hi for v in items)
+    assert pk.hub_layout(2).timer_modulus == 1 << 16 and pk.hub_layout(2, timer_bytes=0).timer_modulus == 0

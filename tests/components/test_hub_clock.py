@@ -91,3 +91,43 @@ def test_lost_pulse_falls_back_then_relocks():
     free = [t for t, k, rev, locked in log if not locked]
     assert free and free[1] - free[0] == pytest.approx(1 / 140)
     assert log[-1][3]  # locked again by the end
+
+
+def test_next_fire_s_is_where_the_clock_next_wakes():
+    # Asked from within each trigger, next_fire_s is the instant of the clock's next
+    # timeout: the next trigger, unless an edge comes first (then the edge's trigger).
+    rs = RotorSpeed([(0.0, 300.0), (0.3, 420.0)])
+    env = simpy.Environment()
+    asked, fired = [], []
+    spec = ClockSpec(samples_per_rev=16, timer_hz=4.6e6, fallback_hz=140.0, lost_pulse_factor=1.5,
+                     min_rpm=30.0, warm_start=(-0.2, 0.2))
+
+    def on_trigger(k, rev, locked):
+        fired.append(env.now)
+        asked.append(clk.next_fire_s())
+    clk = HubClock(env, spec, on_trigger)
+    rev = RevSource(env, rs, clk.edge, 0.6)
+    env.run(until=0.6)
+    assert len(fired) > 40
+    edges = set(rev.edges_s)
+    for t_ask, t_next in zip(asked, fired[1:]):
+        if t_next in edges:
+            assert t_next <= t_ask  # an edge came first
+        else:
+            assert t_next == t_ask  # bit for bit
+
+
+def test_the_rev_source_is_unsettled_only_while_an_edge_has_follow_ups_to_schedule():
+    # A doubled edge: the second is scheduled only after the first is handed on, so the
+    # first's handler sees the source unsettled; a plain edge, or the second, settled.
+    rs = RotorSpeed([(0.0, 300.0)])
+    env = simpy.Environment()
+    seen = []
+    rev = RevSource(env, rs, lambda t: seen.append((t, rev.settled)), 0.5)
+    env.run(until=0.1)
+    rev.add_extra_edges(lambda t: (1e-3,))
+    env.run(until=0.5)
+    assert seen[0] == (0.0, True)
+    later = seen[1:]
+    assert [s for _, s in later] == [False, True] * (len(later) // 2) and len(later) == 4
+    assert rev.settled

@@ -154,3 +154,12 @@ def test_replay_and_full_path_give_identical_timelines(d):
     fast, a, b = _both(scn)
     event("replayed" if fast.replay is not None and fast.replay.replayed else "full path only")
     assert _same(a, b) == []
+
+
+def test_pinned_frames_are_the_chosen_ones():
+    from latency_model.records import FrameColumns, Retention
+
+    cols = FrameColumns(["hub", "b"], 16)
+    assert [f for f in range(12) if Retention(cols).pinned(f)] == list(range(8))
+    assert all(Retention(cols, "all").pinned(f) for f in range(12))
+    assert [f for f in range(12) if Retention(cols, {3, 9}).pinned(f)] == [3, 9]

@@ -672,3 +672,36 @@ def test_a_held_frame_does_not_lose_the_filter_an_interval():
     # only leaves 1.1e-2 here.
     assert np.abs(b - b_ref).max() <= 1e-4 * amp
     assert np.abs(b - b_ref)[-50:].max() <= 1e-6 * amp
+
+
+def _moved_by_definition(window, min_span):
+    """The motion test as its docstring states it, sample by sample (no shortcut)."""
+    from latency_model.physics.accommodation import REFERENCE_REVERSAL_FRACTION
+
+    good = [x for x in window]
+    vals = [x for x in good if x is not None]
+    if not vals or max(vals) - min(vals) < min_span:
+        return False
+    changes = reversals = 0
+    prev = None
+    last = 0
+    for x in good:
+        if x is None:
+            prev = None
+            continue
+        if prev is not None and x != prev:
+            sign = 1 if x > prev else -1
+            changes += 1
+            reversals += bool(last and sign != last)
+            last = sign
+        prev = x
+    return reversals <= REFERENCE_REVERSAL_FRACTION * changes
+
+
+@given(st.lists(st.one_of(st.none(), st.integers(2040, 2060)), max_size=40), st.sampled_from([4, 16]))
+def test_the_motion_test_is_its_definition(window, span):
+    from collections import deque
+
+    from latency_model.physics.accommodation import _moved
+
+    assert _moved(deque(window, maxlen=40), span) == _moved(window, span) == _moved_by_definition(window, span)
