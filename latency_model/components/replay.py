@@ -244,7 +244,7 @@ class CycleReplay:
             return False  # the packet waits: the hub's slipring blocks are then tracked one by one
         slip_free = pkt_end = p_ready + self._pkt_k + bs
         t = now + (pkt_end - now)  # the instant of the event being handled
-        # -- board after board: request, reply, relay (8 times per board in ``vals``)
+        # -- board after board: request, reply, relay (7 instants per board in ``vals``)
         vals = []
         board = False  # whether the last talker is a board (not the hub)
         for brd, req_k, rep_k, rep_ks, n_rep, uart, b_turn, _, _, _ in plan:
@@ -289,7 +289,7 @@ class CycleReplay:
                     return False
                 last_start = rl_ready + rep_ks
             slip_free = rl_end = last_start + bs
-            vals += (r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rep + (rl_end - t_rep), y_end)
+            vals += (r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rep + (rl_end - t_rep))
             t = t_rep
         t_done = t
         # -- the outside: nothing due in the cycle, nothing delivered past the run's end
@@ -346,17 +346,15 @@ class CycleReplay:
             raws = self._blank
         packets = [(hub.layout, raws[0], pkt_end)]
         t_rx = [now + (pkt_end - now)]
-        k = 0
-        for brd, _, _, _, _, uart, _, rq, rep, rel in plan:
-            r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rx_k, _ = vals[k: k + 8]
-            k += 8
+        for k, (brd, _, _, _, _, uart, _, rq, rep, rel) in enumerate(plan):
+            r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rx_k = vals[7 * k: 7 * k + 7]
             brd.replies += 1
             uart.free_s = y_end
             if encode:
                 raw = brd.layout.encode(brd._counts, 0, brd._seq) if sequence else brd.layout.encode(brd._counts)
                 raws.append(raw)
             else:
-                raw = raws[k >> 3]
+                raw = raws[k + 1]
             packets.append((brd.layout, raw, rl_end))
             t_rx.append(t_rx_k)
             rq[0][i] = r_s0
@@ -376,7 +374,7 @@ class CycleReplay:
             bus.bytes_in_window += n
         else:
             starts = [cmd_s0]
-            for k in range(0, len(vals), 8):
+            for k in range(0, len(vals), 7):
                 starts += (vals[k], vals[k + 2])
             bus.bytes_in_window += sum(m for m, s in zip(self._bus_lens, starts) if s < w)
         bus.last_end_s, bus.last_talker = last_end, brd.name
@@ -394,7 +392,7 @@ class CycleReplay:
         if rl_ready < w:
             slip.bytes_in_window += n
         else:
-            starts = [p_ready] + vals[4::8]
+            starts = [p_ready] + vals[4::7]
             slip.bytes_in_window += sum(m for m, s in zip(self._slip_lens, starts) if s < w)
         blk = _new(Block)
         blk.route = hub._relay_routes[self._slots[-1]]
