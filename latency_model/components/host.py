@@ -554,11 +554,37 @@ class HostReceiver(Receiver):
         packets' bytes are then read for nothing but their length and sequence number).
         """
         self._known = None if decoded is None else (tag, decoded)
+        if not self.sequence and self._frame is None and self._whole_frame(tag, packets, t_rx_s):
+            self._known = None
+            return
         for (lay, raw, t_s), t_rx in zip(packets, t_rx_s):
             self._t_rx_s = t_rx
             self.bytes_received += len(raw)
             self._packet(lay, raw, tag, t_s)
         self._known = None
+
+    def _whole_frame(self, tag, packets, t_rx_s) -> bool:
+        """Without sequence numbers and with no frame open: a hub packet then every board's
+        packet in an order the receiver takes is one complete frame, taken here as
+        :meth:`_packet` would take them one by one. False (nothing done) for anything else."""
+        if len(packets) != self._n_boards + 1 or not self._n_boards or packets[0][0].sender_id != self.hub_id:
+            return False
+        bits = 0
+        boards = {}
+        table = self._bits
+        n = len(packets[0][1])
+        for lay, raw, _ in packets[1:]:
+            got = table.get(lay.sender_id)
+            if got is None or bits & got[0]:
+                return False
+            bits |= got[1]
+            boards[lay.sender_id] = raw
+            n += len(raw)
+        self.bytes_received += n
+        self.bytes_in_packets += n
+        self._t_rx_s = t_rx_s[-1]
+        self._close([tag, packets[0][1], boards, None, bits], packets[-1][2], True)
+        return True
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s
