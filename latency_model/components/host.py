@@ -333,6 +333,24 @@ class Receiver:
             self.rejected["noise"] += k - take
 
     # -- frames ------------------------------------------------------------------------
+    def take_packets(self, tag, packets) -> None:
+        """Take packets known to be whole and good, each a chunk of its own: what
+        :meth:`feed` does with them, without parsing (no resynchronisation is needed).
+
+        Only with nothing buffered (the caller checks), for packets that
+        :meth:`Layout.check_ok <latency_model.packets.Layout.check_ok>` accepts.
+
+        Parameters
+        ----------
+        tag : object
+            Given back as :attr:`ReceivedFrame.tag` of a frame a hub packet opens.
+        packets : sequence of (Layout, bytes, float)
+            Each packet's layout, bytes and the arrival of its last byte [s], in arrival order.
+        """
+        for lay, raw, t_s in packets:
+            self.bytes_received += len(raw)
+            self._packet(lay, raw, tag, t_s)
+
     def _packet(self, lay, raw: bytes, tag, t_s: float) -> None:
         """A packet that passed its check: into a frame, or rejected at frame level."""
         sid = lay.sender_id
@@ -458,6 +476,7 @@ class HostReceiver(Receiver):
         self._layout_list = [self.layouts[i] for i in self.board_ids]
         self._link = slipring
         self._t_rx_s = 0.0  # when the block being parsed would have been delivered [s]
+        self._known = None  # (tag, decoded items) of the frame take_packets completes
         # The watchdog (watch): its callback, and when the host had its last two frames [s]
         # (None until the first).
         self._on_silence = None
@@ -523,6 +542,49 @@ class HostReceiver(Receiver):
                     return
                 on_silence(env.now, interval)
                 yield env.timeout(interval)
+
+    def take_packets(self, tag, packets, t_rx_s=(), decoded=None) -> None:
+        """:meth:`Receiver.take_packets` on the host, packet ``k`` delivered at
+        ``t_rx_s[k]`` (the instant :meth:`_on_rx` is given with its block) [s].
+
+        ``decoded``, if given, is what :meth:`Layout.decode
+        <latency_model.packets.Layout.decode>` gives for the packets of the frame they
+        complete: ``(hub_items, hub_timer, board_items)``, the boards' in the order of the
+        board layouts; the observer is then given them and nothing is decoded (the
+        packets' bytes are then read for nothing but their length and sequence number).
+        """
+        self._known = None if decoded is None else (tag, decoded)
+        if not self.sequence and self._frame is None and self._whole_frame(tag, packets, t_rx_s):
+            self._known = None
+            return
+        for (lay, raw, t_s), t_rx in zip(packets, t_rx_s):
+            self._t_rx_s = t_rx
+            self.bytes_received += len(raw)
+            self._packet(lay, raw, tag, t_s)
+        self._known = None
+
+    def _whole_frame(self, tag, packets, t_rx_s) -> bool:
+        """Without sequence numbers and with no frame open: a hub packet then every board's
+        packet in an order the receiver takes is one complete frame, taken here as
+        :meth:`_packet` would take them one by one. False (nothing done) for anything else."""
+        if len(packets) != self._n_boards + 1 or not self._n_boards or packets[0][0].sender_id != self.hub_id:
+            return False
+        bits = 0
+        boards = {}
+        table = self._bits
+        n = len(packets[0][1])
+        for lay, raw, _ in packets[1:]:
+            got = table.get(lay.sender_id)
+            if got is None or bits & got[0]:
+                return False
+            bits |= got[1]
+            boards[lay.sender_id] = raw
+            n += len(raw)
+        self.bytes_received += n
+        self.bytes_in_packets += n
+        self._t_rx_s = t_rx_s[-1]
+        self._close([tag, packets[0][1], boards, None, bits], packets[-1][2], True)
+        return True
 
     def _on_rx(self, tx, t_rx_s: float) -> None:
         self._t_rx_s = t_rx_s
@@ -598,12 +660,18 @@ class HostReceiver(Receiver):
         t_rx = self._t_rx_s
         t_est = t_rx + (done - t_rx)
         if t_est < self._link.horizon_s:
-            hub_items, timer = self.hub_layout.decode(fr[1])
-            boards = fr[2]
-            if complete:
+            known = self._known
+            if complete and known is not None and known[0] is rec:
+                cols.estimate_s[i] = t_est
+                hub_items, timer, items = known[1]
+            elif complete:
+                hub_items, timer = self.hub_layout.decode(fr[1])
+                boards = fr[2]
                 cols.estimate_s[i] = t_est
                 items = [lay.decode(boards[sid])[0] for sid, lay in zip(self.board_ids, self._layout_list)]
             else:
+                hub_items, timer = self.hub_layout.decode(fr[1])
+                boards = fr[2]
                 items = [lay.decode(boards[sid])[0] if sid in boards else None
                          for sid, lay in zip(self.board_ids, self._layout_list)]
             self.on_frame(rec, hub_items, timer, items, t_est)
