@@ -26,12 +26,15 @@ from __future__ import annotations
 
 import copy
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 from latency_model import limits as analytic
 from latency_model.bisection import bisect_geometric
 from latency_model.clock import sample_grid
-from latency_model.progress import step
+from latency_model.progress import silence, step
 from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, from_dict
@@ -437,7 +440,14 @@ def clock_report(scn, rpms=None) -> dict:
 LIMITS = ("min_baud", "min_achievable_baud", "max_samples_per_rev", "max_rpm", "max_blades")
 
 
-def budget(base: dict, which=LIMITS, *, blade_boards: str = "fixed", standard: bool = True) -> BudgetReport:
+#: The limits searched beside the baud limits, in a second process (:func:`budget`): their
+#: probes vary the samples per rev, the rotor speed and the blades, the baud limits' and the
+#: standard rates' vary the baud, so no probe of one group is one of the other's.
+SECOND_GROUP = ("max_samples_per_rev", "max_rpm", "max_blades")
+
+
+def budget(base: dict, which=LIMITS, *, blade_boards: str = "fixed", standard: bool = True,
+           parallel: bool | None = None) -> BudgetReport:
     """Find the scenario's limits on the discrete-event model.
 
     Parameters
@@ -449,26 +459,84 @@ def budget(base: dict, which=LIMITS, *, blade_boards: str = "fixed", standard: b
     blade_boards : {"replicate", "fixed"}
     standard : bool
         Also probe the standard UART rates (with the baud limits).
+    parallel : bool, optional
+        Search :data:`SECOND_GROUP` (and the free-running check) in a second process while
+        this one searches the baud limits and the standard rates. Default: when there are
+        both, two or more CPUs, and this process may start one (not a daemon). The report
+        is the same either way: a probe is a whole run that owns its generator, each group's
+        searches are the same sequence of probes, and ``probes`` counts the distinct ones.
     """
     b = Budget(base, blade_boards)
     which = [w for w in LIMITS if w in set(which)]
-    lim: dict = {}
-    if "min_baud" in which or "min_achievable_baud" in which:
-        lim["min_baud"] = b.min_baud()
-        if "min_achievable_baud" in which:
-            lim["min_achievable_baud"] = b.min_achievable_baud(lim["min_baud"].value)
-    if "max_samples_per_rev" in which:
-        lim["max_samples_per_rev"] = b.max_samples_per_rev()
-    if "max_rpm" in which:
-        lim["max_rpm"] = b.max_rpm()
-    if "max_blades" in which:
-        lim["max_blades"] = b.max_blades()
-    std = b.standard_bauds() if standard and "min_baud" in lim else None
-    fr = b.free_run() if "max_rpm" in which else None
-
+    first = [w for w in which if w not in SECOND_GROUP]
+    second = [w for w in which if w in SECOND_GROUP]
+    if parallel is None:
+        parallel = bool(first and second) and (os.cpu_count() or 1) > 1 and not multiprocessing.current_process().daemon
+    pending = None
+    if parallel and second:
+        pool = ProcessPoolExecutor(max_workers=1)
+        try:
+            pending = pool.submit(_second_group, base, blade_boards, second)
+        finally:
+            pool.shutdown(wait=False)
+    try:
+        lim: dict = {}
+        if "min_baud" in which or "min_achievable_baud" in which:
+            lim["min_baud"] = b.min_baud()
+            if "min_achievable_baud" in which:
+                lim["min_achievable_baud"] = b.min_achievable_baud(lim["min_baud"].value)
+        if pending is None:
+            later, keys = _search(b, second), set()
+        else:
+            # The standard rates come after the second group's limits, as in one process:
+            # an error of theirs is raised after any of the second group's.
+            std_or_error = _attempt(lambda: b.standard_bauds() if standard and "min_baud" in lim else None)
+            later, keys = pending.result()
+        lim.update(later.pop("limits"))
+        if pending is None:
+            std = b.standard_bauds() if standard and "min_baud" in lim else None
+        else:
+            std = _outcome(std_or_error)
+        fr = _outcome(later["free_run"]) if "max_rpm" in which else None
+    except BaseException:
+        if pending is not None:
+            pending.cancel()
+        raise
     cf_model = Model(from_dict(base, {"flap.enabled": False}))
     cf = analytic.limits(cycle_basis(cf_model), cf_model.scenario)
-    return BudgetReport(b.scenario.name, b.rpm, lim, std, clock_report(b.scenario), fr, cf, b.probes)
+    probes = len(set(b._cache) | keys)
+    return BudgetReport(b.scenario.name, b.rpm, lim, std, clock_report(b.scenario), fr, cf, probes)
+
+
+def _attempt(fn):
+    """``("ok", fn())``, or ``("error", the exception)``: raised later, in a run's order (:func:`_outcome`)."""
+    try:
+        return ("ok", fn())
+    except Exception as err:  # re-raised by _outcome
+        return ("error", err)
+
+
+def _outcome(attempt):
+    kind, value = attempt
+    if kind == "error":
+        raise value
+    return value
+
+
+def _search(b: Budget, which: list[str]) -> dict:
+    """The :data:`SECOND_GROUP` limits of ``which`` on ``b``, in :data:`LIMITS` order, and the
+    free-running check (an attempt: its error is raised after the standard rates')."""
+    lim = {name: getattr(b, name)() for name in which}
+    return {"limits": lim, "free_run": _attempt(b.free_run) if "max_rpm" in which else None}
+
+
+def _second_group(base: dict, blade_boards: str, which: list[str]) -> tuple[dict, set]:
+    """:func:`_search` in a process of its own (:func:`budget`): the results and the keys of the
+    probes it ran. Its steps are not shown (the first process's are)."""
+    silence()
+    b = Budget(base, blade_boards)
+    out = _search(b, which)
+    return out, set(b._cache)
 
 
 def format_report(rep: BudgetReport) -> str:

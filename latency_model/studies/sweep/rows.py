@@ -92,7 +92,9 @@ def des_row(base: dict, overrides: dict) -> dict:
     b = copy.deepcopy(base)
     for k, v in overrides.items():
         apply_override(b, k, v)
-    rep = budget(b, ["min_baud", "min_achievable_baud", "max_samples_per_rev", "max_rpm"], standard=False)
+    # parallel=False: a sweep point is one task of a worker, beside the others.
+    rep = budget(b, ["min_baud", "min_achievable_baud", "max_samples_per_rev", "max_rpm"], standard=False,
+                 parallel=False)
     lim = rep.limits
     return {
         "des_min_baud_bps": lim["min_baud"].value, "des_min_achievable_baud": lim["min_achievable_baud"].value,
