@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import latency_model as lm
 from latency_model import limits as analytic
+from latency_model.results import clean_json
 from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import from_dict, read_mapping
@@ -184,3 +185,15 @@ def test_budget_figures_have_units_and_the_cli_writes_them(tmp_path):
     assert p.returncode == 0, p.stderr
     for name in ("feasibility.png", "slack_vs_blades.png", "latency_vs_baud.png"):
         assert (out / name).stat().st_size > 10_000
+
+
+def test_the_report_is_the_same_searched_in_one_process_or_two():
+    """The second group of limits in a process of its own: the same limits, probes and count."""
+    base = read_mapping(PAPER)
+    which = ["min_baud", "max_samples_per_rev", "max_rpm"]
+    one = budget(base, which, standard=False, parallel=False)
+    two = budget(base, which, standard=False, parallel=True)
+    assert json.dumps(clean_json(two.as_json()), sort_keys=True) == json.dumps(clean_json(one.as_json()),
+                                                                               sort_keys=True)
+    assert two.probes == one.probes > 10
+    assert list(two.limits) == ["min_baud", "max_samples_per_rev", "max_rpm"]
