@@ -25,6 +25,7 @@ where a file goes is replaced, never followed.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import itertools
 import json
 import os
@@ -222,7 +223,8 @@ def run_points(base: dict, overrides: list[dict], kind: str = "delay", limits: s
 
 
 def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "summary",
-            scheduler: str | None = None, workers: int | None = None, n_points: int | None = None) -> None:
+            scheduler: str | None = None, workers: int | None = None, n_points: int | None = None,
+            then_imports: tuple[str, ...] = ()) -> None:
     """Run ``points`` and call ``on_row(point, row)`` as each finishes (in completion order).
 
     Local: in this process for one point or ``workers=1``, else a process pool of
@@ -231,12 +233,16 @@ def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "s
     ``points`` is read once, as the work goes (``n_points``: how many, default
     ``len(points)``). An interrupt (Ctrl-C) cancels what has not started; rows already
     handed to ``on_row`` stay handed.
+
+    ``then_imports``: modules the caller needs once the points are done (``"pandas"``, for
+    its table), imported in a thread of this process while the workers run (after they
+    started, so that no worker is forked in the middle of an import), not after them.
     """
     total = len(points) if n_points is None else n_points
     if not total:
         return
     if scheduler:
-        _execute_dask(base, points, total, on_row, kind, limits, scheduler)
+        _execute_dask(base, points, total, on_row, kind, limits, scheduler, then_imports)
     elif total == 1 or workers == 1:
         for p in points:
             on_row(p, run_point(base, p.overrides, kind, limits))
@@ -256,6 +262,7 @@ def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "s
 
             while len(running) < IN_FLIGHT * n and submit():
                 pass
+            import_in_background(then_imports)
             while running:
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for fut in done:
@@ -269,12 +276,46 @@ def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "s
         pool.shutdown()
 
 
-def _execute_dask(base, points, total, on_row, kind, limits, scheduler) -> None:
+def import_in_background(names) -> threading.Thread | None:
+    """Import the modules ``names`` in a daemon thread (None when there are none).
+
+    For a process that waits (a sweep's driver while its workers run): the CPU an import
+    takes is then spent beside the workers, not after them. A module imported in the
+    thread is whole before another thread can use it (Python's import locks); an import
+    that fails here is left to fail again, with its message, where the module is used.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Module names (``"pandas"``).
+
+    Returns
+    -------
+    threading.Thread or None
+    """
+    names = [n for n in names if n not in sys.modules]
+    if not names:
+        return None
+
+    def target():
+        for name in names:
+            try:
+                importlib.import_module(name)
+            except Exception:  # noqa: BLE001 -- imported again, and reported, where it is used
+                pass
+
+    th = threading.Thread(target=target, name="latency-model-imports", daemon=True)
+    th.start()
+    return th
+
+
+def _execute_dask(base, points, total, on_row, kind, limits, scheduler, then_imports=()) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError as err:
         raise ScenarioError([f"--scheduler needs Dask distributed, which is not installed: {DASK_HINT}"]) from err
     client = _connect(Client, scheduler)
+    import_in_background(then_imports)
     with client:
         # The base once to every worker; the points in chunks, a few per worker in flight.
         (base_f,) = client.scatter([base], broadcast=True)

@@ -140,7 +140,7 @@ def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler
 
     try:
         execute(base, todo, on_row, kind="sweep", limits=limits, scheduler=scheduler, workers=workers,
-                n_points=n_todo)
+                n_points=n_todo, then_imports=("pandas",))
     finally:
         if bar is not None:
             bar.close()

@@ -60,7 +60,7 @@ def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, wo
             bar.update(1)
 
     try:
-        execute(base, points, on_row, kind="delay", scheduler=scheduler, workers=workers)
+        execute(base, points, on_row, kind="delay", scheduler=scheduler, workers=workers, then_imports=("pandas",))
     finally:
         if bar is not None:
             bar.close()
