@@ -10,6 +10,7 @@ import numpy as np
 
 from latency_model.physics.observer import STATUS
 from latency_model.plots._figure import new_figure, padded_limits, write_png
+from latency_model.results.files import write_in_parallel
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
 STATUS_COLOURS = ("none", "#f4d35e", "#ee964b", "#8ecae6", "#d62828")
@@ -107,10 +108,19 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
 
 
 def fault_pngs(result, out) -> list:
-    """``faults.png`` (the whole run) and ``fault_<i>.png`` (each fault) in ``out``."""
+    """``faults.png`` (the whole run) and ``fault_<i>.png`` (each fault) in ``out``.
+
+    The per-fault figures are drawn in a forked child while this process draws the whole
+    run's (:func:`latency_model.results.files.write_in_parallel`: the same files, in the
+    same order, without a second CPU or ``fork``)."""
 
     out = Path(out)
-    paths = [write_png(fault_figure(result), out / "faults.png")]
-    for i, _ in enumerate(getattr(result.model.scenario, "faults", None) or []):
-        paths.append(write_png(fault_figure(result, fault=i), out / f"fault_{i}.png"))
-    return paths
+    n = len(getattr(result.model.scenario, "faults", None) or [])
+
+    def whole() -> list:
+        return [write_png(fault_figure(result), out / "faults.png")]
+
+    def each() -> list:
+        return [write_png(fault_figure(result, fault=i), out / f"fault_{i}.png") for i in range(n)]
+
+    return write_in_parallel([each], whole) if n else whole()
