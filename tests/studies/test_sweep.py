@@ -266,3 +266,17 @@ def test_one_and_two_workers_give_identical_tables(tmp_path):
     assert n1 == n2 == 12 and list(one["point"]) == list(range(12))
     pd.testing.assert_frame_equal(one, two)
     assert (tmp_path / "one" / "results.csv").read_text() == (tmp_path / "two" / "results.csv").read_text()
+
+
+def test_modules_imported_in_the_background_are_whole_and_a_missing_one_is_left_alone():
+    import sys
+
+    from latency_model.studies.sweep.engine import import_in_background
+
+    sys.modules.pop("colorsys", None)
+    th = import_in_background(["colorsys", "no_such_module_of_latency_model"])
+    th.join(timeout=60)
+    assert not th.is_alive()
+    assert sys.modules["colorsys"].hls_to_rgb(0.0, 0.5, 1.0) == (1.0, 0.0, 0.0)
+    assert "no_such_module_of_latency_model" not in sys.modules
+    assert import_in_background(["colorsys"]) is None  # already there: no thread
