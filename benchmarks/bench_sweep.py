@@ -50,14 +50,28 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_2011.toml"
 SHIPPED = ROOT / "scenarios" / "sweep_baud_spr.toml"
 
-#: Runs the CLI in this process (``sys.argv[1:]``) and prints its own peak RSS [KiB] on stderr.
+#: Runs the CLI in this process (``sys.argv[1:]``) and prints its own peak RSS [KiB] on stderr,
+#: its CPU and its workers', and its own CPU before, during and after the points run (the
+#: sweep's call of the engine's ``execute``): what it does before and after is serial.
 DRIVER = """
-import resource, sys
+import resource, sys, time
+from latency_model.studies.sweep import study
 from latency_model.cli import main
+marks = []
+execute = study.execute
+def timed(*a, **k):
+    marks.append(time.process_time())
+    try:
+        return execute(*a, **k)
+    finally:
+        marks.append(time.process_time())
+study.execute = timed
 code = main(sys.argv[1:])
 me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-print(f"MAXRSS_KIB {me.ru_maxrss} CPU_SELF {me.ru_utime + me.ru_stime} CPU_WORKERS {kids.ru_utime + kids.ru_stime}",
-      file=sys.stderr)
+cpu = me.ru_utime + me.ru_stime
+t0, t1 = (marks[0], marks[-1]) if marks else (cpu, cpu)  # the process's CPU [s] when its points start, end
+print(f"MAXRSS_KIB {me.ru_maxrss} CPU_SELF {cpu} CPU_WORKERS {kids.ru_utime + kids.ru_stime} "
+      f"CPU_PRE {t0} CPU_DURING {t1 - t0} CPU_POST {cpu - t1}", file=sys.stderr)
 sys.exit(code)
 """
 
@@ -90,17 +104,26 @@ def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str) -> 
         raise SystemExit(f"sweep failed ({p.returncode}):\n{p.stderr[-3000:]}")
     tail = p.stderr.rsplit("MAXRSS_KIB", 1)[1].split()
     rss = int(tail[0])
-    LAST_CPU[:] = [float(tail[2]), float(tail[4])]
+    LAST_CPU[:] = [float(tail[i]) for i in (2, 4, 6, 8, 10)]
     return wall, r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime, rss
 
 
-#: The driver's own CPU and its workers' of the last :func:`sweep_cli` [s].
-LAST_CPU: list = [0.0, 0.0]
+#: The driver's own CPU, its workers', and the driver's before, while and after its points run, of
+#: the last :func:`sweep_cli` [s].
+LAST_CPU: list = [0.0] * 5
+
+
+def critical_path_s(cpu: list) -> float:
+    """The wall time a sweep of 2 workers takes on two idle cores, from its CPU seconds: the
+    driver's serial work before and after its points, and between them the longer of half
+    the workers' CPU (two equal shares) and the driver's own meanwhile (:data:`LAST_CPU`) [s]."""
+    _, workers, pre, during, post = cpu
+    return pre + max(workers / 2, during) + post
 
 
 def speedup(label: str, tree: Path, sweep: Path, repeat: int) -> None:
     """Paired runs with 1 and 2 workers: the wall speed-up, and the one the CPU seconds give
-    for two idle cores (1 worker's CPU over the driver's CPU plus half its 2 workers')."""
+    for two idle cores (1 worker's CPU over the 2 workers' critical path, :func:`critical_path_s`)."""
     ratios, cpu_ratios = [], []
     for _ in range(repeat):
         walls, cpus = {}, {}
@@ -109,10 +132,11 @@ def speedup(label: str, tree: Path, sweep: Path, repeat: int) -> None:
                 load = os.getloadavg()[0]
                 wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w)
             walls[w], cpus[w] = wall, list(LAST_CPU)
-            print(f"  {label:8s} {w} worker(s): {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s, "
+            print(f"  {label:8s} {w} worker(s): {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s: "
+                  f"{LAST_CPU[2]:.2f} before the points, {LAST_CPU[3]:.2f} while they run, {LAST_CPU[4]:.2f} after; "
                   f"workers {LAST_CPU[1]:.2f} s; load average {load:.1f})", flush=True)
         ratios.append(walls[1] / walls[2])
-        cpu_ratios.append(sum(cpus[1]) / (cpus[2][0] + cpus[2][1] / 2))
+        cpu_ratios.append(sum(cpus[1][:2]) / critical_path_s(cpus[2]))
     print(f"{label:8s} speed-up with 2 workers: wall median {statistics.median(ratios):.2f} x "
           f"[pairs {', '.join(f'{r:.2f}' for r in ratios)}]; on two idle cores from the CPU seconds "
           f"{statistics.median(cpu_ratios):.2f} x [pairs {', '.join(f'{r:.2f}' for r in cpu_ratios)}]", flush=True)
