@@ -114,11 +114,12 @@ LAST_CPU: list = [0.0] * 5
 
 
 def critical_path_s(cpu: list) -> float:
-    """The wall time a sweep of 2 workers takes on two idle cores, from its CPU seconds: the
-    driver's serial work before and after its points, and between them the longer of half
-    the workers' CPU (two equal shares) and the driver's own meanwhile (:data:`LAST_CPU`) [s]."""
+    """The wall time a sweep of 2 workers takes on two idle cores, from its CPU seconds
+    (:data:`LAST_CPU`): the driver's serial work before and after its points, and between
+    them the two workers' CPU with whatever the driver does meanwhile, shared by the two
+    cores (no less than half the workers' or the driver's own) [s]."""
     _, workers, pre, during, post = cpu
-    return pre + max(workers / 2, during) + post
+    return pre + max(workers / 2, during, (workers + during) / 2) + post
 
 
 def speedup(label: str, tree: Path, sweep: Path, repeat: int) -> None:
