@@ -280,3 +280,17 @@ def test_modules_imported_in_the_background_are_whole_and_a_missing_one_is_left_
     assert sys.modules["colorsys"].hls_to_rgb(0.0, 0.5, 1.0) == (1.0, 0.0, 0.0)
     assert "no_such_module_of_latency_model" not in sys.modules
     assert import_in_background(["colorsys"]) is None  # already there: no thread
+
+
+@pytest.mark.parametrize("n, d, seed", [(1, 1, 0), (7, 2, 1), (100, 3, 2011), (1000, 2, 1)])
+def test_latin_hypercube_is_scipys_draw_for_draw(n, d, seed):
+    import numpy as np
+    from scipy.stats import qmc
+
+    from latency_model.studies.sweep.points import latin_hypercube
+
+    ours = latin_hypercube(n, d, np.random.default_rng(seed))
+    theirs = qmc.LatinHypercube(d=d, rng=np.random.default_rng(seed)).random(n)
+    assert ours.shape == (n, d) and ours.tobytes() == theirs.tobytes()
+    # One sample in each of the n slices of every axis.
+    assert all(sorted((ours[:, j] * n).astype(int).tolist()) == list(range(n)) for j in range(d))

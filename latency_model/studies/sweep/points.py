@@ -149,13 +149,46 @@ def _sample_columns(ranges: dict[str, dict], n: int, method: str, seed: int, whe
         raise ScenarioError([f"{where}.keys: give at least one key to sample"])
     rng = np.random.default_rng(seed)
     if method == "lhs":
-        from scipy.stats import qmc
-
-        u = qmc.LatinHypercube(d=len(keys), rng=rng).random(n)
+        u = latin_hypercube(n, len(keys), rng)
     else:
         u = rng.random((n, len(keys)))
     cols = [_transform(k, ranges[k], u[:, j], f"{where}.keys.{k}") for j, k in enumerate(keys)]
     return tuple(keys), cols
+
+
+def latin_hypercube(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` Latin-hypercube samples in ``[0, 1)^d``: one in each of ``n`` equal slices of
+    every axis, at a uniform place in its slice.
+
+    The samples of ``scipy.stats.qmc.LatinHypercube(d=d, rng=rng).random(n)`` (scrambled,
+    strength 1, not optimised: SciPy's ``_random_lhs``), the same draws in the same order,
+    without importing ``scipy.stats`` (about a second of a sweep's start).
+
+    Parameters
+    ----------
+    n, d : int
+        Samples and dimensions [-].
+    rng : numpy.random.Generator
+        As SciPy's engine, the draws are from a child of it (``rng.spawn(1)[0]``): ``n * d``
+        uniforms, then one shuffle per dimension.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n, d)`` [-].
+
+    Examples
+    --------
+    >>> u = latin_hypercube(4, 2, np.random.default_rng(1))
+    >>> sorted((u * 4).astype(int)[:, 0].tolist()), sorted((u * 4).astype(int)[:, 1].tolist())
+    ([0, 1, 2, 3], [0, 1, 2, 3])
+    """
+    rng = rng.spawn(1)[0]
+    u = rng.uniform(size=(n, d))
+    perms = np.tile(np.arange(1, n + 1), (d, 1))
+    for i in range(d):
+        rng.shuffle(perms[i, :])
+    return (perms.T - u) / n
 
 
 def _transform(key: str, spec, u: np.ndarray, where: str) -> list:
