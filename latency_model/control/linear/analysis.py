@@ -491,16 +491,58 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
 
 # --------------------------------------------------------------------------- poles
 
+def _newton_ratio(loop: Loop, s: complex, gain: float, BC: np.ndarray, eye: np.ndarray) -> complex:
+    """χ/χ' at ``s``: :meth:`Loop.characteristic`'s Newton ratio (the same operations), without χ."""
+    E = gain * np.exp(-s * loop.tau_s) * BC
+    M = s * eye - loop.A + E
+    dM = eye - loop.tau_s * E
+    try:
+        tr = np.trace(np.linalg.solve(M, dM))
+    except np.linalg.LinAlgError:  # s is a root to working precision
+        return 0.0
+    return 1.0 / tr if tr != 0 else np.inf
+
+
 def _newton(loop: Loop, s0: complex, gain: float, iters: int = 60):
     s = complex(s0)
+    BC = loop.B @ loop.C
+    eye = np.eye(loop.A.shape[0])
     for _ in range(iters):
-        _, r = loop.characteristic(s, gain)
+        r = _newton_ratio(loop, s, gain, BC, eye)
         if not np.isfinite(r):
             return None
         s -= r
         if abs(r) <= 1e-13 * max(abs(s), 1.0):
             return s
     return None
+
+
+def _snap_real(s: complex) -> complex:
+    """A root with a negligible imaginary part, as a real one (as :func:`_roots` returns it)."""
+    return complex(s.real, 0.0) if abs(s.imag) < 1e-9 * max(abs(s), 1.0) else s
+
+
+def _follow(loop: Loop, cur: np.ndarray, gain: float):
+    """The named modes at ``gain`` by Newton from their poles ``cur`` at the previous gain of a
+    continuation, or None where that is not safe (a root not found, two modes on one root, or
+    a mode that moved further than half the distance to another mode's previous pole): the
+    caller then finds every root and assigns them (:func:`root_locus`)."""
+    nxt = np.empty_like(cur)
+    for i, s0 in enumerate(cur):
+        s = _newton(loop, s0, gain)
+        if s is None:
+            return None
+        nxt[i] = _snap_real(s)
+    d = np.abs(cur[:, None] - cur[None, :])
+    np.fill_diagonal(d, np.inf)
+    if np.any(np.abs(nxt - cur) > 0.5 * d.min(axis=1)):
+        return None
+    tol = 1e-7 * np.maximum(np.abs(nxt), 1.0)
+    dn = np.abs(nxt[:, None] - nxt[None, :])
+    np.fill_diagonal(dn, np.inf)
+    if np.any(dn <= tol[:, None]):
+        return None
+    return nxt
 
 
 def _roots(loop: Loop, gain: float, method: str, order: int) -> np.ndarray:
@@ -516,8 +558,7 @@ def _roots(loop: Loop, gain: float, method: str, order: int) -> np.ndarray:
         s = _newton(loop, s0, gain)
         if s is None:
             continue
-        if abs(s.imag) < 1e-9 * max(abs(s), 1.0):
-            s = complex(s.real, 0.0)
+        s = _snap_real(s)
         if all(abs(s - t) > 1e-7 * max(abs(s), 1.0) for t in out):
             out.append(s)
     return np.array(out, dtype=complex)
@@ -526,9 +567,13 @@ def _roots(loop: Loop, gain: float, method: str, order: int) -> np.ndarray:
 def root_locus(loop: Loop, gains, *, method: str = "exact", pade_order: int = PADE_SEED_ORDER) -> RootLocus:
     """Named closed-loop poles along increasing ``gains`` (from 0), by continuation.
 
-    At each gain every root is found (:func:`closed_loop_poles`'s method) and each named mode
-    moves to the nearest one (an assignment that keeps modes apart); the open-loop modes at
-    g = 0 give the names.
+    At the first gain every root is found (:func:`closed_loop_poles`'s method) and each named
+    mode moves to the nearest one (an assignment that keeps modes apart); the open-loop modes at
+    g = 0 give the names. At each next gain (``"exact"``, with a delay) each mode is Newton's
+    root of the exact χ from its pole at the previous gain, the same root to ~1e-13 as from
+    the Padé seeds in a few steps instead of every seed's; where that is not safe (a root not
+    found, two modes on one root, a mode that jumped further than half the distance to
+    another) every root is found and assigned, as at the first gain.
 
     Parameters
     ----------
@@ -554,7 +599,16 @@ def root_locus(loop: Loop, gains, *, method: str = "exact", pade_order: int = PA
     p0, labels = loop.open_loop_modes()
     cur = p0.copy()
     rows = []
-    for g in gains:
+    follow = method == "exact" and loop.tau_s != 0
+    for k, g in enumerate(gains):
+        if follow and k and g > 0:
+            # the modes from their poles at the previous gain (a few Newton steps each); every
+            # root, from the Padé seeds, only where that is not safe (:func:`_follow`)
+            nxt = _follow(loop, cur, float(g))
+            if nxt is not None:
+                cur = nxt
+                rows.append(cur.copy())
+                continue
         r = _roots(loop, float(g), method, pade_order)
         if r.size >= cur.size:
             cost = np.abs(cur[:, None] - r[None, :])
