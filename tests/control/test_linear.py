@@ -466,3 +466,41 @@ def test_figures_per_data_system_are_the_analysis_functions_and_json_ready():
     loop = blade_loop(law, DataSystem.pure_delay(TAU_RIG))
     assert rig.stable_gain_limit == stable_gain_limit(loop).g_max
     assert rig.damping_at_half_limit == closed_loop_poles(loop, rig.stable_gain_limit / 2).mode("blade").damping_ratio
+
+
+def test_pade_realization_is_scipy_tf2ss_element_for_element():
+    from scipy.signal import tf2ss
+
+    from latency_model.control.linear.data_system import pade_realization
+    from latency_model.delay.pade import pade_coefficients
+
+    for tau in (4.52e-3, 0.02):
+        for n in range(1, 11):
+            A, B, C, D = tf2ss(*pade_coefficients(1.0, n))
+            got = pade_realization(tau, n)
+            for x, y in zip((A / tau, B / tau, C, D), got):
+                assert x.shape == y.shape and np.array_equal(x, y)
+
+
+@pytest.mark.parametrize("tpp", [False, True])
+def test_root_locus_continuation_gives_at_every_gain_distinct_roots_of_the_full_search(tpp):
+    from latency_model.control.linear import root_locus
+    from latency_model.control.linear.analysis import _roots
+
+    c = FlapCoefficients(1.3, 12.0, 3.69, gravity=False)
+    om = 10 * math.pi
+    if tpp:
+        plant = multiblade_flap_plant(c, om)
+        law = TppLaw(K=np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]))
+        data = DataSystem.pure_delay(4.5e-3, coupling_deg=40.0)
+    else:
+        plant, law, data = blade_flap_plant(c, om), IndividualBladeLaw(k_beta_dot=1.0), DataSystem.pure_delay(4.5e-3)
+    lp = build_loop(plant=plant, law=law, data=data, actuator=ActuatorSpec(order=2, bandwidth_hz=10.0))
+    gains = np.linspace(0.0, 6.0, 40)[1:]
+    loc = root_locus(lp, gains)
+    for g, row in zip(gains, loc.poles_rad_s):
+        full = _roots(lp, float(g), "exact", 8)
+        # each tracked pole is one of the roots every Padé seed gives, and no two modes share one
+        assert all(np.min(np.abs(full - p)) <= 1e-9 * max(abs(p), 1.0) for p in row)
+        d = np.abs(row[:, None] - row[None, :]) + np.diag(np.full(row.size, np.inf))
+        assert d.min() > 1e-6

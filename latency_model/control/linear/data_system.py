@@ -289,14 +289,28 @@ def pade_realization(tau_s: float, order: int):
     >>> A, D
     (array([[-500.]]), array([[-1.]]))
     """
-    from scipy.signal import tf2ss
-
-
     if tau_s == 0:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
     num, den = pade_coefficients(1.0, order)
-    A, B, C, D = tf2ss(num, den)
+    A, B, C, D = _controller_canonical(num, den)
     return A / tau_s, B / tau_s, C, D
+
+
+def _controller_canonical(num, den):
+    """``scipy.signal.tf2ss(num, den)`` of a proper SISO transfer function with ``len(num) ==
+    len(den) >= 2`` and ``den[0] != 0``: the same controller canonical form, element for element
+    (tested), without importing ``scipy.signal`` (about a second on the reference machine)."""
+    num = np.asarray(num, dtype=float)
+    den = np.asarray(den, dtype=float)
+    if num.size != den.size or den.size < 2 or den[0] == 0:
+        raise ValueError("_controller_canonical: needs len(num) == len(den) >= 2 and den[0] != 0")
+    num, den = num / den[0], den / den[0]
+    k = den.size
+    A = np.r_[-np.array([den[1:]]), np.eye(k - 2, k - 1)]
+    B = np.eye(k - 1, 1)
+    C = num[None, 1:] - np.outer(num[:1], den[1:])
+    D = np.atleast_2d(num[:1])
+    return A, B, C, D
 
 
 def delay_after_estimate_s(*, compute_s: float, update: str = "estimate", frame_rate_hz: float | None = None) -> float:
