@@ -663,9 +663,10 @@ class FlapModel:
             self._integrate_loop(k0, k1, om, f)
         tk = np.arange(k0 + 1, k1 + 1) * h
         b_new, v_new = self.beta[r0 + 1:r0 + n + 1], self.beta_dot[r0 + 1:r0 + n + 1]
-        if self.pitch is None and self.coupled is None and self.inflow is None:
+        if self.coupled is None and self.inflow is None:
             # β̈ at the steps from the forcing already evaluated there: th[2::2] are the
-            # doubles tk, and with no loop or inflow _force is forcing, so this is
+            # doubles tk, and with no loop or inflow _force is forcing (with the
+            # discrete-event loop, forcing plus the same Ω² Cθ θ_c as f above), so this is
             # _accel(tk, ...) term for term, without evaluating the inputs again.
             o = om[2::2][:, None]
             new = f[2::2] - o * o * self.c.nu_sq * b_new - o * self.c.D * v_new
@@ -796,26 +797,34 @@ class FlapModel:
 
     def _partial_step(self, t: np.ndarray, blade: np.ndarray):
         """β, β̇ at instants ``t`` after the last committed step, by one RK4 step from it
-        (closed loop: not stored, so the next committed step starts from the same state)."""
-        h, nu2, D = self.h, self.c.nu_sq, self.c.D
-        tk = self.k_done * h
-        d = t - tk
-        x, v = self.beta[self.k_done, blade], self.beta_dot[self.k_done, blade]
+        (closed loop: not stored, so the next committed step starts from the same state),
+        and the forcing there (what :meth:`state` needs for β̈ at ``t``).
 
-        def acc(ti, xi, vi):
+        The step's first stage is β̈ at the committed step, kept from its integration (the
+        same numbers: :meth:`_step_accel`); its two middle stages share one forcing, at the
+        middle instant; so the forcing is evaluated twice, at the middle and at ``t``."""
+        h, nu2, D = self.h, self.c.nu_sq, self.c.D
+        kd = self.k_done
+        tk = kd * h
+        d = t - tk
+        x, v = self.beta[kd, blade], self.beta_dot[kd, blade]
+
+        def force(ti):
             om = np.asarray(self.rs.omega(ti), dtype=float)
             psi = np.asarray(self.rs.psi(ti), dtype=float) + self.offsets[blade]
-            return self._force(om, psi, ti, blade) - om * om * nu2 * xi - om * D * vi
+            return om, self._force(om, psi, ti, blade)
 
-        t0, tm = np.full_like(t, tk), tk + 0.5 * d
-        a1 = acc(t0, x, v)
+        tm = tk + 0.5 * d
+        a1 = self._step_accel(np.full(t.shape, kd, dtype=np.intp), blade)
         x2, v2 = x + 0.5 * d * v, v + 0.5 * d * a1
-        a2 = acc(tm, x2, v2)
+        om_m, f_m = force(tm)
+        a2 = f_m - om_m * om_m * nu2 * x2 - om_m * D * v2
         x3, v3 = x + 0.5 * d * v2, v + 0.5 * d * a2
-        a3 = acc(tm, x3, v3)
+        a3 = f_m - om_m * om_m * nu2 * x3 - om_m * D * v3
         x4, v4 = x + d * v3, v + d * a3
-        a4 = acc(t, x4, v4)
-        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        om_t, f_t = force(t)
+        a4 = f_t - om_t * om_t * nu2 * x4 - om_t * D * v4
+        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4), f_t
 
     # -- queries --------------------------------------------------------------------------
     def state(self, t, blade, *, accel: bool = True):
@@ -850,15 +859,19 @@ class FlapModel:
             beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
         else:
             beta, beta_dot = self._window_state(t, blade, k)
+        f_late = None
         if self.pitch is not None:
             late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
             if late.any():
-                beta[late], beta_dot[late] = self._partial_step(t[late], blade[late])
+                beta[late], beta_dot[late], f_late = self._partial_step(t[late], blade[late])
         if not accel:
             return beta, beta_dot, None
         om = np.asarray(self.rs.omega(t), dtype=float)
-        psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
-        f = self._force(om, psi, t, blade)
+        if f_late is not None and late.all():
+            f = f_late  # the forcing at t, evaluated by the partial step
+        else:
+            psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
+            f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
 
