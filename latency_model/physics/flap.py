@@ -569,6 +569,18 @@ class FlapModel:
             return out
         t, blade = np.broadcast_to(t, shape), np.broadcast_to(blade, shape)
         if self.pitch is not None:
+            thetas = getattr(self.pitch, "thetas", None)
+            if thetas is not None and len(self.pitch.blades) > 1:
+                # every blade of the loop at once (a tip-path-plane law: one evaluation of its
+                # servos for all of them), then each element's blade
+                col = np.full(self.nb, -1, dtype=np.intp)
+                col[list(self.pitch.blades)] = np.arange(len(self.pitch.blades))
+                tt, c = t.ravel(), col[blade.ravel()]
+                on = c >= 0
+                flat = np.zeros(tt.shape)
+                if on.any():
+                    flat[on] = thetas(tt[on])[np.arange(int(on.sum())), c[on]]
+                return flat.reshape(shape)
             for j, b in enumerate(self.pitch.blades):
                 m = blade == b
                 if m.any():
@@ -583,6 +595,19 @@ class FlapModel:
                     s = np.clip(tk - k, 0.0, 1.0)
                     th = self.coupled_theta[:, j]
                     out[m] = (1 - s) * th[k] + s * th[k + 1]
+        return out
+
+    def _pitch_grid(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`extra_pitch` of every blade at the instants ``t`` (n,), (n, N_b) [rad]: the
+        discrete-event loop's pitch a column per blade (its ``thetas(t)`` when it has one, every
+        blade's at once), the same numbers as ``extra_pitch(t[:, None], arange(N_b)[None, :])``."""
+        out = np.zeros((t.size, self.nb))
+        thetas = getattr(self.pitch, "thetas", None)
+        if thetas is not None:
+            out[:, list(self.pitch.blades)] = thetas(t)
+        else:
+            for j, b in enumerate(self.pitch.blades):
+                out[:, b] = self.pitch.theta(t, j)
         return out
 
     def _coupled_theta(self, x, t):
@@ -648,7 +673,7 @@ class FlapModel:
         psi = np.asarray(self.rs.psi(th), dtype=float)[:, None] + self.offsets
         f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
         if self.pitch is not None:
-            f = f + (om * om * self.c.C_theta)[:, None] * self.extra_pitch(th[:, None], np.arange(self.nb)[None, :])
+            f = f + (om * om * self.c.C_theta)[:, None] * self._pitch_grid(th)
         qh = self.inputs.pitch_rate.value(th)
         inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
         r0 = k0 - self._base  # row of step k0 (0-based steps with the full history)

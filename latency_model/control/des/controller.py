@@ -195,6 +195,13 @@ class Controller(_HeldLaw):
             self._ticks_to(min(float(t.max()), self.known_until()))
         return self.servos[j].theta(t)
 
+    def thetas(self, t_s) -> np.ndarray:
+        """:meth:`theta` of every blade at the instants ``t_s`` (n,), (n, len(blades)) [rad]."""
+        t = np.asarray(t_s, dtype=float)
+        if self.spec.update == "frame" and t.size:
+            self._ticks_to(min(float(t.max()), self.known_until()))
+        return np.stack([sv.theta(t) for sv in self.servos], axis=-1)
+
     # -- records --------------------------------------------------------------------------
     def update_table(self, j: int = 0) -> dict:
         """Updates of ``blades[j]`` as arrays: ``t_update_s``, ``t_command_s``, ``u_rad``, ``feedback_rad``."""
@@ -339,6 +346,15 @@ class TppController(_HeldLaw):
             self._ticks_to(min(float(t.max()), self.known_until()))
         psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[j]
         return self.servos[0].theta(t) * np.cos(psi) + self.servos[1].theta(t) * np.sin(psi)
+
+    def thetas(self, t_s) -> np.ndarray:
+        """:meth:`theta` of every blade at the instants ``t_s`` (n,), (n, N) [rad]: the servos
+        evaluated once for all the blades (the same numbers)."""
+        t = np.asarray(t_s, dtype=float)
+        if self.spec.update == "frame" and t.size:
+            self._ticks_to(min(float(t.max()), self.known_until()))
+        psi = np.asarray(self.rs.psi(t), dtype=float)[:, None] + self.offsets
+        return self.servos[0].theta(t)[:, None] * np.cos(psi) + self.servos[1].theta(t)[:, None] * np.sin(psi)
 
     def update_table(self) -> dict:
         """Updates as arrays: ``t_update_s``, ``t_command_s``, ``u_1c_rad``, ``u_1s_rad``,
