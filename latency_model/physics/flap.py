@@ -567,7 +567,10 @@ class FlapModel:
         out = np.zeros(shape)
         if self.pitch is None and self.coupled is None:
             return out
-        t, blade = np.broadcast_to(t, shape), np.broadcast_to(blade, shape)
+        if t.shape != shape:
+            t = np.broadcast_to(t, shape)
+        if blade.shape != shape:
+            blade = np.broadcast_to(blade, shape)
         if self.pitch is not None:
             thetas = getattr(self.pitch, "thetas", None)
             if thetas is not None and len(self.pitch.blades) > 1:

@@ -94,6 +94,14 @@ class ServoTrack:
     def theta(self, t_s) -> np.ndarray:
         """Pitch [rad] at the instants ``t_s`` [s] (array), position-limited."""
         t = np.asarray(t_s, dtype=float)
+        n = self._n
+        if n and self.order and t.size and t.min() >= self._ta[n - 1]:
+            # every instant in the last segment (the flap model asks at the present): the
+            # same expression as below, without finding each instant's segment
+            t_last = self._ta[n - 1]
+            e = np.exp(self.lam[None, :] * (t.ravel() - t_last)[:, None])
+            out = (self._ua[n - 1] + (e * self._za[n - 1] * self.CV[None, :]).sum(axis=1).real).reshape(t.shape)
+            return self._limit(out)
         out = np.zeros(t.shape)
         if not self.t:
             return out
@@ -108,6 +116,10 @@ class ServoTrack:
             Z = self._za[i]  # (n, order)
             e = np.exp(self.lam[None, :] * (t[on] - ts[i])[:, None])
             out[on] = u + (e * Z * self.CV[None, :]).sum(axis=1).real
+        return self._limit(out)
+
+    def _limit(self, out: np.ndarray) -> np.ndarray:
+        """``out`` [rad] clipped to the position limit, counting the instants clipped."""
         over = np.abs(out) > self.pos_lim
         if over.any():
             self.limit_hits["position"] += int(over.sum())
