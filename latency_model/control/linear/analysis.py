@@ -310,16 +310,25 @@ def _loci(L: np.ndarray) -> np.ndarray:
 
 
 def _locus_at(loop: Loop, w: float, gain: float, near: complex) -> complex:
-    lam = np.linalg.eigvals(loop.loop_response([w], gain)[0])
+    L = loop.loop_response([w], gain)[0]
+    if L.shape == (1, 1):  # one channel: the locus is L (what eigvals returns for it, exactly)
+        return complex(L[0, 0])
+    lam = np.linalg.eigvals(L)
     return complex(lam[np.argmin(np.abs(lam - near))])
 
 
-def _crossings(loop: Loop, gain: float, w: np.ndarray, lam: np.ndarray, kind: str):
+def _crossings(loop: Loop, gain: float, w: np.ndarray, lam: np.ndarray, kind: str, *, largest: bool = False):
     """Refined frequencies [rad/s] and locus values where each locus crosses the negative real
-    axis (``kind="phase"``) or the unit circle (``kind="gain"``)."""
+    axis (``kind="phase"``) or the unit circle (``kind="gain"``).
+
+    ``largest`` (phase crossings, for :func:`stable_gain_limit`): only the crossings that may be
+    the one of largest |λ|: a crossing whose grid neighbours are both below half the smaller
+    neighbour of another (one with both neighbours on the negative side) is left out (on a grid
+    this dense |λ| hardly changes within a step): the delay's many crossings at high frequency,
+    where |λ| is small."""
     from scipy.optimize import brentq
 
-    out = []
+    cand = []
     for j in range(lam.shape[1]):
         x = lam[:, j]
         f = x.imag if kind == "phase" else np.abs(x) - 1.0
@@ -329,22 +338,33 @@ def _crossings(loop: Loop, gain: float, w: np.ndarray, lam: np.ndarray, kind: st
         for k in idx:
             if kind == "phase" and not (x[k].real < 0 or x[k + 1].real < 0):
                 continue
-            a, b = w[k], w[k + 1]
+            cand.append((j, k))
+    if largest and cand:
+        hi = [max(abs(lam[k, j]), abs(lam[k + 1, j])) for j, k in cand]
+        # the floor: from crossings surely on the negative axis (both neighbours there)
+        sure = [min(abs(lam[k, j]), abs(lam[k + 1, j])) for j, k in cand
+                if lam[k, j].real < 0 and lam[k + 1, j].real < 0]
+        if sure:
+            cand = [c for c, h in zip(cand, hi) if h >= 0.5 * max(sure)]
+    out = []
+    for j, k in cand:
+        x = lam[:, j]
+        a, b = w[k], w[k + 1]
 
-            def fun(om, a=a, b=b, xa=x[k], xb=x[k + 1]):
-                t = (om - a) / (b - a)
-                v = _locus_at(loop, om, gain, (1 - t) * xa + t * xb)
-                return v.imag if kind == "phase" else abs(v) - 1.0
-
-            try:
-                om = brentq(fun, a, b, xtol=1e-13 * max(b, 1.0), rtol=1e-14)
-            except ValueError:
-                om = 0.5 * (a + b)
+        def fun(om, a=a, b=b, xa=x[k], xb=x[k + 1]):
             t = (om - a) / (b - a)
-            v = _locus_at(loop, om, gain, (1 - t) * x[k] + t * x[k + 1])
-            if kind == "phase" and v.real >= 0:
-                continue
-            out.append((om, v))
+            v = _locus_at(loop, om, gain, (1 - t) * xa + t * xb)
+            return v.imag if kind == "phase" else abs(v) - 1.0
+
+        try:
+            om = brentq(fun, a, b, xtol=1e-13 * max(b, 1.0), rtol=1e-14)
+        except ValueError:
+            om = 0.5 * (a + b)
+        t = (om - a) / (b - a)
+        v = _locus_at(loop, om, gain, (1 - t) * x[k] + t * x[k + 1])
+        if kind == "phase" and v.real >= 0:
+            continue
+        out.append((om, v))
     return out
 
 
@@ -470,7 +490,7 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
     if method == "crossing":
         w = frequency_grid(loop, 1.0)
         lam = _loci(loop.loop_response(w, 1.0))
-        pc = _crossings(loop, 1.0, w, lam, "phase")
+        pc = _crossings(loop, 1.0, w, lam, "phase", largest=True)
         if not pc:
             return GainLimit(g_max=math.inf, frequency_hz=None, method=method)
         om, v = max(pc, key=lambda c: abs(c[1]))
