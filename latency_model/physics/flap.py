@@ -879,23 +879,28 @@ class FlapModel:
         h = self.h
         k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
         base = self._base
-        if base and (k < base).any():  # instants before the window: from the archive
-            old = k < base
-            beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
-            beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
-            new = ~old
-            beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
-        else:
-            beta, beta_dot = self._window_state(t, blade, k)
         f_late = None
+        late = None
         if self.pitch is not None:
             late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
-            if late.any():
-                beta[late], beta_dot[late], f_late = self._partial_step(t[late], blade[late])
+            if late.all():  # every instant after the last committed step (a query at the present)
+                beta, beta_dot, f_late = self._partial_step(t, blade)
+                late = None
+        if f_late is None:
+            if base and (k < base).any():  # instants before the window: from the archive
+                old = k < base
+                beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
+                beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
+                new = ~old
+                beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
+            else:
+                beta, beta_dot = self._window_state(t, blade, k)
+        if late is not None and late.any():  # some instants after the last committed step
+            beta[late], beta_dot[late], _ = self._partial_step(t[late], blade[late])
         if not accel:
             return beta, beta_dot, None
         om = np.asarray(self.rs.omega(t), dtype=float)
-        if f_late is not None and late.all():
+        if f_late is not None:
             f = f_late  # the forcing at t, evaluated by the partial step
         else:
             psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
