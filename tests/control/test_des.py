@@ -134,6 +134,48 @@ def test_query_beyond_the_decided_pitch_raises():
         m.flap.state(0.2, 0)
 
 
+@pytest.mark.parametrize("scenario", ["paper", "tpp"])
+def test_a_query_at_the_present_is_one_classical_rk4_step_from_the_last_committed_one(scenario):
+    # the flap state between the last committed step and the present: one RK4 step of the
+    # equation of motion (forcing plus the loop's pitch) with its four stages written out here
+    if scenario == "paper":
+        m = Model(_loop_scn(duration_s=0.7, gain=3.0))
+    else:
+        m = Model(resolve("scenarios/four_blades_tpp.toml",
+                          {"control.enabled": True, "control.gain": 1.0, "inputs.lateral_cyclic": {"kind": "none"},
+                           "control.test_input": _burst()}, duration_s=0.7))
+    f = m.flap
+    h = f.h
+    m.env.run(until=(2480 + 0.6) * h)  # 0.62 s, in the burst, in the middle of a step
+    now = float(m.env.now)
+    t = now + np.array([0.0, 1e-6, 3e-6, 5e-6])  # the A/D's instants, within the decided pitch
+    blades = np.arange(t.size) % f.nb
+    b, bd, bdd = f.state(t, blades)
+    kd = f.k_done
+    assert kd * h < t.min()
+    from latency_model.physics.flap import forcing
+
+    def acc(ti, x, v):
+        om = np.asarray(f.rs.omega(ti), dtype=float)
+        psi = np.asarray(f.rs.psi(ti), dtype=float) + f.offsets[blades]
+        th = forcing(f.c, f.inputs, om, psi, ti) + om * om * f.c.C_theta * f.extra_pitch(ti, blades)
+        return th - om * om * f.c.nu_sq * x - om * f.c.D * v
+
+    d = t - kd * h
+    x, v = f.beta[kd, blades], f.beta_dot[kd, blades]
+    tk = np.full(t.shape, kd * h)
+    k1x, k1v = v, acc(tk, x, v)
+    k2x, k2v = v + 0.5 * d * k1v, acc(tk + 0.5 * d, x + 0.5 * d * k1x, v + 0.5 * d * k1v)
+    k3x, k3v = v + 0.5 * d * k2v, acc(tk + 0.5 * d, x + 0.5 * d * k2x, v + 0.5 * d * k2v)
+    k4x, k4v = v + d * k3v, acc(t, x + d * k3x, v + d * k3v)
+    ref_b = x + d / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+    ref_bd = v + d / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    assert np.abs(f.extra_pitch(t, blades)).max() > 1e-4  # the loop's pitch is in it
+    np.testing.assert_allclose(b, ref_b, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(bd, ref_bd, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(bdd, acc(t, ref_b, ref_bd), rtol=1e-12, atol=0)
+
+
 def test_zero_gain_closed_loop_flap_is_the_open_loop_one():
     scn_c = _loop_scn(duration_s=1.0, gain=0.0, test_input={"kind": "none"})
     scn_o = resolve(scn_c, {"control.enabled": False})
