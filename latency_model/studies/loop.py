@@ -330,7 +330,7 @@ def sampled_data_limit(scn, delay_result, g_model: float) -> dict:
         ``samples`` (estimates in the rev [-]), ``rev_start_s`` [s] and ``method``.
     """
     c, o = scn.control, scn.observer
-    tr = delay_result.traces
+    tr = delay_result.trace_table  # NumPy columns (no pandas on this path)
     plant = _plant(scn)
     k1, k2 = GAIN_PRESETS.get(o.gains, (o.k1_per_rev, o.k2_per_rev))
     t0 = SAMPLED_AFTER_SETTLING * settling_time_s(k1, k2, plant.omega_rad_s)
@@ -339,22 +339,23 @@ def sampled_data_limit(scn, delay_result, g_model: float) -> dict:
     ft = delay_result.frame_table
     rev_of = dict(zip(np.asarray(ft["frame"]).tolist(), np.asarray(ft["rev"]).tolist()))
     k_of = dict(zip(np.asarray(ft["frame"]).tolist(), np.asarray(ft["k_in_rev"]).tolist()))
-    tr = tr[tr["t_sample_s"].to_numpy() > t0]
-    revs = np.array([rev_of[f] for f in tr["frame"].tolist()])
-    ok = tr["status"].to_numpy() == VALID
+    tr = tr[np.asarray(tr["t_sample_s"]) > t0]
+    frames = np.asarray(tr["frame"])
+    revs = np.array([rev_of[f] for f in frames.tolist()])
+    ok = np.asarray(tr["status"]) == VALID
     sel = None
     for R in np.unique(revs)[:-1]:
         idx = np.flatnonzero(revs == R)
         nxt = np.flatnonzero(revs == R + 1)
-        if not len(nxt) or k_of[int(tr["frame"].iloc[idx[0]])] != 0 or k_of[int(tr["frame"].iloc[nxt[0]])] != 0:
+        if not len(nxt) or k_of[int(frames[idx[0]])] != 0 or k_of[int(frames[nxt[0]])] != 0:
             continue
         rows = np.append(idx, nxt[0])
         if ok[rows].all() and (np.diff(rows) == 1).all():
-            sel = tr.iloc[rows]
+            sel = {k: np.asarray(tr[k])[rows] for k in ("t_sample_s", "estimate_s", "dt_s", "omega_meas_rad_s")}
             break
     if sel is None:
         raise ValueError("the open-loop run has no complete rev of valid estimates after the observer settled")
-    n = len(sel) - 1
+    n = len(sel["t_sample_s"]) - 1
     sch = schedule_from_timeline(sel["t_sample_s"], sel["estimate_s"], sel["dt_s"], sel["omega_meas_rad_s"],
                                  samples_per_rev=n, compute_s=c.compute_s)
     loop = SampledLoop(plant=plant, law=_law(scn), actuator=actuator_spec(scn), schedule=sch,
@@ -363,7 +364,7 @@ def sampled_data_limit(scn, delay_result, g_model: float) -> dict:
     lat = np.asarray(sch.command_delay_s) - c.compute_s
     return {"g_max": lim.g_max, "recommended_g_max": g_model, "recommended_error": g_model / lim.g_max - 1.0,
             "intervals_s": sorted({round(float(x), 12) for x in sch.intervals_s}), "latency_s": float(lat.mean()),
-            "compute_s": c.compute_s, "samples": n, "rev_start_s": float(sel["t_sample_s"].iloc[0]),
+            "compute_s": c.compute_s, "samples": n, "rev_start_s": float(sel["t_sample_s"][0]),
             "method": "monodromy of one rev: servo and flap exact between events, the rev's real sample "
                       "instants, the observer's discrete filter at its measured intervals, the command "
                       "held from estimate + law compute (ideal sensors, no A/D skew)"}
