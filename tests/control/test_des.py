@@ -176,6 +176,29 @@ def test_a_query_at_the_present_is_one_classical_rk4_step_from_the_last_committe
     np.testing.assert_allclose(bdd, acc(t, ref_b, ref_bd), rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("scenario", ["paper", "tpp"])
+def test_every_blade_pitch_at_once_is_each_blade_pitch(scenario):
+    # the law's thetas (every blade in one call) and the flap model's grid of it are the
+    # per-blade theta, bit for bit, across held segments and the present
+    if scenario == "paper":
+        m = Model(_loop_scn(duration_s=0.7, gain=3.0))
+    else:
+        m = Model(resolve("scenarios/four_blades_tpp.toml",
+                          {"control.enabled": True, "control.gain": 1.0, "inputs.lateral_cyclic": {"kind": "none"},
+                           "control.test_input": _burst()}, duration_s=0.7))
+    m.env.run(until=0.65)
+    t = np.linspace(0.55, float(m.env.now), 777)
+    law, f = m.controller, m.flap
+    every = law.thetas(t)
+    assert np.abs(every).max() > 1e-4
+    for j in range(len(law.blades)):
+        assert np.array_equal(every[:, j], law.theta(t, j))
+    grid = f.extra_pitch(t[:, None], np.arange(f.nb)[None, :])
+    assert np.array_equal(f._pitch_grid(t), grid)
+    blades = np.arange(t.size) % f.nb
+    assert np.array_equal(f.extra_pitch(t, blades), grid[np.arange(t.size), blades])
+
+
 def test_zero_gain_closed_loop_flap_is_the_open_loop_one():
     scn_c = _loop_scn(duration_s=1.0, gain=0.0, test_input={"kind": "none"})
     scn_o = resolve(scn_c, {"control.enabled": False})
