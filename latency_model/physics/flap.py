@@ -567,8 +567,23 @@ class FlapModel:
         out = np.zeros(shape)
         if self.pitch is None and self.coupled is None:
             return out
-        t, blade = np.broadcast_to(t, shape), np.broadcast_to(blade, shape)
+        if t.shape != shape:
+            t = np.broadcast_to(t, shape)
+        if blade.shape != shape:
+            blade = np.broadcast_to(blade, shape)
         if self.pitch is not None:
+            thetas = getattr(self.pitch, "thetas", None)
+            if thetas is not None and len(self.pitch.blades) > 1:
+                # every blade of the loop at once (a tip-path-plane law: one evaluation of its
+                # servos for all of them), then each element's blade
+                col = np.full(self.nb, -1, dtype=np.intp)
+                col[list(self.pitch.blades)] = np.arange(len(self.pitch.blades))
+                tt, c = t.ravel(), col[blade.ravel()]
+                on = c >= 0
+                flat = np.zeros(tt.shape)
+                if on.any():
+                    flat[on] = thetas(tt[on])[np.arange(int(on.sum())), c[on]]
+                return flat.reshape(shape)
             for j, b in enumerate(self.pitch.blades):
                 m = blade == b
                 if m.any():
@@ -583,6 +598,19 @@ class FlapModel:
                     s = np.clip(tk - k, 0.0, 1.0)
                     th = self.coupled_theta[:, j]
                     out[m] = (1 - s) * th[k] + s * th[k + 1]
+        return out
+
+    def _pitch_grid(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`extra_pitch` of every blade at the instants ``t`` (n,), (n, N_b) [rad]: the
+        discrete-event loop's pitch a column per blade (its ``thetas(t)`` when it has one, every
+        blade's at once), the same numbers as ``extra_pitch(t[:, None], arange(N_b)[None, :])``."""
+        out = np.zeros((t.size, self.nb))
+        thetas = getattr(self.pitch, "thetas", None)
+        if thetas is not None:
+            out[:, list(self.pitch.blades)] = thetas(t)
+        else:
+            for j, b in enumerate(self.pitch.blades):
+                out[:, b] = self.pitch.theta(t, j)
         return out
 
     def _coupled_theta(self, x, t):
@@ -648,7 +676,7 @@ class FlapModel:
         psi = np.asarray(self.rs.psi(th), dtype=float)[:, None] + self.offsets
         f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
         if self.pitch is not None:
-            f = f + (om * om * self.c.C_theta)[:, None] * self.extra_pitch(th[:, None], np.arange(self.nb)[None, :])
+            f = f + (om * om * self.c.C_theta)[:, None] * self._pitch_grid(th)
         qh = self.inputs.pitch_rate.value(th)
         inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
         r0 = k0 - self._base  # row of step k0 (0-based steps with the full history)
@@ -663,9 +691,10 @@ class FlapModel:
             self._integrate_loop(k0, k1, om, f)
         tk = np.arange(k0 + 1, k1 + 1) * h
         b_new, v_new = self.beta[r0 + 1:r0 + n + 1], self.beta_dot[r0 + 1:r0 + n + 1]
-        if self.pitch is None and self.coupled is None and self.inflow is None:
+        if self.coupled is None and self.inflow is None:
             # β̈ at the steps from the forcing already evaluated there: th[2::2] are the
-            # doubles tk, and with no loop or inflow _force is forcing, so this is
+            # doubles tk, and with no loop or inflow _force is forcing (with the
+            # discrete-event loop, forcing plus the same Ω² Cθ θ_c as f above), so this is
             # _accel(tk, ...) term for term, without evaluating the inputs again.
             o = om[2::2][:, None]
             new = f[2::2] - o * o * self.c.nu_sq * b_new - o * self.c.D * v_new
@@ -796,26 +825,34 @@ class FlapModel:
 
     def _partial_step(self, t: np.ndarray, blade: np.ndarray):
         """β, β̇ at instants ``t`` after the last committed step, by one RK4 step from it
-        (closed loop: not stored, so the next committed step starts from the same state)."""
-        h, nu2, D = self.h, self.c.nu_sq, self.c.D
-        tk = self.k_done * h
-        d = t - tk
-        x, v = self.beta[self.k_done, blade], self.beta_dot[self.k_done, blade]
+        (closed loop: not stored, so the next committed step starts from the same state),
+        and the forcing there (what :meth:`state` needs for β̈ at ``t``).
 
-        def acc(ti, xi, vi):
+        The step's first stage is β̈ at the committed step, kept from its integration (the
+        same numbers: :meth:`_step_accel`); its two middle stages share one forcing, at the
+        middle instant; so the forcing is evaluated twice, at the middle and at ``t``."""
+        h, nu2, D = self.h, self.c.nu_sq, self.c.D
+        kd = self.k_done
+        tk = kd * h
+        d = t - tk
+        x, v = self.beta[kd, blade], self.beta_dot[kd, blade]
+
+        def force(ti):
             om = np.asarray(self.rs.omega(ti), dtype=float)
             psi = np.asarray(self.rs.psi(ti), dtype=float) + self.offsets[blade]
-            return self._force(om, psi, ti, blade) - om * om * nu2 * xi - om * D * vi
+            return om, self._force(om, psi, ti, blade)
 
-        t0, tm = np.full_like(t, tk), tk + 0.5 * d
-        a1 = acc(t0, x, v)
+        tm = tk + 0.5 * d
+        a1 = self._step_accel(np.full(t.shape, kd, dtype=np.intp), blade)
         x2, v2 = x + 0.5 * d * v, v + 0.5 * d * a1
-        a2 = acc(tm, x2, v2)
+        om_m, f_m = force(tm)
+        a2 = f_m - om_m * om_m * nu2 * x2 - om_m * D * v2
         x3, v3 = x + 0.5 * d * v2, v + 0.5 * d * a2
-        a3 = acc(tm, x3, v3)
+        a3 = f_m - om_m * om_m * nu2 * x3 - om_m * D * v3
         x4, v4 = x + d * v3, v + d * a3
-        a4 = acc(t, x4, v4)
-        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        om_t, f_t = force(t)
+        a4 = f_t - om_t * om_t * nu2 * x4 - om_t * D * v4
+        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4), f_t
 
     # -- queries --------------------------------------------------------------------------
     def state(self, t, blade, *, accel: bool = True):
@@ -842,23 +879,32 @@ class FlapModel:
         h = self.h
         k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
         base = self._base
-        if base and (k < base).any():  # instants before the window: from the archive
-            old = k < base
-            beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
-            beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
-            new = ~old
-            beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
-        else:
-            beta, beta_dot = self._window_state(t, blade, k)
+        f_late = None
+        late = None
         if self.pitch is not None:
             late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
-            if late.any():
-                beta[late], beta_dot[late] = self._partial_step(t[late], blade[late])
+            if late.all():  # every instant after the last committed step (a query at the present)
+                beta, beta_dot, f_late = self._partial_step(t, blade)
+                late = None
+        if f_late is None:
+            if base and (k < base).any():  # instants before the window: from the archive
+                old = k < base
+                beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
+                beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
+                new = ~old
+                beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
+            else:
+                beta, beta_dot = self._window_state(t, blade, k)
+        if late is not None and late.any():  # some instants after the last committed step
+            beta[late], beta_dot[late], _ = self._partial_step(t[late], blade[late])
         if not accel:
             return beta, beta_dot, None
         om = np.asarray(self.rs.omega(t), dtype=float)
-        psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
-        f = self._force(om, psi, t, blade)
+        if f_late is not None:
+            f = f_late  # the forcing at t, evaluated by the partial step
+        else:
+            psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
+            f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
 

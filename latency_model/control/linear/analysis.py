@@ -310,16 +310,25 @@ def _loci(L: np.ndarray) -> np.ndarray:
 
 
 def _locus_at(loop: Loop, w: float, gain: float, near: complex) -> complex:
-    lam = np.linalg.eigvals(loop.loop_response([w], gain)[0])
+    L = loop.loop_response([w], gain)[0]
+    if L.shape == (1, 1):  # one channel: the locus is L (what eigvals returns for it, exactly)
+        return complex(L[0, 0])
+    lam = np.linalg.eigvals(L)
     return complex(lam[np.argmin(np.abs(lam - near))])
 
 
-def _crossings(loop: Loop, gain: float, w: np.ndarray, lam: np.ndarray, kind: str):
+def _crossings(loop: Loop, gain: float, w: np.ndarray, lam: np.ndarray, kind: str, *, largest: bool = False):
     """Refined frequencies [rad/s] and locus values where each locus crosses the negative real
-    axis (``kind="phase"``) or the unit circle (``kind="gain"``)."""
+    axis (``kind="phase"``) or the unit circle (``kind="gain"``).
+
+    ``largest`` (phase crossings, for :func:`stable_gain_limit`): only the crossings that may be
+    the one of largest |λ|: a crossing whose grid neighbours are both below half the smaller
+    neighbour of another (one with both neighbours on the negative side) is left out (on a grid
+    this dense |λ| hardly changes within a step): the delay's many crossings at high frequency,
+    where |λ| is small."""
     from scipy.optimize import brentq
 
-    out = []
+    cand = []
     for j in range(lam.shape[1]):
         x = lam[:, j]
         f = x.imag if kind == "phase" else np.abs(x) - 1.0
@@ -329,22 +338,33 @@ def _crossings(loop: Loop, gain: float, w: np.ndarray, lam: np.ndarray, kind: st
         for k in idx:
             if kind == "phase" and not (x[k].real < 0 or x[k + 1].real < 0):
                 continue
-            a, b = w[k], w[k + 1]
+            cand.append((j, k))
+    if largest and cand:
+        hi = [max(abs(lam[k, j]), abs(lam[k + 1, j])) for j, k in cand]
+        # the floor: from crossings surely on the negative axis (both neighbours there)
+        sure = [min(abs(lam[k, j]), abs(lam[k + 1, j])) for j, k in cand
+                if lam[k, j].real < 0 and lam[k + 1, j].real < 0]
+        if sure:
+            cand = [c for c, h in zip(cand, hi) if h >= 0.5 * max(sure)]
+    out = []
+    for j, k in cand:
+        x = lam[:, j]
+        a, b = w[k], w[k + 1]
 
-            def fun(om, a=a, b=b, xa=x[k], xb=x[k + 1]):
-                t = (om - a) / (b - a)
-                v = _locus_at(loop, om, gain, (1 - t) * xa + t * xb)
-                return v.imag if kind == "phase" else abs(v) - 1.0
-
-            try:
-                om = brentq(fun, a, b, xtol=1e-13 * max(b, 1.0), rtol=1e-14)
-            except ValueError:
-                om = 0.5 * (a + b)
+        def fun(om, a=a, b=b, xa=x[k], xb=x[k + 1]):
             t = (om - a) / (b - a)
-            v = _locus_at(loop, om, gain, (1 - t) * x[k] + t * x[k + 1])
-            if kind == "phase" and v.real >= 0:
-                continue
-            out.append((om, v))
+            v = _locus_at(loop, om, gain, (1 - t) * xa + t * xb)
+            return v.imag if kind == "phase" else abs(v) - 1.0
+
+        try:
+            om = brentq(fun, a, b, xtol=1e-13 * max(b, 1.0), rtol=1e-14)
+        except ValueError:
+            om = 0.5 * (a + b)
+        t = (om - a) / (b - a)
+        v = _locus_at(loop, om, gain, (1 - t) * x[k] + t * x[k + 1])
+        if kind == "phase" and v.real >= 0:
+            continue
+        out.append((om, v))
     return out
 
 
@@ -470,7 +490,7 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
     if method == "crossing":
         w = frequency_grid(loop, 1.0)
         lam = _loci(loop.loop_response(w, 1.0))
-        pc = _crossings(loop, 1.0, w, lam, "phase")
+        pc = _crossings(loop, 1.0, w, lam, "phase", largest=True)
         if not pc:
             return GainLimit(g_max=math.inf, frequency_hz=None, method=method)
         om, v = max(pc, key=lambda c: abs(c[1]))
@@ -491,16 +511,58 @@ def stable_gain_limit(loop: Loop, *, method: str = "crossing", rtol: float = 1e-
 
 # --------------------------------------------------------------------------- poles
 
+def _newton_ratio(loop: Loop, s: complex, gain: float, BC: np.ndarray, eye: np.ndarray) -> complex:
+    """χ/χ' at ``s``: :meth:`Loop.characteristic`'s Newton ratio (the same operations), without χ."""
+    E = gain * np.exp(-s * loop.tau_s) * BC
+    M = s * eye - loop.A + E
+    dM = eye - loop.tau_s * E
+    try:
+        tr = np.trace(np.linalg.solve(M, dM))
+    except np.linalg.LinAlgError:  # s is a root to working precision
+        return 0.0
+    return 1.0 / tr if tr != 0 else np.inf
+
+
 def _newton(loop: Loop, s0: complex, gain: float, iters: int = 60):
     s = complex(s0)
+    BC = loop.B @ loop.C
+    eye = np.eye(loop.A.shape[0])
     for _ in range(iters):
-        _, r = loop.characteristic(s, gain)
+        r = _newton_ratio(loop, s, gain, BC, eye)
         if not np.isfinite(r):
             return None
         s -= r
         if abs(r) <= 1e-13 * max(abs(s), 1.0):
             return s
     return None
+
+
+def _snap_real(s: complex) -> complex:
+    """A root with a negligible imaginary part, as a real one (as :func:`_roots` returns it)."""
+    return complex(s.real, 0.0) if abs(s.imag) < 1e-9 * max(abs(s), 1.0) else s
+
+
+def _follow(loop: Loop, cur: np.ndarray, gain: float):
+    """The named modes at ``gain`` by Newton from their poles ``cur`` at the previous gain of a
+    continuation, or None where that is not safe (a root not found, two modes on one root, or
+    a mode that moved further than half the distance to another mode's previous pole): the
+    caller then finds every root and assigns them (:func:`root_locus`)."""
+    nxt = np.empty_like(cur)
+    for i, s0 in enumerate(cur):
+        s = _newton(loop, s0, gain)
+        if s is None:
+            return None
+        nxt[i] = _snap_real(s)
+    d = np.abs(cur[:, None] - cur[None, :])
+    np.fill_diagonal(d, np.inf)
+    if np.any(np.abs(nxt - cur) > 0.5 * d.min(axis=1)):
+        return None
+    tol = 1e-7 * np.maximum(np.abs(nxt), 1.0)
+    dn = np.abs(nxt[:, None] - nxt[None, :])
+    np.fill_diagonal(dn, np.inf)
+    if np.any(dn <= tol[:, None]):
+        return None
+    return nxt
 
 
 def _roots(loop: Loop, gain: float, method: str, order: int) -> np.ndarray:
@@ -516,8 +578,7 @@ def _roots(loop: Loop, gain: float, method: str, order: int) -> np.ndarray:
         s = _newton(loop, s0, gain)
         if s is None:
             continue
-        if abs(s.imag) < 1e-9 * max(abs(s), 1.0):
-            s = complex(s.real, 0.0)
+        s = _snap_real(s)
         if all(abs(s - t) > 1e-7 * max(abs(s), 1.0) for t in out):
             out.append(s)
     return np.array(out, dtype=complex)
@@ -526,9 +587,13 @@ def _roots(loop: Loop, gain: float, method: str, order: int) -> np.ndarray:
 def root_locus(loop: Loop, gains, *, method: str = "exact", pade_order: int = PADE_SEED_ORDER) -> RootLocus:
     """Named closed-loop poles along increasing ``gains`` (from 0), by continuation.
 
-    At each gain every root is found (:func:`closed_loop_poles`'s method) and each named mode
-    moves to the nearest one (an assignment that keeps modes apart); the open-loop modes at
-    g = 0 give the names.
+    At the first gain every root is found (:func:`closed_loop_poles`'s method) and each named
+    mode moves to the nearest one (an assignment that keeps modes apart); the open-loop modes at
+    g = 0 give the names. At each next gain (``"exact"``, with a delay) each mode is Newton's
+    root of the exact χ from its pole at the previous gain, the same root to ~1e-13 as from
+    the Padé seeds in a few steps instead of every seed's; where that is not safe (a root not
+    found, two modes on one root, a mode that jumped further than half the distance to
+    another) every root is found and assigned, as at the first gain.
 
     Parameters
     ----------
@@ -554,7 +619,16 @@ def root_locus(loop: Loop, gains, *, method: str = "exact", pade_order: int = PA
     p0, labels = loop.open_loop_modes()
     cur = p0.copy()
     rows = []
-    for g in gains:
+    follow = method == "exact" and loop.tau_s != 0
+    for k, g in enumerate(gains):
+        if follow and k and g > 0:
+            # the modes from their poles at the previous gain (a few Newton steps each); every
+            # root, from the Padé seeds, only where that is not safe (:func:`_follow`)
+            nxt = _follow(loop, cur, float(g))
+            if nxt is not None:
+                cur = nxt
+                rows.append(cur.copy())
+                continue
         r = _roots(loop, float(g), method, pade_order)
         if r.size >= cur.size:
             cost = np.abs(cur[:, None] - r[None, :])
