@@ -370,6 +370,11 @@ class ChannelHealth:
         # Each channel's counts over the last stuck_frames frames (None: a bad sample), the
         # window of the reference test.
         self.window = [deque(maxlen=self.stuck) for _ in range(n)]
+        # The last count put in each window, and how many of the latest ones are that same
+        # good count [frame]: a window of stuck_frames identical counts spans nothing, and
+        # is no motion as a reference (the answer of _moved, without reading the window).
+        self.last = [None] * n
+        self.same = [0] * n
         self.bad_run = [0] * n
         self.good_run = [0] * n
         self.moved = [True] * n  # a stuck channel has changed since it was declared
@@ -399,10 +404,19 @@ class ChannelHealth:
         tops, failed, prev, last_change = self.tops, self.failed, self.prev, self.last_change
         bad_run, good_run, window, moved = self.bad_run, self.good_run, self.window, self.moved
         stuck, refs, spans = self.stuck, self.refs, self.ref_spans
+        last, same = self.last, self.same
         for j, c in enumerate(counts):
             # The reference windows first, so a channel's test sees every reference's count
             # of this frame, whatever its index.
-            window[j].append(None if c is None or c <= 0 or c >= tops[j] else c)
+            if c is None or c <= 0 or c >= tops[j]:
+                c = None
+                same[j] = 0
+            elif c == last[j]:
+                same[j] += 1
+            else:
+                same[j] = 1
+            last[j] = c
+            window[j].append(c)
         for j, c in enumerate(counts):
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
@@ -427,6 +441,8 @@ class ChannelHealth:
                 # Identical for stuck_frames: stuck if a reference spanned REFERENCE_SPAN_COUNTS
                 # over the same frames (here, not in a method: a quiet channel asks every frame).
                 for i in refs[j]:
+                    if same[i] >= stuck and spans[i] > 0:
+                        continue  # a window of identical good counts: no motion
                     if _moved(window[i], spans[i]):
                         failed[j] = reason = "stuck"
                         self.failed_mask |= 1 << j

@@ -312,6 +312,62 @@ def test_a_quiet_channel_next_to_a_reference_dithering_on_a_boundary_is_not_stuc
     assert got == [(31, (3, "failed", "stuck"))]
 
 
+class _NoRuns(list):
+    """A ``ChannelHealth.same`` that always reads 0: every reference window is read by ``_moved``."""
+
+    def __getitem__(self, i):
+        return 0
+
+
+#: One channel's counts: runs of a constant count (quiet, or frozen), steps between two
+#: counts (a boundary), ramps (motion) and bad samples (missing, at a rail).
+_RUN = st.tuples(st.sampled_from(["const", "toggle", "ramp", "bad"]), st.integers(1, 80),
+                 st.integers(0, 4095), st.sampled_from([None, 0, 4095]))
+
+
+def _channel(runs) -> list:
+    out = []
+    for kind, n, c, bad in runs:
+        for k in range(n):
+            out.append(c if kind == "const" else c ^ (k // 3 & 1) if kind == "toggle"
+                       else min(4094, max(1, c + 3 * k)) if kind == "ramp" else bad)
+    return out
+
+
+@given(st.lists(st.lists(_RUN, min_size=1, max_size=8), min_size=5, max_size=5),
+       st.integers(0, 40), st.integers(1, 5))
+def test_the_identical_window_shortcut_gives_the_window_test_s_answers(channels, stuck, fail_after):
+    """ChannelHealth skips reading a reference's window when its last ``stuck_frames``
+    counts are one good count (no span, so no motion): the declarations and bad masks are
+    those of reading every window, on sequences with quiet, frozen, toggling, moving and
+    bad channels."""
+    cols = [_channel(runs) for runs in channels]
+    n = min(map(len, cols))
+    tops = [4095] * 5
+    refs = [[1], [0], [0, 1, 3, 4], [0, 1, 2, 4], []]
+    kw = dict(fail_after_frames=fail_after, stuck_frames=stuck, ref_spans=[4, 4, 4, 4, 16])
+    fast, slow = ChannelHealth(tops, refs, **kw), ChannelHealth(tops, refs, **kw)
+    slow.same = _NoRuns(slow.same)
+    for k in range(n):
+        counts = [c[k] for c in cols]
+        assert fast.update(k, counts) == slow.update(k, counts)
+    assert fast.failed == slow.failed
+
+
+def test_a_reference_that_stopped_moving_inside_the_window_still_counts():
+    """The shaft channel 0 changes every frame, then is identical from frame 50; its
+    reference, channel 1, ramps 3 counts a frame until frame 52, then holds: at frame 81
+    (32 identical frames) the window of channel 1 still holds the ramp's last steps
+    (frames 50-52, span 6): stuck."""
+    h = ChannelHealth([4095] * 5, [[1], [0], [0, 1, 3, 4], [0, 1, 2, 4], []], fail_after_frames=3,
+                      stuck_frames=32, ref_spans=[4, 4, 4, 4, 16])
+    got = []
+    for k in range(120):
+        counts = [2000 + k % 2 if k < 50 else 2100, 1000 + 3 * min(k, 52), 2500 + k % 7, 2600 + k % 5, 2200 + k % 9]
+        got += [(k, e) for e in h.update(k, counts)[1]]
+    assert got == [(81, (0, "failed", "stuck"))]
+
+
 def test_reduced_sensors_false_holds_and_invalidates_instead():
     obs = observer(reduced_sensors=False, hold_frames=1, coast_frames=1)
     rig = Rig(obs)
