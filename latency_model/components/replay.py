@@ -156,6 +156,9 @@ class CycleReplay:
         self._blank = [bytes(lay.n_bytes) for lay in (hub.layout, *self._layouts)]
         # What the packets' decoding would give back of their counts (see __call__).
         self._ranges = [lay.item_range for lay in (hub.layout, *self._layouts)]
+        # Whether each node's source vouches that its counts are Python ints (``int_counts``,
+        # as the sensor model's are): then only their range is checked.
+        self._ints = [getattr(src, "int_counts", False) is True for src in (hub.source, *(b.source for b in order))]
         self._timer_mod = hub.layout.timer_modulus
         k_of = {b.layout.sender_id: k for k, b in enumerate(order)}
         self._host_order = [k_of[sid] for sid in host.board_ids]
@@ -328,11 +331,13 @@ class CycleReplay:
         decoded = None
         observer = host.on_frame is not None
         if observer and not sequence:
-            lo, hi = self._ranges[0]
-            exact = _exact(counts, lo, hi)
+            ranges, ints = self._ranges, self._ints
+            lo, hi = ranges[0]
+            exact = _exact(counts, lo, hi, ints[0])
             board_counts = []
-            for brd, (lo, hi) in zip(self.order, self._ranges[1:]):
-                exact = exact and _exact(brd._counts, lo, hi)
+            for k, brd in enumerate(self.order, 1):
+                lo, hi = ranges[k]
+                exact = exact and _exact(brd._counts, lo, hi, ints[k])
                 board_counts.append(list(brd._counts))
             if exact:
                 mod = self._timer_mod
@@ -433,10 +438,15 @@ def _hit(faults, first_s: float, last_s: float) -> bool:
     return False
 
 
-def _exact(counts, lo: int, hi: int) -> bool:
+def _exact(counts, lo: int, hi: int, ints: bool = False) -> bool:
     """Whether every count is an ``int`` in ``[lo, hi]`` [count]: what a packet field holds
-    and gives back unchanged."""
-    return bool(counts) and set(map(type, counts)) == _INT and min(counts) >= lo and max(counts) <= hi
+    and gives back unchanged (``ints``: the source vouches that they are ``int``; only
+    the range is checked)."""
+    if not counts:
+        return False
+    if not ints and set(map(type, counts)) != _INT:
+        return False
+    return min(counts) >= lo and max(counts) <= hi
 
 
 _INT = {int}

@@ -157,7 +157,16 @@ class SensorModel:
         Ω [rad/s], Ω̇ [rad/s²] and ψ [rad] at any instant.
     rng : numpy.random.Generator
         The run's generator (sensor noise).
+
+    Attributes
+    ----------
+    int_counts : bool
+        True: every count :meth:`hub_counts` and :meth:`board_counts` return is a Python
+        ``int`` (a list made by ``ndarray.tolist()`` of integer counts), so a consumer that
+        checks what a packet field holds needs to check only their range.
     """
+
+    int_counts = True
 
     def __init__(self, spec: SensorSpec, *, flap, inputs, rotor_speed, rng: np.random.Generator):
         self.spec = spec

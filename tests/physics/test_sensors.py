@@ -62,3 +62,21 @@ def test_sensor_rows_do_not_depend_on_the_block():
         blocks = np.concatenate([ahead.evaluate(T[:64]), ahead.evaluate(T[64:100]), ahead.evaluate(T[100:])])
         assert np.array_equal(whole, blocks)
         assert ahead.to_counts(whole).tolist() == ahead.to_counts(blocks).tolist()
+
+
+def test_counts_are_python_ints_as_the_sensor_model_says():
+    """``SensorModel.int_counts``: every count the hub and the boards are given is a Python
+    ``int``, without noise and with it (the packet replay then checks only their range)."""
+    from types import SimpleNamespace
+
+    for over in ({}, {"sensors.noise_g": 0.01, "sensors.hall_noise_deg": 0.05}):
+        sens = Model(resolve(str(SCENARIOS / "paper_2011.toml"), over, 0.5)).sensors
+        assert sens.int_counts is True
+        got = []
+        for k in range(80):
+            rec = SimpleNamespace(values={})
+            t = 0.01 + k / 3200
+            got += sens.hub_counts(rec, t, ())
+            for i in range(len(sens.boards)):
+                got += sens.board_counts(i, rec, t, ())
+        assert got and {type(c) for c in got} == {int}
