@@ -380,6 +380,9 @@ class ChannelHealth:
         self.moved = [True] * n  # a stuck channel has changed since it was declared
         self.failed: list = [None] * n
         self.failed_mask = 0
+        #: Take a frame whose every sample is good while no channel is declared failed by
+        #: the short loop (False: by the general one; the two give the same result).
+        self.clean_path = True
 
     def update(self, k: int, counts) -> tuple[int, list]:
         """One frame's samples.
@@ -403,20 +406,34 @@ class ChannelHealth:
         events = ()
         tops, failed, prev, last_change = self.tops, self.failed, self.prev, self.last_change
         bad_run, good_run, window, moved = self.bad_run, self.good_run, self.window, self.moved
-        stuck, refs, spans = self.stuck, self.refs, self.ref_spans
+        stuck, refs = self.stuck, self.refs
         last, same = self.last, self.same
+        clean = self.clean_path and not self.failed_mask
         for j, c in enumerate(counts):
             # The reference windows first, so a channel's test sees every reference's count
             # of this frame, whatever its index.
             if c is None or c <= 0 or c >= tops[j]:
                 c = None
                 same[j] = 0
+                clean = False
             elif c == last[j]:
                 same[j] += 1
             else:
                 same[j] = 1
             last[j] = c
             window[j].append(c)
+        if clean:
+            # Every sample good, no channel failed: the general loop below, without the
+            # branches of a bad sample or a failed channel (none can recover).
+            for j, c in enumerate(counts):
+                bad_run[j] = 0
+                if c != prev[j]:
+                    prev[j] = c
+                    last_change[j] = k
+                elif k - last_change[j] + 1 >= stuck and refs[j] and self._stuck(j):
+                    bad |= 1 << j
+                    events = [*events, (j, "failed", "stuck")]
+            return bad, events
         for j, c in enumerate(counts):
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
@@ -437,19 +454,9 @@ class ChannelHealth:
                     moved[j] = True
                 prev[j] = c
                 last_change[j] = k
-            elif reason is None and k - last_change[j] + 1 >= stuck and refs[j]:
-                # Identical for stuck_frames: stuck if a reference spanned REFERENCE_SPAN_COUNTS
-                # over the same frames (here, not in a method: a quiet channel asks every frame).
-                for i in refs[j]:
-                    if same[i] >= stuck and spans[i] > 0:
-                        continue  # a window of identical good counts: no motion
-                    if _moved(window[i], spans[i]):
-                        failed[j] = reason = "stuck"
-                        self.failed_mask |= 1 << j
-                        moved[j] = False
-                        good_run[j] = 0
-                        events = [*events, (j, "failed", "stuck")]
-                        break
+            elif reason is None and k - last_change[j] + 1 >= stuck and refs[j] and self._stuck(j):
+                reason = "stuck"
+                events = [*events, (j, "failed", "stuck")]
             if reason is not None:
                 if moved[j]:
                     good_run[j] += 1
@@ -461,6 +468,21 @@ class ChannelHealth:
                         continue
                 bad |= 1 << j
         return bad, events
+
+    def _stuck(self, j: int) -> bool:
+        """Channel ``j``, identical for stuck_frames good samples, is declared stuck if a
+        reference spanned its span over the same frames (its window); True if it was."""
+        same, stuck, spans, window = self.same, self.stuck, self.ref_spans, self.window
+        for i in self.refs[j]:
+            if same[i] >= stuck and spans[i] > 0:
+                continue  # a window of identical good counts: no motion
+            if _moved(window[i], spans[i]):
+                self.failed[j] = "stuck"
+                self.failed_mask |= 1 << j
+                self.moved[j] = False
+                self.good_run[j] = 0
+                return True
+        return False
 
 
 # -- the rules applied, frame by frame --------------------------------------------------------

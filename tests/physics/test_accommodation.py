@@ -321,7 +321,7 @@ class _NoRuns(list):
 
 #: One channel's counts: runs of a constant count (quiet, or frozen), steps between two
 #: counts (a boundary), ramps (motion) and bad samples (missing, at a rail).
-_RUN = st.tuples(st.sampled_from(["const", "toggle", "ramp", "bad"]), st.integers(1, 80),
+_RUN = st.tuples(st.sampled_from(["const", "const", "toggle", "ramp", "ramp", "bad"]), st.integers(1, 80),
                  st.integers(0, 4095), st.sampled_from([None, 0, 4095]))
 
 
@@ -338,9 +338,10 @@ def _channel(runs) -> list:
        st.integers(0, 40), st.integers(1, 5))
 def test_the_identical_window_shortcut_gives_the_window_test_s_answers(channels, stuck, fail_after):
     """ChannelHealth skips reading a reference's window when its last ``stuck_frames``
-    counts are one good count (no span, so no motion): the declarations and bad masks are
-    those of reading every window, on sequences with quiet, frozen, toggling, moving and
-    bad channels."""
+    counts are one good count (no span, so no motion), and takes a frame of good samples
+    with no channel failed by a short loop: the declarations and bad masks are those of
+    reading every window with the general loop, on sequences with quiet, frozen, toggling,
+    moving and bad channels."""
     cols = [_channel(runs) for runs in channels]
     n = min(map(len, cols))
     tops = [4095] * 5
@@ -348,6 +349,7 @@ def test_the_identical_window_shortcut_gives_the_window_test_s_answers(channels,
     kw = dict(fail_after_frames=fail_after, stuck_frames=stuck, ref_spans=[4, 4, 4, 4, 16])
     fast, slow = ChannelHealth(tops, refs, **kw), ChannelHealth(tops, refs, **kw)
     slow.same = _NoRuns(slow.same)
+    slow.clean_path = False
     for k in range(n):
         counts = [c[k] for c in cols]
         assert fast.update(k, counts) == slow.update(k, counts)
@@ -361,11 +363,14 @@ def test_a_reference_that_stopped_moving_inside_the_window_still_counts():
     (frames 50-52, span 6): stuck."""
     h = ChannelHealth([4095] * 5, [[1], [0], [0, 1, 3, 4], [0, 1, 2, 4], []], fail_after_frames=3,
                       stuck_frames=32, ref_spans=[4, 4, 4, 4, 16])
-    got = []
+    got, bad = [], []
     for k in range(120):
         counts = [2000 + k % 2 if k < 50 else 2100, 1000 + 3 * min(k, 52), 2500 + k % 7, 2600 + k % 5, 2200 + k % 9]
-        got += [(k, e) for e in h.update(k, counts)[1]]
+        mask, ev = h.update(k, counts)
+        got += [(k, e) for e in ev]
+        bad.append(mask)
     assert got == [(81, (0, "failed", "stuck"))]
+    assert bad == [0] * 81 + [1] * 39  # the failed channel's samples are bad from then on
 
 
 def test_reduced_sensors_false_holds_and_invalidates_instead():
