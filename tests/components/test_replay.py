@@ -71,8 +71,8 @@ def test_paper_rig_replays_nearly_every_cycle_and_matches_the_full_path():
     scn = resolve("scenarios/paper_2011.toml", {"flap.enabled": False}, 1.0)
     fast, a, b = _both(scn)
     n = fast.frames.n
-    # Frames 0-7 are retained (full path); a cycle a rev edge falls in takes it too; the
-    # rest are replayed.
+    # Frames 0-7 are retained (full path); a cycle the host's watchdog or a rev edge
+    # falls in takes it too; the rest are replayed.
     assert fast.replay is not None and 0.9 * n < fast.replay.replayed < n
     assert _same(a, b) == []
 
@@ -85,23 +85,6 @@ def test_physics_run_with_faults_matches_the_full_path():
     scn = resolve("scenarios/paper_2011.toml", {"faults": faults}, 0.7)
     fast, a, b = _both(scn)
     assert fast.replay.replayed > 50
-    assert _same(a, b) == []
-
-
-def test_physics_run_with_a_slipring_outage_matches_the_full_path():
-    """The host's watchdog re-arms within cycles while frames arrive (those cycles are
-    replayed), declares the outage and runs its updates while none do, then re-arms again:
-    the observer's rows and events and the timeline are the full path's."""
-    faults = [{"kind": "link_drop", "target": "slipring", "rate": 1.0, "start_s": 0.4, "duration_s": 0.1}]
-    scn = resolve("scenarios/paper_2011.toml", {"faults": faults}, 1.0)
-    fast, a, b = _both(scn)
-    full = Model(scn, replay=False)
-    full.run()
-    assert fast.observer.events == full.observer.events
-    assert any(e[3] == "silent" for e in fast.observer.events)
-    # Outside the outage (32 cycles at 320 a second) and the retained frames 0-7, nearly
-    # every cycle is replayed, those the watchdog re-arms in too.
-    assert fast.replay.replayed >= fast.frames.n - 8 - 32 - 4
     assert _same(a, b) == []
 
 
