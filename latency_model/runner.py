@@ -170,13 +170,8 @@ class Model:
             def unscheduled_s() -> float:
                 # The clock's next timeout, and (-inf) an edge's follow-ups still to schedule.
                 return clock.next_fire_s() if rev.settled else -math.inf
-            host = self.host
-
-            def inert(ev, when_s: float, until_s: float) -> bool:
-                # A superseded clock timeout, or the watchdog re-arming past the cycle.
-                return clock.inert(ev) or host.watchdog_rearms_after(ev, when_s, until_s)
-            cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=host,
-                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned, inert=inert)
+            cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
+                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned, inert=clock.inert)
             if cycles.ok:
                 self.replay = self.hub.replay = cycles
 

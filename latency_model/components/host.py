@@ -481,9 +481,6 @@ class HostReceiver(Receiver):
         # (None until the first).
         self._on_silence = None
         self._last_have_s = self._prev_have_s = None
-        # The timeout the watchdog waits on, and the last frame's time it is silent since
-        # (None: it waits for the next due instant).
-        self._watch_wait = (None, None)
         slipring.attach("host", self._on_rx, when_queued=True)
 
     def set_compute_s(self, compute_s: float) -> None:
@@ -524,59 +521,27 @@ class HostReceiver(Receiver):
         self._silence_frames = after_frames
         self._silence_end_s = end_s
 
-    def _watch_due(self) -> tuple[float, float]:
-        """The watchdog's frame interval and the instant an outage is due, from the last
-        two frames the host had [s]."""
-        interval = self._last_have_s - self._prev_have_s
-        if interval < self._silence_period_s:
-            interval = self._silence_period_s
-        return interval, self._last_have_s + self._silence_frames * interval
-
     def _watchdog(self):
         """The host's timer: one timeout at a time (see *Watchdog*)."""
         env = self.env
-        on_silence = self._on_silence
+        period, frames, on_silence = self._silence_period_s, self._silence_frames, self._on_silence
         end = self._silence_end_s
         while True:
             last = self._last_have_s
-            interval, due = self._watch_due()
+            interval = last - self._prev_have_s
+            if interval < period:
+                interval = period
+            due = last + frames * interval
             if due >= end:
                 return
             if due > env.now:
-                ev = env.timeout(due - env.now)
-                self._watch_wait = (ev, None)
-                yield ev
+                yield env.timeout(due - env.now)
                 continue
             while self._last_have_s == last:
                 if env.now >= end:
                     return
                 on_silence(env.now, interval)
-                ev = env.timeout(interval)
-                self._watch_wait = (ev, last)
-                yield ev
-
-    def watchdog_rearms_after(self, ev, when_s: float, until_s: float) -> bool:
-        """Whether SimPy event ``ev``, due at ``when_s``, is the watchdog's timeout and,
-        firing with the host's frames as they are now, only starts its next timeout, due
-        after ``until_s`` [s] (no outage declared, nothing else scheduled).
-
-        Parameters
-        ----------
-        ev : simpy.events.Event
-        when_s : float
-            The instant ``ev`` fires [s].
-        until_s : float
-            The instant the next timeout must come after [s].
-
-        Returns
-        -------
-        bool
-        """
-        wait, silent_since = self._watch_wait
-        if wait is not ev or self._last_have_s == silent_since:
-            return False  # not the watchdog's, or it is silent: it declares the outage on
-        interval, due = self._watch_due()
-        return when_s < due < self._silence_end_s and when_s + (due - when_s) > until_s
+                yield env.timeout(interval)
 
     def take_packets(self, tag, packets, t_rx_s=(), decoded=None) -> None:
         """:meth:`Receiver.take_packets` on the host, packet ``k`` delivered at

@@ -33,13 +33,9 @@ A cycle is replayed only if it is *clean*; anything else runs the full path:
   trigger's own callbacks (the hub clock's next timeout; a faulty pickup's extra edges).
   Events that fall in a cycle would otherwise interleave with its steps; with none, the
   order of all remaining events is the full path's too. The one exception is an *inert*
-  event: firing, it reads nothing the cycle changes before its last instant, changes nothing
-  the cycle reads, and schedules nothing due at or before that instant (a hub clock timeout a
-  1/rev edge superseded, :meth:`HubClock.inert
-  <latency_model.components.hub_clock.HubClock.inert>`; the host's watchdog re-arming while
-  frames arrive, :meth:`HostReceiver.watchdog_rearms_after
-  <latency_model.components.host.HostReceiver.watchdog_rearms_after>`): where it falls
-  among the cycle's steps does not matter.
+  event, whose callbacks change nothing when it fires (a hub clock timeout a 1/rev edge
+  superseded: :meth:`HubClock.inert <latency_model.components.hub_clock.HubClock.inert>`):
+  where it falls among the cycle's steps does not matter.
 
 Every cycle is checked and computed from the components' state at its trigger; the
 replay keeps nothing between cycles but constants of the rig.
@@ -76,9 +72,9 @@ class CycleReplay:
         whatever happens (:meth:`Retention.pinned <latency_model.records.Retention.pinned>`);
         such a frame runs the full path.
     inert : callable, optional
-        ``inert(event, when_s, until_s) -> bool``: whether a scheduled SimPy event, due at
-        ``when_s`` [s], is inert (module docstring) in a cycle whose last instant is
-        ``until_s`` [s]; such events may fall within a replayed cycle. Default: none is.
+        ``inert(event) -> bool``: whether a scheduled SimPy event changes nothing when it
+        fires (module docstring); such events may fall within a replayed cycle. Default:
+        none is.
 
     Attributes
     ----------
@@ -439,8 +435,8 @@ class CycleReplay:
         inert = self.inert
         if inert is None:
             return False
-        for when_s, _, _, ev in self.env._queue:
-            if when_s <= t_s and not inert(ev, when_s, t_s):
+        for entry in self.env._queue:
+            if entry[0] <= t_s and not inert(entry[3]):
                 return False
         return True
 

@@ -465,34 +465,3 @@ def test_ints_in_the_item_range_come_back_unchanged_and_others_clipped(items, wi
     assert back == [min(max(v, lo), hi) for v in items]
     assert (back == items) == all(lo <= v <= hi for v in items)
     assert pk.hub_layout(2).timer_modulus == 1 << 16 and pk.hub_layout(2, timer_bytes=0).timer_modulus == 0
-
-
-def test_the_watchdog_rearms_as_watchdog_rearms_after_says(paper_path):
-    """Stepping a run with a slipring outage event by event: whenever the watchdog's timeout
-    fires, ``watchdog_rearms_after`` (asked just before) says whether it only starts its
-    next timeout, after that instant: then no outage update runs and the next timeout is
-    due later; otherwise (the outage) an update runs or the watchdog stops."""
-    faults = [{"start_s": 0.5, "duration_s": 0.3, "kind": "link_drop", "target": "slipring", "rate": 1.0}]
-    m = Model(resolve(paper_path, {"faults": faults}, 1.2))
-    env, host = m.env, m.host
-    updates = []
-    on_silence = host._on_silence
-    host._on_silence = lambda t_s, period_s: (updates.append(t_s), on_silence(t_s, period_s))
-    seen = {True: 0, False: 0}
-    while env.peek() < 1.2:
-        when, _, _, ev = env._queue[0]
-        ours = ev is host._watch_wait[0]
-        says = host.watchdog_rearms_after(ev, when, when)
-        n = len(updates)
-        env.step()
-        if not ours:
-            assert not says
-            continue
-        seen[says] += 1
-        nxt = host._watch_wait[0]
-        nxt_s = next((e[0] for e in env._queue if e[3] is nxt), None)
-        if says:
-            assert len(updates) == n and nxt is not ev and nxt_s > when
-        else:
-            assert len(updates) > n or nxt_s is None or nxt_s == when
-    assert seen[True] > 50 and seen[False] > 0 and updates
