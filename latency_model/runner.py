@@ -171,7 +171,7 @@ class Model:
                 # The clock's next timeout, and (-inf) an edge's follow-ups still to schedule.
                 return clock.next_fire_s() if rev.settled else -math.inf
             cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
-                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned, inert=clock.inert)
+                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned)
             if cycles.ok:
                 self.replay = self.hub.replay = cycles
 

@@ -157,20 +157,6 @@ class HubClock:
         delay = self._deadline_s() - now
         return now + (delay if delay > 0.0 else 0.0)
 
-    def inert(self, ev) -> bool:
-        """Whether SimPy event ``ev`` is a timeout of this clock that a 1/rev edge has
-        superseded: when it fires, its callback returns at once, changing nothing.
-
-        Parameters
-        ----------
-        ev : simpy.events.Event
-
-        Returns
-        -------
-        bool
-        """
-        return ev is not self._pending and ev.callbacks == [self._timer]
-
     def _wait(self) -> None:
         """Start the timeout to the clock's next deadline (:meth:`_deadline_s`)."""
         env = self.env

@@ -32,10 +32,7 @@ A cycle is replayed only if it is *clean*; anything else runs the full path:
   of a ``run(until=...)`` chunk), nor any event still to be scheduled from within the
   trigger's own callbacks (the hub clock's next timeout; a faulty pickup's extra edges).
   Events that fall in a cycle would otherwise interleave with its steps; with none, the
-  order of all remaining events is the full path's too. The one exception is an *inert*
-  event, whose callbacks change nothing when it fires (a hub clock timeout a 1/rev edge
-  superseded: :meth:`HubClock.inert <latency_model.components.hub_clock.HubClock.inert>`):
-  where it falls among the cycle's steps does not matter.
+  order of all remaining events is the full path's too.
 
 Every cycle is checked and computed from the components' state at its trigger; the
 replay keeps nothing between cycles but constants of the rig.
@@ -71,10 +68,6 @@ class CycleReplay:
         ``pinned(frame) -> bool``: whether the retention policy keeps ``frame``'s blocks
         whatever happens (:meth:`Retention.pinned <latency_model.records.Retention.pinned>`);
         such a frame runs the full path.
-    inert : callable, optional
-        ``inert(event) -> bool``: whether a scheduled SimPy event changes nothing when it
-        fires (module docstring); such events may fall within a replayed cycle. Default:
-        none is.
 
     Attributes
     ----------
@@ -85,9 +78,8 @@ class CycleReplay:
         Cycles replayed [-].
     """
 
-    def __init__(self, *, env, hub, boards, host, unscheduled_s, pinned, inert=None):
+    def __init__(self, *, env, hub, boards, host, unscheduled_s, pinned):
         self.env = env
-        self.inert = inert
         self.hub = hub
         self.host = host
         self.unscheduled_s = unscheduled_s
@@ -304,10 +296,8 @@ class CycleReplay:
             t = t_rep
         t_done = t
         # -- the outside: nothing due in the cycle, nothing delivered past the run's end
-        if (t_done < last_end or not self.unscheduled_s() > t_done
+        if (t_done < last_end or not self.env.peek() > t_done or not self.unscheduled_s() > t_done
                 or slip_free + 1e-6 >= slip.horizon_s or last_end + 1e-6 >= bus.horizon_s):
-            return False
-        if not self.env.peek() > t_done and not self._only_inert_due(t_done):
             return False
         # A line fault whose window overlaps none of a link's blocks leaves them alone.
         if bus._faults is not None and _hit(bus._faults, cmd_s0, last_end):
@@ -426,18 +416,6 @@ class CycleReplay:
         port.poll_id += len(plan)
         port.deadline_s = r_end + reply_timeout_s
         self.env.timeout(wait_s, (rec, packets, t_rx, decoded, t_done)).callbacks.append(self._done)
-        return True
-
-    def _only_inert_due(self, t_s: float) -> bool:
-        """Whether every SimPy event scheduled at or before ``t_s`` [s] is inert (the
-        ``inert`` of the constructor). The environment's queue is read as SimPy keeps it:
-        ``(time, priority, id, event)`` entries."""
-        inert = self.inert
-        if inert is None:
-            return False
-        for entry in self.env._queue:
-            if entry[0] <= t_s and not inert(entry[3]):
-                return False
         return True
 
     def _done(self, ev) -> None:

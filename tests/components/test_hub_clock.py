@@ -131,31 +131,3 @@ def test_the_rev_source_is_unsettled_only_while_an_edge_has_follow_ups_to_schedu
     later = seen[1:]
     assert [s for _, s in later] == [False, True] * (len(later) // 2) and len(later) == 4
     assert rev.settled
-
-
-def test_a_timeout_an_edge_superseded_is_inert_and_changes_nothing():
-    """Every clock timeout ``inert`` calls superseded leaves the clock as it was when it
-    fires; every other one triggers, falls back or re-arms. At 300 rpm, 64 samples a rev,
-    the lost-pulse deadline of each rev is superseded by the next edge: one inert timeout a rev."""
-    rs = RotorSpeed([(0.0, 300.0)])
-    env = simpy.Environment()
-    spec = ClockSpec(samples_per_rev=64, timer_hz=4.6e6, fallback_hz=140.0, lost_pulse_factor=1.5,
-                     min_rpm=30.0, warm_start=(-0.2, 0.2))
-    clk = HubClock(env, spec, lambda k, rev, locked: None)
-    RevSource(env, rs, clk.edge, 1.0)
-
-    def state():
-        return (clk.triggers, clk.lost_edges, clk.locked, clk.free_next_s, clk.k, clk._pending)
-    inert = live = 0
-    while env.peek() < 1.0:
-        ev = env._queue[0][3]
-        ours = ev.callbacks == [clk._timer]
-        was_inert, before = clk.inert(ev), state()
-        env.step()
-        if was_inert:
-            inert += 1
-            assert ours and state() == before
-        elif ours:
-            live += 1
-            assert state() != before
-    assert inert in (4, 5) and live > 250
