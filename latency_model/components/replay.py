@@ -420,7 +420,7 @@ class CycleReplay:
 
     def _done(self, ev) -> None:
         """The cycle's last instant: the host takes the frame, the hub goes idle."""
-        rec, packets, t_rx, decoded, t_done = ev._value
+        rec, packets, t_rx, decoded, t_done = ev.value
         hub = self.hub
         self.host.take_packets(rec, packets, t_rx, decoded)
         hub._active = 0
