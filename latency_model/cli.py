@@ -40,7 +40,7 @@ from latency_model.plots.faults import fault_pngs
 from latency_model.plots.frame_rate import frame_rate_png
 from latency_model.plots.loop import loop_pngs
 from latency_model.results import clean_json, delay_row, format_delay_table, format_summary
-from latency_model.results.files import write_json
+from latency_model.results.files import write_in_parallel, write_json
 from latency_model.results.run import run as run_scenario
 from latency_model.runner import Model
 from latency_model.scenario import apply_override, from_dict, load, read_mapping, resolve
@@ -538,9 +538,6 @@ def _frame_rate(args, overrides, out: _Out) -> int:
 def _faults(args, overrides, out: _Out) -> int:
     """``faults``: the fault table of a scenario's ``[[faults]]`` (:mod:`latency_model.studies.faults`),
     and the delay table of the run with them against the run without them."""
-    import pandas as pd
-
-
     arguments.check_duration(args.duration, overrides)
     args.out = fileio.check_out_dir(args.out)
     scn = resolve(args.scenario, overrides, args.duration)
@@ -580,16 +577,19 @@ def _faults(args, overrides, out: _Out) -> int:
             lines.append(f"delay ({r['run']}): " + (f"{r.get('recommended_model')} tau = {tau * 1e6:.1f} us"
                                                     if tau is not None else f"no fit ({r.get('error', '')})"))
         out.result("\n".join(lines))
-    def write():
+    def tables():
+        import pandas as pd  # (here, while the figures are drawn beside: not before the runs)
+
         written = write_fault_table(rows, args.out)
         written.append(write_json(result.summary.as_dict(), args.out / "summary.json"))
 
         # The model a control law is designed with is the healthy system's: the baseline run.
         written.extend(sweep.write_tables(pd.DataFrame(table_rows), args.out, own={"run": "baseline"},
                                           own_label="the baseline run (the scenario without its [[faults]])"))
-
-        written.extend(fault_pngs(result, args.out))
         return written
+
+    def write():  # the figures in a forked child while this process writes the tables: the same files
+        return write_in_parallel([lambda: fault_pngs(result, args.out)], tables)
 
     with _steps(out, "faults"):
         progress.step("writing the fault table, summary and figures")
