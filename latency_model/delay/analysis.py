@@ -288,7 +288,7 @@ def _decimation(step_s: float, band_hz) -> int:
 def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: tuple[float, float],
              band_hz: tuple[float, float], tau_max_s: float, tau_min_s: float = 0.0,
              points_per_sample: int = POINTS_PER_SAMPLE, grid_phase: float = 0.0,
-             sigma_lag_s: float | None = None) -> HeldFits:
+             sigma_lag_s: float | None = None, beside=None) -> HeldFits:
     """Fit the equivalent delay of a held estimate three ways, without grid bias.
 
     The truth is evaluated three times in all: on the grid (for the cross-correlation and
@@ -322,6 +322,11 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     sigma_lag_s : float or None
         Largest lag of the residual's autocovariance in the time-domain fit's statistical 1σ
         [s] (:data:`SIGMA_LAG_REVS` revs in the run's analysis); None: a tenth of the window.
+    beside : callable, optional
+        ``beside(job) -> value``: starts the zero-argument ``job`` elsewhere (another process) and returns
+        what gives its value (e.g. :func:`latency_model.results.files.compute_beside`). The
+        frequency-domain fits (the whole record's and each half's) are then computed there while the
+        time-domain ones are computed here. The fits are the same; default: all here.
 
     Returns
     -------
@@ -346,11 +351,34 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         raise ValueError("the held estimate does not cover the fit window")
     q = _decimation(al.step_s, band_hz)
     xc = fit_xcorr_aligned(al, tau_min_s, tau_max_s)
-    xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
-    lag_s = sigma_lag_s if sigma_lag_s is not None else 0.1 * (t[-1] - t[0])
-    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1),
-                                    max_lag_points=max(1, int(round(lag_s / al.step_s))))
-    fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
+    half = t.size // 2
+    sls = (slice(0, half), slice(half, None))
+
+    def frequency_domain():  # the whole record's fit, then each half's from it (or what it raised)
+        whole = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
+        parts = []
+        for sl in sls:
+            try:
+                parts.append(fit_frequency_domain_aligned(al.part(sl), band_hz, tau0_s=whole[0].tau_s, iterations=1,
+                                                          decimate=q))
+            except ValueError as err:
+                parts.append(err)
+        return whole, parts
+
+    fd_value = frequency_domain if beside is None else beside(frequency_domain)
+    try:
+        xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
+        lag_s = sigma_lag_s if sigma_lag_s is not None else 0.1 * (t[-1] - t[0])
+        td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1),
+                                        max_lag_points=max(1, int(round(lag_s / al.step_s))))
+    except BaseException:
+        if beside is not None:  # the job elsewhere ended (reaped) before this raises
+            try:
+                fd_value()
+            except Exception:
+                pass
+        raise
+    (fd, fr), fd_halves = fd_value()
     fits = {"time_domain": td, "frequency_domain": fd, "xcorr": xc}
     band = fd.extra["band_hz"]
     mask = fr.band(band[0], band[1])
@@ -362,15 +390,16 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     s_phase = abs(td_b.tau_s - td.tau_s) / math.sqrt(2.0)
 
     # Record length: each method on each half of the record.
-    half = t.size // 2
     halves = {m: [] for m in METHODS}
     half_responses = []
-    for sl in (slice(0, half), slice(half, None)):
+    for sl, fd_half in zip(sls, fd_halves):
         part = al.part(sl)
         try:
             halves["time_domain"].append(fit_time_domain_linearized(y[sl], xs[sl], xds[sl], xc.tau_s).tau_s)
             halves["xcorr"].append(fit_xcorr_aligned(part, tau_min_s, tau_max_s).tau_s)
-            fd_h, fr_h = fit_frequency_domain_aligned(part, band_hz, tau0_s=fd.tau_s, iterations=1, decimate=q)
+            if isinstance(fd_half, Exception):
+                raise fd_half
+            fd_h, fr_h = fd_half
         except ValueError:  # a half without enough coherent band
             continue
         halves["frequency_domain"].append(fd_h.tau_s)

@@ -67,7 +67,7 @@ def observer_estimate(result) -> np.ndarray:
 
 
 def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE, *,
-            observer_estimate_rad=None) -> DelayReport:
+            observer_estimate_rad=None, beside=None) -> DelayReport:
     """Fit the equivalent delay of a physics run and describe it for a control designer.
 
     **Status rule**. A record whose estimates are all VALID is fitted whole,
@@ -95,6 +95,9 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE,
     observer_estimate_rad : callable, optional
         Gives :func:`observer_estimate` of ``result`` [rad] when the analysis needs it (computed beside,
         in another process); default: computed here.
+    beside : callable, optional
+        Passed to :func:`~latency_model.delay.analysis.fit_held`: where its frequency-domain fits are computed
+        (e.g. :func:`latency_model.results.files.compute_beside`); default: here. The report is the same.
 
     Returns
     -------
@@ -171,7 +174,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE,
     try:
         hf = fit_held(estimate, truth, sample_period_s=T, window_s=window, band_hz=band, tau_max_s=tau_max,
                       points_per_sample=points_per_sample,
-                      sigma_lag_s=SIGMA_LAG_REVS / rev_hz if rev_hz > 0 else None)
+                      sigma_lag_s=SIGMA_LAG_REVS / rev_hz if rev_hz > 0 else None, beside=beside)
     except ValueError as err:
         if "frequency points with coherence" in str(err):
             raise ValueError(f"not identifiable: no coherent excitation in {need[0]:.3g}-{need[1]:.3g} Hz ({err})")

@@ -38,9 +38,10 @@ def delay_analysis(result, scn, *, beside: bool = False):
     scn : Scenario
         Its scenario (the crossover frequencies of ``[delay]``).
     beside : bool
-        Compute the plant identification and the observer's run on the truth in a forked child process
-        while this one fits the delay (:func:`latency_model.results.files.compute_beside`; on two CPUs the
-        analysis takes the longer of the two, not their sum). The report is the same.
+        Compute the plant identification, the observer's run on the truth and the frequency-domain fits in
+        forked child processes while this one makes the time-domain fits
+        (:func:`latency_model.results.files.compute_beside`): on two CPUs the analysis takes about the longer
+        of the two shares, not their sum. The report is the same.
 
     Returns
     -------
@@ -68,7 +69,8 @@ def delay_analysis(result, scn, *, beside: bool = False):
         return got[0]
 
     try:
-        report = analyze(result, scn.delay.crossover_hz, observer_estimate_rad=lambda: both()[0])
+        report = analyze(result, scn.delay.crossover_hz, observer_estimate_rad=lambda: both()[0],
+                         beside=compute_beside)
     except ValueError as err:
         both()  # (the child reaped)
         return None, str(err)
