@@ -215,8 +215,22 @@ def _schedule_steps(bps, t_end: float) -> np.ndarray:
     """The widths of :func:`_integrate_schedule`'s trapezoids, computed as it does [s]."""
     grid = t_end * np.arange(SCHEDULE_POINTS + 1, dtype=float) / SCHEDULE_POINTS
     inside = [t for t, _ in bps if 0 < t < t_end]
-    ts = np.unique(np.concatenate([grid, np.asarray(inside, dtype=float)])) if inside else np.unique(grid)
+    ts = _distinct_sorted(np.concatenate([grid, np.asarray(inside, dtype=float)]) if inside else grid)
     return np.diff(ts)
+
+
+def _distinct_sorted(x: np.ndarray) -> np.ndarray:
+    """The distinct values of finite ``x``, increasing: ``np.unique(x)``, the same array, without loading
+    ``numpy.ma`` (which ``np.unique`` does, 20 ms at every start of a command).
+
+    >>> _distinct_sorted(np.array([0.5, 0.0, 0.25, 0.5]))
+    array([0.  , 0.25, 0.5 ])
+    """
+    a = np.sort(x)
+    keep = np.empty(a.shape, dtype=bool)
+    keep[:1] = True
+    keep[1:] = a[1:] != a[:-1]
+    return a[keep]
 
 
 def _rectangle_sum(rate: float, dt: np.ndarray) -> float:
