@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from latency_model.physics.observer import STATUS
-from latency_model.plots._figure import new_figure, padded_limits, write_png
+from latency_model.plots._figure import new_figure, padded_limits, png_setup, write_png
 from latency_model.results.files import write_in_parallel
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
@@ -112,7 +112,7 @@ def fault_pngs(result, out) -> list:
 
     The per-fault figures are drawn in a forked child while this process draws the whole
     run's (:func:`latency_model.results.files.write_in_parallel`: the same files, in the
-    same order, without a second CPU or ``fork``)."""
+    same order, without a second CPU or ``fork``); matplotlib is loaded once, before the child is forked."""
 
     out = Path(out)
     n = len(getattr(result.model.scenario, "faults", None) or [])
@@ -123,4 +123,4 @@ def fault_pngs(result, out) -> list:
     def each() -> list:
         return [write_png(fault_figure(result, fault=i), out / f"fault_{i}.png") for i in range(n)]
 
-    return write_in_parallel([each], whole) if n else whole()
+    return write_in_parallel([each], whole, prepare=png_setup) if n else whole()
