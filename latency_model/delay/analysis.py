@@ -371,6 +371,22 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         lag_s = sigma_lag_s if sigma_lag_s is not None else 0.1 * (t[-1] - t[0])
         td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1),
                                         max_lag_points=max(1, int(round(lag_s / al.step_s))))
+        # What does not need the frequency-domain fits, while they are made: the grid phase (the
+        # time-domain fit on a grid offset by half a step) and each half's time-domain and
+        # cross-correlation fits, each with what it raised (raised below in the order of the fits).
+        t_b = t + 0.5 * al.step_s
+
+        def grid_phase_fit():
+            xb, xdb = (np.asarray(v, dtype=float) for v in truth(t_b - td.tau_s))
+            return fit_time_domain_linearized(al.y(t_b), xb, xdb, td.tau_s)
+
+        td_b = _attempt(grid_phase_fit)
+        per_half = []
+        for sl in sls:
+            part = al.part(sl)
+            td_h = _attempt(fit_time_domain_linearized, y[sl], xs[sl], xds[sl], xc.tau_s)
+            xc_h = _attempt(fit_xcorr_aligned, part, tau_min_s, tau_max_s) if td_h[0] else None
+            per_half.append((td_h, xc_h))
     except BaseException:
         if beside is not None:  # the job elsewhere ended (reaped) before this raises
             try:
@@ -382,21 +398,16 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     fits = {"time_domain": td, "frequency_domain": fd, "xcorr": xc}
     band = fd.extra["band_hz"]
     mask = fr.band(band[0], band[1])
-
-    # Grid phase: the time-domain fit on a grid offset by half a step.
-    t_b = t + 0.5 * al.step_s
-    xb, xdb = (np.asarray(v, dtype=float) for v in truth(t_b - td.tau_s))
-    td_b = fit_time_domain_linearized(al.y(t_b), xb, xdb, td.tau_s)
+    td_b = _result(td_b)
     s_phase = abs(td_b.tau_s - td.tau_s) / math.sqrt(2.0)
 
     # Record length: each method on each half of the record.
     halves = {m: [] for m in METHODS}
     half_responses = []
-    for sl, fd_half in zip(sls, fd_halves):
-        part = al.part(sl)
+    for (td_h, xc_h), fd_half in zip(per_half, fd_halves):
         try:
-            halves["time_domain"].append(fit_time_domain_linearized(y[sl], xs[sl], xds[sl], xc.tau_s).tau_s)
-            halves["xcorr"].append(fit_xcorr_aligned(part, tau_min_s, tau_max_s).tau_s)
+            halves["time_domain"].append(_result(td_h).tau_s)
+            halves["xcorr"].append(_result(xc_h).tau_s)
             if isinstance(fd_half, Exception):
                 raise fd_half
             fd_h, fr_h = fd_half
@@ -413,6 +424,22 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         sig[m] = {"statistical": float(stat), "grid_phase": float(s_phase), "record_length": float(s_len),
                   "total": float(math.sqrt(stat ** 2 + s_phase ** 2 + s_len ** 2))}
     return HeldFits(fits, sig, fr, mask, al, tuple(half_responses))
+
+
+def _attempt(fn, *args) -> tuple[bool, object]:
+    """``(True, fn(*args))``, or ``(False, the exception it raised)``."""
+    try:
+        return True, fn(*args)
+    except Exception as err:
+        return False, err
+
+
+def _result(attempt: tuple[bool, object]):
+    """The value of an :func:`_attempt`, or its exception raised now."""
+    ok, value = attempt
+    if not ok:
+        raise value
+    return value
 
 
 def relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> float:

@@ -60,6 +60,7 @@ def delay_analysis(result, scn, *, beside: bool = False):
         except ValueError as err:
             return None, str(err)
         return report.with_plant(_plant(result)), None
+    np.fft, np.ma  # (NumPy's submodules the analysis loads at first use: loaded once, before any child is forked)
     value = compute_beside(lambda: (observer_estimate(result), _plant(result)))
     got = []
 
