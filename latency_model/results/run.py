@@ -21,6 +21,20 @@ from latency_model.runner import Model
 from latency_model.scenario import resolve
 
 
+def _attempt(fn, *args) -> tuple[bool, object]:
+    try:
+        return True, fn(*args)
+    except Exception as err:  # raised where the original order of the analysis reaches it (_result)
+        return False, err
+
+
+def _result(attempt: tuple[bool, object]):
+    ok, value = attempt
+    if not ok:
+        raise value
+    return value
+
+
 def _plant(result):
     try:
         return plant_responses(result)
@@ -61,7 +75,7 @@ def delay_analysis(result, scn, *, beside: bool = False):
             return None, str(err)
         return report.with_plant(_plant(result)), None
     np.fft, np.ma  # (NumPy's submodules the analysis loads at first use: loaded once, before any child is forked)
-    value = compute_beside(lambda: (observer_estimate(result), _plant(result)))
+    value = compute_beside(lambda: (_attempt(observer_estimate, result), _attempt(_plant, result)))
     got = []
 
     def both():
@@ -70,12 +84,17 @@ def delay_analysis(result, scn, *, beside: bool = False):
         return got[0]
 
     try:
-        report = analyze(result, scn.delay.crossover_hz, observer_estimate_rad=lambda: both()[0],
+        report = analyze(result, scn.delay.crossover_hz, observer_estimate_rad=lambda: _result(both()[0]),
                          beside=compute_beside)
-    except ValueError as err:
-        both()  # (the child reaped)
-        return None, str(err)
-    return report.with_plant(both()[1]), None
+    except BaseException as err:
+        try:
+            both()  # (the child reaped; what it computed is not needed)
+        except Exception:
+            pass
+        if isinstance(err, ValueError):
+            return None, str(err)
+        raise
+    return report.with_plant(_result(both()[1])), None
 
 
 @dataclass
