@@ -6,6 +6,7 @@ directory replaces the target, so a symbolic link planted there is never followe
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
@@ -150,6 +151,7 @@ def compute_beside(job: Callable[[], object]) -> Callable[[], object]:
     if pid == 0:  # the child: compute, send the value back, leave without the parent's exit handlers
         code = 1
         try:
+            gc.disable()  # short-lived: no collector pass walks (and copies) the parent's pages
             silence()
             os.close(r)
             try:
