@@ -285,8 +285,7 @@ def _run(args, scn, out: _Out) -> int:
     hook = _SimProgress(bar) if (bar or out.verbose) else None
     t_start = time.perf_counter()
     try:
-        # The second CPU is free: part of the delay analysis there.
-        result = run_scenario(scn, beside=True) if hook is None else run_scenario(scn, progress=hook, beside=True)
+        result = run_scenario(scn) if hook is None else run_scenario(scn, progress=hook)
     except ScenarioError as err:  # a combination the model cannot build (e.g. no observer fits)
         return _error(err.messages)
     finally:

@@ -288,7 +288,7 @@ def _decimation(step_s: float, band_hz) -> int:
 def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: tuple[float, float],
              band_hz: tuple[float, float], tau_max_s: float, tau_min_s: float = 0.0,
              points_per_sample: int = POINTS_PER_SAMPLE, grid_phase: float = 0.0,
-             sigma_lag_s: float | None = None, beside=None) -> HeldFits:
+             sigma_lag_s: float | None = None) -> HeldFits:
     """Fit the equivalent delay of a held estimate three ways, without grid bias.
 
     The truth is evaluated three times in all: on the grid (for the cross-correlation and
@@ -322,11 +322,6 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     sigma_lag_s : float or None
         Largest lag of the residual's autocovariance in the time-domain fit's statistical 1σ
         [s] (:data:`SIGMA_LAG_REVS` revs in the run's analysis); None: a tenth of the window.
-    beside : callable, optional
-        ``beside(job) -> value``: starts the zero-argument ``job`` elsewhere (another process) and returns
-        what gives its value (e.g. :func:`latency_model.results.files.compute_beside`). The
-        frequency-domain fits (the whole record's and each half's) are then computed there while the
-        time-domain ones are computed here. The fits are the same; default: all here.
 
     Returns
     -------
@@ -351,66 +346,31 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         raise ValueError("the held estimate does not cover the fit window")
     q = _decimation(al.step_s, band_hz)
     xc = fit_xcorr_aligned(al, tau_min_s, tau_max_s)
-    half = t.size // 2
-    sls = (slice(0, half), slice(half, None))
-
-    def frequency_domain():  # the whole record's fit, then each half's from it (or what it raised)
-        whole = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
-        parts = []
-        for sl in sls:
-            try:
-                parts.append(fit_frequency_domain_aligned(al.part(sl), band_hz, tau0_s=whole[0].tau_s, iterations=1,
-                                                          decimate=q))
-            except ValueError as err:
-                parts.append(err)
-        return whole, parts
-
-    fd_value = frequency_domain if beside is None else beside(frequency_domain)
-    try:
-        xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
-        lag_s = sigma_lag_s if sigma_lag_s is not None else 0.1 * (t[-1] - t[0])
-        td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1),
-                                        max_lag_points=max(1, int(round(lag_s / al.step_s))))
-        # What does not need the frequency-domain fits, while they are made: the grid phase (the
-        # time-domain fit on a grid offset by half a step) and each half's time-domain and
-        # cross-correlation fits, each with what it raised (raised below in the order of the fits).
-        t_b = t + 0.5 * al.step_s
-
-        def grid_phase_fit():
-            xb, xdb = (np.asarray(v, dtype=float) for v in truth(t_b - td.tau_s))
-            return fit_time_domain_linearized(al.y(t_b), xb, xdb, td.tau_s)
-
-        td_b = _attempt(grid_phase_fit)
-        per_half = []
-        for sl in sls:
-            part = al.part(sl)
-            td_h = _attempt(fit_time_domain_linearized, y[sl], xs[sl], xds[sl], xc.tau_s)
-            xc_h = _attempt(fit_xcorr_aligned, part, tau_min_s, tau_max_s) if td_h[0] else None
-            per_half.append((td_h, xc_h))
-    except BaseException:
-        if beside is not None:  # the job elsewhere ended (reaped) before this raises
-            try:
-                fd_value()
-            except Exception:
-                pass
-        raise
-    (fd, fr), fd_halves = fd_value()
+    xs, xds = (np.asarray(v, dtype=float) for v in truth(t - xc.tau_s))
+    lag_s = sigma_lag_s if sigma_lag_s is not None else 0.1 * (t[-1] - t[0])
+    td = fit_time_domain_linearized(y, xs, xds, xc.tau_s, block_points=max(t.size // SIGMA_BLOCKS, 1),
+                                    max_lag_points=max(1, int(round(lag_s / al.step_s))))
+    fd, fr = fit_frequency_domain_aligned(al, band_hz, tau0_s=xc.tau_s, iterations=4, tol_s=1e-8, decimate=q)
     fits = {"time_domain": td, "frequency_domain": fd, "xcorr": xc}
     band = fd.extra["band_hz"]
     mask = fr.band(band[0], band[1])
-    td_b = _result(td_b)
+
+    # Grid phase: the time-domain fit on a grid offset by half a step.
+    t_b = t + 0.5 * al.step_s
+    xb, xdb = (np.asarray(v, dtype=float) for v in truth(t_b - td.tau_s))
+    td_b = fit_time_domain_linearized(al.y(t_b), xb, xdb, td.tau_s)
     s_phase = abs(td_b.tau_s - td.tau_s) / math.sqrt(2.0)
 
     # Record length: each method on each half of the record.
+    half = t.size // 2
     halves = {m: [] for m in METHODS}
     half_responses = []
-    for (td_h, xc_h), fd_half in zip(per_half, fd_halves):
+    for sl in (slice(0, half), slice(half, None)):
+        part = al.part(sl)
         try:
-            halves["time_domain"].append(_result(td_h).tau_s)
-            halves["xcorr"].append(_result(xc_h).tau_s)
-            if isinstance(fd_half, Exception):
-                raise fd_half
-            fd_h, fr_h = fd_half
+            halves["time_domain"].append(fit_time_domain_linearized(y[sl], xs[sl], xds[sl], xc.tau_s).tau_s)
+            halves["xcorr"].append(fit_xcorr_aligned(part, tau_min_s, tau_max_s).tau_s)
+            fd_h, fr_h = fit_frequency_domain_aligned(part, band_hz, tau0_s=fd.tau_s, iterations=1, decimate=q)
         except ValueError:  # a half without enough coherent band
             continue
         halves["frequency_domain"].append(fd_h.tau_s)
@@ -424,22 +384,6 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
         sig[m] = {"statistical": float(stat), "grid_phase": float(s_phase), "record_length": float(s_len),
                   "total": float(math.sqrt(stat ** 2 + s_phase ** 2 + s_len ** 2))}
     return HeldFits(fits, sig, fr, mask, al, tuple(half_responses))
-
-
-def _attempt(fn, *args) -> tuple[bool, object]:
-    """``(True, fn(*args))``, or ``(False, the exception it raised)``."""
-    try:
-        return True, fn(*args)
-    except Exception as err:
-        return False, err
-
-
-def _result(attempt: tuple[bool, object]):
-    """The value of an :func:`_attempt`, or its exception raised now."""
-    ok, value = attempt
-    if not ok:
-        raise value
-    return value
 
 
 def relative_rms(al: ShiftHeld, K: float, tau_s: float, T_s: float | None) -> float:

@@ -41,33 +41,7 @@ from latency_model.physics.observer import INVALID
 from latency_model.results.physics import stale_omega_rows
 
 
-def observer_estimate(result) -> np.ndarray:
-    """The observer's filter run on the exact truth at the run's update instants
-    (:func:`latency_model.delay.decompose.observer_on_truth`): the observer's term of the decomposition.
-
-    Parameters
-    ----------
-    result : RunResult
-        A finished physics run (its model and traces table).
-
-    Returns
-    -------
-    numpy.ndarray
-        The estimate β̂ at each update (each row with an estimate) [rad].
-    """
-    model, tr = result.model, result.trace_table
-    blade = model.scenario.observer.blade - 1
-    omega = float(model.rotor_speed.omega(0.0))
-    upd = ~np.isnan(tr["beta_hat_rad"])
-    t_upd = tr["t_sample_s"][upd]
-    bdd = np.empty(t_upd.shape)
-    for a in range(0, t_upd.size, CHUNK_POINTS):
-        bdd[a:a + CHUNK_POINTS] = model.flap.state(t_upd[a:a + CHUNK_POINTS], blade, accel=True)[2]
-    return dc.observer_on_truth(model.observer, omega, t_upd, tr["beta_true_rad"][upd], bdd)
-
-
-def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE, *,
-            observer_estimate_rad=None, beside=None) -> DelayReport:
+def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE) -> DelayReport:
     """Fit the equivalent delay of a physics run and describe it for a control designer.
 
     **Status rule**. A record whose estimates are all VALID is fitted whole,
@@ -92,12 +66,6 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE,
     points_per_sample : int
         Grid points per sample period of the fits' common grid [-] (the step is
         T/(m + 0.618...), incommensurate with the sample period).
-    observer_estimate_rad : callable, optional
-        Gives :func:`observer_estimate` of ``result`` [rad] when the analysis needs it (computed beside,
-        in another process); default: computed here.
-    beside : callable, optional
-        Passed to :func:`~latency_model.delay.analysis.fit_held`: where its frequency-domain fits are computed
-        (e.g. :func:`latency_model.results.files.compute_beside`); default: here. The report is the same.
 
     Returns
     -------
@@ -174,7 +142,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE,
     try:
         hf = fit_held(estimate, truth, sample_period_s=T, window_s=window, band_hz=band, tau_max_s=tau_max,
                       points_per_sample=points_per_sample,
-                      sigma_lag_s=SIGMA_LAG_REVS / rev_hz if rev_hz > 0 else None, beside=beside)
+                      sigma_lag_s=SIGMA_LAG_REVS / rev_hz if rev_hz > 0 else None)
     except ValueError as err:
         if "frequency points with coherence" in str(err):
             raise ValueError(f"not identifiable: no coherent excitation in {need[0]:.3g}-{need[1]:.3g} Hz ({err})")
@@ -203,7 +171,11 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE,
     # update instants, fitted like the estimate (second order in the phase, which the
     # f² S_xx-weighted mean of the analytic delay misses at low sample rates).
     upd = ~np.isnan(tr["beta_hat_rad"])
-    b_obs = observer_estimate(result) if observer_estimate_rad is None else observer_estimate_rad()
+    t_upd = t_samp_all[upd]
+    bdd = np.empty(t_upd.shape)
+    for a in range(0, t_upd.size, CHUNK_POINTS):
+        bdd[a:a + CHUNK_POINTS] = model.flap.state(t_upd[a:a + CHUNK_POINTS], blade, accel=True)[2]
+    b_obs = dc.observer_on_truth(obs, omega, t_upd, tr["beta_true_rad"][upd], bdd)
     # The rows fitted (ok & keep) among the updates.
     in_upd = np.flatnonzero(ok)[keep]
     pos = np.searchsorted(np.flatnonzero(upd), in_upd)

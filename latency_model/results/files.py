@@ -6,11 +6,9 @@ directory replaces the target, so a symbolic link planted there is never followe
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import os
-import pickle
 import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -120,63 +118,6 @@ def _can_fork() -> bool:
     """A second CPU and ``os.fork`` (POSIX), and not switched off by ``LATENCY_MODEL_SERIAL_WRITE``."""
     return (hasattr(os, "fork") and (os.cpu_count() or 1) > 1
             and not os.environ.get("LATENCY_MODEL_SERIAL_WRITE"))
-
-
-def compute_beside(job: Callable[[], object]) -> Callable[[], object]:
-    """Start ``job()`` in a forked child process now; return what gives its value later.
-
-    The child inherits everything this process holds (nothing is pickled on the way in), computes, and
-    sends back its value (or the exception it raised) pickled through a pipe: the value is the same
-    object, to the last bit, as ``job()`` here. Without a second CPU or ``fork`` (or with
-    ``LATENCY_MODEL_SERIAL_WRITE`` set), or when the child fails, ``job()`` runs here when its value is
-    asked for.
-
-    Parameters
-    ----------
-    job : callable
-        A zero-argument callable that computes without changing any state this process reads afterwards.
-
-    Returns
-    -------
-    callable
-        Zero arguments: ``job()``'s value (waits for the child), or its exception raised here. Call it
-        exactly once (it also reaps the child).
-    """
-    if not _can_fork():
-        return job
-    sys.stdout.flush()
-    sys.stderr.flush()
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: compute, send the value back, leave without the parent's exit handlers
-        code = 1
-        try:
-            gc.disable()  # short-lived: no collector pass walks (and copies) the parent's pages
-            silence()
-            os.close(r)
-            try:
-                out = (True, job())
-            except Exception as err:  # raised in the parent, as without the child
-                out = (False, err)
-            with os.fdopen(w, "wb") as f:
-                f.write(pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL))
-            code = 0
-        finally:
-            os._exit(code)
-    os.close(w)
-
-    def value():
-        with os.fdopen(r, "rb") as f:
-            data = f.read()
-        _, status = os.waitpid(pid, 0)
-        if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
-            return job()  # the child failed: here instead
-        ok, out = pickle.loads(data)
-        if not ok:
-            raise out
-        return out
-
-    return value
 
 
 def write_in_parallel(background: list[Callable[[], list]], foreground: Callable[[], list], *,

@@ -12,8 +12,8 @@ from latency_model import drawing
 from latency_model.delay.export import write_exports
 from latency_model.progress import step
 from latency_model.records import ColumnTable, frame_columns
-from latency_model.results.delay import analyze, observer_estimate, plant_responses
-from latency_model.results.files import _write_table, compute_beside, write_in_parallel, write_json
+from latency_model.results.delay import analyze, plant_responses
+from latency_model.results.files import _write_table, write_in_parallel, write_json
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
 from latency_model.results.summary import DelaySummary, RunSummary
 from latency_model.results.timing import summarize
@@ -21,28 +21,7 @@ from latency_model.runner import Model
 from latency_model.scenario import resolve
 
 
-def _attempt(fn, *args) -> tuple[bool, object]:
-    try:
-        return True, fn(*args)
-    except Exception as err:  # raised where the original order of the analysis reaches it (_result)
-        return False, err
-
-
-def _result(attempt: tuple[bool, object]):
-    ok, value = attempt
-    if not ok:
-        raise value
-    return value
-
-
-def _plant(result):
-    try:
-        return plant_responses(result)
-    except ValueError as err:  # pragma: no cover - a run with no chirp content
-        return {"error": str(err)}
-
-
-def delay_analysis(result, scn, *, beside: bool = False):
+def delay_analysis(result, scn):
     """The run's :class:`~latency_model.delay.report.DelayReport`, or the reason there is none.
 
     Parameters
@@ -51,11 +30,6 @@ def delay_analysis(result, scn, *, beside: bool = False):
         A finished physics run (its traces, and the summary's estimate transient).
     scn : Scenario
         Its scenario (the crossover frequencies of ``[delay]``).
-    beside : bool
-        Compute the plant identification, the observer's run on the truth and the frequency-domain fits in
-        forked child processes while this one makes the time-domain fits
-        (:func:`latency_model.results.files.compute_beside`): on two CPUs the analysis takes about the longer
-        of the two shares, not their sum. The report is the same.
 
     Returns
     -------
@@ -68,33 +42,15 @@ def delay_analysis(result, scn, *, beside: bool = False):
     tr = result.trace_table
     if tr is None or int((~np.isnan(tr["beta_hat_rad"])).sum()) < 64:
         return None, "fewer than 64 estimates: nothing to fit"
-    if not beside:
-        try:
-            report = analyze(result, scn.delay.crossover_hz)
-        except ValueError as err:
-            return None, str(err)
-        return report.with_plant(_plant(result)), None
-    np.fft, np.ma  # (NumPy's submodules the analysis loads at first use: loaded once, before any child is forked)
-    value = compute_beside(lambda: (_attempt(observer_estimate, result), _attempt(_plant, result)))
-    got = []
-
-    def both():
-        if not got:
-            got.append(value())
-        return got[0]
-
     try:
-        report = analyze(result, scn.delay.crossover_hz, observer_estimate_rad=lambda: _result(both()[0]),
-                         beside=compute_beside)
-    except BaseException as err:
-        try:
-            both()  # (the child reaped; what it computed is not needed)
-        except Exception:
-            pass
-        if isinstance(err, ValueError):
-            return None, str(err)
-        raise
-    return report.with_plant(_result(both()[1])), None
+        report = analyze(result, scn.delay.crossover_hz)
+    except ValueError as err:
+        return None, str(err)
+    try:
+        plant = plant_responses(result)
+    except ValueError as err:  # pragma: no cover - a run with no chirp content
+        plant = {"error": str(err)}
+    return report.with_plant(plant), None
 
 
 @dataclass
@@ -148,28 +104,20 @@ class RunResult:
         return self._traces_df
 
     @classmethod
-    def from_model(cls, model, *, beside: bool = False) -> "RunResult":
+    def from_model(cls, model) -> "RunResult":
         """Collect a finished :class:`~latency_model.runner.Model` into its result.
 
         The analysis runs with the BLAS thread pool limited to one thread: its vectors
         (10⁴–10⁶ points) gain nothing from threads, and on a busy machine, or with sweep
         workers side by side, OpenBLAS's spinning threads made a dot product of 44,000
         points take 1 ms instead of 8 µs (measured on this project's 2-core machine).
-
-        Parameters
-        ----------
-        model : Model
-            The finished model.
-        beside : bool
-            Part of the delay analysis in a forked child process, on the second CPU (see
-            :func:`delay_analysis`): for a process that has that CPU to itself. The result is the same.
         """
 
         with threadpool_limits(limits=1, user_api="blas"):
-            return cls._from_model(model, beside)
+            return cls._from_model(model)
 
     @classmethod
-    def _from_model(cls, model, beside: bool = False) -> "RunResult":
+    def _from_model(cls, model) -> "RunResult":
         offsets = [model.hub_adc.offsets_s] + [a.offsets_s for a in model.board_adcs]
         frames = frame_columns(model.frames, offsets)
         timing = summarize(model, frames)
@@ -181,7 +129,7 @@ class RunResult:
         multiblade = multiblade_summary(model, frames)
         partial = RunSummary(timing=timing, physics=physics, multiblade=multiblade)
         result = cls(frames, partial, model, traces)
-        result.delay, why = delay_analysis(result, model.scenario, beside=beside)
+        result.delay, why = delay_analysis(result, model.scenario)
         delay = DelaySummary.not_fitted(why) if result.delay is None else DelaySummary.of_report(result.delay.summary())
         result.summary = RunSummary(timing=timing, physics=physics, multiblade=multiblade, delay=delay)
         return result
@@ -291,8 +239,7 @@ class RunResult:
 
 
 
-def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames=None,
-        beside: bool = False) -> RunResult:
+def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames=None) -> RunResult:
     """Run a scenario and return its :class:`RunResult`.
 
     Parameters
@@ -308,8 +255,6 @@ def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames
         (see :meth:`Model.run`) [s].
     keep_frames : None, "all" or iterable of int, optional
         Frames whose per-byte detail is kept (see :class:`Model`).
-    beside : bool
-        Part of the delay analysis on the second CPU, in a forked child (:meth:`RunResult.from_model`).
 
     Examples
     --------
@@ -324,4 +269,4 @@ def run(scenario, *, overrides=None, duration_s=None, progress=None, keep_frames
     scn = resolve(scenario, overrides, duration_s)
     model = Model(scn, keep_frames=keep_frames)
     model.run(progress)
-    return RunResult.from_model(model, beside=beside)
+    return RunResult.from_model(model)

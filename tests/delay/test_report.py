@@ -243,27 +243,3 @@ def test_printout_leads_with_the_recommended_model():
     i = out.index("EQUIVALENT MODEL for your simulation")
     assert i < out.index("cross-check") < out.index("delay table")
     assert "hold included" in out and "hold excluded" in out
-
-
-def test_fit_held_beside_gives_the_same_fits():
-    """The frequency-domain fits made elsewhere (here: a forked child, when there is a second CPU) are the
-    fits made here, to the last bit."""
-    from latency_model.results.files import compute_beside
-
-    T, age = 1 / 320, 1.1e-3
-    w = 2 * np.pi * np.array([0.7, 2.3, 5.1])
-
-    def truth(t):
-        t = np.asarray(t, dtype=float)[..., None]
-        return np.sin(w * t).sum(-1), (w * np.cos(w * t)).sum(-1)
-
-    tk = np.arange(0.0, 8.0, T)
-    est = HeldSignal(tk + age, truth(tk)[0])
-    kw = dict(sample_period_s=T, window_s=(0.5, 7.9), band_hz=(0.0, 8.0), tau_max_s=6 * T + 0.01)
-    here, there = fit_held(est, truth, **kw), fit_held(est, truth, beside=compute_beside, **kw)
-    for m in here.fits:
-        assert here.fits[m].tau_s == there.fits[m].tau_s and here.fits[m].gain == there.fits[m].gain
-    assert here.sigma_s == there.sigma_s
-    assert here.fr.H.tobytes() == there.fr.H.tobytes() and here.mask.tobytes() == there.mask.tobytes()
-    assert [h[2].tau_s for h in here.halves] == [h[2].tau_s for h in there.halves]
-    assert abs(here.fits["frequency_domain"].tau_s - (age + T / 2)) < 5e-6

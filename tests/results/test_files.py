@@ -79,33 +79,3 @@ def test_prepare_runs_once_here_before_the_children_are_forked(tmp_path):
     text = (tmp_path / "b").read_text()
     assert _PREPARED == [os.getpid()]
     assert text.startswith(f"[{os.getpid()}] in ") and not text.endswith(f" {os.getpid()}")
-
-
-def _pid_and_square(x):
-    return lambda: (os.getpid(), x * x)
-
-
-@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
-def test_compute_beside_returns_the_childs_value():
-    value = files.compute_beside(_pid_and_square(3.0000000000000004))
-    pid, v = value()
-    assert pid != os.getpid() and v == 3.0000000000000004 ** 2  # computed there, the same bits here
-
-
-def test_compute_beside_raises_the_jobs_error_here():
-    value = files.compute_beside(_fails)
-    with pytest.raises(RuntimeError, match="cannot be drawn"):
-        value()
-
-
-def test_compute_beside_serial_when_switched_off(monkeypatch):
-    monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
-    assert files.compute_beside(_pid_and_square(2.0))() == (os.getpid(), 4.0)
-
-
-@pytest.mark.skipif(not files._can_fork() or not Path("/proc/self/task").exists(),
-                    reason="needs fork, a second CPU and /proc")
-def test_compute_beside_leaves_no_child():
-    before = _children()
-    files.compute_beside(_pid_and_square(1.0))()
-    assert _children() <= before
