@@ -12,6 +12,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from latency_model.components.replay import _exact
+from latency_model.records import FrameColumns, Retention
 from latency_model.results import RunResult
 from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, from_dict, resolve
@@ -157,8 +159,6 @@ def test_replay_and_full_path_give_identical_timelines(d):
 
 
 def test_pinned_frames_are_the_chosen_ones():
-    from latency_model.records import FrameColumns, Retention
-
     cols = FrameColumns(["hub", "b"], 16)
     assert [f for f in range(12) if Retention(cols).pinned(f)] == list(range(8))
     assert all(Retention(cols, "all").pinned(f) for f in range(12))
@@ -168,8 +168,6 @@ def test_pinned_frames_are_the_chosen_ones():
 def test_exact_counts_are_ints_in_the_field_s_range():
     """What a packet field gives back unchanged: ints in its range; a source that vouches
     for ints (``int_counts``) has only the range checked."""
-    from latency_model.components.replay import _exact
-
     assert _exact([0, 5, 4095], 0, 4095) and _exact([0, 5, 4095], 0, 4095, True)
     assert not _exact([0, 5, 4096], 0, 4095, True) and not _exact([-1, 5], 0, 4095, True)
     assert not _exact([0, 5.0], 0, 4095) and not _exact([0, True], 0, 4095) and not _exact([], 0, 4095, True)

@@ -21,7 +21,7 @@ from latency_model.control.linear import (
     closed_loop_poles,
     stable_gain_limit,
 )
-from latency_model.physics.flap import FlapCoefficients
+from latency_model.physics.flap import FlapCoefficients, forcing
 from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import ScenarioError, load, resolve
@@ -134,16 +134,20 @@ def test_query_beyond_the_decided_pitch_raises():
         m.flap.state(0.2, 0)
 
 
+def _loop_model(scenario):
+    """A 0.7 s closed loop with a burst from 0.6 s: the paper's rig ("paper") or the four-blade TPP rig ("tpp")."""
+    if scenario == "paper":
+        return Model(_loop_scn(duration_s=0.7, gain=3.0))
+    return Model(resolve("scenarios/four_blades_tpp.toml",
+                         {"control.enabled": True, "control.gain": 1.0, "inputs.lateral_cyclic": {"kind": "none"},
+                          "control.test_input": _burst()}, duration_s=0.7))
+
+
 @pytest.mark.parametrize("scenario", ["paper", "tpp"])
 def test_a_query_at_the_present_is_one_classical_rk4_step_from_the_last_committed_one(scenario):
     # the flap state between the last committed step and the present: one RK4 step of the
     # equation of motion (forcing plus the loop's pitch) with its four stages written out here
-    if scenario == "paper":
-        m = Model(_loop_scn(duration_s=0.7, gain=3.0))
-    else:
-        m = Model(resolve("scenarios/four_blades_tpp.toml",
-                          {"control.enabled": True, "control.gain": 1.0, "inputs.lateral_cyclic": {"kind": "none"},
-                           "control.test_input": _burst()}, duration_s=0.7))
+    m = _loop_model(scenario)
     f = m.flap
     h = f.h
     m.env.run(until=(2480 + 0.6) * h)  # 0.62 s, in the burst, in the middle of a step
@@ -153,8 +157,6 @@ def test_a_query_at_the_present_is_one_classical_rk4_step_from_the_last_committe
     b, bd, bdd = f.state(t, blades)
     kd = f.k_done
     assert kd * h < t.min()
-    from latency_model.physics.flap import forcing
-
     def acc(ti, x, v):
         om = np.asarray(f.rs.omega(ti), dtype=float)
         psi = np.asarray(f.rs.psi(ti), dtype=float) + f.offsets[blades]
@@ -180,12 +182,7 @@ def test_a_query_at_the_present_is_one_classical_rk4_step_from_the_last_committe
 def test_every_blade_pitch_at_once_is_each_blade_pitch(scenario):
     # the law's thetas (every blade in one call) and the flap model's grid of it are the
     # per-blade theta, bit for bit, across held segments and the present
-    if scenario == "paper":
-        m = Model(_loop_scn(duration_s=0.7, gain=3.0))
-    else:
-        m = Model(resolve("scenarios/four_blades_tpp.toml",
-                          {"control.enabled": True, "control.gain": 1.0, "inputs.lateral_cyclic": {"kind": "none"},
-                           "control.test_input": _burst()}, duration_s=0.7))
+    m = _loop_model(scenario)
     m.env.run(until=0.65)
     t = np.linspace(0.55, float(m.env.now), 777)
     law, f = m.controller, m.flap
