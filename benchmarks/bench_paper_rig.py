@@ -39,13 +39,13 @@ import sys
 import time
 from pathlib import Path
 
-import simpy
-
 import latency_model as lm
 from latency_model.results import RunResult
 from latency_model.results.run import delay_analysis
 from latency_model.runner import Model
 from latency_model.scenario import resolve
+
+from bench_figures import bare_timeouts as _bare_timeouts  # this folder: the script's own directory is on the path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,20 +56,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CPU: dict[str, list] = {}
 
 
-def bare_timeouts(n: int = 1_000_000) -> float:
-    """Wall time of ``n`` bare SimPy timeouts in one process [s] (CPU time in :data:`CPU`)."""
-    def proc(env):
-        for _ in range(n):
-            yield env.timeout(1e-6)
-
-    env = simpy.Environment()
-    env.process(proc(env))
-    gc.collect()
-    c = time.process_time()
-    t = time.perf_counter()
-    env.run()
-    CPU.setdefault("bare", []).append(time.process_time() - c)
-    return time.perf_counter() - t
+def bare_timeouts() -> float:
+    """Wall time of 10**6 bare SimPy timeouts in one process [s] (CPU time in :data:`CPU`);
+    the timing itself is :func:`bench_figures.bare_timeouts`."""
+    wall, cpu = _bare_timeouts()
+    CPU.setdefault("bare", []).append(cpu)
+    return wall
 
 
 def count_events(scn) -> tuple[int, int]:
