@@ -554,14 +554,15 @@ class HostReceiver(Receiver):
         packets' bytes are then read for nothing but their length and sequence number).
         """
         self._known = None if decoded is None else (tag, decoded)
-        if not self.sequence and self._frame is None and self._whole_frame(tag, packets, t_rx_s):
+        try:
+            if not self.sequence and self._frame is None and self._whole_frame(tag, packets, t_rx_s):
+                return
+            for (lay, raw, t_s), t_rx in zip(packets, t_rx_s):
+                self._t_rx_s = t_rx
+                self.bytes_received += len(raw)
+                self._packet(lay, raw, tag, t_s)
+        finally:
             self._known = None
-            return
-        for (lay, raw, t_s), t_rx in zip(packets, t_rx_s):
-            self._t_rx_s = t_rx
-            self.bytes_received += len(raw)
-            self._packet(lay, raw, tag, t_s)
-        self._known = None
 
     def _whole_frame(self, tag, packets, t_rx_s) -> bool:
         """Without sequence numbers and with no frame open: a hub packet then every board's
@@ -661,14 +662,10 @@ class HostReceiver(Receiver):
         t_est = t_rx + (done - t_rx)
         if t_est < self._link.horizon_s:
             known = self._known
+            if complete:
+                cols.estimate_s[i] = t_est
             if complete and known is not None and known[0] is rec:
-                cols.estimate_s[i] = t_est
                 hub_items, timer, items = known[1]
-            elif complete:
-                hub_items, timer = self.hub_layout.decode(fr[1])
-                boards = fr[2]
-                cols.estimate_s[i] = t_est
-                items = [lay.decode(boards[sid])[0] for sid, lay in zip(self.board_ids, self._layout_list)]
             else:
                 hub_items, timer = self.hub_layout.decode(fr[1])
                 boards = fr[2]
