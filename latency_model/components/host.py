@@ -564,6 +564,45 @@ class HostReceiver(Receiver):
         finally:
             self._known = None
 
+    def take_whole(self, tag, n_bytes: int, t_s: float, t_rx_s: float, decoded) -> bool:
+        """A whole frame given by its size alone: what :meth:`take_packets` does with a hub
+        packet then every board's packet in an order the receiver takes, whose bytes it
+        would read for nothing but their length (no sequence numbers, and the items known).
+
+        Parameters
+        ----------
+        tag : object
+            As :meth:`take_packets`.
+        n_bytes : int
+            The frame's packets' bytes, all together [byte].
+        t_s : float
+            Arrival of the last byte of its last packet [s].
+        t_rx_s : float
+            When that packet is delivered (as :meth:`take_packets`' last ``t_rx_s``) [s].
+        decoded : tuple or None
+            ``(hub_items, hub_timer, board_items)`` as :meth:`take_packets` takes them;
+            None only for a host without an observer (``on_frame`` None).
+
+        Returns
+        -------
+        bool
+            Whether it took the frame; False (nothing done) with sequence numbers, a frame
+            open, or an observer and no items: then give the packets to :meth:`take_packets`.
+        """
+        if self.sequence or self._frame is not None or (decoded is None and self.on_frame is not None):
+            return False
+        self.bytes_received += n_bytes
+        self.bytes_in_packets += n_bytes
+        self._t_rx_s = t_rx_s
+        self.frames_complete += 1  # :meth:`_close` of the complete frame
+        # :meth:`_deliver` reads the packets only to decode them, which the known items spare.
+        self._known = (tag, decoded)
+        try:
+            self._deliver((tag, None, None, None, 0), t_s, True)
+        finally:
+            self._known = None
+        return True
+
     def _whole_frame(self, tag, packets, t_rx_s) -> bool:
         """Without sequence numbers and with no frame open: a hub packet then every board's
         packet in an order the receiver takes is one complete frame, taken here as

@@ -140,10 +140,16 @@ class CycleReplay:
         self._cmd_k = (len(hub.sample_cmd) - 1) * bb
         self._pkt_k = (hub.layout.n_bytes - 1) * bs
         # Per board: the arithmetic's constants, and where its times go.
-        self._plan = [(brd, (len(port.requests[k]) - 1) * bb, (brd.layout.n_bytes - 1) * bb,
-                       (brd.layout.n_bytes - 1) * bs, brd.layout.n_bytes, brd._reply_route.uart, brd.turnaround_s,
-                       port.request_cols[k], hub._reply_cols[j], hub._relay_cols[j])
-                      for k, (brd, j) in enumerate(zip(order, self._slots))]
+        self._steps = [(brd, (len(port.requests[k]) - 1) * bb, (brd.layout.n_bytes - 1) * bb,
+                        (brd.layout.n_bytes - 1) * bs, brd.layout.n_bytes, brd._reply_route.uart, brd.turnaround_s)
+                       for k, brd in enumerate(order)]
+        self._commit = [(brd, brd._reply_route.uart, port.request_cols[k], hub._reply_cols[j], hub._relay_cols[j])
+                        for k, (brd, j) in enumerate(zip(order, self._slots))]
+        self._n_boards = len(order)
+        # The components' fixed parts the cycle writes (made once, at their construction).
+        self._hub_uart, self._slip_uart = port.cmd_route.uart, hub._slip_uart
+        self._cmd_cols, self._packet_cols = hub._cmd_cols, hub._packet_cols
+        self._last_route = hub._relay_routes[self._slots[-1]]
         # The hub's firmware latencies and policies (fixed for the run: no hook changes them).
         self._hub_k = (hub.isr_latency_s, hub.turnaround_s, hub._adc_busy_s, hub.packet_build_s,
                        port.reply_timeout_s, hub.relay_latency_s, hub.byte_relay, hub.capacity_bytes)
@@ -152,6 +158,7 @@ class CycleReplay:
             self._bus_lens += (len(port.requests[k]), brd.layout.n_bytes)
         self._slip_lens = [hub.layout.n_bytes] + [brd.layout.n_bytes for brd in order]
         self._bus_bytes, self._slip_bytes = sum(self._bus_lens), sum(self._slip_lens)
+        self._bus_blocks, self._slip_blocks = len(self._bus_lens), len(self._slip_lens)
         # Stand-ins for the packets of a host that reads only their lengths (see __call__).
         self._blank = [bytes(lay.n_bytes) for lay in (hub.layout, *self._layouts)]
         # What the packets' decoding would give back of their counts (see __call__).
@@ -162,6 +169,8 @@ class CycleReplay:
         self._timer_mod = hub.layout.timer_modulus
         k_of = {b.layout.sender_id: k for k, b in enumerate(order)}
         self._host_order = [k_of[sid] for sid in host.board_ids]
+        if self._host_order == list(range(len(order))):
+            self._host_order = None  # the host's board order is the polling order
         return True
 
     def _listeners_ok(self) -> bool:
@@ -199,24 +208,25 @@ class CycleReplay:
         packets are not encoded (the signal source is still asked for every count, in
         order). Other counts, or sequence numbers, take the bytes.
         """
-        hub, bus, slip, host = self.hub, self.bus, self.slip, self.host
+        host, bus, slip = self.host, self.bus, self.slip
         i = rec.frame
+        b, bs = self._byte_s
         if (host._frame is not None or host._buf or bus.last_end_s > now or self.pinned(i)
                 or (bus.generation, slip.generation) != self._gen and not self._listeners_ok()
-                or not self._listeners_seen or (bus.byte_s, slip.byte_s) != self._byte_s):
+                or not self._listeners_seen or bus.byte_s != b or slip.byte_s != bs):
             return False
-        plan = self._plan
-        for p in plan:
-            if not p[0].alive:
+        order = self.order
+        for brd in order:
+            if not brd.alive:
                 return False
-        port = self.port
+        hub, port = self.hub, self.port
         sequence = hub.sequence
         if sequence:
             # The cycle's commands carry its number; each board must take them as the
             # plain cycle does (its parse is cached: the same few hundred strings recur).
             cmd_data = hub._command(OP_SAMPLE, BROADCAST, i)
             seqs = []
-            for brd, addr in zip(self.order, port.addresses):
+            for brd, addr in zip(order, port.addresses):
                 act, seq = brd._parsed.get(cmd_data) or brd._parse(cmd_data)
                 req = hub._command(OP_REQUEST, addr, i)
                 if act != _SAMPLE or (brd._parsed.get(req) or brd._parse(req))[0] != _REPLY:
@@ -225,7 +235,6 @@ class CycleReplay:
         else:
             seqs = self._seq
         isr, turnaround, adc_busy_s, build_s, reply_timeout_s, relay_latency_s, byte_relay, capacity = self._hub_k
-        b, bs = self._byte_s
         start = now + isr
         # -- the trigger: the sample command on the databus (Hub._bus_ready, SerialLink.send)
         last_end, last_talker = bus.last_end_s, bus.last_talker
@@ -234,14 +243,14 @@ class CycleReplay:
             after = last_end + turnaround
             if after > ready:
                 ready = after
-        hub_uart = port.cmd_route.uart
+        hub_uart = self._hub_uart
         free = hub_uart.free_s
         cmd_s0 = ready if ready > free else free
         free = cmd_end = cmd_s0 + self._cmd_k + b
         if cmd_end > last_end:
-            last_end, last_talker = cmd_end, "hub"
+            last_end = cmd_end
         # -- the hub packet on the slipring; its transmit-complete starts the polling
-        slip_uart = hub._slip_uart
+        slip_uart = self._slip_uart
         p_ready = start + adc_busy_s + build_s
         if slip_uart.free_s > p_ready:
             return False  # the packet waits: the hub's slipring blocks are then tracked one by one
@@ -250,7 +259,7 @@ class CycleReplay:
         # -- board after board: request, reply, relay (7 instants per board in ``vals``)
         vals = []
         board = False  # whether the last talker is a board (not the hub)
-        for brd, req_k, rep_k, rep_ks, n_rep, uart, b_turn, _, _, _ in plan:
+        for brd, req_k, rep_k, rep_ks, n_rep, uart, b_turn in self._steps:
             ready = t + isr
             if board and last_end <= t:
                 after = last_end + turnaround
@@ -292,7 +301,7 @@ class CycleReplay:
                     return False
                 last_start = rl_ready + rep_ks
             slip_free = rl_end = last_start + bs
-            vals += (r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rep + (rl_end - t_rep))
+            vals.append((r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rep + (rl_end - t_rep)))
             t = t_rep
         t_done = t
         # -- the outside: nothing due in the cycle, nothing delivered past the run's end
@@ -314,73 +323,56 @@ class CycleReplay:
         hub._active = 1
         hub._adc_col[i] = start
         counts = hub.source.hub_counts(rec, start, hub.adc.offsets_s)
-        c0, c1 = hub._cmd_cols
+        c0, c1 = self._cmd_cols
         c0[i] = cmd_s0
         c1[i] = cmd_end
-        c0, c1 = hub._packet_cols
+        c0, c1 = self._packet_cols
         c0[i] = p_ready
         c1[i] = pkt_end
         t_cmd = now + (cmd_end - now) if self._on_command else None
         trigger_s = rec.trigger_s
-        for brd, seq in zip(self.order, seqs):
+        for brd, seq in zip(order, seqs):
             b_start = (t_cmd if brd.on_command else trigger_s) + brd.isr_latency_s
             brd._adc_col[i] = b_start
             brd._seq = seq
             brd._muted = False
             brd._counts = brd.source.board_counts(brd.index, rec, b_start, brd.adc.offsets_s)
         decoded = None
-        observer = host.on_frame is not None
-        if observer and not sequence:
-            ranges, ints = self._ranges, self._ints
-            lo, hi = ranges[0]
-            exact = _exact(counts, lo, hi, ints[0])
-            board_counts = []
-            for k, brd in enumerate(self.order, 1):
-                lo, hi = ranges[k]
-                exact = exact and _exact(brd._counts, lo, hi, ints[k])
-                board_counts.append(list(brd._counts))
-            if exact:
-                mod = self._timer_mod
-                decoded = (list(counts), timer_ticks(now, hub.timer_hz) % mod if mod else None,
-                           [board_counts[k] for k in self._host_order])
-        encode = sequence or (observer and decoded is None)
-        if encode:
-            ticks = timer_ticks(now, hub.timer_hz)
-            raws = [hub.layout.encode(counts, ticks, i & 0xFF) if sequence else hub.layout.encode(counts, ticks)]
-        else:
-            raws = self._blank
-        packets = [(hub.layout, raws[0], pkt_end)]
-        t_rx = [now + (pkt_end - now)]
-        for k, (brd, _, _, _, _, uart, _, rq, rep, rel) in enumerate(plan):
-            r_s0, r_end, y_s0, y_end, rl_ready, rl_end, t_rx_k = vals[7 * k: 7 * k + 7]
+        if not sequence and host.on_frame is not None:
+            decoded = self._decoded(counts, now)
+        for (brd, uart, rq, rep, rel), (r_s0, r_end, y_s0, y_end, rl_ready, rl_end, _) in zip(self._commit, vals):
             brd.replies += 1
             uart.free_s = y_end
-            if encode:
-                raw = brd.layout.encode(brd._counts, 0, brd._seq) if sequence else brd.layout.encode(brd._counts)
-                raws.append(raw)
-            else:
-                raw = raws[k + 1]
-            packets.append((brd.layout, raw, rl_end))
-            t_rx.append(t_rx_k)
             rq[0][i] = r_s0
             rq[1][i] = r_end
             rep[0][i] = y_s0
             rep[1][i] = y_end
             rel[0][i] = rl_ready
             rel[1][i] = rl_end
+        if sequence or (decoded is None and host.on_frame is not None):
+            # The host reads the bytes: the packets, encoded, with their arrival instants.
+            ticks = timer_ticks(now, hub.timer_hz)
+            raw = hub.layout.encode(counts, ticks, i & 0xFF) if sequence else hub.layout.encode(counts, ticks)
+            packets = [(hub.layout, raw, pkt_end)]
+            for brd, v in zip(order, vals):
+                raw = brd.layout.encode(brd._counts, 0, brd._seq) if sequence else brd.layout.encode(brd._counts)
+                packets.append((brd.layout, raw, v[5]))
+        else:
+            packets = None  # the host reads only their lengths (see take_packets)
+            raw = self._blank[-1]
         # the databus: its counts, and who talked last until when
         hub_uart.free_s = free
         n = self._bus_bytes
         bus.bytes_sent += n
         bus.delivered_bytes += n
-        bus.blocks_sent += len(self._bus_lens)
+        bus.blocks_sent += self._bus_blocks
         w = bus.window_end_s
         if y_s0 < w:  # the blocks start in order: all of them in the window
             bus.bytes_in_window += n
         else:
             starts = [cmd_s0]
-            for k in range(0, len(vals), 7):
-                starts += (vals[k], vals[k + 2])
+            for v in vals:
+                starts += (v[0], v[2])
             bus.bytes_in_window += sum(m for m, s in zip(self._bus_lens, starts) if s < w)
         bus.last_end_s, bus.last_talker = last_end, brd.name
         bus._recent.clear()  # every block of the cycle has ended by its last instant
@@ -392,15 +384,15 @@ class CycleReplay:
         slip_uart.free_s = slip_free
         n = self._slip_bytes
         slip.bytes_sent += n
-        slip.blocks_sent += len(self._slip_lens)
+        slip.blocks_sent += self._slip_blocks
         w = slip.window_end_s
         if rl_ready < w:
             slip.bytes_in_window += n
         else:
-            starts = [p_ready] + vals[4::7]
+            starts = [p_ready] + [v[4] for v in vals]
             slip.bytes_in_window += sum(m for m, s in zip(self._slip_lens, starts) if s < w)
         blk = _new(Block)
-        blk.route = hub._relay_routes[self._slots[-1]]
+        blk.route = self._last_route
         blk.data = raw
         blk.ready_s = blk.first_start_s = rl_ready
         blk.spacing_s = b if byte_relay else 0.0
@@ -409,20 +401,46 @@ class CycleReplay:
         blk.corrupted = False
         hub._recent = [blk]
         # the polling state the last reply leaves
-        port.i = len(plan)
+        n = self._n_boards
+        port.i = n
         port.expect = None
         port.waiting = False
         port.watchdog_set = False
-        port.poll_id += len(plan)
+        port.poll_id += n
         port.deadline_s = r_end + reply_timeout_s
-        self.env.timeout(wait_s, (rec, packets, t_rx, decoded, t_done)).callbacks.append(self._done)
+        self.env.timeout(wait_s, (rec, now, pkt_end, vals, packets, decoded, t_done)).callbacks.append(self._done)
         return True
+
+    def _decoded(self, counts, now: float):
+        """What :meth:`Layout.decode <latency_model.packets.Layout.decode>` would give for
+        the cycle's packets, ``(hub_items, hub_timer, board_items)``, without encoding them,
+        or None if some count is not one a packet field gives back unchanged."""
+        ranges, ints = self._ranges, self._ints
+        lo, hi = ranges[0]
+        if not _exact(counts, lo, hi, ints[0]):
+            return None
+        board_counts = []
+        for k, brd in enumerate(self.order, 1):
+            c = brd._counts
+            lo, hi = ranges[k]
+            if not _exact(c, lo, hi, ints[k]):
+                return None
+            board_counts.append(list(c))
+        mod = self._timer_mod
+        if self._host_order is not None:
+            board_counts = [board_counts[k] for k in self._host_order]
+        return list(counts), timer_ticks(now, self.hub.timer_hz) % mod if mod else None, board_counts
 
     def _done(self, ev) -> None:
         """The cycle's last instant: the host takes the frame, the hub goes idle."""
-        rec, packets, t_rx, decoded, t_done = ev.value
-        hub = self.hub
-        self.host.take_packets(rec, packets, t_rx, decoded)
+        rec, now, pkt_end, vals, packets, decoded, t_done = ev.value
+        hub, host = self.hub, self.host
+        last = vals[-1]
+        if packets is not None or not host.take_whole(rec, self._slip_bytes, last[5], last[6], decoded):
+            if packets is None:
+                packets = [(hub.layout, self._blank[0], pkt_end)]
+                packets += [(lay, raw, v[5]) for lay, raw, v in zip(self._layouts, self._blank[1:], vals)]
+            host.take_packets(rec, packets, [now + (pkt_end - now)] + [v[6] for v in vals], decoded)
         hub._active = 0
         hub.frames.hub_done_s[rec.frame] = t_done
         hub.busy = False
