@@ -166,6 +166,19 @@ class CycleReplay:
         # Whether each node's source vouches that its counts are Python ints (``int_counts``,
         # as the sensor model's are): then only their range is checked.
         self._ints = [getattr(src, "int_counts", False) is True for src in (hub.source, *(b.source for b in order))]
+        # Whether every count of every node is sure to be such an int, without a look: each
+        # node's source vouches for ints within a range (``count_range``, as the sensor
+        # model's A/D does) that its field holds.
+        sure = True
+        for k, (src, node, lay) in enumerate(zip((hub.source, *(b.source for b in order)),
+                                                 (0, *(b.index + 1 for b in order)), (hub.layout, *self._layouts))):
+            count_range = getattr(src, "count_range", None) if self._ints[k] else None
+            if count_range is None or not lay.n_items:
+                sure = False
+                break
+            lo, hi = count_range(node)
+            sure = sure and self._ranges[k][0] <= lo <= hi <= self._ranges[k][1]
+        self._sure = sure
         self._timer_mod = hub.layout.timer_modulus
         k_of = {b.layout.sender_id: k for k, b in enumerate(order)}
         self._host_order = [k_of[sid] for sid in host.board_ids]
@@ -415,17 +428,20 @@ class CycleReplay:
         """What :meth:`Layout.decode <latency_model.packets.Layout.decode>` would give for
         the cycle's packets, ``(hub_items, hub_timer, board_items)``, without encoding them,
         or None if some count is not one a packet field gives back unchanged."""
-        ranges, ints = self._ranges, self._ints
-        lo, hi = ranges[0]
-        if not _exact(counts, lo, hi, ints[0]):
-            return None
-        board_counts = []
-        for k, brd in enumerate(self.order, 1):
-            c = brd._counts
-            lo, hi = ranges[k]
-            if not _exact(c, lo, hi, ints[k]):
+        if self._sure:
+            board_counts = [list(brd._counts) for brd in self.order]
+        else:
+            ranges, ints = self._ranges, self._ints
+            lo, hi = ranges[0]
+            if not _exact(counts, lo, hi, ints[0]):
                 return None
-            board_counts.append(list(c))
+            board_counts = []
+            for k, brd in enumerate(self.order, 1):
+                c = brd._counts
+                lo, hi = ranges[k]
+                if not _exact(c, lo, hi, ints[k]):
+                    return None
+                board_counts.append(list(c))
         mod = self._timer_mod
         if self._host_order is not None:
             board_counts = [board_counts[k] for k in self._host_order]

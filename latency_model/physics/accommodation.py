@@ -383,6 +383,8 @@ class ChannelHealth:
         #: Take a frame whose every sample is good while no channel is declared failed by
         #: the short loop (False: by the general one; the two give the same result).
         self.clean_path = True
+        # The channels' one upper rail, if they share it (the short loop's check at once).
+        self._top = self.tops[0] if self.tops and all(t == self.tops[0] for t in self.tops) else None
 
     def update(self, k: int, counts) -> tuple[int, list]:
         """One frame's samples.
@@ -409,6 +411,31 @@ class ChannelHealth:
         stuck, refs = self.stuck, self.refs
         last, same = self.last, self.same
         clean = self.clean_path and not self.failed_mask
+        top = self._top
+        if clean and top is not None and None not in counts and min(counts) > 0 and max(counts) < top:
+            # Every sample good (one rail for all channels, checked at once), no channel
+            # failed: the two loops below in one, the stuck tests after it (a test reads
+            # every reference's window of this frame, and changes nothing another reads).
+            tests = None
+            for j, c in enumerate(counts):
+                if c == last[j]:
+                    same[j] += 1
+                else:
+                    same[j] = 1
+                last[j] = c
+                window[j].append(c)
+                bad_run[j] = 0
+                if c != prev[j]:
+                    prev[j] = c
+                    last_change[j] = k
+                elif k - last_change[j] + 1 >= stuck and refs[j]:
+                    tests = [j] if tests is None else [*tests, j]
+            if tests is not None:
+                for j in tests:
+                    if self._stuck(j):
+                        bad |= 1 << j
+                        events = [*events, (j, "failed", "stuck")]
+            return bad, events
         for j, c in enumerate(counts):
             # The reference windows first, so a channel's test sees every reference's count
             # of this frame, whatever its index.

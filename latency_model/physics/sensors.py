@@ -163,7 +163,8 @@ class SensorModel:
     int_counts : bool
         True: every count :meth:`hub_counts` and :meth:`board_counts` return is a Python
         ``int`` (a list made by ``ndarray.tolist()`` of integer counts), so a consumer that
-        checks what a packet field holds needs to check only their range.
+        checks what a packet field holds needs to check only their range
+        (:meth:`count_range` gives it).
     """
 
     int_counts = True
@@ -195,6 +196,23 @@ class SensorModel:
                        lambda v, i=i: self.board_counts_of(i, v),
                        prepare=self._board_prepare if bs.on_blade else None)
             for i, (b, bs) in enumerate(zip(spec.boards, self.boards))]
+
+    def count_range(self, node: int) -> tuple[int, int]:
+        """The range every count of a node lies in: its A/D's, 0 to the full count
+        (the counts saturate there) [count].
+
+        Parameters
+        ----------
+        node : int
+            0 the hub, 1.. the boards.
+
+        Returns
+        -------
+        (lo, hi) : tuple of int
+            The lowest and highest count :meth:`hub_counts` (node 0) or
+            :meth:`board_counts` (board ``node - 1``) returns, one per channel [count].
+        """
+        return 0, self.hall.top if node == 0 else self.boards[node - 1].top
 
     def no_lookahead(self) -> None:
         """Evaluate each sample when it is taken, never a predicted batch of later ones (a
