@@ -6,6 +6,7 @@ a shaft board at 1.1 and 1.9 in and a blade board at 6.85 and 7.75 in, hinge 1.3
 
 import cmath
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -33,11 +34,14 @@ from latency_model.physics.observer import KinematicObserver, ObserverSpec
 from latency_model.physics.observer_log import COLUMNS, GROW_ROWS, ObserverLog
 from latency_model.physics.reconstruction import Reconstruction, reconstruction_matrix
 from latency_model.physics.speed_estimate import RotorSpeedEstimate
+from latency_model.runner import Model
+from latency_model.scenario import resolve
 
 E_IN = 1.3
 LSB = 3.0 * 386.0886 / 2048  # +/-3 g over 12 bits [in/s^2]
 MID, TOP = 2048, 4095
 HALL_LSB = math.radians(45.0) / 2048
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 OMEGA = 2 * math.pi * 5.0  # 300 rpm [rad/s]
 N = 64
 DT = 1.0 / (N * 5.0)  # 64 samples/rev at 300 rpm [s]
@@ -496,3 +500,63 @@ def test_the_status_codes_reach_the_rows():
     assert s[2 * N] == HELD and (np.delete(s, 2 * N) == VALID).all()
     assert b[2 * N] == b[2 * N - 1] and math.isnan(obs.samples[2 * N, 2])
     assert REDUCED not in s
+
+
+def _rows_of(obs):
+    """Everything an observer recorded, as bytes and lists (NaN equal to NaN)."""
+    return ({k: v.tobytes() for k, v in obs.rec.items()}, obs.samples.tobytes(), list(obs.events),
+            list(obs.stale_omega_s), obs.omega_known_from_s, obs.assumed_updates, list(obs.health.failed))
+
+
+@pytest.mark.parametrize("method", ["tustin", "zoh"])
+def test_the_steady_short_path_gives_the_general_path_s_rows(method):
+    """Steady updates by the short path, or all by the parts' general methods: the same
+    rows, samples, declarations and filter state, bit for bit, through frames the short
+    path must leave to the general one (a quiet shaft board whose stuck tests read the
+    windows, a missing board, railed and frozen counts, a lost toggle, a frame gap), and
+    most frames take the short path."""
+    fast, slow = (KinematicObserver(observer_spec(discretization=method), PAPER_BOARDS) for _ in range(2))
+    slow.fast_path = False
+    taken = []
+    steady = fast._steady
+    fast._steady = lambda *a: taken.append(steady(*a)) or taken[-1]
+    ticks, levels, _ = hub_grid(12 * N)
+    for k, (tk, lv) in enumerate(zip(ticks, levels)):
+        t = k * DT
+        if 7 * N <= k < 7 * N + 5 * N // 2:
+            lv = levels[7 * N - 1]  # no toggle for 2.5 revs: lost pulses (the bound is 2 revs)
+        if 10 * N + N // 2 <= k < 10 * N + N // 2 + 40:
+            continue  # no frames: a gap (the timer runs on)
+        beta, bdd = 0.05 + 0.02 * math.sin(20 * t), -8.0 * math.sin(20 * t)
+        a = 0.0 if k < 2 * N else 30.0 * math.sin(7 * t)  # the shaft board quiet, then moving
+        counts, values, items = frame_inputs(PAPER_BOARDS, sensor_values(PAPER_BOARDS, a, 0.0, beta, bdd))
+        if k == 3 * N + 5:
+            items[1] = None  # a missing outboard packet: HELD
+        if 4 * N <= k < 4 * N + 6:
+            items[1][0] = TOP  # railed for 6 frames: declared, then recovers
+        if 5 * N <= k < 6 * N:
+            items[1][1] = 2222  # frozen for a rev: stuck (the references move)
+        hub = [MID + 40] * 6 + [lv, MID]
+        for obs in (fast, slow):
+            obs.on_frame(SimpleNamespace(frame=k, values=values), hub, tk, [None if b is None else list(b)
+                                                                            for b in items], t + 1e-3)
+    assert _rows_of(fast) == _rows_of(slow)
+    assert (fast.filter.y1, fast.filter.y2, fast.filter.u_prev) == (slow.filter.y1, slow.filter.y2, slow.filter.u_prev)
+    assert {e[3] for e in fast.events} >= {"failed", "recovered", "lost", "unknown"}
+    assert sum(taken) > len(taken) // 2 and not all(taken)
+
+
+@pytest.mark.parametrize("name, duration_s", [("paper_2011.toml", 2.0), ("faults_stuck_outboard_accel.toml", 4.0),
+                                              ("faults_lost_rev.toml", 2.5), ("faults_dead_outboard.toml", 2.5)])
+def test_the_steady_short_path_gives_the_general_path_s_rows_in_a_run(name, duration_s):
+    """The same through a model's run (the sensor model's counts, faults injected early)."""
+    over = {"duration_s": duration_s} if name.startswith("paper") else {"duration_s": duration_s, "faults.0.start_s": 1.0}
+    scn = resolve(str(SCENARIOS / name), over, None)
+    runs = []
+    for fast_path in (True, False):
+        model = Model(scn)
+        for obs in model.observers.values():
+            obs.fast_path = fast_path
+        model.run()
+        runs.append([_rows_of(obs) for obs in model.observers.values()])
+    assert runs[0] == runs[1]
