@@ -90,6 +90,19 @@ def test_physics_run_with_faults_matches_the_full_path():
     assert _same(a, b) == []
 
 
+@pytest.mark.parametrize("flap", [True, False])
+def test_a_frame_the_host_does_not_take_whole_goes_to_it_packet_by_packet(flap, monkeypatch):
+    """The replay hands a clean frame to the host by its size (``take_whole``); if the host
+    declines it, the frame's stand-in packets go through ``take_packets``: the same run."""
+    scn = resolve("scenarios/paper_2011.toml", {"flap.enabled": flap}, 0.4)
+    fast, a, b = _both(scn)
+    declined = Model(scn)
+    monkeypatch.setattr(declined.host, "take_whole", lambda *args: False)
+    declined.run()
+    assert declined.replay.replayed == fast.replay.replayed > 100
+    assert _same(_state(declined), a) == [] and _same(a, b) == []
+
+
 def test_retained_frames_keep_their_blocks():
     scn = resolve("scenarios/paper_2011.toml", {"flap.enabled": False}, 0.3)
     fast, a, b = _both(scn, keep_frames={3, 40, 41})

@@ -80,3 +80,28 @@ def test_counts_are_python_ints_as_the_sensor_model_says():
             for i in range(len(sens.boards)):
                 got += sens.board_counts(i, rec, t, ())
         assert got and {type(c) for c in got} == {int}
+
+
+def test_counts_lie_in_the_range_the_sensor_model_vouches_for():
+    """``SensorModel.count_range``: 0 to the A/D's full count, and every count of the hub
+    and the boards in it: a flap far beyond full scale without noise, and noise of the
+    size of the range (the boards' rails then reached)."""
+    from types import SimpleNamespace
+
+    for over in ({"inputs.lateral_cyclic.amplitude": 40.0, "sensors.range_g": 0.05},
+                 {"sensors.noise_g": 2.0, "sensors.hall_noise_deg": 60.0}):
+        sens = Model(resolve(str(SCENARIOS / "paper_2011.toml"), over, 0.5)).sensors
+        assert sens.count_range(0) == (0, sens.hall.top) == (0, 4095)
+        got = {node: [] for node in range(1 + len(sens.boards))}
+        for k in range(400):
+            rec = SimpleNamespace(values={})
+            t = 0.01 + k / 3200
+            got[0] += sens.hub_counts(rec, t, ())
+            for i in range(len(sens.boards)):
+                got[i + 1] += sens.board_counts(i, rec, t, ())
+        for node, counts in got.items():
+            lo, hi = sens.count_range(node)
+            assert lo <= min(counts) and max(counts) <= hi
+            if node:
+                assert (lo, hi) == (0, sens.boards[node - 1].top)
+                assert {lo, hi} <= set(counts) or "sensors.noise_g" not in over  # both rails reached
