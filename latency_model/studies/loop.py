@@ -31,6 +31,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import pickle
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,8 +64,9 @@ from latency_model.physics.accommodation import VALID
 from latency_model.physics.complementary import GAIN_PRESETS, settling_time_s
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.physics.inputs import make_signal
-from latency_model.progress import step
+from latency_model.progress import silence, step
 from latency_model.results import clean_json
+from latency_model.results.files import _can_fork
 from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import resolve
@@ -405,6 +409,50 @@ def data_systems(report, rev_hz: float, *, after_s: float = 0.0) -> dict:
     return {k: d.delayed(after_s) for k, d in out.items()}
 
 
+def _beside(fn, text: str):
+    """Start ``fn()`` (a closed-loop run and its identification, ``text`` for the progress) in a
+    forked child process, beside what this process does next. Returns ``result(discard=False)``,
+    which waits for the child and returns ``fn()``'s value, pickled back (the same numbers: a run
+    depends only on its scenario); with ``discard`` (this process failed meanwhile) it only waits.
+
+    A child that fails, or a machine without ``fork`` or a second CPU
+    (:func:`latency_model.results.files._can_fork`), is replaced by calling ``fn()`` in
+    ``result``, so that an error is raised as it would be without the child.
+    """
+
+    if not _can_fork():
+        return lambda discard=False: None if discard else fn()
+    step(text)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: compute, send the value, leave without the parent's exit handlers
+        code = 1
+        try:
+            silence()  # the parent shows the progress
+            os.close(r)
+            data = pickle.dumps(fn(), protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(w, "wb") as f:
+                f.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+
+    def result(discard: bool = False):
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+        if discard:
+            return None
+        if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+            return pickle.loads(data)
+        return fn()
+
+    return result
+
+
 def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BURST_DEG,
               band_hz=None) -> DesPoint:
     """Run the discrete-event closed loop at loop gain ``gain`` and identify the flap mode: the
@@ -466,7 +514,17 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
         return p.pole_rad_s.real
 
     lo, hi = 0.95 * g_guess, 1.05 * g_guess
-    s_lo, s_hi = sigma(lo), sigma(hi)
+    # the bracket's two runs are independent: the upper one in a child process, beside the lower one
+    point_hi = _beside(lambda: des_point(scn, hi, burst_hz=burst_hz, band_hz=band_hz),
+                       f"closed-loop run at gain {hi:.4g}")
+    try:
+        p_lo = des_point(scn, lo, burst_hz=burst_hz, band_hz=band_hz)
+    except BaseException:
+        point_hi(discard=True)
+        raise
+    p_hi = point_hi()
+    runs += [p_lo, p_hi]
+    s_lo, s_hi = p_lo.pole_rad_s.real, p_hi.pole_rad_s.real
     while s_lo >= 0 and len(runs) < max_runs:
         hi, s_hi = lo, s_lo
         lo *= 0.8
@@ -650,26 +708,43 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
     if not math.isfinite(g_des):
         raise _unbracketed(scn, g_rec, runs)
     half = 0.5 * g_des
-    p_half = des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
-                       burst_deg=DAMPING_BURST_DEG)
+
+    def pm(lp):
+        v = margins(lp, c.gain).phase_margin_deg
+        return v if math.isfinite(v) else None
+
+    # the run at half the limit in a child process, beside the linear work below (independent of it)
+    point_half = _beside(lambda: des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
+                                           burst_deg=DAMPING_BURST_DEG), f"closed-loop run at gain {half:.4g}")
+    try:
+        poles_half = {k: closed_loop_poles(lp, half) for k, lp in loops.items()}
+        zeta_models = {k: cl.mode(mode).damping_ratio for k, cl in poles_half.items()}
+        modes = None
+        if tpp:
+            modes = {"gain": half, "des": {mode: None}}  # the run's mode filled in below, first
+            for k, cl in poles_half.items():
+                modes[k] = {n: {"damping_ratio": cl.mode(n).damping_ratio, "frequency_hz": cl.mode(n).frequency_hz}
+                            for n in ("regressing", "advancing")}
+            other = "regressing" if mode == "advancing" else "advancing"
+            fo = poles_half["recommended"].mode(other).frequency_hz
+            try:
+                po = des_point(scn, half, burst_hz=max(fo, 0.5), burst_deg=DAMPING_BURST_DEG,
+                               band_hz=(0.25 * fo, 4.0 * fo) if fo > 0.05 else (0.0, 0.2 * rev_hz))
+                modes["des"][other] = {"damping_ratio": po.damping_ratio, "frequency_hz": po.frequency_hz}
+            except ValueError as err:  # a mode too well damped to oscillate in the window
+                modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
+        qcost = quadratic_costs(loops, c.gain)
+        phase_margins = {"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])}
+        sampled = None
+        if not tpp and c.update == "estimate":
+            sampled = sampled_data_limit(scn, delay_result, g_rec)
+    except BaseException:
+        point_half(discard=True)
+        raise
+    p_half = point_half()
     runs.append(p_half)
-    poles_half = {k: closed_loop_poles(lp, half) for k, lp in loops.items()}
-    zeta_models = {k: cl.mode(mode).damping_ratio for k, cl in poles_half.items()}
-    modes = None
     if tpp:
-        modes = {"gain": half, "des": {mode: {"damping_ratio": p_half.damping_ratio,
-                                              "frequency_hz": p_half.frequency_hz}}}
-        for k, cl in poles_half.items():
-            modes[k] = {n: {"damping_ratio": cl.mode(n).damping_ratio, "frequency_hz": cl.mode(n).frequency_hz}
-                        for n in ("regressing", "advancing")}
-        other = "regressing" if mode == "advancing" else "advancing"
-        fo = poles_half["recommended"].mode(other).frequency_hz
-        try:
-            po = des_point(scn, half, burst_hz=max(fo, 0.5), burst_deg=DAMPING_BURST_DEG,
-                           band_hz=(0.25 * fo, 4.0 * fo) if fo > 0.05 else (0.0, 0.2 * rev_hz))
-            modes["des"][other] = {"damping_ratio": po.damping_ratio, "frequency_hz": po.frequency_hz}
-        except ValueError as err:  # a mode too well damped to oscillate in the window
-            modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
+        modes["des"][mode] = {"damping_ratio": p_half.damping_ratio, "frequency_hz": p_half.frequency_hz}
 
     inflow_fig = None
     if inflow:
@@ -695,12 +770,6 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
                                  "des_runs": [p.as_dict() for p in runs_in + [p_in]]}
             inflow_fig["source"] = "linear models, and the discrete-event loop with flap.inflow = 'pitt_peters'"
 
-    def pm(lp):
-        v = margins(lp, c.gain).phase_margin_deg
-        return v if math.isfinite(v) else None
-
-    qcost = quadratic_costs(loops, c.gain)
-
     models = {k: {"g_max": limits[k].g_max, "limit_frequency_hz": limits[k].frequency_hz,
                   "data_system": {"kind": loops[k].data.kind, "tau_s": loops[k].data.tau_s, "K": loops[k].data.K,
                                   "T_s": loops[k].data.T_s, "coupling_deg": loops[k].data.coupling_deg}}
@@ -722,14 +791,11 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
         recommended = {"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
                        "T_s": rep.recommended.T_s, "reason": rep.recommended.reason,
                        "form": "continuous (hold included)", "delay_after_estimate_s": after}
-    sampled = None
-    if not tpp and c.update == "estimate":
-        sampled = sampled_data_limit(scn, delay_result, g_rec)
     return LoopStudy(
         design=design_stability(loops, limits, gain=c.gain, g_des=g_des),
         delay_after_estimate_s=after, sampled_data=sampled,
         stable_gain_limit=sgl,
-        phase_margin_deg={"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])},
+        phase_margin_deg=phase_margins,
         damping_at_half_limit={"des": p_half.damping_ratio, "recommended": zeta_models["recommended"]},
         recommended_model_error=g_rec / g_des - 1.0,
         recommended=recommended,
