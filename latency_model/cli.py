@@ -38,7 +38,7 @@ from latency_model.fmu.writer import write_fmu
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
 from latency_model.plots.frame_rate import frame_rate_png
-from latency_model.plots.loop import loop_pngs
+from latency_model.plots.loop import LoopPngsBeside
 from latency_model.results import clean_json, delay_row, format_delay_table, format_summary
 from latency_model.results.files import write_in_parallel, write_json
 from latency_model.results.run import run as run_scenario
@@ -480,19 +480,20 @@ def _loop(args, overrides, out: _Out) -> int:
     costs.check_work(resolve(scn, {"control.enabled": True, "duration_s": scn.control.identify_s}),
                      force=args.force)
     out.stage("load")
-    try:
+    with LoopPngsBeside(args.out) as pngs:  # a child loads matplotlib meanwhile, then draws the figures
+        try:
+            with _steps(out, "loop"):
+                study = loop_study(scn, rtol=args.rtol, inflow=args.inflow)
+        except ValueError as err:  # e.g. no stability limit, too short a free decay
+            return _error([str(err)])
+        out.stage("study")
+        if args.json:
+            out.result(json.dumps(study.as_json(), indent=2))
+        else:
+            out.result(study.text())
         with _steps(out, "loop"):
-            study = loop_study(scn, rtol=args.rtol, inflow=args.inflow)
-    except ValueError as err:  # e.g. no stability limit, too short a free decay
-        return _error([str(err)])
-    out.stage("study")
-    if args.json:
-        out.result(json.dumps(study.as_json(), indent=2))
-    else:
-        out.result(study.text())
-    with _steps(out, "loop"):
-        progress.step("writing loop.json and the figures")
-        written = _write_outputs(args.out, "loop", lambda: [study.write(args.out)] + loop_pngs(study, args.out))
+            progress.step("writing loop.json and the figures")
+            written = _write_outputs(args.out, "loop", lambda: [study.write(args.out)] + pngs(study))
     if isinstance(written, int):
         return written
     out.chatter(f"wrote {_wrote(written)}")

@@ -6,13 +6,19 @@ Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every a
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import pickle
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from latency_model.control.linear import Mode, closed_loop_response, root_locus
-from latency_model.plots._figure import new_figure, write_png
+from latency_model.plots._figure import new_figure, png_setup, write_png
+from latency_model.progress import silence
+from latency_model.results.files import _can_fork, write_in_parallel
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
@@ -180,3 +186,98 @@ def loop_pngs(study, out_dir) -> list[Path]:
     return [write_png(root_locus_figure(study.loops, g, study.des_runs, mode=study.limit_mode),
                       out / "loop_root_locus.png"),
             write_png(damping_figure(study.loops, study), out / "loop_damping.png")]
+
+
+def _loop_pngs_split(study, out_dir) -> list[Path]:
+    """:func:`loop_pngs`, the damping figure drawn in a forked child beside the root locus
+    (:func:`latency_model.results.files.write_in_parallel`: the same files, in the same order)."""
+    out = Path(out_dir)
+    g = study.stable_gain_limit["des"]
+
+    def locus() -> list[Path]:
+        return [write_png(root_locus_figure(study.loops, g, study.des_runs, mode=study.limit_mode),
+                          out / "loop_root_locus.png")]
+
+    def damping() -> list[Path]:
+        return [write_png(damping_figure(study.loops, study), out / "loop_damping.png")]
+
+    return write_in_parallel([damping], locus)
+
+
+class LoopPngsBeside:
+    """:func:`loop_pngs` from a child process forked before the study runs: the child loads
+    matplotlib (:func:`~latency_model.plots._figure.png_setup`) while this process computes,
+    then waits for the finished study; calling the object sends it the study (pickled) and
+    returns the paths the child wrote (the two figures drawn side by side, in two processes).
+    The same files as :func:`loop_pngs`, which is what runs here instead when the child cannot
+    be forked (no ``fork``, one CPU) or fails.
+
+    A context manager: leaving it without a call tells the child to stop, and waits for it.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The directory the figures go to (it exists when the object is called).
+    """
+
+    def __init__(self, out_dir):
+        self.out_dir = Path(out_dir)
+        self._pid = None
+        if not _can_fork():
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()
+        r_study, self._w_study = os.pipe()
+        self._r_paths, w_paths = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: load matplotlib, wait for the study, draw, report the paths
+            code = 1
+            try:
+                silence()  # the parent shows the progress
+                os.close(self._w_study)
+                os.close(self._r_paths)
+                png_setup()
+                with os.fdopen(r_study, "rb") as f:
+                    data = f.read()
+                if data:  # nothing: the parent has no study (an error), stop
+                    paths = [str(p) for p in _loop_pngs_split(pickle.loads(data), self.out_dir)]
+                    os.write(w_paths, json.dumps(paths).encode())
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(r_study)
+        os.close(w_paths)
+        self._pid = pid
+
+    def __call__(self, study) -> list[Path]:
+        """Write ``study``'s figures (a :class:`~latency_model.studies.loop.LoopStudy`) and return their paths."""
+        if self._pid is not None:
+            try:
+                data = pickle.dumps(study, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # not picklable: drawn here instead
+                data = b""
+            paths = self._finish(data)
+            if paths is not None:
+                return paths
+        return loop_pngs(study, self.out_dir)
+
+    def _finish(self, data: bytes):
+        """Send ``data`` to the child (nothing: stop it), wait for it; its paths, or None."""
+        pid, self._pid = self._pid, None
+        with os.fdopen(self._w_study, "wb") as f:
+            if data:
+                f.write(data)
+        with os.fdopen(self._r_paths, "rb") as f:
+            reply = f.read()
+        _, status = os.waitpid(pid, 0)
+        if data and reply and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+            return [Path(p) for p in json.loads(reply)]
+        return None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self._pid is not None:
+            self._finish(b"")
+        return False
