@@ -483,7 +483,7 @@ def _loop(args, overrides, out: _Out) -> int:
     with LoopPngsBeside(args.out) as pngs:  # a child loads matplotlib meanwhile, then draws the figures
         try:
             with _steps(out, "loop"):
-                study = loop_study(scn, rtol=args.rtol, inflow=args.inflow)
+                study = loop_study(scn, rtol=args.rtol, inflow=args.inflow, on_limit=pngs.limit_known)
         except ValueError as err:  # e.g. no stability limit, too short a free decay
             return _error([str(err)])
         out.stage("study")

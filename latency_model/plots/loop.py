@@ -32,18 +32,54 @@ def _blade_track(loop, gains, mode: str = "blade"):
     return p[np.arange(p.shape[0]), np.argmax(p.imag, axis=1)]  # the pole with Im >= 0
 
 
-def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: int = 60, mode: str = "blade"):
+def _tracks(loops: dict, g_max_des: float, n_gains: int, mode: str) -> dict:
+    """Each model's (but ``recommended``'s) flap-mode pole [rad/s] at the gains of a figure,
+    ``n_gains - 1`` from 0 (excluded) to 1.2 × the discrete-event limit ``g_max_des`` [-]."""
+    gains = np.linspace(0.0, 1.2 * g_max_des, n_gains)[1:]
+    return {name: _blade_track(lp, gains, mode) for name, lp in loops.items() if name != "recommended"}
+
+
+#: Gains [-] of the root-locus and the damping figures (see :func:`figure_tracks`).
+LOCUS_GAINS = 60
+DAMPING_GAINS = 40
+
+
+def figure_tracks(loops: dict, g_max_des: float, mode: str = "blade") -> dict:
+    """What the two figures of :func:`loop_pngs` compute from the linear loops (the costliest
+    part): ``{"locus": ..., "damping": ...}``, each ``{name: poles}``, the flap mode ``mode``'s pole
+    [rad/s] of each model at the figure's gains (0 to 1.2 × the discrete-event limit ``g_max_des``
+    [-]). Given to :func:`root_locus_figure` and :func:`damping_figure` as ``tracks``, the same
+    figures as without.
+
+    Parameters
+    ----------
+    loops : dict
+        {name: :class:`~latency_model.control.linear.Loop`} of the study.
+    g_max_des : float
+        The discrete-event stability limit [-].
+    mode : str
+        The flap mode of the figures (``LoopStudy.limit_mode``).
+
+    Returns
+    -------
+    dict
+    """
+    return {"locus": _tracks(loops, g_max_des, LOCUS_GAINS, mode),
+            "damping": _tracks(loops, g_max_des, DAMPING_GAINS, mode)}
+
+
+def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: int = LOCUS_GAINS, mode: str = "blade",
+                      tracks: dict | None = None):
     """Root locus of the flap mode ``mode`` (``"blade"``, or ``"regressing"``/``"advancing"`` for a
     tip-path-plane loop) against loop gain g, 0 to 1.2 × the discrete-event limit, for each
     linear model in ``loops`` ({name: Loop}), with the discrete-event points (``des_runs``:
-    :class:`~latency_model.studies.loop.DesPoint`)."""
+    :class:`~latency_model.studies.loop.DesPoint`); ``tracks``: the poles already computed
+    (``figure_tracks(...)["locus"]``, the same ``n_gains``) [rad/s]."""
     fig = new_figure(7.0, 5.0)
     ax = fig.add_subplot()
-    gains = np.linspace(0.0, 1.2 * g_max_des, n_gains)[1:]
-    for name, lp in loops.items():
-        if name == "recommended":
-            continue
-        p = _blade_track(lp, gains, mode)
+    if tracks is None:
+        tracks = _tracks(loops, g_max_des, n_gains, mode)
+    for name, p in tracks.items():
         ax.plot(p.real, p.imag / (2 * math.pi), color=COLORS.get(name, "gray"), label=name)
     if des_runs:
         pr = np.array([d.pole_rad_s for d in des_runs])
@@ -58,19 +94,20 @@ def root_locus_figure(loops: dict, g_max_des: float, des_runs=(), *, n_gains: in
     return fig
 
 
-def damping_figure(loops: dict, study, *, n_gains: int = 40):
+def damping_figure(loops: dict, study, *, n_gains: int = DAMPING_GAINS, tracks: dict | None = None):
     """Blade-mode damping ratio against loop gain: each model's curve, the discrete-event points,
-    and each stability limit (``study``: :class:`~latency_model.studies.loop.LoopStudy`)."""
+    and each stability limit (``study``: :class:`~latency_model.studies.loop.LoopStudy`);
+    ``tracks``: the poles already computed (``figure_tracks(...)["damping"]``, the same
+    ``n_gains``) [rad/s]."""
 
     fig = new_figure(7.0, 4.5)
     ax = fig.add_subplot()
     g_des = study.stable_gain_limit["des"]
     mode = getattr(study, "limit_mode", "blade")
     gains = np.linspace(0.0, 1.2 * g_des, n_gains)[1:]
-    for name, lp in loops.items():
-        if name == "recommended":
-            continue
-        p = _blade_track(lp, gains, mode)
+    if tracks is None:
+        tracks = _tracks(loops, g_des, n_gains, mode)
+    for name, p in tracks.items():
         z = [Mode.of(mode, s).damping_ratio for s in p]
         ax.plot(gains, z, color=COLORS.get(name, "gray"), label=name)
     if study.des_runs:
@@ -188,26 +225,70 @@ def loop_pngs(study, out_dir) -> list[Path]:
             write_png(damping_figure(study.loops, study), out / "loop_damping.png")]
 
 
-def _loop_pngs_split(study, out_dir) -> list[Path]:
+def _loop_pngs_split(study, out_dir, tracks: dict | None = None) -> list[Path]:
     """:func:`loop_pngs`, the damping figure drawn in a forked child beside the root locus
-    (:func:`latency_model.results.files.write_in_parallel`: the same files, in the same order)."""
+    (:func:`latency_model.results.files.write_in_parallel`: the same files, in the same order);
+    ``tracks``: :func:`figure_tracks` of the study, when already computed."""
     out = Path(out_dir)
     g = study.stable_gain_limit["des"]
+    tracks = tracks or {}
 
     def locus() -> list[Path]:
-        return [write_png(root_locus_figure(study.loops, g, study.des_runs, mode=study.limit_mode),
-                          out / "loop_root_locus.png")]
+        return [write_png(root_locus_figure(study.loops, g, study.des_runs, mode=study.limit_mode,
+                                            tracks=tracks.get("locus")), out / "loop_root_locus.png")]
 
     def damping() -> list[Path]:
-        return [write_png(damping_figure(study.loops, study), out / "loop_damping.png")]
+        return [write_png(damping_figure(study.loops, study, tracks=tracks.get("damping")), out / "loop_damping.png")]
 
     return write_in_parallel([damping], locus)
 
 
+def _send(f, obj) -> None:
+    """One message to the figures' child: the pickled ``obj``, after its length (8 bytes)."""
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    f.write(len(data).to_bytes(8, "little"))
+    f.write(data)
+    f.flush()
+
+
+def _receive(f):
+    """The next message :func:`_send` wrote to ``f``, or None at the end of the pipe."""
+    head = f.read(8)
+    if len(head) < 8:
+        return None
+    n = int.from_bytes(head, "little")
+    data = f.read(n)
+    return pickle.loads(data) if len(data) == n else None
+
+
+def _figures_child(r_study: int, w_paths: int, out_dir: Path) -> None:
+    """The figures' child (:class:`LoopPngsBeside`): load matplotlib; then, from the pipe
+    ``r_study``, the loops and the discrete-event limit (optional: their :func:`figure_tracks`
+    computed while the parent finishes the study) and the study; draw, and write the paths to
+    ``w_paths``. The end of the pipe before the study (the parent has none): stop."""
+    png_setup()
+    with os.fdopen(r_study, "rb") as f:
+        msg = _receive(f)
+        tracks, key = None, None
+        if msg is not None and msg[0] == "limit":
+            _, loops, g, mode = msg
+            tracks, key = figure_tracks(loops, g, mode), (g, mode, tuple(loops))
+            msg = _receive(f)
+    if msg is None or msg[0] != "study":
+        return
+    study = msg[1]
+    if key != (study.stable_gain_limit["des"], study.limit_mode, tuple(study.loops)):
+        tracks = None  # not the study's loops and limit: drawn from the study alone
+    paths = [str(p) for p in _loop_pngs_split(study, out_dir, tracks)]
+    os.write(w_paths, json.dumps(paths).encode())
+
+
 class LoopPngsBeside:
     """:func:`loop_pngs` from a child process forked before the study runs: the child loads
-    matplotlib (:func:`~latency_model.plots._figure.png_setup`) while this process computes,
-    then waits for the finished study; calling the object sends it the study (pickled) and
+    matplotlib (:func:`~latency_model.plots._figure.png_setup`) while this process computes;
+    :meth:`limit_known` gives it the loops and the discrete-event limit as soon as the study has
+    them (the child then computes the figures' root loci, :func:`figure_tracks`, while this
+    process finishes the study); calling the object sends it the finished study (pickled) and
     returns the paths the child wrote (the two figures drawn side by side, in two processes).
     The same files as :func:`loop_pngs`, which is what runs here instead when the child cannot
     be forked (no ``fork``, one CPU) or fails.
@@ -227,50 +308,57 @@ class LoopPngsBeside:
             return
         sys.stdout.flush()
         sys.stderr.flush()
-        r_study, self._w_study = os.pipe()
+        r_study, w_study = os.pipe()
         self._r_paths, w_paths = os.pipe()
         pid = os.fork()
-        if pid == 0:  # the child: load matplotlib, wait for the study, draw, report the paths
+        if pid == 0:  # the child: leaves without the parent's exit handlers
             code = 1
             try:
                 silence()  # the parent shows the progress
-                os.close(self._w_study)
+                os.close(w_study)
                 os.close(self._r_paths)
-                png_setup()
-                with os.fdopen(r_study, "rb") as f:
-                    data = f.read()
-                if data:  # nothing: the parent has no study (an error), stop
-                    paths = [str(p) for p in _loop_pngs_split(pickle.loads(data), self.out_dir)]
-                    os.write(w_paths, json.dumps(paths).encode())
+                _figures_child(r_study, w_paths, self.out_dir)
                 code = 0
             finally:
                 os._exit(code)
         os.close(r_study)
         os.close(w_paths)
+        self._w = os.fdopen(w_study, "wb")
         self._pid = pid
+
+    def limit_known(self, loops: dict, g_max_des: float, mode: str) -> None:
+        """The study's linear loops ({name: Loop}), discrete-event limit [-] and flap mode, as soon
+        as it has them (a ``loop_study`` ``on_limit`` callback): the child starts on the figures."""
+        if self._pid is not None:
+            try:
+                _send(self._w, ("limit", loops, g_max_des, mode))
+            except (pickle.PicklingError, TypeError, AttributeError, OSError):
+                pass  # the figures then start from the finished study
 
     def __call__(self, study) -> list[Path]:
         """Write ``study``'s figures (a :class:`~latency_model.studies.loop.LoopStudy`) and return their paths."""
         if self._pid is not None:
+            sent = True
             try:
-                data = pickle.dumps(study, protocol=pickle.HIGHEST_PROTOCOL)
-            except Exception:  # not picklable: drawn here instead
-                data = b""
-            paths = self._finish(data)
-            if paths is not None:
+                _send(self._w, ("study", study))
+            except (pickle.PicklingError, TypeError, AttributeError, OSError):
+                sent = False  # drawn here instead
+            paths = self._finish()
+            if sent and paths is not None:
                 return paths
         return loop_pngs(study, self.out_dir)
 
-    def _finish(self, data: bytes):
-        """Send ``data`` to the child (nothing: stop it), wait for it; its paths, or None."""
+    def _finish(self):
+        """Close the pipe to the child and wait for it: the paths it wrote, or None."""
         pid, self._pid = self._pid, None
-        with os.fdopen(self._w_study, "wb") as f:
-            if data:
-                f.write(data)
+        try:
+            self._w.close()
+        except OSError:
+            pass
         with os.fdopen(self._r_paths, "rb") as f:
             reply = f.read()
         _, status = os.waitpid(pid, 0)
-        if data and reply and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+        if reply and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
             return [Path(p) for p in json.loads(reply)]
         return None
 
@@ -279,5 +367,5 @@ class LoopPngsBeside:
 
     def __exit__(self, *exc):
         if self._pid is not None:
-            self._finish(b"")
+            self._finish()
         return False

@@ -644,7 +644,7 @@ def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict
     return out
 
 
-def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
+def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False, on_limit=None) -> LoopStudy:
     """Run the whole study for scenario ``scn``: :func:`_loop_study` with one BLAS thread
     (the identification's SVDs are ten times slower with OpenBLAS's threads spinning on a
     busy machine, and the study's results then do not depend on the thread count).
@@ -659,16 +659,20 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
         The open-loop run whose delay fit the models use (default: run here).
     inflow : bool
         Also the dynamic-inflow comparison.
+    on_limit : callable, optional
+        Called with the linear loops ({name: Loop}), the discrete-event limit [-] and the flap
+        mode as soon as the limit is found (the ``loop`` command's figures start from them while
+        the study finishes); the study's ``loops``, ``stable_gain_limit["des"]`` and ``limit_mode``.
 
     Returns
     -------
     LoopStudy
     """
     with threadpool_limits(limits=1, user_api="blas"):
-        return _loop_study(scn, rtol=rtol, delay_result=delay_result, inflow=inflow)
+        return _loop_study(scn, rtol=rtol, delay_result=delay_result, inflow=inflow, on_limit=on_limit)
 
 
-def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
+def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False, on_limit=None) -> LoopStudy:
     """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`).
 
     ``control.law = "individual"``: the blade mode against the models of :func:`data_systems`.
@@ -707,6 +711,8 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
     g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
     if not math.isfinite(g_des):
         raise _unbracketed(scn, g_rec, runs)
+    if on_limit is not None:
+        on_limit(loops, g_des, mode)
     half = 0.5 * g_des
 
     def pm(lp):
