@@ -830,29 +830,29 @@ class FlapModel:
 
         The step's first stage is β̈ at the committed step, kept from its integration (the
         same numbers: :meth:`_step_accel`); its two middle stages share one forcing, at the
-        middle instant; so the forcing is evaluated twice, at the middle and at ``t``."""
+        middle instant; so the forcing is evaluated at the middle and at ``t``, in one call
+        (every term of the forcing is element by element: the same numbers as two calls).
+        Returns β [rad], β̇ [rad/s], the forcing [rad/s²] and Ω [rad/s] at ``t``."""
         h, nu2, D = self.h, self.c.nu_sq, self.c.D
         kd = self.k_done
         tk = kd * h
         d = t - tk
         x, v = self.beta[kd, blade], self.beta_dot[kd, blade]
-
-        def force(ti):
-            om = np.asarray(self.rs.omega(ti), dtype=float)
-            psi = np.asarray(self.rs.psi(ti), dtype=float) + self.offsets[blade]
-            return om, self._force(om, psi, ti, blade)
-
         tm = tk + 0.5 * d
+        n = t.size
+        tt = np.concatenate([tm, t])
+        bb = np.concatenate([blade, blade])
+        om2 = np.asarray(self.rs.omega(tt), dtype=float)
+        f2 = self._force(om2, np.asarray(self.rs.psi(tt), dtype=float) + self.offsets[bb], tt, bb)
+        om_m, f_m, om_t, f_t = om2[:n], f2[:n], om2[n:], f2[n:]
         a1 = self._step_accel(np.full(t.shape, kd, dtype=np.intp), blade)
         x2, v2 = x + 0.5 * d * v, v + 0.5 * d * a1
-        om_m, f_m = force(tm)
         a2 = f_m - om_m * om_m * nu2 * x2 - om_m * D * v2
         x3, v3 = x + 0.5 * d * v2, v + 0.5 * d * a2
         a3 = f_m - om_m * om_m * nu2 * x3 - om_m * D * v3
         x4, v4 = x + d * v3, v + d * a3
-        om_t, f_t = force(t)
         a4 = f_t - om_t * om_t * nu2 * x4 - om_t * D * v4
-        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4), f_t
+        return x + d / 6.0 * (v + 2 * v2 + 2 * v3 + v4), v + d / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4), f_t, om_t
 
     # -- queries --------------------------------------------------------------------------
     def state(self, t, blade, *, accel: bool = True):
@@ -879,12 +879,12 @@ class FlapModel:
         h = self.h
         k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
         base = self._base
-        f_late = None
+        f_late = om = None
         late = None
         if self.pitch is not None:
             late = t > self.k_done * h if self.k_done else np.ones(t.shape, dtype=bool)
             if late.all():  # every instant after the last committed step (a query at the present)
-                beta, beta_dot, f_late = self._partial_step(t, blade)
+                beta, beta_dot, f_late, om = self._partial_step(t, blade)
                 late = None
         if f_late is None:
             if base and (k < base).any():  # instants before the window: from the archive
@@ -896,13 +896,13 @@ class FlapModel:
             else:
                 beta, beta_dot = self._window_state(t, blade, k)
         if late is not None and late.any():  # some instants after the last committed step
-            beta[late], beta_dot[late], _ = self._partial_step(t[late], blade[late])
+            beta[late], beta_dot[late], _, _ = self._partial_step(t[late], blade[late])
         if not accel:
             return beta, beta_dot, None
-        om = np.asarray(self.rs.omega(t), dtype=float)
         if f_late is not None:
-            f = f_late  # the forcing at t, evaluated by the partial step
+            f = f_late  # the forcing and the speed at t, evaluated by the partial step
         else:
+            om = np.asarray(self.rs.omega(t), dtype=float)
             psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
             f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
