@@ -91,7 +91,7 @@ import math
 
 import numpy as np
 
-from latency_model.dsp import first_order_recursion
+from latency_model.dsp import BLOCK, first_order_recursion
 from latency_model.physics.inflow import blade_inflow_rates, inflow_coefficients
 from latency_model.physics.inputs import Zero
 
@@ -359,6 +359,7 @@ class FlapModel:
         self.k_done = 0
         self._bdd = self._accel(np.array([0.0]), self.beta[:1], self.beta_dot[:1])
         self._lti_cache: dict = {}
+        self._toeplitz: dict = {}  # (omega, mode, steps) -> a block's recursion matrix (_recursion)
         self.steps_lti = 0
         self.steps_loop = 0
         if pitch_input is not None or coupled is not None:
@@ -730,13 +731,35 @@ class FlapModel:
         x0 = np.stack([self.beta[r0], self.beta_dot[r0]])  # (2, N_b)
         z0 = Vi @ x0
         z = np.empty(u.shape, dtype=complex)
+        n = k1 - k0
         for j in range(2):
-            z[j] = first_order_recursion(lam[j], u[j], z0[j])
+            z[j] = self._recursion(omega, j, lam[j], u[j], z0[j]) if 1 < n <= BLOCK else \
+                first_order_recursion(lam[j], u[j], z0[j])
         # the real part of V z only: Re V Re z − Im V Im z
         x = np.einsum("ij,jnb->inb", V.real, z.real) - np.einsum("ij,jnb->inb", V.imag, z.imag)
         self.beta[r0 + 1:r0 + k1 - k0 + 1] = x[0]
         self.beta_dot[r0 + 1:r0 + k1 - k0 + 1] = x[1]
         self.steps_lti += k1 - k0
+
+    def _recursion(self, omega: float, j: int, lam, u: np.ndarray, z0: np.ndarray) -> np.ndarray:
+        """``first_order_recursion(lam, u, z0)`` of a block of ``1 < n <= BLOCK`` steps (one
+        block of it: the product with the Toeplitz matrix of ``lam**k``, plus ``lam**(k+1) z0``),
+        the same operations on the same arrays, with the matrix kept per speed ``omega``, mode
+        ``j`` and length (the closed loop integrates a few steps at a time, and the matrix was
+        most of the cost)."""
+        n = u.shape[0]
+        key = (omega, j, n)
+        tg = self._toeplitz.get(key)
+        if tg is None:
+            dtype = np.result_type(u, np.asarray(lam), np.asarray(z0), float)
+            p = lam ** np.arange(n + 1, dtype=float)  # lam^0 .. lam^n
+            i = np.arange(n)
+            T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
+            tg = self._toeplitz[key] = (T, p[1:, None], dtype)
+        T, grow, dtype = tg
+        resp = np.matmul(T, u.reshape(1, n, -1))
+        carry = np.asarray(z0, dtype=dtype).reshape(1, 1, -1)
+        return (resp + grow[None, :, :] * carry).reshape(u.shape)
 
     def _integrate_loop(self, k0: int, k1: int, om: np.ndarray, f: np.ndarray) -> None:
         h, nu2, D = self.h, self.c.nu_sq, self.c.D
