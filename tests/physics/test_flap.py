@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from latency_model.dsp import first_order_recursion
 from latency_model.physics.flap import FlapCoefficients, FlapModel, forcing
 from latency_model.physics.inputs import Chirp, Constant, RotorInputs, Sine, Toggle, Zero
 from latency_model.rotor_speed import RotorSpeed
@@ -198,3 +199,28 @@ def test_identification_at_the_steps_refuses_a_moved_window():
     assert not long_run.keeps_every_step and fm.WINDOW_STEPS < long_run.n_steps
     with pytest.raises(ValueError, match="history='full'"):
         free_decay(long_run, 0, 0.5, 1.9, order=2)
+
+
+def test_short_blocks_recursion_is_first_order_recursions_to_the_bit(monkeypatch):
+    """Blocks of 2..64 steps take FlapModel._recursion (a kept Toeplitz matrix): the same numbers as
+    latency_model.dsp.first_order_recursion, on random inputs and through a whole integration in short blocks."""
+    rng = np.random.default_rng(11)
+    c = FlapCoefficients(1.3, 12.0, 3.69)
+    kw = dict(inputs=inputs(th0=Constant(0.1), th1c=Chirp(0.03, 0.2, 10.0, 3.0)), rotor_speed=RotorSpeed([(0, 300.0)]),
+              n_blades=3, step_s=2.5e-4, t_end_s=0.5, lookahead_steps=5)
+    m = FlapModel(c, **kw)
+    lam = np.exp(complex(-0.003, 0.4))
+    for n in (2, 3, 17, 64):
+        u = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
+        z0 = rng.standard_normal(3) + 1j * rng.standard_normal(3)
+        for _ in range(2):  # computed, then from the kept matrix
+            got = m._recursion(OMEGA, 0, lam, u, z0)
+            assert np.array_equal(got.view(float), first_order_recursion(lam, u, z0).view(float))
+    for t in np.arange(1, 400) * 1.1e-3:  # blocks of a few steps
+        m.ensure(float(t))
+    monkeypatch.setattr(FlapModel, "_recursion", lambda self, om, j, lam, u, z0: first_order_recursion(lam, u, z0))
+    ref = FlapModel(c, **kw)
+    for t in np.arange(1, 400) * 1.1e-3:
+        ref.ensure(float(t))
+    assert m.k_done == ref.k_done and m.steps_lti == ref.steps_lti > 1000
+    assert np.array_equal(m.beta, ref.beta) and np.array_equal(m.beta_dot, ref.beta_dot)
