@@ -413,7 +413,8 @@ def _beside(fn, text: str):
     """Start ``fn()`` (a closed-loop run and its identification, ``text`` for the progress) in a
     forked child process, beside what this process does next. Returns ``result(discard=False)``,
     which waits for the child and returns ``fn()``'s value, pickled back (the same numbers: a run
-    depends only on its scenario); with ``discard`` (this process failed meanwhile) it only waits.
+    depends only on its scenario); with ``discard`` (this process failed meanwhile) it only waits
+    (and after the value was taken, does nothing).
 
     A child that fails, or a machine without ``fork`` or a second CPU
     (:func:`latency_model.results.files._can_fork`), is replaced by calling ``fn()`` in
@@ -440,7 +441,12 @@ def _beside(fn, text: str):
             os._exit(code)
     os.close(w)
 
+    waited = []
+
     def result(discard: bool = False):
+        if waited:  # the child is gone already (a discard after the value was taken)
+            return None
+        waited.append(pid)
         with os.fdopen(r, "rb") as f:
             data = f.read()
         _, status = os.waitpid(pid, 0)
@@ -502,8 +508,11 @@ def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BU
                     fit_residual=fit.residual, limit_hits=dict(hits))
 
 
-def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14, band_hz=None):
+def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14, band_hz=None,
+              on_bracket=None):
     """The discrete-event stability limit: where σ(g) of the flap mode crosses 0 (module docstring).
+    ``on_bracket`` (optional, no arguments) is called once the first two runs are in, before the
+    sequential ones (the study starts work beside them).
 
     Returns ``(g_max, runs)``."""
     runs = []
@@ -524,6 +533,8 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
         raise
     p_hi = point_hi()
     runs += [p_lo, p_hi]
+    if on_bracket is not None:
+        on_bracket()
     s_lo, s_hi = p_lo.pole_rad_s.real, p_hi.pole_rad_s.real
     while s_lo >= 0 and len(runs) < max_runs:
         hi, s_hi = lo, s_lo
@@ -708,17 +719,34 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
         raise ValueError("the recommended model predicts no stability limit for this law: nothing to bisect")
     f_guess = limits["recommended"].frequency_hz
     mode = limit_mode(loops["recommended"], g_rec)
-    g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
-    if not math.isfinite(g_des):
-        raise _unbracketed(scn, g_rec, runs)
-    if on_limit is not None:
-        on_limit(loops, g_des, mode)
-    half = 0.5 * g_des
 
     def pm(lp):
         v = margins(lp, c.gain).phase_margin_deg
         return v if math.isfinite(v) else None
 
+    def linear_rest():  # what does not depend on the discrete-event limit
+        sampled = sampled_data_limit(scn, delay_result, g_rec) if not tpp and c.update == "estimate" else None
+        margins_deg = {"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])}
+        return quadratic_costs(loops, c.gain), margins_deg, sampled
+
+    rest = []
+
+    def start_rest():  # in a child process, beside the bracket's sequential runs
+        if not rest:
+            rest.append(_beside(linear_rest, "the linear models' margins and costs"))
+
+    try:
+        g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess, on_bracket=start_rest)
+        if not math.isfinite(g_des):
+            raise _unbracketed(scn, g_rec, runs)
+    except BaseException:
+        for r in rest:
+            r(discard=True)
+        raise
+    start_rest()
+    if on_limit is not None:
+        on_limit(loops, g_des, mode)
+    half = 0.5 * g_des
     # the run at half the limit in a child process, beside the linear work below (independent of it)
     point_half = _beside(lambda: des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
                                            burst_deg=DAMPING_BURST_DEG), f"closed-loop run at gain {half:.4g}")
@@ -739,13 +767,10 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
                 modes["des"][other] = {"damping_ratio": po.damping_ratio, "frequency_hz": po.frequency_hz}
             except ValueError as err:  # a mode too well damped to oscillate in the window
                 modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
-        qcost = quadratic_costs(loops, c.gain)
-        phase_margins = {"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])}
-        sampled = None
-        if not tpp and c.update == "estimate":
-            sampled = sampled_data_limit(scn, delay_result, g_rec)
+        qcost, phase_margins, sampled = rest[0]()
     except BaseException:
         point_half(discard=True)
+        rest[0](discard=True)
         raise
     p_half = point_half()
     runs.append(p_half)
