@@ -1,7 +1,9 @@
 """Figures of the closed loop: the blade mode against loop gain, discrete-event
 points against each equivalent model.
 
-Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every axis.
+Built as :class:`matplotlib.figure.Figure` objects (no pyplot); units on every axis. The ``loop``
+command draws its two figures in a child process forked before the study
+(:class:`LoopPngsBeside`): the same files as :func:`loop_pngs`.
 """
 
 from __future__ import annotations

@@ -21,7 +21,11 @@ equivalent model's (the keys of ``loop.json`` are pinned there).
    a one-cycle burst (unless the scenario gives one); the blade mode's pole comes from the
    free decay that follows (:func:`latency_model.control.des.identify.free_decay`); its real part σ(g)
    crosses zero at the stability limit, found by bracketing around the recommended model's
-   prediction and regula falsi (Illinois) on σ, to ``rtol``.
+   prediction and regula falsi (Illinois) on σ, to ``rtol``. The bracket's first two runs are
+   independent, and the upper one runs in a forked child beside the lower one (then, beside the
+   sequential runs, the linear work that does not need the limit; and the run at half the limit,
+   step 4, beside the rest): the same numbers as one process (``LATENCY_MODEL_SERIAL_WRITE=1``, or
+   one CPU, runs everything here).
 4. **Damping at half the limit**: the discrete-event loop's and every model's, at the *same*
    gain, half the discrete-event limit (so that the two numbers compare the same loop).
 5. **Phase margins** at the design gain ``control.gain``, ideal and with the recommended model.
