@@ -21,7 +21,11 @@ equivalent model's (the keys of ``loop.json`` are pinned there).
    a one-cycle burst (unless the scenario gives one); the blade mode's pole comes from the
    free decay that follows (:func:`latency_model.control.des.identify.free_decay`); its real part σ(g)
    crosses zero at the stability limit, found by bracketing around the recommended model's
-   prediction and regula falsi (Illinois) on σ, to ``rtol``.
+   prediction and regula falsi (Illinois) on σ, to ``rtol``. The bracket's first two runs are
+   independent, and the upper one runs in a forked child beside the lower one (then, beside the
+   sequential runs, the linear work that does not need the limit; and the run at half the limit,
+   step 4, beside the rest): the same numbers as one process (``LATENCY_MODEL_SERIAL_WRITE=1``, or
+   one CPU, runs everything here).
 4. **Damping at half the limit**: the discrete-event loop's and every model's, at the *same*
    gain, half the discrete-event limit (so that the two numbers compare the same loop).
 5. **Phase margins** at the design gain ``control.gain``, ideal and with the recommended model.
@@ -31,6 +35,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import pickle
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,8 +68,9 @@ from latency_model.physics.accommodation import VALID
 from latency_model.physics.complementary import GAIN_PRESETS, settling_time_s
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.physics.inputs import make_signal
-from latency_model.progress import step
+from latency_model.progress import silence, step
 from latency_model.results import clean_json
+from latency_model.results.files import _can_fork
 from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import resolve
@@ -405,6 +413,56 @@ def data_systems(report, rev_hz: float, *, after_s: float = 0.0) -> dict:
     return {k: d.delayed(after_s) for k, d in out.items()}
 
 
+def _beside(fn, text: str):
+    """Start ``fn()`` (a closed-loop run and its identification, ``text`` for the progress) in a
+    forked child process, beside what this process does next. Returns ``result(discard=False)``,
+    which waits for the child and returns ``fn()``'s value, pickled back (the same numbers: a run
+    depends only on its scenario); with ``discard`` (this process failed meanwhile) it only waits
+    (and after the value was taken, does nothing).
+
+    A child that fails, or a machine without ``fork`` or a second CPU
+    (:func:`latency_model.results.files._can_fork`), is replaced by calling ``fn()`` in
+    ``result``, so that an error is raised as it would be without the child.
+    """
+
+    if not _can_fork():
+        return lambda discard=False: None if discard else fn()
+    step(text)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: compute, send the value, leave without the parent's exit handlers
+        code = 1
+        try:
+            silence()  # the parent shows the progress
+            os.close(r)
+            data = pickle.dumps(fn(), protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(w, "wb") as f:
+                f.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+
+    waited = []
+
+    def result(discard: bool = False):
+        if waited:  # the child is gone already (a discard after the value was taken)
+            return None
+        waited.append(pid)
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+        if discard:
+            return None
+        if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+            return pickle.loads(data)
+        return fn()
+
+    return result
+
+
 def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BURST_DEG,
               band_hz=None) -> DesPoint:
     """Run the discrete-event closed loop at loop gain ``gain`` and identify the flap mode: the
@@ -454,8 +512,11 @@ def des_point(scn, gain: float, *, burst_hz: float, burst_deg: float = BISECT_BU
                     fit_residual=fit.residual, limit_hits=dict(hits))
 
 
-def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14, band_hz=None):
+def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_runs: int = 14, band_hz=None,
+              on_bracket=None):
     """The discrete-event stability limit: where σ(g) of the flap mode crosses 0 (module docstring).
+    ``on_bracket`` (optional, no arguments) is called once the first two runs are in, before the
+    sequential ones (the study starts work beside them).
 
     Returns ``(g_max, runs)``."""
     runs = []
@@ -466,7 +527,19 @@ def des_limit(scn, g_guess: float, *, rtol: float = 0.005, burst_hz: float, max_
         return p.pole_rad_s.real
 
     lo, hi = 0.95 * g_guess, 1.05 * g_guess
-    s_lo, s_hi = sigma(lo), sigma(hi)
+    # the bracket's two runs are independent: the upper one in a child process, beside the lower one
+    point_hi = _beside(lambda: des_point(scn, hi, burst_hz=burst_hz, band_hz=band_hz),
+                       f"closed-loop run at gain {hi:.4g}")
+    try:
+        p_lo = des_point(scn, lo, burst_hz=burst_hz, band_hz=band_hz)
+    except BaseException:
+        point_hi(discard=True)
+        raise
+    p_hi = point_hi()
+    runs += [p_lo, p_hi]
+    if on_bracket is not None:
+        on_bracket()
+    s_lo, s_hi = p_lo.pole_rad_s.real, p_hi.pole_rad_s.real
     while s_lo >= 0 and len(runs) < max_runs:
         hi, s_hi = lo, s_lo
         lo *= 0.8
@@ -586,7 +659,7 @@ def inflow_figures(scn, ds: dict, *, g_des: float, mode: str, spec=None) -> dict
     return out
 
 
-def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
+def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False, on_limit=None) -> LoopStudy:
     """Run the whole study for scenario ``scn``: :func:`_loop_study` with one BLAS thread
     (the identification's SVDs are ten times slower with OpenBLAS's threads spinning on a
     busy machine, and the study's results then do not depend on the thread count).
@@ -601,16 +674,20 @@ def loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = Fa
         The open-loop run whose delay fit the models use (default: run here).
     inflow : bool
         Also the dynamic-inflow comparison.
+    on_limit : callable, optional
+        Called with the linear loops ({name: Loop}), the discrete-event limit [-] and the flap
+        mode as soon as the limit is found (the ``loop`` command's figures start from them while
+        the study finishes); the study's ``loops``, ``stable_gain_limit["des"]`` and ``limit_mode``.
 
     Returns
     -------
     LoopStudy
     """
     with threadpool_limits(limits=1, user_api="blas"):
-        return _loop_study(scn, rtol=rtol, delay_result=delay_result, inflow=inflow)
+        return _loop_study(scn, rtol=rtol, delay_result=delay_result, inflow=inflow, on_limit=on_limit)
 
 
-def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False) -> LoopStudy:
+def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = False, on_limit=None) -> LoopStudy:
     """Run the whole study for scenario ``scn`` (a :class:`~latency_model.scenario.Scenario`).
 
     ``control.law = "individual"``: the blade mode against the models of :func:`data_systems`.
@@ -646,30 +723,63 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
         raise ValueError("the recommended model predicts no stability limit for this law: nothing to bisect")
     f_guess = limits["recommended"].frequency_hz
     mode = limit_mode(loops["recommended"], g_rec)
-    g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess)
-    if not math.isfinite(g_des):
-        raise _unbracketed(scn, g_rec, runs)
+
+    def pm(lp):
+        v = margins(lp, c.gain).phase_margin_deg
+        return v if math.isfinite(v) else None
+
+    def linear_rest():  # what does not depend on the discrete-event limit
+        sampled = sampled_data_limit(scn, delay_result, g_rec) if not tpp and c.update == "estimate" else None
+        margins_deg = {"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])}
+        return quadratic_costs(loops, c.gain), margins_deg, sampled
+
+    rest = []
+
+    def start_rest():  # in a child process, beside the bracket's sequential runs
+        if not rest:
+            rest.append(_beside(linear_rest, "the linear models' margins and costs"))
+
+    try:
+        g_des, runs = des_limit(scn, g_rec, rtol=rtol, burst_hz=f_guess, on_bracket=start_rest)
+        if not math.isfinite(g_des):
+            raise _unbracketed(scn, g_rec, runs)
+    except BaseException:
+        for r in rest:
+            r(discard=True)
+        raise
+    start_rest()
+    if on_limit is not None:
+        on_limit(loops, g_des, mode)
     half = 0.5 * g_des
-    p_half = des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
-                       burst_deg=DAMPING_BURST_DEG)
+    # the run at half the limit in a child process, beside the linear work below (independent of it)
+    point_half = _beside(lambda: des_point(scn, half, burst_hz=limits["recommended"].frequency_hz * 0.85,
+                                           burst_deg=DAMPING_BURST_DEG), f"closed-loop run at gain {half:.4g}")
+    try:
+        poles_half = {k: closed_loop_poles(lp, half) for k, lp in loops.items()}
+        zeta_models = {k: cl.mode(mode).damping_ratio for k, cl in poles_half.items()}
+        modes = None
+        if tpp:
+            modes = {"gain": half, "des": {mode: None}}  # the run's mode filled in below, first
+            for k, cl in poles_half.items():
+                modes[k] = {n: {"damping_ratio": cl.mode(n).damping_ratio, "frequency_hz": cl.mode(n).frequency_hz}
+                            for n in ("regressing", "advancing")}
+            other = "regressing" if mode == "advancing" else "advancing"
+            fo = poles_half["recommended"].mode(other).frequency_hz
+            try:
+                po = des_point(scn, half, burst_hz=max(fo, 0.5), burst_deg=DAMPING_BURST_DEG,
+                               band_hz=(0.25 * fo, 4.0 * fo) if fo > 0.05 else (0.0, 0.2 * rev_hz))
+                modes["des"][other] = {"damping_ratio": po.damping_ratio, "frequency_hz": po.frequency_hz}
+            except ValueError as err:  # a mode too well damped to oscillate in the window
+                modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
+        qcost, phase_margins, sampled = rest[0]()
+    except BaseException:
+        point_half(discard=True)
+        rest[0](discard=True)
+        raise
+    p_half = point_half()
     runs.append(p_half)
-    poles_half = {k: closed_loop_poles(lp, half) for k, lp in loops.items()}
-    zeta_models = {k: cl.mode(mode).damping_ratio for k, cl in poles_half.items()}
-    modes = None
     if tpp:
-        modes = {"gain": half, "des": {mode: {"damping_ratio": p_half.damping_ratio,
-                                              "frequency_hz": p_half.frequency_hz}}}
-        for k, cl in poles_half.items():
-            modes[k] = {n: {"damping_ratio": cl.mode(n).damping_ratio, "frequency_hz": cl.mode(n).frequency_hz}
-                        for n in ("regressing", "advancing")}
-        other = "regressing" if mode == "advancing" else "advancing"
-        fo = poles_half["recommended"].mode(other).frequency_hz
-        try:
-            po = des_point(scn, half, burst_hz=max(fo, 0.5), burst_deg=DAMPING_BURST_DEG,
-                           band_hz=(0.25 * fo, 4.0 * fo) if fo > 0.05 else (0.0, 0.2 * rev_hz))
-            modes["des"][other] = {"damping_ratio": po.damping_ratio, "frequency_hz": po.frequency_hz}
-        except ValueError as err:  # a mode too well damped to oscillate in the window
-            modes["des"][other] = {"damping_ratio": None, "frequency_hz": None, "note": str(err)}
+        modes["des"][mode] = {"damping_ratio": p_half.damping_ratio, "frequency_hz": p_half.frequency_hz}
 
     inflow_fig = None
     if inflow:
@@ -695,12 +805,6 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
                                  "des_runs": [p.as_dict() for p in runs_in + [p_in]]}
             inflow_fig["source"] = "linear models, and the discrete-event loop with flap.inflow = 'pitt_peters'"
 
-    def pm(lp):
-        v = margins(lp, c.gain).phase_margin_deg
-        return v if math.isfinite(v) else None
-
-    qcost = quadratic_costs(loops, c.gain)
-
     models = {k: {"g_max": limits[k].g_max, "limit_frequency_hz": limits[k].frequency_hz,
                   "data_system": {"kind": loops[k].data.kind, "tau_s": loops[k].data.tau_s, "K": loops[k].data.K,
                                   "T_s": loops[k].data.T_s, "coupling_deg": loops[k].data.coupling_deg}}
@@ -722,14 +826,11 @@ def _loop_study(scn, *, rtol: float = 0.005, delay_result=None, inflow: bool = F
         recommended = {"kind": rep.recommended.kind, "tau_s": rep.recommended.tau_s, "K": rep.recommended.K,
                        "T_s": rep.recommended.T_s, "reason": rep.recommended.reason,
                        "form": "continuous (hold included)", "delay_after_estimate_s": after}
-    sampled = None
-    if not tpp and c.update == "estimate":
-        sampled = sampled_data_limit(scn, delay_result, g_rec)
     return LoopStudy(
         design=design_stability(loops, limits, gain=c.gain, g_des=g_des),
         delay_after_estimate_s=after, sampled_data=sampled,
         stable_gain_limit=sgl,
-        phase_margin_deg={"ideal": pm(loops["ideal"]), "with_data_system": pm(loops["recommended"])},
+        phase_margin_deg=phase_margins,
         damping_at_half_limit={"des": p_half.damping_ratio, "recommended": zeta_models["recommended"]},
         recommended_model_error=g_rec / g_des - 1.0,
         recommended=recommended,
