@@ -39,6 +39,7 @@ from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
 from latency_model.plots.frame_rate import frame_rate_png
 from latency_model.plots.loop import loop_pngs
+from latency_model.plots.run_files import start_figure_worker, write_run
 from latency_model.results import clean_json, delay_row, format_delay_table, format_summary
 from latency_model.results.files import write_in_parallel, write_json
 from latency_model.results.run import run as run_scenario
@@ -281,6 +282,16 @@ def _has_tables(v) -> bool:
 
 
 def _run(args, scn, out: _Out) -> int:
+    # With --out, a process forked now loads matplotlib on the other CPU while the run computes, then draws.
+    worker = start_figure_worker() if args.out is not None else None
+    try:
+        return _run_and_write(args, scn, out, worker)
+    finally:
+        if worker is not None:
+            worker.close()
+
+
+def _run_and_write(args, scn, out: _Out, worker) -> int:
     bar = not out.quiet and sys.stderr.isatty()
     hook = _SimProgress(bar) if (bar or out.verbose) else None
     t_start = time.perf_counter()
@@ -310,7 +321,7 @@ def _run(args, scn, out: _Out) -> int:
     if args.out is not None:
         out.restart()
         with _steps(out, "run --out"):
-            written = _write_outputs(args.out, "run", lambda: result.write(args.out))
+            written = _write_outputs(args.out, "run", lambda: write_run(result, args.out, worker=worker))
         if isinstance(written, int):
             return written
         out.stage("write")

@@ -9,12 +9,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
+import signal
 import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 
+from latency_model import drawing
 from latency_model.fileio import atomic_open, write_text
 from latency_model.progress import silence, step
 
@@ -188,3 +191,179 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
                 paths = [Path(p) for p in json.loads(data)]
         written.extend(job() if paths is None else paths)
     return written
+
+
+def _run_jobs(view, jobs) -> list[str]:
+    """Each ``(kind, kwargs)`` of ``jobs`` drawn by :func:`latency_model.drawing.draw` from ``view``: the paths
+    written, in order (a drawing function returns one path or a list)."""
+    paths: list[str] = []
+    for kind, kwargs in jobs:
+        got = drawing.draw(kind, view, **kwargs)
+        paths.extend(str(p) for p in (got if isinstance(got, (list, tuple)) else [got]))
+    return paths
+
+
+def _read_all(fd: int) -> bytes:
+    """Everything from the pipe ``fd`` up to its end (the writer closed it), then closes it."""
+    with os.fdopen(fd, "rb") as f:
+        return f.read()
+
+
+class FigureWorker:
+    """A child process forked *before* a long computation, which loads matplotlib meanwhile on the other CPU,
+    then draws the figures of the computation's result when it is sent them (:meth:`submit`).
+
+    Loading matplotlib (its modules, fonts and parsers) takes longer than drawing a run's figures; loaded in
+    the process that computed the run, it comes after the computation and before the first figure. Forked
+    before the run, the worker loads it while the run computes; the run's result, or a small picklable stand-in
+    of it (what the figures read), is then pickled to it through a pipe (a few MB of NumPy columns, a few ms).
+    The worker forks once more so that both CPUs draw, half the jobs each, while the process that computed the
+    run writes its tables. Each job is ``(kind, kwargs)``, drawn by :func:`latency_model.drawing.draw`; the paths
+    come back through a second pipe. Any failure of the worker (or a machine without ``fork`` or a second CPU:
+    no worker) is replaced by drawing the jobs in the calling process (:meth:`finish`), so that an error is raised
+    as it would be without it; the files are the same either way.
+
+    Parameters
+    ----------
+    pid : int
+        The worker's process id.
+    send_fd, recv_fd : int
+        The write end of the pipe to the worker, the read end of the pipe from it.
+    """
+
+    def __init__(self, pid: int, send_fd: int, recv_fd: int):
+        self.pid = pid
+        self._send_fd: int | None = send_fd
+        self._recv_fd: int | None = recv_fd
+        self._jobs: list | None = None
+        self._result = None
+
+    @classmethod
+    def start(cls, prepare: Callable[[], object] | None = None) -> FigureWorker | None:
+        """Fork the worker, which runs ``prepare()`` (e.g. ``drawing.draw("png_setup", None)``) then waits.
+
+        Parameters
+        ----------
+        prepare : callable, optional
+            What the worker loads before it is sent anything.
+
+        Returns
+        -------
+        FigureWorker or None
+            None where :func:`write_in_parallel` would not fork either (no ``fork``, one CPU,
+            ``LATENCY_MODEL_SERIAL_WRITE`` set): draw in this process then.
+        """
+        if not _can_fork():
+            return None
+        sys.stdout.flush()
+        sys.stderr.flush()
+        to_r, to_w = os.pipe()
+        from_r, from_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the worker: leave without the parent's exit handlers, whatever happens
+            code = 1
+            try:
+                silence()
+                os.close(to_w)
+                os.close(from_r)
+                code = cls._serve(prepare, to_r, from_w)
+            finally:
+                os._exit(code)
+        os.close(to_r)
+        os.close(from_w)
+        return cls(pid, to_w, from_r)
+
+    @staticmethod
+    def _serve(prepare, recv_fd: int, send_fd: int) -> int:
+        """The worker's side: load, read the pickled ``(view, jobs_here, jobs_beside)``, draw, send the paths."""
+        if prepare is not None:
+            prepare()
+        data = _read_all(recv_fd)
+        if not data:  # closed without jobs: the computation failed or wrote no figures
+            return 0
+        view, here, beside = pickle.loads(data)
+        sibling = None
+        if beside:  # the second half on the other CPU, by a fork that inherits what is loaded and the view
+            r, w = os.pipe()
+            pid = os.fork()
+            if pid == 0:
+                code = 1
+                try:
+                    os.close(r)
+                    os.write(w, json.dumps(_run_jobs(view, beside)).encode())
+                    code = 0
+                finally:
+                    os._exit(code)
+            os.close(w)
+            sibling = (pid, r)
+        paths = _run_jobs(view, here)
+        if sibling is not None:
+            pid, r = sibling
+            out = _read_all(r)
+            _, status = os.waitpid(pid, 0)
+            if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
+                return 1
+            paths += json.loads(out)
+        os.write(send_fd, json.dumps(paths).encode())
+        os.close(send_fd)
+        return 0
+
+    def submit(self, view, jobs: list, *, split: int | None = None) -> None:
+        """Send ``view`` and ``jobs`` (``(kind, kwargs)`` pairs) to the worker, which starts drawing.
+
+        Parameters
+        ----------
+        view : object
+            What every job draws from; pickled (the worker has none of this process's later objects).
+        jobs : list of (str, dict)
+            Figure kinds and their keywords, in the order of the paths returned by :meth:`finish`.
+        split : int, optional
+            The worker draws ``jobs[:split]``, its fork ``jobs[split:]``; default half the jobs each.
+        """
+        self._jobs = list(jobs)
+        k = (len(self._jobs) + 1) // 2 if split is None else split
+        fd, self._send_fd = self._send_fd, None
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(pickle.dumps((view, self._jobs[:k], self._jobs[k:]), protocol=pickle.HIGHEST_PROTOCOL))
+        except (OSError, pickle.PicklingError, TypeError, AttributeError):  # the worker gave up: drawn here
+            pass
+
+    def finish(self, result) -> list[Path]:
+        """Wait for the worker's paths; any job it did not draw is drawn here from ``result`` (the real one).
+
+        Parameters
+        ----------
+        result : object
+            What the jobs draw from in this process, if the worker failed.
+
+        Returns
+        -------
+        list of Path
+            The paths of every submitted job, in order.
+        """
+        paths = None
+        fd, self._recv_fd = self._recv_fd, None
+        if fd is not None:
+            data = _read_all(fd)
+            _, status = os.waitpid(self.pid, 0)
+            self.pid = None
+            if data and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+                paths = json.loads(data)
+        if paths is None:
+            paths = _run_jobs(result, self._jobs or [])
+        return [Path(p) for p in paths]
+
+    def close(self) -> None:
+        """Wait for the worker to leave; one that was sent nothing (the run failed, or wrote no figures) is
+        stopped first: it has written nothing, and need not finish loading."""
+        if self.pid is not None and self._send_fd is not None:
+            os.kill(self.pid, signal.SIGKILL)
+        for name in ("_send_fd", "_recv_fd"):
+            fd = getattr(self, name)
+            if fd is not None:
+                os.close(fd)
+                setattr(self, name, None)
+        if self.pid is not None:
+            os.waitpid(self.pid, 0)
+            self.pid = None

@@ -1,12 +1,15 @@
-"""Writing a run's files: the figures in forked children beside the tables, the same files as in order."""
+"""Writing a run's files: the figures in forked children beside the tables (forked at the write, or before the
+run: the figure worker), the same files as in order."""
 
 import os
+import time
 from pathlib import Path
 
 import pytest
 
+from latency_model.drawing import drawer
 from latency_model.results import files
-from latency_model.results.files import write_in_parallel
+from latency_model.results.files import FigureWorker, write_in_parallel
 
 
 def _writer(path, text):
@@ -79,3 +82,64 @@ def test_prepare_runs_once_here_before_the_children_are_forked(tmp_path):
     text = (tmp_path / "b").read_text()
     assert _PREPARED == [os.getpid()]
     assert text.startswith(f"[{os.getpid()}] in ") and not text.endswith(f" {os.getpid()}")
+
+
+_LOADED = []
+
+
+@drawer("test_files_note")
+def _note(view, path, fail_in=None):
+    """A test 'figure': the view's text, what was loaded and the writing process's id into ``path``; fails in
+    every process but ``fail_in``."""
+    if fail_in is not None and os.getpid() != fail_in:
+        raise RuntimeError("this figure cannot be drawn here")
+    Path(path).write_text(f"{view} {_LOADED} by {os.getpid()}")
+    return Path(path)
+
+
+@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+def test_worker_loads_first_then_draws_half_the_jobs_in_each_of_two_processes(tmp_path):
+    """Forked before the view exists, the worker draws it from the pickle; its fork takes the second half."""
+    worker = FigureWorker.start(lambda: _LOADED.append("loaded"))
+    view = {"drawn from": "the view"}
+    paths = [tmp_path / n for n in "abc"]
+    worker.submit(view, [("test_files_note", {"path": p}) for p in paths], split=2)
+    assert worker.finish(view) == paths
+    worker.close()
+    pids = [p.read_text().split(" by ")[1] for p in paths]
+    assert all(p.read_text().startswith(f"{view} ['loaded'] by ") for p in paths)  # loaded before drawing
+    assert str(os.getpid()) not in pids and pids[0] == pids[1] != pids[2]
+    assert _LOADED == []  # in the worker, not here
+
+
+@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
+    """A job that fails in the worker is drawn again here: its own error if it fails here too, else its file."""
+    worker = FigureWorker.start()
+    worker.submit("v", [("test_files_note", {"path": tmp_path / "a", "fail_in": os.getpid()})])
+    assert worker.finish("here") == [tmp_path / "a"]
+    assert (tmp_path / "a").read_text() == f"here [] by {os.getpid()}"
+    worker.close()
+    worker = FigureWorker.start()
+    worker.submit("v", [("test_files_note", {"path": tmp_path / "b", "fail_in": -1})])
+    with pytest.raises(RuntimeError, match="cannot be drawn here"):
+        worker.finish("here")
+    worker.close()
+
+
+@pytest.mark.skipif(not files._can_fork() or not Path("/proc/self/task").exists(),
+                    reason="needs fork, a second CPU and /proc")
+def test_a_worker_sent_nothing_is_stopped_and_reaped(tmp_path):
+    """A run that fails before its figures leaves no worker behind, even one still loading."""
+    before = _children()
+    worker = FigureWorker.start(lambda: time.sleep(60))
+    assert worker.pid in _children()
+    t = time.perf_counter()
+    worker.close()
+    assert time.perf_counter() - t < 30  # stopped, not waited for to the end of its minute
+    assert _children() <= before
+
+
+def test_no_worker_when_switched_off(monkeypatch):
+    monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
+    assert FigureWorker.start() is None

@@ -1,0 +1,218 @@
+"""A run's files with its figures drawn by a :class:`~latency_model.results.files.FigureWorker` forked before the
+run: the picklable stand-in of a run that its figures draw from, and the run's files written with it.
+
+The worker loads matplotlib while the run computes (:func:`start_figure_worker`); after the run, this process
+sends it :func:`figure_view` of the result and writes the tables while the worker and its fork draw the
+figures (:func:`write_run`). The files are those of
+:meth:`RunResult.write <latency_model.results.run.RunResult.write>`, in the same order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from latency_model.drawing import draw
+from latency_model.plots.timeline import pick_frame
+from latency_model.progress import step
+from latency_model.results.files import FigureWorker
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameTag:
+    """The frame a block belongs to (what the timeline reads of a block's tag).
+
+    Attributes
+    ----------
+    frame : int
+        Frame index [-].
+    """
+
+    frame: int
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BlockView:
+    """What the timeline reads of one block on a link (:class:`~latency_model.components.links.Block`).
+
+    Attributes
+    ----------
+    talker, kind : str
+        Who sent it, what it is.
+    peer : str or None
+        The board it is to or from.
+    data : bytes
+        The bytes sent.
+    tag : FrameTag
+        The frame it belongs to.
+    first_start_s, last_end_s : float
+        Start of its first byte's start bit, end of its last byte's stop bit [s].
+    starts_s : ndarray
+        Start time of every byte [s] (:meth:`byte_starts_s`).
+    """
+
+    talker: str
+    kind: str
+    peer: str | None
+    data: bytes
+    tag: FrameTag
+    first_start_s: float
+    last_end_s: float
+    starts_s: np.ndarray
+
+    def byte_starts_s(self) -> np.ndarray:
+        """Start time of every byte [s]."""
+        return self.starts_s
+
+
+@dataclasses.dataclass(frozen=True)
+class LinkView:
+    """What the timeline reads of a link: its name, its byte timing, the blocks of the frame drawn.
+
+    Attributes
+    ----------
+    name : str
+    timing : LinkTiming
+        The link's resolved timing (``byte_s`` [s]).
+    log : tuple of BlockView
+        The blocks of the frame the timeline draws, in the order they were sent.
+    """
+
+    name: str
+    timing: object
+    log: tuple
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ModelView:
+    """What a run's figures read of its :class:`~latency_model.runner.Model`.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    inputs : object or None
+        The control inputs, ``lateral_cyclic`` and ``pitch_rate`` (``value(t_s)`` [rad], [rad/s]); None without
+        the flap model.
+    rotor_speed : object or None
+        ``omega(t_s)`` [rad/s] (None without the flap model).
+    slipring, databus : LinkView
+    """
+
+    scenario: object
+    inputs: object
+    rotor_speed: object
+    slipring: LinkView
+    databus: LinkView
+
+
+def _link_view(link, frame: int) -> LinkView:
+    log = tuple(BlockView(talker=tx.talker, kind=tx.kind, peer=tx.peer, data=bytes(tx.data),
+                          tag=FrameTag(int(tx.tag.frame)), first_start_s=tx.first_start_s, last_end_s=tx.last_end_s,
+                          starts_s=tx.byte_starts_s())
+                for tx in link.log if tx.tag is not None and tx.tag.frame == frame)
+    return LinkView(link.name, link.timing, log)
+
+
+def figure_view(result):
+    """A picklable copy of ``result`` for its figures: the tables, summary and delay report themselves, the
+    model replaced by a :class:`ModelView` (the scenario, inputs, rotor speed, and the blocks of the frame
+    the timeline draws, :func:`~latency_model.plots.timeline.pick_frame`).
+
+    Parameters
+    ----------
+    result : RunResult
+        A run with its model.
+
+    Returns
+    -------
+    RunResult
+        The same result with ``model`` a :class:`ModelView`; every figure of :func:`figure_jobs` draws the
+        same from it as from ``result``.
+    """
+    m = result.model
+    f = pick_frame(result)
+    model = ModelView(scenario=m.scenario, inputs=getattr(m, "inputs", None),
+                      rotor_speed=getattr(m, "rotor_speed", None), slipring=_link_view(m.slipring, f),
+                      databus=_link_view(m.databus, f))
+    return dataclasses.replace(result, model=model)
+
+
+def figure_jobs(result, out_dir) -> list[tuple[str, dict]]:
+    """The figures :meth:`RunResult.write <latency_model.results.run.RunResult.write>` draws, as
+    ``(kind, kwargs)`` jobs for :func:`latency_model.drawing.draw`, in the order of its files.
+
+    Parameters
+    ----------
+    result : RunResult
+    out_dir : Path
+        Where the figures go.
+
+    Returns
+    -------
+    list of (str, dict)
+        ``timeline_png``, then ``physics_pngs`` (physics runs), then ``delay_pngs`` (with a delay report);
+        none without a model.
+    """
+    out = Path(out_dir)
+    if result.model is None:
+        return []
+    jobs = [("timeline_png", {"path": out / "timeline.png"})]
+    if result.trace_table is not None and not result.trace_table.empty:
+        jobs.append(("physics_pngs", {"out_dir": out}))
+    if result.delay is not None:
+        jobs.append(("delay_pngs", {"out_dir": out}))
+    return jobs
+
+
+_JOB_FILES = {"timeline_png": "timeline.png", "physics_pngs": "history.png, correlation.png, transient.png",
+              "delay_pngs": "bode.png, plant.png"}
+
+
+def start_figure_worker() -> FigureWorker | None:
+    """Fork a :class:`~latency_model.results.files.FigureWorker` that loads what drawing PNG figures loads
+    (:func:`~latency_model.plots._figure.png_setup`); call it before the run whose figures it will draw.
+
+    Returns
+    -------
+    FigureWorker or None
+        None where no process is forked (one CPU, no ``fork``, ``LATENCY_MODEL_SERIAL_WRITE``).
+    """
+    return FigureWorker.start(lambda: draw("png_setup", None))
+
+
+def write_run(result, out_dir, *, worker: FigureWorker | None = None) -> list[Path]:
+    """Write a run's files into ``out_dir``, its figures drawn by ``worker`` while this process writes the tables.
+
+    Parameters
+    ----------
+    result : RunResult
+    out_dir : str or Path
+        The directory (created if missing).
+    worker : FigureWorker or None
+        From :func:`start_figure_worker`, before the run; None: :meth:`RunResult.write
+        <latency_model.results.run.RunResult.write>` itself. Used up (closed) either way.
+
+    Returns
+    -------
+    list of Path
+        Every file written, in the order :meth:`RunResult.write <latency_model.results.run.RunResult.write>`
+        gives.
+    """
+    out = Path(out_dir)
+    jobs = figure_jobs(result, out) if worker is not None else []
+    if not jobs:
+        if worker is not None:
+            worker.close()
+        return result.write(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        worker.submit(figure_view(result), jobs)
+        for kind, _ in jobs:
+            step(f"drawing {_JOB_FILES.get(kind, kind)}")
+        written = result.write(out, plots=False)
+        step("finishing the figures drawn beside")
+        return written + worker.finish(result)
+    finally:
+        worker.close()

@@ -1,0 +1,51 @@
+"""A run's files with its figures drawn by a worker forked before the run: the same files, in the same order."""
+
+import pickle
+
+import pytest
+
+import latency_model as lm
+from latency_model.plots.run_files import figure_jobs, figure_view, start_figure_worker, write_run
+from latency_model.results import files
+
+CHIRP = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 10.0, "duration_s": 3.0}
+
+
+@pytest.fixture(scope="module")
+def physics_run(paper_path):
+    return lm.run(paper_path, duration_s=3.0, overrides={"inputs.lateral_cyclic": CHIRP})
+
+
+@pytest.mark.slow
+def test_the_view_pickles_small_and_draws_every_figure_byte_for_byte(physics_run, tmp_path):
+    """Every figure drawn from the unpickled view is the file drawn from the run itself."""
+    view = pickle.loads(pickle.dumps(figure_view(physics_run)))
+    assert not hasattr(view.model, "env")  # the model's stand-in, not the model
+    jobs_view, jobs_run = figure_jobs(view, tmp_path / "view"), figure_jobs(physics_run, tmp_path / "run")
+    assert [k for k, _ in jobs_view] == ["timeline_png", "physics_pngs", "delay_pngs"]
+    for d in ("view", "run"):
+        (tmp_path / d).mkdir()
+    drawn = [files._run_jobs(view, jobs_view), files._run_jobs(physics_run, jobs_run)]
+    assert [p.rsplit("/", 1)[1] for p in drawn[0]] == [p.rsplit("/", 1)[1] for p in drawn[1]]
+    assert len(drawn[0]) == 6
+    for a, b in zip(*drawn):
+        assert open(a, "rb").read() == open(b, "rb").read(), a
+
+
+@pytest.mark.slow
+def test_write_run_with_a_worker_writes_what_write_writes(paper_path, physics_run, tmp_path):
+    """The worker's files and the tables, in :meth:`RunResult.write`'s order and with its bytes."""
+    worker = start_figure_worker() if files._can_fork() else None
+    with_worker = write_run(physics_run, tmp_path / "w", worker=worker)
+    plain = physics_run.write(tmp_path / "p")
+    assert [p.name for p in with_worker] == [p.name for p in plain]
+    for a, b in zip(with_worker, plain):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_write_run_without_a_worker_is_write(paper_path, tmp_path):
+    timing = lm.run(paper_path, duration_s=0.05, overrides={"flap.enabled": False})
+    assert [p.name for p in write_run(timing, tmp_path / "w")] == ["summary.json", "frames.csv", "frames.parquet",
+                                                                  "timeline.png"]
+    assert [p.name for p in timing.write(tmp_path / "p")] == ["summary.json", "frames.csv", "frames.parquet",
+                                                             "timeline.png"]
