@@ -6,12 +6,14 @@ directory replaces the target, so a symbolic link planted there is never followe
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
 import pickle
 import signal
 import sys
+import threading
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -203,6 +205,15 @@ def _run_jobs(view, jobs) -> list[str]:
     return paths
 
 
+def _write_all(fd: int, data: bytes) -> None:
+    """``data`` into the pipe ``fd``, then close it; a reader that left (a failed worker) ends it early."""
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+    except OSError:  # the worker is gone: its jobs are drawn by whoever waits for it
+        pass
+
+
 def _read_all(fd: int) -> bytes:
     """Everything from the pipe ``fd`` up to its end (the writer closed it), then closes it."""
     with os.fdopen(fd, "rb") as f:
@@ -236,7 +247,7 @@ class FigureWorker:
         self._send_fd: int | None = send_fd
         self._recv_fd: int | None = recv_fd
         self._jobs: list | None = None
-        self._result = None
+        self._sender: threading.Thread | None = None
 
     @classmethod
     def start(cls, prepare: Callable[[], object] | None = None) -> FigureWorker | None:
@@ -278,10 +289,12 @@ class FigureWorker:
         """The worker's side: load, read the pickled ``(view, jobs_here, jobs_beside)``, draw, send the paths."""
         if prepare is not None:
             prepare()
+        gc.freeze()  # what is loaded lives as long as the worker: no collection walks it again
         data = _read_all(recv_fd)
         if not data:  # closed without jobs: the computation failed or wrote no figures
             return 0
         view, here, beside = pickle.loads(data)
+        gc.freeze()
         sibling = None
         if beside:  # the second half on the other CPU, by a fork that inherits what is loaded and the view
             r, w = os.pipe()
@@ -324,10 +337,14 @@ class FigureWorker:
         k = (len(self._jobs) + 1) // 2 if split is None else split
         fd, self._send_fd = self._send_fd, None
         try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(pickle.dumps((view, self._jobs[:k], self._jobs[k:]), protocol=pickle.HIGHEST_PROTOCOL))
-        except (OSError, pickle.PicklingError, TypeError, AttributeError):  # the worker gave up: drawn here
-            pass
+            data = pickle.dumps((view, self._jobs[:k], self._jobs[k:]), protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, TypeError, AttributeError):  # not picklable: the jobs are drawn here
+            os.close(fd)
+            return
+        # Written from a thread: the worker reads only once it has loaded matplotlib, and a pipe holds 64 kB,
+        # so that this process writes its tables meanwhile instead of waiting.
+        self._sender = threading.Thread(target=_write_all, args=(fd, data), daemon=True)
+        self._sender.start()
 
     def finish(self, result) -> list[Path]:
         """Wait for the worker's paths; any job it did not draw is drawn here from ``result`` (the real one).
@@ -348,6 +365,7 @@ class FigureWorker:
             data = _read_all(fd)
             _, status = os.waitpid(self.pid, 0)
             self.pid = None
+            self._join_sender()
             if data and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
                 paths = json.loads(data)
         if paths is None:
@@ -367,3 +385,9 @@ class FigureWorker:
         if self.pid is not None:
             os.waitpid(self.pid, 0)
             self.pid = None
+        self._join_sender()
+
+    def _join_sender(self) -> None:
+        if self._sender is not None:
+            self._sender.join()
+            self._sender = None
