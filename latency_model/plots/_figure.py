@@ -9,6 +9,8 @@ notebook displays the returned Figure inline like any other value.
 
 from __future__ import annotations
 
+import functools
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -130,9 +132,79 @@ def write_png(fig: Figure, path, dpi: int = PNG_DPI) -> Path:
     if isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):
         fixed_layout(fig)
     p = Path(path)
-    with atomic_open(p, "wb") as f:  # never through a symlink planted at the path
+    with atomic_open(p, "wb") as f, _log_ticks_in_view(fig):  # never through a symlink planted at the path
         fig.savefig(f, dpi=dpi, format="png", pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return p
+
+
+#: A log axis's tick locations further out of its view than this fraction of its (logarithmic) range are
+#: dropped before drawing [-]: matplotlib draws none beyond 1e-10 of it, and a major tick within 1e-5 of a
+#: minor one hides the minor; this margin keeps every tick that decides what is drawn.
+_TICK_MARGIN = 1e-4
+
+
+@functools.cache
+def _in_view_locator():
+    """The locator class that keeps another's tick locations in (and just around) its axis's view."""
+    from matplotlib.ticker import Locator
+
+    class InView(Locator):
+        def __init__(self, inner):
+            self.inner = inner
+
+        def set_axis(self, axis):
+            self.axis = axis
+            self.inner.set_axis(axis)
+
+        def __call__(self):
+            locs = np.asarray(self.inner())
+            if locs.size == 0:
+                return locs
+            tr = self.axis.get_transform()
+            lo, hi = sorted(tr.transform(self.axis.get_view_interval()))
+            pad = (hi - lo) * _TICK_MARGIN
+            with np.errstate(invalid="ignore", divide="ignore"):
+                t = tr.transform(locs)
+            return locs[(t >= lo - pad) & (t <= hi + pad)]
+
+        def tick_values(self, vmin, vmax):
+            return self.inner.tick_values(vmin, vmax)
+
+        def nonsingular(self, v0, v1):
+            return self.inner.nonsingular(v0, v1)
+
+        def view_limits(self, vmin, vmax):
+            return self.inner.view_limits(vmin, vmax)
+
+    return InView
+
+
+@contextmanager
+def _log_ticks_in_view(fig: Figure):
+    """While drawing ``fig``, its log axes' locators return only the ticks in view.
+
+    A log axis's locator gives every tick of each decade it touches, one decade past each end; matplotlib
+    makes a tick (two lines, a grid line, two labels) for each and then draws only those in view: a third of
+    the ticks of the Bode figures, never seen. The labels of a log axis depend on its view, not on the
+    other ticks, so the figure is drawn the same. The locators are put back afterwards."""
+    in_view = _in_view_locator()
+    swapped = []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() != "log":
+                continue
+            for ticker in (axis.major, axis.minor):  # shared axes share their tickers: wrapped once
+                if not isinstance(ticker.locator, in_view):
+                    swapped.append((ticker, ticker.locator, ticker.locator.axis))
+                    loc = in_view(ticker.locator)
+                    loc.set_axis(axis)
+                    ticker.locator = loc
+    try:
+        yield
+    finally:
+        for ticker, loc, axis in reversed(swapped):
+            ticker.locator = loc
+            loc.axis = axis
 
 
 @drawer("png_setup")

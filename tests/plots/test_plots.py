@@ -344,3 +344,40 @@ def test_a_figure_with_a_colorbar_keeps_its_layout(tmp_path):
     write_png(fig, tmp_path / "f.png")
     assert isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
     _inside_and_apart(fig)
+
+
+def _bode_like(x_lo_hz: float, x_hi_hz: float):
+    """Two stacked log-frequency panels with both grids, the view well inside its end decades."""
+    from latency_model.plots._figure import new_figure
+
+    fig = new_figure(6.0, 5.0)
+    axs = fig.subplots(2, 1, sharex=True)
+    f = np.geomspace(x_lo_hz, x_hi_hz, 200)
+    axs[0].semilogx(f, 20 * np.log10(1 / np.abs(1 + 1j * f / 3.0)))
+    axs[1].semilogx(f, -np.degrees(np.arctan(f / 3.0)))
+    for ax in axs:
+        ax.grid(True, which="both", lw=0.3)
+    axs[1].set_xlim(x_lo_hz, x_hi_hz)
+    axs[1].set_xlabel("frequency [Hz]")
+    return fig
+
+
+@pytest.mark.parametrize("x_lim", [(0.27, 43.0), (0.1, 100.0), (1.7, 2.4)])
+def test_log_axes_are_written_with_only_their_ticks_in_view_and_the_same_pixels(tmp_path, x_lim):
+    """The picture of a log axis written with its ticks cut to the view is that of the whole tick set
+    (decade edges exactly at the limits, a view inside one decade), and its locators are put back."""
+    from matplotlib.ticker import LogLocator
+
+    from latency_model.plots._figure import fixed_layout, write_png
+
+    cut, whole = _bode_like(*x_lim), _bode_like(*x_lim)
+    write_png(cut, tmp_path / "cut.png")
+    fixed_layout(whole)
+    whole.savefig(tmp_path / "whole.png", dpi=110, format="png", pil_kwargs={"compress_level": 3})
+    assert (tmp_path / "cut.png").read_bytes() == (tmp_path / "whole.png").read_bytes()
+    made = [sum(len(a.majorTicks) + len(a.minorTicks) for a in (ax.xaxis,)) for ax in (cut.axes[0], whole.axes[0])]
+    assert made[0] <= made[1]
+    if x_lim == (0.27, 43.0):
+        assert made[0] < made[1]  # the decades' ticks outside 0.27-43 Hz were never made
+    for ax in cut.axes:
+        assert type(ax.xaxis.get_major_locator()) is LogLocator and ax.xaxis.get_major_locator().axis is not None
