@@ -224,8 +224,8 @@ class FigureWorker:
     """A child process forked *before* a long computation, which loads matplotlib meanwhile on the other CPU,
     then draws the figures of the computation's result when it is sent them (:meth:`submit`).
 
-    Loading matplotlib (its modules, fonts and parsers) takes longer than drawing a run's figures; loaded in
-    the process that computed the run, it comes after the computation and before the first figure. Forked
+    Loading matplotlib (its modules, fonts and parsers) takes about as long as drawing half a run's figures;
+    loaded in the process that computed the run, it comes after the computation and before the first figure. Forked
     before the run, the worker loads it while the run computes; the run's result, or a small picklable stand-in
     of it (what the figures read), is then pickled to it through a pipe (a few MB of NumPy columns, a few ms).
     The worker forks once more so that both CPUs draw, half the jobs each, while the process that computed the
@@ -311,11 +311,14 @@ class FigureWorker:
                     os._exit(code)
             os.close(w)
             sibling = (pid, r)
-        paths = _run_jobs(view, here)
+        try:
+            paths = _run_jobs(view, here)
+        finally:  # the fork's files finished (atomic) before the jobs are given back, whatever happened here
+            if sibling is not None:
+                pid, r = sibling
+                out = _read_all(r)
+                _, status = os.waitpid(pid, 0)
         if sibling is not None:
-            pid, r = sibling
-            out = _read_all(r)
-            _, status = os.waitpid(pid, 0)
             if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
                 return 1
             paths += json.loads(out)

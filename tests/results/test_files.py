@@ -120,6 +120,13 @@ def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
     assert worker.finish("here") == [tmp_path / "a"]
     assert (tmp_path / "a").read_text() == f"here [] by {os.getpid()}"
     worker.close()
+    worker = FigureWorker.start()  # the fork's half fails: every job drawn here again, in order
+    jobs = [("test_files_note", {"path": tmp_path / "c"}), ("test_files_note", {"path": tmp_path / "d",
+                                                                                "fail_in": os.getpid()})]
+    worker.submit("v", jobs, split=1)
+    assert worker.finish("here") == [tmp_path / "c", tmp_path / "d"]
+    assert {(tmp_path / n).read_text() for n in "cd"} == {f"here [] by {os.getpid()}"}
+    worker.close()
     worker = FigureWorker.start()
     worker.submit("v", [("test_files_note", {"path": tmp_path / "b", "fail_in": -1})])
     with pytest.raises(RuntimeError, match="cannot be drawn here"):
