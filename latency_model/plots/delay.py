@@ -10,6 +10,31 @@ from latency_model.plots._figure import write_png
 from latency_model.plots.bode import plant_figure, report_figure
 
 
+def _bode(result):
+    """The Bode figure of a run's delay report (see :func:`delay_figures`)."""
+    return report_figure(result.delay, title=f"{result.model.scenario.name}: estimate / true flap")
+
+
+def has_plant(result) -> bool:
+    """Whether a run's delay report holds identified plant responses (a ``"plant"`` figure)."""
+    plant = result.delay.plant
+    return plant is not None and not isinstance(plant, dict)  # a dict: {"error": ...}
+
+
+def _plant(result):
+    """The plant figure of a run's delay report, or None when it identified no plant (see :func:`delay_figures`)."""
+    if not has_plant(result):
+        return None
+    model = result.model
+    rev_hz = float(model.rotor_speed.omega(0.0)) / (2 * math.pi)
+    plant = result.delay.plant
+    zero = (plant.flap_to_accel or {}).get("analytic_zero_hz")
+    curves = {k: None if c is None else (c.identified, c.analytic_H)
+              for k, c in (("tpp", plant.tpp), ("accel", plant.accel))}
+    return plant_figure(tpp=curves["tpp"], accel=curves["accel"], rev_hz=rev_hz, accel_zero_hz=zero,
+                        title=f"{model.scenario.name}: plant responses from the chirp")
+
+
 def delay_figures(result) -> dict:
     """The Figures of a run's delay report: ``"bode"`` (estimate/true flap with the fitted
     delay, see :func:`bode_figure`) and, when the run identified the plant, ``"plant"``
@@ -24,18 +49,10 @@ def delay_figures(result) -> dict:
     -------
     dict of str to matplotlib.figure.Figure
     """
-    model = result.model
-    scn = model.scenario
-    rev_hz = float(model.rotor_speed.omega(0.0)) / (2 * math.pi)
-    rep = result.delay
-    figs = {"bode": report_figure(rep, title=f"{scn.name}: estimate / true flap")}
-    plant = rep.plant
-    if plant is not None and not isinstance(plant, dict):  # a dict: {"error": ...}
-        zero = (plant.flap_to_accel or {}).get("analytic_zero_hz")
-        curves = {k: None if c is None else (c.identified, c.analytic_H)
-                  for k, c in (("tpp", plant.tpp), ("accel", plant.accel))}
-        figs["plant"] = plant_figure(tpp=curves["tpp"], accel=curves["accel"], rev_hz=rev_hz,
-                                     accel_zero_hz=zero, title=f"{scn.name}: plant responses from the chirp")
+    figs = {"bode": _bode(result)}
+    plant = _plant(result)
+    if plant is not None:
+        figs["plant"] = plant
     return figs
 
 
@@ -50,7 +67,7 @@ def delay_pngs(result, out_dir) -> list[Path]:
 @drawer("bode")
 def bode_of_run(result):
     """The Bode plot of a run's estimate against the true flap with the fitted delay (see :func:`delay_figures`)."""
-    return delay_figures(result)["bode"]
+    return _bode(result)
 
 
 @drawer("plant")
@@ -62,7 +79,7 @@ def plant_of_run(result):
     ValueError
         When the run identified no plant response.
     """
-    figs = delay_figures(result)
-    if "plant" not in figs:
+    fig = _plant(result)
+    if fig is None:
         raise ValueError("kind = 'plant': this run identified no plant response")
-    return figs["plant"]
+    return fig

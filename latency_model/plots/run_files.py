@@ -14,7 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from latency_model.drawing import draw
+from latency_model.drawing import draw, drawer
+from latency_model.plots._figure import write_png
+from latency_model.plots.delay import has_plant
 from latency_model.plots.timeline import pick_frame
 from latency_model.progress import step
 from latency_model.results.files import FigureWorker
@@ -139,9 +141,22 @@ def figure_view(result):
     return dataclasses.replace(result, model=model)
 
 
+#: CPU time of each figure of a run, drawn and written [s]: the paper's rig on the project's 2-core machine
+#: (minimum of three, loaded); only their ratios matter, to share the figures between two processes.
+FIGURE_COST_S = {"timeline": 0.19, "history": 0.25, "correlation": 0.40, "transient": 0.12, "bode": 0.57,
+                 "plant": 0.82}
+
+
+@drawer("figure_png")
+def figure_png(result, *, kind: str, path) -> Path:
+    """Draw ``result``'s figure of ``kind`` (see :meth:`RunResult.plot <latency_model.results.run.RunResult.plot>`)
+    and write it to ``path`` (PNG); the path."""
+    return write_png(draw(kind, result), path)
+
+
 def figure_jobs(result, out_dir) -> list[tuple[str, dict]]:
     """The figures :meth:`RunResult.write <latency_model.results.run.RunResult.write>` draws, as
-    ``(kind, kwargs)`` jobs for :func:`latency_model.drawing.draw`, in the order of its files.
+    ``(kind, kwargs)`` jobs for :func:`latency_model.drawing.draw`, one a figure, in the order of its files.
 
     Parameters
     ----------
@@ -152,22 +167,41 @@ def figure_jobs(result, out_dir) -> list[tuple[str, dict]]:
     Returns
     -------
     list of (str, dict)
-        ``timeline_png``, then ``physics_pngs`` (physics runs), then ``delay_pngs`` (with a delay report);
-        none without a model.
+        ``figure_png`` jobs: the timeline, then history, correlation and transient (physics runs), then bode
+        and plant (with a delay report; plant when it identified the plant); none without a model.
     """
     out = Path(out_dir)
     if result.model is None:
         return []
-    jobs = [("timeline_png", {"path": out / "timeline.png"})]
+    kinds = ["timeline"]
     if result.trace_table is not None and not result.trace_table.empty:
-        jobs.append(("physics_pngs", {"out_dir": out}))
+        kinds += ["history", "correlation", "transient"]
     if result.delay is not None:
-        jobs.append(("delay_pngs", {"out_dir": out}))
-    return jobs
+        kinds += ["bode"] + (["plant"] if has_plant(result) else [])
+    return [("figure_png", {"kind": k, "path": out / f"{k}.png"}) for k in kinds]
 
 
-_JOB_FILES = {"timeline_png": "timeline.png", "physics_pngs": "history.png, correlation.png, transient.png",
-              "delay_pngs": "bode.png, plant.png"}
+def share(costs) -> list[int]:
+    """The indices of the jobs a second process draws so that two finish together: the costliest first, each
+    to the process with less to do (:data:`FIGURE_COST_S`).
+
+    Parameters
+    ----------
+    costs : sequence of float
+        Each job's cost [s].
+
+    Returns
+    -------
+    list of int
+        The second process's jobs, in order.
+    """
+    load, beside = [0.0, 0.0], []
+    for i in sorted(range(len(costs)), key=lambda i: -costs[i]):
+        k = int(load[1] < load[0])
+        load[k] += costs[i]
+        if k:
+            beside.append(i)
+    return sorted(beside)
 
 
 def start_figure_worker() -> FigureWorker | None:
@@ -208,9 +242,9 @@ def write_run(result, out_dir, *, worker: FigureWorker | None = None) -> list[Pa
         return result.write(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        worker.submit(figure_view(result), jobs)
-        for kind, _ in jobs:
-            step(f"drawing {_JOB_FILES.get(kind, kind)}")
+        worker.submit(figure_view(result), jobs,
+                      beside=share([FIGURE_COST_S.get(kw["kind"], 0.3) for _, kw in jobs]))
+        step(f"drawing {', '.join(kw['path'].name for _, kw in jobs)}")
         written = result.write(out, plots=False)
         step("finishing the figures drawn beside")
         return written + worker.finish(result)

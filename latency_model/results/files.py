@@ -195,13 +195,13 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
     return written
 
 
-def _run_jobs(view, jobs) -> list[str]:
+def _run_jobs(view, jobs) -> list[list[str]]:
     """Each ``(kind, kwargs)`` of ``jobs`` drawn by :func:`latency_model.drawing.draw` from ``view``: the paths
-    written, in order (a drawing function returns one path or a list)."""
-    paths: list[str] = []
+    each wrote, job by job (a drawing function returns one path or a list)."""
+    paths: list[list[str]] = []
     for kind, kwargs in jobs:
         got = drawing.draw(kind, view, **kwargs)
-        paths.extend(str(p) for p in (got if isinstance(got, (list, tuple)) else [got]))
+        paths.append([str(p) for p in (got if isinstance(got, (list, tuple)) else [got])])
     return paths
 
 
@@ -228,7 +228,7 @@ class FigureWorker:
     loaded in the process that computed the run, it comes after the computation and before the first figure. Forked
     before the run, the worker loads it while the run computes; the run's result, or a small picklable stand-in
     of it (what the figures read), is then pickled to it through a pipe (a few MB of NumPy columns, a few ms).
-    The worker forks once more so that both CPUs draw, half the jobs each, while the process that computed the
+    The worker forks once more so that both CPUs draw, part of the jobs each, while the process that computed the
     run writes its tables. Each job is ``(kind, kwargs)``, drawn by :func:`latency_model.drawing.draw`; the paths
     come back through a second pipe. Any failure of the worker (or a machine without ``fork`` or a second CPU:
     no worker) is replaced by drawing the jobs in the calling process (:meth:`finish`), so that an error is raised
@@ -286,33 +286,34 @@ class FigureWorker:
 
     @staticmethod
     def _serve(prepare, recv_fd: int, send_fd: int) -> int:
-        """The worker's side: load, read the pickled ``(view, jobs_here, jobs_beside)``, draw, send the paths."""
+        """The worker's side: load, read the pickled ``(view, jobs, beside)``, draw, send the paths."""
         if prepare is not None:
             prepare()
         gc.freeze()  # what is loaded lives as long as the worker: no collection walks it again
         data = _read_all(recv_fd)
         if not data:  # closed without jobs: the computation failed or wrote no figures
             return 0
-        view, here, beside = pickle.loads(data)
+        view, jobs, beside = pickle.loads(data)
         # A short-lived process: the figures' reference cycles are freed at its exit, not by collections
         # (3 % of the drawing, measured).
         gc.disable()
+        here = [i for i in range(len(jobs)) if i not in beside]
         sibling = None
-        if beside:  # the second half on the other CPU, by a fork that inherits what is loaded and the view
+        if beside:  # those jobs on the other CPU, by a fork that inherits what is loaded and the view
             r, w = os.pipe()
             pid = os.fork()
             if pid == 0:
                 code = 1
                 try:
                     os.close(r)
-                    os.write(w, json.dumps(_run_jobs(view, beside)).encode())
+                    os.write(w, json.dumps(_run_jobs(view, [jobs[i] for i in beside])).encode())
                     code = 0
                 finally:
                     os._exit(code)
             os.close(w)
             sibling = (pid, r)
         try:
-            paths = _run_jobs(view, here)
+            paths = dict(zip(here, _run_jobs(view, [jobs[i] for i in here])))
         finally:  # the fork's files finished (atomic) before the jobs are given back, whatever happened here
             if sibling is not None:
                 pid, r = sibling
@@ -321,12 +322,12 @@ class FigureWorker:
         if sibling is not None:
             if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
                 return 1
-            paths += json.loads(out)
-        os.write(send_fd, json.dumps(paths).encode())
+            paths.update(zip(beside, json.loads(out)))
+        os.write(send_fd, json.dumps([p for i in range(len(jobs)) for p in paths[i]]).encode())
         os.close(send_fd)
         return 0
 
-    def submit(self, view, jobs: list, *, split: int | None = None) -> None:
+    def submit(self, view, jobs: list, *, beside=None) -> None:
         """Send ``view`` and ``jobs`` (``(kind, kwargs)`` pairs) to the worker, which starts drawing.
 
         Parameters
@@ -335,14 +336,16 @@ class FigureWorker:
             What every job draws from; pickled (the worker has none of this process's later objects).
         jobs : list of (str, dict)
             Figure kinds and their keywords, in the order of the paths returned by :meth:`finish`.
-        split : int, optional
-            The worker draws ``jobs[:split]``, its fork ``jobs[split:]``; default half the jobs each.
+        beside : iterable of int, optional
+            The indices of the jobs the worker's fork draws, on the other CPU (the worker draws the others);
+            default the second half.
         """
         self._jobs = list(jobs)
-        k = (len(self._jobs) + 1) // 2 if split is None else split
+        n = len(self._jobs)
+        beside = range((n + 1) // 2, n) if beside is None else beside
         fd, self._send_fd = self._send_fd, None
         try:
-            data = pickle.dumps((view, self._jobs[:k], self._jobs[k:]), protocol=pickle.HIGHEST_PROTOCOL)
+            data = pickle.dumps((view, self._jobs, sorted(set(beside))), protocol=pickle.HIGHEST_PROTOCOL)
         except (pickle.PicklingError, TypeError, AttributeError):  # not picklable: the jobs are drawn here
             os.close(fd)
             return
@@ -374,7 +377,7 @@ class FigureWorker:
             if data and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
                 paths = json.loads(data)
         if paths is None:
-            paths = _run_jobs(result, self._jobs or [])
+            paths = [p for job in _run_jobs(result, self._jobs or []) for p in job]
         return [Path(p) for p in paths]
 
     def close(self) -> None:

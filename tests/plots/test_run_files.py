@@ -5,7 +5,7 @@ import pickle
 import pytest
 
 import latency_model as lm
-from latency_model.plots.run_files import figure_jobs, figure_view, start_figure_worker, write_run
+from latency_model.plots.run_files import FIGURE_COST_S, figure_jobs, figure_view, share, start_figure_worker, write_run
 from latency_model.results import files
 
 CHIRP = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 10.0, "duration_s": 3.0}
@@ -22,14 +22,24 @@ def test_the_view_pickles_small_and_draws_every_figure_byte_for_byte(physics_run
     view = pickle.loads(pickle.dumps(figure_view(physics_run)))
     assert not hasattr(view.model, "env")  # the model's stand-in, not the model
     jobs_view, jobs_run = figure_jobs(view, tmp_path / "view"), figure_jobs(physics_run, tmp_path / "run")
-    assert [k for k, _ in jobs_view] == ["timeline_png", "physics_pngs", "delay_pngs"]
+    assert [kw["kind"] for _, kw in jobs_view] == list(physics_run.PLOTS)
     for d in ("view", "run"):
         (tmp_path / d).mkdir()
-    drawn = [files._run_jobs(view, jobs_view), files._run_jobs(physics_run, jobs_run)]
-    assert [p.rsplit("/", 1)[1] for p in drawn[0]] == [p.rsplit("/", 1)[1] for p in drawn[1]]
-    assert len(drawn[0]) == 6
+    drawn = [[p for job in files._run_jobs(r, jobs) for p in job]
+             for r, jobs in ((view, jobs_view), (physics_run, jobs_run))]
+    assert [p.rsplit("/", 1)[1] for p in drawn[0]] == [f"{k}.png" for k in physics_run.PLOTS]
     for a, b in zip(*drawn):
         assert open(a, "rb").read() == open(b, "rb").read(), a
+
+
+def test_two_processes_share_the_figures_by_their_cost():
+    """The costliest first, each to the process with less to do: the two loads within the smallest job."""
+    kinds = list(FIGURE_COST_S)
+    beside = share([FIGURE_COST_S[k] for k in kinds])
+    loads = [sum(FIGURE_COST_S[k] for i, k in enumerate(kinds) if (i in beside) == side) for side in (False, True)]
+    assert abs(loads[0] - loads[1]) <= min(FIGURE_COST_S.values())
+    assert share([0.2]) == [] and share([0.2, 0.2]) == [1] and share([]) == []
+    assert share([0.1, 0.1, 0.8]) == [0, 1]  # the costly one alone
 
 
 @pytest.mark.slow

@@ -98,17 +98,18 @@ def _note(view, path, fail_in=None):
 
 
 @pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
-def test_worker_loads_first_then_draws_half_the_jobs_in_each_of_two_processes(tmp_path):
-    """Forked before the view exists, the worker draws it from the pickle; its fork takes the second half."""
+def test_worker_loads_first_then_draws_the_jobs_in_two_processes(tmp_path):
+    """Forked before the view exists, the worker draws it from the pickle; its fork the jobs it is given;
+    the paths in the jobs' order."""
     worker = FigureWorker.start(lambda: _LOADED.append("loaded"))
     view = {"drawn from": "the view"}
     paths = [tmp_path / n for n in "abc"]
-    worker.submit(view, [("test_files_note", {"path": p}) for p in paths], split=2)
+    worker.submit(view, [("test_files_note", {"path": p}) for p in paths], beside=[1])
     assert worker.finish(view) == paths
     worker.close()
     pids = [p.read_text().split(" by ")[1] for p in paths]
     assert all(p.read_text().startswith(f"{view} ['loaded'] by ") for p in paths)  # loaded before drawing
-    assert str(os.getpid()) not in pids and pids[0] == pids[1] != pids[2]
+    assert str(os.getpid()) not in pids and pids[0] == pids[2] != pids[1]
     assert _LOADED == []  # in the worker, not here
 
 
@@ -123,7 +124,7 @@ def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
     worker = FigureWorker.start()  # the fork's half fails: every job drawn here again, in order
     jobs = [("test_files_note", {"path": tmp_path / "c"}), ("test_files_note", {"path": tmp_path / "d",
                                                                                 "fail_in": os.getpid()})]
-    worker.submit("v", jobs, split=1)
+    worker.submit("v", jobs)  # the second half, the second job
     assert worker.finish("here") == [tmp_path / "c", tmp_path / "d"]
     assert {(tmp_path / n).read_text() for n in "cd"} == {f"here [] by {os.getpid()}"}
     worker.close()
