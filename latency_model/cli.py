@@ -23,6 +23,7 @@ import os
 import sys
 import time
 import warnings
+from concurrent.futures import wait
 from contextlib import contextmanager
 from dataclasses import asdict
 from importlib.util import find_spec
@@ -35,6 +36,7 @@ from latency_model.errors import ScenarioError
 from latency_model.fmu.export import fmu_spec
 from latency_model.fmu.spec import KINDS
 from latency_model.fmu.writer import write_fmu
+from latency_model.plots._figure import png_setup
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
 from latency_model.plots.frame_rate import frame_rate_png
@@ -47,7 +49,15 @@ from latency_model.scenario import apply_override, from_dict, load, read_mapping
 from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
-from latency_model.studies.faults import fault_table, format_fault_table, start_baseline, write_fault_table
+from latency_model.studies.faults import (
+    Drawer,
+    draw_beside,
+    fault_table,
+    format_fault_table,
+    portable,
+    start_baseline,
+    write_fault_table,
+)
 from latency_model.studies.frame_rate import check_applies, des_check, frame_rate_study, parse_rates
 from latency_model.studies.loop import loop_study
 from latency_model.studies.sweep.table import own_configuration
@@ -550,6 +560,16 @@ def _faults(args, overrides, out: _Out) -> int:
     costs.check_work(scn, force=args.force)
     out.stage("load")
     baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
+    drawer = Drawer(png_setup) if draw_beside() else None  # and the figures' loading too
+    try:
+        return _faults_after(args, scn, out, baseline, drawer)
+    finally:
+        if drawer is not None:
+            drawer.close()
+
+
+def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
+    """``faults`` once the baseline and the drawer are started: the faulted run, the tables and figures."""
     with _steps(out, "faults"):
         progress.step(f"the run with {len(scn.faults)} fault(s)"
                       + ("" if baseline is None else ", the baseline (no faults) beside it"))
@@ -588,8 +608,18 @@ def _faults(args, overrides, out: _Out) -> int:
                                           own_label="the baseline run (the scenario without its [[faults]])"))
         return written
 
-    def write():  # the figures in a forked child while this process writes the tables: the same files
-        return write_in_parallel([lambda: fault_pngs(result, args.out)], tables)
+    def write():  # the figures in another process while this one writes the tables: the same files
+        if drawer is None:
+            return write_in_parallel([lambda: fault_pngs(result, args.out)], tables)
+        figures = drawer.draw(fault_pngs, portable(result), args.out)
+        try:
+            written = tables()
+        finally:
+            wait([figures])  # (its files are whole before an error here is raised)
+        try:
+            return written + figures.result()
+        except Exception:  # noqa: BLE001 -- drawn again here, where an error is raised as it would be without it
+            return written + fault_pngs(result, args.out)
 
     with _steps(out, "faults"):
         progress.step("writing the fault table, summary and figures")

@@ -47,8 +47,10 @@ import numpy as np
 
 from latency_model.fileio import atomic_open, write_text
 from latency_model.physics.observer import STATUS
+from latency_model.progress import silence
 from latency_model.results import delay_row
-from latency_model.results.run import run
+from latency_model.results.files import _can_fork
+from latency_model.results.run import RunResult, run
 from latency_model.scenario import resolve
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
@@ -289,3 +291,90 @@ def start_baseline(scn) -> Future:
         return pool.submit(baseline_row, scn)
     finally:
         pool.shutdown(wait=False)
+
+
+@dataclass(frozen=True)
+class ScenarioOf:
+    """What the fault figures read of a run's :class:`~latency_model.runner.Model`: its scenario.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The run's scenario (its ``[[faults]]``, duration and name).
+    """
+
+    scenario: object
+
+
+def portable(result) -> RunResult:
+    """The run as its figures read it, without its :class:`~latency_model.runner.Model` (which
+    is not pickled): the frames and traces (the same arrays), the summary and the scenario.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished run.
+
+    Returns
+    -------
+    RunResult
+        Its ``frame_table``, ``trace_table`` and ``summary``; ``model`` a :class:`ScenarioOf`;
+        no delay report.
+    """
+    return RunResult(frame_table=result.frame_table, summary=result.summary, model=ScenarioOf(result.model.scenario),
+                     trace_table=result.trace_table)
+
+
+def draw_beside() -> bool:
+    """Whether the figures can be drawn in another process (:class:`Drawer`): ``os.fork``, a
+    second CPU, and not switched off by ``LATENCY_MODEL_SERIAL_WRITE`` (as for
+    :func:`latency_model.results.files.write_in_parallel`)."""
+    return _can_fork()
+
+
+def _prepare_drawing(prepare) -> None:
+    """A drawer's start: what its job loads (``prepare``), and pandas (the figures read a run's
+    frames and traces as DataFrames)."""
+    prepare()
+    import pandas  # noqa: F401  (loaded now, beside the run, not when the job comes)
+
+
+class Drawer:
+    """A process forked now that loads what drawing needs while this process runs, then draws
+    what it is given: the loading (matplotlib, its fonts, pandas: over a second of CPU) goes
+    on beside the run, on a second core, not after it.
+
+    Parameters
+    ----------
+    prepare : callable
+        Zero-argument, run in the new process at once (the figures' set-up,
+        :func:`latency_model.plots._figure.png_setup`); pandas is loaded after it.
+    """
+
+    def __init__(self, prepare):
+        self._pool = ProcessPoolExecutor(max_workers=1, initializer=silence)
+        self._pool.submit(_prepare_drawing, prepare)
+
+    def draw(self, fn, *args) -> Future:
+        """``fn(*args)`` in the process (after its loading); the arguments are pickled to it.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (pickled by name): writes files, returns their paths.
+        *args
+            Its arguments (a run as :func:`portable` makes it).
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Its ``result()`` is ``fn``'s; the process ends after it.
+        """
+        try:
+            return self._pool.submit(fn, *args)
+        finally:
+            self._pool.shutdown(wait=False)
+
+    def close(self) -> None:
+        """End the process without a job (after its loading)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)

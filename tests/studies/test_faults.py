@@ -135,3 +135,39 @@ def test_the_baseline_in_its_own_process_is_the_baseline_here():
     here = baseline_row(scn)
     there = fut.result(timeout=300)
     assert there["run"] == "baseline" and json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)
+
+
+def test_the_figures_drawn_in_the_drawer_are_the_figures_drawn_here(tmp_path):
+    """The drawer gets the run pickled without its Model (:func:`portable`), loads matplotlib
+    while the run goes on, and draws the same PNG files, byte for byte."""
+    from latency_model.plots._figure import png_setup
+    from latency_model.plots.faults import fault_pngs
+    from latency_model.results.run import run
+    from latency_model.scenario import resolve
+    from latency_model.studies.faults import Drawer, portable
+
+    scn = resolve(ROOT / "scenarios" / "faults_dead_outboard.toml", {"faults.0.start_s": 0.3}, 0.6)
+    for d in ("there", "here"):
+        (tmp_path / d).mkdir()
+    drawer = Drawer(png_setup)
+    result = run(scn)
+    there = drawer.draw(fault_pngs, portable(result), tmp_path / "there").result(timeout=300)
+    drawer.close()
+    here = fault_pngs(result, tmp_path / "here")
+    assert [p.name for p in there] == [p.name for p in here] == ["faults.png", "fault_0.png"]
+    for a, b in zip(there, here):
+        assert a.parent == tmp_path / "there" and a.read_bytes() == b.read_bytes(), a.name
+
+
+@pytest.mark.slow
+def test_faults_with_serial_writes_writes_the_same_files(tmp_path, monkeypatch):
+    """Without a second process (``LATENCY_MODEL_SERIAL_WRITE``) the files are the same."""
+    scn = ROOT / "scenarios" / "faults_dead_outboard.toml"
+    a, _, _ = _faults(tmp_path / "a", scn, "--no-baseline")
+    monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
+    b, _, _ = _faults(tmp_path / "b", scn, "--no-baseline")
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir()) and "fault_0.png" in names
+    for name in names:
+        if name != "delay_table.mat":  # (its header has the time it was written)
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
