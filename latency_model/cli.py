@@ -56,6 +56,7 @@ from latency_model.studies.faults import (
     format_fault_table,
     portable,
     start_baseline,
+    write_delay_tables,
     write_fault_table,
 )
 from latency_model.studies.frame_rate import check_applies, des_check, frame_rate_study, parse_rates
@@ -610,28 +611,29 @@ def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
                                                     if tau is not None else f"no fit ({r.get('error', '')})"))
         out.result("\n".join(lines))
     def tables():
-        import pandas as pd  # (here, while the figures are drawn beside: not before the runs)
-
         written = write_fault_table(rows, args.out)
         written.append(write_json(result.summary.as_dict(), args.out / "summary.json"))
-
-        # The model a control law is designed with is the healthy system's: the baseline run.
-        written.extend(sweep.write_tables(pd.DataFrame(table_rows), args.out, own={"run": "baseline"},
-                                          own_label="the baseline run (the scenario without its [[faults]])"))
         return written
 
-    def write():  # the figures in another process while this one writes the tables: the same files
-        if drawer is None:
-            return write_in_parallel([lambda: fault_pngs(result, args.out)], tables)
-        figures = drawer.draw(fault_pngs, portable(result), args.out)
+    def write():
+        if drawer is None:  # the figures in a forked child while this process writes the tables: the same files
+            return write_in_parallel([lambda: fault_pngs(result, args.out)],
+                                     lambda: tables() + write_delay_tables(table_rows, args.out))
+        # The figures and the delay tables in the drawer (matplotlib and pandas loaded there beside the run),
+        # the fault table and the summary here: the same files.
+        jobs = [(drawer.draw(fault_pngs, portable(result), args.out), fault_pngs, (result, args.out)),
+                (drawer.draw(write_delay_tables, table_rows, args.out), write_delay_tables, (table_rows, args.out))]
         try:
             written = tables()
         finally:
-            wait([figures])  # (its files are whole before an error here is raised)
-        try:
-            return written + figures.result()
-        except Exception:  # noqa: BLE001 -- drawn again here, where an error is raised as it would be without it
-            return written + fault_pngs(result, args.out)
+            wait([fut for fut, _, _ in jobs])  # (their files are whole before an error here is raised)
+        drawn = []
+        for fut, fn, fn_args in jobs:
+            try:
+                drawn.append(fut.result())
+            except Exception:  # noqa: BLE001 -- done again here, where an error is raised as it would be without it
+                drawn.append(fn(*fn_args))
+        return written + drawn[1] + drawn[0]
 
     with _steps(out, "faults"):
         progress.step("writing the fault table, summary and figures")

@@ -48,10 +48,12 @@ import numpy as np
 from latency_model.fileio import atomic_open, write_text
 from latency_model.physics.observer import STATUS
 from latency_model.progress import silence
+from latency_model.records import column
 from latency_model.results import delay_row
 from latency_model.results.files import _can_fork
 from latency_model.results.run import RunResult, run
 from latency_model.scenario import resolve
+from latency_model.studies.sweep.table import write_tables
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
 VALID = 0
@@ -108,6 +110,11 @@ def _peak(err: np.ndarray, sel: np.ndarray) -> float | None:
     return float(v.max()) if v.size else None
 
 
+def _floats(table, name: str) -> np.ndarray:
+    """Column ``name`` as float64 (as ``DataFrame[name].to_numpy(dtype=float)`` gives it)."""
+    return np.asarray(column(table, name), dtype=float)
+
+
 def fault_table(result) -> list[FaultRow]:
     """The fault table of a finished run with physics (see the module docstring).
 
@@ -125,23 +132,23 @@ def fault_table(result) -> list[FaultRow]:
     faults = list(getattr(scn, "faults", None) or [])
     if not faults:
         return []
-    tr = result.traces
+    tr = result.trace_table  # (the NumPy columns: the table needs no pandas)
     if tr is None or tr.empty:
         raise ValueError("the fault table needs the flap model and the observer (flap.enabled = true)")
     names = tuple(STATUS)
-    t_est = tr["estimate_s"].to_numpy(dtype=float)
-    status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
-    err = np.abs(tr["beta_hat_rad"].to_numpy(dtype=float) - tr["beta_true_rad"].to_numpy(dtype=float))
+    t_est = _floats(tr, "estimate_s")
+    status = column(tr, "status") if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
+    err = np.abs(_floats(tr, "beta_hat_rad") - _floats(tr, "beta_true_rad"))
     start_up = (result.summary.physics.startup or {}).get("metrics_from_s")
     if start_up is not None:
         # The run's own start-up transient is no fault's doing (and is not flagged).
-        early = tr["t_sample_s"].to_numpy(dtype=float) < float(start_up)
+        early = _floats(tr, "t_sample_s") < float(start_up)
         t_est = np.where(early, -np.inf, t_est)
-    truth = tr["beta_true_rad"].to_numpy(dtype=float)
-    fr = result.frames
-    trig = fr["trigger_s"].to_numpy(dtype=float)
-    host = fr["host_status"].to_numpy() if "host_status" in fr.columns else np.full(len(fr), HOST_COMPLETE)
-    skipped = fr["skipped"].to_numpy().astype(bool) if "skipped" in fr.columns else np.zeros(len(fr), bool)
+    truth = _floats(tr, "beta_true_rad")
+    fr = result.frame_table
+    trig = _floats(fr, "trigger_s")
+    host = column(fr, "host_status") if "host_status" in fr.columns else np.full(len(fr), HOST_COMPLETE)
+    skipped = column(fr, "skipped").astype(bool) if "skipped" in fr.columns else np.zeros(len(fr), bool)
     lost = skipped | (host != HOST_COMPLETE)
     rev_s = 60.0 / scn.rotor.rpm if scn.rotor.rpm > 0 else 0.2
     t_run = float(scn.duration_s)
@@ -255,6 +262,33 @@ def write_fault_table(rows: list[FaultRow], out_dir) -> list:
     return [p, md]
 
 
+#: Whose model the delay table of ``faults`` prefers: the healthy system's (the baseline run).
+BASELINE_OWN = {"run": "baseline"}
+BASELINE_LABEL = "the baseline run (the scenario without its [[faults]])"
+
+
+def write_delay_tables(rows: list[dict], out_dir) -> list[Path]:
+    """The delay table of the fault study's runs (:func:`latency_model.studies.sweep.table.write_tables`
+    of their rows, the baseline's model preferred: a control law is designed with the healthy
+    system's).
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`latency_model.results.delay_row` of each run, with its ``run`` ("baseline", "faulted").
+    out_dir : str or path-like
+        The study's directory.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Every file written, in order.
+    """
+    import pandas as pd
+
+    return write_tables(pd.DataFrame(rows), out_dir, own=BASELINE_OWN, own_label=BASELINE_LABEL)
+
+
 def baseline_row(scn) -> dict:
     """The delay table's row of ``scn`` without its ``[[faults]]`` (the healthy run).
 
@@ -356,7 +390,8 @@ class Drawer:
         self._pool.submit(_prepare_drawing, prepare)
 
     def draw(self, fn, *args) -> Future:
-        """``fn(*args)`` in the process (after its loading); the arguments are pickled to it.
+        """``fn(*args)`` in the process (after its loading and the jobs given before); the
+        arguments are pickled to it.
 
         Parameters
         ----------
@@ -368,13 +403,10 @@ class Drawer:
         Returns
         -------
         concurrent.futures.Future
-            Its ``result()`` is ``fn``'s; the process ends after it.
+            Its ``result()`` is ``fn``'s.
         """
-        try:
-            return self._pool.submit(fn, *args)
-        finally:
-            self._pool.shutdown(wait=False)
+        return self._pool.submit(fn, *args)
 
     def close(self) -> None:
-        """End the process without a job (after its loading)."""
+        """End the process once its jobs are done (a job not started is dropped)."""
         self._pool.shutdown(wait=False, cancel_futures=True)

@@ -137,6 +137,7 @@ def test_the_baseline_in_its_own_process_is_the_baseline_here():
     assert there["run"] == "baseline" and json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)
 
 
+@pytest.mark.slow
 def test_the_figures_drawn_in_the_drawer_are_the_figures_drawn_here(tmp_path):
     """The drawer gets the run pickled without its Model (:func:`portable`), loads matplotlib
     while the run goes on, and draws the same PNG files, byte for byte."""
@@ -161,13 +162,16 @@ def test_the_figures_drawn_in_the_drawer_are_the_figures_drawn_here(tmp_path):
 
 @pytest.mark.slow
 def test_faults_with_serial_writes_writes_the_same_files(tmp_path, monkeypatch):
-    """Without a second process (``LATENCY_MODEL_SERIAL_WRITE``) the files are the same."""
+    """Without a second process (``LATENCY_MODEL_SERIAL_WRITE``: no drawer, the tables written here)
+    the files are the same, and so is the list of them."""
     scn = ROOT / "scenarios" / "faults_dead_outboard.toml"
     a, _, _ = _faults(tmp_path / "a", scn, "--no-baseline")
     monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
     b, _, _ = _faults(tmp_path / "b", scn, "--no-baseline")
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir()) and "fault_0.png" in names
+    assert "delay_table.csv" in names and "summary.json" in names
     for name in names:
         if name != "delay_table.mat":  # (its header has the time it was written)
             assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert (a / "delay_table.mat").read_bytes()[116:] == (b / "delay_table.mat").read_bytes()[116:]
