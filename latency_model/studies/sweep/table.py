@@ -24,7 +24,6 @@ from latency_model.delay.report import Recommendation
 from latency_model.results import ROW_KEYS, clean_json
 from latency_model.scenario import from_dict
 from latency_model.studies.sweep.engine import execute, make_points, progress_bar
-from latency_model.studies.sweep.matfile import write_table_mat
 from latency_model.studies.sweep.points import grid
 
 
@@ -72,7 +71,7 @@ def sweep(base: dict, vary: dict[str, list], *, scheduler: str | None = None, wo
 
 
 def write_tables(df: pd.DataFrame, out_dir, *, own: dict | None = None, own_label: str | None = None) -> list[Path]:
-    """Write ``delay_table.csv``, ``.md``, ``.json`` and ``.mat`` (MATLAB, as scipy.io.savemat writes it),
+    """Write ``delay_table.csv``, ``.md``, ``.json`` and ``.mat`` (MATLAB, via scipy.io),
     each through :func:`latency_model.fileio.atomic_open`, and the equivalent models
     (:func:`write_table_exports`, which ``own`` and ``own_label`` are passed to).
 
@@ -82,6 +81,8 @@ def write_tables(df: pd.DataFrame, out_dir, *, own: dict | None = None, own_labe
         Every file written, in order.
     """
     import pandas as pd
+    from scipy.io import savemat
+
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -100,7 +101,7 @@ def write_tables(df: pd.DataFrame, out_dir, *, own: dict | None = None, own_labe
             mat[name] = np.array([("" if v is None or v is pd.NA or (isinstance(v, float) and v != v)
                                    else str(v)) for v in col], dtype=object)
     with fileio.atomic_open(paths[3], "wb") as f:
-        write_table_mat(f, "delay_table", mat, list(df.columns))  # scipy.io.savemat's bytes, without SciPy
+        savemat(f, {"delay_table": mat, "columns": list(df.columns)})
     return paths + write_table_exports(df, out, own=own, own_label=own_label)
 
 
