@@ -23,6 +23,7 @@ import os
 import sys
 import time
 import warnings
+from concurrent.futures import wait
 from contextlib import contextmanager
 from dataclasses import asdict
 from importlib.util import find_spec
@@ -35,6 +36,7 @@ from latency_model.errors import ScenarioError
 from latency_model.fmu.export import fmu_spec
 from latency_model.fmu.spec import KINDS
 from latency_model.fmu.writer import write_fmu
+from latency_model.plots._figure import png_setup
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
 from latency_model.plots.frame_rate import frame_rate_png
@@ -48,7 +50,16 @@ from latency_model.scenario import apply_override, from_dict, load, read_mapping
 from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
-from latency_model.studies.faults import fault_table, format_fault_table, start_baseline, write_fault_table
+from latency_model.studies.faults import (
+    Drawer,
+    draw_beside,
+    fault_table,
+    format_fault_table,
+    portable,
+    start_baseline,
+    write_delay_tables,
+    write_fault_table,
+)
 from latency_model.studies.frame_rate import check_applies, des_check, frame_rate_study, parse_rates
 from latency_model.studies.loop import loop_study
 from latency_model.studies.sweep.table import own_configuration
@@ -427,6 +438,18 @@ def _sweep(args, overrides, out: _Out) -> int:
     spec = sweep.load_sweep(args.sweep_file)
     base, points = sweep.prepare(spec, sets=overrides, vary=arguments.parse_vary(args.vary), duration_s=args.duration,
                                  force=args.force)
+    # The workers forked now: their start goes on beside the validation (no point runs before it is done).
+    pool = sweep.start_pool(base, n_points=len(points), limits=spec["limits"], scheduler=args.scheduler,
+                            workers=args.workers)
+    try:
+        return _sweep_points(args, out, spec, base, points, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel=True)  # (already shut down when the points ran)
+
+
+def _sweep_points(args, out: _Out, spec: dict, base: dict, points, pool) -> int:
+    """``sweep`` once its points are made and its pool started: validate, run, write."""
     sweep.validate(base, points, force=args.force, progress=not out.quiet and sys.stderr.isatty())
     out.stage("load")
     meta = {"sweep_file": str(args.sweep_file), "seeds": spec["seeds"], "seed": spec["seed"],
@@ -436,7 +459,7 @@ def _sweep(args, overrides, out: _Out) -> int:
     def write():
         df, new, paths = sweep.run_sweep(base, points, args.out, limits=spec["limits"], scheduler=args.scheduler,
                                          workers=args.workers, progress=not out.quiet and sys.stderr.isatty(),
-                                         max_points=args.max_points, meta=meta,
+                                         max_points=args.max_points, meta=meta, pool=pool,
                                          warn=lambda text: print(f"latency-model: warning: {fileio.shown(text)}",
                                                                  file=sys.stderr))
         box.update(df=df, new=new)
@@ -562,6 +585,16 @@ def _faults(args, overrides, out: _Out) -> int:
     costs.check_work(scn, force=args.force)
     out.stage("load")
     baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
+    drawer = Drawer(png_setup) if draw_beside() else None  # and the figures' loading too
+    try:
+        return _faults_after(args, scn, out, baseline, drawer)
+    finally:
+        if drawer is not None:
+            drawer.close()
+
+
+def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
+    """``faults`` once the baseline and the drawer are started: the faulted run, the tables and figures."""
     with _steps(out, "faults"):
         progress.step(f"the run with {len(scn.faults)} fault(s)"
                       + ("" if baseline is None else ", the baseline (no faults) beside it"))
@@ -590,18 +623,29 @@ def _faults(args, overrides, out: _Out) -> int:
                                                     if tau is not None else f"no fit ({r.get('error', '')})"))
         out.result("\n".join(lines))
     def tables():
-        import pandas as pd  # (here, while the figures are drawn beside: not before the runs)
-
         written = write_fault_table(rows, args.out)
         written.append(write_json(result.summary.as_dict(), args.out / "summary.json"))
-
-        # The model a control law is designed with is the healthy system's: the baseline run.
-        written.extend(sweep.write_tables(pd.DataFrame(table_rows), args.out, own={"run": "baseline"},
-                                          own_label="the baseline run (the scenario without its [[faults]])"))
         return written
 
-    def write():  # the figures in a forked child while this process writes the tables: the same files
-        return write_in_parallel([lambda: fault_pngs(result, args.out)], tables)
+    def write():
+        if drawer is None:  # the figures in a forked child while this process writes the tables: the same files
+            return write_in_parallel([lambda: fault_pngs(result, args.out)],
+                                     lambda: tables() + write_delay_tables(table_rows, args.out))
+        # The figures and the delay tables in the drawer (matplotlib and pandas loaded there beside the run),
+        # the fault table and the summary here: the same files.
+        jobs = [(drawer.draw(fault_pngs, portable(result), args.out), fault_pngs, (result, args.out)),
+                (drawer.draw(write_delay_tables, table_rows, args.out), write_delay_tables, (table_rows, args.out))]
+        try:
+            written = tables()
+        finally:
+            wait([fut for fut, _, _ in jobs])  # (their files are whole before an error here is raised)
+        drawn = []
+        for fut, fn, fn_args in jobs:
+            try:
+                drawn.append(fut.result())
+            except Exception:  # noqa: BLE001 -- done again here, where an error is raised as it would be without it
+                drawn.append(fn(*fn_args))
+        return written + drawn[1] + drawn[0]
 
     with _steps(out, "faults"):
         progress.step("writing the fault table, summary and figures")

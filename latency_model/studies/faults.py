@@ -47,9 +47,13 @@ import numpy as np
 
 from latency_model.fileio import atomic_open, write_text
 from latency_model.physics.observer import STATUS
+from latency_model.progress import silence
+from latency_model.records import column
 from latency_model.results import delay_row
-from latency_model.results.run import run
+from latency_model.results.files import _can_fork
+from latency_model.results.run import RunResult, run
 from latency_model.scenario import resolve
+from latency_model.studies.sweep.table import write_tables
 
 #: Codes of the estimate status (``latency_model.physics.observer.STATUS`` gives the names).
 VALID = 0
@@ -106,6 +110,11 @@ def _peak(err: np.ndarray, sel: np.ndarray) -> float | None:
     return float(v.max()) if v.size else None
 
 
+def _floats(table, name: str) -> np.ndarray:
+    """Column ``name`` as float64 (as ``DataFrame[name].to_numpy(dtype=float)`` gives it)."""
+    return np.asarray(column(table, name), dtype=float)
+
+
 def fault_table(result) -> list[FaultRow]:
     """The fault table of a finished run with physics (see the module docstring).
 
@@ -123,23 +132,23 @@ def fault_table(result) -> list[FaultRow]:
     faults = list(getattr(scn, "faults", None) or [])
     if not faults:
         return []
-    tr = result.traces
+    tr = result.trace_table  # (the NumPy columns: the table needs no pandas)
     if tr is None or tr.empty:
         raise ValueError("the fault table needs the flap model and the observer (flap.enabled = true)")
     names = tuple(STATUS)
-    t_est = tr["estimate_s"].to_numpy(dtype=float)
-    status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
-    err = np.abs(tr["beta_hat_rad"].to_numpy(dtype=float) - tr["beta_true_rad"].to_numpy(dtype=float))
+    t_est = _floats(tr, "estimate_s")
+    status = column(tr, "status") if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
+    err = np.abs(_floats(tr, "beta_hat_rad") - _floats(tr, "beta_true_rad"))
     start_up = (result.summary.physics.startup or {}).get("metrics_from_s")
     if start_up is not None:
         # The run's own start-up transient is no fault's doing (and is not flagged).
-        early = tr["t_sample_s"].to_numpy(dtype=float) < float(start_up)
+        early = _floats(tr, "t_sample_s") < float(start_up)
         t_est = np.where(early, -np.inf, t_est)
-    truth = tr["beta_true_rad"].to_numpy(dtype=float)
-    fr = result.frames
-    trig = fr["trigger_s"].to_numpy(dtype=float)
-    host = fr["host_status"].to_numpy() if "host_status" in fr.columns else np.full(len(fr), HOST_COMPLETE)
-    skipped = fr["skipped"].to_numpy().astype(bool) if "skipped" in fr.columns else np.zeros(len(fr), bool)
+    truth = _floats(tr, "beta_true_rad")
+    fr = result.frame_table
+    trig = _floats(fr, "trigger_s")
+    host = column(fr, "host_status") if "host_status" in fr.columns else np.full(len(fr), HOST_COMPLETE)
+    skipped = column(fr, "skipped").astype(bool) if "skipped" in fr.columns else np.zeros(len(fr), bool)
     lost = skipped | (host != HOST_COMPLETE)
     rev_s = 60.0 / scn.rotor.rpm if scn.rotor.rpm > 0 else 0.2
     t_run = float(scn.duration_s)
@@ -253,6 +262,33 @@ def write_fault_table(rows: list[FaultRow], out_dir) -> list:
     return [p, md]
 
 
+#: Whose model the delay table of ``faults`` prefers: the healthy system's (the baseline run).
+BASELINE_OWN = {"run": "baseline"}
+BASELINE_LABEL = "the baseline run (the scenario without its [[faults]])"
+
+
+def write_delay_tables(rows: list[dict], out_dir) -> list[Path]:
+    """The delay table of the fault study's runs (:func:`latency_model.studies.sweep.table.write_tables`
+    of their rows, the baseline's model preferred: a control law is designed with the healthy
+    system's).
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`latency_model.results.delay_row` of each run, with its ``run`` ("baseline", "faulted").
+    out_dir : str or path-like
+        The study's directory.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Every file written, in order.
+    """
+    import pandas as pd
+
+    return write_tables(pd.DataFrame(rows), out_dir, own=BASELINE_OWN, own_label=BASELINE_LABEL)
+
+
 def baseline_row(scn) -> dict:
     """The delay table's row of ``scn`` without its ``[[faults]]`` (the healthy run).
 
@@ -289,3 +325,88 @@ def start_baseline(scn) -> Future:
         return pool.submit(baseline_row, scn)
     finally:
         pool.shutdown(wait=False)
+
+
+@dataclass(frozen=True)
+class ScenarioOf:
+    """What the fault figures read of a run's :class:`~latency_model.runner.Model`: its scenario.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The run's scenario (its ``[[faults]]``, duration and name).
+    """
+
+    scenario: object
+
+
+def portable(result) -> RunResult:
+    """The run as its figures read it, without its :class:`~latency_model.runner.Model` (which
+    is not pickled): the frames and traces (the same arrays), the summary and the scenario.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished run.
+
+    Returns
+    -------
+    RunResult
+        Its ``frame_table``, ``trace_table`` and ``summary``; ``model`` a :class:`ScenarioOf`;
+        no delay report.
+    """
+    return RunResult(frame_table=result.frame_table, summary=result.summary, model=ScenarioOf(result.model.scenario),
+                     trace_table=result.trace_table)
+
+
+def draw_beside() -> bool:
+    """Whether the figures can be drawn in another process (:class:`Drawer`): ``os.fork``, a
+    second CPU, and not switched off by ``LATENCY_MODEL_SERIAL_WRITE`` (as for
+    :func:`latency_model.results.files.write_in_parallel`)."""
+    return _can_fork()
+
+
+def _prepare_drawing(prepare) -> None:
+    """A drawer's start: what its job loads (``prepare``), and pandas (the figures read a run's
+    frames and traces as DataFrames)."""
+    prepare()
+    import pandas  # noqa: F401  (loaded now, beside the run, not when the job comes)
+
+
+class Drawer:
+    """A process forked now that loads what drawing needs while this process runs, then draws
+    what it is given: the loading (matplotlib, its fonts, pandas: over a second of CPU) goes
+    on beside the run, on a second core, not after it.
+
+    Parameters
+    ----------
+    prepare : callable
+        Zero-argument, run in the new process at once (the figures' set-up,
+        :func:`latency_model.plots._figure.png_setup`); pandas is loaded after it.
+    """
+
+    def __init__(self, prepare):
+        self._pool = ProcessPoolExecutor(max_workers=1, initializer=silence)
+        self._pool.submit(_prepare_drawing, prepare)
+
+    def draw(self, fn, *args) -> Future:
+        """``fn(*args)`` in the process (after its loading and the jobs given before); the
+        arguments are pickled to it.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (pickled by name): writes files, returns their paths.
+        *args
+            Its arguments (a run as :func:`portable` makes it).
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Its ``result()`` is ``fn``'s.
+        """
+        return self._pool.submit(fn, *args)
+
+    def close(self) -> None:
+        """End the process once its jobs are done (a job not started is dropped)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
