@@ -20,7 +20,7 @@ import numpy as np
 from latency_model.control.linear import Mode, closed_loop_response, root_locus
 from latency_model.plots._figure import new_figure, png_setup, write_png
 from latency_model.progress import silence
-from latency_model.results.files import _can_fork, write_in_parallel
+from latency_model.results.files import can_fork, write_in_parallel
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
@@ -306,7 +306,7 @@ class LoopPngsBeside:
     def __init__(self, out_dir):
         self.out_dir = Path(out_dir)
         self._pid = None
-        if not _can_fork():
+        if not can_fork():
             return
         sys.stdout.flush()
         sys.stderr.flush()

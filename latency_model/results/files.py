@@ -119,8 +119,15 @@ def write_json(obj, path: Path) -> Path:
     return write_text(path, json.dumps(clean_json(obj), indent=2, default=_json_default) + "\n")
 
 
-def _can_fork() -> bool:
-    """A second CPU and ``os.fork`` (POSIX), and not switched off by ``LATENCY_MODEL_SERIAL_WRITE``."""
+def can_fork() -> bool:
+    """Whether work may go to a forked child process beside this one.
+
+    Returns
+    -------
+    bool
+        True with ``os.fork`` (POSIX) and a second CPU, unless ``LATENCY_MODEL_SERIAL_WRITE``
+        is set (then everything runs in this process).
+    """
     return (hasattr(os, "fork") and (os.cpu_count() or 1) > 1
             and not os.environ.get("LATENCY_MODEL_SERIAL_WRITE"))
 
@@ -153,7 +160,7 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
     if prepare is not None:
         prepare()
     children = []
-    if background and _can_fork():
+    if background and can_fork():
         sys.stdout.flush()
         sys.stderr.flush()
         for job in background:
@@ -264,7 +271,7 @@ class FigureWorker:
             None where :func:`write_in_parallel` would not fork either (no ``fork``, one CPU,
             ``LATENCY_MODEL_SERIAL_WRITE`` set): draw in this process then.
         """
-        if not _can_fork():
+        if not can_fork():
             return None
         sys.stdout.flush()
         sys.stderr.flush()

@@ -50,7 +50,7 @@ from latency_model.physics.observer import STATUS
 from latency_model.progress import silence
 from latency_model.records import column
 from latency_model.results import delay_row
-from latency_model.results.files import _can_fork
+from latency_model.results.files import can_fork
 from latency_model.results.run import RunResult, run
 from latency_model.scenario import resolve
 from latency_model.studies.sweep.table import write_tables
@@ -363,7 +363,7 @@ def draw_beside() -> bool:
     """Whether the figures can be drawn in another process (:class:`Drawer`): ``os.fork``, a
     second CPU, and not switched off by ``LATENCY_MODEL_SERIAL_WRITE`` (as for
     :func:`latency_model.results.files.write_in_parallel`)."""
-    return _can_fork()
+    return can_fork()
 
 
 def _prepare_drawing(prepare) -> None:

@@ -70,7 +70,7 @@ from latency_model.physics.flap import FlapCoefficients
 from latency_model.physics.inputs import make_signal
 from latency_model.progress import silence, step
 from latency_model.results import clean_json
-from latency_model.results.files import _can_fork
+from latency_model.results.files import can_fork
 from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import resolve
@@ -421,11 +421,11 @@ def _beside(fn, text: str):
     (and after the value was taken, does nothing).
 
     A child that fails, or a machine without ``fork`` or a second CPU
-    (:func:`latency_model.results.files._can_fork`), is replaced by calling ``fn()`` in
+    (:func:`latency_model.results.files.can_fork`), is replaced by calling ``fn()`` in
     ``result``, so that an error is raised as it would be without the child.
     """
 
-    if not _can_fork():
+    if not can_fork():
         return lambda discard=False: None if discard else fn()
     step(text)
     sys.stdout.flush()

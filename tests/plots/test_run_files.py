@@ -45,7 +45,7 @@ def test_two_processes_share_the_figures_by_their_cost():
 @pytest.mark.slow
 def test_write_run_with_a_worker_writes_what_write_writes(paper_path, physics_run, tmp_path):
     """The worker's files and the tables, in :meth:`RunResult.write`'s order and with its bytes."""
-    worker = start_figure_worker() if files._can_fork() else None
+    worker = start_figure_worker() if files.can_fork() else None
     with_worker = write_run(physics_run, tmp_path / "w", worker=worker)
     plain = physics_run.write(tmp_path / "p")
     assert [p.name for p in with_worker] == [p.name for p in plain]

@@ -23,7 +23,7 @@ def _fails():
     raise RuntimeError("this figure cannot be drawn")
 
 
-@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+@pytest.mark.skipif(not files.can_fork(), reason="needs fork and a second CPU")
 def test_background_jobs_run_in_children_and_return_their_paths_in_order(tmp_path):
     a, b, c = (tmp_path / n for n in ("a", "b", "c"))
     written = write_in_parallel([_writer(b, "b"), _writer(c, "c")], _writer(a, "a"))
@@ -53,7 +53,7 @@ def _children() -> set[int]:
     return out
 
 
-@pytest.mark.skipif(not files._can_fork() or not Path("/proc/self/task").exists(),
+@pytest.mark.skipif(not files.can_fork() or not Path("/proc/self/task").exists(),
                     reason="needs fork, a second CPU and /proc")
 def test_a_failing_foreground_waits_for_its_children(tmp_path):
     """When the tables fail, the figures' children still finish (no half-written file, no zombie)."""
@@ -67,7 +67,7 @@ def test_a_failing_foreground_waits_for_its_children(tmp_path):
 _PREPARED = []
 
 
-@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+@pytest.mark.skipif(not files.can_fork(), reason="needs fork and a second CPU")
 def test_prepare_runs_once_here_before_the_children_are_forked(tmp_path):
     """What ``prepare`` loads is there in every child: it ran once, in this process, before any fork."""
     def prepare():
@@ -97,7 +97,7 @@ def _note(view, path, fail_in=None):
     return Path(path)
 
 
-@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+@pytest.mark.skipif(not files.can_fork(), reason="needs fork and a second CPU")
 def test_worker_loads_first_then_draws_the_jobs_in_two_processes(tmp_path):
     """Forked before the view exists, the worker draws it from the pickle; its fork the jobs it is given;
     the paths in the jobs' order."""
@@ -113,7 +113,7 @@ def test_worker_loads_first_then_draws_the_jobs_in_two_processes(tmp_path):
     assert _LOADED == []  # in the worker, not here
 
 
-@pytest.mark.skipif(not files._can_fork(), reason="needs fork and a second CPU")
+@pytest.mark.skipif(not files.can_fork(), reason="needs fork and a second CPU")
 def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
     """A job that fails in the worker is drawn again here: its own error if it fails here too, else its file."""
     worker = FigureWorker.start()
@@ -135,7 +135,7 @@ def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
     worker.close()
 
 
-@pytest.mark.skipif(not files._can_fork() or not Path("/proc/self/task").exists(),
+@pytest.mark.skipif(not files.can_fork() or not Path("/proc/self/task").exists(),
                     reason="needs fork, a second CPU and /proc")
 def test_a_worker_sent_nothing_is_stopped_and_reaped(tmp_path):
     """A run that fails before its figures leaves no worker behind, even one still loading."""

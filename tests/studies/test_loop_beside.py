@@ -22,7 +22,7 @@ def test_the_childs_value_is_the_local_one_pickled_back():
     got = _beside(_value, "test")()
     want = _value()
     assert np.array_equal(got["x"], want["x"])
-    if loop_mod._can_fork():
+    if loop_mod.can_fork():
         assert got["pid"] != os.getpid()  # computed in the child
 
 
@@ -47,7 +47,7 @@ def test_a_failing_child_is_replaced_by_the_local_call_and_its_error():
 def test_discard_only_waits_for_the_child():
     result = _beside(_value, "test")
     assert result(discard=True) is None
-    if loop_mod._can_fork():
+    if loop_mod.can_fork():
         with pytest.raises(ChildProcessError):
             os.waitpid(-1, os.WNOHANG)  # no child left
 
