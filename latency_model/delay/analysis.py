@@ -341,7 +341,7 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(xd))):
         raise ValueError("the truth is not finite over the fit window")
     al = ShiftHeld(estimate, t, x, xd, sample_period_s)
-    y = al.y(t)
+    y = al.shifted(0.0)  # the estimate on the grid (kept: the cross-correlation and the halves use it too)
     if not (np.all(np.isfinite(al.y(t + tau_max_s))) and np.all(np.isfinite(y))):
         raise ValueError("the held estimate does not cover the fit window")
     q = _decimation(al.step_s, band_hz)
@@ -361,7 +361,9 @@ def fit_held(estimate: HeldSignal, truth, *, sample_period_s: float, window_s: t
     td_b = fit_time_domain_linearized(al.y(t_b), xb, xdb, td.tau_s)
     s_phase = abs(td_b.tau_s - td.tau_s) / math.sqrt(2.0)
 
-    # Record length: each method on each half of the record.
+    # Record length: each method on each half of the record. The halves' frequency-domain fits start at the
+    # whole record's delay: the estimate shifted by it once, for both (and for the pure-delay model's residual).
+    al.shifted(fd.tau_s)
     half = t.size // 2
     halves = {m: [] for m in METHODS}
     half_responses = []

@@ -306,6 +306,11 @@ class ShiftHeld:
     ``pair(τ)`` returns ``(x(t), y(t + τ))``, which compares like ``(x(t − τ), y(t))``.
     The grid must leave room: ``t[-1] + τ`` within the record for every τ tried.
 
+    The fits ask for the same shift more than once (the cross-correlation ends where the
+    frequency-domain fit starts; the halves of the record start where the whole did), so
+    the shifted estimate of τ = 0 and of the last other τ asked for are kept (read-only),
+    and a :meth:`part` takes its slice of them: the same numbers, evaluated once.
+
     Parameters
     ----------
     estimate : HeldSignal
@@ -327,19 +332,38 @@ class ShiftHeld:
         self.x_dot = x_dot
         self.box_s = box_s
         self.step_s = float(t[1] - t[0])
+        self._shifted: dict[float, np.ndarray] = {}  # τ -> y(t + τ): τ = 0 and the last other τ
+        self._whole: tuple[ShiftHeld, slice] | None = None  # the pair this is a part of, and where
 
     def y(self, t_s) -> np.ndarray:
         """The estimate at ``t_s``: held, or its exact centred mean over ``box_s``."""
         return self.estimate.at(t_s) if not self.box_s else self.estimate.box(t_s, self.box_s)
 
     def pair(self, tau_s: float):
-        return self.x, self.y(self.t + tau_s)
+        return self.x, self.shifted(tau_s)
+
+    def shifted(self, tau_s: float) -> np.ndarray:
+        """``y(t + tau_s)`` (read-only; kept for τ = 0 and for the last other τ, see the class docstring)."""
+        y = self._shifted.get(tau_s)
+        if y is None and self._whole is not None:
+            whole, sl = self._whole
+            y = whole._shifted.get(tau_s)
+            y = None if y is None else y[sl]  # elementwise: the part's own numbers
+        if y is None:
+            y = self.y(self.t + tau_s)
+            y.flags.writeable = False
+        if tau_s != 0.0:
+            self._shifted = {k: v for k, v in self._shifted.items() if k == 0.0}
+        self._shifted[tau_s] = y
+        return y
 
     def rate(self, tau_s: float) -> np.ndarray:
         return self.x_dot
 
     def part(self, sl: slice) -> "ShiftHeld":
-        return ShiftHeld(self.estimate, self.t[sl], self.x[sl], self.x_dot[sl], self.box_s)
+        p = ShiftHeld(self.estimate, self.t[sl], self.x[sl], self.x_dot[sl], self.box_s)
+        p._whole = (self, sl)
+        return p
 
 
 class ShiftTruth:

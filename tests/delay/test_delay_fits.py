@@ -10,7 +10,15 @@ import pytest
 from conftest import SCENARIOS
 
 import latency_model as lm
-from latency_model.delay.fit import fit_frequency_domain, fit_time_domain, fit_xcorr, held, uniform_grid
+from latency_model.delay.fit import (
+    HeldSignal,
+    ShiftHeld,
+    fit_frequency_domain,
+    fit_time_domain,
+    fit_xcorr,
+    held,
+    uniform_grid,
+)
 from latency_model.delay.pade import delay_transfer_function, pade_table
 from latency_model.physics.inputs import Chirp
 
@@ -231,3 +239,27 @@ def test_time_domain_sigma_from_the_residual_autocovariance_matches_the_scatter(
     sig = float(np.sqrt(np.mean(np.square(sigmas))))
     assert np.std(taus, ddof=1) / sig == pytest.approx(1.0, abs=0.2)
     assert np.std(sigmas) / np.mean(sigmas) < 0.5 * np.std(batch) / np.mean(batch)
+
+
+def test_shift_held_keeps_shifts_that_are_the_numbers_evaluated_afresh():
+    """The shifts a ShiftHeld keeps (τ = 0, the last other τ, a part's slice of them) are bit for bit the
+    estimate evaluated again at the same instants, and read-only."""
+    rng = np.random.default_rng(7)
+    t_avail = np.cumsum(rng.uniform(2.9e-3, 3.3e-3, 3000))
+    est = HeldSignal(t_avail, np.sin(2 * np.pi * 3.0 * t_avail) + 1e-3 * rng.standard_normal(t_avail.size))
+    t = uniform_grid(t_avail[10], t_avail[-10] - 0.02, 3.125e-3 / 4.618)
+    x = np.sin(2 * np.pi * 3.0 * t)
+    al = ShiftHeld(est, t, x, x, 3.125e-3)
+    fresh = {tau: est.box(t + tau, 3.125e-3) for tau in (0.0, 4.6e-3, 4.47e-3)}
+    for tau in (0.0, 4.6e-3, 4.6e-3, 4.47e-3, 0.0):
+        y = al.pair(tau)[1]
+        assert np.array_equal(y, fresh[tau]) and not y.flags.writeable
+    assert al.shifted(4.47e-3) is al.shifted(4.47e-3) and al.shifted(0.0) is al.shifted(0.0)
+    assert sorted(al._shifted) == [0.0, 4.47e-3]  # τ = 0 and the last other τ only
+    half = t.size // 2
+    for sl in (slice(0, half), slice(half, None)):
+        part = al.part(sl)
+        for tau in (0.0, 4.47e-3, 4.5e-3):  # two of them from the whole's, one its own
+            assert np.array_equal(part.pair(tau)[1], est.box(t[sl] + tau, 3.125e-3))
+    with pytest.raises(ValueError, match="read-only"):
+        al.shifted(0.0)[0] = 1.0
