@@ -365,7 +365,6 @@ def observer_on_truth(obs, omega_rad_s: float, t_s, beta_rad, beta_ddot_rad_s2) 
     u1 = omega_rad_s ** 2 * np.asarray(beta_rad, dtype=float)
     u2 = np.asarray(beta_ddot_rad_s2, dtype=float)
     dt = np.diff(t, prepend=t[0])
-    out = np.empty(t.size)
-    for k in range(t.size):
-        out[k] = f.step(float(u1[k]), float(u2[k]), omega_rad_s, float(dt[k]))[0]
-    return out
+    step = f.step
+    return np.array([step(a, b, omega_rad_s, d)[0] for a, b, d in zip(u1.tolist(), u2.tolist(), dt.tolist())],
+                    dtype=float).reshape(t.shape)
