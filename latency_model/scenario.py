@@ -26,8 +26,9 @@ The work a valid scenario asks for (frames, events, memory) is bounded separatel
 before a run starts: see :mod:`latency_model.guard`.
 """
 
-from __future__ import annotations
-
+# No ``from __future__ import annotations`` here: pydantic would then evaluate every field's annotation from
+# its string (compiling each) as the models are defined; evaluated by Python itself, the same fields and
+# schemas are built in two thirds of the time (measured), on every start of the program.
 import copy
 import math
 import tomllib
