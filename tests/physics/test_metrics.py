@@ -41,7 +41,9 @@ def test_median_is_numpys():
 @pytest.mark.parametrize("q", [0, 1, 25, 50, 99, 99.9, 100])
 def test_percentile_is_numpys(q):
     for x in _samples():
-        assert _same(percentile(x, q), float(np.percentile(x, q))), (q, x)
+        with np.errstate(invalid="ignore"):  # numpy's lerp warns on infinite values (inf - inf); ours is quiet
+            expected = float(np.percentile(x, q))
+        assert _same(percentile(x, q), expected), (q, x)
 
 
 def test_no_values_is_nan():
