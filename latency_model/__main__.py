@@ -2,6 +2,6 @@
 
 import sys
 
-from latency_model.console import main
+from latency_model.cli import main
 
 sys.exit(main())

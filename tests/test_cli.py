@@ -15,7 +15,7 @@ from importlib.metadata import version
 import pytest
 
 import latency_model as lm
-from latency_model import arguments, cli, console, runner
+from latency_model import cli, runner
 from latency_model.results.run import run
 from latency_model.scenario import resolve
 
@@ -66,37 +66,6 @@ def test_a_physics_run_loads_no_plotting_control_dask_or_pandas():
     code = ("import latency_model as lm\n"
             "r = lm.run('scenarios/paper_2011.toml', duration_s=3.0)\nassert r.delay is not None")
     assert not loaded_after(code) & {"matplotlib", "control", "dask", "distributed", "pandas", "scipy", "pyarrow"}
-
-
-def test_run_and_check_load_no_other_commands_module(paper_path):
-    """``python -m latency_model run`` and ``check`` import neither :mod:`latency_model.cli` (the other commands)
-    nor the studies, the FMU writer or the sweep's process pool."""
-    for command in ("run", "check"):
-        code = (f"import sys, runpy\nsys.argv = ['latency-model', '-q', {command!r}, {str(paper_path)!r}, "
-                "'--set', 'flap.enabled=false', '--set', 'duration_s=0.05']\n"
-                "try:\n    runpy.run_module('latency_model', run_name='__main__')\nexcept SystemExit as e:\n"
-                "    assert e.code == 0, e.code\n"
-                "print(sorted(m for m in sys.modules if m.startswith(('latency_model.cli', 'latency_model.studies', "
-                "'latency_model.fmu', 'concurrent.futures.process'))))")
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-        assert p.returncode == 0, p.stderr
-        assert p.stdout.splitlines()[-1] == "[]", (command, p.stdout.splitlines()[-1])
-
-
-def test_every_other_command_is_a_function_of_the_commands_module():
-    parser_commands = set(arguments_commands())
-    assert parser_commands == set(console.COMMANDS) | {"run", "check"}
-    assert console.COMMANDS_MODULE == cli.__name__
-    for name, function in console.COMMANDS.items():
-        assert callable(getattr(cli, function)), name
-    assert cli.main is console.main  # the entry point, where it always was too
-
-
-def arguments_commands() -> list[str]:
-    """The commands the parser knows (its subparsers' names)."""
-    ap = arguments.parser()
-    sub = next(a for a in ap._actions if a.dest == "command")
-    return list(sub.choices)
 
 
 def test_public_names_are_the_layers_own():
@@ -170,16 +139,16 @@ def test_verbose_splits_the_run_at_its_progress_reports(paper_path, capsys):
 
 
 def test_progress_bar_draws_simulated_seconds(monkeypatch):
-    monkeypatch.setattr(console, "PROGRESS_DELAY_S", 0.0)
+    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
     buf = io.StringIO()
-    hook = console._SimProgress(bar=True, file=buf)
+    hook = cli._SimProgress(bar=True, file=buf)
     for t in (0.0, 5.0, 10.0):
         hook(t, 10.0)
     hook.close()
     assert "simulated" in buf.getvalue() and "/10.0 s" in buf.getvalue()  # tqdm throttles redraws
     assert hook.first <= hook.last
     quiet_buf = io.StringIO()
-    silent = console._SimProgress(bar=False, file=quiet_buf)
+    silent = cli._SimProgress(bar=False, file=quiet_buf)
     silent(1.0, 2.0)
     silent.close()
     assert silent.first is not None and quiet_buf.getvalue() == ""
@@ -190,14 +159,14 @@ def test_check_prints_one_ok_line_with_the_keys_and_the_duration(paper_path):
     p = run_cli("check", str(paper_path), "--set", "duration_s=2.5")
     assert p.returncode == 0 and p.stderr == ""
     resolved = resolve(paper_path, {"duration_s": 2.5}).model_dump(mode="json")
-    assert p.stdout == f"OK: paper_2011 ({console.count_keys(resolved)} keys, 2.5 s)\n"
+    assert p.stdout == f"OK: paper_2011 ({cli.count_keys(resolved)} keys, 2.5 s)\n"
 
 
 def test_count_keys_counts_every_set_leaf_of_every_table_and_array_of_tables():
     scn = {"name": "x", "seed": 1, "rotor": {"rpm": 300.0, "rpm_profile": None, "blades": 3},
            "boards": [{"name": "a", "stations_in": [1.1, 1.9]}, {"name": "b", "stations_in": [6.85]}],
            "faults": [], "delay": {"crossover_hz": []}}
-    assert console.count_keys(scn) == 2 + 2 + 4 + 1 + 1  # an empty array is a value; None is not
+    assert cli.count_keys(scn) == 2 + 2 + 4 + 1 + 1  # an empty array is a value; None is not
 
 
 def test_check_show_prints_toml_that_loads_back_to_the_same_scenario(paper_path, tmp_path):

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from latency_model import cli, console, costs, fileio
+from latency_model import cli, costs, fileio
 from latency_model.errors import ScenarioError
 from latency_model.scenario import MIN_DURATION_S, MIN_TURNING_RPM, from_dict, resolve
 from latency_model.studies import sweep
@@ -217,7 +217,7 @@ def test_a_tampered_output_manifest_removes_nothing_outside(tmp_path, manifest):
 
 
 def test_printed_user_values_are_escaped(capsys):
-    assert console._error(["--out a\nlatency-model: error: forged\x1b[2J"]) == 2
+    assert cli._error(["--out a\nlatency-model: error: forged\x1b[2J"]) == 2
     err = capsys.readouterr().err
     assert err == "latency-model: error: --out a\\nlatency-model: error: forged\\x1b[2J\n"
 
@@ -307,8 +307,8 @@ def test_ordinary_runs_are_quiet_with_runtime_warnings_as_errors(tmp_path, args)
 
 def test_a_warning_is_one_line_of_the_tools_own(capsys):
     with warnings.catch_warnings():
-        console._one_line_warning(RuntimeWarning("invalid value encountered in divide\nsecond line"), RuntimeWarning,
-                                  "x.py", 1)
+        cli._one_line_warning(RuntimeWarning("invalid value encountered in divide\nsecond line"), RuntimeWarning,
+                              "x.py", 1)
     assert capsys.readouterr().err == "latency-model: warning: invalid value encountered in divide (RuntimeWarning)\n"
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 import latency_model as lm
-from latency_model import console, drawing
+from latency_model import cli, drawing
 from latency_model.results.timing import cycle_basis
 from latency_model.runner import Model
 from latency_model.scenario import Scenario
@@ -76,7 +76,7 @@ def check_cycle_basis_fits(physics_run):
 
 def check_cli_wrapper(physics_run):
     with pytest.raises(TypeError, match="no_such_option"):
-        console.main(["--version"], no_such_option=1)
+        cli.main(["--version"], no_such_option=1)
 
 
 #: Every ``**kwargs`` function, and the check that it refuses an unknown keyword.
@@ -84,7 +84,7 @@ KWARG_CHECKS = {
     "latency_model.results.run:RunResult.plot": check_plot,
     "latency_model.drawing:draw": check_draw,
     "latency_model.limits:CycleBasis.fits": check_cycle_basis_fits,
-    "latency_model.console:_quiet_on_broken_pipe.wrapper": check_cli_wrapper,
+    "latency_model.cli:_quiet_on_broken_pipe.wrapper": check_cli_wrapper,
 }
 
 

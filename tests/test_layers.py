@@ -28,7 +28,7 @@ LAYERS = (
     ("results", ("results",)),
     ("studies", ("studies", "fmu")),
     ("plots", ("plots",)),
-    ("command line and package facade", ("cli", "console", "__main__", "")),
+    ("command line and package facade", ("cli", "__main__", "")),
 )
 
 #: The libraries that may be imported inside a function (or under ``TYPE_CHECKING``): heavy imports that most
