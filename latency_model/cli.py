@@ -32,11 +32,11 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from latency_model import arguments, costs, fileio, progress
+from latency_model.drawing import draw
 from latency_model.errors import ScenarioError
 from latency_model.fmu.export import fmu_spec
 from latency_model.fmu.spec import KINDS
 from latency_model.fmu.writer import write_fmu
-from latency_model.plots._figure import png_setup
 from latency_model.plots.budget import budget_pngs
 from latency_model.plots.faults import fault_pngs
 from latency_model.plots.frame_rate import frame_rate_png
@@ -585,7 +585,7 @@ def _faults(args, overrides, out: _Out) -> int:
     costs.check_work(scn, force=args.force)
     out.stage("load")
     baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
-    drawer = Drawer(png_setup) if draw_beside() else None  # and the figures' loading too
+    drawer = Drawer(functools.partial(draw, "png_setup", None)) if draw_beside() else None  # and the figures' loading too
     try:
         return _faults_after(args, scn, out, baseline, drawer)
     finally:
