@@ -585,7 +585,7 @@ def _faults(args, overrides, out: _Out) -> int:
     costs.check_work(scn, force=args.force)
     out.stage("load")
     baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
-    drawer = Drawer(functools.partial(draw, "png_setup", None)) if draw_beside() else None  # and the figures' loading too
+    drawer = Drawer(functools.partial(draw, "png_setup", None)) if draw_beside() else None  # loads matplotlib meanwhile
     try:
         return _faults_after(args, scn, out, baseline, drawer)
     finally:
