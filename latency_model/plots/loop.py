@@ -12,7 +12,6 @@ import json
 import math
 import os
 import pickle
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,7 @@ import numpy as np
 from latency_model.control.linear import Mode, closed_loop_response, root_locus
 from latency_model.plots._figure import new_figure, png_setup, write_png
 from latency_model.progress import silence
-from latency_model.results.files import can_fork, write_in_parallel
+from latency_model.results.files import can_fork, flush_streams, write_in_parallel
 
 #: Colours of the models, the same in every figure.
 COLORS = {"ideal": "tab:green", "pure_delay": "tab:blue", "loes": "tab:cyan", "paper_1_64_rev": "tab:orange",
@@ -308,8 +307,7 @@ class LoopPngsBeside:
         self._pid = None
         if not can_fork():
             return
-        sys.stdout.flush()
-        sys.stderr.flush()
+        flush_streams()
         r_study, w_study = os.pipe()
         self._r_paths, w_paths = os.pipe()
         pid = os.fork()
@@ -329,8 +327,18 @@ class LoopPngsBeside:
         self._pid = pid
 
     def limit_known(self, loops: dict, g_max_des: float, mode: str) -> None:
-        """The study's linear loops ({name: Loop}), discrete-event limit [-] and flap mode, as soon
-        as it has them (a ``loop_study`` ``on_limit`` callback): the child starts on the figures."""
+        """Hand the child what the figures need as soon as the study has it (a ``loop_study``
+        ``on_limit`` callback): the child starts on the figures' root loci meanwhile.
+
+        Parameters
+        ----------
+        loops : dict
+            The study's linear loops, ``{name: Loop}``.
+        g_max_des : float
+            The discrete-event stable-gain limit [-].
+        mode : str
+            The flap mode of the figures (``LoopStudy.limit_mode``).
+        """
         if self._pid is not None:
             try:
                 _send(self._w, ("limit", loops, g_max_des, mode))

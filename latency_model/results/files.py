@@ -132,6 +132,17 @@ def can_fork() -> bool:
             and not os.environ.get("LATENCY_MODEL_SERIAL_WRITE"))
 
 
+def flush_streams() -> None:
+    """Flush stdout and stderr before a fork, so that a child does not write their buffers a second time; a
+    stream that is absent (``None``, e.g. a program started with its stdout closed) or closed is left alone."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+
+
 def write_in_parallel(background: list[Callable[[], list]], foreground: Callable[[], list], *,
                       prepare: Callable[[], object] | None = None) -> list[Path]:
     """Run each of ``background`` in a forked child process while ``foreground()`` runs here.
@@ -161,8 +172,7 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
         prepare()
     children = []
     if background and can_fork():
-        sys.stdout.flush()
-        sys.stderr.flush()
+        flush_streams()
         for job in background:
             r, w = os.pipe()
             pid = os.fork()
@@ -273,8 +283,7 @@ class FigureWorker:
         """
         if not can_fork():
             return None
-        sys.stdout.flush()
-        sys.stderr.flush()
+        flush_streams()
         to_r, to_w = os.pipe()
         from_r, from_w = os.pipe()
         pid = os.fork()
@@ -353,9 +362,11 @@ class FigureWorker:
         fd, self._send_fd = self._send_fd, None
         try:
             data = pickle.dumps((view, self._jobs, sorted(set(beside))), protocol=pickle.HIGHEST_PROTOCOL)
-        except (pickle.PicklingError, TypeError, AttributeError):  # not picklable: the jobs are drawn here
+        except BaseException as exc:  # the worker then reads an empty pipe, draws nothing and leaves
             os.close(fd)
-            return
+            if isinstance(exc, (pickle.PicklingError, TypeError, AttributeError)):
+                return  # not picklable: the jobs are drawn here
+            raise
         # Written from a thread: the worker reads only once it has loaded matplotlib, and a pipe holds 64 kB,
         # so that this process writes its tables meanwhile instead of waiting.
         self._sender = threading.Thread(target=_write_all, args=(fd, data), daemon=True)
@@ -390,7 +401,7 @@ class FigureWorker:
     def close(self) -> None:
         """Wait for the worker to leave; one that was sent nothing (the run failed, or wrote no figures) is
         stopped first: it has written nothing, and need not finish loading."""
-        if self.pid is not None and self._send_fd is not None:
+        if self.pid is not None and self._sender is None:
             os.kill(self.pid, signal.SIGKILL)
         for name in ("_send_fd", "_recv_fd"):
             fd = getattr(self, name)

@@ -37,7 +37,6 @@ import json
 import math
 import os
 import pickle
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,7 +69,7 @@ from latency_model.physics.flap import FlapCoefficients
 from latency_model.physics.inputs import make_signal
 from latency_model.progress import silence, step
 from latency_model.results import clean_json
-from latency_model.results.files import can_fork
+from latency_model.results.files import can_fork, flush_streams
 from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import resolve
@@ -428,8 +427,7 @@ def _beside(fn, text: str):
     if not can_fork():
         return lambda discard=False: None if discard else fn()
     step(text)
-    sys.stdout.flush()
-    sys.stderr.flush()
+    flush_streams()
     r, w = os.pipe()
     pid = os.fork()
     if pid == 0:  # the child: compute, send the value, leave without the parent's exit handlers

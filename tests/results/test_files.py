@@ -2,6 +2,9 @@
 run: the figure worker), the same files as in order."""
 
 import os
+import shlex
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -10,6 +13,8 @@ import pytest
 from latency_model.drawing import drawer
 from latency_model.results import files
 from latency_model.results.files import FigureWorker, write_in_parallel
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_2011.toml"
 
 
 def _writer(path, text):
@@ -45,23 +50,13 @@ def test_serial_when_switched_off(tmp_path, monkeypatch):
     assert {p.read_text().split(" by ")[1] for p in written} == {str(os.getpid())}
 
 
-def _children() -> set[int]:
-    """This process's child processes, zombies included (Linux: /proc/self/task/*/children)."""
-    out = set()
-    for f in Path("/proc/self/task").glob("*/children"):
-        out |= {int(p) for p in f.read_text().split()}
-    return out
-
-
-@pytest.mark.skipif(not files.can_fork() or not Path("/proc/self/task").exists(),
-                    reason="needs fork, a second CPU and /proc")
-def test_a_failing_foreground_waits_for_its_children(tmp_path):
+def test_a_failing_foreground_waits_for_its_children(tmp_path, children):
     """When the tables fail, the figures' children still finish (no half-written file, no zombie)."""
-    before = _children()  # other tests' processes (a pool, a kernel) may live on in this worker
+    before = children()  # other tests' processes (a pool, a kernel) may live on in this worker
     with pytest.raises(RuntimeError, match="cannot be drawn"):
         write_in_parallel([_writer(tmp_path / "b", "b")], _fails)
     assert (tmp_path / "b").read_text().startswith("b by ")
-    assert _children() <= before  # every child of the write reaped
+    assert children() <= before  # every child of the write reaped
 
 
 _PREPARED = []
@@ -135,17 +130,44 @@ def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
     worker.close()
 
 
-@pytest.mark.skipif(not files.can_fork() or not Path("/proc/self/task").exists(),
-                    reason="needs fork, a second CPU and /proc")
-def test_a_worker_sent_nothing_is_stopped_and_reaped(tmp_path):
+def test_a_worker_sent_nothing_is_stopped_and_reaped(tmp_path, children):
     """A run that fails before its figures leaves no worker behind, even one still loading."""
-    before = _children()
+    before = children()
     worker = FigureWorker.start(lambda: time.sleep(60))
-    assert worker.pid in _children()
+    assert worker.pid in children()
     t = time.perf_counter()
     worker.close()
     assert time.perf_counter() - t < 30  # stopped, not waited for to the end of its minute
-    assert _children() <= before
+    assert children() <= before
+
+
+class _Unpicklable:
+    def __reduce__(self):
+        raise ValueError("this view cannot be pickled")
+
+
+def test_a_view_that_fails_to_pickle_leaves_no_worker_waiting(tmp_path, children):
+    """An error while the view is pickled (other than "not picklable", which draws here) is raised, and the
+    worker, which was sent nothing, is stopped and reaped, not waited for."""
+    before = children()
+    worker = FigureWorker.start(lambda: time.sleep(60))
+    with pytest.raises(ValueError, match="cannot be pickled"):
+        worker.submit(_Unpicklable(), [("test_files_note", {"path": tmp_path / "a", "fail_in": None})])
+    t = time.perf_counter()
+    worker.close()
+    assert time.perf_counter() - t < 30
+    assert children() <= before
+
+
+def test_run_out_with_stdout_closed_writes_its_files(tmp_path):
+    """A program started with its stdout closed (``>&-``: ``sys.stdout`` is None) forks its figure worker,
+    writes every file and exits 0."""
+    out = tmp_path / "out"
+    cmd = (f"{shlex.quote(sys.executable)} -m latency_model run {shlex.quote(str(PAPER))} --duration 0.5 "
+           f"--out {shlex.quote(str(out))} >&-")
+    p = subprocess.run(["sh", "-c", cmd], capture_output=False, stderr=subprocess.PIPE, text=True)
+    assert (p.returncode, p.stderr) == (0, "")
+    assert {"summary.json", "frames.parquet", "timeline.png"} <= {f.name for f in out.iterdir()}
 
 
 def test_no_worker_when_switched_off(monkeypatch):
