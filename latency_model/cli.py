@@ -171,7 +171,8 @@ def _quiet_on_broken_pipe(fn):
     def wrapper(*args, **kwargs):
         try:
             rc = fn(*args, **kwargs)
-            sys.stdout.flush()
+            if sys.stdout is not None:  # None: started with its stdout closed (``>&-``), nothing to flush
+                sys.stdout.flush()
             return rc
         except BrokenPipeError:
             try:
