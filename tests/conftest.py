@@ -49,3 +49,22 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(scope="session")
 def paper_path():
     return PAPER
+
+
+def _children() -> set[int]:
+    """This process's child processes, zombies included (Linux: /proc/self/task/*/children)."""
+    out = set()
+    for f in Path("/proc/self/task").glob("*/children"):
+        out |= {int(p) for p in f.read_text().split()}
+    return out
+
+
+@pytest.fixture
+def children():
+    """A function giving this process's child processes (zombies included); skips where /proc does not list
+    them or no child is forked (one CPU, no ``fork``)."""
+    from latency_model.results.files import can_fork
+
+    if not can_fork() or not Path("/proc/self/task").exists():
+        pytest.skip("needs fork, a second CPU and /proc")
+    return _children

@@ -5,7 +5,6 @@ with or without the early root loci, and no child left behind."""
 from __future__ import annotations
 
 import math
-import os
 from types import SimpleNamespace
 
 import pytest
@@ -62,9 +61,9 @@ def test_early_tracks_of_another_limit_are_not_used(study, tmp_path):
     assert _bytes(paths) == _bytes(loop_pngs(study, ref))
 
 
-def test_leaving_without_a_study_stops_the_child(tmp_path):
+def test_leaving_without_a_study_stops_the_child(tmp_path, children):
+    before = children()  # other tests' processes (a pool) may live on in this worker
     with LoopPngsBeside(tmp_path):
-        pass
-    with pytest.raises(ChildProcessError):
-        os.waitpid(-1, os.WNOHANG)
+        assert children() - before  # the figures' child
+    assert children() <= before  # stopped and reaped
     assert list(tmp_path.iterdir()) == []

@@ -44,12 +44,12 @@ def test_a_failing_child_is_replaced_by_the_local_call_and_its_error():
     assert calls == [os.getpid()]  # the child's call is not in this process's list; the local one is
 
 
-def test_discard_only_waits_for_the_child():
+def test_discard_only_waits_for_the_child(children):
+    before = children()  # other tests' processes (a pool) may live on in this worker
     result = _beside(_value, "test")
+    assert children() - before  # the run's child
     assert result(discard=True) is None
-    if loop_mod.can_fork():
-        with pytest.raises(ChildProcessError):
-            os.waitpid(-1, os.WNOHANG)  # no child left
+    assert children() <= before  # reaped
 
 
 def _fake_point(scn, g, *, burst_hz, band_hz=None, **_):
