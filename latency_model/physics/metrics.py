@@ -72,6 +72,8 @@ def percentile(x, q: float) -> float:
     >>> percentile([1.0, 2.0, 3.0, 4.0], 50), percentile([1.0, 2.0, 3.0, 4.0], 99)
     (2.5, 3.9699999999999998)
     """
+    if not 0 <= q <= 100:  # as numpy.percentile refuses it
+        raise ValueError(f"percentile: q = {q!r}; allowed: 0 to 100 [%]")
     a = np.asarray(x, dtype=np.float64).ravel()
     n = a.size
     if n == 0:

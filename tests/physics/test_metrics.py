@@ -46,6 +46,14 @@ def test_percentile_is_numpys(q):
         assert _same(percentile(x, q), expected), (q, x)
 
 
+@pytest.mark.parametrize("q", [-0.1, 100.1, float("nan")])
+def test_a_percentile_outside_0_to_100_is_refused_as_numpy_refuses_it(q):
+    with pytest.raises(ValueError):
+        np.percentile([1.0, 2.0], q)
+    with pytest.raises(ValueError, match="allowed: 0 to 100"):
+        percentile([1.0, 2.0], q)
+
+
 def test_no_values_is_nan():
     assert math.isnan(median([])) and math.isnan(percentile([], 99))
 
