@@ -104,6 +104,10 @@ ARCHIVE_STEPS = 8
 #: 1e-9 of the flap amplitude for content to 25 Hz (5/rev at 300 rpm), of the order of the
 #: integrator's own error at the paper rig's step (tested) [s].
 ARCHIVE_SPACING_MAX_S = 2.0e-3
+#: Short closed-loop blocks' recursion matrices kept per model, one per rotor speed, mode and
+#: block length: at most 64 x 64 complex (64 KiB) each, so at most 16 MiB; a speed schedule with
+#: more distinct speeds computes the others each time (the same numbers) [-].
+RECURSION_CACHE_ENTRIES = 256
 
 
 def archive_stride(step_s: float) -> int:
@@ -755,7 +759,9 @@ class FlapModel:
             p = lam ** np.arange(n + 1, dtype=float)  # lam^0 .. lam^n
             i = np.arange(n)
             T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
-            tg = self._toeplitz[key] = (T, p[1:, None], dtype)
+            tg = (T, p[1:, None], dtype)
+            if len(self._toeplitz) < RECURSION_CACHE_ENTRIES:
+                self._toeplitz[key] = tg
         T, grow, dtype = tg
         resp = np.matmul(T, u.reshape(1, n, -1))
         carry = np.asarray(z0, dtype=dtype).reshape(1, 1, -1)
