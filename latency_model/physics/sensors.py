@@ -209,8 +209,8 @@ class SensorModel:
         Returns
         -------
         (lo, hi) : tuple of int
-            The lowest and highest count :meth:`hub_counts` (node 0) or
-            :meth:`board_counts` (board ``node - 1``) returns, one per channel [count].
+            The lowest and highest count that :meth:`hub_counts` (node 0) or
+            :meth:`board_counts` (board ``node - 1``) returns, for every channel of the node [count].
         """
         return 0, self.hall.top if node == 0 else self.boards[node - 1].top
 

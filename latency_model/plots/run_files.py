@@ -149,8 +149,22 @@ FIGURE_COST_S = {"timeline": 0.19, "history": 0.25, "correlation": 0.40, "transi
 
 @drawer("figure_png")
 def figure_png(result, *, kind: str, path) -> Path:
-    """Draw ``result``'s figure of ``kind`` (see :meth:`RunResult.plot <latency_model.results.run.RunResult.plot>`)
-    and write it to ``path`` (PNG); the path."""
+    """Draw ``result``'s figure of ``kind`` and write it to ``path`` as a PNG.
+
+    Parameters
+    ----------
+    result : RunResult
+        What the figure is drawn from: a run, or its picklable copy (:func:`figure_view`).
+    kind : str
+        The figure's name (see :meth:`RunResult.plot <latency_model.results.run.RunResult.plot>`).
+    path : str or Path
+        Where the PNG goes.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     return write_png(draw(kind, result), path)
 
 
