@@ -410,12 +410,14 @@ class ChannelHealth:
         bad_run, good_run, window, moved = self.bad_run, self.good_run, self.window, self.moved
         stuck, refs = self.stuck, self.refs
         last, same = self.last, self.same
-        clean = self.clean_path and not self.failed_mask
         top = self._top
-        if clean and top is not None and None not in counts and min(counts) > 0 and max(counts) < top:
-            # Every sample good (one rail for all channels, checked at once), no channel
-            # failed: the two loops below in one, the stuck tests after it (a test reads
-            # every reference's window of this frame, and changes nothing another reads).
+        if self.clean_path and not self.failed_mask and None not in counts and (
+                min(counts) > 0 and max(counts) < top if top is not None
+                else all(0 < c < t for c, t in zip(counts, tops))):
+            # Every sample good (one rail for all channels checked at once, else each
+            # channel's), no channel failed: the two loops below in one, the stuck tests
+            # after it (a test reads every reference's window of this frame, and changes
+            # nothing another reads).
             tests = None
             for j, c in enumerate(counts):
                 if c == last[j]:
@@ -442,25 +444,12 @@ class ChannelHealth:
             if c is None or c <= 0 or c >= tops[j]:
                 c = None
                 same[j] = 0
-                clean = False
             elif c == last[j]:
                 same[j] += 1
             else:
                 same[j] = 1
             last[j] = c
             window[j].append(c)
-        if clean:
-            # Every sample good, no channel failed: the general loop below, without the
-            # branches of a bad sample or a failed channel (none can recover).
-            for j, c in enumerate(counts):
-                bad_run[j] = 0
-                if c != prev[j]:
-                    prev[j] = c
-                    last_change[j] = k
-                elif k - last_change[j] + 1 >= stuck and refs[j] and self._stuck(j):
-                    bad |= 1 << j
-                    events = [*events, (j, "failed", "stuck")]
-            return bad, events
         for j, c in enumerate(counts):
             if c is None or c <= 0 or c >= tops[j]:
                 bad |= 1 << j
@@ -575,6 +564,60 @@ class Accommodation:
         self._k = 0  # frames checked (the health monitor's clock)
         self.gap = 0
         self.reinit = False
+
+    def steady(self, counts) -> bool:
+        """Whether :meth:`check` would take ``counts`` by :meth:`ChannelHealth.update`'s short loop
+        and declare nothing, without a stuck test reading a window: no channel failed, the channels
+        sharing one rail, every count off it and none missing, and each frozen channel's test
+        answered by its references' own frozen runs. Nothing is changed.
+
+        Parameters
+        ----------
+        counts : list of int or None
+            Each channel's count, then the Hall flap count [count].
+
+        Returns
+        -------
+        bool
+            True: :meth:`commit_steady` then does what :meth:`check` would.
+        """
+        h = self.health
+        top = h._top
+        if (h.failed_mask or not h.clean_path or top is None or None in counts or min(counts) <= 0
+                or max(counts) >= top or any(h.bad_run)):
+            return False
+        k, last, same, prev, last_change, refs = self._k, h.last, h.same, h.prev, h.last_change, h.refs
+        stuck, spans = h.stuck, h.ref_spans
+        for j, c in enumerate(counts):
+            if c == prev[j] and k - last_change[j] + 1 >= stuck and refs[j]:
+                for i in refs[j]:
+                    # the reference's run of identical counts with this frame's (its ``same``)
+                    if not ((same[i] + 1 if counts[i] == last[i] else 1) >= stuck and spans[i] > 0):
+                        return False  # a stuck test that reads a reference's window
+        return True
+
+    def commit_steady(self, counts) -> None:
+        """:meth:`check` of counts that :meth:`steady` passed: the channels' runs and windows
+        moved on, no declaration, the nominal solution kept (the same state, fewer steps).
+
+        Parameters
+        ----------
+        counts : list of int
+            Each channel's count, then the Hall flap count [count].
+        """
+        h, k = self.health, self._k
+        last, same, prev, last_change, window = h.last, h.same, h.prev, h.last_change, h.window
+        for j, c in enumerate(counts):
+            if c == last[j]:
+                same[j] += 1
+            else:
+                same[j] = 1
+                last[j] = c
+            window[j].append(c)
+            if c != prev[j]:
+                prev[j] = c
+                last_change[j] = k
+        self._k = k + 1
 
     def check(self, counts, frame: int, t_avail: float) -> tuple:
         """One frame's counts: declarations, the solution, whether the data are usable.

@@ -284,7 +284,13 @@ class KinematicObserver:
             self.accommodation.reinit = False
             self.filter.restart_at(om2b)
         b_hat, bd_hat = self._step(om2b, bdd, om, dt - coasted if coasted else dt)
-        # The row, written by index into the log's buffers (ObserverLog.columns).
+        self._emit(frame, t_host, dt, om, bdd=bdd, om2b=om2b, b_hat=b_hat, bd_hat=bd_hat, t_avail=t_avail,
+                   status=status)
+
+    def _emit(self, frame: int, t_host: float, dt: float, om: float, *, bdd: float, om2b: float, b_hat: float,
+              bd_hat: float, t_avail: float, status: int) -> None:
+        """An update's row, written by index into the log's buffers (:attr:`ObserverLog.columns`), and its
+        estimate to the listeners (none while INVALID: the filter is still settling, nothing to hold)."""
         log = self.log
         i = log.n
         if i == log.capacity:
@@ -302,7 +308,7 @@ class KinematicObserver:
         c_status[i] = status
         log.n = i + 1
         if status == INVALID:
-            self._last_out = None  # nothing to hold: the filter is still settling
+            self._last_out = None
             return
         self._last_out = (b_hat, bd_hat)
         if self.listeners:
@@ -315,12 +321,10 @@ class KinematicObserver:
         :meth:`Reconstruction.reconstruct`, the filter step and the row), with what they
         would find checked first. False: not steady, and nothing was changed."""
         sp, acc = self.speed, self.accommodation
-        h = acc.health
         if (self._silent or not self._ran or self._restarted or hub_timer is None or not sp.timer_mod
                 or sp.timer_prev is None or sp._confirm or not sp._edges_fresh or sp.omega_known_from_s is None
                 or sp.t_start is None or acc.gap or acc.reinit or acc.solution is not self._nominal
-                or h.failed_mask or not h.clean_path or h._top is None or self.filter.u_prev is None
-                or self.filter.held_dt or self._ideal or None in board_items):
+                or self.filter.u_prev is None or self.filter.held_dt or self._ideal or None in board_items):
             return False
         edges = sp.edges
         if len(edges) < 2 or (hub_items[sp.toggle_index] >= sp.toggle_threshold) != sp.toggle_prev:
@@ -339,85 +343,25 @@ class KinematicObserver:
         om = TWO_PI / period
         if not (om > 0 and 0 < dt < math.inf) or dt > self._gap_dt_s:
             return False
-        # Accommodation.check: ChannelHealth.update's clean path, no declaration
         counts = [board_items[bi][ch] for bi, ch in self._count_index]
         counts.append(hub_items[self._hall_idx])
-        if None in counts or min(counts) <= 0 or max(counts) >= h._top or any(h.bad_run):
-            return False
-        k = acc._k
-        last_c, same, prev, last_change, refs = h.last, h.same, h.prev, h.last_change, h.refs
-        stuck, spans = h.stuck, h.ref_spans
-        for j, c in enumerate(counts):
-            if c == prev[j] and k - last_change[j] + 1 >= stuck and refs[j]:
-                for i in refs[j]:
-                    # the reference's run of identical counts with this frame's (its ``same``)
-                    if not ((same[i] + 1 if counts[i] == last_c[i] else 1) >= stuck and spans[i] > 0):
-                        return False  # a stuck test that reads a reference's window
+        if not acc.steady(counts):
+            return False  # a count missing or on a rail, a channel failed, or a stuck test to read
         # -- steady: commit
         sp.t_host = t_host
         sp.timer_prev = hub_timer
         sp._t_last.append(t_host)
         sp._period_s = period
-        window = h.window
-        for j, c in enumerate(counts):
-            if c == last_c[j]:
-                same[j] += 1
-            else:
-                same[j] = 1
-                last_c[j] = c
-            window[j].append(c)
-            if c != prev[j]:
-                prev[j] = c
-                last_change[j] = k
-        acc._k = k + 1
+        acc.commit_steady(counts)
         # Reconstruction.reconstruct, nominal, from the counts (the Hall count left out by zip)
         s = [(c - mid) * lsb for c, (mid, lsb) in zip(counts, self._scale)]
         sol = self._nominal
         bdd, om2b = sum(map(mul, sol.bdd_row, s)), sum(map(mul, sol.om2b_row, s))
         self._extend_samples(s)
         status = INVALID if t_host < self._settle_until else VALID
-        flt = self.filter
-        last_om, last_dt, m = flt._last
-        if om == last_om and dt == last_dt:
-            # ComplementaryFilter.step with the last step's matrices (most steps; the
-            # others go through it)
-            p00, p01, p10, p11, g00, g01, g10, g11 = m
-            p1, p2 = flt.u_prev
-            if flt._tustin:
-                w1, w2 = om2b + p1, bdd + p2
-            else:
-                w1, w2 = p1, p2
-            x1, x2 = flt.y1, flt.y2
-            y1 = p00 * x1 + p01 * x2 + g00 * w1 + g01 * w2
-            y2 = p10 * x1 + p11 * x2 + g10 * w1 + g11 * w2
-            flt.y1, flt.y2 = y1, y2
-            flt.u_prev = (om2b, bdd)
-            b_hat, bd_hat = y1 / (om * om), y2 / om
-        else:
-            b_hat, bd_hat = self._step(om2b, bdd, om, dt)
-        log = self.log
-        i = log.n
-        if i == log.capacity:
-            log.grow()
-        c_frame, c_t, c_dt, c_om, c_bdd, c_b, c_bh, c_bdh, c_est, c_status = self._columns
-        c_frame[i] = rec.frame
-        c_t[i] = t_host
-        c_dt[i] = dt
-        c_om[i] = om
-        c_bdd[i] = bdd
-        c_b[i] = om2b / (om * om)
-        c_bh[i] = b_hat
-        c_bdh[i] = bd_hat
-        c_est[i] = t_avail
-        c_status[i] = status
-        log.n = i + 1
-        if status == INVALID:
-            self._last_out = None  # nothing to hold: the filter is still settling
-            return True
-        self._last_out = (b_hat, bd_hat)
-        if self.listeners:
-            for listener in self.listeners:
-                listener(t_avail, self.blade, b_hat, bd_hat)
+        b_hat, bd_hat = self._step(om2b, bdd, om, dt)
+        self._emit(rec.frame, t_host, dt, om, bdd=bdd, om2b=om2b, b_hat=b_hat, bd_hat=bd_hat, t_avail=t_avail,
+                   status=status)
         return True
 
     def on_silence(self, t_s: float, period_s: float) -> None:

@@ -335,16 +335,16 @@ def _channel(runs) -> list:
 
 
 @given(st.lists(st.lists(_RUN, min_size=1, max_size=8), min_size=5, max_size=5),
-       st.integers(0, 40), st.integers(1, 5))
-def test_the_identical_window_shortcut_gives_the_window_test_s_answers(channels, stuck, fail_after):
+       st.integers(0, 40), st.integers(1, 5), st.sampled_from([(4095,) * 5, (4095, 4095, 2047, 4095, 1023)]))
+def test_the_identical_window_shortcut_gives_the_window_test_s_answers(channels, stuck, fail_after, tops):
     """ChannelHealth skips reading a reference's window when its last ``stuck_frames``
     counts are one good count (no span, so no motion), and takes a frame of good samples
-    with no channel failed by a short loop: the declarations and bad masks are those of
-    reading every window with the general loop, on sequences with quiet, frozen, toggling,
-    moving and bad channels."""
+    with no channel failed by a short loop (the channels sharing one rail, or each with its
+    own): the declarations and bad masks are those of reading every window with the
+    general loop, on sequences with quiet, frozen, toggling, moving and bad channels."""
     cols = [_channel(runs) for runs in channels]
     n = min(map(len, cols))
-    tops = [4095] * 5
+    tops = list(tops)  # one rail for all, or each channel's own (the short loop's two checks)
     refs = [[1], [0], [0, 1, 3, 4], [0, 1, 2, 4], []]
     kw = dict(fail_after_frames=fail_after, stuck_frames=stuck, ref_spans=[4, 4, 4, 4, 16])
     fast, slow = ChannelHealth(tops, refs, **kw), ChannelHealth(tops, refs, **kw)
