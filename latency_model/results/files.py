@@ -143,6 +143,59 @@ def flush_streams() -> None:
                 pass
 
 
+def fork_child(work: Callable[[], bytes]) -> tuple[int, int]:
+    """Fork a child process that runs ``work()`` and sends back the bytes it returns, beside this process.
+
+    The child inherits everything this process has (nothing is pickled to it), shows no progress (its
+    parent does) and leaves without the parent's exit handlers, with status 0 only when its bytes were
+    sent.
+
+    Parameters
+    ----------
+    work : callable
+        Zero-argument, run in the child; returns the bytes to send back.
+
+    Returns
+    -------
+    (pid, fd) : tuple of int
+        The child's process id and the pipe to read its bytes from: give both to :func:`join_child`.
+    """
+    flush_streams()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            silence()
+            os.close(r)
+            data = work()
+            with os.fdopen(w, "wb") as f:
+                f.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+    return pid, r
+
+
+def join_child(pid: int, fd: int) -> bytes | None:
+    """Wait for a child of :func:`fork_child` to leave.
+
+    Parameters
+    ----------
+    pid, fd : int
+        What :func:`fork_child` returned.
+
+    Returns
+    -------
+    bytes or None
+        What its ``work()`` returned, None when the child failed.
+    """
+    data = _read_all(fd)
+    _, status = os.waitpid(pid, 0)
+    return data if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0 else None
+
+
 def write_in_parallel(background: list[Callable[[], list]], foreground: Callable[[], list], *,
                       prepare: Callable[[], object] | None = None) -> list[Path]:
     """Run each of ``background`` in a forked child process while ``foreground()`` runs here.
@@ -172,21 +225,8 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
         prepare()
     children = []
     if background and can_fork():
-        flush_streams()
         for job in background:
-            r, w = os.pipe()
-            pid = os.fork()
-            if pid == 0:  # the child: write, report the paths, leave without the parent's exit handlers
-                code = 1
-                try:
-                    silence()  # the parent shows the progress
-                    os.close(r)
-                    paths = [str(p) for p in job()]
-                    os.write(w, json.dumps(paths).encode())
-                    code = 0
-                finally:
-                    os._exit(code)
-            os.close(w)
+            pid, r = fork_child(lambda job=job: json.dumps([str(p) for p in job()]).encode())
             children.append((job, pid, r))
     else:
         children = [(job, None, None) for job in background]
@@ -203,10 +243,8 @@ def write_in_parallel(background: list[Callable[[], list]], foreground: Callable
     for job, pid, r in children:
         paths = None
         if pid is not None:
-            with os.fdopen(r, "rb") as f:
-                data = f.read()
-            _, status = os.waitpid(pid, 0)
-            if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+            data = join_child(pid, r)
+            if data is not None:
                 paths = [Path(p) for p in json.loads(data)]
         written.extend(job() if paths is None else paths)
     return written
@@ -316,27 +354,13 @@ class FigureWorker:
         here = [i for i in range(len(jobs)) if i not in beside]
         sibling = None
         if beside:  # those jobs on the other CPU, by a fork that inherits what is loaded and the view
-            r, w = os.pipe()
-            pid = os.fork()
-            if pid == 0:
-                code = 1
-                try:
-                    os.close(r)
-                    os.write(w, json.dumps(_run_jobs(view, [jobs[i] for i in beside])).encode())
-                    code = 0
-                finally:
-                    os._exit(code)
-            os.close(w)
-            sibling = (pid, r)
+            sibling = fork_child(lambda: json.dumps(_run_jobs(view, [jobs[i] for i in beside])).encode())
         try:
             paths = dict(zip(here, _run_jobs(view, [jobs[i] for i in here])))
         finally:  # the fork's files finished (atomic) before the jobs are given back, whatever happened here
-            if sibling is not None:
-                pid, r = sibling
-                out = _read_all(r)
-                _, status = os.waitpid(pid, 0)
+            out = join_child(*sibling) if sibling is not None else None
         if sibling is not None:
-            if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
+            if out is None:
                 return 1
             paths.update(zip(beside, json.loads(out)))
         os.write(send_fd, json.dumps([p for i in range(len(jobs)) for p in paths[i]]).encode())

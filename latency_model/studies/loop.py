@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -67,9 +66,9 @@ from latency_model.physics.accommodation import VALID
 from latency_model.physics.complementary import GAIN_PRESETS, settling_time_s
 from latency_model.physics.flap import FlapCoefficients
 from latency_model.physics.inputs import make_signal
-from latency_model.progress import silence, step
+from latency_model.progress import step
 from latency_model.results import clean_json
-from latency_model.results.files import can_fork, flush_streams
+from latency_model.results.files import can_fork, fork_child, join_child
 from latency_model.results.run import run
 from latency_model.runner import Model
 from latency_model.scenario import resolve
@@ -427,36 +426,17 @@ def _beside(fn, text: str):
     if not can_fork():
         return lambda discard=False: None if discard else fn()
     step(text)
-    flush_streams()
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: compute, send the value, leave without the parent's exit handlers
-        code = 1
-        try:
-            silence()  # the parent shows the progress
-            os.close(r)
-            data = pickle.dumps(fn(), protocol=pickle.HIGHEST_PROTOCOL)
-            with os.fdopen(w, "wb") as f:
-                f.write(data)
-            code = 0
-        finally:
-            os._exit(code)
-    os.close(w)
-
+    pid, r = fork_child(lambda: pickle.dumps(fn(), protocol=pickle.HIGHEST_PROTOCOL))
     waited = []
 
     def result(discard: bool = False):
         if waited:  # the child is gone already (a discard after the value was taken)
             return None
         waited.append(pid)
-        with os.fdopen(r, "rb") as f:
-            data = f.read()
-        _, status = os.waitpid(pid, 0)
+        data = join_child(pid, r)
         if discard:
             return None
-        if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
-            return pickle.loads(data)
-        return fn()
+        return fn() if data is None else pickle.loads(data)
 
     return result
 
