@@ -40,7 +40,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from latency_model.dsp import correlate_full, decimate_fir, hann_periodic, next_fast_len
-from latency_model.physics.metrics import median
 
 COHERENCE_MIN = 0.6  # usable band: γ² >= 0.6 (CIFER practice, Tischler & Remple)
 #: The cross-correlation works on a grid no coarser than this; coarser records are upsampled [s].
@@ -384,7 +383,7 @@ class ShiftTruth:
         self.x_fn = x_fn
         self.t = np.asarray(t, dtype=float)
         self.y = np.asarray(y, dtype=float)
-        self.step_s = median(np.diff(self.t))
+        self.step_s = float(np.median(np.diff(self.t)))
 
     def pair(self, tau_s: float):
         return self.x_fn(self.t - tau_s), self.y

@@ -6,93 +6,7 @@ instant; delay is measured separately (see the delay identification).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-
-
-def median(x) -> float:
-    """The median of the values of ``x``, bit for bit :func:`numpy.median`'s (NaN if any is NaN).
-
-    :func:`numpy.median` checks its result for NaN with :mod:`numpy.ma`, whose import costs a run's
-    analysis more than all its medians; this is the same partition and the same mean of the
-    middle one or two values, without it.
-
-    Parameters
-    ----------
-    x : array_like
-        The values (any unit; read as float64).
-
-    Returns
-    -------
-    float
-        Their median (the unit of ``x``); NaN when one of them is NaN or there is none.
-
-    Examples
-    --------
-    >>> median([3.0, 1.0, 2.0]), median([4.0, 1.0, 3.0, 2.0]), median([1.0, float("nan")])
-    (2.0, 2.5, nan)
-    """
-    a = np.asarray(x, dtype=np.float64).ravel()
-    n = a.size
-    if n == 0:
-        return float("nan")
-    k = n // 2
-    # As numpy.median: the middle one (odd n) or two (even n) and the last (a NaN sorts there).
-    part = np.partition(a, [k, -1] if n % 2 else [k - 1, k, -1])
-    if math.isnan(part[-1]):
-        return float("nan")
-    # numpy's mean: a sum from 0.0 (so -0.0 comes out 0.0), over the count.
-    return 0.0 + float(part[k]) if n % 2 else (0.0 + float(part[k - 1]) + float(part[k])) / 2
-
-
-
-def percentile(x, q: float) -> float:
-    """The ``q``-th percentile of the values of ``x``, bit for bit :func:`numpy.percentile`'s (its default
-    linear interpolation; NaN if any is NaN).
-
-    :func:`numpy.percentile` finds its order statistics through :func:`numpy.unique`, which imports
-    :mod:`numpy.ma`; this is the same partition, the same virtual index and the same interpolation,
-    without it.
-
-    Parameters
-    ----------
-    x : array_like
-        The values (any unit; read as float64).
-    q : float
-        The percentile, 0 to 100 [%].
-
-    Returns
-    -------
-    float
-        The percentile (the unit of ``x``); NaN when one of the values is NaN or there is none.
-
-    Examples
-    --------
-    >>> percentile([1.0, 2.0, 3.0, 4.0], 50), percentile([1.0, 2.0, 3.0, 4.0], 99)
-    (2.5, 3.9699999999999998)
-    """
-    if not 0 <= q <= 100:  # as numpy.percentile refuses it
-        raise ValueError(f"percentile: q = {q!r}; allowed: 0 to 100 [%]")
-    a = np.asarray(x, dtype=np.float64).ravel()
-    n = a.size
-    if n == 0:
-        return float("nan")
-    v = (n - 1) * (q / 100)  # numpy's virtual index of the linear method
-    if v >= n - 1:  # at the top: numpy takes the last value twice, with a weight from the index -1
-        lo = hi = n - 1
-        gamma = v + 1
-    else:
-        lo = math.floor(v)
-        hi = lo + 1
-        gamma = v - lo
-    part = np.partition(a, sorted({0, lo, hi, n - 1}))
-    if math.isnan(part[-1]):
-        return float("nan")
-    lo_v, hi_v = float(part[lo]), float(part[hi])
-    d = hi_v - lo_v
-    # numpy's lerp: from the lower value below a weight of 0.5, from the upper one from there on.
-    return hi_v - d * (1 - gamma) if gamma >= 0.5 else lo_v + d * gamma
 
 
 def correlation(truth, value) -> dict:
@@ -171,7 +85,7 @@ def transient_end_s(t, truth, value, window: int = 64, rel_tol: float = 0.05) ->
     csum = np.cumsum(e * e)
     lagged = np.concatenate((np.zeros(w), csum[:-w])) if n > w else np.zeros(n)
     env = np.sqrt((csum - lagged[:n]) / np.minimum(np.arange(1, n + 1), w))
-    tol = max(rel_tol * float(np.std(truth)), 2.0 * median(env))
+    tol = max(rel_tol * float(np.std(truth)), 2.0 * float(np.median(env)))
     below = np.nonzero(env <= tol)[0]
     if below.size == 0:
         return float(t[-1] - t[0])

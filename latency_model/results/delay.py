@@ -36,7 +36,7 @@ from latency_model.delay.plant import (
     tpp_response,
 )
 from latency_model.delay.report import RECOMMENDED_METHOD, DelayReport, physical_sense, recommend
-from latency_model.physics.metrics import median, transient_end_s
+from latency_model.physics.metrics import transient_end_s
 from latency_model.physics.observer import INVALID
 from latency_model.results.physics import stale_omega_rows
 
@@ -103,7 +103,7 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
             stretch_start = first
     t_av = tr["estimate_s"][ok]
     yv = tr["beta_hat_rad"][ok]
-    T = median(np.diff(t_samp_all))
+    T = float(np.median(np.diff(t_samp_all)))
     # One start for every fit: the observer's slowest mode down by SETTLE_DECAY from its start
     # from rest, a sample period later (the grid must not see the first update's hold).
     settle = dc.settle_time_s(model.observer, omega, T)
@@ -293,7 +293,7 @@ def plant_responses(result, dt_s: float = 2e-3) -> PlantResponses:
         col = next((c for c in acc_cols if f"_{r_out:g}in_" in c), acc_cols[-1])
         ok = ~np.isnan(tr["beta_hat_rad"])
         ts = tr["t_sample_s"][ok]
-        fs = 1.0 / median(np.diff(ts))
+        fs = 1.0 / float(np.median(np.diff(ts)))
         fr_acc = record_response(tr["beta_true_rad"][ok], tr[col][ok], fs, (0.5, 0.4 * fs))
         H_acc = accel_response(r_out, scn.rotor.hinge_offset_in, omega, fr_acc.f_hz)
         acc = compare_response(fr_acc, H_acc, (0.5, min(0.4 * fs, 3 * omega / (2 * math.pi))))

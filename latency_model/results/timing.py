@@ -15,7 +15,6 @@ from latency_model.closed_form import critical_path_byte_times, cycle_times
 from latency_model.components.host import DROPPED_STALE
 from latency_model.limits import CycleBasis
 from latency_model.limits import limits as steady_limits
-from latency_model.physics.metrics import median, percentile
 from latency_model.records import column as _col
 from latency_model.results.summary import TimingSummary
 
@@ -28,7 +27,7 @@ def _stats(x, keys=("mean", "min", "max", "p99")) -> dict:
     out = {}
     for k in keys:
         if k == "p99":
-            out[k] = percentile(x, 99)
+            out[k] = float(np.percentile(x, 99))
         else:
             out[k] = float(getattr(np, k)(x))
     return out
@@ -104,7 +103,7 @@ def summarize(model, frames) -> TimingSummary:
     taken = ~_col(frames, "skipped").astype(bool, copy=False)
     trig = _col(frames, "trigger_s")
     if trig.size >= 2:
-        frame_period = median(np.diff(trig))
+        frame_period = float(np.median(np.diff(trig)))
         frame_period_min = float(np.min(np.diff(trig)))
     else:
         frame_period = frame_period_min = scn.nominal_frame_period_s
