@@ -439,6 +439,18 @@ def _sweep(args, overrides, out: _Out) -> int:
     spec = sweep.load_sweep(args.sweep_file)
     base, points = sweep.prepare(spec, sets=overrides, vary=arguments.parse_vary(args.vary), duration_s=args.duration,
                                  force=args.force)
+    # The workers forked now: their start goes on beside the validation (no point runs before it is done).
+    pool = sweep.start_pool(base, n_points=len(points), limits=spec["limits"], scheduler=args.scheduler,
+                            workers=args.workers)
+    try:
+        return _sweep_points(args, out, spec, base, points, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel=True)  # (already shut down when the points ran)
+
+
+def _sweep_points(args, out: _Out, spec: dict, base: dict, points, pool) -> int:
+    """``sweep`` once its points are made and its pool started: validate, run, write."""
     sweep.validate(base, points, force=args.force, progress=not out.quiet and sys.stderr.isatty())
     out.stage("load")
     meta = {"sweep_file": str(args.sweep_file), "seeds": spec["seeds"], "seed": spec["seed"],
@@ -448,7 +460,7 @@ def _sweep(args, overrides, out: _Out) -> int:
     def write():
         df, new, paths = sweep.run_sweep(base, points, args.out, limits=spec["limits"], scheduler=args.scheduler,
                                          workers=args.workers, progress=not out.quiet and sys.stderr.isatty(),
-                                         max_points=args.max_points, meta=meta,
+                                         max_points=args.max_points, meta=meta, pool=pool,
                                          warn=lambda text: print(f"latency-model: warning: {fileio.shown(text)}",
                                                                  file=sys.stderr))
         box.update(df=df, new=new)

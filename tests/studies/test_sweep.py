@@ -294,3 +294,32 @@ def test_latin_hypercube_is_scipys_draw_for_draw(n, d, seed):
     assert ours.shape == (n, d) and ours.tobytes() == theirs.tobytes()
     # One sample in each of the n slices of every axis.
     assert all(sorted((ours[:, j] * n).astype(int).tolist()) == list(range(n)) for j in range(d))
+
+
+# -- a pool started before the validation ------------------------------------------------------
+def test_a_pool_started_early_runs_the_rows_of_one_started_late(tmp_path):
+    spec = sweep.load_sweep(sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000, 460800]\n'
+                                                 '"clock.samples_per_rev" = [32, 64]\n'))
+    base, points = sweep.prepare(spec, duration_s=0.05)
+    assert sweep.start_pool(base, n_points=len(points), workers=1) is None
+    assert sweep.start_pool(base, n_points=1) is None
+    assert sweep.start_pool(base, n_points=len(points), scheduler="tcp://127.0.0.1:1") is None
+    rows = {}
+    pool = sweep.start_pool(base, n_points=len(points), workers=2)
+    assert pool is not None and pool.workers == 2
+    sweep.validate(base, points)
+    sweep.execute(base, points, lambda p, r: rows.setdefault(p.id, r), pool=pool)
+    here = {}
+    sweep.execute(base, points, lambda p, r: here.setdefault(p.id, r), workers=1)
+    assert len(rows) == len(points) == 6 and rows == here
+    other = sweep.start_pool(dict(base), n_points=len(points), workers=2)
+    with pytest.raises(ValueError, match="another sweep"):
+        sweep.execute(base, points, lambda p, r: None, pool=other)
+
+
+def test_a_point_that_does_not_validate_runs_nothing_with_the_pool_started(tmp_path):
+    f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [230400, 256000, -5]\n')
+    out = tmp_path / "out"
+    p = cli("sweep", f, "--out", out, "--workers", "2")
+    assert p.returncode == 2 and "point 2" in p.stderr and "uart.baud" in p.stderr and "Traceback" not in p.stderr
+    assert not out.exists()

@@ -11,7 +11,15 @@
   the same engine.
 """
 
-from latency_model.studies.sweep.engine import DASK_HINT, Point, Store, execute, make_points, run_point
+from latency_model.studies.sweep.engine import (
+    DASK_HINT,
+    Point,
+    Store,
+    execute,
+    make_points,
+    run_point,
+    start_pool,
+)
 from latency_model.studies.sweep.points import (
     MAX_POINTS,
     combine,
@@ -29,5 +37,6 @@ from latency_model.studies.sweep.table import sweep, write_tables
 
 __all__ = ["DASK_HINT", "MAX_POINTS", "Point", "Store", "combine", "derived_seed", "execute", "grid", "grid_size",
            "iter_grid", "load_sweep", "make_points",
-           "point_id", "prepare", "run_point", "run_sweep", "sampled", "sweep", "tidy", "validate",
+           "point_id", "prepare", "run_point", "run_sweep", "sampled", "start_pool", "sweep", "tidy",
+           "validate",
            "write_tables", "zipped"]

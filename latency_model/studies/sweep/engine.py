@@ -222,9 +222,61 @@ def run_points(base: dict, overrides: list[dict], kind: str = "delay", limits: s
     return [run_point(base, ov, kind, limits) for ov in overrides]
 
 
+class LocalPool:
+    """A sweep's local process pool, its workers forked when it is made: made before the
+    driver's own work that precedes the points (validating them, opening the store), their
+    start goes on beside that work instead of after it. No point runs before
+    :func:`execute` is given the pool.
+
+    Parameters
+    ----------
+    base : dict
+        The scenario mapping every point starts from (each worker keeps it).
+    kind : {"sweep", "delay"}
+        The row kind.
+    limits : str
+        The limits mode of a sweep's rows.
+    workers : int
+        Worker processes [-].
+    """
+
+    def __init__(self, base: dict, *, kind: str, limits: str, workers: int):
+        self.base, self.kind, self.limits, self.workers = base, kind, limits, workers
+        self.executor = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                                            initargs=(base, kind, limits))
+        self.executor.submit(int)  # (the workers are forked at the first task: now)
+
+    def shutdown(self, cancel: bool = False) -> None:
+        """Stop the workers once their tasks are done (``cancel``: drop the tasks not started)."""
+        self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
+
+
+def start_pool(base: dict, *, n_points: int, kind: str = "sweep", limits: str = "summary",
+               scheduler: str | None = None, workers: int | None = None) -> LocalPool | None:
+    """The :class:`LocalPool` :func:`execute` would make for ``n_points`` points, started now;
+    None where it would make none (a Dask scheduler, one point, ``workers=1``).
+
+    Parameters
+    ----------
+    base : dict
+        The scenario mapping every point starts from.
+    n_points : int
+        How many points there are [-] (the pool has at most one worker per point).
+    kind, limits, scheduler, workers
+        As for :func:`execute`.
+
+    Returns
+    -------
+    LocalPool or None
+    """
+    if scheduler or n_points <= 1 or workers == 1:
+        return None
+    return LocalPool(base, kind=kind, limits=limits, workers=workers or min(n_points, os.cpu_count() or 1))
+
+
 def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "summary",
             scheduler: str | None = None, workers: int | None = None, n_points: int | None = None,
-            then_imports: tuple[str, ...] = ()) -> None:
+            then_imports: tuple[str, ...] = (), pool: LocalPool | None = None) -> None:
     """Run ``points`` and call ``on_row(point, row)`` as each finishes (in completion order).
 
     Local: in this process for one point or ``workers=1``, else a process pool of
@@ -237,8 +289,17 @@ def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "s
     ``then_imports``: modules the caller needs once the points are done (``"pandas"``, for
     its table), imported in a thread of this process while the workers run (after they
     started, so that no worker is forked in the middle of an import), not after them.
+
+    ``pool``: a :class:`LocalPool` started earlier (:func:`start_pool`, with this ``base``,
+    ``kind`` and ``limits``), used instead of a new one; it is shut down here either way.
     """
     total = len(points) if n_points is None else n_points
+    if pool is not None and (pool.base is not base or (pool.kind, pool.limits) != (kind, limits)):
+        pool.shutdown(cancel=True)
+        raise ValueError("execute: the pool was started for another sweep (its base, kind or limits)")
+    if not total or scheduler or total == 1 or workers == 1:
+        if pool is not None:
+            pool.shutdown(cancel=True)
     if not total:
         return
     if scheduler:
@@ -247,8 +308,9 @@ def execute(base: dict, points, on_row, *, kind: str = "sweep", limits: str = "s
         for p in points:
             on_row(p, run_point(base, p.overrides, kind, limits))
     else:
-        n = workers or min(total, os.cpu_count() or 1)
-        pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker, initargs=(base, kind, limits))
+        if pool is None:
+            pool = LocalPool(base, kind=kind, limits=limits, workers=workers or min(total, os.cpu_count() or 1))
+        n, pool = pool.workers, pool.executor
         try:
             todo = chunks(points, total, n)
             running: dict = {}
@@ -474,8 +536,9 @@ class Store:
         """Keep one finished point's row (atomically)."""
 
         rec = {"id": point.id, "index": point.index, "overrides": point.overrides, "row": clean_json(row)}
+        text = json.dumps(rec, allow_nan=False)  # (json.dump's text, by the C encoder in one piece)
         with fileio.atomic_open(self.points_dir / f"{point.id}.json") as f:
-            json.dump(rec, f, allow_nan=False)
+            f.write(text)
 
     def write_results(self, df) -> list[Path]:
         """``results.csv`` (17 significant digits) and ``results.parquet``."""

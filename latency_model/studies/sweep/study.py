@@ -12,7 +12,7 @@ if TYPE_CHECKING:  # annotations only: the import is paid where it is used
 
 from latency_model import costs
 from latency_model.scenario import ScenarioError, apply_override, from_dict, read_mapping
-from latency_model.studies.sweep.engine import Point, PointSet, Store, execute, progress_bar
+from latency_model.studies.sweep.engine import LocalPool, Point, PointSet, Store, execute, progress_bar
 from latency_model.studies.sweep.points import GridBlock, Product, grid_size
 from latency_model.studies.sweep.rows import DELAY_COLUMNS, DES_COLUMNS, LIMIT_COLUMNS, TIMING_COLUMNS
 
@@ -108,7 +108,7 @@ def _describe(varied: dict) -> str:
 
 def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler: str | None = None,
               workers: int | None = None, progress: bool = False, max_points: int | None = None,
-              meta: dict | None = None, warn=None) -> tuple[pd.DataFrame, int, list]:
+              meta: dict | None = None, warn=None, pool: LocalPool | None = None) -> tuple[pd.DataFrame, int, list]:
     """Run the points not yet in ``out_dir`` and write the results tables.
 
     ``points`` (a :class:`~.engine.PointSet` or a list of :class:`~.engine.Point`) is read
@@ -118,10 +118,16 @@ def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler
     Returns ``(results, n_new, paths)``: the tidy table of every finished point (in point
     order), how many ran now, and the files written. ``max_points`` stops after that many
     new points (the rest resume on the next run). ``warn(text)`` is told of each file of
-    the store refused on resume (its point runs again).
+    the store refused on resume (its point runs again). ``pool``: a local pool started
+    earlier for these points (:func:`~.engine.start_pool`), shut down here either way.
     """
     store = Store(out_dir, base, points, meta, warn=warn)
-    done = store.open()
+    try:
+        done = store.open()
+    except BaseException:
+        if pool is not None:
+            pool.shutdown(cancel=True)
+        raise
     n_todo = len(points) - len(done)
     todo = (p for p in points if p.id not in done)
     if max_points is not None:
@@ -140,7 +146,7 @@ def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler
 
     try:
         execute(base, todo, on_row, kind="sweep", limits=limits, scheduler=scheduler, workers=workers,
-                n_points=n_todo, then_imports=("pandas",))
+                n_points=n_todo, then_imports=("pandas",), pool=pool)
     finally:
         if bar is not None:
             bar.close()
