@@ -133,11 +133,11 @@ def test_jobs_the_worker_fails_are_drawn_here_and_raise_here(tmp_path):
 def test_a_worker_sent_nothing_is_stopped_and_reaped(tmp_path, children):
     """A run that fails before its figures leaves no worker behind, even one still loading."""
     before = children()
-    worker = FigureWorker.start(lambda: time.sleep(60))
+    marker = tmp_path / "loaded"
+    worker = FigureWorker.start(lambda: (time.sleep(60), marker.write_text("waited for")))
     assert worker.pid in children()
-    t = time.perf_counter()
     worker.close()
-    assert time.perf_counter() - t < 30  # stopped, not waited for to the end of its minute
+    assert not marker.exists()  # stopped, not waited for to the end of its minute
     assert children() <= before
 
 
@@ -150,12 +150,12 @@ def test_a_view_that_fails_to_pickle_leaves_no_worker_waiting(tmp_path, children
     """An error while the view is pickled (other than "not picklable", which draws here) is raised, and the
     worker, which was sent nothing, is stopped and reaped, not waited for."""
     before = children()
-    worker = FigureWorker.start(lambda: time.sleep(60))
+    marker = tmp_path / "loaded"
+    worker = FigureWorker.start(lambda: (time.sleep(60), marker.write_text("waited for")))
     with pytest.raises(ValueError, match="cannot be pickled"):
         worker.submit(_Unpicklable(), [("test_files_note", {"path": tmp_path / "a", "fail_in": None})])
-    t = time.perf_counter()
     worker.close()
-    assert time.perf_counter() - t < 30
+    assert not marker.exists()  # stopped, not waited for to the end of its minute
     assert children() <= before
 
 
