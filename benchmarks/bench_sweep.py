@@ -30,6 +30,10 @@ then a second worker gets no more CPU than the first had alone when the machine 
 the load average at each run is printed; read speed-ups from an idle machine.
 
 ``--tree DIR`` runs another checkout's ``latency_model`` (the before-numbers of a change).
+``--pool1`` adds to each pair a run of 1 worker on a pool of one (the code path of 2 workers;
+``--workers 1`` runs its points in the process), and prints the speed-ups against it too. Each
+speed-up is followed by its serial part F and its points' work W (CPU seconds): with 2 workers,
+T1 / T2 = (F + W) / (F + W / 2), so 1.8 x needs F <= W / 8.
 """
 
 from __future__ import annotations
@@ -50,23 +54,28 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_2011.toml"
 SHIPPED = ROOT / "scenarios" / "sweep_baud_spr.toml"
 
-#: Runs the CLI in this process (``sys.argv[1:]``) and prints its own peak RSS [KiB] on stderr,
+#: Runs the CLI in this process as the console script does (``main()``, its arguments from
+#: ``sys.argv``, so with its :func:`gc.freeze`) and prints its own peak RSS [KiB] on stderr,
 #: its CPU and its workers', and its own CPU before, during and after the points run (the
 #: sweep's call of the engine's ``execute``): what it does before and after is serial.
 DRIVER = """
-import resource, sys, time
-from latency_model.studies.sweep import study
+import os, resource, sys, time
+from latency_model.studies.sweep import engine, study
 from latency_model.cli import main
 marks = []
 execute = study.execute
+POOL1 = os.environ.get("BENCH_SWEEP_POOL1") == "1"
 def timed(*a, **k):
     marks.append(time.process_time())
+    if POOL1 and k.get("workers") == 1:  # the 2 workers' code path with one worker
+        k.update(workers=None, pool=engine.LocalPool(a[0], kind=k.get("kind", "sweep"), limits=k["limits"], workers=1))
     try:
         return execute(*a, **k)
     finally:
         marks.append(time.process_time())
 study.execute = timed
-code = main(sys.argv[1:])
+sys.argv[0] = "latency-model"
+code = main()
 me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
 cpu = me.ru_utime + me.ru_stime
 t0, t1 = (marks[0], marks[-1]) if marks else (cpu, cpu)  # the process's CPU [s] when its points start, end
@@ -76,8 +85,8 @@ sys.exit(code)
 """
 
 
-def _env(tree: Path) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+def _env(tree: Path, pool1: bool = False) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree), "BENCH_SWEEP_POOL1": "1" if pool1 else "0"}
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's Python keeps its compiled modules
     return env
 
@@ -91,13 +100,15 @@ def lhs_file(d: Path, n: int, duration_s: float) -> Path:
     return p
 
 
-def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str) -> tuple[float, float, int]:
+def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str,
+              pool1: bool = False) -> tuple[float, float, int]:
     """(wall [s], CPU of the process and its workers [s], the driver's peak RSS [KiB]) of one sweep;
-    the driver's own CPU and its workers' [s] in :data:`LAST_CPU`."""
+    the driver's own CPU and its workers' [s] in :data:`LAST_CPU`. ``pool1``: with ``workers=1``,
+    its points on a pool of one worker (the code path of 2 workers), not in the process."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     p = subprocess.run([sys.executable, "-c", DRIVER, "-q", "sweep", str(sweep), "--out", str(out), "--workers",
-                        str(workers), *extra], capture_output=True, text=True, env=_env(tree), cwd=tree)
+                        str(workers), *extra], capture_output=True, text=True, env=_env(tree, pool1), cwd=tree)
     wall = time.perf_counter() - t
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if p.returncode != 0:
@@ -113,34 +124,58 @@ def sweep_cli(tree: Path, sweep: Path, out: Path, workers: int, *extra: str) -> 
 LAST_CPU: list = [0.0] * 5
 
 
-def critical_path_s(cpu: list) -> float:
-    """The wall time a sweep of 2 workers takes on two idle cores, from its CPU seconds
-    (:data:`LAST_CPU`): the driver's serial work before and after its points, and between
-    them the two workers' CPU with whatever the driver does meanwhile, shared by the two
-    cores (no less than half the workers' or the driver's own) [s]."""
-    _, workers, pre, during, post = cpu
-    return pre + max(workers / 2, during, (workers + during) / 2) + post
+def critical_path_s(cpu: list, workers: int = 2) -> float:
+    """The wall time a sweep takes on two idle cores, from its CPU seconds (:data:`LAST_CPU`):
+    the driver's serial work before and after its points, and between them its ``workers``
+    workers' CPU with whatever the driver does meanwhile, shared by the two cores (no less
+    than one worker's share or the driver's own) [s]. A sweep run in the process (1 worker,
+    no pool) is all serial: its CPU seconds."""
+    _, w_cpu, pre, during, post = cpu
+    if not w_cpu:
+        return pre + during + post
+    return pre + max(w_cpu / workers, during, (w_cpu + during) / 2) + post
 
 
-def speedup(label: str, tree: Path, sweep: Path, repeat: int) -> None:
+def speedup(label: str, tree: Path, sweep: Path, repeat: int, pool1: bool = False) -> None:
     """Paired runs with 1 and 2 workers: the wall speed-up, and the one the CPU seconds give
-    for two idle cores (1 worker's CPU over the 2 workers' critical path, :func:`critical_path_s`)."""
-    ratios, cpu_ratios = [], []
+    for two idle cores (1 worker's critical path over the 2 workers', :func:`critical_path_s`);
+    then the serial part F and the points' work W of 1 worker in the process (F the driver's CPU
+    before and after its points, W while they run; 1.8 x needs F <= W / 8) and the 2 workers'
+    split. ``pool1``: each pair also runs 1 worker on a pool of one (the code path of 2 workers),
+    and the speed-ups against it are printed too."""
+    runs = [("1", 1, False), ("2", 2, False)] + ([("1p", 1, True)] if pool1 else [])
+    walls: dict = {k: [] for k, _, _ in runs}
+    cpus: dict = {k: [] for k, _, _ in runs}
     for _ in range(repeat):
-        walls, cpus = {}, {}
-        for w in (1, 2):
+        for key, w, p1 in runs:
             with tempfile.TemporaryDirectory() as d:
                 load = os.getloadavg()[0]
-                wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w)
-            walls[w], cpus[w] = wall, list(LAST_CPU)
-            print(f"  {label:8s} {w} worker(s): {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s: "
+                wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w, pool1=p1)
+            walls[key].append(wall)
+            cpus[key].append(list(LAST_CPU))
+            what = f"{w} worker(s)" + (" (a pool of 1)" if p1 else "")
+            print(f"  {label:8s} {what:13s}: {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s: "
                   f"{LAST_CPU[2]:.2f} before the points, {LAST_CPU[3]:.2f} while they run, {LAST_CPU[4]:.2f} after; "
                   f"workers {LAST_CPU[1]:.2f} s; load average {load:.1f})", flush=True)
-        ratios.append(walls[1] / walls[2])
-        cpu_ratios.append(sum(cpus[1][:2]) / critical_path_s(cpus[2]))
-    print(f"{label:8s} speed-up with 2 workers: wall median {statistics.median(ratios):.2f} x "
-          f"[pairs {', '.join(f'{r:.2f}' for r in ratios)}]; on two idle cores from the CPU seconds "
-          f"{statistics.median(cpu_ratios):.2f} x [pairs {', '.join(f'{r:.2f}' for r in cpu_ratios)}]", flush=True)
+
+    def ratios(one: str) -> str:
+        wall = [a / b for a, b in zip(walls[one], walls["2"])]
+        cp = [critical_path_s(a, 1) / critical_path_s(b, 2) for a, b in zip(cpus[one], cpus["2"])]
+        return (f"wall median {statistics.median(wall):.2f} x [pairs {', '.join(f'{r:.2f}' for r in wall)}]; on two "
+                f"idle cores from the CPU seconds {statistics.median(cp):.2f} x [pairs {', '.join(f'{r:.2f}' for r in cp)}]")
+
+    print(f"{label:8s} speed-up with 2 workers: {ratios('1')}", flush=True)
+    if pool1:
+        print(f"{label:8s} the same against 1 worker on a pool of one: {ratios('1p')}", flush=True)
+
+    def med(key: str, i: int) -> float:
+        return statistics.median(c[i] for c in cpus[key])
+
+    f1, w1 = med("1", 2) + med("1", 4), med("1", 3)
+    print(f"{label:8s} F/W (CPU medians): 1 worker F = {f1:.2f} s ({med('1', 2):.2f} before the points, "
+          f"{med('1', 4):.2f} after), W = {w1:.2f} s (1.8 x needs F <= W / 8 = {w1 / 8:.2f} s); 2 workers "
+          f"{med('2', 2):.2f} s before, {med('2', 4):.2f} after, workers {med('2', 1):.2f} s with the driver's "
+          f"{med('2', 3):.2f} s beside them", flush=True)
 
 
 def memory(tree: Path, n: int, n_run: int, duration_s: float) -> None:
@@ -187,6 +222,8 @@ def main() -> None:
     ap.add_argument("--memory", type=int, default=0, help="points of the memory figure (0: skip it)")
     ap.add_argument("--run", type=int, default=2000, help="points the memory figure runs")
     ap.add_argument("--tree", type=Path, default=ROOT)
+    ap.add_argument("--pool1", action="store_true",
+                    help="also run 1 worker on a pool of one (the 2 workers' code path) in each pair")
     a = ap.parse_args()
     tree = a.tree.resolve()
     print(f"tree {tree}; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.1f} at the start", flush=True)
@@ -195,9 +232,9 @@ def main() -> None:
         return
     with tempfile.TemporaryDirectory() as d:
         if "shipped" in a.only:
-            speedup("shipped", tree, SHIPPED, a.repeat)
+            speedup("shipped", tree, SHIPPED, a.repeat, a.pool1)
         if "lhs" in a.only:
-            speedup(f"lhs{a.points}", tree, lhs_file(Path(d), a.points, a.duration), a.repeat)
+            speedup(f"lhs{a.points}", tree, lhs_file(Path(d), a.points, a.duration), a.repeat, a.pool1)
     if "budget" in a.only:
         budget(tree)
 
