@@ -68,7 +68,8 @@ POOL1 = os.environ.get("BENCH_SWEEP_POOL1") == "1"
 def timed(*a, **k):
     marks.append(time.process_time())
     if POOL1 and k.get("workers") == 1:  # the 2 workers' code path with one worker
-        k.update(workers=None, pool=engine.LocalPool(a[0], kind=k.get("kind", "sweep"), limits=k["limits"], workers=1))
+        pool = engine.LocalPool(a[0], kind=k.get("kind", "sweep"), limits=k["limits"], workers=1)
+        k.update(workers=None, pool=pool)
     try:
         return execute(*a, **k)
     finally:
