@@ -162,8 +162,9 @@ def speedup(label: str, tree: Path, sweep: Path, repeat: int, pool1: bool = Fals
     def ratios(one: str) -> str:
         wall = [a / b for a, b in zip(walls[one], walls["2"])]
         cp = [critical_path_s(a, 1) / critical_path_s(b, 2) for a, b in zip(cpus[one], cpus["2"])]
-        return (f"wall median {statistics.median(wall):.2f} x [pairs {', '.join(f'{r:.2f}' for r in wall)}]; on two "
-                f"idle cores from the CPU seconds {statistics.median(cp):.2f} x [pairs {', '.join(f'{r:.2f}' for r in cp)}]")
+        shown = [", ".join(f"{r:.2f}" for r in x) for x in (wall, cp)]
+        return (f"wall median {statistics.median(wall):.2f} x [pairs {shown[0]}]; on two idle cores from the CPU "
+                f"seconds {statistics.median(cp):.2f} x [pairs {shown[1]}]")
 
     print(f"{label:8s} speed-up with 2 workers: {ratios('1')}", flush=True)
     if pool1:
