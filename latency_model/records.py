@@ -186,6 +186,9 @@ class ColumnTable:
     instant of every channel is its node's sample start plus a constant offset: 20
     columns of the paper rig's frames table). :meth:`to_pandas` materialises them.
 
+    A table of rows (``table[mask]``) takes each column's rows when the column is first read, and
+    keeps them: the analysis reads a few columns of the tables it selects rows of.
+
     Parameters
     ----------
     columns : dict of str to numpy.ndarray or Derived
@@ -204,7 +207,7 @@ class ColumnTable:
 
     def __init__(self, columns: dict):
         self._cols = dict(columns)
-        lengths = {len(v) if isinstance(v, Derived) else np.shape(v)[0] for v in self._cols.values()}
+        lengths = {len(v) if isinstance(v, (Derived, _Rows)) else np.shape(v)[0] for v in self._cols.values()}
         if len(lengths) > 1:
             raise ValueError(f"ColumnTable: columns of different lengths {sorted(lengths)}")
         self._n = lengths.pop() if lengths else 0
@@ -212,12 +215,14 @@ class ColumnTable:
     def __getitem__(self, key):
         if isinstance(key, str):
             v = self._cols[key]
-            return v() if isinstance(v, Derived) else v
+            return v() if isinstance(v, (Derived, _Rows)) else v
         mask = np.asarray(key)
         if mask.dtype != bool or mask.shape != (self._n,):
             raise TypeError(f"ColumnTable[{type(key).__name__}]: a column name, or a boolean mask of "
                             f"{self._n} rows")
-        return ColumnTable({k: self[k][mask] for k in self._cols})
+        mask = mask.copy()  # the rows asked for now, whatever becomes of the caller's array
+        n = int(np.count_nonzero(mask))
+        return ColumnTable({k: _Rows(v, mask, n) for k, v in self._cols.items()})
 
     def __iter__(self):
         """The column names, in order (as a DataFrame iterates)."""
@@ -293,6 +298,29 @@ class Derived:
 
     def __call__(self) -> np.ndarray:
         return self.base + self.offset
+
+
+class _Rows:
+    """The rows of a column where ``mask`` is true, for :class:`ColumnTable`: taken when first read, then
+    kept (``column[mask]``, the same numbers as taken at once)."""
+
+    __slots__ = ("column", "mask", "n", "_rows")
+
+    def __init__(self, column, mask: np.ndarray, n: int):
+        self.column = column
+        self.mask = mask
+        self.n = n
+        self._rows = None
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __call__(self) -> np.ndarray:
+        if self._rows is None:
+            c = self.column
+            self._rows = (c() if isinstance(c, (Derived, _Rows)) else c)[self.mask]
+            self.column = self.mask = None  # taken: the whole column is not held for it
+        return self._rows
 
 
 def frames_table(cols: FrameColumns, adc_offsets_s: list[tuple]):

@@ -884,16 +884,18 @@ class FrequencyResponse:
         return np.degrees(np.unwrap(np.angle(self.H)))
 
 
-def _welch3(x, y, fs_hz: float, nper: int, nov: int):
+def _welch3(x, y, fs_hz: float, nper: int, nov: int, X=None):
     """Welch estimates of G_xx, G_yy and G_xy = conj(X) Y (Hann windows, one FFT per record
     and segment), as ``scipy.signal.welch``/``csd`` give them; ``scipy.signal.csd`` would
-    transform each record twice for the three spectra."""
+    transform each record twice for the three spectra. ``X``: the segments' transforms of ``x`` from an
+    earlier call with the same ``x`` and window (returned last), not computed again."""
     step = nper - nov
     n_seg = 1 + (x.size - nper) // step
     win = hann_periodic(nper)  # scipy.signal.windows.hann(nper, sym=False)
     scale = 1.0 / (fs_hz * float(np.sum(win * win)))
     idx = np.arange(nper)[None, :] + step * np.arange(n_seg)[:, None]
-    X = np.fft.rfft(x[idx] * win, axis=1)
+    if X is None:
+        X = np.fft.rfft(x[idx] * win, axis=1)
     Y = np.fft.rfft(y[idx] * win, axis=1)
     gxx = np.mean(X.real ** 2 + X.imag ** 2, axis=0) * scale
     gyy = np.mean(Y.real ** 2 + Y.imag ** 2, axis=0) * scale
@@ -903,11 +905,11 @@ def _welch3(x, y, fs_hz: float, nper: int, nov: int):
     if nper % 2 == 0:
         one_sided[-1] = 1.0
     f = np.fft.rfftfreq(nper, 1.0 / fs_hz)
-    return f, gxx * one_sided, gyy * one_sided, gxy * one_sided, n_seg
+    return f, gxx * one_sided, gyy * one_sided, gxy * one_sided, n_seg, X
 
 
 def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8, n_freq: int = 400,
-                       f_range_hz=None) -> FrequencyResponse:
+                       f_range_hz=None, *, same_x: dict | None = None) -> FrequencyResponse:
     """CIFER-style composite frequency response of ``y`` to ``x`` (uniformly sampled at ``fs_hz``).
 
     For each window length, Welch estimates of G_xx, G_yy, G_xy with Hann windows and
@@ -932,6 +934,10 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
         Points of the log-spaced frequency grid [-]; default 400.
     f_range_hz : (float, float) or None
         Grid range [Hz]; None: two bins of the longest window to 0.45 ``fs_hz``.
+    same_x : dict or None
+        Kept by a caller whose calls pass the same ``x`` array (an aligned pair of which only
+        the estimate is shifted): the centred input and its segments' transforms are kept in it
+        and not computed again while ``x`` is that array. None (the default): nothing kept.
 
     Returns
     -------
@@ -939,7 +945,14 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
         H (unit of ``y`` over unit of ``x``), γ², effective averages and the composite
         input spectrum; H is NaN and γ² 0 where no window resolves the frequency.
     """
-    x = np.asarray(x, dtype=float) - np.mean(x)
+    if same_x is not None and same_x.get("x") is x:
+        xc = same_x["centred"]
+    else:
+        xc = np.asarray(x, dtype=float) - np.mean(x)
+        if same_x is not None:
+            same_x.clear()
+            same_x.update(x=x, centred=xc)
+    x = xc
     y = np.asarray(y, dtype=float) - np.mean(y)
     T = x.size / fs_hz
     if windows_s is None:
@@ -955,7 +968,10 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     for w in windows_s:
         nper = min(next_fast_len(int(w * fs_hz)), x.size)
         nov = int(overlap * nper)
-        fw, gxx, gyy, gxy, n_seg = _welch3(x, y, fs_hz, nper, nov)
+        key = ("segments", nper, nov)
+        fw, gxx, gyy, gxy, n_seg, X = _welch3(x, y, fs_hz, nper, nov, None if same_x is None else same_x.get(key))
+        if same_x is not None:
+            same_x[key] = X
         # Welch with 80 % overlap: about n_seg / 2.5 independent averages (Hann).
         n_eff = max(1.0, n_seg / 2.5)
         ok = f >= 2.0 * fs_hz / nper  # a window resolves down to about two bins
@@ -1126,13 +1142,17 @@ def fit_frequency_domain_aligned(al, band_hz=(0.0, np.inf), *, tau0_s: float = 0
     fs = 1.0 / al.step_s / max(1, decimate)
     tau = float(tau0_s)
     fit = None
+    # A held estimate is what is shifted: the truth, and so its decimation and its spectra, stay the same.
+    x_in, x_dec, same_x = None, None, {}
     for i in range(max(1, iterations)):
         aligned_by = tau
         x, y = al.pair(tau)
         if decimate > 1:
-            x = decimate_fir(x, decimate)  # scipy.signal.decimate(..., ftype="fir", zero_phase=True)
+            if x is not x_in:
+                x_in, x_dec = x, decimate_fir(x, decimate)  # scipy.signal.decimate(..., ftype="fir", zero_phase=True)
+            x = x_dec
             y = decimate_fir(y, decimate)
-        fr = frequency_response(x, y, fs, windows_s)
+        fr = frequency_response(x, y, fs, windows_s, same_x=same_x)
         # Unwrap only while the residual phase may be large.
         fit = fit_phase_slope(fr, band_hz, coh_min, unwrap=(i == 0 and tau0_s == 0.0))
         tau += fit.tau_s

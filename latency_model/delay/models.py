@@ -181,17 +181,20 @@ LOES_T_SCAN = 96
 LOES_T_GOLDEN = 60
 
 
-def _gain_lsq(mag_db, sw2) -> float:
-    """K minimising Σ sw² (mag_db − 20 log10 K)² (the weighted mean in dB), K ≥ 1e-6."""
-    return max(10.0 ** (float(np.dot(sw2, mag_db) / np.sum(sw2)) / 20.0), 1e-6)
+def _gain_lsq(mag_db, sw2, sw2_sum=None) -> float:
+    """K minimising Σ sw² (mag_db − 20 log10 K)² (the weighted mean in dB), K ≥ 1e-6 (``sw2_sum``:
+    ``np.sum(sw2)`` when the caller has it)."""
+    return max(10.0 ** (float(np.dot(sw2, mag_db) / (np.sum(sw2) if sw2_sum is None else sw2_sum)) / 20.0), 1e-6)
 
 
-def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float) -> float:
+def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float, sww: float | None = None) -> float:
     """τ in [lo, hi] minimising Σ sw² wrap(φ + ωτ)², from ``tau0_s``: the weighted regression
     of the wrapped difference on ω, repeated until the wrapping stops changing (a local
-    minimum, as a local least-squares method started at ``tau0_s`` finds)."""
+    minimum, as a local least-squares method started at ``tau0_s`` finds). ``sww``: Σ sw² ω²
+    when the caller has it."""
     tau = min(max(tau0_s, lo), hi)
-    sww = float(np.dot(sw2, w * w))
+    if sww is None:
+        sww = float(np.dot(sw2, w * w))
     for _ in range(50):
         d = np.angle(np.exp(1j * (phase_rad + w * tau)))  # wrapped to (−π, π]
         new = min(max(tau - float(np.dot(sw2, w * d)) / sww, lo), hi)
@@ -310,16 +313,24 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
     ph = np.angle(H)
     pw = PHASE_WEIGHT * (180.0 / math.pi) ** 2
 
+    sw2_sum, sww = np.sum(sw2), float(np.dot(sw2, w * w))
+    profiled = {}  # T -> profile(T): the search asks again for points it has evaluated
+
     def profile(T):
         """K and τ best for this T (closed form), and the cost J there."""
-        mag_t = mag + 10 * np.log10(1 + (w * T) ** 2)  # the magnitude less the lag's roll-off
-        ph_t = ph + np.arctan(w * T)  # the phase less the lag's
-        K = _gain_lsq(mag_t, sw2)
+        known = profiled.get(T)
+        if known is not None:
+            return known
+        wT = w * T
+        mag_t = mag + 10 * np.log10(1 + wT ** 2)  # the magnitude less the lag's roll-off
+        ph_t = ph + np.arctan(wT)  # the phase less the lag's
+        K = _gain_lsq(mag_t, sw2, sw2_sum)
         tau0 = start.tau_s if start is not None else tpd - T
-        tau = _delay_lsq(ph_t, w, sw2, tau0, 0.0, hi)
+        tau = _delay_lsq(ph_t, w, sw2, tau0, 0.0, hi, sww)
         dm = mag_t - 20 * math.log10(K)
         dp = np.angle(np.exp(1j * (ph_t + w * tau)))
-        return float(np.dot(sw2, dm * dm) + pw * np.dot(sw2, dp * dp)), K, tau
+        profiled[T] = out = float(np.dot(sw2, dm * dm) + pw * np.dot(sw2, dp * dp)), K, tau
+        return out
 
     cell = hi / (LOES_T_SCAN - 1)
     if start is None:

@@ -111,11 +111,9 @@ def tpp_response(c, omega: float, f_hz, output: int = 1, inp: int = 0):
         Response at each frequency [rad/rad].
     """
     A, B = multiblade_matrices(c, omega)
-    out = []
-    for f in np.atleast_1d(f_hz):
-        s = 2j * math.pi * f
-        out.append(np.linalg.solve(s * np.eye(4) - A, B[:, inp])[output])
-    return np.array(out)
+    s = 2j * math.pi * np.atleast_1d(np.asarray(f_hz, dtype=float))
+    # One stacked solve: LAPACK's solver run on each frequency's (sI - A) in turn, as one call per frequency was.
+    return np.linalg.solve(s[:, None, None] * np.eye(4) - A, B[:, inp])[:, output]
 
 
 def accel_response(r_in: float, e_in: float, omega: float, f_hz):

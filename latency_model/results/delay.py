@@ -172,10 +172,8 @@ def analyze(result, crossover_hz=(), points_per_sample: int = POINTS_PER_SAMPLE)
     # f² S_xx-weighted mean of the analytic delay misses at low sample rates).
     upd = ~np.isnan(tr["beta_hat_rad"])
     t_upd = t_samp_all[upd]
-    bdd = np.empty(t_upd.shape)
-    for a in range(0, t_upd.size, CHUNK_POINTS):
-        bdd[a:a + CHUNK_POINTS] = model.flap.state(t_upd[a:a + CHUNK_POINTS], blade, accel=True)[2]
-    b_obs = dc.observer_on_truth(obs, omega, t_upd, tr["beta_true_rad"][upd], bdd)
+    # The truth at the sample instants is the traces' (the flap model asked at the same instants).
+    b_obs = dc.observer_on_truth(obs, omega, t_upd, tr["beta_true_rad"][upd], tr["beta_ddot_true_rad_s2"][upd])
     # The rows fitted (ok & keep) among the updates.
     in_upd = np.flatnonzero(ok)[keep]
     pos = np.searchsorted(np.flatnonzero(upd), in_upd)
