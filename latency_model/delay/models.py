@@ -192,6 +192,12 @@ def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float, sww: floa
     of the wrapped difference on ω, repeated until the wrapping stops changing (a local
     minimum, as a local least-squares method started at ``tau0_s`` finds). ``sww``: Σ sw² ω²
     when the caller has it."""
+    return _delay_lsq_wrapped(phase_rad, w, sw2, tau0_s, lo, hi, sww)[0]
+
+
+def _delay_lsq_wrapped(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float, sww: float | None = None):
+    """:func:`_delay_lsq`'s τ, and the wrapped difference wrap(φ + ωτ) at that τ when its last step
+    computed it (the step that found τ unchanged: most of them), else None."""
     tau = min(max(tau0_s, lo), hi)
     if sww is None:
         sww = float(np.dot(sw2, w * w))
@@ -199,10 +205,9 @@ def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float, sww: floa
         d = np.angle(np.exp(1j * (phase_rad + w * tau)))  # wrapped to (−π, π]
         new = min(max(tau - float(np.dot(sw2, w * d)) / sww, lo), hi)
         if abs(new - tau) <= 1e-15 + 1e-13 * abs(tau):
-            tau = new
-            break
+            return new, (d if new == tau else None)
         tau = new
-    return tau
+    return tau, None
 
 
 def _lsq_result(H, W, f, K, tau, T):
@@ -326,9 +331,10 @@ def fit_loes(fr: FrequencyResponse, mask, tau_pd_s: float, n_independent: float,
         ph_t = ph + np.arctan(wT)  # the phase less the lag's
         K = _gain_lsq(mag_t, sw2, sw2_sum)
         tau0 = start.tau_s if start is not None else tpd - T
-        tau = _delay_lsq(ph_t, w, sw2, tau0, 0.0, hi, sww)
+        tau, dp = _delay_lsq_wrapped(ph_t, w, sw2, tau0, 0.0, hi, sww)
         dm = mag_t - 20 * math.log10(K)
-        dp = np.angle(np.exp(1j * (ph_t + w * tau)))
+        if dp is None:
+            dp = np.angle(np.exp(1j * (ph_t + w * tau)))
         profiled[T] = out = float(np.dot(sw2, dm * dm) + pw * np.dot(sw2, dp * dp)), K, tau
         return out
 
