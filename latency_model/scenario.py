@@ -30,6 +30,7 @@ before a run starts: see :mod:`latency_model.guard`.
 # its string (compiling each) as the models are defined; evaluated by Python itself, the same fields and
 # schemas are built in two thirds of the time (measured), on every start of the program.
 import copy
+import functools
 import math
 import tomllib
 import typing
@@ -1006,6 +1007,23 @@ class Scenario(_Section):
 
 
 # -- loading -------------------------------------------------------------------
+#: The models in the order their validators are built at the first validation: each after the models its
+#: fields hold, the Scenario last, so that each schema is built once and taken whole by the model that holds
+#: it. Built as each is first used instead, the Scenario's schema builds every section's inside it, and then
+#: each section a default makes on its own (a table absent from the file) builds its schema again: 44 ms
+#: instead of 24 ms for the paper's file (measured). The fault kinds are built inside the Scenario's.
+_BUILD_ORDER = (Rotor, Clock, Uart, LinkOverride, Links, Timing, Adc, Packets, Port, Board, Hub, Host, Overrun, Flap,
+               NoSignal, ConstantSignal, SineSignal, ChirpSignal, ToggleSignal, Inputs, Sensors, Observer, Delay,
+               ControlActuator, Control, Scenario)
+
+
+@functools.cache
+def _build_validators() -> None:
+    """Build the validators of :data:`_BUILD_ORDER`, once, in that order."""
+    for model in _BUILD_ORDER:
+        model.model_rebuild()
+
+
 def _models_in(ann) -> list:
     """The pydantic model classes inside an annotation (list[X], X | None, unions)."""
     if isinstance(ann, type) and issubclass(ann, BaseModel):
@@ -1196,6 +1214,7 @@ def from_dict(data: dict, overrides: dict[str, Any] | None = None) -> Scenario:
         if k.startswith("boards."):
             _defaults_with_boards(data)
         apply_override(data, k, v)
+    _build_validators()
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:

@@ -128,3 +128,27 @@ def test_a_stopped_rotor_runs_and_says_what_it_cannot_fit(paper_path):
     # free-running at the rate that emerges from the saturated timer: 143750 / (65535 // 64)
     assert "(140.5 samples/s)" in p.stdout
     assert "not fitted" in p.stdout
+
+
+def test_every_section_is_built_after_the_sections_it_holds():
+    """The first validation builds the scenario's validators in ``_BUILD_ORDER`` (each schema once, taken whole
+    by the model that holds it): every section of the schema is in it, after every section its fields hold."""
+    from latency_model import scenario as sc
+    from latency_model.faults.spec import FAULT_MODELS
+
+    order = list(sc._BUILD_ORDER)
+    assert order[-1] is Scenario and len(set(order)) == len(order)
+    seen, todo = set(), [Scenario]
+    while todo:
+        m = todo.pop()
+        if m in seen:
+            continue
+        seen.add(m)
+        for f in m.model_fields.values():
+            for held in sc._models_in(f.annotation):
+                if held in FAULT_MODELS:  # built inside the Scenario's schema
+                    continue
+                assert held in order, f"{m.__name__}.{held.__name__} is not in _BUILD_ORDER"
+                assert order.index(held) < order.index(m), f"{held.__name__} must come before {m.__name__}"
+                todo.append(held)
+    assert seen - set(FAULT_MODELS) == set(order)
