@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 import latency_model as lm
-from latency_model.records import DEFAULT_KEEP_FRAMES
+from latency_model.records import DEFAULT_KEEP_FRAMES, ColumnTable, Derived
 from latency_model.runner import PROGRESS_CHUNK_S
 
 
@@ -98,3 +98,19 @@ def test_progress_is_called_through_the_run_and_changes_nothing(paper_path):
     assert len(calls) == int(np.ceil(t_end / PROGRESS_CHUNK_S))
     pd.testing.assert_frame_equal(a.frames, b.frames, check_exact=True)
     pd.testing.assert_frame_equal(a.traces, b.traces, check_exact=True)
+
+
+def test_a_table_of_rows_is_the_rows_whatever_becomes_of_the_mask():
+    """``table[mask]`` takes each column's rows when it is read: the same numbers as ``column[mask]`` at once,
+    derived columns too, of the rows asked for when it was indexed."""
+    base = np.arange(6, dtype=float)
+    t = ColumnTable({"x": base * 2.0, "y_s": Derived(base, 0.25)})
+    mask = np.array([True, False, True, True, False, True])
+    rows = t[mask]
+    mask[:] = False  # the caller's array changes after indexing
+    assert len(rows) == 4 and rows.columns == ["x", "y_s"]
+    assert rows["x"].tolist() == [0.0, 4.0, 6.0, 10.0]
+    assert rows["y_s"].tolist() == [0.25, 2.25, 3.25, 5.25]
+    assert rows["x"] is rows["x"]  # taken once
+    sub = rows[np.array([False, True, True, False])]
+    assert sub["y_s"].tolist() == [2.25, 3.25] and len(sub) == 2

@@ -8,7 +8,9 @@ import tomllib
 import pytest
 
 import latency_model as lm
+from latency_model import scenario as sc
 from latency_model.arguments import parse_sets
+from latency_model.faults.spec import FAULT_MODELS
 from latency_model.scenario import Scenario, ScenarioError, from_dict
 
 
@@ -133,9 +135,6 @@ def test_a_stopped_rotor_runs_and_says_what_it_cannot_fit(paper_path):
 def test_every_section_is_built_after_the_sections_it_holds():
     """The first validation builds the scenario's validators in ``_BUILD_ORDER`` (each schema once, taken whole
     by the model that holds it): every section of the schema is in it, after every section its fields hold."""
-    from latency_model import scenario as sc
-    from latency_model.faults.spec import FAULT_MODELS
-
     order = list(sc._BUILD_ORDER)
     assert order[-1] is Scenario and len(set(order)) == len(order)
     seen, todo = set(), [Scenario]

@@ -16,6 +16,7 @@ from latency_model.delay.fit import (
     fit_frequency_domain,
     fit_time_domain,
     fit_xcorr,
+    frequency_response,
     held,
     uniform_grid,
 )
@@ -263,3 +264,18 @@ def test_shift_held_keeps_shifts_that_are_the_numbers_evaluated_afresh():
             assert np.array_equal(part.pair(tau)[1], est.box(t[sl] + tau, 3.125e-3))
     with pytest.raises(ValueError, match="read-only"):
         al.shifted(0.0)[0] = 1.0
+
+
+def test_the_frequency_response_kept_for_the_same_input_is_the_same_numbers():
+    """``same_x``: the input's centred copy and transforms kept between calls with the same ``x`` array give
+    the numbers computed afresh, bit for bit, and a new ``x`` is not mistaken for the kept one."""
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=3000)
+    x2 = rng.normal(size=3000)
+    kept = {}
+    for xi, y in ((x, rng.normal(size=3000)), (x, rng.normal(size=3000)), (x2, rng.normal(size=3000))):
+        a = frequency_response(xi, y, 200.0, same_x=kept)
+        b = frequency_response(xi, y, 200.0)
+        for name in ("f_hz", "H", "coherence", "n_averages", "gxx"):
+            assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    assert kept["x"] is x2
