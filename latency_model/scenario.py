@@ -299,7 +299,7 @@ class LinkOverride(_Section):
 
 # A section's default is made by a lambda, not by naming its class (or ``list``): pydantic reads a default
 # factory's signature as it builds the schema, which for a model class builds that class's signature from its
-# fields, and for a builtin parses its text signature (4 of the 31 ms the schema took to build, measured). The same
+# fields, and for a builtin parses its text signature (2-4 ms of the schemas' 31-35 ms, measured). The same
 # defaults, the same schema.
 
 
@@ -1010,8 +1010,9 @@ class Scenario(_Section):
 #: The models in the order their validators are built at the first validation: each after the models its
 #: fields hold, the Scenario last, so that each schema is built once and taken whole by the model that holds
 #: it. Built as each is first used instead, the Scenario's schema builds every section's inside it, and then
-#: each section a default makes on its own (a table absent from the file) builds its schema again: 44 ms
-#: instead of 24 ms for the paper's file (measured). The fault kinds are built inside the Scenario's.
+#: each section a default makes on its own (a table absent from the file) builds its schema again: 31 ms
+#: instead of 23 ms for the paper's file, as the command line meets it (measured). The fault kinds are built
+#: inside the Scenario's.
 _BUILD_ORDER = (Rotor, Clock, Uart, LinkOverride, Links, Timing, Adc, Packets, Port, Board, Hub, Host, Overrun, Flap,
                NoSignal, ConstantSignal, SineSignal, ChirpSignal, ToggleSignal, Inputs, Sensors, Observer, Delay,
                ControlActuator, Control, Scenario)
