@@ -297,18 +297,12 @@ class LinkOverride(_Section):
                                                                     "fifo_depth")
 
 
-# A section's default is made by a lambda, not by naming its class (or ``list``): pydantic reads a default
-# factory's signature as it builds the schema, which for a model class builds that class's signature from its
-# fields, and for a builtin parses its text signature (2-4 ms of the schemas' 31-35 ms, measured). The same
-# defaults, the same schema.
-
-
 class Links(_Section):
     """Per-link overrides of ``[uart]``: the databus (the hub's first port) and the slipring."""
 
-    databus: LinkOverride = Field(default_factory=lambda: LinkOverride(),
+    databus: LinkOverride = Field(default_factory=LinkOverride,
                                   description="the half-duplex databus between the hub and the boards")
-    slipring: LinkOverride = Field(default_factory=lambda: LinkOverride(),
+    slipring: LinkOverride = Field(default_factory=LinkOverride,
                                    description="the full-duplex slipring link from the hub to the host")
 
 
@@ -670,7 +664,7 @@ class Delay(_Section):
     """What the delay report evaluates for the control designer."""
 
     crossover_hz: list[Annotated[float, Field(gt=0, le=1e4)]] = Field(
-        default_factory=lambda: [], max_length=64,
+        default_factory=list, max_length=64,
         description="crossover frequencies at which to report the delay's phase loss [Hz]")
 
 
@@ -725,7 +719,7 @@ class Control(_Section):
                              description="law compute time: estimate (or frame tick) to command [s]; assumed")
     engage_s: float = Field(0.5, ge=0, le=1e5, description="the law's output is zero before this time, so the "
                                                            "observer's start-up transient is not fed back [s]")
-    actuator: ControlActuator = Field(default_factory=lambda: ControlActuator())
+    actuator: ControlActuator = Field(default_factory=ControlActuator)
     bypass: bool = Field(False, description="feed the law the flap model's true state continuously (no data "
                                             "system): the check of the linear model")
     identify_s: float = Field(3.0, gt=0, le=600, description="loop command: simulated time of each "
@@ -762,24 +756,24 @@ class Scenario(_Section):
                               description="simulated time [s], 1 ms to 1 h and at least the first frame "
                                           "period; paper: ~30 s")
     seed: int = Field(2011, ge=0, lt=2**63, description="seed of the run's numpy Generator")
-    rotor: Rotor = Field(default_factory=lambda: Rotor())
-    clock: Clock = Field(default_factory=lambda: Clock())
-    uart: Uart = Field(default_factory=lambda: Uart())
-    links: Links = Field(default_factory=lambda: Links())
-    timing: Timing = Field(default_factory=lambda: Timing())
-    adc: Adc = Field(default_factory=lambda: Adc())
-    packets: Packets = Field(default_factory=lambda: Packets())
-    hub: Hub = Field(default_factory=lambda: Hub())
+    rotor: Rotor = Field(default_factory=Rotor)
+    clock: Clock = Field(default_factory=Clock)
+    uart: Uart = Field(default_factory=Uart)
+    links: Links = Field(default_factory=Links)
+    timing: Timing = Field(default_factory=Timing)
+    adc: Adc = Field(default_factory=Adc)
+    packets: Packets = Field(default_factory=Packets)
+    hub: Hub = Field(default_factory=Hub)
     boards: list[Board] = Field(default_factory=_paper_boards, min_length=0, max_length=16)
-    host: Host = Field(default_factory=lambda: Host())
-    overrun: Overrun = Field(default_factory=lambda: Overrun())
-    flap: Flap = Field(default_factory=lambda: Flap())
-    inputs: Inputs = Field(default_factory=lambda: Inputs())
-    sensors: Sensors = Field(default_factory=lambda: Sensors())
-    observer: Observer = Field(default_factory=lambda: Observer())
-    delay: Delay = Field(default_factory=lambda: Delay())
-    control: Control = Field(default_factory=lambda: Control())
-    faults: list[FaultSpec] = Field(default_factory=lambda: [], max_length=MAX_FAULTS,
+    host: Host = Field(default_factory=Host)
+    overrun: Overrun = Field(default_factory=Overrun)
+    flap: Flap = Field(default_factory=Flap)
+    inputs: Inputs = Field(default_factory=Inputs)
+    sensors: Sensors = Field(default_factory=Sensors)
+    observer: Observer = Field(default_factory=Observer)
+    delay: Delay = Field(default_factory=Delay)
+    control: Control = Field(default_factory=Control)
+    faults: list[FaultSpec] = Field(default_factory=list, max_length=MAX_FAULTS,
                                     description="faults to inject: "
                                     "see latency_model.faults.spec")
 
