@@ -74,9 +74,7 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
             z = lam * z + u[k]
             out[k] = z
         return out
-    p = lam ** np.arange(L + 1, dtype=float)  # lam^0 .. lam^L
-    i = np.arange(L)
-    T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
+    p, T = _toeplitz(lam, L, dtype)
     n_full = (n // L) * L
     flat = u.reshape(n, -1)
     resp = np.empty((n, flat.shape[1]), dtype=dtype)
@@ -103,6 +101,32 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
         r = n - n_full
         flat_out[n_full:] = resp[n_full:] + grow[:r] * carry[-1]
     return out
+
+
+def _toeplitz(lam, L: int, dtype) -> tuple:
+    """``(p, T)`` of :func:`first_order_recursion`'s blocks of ``L`` steps: the powers
+    ``lam**0 .. lam**L`` and the ``L × L`` lower-triangular Toeplitz matrix of ``lam**k`` as
+    ``dtype``, kept for the last few poles (a run recurses with the same few poles, and
+    making the matrix was a fifth of the function's cost). The arrays are shared: read-only."""
+    lam_arr = np.asarray(lam)
+    key = (lam_arr.dtype.str, lam_arr.tobytes(), L, np.dtype(dtype).str)  # the pole bit for bit
+    got = _TOEPLITZ.get(key)
+    if got is None:
+        p = lam ** np.arange(L + 1, dtype=float)  # lam^0 .. lam^L
+        i = np.arange(L)
+        T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
+        p.flags.writeable = T.flags.writeable = False
+        got = (p, T)
+        if len(_TOEPLITZ) >= TOEPLITZ_ENTRIES:
+            _TOEPLITZ.pop(next(iter(_TOEPLITZ)))  # the oldest
+        _TOEPLITZ[key] = got
+    return got
+
+
+#: Poles (with block length and type) whose Toeplitz matrices :func:`_toeplitz` keeps: at most
+#: 64 × 64 complex (64 KiB) each [-].
+TOEPLITZ_ENTRIES = 16
+_TOEPLITZ: dict = {}
 
 
 def hann_periodic(n: int) -> np.ndarray:

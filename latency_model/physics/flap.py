@@ -186,15 +186,19 @@ def forcing(c: FlapCoefficients, inputs, omega, psi_blade, t):
     numpy.ndarray
         The forcing [rad/s²], of the broadcast shape.
     """
-    cos, sin = np.cos(psi_blade), np.sin(psi_blade)
-    # Inputs that are identically zero (``Zero``) are left out: each would add exact zeros.
+    # Inputs that are identically zero (``Zero``) are left out: each would add exact zeros
+    # (and cos ψ, sin ψ are evaluated only for a term that needs them).
+    rates = not (isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero))
+    lat, lon = not isinstance(inputs.lateral_cyclic, Zero), not isinstance(inputs.longitudinal_cyclic, Zero)
+    cos = np.cos(psi_blade) if lat or rates else None
+    sin = np.sin(psi_blade) if lon or rates else None
     th = inputs.collective.value(t)
-    if not isinstance(inputs.lateral_cyclic, Zero):
+    if lat:
         th = th + inputs.lateral_cyclic.value(t) * cos
-    if not isinstance(inputs.longitudinal_cyclic, Zero):
+    if lon:
         th = th + inputs.longitudinal_cyclic.value(t) * sin
     out = omega * omega * c.C_theta * th
-    if not (isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero)):
+    if rates:
         p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
         pd, qd = inputs.roll_rate.rate(t), inputs.pitch_rate.rate(t)
         body = 2.0 * omega * (p * cos - q * sin) + pd * sin + qd * cos
@@ -1003,14 +1007,25 @@ class FlapModel:
         r = k - self._base
         return float((1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1])
 
+    def ensure_each(self, t_s: np.ndarray) -> None:
+        """Integrate as :meth:`ensure` of each of the instants ``t_s`` in order would (the
+        integration :meth:`pitch_attitudes` does, without its values).
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray
+            Instants [s], 1-d.
+        """
+        if t_s.size and int(float(t_s.max()) / self.h) + 1 > self.k_done:
+            for x in t_s:  # integrate as one call per instant would
+                self.ensure(float(x))
+
     def pitch_attitudes(self, t_s: np.ndarray) -> np.ndarray:
         """:meth:`pitch_attitude` at each of the instants ``t_s``, in order (the same
         numbers, and the same integration steps, as one call per instant) [rad]."""
         t_s = np.asarray(t_s, dtype=float)
         h = self.h
-        if t_s.size and int(float(t_s.max()) / h) + 1 > self.k_done:
-            for x in t_s:  # integrate as one call per instant would
-                self.ensure(float(x))
+        self.ensure_each(t_s)
         k = np.minimum((t_s / h).astype(np.intp), self.k_done - 1)
         old = k < self._base  # before the window (a windowed history; never with the full one)
         if self._base and old.any():

@@ -239,7 +239,7 @@ class SensorModel:
         shaft pitch attitude channel."""
         nb = self.nb
         self.flap.ensure(float(T[:, 0: 2 * nb: 2].max()))
-        self.flap.pitch_attitudes(T[:, 2 * nb + 1])
+        self.flap.ensure_each(T[:, 2 * nb + 1])
 
     def _board_prepare(self, T: np.ndarray) -> None:
         """Let the flap model integrate as far as :meth:`board_values` of a blade board at
