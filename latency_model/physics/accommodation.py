@@ -88,6 +88,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from operator import eq
 
 import numpy as np
 
@@ -618,6 +619,48 @@ class Accommodation:
                 prev[j] = c
                 last_change[j] = k
         self._k = k + 1
+
+    def take_steady(self, counts) -> bool:
+        """:meth:`steady`, then, if it passes, :meth:`commit_steady`, in one call (the
+        observer's short path).
+
+        Parameters
+        ----------
+        counts : list of int or None
+            Each channel's count, then the Hall flap count [count].
+
+        Returns
+        -------
+        bool
+            :meth:`steady`'s answer: True, the counts are taken; False, nothing was changed.
+        """
+        h = self.health
+        top = h._top
+        if (h.failed_mask or not h.clean_path or top is None or None in counts or min(counts) <= 0
+                or max(counts) >= top or any(h.bad_run)):
+            return False
+        k, last, same, prev, last_change = self._k, h.last, h.same, h.prev, h.last_change
+        if any(map(eq, counts, prev)):  # some channel frozen: steady()'s stuck-test check
+            refs, stuck, spans = h.refs, h.stuck, h.ref_spans
+            for j, c in enumerate(counts):
+                if c == prev[j] and k - last_change[j] + 1 >= stuck and refs[j]:
+                    for i in refs[j]:
+                        if not ((same[i] + 1 if counts[i] == last[i] else 1) >= stuck and spans[i] > 0):
+                            return False
+        # commit_steady
+        window = h.window
+        for j, c in enumerate(counts):
+            if c == last[j]:
+                same[j] += 1
+            else:
+                same[j] = 1
+                last[j] = c
+            window[j].append(c)
+            if c != prev[j]:
+                prev[j] = c
+                last_change[j] = k
+        self._k = k + 1
+        return True
 
     def check(self, counts, frame: int, t_avail: float) -> tuple:
         """One frame's counts: declarations, the solution, whether the data are usable.
