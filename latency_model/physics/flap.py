@@ -907,10 +907,15 @@ class FlapModel:
             β [rad], β̇ [rad/s] and β̈ [rad/s²] (None without ``accel``), 1-d.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        blade = np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape)
+        b = np.asarray(blade, dtype=np.intp)
+        blade = b if b.shape == t.shape else np.broadcast_to(b, t.shape)
+        # One blade for every instant: the window's rows are read from its column (the same
+        # elements as with the broadcast index, fewer index arrays).
+        one = int(b) if b.ndim == 0 else None
         self.ensure(float(t.max()))
         h = self.h
-        k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
+        x = t / h
+        k = np.minimum(x.astype(np.intp), self.k_done - 1)
         base = self._base
         f_late = om = None
         late = None
@@ -925,9 +930,9 @@ class FlapModel:
                 beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
                 beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
                 new = ~old
-                beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
+                beta[new], beta_dot[new] = self._window_state(x[new], blade[new], k[new])
             else:
-                beta, beta_dot = self._window_state(t, blade, k)
+                beta, beta_dot = self._window_state(x, blade if one is None else one, k)
         if late is not None and late.any():  # some instants after the last committed step
             beta[late], beta_dot[late], _, _ = self._partial_step(t[late], blade[late])
         if not accel:
@@ -936,28 +941,39 @@ class FlapModel:
             f = f_late  # the forcing and the speed at t, evaluated by the partial step
         else:
             om = np.asarray(self.rs.omega(t), dtype=float)
-            psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
+            psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade if one is None else one]
             f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
 
-    def _window_state(self, t, blade, k):
-        """β, β̇ at instants ``t`` in steps ``k`` (in the window): the cubic Hermite
-        interpolants of (β, β̇) and (β̇, β̈) at steps ``k``, ``k + 1``."""
+    def _window_state(self, x, blade, k):
+        """β, β̇ at instants ``x`` (in steps, ``t / h``) in steps ``k`` (in the window): the
+        cubic Hermite interpolants of (β, β̇) and (β̇, β̈) at steps ``k``, ``k + 1``
+        (``blade``: an array like ``k``, or one blade's index for all)."""
         h = self.h
         r = k - self._base
-        s = t / h - k
+        r1 = r + 1
+        s = x - k
         s2 = s * s
         s3 = s2 * s
-        h00 = 2 * s3 - 3 * s2 + 1
-        h10 = s3 - 2 * s2 + s
-        h01 = -2 * s3 + 3 * s2
-        h11 = s3 - s2
-        b0, b1 = self.beta[r, blade], self.beta[r + 1, blade]
-        v0, v1 = self.beta_dot[r, blade], self.beta_dot[r + 1, blade]
-        a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
-        beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
-        beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
+        # The Hermite basis; 2 s³, 3 s², h h10 and h h11 are each formed once, the same doubles
+        # (-2 s³ + 3 s² is 3 s² - 2 s³ exactly: IEEE negation and addition commute).
+        t2, t3 = 2 * s3, 3 * s2
+        h00 = t2 - t3 + 1
+        hh10 = h * (s3 - 2 * s2 + s)
+        h01 = t3 - t2
+        hh11 = h * (s3 - s2)
+        b0, b1 = self.beta[r, blade], self.beta[r1, blade]
+        v0, v1 = self.beta_dot[r, blade], self.beta_dot[r1, blade]
+        kk = k - self._bdd_k0
+        if (kk >= 0).all():  # both steps in the window of β̈ kept (_step_accel's first case)
+            bdd = self._bdd
+            a0, a1 = bdd[kk, blade], bdd[kk + 1, blade]
+        else:
+            b = np.broadcast_to(blade, k.shape)
+            a0, a1 = self._step_accel(k, b), self._step_accel(k + 1, b)
+        beta = h00 * b0 + hh10 * v0 + h01 * b1 + hh11 * v1
+        beta_dot = h00 * v0 + hh10 * a0 + h01 * v1 + hh11 * a1
         return beta, beta_dot
 
     def _step_accel(self, k: np.ndarray, blade: np.ndarray) -> np.ndarray:

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from latency_model.physics.flap import G_IN_S2, body_term
+from latency_model.physics.inputs import Zero
 
 AXES = {1: ("normal",), 2: ("chordwise", "normal"), 3: ("radial", "chordwise", "normal")}
 
@@ -65,7 +66,7 @@ class Adconv:
 
     def counts(self, v: np.ndarray) -> np.ndarray:
         c = np.rint(v / self.lsb) + self.mid
-        return np.clip(c, 0, self.top).astype(np.int64)
+        return np.minimum(np.maximum(c, 0), self.top).astype(np.int64)  # np.clip's numbers
 
 
 class BoardSensors:
@@ -189,6 +190,8 @@ class SensorModel:
         if n_hub < 2 * self.nb + 2:
             raise ValueError(f"hub.channels = {n_hub}: the flap model needs 2 x blades + 2 = {2 * self.nb + 2}")
         self.n_hub = n_hub
+        self._hub_blades: dict = {}  # hub_values: the blade of each flap channel's instant, by count
+        self._no_body_rates = isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero)
         end = flap.n_steps * flap.h - 2 * flap.h
         self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts,
                                   prepare=self._hub_prepare)] + [
@@ -269,8 +272,13 @@ class SensorModel:
         om = np.asarray(self.rs.omega(T), dtype=float)
         psi = np.asarray(self.rs.psi(T), dtype=float) + self.blade_offsets[bs.blade]
         a = self.inputs.hub_heave.value(T) + self.g
-        H = body_term(self.inputs, om, psi, T)
-        normal = a - r * H
+        if self._no_body_rates:
+            # Without shaft rates H is an exact ±0 (each of its terms a product with an exact
+            # zero), and ``a - r * H`` is ``a`` (which is never -0: ``x + g`` with g >= +0).
+            normal = a
+        else:
+            H = body_term(self.inputs, om, psi, T)
+            normal = a - r * H
         r_om2 = r * om * om  # r Ω² [in/s²]
         radial = -r_om2  # the same numbers as -r * om * om (IEEE products are sign-symmetric)
         chord = r * np.asarray(self.rs.omega_dot(T), dtype=float)
@@ -299,7 +307,7 @@ class SensorModel:
             Counts, offset binary, saturating at 0 and the full count.
         """
         bs = self.boards[index]
-        return np.clip(np.rint(v / bs.lsb) + bs.mid, 0, bs.top).astype(np.int64)
+        return np.minimum(np.maximum(np.rint(v / bs.lsb) + bs.mid, 0), bs.top).astype(np.int64)  # np.clip's numbers
 
     def hub_values(self, T: np.ndarray) -> np.ndarray:
         """Hub channel values at the instants ``T`` (m, n_hub): flap and pitch of each blade
@@ -309,7 +317,9 @@ class SensorModel:
         out = np.zeros(T.shape)
         tf = T[:, 0: 2 * nb: 2]
         tp = T[:, 1: 2 * nb: 2]
-        blades = np.arange(tf.size) % nb  # the blade of each element of tf.ravel()
+        blades = self._hub_blades.get(tf.size)
+        if blades is None:  # the blade of each element of tf.ravel()
+            blades = self._hub_blades[tf.size] = np.arange(tf.size) % nb
         out[:, 0: 2 * nb: 2] = self.flap.state(tf.ravel(), blades, accel=False)[0].reshape(tf.shape)
         psi_p = np.asarray(self.rs.psi(tp), dtype=float) + self.blade_offsets
         inp = self.inputs
