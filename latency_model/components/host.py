@@ -596,11 +596,7 @@ class HostReceiver(Receiver):
         self._t_rx_s = t_rx_s
         self.frames_complete += 1  # :meth:`_close` of the complete frame
         # :meth:`_deliver` reads the packets only to decode them, which the known items spare.
-        self._known = (tag, decoded)
-        try:
-            self._deliver((tag, None, None, None, 0), t_s, True)
-        finally:
-            self._known = None
+        self._deliver((tag, None, None, None, 0), t_s, True, decoded)
         return True
 
     def _whole_frame(self, tag, packets, t_rx_s) -> bool:
@@ -658,8 +654,9 @@ class HostReceiver(Receiver):
             end_of = lambda k: min(byte_end(k if k < k_max else k_max), last)  # noqa: E731
         self._parse(data, tx.tag, end_of, end_of(n - 1))
 
-    def _deliver(self, fr, t_s: float, complete: bool) -> None:
-        """A closed frame on the host: its queue, the frame's columns, the observer."""
+    def _deliver(self, fr, t_s: float, complete: bool, decoded=None) -> None:
+        """A closed frame on the host: its queue, the frame's columns, the observer
+        (``decoded``: the complete frame's items, as :meth:`take_whole` takes them)."""
         rec = fr[0]
         i = rec.frame
         cols = self.frames
@@ -700,11 +697,14 @@ class HostReceiver(Receiver):
         t_rx = self._t_rx_s
         t_est = t_rx + (done - t_rx)
         if t_est < self._link.horizon_s:
-            known = self._known
             if complete:
                 cols.estimate_s[i] = t_est
-            if complete and known is not None and known[0] is rec:
-                hub_items, timer, items = known[1]
+            if decoded is None:
+                known = self._known
+                if complete and known is not None and known[0] is rec:
+                    decoded = known[1]
+            if decoded is not None:
+                hub_items, timer, items = decoded
             else:
                 hub_items, timer = self.hub_layout.decode(fr[1])
                 boards = fr[2]
