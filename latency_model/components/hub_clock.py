@@ -154,13 +154,27 @@ class HubClock:
         (``now + delay``) [s]. Asked from within ``on_trigger``, it is the next trigger's
         instant unless a 1/rev edge comes first (an edge is a SimPy event of its own)."""
         now = self.env.now
-        delay = self._deadline_s() - now
+        # _deadline_s, inline (asked at every replayed cycle)
+        if self.locked:
+            if self.next_k < self.n:
+                delay = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz - now
+            else:
+                delay = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz - now
+        else:
+            delay = self.free_next_s - now
         return now + (delay if delay > 0.0 else 0.0)
 
     def _wait(self) -> None:
         """Start the timeout to the clock's next deadline (:meth:`_deadline_s`)."""
         env = self.env
-        delay = self._deadline_s() - env.now
+        # _deadline_s, inline (at every trigger)
+        if self.locked:
+            if self.next_k < self.n:
+                delay = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz - env.now
+            else:
+                delay = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz - env.now
+        else:
+            delay = self.free_next_s - env.now
         ev = self._pending = env.timeout(delay if delay > 0.0 else 0.0)
         ev.callbacks.append(self._timer)
 

@@ -251,7 +251,7 @@ class CycleReplay:
         start = now + isr
         # -- the trigger: the sample command on the databus (Hub._bus_ready, SerialLink.send)
         last_end, last_talker = bus.last_end_s, bus.last_talker
-        ready = now + isr
+        ready = start
         if last_talker is not None and last_talker != "hub" and last_end <= now:
             after = last_end + turnaround
             if after > ready:

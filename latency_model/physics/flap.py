@@ -686,10 +686,14 @@ class FlapModel:
         f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
         if self.pitch is not None:
             f = f + (om * om * self.c.C_theta)[:, None] * self._pitch_grid(th)
-        qh = self.inputs.pitch_rate.value(th)
-        inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
         r0 = k0 - self._base  # row of step k0 (0-based steps with the full history)
-        self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + np.cumsum(inc)
+        if isinstance(self.inputs.pitch_rate, Zero):
+            # Simpson over exact zeros is +0 at every step, and so is their sum: the same numbers
+            self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + 0.0
+        else:
+            qh = self.inputs.pitch_rate.value(th)
+            inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
+            self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + np.cumsum(inc)
         if self.inflow is not None:
             self._integrate_inflow(k0, k1, th, om, psi, f)
         elif self.coupled is not None:

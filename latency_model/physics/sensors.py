@@ -191,7 +191,6 @@ class SensorModel:
             raise ValueError(f"hub.channels = {n_hub}: the flap model needs 2 x blades + 2 = {2 * self.nb + 2}")
         self.n_hub = n_hub
         self._hub_blades: dict = {}  # hub_values: the blade of each flap channel's instant, by count
-        self._no_body_rates = isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero)
         end = flap.n_steps * flap.h - 2 * flap.h
         self._ahead = [AheadCache(self.hub_values, [0.0] * n_hub, end, self.hall.counts,
                                   prepare=self._hub_prepare)] + [
@@ -272,7 +271,7 @@ class SensorModel:
         om = np.asarray(self.rs.omega(T), dtype=float)
         psi = np.asarray(self.rs.psi(T), dtype=float) + self.blade_offsets[bs.blade]
         a = self.inputs.hub_heave.value(T) + self.g
-        if self._no_body_rates:
+        if isinstance(self.inputs.roll_rate, Zero) and isinstance(self.inputs.pitch_rate, Zero):
             # Without shaft rates H is an exact ±0 (each of its terms a product with an exact
             # zero), and ``a - r * H`` is ``a`` (which is never -0: ``x + g`` with g >= +0).
             normal = a
@@ -329,7 +328,13 @@ class SensorModel:
         tt = T[:, 2 * nb]
         rev = np.floor((np.asarray(self.rs.psi(tt), dtype=float) - self.pulse) / (2 * math.pi) + 1e-12)
         out[:, 2 * nb] = np.where(rev % 2 == 0, self.hall.full_scale * 0.999, -self.hall.full_scale)
-        out[:, 2 * nb + 1] = self.flap.pitch_attitudes(T[:, 2 * nb + 1])
+        if isinstance(inp.pitch_rate, Zero):
+            # Without a pitch rate the attitude is an exact +0 at every step (the integral of
+            # exact zeros) and between them ((1 - s) 0 + s 0), as ``out`` holds already: only
+            # the integration it asks for.
+            self.flap.ensure_each(T[:, 2 * nb + 1])
+        else:
+            out[:, 2 * nb + 1] = self.flap.pitch_attitudes(T[:, 2 * nb + 1])
         return out
 
     # -- the signal-source interface of the timing model ----------------------------------
