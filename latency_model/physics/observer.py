@@ -204,8 +204,7 @@ class KinematicObserver:
         self._toggle_items: dict = {}  # on-board processing: hub items carrying the rev toggle
         self.fast_path = True
         self._ideal = spec.ideal_adc
-        self._scale = recon._scale
-        self._mids = [mid for mid, _ in recon._scale]
+        self._mids = [mid for mid, _ in recon._scale]  # the reconstruction's (mid count, LSB) per channel
         self._lsbs = [lsb for _, lsb in recon._scale]
         # The estimate's run state: whether the filter has run (a restart is then not the
         # run's start-up), a restart pending, the end of its settling (estimates INVALID
