@@ -522,26 +522,45 @@ class HostReceiver(Receiver):
         self._silence_end_s = end_s
 
     def _watchdog(self):
-        """The host's timer: one timeout at a time (see *Watchdog*)."""
+        """The host's timer: one timeout at a time (see *Watchdog*). Started as a process (its
+        first step when the process starts), it then runs as the timeouts' callbacks
+        (:meth:`_watch_step`, :meth:`_watch_silent`): the loop of a process that sleeps on each
+        of them, with the same timeouts made at the same steps, without a generator to resume
+        at every one."""
+        self._watch_k = (self._silence_period_s, self._silence_frames, self._on_silence, self._silence_end_s)
+        self._watch_step()
+        yield from ()
+
+    def _watch_step(self, ev=None) -> None:
+        """The watchdog's loop from its top: sleep to the instant of silence after the last
+        frame, or, already there, the silence."""
         env = self.env
-        period, frames, on_silence = self._silence_period_s, self._silence_frames, self._on_silence
-        end = self._silence_end_s
-        while True:
-            last = self._last_have_s
-            interval = last - self._prev_have_s
-            if interval < period:
-                interval = period
-            due = last + frames * interval
-            if due >= end:
-                return
-            if due > env.now:
-                yield env.timeout(due - env.now)
-                continue
-            while self._last_have_s == last:
-                if env.now >= end:
-                    return
-                on_silence(env.now, interval)
-                yield env.timeout(interval)
+        period, frames, _, end = self._watch_k
+        last = self._last_have_s
+        interval = last - self._prev_have_s
+        if interval < period:
+            interval = period
+        due = last + frames * interval
+        if due >= end:
+            return
+        if due > env.now:
+            env.timeout(due - env.now).callbacks.append(self._watch_step)
+            return
+        self._watch_last = (last, interval)
+        self._watch_silent()
+
+    def _watch_silent(self, ev=None) -> None:
+        """While no frame has come since the last one seen: ``on_silence`` once per interval."""
+        last, interval = self._watch_last
+        if not self._last_have_s == last:
+            self._watch_step()  # a frame came: back to the top
+            return
+        env = self.env
+        _, _, on_silence, end = self._watch_k
+        if env.now >= end:
+            return
+        on_silence(env.now, interval)
+        env.timeout(interval).callbacks.append(self._watch_silent)
 
     def take_packets(self, tag, packets, t_rx_s=(), decoded=None) -> None:
         """:meth:`Receiver.take_packets` on the host, packet ``k`` delivered at
