@@ -155,6 +155,8 @@ class Model:
         # The clock must exist before the 1/rev source (an edge at t = 0 interrupts it).
         self.clock = HubClock(env, hw.clock, self.hub.on_trigger)
         self.rev = RevSource(env, self.rotor_speed, self.clock.edge, scn.duration_s)
+        # A lost-pulse deadline after the next sure edge is not made (it would only be superseded).
+        self.clock.sure_edge_s, self.rev.on_unsure = self.rev.sure_edge_s, self.clock.edges_unsure
         if plan:
             install(plan.faults, Parts(env=env, boards={b.name: b for b in self.boards},
                                        links={**self.buses, "slipring": self.slipring}, host=self.host,

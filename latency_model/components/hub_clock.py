@@ -29,7 +29,9 @@ at a time (the next sample, the lost-pulse deadline or the next free-running tri
 and the input capture :meth:`HubClock.edge`, which supersedes the pending timeout (it
 still fires, and is ignored). This is the timeline of a SimPy process that sleeps on
 that timeout and is interrupted by the edge, with the same events in the same order,
-without a generator to resume at every trigger.
+without a generator to resume at every trigger. Told when the next edge is sure to come
+(:attr:`HubClock.sure_edge_s`, the model's 1/rev source without hooks), the clock does not
+make a lost-pulse timeout that edge would supersede: it would fire mid-rev and do nothing.
 """
 
 from __future__ import annotations
@@ -94,6 +96,13 @@ class HubClock:
                 nk = math.ceil((env.now - edge_s) / self.sub_period_s - 1e-9)
                 self.next_k = min(max(nk, 1), self.n)
         self._pending = None  # the timeout the clock waits on
+        #: ``sure_edge_s() -> float``, or None: the instant of the next 1/rev edge that is sure
+        #: to reach :meth:`edge` (:meth:`RevSource.sure_edge_s
+        #: <latency_model.components.rev_source.RevSource.sure_edge_s>`) [s]. A lost-pulse
+        #: deadline after it would only be superseded: its timeout is not made (the edge's
+        #: handling makes the next one), unless :meth:`edges_unsure` says so in time.
+        self.sure_edge_s = None
+        self._unmade_s = None  # the instant of the lost-pulse timeout not made [s]
         self._wait()
 
     def _lock(self, edge_s: float, period_ticks: int) -> None:
@@ -119,8 +128,25 @@ class HubClock:
             The edge's instant, ``env.now`` [s].
         """
         self._pending = None
+        self._unmade_s = None
         self._on_edge(t_s)
         self._wait()
+
+    def edges_unsure(self) -> None:
+        """The next edge is no longer sure to come (a hook was added to the 1/rev source):
+        make the lost-pulse timeout that was left out, to fire at the very instant it would have."""
+        fire = self._unmade_s
+        if fire is None:
+            return
+        self._unmade_s = None
+        now = self.env.now
+        delay = fire - now
+        while now + delay < fire:  # the delay SimPy's ``now + delay`` gives ``fire`` with
+            delay = math.nextafter(delay, math.inf)
+        while now + delay > fire:
+            delay = math.nextafter(delay, -math.inf)
+        ev = self._pending = self.env.timeout(delay)
+        ev.callbacks.append(self._timer)
 
     def _fire(self) -> None:
         self.triggers += 1
@@ -173,6 +199,15 @@ class HubClock:
                 delay = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz - env.now
             else:
                 delay = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz - env.now
+                if self.sure_edge_s is not None:
+                    now = env.now
+                    fire = now + (delay if delay > 0.0 else 0.0)
+                    if self.sure_edge_s() < fire:
+                        # The edge comes first (and its timeout was made first): this one
+                        # would only be superseded.
+                        self._pending = None
+                        self._unmade_s = fire
+                        return
         else:
             delay = self.free_next_s - env.now
         ev = self._pending = env.timeout(delay if delay > 0.0 else 0.0)

@@ -50,6 +50,9 @@ class RevSource:
         False while an edge is being handed to the hub before the edges that follow from
         it are scheduled (a hook's extra edges, or the next of :meth:`add_edge_times`):
         every edge still to come is then not yet a SimPy event.
+    on_unsure : callable or None
+        Called (no arguments) when the first hook is added: from then on a scheduled pass
+        may give no edge, or a late one (:meth:`sure_edge_s`).
     """
 
     def __init__(self, env, rotor: RotorSpeed, on_edge, horizon_s: float):
@@ -64,11 +67,14 @@ class RevSource:
         self._delays: list = []
         self._extras: list = []
         self.settled = True
+        self.on_unsure = None
+        self._next_s = math.inf  # when the next pass's timeout fires (as SimPy forms it), inf: none
         # Edge times as Python floats (the same doubles): a numpy scalar here would make
         # every event time after it a numpy scalar, and all timeline arithmetic slower.
         t = float(rotor.next_edge_at_or_after(env.now))
         if math.isfinite(t) and t <= horizon_s:
             env.timeout(t - env.now).callbacks.append(self._edge)
+            self._next_s = env.now + (t - env.now)
 
     def _edge(self, ev) -> None:
         # The next edge's timeout is started before the edge is handled, as a process
@@ -79,7 +85,16 @@ class RevSource:
         t = float(self.rotor.next_edge_after(now))
         if math.isfinite(t) and t <= self.horizon_s:
             env.timeout(t - env.now).callbacks.append(self._edge)
+            self._next_s = now + (t - now)
+        else:
+            self._next_s = math.inf
         self._deliver(now)
+
+    def sure_edge_s(self) -> float:
+        """The instant of the next edge that is sure to reach ``on_edge`` at that instant [s]:
+        the next pass's, while no hook is added (every pass is then an edge); inf with hooks,
+        or with no pass scheduled."""
+        return self._next_s if self._deliver is self.on_edge else math.inf
 
     # -- hooks --------------------------------------------------------------------------
     def add_edge_filter(self, keep) -> None:
@@ -139,6 +154,8 @@ class RevSource:
         if self._deliver is self.on_edge:
             self.fired_s = list(self.edges_s)
             self._deliver = self._pass
+            if self.on_unsure is not None:
+                self.on_unsure()
 
     def _fire(self, t_s: float) -> None:
         self.fired_s.append(t_s)

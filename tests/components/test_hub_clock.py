@@ -131,3 +131,49 @@ def test_the_rev_source_is_unsettled_only_while_an_edge_has_follow_ups_to_schedu
     later = seen[1:]
     assert [s for _, s in later] == [False, True] * (len(later) // 2) and len(later) == 4
     assert rev.settled
+
+
+def _wired_clock(rs, t_end, *, wired, hook_at=None, keep=None):
+    """A clock on a rev source, with the lost-pulse shortcut wired as the model does (or not);
+    ``keep`` added as an edge filter at ``hook_at`` (mid-run). Returns the trigger log, the
+    clock and the number of timeouts made."""
+    env = simpy.Environment()
+    made = []
+    timeout = env.timeout
+    env.timeout = lambda delay, value=None: made.append(delay) or timeout(delay, value)
+    log = []
+    p = rs.rev_period_before(0.0)
+    spec = ClockSpec(samples_per_rev=64, timer_hz=4.6e6, fallback_hz=140.0, lost_pulse_factor=1.5, min_rpm=30.0,
+                     warm_start=(-p, p))
+    clk = HubClock(env, spec, lambda k, rev, locked: log.append((env.now, k, rev, locked)))
+    rev = RevSource(env, rs, clk.edge, t_end)
+    if wired:
+        clk.sure_edge_s, rev.on_unsure = rev.sure_edge_s, clk.edges_unsure
+    if hook_at is not None:
+        env.run(until=hook_at)
+        rev.add_edge_filter(keep)
+    env.run(until=t_end)
+    return log, clk, len(made)
+
+
+@pytest.mark.parametrize("profile", [[(0.0, 300.0)], [(0.0, 300.0), (0.5, 360.0), (0.9, 200.0)]])
+def test_a_lost_pulse_deadline_the_next_edge_supersedes_is_not_made_and_nothing_else_changes(profile):
+    rs = RotorSpeed(profile)
+    plain, c0, n0 = _wired_clock(rs, 1.5, wired=False)
+    wired, c1, n1 = _wired_clock(rs, 1.5, wired=True)
+    assert wired == plain  # every trigger, bit for bit
+    assert (c1.lost_edges, c1.short_revs, c1.triggers) == (c0.lost_edges, c0.short_revs, c0.triggers)
+    assert n1 < n0  # the superseded timeouts were not made
+
+
+@pytest.mark.parametrize("hook_at", [0.59, 0.5999, 0.61])
+def test_a_hook_added_while_a_deadline_is_left_out_makes_it_at_its_own_instant(hook_at):
+    # Edges stop from 0.55 s on: the hub clock's lost-pulse deadline after the last edge (0.4 s,
+    # 0.4 + 1.5 x 0.2 = 0.7 s) fires, and the clock free-runs, whether it was made at once or
+    # only when the filter came (after the rev's last sample, before the edge it drops).
+    rs = RotorSpeed([(0.0, 300.0)])
+    keep = lambda t: t < 0.55  # noqa: E731
+    plain, c0, _ = _wired_clock(rs, 1.2, wired=False, hook_at=hook_at, keep=keep)
+    wired, c1, _ = _wired_clock(rs, 1.2, wired=True, hook_at=hook_at, keep=keep)
+    assert c0.lost_edges == 1 and wired == plain
+    assert any(k == -1 for _, k, _, _ in wired)  # free-running after the lost pulse
