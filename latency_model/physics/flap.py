@@ -186,15 +186,19 @@ def forcing(c: FlapCoefficients, inputs, omega, psi_blade, t):
     numpy.ndarray
         The forcing [rad/s²], of the broadcast shape.
     """
-    cos, sin = np.cos(psi_blade), np.sin(psi_blade)
-    # Inputs that are identically zero (``Zero``) are left out: each would add exact zeros.
+    # Inputs that are identically zero (``Zero``) are left out: each would add exact zeros
+    # (and cos ψ, sin ψ are evaluated only for a term that needs them).
+    rates = not (isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero))
+    lat, lon = not isinstance(inputs.lateral_cyclic, Zero), not isinstance(inputs.longitudinal_cyclic, Zero)
+    cos = np.cos(psi_blade) if lat or rates else None
+    sin = np.sin(psi_blade) if lon or rates else None
     th = inputs.collective.value(t)
-    if not isinstance(inputs.lateral_cyclic, Zero):
+    if lat:
         th = th + inputs.lateral_cyclic.value(t) * cos
-    if not isinstance(inputs.longitudinal_cyclic, Zero):
+    if lon:
         th = th + inputs.longitudinal_cyclic.value(t) * sin
     out = omega * omega * c.C_theta * th
-    if not (isinstance(inputs.roll_rate, Zero) and isinstance(inputs.pitch_rate, Zero)):
+    if rates:
         p, q = inputs.roll_rate.value(t), inputs.pitch_rate.value(t)
         pd, qd = inputs.roll_rate.rate(t), inputs.pitch_rate.rate(t)
         body = 2.0 * omega * (p * cos - q * sin) + pd * sin + qd * cos
@@ -682,10 +686,14 @@ class FlapModel:
         f = forcing(self.c, self.inputs, om[:, None], psi, th[:, None])  # (2n+1, N_b)
         if self.pitch is not None:
             f = f + (om * om * self.c.C_theta)[:, None] * self._pitch_grid(th)
-        qh = self.inputs.pitch_rate.value(th)
-        inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
         r0 = k0 - self._base  # row of step k0 (0-based steps with the full history)
-        self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + np.cumsum(inc)
+        if isinstance(self.inputs.pitch_rate, Zero):
+            # Simpson over exact zeros is +0 at every step, and so is their sum: the same numbers
+            self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + 0.0
+        else:
+            qh = self.inputs.pitch_rate.value(th)
+            inc = h / 6.0 * (qh[0:-1:2] + 4.0 * qh[1::2] + qh[2::2])  # Simpson over each step
+            self.pitch_att[r0 + 1:r0 + n + 1] = self.pitch_att[r0] + np.cumsum(inc)
         if self.inflow is not None:
             self._integrate_inflow(k0, k1, th, om, psi, f)
         elif self.coupled is not None:
@@ -903,10 +911,15 @@ class FlapModel:
             β [rad], β̇ [rad/s] and β̈ [rad/s²] (None without ``accel``), 1-d.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        blade = np.broadcast_to(np.asarray(blade, dtype=np.intp), t.shape)
+        b = np.asarray(blade, dtype=np.intp)
+        blade = b if b.shape == t.shape else np.broadcast_to(b, t.shape)
+        # One blade for every instant: the window's rows are read from its column (the same
+        # elements as with the broadcast index, fewer index arrays).
+        one = int(b) if b.ndim == 0 else None
         self.ensure(float(t.max()))
         h = self.h
-        k = np.minimum((t / h).astype(np.intp), self.k_done - 1)
+        x = t / h
+        k = np.minimum(x.astype(np.intp), self.k_done - 1)
         base = self._base
         f_late = om = None
         late = None
@@ -921,9 +934,9 @@ class FlapModel:
                 beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
                 beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
                 new = ~old
-                beta[new], beta_dot[new] = self._window_state(t[new], blade[new], k[new])
+                beta[new], beta_dot[new] = self._window_state(x[new], blade[new], k[new])
             else:
-                beta, beta_dot = self._window_state(t, blade, k)
+                beta, beta_dot = self._window_state(x, blade if one is None else one, k)
         if late is not None and late.any():  # some instants after the last committed step
             beta[late], beta_dot[late], _, _ = self._partial_step(t[late], blade[late])
         if not accel:
@@ -932,28 +945,39 @@ class FlapModel:
             f = f_late  # the forcing and the speed at t, evaluated by the partial step
         else:
             om = np.asarray(self.rs.omega(t), dtype=float)
-            psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade]
+            psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade if one is None else one]
             f = self._force(om, psi, t, blade)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
 
-    def _window_state(self, t, blade, k):
-        """β, β̇ at instants ``t`` in steps ``k`` (in the window): the cubic Hermite
-        interpolants of (β, β̇) and (β̇, β̈) at steps ``k``, ``k + 1``."""
+    def _window_state(self, x, blade, k):
+        """β, β̇ at instants ``x`` (in steps, ``t / h``) in steps ``k`` (in the window): the
+        cubic Hermite interpolants of (β, β̇) and (β̇, β̈) at steps ``k``, ``k + 1``
+        (``blade``: an array like ``k``, or one blade's index for all)."""
         h = self.h
         r = k - self._base
-        s = t / h - k
+        r1 = r + 1
+        s = x - k
         s2 = s * s
         s3 = s2 * s
-        h00 = 2 * s3 - 3 * s2 + 1
-        h10 = s3 - 2 * s2 + s
-        h01 = -2 * s3 + 3 * s2
-        h11 = s3 - s2
-        b0, b1 = self.beta[r, blade], self.beta[r + 1, blade]
-        v0, v1 = self.beta_dot[r, blade], self.beta_dot[r + 1, blade]
-        a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
-        beta = h00 * b0 + h * h10 * v0 + h01 * b1 + h * h11 * v1
-        beta_dot = h00 * v0 + h * h10 * a0 + h01 * v1 + h * h11 * a1
+        # The Hermite basis; 2 s³, 3 s², h h10 and h h11 are each formed once, the same doubles
+        # (-2 s³ + 3 s² is 3 s² - 2 s³ exactly: IEEE negation and addition commute).
+        t2, t3 = 2 * s3, 3 * s2
+        h00 = t2 - t3 + 1
+        hh10 = h * (s3 - 2 * s2 + s)
+        h01 = t3 - t2
+        hh11 = h * (s3 - s2)
+        b0, b1 = self.beta[r, blade], self.beta[r1, blade]
+        v0, v1 = self.beta_dot[r, blade], self.beta_dot[r1, blade]
+        kk = k - self._bdd_k0
+        if (kk >= 0).all():  # both steps in the window of β̈ kept (_step_accel's first case)
+            bdd = self._bdd
+            a0, a1 = bdd[kk, blade], bdd[kk + 1, blade]
+        else:
+            b = np.broadcast_to(blade, k.shape)
+            a0, a1 = self._step_accel(k, b), self._step_accel(k + 1, b)
+        beta = h00 * b0 + hh10 * v0 + h01 * b1 + hh11 * v1
+        beta_dot = h00 * v0 + hh10 * a0 + h01 * v1 + hh11 * a1
         return beta, beta_dot
 
     def _step_accel(self, k: np.ndarray, blade: np.ndarray) -> np.ndarray:
@@ -1003,14 +1027,25 @@ class FlapModel:
         r = k - self._base
         return float((1 - s) * self.pitch_att[r] + s * self.pitch_att[r + 1])
 
+    def ensure_each(self, t_s: np.ndarray) -> None:
+        """Integrate as :meth:`ensure` of each of the instants ``t_s`` in order would (the
+        integration :meth:`pitch_attitudes` does, without its values).
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray
+            Instants [s], 1-d.
+        """
+        if t_s.size and int(float(t_s.max()) / self.h) + 1 > self.k_done:
+            for x in t_s:  # integrate as one call per instant would
+                self.ensure(float(x))
+
     def pitch_attitudes(self, t_s: np.ndarray) -> np.ndarray:
         """:meth:`pitch_attitude` at each of the instants ``t_s``, in order (the same
         numbers, and the same integration steps, as one call per instant) [rad]."""
         t_s = np.asarray(t_s, dtype=float)
         h = self.h
-        if t_s.size and int(float(t_s.max()) / h) + 1 > self.k_done:
-            for x in t_s:  # integrate as one call per instant would
-                self.ensure(float(x))
+        self.ensure_each(t_s)
         k = np.minimum((t_s / h).astype(np.intp), self.k_done - 1)
         old = k < self._base  # before the window (a windowed history; never with the full one)
         if self._base and old.any():
