@@ -566,63 +566,13 @@ class Accommodation:
         self.gap = 0
         self.reinit = False
 
-    def steady(self, counts) -> bool:
-        """Whether :meth:`check` would take ``counts`` by :meth:`ChannelHealth.update`'s short loop
-        and declare nothing, without a stuck test reading a window: no channel failed, the channels
-        sharing one rail, every count off it and none missing, and each frozen channel's test
-        answered by its references' own frozen runs. Nothing is changed.
-
-        Parameters
-        ----------
-        counts : list of int or None
-            Each channel's count, then the Hall flap count [count].
-
-        Returns
-        -------
-        bool
-            True: :meth:`commit_steady` then does what :meth:`check` would.
-        """
-        h = self.health
-        top = h._top
-        if (h.failed_mask or not h.clean_path or top is None or None in counts or min(counts) <= 0
-                or max(counts) >= top or any(h.bad_run)):
-            return False
-        k, last, same, prev, last_change, refs = self._k, h.last, h.same, h.prev, h.last_change, h.refs
-        stuck, spans = h.stuck, h.ref_spans
-        for j, c in enumerate(counts):
-            if c == prev[j] and k - last_change[j] + 1 >= stuck and refs[j]:
-                for i in refs[j]:
-                    # the reference's run of identical counts with this frame's (its ``same``)
-                    if not ((same[i] + 1 if counts[i] == last[i] else 1) >= stuck and spans[i] > 0):
-                        return False  # a stuck test that reads a reference's window
-        return True
-
-    def commit_steady(self, counts) -> None:
-        """:meth:`check` of counts that :meth:`steady` passed: the channels' runs and windows
-        moved on, no declaration, the nominal solution kept (the same state, fewer steps).
-
-        Parameters
-        ----------
-        counts : list of int
-            Each channel's count, then the Hall flap count [count].
-        """
-        h, k = self.health, self._k
-        last, same, prev, last_change, window = h.last, h.same, h.prev, h.last_change, h.window
-        for j, c in enumerate(counts):
-            if c == last[j]:
-                same[j] += 1
-            else:
-                same[j] = 1
-                last[j] = c
-            window[j].append(c)
-            if c != prev[j]:
-                prev[j] = c
-                last_change[j] = k
-        self._k = k + 1
-
     def take_steady(self, counts) -> bool:
-        """:meth:`steady`, then, if it passes, :meth:`commit_steady`, in one call (the
-        observer's short path).
+        """:meth:`check` of ``counts`` by :meth:`ChannelHealth.update`'s short loop, if that is
+        what it would do and declare nothing, without a stuck test reading a window: no channel
+        failed, the channels sharing one rail, every count off it and none missing, and each
+        frozen channel's test answered by its references' own frozen runs. Then the channels'
+        runs and windows move on, nothing is declared and the nominal solution is kept (the same
+        state as :meth:`check` leaves, in fewer steps); otherwise nothing is changed.
 
         Parameters
         ----------
@@ -632,7 +582,7 @@ class Accommodation:
         Returns
         -------
         bool
-            :meth:`steady`'s answer: True, the counts are taken; False, nothing was changed.
+            True: the counts are taken; False: nothing was changed (:meth:`check` is to be called).
         """
         h = self.health
         top = h._top
@@ -640,14 +590,15 @@ class Accommodation:
                 or max(counts) >= top or any(h.bad_run)):
             return False
         k, last, same, prev, last_change = self._k, h.last, h.same, h.prev, h.last_change
-        if any(map(eq, counts, prev)):  # some channel frozen: steady()'s stuck-test check
+        if any(map(eq, counts, prev)):  # some channel frozen: its stuck test answered by its references
             refs, stuck, spans = h.refs, h.stuck, h.ref_spans
             for j, c in enumerate(counts):
                 if c == prev[j] and k - last_change[j] + 1 >= stuck and refs[j]:
                     for i in refs[j]:
+                        # the reference's run of identical counts with this frame's (its ``same``)
                         if not ((same[i] + 1 if counts[i] == last[i] else 1) >= stuck and spans[i] > 0):
-                            return False
-        # commit_steady
+                            return False  # a stuck test that reads a reference's window
+        # taken: the runs and windows move on
         window = h.window
         for j, c in enumerate(counts):
             if c == last[j]:

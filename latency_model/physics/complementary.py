@@ -223,30 +223,6 @@ class ComplementaryFilter:
             self._exact[(om, dt)] = m
         return m
 
-    def flat_matrices(self, om: float, dt: float) -> tuple:
-        """(Φ, G) of :meth:`matrices` flattened, ``(Φ00, Φ01, Φ10, Φ11, G00, G01, G10, G11)``,
-        cached, and kept as the last step's (what :meth:`step` multiplies by).
-
-        Parameters
-        ----------
-        om : float
-            Rotor speed Ω [rad/s].
-        dt : float
-            Step [s].
-
-        Returns
-        -------
-        tuple of 8 float
-        """
-        m = self._flat.get((om, dt))
-        if m is None:
-            ((a, b), (c, d)), ((e, f), (g, h)) = self.matrices(om, dt)
-            m = (a, b, c, d, e, f, g, h)
-            if len(self._flat) < CACHE_ENTRIES:
-                self._flat[(om, dt)] = m
-        self._last = (om, dt, m)
-        return m
-
     def reset(self) -> None:
         """Back to rest: the next step starts the filter from rest (the paper's Figure 18
         start-up transient)."""
@@ -295,7 +271,13 @@ class ComplementaryFilter:
             self.held_dt = 0.0
         last_om, last_dt, m = self._last
         if om != last_om or step != last_dt:
-            m = self.flat_matrices(om, step)
+            m = self._flat.get((om, step))
+            if m is None:
+                ((a, b), (c, d)), ((e, f), (g, h)) = self.matrices(om, step)
+                m = (a, b, c, d, e, f, g, h)
+                if len(self._flat) < CACHE_ENTRIES:
+                    self._flat[(om, step)] = m
+            self._last = (om, step, m)
         p00, p01, p10, p11, g00, g01, g10, g11 = m
         p1, p2 = self.u_prev
         if self._tustin:

@@ -348,7 +348,7 @@ class KinematicObserver:
         counts.append(hub_items[self._hall_idx])
         if not acc.take_steady(counts):
             return False  # a count missing or on a rail, a channel failed, or a stuck test to read
-        # -- steady: commit (the counts were taken by the channel health: Accommodation.commit_steady)
+        # -- steady: commit (the channel health took the counts)
         sp.t_host = t_host
         sp.timer_prev = hub_timer
         sp._t_last.append(t_host)
@@ -359,47 +359,9 @@ class KinematicObserver:
         bdd, om2b = sum(map(mul, sol.bdd_row, s)), sum(map(mul, sol.om2b_row, s))
         self._extend_samples(s)
         status = INVALID if t_host < self._settle_until else VALID
-        # ComplementaryFilter.step of a running filter with nothing held (checked above)
-        flt = self.filter
-        last_om, last_dt, m = flt._last
-        if om != last_om or dt != last_dt:
-            m = flt.flat_matrices(om, dt)
-        p00, p01, p10, p11, g00, g01, g10, g11 = m
-        p1, p2 = flt.u_prev
-        if flt._tustin:
-            w1, w2 = om2b + p1, bdd + p2
-        else:
-            w1, w2 = p1, p2
-        x1, x2 = flt.y1, flt.y2
-        y1 = p00 * x1 + p01 * x2 + g00 * w1 + g01 * w2
-        y2 = p10 * x1 + p11 * x2 + g10 * w1 + g11 * w2
-        flt.y1, flt.y2 = y1, y2
-        flt.u_prev = (om2b, bdd)
-        b_hat, bd_hat = y1 / (om * om), y2 / om
-        # _emit
-        log = self.log
-        i = log.n
-        if i == log.capacity:
-            log.grow()
-        c_frame, c_t, c_dt, c_om, c_bdd, c_b, c_bh, c_bdh, c_est, c_status = self._columns
-        c_frame[i] = rec.frame
-        c_t[i] = t_host
-        c_dt[i] = dt
-        c_om[i] = om
-        c_bdd[i] = bdd
-        c_b[i] = om2b / (om * om)
-        c_bh[i] = b_hat
-        c_bdh[i] = bd_hat
-        c_est[i] = t_avail
-        c_status[i] = status
-        log.n = i + 1
-        if status == INVALID:
-            self._last_out = None
-            return True
-        self._last_out = (b_hat, bd_hat)
-        if self.listeners:
-            for listener in self.listeners:
-                listener(t_avail, self.blade, b_hat, bd_hat)
+        b_hat, bd_hat = self._step(om2b, bdd, om, dt)
+        self._emit(rec.frame, t_host, dt, om, bdd=bdd, om2b=om2b, b_hat=b_hat, bd_hat=bd_hat, t_avail=t_avail,
+                   status=status)
         return True
 
     def on_silence(self, t_s: float, period_s: float) -> None:
