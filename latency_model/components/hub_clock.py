@@ -180,36 +180,21 @@ class HubClock:
         (``now + delay``) [s]. Asked from within ``on_trigger``, it is the next trigger's
         instant unless a 1/rev edge comes first (an edge is a SimPy event of its own)."""
         now = self.env.now
-        # _deadline_s, inline (asked at every replayed cycle)
-        if self.locked:
-            if self.next_k < self.n:
-                delay = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz - now
-            else:
-                delay = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz - now
-        else:
-            delay = self.free_next_s - now
+        delay = self._deadline_s() - now
         return now + (delay if delay > 0.0 else 0.0)
 
     def _wait(self) -> None:
         """Start the timeout to the clock's next deadline (:meth:`_deadline_s`)."""
         env = self.env
-        # _deadline_s, inline (at every trigger)
-        if self.locked:
-            if self.next_k < self.n:
-                delay = self.anchor_s + self.next_k * self.sub_ticks / self.timer_hz - env.now
-            else:
-                delay = self.anchor_s + self.lost_factor * self.period_ticks / self.timer_hz - env.now
-                if self.sure_edge_s is not None:
-                    now = env.now
-                    fire = now + (delay if delay > 0.0 else 0.0)
-                    if self.sure_edge_s() < fire:
-                        # The edge comes first (and its timeout was made first): this one
-                        # would only be superseded.
-                        self._pending = None
-                        self._unmade_s = fire
-                        return
-        else:
-            delay = self.free_next_s - env.now
+        delay = self._deadline_s() - env.now
+        if self.sure_edge_s is not None and self.locked and self.next_k >= self.n:
+            fire = env.now + (delay if delay > 0.0 else 0.0)
+            if self.sure_edge_s() < fire:
+                # The lost-pulse deadline, after the next edge (whose timeout was made first):
+                # this one would only be superseded.
+                self._pending = None
+                self._unmade_s = fire
+                return
         ev = self._pending = env.timeout(delay if delay > 0.0 else 0.0)
         ev.callbacks.append(self._timer)
 
