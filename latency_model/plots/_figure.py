@@ -9,6 +9,7 @@ notebook displays the returned Figure inline like any other value.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,6 +30,10 @@ PNG_DPI = 110
 #: zlib level of the PNG files [-]: 3 compresses the figures' flat colours within a few per cent of the
 #: default 6, in half its time (measured on this project's figures: 0.35 s against 0.54 s for a run's six).
 PNG_COMPRESS_LEVEL = 3
+#: Height of a panel's title, its baseline above the panel's top, in axes units [-]: given, matplotlib puts the
+#: title there instead of measuring every tick label of the panel and its twins first to clear them (where no
+#: tick label is above the panel, the same place).
+TITLE_Y = 1.0
 
 
 def new_figure(width_in: float, height_in: float) -> Figure:
@@ -37,6 +42,90 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(figsize=(width_in, height_in), layout="constrained")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Grid:
+    """A figure's size and its grid of panels, as :meth:`matplotlib.figure.Figure.subplots` makes them
+    (:func:`new_subplots`), and the ticks a figure of it usually draws (:func:`prebuild`).
+
+    Attributes
+    ----------
+    width_in, height_in : float
+        Size of the figure [in].
+    nrows, ncols : int
+        Panels down and across [-].
+    sharex : bool or str
+        ``Figure.subplots``'s ``sharex`` (True, ``"col"``, ...).
+    squeeze : bool
+        ``Figure.subplots``'s ``squeeze``: one panel as an Axes, one row or column as a 1-D array.
+    height_ratios : tuple of float or None
+        Relative panel heights, top first [-].
+    ticks : tuple of int
+        Major and minor ticks of each panel's x axis, then of its y axis, that :func:`prebuild` makes ahead
+        [-]; only a hint (a figure makes any more it needs when drawn), not part of what the grid is.
+    """
+
+    width_in: float
+    height_in: float
+    nrows: int = 1
+    ncols: int = 1
+    sharex: bool | str = False
+    squeeze: bool = True
+    height_ratios: tuple | None = None
+    ticks: tuple = dataclasses.field(default=(10, 1, 10, 1), compare=False)
+
+
+#: Figures made ahead by :func:`prebuild`, each grid's in a list: taken, once each, by :func:`new_subplots`.
+_PREBUILT: dict[Grid, list] = {}
+
+
+def _build(grid: Grid):
+    fig = new_figure(grid.width_in, grid.height_in)
+    ratios = None if grid.height_ratios is None else list(grid.height_ratios)
+    return fig, fig.subplots(grid.nrows, grid.ncols, sharex=grid.sharex, squeeze=grid.squeeze,
+                             height_ratios=ratios)
+
+
+def new_subplots(grid: Grid):
+    """A new Figure (:func:`new_figure`) with the panels of ``grid``: one :func:`prebuild` made if there is
+    one, else made now; the two are the same (the ticks made ahead are those drawing would make).
+
+    Parameters
+    ----------
+    grid : Grid
+        The figure's size [in] and panels.
+
+    Returns
+    -------
+    (Figure, Axes or ndarray of Axes)
+        As ``Figure.subplots`` returns them.
+    """
+    made = _PREBUILT.get(grid)
+    return made.pop() if made else _build(grid)
+
+
+def prebuild(grids) -> None:
+    """Make a figure of each of ``grids`` ahead, with the ticks of :attr:`Grid.ticks` on every panel, for
+    :func:`new_subplots` to take later in this process.
+
+    Making the panels and their ticks (each tick two marks, a grid line and two labels) is a third of drawing
+    a figure of many panels, and none of it depends on what the figure shows: a process that waits for the
+    data (the figure worker while the run computes) makes them meanwhile.
+
+    Parameters
+    ----------
+    grids : iterable of Grid
+        One figure each (a grid given twice: two figures).
+    """
+    for grid in grids:
+        fig, axs = _build(grid)
+        x_major, x_minor, y_major, y_minor = grid.ticks
+        for ax in np.ravel(axs):
+            for axis, major, minor in ((ax.xaxis, x_major, x_minor), (ax.yaxis, y_major, y_minor)):
+                axis.get_major_ticks(max(major, 1))
+                axis.get_minor_ticks(max(minor, 1))
+        _PREBUILT.setdefault(grid, []).append((fig, axs))
 
 
 #: Fixed margins of a written figure [in]: room for tick labels and an axis label on the

@@ -15,10 +15,28 @@ import numpy as np
 
 from latency_model.delay.fit import COHERENCE_MIN
 from latency_model.drawing import drawer
-from latency_model.plots._figure import mark_frequencies, new_figure, padded_limits
+from latency_model.plots._figure import TITLE_Y, Grid, mark_frequencies, new_subplots, padded_limits
 
 #: Magnitude and phase limits are padded by at least this much [dB], [deg].
 MIN_PAD_DB, MIN_PAD_DEG = 0.5, 2.0
+#: The Bode figure's size [in] and panels, and the ticks it usually draws (a log x axis: few major, many minor) [-].
+BODE_GRID = Grid(width_in=8.5, height_in=10, nrows=4, sharex=True, height_ratios=(2, 2, 1.4, 1), ticks=(3, 17, 9, 1))
+
+
+def plant_grid(columns: int) -> Grid:
+    """The plant figure's size [in] and panels (:func:`plant_figure`).
+
+    Parameters
+    ----------
+    columns : int
+        The responses drawn, one column each [-].
+
+    Returns
+    -------
+    Grid
+    """
+    return Grid(width_in=6.5 * columns, height_in=8, nrows=3, ncols=columns, sharex="col", squeeze=False,
+                height_ratios=(2, 2, 1), ticks=(3, 21, 11, 1))
 
 
 def _coherent(fr) -> np.ndarray:
@@ -113,8 +131,7 @@ def bode_figure(fr, *, band_hz, tau_s: float, gain: float, loes=None, rev_hz: fl
         # The data's branch: the one nearest the pure delay at the lowest coherent frequency.
         phase += 360.0 * np.round((models[0][5](w[:1])[0] - phase[0]) / 360.0)
 
-    fig = new_figure(8.5, 10)
-    axs = fig.subplots(4, 1, sharex=True, height_ratios=[2, 2, 1.4, 1])
+    fig, axs = new_subplots(BODE_GRID)
     axs[0].semilogx(f_all, _gapped(ok, mag), ".-", ms=3, lw=0.8, label=f"estimate / true (γ² ≥ {COHERENCE_MIN:g})")
     axs[1].semilogx(f_all, _gapped(ok, phase), ".-", ms=3, lw=0.8, label="estimate / true")
     mag_m, ph_m = [mag], [phase]
@@ -149,7 +166,7 @@ def bode_figure(fr, *, band_hz, tau_s: float, gain: float, loes=None, rev_hz: fl
     axs[1].legend(fontsize=7.5, loc="lower left")
     axs[2].legend(fontsize=7.5, loc="lower left", ncol=2)
     axs[3].legend(fontsize=7.5, loc="lower left", ncol=2)
-    axs[0].set_title(title or "estimate / true flap", fontsize=10)
+    axs[0].set_title(title or "estimate / true flap", fontsize=10, y=TITLE_Y)
     return fig
 
 
@@ -188,8 +205,7 @@ def plant_figure(*, tpp=None, accel=None, rev_hz: float | None = None, accel_zer
     given = [(k, v) for k, v in (("tpp", tpp), ("accel", accel)) if v is not None]
     if not given:
         raise ValueError("plant_figure: give tpp, accel or both")
-    fig = new_figure(6.5 * len(given), 8)
-    axs = fig.subplots(3, len(given), sharex="col", squeeze=False, height_ratios=[2, 2, 1])
+    fig, axs = new_subplots(plant_grid(len(given)))
     for j, (key, (fr, H_an)) in enumerate(given):
         col = axs[:, j]
         name, mag_unit = _PLANT_PANELS[key]
@@ -223,7 +239,7 @@ def plant_figure(*, tpp=None, accel=None, rev_hz: float | None = None, accel_zer
         mark_frequencies(col, marks, x_lim)
         for ax in col:
             ax.grid(True, which="both", lw=0.3, alpha=0.5)
-        col[0].set_title(name, fontsize=10)
+        col[0].set_title(name, fontsize=10, y=TITLE_Y)
         col[0].legend(fontsize=8, loc="lower left")
         col[0].set_ylabel(f"magnitude [{mag_unit}]")
         col[1].set_ylabel("phase [deg]")

@@ -9,7 +9,27 @@ import numpy as np
 
 from latency_model.drawing import drawer
 from latency_model.physics.flap import G_IN_S2
-from latency_model.plots._figure import new_figure, write_png
+from latency_model.plots._figure import TITLE_Y, Grid, new_subplots, write_png
+
+#: The correlation figure's and the transient's size [in] and panels, and the ticks they usually draw [-].
+CORRELATION_GRID = Grid(width_in=10, height_in=9.5, nrows=2, ncols=2, ticks=(7, 1, 11, 1))
+TRANSIENT_GRID = Grid(width_in=9, height_in=4, ticks=(9, 1, 11, 1))
+
+
+def history_grid(accelerometer: bool) -> Grid:
+    """The time histories' size [in] and panels (:func:`history_figure`).
+
+    Parameters
+    ----------
+    accelerometer : bool
+        Whether the traces have an accelerometer: a third panel, and a taller figure.
+
+    Returns
+    -------
+    Grid
+    """
+    return Grid(width_in=11, height_in=7.5 if accelerometer else 5.5, nrows=3 if accelerometer else 2, sharex=True,
+                ticks=(9, 1, 7, 1))
 
 
 def _deg(x):
@@ -43,8 +63,7 @@ def history_figure(result):
     m = result.model
     t = np.asarray(tr["t_sample_s"])
     acc = [c for c in tr.columns if c.startswith("acc_") and c.endswith("_normal_in_s2")]
-    fig = new_figure(11, 7.5 if acc else 5.5)
-    axs = fig.subplots(3 if acc else 2, 1, sharex=True)
+    fig, axs = new_subplots(history_grid(bool(acc)))
     axs[0].plot(t, _deg(m.inputs.lateral_cyclic.value(t)), lw=0.6, label="lateral cyclic θ1c")
     axs[0].set_ylabel("pitch input [deg]")
     pitch_rate = _has_pitch_rate(m, t)
@@ -63,7 +82,7 @@ def history_figure(result):
         axs[2].set_ylabel(f"{acc[-1][4:].replace('_normal_in_s2', '')}\nnormal acceleration [g]")
     axs[-1].set_xlabel("time [s]")
     which = "Figure 13: chirp plus shaft pitch rate" if pitch_rate else "Figure 10: chirp on lateral cyclic"
-    axs[0].set_title(f"{m.scenario.name}: time histories (cf. paper {which})", fontsize=10)
+    axs[0].set_title(f"{m.scenario.name}: time histories (cf. paper {which})", fontsize=10, y=TITLE_Y)
     return fig
 
 
@@ -123,8 +142,7 @@ def correlation_figure(result):
          r"reconstructed $\ddot{\beta}$", "deg/s²", s["reconstruction"]["beta_ddot"],
          "reconstructed flap acceleration (no paper figure)"),
     ]
-    fig = new_figure(10, 9.5)
-    axs = fig.subplots(2, 2)
+    fig, axs = new_subplots(CORRELATION_GRID)
     for ax, (x, y, xname, yname, unit, met, title) in zip(axs.ravel(), panels):
         xs, ys = _deg(x), _deg(y)
         ax.plot(xs, ys, ".", ms=1.5, alpha=0.5)
@@ -132,7 +150,7 @@ def correlation_figure(result):
         ax.plot([lo, hi], [lo, hi], "k-", lw=0.8, label="identity")
         ax.set_xlabel(f"actual {xname} (flap model) [{unit}]")
         ax.set_ylabel(f"{yname} [{unit}]")
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title, fontsize=9, y=TITLE_Y)
         ax.locator_params(axis="x", nbins=6)
         if met and met.get("r2") is not None:
             ax.text(0.03, 0.95, f"slope {met['slope']:.4f}\nR² {met['r2']:.5f}", transform=ax.transAxes,
@@ -160,8 +178,7 @@ def transient_figure(result, span_s: float = 0.6):
     tr = result.trace_table
     t = np.asarray(tr["t_sample_s"])
     sel = t <= t[0] + span_s
-    fig = new_figure(9, 4)
-    ax = fig.add_subplot()
+    fig, ax = new_subplots(TRANSIENT_GRID)
     ax.plot(t[sel], _deg(tr["beta_true_rad"][sel]), lw=1.0, label="flap model β")
     ax.step(tr["estimate_s"][sel], _deg(tr["beta_hat_rad"][sel]), where="post", lw=0.9,
             label="held estimate β̂ (from its availability)")
@@ -171,7 +188,7 @@ def transient_figure(result, span_s: float = 0.6):
     ax.set_xlabel("time [s]")
     ax.set_ylabel("flap [deg]")
     ax.legend(fontsize=8, loc="lower right")
-    ax.set_title(f"{result.model.scenario.name}: start-up transient (cf. paper Figure 18)", fontsize=10)
+    ax.set_title(f"{result.model.scenario.name}: start-up transient (cf. paper Figure 18)", fontsize=10, y=TITLE_Y)
     return fig
 
 

@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from latency_model.drawing import draw, drawer
-from latency_model.plots._figure import write_png
+from latency_model.plots._figure import png_setup, prebuild, write_png
+from latency_model.plots.bode import BODE_GRID, plant_grid
 from latency_model.plots.delay import has_plant
-from latency_model.plots.timeline import pick_frame
+from latency_model.plots.physics import CORRELATION_GRID, TRANSIENT_GRID, history_grid
+from latency_model.plots.timeline import TIMELINE_GRID, pick_frame
 from latency_model.progress import step
 from latency_model.results.files import FigureWorker
 
@@ -141,10 +143,11 @@ def figure_view(result):
     return dataclasses.replace(result, model=model)
 
 
-#: CPU time of each figure of a run, drawn and written [s]: the paper's rig on the project's 2-core machine
-#: (minimum of three, loaded); only their ratios matter, to share the figures between two processes.
-FIGURE_COST_S = {"timeline": 0.19, "history": 0.25, "correlation": 0.40, "transient": 0.12, "bode": 0.57,
-                 "plant": 0.82}
+#: CPU time of each figure of a run, drawn and written [s], its panels made ahead (:func:`run_figures_setup`):
+#: the paper's rig on the project's 2-core machine (minimum of six, loaded); only their ratios matter, to share
+#: the figures between two processes.
+FIGURE_COST_S = {"timeline": 0.150, "history": 0.178, "correlation": 0.257, "transient": 0.079, "bode": 0.259,
+                 "plant": 0.344}
 
 
 @drawer("figure_png")
@@ -218,16 +221,32 @@ def share(costs) -> list[int]:
     return sorted(beside)
 
 
+#: The panels of a run's figures, as the paper's rig draws them (with an accelerometer, both plant responses):
+#: what :func:`run_figures_setup` makes ahead. A run whose figures have other panels makes those when drawn.
+RUN_GRIDS = (TIMELINE_GRID, history_grid(True), CORRELATION_GRID, TRANSIENT_GRID, BODE_GRID, plant_grid(2))
+
+
+@drawer("run_figures_setup")
+def run_figures_setup(result=None) -> None:
+    """What a process that will draw a run's figures does before it has the run: load what writing PNG
+    figures loads (:func:`~latency_model.plots._figure.png_setup`), then make the figures' panels and ticks
+    ahead (:func:`~latency_model.plots._figure.prebuild` of :data:`RUN_GRIDS`). ``result`` is not used.
+    """
+    png_setup()
+    prebuild(RUN_GRIDS)
+
+
 def start_figure_worker() -> FigureWorker | None:
-    """Fork a :class:`~latency_model.results.files.FigureWorker` that loads what drawing PNG figures loads
-    (:func:`~latency_model.plots._figure.png_setup`); call it before the run whose figures it will draw.
+    """Fork a :class:`~latency_model.results.files.FigureWorker` that loads what drawing PNG figures loads and
+    makes the run figures' panels ahead (:func:`run_figures_setup`); call it before the run whose figures it
+    will draw.
 
     Returns
     -------
     FigureWorker or None
         None where no process is forked (one CPU, no ``fork``, ``LATENCY_MODEL_SERIAL_WRITE``).
     """
-    return FigureWorker.start(lambda: draw("png_setup", None))
+    return FigureWorker.start(lambda: draw("run_figures_setup", None))
 
 
 def write_run(result, out_dir, *, worker: FigureWorker | None = None) -> list[Path]:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from latency_model.drawing import drawer
-from latency_model.plots._figure import new_figure, write_png
+from latency_model.plots._figure import TITLE_Y, Grid, new_subplots, write_png
 
 _COLORS = {"hub": "#1f77b4", "host": "#7f7f7f"}
 _BOARD_COLORS = ["#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#ff7f0e"]
@@ -17,6 +17,8 @@ _LANES = {"slipring": 1.0, "databus": 0.0}
 _MARK_LEVELS = (1.98, 1.83, 1.68)
 #: Marks closer than this fraction of the x-range get labels on different levels [-].
 _MARK_MIN_SEP = 0.16
+#: The timeline's size [in] and panel, and the ticks it usually draws [-].
+TIMELINE_GRID = Grid(width_in=13, height_in=4.8, ticks=(9, 1, 2, 1))
 
 
 def _talker_color(talker: str, boards: list[str]) -> str:
@@ -113,8 +115,7 @@ def timeline_figure(result, frame: int | None = None):
     span = t_end - t0
     lo_us, hi_us = -0.03 * span * 1e6, (span + 0.05 * span) * 1e6
 
-    fig = new_figure(13, 4.8)
-    ax = fig.add_subplot()
+    fig, ax = new_subplots(TIMELINE_GRID)
     for name, (link, lst) in txs.items():
         y = _LANES["slipring" if link is model.slipring else "databus"]  # the first port's lane
         b_us = link.timing.byte_s * 1e6
@@ -174,7 +175,7 @@ def timeline_figure(result, frame: int | None = None):
     state = "skipped" if bool(row["skipped"]) else (f"cycle {cycle_s * 1e6:.1f} us" if math.isfinite(cycle_s)
                                                      else "incomplete")
     ax.set_title(f"{scn.name}: frame {f}; {baud:.0f} baud; {state}, frame period {period_s * 1e6:.1f} us "
-                 f"(cf. paper Figure 9)", fontsize=10)
+                 f"(cf. paper Figure 9)", fontsize=10, y=TITLE_Y)
     names = ["hub"] + boards
     from matplotlib.patches import Rectangle
 

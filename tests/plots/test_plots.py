@@ -381,3 +381,23 @@ def test_log_axes_are_written_with_only_their_ticks_in_view_and_the_same_pixels(
         assert made[0] < made[1]  # the decades' ticks outside 0.27-43 Hz were never made
     for ax in cut.axes:
         assert type(ax.xaxis.get_major_locator()) is LogLocator and ax.xaxis.get_major_locator().axis is not None
+
+
+def test_a_figure_made_ahead_is_taken_once_with_its_ticks():
+    """:func:`prebuild` makes the grid's ticks; :func:`new_subplots` gives that figure once, then new ones;
+    the tick hint is not part of the grid (any hint finds the figure)."""
+    from latency_model.plots._figure import _PREBUILT, Grid, new_subplots, prebuild
+
+    grid = Grid(width_in=4.0, height_in=3.0, nrows=2, sharex=True, ticks=(3, 12, 6, 1))
+    _PREBUILT.pop(grid, None)
+    try:
+        prebuild([grid])
+        made = _PREBUILT[grid][0]
+        fig, axs = new_subplots(Grid(width_in=4.0, height_in=3.0, nrows=2, sharex=True))
+        assert (fig, axs) == made and len(axs) == 2 and axs[1].get_shared_x_axes().joined(axs[0], axs[1])
+        assert [(len(ax.xaxis.majorTicks), len(ax.xaxis.minorTicks), len(ax.yaxis.majorTicks),
+                 len(ax.yaxis.minorTicks)) for ax in axs] == [(3, 12, 6, 1)] * 2
+        again, _ = new_subplots(grid)
+        assert again is not fig and tuple(again.get_size_inches()) == (4.0, 3.0)
+    finally:
+        _PREBUILT.pop(grid, None)

@@ -5,7 +5,17 @@ import pickle
 import pytest
 
 import latency_model as lm
-from latency_model.plots.run_files import FIGURE_COST_S, figure_jobs, figure_view, share, start_figure_worker, write_run
+from latency_model.plots import _figure
+from latency_model.plots.run_files import (
+    FIGURE_COST_S,
+    RUN_GRIDS,
+    figure_jobs,
+    figure_view,
+    run_figures_setup,
+    share,
+    start_figure_worker,
+    write_run,
+)
 from latency_model.results import files
 
 CHIRP = {"kind": "chirp", "amplitude": 2.0, "f0_hz": 0.5, "f1_hz": 10.0, "duration_s": 3.0}
@@ -30,6 +40,27 @@ def test_the_view_pickles_small_and_draws_every_figure_byte_for_byte(physics_run
     assert [p.rsplit("/", 1)[1] for p in drawn[0]] == [f"{k}.png" for k in physics_run.PLOTS]
     for a, b in zip(*drawn):
         assert open(a, "rb").read() == open(b, "rb").read(), a
+
+
+@pytest.mark.slow
+def test_figures_made_ahead_are_the_run_figures_and_draw_them_byte_for_byte(physics_run, tmp_path):
+    """Every grid of :data:`RUN_GRIDS` is taken by one of the run's figures (none is left: they are the
+    figures' own grids), and each file is the one drawn without any figure made ahead."""
+    _figure._PREBUILT.clear()
+    jobs = {d: figure_jobs(physics_run, tmp_path / d) for d in ("fresh", "ahead")}
+    for d in jobs:
+        (tmp_path / d).mkdir()
+    fresh = [p for job in files._run_jobs(physics_run, jobs["fresh"]) for p in job]
+    try:
+        run_figures_setup()
+        assert sum(len(v) for v in _figure._PREBUILT.values()) == len(RUN_GRIDS)
+        ahead = [p for job in files._run_jobs(physics_run, jobs["ahead"]) for p in job]
+        assert not any(_figure._PREBUILT.values())  # each one taken
+    finally:
+        _figure._PREBUILT.clear()
+    assert len(ahead) == len(RUN_GRIDS)
+    for a, b in zip(fresh, ahead):
+        assert open(a, "rb").read() == open(b, "rb").read(), b
 
 
 def test_two_processes_share_the_figures_by_their_cost():
