@@ -109,9 +109,13 @@ def prebuild(grids) -> None:
     """Make a figure of each of ``grids`` ahead, with the ticks of :attr:`Grid.ticks` on every panel, for
     :func:`new_subplots` to take later in this process.
 
-    Making the panels and their ticks (each tick two marks, a grid line and two labels) is a third of drawing
-    a figure of many panels, and none of it depends on what the figure shows: a process that waits for the
-    data (the figure worker while the run computes) makes them meanwhile.
+    Making the panels and their ticks (each tick two marks, a grid line and two labels) is a quarter of
+    drawing a figure of many panels (measured on the Bode figures), and none of it depends on what the figure
+    shows: a process that waits for the data (the figure worker while the run computes) makes them meanwhile.
+    Nothing is measured or rendered ahead, so no font is loaded: a process forked afterwards (the worker's
+    fork, which draws half the figures) may take them too. (A mathtext string parsed ahead, then drawn in such
+    a fork, failed now and then in FreeType, "too many hints": matplotlib reloads its fonts in a forked
+    process.)
 
     Parameters
     ----------
