@@ -21,6 +21,8 @@ analysis of the paper's 30 s run. Each function below is what the named
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 #: Steps per block of :func:`first_order_recursion` (a BLOCK × BLOCK product per block).
@@ -103,30 +105,28 @@ def first_order_recursion(lam, u, z_init, block: int = BLOCK) -> np.ndarray:
     return out
 
 
+#: Poles (with block length and type) whose Toeplitz matrices :func:`_toeplitz` keeps: at most
+#: 64 × 64 complex (64 KiB) each [-].
+TOEPLITZ_ENTRIES = 16
+
+
 def _toeplitz(lam, L: int, dtype) -> tuple:
     """``(p, T)`` of :func:`first_order_recursion`'s blocks of ``L`` steps: the powers
     ``lam**0 .. lam**L`` and the ``L × L`` lower-triangular Toeplitz matrix of ``lam**k`` as
     ``dtype``, kept for the last few poles (a run recurses with the same few poles, and
     making the matrix was a fifth of the function's cost). The arrays are shared: read-only."""
     lam_arr = np.asarray(lam)
-    key = (lam_arr.dtype.str, lam_arr.tobytes(), L, np.dtype(dtype).str)  # the pole bit for bit
-    got = _TOEPLITZ.get(key)
-    if got is None:
-        p = lam ** np.arange(L + 1, dtype=float)  # lam^0 .. lam^L
-        i = np.arange(L)
-        T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
-        p.flags.writeable = T.flags.writeable = False
-        got = (p, T)
-        if len(_TOEPLITZ) >= TOEPLITZ_ENTRIES:
-            _TOEPLITZ.pop(next(iter(_TOEPLITZ)))  # the oldest
-        _TOEPLITZ[key] = got
-    return got
+    return _toeplitz_of(lam_arr.dtype.str, lam_arr.tobytes(), L, np.dtype(dtype).str)  # the pole bit for bit
 
 
-#: Poles (with block length and type) whose Toeplitz matrices :func:`_toeplitz` keeps: at most
-#: 64 × 64 complex (64 KiB) each [-].
-TOEPLITZ_ENTRIES = 16
-_TOEPLITZ: dict = {}
+@functools.lru_cache(maxsize=TOEPLITZ_ENTRIES)
+def _toeplitz_of(lam_dtype: str, lam_bytes: bytes, L: int, dtype: str) -> tuple:
+    lam = np.frombuffer(lam_bytes, dtype=lam_dtype)[0]
+    p = lam ** np.arange(L + 1, dtype=float)  # lam^0 .. lam^L
+    i = np.arange(L)
+    T = np.where(i[:, None] >= i[None, :], p[np.abs(i[:, None] - i[None, :])], 0.0).astype(dtype)
+    p.flags.writeable = T.flags.writeable = False
+    return p, T
 
 
 def hann_periodic(n: int) -> np.ndarray:

@@ -187,7 +187,9 @@ class ColumnTable:
     columns of the paper rig's frames table). :meth:`to_pandas` materialises them.
 
     A table of rows (``table[mask]``) takes each column's rows when the column is first read, and
-    keeps them: the analysis reads a few columns of the tables it selects rows of.
+    keeps them: the analysis reads a few columns of the tables it selects rows of. Like the table
+    itself, which holds its columns without copying them, it reads the columns as they are then:
+    a column changed in place before that is read changed.
 
     Parameters
     ----------

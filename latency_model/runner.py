@@ -60,7 +60,8 @@ class Model:
     rev : RevSource
     replay : CycleReplay or None
         The one-event replay of clean cycles the hub uses (its ``replayed`` counts the
-        cycles it ran), or None (``replay=False``, or a rig it does not cover).
+        cycles it ran), or None (``replay=False``, a closed-loop run, or a rig it does not
+        cover).
     frames : FrameColumns
         The per-frame timeline, one typed column per quantity (the ``frames`` table is
         built from it by :meth:`RunResult.from_model`).
@@ -92,8 +93,8 @@ class Model:
         Run the hub's clean sample cycles in one event each
         (:class:`~latency_model.components.replay.CycleReplay`), default True: a cycle
         that anything could disturb (a fault's window, a collision, a busy link...) still
-        takes the full path. False forces the full path for every cycle; the outputs are
-        the same either way.
+        takes the full path, and so does every cycle of a closed-loop run. False forces the
+        full path for every cycle; the outputs are the same either way.
     """
 
     def __init__(self, scn: Scenario, source=None, on_frame=None, *, keep_frames=None, replay: bool = True):
@@ -166,7 +167,11 @@ class Model:
         if scn.control.enabled:
             attach_controller(self)
         self.replay = None
-        if replay:
+        # Closed-loop runs take every cycle event by event: a replayed cycle reads its sensors at the
+        # trigger, and with the pitch committed only up to the present the flap model would then
+        # integrate in other segments than the full path does (the same state to rounding, not bit
+        # for bit).
+        if replay and not scn.control.enabled:
             clock, rev = self.clock, self.rev
 
             def unscheduled_s() -> float:

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
+from latency_model import dsp
 from latency_model.dsp import correlate_full, decimate_fir, first_order_recursion, hann_periodic
 
 
@@ -126,3 +127,22 @@ def test_first_order_recursion_is_linear_in_time_and_memory():
     tracemalloc.stop()
     assert peak < 6 * u.nbytes
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.max(np.abs(ref)))
+
+
+def test_the_kept_toeplitz_matrices_are_those_of_the_pole_bit_for_bit():
+    """Poles one bit apart get their own matrices (a cache keyed by value would give the neighbour's), and
+    the kept arrays cannot be written to."""
+    lam = 0.9 + 0.3j
+    near = complex(np.nextafter(lam.real, 1.0), lam.imag)
+    u = np.ones(64)
+    for pole in (lam, near, lam):
+        z = first_order_recursion(pole, u, 0.0)
+        ref = np.empty(64, dtype=complex)
+        acc = 0.0
+        for k in range(64):  # the block's response from its Toeplitz row: sum of pole**j, j <= k
+            acc = acc + pole ** k if k else 1.0 + 0j
+            ref[k] = acc
+        np.testing.assert_allclose(z, ref, rtol=1e-13)
+    p, T = dsp._toeplitz(near, 64, complex)
+    assert p[1] == near and not T.flags.writeable and not p.flags.writeable
+    assert dsp._toeplitz(lam, 64, complex)[0][1] == lam

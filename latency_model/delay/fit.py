@@ -937,7 +937,8 @@ def frequency_response(x, y, fs_hz: float, windows_s=None, overlap: float = 0.8,
     same_x : dict or None
         Kept by a caller whose calls pass the same ``x`` array (an aligned pair of which only
         the estimate is shifted): the centred input and its segments' transforms are kept in it
-        and not computed again while ``x`` is that array. None (the default): nothing kept.
+        and not computed again while ``x`` is that array (which must then not be changed in
+        place between the calls). None (the default): nothing kept.
 
     Returns
     -------

@@ -187,12 +187,11 @@ def _gain_lsq(mag_db, sw2, sw2_sum=None) -> float:
     return max(10.0 ** (float(np.dot(sw2, mag_db) / (np.sum(sw2) if sw2_sum is None else sw2_sum)) / 20.0), 1e-6)
 
 
-def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float, sww: float | None = None) -> float:
+def _delay_lsq(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float) -> float:
     """τ in [lo, hi] minimising Σ sw² wrap(φ + ωτ)², from ``tau0_s``: the weighted regression
     of the wrapped difference on ω, repeated until the wrapping stops changing (a local
-    minimum, as a local least-squares method started at ``tau0_s`` finds). ``sww``: Σ sw² ω²
-    when the caller has it."""
-    return _delay_lsq_wrapped(phase_rad, w, sw2, tau0_s, lo, hi, sww)[0]
+    minimum, as a local least-squares method started at ``tau0_s`` finds)."""
+    return _delay_lsq_wrapped(phase_rad, w, sw2, tau0_s, lo, hi)[0]
 
 
 def _delay_lsq_wrapped(phase_rad, w, sw2, tau0_s: float, lo: float, hi: float, sww: float | None = None):

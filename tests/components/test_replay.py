@@ -90,6 +90,20 @@ def test_physics_run_with_faults_matches_the_full_path():
     assert _same(a, b) == []
 
 
+def test_a_closed_loop_run_takes_every_cycle_event_by_event():
+    """With the loop closed the pitch is committed only up to the present: a replayed cycle, reading
+    its sensors at the trigger, would have the flap model integrate in other segments than the full
+    path (the same state to rounding, not bit for bit), so the model does not replay."""
+    scn = resolve("scenarios/paper_2011_rsf.toml", {"control.enabled": True, "control.gain": 0.5}, 0.5)
+    fast, full = Model(scn), Model(scn, replay=False)
+    fast.run()
+    full.run()
+    assert fast.replay is None
+    assert _same(_state(fast), _state(full)) == []
+    assert _same(*(np.array(m.flap.beta[:m.flap.k_done + 1]) for m in (fast, full))) == []
+    assert fast.observer.log.n > 100  # frames went through the observer
+
+
 @pytest.mark.parametrize("flap", [True, False])
 def test_a_frame_the_host_does_not_take_whole_goes_to_it_packet_by_packet(flap, monkeypatch):
     """The replay hands a clean frame to the host by its size (``take_whole``); if the host
