@@ -134,7 +134,11 @@ class HubClock:
 
     def edges_unsure(self) -> None:
         """The next edge is no longer sure to come (a hook was added to the 1/rev source):
-        make the lost-pulse timeout that was left out, to fire at the very instant it would have."""
+        make the lost-pulse timeout that was left out, to fire at the very instant it would have.
+
+        It is a newer SimPy event than the one it stands for, so an event made in between for
+        that very instant now comes before it. The model adds its 1/rev hooks (the faults')
+        before the run, when nothing has been left out, so its runs never take this path."""
         fire = self._unmade_s
         if fire is None:
             return
