@@ -68,6 +68,12 @@ CASES = [
     ("progress_chunks_b", PAPER, {"_progress": True}, 0.73, None),
     ("dict_tx_complete", _dict_scenario("tx_complete"), {}, None, "all"),
     ("dict_fifo", _dict_scenario("fifo_loaded"), {}, None, "all"),
+    # Closed loops (every cycle event by event) and faults from the shipped files.
+    ("closed_loop", SCN / "paper_2011_rsf.toml", {"control.enabled": True, "control.gain": 0.5}, 3.0, None),
+    ("closed_loop_inflow", SCN / "paper_2011_rsf.toml",
+     {"control.enabled": True, "control.gain": 0.5, "flap.inflow": "pitt_peters"}, 3.0, None),
+    ("faults_lost_rev", SCN / "faults_lost_rev.toml", {}, None, None),
+    ("faults_dead_outboard", SCN / "faults_dead_outboard.toml", {}, None, None),
 ]
 QUICK = {"paper_30s", "paper_timing_30s"}
 
@@ -185,6 +191,8 @@ def main() -> None:
     a = pickle.loads(Path(args.a).read_bytes())
     b = pickle.loads(Path(args.b).read_bytes())
     bad = 0
+    for name in sorted(set(a) ^ set(b)):
+        print(f"{name:24s} only in {'the first' if name in a else 'the second'} snapshot: not compared")
     for name in a:
         if name not in b:
             continue
