@@ -341,16 +341,15 @@ class FigureWorker:
     @staticmethod
     def _serve(prepare, recv_fd: int, send_fd: int) -> int:
         """The worker's side: load, read the pickled ``(view, jobs, beside)``, draw, send the paths."""
+        # A short-lived process: what it loads lives to its end, and the figures' reference cycles are freed at
+        # its exit, not by collections (8 % of the loading and 3 % of the drawing, measured).
+        gc.disable()
         if prepare is not None:
             prepare()
-        gc.freeze()  # what is loaded lives as long as the worker: no collection walks it again
         data = _read_all(recv_fd)
         if not data:  # closed without jobs: the computation failed or wrote no figures
             return 0
         view, jobs, beside = pickle.loads(data)
-        # A short-lived process: the figures' reference cycles are freed at its exit, not by collections
-        # (3 % of the drawing, measured).
-        gc.disable()
         here = [i for i in range(len(jobs)) if i not in beside]
         sibling = None
         if beside:  # those jobs on the other CPU, by a fork that inherits what is loaded and the view
