@@ -416,28 +416,17 @@ class ChannelHealth:
                 min(counts) > 0 and max(counts) < top if top is not None
                 else all(0 < c < t for c, t in zip(counts, tops))):
             # Every sample good (one rail for all channels checked at once, else each
-            # channel's), no channel failed: the two loops below in one, the stuck tests
+            # channel's), no channel failed: the two loops below in one (advance), the stuck tests
             # after it (a test reads every reference's window of this frame, and changes
             # nothing another reads).
-            tests = None
-            for j, c in enumerate(counts):
-                if c == last[j]:
-                    same[j] += 1
-                else:
-                    same[j] = 1
-                last[j] = c
-                window[j].append(c)
-                bad_run[j] = 0
-                if c != prev[j]:
-                    prev[j] = c
-                    last_change[j] = k
-                elif k - last_change[j] + 1 >= stuck and refs[j]:
-                    tests = [j] if tests is None else [*tests, j]
-            if tests is not None:
-                for j in tests:
-                    if self._stuck(j):
-                        bad |= 1 << j
-                        events = [*events, (j, "failed", "stuck")]
+            self.advance(k, counts)
+            bad_run[:] = [0] * len(bad_run)
+            # A channel whose count did not change in this frame (its last change before it)
+            # and has been identical for stuck_frames is tested.
+            for j in range(len(counts)):
+                if last_change[j] != k and k - last_change[j] + 1 >= stuck and refs[j] and self._stuck(j):
+                    bad |= 1 << j
+                    events = [*events, (j, "failed", "stuck")]
             return bad, events
         for j, c in enumerate(counts):
             # The reference windows first, so a channel's test sees every reference's count
@@ -485,6 +474,30 @@ class ChannelHealth:
                         continue
                 bad |= 1 << j
         return bad, events
+
+    def advance(self, k: int, counts) -> None:
+        """The channels' runs and windows moved on by frame ``k``, every sample of which is good
+        (no channel failed, none missing or at a rail): :meth:`update`'s short loop, without its
+        stuck tests and with the bad runs left as they are.
+
+        Parameters
+        ----------
+        k : int
+            The frame's number (consecutive integers).
+        counts : sequence of int
+            Each channel's count [count].
+        """
+        last, same, prev, last_change, window = self.last, self.same, self.prev, self.last_change, self.window
+        for j, c in enumerate(counts):
+            if c == last[j]:
+                same[j] += 1
+            else:
+                same[j] = 1
+                last[j] = c
+            window[j].append(c)
+            if c != prev[j]:
+                prev[j] = c
+                last_change[j] = k
 
     def _stuck(self, j: int) -> bool:
         """Channel ``j``, identical for stuck_frames good samples, is declared stuck if a
@@ -598,18 +611,7 @@ class Accommodation:
                         # the reference's run of identical counts with this frame's (its ``same``)
                         if not ((same[i] + 1 if counts[i] == last[i] else 1) >= stuck and spans[i] > 0):
                             return False  # a stuck test that reads a reference's window
-        # taken: the runs and windows move on
-        window = h.window
-        for j, c in enumerate(counts):
-            if c == last[j]:
-                same[j] += 1
-            else:
-                same[j] = 1
-                last[j] = c
-            window[j].append(c)
-            if c != prev[j]:
-                prev[j] = c
-                last_change[j] = k
+        h.advance(k, counts)  # taken: the runs and windows move on
         self._k = k + 1
         return True
 
