@@ -527,7 +527,6 @@ class HostReceiver(Receiver):
         (:meth:`_watch_step`, :meth:`_watch_silent`): the loop of a process that sleeps on each
         of them, with the same timeouts made at the same steps, without a generator to resume
         at every one."""
-        self._watch_k = (self._silence_period_s, self._silence_frames, self._on_silence, self._silence_end_s)
         self._watch_step()
         yield from ()
 
@@ -535,13 +534,12 @@ class HostReceiver(Receiver):
         """The watchdog's loop from its top: sleep to the instant of silence after the last
         frame, or, already there, the silence."""
         env = self.env
-        period, frames, _, end = self._watch_k
         last = self._last_have_s
         interval = last - self._prev_have_s
-        if interval < period:
-            interval = period
-        due = last + frames * interval
-        if due >= end:
+        if interval < self._silence_period_s:
+            interval = self._silence_period_s
+        due = last + self._silence_frames * interval
+        if due >= self._silence_end_s:
             return
         if due > env.now:
             env.timeout(due - env.now).callbacks.append(self._watch_step)
@@ -556,10 +554,9 @@ class HostReceiver(Receiver):
             self._watch_step()  # a frame came: back to the top
             return
         env = self.env
-        _, _, on_silence, end = self._watch_k
-        if env.now >= end:
+        if env.now >= self._silence_end_s:
             return
-        on_silence(env.now, interval)
+        self._on_silence(env.now, interval)
         env.timeout(interval).callbacks.append(self._watch_silent)
 
     def take_packets(self, tag, packets, t_rx_s=(), decoded=None) -> None:
