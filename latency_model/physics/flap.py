@@ -969,19 +969,13 @@ class FlapModel:
         hh11 = h * (s3 - s2)
         b0, b1 = self.beta[r, blade], self.beta[r1, blade]
         v0, v1 = self.beta_dot[r, blade], self.beta_dot[r1, blade]
-        kk = k - self._bdd_k0
-        if (kk >= 0).all():  # both steps in the window of β̈ kept (_step_accel's first case)
-            bdd = self._bdd
-            a0, a1 = bdd[kk, blade], bdd[kk + 1, blade]
-        else:
-            b = np.broadcast_to(blade, k.shape)
-            a0, a1 = self._step_accel(k, b), self._step_accel(k + 1, b)
+        a0, a1 = self._step_accel(k, blade), self._step_accel(k + 1, blade)
         beta = h00 * b0 + hh10 * v0 + h01 * b1 + hh11 * v1
         beta_dot = h00 * v0 + hh10 * a0 + h01 * v1 + hh11 * a1
         return beta, beta_dot
 
-    def _step_accel(self, k: np.ndarray, blade: np.ndarray) -> np.ndarray:
-        """β̈ at steps ``k`` of blades ``blade`` [rad/s²]: from the window kept, or from
+    def _step_accel(self, k: np.ndarray, blade) -> np.ndarray:
+        """β̈ at steps ``k`` of blades ``blade`` (an array like ``k``, or one index) [rad/s²]: from the window kept, or from
         the equation of motion at the stored step state, element by element the same
         expression :meth:`_accel` evaluates when the steps are integrated (tested to give
         the same numbers)."""
@@ -989,6 +983,7 @@ class FlapModel:
         inside = k >= k0
         if inside.all():
             return self._bdd[k - k0, blade]
+        blade = np.broadcast_to(blade, k.shape)  # one blade's index for all, or one each
         # A negative step (a query before t = 0) indexes from the end of the step arrays,
         # as a NumPy index does (rows past k_done are zeros). The delay analysis does ask
         # for t < 0 on short runs; the value there is not meaningful.
