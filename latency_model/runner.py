@@ -220,10 +220,13 @@ class Model:
         return self.sensors, self._on_frame_callback()
 
     def _on_frame_callback(self):
-        """The host's observer callback: the one observer's update, or every blade's in turn."""
+        """The host's observer callback: the one observer's update, or every blade's in turn
+        (queued in open loop, where nothing reads the estimates while the run goes on:
+        :meth:`KinematicObserver.queue_frame`, run by :meth:`run` at its end)."""
+        queued = not self.scenario.control.enabled
         if len(self.observers) == 1:
-            return self.observer.on_frame
-        updates = [o.on_frame for o in self.observers.values()]
+            return self.observer.queue_frame if queued else self.observer.on_frame
+        updates = [o.queue_frame if queued else o.on_frame for o in self.observers.values()]
 
         def on_frame(rec, hub_items, hub_timer, board_items, t_s):
             for update in updates:
@@ -231,10 +234,12 @@ class Model:
         return on_frame
 
     def _on_silence_callback(self):
-        """The host watchdog's callback: every blade's observer runs its no-data update."""
+        """The host watchdog's callback: every blade's observer runs its no-data update
+        (queued with the frames' updates, as :meth:`_on_frame_callback` queues them)."""
+        queued = not self.scenario.control.enabled
         if len(self.observers) == 1:
-            return self.observer.on_silence
-        updates = [o.on_silence for o in self.observers.values()]
+            return self.observer.queue_silence if queued else self.observer.on_silence
+        updates = [o.queue_silence if queued else o.on_silence for o in self.observers.values()]
 
         def on_silence(t_s, period_s):
             for update in updates:
@@ -316,6 +321,8 @@ class Model:
             for bus in self.buses.values():
                 bus.flush()
             self.slipring.flush()
+            for observer in self.observers.values():
+                observer.flush()  # the updates still queued (open loop)
         finally:
             if was_enabled:
                 gc.enable()

@@ -72,7 +72,11 @@ from latency_model.physics.speed_estimate import TWO_PI, RotorSpeedEstimate
 
 __all__ = ["STATUS", "VALID", "HELD", "COASTING", "REDUCED", "INVALID", "AccommodationSpec", "accommodation_spec",
            "ObserverSpec", "KinematicObserver", "filter_poles", "filter_matrices", "settling_time_s",
-           "GAIN_PRESETS"]
+           "GAIN_PRESETS", "QUEUED_UPDATES"]
+
+#: Most updates :meth:`KinematicObserver.queue_frame` and :meth:`~KinematicObserver.queue_silence`
+#: hold before they are run [-] (at the paper rig's 320 frames per second, 3.2 s of them).
+QUEUED_UPDATES = 1024
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -212,6 +216,7 @@ class KinematicObserver:
         self._ran = False
         self._restarted = False
         self._settle_until = -math.inf
+        self._queue: list = []  # updates queued by queue_frame / queue_silence, in order
         self._last_out = None
         # While no frame arrives (the host's watchdog, :meth:`on_silence`): whether the
         # outage is declared, and the time the filter has coasted over in it [s] (the next
@@ -363,6 +368,45 @@ class KinematicObserver:
         self._emit(rec.frame, t_host, dt, om, bdd=bdd, om2b=om2b, b_hat=b_hat, bd_hat=bd_hat, t_avail=t_avail,
                    status=status)
         return True
+
+    # -- the updates queued ------------------------------------------------------------------
+    def queue_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
+        """:meth:`on_frame`, queued: run by :meth:`flush`, after the updates queued before it.
+
+        For a run in which nothing reads the observer while it runs (open loop): the
+        updates are the same, in the same order, with the same arguments, so the record
+        is the same bit for bit; run together, a few hundred at a time, instead of one
+        between each two of the timeline's events, they take less time (the interpreter
+        keeps one piece of code hot: 0.05 s less of the paper rig's 30 s run, measured).
+        Once :attr:`listeners` are attached, every update runs at once (a listener hears
+        each estimate when it is made). The queue runs when it holds
+        :data:`QUEUED_UPDATES`; :meth:`Model.run <latency_model.runner.Model.run>` runs
+        the rest at its end. Arguments as :meth:`on_frame`.
+        """
+        q = self._queue
+        q.append((rec, hub_items, hub_timer, board_items, t_avail))
+        if len(q) >= QUEUED_UPDATES or self.listeners:
+            self.flush()
+
+    def queue_silence(self, t_s: float, period_s: float) -> None:
+        """:meth:`on_silence`, queued as :meth:`queue_frame` queues :meth:`on_frame`."""
+        q = self._queue
+        q.append((t_s, period_s))
+        if len(q) >= QUEUED_UPDATES or self.listeners:
+            self.flush()
+
+    def flush(self) -> None:
+        """Run the queued updates (:meth:`queue_frame`, :meth:`queue_silence`), in order."""
+        q = self._queue
+        if not q:
+            return
+        self._queue = []
+        on_frame, on_silence = self.on_frame, self.on_silence
+        for args in q:
+            if len(args) == 5:
+                on_frame(*args)
+            else:
+                on_silence(*args)
 
     def on_silence(self, t_s: float, period_s: float) -> None:
         """No frame for :data:`SILENCE_FRAMES` frame intervals, or one more interval: an

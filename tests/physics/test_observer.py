@@ -560,3 +560,53 @@ def test_the_steady_short_path_gives_the_general_path_s_rows_in_a_run(name, dura
         model.run()
         runs.append([_rows_of(obs) for obs in model.observers.values()])
     assert runs[0] == runs[1]
+
+
+def _immediate(model):
+    """``model`` with its host running the observers' updates at once instead of queuing them."""
+    obs = list(model.observers.values())
+    assert model.host.on_frame != obs[0].on_frame  # (queued by default, in open loop)
+    if len(obs) == 1:
+        model.host.on_frame = obs[0].on_frame
+        if model.host._on_silence is not None:
+            model.host._on_silence = obs[0].on_silence
+    else:
+        model.host.on_frame = lambda *a: [o.on_frame(*a) for o in obs]
+        if model.host._on_silence is not None:
+            model.host._on_silence = lambda *a: [o.on_silence(*a) for o in obs]
+    return model
+
+
+@pytest.mark.parametrize("name, over", [
+    ("paper_2011.toml", {"duration_s": 4.0}),  # more updates than one queue holds
+    ("paper_2011.toml", {"duration_s": 2.0, "faults": [{"kind": "link_drop", "target": "slipring", "rate": 1.0,
+                                                        "start_s": 1.0, "duration_s": 0.2}]}),  # the watchdog's updates
+    ("faults_stuck_outboard_accel.toml", {"duration_s": 2.5, "faults.0.start_s": 1.0}),
+    ("four_blades_tpp.toml", {"duration_s": 1.0}),
+])
+def test_queued_updates_give_the_immediate_ones_rows(name, over):
+    """An open-loop run queues its observers' updates (the frames' and the watchdog's, in one
+    queue per observer) and runs them later, a queue at a time: the same rows, samples,
+    declarations and filter state as running each when the host takes it, bit for bit."""
+    scn = resolve(str(SCENARIOS / name), over, None)
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        model.run()
+        obs = list(model.observers.values())
+        assert not any(o._queue for o in obs)
+        runs.append([(_rows_of(o), o.filter.y1, o.filter.y2, o.filter.u_prev) for o in obs])
+    assert runs[0] == runs[1]
+    if "faults" in over:
+        assert any(e[3] == "silent" for e in model.observer.events)
+
+
+def test_a_listener_hears_each_estimate_when_it_is_made():
+    """With a listener attached, a queued update runs at once: the listener hears each
+    estimate at the host's instant, before the estimate's availability, not at the run's end."""
+    model = Model(resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 0.5}, None))
+    heard = []
+    model.observer.listeners.append(lambda t_s, blade, b, bd: heard.append((model.env.now, t_s)))
+    model.run()
+    now, t_avail = np.array(heard).T
+    assert len(heard) > 100
+    assert (now <= t_avail).all() and (t_avail - now).max() < model.scenario.nominal_frame_period_s
