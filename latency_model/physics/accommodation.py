@@ -88,7 +88,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from operator import eq
 
 import numpy as np
 
@@ -578,42 +577,6 @@ class Accommodation:
         self._k = 0  # frames checked (the health monitor's clock)
         self.gap = 0
         self.reinit = False
-
-    def take_steady(self, counts) -> bool:
-        """:meth:`check` of ``counts`` by :meth:`ChannelHealth.update`'s short loop, if that is
-        what it would do and declare nothing, without a stuck test reading a window: no channel
-        failed, the channels sharing one rail, every count off it and none missing, and each
-        frozen channel's test answered by its references' own frozen runs. Then the channels'
-        runs and windows move on, nothing is declared and the nominal solution is kept (the same
-        state as :meth:`check` leaves, in fewer steps); otherwise nothing is changed.
-
-        Parameters
-        ----------
-        counts : list of int or None
-            Each channel's count, then the Hall flap count [count].
-
-        Returns
-        -------
-        bool
-            True: the counts are taken; False: nothing was changed (:meth:`check` is to be called).
-        """
-        h = self.health
-        top = h._top
-        if (h.failed_mask or not h.clean_path or top is None or None in counts or min(counts) <= 0
-                or max(counts) >= top or any(h.bad_run)):
-            return False
-        k, last, same, prev, last_change = self._k, h.last, h.same, h.prev, h.last_change
-        if any(map(eq, counts, prev)):  # some channel frozen: its stuck test answered by its references
-            refs, stuck, spans = h.refs, h.stuck, h.ref_spans
-            for j, c in enumerate(counts):
-                if c == prev[j] and k - last_change[j] + 1 >= stuck and refs[j]:
-                    for i in refs[j]:
-                        # the reference's run of identical counts with this frame's (its ``same``)
-                        if not ((same[i] + 1 if counts[i] == last[i] else 1) >= stuck and spans[i] > 0):
-                            return False  # a stuck test that reads a reference's window
-        h.advance(k, counts)  # taken: the runs and windows move on
-        self._k = k + 1
-        return True
 
     def check(self, counts, frame: int, t_avail: float) -> tuple:
         """One frame's counts: declarations, the solution, whether the data are usable.

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from operator import mul, sub
+from operator import eq, mul, sub
 
 from latency_model.physics.accommodation import (
     COASTING,
@@ -60,6 +60,7 @@ from latency_model.physics.accommodation import (
     accommodation_spec,
 )
 from latency_model.physics.complementary import (
+    CACHE_ENTRIES,
     GAIN_PRESETS,
     ComplementaryFilter,
     filter_matrices,
@@ -243,8 +244,12 @@ class KinematicObserver:
         t_avail : float
             When the estimate is available to the control law [s].
         """
-        if self.fast_path and self._steady(rec, hub_items, hub_timer, board_items, t_avail):
+        if self.fast_path and self._steady_run(((rec, hub_items, hub_timer, board_items, t_avail),), 0):
             return
+        self._update(rec, hub_items, hub_timer, board_items, t_avail)
+
+    def _update(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
+        """:meth:`on_frame` by the parts' general methods."""
         frame = rec.frame
         coasted = 0.0
         if self._silent:
@@ -321,53 +326,164 @@ class KinematicObserver:
             for listener in self.listeners:
                 listener(t_avail, self.blade, b_hat, bd_hat)
 
-    def _steady(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> bool:
-        """A steady update (class notes) by the short path: the general path's steps
-        (:meth:`RotorSpeedEstimate.update`, :meth:`Accommodation.check`,
-        :meth:`Reconstruction.reconstruct`, the filter step and the row), with what they
-        would find checked first. False: not steady, and nothing was changed."""
-        sp, acc = self.speed, self.accommodation
-        if (self._silent or not self._ran or self._restarted or hub_timer is None or not sp.timer_mod
-                or sp.timer_prev is None or sp._confirm or not sp._edges_fresh or sp.omega_known_from_s is None
-                or sp.t_start is None or acc.gap or acc.reinit or acc.solution is not self._nominal
-                or self.filter.u_prev is None or self.filter.held_dt or self._ideal or None in board_items):
-            return False
+    def _steady_run(self, updates, i: int) -> int:
+        """Steady updates (class notes) by the short path, from ``updates[i]`` on, as many in a
+        row as are steady: the general path's steps (:meth:`RotorSpeedEstimate.update`,
+        :meth:`Accommodation.check`, :meth:`Reconstruction.reconstruct`,
+        :meth:`ComplementaryFilter.step` and the row), with what they would find checked first
+        and the parts' floating-point operations in their order.
+
+        Parameters
+        ----------
+        updates : sequence of tuple
+            :meth:`on_frame`'s arguments, or :meth:`on_silence`'s (never steady).
+        i : int
+            The first to take.
+
+        Returns
+        -------
+        int
+            The index of the first update not taken (``i``: none; nothing of that one changed).
+            With listeners, at most one is taken, and they hear it.
+        """
+        sp, acc, filt = self.speed, self.accommodation, self.filter
         edges = sp.edges
-        if len(edges) < 2 or (hub_items[sp.toggle_index] >= sp.toggle_threshold) != sp.toggle_prev:
-            return False  # no Ω measured yet, or a toggle edge in this frame
-        # RotorSpeedEstimate.update: the interval from the timer, Ω from the last two toggles
-        dt = ((hub_timer - sp.timer_prev) % sp.timer_mod) / sp.timer_hz
-        t_host = sp.t_host + dt
+        if (self._silent or not self._ran or self._restarted or not sp.timer_mod or sp.timer_prev is None
+                or sp._confirm or not sp._edges_fresh or sp.omega_known_from_s is None or sp.t_start is None
+                or acc.gap or acc.reinit or acc.solution is not self._nominal or filt.u_prev is None
+                or filt.held_dt or self._ideal or len(edges) < 2):
+            return i
+        # RotorSpeedEstimate.update: Ω from the last two toggles (none in a steady frame)
         last = edges[-1]
         period = last - edges[-2]
         stale = sp.stale_s
         if period > stale:
-            return False
+            return i
         bound = sp.lost_pulse_revs * period
-        if t_host - last > (bound if bound < stale else stale) or dt > sp.gap_dt_s:
-            return False  # lost pulses, or a frame gap
+        limit = bound if bound < stale else stale
         om = TWO_PI / period
-        if not (om > 0 and 0 < dt < math.inf) or dt > self._gap_dt_s:
-            return False
-        counts = [board_items[bi][ch] for bi, ch in self._count_index]
-        counts.append(hub_items[self._hall_idx])
-        if not acc.take_steady(counts):
-            return False  # a count missing or on a rail, a channel failed, or a stuck test to read
-        # -- steady: commit (the channel health took the counts)
-        sp.t_host = t_host
-        sp.timer_prev = hub_timer
-        sp._t_last.append(t_host)
-        sp._period_s = period
-        # Reconstruction.reconstruct, nominal, from the counts (the Hall count left out by map)
-        s = list(map(mul, map(sub, counts, self._mids), self._lsbs))
-        sol = self._nominal
-        bdd, om2b = sum(map(mul, sol.bdd_row, s)), sum(map(mul, sol.om2b_row, s))
-        self._extend_samples(s)
-        status = INVALID if t_host < self._settle_until else VALID
-        b_hat, bd_hat = self._step(om2b, bdd, om, dt)
-        self._emit(rec.frame, t_host, dt, om, bdd=bdd, om2b=om2b, b_hat=b_hat, bd_hat=bd_hat, t_avail=t_avail,
-                   status=status)
-        return True
+        h = acc.health
+        top = h._top
+        if not om > 0 or h.failed_mask or not h.clean_path or top is None or any(h.bad_run):
+            return i
+        toggle_i, threshold, toggle_prev = sp.toggle_index, sp.toggle_threshold, sp.toggle_prev
+        mod, hz, sp_gap_s, gap_s = sp.timer_mod, sp.timer_hz, sp.gap_dt_s, self._gap_dt_s
+        t_host, timer_prev, t_last = sp.t_host, sp.timer_prev, sp._t_last
+        count_index, hall_idx = self._count_index, self._hall_idx
+        k = acc._k
+        h_last, same, prev, last_change, window = h.last, h.same, h.prev, h.last_change, h.window
+        refs, stuck, spans = h.refs, h.stuck, h.ref_spans
+        mids, lsbs = self._mids, self._lsbs
+        bdd_row, om2b_row = self._nominal.bdd_row, self._nominal.om2b_row
+        extend_samples, settle_until_s = self._extend_samples, self._settle_until
+        p1, p2 = filt.u_prev
+        y1, y2, tustin, flat = filt.y1, filt.y2, filt._tustin, filt._flat
+        last_om, last_dt, m = filt._last
+        log = self.log
+        n, capacity = log.n, log.capacity
+        c_frame, c_t, c_dt, c_om, c_bdd, c_b, c_bh, c_bdh, c_est, c_status = self._columns
+        last_out = self._last_out
+        listeners = self.listeners
+        end = min(len(updates), i + 1) if listeners else len(updates)
+        j = i
+        while j < end:
+            u = updates[j]
+            if len(u) != 5:
+                break
+            rec, hub_items, hub_timer, board_items, t_avail = u
+            if hub_timer is None or None in board_items or (hub_items[toggle_i] >= threshold) != toggle_prev:
+                break  # no timer, a board's packet missing, or a toggle edge in this frame
+            dt = ((hub_timer - timer_prev) % mod) / hz  # the interval from the timer
+            t = t_host + dt
+            if t - last > limit or dt > sp_gap_s or not 0 < dt < math.inf or dt > gap_s:
+                break  # lost pulses, or a frame gap
+            counts = [board_items[bi][ch] for bi, ch in count_index]
+            counts.append(hub_items[hall_idx])
+            # Accommodation.check by ChannelHealth.update's short loop, declaring nothing: every
+            # count off the rails, each frozen channel's stuck test answered by its references'
+            # own frozen runs
+            if None in counts or min(counts) <= 0 or max(counts) >= top:
+                break
+            if any(map(eq, counts, prev)):
+                tested = True
+                for ch, c in enumerate(counts):
+                    if c == prev[ch] and k - last_change[ch] + 1 >= stuck and refs[ch]:
+                        for r in refs[ch]:
+                            if not ((same[r] + 1 if counts[r] == h_last[r] else 1) >= stuck and spans[r] > 0):
+                                tested = False  # a stuck test that reads a reference's window
+                                break
+                        if not tested:
+                            break
+                if not tested:
+                    break
+            # -- steady: commit. ChannelHealth.advance: the runs and windows move on
+            for ch, c in enumerate(counts):
+                if c == h_last[ch]:
+                    same[ch] += 1
+                else:
+                    same[ch] = 1
+                    h_last[ch] = c
+                window[ch].append(c)
+                if c != prev[ch]:
+                    prev[ch] = c
+                    last_change[ch] = k
+            k += 1
+            t_host, timer_prev = t, hub_timer
+            t_last.append(t)
+            # Reconstruction.reconstruct, nominal, from the counts (the Hall count left out by map)
+            smp = list(map(mul, map(sub, counts, mids), lsbs))
+            bdd, om2b = sum(map(mul, bdd_row, smp)), sum(map(mul, om2b_row, smp))
+            extend_samples(smp)
+            # ComplementaryFilter.step
+            if om != last_om or dt != last_dt:
+                m = flat.get((om, dt))
+                if m is None:
+                    ((a, b), (c, d)), ((e, f), (g, g11)) = filt.matrices(om, dt)
+                    m = (a, b, c, d, e, f, g, g11)
+                    if len(flat) < CACHE_ENTRIES:
+                        flat[(om, dt)] = m
+                last_om, last_dt = om, dt
+            p00, p01, p10, p11, g00, g01, g10, g11 = m
+            if tustin:
+                w1, w2 = om2b + p1, bdd + p2
+            else:
+                w1, w2 = p1, p2
+            y1, y2 = p00 * y1 + p01 * y2 + g00 * w1 + g01 * w2, p10 * y1 + p11 * y2 + g10 * w1 + g11 * w2
+            p1, p2 = om2b, bdd
+            b_hat, bd_hat = y1 / (om * om), y2 / om
+            # the row (_emit)
+            if n == capacity:
+                log.n = n
+                log.grow()
+                capacity = log.capacity
+            c_frame[n] = rec.frame
+            c_t[n] = t
+            c_dt[n] = dt
+            c_om[n] = om
+            c_bdd[n] = bdd
+            c_b[n] = om2b / (om * om)
+            c_bh[n] = b_hat
+            c_bdh[n] = bd_hat
+            c_est[n] = t_avail
+            if t < settle_until_s:
+                c_status[n] = INVALID
+                last_out = None
+            else:
+                c_status[n] = VALID
+                last_out = (b_hat, bd_hat)
+            n += 1
+            j += 1
+        if j == i:
+            return i
+        sp.t_host, sp.timer_prev, sp._period_s = t_host, timer_prev, period
+        acc._k = k
+        filt.y1, filt.y2, filt.u_prev, filt._last = y1, y2, (p1, p2), (last_om, last_dt, m)
+        log.n = n
+        self._last_out = last_out
+        if listeners and last_out is not None:
+            for listener in listeners:
+                listener(t_avail, self.blade, b_hat, bd_hat)
+        return j
 
     # -- the updates queued ------------------------------------------------------------------
     def queue_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
@@ -401,12 +517,19 @@ class KinematicObserver:
         if not q:
             return
         self._queue = []
-        on_frame, on_silence = self.on_frame, self.on_silence
-        for args in q:
+        i, n = 0, len(q)
+        while i < n:
+            if self.fast_path:
+                j = self._steady_run(q, i)
+                if j > i:
+                    i = j
+                    continue
+            args = q[i]
             if len(args) == 5:
-                on_frame(*args)
+                self._update(*args)
             else:
-                on_silence(*args)
+                self.on_silence(*args)
+            i += 1
 
     def on_silence(self, t_s: float, period_s: float) -> None:
         """No frame for :data:`SILENCE_FRAMES` frame intervals, or one more interval: an

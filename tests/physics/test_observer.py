@@ -518,8 +518,13 @@ def test_the_steady_short_path_gives_the_general_path_s_rows(method):
     fast, slow = (KinematicObserver(observer_spec(discretization=method), PAPER_BOARDS) for _ in range(2))
     slow.fast_path = False
     taken = []
-    steady = fast._steady
-    fast._steady = lambda *a: taken.append(steady(*a)) or taken[-1]
+    steady = fast._steady_run
+
+    def counted(updates, i):
+        j = steady(updates, i)
+        taken.append(j > i)
+        return j
+    fast._steady_run = counted
     ticks, levels, _ = hub_grid(12 * N)
     for k, (tk, lv) in enumerate(zip(ticks, levels)):
         t = k * DT
