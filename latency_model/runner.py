@@ -177,8 +177,13 @@ class Model:
             def unscheduled_s() -> float:
                 # The clock's next timeout, and (-inf) an edge's follow-ups still to schedule.
                 return clock.next_fire_s() if rev.settled else -math.inf
+            observers, own = list(self.observers.values()), self.host.on_frame
+
+            def timeless() -> bool:
+                # The host's own callback; an observer's update reads the time only through its listeners.
+                return self.host.on_frame is own and not any(o.listeners for o in observers)
             cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
-                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned)
+                                 unscheduled_s=unscheduled_s, pinned=self.retention.pinned, timeless=timeless)
             if cycles.ok:
                 self.replay = self.hub.replay = cycles
 

@@ -68,6 +68,11 @@ class CycleReplay:
         ``pinned(frame) -> bool``: whether the retention policy keeps ``frame``'s blocks
         whatever happens (:meth:`Retention.pinned <latency_model.records.Retention.pinned>`);
         such a frame runs the full path.
+    timeless : callable, optional
+        ``timeless() -> bool``: whether what the host calls when it takes a frame reads
+        nothing of the present (``env.now``): an observer with no listeners, or none.
+        Then a replayed cycle's frame is taken at its trigger, without an event (see
+        :meth:`__call__`). Default: never.
 
     Attributes
     ----------
@@ -78,12 +83,13 @@ class CycleReplay:
         Cycles replayed [-].
     """
 
-    def __init__(self, *, env, hub, boards, host, unscheduled_s, pinned):
+    def __init__(self, *, env, hub, boards, host, unscheduled_s, pinned, timeless=None):
         self.env = env
         self.hub = hub
         self.host = host
         self.unscheduled_s = unscheduled_s
         self.pinned = pinned
+        self.timeless = timeless if timeless is not None else (lambda: False)
         self.replayed = 0
         self._gen = None
         self._listeners_seen = False
@@ -421,7 +427,15 @@ class CycleReplay:
         port.watchdog_set = False
         port.poll_id += n
         port.deadline_s = r_end + reply_timeout_s
-        self.env.timeout(wait_s, (rec, now, pkt_end, vals, packets, decoded, t_done)).callbacks.append(self._done)
+        cycle = (rec, now, pkt_end, vals, packets, decoded, t_done)
+        if self.timeless() and not (host._on_silence is not None and host._prev_have_s is None):
+            # Nothing can tell the frame taken now from the frame taken at the cycle's last
+            # instant: no event comes before that (checked above), and nothing the host calls
+            # reads the present, nor starts its watchdog (a process, from the frame that is
+            # its second).
+            self._take(cycle)
+        else:
+            self.env.timeout(wait_s, cycle).callbacks.append(self._done)
         return True
 
     def _decoded(self, counts, now: float):
@@ -448,8 +462,12 @@ class CycleReplay:
         return list(counts), timer_ticks(now, self.hub.timer_hz) % mod if mod else None, board_counts
 
     def _done(self, ev) -> None:
-        """The cycle's last instant: the host takes the frame, the hub goes idle."""
-        rec, now, pkt_end, vals, packets, decoded, t_done = ev.value
+        """The cycle's last instant: the host takes the frame, the hub goes idle (:meth:`_take`)."""
+        self._take(ev.value)
+
+    def _take(self, cycle) -> None:
+        """What the cycle's last instant does: the host takes the frame, the hub goes idle."""
+        rec, now, pkt_end, vals, packets, decoded, t_done = cycle
         hub, host = self.hub, self.host
         last = vals[-1]
         if packets is not None or not host.take_whole(rec, self._slip_bytes, last[5], last[6], decoded):

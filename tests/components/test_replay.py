@@ -104,6 +104,34 @@ def test_a_closed_loop_run_takes_every_cycle_event_by_event():
     assert fast.observer.log.n > 100  # frames went through the observer
 
 
+def _counting(model: Model) -> list:
+    """``model``'s SimPy events, counted as they are scheduled."""
+    n, schedule = [0], model.env.schedule
+
+    def counted(*args, **kwargs):
+        n[0] += 1
+        return schedule(*args, **kwargs)
+    model.env.schedule = counted
+    return n
+
+
+def test_a_frame_nothing_times_is_taken_at_its_trigger_without_an_event():
+    """When nothing the host calls reads the present (an observer without listeners), a
+    replayed cycle's frame is taken at its trigger: one event fewer per replayed cycle, the
+    same run. A listener attached (it hears each estimate at its instant), the frame is
+    taken at the cycle's last instant, by an event."""
+    scn = resolve("scenarios/paper_2011.toml", {}, 0.5)
+    early, timed, heard = Model(scn), Model(scn), Model(scn)
+    timed.replay.timeless = lambda: False
+    heard.observer.listeners.append(lambda *estimate: None)
+    counts = [_counting(m) for m in (early, timed, heard)]
+    for m in (early, timed, heard):
+        m.run()
+    assert early.replay.replayed == timed.replay.replayed == heard.replay.replayed > 100
+    assert counts[1][0] - counts[0][0] == early.replay.replayed and counts[2][0] == counts[1][0]
+    assert _same(_state(early), _state(timed)) == [] and _same(_state(heard), _state(timed)) == []
+
+
 @pytest.mark.parametrize("flap", [True, False])
 def test_a_frame_the_host_does_not_take_whole_goes_to_it_packet_by_packet(flap, monkeypatch):
     """The replay hands a clean frame to the host by its size (``take_whole``); if the host
