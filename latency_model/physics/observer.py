@@ -373,6 +373,7 @@ class KinematicObserver:
         k = acc._k
         h_last, same, prev, last_change, window = h.last, h.same, h.prev, h.last_change, h.window
         refs, stuck, spans = h.refs, h.stuck, h.ref_spans
+        taken = []  # the counts of the updates taken
         mids, lsbs = self._mids, self._lsbs
         bdd_row, om2b_row = self._nominal.bdd_row, self._nominal.om2b_row
         extend_samples, settle_until_s = self._extend_samples, self._settle_until
@@ -416,17 +417,17 @@ class KinematicObserver:
                             break
                 if not tested:
                     break
-            # -- steady: commit. ChannelHealth.advance: the runs and windows move on
+            # -- steady: commit. ChannelHealth.advance: the runs move on (the windows at the end)
             for ch, c in enumerate(counts):
                 if c == h_last[ch]:
                     same[ch] += 1
                 else:
                     same[ch] = 1
                     h_last[ch] = c
-                window[ch].append(c)
                 if c != prev[ch]:
                     prev[ch] = c
                     last_change[ch] = k
+            taken.append(counts)  # (into the windows at the end)
             k += 1
             t_host, timer_prev = t, hub_timer
             t_last.append(t)
@@ -475,6 +476,8 @@ class KinematicObserver:
             j += 1
         if j == i:
             return i
+        for w, col in zip(window, zip(*taken)):
+            w.extend(col)
         sp.t_host, sp.timer_prev, sp._period_s = t_host, timer_prev, period
         acc._k = k
         filt.y1, filt.y2, filt.u_prev, filt._last = y1, y2, (p1, p2), (last_om, last_dt, m)
