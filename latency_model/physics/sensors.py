@@ -455,6 +455,16 @@ class AheadCache:
         self._odd = False  # the last gap broke the spacing once
         self.batches = 0
 
+    @property
+    def offsets(self) -> np.ndarray:
+        """Each channel's instant after a sample start [s] (n_channels,)."""
+        return self._offsets
+
+    @offsets.setter
+    def offsets(self, offsets_s) -> None:
+        self._offsets = np.asarray(offsets_s, dtype=float)
+        self._last_offset_s = self._offsets.max() if self._offsets.size else 0.0  # (the prediction horizon, once)
+
     def get(self, start: float) -> np.ndarray:
         """The values of the row at ``start`` (n_channels,)."""
         return self.sample(start)[0]
@@ -498,7 +508,7 @@ class AheadCache:
         n = self.batch if gap and gap > 0 else 1
         if n > 1:
             # Never predict past the end of the flap model.
-            n = max(1, min(n, int((self.horizon_s - start - self.offsets.max()) / gap) + 1))
+            n = max(1, min(n, int((self.horizon_s - start - self._last_offset_s) / gap) + 1))
         self.starts = start + gap * np.arange(n) if n > 1 else np.array([start])
         self._T = self.starts[:, None] + self.offsets
         self._starts = self.starts.tolist()  # the same doubles, as Python floats
