@@ -291,6 +291,52 @@ class ComplementaryFilter:
         self.u_prev = (om2b, bdd)
         return y1 / (om * om), y2 / om
 
+    def steps(self, om2b, bdd, om: float, dt) -> tuple[list, list]:
+        """:meth:`step` after step, over a run of updates at one rotor speed, with no HELD
+        interval to add (the observer's steady updates): the same numbers.
+
+        Parameters
+        ----------
+        om2b, bdd : sequence of float
+            Each update's reconstructed β_r Ω² and β̈_r [rad/s²].
+        om : float
+            Measured rotor speed Ω [rad/s], above 0.
+        dt : sequence of float
+            Each update's measured sample interval [s], above 0.
+
+        Returns
+        -------
+        (beta_hat_rad, beta_dot_hat_rad_s) : two lists of float
+            Each update's estimate β̂ [rad] and β̂̇ [rad/s].
+        """
+        if self.u_prev is None or self.held_dt:
+            raise ValueError("steps: the filter has no last input, or a held interval to add (use step)")
+        p1, p2 = self.u_prev
+        y1, y2, flat, tustin = self.y1, self.y2, self._flat, self._tustin
+        last_om, last_dt, m = self._last
+        om_sq = om * om
+        b_hat, bd_hat = [], []
+        for u1, u2, h in zip(om2b, bdd, dt):
+            if om != last_om or h != last_dt:
+                m = flat.get((om, h))
+                if m is None:
+                    ((a, b), (c, d)), ((e, f), (g, g11)) = self.matrices(om, h)
+                    m = (a, b, c, d, e, f, g, g11)
+                    if len(flat) < CACHE_ENTRIES:
+                        flat[(om, h)] = m
+                last_om, last_dt = om, h
+            p00, p01, p10, p11, g00, g01, g10, g11 = m
+            if tustin:
+                w1, w2 = u1 + p1, u2 + p2
+            else:
+                w1, w2 = p1, p2
+            y1, y2 = p00 * y1 + p01 * y2 + g00 * w1 + g01 * w2, p10 * y1 + p11 * y2 + g10 * w1 + g11 * w2
+            p1, p2 = u1, u2
+            b_hat.append(y1 / om_sq)
+            bd_hat.append(y2 / om)
+        self.y1, self.y2, self.u_prev, self._last = y1, y2, (p1, p2), (last_om, last_dt, m)
+        return b_hat, bd_hat
+
     def coast(self, om: float, dt: float) -> tuple[float, float]:
         """One step on the last inputs (a COASTING frame, no new data).
 

@@ -43,9 +43,12 @@ with the paper's gains: the coning with the wrong sign), so it is not used.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from operator import eq, mul, sub
+
+import numpy as np
 
 from latency_model.physics.accommodation import (
     COASTING,
@@ -78,6 +81,9 @@ __all__ = ["STATUS", "VALID", "HELD", "COASTING", "REDUCED", "INVALID", "Accommo
 #: Most updates :meth:`KinematicObserver.queue_frame` and :meth:`~KinematicObserver.queue_silence`
 #: hold before they are run [-] (at the paper rig's 320 frames per second, 3.2 s of them).
 QUEUED_UPDATES = 1024
+#: Queued updates :meth:`KinematicObserver.flush` takes as arrays when at least this many are
+#: left, at most the second many at a time [-].
+BATCH_MIN, BATCH_MAX = 16, 256
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,8 +174,9 @@ class KinematicObserver:
     in this frame, the interval within the bounds, every board's packet in, every count
     off the rails, no channel failed nor a stuck test that reads a window, the nominal
     reconstruction from the counts, the filter running. :meth:`on_frame` takes it in one
-    method, with the parts' floating-point operations in their order; anything else
-    (or ``fast_path`` False) goes through the parts one by one.
+    method, with the parts' floating-point operations in their order; :meth:`flush` takes
+    a run of queued steady updates as arrays (the same operations, element by element);
+    anything else (or ``fast_path`` False) goes through the parts one by one.
     """
 
     #: Columns of :attr:`rec`, in the order of the rows kept per update.
@@ -209,6 +216,11 @@ class KinematicObserver:
         self._toggle_items: dict = {}  # on-board processing: hub items carrying the rev toggle
         self.fast_path = True
         self._ideal = spec.ideal_adc
+        h = self.accommodation.health
+        # The channels' stuck tests, for the short path as arrays: (channel, its references, whether
+        # every reference's span is above 0) of each channel with references.
+        self._stuck_tests = [(ch, np.array(ref, dtype=np.intp), all(h.ref_spans[r] > 0 for r in ref))
+                             for ch, ref in enumerate(h.refs) if ref]
         self._mids = [mid for mid, _ in recon._scale]  # the reconstruction's (mid count, LSB) per channel
         self._lsbs = [lsb for _, lsb in recon._scale]
         # The estimate's run state: whether the filter has run (a restart is then not the
@@ -326,6 +338,32 @@ class KinematicObserver:
             for listener in self.listeners:
                 listener(t_avail, self.blade, b_hat, bd_hat)
 
+    def _steady_state(self):
+        """What a run of steady updates holds fixed, ``(last, period, limit, om, top)``: the
+        last 1/rev toggle's host time [s], the rev period [s], the lost-pulse bound [s], Ω
+        [rad/s] and the channels' shared rail [count]; None when no update can be steady now
+        (the short paths' preconditions, :meth:`_steady_run`)."""
+        sp, acc, filt = self.speed, self.accommodation, self.filter
+        edges = sp.edges
+        if (self._silent or not self._ran or self._restarted or not sp.timer_mod or sp.timer_prev is None
+                or sp._confirm or not sp._edges_fresh or sp.omega_known_from_s is None or sp.t_start is None
+                or acc.gap or acc.reinit or acc.solution is not self._nominal or filt.u_prev is None
+                or filt.held_dt or self._ideal or len(edges) < 2):
+            return None
+        # RotorSpeedEstimate.update: Ω from the last two toggles (none in a steady frame)
+        last = edges[-1]
+        period = last - edges[-2]
+        stale = sp.stale_s
+        if period > stale:
+            return None
+        bound = sp.lost_pulse_revs * period
+        om = TWO_PI / period
+        h = acc.health
+        top = h._top
+        if not om > 0 or h.failed_mask or not h.clean_path or top is None or any(h.bad_run):
+            return None
+        return last, period, bound if bound < stale else stale, om, top
+
     def _steady_run(self, updates, i: int) -> int:
         """Steady updates (class notes) by the short path, from ``updates[i]`` on, as many in a
         row as are steady: the general path's steps (:meth:`RotorSpeedEstimate.update`,
@@ -346,26 +384,12 @@ class KinematicObserver:
             The index of the first update not taken (``i``: none; nothing of that one changed).
             With listeners, at most one is taken, and they hear it.
         """
+        steady = self._steady_state()
+        if steady is None:
+            return i
+        last, period, limit, om, top = steady
         sp, acc, filt = self.speed, self.accommodation, self.filter
-        edges = sp.edges
-        if (self._silent or not self._ran or self._restarted or not sp.timer_mod or sp.timer_prev is None
-                or sp._confirm or not sp._edges_fresh or sp.omega_known_from_s is None or sp.t_start is None
-                or acc.gap or acc.reinit or acc.solution is not self._nominal or filt.u_prev is None
-                or filt.held_dt or self._ideal or len(edges) < 2):
-            return i
-        # RotorSpeedEstimate.update: Ω from the last two toggles (none in a steady frame)
-        last = edges[-1]
-        period = last - edges[-2]
-        stale = sp.stale_s
-        if period > stale:
-            return i
-        bound = sp.lost_pulse_revs * period
-        limit = bound if bound < stale else stale
-        om = TWO_PI / period
         h = acc.health
-        top = h._top
-        if not om > 0 or h.failed_mask or not h.clean_path or top is None or any(h.bad_run):
-            return i
         toggle_i, threshold, toggle_prev = sp.toggle_index, sp.toggle_threshold, sp.toggle_prev
         mod, hz, sp_gap_s, gap_s = sp.timer_mod, sp.timer_hz, sp.gap_dt_s, self._gap_dt_s
         t_host, timer_prev, t_last = sp.t_host, sp.timer_prev, sp._t_last
@@ -488,6 +512,107 @@ class KinematicObserver:
                 listener(t_avail, self.blade, b_hat, bd_hat)
         return j
 
+    def _steady_batch(self, updates, i: int) -> int:
+        """:meth:`_steady_run` of the updates from ``updates[i]`` on, as arrays: the same
+        checks, state and rows, bit for bit, for a long queue (:meth:`flush`; the arrays'
+        own cost is worth it from a few tens of updates on). The checks of every update of
+        the window are made at once and the run ends at the first that fails; the filter
+        steps (:meth:`ComplementaryFilter.steps`) are the only loop over updates but the
+        reading of their counts. Without listeners only."""
+        steady = self._steady_state()
+        if steady is None:
+            return i
+        last, period, limit, om, top = steady
+        sp, acc, filt, h = self.speed, self.accommodation, self.filter, self.accommodation.health
+        toggle_i, threshold, toggle_prev = sp.toggle_index, sp.toggle_threshold, sp.toggle_prev
+        count_index, hall_idx = self._count_index, self._hall_idx
+        # The window: the updates from i on that are frames with a timer, every board's packet
+        # and no toggle edge (the first that is not ends the run in any case).
+        win = []
+        for u in itertools.islice(updates, i, i + BATCH_MAX):
+            if (len(u) != 5 or u[2] is None or None in u[3]
+                    or (u[1][toggle_i] >= threshold) != toggle_prev):
+                break
+            win.append(u)
+        if not win:
+            return i
+        n_win, n_ch = len(win), len(count_index) + 1
+        counts = np.empty((n_win, n_ch), dtype=np.int64)
+        try:
+            counts[:, :-1] = np.array([u[3][bi][ch] for u in win for bi, ch in count_index],
+                                      dtype=np.int64).reshape(n_win, n_ch - 1)
+            counts[:, -1] = np.array([u[1][hall_idx] for u in win], dtype=np.int64)
+        except (TypeError, ValueError, OverflowError):
+            return self._steady_run(updates, i)  # a count that is not an int: one by one
+        timers = np.array([u[2] for u in win], dtype=np.int64)
+        # RotorSpeedEstimate.update: each interval from the timer, the host times one after the other
+        dt = ((timers - np.concatenate(([sp.timer_prev], timers[:-1]))) % sp.timer_mod) / sp.timer_hz
+        t = np.add.accumulate(np.concatenate(([sp.t_host], dt)))[1:]
+        fails = ((t - last > limit) | (dt > sp.gap_dt_s) | ~((0 < dt) & (dt < math.inf)) | (dt > self._gap_dt_s)
+                 | (counts.min(axis=1) <= 0) | (counts.max(axis=1) >= top))
+        # ChannelHealth: each channel's previous and last count at each update (-1 for None:
+        # no count equals it), its run of identical counts with the update's, the last frame
+        # its count changed in, each frozen channel's stuck test answered by its references
+        k0 = acc._k
+        rows = np.arange(n_win)[:, None]
+        before = np.array([[-1 if c is None else c for c in h.prev]], dtype=np.int64)
+        frozen = counts == np.concatenate((before, counts[:-1]))
+        before = np.array([[-1 if c is None else c for c in h.last]], dtype=np.int64)
+        run_from = np.maximum.accumulate(np.where(counts == np.concatenate((before, counts[:-1])), -1, rows), axis=0)
+        runs = np.where(run_from >= 0, rows - run_from + 1, np.array(h.same)[None, :] + rows + 1)
+        changed = np.maximum.accumulate(np.where(frozen, np.array(h.last_change)[None, :], k0 + rows), axis=0)
+        stuck = h.stuck
+        k = k0 + rows[:, 0]
+        for ch, ref, spans_ok in self._stuck_tests:
+            tested = frozen[:, ch] & (k - changed[:, ch] + 1 >= stuck)
+            if spans_ok:
+                fails |= tested & ~(runs[:, ref] >= stuck).all(axis=1)  # a test that reads a reference's window
+            else:
+                fails |= tested
+        n = int(np.argmax(fails)) if fails.any() else n_win
+        if not n:
+            return i
+        # -- steady: commit the first n
+        h.same[:] = runs[n - 1].tolist()
+        h.last[:] = h.prev[:] = counts[n - 1].tolist()
+        h.last_change[:] = changed[n - 1].tolist()
+        for w, col in zip(h.window, counts[:n].T.tolist()):
+            w.extend(col)
+        acc._k = k0 + n
+        t_list = t[:n].tolist()
+        sp.t_host, sp.timer_prev, sp._period_s = t_list[-1], win[n - 1][2], period
+        sp._t_last.extend(t_list)
+        # Reconstruction.reconstruct, nominal: each sample (count - mid) * LSB, each input the
+        # sum of the samples times the solution's row, from 0 and in the channels' order
+        smp = np.empty((n, len(self._mids)))
+        for c, (mid, lsb) in enumerate(zip(self._mids, self._lsbs)):
+            smp[:, c] = (counts[:n, c] - mid) * lsb
+        self._extend_samples(smp.ravel().tolist())
+        sums = []
+        for row in (self._nominal.bdd_row, self._nominal.om2b_row):
+            total = 0
+            for c, coef in enumerate(row):
+                total = total + coef * smp[:, c]
+            sums.append(total)
+        bdd, om2b = sums
+        dt_list = dt[:n].tolist()
+        b_hat, bd_hat = filt.steps(om2b.tolist(), bdd.tolist(), om, dt_list)
+        # the rows (_emit), into the log's buffers
+        log = self.log
+        start = log.n
+        while start + n > log.capacity:
+            log.grow()
+        invalid = t[:n] < self._settle_until
+        status = np.where(invalid, INVALID, VALID)
+        for col, values in zip(self._columns, ([u[0].frame for u in win[:n]], t[:n], dt[:n], np.full(n, om), bdd,
+                                               om2b / (om * om), b_hat, bd_hat, [u[4] for u in win[:n]], status)):
+            view = np.frombuffer(col, dtype=col.typecode)
+            view[start:start + n] = values
+            del view
+        log.n = start + n
+        self._last_out = None if invalid[-1] else (b_hat[-1], bd_hat[-1])
+        return i + n
+
     # -- the updates queued ------------------------------------------------------------------
     def queue_frame(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
         """:meth:`on_frame`, queued: run by :meth:`flush`, after the updates queued before it.
@@ -523,7 +648,7 @@ class KinematicObserver:
         i, n = 0, len(q)
         while i < n:
             if self.fast_path:
-                j = self._steady_run(q, i)
+                j = self._steady_batch(q, i) if n - i >= BATCH_MIN and not self.listeners else self._steady_run(q, i)
                 if j > i:
                     i = j
                     continue

@@ -503,28 +503,35 @@ def test_the_status_codes_reach_the_rows():
 
 
 def _rows_of(obs):
-    """Everything an observer recorded, as bytes and lists (NaN equal to NaN)."""
+    """Everything an observer recorded, as bytes and lists (NaN equal to NaN), and the state its
+    next update starts from: the channels' runs and windows, the host time axis, the filter."""
+    h, sp, f = obs.health, obs.speed, obs.filter
     return ({k: v.tobytes() for k, v in obs.rec.items()}, obs.samples.tobytes(), list(obs.events),
-            list(obs.stale_omega_s), obs.omega_known_from_s, obs.assumed_updates, list(obs.health.failed))
+            list(obs.stale_omega_s), obs.omega_known_from_s, obs.assumed_updates, list(h.failed),
+            (h.same, h.last, h.prev, h.last_change, [list(w) for w in h.window], obs.accommodation._k),
+            (sp.t_host, sp.timer_prev, list(sp._t_last), sp._period_s), (f.y1, f.y2, f.u_prev, f._last[:2]),
+            obs._last_out)
 
 
+@pytest.mark.parametrize("queued", [False, True], ids=["one by one", "queued"])
 @pytest.mark.parametrize("method", ["tustin", "zoh"])
-def test_the_steady_short_path_gives_the_general_path_s_rows(method):
-    """Steady updates by the short path, or all by the parts' general methods: the same
-    rows, samples, declarations and filter state, bit for bit, through frames the short
-    path must leave to the general one (a quiet shaft board whose stuck tests read the
-    windows, a missing board, railed and frozen counts, a lost toggle, a frame gap), and
-    most frames take the short path."""
+def test_the_steady_short_path_gives_the_general_path_s_rows(method, queued):
+    """Steady updates by the short path (one by one, or queued and taken as arrays), or all
+    by the parts' general methods: the same rows, samples, declarations and filter state,
+    bit for bit, through frames the short path must leave to the general one (a quiet shaft
+    board whose stuck tests read the windows, a missing board, railed and frozen counts, a
+    lost toggle, a frame gap), and most frames take the short path."""
     fast, slow = (KinematicObserver(observer_spec(discretization=method), PAPER_BOARDS) for _ in range(2))
     slow.fast_path = False
     taken = []
-    steady = fast._steady_run
+    short = "_steady_batch" if queued else "_steady_run"
+    steady = getattr(fast, short)
 
     def counted(updates, i):
         j = steady(updates, i)
-        taken.append(j > i)
+        taken.extend([True] * (j - i) or [False])
         return j
-    fast._steady_run = counted
+    setattr(fast, short, counted)
     ticks, levels, _ = hub_grid(12 * N)
     for k, (tk, lv) in enumerate(zip(ticks, levels)):
         t = k * DT
@@ -537,14 +544,16 @@ def test_the_steady_short_path_gives_the_general_path_s_rows(method):
         counts, values, items = frame_inputs(PAPER_BOARDS, sensor_values(PAPER_BOARDS, a, 0.0, beta, bdd))
         if k == 3 * N + 5:
             items[1] = None  # a missing outboard packet: HELD
-        if 4 * N <= k < 4 * N + 6:
-            items[1][0] = TOP  # railed for 6 frames: declared, then recovers
+        if 4 * N + 10 <= k < 4 * N + 16:
+            items[1][0] = TOP  # railed for 6 frames, from within a rev: declared, then recovers
         if 5 * N <= k < 6 * N:
             items[1][1] = 2222  # frozen for a rev: stuck (the references move)
         hub = [MID + 40] * 6 + [lv, MID]
         for obs in (fast, slow):
-            obs.on_frame(SimpleNamespace(frame=k, values=values), hub, tk, [None if b is None else list(b)
-                                                                            for b in items], t + 1e-3)
+            (obs.queue_frame if queued and obs is fast else obs.on_frame)(
+                SimpleNamespace(frame=k, values=values), hub, tk, [None if b is None else list(b) for b in items],
+                t + 1e-3)
+    fast.flush()
     assert _rows_of(fast) == _rows_of(slow)
     assert (fast.filter.y1, fast.filter.y2, fast.filter.u_prev) == (slow.filter.y1, slow.filter.y2, slow.filter.u_prev)
     assert {e[3] for e in fast.events} >= {"failed", "recovered", "lost", "unknown"}
