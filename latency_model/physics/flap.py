@@ -912,10 +912,13 @@ class FlapModel:
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         b = np.asarray(blade, dtype=np.intp)
-        blade = b if b.shape == t.shape else np.broadcast_to(b, t.shape)
         # One blade for every instant: the window's rows are read from its column (the same
-        # elements as with the broadcast index, fewer index arrays).
+        # elements as with the broadcast index, fewer index arrays); the index is broadcast
+        # only where each instant's own blade is read (the archive, a partial step, the pitch).
         one = int(b) if b.ndim == 0 else None
+        blade = b if b.shape == t.shape else None
+        if blade is None and (one is None or self.pitch is not None or self.coupled is not None):
+            blade = np.broadcast_to(b, t.shape)
         self.ensure(float(t.max()))
         h = self.h
         x = t / h
@@ -931,6 +934,8 @@ class FlapModel:
         if f_late is None:
             if base and (k < base).any():  # instants before the window: from the archive
                 old = k < base
+                if blade is None:
+                    blade = np.broadcast_to(b, t.shape)
                 beta, beta_dot = np.empty(t.shape), np.empty(t.shape)
                 beta[old], beta_dot[old] = self._archived_state(t[old], blade[old])
                 new = ~old
@@ -946,7 +951,7 @@ class FlapModel:
         else:
             om = np.asarray(self.rs.omega(t), dtype=float)
             psi = np.asarray(self.rs.psi(t), dtype=float) + self.offsets[blade if one is None else one]
-            f = self._force(om, psi, t, blade)
+            f = self._force(om, psi, t, b if blade is None else blade)  # (without pitch: no blade read)
         beta_ddot = f - om * om * self.c.nu_sq * beta - om * self.c.D * beta_dot
         return beta, beta_dot, beta_ddot
 
