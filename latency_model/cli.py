@@ -251,14 +251,22 @@ def _main(argv: list[str] | None = None) -> int:
             return _faults(args, overrides, out)
         if args.command == "export-fmu":
             return _export_fmu(args, overrides, out)
-        arguments.check_duration(args.duration, overrides)
-        scn = resolve(args.scenario, overrides, args.duration)
-        costs.check_work(scn, force=args.force)
-        args.out = fileio.check_out_dir(args.out)
+        # With --out, a process forked now loads matplotlib on the other CPU while the scenario is read and the
+        # run computes, then draws (stopped unread if the scenario is refused).
+        worker = start_figure_worker() if args.out is not None else None
+        try:
+            arguments.check_duration(args.duration, overrides)
+            scn = resolve(args.scenario, overrides, args.duration)
+            costs.check_work(scn, force=args.force)
+            args.out = fileio.check_out_dir(args.out)
+        except BaseException:
+            if worker is not None:
+                worker.close()
+            raise
         out.stage("load")
     except ScenarioError as err:
         return _error(err.messages)
-    return _run(args, scn, out)
+    return _run(args, scn, out, worker)
 
 
 def _check(args, scn, out: _Out) -> int:
@@ -293,9 +301,9 @@ def _has_tables(v) -> bool:
     return isinstance(v, dict) or (isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v))
 
 
-def _run(args, scn, out: _Out) -> int:
-    # With --out, a process forked now loads matplotlib on the other CPU while the run computes, then draws.
-    worker = start_figure_worker() if args.out is not None else None
+def _run(args, scn, out: _Out, worker=None) -> int:
+    """``run`` once its scenario is read: simulate, analyse, print, and with ``--out`` write (``worker``: the
+    figure worker forked for it, closed here either way)."""
     try:
         return _run_and_write(args, scn, out, worker)
     finally:
