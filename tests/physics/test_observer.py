@@ -614,6 +614,42 @@ def test_queued_updates_give_the_immediate_ones_rows(name, over):
         assert any(e[3] == "silent" for e in model.observer.events)
 
 
+def _sum_compensated(iterable, start=0):
+    """The builtin ``sum`` of Python 3.12 and later on any Python: floats by Neumaier's
+    compensated summation (CPython's ``builtin_sum_impl``; python/cpython#100425)."""
+    it = iter(iterable)
+    result = start
+    for item in it:
+        result = result + item
+        if type(result) is float:
+            break
+    else:
+        return result
+    f, c = result, 0.0
+    for x in it:
+        t = f + x
+        c += (f - t) + x if abs(f) >= abs(x) else (x - t) + f
+        f = t
+    return f + c if c and math.isfinite(c) else f
+
+
+def test_queued_updates_sum_as_the_interpreter_does(monkeypatch):
+    """The reconstruction's inputs are Python's ``sum`` of the samples times the solution's rows,
+    which from Python 3.12 on compensates its rounding: the updates a queue takes as arrays form
+    them as the general path does on every interpreter (here with 3.12's ``sum`` on any)."""
+    import latency_model.physics.observer as observer_module
+    import latency_model.physics.reconstruction as reconstruction_module
+
+    for module in (observer_module, reconstruction_module):
+        monkeypatch.setattr(module, "sum", _sum_compensated, raising=False)
+    scn = resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 1.0, "sensors.noise_g": 0.05}, None)
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        model.run()
+        runs.append(_rows_of(model.observer))
+    assert runs[0] == runs[1]
+
+
 def test_a_listener_hears_each_estimate_when_it_is_made():
     """With a listener attached, a queued update runs at once: the listener hears each
     estimate at the host's instant, before the estimate's availability, not at the run's end."""
