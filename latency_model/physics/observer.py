@@ -517,8 +517,9 @@ class KinematicObserver:
         checks, state and rows, bit for bit, for a long queue (:meth:`flush`; the arrays'
         own cost is worth it from a few tens of updates on). The checks of every update of
         the window are made at once and the run ends at the first that fails; the filter
-        steps (:meth:`ComplementaryFilter.steps`) are the only loop over updates but the
-        reading of their counts. Without listeners only."""
+        steps (:meth:`ComplementaryFilter.steps`) and the reconstruction's sums (Python's
+        ``sum``, as the general path's) are the only loops over updates but the reading of
+        their counts. Without listeners only."""
         steady = self._steady_state()
         if steady is None:
             return i
@@ -582,19 +583,17 @@ class KinematicObserver:
         t_list = t[:n].tolist()
         sp.t_host, sp.timer_prev, sp._period_s = t_list[-1], win[n - 1][2], period
         sp._t_last.extend(t_list)
-        # Reconstruction.reconstruct, nominal: each sample (count - mid) * LSB, each input the
-        # sum of the samples times the solution's row, from 0 and in the channels' order
+        # Reconstruction.reconstruct, nominal: each sample (count - mid) * LSB, each input
+        # Python's sum of the samples times the solution's row (not the terms added one by
+        # one: from Python 3.12 on, sum compensates its rounding)
         smp = np.empty((n, len(self._mids)))
         for c, (mid, lsb) in enumerate(zip(self._mids, self._lsbs)):
             smp[:, c] = (counts[:n, c] - mid) * lsb
+        rows = smp.tolist()
         self._extend_samples(smp.ravel().tolist())
-        sums = []
-        for row in (self._nominal.bdd_row, self._nominal.om2b_row):
-            total = 0
-            for c, coef in enumerate(row):
-                total = total + coef * smp[:, c]
-            sums.append(total)
-        bdd, om2b = sums
+        bdd_row, om2b_row = self._nominal.bdd_row, self._nominal.om2b_row
+        bdd = np.array([sum(map(mul, bdd_row, r)) for r in rows])
+        om2b = np.array([sum(map(mul, om2b_row, r)) for r in rows])
         dt_list = dt[:n].tolist()
         b_hat, bd_hat = filt.steps(om2b.tolist(), bdd.tolist(), om, dt_list)
         # the rows (_emit), into the log's buffers
