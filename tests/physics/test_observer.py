@@ -614,6 +614,24 @@ def test_queued_updates_give_the_immediate_ones_rows(name, over):
         assert any(e[3] == "silent" for e in model.observer.events)
 
 
+def test_a_listener_attached_during_the_run_hears_the_estimates_made_after():
+    """A listener attached while the run goes on (here by an event of its own at 1.7 s) hears
+    the estimates made from then on, as when each update runs when the host takes it: not
+    those the queue still holds from before."""
+    scn = resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 2.5}, None)
+    heard = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        got = []
+
+        def attach(ev, model=model, got=got):
+            model.observer.listeners.append(lambda t_s, blade, b, bd: got.append((model.env.now, t_s, b, bd)))
+        model.env.timeout(1.7).callbacks.append(attach)
+        model.run()
+        heard.append(got)
+    assert heard[0] == heard[1]
+    assert len(heard[1]) > 100 and min(t for t, *_ in heard[1]) >= 1.7
+
+
 def _sum_compensated(iterable, start=0):
     """The builtin ``sum`` of Python 3.12 and later on any Python: floats by Neumaier's
     compensated summation (CPython's ``builtin_sum_impl``; python/cpython#100425)."""
