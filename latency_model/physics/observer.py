@@ -622,41 +622,55 @@ class KinematicObserver:
         between each two of the timeline's events, they take less time (the interpreter
         keeps one piece of code hot: 0.05 s less of the paper rig's 30 s run, measured).
         Once :attr:`listeners` are attached, every update runs at once (a listener hears
-        each estimate when it is made). The queue runs when it holds
+        each estimate when it is made), after the updates queued before it, which it does
+        not hear (they were made before it listened). The queue runs when it holds
         :data:`QUEUED_UPDATES`; :meth:`Model.run <latency_model.runner.Model.run>` runs
         the rest at its end. Arguments as :meth:`on_frame`.
         """
+        if self.listeners:
+            self.flush()
+            self.on_frame(rec, hub_items, hub_timer, board_items, t_avail)
+            return
         q = self._queue
         q.append((rec, hub_items, hub_timer, board_items, t_avail))
-        if len(q) >= QUEUED_UPDATES or self.listeners:
+        if len(q) >= QUEUED_UPDATES:
             self.flush()
 
     def queue_silence(self, t_s: float, period_s: float) -> None:
         """:meth:`on_silence`, queued as :meth:`queue_frame` queues :meth:`on_frame`."""
+        if self.listeners:
+            self.flush()
+            self.on_silence(t_s, period_s)
+            return
         q = self._queue
         q.append((t_s, period_s))
-        if len(q) >= QUEUED_UPDATES or self.listeners:
+        if len(q) >= QUEUED_UPDATES:
             self.flush()
 
     def flush(self) -> None:
-        """Run the queued updates (:meth:`queue_frame`, :meth:`queue_silence`), in order."""
+        """Run the queued updates (:meth:`queue_frame`, :meth:`queue_silence`), in order,
+        unheard: each was queued while no listener was attached."""
         q = self._queue
         if not q:
             return
         self._queue = []
-        i, n = 0, len(q)
-        while i < n:
-            if self.fast_path:
-                j = self._steady_batch(q, i) if n - i >= BATCH_MIN and not self.listeners else self._steady_run(q, i)
-                if j > i:
-                    i = j
-                    continue
-            args = q[i]
-            if len(args) == 5:
-                self._update(*args)
-            else:
-                self.on_silence(*args)
-            i += 1
+        listeners, self.listeners = self.listeners, []
+        try:
+            i, n = 0, len(q)
+            while i < n:
+                if self.fast_path:
+                    j = self._steady_batch(q, i) if n - i >= BATCH_MIN else self._steady_run(q, i)
+                    if j > i:
+                        i = j
+                        continue
+                args = q[i]
+                if len(args) == 5:
+                    self._update(*args)
+                else:
+                    self.on_silence(*args)
+                i += 1
+        finally:
+            self.listeners = listeners
 
     def on_silence(self, t_s: float, period_s: float) -> None:
         """No frame for :data:`SILENCE_FRAMES` frame intervals, or one more interval: an
