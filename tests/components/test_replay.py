@@ -132,6 +132,22 @@ def test_a_frame_nothing_times_is_taken_at_its_trigger_without_an_event():
     assert _same(_state(early), _state(timed)) == [] and _same(_state(heard), _state(timed)) == []
 
 
+def test_a_callback_given_to_the_model_takes_each_frame_at_the_cycle_s_last_instant():
+    """An ``on_frame`` given to :class:`Model` may read the present: it is called when the full
+    path's host takes the frame (the cycle's last instant), not at the trigger."""
+    scn = resolve("scenarios/paper_2011.toml", {"flap.enabled": False}, 0.3)
+    seen, models = [], []
+    for replay in (True, False):
+        got = []
+        m = Model(scn, on_frame=lambda rec, hub, timer, items, t_s: got.append((rec.frame, m.env.now, t_s)),
+                  replay=replay)
+        m.run()
+        seen.append(got)
+        models.append(m)
+    assert models[0].replay.replayed > 50 and models[1].replay is None and len(seen[1]) > 50
+    assert seen[0] == seen[1]
+
+
 @pytest.mark.parametrize("flap", [True, False])
 def test_a_frame_the_host_does_not_take_whole_goes_to_it_packet_by_packet(flap, monkeypatch):
     """The replay hands a clean frame to the host by its size (``take_whole``); if the host
