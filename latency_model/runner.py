@@ -39,6 +39,8 @@ from latency_model.sources import RandomCounts
 
 #: Simulated time between two calls of a ``progress`` callback [s].
 PROGRESS_CHUNK_S = 0.5
+#: Stands for a host callback given to :class:`Model`, which the replay takes as reading the present.
+_GIVEN = object()
 
 
 class Model:
@@ -122,6 +124,7 @@ class Model:
         self.board_adcs = [b.adc for b in hw.boards]
         self.flap = self.sensors = self.observer = None
         self.observers: dict = {}
+        given = on_frame  # a caller's callback may read the present (env.now)
         if source is None and scn.flap.enabled:
             source, on_frame = self._build_physics(scn)
         if source is None:
@@ -178,9 +181,11 @@ class Model:
                 # The clock's next timeout, and (-inf) an edge's follow-ups still to schedule.
                 return clock.next_fire_s() if rev.settled else -math.inf
             observers, own = list(self.observers.values()), self.host.on_frame
+            if own is not None and own is given:
+                own = _GIVEN  # the caller's: never timeless
 
             def timeless() -> bool:
-                # The host's own callback; an observer's update reads the time only through its listeners.
+                # The model's own callback (or none); an observer's update reads the time only through its listeners.
                 return self.host.on_frame is own and not any(o.listeners for o in observers)
             cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
                                  unscheduled_s=unscheduled_s, pinned=self.retention.pinned, timeless=timeless)
