@@ -632,6 +632,40 @@ def test_a_listener_attached_during_the_run_hears_the_estimates_made_after():
     assert len(heard[1]) > 100 and min(t for t, *_ in heard[1]) >= 1.7
 
 
+def _reading(model, stop_s=None):
+    """``progress`` for ``model.run`` that reads the observer at every chunk (and stops the run
+    with an error at ``stop_s``): what it read."""
+    read = []
+
+    def progress(t_s, t_end_s):
+        obs = model.observer
+        read.append((t_s, len(obs.rec["frame"]), obs.samples.shape, len(obs.events), obs.assumed_updates,
+                     obs.omega_known_from_s, obs.solution.kind, list(obs.health.same)))
+        if stop_s is not None and t_s >= stop_s:
+            raise KeyboardInterrupt
+    return progress, read
+
+
+def test_what_the_observer_gives_while_the_run_goes_on_is_every_update_so_far():
+    """Read during an open-loop run (a ``progress`` callback), or after the run stopped on an
+    error, the observer's record and state are those of every update so far, not of those its
+    queue has run."""
+    scn = resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 2.5}, None)
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        progress, read = _reading(model)
+        model.run(progress)
+        runs.append(read)
+    assert runs[0] == runs[1] and runs[1][1][1] > 100
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        progress, read = _reading(model, stop_s=1.5)
+        with pytest.raises(KeyboardInterrupt):
+            model.run(progress)
+        runs.append((read, _rows_of(model.observer), model.observer.log.n, model.observer.filter.y1))
+    assert runs[0] == runs[1]
+
+
 def _sum_compensated(iterable, start=0):
     """The builtin ``sum`` of Python 3.12 and later on any Python: floats by Neumaier's
     compensated summation (CPython's ``builtin_sum_impl``; python/cpython#100425)."""
