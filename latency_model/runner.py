@@ -331,9 +331,9 @@ class Model:
             for bus in self.buses.values():
                 bus.flush()
             self.slipring.flush()
-            for observer in self.observers.values():
-                observer.flush()  # the updates still queued (open loop)
         finally:
+            for observer in self.observers.values():
+                observer.flush()  # the updates still queued (open loop), also after an error
             if was_enabled:
                 gc.enable()
 

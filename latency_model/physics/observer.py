@@ -621,6 +621,8 @@ class KinematicObserver:
         is the same bit for bit; run together, a few hundred at a time, instead of one
         between each two of the timeline's events, they take less time (the interpreter
         keeps one piece of code hot: 0.05 s less of the paper rig's 30 s run, measured).
+        What reads the observer's record or state through its properties (:attr:`rec`,
+        :attr:`events`, :attr:`health`, ...) runs the queue first.
         Once :attr:`listeners` are attached, every update runs at once (a listener hears
         each estimate when it is made), after the updates queued before it, which it does
         not hear (they were made before it listened). The queue runs when it holds
@@ -805,16 +807,18 @@ class KinematicObserver:
             for listener in self.listeners:
                 listener(t_avail, self.blade, beta_rad, beta_dot_rad_s)
 
-    # -- what other layers read -------------------------------------------------------------
+    # -- what other layers read (the updates still queued run first: every update so far) ---
     @property
     def rec(self):
         """Every update so far, column by column (:attr:`ObserverLog.rec
         <latency_model.physics.observer_log.ObserverLog.rec>`; views valid until the next update)."""
+        self.flush()  # the updates still queued
         return self.log.rec
 
     @property
     def samples(self):
         """Accelerometer values of every update, (updates, channels) [in/s²] (a view)."""
+        self.flush()  # the updates still queued
         return self.log.samples
 
     @property
@@ -822,6 +826,7 @@ class KinematicObserver:
         """Declarations ``(t_s, frame, channel, what, reason)``: channels failed/recovered,
         the 1/rev pulses lost/measured (:attr:`ObserverLog.events
         <latency_model.physics.observer_log.ObserverLog.events>`)."""
+        self.flush()  # the updates still queued
         return self.log.events
 
     @property
@@ -829,17 +834,20 @@ class KinematicObserver:
         """Host-time windows ``(last toggle, declaration)`` [s] whose updates used a stale Ω
         (:attr:`RotorSpeedEstimate.stale_omega_s
         <latency_model.physics.speed_estimate.RotorSpeedEstimate.stale_omega_s>`)."""
+        self.flush()  # the updates still queued
         return self.speed.stale_omega_s
 
     @property
     def omega_known_from_s(self):
         """When the first estimate with Ω measured from two 1/rev toggles was available [s]
         (None until then)."""
+        self.flush()  # the updates still queued
         return self.speed.omega_known_from_s
 
     @property
     def assumed_updates(self) -> int:
         """Updates whose Ω was assumed from the sample intervals [-]."""
+        self.flush()  # the updates still queued
         return self.speed.assumed_updates
 
     @property
@@ -861,12 +869,14 @@ class KinematicObserver:
     def solution(self):
         """The reconstruction in use (``solution.kind``: ``"nominal"``, ``"subset"``,
         ``"blade_only"``, ``"hall"`` or None)."""
+        self.flush()  # the updates still queued
         return self.accommodation.solution
 
     @property
     def health(self):
         """The channels' failure declarations (``health.failed``; the last entry is the
         blade's Hall flap channel)."""
+        self.flush()  # the updates still queued
         return self.accommodation.health
 
     @property
