@@ -163,7 +163,9 @@ class KinematicObserver:
     speed : RotorSpeedEstimate
     accommodation : Accommodation
     log : ObserverLog
-        The parts (module docstring).
+        The parts (module docstring). While updates are queued (:meth:`queue_frame`, an
+        open-loop run) they hold the state of those run so far: :meth:`flush` runs the
+        rest (the properties below do it first).
     fast_path : bool
         Take a steady update (below) by the short path (False: by the parts' general
         methods; the two give the same result, bit for bit).
