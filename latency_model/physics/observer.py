@@ -163,7 +163,9 @@ class KinematicObserver:
     speed : RotorSpeedEstimate
     accommodation : Accommodation
     log : ObserverLog
-        The parts (module docstring).
+        The parts (module docstring). While updates are queued (:meth:`queue_frame`, an
+        open-loop run) they hold the state of those run so far: :meth:`flush` runs the
+        rest (the properties below do it first).
     fast_path : bool
         Take a steady update (below) by the short path (False: by the parts' general
         methods; the two give the same result, bit for bit).
@@ -517,8 +519,9 @@ class KinematicObserver:
         checks, state and rows, bit for bit, for a long queue (:meth:`flush`; the arrays'
         own cost is worth it from a few tens of updates on). The checks of every update of
         the window are made at once and the run ends at the first that fails; the filter
-        steps (:meth:`ComplementaryFilter.steps`) are the only loop over updates but the
-        reading of their counts. Without listeners only."""
+        steps (:meth:`ComplementaryFilter.steps`) and the reconstruction's sums (Python's
+        ``sum``, as the general path's) are the only loops over updates but the reading of
+        their counts. Without listeners only."""
         steady = self._steady_state()
         if steady is None:
             return i
@@ -582,19 +585,17 @@ class KinematicObserver:
         t_list = t[:n].tolist()
         sp.t_host, sp.timer_prev, sp._period_s = t_list[-1], win[n - 1][2], period
         sp._t_last.extend(t_list)
-        # Reconstruction.reconstruct, nominal: each sample (count - mid) * LSB, each input the
-        # sum of the samples times the solution's row, from 0 and in the channels' order
+        # Reconstruction.reconstruct, nominal: each sample (count - mid) * LSB, each input
+        # Python's sum of the samples times the solution's row (not the terms added one by
+        # one: from Python 3.12 on, sum compensates its rounding)
         smp = np.empty((n, len(self._mids)))
         for c, (mid, lsb) in enumerate(zip(self._mids, self._lsbs)):
             smp[:, c] = (counts[:n, c] - mid) * lsb
+        rows = smp.tolist()
         self._extend_samples(smp.ravel().tolist())
-        sums = []
-        for row in (self._nominal.bdd_row, self._nominal.om2b_row):
-            total = 0
-            for c, coef in enumerate(row):
-                total = total + coef * smp[:, c]
-            sums.append(total)
-        bdd, om2b = sums
+        bdd_row, om2b_row = self._nominal.bdd_row, self._nominal.om2b_row
+        bdd = np.array([sum(map(mul, bdd_row, r)) for r in rows])
+        om2b = np.array([sum(map(mul, om2b_row, r)) for r in rows])
         dt_list = dt[:n].tolist()
         b_hat, bd_hat = filt.steps(om2b.tolist(), bdd.tolist(), om, dt_list)
         # the rows (_emit), into the log's buffers
@@ -622,42 +623,58 @@ class KinematicObserver:
         is the same bit for bit; run together, a few hundred at a time, instead of one
         between each two of the timeline's events, they take less time (the interpreter
         keeps one piece of code hot: 0.05 s less of the paper rig's 30 s run, measured).
+        What reads the observer's record or state through its properties (:attr:`rec`,
+        :attr:`events`, :attr:`health`, ...) runs the queue first.
         Once :attr:`listeners` are attached, every update runs at once (a listener hears
-        each estimate when it is made). The queue runs when it holds
+        each estimate when it is made), after the updates queued before it, which it does
+        not hear (they were made before it listened). The queue runs when it holds
         :data:`QUEUED_UPDATES`; :meth:`Model.run <latency_model.runner.Model.run>` runs
         the rest at its end. Arguments as :meth:`on_frame`.
         """
+        if self.listeners:
+            self.flush()
+            self.on_frame(rec, hub_items, hub_timer, board_items, t_avail)
+            return
         q = self._queue
         q.append((rec, hub_items, hub_timer, board_items, t_avail))
-        if len(q) >= QUEUED_UPDATES or self.listeners:
+        if len(q) >= QUEUED_UPDATES:
             self.flush()
 
     def queue_silence(self, t_s: float, period_s: float) -> None:
         """:meth:`on_silence`, queued as :meth:`queue_frame` queues :meth:`on_frame`."""
+        if self.listeners:
+            self.flush()
+            self.on_silence(t_s, period_s)
+            return
         q = self._queue
         q.append((t_s, period_s))
-        if len(q) >= QUEUED_UPDATES or self.listeners:
+        if len(q) >= QUEUED_UPDATES:
             self.flush()
 
     def flush(self) -> None:
-        """Run the queued updates (:meth:`queue_frame`, :meth:`queue_silence`), in order."""
+        """Run the queued updates (:meth:`queue_frame`, :meth:`queue_silence`), in order,
+        unheard: each was queued while no listener was attached."""
         q = self._queue
         if not q:
             return
         self._queue = []
-        i, n = 0, len(q)
-        while i < n:
-            if self.fast_path:
-                j = self._steady_batch(q, i) if n - i >= BATCH_MIN and not self.listeners else self._steady_run(q, i)
-                if j > i:
-                    i = j
-                    continue
-            args = q[i]
-            if len(args) == 5:
-                self._update(*args)
-            else:
-                self.on_silence(*args)
-            i += 1
+        listeners, self.listeners = self.listeners, []
+        try:
+            i, n = 0, len(q)
+            while i < n:
+                if self.fast_path:
+                    j = self._steady_batch(q, i) if n - i >= BATCH_MIN else self._steady_run(q, i)
+                    if j > i:
+                        i = j
+                        continue
+                args = q[i]
+                if len(args) == 5:
+                    self._update(*args)
+                else:
+                    self.on_silence(*args)
+                i += 1
+        finally:
+            self.listeners = listeners
 
     def on_silence(self, t_s: float, period_s: float) -> None:
         """No frame for :data:`SILENCE_FRAMES` frame intervals, or one more interval: an
@@ -792,16 +809,18 @@ class KinematicObserver:
             for listener in self.listeners:
                 listener(t_avail, self.blade, beta_rad, beta_dot_rad_s)
 
-    # -- what other layers read -------------------------------------------------------------
+    # -- what other layers read (the updates still queued run first: every update so far) ---
     @property
     def rec(self):
         """Every update so far, column by column (:attr:`ObserverLog.rec
         <latency_model.physics.observer_log.ObserverLog.rec>`; views valid until the next update)."""
+        self.flush()  # the updates still queued
         return self.log.rec
 
     @property
     def samples(self):
         """Accelerometer values of every update, (updates, channels) [in/s²] (a view)."""
+        self.flush()  # the updates still queued
         return self.log.samples
 
     @property
@@ -809,6 +828,7 @@ class KinematicObserver:
         """Declarations ``(t_s, frame, channel, what, reason)``: channels failed/recovered,
         the 1/rev pulses lost/measured (:attr:`ObserverLog.events
         <latency_model.physics.observer_log.ObserverLog.events>`)."""
+        self.flush()  # the updates still queued
         return self.log.events
 
     @property
@@ -816,17 +836,20 @@ class KinematicObserver:
         """Host-time windows ``(last toggle, declaration)`` [s] whose updates used a stale Ω
         (:attr:`RotorSpeedEstimate.stale_omega_s
         <latency_model.physics.speed_estimate.RotorSpeedEstimate.stale_omega_s>`)."""
+        self.flush()  # the updates still queued
         return self.speed.stale_omega_s
 
     @property
     def omega_known_from_s(self):
         """When the first estimate with Ω measured from two 1/rev toggles was available [s]
         (None until then)."""
+        self.flush()  # the updates still queued
         return self.speed.omega_known_from_s
 
     @property
     def assumed_updates(self) -> int:
         """Updates whose Ω was assumed from the sample intervals [-]."""
+        self.flush()  # the updates still queued
         return self.speed.assumed_updates
 
     @property
@@ -848,12 +871,14 @@ class KinematicObserver:
     def solution(self):
         """The reconstruction in use (``solution.kind``: ``"nominal"``, ``"subset"``,
         ``"blade_only"``, ``"hall"`` or None)."""
+        self.flush()  # the updates still queued
         return self.accommodation.solution
 
     @property
     def health(self):
         """The channels' failure declarations (``health.failed``; the last entry is the
         blade's Hall flap channel)."""
+        self.flush()  # the updates still queued
         return self.accommodation.health
 
     @property

@@ -614,6 +614,94 @@ def test_queued_updates_give_the_immediate_ones_rows(name, over):
         assert any(e[3] == "silent" for e in model.observer.events)
 
 
+def test_a_listener_attached_during_the_run_hears_the_estimates_made_after():
+    """A listener attached while the run goes on (here by an event of its own at 1.7 s) hears
+    the estimates made from then on, as when each update runs when the host takes it: not
+    those the queue still holds from before."""
+    scn = resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 2.5}, None)
+    heard = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        got = []
+
+        def attach(ev, model=model, got=got):
+            model.observer.listeners.append(lambda t_s, blade, b, bd: got.append((model.env.now, t_s, b, bd)))
+        model.env.timeout(1.7).callbacks.append(attach)
+        model.run()
+        heard.append(got)
+    assert heard[0] == heard[1]
+    assert len(heard[1]) > 100 and min(t for t, *_ in heard[1]) >= 1.7
+
+
+def _reading(model, stop_s=None):
+    """``progress`` for ``model.run`` that reads the observer at every chunk (and stops the run
+    with an error at ``stop_s``): what it read."""
+    read = []
+
+    def progress(t_s, t_end_s):
+        obs = model.observer
+        read.append((t_s, len(obs.rec["frame"]), obs.samples.shape, len(obs.events), obs.assumed_updates,
+                     obs.omega_known_from_s, obs.solution.kind, list(obs.health.same)))
+        if stop_s is not None and t_s >= stop_s:
+            raise KeyboardInterrupt
+    return progress, read
+
+
+def test_what_the_observer_gives_while_the_run_goes_on_is_every_update_so_far():
+    """Read during an open-loop run (a ``progress`` callback), or after the run stopped on an
+    error, the observer's record and state are those of every update so far, not of those its
+    queue has run."""
+    scn = resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 2.5}, None)
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        progress, read = _reading(model)
+        model.run(progress)
+        runs.append(read)
+    assert runs[0] == runs[1] and runs[1][1][1] > 100
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        progress, read = _reading(model, stop_s=1.5)
+        with pytest.raises(KeyboardInterrupt):
+            model.run(progress)
+        runs.append((read, _rows_of(model.observer), model.observer.log.n, model.observer.filter.y1))
+    assert runs[0] == runs[1]
+
+
+def _sum_compensated(iterable, start=0):
+    """The builtin ``sum`` of Python 3.12 and later on any Python: floats by Neumaier's
+    compensated summation (CPython's ``builtin_sum_impl``; python/cpython#100425)."""
+    it = iter(iterable)
+    result = start
+    for item in it:
+        result = result + item
+        if type(result) is float:
+            break
+    else:
+        return result
+    f, c = result, 0.0
+    for x in it:
+        t = f + x
+        c += (f - t) + x if abs(f) >= abs(x) else (x - t) + f
+        f = t
+    return f + c if c and math.isfinite(c) else f
+
+
+def test_queued_updates_sum_as_the_interpreter_does(monkeypatch):
+    """The reconstruction's inputs are Python's ``sum`` of the samples times the solution's rows,
+    which from Python 3.12 on compensates its rounding: the updates a queue takes as arrays form
+    them as the general path does on every interpreter (here with 3.12's ``sum`` on any)."""
+    import latency_model.physics.observer as observer_module
+    import latency_model.physics.reconstruction as reconstruction_module
+
+    for module in (observer_module, reconstruction_module):
+        monkeypatch.setattr(module, "sum", _sum_compensated, raising=False)
+    scn = resolve(str(SCENARIOS / "paper_2011.toml"), {"duration_s": 1.0, "sensors.noise_g": 0.05}, None)
+    runs = []
+    for model in (Model(scn), _immediate(Model(scn))):
+        model.run()
+        runs.append(_rows_of(model.observer))
+    assert runs[0] == runs[1]
+
+
 def test_a_listener_hears_each_estimate_when_it_is_made():
     """With a listener attached, a queued update runs at once: the listener hears each
     estimate at the host's instant, before the estimate's availability, not at the run's end."""
