@@ -103,7 +103,8 @@ class ObserverSpec:
     assumed_stations_in : tuple of float or None
         Stations it assumes, one per normal channel used (None: the true ones) [in].
     ideal_adc : bool
-        Take the exact sampled values instead of the decoded counts.
+        Take the exact sampled values instead of the decoded counts (a board whose reply holds
+        no sample of the frame, its sample command lost, is then a board without data in it).
     samples_per_rev : int
         N, the hub's samples per rev [-].
     timer_hz : float
@@ -265,6 +266,13 @@ class KinematicObserver:
     def _update(self, rec, hub_items, hub_timer, board_items, t_avail: float) -> None:
         """:meth:`on_frame` by the parts' general methods."""
         frame = rec.frame
+        if self._ideal:
+            values = rec.values
+            if any(b is not None and values[bi + 1] is None for bi, b in enumerate(board_items)):
+                # A board that replied without sampling in this frame (its sample command lost on
+                # the databus) sent its last counts: there are no exact values of this frame to take,
+                # so it is a board without data in it.
+                board_items = [None if values[bi + 1] is None else b for bi, b in enumerate(board_items)]
         coasted = 0.0
         if self._silent:
             self._silent = False

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -123,7 +124,8 @@ def _fill_sample_instants(t, frames, cols, rows):
         return t
     t = t.copy()
     sub = np.array([_col(frames, c).astype(float, copy=False)[rows[bad]] for c in cols])
-    with np.errstate(invalid="ignore"):
+    with warnings.catch_warnings():  # a frame none of whose channels was sampled: NaN, then its trigger
+        warnings.simplefilter("ignore", RuntimeWarning)
         alt = np.nanmean(np.where(np.isfinite(sub), sub, np.nan), axis=0) if sub.size else np.full(bad.sum(), np.nan)
     trig = _col(frames, "trigger_s").astype(float, copy=False)[rows[bad]]
     t[bad] = np.where(np.isfinite(alt), alt, trig)

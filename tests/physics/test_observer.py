@@ -712,3 +712,26 @@ def test_a_listener_hears_each_estimate_when_it_is_made():
     now, t_avail = np.array(heard).T
     assert len(heard) > 100
     assert (now <= t_avail).all() and (t_avail - now).max() < model.scenario.nominal_frame_period_s
+
+
+def test_with_ideal_adc_a_board_that_replied_without_sampling_is_a_board_without_data():
+    """Bit errors on the databus garble some sample commands: a board that missed one replies with
+    its last counts, and has no exact values of the frame. With ``ideal_adc`` the observer takes
+    such a board as one without data in that frame (its samples NaN), and the run completes."""
+    over = {"uart.baud": 460800, "sensors.ideal_adc": True, "rotor.rpm": 250.0, "seed": 919,
+            "faults": [{"kind": "link_ber", "target": "databus", "start_s": 0.61, "rate": 0.001}]}
+    model = Model(resolve(str(SCENARIOS / "paper_2011.toml"), over, 1.5))
+    unsampled = []
+    on_frame = model.host.on_frame
+
+    def seen(rec, hub_items, hub_timer, board_items, t_s):
+        if any(b is not None and rec.values[bi + 1] is None for bi, b in enumerate(board_items)):
+            unsampled.append(rec.frame)
+        on_frame(rec, hub_items, hub_timer, board_items, t_s)
+    model.host.on_frame = seen
+    model.run()
+    rows = model.observer.rec
+    assert unsampled and len(rows["frame"]) > 390  # (1.5 s of 64 frames per rev at 250 rpm: 400)
+    at = np.isin(rows["frame"], unsampled)
+    assert np.isnan(model.observer.samples[at]).any(axis=1).all()
+    assert np.isfinite(model.observer.samples[~at & (rows["status"] == VALID)]).all()
