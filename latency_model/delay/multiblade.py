@@ -121,7 +121,8 @@ def _complex_step(zh, z, zd, tau0):
     return g, tau0 + delta, r, A
 
 
-def fit_tpp_equivalent(t_s, z_hat, truth, tau0_s: float, *, iterations: int = 3) -> TppEquivalent:
+def fit_tpp_equivalent(t_s, z_hat, truth, tau0_s: float, *, iterations: int = 3,
+                       tau_bounds_s: tuple[float, float] | None = None) -> TppEquivalent | None:
     """Fit the fixed-frame 2×2 equivalent (a delay and a coupling angle) of a tip-path-plane
     estimate.
 
@@ -137,12 +138,16 @@ def fit_tpp_equivalent(t_s, z_hat, truth, tau0_s: float, *, iterations: int = 3)
         Starting delay (e.g. the per-blade fitted delay) [s].
     iterations : int
         Most Gauss-Newton passes [-], ≥ 1; default 3 (stops earlier on a step below 0.1 ns).
+    tau_bounds_s : (float, float), optional
+        The delays ``(lo, hi)`` at which ``truth`` can be evaluated over the grid [s] (``t − τ``
+        within the truth's record); a pass that leaves them ends the fit without an equivalent.
 
     Returns
     -------
-    TppEquivalent
+    TppEquivalent or None
         Delay, coupling angle, gain, 1σ of the delay (NaN when the normal equations are
-        singular) and relative RMS error.
+        singular) and relative RMS error; None when a pass left ``tau_bounds_s`` (the estimate
+        is not a delayed tip-path plane there).
     """
     t = np.asarray(t_s, dtype=float)
     zh = np.asarray(z_hat, dtype=complex)
@@ -154,6 +159,8 @@ def fit_tpp_equivalent(t_s, z_hat, truth, tau0_s: float, *, iterations: int = 3)
         tau = tau_new
         if done:
             break
+        if tau_bounds_s is not None and not tau_bounds_s[0] <= tau <= tau_bounds_s[1]:
+            return None
     n = zh.size
     s2 = float(np.vdot(r, r).real) / max(2 * n - 4, 1)
     try:

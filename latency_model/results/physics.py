@@ -514,10 +514,12 @@ def multiblade_summary(model, frames) -> dict | None:
     lat = rows[1]["estimate_s"] - rows[1]["t_sample_s"]
     tau0 = float(np.nanmedian(lat)) + 0.5 * period
     z_use = est["beta1c"] + 1j * est["beta1s"]
-    eq = fit_tpp_equivalent(t, z_use, truth_z, tau0)
+    # The delays at which the truth is known over the grid: t − τ within the flap model's steps.
+    bounds = (float(t[-1]) - (flap.n_steps - 1) * flap.h, float(t[0]))
+    eq = fit_tpp_equivalent(t, z_use, truth_z, tau0, tau_bounds_s=bounds)
     psis_c = np.asarray(rs.psi(ts_held.ravel()), dtype=float).reshape(ts_held.shape) + offsets
     comp = mbc(bh, psis_c)
-    eq_c = fit_tpp_equivalent(t, comp["beta1c"] + 1j * comp["beta1s"], truth_z, tau0)
+    eq_c = fit_tpp_equivalent(t, comp["beta1c"] + 1j * comp["beta1s"], truth_z, tau0, tau_bounds_s=bounds)
     # Before the filter and the hold: the reconstructions of one frame, at its sample instants.
     # The same start rule as the metrics: from the fitted window on (after the transient and
     # the first update with a measured rotor speed, which β = (Ω²β)/Ω² needs).
@@ -539,8 +541,11 @@ def multiblade_summary(model, frames) -> dict | None:
             # A state whose truth is zero to rounding (βd in a symmetric hover) has no
             # meaningful relative error: None, and its absolute error says it all.
             recon[k] = {"relative_rms_error": err / size if size > 1e-12 else None, "rms_error_rad": err}
+    diverged = [name for name, e in (("equivalent", eq), ("equivalent_compensated", eq_c)) if e is None]
     return {"blades_instrumented": sorted(obs), "t_start_s": float(t[0]), "t_end_s": float(t[-1]),
-            "grid_step_s": step, "states": states, "equivalent": eq.as_dict(),
-            "equivalent_compensated": eq_c.as_dict(), "reconstruction": recon,
+            "grid_step_s": step, "states": states, "equivalent": None if eq is None else eq.as_dict(),
+            "equivalent_compensated": None if eq_c is None else eq_c.as_dict(), "reconstruction": recon,
+            **({"note": f"no {' or '.join(diverged)}: the tip-path-plane fit's delay left the record (the "
+                        "estimate is not a delayed tip-path plane)"} if diverged else {}),
             # The pinned per-state keys also at the top level (beta0, beta1c, ...).
             **{k: v for k, v in states.items()}}

@@ -1,14 +1,17 @@
 """The fixed-frame view of a rotating-frame delay: a delay plus a coupling of Ωτ."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import latency_model as lm
 from latency_model.delay.fit import HeldSignal, incommensurate_step, uniform_grid
 from latency_model.delay.multiblade import fit_tpp_equivalent, mbc
 
 OMEGA = 2 * math.pi * 5.0  # 300 rpm [rad/s]
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 
 def tpp(t):
@@ -58,3 +61,31 @@ def test_delay_at_the_instant_of_use_couples_by_omega_tau(nb, tau):
     fit2 = fit_tpp_equivalent(t, zc, tpp, tau + T / 2)
     assert fit2.tau_s == pytest.approx(tau + T / 2, abs=2e-6)
     assert abs(fit2.coupling_deg) < 0.05
+
+
+def test_a_fit_whose_delay_leaves_the_record_gives_no_equivalent():
+    """An estimate that is no delayed tip-path plane (noise) can drive the Gauss-Newton delay far
+    off; where that leaves the delays the truth is known at over the grid, there is no equivalent
+    (None), not a query of the truth outside its record. Within wide bounds the same fit runs on."""
+    t = uniform_grid(1.0, 3.0, 1e-3)
+    z = np.random.default_rng(3).standard_normal(t.size) * (1 + 1j) * 0.02
+    asked = []
+
+    def truth(tq):
+        asked.append((tq.min(), tq.max()))
+        return tpp(tq)
+    free = fit_tpp_equivalent(t, z, truth, 4e-3, iterations=20)
+    lo, hi = -1e-3, 0.02
+    assert not lo <= free.tau_s <= hi  # the delay runs off
+    asked.clear()
+    assert fit_tpp_equivalent(t, z, truth, 4e-3, iterations=20, tau_bounds_s=(lo, hi)) is None
+    assert all(a >= t[0] - hi and b <= t[-1] - lo for a, b in asked)
+
+
+def test_a_four_blade_run_whose_tip_path_plane_fit_diverges_has_no_equivalent_and_says_why():
+    """An overrunning four-blade rig whose estimate carries no tip-path plane: the summary has
+    no multiblade equivalent and a note, instead of an error past the flap model's end."""
+    over = {"uart.baud": 256000, "observer.gains": "critical", "sensors.ideal_adc": True, "sensors.noise_g": 0.05,
+            "observer.hold_frames": 5, "seed": 79}
+    mb = lm.run(SCENARIOS / "four_blades_tpp.toml", overrides=over, duration_s=3.7).summary.multiblade
+    assert mb["equivalent"] is None and "left the record" in mb["note"]
