@@ -63,7 +63,6 @@ from latency_model.physics.accommodation import (
     accommodation_spec,
 )
 from latency_model.physics.complementary import (
-    CACHE_ENTRIES,
     GAIN_PRESETS,
     ComplementaryFilter,
     filter_matrices,
@@ -405,19 +404,12 @@ class KinematicObserver:
         t_host, timer_prev, t_last = sp.t_host, sp.timer_prev, sp._t_last
         count_index, hall_idx = self._count_index, self._hall_idx
         k = acc._k
-        h_last, same, prev, last_change, window = h.last, h.same, h.prev, h.last_change, h.window
+        h_last, same, prev, last_change, advance = h.last, h.same, h.prev, h.last_change, h.advance
         refs, stuck, spans = h.refs, h.stuck, h.ref_spans
-        taken = []  # the counts of the updates taken
         mids, lsbs = self._mids, self._lsbs
         bdd_row, om2b_row = self._nominal.bdd_row, self._nominal.om2b_row
-        extend_samples, settle_until_s = self._extend_samples, self._settle_until
-        p1, p2 = filt.u_prev
-        y1, y2, tustin, flat = filt.y1, filt.y2, filt._tustin, filt._flat
-        last_om, last_dt, m = filt._last
-        log = self.log
-        n, capacity = log.n, log.capacity
-        c_frame, c_t, c_dt, c_om, c_bdd, c_b, c_bh, c_bdh, c_est, c_status = self._columns
-        last_out = self._last_out
+        extend_samples = self._extend_samples
+        rows = []  # (frame, t_host, dt, bdd, om2b, t_avail) of each update taken
         listeners = self.listeners
         end = min(len(updates), i + 1) if listeners else len(updates)
         j = i
@@ -451,17 +443,8 @@ class KinematicObserver:
                             break
                 if not tested:
                     break
-            # -- steady: commit. ChannelHealth.advance: the runs move on (the windows at the end)
-            for ch, c in enumerate(counts):
-                if c == h_last[ch]:
-                    same[ch] += 1
-                else:
-                    same[ch] = 1
-                    h_last[ch] = c
-                if c != prev[ch]:
-                    prev[ch] = c
-                    last_change[ch] = k
-            taken.append(counts)  # (into the windows at the end)
+            # -- steady: commit. The channels' runs and windows move on
+            advance(k, counts)
             k += 1
             t_host, timer_prev = t, hub_timer
             t_last.append(t)
@@ -469,57 +452,19 @@ class KinematicObserver:
             smp = list(map(mul, map(sub, counts, mids), lsbs))
             bdd, om2b = sum(map(mul, bdd_row, smp)), sum(map(mul, om2b_row, smp))
             extend_samples(smp)
-            # ComplementaryFilter.step
-            if om != last_om or dt != last_dt:
-                m = flat.get((om, dt))
-                if m is None:
-                    ((a, b), (c, d)), ((e, f), (g, g11)) = filt.matrices(om, dt)
-                    m = (a, b, c, d, e, f, g, g11)
-                    if len(flat) < CACHE_ENTRIES:
-                        flat[(om, dt)] = m
-                last_om, last_dt = om, dt
-            p00, p01, p10, p11, g00, g01, g10, g11 = m
-            if tustin:
-                w1, w2 = om2b + p1, bdd + p2
-            else:
-                w1, w2 = p1, p2
-            y1, y2 = p00 * y1 + p01 * y2 + g00 * w1 + g01 * w2, p10 * y1 + p11 * y2 + g10 * w1 + g11 * w2
-            p1, p2 = om2b, bdd
-            b_hat, bd_hat = y1 / (om * om), y2 / om
-            # the row (_emit)
-            if n == capacity:
-                log.n = n
-                log.grow()
-                capacity = log.capacity
-            c_frame[n] = rec.frame
-            c_t[n] = t
-            c_dt[n] = dt
-            c_om[n] = om
-            c_bdd[n] = bdd
-            c_b[n] = om2b / (om * om)
-            c_bh[n] = b_hat
-            c_bdh[n] = bd_hat
-            c_est[n] = t_avail
-            if t < settle_until_s:
-                c_status[n] = INVALID
-                last_out = None
-            else:
-                c_status[n] = VALID
-                last_out = (b_hat, bd_hat)
-            n += 1
+            rows.append((rec.frame, t, dt, bdd, om2b, t_avail))
             j += 1
         if j == i:
             return i
-        for w, col in zip(window, zip(*taken)):
-            w.extend(col)
         sp.t_host, sp.timer_prev, sp._period_s = t_host, timer_prev, period
         acc._k = k
-        filt.y1, filt.y2, filt.u_prev, filt._last = y1, y2, (p1, p2), (last_om, last_dt, m)
-        log.n = n
-        self._last_out = last_out
-        if listeners and last_out is not None:
-            for listener in listeners:
-                listener(t_avail, self.blade, b_hat, bd_hat)
+        frames, ts, dts, bdds, om2bs, t_avails = zip(*rows)
+        b_hats, bd_hats = filt.steps(om2bs, bdds, om, dts)  # ComplementaryFilter.step, one after the other
+        settle_until_s, emit = self._settle_until, self._emit
+        for frame, t, dt, bdd, om2b, t_avail, b_hat, bd_hat in zip(frames, ts, dts, bdds, om2bs, t_avails, b_hats,
+                                                                   bd_hats):
+            emit(frame, t, dt, om, bdd=bdd, om2b=om2b, b_hat=b_hat, bd_hat=bd_hat, t_avail=t_avail,
+                 status=INVALID if t < settle_until_s else VALID)
         return j
 
     def _steady_batch(self, updates, i: int) -> int:
