@@ -39,8 +39,6 @@ from latency_model.sources import RandomCounts
 
 #: Simulated time between two calls of a ``progress`` callback [s].
 PROGRESS_CHUNK_S = 0.5
-#: Stands for a host callback given to :class:`Model`, which the replay takes as reading the present.
-_GIVEN = object()
 
 
 class Model:
@@ -181,12 +179,12 @@ class Model:
                 # The clock's next timeout, and (-inf) an edge's follow-ups still to schedule.
                 return clock.next_fire_s() if rev.settled else -math.inf
             observers, own = list(self.observers.values()), self.host.on_frame
-            if own is not None and own is given:
-                own = _GIVEN  # the caller's: never timeless
 
             def timeless() -> bool:
                 # The model's own callback (or none); an observer's update reads the time only through its listeners.
                 return self.host.on_frame is own and not any(o.listeners for o in observers)
+            if own is not None and own is given:
+                timeless = None  # the caller's callback, which may read the present: never timeless
             cycles = CycleReplay(env=env, hub=self.hub, boards=self.boards, host=self.host,
                                  unscheduled_s=unscheduled_s, pinned=self.retention.pinned, timeless=timeless)
             if cycles.ok:

@@ -510,15 +510,15 @@ class KinematicObserver:
         # no count equals it), its run of identical counts with the update's, the last frame
         # its count changed in, each frozen channel's stuck test answered by its references
         k0 = acc._k
-        rows = np.arange(n_win)[:, None]
+        step = np.arange(n_win)[:, None]  # each update's place in the window
         before = np.array([[-1 if c is None else c for c in h.prev]], dtype=np.int64)
         frozen = counts == np.concatenate((before, counts[:-1]))
         before = np.array([[-1 if c is None else c for c in h.last]], dtype=np.int64)
-        run_from = np.maximum.accumulate(np.where(counts == np.concatenate((before, counts[:-1])), -1, rows), axis=0)
-        runs = np.where(run_from >= 0, rows - run_from + 1, np.array(h.same)[None, :] + rows + 1)
-        changed = np.maximum.accumulate(np.where(frozen, np.array(h.last_change)[None, :], k0 + rows), axis=0)
+        run_from = np.maximum.accumulate(np.where(counts == np.concatenate((before, counts[:-1])), -1, step), axis=0)
+        runs = np.where(run_from >= 0, step - run_from + 1, np.array(h.same)[None, :] + step + 1)
+        changed = np.maximum.accumulate(np.where(frozen, np.array(h.last_change)[None, :], k0 + step), axis=0)
         stuck = h.stuck
-        k = k0 + rows[:, 0]
+        k = k0 + step[:, 0]
         for ch, ref, spans_ok in self._stuck_tests:
             tested = frozen[:, ch] & (k - changed[:, ch] + 1 >= stuck)
             if spans_ok:
@@ -544,11 +544,11 @@ class KinematicObserver:
         smp = np.empty((n, len(self._mids)))
         for c, (mid, lsb) in enumerate(zip(self._mids, self._lsbs)):
             smp[:, c] = (counts[:n, c] - mid) * lsb
-        rows = smp.tolist()
+        samples = smp.tolist()
         self._extend_samples(smp.ravel().tolist())
         bdd_row, om2b_row = self._nominal.bdd_row, self._nominal.om2b_row
-        bdd = np.array([sum(map(mul, bdd_row, r)) for r in rows])
-        om2b = np.array([sum(map(mul, om2b_row, r)) for r in rows])
+        bdd = np.array([sum(map(mul, bdd_row, r)) for r in samples])
+        om2b = np.array([sum(map(mul, om2b_row, r)) for r in samples])
         dt_list = dt[:n].tolist()
         b_hat, bd_hat = filt.steps(om2b.tolist(), bdd.tolist(), om, dt_list)
         # the rows (_emit), into the log's buffers
@@ -584,23 +584,20 @@ class KinematicObserver:
         :data:`QUEUED_UPDATES`; :meth:`Model.run <latency_model.runner.Model.run>` runs
         the rest at its end. Arguments as :meth:`on_frame`.
         """
-        if self.listeners:
-            self.flush()
-            self.on_frame(rec, hub_items, hub_timer, board_items, t_avail)
-            return
-        q = self._queue
-        q.append((rec, hub_items, hub_timer, board_items, t_avail))
-        if len(q) >= QUEUED_UPDATES:
-            self.flush()
+        self._enqueue(self.on_frame, (rec, hub_items, hub_timer, board_items, t_avail))
 
     def queue_silence(self, t_s: float, period_s: float) -> None:
         """:meth:`on_silence`, queued as :meth:`queue_frame` queues :meth:`on_frame`."""
+        self._enqueue(self.on_silence, (t_s, period_s))
+
+    def _enqueue(self, update, args: tuple) -> None:
+        """Queue ``update(*args)``, or with listeners run it at once after the queue."""
         if self.listeners:
             self.flush()
-            self.on_silence(t_s, period_s)
+            update(*args)
             return
         q = self._queue
-        q.append((t_s, period_s))
+        q.append(args)
         if len(q) >= QUEUED_UPDATES:
             self.flush()
 
