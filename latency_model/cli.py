@@ -466,12 +466,13 @@ def _sweep_points(args, out: _Out, spec: dict, base: dict, points, pool) -> int:
     box: dict = {}
 
     def write():
-        df, new, paths = sweep.run_sweep(base, points, args.out, limits=spec["limits"], scheduler=args.scheduler,
-                                         workers=args.workers, progress=not out.quiet and sys.stderr.isatty(),
-                                         max_points=args.max_points, meta=meta, pool=pool,
-                                         warn=lambda text: print(f"latency-model: warning: {fileio.shown(text)}",
-                                                                 file=sys.stderr))
-        box.update(df=df, new=new)
+        n, new, paths = sweep.run_sweep_files(base, points, args.out, limits=spec["limits"],
+                                              scheduler=args.scheduler, workers=args.workers,
+                                              progress=not out.quiet and sys.stderr.isatty(),
+                                              max_points=args.max_points, meta=meta, pool=pool,
+                                              warn=lambda text: print(f"latency-model: warning: "
+                                                                      f"{fileio.shown(text)}", file=sys.stderr))
+        box.update(n=n, new=new)
         return [*paths, args.out / "manifest.json", "points/"]
 
     try:
@@ -488,12 +489,12 @@ def _sweep_points(args, out: _Out, spec: dict, base: dict, points, pool) -> int:
     if isinstance(paths, int):
         return paths
     paths = paths[:-2]
-    df, new = box["df"], box["new"]
+    n, new = box["n"], box["new"]
     out.stage("sweep")
-    left = len(points) - len(df)
-    out.result(f"sweep           {len(points)} points: {new} run now, {len(df)} done"
+    left = len(points) - n
+    out.result(f"sweep           {len(points)} points: {new} run now, {n} done"
                + (f", {left} to go (run again to resume)" if left else ""))
-    out.chatter(f"wrote {_wrote(paths)} (and {len(df)} point files in {fileio.shown(args.out / 'points')})")
+    out.chatter(f"wrote {_wrote(paths)} (and {n} point files in {fileio.shown(args.out / 'points')})")
     return 0
 
 

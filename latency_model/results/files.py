@@ -28,12 +28,18 @@ WRITE_CHUNK_ROWS = 65536
 
 
 def _arrow_column(values):
-    """One NumPy column as an Arrow array over the same memory (NaN as null), built from its
-    buffers: ``pyarrow.array`` would import pandas to check the type of its argument (0.3 s)."""
+    """One column as an Arrow array, NaN and None as null, built from its buffers:
+    ``pyarrow.array`` would import pandas to check the type of its argument (0.3 s).
+
+    A NumPy number or boolean column keeps its memory (no copy); an object column of text
+    or of booleans (each entry the one kind, or None) becomes Arrow text or booleans, one of
+    None only the null type; any other object column is Arrow's own conversion."""
     import pyarrow as pa
 
     v = np.ascontiguousarray(values)
-    if v.dtype.kind not in "biuf":  # text, objects: Arrow's own conversion
+    if v.dtype.kind == "O":
+        return _arrow_objects(v)
+    if v.dtype.kind not in "biuf":  # fixed-width text, dates: Arrow's own conversion
         return pa.array(v, from_pandas=True)
     if v.dtype == bool:  # Arrow's booleans are bits
         return pa.Array.from_buffers(pa.bool_(), len(v), [None, pa.py_buffer(np.packbits(v, bitorder="little"))])
@@ -46,23 +52,68 @@ def _arrow_column(values):
     return pa.Array.from_buffers(pa.from_numpy_dtype(v.dtype), len(v), [validity, pa.py_buffer(v)], null_count=nulls)
 
 
+def _arrow_objects(v: np.ndarray):
+    """:func:`_arrow_column` of an object column (see there)."""
+    import pyarrow as pa
+
+    n = len(v)
+    present = np.fromiter((x is not None for x in v), dtype=bool, count=n)
+    nulls = n - int(present.sum())
+    if nulls == n:
+        return pa.nulls(n)
+    kinds = {type(x) for x in v[present]}
+    validity = pa.py_buffer(np.packbits(present, bitorder="little")) if nulls else None
+    if kinds <= {bool, np.bool_}:
+        bits = np.packbits(np.fromiter((bool(x) for x in v), dtype=bool, count=n), bitorder="little")
+        return pa.Array.from_buffers(pa.bool_(), n, [validity, pa.py_buffer(bits)], null_count=nulls)
+    if kinds == {str}:
+        data = [x.encode() if x is not None else b"" for x in v]
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum([len(b) for b in data], out=offsets[1:])
+        big = offsets[-1] >= 2 ** 31
+        kind, offsets = (pa.large_string(), offsets) if big else (pa.string(), offsets.astype(np.int32))
+        return pa.Array.from_buffers(kind, n, [validity, pa.py_buffer(offsets), pa.py_buffer(b"".join(data))],
+                                     null_count=nulls)
+    return pa.array(v, from_pandas=True)
+
+
 def _arrow_table(table):
-    """The Arrow table of ``table`` (a :class:`~latency_model.records.ColumnTable` or a
-    ``pandas.DataFrame``), built once from its NumPy columns (no copy of a numeric column),
-    NaN as null (as ``pandas`` writes an empty CSV cell and a Parquet null)."""
+    """The Arrow table of ``table`` (a mapping of column name to column, with ``items()``:
+    a :class:`~latency_model.records.ColumnTable`, a ``pandas.DataFrame`` or a dict of
+    NumPy arrays), built once from its columns (:func:`_arrow_column`: no copy of a numeric
+    column), NaN as null (as ``pandas`` writes an empty CSV cell and a Parquet null)."""
     import pyarrow as pa
 
     return pa.table({str(k): _arrow_column(v) for k, v in table.items()})
 
 
-def _write_table(table, out: Path, name: str) -> list[Path]:
-    """``<name>.csv`` and ``<name>.parquet`` from one Arrow table (``table``: a
-    :class:`~latency_model.records.ColumnTable` or a ``pandas.DataFrame``; pandas is not needed).
+def write_table(table, out: Path, name: str) -> list[Path]:
+    """``<name>.csv`` and ``<name>.parquet`` from one Arrow table, pandas not needed.
+
+    ``table``: a mapping of column name to column with ``items()`` (a
+    :class:`~latency_model.records.ColumnTable`, a ``pandas.DataFrame``, a dict of NumPy
+    arrays; an object column holds text, or booleans, or None, see :func:`_arrow_column`).
 
     The CSV holds every float64 in its shortest round-trip form (``pandas.read_csv`` reads
-    it back bit for bit), NaN as an empty cell, booleans as ``true``/``false``; the Parquet
-    file holds the columns as they are (float64, int, bool), NaN as null. Both are written
-    by Arrow in batches of :data:`WRITE_CHUNK_ROWS` rows, from the same Arrow table."""
+    it back bit for bit), NaN and None as an empty cell, booleans as ``true``/``false``;
+    the Parquet file holds the columns as they are (float64, int, bool, text), NaN and None
+    as null. Both are written by Arrow in batches of :data:`WRITE_CHUNK_ROWS` rows, from the
+    same Arrow table.
+
+    Parameters
+    ----------
+    table : mapping
+        The columns, in order.
+    out : Path
+        The directory.
+    name : str
+        The files' name, without the suffix.
+
+    Returns
+    -------
+    list of Path
+        The CSV file and the Parquet file.
+    """
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
 

@@ -13,7 +13,7 @@ from latency_model.delay.export import write_exports
 from latency_model.progress import step
 from latency_model.records import ColumnTable, frame_columns
 from latency_model.results.delay import analyze, plant_responses
-from latency_model.results.files import _write_table, write_in_parallel, write_json
+from latency_model.results.files import write_in_parallel, write_json, write_table
 from latency_model.results.physics import multiblade_summary, physics_summary, trace_columns
 from latency_model.results.summary import DelaySummary, RunSummary
 from latency_model.results.timing import summarize
@@ -206,7 +206,7 @@ class RunResult:
             written = [write_json(self.summary.as_dict(), out / "summary.json")]
             for name, table in (("frames", self.frame_table), ("traces", self.trace_table)):
                 if table is not None:
-                    written.extend(_write_table(table, out, name))
+                    written.extend(write_table(table, out, name))
             if self.delay is not None:
                 step("writing the equivalent model")
                 models = self.delay.recommended.equivalent_models(self.delay.rev_hz)

@@ -173,3 +173,37 @@ def test_run_out_with_stdout_closed_writes_its_files(tmp_path):
 def test_no_worker_when_switched_off(monkeypatch):
     monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
     assert FigureWorker.start() is None
+
+
+# -- tables by Arrow ------------------------------------------------------------------------------
+def test_a_table_of_every_column_kind_reads_back_as_written_without_pandas(tmp_path):
+    """Numbers (NaN as null), booleans with and without missing entries, text with a comma,
+    a quote and an empty string, a column of None: both files read back value for value, and
+    writing them imports no pandas."""
+    code = (
+        "import sys, numpy as np\n"
+        "from pathlib import Path\n"
+        "from latency_model.results.files import write_table\n"
+        "cols = {'i': np.array([1, -2, 3], dtype=np.int64), 'f': np.array([0.1, np.nan, 1e-300]),\n"
+        "        'b': np.array([True, False, True]), 'nb': np.array([True, None, False], dtype=object),\n"
+        "        's': np.array(['a,b', None, 'q\"x'], dtype=object), 'e': np.array(['', 'x', None], dtype=object),\n"
+        "        'n': np.array([None] * 3, dtype=object)}\n"
+        f"write_table(cols, Path({str(tmp_path)!r}), 't')\n"
+        "assert 'pandas' not in sys.modules, 'pandas imported'\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    schema = pq.read_schema(tmp_path / "t.parquet")
+    assert [str(schema.field(k).type) for k in "i f b nb s e n".split()] == \
+        ["int64", "double", "bool", "bool", "string", "string", "null"]
+    t = pq.read_table(tmp_path / "t.parquet").to_pydict()
+    assert t == {"i": [1, -2, 3], "f": [0.1, None, 1e-300], "b": [True, False, True], "nb": [True, None, False],
+                 "s": ["a,b", None, 'q"x'], "e": ["", "x", None], "n": [None] * 3}
+    csv = pd.read_csv(tmp_path / "t.csv", keep_default_na=False, na_values={"f": [""]})
+    assert csv["f"].tolist()[::2] == [0.1, 1e-300] and csv["i"].tolist() == [1, -2, 3]
+    assert csv["s"].tolist() == ["a,b", "", 'q"x'] and csv["b"].tolist() == [True, False, True]
+    # A null text is an empty cell, an empty text a quoted one.
+    assert (tmp_path / "t.csv").read_text().splitlines()[1:] == [
+        '1,0.1,true,true,"a,b","",', "-2,,false,,,\"x\",", '3,1e-300,true,false,"q""x",,']

@@ -246,6 +246,56 @@ def test_tidy_by_columns_is_the_table_of_the_rows():
     assert list(got["triggers"].isna()) == [False, True, False, False]
 
 
+def _plain_values(col):
+    """A column's values with every missing one (None, NaN, NA) as None."""
+    return [None if v is None or v is pd.NA or (isinstance(v, float) and v != v) else v for v in col]
+
+
+def test_the_files_hold_the_table_of_the_rows(tmp_path):
+    """The results files (by Arrow, without pandas) read back to the values of :func:`tidy`'s
+    table: numbers, booleans with a missing entry, text, structured values as JSON, a key
+    some rows lack."""
+    from latency_model.results.files import write_table
+    from latency_model.studies.sweep.study import _arrays, _gather
+
+    base = {"n": 1}
+    pts = sweep.make_points(base, [{"a": i} for i in range(5)])
+    rows = {pts[0].id: {"triggers": 3, "hub_slack_s": 1e-5, "steady_fits": True, "x": [1, 2], "kind": "a"},
+            pts[1].id: {"error": "no model"},
+            pts[3].id: {"triggers": 4, "hub_slack_s": None, "steady_fits": None, "x": "s", "kind": "b"},
+            pts[4].id: {"triggers": 5, "hub_slack_s": -2e-6, "steady_fits": False, "x": {"k": 1}, "kind": "c"}}
+    df = sweep.tidy(pts, rows)
+    write_table(_arrays(*_gather(pts, rows)), tmp_path, "results")
+    back = pd.read_parquet(tmp_path / "results.parquet")
+    csv = pd.read_csv(tmp_path / "results.csv")
+    assert list(back.columns) == list(csv.columns) == list(df.columns)
+    for c in df.columns:
+        assert _plain_values(back[c]) == _plain_values(df[c]), c
+    assert _plain_values(df["x"]) == ["[1, 2]", None, "s", '{"k": 1}']
+    assert _plain_values(df["steady_fits"]) == [True, None, None, False]  # the error row has none
+    assert back["triggers"].dtype == float and back["point"].dtype == "int64"
+    assert csv["hub_slack_s"].tolist()[::3] == df["hub_slack_s"].tolist()[::3]  # floats bit for bit
+
+
+def test_the_sweep_command_writes_its_tables_without_pandas(tmp_path):
+    """``latency-model sweep`` writes the results by Arrow (pandas, 0.3 s, never imported),
+    and they read back to the table :func:`run_sweep` returns for the same points."""
+    f = sweep_file(tmp_path, '[grid]\n"uart.baud" = [256000, 460800]\n')
+    out = tmp_path / "out"
+    code = ("import sys\nfrom latency_model import cli\n"
+            f"rc = cli.main(['-q', 'sweep', {str(f)!r}, '--workers', '1', '--duration', '0.05', '--out', {str(out)!r}])\n"
+            "assert rc == 0, rc\nassert 'pandas' not in sys.modules, 'pandas imported'\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    spec = sweep.load_sweep(f)
+    base, points = sweep.prepare(spec, duration_s=0.05)
+    df, new, _ = sweep.run_sweep(base, points, tmp_path / "api", workers=1, limits=spec["limits"])
+    back = pd.read_parquet(out / "results.parquet")
+    assert new == 2 and len(back) == 2
+    pd.testing.assert_frame_equal(back, df)
+    pd.testing.assert_frame_equal(pd.read_csv(out / "results.csv"), pd.read_csv(tmp_path / "api" / "results.csv"))
+
+
 def test_chunks_cover_the_points_in_order_and_end_small():
     from latency_model.studies.sweep.engine import MAX_CHUNK, chunks
 

@@ -32,11 +32,11 @@ from latency_model.studies.sweep.points import (
     sampled,
     zipped,
 )
-from latency_model.studies.sweep.study import prepare, run_sweep, tidy, validate
+from latency_model.studies.sweep.study import prepare, run_sweep, run_sweep_files, tidy, validate
 from latency_model.studies.sweep.table import sweep, write_tables
 
 __all__ = ["DASK_HINT", "MAX_POINTS", "Point", "Store", "combine", "derived_seed", "execute", "grid", "grid_size",
            "iter_grid", "load_sweep", "make_points",
-           "point_id", "prepare", "run_point", "run_sweep", "sampled", "start_pool", "sweep", "tidy",
+           "point_id", "prepare", "run_point", "run_sweep", "run_sweep_files", "sampled", "start_pool", "sweep", "tidy",
            "validate",
            "write_tables", "zipped"]

@@ -13,8 +13,8 @@ order its point ran: the local pool and a Dask cluster give identical rows.
   and overrides), and a fingerprint of both;
 * ``points/<id>.json``: one file per finished point, written atomically when its row
   arrives (a file is there whole or not at all, whatever stops the sweep);
-* ``results.csv`` (17 significant digits) and ``results.parquet``: every row, written at
-  the end, and again by each resumed run.
+* ``results.csv`` (every float in its shortest round-trip form) and ``results.parquet``:
+  every row, written at the end (by Arrow), and again by each resumed run.
 
 Run again with the same ``--out`` and the same sweep, and the points whose files are
 there are read back, not run. A different sweep into the same directory is refused.
@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from latency_model import fileio
 from latency_model.results import clean_json, delay_row
+from latency_model.results.files import write_table
 from latency_model.results.run import run
 from latency_model.scenario import ScenarioError, first_non_finite, from_dict
 from latency_model.studies.sweep.points import canonical, derived_seed, point_id
@@ -540,15 +541,12 @@ class Store:
         with fileio.atomic_open(self.points_dir / f"{point.id}.json") as f:
             f.write(text)
 
-    def write_results(self, df) -> list[Path]:
-        """``results.csv`` (17 significant digits) and ``results.parquet``."""
+    def write_results(self, table) -> list[Path]:
+        """``results.csv`` (every float in its shortest round-trip form) and ``results.parquet``,
+        from ``table`` (a mapping of column name to NumPy array, as
+        :func:`latency_model.results.files.write_table` takes it)."""
 
-        paths = [self.dir / "results.csv", self.dir / "results.parquet"]
-        with fileio.atomic_open(paths[0], newline="") as f:
-            df.to_csv(f, index=False, float_format="%.17g")
-        with fileio.atomic_open(paths[1], "wb") as f:
-            df.to_parquet(f, index=False)
-        return paths
+        return write_table(table, self.dir, "results")
 
 
 #: Largest file of a sweep's store read back [byte]: a point file is a few kB; a manifest

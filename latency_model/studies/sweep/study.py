@@ -7,6 +7,8 @@ import json
 import math
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 if TYPE_CHECKING:  # annotations only: the import is paid where it is used
     import pandas as pd
 
@@ -120,7 +122,36 @@ def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler
     new points (the rest resume on the next run). ``warn(text)`` is told of each file of
     the store refused on resume (its point runs again). ``pool``: a local pool started
     earlier for these points (:func:`~.engine.start_pool`), shut down here either way.
+    The files are :func:`run_sweep_files`'s.
     """
+    df, _, new, paths = _run(base, points, out_dir, frame=True, limits=limits, scheduler=scheduler, workers=workers,
+                             progress=progress, max_points=max_points, meta=meta, warn=warn, pool=pool)
+    return df, new, paths
+
+
+def run_sweep_files(base: dict, points, out_dir, *, limits: str = "summary", scheduler: str | None = None,
+                    workers: int | None = None, progress: bool = False, max_points: int | None = None,
+                    meta: dict | None = None, warn=None, pool: LocalPool | None = None) -> tuple[int, int, list]:
+    """:func:`run_sweep` without the table in memory: what ``latency-model sweep`` runs.
+
+    The same points run and the same files are written (the tables by Arrow,
+    :func:`latency_model.results.files.write_table`); pandas is not imported (0.3 s).
+
+    Returns
+    -------
+    (n_done, n_new, paths) : tuple
+        How many points are finished (the tables' rows), how many ran now, and the files written.
+    """
+    _, n, new, paths = _run(base, points, out_dir, frame=False, limits=limits, scheduler=scheduler,
+                            workers=workers, progress=progress, max_points=max_points, meta=meta, warn=warn,
+                            pool=pool)
+    return n, new, paths
+
+
+def _run(base, points, out_dir, *, frame: bool, limits, scheduler, workers, progress, max_points, meta, warn,
+         pool):
+    """:func:`run_sweep` (``frame``: and its table) and :func:`run_sweep_files`: ``(table or None,
+    rows, n_new, paths)``."""
     store = Store(out_dir, base, points, meta, warn=warn)
     try:
         done = store.open()
@@ -144,15 +175,18 @@ def run_sweep(base: dict, points, out_dir, *, limits: str = "summary", scheduler
         if bar is not None:
             bar.update(1)
 
+    # What the tables need, loaded in the background while the workers run.
+    needs = ("pandas",) if frame else ("pyarrow", "pyarrow.csv", "pyarrow.parquet")
     try:
         execute(base, todo, on_row, kind="sweep", limits=limits, scheduler=scheduler, workers=workers,
-                n_points=n_todo, then_imports=("pandas",), pool=pool)
+                n_points=n_todo, then_imports=needs, pool=pool)
     finally:
         if bar is not None:
             bar.close()
-        df = tidy(points, _StoredRows(store, done))
-        paths = store.write_results(df)
-    return df, new, paths
+        names, cols, n = _gather(points, _StoredRows(store, done))
+        paths = store.write_results(_arrays(names, cols, n))
+        df = _frame(names, cols, n) if frame else None
+    return df, n, new, paths
 
 
 class _StoredRows:
@@ -178,10 +212,15 @@ def tidy(points, rows) -> pd.DataFrame:
 
     ``rows``: the finished points' rows by id (a dict, or anything with ``get``). The table
     is gathered a column at a time (one list per column, not a dict per row): the same
-    table as ``pandas.DataFrame`` of the rows, in a fraction of the memory.
+    table as ``pandas.DataFrame`` of the rows, in a fraction of the memory. A key a row
+    does not have is missing (NaN, or NA in a column of booleans) in its column.
     """
-    import pandas as pd
+    return _frame(*_gather(points, rows))
 
+
+def _gather(points, rows) -> tuple[list[str], dict[str, list], int]:
+    """``(names, columns, n)``: the finished points' rows, a list per column (a key a row does
+    not have: NaN), the columns' names in the table's order, and how many rows."""
     cols: dict[str, list] = {}
     n = 0
     first = None
@@ -203,13 +242,81 @@ def tidy(points, rows) -> pd.DataFrame:
                 col.append(_MISSING)
     varied = list(first.varied) if first is not None else []
     lead = ["point", "point_id", *varied, "seed"]
-    order = lead + [c for c in (*TIMING_COLUMNS, *LIMIT_COLUMNS, *DES_COLUMNS, *DELAY_COLUMNS)]
     if not n:
-        return pd.DataFrame(columns=lead)
-    df = pd.DataFrame(cols)
-    cols.clear()
-    names = [c for c in order if c in df.columns] + [c for c in df.columns if c not in order]
-    return _typed(df[names])
+        return lead, {}, 0
+    order = lead + [c for c in (*TIMING_COLUMNS, *LIMIT_COLUMNS, *DES_COLUMNS, *DELAY_COLUMNS)]
+    names = [c for c in order if c in cols] + [c for c in cols if c not in order]
+    return names, cols, n
+
+
+def _frame(names: list[str], cols: dict[str, list], n: int) -> pd.DataFrame:
+    """The table of :func:`_gather`'s columns as a DataFrame, typed (:func:`_typed`)."""
+    import pandas as pd
+
+    if not n:
+        return pd.DataFrame(columns=names)
+    return _typed(pd.DataFrame({k: cols[k] for k in names}))
+
+
+def _missing(v) -> bool:
+    """Whether a gathered value is missing: None, or NaN (a key the row does not have)."""
+    return v is None or (isinstance(v, float) and v != v)
+
+
+def _arrays(names: list[str], cols: dict[str, list], n: int) -> dict[str, np.ndarray]:
+    """The columns of :func:`_gather`, one NumPy array each, as :func:`_frame` types them, for
+    the files (:func:`latency_model.results.files.write_table`; pandas not needed).
+
+    By its values (None and NaN are missing): integers alone, none missing, as int64;
+    numbers as float64, NaN where missing; booleans as bool, or object (True, False, None)
+    where some are missing; text as object (str, None); nothing but missing values as None;
+    anything else (lists, tables, mixed kinds) as its JSON text."""
+    out = {}
+    for k in names:
+        if not n:
+            out[k] = np.full(0, None, dtype=object)
+            continue
+        col = cols[k]
+        vals = [v for v in col if not _missing(v)]
+        kinds = {_kind(v) for v in vals}
+        if not vals:
+            nan = any(v is not None for v in col)  # NaN only, or with None: a float column
+            out[k] = np.full(n, np.nan) if nan else np.full(n, None, dtype=object)
+        elif kinds == {"bool"}:
+            out[k] = (np.array(col, dtype=bool) if len(vals) == n else
+                      np.array([None if _missing(v) else bool(v) for v in col], dtype=object))
+        elif kinds == {"int"} and len(vals) == n and all(_INT64[0] <= v <= _INT64[1] for v in vals):
+            out[k] = np.array(col, dtype=np.int64)
+        elif kinds <= {"int", "float"}:
+            out[k] = np.array([np.nan if _missing(v) else v for v in col], dtype=float)
+        elif kinds == {"str"}:
+            out[k] = np.array([None if _missing(v) else v for v in col], dtype=object)
+        else:
+            out[k] = np.array([None if _missing(v) else v if isinstance(v, str) else json.dumps(v, default=_plain)
+                               for v in col], dtype=object)
+    return out
+
+
+def _kind(v) -> str:
+    """A value's kind for :func:`_arrays`: "bool", "int", "float", "str" or "other"."""
+    if isinstance(v, (bool, np.bool_)):
+        return "bool"
+    if isinstance(v, (int, np.integer)):
+        return "int"
+    if isinstance(v, (float, np.floating)):
+        return "float"
+    return "str" if isinstance(v, str) else "other"
+
+
+def _plain(o):
+    """JSON of a NumPy scalar in a structured value (its Python value)."""
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(type(o).__name__)
+
+
+#: The range of an int64 column [-].
+_INT64 = (-(2 ** 63), 2 ** 63 - 1)
 
 
 def _typed(df: pd.DataFrame) -> pd.DataFrame:
@@ -221,7 +328,7 @@ def _typed(df: pd.DataFrame) -> pd.DataFrame:
     for c in out.columns:
         col = out[c]
         if col.dtype == object:
-            vals = [v for v in col if v is not None]
+            vals = [v for v in col if not _missing(v)]
             if vals and all(isinstance(v, bool) for v in vals):
                 out[c] = col.astype("boolean")
             elif vals and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
@@ -229,5 +336,5 @@ def _typed(df: pd.DataFrame) -> pd.DataFrame:
             elif vals and all(isinstance(v, str) for v in vals):
                 out[c] = col.astype("string")
             elif vals:  # mixed or structured values (a varied list or table): as JSON text
-                out[c] = col.map(lambda v: None if v is None else (v if isinstance(v, str) else json.dumps(v)))
+                out[c] = col.map(lambda v: None if _missing(v) else (v if isinstance(v, str) else json.dumps(v)))
     return out
