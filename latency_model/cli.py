@@ -51,12 +51,12 @@ from latency_model.studies import sweep
 from latency_model.studies.budget.maps import budget_figure_data
 from latency_model.studies.budget.search import LIMITS, budget, format_report
 from latency_model.studies.faults import (
+    Baseline,
     Drawer,
     draw_beside,
     fault_table,
     format_fault_table,
     portable,
-    start_baseline,
     write_delay_tables,
     write_fault_table,
 )
@@ -594,13 +594,17 @@ def _faults(args, overrides, out: _Out) -> int:
                              "model's truth"])
     costs.check_work(scn, force=args.force)
     out.stage("load")
-    baseline = None if args.no_baseline else start_baseline(scn)  # beside the faulted run
-    drawer = Drawer(functools.partial(draw, "png_setup", None)) if draw_beside() else None  # loads matplotlib meanwhile
+    baseline = None if args.no_baseline else Baseline(scn)  # beside the faulted run
     try:
-        return _faults_after(args, scn, out, baseline, drawer)
+        drawer = Drawer(functools.partial(draw, "png_setup", None)) if draw_beside() else None  # matplotlib meanwhile
+        try:
+            return _faults_after(args, scn, out, baseline, drawer)
+        finally:
+            if drawer is not None:
+                drawer.close()
     finally:
-        if drawer is not None:
-            drawer.close()
+        if baseline is not None:
+            baseline.close()
 
 
 def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
@@ -615,7 +619,7 @@ def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
     if baseline is not None:
         with _steps(out, "faults"):
             progress.step("waiting for the baseline run (no faults)")
-            table_rows.append(baseline.result())
+            table_rows.append(baseline.row.result())
         out.stage("baseline run")
     table_rows.append(delay_row(result.summary, {"run": "faulted"}))
     if args.json:
@@ -641,10 +645,13 @@ def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
         if drawer is None:  # the figures in a forked child while this process writes the tables: the same files
             return write_in_parallel([lambda: fault_pngs(result, args.out)],
                                      lambda: tables() + write_delay_tables(table_rows, args.out))
-        # The figures and the delay tables in the drawer (matplotlib and pandas loaded there beside the run),
-        # the fault table and the summary here: the same files.
+        # The figures in the drawer (matplotlib and pandas loaded there beside the run), the delay tables
+        # beside them in the baseline's process (without a baseline, in the drawer after the figures), the
+        # fault table and the summary here: the same files.
+        tables_beside = baseline.write if baseline is not None else drawer.draw
         jobs = [(drawer.draw(fault_pngs, portable(result), args.out), fault_pngs, (result, args.out)),
-                (drawer.draw(write_delay_tables, table_rows, args.out), write_delay_tables, (table_rows, args.out))]
+                (tables_beside(write_delay_tables, table_rows, args.out), write_delay_tables,
+                 (table_rows, args.out))]
         try:
             written = tables()
         finally:

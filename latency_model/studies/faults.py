@@ -320,11 +320,48 @@ def start_baseline(scn) -> Future:
     concurrent.futures.Future
         Its ``result()`` is the row.
     """
-    pool = ProcessPoolExecutor(max_workers=1)
-    try:
-        return pool.submit(baseline_row, scn)
-    finally:
-        pool.shutdown(wait=False)
+    baseline = Baseline(scn)
+    baseline.close()  # (the process ends when the row is made)
+    return baseline.row
+
+
+class Baseline:
+    """The healthy run (:func:`baseline_row`) in a process of its own, started now, beside the
+    faulted run; the process then stays for more work (:meth:`write`): the delay tables, written
+    there while another process draws the figures.
+
+    What the tables load (pandas, scipy.io) is loaded when they are written, not before: loaded
+    while the runs go on, it would be a third process's work on two cores (measured slower).
+
+    Parameters
+    ----------
+    scn : Scenario
+        The scenario with faults.
+
+    Attributes
+    ----------
+    row : concurrent.futures.Future
+        Its ``result()`` is the baseline's delay-table row.
+    """
+
+    def __init__(self, scn):
+        self._pool = ProcessPoolExecutor(max_workers=1)
+        self.row = self._pool.submit(baseline_row, scn)
+
+    def write(self, fn, *args) -> Future:
+        """``fn(*args)`` in the process, after the row (a module-level function, pickled by name,
+        with its arguments).
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Its ``result()`` is ``fn``'s.
+        """
+        return self._pool.submit(fn, *args)
+
+    def close(self) -> None:
+        """End the process once the jobs given to it are done."""
+        self._pool.shutdown(wait=False, cancel_futures=False)
 
 
 @dataclass(frozen=True)

@@ -137,6 +137,28 @@ def test_the_baseline_in_its_own_process_is_the_baseline_here():
     assert there["run"] == "baseline" and json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)
 
 
+def test_the_tables_written_in_the_baseline_process_are_the_tables_written_here(tmp_path):
+    """The baseline's process, once its row is made, writes the delay tables (beside the drawer's
+    figures): the same files as :func:`write_delay_tables` here, and the row is the one made here."""
+    from latency_model.scenario import resolve
+    from latency_model.studies.faults import Baseline, baseline_row, write_delay_tables
+
+    scn = resolve(ROOT / "scenarios" / "faults_dead_outboard.toml", {"faults.0.start_s": 0.3}, 0.6)
+    baseline = Baseline(scn)
+    try:
+        there_row = baseline.row.result(timeout=300)
+        rows = [there_row, {**there_row, "run": "faulted"}]
+        there = baseline.write(write_delay_tables, rows, tmp_path / "there").result(timeout=300)
+    finally:
+        baseline.close()
+    assert json.dumps(there_row, sort_keys=True) == json.dumps(baseline_row(scn), sort_keys=True)
+    here = write_delay_tables(rows, tmp_path / "here")
+    assert [p.name for p in there] == [p.name for p in here] and "delay_table.csv" in [p.name for p in here]
+    for a, b in zip(there, here):
+        n = 116 if a.suffix == ".mat" else 0  # (a MAT file's header has the time it was written)
+        assert a.parent == tmp_path / "there" and a.read_bytes()[n:] == b.read_bytes()[n:], a.name
+
+
 @pytest.mark.slow
 def test_the_figures_drawn_in_the_drawer_are_the_figures_drawn_here(tmp_path):
     """The drawer gets the run pickled without its Model (:func:`portable`), loads matplotlib
@@ -161,13 +183,15 @@ def test_the_figures_drawn_in_the_drawer_are_the_figures_drawn_here(tmp_path):
 
 
 @pytest.mark.slow
-def test_faults_with_serial_writes_writes_the_same_files(tmp_path, monkeypatch):
+@pytest.mark.parametrize("extra", [("--no-baseline",), ()], ids=["no_baseline", "baseline"])
+def test_faults_with_serial_writes_writes_the_same_files(tmp_path, monkeypatch, extra):
     """Without a second process (``LATENCY_MODEL_SERIAL_WRITE``: no drawer, the tables written here)
-    the files are the same, and so is the list of them."""
+    the files are the same, and so is the list of them; with a baseline, its process wrote the
+    delay tables."""
     scn = ROOT / "scenarios" / "faults_dead_outboard.toml"
-    a, _, _ = _faults(tmp_path / "a", scn, "--no-baseline")
+    a, _, _ = _faults(tmp_path / "a", scn, *extra)
     monkeypatch.setenv("LATENCY_MODEL_SERIAL_WRITE", "1")
-    b, _, _ = _faults(tmp_path / "b", scn, "--no-baseline")
+    b, _, _ = _faults(tmp_path / "b", scn, *extra)
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir()) and "fault_0.png" in names
     assert "delay_table.csv" in names and "summary.json" in names
