@@ -184,8 +184,8 @@ def _run(base, points, out_dir, *, frame: bool, limits, scheduler, workers, prog
         if bar is not None:
             bar.close()
         names, cols, n = _gather(points, _StoredRows(store, done))
-        paths = store.write_results(_arrays(names, cols, n))
         df = _frame(names, cols, n) if frame else None
+        paths = store.write_results(_arrays(names, cols, n, consume=True))  # (each list freed once converted)
     return df, n, new, paths
 
 
@@ -263,20 +263,21 @@ def _missing(v) -> bool:
     return v is None or (isinstance(v, float) and v != v)
 
 
-def _arrays(names: list[str], cols: dict[str, list], n: int) -> dict[str, np.ndarray]:
+def _arrays(names: list[str], cols: dict[str, list], n: int, *, consume: bool = False) -> dict[str, np.ndarray]:
     """The columns of :func:`_gather`, one NumPy array each, as :func:`_frame` types them, for
     the files (:func:`latency_model.results.files.write_table`; pandas not needed).
 
     By its values (None and NaN are missing): integers alone, none missing, as int64;
     numbers as float64, NaN where missing; booleans as bool, or object (True, False, None)
     where some are missing; text as object (str, None); nothing but missing values as None;
-    anything else (lists, tables, mixed kinds) as its JSON text."""
+    anything else (lists, tables, mixed kinds) as its JSON text. ``consume``: each list is
+    taken out of ``cols`` as it is converted (the table is then held once, not twice)."""
     out = {}
     for k in names:
         if not n:
             out[k] = np.full(0, None, dtype=object)
             continue
-        col = cols[k]
+        col = cols.pop(k) if consume else cols[k]
         vals = [v for v in col if not _missing(v)]
         kinds = {_kind(v) for v in vals}
         if not vals:
@@ -288,7 +289,7 @@ def _arrays(names: list[str], cols: dict[str, list], n: int) -> dict[str, np.nda
         elif kinds == {"int"} and len(vals) == n and all(_INT64[0] <= v <= _INT64[1] for v in vals):
             out[k] = np.array(col, dtype=np.int64)
         elif kinds <= {"int", "float"}:
-            out[k] = np.array([np.nan if _missing(v) else v for v in col], dtype=float)
+            out[k] = np.array(col, dtype=float)  # (None as NaN)
         elif kinds == {"str"}:
             out[k] = np.array([None if _missing(v) else v for v in col], dtype=object)
         else:
