@@ -29,6 +29,11 @@ give one session's processes one share of the machine together (Linux autogroups
 then a second worker gets no more CPU than the first had alone when the machine is full:
 the load average at each run is printed; read speed-ups from an idle machine.
 
+Before each pair the machine's own two-process speed-up is measured (:func:`capacity`: two
+identical pure-Python loops one after the other, then side by side) and printed beside the
+sweep's: on a virtual machine whose two CPUs share one core's time it is well under 2, and no
+sweep can do better than it.
+
 ``--tree DIR`` runs another checkout's ``latency_model`` (the before-numbers of a change).
 ``--pool1`` adds to each pair a run of 1 worker on a pool of one (the code path of 2 workers;
 ``--workers 1`` runs its points in the process), and prints the speed-ups against it too. Each
@@ -48,6 +53,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,6 +143,29 @@ def critical_path_s(cpu: list, workers: int = 2) -> float:
     return pre + max(w_cpu / workers, during, (w_cpu + during) / 2) + post
 
 
+def _spin(n: int) -> float:
+    """CPU seconds of ``n`` steps of a pure-Python loop (no memory traffic, no I/O)."""
+    t = time.process_time()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.process_time() - t
+
+
+def capacity(pool, n: int = 3_000_000) -> float:
+    """The machine's own two-process speed-up now: two identical pure-Python loops (``n`` steps,
+    about 0.2 s each) one after the other, then side by side in the two processes of ``pool``;
+    the ratio of the wall times [-]. 2 on two idle cores; on a shared virtual machine whose two
+    CPUs compete for one core's time, less: no sweep's speed-up can be more than this."""
+    t = time.perf_counter()
+    pool.submit(_spin, n).result()
+    pool.submit(_spin, n).result()
+    one_by_one = time.perf_counter() - t
+    t = time.perf_counter()
+    list(pool.map(_spin, [n, n]))
+    return one_by_one / (time.perf_counter() - t)
+
+
 def speedup(label: str, tree: Path, sweep: Path, repeat: int, pool1: bool = False) -> None:
     """Paired runs with 1 and 2 workers: the wall speed-up, and the one the CPU seconds give
     for two idle cores (1 worker's critical path over the 2 workers', :func:`critical_path_s`);
@@ -147,17 +176,32 @@ def speedup(label: str, tree: Path, sweep: Path, repeat: int, pool1: bool = Fals
     runs = [("1", 1, False), ("2", 2, False)] + ([("1p", 1, True)] if pool1 else [])
     walls: dict = {k: [] for k, _, _ in runs}
     cpus: dict = {k: [] for k, _, _ in runs}
-    for _ in range(repeat):
-        for key, w, p1 in runs:
-            with tempfile.TemporaryDirectory() as d:
-                load = os.getloadavg()[0]
-                wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w, pool1=p1)
-            walls[key].append(wall)
-            cpus[key].append(list(LAST_CPU))
-            what = f"{w} worker(s)" + (" (a pool of 1)" if p1 else "")
-            print(f"  {label:8s} {what:13s}: {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s: "
-                  f"{LAST_CPU[2]:.2f} before the points, {LAST_CPU[3]:.2f} while they run, {LAST_CPU[4]:.2f} after; "
-                  f"workers {LAST_CPU[1]:.2f} s; load average {load:.1f})", flush=True)
+    caps: list = []
+    with ProcessPoolExecutor(2) as pool:
+        list(pool.map(int, [1, 2]))  # (both processes started)
+        for _ in range(repeat):
+            caps.append(capacity(pool))
+            print(f"  {label:8s} the machine's two-process speed-up before this pair: {caps[-1]:.2f} x", flush=True)
+            _pair(label, tree, sweep, runs, walls, cpus)
+    _report(label, walls, cpus, caps, pool1)
+
+
+def _pair(label, tree, sweep, runs, walls, cpus) -> None:
+    """One run of each of ``runs``, their wall and CPU seconds added to ``walls`` and ``cpus``."""
+    for key, w, p1 in runs:
+        with tempfile.TemporaryDirectory() as d:
+            load = os.getloadavg()[0]
+            wall, cpu, _ = sweep_cli(tree, sweep, Path(d) / "out", w, pool1=p1)
+        walls[key].append(wall)
+        cpus[key].append(list(LAST_CPU))
+        what = f"{w} worker(s)" + (" (a pool of 1)" if p1 else "")
+        print(f"  {label:8s} {what:13s}: {wall:7.2f} s wall, {cpu:7.2f} s CPU (driver {LAST_CPU[0]:.2f} s: "
+              f"{LAST_CPU[2]:.2f} before the points, {LAST_CPU[3]:.2f} while they run, {LAST_CPU[4]:.2f} after; "
+              f"workers {LAST_CPU[1]:.2f} s; load average {load:.1f})", flush=True)
+
+
+def _report(label, walls, cpus, caps, pool1) -> None:
+    """The speed-ups of :func:`speedup`'s pairs, the machine's beside them, and F/W."""
 
     def ratios(one: str) -> str:
         wall = [a / b for a, b in zip(walls[one], walls["2"])]
@@ -167,6 +211,10 @@ def speedup(label: str, tree: Path, sweep: Path, repeat: int, pool1: bool = Fals
                 f"seconds {statistics.median(cp):.2f} x [pairs {shown[1]}]")
 
     print(f"{label:8s} speed-up with 2 workers: {ratios('1')}", flush=True)
+    wall = [a / b for a, b in zip(walls["1"], walls["2"])]
+    print(f"{label:8s} the machine's own two-process speed-up before each pair: median {statistics.median(caps):.2f} x "
+          f"[{', '.join(f'{c:.2f}' for c in caps)}]; the sweep's speed-up over it, per pair: "
+          f"{', '.join(f'{w / c:.2f}' for w, c in zip(wall, caps))}", flush=True)
     if pool1:
         print(f"{label:8s} the same against 1 worker on a pool of one: {ratios('1p')}", flush=True)
 
