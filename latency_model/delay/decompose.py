@@ -365,6 +365,10 @@ def observer_on_truth(obs, omega_rad_s: float, t_s, beta_rad, beta_ddot_rad_s2) 
     u1 = omega_rad_s ** 2 * np.asarray(beta_rad, dtype=float)
     u2 = np.asarray(beta_ddot_rad_s2, dtype=float)
     dt = np.diff(t, prepend=t[0])
-    step = f.step
-    return np.array([step(a, b, omega_rad_s, d)[0] for a, b, d in zip(u1.tolist(), u2.tolist(), dt.tolist())],
-                    dtype=float).reshape(t.shape)
+    a, b, d = u1.ravel().tolist(), u2.ravel().tolist(), dt.ravel().tolist()
+    if len(d) > 1 and bool(np.all(dt.ravel()[1:] > 0)):
+        # The first update starts the filter; the rest are steady steps at one speed (the same numbers).
+        out = [f.step(a[0], b[0], omega_rad_s, d[0])[0]] + f.steps(a[1:], b[1:], omega_rad_s, d[1:])[0]
+    else:
+        out = [f.step(x, y, omega_rad_s, h)[0] for x, y, h in zip(a, b, d)]
+    return np.array(out, dtype=float).reshape(t.shape)

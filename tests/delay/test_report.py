@@ -243,3 +243,24 @@ def test_printout_leads_with_the_recommended_model():
     i = out.index("EQUIVALENT MODEL for your simulation")
     assert i < out.index("cross-check") < out.index("delay table")
     assert "hold included" in out and "hold excluded" in out
+
+
+@pytest.mark.parametrize("method", ["tustin", "zoh"])
+def test_the_observer_on_the_truth_is_its_filter_stepped_update_by_update(method):
+    """:func:`observer_on_truth` (the filter's steady steps after the first) gives the numbers of
+    the filter's ``step`` at every instant, bit for bit, also where two instants coincide (a
+    zero interval restarts the step's input)."""
+    from latency_model.physics.complementary import ComplementaryFilter
+
+    class Obs:
+        k1, k2 = 1.0, 1.3
+
+    Obs.method = method
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(1e-4, 5e-3, 2000))
+    om, beta, bdd = 31.4, rng.normal(size=t.size), rng.normal(size=t.size)
+    for times in (t, np.concatenate([t[:5], t[4:5], t[6:]])):
+        f = ComplementaryFilter(k1_per_rev=Obs.k1, k2_per_rev=Obs.k2, discretization=method)
+        dt = np.diff(times, prepend=times[0])
+        ref = [f.step(x, y, om, h)[0] for x, y, h in zip((om ** 2 * beta).tolist(), bdd.tolist(), dt.tolist())]
+        assert dc.observer_on_truth(Obs, om, times, beta, bdd).tolist() == ref
