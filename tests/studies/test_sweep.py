@@ -274,7 +274,27 @@ def test_the_files_hold_the_table_of_the_rows(tmp_path):
     assert _plain_values(df["x"]) == ["[1, 2]", None, "s", '{"k": 1}']
     assert _plain_values(df["steady_fits"]) == [True, None, None, False]  # the error row has none
     assert back["triggers"].dtype == float and back["point"].dtype == "int64"
+    big = {pts[0].id: {"n": 2 ** 63 + 1}, pts[1].id: {"n": 2 ** 64 - 1}}  # past int64: uint64, as pandas has it
+    write_table(_arrays(*_gather(pts, big)), tmp_path, "big")
+    assert pd.read_parquet(tmp_path / "big.parquet")["n"].tolist() == sweep.tidy(pts, big)["n"].tolist() == \
+        [2 ** 63 + 1, 2 ** 64 - 1]
     assert csv["hub_slack_s"].tolist()[::3] == df["hub_slack_s"].tolist()[::3]  # floats bit for bit
+
+
+def test_a_sweep_of_seeds_has_one_seed_column(tmp_path):
+    """Varying the seed: the seed is a varied key and the seed column at once, so it is one
+    column, and the files hold the table."""
+    f = sweep_file(tmp_path, '[grid]\nseed = [1, 2, 3]\n')
+    out = tmp_path / "out"
+    p = cli("-q", "sweep", f, "--workers", "1", "--duration", "0.05", "--out", out)
+    assert p.returncode == 0, p.stderr
+    back = pd.read_parquet(out / "results.parquet")
+    assert list(back.columns[:3]) == ["point", "point_id", "seed"] and list(back.columns).count("seed") == 1
+    assert back["seed"].tolist() == [1, 2, 3]
+    spec = sweep.load_sweep(f)
+    base, points = sweep.prepare(spec, duration_s=0.05)
+    df, _, _ = sweep.run_sweep(base, points, tmp_path / "api", workers=1, limits=spec["limits"])
+    pd.testing.assert_frame_equal(back, df)
 
 
 def test_the_sweep_command_writes_its_tables_without_pandas(tmp_path):

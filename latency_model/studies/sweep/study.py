@@ -241,7 +241,7 @@ def _gather(points, rows) -> tuple[list[str], dict[str, list], int]:
             if len(col) < n:
                 col.append(_MISSING)
     varied = list(first.varied) if first is not None else []
-    lead = ["point", "point_id", *varied, "seed"]
+    lead = ["point", "point_id", *varied] + ([] if "seed" in varied else ["seed"])  # (a varied seed: once)
     if not n:
         return lead, {}, 0
     order = lead + [c for c in (*TIMING_COLUMNS, *LIMIT_COLUMNS, *DES_COLUMNS, *DELAY_COLUMNS)]
@@ -267,9 +267,9 @@ def _arrays(names: list[str], cols: dict[str, list], n: int, *, consume: bool = 
     """The columns of :func:`_gather`, one NumPy array each, as :func:`_frame` types them, for
     the files (:func:`latency_model.results.files.write_table`; pandas not needed).
 
-    By its values (None and NaN are missing): integers alone, none missing, as int64;
-    numbers as float64, NaN where missing; booleans as bool, or object (True, False, None)
-    where some are missing; text as object (str, None); nothing but missing values as None;
+    By its values (None and NaN are missing): integers alone, none missing, as int64 (uint64
+    beyond it); numbers as float64, NaN where missing; booleans as bool, or object (True,
+    False, None) where some are missing; text as object (str, None); nothing but missing values as None;
     anything else (lists, tables, mixed kinds) as its JSON text. ``consume``: each list is
     taken out of ``cols`` as it is converted (the table is then held once, not twice)."""
     out = {}
@@ -288,6 +288,8 @@ def _arrays(names: list[str], cols: dict[str, list], n: int, *, consume: bool = 
                       np.array([None if _missing(v) else bool(v) for v in col], dtype=object))
         elif kinds == {"int"} and len(vals) == n and all(_INT64[0] <= v <= _INT64[1] for v in vals):
             out[k] = np.array(col, dtype=np.int64)
+        elif kinds == {"int"} and len(vals) == n and all(0 <= v <= _UINT64_MAX for v in vals):
+            out[k] = np.array(col, dtype=np.uint64)  # (as pandas types them)
         elif kinds <= {"int", "float"}:
             out[k] = np.array(col, dtype=float)  # (None as NaN)
         elif kinds == {"str"}:
@@ -316,8 +318,9 @@ def _plain(o):
     raise TypeError(type(o).__name__)
 
 
-#: The range of an int64 column [-].
+#: The range of an int64 column, and the largest uint64 [-].
 _INT64 = (-(2 ** 63), 2 ** 63 - 1)
+_UINT64_MAX = 2 ** 64 - 1
 
 
 def _typed(df: pd.DataFrame) -> pd.DataFrame:
