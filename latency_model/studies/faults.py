@@ -325,7 +325,51 @@ def start_baseline(scn) -> Future:
     return baseline.row
 
 
-class Baseline:
+class _Beside:
+    """A process of its own, started with its first job, that runs the jobs given to it in
+    order (a pool of one worker).
+
+    Parameters
+    ----------
+    first : callable
+        The first job, a module-level function (pickled by name), with ``args``.
+    *args
+        Its arguments.
+    initializer : callable, optional
+        Run in the process before its first job.
+    """
+
+    #: Whether :meth:`close` drops the jobs not started.
+    cancel_on_close = False
+
+    def __init__(self, first, *args, initializer=None):
+        self._pool = ProcessPoolExecutor(max_workers=1, initializer=initializer)
+        self._first = self._pool.submit(first, *args)
+
+    def submit(self, fn, *args) -> Future:
+        """``fn(*args)`` in the process, after the jobs given before it.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (pickled by name): writes files, returns their paths.
+        *args
+            Its arguments, pickled to the process (a run as :func:`portable` makes it).
+
+        Returns
+        -------
+        concurrent.futures.Future
+            Its ``result()`` is ``fn``'s.
+        """
+        return self._pool.submit(fn, *args)
+
+    def close(self) -> None:
+        """End the process once its jobs are done (the jobs not started are dropped where
+        :attr:`cancel_on_close`)."""
+        self._pool.shutdown(wait=False, cancel_futures=self.cancel_on_close)
+
+
+class Baseline(_Beside):
     """The healthy run (:func:`baseline_row`) in a process of its own, started now, beside the
     faulted run; the process then stays for more work (:meth:`write`): the delay tables, written
     there while another process draws the figures.
@@ -345,23 +389,11 @@ class Baseline:
     """
 
     def __init__(self, scn):
-        self._pool = ProcessPoolExecutor(max_workers=1)
-        self.row = self._pool.submit(baseline_row, scn)
+        super().__init__(baseline_row, scn)
+        self.row = self._first
 
-    def write(self, fn, *args) -> Future:
-        """``fn(*args)`` in the process, after the row (a module-level function, pickled by name,
-        with its arguments).
-
-        Returns
-        -------
-        concurrent.futures.Future
-            Its ``result()`` is ``fn``'s.
-        """
-        return self._pool.submit(fn, *args)
-
-    def close(self) -> None:
-        """End the process once the jobs given to it are done."""
-        self._pool.shutdown(wait=False, cancel_futures=False)
+    #: The delay tables' job (or any other), after the row: :meth:`_Beside.submit`.
+    write = _Beside.submit
 
 
 @dataclass(frozen=True)
@@ -410,7 +442,7 @@ def _prepare_drawing(prepare) -> None:
     import pandas  # noqa: F401  (loaded now, beside the run, not when the job comes)
 
 
-class Drawer:
+class Drawer(_Beside):
     """A process forked now that loads what drawing needs while this process runs, then draws
     what it is given: the loading (matplotlib, its fonts, pandas: over a second of CPU) goes
     on beside the run, on a second core, not after it.
@@ -422,28 +454,10 @@ class Drawer:
         :func:`latency_model.plots._figure.png_setup`); pandas is loaded after it.
     """
 
+    cancel_on_close = True  # (a drawing not started when the command ends is not wanted)
+
     def __init__(self, prepare):
-        self._pool = ProcessPoolExecutor(max_workers=1, initializer=silence)
-        self._pool.submit(_prepare_drawing, prepare)
+        super().__init__(_prepare_drawing, prepare, initializer=silence)
 
-    def draw(self, fn, *args) -> Future:
-        """``fn(*args)`` in the process (after its loading and the jobs given before); the
-        arguments are pickled to it.
-
-        Parameters
-        ----------
-        fn : callable
-            A module-level function (pickled by name): writes files, returns their paths.
-        *args
-            Its arguments (a run as :func:`portable` makes it).
-
-        Returns
-        -------
-        concurrent.futures.Future
-            Its ``result()`` is ``fn``'s.
-        """
-        return self._pool.submit(fn, *args)
-
-    def close(self) -> None:
-        """End the process once its jobs are done (a job not started is dropped)."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
+    #: A drawing job, after the loading and the jobs given before: :meth:`_Beside.submit`.
+    draw = _Beside.submit
