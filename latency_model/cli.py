@@ -596,7 +596,8 @@ def _faults(args, overrides, out: _Out) -> int:
     out.stage("load")
     baseline = None if args.no_baseline else Baseline(scn)  # beside the faulted run
     try:
-        drawer = Drawer(functools.partial(draw, "png_setup", None)) if draw_beside() else None  # matplotlib meanwhile
+        drawer = (Drawer(functools.partial(draw, "png_setup", None), tables=baseline is None)  # matplotlib meanwhile
+                  if draw_beside() else None)
         try:
             return _faults_after(args, scn, out, baseline, drawer)
         finally:
@@ -645,9 +646,9 @@ def _faults_after(args, scn, out: _Out, baseline, drawer) -> int:
         if drawer is None:  # the figures in a forked child while this process writes the tables: the same files
             return write_in_parallel([lambda: fault_pngs(result, args.out)],
                                      lambda: tables() + write_delay_tables(table_rows, args.out))
-        # The figures in the drawer (matplotlib and pandas loaded there beside the run), the delay tables
-        # beside them in the baseline's process (without a baseline, in the drawer after the figures), the
-        # fault table and the summary here: the same files.
+        # The figures in the drawer (matplotlib loaded there beside the run), the delay tables beside them in
+        # the baseline's process (without a baseline, in the drawer after the figures, pandas loaded there
+        # beside the run), the fault table and the summary here: the same files.
         tables_beside = baseline.write if baseline is not None else drawer.draw
         jobs = [(drawer.draw(fault_pngs, portable(result), args.out), fault_pngs, (result, args.out)),
                 (tables_beside(write_delay_tables, table_rows, args.out), write_delay_tables,

@@ -10,6 +10,7 @@ import numpy as np
 
 from latency_model.physics.observer import STATUS
 from latency_model.plots._figure import new_figure, padded_limits, png_setup, write_png
+from latency_model.records import column
 from latency_model.results.files import write_in_parallel
 
 #: Colours of the estimate statuses (valid, held, coasting, reduced sensor set, invalid).
@@ -35,13 +36,13 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
         shaded by status; the estimate error |β̂ − β| [deg] (log scale); the host's frame
         status per trigger (complete, partial, none, dropped).
     """
-    tr = result.traces
+    tr = result.trace_table  # (its NumPy columns: drawing it needs no pandas)
     if tr is None or tr.empty:
         raise ValueError("the fault figure needs a physics run (flap.enabled = true)")
     scn = result.model.scenario
     faults = list(getattr(scn, "faults", None) or [])
-    t = tr["estimate_s"].to_numpy(dtype=float)
-    status = tr["status"].to_numpy() if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
+    t = np.asarray(column(tr, "estimate_s"), dtype=float)
+    status = np.asarray(column(tr, "status")) if "status" in tr.columns else np.zeros(len(tr), dtype=np.int8)
     lo, hi = float(np.nanmin(t)), float(np.nanmax(t))
     if fault is not None:
         if not 0 <= fault < len(faults):
@@ -52,8 +53,8 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
         lo, hi = max(lo, start - margin_s), min(hi, end + margin_s)
     sel = (t >= lo) & (t <= hi)
     ts = t[sel]
-    beta = np.degrees(tr["beta_true_rad"].to_numpy(dtype=float)[sel])
-    bhat = np.degrees(tr["beta_hat_rad"].to_numpy(dtype=float)[sel])
+    beta = np.degrees(np.asarray(column(tr, "beta_true_rad"), dtype=float)[sel])
+    bhat = np.degrees(np.asarray(column(tr, "beta_hat_rad"), dtype=float)[sel])
     st = status[sel]
     names = tuple(STATUS)
     fig = new_figure(11, 7.5)
@@ -91,12 +92,12 @@ def fault_figure(result, *, fault: int | None = None, margin_s: float = 0.5):
     err = np.abs(bhat - beta)
     axs[1].semilogy(ts, np.where(err > 0, err, np.nan), lw=0.6, color="C0")
     axs[1].set_ylabel("|β̂ − β| [deg]")
-    fr = result.frames
-    trig = fr["trigger_s"].to_numpy(dtype=float)
+    fr = result.frame_table
+    trig = np.asarray(column(fr, "trigger_s"), dtype=float)
     fsel = (trig >= lo) & (trig <= hi)
     if "host_status" in fr.columns:
-        hs = fr["host_status"].to_numpy()[fsel]
-        skipped = fr["skipped"].to_numpy()[fsel].astype(bool)
+        hs = np.asarray(column(fr, "host_status"))[fsel]
+        skipped = np.asarray(column(fr, "skipped"))[fsel].astype(bool)
         code = np.where(skipped, 4, hs)
         labels = ("none", "complete", "partial", "dropped (stale)", "skipped")
         axs[2].plot(trig[fsel], code, ".", ms=2, color="C2")

@@ -435,29 +435,32 @@ def draw_beside() -> bool:
     return can_fork()
 
 
-def _prepare_drawing(prepare) -> None:
-    """A drawer's start: what its job loads (``prepare``), and pandas (the figures read a run's
-    frames and traces as DataFrames)."""
+def _prepare_drawing(prepare, tables: bool) -> None:
+    """A drawer's start: what its jobs load (``prepare``), and with ``tables`` pandas (the delay
+    tables are written from a DataFrame; the figures read the run's NumPy columns)."""
     prepare()
-    import pandas  # noqa: F401  (loaded now, beside the run, not when the job comes)
+    if tables:
+        import pandas  # noqa: F401  (loaded now, beside the run, not when the job comes)
 
 
 class Drawer(_Beside):
     """A process forked now that loads what drawing needs while this process runs, then draws
-    what it is given: the loading (matplotlib, its fonts, pandas: over a second of CPU) goes
-    on beside the run, on a second core, not after it.
+    what it is given: the loading (matplotlib and its fonts, about a second of CPU) goes on
+    beside the run, on a second core, not after it.
 
     Parameters
     ----------
     prepare : callable
         Zero-argument, run in the new process at once (the figures' set-up,
-        :func:`latency_model.plots._figure.png_setup`); pandas is loaded after it.
+        :func:`latency_model.plots._figure.png_setup`).
+    tables : bool
+        The delay tables will be written there too: pandas is loaded after ``prepare``.
     """
 
     cancel_on_close = True  # (a drawing not started when the command ends is not wanted)
 
-    def __init__(self, prepare):
-        super().__init__(_prepare_drawing, prepare, initializer=silence)
+    def __init__(self, prepare, *, tables: bool = False):
+        super().__init__(_prepare_drawing, prepare, tables, initializer=silence)
 
     #: A drawing job, after the loading and the jobs given before: :meth:`_Beside.submit`.
     draw = _Beside.submit

@@ -6,6 +6,8 @@ short; the fault table, the byte accounting and determinism are checked on the o
 
 import csv
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -157,6 +159,24 @@ def test_the_tables_written_in_the_baseline_process_are_the_tables_written_here(
     for a, b in zip(there, here):
         n = 116 if a.suffix == ".mat" else 0  # (a MAT file's header has the time it was written)
         assert a.parent == tmp_path / "there" and a.read_bytes()[n:] == b.read_bytes()[n:], a.name
+
+
+def test_the_drawer_loads_pandas_only_for_the_delay_tables():
+    """The fault figures read the run's NumPy columns: a drawer loads pandas only when it will
+    write the delay tables too (no baseline process to write them)."""
+    code = ("import sys\n"
+            "from latency_model.plots._figure import png_setup\n"
+            "from latency_model.studies.faults import Drawer\n"
+            "def loaded():\n"
+            "    return 'pandas' in sys.modules\n"
+            "for tables in (False, True):\n"
+            "    d = Drawer(png_setup, tables=tables)\n"
+            "    print(tables, d.draw(loaded).result(timeout=120))\n"
+            "    d.close()\n"
+            "assert 'pandas' not in sys.modules\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["False", "False", "True", "True"]
 
 
 @pytest.mark.slow
