@@ -138,7 +138,8 @@ def parser() -> argparse.ArgumentParser:
     frm.add_argument("--check-rate", type=float, default=None, metavar="HZ",
                      help="the rate of the time-domain check (the discrete-event loop bisected at that frame rate; "
                           "default the lowest adequate rate, or the highest rate)")
-    frm.add_argument("--no-check", action="store_true", help="skip the time-domain check (a handful of closed-loop runs)")
+    frm.add_argument("--no-check", action="store_true",
+                     help="skip the time-domain check (a handful of closed-loop runs)")
     frm.add_argument("--tpp-transform", choices=("estimator", "host"), default="estimator",
                      help="tip-path-plane law: the host reads the estimator's multiblade output ('estimator', "
                           "default) or transforms each blade's held estimate at its own frames ('host', what the "
