@@ -305,26 +305,6 @@ def baseline_row(scn) -> dict:
     return delay_row(run(resolve(scn, {"faults": []})).summary, {"run": "baseline"})
 
 
-def start_baseline(scn) -> Future:
-    """:func:`baseline_row` in a process of its own, started now: the healthy run goes on beside
-    the faulted one (the two are independent; on two cores the study takes the longer of the
-    two, not their sum). The row is the same as in this process (a run owns its generator).
-
-    Parameters
-    ----------
-    scn : Scenario
-        The scenario with faults.
-
-    Returns
-    -------
-    concurrent.futures.Future
-        Its ``result()`` is the row.
-    """
-    baseline = Baseline(scn)
-    baseline.close()  # (the process ends when the row is made)
-    return baseline.row
-
-
 class _Beside:
     """A process of its own, started with its first job, that runs the jobs given to it in
     order (a pool of one worker).
@@ -371,8 +351,10 @@ class _Beside:
 
 class Baseline(_Beside):
     """The healthy run (:func:`baseline_row`) in a process of its own, started now, beside the
-    faulted run; the process then stays for more work (:meth:`write`): the delay tables, written
-    there while another process draws the figures.
+    faulted run (the two are independent: on two cores the study takes the longer of the two,
+    not their sum; a run owns its generator, so the row is the one this process would make);
+    the process then stays for more work (:meth:`write`): the delay tables, written there while
+    another process draws the figures. :meth:`close` lets it end once its jobs are done.
 
     What the tables load (pandas, scipy.io) is loaded when they are written, not before: loaded
     while the runs go on, it would be a third process's work on two cores (measured slower).

@@ -130,12 +130,13 @@ def test_faults_without_faults_is_a_one_line_error(tmp_path, capsys):
 
 def test_the_baseline_in_its_own_process_is_the_baseline_here():
     from latency_model.scenario import resolve
-    from latency_model.studies.faults import baseline_row, start_baseline
+    from latency_model.studies.faults import Baseline, baseline_row
 
     scn = resolve(ROOT / "scenarios" / "faults_dead_outboard.toml", {"faults.0.start_s": 0.3}, 0.6)
-    fut = start_baseline(scn)
+    baseline = Baseline(scn)
+    baseline.close()  # (the process ends once the row is made; the row still arrives)
     here = baseline_row(scn)
-    there = fut.result(timeout=300)
+    there = baseline.row.result(timeout=300)
     assert there["run"] == "baseline" and json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)
 
 
